@@ -1,0 +1,50 @@
+cmake_minimum_required(VERSION 3.16)
+project(csslam VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+
+option(BUILD_TESTING "Build the GoogleTest suite" ON)
+option(CSSLAM_BUILD_BENCHMARKS "Build the Google Benchmark targets" ON)
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(Ceres 2.1 REQUIRED)
+find_package(glog REQUIRED)
+find_package(gflags REQUIRED)
+find_package(CHOLMOD REQUIRED)
+
+include(CsslamHelpers)
+
+# Folders in dependency order: apps -> offload -> estimator -> datasets -> factors.
+add_subdirectory(factors)
+add_subdirectory(datasets)
+add_subdirectory(estimator)
+add_subdirectory(offload)
+add_subdirectory(apps)
+
+if(BUILD_TESTING)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_subdirectory(test)
+endif()
+if(CSSLAM_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+  add_subdirectory(bench)
+endif()
+
+# find_package(csslam) after cmake --install.
+include(CMakePackageConfigHelpers)
+install(EXPORT csslamTargets NAMESPACE csslam:: DESTINATION lib/cmake/csslam)
+configure_package_config_file(cmake/csslamConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/csslamConfig.cmake INSTALL_DESTINATION lib/cmake/csslam)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/csslamConfigVersion.cmake
+  COMPATIBILITY SameMajorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/csslamConfig.cmake
+  ${CMAKE_CURRENT_BINARY_DIR}/csslamConfigVersion.cmake
+  cmake/FindCHOLMOD.cmake DESTINATION lib/cmake/csslam)

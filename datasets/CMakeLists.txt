@@ -1,0 +1,3 @@
+csslam_library(datasets
+  SOURCES pose_graph.cc pose_ops.cc g2o_io.cc initial_guess.cc step_stream.cc synthetic.cc tum_io.cc
+  PUBLIC_DEPS Eigen3::Eigen csslam::factors glog::glog)

@@ -1,0 +1,34 @@
+#include "datasets/step_stream.h"
+
+#include <algorithm>
+#include <unordered_map>
+
+#include <glog/logging.h>
+
+namespace csslam {
+
+std::vector<Step> MakeSteps(const PoseGraph& graph, int poses_per_step) {
+  CHECK_GT(poses_per_step, 0);
+  const std::vector<Key> keys = graph.OrderedKeys();
+  const int num_steps =
+      (static_cast<int>(keys.size()) + poses_per_step - 1) / poses_per_step;
+  std::vector<Step> steps(num_steps);
+  std::unordered_map<Key, int> arrival_step;
+  for (int rank = 0; rank < static_cast<int>(keys.size()); ++rank) {
+    const int k = rank / poses_per_step;
+    steps[k].index = k;
+    steps[k].new_poses.push_back(keys[rank]);
+    steps[k].file_values.push_back(graph.vertices.at(keys[rank]).value);
+    arrival_step[keys[rank]] = k;
+  }
+  for (const Edge& edge : graph.edges) {
+    const auto from = arrival_step.find(edge.from);
+    const auto to = arrival_step.find(edge.to);
+    CHECK(from != arrival_step.end() && to != arrival_step.end())
+        << "edge " << edge.from << "->" << edge.to << " to a vertex not in the graph";
+    steps[std::max(from->second, to->second)].edges.push_back(edge);
+  }
+  return steps;
+}
+
+}  // namespace csslam

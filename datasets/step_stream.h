@@ -1,0 +1,27 @@
+#ifndef CSSLAM_DATASETS_STEP_STREAM_H_
+#define CSSLAM_DATASETS_STEP_STREAM_H_
+
+#include <vector>
+
+#include "datasets/pose_graph.h"
+
+namespace csslam {
+
+// One arrival of sensor data (DESIGN.md, "Step"): step k brings the poses of ranks
+// [k·N, (k+1)·N) in id order, and every edge whose endpoints have then all arrived
+// (and had not all arrived before).
+struct Step {
+  int index = 0;
+  std::vector<Key> new_poses;      // ascending id
+  std::vector<Edge> edges;         // in file order
+  // The file's values of the new poses: only a fallback for an initial guess when
+  // no edge links a new pose to a known one (estimates are composed from odometry).
+  std::vector<Eigen::VectorXd> file_values;
+};
+
+// Cuts `graph` into steps of `poses_per_step` poses (the last may be shorter).
+std::vector<Step> MakeSteps(const PoseGraph& graph, int poses_per_step);
+
+}  // namespace csslam
+
+#endif  // CSSLAM_DATASETS_STEP_STREAM_H_

@@ -1,0 +1,154 @@
+#include "estimator/graph_problem.h"
+
+#include <algorithm>
+
+#include <glog/logging.h>
+
+#include "factors/cost_functions.h"
+#include "factors/pose_manifolds.h"
+
+namespace csslam {
+
+GraphProblem::GraphProblem()
+    : pose2_manifold_(MakeManifold(VariableType::kPose2)),
+      pose3_manifold_(MakeManifold(VariableType::kPose3)) {
+  ceres::Problem::Options options;
+  options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  options.cost_function_ownership = ceres::TAKE_OWNERSHIP;
+  // Windows slide: variables come and go every step.
+  options.enable_fast_removal = true;
+  problem_ = std::make_unique<ceres::Problem>(options);
+}
+
+// The problem refers to the manifolds: destroy it first.
+GraphProblem::~GraphProblem() { problem_.reset(); }
+
+void GraphProblem::AddVariable(Key key, VariableType type, const Eigen::VectorXd& value) {
+  CHECK(!HasVariable(key)) << "variable " << key << " added twice";
+  CHECK_EQ(value.size(), AmbientSize(type)) << "variable " << key;
+  Variable& variable = variables_[key];
+  variable.type = type;
+  variable.value = value;
+  ceres::Manifold* manifold =
+      type == VariableType::kPose2 ? pose2_manifold_.get() : pose3_manifold_.get();
+  problem_->AddParameterBlock(variable.value.data(), AmbientSize(type), manifold);
+}
+
+void GraphProblem::RemoveVariable(Key key) {
+  auto it = variables_.find(key);
+  CHECK(it != variables_.end()) << "no variable " << key;
+  for (const FactorId id : std::vector<FactorId>(it->second.factors)) RemoveFactor(id);
+  problem_->RemoveParameterBlock(it->second.value.data());
+  variables_.erase(it);
+}
+
+VariableType GraphProblem::Type(Key key) const {
+  auto it = variables_.find(key);
+  CHECK(it != variables_.end()) << "no variable " << key;
+  return it->second.type;
+}
+
+const Eigen::VectorXd& GraphProblem::Value(Key key) const {
+  auto it = variables_.find(key);
+  CHECK(it != variables_.end()) << "no variable " << key;
+  return it->second.value;
+}
+
+void GraphProblem::SetValue(Key key, const Eigen::VectorXd& value) {
+  auto it = variables_.find(key);
+  CHECK(it != variables_.end()) << "no variable " << key;
+  CHECK_EQ(value.size(), it->second.value.size());
+  it->second.value = value;  // same size: no reallocation, Ceres' pointer stays valid
+}
+
+double* GraphProblem::MutableData(Key key) {
+  auto it = variables_.find(key);
+  CHECK(it != variables_.end()) << "no variable " << key;
+  return it->second.value.data();
+}
+
+void GraphProblem::SetConstant(Key key, bool constant) {
+  double* data = MutableData(key);
+  if (constant) {
+    problem_->SetParameterBlockConstant(data);
+  } else {
+    problem_->SetParameterBlockVariable(data);
+  }
+}
+
+bool GraphProblem::IsConstant(Key key) const {
+  return problem_->IsParameterBlockConstant(Value(key).data());
+}
+
+std::vector<Key> GraphProblem::Keys() const {
+  std::vector<Key> keys;
+  keys.reserve(variables_.size());
+  for (const auto& [key, variable] : variables_) keys.push_back(key);
+  return keys;
+}
+
+FactorId GraphProblem::AddFactor(ceres::CostFunction* cost, const std::vector<Key>& keys) {
+  std::vector<double*> blocks;
+  blocks.reserve(keys.size());
+  for (const Key key : keys) blocks.push_back(MutableData(key));
+  const FactorId id = next_factor_id_++;
+  Factor& factor = factors_[id];
+  factor.block = problem_->AddResidualBlock(cost, nullptr, blocks);
+  factor.keys = keys;
+  for (const Key key : keys) variables_.at(key).factors.push_back(id);
+  return id;
+}
+
+FactorId GraphProblem::AddEdge(const Edge& edge) {
+  return AddFactor(MakeRelativePoseCost(edge.type, edge.measurement, edge.information),
+                   {edge.from, edge.to});
+}
+
+void GraphProblem::RemoveFactor(FactorId id) {
+  auto it = factors_.find(id);
+  CHECK(it != factors_.end()) << "no factor " << id;
+  problem_->RemoveResidualBlock(it->second.block);
+  for (const Key key : it->second.keys) {
+    std::vector<FactorId>& list = variables_.at(key).factors;
+    list.erase(std::remove(list.begin(), list.end(), id), list.end());
+  }
+  factors_.erase(it);
+}
+
+const std::vector<Key>& GraphProblem::FactorKeys(FactorId id) const {
+  auto it = factors_.find(id);
+  CHECK(it != factors_.end()) << "no factor " << id;
+  return it->second.keys;
+}
+
+std::vector<FactorId> GraphProblem::FactorIds() const {
+  std::vector<FactorId> ids;
+  ids.reserve(factors_.size());
+  for (const auto& [id, factor] : factors_) ids.push_back(id);
+  return ids;
+}
+
+std::vector<FactorId> GraphProblem::FactorsOf(Key key) const {
+  auto it = variables_.find(key);
+  CHECK(it != variables_.end()) << "no variable " << key;
+  return it->second.factors;
+}
+
+ceres::ResidualBlockId GraphProblem::ResidualBlock(FactorId id) const {
+  auto it = factors_.find(id);
+  CHECK(it != factors_.end()) << "no factor " << id;
+  return it->second.block;
+}
+
+double GraphProblem::Cost() const {
+  double cost = 0.0;
+  problem_->Evaluate(ceres::Problem::EvaluateOptions(), &cost, nullptr, nullptr, nullptr);
+  return cost;
+}
+
+void GraphProblem::Solve(const ceres::Solver::Options& options,
+                         ceres::Solver::Summary* summary) {
+  ceres::Solve(options, problem_.get(), summary);
+}
+
+}  // namespace csslam

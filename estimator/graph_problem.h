@@ -1,0 +1,86 @@
+#ifndef CSSLAM_ESTIMATOR_GRAPH_PROBLEM_H_
+#define CSSLAM_ESTIMATOR_GRAPH_PROBLEM_H_
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <ceres/problem.h>
+#include <ceres/solver.h>
+#include <Eigen/Core>
+
+#include "datasets/pose_graph.h"
+
+namespace csslam {
+
+// Identity of a factor inside a GraphProblem.
+using FactorId = std::int64_t;
+
+// A Ceres problem addressed by stable keys: variables are added, removed and read by
+// Key, factors by FactorId. It owns the values, one manifold per variable type, and
+// the cost functions. Server, device and batch solver all build on it.
+class GraphProblem {
+ public:
+  GraphProblem();
+  ~GraphProblem();
+  GraphProblem(const GraphProblem&) = delete;
+  GraphProblem& operator=(const GraphProblem&) = delete;
+
+  // Variables.
+  void AddVariable(Key key, VariableType type, const Eigen::VectorXd& value);
+  // Removes the variable and every factor that touches it.
+  void RemoveVariable(Key key);
+  bool HasVariable(Key key) const { return variables_.count(key) > 0; }
+  VariableType Type(Key key) const;
+  const Eigen::VectorXd& Value(Key key) const;
+  void SetValue(Key key, const Eigen::VectorXd& value);
+  void SetConstant(Key key, bool constant);
+  bool IsConstant(Key key) const;
+  int NumVariables() const { return static_cast<int>(variables_.size()); }
+  // Keys in ascending order.
+  std::vector<Key> Keys() const;
+  double* MutableData(Key key);
+
+  // Factors. The problem takes ownership of `cost`.
+  FactorId AddFactor(ceres::CostFunction* cost, const std::vector<Key>& keys);
+  FactorId AddEdge(const Edge& edge);
+  void RemoveFactor(FactorId id);
+  bool HasFactor(FactorId id) const { return factors_.count(id) > 0; }
+  const std::vector<Key>& FactorKeys(FactorId id) const;
+  int NumFactors() const { return static_cast<int>(factors_.size()); }
+  std::vector<FactorId> FactorIds() const;
+  // Factors touching `key`.
+  std::vector<FactorId> FactorsOf(Key key) const;
+
+  // ½ Σ‖r‖² over all factors.
+  double Cost() const;
+  // Solves with `options` (linear solver etc. as the caller sets them).
+  void Solve(const ceres::Solver::Options& options, ceres::Solver::Summary* summary);
+
+  ceres::Problem& problem() { return *problem_; }
+  ceres::ResidualBlockId ResidualBlock(FactorId id) const;
+
+ private:
+  struct Variable {
+    VariableType type;
+    Eigen::VectorXd value;  // heap storage: its address is stable for Ceres
+    std::vector<FactorId> factors;
+  };
+  struct Factor {
+    ceres::ResidualBlockId block;
+    std::vector<Key> keys;
+  };
+
+  std::unique_ptr<ceres::Manifold> pose2_manifold_;
+  std::unique_ptr<ceres::Manifold> pose3_manifold_;
+  std::unique_ptr<ceres::Problem> problem_;
+  std::map<Key, Variable> variables_;
+  std::map<FactorId, Factor> factors_;
+  FactorId next_factor_id_ = 0;
+};
+
+}  // namespace csslam
+
+#endif  // CSSLAM_ESTIMATOR_GRAPH_PROBLEM_H_

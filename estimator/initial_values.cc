@@ -1,0 +1,54 @@
+#include "estimator/initial_values.h"
+
+#include "datasets/pose_ops.h"
+
+namespace csslam {
+
+std::map<Key, Eigen::VectorXd> InitialGuesses(
+    const Step& step, VariableType type,
+    const std::function<const Eigen::VectorXd*(Key)>& lookup) {
+  std::map<Key, Eigen::VectorXd> guesses;
+  auto known = [&](Key key) -> const Eigen::VectorXd* {
+    auto it = guesses.find(key);
+    return it != guesses.end() ? &it->second : lookup(key);
+  };
+  // Sweep until no new pose can be reached. Of the edges from a pose to known ones,
+  // take the one to the most recent earlier pose: the odometry edge when there is one
+  // (loop closures compose drift from far away).
+  bool progress = true;
+  while (progress) {
+    progress = false;
+    for (const Key key : step.new_poses) {
+      if (guesses.count(key) > 0) continue;
+      const Edge* best = nullptr;
+      Key best_other = 0;
+      for (const Edge& edge : step.edges) {
+        if (edge.from != key && edge.to != key) continue;
+        const Key other = edge.from == key ? edge.to : edge.from;
+        if (other == key || known(other) == nullptr) continue;
+        // Rank: earlier poses by recency, then later ones.
+        const bool better = best == nullptr ||
+                            (other < key && (best_other > key || other > best_other)) ||
+                            (other > key && best_other > key && other < best_other);
+        if (better) {
+          best = &edge;
+          best_other = other;
+        }
+      }
+      if (best == nullptr) continue;
+      const Eigen::VectorXd& anchor = *known(best_other);
+      guesses[key] = best->to == key
+                         ? ComposePoses(type, anchor, best->measurement)
+                         : ComposePoses(type, anchor, InversePose(type, best->measurement));
+      progress = true;
+    }
+  }
+  for (size_t i = 0; i < step.new_poses.size(); ++i) {
+    if (guesses.count(step.new_poses[i]) == 0) {
+      guesses[step.new_poses[i]] = step.file_values[i];
+    }
+  }
+  return guesses;
+}
+
+}  // namespace csslam

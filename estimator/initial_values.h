@@ -1,0 +1,22 @@
+#ifndef CSSLAM_ESTIMATOR_INITIAL_VALUES_H_
+#define CSSLAM_ESTIMATOR_INITIAL_VALUES_H_
+
+#include <functional>
+#include <map>
+
+#include "datasets/step_stream.h"
+
+namespace csslam {
+
+// Initial guesses for a step's new poses, composed from the current estimates of
+// known poses along the step's edges (odometry first: an edge from the previous
+// pose; else any edge to a known or already-guessed pose). A pose no edge reaches
+// keeps the file's value. `lookup` returns the current estimate of a known pose, or
+// null when the pose is not known.
+std::map<Key, Eigen::VectorXd> InitialGuesses(
+    const Step& step, VariableType type,
+    const std::function<const Eigen::VectorXd*(Key)>& lookup);
+
+}  // namespace csslam
+
+#endif  // CSSLAM_ESTIMATOR_INITIAL_VALUES_H_

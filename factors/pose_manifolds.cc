@@ -1,0 +1,69 @@
+#include "factors/pose_manifolds.h"
+
+#include <ceres/autodiff_manifold.h>
+#include <ceres/jet.h>
+#include <glog/logging.h>
+
+namespace csslam {
+namespace {
+
+// Differentiates Manifold::Minus(y, x) with respect to y by forward-mode Jets.
+template <typename Manifold, int kAmbient, int kTangent>
+void MinusWithJacobianImpl(const double* y, const double* x, double* y_minus_x,
+                           double* jacobian) {
+  const Manifold manifold;
+  if (jacobian == nullptr) {
+    manifold.Minus(y, x, y_minus_x);
+    return;
+  }
+  using Jet = ceres::Jet<double, kAmbient>;
+  Jet y_jet[kAmbient], x_jet[kAmbient], out[kTangent];
+  for (int i = 0; i < kAmbient; ++i) {
+    y_jet[i] = Jet(y[i], i);
+    x_jet[i] = Jet(x[i]);
+  }
+  manifold.Minus(y_jet, x_jet, out);
+  for (int r = 0; r < kTangent; ++r) {
+    y_minus_x[r] = out[r].a;
+    for (int c = 0; c < kAmbient; ++c) jacobian[r * kAmbient + c] = out[r].v[c];
+  }
+}
+
+}  // namespace
+
+std::unique_ptr<ceres::Manifold> MakeManifold(VariableType type) {
+  switch (type) {
+    case VariableType::kPose2:
+      return std::make_unique<ceres::AutoDiffManifold<Pose2Manifold, 3, 3>>();
+    case VariableType::kPose3:
+      return std::make_unique<ceres::AutoDiffManifold<Pose3Manifold, 7, 6>>();
+  }
+  LOG(FATAL) << "unknown variable type";
+  return nullptr;
+}
+
+void MinusWithJacobian(VariableType type, const double* y, const double* x,
+                       double* y_minus_x, double* jacobian) {
+  switch (type) {
+    case VariableType::kPose2:
+      return MinusWithJacobianImpl<Pose2Manifold, 3, 3>(y, x, y_minus_x, jacobian);
+    case VariableType::kPose3:
+      return MinusWithJacobianImpl<Pose3Manifold, 7, 6>(y, x, y_minus_x, jacobian);
+  }
+  LOG(FATAL) << "unknown variable type";
+}
+
+void ManifoldPlus(VariableType type, const double* x, const double* delta,
+                  double* x_plus_delta) {
+  switch (type) {
+    case VariableType::kPose2:
+      Pose2Manifold().Plus(x, delta, x_plus_delta);
+      return;
+    case VariableType::kPose3:
+      Pose3Manifold().Plus(x, delta, x_plus_delta);
+      return;
+  }
+  LOG(FATAL) << "unknown variable type";
+}
+
+}  // namespace csslam

@@ -1,0 +1,1 @@
+# offload: messages, channels, roles, runtimes (client-server core issue)

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# Installs the Debian 12 packages csslam builds and runs with. Idempotent: apt-get
+# skips what is already installed. Run as root (or through sudo).
+set -euo pipefail
+
+packages=(
+  build-essential cmake pkg-config
+  libceres-dev        # nonlinear least squares, manifolds (Ceres 2.1)
+  libeigen3-dev       # dense linear algebra
+  libsuitesparse-dev  # CHOLMOD for the server's sparse marginals
+  libgflags-dev       # command-line flags (apps only)
+  libgoogle-glog-dev  # logging and CHECKs
+  libgtest-dev libgmock-dev  # unit tests
+  libbenchmark-dev    # Google Benchmark targets under bench/
+  python3-matplotlib  # plots (system python3)
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "setup: all ${#packages[@]} packages present"
+  exit 0
+fi
+SUDO=""
+[ "$(id -u)" -eq 0 ] || SUDO=sudo
+echo "setup: installing ${missing[*]}"
+$SUDO apt-get update -qq
+DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"

@@ -1,0 +1,12 @@
+add_library(csslam_test_main STATIC test_main.cc)
+target_link_libraries(csslam_test_main PUBLIC GTest::gtest glog::glog)
+
+csslam_test(pose_ops_test DEPS csslam::datasets)
+csslam_test(g2o_io_test DEPS csslam::datasets)
+csslam_test(initial_guess_test DEPS csslam::datasets)
+csslam_test(synthetic_test DEPS csslam::datasets)
+csslam_test(step_stream_test DEPS csslam::datasets)
+csslam_test(factors_test DEPS csslam::factors csslam::datasets)
+csslam_test(linear_prior_cost_test DEPS csslam::factors csslam::datasets)
+csslam_test(batch_solver_test DEPS csslam::estimator)
+csslam_test(pseudo_ground_truth_test DEPS csslam::estimator)

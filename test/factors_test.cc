@@ -1,0 +1,181 @@
+// Jacobians of the pose factors against numeric differentiation, and the manifolds'
+// invariants.
+
+#include <memory>
+#include <random>
+#include <vector>
+
+#include <ceres/gradient_checker.h>
+#include <ceres/manifold_test_utils.h>
+#include <gtest/gtest.h>
+
+#include "datasets/pose_ops.h"
+#include "factors/cost_functions.h"
+#include "factors/pose_manifolds.h"
+#include "factors/pose_math.h"
+
+namespace csslam {
+namespace {
+
+Eigen::VectorXd RandomPose(VariableType type, std::mt19937* rng, double scale = 3.0) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Eigen::VectorXd p(AmbientSize(type));
+  if (type == VariableType::kPose2) {
+    p << scale * u(*rng), scale * u(*rng), 2.5 * u(*rng);
+  } else {
+    Eigen::Quaterniond q(u(*rng), u(*rng), u(*rng), u(*rng));
+    q.normalize();
+    p << scale * u(*rng), scale * u(*rng), scale * u(*rng), q.x(), q.y(), q.z(), q.w();
+  }
+  return p;
+}
+
+Eigen::MatrixXd RandomInformation(int n, std::mt19937* rng) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Eigen::MatrixXd a = Eigen::MatrixXd::NullaryExpr(n, n, [&] { return u(*rng); });
+  return a * a.transpose() + n * Eigen::MatrixXd::Identity(n, n);
+}
+
+void ExpectJacobiansMatchNumeric(VariableType type, ceres::CostFunction* cost,
+                                 std::vector<Eigen::VectorXd> values) {
+  std::unique_ptr<ceres::CostFunction> owned(cost);
+  std::unique_ptr<ceres::Manifold> manifold = MakeManifold(type);
+  std::vector<const ceres::Manifold*> manifolds(values.size(), manifold.get());
+  ceres::NumericDiffOptions numeric;
+  ceres::GradientChecker checker(cost, &manifolds, numeric);
+  std::vector<const double*> parameters;
+  for (const auto& v : values) parameters.push_back(v.data());
+  ceres::GradientChecker::ProbeResults results;
+  EXPECT_TRUE(checker.Probe(parameters.data(), 1e-7, &results)) << results.error_log;
+}
+
+class FactorsTest : public ::testing::TestWithParam<VariableType> {};
+
+TEST_P(FactorsTest, RelativePoseJacobiansMatchNumericDifferentiation) {
+  const VariableType type = GetParam();
+  std::mt19937 rng(7);
+  for (int trial = 0; trial < 20; ++trial) {
+    const Eigen::VectorXd a = RandomPose(type, &rng), b = RandomPose(type, &rng);
+    const Eigen::VectorXd z = ComposePoses(type, BetweenPoses(type, a, b),
+                                           RandomPose(type, &rng, 0.1));
+    ExpectJacobiansMatchNumeric(
+        type, MakeRelativePoseCost(type, z, RandomInformation(TangentSize(type), &rng)),
+        {a, b});
+  }
+}
+
+TEST_P(FactorsTest, RelativePoseResidualIsZeroAtTheMeasurement) {
+  const VariableType type = GetParam();
+  std::mt19937 rng(8);
+  const Eigen::VectorXd a = RandomPose(type, &rng), b = RandomPose(type, &rng);
+  std::unique_ptr<ceres::CostFunction> cost(MakeRelativePoseCost(
+      type, BetweenPoses(type, a, b), RandomInformation(TangentSize(type), &rng)));
+  const double* parameters[] = {a.data(), b.data()};
+  Eigen::VectorXd residual(TangentSize(type));
+  ASSERT_TRUE(cost->Evaluate(parameters, residual.data(), nullptr));
+  EXPECT_LT(residual.norm(), 1e-12);
+}
+
+// ½‖U e‖² must equal ½ eᵀΩe (U is a root of Ω with UᵀU = Ω, not the lower factor).
+TEST_P(FactorsTest, RelativePoseCostIsHalfMahalanobis) {
+  const VariableType type = GetParam();
+  std::mt19937 rng(9);
+  const Eigen::VectorXd a = RandomPose(type, &rng), b = RandomPose(type, &rng);
+  const Eigen::VectorXd z = RandomPose(type, &rng, 0.5);
+  const Eigen::MatrixXd omega = RandomInformation(TangentSize(type), &rng);
+  std::unique_ptr<ceres::CostFunction> cost(MakeRelativePoseCost(type, z, omega));
+  const double* parameters[] = {a.data(), b.data()};
+  Eigen::VectorXd residual(TangentSize(type));
+  ASSERT_TRUE(cost->Evaluate(parameters, residual.data(), nullptr));
+  // The error of DESIGN.md, written out independently.
+  Eigen::VectorXd e(TangentSize(type));
+  if (type == VariableType::kPose2) {
+    const Eigen::Rotation2Dd ra(a[2]);
+    e.head<2>() = ra.inverse() * (b.head<2>() - a.head<2>()) - z.head<2>();
+    e[2] = WrapAngle(b[2] - a[2] - z[2]);
+  } else {
+    const Eigen::Quaterniond qa(a[6], a[3], a[4], a[5]), qb(b[6], b[3], b[4], b[5]);
+    const Eigen::Quaterniond qz(z[6], z[3], z[4], z[5]);
+    e.head<3>() = qa.conjugate() * (b.head<3>() - a.head<3>()) - z.head<3>();
+    e.tail<3>() = 2.0 * (qz * (qa.conjugate() * qb).conjugate()).vec();
+  }
+  EXPECT_NEAR(0.5 * residual.squaredNorm(), 0.5 * e.dot(omega * e), 1e-9);
+}
+
+TEST_P(FactorsTest, PosePriorJacobiansMatchNumericDifferentiation) {
+  const VariableType type = GetParam();
+  std::mt19937 rng(10);
+  for (int trial = 0; trial < 20; ++trial) {
+    const Eigen::VectorXd x = RandomPose(type, &rng);
+    const Eigen::VectorXd prior = ComposePoses(type, x, RandomPose(type, &rng, 0.3));
+    ExpectJacobiansMatchNumeric(
+        type, MakePosePriorCost(type, prior, RandomInformation(TangentSize(type), &rng)),
+        {x});
+  }
+}
+
+TEST_P(FactorsTest, ManifoldInvariantsHold) {
+  const VariableType type = GetParam();
+  std::mt19937 rng(11);
+  std::unique_ptr<ceres::Manifold> manifold = MakeManifold(type);
+  std::uniform_real_distribution<double> u(-0.4, 0.4);
+  for (int trial = 0; trial < 20; ++trial) {
+    const Eigen::VectorXd x = RandomPose(type, &rng);
+    Eigen::VectorXd delta(TangentSize(type)), other(TangentSize(type));
+    for (int i = 0; i < delta.size(); ++i) delta[i] = u(rng), other[i] = u(rng);
+    Eigen::VectorXd y(AmbientSize(type));
+    ManifoldPlus(type, x.data(), other.data(), y.data());
+    EXPECT_THAT_MANIFOLD_INVARIANTS_HOLD(*manifold, x, delta, y, 1e-9);
+  }
+}
+
+TEST_P(FactorsTest, MinusJacobianMatchesNumericAwayFromTheLinearizationPoint) {
+  const VariableType type = GetParam();
+  std::mt19937 rng(12);
+  const int n = AmbientSize(type), m = TangentSize(type);
+  for (int trial = 0; trial < 10; ++trial) {
+    const Eigen::VectorXd x = RandomPose(type, &rng);
+    Eigen::VectorXd delta(m);
+    std::uniform_real_distribution<double> u(-0.5, 0.5);
+    for (int i = 0; i < m; ++i) delta[i] = u(rng);
+    Eigen::VectorXd y(n);
+    ManifoldPlus(type, x.data(), delta.data(), y.data());
+    Eigen::VectorXd d(m);
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> jacobian(m, n);
+    MinusWithJacobian(type, y.data(), x.data(), d.data(), jacobian.data());
+    EXPECT_LT((d - delta).norm(), 1e-12);
+    const double h = 1e-6;
+    for (int c = 0; c < n; ++c) {
+      Eigen::VectorXd yp = y, ym = y;
+      yp[c] += h;
+      ym[c] -= h;
+      Eigen::VectorXd dp(m), dm(m);
+      MinusWithJacobian(type, yp.data(), x.data(), dp.data(), nullptr);
+      MinusWithJacobian(type, ym.data(), x.data(), dm.data(), nullptr);
+      EXPECT_LT(((dp - dm) / (2 * h) - jacobian.col(c)).norm(), 1e-6) << "column " << c;
+    }
+  }
+}
+
+TEST(Pose3ManifoldTest, MinusIgnoresTheQuaternionSign) {
+  std::mt19937 rng(13);
+  const Eigen::VectorXd x = RandomPose(VariableType::kPose3, &rng);
+  Eigen::VectorXd y = ComposePoses(VariableType::kPose3, x,
+                                   RandomPose(VariableType::kPose3, &rng, 0.2));
+  Eigen::VectorXd y_flipped = y;
+  y_flipped.tail<4>() *= -1.0;
+  Eigen::VectorXd d(6), d_flipped(6);
+  MinusWithJacobian(VariableType::kPose3, y.data(), x.data(), d.data(), nullptr);
+  MinusWithJacobian(VariableType::kPose3, y_flipped.data(), x.data(), d_flipped.data(),
+                    nullptr);
+  EXPECT_LT((d - d_flipped).norm(), 1e-12);
+}
+
+INSTANTIATE_TEST_SUITE_P(BothManifolds, FactorsTest,
+                         ::testing::Values(VariableType::kPose2, VariableType::kPose3),
+                         [](const auto& info) {
+                           return std::string(VariableTypeName(info.param));
+                         });
+
+}  // namespace
+}  // namespace csslam
