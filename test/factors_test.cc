@@ -5,7 +5,6 @@
 #include <random>
 #include <vector>
 
-#include <ceres/gradient_checker.h>
 #include <ceres/manifold_test_utils.h>
 #include <gtest/gtest.h>
 
@@ -13,6 +12,7 @@
 #include "factors/cost_functions.h"
 #include "factors/pose_manifolds.h"
 #include "factors/pose_math.h"
+#include "test/numeric_jacobian.h"
 
 namespace csslam {
 namespace {
@@ -39,14 +39,8 @@ Eigen::MatrixXd RandomInformation(int n, std::mt19937* rng) {
 void ExpectJacobiansMatchNumeric(VariableType type, ceres::CostFunction* cost,
                                  std::vector<Eigen::VectorXd> values) {
   std::unique_ptr<ceres::CostFunction> owned(cost);
-  std::unique_ptr<ceres::Manifold> manifold = MakeManifold(type);
-  std::vector<const ceres::Manifold*> manifolds(values.size(), manifold.get());
-  ceres::NumericDiffOptions numeric;
-  ceres::GradientChecker checker(cost, &manifolds, numeric);
-  std::vector<const double*> parameters;
-  for (const auto& v : values) parameters.push_back(v.data());
-  ceres::GradientChecker::ProbeResults results;
-  EXPECT_TRUE(checker.Probe(parameters.data(), 1e-7, &results)) << results.error_log;
+  const std::vector<VariableType> types(values.size(), type);
+  EXPECT_LT(MaxTangentJacobianError(*cost, types, values), 1e-7);
 }
 
 class FactorsTest : public ::testing::TestWithParam<VariableType> {};
@@ -125,7 +119,9 @@ TEST_P(FactorsTest, ManifoldInvariantsHold) {
     for (int i = 0; i < delta.size(); ++i) delta[i] = u(rng), other[i] = u(rng);
     Eigen::VectorXd y(AmbientSize(type));
     ManifoldPlus(type, x.data(), other.data(), y.data());
-    EXPECT_THAT_MANIFOLD_INVARIANTS_HOLD(*manifold, x, delta, y, 1e-9);
+    using namespace ceres;  // the macro names ceres' matchers unqualified
+    const ceres::Manifold& m = *manifold;
+    EXPECT_THAT_MANIFOLD_INVARIANTS_HOLD(m, x, delta, y, 1e-9);
   }
 }
 

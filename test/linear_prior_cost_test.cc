@@ -6,11 +6,11 @@
 #include <vector>
 
 #include <ceres/ceres.h>
-#include <ceres/gradient_checker.h>
 #include <gtest/gtest.h>
 
 #include "factors/linear_prior_cost.h"
 #include "factors/pose_manifolds.h"
+#include "test/numeric_jacobian.h"
 
 namespace csslam {
 namespace {
@@ -103,16 +103,16 @@ TEST_P(LinearPriorCostTest, JacobiansMatchNumericDifferentiationAwayFromXBar) {
   const VariableType type = GetParam();
   const Fixture f = MakeFixture(type, 3, 3 * TangentSize(type), 21);
   std::unique_ptr<LinearPriorCost> cost(MakeCost(f));
-  std::unique_ptr<ceres::Manifold> manifold = MakeManifold(type);
-  std::vector<const ceres::Manifold*> manifolds(3, manifold.get());
-  ceres::GradientChecker checker(cost.get(), &manifolds, ceres::NumericDiffOptions());
   std::mt19937 rng(22);
   std::uniform_real_distribution<double> u(-0.6, 0.6);
   for (int trial = 0; trial < 10; ++trial) {
     const Eigen::VectorXd x =
         Retract(f, Eigen::VectorXd::NullaryExpr(f.tangent, [&] { return u(rng); }));
-    ceres::GradientChecker::ProbeResults results;
-    EXPECT_TRUE(checker.Probe(Blocks(f, x).data(), 1e-7, &results)) << results.error_log;
+    std::vector<Eigen::VectorXd> blocks;
+    for (int b = 0; b < 3; ++b) {
+      blocks.push_back(x.segment(b * AmbientSize(type), AmbientSize(type)));
+    }
+    EXPECT_LT(MaxTangentJacobianError(*cost, f.types, blocks), 1e-7);
   }
 }
 

@@ -1,0 +1,79 @@
+// Writes a synthetic pose graph as a g2o file (and optionally its ground truth).
+//   csslam_generate --kind=manhattan --poses=3500 --seed=1 --output=m3500.g2o
+
+#include <cstdint>
+#include <iostream>
+#include <string>
+
+#include <gflags/gflags.h>
+#include <glog/logging.h>
+
+#include "datasets/g2o_io.h"
+#include "datasets/pose_graph.h"
+#include "datasets/synthetic.h"
+
+DEFINE_string(kind, "manhattan", "manhattan (2D) or grid3d (3D); vio is reserved");
+DEFINE_int32(poses, 1000, "number of poses, at least 2");
+DEFINE_uint64(seed, 1, "random seed; the same seed gives the same file");
+DEFINE_string(output, "", "g2o file to write (noisy graph, odometry-composed vertices)");
+DEFINE_string(ground_truth_output, "",
+              "optional g2o file for the same edges with the true vertex values");
+
+namespace {
+
+// Exit codes: 0 success, 1 a file could not be written, 2 bad usage.
+constexpr int kExitWriteError = 1;
+constexpr int kExitUsage = 2;
+
+int UsageError(const std::string& message) {
+  std::cerr << "csslam_generate: " << message << "\n";
+  return kExitUsage;
+}
+
+bool Write(const csslam::PoseGraph& graph, const std::string& path) {
+  const csslam::Status status = csslam::WriteG2o(graph, path);
+  if (!status.ok()) std::cerr << "csslam_generate: " << status.message() << "\n";
+  return status.ok();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  gflags::SetUsageMessage(
+      "writes a synthetic pose graph as g2o\n"
+      "  csslam_generate --kind=manhattan|grid3d --poses=N --seed=S --output=FILE "
+      "[--ground_truth_output=FILE]");
+  google::ParseCommandLineFlags(&argc, &argv, /*remove_flags=*/true);
+  google::InitGoogleLogging(argv[0]);
+
+  if (argc > 1) return UsageError(std::string("unexpected argument '") + argv[1] + "'");
+  if (FLAGS_output.empty()) return UsageError("--output is required");
+  if (FLAGS_poses < 2) {
+    return UsageError("--poses must be at least 2, got " + std::to_string(FLAGS_poses));
+  }
+
+  csslam::PoseGraph graph, truth;
+  if (FLAGS_kind == "manhattan") {
+    csslam::ManhattanOptions options;
+    options.poses = FLAGS_poses;
+    options.seed = FLAGS_seed;
+    graph = csslam::GenerateManhattan(options, &truth);
+  } else if (FLAGS_kind == "grid3d") {
+    csslam::Grid3dOptions options;
+    options.poses = FLAGS_poses;
+    options.seed = FLAGS_seed;
+    graph = csslam::GenerateGrid3d(options, &truth);
+  } else if (FLAGS_kind == "vio") {
+    return UsageError("kind 'vio' is not implemented yet");
+  } else {
+    return UsageError("unknown kind '" + FLAGS_kind +
+                      "' (expected manhattan or grid3d)");
+  }
+
+  if (!Write(graph, FLAGS_output)) return kExitWriteError;
+  if (!FLAGS_ground_truth_output.empty() &&
+      !Write(truth, FLAGS_ground_truth_output)) {
+    return kExitWriteError;
+  }
+  return 0;
+}
