@@ -2,6 +2,7 @@
 #define CSSLAM_DATASETS_INITIAL_GUESS_H_
 
 #include <string>
+#include <vector>
 
 #include "datasets/pose_graph.h"
 #include "datasets/status.h"
