@@ -1,2 +1,6 @@
 csslam_app(csslam_batch SOURCES csslam_batch.cc DEPS csslam::estimator)
 csslam_app(csslam_generate SOURCES csslam_generate.cc DEPS csslam::datasets)
+add_library(csslam_experiment_io STATIC experiment_io.cc)
+target_link_libraries(csslam_experiment_io PUBLIC csslam::offload)
+target_compile_options(csslam_experiment_io PRIVATE -Wall -Wextra)
+csslam_app(csslam_run SOURCES csslam_run.cc DEPS csslam_experiment_io)

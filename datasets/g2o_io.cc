@@ -340,6 +340,7 @@ Status G2oParser::ParseEdge(const std::vector<std::string>& fields,
   if (!status.ok()) return status;
   first_edge_lines_.emplace(edge.from, line_number);
   first_edge_lines_.emplace(edge.to, line_number);
+  edge.id = static_cast<std::int64_t>(edges_.size());
   edges_.push_back(std::move(edge));
   edge_lines_.push_back(line_number);
   return Status::Ok();

@@ -25,6 +25,7 @@ struct Vertex {
 // coordinates as the poses (the pose of `to` in the frame of `from`). The information
 // matrix is in g2o's order (translation, then rotation) on the error of DESIGN.md.
 struct Edge {
+  std::int64_t id = -1;  // position in its file (unique within a graph)
   Key from = 0;
   Key to = 0;
   VariableType type = VariableType::kPose2;

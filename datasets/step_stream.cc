@@ -21,12 +21,14 @@ std::vector<Step> MakeSteps(const PoseGraph& graph, int poses_per_step) {
     steps[k].file_values.push_back(graph.vertices.at(keys[rank]).value);
     arrival_step[keys[rank]] = k;
   }
-  for (const Edge& edge : graph.edges) {
+  for (size_t e = 0; e < graph.edges.size(); ++e) {
+    Edge edge = graph.edges[e];
+    if (edge.id < 0) edge.id = static_cast<std::int64_t>(e);
     const auto from = arrival_step.find(edge.from);
     const auto to = arrival_step.find(edge.to);
     CHECK(from != arrival_step.end() && to != arrival_step.end())
         << "edge " << edge.from << "->" << edge.to << " to a vertex not in the graph";
-    steps[std::max(from->second, to->second)].edges.push_back(edge);
+    steps[std::max(from->second, to->second)].edges.push_back(std::move(edge));
   }
   return steps;
 }

@@ -141,6 +141,7 @@ PoseGraph BuildGraph(VariableType type, const Trajectory& trajectory,
   PoseGraph graph;
   auto add_edge = [&](int from, int to) {
     Edge edge;
+    edge.id = static_cast<std::int64_t>(graph.edges.size());
     edge.from = from;
     edge.to = to;
     edge.type = type;

@@ -1,1 +1,13 @@
-# offload: messages, channels, roles, runtimes (client-server core issue)
+# The device side never includes the server side: both share messages and channels.
+csslam_library(offload_common
+  SOURCES messages.cc separators.cc
+  PUBLIC_DEPS csslam::estimator)
+csslam_library(device
+  SOURCES device.cc
+  PUBLIC_DEPS csslam::offload_common)
+csslam_library(server
+  SOURCES server.cc
+  PUBLIC_DEPS csslam::offload_common)
+csslam_library(offload
+  SOURCES simulation.cc metrics.cc configuration.cc experiment.cc
+  PUBLIC_DEPS csslam::device csslam::server)

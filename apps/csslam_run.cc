@@ -1,0 +1,130 @@
+// csslam_run: one configuration on one dataset in the simulated runtime.
+
+#include <fstream>
+#include <iostream>
+
+#include <gflags/gflags.h>
+#include <glog/logging.h>
+
+#include "apps/experiment_io.h"
+#include "offload/experiment.h"
+
+DEFINE_string(dataset, CSSLAM_DATA_DIR "/manhattan.g2o", "g2o pose graph to replay");
+DEFINE_string(config, "temporal",
+              "fixed-lag, baseline, temporal or spatial (+s, +s:gp, +s:clt, +lc)");
+DEFINE_int32(separator_size, 300, "W: separators per summary and the device window");
+DEFINE_int32(poses_per_step, 10, "poses arriving per step");
+DEFINE_double(step_period_s, 0.02, "time between steps (s)");
+DEFINE_double(comm_lag_s, 0.01, "link lag each way (s)");
+DEFINE_string(server_time, "measured",
+              "server back-end time per cycle: measured, or fixed:SECONDS");
+DEFINE_int32(max_steps, 0, "replay only this many steps (0: all)");
+DEFINE_int32(device_iterations, 10, "device Levenberg-Marquardt iterations per step");
+DEFINE_int32(server_iterations, 20, "server Levenberg-Marquardt iterations per cycle");
+DEFINE_string(output_json, "", "write the metrics here (JSON contract)");
+DEFINE_string(trajectory_dir, "",
+              "write per-step CSV and TUM trajectories (device, ground truth, server) here");
+DEFINE_string(cache_dir, "", "pseudo-ground-truth cache (default ~/.cache/csslam)");
+DEFINE_bool(repair_information, false,
+            "repair non-positive-definite information matrices instead of refusing");
+
+namespace csslam {
+namespace {
+
+int Run() {
+  Configuration configuration;
+  Status status = ParseConfiguration(FLAGS_config, &configuration);
+  if (!status.ok()) {
+    std::cerr << "csslam_run: " << status.message() << "\n";
+    return 2;
+  }
+  ExperimentOptions options;
+  options.separator_size = FLAGS_separator_size;
+  options.device_iterations = FLAGS_device_iterations;
+  options.server_iterations = FLAGS_server_iterations;
+  options.simulation.step_period_s = FLAGS_step_period_s;
+  options.simulation.comm_lag_s = FLAGS_comm_lag_s;
+  status = ParseServerTime(FLAGS_server_time, &options.simulation.fixed_server_time,
+                           &options.simulation.server_time_s);
+  if (!status.ok()) {
+    std::cerr << "csslam_run: " << status.message() << "\n";
+    return 2;
+  }
+  LoadedDataset dataset;
+  std::cerr << "loading " << FLAGS_dataset << " and its pseudo ground truth...\n";
+  status = LoadDataset(FLAGS_dataset, FLAGS_poses_per_step, FLAGS_max_steps,
+                       FLAGS_repair_information,
+                       FLAGS_cache_dir.empty() ? DefaultCacheDir() : FLAGS_cache_dir,
+                       &dataset);
+  if (!status.ok()) {
+    std::cerr << "csslam_run: " << status.message() << "\n";
+    return 1;
+  }
+  RunMetrics metrics;
+  SimulationResult result;
+  const auto progress = [&](int step, int total) {
+    if (step % 10 == 9 || step + 1 == total) {
+      std::cerr << "\r" << FLAGS_config << ": step " << step + 1 << "/" << total
+                << std::flush;
+    }
+  };
+  status = RunExperiment(dataset.graph.pose_type(), dataset.steps, dataset.ground_truth,
+                         configuration, options, progress, &metrics, &result);
+  std::cerr << "\n";
+  if (!status.ok()) {
+    std::cerr << "csslam_run: " << status.message() << "\n";
+    return 2;
+  }
+  std::printf("%-16s transl %.4f m  rot %.5f rad  server %.4f s  floats %.0f  "
+              "applied %d rejected %d\n",
+              FLAGS_config.c_str(), metrics.translation_error_m.mean,
+              metrics.rotation_error_rad.mean, metrics.server_time_s.mean,
+              metrics.message_floats_mean, metrics.summaries_applied,
+              metrics.summaries_rejected);
+  if (!FLAGS_trajectory_dir.empty()) {
+    status = WriteTrajectories(FLAGS_trajectory_dir, FLAGS_config,
+                               dataset.graph.pose_type(), FLAGS_step_period_s, metrics,
+                               result.server_estimate);
+    if (!status.ok()) {
+      std::cerr << "csslam_run: " << status.message() << "\n";
+      return 1;
+    }
+  }
+  if (!FLAGS_output_json.empty()) {
+    std::ofstream out(FLAGS_output_json);
+    if (!out) {
+      std::cerr << "csslam_run: cannot open " << FLAGS_output_json << "\n";
+      return 1;
+    }
+    JsonWriter json(&out);
+    json.BeginObject()
+        .Field("dataset", FLAGS_dataset)
+        .Field("poses", dataset.graph.NumPoses())
+        .Field("steps", static_cast<int>(dataset.steps.size()));
+    json.Key("settings").BeginObject();
+    for (const char* flag :
+         {"config", "separator_size", "poses_per_step", "step_period_s", "comm_lag_s",
+          "server_time", "max_steps", "device_iterations", "server_iterations"}) {
+      json.Field(flag, gflags::GetCommandLineFlagInfoOrDie(flag).current_value);
+    }
+    json.EndObject();
+    json.Key("runs").BeginArray();
+    WriteRunJson(FLAGS_config, metrics, &json);
+    json.EndArray().EndObject();
+    out << "\n";
+  }
+  return 0;
+}
+
+}  // namespace
+}  // namespace csslam
+
+int main(int argc, char** argv) {
+  gflags::SetUsageMessage(
+      "Replays a dataset through one client-server configuration (simulated runtime).\n"
+      "  csslam_run --dataset=FILE --config=temporal [--output_json=FILE]");
+  gflags::ParseCommandLineFlags(&argc, &argv, true);
+  google::InitGoogleLogging(argv[0]);
+  FLAGS_logtostderr = true;
+  return csslam::Run();
+}

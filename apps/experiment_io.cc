@@ -1,0 +1,154 @@
+#include "apps/experiment_io.h"
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+
+#include "datasets/g2o_io.h"
+#include "datasets/step_stream.h"
+#include "datasets/tum_io.h"
+
+namespace csslam {
+
+std::string DefaultCacheDir() {
+  if (const char* xdg = std::getenv("XDG_CACHE_HOME"); xdg != nullptr && *xdg != '\0') {
+    return std::string(xdg) + "/csslam";
+  }
+  if (const char* home = std::getenv("HOME"); home != nullptr && *home != '\0') {
+    return std::string(home) + "/.cache/csslam";
+  }
+  return ".csslam_cache";
+}
+
+Status LoadDataset(const std::string& path, int poses_per_step, int max_steps,
+                   bool repair_information, const std::string& cache_dir,
+                   LoadedDataset* dataset) {
+  if (poses_per_step < 1) return Status::Error("--poses_per_step must be >= 1");
+  if (max_steps < 0) return Status::Error("--max_steps must be >= 0");
+  G2oReadOptions read_options;
+  read_options.repair_information = repair_information;
+  Status status = ReadG2o(path, read_options, &dataset->graph);
+  if (!status.ok()) return status;
+  if (max_steps > 0 && dataset->graph.NumPoses() > max_steps * poses_per_step) {
+    // A prefix of the stream: its pseudo ground truth is the full one's prefix.
+    PoseGraph prefix;
+    for (const auto& [key, vertex] : dataset->graph.vertices) {
+      if (prefix.NumPoses() == max_steps * poses_per_step) break;
+      prefix.vertices[key] = vertex;
+    }
+    for (const Edge& edge : dataset->graph.edges) {
+      if (prefix.vertices.count(edge.from) && prefix.vertices.count(edge.to)) {
+        prefix.edges.push_back(edge);
+      }
+    }
+    for (const Key key : dataset->graph.fixed) {
+      if (prefix.vertices.count(key)) prefix.fixed.insert(key);
+    }
+    dataset->graph = std::move(prefix);
+  }
+  dataset->steps = MakeSteps(dataset->graph, poses_per_step);
+  PseudoGroundTruthOptions options;
+  options.poses_per_step = poses_per_step;
+  options.cache_dir = cache_dir;
+  return ComputePseudoGroundTruth(dataset->graph, options, &dataset->ground_truth);
+}
+
+Status ParseServerTime(const std::string& text, bool* fixed, double* seconds) {
+  if (text == "measured") {
+    *fixed = false;
+    *seconds = 0.0;
+    return Status::Ok();
+  }
+  const std::string prefix = "fixed:";
+  if (text.rfind(prefix, 0) == 0) {
+    char* end = nullptr;
+    const std::string number = text.substr(prefix.size());
+    const double value = std::strtod(number.c_str(), &end);
+    if (!number.empty() && end != nullptr && *end == '\0' && value >= 0.0 &&
+        std::isfinite(value)) {
+      *fixed = true;
+      *seconds = value;
+      return Status::Ok();
+    }
+  }
+  return Status::Error("--server_time must be 'measured' or 'fixed:SECONDS' (SECONDS >= 0), "
+                       "got '" + text + "'");
+}
+
+namespace {
+
+void WriteStatistic(const std::string& key, const Statistic& s, JsonWriter* json) {
+  json->Key(key).BeginObject().Field("mean", s.mean).Field("rmse", s.rmse).Field("max", s.max);
+  json->EndObject();
+}
+
+}  // namespace
+
+void WriteRunJson(const std::string& config, const RunMetrics& m, JsonWriter* json) {
+  json->BeginObject().Field("config", config);
+  WriteStatistic("translation_error_m", m.translation_error_m, json);
+  WriteStatistic("rotation_error_rad", m.rotation_error_rad, json);
+  WriteStatistic("translation_error_all_new_poses_m", m.translation_error_all_new_m, json);
+  json->Key("server_time_s").BeginObject()
+      .Field("mean", m.server_time_s.mean).Field("max", m.server_time_s.max).EndObject();
+  json->Key("message_floats").BeginObject()
+      .Field("mean", m.message_floats_mean)
+      .Field("total", static_cast<long long>(m.message_floats_total)).EndObject();
+  json->Key("device_solve_time_s").BeginObject()
+      .Field("mean", m.device_solve_time_s.mean).Field("p99", m.device_solve_time_s.p99)
+      .EndObject();
+  json->Key("device_variables").BeginObject()
+      .Field("mean", m.device_variables.mean).Field("max", m.device_variables.max)
+      .EndObject();
+  json->Field("summaries_sent", m.summaries_sent)
+      .Field("summaries_applied", m.summaries_applied)
+      .Field("summaries_rejected", m.summaries_rejected);
+  json->Key("rejection_reasons").BeginObject();
+  for (const auto& [reason, count] : m.rejection_reasons) json->Field(reason, count);
+  json->EndObject();
+  json->Field("steps_answered", m.steps_answered)
+      .Field("device_estimator_bytes_max", static_cast<long long>(m.max_device_bytes));
+  json->EndObject();
+}
+
+Status WriteTrajectories(const std::string& dir, const std::string& config,
+                         VariableType type, double step_period_s, const RunMetrics& m,
+                         const std::map<Key, Eigen::VectorXd>& server_estimate) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) return Status::Error("cannot create " + dir + ": " + ec.message());
+  const std::string base = (std::filesystem::path(dir) / config).string();
+  {
+    std::ofstream csv(base + "_steps.csv");
+    if (!csv) return Status::Error("cannot write " + base + "_steps.csv");
+    csv << std::setprecision(10);
+    csv << "step,time_s,pose,translation_error_m,rotation_error_rad,device,ground_truth\n";
+    for (const StepError& e : m.per_step) {
+      csv << e.step << "," << e.step * step_period_s << "," << e.newest << ","
+          << e.translation_m << "," << e.rotation_rad << ",";
+      for (int i = 0; i < e.device.size(); ++i) csv << (i ? " " : "") << e.device[i];
+      csv << ",";
+      for (int i = 0; i < e.ground_truth.size(); ++i) {
+        csv << (i ? " " : "") << e.ground_truth[i];
+      }
+      csv << "\n";
+    }
+  }
+  std::vector<TimedPose> device, truth, server;
+  for (const StepError& e : m.per_step) {
+    device.push_back({e.step * step_period_s, e.device});
+    truth.push_back({e.step * step_period_s, e.ground_truth});
+  }
+  for (const auto& [key, value] : server_estimate) {
+    server.push_back({static_cast<double>(key), value});
+  }
+  Status s = WriteTum(base + "_device.tum", type, device);
+  if (!s.ok()) return s;
+  s = WriteTum(base + "_ground_truth.tum", type, truth);
+  if (!s.ok()) return s;
+  if (!server.empty()) s = WriteTum(base + "_server.tum", type, server);
+  return s;
+}
+
+}  // namespace csslam

@@ -1,0 +1,43 @@
+#ifndef CSSLAM_APPS_EXPERIMENT_IO_H_
+#define CSSLAM_APPS_EXPERIMENT_IO_H_
+
+#include <map>
+#include <string>
+#include <vector>
+
+#include "apps/json_writer.h"
+#include "datasets/pose_graph.h"
+#include "datasets/status.h"
+#include "estimator/pseudo_ground_truth.h"
+#include "offload/metrics.h"
+
+namespace csslam {
+
+// Loading, step cutting and pseudo ground truth shared by csslam_run and csslam_bench.
+struct LoadedDataset {
+  PoseGraph graph;
+  std::vector<Step> steps;
+  PseudoGroundTruth ground_truth;
+};
+Status LoadDataset(const std::string& path, int poses_per_step, int max_steps,
+                   bool repair_information, const std::string& cache_dir,
+                   LoadedDataset* dataset);
+
+// "measured" or "fixed:SECONDS".
+Status ParseServerTime(const std::string& text, bool* fixed, double* seconds);
+
+// The default pseudo-ground-truth cache: $XDG_CACHE_HOME/csslam or ~/.cache/csslam.
+std::string DefaultCacheDir();
+
+// One entry of the JSON contract's "runs" array.
+void WriteRunJson(const std::string& config, const RunMetrics& metrics, JsonWriter* json);
+
+// Per-step CSV of the newest pose (device vs pseudo ground truth), and TUM
+// trajectories of the device's answers and of the server's final estimate.
+Status WriteTrajectories(const std::string& dir, const std::string& config,
+                         VariableType type, double step_period_s, const RunMetrics& metrics,
+                         const std::map<Key, Eigen::VectorXd>& server_estimate);
+
+}  // namespace csslam
+
+#endif  // CSSLAM_APPS_EXPERIMENT_IO_H_

@@ -1,0 +1,324 @@
+#include "estimator/marginalization.h"
+
+#include <algorithm>
+#include <memory>
+#include <numeric>
+#include <string>
+#include <unordered_map>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/Sparse>
+#include <glog/logging.h>
+#include <suitesparse/cholmod.h>
+
+#include "factors/linear_prior_cost.h"
+#include "factors/pose_manifolds.h"
+
+namespace csslam {
+
+Eigen::VectorXd LinearizedMarginal::Value(int i) const {
+  int offset = 0;
+  for (int b = 0; b < i; ++b) offset += AmbientSize(types[b]);
+  return linearization_point.segment(offset, AmbientSize(types[i]));
+}
+
+namespace {
+
+using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+// The Gauss-Newton system of some factors over an ordered set of variables.
+struct LinearSystem {
+  std::vector<Key> keys;          // eliminated first, then kept
+  std::vector<int> offsets;       // tangent offset of each key
+  int eliminated_dimension = 0;
+  Eigen::SparseMatrix<double> hessian;  // full symmetric
+  Eigen::VectorXd gradient;
+};
+
+Status Linearize(const GraphProblem& problem, const std::vector<FactorId>& factors,
+                 const std::vector<Key>& eliminate, const std::vector<Key>& keep,
+                 LinearSystem* system) {
+  std::unordered_map<Key, int> index;
+  int dimension = 0;
+  auto add = [&](Key key) -> Status {
+    if (!problem.HasVariable(key)) {
+      return Status::Error("marginalization: unknown variable " + std::to_string(key));
+    }
+    if (problem.IsConstant(key)) return Status::Ok();  // fixed: no tangent columns
+    if (!index.emplace(key, static_cast<int>(system->keys.size())).second) {
+      return Status::Error("marginalization: variable " + std::to_string(key) +
+                           " listed twice");
+    }
+    system->keys.push_back(key);
+    system->offsets.push_back(dimension);
+    dimension += TangentSize(problem.Type(key));
+    return Status::Ok();
+  };
+  for (const Key key : eliminate) {
+    const Status s = add(key);
+    if (!s.ok()) return s;
+  }
+  system->eliminated_dimension = dimension;
+  for (const Key key : keep) {
+    const Status s = add(key);
+    if (!s.ok()) return s;
+  }
+  system->gradient = Eigen::VectorXd::Zero(dimension);
+  const std::unique_ptr<ceres::Manifold> manifolds[] = {MakeManifold(VariableType::kPose2),
+                                                         MakeManifold(VariableType::kPose3)};
+  std::vector<Eigen::Triplet<double>> triplets;
+  for (const FactorId id : factors) {
+    const std::vector<Key>& keys = problem.FactorKeys(id);
+    const ceres::CostFunction* cost =
+        const_cast<GraphProblem&>(problem).problem().GetCostFunctionForResidualBlock(
+            problem.ResidualBlock(id));
+    const int m = cost->num_residuals();
+    std::vector<const double*> parameters;
+    std::vector<RowMatrix> ambient(keys.size());
+    std::vector<double*> jacobians;
+    for (size_t k = 0; k < keys.size(); ++k) {
+      parameters.push_back(problem.Value(keys[k]).data());
+      ambient[k].resize(m, AmbientSize(problem.Type(keys[k])));
+      jacobians.push_back(ambient[k].data());
+    }
+    Eigen::VectorXd residual(m);
+    if (!cost->Evaluate(parameters.data(), residual.data(), jacobians.data()) ||
+        !residual.allFinite()) {
+      return Status::Error("marginalization: factor " + std::to_string(id) +
+                           " cannot be evaluated at the current values");
+    }
+    // Tangent Jacobians of the factor's free, listed variables.
+    std::vector<std::pair<int, RowMatrix>> blocks;
+    for (size_t k = 0; k < keys.size(); ++k) {
+      const auto it = index.find(keys[k]);
+      if (it == index.end()) continue;
+      const VariableType type = problem.Type(keys[k]);
+      const ceres::Manifold& manifold = *manifolds[type == VariableType::kPose2 ? 0 : 1];
+      RowMatrix plus_jacobian(manifold.AmbientSize(), manifold.TangentSize());
+      manifold.PlusJacobian(parameters[k], plus_jacobian.data());
+      blocks.emplace_back(system->offsets[it->second], ambient[k] * plus_jacobian);
+    }
+    for (const auto& [offset_a, ja] : blocks) {
+      system->gradient.segment(offset_a, ja.cols()) += ja.transpose() * residual;
+      for (const auto& [offset_b, jb] : blocks) {
+        const Eigen::MatrixXd h = ja.transpose() * jb;
+        for (int r = 0; r < h.rows(); ++r) {
+          for (int c = 0; c < h.cols(); ++c) {
+            triplets.emplace_back(offset_a + r, offset_b + c, h(r, c));
+          }
+        }
+      }
+    }
+  }
+  system->hessian.resize(dimension, dimension);
+  system->hessian.setFromTriplets(triplets.begin(), triplets.end());
+  return Status::Ok();
+}
+
+void FillMarginalHeader(const GraphProblem& problem, const LinearSystem& system,
+                        LinearizedMarginal* marginal) {
+  const int first_kept = static_cast<int>(
+      std::lower_bound(system.offsets.begin(), system.offsets.end(),
+                       system.eliminated_dimension) -
+      system.offsets.begin());
+  marginal->keys.assign(system.keys.begin() + first_kept, system.keys.end());
+  marginal->types.clear();
+  int ambient = 0;
+  for (const Key key : marginal->keys) {
+    marginal->types.push_back(problem.Type(key));
+    ambient += AmbientSize(problem.Type(key));
+  }
+  marginal->linearization_point.resize(ambient);
+  int offset = 0;
+  for (const Key key : marginal->keys) {
+    const Eigen::VectorXd& value = problem.Value(key);
+    marginal->linearization_point.segment(offset, value.size()) = value;
+    offset += static_cast<int>(value.size());
+  }
+}
+
+// RAII for CHOLMOD's workspace and objects.
+class Cholmod {
+ public:
+  Cholmod() { cholmod_start(&common_); }
+  ~Cholmod() {
+    if (factor_ != nullptr) cholmod_free_factor(&factor_, &common_);
+    cholmod_finish(&common_);
+  }
+  cholmod_common* common() { return &common_; }
+  cholmod_factor*& factor() { return factor_; }
+
+ private:
+  cholmod_common common_;
+  cholmod_factor* factor_ = nullptr;
+};
+
+cholmod_sparse ViewUpper(Eigen::SparseMatrix<double>& upper) {
+  upper.makeCompressed();
+  cholmod_sparse view;
+  view.nrow = upper.rows();
+  view.ncol = upper.cols();
+  view.nzmax = upper.nonZeros();
+  view.p = upper.outerIndexPtr();
+  view.i = upper.innerIndexPtr();
+  view.x = upper.valuePtr();
+  view.z = nullptr;
+  view.nz = nullptr;
+  view.stype = 1;  // upper triangle stored
+  view.itype = CHOLMOD_INT;
+  view.xtype = CHOLMOD_REAL;
+  view.dtype = CHOLMOD_DOUBLE;
+  view.sorted = 1;
+  view.packed = 1;
+  return view;
+}
+
+}  // namespace
+
+Status MarginalizeSparse(const GraphProblem& problem, const std::vector<FactorId>& factors,
+                         const std::vector<Key>& eliminate, const std::vector<Key>& keep,
+                         LinearizedMarginal* marginal) {
+  LinearSystem system;
+  Status status = Linearize(problem, factors, eliminate, keep, &system);
+  if (!status.ok()) return status;
+  FillMarginalHeader(problem, system, marginal);
+  const int n = static_cast<int>(system.hessian.rows());
+  const int ne = system.eliminated_dimension;
+  const int nk = n - ne;
+  if (ne == 0) {
+    marginal->information = Eigen::MatrixXd(system.hessian);
+    marginal->gradient = system.gradient;
+    return Status::Ok();
+  }
+  Eigen::SparseMatrix<double> upper = system.hessian.triangularView<Eigen::Upper>();
+  cholmod_sparse a = ViewUpper(upper);
+  Cholmod cholmod;
+  cholmod_common* common = cholmod.common();
+
+  // Ordering: AMD on the eliminated block, then the kept variables in their order.
+  std::vector<int> permutation(n);
+  {
+    Eigen::SparseMatrix<double> eliminated_upper =
+        system.hessian.topLeftCorner(ne, ne).triangularView<Eigen::Upper>();
+    cholmod_sparse ae = ViewUpper(eliminated_upper);
+    if (!cholmod_amd(&ae, nullptr, 0, permutation.data(), common)) {
+      return Status::Error("marginalization: AMD ordering failed");
+    }
+    std::iota(permutation.begin() + ne, permutation.end(), ne);
+  }
+  common->nmethods = 1;
+  common->method[0].ordering = CHOLMOD_GIVEN;
+  common->postorder = false;  // keep the kept block last
+  common->supernodal = CHOLMOD_SIMPLICIAL;
+  common->final_ll = true;
+  cholmod.factor() = cholmod_analyze_p(&a, permutation.data(), nullptr, 0, common);
+  if (cholmod.factor() == nullptr) return Status::Error("marginalization: analysis failed");
+  cholmod_factorize(&a, cholmod.factor(), common);
+  cholmod_factor* factor = cholmod.factor();
+  if (common->status == CHOLMOD_NOT_POSDEF && static_cast<int>(factor->minor) < ne) {
+    return Status::Error(
+        "marginalization: the eliminated variables are not determined by their factors "
+        "(H_ee not positive definite at column " +
+        std::to_string(factor->minor) + ")");
+  }
+  if (common->status != CHOLMOD_OK && common->status != CHOLMOD_NOT_POSDEF) {
+    return Status::Error("marginalization: CHOLMOD factorization failed, status " +
+                         std::to_string(common->status));
+  }
+  // A kept block that is only semi-definite stops the factorization early (minor <
+  // n); the Schur complement is then computed from the rows factored so far.
+  const int factored = static_cast<int>(factor->minor);
+  const int* lp = static_cast<const int*>(factor->p);
+  const int* li = static_cast<const int*>(factor->i);
+  const int* lnz = static_cast<const int*>(factor->nz);
+  const double* lx = static_cast<const double*>(factor->x);
+
+  // y = L⁻¹ P b over the eliminated columns, then the kept rows' remainder
+  // b_k − L₂₁ y₁ (= g); and L₂₁ rows to form H_kk − L₂₁ L₂₁ᵀ (= Λ). Working from L₂₁
+  // rather than L₂₂ stays exact when H_kk's Schur complement is only semi-definite.
+  Eigen::VectorXd pb(n);
+  for (int i = 0; i < n; ++i) pb[i] = system.gradient[permutation[i]];
+  Eigen::MatrixXd l21 = Eigen::MatrixXd::Zero(nk, ne);
+  for (int j = 0; j < std::min(ne, factored); ++j) {
+    const double diagonal = lx[lp[j]];
+    pb[j] /= diagonal;
+    for (int k = lp[j] + 1; k < lp[j] + lnz[j]; ++k) {
+      pb[li[k]] -= lx[k] * pb[j];
+      if (li[k] >= ne) l21(li[k] - ne, j) = lx[k];
+    }
+  }
+  marginal->gradient = pb.tail(nk);
+  Eigen::MatrixXd lambda = Eigen::MatrixXd(system.hessian.bottomRightCorner(nk, nk));
+  lambda.selfadjointView<Eigen::Lower>().rankUpdate(l21, -1.0);
+  marginal->information = lambda.selfadjointView<Eigen::Lower>();
+  return Status::Ok();
+}
+
+Status MarginalizeDense(const GraphProblem& problem, const std::vector<FactorId>& factors,
+                        const std::vector<Key>& eliminate, const std::vector<Key>& keep,
+                        LinearizedMarginal* marginal) {
+  LinearSystem system;
+  Status status = Linearize(problem, factors, eliminate, keep, &system);
+  if (!status.ok()) return status;
+  FillMarginalHeader(problem, system, marginal);
+  const Eigen::MatrixXd h(system.hessian);
+  const int ne = system.eliminated_dimension;
+  const int nk = static_cast<int>(h.rows()) - ne;
+  if (ne == 0) {
+    marginal->information = h;
+    marginal->gradient = system.gradient;
+    return Status::Ok();
+  }
+  Eigen::LLT<Eigen::MatrixXd> llt(h.topLeftCorner(ne, ne));
+  if (llt.info() != Eigen::Success) {
+    return Status::Error(
+        "marginalization: the eliminated variables are not determined by their factors");
+  }
+  const Eigen::MatrixXd x = llt.solve(h.topRightCorner(ne, nk));
+  marginal->information = h.bottomRightCorner(nk, nk) - h.bottomLeftCorner(nk, ne) * x;
+  marginal->information =
+      (0.5 * (marginal->information + marginal->information.transpose())).eval();
+  marginal->gradient = system.gradient.tail(nk) - x.transpose() * system.gradient.head(ne);
+  return Status::Ok();
+}
+
+bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_tolerance) {
+  if (information.rows() != information.cols() || !information.allFinite()) return false;
+  if (information.size() == 0) return true;
+  const double scale = std::max(information.cwiseAbs().maxCoeff(), 1e-300);
+  if ((information - information.transpose()).cwiseAbs().maxCoeff() >
+      relative_tolerance * scale) {
+    return false;
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(information, Eigen::EigenvaluesOnly);
+  return eig.eigenvalues().minCoeff() >= -relative_tolerance * scale;
+}
+
+bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_threshold,
+                          Eigen::MatrixXd* sqrt_information, Eigen::VectorXd* offset) {
+  const int n = marginal.TangentDimension();
+  if (n == 0) return false;
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(marginal.information);
+  const Eigen::VectorXd& values = eig.eigenvalues();
+  const double threshold = relative_threshold * std::max(values.maxCoeff(), 0.0);
+  int first = 0;  // eigenvalues ascend
+  while (first < n && values[first] <= threshold) ++first;
+  const int rank = n - first;
+  if (rank == 0) return false;
+  const Eigen::MatrixXd v = eig.eigenvectors().rightCols(rank);
+  const Eigen::VectorXd s = values.tail(rank).cwiseSqrt();
+  *sqrt_information = s.asDiagonal() * v.transpose();
+  *offset = s.cwiseInverse().asDiagonal() * (v.transpose() * marginal.gradient);
+  return true;
+}
+
+ceres::CostFunction* MakeMarginalCost(const LinearizedMarginal& marginal,
+                                      double relative_threshold) {
+  Eigen::MatrixXd r;
+  Eigen::VectorXd r0;
+  if (!SquareRootOfMarginal(marginal, relative_threshold, &r, &r0)) return nullptr;
+  return new LinearPriorCost(marginal.types, marginal.linearization_point, r, r0);
+}
+
+}  // namespace csslam

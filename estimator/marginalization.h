@@ -1,0 +1,55 @@
+#ifndef CSSLAM_ESTIMATOR_MARGINALIZATION_H_
+#define CSSLAM_ESTIMATOR_MARGINALIZATION_H_
+
+#include <vector>
+
+#include <ceres/cost_function.h>
+#include <Eigen/Core>
+
+#include "datasets/status.h"
+#include "estimator/graph_problem.h"
+#include "estimator/linearized_marginal.h"
+
+namespace csslam {
+
+// Stateless marginalization helpers (docs/marginalization.md).
+
+// Linearizes `factors` of `problem` at its current values and eliminates the
+// variables `eliminate` from their Gauss-Newton system H = JᵀJ, b = Jᵀr (Jacobians in
+// each variable's tangent coordinates), keeping `keep`:
+//   Λ = H_kk − H_ke H_ee⁻¹ H_ek,   g = b_k − H_ke H_ee⁻¹ b_e.
+// Variables the factors touch that are in neither list, or are held constant, are
+// treated as fixed. Sparse: CHOLMOD factors the whole system ordered with the kept
+// variables last (AMD on the eliminated part), so one factorization yields both
+// terms: Λ = L₂₂L₂₂ᵀ, g = L₂₂ y₂ with L y = P b. Fails (with a message) when H_ee is
+// not positive definite, i.e. some eliminated variable is not determined by the
+// factors given the kept ones.
+Status MarginalizeSparse(const GraphProblem& problem, const std::vector<FactorId>& factors,
+                         const std::vector<Key>& eliminate, const std::vector<Key>& keep,
+                         LinearizedMarginal* marginal);
+
+// The same computed densely (a reference for tests and for the device's small
+// local marginalizations).
+Status MarginalizeDense(const GraphProblem& problem, const std::vector<FactorId>& factors,
+                        const std::vector<Key>& eliminate, const std::vector<Key>& keep,
+                        LinearizedMarginal* marginal);
+
+// R and r₀ with RᵀR = Λ and Rᵀr₀ = g for the dense linear prior (factors/
+// linear_prior_cost.h), from an eigen-decomposition: directions with eigenvalue at most
+// `relative_threshold` times the largest carry no information and are dropped (Λ is
+// only semi-definite when part of the history reaches the gauge through the kept
+// variables alone). Returns false when Λ carries no information at all.
+bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_threshold,
+                          Eigen::MatrixXd* sqrt_information, Eigen::VectorXd* offset);
+
+// Whether Λ is symmetric positive semi-definite within a relative tolerance.
+bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_tolerance);
+
+// The cost function of `marginal` (owned by the caller), or null when it carries no
+// information.
+ceres::CostFunction* MakeMarginalCost(const LinearizedMarginal& marginal,
+                                      double relative_threshold);
+
+}  // namespace csslam
+
+#endif  // CSSLAM_ESTIMATOR_MARGINALIZATION_H_

@@ -1,0 +1,60 @@
+#include "offload/configuration.h"
+
+#include <sstream>
+#include <vector>
+
+namespace csslam {
+
+Status ParseConfiguration(const std::string& name, Configuration* c) {
+  *c = Configuration();
+  c->name = name;
+  std::vector<std::string> parts;
+  std::stringstream in(name);
+  for (std::string part; std::getline(in, part, '+');) parts.push_back(part);
+  if (parts.empty()) return Status::Error("empty configuration name");
+  const std::string& base = parts[0];
+  if (base == "fixed-lag" || base == "baseline") {
+    if (parts.size() > 1) {
+      return Status::Error("configuration '" + name + "': '" + base +
+                           "' takes no +s or +lc");
+    }
+    c->uses_server = base == "baseline";
+    c->device_mode = base == "baseline" ? DeviceOptions::Mode::kBaseline
+                                        : DeviceOptions::Mode::kFixedLag;
+    c->summary_kind = SummaryMessage::Kind::kBaseline;
+    return Status::Ok();
+  }
+  if (base == "temporal") {
+    c->policy = SeparatorPolicy::kTemporal;
+  } else if (base == "spatial") {
+    c->policy = SeparatorPolicy::kSpatial;
+  } else {
+    return Status::Error("unknown configuration '" + name +
+                         "' (expected fixed-lag, baseline, temporal or spatial, the last "
+                         "two with optional +s, +s:gp, +s:clt, +lc)");
+  }
+  for (size_t i = 1; i < parts.size(); ++i) {
+    const std::string& p = parts[i];
+    if (p == "s" || p == "s:gp" || p == "s:clt") {
+      if (!c->sparsification.empty()) {
+        return Status::Error("configuration '" + name + "': +s given twice");
+      }
+      c->sparsification = p == "s:clt" ? "clt" : "gp";
+    } else if (p == "lc") {
+      if (c->early_loop_closure) {
+        return Status::Error("configuration '" + name + "': +lc given twice");
+      }
+      c->early_loop_closure = true;
+    } else {
+      return Status::Error("configuration '" + name + "': unknown suffix '+" + p + "'");
+    }
+  }
+  if (!c->sparsification.empty() || c->early_loop_closure) {
+    return Status::Error("configuration '" + name +
+                         "': +s and +lc are not implemented yet (early loop closure and "
+                         "sparsification issue)");
+  }
+  return Status::Ok();
+}
+
+}  // namespace csslam

@@ -1,0 +1,28 @@
+#ifndef CSSLAM_OFFLOAD_CONFIGURATION_H_
+#define CSSLAM_OFFLOAD_CONFIGURATION_H_
+
+#include <string>
+
+#include "datasets/status.h"
+#include "offload/device.h"
+#include "offload/server.h"
+
+namespace csslam {
+
+// A configuration name of DESIGN.md: `fixed-lag`, `baseline`, `temporal`, `spatial`,
+// the last two optionally followed by `+s` (`+s:gp`, `+s:clt`) and/or `+lc`.
+struct Configuration {
+  std::string name;
+  bool uses_server = true;
+  DeviceOptions::Mode device_mode = DeviceOptions::Mode::kMarginal;
+  SeparatorPolicy policy = SeparatorPolicy::kTemporal;
+  SummaryMessage::Kind summary_kind = SummaryMessage::Kind::kMarginal;
+  std::string sparsification;  ///< "", "gp" or "clt"
+  bool early_loop_closure = false;
+};
+
+Status ParseConfiguration(const std::string& name, Configuration* configuration);
+
+}  // namespace csslam
+
+#endif  // CSSLAM_OFFLOAD_CONFIGURATION_H_

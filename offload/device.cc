@@ -1,0 +1,383 @@
+#include "offload/device.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <sstream>
+
+#include <glog/logging.h>
+
+#include "datasets/pose_ops.h"
+#include "estimator/initial_values.h"
+#include "estimator/marginalization.h"
+
+namespace csslam {
+
+bool DeviceOptions::IsValid(std::string* error) const {
+  if (window_size < 1) {
+    *error = "window_size must be >= 1";
+    return false;
+  }
+  if (max_variables != 0 && max_variables < window_size) {
+    *error = "max_variables must be 0 or >= window_size";
+    return false;
+  }
+  if (iterations_per_step < 1) {
+    *error = "iterations_per_step must be >= 1";
+    return false;
+  }
+  if (!(prior_rank_threshold >= 0.0) || !(psd_tolerance >= 0.0)) {
+    *error = "thresholds must be >= 0";
+    return false;
+  }
+  return true;
+}
+
+Device::Device(VariableType type, const DeviceOptions& options)
+    : type_(type), options_(options) {
+  std::string error;
+  CHECK(options_.IsValid(&error)) << error;
+  if (options_.max_variables == 0) options_.max_variables = 2 * options_.window_size;
+}
+
+bool Device::TryAddEdge(const Edge& edge) {
+  if (edges_.count(edge.id) > 0) return true;
+  if (!problem_.HasVariable(edge.from) || !problem_.HasVariable(edge.to)) return false;
+  edges_[edge.id] = HeldEdge{problem_.AddEdge(edge), edge};
+  return true;
+}
+
+void Device::RetryPendingEdges() {
+  std::deque<Edge> still_pending;
+  for (const Edge& edge : pending_edges_) {
+    if (!TryAddEdge(edge)) still_pending.push_back(edge);
+  }
+  pending_edges_.swap(still_pending);
+}
+
+void Device::RemoveVariable(Key key) {
+  for (const FactorId id : problem_.FactorsOf(key)) {
+    priors_.erase(std::remove(priors_.begin(), priors_.end(), id), priors_.end());
+  }
+  problem_.RemoveVariable(key);  // and its factors
+  for (auto it = edges_.begin(); it != edges_.end();) {
+    if (!problem_.HasFactor(it->second.factor)) {
+      it = edges_.erase(it);
+    } else {
+      ++it;
+    }
+  }
+  arrival_step_.erase(key);
+  fixed_separators_.erase(key);
+}
+
+void Device::ClearPriors() {
+  for (const FactorId id : priors_) {
+    if (problem_.HasFactor(id)) problem_.RemoveFactor(id);
+  }
+  priors_.clear();
+  prior_floats_ = 0;
+}
+
+void Device::UpdateGauge() {
+  // The first pose ever seen is the gauge, as on the server.
+  if (has_first_pose_ && problem_.HasVariable(first_pose_)) {
+    problem_.SetConstant(first_pose_, true);
+  }
+}
+
+StepMessage Device::AddStep(const Step& step) {
+  const std::map<Key, Eigen::VectorXd> guesses =
+      InitialGuesses(step, type_, [this](Key key) -> const Eigen::VectorXd* {
+        return problem_.HasVariable(key) ? &problem_.Value(key) : nullptr;
+      });
+  for (const Key key : step.new_poses) {
+    if (problem_.HasVariable(key)) continue;
+    problem_.AddVariable(key, type_, guesses.at(key));
+    arrival_step_[key] = step.index;
+    if (!has_first_pose_) {
+      has_first_pose_ = true;
+      first_pose_ = key;
+    }
+  }
+  for (const Edge& edge : step.edges) {
+    if (!TryAddEdge(edge)) {
+      pending_edges_.push_back(edge);
+      while (static_cast<int>(pending_edges_.size()) > options_.max_pending_edges) {
+        pending_edges_.pop_front();
+      }
+    }
+  }
+  UpdateGauge();
+  if (problem_.NumVariables() > options_.max_variables) MarginalizeOldest();
+
+  StepMessage message;
+  message.step = step.index;
+  message.new_poses = step.new_poses;
+  message.edges = step.edges;
+  message.file_values = step.file_values;
+  message.held = problem_.Keys();
+  return message;
+}
+
+// Fixed-lag behaviour: the oldest variables beyond the window are marginalized into
+// a dense prior on their Markov blanket, so memory stays bounded without a server.
+void Device::MarginalizeOldest() {
+  std::vector<std::pair<int, Key>> by_age;
+  for (const auto& [key, step] : arrival_step_) by_age.emplace_back(step, key);
+  std::sort(by_age.begin(), by_age.end());
+  const int excess = problem_.NumVariables() - options_.window_size;
+  std::vector<Key> oldest;
+  std::set<Key> oldest_set;
+  for (int i = 0; i < excess && i < static_cast<int>(by_age.size()); ++i) {
+    oldest.push_back(by_age[i].second);
+    oldest_set.insert(by_age[i].second);
+  }
+  std::set<FactorId> factors;
+  std::set<Key> blanket;
+  for (const Key key : oldest) {
+    for (const FactorId id : problem_.FactorsOf(key)) {
+      factors.insert(id);
+      for (const Key other : problem_.FactorKeys(id)) {
+        if (oldest_set.count(other) == 0) blanket.insert(other);
+      }
+    }
+  }
+  LinearizedMarginal marginal;
+  const Status status =
+      MarginalizeDense(problem_, std::vector<FactorId>(factors.begin(), factors.end()),
+                       oldest, std::vector<Key>(blanket.begin(), blanket.end()),
+                       &marginal);
+  for (const Key key : oldest) RemoveVariable(key);
+  if (!status.ok()) {
+    LOG(WARNING) << "device: local marginalization dropped information: "
+                 << status.message();
+    return;
+  }
+  ceres::CostFunction* cost = MakeMarginalCost(marginal, options_.prior_rank_threshold);
+  if (cost != nullptr) {
+    priors_.push_back(problem_.AddFactor(cost, marginal.keys));
+    const std::int64_t n = marginal.TangentDimension();
+    prior_floats_ += n * n + n + marginal.linearization_point.size();
+  }
+}
+
+SummaryOutcome Device::Reject(const std::string& reason) {
+  ++summaries_rejected_;
+  // Count by the reason's kind (text before the first ':').
+  ++rejections_[reason.substr(0, reason.find(':'))];
+  LOG(WARNING) << "device: summary rejected: " << reason;
+  return SummaryOutcome{false, reason};
+}
+
+std::string Device::Validate(const SummaryMessage& summary) const {
+  if (summary.server_step <= last_summary_step_) {
+    return "stale: server step " + std::to_string(summary.server_step) +
+           " is not newer than the applied " + std::to_string(last_summary_step_);
+  }
+  if (summary.separators.size() != summary.separator_values.size()) {
+    return "malformed: " + std::to_string(summary.separators.size()) + " separators but " +
+           std::to_string(summary.separator_values.size()) + " values";
+  }
+  if (summary.separators.empty()) return "malformed: no separators";
+  const std::set<Key> separators(summary.separators.begin(), summary.separators.end());
+  if (separators.size() != summary.separators.size()) return "malformed: duplicate separator";
+  const std::set<Key> reloaded(summary.reloaded.begin(), summary.reloaded.end());
+  for (size_t i = 0; i < summary.separators.size(); ++i) {
+    const Key key = summary.separators[i];
+    const Eigen::VectorXd& value = summary.separator_values[i];
+    if (value.size() != AmbientSize(type_)) {
+      return "malformed: separator " + std::to_string(key) + " has a value of size " +
+             std::to_string(value.size());
+    }
+    if (!value.allFinite()) return "non-finite: value of separator " + std::to_string(key);
+    if (type_ == VariableType::kPose3 && std::abs(value.tail<4>().norm() - 1.0) > 1e-6) {
+      return "malformed: separator " + std::to_string(key) + " has a non-unit quaternion";
+    }
+    if (!problem_.HasVariable(key) && reloaded.count(key) == 0) {
+      return "missing separator: " + std::to_string(key) +
+             " is neither held by the device nor reloaded";
+    }
+  }
+  for (const Key key : reloaded) {
+    if (separators.count(key) == 0) {
+      return "malformed: reloaded variable " + std::to_string(key) + " is not a separator";
+    }
+  }
+  for (const Edge& edge : summary.reloaded_edges) {
+    if (separators.count(edge.from) == 0 || separators.count(edge.to) == 0) {
+      return "malformed: reloaded edge " + std::to_string(edge.from) + "->" +
+             std::to_string(edge.to) + " leaves the separators";
+    }
+    if (!edge.measurement.allFinite() || !edge.information.allFinite()) {
+      return "non-finite: reloaded edge " + std::to_string(edge.from) + "->" +
+             std::to_string(edge.to);
+    }
+    if (edge.measurement.size() != AmbientSize(type_) ||
+        edge.information.rows() != TangentSize(type_) ||
+        !IsPositiveSemiDefinite(edge.information, options_.psd_tolerance) ||
+        edge.information.diagonal().minCoeff() <= 0.0) {
+      return "malformed: reloaded edge " + std::to_string(edge.from) + "->" +
+             std::to_string(edge.to) + " has bad sizes or information";
+    }
+  }
+  if (summary.kind == SummaryMessage::Kind::kMarginal) {
+    const LinearizedMarginal& m = summary.marginal;
+    if (m.keys.size() != m.types.size()) return "malformed: marginal keys and types differ";
+    int tangent = 0, ambient = 0;
+    for (size_t i = 0; i < m.keys.size(); ++i) {
+      if (separators.count(m.keys[i]) == 0) {
+        return "unknown separator: marginal variable " + std::to_string(m.keys[i]) +
+               " is not a separator";
+      }
+      if (m.types[i] != type_) return "malformed: marginal variable of another type";
+      tangent += TangentSize(m.types[i]);
+      ambient += AmbientSize(m.types[i]);
+    }
+    if (m.information.rows() != tangent || m.information.cols() != tangent ||
+        m.gradient.size() != tangent || m.linearization_point.size() != ambient) {
+      return "malformed: marginal sizes do not match its variables";
+    }
+    if (!m.information.allFinite() || !m.gradient.allFinite() ||
+        !m.linearization_point.allFinite()) {
+      return "non-finite: marginal information or linear term";
+    }
+    if (!IsPositiveSemiDefinite(m.information, options_.psd_tolerance)) {
+      return "not positive semi-definite: marginal information";
+    }
+  }
+  // The newest poses must hang on the separators, or the summary cannot anchor them
+  // (spatial separators computed before the device moved on).
+  std::vector<Key> newer;
+  for (const auto& [key, step] : arrival_step_) {
+    if (step > summary.server_step) newer.push_back(key);
+  }
+  if (!newer.empty()) {
+    const std::set<Key> newer_set(newer.begin(), newer.end());
+    bool tied = false;
+    for (const auto& [id, held] : edges_) {
+      const bool from_new = newer_set.count(held.edge.from) > 0;
+      const bool to_new = newer_set.count(held.edge.to) > 0;
+      if ((from_new && separators.count(held.edge.to)) ||
+          (to_new && separators.count(held.edge.from))) {
+        tied = true;
+        break;
+      }
+    }
+    if (!tied) {
+      return "disconnected: no factor ties the separators to the device's newest poses";
+    }
+  }
+  return "";
+}
+
+SummaryOutcome Device::ApplySummary(const SummaryMessage& summary) {
+  if (options_.mode == DeviceOptions::Mode::kFixedLag) {
+    return Reject("unexpected: a fixed-lag device takes no summaries");
+  }
+  const std::string problem = Validate(summary);
+  if (!problem.empty()) return Reject(problem);
+
+  const std::set<Key> separators(summary.separators.begin(), summary.separators.end());
+  // Correction of the newest held separator: newer poses move rigidly with it so the
+  // first iteration starts near the answer.
+  Key newest_separator = 0;
+  int newest_step = -1;
+  for (const Key key : summary.separators) {
+    auto it = arrival_step_.find(key);
+    if (it != arrival_step_.end() && it->second >= newest_step) {
+      newest_step = it->second;
+      newest_separator = key;
+    }
+  }
+  std::map<Key, Eigen::VectorXd> server_values;
+  for (size_t i = 0; i < summary.separators.size(); ++i) {
+    server_values[summary.separators[i]] = summary.separator_values[i];
+  }
+  Eigen::VectorXd correction = IdentityPose(type_);
+  if (newest_step >= 0) {
+    correction = ComposePoses(type_, server_values.at(newest_separator),
+                              InversePose(type_, problem_.Value(newest_separator)));
+  }
+  // Drop every variable not in S ∪ (poses newer than the summary).
+  for (const Key key : problem_.Keys()) {
+    if (separators.count(key) == 0 && arrival_step_.at(key) <= summary.server_step) {
+      RemoveVariable(key);
+    }
+  }
+  ClearPriors();
+  for (const Key key : problem_.Keys()) {
+    if (separators.count(key) == 0) {
+      problem_.SetValue(key, ComposePoses(type_, correction, problem_.Value(key)));
+    }
+  }
+  for (const auto& [key, value] : server_values) {
+    if (problem_.HasVariable(key)) {
+      problem_.SetValue(key, value);
+    } else {
+      problem_.AddVariable(key, type_, value);
+      arrival_step_[key] = summary.server_step;
+    }
+  }
+  for (const Edge& edge : summary.reloaded_edges) TryAddEdge(edge);
+  RetryPendingEdges();
+
+  for (const Key key : fixed_separators_) {
+    if (problem_.HasVariable(key)) problem_.SetConstant(key, false);
+  }
+  fixed_separators_.clear();
+  if (summary.kind == SummaryMessage::Kind::kBaseline) {
+    for (const Key key : summary.separators) {
+      problem_.SetConstant(key, true);
+      fixed_separators_.insert(key);
+    }
+  } else if (!summary.marginal.empty()) {
+    ceres::CostFunction* cost =
+        MakeMarginalCost(summary.marginal, options_.prior_rank_threshold);
+    if (cost != nullptr) {
+      priors_.push_back(problem_.AddFactor(cost, summary.marginal.keys));
+      const std::int64_t n = summary.marginal.TangentDimension();
+      prior_floats_ = n * n + n + summary.marginal.linearization_point.size();
+    }
+  }
+  UpdateGauge();
+  last_summary_step_ = summary.server_step;
+  ++summaries_applied_;
+  return SummaryOutcome{true, ""};
+}
+
+StepAnswer Device::Solve(const Step& step) {
+  ceres::Solver::Options options;
+  options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  options.max_num_iterations = options_.iterations_per_step;
+  options.function_tolerance = 1e-12;
+  options.gradient_tolerance = 1e-12;
+  options.parameter_tolerance = 1e-12;
+  options.logging_type = ceres::SILENT;
+  const auto start = std::chrono::steady_clock::now();
+  ceres::Solver::Summary summary;
+  problem_.Solve(options, &summary);
+  StepAnswer answer;
+  answer.solve_time_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  answer.step = step.index;
+  for (const Key key : step.new_poses) {
+    if (problem_.HasVariable(key)) answer.new_poses[key] = problem_.Value(key);
+  }
+  answer.variables = problem_.NumVariables();
+  answer.factors = problem_.NumFactors();
+  return answer;
+}
+
+std::int64_t Device::EstimatorBytes() const {
+  std::int64_t doubles = 0;
+  for (const Key key : problem_.Keys()) doubles += AmbientSize(problem_.Type(key));
+  for (const auto& [id, held] : edges_) {
+    doubles += held.edge.measurement.size() + held.edge.information.size();
+  }
+  doubles += prior_floats_;
+  return doubles * static_cast<std::int64_t>(sizeof(double));
+}
+
+}  // namespace csslam

@@ -1,0 +1,106 @@
+#ifndef CSSLAM_OFFLOAD_DEVICE_H_
+#define CSSLAM_OFFLOAD_DEVICE_H_
+
+#include <cstdint>
+#include <deque>
+#include <map>
+#include <set>
+#include <string>
+#include <unordered_map>
+#include <unordered_set>
+#include <vector>
+
+#include "datasets/step_stream.h"
+#include "estimator/graph_problem.h"
+#include "offload/messages.h"
+
+namespace csslam {
+
+struct DeviceOptions {
+  enum class Mode {
+    kFixedLag,  ///< no server: a fixed-lag smoother over the window
+    kBaseline,  ///< summaries overwrite and fix the separators (SLAM-in-DB)
+    kMarginal,  ///< summaries carry the dense marginal of the history
+  };
+  Mode mode = Mode::kMarginal;
+  int window_size = 300;          ///< poses kept by local marginalization
+  // Above this many variables the oldest are marginalized locally down to
+  // window_size (fixed-lag behaviour when summaries stop). 0: 2 * window_size.
+  int max_variables = 0;
+  int iterations_per_step = 10;   ///< Levenberg-Marquardt iterations per step
+  double prior_rank_threshold = 1e-10;  ///< relative eigenvalue cut of priors
+  double psd_tolerance = 1e-8;    ///< relative tolerance of the PSD check
+  int max_pending_edges = 2000;   ///< edges waiting for a variable (oldest dropped)
+
+  bool IsValid(std::string* error) const;
+};
+
+// The device's real-time answer to one step.
+struct StepAnswer {
+  int step = 0;
+  std::map<Key, Eigen::VectorXd> new_poses;  ///< estimates of the step's poses
+  double solve_time_s = 0.0;
+  int variables = 0;
+  int factors = 0;
+};
+
+struct SummaryOutcome {
+  bool applied = false;
+  std::string reason;  ///< why it was rejected
+};
+
+// The device (client) role: a deterministic state machine over a Ceres problem on
+// its window. It never reads a clock or sleeps except to time its own solve.
+class Device {
+ public:
+  Device(VariableType type, const DeviceOptions& options);
+
+  // Ingests a step: adds its poses (initial guesses composed from odometry) and
+  // every edge whose variables it holds; returns the message to forward.
+  StepMessage AddStep(const Step& step);
+  // Applies or rejects a summary (DESIGN.md, "Roles").
+  SummaryOutcome ApplySummary(const SummaryMessage& summary);
+  // Solves a few iterations and answers the step's new poses.
+  StepAnswer Solve(const Step& step);
+
+  int summaries_applied() const { return summaries_applied_; }
+  int summaries_rejected() const { return summaries_rejected_; }
+  const std::map<std::string, int>& rejection_reasons() const { return rejections_; }
+  const GraphProblem& problem() const { return problem_; }
+  // Bytes of estimator state: values, factor parameters and priors.
+  std::int64_t EstimatorBytes() const;
+
+ private:
+  struct HeldEdge {
+    FactorId factor;
+    Edge edge;
+  };
+  SummaryOutcome Reject(const std::string& reason);
+  std::string Validate(const SummaryMessage& summary) const;
+  bool TryAddEdge(const Edge& edge);
+  void RetryPendingEdges();
+  void RemoveVariable(Key key);
+  void ClearPriors();
+  void MarginalizeOldest();
+  void UpdateGauge();
+
+  const VariableType type_;
+  DeviceOptions options_;
+  GraphProblem problem_;
+  std::map<Key, int> arrival_step_;           // held variables -> step they came in
+  std::unordered_map<std::int64_t, HeldEdge> edges_;  // by edge id
+  std::deque<Edge> pending_edges_;
+  std::vector<FactorId> priors_;
+  std::int64_t prior_floats_ = 0;
+  int last_summary_step_ = -1;
+  Key first_pose_ = 0;
+  bool has_first_pose_ = false;
+  std::set<Key> fixed_separators_;  // baseline
+  int summaries_applied_ = 0;
+  int summaries_rejected_ = 0;
+  std::map<std::string, int> rejections_;
+};
+
+}  // namespace csslam
+
+#endif  // CSSLAM_OFFLOAD_DEVICE_H_

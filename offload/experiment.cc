@@ -1,0 +1,38 @@
+#include "offload/experiment.h"
+
+#include <memory>
+
+namespace csslam {
+
+Status RunExperiment(VariableType type, const std::vector<Step>& steps,
+                     const PseudoGroundTruth& ground_truth,
+                     const Configuration& configuration, const ExperimentOptions& options,
+                     const std::function<void(int, int)>& progress, RunMetrics* metrics,
+                     SimulationResult* result) {
+  std::string error;
+  DeviceOptions device_options;
+  device_options.mode = configuration.device_mode;
+  device_options.window_size = options.separator_size;
+  device_options.iterations_per_step = options.device_iterations;
+  if (!device_options.IsValid(&error)) return Status::Error(error);
+  ServerOptions server_options;
+  server_options.policy = configuration.policy;
+  server_options.summary_kind = configuration.summary_kind;
+  server_options.separator_size = options.separator_size;
+  server_options.max_iterations = options.server_iterations;
+  if (!server_options.IsValid(&error)) return Status::Error(error);
+  if (!options.simulation.IsValid(&error)) return Status::Error(error);
+  if (ground_truth.new_pose_values.size() != steps.size()) {
+    return Status::Error("pseudo ground truth has " +
+                         std::to_string(ground_truth.new_pose_values.size()) +
+                         " steps, the stream " + std::to_string(steps.size()));
+  }
+  Device device(type, device_options);
+  std::unique_ptr<Server> server;
+  if (configuration.uses_server) server = std::make_unique<Server>(type, server_options);
+  *result = RunSimulation(steps, &device, server.get(), options.simulation, progress);
+  *metrics = ComputeMetrics(*result, steps, ground_truth);
+  return Status::Ok();
+}
+
+}  // namespace csslam

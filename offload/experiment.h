@@ -1,0 +1,33 @@
+#ifndef CSSLAM_OFFLOAD_EXPERIMENT_H_
+#define CSSLAM_OFFLOAD_EXPERIMENT_H_
+
+#include <functional>
+#include <vector>
+
+#include "datasets/status.h"
+#include "datasets/step_stream.h"
+#include "estimator/pseudo_ground_truth.h"
+#include "offload/configuration.h"
+#include "offload/metrics.h"
+#include "offload/simulation.h"
+
+namespace csslam {
+
+struct ExperimentOptions {
+  int separator_size = 300;     ///< W: separators, and the device's fixed-lag window
+  int device_iterations = 10;
+  int server_iterations = 20;
+  SimulationOptions simulation;
+};
+
+// One configuration on one dataset in the simulated runtime, scored against the
+// pseudo ground truth.
+Status RunExperiment(VariableType type, const std::vector<Step>& steps,
+                     const PseudoGroundTruth& ground_truth,
+                     const Configuration& configuration, const ExperimentOptions& options,
+                     const std::function<void(int, int)>& progress, RunMetrics* metrics,
+                     SimulationResult* result);
+
+}  // namespace csslam
+
+#endif  // CSSLAM_OFFLOAD_EXPERIMENT_H_

@@ -1,0 +1,26 @@
+#include "offload/messages.h"
+
+namespace csslam {
+namespace {
+
+std::int64_t EdgeFloats(const Edge& edge) {
+  const std::int64_t t = edge.information.rows();
+  return edge.measurement.size() + t * (t + 1) / 2;
+}
+
+}  // namespace
+
+std::int64_t SummaryMessage::CountFloats() const {
+  std::int64_t floats = 0;
+  for (const Eigen::VectorXd& value : separator_values) floats += value.size();
+  if (kind == Kind::kMarginal) {
+    // Dense upper triangle and linear term; the linearization point is the
+    // separator values already counted.
+    const std::int64_t n = marginal.TangentDimension();
+    floats += n * (n + 1) / 2 + n;
+  }
+  for (const Edge& edge : reloaded_edges) floats += EdgeFloats(edge);
+  return floats;
+}
+
+}  // namespace csslam

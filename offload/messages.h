@@ -1,0 +1,47 @@
+#ifndef CSSLAM_OFFLOAD_MESSAGES_H_
+#define CSSLAM_OFFLOAD_MESSAGES_H_
+
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "datasets/pose_graph.h"
+#include "estimator/linearized_marginal.h"
+
+namespace csslam {
+
+// Everything that crosses the link between device and server. Plain value types,
+// shared by both sides (the device library includes no server code).
+
+// Device -> server: one step of measurements, forwarded whole, plus the variables the
+// device holds (so the server knows which separators need reloading).
+struct StepMessage {
+  int step = 0;
+  std::vector<Key> new_poses;
+  std::vector<Edge> edges;
+  std::vector<Eigen::VectorXd> file_values;  // fallback initial guesses
+  std::vector<Key> held;                     // device variables after this step
+};
+
+// Server -> device: the summary of the history at server step `server_step`.
+struct SummaryMessage {
+  enum class Kind { kBaseline, kMarginal };
+  Kind kind = Kind::kMarginal;
+  int server_step = -1;  // the last step the server had integrated
+  std::vector<Key> separators;
+  std::vector<Eigen::VectorXd> separator_values;  // server estimate, per separator
+  // The dense marginal P(Θs | Zh) on the boundary B ⊆ separators (kMarginal).
+  LinearizedMarginal marginal;
+  // Separators the device does not hold (spatial), with the factors among the
+  // separators that touch them.
+  std::vector<Key> reloaded;
+  std::vector<Edge> reloaded_edges;
+
+  // Numbers carried, keys excluded (the paper's message size).
+  std::int64_t CountFloats() const;
+};
+
+}  // namespace csslam
+
+#endif  // CSSLAM_OFFLOAD_MESSAGES_H_

@@ -1,0 +1,57 @@
+#ifndef CSSLAM_OFFLOAD_METRICS_H_
+#define CSSLAM_OFFLOAD_METRICS_H_
+
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "datasets/step_stream.h"
+#include "estimator/pseudo_ground_truth.h"
+#include "offload/simulation.h"
+
+namespace csslam {
+
+struct Statistic {
+  double mean = 0.0;
+  double rmse = 0.0;
+  double max = 0.0;
+  double p99 = 0.0;
+  static Statistic Of(const std::vector<double>& values);
+};
+
+// Per step: the newest pose of the step, device against pseudo ground truth.
+struct StepError {
+  int step = 0;
+  Key newest = 0;
+  double translation_m = 0.0;
+  double rotation_rad = 0.0;
+  Eigen::VectorXd device;
+  Eigen::VectorXd ground_truth;
+};
+
+// The metrics of DESIGN.md for one run.
+struct RunMetrics {
+  std::vector<StepError> per_step;
+  Statistic translation_error_m;
+  Statistic rotation_error_rad;
+  Statistic translation_error_all_new_m;  ///< over every new pose of every step
+  Statistic server_time_s;
+  double message_floats_mean = 0.0;       ///< all floats sent / summaries sent
+  std::int64_t message_floats_total = 0;
+  Statistic device_solve_time_s;
+  Statistic device_variables;
+  int summaries_sent = 0;
+  int summaries_applied = 0;
+  int summaries_rejected = 0;
+  std::map<std::string, int> rejection_reasons;
+  int steps_answered = 0;
+  std::int64_t max_device_bytes = 0;
+};
+
+RunMetrics ComputeMetrics(const SimulationResult& result, const std::vector<Step>& steps,
+                          const PseudoGroundTruth& ground_truth);
+
+}  // namespace csslam
+
+#endif  // CSSLAM_OFFLOAD_METRICS_H_

@@ -1,0 +1,37 @@
+#include "offload/separators.h"
+
+#include <algorithm>
+
+#include <glog/logging.h>
+
+#include "datasets/pose_ops.h"
+
+namespace csslam {
+
+std::vector<Key> SelectSeparators(const GraphProblem& problem,
+                                  const std::vector<Key>& arrival_order,
+                                  SeparatorPolicy policy, int separator_size) {
+  CHECK_GT(separator_size, 0);
+  const int n = static_cast<int>(arrival_order.size());
+  const int w = std::min(separator_size, n);
+  std::vector<Key> selected;
+  if (policy == SeparatorPolicy::kTemporal) {
+    selected.assign(arrival_order.end() - w, arrival_order.end());
+  } else {
+    const Key latest = arrival_order.back();
+    const VariableType type = problem.Type(latest);
+    const Eigen::VectorXd center = Translation(type, problem.Value(latest));
+    std::vector<std::pair<double, int>> by_distance;  // (distance², arrival rank)
+    by_distance.reserve(n);
+    for (int i = 0; i < n; ++i) {
+      const Eigen::VectorXd t = Translation(type, problem.Value(arrival_order[i]));
+      by_distance.emplace_back((t - center).squaredNorm(), -i);  // ties: most recent
+    }
+    std::partial_sort(by_distance.begin(), by_distance.begin() + w, by_distance.end());
+    for (int i = 0; i < w; ++i) selected.push_back(arrival_order[-by_distance[i].second]);
+  }
+  std::sort(selected.begin(), selected.end());
+  return selected;
+}
+
+}  // namespace csslam

@@ -1,0 +1,150 @@
+#include "offload/server.h"
+
+#include <glog/logging.h>
+
+#include "estimator/initial_values.h"
+#include "estimator/marginalization.h"
+
+namespace csslam {
+
+bool ServerOptions::IsValid(std::string* error) const {
+  if (separator_size < 1) {
+    *error = "separator_size must be >= 1";
+    return false;
+  }
+  if (max_iterations < 0) {
+    *error = "max_iterations must be >= 0";
+    return false;
+  }
+  return true;
+}
+
+Server::Server(VariableType type, const ServerOptions& options)
+    : type_(type), options_(options) {
+  std::string error;
+  CHECK(options_.IsValid(&error)) << error;
+}
+
+void Server::OnStep(const StepMessage& step) { pending_.push_back(step); }
+
+void Server::Integrate(const StepMessage& message) {
+  Step step;
+  step.index = message.step;
+  step.new_poses = message.new_poses;
+  step.edges = message.edges;
+  step.file_values = message.file_values;
+  const std::map<Key, Eigen::VectorXd> guesses =
+      InitialGuesses(step, type_, [this](Key key) -> const Eigen::VectorXd* {
+        return problem_.HasVariable(key) ? &problem_.Value(key) : nullptr;
+      });
+  for (const Key key : message.new_poses) {
+    if (problem_.HasVariable(key)) continue;
+    const bool first = problem_.NumVariables() == 0;
+    problem_.AddVariable(key, type_, guesses.at(key));
+    if (first) problem_.SetConstant(key, true);  // gauge
+    arrival_order_.push_back(key);
+    arrival_step_[key] = message.step;
+  }
+  for (const Edge& edge : message.edges) {
+    if (problem_.HasVariable(edge.from) && problem_.HasVariable(edge.to)) {
+      edges_[problem_.AddEdge(edge)] = edge;
+    }
+  }
+  device_held_ = std::set<Key>(message.held.begin(), message.held.end());
+  last_step_ = std::max(last_step_, message.step);
+}
+
+std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle) {
+  ServerCycleSummary local;
+  if (cycle == nullptr) cycle = &local;
+  *cycle = ServerCycleSummary();
+  if (pending_.empty()) return std::nullopt;
+  while (!pending_.empty()) {
+    Integrate(pending_.front());
+    pending_.pop_front();
+    ++cycle->steps_integrated;
+  }
+  // A summary sent earlier may have made the device drop variables after it
+  // reported them: model its drop rule, so that reloads err on the side of more.
+  if (last_summary_step_ >= 0) {
+    for (auto it = device_held_.begin(); it != device_held_.end();) {
+      const auto step = arrival_step_.find(*it);
+      const bool kept = last_separators_.count(*it) > 0 ||
+                        (step != arrival_step_.end() && step->second > last_summary_step_);
+      it = kept ? std::next(it) : device_held_.erase(it);
+    }
+  }
+  ceres::Solver::Options options;
+  options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  options.max_num_iterations = options_.max_iterations;
+  options.function_tolerance = options_.function_tolerance;
+  options.gradient_tolerance = 1e-12;
+  options.parameter_tolerance = 1e-12;
+  options.logging_type = ceres::SILENT;
+  ceres::Solver::Summary solver_summary;
+  problem_.Solve(options, &solver_summary);
+  cycle->iterations =
+      solver_summary.num_successful_steps + solver_summary.num_unsuccessful_steps;
+  cycle->final_cost = solver_summary.final_cost;
+  cycle->server_step = last_step_;
+
+  SummaryMessage summary;
+  const Status status = Summarize(&summary, cycle);
+  if (!status.ok()) {
+    cycle->error = status.message();
+    LOG(WARNING) << "server: no summary this cycle: " << status.message();
+    return std::nullopt;
+  }
+  last_summary_step_ = summary.server_step;
+  last_separators_ = std::set<Key>(summary.separators.begin(), summary.separators.end());
+  for (const Key key : summary.separators) device_held_.insert(key);
+  return summary;
+}
+
+Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
+  summary->kind = options_.summary_kind;
+  summary->server_step = last_step_;
+  summary->separators = SelectSeparators(problem_, arrival_order_, options_.policy,
+                                         options_.separator_size);
+  const std::set<Key> separators(summary->separators.begin(), summary->separators.end());
+  for (const Key key : summary->separators) {
+    summary->separator_values.push_back(problem_.Value(key));
+  }
+  // Reloads: separators the device does not hold, with the factors among the
+  // separators that touch them.
+  std::set<FactorId> reload_factors;
+  for (const Key key : summary->separators) {
+    if (device_held_.count(key) > 0) continue;
+    summary->reloaded.push_back(key);
+    for (const FactorId id : problem_.FactorsOf(key)) {
+      const std::vector<Key>& keys = problem_.FactorKeys(id);
+      if (separators.count(keys[0]) && separators.count(keys[1])) reload_factors.insert(id);
+    }
+  }
+  for (const FactorId id : reload_factors) summary->reloaded_edges.push_back(edges_.at(id));
+  if (summary->kind == SummaryMessage::Kind::kBaseline) return Status::Ok();
+
+  // The marginal of the historic variables onto the boundary B: the separators that
+  // share a factor with the history, from the historic factors Zh alone.
+  std::vector<Key> historic;
+  std::set<FactorId> zh;
+  for (const Key key : arrival_order_) {
+    if (separators.count(key) > 0) continue;
+    historic.push_back(key);
+    for (const FactorId id : problem_.FactorsOf(key)) zh.insert(id);
+  }
+  std::set<Key> boundary;
+  for (const FactorId id : zh) {
+    for (const Key key : problem_.FactorKeys(id)) {
+      if (separators.count(key) > 0) boundary.insert(key);
+    }
+  }
+  cycle->boundary_size = static_cast<int>(boundary.size());
+  if (historic.empty()) return Status::Ok();
+  return MarginalizeSparse(problem_, std::vector<FactorId>(zh.begin(), zh.end()), historic,
+                           std::vector<Key>(boundary.begin(), boundary.end()),
+                           &summary->marginal);
+}
+
+}  // namespace csslam

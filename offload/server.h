@@ -1,0 +1,72 @@
+#ifndef CSSLAM_OFFLOAD_SERVER_H_
+#define CSSLAM_OFFLOAD_SERVER_H_
+
+#include <deque>
+#include <map>
+#include <optional>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "datasets/status.h"
+#include "estimator/graph_problem.h"
+#include "offload/messages.h"
+#include "offload/separators.h"
+
+namespace csslam {
+
+struct ServerOptions {
+  SeparatorPolicy policy = SeparatorPolicy::kTemporal;
+  SummaryMessage::Kind summary_kind = SummaryMessage::Kind::kMarginal;
+  int separator_size = 300;    ///< W
+  int max_iterations = 20;     ///< Levenberg-Marquardt iterations per cycle
+  double function_tolerance = 1e-10;
+
+  bool IsValid(std::string* error) const;
+};
+
+struct ServerCycleSummary {
+  int steps_integrated = 0;
+  int server_step = -1;
+  int iterations = 0;
+  double final_cost = 0.0;
+  int boundary_size = 0;
+  std::string error;  ///< why no summary was produced, if so
+};
+
+// The server role: the full-history problem, grown in place and re-solved
+// warm-started each back-end cycle, and the summaries for one device.
+class Server {
+ public:
+  Server(VariableType type, const ServerOptions& options);
+
+  // Caches a step until the next cycle (the front end).
+  void OnStep(const StepMessage& step);
+  bool HasPendingSteps() const { return !pending_.empty(); }
+  // One back-end cycle: integrate the cached steps, solve, summarize. Returns no
+  // summary when nothing was integrated or the marginal failed (see `cycle`).
+  std::optional<SummaryMessage> RunCycle(ServerCycleSummary* cycle = nullptr);
+
+  const GraphProblem& problem() const { return problem_; }
+  int last_step() const { return last_step_; }
+
+ private:
+  void Integrate(const StepMessage& step);
+  Status Summarize(SummaryMessage* summary, ServerCycleSummary* cycle);
+
+  const VariableType type_;
+  const ServerOptions options_;
+  GraphProblem problem_;
+  std::deque<StepMessage> pending_;
+  std::vector<Key> arrival_order_;
+  std::map<Key, int> arrival_step_;
+  std::map<FactorId, Edge> edges_;  // measurement of every factor, for reloads
+  std::set<Key> device_held_;  // the device's variables as the server models them
+  std::set<Key> last_separators_;
+  int last_summary_step_ = -1;
+  int last_step_ = -1;
+};
+
+}  // namespace csslam
+
+#endif  // CSSLAM_OFFLOAD_SERVER_H_

@@ -1,0 +1,100 @@
+#include "offload/simulation.h"
+
+#include <chrono>
+#include <deque>
+#include <utility>
+
+#include <glog/logging.h>
+
+namespace csslam {
+
+bool SimulationOptions::IsValid(std::string* error) const {
+  if (!(step_period_s > 0.0)) {
+    *error = "step_period_s must be > 0";
+    return false;
+  }
+  if (!(comm_lag_s >= 0.0)) {
+    *error = "comm_lag_s must be >= 0";
+    return false;
+  }
+  if (fixed_server_time && !(server_time_s >= 0.0)) {
+    *error = "a fixed server time must be >= 0";
+    return false;
+  }
+  if (max_steps < 0) {
+    *error = "max_steps must be >= 0";
+    return false;
+  }
+  return true;
+}
+
+SimulationResult RunSimulation(const std::vector<Step>& steps, Device* device,
+                               Server* server, const SimulationOptions& options,
+                               const std::function<void(int step, int total)>& progress) {
+  std::string error;
+  CHECK(options.IsValid(&error)) << error;
+  SimulationResult result;
+  // Messages in flight, in arrival order (FIFO per direction: equal lags keep order).
+  std::deque<std::pair<double, StepMessage>> to_server;
+  std::deque<std::pair<double, SummaryMessage>> to_device;
+  double server_free_at = 0.0;
+  const int total = options.max_steps > 0
+                        ? std::min<int>(options.max_steps, static_cast<int>(steps.size()))
+                        : static_cast<int>(steps.size());
+  for (int k = 0; k < total; ++k) {
+    const double now = k * options.step_period_s;
+    StepMessage up = device->AddStep(steps[k]);
+    if (server != nullptr) to_server.emplace_back(now + options.comm_lag_s, std::move(up));
+
+    // Run every server cycle that starts by `now`.
+    while (server != nullptr) {
+      double start = server_free_at;
+      if (!server->HasPendingSteps()) {
+        if (to_server.empty()) break;
+        start = std::max(start, to_server.front().first);
+      }
+      if (start > now) break;
+      while (!to_server.empty() && to_server.front().first <= start) {
+        server->OnStep(to_server.front().second);
+        to_server.pop_front();
+      }
+      const auto wall_start = std::chrono::steady_clock::now();
+      std::optional<SummaryMessage> summary = server->RunCycle();
+      const double measured =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start)
+              .count();
+      const double duration = options.fixed_server_time ? options.server_time_s : measured;
+      result.server_times_s.push_back(duration);
+      server_free_at = start + duration;
+      if (summary.has_value()) {
+        ++result.summaries_sent;
+        result.summary_floats.push_back(summary->CountFloats());
+        to_device.emplace_back(server_free_at + options.comm_lag_s, std::move(*summary));
+      }
+    }
+
+    StepRecord record;
+    record.time_s = now;
+    while (!to_device.empty() && to_device.front().first <= now) {
+      if (device->ApplySummary(to_device.front().second).applied) {
+        ++record.summaries_applied_before;
+      }
+      to_device.pop_front();
+    }
+    record.answer = device->Solve(steps[k]);
+    result.max_device_bytes = std::max(result.max_device_bytes, device->EstimatorBytes());
+    result.steps.push_back(std::move(record));
+    if (progress) progress(k, total);
+  }
+  result.summaries_applied = device->summaries_applied();
+  result.summaries_rejected = device->summaries_rejected();
+  result.rejection_reasons = device->rejection_reasons();
+  if (server != nullptr) {
+    for (const Key key : server->problem().Keys()) {
+      result.server_estimate[key] = server->problem().Value(key);
+    }
+  }
+  return result;
+}
+
+}  // namespace csslam

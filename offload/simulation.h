@@ -1,0 +1,59 @@
+#ifndef CSSLAM_OFFLOAD_SIMULATION_H_
+#define CSSLAM_OFFLOAD_SIMULATION_H_
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "datasets/step_stream.h"
+#include "offload/device.h"
+#include "offload/server.h"
+
+namespace csslam {
+
+// The time model of DESIGN.md on a virtual clock.
+struct SimulationOptions {
+  double step_period_s = 0.02;
+  double comm_lag_s = 0.01;      ///< each way
+  // The server back end's time per cycle: measured wall time, or fixed (repeatable).
+  bool fixed_server_time = false;
+  double server_time_s = 0.0;
+  int max_steps = 0;             ///< 0: all steps
+
+  bool IsValid(std::string* error) const;
+};
+
+struct StepRecord {
+  StepAnswer answer;
+  double time_s = 0.0;
+  int summaries_applied_before = 0;  ///< summaries applied at this step
+};
+
+struct SimulationResult {
+  std::vector<StepRecord> steps;
+  std::vector<double> server_times_s;          ///< per cycle
+  std::vector<std::int64_t> summary_floats;    ///< per summary sent
+  int summaries_sent = 0;
+  int summaries_applied = 0;
+  int summaries_rejected = 0;
+  std::map<std::string, int> rejection_reasons;
+  std::int64_t max_device_bytes = 0;
+  std::map<Key, Eigen::VectorXd> server_estimate;  ///< at the end
+};
+
+// Drives a device and (unless null: fixed-lag) a server through `steps` on the
+// virtual clock: at t_k = k·period the device ingests step k and forwards it (it
+// reaches the server at t_k + lag); an idle server starts a cycle on whatever has
+// arrived, which ends t_b later; its summary reaches the device lag after that;
+// the device applies every message that has arrived by t_k, then solves. Events at
+// one instant are taken in that causal order. `progress` (may be empty) is called
+// after every step.
+SimulationResult RunSimulation(const std::vector<Step>& steps, Device* device,
+                               Server* server, const SimulationOptions& options,
+                               const std::function<void(int step, int total)>& progress);
+
+}  // namespace csslam
+
+#endif  // CSSLAM_OFFLOAD_SIMULATION_H_
