@@ -141,7 +141,10 @@ void FillMarginalHeader(const GraphProblem& problem, const LinearSystem& system,
 // RAII for CHOLMOD's workspace and objects.
 class Cholmod {
  public:
-  Cholmod() { cholmod_start(&common_); }
+  Cholmod() {
+    cholmod_start(&common_);
+    common_.print = 0;  // failures are reported through Status
+  }
   ~Cholmod() {
     if (factor_ != nullptr) cholmod_free_factor(&factor_, &common_);
     cholmod_finish(&common_);
@@ -191,7 +194,15 @@ Status MarginalizeSparse(const GraphProblem& problem, const std::vector<FactorId
     marginal->gradient = system.gradient;
     return Status::Ok();
   }
+  // L₂₁ does not depend on the kept block H_kk, only on H_ek and L₁₁: shift H_kk
+  // by a multiple of the identity so the whole matrix factors even when the Schur
+  // complement Λ is only semi-definite (spatial separators), and form Λ from L₂₁.
   Eigen::SparseMatrix<double> upper = system.hessian.triangularView<Eigen::Upper>();
+  {
+    const double shift =
+        1.0 + system.hessian.diagonal().tail(nk).cwiseAbs().maxCoeff();
+    for (int i = ne; i < n; ++i) upper.coeffRef(i, i) += shift;
+  }
   cholmod_sparse a = ViewUpper(upper);
   Cholmod cholmod;
   cholmod_common* common = cholmod.common();
@@ -216,7 +227,7 @@ Status MarginalizeSparse(const GraphProblem& problem, const std::vector<FactorId
   if (cholmod.factor() == nullptr) return Status::Error("marginalization: analysis failed");
   cholmod_factorize(&a, cholmod.factor(), common);
   cholmod_factor* factor = cholmod.factor();
-  if (common->status == CHOLMOD_NOT_POSDEF && static_cast<int>(factor->minor) < ne) {
+  if (common->status == CHOLMOD_NOT_POSDEF) {
     return Status::Error(
         "marginalization: the eliminated variables are not determined by their factors "
         "(H_ee not positive definite at column " +
@@ -226,9 +237,6 @@ Status MarginalizeSparse(const GraphProblem& problem, const std::vector<FactorId
     return Status::Error("marginalization: CHOLMOD factorization failed, status " +
                          std::to_string(common->status));
   }
-  // A kept block that is only semi-definite stops the factorization early (minor <
-  // n); the Schur complement is then computed from the rows factored so far.
-  const int factored = static_cast<int>(factor->minor);
   const int* lp = static_cast<const int*>(factor->p);
   const int* li = static_cast<const int*>(factor->i);
   const int* lnz = static_cast<const int*>(factor->nz);
@@ -236,11 +244,11 @@ Status MarginalizeSparse(const GraphProblem& problem, const std::vector<FactorId
 
   // y = L⁻¹ P b over the eliminated columns, then the kept rows' remainder
   // b_k − L₂₁ y₁ (= g); and L₂₁ rows to form H_kk − L₂₁ L₂₁ᵀ (= Λ). Working from L₂₁
-  // rather than L₂₂ stays exact when H_kk's Schur complement is only semi-definite.
+  // rather than L₂₂ keeps the shift above out of the result.
   Eigen::VectorXd pb(n);
   for (int i = 0; i < n; ++i) pb[i] = system.gradient[permutation[i]];
   Eigen::MatrixXd l21 = Eigen::MatrixXd::Zero(nk, ne);
-  for (int j = 0; j < std::min(ne, factored); ++j) {
+  for (int j = 0; j < ne; ++j) {
     const double diagonal = lx[lp[j]];
     pb[j] /= diagonal;
     for (int k = lp[j] + 1; k < lp[j] + lnz[j]; ++k) {

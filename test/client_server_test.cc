@@ -1,0 +1,134 @@
+// The client-server core end to end in the simulated runtime: with zero lag and zero
+// server time the device reproduces the pseudo ground truth (only possible when the
+// prior carries the marginal's linear term); bad summaries are rejected and counted.
+
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "datasets/pose_ops.h"
+#include "datasets/step_stream.h"
+#include "datasets/synthetic.h"
+#include "estimator/pseudo_ground_truth.h"
+#include "offload/configuration.h"
+#include "offload/experiment.h"
+
+namespace csslam {
+namespace {
+
+struct Scenario {
+  PoseGraph graph;
+  std::vector<Step> steps;
+  PseudoGroundTruth truth;
+};
+
+Scenario MakeScenario(VariableType type, int poses) {
+  Scenario s;
+  if (type == VariableType::kPose2) {
+    ManhattanOptions options;
+    options.poses = poses;
+    options.seed = 5;
+    options.grid_size = 6;  // many revisits: loop closures into the history
+    s.graph = GenerateManhattan(options);
+  } else {
+    Grid3dOptions options;
+    options.poses = poses;
+    options.seed = 5;
+    options.grid_size = 3;
+    s.graph = GenerateGrid3d(options);
+  }
+  s.steps = MakeSteps(s.graph, 5);
+  PseudoGroundTruthOptions options;
+  options.poses_per_step = 5;
+  EXPECT_TRUE(ComputePseudoGroundTruth(s.graph, options, &s.truth).ok());
+  return s;
+}
+
+ExperimentOptions ExactOptions(int separator_size) {
+  ExperimentOptions options;
+  options.separator_size = separator_size;
+  options.device_iterations = 100;
+  options.server_iterations = 100;
+  options.simulation.comm_lag_s = 0.0;
+  options.simulation.fixed_server_time = true;
+  options.simulation.server_time_s = 0.0;
+  return options;
+}
+
+RunMetrics RunConfig(const Scenario& s, const std::string& config,
+               const ExperimentOptions& options, SimulationResult* result = nullptr) {
+  Configuration configuration;
+  EXPECT_TRUE(ParseConfiguration(config, &configuration).ok());
+  RunMetrics metrics;
+  SimulationResult local;
+  const Status status =
+      RunExperiment(s.graph.pose_type(), s.steps, s.truth, configuration, options, {},
+                    &metrics, result != nullptr ? result : &local);
+  EXPECT_TRUE(status.ok()) << status.message();
+  return metrics;
+}
+
+class ExactnessTest : public ::testing::TestWithParam<VariableType> {};
+
+TEST_P(ExactnessTest, TemporalAndSpatialReproduceThePseudoGroundTruthWithoutDelay) {
+  const Scenario s = MakeScenario(GetParam(), 150);
+  for (const char* config : {"temporal", "spatial"}) {
+    const RunMetrics m = RunConfig(s, config, ExactOptions(20));
+    EXPECT_EQ(m.steps_answered, static_cast<int>(s.steps.size())) << config;
+    EXPECT_EQ(m.summaries_rejected, 0) << config;
+    EXPECT_GT(m.summaries_applied, 20) << config;
+    EXPECT_LT(m.translation_error_m.max, 1e-5) << config;
+    EXPECT_LT(m.rotation_error_rad.max, 1e-6) << config;
+  }
+}
+
+TEST_P(ExactnessTest, WindowAsLargeAsTheDatasetIsTheBatchSolution) {
+  const Scenario s = MakeScenario(GetParam(), 120);
+  const RunMetrics m = RunConfig(s, "fixed-lag", ExactOptions(1000));
+  EXPECT_LT(m.translation_error_m.max, 1e-5);
+  EXPECT_LT(m.rotation_error_rad.max, 1e-6);
+}
+
+TEST_P(ExactnessTest, FixedLagDriftsWhereTheMarginalDoesNot) {
+  const Scenario s = MakeScenario(GetParam(), 150);
+  const RunMetrics fixed_lag = RunConfig(s, "fixed-lag", ExactOptions(20));
+  const RunMetrics temporal = RunConfig(s, "temporal", ExactOptions(20));
+  EXPECT_LE(fixed_lag.device_variables.max, 2 * 20 + 5);
+  EXPECT_GT(fixed_lag.translation_error_m.mean, 100 * temporal.translation_error_m.mean);
+}
+
+TEST(DeterminismTest, SameRunTwiceGivesIdenticalMetrics) {
+  const Scenario s = MakeScenario(VariableType::kPose2, 120);
+  ExperimentOptions options = ExactOptions(20);
+  options.simulation.comm_lag_s = 0.01;
+  options.simulation.server_time_s = 0.05;
+  options.device_iterations = 5;
+  const RunMetrics a = RunConfig(s, "temporal", options);
+  const RunMetrics b = RunConfig(s, "temporal", options);
+  EXPECT_EQ(a.translation_error_m.mean, b.translation_error_m.mean);
+  EXPECT_EQ(a.rotation_error_rad.max, b.rotation_error_rad.max);
+  EXPECT_EQ(a.message_floats_total, b.message_floats_total);
+  EXPECT_EQ(a.summaries_applied, b.summaries_applied);
+}
+
+INSTANTIATE_TEST_SUITE_P(BothManifolds, ExactnessTest,
+                         ::testing::Values(VariableType::kPose2, VariableType::kPose3),
+                         [](const auto& info) {
+                           return std::string(VariableTypeName(info.param));
+                         });
+
+TEST(ConfigurationTest, ParsesTheContractNames) {
+  Configuration c;
+  EXPECT_TRUE(ParseConfiguration("fixed-lag", &c).ok());
+  EXPECT_FALSE(c.uses_server);
+  EXPECT_TRUE(ParseConfiguration("spatial", &c).ok());
+  EXPECT_EQ(c.policy, SeparatorPolicy::kSpatial);
+  EXPECT_FALSE(ParseConfiguration("baseline+lc", &c).ok());
+  EXPECT_FALSE(ParseConfiguration("temporal+x", &c).ok());
+  const Status s = ParseConfiguration("warp", &c);
+  EXPECT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("unknown configuration 'warp'"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace csslam
