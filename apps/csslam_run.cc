@@ -21,6 +21,8 @@ DEFINE_string(server_time, "measured",
 DEFINE_int32(max_steps, 0, "replay only this many steps (0: all)");
 DEFINE_int32(device_iterations, 10, "device Levenberg-Marquardt iterations per step");
 DEFINE_int32(server_iterations, 20, "server Levenberg-Marquardt iterations per cycle");
+DEFINE_double(server_function_tolerance, 1e-10,
+              "server solver's relative cost-change tolerance per cycle");
 DEFINE_string(output_json, "", "write the metrics here (JSON contract)");
 DEFINE_string(trajectory_dir, "",
               "write per-step CSV and TUM trajectories (device, ground truth, server) here");
@@ -42,6 +44,7 @@ int Run() {
   options.separator_size = FLAGS_separator_size;
   options.device_iterations = FLAGS_device_iterations;
   options.server_iterations = FLAGS_server_iterations;
+  options.server_function_tolerance = FLAGS_server_function_tolerance;
   options.simulation.step_period_s = FLAGS_step_period_s;
   options.simulation.comm_lag_s = FLAGS_comm_lag_s;
   status = ParseServerTime(FLAGS_server_time, &options.simulation.fixed_server_time,
@@ -104,7 +107,8 @@ int Run() {
     json.Key("settings").BeginObject();
     for (const char* flag :
          {"config", "separator_size", "poses_per_step", "step_period_s", "comm_lag_s",
-          "server_time", "max_steps", "device_iterations", "server_iterations"}) {
+          "server_time", "max_steps", "device_iterations", "server_iterations",
+          "server_function_tolerance"}) {
       json.Field(flag, gflags::GetCommandLineFlagInfoOrDie(flag).current_value);
     }
     json.EndObject();

@@ -94,7 +94,8 @@ void WriteRunJson(const std::string& config, const RunMetrics& m, JsonWriter* js
       .Field("mean", m.server_time_s.mean).Field("max", m.server_time_s.max).EndObject();
   json->Key("message_floats").BeginObject()
       .Field("mean", m.message_floats_mean)
-      .Field("total", static_cast<long long>(m.message_floats_total)).EndObject();
+      .Field("total", static_cast<long long>(m.message_floats_total))
+      .Field("max", static_cast<long long>(m.message_floats_max)).EndObject();
   json->Key("device_solve_time_s").BeginObject()
       .Field("mean", m.device_solve_time_s.mean).Field("p99", m.device_solve_time_s.p99)
       .EndObject();

@@ -17,6 +17,8 @@ struct ExperimentOptions {
   int separator_size = 300;     ///< W: separators, and the device's fixed-lag window
   int device_iterations = 10;
   int server_iterations = 20;
+  double server_function_tolerance = 1e-10;
+  bool include_linear_term = true;  ///< ablation: false drops g from summaries
   SimulationOptions simulation;
 };
 

@@ -62,7 +62,10 @@ RunMetrics ComputeMetrics(const SimulationResult& result, const std::vector<Step
   m.rotation_error_rad = Statistic::Of(rotation);
   m.translation_error_all_new_m = Statistic::Of(all_new);
   m.server_time_s = Statistic::Of(result.server_times_s);
-  for (const std::int64_t f : result.summary_floats) m.message_floats_total += f;
+  for (const std::int64_t f : result.summary_floats) {
+    m.message_floats_total += f;
+    m.message_floats_max = std::max(m.message_floats_max, f);
+  }
   m.message_floats_mean = result.summary_floats.empty()
                               ? 0.0
                               : static_cast<double>(m.message_floats_total) /

@@ -39,6 +39,7 @@ struct RunMetrics {
   Statistic server_time_s;
   double message_floats_mean = 0.0;       ///< all floats sent / summaries sent
   std::int64_t message_floats_total = 0;
+  std::int64_t message_floats_max = 0;     ///< the largest summary (a full window)
   Statistic device_solve_time_s;
   Statistic device_variables;
   int summaries_sent = 0;

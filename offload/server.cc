@@ -142,9 +142,12 @@ Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
   }
   cycle->boundary_size = static_cast<int>(boundary.size());
   if (historic.empty()) return Status::Ok();
-  return MarginalizeSparse(problem_, std::vector<FactorId>(zh.begin(), zh.end()), historic,
-                           std::vector<Key>(boundary.begin(), boundary.end()),
-                           &summary->marginal);
+  const Status status =
+      MarginalizeSparse(problem_, std::vector<FactorId>(zh.begin(), zh.end()), historic,
+                        std::vector<Key>(boundary.begin(), boundary.end()),
+                        &summary->marginal);
+  if (status.ok() && !options_.include_linear_term) summary->marginal.gradient.setZero();
+  return status;
 }
 
 }  // namespace csslam

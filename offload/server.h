@@ -21,6 +21,9 @@ struct ServerOptions {
   int separator_size = 300;    ///< W
   int max_iterations = 20;     ///< Levenberg-Marquardt iterations per cycle
   double function_tolerance = 1e-10;
+  // Ablation only: drop the marginal's linear term g (a prior centred at x̄ then
+  // counts the separator and new factors' pull twice; DESIGN.md, "Summaries").
+  bool include_linear_term = true;
 
   bool IsValid(std::string* error) const;
 };
