@@ -198,7 +198,7 @@ Status MarginalizeSparse(const GraphProblem& problem, const std::vector<FactorId
   // by a multiple of the identity so the whole matrix factors even when the Schur
   // complement Λ is only semi-definite (spatial separators), and form Λ from L₂₁.
   Eigen::SparseMatrix<double> upper = system.hessian.triangularView<Eigen::Upper>();
-  {
+  if (nk > 0) {
     const double shift =
         1.0 + system.hessian.diagonal().tail(nk).cwiseAbs().maxCoeff();
     for (int i = ne; i < n; ++i) upper.coeffRef(i, i) += shift;

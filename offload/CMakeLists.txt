@@ -9,5 +9,5 @@ csslam_library(server
   SOURCES server.cc
   PUBLIC_DEPS csslam::offload_common)
 csslam_library(offload
-  SOURCES simulation.cc metrics.cc configuration.cc experiment.cc
+  SOURCES simulation.cc threaded_runtime.cc metrics.cc configuration.cc experiment.cc
   PUBLIC_DEPS csslam::device csslam::server)

@@ -4,6 +4,11 @@
 #include <vector>
 
 namespace csslam {
+namespace {
+
+constexpr const char* kBestSparsification = "gp";
+
+}  // namespace
 
 Status ParseConfiguration(const std::string& name, Configuration* c) {
   *c = Configuration();
@@ -39,7 +44,8 @@ Status ParseConfiguration(const std::string& name, Configuration* c) {
       if (!c->sparsification.empty()) {
         return Status::Error("configuration '" + name + "': +s given twice");
       }
-      c->sparsification = p == "s:clt" ? "clt" : "gp";
+      // Plain +s is the one that measures best on the paper's setting (README).
+      c->sparsification = p == "s:clt" ? "clt" : p == "s:gp" ? "gp" : kBestSparsification;
     } else if (p == "lc") {
       if (c->early_loop_closure) {
         return Status::Error("configuration '" + name + "': +lc given twice");
@@ -49,10 +55,9 @@ Status ParseConfiguration(const std::string& name, Configuration* c) {
       return Status::Error("configuration '" + name + "': unknown suffix '+" + p + "'");
     }
   }
-  if (!c->sparsification.empty() || c->early_loop_closure) {
+  if (c->early_loop_closure) {
     return Status::Error("configuration '" + name +
-                         "': +s and +lc are not implemented yet (early loop closure and "
-                         "sparsification issue)");
+                         "': +lc is not implemented yet (early loop closure issue)");
   }
   return Status::Ok();
 }

@@ -154,12 +154,16 @@ void Device::MarginalizeOldest() {
                  << status.message();
     return;
   }
+  AddPrior(marginal);
+}
+
+void Device::AddPrior(const LinearizedMarginal& marginal) {
+  if (marginal.empty()) return;
   ceres::CostFunction* cost = MakeMarginalCost(marginal, options_.prior_rank_threshold);
-  if (cost != nullptr) {
-    priors_.push_back(problem_.AddFactor(cost, marginal.keys));
-    const std::int64_t n = marginal.TangentDimension();
-    prior_floats_ += n * n + n + marginal.linearization_point.size();
-  }
+  if (cost == nullptr) return;  // no information
+  priors_.push_back(problem_.AddFactor(cost, marginal.keys));
+  const std::int64_t n = marginal.TangentDimension();
+  prior_floats_ += n * n + n + marginal.linearization_point.size();
 }
 
 SummaryOutcome Device::Reject(const std::string& reason) {
@@ -168,6 +172,33 @@ SummaryOutcome Device::Reject(const std::string& reason) {
   ++rejections_[reason.substr(0, reason.find(':'))];
   LOG(WARNING) << "device: summary rejected: " << reason;
   return SummaryOutcome{false, reason};
+}
+
+std::string Device::ValidateMarginal(const LinearizedMarginal& m,
+                                     const std::set<Key>& separators) const {
+  if (m.keys.size() != m.types.size()) return "malformed: marginal keys and types differ";
+  int tangent = 0, ambient = 0;
+  for (size_t i = 0; i < m.keys.size(); ++i) {
+    if (separators.count(m.keys[i]) == 0) {
+      return "unknown separator: marginal variable " + std::to_string(m.keys[i]) +
+             " is not a separator";
+    }
+    if (m.types[i] != type_) return "malformed: marginal variable of another type";
+    tangent += TangentSize(m.types[i]);
+    ambient += AmbientSize(m.types[i]);
+  }
+  if (m.information.rows() != tangent || m.information.cols() != tangent ||
+      m.gradient.size() != tangent || m.linearization_point.size() != ambient) {
+    return "malformed: marginal sizes do not match its variables";
+  }
+  if (!m.information.allFinite() || !m.gradient.allFinite() ||
+      !m.linearization_point.allFinite()) {
+    return "non-finite: marginal information or linear term";
+  }
+  if (!IsPositiveSemiDefinite(m.information, options_.psd_tolerance)) {
+    return "not positive semi-definite: marginal information";
+  }
+  return "";
 }
 
 std::string Device::Validate(const SummaryMessage& summary) const {
@@ -222,29 +253,12 @@ std::string Device::Validate(const SummaryMessage& summary) const {
     }
   }
   if (summary.kind == SummaryMessage::Kind::kMarginal) {
-    const LinearizedMarginal& m = summary.marginal;
-    if (m.keys.size() != m.types.size()) return "malformed: marginal keys and types differ";
-    int tangent = 0, ambient = 0;
-    for (size_t i = 0; i < m.keys.size(); ++i) {
-      if (separators.count(m.keys[i]) == 0) {
-        return "unknown separator: marginal variable " + std::to_string(m.keys[i]) +
-               " is not a separator";
-      }
-      if (m.types[i] != type_) return "malformed: marginal variable of another type";
-      tangent += TangentSize(m.types[i]);
-      ambient += AmbientSize(m.types[i]);
+    std::string problem = ValidateMarginal(summary.marginal, separators);
+    for (size_t i = 0; problem.empty() && i < summary.sparse_priors.size(); ++i) {
+      problem = ValidateMarginal(summary.sparse_priors[i], separators);
+      if (!problem.empty()) problem += " (sparse prior " + std::to_string(i) + ")";
     }
-    if (m.information.rows() != tangent || m.information.cols() != tangent ||
-        m.gradient.size() != tangent || m.linearization_point.size() != ambient) {
-      return "malformed: marginal sizes do not match its variables";
-    }
-    if (!m.information.allFinite() || !m.gradient.allFinite() ||
-        !m.linearization_point.allFinite()) {
-      return "non-finite: marginal information or linear term";
-    }
-    if (!IsPositiveSemiDefinite(m.information, options_.psd_tolerance)) {
-      return "not positive semi-definite: marginal information";
-    }
+    if (!problem.empty()) return problem;
   }
   // The newest poses must hang on the separators, or the summary cannot anchor them
   // (spatial separators computed before the device moved on).
@@ -331,14 +345,9 @@ SummaryOutcome Device::ApplySummary(const SummaryMessage& summary) {
       problem_.SetConstant(key, true);
       fixed_separators_.insert(key);
     }
-  } else if (!summary.marginal.empty()) {
-    ceres::CostFunction* cost =
-        MakeMarginalCost(summary.marginal, options_.prior_rank_threshold);
-    if (cost != nullptr) {
-      priors_.push_back(problem_.AddFactor(cost, summary.marginal.keys));
-      const std::int64_t n = summary.marginal.TangentDimension();
-      prior_floats_ = n * n + n + summary.marginal.linearization_point.size();
-    }
+  } else {
+    AddPrior(summary.marginal);
+    for (const LinearizedMarginal& piece : summary.sparse_priors) AddPrior(piece);
   }
   UpdateGauge();
   last_summary_step_ = summary.server_step;

@@ -77,6 +77,9 @@ class Device {
   };
   SummaryOutcome Reject(const std::string& reason);
   std::string Validate(const SummaryMessage& summary) const;
+  std::string ValidateMarginal(const LinearizedMarginal& marginal,
+                               const std::set<Key>& separators) const;
+  void AddPrior(const LinearizedMarginal& marginal);
   bool TryAddEdge(const Edge& edge);
   void RetryPendingEdges();
   void RemoveVariable(Key key);

@@ -19,6 +19,11 @@ Status RunExperiment(VariableType type, const std::vector<Step>& steps,
   server_options.policy = configuration.policy;
   server_options.summary_kind = configuration.summary_kind;
   server_options.separator_size = options.separator_size;
+  if (configuration.sparsification == "gp") {
+    server_options.sparsification = ServerOptions::Sparsification::kGlobalPriors;
+  } else if (configuration.sparsification == "clt") {
+    server_options.sparsification = ServerOptions::Sparsification::kChowLiuTree;
+  }
   server_options.max_iterations = options.server_iterations;
   server_options.function_tolerance = options.server_function_tolerance;
   server_options.include_linear_term = options.include_linear_term;

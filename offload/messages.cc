@@ -18,6 +18,10 @@ std::int64_t SummaryMessage::CountFloats() const {
     // separator values already counted.
     const std::int64_t n = marginal.TangentDimension();
     floats += n * (n + 1) / 2 + n;
+    for (const LinearizedMarginal& piece : sparse_priors) {
+      const std::int64_t m = piece.TangentDimension();
+      floats += m * (m + 1) / 2 + m;
+    }
   }
   for (const Edge& edge : reloaded_edges) floats += EdgeFloats(edge);
   return floats;

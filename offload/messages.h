@@ -33,6 +33,9 @@ struct SummaryMessage {
   std::vector<Eigen::VectorXd> separator_values;  // server estimate, per separator
   // The dense marginal P(Θs | Zh) on the boundary B ⊆ separators (kMarginal).
   LinearizedMarginal marginal;
+  // Or, sparsified (+s), small pieces of one or two separators each whose sum stands
+  // for the marginal (estimator/sparsification.h); `marginal` is then empty.
+  std::vector<LinearizedMarginal> sparse_priors;
   // Separators the device does not hold (spatial), with the factors among the
   // separators that touch them.
   std::vector<Key> reloaded;

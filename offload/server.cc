@@ -4,6 +4,7 @@
 
 #include "estimator/initial_values.h"
 #include "estimator/marginalization.h"
+#include "estimator/sparsification.h"
 
 namespace csslam {
 
@@ -146,8 +147,17 @@ Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
       MarginalizeSparse(problem_, std::vector<FactorId>(zh.begin(), zh.end()), historic,
                         std::vector<Key>(boundary.begin(), boundary.end()),
                         &summary->marginal);
-  if (status.ok() && !options_.include_linear_term) summary->marginal.gradient.setZero();
-  return status;
+  if (!status.ok()) return status;
+  if (!options_.include_linear_term) summary->marginal.gradient.setZero();
+  if (options_.sparsification == ServerOptions::Sparsification::kNone) return status;
+  const SparsificationMethod method =
+      options_.sparsification == ServerOptions::Sparsification::kGlobalPriors
+          ? SparsificationMethod::kGlobalPriors
+          : SparsificationMethod::kChowLiuTree;
+  const Status sparsified = Sparsify(summary->marginal, method, SparsificationOptions(),
+                                     &summary->sparse_priors);
+  summary->marginal = LinearizedMarginal();
+  return sparsified;
 }
 
 }  // namespace csslam

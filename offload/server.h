@@ -18,6 +18,9 @@ namespace csslam {
 struct ServerOptions {
   SeparatorPolicy policy = SeparatorPolicy::kTemporal;
   SummaryMessage::Kind summary_kind = SummaryMessage::Kind::kMarginal;
+  // Sparsify the marginal (+s): none, Global Priors or Chow-Liu tree.
+  enum class Sparsification { kNone, kGlobalPriors, kChowLiuTree };
+  Sparsification sparsification = Sparsification::kNone;
   int separator_size = 300;    ///< W
   int max_iterations = 20;     ///< Levenberg-Marquardt iterations per cycle
   double function_tolerance = 1e-10;

@@ -1,10 +1,13 @@
 #include "offload/simulation.h"
 
+#include <algorithm>
 #include <chrono>
-#include <deque>
+#include <optional>
 #include <utility>
 
 #include <glog/logging.h>
+
+#include "offload/channel.h"
 
 namespace csslam {
 
@@ -34,9 +37,10 @@ SimulationResult RunSimulation(const std::vector<Step>& steps, Device* device,
   std::string error;
   CHECK(options.IsValid(&error)) << error;
   SimulationResult result;
-  // Messages in flight, in arrival order (FIFO per direction: equal lags keep order).
-  std::deque<std::pair<double, StepMessage>> to_server;
-  std::deque<std::pair<double, SummaryMessage>> to_device;
+  // The link, one channel per direction (FIFO: equal lags keep order), the same
+  // class the threaded runtime uses on its real clock.
+  DelayChannel<StepMessage> to_server(options.comm_lag_s);
+  DelayChannel<SummaryMessage> to_device(options.comm_lag_s);
   double server_free_at = 0.0;
   const int total = options.max_steps > 0
                         ? std::min<int>(options.max_steps, static_cast<int>(steps.size()))
@@ -44,20 +48,18 @@ SimulationResult RunSimulation(const std::vector<Step>& steps, Device* device,
   for (int k = 0; k < total; ++k) {
     const double now = k * options.step_period_s;
     StepMessage up = device->AddStep(steps[k]);
-    if (server != nullptr) to_server.emplace_back(now + options.comm_lag_s, std::move(up));
+    if (server != nullptr) to_server.Send(std::move(up), now);
 
     // Run every server cycle that starts by `now`.
     while (server != nullptr) {
       double start = server_free_at;
       if (!server->HasPendingSteps()) {
-        if (to_server.empty()) break;
-        start = std::max(start, to_server.front().first);
+        const std::optional<double> next = to_server.NextArrival();
+        if (!next.has_value()) break;
+        start = std::max(start, *next);
       }
       if (start > now) break;
-      while (!to_server.empty() && to_server.front().first <= start) {
-        server->OnStep(to_server.front().second);
-        to_server.pop_front();
-      }
+      for (const StepMessage& step : to_server.Receive(start)) server->OnStep(step);
       const auto wall_start = std::chrono::steady_clock::now();
       std::optional<SummaryMessage> summary = server->RunCycle();
       const double measured =
@@ -69,17 +71,14 @@ SimulationResult RunSimulation(const std::vector<Step>& steps, Device* device,
       if (summary.has_value()) {
         ++result.summaries_sent;
         result.summary_floats.push_back(summary->CountFloats());
-        to_device.emplace_back(server_free_at + options.comm_lag_s, std::move(*summary));
+        to_device.Send(std::move(*summary), server_free_at);
       }
     }
 
     StepRecord record;
     record.time_s = now;
-    while (!to_device.empty() && to_device.front().first <= now) {
-      if (device->ApplySummary(to_device.front().second).applied) {
-        ++record.summaries_applied_before;
-      }
-      to_device.pop_front();
+    for (const SummaryMessage& summary : to_device.Receive(now)) {
+      if (device->ApplySummary(summary).applied) ++record.summaries_applied_before;
     }
     record.answer = device->Solve(steps[k]);
     result.max_device_bytes = std::max(result.max_device_bytes, device->EstimatorBytes());

@@ -1,0 +1,176 @@
+#include "offload/threaded_runtime.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <optional>
+#include <thread>
+#include <utility>
+
+#include <glog/logging.h>
+
+#include "offload/channel.h"
+
+namespace csslam {
+namespace {
+
+using SteadyClock = std::chrono::steady_clock;
+
+// Virtual seconds since construction: real seconds * factor. Shared read-only by both
+// threads, so both sides stamp messages on the same time base.
+class VirtualClock {
+ public:
+  explicit VirtualClock(double factor) : start_(SteadyClock::now()), factor_(factor) {}
+
+  double Now() const {
+    return std::chrono::duration<double>(SteadyClock::now() - start_).count() * factor_;
+  }
+  // The real instant of virtual time `t`, rounded up so that Now() >= t once it has
+  // passed (no busy loop on a rounding error).
+  SteadyClock::time_point At(double t) const {
+    return start_ + std::chrono::ceil<SteadyClock::duration>(
+                        std::chrono::duration<double>(t / factor_));
+  }
+
+ private:
+  const SteadyClock::time_point start_;
+  const double factor_;
+};
+
+// What the server thread reports; written by it only, read after the join.
+struct ServerThreadResult {
+  std::vector<double> server_times_s;
+  std::vector<std::int64_t> summary_floats;
+  int summaries_sent = 0;
+};
+
+// A bound on every wait without a known wake-up time, so a missed notification can
+// never hang the runtime (Close() notifies, this is only a safety net).
+constexpr std::chrono::milliseconds kMaxIdleWait(100);
+
+void ServeLoop(Server* server, DelayChannel<StepMessage>* up,
+               DelayChannel<SummaryMessage>* down, const VirtualClock& clock,
+               ServerThreadResult* out) {
+  while (!up->closed()) {
+    const std::optional<double> next = up->NextArrival();
+    if (!next.has_value()) {
+      up->WaitForMessage(SteadyClock::now() + kMaxIdleWait);
+      continue;
+    }
+    // FIFO: nothing sent later can arrive before `next`, so sleep until then (woken
+    // early only by shutdown).
+    if (up->WaitForClose(clock.At(*next))) break;
+    std::vector<StepMessage> arrived = up->Receive(clock.Now());
+    if (arrived.empty()) continue;
+    for (const StepMessage& step : arrived) server->OnStep(step);
+    const auto wall_start = SteadyClock::now();
+    std::optional<SummaryMessage> summary = server->RunCycle();
+    out->server_times_s.push_back(
+        std::chrono::duration<double>(SteadyClock::now() - wall_start).count());
+    if (summary.has_value()) {
+      ++out->summaries_sent;
+      out->summary_floats.push_back(summary->CountFloats());
+      down->Send(std::move(*summary), clock.Now());
+    }
+  }
+}
+
+// Closes the link and joins the server thread on every exit from RunThreaded
+// (including an exception from `progress`), so a joinable std::thread is never
+// destroyed and the server thread never outlives the objects it uses.
+class ServerThreadGuard {
+ public:
+  ServerThreadGuard(DelayChannel<StepMessage>* up, DelayChannel<SummaryMessage>* down)
+      : up_(up), down_(down) {}
+  ~ServerThreadGuard() { Stop(); }
+  ServerThreadGuard(const ServerThreadGuard&) = delete;
+  ServerThreadGuard& operator=(const ServerThreadGuard&) = delete;
+
+  void Start(std::thread thread) { thread_ = std::move(thread); }
+  void Stop() {
+    up_->Close();
+    down_->Close();
+    if (thread_.joinable()) thread_.join();
+  }
+
+ private:
+  DelayChannel<StepMessage>* up_;
+  DelayChannel<SummaryMessage>* down_;
+  std::thread thread_;
+};
+
+}  // namespace
+
+bool ThreadedRuntimeOptions::IsValid(std::string* error) const {
+  if (!(step_period_s > 0.0) || !std::isfinite(step_period_s)) {
+    *error = "step_period_s must be finite and > 0";
+    return false;
+  }
+  if (!(comm_lag_s >= 0.0) || !std::isfinite(comm_lag_s)) {
+    *error = "comm_lag_s must be finite and >= 0";
+    return false;
+  }
+  if (!(realtime_factor > 0.0) || !std::isfinite(realtime_factor)) {
+    *error = "realtime_factor must be finite and > 0";
+    return false;
+  }
+  if (max_steps < 0) {
+    *error = "max_steps must be >= 0";
+    return false;
+  }
+  return true;
+}
+
+SimulationResult RunThreaded(const std::vector<Step>& steps, Device* device,
+                             Server* server, const ThreadedRuntimeOptions& options,
+                             const std::function<void(int step, int total)>& progress) {
+  std::string error;
+  CHECK(options.IsValid(&error)) << error;
+  SimulationResult result;
+  const int total = options.max_steps > 0
+                        ? std::min<int>(options.max_steps, static_cast<int>(steps.size()))
+                        : static_cast<int>(steps.size());
+  DelayChannel<StepMessage> to_server(options.comm_lag_s);
+  DelayChannel<SummaryMessage> to_device(options.comm_lag_s);
+  ServerThreadResult server_result;
+  const VirtualClock clock(options.realtime_factor);
+  ServerThreadGuard guard(&to_server, &to_device);
+  if (server != nullptr) {
+    guard.Start(std::thread(ServeLoop, server, &to_server, &to_device, std::cref(clock),
+                            &server_result));
+  }
+
+  for (int k = 0; k < total; ++k) {
+    // Steps come at a fixed rate whatever the device does: if it falls behind, the
+    // next step is already due and is taken at once.
+    std::this_thread::sleep_until(clock.At(k * options.step_period_s));
+    StepRecord record;
+    record.time_s = clock.Now();
+    StepMessage up = device->AddStep(steps[k]);
+    if (server != nullptr) to_server.Send(std::move(up), record.time_s);
+    for (const SummaryMessage& summary : to_device.Receive(clock.Now())) {
+      if (device->ApplySummary(summary).applied) ++record.summaries_applied_before;
+    }
+    record.answer = device->Solve(steps[k]);
+    result.max_device_bytes = std::max(result.max_device_bytes, device->EstimatorBytes());
+    result.steps.push_back(std::move(record));
+    if (progress) progress(k, total);
+  }
+  guard.Stop();
+
+  result.server_times_s = std::move(server_result.server_times_s);
+  result.summary_floats = std::move(server_result.summary_floats);
+  result.summaries_sent = server_result.summaries_sent;
+  result.summaries_applied = device->summaries_applied();
+  result.summaries_rejected = device->summaries_rejected();
+  result.rejection_reasons = device->rejection_reasons();
+  if (server != nullptr) {
+    for (const Key key : server->problem().Keys()) {
+      result.server_estimate[key] = server->problem().Value(key);
+    }
+  }
+  return result;
+}
+
+}  // namespace csslam
