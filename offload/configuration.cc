@@ -55,10 +55,6 @@ Status ParseConfiguration(const std::string& name, Configuration* c) {
       return Status::Error("configuration '" + name + "': unknown suffix '+" + p + "'");
     }
   }
-  if (c->early_loop_closure) {
-    return Status::Error("configuration '" + name +
-                         "': +lc is not implemented yet (early loop closure issue)");
-  }
   return Status::Ok();
 }
 

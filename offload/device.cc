@@ -58,6 +58,7 @@ void Device::RetryPendingEdges() {
 void Device::RemoveVariable(Key key) {
   for (const FactorId id : problem_.FactorsOf(key)) {
     priors_.erase(std::remove(priors_.begin(), priors_.end(), id), priors_.end());
+    loop_closure_priors_.erase(id);
   }
   problem_.RemoveVariable(key);  // and its factors
   for (auto it = edges_.begin(); it != edges_.end();) {
@@ -320,6 +321,14 @@ SummaryOutcome Device::ApplySummary(const SummaryMessage& summary) {
     }
   }
   ClearPriors();
+  for (auto it = loop_closure_priors_.begin(); it != loop_closure_priors_.end();) {
+    if (it->second <= summary.server_step) {
+      problem_.RemoveFactor(it->first);
+      it = loop_closure_priors_.erase(it);
+    } else {
+      ++it;
+    }
+  }
   for (const Key key : problem_.Keys()) {
     if (separators.count(key) == 0) {
       problem_.SetValue(key, ComposePoses(type_, correction, problem_.Value(key)));
@@ -352,6 +361,66 @@ SummaryOutcome Device::ApplySummary(const SummaryMessage& summary) {
   UpdateGauge();
   last_summary_step_ = summary.server_step;
   ++summaries_applied_;
+  return SummaryOutcome{true, ""};
+}
+
+SummaryOutcome Device::ApplyLoopClosure(const LoopClosurePackage& package) {
+  if (options_.mode != DeviceOptions::Mode::kMarginal) {
+    return Reject("unexpected: loop-closure package for a device without marginals");
+  }
+  if (package.step <= last_summary_step_) {
+    return Reject("stale: loop-closure package of step " + std::to_string(package.step) +
+                  " is covered by the applied summary");
+  }
+  if (package.variables.size() != package.values.size()) {
+    return Reject("malformed: loop-closure package variables and values differ");
+  }
+  std::set<Key> variables(package.variables.begin(), package.variables.end());
+  for (size_t i = 0; i < package.values.size(); ++i) {
+    const Eigen::VectorXd& value = package.values[i];
+    if (value.size() != AmbientSize(type_) || !value.allFinite()) {
+      return Reject("non-finite: loop-closure value of " +
+                    std::to_string(package.variables[i]));
+    }
+  }
+  for (const Edge& edge : package.edges) {
+    for (const Key key : {edge.from, edge.to}) {
+      if (!problem_.HasVariable(key) && variables.count(key) == 0) {
+        return Reject("missing variable: loop-closure factor touches " +
+                      std::to_string(key));
+      }
+    }
+    if (edge.measurement.size() != AmbientSize(type_) || !edge.measurement.allFinite() ||
+        edge.information.rows() != TangentSize(type_) ||
+        !IsPositiveSemiDefinite(edge.information, options_.psd_tolerance)) {
+      return Reject("malformed: loop-closure factor " + std::to_string(edge.from) + "->" +
+                    std::to_string(edge.to));
+    }
+  }
+  const std::string problem = ValidateMarginal(package.prior, variables);
+  if (!problem.empty()) return Reject(problem + " (loop-closure prior)");
+  for (size_t i = 0; i < package.variables.size(); ++i) {
+    const Key key = package.variables[i];
+    if (problem_.HasVariable(key)) continue;  // held already: its estimate wins
+    problem_.AddVariable(key, type_, package.values[i]);
+    arrival_step_[key] = package.step;  // dropped with the summary that covers it
+  }
+  // The prior only on variables the device did not hold: on held ones it would count
+  // information the device already has.
+  bool all_new = true;
+  for (const Key key : package.prior.keys) {
+    if (arrival_step_.at(key) != package.step) all_new = false;
+  }
+  if (all_new && !package.prior.empty()) {
+    ceres::CostFunction* cost = MakeMarginalCost(package.prior, options_.prior_rank_threshold);
+    if (cost != nullptr) {
+      loop_closure_priors_[problem_.AddFactor(cost, package.prior.keys)] = package.step;
+    }
+  }
+  for (const Edge& edge : package.edges) TryAddEdge(edge);
+  RetryPendingEdges();
+  UpdateGauge();
+  ++packages_applied_;
   return SummaryOutcome{true, ""};
 }
 

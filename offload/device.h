@@ -60,10 +60,14 @@ class Device {
   StepMessage AddStep(const Step& step);
   // Applies or rejects a summary (DESIGN.md, "Roles").
   SummaryOutcome ApplySummary(const SummaryMessage& summary);
+  // Applies or rejects an early loop-closure package: its variables, factors and
+  // prior are used until a summary covering its step arrives.
+  SummaryOutcome ApplyLoopClosure(const LoopClosurePackage& package);
   // Solves a few iterations and answers the step's new poses.
   StepAnswer Solve(const Step& step);
 
   int summaries_applied() const { return summaries_applied_; }
+  int packages_applied() const { return packages_applied_; }
   int summaries_rejected() const { return summaries_rejected_; }
   const std::map<std::string, int>& rejection_reasons() const { return rejections_; }
   const GraphProblem& problem() const { return problem_; }
@@ -94,6 +98,7 @@ class Device {
   std::unordered_map<std::int64_t, HeldEdge> edges_;  // by edge id
   std::deque<Edge> pending_edges_;
   std::vector<FactorId> priors_;
+  std::map<FactorId, int> loop_closure_priors_;  // factor -> package step
   std::int64_t prior_floats_ = 0;
   int last_summary_step_ = -1;
   Key first_pose_ = 0;
@@ -101,6 +106,7 @@ class Device {
   std::set<Key> fixed_separators_;  // baseline
   int summaries_applied_ = 0;
   int summaries_rejected_ = 0;
+  int packages_applied_ = 0;
   std::map<std::string, int> rejections_;
 };
 

@@ -19,6 +19,7 @@ Status RunExperiment(VariableType type, const std::vector<Step>& steps,
   server_options.policy = configuration.policy;
   server_options.summary_kind = configuration.summary_kind;
   server_options.separator_size = options.separator_size;
+  server_options.early_loop_closure = configuration.early_loop_closure;
   if (configuration.sparsification == "gp") {
     server_options.sparsification = ServerOptions::Sparsification::kGlobalPriors;
   } else if (configuration.sparsification == "clt") {

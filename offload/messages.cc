@@ -27,4 +27,12 @@ std::int64_t SummaryMessage::CountFloats() const {
   return floats;
 }
 
+std::int64_t LoopClosurePackage::CountFloats() const {
+  std::int64_t floats = 0;
+  for (const Edge& edge : edges) floats += EdgeFloats(edge);
+  for (const Eigen::VectorXd& value : values) floats += value.size();
+  const std::int64_t n = prior.TangentDimension();
+  return floats + n * (n + 1) / 2 + n;
+}
+
 }  // namespace csslam

@@ -45,6 +45,20 @@ struct SummaryMessage {
   std::int64_t CountFloats() const;
 };
 
+// Server -> device, sent by the server's front end as soon as a step brings factors
+// that touch variables the device does not hold (loop closures), before its back end
+// optimizes: the factors, the server's estimates of those variables Θlc, and their
+// prior P(Θlc | Zh) (covariance with the separators ignored).
+struct LoopClosurePackage {
+  int step = -1;  // the step that brought the factors
+  std::vector<Edge> edges;
+  std::vector<Key> variables;  // Θlc
+  std::vector<Eigen::VectorXd> values;
+  LinearizedMarginal prior;
+
+  std::int64_t CountFloats() const;
+};
+
 }  // namespace csslam
 
 #endif  // CSSLAM_OFFLOAD_MESSAGES_H_

@@ -26,7 +26,65 @@ Server::Server(VariableType type, const ServerOptions& options)
   CHECK(options_.IsValid(&error)) << error;
 }
 
-void Server::OnStep(const StepMessage& step) { pending_.push_back(step); }
+std::optional<LoopClosurePackage> Server::OnStep(const StepMessage& step) {
+  pending_.push_back(step);
+  if (!options_.early_loop_closure) return std::nullopt;
+  return MakeLoopClosurePackage(step);
+}
+
+std::optional<LoopClosurePackage> Server::MakeLoopClosurePackage(const StepMessage& step) {
+  const std::set<Key> held(step.held.begin(), step.held.end());
+  std::set<Key> lc_variables;
+  LoopClosurePackage package;
+  package.step = step.step;
+  for (const Edge& edge : step.edges) {
+    bool touches_history = false;
+    for (const Key key : {edge.from, edge.to}) {
+      if (held.count(key) == 0 && problem_.HasVariable(key)) {
+        lc_variables.insert(key);
+        touches_history = true;
+      }
+    }
+    if (touches_history) package.edges.push_back(edge);
+  }
+  if (package.edges.empty()) return std::nullopt;
+  // P(Θlc | Zh): the historic factors' Gaussian marginalized onto Θlc alone.
+  std::set<FactorId> zh;
+  std::set<Key> touched;
+  for (const Key key : arrival_order_) {
+    if (held.count(key) > 0) continue;
+    for (const FactorId id : problem_.FactorsOf(key)) {
+      if (zh.insert(id).second) {
+        for (const Key k : problem_.FactorKeys(id)) touched.insert(k);
+      }
+    }
+  }
+  std::vector<Key> eliminate;
+  for (const Key key : touched) {
+    if (lc_variables.count(key) == 0) eliminate.push_back(key);
+  }
+  const Status status =
+      MarginalizeSparse(problem_, std::vector<FactorId>(zh.begin(), zh.end()), eliminate,
+                        std::vector<Key>(lc_variables.begin(), lc_variables.end()),
+                        &package.prior);
+  if (!status.ok()) {
+    LOG(WARNING) << "server: no loop-closure package for step " << step.step << ": "
+                 << status.message();
+    return std::nullopt;
+  }
+  for (const Key key : package.prior.keys) {
+    package.variables.push_back(key);
+    package.values.push_back(problem_.Value(key));
+  }
+  // A constant Θlc (the gauge) has no tangent block in the prior: send its value.
+  for (const Key key : lc_variables) {
+    if (problem_.IsConstant(key)) {
+      package.variables.push_back(key);
+      package.values.push_back(problem_.Value(key));
+    }
+  }
+  return package;
+}
 
 void Server::Integrate(const StepMessage& message) {
   Step step;

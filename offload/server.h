@@ -21,6 +21,7 @@ struct ServerOptions {
   // Sparsify the marginal (+s): none, Global Priors or Chow-Liu tree.
   enum class Sparsification { kNone, kGlobalPriors, kChowLiuTree };
   Sparsification sparsification = Sparsification::kNone;
+  bool early_loop_closure = false;  ///< +lc: front-end loop-closure packages
   int separator_size = 300;    ///< W
   int max_iterations = 20;     ///< Levenberg-Marquardt iterations per cycle
   double function_tolerance = 1e-10;
@@ -46,8 +47,10 @@ class Server {
  public:
   Server(VariableType type, const ServerOptions& options);
 
-  // Caches a step until the next cycle (the front end).
-  void OnStep(const StepMessage& step);
+  // The front end: caches a step until the next cycle and, with early loop closure,
+  // returns at once the package of its factors that touch variables the device does
+  // not hold (none when there are no such factors or their prior cannot be formed).
+  std::optional<LoopClosurePackage> OnStep(const StepMessage& step);
   bool HasPendingSteps() const { return !pending_.empty(); }
   // One back-end cycle: integrate the cached steps, solve, summarize. Returns no
   // summary when nothing was integrated or the marginal failed (see `cycle`).
@@ -59,6 +62,7 @@ class Server {
  private:
   void Integrate(const StepMessage& step);
   Status Summarize(SummaryMessage* summary, ServerCycleSummary* cycle);
+  std::optional<LoopClosurePackage> MakeLoopClosurePackage(const StepMessage& step);
 
   const VariableType type_;
   const ServerOptions options_;
