@@ -247,19 +247,22 @@ Status MarginalizeSparse(const GraphProblem& problem, const std::vector<FactorId
   // rather than L₂₂ keeps the shift above out of the result.
   Eigen::VectorXd pb(n);
   for (int i = 0; i < n; ++i) pb[i] = system.gradient[permutation[i]];
-  Eigen::MatrixXd l21 = Eigen::MatrixXd::Zero(nk, ne);
+  std::vector<Eigen::Triplet<double>> l21_entries;
   for (int j = 0; j < ne; ++j) {
     const double diagonal = lx[lp[j]];
     pb[j] /= diagonal;
     for (int k = lp[j] + 1; k < lp[j] + lnz[j]; ++k) {
       pb[li[k]] -= lx[k] * pb[j];
-      if (li[k] >= ne) l21(li[k] - ne, j) = lx[k];
+      if (li[k] >= ne) l21_entries.emplace_back(li[k] - ne, j, lx[k]);
     }
   }
   marginal->gradient = pb.tail(nk);
-  Eigen::MatrixXd lambda = Eigen::MatrixXd(system.hessian.bottomRightCorner(nk, nk));
-  lambda.selfadjointView<Eigen::Lower>().rankUpdate(l21, -1.0);
-  marginal->information = lambda.selfadjointView<Eigen::Lower>();
+  // L₂₁ is as sparse as the history's ties to the boundary: keep it sparse.
+  Eigen::SparseMatrix<double> l21(nk, ne);
+  l21.setFromTriplets(l21_entries.begin(), l21_entries.end());
+  const Eigen::SparseMatrix<double> l21_l21t = l21 * l21.transpose();
+  marginal->information =
+      Eigen::MatrixXd(system.hessian.bottomRightCorner(nk, nk)) - Eigen::MatrixXd(l21_l21t);
   return Status::Ok();
 }
 

@@ -21,7 +21,9 @@ namespace csslam {
 // Variables the factors touch that are in neither list, or are held constant, are
 // treated as fixed. Sparse: CHOLMOD factors the whole system ordered with the kept
 // variables last (AMD on the eliminated part), so one factorization yields both
-// terms: Λ = L₂₂L₂₂ᵀ, g = L₂₂ y₂ with L y = P b. Fails (with a message) when H_ee is
+// terms: Λ = H_kk − L₂₁L₂₁ᵀ and g = b_k − L₂₁ y₁ with L₁₁ y₁ = P b_e (the kept block
+// is shifted by a multiple of I so that it factors even when Λ is only semi-definite;
+// L₂₁ does not depend on it). Fails (with a message) when H_ee is
 // not positive definite, i.e. some eliminated variable is not determined by the
 // factors given the kept ones.
 Status MarginalizeSparse(const GraphProblem& problem, const std::vector<FactorId>& factors,

@@ -70,6 +70,7 @@ void Device::RemoveVariable(Key key) {
   }
   arrival_step_.erase(key);
   fixed_separators_.erase(key);
+  loop_closure_variables_.erase(key);
 }
 
 void Device::ClearPriors() {
@@ -330,7 +331,7 @@ SummaryOutcome Device::ApplySummary(const SummaryMessage& summary) {
     }
   }
   for (const Key key : problem_.Keys()) {
-    if (separators.count(key) == 0) {
+    if (separators.count(key) == 0 && loop_closure_variables_.count(key) == 0) {
       problem_.SetValue(key, ComposePoses(type_, correction, problem_.Value(key)));
     }
   }
@@ -404,6 +405,7 @@ SummaryOutcome Device::ApplyLoopClosure(const LoopClosurePackage& package) {
     if (problem_.HasVariable(key)) continue;  // held already: its estimate wins
     problem_.AddVariable(key, type_, package.values[i]);
     arrival_step_[key] = package.step;  // dropped with the summary that covers it
+    loop_closure_variables_.insert(key);
   }
   // The prior only on variables the device did not hold: on held ones it would count
   // information the device already has.

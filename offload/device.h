@@ -99,6 +99,7 @@ class Device {
   std::deque<Edge> pending_edges_;
   std::vector<FactorId> priors_;
   std::map<FactorId, int> loop_closure_priors_;  // factor -> package step
+  std::set<Key> loop_closure_variables_;  // values in the server's frame already
   std::int64_t prior_floats_ = 0;
   int last_summary_step_ = -1;
   Key first_pose_ = 0;
