@@ -67,9 +67,20 @@ Status Sparsify(const LinearizedMarginal& m, SparsificationMethod method,
   if (m.information.rows() != n || m.information.cols() != n) {
     return Status::Error("sparsification: information does not match the gradient");
   }
+  if (m.types.size() != m.keys.size()) {
+    return Status::Error("sparsification: keys and types differ in number");
+  }
   const Blocks b = BlockLayout(m);
+  if (b.tangent_offset.back() + b.tangent_size.back() != n ||
+      b.ambient_offset.back() + b.ambient_size.back() != m.linearization_point.size()) {
+    return Status::Error("sparsification: sizes do not match the variables");
+  }
+  if (!m.information.allFinite() || !m.gradient.allFinite()) {
+    return Status::Error("sparsification: non-finite marginal");
+  }
+  const double scale = m.information.diagonal().cwiseAbs().maxCoeff();
+  if (!(scale > 0.0)) return Status::Ok();  // no information: nothing to send
   // Σ = (Λ + εI)⁻¹: a dense inverse of the boundary only, never of the history.
-  const double scale = std::max(m.information.diagonal().cwiseAbs().maxCoeff(), 1e-300);
   const Eigen::MatrixXd regularized =
       m.information + options.relative_regularization * scale *
                           Eigen::MatrixXd::Identity(n, n);
@@ -94,15 +105,20 @@ Status Sparsify(const LinearizedMarginal& m, SparsificationMethod method,
 
   // Chow-Liu: Prim's maximum spanning tree on the Gaussian mutual information
   //   I(i; j) = ½ log(det Σ_ii det Σ_jj / det Σ_{ij}).
-  std::vector<double> log_det(num_blocks);
-  for (int i = 0; i < num_blocks; ++i) {
-    log_det[i] = std::log(block(i, i).determinant());
-  }
+  // Log-determinants from Cholesky factors: sums of logs, no over- or underflow.
+  auto log_det = [](const Eigen::MatrixXd& a) {
+    Eigen::LLT<Eigen::MatrixXd> llt(a);
+    if (llt.info() != Eigen::Success) return std::numeric_limits<double>::quiet_NaN();
+    return 2.0 * llt.matrixLLT().diagonal().array().log().sum();
+  };
+  std::vector<double> block_log_det(num_blocks);
+  for (int i = 0; i < num_blocks; ++i) block_log_det[i] = log_det(block(i, i));
   auto mutual_information = [&](int i, int j) {
     const int si = b.tangent_size[i], sj = b.tangent_size[j];
     Eigen::MatrixXd joint(si + sj, si + sj);
     joint << block(i, i), block(i, j), block(j, i), block(j, j);
-    return 0.5 * (log_det[i] + log_det[j] - std::log(joint.determinant()));
+    const double mi = 0.5 * (block_log_det[i] + block_log_det[j] - log_det(joint));
+    return std::isfinite(mi) ? mi : 0.0;  // degenerate pairs carry no usable MI
   };
   std::vector<bool> in_tree(num_blocks, false);
   std::vector<double> best(num_blocks, -std::numeric_limits<double>::infinity());
@@ -121,7 +137,7 @@ Status Sparsify(const LinearizedMarginal& m, SparsificationMethod method,
     for (int i = 0; i < num_blocks; ++i) {
       if (in_tree[i]) continue;
       const double mi = mutual_information(next, i);
-      if (mi > best[i]) {
+      if (parent[i] < 0 || mi > best[i]) {  // every block gets a parent
         best[i] = mi;
         parent[i] = next;
       }
