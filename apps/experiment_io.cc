@@ -104,7 +104,9 @@ void WriteRunJson(const std::string& config, const RunMetrics& m, JsonWriter* js
       .EndObject();
   json->Field("summaries_sent", m.summaries_sent)
       .Field("summaries_applied", m.summaries_applied)
-      .Field("summaries_rejected", m.summaries_rejected);
+      .Field("summaries_rejected", m.summaries_rejected)
+      .Field("loop_closure_packages_sent", m.packages_sent)
+      .Field("loop_closure_packages_applied", m.packages_applied);
   json->Key("rejection_reasons").BeginObject();
   for (const auto& [reason, count] : m.rejection_reasons) json->Field(reason, count);
   json->EndObject();

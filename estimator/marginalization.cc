@@ -266,6 +266,60 @@ Status MarginalizeSparse(const GraphProblem& problem, const std::vector<FactorId
   return Status::Ok();
 }
 
+Status MarginalizeThroughCovariance(const GraphProblem& problem,
+                                    const std::vector<FactorId>& factors,
+                                    const std::vector<Key>& eliminate,
+                                    const std::vector<Key>& keep,
+                                    LinearizedMarginal* marginal) {
+  LinearSystem system;
+  Status status = Linearize(problem, factors, eliminate, keep, &system);
+  if (!status.ok()) return status;
+  FillMarginalHeader(problem, system, marginal);
+  const int n = static_cast<int>(system.hessian.rows());
+  const int ne = system.eliminated_dimension;
+  const int nk = n - ne;
+  Eigen::SparseMatrix<double> upper = system.hessian.triangularView<Eigen::Upper>();
+  cholmod_sparse a = ViewUpper(upper);
+  Cholmod cholmod;
+  cholmod_common* common = cholmod.common();
+  cholmod.factor() = cholmod_analyze(&a, common);
+  if (cholmod.factor() == nullptr) return Status::Error("marginalization: analysis failed");
+  cholmod_factorize(&a, cholmod.factor(), common);
+  if (common->status != CHOLMOD_OK) {
+    return Status::Error("marginalization: the system is not positive definite");
+  }
+  // Right-hand sides: b, then the unit vectors of the kept tangent coordinates.
+  Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, 1 + nk);
+  rhs.col(0) = system.gradient;
+  for (int i = 0; i < nk; ++i) rhs(ne + i, 1 + i) = 1.0;
+  cholmod_dense b;
+  b.nrow = n;
+  b.ncol = 1 + nk;
+  b.nzmax = rhs.size();
+  b.d = n;
+  b.x = rhs.data();
+  b.z = nullptr;
+  b.xtype = CHOLMOD_REAL;
+  b.dtype = CHOLMOD_DOUBLE;
+  cholmod_dense* x = cholmod_solve(CHOLMOD_A, cholmod.factor(), &b, common);
+  if (x == nullptr) return Status::Error("marginalization: solve failed");
+  const Eigen::Map<const Eigen::MatrixXd> solution(static_cast<const double*>(x->x), n,
+                                                   1 + nk);
+  const Eigen::MatrixXd sigma = solution.block(ne, 1, nk, nk);
+  const Eigen::VectorXd h_inv_b = solution.col(0).tail(nk);
+  cholmod_free_dense(&x, common);
+  const Eigen::MatrixXd symmetric_sigma = 0.5 * (sigma + sigma.transpose());
+  Eigen::LLT<Eigen::MatrixXd> llt(symmetric_sigma);
+  if (llt.info() != Eigen::Success) {
+    return Status::Error("marginalization: marginal covariance is not positive definite");
+  }
+  marginal->information = llt.solve(Eigen::MatrixXd::Identity(nk, nk));
+  marginal->information =
+      (0.5 * (marginal->information + marginal->information.transpose())).eval();
+  marginal->gradient = marginal->information * h_inv_b;
+  return Status::Ok();
+}
+
 Status MarginalizeDense(const GraphProblem& problem, const std::vector<FactorId>& factors,
                         const std::vector<Key>& eliminate, const std::vector<Key>& keep,
                         LinearizedMarginal* marginal) {

@@ -30,6 +30,17 @@ Status MarginalizeSparse(const GraphProblem& problem, const std::vector<FactorId
                          const std::vector<Key>& eliminate, const std::vector<Key>& keep,
                          LinearizedMarginal* marginal);
 
+// The same marginal through the covariance, for a few kept variables of a large,
+// positive-definite system (early loop-closure priors): one CHOLMOD factorization of
+// the whole system, Σ_kk = (H⁻¹)_kk from |k| solves, Λ = Σ_kk⁻¹, g = Λ (H⁻¹ b)_k.
+// Stable where Λ is tiny next to H_kk (an old pose far from the gauge), where the
+// Schur complement loses it to cancellation. Fails unless H is positive definite.
+Status MarginalizeThroughCovariance(const GraphProblem& problem,
+                                    const std::vector<FactorId>& factors,
+                                    const std::vector<Key>& eliminate,
+                                    const std::vector<Key>& keep,
+                                    LinearizedMarginal* marginal);
+
 // The same computed densely (a reference for tests and for the device's small
 // local marginalizations).
 Status MarginalizeDense(const GraphProblem& problem, const std::vector<FactorId>& factors,

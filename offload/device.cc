@@ -370,8 +370,8 @@ SummaryOutcome Device::ApplyLoopClosure(const LoopClosurePackage& package) {
     return Reject("unexpected: loop-closure package for a device without marginals");
   }
   if (package.step <= last_summary_step_) {
-    return Reject("stale: loop-closure package of step " + std::to_string(package.step) +
-                  " is covered by the applied summary");
+    // Covered by a summary that overtook it: nothing wrong, nothing to do.
+    return SummaryOutcome{false, "covered by the applied summary"};
   }
   if (package.variables.size() != package.values.size()) {
     return Reject("malformed: loop-closure package variables and values differ");

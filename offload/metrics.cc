@@ -66,6 +66,8 @@ RunMetrics ComputeMetrics(const SimulationResult& result, const std::vector<Step
     m.message_floats_total += f;
     m.message_floats_max = std::max(m.message_floats_max, f);
   }
+  // Packages are amortized over the summaries, as the paper's +LC rows read.
+  m.message_floats_total += result.summary_floats_packages;
   m.message_floats_mean = result.summary_floats.empty()
                               ? 0.0
                               : static_cast<double>(m.message_floats_total) /
@@ -73,6 +75,8 @@ RunMetrics ComputeMetrics(const SimulationResult& result, const std::vector<Step
   m.device_solve_time_s = Statistic::Of(solve);
   m.device_variables = Statistic::Of(variables);
   m.summaries_sent = result.summaries_sent;
+  m.packages_sent = result.packages_sent;
+  m.packages_applied = result.packages_applied;
   m.summaries_applied = result.summaries_applied;
   m.summaries_rejected = result.summaries_rejected;
   m.rejection_reasons = result.rejection_reasons;

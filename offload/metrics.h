@@ -43,6 +43,8 @@ struct RunMetrics {
   Statistic device_solve_time_s;
   Statistic device_variables;
   int summaries_sent = 0;
+  int packages_sent = 0;
+  int packages_applied = 0;
   int summaries_applied = 0;
   int summaries_rejected = 0;
   std::map<std::string, int> rejection_reasons;

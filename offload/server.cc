@@ -63,15 +63,18 @@ std::optional<LoopClosurePackage> Server::MakeLoopClosurePackage(const StepMessa
   for (const Key key : touched) {
     if (lc_variables.count(key) == 0) eliminate.push_back(key);
   }
-  const Status status =
-      MarginalizeSparse(problem_, std::vector<FactorId>(zh.begin(), zh.end()), eliminate,
-                        std::vector<Key>(lc_variables.begin(), lc_variables.end()),
-                        &package.prior);
+  const Status status = MarginalizeThroughCovariance(
+      problem_, std::vector<FactorId>(zh.begin(), zh.end()), eliminate,
+      std::vector<Key>(lc_variables.begin(), lc_variables.end()), &package.prior);
   if (!status.ok()) {
     LOG(WARNING) << "server: no loop-closure package for step " << step.step << ": "
                  << status.message();
     return std::nullopt;
   }
+  // Centred at the server's estimate: given the separators at theirs, that is where the
+  // history puts Θlc (the server's optimum has zero gradient on every historic
+  // variable); the marginal's own mean would pull Θlc to the history-only optimum.
+  if (!options_.loop_closure_prior_linear_term) package.prior.gradient.setZero();
   for (const Key key : package.prior.keys) {
     package.variables.push_back(key);
     package.values.push_back(problem_.Value(key));

@@ -22,6 +22,9 @@ struct ServerOptions {
   enum class Sparsification { kNone, kGlobalPriors, kChowLiuTree };
   Sparsification sparsification = Sparsification::kNone;
   bool early_loop_closure = false;  ///< +lc: front-end loop-closure packages
+  // Keep the linear term of P(Θlc | Zh) (its mean) instead of centring it at the
+  // server's estimate of Θlc.
+  bool loop_closure_prior_linear_term = false;
   int separator_size = 300;    ///< W
   int max_iterations = 20;     ///< Levenberg-Marquardt iterations per cycle
   double function_tolerance = 1e-10;

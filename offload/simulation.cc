@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <limits>
 #include <optional>
 #include <utility>
 
@@ -41,7 +42,11 @@ SimulationResult RunSimulation(const std::vector<Step>& steps, Device* device,
   // class the threaded runtime uses on its real clock.
   DelayChannel<StepMessage> to_server(options.comm_lag_s);
   DelayChannel<SummaryMessage> to_device(options.comm_lag_s);
+  // Loop-closure packages leave at step arrival, summaries at cycle end: a channel
+  // each keeps both in send order.
+  DelayChannel<LoopClosurePackage> packages_to_device(options.comm_lag_s);
   double server_free_at = 0.0;
+  double pending_since = 0.0;  // arrival of the oldest step the back end has not taken
   const int total = options.max_steps > 0
                         ? std::min<int>(options.max_steps, static_cast<int>(steps.size()))
                         : static_cast<int>(steps.size());
@@ -50,16 +55,27 @@ SimulationResult RunSimulation(const std::vector<Step>& steps, Device* device,
     StepMessage up = device->AddStep(steps[k]);
     if (server != nullptr) to_server.Send(std::move(up), now);
 
-    // Run every server cycle that starts by `now`.
+    // Server events up to `now` in time order: a step reaching the front end (which
+    // may answer at once with a loop-closure package) comes before a cycle starting
+    // at the same instant; a cycle starts when the back end is free and has steps.
     while (server != nullptr) {
-      double start = server_free_at;
-      if (!server->HasPendingSteps()) {
-        const std::optional<double> next = to_server.NextArrival();
-        if (!next.has_value()) break;
-        start = std::max(start, *next);
+      const std::optional<double> arrival = to_server.NextArrival();
+      const double cycle_start = server->HasPendingSteps()
+                                     ? std::max(server_free_at, pending_since)
+                                     : std::numeric_limits<double>::infinity();
+      if (arrival.has_value() && *arrival <= now && *arrival <= cycle_start) {
+        for (const StepMessage& step : to_server.Receive(*arrival)) {
+          if (!server->HasPendingSteps()) pending_since = *arrival;
+          std::optional<LoopClosurePackage> package = server->OnStep(step);
+          if (package.has_value()) {
+            result.summary_floats_packages += package->CountFloats();
+            ++result.packages_sent;
+            packages_to_device.Send(std::move(*package), *arrival);
+          }
+        }
+        continue;
       }
-      if (start > now) break;
-      for (const StepMessage& step : to_server.Receive(start)) server->OnStep(step);
+      if (cycle_start > now) break;
       const auto wall_start = std::chrono::steady_clock::now();
       std::optional<SummaryMessage> summary = server->RunCycle();
       const double measured =
@@ -67,7 +83,7 @@ SimulationResult RunSimulation(const std::vector<Step>& steps, Device* device,
               .count();
       const double duration = options.fixed_server_time ? options.server_time_s : measured;
       result.server_times_s.push_back(duration);
-      server_free_at = start + duration;
+      server_free_at = cycle_start + duration;
       if (summary.has_value()) {
         ++result.summaries_sent;
         result.summary_floats.push_back(summary->CountFloats());
@@ -77,8 +93,13 @@ SimulationResult RunSimulation(const std::vector<Step>& steps, Device* device,
 
     StepRecord record;
     record.time_s = now;
+    // Summaries first: a package they cover is then dropped as stale, one they do
+    // not cover is applied on top of them.
     for (const SummaryMessage& summary : to_device.Receive(now)) {
       if (device->ApplySummary(summary).applied) ++record.summaries_applied_before;
+    }
+    for (const LoopClosurePackage& package : packages_to_device.Receive(now)) {
+      device->ApplyLoopClosure(package);
     }
     record.answer = device->Solve(steps[k]);
     result.max_device_bytes = std::max(result.max_device_bytes, device->EstimatorBytes());
@@ -86,6 +107,7 @@ SimulationResult RunSimulation(const std::vector<Step>& steps, Device* device,
     if (progress) progress(k, total);
   }
   result.summaries_applied = device->summaries_applied();
+  result.packages_applied = device->packages_applied();
   result.summaries_rejected = device->summaries_rejected();
   result.rejection_reasons = device->rejection_reasons();
   if (server != nullptr) {

@@ -36,6 +36,9 @@ struct SimulationResult {
   std::vector<double> server_times_s;          ///< per cycle
   std::vector<std::int64_t> summary_floats;    ///< per summary sent
   int summaries_sent = 0;
+  int packages_sent = 0;                        ///< early loop-closure packages
+  int packages_applied = 0;
+  std::int64_t summary_floats_packages = 0;     ///< floats of all packages
   int summaries_applied = 0;
   int summaries_rejected = 0;
   std::map<std::string, int> rejection_reasons;

@@ -43,15 +43,31 @@ struct ServerThreadResult {
   std::vector<double> server_times_s;
   std::vector<std::int64_t> summary_floats;
   int summaries_sent = 0;
+  int packages_sent = 0;
+  std::int64_t package_floats = 0;
+};
+
+// The link: one channel per direction and kind. Packages get their own down channel,
+// as in RunSimulation, so each kind stays in send order.
+struct Link {
+  explicit Link(double lag_s) : to_server(lag_s), to_device(lag_s), packages(lag_s) {}
+  void Close() {
+    to_server.Close();
+    to_device.Close();
+    packages.Close();
+  }
+  DelayChannel<StepMessage> to_server;
+  DelayChannel<SummaryMessage> to_device;
+  DelayChannel<LoopClosurePackage> packages;
 };
 
 // A bound on every wait without a known wake-up time, so a missed notification can
 // never hang the runtime (Close() notifies, this is only a safety net).
 constexpr std::chrono::milliseconds kMaxIdleWait(100);
 
-void ServeLoop(Server* server, DelayChannel<StepMessage>* up,
-               DelayChannel<SummaryMessage>* down, const VirtualClock& clock,
+void ServeLoop(Server* server, Link* link, const VirtualClock& clock,
                ServerThreadResult* out) {
+  DelayChannel<StepMessage>* up = &link->to_server;
   while (!up->closed()) {
     const std::optional<double> next = up->NextArrival();
     if (!next.has_value()) {
@@ -63,7 +79,17 @@ void ServeLoop(Server* server, DelayChannel<StepMessage>* up,
     if (up->WaitForClose(clock.At(*next))) break;
     std::vector<StepMessage> arrived = up->Receive(clock.Now());
     if (arrived.empty()) continue;
-    for (const StepMessage& step : arrived) server->OnStep(step);
+    // The front end answers a loop closure at once. Server is single-threaded, so
+    // unlike RunSimulation's front end (which runs at step arrival even while the
+    // back end is busy) it runs between cycles here: a package can wait one cycle.
+    for (const StepMessage& step : arrived) {
+      std::optional<LoopClosurePackage> package = server->OnStep(step);
+      if (package.has_value()) {
+        ++out->packages_sent;
+        out->package_floats += package->CountFloats();
+        link->packages.Send(std::move(*package), clock.Now());
+      }
+    }
     const auto wall_start = SteadyClock::now();
     std::optional<SummaryMessage> summary = server->RunCycle();
     out->server_times_s.push_back(
@@ -71,7 +97,7 @@ void ServeLoop(Server* server, DelayChannel<StepMessage>* up,
     if (summary.has_value()) {
       ++out->summaries_sent;
       out->summary_floats.push_back(summary->CountFloats());
-      down->Send(std::move(*summary), clock.Now());
+      link->to_device.Send(std::move(*summary), clock.Now());
     }
   }
 }
@@ -81,22 +107,19 @@ void ServeLoop(Server* server, DelayChannel<StepMessage>* up,
 // destroyed and the server thread never outlives the objects it uses.
 class ServerThreadGuard {
  public:
-  ServerThreadGuard(DelayChannel<StepMessage>* up, DelayChannel<SummaryMessage>* down)
-      : up_(up), down_(down) {}
+  explicit ServerThreadGuard(Link* link) : link_(link) {}
   ~ServerThreadGuard() { Stop(); }
   ServerThreadGuard(const ServerThreadGuard&) = delete;
   ServerThreadGuard& operator=(const ServerThreadGuard&) = delete;
 
   void Start(std::thread thread) { thread_ = std::move(thread); }
   void Stop() {
-    up_->Close();
-    down_->Close();
+    link_->Close();
     if (thread_.joinable()) thread_.join();
   }
 
  private:
-  DelayChannel<StepMessage>* up_;
-  DelayChannel<SummaryMessage>* down_;
+  Link* link_;
   std::thread thread_;
 };
 
@@ -131,14 +154,12 @@ SimulationResult RunThreaded(const std::vector<Step>& steps, Device* device,
   const int total = options.max_steps > 0
                         ? std::min<int>(options.max_steps, static_cast<int>(steps.size()))
                         : static_cast<int>(steps.size());
-  DelayChannel<StepMessage> to_server(options.comm_lag_s);
-  DelayChannel<SummaryMessage> to_device(options.comm_lag_s);
+  Link link(options.comm_lag_s);
   ServerThreadResult server_result;
   const VirtualClock clock(options.realtime_factor);
-  ServerThreadGuard guard(&to_server, &to_device);
+  ServerThreadGuard guard(&link);
   if (server != nullptr) {
-    guard.Start(std::thread(ServeLoop, server, &to_server, &to_device, std::cref(clock),
-                            &server_result));
+    guard.Start(std::thread(ServeLoop, server, &link, std::cref(clock), &server_result));
   }
 
   for (int k = 0; k < total; ++k) {
@@ -148,9 +169,15 @@ SimulationResult RunThreaded(const std::vector<Step>& steps, Device* device,
     StepRecord record;
     record.time_s = clock.Now();
     StepMessage up = device->AddStep(steps[k]);
-    if (server != nullptr) to_server.Send(std::move(up), record.time_s);
-    for (const SummaryMessage& summary : to_device.Receive(clock.Now())) {
+    if (server != nullptr) link.to_server.Send(std::move(up), record.time_s);
+    // Summaries first, then packages, as RunSimulation: a package a summary covers
+    // is then dropped as stale.
+    const double receive_time = clock.Now();
+    for (const SummaryMessage& summary : link.to_device.Receive(receive_time)) {
       if (device->ApplySummary(summary).applied) ++record.summaries_applied_before;
+    }
+    for (const LoopClosurePackage& package : link.packages.Receive(receive_time)) {
+      device->ApplyLoopClosure(package);
     }
     record.answer = device->Solve(steps[k]);
     result.max_device_bytes = std::max(result.max_device_bytes, device->EstimatorBytes());
@@ -162,7 +189,10 @@ SimulationResult RunThreaded(const std::vector<Step>& steps, Device* device,
   result.server_times_s = std::move(server_result.server_times_s);
   result.summary_floats = std::move(server_result.summary_floats);
   result.summaries_sent = server_result.summaries_sent;
+  result.packages_sent = server_result.packages_sent;
+  result.summary_floats_packages = server_result.package_floats;
   result.summaries_applied = device->summaries_applied();
+  result.packages_applied = device->packages_applied();
   result.summaries_rejected = device->summaries_rejected();
   result.rejection_reasons = device->rejection_reasons();
   if (server != nullptr) {
