@@ -16,3 +16,6 @@ csslam_test(device_test DEPS csslam::device csslam::server)
 csslam_test(m3500_exactness_test DEPS csslam::offload)
 csslam_test(threaded_runtime_test DEPS csslam::offload)
 csslam_test(sparsification_test DEPS csslam::estimator)
+add_test(NAME install_consumer_test
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install_consumer_test.sh ${PROJECT_BINARY_DIR}
+          ${PROJECT_SOURCE_DIR})

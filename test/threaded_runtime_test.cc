@@ -184,6 +184,25 @@ TEST(ThreadedRuntimeTest, TemporalAnswersEveryStepAndBeatsFixedLag) {
       << fixed_lag_metrics.translation_error_m.mean << " m";
 }
 
+TEST(ThreadedRuntimeTest, ForwardsEarlyLoopClosurePackages) {
+  const Scenario s = MakeScenario();
+  Device device(s.graph.pose_type(), TemporalDevice());
+  ServerOptions server_options;
+  server_options.separator_size = 20;
+  server_options.early_loop_closure = true;
+  Server server(s.graph.pose_type(), server_options);
+  ThreadedRuntimeOptions options;
+  options.realtime_factor = 10.0;
+  const SimulationResult result = RunThreaded(s.steps, &device, &server, options, {});
+  EXPECT_EQ(result.steps.size(), s.steps.size());
+  EXPECT_GT(result.packages_sent, 0);
+  EXPECT_GT(result.packages_applied, 0);  // not all overtaken by their summaries
+  EXPECT_LE(result.packages_applied, result.packages_sent);
+  EXPECT_GT(result.summary_floats_packages, 0);
+  EXPECT_GT(result.summaries_applied, 0);
+  EXPECT_EQ(result.summaries_rejected, 0);
+}
+
 TEST(ThreadedRuntimeTest, WithoutAServerItIsAFixedLagSmoother) {
   const Scenario s = MakeScenario();
   DeviceOptions device_options;
