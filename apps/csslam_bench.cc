@@ -38,6 +38,9 @@ DEFINE_string(output_csv, "", "write the table here as CSV");
 DEFINE_string(plot_dir, "",
               "write per-step trajectories, sweep CSVs and (with python3-matplotlib) PNG "
               "plots here");
+DEFINE_string(snapshot_steps, "120,240,349",
+              "steps at which the device window and server map are saved for the map plot "
+              "(with --plot_dir)");
 DEFINE_string(cache_dir, "", "pseudo-ground-truth cache (default ~/.cache/csslam)");
 
 namespace csslam {
@@ -100,6 +103,11 @@ int Run() {
   options.server_iterations = FLAGS_server_iterations;
   options.simulation.step_period_s = FLAGS_step_period_s;
   options.simulation.comm_lag_s = FLAGS_comm_lag_s;
+  if (!FLAGS_plot_dir.empty()) {
+    for (const std::string& step : Split(FLAGS_snapshot_steps)) {
+      options.simulation.snapshot_steps.push_back(std::atoi(step.c_str()));
+    }
+  }
   Status status = ParseServerTime(FLAGS_server_time, &options.simulation.fixed_server_time,
                                   &options.simulation.server_time_s);
   if (!status.ok()) {
@@ -142,6 +150,9 @@ int Run() {
     if (!FLAGS_plot_dir.empty()) {
       status = WriteTrajectories(FLAGS_plot_dir, configs[i], dataset.graph.pose_type(),
                                  FLAGS_step_period_s, row.metrics, result.server_estimate);
+      if (status.ok()) {
+        status = WriteSnapshots(FLAGS_plot_dir, configs[i], dataset.graph.pose_type(), result);
+      }
       if (!status.ok()) {
         std::cerr << "csslam_bench: " << status.message() << "\n";
         return 1;

@@ -23,6 +23,10 @@ DEFINE_int32(device_iterations, 10, "device Levenberg-Marquardt iterations per s
 DEFINE_int32(server_iterations, 20, "server Levenberg-Marquardt iterations per cycle");
 DEFINE_double(server_function_tolerance, 1e-10,
               "server solver's relative cost-change tolerance per cycle");
+DEFINE_bool(marginal_linear_term, true,
+            "ablation: false drops the marginal's linear term g from summaries");
+DEFINE_bool(sparse_linear_term, true,
+            "ablation: false centres sparsified pieces at the server's estimate");
 DEFINE_string(output_json, "", "write the metrics here (JSON contract)");
 DEFINE_string(trajectory_dir, "",
               "write per-step CSV and TUM trajectories (device, ground truth, server) here");
@@ -45,6 +49,8 @@ int Run() {
   options.device_iterations = FLAGS_device_iterations;
   options.server_iterations = FLAGS_server_iterations;
   options.server_function_tolerance = FLAGS_server_function_tolerance;
+  options.include_linear_term = FLAGS_marginal_linear_term;
+  options.sparse_linear_term = FLAGS_sparse_linear_term;
   options.simulation.step_period_s = FLAGS_step_period_s;
   options.simulation.comm_lag_s = FLAGS_comm_lag_s;
   status = ParseServerTime(FLAGS_server_time, &options.simulation.fixed_server_time,
@@ -108,7 +114,7 @@ int Run() {
     for (const char* flag :
          {"config", "separator_size", "poses_per_step", "step_period_s", "comm_lag_s",
           "server_time", "max_steps", "device_iterations", "server_iterations",
-          "server_function_tolerance"}) {
+          "server_function_tolerance", "marginal_linear_term", "sparse_linear_term"}) {
       json.Field(flag, gflags::GetCommandLineFlagInfoOrDie(flag).current_value);
     }
     json.EndObject();

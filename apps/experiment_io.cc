@@ -6,6 +6,7 @@
 #include <iomanip>
 
 #include "datasets/g2o_io.h"
+#include "datasets/pose_ops.h"
 #include "datasets/step_stream.h"
 #include "datasets/tum_io.h"
 
@@ -152,6 +153,33 @@ Status WriteTrajectories(const std::string& dir, const std::string& config,
   if (!s.ok()) return s;
   if (!server.empty()) s = WriteTum(base + "_server.tum", type, server);
   return s;
+}
+
+Status WriteSnapshots(const std::string& dir, const std::string& config, VariableType type,
+                      const SimulationResult& result) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) return Status::Error("cannot create " + dir + ": " + ec.message());
+  for (const StepRecord& record : result.steps) {
+    if (record.device_window.empty()) continue;
+    const std::string base = (std::filesystem::path(dir) /
+                              (config + "_snapshot_" + std::to_string(record.answer.step)))
+                                 .string();
+    for (const auto& [suffix, values] :
+         {std::pair<const char*, const std::map<Key, Eigen::VectorXd>*>{
+              "_device.csv", &record.device_window},
+          {"_server.csv", &record.server_estimate}}) {
+      std::ofstream out(base + suffix);
+      if (!out) return Status::Error("cannot write " + base + suffix);
+      out << "key,x,y,z\n";
+      for (const auto& [key, value] : *values) {
+        const Eigen::VectorXd t = Translation(type, value);
+        out << key << "," << t[0] << "," << t[1] << "," << (t.size() > 2 ? t[2] : 0.0)
+            << "\n";
+      }
+    }
+  }
+  return Status::Ok();
 }
 
 }  // namespace csslam

@@ -10,6 +10,7 @@
 #include "datasets/status.h"
 #include "estimator/pseudo_ground_truth.h"
 #include "offload/metrics.h"
+#include "offload/simulation.h"
 
 namespace csslam {
 
@@ -37,6 +38,11 @@ void WriteRunJson(const std::string& config, const RunMetrics& metrics, JsonWrit
 Status WriteTrajectories(const std::string& dir, const std::string& config,
                          VariableType type, double step_period_s, const RunMetrics& metrics,
                          const std::map<Key, Eigen::VectorXd>& server_estimate);
+
+// For each snapshot step K: CONFIG_snapshot_K_device.csv (the device's window) and
+// CONFIG_snapshot_K_server.csv (the server's estimate), lines "key,x,y,z".
+Status WriteSnapshots(const std::string& dir, const std::string& config, VariableType type,
+                      const SimulationResult& result);
 
 }  // namespace csslam
 

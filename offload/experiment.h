@@ -19,6 +19,7 @@ struct ExperimentOptions {
   int server_iterations = 20;
   double server_function_tolerance = 1e-10;
   bool include_linear_term = true;  ///< ablation: false drops g from summaries
+  bool sparse_linear_term = true;   ///< ablation: false centres sparse pieces at x̄
   SimulationOptions simulation;
 };
 

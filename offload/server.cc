@@ -218,6 +218,9 @@ Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
   const Status sparsified = Sparsify(summary->marginal, method, SparsificationOptions(),
                                      &summary->sparse_priors);
   summary->marginal = LinearizedMarginal();
+  if (!options_.sparse_linear_term) {
+    for (LinearizedMarginal& piece : summary->sparse_priors) piece.gradient.setZero();
+  }
   return sparsified;
 }
 

@@ -31,6 +31,9 @@ struct ServerOptions {
   // Ablation only: drop the marginal's linear term g (a prior centred at x̄ then
   // counts the separator and new factors' pull twice; DESIGN.md, "Summaries").
   bool include_linear_term = true;
+  // Ablation: sparsified pieces without linear terms (centred at x̄) rather than
+  // with the marginal's gradient.
+  bool sparse_linear_term = true;
 
   bool IsValid(std::string* error) const;
 };

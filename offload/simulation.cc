@@ -102,6 +102,17 @@ SimulationResult RunSimulation(const std::vector<Step>& steps, Device* device,
       device->ApplyLoopClosure(package);
     }
     record.answer = device->Solve(steps[k]);
+    if (std::find(options.snapshot_steps.begin(), options.snapshot_steps.end(), k) !=
+        options.snapshot_steps.end()) {
+      for (const Key key : device->problem().Keys()) {
+        record.device_window[key] = device->problem().Value(key);
+      }
+      if (server != nullptr) {
+        for (const Key key : server->problem().Keys()) {
+          record.server_estimate[key] = server->problem().Value(key);
+        }
+      }
+    }
     result.max_device_bytes = std::max(result.max_device_bytes, device->EstimatorBytes());
     result.steps.push_back(std::move(record));
     if (progress) progress(k, total);

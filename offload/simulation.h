@@ -21,6 +21,9 @@ struct SimulationOptions {
   bool fixed_server_time = false;
   double server_time_s = 0.0;
   int max_steps = 0;             ///< 0: all steps
+  // Steps at which the device's window and the server's estimate are recorded (for
+  // the map figure).
+  std::vector<int> snapshot_steps;
 
   bool IsValid(std::string* error) const;
 };
@@ -29,6 +32,9 @@ struct StepRecord {
   StepAnswer answer;
   double time_s = 0.0;
   int summaries_applied_before = 0;  ///< summaries applied at this step
+  // At snapshot steps: every device variable, and the server's estimate.
+  std::map<Key, Eigen::VectorXd> device_window;
+  std::map<Key, Eigen::VectorXd> server_estimate;
 };
 
 struct SimulationResult {
