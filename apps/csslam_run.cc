@@ -27,6 +27,10 @@ DEFINE_bool(marginal_linear_term, true,
             "ablation: false drops the marginal's linear term g from summaries");
 DEFINE_bool(sparse_linear_term, true,
             "ablation: false centres sparsified pieces at the server's estimate");
+DEFINE_string(runtime, "simulated",
+              "simulated (virtual clock, deterministic) or threaded (two threads, real "
+              "clock, measured server time)");
+DEFINE_double(realtime_factor, 1.0, "threaded runtime: replay speed-up over real time");
 DEFINE_string(output_json, "", "write the metrics here (JSON contract)");
 DEFINE_string(trajectory_dir, "",
               "write per-step CSV and TUM trajectories (device, ground truth, server) here");
@@ -53,6 +57,13 @@ int Run() {
   options.sparse_linear_term = FLAGS_sparse_linear_term;
   options.simulation.step_period_s = FLAGS_step_period_s;
   options.simulation.comm_lag_s = FLAGS_comm_lag_s;
+  if (FLAGS_runtime != "simulated" && FLAGS_runtime != "threaded") {
+    std::cerr << "csslam_run: --runtime must be simulated or threaded, got '" << FLAGS_runtime
+              << "'\n";
+    return 2;
+  }
+  options.threaded = FLAGS_runtime == "threaded";
+  options.realtime_factor = FLAGS_realtime_factor;
   status = ParseServerTime(FLAGS_server_time, &options.simulation.fixed_server_time,
                            &options.simulation.server_time_s);
   if (!status.ok()) {
@@ -114,7 +125,8 @@ int Run() {
     for (const char* flag :
          {"config", "separator_size", "poses_per_step", "step_period_s", "comm_lag_s",
           "server_time", "max_steps", "device_iterations", "server_iterations",
-          "server_function_tolerance", "marginal_linear_term", "sparse_linear_term"}) {
+          "server_function_tolerance", "marginal_linear_term", "sparse_linear_term",
+          "runtime", "realtime_factor"}) {
       json.Field(flag, gflags::GetCommandLineFlagInfoOrDie(flag).current_value);
     }
     json.EndObject();

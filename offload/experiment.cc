@@ -2,6 +2,8 @@
 
 #include <memory>
 
+#include "offload/threaded_runtime.h"
+
 namespace csslam {
 
 Status RunExperiment(VariableType type, const std::vector<Step>& steps,
@@ -39,7 +41,17 @@ Status RunExperiment(VariableType type, const std::vector<Step>& steps,
   Device device(type, device_options);
   std::unique_ptr<Server> server;
   if (configuration.uses_server) server = std::make_unique<Server>(type, server_options);
-  *result = RunSimulation(steps, &device, server.get(), options.simulation, progress);
+  if (options.threaded) {
+    ThreadedRuntimeOptions threaded;
+    threaded.step_period_s = options.simulation.step_period_s;
+    threaded.comm_lag_s = options.simulation.comm_lag_s;
+    threaded.realtime_factor = options.realtime_factor;
+    threaded.max_steps = options.simulation.max_steps;
+    if (!threaded.IsValid(&error)) return Status::Error(error);
+    *result = RunThreaded(steps, &device, server.get(), threaded, progress);
+  } else {
+    *result = RunSimulation(steps, &device, server.get(), options.simulation, progress);
+  }
   *metrics = ComputeMetrics(*result, steps, ground_truth);
   return Status::Ok();
 }

@@ -21,6 +21,10 @@ struct ExperimentOptions {
   bool include_linear_term = true;  ///< ablation: false drops g from summaries
   bool sparse_linear_term = true;   ///< ablation: false centres sparse pieces at x̄
   SimulationOptions simulation;
+  // The two-thread runtime with a real clock instead of the simulated one (its
+  // server time is always measured; simulation.fixed_server_time is ignored).
+  bool threaded = false;
+  double realtime_factor = 1.0;  ///< threaded: virtual seconds per real second
 };
 
 // One configuration on one dataset in the simulated runtime, scored against the
