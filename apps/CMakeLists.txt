@@ -1,7 +1,7 @@
 csslam_app(csslam_batch SOURCES csslam_batch.cc DEPS csslam::estimator)
 csslam_app(csslam_generate SOURCES csslam_generate.cc DEPS csslam::datasets)
 add_library(csslam_experiment_io STATIC experiment_io.cc)
-target_link_libraries(csslam_experiment_io PUBLIC csslam::offload)
+target_link_libraries(csslam_experiment_io PUBLIC csslam::offload gflags)
 target_compile_options(csslam_experiment_io PRIVATE -Wall -Wextra)
 csslam_app(csslam_run SOURCES csslam_run.cc DEPS csslam_experiment_io)
 csslam_app(csslam_bench SOURCES csslam_bench.cc DEPS csslam_experiment_io)

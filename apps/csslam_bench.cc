@@ -182,22 +182,13 @@ int Run() {
     }
   }
   if (!FLAGS_output_json.empty()) {
-    std::ofstream out(FLAGS_output_json);
-    JsonWriter json(&out);
-    json.BeginObject()
-        .Field("dataset", FLAGS_dataset)
-        .Field("poses", dataset.graph.NumPoses())
-        .Field("steps", static_cast<int>(dataset.steps.size()));
-    json.Key("settings").BeginObject();
-    for (const char* flag : {"configs", "separator_size", "poses_per_step", "step_period_s",
-                             "comm_lag_s", "server_time", "max_steps", "device_iterations",
-                             "server_iterations"}) {
-      json.Field(flag, gflags::GetCommandLineFlagInfoOrDie(flag).current_value);
+    std::vector<std::pair<std::string, const RunMetrics*>> runs;
+    for (const Row& row : rows) runs.emplace_back(row.config, &row.metrics);
+    status = WriteExperimentJson(FLAGS_output_json, FLAGS_dataset, dataset, runs);
+    if (!status.ok()) {
+      std::cerr << "csslam_bench: " << status.message() << "\n";
+      return 1;
     }
-    json.EndObject().Key("runs").BeginArray();
-    for (const Row& row : rows) WriteRunJson(row.config, row.metrics, &json);
-    json.EndArray().EndObject();
-    out << "\n";
   }
 
   // Sweeps: error against separator size, and against link lag.

@@ -111,29 +111,12 @@ int Run() {
     }
   }
   if (!FLAGS_output_json.empty()) {
-    std::ofstream out(FLAGS_output_json);
-    if (!out) {
-      std::cerr << "csslam_run: cannot open " << FLAGS_output_json << "\n";
+    status = WriteExperimentJson(FLAGS_output_json, FLAGS_dataset, dataset,
+                                 {{FLAGS_config, &metrics}});
+    if (!status.ok()) {
+      std::cerr << "csslam_run: " << status.message() << "\n";
       return 1;
     }
-    JsonWriter json(&out);
-    json.BeginObject()
-        .Field("dataset", FLAGS_dataset)
-        .Field("poses", dataset.graph.NumPoses())
-        .Field("steps", static_cast<int>(dataset.steps.size()));
-    json.Key("settings").BeginObject();
-    for (const char* flag :
-         {"config", "separator_size", "poses_per_step", "step_period_s", "comm_lag_s",
-          "server_time", "max_steps", "device_iterations", "server_iterations",
-          "server_function_tolerance", "marginal_linear_term", "sparse_linear_term",
-          "runtime", "realtime_factor"}) {
-      json.Field(flag, gflags::GetCommandLineFlagInfoOrDie(flag).current_value);
-    }
-    json.EndObject();
-    json.Key("runs").BeginArray();
-    WriteRunJson(FLAGS_config, metrics, &json);
-    json.EndArray().EndObject();
-    out << "\n";
   }
   return 0;
 }

@@ -5,6 +5,8 @@
 #include <fstream>
 #include <iomanip>
 
+#include <gflags/gflags.h>
+
 #include "datasets/g2o_io.h"
 #include "datasets/pose_ops.h"
 #include "datasets/step_stream.h"
@@ -85,6 +87,32 @@ void WriteStatistic(const std::string& key, const Statistic& s, JsonWriter* json
 }
 
 }  // namespace
+
+Status WriteExperimentJson(const std::string& path, const std::string& dataset_path,
+                           const LoadedDataset& dataset,
+                           const std::vector<std::pair<std::string, const RunMetrics*>>& runs) {
+  std::ofstream out(path);
+  if (!out) return Status::Error("cannot open " + path + " for writing");
+  JsonWriter json(&out);
+  json.BeginObject()
+      .Field("dataset", dataset_path)
+      .Field("poses", dataset.graph.NumPoses())
+      .Field("steps", static_cast<int>(dataset.steps.size()));
+  json.Key("settings").BeginObject();
+  std::vector<gflags::CommandLineFlagInfo> flags;
+  gflags::GetAllFlags(&flags);
+  for (const gflags::CommandLineFlagInfo& flag : flags) {
+    if (flag.filename.find("apps/") == std::string::npos) continue;  // the tool's own
+    json.Field(flag.name, flag.current_value);
+  }
+  json.EndObject().Key("runs").BeginArray();
+  for (const auto& [config, metrics] : runs) WriteRunJson(config, *metrics, &json);
+  json.EndArray().EndObject();
+  out << "\n";
+  out.close();
+  if (!out) return Status::Error("error writing " + path);
+  return Status::Ok();
+}
 
 void WriteRunJson(const std::string& config, const RunMetrics& m, JsonWriter* json) {
   json->BeginObject().Field("config", config);

@@ -30,6 +30,12 @@ Status ParseServerTime(const std::string& text, bool* fixed, double* seconds);
 // The default pseudo-ground-truth cache: $XDG_CACHE_HOME/csslam or ~/.cache/csslam.
 std::string DefaultCacheDir();
 
+// The JSON contract of csslam_run and csslam_bench: dataset, poses, steps, every flag
+// the tool defines (its own, not gflags' or glog's) under "settings", and the runs.
+Status WriteExperimentJson(const std::string& path, const std::string& dataset_path,
+                           const LoadedDataset& dataset,
+                           const std::vector<std::pair<std::string, const RunMetrics*>>& runs);
+
 // One entry of the JSON contract's "runs" array.
 void WriteRunJson(const std::string& config, const RunMetrics& metrics, JsonWriter* json);
 

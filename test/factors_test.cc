@@ -13,22 +13,10 @@
 #include "factors/pose_manifolds.h"
 #include "factors/pose_math.h"
 #include "test/numeric_jacobian.h"
+#include "test/random_pose.h"
 
 namespace csslam {
 namespace {
-
-Eigen::VectorXd RandomPose(VariableType type, std::mt19937* rng, double scale = 3.0) {
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  Eigen::VectorXd p(AmbientSize(type));
-  if (type == VariableType::kPose2) {
-    p << scale * u(*rng), scale * u(*rng), 2.5 * u(*rng);
-  } else {
-    Eigen::Quaterniond q(u(*rng), u(*rng), u(*rng), u(*rng));
-    q.normalize();
-    p << scale * u(*rng), scale * u(*rng), scale * u(*rng), q.x(), q.y(), q.z(), q.w();
-  }
-  return p;
-}
 
 Eigen::MatrixXd RandomInformation(int n, std::mt19937* rng) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);

@@ -11,6 +11,7 @@
 #include "factors/linear_prior_cost.h"
 #include "factors/pose_manifolds.h"
 #include "test/numeric_jacobian.h"
+#include "test/random_pose.h"
 
 namespace csslam {
 namespace {
@@ -24,19 +25,6 @@ struct Fixture {
   Eigen::VectorXd r0;
   int tangent = 0;
 };
-
-Eigen::VectorXd RandomPose(VariableType type, std::mt19937* rng) {
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  Eigen::VectorXd p(AmbientSize(type));
-  if (type == VariableType::kPose2) {
-    p << 3 * u(*rng), 3 * u(*rng), 2.5 * u(*rng);
-  } else {
-    Eigen::Quaterniond q(u(*rng), u(*rng), u(*rng), u(*rng));
-    q.normalize();
-    p << 3 * u(*rng), 3 * u(*rng), 3 * u(*rng), q.x(), q.y(), q.z(), q.w();
-  }
-  return p;
-}
 
 // A prior over `num_blocks` blocks with information of rank `rank` (<= tangent) and a
 // gradient in its range; R and r₀ from the eigen-decomposition, as a marginal's are.

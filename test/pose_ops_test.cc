@@ -4,22 +4,10 @@
 
 #include "datasets/pose_ops.h"
 #include "factors/pose_math.h"
+#include "test/random_pose.h"
 
 namespace csslam {
 namespace {
-
-Eigen::VectorXd RandomPose(VariableType type, std::mt19937* rng) {
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  Eigen::VectorXd p(AmbientSize(type));
-  if (type == VariableType::kPose2) {
-    p << 3 * u(*rng), 3 * u(*rng), 3 * u(*rng);
-  } else {
-    Eigen::Quaterniond q(u(*rng), u(*rng), u(*rng), u(*rng));
-    q.normalize();
-    p << 3 * u(*rng), 3 * u(*rng), 3 * u(*rng), q.x(), q.y(), q.z(), q.w();
-  }
-  return p;
-}
 
 // Homogeneous matrix of a pose: an independent route to composition.
 Eigen::Matrix4d ToMatrix(VariableType type, const Eigen::VectorXd& p) {

@@ -33,6 +33,7 @@
 #include "estimator/marginalization.h"
 #include "factors/pose_manifolds.h"
 #include "factors/variable_type.h"
+#include "test/random_pose.h"
 
 namespace csslam {
 namespace {
@@ -76,20 +77,6 @@ Layout MakeLayout(const std::vector<VariableType>& types) {
   return l;
 }
 
-Eigen::VectorXd RandomPose(VariableType type, std::mt19937* rng) {
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  if (type == VariableType::kPose2) {
-    Eigen::VectorXd p(3);
-    p << 5 * u(*rng), 5 * u(*rng), 3.0 * u(*rng);
-    return p;
-  }
-  Eigen::Quaterniond q(u(*rng), u(*rng), u(*rng), u(*rng));
-  q.normalize();
-  Eigen::VectorXd p(7);
-  p << 5 * u(*rng), 5 * u(*rng), 5 * u(*rng), q.x(), q.y(), q.z(), q.w();
-  return p;
-}
-
 Eigen::MatrixXd RandomMatrix(int rows, int cols, std::mt19937* rng) {
   std::normal_distribution<double> n(0.0, 1.0);
   return Eigen::MatrixXd::NullaryExpr(rows, cols, [&] { return n(*rng); });
@@ -113,7 +100,7 @@ LinearizedMarginal MakeMarginal(const std::vector<VariableType>& types,
   for (size_t i = 0; i < types.size(); ++i) {
     m.keys.push_back(100 + 7 * static_cast<Key>(i));
     m.linearization_point.segment(l.ambient_offset[i], l.ambient_size[i]) =
-        RandomPose(types[i], rng);
+        RandomPose(types[i], rng, 5.0);
   }
   m.information = lambda;
   m.gradient = g;
