@@ -37,7 +37,11 @@ Device::Device(VariableType type, const DeviceOptions& options)
     : type_(type), options_(options) {
   std::string error;
   CHECK(options_.IsValid(&error)) << error;
-  if (options_.max_variables == 0) options_.max_variables = 2 * options_.window_size;
+  if (options_.max_variables == 0) {
+    options_.max_variables = options_.mode == DeviceOptions::Mode::kFixedLag
+                                 ? options_.window_size
+                                 : 3 * options_.window_size;
+  }
 }
 
 bool Device::TryAddEdge(const Edge& edge) {
@@ -128,7 +132,10 @@ void Device::MarginalizeOldest() {
   std::vector<std::pair<int, Key>> by_age;
   for (const auto& [key, step] : arrival_step_) by_age.emplace_back(step, key);
   std::sort(by_age.begin(), by_age.end());
-  const int excess = problem_.NumVariables() - options_.window_size;
+  const int target = options_.mode == DeviceOptions::Mode::kFixedLag
+                         ? options_.max_variables
+                         : std::max(options_.window_size, options_.max_variables * 9 / 10);
+  const int excess = problem_.NumVariables() - target;
   std::vector<Key> oldest;
   std::set<Key> oldest_set;
   for (int i = 0; i < excess && i < static_cast<int>(by_age.size()); ++i) {

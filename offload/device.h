@@ -23,9 +23,13 @@ struct DeviceOptions {
     kMarginal,  ///< summaries carry the dense marginal of the history
   };
   Mode mode = Mode::kMarginal;
-  int window_size = 300;          ///< poses kept by local marginalization
-  // Above this many variables the oldest are marginalized locally down to
-  // window_size (fixed-lag behaviour when summaries stop). 0: 2 * window_size.
+  int window_size = 300;          ///< W: the fixed-lag smoother's window
+  // The memory bound: above this many variables the oldest are marginalized locally
+  // into a dense prior (fixed-lag behaviour when summaries stop), down to 90% of it
+  // so that it does not happen every step. A fixed-lag device keeps exactly W. With
+  // a server the device normally holds the separators and the poses newer than the
+  // last summary; the headroom covers slow server cycles, after which the separators
+  // of the next summary are still held. 0: W for fixed-lag, else 3 W.
   int max_variables = 0;
   int iterations_per_step = 10;   ///< Levenberg-Marquardt iterations per step
   double prior_rank_threshold = 1e-10;  ///< relative eigenvalue cut of priors
