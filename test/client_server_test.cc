@@ -3,6 +3,7 @@
 // prior carries the marginal's linear term); bad summaries are rejected and counted.
 
 #include <cmath>
+#include <cstdio>
 
 #include <gtest/gtest.h>
 
@@ -48,7 +49,8 @@ ExperimentOptions ExactOptions(int separator_size) {
   ExperimentOptions options;
   options.separator_size = separator_size;
   options.device_iterations = 100;
-  options.server_iterations = 100;
+  options.server_iterations = 200;
+  options.server_function_tolerance = 1e-16;
   options.simulation.comm_lag_s = 0.0;
   options.simulation.fixed_server_time = true;
   options.simulation.server_time_s = 0.0;
@@ -77,8 +79,11 @@ TEST_P(ExactnessTest, TemporalAndSpatialReproduceThePseudoGroundTruthWithoutDela
     EXPECT_EQ(m.steps_answered, static_cast<int>(s.steps.size())) << config;
     EXPECT_EQ(m.summaries_rejected, 0) << config;
     EXPECT_GT(m.summaries_applied, 20) << config;
-    EXPECT_LT(m.translation_error_m.max, 1e-5) << config;
-    EXPECT_LT(m.rotation_error_rad.max, 1e-6) << config;
+    EXPECT_LT(m.translation_error_m.max, 1e-7) << config;
+    EXPECT_LT(m.rotation_error_rad.max, 3e-8) << config;
+    std::printf("%s %s: max translation error %.2e m, rotation %.2e rad\n",
+                VariableTypeName(GetParam()), config, m.translation_error_m.max,
+                m.rotation_error_rad.max);
   }
 }
 
