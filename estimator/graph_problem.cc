@@ -140,6 +140,10 @@ ceres::ResidualBlockId GraphProblem::ResidualBlock(FactorId id) const {
   return it->second.block;
 }
 
+const ceres::CostFunction* GraphProblem::CostFunction(FactorId id) const {
+  return problem_->GetCostFunctionForResidualBlock(ResidualBlock(id));
+}
+
 double GraphProblem::Cost() const {
   double cost = 0.0;
   problem_->Evaluate(ceres::Problem::EvaluateOptions(), &cost, nullptr, nullptr, nullptr);

@@ -61,6 +61,7 @@ class GraphProblem {
 
   ceres::Problem& problem() { return *problem_; }
   ceres::ResidualBlockId ResidualBlock(FactorId id) const;
+  const ceres::CostFunction* CostFunction(FactorId id) const;
 
  private:
   struct Variable {

@@ -70,9 +70,7 @@ Status Linearize(const GraphProblem& problem, const std::vector<FactorId>& facto
   std::vector<Eigen::Triplet<double>> triplets;
   for (const FactorId id : factors) {
     const std::vector<Key>& keys = problem.FactorKeys(id);
-    const ceres::CostFunction* cost =
-        const_cast<GraphProblem&>(problem).problem().GetCostFunctionForResidualBlock(
-            problem.ResidualBlock(id));
+    const ceres::CostFunction* cost = problem.CostFunction(id);
     const int m = cost->num_residuals();
     std::vector<const double*> parameters;
     std::vector<RowMatrix> ambient(keys.size());
