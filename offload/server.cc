@@ -135,6 +135,8 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle) {
                         (step != arrival_step_.end() && step->second > last_summary_step_);
       it = kept ? std::next(it) : device_held_.erase(it);
     }
+    // ... and holds that summary's separators, reloaded ones included.
+    device_held_.insert(last_separators_.begin(), last_separators_.end());
   }
   ceres::Solver::Options options;
   options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
