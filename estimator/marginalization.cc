@@ -175,15 +175,25 @@ cholmod_sparse ViewUpper(Eigen::SparseMatrix<double>& upper) {
   return view;
 }
 
+// The system of `factors` over [eliminate, keep] and the marginal's keys, types and
+// linearization point: the common start of every marginalization.
+Status LinearizeForMarginal(const GraphProblem& problem, const std::vector<FactorId>& factors,
+                            const std::vector<Key>& eliminate, const std::vector<Key>& keep,
+                            LinearSystem* system, LinearizedMarginal* marginal) {
+  const Status status = Linearize(problem, factors, eliminate, keep, system);
+  if (status.ok()) FillMarginalHeader(problem, *system, marginal);
+  return status;
+}
+
 }  // namespace
 
 Status MarginalizeSparse(const GraphProblem& problem, const std::vector<FactorId>& factors,
                          const std::vector<Key>& eliminate, const std::vector<Key>& keep,
                          LinearizedMarginal* marginal) {
   LinearSystem system;
-  Status status = Linearize(problem, factors, eliminate, keep, &system);
+  const Status status = LinearizeForMarginal(problem, factors, eliminate, keep, &system,
+                                             marginal);
   if (!status.ok()) return status;
-  FillMarginalHeader(problem, system, marginal);
   const int n = static_cast<int>(system.hessian.rows());
   const int ne = system.eliminated_dimension;
   const int nk = n - ne;
@@ -270,9 +280,9 @@ Status MarginalizeThroughCovariance(const GraphProblem& problem,
                                     const std::vector<Key>& keep,
                                     LinearizedMarginal* marginal) {
   LinearSystem system;
-  Status status = Linearize(problem, factors, eliminate, keep, &system);
+  const Status status = LinearizeForMarginal(problem, factors, eliminate, keep, &system,
+                                             marginal);
   if (!status.ok()) return status;
-  FillMarginalHeader(problem, system, marginal);
   const int n = static_cast<int>(system.hessian.rows());
   const int ne = system.eliminated_dimension;
   const int nk = n - ne;
@@ -322,9 +332,9 @@ Status MarginalizeDense(const GraphProblem& problem, const std::vector<FactorId>
                         const std::vector<Key>& eliminate, const std::vector<Key>& keep,
                         LinearizedMarginal* marginal) {
   LinearSystem system;
-  Status status = Linearize(problem, factors, eliminate, keep, &system);
+  const Status status = LinearizeForMarginal(problem, factors, eliminate, keep, &system,
+                                             marginal);
   if (!status.ok()) return status;
-  FillMarginalHeader(problem, system, marginal);
   const Eigen::MatrixXd h(system.hessian);
   const int ne = system.eliminated_dimension;
   const int nk = static_cast<int>(h.rows()) - ne;

@@ -1,6 +1,7 @@
 #include "offload/simulation.h"
 
 #include <algorithm>
+#include <cmath>
 #include <chrono>
 #include <limits>
 #include <optional>
@@ -12,21 +13,27 @@
 
 namespace csslam {
 
-bool SimulationOptions::IsValid(std::string* error) const {
-  if (!(step_period_s > 0.0)) {
-    *error = "step_period_s must be > 0";
+bool IsValidTiming(double step_period_s, double comm_lag_s, int max_steps,
+                   std::string* error) {
+  if (!(step_period_s > 0.0) || !std::isfinite(step_period_s)) {
+    *error = "step_period_s must be finite and > 0";
     return false;
   }
-  if (!(comm_lag_s >= 0.0)) {
-    *error = "comm_lag_s must be >= 0";
-    return false;
-  }
-  if (fixed_server_time && !(server_time_s >= 0.0)) {
-    *error = "a fixed server time must be >= 0";
+  if (!(comm_lag_s >= 0.0) || !std::isfinite(comm_lag_s)) {
+    *error = "comm_lag_s must be finite and >= 0";
     return false;
   }
   if (max_steps < 0) {
     *error = "max_steps must be >= 0";
+    return false;
+  }
+  return true;
+}
+
+bool SimulationOptions::IsValid(std::string* error) const {
+  if (!IsValidTiming(step_period_s, comm_lag_s, max_steps, error)) return false;
+  if (fixed_server_time && !(server_time_s >= 0.0 && std::isfinite(server_time_s))) {
+    *error = "a fixed server time must be finite and >= 0";
     return false;
   }
   return true;

@@ -28,6 +28,11 @@ struct SimulationOptions {
   bool IsValid(std::string* error) const;
 };
 
+// Checks a stream's timing options (shared by the runtimes): step period finite and
+// > 0, lag finite and >= 0, max_steps >= 0.
+bool IsValidTiming(double step_period_s, double comm_lag_s, int max_steps,
+                   std::string* error);
+
 struct StepRecord {
   StepAnswer answer;
   double time_s = 0.0;

@@ -126,20 +126,9 @@ class ServerThreadGuard {
 }  // namespace
 
 bool ThreadedRuntimeOptions::IsValid(std::string* error) const {
-  if (!(step_period_s > 0.0) || !std::isfinite(step_period_s)) {
-    *error = "step_period_s must be finite and > 0";
-    return false;
-  }
-  if (!(comm_lag_s >= 0.0) || !std::isfinite(comm_lag_s)) {
-    *error = "comm_lag_s must be finite and >= 0";
-    return false;
-  }
+  if (!IsValidTiming(step_period_s, comm_lag_s, max_steps, error)) return false;
   if (!(realtime_factor > 0.0) || !std::isfinite(realtime_factor)) {
     *error = "realtime_factor must be finite and > 0";
-    return false;
-  }
-  if (max_steps < 0) {
-    *error = "max_steps must be >= 0";
     return false;
   }
   return true;
