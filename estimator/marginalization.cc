@@ -316,12 +316,17 @@ Status MarginalizeThroughCovariance(const GraphProblem& problem,
   const Eigen::MatrixXd sigma = solution.block(ne, 1, nk, nk);
   const Eigen::VectorXd h_inv_b = solution.col(0).tail(nk);
   cholmod_free_dense(&x, common);
-  const Eigen::MatrixXd symmetric_sigma = 0.5 * (sigma + sigma.transpose());
-  Eigen::LLT<Eigen::MatrixXd> llt(symmetric_sigma);
-  if (llt.info() != Eigen::Success) {
+  // Σ of strongly correlated variables (neighbouring poses) is nearly singular, and
+  // rounding can leave it a hair indefinite: invert on its eigenvalues, floored at a
+  // relative 1e-12, which keeps the (real) stiff directions stiff and finite.
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(0.5 * (sigma + sigma.transpose()));
+  const double largest = eig.eigenvalues().maxCoeff();
+  if (!(largest > 0.0) || !std::isfinite(largest)) {
     return Status::Error("marginalization: marginal covariance is not positive definite");
   }
-  marginal->information = llt.solve(Eigen::MatrixXd::Identity(nk, nk));
+  const Eigen::VectorXd floored = eig.eigenvalues().cwiseMax(1e-12 * largest);
+  marginal->information = eig.eigenvectors() * floored.cwiseInverse().asDiagonal() *
+                          eig.eigenvectors().transpose();
   marginal->information =
       (0.5 * (marginal->information + marginal->information.transpose())).eval();
   marginal->gradient = marginal->information * h_inv_b;
