@@ -19,3 +19,6 @@ csslam_test(sparsification_test DEPS csslam::estimator)
 add_test(NAME install_consumer_test
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install_consumer_test.sh ${PROJECT_BINARY_DIR}
           ${PROJECT_SOURCE_DIR})
+add_test(NAME cli_contract_test
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_contract_test.sh ${PROJECT_BINARY_DIR}/apps
+          ${PROJECT_SOURCE_DIR}/datasets/data)
