@@ -39,6 +39,19 @@ bool SimulationOptions::IsValid(std::string* error) const {
   return true;
 }
 
+void CollectFinalState(const Device& device, const Server* server,
+                       SimulationResult* result) {
+  result->summaries_applied = device.summaries_applied();
+  result->packages_applied = device.packages_applied();
+  result->summaries_rejected = device.summaries_rejected();
+  result->rejection_reasons = device.rejection_reasons();
+  if (server != nullptr) {
+    for (const Key key : server->problem().Keys()) {
+      result->server_estimate[key] = server->problem().Value(key);
+    }
+  }
+}
+
 SimulationResult RunSimulation(const std::vector<Step>& steps, Device* device,
                                Server* server, const SimulationOptions& options,
                                const std::function<void(int step, int total)>& progress) {
@@ -124,15 +137,7 @@ SimulationResult RunSimulation(const std::vector<Step>& steps, Device* device,
     result.steps.push_back(std::move(record));
     if (progress) progress(k, total);
   }
-  result.summaries_applied = device->summaries_applied();
-  result.packages_applied = device->packages_applied();
-  result.summaries_rejected = device->summaries_rejected();
-  result.rejection_reasons = device->rejection_reasons();
-  if (server != nullptr) {
-    for (const Key key : server->problem().Keys()) {
-      result.server_estimate[key] = server->problem().Value(key);
-    }
-  }
+  CollectFinalState(*device, server, &result);
   return result;
 }
 

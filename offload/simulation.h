@@ -57,6 +57,10 @@ struct SimulationResult {
   std::map<Key, Eigen::VectorXd> server_estimate;  ///< at the end
 };
 
+// The counters of `device` and the final estimate of `server` (may be null) into
+// `result`, at the end of a run of either runtime.
+void CollectFinalState(const Device& device, const Server* server, SimulationResult* result);
+
 // Drives a device and (unless null: fixed-lag) a server through `steps` on the
 // virtual clock: at t_k = k·period the device ingests step k and forwards it (it
 // reaches the server at t_k + lag); an idle server starts a cycle on whatever has

@@ -180,15 +180,7 @@ SimulationResult RunThreaded(const std::vector<Step>& steps, Device* device,
   result.summaries_sent = server_result.summaries_sent;
   result.packages_sent = server_result.packages_sent;
   result.summary_floats_packages = server_result.package_floats;
-  result.summaries_applied = device->summaries_applied();
-  result.packages_applied = device->packages_applied();
-  result.summaries_rejected = device->summaries_rejected();
-  result.rejection_reasons = device->rejection_reasons();
-  if (server != nullptr) {
-    for (const Key key : server->problem().Keys()) {
-      result.server_estimate[key] = server->problem().Value(key);
-    }
-  }
+  CollectFinalState(*device, server, &result);
   return result;
 }
 
