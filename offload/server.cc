@@ -32,6 +32,22 @@ std::optional<LoopClosurePackage> Server::OnStep(const StepMessage& step) {
   return MakeLoopClosurePackage(step);
 }
 
+Server::History Server::HistoryOutside(const std::set<Key>& on_device) const {
+  History history;
+  std::set<FactorId> factors;
+  for (const Key key : arrival_order_) {
+    if (on_device.count(key) > 0) continue;
+    history.variables.push_back(key);
+    for (const FactorId id : problem_.FactorsOf(key)) {
+      if (factors.insert(id).second) {
+        for (const Key k : problem_.FactorKeys(id)) history.touched.insert(k);
+      }
+    }
+  }
+  history.factors.assign(factors.begin(), factors.end());
+  return history;
+}
+
 std::optional<LoopClosurePackage> Server::MakeLoopClosurePackage(const StepMessage& step) {
   const std::set<Key> held(step.held.begin(), step.held.end());
   std::set<Key> lc_variables;
@@ -49,22 +65,13 @@ std::optional<LoopClosurePackage> Server::MakeLoopClosurePackage(const StepMessa
   }
   if (package.edges.empty()) return std::nullopt;
   // P(Θlc | Zh): the historic factors' Gaussian marginalized onto Θlc alone.
-  std::set<FactorId> zh;
-  std::set<Key> touched;
-  for (const Key key : arrival_order_) {
-    if (held.count(key) > 0) continue;
-    for (const FactorId id : problem_.FactorsOf(key)) {
-      if (zh.insert(id).second) {
-        for (const Key k : problem_.FactorKeys(id)) touched.insert(k);
-      }
-    }
-  }
+  const History history = HistoryOutside(held);
   std::vector<Key> eliminate;
-  for (const Key key : touched) {
+  for (const Key key : history.touched) {
     if (lc_variables.count(key) == 0) eliminate.push_back(key);
   }
   const Status status = MarginalizeThroughCovariance(
-      problem_, std::vector<FactorId>(zh.begin(), zh.end()), eliminate,
+      problem_, history.factors, eliminate,
       std::vector<Key>(lc_variables.begin(), lc_variables.end()), &package.prior);
   if (!status.ok()) {
     LOG(WARNING) << "server: no loop-closure package for step " << step.step << ": "
@@ -191,25 +198,15 @@ Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
 
   // The marginal of the historic variables onto the boundary B: the separators that
   // share a factor with the history, from the historic factors Zh alone.
-  std::vector<Key> historic;
-  std::set<FactorId> zh;
-  for (const Key key : arrival_order_) {
-    if (separators.count(key) > 0) continue;
-    historic.push_back(key);
-    for (const FactorId id : problem_.FactorsOf(key)) zh.insert(id);
-  }
-  std::set<Key> boundary;
-  for (const FactorId id : zh) {
-    for (const Key key : problem_.FactorKeys(id)) {
-      if (separators.count(key) > 0) boundary.insert(key);
-    }
+  const History history = HistoryOutside(separators);
+  std::vector<Key> boundary;
+  for (const Key key : history.touched) {
+    if (separators.count(key) > 0) boundary.push_back(key);
   }
   cycle->boundary_size = static_cast<int>(boundary.size());
-  if (historic.empty()) return Status::Ok();
-  const Status status =
-      MarginalizeSparse(problem_, std::vector<FactorId>(zh.begin(), zh.end()), historic,
-                        std::vector<Key>(boundary.begin(), boundary.end()),
-                        &summary->marginal);
+  if (history.variables.empty()) return Status::Ok();
+  const Status status = MarginalizeSparse(problem_, history.factors, history.variables,
+                                          boundary, &summary->marginal);
   if (!status.ok()) return status;
   if (!options_.include_linear_term) summary->marginal.gradient.setZero();
   if (options_.sparsification == ServerOptions::Sparsification::kNone) return status;

@@ -66,6 +66,14 @@ class Server {
   int last_step() const { return last_step_; }
 
  private:
+  // Θh, the historic variables (those not in `on_device`, in arrival order), the
+  // factors Zh that touch them, and every variable those factors touch.
+  struct History {
+    std::vector<Key> variables;
+    std::vector<FactorId> factors;  // ascending
+    std::set<Key> touched;
+  };
+  History HistoryOutside(const std::set<Key>& on_device) const;
   void Integrate(const StepMessage& step);
   Status Summarize(SummaryMessage* summary, ServerCycleSummary* cycle);
   std::optional<LoopClosurePackage> MakeLoopClosurePackage(const StepMessage& step);
