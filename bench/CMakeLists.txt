@@ -1,12 +1,15 @@
 # Google Benchmark targets (CSSLAM_BUILD_BENCHMARKS). Results: bench/RESULTS.md.
-add_executable(csslam_batch_benchmark batch_benchmark.cc)
-target_compile_options(csslam_batch_benchmark PRIVATE -Wall -Wextra)
-target_link_libraries(csslam_batch_benchmark PRIVATE csslam::estimator benchmark::benchmark)
-target_compile_definitions(csslam_batch_benchmark PRIVATE
-  CSSLAM_DATA_DIR="${PROJECT_SOURCE_DIR}/datasets/data")
+add_library(csslam_benchmark_main STATIC benchmark_main.cc)
+target_link_libraries(csslam_benchmark_main PUBLIC benchmark::benchmark glog::glog)
 
-add_executable(csslam_core_benchmark core_benchmark.cc)
-target_compile_options(csslam_core_benchmark PRIVATE -Wall -Wextra)
-target_link_libraries(csslam_core_benchmark PRIVATE csslam::offload benchmark::benchmark)
-target_compile_definitions(csslam_core_benchmark PRIVATE
-  CSSLAM_DATA_DIR="${PROJECT_SOURCE_DIR}/datasets/data")
+# csslam_benchmark(NAME SOURCE DEPS...): a benchmark executable on the shared main.
+function(csslam_benchmark name source)
+  add_executable(${name} ${source})
+  target_compile_options(${name} PRIVATE -Wall -Wextra)
+  target_link_libraries(${name} PRIVATE ${ARGN} csslam_benchmark_main)
+  target_compile_definitions(${name} PRIVATE
+    CSSLAM_DATA_DIR="${PROJECT_SOURCE_DIR}/datasets/data")
+endfunction()
+
+csslam_benchmark(csslam_batch_benchmark batch_benchmark.cc csslam::estimator)
+csslam_benchmark(csslam_core_benchmark core_benchmark.cc csslam::offload)

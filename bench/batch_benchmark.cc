@@ -93,13 +93,3 @@ BENCHMARK_CAPTURE(BM_PseudoGroundTruth, manhattan, std::string("manhattan.g2o"))
 
 }  // namespace
 }  // namespace csslam
-
-int main(int argc, char** argv) {
-  google::InitGoogleLogging(argv[0]);
-  FLAGS_logtostderr = true;
-  benchmark::Initialize(&argc, argv);
-  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
-  benchmark::RunSpecifiedBenchmarks();
-  benchmark::Shutdown();
-  return 0;
-}

@@ -423,13 +423,3 @@ BENCHMARK_CAPTURE(BM_Sparsify, ChowLiuTree, SparsificationMethod::kChowLiuTree)
 
 }  // namespace
 }  // namespace csslam
-
-int main(int argc, char** argv) {
-  google::InitGoogleLogging(argv[0]);
-  FLAGS_logtostderr = true;
-  benchmark::Initialize(&argc, argv);
-  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
-  benchmark::RunSpecifiedBenchmarks();
-  benchmark::Shutdown();
-  return 0;
-}

@@ -34,27 +34,13 @@
 #include "factors/pose_manifolds.h"
 #include "factors/variable_type.h"
 #include "test/random_pose.h"
+#include "test/matrix_compare.h"
 
 namespace csslam {
 namespace {
 
 // ---------------------------------------------------------------------------------
 // Helpers.
-
-// max|a − b| / max|b| (absolute when b vanishes).
-double RelativeError(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
-  if (a.rows() != b.rows() || a.cols() != b.cols())
-    return std::numeric_limits<double>::infinity();
-  if (a.size() == 0) return 0.0;
-  const double scale = std::max(b.cwiseAbs().maxCoeff(), 1e-300);
-  return (a - b).cwiseAbs().maxCoeff() / scale;
-}
-
-std::string Format(double v) {
-  char buffer[32];
-  std::snprintf(buffer, sizeof(buffer), "%.3g", v);
-  return buffer;
-}
 
 // The block layout of a list of types, computed here (not the code's).
 struct Layout {
