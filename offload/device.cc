@@ -47,7 +47,9 @@ Device::Device(VariableType type, const DeviceOptions& options)
 bool Device::TryAddEdge(const Edge& edge) {
   if (edges_.count(edge.id) > 0) return true;
   if (!problem_.HasVariable(edge.from) || !problem_.HasVariable(edge.to)) return false;
-  edges_[edge.id] = HeldEdge{problem_.AddEdge(edge), edge};
+  const FactorId factor = problem_.AddEdge(edge);
+  edges_[edge.id] = edge;
+  edge_of_factor_[factor] = edge.id;
   return true;
 }
 
@@ -60,18 +62,17 @@ void Device::RetryPendingEdges() {
 }
 
 void Device::RemoveVariable(Key key) {
+  // Forget every factor that goes with the variable: edges, priors, packages.
   for (const FactorId id : problem_.FactorsOf(key)) {
     priors_.erase(std::remove(priors_.begin(), priors_.end(), id), priors_.end());
     loop_closure_priors_.erase(id);
-  }
-  problem_.RemoveVariable(key);  // and its factors
-  for (auto it = edges_.begin(); it != edges_.end();) {
-    if (!problem_.HasFactor(it->second.factor)) {
-      it = edges_.erase(it);
-    } else {
-      ++it;
+    const auto edge = edge_of_factor_.find(id);
+    if (edge != edge_of_factor_.end()) {
+      edges_.erase(edge->second);
+      edge_of_factor_.erase(edge);
     }
   }
+  problem_.RemoveVariable(key);  // and its factors
   arrival_step_.erase(key);
   fixed_separators_.erase(key);
   loop_closure_variables_.erase(key);
@@ -279,10 +280,10 @@ std::string Device::Validate(const SummaryMessage& summary) const {
     const std::set<Key> newer_set(newer.begin(), newer.end());
     bool tied = false;
     for (const auto& [id, held] : edges_) {
-      const bool from_new = newer_set.count(held.edge.from) > 0;
-      const bool to_new = newer_set.count(held.edge.to) > 0;
-      if ((from_new && separators.count(held.edge.to)) ||
-          (to_new && separators.count(held.edge.from))) {
+      const bool from_new = newer_set.count(held.from) > 0;
+      const bool to_new = newer_set.count(held.to) > 0;
+      if ((from_new && separators.count(held.to)) ||
+          (to_new && separators.count(held.from))) {
         tied = true;
         break;
       }
@@ -461,7 +462,7 @@ std::int64_t Device::EstimatorBytes() const {
   std::int64_t doubles = 0;
   for (const Key key : problem_.Keys()) doubles += AmbientSize(problem_.Type(key));
   for (const auto& [id, held] : edges_) {
-    doubles += held.edge.measurement.size() + held.edge.information.size();
+    doubles += held.measurement.size() + held.information.size();
   }
   doubles += prior_floats_;
   return doubles * static_cast<std::int64_t>(sizeof(double));

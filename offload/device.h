@@ -79,10 +79,6 @@ class Device {
   std::int64_t EstimatorBytes() const;
 
  private:
-  struct HeldEdge {
-    FactorId factor;
-    Edge edge;
-  };
   SummaryOutcome Reject(const std::string& reason);
   std::string Validate(const SummaryMessage& summary) const;
   std::string ValidateMarginal(const LinearizedMarginal& marginal,
@@ -99,7 +95,8 @@ class Device {
   DeviceOptions options_;
   GraphProblem problem_;
   std::map<Key, int> arrival_step_;           // held variables -> step they came in
-  std::unordered_map<std::int64_t, HeldEdge> edges_;  // by edge id
+  std::unordered_map<std::int64_t, Edge> edges_;  // held edges by edge id
+  std::unordered_map<FactorId, std::int64_t> edge_of_factor_;  // their factors
   std::deque<Edge> pending_edges_;
   std::vector<FactorId> priors_;
   std::map<FactorId, int> loop_closure_priors_;  // factor -> package step
