@@ -26,13 +26,8 @@ bool BatchSolverOptions::IsValid(std::string* error) const {
 }
 
 ceres::Solver::Options BatchSolverOptions::ToCeres() const {
-  ceres::Solver::Options o;
-  o.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
-  o.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
-  o.max_num_iterations = max_iterations;
-  o.function_tolerance = function_tolerance;
-  o.gradient_tolerance = gradient_tolerance;
-  o.parameter_tolerance = parameter_tolerance;
+  ceres::Solver::Options o = SparseSolverOptions(max_iterations, function_tolerance,
+                                                 gradient_tolerance, parameter_tolerance);
   o.num_threads = num_threads;
   o.minimizer_progress_to_stdout = verbose;
   o.logging_type = verbose ? ceres::PER_MINIMIZER_ITERATION : ceres::SILENT;

@@ -9,6 +9,20 @@
 
 namespace csslam {
 
+ceres::Solver::Options SparseSolverOptions(int max_iterations, double function_tolerance,
+                                           double gradient_tolerance,
+                                           double parameter_tolerance) {
+  ceres::Solver::Options options;
+  options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  options.max_num_iterations = max_iterations;
+  options.function_tolerance = function_tolerance;
+  options.gradient_tolerance = gradient_tolerance;
+  options.parameter_tolerance = parameter_tolerance;
+  options.logging_type = ceres::SILENT;
+  return options;
+}
+
 GraphProblem::GraphProblem()
     : pose2_manifold_(MakeManifold(VariableType::kPose2)),
       pose3_manifold_(MakeManifold(VariableType::kPose3)) {

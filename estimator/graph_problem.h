@@ -15,6 +15,12 @@
 
 namespace csslam {
 
+// Levenberg-Marquardt on sparse normal Cholesky (SuiteSparse/CHOLMOD), silent: the
+// solver every csslam role uses, with its own iteration budget and tolerances.
+ceres::Solver::Options SparseSolverOptions(int max_iterations, double function_tolerance,
+                                           double gradient_tolerance,
+                                           double parameter_tolerance);
+
 // Identity of a factor inside a GraphProblem.
 using FactorId = std::int64_t;
 

@@ -435,14 +435,8 @@ SummaryOutcome Device::ApplyLoopClosure(const LoopClosurePackage& package) {
 }
 
 StepAnswer Device::Solve(const Step& step) {
-  ceres::Solver::Options options;
-  options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
-  options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
-  options.max_num_iterations = options_.iterations_per_step;
-  options.function_tolerance = 1e-12;
-  options.gradient_tolerance = 1e-12;
-  options.parameter_tolerance = 1e-12;
-  options.logging_type = ceres::SILENT;
+  const ceres::Solver::Options options =
+      SparseSolverOptions(options_.iterations_per_step, 1e-12, 1e-12, 1e-12);
   const auto start = std::chrono::steady_clock::now();
   ceres::Solver::Summary summary;
   problem_.Solve(options, &summary);

@@ -145,16 +145,10 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle) {
     // ... and holds that summary's separators, reloaded ones included.
     device_held_.insert(last_separators_.begin(), last_separators_.end());
   }
-  ceres::Solver::Options options;
-  options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
-  options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
-  options.max_num_iterations = options_.max_iterations;
-  options.function_tolerance = options_.function_tolerance;
-  options.gradient_tolerance = 1e-12;
-  options.parameter_tolerance = 1e-12;
-  options.logging_type = ceres::SILENT;
   ceres::Solver::Summary solver_summary;
-  problem_.Solve(options, &solver_summary);
+  problem_.Solve(SparseSolverOptions(options_.max_iterations, options_.function_tolerance,
+                                     1e-12, 1e-12),
+                 &solver_summary);
   cycle->iterations =
       solver_summary.num_successful_steps + solver_summary.num_unsuccessful_steps;
   cycle->final_cost = solver_summary.final_cost;
