@@ -54,10 +54,7 @@ void BatchSolver::AddPose(Key key, VariableType type, const Eigen::VectorXd& val
 }
 
 void BatchSolver::AddStep(const Step& step, VariableType type) {
-  const std::map<Key, Eigen::VectorXd> guesses =
-      InitialGuesses(step, type, [this](Key key) -> const Eigen::VectorXd* {
-        return problem_.HasVariable(key) ? &problem_.Value(key) : nullptr;
-      });
+  const std::map<Key, Eigen::VectorXd> guesses = InitialGuesses(step, type, problem_);
   for (const Key key : step.new_poses) AddPose(key, type, guesses.at(key));
   for (const Edge& edge : step.edges) AddEdge(edge);
 }

@@ -51,4 +51,11 @@ std::map<Key, Eigen::VectorXd> InitialGuesses(
   return guesses;
 }
 
+std::map<Key, Eigen::VectorXd> InitialGuesses(const Step& step, VariableType type,
+                                              const GraphProblem& known) {
+  return InitialGuesses(step, type, [&known](Key key) -> const Eigen::VectorXd* {
+    return known.HasVariable(key) ? &known.Value(key) : nullptr;
+  });
+}
+
 }  // namespace csslam

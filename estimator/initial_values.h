@@ -5,6 +5,7 @@
 #include <map>
 
 #include "datasets/step_stream.h"
+#include "estimator/graph_problem.h"
 
 namespace csslam {
 
@@ -16,6 +17,10 @@ namespace csslam {
 std::map<Key, Eigen::VectorXd> InitialGuesses(
     const Step& step, VariableType type,
     const std::function<const Eigen::VectorXd*(Key)>& lookup);
+
+// The same with the current estimates of `known`'s variables.
+std::map<Key, Eigen::VectorXd> InitialGuesses(const Step& step, VariableType type,
+                                              const GraphProblem& known);
 
 }  // namespace csslam
 

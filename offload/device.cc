@@ -94,10 +94,7 @@ void Device::UpdateGauge() {
 }
 
 StepMessage Device::AddStep(const Step& step) {
-  const std::map<Key, Eigen::VectorXd> guesses =
-      InitialGuesses(step, type_, [this](Key key) -> const Eigen::VectorXd* {
-        return problem_.HasVariable(key) ? &problem_.Value(key) : nullptr;
-      });
+  const std::map<Key, Eigen::VectorXd> guesses = InitialGuesses(step, type_, problem_);
   for (const Key key : step.new_poses) {
     if (problem_.HasVariable(key)) continue;
     problem_.AddVariable(key, type_, guesses.at(key));

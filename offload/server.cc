@@ -102,10 +102,7 @@ void Server::Integrate(const StepMessage& message) {
   step.new_poses = message.new_poses;
   step.edges = message.edges;
   step.file_values = message.file_values;
-  const std::map<Key, Eigen::VectorXd> guesses =
-      InitialGuesses(step, type_, [this](Key key) -> const Eigen::VectorXd* {
-        return problem_.HasVariable(key) ? &problem_.Value(key) : nullptr;
-      });
+  const std::map<Key, Eigen::VectorXd> guesses = InitialGuesses(step, type_, problem_);
   for (const Key key : message.new_poses) {
     if (problem_.HasVariable(key)) continue;
     const bool first = problem_.NumVariables() == 0;
