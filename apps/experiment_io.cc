@@ -35,20 +35,7 @@ Status LoadDataset(const std::string& path, int poses_per_step, int max_steps,
   if (!status.ok()) return status;
   if (max_steps > 0 && dataset->graph.NumPoses() > max_steps * poses_per_step) {
     // A prefix of the stream: its pseudo ground truth is the full one's prefix.
-    PoseGraph prefix;
-    for (const auto& [key, vertex] : dataset->graph.vertices) {
-      if (prefix.NumPoses() == max_steps * poses_per_step) break;
-      prefix.vertices[key] = vertex;
-    }
-    for (const Edge& edge : dataset->graph.edges) {
-      if (prefix.vertices.count(edge.from) && prefix.vertices.count(edge.to)) {
-        prefix.edges.push_back(edge);
-      }
-    }
-    for (const Key key : dataset->graph.fixed) {
-      if (prefix.vertices.count(key)) prefix.fixed.insert(key);
-    }
-    dataset->graph = std::move(prefix);
+    dataset->graph = dataset->graph.Prefix(max_steps * poses_per_step);
   }
   dataset->steps = MakeSteps(dataset->graph, poses_per_step);
   PseudoGroundTruthOptions options;

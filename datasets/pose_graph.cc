@@ -16,4 +16,21 @@ std::vector<Key> PoseGraph::OrderedKeys() const {
   return keys;
 }
 
+PoseGraph PoseGraph::Prefix(int num_poses) const {
+  PoseGraph prefix;
+  for (const auto& [key, vertex] : vertices) {
+    if (prefix.NumPoses() >= num_poses) break;
+    prefix.vertices[key] = vertex;
+  }
+  for (const Edge& edge : edges) {
+    if (prefix.vertices.count(edge.from) && prefix.vertices.count(edge.to)) {
+      prefix.edges.push_back(edge);
+    }
+  }
+  for (const Key key : fixed) {
+    if (prefix.vertices.count(key)) prefix.fixed.insert(key);
+  }
+  return prefix;
+}
+
 }  // namespace csslam

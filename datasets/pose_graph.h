@@ -44,6 +44,9 @@ struct PoseGraph {
   // Vertex ids in ascending order: the order in which poses arrive as steps.
   std::vector<Key> OrderedKeys() const;
   int NumPoses() const { return static_cast<int>(vertices.size()); }
+  // The first `num_poses` vertices in id order, the edges and FIX lines among them:
+  // the graph as it stands after that many poses of the stream.
+  PoseGraph Prefix(int num_poses) const;
 };
 
 }  // namespace csslam

@@ -24,14 +24,7 @@ class M3500ExactnessTest : public ::testing::Test {
                         &full)
                     .ok());
     // The first 1500 poses: the stream's prefix, with M3500's loop closures.
-    for (const auto& [key, vertex] : full.vertices) {
-      if (graph_.NumPoses() < 1500) graph_.vertices[key] = vertex;
-    }
-    for (const Edge& edge : full.edges) {
-      if (graph_.vertices.count(edge.from) && graph_.vertices.count(edge.to)) {
-        graph_.edges.push_back(edge);
-      }
-    }
+    graph_ = full.Prefix(1500);
     steps_ = MakeSteps(graph_, 10);
     PseudoGroundTruthOptions options;
     ASSERT_TRUE(ComputePseudoGroundTruth(graph_, options, &truth_).ok());

@@ -35,6 +35,27 @@ TEST(StepStreamTest, StepsCarryTheirPosesAndEveryEdgeOnceWhenItsEndpointsArrive)
   EXPECT_EQ(arrived.size(), graph.vertices.size());
 }
 
+// The graph after N poses is what the stream has delivered by then.
+TEST(StepStreamTest, PrefixIsTheStreamAfterItsPoses) {
+  ManhattanOptions options;
+  options.poses = 95;
+  PoseGraph graph = GenerateManhattan(options);
+  graph.fixed = {0, 80};
+  const PoseGraph prefix = graph.Prefix(50);
+  ASSERT_EQ(prefix.NumPoses(), 50);
+  EXPECT_EQ(prefix.vertices.rbegin()->first, 49);
+  EXPECT_EQ(prefix.fixed, std::set<Key>{0});
+  size_t edges = 0;
+  for (const Step& step : MakeSteps(graph, 10)) {
+    if (step.index < 5) edges += step.edges.size();
+  }
+  EXPECT_EQ(prefix.edges.size(), edges);
+  for (const Edge& edge : prefix.edges) {
+    EXPECT_TRUE(prefix.vertices.count(edge.from) && prefix.vertices.count(edge.to));
+  }
+  EXPECT_EQ(graph.Prefix(1000).NumPoses(), 95);
+}
+
 TEST(StepStreamTest, NonContiguousIdsAreCutInIdOrder) {
   PoseGraph graph;
   for (const Key key : {7, 3, 100, 42}) {
