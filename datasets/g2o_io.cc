@@ -36,6 +36,27 @@ const char kEdgeSe2[] = "EDGE_SE2";
 const char kVertexSe3[] = "VERTEX_SE3:QUAT";
 const char kEdgeSe3[] = "EDGE_SE3:QUAT";
 const char kFix[] = "FIX";
+// Landmarks (g2o's slam3d types) and their sensors.
+const char kVertexPoint[] = "VERTEX_TRACKXYZ";
+const char kEdgePosePoint[] = "EDGE_SE3_TRACKXYZ";
+const char kParamsOffset[] = "PARAMS_SE3OFFSET";
+// csslam's pixel observation (g2o's slam3d has none for VertexSE3/VertexPointXYZ),
+// with g2o's camera parameter line.
+const char kEdgePixel[] = "EDGE_SE3_XYZ_PIXEL";
+const char kParamsCamera[] = "PARAMS_CAMERACALIB";
+
+// A g2o parameter line: a sensor offset, and for a camera its intrinsics.
+struct SensorParameters {
+  Eigen::VectorXd offset;      // [x y z qx qy qz qw] in the body frame
+  Eigen::VectorXd intrinsics;  // [fx fy cx cy]; empty for PARAMS_SE3OFFSET
+  int line = 0;
+};
+
+bool IsIdentityOffset(const Eigen::VectorXd& offset) {
+  return offset.size() == 0 ||
+         (offset.head<3>().isZero(0.0) && offset.segment<3>(3).isZero(0.0) &&
+          offset[6] == 1.0);
+}
 
 std::string EdgeName(Key from, Key to) {
   return std::to_string(from) + "->" + std::to_string(to);
@@ -148,6 +169,16 @@ class G2oParser {
   Status ParseEdge(const std::vector<std::string>& fields, VariableType type,
                    int line_number);
   Status ParseFix(const std::vector<std::string>& fields, int line_number);
+  Status ParsePointVertex(const std::vector<std::string>& fields,
+                          int line_number);
+  // EDGE_SE3_TRACKXYZ and EDGE_SE3_XYZ_PIXEL: from to param_id z info.
+  Status ParseObservation(const std::vector<std::string>& fields,
+                          EdgeKind kind, int line_number);
+  Status ParseParameters(const std::vector<std::string>& fields,
+                         bool camera, int line_number);
+  // Resolves the edges' parameter ids and checks that observations go from a
+  // pose to a landmark.
+  Status FinishObservations();
 
   const std::string& name_;
   const G2oReadOptions& options_;
@@ -159,6 +190,8 @@ class G2oParser {
   std::vector<int> edge_lines_;
   std::map<Key, int> first_edge_lines_;  // the first edge line naming each id
   std::vector<std::pair<Key, int>> fixes_;
+  std::map<Key, SensorParameters> parameters_;
+  std::map<size_t, Key> edge_parameters_;  // edge index -> parameter id
   int repaired_ = 0;
   int normalized_quaternions_ = 0;
 };
@@ -346,6 +379,152 @@ Status G2oParser::ParseEdge(const std::vector<std::string>& fields,
   return Status::Ok();
 }
 
+Status G2oParser::ParsePointVertex(const std::vector<std::string>& fields,
+                                   int line_number) {
+  const int got = static_cast<int>(fields.size()) - 1;
+  if (got != 4) {
+    return Error(line_number, fields[0] + " expects 4 fields, got " +
+                                  std::to_string(got));
+  }
+  Key id = 0;
+  std::string error;
+  if (!ParseId(fields[1], &id, &error))
+    return Error(line_number, fields[0] + " " + error);
+  Vertex vertex;
+  vertex.type = VariableType::kPoint3;
+  const Status status = ParseNumbers(fields, 2, 3, line_number, &vertex.value);
+  if (!status.ok()) return status;
+  const auto [previous, inserted] = vertex_lines_.emplace(id, line_number);
+  if (!inserted) {
+    return Error(line_number, "duplicate vertex " + std::to_string(id) +
+                                  " (first defined on line " +
+                                  std::to_string(previous->second) + ")");
+  }
+  vertices_.emplace(id, std::move(vertex));
+  return Status::Ok();
+}
+
+Status G2oParser::ParseObservation(const std::vector<std::string>& fields,
+                                   EdgeKind kind, int line_number) {
+  const int dimension = kind == EdgeKind::kPosePoint ? 3 : 2;
+  const int upper_size = dimension * (dimension + 1) / 2;
+  const int expected = 3 + dimension + upper_size;
+  const int got = static_cast<int>(fields.size()) - 1;
+  if (got != expected) {
+    return Error(line_number, fields[0] + " expects " +
+                                  std::to_string(expected) + " fields, got " +
+                                  std::to_string(got));
+  }
+  // Landmarks are observed from SE(3) poses only.
+  Status status = CheckType(VariableType::kPose3, fields[0], line_number);
+  if (!status.ok()) return status;
+  Edge edge;
+  edge.type = VariableType::kPose3;
+  edge.kind = kind;
+  Key parameter = 0;
+  std::string error;
+  if (!ParseId(fields[1], &edge.from, &error) ||
+      !ParseId(fields[2], &edge.to, &error) ||
+      !ParseId(fields[3], &parameter, &error)) {
+    return Error(line_number, fields[0] + " " + error);
+  }
+  if (edge.from == edge.to) {
+    return Error(line_number, "edge " + EdgeName(edge.from, edge.to) +
+                                  " connects a vertex to itself");
+  }
+  status = ParseNumbers(fields, 4, dimension, line_number, &edge.measurement);
+  if (!status.ok()) return status;
+  Eigen::VectorXd upper;
+  status = ParseNumbers(fields, 4 + dimension, upper_size, line_number, &upper);
+  if (!status.ok()) return status;
+  status = BuildInformation(upper, dimension, edge.from, edge.to, line_number,
+                            &edge.information);
+  if (!status.ok()) return status;
+  first_edge_lines_.emplace(edge.from, line_number);
+  first_edge_lines_.emplace(edge.to, line_number);
+  edge.id = static_cast<std::int64_t>(edges_.size());
+  edge_parameters_[edges_.size()] = parameter;
+  edges_.push_back(std::move(edge));
+  edge_lines_.push_back(line_number);
+  return Status::Ok();
+}
+
+Status G2oParser::ParseParameters(const std::vector<std::string>& fields,
+                                  bool camera, int line_number) {
+  const int expected = camera ? 12 : 8;
+  const int got = static_cast<int>(fields.size()) - 1;
+  if (got != expected) {
+    return Error(line_number, fields[0] + " expects " +
+                                  std::to_string(expected) + " fields, got " +
+                                  std::to_string(got));
+  }
+  Key id = 0;
+  std::string error;
+  if (!ParseId(fields[1], &id, &error))
+    return Error(line_number, fields[0] + " " + error);
+  SensorParameters sensor;
+  sensor.line = line_number;
+  Status status = ParseNumbers(fields, 2, 7, line_number, &sensor.offset);
+  if (!status.ok()) return status;
+  status = NormalizeQuaternion(&sensor.offset, 3,
+                               "parameter " + std::to_string(id), line_number);
+  if (!status.ok()) return status;
+  if (camera) {
+    status = ParseNumbers(fields, 9, 4, line_number, &sensor.intrinsics);
+    if (!status.ok()) return status;
+    if (!(sensor.intrinsics[0] > 0.0 && sensor.intrinsics[1] > 0.0)) {
+      return Error(line_number, fields[0] + " " + std::to_string(id) +
+                                    ": focal lengths must be positive");
+    }
+  }
+  const auto [previous, inserted] = parameters_.emplace(id, sensor);
+  if (!inserted) {
+    return Error(line_number, "duplicate parameter " + std::to_string(id) +
+                                  " (first defined on line " +
+                                  std::to_string(previous->second.line) + ")");
+  }
+  return Status::Ok();
+}
+
+Status G2oParser::FinishObservations() {
+  for (const auto& [e, parameter] : edge_parameters_) {
+    Edge& edge = edges_[e];
+    const auto it = parameters_.find(parameter);
+    const bool camera = edge.kind == EdgeKind::kPixel;
+    if (it == parameters_.end() || (it->second.intrinsics.size() > 0) != camera) {
+      return Error(edge_lines_[e],
+                   "edge " + EdgeName(edge.from, edge.to) + " refers to " +
+                       (it == parameters_.end() ? "unknown parameter "
+                                                : "a parameter of the wrong kind, ") +
+                       std::to_string(parameter) + " (" +
+                       (camera ? kParamsCamera : kParamsOffset) + " expected)");
+    }
+    if (!IsIdentityOffset(it->second.offset)) edge.sensor_offset = it->second.offset;
+    edge.intrinsics = it->second.intrinsics;
+    const auto from = vertices_.find(edge.from);
+    const auto to = vertices_.find(edge.to);
+    if (from == vertices_.end() || to == vertices_.end()) continue;  // reported later
+    if (!IsPose(from->second.type) || to->second.type != VariableType::kPoint3) {
+      return Error(edge_lines_[e], "edge " + EdgeName(edge.from, edge.to) +
+                                       " must go from a pose to a landmark (" +
+                                       kVertexPoint + ")");
+    }
+  }
+  // Relative-pose edges between poses only.
+  for (size_t e = 0; e < edges_.size(); ++e) {
+    if (edges_[e].kind != EdgeKind::kRelativePose) continue;
+    for (const Key end : {edges_[e].from, edges_[e].to}) {
+      const auto it = vertices_.find(end);
+      if (it != vertices_.end() && !IsPose(it->second.type)) {
+        return Error(edge_lines_[e], "pose edge " +
+                                         EdgeName(edges_[e].from, edges_[e].to) +
+                                         " touches landmark " + std::to_string(end));
+      }
+    }
+  }
+  return Status::Ok();
+}
+
 Status G2oParser::ParseFix(const std::vector<std::string>& fields,
                            int line_number) {
   if (fields.size() < 2) {
@@ -374,12 +553,20 @@ Status G2oParser::ParseLine(const std::string& line, int line_number) {
   if (tag == kEdgeSe3)
     return ParseEdge(fields, VariableType::kPose3, line_number);
   if (tag == kFix) return ParseFix(fields, line_number);
-  // Skipping unknown lines would silently drop constraints (landmarks, other
-  // types).
-  return Error(line_number, "unknown tag '" + tag +
-                                "' (supported: " + kVertexSe2 + ", " +
-                                kEdgeSe2 + ", " + kVertexSe3 + ", " + kEdgeSe3 +
-                                ", " + kFix + ")");
+  if (tag == kVertexPoint) return ParsePointVertex(fields, line_number);
+  if (tag == kEdgePosePoint)
+    return ParseObservation(fields, EdgeKind::kPosePoint, line_number);
+  if (tag == kEdgePixel)
+    return ParseObservation(fields, EdgeKind::kPixel, line_number);
+  if (tag == kParamsOffset) return ParseParameters(fields, false, line_number);
+  if (tag == kParamsCamera) return ParseParameters(fields, true, line_number);
+  // Skipping unknown lines would silently drop constraints (other types).
+  return Error(line_number, "unknown tag '" + tag + "' (supported: " +
+                                kVertexSe2 + ", " + kEdgeSe2 + ", " +
+                                kVertexSe3 + ", " + kEdgeSe3 + ", " +
+                                kVertexPoint + ", " + kEdgePosePoint + ", " +
+                                kEdgePixel + ", " + kParamsOffset + ", " +
+                                kParamsCamera + ", " + kFix + ")");
 }
 
 Status G2oParser::Finish(PoseGraph* graph, G2oReadSummary* summary) {
@@ -399,6 +586,11 @@ Status G2oParser::Finish(PoseGraph* graph, G2oReadSummary* summary) {
       }
     }
   } else {
+    if (!edge_parameters_.empty()) {
+      return Error(edge_lines_[edge_parameters_.begin()->first],
+                   "landmark observations need VERTEX lines (" +
+                       std::string(kVertexPoint) + " and poses)");
+    }
     // The vertex set is the ids the edges use; values are composed below.
     for (const auto& [id, line] : first_edge_lines_) {
       Vertex vertex;
@@ -407,6 +599,8 @@ Status G2oParser::Finish(PoseGraph* graph, G2oReadSummary* summary) {
       vertices_.emplace(id, std::move(vertex));
     }
   }
+  const Status observations = FinishObservations();
+  if (!observations.ok()) return observations;
   std::set<Key> fixed;
   for (const auto& [id, line] : fixes_) {
     if (vertices_.count(id) == 0) {
@@ -536,26 +730,65 @@ Status ReadG2o(const std::string& path, const G2oReadOptions& options,
 
 std::string G2oToString(const PoseGraph& graph) {
   std::string out;
+  // One parameter line per distinct sensor, numbered in order of first use.
+  std::vector<std::pair<Eigen::VectorXd, Eigen::VectorXd>> sensors;
+  std::vector<int> edge_sensor(graph.edges.size(), -1);
+  for (size_t e = 0; e < graph.edges.size(); ++e) {
+    const Edge& edge = graph.edges[e];
+    if (edge.kind == EdgeKind::kRelativePose) continue;
+    Eigen::VectorXd offset = edge.sensor_offset;
+    if (offset.size() == 0) offset = IdentityPose(VariableType::kPose3);
+    int index = 0;
+    while (index < static_cast<int>(sensors.size()) &&
+           !(sensors[index].first == offset &&
+             sensors[index].second.size() == edge.intrinsics.size() &&
+             sensors[index].second == edge.intrinsics)) {
+      ++index;
+    }
+    if (index == static_cast<int>(sensors.size())) {
+      sensors.emplace_back(offset, edge.intrinsics);
+      out += edge.intrinsics.size() > 0 ? kParamsCamera : kParamsOffset;
+      out += ' ';
+      out += std::to_string(index);
+      AppendValues(offset, &out);
+      AppendValues(edge.intrinsics, &out);
+      out += '\n';
+    }
+    edge_sensor[e] = index;
+  }
   for (const auto& [id, vertex] : graph.vertices) {
     CHECK_EQ(vertex.value.size(), AmbientSize(vertex.type)) << "vertex " << id;
-    out += vertex.type == VariableType::kPose2 ? kVertexSe2 : kVertexSe3;
+    out += vertex.type == VariableType::kPose2   ? kVertexSe2
+           : vertex.type == VariableType::kPose3 ? kVertexSe3
+                                                 : kVertexPoint;
     out += ' ';
     out += std::to_string(id);
     AppendValues(vertex.value, &out);
     out += '\n';
   }
-  for (const Edge& edge : graph.edges) {
-    const int tangent = TangentSize(edge.type);
-    CHECK_EQ(edge.measurement.size(), AmbientSize(edge.type))
+  for (size_t e = 0; e < graph.edges.size(); ++e) {
+    const Edge& edge = graph.edges[e];
+    const int tangent = ErrorSize(edge);
+    CHECK_EQ(edge.measurement.size(), MeasurementSize(edge))
         << "edge " << EdgeName(edge.from, edge.to);
     CHECK(edge.information.rows() == tangent &&
           edge.information.cols() == tangent)
         << "edge " << EdgeName(edge.from, edge.to);
-    out += edge.type == VariableType::kPose2 ? kEdgeSe2 : kEdgeSe3;
+    switch (edge.kind) {
+      case EdgeKind::kRelativePose:
+        out += edge.type == VariableType::kPose2 ? kEdgeSe2 : kEdgeSe3;
+        break;
+      case EdgeKind::kPosePoint: out += kEdgePosePoint; break;
+      case EdgeKind::kPixel: out += kEdgePixel; break;
+    }
     out += ' ';
     out += std::to_string(edge.from);
     out += ' ';
     out += std::to_string(edge.to);
+    if (edge_sensor[e] >= 0) {
+      out += ' ';
+      out += std::to_string(edge_sensor[e]);
+    }
     AppendValues(edge.measurement, &out);
     for (int r = 0; r < tangent; ++r) {
       for (int c = r; c < tangent; ++c) {

@@ -30,7 +30,8 @@ struct IndexedGraph {
 
 IndexedGraph BuildIndex(const PoseGraph& graph) {
   IndexedGraph indexed;
-  indexed.keys = graph.OrderedKeys();
+  // Every vertex, landmarks included: they connect poses too.
+  for (const auto& [key, vertex] : graph.vertices) indexed.keys.push_back(key);
   indexed.index.reserve(indexed.keys.size());
   for (int i = 0; i < static_cast<int>(indexed.keys.size()); ++i) {
     indexed.index.emplace(indexed.keys[i], i);

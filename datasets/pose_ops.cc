@@ -39,6 +39,27 @@ Eigen::VectorXd InversePose(VariableType type, const Eigen::VectorXd& a) {
   return BetweenPoses(type, a, IdentityPose(type));
 }
 
+Eigen::VectorXd TransformPoint(const Eigen::VectorXd& pose, const Eigen::VectorXd& point) {
+  CHECK_EQ(pose.size(), 7);
+  CHECK_EQ(point.size(), 3);
+  const Eigen::Quaterniond q(pose[6], pose[3], pose[4], pose[5]);
+  return q.normalized() * point.head<3>() + pose.head<3>();
+}
+
+Eigen::VectorXd PointFromObservation(const Eigen::VectorXd& pose,
+                                     const Eigen::VectorXd& sensor,
+                                     const Eigen::VectorXd& z) {
+  const Eigen::VectorXd in_body = sensor.size() == 0 ? z : TransformPoint(sensor, z);
+  return TransformPoint(pose, in_body);
+}
+
+Eigen::VectorXd MoveRigidly(VariableType pose_type, VariableType type,
+                            const Eigen::VectorXd& correction, const Eigen::VectorXd& value) {
+  if (IsPose(type)) return ComposePoses(pose_type, correction, value);
+  CHECK(pose_type == VariableType::kPose3) << "landmarks live in SE(3) graphs";
+  return TransformPoint(correction, value);
+}
+
 Eigen::VectorXd Translation(VariableType type, const Eigen::VectorXd& pose) {
   return type == VariableType::kPose2 ? Eigen::VectorXd(pose.head<2>())
                                       : Eigen::VectorXd(pose.head<3>());

@@ -1,6 +1,7 @@
 #include "datasets/step_stream.h"
 
 #include <algorithm>
+#include <map>
 #include <unordered_map>
 
 #include <glog/logging.h>
@@ -21,6 +22,21 @@ std::vector<Step> MakeSteps(const PoseGraph& graph, int poses_per_step) {
     steps[k].file_values.push_back(graph.vertices.at(keys[rank]).value);
     arrival_step[keys[rank]] = k;
   }
+  // A landmark arrives with the first pose that observes it.
+  std::map<Key, int> landmark_step;
+  for (const Edge& edge : graph.edges) {
+    if (edge.kind == EdgeKind::kRelativePose) continue;
+    const auto from = arrival_step.find(edge.from);
+    CHECK(from != arrival_step.end()) << "observation from " << edge.from
+                                      << ", not a pose of the graph";
+    auto [it, inserted] = landmark_step.emplace(edge.to, from->second);
+    if (!inserted) it->second = std::min(it->second, from->second);
+  }
+  for (const auto& [key, k] : landmark_step) {  // ascending id
+    steps[k].new_landmarks.push_back(key);
+    steps[k].landmark_file_values.push_back(graph.vertices.at(key).value);
+  }
+  for (const auto& [key, k] : landmark_step) arrival_step[key] = k;
   for (size_t e = 0; e < graph.edges.size(); ++e) {
     Edge edge = graph.edges[e];
     if (edge.id < 0) edge.id = static_cast<std::int64_t>(e);

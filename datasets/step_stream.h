@@ -8,8 +8,8 @@
 namespace csslam {
 
 // One arrival of sensor data (DESIGN.md, "Step"): step k brings the poses of ranks
-// [k·N, (k+1)·N) in id order, and every edge whose endpoints have then all arrived
-// (and had not all arrived before).
+// [k·N, (k+1)·N) in id order, the landmarks they are the first to observe, and every
+// edge whose endpoints have then all arrived (and had not all arrived before).
 struct Step {
   int index = 0;
   std::vector<Key> new_poses;      // ascending id
@@ -17,6 +17,10 @@ struct Step {
   // The file's values of the new poses: only a fallback for an initial guess when
   // no edge links a new pose to a known one (estimates are composed from odometry).
   std::vector<Eigen::VectorXd> file_values;
+  // Landmarks first observed in this step (by an edge from one of its poses), with
+  // their file values (a fallback, as for poses).
+  std::vector<Key> new_landmarks;  // ascending id
+  std::vector<Eigen::VectorXd> landmark_file_values;
 };
 
 // Cuts `graph` into steps of `poses_per_step` poses (the last may be shorter).

@@ -43,8 +43,10 @@ void GraphProblem::AddVariable(Key key, VariableType type, const Eigen::VectorXd
   Variable& variable = variables_[key];
   variable.type = type;
   variable.value = value;
-  ceres::Manifold* manifold =
-      type == VariableType::kPose2 ? pose2_manifold_.get() : pose3_manifold_.get();
+  // Points are Euclidean: no manifold, Ceres' plain addition.
+  ceres::Manifold* manifold = type == VariableType::kPose2   ? pose2_manifold_.get()
+                              : type == VariableType::kPose3 ? pose3_manifold_.get()
+                                                             : nullptr;
   problem_->AddParameterBlock(variable.value.data(), AmbientSize(type), manifold);
 }
 
@@ -114,8 +116,21 @@ FactorId GraphProblem::AddFactor(ceres::CostFunction* cost, const std::vector<Ke
 }
 
 FactorId GraphProblem::AddEdge(const Edge& edge) {
-  return AddFactor(MakeRelativePoseCost(edge.type, edge.measurement, edge.information),
-                   {edge.from, edge.to});
+  switch (edge.kind) {
+    case EdgeKind::kRelativePose:
+      return AddFactor(MakeRelativePoseCost(edge.type, edge.measurement, edge.information),
+                       {edge.from, edge.to});
+    case EdgeKind::kPosePoint:
+      return AddFactor(MakePointObservationCost(edge.measurement, edge.information,
+                                                edge.sensor_offset),
+                       {edge.from, edge.to});
+    case EdgeKind::kPixel:
+      return AddFactor(MakePixelProjectionCost(edge.measurement, edge.information,
+                                               edge.sensor_offset, edge.intrinsics),
+                       {edge.from, edge.to});
+  }
+  LOG(FATAL) << "unknown edge kind";
+  return -1;
 }
 
 void GraphProblem::RemoveFactor(FactorId id) {

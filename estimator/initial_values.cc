@@ -1,5 +1,7 @@
 #include "estimator/initial_values.h"
 
+#include <optional>
+
 #include "datasets/pose_ops.h"
 
 namespace csslam {
@@ -23,6 +25,7 @@ std::map<Key, Eigen::VectorXd> InitialGuesses(
       const Edge* best = nullptr;
       Key best_other = 0;
       for (const Edge& edge : step.edges) {
+        if (edge.kind != EdgeKind::kRelativePose) continue;
         if (edge.from != key && edge.to != key) continue;
         const Key other = edge.from == key ? edge.to : edge.from;
         if (other == key || known(other) == nullptr) continue;
@@ -47,6 +50,33 @@ std::map<Key, Eigen::VectorXd> InitialGuesses(
     if (guesses.count(step.new_poses[i]) == 0) {
       guesses[step.new_poses[i]] = step.file_values[i];
     }
+  }
+  // Landmarks: from their first 3D observation out of a guessed or known pose; a
+  // pixel-only landmark keeps its file value, moved with its observer's guess.
+  std::map<Key, Eigen::VectorXd> file_pose;
+  for (size_t i = 0; i < step.new_poses.size(); ++i) {
+    file_pose[step.new_poses[i]] = step.file_values[i];
+  }
+  for (size_t i = 0; i < step.new_landmarks.size(); ++i) {
+    const Key key = step.new_landmarks[i];
+    const Eigen::VectorXd& file_value = step.landmark_file_values[i];
+    std::optional<Eigen::VectorXd> guess;
+    for (const Edge& edge : step.edges) {
+      if (edge.to != key || edge.kind == EdgeKind::kRelativePose) continue;
+      const Eigen::VectorXd* pose = known(edge.from);
+      if (pose == nullptr) continue;
+      if (edge.kind == EdgeKind::kPosePoint) {
+        guess = PointFromObservation(*pose, edge.sensor_offset, edge.measurement);
+        break;
+      }
+      const auto file = file_pose.find(edge.from);
+      if (!guess.has_value() && file != file_pose.end()) {
+        guess = TransformPoint(ComposePoses(VariableType::kPose3, *pose,
+                                            InversePose(VariableType::kPose3, file->second)),
+                               file_value);
+      }
+    }
+    guesses[key] = guess.has_value() ? *guess : file_value;
   }
   return guesses;
 }

@@ -66,7 +66,8 @@ Status Linearize(const GraphProblem& problem, const std::vector<FactorId>& facto
   }
   system->gradient = Eigen::VectorXd::Zero(dimension);
   const std::unique_ptr<ceres::Manifold> manifolds[] = {MakeManifold(VariableType::kPose2),
-                                                         MakeManifold(VariableType::kPose3)};
+                                                         MakeManifold(VariableType::kPose3),
+                                                         MakeManifold(VariableType::kPoint3)};
   std::vector<Eigen::Triplet<double>> triplets;
   for (const FactorId id : factors) {
     const std::vector<Key>& keys = problem.FactorKeys(id);
@@ -92,7 +93,7 @@ Status Linearize(const GraphProblem& problem, const std::vector<FactorId>& facto
       const auto it = index.find(keys[k]);
       if (it == index.end()) continue;
       const VariableType type = problem.Type(keys[k]);
-      const ceres::Manifold& manifold = *manifolds[type == VariableType::kPose2 ? 0 : 1];
+      const ceres::Manifold& manifold = *manifolds[static_cast<int>(type)];
       RowMatrix plus_jacobian(manifold.AmbientSize(), manifold.TangentSize());
       manifold.PlusJacobian(parameters[k], plus_jacobian.data());
       blocks.emplace_back(system->offsets[it->second], ambient[k] * plus_jacobian);

@@ -37,6 +37,8 @@ std::unique_ptr<ceres::Manifold> MakeManifold(VariableType type) {
       return std::make_unique<ceres::AutoDiffManifold<Pose2Manifold, 3, 3>>();
     case VariableType::kPose3:
       return std::make_unique<ceres::AutoDiffManifold<Pose3Manifold, 7, 6>>();
+    case VariableType::kPoint3:
+      return std::make_unique<ceres::EuclideanManifold<3>>();
   }
   LOG(FATAL) << "unknown variable type";
   return nullptr;
@@ -49,6 +51,10 @@ void MinusWithJacobian(VariableType type, const double* y, const double* x,
       return MinusWithJacobianImpl<Pose2Manifold, 3, 3>(y, x, y_minus_x, jacobian);
     case VariableType::kPose3:
       return MinusWithJacobianImpl<Pose3Manifold, 7, 6>(y, x, y_minus_x, jacobian);
+    case VariableType::kPoint3:
+      for (int i = 0; i < 3; ++i) y_minus_x[i] = y[i] - x[i];
+      if (jacobian != nullptr) Eigen::Map<Eigen::Matrix3d>(jacobian).setIdentity();
+      return;
   }
   LOG(FATAL) << "unknown variable type";
 }
@@ -61,6 +67,9 @@ void ManifoldPlus(VariableType type, const double* x, const double* delta,
       return;
     case VariableType::kPose3:
       Pose3Manifold().Plus(x, delta, x_plus_delta);
+      return;
+    case VariableType::kPoint3:
+      for (int i = 0; i < 3; ++i) x_plus_delta[i] = x[i] + delta[i];
       return;
   }
   LOG(FATAL) << "unknown variable type";
