@@ -26,6 +26,7 @@ add_subdirectory(factors)
 add_subdirectory(datasets)
 add_subdirectory(estimator)
 add_subdirectory(offload)
+add_subdirectory(net)
 add_subdirectory(apps)
 
 if(BUILD_TESTING)

@@ -16,9 +16,13 @@ csslam_test(device_test DEPS csslam::device csslam::server)
 csslam_test(m3500_exactness_test DEPS csslam::offload)
 csslam_test(threaded_runtime_test DEPS csslam::offload)
 csslam_test(sparsification_test DEPS csslam::estimator)
+csslam_test(landmark_test DEPS csslam::estimator)
 add_test(NAME install_consumer_test
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install_consumer_test.sh ${PROJECT_BINARY_DIR}
           ${PROJECT_SOURCE_DIR})
 add_test(NAME cli_contract_test
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_contract_test.sh ${PROJECT_BINARY_DIR}/apps
           ${PROJECT_SOURCE_DIR}/datasets/data)
+
+# Network link (net/): codec unit tests and real processes on loopback.
+add_subdirectory(${PROJECT_SOURCE_DIR}/net/test ${CMAKE_CURRENT_BINARY_DIR}/net)
