@@ -34,7 +34,7 @@ bool DeviceOptions::IsValid(std::string* error) const {
 }
 
 Device::Device(VariableType type, const DeviceOptions& options)
-    : type_(type), options_(options) {
+    : type_(type), options_(options), solver_(options.prior_rank_threshold) {
   std::string error;
   CHECK(options_.IsValid(&error)) << error;
   if (options_.max_variables == 0) {
@@ -72,6 +72,7 @@ void Device::RemoveVariable(Key key) {
       edge_of_factor_.erase(edge);
     }
   }
+  solver_.OnRemoveVariable(key);
   problem_.RemoveVariable(key);  // and its factors
   arrival_step_.erase(key);
   fixed_separators_.erase(key);
@@ -104,6 +105,11 @@ StepMessage Device::AddStep(const Step& step) {
       first_pose_ = key;
     }
   }
+  for (const Key key : step.new_landmarks) {
+    if (problem_.HasVariable(key)) continue;
+    problem_.AddVariable(key, VariableType::kPoint3, guesses.at(key));
+    arrival_step_[key] = step.index;
+  }
   for (const Edge& edge : step.edges) {
     if (!TryAddEdge(edge)) {
       pending_edges_.push_back(edge);
@@ -113,13 +119,15 @@ StepMessage Device::AddStep(const Step& step) {
     }
   }
   UpdateGauge();
-  if (problem_.NumVariables() > options_.max_variables) MarginalizeOldest();
+  if (NumPoses() > options_.max_variables) MarginalizeOldest();
 
   StepMessage message;
   message.step = step.index;
   message.new_poses = step.new_poses;
   message.edges = step.edges;
   message.file_values = step.file_values;
+  message.new_landmarks = step.new_landmarks;
+  message.landmark_file_values = step.landmark_file_values;
   message.held = problem_.Keys();
   return message;
 }
@@ -128,17 +136,42 @@ StepMessage Device::AddStep(const Step& step) {
 // a dense prior on their Markov blanket, so memory stays bounded without a server.
 void Device::MarginalizeOldest() {
   std::vector<std::pair<int, Key>> by_age;
-  for (const auto& [key, step] : arrival_step_) by_age.emplace_back(step, key);
+  for (const auto& [key, step] : arrival_step_) {
+    if (IsPose(problem_.Type(key))) by_age.emplace_back(step, key);
+  }
   std::sort(by_age.begin(), by_age.end());
   const int target = options_.mode == DeviceOptions::Mode::kFixedLag
                          ? options_.max_variables
                          : std::max(options_.window_size, options_.max_variables * 9 / 10);
-  const int excess = problem_.NumVariables() - target;
+  const int excess = NumPoses() - target;
   std::vector<Key> oldest;
   std::set<Key> oldest_set;
   for (int i = 0; i < excess && i < static_cast<int>(by_age.size()); ++i) {
     oldest.push_back(by_age[i].second);
     oldest_set.insert(by_age[i].second);
+  }
+  // A landmark goes with the oldest poses when no remaining pose observes it.
+  std::set<Key> orphans;
+  for (const Key key : oldest) {
+    for (const FactorId id : problem_.FactorsOf(key)) {
+      if (edge_of_factor_.count(id) == 0) continue;
+      for (const Key other : problem_.FactorKeys(id)) {
+        if (problem_.Type(other) == VariableType::kPoint3) orphans.insert(other);
+      }
+    }
+  }
+  for (const Key landmark : orphans) {
+    bool observed = false;
+    for (const FactorId id : problem_.FactorsOf(landmark)) {
+      if (edge_of_factor_.count(id) == 0) continue;
+      for (const Key other : problem_.FactorKeys(id)) {
+        if (other != landmark && oldest_set.count(other) == 0) observed = true;
+      }
+    }
+    if (!observed) {
+      oldest.push_back(landmark);
+      oldest_set.insert(landmark);
+    }
   }
   std::set<FactorId> factors;
   std::set<Key> blanket;
@@ -173,6 +206,72 @@ void Device::AddPrior(const LinearizedMarginal& marginal) {
   prior_floats_ += n * n + n + marginal.linearization_point.size();
 }
 
+int Device::NumPoses() const {
+  int poses = 0;
+  for (const auto& [key, step] : arrival_step_) poses += IsPose(problem_.Type(key)) ? 1 : 0;
+  return poses;
+}
+
+bool Device::IsDeviceType(VariableType type) const {
+  return type == type_ || (type_ == VariableType::kPose3 && type == VariableType::kPoint3);
+}
+
+// Messages carry values without types: in an SE(3) device a 3-vector is a landmark.
+VariableType Device::TypeOfValue(const Eigen::VectorXd& value) const {
+  if (type_ == VariableType::kPose3 && value.size() == AmbientSize(VariableType::kPoint3)) {
+    return VariableType::kPoint3;
+  }
+  return type_;
+}
+
+std::string Device::ValidateValue(Key key, const Eigen::VectorXd& value) const {
+  const VariableType type =
+      problem_.HasVariable(key) ? problem_.Type(key) : TypeOfValue(value);
+  if (value.size() != AmbientSize(type)) {
+    return "malformed: value of size " + std::to_string(value.size()) + " for a " +
+           VariableTypeName(type) + " variable";
+  }
+  if (!value.allFinite()) return "non-finite: value";
+  if (type == VariableType::kPose3 && std::abs(value.tail<4>().norm() - 1.0) > 1e-6) {
+    return "malformed: non-unit quaternion";
+  }
+  return "";
+}
+
+std::string Device::ValidateEdge(const Edge& edge) const {
+  const std::string name = std::to_string(edge.from) + "->" + std::to_string(edge.to);
+  const bool observation = edge.kind != EdgeKind::kRelativePose;
+  if (edge.type != type_ || (observation && type_ != VariableType::kPose3)) {
+    return name + " is of another type";
+  }
+  if (edge.kind == EdgeKind::kPixel &&
+      (edge.intrinsics.size() != 4 || !edge.intrinsics.allFinite() ||
+       !(edge.intrinsics[0] > 0.0) || !(edge.intrinsics[1] > 0.0))) {
+    return name + " has bad intrinsics";
+  }
+  if (observation && edge.sensor_offset.size() != 0 &&
+      (edge.sensor_offset.size() != 7 || !edge.sensor_offset.allFinite() ||
+       std::abs(edge.sensor_offset.tail<4>().norm() - 1.0) > 1e-6)) {
+    return name + " has a bad sensor offset";
+  }
+  if (edge.measurement.size() != MeasurementSize(edge) || !edge.measurement.allFinite() ||
+      edge.information.rows() != ErrorSize(edge) ||
+      edge.information.cols() != ErrorSize(edge) || !edge.information.allFinite() ||
+      !IsPositiveSemiDefinite(edge.information, options_.psd_tolerance) ||
+      edge.information.diagonal().minCoeff() <= 0.0) {
+    return name + " has bad sizes or information";
+  }
+  // A variable the device holds must have the type the edge's kind needs.
+  for (const Key key : {edge.from, edge.to}) {
+    if (!problem_.HasVariable(key)) continue;
+    const bool landmark_end = observation && key == edge.to;
+    if ((problem_.Type(key) == VariableType::kPoint3) != landmark_end) {
+      return name + " joins variables of the wrong types";
+    }
+  }
+  return "";
+}
+
 SummaryOutcome Device::Reject(const std::string& reason) {
   ++summaries_rejected_;
   // Count by the reason's kind (text before the first ':').
@@ -190,7 +289,11 @@ std::string Device::ValidateMarginal(const LinearizedMarginal& m,
       return "unknown separator: marginal variable " + std::to_string(m.keys[i]) +
              " is not a separator";
     }
-    if (m.types[i] != type_) return "malformed: marginal variable of another type";
+    if (!IsDeviceType(m.types[i]) ||
+        (problem_.HasVariable(m.keys[i]) && problem_.Type(m.keys[i]) != m.types[i])) {
+      return "malformed: marginal variable " + std::to_string(m.keys[i]) +
+             " of another type";
+    }
     tangent += TangentSize(m.types[i]);
     ambient += AmbientSize(m.types[i]);
   }
@@ -224,14 +327,8 @@ std::string Device::Validate(const SummaryMessage& summary) const {
   for (size_t i = 0; i < summary.separators.size(); ++i) {
     const Key key = summary.separators[i];
     const Eigen::VectorXd& value = summary.separator_values[i];
-    if (value.size() != AmbientSize(type_)) {
-      return "malformed: separator " + std::to_string(key) + " has a value of size " +
-             std::to_string(value.size());
-    }
-    if (!value.allFinite()) return "non-finite: value of separator " + std::to_string(key);
-    if (type_ == VariableType::kPose3 && std::abs(value.tail<4>().norm() - 1.0) > 1e-6) {
-      return "malformed: separator " + std::to_string(key) + " has a non-unit quaternion";
-    }
+    const std::string bad = ValidateValue(key, value);
+    if (!bad.empty()) return bad + " (separator " + std::to_string(key) + ")";
     if (!problem_.HasVariable(key) && reloaded.count(key) == 0) {
       return "missing separator: " + std::to_string(key) +
              " is neither held by the device nor reloaded";
@@ -251,13 +348,8 @@ std::string Device::Validate(const SummaryMessage& summary) const {
       return "non-finite: reloaded edge " + std::to_string(edge.from) + "->" +
              std::to_string(edge.to);
     }
-    if (edge.measurement.size() != AmbientSize(type_) ||
-        edge.information.rows() != TangentSize(type_) ||
-        !IsPositiveSemiDefinite(edge.information, options_.psd_tolerance) ||
-        edge.information.diagonal().minCoeff() <= 0.0) {
-      return "malformed: reloaded edge " + std::to_string(edge.from) + "->" +
-             std::to_string(edge.to) + " has bad sizes or information";
-    }
+    const std::string bad = ValidateEdge(edge);
+    if (!bad.empty()) return "malformed: reloaded edge " + bad;
   }
   if (summary.kind == SummaryMessage::Kind::kMarginal) {
     std::string problem = ValidateMarginal(summary.marginal, separators);
@@ -337,14 +429,15 @@ SummaryOutcome Device::ApplySummary(const SummaryMessage& summary) {
   }
   for (const Key key : problem_.Keys()) {
     if (separators.count(key) == 0 && loop_closure_variables_.count(key) == 0) {
-      problem_.SetValue(key, ComposePoses(type_, correction, problem_.Value(key)));
+      problem_.SetValue(key, MoveRigidly(type_, problem_.Type(key), correction,
+                                         problem_.Value(key)));
     }
   }
   for (const auto& [key, value] : server_values) {
     if (problem_.HasVariable(key)) {
       problem_.SetValue(key, value);
     } else {
-      problem_.AddVariable(key, type_, value);
+      problem_.AddVariable(key, TypeOfValue(value), value);
       arrival_step_[key] = summary.server_step;
     }
   }
@@ -363,6 +456,7 @@ SummaryOutcome Device::ApplySummary(const SummaryMessage& summary) {
   } else {
     AddPrior(summary.marginal);
     for (const LinearizedMarginal& piece : summary.sparse_priors) AddPrior(piece);
+    if (options_.condense_core) SetSolverCore(summary);
   }
   UpdateGauge();
   last_summary_step_ = summary.server_step;
@@ -383,10 +477,10 @@ SummaryOutcome Device::ApplyLoopClosure(const LoopClosurePackage& package) {
   }
   std::set<Key> variables(package.variables.begin(), package.variables.end());
   for (size_t i = 0; i < package.values.size(); ++i) {
-    const Eigen::VectorXd& value = package.values[i];
-    if (value.size() != AmbientSize(type_) || !value.allFinite()) {
-      return Reject("non-finite: loop-closure value of " +
-                    std::to_string(package.variables[i]));
+    const std::string bad = ValidateValue(package.variables[i], package.values[i]);
+    if (!bad.empty()) {
+      return Reject(bad + " (loop-closure variable " + std::to_string(package.variables[i]) +
+                    ")");
     }
   }
   for (const Edge& edge : package.edges) {
@@ -396,19 +490,15 @@ SummaryOutcome Device::ApplyLoopClosure(const LoopClosurePackage& package) {
                       std::to_string(key));
       }
     }
-    if (edge.measurement.size() != AmbientSize(type_) || !edge.measurement.allFinite() ||
-        edge.information.rows() != TangentSize(type_) ||
-        !IsPositiveSemiDefinite(edge.information, options_.psd_tolerance)) {
-      return Reject("malformed: loop-closure factor " + std::to_string(edge.from) + "->" +
-                    std::to_string(edge.to));
-    }
+    const std::string bad = ValidateEdge(edge);
+    if (!bad.empty()) return Reject("malformed: loop-closure factor " + bad);
   }
   const std::string problem = ValidateMarginal(package.prior, variables);
   if (!problem.empty()) return Reject(problem + " (loop-closure prior)");
   for (size_t i = 0; i < package.variables.size(); ++i) {
     const Key key = package.variables[i];
     if (problem_.HasVariable(key)) continue;  // held already: its estimate wins
-    problem_.AddVariable(key, type_, package.values[i]);
+    problem_.AddVariable(key, TypeOfValue(package.values[i]), package.values[i]);
     arrival_step_[key] = package.step;  // dropped with the summary that covers it
     loop_closure_variables_.insert(key);
   }
@@ -436,7 +526,7 @@ StepAnswer Device::Solve(const Step& step) {
       SparseSolverOptions(options_.iterations_per_step, 1e-12, 1e-12, 1e-12);
   const auto start = std::chrono::steady_clock::now();
   ceres::Solver::Summary summary;
-  problem_.Solve(options, &summary);
+  solver_.Solve(&problem_, options, &summary);
   StepAnswer answer;
   answer.solve_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -447,6 +537,23 @@ StepAnswer Device::Solve(const Step& step) {
   answer.variables = problem_.NumVariables();
   answer.factors = problem_.NumFactors();
   return answer;
+}
+
+// The core of the summary just applied: its separators, the edges among them and its
+// priors (DeviceSolver).
+void Device::SetSolverCore(const SummaryMessage& summary) {
+  const std::set<Key> separators(summary.separators.begin(), summary.separators.end());
+  std::vector<FactorId> edges;
+  for (const auto& [factor, edge_id] : edge_of_factor_) {
+    const Edge& edge = edges_.at(edge_id);
+    if (separators.count(edge.from) > 0 && separators.count(edge.to) > 0) {
+      edges.push_back(factor);
+    }
+  }
+  std::vector<const LinearizedMarginal*> priors;
+  if (!summary.marginal.empty()) priors.push_back(&summary.marginal);
+  for (const LinearizedMarginal& piece : summary.sparse_priors) priors.push_back(&piece);
+  solver_.SetCore(problem_, summary.separators, edges, priors_, priors);
 }
 
 std::int64_t Device::EstimatorBytes() const {

@@ -12,6 +12,7 @@
 
 #include "datasets/step_stream.h"
 #include "estimator/graph_problem.h"
+#include "offload/device_solver.h"
 #include "offload/messages.h"
 
 namespace csslam {
@@ -24,7 +25,8 @@ struct DeviceOptions {
   };
   Mode mode = Mode::kMarginal;
   int window_size = 300;          ///< W: the fixed-lag smoother's window
-  // The memory bound: above this many variables the oldest are marginalized locally
+  // The memory bound: above this many poses the oldest are marginalized locally
+  // (landmarks with the last pose that observes them)
   // into a dense prior (fixed-lag behaviour when summaries stop), down to 90% of it
   // so that it does not happen every step. A fixed-lag device keeps exactly W. With
   // a server the device normally holds the separators and the poses newer than the
@@ -35,6 +37,10 @@ struct DeviceOptions {
   double prior_rank_threshold = 1e-10;  ///< relative eigenvalue cut of priors
   double psd_tolerance = 1e-8;    ///< relative tolerance of the PSD check
   int max_pending_edges = 2000;   ///< edges waiting for a variable (oldest dropped)
+  // Solve each step with the last marginal summary's core condensed onto the
+  // separators newer factors touch (offload/device_solver.h), instead of the whole
+  // window with its dense prior.
+  bool condense_core = true;
 
   bool IsValid(std::string* error) const;
 };
@@ -80,6 +86,14 @@ class Device {
 
  private:
   SummaryOutcome Reject(const std::string& reason);
+  // Poses held (the memory bound counts poses; landmarks go with their observers).
+  int NumPoses() const;
+  bool IsDeviceType(VariableType type) const;
+  VariableType TypeOfValue(const Eigen::VectorXd& value) const;
+  // "" when `value` fits variable `key`, else what is wrong.
+  std::string ValidateValue(Key key, const Eigen::VectorXd& value) const;
+  // "" when a received edge is well formed and fits the device's variables.
+  std::string ValidateEdge(const Edge& edge) const;
   std::string Validate(const SummaryMessage& summary) const;
   std::string ValidateMarginal(const LinearizedMarginal& marginal,
                                const std::set<Key>& separators) const;
@@ -90,6 +104,7 @@ class Device {
   void ClearPriors();
   void MarginalizeOldest();
   void UpdateGauge();
+  void SetSolverCore(const SummaryMessage& summary);
 
   const VariableType type_;
   DeviceOptions options_;
@@ -110,6 +125,7 @@ class Device {
   int summaries_rejected_ = 0;
   int packages_applied_ = 0;
   std::map<std::string, int> rejections_;
+  DeviceSolver solver_;
 };
 
 }  // namespace csslam

@@ -21,6 +21,8 @@ struct StepMessage {
   std::vector<Key> new_poses;
   std::vector<Edge> edges;
   std::vector<Eigen::VectorXd> file_values;  // fallback initial guesses
+  std::vector<Key> new_landmarks;            // first observed in this step
+  std::vector<Eigen::VectorXd> landmark_file_values;
   std::vector<Key> held;                     // device variables after this step
 };
 

@@ -1,17 +1,50 @@
 #include "offload/separators.h"
 
 #include <algorithm>
+#include <set>
 
 #include <glog/logging.h>
 
 #include "datasets/pose_ops.h"
 
 namespace csslam {
+namespace {
+
+// The W poses of `arrival_order` (poses only) by the policy.
+std::vector<Key> SelectSeparatorPoses(const GraphProblem& problem,
+                                      const std::vector<Key>& arrival_order,
+                                      SeparatorPolicy policy, int separator_size);
+
+}  // namespace
 
 std::vector<Key> SelectSeparators(const GraphProblem& problem,
                                   const std::vector<Key>& arrival_order,
                                   SeparatorPolicy policy, int separator_size) {
   CHECK_GT(separator_size, 0);
+  std::vector<Key> poses;
+  poses.reserve(arrival_order.size());
+  for (const Key key : arrival_order) {
+    if (IsPose(problem.Type(key))) poses.push_back(key);
+  }
+  std::vector<Key> selected = SelectSeparatorPoses(problem, poses, policy, separator_size);
+  std::set<Key> landmarks;
+  for (const Key pose : selected) {
+    for (const FactorId id : problem.FactorsOf(pose)) {
+      for (const Key key : problem.FactorKeys(id)) {
+        if (problem.Type(key) == VariableType::kPoint3) landmarks.insert(key);
+      }
+    }
+  }
+  selected.insert(selected.end(), landmarks.begin(), landmarks.end());
+  std::sort(selected.begin(), selected.end());
+  return selected;
+}
+
+namespace {
+
+std::vector<Key> SelectSeparatorPoses(const GraphProblem& problem,
+                                      const std::vector<Key>& arrival_order,
+                                      SeparatorPolicy policy, int separator_size) {
   const int n = static_cast<int>(arrival_order.size());
   const int w = std::min(separator_size, n);
   std::vector<Key> selected;
@@ -34,4 +67,5 @@ std::vector<Key> SelectSeparators(const GraphProblem& problem,
   return selected;
 }
 
+}  // namespace
 }  // namespace csslam

@@ -102,12 +102,20 @@ void Server::Integrate(const StepMessage& message) {
   step.new_poses = message.new_poses;
   step.edges = message.edges;
   step.file_values = message.file_values;
+  step.new_landmarks = message.new_landmarks;
+  step.landmark_file_values = message.landmark_file_values;
   const std::map<Key, Eigen::VectorXd> guesses = InitialGuesses(step, type_, problem_);
   for (const Key key : message.new_poses) {
     if (problem_.HasVariable(key)) continue;
     const bool first = problem_.NumVariables() == 0;
     problem_.AddVariable(key, type_, guesses.at(key));
     if (first) problem_.SetConstant(key, true);  // gauge
+    arrival_order_.push_back(key);
+    arrival_step_[key] = message.step;
+  }
+  for (const Key key : message.new_landmarks) {
+    if (problem_.HasVariable(key)) continue;
+    problem_.AddVariable(key, VariableType::kPoint3, guesses.at(key));
     arrival_order_.push_back(key);
     arrival_step_[key] = message.step;
   }
