@@ -48,14 +48,20 @@ BatchSolver::BatchSolver(const BatchSolverOptions& options) : options_(options) 
 }
 
 void BatchSolver::AddPose(Key key, VariableType type, const Eigen::VectorXd& value) {
-  const bool first = problem_.NumVariables() == 0;
   problem_.AddVariable(key, type, value);
-  if (first) problem_.SetConstant(key, true);
+  // The gauge: the first pose (a landmark cannot fix the rotation).
+  if (!has_gauge_ && IsPose(type)) {
+    problem_.SetConstant(key, true);
+    has_gauge_ = true;
+  }
 }
 
 void BatchSolver::AddStep(const Step& step, VariableType type) {
   const std::map<Key, Eigen::VectorXd> guesses = InitialGuesses(step, type, problem_);
   for (const Key key : step.new_poses) AddPose(key, type, guesses.at(key));
+  for (const Key key : step.new_landmarks) {
+    AddPose(key, VariableType::kPoint3, guesses.at(key));
+  }
   for (const Edge& edge : step.edges) AddEdge(edge);
 }
 

@@ -64,8 +64,11 @@ bool LoadCache(const std::string& path, const PoseGraph& graph, int poses_per_st
       return false;
     }
     in >> key;
-    for (int i = 0; i < size; ++i) in >> value[i];
     if (!in || graph.vertices.count(key) == 0) return false;
+    // Landmarks (final values only) have their own size.
+    value.resize(tag == "step" ? size : AmbientSize(graph.vertices.at(key).type));
+    for (int i = 0; i < value.size(); ++i) in >> value[i];
+    if (!in) return false;
     if (tag == "step") {
       result->new_pose_values[step][key] = value;
     } else {

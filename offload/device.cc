@@ -398,7 +398,8 @@ SummaryOutcome Device::ApplySummary(const SummaryMessage& summary) {
   int newest_step = -1;
   for (const Key key : summary.separators) {
     auto it = arrival_step_.find(key);
-    if (it != arrival_step_.end() && it->second >= newest_step) {
+    if (it != arrival_step_.end() && it->second >= newest_step &&
+        IsPose(problem_.Type(key))) {
       newest_step = it->second;
       newest_separator = key;
     }

@@ -17,6 +17,7 @@ csslam_test(m3500_exactness_test DEPS csslam::offload)
 csslam_test(threaded_runtime_test DEPS csslam::offload)
 csslam_test(sparsification_test DEPS csslam::estimator)
 csslam_test(landmark_test DEPS csslam::estimator)
+csslam_test(landmark_client_server_test DEPS csslam::offload)
 add_test(NAME install_consumer_test
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install_consumer_test.sh ${PROJECT_BINARY_DIR}
           ${PROJECT_SOURCE_DIR})
