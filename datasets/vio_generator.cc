@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <map>
 #include <random>
 #include <string>
@@ -320,8 +321,6 @@ std::vector<Eigen::Vector2d> RouteWaypoints(const VioOptions& o, const FloorPlan
   add(Eigen::Vector2d(0.5 * plan.room_x, 0.5 * plan.room_y));  // room 0's centre
   while (length < length_needed) {
     ++visits[room];
-    const int stops = 1 + random.Index(2);
-    for (int k = 0; k < stops; ++k) add(random_point_in(room));
     // The next room: not straight back unless it is the only way; half the time the
     // least visited neighbour (so that the whole floor is covered and then revisited),
     // otherwise any.
@@ -346,7 +345,43 @@ std::vector<Eigen::Vector2d> RouteWaypoints(const VioOptions& o, const FloorPlan
     }
     const Door& door = plan.doors[chosen];
     const Eigen::Vector2d into = door.room_a == room ? door.normal : Eigen::Vector2d(-door.normal);
-    add(door.center - c * into);
+    const Eigen::Vector2d approach = door.center - c * into;
+    // 1-2 stops in the room, drawn together (best of a few tries) so that the walk
+    // turns by at most ~90 deg at each waypoint and legs are long enough to round the
+    // corners: a person walks in smooth arcs, not back and forth.
+    const int stops = 1 + random.Index(2);
+    const Eigen::Vector2d here = waypoints.back();
+    const Eigen::Vector2d heading_in =
+        waypoints.size() >= 2 ? (here - waypoints[waypoints.size() - 2]).normalized()
+                              : Eigen::Vector2d(1.0, 0.0);
+    std::vector<Eigen::Vector2d> best;
+    double best_cost = std::numeric_limits<double>::infinity();
+    for (int attempt = 0; attempt < 400 && best_cost > 0.0; ++attempt) {
+      // Half the tries with the other number of stops, when the first is hard to fit.
+      const int count = attempt < 200 ? stops : 3 - stops;
+      std::vector<Eigen::Vector2d> chain = {here};
+      for (int k = 0; k < count; ++k) chain.push_back(random_point_in(room));
+      chain.push_back(approach);
+      chain.push_back(door.center + c * into);
+      double cost = 0.0;
+      Eigen::Vector2d direction = heading_in;
+      for (size_t k = 1; k < chain.size(); ++k) {
+        const Eigen::Vector2d leg = chain[k] - chain[k - 1];
+        const double length = leg.norm();
+        if (k + 1 < chain.size()) cost += std::max(0.0, 3.0 - length);
+        if (length < 1e-9) continue;
+        const double turn =
+            std::acos(std::clamp(direction.dot(leg / length), -1.0, 1.0));
+        cost += std::max(0.0, turn - 0.5 * M_PI);
+        direction = leg / length;
+      }
+      if (cost < best_cost) {
+        best_cost = cost;
+        best.assign(chain.begin() + 1, chain.begin() + 1 + count);
+      }
+    }
+    for (const Eigen::Vector2d& stop : best) add(stop);
+    add(approach);
     add(door.center + c * into);
     previous_room = room;
     room = door.room_a == room ? door.room_b : door.room_a;
