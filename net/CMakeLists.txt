@@ -44,7 +44,7 @@ csslam_net_library(net_device
   PUBLIC_DEPS csslam::device csslam::net_protocol)
 csslam_net_library(net_server
   SOURCES session.cc offload_service.cc
-  PUBLIC_DEPS csslam::server csslam::net_protocol)
+  PUBLIC_DEPS csslam::offload csslam::net_protocol)
 set_source_files_properties(device_link.cc session.cc offload_service.cc
   PROPERTIES COMPILE_OPTIONS "-Wall;-Wextra")
 

@@ -179,6 +179,9 @@ void ToProto(const Edge& edge, v1::Edge* out) {
   PutVector(edge.measurement, out->mutable_measurement());
   out->set_information_dim(static_cast<std::uint32_t>(edge.information.rows()));
   PutUpper(edge.information, out->mutable_information_upper());
+  out->set_kind(static_cast<std::int32_t>(edge.kind));
+  PutVector(edge.sensor_offset, out->mutable_sensor_offset());
+  PutVector(edge.intrinsics, out->mutable_intrinsics());
 }
 
 Status FromProto(const v1::Edge& in, const CodecLimits& limits, const std::string& where,
@@ -196,8 +199,24 @@ Status FromProto(const v1::Edge& in, const CodecLimits& limits, const std::strin
     return Status::Error(at + ".information_dim: " + std::to_string(in.information_dim()) +
                          ", at most " + std::to_string(limits.max_vector_size));
   }
-  return GetUpper(in.information_upper(), in.information_dim(), at + ".information_upper",
-                  &out->information);
+  s = GetUpper(in.information_upper(), in.information_dim(), at + ".information_upper",
+               &out->information);
+  if (!s.ok()) return s;
+  switch (in.kind()) {
+    case static_cast<std::int32_t>(EdgeKind::kRelativePose):
+    case static_cast<std::int32_t>(EdgeKind::kPosePoint):
+    case static_cast<std::int32_t>(EdgeKind::kPixel):
+      out->kind = static_cast<EdgeKind>(in.kind());
+      break;
+    default:
+      return Status::Error(at + ".kind: " + std::to_string(in.kind()) +
+                           " is not an edge kind this build knows");
+  }
+  s = GetVector(in.sensor_offset(), limits, limits.max_vector_size, at + ".sensor_offset",
+                &out->sensor_offset);
+  if (!s.ok()) return s;
+  return GetVector(in.intrinsics(), limits, limits.max_vector_size, at + ".intrinsics",
+                   &out->intrinsics);
 }
 
 void ToProto(const LinearizedMarginal& m, v1::Marginal* out) {

@@ -1,1 +1,406 @@
-// placeholder
+#include "net/device_link.h"
+
+#include <algorithm>
+#include <cmath>
+#include <functional>
+
+#include <glog/logging.h>
+#include <grpcpp/grpcpp.h>
+
+#include "net/proto/csslam.grpc.pb.h"
+
+namespace csslam {
+namespace {
+
+using SteadyClock = std::chrono::steady_clock;
+
+// A dense summary on 300 SE(3) separators is ~1.3 MB; leave room for spatial reloads.
+constexpr int kMaxMessageBytes = 64 << 20;
+
+SteadyClock::duration Seconds(double s) {
+  return std::chrono::duration_cast<SteadyClock::duration>(std::chrono::duration<double>(s));
+}
+
+}  // namespace
+
+int AffinityIndex(const std::string& device_id, int n) {
+  CHECK_GT(n, 0);
+  // FNV-1a: std::hash is not specified to be stable across builds or runs.
+  std::uint64_t h = 1469598103934665603ull;
+  for (const unsigned char c : device_id) {
+    h ^= c;
+    h *= 1099511628211ull;
+  }
+  return static_cast<int>(h % static_cast<std::uint64_t>(n));
+}
+
+bool DeviceLinkOptions::IsValid(std::string* error) const {
+  if (servers.empty()) {
+    *error = "no server address";
+    return false;
+  }
+  for (const std::string& s : servers) {
+    if (s.empty()) {
+      *error = "empty server address";
+      return false;
+    }
+  }
+  if (device_id.empty() || device_id.size() > 128) {
+    *error = "device id must have 1 to 128 characters";
+    return false;
+  }
+  for (const double v : {connect_timeout_s, backoff_initial_s, backoff_max_s, keepalive_s,
+                         stream_timeout_s}) {
+    if (!(v > 0.0) || !std::isfinite(v)) {
+      *error = "link timeouts, backoff and keepalive must be finite and > 0";
+      return false;
+    }
+  }
+  if (max_buffered_steps < 1 || max_inbound < 1) {
+    *error = "max_buffered_steps and max_inbound must be >= 1";
+    return false;
+  }
+  return true;
+}
+
+struct DeviceLink::Stream {
+  grpc::ClientContext context;
+  std::unique_ptr<grpc::ClientReaderWriter<v1::DeviceToServer, v1::ServerToDevice>> rw;
+  // Guarded by the link's mutex.
+  bool welcomed = false;
+  int next_expected = 0;
+  bool dead = false;
+  SteadyClock::time_point last_heard = SteadyClock::now();
+};
+
+DeviceLink::DeviceLink(const DeviceLinkOptions& options) : options_(options) {
+  std::string error;
+  CHECK(options_.IsValid(&error)) << error;
+}
+
+DeviceLink::~DeviceLink() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stopping_ = true;
+  }
+  changed_.notify_all();
+  if (thread_.joinable()) thread_.join();
+}
+
+void DeviceLink::Start() {
+  CHECK(!thread_.joinable()) << "DeviceLink started twice";
+  thread_ = std::thread(&DeviceLink::Run, this);
+}
+
+void DeviceLink::Push(const StepMessage& step) {
+  v1::DeviceToServer message;
+  ToProto(step, message.mutable_step());  // on the device thread: the copy is cheap
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    CHECK_EQ(step.step, next_step_) << "steps must be pushed in order";
+    buffered_.emplace_back(step.step, std::move(message));
+    ++next_step_;
+    ++stats_.steps_pushed;
+    if (static_cast<int>(buffered_.size()) > options_.max_buffered_steps) {
+      buffered_.pop_front();
+    }
+  }
+  changed_.notify_all();
+}
+
+std::vector<Inbound> DeviceLink::TakeInbound() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::vector<Inbound> out(std::make_move_iterator(inbound_.begin()),
+                           std::make_move_iterator(inbound_.end()));
+  inbound_.clear();
+  return out;
+}
+
+void DeviceLink::Finish(double drain_s) {
+  {
+    std::unique_lock<std::mutex> lock(mutex_);
+    finishing_ = true;
+    changed_.notify_all();
+    changed_.wait_for(lock, Seconds(drain_s), [this] { return finished_; });
+    stopping_ = true;
+  }
+  changed_.notify_all();
+  if (thread_.joinable()) thread_.join();
+}
+
+LinkStats DeviceLink::stats() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return stats_;
+}
+
+bool DeviceLink::WaitFor(double seconds) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  return !changed_.wait_for(lock, Seconds(seconds), [this] { return stopping_; });
+}
+
+void DeviceLink::Run() {
+  const int n = static_cast<int>(options_.servers.size());
+  int index = AffinityIndex(options_.device_id, n);
+  double backoff = options_.backoff_initial_s;
+  while (true) {
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      if (stopping_ || finished_) return;
+      if (stats_.refused || stats_.history_truncated) {
+        // Nothing a retry could fix: the device carries on alone (fixed-lag).
+        changed_.wait(lock, [this] { return stopping_; });
+        return;
+      }
+    }
+    const int connections_before = stats().connections;
+    RunStream(options_.servers[index]);
+    if (stats().connections > connections_before) {
+      backoff = options_.backoff_initial_s;  // it was up: try the same server again first
+      continue;
+    }
+    index = (index + 1) % n;  // fail over
+    if (!WaitFor(backoff)) return;
+    backoff = std::min(2.0 * backoff, options_.backoff_max_s);
+  }
+}
+
+void DeviceLink::RunStream(const std::string& address) {
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(kMaxMessageBytes);
+  args.SetMaxSendMessageSize(kMaxMessageBytes);
+  // Our own loop retries and fails over; a channel per attempt, not shared with
+  // earlier attempts' backoff state.
+  args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+  args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
+  args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 100);
+  args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 1000);
+  // Transport keepalive (a dead peer on a silent connection); the application's
+  // Pings below bound the stream itself.
+  args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 10000);
+  args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 5000);
+  std::shared_ptr<grpc::Channel> channel =
+      grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+  if (!channel->WaitForConnected(
+          std::chrono::system_clock::now() +
+          std::chrono::duration_cast<std::chrono::system_clock::duration>(
+              std::chrono::duration<double>(options_.connect_timeout_s)))) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ++stats_.connect_failures;
+    stats_.last_error = "cannot reach " + address;
+    return;
+  }
+  std::unique_ptr<v1::Offload::Stub> stub = v1::Offload::NewStub(channel);
+  Stream stream;
+  stream.rw = stub->Connect(&stream.context);
+
+  v1::DeviceToServer hello_message;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    v1::Hello* hello = hello_message.mutable_hello();
+    hello->set_protocol_version(v1::PROTOCOL_VERSION_CURRENT);
+    hello->set_device_id(options_.device_id);
+    v1::DeviceConfig* config = hello->mutable_config();
+    config->set_config(options_.config.config);
+    config->set_variable_type(static_cast<std::int32_t>(options_.config.type));
+    config->set_separator_size(options_.config.separator_size);
+    config->set_server_iterations(options_.config.server_iterations);
+    config->set_server_function_tolerance(options_.config.server_function_tolerance);
+    hello->set_resume(welcomed_once_);
+    hello->set_next_step(next_step_);
+    hello->set_oldest_step_held(buffered_.empty() ? next_step_ : buffered_.front().first);
+  }
+  bool ok = stream.rw->Write(hello_message);
+  std::thread reader;
+  if (ok) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stats_.bytes_up += static_cast<std::int64_t>(hello_message.ByteSizeLong());
+    reader = std::thread(&DeviceLink::ReadLoop, this, &stream);
+  }
+
+  int send = 0;
+  if (ok) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    changed_.wait_for(lock, Seconds(options_.stream_timeout_s), [&] {
+      return stream.welcomed || stream.dead || stopping_;
+    });
+    ok = stream.welcomed && !stream.dead && !stopping_;
+    if (ok) {
+      // Resynchronize: the session has every step before next_expected.
+      send = stream.next_expected;
+      const int oldest = buffered_.empty() ? next_step_ : buffered_.front().first;
+      if (send > next_step_) {
+        stats_.refused = true;
+        stats_.last_error = "session at " + address + " expects step " + std::to_string(send) +
+                            " but the device has produced only " + std::to_string(next_step_);
+        ok = false;
+      } else if (send < oldest) {
+        stats_.history_truncated = true;
+        stats_.last_error = "server at " + address + " needs steps from " +
+                            std::to_string(send) + " but the device holds them only from " +
+                            std::to_string(oldest) + " (max_buffered_steps)";
+        ok = false;
+      }
+      if (!ok) LOG(ERROR) << "device link: " << stats_.last_error;
+    }
+    if (ok) {
+      ++stats_.connections;
+      if (welcomed_once_) ++stats_.reconnects;
+      welcomed_once_ = true;
+      connected_ = true;
+      LOG(INFO) << "device link: connected to " << address << ", resending from step "
+                << send << " (" << next_step_ - send << " steps)";
+    }
+  }
+
+  // The writer: steps in order from `send`, a Ping when idle, Bye at the end.
+  auto last_write = SteadyClock::now();
+  while (ok) {
+    v1::DeviceToServer message;
+    bool is_step = false;
+    bool is_bye = false;
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      changed_.wait_for(lock, Seconds(options_.keepalive_s), [&] {
+        return stopping_ || stream.dead || send < next_step_ || finishing_;
+      });
+      if (stopping_ || stream.dead) break;
+      const auto now = SteadyClock::now();
+      if (now - stream.last_heard > Seconds(options_.stream_timeout_s)) {
+        ++stats_.stream_timeouts;
+        stats_.last_error = "nothing heard from " + address + " for " +
+                            std::to_string(options_.stream_timeout_s) + " s";
+        LOG(WARNING) << "device link: " << stats_.last_error;
+        break;
+      }
+      if (send < next_step_) {
+        const int oldest = buffered_.empty() ? next_step_ : buffered_.front().first;
+        if (send < oldest) {  // evicted while we were sending (a long outage)
+          stats_.history_truncated = true;
+          stats_.last_error = "steps before " + std::to_string(oldest) +
+                              " were forgotten before the server had them";
+          LOG(ERROR) << "device link: " << stats_.last_error;
+          break;
+        }
+        message = buffered_[send - oldest].second;
+        is_step = true;
+      } else if (finishing_) {
+        message.mutable_bye();
+        is_bye = true;
+      } else if (now - last_write >= Seconds(options_.keepalive_s)) {
+        message.mutable_ping();
+      } else {
+        continue;
+      }
+    }
+    if (!stream.rw->Write(message)) break;
+    last_write = SteadyClock::now();
+    std::unique_lock<std::mutex> lock(mutex_);
+    stats_.bytes_up += static_cast<std::int64_t>(message.ByteSizeLong());
+    if (is_step) {
+      ++stats_.steps_sent;
+      if (send <= sent_through_) ++stats_.steps_resent;
+      sent_through_ = std::max(sent_through_, send);
+      ++send;
+    }
+    if (is_bye) {
+      finished_ = true;
+      changed_.notify_all();
+      lock.unlock();
+      stream.rw->WritesDone();
+      // Let the server see the Bye and end the call before we cancel it.
+      lock.lock();
+      changed_.wait_for(lock, Seconds(1.0), [&] { return stream.dead; });
+      break;
+    }
+  }
+  connected_ = false;
+  stream.context.TryCancel();
+  if (reader.joinable()) reader.join();
+  stream.rw->Finish();
+}
+
+void DeviceLink::ReadLoop(Stream* stream) {
+  v1::ServerToDevice message;
+  while (stream->rw->Read(&message)) {
+    const auto bytes = static_cast<std::int64_t>(message.ByteSizeLong());
+    Inbound in;
+    bool deliver = false;
+    std::string refusal;
+    // Decode outside the lock: a large summary takes a moment and Push must not wait.
+    Status decoded = Status::Ok();
+    if (message.has_summary()) {
+      in.kind = Inbound::Kind::kSummary;
+      in.cycle_time_s = message.summary().cycle_time_s();
+      decoded = FromProto(message.summary().summary(), options_.limits, &in.summary);
+      deliver = decoded.ok();
+    } else if (message.has_loop_closure()) {
+      in.kind = Inbound::Kind::kLoopClosure;
+      decoded = FromProto(message.loop_closure(), options_.limits, &in.package);
+      deliver = decoded.ok();
+    }
+    in.bytes = bytes;
+    std::lock_guard<std::mutex> lock(mutex_);
+    stream->last_heard = SteadyClock::now();
+    stats_.bytes_down += bytes;
+    if (!decoded.ok()) {
+      ++stats_.decode_errors;
+      stats_.last_error = decoded.message();
+      LOG(WARNING) << "device link: refused a message: " << decoded.message();
+    }
+    switch (message.payload_case()) {
+      case v1::ServerToDevice::kWelcome:
+        if (message.welcome().protocol_version() != v1::PROTOCOL_VERSION_CURRENT) {
+          stats_.refused = true;
+          stats_.last_error = "server speaks protocol version " +
+                              std::to_string(message.welcome().protocol_version()) +
+                              ", this device " + std::to_string(v1::PROTOCOL_VERSION_CURRENT);
+          LOG(ERROR) << "device link: " << stats_.last_error;
+          stream->context.TryCancel();
+        } else if (message.welcome().next_expected_step() < 0) {
+          stats_.refused = true;
+          stats_.last_error = "welcome with a negative next step";
+          stream->context.TryCancel();
+        } else {
+          stream->welcomed = true;
+          stream->next_expected = message.welcome().next_expected_step();
+        }
+        break;
+      case v1::ServerToDevice::kAck:
+        stats_.acked_through = message.ack().received_through();
+        if (message.ack().durable()) {
+          while (!buffered_.empty() &&
+                 buffered_.front().first <= message.ack().received_through()) {
+            buffered_.pop_front();
+          }
+        }
+        break;
+      case v1::ServerToDevice::kSummary:
+        ++stats_.summaries_received;
+        stats_.summary_bytes += bytes;
+        break;
+      case v1::ServerToDevice::kLoopClosure:
+        ++stats_.packages_received;
+        break;
+      case v1::ServerToDevice::kRefusal:
+        stats_.refused = true;
+        stats_.last_error = "server refused: " + message.refusal().reason();
+        LOG(ERROR) << "device link: " << stats_.last_error;
+        break;
+      default:
+        break;  // Ping, or a payload of a newer protocol: ignored
+    }
+    if (deliver) {
+      inbound_.push_back(std::move(in));
+      if (static_cast<int>(inbound_.size()) > options_.max_inbound) {
+        inbound_.pop_front();
+        ++stats_.inbound_dropped;
+      }
+    }
+    changed_.notify_all();
+  }
+  std::lock_guard<std::mutex> lock(mutex_);
+  stream->dead = true;
+  changed_.notify_all();
+}
+
+}  // namespace csslam

@@ -1,1 +1,294 @@
-// placeholder
+#include "net/offload_service.h"
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <thread>
+
+#include <glog/logging.h>
+
+#include "offload/configuration.h"
+
+namespace csslam {
+namespace {
+
+using SteadyClock = std::chrono::steady_clock;
+
+SteadyClock::duration Seconds(double s) {
+  return std::chrono::duration_cast<SteadyClock::duration>(std::chrono::duration<double>(s));
+}
+
+// The device's configuration as server options; "" or what is wrong with it.
+std::string ServerOptionsOf(const v1::DeviceConfig& config, VariableType* type,
+                            ServerOptions* options) {
+  const Status status = VariableTypeFromWire(config.variable_type(), "config.variable_type", type);
+  if (!status.ok()) return status.message();
+  if (*type == VariableType::kPoint3) return "config.variable_type: landmarks are not poses";
+  Configuration configuration;
+  const Status parsed = ParseConfiguration(config.config(), &configuration);
+  if (!parsed.ok()) return "config.config: " + parsed.message();
+  if (!configuration.uses_server) {
+    return "config.config: '" + config.config() + "' runs without a server";
+  }
+  options->policy = configuration.policy;
+  options->summary_kind = configuration.summary_kind;
+  options->early_loop_closure = configuration.early_loop_closure;
+  if (configuration.sparsification == "gp") {
+    options->sparsification = ServerOptions::Sparsification::kGlobalPriors;
+  } else if (configuration.sparsification == "clt") {
+    options->sparsification = ServerOptions::Sparsification::kChowLiuTree;
+  }
+  if (config.separator_size() < 1 || config.separator_size() > 100000) {
+    return "config.separator_size: " + std::to_string(config.separator_size()) +
+           ", must be in [1, 100000]";
+  }
+  options->separator_size = config.separator_size();
+  if (config.server_iterations() < 1 || config.server_iterations() > 1000) {
+    return "config.server_iterations: " + std::to_string(config.server_iterations()) +
+           ", must be in [1, 1000]";
+  }
+  options->max_iterations = config.server_iterations();
+  if (!(config.server_function_tolerance() > 0.0) ||
+      !std::isfinite(config.server_function_tolerance())) {
+    return "config.server_function_tolerance: must be finite and > 0";
+  }
+  options->function_tolerance = config.server_function_tolerance();
+  std::string error;
+  if (!options->IsValid(&error)) return "config: " + error;
+  return "";
+}
+
+std::string ConfigKey(const v1::DeviceConfig& c) {
+  return c.config() + "/" + std::to_string(c.variable_type()) + "/" +
+         std::to_string(c.separator_size()) + "/" + std::to_string(c.server_iterations()) +
+         "/" + std::to_string(c.server_function_tolerance());
+}
+
+std::string CheckDeviceId(const std::string& id) {
+  if (id.empty() || id.size() > 128) return "device_id: must have 1 to 128 characters";
+  for (const char c : id) {
+    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+                    c == '-' || c == '_' || c == '.';
+    if (!ok) return "device_id: only letters, digits, '-', '_' and '.'";
+  }
+  return "";
+}
+
+grpc::Status Refuse(grpc::ServerReaderWriter<v1::ServerToDevice, v1::DeviceToServer>* stream,
+                    grpc::StatusCode code, const std::string& reason) {
+  LOG(WARNING) << "server: refused a device: " << reason;
+  v1::ServerToDevice refusal;
+  refusal.mutable_refusal()->set_reason(reason);
+  stream->Write(refusal);
+  return grpc::Status(code, reason);
+}
+
+}  // namespace
+
+void LogSessionStats(const std::string& device_id, const SessionStats& s) {
+  LOG(INFO) << "session " << device_id << ": " << s.steps_received << " steps ("
+            << s.duplicate_steps << " resent duplicates ignored), " << s.cycles
+            << " cycles, cycle time mean "
+            << (s.cycles > 0 ? s.cycle_time_total_s / s.cycles : 0.0) << " s max "
+            << s.cycle_time_max_s << " s, " << s.summaries << " summaries, " << s.packages
+            << " loop-closure packages, " << s.outbound_dropped << " dropped";
+}
+
+OffloadService::OffloadService(const OffloadServiceOptions& options) : options_(options) {}
+
+OffloadService::~OffloadService() { Shutdown(); }
+
+void OffloadService::Shutdown() {
+  std::map<std::string, Entry> sessions;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    shutting_down_ = true;
+    for (auto& [id, entry] : sessions_) {
+      if (entry.attached != nullptr) entry.attached->TryCancel();
+    }
+    sessions.swap(sessions_);
+  }
+  for (auto& [id, entry] : sessions) {
+    entry.session->Stop();
+    LogSessionStats(id, entry.session->stats());
+  }
+}
+
+std::vector<std::pair<std::string, SessionStats>> OffloadService::Stats() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::vector<std::pair<std::string, SessionStats>> out;
+  for (const auto& [id, entry] : sessions_) out.emplace_back(id, entry.session->stats());
+  return out;
+}
+
+std::string OffloadService::OpenSession(const v1::Hello& hello, grpc::ServerContext* context,
+                                        std::shared_ptr<Session>* session, bool* resumed,
+                                        int* generation) {
+  VariableType type;
+  ServerOptions server_options;
+  const std::string problem = ServerOptionsOf(hello.config(), &type, &server_options);
+  if (!problem.empty()) return problem;
+  const std::string key = ConfigKey(hello.config());
+  std::shared_ptr<Session> discarded;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (shutting_down_) return "the server is shutting down";
+    auto it = sessions_.find(hello.device_id());
+    if (it != sessions_.end()) {
+      if (hello.resume() && it->second.config_key != key) {
+        return "device " + hello.device_id() + " has a session with configuration " +
+               it->second.config_key + ", the Hello asks " + key;
+      }
+      // A reconnect may arrive before the old stream is known dead: it takes over.
+      if (it->second.attached != nullptr) it->second.attached->TryCancel();
+      if (hello.resume()) {
+        *resumed = true;
+        it->second.attached = context;
+        it->second.generation = *generation = it->second.session->Attach();
+        *session = it->second.session;
+        return "";
+      }
+      discarded = it->second.session;  // a new device process: start afresh
+      sessions_.erase(it);
+    }
+    if (static_cast<int>(sessions_.size()) >= options_.max_sessions) {
+      return "this server holds its maximum of " + std::to_string(options_.max_sessions) +
+             " sessions";
+    }
+    Entry entry;
+    entry.session = std::make_shared<Session>(hello.device_id(), type, server_options,
+                                              options_.session);
+    entry.config_key = key;
+    entry.attached = context;
+    entry.generation = *generation = entry.session->Attach();
+    *session = entry.session;
+    *resumed = false;
+    sessions_[hello.device_id()] = std::move(entry);
+  }
+  if (discarded) discarded->Stop();
+  return "";
+}
+
+void OffloadService::Detach(const std::string& device_id, int generation, bool close) {
+  std::shared_ptr<Session> closed;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto it = sessions_.find(device_id);
+    if (it == sessions_.end() || it->second.generation != generation) return;
+    it->second.attached = nullptr;
+    if (close) {
+      closed = it->second.session;
+      sessions_.erase(it);
+    }
+  }
+  if (closed) {
+    closed->Stop();
+    LogSessionStats(device_id, closed->stats());
+  }
+}
+
+grpc::Status OffloadService::Connect(
+    grpc::ServerContext* context,
+    grpc::ServerReaderWriter<v1::ServerToDevice, v1::DeviceToServer>* stream) {
+  v1::DeviceToServer first;
+  if (!stream->Read(&first)) return grpc::Status(grpc::StatusCode::CANCELLED, "no Hello");
+  if (!first.has_hello()) {
+    return Refuse(stream, grpc::StatusCode::INVALID_ARGUMENT,
+                  "the first message of a stream must be a Hello");
+  }
+  const v1::Hello& hello = first.hello();
+  if (hello.protocol_version() != v1::PROTOCOL_VERSION_CURRENT) {
+    return Refuse(stream, grpc::StatusCode::FAILED_PRECONDITION,
+                  "protocol version " + std::to_string(hello.protocol_version()) +
+                      " is not supported: this server speaks version " +
+                      std::to_string(v1::PROTOCOL_VERSION_CURRENT));
+  }
+  std::string problem = CheckDeviceId(hello.device_id());
+  if (!problem.empty()) return Refuse(stream, grpc::StatusCode::INVALID_ARGUMENT, problem);
+  const std::string id = hello.device_id();
+  std::shared_ptr<Session> session;
+  bool resumed = false;
+  int generation = 0;
+  problem = OpenSession(hello, context, &session, &resumed, &generation);
+  if (!problem.empty()) {
+    return Refuse(stream, grpc::StatusCode::FAILED_PRECONDITION, id + ": " + problem);
+  }
+  v1::ServerToDevice welcome;
+  welcome.mutable_welcome()->set_protocol_version(v1::PROTOCOL_VERSION_CURRENT);
+  welcome.mutable_welcome()->set_resumed(resumed);
+  welcome.mutable_welcome()->set_next_expected_step(session->next_expected_step());
+  LOG(INFO) << "server: device " << id << " " << (resumed ? "resumed" : "opened")
+            << " (" << hello.config().config() << "), next step "
+            << session->next_expected_step() << ", from " << context->peer();
+  if (!stream->Write(welcome)) {
+    Detach(id, generation, false);
+    return grpc::Status(grpc::StatusCode::UNAVAILABLE, "could not write the Welcome");
+  }
+
+  // The writer: messages down as they come due, a Ping when idle; it also ends the
+  // stream when the device has been silent too long (a Read cannot time out).
+  std::atomic<bool> done{false};
+  std::atomic<SteadyClock::rep> last_heard{SteadyClock::now().time_since_epoch().count()};
+  std::thread writer([&] {
+    auto last_write = SteadyClock::now();
+    while (!done) {
+      v1::ServerToDevice message;
+      const auto now = SteadyClock::now();
+      if (session->PopOutbound(generation, now + Seconds(options_.keepalive_s), &message)) {
+        if (!stream->Write(message)) break;
+        last_write = SteadyClock::now();
+        continue;
+      }
+      if (session->stopped() || done) break;
+      const SteadyClock::time_point heard{SteadyClock::duration(last_heard.load())};
+      if (SteadyClock::now() - heard > Seconds(options_.stream_timeout_s)) {
+        LOG(WARNING) << "server: device " << id << " silent for "
+                     << options_.stream_timeout_s << " s: ending its stream";
+        break;
+      }
+      if (SteadyClock::now() - last_write >= Seconds(options_.keepalive_s)) {
+        message.Clear();
+        message.mutable_ping();
+        if (!stream->Write(message)) break;
+        last_write = SteadyClock::now();
+      }
+    }
+    if (!done) context->TryCancel();  // ends the Read below if the writer ended first
+  });
+
+  std::string error;
+  bool bye = false;
+  v1::DeviceToServer message;
+  while (stream->Read(&message)) {
+    last_heard = SteadyClock::now().time_since_epoch().count();
+    if (message.has_step()) {
+      StepMessage step;
+      Status status = FromProto(message.step(), options_.limits, &step);
+      if (status.ok()) status = session->Accept(std::move(step));
+      if (!status.ok()) {
+        error = status.message();
+        break;
+      }
+    } else if (message.has_bye()) {
+      bye = true;
+      break;
+    } else if (message.has_hello()) {
+      error = "a second Hello on one stream";
+      break;
+    }
+    // Ping, or a payload of a newer protocol: ignored.
+  }
+  done = true;
+  // Wake the writer from its wait without cancelling a stream that ends cleanly.
+  if (!error.empty() || !bye) context->TryCancel();
+  writer.join();
+  if (!error.empty()) {
+    Detach(id, generation, false);
+    return Refuse(stream, grpc::StatusCode::INVALID_ARGUMENT, id + ": " + error);
+  }
+  if (bye) LOG(INFO) << "server: device " << id << " said goodbye";
+  Detach(id, generation, bye);
+  return grpc::Status::OK;
+}
+
+}  // namespace csslam

@@ -1,1 +1,186 @@
-// placeholder
+#include "net/session.h"
+
+#include <algorithm>
+#include <optional>
+#include <utility>
+
+#include <glog/logging.h>
+
+#include "net/codec.h"
+
+namespace csslam {
+namespace {
+
+using SteadyClock = std::chrono::steady_clock;
+
+}  // namespace
+
+Session::Session(std::string device_id, VariableType type,
+                 const ServerOptions& server_options, const SessionOptions& options)
+    : device_id_(std::move(device_id)), options_(options), server_(type, server_options) {
+  front_ = std::thread(&Session::FrontEnd, this);
+  back_ = std::thread(&Session::BackEnd, this);
+}
+
+Session::~Session() { Stop(); }
+
+void Session::Stop() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stopping_ = true;
+  }
+  changed_.notify_all();
+  if (front_.joinable()) front_.join();
+  if (back_.joinable()) back_.join();
+}
+
+Status Session::Accept(StepMessage step) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (step.step < next_expected_) {
+    ++stats_.duplicate_steps;  // a resend of a step we have: counted once
+    return Status::Ok();
+  }
+  if (step.step > next_expected_) {
+    return Status::Error("device " + device_id_ + " sent step " + std::to_string(step.step) +
+                         " but the session expects step " + std::to_string(next_expected_));
+  }
+  ++next_expected_;
+  ++stats_.steps_received;
+  inbound_.push_back(std::move(step));
+  // One Ack stands for all before it: replace a queued one rather than pile them up.
+  if (!outbound_.empty() && outbound_.back().second.has_ack()) outbound_.pop_back();
+  v1::ServerToDevice ack;
+  ack.mutable_ack()->set_received_through(next_expected_ - 1);
+  ack.mutable_ack()->set_durable(false);  // no write-ahead log yet
+  Enqueue(std::move(ack));
+  changed_.notify_all();
+  return Status::Ok();
+}
+
+int Session::next_expected_step() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return next_expected_;
+}
+
+SessionStats Session::stats() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return stats_;
+}
+
+void Session::Enqueue(v1::ServerToDevice message) {
+  outbound_.emplace_back(SteadyClock::now() + std::chrono::duration_cast<SteadyClock::duration>(
+                                                  std::chrono::duration<double>(
+                                                      options_.link_delay_s)),
+                         std::move(message));
+  while (static_cast<int>(outbound_.size()) > options_.max_outbound) {
+    auto victim = std::find_if(outbound_.begin(), outbound_.end(),
+                               [](const auto& m) { return m.second.has_summary(); });
+    if (victim == outbound_.end()) victim = outbound_.begin();
+    outbound_.erase(victim);
+    ++stats_.outbound_dropped;
+  }
+}
+
+int Session::Attach() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  ++generation_;
+  changed_.notify_all();
+  return generation_;
+}
+
+bool Session::stopped() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return stopping_;
+}
+
+bool Session::PopOutbound(int generation, SteadyClock::time_point deadline,
+                          v1::ServerToDevice* out) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  while (!stopping_ && generation == generation_) {
+    if (!outbound_.empty() && outbound_.front().first <= SteadyClock::now()) {
+      *out = std::move(outbound_.front().second);
+      outbound_.pop_front();
+      return true;
+    }
+    auto wake = deadline;
+    if (!outbound_.empty()) wake = std::min(wake, outbound_.front().first);
+    if (SteadyClock::now() >= deadline) return false;
+    changed_.wait_until(lock, wake);
+  }
+  return false;
+}
+
+void Session::FrontEnd() {
+  while (true) {
+    StepMessage step;
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      changed_.wait(lock, [this] { return stopping_ || !inbound_.empty(); });
+      if (stopping_) return;
+      step = std::move(inbound_.front());
+      inbound_.pop_front();
+      front_busy_ = true;
+    }
+    std::optional<LoopClosurePackage> package;
+    {
+      // The one line to drop once Server::OnStep may run while RunCycle runs on the
+      // back-end thread: then the front end no longer waits behind a cycle.
+      std::lock_guard<std::mutex> server_lock(server_mutex_);
+      package = server_.OnStep(step);
+    }
+    std::lock_guard<std::mutex> lock(mutex_);
+    front_busy_ = false;
+    ++front_ended_;
+    if (package.has_value()) {
+      v1::ServerToDevice message;
+      ToProto(*package, message.mutable_loop_closure());
+      Enqueue(std::move(message));
+      ++stats_.packages;
+    }
+    changed_.notify_all();
+  }
+}
+
+void Session::BackEnd() {
+  while (true) {
+    int through = 0;
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      // Let the front end take every step that has arrived first, so that a cycle
+      // integrates them all and the front end never waits a whole cycle for the
+      // server mutex while steps are queued.
+      changed_.wait(lock, [this] {
+        return stopping_ || (front_ended_ > cycled_ && inbound_.empty() && !front_busy_);
+      });
+      if (stopping_) return;
+      through = front_ended_;
+    }
+    std::optional<SummaryMessage> summary;
+    ServerCycleSummary cycle;
+    const auto start = SteadyClock::now();
+    {
+      std::lock_guard<std::mutex> server_lock(server_mutex_);
+      if (server_.HasPendingSteps()) summary = server_.RunCycle(&cycle);
+    }
+    const double seconds = std::chrono::duration<double>(SteadyClock::now() - start).count();
+    v1::ServerToDevice message;
+    if (summary.has_value()) {
+      ToProto(*summary, message.mutable_summary()->mutable_summary());
+      message.mutable_summary()->set_cycle_time_s(seconds);
+    } else if (!cycle.error.empty()) {
+      LOG(WARNING) << "session " << device_id_ << ": no summary: " << cycle.error;
+    }
+    std::lock_guard<std::mutex> lock(mutex_);
+    cycled_ = std::max(cycled_, through);
+    ++stats_.cycles;
+    stats_.cycle_time_total_s += seconds;
+    stats_.cycle_time_max_s = std::max(stats_.cycle_time_max_s, seconds);
+    if (summary.has_value()) {
+      Enqueue(std::move(message));
+      ++stats_.summaries;
+    }
+    changed_.notify_all();
+  }
+}
+
+}  // namespace csslam

@@ -55,6 +55,15 @@ StepMessage MakeStep() {
   step.step = 7;
   step.new_poses = {70, 71};
   step.edges = {MakeEdge(1, 69, 70), MakeEdge(2, 70, 71), MakeEdge(3, 3, 71)};
+  // A pixel observation of a landmark, with its sensor offset and intrinsics.
+  Edge pixel = MakeEdge(4, 71, 5000);
+  pixel.type = VariableType::kPose3;
+  pixel.kind = EdgeKind::kPixel;
+  pixel.measurement = Numbers(2, 4.0);
+  pixel.information = Symmetric(2, 4.0);
+  pixel.sensor_offset = Numbers(7, 5.0);
+  pixel.intrinsics = Numbers(4, 6.0);
+  step.edges.push_back(pixel);
   step.file_values = {Numbers(3, 1), Numbers(3, 2)};
   step.held = {60, 61, 69, 70, 71};
   return step;
@@ -90,6 +99,9 @@ void ExpectEqual(const Edge& a, const Edge& b) {
   EXPECT_EQ(a.type, b.type);
   EXPECT_EQ(a.measurement, b.measurement);
   EXPECT_EQ(a.information, b.information);
+  EXPECT_EQ(a.kind, b.kind);
+  EXPECT_EQ(a.sensor_offset, b.sensor_offset);
+  EXPECT_EQ(a.intrinsics, b.intrinsics);
 }
 
 void ExpectEqual(const std::vector<Edge>& a, const std::vector<Edge>& b) {
@@ -284,6 +296,21 @@ TEST(NetCodecTest, MalformedStepFieldsAreRefusedByName) {
   p = StepProto();
   for (int i = 0; i < 70; ++i) p.mutable_edges(0)->add_measurement(1.0);
   EXPECT_THAT(DecodeStep(p).message(), HasSubstr("measurement: 73 numbers, at most 64"));
+
+  p = StepProto();
+  p.mutable_edges(3)->set_kind(3);
+  EXPECT_THAT(DecodeStep(p).message(),
+              HasSubstr("edges[3] (edge 4).kind: 3 is not an edge kind"));
+
+  p = StepProto();
+  p.mutable_edges(3)->set_sensor_offset(6, kNaN);
+  EXPECT_THAT(DecodeStep(p).message(),
+              HasSubstr("edges[3] (edge 4).sensor_offset[6]: not a finite number"));
+
+  p = StepProto();
+  for (int i = 0; i < 70; ++i) p.mutable_edges(3)->add_intrinsics(1.0);
+  EXPECT_THAT(DecodeStep(p).message(),
+              HasSubstr("edges[3] (edge 4).intrinsics: 74 numbers, at most 64"));
 
   p = StepProto();
   p.mutable_file_values()->add_data(1.0);

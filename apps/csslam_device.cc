@@ -1,0 +1,319 @@
+// csslam_device: the device role as its own process, replaying a dataset on a real
+// clock against csslam_server over gRPC.
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <memory>
+#include <sstream>
+#include <thread>
+
+#include <gflags/gflags.h>
+#include <glog/logging.h>
+
+#include "apps/experiment_io.h"
+#include "apps/json_writer.h"
+#include "net/device_link.h"
+#include "offload/configuration.h"
+#include "offload/metrics.h"
+
+DEFINE_string(server, "127.0.0.1:50051",
+              "HOST:PORT[,HOST:PORT...]: servers; the device starts at hash(device_id) % N "
+              "and fails over to the next");
+DEFINE_string(device_id, "device", "this device's id (its session on the server)");
+DEFINE_string(dataset, CSSLAM_DATA_DIR "/manhattan.g2o", "g2o pose graph to replay");
+DEFINE_string(config, "temporal",
+              "fixed-lag, baseline, temporal or spatial (+s, +s:gp, +s:clt, +lc)");
+DEFINE_int32(separator_size, 300, "W: separators per summary and the device window");
+DEFINE_int32(poses_per_step, 10, "poses arriving per step");
+DEFINE_double(step_period_s, 0.02, "time between steps (s)");
+DEFINE_double(realtime_factor, 1.0, "replay this many times faster than real time");
+DEFINE_int32(max_steps, 0, "replay only this many steps (0: all)");
+DEFINE_int32(device_iterations, 10, "device Levenberg-Marquardt iterations per step");
+DEFINE_int32(server_iterations, 20, "server Levenberg-Marquardt iterations per cycle");
+DEFINE_double(server_function_tolerance, 1e-10,
+              "server solver's relative cost-change tolerance per cycle");
+DEFINE_double(connect_timeout_s, 1.0, "one connection attempt (s)");
+DEFINE_double(keepalive_s, 0.5, "send a keepalive when nothing went up this long (s)");
+DEFINE_double(stream_timeout_s, 5.0, "reconnect when the server is silent this long (s)");
+DEFINE_int32(max_buffered_steps, 10000,
+             "steps kept for a resend to a reconnected or restarted server");
+DEFINE_string(output_json, "", "write the metrics and link statistics here (JSON contract)");
+DEFINE_string(trajectory_dir, "",
+              "write per-step CSV (DEVICE_ID_steps.csv, DEVICE_ID_link.csv) and TUM "
+              "trajectories here");
+DEFINE_string(cache_dir, "", "pseudo-ground-truth cache (default ~/.cache/csslam)");
+DEFINE_bool(repair_information, false,
+            "repair non-positive-definite information matrices instead of refusing");
+DEFINE_bool(progress, true, "show progress on stderr");
+
+namespace csslam {
+namespace {
+
+using SteadyClock = std::chrono::steady_clock;
+
+std::vector<std::string> SplitCommas(const std::string& text) {
+  std::vector<std::string> out;
+  std::stringstream in(text);
+  std::string item;
+  while (std::getline(in, item, ',')) {
+    if (!item.empty()) out.push_back(item);
+  }
+  return out;
+}
+
+// What the link looked like at each step (for the outage curve).
+struct LinkStep {
+  bool connected = false;
+  int summaries_applied = 0;  ///< so far
+  int last_summary_step = -1;
+};
+
+struct DeviceCounters {
+  int summaries_late = 0;     ///< rejected as stale (a newer one was applied)
+  int packages_covered = 0;   ///< loop-closure packages a summary had overtaken
+  int packages_rejected = 0;
+};
+
+void WriteLinkJson(const LinkStats& s, const DeviceCounters& c, const RunMetrics& m,
+                   JsonWriter* json) {
+  json->Key("link").BeginObject()
+      .Field("bytes_up", static_cast<long long>(s.bytes_up))
+      .Field("bytes_down", static_cast<long long>(s.bytes_down))
+      .Field("summary_bytes_mean",
+             s.summaries_received > 0
+                 ? static_cast<double>(s.summary_bytes) / s.summaries_received
+                 : 0.0)
+      .Field("steps_pushed", s.steps_pushed)
+      .Field("steps_sent", s.steps_sent)
+      .Field("steps_resent", s.steps_resent)
+      .Field("summaries_received", s.summaries_received)
+      .Field("summaries_applied", m.summaries_applied)
+      .Field("summaries_late", c.summaries_late)
+      .Field("summaries_rejected", m.summaries_rejected - c.summaries_late)
+      .Field("loop_closure_packages_received", s.packages_received)
+      .Field("loop_closure_packages_covered", c.packages_covered)
+      .Field("loop_closure_packages_rejected", c.packages_rejected)
+      .Field("decode_errors", s.decode_errors)
+      .Field("inbound_dropped", s.inbound_dropped)
+      .Field("connections", s.connections)
+      .Field("reconnects", s.reconnects)
+      .Field("connect_failures", s.connect_failures)
+      .Field("stream_timeouts", s.stream_timeouts)
+      .Field("acked_through", s.acked_through)
+      .Field("history_truncated", s.history_truncated)
+      .Field("refused", s.refused)
+      .Field("last_error", s.last_error)
+      .EndObject();
+}
+
+Status WriteDeviceJson(const std::string& path, const LoadedDataset& dataset,
+                       const RunMetrics& metrics, const LinkStats& link,
+                       const DeviceCounters& counters) {
+  std::ofstream out(path);
+  if (!out) return Status::Error("cannot open " + path + " for writing");
+  JsonWriter json(&out);
+  json.BeginObject()
+      .Field("dataset", FLAGS_dataset)
+      .Field("poses", dataset.graph.NumPoses())
+      .Field("steps", static_cast<int>(dataset.steps.size()))
+      .Field("device_id", FLAGS_device_id)
+      .Field("runtime", std::string("network"));
+  json.Key("settings").BeginObject();
+  std::vector<gflags::CommandLineFlagInfo> flags;
+  gflags::GetAllFlags(&flags);
+  for (const gflags::CommandLineFlagInfo& flag : flags) {
+    if (flag.filename.find("apps/") == std::string::npos) continue;  // the tool's own
+    json.Field(flag.name, flag.current_value);
+  }
+  json.EndObject().Key("runs").BeginArray();
+  WriteRunJson(FLAGS_config, metrics, &json);
+  json.EndArray();
+  WriteLinkJson(link, counters, metrics, &json);
+  json.EndObject();
+  out << "\n";
+  out.close();
+  if (!out) return Status::Error("error writing " + path);
+  return Status::Ok();
+}
+
+Status WriteLinkCsv(const std::string& dir, const RunMetrics& metrics,
+                    const std::vector<LinkStep>& link_steps,
+                    const std::vector<StepRecord>& records) {
+  const std::string path =
+      (std::filesystem::path(dir) / (FLAGS_device_id + "_link.csv")).string();
+  std::ofstream csv(path);
+  if (!csv) return Status::Error("cannot write " + path);
+  csv << std::setprecision(10)
+      << "step,time_s,connected,summaries_applied,last_summary_step,translation_error_m,"
+         "rotation_error_rad\n";
+  for (const StepError& e : metrics.per_step) {
+    const LinkStep& l = link_steps[e.step];
+    csv << e.step << "," << records[e.step].time_s << "," << (l.connected ? 1 : 0) << ","
+        << l.summaries_applied << "," << l.last_summary_step << "," << e.translation_m << ","
+        << e.rotation_rad << "\n";
+  }
+  return csv ? Status::Ok() : Status::Error("error writing " + path);
+}
+
+int Fail(const std::string& message, int code) {
+  std::cerr << "csslam_device: " << message << "\n";
+  return code;
+}
+
+int Run() {
+  Configuration configuration;
+  Status status = ParseConfiguration(FLAGS_config, &configuration);
+  if (!status.ok()) return Fail(status.message(), 2);
+  if (!(FLAGS_realtime_factor > 0.0) || !(FLAGS_step_period_s > 0.0)) {
+    return Fail("--realtime_factor and --step_period_s must be > 0", 2);
+  }
+  DeviceOptions device_options;
+  device_options.mode = configuration.device_mode;
+  device_options.window_size = FLAGS_separator_size;
+  device_options.iterations_per_step = FLAGS_device_iterations;
+  std::string error;
+  if (!device_options.IsValid(&error)) return Fail(error, 2);
+
+  LoadedDataset dataset;
+  std::cerr << FLAGS_device_id << ": loading " << FLAGS_dataset
+            << " and its pseudo ground truth...\n";
+  status = LoadDataset(FLAGS_dataset, FLAGS_poses_per_step, FLAGS_max_steps,
+                       FLAGS_repair_information,
+                       FLAGS_cache_dir.empty() ? DefaultCacheDir() : FLAGS_cache_dir,
+                       &dataset);
+  if (!status.ok()) return Fail(status.message(), 1);
+  const VariableType type = dataset.graph.pose_type();
+
+  std::unique_ptr<DeviceLink> link;
+  if (configuration.uses_server) {
+    DeviceLinkOptions link_options;
+    link_options.servers = SplitCommas(FLAGS_server);
+    link_options.device_id = FLAGS_device_id;
+    link_options.config.config = FLAGS_config;
+    link_options.config.type = type;
+    link_options.config.separator_size = FLAGS_separator_size;
+    link_options.config.server_iterations = FLAGS_server_iterations;
+    link_options.config.server_function_tolerance = FLAGS_server_function_tolerance;
+    link_options.connect_timeout_s = FLAGS_connect_timeout_s;
+    link_options.keepalive_s = FLAGS_keepalive_s;
+    link_options.stream_timeout_s = FLAGS_stream_timeout_s;
+    link_options.max_buffered_steps = FLAGS_max_buffered_steps;
+    if (!link_options.IsValid(&error)) return Fail("--server/--device_id: " + error, 2);
+    link = std::make_unique<DeviceLink>(link_options);
+    link->Start();
+  }
+
+  Device device(type, device_options);
+  SimulationResult result;
+  std::vector<LinkStep> link_steps;
+  DeviceCounters counters;
+  int last_summary_step = -1;
+  const int total = static_cast<int>(dataset.steps.size());
+  const auto start = SteadyClock::now();
+  const auto at = [&](double virtual_s) {
+    return start + std::chrono::duration_cast<SteadyClock::duration>(
+                       std::chrono::duration<double>(virtual_s / FLAGS_realtime_factor));
+  };
+  for (int k = 0; k < total; ++k) {
+    // Steps come at a fixed rate whatever the link does; a device behind takes the
+    // next step at once.
+    std::this_thread::sleep_until(at(k * FLAGS_step_period_s));
+    const Step& step = dataset.steps[k];
+    StepRecord record;
+    record.time_s = std::chrono::duration<double>(SteadyClock::now() - start).count() *
+                    FLAGS_realtime_factor;
+    StepMessage up = device.AddStep(step);
+    if (link) link->Push(up);
+    if (link) {
+      // Summaries first, then packages, as the other runtimes: a package a summary
+      // covers is then dropped as stale.
+      std::vector<Inbound> inbound = link->TakeInbound();
+      for (const Inbound& in : inbound) {
+        if (in.kind != Inbound::Kind::kSummary) continue;
+        ++result.summaries_sent;
+        result.summary_floats.push_back(in.summary.CountFloats());
+        result.server_times_s.push_back(in.cycle_time_s);
+        const SummaryOutcome outcome = device.ApplySummary(in.summary);
+        if (outcome.applied) {
+          ++record.summaries_applied_before;
+          last_summary_step = in.summary.server_step;
+        } else if (outcome.reason.rfind("stale", 0) == 0) {
+          ++counters.summaries_late;
+        }
+      }
+      for (const Inbound& in : inbound) {
+        if (in.kind != Inbound::Kind::kLoopClosure) continue;
+        ++result.packages_sent;
+        result.summary_floats_packages += in.package.CountFloats();
+        const SummaryOutcome outcome = device.ApplyLoopClosure(in.package);
+        if (!outcome.applied) {
+          if (outcome.reason.rfind("covered", 0) == 0) {
+            ++counters.packages_covered;
+          } else {
+            ++counters.packages_rejected;
+          }
+        }
+      }
+    }
+    record.answer = device.Solve(step);
+    result.max_device_bytes = std::max(result.max_device_bytes, device.EstimatorBytes());
+    result.steps.push_back(std::move(record));
+    link_steps.push_back({link && link->connected(), device.summaries_applied(),
+                          last_summary_step});
+    if (FLAGS_progress && (k % 10 == 9 || k + 1 == total)) {
+      std::cerr << "\r" << FLAGS_device_id << " " << FLAGS_config << ": step " << k + 1
+                << "/" << total << (link ? (link->connected() ? "  online " : "  offline")
+                                         : "")
+                << "  summaries " << device.summaries_applied() << std::flush;
+    }
+  }
+  if (FLAGS_progress) std::cerr << "\n";
+  LinkStats link_stats;
+  if (link) {
+    link->Finish(2.0);
+    link_stats = link->stats();
+  }
+  CollectFinalState(device, nullptr, &result);
+  const RunMetrics metrics = ComputeMetrics(result, dataset.steps, dataset.ground_truth);
+  std::printf("%-16s %s transl %.4f m  rot %.5f rad  server %.4f s  floats %.0f  "
+              "applied %d rejected %d  bytes up %lld down %lld  reconnects %d\n",
+              FLAGS_config.c_str(), FLAGS_device_id.c_str(), metrics.translation_error_m.mean,
+              metrics.rotation_error_rad.mean, metrics.server_time_s.mean,
+              metrics.message_floats_mean, metrics.summaries_applied,
+              metrics.summaries_rejected, static_cast<long long>(link_stats.bytes_up),
+              static_cast<long long>(link_stats.bytes_down), link_stats.reconnects);
+  if (!link_stats.last_error.empty()) {
+    std::cerr << FLAGS_device_id << ": last link error: " << link_stats.last_error << "\n";
+  }
+  if (!FLAGS_trajectory_dir.empty()) {
+    status = WriteTrajectories(FLAGS_trajectory_dir, FLAGS_device_id, type,
+                               FLAGS_step_period_s, metrics, result.server_estimate);
+    if (status.ok()) status = WriteLinkCsv(FLAGS_trajectory_dir, metrics, link_steps,
+                                           result.steps);
+    if (!status.ok()) return Fail(status.message(), 1);
+  }
+  if (!FLAGS_output_json.empty()) {
+    status = WriteDeviceJson(FLAGS_output_json, dataset, metrics, link_stats, counters);
+    if (!status.ok()) return Fail(status.message(), 1);
+  }
+  return 0;
+}
+
+}  // namespace
+}  // namespace csslam
+
+int main(int argc, char** argv) {
+  gflags::SetUsageMessage(
+      "The csslam device as its own process: replays a dataset on a real clock against\n"
+      "csslam_server and answers every step from its own window whatever the link does.\n"
+      "  csslam_device --server=127.0.0.1:50051 --device_id=d1 --config=temporal+s+lc");
+  gflags::ParseCommandLineFlags(&argc, &argv, true);
+  google::InitGoogleLogging(argv[0]);
+  FLAGS_logtostderr = true;
+  return csslam::Run();
+}

@@ -1,0 +1,93 @@
+// csslam_server: the server role as its own process, one session per device.
+
+#include <atomic>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <iostream>
+#include <memory>
+#include <thread>
+
+#include <gflags/gflags.h>
+#include <glog/logging.h>
+#include <grpcpp/grpcpp.h>
+
+#include "net/offload_service.h"
+
+DEFINE_string(listen, "127.0.0.1:50051",
+              "HOST:PORT to listen on (PORT 0: any free port, printed on stdout)");
+DEFINE_double(link_delay_s, 0.0,
+              "hold every message down this long before sending it (a slow link)");
+DEFINE_double(keepalive_s, 0.5, "send a keepalive when nothing went down this long (s)");
+DEFINE_double(stream_timeout_s, 5.0, "end a device's stream when it is silent this long (s)");
+DEFINE_int32(max_sessions, 64, "devices served at once");
+DEFINE_int32(max_outbound, 256, "messages queued per device before the oldest summary drops");
+
+namespace {
+
+std::atomic<bool> g_stop{false};
+
+void OnSignal(int) { g_stop = true; }
+
+int Run() {
+  if (!(FLAGS_link_delay_s >= 0.0) || !(FLAGS_keepalive_s > 0.0) ||
+      !(FLAGS_stream_timeout_s > FLAGS_keepalive_s) || FLAGS_max_sessions < 1 ||
+      FLAGS_max_outbound < 1) {
+    std::cerr << "csslam_server: need --link_delay_s >= 0, --keepalive_s > 0, "
+                 "--stream_timeout_s > --keepalive_s, --max_sessions >= 1, "
+                 "--max_outbound >= 1\n";
+    return 2;
+  }
+  csslam::OffloadServiceOptions options;
+  options.session.link_delay_s = FLAGS_link_delay_s;
+  options.session.max_outbound = FLAGS_max_outbound;
+  options.keepalive_s = FLAGS_keepalive_s;
+  options.stream_timeout_s = FLAGS_stream_timeout_s;
+  options.max_sessions = FLAGS_max_sessions;
+  csslam::OffloadService service(options);
+
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort(FLAGS_listen, grpc::InsecureServerCredentials(), &port);
+  builder.RegisterService(&service);
+  builder.SetMaxReceiveMessageSize(64 << 20);
+  builder.SetMaxSendMessageSize(64 << 20);
+  // Accept the devices' transport keepalives (10 s) without calling them abusive.
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 5000);
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  if (server == nullptr || port == 0) {
+    std::cerr << "csslam_server: cannot listen on " << FLAGS_listen << "\n";
+    return 1;
+  }
+  const std::string host = FLAGS_listen.substr(0, FLAGS_listen.rfind(':'));
+  std::printf("csslam_server: listening on %s:%d\n", host.c_str(), port);
+  std::fflush(stdout);
+
+  struct sigaction action = {};
+  action.sa_handler = OnSignal;
+  sigemptyset(&action.sa_mask);
+  sigaction(SIGINT, &action, nullptr);
+  sigaction(SIGTERM, &action, nullptr);
+  while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+
+  LOG(INFO) << "csslam_server: shutting down";
+  service.Shutdown();  // ends every stream, stops every session
+  server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+  server->Wait();
+  LOG(INFO) << "csslam_server: stopped";
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  gflags::SetUsageMessage(
+      "The csslam server as its own process: one session (history, map) per device.\n"
+      "  csslam_server --listen=127.0.0.1:50051\n"
+      "Stops cleanly on SIGINT or SIGTERM.");
+  gflags::ParseCommandLineFlags(&argc, &argv, true);
+  google::InitGoogleLogging(argv[0]);
+  FLAGS_logtostderr = true;
+  return Run();
+}

@@ -1,0 +1,68 @@
+#ifndef CSSLAM_NET_OFFLOAD_SERVICE_H_
+#define CSSLAM_NET_OFFLOAD_SERVICE_H_
+
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <grpcpp/grpcpp.h>
+
+#include "net/codec.h"
+#include "net/proto/csslam.grpc.pb.h"
+#include "net/session.h"
+
+namespace csslam {
+
+struct OffloadServiceOptions {
+  SessionOptions session;
+  double keepalive_s = 0.5;       ///< a Ping down when nothing was sent this long
+  double stream_timeout_s = 5.0;  ///< nothing heard from the device this long: end it
+  int max_sessions = 64;
+  CodecLimits limits;
+};
+
+// The server's end of the link: one Session per device id, created on its Hello with
+// the device's configuration, resumed when the device reconnects, freed on its Bye.
+// Sessions share nothing.
+class OffloadService final : public v1::Offload::Service {
+ public:
+  explicit OffloadService(const OffloadServiceOptions& options);
+  ~OffloadService() override;
+
+  grpc::Status Connect(
+      grpc::ServerContext* context,
+      grpc::ServerReaderWriter<v1::ServerToDevice, v1::DeviceToServer>* stream) override;
+
+  // Refuses new devices, ends every stream and stops every session (each finishes
+  // the cycle it is in). Then shut the grpc::Server down.
+  void Shutdown();
+  std::vector<std::pair<std::string, SessionStats>> Stats() const;
+
+ private:
+  struct Entry {
+    std::shared_ptr<Session> session;
+    std::string config_key;
+    grpc::ServerContext* attached = nullptr;  // the stream using it, if any
+    int generation = 0;
+  };
+  // Finds or creates the session of a validated Hello; "" or why it is refused.
+  std::string OpenSession(const v1::Hello& hello, grpc::ServerContext* context,
+                          std::shared_ptr<Session>* session, bool* resumed,
+                          int* generation);
+  void Detach(const std::string& device_id, int generation, bool close);
+
+  const OffloadServiceOptions options_;
+  mutable std::mutex mutex_;
+  std::map<std::string, Entry> sessions_;
+  bool shutting_down_ = false;
+};
+
+// Logs one session's figures (at close and at shutdown).
+void LogSessionStats(const std::string& device_id, const SessionStats& stats);
+
+}  // namespace csslam
+
+#endif  // CSSLAM_NET_OFFLOAD_SERVICE_H_

@@ -1,0 +1,100 @@
+#ifndef CSSLAM_NET_SESSION_H_
+#define CSSLAM_NET_SESSION_H_
+
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "datasets/status.h"
+#include "net/proto/csslam.pb.h"
+#include "offload/server.h"
+
+namespace csslam {
+
+struct SessionOptions {
+  // Every message down is held this long before it may be written (a slow link,
+  // for tests and experiments).
+  double link_delay_s = 0.0;
+  // Messages waiting for the device (it is slow or disconnected). Beyond it the oldest
+  // summary is dropped first: a newer one supersedes it.
+  int max_outbound = 256;
+};
+
+struct SessionStats {
+  int steps_received = 0;
+  int duplicate_steps = 0;  ///< resent steps the session already had (ignored)
+  int cycles = 0;
+  int summaries = 0;
+  int packages = 0;
+  int outbound_dropped = 0;
+  double cycle_time_total_s = 0.0;
+  double cycle_time_max_s = 0.0;
+};
+
+// One device's session: its own Server (full history, map) and two threads. The front
+// end hands each step to Server::OnStep and queues any loop-closure package at once;
+// the back end runs Server::RunCycle whenever steps are pending and queues the summary.
+// The gRPC threads only enqueue and dequeue, so they never wait on a cycle, and one
+// device's slow link or slow cycles never stall another's session.
+class Session {
+ public:
+  Session(std::string device_id, VariableType type, const ServerOptions& server_options,
+          const SessionOptions& options);
+  ~Session();  // Stop()
+  Session(const Session&) = delete;
+  Session& operator=(const Session&) = delete;
+
+  // A step from the device. Steps must come in order; one the session already has
+  // (a resend after a reconnect) is ignored, a gap is an error. Never blocks on the
+  // server. Queues an Ack.
+  Status Accept(StepMessage step);
+  int next_expected_step() const;
+  // A new stream takes over the session's messages down; returns its generation.
+  int Attach();
+  // For the stream of generation `generation`: waits until a message down is due
+  // (after the link delay) and takes it. False at `deadline`, when the session stops
+  // or when a newer stream has attached (the caller then ends).
+  bool PopOutbound(int generation, std::chrono::steady_clock::time_point deadline,
+                   v1::ServerToDevice* out);
+  bool stopped() const;
+  // Stops and joins both threads (a running cycle is finished first).
+  void Stop();
+
+  const std::string& device_id() const { return device_id_; }
+  SessionStats stats() const;
+
+ private:
+  void FrontEnd();
+  void BackEnd();
+  void Enqueue(v1::ServerToDevice message);  // mutex_ held
+
+  const std::string device_id_;
+  const SessionOptions options_;
+  Server server_;
+  // Server is not thread-safe: OnStep and RunCycle are serialized by this mutex (see
+  // FrontEnd for the one line to change once OnStep may run during a cycle).
+  std::mutex server_mutex_;
+
+  mutable std::mutex mutex_;  // everything below
+  std::condition_variable changed_;
+  std::deque<StepMessage> inbound_;
+  bool front_busy_ = false;
+  int next_expected_ = 0;
+  int front_ended_ = 0;  // steps the front end has handed to the server
+  int cycled_ = 0;       // of which a cycle has started on
+  std::deque<std::pair<std::chrono::steady_clock::time_point, v1::ServerToDevice>> outbound_;
+  bool stopping_ = false;
+  int generation_ = 0;
+  SessionStats stats_;
+  std::thread front_;
+  std::thread back_;
+};
+
+}  // namespace csslam
+
+#endif  // CSSLAM_NET_SESSION_H_
