@@ -1,6 +1,7 @@
 // csslam_bench: several configurations on one dataset, the paper's table beside ours,
 // separator-size and link-lag sweeps, JSON/CSV outputs and plots.
 
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -77,7 +78,8 @@ Status RunOne(const LoadedDataset& dataset, const std::string& name,
   return status;
 }
 
-void PrintTable(const std::vector<Row>& rows, bool show_paper) {
+void PrintTable(const std::vector<Row>& rows, PaperTable table) {
+  const bool show_paper = table != PaperTable::kNone;
   std::printf("\n%-16s %10s %10s %10s %10s %8s", "configuration", "transl(m)", "rot(rad)",
               "server(s)", "#float", "rejected");
   if (show_paper) std::printf("   | paper: %8s %8s %7s %7s", "transl", "rot", "server", "#float");
@@ -87,8 +89,10 @@ void PrintTable(const std::vector<Row>& rows, bool show_paper) {
     std::printf("%-16s %10.4f %10.5f %10.4f %10.0f %8d", row.config.c_str(),
                 m.translation_error_m.mean, m.rotation_error_rad.mean, m.server_time_s.mean,
                 m.message_floats_mean, m.summaries_rejected);
-    const PaperRow* paper = show_paper ? PaperReference(row.config) : nullptr;
-    if (paper != nullptr) {
+    const PaperRow* paper = PaperReference(table, row.config);
+    if (paper != nullptr && std::isnan(paper->translation_m)) {
+      std::printf("   |        %8s %8s %7s %7s", "failed", "--", "--", "--");
+    } else if (paper != nullptr) {
       std::printf("   |        %8.3f %8.4f %7.3f %7.0f", paper->translation_m,
                   paper->rotation_rad, paper->server_time_s, paper->message_floats);
     }
@@ -167,7 +171,12 @@ int Run() {
               FLAGS_dataset.c_str(), dataset.graph.NumPoses(), FLAGS_separator_size,
               FLAGS_poses_per_step, FLAGS_step_period_s, FLAGS_comm_lag_s,
               FLAGS_server_time.c_str());
-  PrintTable(rows, is_m3500);
+  // Table II for a landmark (visual-inertial) data set in the paper's setting.
+  const bool is_vio_setting = dataset.graph.NumLandmarks() > 0 && FLAGS_separator_size == 200 &&
+                              FLAGS_poses_per_step == 10;
+  PrintTable(rows, is_m3500         ? PaperTable::kPoseGraphM3500
+                   : is_vio_setting ? PaperTable::kVisualInertial
+                                    : PaperTable::kNone);
 
   if (!FLAGS_output_csv.empty()) {
     std::ofstream csv(FLAGS_output_csv);

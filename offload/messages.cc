@@ -5,7 +5,9 @@ namespace {
 
 std::int64_t EdgeFloats(const Edge& edge) {
   const std::int64_t t = edge.information.rows();
-  return edge.measurement.size() + t * (t + 1) / 2;
+  // A camera's offset and intrinsics travel with its observations.
+  return edge.measurement.size() + t * (t + 1) / 2 + edge.sensor_offset.size() +
+         edge.intrinsics.size();
 }
 
 }  // namespace

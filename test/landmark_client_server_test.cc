@@ -175,7 +175,8 @@ TEST_F(LandmarkClientServerTest, TemporalWithZeroLagReproducesThePseudoGroundTru
 TEST_F(LandmarkClientServerTest, EveryConfigurationRunsCleanWithDelay) {
   const RunMetrics fixed_lag = Run("fixed-lag", 0.1);
   for (const std::string name :
-       {"baseline", "temporal", "temporal+s", "temporal+lc", "temporal+s+lc", "spatial"}) {
+       {"baseline", "temporal", "temporal+s", "temporal+s:clt", "temporal+lc", "temporal+s+lc", "spatial",
+        "spatial+s+lc"}) {
     SCOPED_TRACE(name);
     const RunMetrics m = Run(name, 0.1);
     EXPECT_EQ(m.steps_answered, 16);
