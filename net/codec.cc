@@ -276,6 +276,8 @@ void ToProto(const StepMessage& step, v1::Step* out) {
   PutKeys(step.new_poses, out->mutable_new_poses());
   for (const Edge& edge : step.edges) ToProto(edge, out->add_edges());
   PutVectors(step.file_values, out->mutable_file_values());
+  PutKeys(step.new_landmarks, out->mutable_new_landmarks());
+  PutVectors(step.landmark_file_values, out->mutable_landmark_file_values());
   PutKeys(step.held, out->mutable_held());
 }
 
@@ -291,6 +293,14 @@ Status FromProto(const v1::Step& in, const CodecLimits& limits, StepMessage* out
   if (!s.ok()) return s;
   s = CheckSameCount(out->new_poses.size(), out->file_values.size(), where, "new poses",
                      "file values");
+  if (!s.ok()) return s;
+  s = GetKeys(in.new_landmarks(), limits, where + ".new_landmarks", &out->new_landmarks);
+  if (!s.ok()) return s;
+  s = GetVectors(in.landmark_file_values(), limits, where + ".landmark_file_values",
+                 &out->landmark_file_values);
+  if (!s.ok()) return s;
+  s = CheckSameCount(out->new_landmarks.size(), out->landmark_file_values.size(), where,
+                     "new landmarks", "landmark file values");
   if (!s.ok()) return s;
   return GetKeys(in.held(), limits, where + ".held", &out->held);
 }

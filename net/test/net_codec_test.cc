@@ -65,7 +65,9 @@ StepMessage MakeStep() {
   pixel.intrinsics = Numbers(4, 6.0);
   step.edges.push_back(pixel);
   step.file_values = {Numbers(3, 1), Numbers(3, 2)};
-  step.held = {60, 61, 69, 70, 71};
+  step.new_landmarks = {5000};
+  step.landmark_file_values = {Numbers(3, 7.0)};
+  step.held = {60, 61, 69, 70, 71, 5000};
   return step;
 }
 
@@ -141,6 +143,9 @@ TEST(NetCodecTest, StepRoundTripsEveryField) {
   for (size_t i = 0; i < step.file_values.size(); ++i) {
     EXPECT_EQ(back.file_values[i], step.file_values[i]);
   }
+  EXPECT_EQ(back.new_landmarks, step.new_landmarks);
+  ASSERT_EQ(back.landmark_file_values.size(), step.landmark_file_values.size());
+  EXPECT_EQ(back.landmark_file_values[0], step.landmark_file_values[0]);
   EXPECT_EQ(back.held, step.held);
 }
 
@@ -330,11 +335,21 @@ TEST(NetCodecTest, MalformedStepFieldsAreRefusedByName) {
   EXPECT_THAT(DecodeStep(p).message(), HasSubstr("3 new poses but 2 file values"));
 
   p = StepProto();
+  p.add_new_landmarks(5001);
+  EXPECT_THAT(DecodeStep(p).message(),
+              HasSubstr("2 new landmarks but 1 landmark file values"));
+
+  p = StepProto();
+  p.mutable_landmark_file_values()->set_data(0, kNaN);
+  EXPECT_THAT(DecodeStep(p).message(),
+              HasSubstr("landmark_file_values.data[0]: not a finite number"));
+
+  p = StepProto();
   CodecLimits tight;
-  tight.max_items = 3;
+  tight.max_items = 5;
   StepMessage out;
   EXPECT_THAT(FromProto(p, tight, &out).message(),
-              HasSubstr("step 7.held: 5 entries, at most 3"));
+              HasSubstr("step 7.held: 6 entries, at most 5"));
 }
 
 TEST(NetCodecTest, MalformedSummaryFieldsAreRefusedByName) {
