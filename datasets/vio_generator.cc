@@ -782,8 +782,12 @@ Status GenerateVio(const VioOptions& o, PoseGraph* noisy, PoseGraph* ground_trut
     }
     const Camera noisy_camera = CameraOf(noisy_poses[k], offset);
     const Eigen::Matrix3d world_to_camera = cameras[k].rotation.transpose();
+    std::vector<std::pair<Key, int>> kept;  // (id, candidate): edges by ascending id
     for (int i : observed[k]) {
-      if (id[i] < 0) continue;
+      if (id[i] >= 0) kept.emplace_back(id[i], i);
+    }
+    std::sort(kept.begin(), kept.end());
+    for (const auto& [landmark_id, i] : kept) {
       const Eigen::Vector3d p = world_to_camera * (landmarks.positions[i] - cameras[k].center);
       Edge edge;
       edge.from = k;
