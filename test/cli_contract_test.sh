@@ -58,5 +58,15 @@ expect_refusal 2 "unknown configuration 'warp'" "$apps/csslam_run" --config=warp
 expect_refusal 2 "server_time" "$apps/csslam_run" --server_time=sometimes
 printf 'VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 nan\nEDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\n' > "$work/bad.g2o"
 expect_refusal 1 "bad.g2o:2" "$apps/csslam_batch" --dataset="$work/bad.g2o"
-expect_refusal 2 "not implemented yet" "$apps/csslam_generate" --kind=vio --output="$work/x.g2o"
+# The VIO data set: same seed, same bytes; keyframes, landmarks and both edge kinds.
+"$apps/csslam_generate" --kind=vio --poses=300 --seed=3 --output="$work/vio_a.g2o"
+"$apps/csslam_generate" --kind=vio --poses=300 --seed=3 --output="$work/vio_b.g2o"
+cmp -s "$work/vio_a.g2o" "$work/vio_b.g2o"
+test "$(grep -c '^VERTEX_SE3:QUAT' "$work/vio_a.g2o")" -eq 300
+test "$(grep -c '^EDGE_SE3:QUAT' "$work/vio_a.g2o")" -eq 299
+grep -q '^VERTEX_TRACKXYZ' "$work/vio_a.g2o" && grep -q '^EDGE_SE3_TRACKXYZ' "$work/vio_a.g2o"
+"$apps/csslam_generate" --kind=vio --poses=300 --observation=pixel --output="$work/vio_p.g2o"
+grep -q '^EDGE_SE3_XYZ_PIXEL' "$work/vio_p.g2o"
+expect_refusal 2 "observation" "$apps/csslam_generate" --kind=vio --observation=depth \
+  --output="$work/x.g2o"
 echo "CLI contracts hold"
