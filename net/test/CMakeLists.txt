@@ -1,2 +1,11 @@
 # Added from test/CMakeLists.txt, after enable_testing().
 csslam_test(net_codec_test DEPS csslam::net_protocol)
+# Real processes on loopback; each case bounded by its own timeout.
+foreach(case m3500 four_devices server_restart link_delay two_servers)
+  add_test(NAME net_process_${case}
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/net_process_test.sh ${PROJECT_BINARY_DIR}/apps
+            ${PROJECT_SOURCE_DIR}/datasets/data ${case})
+  # Real clocks: run alone so that a loaded machine slows but never starves them.
+  set_tests_properties(net_process_${case} PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE
+    LABELS network)
+endforeach()

@@ -1,0 +1,206 @@
+#!/usr/bin/env bash
+# Real csslam_server and csslam_device processes on loopback (ctest, one case per
+# entry): net_process_test.sh APPS_DIR DATA_DIR CASE
+# Every wait is bounded; servers pick a free port (--listen=127.0.0.1:0) and print it.
+set -euo pipefail
+apps=$1
+data=$2
+case_name=$3
+work=$(mktemp -d)
+pids=()
+cleanup() {
+  for p in "${pids[@]}"; do kill -KILL "$p" 2>/dev/null || true; done
+  if [ "${KEEP_WORK:-0}" = 1 ]; then echo "work dir kept: $work"; else rm -rf "$work"; fi
+}
+trap cleanup EXIT
+fail() {
+  echo "FAIL: $*"
+  for f in "$work"/*.err; do [ -f "$f" ] && { echo "--- $f"; tail -n 20 "$f"; }; done
+  exit 1
+}
+
+# start_server NAME [flags...]: sets PORT_<NAME> and PID_<NAME>.
+start_server() {
+  local name=$1; shift
+  local listen=127.0.0.1:0
+  local port_var="PORT_$name"
+  [ -n "${!port_var:-}" ] && listen=127.0.0.1:${!port_var}
+  "$apps/csslam_server" --listen="$listen" "$@" > "$work/$name.out" 2>> "$work/$name.err" &
+  local pid=$!
+  pids+=("$pid")
+  for _ in $(seq 1 200); do
+    if grep -q "listening on" "$work/$name.out" 2>/dev/null; then
+      printf -v "PORT_$name" '%s' "$(sed -n 's/.*listening on 127.0.0.1:\([0-9]*\).*/\1/p' "$work/$name.out")"
+      printf -v "PID_$name" '%s' "$pid"
+      return 0
+    fi
+    kill -0 "$pid" 2>/dev/null || fail "server $name exited before listening"
+    sleep 0.1
+  done
+  fail "server $name did not listen within 20 s"
+}
+
+# stop_server NAME: SIGTERM, a clean exit within 30 s.
+stop_server() {
+  local pid_var="PID_$1"
+  local pid=${!pid_var}
+  kill -TERM "$pid"
+  for _ in $(seq 1 300); do
+    if ! kill -0 "$pid" 2>/dev/null; then
+      wait "$pid" || fail "server $1 exited with status $? after SIGTERM"
+      grep -q "csslam_server: stopped" "$work/$1.err" || fail "server $1 did not stop cleanly"
+      return 0
+    fi
+    sleep 0.1
+  done
+  fail "server $1 did not stop within 30 s of SIGTERM"
+}
+
+# start_device NAME [flags...]: runs in the background, sets DPID_<NAME>.
+start_device() {
+  local name=$1; shift
+  timeout 600 "$apps/csslam_device" --device_id="$name" --output_json="$work/$name.json" \
+    --trajectory_dir="$work/traj" "$@" > "$work/$name.out" 2> "$work/$name.err" &
+  pids+=("$!")
+  printf -v "DPID_$name" '%s' "$!"
+}
+
+wait_device() {
+  local pid_var="DPID_$1"
+  wait "${!pid_var}" || fail "device $1 exited with status $?"
+  cat "$work/$1.out"
+}
+
+# wait_for_step NAME STEP: until the device's progress shows STEP (bounded).
+wait_for_step() {
+  for _ in $(seq 1 1200); do
+    if tr '\r' '\n' < "$work/$1.err" | grep -q ": step $2/"; then return 0; fi
+    sleep 0.05
+  done
+  fail "device $1 did not reach step $2 within 60 s"
+}
+
+# check_device NAME PYTHON_CONDITIONS: asserts on the device's JSON (r: its run, l: link).
+check_device() {
+  python3 - "$work/$1.json" "$2" <<'PY' || fail "device $1: $2"
+import json, sys
+j = json.load(open(sys.argv[1]))
+r, l = j["runs"][0], j["link"]
+ok = eval(sys.argv[2])
+if not ok:
+    print(json.dumps({"run": r, "link": l}, indent=1)[:3000])
+sys.exit(0 if ok else 1)
+PY
+}
+
+m3500=$data/manhattan.g2o
+case "$case_name" in
+  m3500)
+    # The full M3500 replay, temporal+s+lc, through one server.
+    start_server s
+    start_device m3500 --server=127.0.0.1:$PORT_s --config=temporal+s+lc --dataset="$m3500" \
+      --realtime_factor=2
+    wait_device m3500
+    check_device m3500 'r["steps_answered"] == 350 and l["steps_sent"] == 350 and l["reconnects"] == 0'
+    check_device m3500 'r["summaries_applied"] > 30 and l["decode_errors"] == 0 and r["loop_closure_packages_applied"] > 0'
+    # Connected, far below the fixed-lag smoother's 4.9 m on this data set.
+    check_device m3500 'r["translation_error_m"]["mean"] < 2.0'
+    stop_server s
+    grep -q "session m3500: 350 steps" "$work/s.err" || fail "the session did not log 350 steps"
+    ;;
+  four_devices)
+    # Four devices with different data sets on one server at once: each gets its own
+    # session and its own correct result (a summary of another map would be refused).
+    "$apps/csslam_generate" --kind=manhattan --poses=800 --seed=7 --output="$work/synth.g2o" \
+      > /dev/null 2> "$work/generate.err"
+    start_server s
+    common="--server=127.0.0.1:$PORT_s --config=temporal+s+lc --realtime_factor=1"
+    start_device m3500 $common --dataset="$m3500" --max_steps=100
+    start_device intel $common --dataset="$data/intel.g2o" --max_steps=100
+    start_device grid3d $common --dataset="$data/smallGrid3D.g2o" --poses_per_step=5
+    start_device synth $common --dataset="$work/synth.g2o" --max_steps=80
+    for d in m3500 intel grid3d synth; do wait_device $d; done
+    check_device m3500 'r["steps_answered"] == 100 and r["summaries_applied"] > 10 and r["summaries_rejected"] == 0 and r["translation_error_m"]["mean"] < 0.5'
+    check_device intel 'r["steps_answered"] == 100 and r["summaries_applied"] > 10 and r["summaries_rejected"] == 0 and r["translation_error_m"]["mean"] < 0.5'
+    check_device grid3d 'r["steps_answered"] == j["steps"] and r["summaries_applied"] > 3 and r["summaries_rejected"] == 0 and r["translation_error_m"]["mean"] < 0.5'
+    check_device synth 'r["steps_answered"] == 80 and r["summaries_applied"] > 10 and r["summaries_rejected"] == 0 and r["translation_error_m"]["mean"] < 0.5'
+    stop_server s
+    [ "$(grep -c "said goodbye" "$work/s.err")" = 4 ] || fail "not every device said goodbye"
+    ;;
+  server_restart)
+    # The server killed (SIGKILL: no goodbye) for a stretch and restarted on its port:
+    # the device answers every step, reconnects, resends what the new server lacks,
+    # and gets summaries again.
+    start_server s
+    start_device d --server=127.0.0.1:$PORT_s --config=temporal+s+lc --dataset="$m3500" \
+      --max_steps=200 --realtime_factor=1 --connect_timeout_s=0.3 --stream_timeout_s=2
+    wait_for_step d 50
+    kill -KILL "$PID_s"
+    wait "$PID_s" 2>/dev/null || true
+    wait_for_step d 100
+    start_server s
+    wait_device d
+    check_device d 'r["steps_answered"] == 200 and l["reconnects"] >= 1 and l["steps_resent"] > 0'
+    check_device d 'l["connect_failures"] >= 1 and l["history_truncated"] is False and l["refused"] is False'
+    python3 - "$work/traj/d_link.csv" <<'PY' || fail "link CSV"
+import csv, sys
+rows = list(csv.DictReader(open(sys.argv[1])))
+steps = [int(r["step"]) for r in rows]
+assert steps == list(range(200)), "a gap in the per-step answers"
+off = [int(r["step"]) for r in rows if r["connected"] == "0"]
+assert off, "the device never saw the link down"
+last = rows[-1]
+# After the restart the new server's summaries cover steps after the outage.
+assert int(last["last_summary_step"]) > max(off), last
+print("outage steps %d..%d, last summary step %s" % (min(off), max(off), last["last_summary_step"]))
+PY
+    stop_server s
+    ;;
+  link_delay)
+    # Every message down held 0.1 s by the server: no summary is applied before it
+    # could have arrived, and the device still answers every step.
+    start_server s --link_delay_s=0.1
+    start_device d --server=127.0.0.1:$PORT_s --config=temporal+s+lc --dataset="$m3500" \
+      --max_steps=100 --realtime_factor=1
+    wait_device d
+    check_device d 'r["steps_answered"] == 100 and r["summaries_applied"] > 5'
+    python3 - "$work/traj/d_link.csv" <<'PY' || fail "delay not honoured"
+import csv, sys
+rows = list(csv.DictReader(open(sys.argv[1])))
+t = {int(r["step"]): float(r["time_s"]) for r in rows}
+for r in rows:
+    k = int(r["last_summary_step"])
+    if k >= 0:
+        # The summary of step k left the server at least 0.1 s after step k was sent.
+        assert float(r["time_s"]) >= t[k] + 0.1 - 1e-3, r
+PY
+    stop_server s
+    ;;
+  two_servers)
+    # Two servers, four devices spread by hash(device_id) % 2 over --server=a,b; then
+    # one server is stopped and its devices fail over to the other.
+    start_server a
+    start_server b
+    servers="127.0.0.1:$PORT_a,127.0.0.1:$PORT_b"
+    for d in d0 d1 d2 d3; do
+      start_device $d --server=$servers --config=temporal+s+lc --dataset="$m3500" \
+        --max_steps=150 --realtime_factor=1 --connect_timeout_s=0.3 --stream_timeout_s=2
+    done
+    wait_for_step d0 40
+    opened_a=$(grep -c " opened " "$work/a.err" || true)
+    opened_b=$(grep -c " opened " "$work/b.err" || true)
+    [ "$opened_a" -ge 1 ] && [ "$opened_b" -ge 1 ] || fail "devices not spread: a $opened_a, b $opened_b"
+    kill -KILL "$PID_a"
+    wait "$PID_a" 2>/dev/null || true
+    for d in d0 d1 d2 d3; do wait_device $d; done
+    for d in d0 d1 d2 d3; do
+      check_device $d 'r["steps_answered"] == 150 and r["summaries_applied"] > 10'
+    done
+    # Every device ended on b: those of a moved there.
+    [ "$(grep -c "said goodbye" "$work/b.err")" = 4 ] || fail "not every device ended on b"
+    stop_server b
+    ;;
+  *)
+    echo "unknown case $case_name"; exit 2 ;;
+esac
+echo "PASS $case_name"
