@@ -12,6 +12,8 @@ packages=(
   libgoogle-glog-dev  # logging and CHECKs
   libgtest-dev libgmock-dev  # unit tests
   libbenchmark-dev    # Google Benchmark targets under bench/
+  libgrpc++-dev protobuf-compiler-grpc  # gRPC link of csslam_server/csslam_device (net/)
+  libprotobuf-dev protobuf-compiler     # its message schema, net/proto/csslam.proto
   python3-matplotlib  # plots (system python3)
 )
 
