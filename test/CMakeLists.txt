@@ -27,4 +27,4 @@ add_test(NAME cli_contract_test
 
 # Network link (net/): codec unit tests and real processes on loopback.
 add_subdirectory(${PROJECT_SOURCE_DIR}/net/test ${CMAKE_CURRENT_BINARY_DIR}/net)
-csslam_test(vio_generator_test DEPS csslam::datasets)
+csslam_test(vio_generator_test DEPS csslam::estimator)

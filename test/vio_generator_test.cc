@@ -16,6 +16,7 @@
 
 #include "datasets/g2o_io.h"
 #include "datasets/pose_graph.h"
+#include "estimator/batch_solver.h"
 
 namespace csslam {
 namespace {
@@ -500,6 +501,31 @@ TEST(VioGeneratorTest, RoundTripsThroughG2o) {
       }
     }
   }
+}
+
+// End to end with the library's factors: the batch optimum of a consistent data set
+// has cost ½ χ² with χ² ≈ (residuals − free parameters), and it undoes the drift.
+TEST(VioGeneratorTest, BatchOptimumMatchesTheNoiseLevel) {
+  VioOptions options;
+  options.num_keyframes = 400;
+  PoseGraph noisy, truth, solution;
+  ASSERT_TRUE(GenerateVio(options, &noisy, &truth).ok());
+  const BatchSolverSummary summary = SolvePoseGraph(noisy, BatchSolverOptions(), &solution);
+  ASSERT_TRUE(summary.usable) << summary.termination;
+  int residuals = 0;
+  for (const Edge& edge : noisy.edges) residuals += ErrorSize(edge);
+  const int parameters = 6 * (noisy.NumPoses() - 1) + 3 * noisy.NumLandmarks();
+  const double expected = 0.5 * (residuals - parameters);
+  // The relative spread of a χ² with ~10^4 degrees of freedom is about 1%.
+  EXPECT_NEAR(summary.final_cost / expected, 1.0, 0.04)
+      << summary.final_cost << " vs " << expected;
+  double odometry = 0.0, optimized = 0.0;
+  for (Key k = 0; k < options.num_keyframes; ++k) {
+    const Eigen::Vector3d t = truth.vertices.at(k).value.head<3>();
+    odometry += (noisy.vertices.at(k).value.head<3>() - t).squaredNorm();
+    optimized += (solution.vertices.at(k).value.head<3>() - t).squaredNorm();
+  }
+  EXPECT_LT(optimized, 0.04 * odometry);  // RMSE at most a fifth of the odometry's
 }
 
 TEST(VioGeneratorTest, RejectsOptionsOutOfRange) {
