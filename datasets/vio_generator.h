@@ -45,10 +45,14 @@ namespace csslam {
 //  - Noisy graph values: keyframes composed from the noisy odometry starting at the
 //    true keyframe 0; landmarks (kPoint) from their first observation (noisy
 //    keyframe ⊕ camera offset ⊕ measured point); (kPixel) the midpoint
-//    triangulation of the measured rays of their first track in the noisy keyframes.
+//    triangulation of the measured rays of their first track (20 keyframes; all
+//    rays if those lack parallax) in the noisy keyframes, its depth along the first
+//    ray clamped to [min_depth, max_range]. With drift, later (loop-closing)
+//    cameras can see such a guess behind them.
 //  - Ground truth: the same edges with the true values.
 // Deterministic for a seed, bit for bit across platforms (std::mt19937_64 and a
-// hand-written Box-Muller, as the other generators).
+// hand-written Box-Muller, as the other generators; given the same libm results
+// for sin, cos, log and atan2).
 struct VioOptions {
   enum class Observation { kPoint, kPixel };
 
