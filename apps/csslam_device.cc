@@ -80,7 +80,11 @@ struct DeviceCounters {
 };
 
 void WriteLinkJson(const LinkStats& s, const DeviceCounters& c, const RunMetrics& m,
+                   const std::vector<std::int64_t>& summary_floats_per_summary,
                    JsonWriter* json) {
+  double summary_floats = 0.0;
+  for (const std::int64_t f : summary_floats_per_summary) summary_floats += f;
+  if (!summary_floats_per_summary.empty()) summary_floats /= summary_floats_per_summary.size();
   json->Key("link").BeginObject()
       .Field("bytes_up", static_cast<long long>(s.bytes_up))
       .Field("bytes_down", static_cast<long long>(s.bytes_down))
@@ -88,6 +92,9 @@ void WriteLinkJson(const LinkStats& s, const DeviceCounters& c, const RunMetrics
              s.summaries_received > 0
                  ? static_cast<double>(s.summary_bytes) / s.summaries_received
                  : 0.0)
+      // The paper's count for the same summaries (packages excluded), to set the
+      // bytes against: 8 per float plus keys and protobuf tags.
+      .Field("summary_floats_mean", summary_floats)
       .Field("steps_pushed", s.steps_pushed)
       .Field("steps_sent", s.steps_sent)
       .Field("steps_resent", s.steps_resent)
@@ -113,7 +120,8 @@ void WriteLinkJson(const LinkStats& s, const DeviceCounters& c, const RunMetrics
 
 Status WriteDeviceJson(const std::string& path, const LoadedDataset& dataset,
                        const RunMetrics& metrics, const LinkStats& link,
-                       const DeviceCounters& counters) {
+                       const DeviceCounters& counters,
+                       const std::vector<std::int64_t>& summary_floats) {
   std::ofstream out(path);
   if (!out) return Status::Error("cannot open " + path + " for writing");
   JsonWriter json(&out);
@@ -133,7 +141,7 @@ Status WriteDeviceJson(const std::string& path, const LoadedDataset& dataset,
   json.EndObject().Key("runs").BeginArray();
   WriteRunJson(FLAGS_config, metrics, &json);
   json.EndArray();
-  WriteLinkJson(link, counters, metrics, &json);
+  WriteLinkJson(link, counters, metrics, summary_floats, &json);
   json.EndObject();
   out << "\n";
   out.close();
@@ -298,7 +306,8 @@ int Run() {
     if (!status.ok()) return Fail(status.message(), 1);
   }
   if (!FLAGS_output_json.empty()) {
-    status = WriteDeviceJson(FLAGS_output_json, dataset, metrics, link_stats, counters);
+    status = WriteDeviceJson(FLAGS_output_json, dataset, metrics, link_stats, counters,
+                             result.summary_floats);
     if (!status.ok()) return Fail(status.message(), 1);
   }
   return 0;

@@ -22,6 +22,9 @@ DEFINE_double(keepalive_s, 0.5, "send a keepalive when nothing went down this lo
 DEFINE_double(stream_timeout_s, 5.0, "end a device's stream when it is silent this long (s)");
 DEFINE_int32(max_sessions, 64, "devices served at once");
 DEFINE_int32(max_outbound, 256, "messages queued per device before the oldest summary drops");
+DEFINE_int32(catch_up_lag_steps, 20,
+             "steps this far behind the newest received are a resent history (catch-up)");
+DEFINE_int32(catch_up_chunk_steps, 10, "catch-up: steps integrated per back-end cycle");
 
 namespace {
 
@@ -32,15 +35,17 @@ void OnSignal(int) { g_stop = true; }
 int Run() {
   if (!(FLAGS_link_delay_s >= 0.0) || !(FLAGS_keepalive_s > 0.0) ||
       !(FLAGS_stream_timeout_s > FLAGS_keepalive_s) || FLAGS_max_sessions < 1 ||
-      FLAGS_max_outbound < 1) {
+      FLAGS_max_outbound < 1 || FLAGS_catch_up_lag_steps < 0 || FLAGS_catch_up_chunk_steps < 1) {
     std::cerr << "csslam_server: need --link_delay_s >= 0, --keepalive_s > 0, "
                  "--stream_timeout_s > --keepalive_s, --max_sessions >= 1, "
-                 "--max_outbound >= 1\n";
+                 "--max_outbound >= 1, --catch_up_lag_steps >= 0, --catch_up_chunk_steps >= 1\n";
     return 2;
   }
   csslam::OffloadServiceOptions options;
   options.session.link_delay_s = FLAGS_link_delay_s;
   options.session.max_outbound = FLAGS_max_outbound;
+  options.session.catch_up_lag_steps = FLAGS_catch_up_lag_steps;
+  options.session.catch_up_chunk_steps = FLAGS_catch_up_chunk_steps;
   options.keepalive_s = FLAGS_keepalive_s;
   options.stream_timeout_s = FLAGS_stream_timeout_s;
   options.max_sessions = FLAGS_max_sessions;

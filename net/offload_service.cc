@@ -91,7 +91,9 @@ void LogSessionStats(const std::string& device_id, const SessionStats& s) {
             << " cycles, cycle time mean "
             << (s.cycles > 0 ? s.cycle_time_total_s / s.cycles : 0.0) << " s max "
             << s.cycle_time_max_s << " s, " << s.summaries << " summaries, " << s.packages
-            << " loop-closure packages, " << s.outbound_dropped << " dropped";
+            << " loop-closure packages, " << s.outbound_dropped << " dropped; catch-up: "
+            << s.caught_up_steps << " steps, " << s.suppressed_summaries << " summaries and "
+            << s.suppressed_packages << " packages not sent";
 }
 
 OffloadService::OffloadService(const OffloadServiceOptions& options) : options_(options) {}
@@ -144,7 +146,8 @@ std::string OffloadService::OpenSession(const v1::Hello& hello, grpc::ServerCont
       if (hello.resume()) {
         *resumed = true;
         it->second.attached = context;
-        it->second.generation = *generation = it->second.session->Attach();
+        it->second.generation = *generation =
+            it->second.session->Attach(hello.next_step());
         *session = it->second.session;
         return "";
       }
@@ -160,7 +163,7 @@ std::string OffloadService::OpenSession(const v1::Hello& hello, grpc::ServerCont
                                               options_.session);
     entry.config_key = key;
     entry.attached = context;
-    entry.generation = *generation = entry.session->Attach();
+    entry.generation = *generation = entry.session->Attach(hello.next_step());
     *session = entry.session;
     *resumed = false;
     sessions_[hello.device_id()] = std::move(entry);
@@ -204,6 +207,12 @@ grpc::Status OffloadService::Connect(
                       std::to_string(v1::PROTOCOL_VERSION_CURRENT));
   }
   std::string problem = CheckDeviceId(hello.device_id());
+  if (problem.empty() && (hello.next_step() < 0 || hello.oldest_step_held() < 0 ||
+                          hello.oldest_step_held() > hello.next_step())) {
+    problem = "hello: next_step " + std::to_string(hello.next_step()) +
+              " and oldest_step_held " + std::to_string(hello.oldest_step_held()) +
+              " must satisfy 0 <= oldest_step_held <= next_step";
+  }
   if (!problem.empty()) return Refuse(stream, grpc::StatusCode::INVALID_ARGUMENT, problem);
   const std::string id = hello.device_id();
   std::shared_ptr<Session> session;

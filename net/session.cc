@@ -81,8 +81,9 @@ void Session::Enqueue(v1::ServerToDevice message) {
   }
 }
 
-int Session::Attach() {
+int Session::Attach(int device_next_step) {
   std::lock_guard<std::mutex> lock(mutex_);
+  catch_up_until_ = std::max(catch_up_until_, device_next_step);
   ++generation_;
   changed_.notify_all();
   return generation_;
@@ -113,10 +114,24 @@ bool Session::PopOutbound(int generation, SteadyClock::time_point deadline,
 void Session::FrontEnd() {
   while (true) {
     StepMessage step;
+    bool catching_up = false;
     {
       std::unique_lock<std::mutex> lock(mutex_);
       changed_.wait(lock, [this] { return stopping_ || !inbound_.empty(); });
       if (stopping_) return;
+      const int behind = catch_up_until_ - inbound_.front().step;
+      catching_up = behind > options_.catch_up_lag_steps;
+      const int chunk = std::max(options_.catch_up_chunk_steps, behind / 4);
+      if (catching_up && front_ended_ - cycled_ >= chunk) {
+        // A chunk is pending: let the back end integrate it first.
+        front_waiting_ = true;
+        changed_.notify_all();
+        changed_.wait(lock, [this, chunk] {
+          return stopping_ || front_ended_ - cycled_ < chunk;
+        });
+        front_waiting_ = false;
+        if (stopping_) return;
+      }
       step = std::move(inbound_.front());
       inbound_.pop_front();
       front_busy_ = true;
@@ -131,7 +146,10 @@ void Session::FrontEnd() {
     std::lock_guard<std::mutex> lock(mutex_);
     front_busy_ = false;
     ++front_ended_;
-    if (package.has_value()) {
+    if (catching_up) ++stats_.caught_up_steps;
+    if (package.has_value() && catching_up) {
+      ++stats_.suppressed_packages;
+    } else if (package.has_value()) {
       v1::ServerToDevice message;
       ToProto(*package, message.mutable_loop_closure());
       Enqueue(std::move(message));
@@ -150,7 +168,8 @@ void Session::BackEnd() {
       // integrates them all and the front end never waits a whole cycle for the
       // server mutex while steps are queued.
       changed_.wait(lock, [this] {
-        return stopping_ || (front_ended_ > cycled_ && inbound_.empty() && !front_busy_);
+        return stopping_ || (front_ended_ > cycled_ && !front_busy_ &&
+                             (inbound_.empty() || front_waiting_));
       });
       if (stopping_) return;
       through = front_ended_;
@@ -175,7 +194,10 @@ void Session::BackEnd() {
     ++stats_.cycles;
     stats_.cycle_time_total_s += seconds;
     stats_.cycle_time_max_s = std::max(stats_.cycle_time_max_s, seconds);
-    if (summary.has_value()) {
+    if (summary.has_value() &&
+        catch_up_until_ - summary->server_step > options_.catch_up_lag_steps) {
+      ++stats_.suppressed_summaries;  // of a history the device has long moved past
+    } else if (summary.has_value()) {
       Enqueue(std::move(message));
       ++stats_.summaries;
     }

@@ -23,6 +23,16 @@ struct SessionOptions {
   // Messages waiting for the device (it is slow or disconnected). Beyond it the oldest
   // summary is dropped first: a newer one supersedes it.
   int max_outbound = 256;
+  // Catch-up: steps the device had produced before it connected, more than
+  // `catch_up_lag_steps` before that point (a resend after a long outage, a whole
+  // history after a server restart), are fed to the server in chunks, as they first
+  // came, so that the rebuilt history converges as the original did instead of one
+  // cold solve of everything. A chunk is a quarter of the steps still to replay, at
+  // least `catch_up_chunk_steps`. Their summaries and packages are not sent: the
+  // device has moved on and would refuse them as stale or as naming separators it
+  // no longer holds.
+  int catch_up_lag_steps = 20;
+  int catch_up_chunk_steps = 10;
 };
 
 struct SessionStats {
@@ -32,6 +42,9 @@ struct SessionStats {
   int summaries = 0;
   int packages = 0;
   int outbound_dropped = 0;
+  int caught_up_steps = 0;        ///< fed in catch-up chunks
+  int suppressed_summaries = 0;   ///< computed while catching up, not sent
+  int suppressed_packages = 0;
   double cycle_time_total_s = 0.0;
   double cycle_time_max_s = 0.0;
 };
@@ -55,7 +68,9 @@ class Session {
   Status Accept(StepMessage step);
   int next_expected_step() const;
   // A new stream takes over the session's messages down; returns its generation.
-  int Attach();
+  // `device_next_step`: the step the device will produce next (steps before it that
+  // the session lacks are a replay).
+  int Attach(int device_next_step);
   // For the stream of generation `generation`: waits until a message down is due
   // (after the link delay) and takes it. False at `deadline`, when the session stops
   // or when a newer stream has attached (the caller then ends).
@@ -84,7 +99,9 @@ class Session {
   std::condition_variable changed_;
   std::deque<StepMessage> inbound_;
   bool front_busy_ = false;
+  bool front_waiting_ = false;  // catching up: waits for a cycle before the next chunk
   int next_expected_ = 0;
+  int catch_up_until_ = 0;  // steps before it are a replay
   int front_ended_ = 0;  // steps the front end has handed to the server
   int cycled_ = 0;       // of which a cycle has started on
   std::deque<std::pair<std::chrono::steady_clock::time_point, v1::ServerToDevice>> outbound_;
