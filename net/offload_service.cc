@@ -288,8 +288,9 @@ grpc::Status OffloadService::Connect(
     // Ping, or a payload of a newer protocol: ignored.
   }
   done = true;
-  // Wake the writer from its wait without cancelling a stream that ends cleanly.
-  if (!error.empty() || !bye) context->TryCancel();
+  // A dead stream: end the writer's Write at once. Otherwise (a goodbye, or a refusal
+  // still to be written) the writer sees `done` within one keepalive period.
+  if (error.empty() && !bye) context->TryCancel();
   writer.join();
   if (!error.empty()) {
     Detach(id, generation, false);

@@ -1,5 +1,6 @@
 # Added from test/CMakeLists.txt, after enable_testing().
 csslam_test(net_codec_test DEPS csslam::net_protocol)
+csslam_test(net_service_test DEPS csslam::net_server)
 # Real processes on loopback; each case bounded by its own timeout.
 foreach(case m3500 four_devices server_restart link_delay two_servers)
   add_test(NAME net_process_${case}

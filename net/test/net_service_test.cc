@@ -1,0 +1,198 @@
+// The server's service in process on a loopback port, driven by a raw gRPC client:
+// hostile or wrong first messages are refused with a reason naming what is wrong, a
+// session resumes across streams and tells where to resend from.
+#include <memory>
+#include <string>
+
+#include <gmock/gmock.h>
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+
+#include "net/offload_service.h"
+
+namespace csslam {
+namespace {
+
+using ::testing::HasSubstr;
+using Stream = grpc::ClientReaderWriter<v1::DeviceToServer, v1::ServerToDevice>;
+
+class NetServiceTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    service_ = std::make_unique<OffloadService>(OffloadServiceOptions());
+    grpc::ServerBuilder builder;
+    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port_);
+    builder.RegisterService(service_.get());
+    server_ = builder.BuildAndStart();
+    ASSERT_NE(server_, nullptr);
+    ASSERT_GT(port_, 0);
+    channel_ = grpc::CreateChannel("127.0.0.1:" + std::to_string(port_),
+                                   grpc::InsecureChannelCredentials());
+    stub_ = v1::Offload::NewStub(channel_);
+  }
+  void TearDown() override {
+    service_->Shutdown();
+    server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+    server_->Wait();
+  }
+
+  static v1::DeviceToServer Hello(const std::string& id) {
+    v1::DeviceToServer m;
+    v1::Hello* h = m.mutable_hello();
+    h->set_protocol_version(v1::PROTOCOL_VERSION_CURRENT);
+    h->set_device_id(id);
+    h->mutable_config()->set_config("temporal");
+    h->mutable_config()->set_variable_type(0);
+    h->mutable_config()->set_separator_size(30);
+    h->mutable_config()->set_server_iterations(5);
+    h->mutable_config()->set_server_function_tolerance(1e-8);
+    return m;
+  }
+
+  // Sends `first`, returns the first answer's refusal reason ("" if none).
+  std::string RefusalFor(const v1::DeviceToServer& first, v1::ServerToDevice* answer = nullptr) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(20));
+    std::unique_ptr<Stream> stream = stub_->Connect(&context);
+    EXPECT_TRUE(stream->Write(first));
+    v1::ServerToDevice reply;
+    if (!stream->Read(&reply)) return "<no answer>";
+    if (answer != nullptr) *answer = reply;
+    stream->WritesDone();
+    context.TryCancel();
+    stream->Finish();
+    return reply.has_refusal() ? reply.refusal().reason() : "";
+  }
+
+  std::unique_ptr<OffloadService> service_;
+  std::unique_ptr<grpc::Server> server_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::Offload::Stub> stub_;
+  int port_ = 0;
+};
+
+TEST_F(NetServiceTest, RefusesWrongFirstMessages) {
+  v1::DeviceToServer ping;
+  ping.mutable_ping();
+  EXPECT_THAT(RefusalFor(ping), HasSubstr("first message of a stream must be a Hello"));
+
+  v1::DeviceToServer m = Hello("d1");
+  m.mutable_hello()->set_protocol_version(7);
+  EXPECT_THAT(RefusalFor(m), HasSubstr("protocol version 7 is not supported"));
+
+  m = Hello("bad id!");
+  EXPECT_THAT(RefusalFor(m), HasSubstr("device_id: only letters"));
+
+  m = Hello("d1");
+  m.mutable_hello()->mutable_config()->set_config("temporal+zz");
+  EXPECT_THAT(RefusalFor(m), HasSubstr("config.config"));
+
+  m = Hello("d1");
+  m.mutable_hello()->mutable_config()->set_config("fixed-lag");
+  EXPECT_THAT(RefusalFor(m), HasSubstr("runs without a server"));
+
+  m = Hello("d1");
+  m.mutable_hello()->mutable_config()->set_variable_type(9);
+  EXPECT_THAT(RefusalFor(m), HasSubstr("config.variable_type: variable type 9"));
+
+  m = Hello("d1");
+  m.mutable_hello()->mutable_config()->set_separator_size(0);
+  EXPECT_THAT(RefusalFor(m), HasSubstr("config.separator_size: 0"));
+
+  m = Hello("d1");
+  m.mutable_hello()->set_next_step(-4);
+  EXPECT_THAT(RefusalFor(m), HasSubstr("next_step -4"));
+}
+
+TEST_F(NetServiceTest, RefusesMalformedAndOutOfOrderSteps) {
+  for (const bool gap : {false, true}) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(20));
+    std::unique_ptr<Stream> stream = stub_->Connect(&context);
+    ASSERT_TRUE(stream->Write(Hello(gap ? "gap" : "nan")));
+    v1::ServerToDevice reply;
+    ASSERT_TRUE(stream->Read(&reply));
+    ASSERT_TRUE(reply.has_welcome());
+    EXPECT_EQ(reply.welcome().next_expected_step(), 0);
+    v1::DeviceToServer step;
+    step.mutable_step()->set_step(gap ? 3 : 0);
+    step.mutable_step()->add_new_poses(0);
+    step.mutable_step()->mutable_file_values()->add_sizes(3);
+    for (double v : {0.0, gap ? 0.0 : std::nan(""), 0.0}) {
+      step.mutable_step()->mutable_file_values()->add_data(v);
+    }
+    ASSERT_TRUE(stream->Write(step));
+    std::string reason;
+    while (stream->Read(&reply)) {
+      if (reply.has_refusal()) reason = reply.refusal().reason();
+    }
+    const grpc::Status status = stream->Finish();
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    if (gap) {
+      EXPECT_THAT(reason, HasSubstr("sent step 3 but the session expects step 0"));
+    } else {
+      EXPECT_THAT(reason, HasSubstr("step 0.file_values.data[1]: not a finite number"));
+    }
+  }
+}
+
+TEST_F(NetServiceTest, SessionResumesAndSaysWhereToResendFrom) {
+  {
+    grpc::ClientContext context;
+    std::unique_ptr<Stream> stream = stub_->Connect(&context);
+    ASSERT_TRUE(stream->Write(Hello("r1")));
+    v1::ServerToDevice reply;
+    ASSERT_TRUE(stream->Read(&reply));
+    ASSERT_TRUE(reply.has_welcome());
+    EXPECT_FALSE(reply.welcome().resumed());
+    // Two steps of one pose each, the second tied to the first by odometry.
+    for (int k = 0; k < 2; ++k) {
+      v1::DeviceToServer step;
+      step.mutable_step()->set_step(k);
+      step.mutable_step()->add_new_poses(k);
+      step.mutable_step()->mutable_file_values()->add_sizes(3);
+      for (double v : {1.0 * k, 0.0, 0.0}) step.mutable_step()->mutable_file_values()->add_data(v);
+      step.mutable_step()->add_held(k);
+      if (k == 1) {
+        v1::Edge* e = step.mutable_step()->add_edges();
+        e->set_id(0);
+        e->set_from(0);
+        e->set_to(1);
+        for (double v : {1.0, 0.0, 0.0}) e->add_measurement(v);
+        e->set_information_dim(3);
+        for (double v : {1.0, 0.0, 0.0, 1.0, 0.0, 1.0}) e->add_information_upper(v);
+      }
+      ASSERT_TRUE(stream->Write(step));
+    }
+    // Wait for the acknowledgement of both.
+    bool acked = false;
+    while (!acked && stream->Read(&reply)) {
+      acked = reply.has_ack() && reply.ack().received_through() == 1;
+      EXPECT_FALSE(reply.has_refusal()) << reply.refusal().reason();
+    }
+    ASSERT_TRUE(acked);
+    EXPECT_FALSE(reply.ack().durable());
+    context.TryCancel();  // the link drops, no goodbye
+    stream->Finish();
+  }
+  v1::DeviceToServer hello = Hello("r1");
+  hello.mutable_hello()->set_resume(true);
+  hello.mutable_hello()->set_next_step(2);
+  v1::ServerToDevice answer;
+  EXPECT_EQ(RefusalFor(hello, &answer), "");
+  ASSERT_TRUE(answer.has_welcome());
+  EXPECT_TRUE(answer.welcome().resumed());
+  EXPECT_EQ(answer.welcome().next_expected_step(), 2);
+
+  // Another configuration under the same id is refused while the session lives...
+  hello.mutable_hello()->mutable_config()->set_config("spatial");
+  EXPECT_THAT(RefusalFor(hello), HasSubstr("has a session with configuration temporal"));
+  // ...and a new device process (resume = false) starts afresh.
+  hello = Hello("r1");
+  EXPECT_EQ(RefusalFor(hello, &answer), "");
+  EXPECT_FALSE(answer.welcome().resumed());
+  EXPECT_EQ(answer.welcome().next_expected_step(), 0);
+}
+
+}  // namespace
+}  // namespace csslam
