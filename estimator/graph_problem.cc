@@ -1,7 +1,10 @@
 #include "estimator/graph_problem.h"
 
 #include <algorithm>
+#include <memory>
+#include <set>
 
+#include <ceres/ordered_groups.h>
 #include <glog/logging.h>
 
 #include "factors/cost_functions.h"
@@ -181,7 +184,46 @@ double GraphProblem::Cost() const {
 
 void GraphProblem::Solve(const ceres::Solver::Options& options,
                          ceres::Solver::Summary* summary) {
-  ceres::Solve(options, problem_.get(), summary);
+  if (options.linear_solver_type != ceres::SPARSE_NORMAL_CHOLESKY) {
+    ceres::Solve(options, problem_.get(), summary);
+    return;
+  }
+  // Landmarks that share no factor with another landmark are eliminated first (the
+  // Schur complement of bundle adjustment): the sparse factorization then runs on the
+  // poses alone. A landmark inside a dense prior with other landmarks stays with the
+  // poses. Without landmarks nothing changes.
+  auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
+  std::set<Key> eliminated;
+  for (auto& [key, variable] : variables_) {
+    if (variable.type != VariableType::kPoint3 ||
+        problem_->IsParameterBlockConstant(variable.value.data())) {
+      continue;
+    }
+    bool independent = true;
+    for (const FactorId id : variable.factors) {
+      for (const Key other : factors_.at(id).keys) {
+        if (other != key && (eliminated.count(other) > 0 ||
+                             variables_.at(other).type == VariableType::kPoint3)) {
+          independent = false;
+        }
+      }
+    }
+    if (independent && !variable.factors.empty()) {
+      eliminated.insert(key);
+      ordering->AddElementToGroup(variable.value.data(), 0);
+    }
+  }
+  if (eliminated.empty()) {
+    ceres::Solve(options, problem_.get(), summary);
+    return;
+  }
+  for (auto& [key, variable] : variables_) {
+    if (eliminated.count(key) == 0) ordering->AddElementToGroup(variable.value.data(), 1);
+  }
+  ceres::Solver::Options schur = options;
+  schur.linear_solver_type = ceres::SPARSE_SCHUR;
+  schur.linear_solver_ordering = ordering;
+  ceres::Solve(schur, problem_.get(), summary);
 }
 
 }  // namespace csslam
