@@ -3,3 +3,6 @@ csslam_library(estimator
     marginalization.cc sparsification.cc
   PUBLIC_DEPS csslam::datasets csslam::factors Ceres::ceres Eigen3::Eigen glog::glog
   PRIVATE_DEPS CHOLMOD::CHOLMOD)
+# The device's frozen core model (summary priors and separator factors) and its Schur
+# complement onto the variables newer factors touch.
+target_sources(csslam_estimator PRIVATE core_condensation.cc)

@@ -34,7 +34,9 @@ bool DeviceOptions::IsValid(std::string* error) const {
 }
 
 Device::Device(VariableType type, const DeviceOptions& options)
-    : type_(type), options_(options), solver_(options.prior_rank_threshold) {
+    : type_(type),
+      options_(options),
+      solver_(options.prior_rank_threshold, options.relinearize_rotation_rad) {
   std::string error;
   CHECK(options_.IsValid(&error)) << error;
   if (options_.max_variables == 0) {

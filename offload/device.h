@@ -41,6 +41,9 @@ struct DeviceOptions {
   // separators newer factors touch (offload/device_solver.h), instead of the whole
   // window with its dense prior.
   bool condense_core = true;
+  // ... relinearizing that core when a variable the step solves has rotated this far
+  // from the server's estimate (<= 0: never).
+  double relinearize_rotation_rad = 0.01;
 
   bool IsValid(std::string* error) const;
 };

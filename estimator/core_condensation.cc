@@ -1,0 +1,374 @@
+#include "estimator/core_condensation.h"
+
+#include <algorithm>
+#include <memory>
+#include <string>
+#include <unordered_set>
+
+#include <ceres/cost_function.h>
+#include <ceres/manifold.h>
+#include <glog/logging.h>
+#include <suitesparse/cholmod.h>
+
+#include "factors/pose_manifolds.h"
+
+namespace csslam {
+namespace {
+
+using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+// CHOLMOD's workspace, factor and solution, freed on every exit.
+class CholmodSolve {
+ public:
+  CholmodSolve() {
+    cholmod_start(&common_);
+    common_.print = 0;
+    // One AMD ordering: the matrices are small, METIS' extra tries cost more than they
+    // save.
+    common_.nmethods = 1;
+    common_.method[0].ordering = CHOLMOD_AMD;
+  }
+  ~CholmodSolve() {
+    if (solution_ != nullptr) cholmod_free_dense(&solution_, &common_);
+    if (factor_ != nullptr) cholmod_free_factor(&factor_, &common_);
+    cholmod_finish(&common_);
+  }
+  // Factors the upper triangle `a` (compressed, column-major); false unless positive
+  // definite.
+  bool Factor(Eigen::SparseMatrix<double>& a) {
+    a.makeCompressed();
+    cholmod_sparse view;
+    view.nrow = a.rows();
+    view.ncol = a.cols();
+    view.nzmax = a.nonZeros();
+    view.p = a.outerIndexPtr();
+    view.i = a.innerIndexPtr();
+    view.x = a.valuePtr();
+    view.z = nullptr;
+    view.nz = nullptr;
+    view.stype = 1;
+    view.itype = CHOLMOD_INT;
+    view.xtype = CHOLMOD_REAL;
+    view.dtype = CHOLMOD_DOUBLE;
+    view.sorted = 1;
+    view.packed = 1;
+    if (factor_ == nullptr) factor_ = cholmod_analyze(&view, &common_);
+    if (factor_ == nullptr) return false;
+    cholmod_factorize(&view, factor_, &common_);
+    return common_.status == CHOLMOD_OK;
+  }
+  // A⁻¹ rhs.
+  Eigen::MatrixXd Solve(Eigen::MatrixXd& rhs) {
+    cholmod_dense b;
+    b.nrow = rhs.rows();
+    b.ncol = rhs.cols();
+    b.nzmax = rhs.size();
+    b.d = rhs.rows();
+    b.x = rhs.data();
+    b.z = nullptr;
+    b.xtype = CHOLMOD_REAL;
+    b.dtype = CHOLMOD_DOUBLE;
+    if (solution_ != nullptr) cholmod_free_dense(&solution_, &common_);
+    solution_ = cholmod_solve(CHOLMOD_A, factor_, &b, &common_);
+    CHECK(solution_ != nullptr) << "CHOLMOD solve failed";
+    return Eigen::Map<const Eigen::MatrixXd>(static_cast<const double*>(solution_->x),
+                                             rhs.rows(), rhs.cols());
+  }
+
+ private:
+  cholmod_common common_;
+  cholmod_factor* factor_ = nullptr;
+  cholmod_dense* solution_ = nullptr;
+};
+
+}  // namespace
+
+struct CondensedCore::Elimination {
+  CholmodSolve cholmod;            // H_EE
+  std::vector<int> position;       // core tangent index -> [E, T] index
+  std::vector<Key> kept;           // T, in order
+  Eigen::MatrixXd h_et;            // H_ET
+  Eigen::VectorXd b_e;
+};
+
+CondensedCore::CondensedCore() = default;
+CondensedCore::~CondensedCore() = default;
+
+void CondensedCore::Clear() {
+  factors_.clear();
+  priors_.clear();
+  elimination_.reset();
+  variables_.clear();
+  all_.clear();
+  keys_.clear();
+  offset_.clear();
+  point_.clear();
+  hessian_ = Eigen::SparseMatrix<double>();
+  gradient_ = Eigen::VectorXd();
+}
+
+Status CondensedCore::Build(const GraphProblem& problem, const std::vector<Key>& variables,
+                            const std::vector<FactorId>& factors,
+                            const std::vector<const LinearizedMarginal*>& priors) {
+  std::vector<LinearizedMarginal> copies;
+  for (const LinearizedMarginal* prior : priors) copies.push_back(*prior);
+  Clear();
+  variables_ = variables;
+  factors_ = factors;
+  priors_ = std::move(copies);
+  int dimension = 0;
+  for (const Key key : variables) {
+    if (!problem.HasVariable(key)) {
+      return Status::Error("core: unknown variable " + std::to_string(key));
+    }
+    all_[key] = problem.Type(key);
+    if (problem.IsConstant(key)) continue;
+    keys_.push_back(key);
+    offset_[key] = dimension;
+    point_[key] = problem.Value(key);
+    dimension += TangentSize(problem.Type(key));
+  }
+  gradient_ = Eigen::VectorXd::Zero(dimension);
+  std::vector<Eigen::Triplet<double>> triplets;
+  auto add_block = [&](int row, int col, const Eigen::MatrixXd& block) {
+    for (int c = 0; c < block.cols(); ++c) {
+      for (int r = 0; r < block.rows(); ++r) {
+        if (block(r, c) != 0.0) triplets.emplace_back(row + r, col + c, block(r, c));
+      }
+    }
+  };
+  std::map<VariableType, std::unique_ptr<ceres::Manifold>> manifolds;
+  for (const FactorId id : factors) {
+    const std::vector<Key>& keys = problem.FactorKeys(id);
+    const ceres::CostFunction* cost = problem.CostFunction(id);
+    const int m = cost->num_residuals();
+    std::vector<const double*> parameters;
+    std::vector<RowMatrix> ambient(keys.size());
+    std::vector<double*> jacobians;
+    for (size_t k = 0; k < keys.size(); ++k) {
+      if (all_.count(keys[k]) == 0) {
+        return Status::Error("core: factor " + std::to_string(id) + " leaves the core");
+      }
+      parameters.push_back(problem.Value(keys[k]).data());
+      ambient[k].resize(m, AmbientSize(problem.Type(keys[k])));
+      jacobians.push_back(ambient[k].data());
+    }
+    Eigen::VectorXd residual(m);
+    if (!cost->Evaluate(parameters.data(), residual.data(), jacobians.data()) ||
+        !residual.allFinite()) {
+      return Status::Error("core: factor " + std::to_string(id) + " cannot be evaluated");
+    }
+    std::vector<std::pair<int, Eigen::MatrixXd>> blocks;  // tangent Jacobians
+    for (size_t k = 0; k < keys.size(); ++k) {
+      const auto offset = offset_.find(keys[k]);
+      if (offset == offset_.end()) continue;  // constant
+      const VariableType type = problem.Type(keys[k]);
+      std::unique_ptr<ceres::Manifold>& manifold = manifolds[type];
+      if (!manifold) manifold = MakeManifold(type);
+      RowMatrix plus(manifold->AmbientSize(), manifold->TangentSize());
+      manifold->PlusJacobian(parameters[k], plus.data());
+      blocks.emplace_back(offset->second, ambient[k] * plus);
+    }
+    for (const auto& [row, ja] : blocks) {
+      gradient_.segment(row, ja.cols()) += ja.transpose() * residual;
+      for (const auto& [col, jb] : blocks) add_block(row, col, ja.transpose() * jb);
+    }
+  }
+  for (const LinearizedMarginal& prior_value : priors_) {
+    const LinearizedMarginal* prior = &prior_value;
+    std::vector<int> block_offsets;  // tangent offset in the core per prior block; -1 fixed
+    for (const Key key : prior->keys) {
+      if (all_.count(key) == 0) {
+        return Status::Error("core: prior on " + std::to_string(key) + " outside the core");
+      }
+      const auto offset = offset_.find(key);
+      block_offsets.push_back(offset == offset_.end() ? -1 : offset->second);
+    }
+    int a = 0;
+    for (size_t i = 0; i < prior->keys.size(); ++i) {
+      const int ni = TangentSize(prior->types[i]);
+      if (block_offsets[i] >= 0) {
+        gradient_.segment(block_offsets[i], ni) += prior->gradient.segment(a, ni);
+        int c = 0;
+        for (size_t j = 0; j < prior->keys.size(); ++j) {
+          const int nj = TangentSize(prior->types[j]);
+          if (block_offsets[j] >= 0) {
+            add_block(block_offsets[i], block_offsets[j],
+                      prior->information.block(a, c, ni, nj));
+          }
+          c += nj;
+        }
+      }
+      a += ni;
+    }
+  }
+  hessian_.resize(dimension, dimension);
+  hessian_.setFromTriplets(triplets.begin(), triplets.end());
+  return Status::Ok();
+}
+
+Status CondensedCore::Marginal(const std::vector<Key>& keep,
+                               LinearizedMarginal* marginal) {
+  *marginal = LinearizedMarginal();
+  elimination_.reset();
+  // New tangent index of every core coordinate: eliminated first, then kept.
+  const int n = static_cast<int>(gradient_.size());
+  std::vector<int> position(n, -1);
+  std::unordered_set<Key> kept;
+  int nt = 0;
+  for (const Key key : keep) {
+    if (all_.count(key) == 0) {
+      return Status::Error("core: kept variable " + std::to_string(key) + " not in the core");
+    }
+    const auto offset = offset_.find(key);
+    if (offset == offset_.end() || !kept.insert(key).second) continue;  // constant/twice
+    const VariableType type = all_.at(key);
+    marginal->keys.push_back(key);
+    marginal->types.push_back(type);
+    nt += TangentSize(type);
+  }
+  const int ne = n - nt;
+  {
+    int e = 0, t = ne;
+    for (const Key key : keys_) {
+      if (kept.count(key) > 0) continue;  // kept blocks go last, in `keep` order
+      for (int i = 0; i < TangentSize(all_.at(key)); ++i) position[offset_.at(key) + i] = e++;
+    }
+    for (const Key key : marginal->keys) {
+      for (int i = 0; i < TangentSize(all_.at(key)); ++i) position[offset_.at(key) + i] = t++;
+    }
+  }
+  int ambient = 0;
+  for (const Key key : marginal->keys) ambient += static_cast<int>(point_.at(key).size());
+  marginal->linearization_point.resize(ambient);
+  ambient = 0;
+  for (const Key key : marginal->keys) {
+    const Eigen::VectorXd& value = point_.at(key);
+    marginal->linearization_point.segment(ambient, value.size()) = value;
+    ambient += static_cast<int>(value.size());
+  }
+  // Split H into H_EE (upper triangle, sparse), H_ET and H_TT (dense: T is small).
+  std::vector<Eigen::Triplet<double>> ee;
+  Eigen::MatrixXd et = Eigen::MatrixXd::Zero(ne, nt + 1);  // [H_ET | b_E]
+  Eigen::MatrixXd tt = Eigen::MatrixXd::Zero(nt, nt);
+  Eigen::VectorXd bt(nt);
+  double largest_diagonal = 0.0;
+  for (int col = 0; col < hessian_.outerSize(); ++col) {
+    for (Eigen::SparseMatrix<double>::InnerIterator it(hessian_, col); it; ++it) {
+      const int r = position[it.row()], c = position[col];
+      if (r < ne && c < ne) {
+        if (r <= c) ee.emplace_back(r, c, it.value());
+        if (r == c) largest_diagonal = std::max(largest_diagonal, std::abs(it.value()));
+      } else if (r < ne) {
+        et(r, c - ne) = it.value();
+      } else if (c >= ne) {
+        tt(r - ne, c - ne) = it.value();
+      }
+    }
+  }
+  for (int i = 0; i < n; ++i) {
+    const int p = position[i];
+    if (p < ne) {
+      et(p, nt) = gradient_[i];
+    } else {
+      bt[p - ne] = gradient_[i];
+    }
+  }
+  if (ne == 0) {
+    marginal->information = tt;
+    marginal->gradient = bt;
+    return Status::Ok();
+  }
+  Eigen::SparseMatrix<double> h_ee(ne, ne);
+  h_ee.setFromTriplets(ee.begin(), ee.end());
+  auto elimination = std::make_unique<Elimination>();
+  CholmodSolve& cholmod = elimination->cholmod;
+  if (!cholmod.Factor(h_ee)) {
+    // A component of E that nothing in the model anchors (e.g. a spatial summary's
+    // relative-only part with no kept variable): pin it at x̄ with a tiny diagonal.
+    for (int i = 0; i < ne; ++i) h_ee.coeffRef(i, i) += 1e-12 * largest_diagonal + 1e-300;
+    if (!cholmod.Factor(h_ee)) {
+      return Status::Error("core: the eliminated block is not positive definite");
+    }
+  }
+  const Eigen::MatrixXd x = cholmod.Solve(et);  // H_EE⁻¹ [H_ET | b_E]
+  const Eigen::MatrixXd h_te = et.leftCols(nt).transpose();
+  Eigen::MatrixXd information = tt - h_te * x.leftCols(nt);
+  marginal->information = 0.5 * (information + information.transpose());
+  marginal->gradient = bt - h_te * x.col(nt);
+  elimination->position = std::move(position);
+  elimination->kept = marginal->keys;
+  elimination->h_et = et.leftCols(nt);
+  elimination->b_e = et.col(nt);
+  elimination_ = std::move(elimination);
+  return Status::Ok();
+}
+
+Status CondensedCore::Relinearize(GraphProblem* problem) {
+  if (keys_.empty()) return Status::Error("core: empty");
+  if (elimination_) {
+    Elimination& e = *elimination_;
+    // δ_T at the current values, then δ_E = −H_EE⁻¹ (b_E + H_ET δ_T).
+    Eigen::VectorXd dt(e.h_et.cols());
+    int t = 0;
+    for (const Key key : e.kept) {
+      const VariableType type = all_.at(key);
+      MinusWithJacobian(type, problem->Value(key).data(), point_.at(key).data(),
+                        dt.data() + t, nullptr);
+      t += TangentSize(type);
+    }
+    Eigen::MatrixXd rhs = -(e.b_e + e.h_et * dt);
+    const Eigen::VectorXd de = e.cholmod.Solve(rhs);
+    std::unordered_set<Key> kept(e.kept.begin(), e.kept.end());
+    for (const Key key : keys_) {
+      if (kept.count(key) > 0) continue;
+      const VariableType type = all_.at(key);
+      Eigen::VectorXd delta(TangentSize(type));
+      for (int i = 0; i < delta.size(); ++i) delta[i] = de[e.position[offset_.at(key) + i]];
+      Eigen::VectorXd value(AmbientSize(type));
+      ManifoldPlus(type, point_.at(key).data(), delta.data(), value.data());
+      problem->SetValue(key, value);
+    }
+  }
+  // The priors' linear terms at the new point.
+  std::vector<LinearizedMarginal> shifted = priors_;
+  for (LinearizedMarginal& prior : shifted) {
+    Eigen::VectorXd delta(prior.TangentDimension());
+    int a = 0, t = 0;
+    for (size_t i = 0; i < prior.keys.size(); ++i) {
+      const VariableType type = prior.types[i];
+      const Eigen::VectorXd& value = problem->Value(prior.keys[i]);
+      MinusWithJacobian(type, value.data(), prior.linearization_point.data() + a,
+                        delta.data() + t, nullptr);
+      prior.linearization_point.segment(a, AmbientSize(type)) = value;
+      a += AmbientSize(type);
+      t += TangentSize(type);
+    }
+    prior.gradient += prior.information * delta;
+  }
+  std::vector<const LinearizedMarginal*> pointers;
+  for (const LinearizedMarginal& prior : shifted) pointers.push_back(&prior);
+  const std::vector<Key> variables = variables_;
+  const std::vector<FactorId> factors = factors_;
+  return Build(*problem, variables, factors, pointers);
+}
+
+std::int64_t CondensedCore::Bytes() const {
+  std::int64_t bytes = static_cast<std::int64_t>(hessian_.nonZeros()) *
+                           static_cast<std::int64_t>(sizeof(double) + sizeof(int)) +
+                       static_cast<std::int64_t>(hessian_.outerSize() + 1) * sizeof(int) +
+                       gradient_.size() * static_cast<std::int64_t>(sizeof(double));
+  for (const auto& [key, value] : point_) bytes += value.size() * sizeof(double);
+  for (const LinearizedMarginal& prior : priors_) {
+    bytes += (prior.information.size() + prior.gradient.size() +
+              prior.linearization_point.size()) *
+             static_cast<std::int64_t>(sizeof(double));
+  }
+  if (elimination_) {
+    bytes += (elimination_->h_et.size() + elimination_->b_e.size()) *
+             static_cast<std::int64_t>(sizeof(double));
+  }
+  return bytes;
+}
+
+}  // namespace csslam

@@ -1,0 +1,84 @@
+#ifndef CSSLAM_ESTIMATOR_CORE_CONDENSATION_H_
+#define CSSLAM_ESTIMATOR_CORE_CONDENSATION_H_
+
+#include <map>
+#include <memory>
+#include <unordered_map>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Sparse>
+
+#include "datasets/status.h"
+#include "estimator/graph_problem.h"
+#include "estimator/linearized_marginal.h"
+
+namespace csslam {
+
+// The Gauss-Newton model of a fixed part of a problem (its "core": a set of variables,
+// the factors among them and Gaussian priors on them), frozen at one linearization
+// point x̄, and its Schur complement onto any subset T of the core:
+//   ½ εᵀHε + bᵀε  minimized over ε_E (E = core \ T)  =  ½ δᵀΛδ + gᵀδ + const,
+//   Λ = H_TT − H_TE H_EE⁻¹ H_ET,  g = b_T − H_TE H_EE⁻¹ b_E,  δ = x_T ⊟ x̄_T.
+// Why: a device's summary priors are dense on the boundary (hundreds of tangent
+// dimensions); re-forming and re-factoring that block every iteration of every step
+// costs tens of milliseconds. Between two summaries the prior is fixed and the factors
+// among the separators barely move (the server put them at its optimum), so their model
+// is frozen once and only the few core variables that newer factors touch are kept:
+// the solve then works on T plus the new variables. At x̄ the condensed problem has
+// the same gradient as the full one, so its stationary point is the same to first
+// order (docs/marginalization.md §1's argument uses only the gradient).
+class CondensedCore {
+ public:
+  CondensedCore();
+  ~CondensedCore();
+  CondensedCore(const CondensedCore&) = delete;
+  CondensedCore& operator=(const CondensedCore&) = delete;
+
+  // Linearizes `factors` of `problem` (each touching only `variables`) at the problem's
+  // current values and adds `priors` (each linearized at exactly those values: its
+  // linearization point must be the current value of its keys). Variables held
+  // constant have no tangent columns (fixed).
+  Status Build(const GraphProblem& problem, const std::vector<Key>& variables,
+               const std::vector<FactorId>& factors,
+               const std::vector<const LinearizedMarginal*>& priors);
+  void Clear();
+  bool empty() const { return keys_.empty(); }
+  bool Contains(Key key) const { return all_.count(key) > 0; }
+  const std::vector<Key>& variables() const { return variables_; }
+
+  // The model's marginal onto `keep` (core variables; constant ones are skipped), at
+  // x̄. Fails when the eliminated block is not positive definite even after a tiny
+  // relative regularization (an eliminated component the model does not anchor is
+  // pinned at x̄ by that regularization, which does not change Λ on `keep`).
+  Status Marginal(const std::vector<Key>& keep, LinearizedMarginal* marginal);
+
+  // Moves the linearization point to where the model puts the core given the current
+  // values of the last Marginal's kept variables: the eliminated variables to their
+  // conditional mean (written into `problem`), the factors relinearized there and the
+  // priors' linear terms shifted (g + Λ·(x ⊟ x̄); their curvature is kept, exact for
+  // SE(2), first order for SE(3)). Why: the frozen model is exact only near x̄; a
+  // large correction inside the window (a loop closure) rotates separators enough
+  // that relative-pose factors linearized at x̄ mislead.
+  Status Relinearize(GraphProblem* problem);
+
+  // Bytes held (the model's sparse Hessian, gradient and linearization point).
+  std::int64_t Bytes() const;
+
+ private:
+  struct Elimination;  // the last Marginal's factorization, for Relinearize
+  std::vector<FactorId> factors_;
+  std::vector<LinearizedMarginal> priors_;
+  std::unique_ptr<Elimination> elimination_;
+  std::vector<Key> variables_;          // as given
+  std::map<Key, VariableType> all_;     // every core variable
+  std::vector<Key> keys_;               // free variables, tangent order
+  std::unordered_map<Key, int> offset_; // tangent offset of each free variable
+  std::unordered_map<Key, Eigen::VectorXd> point_;  // x̄ of each free variable
+  Eigen::SparseMatrix<double> hessian_; // full symmetric
+  Eigen::VectorXd gradient_;
+};
+
+}  // namespace csslam
+
+#endif  // CSSLAM_ESTIMATOR_CORE_CONDENSATION_H_

@@ -1,0 +1,180 @@
+#include "offload/device_solver.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <ceres/problem.h>
+#include <glog/logging.h>
+
+#include "estimator/marginalization.h"
+#include "factors/pose_manifolds.h"
+
+namespace csslam {
+
+DeviceSolver::DeviceSolver(double prior_rank_threshold, double relinearize_rotation_rad)
+    : prior_rank_threshold_(prior_rank_threshold),
+      relinearize_rotation_rad_(relinearize_rotation_rad) {}
+
+DeviceSolver::~DeviceSolver() = default;
+
+void DeviceSolver::ClearCore() {
+  core_.Clear();
+  core_factors_.clear();
+  kept_.clear();
+  kept_marginal_ = LinearizedMarginal();
+  kept_prior_.reset();
+}
+
+void DeviceSolver::OnRemoveVariable(Key key) {
+  if (core_.Contains(key)) ClearCore();
+}
+
+void DeviceSolver::SetCore(const GraphProblem& problem, const std::vector<Key>& separators,
+                           const std::vector<FactorId>& edge_factors,
+                           const std::vector<FactorId>& prior_factors,
+                           const std::vector<const LinearizedMarginal*>& priors) {
+  ClearCore();
+  // The priors as the device's factors carry them: rank-truncated, g projected on the
+  // kept eigenspace (directions without information must not move anything).
+  std::vector<LinearizedMarginal> projected;
+  projected.reserve(priors.size());
+  for (const LinearizedMarginal* prior : priors) {
+    Eigen::MatrixXd r;
+    Eigen::VectorXd r0;
+    if (!SquareRootOfMarginal(*prior, prior_rank_threshold_, &r, &r0)) continue;
+    LinearizedMarginal piece = *prior;
+    piece.information = r.transpose() * r;
+    piece.gradient = r.transpose() * r0;
+    projected.push_back(std::move(piece));
+  }
+  std::vector<const LinearizedMarginal*> pieces;
+  for (const LinearizedMarginal& piece : projected) pieces.push_back(&piece);
+  const Status status = core_.Build(problem, separators, edge_factors, pieces);
+  if (!status.ok()) {
+    LOG(WARNING) << "device: full solves until the next summary: " << status.message();
+    ClearCore();
+    return;
+  }
+  core_factors_.insert(edge_factors.begin(), edge_factors.end());
+  core_factors_.insert(prior_factors.begin(), prior_factors.end());
+}
+
+bool DeviceSolver::Condense(const std::set<Key>& kept) {
+  LinearizedMarginal marginal;
+  const Status status =
+      core_.Marginal(std::vector<Key>(kept.begin(), kept.end()), &marginal);
+  if (!status.ok()) {
+    LOG(WARNING) << "device: full solves until the next summary: " << status.message();
+    return false;
+  }
+  kept_ = kept;
+  kept_marginal_ = std::move(marginal);
+  kept_prior_.reset(kept_marginal_.empty()
+                        ? nullptr
+                        : MakeMarginalCost(kept_marginal_, prior_rank_threshold_));
+  return true;
+}
+
+const ceres::Manifold* DeviceSolver::ManifoldOf(VariableType type) {
+  std::unique_ptr<ceres::Manifold>& manifold = manifolds_[type];
+  if (!manifold) manifold = MakeManifold(type);
+  return manifold.get();
+}
+
+void DeviceSolver::Solve(GraphProblem* problem, const ceres::Solver::Options& options,
+                         ceres::Solver::Summary* summary) {
+  if (core_.empty()) {
+    problem->Solve(options, summary);
+    return;
+  }
+  std::vector<FactorId> live;
+  std::set<Key> variables;  // of the live factors
+  std::set<Key> kept = kept_;
+  for (const FactorId id : problem->FactorIds()) {
+    if (core_factors_.count(id) > 0) continue;
+    live.push_back(id);
+    for (const Key key : problem->FactorKeys(id)) {
+      variables.insert(key);
+      if (core_.Contains(key)) kept.insert(key);
+    }
+  }
+  if (kept.size() != kept_.size() && !Condense(kept)) {
+    ClearCore();
+    problem->Solve(options, summary);
+    return;
+  }
+  SolveLive(problem, live, variables, options, summary);
+  if (relinearize_rotation_rad_ > 0.0 && KeptRotation(*problem) > relinearize_rotation_rad_) {
+    ++relinearizations_;
+    const Status status = core_.Relinearize(problem);
+    if (!status.ok() || !Condense(std::set<Key>(kept_))) {
+      LOG(WARNING) << "device: full solves until the next summary: " << status.message();
+      ClearCore();
+      problem->Solve(options, summary);
+      return;
+    }
+    SolveLive(problem, live, variables, options, summary);
+  }
+}
+
+double DeviceSolver::KeptRotation(const GraphProblem& problem) const {
+  double largest = 0.0;
+  for (size_t i = 0, a = 0; i < kept_marginal_.keys.size(); ++i) {
+    const VariableType type = kept_marginal_.types[i];
+    Eigen::VectorXd delta(TangentSize(type));
+    MinusWithJacobian(type, problem.Value(kept_marginal_.keys[i]).data(),
+                      kept_marginal_.linearization_point.data() + a, delta.data(), nullptr);
+    a += AmbientSize(type);
+    if (type == VariableType::kPose2) largest = std::max(largest, std::abs(delta[2]));
+    if (type == VariableType::kPose3) largest = std::max(largest, delta.tail<3>().norm());
+  }
+  return largest;
+}
+
+void DeviceSolver::SolveLive(GraphProblem* problem, const std::vector<FactorId>& live,
+                             std::set<Key> variables, const ceres::Solver::Options& options,
+                             ceres::Solver::Summary* summary) {
+  // A problem over the live part that refers to `problem`'s values and cost functions
+  // (owned there) and to the condensed prior (owned here).
+  ceres::Problem::Options problem_options;
+  problem_options.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem condensed(problem_options);
+  variables.insert(kept_.begin(), kept_.end());
+  for (const Key key : variables) {
+    const VariableType type = problem->Type(key);
+    double* data = problem->MutableData(key);
+    condensed.AddParameterBlock(data, AmbientSize(type),
+                                const_cast<ceres::Manifold*>(ManifoldOf(type)));
+    if (problem->IsConstant(key)) condensed.SetParameterBlockConstant(data);
+  }
+  std::vector<double*> blocks;
+  for (const FactorId id : live) {
+    blocks.clear();
+    for (const Key key : problem->FactorKeys(id)) blocks.push_back(problem->MutableData(key));
+    // Ceres evaluates cost functions through const methods only; the problem below
+    // does not own or change it.
+    condensed.AddResidualBlock(const_cast<ceres::CostFunction*>(problem->CostFunction(id)),
+                               nullptr, blocks);
+  }
+  if (kept_prior_) {
+    blocks.clear();
+    for (const Key key : kept_marginal_.keys) blocks.push_back(problem->MutableData(key));
+    condensed.AddResidualBlock(kept_prior_.get(), nullptr, blocks);
+  }
+  if (condensed.NumResidualBlocks() == 0) {
+    *summary = ceres::Solver::Summary();
+    return;
+  }
+  ceres::Solve(options, &condensed, summary);
+}
+
+std::int64_t DeviceSolver::Bytes() const {
+  if (core_.empty()) return 0;
+  const std::int64_t n = kept_marginal_.TangentDimension();
+  return core_.Bytes() +
+         (2 * n * n + 2 * n + kept_marginal_.linearization_point.size()) *
+             static_cast<std::int64_t>(sizeof(double));
+}
+
+}  // namespace csslam
