@@ -529,7 +529,7 @@ StepAnswer Device::Solve(const Step& step) {
       SparseSolverOptions(options_.iterations_per_step, 1e-12, 1e-12, 1e-12);
   const auto start = std::chrono::steady_clock::now();
   ceres::Solver::Summary summary;
-  solver_.Solve(&problem_, options, &summary);
+  solver_.Solve(&problem_, options, &summary, step.new_poses);
   StepAnswer answer;
   answer.solve_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -82,7 +82,7 @@ const ceres::Manifold* DeviceSolver::ManifoldOf(VariableType type) {
 }
 
 void DeviceSolver::Solve(GraphProblem* problem, const ceres::Solver::Options& options,
-                         ceres::Solver::Summary* summary) {
+                         ceres::Solver::Summary* summary, const std::vector<Key>& answered) {
   if (core_.empty()) {
     problem->Solve(options, summary);
     return;
@@ -97,6 +97,15 @@ void DeviceSolver::Solve(GraphProblem* problem, const ceres::Solver::Options& op
       variables.insert(key);
       if (core_.Contains(key)) kept.insert(key);
     }
+  }
+  // No newer factor reaches the core while an answered variable lies in it (zero lag:
+  // the summary covers the step): the core is the whole problem, solve it as such.
+  const bool answered_in_core =
+      std::any_of(answered.begin(), answered.end(),
+                  [&](Key key) { return core_.Contains(key) && kept.count(key) == 0; });
+  if (answered_in_core && kept.empty()) {
+    problem->Solve(options, summary);
+    return;
   }
   if (kept.size() != kept_.size() && !Condense(kept)) {
     ClearCore();

@@ -53,9 +53,13 @@ class DeviceSolver {
   int kept_core_variables() const { return static_cast<int>(kept_.size()); }
   int relinearizations() const { return relinearizations_; }
 
-  // Solves `problem` (condensed when there is a core) with `options`.
+  // Solves `problem` (condensed when there is a core) with `options`. `answered`: the
+  // variables whose estimates are read after the solve. When some lie in the core and
+  // no newer factor touches it (zero lag: the summary covers the step), the whole
+  // problem is solved: condensing would leave them at x̄ even where the core's own
+  // model moves them.
   void Solve(GraphProblem* problem, const ceres::Solver::Options& options,
-             ceres::Solver::Summary* summary);
+             ceres::Solver::Summary* summary, const std::vector<Key>& answered = {});
 
   // Bytes of the core model and the condensed prior.
   std::int64_t Bytes() const;

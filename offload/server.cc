@@ -27,20 +27,51 @@ Server::Server(VariableType type, const ServerOptions& options)
 }
 
 std::optional<LoopClosurePackage> Server::OnStep(const StepMessage& step) {
-  pending_.push_back(step);
+  {
+    std::lock_guard<std::mutex> lock(pending_mutex_);
+    pending_.push_back(step);
+  }
   if (!options_.early_loop_closure) return std::nullopt;
+  SyncFrontEnd();
   return MakeLoopClosurePackage(step);
 }
 
-Server::History Server::HistoryOutside(const std::set<Key>& on_device) const {
+void Server::SyncFrontEnd() {
+  std::vector<StepMessage> steps;
+  std::vector<std::pair<Key, Eigen::VectorXd>> values;
+  {
+    std::lock_guard<std::mutex> lock(published_mutex_);
+    steps.swap(published_steps_);
+    values.swap(published_values_);
+  }
+  for (const StepMessage& step : steps) {
+    AddToGraph(step, &front_problem_, &front_arrival_order_, nullptr);
+  }
+  for (const auto& [key, value] : values) front_problem_.SetValue(key, value);
+}
+
+void Server::Publish() {
+  if (!options_.early_loop_closure) return;
+  std::vector<std::pair<Key, Eigen::VectorXd>> values;
+  values.reserve(problem_.NumVariables());
+  for (const Key key : problem_.Keys()) values.emplace_back(key, problem_.Value(key));
+  std::lock_guard<std::mutex> lock(published_mutex_);
+  for (StepMessage& step : integrated_) published_steps_.push_back(std::move(step));
+  integrated_.clear();
+  published_values_ = std::move(values);  // the latest estimate replaces older ones
+}
+
+Server::History Server::HistoryOutside(const GraphProblem& problem,
+                                       const std::vector<Key>& arrival_order,
+                                       const std::set<Key>& on_device) {
   History history;
   std::set<FactorId> factors;
-  for (const Key key : arrival_order_) {
+  for (const Key key : arrival_order) {
     if (on_device.count(key) > 0) continue;
     history.variables.push_back(key);
-    for (const FactorId id : problem_.FactorsOf(key)) {
+    for (const FactorId id : problem.FactorsOf(key)) {
       if (factors.insert(id).second) {
-        for (const Key k : problem_.FactorKeys(id)) history.touched.insert(k);
+        for (const Key k : problem.FactorKeys(id)) history.touched.insert(k);
       }
     }
   }
@@ -49,6 +80,8 @@ Server::History Server::HistoryOutside(const std::set<Key>& on_device) const {
 }
 
 std::optional<LoopClosurePackage> Server::MakeLoopClosurePackage(const StepMessage& step) {
+  // The front end's copy, never the back end's problem (which a cycle may be solving).
+  const GraphProblem& graph = front_problem_;
   const std::set<Key> held(step.held.begin(), step.held.end());
   std::set<Key> lc_variables;
   LoopClosurePackage package;
@@ -56,7 +89,7 @@ std::optional<LoopClosurePackage> Server::MakeLoopClosurePackage(const StepMessa
   for (const Edge& edge : step.edges) {
     bool touches_history = false;
     for (const Key key : {edge.from, edge.to}) {
-      if (held.count(key) == 0 && problem_.HasVariable(key)) {
+      if (held.count(key) == 0 && graph.HasVariable(key)) {
         lc_variables.insert(key);
         touches_history = true;
       }
@@ -65,13 +98,13 @@ std::optional<LoopClosurePackage> Server::MakeLoopClosurePackage(const StepMessa
   }
   if (package.edges.empty()) return std::nullopt;
   // P(Θlc | Zh): the historic factors' Gaussian marginalized onto Θlc alone.
-  const History history = HistoryOutside(held);
+  const History history = HistoryOutside(graph, front_arrival_order_, held);
   std::vector<Key> eliminate;
   for (const Key key : history.touched) {
     if (lc_variables.count(key) == 0) eliminate.push_back(key);
   }
   const Status status = MarginalizeThroughCovariance(
-      problem_, history.factors, eliminate,
+      graph, history.factors, eliminate,
       std::vector<Key>(lc_variables.begin(), lc_variables.end()), &package.prior);
   if (!status.ok()) {
     LOG(WARNING) << "server: no loop-closure package for step " << step.step << ": "
@@ -84,19 +117,21 @@ std::optional<LoopClosurePackage> Server::MakeLoopClosurePackage(const StepMessa
   if (!options_.loop_closure_prior_linear_term) package.prior.gradient.setZero();
   for (const Key key : package.prior.keys) {
     package.variables.push_back(key);
-    package.values.push_back(problem_.Value(key));
+    package.values.push_back(graph.Value(key));
   }
   // A constant Θlc (the gauge) has no tangent block in the prior: send its value.
   for (const Key key : lc_variables) {
-    if (problem_.IsConstant(key)) {
+    if (graph.IsConstant(key)) {
       package.variables.push_back(key);
-      package.values.push_back(problem_.Value(key));
+      package.values.push_back(graph.Value(key));
     }
   }
   return package;
 }
 
-void Server::Integrate(const StepMessage& message) {
+void Server::AddToGraph(const StepMessage& message, GraphProblem* problem,
+                        std::vector<Key>* arrival_order,
+                        std::vector<std::pair<FactorId, Edge>>* factors) const {
   Step step;
   step.index = message.step;
   step.new_poses = message.new_poses;
@@ -104,26 +139,36 @@ void Server::Integrate(const StepMessage& message) {
   step.file_values = message.file_values;
   step.new_landmarks = message.new_landmarks;
   step.landmark_file_values = message.landmark_file_values;
-  const std::map<Key, Eigen::VectorXd> guesses = InitialGuesses(step, type_, problem_);
+  const std::map<Key, Eigen::VectorXd> guesses = InitialGuesses(step, type_, *problem);
   for (const Key key : message.new_poses) {
-    if (problem_.HasVariable(key)) continue;
-    const bool first = problem_.NumVariables() == 0;
-    problem_.AddVariable(key, type_, guesses.at(key));
-    if (first) problem_.SetConstant(key, true);  // gauge
-    arrival_order_.push_back(key);
-    arrival_step_[key] = message.step;
+    if (problem->HasVariable(key)) continue;
+    const bool first = problem->NumVariables() == 0;
+    problem->AddVariable(key, type_, guesses.at(key));
+    if (first) problem->SetConstant(key, true);  // gauge
+    arrival_order->push_back(key);
   }
   for (const Key key : message.new_landmarks) {
-    if (problem_.HasVariable(key)) continue;
-    problem_.AddVariable(key, VariableType::kPoint3, guesses.at(key));
-    arrival_order_.push_back(key);
-    arrival_step_[key] = message.step;
+    if (problem->HasVariable(key)) continue;
+    problem->AddVariable(key, VariableType::kPoint3, guesses.at(key));
+    arrival_order->push_back(key);
   }
   for (const Edge& edge : message.edges) {
-    if (problem_.HasVariable(edge.from) && problem_.HasVariable(edge.to)) {
-      edges_[problem_.AddEdge(edge)] = edge;
+    if (problem->HasVariable(edge.from) && problem->HasVariable(edge.to)) {
+      const FactorId id = problem->AddEdge(edge);
+      if (factors != nullptr) factors->emplace_back(id, edge);
     }
   }
+}
+
+void Server::Integrate(const StepMessage& message) {
+  const size_t known = arrival_order_.size();
+  std::vector<std::pair<FactorId, Edge>> factors;
+  AddToGraph(message, &problem_, &arrival_order_, &factors);
+  for (size_t i = known; i < arrival_order_.size(); ++i) {
+    arrival_step_[arrival_order_[i]] = message.step;
+  }
+  for (auto& [id, edge] : factors) edges_[id] = std::move(edge);
+  if (options_.early_loop_closure) integrated_.push_back(message);
   device_held_ = std::set<Key>(message.held.begin(), message.held.end());
   last_step_ = std::max(last_step_, message.step);
 }
@@ -132,10 +177,14 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle) {
   ServerCycleSummary local;
   if (cycle == nullptr) cycle = &local;
   *cycle = ServerCycleSummary();
-  if (pending_.empty()) return std::nullopt;
-  while (!pending_.empty()) {
-    Integrate(pending_.front());
-    pending_.pop_front();
+  std::deque<StepMessage> steps;
+  {
+    std::lock_guard<std::mutex> lock(pending_mutex_);
+    steps.swap(pending_);
+  }
+  if (steps.empty()) return std::nullopt;
+  for (const StepMessage& step : steps) {
+    Integrate(step);
     ++cycle->steps_integrated;
   }
   // A summary sent earlier may have made the device drop variables after it
@@ -158,6 +207,7 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle) {
       solver_summary.num_successful_steps + solver_summary.num_unsuccessful_steps;
   cycle->final_cost = solver_summary.final_cost;
   cycle->server_step = last_step_;
+  Publish();
 
   SummaryMessage summary;
   const Status status = Summarize(&summary, cycle);
@@ -197,7 +247,7 @@ Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
 
   // The marginal of the historic variables onto the boundary B: the separators that
   // share a factor with the history, from the historic factors Zh alone.
-  const History history = HistoryOutside(separators);
+  const History history = HistoryOutside(problem_, arrival_order_, separators);
   std::vector<Key> boundary;
   for (const Key key : history.touched) {
     if (separators.count(key) > 0) boundary.push_back(key);

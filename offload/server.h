@@ -3,6 +3,7 @@
 
 #include <deque>
 #include <map>
+#include <mutex>
 #include <optional>
 #include <set>
 #include <string>
@@ -49,6 +50,14 @@ struct ServerCycleSummary {
 
 // The server role: the full-history problem, grown in place and re-solved
 // warm-started each back-end cycle, and the summaries for one device.
+//
+// Threads: the front end (OnStep, HasPendingSteps) may be called on one thread while
+// the back end (RunCycle) runs on another; OnStep never waits for a cycle. The front
+// end only queues the step (a short lock) and builds loop-closure packages from its
+// own copy of the graph, which it brings up to date from what the back end publishes
+// at the end of each cycle (the steps it integrated and its estimate). A package is
+// thus built from the estimate of the last finished cycle, as when the two are called
+// in turn. problem() and last_step() belong to the back end's thread.
 class Server {
  public:
   Server(VariableType type, const ServerOptions& options);
@@ -57,7 +66,10 @@ class Server {
   // returns at once the package of its factors that touch variables the device does
   // not hold (none when there are no such factors or their prior cannot be formed).
   std::optional<LoopClosurePackage> OnStep(const StepMessage& step);
-  bool HasPendingSteps() const { return !pending_.empty(); }
+  bool HasPendingSteps() const {
+    std::lock_guard<std::mutex> lock(pending_mutex_);
+    return !pending_.empty();
+  }
   // One back-end cycle: integrate the cached steps, solve, summarize. Returns no
   // summary when nothing was integrated or the marginal failed (see `cycle`).
   std::optional<SummaryMessage> RunCycle(ServerCycleSummary* cycle = nullptr);
@@ -73,14 +85,27 @@ class Server {
     std::vector<FactorId> factors;  // ascending
     std::set<Key> touched;
   };
-  History HistoryOutside(const std::set<Key>& on_device) const;
+  static History HistoryOutside(const GraphProblem& problem,
+                                const std::vector<Key>& arrival_order,
+                                const std::set<Key>& on_device);
+  // Adds a step's variables (the first ever is the gauge) and the edges whose
+  // variables exist to `problem`: the same for the back end's graph and the front
+  // end's copy. Appends the new keys to `arrival_order` and the new edges' factors.
+  void AddToGraph(const StepMessage& step, GraphProblem* problem,
+                  std::vector<Key>* arrival_order,
+                  std::vector<std::pair<FactorId, Edge>>* factors) const;
   void Integrate(const StepMessage& step);
+  // Front end: applies what the back end published since the last call.
+  void SyncFrontEnd();
+  // Back end: publishes the cycle's integrated steps and the estimate.
+  void Publish();
   Status Summarize(SummaryMessage* summary, ServerCycleSummary* cycle);
   std::optional<LoopClosurePackage> MakeLoopClosurePackage(const StepMessage& step);
 
   const VariableType type_;
   const ServerOptions options_;
   GraphProblem problem_;
+  mutable std::mutex pending_mutex_;  // guards pending_ (front end and back end)
   std::deque<StepMessage> pending_;
   std::vector<Key> arrival_order_;
   std::map<Key, int> arrival_step_;
@@ -89,6 +114,15 @@ class Server {
   std::set<Key> last_separators_;
   int last_summary_step_ = -1;
   int last_step_ = -1;
+
+  // Early loop closure only. Back end -> front end, guarded by published_mutex_.
+  std::vector<StepMessage> integrated_;  // this cycle's steps (back end's own)
+  std::mutex published_mutex_;
+  std::vector<StepMessage> published_steps_;
+  std::vector<std::pair<Key, Eigen::VectorXd>> published_values_;
+  // The front end's copy of the graph (front end's thread only).
+  GraphProblem front_problem_;
+  std::vector<Key> front_arrival_order_;
 };
 
 }  // namespace csslam

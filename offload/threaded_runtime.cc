@@ -5,6 +5,8 @@
 #include <cmath>
 #include <cstdint>
 #include <optional>
+#include <condition_variable>
+#include <mutex>
 #include <thread>
 #include <utility>
 
@@ -65,8 +67,18 @@ struct Link {
 // never hang the runtime (Close() notifies, this is only a safety net).
 constexpr std::chrono::milliseconds kMaxIdleWait(100);
 
-void ServeLoop(Server* server, Link* link, const VirtualClock& clock,
-               ServerThreadResult* out) {
+// Wakes the back end when the front end has queued steps, and stops it at shutdown.
+struct BackEndSignal {
+  std::mutex mutex;
+  std::condition_variable ready;
+  bool stop = false;
+};
+
+// The server's front end: takes each step at its arrival (sending any loop-closure
+// package down at once) and wakes the back end. Server::OnStep never waits for a
+// cycle, so a package is not held up by the back end, as in RunSimulation.
+void FrontEndLoop(Server* server, Link* link, const VirtualClock& clock,
+                  BackEndSignal* signal, ServerThreadResult* out) {
   DelayChannel<StepMessage>* up = &link->to_server;
   while (!up->closed()) {
     const std::optional<double> next = up->NextArrival();
@@ -79,9 +91,6 @@ void ServeLoop(Server* server, Link* link, const VirtualClock& clock,
     if (up->WaitForClose(clock.At(*next))) break;
     std::vector<StepMessage> arrived = up->Receive(clock.Now());
     if (arrived.empty()) continue;
-    // The front end answers a loop closure at once. Server is single-threaded, so
-    // unlike RunSimulation's front end (which runs at step arrival even while the
-    // back end is busy) it runs between cycles here: a package can wait one cycle.
     for (const StepMessage& step : arrived) {
       std::optional<LoopClosurePackage> package = server->OnStep(step);
       if (package.has_value()) {
@@ -90,6 +99,26 @@ void ServeLoop(Server* server, Link* link, const VirtualClock& clock,
         link->packages.Send(std::move(*package), clock.Now());
       }
     }
+    std::lock_guard<std::mutex> lock(signal->mutex);
+    signal->ready.notify_one();
+  }
+  std::lock_guard<std::mutex> lock(signal->mutex);
+  signal->stop = true;
+  signal->ready.notify_one();
+}
+
+// The server's back end: one cycle on whatever the front end has queued, its wall
+// time recorded, its summary sent down when it ends.
+void BackEndLoop(Server* server, Link* link, const VirtualClock& clock,
+                 BackEndSignal* signal, ServerThreadResult* out) {
+  while (true) {
+    {
+      std::unique_lock<std::mutex> lock(signal->mutex);
+      signal->ready.wait_for(lock, kMaxIdleWait,
+                             [&] { return signal->stop || server->HasPendingSteps(); });
+      if (signal->stop) break;
+    }
+    if (!server->HasPendingSteps()) continue;
     const auto wall_start = SteadyClock::now();
     std::optional<SummaryMessage> summary = server->RunCycle();
     out->server_times_s.push_back(
@@ -107,20 +136,31 @@ void ServeLoop(Server* server, Link* link, const VirtualClock& clock,
 // destroyed and the server thread never outlives the objects it uses.
 class ServerThreadGuard {
  public:
-  explicit ServerThreadGuard(Link* link) : link_(link) {}
+  ServerThreadGuard(Link* link, BackEndSignal* signal) : link_(link), signal_(signal) {}
   ~ServerThreadGuard() { Stop(); }
   ServerThreadGuard(const ServerThreadGuard&) = delete;
   ServerThreadGuard& operator=(const ServerThreadGuard&) = delete;
 
-  void Start(std::thread thread) { thread_ = std::move(thread); }
+  void Start(std::thread front_end, std::thread back_end) {
+    front_end_ = std::move(front_end);
+    back_end_ = std::move(back_end);
+  }
   void Stop() {
     link_->Close();
-    if (thread_.joinable()) thread_.join();
+    {
+      std::lock_guard<std::mutex> lock(signal_->mutex);
+      signal_->stop = true;
+      signal_->ready.notify_one();
+    }
+    if (front_end_.joinable()) front_end_.join();
+    if (back_end_.joinable()) back_end_.join();
   }
 
  private:
   Link* link_;
-  std::thread thread_;
+  BackEndSignal* signal_;
+  std::thread front_end_;
+  std::thread back_end_;
 };
 
 }  // namespace
@@ -146,9 +186,16 @@ SimulationResult RunThreaded(const std::vector<Step>& steps, Device* device,
   Link link(options.comm_lag_s);
   ServerThreadResult server_result;
   const VirtualClock clock(options.realtime_factor);
-  ServerThreadGuard guard(&link);
+  BackEndSignal signal;
+  ServerThreadGuard guard(&link, &signal);
+  // Each thread writes its own part of the result (packages: front end; cycles and
+  // summaries: back end).
+  ServerThreadResult front_result;
   if (server != nullptr) {
-    guard.Start(std::thread(ServeLoop, server, &link, std::cref(clock), &server_result));
+    guard.Start(std::thread(FrontEndLoop, server, &link, std::cref(clock), &signal,
+                            &front_result),
+                std::thread(BackEndLoop, server, &link, std::cref(clock), &signal,
+                            &server_result));
   }
 
   for (int k = 0; k < total; ++k) {
@@ -178,8 +225,8 @@ SimulationResult RunThreaded(const std::vector<Step>& steps, Device* device,
   result.server_times_s = std::move(server_result.server_times_s);
   result.summary_floats = std::move(server_result.summary_floats);
   result.summaries_sent = server_result.summaries_sent;
-  result.packages_sent = server_result.packages_sent;
-  result.summary_floats_packages = server_result.package_floats;
+  result.packages_sent = front_result.packages_sent;
+  result.summary_floats_packages = front_result.package_floats;
   CollectFinalState(*device, server, &result);
   return result;
 }

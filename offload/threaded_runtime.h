@@ -27,19 +27,19 @@ struct ThreadedRuntimeOptions {
 };
 
 // Drives `device` on the calling thread and `server` (unless null: fixed-lag, no
-// server thread) on a thread of its own, each touched by its thread only. The device
+// server threads) on two threads of its own. The device
 // thread, at each step time k·period: ingests step k, sends its message up, applies
 // every summary and then every loop-closure package that has arrived, solves and
 // records the step as RunSimulation does (StepRecord::time_s is the virtual time it
-// ingested the step: k·period, or later when the device falls behind). The server
-// thread waits for steps to arrive, passes all that have to the front end (sending
-// any loop-closure package down at once), runs one cycle on them, records its
-// measured wall time (real seconds) in server_times_s and sends the summary down at
-// the virtual time the cycle ended. Server is single-threaded, so steps that arrive
-// during a cycle reach the front end after it: a package can wait one cycle, where
-// RunSimulation's front end takes each step at its arrival.
-// After the last step both channels are closed and the server thread is joined: it
-// finishes the cycle it is in, if any, and integrates nothing more. The result's
+// ingested the step: k·period, or later when the device falls behind). The server's
+// front-end thread passes each step to Server::OnStep at its arrival, even while a
+// cycle runs (sending any loop-closure package down at once, built from the last
+// finished cycle's estimate, as RunSimulation's front end does), and wakes the
+// back-end thread, which runs one cycle on everything queued, records its measured
+// wall time (real seconds) in server_times_s and sends the summary down at the
+// virtual time the cycle ended.
+// After the last step both channels are closed and the server threads are joined: the
+// back end finishes the cycle it is in, if any, and integrates nothing more. The result's
 // counters and server_estimate are read after the join. `progress` (may be empty)
 // is called on the calling thread after every step. Not deterministic: results
 // depend on the machine's timing (RunSimulation is the repeatable runtime).
