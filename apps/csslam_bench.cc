@@ -13,7 +13,9 @@
 
 #include "apps/experiment_io.h"
 #include "apps/paper_reference.h"
+#include "datasets/g2o_io.h"
 #include "offload/experiment.h"
+#include "offload/perf_report.h"
 
 DEFINE_string(dataset, CSSLAM_DATA_DIR "/manhattan.g2o", "g2o pose graph to replay");
 DEFINE_string(configs,
@@ -43,6 +45,13 @@ DEFINE_string(snapshot_steps, "120,240,349",
               "steps at which the device window and server map are saved for the map plot "
               "(with --plot_dir)");
 DEFINE_string(cache_dir, "", "pseudo-ground-truth cache (default ~/.cache/csslam)");
+DEFINE_bool(perf, false,
+            "cost report instead of the table: device solve time per step (median, p99), "
+            "server wall time per cycle (mean, p99, max) and device estimator bytes, the "
+            "whole-window device solve and the condensed one side by side, medians over "
+            "--perf_repeats runs (no pseudo ground truth)");
+DEFINE_int32(perf_repeats, 3, "--perf: runs per configuration and variant");
+DEFINE_string(perf_configs, "temporal,temporal+s+lc", "--perf: configurations");
 
 namespace csslam {
 namespace {
@@ -100,7 +109,83 @@ void PrintTable(const std::vector<Row>& rows, PaperTable table) {
   }
 }
 
+// --perf: the cost of each configuration, before (whole-window device solve) and after
+// (condensed core) side by side; the variants alternate within each repeat so that
+// both see the same machine load.
+int RunPerf() {
+  PoseGraph graph;
+  Status status = ReadG2o(FLAGS_dataset, G2oReadOptions(), &graph);
+  if (!status.ok()) {
+    std::cerr << "csslam_bench: " << status.message() << "\n";
+    return 1;
+  }
+  std::vector<Step> steps = MakeSteps(graph, FLAGS_poses_per_step);
+  if (FLAGS_max_steps > 0 && static_cast<int>(steps.size()) > FLAGS_max_steps) {
+    steps.resize(FLAGS_max_steps);
+  }
+  PerfStreamOptions options;
+  options.separator_size = FLAGS_separator_size;
+  options.device_iterations = FLAGS_device_iterations;
+  options.server_iterations = FLAGS_server_iterations;
+  options.simulation.step_period_s = FLAGS_step_period_s;
+  options.simulation.comm_lag_s = FLAGS_comm_lag_s;
+  status = ParseServerTime(FLAGS_server_time, &options.simulation.fixed_server_time,
+                           &options.simulation.server_time_s);
+  if (!status.ok()) {
+    std::cerr << "csslam_bench: " << status.message() << "\n";
+    return 2;
+  }
+  std::printf("%s, %d poses, %zu steps, W=%d, server time %s, %d repeats (medians over "
+              "repeats; times in ms)\n",
+              FLAGS_dataset.c_str(), graph.NumPoses(), steps.size(), FLAGS_separator_size,
+              FLAGS_server_time.c_str(), FLAGS_perf_repeats);
+  std::printf("%-16s %-10s %9s %9s %9s %9s %9s %9s %11s\n", "configuration", "device",
+              "dev.med", "dev.p99", "dev.max", "srv.mean", "srv.p99", "srv.max", "dev.bytes");
+  for (const std::string& name : Split(FLAGS_perf_configs)) {
+    Configuration configuration;
+    status = ParseConfiguration(name, &configuration);
+    if (!status.ok()) {
+      std::cerr << "csslam_bench: " << status.message() << "\n";
+      return 2;
+    }
+    // Per variant, per repeat: the figures of one run.
+    std::vector<std::vector<double>> figures[2];
+    std::int64_t bytes[2] = {0, 0};
+    for (int r = 0; r < FLAGS_perf_repeats; ++r) {
+      for (int variant = 0; variant < 2; ++variant) {
+        options.condense_core = variant == 1;
+        PerfStreamResult result;
+        std::fprintf(stderr, "  %s %s run %d/%d\n", name.c_str(),
+                     variant == 1 ? "condensed" : "whole", r + 1, FLAGS_perf_repeats);
+        status = RunPerfStream(graph.pose_type(), steps, configuration, options, &result);
+        if (!status.ok()) {
+          std::cerr << "csslam_bench: " << status.message() << "\n";
+          return 1;
+        }
+        figures[variant].push_back({Quantile(result.device_solve_s, 0.5),
+                                    Quantile(result.device_solve_s, 0.99),
+                                    Quantile(result.device_solve_s, 1.0),
+                                    Mean(result.server_cycle_s),
+                                    Quantile(result.server_cycle_s, 0.99),
+                                    Quantile(result.server_cycle_s, 1.0)});
+        bytes[variant] = std::max(bytes[variant], result.max_device_bytes);
+      }
+    }
+    for (int variant = 0; variant < 2; ++variant) {
+      std::printf("%-16s %-10s", name.c_str(), variant == 1 ? "condensed" : "whole");
+      for (size_t f = 0; f < 6; ++f) {
+        std::vector<double> over_repeats;
+        for (const std::vector<double>& run : figures[variant]) over_repeats.push_back(run[f]);
+        std::printf(" %9.3f", 1e3 * Quantile(over_repeats, 0.5));
+      }
+      std::printf(" %11lld\n", static_cast<long long>(bytes[variant]));
+    }
+  }
+  return 0;
+}
+
 int Run() {
+  if (FLAGS_perf) return RunPerf();
   ExperimentOptions options;
   options.separator_size = FLAGS_separator_size;
   options.device_iterations = FLAGS_device_iterations;

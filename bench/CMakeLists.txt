@@ -13,3 +13,4 @@ endfunction()
 
 csslam_benchmark(csslam_batch_benchmark batch_benchmark.cc csslam::estimator)
 csslam_benchmark(csslam_core_benchmark core_benchmark.cc csslam::offload)
+csslam_benchmark(csslam_perf_benchmark perf_benchmark.cc csslam::offload)

@@ -13,3 +13,5 @@ csslam_library(offload
   PUBLIC_DEPS csslam::device csslam::server)
 # The device's condensed per-step solve (the last summary's core frozen and condensed).
 target_sources(csslam_device PRIVATE device_solver.cc)
+# Cost of a configuration on a stream (csslam_bench --perf, bench/perf_benchmark.cc).
+target_sources(csslam_offload PRIVATE perf_report.cc)

@@ -459,7 +459,12 @@ SummaryOutcome Device::ApplySummary(const SummaryMessage& summary) {
   } else {
     AddPrior(summary.marginal);
     for (const LinearizedMarginal& piece : summary.sparse_priors) AddPrior(piece);
-    if (options_.condense_core) SetSolverCore(summary);
+    if (options_.condense_core &&
+        summary.marginal.TangentDimension() >= options_.condense_min_dimension) {
+      SetSolverCore(summary);
+    } else {
+      solver_.ClearCore();
+    }
   }
   UpdateGauge();
   last_summary_step_ = summary.server_step;
@@ -566,7 +571,8 @@ std::int64_t Device::EstimatorBytes() const {
     doubles += held.measurement.size() + held.information.size();
   }
   doubles += prior_floats_;
-  return doubles * static_cast<std::int64_t>(sizeof(double));
+  // The condensed solve's frozen core model and its prior on the kept separators.
+  return doubles * static_cast<std::int64_t>(sizeof(double)) + solver_.Bytes();
 }
 
 }  // namespace csslam

@@ -44,6 +44,9 @@ struct DeviceOptions {
   // ... relinearizing that core when a variable the step solves has rotated this far
   // from the server's estimate (<= 0: never).
   double relinearize_rotation_rad = 0.01;
+  // ... only for a dense summary prior of at least this many tangent dimensions: a
+  // small or sparsified one (+s) is cheaper to solve whole than to condense.
+  int condense_min_dimension = 60;
 
   bool IsValid(std::string* error) const;
 };

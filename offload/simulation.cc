@@ -103,6 +103,7 @@ SimulationResult RunSimulation(const std::vector<Step>& steps, Device* device,
               .count();
       const double duration = options.fixed_server_time ? options.server_time_s : measured;
       result.server_times_s.push_back(duration);
+      result.server_measured_s.push_back(measured);
       server_free_at = cycle_start + duration;
       if (summary.has_value()) {
         ++result.summaries_sent;

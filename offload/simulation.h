@@ -45,6 +45,7 @@ struct StepRecord {
 struct SimulationResult {
   std::vector<StepRecord> steps;
   std::vector<double> server_times_s;          ///< per cycle
+  std::vector<double> server_measured_s;       ///< per cycle, wall time even when fixed
   std::vector<std::int64_t> summary_floats;    ///< per summary sent
   int summaries_sent = 0;
   int packages_sent = 0;                        ///< early loop-closure packages

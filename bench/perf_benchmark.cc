@@ -1,0 +1,189 @@
+// ISSUE 6's figures as Google Benchmarks: the device's per-step solve over a whole
+// stream (whole window vs condensed core, side by side), and how the server's cycle
+// and the pseudo ground truth's per-step solve grow with the map (synthetic
+// Manhattan worlds). Every benchmark runs once per repetition (Iterations(1)); the
+// figures are counters (milliseconds), medians over repetitions where repeated.
+//
+//   build/bench/csslam_perf_benchmark [--benchmark_filter=...]
+//   scripts/perf_scaling.sh  (the scaling table and plot)
+
+#include <chrono>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <benchmark/benchmark.h>
+
+#include "datasets/g2o_io.h"
+#include "datasets/pose_graph.h"
+#include "datasets/step_stream.h"
+#include "datasets/synthetic.h"
+#include "estimator/batch_solver.h"
+#include "offload/configuration.h"
+#include "offload/perf_report.h"
+#include "offload/server.h"
+
+namespace csslam {
+namespace {
+
+constexpr int kPosesPerStep = 10;
+
+struct Dataset {
+  Status status;
+  PoseGraph graph;
+  std::vector<Step> steps;
+};
+
+const Dataset& GetDataset(const std::string& file) {
+  static std::map<std::string, std::unique_ptr<Dataset>> cache;
+  std::unique_ptr<Dataset>& entry = cache[file];
+  if (!entry) {
+    entry = std::make_unique<Dataset>();
+    entry->status = ReadG2o(std::string(CSSLAM_DATA_DIR) + "/" + file, G2oReadOptions(),
+                            &entry->graph);
+    if (entry->status.ok()) entry->steps = MakeSteps(entry->graph, kPosesPerStep);
+  }
+  return *entry;
+}
+
+// A synthetic Manhattan world of `poses` poses (seed 1), cut into steps.
+const Dataset& GetManhattan(int poses) {
+  static std::map<int, std::unique_ptr<Dataset>> cache;
+  std::unique_ptr<Dataset>& entry = cache[poses];
+  if (!entry) {
+    entry = std::make_unique<Dataset>();
+    ManhattanOptions options;
+    options.poses = poses;
+    entry->graph = GenerateManhattan(options, nullptr);
+    entry->steps = MakeSteps(entry->graph, kPosesPerStep);
+  }
+  return *entry;
+}
+
+// 1. The device over a whole stream: temporal, W = 300, the paper's timing with the
+// server's time fixed at 0.085 s (so both variants see the same summaries).
+// Arg 0: whole-window solve, 1: condensed core.
+void BM_DeviceStream(benchmark::State& state, const std::string& file) {
+  const Dataset& dataset = GetDataset(file);
+  if (!dataset.status.ok()) {
+    state.SkipWithError(dataset.status.message().c_str());
+    return;
+  }
+  Configuration configuration;
+  ParseConfiguration("temporal", &configuration);
+  PerfStreamOptions options;
+  options.condense_core = state.range(0) == 1;
+  options.simulation.fixed_server_time = true;
+  options.simulation.server_time_s = 0.085;
+  PerfStreamResult result;
+  for (auto _ : state) {
+    const Status status = RunPerfStream(dataset.graph.pose_type(), dataset.steps,
+                                        configuration, options, &result);
+    if (!status.ok()) state.SkipWithError(status.message().c_str());
+  }
+  state.counters["dev_median_ms"] = 1e3 * Quantile(result.device_solve_s, 0.5);
+  state.counters["dev_p99_ms"] = 1e3 * Quantile(result.device_solve_s, 0.99);
+  state.counters["dev_max_ms"] = 1e3 * Quantile(result.device_solve_s, 1.0);
+  state.counters["srv_mean_ms"] = 1e3 * Mean(result.server_cycle_s);
+  state.counters["srv_max_ms"] = 1e3 * Quantile(result.server_cycle_s, 1.0);
+  state.counters["device_bytes"] = static_cast<double>(result.max_device_bytes);
+}
+
+BENCHMARK_CAPTURE(BM_DeviceStream, SE2_M3500, std::string("manhattan.g2o"))
+    ->ArgName("condensed")
+    ->Arg(0)
+    ->Arg(1)
+    ->Iterations(1)
+    ->Repetitions(3)
+    ->ReportAggregatesOnly(true)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK_CAPTURE(BM_DeviceStream, SE3_garage, std::string("parking-garage.g2o"))
+    ->ArgName("condensed")
+    ->Arg(0)
+    ->Arg(1)
+    ->Iterations(1)
+    ->Repetitions(3)
+    ->ReportAggregatesOnly(true)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+// 2. Server cycle against map size: a temporal server (W = 300) fed the stream in
+// cycles of 50 steps (fast-forward, untimed) up to the last 50 steps, then in cycles of
+// 5 steps, the paper's rate (timed: the mean and max over those 10 cycles).
+void BM_ServerScaling(benchmark::State& state) {
+  const Dataset& dataset = GetManhattan(static_cast<int>(state.range(0)));
+  const std::vector<Step>& steps = dataset.steps;
+  std::vector<double> cycles;
+  int iterations = 0;
+  for (auto _ : state) {
+    ServerOptions options;
+    options.separator_size = 300;
+    Server server(dataset.graph.pose_type(), options);
+    const int timed_from = static_cast<int>(steps.size()) - 50;
+    for (int k = 0; k < static_cast<int>(steps.size()); ++k) {
+      StepMessage message;
+      message.step = steps[k].index;
+      message.new_poses = steps[k].new_poses;
+      message.edges = steps[k].edges;
+      message.file_values = steps[k].file_values;
+      server.OnStep(message);
+      const int every = k < timed_from ? 50 : 5;
+      if ((k + 1) % every != 0 && k + 1 != static_cast<int>(steps.size())) continue;
+      const auto start = std::chrono::steady_clock::now();
+      ServerCycleSummary cycle;
+      server.RunCycle(&cycle);
+      const double seconds =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      if (k >= timed_from) {
+        cycles.push_back(seconds);
+        iterations += cycle.iterations;
+      }
+    }
+  }
+  state.counters["cycle_mean_ms"] = 1e3 * Mean(cycles);
+  state.counters["cycle_max_ms"] = 1e3 * Quantile(cycles, 1.0);
+  state.counters["lm_iterations_mean"] =
+      cycles.empty() ? 0.0 : static_cast<double>(iterations) / cycles.size();
+  state.counters["poses"] = dataset.graph.NumPoses();
+}
+
+// 3. The pseudo ground truth's per-step solve against map size: the batch problem of
+// all but the last step solved to the PGT's tolerance (untimed), then the last step
+// added and solved warm-started (timed), as ComputePseudoGroundTruth does each step.
+void BM_PseudoGroundTruthStep(benchmark::State& state) {
+  const Dataset& dataset = GetManhattan(static_cast<int>(state.range(0)));
+  const std::vector<Step>& steps = dataset.steps;
+  double seconds = 0.0;
+  int lm_iterations = 0;
+  for (auto _ : state) {
+    BatchSolver solver{BatchSolverOptions()};
+    for (size_t k = 0; k + 1 < steps.size(); ++k) {
+      solver.AddStep(steps[k], dataset.graph.pose_type());
+    }
+    solver.Solve();
+    solver.AddStep(steps.back(), dataset.graph.pose_type());
+    const auto start = std::chrono::steady_clock::now();
+    const BatchSolverSummary summary = solver.Solve();
+    seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    lm_iterations = summary.iterations;
+  }
+  state.counters["step_solve_ms"] = 1e3 * seconds;
+  state.counters["lm_iterations"] = lm_iterations;
+  state.counters["steps"] = static_cast<double>(steps.size());
+  // The whole pseudo ground truth repeats that solve once per step, on a map that
+  // grows to this size: at most steps x step_solve.
+  state.counters["pgt_bound_s"] = seconds * static_cast<double>(steps.size());
+}
+
+void ScalingSizes(benchmark::internal::Benchmark* b) {
+  for (const int poses : {1000, 2000, 5000, 10000, 20000, 50000}) b->Arg(poses);
+  b->ArgName("poses")->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+}
+BENCHMARK(BM_ServerScaling)->Apply(ScalingSizes);
+BENCHMARK(BM_PseudoGroundTruthStep)->Apply(ScalingSizes);
+
+}  // namespace
+}  // namespace csslam

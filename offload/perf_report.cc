@@ -1,0 +1,68 @@
+#include "offload/perf_report.h"
+
+#include <algorithm>
+#include <cmath>
+#include <memory>
+#include <numeric>
+#include <string>
+
+#include "offload/device.h"
+#include "offload/server.h"
+
+namespace csslam {
+
+Status RunPerfStream(VariableType type, const std::vector<Step>& steps,
+                     const Configuration& configuration, const PerfStreamOptions& options,
+                     PerfStreamResult* result) {
+  *result = PerfStreamResult();
+  std::string error;
+  DeviceOptions device_options;
+  device_options.mode = configuration.device_mode;
+  device_options.window_size = options.separator_size;
+  device_options.iterations_per_step = options.device_iterations;
+  device_options.condense_core = options.condense_core;
+  if (!device_options.IsValid(&error)) return Status::Error(error);
+  // As RunExperiment maps a configuration.
+  ServerOptions server_options;
+  server_options.policy = configuration.policy;
+  server_options.summary_kind = configuration.summary_kind;
+  server_options.separator_size = options.separator_size;
+  server_options.early_loop_closure = configuration.early_loop_closure;
+  if (configuration.sparsification == "gp") {
+    server_options.sparsification = ServerOptions::Sparsification::kGlobalPriors;
+  } else if (configuration.sparsification == "clt") {
+    server_options.sparsification = ServerOptions::Sparsification::kChowLiuTree;
+  }
+  server_options.max_iterations = options.server_iterations;
+  if (!server_options.IsValid(&error)) return Status::Error(error);
+  if (!options.simulation.IsValid(&error)) return Status::Error(error);
+  Device device(type, device_options);
+  std::unique_ptr<Server> server;
+  if (configuration.uses_server) server = std::make_unique<Server>(type, server_options);
+  const SimulationResult run =
+      RunSimulation(steps, &device, server.get(), options.simulation, {});
+  for (const StepRecord& record : run.steps) {
+    result->device_solve_s.push_back(record.answer.solve_time_s);
+  }
+  result->server_cycle_s = run.server_measured_s;  // wall time, even with a fixed clock
+  result->max_device_bytes = run.max_device_bytes;
+  result->summaries_applied = run.summaries_applied;
+  result->summaries_rejected = run.summaries_rejected;
+  return Status::Ok();
+}
+
+double Quantile(std::vector<double> values, double q) {
+  if (values.empty()) return 0.0;
+  std::sort(values.begin(), values.end());
+  const double rank = std::ceil(q * static_cast<double>(values.size()));
+  const size_t index = static_cast<size_t>(std::max(rank, 1.0)) - 1;
+  return values[std::min(index, values.size() - 1)];
+}
+
+double Mean(const std::vector<double>& values) {
+  if (values.empty()) return 0.0;
+  return std::accumulate(values.begin(), values.end(), 0.0) /
+         static_cast<double>(values.size());
+}
+
+}  // namespace csslam

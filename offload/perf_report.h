@@ -1,0 +1,44 @@
+#ifndef CSSLAM_OFFLOAD_PERF_REPORT_H_
+#define CSSLAM_OFFLOAD_PERF_REPORT_H_
+
+#include <cstdint>
+#include <vector>
+
+#include "datasets/status.h"
+#include "datasets/step_stream.h"
+#include "offload/configuration.h"
+#include "offload/simulation.h"
+
+namespace csslam {
+
+// Cost of one configuration on one stream, without scoring (no pseudo ground truth):
+// what `csslam_bench --perf` and bench/perf_benchmark.cc report. The device and server
+// options are those of RunExperiment, plus the switches the optimizations added, so
+// that before and after run side by side in one process.
+struct PerfStreamOptions {
+  int separator_size = 300;
+  int device_iterations = 10;
+  int server_iterations = 20;
+  bool condense_core = true;  ///< DeviceOptions::condense_core
+  SimulationOptions simulation;
+};
+
+struct PerfStreamResult {
+  std::vector<double> device_solve_s;  ///< per step
+  std::vector<double> server_cycle_s;  ///< per cycle, measured wall time
+  std::int64_t max_device_bytes = 0;   ///< Device::EstimatorBytes, largest over steps
+  int summaries_applied = 0;
+  int summaries_rejected = 0;
+};
+
+Status RunPerfStream(VariableType type, const std::vector<Step>& steps,
+                     const Configuration& configuration, const PerfStreamOptions& options,
+                     PerfStreamResult* result);
+
+// The q-quantile (0..1) of `values` by the nearest rank; 0 when empty.
+double Quantile(std::vector<double> values, double q);
+double Mean(const std::vector<double>& values);
+
+}  // namespace csslam
+
+#endif  // CSSLAM_OFFLOAD_PERF_REPORT_H_
