@@ -43,10 +43,10 @@ struct DeviceOptions {
   bool condense_core = true;
   // ... relinearizing that core when a variable the step solves has rotated this far
   // from the server's estimate (<= 0: never).
-  double relinearize_rotation_rad = 0.01;
+  double relinearize_rotation_rad = 0.003;
   // ... only for a dense summary prior of at least this many tangent dimensions: a
-  // small or sparsified one (+s) is cheaper to solve whole than to condense.
-  int condense_min_dimension = 60;
+  // sparsified one (+s, no dense prior) is cheaper to solve whole than to condense.
+  int condense_min_dimension = 1;
 
   bool IsValid(std::string* error) const;
 };
