@@ -2,6 +2,7 @@
 """Plots of a csslam_bench --plot_dir folder (Debian's python3-matplotlib).
 
   /usr/bin/python3 scripts/plot.py DIR
+  /usr/bin/python3 scripts/plot.py --perf PERF_BENCHMARK.json DIR  (scripts/perf_scaling.sh)
 
 Writes into DIR: error_over_time.png (per configuration), sweep_separator_size.png and
 sweep_comm_lag_s.png (when the sweeps ran), and map_CONFIG_step_K.png (the server's
@@ -94,7 +95,60 @@ def plot_maps(folder):
         plt.close(fig)
 
 
+def plot_perf(json_path, folder):
+    """Scaling table and plot from a csslam_perf_benchmark --benchmark_format=json run."""
+    import json
+
+    with open(json_path) as f:
+        runs = json.load(f)["benchmarks"]
+    rows = {}
+    for run in runs:
+        name = run["name"]
+        if "poses:" not in name or run.get("run_type") == "aggregate":
+            continue
+        poses = int(name.split("poses:")[1].split("/")[0])
+        row = rows.setdefault(poses, {})
+        if name.startswith("BM_ServerScaling"):
+            row["cycle_mean_ms"] = run["cycle_mean_ms"]
+            row["cycle_max_ms"] = run["cycle_max_ms"]
+            row["lm_iterations"] = run["lm_iterations_mean"]
+        elif name.startswith("BM_PseudoGroundTruthStep"):
+            row["pgt_step_ms"] = run["step_solve_ms"]
+            row["pgt_bound_s"] = run["pgt_bound_s"]
+    sizes = sorted(rows)
+    lines = ["| poses | server cycle mean (ms) | max (ms) | LM iterations / cycle |"
+             " PGT step solve (ms) | PGT whole stream bound (s) |",
+             "|---:|---:|---:|---:|---:|---:|"]
+    for n in sizes:
+        r = rows[n]
+        lines.append("| %d | %s | %s | %s | %s | %s |" % (
+            n, *["%.1f" % r[k] if k in r else "-" for k in
+                 ("cycle_mean_ms", "cycle_max_ms", "lm_iterations", "pgt_step_ms",
+                  "pgt_bound_s")]))
+    table = "\n".join(lines) + "\n"
+    with open(os.path.join(folder, "perf_scaling.md"), "w") as f:
+        f.write(table)
+    print(table)
+    fig, ax = plt.subplots(figsize=(7, 5))
+    for key, label in (("cycle_mean_ms", "server cycle, mean"),
+                       ("cycle_max_ms", "server cycle, max"),
+                       ("pgt_step_ms", "pseudo ground truth, one step")):
+        xs = [n for n in sizes if key in rows[n]]
+        ax.loglog(xs, [rows[n][key] for n in xs], "o-", label=label)
+    ax.axhline(80, color="gray", linestyle="--", label="iSAM2 in the paper (80 ms)")
+    ax.set_xlabel("poses in the map")
+    ax.set_ylabel("wall time (ms)")
+    ax.set_title("Cost against map size (synthetic Manhattan worlds)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(os.path.join(folder, "perf_scaling.png"), dpi=120)
+
+
 def main():
+    if len(sys.argv) == 4 and sys.argv[1] == "--perf":
+        plot_perf(sys.argv[2], sys.argv[3])
+        return
     if len(sys.argv) != 2 or not os.path.isdir(sys.argv[1]):
         sys.exit("usage: plot.py DIR (a csslam_bench --plot_dir folder)")
     folder = sys.argv[1]
