@@ -155,7 +155,10 @@ void DeviceLink::Run() {
     const int connections_before = stats().connections;
     RunStream(options_.servers[index]);
     if (stats().connections > connections_before) {
-      backoff = options_.backoff_initial_s;  // it was up: try the same server again first
+      // It was up: try the same server again first, after the shortest backoff (a
+      // stream that keeps dying at once must not spin).
+      backoff = options_.backoff_initial_s;
+      if (!WaitFor(backoff)) return;
       continue;
     }
     index = (index + 1) % n;  // fail over

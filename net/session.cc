@@ -44,6 +44,10 @@ Status Session::Accept(StepMessage step) {
     return Status::Error("device " + device_id_ + " sent step " + std::to_string(step.step) +
                          " but the session expects step " + std::to_string(next_expected_));
   }
+  if (static_cast<int>(inbound_.size()) >= options_.max_inbound_steps) {
+    return Status::Error("device " + device_id_ + " has " + std::to_string(inbound_.size()) +
+                         " steps queued, the most a session holds");
+  }
   ++next_expected_;
   ++stats_.steps_received;
   inbound_.push_back(std::move(step));
@@ -136,13 +140,11 @@ void Session::FrontEnd() {
       inbound_.pop_front();
       front_busy_ = true;
     }
-    std::optional<LoopClosurePackage> package;
-    {
-      // The one line to drop once Server::OnStep may run while RunCycle runs on the
-      // back-end thread: then the front end no longer waits behind a cycle.
-      std::lock_guard<std::mutex> server_lock(server_mutex_);
-      package = server_.OnStep(step);
-    }
+    // Server::OnStep may run while RunCycle runs on the back-end thread (offload/
+    // server.h, "Threads"), so the front end never waits behind a cycle. Were it not
+    // thread-safe, one line would serialize the two:
+    //   std::lock_guard<std::mutex> server_lock(server_mutex_);
+    const std::optional<LoopClosurePackage> package = server_.OnStep(step);
     std::lock_guard<std::mutex> lock(mutex_);
     front_busy_ = false;
     ++front_ended_;

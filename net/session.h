@@ -31,6 +31,9 @@ struct SessionOptions {
   // least `catch_up_chunk_steps`. Their summaries and packages are not sent: the
   // device has moved on and would refuse them as stale or as naming separators it
   // no longer holds.
+  // Steps received but not yet given to the server (a replay arrives at wire speed);
+  // a device that sends more is refused rather than let grow without bound.
+  int max_inbound_steps = 20000;
   int catch_up_lag_steps = 20;
   int catch_up_chunk_steps = 10;
 };
@@ -50,8 +53,9 @@ struct SessionStats {
 };
 
 // One device's session: its own Server (full history, map) and two threads. The front
-// end hands each step to Server::OnStep and queues any loop-closure package at once;
-// the back end runs Server::RunCycle whenever steps are pending and queues the summary.
+// end hands each step to Server::OnStep and queues any loop-closure package at once,
+// even while a cycle runs; the back end runs Server::RunCycle whenever steps are
+// pending and queues the summary.
 // The gRPC threads only enqueue and dequeue, so they never wait on a cycle, and one
 // device's slow link or slow cycles never stall another's session.
 class Session {
@@ -91,8 +95,8 @@ class Session {
   const std::string device_id_;
   const SessionOptions options_;
   Server server_;
-  // Server is not thread-safe: OnStep and RunCycle are serialized by this mutex (see
-  // FrontEnd for the one line to change once OnStep may run during a cycle).
+  // Held by the back end around RunCycle. The front end's OnStep does not take it
+  // (Server allows OnStep during a cycle); FrontEnd shows the one line that would.
   std::mutex server_mutex_;
 
   mutable std::mutex mutex_;  // everything below

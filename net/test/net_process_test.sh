@@ -71,13 +71,19 @@ wait_device() {
   cat "$work/$1.out"
 }
 
-# wait_for_step NAME STEP: until the device's progress shows STEP (bounded).
+# wait_for_step NAME STEP: until the device's progress shows STEP (bounded; generous,
+# as a cold pseudo-ground-truth cache is computed before the first step).
 wait_for_step() {
-  for _ in $(seq 1 1200); do
+  for _ in $(seq 1 6000); do
     if tr '\r' '\n' < "$work/$1.err" | grep -q ": step $2/"; then return 0; fi
+    local pid_var="DPID_$1"
+    if ! kill -0 "${!pid_var}" 2>/dev/null; then
+      tr '\r' '\n' < "$work/$1.err" | grep -q ": step $2/" && return 0
+      fail "device $1 exited before step $2"
+    fi
     sleep 0.05
   done
-  fail "device $1 did not reach step $2 within 60 s"
+  fail "device $1 did not reach step $2 within 300 s"
 }
 
 # check_device NAME PYTHON_CONDITIONS: asserts on the device's JSON (r: its run, l: link).
@@ -133,20 +139,20 @@ case "$case_name" in
     # and gets summaries again.
     start_server s
     start_device d --server=127.0.0.1:$PORT_s --config=temporal+s+lc --dataset="$m3500" \
-      --max_steps=200 --realtime_factor=1 --connect_timeout_s=0.3 --stream_timeout_s=2
+      --max_steps=250 --realtime_factor=1 --connect_timeout_s=0.3 --stream_timeout_s=2
     wait_for_step d 50
     kill -KILL "$PID_s"
     wait "$PID_s" 2>/dev/null || true
     wait_for_step d 100
     start_server s
     wait_device d
-    check_device d 'r["steps_answered"] == 200 and l["reconnects"] >= 1 and l["steps_resent"] > 0'
+    check_device d 'r["steps_answered"] == 250 and l["reconnects"] >= 1 and l["steps_resent"] > 0'
     check_device d 'l["connect_failures"] >= 1 and l["history_truncated"] is False and l["refused"] is False'
     python3 - "$work/traj/d_link.csv" <<'PY' || fail "link CSV"
 import csv, sys
 rows = list(csv.DictReader(open(sys.argv[1])))
 steps = [int(r["step"]) for r in rows]
-assert steps == list(range(200)), "a gap in the per-step answers"
+assert steps == list(range(250)), "a gap in the per-step answers"
 off = [int(r["step"]) for r in rows if r["connected"] == "0"]
 assert off, "the device never saw the link down"
 last = rows[-1]
