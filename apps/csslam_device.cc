@@ -74,6 +74,8 @@ struct LinkStep {
 };
 
 struct DeviceCounters {
+  std::vector<double> summary_ages_s;  ///< push of its server step -> arrival (real s)
+  std::vector<double> package_ages_s;  ///< push of its step -> arrival (real s)
   int summaries_late = 0;     ///< rejected as stale (a newer one was applied)
   int packages_covered = 0;   ///< loop-closure packages a summary had overtaken
   int packages_rejected = 0;
@@ -96,6 +98,10 @@ void WriteLinkJson(const LinkStats& s, const DeviceCounters& c, const RunMetrics
       // bytes against: 8 per float plus keys and protobuf tags.
       .Field("summary_floats_mean", summary_floats)
       .Field("steps_pushed", s.steps_pushed)
+      .Field("summary_age_s_mean", Statistic::Of(c.summary_ages_s).mean)
+      .Field("summary_age_s_max", Statistic::Of(c.summary_ages_s).max)
+      .Field("package_age_s_mean", Statistic::Of(c.package_ages_s).mean)
+      .Field("package_age_s_max", Statistic::Of(c.package_ages_s).max)
       .Field("steps_sent", s.steps_sent)
       .Field("steps_resent", s.steps_resent)
       .Field("summaries_received", s.summaries_received)
@@ -246,6 +252,7 @@ int Run() {
         ++result.summaries_sent;
         result.summary_floats.push_back(in.summary.CountFloats());
         result.server_times_s.push_back(in.cycle_time_s);
+        if (in.age_s >= 0.0) counters.summary_ages_s.push_back(in.age_s);
         const SummaryOutcome outcome = device.ApplySummary(in.summary);
         if (outcome.applied) {
           ++record.summaries_applied_before;
@@ -258,6 +265,7 @@ int Run() {
         if (in.kind != Inbound::Kind::kLoopClosure) continue;
         ++result.packages_sent;
         result.summary_floats_packages += in.package.CountFloats();
+        if (in.age_s >= 0.0) counters.package_ages_s.push_back(in.age_s);
         const SummaryOutcome outcome = device.ApplyLoopClosure(in.package);
         if (!outcome.applied) {
           if (outcome.reason.rfind("covered", 0) == 0) {

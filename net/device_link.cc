@@ -99,6 +99,9 @@ void DeviceLink::Push(const StepMessage& step) {
     std::lock_guard<std::mutex> lock(mutex_);
     CHECK_EQ(step.step, next_step_) << "steps must be pushed in order";
     buffered_.emplace_back(step.step, std::move(message));
+    if (static_cast<int>(push_times_.size()) < options_.max_buffered_steps) {
+      push_times_.push_back(SteadyClock::now());
+    }
     ++next_step_;
     ++stats_.steps_pushed;
     if (static_cast<int>(buffered_.size()) > options_.max_buffered_steps) {
@@ -345,6 +348,14 @@ void DeviceLink::ReadLoop(Stream* stream) {
     std::lock_guard<std::mutex> lock(mutex_);
     stream->last_heard = SteadyClock::now();
     stats_.bytes_down += bytes;
+    if (deliver) {
+      const int answered = in.kind == Inbound::Kind::kSummary ? in.summary.server_step
+                                                                : in.package.step;
+      if (answered >= 0 && answered < static_cast<int>(push_times_.size())) {
+        in.age_s = std::chrono::duration<double>(stream->last_heard - push_times_[answered])
+                       .count();
+      }
+    }
     if (!decoded.ok()) {
       ++stats_.decode_errors;
       stats_.last_error = decoded.message();

@@ -56,6 +56,9 @@ struct Inbound {
   LoopClosurePackage package;
   double cycle_time_s = 0.0;  ///< summaries: the server's back-end time for it
   std::int64_t bytes = 0;     ///< its encoded size
+  // Real seconds from pushing the step it answers (a summary's server step, a
+  // package's step) to its arrival: the round trip, server time included. -1: unknown.
+  double age_s = -1.0;
 };
 
 struct LinkStats {
@@ -117,6 +120,7 @@ class DeviceLink {
   std::deque<std::pair<int, v1::DeviceToServer>> buffered_;  // (step, message)
   int next_step_ = 0;          // the next step Push will take
   int sent_through_ = -1;      // the newest step ever written (resends are below it)
+  std::vector<std::chrono::steady_clock::time_point> push_times_;  // by step
   std::deque<Inbound> inbound_;
   LinkStats stats_;
   bool stopping_ = false;

@@ -91,7 +91,10 @@ void LogSessionStats(const std::string& device_id, const SessionStats& s) {
             << " cycles, cycle time mean "
             << (s.cycles > 0 ? s.cycle_time_total_s / s.cycles : 0.0) << " s max "
             << s.cycle_time_max_s << " s, " << s.summaries << " summaries, " << s.packages
-            << " loop-closure packages, " << s.outbound_dropped << " dropped; catch-up: "
+            << " loop-closure packages (front end "
+            << (s.packages > 0 ? s.package_time_total_s / s.packages : 0.0) << " s mean, "
+            << s.package_time_max_s << " s max each), " << s.outbound_dropped
+            << " dropped; catch-up: "
             << s.caught_up_steps << " steps, " << s.suppressed_summaries << " summaries and "
             << s.suppressed_packages << " packages not sent";
 }

@@ -144,11 +144,17 @@ void Session::FrontEnd() {
     // server.h, "Threads"), so the front end never waits behind a cycle. Were it not
     // thread-safe, one line would serialize the two:
     //   std::lock_guard<std::mutex> server_lock(server_mutex_);
+    const auto start = SteadyClock::now();
     const std::optional<LoopClosurePackage> package = server_.OnStep(step);
+    const double seconds = std::chrono::duration<double>(SteadyClock::now() - start).count();
     std::lock_guard<std::mutex> lock(mutex_);
     front_busy_ = false;
     ++front_ended_;
     if (catching_up) ++stats_.caught_up_steps;
+    if (package.has_value()) {
+      stats_.package_time_total_s += seconds;
+      stats_.package_time_max_s = std::max(stats_.package_time_max_s, seconds);
+    }
     if (package.has_value() && catching_up) {
       ++stats_.suppressed_packages;
     } else if (package.has_value()) {

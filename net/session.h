@@ -50,6 +50,8 @@ struct SessionStats {
   int suppressed_packages = 0;
   double cycle_time_total_s = 0.0;
   double cycle_time_max_s = 0.0;
+  double package_time_total_s = 0.0;  ///< OnStep wall time of the steps with a package
+  double package_time_max_s = 0.0;
 };
 
 // One device's session: its own Server (full history, map) and two threads. The front
