@@ -291,6 +291,16 @@ Status MarginalizeThroughCovariance(const GraphProblem& problem,
   cholmod_sparse a = ViewUpper(upper);
   Cholmod cholmod;
   cholmod_common* common = cholmod.common();
+  // An eliminated variable the factors leave partly free (a pose the history sees
+  // through one landmark only) has infinite variance in those directions and no
+  // coupling to the kept ones through them; rounding can hide the singularity from
+  // the factorization. A tiny damping of the eliminated block keeps H definite and
+  // changes the marginal by O(1e-10) relative.
+  if (ne > 0) {
+    const double damping = 1e-10 * upper.diagonal().head(ne).cwiseAbs().maxCoeff();
+    for (int i = 0; i < ne; ++i) upper.coeffRef(i, i) += damping;
+    a = ViewUpper(upper);
+  }
   cholmod.factor() = cholmod_analyze(&a, common);
   if (cholmod.factor() == nullptr) return Status::Error("marginalization: analysis failed");
   cholmod_factorize(&a, cholmod.factor(), common);

@@ -447,5 +447,50 @@ TEST(LandmarkMarginalTest, SparseMarginalWithLandmarksInTheBoundaryMatchesDenseR
   EXPECT_GT(sparse.information.block(12, 0, 3, 6).norm(), 1.0);
 }
 
+// A pose seen by the history through one landmark observation only is free in three
+// directions: the covariance route damps it instead of failing, and the observation,
+// absorbed by that pose's freedom, tells nothing about the landmark.
+TEST(LandmarkMarginalTest, PartlyFreeEliminatedPoseIsDampedNotFatal) {
+  std::mt19937 rng(13);
+  GraphProblem with, without;
+  const Eigen::VectorXd p0 = RandomPose(kSe3, &rng);
+  const Eigen::VectorXd p1 = RandomPose(kSe3, &rng);
+  const Eigen::VectorXd point = RandomPoint(&rng);
+  const Eigen::MatrixXd prior = RandomInformation(6, &rng);
+  const Eigen::MatrixXd info0 = RandomInformation(3, &rng);
+  const Eigen::VectorXd prior_mean = RandomPose(kSe3, &rng);
+  const Eigen::VectorXd z0 = RandomPoint(&rng);
+  for (GraphProblem* problem : {&with, &without}) {
+    problem->AddVariable(0, kSe3, p0);
+    problem->AddVariable(1, kSe3, p1);
+    problem->AddVariable(10, kXyz, point);
+    problem->AddFactor(MakePosePriorCost(kSe3, prior_mean, prior), {0});
+    Edge e;
+    e.type = kSe3;
+    e.kind = EdgeKind::kPosePoint;
+    e.from = 0;
+    e.to = 10;
+    e.measurement = z0;
+    e.information = info0;
+    problem->AddEdge(e);
+  }
+  Edge lone;
+  lone.type = kSe3;
+  lone.kind = EdgeKind::kPosePoint;
+  lone.from = 1;
+  lone.to = 10;
+  lone.measurement = RandomPoint(&rng);
+  lone.information = RandomInformation(3, &rng);
+  with.AddEdge(lone);
+  LinearizedMarginal damped, reference;
+  const Status status =
+      MarginalizeThroughCovariance(with, with.FactorIds(), {0, 1}, {10}, &damped);
+  ASSERT_TRUE(status.ok()) << status.message();
+  // The reference: pose 1 and its observation are not there at all.
+  ASSERT_TRUE(MarginalizeDense(without, without.FactorIds(), {0}, {10}, &reference).ok());
+  const double scale = reference.information.cwiseAbs().maxCoeff();
+  EXPECT_LT((damped.information - reference.information).cwiseAbs().maxCoeff(), 1e-5 * scale);
+}
+
 }  // namespace
 }  // namespace csslam
