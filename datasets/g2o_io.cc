@@ -169,8 +169,6 @@ class G2oParser {
   Status ParseEdge(const std::vector<std::string>& fields, VariableType type,
                    int line_number);
   Status ParseFix(const std::vector<std::string>& fields, int line_number);
-  Status ParsePointVertex(const std::vector<std::string>& fields,
-                          int line_number);
   // EDGE_SE3_TRACKXYZ and EDGE_SE3_XYZ_PIXEL: from to param_id z info.
   Status ParseObservation(const std::vector<std::string>& fields,
                           EdgeKind kind, int line_number);
@@ -306,7 +304,9 @@ Status G2oParser::ParseVertex(const std::vector<std::string>& fields,
                                   std::to_string(expected) + " fields, got " +
                                   std::to_string(got));
   }
-  Status status = CheckType(type, fields[0], line_number);
+  // A landmark has no pose type (its observations require SE(3) poses).
+  Status status =
+      IsPose(type) ? CheckType(type, fields[0], line_number) : Status::Ok();
   if (!status.ok()) return status;
   Key id = 0;
   std::string error;
@@ -376,31 +376,6 @@ Status G2oParser::ParseEdge(const std::vector<std::string>& fields,
   edge.id = static_cast<std::int64_t>(edges_.size());
   edges_.push_back(std::move(edge));
   edge_lines_.push_back(line_number);
-  return Status::Ok();
-}
-
-Status G2oParser::ParsePointVertex(const std::vector<std::string>& fields,
-                                   int line_number) {
-  const int got = static_cast<int>(fields.size()) - 1;
-  if (got != 4) {
-    return Error(line_number, fields[0] + " expects 4 fields, got " +
-                                  std::to_string(got));
-  }
-  Key id = 0;
-  std::string error;
-  if (!ParseId(fields[1], &id, &error))
-    return Error(line_number, fields[0] + " " + error);
-  Vertex vertex;
-  vertex.type = VariableType::kPoint3;
-  const Status status = ParseNumbers(fields, 2, 3, line_number, &vertex.value);
-  if (!status.ok()) return status;
-  const auto [previous, inserted] = vertex_lines_.emplace(id, line_number);
-  if (!inserted) {
-    return Error(line_number, "duplicate vertex " + std::to_string(id) +
-                                  " (first defined on line " +
-                                  std::to_string(previous->second) + ")");
-  }
-  vertices_.emplace(id, std::move(vertex));
   return Status::Ok();
 }
 
@@ -553,7 +528,8 @@ Status G2oParser::ParseLine(const std::string& line, int line_number) {
   if (tag == kEdgeSe3)
     return ParseEdge(fields, VariableType::kPose3, line_number);
   if (tag == kFix) return ParseFix(fields, line_number);
-  if (tag == kVertexPoint) return ParsePointVertex(fields, line_number);
+  if (tag == kVertexPoint)
+    return ParseVertex(fields, VariableType::kPoint3, line_number);
   if (tag == kEdgePosePoint)
     return ParseObservation(fields, EdgeKind::kPosePoint, line_number);
   if (tag == kEdgePixel)
