@@ -52,6 +52,9 @@ DEFINE_bool(perf, false,
             "--perf_repeats runs (no pseudo ground truth)");
 DEFINE_int32(perf_repeats, 3, "--perf: runs per configuration and variant");
 DEFINE_string(perf_configs, "temporal,temporal+s+lc", "--perf: configurations");
+DEFINE_bool(perf_whole, true,
+            "--perf: also run the whole-window device solve (the state before the "
+            "condensed core), side by side");
 
 namespace csslam {
 namespace {
@@ -152,7 +155,7 @@ int RunPerf() {
     std::vector<std::vector<double>> figures[2];
     std::int64_t bytes[2] = {0, 0};
     for (int r = 0; r < FLAGS_perf_repeats; ++r) {
-      for (int variant = 0; variant < 2; ++variant) {
+      for (int variant = FLAGS_perf_whole ? 0 : 1; variant < 2; ++variant) {
         options.condense_core = variant == 1;
         PerfStreamResult result;
         std::fprintf(stderr, "  %s %s run %d/%d\n", name.c_str(),
@@ -171,7 +174,7 @@ int RunPerf() {
         bytes[variant] = std::max(bytes[variant], result.max_device_bytes);
       }
     }
-    for (int variant = 0; variant < 2; ++variant) {
+    for (int variant = FLAGS_perf_whole ? 0 : 1; variant < 2; ++variant) {
       std::printf("%-16s %-10s", name.c_str(), variant == 1 ? "condensed" : "whole");
       for (size_t f = 0; f < 6; ++f) {
         std::vector<double> over_repeats;
