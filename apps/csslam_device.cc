@@ -291,7 +291,7 @@ int Run() {
   if (FLAGS_progress) std::cerr << "\n";
   LinkStats link_stats;
   if (link) {
-    link->Finish(2.0);
+    link->Finish(5.0);  // bounded: a server that is gone costs at most this
     link_stats = link->stats();
   }
   CollectFinalState(device, nullptr, &result);

@@ -60,6 +60,10 @@ int Run() {
   // Accept the devices' transport keepalives (10 s) without calling them abusive.
   builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 5000);
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  // Transport keepalive of our own: a device that stopped reading (a Write blocked on
+  // flow control) is found within 15 s even though the stream's own check waits on it.
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, 10000);
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 5000);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (server == nullptr || port == 0) {
     std::cerr << "csslam_server: cannot listen on " << FLAGS_listen << "\n";

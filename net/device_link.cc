@@ -82,6 +82,8 @@ DeviceLink::~DeviceLink() {
   {
     std::lock_guard<std::mutex> lock(mutex_);
     stopping_ = true;
+    // A Write blocked by a server that stopped reading must not hold up the join.
+    if (active_ != nullptr) active_->context.TryCancel();
   }
   changed_.notify_all();
   if (thread_.joinable()) thread_.join();
@@ -124,8 +126,11 @@ void DeviceLink::Finish(double drain_s) {
     std::unique_lock<std::mutex> lock(mutex_);
     finishing_ = true;
     changed_.notify_all();
-    changed_.wait_for(lock, Seconds(drain_s), [this] { return finished_; });
+    // Until the server has read everything and ended the call: cancelling earlier
+    // could drop the last steps still in the transport's buffers.
+    changed_.wait_for(lock, Seconds(drain_s), [this] { return closed_; });
     stopping_ = true;
+    if (active_ != nullptr) active_->context.TryCancel();
   }
   changed_.notify_all();
   if (thread_.joinable()) thread_.join();
@@ -198,6 +203,11 @@ void DeviceLink::RunStream(const std::string& address) {
   std::unique_ptr<v1::Offload::Stub> stub = v1::Offload::NewStub(channel);
   Stream stream;
   stream.rw = stub->Connect(&stream.context);
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    active_ = &stream;
+    if (stopping_) stream.context.TryCancel();
+  }
 
   v1::DeviceToServer hello_message;
   {
@@ -313,9 +323,12 @@ void DeviceLink::RunStream(const std::string& address) {
       changed_.notify_all();
       lock.unlock();
       stream.rw->WritesDone();
-      // Let the server see the Bye and end the call before we cancel it.
+      // Let the server read the rest and the Bye and end the call before we cancel.
       lock.lock();
-      changed_.wait_for(lock, Seconds(1.0), [&] { return stream.dead; });
+      changed_.wait_for(lock, Seconds(options_.stream_timeout_s),
+                        [&] { return stream.dead || stopping_; });
+      closed_ = true;
+      changed_.notify_all();
       break;
     }
   }
@@ -323,6 +336,8 @@ void DeviceLink::RunStream(const std::string& address) {
   stream.context.TryCancel();
   if (reader.joinable()) reader.join();
   stream.rw->Finish();
+  std::lock_guard<std::mutex> lock(mutex_);
+  active_ = nullptr;
 }
 
 void DeviceLink::ReadLoop(Stream* stream) {

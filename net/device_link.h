@@ -126,8 +126,10 @@ class DeviceLink {
   bool stopping_ = false;
   bool finishing_ = false;
   bool finished_ = false;      // Bye sent
+  bool closed_ = false;        // and the server ended the call (or we stopped waiting)
   bool welcomed_once_ = false;
   std::atomic<bool> connected_{false};
+  Stream* active_ = nullptr;   // the stream being served, so that a stop can cancel it
   std::thread thread_;
 };
 

@@ -162,6 +162,23 @@ print("outage steps %d..%d, last summary step %s" % (min(off), max(off), last["l
 PY
     stop_server s
     ;;
+  server_paused)
+    # The server stopped (SIGSTOP: a hung or overloaded server, connections open) and
+    # continued: the device times the stream out, keeps answering, and on reconnect
+    # resumes its live session, resending only what the session lacks.
+    start_server s
+    start_device d --server=127.0.0.1:$PORT_s --config=temporal+s+lc --dataset="$m3500" \
+      --max_steps=250 --realtime_factor=1 --connect_timeout_s=0.3 --stream_timeout_s=1
+    wait_for_step d 50
+    kill -STOP "$PID_s"
+    wait_for_step d 130
+    kill -CONT "$PID_s"
+    wait_device d
+    check_device d 'r["steps_answered"] == 250 and l["reconnects"] >= 1 and l["stream_timeouts"] >= 1'
+    grep -q "device d resumed" "$work/s.err" || fail "the session was not resumed"
+    stop_server s
+    grep -q "session d: 250 steps" "$work/s.err" || fail "the session did not get exactly 250 steps"
+    ;;
   link_delay)
     # Every message down held 0.1 s by the server: no summary is applied before it
     # could have arrived, and the device still answers every step.
