@@ -13,52 +13,12 @@
 #include <glog/logging.h>
 
 #include "datasets/pose_ops.h"
+#include "datasets/seeded_random.h"
 
 namespace csslam {
 namespace {
 
-// SplitMix64 step: turns one user seed into well-separated seeds for independent
-// streams, so that e.g. the true trajectory does not change with the loop-closure
-// probability or the noise levels.
-std::uint64_t SplitMix64(std::uint64_t* state) {
-  std::uint64_t z = (*state += 0x9E3779B97F4A7C15ULL);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-  return z ^ (z >> 31);
-}
-
-// Random draws built only on std::mt19937_64's raw output, whose sequence the
-// standard fixes; std::*_distribution are implementation-defined and would make
-// the generated files differ between standard libraries.
-class Random {
- public:
-  explicit Random(std::uint64_t seed) : engine_(seed) {}
-
-  // Uniform in the open interval (0, 1): never 0, so that log() below is finite.
-  double Uniform() {
-    return (static_cast<double>(engine_() >> 11) + 0.5) * 0x1.0p-53;
-  }
-  bool Bernoulli(double p) { return Uniform() < p; }
-  bool Coin() { return (engine_() >> 63) != 0; }
-
-  // N(0, 1) by Box-Muller; both values of a pair are used.
-  double Gaussian() {
-    if (has_spare_) {
-      has_spare_ = false;
-      return spare_;
-    }
-    const double radius = std::sqrt(-2.0 * std::log(Uniform()));
-    const double angle = 2.0 * M_PI * Uniform();
-    spare_ = radius * std::sin(angle);
-    has_spare_ = true;
-    return radius * std::cos(angle);
-  }
-
- private:
-  std::mt19937_64 engine_;
-  bool has_spare_ = false;
-  double spare_ = 0.0;
-};
+using Random = SeededRandom;
 
 struct NoiseModel {
   double sigma_translation;

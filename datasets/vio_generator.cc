@@ -16,58 +16,12 @@
 #include <Eigen/Geometry>
 #include <glog/logging.h>
 
+#include "datasets/seeded_random.h"
+
 namespace csslam {
 namespace {
 
-// The same seeding and draws as datasets/synthetic.cc (mirrored rather than shared to
-// keep that file's internals private): only std::mt19937_64's raw output, whose
-// sequence the standard fixes, so files are identical across standard libraries.
-std::uint64_t SplitMix64(std::uint64_t* state) {
-  std::uint64_t z = (*state += 0x9E3779B97F4A7C15ULL);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-  return z ^ (z >> 31);
-}
-
-class Random {
- public:
-  explicit Random(std::uint64_t seed) : engine_(seed) {}
-  // Uniform in (0, 1).
-  double Uniform() { return (static_cast<double>(engine_() >> 11) + 0.5) * 0x1.0p-53; }
-  double Uniform(double lo, double hi) { return lo + (hi - lo) * Uniform(); }
-  bool Bernoulli(double p) { return Uniform() < p; }
-  // Uniform in [0, n).
-  int Index(int n) {
-    return std::min(n - 1, static_cast<int>(Uniform() * static_cast<double>(n)));
-  }
-  double Gaussian() {
-    if (has_spare_) {
-      has_spare_ = false;
-      return spare_;
-    }
-    const double radius = std::sqrt(-2.0 * std::log(Uniform()));
-    const double angle = 2.0 * M_PI * Uniform();
-    spare_ = radius * std::sin(angle);
-    has_spare_ = true;
-    return radius * std::cos(angle);
-  }
-  Eigen::Vector3d Gaussian3() {
-    Eigen::Vector3d g;
-    for (int k = 0; k < 3; ++k) g[k] = Gaussian();
-    return g;
-  }
-  template <typename T>
-  void Shuffle(std::vector<T>* items) {
-    for (int i = static_cast<int>(items->size()) - 1; i > 0; --i) {
-      std::swap((*items)[i], (*items)[Index(i + 1)]);
-    }
-  }
-
- private:
-  std::mt19937_64 engine_;
-  bool has_spare_ = false;
-  double spare_ = 0.0;
-};
+using Random = SeededRandom;
 
 // How far a door's centre stays from the corners of its wall: the walker's approach
 // point in front of it must keep wall_clearance from the side walls too.
