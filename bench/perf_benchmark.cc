@@ -7,7 +7,9 @@
 //   build/bench/csslam_perf_benchmark [--benchmark_filter=...]
 //   scripts/perf_scaling.sh  (the scaling table and plot)
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <map>
 #include <memory>
 #include <optional>
@@ -48,7 +50,11 @@ const Dataset& GetDataset(const std::string& file) {
   return *entry;
 }
 
-// A synthetic Manhattan world of `poses` poses (seed 1), cut into steps.
+// A synthetic Manhattan world of `poses` poses (seed 1), cut into steps. The grid grows
+// with the map (2.5 poses per cell, the 1k world's density on the default 20 x 20
+// grid): on a fixed grid a longer run only revisits the same cells, every cell's poses
+// close loops with each other and the factorization's fill grows like a dense
+// matrix's (1k: 61 ms, 5k: 2.6 s, 10k: 102 s per pseudo-ground-truth step measured so).
 const Dataset& GetManhattan(int poses) {
   static std::map<int, std::unique_ptr<Dataset>> cache;
   std::unique_ptr<Dataset>& entry = cache[poses];
@@ -56,6 +62,7 @@ const Dataset& GetManhattan(int poses) {
     entry = std::make_unique<Dataset>();
     ManhattanOptions options;
     options.poses = poses;
+    options.grid_size = std::max(20, static_cast<int>(std::lround(std::sqrt(poses / 2.5))));
     entry->graph = GenerateManhattan(options, nullptr);
     entry->steps = MakeSteps(entry->graph, kPosesPerStep);
   }
@@ -111,8 +118,8 @@ BENCHMARK_CAPTURE(BM_DeviceStream, SE3_garage, std::string("parking-garage.g2o")
     ->UseRealTime();
 
 // 2. Server cycle against map size: a temporal server (W = 300) fed the stream in
-// cycles of 50 steps (fast-forward, untimed) up to the last 50 steps, then in cycles of
-// 5 steps, the paper's rate (timed: the mean and max over those 10 cycles).
+// about 10 large cycles (fast-forward, untimed) up to the last 50 steps, then in cycles
+// of 5 steps, the paper's rate (timed: the mean and max over those 10 cycles).
 void BM_ServerScaling(benchmark::State& state) {
   const Dataset& dataset = GetManhattan(static_cast<int>(state.range(0)));
   const std::vector<Step>& steps = dataset.steps;
@@ -130,7 +137,9 @@ void BM_ServerScaling(benchmark::State& state) {
       message.edges = steps[k].edges;
       message.file_values = steps[k].file_values;
       server.OnStep(message);
-      const int every = k < timed_from ? 50 : 5;
+      // At most ~10 untimed cycles, then the timed ones at the paper's rate.
+      const int every =
+          k < timed_from ? std::max(50, static_cast<int>(steps.size()) / 10) : 5;
       if ((k + 1) % every != 0 && k + 1 != static_cast<int>(steps.size())) continue;
       const auto start = std::chrono::steady_clock::now();
       ServerCycleSummary cycle;
