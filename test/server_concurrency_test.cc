@@ -84,16 +84,19 @@ TEST(ServerConcurrencyTest, FrontEndRunsDuringCyclesAndBackEndEndsTheSame) {
   });
   int overlapped = 0;  // OnStep calls that began and ended inside one cycle
   std::vector<std::pair<int, LoopClosurePackage>> packages;
+  int finished = 0;
   for (int k = 0; k < kSteps; ++k) {
     const int cycles_before = cycles.load();
     const bool busy_before = in_cycle.load();
     std::optional<LoopClosurePackage> package = server.OnStep(messages[k]);
     if (busy_before && in_cycle.load() && cycles.load() == cycles_before) ++overlapped;
     if (package.has_value()) packages.emplace_back(k, std::move(*package));
-    // Let the back end start a cycle before the next steps, as steps come at a rate.
-    while (k % 5 == 4 && cycles.load() == cycles_before && !in_cycle.load() &&
-           server.HasPendingSteps()) {
-      std::this_thread::yield();
+    if (k % 5 == 4) {
+      // As steps come at a rate: one more cycle has finished (its estimate reaches the
+      // front end), and the next one, on the steps queued meanwhile, has started.
+      while (cycles.load() <= finished) std::this_thread::yield();
+      finished = cycles.load();
+      while (!in_cycle.load() && server.HasPendingSteps()) std::this_thread::yield();
     }
   }
   done.store(true);
