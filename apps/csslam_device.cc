@@ -100,6 +100,10 @@ void WriteLinkJson(const LinkStats& s, const DeviceCounters& c, const RunMetrics
       .Field("steps_pushed", s.steps_pushed)
       .Field("summary_age_s_mean", Statistic::Of(c.summary_ages_s).mean)
       .Field("summary_age_s_max", Statistic::Of(c.summary_ages_s).max)
+      .Field("summary_age_s_min",
+             c.summary_ages_s.empty()
+                 ? 0.0
+                 : *std::min_element(c.summary_ages_s.begin(), c.summary_ages_s.end()))
       .Field("package_age_s_mean", Statistic::Of(c.package_ages_s).mean)
       .Field("package_age_s_max", Statistic::Of(c.package_ages_s).max)
       .Field("steps_sent", s.steps_sent)

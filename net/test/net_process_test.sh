@@ -187,16 +187,10 @@ PY
       --max_steps=100 --realtime_factor=1
     wait_device d
     check_device d 'r["steps_answered"] == 100 and r["summaries_applied"] > 5'
-    python3 - "$work/traj/d_link.csv" <<'PY' || fail "delay not honoured"
-import csv, sys
-rows = list(csv.DictReader(open(sys.argv[1])))
-t = {int(r["step"]): float(r["time_s"]) for r in rows}
-for r in rows:
-    k = int(r["last_summary_step"])
-    if k >= 0:
-        # The summary of step k left the server at least 0.1 s after step k was sent.
-        assert float(r["time_s"]) >= t[k] + 0.1 - 1e-3, r
-PY
+    # Each summary's age (the push of its server step to its arrival, both real time on
+    # the device) is at least the delay; per-step scheduled times would not do on a
+    # loaded machine, where a step is processed later than scheduled.
+    check_device d 'l["summary_age_s_min"] >= 0.1 - 1e-3'
     stop_server s
     ;;
   two_servers)
