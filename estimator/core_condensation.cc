@@ -10,6 +10,7 @@
 #include <glog/logging.h>
 #include <suitesparse/cholmod.h>
 
+#include "estimator/cholmod_views.h"
 #include "factors/pose_manifolds.h"
 
 namespace csslam {
@@ -36,22 +37,7 @@ class CholmodSolve {
   // Factors the upper triangle `a` (compressed, column-major); false unless positive
   // definite.
   bool Factor(Eigen::SparseMatrix<double>& a) {
-    a.makeCompressed();
-    cholmod_sparse view;
-    view.nrow = a.rows();
-    view.ncol = a.cols();
-    view.nzmax = a.nonZeros();
-    view.p = a.outerIndexPtr();
-    view.i = a.innerIndexPtr();
-    view.x = a.valuePtr();
-    view.z = nullptr;
-    view.nz = nullptr;
-    view.stype = 1;
-    view.itype = CHOLMOD_INT;
-    view.xtype = CHOLMOD_REAL;
-    view.dtype = CHOLMOD_DOUBLE;
-    view.sorted = 1;
-    view.packed = 1;
+    cholmod_sparse view = CholmodViewOfUpper(a);
     if (factor_ == nullptr) factor_ = cholmod_analyze(&view, &common_);
     if (factor_ == nullptr) return false;
     cholmod_factorize(&view, factor_, &common_);
@@ -59,15 +45,7 @@ class CholmodSolve {
   }
   // A⁻¹ rhs.
   Eigen::MatrixXd Solve(Eigen::MatrixXd& rhs) {
-    cholmod_dense b;
-    b.nrow = rhs.rows();
-    b.ncol = rhs.cols();
-    b.nzmax = rhs.size();
-    b.d = rhs.rows();
-    b.x = rhs.data();
-    b.z = nullptr;
-    b.xtype = CHOLMOD_REAL;
-    b.dtype = CHOLMOD_DOUBLE;
+    cholmod_dense b = CholmodViewOf(rhs);
     if (solution_ != nullptr) cholmod_free_dense(&solution_, &common_);
     solution_ = cholmod_solve(CHOLMOD_A, factor_, &b, &common_);
     CHECK(solution_ != nullptr) << "CHOLMOD solve failed";

@@ -12,6 +12,7 @@
 #include <glog/logging.h>
 #include <suitesparse/cholmod.h>
 
+#include "estimator/cholmod_views.h"
 #include "factors/linear_prior_cost.h"
 #include "factors/pose_manifolds.h"
 
@@ -156,25 +157,6 @@ class Cholmod {
   cholmod_factor* factor_ = nullptr;
 };
 
-cholmod_sparse ViewUpper(Eigen::SparseMatrix<double>& upper) {
-  upper.makeCompressed();
-  cholmod_sparse view;
-  view.nrow = upper.rows();
-  view.ncol = upper.cols();
-  view.nzmax = upper.nonZeros();
-  view.p = upper.outerIndexPtr();
-  view.i = upper.innerIndexPtr();
-  view.x = upper.valuePtr();
-  view.z = nullptr;
-  view.nz = nullptr;
-  view.stype = 1;  // upper triangle stored
-  view.itype = CHOLMOD_INT;
-  view.xtype = CHOLMOD_REAL;
-  view.dtype = CHOLMOD_DOUBLE;
-  view.sorted = 1;
-  view.packed = 1;
-  return view;
-}
 
 // The system of `factors` over [eliminate, keep] and the marginal's keys, types and
 // linearization point: the common start of every marginalization.
@@ -212,7 +194,7 @@ Status MarginalizeSparse(const GraphProblem& problem, const std::vector<FactorId
         1.0 + system.hessian.diagonal().tail(nk).cwiseAbs().maxCoeff();
     for (int i = ne; i < n; ++i) upper.coeffRef(i, i) += shift;
   }
-  cholmod_sparse a = ViewUpper(upper);
+  cholmod_sparse a = CholmodViewOfUpper(upper);
   Cholmod cholmod;
   cholmod_common* common = cholmod.common();
 
@@ -221,7 +203,7 @@ Status MarginalizeSparse(const GraphProblem& problem, const std::vector<FactorId
   {
     Eigen::SparseMatrix<double> eliminated_upper =
         system.hessian.topLeftCorner(ne, ne).triangularView<Eigen::Upper>();
-    cholmod_sparse ae = ViewUpper(eliminated_upper);
+    cholmod_sparse ae = CholmodViewOfUpper(eliminated_upper);
     if (!cholmod_amd(&ae, nullptr, 0, permutation.data(), common)) {
       return Status::Error("marginalization: AMD ordering failed");
     }
@@ -288,7 +270,7 @@ Status MarginalizeThroughCovariance(const GraphProblem& problem,
   const int ne = system.eliminated_dimension;
   const int nk = n - ne;
   Eigen::SparseMatrix<double> upper = system.hessian.triangularView<Eigen::Upper>();
-  cholmod_sparse a = ViewUpper(upper);
+  cholmod_sparse a = CholmodViewOfUpper(upper);
   Cholmod cholmod;
   cholmod_common* common = cholmod.common();
   // An eliminated variable the factors leave partly free (a pose the history sees
@@ -299,7 +281,7 @@ Status MarginalizeThroughCovariance(const GraphProblem& problem,
   if (ne > 0) {
     const double damping = 1e-10 * upper.diagonal().head(ne).cwiseAbs().maxCoeff();
     for (int i = 0; i < ne; ++i) upper.coeffRef(i, i) += damping;
-    a = ViewUpper(upper);
+    a = CholmodViewOfUpper(upper);
   }
   cholmod.factor() = cholmod_analyze(&a, common);
   if (cholmod.factor() == nullptr) return Status::Error("marginalization: analysis failed");
@@ -311,15 +293,7 @@ Status MarginalizeThroughCovariance(const GraphProblem& problem,
   Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, 1 + nk);
   rhs.col(0) = system.gradient;
   for (int i = 0; i < nk; ++i) rhs(ne + i, 1 + i) = 1.0;
-  cholmod_dense b;
-  b.nrow = n;
-  b.ncol = 1 + nk;
-  b.nzmax = rhs.size();
-  b.d = n;
-  b.x = rhs.data();
-  b.z = nullptr;
-  b.xtype = CHOLMOD_REAL;
-  b.dtype = CHOLMOD_DOUBLE;
+  cholmod_dense b = CholmodViewOf(rhs);
   cholmod_dense* x = cholmod_solve(CHOLMOD_A, cholmod.factor(), &b, common);
   if (x == nullptr) return Status::Error("marginalization: solve failed");
   const Eigen::Map<const Eigen::MatrixXd> solution(static_cast<const double*>(x->x), n,
