@@ -20,6 +20,9 @@ DEFINE_string(server_time, "measured",
               "server back-end time per cycle: measured, or fixed:SECONDS");
 DEFINE_int32(max_steps, 0, "replay only this many steps (0: all)");
 DEFINE_int32(device_iterations, 10, "device Levenberg-Marquardt iterations per step");
+DEFINE_bool(device_condense_core, true,
+            "ablation: false solves the device's whole window every step instead of "
+            "the live part with the summary's core frozen and condensed");
 DEFINE_int32(server_iterations, 20, "server Levenberg-Marquardt iterations per cycle");
 DEFINE_double(server_function_tolerance, 1e-10,
               "server solver's relative cost-change tolerance per cycle");
@@ -51,6 +54,7 @@ int Run() {
   ExperimentOptions options;
   options.separator_size = FLAGS_separator_size;
   options.device_iterations = FLAGS_device_iterations;
+  options.device_condense_core = FLAGS_device_condense_core;
   options.server_iterations = FLAGS_server_iterations;
   options.server_function_tolerance = FLAGS_server_function_tolerance;
   options.include_linear_term = FLAGS_marginal_linear_term;

@@ -16,6 +16,7 @@ Status RunExperiment(VariableType type, const std::vector<Step>& steps,
   device_options.mode = configuration.device_mode;
   device_options.window_size = options.separator_size;
   device_options.iterations_per_step = options.device_iterations;
+  device_options.condense_core = options.device_condense_core;
   if (!device_options.IsValid(&error)) return Status::Error(error);
   ServerOptions server_options;
   server_options.policy = configuration.policy;
