@@ -30,14 +30,7 @@ std::string ServerOptionsOf(const v1::DeviceConfig& config, VariableType* type,
   if (!configuration.uses_server) {
     return "config.config: '" + config.config() + "' runs without a server";
   }
-  options->policy = configuration.policy;
-  options->summary_kind = configuration.summary_kind;
-  options->early_loop_closure = configuration.early_loop_closure;
-  if (configuration.sparsification == "gp") {
-    options->sparsification = ServerOptions::Sparsification::kGlobalPriors;
-  } else if (configuration.sparsification == "clt") {
-    options->sparsification = ServerOptions::Sparsification::kChowLiuTree;
-  }
+  ApplyConfiguration(configuration, options);
   if (config.separator_size() < 1 || config.separator_size() > 100000) {
     return "config.separator_size: " + std::to_string(config.separator_size()) +
            ", must be in [1, 100000]";

@@ -58,4 +58,16 @@ Status ParseConfiguration(const std::string& name, Configuration* c) {
   return Status::Ok();
 }
 
+void ApplyConfiguration(const Configuration& configuration, ServerOptions* options) {
+  options->policy = configuration.policy;
+  options->summary_kind = configuration.summary_kind;
+  options->early_loop_closure = configuration.early_loop_closure;
+  options->sparsification = ServerOptions::Sparsification::kNone;
+  if (configuration.sparsification == "gp") {
+    options->sparsification = ServerOptions::Sparsification::kGlobalPriors;
+  } else if (configuration.sparsification == "clt") {
+    options->sparsification = ServerOptions::Sparsification::kChowLiuTree;
+  }
+}
+
 }  // namespace csslam

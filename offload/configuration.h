@@ -23,6 +23,10 @@ struct Configuration {
 
 Status ParseConfiguration(const std::string& name, Configuration* configuration);
 
+// Sets the server options a configuration determines (separator policy, summary kind,
+// sparsification, early loop closure); the caller sets the rest.
+void ApplyConfiguration(const Configuration& configuration, ServerOptions* options);
+
 }  // namespace csslam
 
 #endif  // CSSLAM_OFFLOAD_CONFIGURATION_H_

@@ -19,15 +19,8 @@ Status RunExperiment(VariableType type, const std::vector<Step>& steps,
   device_options.condense_core = options.device_condense_core;
   if (!device_options.IsValid(&error)) return Status::Error(error);
   ServerOptions server_options;
-  server_options.policy = configuration.policy;
-  server_options.summary_kind = configuration.summary_kind;
+  ApplyConfiguration(configuration, &server_options);
   server_options.separator_size = options.separator_size;
-  server_options.early_loop_closure = configuration.early_loop_closure;
-  if (configuration.sparsification == "gp") {
-    server_options.sparsification = ServerOptions::Sparsification::kGlobalPriors;
-  } else if (configuration.sparsification == "clt") {
-    server_options.sparsification = ServerOptions::Sparsification::kChowLiuTree;
-  }
   server_options.max_iterations = options.server_iterations;
   server_options.function_tolerance = options.server_function_tolerance;
   server_options.include_linear_term = options.include_linear_term;

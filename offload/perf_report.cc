@@ -22,17 +22,9 @@ Status RunPerfStream(VariableType type, const std::vector<Step>& steps,
   device_options.iterations_per_step = options.device_iterations;
   device_options.condense_core = options.condense_core;
   if (!device_options.IsValid(&error)) return Status::Error(error);
-  // As RunExperiment maps a configuration.
   ServerOptions server_options;
-  server_options.policy = configuration.policy;
-  server_options.summary_kind = configuration.summary_kind;
+  ApplyConfiguration(configuration, &server_options);
   server_options.separator_size = options.separator_size;
-  server_options.early_loop_closure = configuration.early_loop_closure;
-  if (configuration.sparsification == "gp") {
-    server_options.sparsification = ServerOptions::Sparsification::kGlobalPriors;
-  } else if (configuration.sparsification == "clt") {
-    server_options.sparsification = ServerOptions::Sparsification::kChowLiuTree;
-  }
   server_options.max_iterations = options.server_iterations;
   if (!server_options.IsValid(&error)) return Status::Error(error);
   if (!options.simulation.IsValid(&error)) return Status::Error(error);
