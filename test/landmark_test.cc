@@ -97,41 +97,45 @@ TEST(PointObservationTest, CostIsHalfMahalanobisOfTheSensorFrameError) {
   }
 }
 
+// A random pose, camera offset and point in front of that camera (depth >= 0.5 m).
+struct VisibleCase {
+  Eigen::VectorXd pose, sensor, point;
+  Eigen::Vector3d in_camera;
+};
+VisibleCase RandomVisibleCase(std::mt19937* rng) {
+  for (int trial = 0; trial < 1000; ++trial) {
+    VisibleCase c{RandomPose(kSe3, rng), RandomPose(kSe3, rng, 0.2), RandomPoint(rng, 6.0),
+                  Eigen::Vector3d::Zero()};
+    c.in_camera = InSensorByMatrices(c.pose, c.sensor, c.point);
+    if (c.in_camera[2] >= 0.5) return c;
+  }
+  ADD_FAILURE() << "no visible case in 1000 draws";
+  return VisibleCase{};
+}
+
 TEST(PixelProjectionTest, JacobiansMatchNumericDifferentiation) {
   std::mt19937 rng(9);
   const Eigen::Vector4d k(460.0, 455.0, 320.0, 240.0);
-  int tested = 0;
-  for (int trial = 0; tested < 20; ++trial) {
-    ASSERT_LT(trial, 1000);
-    const Eigen::VectorXd pose = RandomPose(kSe3, &rng);
-    const Eigen::VectorXd sensor = RandomPose(kSe3, &rng, 0.2);
-    const Eigen::VectorXd point = RandomPoint(&rng, 6.0);
-    if (InSensorByMatrices(pose, sensor, point)[2] < 0.5) continue;  // in front only
+  for (int tested = 0; tested < 20; ++tested) {
+    const VisibleCase c = RandomVisibleCase(&rng);
     std::unique_ptr<ceres::CostFunction> cost(MakePixelProjectionCost(
-        Eigen::Vector2d(300.0, 200.0), RandomInformation(2, &rng), sensor, k));
+        Eigen::Vector2d(300.0, 200.0), RandomInformation(2, &rng), c.sensor, k));
     // Pixels are large numbers: a relative tolerance on a larger step.
-    EXPECT_LT(MaxTangentJacobianError(*cost, {kSe3, kXyz}, {pose, point}, 1e-6), 1e-5);
-    ++tested;
+    EXPECT_LT(MaxTangentJacobianError(*cost, {kSe3, kXyz}, {c.pose, c.point}, 1e-6), 1e-5);
   }
 }
 
 TEST(PixelProjectionTest, ResidualIsThePinholeReprojectionError) {
   std::mt19937 rng(10);
   const Eigen::Vector4d k(460.0, 455.0, 320.0, 240.0);
-  int tested = 0;
-  for (int trial = 0; tested < 20; ++trial) {
-    ASSERT_LT(trial, 1000);
-    const Eigen::VectorXd pose = RandomPose(kSe3, &rng);
-    const Eigen::VectorXd sensor = RandomPose(kSe3, &rng, 0.2);
-    const Eigen::VectorXd point = RandomPoint(&rng, 6.0);
-    const Eigen::Vector3d c = InSensorByMatrices(pose, sensor, point);
-    if (c[2] < 0.5) continue;
+  for (int tested = 0; tested < 20; ++tested) {
+    const VisibleCase v = RandomVisibleCase(&rng);
+    const Eigen::Vector3d& c = v.in_camera;
     const Eigen::Vector2d projected(k[0] * c[0] / c[2] + k[2], k[1] * c[1] / c[2] + k[3]);
     const Eigen::Vector2d z = projected + Eigen::Vector2d(1.5, -0.5);
     std::unique_ptr<ceres::CostFunction> cost(
-        MakePixelProjectionCost(z, Eigen::Matrix2d::Identity(), sensor, k));
-    EXPECT_LT((Evaluate(*cost, pose, point) - (projected - z)).norm(), 1e-8);
-    ++tested;
+        MakePixelProjectionCost(z, Eigen::Matrix2d::Identity(), v.sensor, k));
+    EXPECT_LT((Evaluate(*cost, v.pose, v.point) - (projected - z)).norm(), 1e-8);
   }
 }
 
