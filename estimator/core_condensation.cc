@@ -5,18 +5,15 @@
 #include <string>
 #include <unordered_set>
 
-#include <ceres/cost_function.h>
-#include <ceres/manifold.h>
 #include <glog/logging.h>
 #include <suitesparse/cholmod.h>
 
 #include "estimator/cholmod_views.h"
+#include "estimator/factor_linearizer.h"
 #include "factors/pose_manifolds.h"
 
 namespace csslam {
 namespace {
-
-using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 // CHOLMOD's workspace, factor and solution, freed on every exit.
 class CholmodSolve {
@@ -115,37 +112,24 @@ Status CondensedCore::Build(const GraphProblem& problem, const std::vector<Key>&
       }
     }
   };
-  std::map<VariableType, std::unique_ptr<ceres::Manifold>> manifolds;
+  const FactorLinearizer linearizer;
+  Eigen::VectorXd residual;
+  FactorLinearizer::Blocks blocks;  // tangent Jacobians
   for (const FactorId id : factors) {
-    const std::vector<Key>& keys = problem.FactorKeys(id);
-    const ceres::CostFunction* cost = problem.CostFunction(id);
-    const int m = cost->num_residuals();
-    std::vector<const double*> parameters;
-    std::vector<RowMatrix> ambient(keys.size());
-    std::vector<double*> jacobians;
-    for (size_t k = 0; k < keys.size(); ++k) {
-      if (all_.count(keys[k]) == 0) {
+    for (const Key key : problem.FactorKeys(id)) {
+      if (all_.count(key) == 0) {
         return Status::Error("core: factor " + std::to_string(id) + " leaves the core");
       }
-      parameters.push_back(problem.Value(keys[k]).data());
-      ambient[k].resize(m, AmbientSize(problem.Type(keys[k])));
-      jacobians.push_back(ambient[k].data());
     }
-    Eigen::VectorXd residual(m);
-    if (!cost->Evaluate(parameters.data(), residual.data(), jacobians.data()) ||
-        !residual.allFinite()) {
+    const bool ok = linearizer.Linearize(
+        problem, id,
+        [&](Key key) {
+          const auto offset = offset_.find(key);
+          return offset == offset_.end() ? -1 : offset->second;  // constant: -1
+        },
+        &residual, &blocks);
+    if (!ok) {
       return Status::Error("core: factor " + std::to_string(id) + " cannot be evaluated");
-    }
-    std::vector<std::pair<int, Eigen::MatrixXd>> blocks;  // tangent Jacobians
-    for (size_t k = 0; k < keys.size(); ++k) {
-      const auto offset = offset_.find(keys[k]);
-      if (offset == offset_.end()) continue;  // constant
-      const VariableType type = problem.Type(keys[k]);
-      std::unique_ptr<ceres::Manifold>& manifold = manifolds[type];
-      if (!manifold) manifold = MakeManifold(type);
-      RowMatrix plus(manifold->AmbientSize(), manifold->TangentSize());
-      manifold->PlusJacobian(parameters[k], plus.data());
-      blocks.emplace_back(offset->second, ambient[k] * plus);
     }
     for (const auto& [row, ja] : blocks) {
       gradient_.segment(row, ja.cols()) += ja.transpose() * residual;

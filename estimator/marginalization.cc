@@ -13,6 +13,7 @@
 #include <suitesparse/cholmod.h>
 
 #include "estimator/cholmod_views.h"
+#include "estimator/factor_linearizer.h"
 #include "factors/linear_prior_cost.h"
 #include "factors/pose_manifolds.h"
 
@@ -25,8 +26,6 @@ Eigen::VectorXd LinearizedMarginal::Value(int i) const {
 }
 
 namespace {
-
-using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 // The Gauss-Newton system of some factors over an ordered set of variables.
 struct LinearSystem {
@@ -66,38 +65,22 @@ Status Linearize(const GraphProblem& problem, const std::vector<FactorId>& facto
     if (!s.ok()) return s;
   }
   system->gradient = Eigen::VectorXd::Zero(dimension);
-  const std::unique_ptr<ceres::Manifold> manifolds[] = {MakeManifold(VariableType::kPose2),
-                                                         MakeManifold(VariableType::kPose3),
-                                                         MakeManifold(VariableType::kPoint3)};
+  const FactorLinearizer linearizer;
   std::vector<Eigen::Triplet<double>> triplets;
+  Eigen::VectorXd residual;
+  FactorLinearizer::Blocks blocks;
   for (const FactorId id : factors) {
-    const std::vector<Key>& keys = problem.FactorKeys(id);
-    const ceres::CostFunction* cost = problem.CostFunction(id);
-    const int m = cost->num_residuals();
-    std::vector<const double*> parameters;
-    std::vector<RowMatrix> ambient(keys.size());
-    std::vector<double*> jacobians;
-    for (size_t k = 0; k < keys.size(); ++k) {
-      parameters.push_back(problem.Value(keys[k]).data());
-      ambient[k].resize(m, AmbientSize(problem.Type(keys[k])));
-      jacobians.push_back(ambient[k].data());
-    }
-    Eigen::VectorXd residual(m);
-    if (!cost->Evaluate(parameters.data(), residual.data(), jacobians.data()) ||
-        !residual.allFinite()) {
+    // Tangent Jacobians of the factor's free, listed variables.
+    const bool ok = linearizer.Linearize(
+        problem, id,
+        [&](Key key) {
+          const auto it = index.find(key);
+          return it == index.end() ? -1 : system->offsets[it->second];
+        },
+        &residual, &blocks);
+    if (!ok) {
       return Status::Error("marginalization: factor " + std::to_string(id) +
                            " cannot be evaluated at the current values");
-    }
-    // Tangent Jacobians of the factor's free, listed variables.
-    std::vector<std::pair<int, RowMatrix>> blocks;
-    for (size_t k = 0; k < keys.size(); ++k) {
-      const auto it = index.find(keys[k]);
-      if (it == index.end()) continue;
-      const VariableType type = problem.Type(keys[k]);
-      const ceres::Manifold& manifold = *manifolds[static_cast<int>(type)];
-      RowMatrix plus_jacobian(manifold.AmbientSize(), manifold.TangentSize());
-      manifold.PlusJacobian(parameters[k], plus_jacobian.data());
-      blocks.emplace_back(system->offsets[it->second], ambient[k] * plus_jacobian);
     }
     for (const auto& [offset_a, ja] : blocks) {
       system->gradient.segment(offset_a, ja.cols()) += ja.transpose() * residual;
