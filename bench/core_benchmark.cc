@@ -20,6 +20,7 @@
 #include <benchmark/benchmark.h>
 #include <glog/logging.h>
 
+#include "bench/bench_dataset.h"
 #include "datasets/g2o_io.h"
 #include "datasets/pose_graph.h"
 #include "datasets/status.h"
@@ -37,30 +38,12 @@
 namespace csslam {
 namespace {
 
-constexpr int kPosesPerStep = 10;
+constexpr int kPosesPerStep = kBenchPosesPerStep;
 constexpr int kSummaryEvery = 5;  // steps between server cycles while warming up
 
-std::string DataPath(const std::string& file) {
-  return std::string(CSSLAM_DATA_DIR) + "/" + file;
-}
+using Dataset = BenchDataset;
 
-// A dataset read once per process and cut into steps.
-struct Dataset {
-  Status status;
-  PoseGraph graph;
-  std::vector<Step> steps;
-};
-
-const Dataset& GetDataset(const std::string& file) {
-  static std::map<std::string, std::unique_ptr<Dataset>> cache;
-  std::unique_ptr<Dataset>& entry = cache[file];
-  if (!entry) {
-    entry = std::make_unique<Dataset>();
-    entry->status = ReadG2o(DataPath(file), G2oReadOptions(), &entry->graph);
-    if (entry->status.ok()) entry->steps = MakeSteps(entry->graph, kPosesPerStep);
-  }
-  return *entry;
-}
+const Dataset& GetDataset(const std::string& file) { return GetBenchDataset(file); }
 
 const Dataset* LoadDataset(benchmark::State& state, const std::string& file) {
   const Dataset& dataset = GetDataset(file);

@@ -18,6 +18,7 @@
 
 #include <benchmark/benchmark.h>
 
+#include "bench/bench_dataset.h"
 #include "datasets/g2o_io.h"
 #include "datasets/pose_graph.h"
 #include "datasets/step_stream.h"
@@ -30,25 +31,11 @@
 namespace csslam {
 namespace {
 
-constexpr int kPosesPerStep = 10;
+constexpr int kPosesPerStep = kBenchPosesPerStep;
 
-struct Dataset {
-  Status status;
-  PoseGraph graph;
-  std::vector<Step> steps;
-};
+using Dataset = BenchDataset;
 
-const Dataset& GetDataset(const std::string& file) {
-  static std::map<std::string, std::unique_ptr<Dataset>> cache;
-  std::unique_ptr<Dataset>& entry = cache[file];
-  if (!entry) {
-    entry = std::make_unique<Dataset>();
-    entry->status = ReadG2o(std::string(CSSLAM_DATA_DIR) + "/" + file, G2oReadOptions(),
-                            &entry->graph);
-    if (entry->status.ok()) entry->steps = MakeSteps(entry->graph, kPosesPerStep);
-  }
-  return *entry;
-}
+const Dataset& GetDataset(const std::string& file) { return GetBenchDataset(file); }
 
 // A synthetic Manhattan world of `poses` poses (seed 1), cut into steps. The grid grows
 // with the map (2.5 poses per cell, the 1k world's density on the default 20 x 20
