@@ -44,7 +44,8 @@ DEFINE_int32(max_buffered_steps, 10000,
              "steps kept for a resend to a reconnected or restarted server");
 DEFINE_string(output_json, "", "write the metrics and link statistics here (JSON contract)");
 DEFINE_string(trajectory_dir, "",
-              "write per-step CSV (DEVICE_ID_steps.csv, DEVICE_ID_link.csv) and TUM "
+              "write per-step CSV (DEVICE_ID_steps.csv, DEVICE_ID_link.csv), the server's "
+              "times (DEVICE_ID_server_times.csv, for csslam_run --server_time=trace:) and TUM "
               "trajectories here");
 DEFINE_string(cache_dir, "", "pseudo-ground-truth cache (default ~/.cache/csslam)");
 DEFINE_bool(repair_information, false,
@@ -79,7 +80,27 @@ struct DeviceCounters {
   int summaries_late = 0;     ///< rejected as stale (a newer one was applied)
   int packages_covered = 0;   ///< loop-closure packages a summary had overtaken
   int packages_rejected = 0;
+  // The server's times in arrival order, for `csslam_run --server_time=trace:FILE`
+  // (offload/server_time_trace.h): (true: a cycle, false: a package), step, seconds.
+  struct ServerTime {
+    bool cycle;
+    int step;
+    double seconds;
+  };
+  std::vector<ServerTime> server_times;
 };
+
+Status WriteServerTimesCsv(const std::string& dir, const DeviceCounters& counters) {
+  const std::string path =
+      (std::filesystem::path(dir) / (FLAGS_device_id + "_server_times.csv")).string();
+  std::ofstream csv(path);
+  if (!csv) return Status::Error("cannot write " + path);
+  csv << std::setprecision(10) << "kind,step,seconds\n";
+  for (const DeviceCounters::ServerTime& t : counters.server_times) {
+    csv << (t.cycle ? "cycle," : "package,") << t.step << "," << t.seconds << "\n";
+  }
+  return csv ? Status::Ok() : Status::Error("error writing " + path);
+}
 
 void WriteLinkJson(const LinkStats& s, const DeviceCounters& c, const RunMetrics& m,
                    const std::vector<std::int64_t>& summary_floats_per_summary,
@@ -257,6 +278,7 @@ int Run() {
         result.summary_floats.push_back(in.summary.CountFloats());
         result.server_times_s.push_back(in.cycle_time_s);
         if (in.age_s >= 0.0) counters.summary_ages_s.push_back(in.age_s);
+        counters.server_times.push_back({true, in.summary.server_step, in.cycle_time_s});
         const SummaryOutcome outcome = device.ApplySummary(in.summary);
         if (outcome.applied) {
           ++record.summaries_applied_before;
@@ -270,6 +292,7 @@ int Run() {
         ++result.packages_sent;
         result.summary_floats_packages += in.package.CountFloats();
         if (in.age_s >= 0.0) counters.package_ages_s.push_back(in.age_s);
+        counters.server_times.push_back({false, in.package.step, in.build_time_s});
         const SummaryOutcome outcome = device.ApplyLoopClosure(in.package);
         if (!outcome.applied) {
           if (outcome.reason.rfind("covered", 0) == 0) {
@@ -315,6 +338,7 @@ int Run() {
                                FLAGS_step_period_s, metrics, result.server_estimate);
     if (status.ok()) status = WriteLinkCsv(FLAGS_trajectory_dir, metrics, link_steps,
                                            result.steps);
+    if (status.ok()) status = WriteServerTimesCsv(FLAGS_trajectory_dir, counters);
     if (!status.ok()) return Fail(status.message(), 1);
   }
   if (!FLAGS_output_json.empty()) {

@@ -8,6 +8,7 @@
 
 #include "apps/experiment_io.h"
 #include "offload/experiment.h"
+#include "offload/server_time_trace.h"
 
 DEFINE_string(dataset, CSSLAM_DATA_DIR "/manhattan.g2o", "g2o pose graph to replay");
 DEFINE_string(config, "temporal",
@@ -17,7 +18,9 @@ DEFINE_int32(poses_per_step, 10, "poses arriving per step");
 DEFINE_double(step_period_s, 0.02, "time between steps (s)");
 DEFINE_double(comm_lag_s, 0.01, "link lag each way (s)");
 DEFINE_string(server_time, "measured",
-              "server back-end time per cycle: measured, or fixed:SECONDS");
+              "server time per cycle: measured, fixed:SECONDS (the back end; packages "
+              "then take no time), or trace:FILE (the cycle and package times a "
+              "csslam_device run recorded in its DEVICE_ID_server_times.csv)");
 DEFINE_int32(max_steps, 0, "replay only this many steps (0: all)");
 DEFINE_int32(device_iterations, 10, "device Levenberg-Marquardt iterations per step");
 DEFINE_bool(device_condense_core, true,
@@ -68,8 +71,17 @@ int Run() {
   }
   options.threaded = FLAGS_runtime == "threaded";
   options.realtime_factor = FLAGS_realtime_factor;
-  status = ParseServerTime(FLAGS_server_time, &options.simulation.fixed_server_time,
-                           &options.simulation.server_time_s);
+  const std::string trace_prefix = "trace:";
+  if (FLAGS_server_time.rfind(trace_prefix, 0) == 0) {
+    status = ReadServerTimeTrace(FLAGS_server_time.substr(trace_prefix.size()),
+                                 &options.simulation.trace);
+    if (status.ok() && options.simulation.trace.empty()) {
+      status = Status::Error(FLAGS_server_time + ": no cycle or package times");
+    }
+  } else {
+    status = ParseServerTime(FLAGS_server_time, &options.simulation.fixed_server_time,
+                             &options.simulation.server_time_s);
+  }
   if (!status.ok()) {
     std::cerr << "csslam_run: " << status.message() << "\n";
     return 2;

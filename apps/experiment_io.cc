@@ -108,6 +108,8 @@ void WriteRunJson(const std::string& config, const RunMetrics& m, JsonWriter* js
   WriteStatistic("translation_error_all_new_poses_m", m.translation_error_all_new_m, json);
   json->Key("server_time_s").BeginObject()
       .Field("mean", m.server_time_s.mean).Field("max", m.server_time_s.max).EndObject();
+  json->Key("loop_closure_package_time_s").BeginObject()
+      .Field("mean", m.package_time_s.mean).Field("max", m.package_time_s.max).EndObject();
   json->Key("message_floats").BeginObject()
       .Field("mean", m.message_floats_mean)
       .Field("total", static_cast<long long>(m.message_floats_total))

@@ -356,6 +356,7 @@ void DeviceLink::ReadLoop(Stream* stream) {
       deliver = decoded.ok();
     } else if (message.has_loop_closure()) {
       in.kind = Inbound::Kind::kLoopClosure;
+      in.build_time_s = message.loop_closure().build_time_s();
       decoded = FromProto(message.loop_closure(), options_.limits, &in.package);
       deliver = decoded.ok();
     }

@@ -55,6 +55,7 @@ struct Inbound {
   SummaryMessage summary;
   LoopClosurePackage package;
   double cycle_time_s = 0.0;  ///< summaries: the server's back-end time for it
+  double build_time_s = 0.0;  ///< packages: the server's front-end time for it
   std::int64_t bytes = 0;     ///< its encoded size
   // Real seconds from pushing the step it answers (a summary's server step, a
   // package's step) to its arrival: the round trip, server time included. -1: unknown.

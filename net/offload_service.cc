@@ -86,8 +86,9 @@ void LogSessionStats(const std::string& device_id, const SessionStats& s) {
             << s.cycle_time_max_s << " s, " << s.summaries << " summaries, " << s.packages
             << " loop-closure packages (front end "
             << (s.packages > 0 ? s.package_time_total_s / s.packages : 0.0) << " s mean, "
-            << s.package_time_max_s << " s max each), " << s.outbound_dropped
-            << " dropped; catch-up: "
+            << s.package_time_max_s << " s max each; "
+            << s.covered_packages_skipped << " not built, a cycle had covered their step), "
+            << s.outbound_dropped << " dropped; catch-up: "
             << s.caught_up_steps << " steps, " << s.suppressed_summaries << " summaries and "
             << s.suppressed_packages << " packages not sent";
 }

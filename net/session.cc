@@ -17,7 +17,10 @@ using SteadyClock = std::chrono::steady_clock;
 
 Session::Session(std::string device_id, VariableType type,
                  const ServerOptions& server_options, const SessionOptions& options)
-    : device_id_(std::move(device_id)), options_(options), server_(type, server_options) {
+    : device_id_(std::move(device_id)),
+      options_(options),
+      early_loop_closure_(server_options.early_loop_closure),
+      server_(type, server_options) {
   front_ = std::thread(&Session::FrontEnd, this);
   back_ = std::thread(&Session::BackEnd, this);
 }
@@ -50,6 +53,7 @@ Status Session::Accept(StepMessage step) {
   }
   ++next_expected_;
   ++stats_.steps_received;
+  if (early_loop_closure_) package_queue_.push_back(step);
   inbound_.push_back(std::move(step));
   // One Ack stands for all before it: replace a queued one rather than pile them up.
   if (!outbound_.empty() && outbound_.back().second.has_ack()) outbound_.pop_back();
@@ -115,79 +119,70 @@ bool Session::PopOutbound(int generation, SteadyClock::time_point deadline,
   return false;
 }
 
+bool Session::CatchingUp(int step) const {
+  return catch_up_until_ - step > options_.catch_up_lag_steps;
+}
+
 void Session::FrontEnd() {
   while (true) {
     StepMessage step;
-    bool catching_up = false;
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      changed_.wait(lock, [this] { return stopping_ || !inbound_.empty(); });
+      changed_.wait(lock, [this] { return stopping_ || !package_queue_.empty(); });
       if (stopping_) return;
-      const int behind = catch_up_until_ - inbound_.front().step;
-      catching_up = behind > options_.catch_up_lag_steps;
-      const int chunk = std::max(options_.catch_up_chunk_steps, behind / 4);
-      if (catching_up && front_ended_ - cycled_ >= chunk) {
-        // A chunk is pending: let the back end integrate it first.
-        front_waiting_ = true;
-        changed_.notify_all();
-        changed_.wait(lock, [this, chunk] {
-          return stopping_ || front_ended_ - cycled_ < chunk;
-        });
-        front_waiting_ = false;
-        if (stopping_) return;
+      step = std::move(package_queue_.front());
+      package_queue_.pop_front();
+      if (CatchingUp(step.step)) {
+        ++stats_.suppressed_packages;  // an old history the device has moved past
+        continue;
       }
-      step = std::move(inbound_.front());
-      inbound_.pop_front();
-      front_busy_ = true;
     }
-    // Server::OnStep may run while RunCycle runs on the back-end thread (offload/
-    // server.h, "Threads"), so the front end never waits behind a cycle. Were it not
-    // thread-safe, one line would serialize the two:
-    //   std::lock_guard<std::mutex> server_lock(server_mutex_);
+    // LoopClosurePackageFor runs while RunCycle runs on the back-end thread (offload/
+    // server.h, "Threads"): the front end never waits behind a cycle, nor the back end
+    // behind a package.
     const auto start = SteadyClock::now();
-    const std::optional<LoopClosurePackage> package = server_.OnStep(step);
+    const std::optional<LoopClosurePackage> package = server_.LoopClosurePackageFor(step);
     const double seconds = std::chrono::duration<double>(SteadyClock::now() - start).count();
     std::lock_guard<std::mutex> lock(mutex_);
-    front_busy_ = false;
-    ++front_ended_;
-    if (catching_up) ++stats_.caught_up_steps;
-    if (package.has_value()) {
-      stats_.package_time_total_s += seconds;
-      stats_.package_time_max_s = std::max(stats_.package_time_max_s, seconds);
-    }
-    if (package.has_value() && catching_up) {
-      ++stats_.suppressed_packages;
-    } else if (package.has_value()) {
-      v1::ServerToDevice message;
-      ToProto(*package, message.mutable_loop_closure());
-      Enqueue(std::move(message));
-      ++stats_.packages;
-    }
+    stats_.covered_packages_skipped = server_.covered_packages_skipped();
+    if (!package.has_value()) continue;
+    stats_.package_time_total_s += seconds;
+    stats_.package_time_max_s = std::max(stats_.package_time_max_s, seconds);
+    v1::ServerToDevice message;
+    ToProto(*package, message.mutable_loop_closure());
+    message.mutable_loop_closure()->set_build_time_s(seconds);
+    Enqueue(std::move(message));
+    ++stats_.packages;
     changed_.notify_all();
   }
 }
 
 void Session::BackEnd() {
   while (true) {
-    int through = 0;
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      // Let the front end take every step that has arrived first, so that a cycle
-      // integrates them all and the front end never waits a whole cycle for the
-      // server mutex while steps are queued.
-      changed_.wait(lock, [this] {
-        return stopping_ || (front_ended_ > cycled_ && !front_busy_ &&
-                             (inbound_.empty() || front_waiting_));
-      });
+      changed_.wait(lock, [this] { return stopping_ || !inbound_.empty(); });
       if (stopping_) return;
-      through = front_ended_;
+      // A replay is fed in chunks, as it first came; otherwise a cycle takes every
+      // step that has arrived.
+      size_t take = inbound_.size();
+      const int behind = catch_up_until_ - inbound_.front().step;
+      if (behind > options_.catch_up_lag_steps) {
+        const int chunk = std::max(options_.catch_up_chunk_steps, behind / 4);
+        take = std::min(take, static_cast<size_t>(chunk));
+        stats_.caught_up_steps += static_cast<int>(take);
+      }
+      for (size_t i = 0; i < take; ++i) {
+        server_.Receive(inbound_.front());
+        inbound_.pop_front();
+      }
     }
     std::optional<SummaryMessage> summary;
     ServerCycleSummary cycle;
     const auto start = SteadyClock::now();
     {
       std::lock_guard<std::mutex> server_lock(server_mutex_);
-      if (server_.HasPendingSteps()) summary = server_.RunCycle(&cycle);
+      summary = server_.RunCycle(&cycle);
     }
     const double seconds = std::chrono::duration<double>(SteadyClock::now() - start).count();
     v1::ServerToDevice message;
@@ -198,12 +193,10 @@ void Session::BackEnd() {
       LOG(WARNING) << "session " << device_id_ << ": no summary: " << cycle.error;
     }
     std::lock_guard<std::mutex> lock(mutex_);
-    cycled_ = std::max(cycled_, through);
     ++stats_.cycles;
     stats_.cycle_time_total_s += seconds;
     stats_.cycle_time_max_s = std::max(stats_.cycle_time_max_s, seconds);
-    if (summary.has_value() &&
-        catch_up_until_ - summary->server_step > options_.catch_up_lag_steps) {
+    if (summary.has_value() && CatchingUp(summary->server_step)) {
       ++stats_.suppressed_summaries;  // of a history the device has long moved past
     } else if (summary.has_value()) {
       Enqueue(std::move(message));

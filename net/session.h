@@ -48,16 +48,19 @@ struct SessionStats {
   int caught_up_steps = 0;        ///< fed in catch-up chunks
   int suppressed_summaries = 0;   ///< computed while catching up, not sent
   int suppressed_packages = 0;
+  int covered_packages_skipped = 0;  ///< not built: a finished cycle covered the step
   double cycle_time_total_s = 0.0;
   double cycle_time_max_s = 0.0;
-  double package_time_total_s = 0.0;  ///< OnStep wall time of the steps with a package
+  double package_time_total_s = 0.0;  ///< front-end wall time of the packages sent
   double package_time_max_s = 0.0;
 };
 
-// One device's session: its own Server (full history, map) and two threads. The front
-// end hands each step to Server::OnStep and queues any loop-closure package at once,
-// even while a cycle runs; the back end runs Server::RunCycle whenever steps are
-// pending and queues the summary.
+// One device's session: its own Server (full history, map) and two threads with a
+// queue each. The back end gives every step that has arrived to the Server and runs
+// Server::RunCycle whenever steps are waiting, then queues the summary; the front end
+// builds each step's loop-closure package (Server::LoopClosurePackageFor) and queues
+// it, even while a cycle runs. Neither waits for the other: a burst of expensive
+// packages never holds steps back from the next cycle.
 // The gRPC threads only enqueue and dequeue, so they never wait on a cycle, and one
 // device's slow link or slow cycles never stall another's session.
 class Session {
@@ -92,10 +95,13 @@ class Session {
  private:
   void FrontEnd();
   void BackEnd();
+  // A step (or a summary of it) from a replay the device has long moved past.
+  bool CatchingUp(int step) const;  // mutex_ held
   void Enqueue(v1::ServerToDevice message);  // mutex_ held
 
   const std::string device_id_;
   const SessionOptions options_;
+  const bool early_loop_closure_;
   Server server_;
   // Held by the back end around RunCycle. The front end's OnStep does not take it
   // (Server allows OnStep during a cycle); FrontEnd shows the one line that would.
@@ -103,13 +109,10 @@ class Session {
 
   mutable std::mutex mutex_;  // everything below
   std::condition_variable changed_;
-  std::deque<StepMessage> inbound_;
-  bool front_busy_ = false;
-  bool front_waiting_ = false;  // catching up: waits for a cycle before the next chunk
+  std::deque<StepMessage> inbound_;        // accepted, not yet given to a cycle
+  std::deque<StepMessage> package_queue_;  // accepted, not yet seen by the front end
   int next_expected_ = 0;
   int catch_up_until_ = 0;  // steps before it are a replay
-  int front_ended_ = 0;  // steps the front end has handed to the server
-  int cycled_ = 0;       // of which a cycle has started on
   std::deque<std::pair<std::chrono::steady_clock::time_point, v1::ServerToDevice>> outbound_;
   bool stopping_ = false;
   int generation_ = 0;

@@ -9,7 +9,8 @@ csslam_library(server
   SOURCES server.cc
   PUBLIC_DEPS csslam::offload_common)
 csslam_library(offload
-  SOURCES simulation.cc threaded_runtime.cc metrics.cc configuration.cc experiment.cc
+  SOURCES simulation.cc server_time_trace.cc threaded_runtime.cc metrics.cc configuration.cc
+          experiment.cc
   PUBLIC_DEPS csslam::device csslam::server)
 # The device's condensed per-step solve (the last summary's core frozen and condensed).
 target_sources(csslam_device PRIVATE device_solver.cc)

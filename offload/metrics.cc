@@ -62,6 +62,7 @@ RunMetrics ComputeMetrics(const SimulationResult& result, const std::vector<Step
   m.rotation_error_rad = Statistic::Of(rotation);
   m.translation_error_all_new_m = Statistic::Of(all_new);
   m.server_time_s = Statistic::Of(result.server_times_s);
+  m.package_time_s = Statistic::Of(result.package_times_s);
   for (const std::int64_t f : result.summary_floats) {
     m.message_floats_total += f;
     m.message_floats_max = std::max(m.message_floats_max, f);

@@ -37,6 +37,7 @@ struct RunMetrics {
   Statistic rotation_error_rad;
   Statistic translation_error_all_new_m;  ///< over every new pose of every step
   Statistic server_time_s;
+  Statistic package_time_s;  ///< the front end's wall time per loop-closure package
   double message_floats_mean = 0.0;       ///< all floats sent / summaries sent
   std::int64_t message_floats_total = 0;
   std::int64_t message_floats_max = 0;     ///< the largest summary (a full window)

@@ -1,5 +1,7 @@
 #include "offload/server.h"
 
+#include <algorithm>
+
 #include <glog/logging.h>
 
 #include "estimator/initial_values.h"
@@ -26,13 +28,24 @@ Server::Server(VariableType type, const ServerOptions& options)
   CHECK(options_.IsValid(&error)) << error;
 }
 
+void Server::Receive(const StepMessage& step) {
+  std::lock_guard<std::mutex> lock(pending_mutex_);
+  pending_.push_back(step);
+}
+
 std::optional<LoopClosurePackage> Server::OnStep(const StepMessage& step) {
-  {
-    std::lock_guard<std::mutex> lock(pending_mutex_);
-    pending_.push_back(step);
-  }
+  Receive(step);
+  if (!options_.early_loop_closure) return std::nullopt;
+  return LoopClosurePackageFor(step);
+}
+
+std::optional<LoopClosurePackage> Server::LoopClosurePackageFor(const StepMessage& step) {
   if (!options_.early_loop_closure) return std::nullopt;
   SyncFrontEnd();
+  if (step.step <= front_synced_step_) {
+    ++covered_packages_skipped_;
+    return std::nullopt;
+  }
   return MakeLoopClosurePackage(step);
 }
 
@@ -46,6 +59,7 @@ void Server::SyncFrontEnd() {
   }
   for (const StepMessage& step : steps) {
     AddToGraph(step, &front_problem_, &front_arrival_order_, nullptr);
+    front_synced_step_ = std::max(front_synced_step_, step.step);
   }
   for (const auto& [key, value] : values) front_problem_.SetValue(key, value);
 }
@@ -173,7 +187,7 @@ void Server::Integrate(const StepMessage& message) {
   last_step_ = std::max(last_step_, message.step);
 }
 
-std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle) {
+std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool publish) {
   ServerCycleSummary local;
   if (cycle == nullptr) cycle = &local;
   *cycle = ServerCycleSummary();
@@ -207,7 +221,7 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle) {
       solver_summary.num_successful_steps + solver_summary.num_unsuccessful_steps;
   cycle->final_cost = solver_summary.final_cost;
   cycle->server_step = last_step_;
-  Publish();
+  if (publish) Publish();
 
   SummaryMessage summary;
   const Status status = Summarize(&summary, cycle);

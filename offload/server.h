@@ -51,9 +51,10 @@ struct ServerCycleSummary {
 // The server role: the full-history problem, grown in place and re-solved
 // warm-started each back-end cycle, and the summaries for one device.
 //
-// Threads: the front end (OnStep, HasPendingSteps) may be called on one thread while
-// the back end (RunCycle) runs on another; OnStep never waits for a cycle. The front
-// end only queues the step (a short lock) and builds loop-closure packages from its
+// Threads: the front end (Receive, LoopClosurePackageFor, OnStep, HasPendingSteps) may
+// be called on one thread while the back end (RunCycle) runs on another; none waits
+// for a cycle. Receive only queues the step (a short lock; any thread), and the front
+// end builds loop-closure packages from its
 // own copy of the graph, which it brings up to date from what the back end publishes
 // at the end of each cycle (the steps it integrated and its estimate). A package is
 // thus built from the estimate of the last finished cycle, as when the two are called
@@ -62,17 +63,31 @@ class Server {
  public:
   Server(VariableType type, const ServerOptions& options);
 
-  // The front end: caches a step until the next cycle and, with early loop closure,
-  // returns at once the package of its factors that touch variables the device does
-  // not hold (none when there are no such factors or their prior cannot be formed).
+  // Caches a step until the next cycle (a short lock: callable from any thread).
+  void Receive(const StepMessage& step);
+  // The front end, with early loop closure: the package of the step's factors that
+  // touch variables the device does not hold, built from the last finished cycle's
+  // graph (none when there are no such factors, when their prior cannot be formed, or
+  // when a finished cycle has already integrated the step: its summary, sent at that
+  // cycle's end, reaches the device first and covers the package).
+  std::optional<LoopClosurePackage> LoopClosurePackageFor(const StepMessage& step);
+  // Receive, then (with early loop closure) LoopClosurePackageFor.
   std::optional<LoopClosurePackage> OnStep(const StepMessage& step);
+  // Packages LoopClosurePackageFor did not build because a cycle had covered their step.
+  int covered_packages_skipped() const { return covered_packages_skipped_; }
   bool HasPendingSteps() const {
     std::lock_guard<std::mutex> lock(pending_mutex_);
     return !pending_.empty();
   }
   // One back-end cycle: integrate the cached steps, solve, summarize. Returns no
   // summary when nothing was integrated or the marginal failed (see `cycle`).
-  std::optional<SummaryMessage> RunCycle(ServerCycleSummary* cycle = nullptr);
+  // `publish`: hand the cycle's estimate and steps to the front end as soon as the
+  // solve ends (the threaded runtimes); false leaves that to Publish() (the simulation,
+  // which publishes at the cycle's simulated end).
+  std::optional<SummaryMessage> RunCycle(ServerCycleSummary* cycle = nullptr,
+                                         bool publish = true);
+  // Back end: publishes the last cycle's integrated steps and estimate to the front end.
+  void Publish();
 
   const GraphProblem& problem() const { return problem_; }
   int last_step() const { return last_step_; }
@@ -97,8 +112,6 @@ class Server {
   void Integrate(const StepMessage& step);
   // Front end: applies what the back end published since the last call.
   void SyncFrontEnd();
-  // Back end: publishes the cycle's integrated steps and the estimate.
-  void Publish();
   Status Summarize(SummaryMessage* summary, ServerCycleSummary* cycle);
   std::optional<LoopClosurePackage> MakeLoopClosurePackage(const StepMessage& step);
 
@@ -123,6 +136,8 @@ class Server {
   // The front end's copy of the graph (front end's thread only).
   GraphProblem front_problem_;
   std::vector<Key> front_arrival_order_;
+  int front_synced_step_ = -1;  // the newest step a finished cycle published
+  int covered_packages_skipped_ = 0;
 };
 
 }  // namespace csslam

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <chrono>
+#include <deque>
 #include <limits>
 #include <optional>
 #include <utility>
@@ -62,11 +63,18 @@ SimulationResult RunSimulation(const std::vector<Step>& steps, Device* device,
   // class the threaded runtime uses on its real clock.
   DelayChannel<StepMessage> to_server(options.comm_lag_s);
   DelayChannel<SummaryMessage> to_device(options.comm_lag_s);
-  // Loop-closure packages leave at step arrival, summaries at cycle end: a channel
-  // each keeps both in send order.
+  // Loop-closure packages leave when the front end has built them, summaries at cycle
+  // end: a channel each keeps both in send order.
   DelayChannel<LoopClosurePackage> packages_to_device(options.comm_lag_s);
   double server_free_at = 0.0;
   double pending_since = 0.0;  // arrival of the oldest step the back end has not taken
+  // The front end is a server thread of its own: it takes the steps in arrival order,
+  // one package at a time; with measured server time each costs its wall time.
+  std::deque<std::pair<StepMessage, double>> front_queue;  // step, arrival
+  double front_free_at = 0.0;
+  // A cycle's estimate reaches the front end when the cycle ends, not when it starts.
+  constexpr double kNever = std::numeric_limits<double>::infinity();
+  double publish_at = kNever;
   const int total = options.max_steps > 0
                         ? std::min<int>(options.max_steps, static_cast<int>(steps.size()))
                         : static_cast<int>(steps.size());
@@ -75,40 +83,73 @@ SimulationResult RunSimulation(const std::vector<Step>& steps, Device* device,
     StepMessage up = device->AddStep(steps[k]);
     if (server != nullptr) to_server.Send(std::move(up), now);
 
-    // Server events up to `now` in time order: a step reaching the front end (which
-    // may answer at once with a loop-closure package) comes before a cycle starting
-    // at the same instant; a cycle starts when the back end is free and has steps.
+    // Server events up to `now` in time order; at one instant a step's arrival comes
+    // first, then a finished cycle's publication, then the front end's next package,
+    // then a cycle's start (which takes every step that has arrived).
     while (server != nullptr) {
-      const std::optional<double> arrival = to_server.NextArrival();
-      const double cycle_start = server->HasPendingSteps()
-                                     ? std::max(server_free_at, pending_since)
-                                     : std::numeric_limits<double>::infinity();
-      if (arrival.has_value() && *arrival <= now && *arrival <= cycle_start) {
-        for (const StepMessage& step : to_server.Receive(*arrival)) {
-          if (!server->HasPendingSteps()) pending_since = *arrival;
-          std::optional<LoopClosurePackage> package = server->OnStep(step);
-          if (package.has_value()) {
-            result.summary_floats_packages += package->CountFloats();
-            ++result.packages_sent;
-            packages_to_device.Send(std::move(*package), *arrival);
-          }
+      const std::optional<double> next_arrival = to_server.NextArrival();
+      const double arrival = next_arrival.value_or(kNever);
+      const double front = front_queue.empty()
+                               ? kNever
+                               : std::max(front_free_at, front_queue.front().second);
+      const double cycle_start =
+          server->HasPendingSteps() ? std::max(server_free_at, pending_since) : kNever;
+      const double first = std::min({arrival, publish_at, front, cycle_start});
+      if (first > now) break;
+      if (arrival == first) {
+        for (StepMessage& step : to_server.Receive(arrival)) {
+          if (!server->HasPendingSteps()) pending_since = arrival;
+          server->Receive(step);
+          front_queue.emplace_back(std::move(step), arrival);
         }
-        continue;
-      }
-      if (cycle_start > now) break;
-      const auto wall_start = std::chrono::steady_clock::now();
-      std::optional<SummaryMessage> summary = server->RunCycle();
-      const double measured =
-          std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start)
-              .count();
-      const double duration = options.fixed_server_time ? options.server_time_s : measured;
-      result.server_times_s.push_back(duration);
-      result.server_measured_s.push_back(measured);
-      server_free_at = cycle_start + duration;
-      if (summary.has_value()) {
-        ++result.summaries_sent;
-        result.summary_floats.push_back(summary->CountFloats());
-        to_device.Send(std::move(*summary), server_free_at);
+      } else if (publish_at == first) {
+        server->Publish();
+        publish_at = kNever;
+      } else if (front == first) {
+        const auto wall_start = std::chrono::steady_clock::now();
+        const int package_step = front_queue.front().first.step;
+        std::optional<LoopClosurePackage> package =
+            server->LoopClosurePackageFor(front_queue.front().first);
+        const double measured =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start)
+                .count();
+        front_queue.pop_front();
+        // A fixed server time models the back end alone (the paper's setting): the
+        // front end's packages then cost nothing.
+        // A traced time stands for a package the traced run built (and sent).
+        const auto traced = options.trace.package_s.find(package_step);
+        const bool use_trace = package.has_value() && traced != options.trace.package_s.end();
+        const double duration = options.fixed_server_time ? 0.0
+                                : use_trace                ? traced->second
+                                                           : measured;
+        front_free_at = front + duration;
+        if (package.has_value()) {
+          result.summary_floats_packages += package->CountFloats();
+          ++result.packages_sent;
+          result.package_times_s.push_back(measured);
+          packages_to_device.Send(std::move(*package), front_free_at);
+        }
+      } else {
+        const auto wall_start = std::chrono::steady_clock::now();
+        std::optional<SummaryMessage> summary =
+            server->RunCycle(nullptr, /*publish=*/false);
+        const double measured =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start)
+                .count();
+        const size_t cycle = result.server_times_s.size();
+        const double duration =
+            options.fixed_server_time            ? options.server_time_s
+            : cycle < options.trace.cycle_s.size() ? options.trace.cycle_s[cycle]
+                                                   : measured;
+        result.server_times_s.push_back(duration);
+        result.server_measured_s.push_back(measured);
+        server_free_at = cycle_start + duration;
+        publish_at = server_free_at;
+        if (summary.has_value()) {
+          ++result.summaries_sent;
+          result.summary_floats.push_back(summary->CountFloats());
+          to_device.Send(std::move(*summary), server_free_at);
+        }
       }
     }
 

@@ -10,6 +10,7 @@
 #include "datasets/step_stream.h"
 #include "offload/device.h"
 #include "offload/server.h"
+#include "offload/server_time_trace.h"
 
 namespace csslam {
 
@@ -17,9 +18,13 @@ namespace csslam {
 struct SimulationOptions {
   double step_period_s = 0.02;
   double comm_lag_s = 0.01;      ///< each way
-  // The server back end's time per cycle: measured wall time, or fixed (repeatable).
+  // The server back end's time per cycle: measured wall time (the front end's
+  // packages measured too), or fixed (repeatable; packages then take no time).
   bool fixed_server_time = false;
   double server_time_s = 0.0;
+  // Unless empty (and not fixed): cycle k takes trace.cycle_s[k] and the package of
+  // step s trace.package_s[s], measured where the trace has no entry.
+  ServerTimeTrace trace;
   int max_steps = 0;             ///< 0: all steps
   // Steps at which the device's window and the server's estimate are recorded (for
   // the map figure).
@@ -49,6 +54,7 @@ struct SimulationResult {
   std::vector<std::int64_t> summary_floats;    ///< per summary sent
   int summaries_sent = 0;
   int packages_sent = 0;                        ///< early loop-closure packages
+  std::vector<double> package_times_s;          ///< front-end wall time per package sent
   int packages_applied = 0;
   std::int64_t summary_floats_packages = 0;     ///< floats of all packages
   int summaries_applied = 0;
@@ -65,8 +71,11 @@ void CollectFinalState(const Device& device, const Server* server, SimulationRes
 // Drives a device and (unless null: fixed-lag) a server through `steps` on the
 // virtual clock: at t_k = k·period the device ingests step k and forwards it (it
 // reaches the server at t_k + lag); an idle server starts a cycle on whatever has
-// arrived, which ends t_b later; its summary reaches the device lag after that;
-// the device applies every message that has arrived by t_k, then solves. Events at
+// arrived, which ends t_b later; its summary reaches the device lag after that, and
+// its estimate reaches the front end then; the front end builds the loop-closure
+// packages one step at a time in arrival order (with measured server time each costs
+// its wall time, with fixed server time nothing); the device applies every message
+// that has arrived by t_k, then solves. Events at
 // one instant are taken in that causal order. `progress` (may be empty) is called
 // after every step.
 SimulationResult RunSimulation(const std::vector<Step>& steps, Device* device,

@@ -46,6 +46,7 @@ struct ServerThreadResult {
   std::vector<std::int64_t> summary_floats;
   int summaries_sent = 0;
   int packages_sent = 0;
+  std::vector<double> package_times_s;
   std::int64_t package_floats = 0;
 };
 
@@ -74,8 +75,8 @@ struct BackEndSignal {
   bool stop = false;
 };
 
-// The server's front end: takes each step at its arrival (sending any loop-closure
-// package down at once) and wakes the back end. Server::OnStep never waits for a
+// The server's front end: takes each step at its arrival, hands it to the back end,
+// and sends its loop-closure package (if any) down when built. Neither waits for a
 // cycle, so a package is not held up by the back end, as in RunSimulation.
 void FrontEndLoop(Server* server, Link* link, const VirtualClock& clock,
                   BackEndSignal* signal, ServerThreadResult* out) {
@@ -91,16 +92,24 @@ void FrontEndLoop(Server* server, Link* link, const VirtualClock& clock,
     if (up->WaitForClose(clock.At(*next))) break;
     std::vector<StepMessage> arrived = up->Receive(clock.Now());
     if (arrived.empty()) continue;
+    // The steps go to the back end before any package is built, so that a slow
+    // package never holds a step back from the next cycle.
+    for (const StepMessage& step : arrived) server->Receive(step);
+    {
+      std::lock_guard<std::mutex> lock(signal->mutex);
+      signal->ready.notify_one();
+    }
     for (const StepMessage& step : arrived) {
-      std::optional<LoopClosurePackage> package = server->OnStep(step);
+      const auto wall_start = SteadyClock::now();
+      std::optional<LoopClosurePackage> package = server->LoopClosurePackageFor(step);
       if (package.has_value()) {
+        out->package_times_s.push_back(
+            std::chrono::duration<double>(SteadyClock::now() - wall_start).count());
         ++out->packages_sent;
         out->package_floats += package->CountFloats();
         link->packages.Send(std::move(*package), clock.Now());
       }
     }
-    std::lock_guard<std::mutex> lock(signal->mutex);
-    signal->ready.notify_one();
   }
   std::lock_guard<std::mutex> lock(signal->mutex);
   signal->stop = true;
@@ -226,6 +235,7 @@ SimulationResult RunThreaded(const std::vector<Step>& steps, Device* device,
   result.summary_floats = std::move(server_result.summary_floats);
   result.summaries_sent = server_result.summaries_sent;
   result.packages_sent = front_result.packages_sent;
+  result.package_times_s = std::move(front_result.package_times_s);
   result.summary_floats_packages = front_result.package_floats;
   CollectFinalState(*device, server, &result);
   return result;

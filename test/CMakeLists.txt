@@ -29,4 +29,5 @@ add_test(NAME cli_contract_test
 add_subdirectory(${PROJECT_SOURCE_DIR}/net/test ${CMAKE_CURRENT_BINARY_DIR}/net)
 csslam_test(vio_generator_test DEPS csslam::estimator)
 csslam_test(server_concurrency_test DEPS csslam::device csslam::server)
+csslam_test(server_time_trace_test DEPS csslam::offload)
 csslam_test(core_condensation_test DEPS csslam::estimator)

@@ -127,5 +127,39 @@ TEST(ServerConcurrencyTest, FrontEndRunsDuringCyclesAndBackEndEndsTheSame) {
   EXPECT_EQ(server.last_step(), sequential.last_step());
 }
 
+// The first step whose front end builds a loop-closure package, in turn with cycles
+// every 5 steps as above; -1 if none.
+int FirstPackageStep(const std::vector<StepMessage>& messages) {
+  Server server(VariableType::kPose2, LoopClosureServer());
+  for (int k = 0; k < static_cast<int>(messages.size()); ++k) {
+    if (server.OnStep(messages[k]).has_value()) return k;
+    if (k % 5 == 4) server.RunCycle();
+  }
+  return -1;
+}
+
+// A package is built from the last published cycle; once a published cycle has
+// integrated its step (its summary is then on the way and covers the package), it is
+// not built at all. RunCycle(publish = false) holds the estimate back until Publish().
+TEST(ServerConcurrencyTest, PackageOfAStepACycleCoveredIsNotBuilt) {
+  const std::vector<StepMessage> messages = Messages();
+  const int k = FirstPackageStep(messages);
+  ASSERT_GT(k, 5) << "the data set must close loops onto the history";
+  Server server(VariableType::kPose2, LoopClosureServer());
+  for (int i = 0; i < k; ++i) {
+    server.Receive(messages[i]);
+    if (i % 5 == 4) server.RunCycle();
+  }
+  server.RunCycle();
+  server.Receive(messages[k]);
+  // Integrated by a cycle that has not published: the front end still builds it.
+  server.RunCycle(nullptr, /*publish=*/false);
+  EXPECT_TRUE(server.LoopClosurePackageFor(messages[k]).has_value());
+  EXPECT_EQ(server.covered_packages_skipped(), 0);
+  server.Publish();
+  EXPECT_FALSE(server.LoopClosurePackageFor(messages[k]).has_value());
+  EXPECT_EQ(server.covered_packages_skipped(), 1);
+}
+
 }  // namespace
 }  // namespace csslam
