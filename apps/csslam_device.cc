@@ -90,7 +90,8 @@ struct DeviceCounters {
   std::vector<ServerTime> server_times;
 };
 
-Status WriteServerTimesCsv(const std::string& dir, const DeviceCounters& counters) {
+Status WriteServerTimesCsv(const std::string& dir, const DeviceCounters& counters,
+                           const std::vector<StepRecord>& records) {
   const std::string path =
       (std::filesystem::path(dir) / (FLAGS_device_id + "_server_times.csv")).string();
   std::ofstream csv(path);
@@ -98,6 +99,9 @@ Status WriteServerTimesCsv(const std::string& dir, const DeviceCounters& counter
   csv << std::setprecision(10) << "kind,step,seconds\n";
   for (const DeviceCounters::ServerTime& t : counters.server_times) {
     csv << (t.cycle ? "cycle," : "package,") << t.step << "," << t.seconds << "\n";
+  }
+  for (size_t k = 0; k < records.size(); ++k) {
+    csv << "step," << k << "," << records[k].time_s << "\n";
   }
   return csv ? Status::Ok() : Status::Error("error writing " + path);
 }
@@ -338,7 +342,9 @@ int Run() {
                                FLAGS_step_period_s, metrics, result.server_estimate);
     if (status.ok()) status = WriteLinkCsv(FLAGS_trajectory_dir, metrics, link_steps,
                                            result.steps);
-    if (status.ok()) status = WriteServerTimesCsv(FLAGS_trajectory_dir, counters);
+    if (status.ok()) {
+      status = WriteServerTimesCsv(FLAGS_trajectory_dir, counters, result.steps);
+    }
     if (!status.ok()) return Fail(status.message(), 1);
   }
   if (!FLAGS_output_json.empty()) {

@@ -1,6 +1,7 @@
 #include "offload/server.h"
 
 #include <algorithm>
+#include <chrono>
 
 #include <glog/logging.h>
 
@@ -213,6 +214,7 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
     // ... and holds that summary's separators, reloaded ones included.
     device_held_.insert(last_separators_.begin(), last_separators_.end());
   }
+  const auto solve_start = std::chrono::steady_clock::now();
   ceres::Solver::Summary solver_summary;
   problem_.Solve(SparseSolverOptions(options_.max_iterations, options_.function_tolerance,
                                      1e-12, 1e-12),
@@ -220,6 +222,8 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
   cycle->iterations =
       solver_summary.num_successful_steps + solver_summary.num_unsuccessful_steps;
   cycle->final_cost = solver_summary.final_cost;
+  cycle->solve_time_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - solve_start).count();
   cycle->server_step = last_step_;
   if (publish) Publish();
 

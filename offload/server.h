@@ -43,6 +43,7 @@ struct ServerCycleSummary {
   int steps_integrated = 0;
   int server_step = -1;
   int iterations = 0;
+  double solve_time_s = 0.0;  ///< wall time of the cycle's solve (the rest: the summary)
   double final_cost = 0.0;
   int boundary_size = 0;
   std::string error;  ///< why no summary was produced, if so

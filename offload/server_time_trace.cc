@@ -26,6 +26,12 @@ bool ParseStep(const std::string& text, int* value) {
 
 }  // namespace
 
+double ServerTimeTrace::CycleTime(int server_step) const {
+  if (cycle_s.empty()) return -1.0;
+  const auto it = cycle_s.lower_bound(server_step);
+  return it != cycle_s.end() ? it->second : cycle_s.rbegin()->second;
+}
+
 Status ReadServerTimeTrace(const std::string& path, ServerTimeTrace* trace) {
   *trace = ServerTimeTrace();
   std::ifstream in(path);
@@ -55,11 +61,13 @@ Status ReadServerTimeTrace(const std::string& path, ServerTimeTrace* trace) {
       return error("seconds '" + seconds_text + "' is not a finite time >= 0");
     }
     if (kind == "cycle") {
-      trace->cycle_s.push_back(seconds);
+      trace->cycle_s[step] = seconds;
     } else if (kind == "package") {
       trace->package_s[step] = seconds;
+    } else if (kind == "step") {
+      trace->step_s[step] = seconds;
     } else {
-      return error("kind '" + kind + "' is neither cycle nor package");
+      return error("kind '" + kind + "' is not cycle, package or step");
     }
   }
   if (number == 0) return Status::Error(path + ": empty, expected the header kind,step,seconds");

@@ -79,7 +79,9 @@ SimulationResult RunSimulation(const std::vector<Step>& steps, Device* device,
                         ? std::min<int>(options.max_steps, static_cast<int>(steps.size()))
                         : static_cast<int>(steps.size());
   for (int k = 0; k < total; ++k) {
-    const double now = k * options.step_period_s;
+    const auto traced_step = options.trace.step_s.find(k);
+    const double now = traced_step != options.trace.step_s.end() ? traced_step->second
+                                                                 : k * options.step_period_s;
     StepMessage up = device->AddStep(steps[k]);
     if (server != nullptr) to_server.Send(std::move(up), now);
 
@@ -131,20 +133,26 @@ SimulationResult RunSimulation(const std::vector<Step>& steps, Device* device,
         }
       } else {
         const auto wall_start = std::chrono::steady_clock::now();
-        std::optional<SummaryMessage> summary =
-            server->RunCycle(nullptr, /*publish=*/false);
+        ServerCycleSummary cycle;
+        std::optional<SummaryMessage> summary = server->RunCycle(&cycle, /*publish=*/false);
         const double measured =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start)
                 .count();
-        const size_t cycle = result.server_times_s.size();
-        const double duration =
-            options.fixed_server_time            ? options.server_time_s
-            : cycle < options.trace.cycle_s.size() ? options.trace.cycle_s[cycle]
-                                                   : measured;
+        const double traced = options.trace.CycleTime(server->last_step());
+        const double duration = options.fixed_server_time ? options.server_time_s
+                                : traced >= 0.0           ? traced
+                                                          : measured;
         result.server_times_s.push_back(duration);
         result.server_measured_s.push_back(measured);
         server_free_at = cycle_start + duration;
-        publish_at = server_free_at;
+        // The threaded runtimes publish when the solve ends, before the summary is
+        // formed: the same share of the cycle here. A fixed time keeps the end
+        // (repeatable: the share is a wall-time ratio).
+        const double solve_share =
+            options.fixed_server_time || !(measured > 0.0)
+                ? 1.0
+                : std::clamp(cycle.solve_time_s / measured, 0.0, 1.0);
+        publish_at = cycle_start + solve_share * duration;
         if (summary.has_value()) {
           ++result.summaries_sent;
           result.summary_floats.push_back(summary->CountFloats());

@@ -22,8 +22,9 @@ struct SimulationOptions {
   // packages measured too), or fixed (repeatable; packages then take no time).
   bool fixed_server_time = false;
   double server_time_s = 0.0;
-  // Unless empty (and not fixed): cycle k takes trace.cycle_s[k] and the package of
-  // step s trace.package_s[s], measured where the trace has no entry.
+  // Unless empty (and not fixed): step k comes at trace.step_s[k], a cycle takes
+  // trace.CycleTime(its server step) and the package of step s trace.package_s[s]
+  // (the period and measured times where the trace has no entry).
   ServerTimeTrace trace;
   int max_steps = 0;             ///< 0: all steps
   // Steps at which the device's window and the server's estimate are recorded (for

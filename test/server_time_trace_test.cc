@@ -5,6 +5,7 @@
 
 #include <cstdio>
 #include <fstream>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -25,13 +26,19 @@ std::string WriteFile(const std::string& name, const std::string& text) {
 
 TEST(ServerTimeTraceTest, ReadsCyclesInOrderAndPackagesByStep) {
   const std::string path = WriteFile(
-      "trace_ok.csv", "kind,step,seconds\ncycle,3,0.5\npackage,4,0.25\ncycle,7,1e-3\n\n");
+      "trace_ok.csv",
+      "kind,step,seconds\ncycle,3,0.5\npackage,4,0.25\ncycle,7,1e-3\nstep,0,0\nstep,1,0.03\n\n");
   ServerTimeTrace trace;
   const Status status = ReadServerTimeTrace(path, &trace);
   ASSERT_TRUE(status.ok()) << status.message();
-  EXPECT_EQ(trace.cycle_s, (std::vector<double>{0.5, 1e-3}));
+  ASSERT_EQ(trace.cycle_s.size(), 2u);
+  EXPECT_DOUBLE_EQ(trace.CycleTime(0), 0.5);  // the cycle through step 3 took steps 0-3
+  EXPECT_DOUBLE_EQ(trace.CycleTime(3), 0.5);
+  EXPECT_DOUBLE_EQ(trace.CycleTime(4), 1e-3);
+  EXPECT_DOUBLE_EQ(trace.CycleTime(50), 1e-3);  // past the trace: its last cycle
   ASSERT_EQ(trace.package_s.size(), 1u);
   EXPECT_DOUBLE_EQ(trace.package_s.at(4), 0.25);
+  EXPECT_EQ(trace.step_s, (std::map<int, double>{{0, 0.0}, {1, 0.03}}));
   EXPECT_FALSE(trace.empty());
 }
 
@@ -48,7 +55,7 @@ TEST(ServerTimeTraceTest, RefusesBadLinesNamingFileAndLine) {
       {"kind,step,seconds\ncycle,-1,0.1\n", ":2: step '-1'"},
       {"kind,step,seconds\ncycle,1,nan\n", ":2: seconds 'nan'"},
       {"kind,step,seconds\ncycle,1,-0.5\n", ":2: seconds '-0.5'"},
-      {"kind,step,seconds\ncycle,1,0.1\nsummary,2,0.1\n", ":3: kind 'summary'"},
+      {"kind,step,seconds\ncycle,1,0.1\nsummary,2,0.1\n", ":3: kind 'summary' is not cycle, package or step"},
   };
   int n = 0;
   for (const auto& c : cases) {
@@ -93,16 +100,21 @@ TracedRun Simulate(const ServerTimeTrace& trace) {
 }
 
 TEST(ServerTimeTraceTest, SimulationTakesTracedCycleAndPackageTimes) {
-  // Cycles of 0.1 s (5 steps), and packages that take no time: they reach the device.
+  // Steps every 40 ms (a device at half its 20 ms period), cycles of 0.1 s, and
+  // packages that take no time: they reach the device.
   ServerTimeTrace quick;
-  quick.cycle_s.assign(1000, 0.1);
+  for (int s = 0; s < 1000; ++s) {
+    quick.cycle_s[s] = 0.1;
+    quick.step_s[s] = 0.04 * s;
+  }
   for (int s = 0; s < 100; ++s) quick.package_s[s] = 0.0;
   const TracedRun fast = Simulate(quick);
   ASSERT_GE(fast.result.server_times_s.size(), 5u);
   for (const double t : fast.result.server_times_s) EXPECT_DOUBLE_EQ(t, 0.1);
-  // About one cycle per 0.1 s of the stream (steps every 20 ms).
+  for (int k = 0; k < fast.steps; ++k) EXPECT_DOUBLE_EQ(fast.result.steps[k].time_s, 0.04 * k);
+  // About one cycle per 0.1 s of the stream.
   EXPECT_NEAR(static_cast<double>(fast.result.server_times_s.size()),
-              fast.steps * 0.02 / 0.1, 3.0);
+              fast.steps * 0.04 / 0.1, 3.0);
   ASSERT_GT(fast.result.packages_sent, 0) << "the world must close loops onto the history";
   EXPECT_GT(fast.result.packages_applied, 0);
 
