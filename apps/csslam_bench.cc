@@ -55,6 +55,12 @@ DEFINE_string(perf_configs, "temporal,temporal+s+lc", "--perf: configurations");
 DEFINE_bool(perf_whole, true,
             "--perf: also run the whole-window device solve (the state before the "
             "condensed core), side by side");
+DEFINE_string(perf_variants, "whole,condensed-ceres,condensed",
+              "--perf: device variants run side by side: whole (whole-window Ceres solve), "
+              "condensed-ceres (condensed core as first committed: live part in Ceres, one "
+              "elimination per growth of T, relinearization inside the solve), condensed "
+              "(live part by the direct LM solver, T grown from one factorization of the core, "
+              "relinearization after the answer)");
 
 namespace csslam {
 namespace {
@@ -142,8 +148,9 @@ int RunPerf() {
               "repeats; times in ms)\n",
               FLAGS_dataset.c_str(), graph.NumPoses(), steps.size(), FLAGS_separator_size,
               FLAGS_server_time.c_str(), FLAGS_perf_repeats);
-  std::printf("%-16s %-10s %9s %9s %9s %9s %9s %9s %11s\n", "configuration", "device",
-              "dev.med", "dev.p99", "dev.max", "srv.mean", "srv.p99", "srv.max", "dev.bytes");
+  std::printf("%-16s %-16s %9s %9s %9s %9s %9s %9s %9s %9s %9s %9s %11s\n", "configuration",
+              "device", "dev.med", "dev.p99", "dev.max", "srv.mean", "srv.p99", "srv.max",
+              "apply.med", "apply.p99", "maint.med", "maint.p99", "dev.bytes");
   for (const std::string& name : Split(FLAGS_perf_configs)) {
     Configuration configuration;
     status = ParseConfiguration(name, &configuration);
@@ -151,37 +158,62 @@ int RunPerf() {
       std::cerr << "csslam_bench: " << status.message() << "\n";
       return 2;
     }
+    struct Variant {
+      std::string name;
+      bool condense_core;
+      bool improved;  // direct live solve, factorized core, deferred relinearization
+    };
+    std::vector<Variant> variants;
+    for (const std::string& variant : Split(FLAGS_perf_variants)) {
+      if (variant == "whole") {
+        if (FLAGS_perf_whole) variants.push_back({variant, false, false});
+      } else if (variant == "condensed-ceres") {
+        variants.push_back({variant, true, false});
+      } else if (variant == "condensed") {
+        variants.push_back({variant, true, true});
+      } else {
+        std::cerr << "csslam_bench: unknown --perf_variants entry '" << variant << "'\n";
+        return 2;
+      }
+    }
     // Per variant, per repeat: the figures of one run.
-    std::vector<std::vector<double>> figures[2];
-    std::int64_t bytes[2] = {0, 0};
+    std::vector<std::vector<std::vector<double>>> figures(variants.size());
+    std::vector<std::int64_t> bytes(variants.size(), 0);
     for (int r = 0; r < FLAGS_perf_repeats; ++r) {
-      for (int variant = FLAGS_perf_whole ? 0 : 1; variant < 2; ++variant) {
-        options.condense_core = variant == 1;
+      for (size_t v = 0; v < variants.size(); ++v) {
+        options.condense_core = variants[v].condense_core;
+        options.direct_live_solve = variants[v].improved;
+        options.factorize_core = variants[v].improved;
+        options.defer_relinearization = variants[v].improved;
         PerfStreamResult result;
-        std::fprintf(stderr, "  %s %s run %d/%d\n", name.c_str(),
-                     variant == 1 ? "condensed" : "whole", r + 1, FLAGS_perf_repeats);
+        std::fprintf(stderr, "  %s %s run %d/%d\n", name.c_str(), variants[v].name.c_str(),
+                     r + 1, FLAGS_perf_repeats);
         status = RunPerfStream(graph.pose_type(), steps, configuration, options, &result);
         if (!status.ok()) {
           std::cerr << "csslam_bench: " << status.message() << "\n";
           return 1;
         }
-        figures[variant].push_back({Quantile(result.device_solve_s, 0.5),
-                                    Quantile(result.device_solve_s, 0.99),
-                                    Quantile(result.device_solve_s, 1.0),
-                                    Mean(result.server_cycle_s),
-                                    Quantile(result.server_cycle_s, 0.99),
-                                    Quantile(result.server_cycle_s, 1.0)});
-        bytes[variant] = std::max(bytes[variant], result.max_device_bytes);
+        figures[v].push_back({Quantile(result.device_solve_s, 0.5),
+                              Quantile(result.device_solve_s, 0.99),
+                              Quantile(result.device_solve_s, 1.0),
+                              Mean(result.server_cycle_s),
+                              Quantile(result.server_cycle_s, 0.99),
+                              Quantile(result.server_cycle_s, 1.0),
+                              Quantile(result.summary_apply_s, 0.5),
+                              Quantile(result.summary_apply_s, 0.99),
+                              Quantile(result.maintenance_s, 0.5),
+                              Quantile(result.maintenance_s, 0.99)});
+        bytes[v] = std::max(bytes[v], result.max_device_bytes);
       }
     }
-    for (int variant = FLAGS_perf_whole ? 0 : 1; variant < 2; ++variant) {
-      std::printf("%-16s %-10s", name.c_str(), variant == 1 ? "condensed" : "whole");
-      for (size_t f = 0; f < 6; ++f) {
+    for (size_t v = 0; v < variants.size(); ++v) {
+      std::printf("%-16s %-16s", name.c_str(), variants[v].name.c_str());
+      for (size_t f = 0; f < figures[v].front().size(); ++f) {
         std::vector<double> over_repeats;
-        for (const std::vector<double>& run : figures[variant]) over_repeats.push_back(run[f]);
+        for (const std::vector<double>& run : figures[v]) over_repeats.push_back(run[f]);
         std::printf(" %9.3f", 1e3 * Quantile(over_repeats, 0.5));
       }
-      std::printf(" %11lld\n", static_cast<long long>(bytes[variant]));
+      std::printf(" %11lld\n", static_cast<long long>(bytes[v]));
     }
   }
   return 0;

@@ -6,3 +6,6 @@ csslam_library(estimator
 # The device's frozen core model (summary priors and separator factors) and its Schur
 # complement onto the variables newer factors touch.
 target_sources(csslam_estimator PRIVATE core_condensation.cc)
+# Levenberg-Marquardt over some factors plus a dense quadratic prior, assembled
+# directly (the device's live solve).
+target_sources(csslam_estimator PRIVATE direct_lm_solver.cc)

@@ -1,10 +1,12 @@
 #include "estimator/core_condensation.h"
 
 #include <algorithm>
+#include <cstdint>
 #include <memory>
 #include <string>
 #include <unordered_set>
 
+#include <Eigen/Cholesky>
 #include <glog/logging.h>
 #include <suitesparse/cholmod.h>
 
@@ -49,6 +51,15 @@ class CholmodSolve {
     return Eigen::Map<const Eigen::MatrixXd>(static_cast<const double*>(solution_->x),
                                              rhs.rows(), rhs.cols());
   }
+  // Bytes of the factor (values and row indices).
+  std::int64_t Bytes() const {
+    if (factor_ == nullptr) return 0;
+    const std::int64_t indices = factor_->is_super ? static_cast<std::int64_t>(factor_->ssize)
+                                                   : static_cast<std::int64_t>(factor_->nzmax);
+    return static_cast<std::int64_t>(factor_->xsize) * static_cast<std::int64_t>(sizeof(double)) +
+           (indices + 4 * static_cast<std::int64_t>(factor_->n)) *
+               static_cast<std::int64_t>(sizeof(int));
+  }
 
  private:
   cholmod_common common_;
@@ -66,6 +77,11 @@ struct CondensedCore::Elimination {
   Eigen::VectorXd b_e;
 };
 
+struct CondensedCore::Covariance {
+  CholmodSolve cholmod;  // H
+  Eigen::VectorXd mean;  // μ = −H⁻¹b
+};
+
 CondensedCore::CondensedCore() = default;
 CondensedCore::~CondensedCore() = default;
 
@@ -73,6 +89,9 @@ void CondensedCore::Clear() {
   factors_.clear();
   priors_.clear();
   elimination_.reset();
+  covariance_.reset();
+  kept_ = LinearizedMarginal();
+  kept_mean_.resize(0);
   variables_.clear();
   all_.clear();
   keys_.clear();
@@ -266,9 +285,127 @@ Status CondensedCore::Marginal(const std::vector<Key>& keep,
   return Status::Ok();
 }
 
+std::vector<int> CondensedCore::TangentIndices(const std::vector<Key>& keys) const {
+  std::vector<int> indices;
+  for (const Key key : keys) {
+    const int offset = offset_.at(key);
+    for (int i = 0; i < TangentSize(all_.at(key)); ++i) indices.push_back(offset + i);
+  }
+  return indices;
+}
+
+Status CondensedCore::Factorize() {
+  covariance_.reset();
+  kept_ = LinearizedMarginal();
+  kept_mean_.resize(0);
+  if (gradient_.size() == 0) return Status::Error("core: no free variables");
+  Eigen::SparseMatrix<double> upper = hessian_.triangularView<Eigen::Upper>();
+  auto covariance = std::make_unique<Covariance>();
+  if (!covariance->cholmod.Factor(upper)) {
+    return Status::Error("core: the model is not positive definite");
+  }
+  Eigen::MatrixXd rhs = -gradient_;
+  covariance->mean = covariance->cholmod.Solve(rhs);
+  if (!covariance->mean.allFinite()) return Status::Error("core: the model's mean is not finite");
+  covariance_ = std::move(covariance);
+  // Keep and Relinearize need only the factor; Build makes the Hessian again.
+  hessian_ = Eigen::SparseMatrix<double>();
+  return Status::Ok();
+}
+
+Status CondensedCore::Keep(const std::vector<Key>& keys) {
+  std::vector<Key> added;
+  std::unordered_set<Key> kept(kept_.keys.begin(), kept_.keys.end());
+  for (const Key key : keys) {
+    if (all_.count(key) == 0) {
+      return Status::Error("core: kept variable " + std::to_string(key) + " not in the core");
+    }
+    if (offset_.count(key) == 0 || !kept.insert(key).second) continue;  // constant/kept
+    added.push_back(key);
+  }
+  if (added.empty()) return Status::Ok();
+  if (!covariance_) {
+    std::vector<Key> all = kept_.keys;
+    all.insert(all.end(), added.begin(), added.end());
+    LinearizedMarginal marginal;
+    const Status status = Marginal(all, &marginal);
+    if (status.ok()) kept_ = std::move(marginal);
+    return status;
+  }
+  // Σ_{:,J} = H⁻¹ E_J: the covariance columns of the added variables J.
+  const std::vector<int> old_index = TangentIndices(kept_.keys);
+  const std::vector<int> new_index = TangentIndices(added);
+  const int nt = static_cast<int>(old_index.size());
+  const int k = static_cast<int>(new_index.size());
+  Eigen::MatrixXd unit = Eigen::MatrixXd::Zero(gradient_.size(), k);
+  for (int j = 0; j < k; ++j) unit(new_index[j], j) = 1.0;
+  const Eigen::MatrixXd columns = covariance_->cholmod.Solve(unit);
+  Eigen::MatrixXd s(nt, k), sigma(k, k);
+  for (int i = 0; i < nt; ++i) s.row(i) = columns.row(old_index[i]);
+  for (int j = 0; j < k; ++j) sigma.row(j) = columns.row(new_index[j]);
+  // Λ' = [Σ_TT Σ_TJ; Σ_JT Σ_JJ]⁻¹ by the block inverse: with U = Λ Σ_TJ and the
+  // conditional covariance S = Σ_JJ − Σ_JTΛΣ_TJ of J given T,
+  //   Λ' = [Λ + U S⁻¹ Uᵀ, −U S⁻¹; −S⁻¹ Uᵀ, S⁻¹].
+  const Eigen::MatrixXd u = kept_.information * s;
+  Eigen::MatrixXd conditional = sigma - s.transpose() * u;
+  conditional = 0.5 * (conditional + conditional.transpose()).eval();
+  const Eigen::LLT<Eigen::MatrixXd> llt(conditional);
+  if (llt.info() != Eigen::Success) {
+    return Status::Error("core: a kept variable's conditional covariance is not positive definite");
+  }
+  const Eigen::MatrixXd s_inverse = llt.solve(Eigen::MatrixXd::Identity(k, k));
+  const Eigen::MatrixXd us = u * s_inverse;
+  Eigen::MatrixXd information(nt + k, nt + k);
+  information.topLeftCorner(nt, nt) = kept_.information + us * u.transpose();
+  information.topRightCorner(nt, k) = -us;
+  information.bottomLeftCorner(k, nt) = -us.transpose();
+  information.bottomRightCorner(k, k) = s_inverse;
+  kept_.information = 0.5 * (information + information.transpose());
+  kept_mean_.conservativeResize(nt + k);
+  for (int j = 0; j < k; ++j) kept_mean_[nt + j] = covariance_->mean[new_index[j]];
+  // The marginal's minimizer is μ_T: Λ'μ_T + g = 0.
+  kept_.gradient = -kept_.information * kept_mean_;
+  int ambient = static_cast<int>(kept_.linearization_point.size());
+  for (const Key key : added) {
+    kept_.keys.push_back(key);
+    kept_.types.push_back(all_.at(key));
+    const Eigen::VectorXd& value = point_.at(key);
+    kept_.linearization_point.conservativeResize(ambient + value.size());
+    kept_.linearization_point.segment(ambient, value.size()) = value;
+    ambient += static_cast<int>(value.size());
+  }
+  return Status::Ok();
+}
+
 Status CondensedCore::Relinearize(GraphProblem* problem) {
   if (keys_.empty()) return Status::Error("core: empty");
-  if (elimination_) {
+  const bool factorized = covariance_ != nullptr;
+  const std::vector<Key> kept_keys = kept_.keys;
+  if (covariance_) {
+    // The conditional mean given ε_T = δ_T: ε = μ + H⁻¹ P_T Λ (δ_T − μ_T)
+    // (Σ_{:,T} Σ_TT⁻¹ (δ_T − μ_T) with one solve).
+    const std::vector<int> index = TangentIndices(kept_keys);
+    Eigen::VectorXd dt(index.size());
+    int t = 0;
+    for (const Key key : kept_keys) {
+      const VariableType type = all_.at(key);
+      MinusWithJacobian(type, problem->Value(key).data(), point_.at(key).data(),
+                        dt.data() + t, nullptr);
+      t += TangentSize(type);
+    }
+    const Eigen::VectorXd z = kept_.information * (dt - kept_mean_);
+    Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(gradient_.size(), 1);
+    for (size_t i = 0; i < index.size(); ++i) rhs(index[i], 0) = z[i];
+    const Eigen::VectorXd de = covariance_->mean + covariance_->cholmod.Solve(rhs);
+    std::unordered_set<Key> kept(kept_keys.begin(), kept_keys.end());
+    for (const Key key : keys_) {
+      if (kept.count(key) > 0) continue;
+      const VariableType type = all_.at(key);
+      Eigen::VectorXd value(AmbientSize(type));
+      ManifoldPlus(type, point_.at(key).data(), de.data() + offset_.at(key), value.data());
+      problem->SetValue(key, value);
+    }
+  } else if (elimination_) {
     Elimination& e = *elimination_;
     // δ_T at the current values, then δ_E = −H_EE⁻¹ (b_E + H_ET δ_T).
     Eigen::VectorXd dt(e.h_et.cols());
@@ -312,7 +449,11 @@ Status CondensedCore::Relinearize(GraphProblem* problem) {
   for (const LinearizedMarginal& prior : shifted) pointers.push_back(&prior);
   const std::vector<Key> variables = variables_;
   const std::vector<FactorId> factors = factors_;
-  return Build(*problem, variables, factors, pointers);
+  Status status = Build(*problem, variables, factors, pointers);
+  if (!status.ok() || !factorized) return status;
+  status = Factorize();
+  if (!status.ok()) return status;
+  return Keep(kept_keys);
 }
 
 std::int64_t CondensedCore::Bytes() const {
@@ -328,8 +469,16 @@ std::int64_t CondensedCore::Bytes() const {
   }
   if (elimination_) {
     bytes += (elimination_->h_et.size() + elimination_->b_e.size()) *
-             static_cast<std::int64_t>(sizeof(double));
+                 static_cast<std::int64_t>(sizeof(double)) +
+             elimination_->cholmod.Bytes();
   }
+  if (covariance_) {
+    bytes += covariance_->cholmod.Bytes() +
+             covariance_->mean.size() * static_cast<std::int64_t>(sizeof(double));
+  }
+  bytes += (kept_.information.size() + kept_.gradient.size() +
+            kept_.linearization_point.size() + kept_mean_.size()) *
+           static_cast<std::int64_t>(sizeof(double));
   return bytes;
 }
 

@@ -53,23 +53,46 @@ class CondensedCore {
   // pinned at x̄ by that regularization, which does not change Λ on `keep`).
   Status Marginal(const std::vector<Key>& keep, LinearizedMarginal* marginal);
 
+  // Factors the whole model once (at x̄) so that Keep can grow the kept set T by a few
+  // solves instead of a new elimination per T: the marginal onto T is the inverse of
+  // the model's covariance block Σ_TT, and adding variables J to T is a rank update
+  // (Λ' from Λ, Σ_TJ and Σ_JJ). Why: newer factors reach a few more core variables
+  // almost every step, and each re-elimination (factor H_EE, solve for H_ET) costs
+  // milliseconds on the device's real-time path. Fails (and Keep then eliminates)
+  // when the model is not positive definite, e.g. a component no prior anchors.
+  Status Factorize();
+  bool factorized() const { return covariance_ != nullptr; }
+  // Adds `keys` (core variables; constant and kept ones are skipped) to T and updates
+  // kept() (its blocks in the order they were kept).
+  Status Keep(const std::vector<Key>& keys);
+  // The model's marginal onto T at x̄ (empty before the first Keep).
+  const LinearizedMarginal& kept() const { return kept_; }
+
   // Moves the linearization point to where the model puts the core given the current
-  // values of the last Marginal's kept variables: the eliminated variables to their
+  // values of the kept variables (kept(), or the last Marginal's): the eliminated variables to their
   // conditional mean (written into `problem`), the factors relinearized there and the
   // priors' linear terms shifted (g + Λ·(x ⊟ x̄); their curvature is kept, exact for
   // SE(2), first order for SE(3)). Why: the frozen model is exact only near x̄; a
   // large correction inside the window (a loop closure) rotates separators enough
-  // that relative-pose factors linearized at x̄ mislead.
+  // that relative-pose factors linearized at x̄ mislead. Factorized models are
+  // factorized again and keep the same T.
   Status Relinearize(GraphProblem* problem);
 
-  // Bytes held (the model's sparse Hessian, gradient and linearization point).
+  // Bytes held: the model's sparse Hessian or its factor, gradient, linearization
+  // point, priors, the kept marginal and the last elimination's factor.
   std::int64_t Bytes() const;
 
  private:
   struct Elimination;  // the last Marginal's factorization, for Relinearize
+  struct Covariance;   // Factorize's factorization of the whole model
+  // The kept blocks' positions in the core's tangent vector.
+  std::vector<int> TangentIndices(const std::vector<Key>& keys) const;
   std::vector<FactorId> factors_;
   std::vector<LinearizedMarginal> priors_;
   std::unique_ptr<Elimination> elimination_;
+  std::unique_ptr<Covariance> covariance_;
+  LinearizedMarginal kept_;   // the marginal onto T (Keep)
+  Eigen::VectorXd kept_mean_; // μ_T, μ = −H⁻¹b the model's minimizer
   std::vector<Key> variables_;          // as given
   std::map<Key, VariableType> all_;     // every core variable
   std::vector<Key> keys_;               // free variables, tangent order

@@ -33,10 +33,24 @@ bool DeviceOptions::IsValid(std::string* error) const {
   return true;
 }
 
+namespace {
+
+DeviceSolverOptions SolverOptions(const DeviceOptions& options) {
+  DeviceSolverOptions solver;
+  solver.prior_rank_threshold = options.prior_rank_threshold;
+  solver.relinearize_rotation_rad = options.relinearize_rotation_rad;
+  solver.direct_live_solve = options.direct_live_solve;
+  solver.factorize_core = options.factorize_core;
+  solver.defer_relinearization = options.defer_relinearization;
+  return solver;
+}
+
+}  // namespace
+
 Device::Device(VariableType type, const DeviceOptions& options)
     : type_(type),
       options_(options),
-      solver_(options.prior_rank_threshold, options.relinearize_rotation_rad) {
+      solver_(SolverOptions(options)) {
   std::string error;
   CHECK(options_.IsValid(&error)) << error;
   if (options_.max_variables == 0) {
@@ -387,6 +401,14 @@ std::string Device::Validate(const SummaryMessage& summary) const {
 }
 
 SummaryOutcome Device::ApplySummary(const SummaryMessage& summary) {
+  const auto start = std::chrono::steady_clock::now();
+  const SummaryOutcome outcome = ApplySummaryUntimed(summary);
+  pending_apply_time_s_ +=
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return outcome;
+}
+
+SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
   if (options_.mode == DeviceOptions::Mode::kFixedLag) {
     return Reject("unexpected: a fixed-lag device takes no summaries");
   }
@@ -539,11 +561,17 @@ StepAnswer Device::Solve(const Step& step) {
   answer.solve_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   answer.step = step.index;
+  answer.summary_apply_time_s = pending_apply_time_s_;
+  pending_apply_time_s_ = 0.0;
   for (const Key key : step.new_poses) {
     if (problem_.HasVariable(key)) answer.new_poses[key] = problem_.Value(key);
   }
   answer.variables = problem_.NumVariables();
   answer.factors = problem_.NumFactors();
+  const auto maintenance = std::chrono::steady_clock::now();
+  solver_.Maintain(&problem_);
+  answer.maintenance_time_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - maintenance).count();
   return answer;
 }
 

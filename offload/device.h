@@ -47,6 +47,15 @@ struct DeviceOptions {
   // ... only for a dense summary prior of at least this many tangent dimensions: a
   // sparsified one (+s, no dense prior) is cheaper to solve whole than to condense.
   int condense_min_dimension = 1;
+  // ... solving the live part with the condensed prior added to the system directly
+  // (estimator/direct_lm_solver.h) instead of Ceres with a square-root residual,
+  // growing the condensed prior from one factorization of the core per linearization
+  // instead of one elimination per growth, and relinearizing the core after the
+  // step's answer instead of inside its solve (DeviceSolverOptions; all three off is
+  // the first condensed version).
+  bool direct_live_solve = true;
+  bool factorize_core = true;
+  bool defer_relinearization = true;
 
   bool IsValid(std::string* error) const;
 };
@@ -56,6 +65,12 @@ struct StepAnswer {
   int step = 0;
   std::map<Key, Eigen::VectorXd> new_poses;  ///< estimates of the step's poses
   double solve_time_s = 0.0;
+  // Wall time spent applying summaries since the previous answer (the core's
+  // preprocessing runs there, off the step's solve; 0 when none arrived).
+  double summary_apply_time_s = 0.0;
+  // Wall time of the work after the answer (DeviceSolver::Maintain: the core's
+  // relinearization), part of the step's compute but not of its answer's latency.
+  double maintenance_time_s = 0.0;
   int variables = 0;
   int factors = 0;
 };
@@ -91,6 +106,7 @@ class Device {
   std::int64_t EstimatorBytes() const;
 
  private:
+  SummaryOutcome ApplySummaryUntimed(const SummaryMessage& summary);
   SummaryOutcome Reject(const std::string& reason);
   // Poses held (the memory bound counts poses; landmarks go with their observers).
   int NumPoses() const;
@@ -132,6 +148,7 @@ class Device {
   int packages_applied_ = 0;
   std::map<std::string, int> rejections_;
   DeviceSolver solver_;
+  double pending_apply_time_s_ = 0.0;  // for the next StepAnswer
 };
 
 }  // namespace csslam

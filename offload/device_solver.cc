@@ -11,9 +11,7 @@
 
 namespace csslam {
 
-DeviceSolver::DeviceSolver(double prior_rank_threshold, double relinearize_rotation_rad)
-    : prior_rank_threshold_(prior_rank_threshold),
-      relinearize_rotation_rad_(relinearize_rotation_rad) {}
+DeviceSolver::DeviceSolver(const DeviceSolverOptions& options) : options_(options) {}
 
 DeviceSolver::~DeviceSolver() = default;
 
@@ -21,7 +19,6 @@ void DeviceSolver::ClearCore() {
   core_.Clear();
   core_factors_.clear();
   kept_.clear();
-  kept_marginal_ = LinearizedMarginal();
   kept_prior_.reset();
 }
 
@@ -41,7 +38,7 @@ void DeviceSolver::SetCore(const GraphProblem& problem, const std::vector<Key>& 
   for (const LinearizedMarginal* prior : priors) {
     Eigen::MatrixXd r;
     Eigen::VectorXd r0;
-    if (!SquareRootOfMarginal(*prior, prior_rank_threshold_, &r, &r0)) continue;
+    if (!SquareRootOfMarginal(*prior, options_.prior_rank_threshold, &r, &r0)) continue;
     LinearizedMarginal piece = *prior;
     piece.information = r.transpose() * r;
     piece.gradient = r.transpose() * r0;
@@ -57,21 +54,35 @@ void DeviceSolver::SetCore(const GraphProblem& problem, const std::vector<Key>& 
   }
   core_factors_.insert(edge_factors.begin(), edge_factors.end());
   core_factors_.insert(prior_factors.begin(), prior_factors.end());
+  if (!options_.factorize_core) return;
+  // A model that is not positive definite is eliminated per growth instead.
+  if (!core_.Factorize().ok()) return;
+  // T for the factors held now (the steps newer than the summary), so that the next
+  // solves only add what their own factors reach.
+  std::set<Key> kept;
+  for (const FactorId id : problem.FactorIds()) {
+    if (core_factors_.count(id) > 0) continue;
+    for (const Key key : problem.FactorKeys(id)) {
+      if (core_.Contains(key)) kept.insert(key);
+    }
+  }
+  if (!kept.empty() && !Condense(kept)) ClearCore();
 }
 
 bool DeviceSolver::Condense(const std::set<Key>& kept) {
-  LinearizedMarginal marginal;
-  const Status status =
-      core_.Marginal(std::vector<Key>(kept.begin(), kept.end()), &marginal);
+  std::vector<Key> added;
+  for (const Key key : kept) {
+    if (kept_.count(key) == 0) added.push_back(key);
+  }
+  const Status status = core_.Keep(added);
   if (!status.ok()) {
     LOG(WARNING) << "device: full solves until the next summary: " << status.message();
     return false;
   }
   kept_ = kept;
-  kept_marginal_ = std::move(marginal);
-  kept_prior_.reset(kept_marginal_.empty()
+  kept_prior_.reset(core_.kept().empty() || options_.direct_live_solve
                         ? nullptr
-                        : MakeMarginalCost(kept_marginal_, prior_rank_threshold_));
+                        : MakeMarginalCost(core_.kept(), options_.prior_rank_threshold));
   return true;
 }
 
@@ -113,26 +124,55 @@ void DeviceSolver::Solve(GraphProblem* problem, const ceres::Solver::Options& op
     return;
   }
   SolveLive(problem, live, variables, options, summary);
-  if (relinearize_rotation_rad_ > 0.0 && KeptRotation(*problem) > relinearize_rotation_rad_) {
-    ++relinearizations_;
-    const Status status = core_.Relinearize(problem);
-    if (!status.ok() || !Condense(std::set<Key>(kept_))) {
-      LOG(WARNING) << "device: full solves until the next summary: " << status.message();
-      ClearCore();
-      problem->Solve(options, summary);
-      return;
-    }
-    SolveLive(problem, live, variables, options, summary);
+  if (options_.defer_relinearization) return;
+  bool relinearized = false;
+  if (!RelinearizeIfNeeded(problem, &relinearized)) {
+    problem->Solve(options, summary);
+    return;
   }
+  if (relinearized) SolveLive(problem, live, variables, options, summary);
+}
+
+bool DeviceSolver::Maintain(GraphProblem* problem) {
+  bool relinearized = false;
+  if (options_.defer_relinearization) RelinearizeIfNeeded(problem, &relinearized);
+  return relinearized;
+}
+
+bool DeviceSolver::RelinearizeIfNeeded(GraphProblem* problem, bool* relinearized) {
+  *relinearized = false;
+  if (core_.empty() || options_.relinearize_rotation_rad <= 0.0 ||
+      KeptRotation(*problem) <= options_.relinearize_rotation_rad) {
+    return true;
+  }
+  ++relinearizations_;
+  *relinearized = true;
+  Status status = core_.Relinearize(problem);
+  if (status.ok() && !core_.factorized()) {
+    // Eliminated model: condense again onto the same T.
+    const std::set<Key> kept = kept_;
+    kept_.clear();
+    if (!Condense(kept)) status = Status::Error("condensation after relinearizing failed");
+  } else if (status.ok()) {
+    kept_prior_.reset(core_.kept().empty() || options_.direct_live_solve
+                          ? nullptr
+                          : MakeMarginalCost(core_.kept(), options_.prior_rank_threshold));
+  }
+  if (!status.ok()) {
+    LOG(WARNING) << "device: full solves until the next summary: " << status.message();
+    ClearCore();
+    return false;
+  }
+  return true;
 }
 
 double DeviceSolver::KeptRotation(const GraphProblem& problem) const {
   double largest = 0.0;
-  for (size_t i = 0, a = 0; i < kept_marginal_.keys.size(); ++i) {
-    const VariableType type = kept_marginal_.types[i];
+  for (size_t i = 0, a = 0; i < core_.kept().keys.size(); ++i) {
+    const VariableType type = core_.kept().types[i];
     Eigen::VectorXd delta(TangentSize(type));
-    MinusWithJacobian(type, problem.Value(kept_marginal_.keys[i]).data(),
-                      kept_marginal_.linearization_point.data() + a, delta.data(), nullptr);
+    MinusWithJacobian(type, problem.Value(core_.kept().keys[i]).data(),
+                      core_.kept().linearization_point.data() + a, delta.data(), nullptr);
     a += AmbientSize(type);
     if (type == VariableType::kPose2) largest = std::max(largest, std::abs(delta[2]));
     if (type == VariableType::kPose3) largest = std::max(largest, delta.tail<3>().norm());
@@ -143,13 +183,32 @@ double DeviceSolver::KeptRotation(const GraphProblem& problem) const {
 void DeviceSolver::SolveLive(GraphProblem* problem, const std::vector<FactorId>& live,
                              std::set<Key> variables, const ceres::Solver::Options& options,
                              ceres::Solver::Summary* summary) {
+  variables.insert(kept_.begin(), kept_.end());
+  if (options_.direct_live_solve) {
+    DirectLmOptions direct_options;
+    direct_options.max_iterations = options.max_num_iterations;
+    direct_options.initial_trust_region_radius = options_.live_initial_radius;
+    direct_options.reuse_factorization_below = options_.live_reuse_factorization_below;
+    DirectLmSummary direct_summary;
+    const Status status =
+        direct_.Solve(problem, live, std::vector<Key>(variables.begin(), variables.end()),
+                      &core_.kept(), direct_options, &direct_summary);
+    if (!status.ok()) LOG(WARNING) << "device: " << status.message();
+    *summary = ceres::Solver::Summary();
+    summary->num_successful_steps = direct_summary.successful_iterations;
+    summary->num_unsuccessful_steps =
+        direct_summary.iterations - direct_summary.successful_iterations;
+    summary->initial_cost = direct_summary.initial_cost;
+    summary->final_cost = direct_summary.final_cost;
+    summary->num_linear_solves = direct_summary.factorizations;
+    return;
+  }
   // A problem over the live part that refers to `problem`'s values and cost functions
   // (owned there) and to the condensed prior (owned here).
   ceres::Problem::Options problem_options;
   problem_options.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   ceres::Problem condensed(problem_options);
-  variables.insert(kept_.begin(), kept_.end());
   for (const Key key : variables) {
     const VariableType type = problem->Type(key);
     double* data = problem->MutableData(key);
@@ -168,7 +227,7 @@ void DeviceSolver::SolveLive(GraphProblem* problem, const std::vector<FactorId>&
   }
   if (kept_prior_) {
     blocks.clear();
-    for (const Key key : kept_marginal_.keys) blocks.push_back(problem->MutableData(key));
+    for (const Key key : core_.kept().keys) blocks.push_back(problem->MutableData(key));
     condensed.AddResidualBlock(kept_prior_.get(), nullptr, blocks);
   }
   if (condensed.NumResidualBlocks() == 0) {
@@ -180,10 +239,9 @@ void DeviceSolver::SolveLive(GraphProblem* problem, const std::vector<FactorId>&
 
 std::int64_t DeviceSolver::Bytes() const {
   if (core_.empty()) return 0;
-  const std::int64_t n = kept_marginal_.TangentDimension();
-  return core_.Bytes() +
-         (2 * n * n + 2 * n + kept_marginal_.linearization_point.size()) *
-             static_cast<std::int64_t>(sizeof(double));
+  // The core counts its kept marginal; the Ceres live solve adds its square root.
+  const std::int64_t n = kept_prior_ ? core_.kept().TangentDimension() : 0;
+  return core_.Bytes() + (n * n + n) * static_cast<std::int64_t>(sizeof(double));
 }
 
 }  // namespace csslam

@@ -13,6 +13,7 @@
 #include <ceres/solver.h>
 
 #include "estimator/core_condensation.h"
+#include "estimator/direct_lm_solver.h"
 #include "estimator/graph_problem.h"
 #include "estimator/linearized_marginal.h"
 
@@ -29,18 +30,42 @@ namespace csslam {
 // but nothing reads it before the next summary replaces them). Without a core
 // (fixed-lag, baseline, before the first summary, or after a core variable was
 // removed by the local marginalization), the whole window is solved as before.
+struct DeviceSolverOptions {
+  double prior_rank_threshold = 1e-10;  ///< DeviceOptions::prior_rank_threshold
+  // When a kept core variable has rotated this far from the core's linearization
+  // point, the core is relinearized there (CondensedCore::Relinearize); <= 0 never.
+  double relinearize_rotation_rad = 0.003;
+  // The live part solved by DirectLmSolver with the condensed prior added to its
+  // system as it is; else by Ceres with the prior as a square-root residual (the
+  // first version, kept for side-by-side measurements).
+  bool direct_live_solve = true;
+  // DirectLmSolver's first trust-region radius. Why not Ceres' 1e4: the device's
+  // problems have nearly flat directions (the history's weak gauge in the prior), and
+  // from 1e4 LM creeps along them for its whole iteration budget; almost undamped, it
+  // takes the Gauss-Newton step at once (rejected steps still shrink the radius).
+  // Measured on M3500 temporal: 3-4 iterations instead of 10, 0.2815 m against 0.2858.
+  double live_initial_radius = 1e10;
+  // DirectLmOptions::reuse_factorization_below for the live solve.
+  double live_reuse_factorization_below = 0.1;
+  // The core factorized once per linearization (CondensedCore::Factorize) so that T
+  // grows by covariance columns; else one elimination per growth (the first version).
+  bool factorize_core = true;
+  // Relinearizations run in Maintain, after the step's answer, instead of inside
+  // Solve with a second solve of the step (the first version).
+  bool defer_relinearization = true;
+};
+
 class DeviceSolver {
  public:
-  // `relinearize_rotation_rad`: when a kept core variable has rotated this far from the
-  // core's linearization point, the core is relinearized there (CondensedCore::
-  // Relinearize) and the step solved again; <= 0 never.
-  DeviceSolver(double prior_rank_threshold, double relinearize_rotation_rad);
+  explicit DeviceSolver(const DeviceSolverOptions& options);
   ~DeviceSolver();
 
   // Sets a new core right after a summary is applied: `separators` (held),
   // `edge_factors` (the edges among them) and `prior_factors` (the summary's prior
   // factors in `problem`, replaced by `priors`, the marginals they came from,
-  // linearized at the separators' current values). On failure, no core.
+  // linearized at the separators' current values). The core is prepared here, off
+  // the steps' solves: its model factorized and condensed onto the core variables
+  // that the factors held already touch. On failure, no core.
   void SetCore(const GraphProblem& problem, const std::vector<Key>& separators,
                const std::vector<FactorId>& edge_factors,
                const std::vector<FactorId>& prior_factors,
@@ -60,6 +85,9 @@ class DeviceSolver {
   // model moves them.
   void Solve(GraphProblem* problem, const ceres::Solver::Options& options,
              ceres::Solver::Summary* summary, const std::vector<Key>& answered = {});
+  // After the step's answer has been read: relinearizes the core if a kept variable
+  // rotated too far (defer_relinearization). True when it did.
+  bool Maintain(GraphProblem* problem);
 
   // Bytes of the core model and the condensed prior.
   std::int64_t Bytes() const;
@@ -69,20 +97,22 @@ class DeviceSolver {
   void SolveLive(GraphProblem* problem, const std::vector<FactorId>& live,
                  std::set<Key> variables, const ceres::Solver::Options& options,
                  ceres::Solver::Summary* summary);
-  // Grows T to `kept` and recomputes the condensed prior; false on failure.
+  // Grows T to `kept` and updates the condensed prior; false on failure.
   bool Condense(const std::set<Key>& kept);
+  // Relinearizes the core if a kept variable rotated too far; false on failure (the
+  // core is then cleared).
+  bool RelinearizeIfNeeded(GraphProblem* problem, bool* relinearized);
   const ceres::Manifold* ManifoldOf(VariableType type);
 
   // The largest rotation (rad) of a kept core variable away from the core's point.
   double KeptRotation(const GraphProblem& problem) const;
 
-  const double prior_rank_threshold_;
-  const double relinearize_rotation_rad_;
+  const DeviceSolverOptions options_;
+  DirectLmSolver direct_;
   CondensedCore core_;
   std::unordered_set<FactorId> core_factors_;  // left out of the solve
-  std::set<Key> kept_;                          // T
-  LinearizedMarginal kept_marginal_;            // the core on T
-  std::unique_ptr<ceres::CostFunction> kept_prior_;
+  std::set<Key> kept_;                          // T; the core on T: core_.kept()
+  std::unique_ptr<ceres::CostFunction> kept_prior_;  // Ceres live solve only
   std::map<VariableType, std::unique_ptr<ceres::Manifold>> manifolds_;
   int relinearizations_ = 0;
 };

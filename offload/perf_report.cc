@@ -21,6 +21,9 @@ Status RunPerfStream(VariableType type, const std::vector<Step>& steps,
   device_options.window_size = options.separator_size;
   device_options.iterations_per_step = options.device_iterations;
   device_options.condense_core = options.condense_core;
+  device_options.direct_live_solve = options.direct_live_solve;
+  device_options.factorize_core = options.factorize_core;
+  device_options.defer_relinearization = options.defer_relinearization;
   if (!device_options.IsValid(&error)) return Status::Error(error);
   ServerOptions server_options;
   ApplyConfiguration(configuration, &server_options);
@@ -35,6 +38,10 @@ Status RunPerfStream(VariableType type, const std::vector<Step>& steps,
       RunSimulation(steps, &device, server.get(), options.simulation, {});
   for (const StepRecord& record : run.steps) {
     result->device_solve_s.push_back(record.answer.solve_time_s);
+    result->maintenance_s.push_back(record.answer.maintenance_time_s);
+    if (record.answer.summary_apply_time_s > 0.0) {
+      result->summary_apply_s.push_back(record.answer.summary_apply_time_s);
+    }
   }
   result->server_cycle_s = run.server_measured_s;  // wall time, even with a fixed clock
   result->max_device_bytes = run.max_device_bytes;

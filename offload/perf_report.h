@@ -20,11 +20,16 @@ struct PerfStreamOptions {
   int device_iterations = 10;
   int server_iterations = 20;
   bool condense_core = true;  ///< DeviceOptions::condense_core
+  bool direct_live_solve = true;  ///< DeviceOptions::direct_live_solve
+  bool factorize_core = true;     ///< DeviceOptions::factorize_core
+  bool defer_relinearization = true;  ///< DeviceOptions::defer_relinearization
   SimulationOptions simulation;
 };
 
 struct PerfStreamResult {
   std::vector<double> device_solve_s;  ///< per step
+  std::vector<double> summary_apply_s;  ///< per step with a summary applied before it
+  std::vector<double> maintenance_s;    ///< per step: the device's work after its answer
   std::vector<double> server_cycle_s;  ///< per cycle, measured wall time
   std::int64_t max_device_bytes = 0;   ///< Device::EstimatorBytes, largest over steps
   int summaries_applied = 0;

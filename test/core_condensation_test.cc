@@ -16,6 +16,7 @@
 #include "estimator/graph_problem.h"
 #include "estimator/linearized_marginal.h"
 #include "estimator/marginalization.h"
+#include "factors/pose_manifolds.h"
 
 namespace csslam {
 namespace {
@@ -96,6 +97,80 @@ TEST_P(CoreCondensationTest, SchurComplementMatchesTheDenseReference) {
             1e-15);
   EXPECT_GT(reference.gradient.norm(), 1e-6);  // away from the optimum
 
+  // The factorized model grown in two steps (covariance columns and the block-inverse
+  // update) gives the same marginal as the elimination and the dense reference.
+  CondensedCore factorized;
+  ASSERT_TRUE(factorized.Build(problem, keys, edges, {&prior}).ok());
+  ASSERT_TRUE(factorized.Factorize().ok());
+  ASSERT_TRUE(factorized.factorized());
+  ASSERT_TRUE(factorized.Keep({keep[0]}).ok());
+  ASSERT_TRUE(factorized.Keep({keep[0], keep[1], keep[2], keys.front()}).ok());  // kept/constant skipped
+  const LinearizedMarginal& grown = factorized.kept();
+  EXPECT_EQ(grown.keys, reference.keys);
+  EXPECT_LT(RelativeDifference(grown.information, reference.information), 1e-9);
+  EXPECT_LT(RelativeDifference(grown.gradient, reference.gradient), 1e-9);
+  EXPECT_LT(RelativeDifference(grown.linearization_point, reference.linearization_point),
+            1e-15);
+}
+
+// Relinearizing a factorized core (conditional mean by one solve with the whole
+// model's factor) moves the eliminated variables where the elimination's
+// relinearization moves them, and leaves the same marginal on the same T.
+TEST_P(CoreCondensationTest, FactorizedRelinearizationMatchesTheElimination) {
+  const bool se3 = GetParam();
+  PoseGraph graph;
+  if (se3) {
+    Grid3dOptions options;
+    options.poses = 30;
+    options.grid_size = 3;
+    graph = GenerateGrid3d(options);
+  } else {
+    ManhattanOptions options;
+    options.poses = 40;
+    options.grid_size = 4;
+    graph = GenerateManhattan(options);
+  }
+  GraphProblem a, b;
+  std::vector<Key> keys;
+  std::vector<FactorId> edges_a, edges_b;
+  for (const auto& [key, vertex] : graph.vertices) {
+    a.AddVariable(key, vertex.type, vertex.value);
+    b.AddVariable(key, vertex.type, vertex.value);
+    keys.push_back(key);
+  }
+  a.SetConstant(keys.front(), true);
+  b.SetConstant(keys.front(), true);
+  for (const Edge& edge : graph.edges) {
+    edges_a.push_back(a.AddEdge(edge));
+    edges_b.push_back(b.AddEdge(edge));
+  }
+  const std::vector<Key> keep = {keys[7], keys.back()};
+  CondensedCore eliminated, factorized;
+  ASSERT_TRUE(eliminated.Build(a, keys, edges_a, {}).ok());
+  LinearizedMarginal marginal;
+  ASSERT_TRUE(eliminated.Marginal(keep, &marginal).ok());
+  ASSERT_TRUE(factorized.Build(b, keys, edges_b, {}).ok());
+  ASSERT_TRUE(factorized.Factorize().ok());
+  ASSERT_TRUE(factorized.Keep(keep).ok());
+  // Move the kept variables a little, as a solve would.
+  for (GraphProblem* problem : {&a, &b}) {
+    for (const Key key : keep) {
+      const VariableType type = problem->Type(key);
+      Eigen::VectorXd step = Eigen::VectorXd::Constant(TangentSize(type), 0.01);
+      Eigen::VectorXd value(AmbientSize(type));
+      ManifoldPlus(type, problem->Value(key).data(), step.data(), value.data());
+      problem->SetValue(key, value);
+    }
+  }
+  ASSERT_TRUE(eliminated.Relinearize(&a).ok());
+  ASSERT_TRUE(factorized.Relinearize(&b).ok());
+  for (const Key key : keys) {
+    EXPECT_LT((a.Value(key) - b.Value(key)).norm(), 1e-9) << "variable " << key;
+  }
+  ASSERT_TRUE(eliminated.Marginal(keep, &marginal).ok());
+  EXPECT_EQ(factorized.kept().keys, marginal.keys);
+  EXPECT_LT(RelativeDifference(factorized.kept().information, marginal.information), 1e-9);
+  EXPECT_LT(RelativeDifference(factorized.kept().gradient, marginal.gradient), 1e-8);
 }
 
 INSTANTIATE_TEST_SUITE_P(BothManifolds, CoreCondensationTest, ::testing::Bool());

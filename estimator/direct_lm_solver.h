@@ -1,0 +1,78 @@
+#ifndef CSSLAM_ESTIMATOR_DIRECT_LM_SOLVER_H_
+#define CSSLAM_ESTIMATOR_DIRECT_LM_SOLVER_H_
+
+#include <memory>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/SparseCore>
+
+#include "datasets/status.h"
+#include "estimator/graph_problem.h"
+#include "estimator/linearized_marginal.h"
+
+namespace csslam {
+
+struct DirectLmOptions {
+  int max_iterations = 10;  ///< linear solves, successful or not (Ceres' count)
+  // Early exit: an accepted step that changes the cost by less than this fraction of
+  // it, or moves the variables by less than this fraction of their norm, ends the
+  // solve (Ceres' function and parameter tolerances). Why not Ceres' 1e-12: the
+  // device's iterations are its real-time cost, and a step of 1e-9 of the values
+  // (micrometres on a map of kilometres) changes no answer, and the device's problems
+  // have nearly flat directions along which LM otherwise creeps for all its iterations.
+  double function_tolerance = 1e-8;
+  double parameter_tolerance = 1e-8;
+  double initial_trust_region_radius = 1e4;  ///< Ceres' default
+  // After an accepted step no larger than this (max-norm, tangent units: rad, m) the
+  // next step is solved with the factor of the previous point's system and this
+  // point's gradient (a chord step); larger steps, and rejected chord steps, factor
+  // again. Why: the factorization is most of an iteration (the dense prior block),
+  // and near the optimum the Hessian barely moves, so the chord steps converge about
+  // as fast to the same point (the gradient is always the current one). 0: factor
+  // every iteration, as Ceres does.
+  double reuse_factorization_below = 0.0;
+};
+
+struct DirectLmSummary {
+  int iterations = 0;             ///< linear solves
+  int successful_iterations = 0;
+  int factorizations = 0;
+  double initial_cost = 0.0;      ///< ½Σ‖r‖² + the prior's ½δᵀΛδ + gᵀδ
+  double final_cost = 0.0;
+  bool converged = false;         ///< ended on a tolerance, not the iteration budget
+};
+
+// Levenberg-Marquardt (Ceres' trust-region strategy: damping diag(H)/radius, radius
+// grown on good steps, shrunk on rejected ones) over some factors of a GraphProblem
+// plus one quadratic prior ½δᵀΛδ + gᵀδ (δ = x ⊟ x̄ per block, a LinearizedMarginal),
+// assembled straight into one sparse upper-triangular system and factored by CHOLMOD.
+// Why not a Ceres problem with the prior as a square-root residual: the device's
+// condensed prior is a dense block over up to a few hundred tangent dimensions, and
+// Ceres re-forms its JᵀJ (n³) in every iteration although Λ is constant; here it is
+// added to the system as it is (n²), and the symbolic analysis is done once per solve.
+// The prior's Jacobian is that of the Minus map (identity for SE(2) and points), as
+// in LinearPriorCost, so the model is the one Ceres would solve.
+class DirectLmSolver {
+ public:
+  DirectLmSolver();
+  ~DirectLmSolver();
+  DirectLmSolver(const DirectLmSolver&) = delete;
+  DirectLmSolver& operator=(const DirectLmSolver&) = delete;
+
+  // Minimizes over the non-constant `variables` of `problem` (written back) the cost of
+  // `factors` (each touching only `variables`) plus `prior` (may be null or empty; its
+  // keys among `variables`). Fails only on a factor that cannot be evaluated at the
+  // starting values; a system that is not positive definite counts as a rejected step.
+  Status Solve(GraphProblem* problem, const std::vector<FactorId>& factors,
+               const std::vector<Key>& variables, const LinearizedMarginal* prior,
+               const DirectLmOptions& options, DirectLmSummary* summary);
+
+ private:
+  struct Workspace;
+  std::unique_ptr<Workspace> workspace_;  // CHOLMOD's common, kept across solves
+};
+
+}  // namespace csslam
+
+#endif  // CSSLAM_ESTIMATOR_DIRECT_LM_SOLVER_H_

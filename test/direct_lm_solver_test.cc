@@ -1,0 +1,128 @@
+// DirectLmSolver (the device's live solve) against an independent solver: Ceres on
+// the same factors with the quadratic prior as its square-root residual
+// (MakeMarginalCost), both run to convergence from the same noisy start, in SE(2) and
+// SE(3), with a constant variable inside the prior.
+
+#include "estimator/direct_lm_solver.h"
+
+#include <random>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "datasets/pose_graph.h"
+#include "datasets/synthetic.h"
+#include "estimator/graph_problem.h"
+#include "estimator/linearized_marginal.h"
+#include "estimator/marginalization.h"
+#include "factors/pose_manifolds.h"
+
+namespace csslam {
+namespace {
+
+PoseGraph MakeGraph(bool se3) {
+  if (se3) {
+    Grid3dOptions options;
+    options.poses = 40;
+    options.grid_size = 3;
+    options.loop_closure_probability = 0.8;
+    return GenerateGrid3d(options);
+  }
+  ManhattanOptions options;
+  options.poses = 60;
+  options.grid_size = 4;
+  options.loop_closure_probability = 0.7;
+  return GenerateManhattan(options);
+}
+
+// The graph's noisy guesses, the first pose constant; returns the edge factors.
+std::vector<FactorId> Fill(const PoseGraph& graph, GraphProblem* problem) {
+  for (const auto& [key, vertex] : graph.vertices) {
+    problem->AddVariable(key, vertex.type, vertex.value);
+  }
+  problem->SetConstant(graph.vertices.begin()->first, true);
+  std::vector<FactorId> edges;
+  for (const Edge& edge : graph.edges) edges.push_back(problem->AddEdge(edge));
+  return edges;
+}
+
+double LargestDifference(const GraphProblem& a, const GraphProblem& b) {
+  double largest = 0.0;
+  for (const Key key : a.Keys()) {
+    const VariableType type = a.Type(key);
+    Eigen::VectorXd delta(TangentSize(type));
+    MinusWithJacobian(type, a.Value(key).data(), b.Value(key).data(), delta.data(), nullptr);
+    largest = std::max(largest, delta.lpNorm<Eigen::Infinity>());
+  }
+  return largest;
+}
+
+class DirectLmSolverTest : public ::testing::TestWithParam<bool> {};
+
+TEST_P(DirectLmSolverTest, MatchesCeresWithTheSquareRootPrior) {
+  const bool se3 = GetParam();
+  const PoseGraph graph = MakeGraph(se3);
+  GraphProblem direct, reference;
+  const std::vector<FactorId> edges = Fill(graph, &direct);
+  Fill(graph, &reference);
+  const std::vector<Key> keys = direct.Keys();
+
+  // A positive-definite prior on the constant first pose and three others, centred
+  // away from their current values (a real pull: the optimum moves).
+  LinearizedMarginal prior;
+  for (const Key key : {keys[0], keys[4], keys[9], keys[30]}) {
+    prior.keys.push_back(key);
+    prior.types.push_back(direct.Type(key));
+  }
+  std::mt19937 random(3);
+  std::normal_distribution<double> normal;
+  int ambient = 0;
+  for (const Key key : prior.keys) ambient += AmbientSize(direct.Type(key));
+  prior.linearization_point.resize(ambient);
+  ambient = 0;
+  for (const Key key : prior.keys) {
+    const VariableType type = direct.Type(key);
+    Eigen::VectorXd nudge(TangentSize(type));
+    for (int i = 0; i < nudge.size(); ++i) nudge[i] = 0.05 * normal(random);
+    ManifoldPlus(type, direct.Value(key).data(), nudge.data(),
+                 prior.linearization_point.data() + ambient);
+    ambient += AmbientSize(type);
+  }
+  const int n = static_cast<int>(prior.keys.size()) * TangentSize(direct.Type(keys[4]));
+  Eigen::MatrixXd a(n, n);
+  for (int i = 0; i < a.size(); ++i) a.data()[i] = normal(random);
+  prior.information = 10.0 * (a.transpose() * a + Eigen::MatrixXd::Identity(n, n));
+  prior.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
+  reference.AddFactor(MakeMarginalCost(prior, 1e-14), prior.keys);
+
+  ceres::Solver::Summary ceres_summary;
+  reference.Solve(SparseSolverOptions(200, 1e-16, 1e-16, 1e-16), &ceres_summary);
+  ASSERT_TRUE(ceres_summary.IsSolutionUsable());
+
+  DirectLmSolver solver;
+  DirectLmOptions options;
+  options.max_iterations = 100;
+  options.function_tolerance = 1e-15;
+  options.parameter_tolerance = 1e-13;
+  DirectLmSummary summary;
+  ASSERT_TRUE(solver.Solve(&direct, edges, keys, &prior, options, &summary).ok());
+  EXPECT_TRUE(summary.converged);
+  EXPECT_LT(summary.final_cost, summary.initial_cost);
+  EXPECT_LT(LargestDifference(direct, reference), 1e-7);
+  // The same optimum, hence the same cost up to the square root's constant ½‖r₀‖².
+  GraphProblem start;
+  Fill(graph, &start);
+  EXPECT_GT(LargestDifference(start, reference), 1e-3);  // the solve moved things
+
+  // A second solve from the optimum ends at once, on the parameter tolerance.
+  DirectLmSummary again;
+  ASSERT_TRUE(solver.Solve(&direct, edges, keys, &prior, options, &again).ok());
+  EXPECT_TRUE(again.converged);
+  EXPECT_LE(again.iterations, 3);
+  EXPECT_LT(LargestDifference(direct, reference), 1e-7);
+}
+
+INSTANTIATE_TEST_SUITE_P(BothManifolds, DirectLmSolverTest, ::testing::Bool());
+
+}  // namespace
+}  // namespace csslam
