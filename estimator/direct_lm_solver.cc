@@ -84,6 +84,7 @@ class System {
     std::vector<const double*> parameters;
     std::vector<int> variables;  // free variable index per parameter block, -1 fixed
     std::vector<RowMatrix> ambient;  // Jacobians
+    std::vector<RowMatrix> tangent;  // ... in tangent coordinates
     std::vector<double*> jacobians;
     Eigen::VectorXd residual;
     // Per pair (a, b) of free parameter blocks with offset(a) <= offset(b): the value
@@ -164,6 +165,7 @@ Status System::Setup(const std::vector<FactorId>& factors, const std::vector<Key
       factor.ambient.emplace_back(m, AmbientSize(problem_->Type(key)));
     }
     for (RowMatrix& jacobian : factor.ambient) factor.jacobians.push_back(jacobian.data());
+    factor.tangent.resize(keys.size());
     for (size_t a = 0; a < keys.size(); ++a) {
       for (size_t b = 0; b < keys.size(); ++b) {
         const int va = factor.variables[a], vb = factor.variables[b];
@@ -216,9 +218,8 @@ bool System::Evaluate(bool linearize, double* cost) {
     }
   }
   double* values = hessian_.valuePtr();
-  RowMatrix tangent[8];
   for (Factor& factor : factors_) {
-    CHECK_LE(factor.parameters.size(), 8u) << "factor with more than 8 parameter blocks";
+    std::vector<RowMatrix>& tangent = factor.tangent;
     if (!factor.cost->Evaluate(factor.parameters.data(), factor.residual.data(),
                                linearize ? factor.jacobians.data() : nullptr) ||
         !factor.residual.allFinite()) {

@@ -1,7 +1,7 @@
 // DirectLmSolver (the device's live solve) against an independent solver: Ceres on
 // the same factors with the quadratic prior as its square-root residual
 // (MakeMarginalCost), both run to convergence from the same noisy start, in SE(2) and
-// SE(3), with a constant variable inside the prior.
+// SE(3), with a constant variable inside the prior and a factor over twelve poses.
 
 #include "estimator/direct_lm_solver.h"
 
@@ -95,6 +95,31 @@ TEST_P(DirectLmSolverTest, MatchesCeresWithTheSquareRootPrior) {
   prior.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
   reference.AddFactor(MakeMarginalCost(prior, 1e-14), prior.keys);
 
+  // A factor over more parameter blocks than any edge (an early loop-closure prior):
+  // a weak quadratic pull of twelve poses towards their starting values.
+  LinearizedMarginal wide;
+  for (int i = 10; i < 22; ++i) {
+    wide.keys.push_back(keys[i]);
+    wide.types.push_back(direct.Type(keys[i]));
+  }
+  int wide_ambient = 0;
+  for (const Key key : wide.keys) wide_ambient += AmbientSize(direct.Type(key));
+  wide.linearization_point.resize(wide_ambient);
+  wide_ambient = 0;
+  for (const Key key : wide.keys) {
+    const Eigen::VectorXd& value = direct.Value(key);
+    wide.linearization_point.segment(wide_ambient, value.size()) = value;
+    wide_ambient += static_cast<int>(value.size());
+  }
+  const int wn = 12 * TangentSize(direct.Type(keys[10]));
+  wide.information = 0.5 * Eigen::MatrixXd::Identity(wn, wn);
+  wide.information.diagonal(1).setConstant(0.1);
+  wide.information.diagonal(-1).setConstant(0.1);
+  wide.gradient = Eigen::VectorXd::Zero(wn);
+  std::vector<FactorId> factors = edges;
+  factors.push_back(direct.AddFactor(MakeMarginalCost(wide, 1e-14), wide.keys));
+  reference.AddFactor(MakeMarginalCost(wide, 1e-14), wide.keys);
+
   ceres::Solver::Summary ceres_summary;
   reference.Solve(SparseSolverOptions(200, 1e-16, 1e-16, 1e-16), &ceres_summary);
   ASSERT_TRUE(ceres_summary.IsSolutionUsable());
@@ -104,8 +129,9 @@ TEST_P(DirectLmSolverTest, MatchesCeresWithTheSquareRootPrior) {
   options.max_iterations = 100;
   options.function_tolerance = 1e-15;
   options.parameter_tolerance = 1e-13;
+  options.initial_trust_region_radius = 1e10;  // the device's setting
   DirectLmSummary summary;
-  ASSERT_TRUE(solver.Solve(&direct, edges, keys, &prior, options, &summary).ok());
+  ASSERT_TRUE(solver.Solve(&direct, factors, keys, &prior, options, &summary).ok());
   EXPECT_TRUE(summary.converged);
   EXPECT_LT(summary.final_cost, summary.initial_cost);
   EXPECT_LT(LargestDifference(direct, reference), 1e-7);
@@ -114,11 +140,27 @@ TEST_P(DirectLmSolverTest, MatchesCeresWithTheSquareRootPrior) {
   Fill(graph, &start);
   EXPECT_GT(LargestDifference(start, reference), 1e-3);  // the solve moved things
 
-  // A second solve from the optimum ends at once, on the parameter tolerance.
+  // Chord steps (one factorization reused while the steps are small) reach the same
+  // optimum: the gradient is always the current point's.
+  GraphProblem chord;
+  std::vector<FactorId> chord_factors = Fill(graph, &chord);
+  chord_factors.push_back(chord.AddFactor(MakeMarginalCost(wide, 1e-14), wide.keys));
+  DirectLmOptions chord_options = options;
+  chord_options.reuse_factorization_below = 0.1;
+  DirectLmSummary chord_summary;
+  ASSERT_TRUE(
+      solver.Solve(&chord, chord_factors, keys, &prior, chord_options, &chord_summary).ok());
+  EXPECT_LT(LargestDifference(chord, reference), 1e-7);
+  EXPECT_LT(chord_summary.factorizations, chord_summary.iterations);
+
+  // A second solve from the optimum with the default tolerances (the device's) ends at
+  // once.
+  DirectLmOptions defaults;
+  defaults.initial_trust_region_radius = 1e10;
   DirectLmSummary again;
-  ASSERT_TRUE(solver.Solve(&direct, edges, keys, &prior, options, &again).ok());
+  ASSERT_TRUE(solver.Solve(&direct, factors, keys, &prior, defaults, &again).ok());
   EXPECT_TRUE(again.converged);
-  EXPECT_LE(again.iterations, 3);
+  EXPECT_LE(again.iterations, 2);
   EXPECT_LT(LargestDifference(direct, reference), 1e-7);
 }
 
