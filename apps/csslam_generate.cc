@@ -26,6 +26,9 @@ DEFINE_string(observation, "point",
               "EDGE_SE3_XYZ_PIXEL, 1 px noise)");
 DEFINE_int32(observations_per_keyframe, 50,
              "vio: at most this many landmark observations per keyframe, at least 1");
+DEFINE_int32(grid_size, 0,
+             "manhattan and grid3d: cells per side of the world (0: the generator's "
+             "default); a larger world at the same density needs side ~ sqrt(poses)");
 DEFINE_uint64(seed, 1, "random seed; the same seed gives the same file");
 DEFINE_string(output, "", "g2o file to write (noisy graph, odometry-composed vertices)");
 DEFINE_string(ground_truth_output, "",
@@ -60,6 +63,10 @@ int main(int argc, char** argv) {
 
   if (argc > 1) return UsageError(std::string("unexpected argument '") + argv[1] + "'");
   if (FLAGS_output.empty()) return UsageError("--output is required");
+  if (FLAGS_grid_size != 0 && FLAGS_grid_size < 2) {
+    return UsageError("--grid_size must be at least 2 (or 0), got " +
+                      std::to_string(FLAGS_grid_size));
+  }
   if (FLAGS_poses < 2) {
     return UsageError("--poses must be at least 2, got " + std::to_string(FLAGS_poses));
   }
@@ -69,11 +76,13 @@ int main(int argc, char** argv) {
     csslam::ManhattanOptions options;
     options.poses = FLAGS_poses;
     options.seed = FLAGS_seed;
+    if (FLAGS_grid_size != 0) options.grid_size = FLAGS_grid_size;
     graph = csslam::GenerateManhattan(options, &truth);
   } else if (FLAGS_kind == "grid3d") {
     csslam::Grid3dOptions options;
     options.poses = FLAGS_poses;
     options.seed = FLAGS_seed;
+    if (FLAGS_grid_size != 0) options.grid_size = FLAGS_grid_size;
     graph = csslam::GenerateGrid3d(options, &truth);
   } else if (FLAGS_kind == "vio") {
     csslam::VioOptions options;
