@@ -124,9 +124,12 @@ void DeviceSolver::Solve(GraphProblem* problem, const ceres::Solver::Options& op
     return;
   }
   SolveLive(problem, live, variables, options, summary);
-  if (options_.defer_relinearization) return;
+  const double threshold = options_.defer_relinearization
+                               ? options_.inline_relinearize_rotation_rad
+                               : options_.relinearize_rotation_rad;
+  if (threshold <= 0.0) return;
   bool relinearized = false;
-  if (!RelinearizeIfNeeded(problem, &relinearized)) {
+  if (!RelinearizeIfNeeded(problem, threshold, &relinearized)) {
     problem->Solve(options, summary);
     return;
   }
@@ -135,14 +138,16 @@ void DeviceSolver::Solve(GraphProblem* problem, const ceres::Solver::Options& op
 
 bool DeviceSolver::Maintain(GraphProblem* problem) {
   bool relinearized = false;
-  if (options_.defer_relinearization) RelinearizeIfNeeded(problem, &relinearized);
+  if (options_.defer_relinearization) {
+    RelinearizeIfNeeded(problem, options_.relinearize_rotation_rad, &relinearized);
+  }
   return relinearized;
 }
 
-bool DeviceSolver::RelinearizeIfNeeded(GraphProblem* problem, bool* relinearized) {
+bool DeviceSolver::RelinearizeIfNeeded(GraphProblem* problem, double threshold,
+                                       bool* relinearized) {
   *relinearized = false;
-  if (core_.empty() || options_.relinearize_rotation_rad <= 0.0 ||
-      KeptRotation(*problem) <= options_.relinearize_rotation_rad) {
+  if (core_.empty() || threshold <= 0.0 || KeptRotation(*problem) <= threshold) {
     return true;
   }
   ++relinearizations_;

@@ -51,8 +51,15 @@ struct DeviceSolverOptions {
   // grows by covariance columns; else one elimination per growth (the first version).
   bool factorize_core = true;
   // Relinearizations run in Maintain, after the step's answer, instead of inside
-  // Solve with a second solve of the step (the first version).
+  // Solve with a second solve of the step (the first version) ...
   bool defer_relinearization = true;
+  // ... unless a kept variable rotated more than this within the step's solve (a loop
+  // closure moved the window): then the step is relinearized and solved again before
+  // its answer, as the first version does at any rotation. Why: deferring every
+  // relinearization cost accuracy (M3500 temporal 0.2934 m against 0.2815 m), all of it
+  // on the few steps whose own solve moved the core (inline at 0.01 rad: 0.2823 m; at
+  // 0.006: 0.2820; 0.02: 0.2841; 0.04: 0.2876); <= 0: never inline.
+  double inline_relinearize_rotation_rad = 0.01;
 };
 
 class DeviceSolver {
@@ -101,7 +108,7 @@ class DeviceSolver {
   bool Condense(const std::set<Key>& kept);
   // Relinearizes the core if a kept variable rotated too far; false on failure (the
   // core is then cleared).
-  bool RelinearizeIfNeeded(GraphProblem* problem, bool* relinearized);
+  bool RelinearizeIfNeeded(GraphProblem* problem, double threshold, bool* relinearized);
   const ceres::Manifold* ManifoldOf(VariableType type);
 
   // The largest rotation (rad) of a kept core variable away from the core's point.
