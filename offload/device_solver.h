@@ -25,11 +25,14 @@ namespace csslam {
 // edges of newer steps, loop-closure packages, local priors). Each step solves only
 // the live factors' variables plus the core variables they touch (T), with the core
 // condensed onto T as one small dense prior; T grows as newer factors reach further
-// into the core, and the condensed prior is recomputed then. The core variables
+// into the core, and the condensed prior is updated then (from one factorization of
+// the core per linearization). The live part is solved by DirectLmSolver with that
+// prior added to its system as it is. The core variables
 // outside T keep the server's values (their conditional mean given T moves with T,
 // but nothing reads it before the next summary replaces them). Without a core
 // (fixed-lag, baseline, before the first summary, or after a core variable was
 // removed by the local marginalization), the whole window is solved as before.
+// bench/RESULTS.md, "Performance (ISSUE 6)", has the measurements behind the options.
 struct DeviceSolverOptions {
   double prior_rank_threshold = 1e-10;  ///< DeviceOptions::prior_rank_threshold
   // When a kept core variable has rotated this far from the core's linearization
