@@ -53,7 +53,15 @@ Status Session::Accept(StepMessage step) {
   }
   ++next_expected_;
   ++stats_.steps_received;
-  if (early_loop_closure_) package_queue_.push_back(step);
+  if (early_loop_closure_) {
+    // A front end this far behind builds packages their summaries have long covered:
+    // the oldest go first, so the queue stays bounded.
+    if (static_cast<int>(package_queue_.size()) >= options_.max_inbound_steps) {
+      package_queue_.pop_front();
+      ++stats_.suppressed_packages;
+    }
+    package_queue_.push_back(step);
+  }
   inbound_.push_back(std::move(step));
   // One Ack stands for all before it: replace a queued one rather than pile them up.
   if (!outbound_.empty() && outbound_.back().second.has_ack()) outbound_.pop_back();

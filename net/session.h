@@ -47,7 +47,7 @@ struct SessionStats {
   int outbound_dropped = 0;
   int caught_up_steps = 0;        ///< fed in catch-up chunks
   int suppressed_summaries = 0;   ///< computed while catching up, not sent
-  int suppressed_packages = 0;
+  int suppressed_packages = 0;  ///< of a replay, or dropped by a front end far behind
   int covered_packages_skipped = 0;  ///< not built: a finished cycle covered the step
   double cycle_time_total_s = 0.0;
   double cycle_time_max_s = 0.0;
