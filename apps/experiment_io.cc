@@ -117,6 +117,12 @@ void WriteRunJson(const std::string& config, const RunMetrics& m, JsonWriter* js
   json->Key("device_solve_time_s").BeginObject()
       .Field("mean", m.device_solve_time_s.mean).Field("p99", m.device_solve_time_s.p99)
       .EndObject();
+  json->Key("summary_apply_time_s").BeginObject()
+      .Field("mean", m.summary_apply_time_s.mean).Field("p99", m.summary_apply_time_s.p99)
+      .EndObject();
+  json->Key("device_maintenance_time_s").BeginObject()
+      .Field("mean", m.device_maintenance_time_s.mean)
+      .Field("p99", m.device_maintenance_time_s.p99).EndObject();
   json->Key("device_variables").BeginObject()
       .Field("mean", m.device_variables.mean).Field("max", m.device_variables.max)
       .EndObject();

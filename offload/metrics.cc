@@ -30,7 +30,7 @@ RunMetrics ComputeMetrics(const SimulationResult& result, const std::vector<Step
                           const PseudoGroundTruth& ground_truth) {
   RunMetrics m;
   const VariableType type = ground_truth.type;
-  std::vector<double> translation, rotation, all_new, solve, variables;
+  std::vector<double> translation, rotation, all_new, solve, apply, maintenance, variables;
   for (const StepRecord& record : result.steps) {
     const Step& step = steps[record.answer.step];
     const auto& truth = ground_truth.new_pose_values[record.answer.step];
@@ -56,6 +56,9 @@ RunMetrics ComputeMetrics(const SimulationResult& result, const std::vector<Step
       ++m.steps_answered;
     }
     solve.push_back(record.answer.solve_time_s);
+    // Only steps where a summary arrived: the rest apply nothing.
+    if (record.summaries_applied_before > 0) apply.push_back(record.answer.summary_apply_time_s);
+    maintenance.push_back(record.answer.maintenance_time_s);
     variables.push_back(record.answer.variables);
   }
   m.translation_error_m = Statistic::Of(translation);
@@ -74,6 +77,8 @@ RunMetrics ComputeMetrics(const SimulationResult& result, const std::vector<Step
                               : static_cast<double>(m.message_floats_total) /
                                     result.summary_floats.size();
   m.device_solve_time_s = Statistic::Of(solve);
+  m.summary_apply_time_s = Statistic::Of(apply);
+  m.device_maintenance_time_s = Statistic::Of(maintenance);
   m.device_variables = Statistic::Of(variables);
   m.summaries_sent = result.summaries_sent;
   m.packages_sent = result.packages_sent;

@@ -42,6 +42,8 @@ struct RunMetrics {
   std::int64_t message_floats_total = 0;
   std::int64_t message_floats_max = 0;     ///< the largest summary (a full window)
   Statistic device_solve_time_s;
+  Statistic summary_apply_time_s;       ///< over the steps at which summaries were applied
+  Statistic device_maintenance_time_s;  ///< after-answer work, per step
   Statistic device_variables;
   int summaries_sent = 0;
   int packages_sent = 0;

@@ -32,7 +32,10 @@ r = d["runs"][0]
 for k, sub in [("translation_error_m", ["mean", "rmse", "max"]),
                ("rotation_error_rad", ["mean", "rmse", "max"]),
                ("server_time_s", ["mean", "max"]), ("message_floats", ["mean", "total"]),
-               ("device_solve_time_s", ["mean", "p99"]), ("device_variables", ["mean", "max"])]:
+               ("device_solve_time_s", ["mean", "p99"]), ("device_variables", ["mean", "max"]),
+               ("summary_apply_time_s", ["mean", "p99"]),
+               ("device_maintenance_time_s", ["mean", "p99"]),
+               ("loop_closure_package_time_s", ["mean", "max"])]:
     for s in sub:
         assert s in r[k], "run lacks %s.%s" % (k, s)
 for k in ["config", "summaries_applied", "summaries_rejected", "steps_answered"]:
