@@ -78,8 +78,29 @@ struct CondensedCore::Elimination {
 };
 
 struct CondensedCore::Covariance {
-  CholmodSolve cholmod;  // H
+  CholmodSolve cholmod;  // H (sparse model)
+  // Dense model: the LLT of H permuted to [E, trailing] (position: core tangent index
+  // -> permuted index), so that the Schur complement onto `trailing` is L_TT L_TTᵀ.
+  bool dense = false;
+  Eigen::LLT<Eigen::MatrixXd> llt;
+  std::vector<int> position;
+  std::vector<Key> trailing;
   Eigen::VectorXd mean;  // μ = −H⁻¹b
+  // H⁻¹ rhs.
+  Eigen::MatrixXd Solve(Eigen::MatrixXd& rhs) {
+    if (!dense) return cholmod.Solve(rhs);
+    Eigen::MatrixXd permuted(rhs.rows(), rhs.cols());
+    for (int i = 0; i < rhs.rows(); ++i) permuted.row(position[i]) = rhs.row(i);
+    llt.solveInPlace(permuted);
+    Eigen::MatrixXd out(rhs.rows(), rhs.cols());
+    for (int i = 0; i < rhs.rows(); ++i) out.row(i) = permuted.row(position[i]);
+    return out;
+  }
+  std::int64_t Bytes() const {
+    if (!dense) return cholmod.Bytes();
+    return static_cast<std::int64_t>(llt.matrixLLT().size()) * sizeof(double) +
+           static_cast<std::int64_t>(position.size()) * sizeof(int);
+  }
 };
 
 CondensedCore::CondensedCore() = default;
@@ -98,12 +119,22 @@ void CondensedCore::Clear() {
   offset_.clear();
   point_.clear();
   hessian_ = Eigen::SparseMatrix<double>();
+  prior_hessian_ = Eigen::SparseMatrix<double>();
+  dense_hessian_ = Eigen::MatrixXd();
+  dense_ = false;
   gradient_ = Eigen::VectorXd();
 }
 
 Status CondensedCore::Build(const GraphProblem& problem, const std::vector<Key>& variables,
                             const std::vector<FactorId>& factors,
                             const std::vector<const LinearizedMarginal*>& priors) {
+  return BuildModel(problem, variables, factors, priors, Eigen::SparseMatrix<double>());
+}
+
+Status CondensedCore::BuildModel(const GraphProblem& problem, const std::vector<Key>& variables,
+                                 const std::vector<FactorId>& factors,
+                                 const std::vector<const LinearizedMarginal*>& priors,
+                                 Eigen::SparseMatrix<double> prior_hessian) {
   std::vector<LinearizedMarginal> copies;
   for (const LinearizedMarginal* prior : priors) copies.push_back(*prior);
   Clear();
@@ -123,11 +154,39 @@ Status CondensedCore::Build(const GraphProblem& problem, const std::vector<Key>&
     dimension += TangentSize(problem.Type(key));
   }
   gradient_ = Eigen::VectorXd::Zero(dimension);
-  std::vector<Eigen::Triplet<double>> triplets;
+  // Dense storage when the priors alone fill nearly all of H (a summary's prior dense
+  // on a boundary that spans the core): CHOLMOD's simplicial factorization of a dense
+  // matrix runs at a fraction of Eigen's blocked LLT. Not at a quarter: on M3500 the
+  // prior covers half of the core's 900 dimensions, and the dense LLT of all 900
+  // (38-52 ms) lost to CHOLMOD's factorization of the dense half.
+  {
+    std::int64_t prior_entries = 0;
+    for (const LinearizedMarginal& prior : priors_) {
+      std::int64_t free = 0;
+      for (size_t i = 0; i < prior.keys.size(); ++i) {
+        if (offset_.count(prior.keys[i]) > 0) free += TangentSize(prior.types[i]);
+      }
+      prior_entries += free * free;
+    }
+    const std::int64_t n = dimension;
+    dense_ = n > 0 && n <= kMaxDenseDimension && 5 * prior_entries >= 4 * n * n;
+  }
+  if (dense_) dense_hessian_ = Eigen::MatrixXd::Zero(dimension, dimension);
+  // Sparse model: the priors' part of H apart (their curvature is kept by Relinearize,
+  // so it is assembled once per summary: the triplets of a dense prior block cost more
+  // than the rest of the relinearization).
+  const bool reuse_prior_hessian =
+      !dense_ && prior_hessian.rows() == dimension && prior_hessian.cols() == dimension;
+  std::vector<Eigen::Triplet<double>> triplets, prior_triplets;
+  std::vector<Eigen::Triplet<double>>* target = &triplets;
   auto add_block = [&](int row, int col, const Eigen::MatrixXd& block) {
+    if (dense_) {
+      dense_hessian_.block(row, col, block.rows(), block.cols()) += block;
+      return;
+    }
     for (int c = 0; c < block.cols(); ++c) {
       for (int r = 0; r < block.rows(); ++r) {
-        if (block(r, c) != 0.0) triplets.emplace_back(row + r, col + c, block(r, c));
+        if (block(r, c) != 0.0) target->emplace_back(row + r, col + c, block(r, c));
       }
     }
   };
@@ -155,6 +214,7 @@ Status CondensedCore::Build(const GraphProblem& problem, const std::vector<Key>&
       for (const auto& [col, jb] : blocks) add_block(row, col, ja.transpose() * jb);
     }
   }
+  target = &prior_triplets;
   for (const LinearizedMarginal& prior_value : priors_) {
     const LinearizedMarginal* prior = &prior_value;
     std::vector<int> block_offsets;  // tangent offset in the core per prior block; -1 fixed
@@ -173,7 +233,7 @@ Status CondensedCore::Build(const GraphProblem& problem, const std::vector<Key>&
         int c = 0;
         for (size_t j = 0; j < prior->keys.size(); ++j) {
           const int nj = TangentSize(prior->types[j]);
-          if (block_offsets[j] >= 0) {
+          if (block_offsets[j] >= 0 && !reuse_prior_hessian) {
             add_block(block_offsets[i], block_offsets[j],
                       prior->information.block(a, c, ni, nj));
           }
@@ -183,8 +243,17 @@ Status CondensedCore::Build(const GraphProblem& problem, const std::vector<Key>&
       a += ni;
     }
   }
-  hessian_.resize(dimension, dimension);
-  hessian_.setFromTriplets(triplets.begin(), triplets.end());
+  if (!dense_) {
+    if (reuse_prior_hessian) {
+      prior_hessian_ = std::move(prior_hessian);
+    } else {
+      prior_hessian_.resize(dimension, dimension);
+      prior_hessian_.setFromTriplets(prior_triplets.begin(), prior_triplets.end());
+    }
+    hessian_.resize(dimension, dimension);
+    hessian_.setFromTriplets(triplets.begin(), triplets.end());
+    hessian_ += prior_hessian_;
+  }
   return Status::Ok();
 }
 
@@ -192,6 +261,9 @@ Status CondensedCore::Marginal(const std::vector<Key>& keep,
                                LinearizedMarginal* marginal) {
   *marginal = LinearizedMarginal();
   elimination_.reset();
+  if (dense_ && hessian_.nonZeros() == 0 && dense_hessian_.size() > 0) {
+    hessian_ = dense_hessian_.sparseView();
+  }
   // New tangent index of every core coordinate: eliminated first, then kept.
   const int n = static_cast<int>(gradient_.size());
   std::vector<int> position(n, -1);
@@ -294,22 +366,52 @@ std::vector<int> CondensedCore::TangentIndices(const std::vector<Key>& keys) con
   return indices;
 }
 
-Status CondensedCore::Factorize() {
+Status CondensedCore::Factorize(const std::vector<Key>& last) {
   covariance_.reset();
   kept_ = LinearizedMarginal();
   kept_mean_.resize(0);
   if (gradient_.size() == 0) return Status::Error("core: no free variables");
-  Eigen::SparseMatrix<double> upper = hessian_.triangularView<Eigen::Upper>();
   auto covariance = std::make_unique<Covariance>();
-  if (!covariance->cholmod.Factor(upper)) {
-    return Status::Error("core: the model is not positive definite");
+  if (dense_) {
+    covariance->dense = true;
+    const int n = static_cast<int>(gradient_.size());
+    std::unordered_set<Key> trailing;
+    for (const Key key : last) {
+      if (all_.count(key) == 0 || offset_.count(key) == 0) continue;
+      if (trailing.insert(key).second) covariance->trailing.push_back(key);
+    }
+    std::vector<int>& position = covariance->position;
+    position.assign(n, -1);
+    int p = 0;
+    for (const Key key : keys_) {
+      if (trailing.count(key) > 0) continue;
+      for (int i = 0; i < TangentSize(all_.at(key)); ++i) position[offset_.at(key) + i] = p++;
+    }
+    for (const Key key : covariance->trailing) {
+      for (int i = 0; i < TangentSize(all_.at(key)); ++i) position[offset_.at(key) + i] = p++;
+    }
+    Eigen::MatrixXd permuted(n, n);
+    for (int c = 0; c < n; ++c) {
+      for (int r = 0; r < n; ++r) permuted(position[r], position[c]) = dense_hessian_(r, c);
+    }
+    covariance->llt.compute(permuted);
+    if (covariance->llt.info() != Eigen::Success) {
+      hessian_ = dense_hessian_.sparseView();  // for the elimination (Marginal)
+      return Status::Error("core: the model is not positive definite");
+    }
+  } else {
+    Eigen::SparseMatrix<double> upper = hessian_.triangularView<Eigen::Upper>();
+    if (!covariance->cholmod.Factor(upper)) {
+      return Status::Error("core: the model is not positive definite");
+    }
   }
   Eigen::MatrixXd rhs = -gradient_;
-  covariance->mean = covariance->cholmod.Solve(rhs);
+  covariance->mean = covariance->Solve(rhs);
   if (!covariance->mean.allFinite()) return Status::Error("core: the model's mean is not finite");
   covariance_ = std::move(covariance);
   // Keep and Relinearize need only the factor; Build makes the Hessian again.
   hessian_ = Eigen::SparseMatrix<double>();
+  dense_hessian_ = Eigen::MatrixXd();
   return Status::Ok();
 }
 
@@ -332,14 +434,27 @@ Status CondensedCore::Keep(const std::vector<Key>& keys) {
     if (status.ok()) kept_ = std::move(marginal);
     return status;
   }
-  // Σ_{:,J} = H⁻¹ E_J: the covariance columns of the added variables J.
   const std::vector<int> old_index = TangentIndices(kept_.keys);
   const std::vector<int> new_index = TangentIndices(added);
   const int nt = static_cast<int>(old_index.size());
   const int k = static_cast<int>(new_index.size());
+  if (nt == 0 && covariance_->dense && added == covariance_->trailing) {
+    // T is the factor's trailing block: Λ_T = L_TT L_TTᵀ (the Schur complement).
+    const Eigen::MatrixXd l = covariance_->llt.matrixLLT()
+                                  .bottomRightCorner(k, k)
+                                  .triangularView<Eigen::Lower>();
+    Eigen::MatrixXd information = l * l.transpose();
+    kept_.information = 0.5 * (information + information.transpose());
+    kept_mean_.resize(k);
+    for (int j = 0; j < k; ++j) kept_mean_[j] = covariance_->mean[new_index[j]];
+    kept_.gradient = -kept_.information * kept_mean_;
+    AppendKept(added);
+    return Status::Ok();
+  }
+  // Σ_{:,J} = H⁻¹ E_J: the covariance columns of the added variables J.
   Eigen::MatrixXd unit = Eigen::MatrixXd::Zero(gradient_.size(), k);
   for (int j = 0; j < k; ++j) unit(new_index[j], j) = 1.0;
-  const Eigen::MatrixXd columns = covariance_->cholmod.Solve(unit);
+  const Eigen::MatrixXd columns = covariance_->Solve(unit);
   Eigen::MatrixXd s(nt, k), sigma(k, k);
   for (int i = 0; i < nt; ++i) s.row(i) = columns.row(old_index[i]);
   for (int j = 0; j < k; ++j) sigma.row(j) = columns.row(new_index[j]);
@@ -365,6 +480,11 @@ Status CondensedCore::Keep(const std::vector<Key>& keys) {
   for (int j = 0; j < k; ++j) kept_mean_[nt + j] = covariance_->mean[new_index[j]];
   // The marginal's minimizer is μ_T: Λ'μ_T + g = 0.
   kept_.gradient = -kept_.information * kept_mean_;
+  AppendKept(added);
+  return Status::Ok();
+}
+
+void CondensedCore::AppendKept(const std::vector<Key>& added) {
   int ambient = static_cast<int>(kept_.linearization_point.size());
   for (const Key key : added) {
     kept_.keys.push_back(key);
@@ -374,7 +494,6 @@ Status CondensedCore::Keep(const std::vector<Key>& keys) {
     kept_.linearization_point.segment(ambient, value.size()) = value;
     ambient += static_cast<int>(value.size());
   }
-  return Status::Ok();
 }
 
 Status CondensedCore::Relinearize(GraphProblem* problem) {
@@ -396,7 +515,7 @@ Status CondensedCore::Relinearize(GraphProblem* problem) {
     const Eigen::VectorXd z = kept_.information * (dt - kept_mean_);
     Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(gradient_.size(), 1);
     for (size_t i = 0; i < index.size(); ++i) rhs(index[i], 0) = z[i];
-    const Eigen::VectorXd de = covariance_->mean + covariance_->cholmod.Solve(rhs);
+    const Eigen::VectorXd de = covariance_->mean + covariance_->Solve(rhs);
     std::unordered_set<Key> kept(kept_keys.begin(), kept_keys.end());
     for (const Key key : keys_) {
       if (kept.count(key) > 0) continue;
@@ -449,18 +568,22 @@ Status CondensedCore::Relinearize(GraphProblem* problem) {
   for (const LinearizedMarginal& prior : shifted) pointers.push_back(&prior);
   const std::vector<Key> variables = variables_;
   const std::vector<FactorId> factors = factors_;
-  Status status = Build(*problem, variables, factors, pointers);
+  Status status = BuildModel(*problem, variables, factors, pointers, std::move(prior_hessian_));
   if (!status.ok() || !factorized) return status;
-  status = Factorize();
+  status = Factorize(kept_keys);
   if (!status.ok()) return status;
-  return Keep(kept_keys);
+  status = Keep(kept_keys);
+  return status;
 }
 
 std::int64_t CondensedCore::Bytes() const {
   std::int64_t bytes = static_cast<std::int64_t>(hessian_.nonZeros()) *
                            static_cast<std::int64_t>(sizeof(double) + sizeof(int)) +
                        static_cast<std::int64_t>(hessian_.outerSize() + 1) * sizeof(int) +
-                       gradient_.size() * static_cast<std::int64_t>(sizeof(double));
+                       gradient_.size() * static_cast<std::int64_t>(sizeof(double)) +
+                       static_cast<std::int64_t>(dense_hessian_.size()) * sizeof(double) +
+                       static_cast<std::int64_t>(prior_hessian_.nonZeros()) *
+                           static_cast<std::int64_t>(sizeof(double) + sizeof(int));
   for (const auto& [key, value] : point_) bytes += value.size() * sizeof(double);
   for (const LinearizedMarginal& prior : priors_) {
     bytes += (prior.information.size() + prior.gradient.size() +
@@ -473,7 +596,7 @@ std::int64_t CondensedCore::Bytes() const {
              elimination_->cholmod.Bytes();
   }
   if (covariance_) {
-    bytes += covariance_->cholmod.Bytes() +
+    bytes += covariance_->Bytes() +
              covariance_->mean.size() * static_cast<std::int64_t>(sizeof(double));
   }
   bytes += (kept_.information.size() + kept_.gradient.size() +

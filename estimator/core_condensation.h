@@ -60,7 +60,10 @@ class CondensedCore {
   // almost every step, and each re-elimination (factor H_EE, solve for H_ET) costs
   // milliseconds on the device's real-time path. Fails (and Keep then eliminates)
   // when the model is not positive definite, e.g. a component no prior anchors.
-  Status Factorize();
+  // `last`: core variables ordered last in a dense model's factor, so that a first
+  // Keep of exactly these reads their marginal off the factor (L_TT L_TTᵀ) instead of
+  // solving for their covariance columns (the relinearization's T; the summary's T).
+  Status Factorize(const std::vector<Key>& last = {});
   bool factorized() const { return covariance_ != nullptr; }
   // Adds `keys` (core variables; constant and kept ones are skipped) to T and updates
   // kept() (its blocks in the order they were kept).
@@ -87,6 +90,16 @@ class CondensedCore {
   struct Covariance;   // Factorize's factorization of the whole model
   // The kept blocks' positions in the core's tangent vector.
   std::vector<int> TangentIndices(const std::vector<Key>& keys) const;
+  // Build with the priors' part of a sparse model's H given (when its size matches:
+  // the priors' curvature unchanged, as in Relinearize) instead of assembled again.
+  Status BuildModel(const GraphProblem& problem, const std::vector<Key>& variables,
+                    const std::vector<FactorId>& factors,
+                    const std::vector<const LinearizedMarginal*>& priors,
+                    Eigen::SparseMatrix<double> prior_hessian);
+  // Appends `added` to kept_'s keys, types and linearization point.
+  void AppendKept(const std::vector<Key>& added);
+  // Largest tangent dimension stored dense (the garage's boundary reaches ~1,500).
+  static constexpr int kMaxDenseDimension = 4000;
   std::vector<FactorId> factors_;
   std::vector<LinearizedMarginal> priors_;
   std::unique_ptr<Elimination> elimination_;
@@ -98,7 +111,10 @@ class CondensedCore {
   std::vector<Key> keys_;               // free variables, tangent order
   std::unordered_map<Key, int> offset_; // tangent offset of each free variable
   std::unordered_map<Key, Eigen::VectorXd> point_;  // x̄ of each free variable
-  Eigen::SparseMatrix<double> hessian_; // full symmetric
+  Eigen::SparseMatrix<double> hessian_; // full symmetric (sparse model)
+  Eigen::MatrixXd dense_hessian_;       // full symmetric (dense model: dense_)
+  Eigen::SparseMatrix<double> prior_hessian_;  // the priors' part (sparse model)
+  bool dense_ = false;
   Eigen::VectorXd gradient_;
 };
 

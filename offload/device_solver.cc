@@ -55,10 +55,8 @@ void DeviceSolver::SetCore(const GraphProblem& problem, const std::vector<Key>& 
   core_factors_.insert(edge_factors.begin(), edge_factors.end());
   core_factors_.insert(prior_factors.begin(), prior_factors.end());
   if (!options_.factorize_core) return;
-  // A model that is not positive definite is eliminated per growth instead.
-  if (!core_.Factorize().ok()) return;
   // T for the factors held now (the steps newer than the summary), so that the next
-  // solves only add what their own factors reach.
+  // solves only add what their own factors reach; ordered last in the factor.
   std::set<Key> kept;
   for (const FactorId id : problem.FactorIds()) {
     if (core_factors_.count(id) > 0) continue;
@@ -66,6 +64,8 @@ void DeviceSolver::SetCore(const GraphProblem& problem, const std::vector<Key>& 
       if (core_.Contains(key)) kept.insert(key);
     }
   }
+  // A model that is not positive definite is eliminated per growth instead.
+  if (!core_.Factorize(std::vector<Key>(kept.begin(), kept.end())).ok()) return;
   if (!kept.empty() && !Condense(kept)) ClearCore();
 }
 

@@ -9,6 +9,7 @@
 #include <random>
 #include <vector>
 
+#include <Eigen/Cholesky>
 #include <gtest/gtest.h>
 
 #include "datasets/pose_graph.h"
@@ -171,6 +172,240 @@ TEST_P(CoreCondensationTest, FactorizedRelinearizationMatchesTheElimination) {
   EXPECT_EQ(factorized.kept().keys, marginal.keys);
   EXPECT_LT(RelativeDifference(factorized.kept().information, marginal.information), 1e-9);
   EXPECT_LT(RelativeDifference(factorized.kept().gradient, marginal.gradient), 1e-8);
+}
+
+// A core whose prior is dense over every free variable (a summary's boundary prior) is
+// stored and factored dense (Eigen's LLT, the kept variables ordered last): its
+// marginal read off the factor (L_TT L_TTᵀ), grown by covariance columns, and after a
+// relinearization, equals the dense reference and the (sparse, CHOLMOD) elimination.
+TEST_P(CoreCondensationTest, DenseModelMatchesTheDenseReferenceAndTheElimination) {
+  const bool se3 = GetParam();
+  PoseGraph graph;
+  if (se3) {
+    Grid3dOptions options;
+    options.poses = 30;
+    options.grid_size = 3;
+    options.loop_closure_probability = 0.6;
+    graph = GenerateGrid3d(options);
+  } else {
+    ManhattanOptions options;
+    options.poses = 50;
+    options.grid_size = 4;
+    options.loop_closure_probability = 0.6;
+    graph = GenerateManhattan(options);
+  }
+  GraphProblem problem, other;
+  std::vector<Key> keys;
+  for (const auto& [key, vertex] : graph.vertices) {
+    problem.AddVariable(key, vertex.type, vertex.value);
+    other.AddVariable(key, vertex.type, vertex.value);
+    keys.push_back(key);
+  }
+  problem.SetConstant(keys.front(), true);
+  other.SetConstant(keys.front(), true);
+  std::vector<FactorId> edges, other_edges;
+  for (const Edge& edge : graph.edges) {
+    edges.push_back(problem.AddEdge(edge));
+    other_edges.push_back(other.AddEdge(edge));
+  }
+  // A dense positive-definite prior on every free variable.
+  LinearizedMarginal prior;
+  for (size_t i = 1; i < keys.size(); ++i) {
+    prior.keys.push_back(keys[i]);
+    prior.types.push_back(problem.Type(keys[i]));
+  }
+  int ambient = 0;
+  for (const Key key : prior.keys) ambient += AmbientSize(problem.Type(key));
+  prior.linearization_point.resize(ambient);
+  ambient = 0;
+  for (const Key key : prior.keys) {
+    const Eigen::VectorXd& value = problem.Value(key);
+    prior.linearization_point.segment(ambient, value.size()) = value;
+    ambient += static_cast<int>(value.size());
+  }
+  int n = 0;
+  for (const VariableType type : prior.types) n += TangentSize(type);
+  std::mt19937 random(11);
+  std::normal_distribution<double> normal;
+  Eigen::MatrixXd a(n, n);
+  for (int i = 0; i < a.size(); ++i) a.data()[i] = 0.1 * normal(random);
+  prior.information = a.transpose() * a + Eigen::MatrixXd::Identity(n, n);
+  prior.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
+  // The reference: the edges' dense Gauss-Newton model on every free variable (no
+  // elimination), plus the prior, then the Schur complement by a dense LLT.
+  LinearizedMarginal full;
+  ASSERT_TRUE(MarginalizeDense(problem, edges, {}, prior.keys, &full).ok());
+  ASSERT_EQ(full.keys, prior.keys);
+  const Eigen::MatrixXd h = full.information + prior.information;
+  const Eigen::VectorXd b = full.gradient + prior.gradient;
+  const std::vector<Key> keep = {keys[4], keys[17], keys.back()};
+  auto reference_on = [&](const std::vector<Key>& kept, LinearizedMarginal* reference) {
+    std::vector<int> e, t;  // tangent indices in prior.keys order
+    for (size_t i = 0, offset = 0; i < prior.keys.size(); ++i) {
+      const int size = TangentSize(prior.types[i]);
+      if (std::find(kept.begin(), kept.end(), prior.keys[i]) == kept.end()) {
+        for (int j = 0; j < size; ++j) e.push_back(static_cast<int>(offset) + j);
+      }
+      offset += size;
+    }
+    for (const Key key : kept) {
+      int offset = 0;
+      size_t i = 0;
+      for (; prior.keys[i] != key; ++i) offset += TangentSize(prior.types[i]);
+      for (int j = 0; j < TangentSize(prior.types[i]); ++j) t.push_back(offset + j);
+    }
+    const int ne = static_cast<int>(e.size()), nt = static_cast<int>(t.size());
+    Eigen::MatrixXd hee(ne, ne), het(ne, nt), htt(nt, nt);
+    Eigen::VectorXd be(ne), bt(nt);
+    for (int i = 0; i < ne; ++i) {
+      be[i] = b[e[i]];
+      for (int j = 0; j < ne; ++j) hee(i, j) = h(e[i], e[j]);
+      for (int j = 0; j < nt; ++j) het(i, j) = h(e[i], t[j]);
+    }
+    for (int i = 0; i < nt; ++i) {
+      bt[i] = b[t[i]];
+      for (int j = 0; j < nt; ++j) htt(i, j) = h(t[i], t[j]);
+    }
+    const Eigen::LLT<Eigen::MatrixXd> llt(hee);
+    if (llt.info() != Eigen::Success) return false;
+    reference->keys = kept;
+    reference->information = htt - het.transpose() * llt.solve(het);
+    reference->gradient = bt - het.transpose() * llt.solve(be);
+    reference->linearization_point.resize(0);
+    for (const Key key : kept) {
+      const Eigen::VectorXd& value = problem.Value(key);
+      reference->linearization_point.conservativeResize(
+          reference->linearization_point.size() + value.size());
+      reference->linearization_point.tail(value.size()) = value;
+    }
+    return true;
+  };
+  CondensedCore core;
+  ASSERT_TRUE(core.Build(problem, keys, edges, {&prior}).ok());
+  ASSERT_TRUE(core.Factorize(keep).ok());
+  ASSERT_TRUE(core.Keep(keep).ok());  // the trailing block: read off the factor
+  LinearizedMarginal reference;
+  ASSERT_TRUE(reference_on(keep, &reference));
+  EXPECT_EQ(core.kept().keys, reference.keys);
+  EXPECT_LT(RelativeDifference(core.kept().information, reference.information), 1e-9);
+  EXPECT_LT(RelativeDifference(core.kept().gradient, reference.gradient), 1e-9);
+  EXPECT_LT(RelativeDifference(core.kept().linearization_point, reference.linearization_point),
+            1e-15);
+  EXPECT_GT(reference.gradient.norm(), 1e-6);
+  // Grown by one more variable (covariance columns from the permuted dense factor).
+  std::vector<Key> grown = keep;
+  grown.push_back(keys[9]);
+  ASSERT_TRUE(core.Keep({keys[9]}).ok());
+  ASSERT_TRUE(reference_on(grown, &reference));
+  EXPECT_EQ(core.kept().keys, reference.keys);
+  EXPECT_LT(RelativeDifference(core.kept().information, reference.information), 1e-9);
+  EXPECT_LT(RelativeDifference(core.kept().gradient, reference.gradient), 1e-9);
+
+  // Relinearized after the kept variables moved: as the elimination's relinearization.
+  CondensedCore eliminated;
+  LinearizedMarginal marginal;
+  ASSERT_TRUE(eliminated.Build(other, keys, other_edges, {&prior}).ok());
+  ASSERT_TRUE(eliminated.Marginal(grown, &marginal).ok());
+  EXPECT_LT(RelativeDifference(marginal.information, core.kept().information), 1e-9);
+  for (GraphProblem* p : {&problem, &other}) {
+    for (const Key key : grown) {
+      const VariableType type = p->Type(key);
+      Eigen::VectorXd step = Eigen::VectorXd::Constant(TangentSize(type), 0.02);
+      Eigen::VectorXd value(AmbientSize(type));
+      ManifoldPlus(type, p->Value(key).data(), step.data(), value.data());
+      p->SetValue(key, value);
+    }
+  }
+  ASSERT_TRUE(eliminated.Relinearize(&other).ok());
+  ASSERT_TRUE(core.Relinearize(&problem).ok());
+  for (const Key key : keys) {
+    EXPECT_LT((problem.Value(key) - other.Value(key)).norm(), 1e-9) << "variable " << key;
+  }
+  ASSERT_TRUE(eliminated.Marginal(grown, &marginal).ok());
+  EXPECT_EQ(core.kept().keys, marginal.keys);
+  EXPECT_LT(RelativeDifference(core.kept().information, marginal.information), 1e-9);
+  EXPECT_LT(RelativeDifference(core.kept().gradient, marginal.gradient), 1e-8);
+}
+
+// A sparse model's relinearization reuses the priors' part of H (their curvature is
+// kept): its marginal equals that of a core built afresh at the new point with the
+// priors' linear terms shifted by hand (g + Λ·(x ⊟ x̄)).
+TEST_P(CoreCondensationTest, RelinearizationWithAPriorMatchesAFreshBuild) {
+  const bool se3 = GetParam();
+  PoseGraph graph;
+  if (se3) {
+    Grid3dOptions options;
+    options.poses = 30;
+    options.grid_size = 3;
+    graph = GenerateGrid3d(options);
+  } else {
+    ManhattanOptions options;
+    options.poses = 40;
+    options.grid_size = 4;
+    graph = GenerateManhattan(options);
+  }
+  GraphProblem problem;
+  std::vector<Key> keys;
+  for (const auto& [key, vertex] : graph.vertices) {
+    problem.AddVariable(key, vertex.type, vertex.value);
+    keys.push_back(key);
+  }
+  problem.SetConstant(keys.front(), true);
+  std::vector<FactorId> edges;
+  for (const Edge& edge : graph.edges) edges.push_back(problem.AddEdge(edge));
+  LinearizedMarginal prior;
+  int n = 0;
+  for (const Key key : {keys[2], keys[3], keys[8]}) {
+    prior.keys.push_back(key);
+    prior.types.push_back(problem.Type(key));
+    const Eigen::VectorXd& value = problem.Value(key);
+    prior.linearization_point.conservativeResize(prior.linearization_point.size() + value.size());
+    prior.linearization_point.tail(value.size()) = value;
+    n += TangentSize(problem.Type(key));
+  }
+  std::mt19937 random(5);
+  std::normal_distribution<double> normal;
+  Eigen::MatrixXd a(n, n);
+  for (int i = 0; i < a.size(); ++i) a.data()[i] = normal(random);
+  prior.information = a.transpose() * a + Eigen::MatrixXd::Identity(n, n);
+  prior.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
+  const std::vector<Key> keep = {keys[3], keys[12], keys.back()};
+  CondensedCore core;
+  ASSERT_TRUE(core.Build(problem, keys, edges, {&prior}).ok());
+  ASSERT_TRUE(core.Factorize(keep).ok());
+  ASSERT_TRUE(core.Keep(keep).ok());
+  for (const Key key : keep) {
+    const VariableType type = problem.Type(key);
+    Eigen::VectorXd step = Eigen::VectorXd::Constant(TangentSize(type), 0.03);
+    Eigen::VectorXd value(AmbientSize(type));
+    ManifoldPlus(type, problem.Value(key).data(), step.data(), value.data());
+    problem.SetValue(key, value);
+  }
+  LinearizedMarginal shifted = prior;
+  for (int round = 0; round < 2; ++round) {  // the second reuses the reused part
+    ASSERT_TRUE(core.Relinearize(&problem).ok());
+    // The prior shifted to the new values by hand (from the previous round's point).
+    const LinearizedMarginal previous = shifted;
+    Eigen::VectorXd delta(n);
+    for (size_t i = 0, at = 0, t = 0; i < prior.keys.size(); ++i) {
+      const VariableType type = prior.types[i];
+      const Eigen::VectorXd& value = problem.Value(prior.keys[i]);
+      MinusWithJacobian(type, value.data(), previous.linearization_point.data() + at,
+                        delta.data() + t, nullptr);
+      shifted.linearization_point.segment(at, value.size()) = value;
+      at += AmbientSize(type);
+      t += TangentSize(type);
+    }
+    shifted.gradient = previous.gradient + prior.information * delta;
+    CondensedCore fresh;
+    ASSERT_TRUE(fresh.Build(problem, keys, edges, {&shifted}).ok());
+    LinearizedMarginal marginal;
+    ASSERT_TRUE(fresh.Marginal(keep, &marginal).ok());
+    EXPECT_EQ(core.kept().keys, marginal.keys);
+    EXPECT_LT(RelativeDifference(core.kept().information, marginal.information), 1e-9);
+    EXPECT_LT(RelativeDifference(core.kept().gradient, marginal.gradient), 1e-8);
+    EXPECT_GT(marginal.gradient.norm(), 1e-6);
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(BothManifolds, CoreCondensationTest, ::testing::Bool());
