@@ -28,31 +28,54 @@ double RelativeDifference(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
 
 class CoreCondensationTest : public ::testing::TestWithParam<bool> {};
 
-TEST_P(CoreCondensationTest, SchurComplementMatchesTheDenseReference) {
-  const bool se3 = GetParam();
-  PoseGraph graph;
+// A small loop-closing graph: SE(3) (a 3³ grid) or SE(2) (a 4 x 4 Manhattan world).
+PoseGraph TestGraph(bool se3, int poses_3d, double loop_closure_3d, int poses_2d,
+                    double loop_closure_2d) {
   if (se3) {
     Grid3dOptions options;
-    options.poses = 40;
+    options.poses = poses_3d;
     options.grid_size = 3;
-    options.loop_closure_probability = 0.8;
-    graph = GenerateGrid3d(options);
-  } else {
-    ManhattanOptions options;
-    options.poses = 60;
-    options.grid_size = 4;
-    options.loop_closure_probability = 0.7;
-    graph = GenerateManhattan(options);
+    options.loop_closure_probability = loop_closure_3d;
+    return GenerateGrid3d(options);
   }
+  ManhattanOptions options;
+  options.poses = poses_2d;
+  options.grid_size = 4;
+  options.loop_closure_probability = loop_closure_2d;
+  return GenerateManhattan(options);
+}
+
+// `graph` into `problem` at its (noisy) guesses, so that the linear term b != 0, the
+// first pose the gauge; its edges' factors. `keys`: the variables in order (set once).
+std::vector<FactorId> Load(const PoseGraph& graph, GraphProblem* problem,
+                           std::vector<Key>* keys) {
+  const bool first = keys->empty();
+  for (const auto& [key, vertex] : graph.vertices) {
+    problem->AddVariable(key, vertex.type, vertex.value);
+    if (first) keys->push_back(key);
+  }
+  problem->SetConstant(keys->front(), true);
+  std::vector<FactorId> edges;
+  for (const Edge& edge : graph.edges) edges.push_back(problem->AddEdge(edge));
+  return edges;
+}
+
+// Moves `keys` by `step` in every tangent coordinate, as a solve would.
+void Nudge(GraphProblem* problem, const std::vector<Key>& keys, double step) {
+  for (const Key key : keys) {
+    const VariableType type = problem->Type(key);
+    const Eigen::VectorXd delta = Eigen::VectorXd::Constant(TangentSize(type), step);
+    Eigen::VectorXd value(AmbientSize(type));
+    ManifoldPlus(type, problem->Value(key).data(), delta.data(), value.data());
+    problem->SetValue(key, value);
+  }
+}
+
+TEST_P(CoreCondensationTest, SchurComplementMatchesTheDenseReference) {
+  const PoseGraph graph = TestGraph(GetParam(), 40, 0.8, 60, 0.7);
   GraphProblem problem;
   std::vector<Key> keys;
-  for (const auto& [key, vertex] : graph.vertices) {
-    problem.AddVariable(key, vertex.type, vertex.value);  // the noisy guesses: b != 0
-    keys.push_back(key);
-  }
-  problem.SetConstant(keys.front(), true);
-  std::vector<FactorId> edges;
-  for (const Edge& edge : graph.edges) edges.push_back(problem.AddEdge(edge));
+  const std::vector<FactorId> edges = Load(graph, &problem, &keys);
 
   // A positive-definite prior on three poses, linearized at their current values.
   LinearizedMarginal prior;
@@ -118,33 +141,11 @@ TEST_P(CoreCondensationTest, SchurComplementMatchesTheDenseReference) {
 // model's factor) moves the eliminated variables where the elimination's
 // relinearization moves them, and leaves the same marginal on the same T.
 TEST_P(CoreCondensationTest, FactorizedRelinearizationMatchesTheElimination) {
-  const bool se3 = GetParam();
-  PoseGraph graph;
-  if (se3) {
-    Grid3dOptions options;
-    options.poses = 30;
-    options.grid_size = 3;
-    graph = GenerateGrid3d(options);
-  } else {
-    ManhattanOptions options;
-    options.poses = 40;
-    options.grid_size = 4;
-    graph = GenerateManhattan(options);
-  }
+  const PoseGraph graph = TestGraph(GetParam(), 30, 0.5, 40, 0.5);
   GraphProblem a, b;
   std::vector<Key> keys;
-  std::vector<FactorId> edges_a, edges_b;
-  for (const auto& [key, vertex] : graph.vertices) {
-    a.AddVariable(key, vertex.type, vertex.value);
-    b.AddVariable(key, vertex.type, vertex.value);
-    keys.push_back(key);
-  }
-  a.SetConstant(keys.front(), true);
-  b.SetConstant(keys.front(), true);
-  for (const Edge& edge : graph.edges) {
-    edges_a.push_back(a.AddEdge(edge));
-    edges_b.push_back(b.AddEdge(edge));
-  }
+  const std::vector<FactorId> edges_a = Load(graph, &a, &keys);
+  const std::vector<FactorId> edges_b = Load(graph, &b, &keys);
   const std::vector<Key> keep = {keys[7], keys.back()};
   CondensedCore eliminated, factorized;
   ASSERT_TRUE(eliminated.Build(a, keys, edges_a, {}).ok());
@@ -155,13 +156,7 @@ TEST_P(CoreCondensationTest, FactorizedRelinearizationMatchesTheElimination) {
   ASSERT_TRUE(factorized.Keep(keep).ok());
   // Move the kept variables a little, as a solve would.
   for (GraphProblem* problem : {&a, &b}) {
-    for (const Key key : keep) {
-      const VariableType type = problem->Type(key);
-      Eigen::VectorXd step = Eigen::VectorXd::Constant(TangentSize(type), 0.01);
-      Eigen::VectorXd value(AmbientSize(type));
-      ManifoldPlus(type, problem->Value(key).data(), step.data(), value.data());
-      problem->SetValue(key, value);
-    }
+    Nudge(problem, keep, 0.01);
   }
   ASSERT_TRUE(eliminated.Relinearize(&a).ok());
   ASSERT_TRUE(factorized.Relinearize(&b).ok());
@@ -179,35 +174,11 @@ TEST_P(CoreCondensationTest, FactorizedRelinearizationMatchesTheElimination) {
 // marginal read off the factor (L_TT L_TTᵀ), grown by covariance columns, and after a
 // relinearization, equals the dense reference and the (sparse, CHOLMOD) elimination.
 TEST_P(CoreCondensationTest, DenseModelMatchesTheDenseReferenceAndTheElimination) {
-  const bool se3 = GetParam();
-  PoseGraph graph;
-  if (se3) {
-    Grid3dOptions options;
-    options.poses = 30;
-    options.grid_size = 3;
-    options.loop_closure_probability = 0.6;
-    graph = GenerateGrid3d(options);
-  } else {
-    ManhattanOptions options;
-    options.poses = 50;
-    options.grid_size = 4;
-    options.loop_closure_probability = 0.6;
-    graph = GenerateManhattan(options);
-  }
+  const PoseGraph graph = TestGraph(GetParam(), 30, 0.6, 50, 0.6);
   GraphProblem problem, other;
   std::vector<Key> keys;
-  for (const auto& [key, vertex] : graph.vertices) {
-    problem.AddVariable(key, vertex.type, vertex.value);
-    other.AddVariable(key, vertex.type, vertex.value);
-    keys.push_back(key);
-  }
-  problem.SetConstant(keys.front(), true);
-  other.SetConstant(keys.front(), true);
-  std::vector<FactorId> edges, other_edges;
-  for (const Edge& edge : graph.edges) {
-    edges.push_back(problem.AddEdge(edge));
-    other_edges.push_back(other.AddEdge(edge));
-  }
+  const std::vector<FactorId> edges = Load(graph, &problem, &keys);
+  const std::vector<FactorId> other_edges = Load(graph, &other, &keys);
   // A dense positive-definite prior on every free variable.
   LinearizedMarginal prior;
   for (size_t i = 1; i < keys.size(); ++i) {
@@ -308,13 +279,7 @@ TEST_P(CoreCondensationTest, DenseModelMatchesTheDenseReferenceAndTheElimination
   ASSERT_TRUE(eliminated.Marginal(grown, &marginal).ok());
   EXPECT_LT(RelativeDifference(marginal.information, core.kept().information), 1e-9);
   for (GraphProblem* p : {&problem, &other}) {
-    for (const Key key : grown) {
-      const VariableType type = p->Type(key);
-      Eigen::VectorXd step = Eigen::VectorXd::Constant(TangentSize(type), 0.02);
-      Eigen::VectorXd value(AmbientSize(type));
-      ManifoldPlus(type, p->Value(key).data(), step.data(), value.data());
-      p->SetValue(key, value);
-    }
+    Nudge(p, grown, 0.02);
   }
   ASSERT_TRUE(eliminated.Relinearize(&other).ok());
   ASSERT_TRUE(core.Relinearize(&problem).ok());
@@ -331,28 +296,10 @@ TEST_P(CoreCondensationTest, DenseModelMatchesTheDenseReferenceAndTheElimination
 // kept): its marginal equals that of a core built afresh at the new point with the
 // priors' linear terms shifted by hand (g + Λ·(x ⊟ x̄)).
 TEST_P(CoreCondensationTest, RelinearizationWithAPriorMatchesAFreshBuild) {
-  const bool se3 = GetParam();
-  PoseGraph graph;
-  if (se3) {
-    Grid3dOptions options;
-    options.poses = 30;
-    options.grid_size = 3;
-    graph = GenerateGrid3d(options);
-  } else {
-    ManhattanOptions options;
-    options.poses = 40;
-    options.grid_size = 4;
-    graph = GenerateManhattan(options);
-  }
+  const PoseGraph graph = TestGraph(GetParam(), 30, 0.5, 40, 0.5);
   GraphProblem problem;
   std::vector<Key> keys;
-  for (const auto& [key, vertex] : graph.vertices) {
-    problem.AddVariable(key, vertex.type, vertex.value);
-    keys.push_back(key);
-  }
-  problem.SetConstant(keys.front(), true);
-  std::vector<FactorId> edges;
-  for (const Edge& edge : graph.edges) edges.push_back(problem.AddEdge(edge));
+  const std::vector<FactorId> edges = Load(graph, &problem, &keys);
   LinearizedMarginal prior;
   int n = 0;
   for (const Key key : {keys[2], keys[3], keys[8]}) {
@@ -374,13 +321,7 @@ TEST_P(CoreCondensationTest, RelinearizationWithAPriorMatchesAFreshBuild) {
   ASSERT_TRUE(core.Build(problem, keys, edges, {&prior}).ok());
   ASSERT_TRUE(core.Factorize(keep).ok());
   ASSERT_TRUE(core.Keep(keep).ok());
-  for (const Key key : keep) {
-    const VariableType type = problem.Type(key);
-    Eigen::VectorXd step = Eigen::VectorXd::Constant(TangentSize(type), 0.03);
-    Eigen::VectorXd value(AmbientSize(type));
-    ManifoldPlus(type, problem.Value(key).data(), step.data(), value.data());
-    problem.SetValue(key, value);
-  }
+  Nudge(&problem, keep, 0.03);
   LinearizedMarginal shifted = prior;
   for (int round = 0; round < 2; ++round) {  // the second reuses the reused part
     ASSERT_TRUE(core.Relinearize(&problem).ok());
