@@ -18,6 +18,7 @@
 #include "estimator/linearized_marginal.h"
 #include "estimator/marginalization.h"
 #include "factors/pose_manifolds.h"
+#include "test/prior_at.h"
 
 namespace csslam {
 namespace {
@@ -78,20 +79,7 @@ TEST_P(CoreCondensationTest, SchurComplementMatchesTheDenseReference) {
   const std::vector<FactorId> edges = Load(graph, &problem, &keys);
 
   // A positive-definite prior on three poses, linearized at their current values.
-  LinearizedMarginal prior;
-  int ambient = 0;
-  for (const Key key : {keys[1], keys[2], keys[5]}) {
-    prior.keys.push_back(key);
-    prior.types.push_back(problem.Type(key));
-    ambient += AmbientSize(problem.Type(key));
-  }
-  prior.linearization_point.resize(ambient);
-  ambient = 0;
-  for (const Key key : prior.keys) {
-    const Eigen::VectorXd& value = problem.Value(key);
-    prior.linearization_point.segment(ambient, value.size()) = value;
-    ambient += static_cast<int>(value.size());
-  }
+  LinearizedMarginal prior = PriorAt(problem, {keys[1], keys[2], keys[5]});
   const int n = 3 * TangentSize(problem.Type(keys[1]));
   std::mt19937 random(7);
   std::normal_distribution<double> normal;
@@ -180,20 +168,8 @@ TEST_P(CoreCondensationTest, DenseModelMatchesTheDenseReferenceAndTheElimination
   const std::vector<FactorId> edges = Load(graph, &problem, &keys);
   const std::vector<FactorId> other_edges = Load(graph, &other, &keys);
   // A dense positive-definite prior on every free variable.
-  LinearizedMarginal prior;
-  for (size_t i = 1; i < keys.size(); ++i) {
-    prior.keys.push_back(keys[i]);
-    prior.types.push_back(problem.Type(keys[i]));
-  }
-  int ambient = 0;
-  for (const Key key : prior.keys) ambient += AmbientSize(problem.Type(key));
-  prior.linearization_point.resize(ambient);
-  ambient = 0;
-  for (const Key key : prior.keys) {
-    const Eigen::VectorXd& value = problem.Value(key);
-    prior.linearization_point.segment(ambient, value.size()) = value;
-    ambient += static_cast<int>(value.size());
-  }
+  LinearizedMarginal prior =
+      PriorAt(problem, std::vector<Key>(keys.begin() + 1, keys.end()));
   int n = 0;
   for (const VariableType type : prior.types) n += TangentSize(type);
   std::mt19937 random(11);
@@ -239,16 +215,9 @@ TEST_P(CoreCondensationTest, DenseModelMatchesTheDenseReferenceAndTheElimination
     }
     const Eigen::LLT<Eigen::MatrixXd> llt(hee);
     if (llt.info() != Eigen::Success) return false;
-    reference->keys = kept;
+    *reference = PriorAt(problem, kept);
     reference->information = htt - het.transpose() * llt.solve(het);
     reference->gradient = bt - het.transpose() * llt.solve(be);
-    reference->linearization_point.resize(0);
-    for (const Key key : kept) {
-      const Eigen::VectorXd& value = problem.Value(key);
-      reference->linearization_point.conservativeResize(
-          reference->linearization_point.size() + value.size());
-      reference->linearization_point.tail(value.size()) = value;
-    }
     return true;
   };
   CondensedCore core;
@@ -300,16 +269,9 @@ TEST_P(CoreCondensationTest, RelinearizationWithAPriorMatchesAFreshBuild) {
   GraphProblem problem;
   std::vector<Key> keys;
   const std::vector<FactorId> edges = Load(graph, &problem, &keys);
-  LinearizedMarginal prior;
+  LinearizedMarginal prior = PriorAt(problem, {keys[2], keys[3], keys[8]});
   int n = 0;
-  for (const Key key : {keys[2], keys[3], keys[8]}) {
-    prior.keys.push_back(key);
-    prior.types.push_back(problem.Type(key));
-    const Eigen::VectorXd& value = problem.Value(key);
-    prior.linearization_point.conservativeResize(prior.linearization_point.size() + value.size());
-    prior.linearization_point.tail(value.size()) = value;
-    n += TangentSize(problem.Type(key));
-  }
+  for (const VariableType type : prior.types) n += TangentSize(type);
   std::mt19937 random(5);
   std::normal_distribution<double> normal;
   Eigen::MatrixXd a(n, n);

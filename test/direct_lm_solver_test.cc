@@ -16,6 +16,7 @@
 #include "estimator/linearized_marginal.h"
 #include "estimator/marginalization.h"
 #include "factors/pose_manifolds.h"
+#include "test/prior_at.h"
 
 namespace csslam {
 namespace {
@@ -97,20 +98,8 @@ TEST_P(DirectLmSolverTest, MatchesCeresWithTheSquareRootPrior) {
 
   // A factor over more parameter blocks than any edge (an early loop-closure prior):
   // a weak quadratic pull of twelve poses towards their starting values.
-  LinearizedMarginal wide;
-  for (int i = 10; i < 22; ++i) {
-    wide.keys.push_back(keys[i]);
-    wide.types.push_back(direct.Type(keys[i]));
-  }
-  int wide_ambient = 0;
-  for (const Key key : wide.keys) wide_ambient += AmbientSize(direct.Type(key));
-  wide.linearization_point.resize(wide_ambient);
-  wide_ambient = 0;
-  for (const Key key : wide.keys) {
-    const Eigen::VectorXd& value = direct.Value(key);
-    wide.linearization_point.segment(wide_ambient, value.size()) = value;
-    wide_ambient += static_cast<int>(value.size());
-  }
+  LinearizedMarginal wide =
+      PriorAt(direct, std::vector<Key>(keys.begin() + 10, keys.begin() + 22));
   const int wn = 12 * TangentSize(direct.Type(keys[10]));
   wide.information = 0.5 * Eigen::MatrixXd::Identity(wn, wn);
   wide.information.diagonal(1).setConstant(0.1);
