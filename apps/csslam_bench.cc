@@ -26,7 +26,8 @@ DEFINE_int32(separator_size, 300, "W: separators per summary and the device wind
 DEFINE_int32(poses_per_step, 10, "poses arriving per step");
 DEFINE_double(step_period_s, 0.02, "time between steps (s)");
 DEFINE_double(comm_lag_s, 0.01, "link lag each way (s)");
-DEFINE_string(server_time, "measured", "measured, or fixed:SECONDS");
+DEFINE_string(server_time, "measured",
+              "measured, fixed:SECONDS, or trace:FILE (as csslam_run's --server_time)");
 DEFINE_int32(max_steps, 0, "replay only this many steps (0: all)");
 DEFINE_int32(device_iterations, 10, "device iterations per step");
 DEFINE_int32(server_iterations, 20, "server iterations per cycle");
@@ -138,8 +139,7 @@ int RunPerf() {
   options.server_iterations = FLAGS_server_iterations;
   options.simulation.step_period_s = FLAGS_step_period_s;
   options.simulation.comm_lag_s = FLAGS_comm_lag_s;
-  status = ParseServerTime(FLAGS_server_time, &options.simulation.fixed_server_time,
-                           &options.simulation.server_time_s);
+  status = ParseServerTime(FLAGS_server_time, &options.simulation);
   if (!status.ok()) {
     std::cerr << "csslam_bench: " << status.message() << "\n";
     return 2;
@@ -232,8 +232,7 @@ int Run() {
       options.simulation.snapshot_steps.push_back(std::atoi(step.c_str()));
     }
   }
-  Status status = ParseServerTime(FLAGS_server_time, &options.simulation.fixed_server_time,
-                                  &options.simulation.server_time_s);
+  Status status = ParseServerTime(FLAGS_server_time, &options.simulation);
   if (!status.ok()) {
     std::cerr << "csslam_bench: " << status.message() << "\n";
     return 2;

@@ -8,7 +8,6 @@
 
 #include "apps/experiment_io.h"
 #include "offload/experiment.h"
-#include "offload/server_time_trace.h"
 
 DEFINE_string(dataset, CSSLAM_DATA_DIR "/manhattan.g2o", "g2o pose graph to replay");
 DEFINE_string(config, "temporal",
@@ -71,17 +70,7 @@ int Run() {
   }
   options.threaded = FLAGS_runtime == "threaded";
   options.realtime_factor = FLAGS_realtime_factor;
-  const std::string trace_prefix = "trace:";
-  if (FLAGS_server_time.rfind(trace_prefix, 0) == 0) {
-    status = ReadServerTimeTrace(FLAGS_server_time.substr(trace_prefix.size()),
-                                 &options.simulation.trace);
-    if (status.ok() && options.simulation.trace.empty()) {
-      status = Status::Error(FLAGS_server_time + ": no cycle or package times");
-    }
-  } else {
-    status = ParseServerTime(FLAGS_server_time, &options.simulation.fixed_server_time,
-                             &options.simulation.server_time_s);
-  }
+  status = ParseServerTime(FLAGS_server_time, &options.simulation);
   if (!status.ok()) {
     std::cerr << "csslam_run: " << status.message() << "\n";
     return 2;

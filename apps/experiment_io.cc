@@ -11,6 +11,7 @@
 #include "datasets/pose_ops.h"
 #include "datasets/step_stream.h"
 #include "datasets/tum_io.h"
+#include "offload/server_time_trace.h"
 
 namespace csslam {
 
@@ -44,11 +45,18 @@ Status LoadDataset(const std::string& path, int poses_per_step, int max_steps,
   return ComputePseudoGroundTruth(dataset->graph, options, &dataset->ground_truth);
 }
 
-Status ParseServerTime(const std::string& text, bool* fixed, double* seconds) {
-  if (text == "measured") {
-    *fixed = false;
-    *seconds = 0.0;
-    return Status::Ok();
+Status ParseServerTime(const std::string& text, SimulationOptions* simulation) {
+  simulation->fixed_server_time = false;
+  simulation->server_time_s = 0.0;
+  simulation->trace = ServerTimeTrace();
+  if (text == "measured") return Status::Ok();
+  const std::string trace = "trace:";
+  if (text.rfind(trace, 0) == 0) {
+    const Status status = ReadServerTimeTrace(text.substr(trace.size()), &simulation->trace);
+    if (status.ok() && simulation->trace.empty()) {
+      return Status::Error(text + ": no step, cycle or package times");
+    }
+    return status;
   }
   const std::string prefix = "fixed:";
   if (text.rfind(prefix, 0) == 0) {
@@ -57,13 +65,13 @@ Status ParseServerTime(const std::string& text, bool* fixed, double* seconds) {
     const double value = std::strtod(number.c_str(), &end);
     if (!number.empty() && end != nullptr && *end == '\0' && value >= 0.0 &&
         std::isfinite(value)) {
-      *fixed = true;
-      *seconds = value;
+      simulation->fixed_server_time = true;
+      simulation->server_time_s = value;
       return Status::Ok();
     }
   }
-  return Status::Error("--server_time must be 'measured' or 'fixed:SECONDS' (SECONDS >= 0), "
-                       "got '" + text + "'");
+  return Status::Error("--server_time must be 'measured', 'fixed:SECONDS' (SECONDS >= 0) or "
+                       "'trace:FILE', got '" + text + "'");
 }
 
 namespace {

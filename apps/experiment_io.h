@@ -24,8 +24,9 @@ Status LoadDataset(const std::string& path, int poses_per_step, int max_steps,
                    bool repair_information, const std::string& cache_dir,
                    LoadedDataset* dataset);
 
-// "measured" or "fixed:SECONDS".
-Status ParseServerTime(const std::string& text, bool* fixed, double* seconds);
+// `--server_time` into `simulation`: "measured", "fixed:SECONDS", or "trace:FILE" (a
+// network run's clock, offload/server_time_trace.h).
+Status ParseServerTime(const std::string& text, SimulationOptions* simulation);
 
 // The default pseudo-ground-truth cache: $XDG_CACHE_HOME/csslam or ~/.cache/csslam.
 std::string DefaultCacheDir();

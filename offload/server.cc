@@ -36,7 +36,6 @@ void Server::Receive(const StepMessage& step) {
 
 std::optional<LoopClosurePackage> Server::OnStep(const StepMessage& step) {
   Receive(step);
-  if (!options_.early_loop_closure) return std::nullopt;
   return LoopClosurePackageFor(step);
 }
 

@@ -59,6 +59,10 @@ expect_refusal() {  # expected exit code, phrase, command...
 }
 expect_refusal 2 "unknown configuration 'warp'" "$apps/csslam_run" --config=warp
 expect_refusal 2 "server_time" "$apps/csslam_run" --server_time=sometimes
+printf 'kind,step,seconds\ncycle,3,-1\n' > "$work/bad_trace.csv"
+expect_refusal 2 "bad_trace.csv:2: seconds '-1'" "$apps/csslam_run" \
+  --server_time=trace:"$work/bad_trace.csv"
+expect_refusal 2 "bad_trace.csv:2" "$apps/csslam_bench" --server_time=trace:"$work/bad_trace.csv"
 printf 'VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 nan\nEDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\n' > "$work/bad.g2o"
 expect_refusal 1 "bad.g2o:2" "$apps/csslam_batch" --dataset="$work/bad.g2o"
 # The VIO data set: same seed, same bytes; keyframes, landmarks and both edge kinds.
