@@ -72,6 +72,8 @@ struct LinkStep {
   bool connected = false;
   int summaries_applied = 0;  ///< so far
   int last_summary_step = -1;
+  double unix_time_s = 0.0;   ///< wall clock when the step was taken
+  int durable_through = -1;   ///< the newest step the server had logged by then
 };
 
 struct DeviceCounters {
@@ -147,6 +149,7 @@ void WriteLinkJson(const LinkStats& s, const DeviceCounters& c, const RunMetrics
       .Field("connect_failures", s.connect_failures)
       .Field("stream_timeouts", s.stream_timeouts)
       .Field("acked_through", s.acked_through)
+      .Field("durable_through", s.durable_through)
       .Field("history_truncated", s.history_truncated)
       .Field("refused", s.refused)
       .Field("last_error", s.last_error)
@@ -193,12 +196,13 @@ Status WriteLinkCsv(const std::string& dir, const RunMetrics& metrics,
   if (!csv) return Status::Error("cannot write " + path);
   csv << std::setprecision(10)
       << "step,time_s,connected,summaries_applied,last_summary_step,translation_error_m,"
-         "rotation_error_rad\n";
+         "rotation_error_rad,unix_time_s,durable_through\n";
   for (const StepError& e : metrics.per_step) {
     const LinkStep& l = link_steps[e.step];
     csv << e.step << "," << records[e.step].time_s << "," << (l.connected ? 1 : 0) << ","
         << l.summaries_applied << "," << l.last_summary_step << "," << e.translation_m << ","
-        << e.rotation_rad << "\n";
+        << e.rotation_rad << "," << std::setprecision(16) << l.unix_time_s
+        << std::setprecision(10) << "," << l.durable_through << "\n";
   }
   return csv ? Status::Ok() : Status::Error("error writing " + path);
 }
@@ -310,8 +314,11 @@ int Run() {
     record.answer = device.Solve(step);
     result.max_device_bytes = std::max(result.max_device_bytes, device.EstimatorBytes());
     result.steps.push_back(std::move(record));
-    link_steps.push_back({link && link->connected(), device.summaries_applied(),
-                          last_summary_step});
+    link_steps.push_back(
+        {link && link->connected(), device.summaries_applied(), last_summary_step,
+         std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch())
+             .count(),
+         link ? link->stats().durable_through : -1});
     if (FLAGS_progress && (k % 10 == 9 || k + 1 == total)) {
       std::cerr << "\r" << FLAGS_device_id << " " << FLAGS_config << ": step " << k + 1
                 << "/" << total << (link ? (link->connected() ? "  online " : "  offline")

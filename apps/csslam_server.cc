@@ -25,6 +25,19 @@ DEFINE_int32(max_outbound, 256, "messages queued per device before the oldest su
 DEFINE_int32(catch_up_lag_steps, 20,
              "steps this far behind the newest received are a resent history (catch-up)");
 DEFINE_int32(catch_up_chunk_steps, 10, "catch-up: steps integrated per back-end cycle");
+DEFINE_string(wal_dir, "",
+              "write-ahead log directory (DEVICE_ID.wal per session): every step is logged "
+              "before it is acknowledged, and sessions are restored from it on start; "
+              "\"\": no log, acknowledgements are volatile");
+DEFINE_string(fsync, "always",
+              "with --wal_dir: always (fdatasync before each acknowledgement: survives a "
+              "power cut) or never (survives a crash of the server, not of the machine)");
+DEFINE_string(export_dir, "",
+              "write each session's map here (DEVICE_ID.g2o and DEVICE_ID.map) on SIGTERM "
+              "or SIGINT, and when its device says goodbye");
+DEFINE_string(import_dir, "",
+              "on start, load the maps (DEVICE_ID.g2o + DEVICE_ID.map) saved here as "
+              "sessions, for devices without a write-ahead log");
 
 namespace {
 
@@ -49,7 +62,26 @@ int Run() {
   options.keepalive_s = FLAGS_keepalive_s;
   options.stream_timeout_s = FLAGS_stream_timeout_s;
   options.max_sessions = FLAGS_max_sessions;
+  options.wal_dir = FLAGS_wal_dir;
+  options.export_dir = FLAGS_export_dir;
+  const csslam::Status fsync = csslam::ParseFsyncPolicy(FLAGS_fsync, &options.fsync);
+  if (!fsync.ok()) {
+    std::cerr << "csslam_server: " << fsync.message() << "\n";
+    return 2;
+  }
   csslam::OffloadService service(options);
+  csslam::RecoverySummary recovered;
+  const csslam::Status recovery = service.Recover(FLAGS_import_dir, &recovered);
+  if (!recovery.ok()) {
+    std::cerr << "csslam_server: " << recovery.message() << "\n";
+    return 1;
+  }
+  if (!FLAGS_wal_dir.empty() || !FLAGS_import_dir.empty()) {
+    LOG(INFO) << "csslam_server: restored " << recovered.sessions << " sessions, "
+              << recovered.steps << " steps (" << recovered.cut_tails << " torn log ends cut, "
+              << recovered.unreadable_logs << " unreadable logs set aside, "
+              << recovered.imported_maps << " maps imported)";
+  }
 
   grpc::ServerBuilder builder;
   int port = 0;
@@ -93,7 +125,7 @@ int Run() {
 int main(int argc, char** argv) {
   gflags::SetUsageMessage(
       "The csslam server as its own process: one session (history, map) per device.\n"
-      "  csslam_server --listen=127.0.0.1:50051\n"
+      "  csslam_server --listen=127.0.0.1:50051 --wal_dir=DIR --export_dir=DIR\n"
       "Stops cleanly on SIGINT or SIGTERM.");
   gflags::ParseCommandLineFlags(&argc, &argv, true);
   google::InitGoogleLogging(argv[0]);

@@ -42,10 +42,13 @@ set_source_files_properties(codec.cc PROPERTIES COMPILE_OPTIONS "-Wall;-Wextra")
 csslam_net_library(net_device
   SOURCES device_link.cc
   PUBLIC_DEPS csslam::device csslam::net_protocol)
+# zlib: the CRC-32 of the write-ahead log's records.
+find_package(ZLIB REQUIRED)
 csslam_net_library(net_server
-  SOURCES session.cc offload_service.cc
-  PUBLIC_DEPS csslam::offload csslam::net_protocol)
-set_source_files_properties(device_link.cc session.cc offload_service.cc
+  SOURCES step_log.cc session_map.cc session.cc offload_service.cc
+  PUBLIC_DEPS csslam::offload csslam::net_protocol ZLIB::ZLIB)
+set_source_files_properties(device_link.cc step_log.cc session_map.cc session.cc
+  offload_service.cc
   PROPERTIES COMPILE_OPTIONS "-Wall;-Wextra")
 
 # Tests: net/test/CMakeLists.txt, added from test/CMakeLists.txt (after enable_testing).

@@ -398,6 +398,8 @@ void DeviceLink::ReadLoop(Stream* stream) {
       case v1::ServerToDevice::kAck:
         stats_.acked_through = message.ack().received_through();
         if (message.ack().durable()) {
+          stats_.durable_through =
+              std::max(stats_.durable_through, message.ack().received_through());
           while (!buffered_.empty() &&
                  buffered_.front().first <= message.ack().received_through()) {
             buffered_.pop_front();

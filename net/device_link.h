@@ -78,6 +78,7 @@ struct LinkStats {
   int connect_failures = 0;
   int stream_timeouts = 0;
   int acked_through = -1;       ///< the newest step the current session acknowledged
+  int durable_through = -1;     ///< the newest step acknowledged durably (logged)
   bool history_truncated = false;  ///< a server needed steps no longer buffered
   bool refused = false;         ///< a server refused the device (version, config)
   std::string last_error;

@@ -1,12 +1,16 @@
 #include "net/offload_service.h"
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <thread>
 
 #include <glog/logging.h>
 
+#include "net/session_map.h"
+#include "net/step_log.h"
 #include "offload/configuration.h"
 
 namespace csslam {
@@ -57,6 +61,10 @@ std::string ConfigKey(const v1::DeviceConfig& c) {
          "/" + std::to_string(c.server_function_tolerance());
 }
 
+std::string LogPath(const std::string& dir, const std::string& device_id) {
+  return (std::filesystem::path(dir) / (device_id + ".wal")).string();
+}
+
 std::string CheckDeviceId(const std::string& id) {
   if (id.empty() || id.size() > 128) return "device_id: must have 1 to 128 characters";
   for (const char c : id) {
@@ -90,7 +98,9 @@ void LogSessionStats(const std::string& device_id, const SessionStats& s) {
             << s.covered_packages_skipped << " not built, a cycle had covered their step), "
             << s.outbound_dropped << " dropped; catch-up: "
             << s.caught_up_steps << " steps, " << s.suppressed_summaries << " summaries and "
-            << s.suppressed_packages << " packages not sent";
+            << s.suppressed_packages << " packages not sent; " << s.restored_steps
+            << " steps restored, " << s.logged_steps << " logged, " << s.log_errors
+            << " log errors";
 }
 
 OffloadService::OffloadService(const OffloadServiceOptions& options) : options_(options) {}
@@ -109,8 +119,149 @@ void OffloadService::Shutdown() {
   }
   for (auto& [id, entry] : sessions) {
     entry.session->Stop();
+    Export(entry.session.get());
     LogSessionStats(id, entry.session->stats());
   }
+}
+
+std::string OffloadService::NewSession(const v1::LogHeader& header,
+                                       std::shared_ptr<Session>* session) {
+  VariableType type;
+  ServerOptions server_options;
+  const std::string problem = ServerOptionsOf(header.config(), &type, &server_options);
+  if (!problem.empty()) return problem;
+  std::unique_ptr<StepLog> log;
+  if (!options_.wal_dir.empty()) {
+    const Status created =
+        StepLog::Create(LogPath(options_.wal_dir, header.device_id()), header, options_.fsync, &log);
+    if (!created.ok()) {
+      LOG(ERROR) << "server: " << created.message();
+      return "the server cannot log this session (" + created.message() + ")";
+    }
+  }
+  *session = std::make_shared<Session>(header, type, server_options, options_.session,
+                                       std::move(log));
+  return "";
+}
+
+void OffloadService::Export(Session* session) {
+  if (options_.export_dir.empty()) return;
+  const Status saved = session->ExportMap(options_.export_dir);
+  if (saved.ok()) {
+    LOG(INFO) << "server: wrote the map of " << session->device_id() << " to "
+              << options_.export_dir << "/" << session->device_id() << ".g2o";
+  } else {
+    LOG(ERROR) << "server: the map of " << session->device_id()
+               << " was not written: " << saved.message();
+  }
+}
+
+Status OffloadService::Recover(const std::string& import_dir, RecoverySummary* summary) {
+  *summary = RecoverySummary();
+  // One session from its steps: "" or why not.
+  auto restore = [&](const v1::LogHeader& header, std::vector<StepMessage> steps,
+                     std::unique_ptr<StepLog> log) -> std::string {
+    const std::string& id = header.device_id();
+    std::string problem = CheckDeviceId(id);
+    VariableType type;
+    ServerOptions server_options;
+    if (problem.empty()) problem = ServerOptionsOf(header.config(), &type, &server_options);
+    if (!problem.empty()) return problem;
+    Entry entry;
+    entry.session = std::make_shared<Session>(header, type, server_options, options_.session,
+                                              std::move(log));
+    entry.config_key = ConfigKey(header.config());
+    const int restored = static_cast<int>(steps.size());
+    entry.session->Restore(std::move(steps));
+    std::lock_guard<std::mutex> lock(mutex_);
+    sessions_[id] = std::move(entry);
+    ++summary->sessions;
+    summary->steps += restored;
+    return "";
+  };
+
+  std::error_code error;
+  if (!options_.wal_dir.empty()) {
+    std::filesystem::create_directories(options_.wal_dir, error);
+    if (error) return Status::Error("cannot create " + options_.wal_dir + ": " + error.message());
+    std::vector<std::filesystem::path> logs;
+    for (const auto& file : std::filesystem::directory_iterator(options_.wal_dir, error)) {
+      if (file.path().extension() == ".wal") logs.push_back(file.path());
+    }
+    if (error) return Status::Error("cannot list " + options_.wal_dir + ": " + error.message());
+    std::sort(logs.begin(), logs.end());
+    for (const std::filesystem::path& path : logs) {
+      StepLogContents contents;
+      Status status = ReadStepLog(path.string(), options_.limits, &contents);
+      if (status.ok() && contents.header.device_id() != path.stem().string()) {
+        status = Status::Error(path.string() + ": holds device " + contents.header.device_id());
+      }
+      std::unique_ptr<StepLog> log;
+      if (status.ok() && !contents.tail_problem.empty()) {
+        LOG(WARNING) << "server: " << contents.tail_problem << ": cutting the last "
+                     << contents.file_bytes - contents.valid_bytes << " bytes; "
+                     << contents.steps.size() << " steps before it are kept";
+        ++summary->cut_tails;
+        status = TruncateStepLog(path.string(), contents.valid_bytes);
+      }
+      if (status.ok()) {
+        status = StepLog::OpenForAppend(path.string(), contents.valid_bytes, options_.fsync, &log);
+      }
+      std::string problem = status.ok() ? "" : status.message();
+      if (problem.empty()) {
+        const int steps = static_cast<int>(contents.steps.size());
+        problem = restore(contents.header, std::move(contents.steps), std::move(log));
+        if (problem.empty()) {
+          LOG(INFO) << "server: restored device " << contents.header.device_id() << " ("
+                    << contents.header.config().config() << "): " << steps
+                    << " steps from " << path.string();
+        }
+      }
+      if (!problem.empty()) {
+        // Kept for a person to look at, out of the way of the next start.
+        const std::string aside = path.string() + ".unreadable";
+        std::filesystem::rename(path, aside, error);
+        LOG(ERROR) << "server: cannot restore " << path.string() << ": " << problem
+                   << "; set aside as " << aside;
+        ++summary->unreadable_logs;
+      }
+    }
+  }
+  if (!import_dir.empty()) {
+    std::vector<std::string> ids;
+    for (const auto& file : std::filesystem::directory_iterator(import_dir, error)) {
+      if (file.path().extension() == ".map") ids.push_back(file.path().stem().string());
+    }
+    if (error) return Status::Error("cannot list " + import_dir + ": " + error.message());
+    std::sort(ids.begin(), ids.end());
+    for (const std::string& id : ids) {
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        if (sessions_.count(id) > 0) {
+          LOG(WARNING) << "server: not importing the map of " << id
+                       << ": its write-ahead log is newer";
+          continue;
+        }
+      }
+      SessionMap map;
+      Status status = LoadSessionMap(import_dir, id, options_.limits, &map);
+      std::unique_ptr<StepLog> log;
+      // Logged again, so that the imported session is as durable as any other.
+      if (status.ok() && !options_.wal_dir.empty()) {
+        status = StepLog::Create(LogPath(options_.wal_dir, id), map.header, options_.fsync, &log);
+        for (size_t i = 0; status.ok() && i < map.steps.size(); ++i) {
+          status = log->Append(map.steps[i]);
+        }
+      }
+      if (!status.ok()) return Status::Error("cannot import the map of " + id + ": " + status.message());
+      const int steps = static_cast<int>(map.steps.size());
+      const std::string problem = restore(map.header, std::move(map.steps), std::move(log));
+      if (!problem.empty()) return Status::Error("cannot import the map of " + id + ": " + problem);
+      LOG(INFO) << "server: imported the map of " << id << ": " << steps << " steps";
+      ++summary->imported_maps;
+    }
+  }
+  return Status::Ok();
 }
 
 std::vector<std::pair<std::string, SessionStats>> OffloadService::Stats() const {
@@ -156,8 +307,11 @@ std::string OffloadService::OpenSession(const v1::Hello& hello, grpc::ServerCont
              " sessions";
     }
     Entry entry;
-    entry.session = std::make_shared<Session>(hello.device_id(), type, server_options,
-                                              options_.session);
+    v1::LogHeader header;
+    header.set_device_id(hello.device_id());
+    *header.mutable_config() = hello.config();
+    const std::string failed = NewSession(header, &entry.session);
+    if (!failed.empty()) return failed;
     entry.config_key = key;
     entry.attached = context;
     entry.generation = *generation = entry.session->Attach(hello.next_step());
@@ -183,6 +337,10 @@ void OffloadService::Detach(const std::string& device_id, int generation, bool c
   }
   if (closed) {
     closed->Stop();
+    Export(closed.get());
+    // The device is done and its map exported: its log would only resurrect it.
+    const std::string log = closed->log_path();
+    if (!log.empty()) std::filesystem::remove(log);
     LogSessionStats(device_id, closed->stats());
   }
 }

@@ -22,6 +22,21 @@ struct OffloadServiceOptions {
   double stream_timeout_s = 5.0;  ///< nothing heard from the device this long: end it
   int max_sessions = 64;
   CodecLimits limits;
+  // Durability (net/step_log.h): each session's write-ahead log is WAL_DIR/DEVICE_ID.wal
+  // ("" : none, acknowledgements are volatile).
+  std::string wal_dir;
+  FsyncPolicy fsync = FsyncPolicy::kAlways;
+  // A session's map (net/session_map.h) is written here when the device says goodbye
+  // and, for every session, at Shutdown ("" : never).
+  std::string export_dir;
+};
+
+struct RecoverySummary {
+  int sessions = 0;          ///< restored
+  int steps = 0;             ///< restored, over all sessions
+  int cut_tails = 0;         ///< logs whose torn or corrupt end was cut
+  int unreadable_logs = 0;   ///< set aside as DEVICE_ID.wal.unreadable
+  int imported_maps = 0;
 };
 
 // The server's end of the link: one Session per device id, created on its Hello with
@@ -36,8 +51,13 @@ class OffloadService final : public v1::Offload::Service {
       grpc::ServerContext* context,
       grpc::ServerReaderWriter<v1::ServerToDevice, v1::DeviceToServer>* stream) override;
 
+  // Before serving: restores every session of the write-ahead log directory (a torn or
+  // corrupt end of a log is reported and cut), then, from `import_dir` ("" : none), the
+  // saved maps of devices that have no log. Logged as it goes.
+  Status Recover(const std::string& import_dir, RecoverySummary* summary);
   // Refuses new devices, ends every stream and stops every session (each finishes
-  // the cycle it is in). Then shut the grpc::Server down.
+  // the cycle it is in), writing each one's map to the export directory. Then shut the
+  // grpc::Server down.
   void Shutdown();
   std::vector<std::pair<std::string, SessionStats>> Stats() const;
 
@@ -53,6 +73,10 @@ class OffloadService final : public v1::Offload::Service {
                           std::shared_ptr<Session>* session, bool* resumed,
                           int* generation);
   void Detach(const std::string& device_id, int generation, bool close);
+  // A new session (with a new log when there is a log directory); "" or why not.
+  std::string NewSession(const v1::LogHeader& header, std::shared_ptr<Session>* session);
+  // Writes a stopped session's map to the export directory (if any).
+  void Export(Session* session);
 
   const OffloadServiceOptions options_;
   mutable std::mutex mutex_;

@@ -7,6 +7,7 @@
 #include <glog/logging.h>
 
 #include "net/codec.h"
+#include "net/session_map.h"
 
 namespace csslam {
 namespace {
@@ -15,12 +16,15 @@ using SteadyClock = std::chrono::steady_clock;
 
 }  // namespace
 
-Session::Session(std::string device_id, VariableType type,
-                 const ServerOptions& server_options, const SessionOptions& options)
-    : device_id_(std::move(device_id)),
+Session::Session(const v1::LogHeader& header, VariableType type,
+                 const ServerOptions& server_options, const SessionOptions& options,
+                 std::unique_ptr<StepLog> log)
+    : header_(header),
+      device_id_(header.device_id()),
       options_(options),
       early_loop_closure_(server_options.early_loop_closure),
-      server_(type, server_options) {
+      server_(type, server_options),
+      log_(std::move(log)) {
   front_ = std::thread(&Session::FrontEnd, this);
   back_ = std::thread(&Session::BackEnd, this);
 }
@@ -38,19 +42,41 @@ void Session::Stop() {
 }
 
 Status Session::Accept(StepMessage step) {
+  std::lock_guard<std::mutex> accept_lock(accept_mutex_);
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (step.step < next_expected_) {
+      ++stats_.duplicate_steps;  // a resend of a step we have: counted once
+      return Status::Ok();
+    }
+    if (step.step > next_expected_) {
+      return Status::Error("device " + device_id_ + " sent step " + std::to_string(step.step) +
+                           " but the session expects step " + std::to_string(next_expected_));
+    }
+    if (static_cast<int>(inbound_.size()) >= options_.max_inbound_steps) {
+      return Status::Error("device " + device_id_ + " has " + std::to_string(inbound_.size()) +
+                           " steps queued, the most a session holds");
+    }
+  }
+  // Logged before it is acknowledged (and outside mutex_: the back end and the
+  // stream's writer never wait on the disk). A failed append gives the log up: later
+  // steps could not follow a missing one, so their acks are volatile and the device
+  // keeps them for a resend.
+  bool durable = false;
+  bool log_failed = false;
+  if (log_ != nullptr) {
+    const Status logged = log_->Append(step);
+    durable = logged.ok();
+    log_failed = !logged.ok();
+    if (log_failed) {
+      LOG(ERROR) << "session " << device_id_ << ": write-ahead log given up at step "
+                 << step.step << ": " << logged.message();
+      log_.reset();
+    }
+  }
   std::lock_guard<std::mutex> lock(mutex_);
-  if (step.step < next_expected_) {
-    ++stats_.duplicate_steps;  // a resend of a step we have: counted once
-    return Status::Ok();
-  }
-  if (step.step > next_expected_) {
-    return Status::Error("device " + device_id_ + " sent step " + std::to_string(step.step) +
-                         " but the session expects step " + std::to_string(next_expected_));
-  }
-  if (static_cast<int>(inbound_.size()) >= options_.max_inbound_steps) {
-    return Status::Error("device " + device_id_ + " has " + std::to_string(inbound_.size()) +
-                         " steps queued, the most a session holds");
-  }
+  if (durable) ++stats_.logged_steps;
+  if (log_failed) ++stats_.log_errors;
   ++next_expected_;
   ++stats_.steps_received;
   if (early_loop_closure_) {
@@ -62,15 +88,57 @@ Status Session::Accept(StepMessage step) {
     }
     package_queue_.push_back(step);
   }
+  history_.push_back(step);
   inbound_.push_back(std::move(step));
   // One Ack stands for all before it: replace a queued one rather than pile them up.
   if (!outbound_.empty() && outbound_.back().second.has_ack()) outbound_.pop_back();
   v1::ServerToDevice ack;
   ack.mutable_ack()->set_received_through(next_expected_ - 1);
-  ack.mutable_ack()->set_durable(false);  // no write-ahead log yet
+  ack.mutable_ack()->set_durable(durable);
   Enqueue(std::move(ack));
   changed_.notify_all();
   return Status::Ok();
+}
+
+void Session::Restore(std::vector<StepMessage> steps) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  CHECK_EQ(next_expected_, 0) << "Restore after Accept";
+  next_expected_ = static_cast<int>(steps.size());
+  catch_up_until_ = std::max(catch_up_until_, next_expected_);
+  stats_.restored_steps = next_expected_;
+  for (StepMessage& step : steps) {
+    history_.push_back(step);
+    inbound_.push_back(std::move(step));
+  }
+  changed_.notify_all();
+}
+
+std::string Session::log_path() const {
+  std::lock_guard<std::mutex> lock(accept_mutex_);
+  return log_ == nullptr ? "" : log_->path();
+}
+
+PoseGraph Session::Estimate() const {
+  const GraphProblem& problem = server_.problem();
+  PoseGraph graph;
+  for (const Key key : problem.Keys()) {
+    graph.vertices[key] = Vertex{problem.Type(key), problem.Value(key)};
+    if (problem.IsConstant(key)) graph.fixed.insert(key);
+  }
+  return graph;
+}
+
+Status Session::ExportMap(const std::string& dir) {
+  CHECK(!front_.joinable() && !back_.joinable()) << "ExportMap before Stop";
+  std::vector<StepMessage> history;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (StepMessage& step : inbound_) server_.Receive(step);
+    inbound_.clear();
+    history = history_;
+  }
+  if (server_.HasPendingSteps()) server_.RunCycle(nullptr, /*publish=*/false);
+  return SaveSessionMap(dir, header_, history, Estimate());
 }
 
 int Session::next_expected_step() const {

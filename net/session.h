@@ -5,13 +5,16 @@
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
+#include <memory>
 #include <mutex>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "datasets/pose_graph.h"
 #include "datasets/status.h"
 #include "net/proto/csslam.pb.h"
+#include "net/step_log.h"
 #include "offload/server.h"
 
 namespace csslam {
@@ -49,6 +52,9 @@ struct SessionStats {
   int suppressed_summaries = 0;   ///< computed while catching up, not sent
   int suppressed_packages = 0;  ///< of a replay, or dropped by a front end far behind
   int covered_packages_skipped = 0;  ///< not built: a finished cycle covered the step
+  int restored_steps = 0;   ///< from a write-ahead log or a saved map, at start
+  int logged_steps = 0;     ///< appended to the write-ahead log (acknowledged durably)
+  int log_errors = 0;       ///< appends that failed: the log was given up, acks volatile
   double cycle_time_total_s = 0.0;
   double cycle_time_max_s = 0.0;
   double package_time_total_s = 0.0;  ///< front-end wall time of the packages sent
@@ -63,18 +69,28 @@ struct SessionStats {
 // packages never holds steps back from the next cycle.
 // The gRPC threads only enqueue and dequeue, so they never wait on a cycle, and one
 // device's slow link or slow cycles never stall another's session.
+//
+// Durability: with a write-ahead log (net/step_log.h) every accepted step is appended
+// before its Ack, and the Ack says durable; the session also keeps its steps, so that
+// it can write its whole map (net/session_map.h) when it ends.
 class Session {
  public:
-  Session(std::string device_id, VariableType type, const ServerOptions& server_options,
-          const SessionOptions& options);
+  // `header`: the device id and configuration, as logged and saved with the map.
+  // `log`: the write-ahead log to append to (none: acks are volatile).
+  Session(const v1::LogHeader& header, VariableType type, const ServerOptions& server_options,
+          const SessionOptions& options, std::unique_ptr<StepLog> log = nullptr);
   ~Session();  // Stop()
   Session(const Session&) = delete;
   Session& operator=(const Session&) = delete;
 
   // A step from the device. Steps must come in order; one the session already has
   // (a resend after a reconnect) is ignored, a gap is an error. Never blocks on the
-  // server. Queues an Ack.
+  // server (it may wait on the disk, by the log's fsync policy). Queues an Ack.
   Status Accept(StepMessage step);
+  // Before any Accept: the steps 0 .. n-1 of a recovered log or a loaded map (not
+  // logged again, not acknowledged). They are a replay: fed in catch-up chunks, their
+  // summaries not sent.
+  void Restore(std::vector<StepMessage> steps);
   int next_expected_step() const;
   // A new stream takes over the session's messages down; returns its generation.
   // `device_next_step`: the step the device will produce next (steps before it that
@@ -88,6 +104,11 @@ class Session {
   bool stopped() const;
   // Stops and joins both threads (a running cycle is finished first).
   void Stop();
+  // After Stop: integrates the steps still queued (one cycle) and writes the map,
+  // DIR/DEVICE_ID.g2o and DIR/DEVICE_ID.map (net/session_map.h).
+  Status ExportMap(const std::string& dir);
+  // The path of the write-ahead log ("" without one).
+  std::string log_path() const;
 
   const std::string& device_id() const { return device_id_; }
   SessionStats stats() const;
@@ -99,6 +120,10 @@ class Session {
   bool CatchingUp(int step) const;  // mutex_ held
   void Enqueue(v1::ServerToDevice message);  // mutex_ held
 
+  // The server's variables at its estimate (back end, or after Stop).
+  PoseGraph Estimate() const;
+
+  const v1::LogHeader header_;
   const std::string device_id_;
   const SessionOptions options_;
   const bool early_loop_closure_;
@@ -107,7 +132,13 @@ class Session {
   // (Server allows OnStep during a cycle); FrontEnd shows the one line that would.
   std::mutex server_mutex_;
 
+  // Serializes Accept (a reconnecting device's old and new streams may both call it),
+  // so that the log is appended in step order without holding mutex_ over the disk.
+  mutable std::mutex accept_mutex_;
+  std::unique_ptr<StepLog> log_;  // guarded by accept_mutex_; reset after an error
+
   mutable std::mutex mutex_;  // everything below
+  std::vector<StepMessage> history_;  // every accepted step, for ExportMap
   std::condition_variable changed_;
   std::deque<StepMessage> inbound_;        // accepted, not yet given to a cycle
   std::deque<StepMessage> package_queue_;  // accepted, not yet seen by the front end

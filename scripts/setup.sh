@@ -12,6 +12,7 @@ packages=(
   libgoogle-glog-dev  # logging and CHECKs
   libgtest-dev libgmock-dev  # unit tests
   libbenchmark-dev    # Google Benchmark targets under bench/
+  zlib1g-dev          # CRC-32 of the server's write-ahead log records (net/step_log)
   libgrpc++-dev protobuf-compiler-grpc  # gRPC link of csslam_server/csslam_device (net/)
   libprotobuf-dev protobuf-compiler     # its message schema, net/proto/csslam.proto
   python3-matplotlib  # plots (system python3)

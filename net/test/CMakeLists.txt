@@ -1,6 +1,7 @@
 # Added from test/CMakeLists.txt, after enable_testing().
 csslam_test(net_codec_test DEPS csslam::net_protocol)
 csslam_test(net_service_test DEPS csslam::net_server)
+csslam_test(durability_test DEPS csslam::net_server csslam::device)
 # Real processes on loopback; each case bounded by its own timeout.
 foreach(case m3500 four_devices server_restart server_paused link_delay two_servers)
   add_test(NAME net_process_${case}

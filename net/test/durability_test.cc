@@ -1,0 +1,351 @@
+// The server's durability: the write-ahead log (every step back, a torn or corrupt end
+// found, reported and cut, appends resumed after it), the saved map (g2o + metadata,
+// read back to the same step stream) and the service's recovery from both.
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <set>
+#include <string>
+#include <vector>
+
+#include <gmock/gmock.h>
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+
+#include "datasets/g2o_io.h"
+#include "datasets/step_stream.h"
+#include "datasets/synthetic.h"
+#include "net/offload_service.h"
+#include "net/session_map.h"
+#include "net/step_log.h"
+#include "offload/device.h"
+
+namespace csslam {
+namespace {
+
+using ::testing::HasSubstr;
+
+class DurabilityTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = std::filesystem::path(::testing::TempDir()) /
+           ("durability_" + std::string(::testing::UnitTest::GetInstance()
+                                            ->current_test_info()
+                                            ->name()));
+    std::filesystem::remove_all(dir_);
+    std::filesystem::create_directories(dir_);
+    ManhattanOptions options;
+    options.poses = 120;
+    options.grid_size = 5;
+    options.loop_closure_probability = 0.3;
+    const std::vector<Step> steps = MakeSteps(GenerateManhattan(options), 5);
+    DeviceOptions device_options;
+    device_options.window_size = 20;
+    Device device(VariableType::kPose2, device_options);
+    for (const Step& step : steps) {
+      steps_.push_back(device.AddStep(step));
+      device.Solve(step);
+    }
+    header_.set_device_id("dev-1");
+    header_.mutable_config()->set_config("temporal");
+    header_.mutable_config()->set_variable_type(0);
+    header_.mutable_config()->set_separator_size(20);
+    header_.mutable_config()->set_server_iterations(5);
+    header_.mutable_config()->set_server_function_tolerance(1e-8);
+  }
+
+  std::string LogFile() const { return (dir_ / "dev-1.wal").string(); }
+
+  void WriteLog(int steps) {
+    std::unique_ptr<StepLog> log;
+    ASSERT_TRUE(StepLog::Create(LogFile(), header_, FsyncPolicy::kNever, &log).ok());
+    for (int k = 0; k < steps; ++k) ASSERT_TRUE(log->Append(steps_[k]).ok());
+  }
+
+  static void ExpectSameStep(const StepMessage& a, const StepMessage& b, bool values) {
+    EXPECT_EQ(a.step, b.step);
+    EXPECT_EQ(a.new_poses, b.new_poses);
+    EXPECT_EQ(a.new_landmarks, b.new_landmarks);
+    std::vector<Key> held_a = a.held, held_b = b.held;
+    std::sort(held_a.begin(), held_a.end());
+    std::sort(held_b.begin(), held_b.end());
+    EXPECT_EQ(held_a, held_b);
+    ASSERT_EQ(a.edges.size(), b.edges.size());
+    std::vector<Edge> ea = a.edges, eb = b.edges;
+    auto by_id = [](const Edge& x, const Edge& y) { return x.id < y.id; };
+    std::sort(ea.begin(), ea.end(), by_id);
+    std::sort(eb.begin(), eb.end(), by_id);
+    for (size_t i = 0; i < ea.size(); ++i) {
+      EXPECT_EQ(ea[i].id, eb[i].id);
+      EXPECT_EQ(ea[i].from, eb[i].from);
+      EXPECT_EQ(ea[i].to, eb[i].to);
+      EXPECT_TRUE(ea[i].measurement.isApprox(eb[i].measurement, 1e-12));
+      EXPECT_TRUE(ea[i].information.isApprox(eb[i].information, 1e-12));
+    }
+    if (values) {
+      ASSERT_EQ(a.file_values.size(), b.file_values.size());
+      for (size_t i = 0; i < a.file_values.size(); ++i) {
+        EXPECT_EQ(a.file_values[i], b.file_values[i]);
+      }
+    }
+  }
+
+  std::filesystem::path dir_;
+  std::vector<StepMessage> steps_;
+  v1::LogHeader header_;
+};
+
+TEST_F(DurabilityTest, LogReadsBackEveryStep) {
+  WriteLog(static_cast<int>(steps_.size()));
+  StepLogContents contents;
+  ASSERT_TRUE(ReadStepLog(LogFile(), CodecLimits(), &contents).ok());
+  EXPECT_EQ(contents.header.device_id(), "dev-1");
+  EXPECT_EQ(contents.header.config().config(), "temporal");
+  EXPECT_EQ(contents.tail_problem, "");
+  EXPECT_EQ(contents.valid_bytes, contents.file_bytes);
+  ASSERT_EQ(contents.steps.size(), steps_.size());
+  for (size_t k = 0; k < steps_.size(); ++k) ExpectSameStep(contents.steps[k], steps_[k], true);
+}
+
+TEST_F(DurabilityTest, TornTailAtEveryByteOfTheLastRecordIsCutAndAppendsResume) {
+  WriteLog(10);
+  StepLogContents nine;
+  {
+    std::unique_ptr<StepLog> log;
+    ASSERT_TRUE(StepLog::Create(LogFile() + ".9", header_, FsyncPolicy::kNever, &log).ok());
+    for (int k = 0; k < 9; ++k) ASSERT_TRUE(log->Append(steps_[k]).ok());
+    ASSERT_TRUE(ReadStepLog(LogFile() + ".9", CodecLimits(), &nine).ok());
+  }
+  const auto full = static_cast<std::int64_t>(std::filesystem::file_size(LogFile()));
+  ASSERT_GT(full, nine.valid_bytes + 8);
+  std::ifstream in(LogFile(), std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  // A crash may stop the write of record 10 anywhere.
+  for (std::int64_t cut = nine.valid_bytes + 1; cut < full; cut += 7) {
+    const std::string torn = LogFile() + ".torn";
+    std::ofstream(torn, std::ios::binary | std::ios::trunc) << bytes.substr(0, cut);
+    StepLogContents contents;
+    ASSERT_TRUE(ReadStepLog(torn, CodecLimits(), &contents).ok()) << cut;
+    EXPECT_EQ(contents.steps.size(), 9u) << cut;
+    EXPECT_EQ(contents.valid_bytes, nine.valid_bytes) << cut;
+    EXPECT_THAT(contents.tail_problem, HasSubstr("torn")) << cut;
+    EXPECT_THAT(contents.tail_problem, HasSubstr("at byte " + std::to_string(nine.valid_bytes)));
+  }
+  // Cut, then appended to: the log reads whole again.
+  const std::string torn = LogFile() + ".torn";
+  std::ofstream(torn, std::ios::binary | std::ios::trunc) << bytes.substr(0, full - 3);
+  StepLogContents contents;
+  ASSERT_TRUE(ReadStepLog(torn, CodecLimits(), &contents).ok());
+  ASSERT_TRUE(TruncateStepLog(torn, contents.valid_bytes).ok());
+  std::unique_ptr<StepLog> log;
+  ASSERT_TRUE(StepLog::OpenForAppend(torn, contents.valid_bytes, FsyncPolicy::kAlways, &log).ok());
+  for (int k = 9; k < 12; ++k) ASSERT_TRUE(log->Append(steps_[k]).ok());
+  log.reset();
+  ASSERT_TRUE(ReadStepLog(torn, CodecLimits(), &contents).ok());
+  EXPECT_EQ(contents.tail_problem, "");
+  ASSERT_EQ(contents.steps.size(), 12u);
+  for (int k = 0; k < 12; ++k) ExpectSameStep(contents.steps[k], steps_[k], true);
+}
+
+TEST_F(DurabilityTest, CorruptRecordEndsTheLogWithAChecksumError) {
+  WriteLog(6);
+  StepLogContents good;
+  ASSERT_TRUE(ReadStepLog(LogFile(), CodecLimits(), &good).ok());
+  // Flip one byte in the payload of the last record.
+  {
+    std::fstream f(LogFile(), std::ios::binary | std::ios::in | std::ios::out);
+    f.seekp(good.file_bytes - 5);
+    f.put('\x5a');
+  }
+  StepLogContents contents;
+  ASSERT_TRUE(ReadStepLog(LogFile(), CodecLimits(), &contents).ok());
+  EXPECT_EQ(contents.steps.size(), 5u);
+  EXPECT_THAT(contents.tail_problem, HasSubstr("checksum mismatch"));
+  EXPECT_THAT(contents.tail_problem, HasSubstr(LogFile() + " at byte "));
+
+  // Not a log at all, and a log without its header: errors, not an empty session.
+  std::ofstream(LogFile(), std::ios::binary | std::ios::trunc) << "VERTEX_SE2 0 0 0 0\n";
+  EXPECT_THAT(ReadStepLog(LogFile(), CodecLimits(), &contents).message(),
+              HasSubstr("not a csslam write-ahead log"));
+  std::ofstream(LogFile(), std::ios::binary | std::ios::trunc) << "CSSLAMWL\x03";
+  EXPECT_THAT(ReadStepLog(LogFile(), CodecLimits(), &contents).message(),
+              HasSubstr("no header record"));
+}
+
+TEST_F(DurabilityTest, SavedMapLoadsAsTheSameStepStream) {
+  PoseGraph estimate;
+  for (const StepMessage& step : steps_) {
+    for (size_t i = 0; i < step.new_poses.size(); ++i) {
+      // Any values will do: the map keeps what it is given.
+      estimate.vertices[step.new_poses[i]] =
+          Vertex{VariableType::kPose2, step.file_values[i] + Eigen::Vector3d(0.5, -0.25, 0.1)};
+    }
+  }
+  estimate.fixed.insert(0);
+  ASSERT_TRUE(SaveSessionMap(dir_.string(), header_, steps_, estimate).ok());
+  // The g2o file is a g2o file: every variable and edge, readable on its own.
+  PoseGraph g2o;
+  ASSERT_TRUE(ReadG2o((dir_ / "dev-1.g2o").string(), G2oReadOptions(), &g2o).ok());
+  EXPECT_EQ(g2o.vertices.size(), estimate.vertices.size());
+  size_t edges = 0;
+  for (const StepMessage& step : steps_) edges += step.edges.size();
+  EXPECT_EQ(g2o.edges.size(), edges);
+
+  SessionMap map;
+  const Status loaded = LoadSessionMap(dir_.string(), "dev-1", CodecLimits(), &map);
+  ASSERT_TRUE(loaded.ok()) << loaded.message();
+  EXPECT_EQ(map.header.config().config(), "temporal");
+  EXPECT_EQ(map.header.config().separator_size(), 20);
+  EXPECT_EQ(map.header.config().server_function_tolerance(), 1e-8);
+  ASSERT_EQ(map.steps.size(), steps_.size());
+  for (size_t k = 0; k < steps_.size(); ++k) {
+    ExpectSameStep(map.steps[k], steps_[k], false);
+    for (size_t i = 0; i < steps_[k].new_poses.size(); ++i) {
+      EXPECT_EQ(map.steps[k].file_values[i], estimate.vertices.at(steps_[k].new_poses[i]).value);
+    }
+  }
+
+  // A damaged metadata file is refused, naming file and line.
+  const std::string meta = (dir_ / "dev-1.map").string();
+  std::ifstream in(meta);
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  in.close();
+  const std::size_t step3 = text.find("step 3 ");
+  std::string damaged = text;
+  damaged.replace(step3, 6, "step 4");
+  std::ofstream(meta, std::ios::trunc) << damaged;
+  EXPECT_THAT(LoadSessionMap(dir_.string(), "dev-1", CodecLimits(), &map).message(),
+              HasSubstr("dev-1.map:13: step 4 where step 3 belongs"));
+  damaged = text;
+  damaged.replace(damaged.find("held=", step3), 5, "hold=");
+  std::ofstream(meta, std::ios::trunc) << damaged;
+  EXPECT_THAT(LoadSessionMap(dir_.string(), "dev-1", CodecLimits(), &map).message(),
+              HasSubstr("dev-1.map:13: no held="));
+}
+
+TEST(IdRangesTest, RoundTripAndRefusals) {
+  const std::vector<Key> ids = {-3, -2, 0, 1, 2, 3, 7, 9, 10};
+  EXPECT_EQ(FormatIdRanges(ids), "-3--2,0-3,7,9-10");
+  std::vector<Key> back;
+  ASSERT_TRUE(ParseIdRanges(FormatIdRanges(ids), 100, &back).ok());
+  EXPECT_EQ(back, ids);
+  EXPECT_EQ(FormatIdRanges({}), "-");
+  EXPECT_FALSE(ParseIdRanges("5-2", 100, &back).ok());
+  EXPECT_FALSE(ParseIdRanges("1,x", 100, &back).ok());
+  EXPECT_FALSE(ParseIdRanges("3,1", 100, &back).ok());
+  EXPECT_THAT(ParseIdRanges("0-1000", 100, &back).message(), HasSubstr("more than 100 ids"));
+  EXPECT_THAT(ParseIdRanges("-9223372036854775807-9223372036854775807", 100, &back).message(),
+              HasSubstr("more than 100 ids"));
+}
+
+// The service restores a session from its log, cutting a torn end, and a device that
+// reconnects is told to resend from the first step the log lacks.
+TEST_F(DurabilityTest, ServiceRestoresSessionsFromTheirLogs) {
+  WriteLog(12);
+  {
+    std::ofstream(LogFile(), std::ios::binary | std::ios::app) << std::string("\x40\x00\x00", 3);
+  }
+  // A log whose file name and header disagree is set aside, not restored.
+  std::filesystem::copy_file(LogFile(), dir_ / "other.wal");
+  OffloadServiceOptions options;
+  options.wal_dir = dir_.string();
+  options.fsync = FsyncPolicy::kNever;
+  OffloadService service(options);
+  RecoverySummary summary;
+  ASSERT_TRUE(service.Recover("", &summary).ok());
+  EXPECT_EQ(summary.sessions, 1);
+  EXPECT_EQ(summary.steps, 12);
+  EXPECT_EQ(summary.cut_tails, 1);
+  EXPECT_EQ(summary.unreadable_logs, 1);
+  EXPECT_TRUE(std::filesystem::exists(dir_ / "other.wal.unreadable"));
+  StepLogContents contents;
+  ASSERT_TRUE(ReadStepLog(LogFile(), CodecLimits(), &contents).ok());
+  EXPECT_EQ(contents.tail_problem, "");  // cut
+
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+  builder.RegisterService(&service);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  ASSERT_NE(server, nullptr);
+  auto stub = v1::Offload::NewStub(
+      grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
+  {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(20));
+    auto stream = stub->Connect(&context);
+    v1::DeviceToServer hello;
+    hello.mutable_hello()->set_protocol_version(v1::PROTOCOL_VERSION_CURRENT);
+    hello.mutable_hello()->set_device_id("dev-1");
+    *hello.mutable_hello()->mutable_config() = header_.config();
+    hello.mutable_hello()->set_resume(true);
+    hello.mutable_hello()->set_next_step(14);
+    hello.mutable_hello()->set_oldest_step_held(10);
+    ASSERT_TRUE(stream->Write(hello));
+    v1::ServerToDevice reply;
+    ASSERT_TRUE(stream->Read(&reply));
+    ASSERT_TRUE(reply.has_welcome());
+    EXPECT_TRUE(reply.welcome().resumed());
+    EXPECT_EQ(reply.welcome().next_expected_step(), 12);
+    // Steps 12 and 13 are logged and acknowledged durably.
+    for (int k = 12; k < 14; ++k) {
+      v1::DeviceToServer message;
+      ToProto(steps_[k], message.mutable_step());
+      ASSERT_TRUE(stream->Write(message));
+    }
+    int acked = -1;
+    while (acked < 13 && stream->Read(&reply)) {
+      if (reply.has_ack()) {
+        EXPECT_TRUE(reply.ack().durable());
+        acked = reply.ack().received_through();
+      }
+    }
+    EXPECT_EQ(acked, 13);
+    context.TryCancel();
+    stream->Finish();
+  }
+  service.Shutdown();
+  server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+  server->Wait();
+  ASSERT_TRUE(ReadStepLog(LogFile(), CodecLimits(), &contents).ok());
+  EXPECT_EQ(contents.steps.size(), 14u);
+  EXPECT_EQ(contents.tail_problem, "");
+}
+
+// At shutdown every session's map is exported; a new server imports it.
+TEST_F(DurabilityTest, ShutdownExportsMapsThatAServerCanImport) {
+  WriteLog(static_cast<int>(steps_.size()));
+  const std::string exported = (dir_ / "export").string();
+  {
+    OffloadServiceOptions options;
+    options.wal_dir = dir_.string();
+    options.export_dir = exported;
+    OffloadService service(options);
+    RecoverySummary summary;
+    ASSERT_TRUE(service.Recover("", &summary).ok());
+    ASSERT_EQ(summary.steps, static_cast<int>(steps_.size()));
+    service.Shutdown();
+  }
+  PoseGraph map;
+  ASSERT_TRUE(ReadG2o(exported + "/dev-1.g2o", G2oReadOptions(), &map).ok());
+  std::set<Key> poses;
+  for (const StepMessage& step : steps_) poses.insert(step.new_poses.begin(), step.new_poses.end());
+  EXPECT_EQ(map.vertices.size(), poses.size());
+
+  OffloadServiceOptions options;
+  options.wal_dir = (dir_ / "fresh").string();
+  OffloadService service(options);
+  RecoverySummary summary;
+  ASSERT_TRUE(service.Recover(exported, &summary).ok());
+  EXPECT_EQ(summary.imported_maps, 1);
+  EXPECT_EQ(summary.steps, static_cast<int>(steps_.size()));
+  service.Shutdown();
+  // Imported sessions are logged like any other.
+  StepLogContents contents;
+  ASSERT_TRUE(ReadStepLog((dir_ / "fresh" / "dev-1.wal").string(), CodecLimits(), &contents).ok());
+  EXPECT_EQ(contents.steps.size(), steps_.size());
+}
+
+}  // namespace
+}  // namespace csslam
