@@ -6,15 +6,16 @@
 # among the steps the server restored; at the end every device must have finished
 # with a gapless history and every exported map must hold its dataset's every pose.
 #   scripts/crash_test.sh [KILLS=10] [SEED=1] [OUT=out/crash]
-# Needs a build (scripts/build.sh). PORT (default 50791), REALTIME (default 0.25).
+# Needs a build (scripts/build.sh; APPS=DIR for another). PORT (default: a free one),
+# REALTIME (default 0.25). Also a ctest case (net_crash_recovery, three kills).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 kills=${1:-10}
 seed=${2:-1}
 out=${3:-out/crash}
-apps=build/apps
+apps=${APPS:-build/apps}
 data=datasets/data
-port=${PORT:-50791}
+port=${PORT:-$(/usr/bin/python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')}
 realtime=${REALTIME:-0.25}
 rm -rf "$out"
 mkdir -p "$out/wal" "$out/export" "$out/traj"
@@ -51,7 +52,7 @@ for spec in "m3500 $data/manhattan.g2o 10 temporal+s+lc" "intel $data/intel.g2o 
   files+=("$file")
   "$apps/csslam_device" --server=127.0.0.1:"$port" --device_id="$name" --dataset="$file" \
     --poses_per_step="$per_step" --config="$config" --realtime_factor="$realtime" \
-    --connect_timeout_s=0.3 --stream_timeout_s=2 --backoff_max_s=0.5 --progress=false \
+    --connect_timeout_s=0.3 --stream_timeout_s=2 --progress=false \
     --output_json="$out/$name.json" --trajectory_dir="$out/traj" \
     > "$out/$name.out" 2> "$out/$name.err" &
   device_pids+=("$!")
@@ -95,6 +96,13 @@ for k, t in enumerate(kill_times, start=1):
                 acked = max(acked, int(r["durable_through"]))
         m = re.search(rf"restored device {re.escape(d)} \(.*?\): (\d+) steps", err)
         restored = int(m.group(1)) if m else 0
+        # A device that said goodbye before the kill is done: its map was exported and
+        # its log removed (checked at the end), unless the kill came first.
+        done = any(f"device {d} said goodbye" in open(f"{out}/server_{j}.err").read()
+                   for j in range(k)) and not m
+        if done:
+            cells.append(f"{'done':>24}")
+            continue
         if restored < acked + 1:
             ok = False
         acked_total += acked + 1

@@ -11,3 +11,9 @@ foreach(case m3500 four_devices server_restart server_paused link_delay two_serv
   set_tests_properties(net_process_${case} PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE
     LABELS network)
 endforeach()
+# The server killed (SIGKILL) three times under four devices, restored from its
+# write-ahead log each time: no acknowledged step lost (scripts/crash_test.sh).
+add_test(NAME net_crash_recovery
+  COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/crash_test.sh 3 1 ${PROJECT_BINARY_DIR}/crash_test)
+set_tests_properties(net_crash_recovery PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE LABELS network
+  ENVIRONMENT "APPS=${PROJECT_BINARY_DIR}/apps")
