@@ -5,9 +5,9 @@
 # says goodbye (its map is exported, its session freed) and a new process of the same
 # id starts another, so sessions come and go for the whole run. Sampled once a
 # second: the server's resident memory and thread count. Reported: steps per second,
-# per-cycle time (from the sessions' logs), memory over time, and lost steps (a
-# device whose history was truncated, or whose last step was not acknowledged
-# durably). Outputs in OUT (memory.csv, soak.png, the logs).
+# per-cycle time (from the sessions' closing logs), memory over time, and lost steps
+# (steps a device sent that its session did not hold when it closed, and histories
+# truncated). Outputs in OUT (memory.csv, soak.png, the logs).
 #   scripts/soak.sh [DEVICES=16] [SECONDS=300] [OUT=out/soak]
 # PORT (default 50793), POSES (per dataset, default 1500), REALTIME (default 0.5),
 # SEPARATORS (W, default 100).
@@ -84,17 +84,24 @@ end=$(date +%s)
 /usr/bin/python3 - "$out" "$((end - start))" <<'EOF'
 import csv, glob, json, re, statistics, sys
 out, wall = sys.argv[1], float(sys.argv[2])
-runs = sorted(glob.glob(f"{out}/runs/*.json"))
-steps = lost = truncated = 0
+err = open(f"{out}/server.err").read()
+# Each closed session's step count, in closing order per device id: run r of device d
+# is the r-th session of d to close (a device's runs follow one another).
+received = {}
+for d, n in re.findall(r"session (d\d+): (\d+) steps \(", err):
+    received.setdefault(d, []).append(int(n))
+runs = sorted(glob.glob(f"{out}/runs/*.json"),
+              key=lambda p: [int(x) for x in re.findall(r"d(\d+)_(\d+)\.json", p)[0]])
+steps = lost = truncated = unacked = 0
 for path in runs:
+    d, r = re.findall(r"(d\d+)_(\d+)\.json", path)[0]
     j = json.load(open(path))
     link = j["link"]
     steps += j["steps"]
-    if link["history_truncated"]:
-        truncated += 1
-    if link["durable_through"] != j["steps"] - 1:
-        lost += j["steps"] - 1 - link["durable_through"]
-err = open(f"{out}/server.err").read()
+    truncated += bool(link["history_truncated"])
+    unacked += j["steps"] - 1 - link["durable_through"]
+    got = received.get(d, [])
+    lost += j["steps"] - (got[int(r)] if int(r) < len(got) else 0)
 cycles = [(int(n), float(mean), float(mx)) for n, mean, mx in
           re.findall(r"steps \(\d+ resent duplicates ignored\), (\d+) cycles, cycle time mean "
                      r"([0-9.e-]+) s max ([0-9.e-]+) s", err)]
@@ -110,7 +117,9 @@ print(f"sessions closed: {len(cycles)}, {total_cycles} cycles, cycle time mean {
       f"max {max((c[2] for c in cycles), default=0):.3f} s")
 print(f"server RSS: first third median {statistics.median(rss[:third]):.1f} MB, "
       f"last third median {statistics.median(rss[-third:]):.1f} MB, max {max(rss):.1f} MB")
-print(f"steps not durably acknowledged at a device's end: {lost}; histories truncated: {truncated}")
+print(f"steps a device sent that its session did not have at its close: {lost}; "
+      f"histories truncated: {truncated}; last steps whose durable ack the device "
+      f"left before: {unacked}")
 if failures:
     print("failures:\n" + failures)
 try:
