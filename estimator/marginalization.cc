@@ -252,6 +252,13 @@ Status MarginalizeThroughCovariance(const GraphProblem& problem,
   const int n = static_cast<int>(system.hessian.rows());
   const int ne = system.eliminated_dimension;
   const int nk = n - ne;
+  if (nk == 0) {
+    // Nothing kept (e.g. only constant variables): the marginal is empty, and Eigen's
+    // eigensolver must not see a 0x0 matrix.
+    marginal->information.resize(0, 0);
+    marginal->gradient.resize(0);
+    return Status::Ok();
+  }
   Eigen::SparseMatrix<double> upper = system.hessian.triangularView<Eigen::Upper>();
   cholmod_sparse a = CholmodViewOfUpper(upper);
   Cholmod cholmod;

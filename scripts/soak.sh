@@ -33,7 +33,7 @@ for i in $(seq 0 $((devices - 1))); do
     --output="$out/data/d$i.g2o" > /dev/null 2>&1
 done
 
-"$apps/csslam_server" --listen=127.0.0.1:"$port" --wal_dir="$out/wal" \
+${SERVER_WRAPPER:-} "$apps/csslam_server" --listen=127.0.0.1:"$port" --wal_dir="$out/wal" \
   --export_dir="$out/export" --fsync=always --max_sessions=$((devices + 4)) \
   > "$out/server.out" 2> "$out/server.err" &
 server=$!

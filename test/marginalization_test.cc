@@ -780,12 +780,15 @@ TEST(SquareRootOfMarginalTest, EverythingEliminatedIsEmpty) {
   const PoseGraph graph = Manhattan60();
   GraphProblem problem;
   BuildProblem(graph, nullptr, graph.vertices.begin()->first, &problem);
-  for (const bool sparse : {true, false}) {
+  // The covariance route too (a loop-closure package whose only historic variable is
+  // the constant gauge keeps nothing: it crashed in the eigensolver of a 0x0 matrix).
+  for (const int route : {0, 1, 2}) {
     LinearizedMarginal m;
-    const Status s = sparse ? MarginalizeSparse(problem, problem.FactorIds(),
-                                                problem.Keys(), {}, &m)
-                            : MarginalizeDense(problem, problem.FactorIds(),
-                                               problem.Keys(), {}, &m);
+    const Status s =
+        route == 0 ? MarginalizeSparse(problem, problem.FactorIds(), problem.Keys(), {}, &m)
+        : route == 1
+            ? MarginalizeDense(problem, problem.FactorIds(), problem.Keys(), {}, &m)
+            : MarginalizeThroughCovariance(problem, problem.FactorIds(), problem.Keys(), {}, &m);
     ASSERT_TRUE(s.ok()) << s.message();
     EXPECT_TRUE(m.empty());
     EXPECT_EQ(m.TangentDimension(), 0);
