@@ -17,6 +17,7 @@
 
 #include "apps/experiment_io.h"
 #include "apps/json_writer.h"
+#include "net/admission.h"
 #include "net/device_link.h"
 #include "offload/configuration.h"
 #include "offload/metrics.h"
@@ -25,6 +26,13 @@ DEFINE_string(server, "127.0.0.1:50051",
               "HOST:PORT[,HOST:PORT...]: servers; the device starts at hash(device_id) % N "
               "and fails over to the next");
 DEFINE_string(device_id, "device", "this device's id (its session on the server)");
+DEFINE_string(token, "", "this device's token (the server's --tokens_file line for --device_id)");
+DEFINE_string(tls_ca, "",
+              "PEM root certificates to verify the server with: connect over TLS "
+              "(default: a plain channel)");
+DEFINE_string(tls_server_name, "",
+              "TLS: the name the server's certificate must carry (default: the host of "
+              "--server)");
 DEFINE_string(dataset, CSSLAM_DATA_DIR "/manhattan.g2o", "g2o pose graph to replay");
 DEFINE_string(config, "temporal",
               "fixed-lag, baseline, temporal or spatial (+s, +s:gp, +s:clt, +lc)");
@@ -212,6 +220,34 @@ int Fail(const std::string& message, int code) {
   return code;
 }
 
+// The exit code of a device a server refused (token, protocol version, configuration):
+// a configuration error, not a link fault (those leave the device running fixed-lag).
+constexpr int kExitRefused = 3;
+
+// --token, --tls_ca, --tls_server_name into the link's options; "" or what is wrong.
+std::string SetUpAdmission(DeviceLinkOptions* options) {
+  options->token = FLAGS_token;
+  options->tls_server_name = FLAGS_tls_server_name;
+  if (!FLAGS_tls_ca.empty()) {
+    std::ifstream in(FLAGS_tls_ca, std::ios::binary);
+    std::ostringstream pem;
+    pem << in.rdbuf();
+    options->tls_ca_pem = pem.str();
+    if (!in || options->tls_ca_pem.empty()) return "--tls_ca: cannot read " + FLAGS_tls_ca;
+  } else if (!FLAGS_tls_server_name.empty()) {
+    return "--tls_server_name needs --tls_ca";
+  }
+  if (!FLAGS_token.empty() && FLAGS_tls_ca.empty()) {
+    for (const std::string& server : options->servers) {
+      if (!IsLoopbackAddress(server)) {
+        LOG(WARNING) << "csslam_device: the token travels unencrypted to " << server
+                     << " (no --tls_ca): anyone on the path can read and reuse it";
+      }
+    }
+  }
+  return "";
+}
+
 int Run() {
   Configuration configuration;
   Status status = ParseConfiguration(FLAGS_config, &configuration);
@@ -226,6 +262,24 @@ int Run() {
   std::string error;
   if (!device_options.IsValid(&error)) return Fail(error, 2);
 
+  // The link's flags are checked before the (possibly long) load of the dataset.
+  DeviceLinkOptions link_options;
+  if (configuration.uses_server) {
+    link_options.servers = SplitCommas(FLAGS_server);
+    link_options.device_id = FLAGS_device_id;
+    link_options.config.config = FLAGS_config;
+    link_options.config.separator_size = FLAGS_separator_size;
+    link_options.config.server_iterations = FLAGS_server_iterations;
+    link_options.config.server_function_tolerance = FLAGS_server_function_tolerance;
+    link_options.connect_timeout_s = FLAGS_connect_timeout_s;
+    link_options.keepalive_s = FLAGS_keepalive_s;
+    link_options.stream_timeout_s = FLAGS_stream_timeout_s;
+    link_options.max_buffered_steps = FLAGS_max_buffered_steps;
+    if (!link_options.IsValid(&error)) return Fail("--server/--device_id: " + error, 2);
+    error = SetUpAdmission(&link_options);
+    if (!error.empty()) return Fail(error, 2);
+  }
+
   LoadedDataset dataset;
   std::cerr << FLAGS_device_id << ": loading " << FLAGS_dataset
             << " and its pseudo ground truth...\n";
@@ -238,19 +292,7 @@ int Run() {
 
   std::unique_ptr<DeviceLink> link;
   if (configuration.uses_server) {
-    DeviceLinkOptions link_options;
-    link_options.servers = SplitCommas(FLAGS_server);
-    link_options.device_id = FLAGS_device_id;
-    link_options.config.config = FLAGS_config;
     link_options.config.type = type;
-    link_options.config.separator_size = FLAGS_separator_size;
-    link_options.config.server_iterations = FLAGS_server_iterations;
-    link_options.config.server_function_tolerance = FLAGS_server_function_tolerance;
-    link_options.connect_timeout_s = FLAGS_connect_timeout_s;
-    link_options.keepalive_s = FLAGS_keepalive_s;
-    link_options.stream_timeout_s = FLAGS_stream_timeout_s;
-    link_options.max_buffered_steps = FLAGS_max_buffered_steps;
-    if (!link_options.IsValid(&error)) return Fail("--server/--device_id: " + error, 2);
     link = std::make_unique<DeviceLink>(link_options);
     link->Start();
   }
@@ -270,6 +312,13 @@ int Run() {
     // Steps come at a fixed rate whatever the link does; a device behind takes the
     // next step at once.
     std::this_thread::sleep_until(at(k * FLAGS_step_period_s));
+    if (link && link->refused()) {
+      if (FLAGS_progress) std::cerr << "\n";
+      link->Finish(0.0);
+      return Fail(link->stats().last_error + " (at step " + std::to_string(k) +
+                      "; not retrying)",
+                  kExitRefused);
+    }
     const Step& step = dataset.steps[k];
     StepRecord record;
     record.time_s = std::chrono::duration<double>(SteadyClock::now() - start).count() *
@@ -369,7 +418,9 @@ int main(int argc, char** argv) {
   gflags::SetUsageMessage(
       "The csslam device as its own process: replays a dataset on a real clock against\n"
       "csslam_server and answers every step from its own window whatever the link does.\n"
-      "  csslam_device --server=127.0.0.1:50051 --device_id=d1 --config=temporal+s+lc");
+      "  csslam_device --server=127.0.0.1:50051 --device_id=d1 --config=temporal+s+lc\n"
+      "Exit status: 0 done, 1 a file error, 2 bad flags, 3 refused by the server (its\n"
+      "reason on stderr); an unreachable server is not an error (the device runs alone).");
   gflags::ParseCommandLineFlags(&argc, &argv, true);
   google::InitGoogleLogging(argv[0]);
   FLAGS_logtostderr = true;

@@ -4,14 +4,18 @@
 #include <chrono>
 #include <csignal>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <memory>
+#include <sstream>
 #include <thread>
 
 #include <gflags/gflags.h>
 #include <glog/logging.h>
 #include <grpcpp/grpcpp.h>
 
+#include "net/admission.h"
 #include "net/offload_service.h"
 
 DEFINE_string(listen, "127.0.0.1:50051",
@@ -38,12 +42,84 @@ DEFINE_string(export_dir, "",
 DEFINE_string(import_dir, "",
               "on start, load the maps (DEVICE_ID.g2o + DEVICE_ID.map) saved here as "
               "sessions, for devices without a write-ahead log");
+// Admission (README, "Admission").
+DEFINE_string(tokens_file, "",
+              "admit only the devices listed here, lines DEVICE_ID TOKEN ('#' comments); "
+              "without it any device is admitted and --listen must be a loopback address");
+DEFINE_string(tls_cert, "", "PEM certificate chain of this server: serve over TLS");
+DEFINE_string(tls_key, "", "PEM private key of --tls_cert");
 
 namespace {
 
 std::atomic<bool> g_stop{false};
 
 void OnSignal(int) { g_stop = true; }
+
+bool ReadFile(const std::string& path, std::string* text) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream out;
+  out << in.rdbuf();
+  *text = out.str();
+  return in.good() || in.eof();
+}
+
+// Who may connect and how (--tokens_file, --tls_cert/--tls_key, the loopback rule):
+// the service's token table and the port's credentials. 0, or the exit code after a
+// message on stderr.
+int SetUpAdmission(csslam::OffloadServiceOptions* options,
+                   std::shared_ptr<grpc::ServerCredentials>* credentials) {
+  const bool loopback = csslam::IsLoopbackAddress(FLAGS_listen);
+  if (FLAGS_tokens_file.empty()) {
+    if (!loopback) {
+      std::cerr << "csslam_server: --listen=" << FLAGS_listen
+                << " is not a loopback address; without --tokens_file any device is "
+                   "admitted, so the server listens only on 127.0.0.0/8, [::1] or localhost\n";
+      return 2;
+    }
+  } else {
+    auto tokens = std::make_shared<csslam::TokenTable>();
+    const csslam::Status status = csslam::TokenTable::Read(FLAGS_tokens_file, tokens.get());
+    if (!status.ok()) {
+      std::cerr << "csslam_server: --tokens_file: " << status.message() << "\n";
+      return 2;
+    }
+    namespace fs = std::filesystem;
+    std::error_code error;
+    const fs::perms perms = fs::status(FLAGS_tokens_file, error).permissions();
+    if (!error && (perms & (fs::perms::group_all | fs::perms::others_all)) != fs::perms::none) {
+      LOG(WARNING) << "csslam_server: " << FLAGS_tokens_file
+                   << " can be read by other users (chmod 600 it)";
+    }
+    LOG(INFO) << "csslam_server: " << tokens->size() << " device tokens from "
+              << FLAGS_tokens_file;
+    options->tokens = std::move(tokens);
+  }
+  if (FLAGS_tls_cert.empty() != FLAGS_tls_key.empty()) {
+    std::cerr << "csslam_server: --tls_cert and --tls_key go together\n";
+    return 2;
+  }
+  if (FLAGS_tls_cert.empty()) {
+    *credentials = grpc::InsecureServerCredentials();
+    if (options->tokens != nullptr && !loopback) {
+      LOG(WARNING) << "csslam_server: tokens travel unencrypted to " << FLAGS_listen
+                   << " (no --tls_cert): anyone on the path can read and reuse them";
+    }
+    return 0;
+  }
+  grpc::SslServerCredentialsOptions::PemKeyCertPair pair;
+  if (!ReadFile(FLAGS_tls_cert, &pair.cert_chain) || pair.cert_chain.empty()) {
+    std::cerr << "csslam_server: --tls_cert: cannot read " << FLAGS_tls_cert << "\n";
+    return 2;
+  }
+  if (!ReadFile(FLAGS_tls_key, &pair.private_key) || pair.private_key.empty()) {
+    std::cerr << "csslam_server: --tls_key: cannot read " << FLAGS_tls_key << "\n";
+    return 2;
+  }
+  grpc::SslServerCredentialsOptions ssl;
+  ssl.pem_key_cert_pairs.push_back(std::move(pair));
+  *credentials = grpc::SslServerCredentials(ssl);
+  return 0;
+}
 
 int Run() {
   if (!(FLAGS_link_delay_s >= 0.0) || !(FLAGS_keepalive_s > 0.0) ||
@@ -69,6 +145,8 @@ int Run() {
     std::cerr << "csslam_server: " << fsync.message() << "\n";
     return 2;
   }
+  std::shared_ptr<grpc::ServerCredentials> credentials;
+  if (const int code = SetUpAdmission(&options, &credentials); code != 0) return code;
   csslam::OffloadService service(options);
   csslam::RecoverySummary recovered;
   const csslam::Status recovery = service.Recover(FLAGS_import_dir, &recovered);
@@ -85,7 +163,7 @@ int Run() {
 
   grpc::ServerBuilder builder;
   int port = 0;
-  builder.AddListeningPort(FLAGS_listen, grpc::InsecureServerCredentials(), &port);
+  builder.AddListeningPort(FLAGS_listen, credentials, &port);
   builder.RegisterService(&service);
   builder.SetMaxReceiveMessageSize(64 << 20);
   builder.SetMaxSendMessageSize(64 << 20);
@@ -98,7 +176,9 @@ int Run() {
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 5000);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (server == nullptr || port == 0) {
-    std::cerr << "csslam_server: cannot listen on " << FLAGS_listen << "\n";
+    std::cerr << "csslam_server: cannot listen on " << FLAGS_listen
+              << (FLAGS_tls_cert.empty() ? "" : " (or --tls_cert/--tls_key are not a PEM pair)")
+              << "\n";
     return 1;
   }
   const std::string host = FLAGS_listen.substr(0, FLAGS_listen.rfind(':'));
@@ -126,6 +206,8 @@ int main(int argc, char** argv) {
   gflags::SetUsageMessage(
       "The csslam server as its own process: one session (history, map) per device.\n"
       "  csslam_server --listen=127.0.0.1:50051 --wal_dir=DIR --export_dir=DIR\n"
+      "  csslam_server --listen=0.0.0.0:50051 --tokens_file=tokens --tls_cert=server.pem "
+      "--tls_key=server.key\n"
       "Stops cleanly on SIGINT or SIGTERM.");
   gflags::ParseCommandLineFlags(&argc, &argv, true);
   google::InitGoogleLogging(argv[0]);

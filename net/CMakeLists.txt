@@ -24,12 +24,12 @@ add_custom_command(
 # Internal to the two network tools: not part of the installed csslam package (its
 # config would have to find grpc++ and protobuf for every consumer).
 function(csslam_net_library name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;PUBLIC_DEPS" ${ARGN})
+  cmake_parse_arguments(ARG "" "" "SOURCES;PUBLIC_DEPS;PRIVATE_DEPS" ${ARGN})
   add_library(csslam_${name} STATIC ${ARG_SOURCES})
   add_library(csslam::${name} ALIAS csslam_${name})
   target_compile_features(csslam_${name} PUBLIC cxx_std_17)
   target_include_directories(csslam_${name} PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
-  target_link_libraries(csslam_${name} PUBLIC ${ARG_PUBLIC_DEPS})
+  target_link_libraries(csslam_${name} PUBLIC ${ARG_PUBLIC_DEPS} PRIVATE ${ARG_PRIVATE_DEPS})
 endfunction()
 
 csslam_net_library(net_protocol
@@ -38,16 +38,24 @@ csslam_net_library(net_protocol
 # Our own sources get the project's warnings; the generated ones are not ours to fix.
 set_source_files_properties(codec.cc PROPERTIES COMPILE_OPTIONS "-Wall;-Wextra")
 
+# Admission: the tokens file, the token check, the loopback rule. SHA-256 and a
+# constant-time compare from OpenSSL's libcrypto (libssl-dev).
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)
+csslam_net_library(net_admission
+  SOURCES admission.cc
+  PUBLIC_DEPS glog::glog
+  PRIVATE_DEPS OpenSSL::Crypto)
+
 # The device side links no server code (DESIGN.md, "Layout").
 csslam_net_library(net_device
   SOURCES device_link.cc
-  PUBLIC_DEPS csslam::device csslam::net_protocol)
+  PUBLIC_DEPS csslam::device csslam::net_protocol csslam::net_admission)
 # zlib: the CRC-32 of the write-ahead log's records.
 find_package(ZLIB REQUIRED)
 csslam_net_library(net_server
   SOURCES step_log.cc session_map.cc session.cc offload_service.cc
-  PUBLIC_DEPS csslam::offload csslam::net_protocol ZLIB::ZLIB)
-set_source_files_properties(device_link.cc step_log.cc session_map.cc session.cc
+  PUBLIC_DEPS csslam::offload csslam::net_protocol csslam::net_admission ZLIB::ZLIB)
+set_source_files_properties(admission.cc device_link.cc step_log.cc session_map.cc session.cc
   offload_service.cc
   PROPERTIES COMPILE_OPTIONS "-Wall;-Wextra")
 

@@ -136,6 +136,11 @@ void DeviceLink::Finish(double drain_s) {
   if (thread_.joinable()) thread_.join();
 }
 
+bool DeviceLink::refused() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return stats_.refused;
+}
+
 LinkStats DeviceLink::stats() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return stats_;
@@ -189,8 +194,18 @@ void DeviceLink::RunStream(const std::string& address) {
   // Pings below bound the stream itself.
   args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 10000);
   args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 5000);
-  std::shared_ptr<grpc::Channel> channel =
-      grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+  std::shared_ptr<grpc::ChannelCredentials> credentials;
+  if (options_.tls_ca_pem.empty()) {
+    credentials = grpc::InsecureChannelCredentials();
+  } else {
+    grpc::SslCredentialsOptions ssl;
+    ssl.pem_root_certs = options_.tls_ca_pem;
+    credentials = grpc::SslCredentials(ssl);
+    if (!options_.tls_server_name.empty()) {
+      args.SetSslTargetNameOverride(options_.tls_server_name);
+    }
+  }
+  std::shared_ptr<grpc::Channel> channel = grpc::CreateCustomChannel(address, credentials, args);
   if (!channel->WaitForConnected(
           std::chrono::system_clock::now() +
           std::chrono::duration_cast<std::chrono::system_clock::duration>(
@@ -215,6 +230,7 @@ void DeviceLink::RunStream(const std::string& address) {
     v1::Hello* hello = hello_message.mutable_hello();
     hello->set_protocol_version(v1::PROTOCOL_VERSION_CURRENT);
     hello->set_device_id(options_.device_id);
+    hello->set_token(options_.token);
     v1::DeviceConfig* config = hello->mutable_config();
     config->set_config(options_.config.config);
     config->set_variable_type(static_cast<std::int32_t>(options_.config.type));
@@ -335,9 +351,18 @@ void DeviceLink::RunStream(const std::string& address) {
   connected_ = false;
   stream.context.TryCancel();
   if (reader.joinable()) reader.join();
-  stream.rw->Finish();
+  const grpc::Status status = stream.rw->Finish();
   std::lock_guard<std::mutex> lock(mutex_);
   active_ = nullptr;
+  // A refusal normally arrives as a Refusal message first; a server (or a proxy) that
+  // only answers with the status is refused as well.
+  if (!stats_.refused && (status.error_code() == grpc::StatusCode::UNAUTHENTICATED ||
+                          status.error_code() == grpc::StatusCode::PERMISSION_DENIED)) {
+    stats_.refused = true;
+    stats_.last_error = "server refused: " + status.error_message();
+    LOG(ERROR) << "device link: " << stats_.last_error;
+  }
+  changed_.notify_all();
 }
 
 void DeviceLink::ReadLoop(Stream* stream) {

@@ -33,6 +33,11 @@ struct DeviceLinkOptions {
   // that one cannot be reached.
   std::vector<std::string> servers;
   std::string device_id;
+  std::string token;  ///< its secret (csslam_server --tokens_file); "": none sent
+  // TLS: the server's certificate chain is checked against these PEM root certificates
+  // (the contents, not a path). "": a plain (insecure) channel.
+  std::string tls_ca_pem;
+  std::string tls_server_name;  ///< "": the host of the address; else the name to verify
   NetDeviceConfig config;
   double connect_timeout_s = 1.0;   ///< one connection attempt
   double backoff_initial_s = 0.1;   ///< wait after a failed attempt, doubled each time
@@ -80,7 +85,9 @@ struct LinkStats {
   int acked_through = -1;       ///< the newest step the current session acknowledged
   int durable_through = -1;     ///< the newest step acknowledged durably (logged)
   bool history_truncated = false;  ///< a server needed steps no longer buffered
-  bool refused = false;         ///< a server refused the device (version, config)
+  // A server refused the device (token, version, configuration, a message): a
+  // configuration error, not a link fault; the link then stops (last_error says why).
+  bool refused = false;
   std::string last_error;
 };
 
@@ -106,6 +113,8 @@ class DeviceLink {
   // server can free the session), then stops the client thread.
   void Finish(double drain_s);
   bool connected() const { return connected_.load(); }
+  // A server refused the device; nothing a retry could fix (stats().last_error: why).
+  bool refused() const;
   LinkStats stats() const;
 
  private:

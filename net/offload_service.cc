@@ -9,6 +9,7 @@
 
 #include <glog/logging.h>
 
+#include "net/admission.h"
 #include "net/session_map.h"
 #include "net/step_log.h"
 #include "offload/configuration.h"
@@ -65,19 +66,11 @@ std::string LogPath(const std::string& dir, const std::string& device_id) {
   return (std::filesystem::path(dir) / (device_id + ".wal")).string();
 }
 
-std::string CheckDeviceId(const std::string& id) {
-  if (id.empty() || id.size() > 128) return "device_id: must have 1 to 128 characters";
-  for (const char c : id) {
-    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
-                    c == '-' || c == '_' || c == '.';
-    if (!ok) return "device_id: only letters, digits, '-', '_' and '.'";
-  }
-  return "";
-}
-
 grpc::Status Refuse(grpc::ServerReaderWriter<v1::ServerToDevice, v1::DeviceToServer>* stream,
-                    grpc::StatusCode code, const std::string& reason) {
-  LOG(WARNING) << "server: refused a device: " << reason;
+                    grpc::StatusCode code, const std::string& reason,
+                    const std::string& peer = "") {
+  LOG(WARNING) << "server: refused a device" << (peer.empty() ? "" : " from " + peer) << ": "
+               << reason;
   v1::ServerToDevice refusal;
   refusal.mutable_refusal()->set_reason(reason);
   stream->Write(refusal);
@@ -371,6 +364,13 @@ grpc::Status OffloadService::Connect(
               " must satisfy 0 <= oldest_step_held <= next_step";
   }
   if (!problem.empty()) return Refuse(stream, grpc::StatusCode::INVALID_ARGUMENT, problem);
+  // Admission: the same answer for an unknown device and a wrong token (an attacker
+  // learns neither which ids exist nor how close a guess was).
+  if (options_.tokens != nullptr && !options_.tokens->Check(hello.device_id(), hello.token())) {
+    return Refuse(stream, grpc::StatusCode::UNAUTHENTICATED,
+                  "device " + hello.device_id() + ": unknown device or wrong token",
+                  context->peer());
+  }
   const std::string id = hello.device_id();
   std::shared_ptr<Session> session;
   bool resumed = false;

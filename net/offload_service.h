@@ -10,6 +10,7 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include "net/admission.h"
 #include "net/codec.h"
 #include "net/proto/csslam.grpc.pb.h"
 #include "net/session.h"
@@ -29,6 +30,9 @@ struct OffloadServiceOptions {
   // A session's map (net/session_map.h) is written here when the device says goodbye
   // and, for every session, at Shutdown ("" : never).
   std::string export_dir;
+  // Admission (net/admission.h): null admits any device (csslam_server then listens on
+  // loopback only); otherwise a Hello must carry its device's token.
+  std::shared_ptr<const TokenTable> tokens;
 };
 
 struct RecoverySummary {

@@ -15,6 +15,8 @@ packages=(
   zlib1g-dev          # CRC-32 of the server's write-ahead log records (net/step_log)
   libgrpc++-dev protobuf-compiler-grpc  # gRPC link of csslam_server/csslam_device (net/)
   libprotobuf-dev protobuf-compiler     # its message schema, net/proto/csslam.proto
+  libssl-dev          # libcrypto: SHA-256 and constant-time compare of device tokens (net/admission)
+  openssl             # the TLS process test makes its self-signed certificate with it
   python3-matplotlib  # plots (system python3)
 )
 

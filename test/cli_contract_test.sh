@@ -76,4 +76,42 @@ grep -q '^VERTEX_TRACKXYZ' "$work/vio_a.g2o" && grep -q '^EDGE_SE3_TRACKXYZ' "$w
 grep -q '^EDGE_SE3_XYZ_PIXEL' "$work/vio_p.g2o"
 expect_refusal 2 "observation" "$apps/csslam_generate" --kind=vio --observation=depth \
   --output="$work/x.g2o"
+# Admission: without --tokens_file the server listens on loopback only; a bad tokens
+# file is refused naming file:line; TLS flags come in pairs and must be readable.
+expect_refusal 2 "is not a loopback address" "$apps/csslam_server" --listen=0.0.0.0:0
+expect_refusal 2 "is not a loopback address" "$apps/csslam_server" --listen="[::]:0"
+printf 'd1 token-of-device-1-0123456789\nd2\n' > "$work/tokens_bad"
+expect_refusal 2 "tokens_bad:2: expected DEVICE_ID TOKEN, found 1 field" \
+  "$apps/csslam_server" --tokens_file="$work/tokens_bad"
+printf 'd1 short\n' > "$work/tokens_short"
+expect_refusal 2 "tokens_short:1: the token of device d1 has 5 characters" \
+  "$apps/csslam_server" --tokens_file="$work/tokens_short"
+: > "$work/tokens_empty"
+expect_refusal 2 "tokens_empty: no tokens" "$apps/csslam_server" \
+  --tokens_file="$work/tokens_empty"
+expect_refusal 2 "cannot read the tokens file" "$apps/csslam_server" \
+  --tokens_file="$work/no_such_file"
+expect_refusal 2 "--tls_cert and --tls_key go together" "$apps/csslam_server" \
+  --tls_cert="$work/tokens_bad"
+expect_refusal 2 "--tls_cert: cannot read" "$apps/csslam_server" \
+  --tls_cert="$work/no_such.pem" --tls_key="$work/no_such.key"
+expect_refusal 2 "--tls_ca: cannot read" "$apps/csslam_device" --tls_ca="$work/no_such.pem" \
+  --dataset="$data/tinyGrid3D.g2o"
+expect_refusal 2 "--tls_server_name needs --tls_ca" "$apps/csslam_device" \
+  --tls_server_name=localhost --dataset="$data/tinyGrid3D.g2o"
+# With a tokens file any address is taken (and the plain channel is warned about).
+printf 'd1 token-of-device-1-0123456789\n' > "$work/tokens"
+chmod 600 "$work/tokens"
+"$apps/csslam_server" --listen=0.0.0.0:0 --tokens_file="$work/tokens" \
+  > "$work/server.out" 2> "$work/server.err" &
+server_pid=$!
+for _ in $(seq 1 100); do
+  grep -q "listening on" "$work/server.out" && break
+  kill -0 "$server_pid" 2> /dev/null || { cat "$work/server.err"; exit 1; }
+  sleep 0.1
+done
+grep -q "listening on 0.0.0.0:" "$work/server.out" || { echo "server did not listen"; exit 1; }
+grep -q "tokens travel unencrypted" "$work/server.err" || { echo "no TLS warning"; exit 1; }
+kill -TERM "$server_pid"
+wait "$server_pid"
 echo "CLI contracts hold"

@@ -71,6 +71,13 @@ wait_device() {
   cat "$work/$1.out"
 }
 
+# wait_device_exit NAME CODE: the device ends with exit status CODE.
+wait_device_exit() {
+  local pid_var="DPID_$1" rc=0
+  wait "${!pid_var}" || rc=$?
+  [ "$rc" = "$2" ] || fail "device $1 exited with status $rc, expected $2"
+}
+
 # wait_for_step NAME STEP: until the device's progress shows STEP (bounded; generous,
 # as a cold pseudo-ground-truth cache is computed before the first step).
 wait_for_step() {
@@ -216,6 +223,77 @@ PY
     # Every device ended on b: those of a moved there.
     [ "$(grep -c "said goodbye" "$work/b.err")" = 4 ] || fail "not every device ended on b"
     stop_server b
+    ;;
+  refused_token)
+    # Admission: a wrong token, no token, and another device's valid token are each
+    # refused; the device exits 3 at once with the server's reason (a configuration
+    # error), where an unreachable server (a link fault) leaves it running alone.
+    token_a=token-of-device-a-0123456789
+    token_b=token-of-device-b-9876543210
+    printf '# test devices\na %s\nb %s\n' "$token_a" "$token_b" > "$work/tokens"
+    chmod 600 "$work/tokens"
+    start_server s --tokens_file="$work/tokens"
+    common="--server=127.0.0.1:$PORT_s --config=temporal+s+lc --dataset=$m3500 --max_steps=250"
+    # Each named after its case, presenting the device id of a or b.
+    start_device wrong $common --device_id=a --token=wrong-token-of-enough-length
+    start_device missing $common --device_id=b
+    start_device others $common --device_id=a --token=$token_b  # b's token, a's session
+    for d in wrong missing others; do
+      wait_device_exit $d 3
+      grep -q "csslam_device: server refused: device [ab]: unknown device or wrong token" \
+        "$work/$d.err" || fail "device $d did not say why it was refused"
+      # At once: long before the replay's end (250 steps at real time take 5 s).
+      ! tr '\r' '\n' < "$work/$d.err" | grep -q ": step 50/" || fail "device $d replayed on"
+    done
+    [ "$(grep -c "refused a device from .*: device .: unknown device or wrong token" \
+      "$work/s.err")" = 3 ] || fail "the server did not log three refusals with the peer"
+    grep -q "$token_b" "$work/s.err" && fail "the server logged a token"
+    # The right token is admitted.
+    start_device a $common --token=$token_a --max_steps=60 --realtime_factor=2
+    wait_device a
+    check_device a 'l["connections"] == 1 and l["refused"] is False and r["summaries_applied"] > 3'
+    # A link fault is not a refusal: nothing listens on port 1; the device runs alone.
+    start_device c --server=127.0.0.1:1 --config=temporal --dataset=$m3500 --max_steps=20 \
+      --token=$token_a --connect_timeout_s=0.2
+    wait_device c
+    check_device c 'l["connections"] == 0 and l["connect_failures"] >= 1 and l["refused"] is False and r["steps_answered"] == 20'
+    stop_server s
+    ;;
+  tls)
+    # TLS with a self-signed certificate for localhost / 127.0.0.1: a device with the
+    # certificate as its CA is admitted; a plain channel, another CA, or a name the
+    # certificate does not carry cannot connect (a link fault: exit 0, no connection).
+    tls_cert() {  # NAME: NAME.pem and NAME.key
+      openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -days 1 \
+        -subj "/CN=localhost" -addext "subjectAltName=DNS:localhost,IP:127.0.0.1" \
+        -keyout "$work/$1.key" -out "$work/$1.pem" 2> "$work/openssl.err" ||
+        fail "openssl: $(cat "$work/openssl.err")"
+    }
+    tls_cert server
+    tls_cert other
+    token=token-of-device-d-0123456789
+    printf 'd %s\nplain %s\nother %s\nnamed %s\n' $token $token $token $token > "$work/tokens"
+    start_server s --tokens_file="$work/tokens" --tls_cert="$work/server.pem" \
+      --tls_key="$work/server.key"
+    common="--server=127.0.0.1:$PORT_s --config=temporal+s+lc --dataset=$m3500 --token=$token"
+    start_device d $common --tls_ca="$work/server.pem" --max_steps=60 --realtime_factor=2
+    start_device named $common --tls_ca="$work/server.pem" --tls_server_name=localhost \
+      --max_steps=20
+    wait_device d
+    wait_device named
+    check_device d 'l["connections"] == 1 and r["summaries_applied"] > 3 and l["decode_errors"] == 0'
+    check_device named 'l["connections"] == 1'
+    lost="--max_steps=20 --connect_timeout_s=0.3"
+    start_device plain $common $lost
+    start_device other $common $lost --tls_ca="$work/other.pem"
+    start_device wrongname $common $lost --tls_ca="$work/server.pem" \
+      --tls_server_name=elsewhere.example
+    for d in plain other wrongname; do
+      wait_device $d
+      check_device $d 'l["connections"] == 0 and l["connect_failures"] >= 1 and l["refused"] is False and r["steps_answered"] == 20'
+    done
+    stop_server s
+    [ "$(grep -c "said goodbye" "$work/s.err")" = 2 ] || fail "expected two sessions over TLS"
     ;;
   *)
     echo "unknown case $case_name"; exit 2 ;;
