@@ -273,6 +273,7 @@ PY
     tls_cert other
     token=token-of-device-d-0123456789
     printf 'd %s\nplain %s\nother %s\nnamed %s\n' $token $token $token $token > "$work/tokens"
+    chmod 600 "$work/tokens"
     start_server s --tokens_file="$work/tokens" --tls_cert="$work/server.pem" \
       --tls_key="$work/server.key"
     common="--server=127.0.0.1:$PORT_s --config=temporal+s+lc --dataset=$m3500 --token=$token"
