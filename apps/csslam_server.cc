@@ -29,6 +29,7 @@ DEFINE_int32(max_outbound, 256, "messages queued per device before the oldest su
 DEFINE_int32(catch_up_lag_steps, 20,
              "steps this far behind the newest received are a resent history (catch-up)");
 DEFINE_int32(catch_up_chunk_steps, 10, "catch-up: steps integrated per back-end cycle");
+DEFINE_int32(max_message_mb, 16, "largest message a device may send (MB): a step is a few kB");
 DEFINE_string(wal_dir, "",
               "write-ahead log directory (DEVICE_ID.wal per session): every step is logged "
               "before it is acknowledged, and sessions are restored from it on start; "
@@ -124,10 +125,12 @@ int SetUpAdmission(csslam::OffloadServiceOptions* options,
 int Run() {
   if (!(FLAGS_link_delay_s >= 0.0) || !(FLAGS_keepalive_s > 0.0) ||
       !(FLAGS_stream_timeout_s > FLAGS_keepalive_s) || FLAGS_max_sessions < 1 ||
-      FLAGS_max_outbound < 1 || FLAGS_catch_up_lag_steps < 0 || FLAGS_catch_up_chunk_steps < 1) {
+      FLAGS_max_outbound < 1 || FLAGS_catch_up_lag_steps < 0 || FLAGS_catch_up_chunk_steps < 1 ||
+      FLAGS_max_message_mb < 1 || FLAGS_max_message_mb > 1024) {
     std::cerr << "csslam_server: need --link_delay_s >= 0, --keepalive_s > 0, "
                  "--stream_timeout_s > --keepalive_s, --max_sessions >= 1, "
-                 "--max_outbound >= 1, --catch_up_lag_steps >= 0, --catch_up_chunk_steps >= 1\n";
+                 "--max_outbound >= 1, --catch_up_lag_steps >= 0, --catch_up_chunk_steps >= 1, "
+                 "--max_message_mb in [1, 1024]\n";
     return 2;
   }
   csslam::OffloadServiceOptions options;
@@ -165,7 +168,9 @@ int Run() {
   int port = 0;
   builder.AddListeningPort(FLAGS_listen, credentials, &port);
   builder.RegisterService(&service);
-  builder.SetMaxReceiveMessageSize(64 << 20);
+  // A step is a few kB; a hostile peer's 1 GB message is refused by gRPC before it is
+  // buffered whole.
+  builder.SetMaxReceiveMessageSize(FLAGS_max_message_mb << 20);
   builder.SetMaxSendMessageSize(64 << 20);
   // Accept the devices' transport keepalives (10 s) without calling them abusive.
   builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 5000);
