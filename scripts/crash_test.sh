@@ -127,7 +127,9 @@ for d in devices:
         exported = {int(l.split()[1]) for l in open(path) if l.startswith("VERTEX")}
     print(f"{d}: {steps} steps, reconnects {link['reconnects']}, resent {link['steps_resent']}, "
           f"durable through {link['durable_through']}, history truncated "
-          f"{link['history_truncated']}, exported map {len(exported)}/{len(poses)} poses")
+          f"{link['history_truncated']}, exported map {len(exported)}/{len(poses)} poses, "
+          f"steps answered {j['runs'][0]['steps_answered']}, translation error "
+          f"{j['runs'][0]['translation_error_m']['mean']:.3f} m")
     if link["history_truncated"] or link["durable_through"] != steps - 1 or exported != poses:
         ok = False
 print(f"over {len(kill_times)} kills: {acked_total} steps acknowledged before a kill, "
