@@ -2,6 +2,7 @@
 // clock against csslam_server over gRPC.
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -27,6 +28,9 @@ DEFINE_string(server, "127.0.0.1:50051",
               "and fails over to the next");
 DEFINE_string(device_id, "device", "this device's id (its session on the server)");
 DEFINE_string(token, "", "this device's token (the server's --tokens_file line for --device_id)");
+DEFINE_string(token_file, "",
+              "read the token from this file's first line instead (a --token on the command "
+              "line is visible to every user of the machine in ps)");
 DEFINE_string(tls_ca, "",
               "PEM root certificates to verify the server with: connect over TLS "
               "(default: a plain channel)");
@@ -227,6 +231,15 @@ constexpr int kExitRefused = 3;
 // --token, --tls_ca, --tls_server_name into the link's options; "" or what is wrong.
 std::string SetUpAdmission(DeviceLinkOptions* options) {
   options->token = FLAGS_token;
+  if (!FLAGS_token_file.empty()) {
+    if (!FLAGS_token.empty()) return "give --token or --token_file, not both";
+    std::ifstream in(FLAGS_token_file);
+    std::getline(in, options->token);
+    while (!options->token.empty() && std::isspace(static_cast<unsigned char>(options->token.back()))) {
+      options->token.pop_back();
+    }
+    if (!in || options->token.empty()) return "--token_file: no token in " + FLAGS_token_file;
+  }
   options->tls_server_name = FLAGS_tls_server_name;
   if (!FLAGS_tls_ca.empty()) {
     std::ifstream in(FLAGS_tls_ca, std::ios::binary);
@@ -237,7 +250,7 @@ std::string SetUpAdmission(DeviceLinkOptions* options) {
   } else if (!FLAGS_tls_server_name.empty()) {
     return "--tls_server_name needs --tls_ca";
   }
-  if (!FLAGS_token.empty() && FLAGS_tls_ca.empty()) {
+  if (!options->token.empty() && FLAGS_tls_ca.empty()) {
     for (const std::string& server : options->servers) {
       if (!IsLoopbackAddress(server)) {
         LOG(WARNING) << "csslam_device: the token travels unencrypted to " << server

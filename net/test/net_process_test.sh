@@ -248,8 +248,9 @@ PY
     [ "$(grep -c "refused a device from .*: device .: unknown device or wrong token" \
       "$work/s.err")" = 3 ] || fail "the server did not log three refusals with the peer"
     grep -q "$token_b" "$work/s.err" && fail "the server logged a token"
-    # The right token is admitted.
-    start_device a $common --token=$token_a --max_steps=60 --realtime_factor=2
+    # The right token is admitted (read from a file: not on the command line).
+    printf '%s\n' "$token_a" > "$work/token_a"
+    start_device a $common --token_file="$work/token_a" --max_steps=60 --realtime_factor=2
     wait_device a
     check_device a 'l["connections"] == 1 and l["refused"] is False and r["summaries_applied"] > 3'
     # A link fault is not a refusal: nothing listens on port 1; the device runs alone.
