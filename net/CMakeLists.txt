@@ -33,10 +33,10 @@ function(csslam_net_library name)
 endfunction()
 
 csslam_net_library(net_protocol
-  SOURCES ${proto_generated} codec.cc
+  SOURCES ${proto_generated} codec.cc step_validator.cc
   PUBLIC_DEPS csslam::offload_common PkgConfig::GRPCPP PkgConfig::PROTOBUF glog::glog)
 # Our own sources get the project's warnings; the generated ones are not ours to fix.
-set_source_files_properties(codec.cc PROPERTIES COMPILE_OPTIONS "-Wall;-Wextra")
+set_source_files_properties(codec.cc step_validator.cc PROPERTIES COMPILE_OPTIONS "-Wall;-Wextra")
 
 # Admission: the tokens file, the token check, the loopback rule. SHA-256 and a
 # constant-time compare from OpenSSL's libcrypto (libssl-dev).
