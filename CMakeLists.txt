@@ -11,6 +11,17 @@ set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 
 option(BUILD_TESTING "Build the GoogleTest suite" ON)
 option(CSSLAM_BUILD_BENCHMARKS "Build the Google Benchmark targets" ON)
+# libFuzzer targets under fuzz/ (clang only; scripts/fuzz.sh configures and runs them).
+option(CSSLAM_FUZZ "Build the libFuzzer targets (clang, ASan + UBSan)" OFF)
+if(CSSLAM_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "CSSLAM_FUZZ needs clang (CXX=clang++)")
+  endif()
+  # Every library is instrumented for coverage and checked by ASan and UBSan.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined
+    -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
@@ -34,6 +45,8 @@ if(BUILD_TESTING)
   find_package(GTest REQUIRED)
   add_subdirectory(test)
 endif()
+# After enable_testing(): the replay of the fuzz corpora is a ctest case.
+add_subdirectory(fuzz)
 if(CSSLAM_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
   add_subdirectory(bench)

@@ -18,6 +18,7 @@ packages=(
   libssl-dev          # libcrypto: SHA-256 and constant-time compare of device tokens (net/admission)
   openssl             # the TLS process test makes its self-signed certificate with it
   python3-matplotlib  # plots (system python3)
+  clang libclang-rt-14-dev  # libFuzzer + ASan/UBSan runtimes of scripts/fuzz.sh (fuzz/)
 )
 
 missing=()

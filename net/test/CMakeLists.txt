@@ -1,6 +1,6 @@
 # Added from test/CMakeLists.txt, after enable_testing().
 csslam_test(net_codec_test DEPS csslam::net_protocol)
-csslam_test(step_validator_test DEPS csslam::net_protocol)
+csslam_test(step_validator_test DEPS csslam::net_protocol csslam::device)
 csslam_test(net_service_test DEPS csslam::net_server)
 csslam_test(durability_test DEPS csslam::net_server csslam::device)
 csslam_test(net_admission_test DEPS csslam::net_server csslam::net_device)

@@ -9,6 +9,12 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "datasets/g2o_io.h"
+#include "datasets/step_stream.h"
+#include "datasets/synthetic.h"
+#include "datasets/vio_generator.h"
+#include "offload/device.h"
+
 namespace csslam {
 namespace {
 
@@ -249,6 +255,42 @@ TEST(StepValidator, RefusesAbsurdCounts) {
   next.file_values = {Pose3(0), Pose3(1)};
   EXPECT_THAT(validator.Check(next).message(),
               HasSubstr("step 1: the session would hold 4 variables, at most 3"));
+}
+
+// No false refusals: every step a device forwards on real streams passes, in SE(2)
+// (M3500's first 500 poses, loop closures) and SE(3) with point and pixel landmarks.
+void ExpectEveryStepAccepted(const PoseGraph& graph, int poses_per_step) {
+  const VariableType type = graph.pose_type();
+  DeviceOptions options;
+  options.window_size = 20;
+  Device device(type, options);
+  StepValidator validator(type, StepLimits());
+  for (const Step& step : MakeSteps(graph, poses_per_step)) {
+    const StepMessage message = device.AddStep(step);
+    const Status s = validator.Check(message);
+    ASSERT_TRUE(s.ok()) << s.message();
+    validator.Accept(message);
+  }
+  EXPECT_EQ(validator.num_variables(), static_cast<std::int64_t>(graph.vertices.size()));
+}
+
+TEST(StepValidator, AcceptsEveryStepOfRealStreams) {
+  PoseGraph m3500;
+  ASSERT_TRUE(ReadG2o(std::string(CSSLAM_DATA_DIR) + "/manhattan.g2o", G2oReadOptions(),
+                      &m3500).ok());
+  ExpectEveryStepAccepted(m3500.Prefix(500), 10);
+  Grid3dOptions grid;
+  grid.poses = 200;
+  ExpectEveryStepAccepted(GenerateGrid3d(grid), 7);
+  for (const auto observation : {VioOptions::Observation::kPoint,
+                                 VioOptions::Observation::kPixel}) {
+    VioOptions vio;
+    vio.num_keyframes = 60;
+    vio.observation = observation;
+    PoseGraph graph;
+    ASSERT_TRUE(GenerateVio(vio, &graph).ok());
+    ExpectEveryStepAccepted(graph, 5);
+  }
 }
 
 }  // namespace
