@@ -8,7 +8,8 @@
 # prints its executions, corpus and findings. A crash, leak or hang (-timeout=10 s)
 # leaves its input in build-fuzz/findings/TARGET/ and makes the script exit non-zero:
 # fix it, then keep the input under fuzz/regressions/TARGET/ (replayed by ctest).
-# FUZZ_MERGE=1 afterwards minimizes corpus + new inputs back into fuzz/corpus/TARGET/.
+# FUZZ_MERGE=1 afterwards minimizes corpus + new inputs and adds the small ones to
+# fuzz/corpus/TARGET/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seconds=${1:-60}
@@ -24,7 +25,9 @@ CC=clang CXX=clang++ cmake -S . -B build-fuzz -DCSSLAM_FUZZ=ON -DBUILD_TESTING=O
 nice cmake --build build-fuzz -j"${FUZZ_BUILD_JOBS:-2}" --target "${targets[@]}" \
   >> build-fuzz/build.log 2>&1 || { tail -40 build-fuzz/build.log; exit 1; }
 
-export ASAN_OPTIONS=detect_leaks=1:abort_on_error=0
+# No periodic release of freed memory to the OS: under load it alone can outlast the
+# hang timeout (a spurious "timeout" inside the allocator).
+export ASAN_OPTIONS=detect_leaks=1:allocator_release_to_os_interval_ms=-1
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 failed=()
 for target in "${targets[@]}"; do
@@ -51,9 +54,12 @@ for target in "${targets[@]}"; do
     rm -rf "$merged" && mkdir -p "$merged"
     build-fuzz/fuzz/"$target" -merge=1 -timeout=10 -rss_limit_mb=2048 "$merged" \
       fuzz/corpus/"$target" "$work" >> "$log" 2>&1
-    rm -f fuzz/corpus/"$target"/* && cp "$merged"/* fuzz/corpus/"$target"/
-    echo "$target: corpus merged into fuzz/corpus/$target: $(ls "$merged" | wc -l) files," \
-         "$(du -sh fuzz/corpus/"$target" | cut -f1)"
+    # The checked-in corpus stays small: the seeds plus the merged inputs of at most
+    # FUZZ_MERGE_MAX_BYTES (800) bytes; the rest stays in build-fuzz/corpus/.
+    find "$merged" -type f -size -"$(( ${FUZZ_MERGE_MAX_BYTES:-800} + 1 ))"c \
+      -exec cp -n {} fuzz/corpus/"$target"/ \;
+    echo "$target: corpus merged into fuzz/corpus/$target: $(ls fuzz/corpus/"$target" | wc -l)" \
+         "files, $(du -sh fuzz/corpus/"$target" | cut -f1)"
   fi
 done
 if [ ${#failed[@]} -gt 0 ]; then
