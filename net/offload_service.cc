@@ -12,6 +12,7 @@
 #include "net/admission.h"
 #include "net/session_map.h"
 #include "net/step_log.h"
+#include "net/step_validator.h"
 #include "offload/configuration.h"
 
 namespace csslam {
@@ -164,8 +165,9 @@ Status OffloadService::Recover(const std::string& import_dir, RecoverySummary* s
     entry.session = std::make_shared<Session>(header, type, server_options, options_.session,
                                               std::move(log));
     entry.config_key = ConfigKey(header.config());
-    const int restored = static_cast<int>(steps.size());
-    entry.session->Restore(std::move(steps));
+    int restored = 0;
+    const Status valid = entry.session->Restore(std::move(steps), &restored);
+    if (!valid.ok()) return valid.message();
     std::lock_guard<std::mutex> lock(mutex_);
     sessions_[id] = std::move(entry);
     ++summary->sessions;
@@ -192,6 +194,28 @@ Status OffloadService::Recover(const std::string& import_dir, RecoverySummary* s
         status = Status::Error(path.string() + ": holds device " + contents.header.device_id());
       }
       std::unique_ptr<StepLog> log;
+      // A step the session would refuse (a log from another version, or edited) ends
+      // the log like a bad record.
+      VariableType type;
+      ServerOptions ignored;
+      std::string problem =
+          status.ok() ? ServerOptionsOf(contents.header.config(), &type, &ignored) : "";
+      if (status.ok() && problem.empty()) {
+        StepValidator validator(type, StepLimits());
+        for (size_t k = 0; k < contents.steps.size(); ++k) {
+          const Status valid = validator.Check(contents.steps[k]);
+          if (!valid.ok()) {
+            contents.tail_problem = path.string() + " at byte " +
+                                    std::to_string(contents.record_ends[k]) + ": " +
+                                    valid.message();
+            contents.valid_bytes = contents.record_ends[k];
+            contents.steps.resize(k);
+            break;
+          }
+          validator.Accept(contents.steps[k]);
+        }
+      }
+      if (!problem.empty()) status = Status::Error(problem);
       if (status.ok() && !contents.tail_problem.empty()) {
         LOG(WARNING) << "server: " << contents.tail_problem << ": cutting the last "
                      << contents.file_bytes - contents.valid_bytes << " bytes; "
@@ -202,7 +226,7 @@ Status OffloadService::Recover(const std::string& import_dir, RecoverySummary* s
       if (status.ok()) {
         status = StepLog::OpenForAppend(path.string(), contents.valid_bytes, options_.fsync, &log);
       }
-      std::string problem = status.ok() ? "" : status.message();
+      problem = status.ok() ? "" : status.message();
       if (problem.empty()) {
         const int steps = static_cast<int>(contents.steps.size());
         problem = restore(contents.header, std::move(contents.steps), std::move(log));

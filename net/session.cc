@@ -24,7 +24,8 @@ Session::Session(const v1::LogHeader& header, VariableType type,
       options_(options),
       early_loop_closure_(server_options.early_loop_closure),
       server_(type, server_options),
-      log_(std::move(log)) {
+      log_(std::move(log)),
+      validator_(type, StepLimits()) {
   front_ = std::thread(&Session::FrontEnd, this);
   back_ = std::thread(&Session::BackEnd, this);
 }
@@ -58,6 +59,10 @@ Status Session::Accept(StepMessage step) {
                            " steps queued, the most a session holds");
     }
   }
+  // Nothing the Server would crash on or misread gets past here (nor into the log).
+  const Status valid = validator_.Check(step);
+  if (!valid.ok()) return Status::Error("device " + device_id_ + ": " + valid.message());
+  validator_.Accept(step);
   // Logged before it is acknowledged (and outside mutex_: the back end and the
   // stream's writer never wait on the disk). A failed append gives the log up: later
   // steps could not follow a missing one, so their acks are volatile and the device
@@ -100,7 +105,18 @@ Status Session::Accept(StepMessage step) {
   return Status::Ok();
 }
 
-void Session::Restore(std::vector<StepMessage> steps) {
+Status Session::Restore(std::vector<StepMessage> steps, int* restored) {
+  std::lock_guard<std::mutex> accept_lock(accept_mutex_);
+  Status status = Status::Ok();
+  for (size_t k = 0; k < steps.size(); ++k) {
+    status = validator_.Check(steps[k]);
+    if (!status.ok()) {
+      steps.resize(k);
+      break;
+    }
+    validator_.Accept(steps[k]);
+  }
+  *restored = static_cast<int>(steps.size());
   std::lock_guard<std::mutex> lock(mutex_);
   CHECK_EQ(next_expected_, 0) << "Restore after Accept";
   next_expected_ = static_cast<int>(steps.size());
@@ -111,6 +127,7 @@ void Session::Restore(std::vector<StepMessage> steps) {
     inbound_.push_back(std::move(step));
   }
   changed_.notify_all();
+  return status;
 }
 
 std::string Session::log_path() const {

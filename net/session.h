@@ -15,6 +15,7 @@
 #include "datasets/status.h"
 #include "net/proto/csslam.pb.h"
 #include "net/step_log.h"
+#include "net/step_validator.h"
 #include "offload/server.h"
 
 namespace csslam {
@@ -89,8 +90,9 @@ class Session {
   Status Accept(StepMessage step);
   // Before any Accept: the steps 0 .. n-1 of a recovered log or a loaded map (not
   // logged again, not acknowledged). They are a replay: fed in catch-up chunks, their
-  // summaries not sent.
-  void Restore(std::vector<StepMessage> steps);
+  // summaries not sent. Checked like any step: the first that fails ends the
+  // restore there, and the error says which (`*restored` steps were taken).
+  Status Restore(std::vector<StepMessage> steps, int* restored);
   int next_expected_step() const;
   // A new stream takes over the session's messages down; returns its generation.
   // `device_next_step`: the step the device will produce next (steps before it that
@@ -136,6 +138,7 @@ class Session {
   // so that the log is appended in step order without holding mutex_ over the disk.
   mutable std::mutex accept_mutex_;
   std::unique_ptr<StepLog> log_;  // guarded by accept_mutex_; reset after an error
+  StepValidator validator_;       // guarded by accept_mutex_
 
   mutable std::mutex mutex_;  // everything below
   std::vector<StepMessage> history_;  // every accepted step, for ExportMap

@@ -222,6 +222,7 @@ Status ReadStepLog(const std::string& path, const CodecLimits& limits,
     }
     at += 8 + length;
     contents->valid_bytes = at;
+    contents->record_ends.push_back(at);
   }
   if (!have_header) {
     return Status::Error(path + ": no header record" +

@@ -62,6 +62,8 @@ struct StepLogContents {
   v1::LogHeader header;
   std::vector<StepMessage> steps;  ///< steps 0 .. n-1, each decoded and checked
   std::int64_t valid_bytes = 0;    ///< the end of the last good record
+  // Where each good record ends: [0] the header, [k + 1] step k.
+  std::vector<std::int64_t> record_ends;
   std::int64_t file_bytes = 0;
   // Why the records stop before the end of the file ("" when they do not): a torn
   // record (a crash in the middle of a write), a bad checksum, an undecodable or

@@ -313,6 +313,34 @@ TEST_F(DurabilityTest, ServiceRestoresSessionsFromTheirLogs) {
   EXPECT_EQ(contents.tail_problem, "");
 }
 
+// A logged step the session would refuse (an edge to a variable that does not exist)
+// ends the log there, like a corrupt record: the steps before it are restored and the
+// rest is cut.
+TEST_F(DurabilityTest, LoggedStepTheSessionWouldRefuseEndsTheLog) {
+  {
+    std::unique_ptr<StepLog> log;
+    ASSERT_TRUE(StepLog::Create(LogFile(), header_, FsyncPolicy::kNever, &log).ok());
+    for (int k = 0; k < 8; ++k) {
+      StepMessage step = steps_[k];
+      if (k == 5) step.edges.front().to = 999999;
+      ASSERT_TRUE(log->Append(step).ok());
+    }
+  }
+  OffloadServiceOptions options;
+  options.wal_dir = dir_.string();
+  OffloadService service(options);
+  RecoverySummary summary;
+  ASSERT_TRUE(service.Recover("", &summary).ok());
+  EXPECT_EQ(summary.sessions, 1);
+  EXPECT_EQ(summary.steps, 5);
+  EXPECT_EQ(summary.cut_tails, 1);
+  StepLogContents contents;
+  ASSERT_TRUE(ReadStepLog(LogFile(), CodecLimits(), &contents).ok());
+  EXPECT_EQ(contents.steps.size(), 5u);
+  EXPECT_EQ(contents.tail_problem, "");
+  service.Shutdown();
+}
+
 // At shutdown every session's map is exported; a new server imports it.
 TEST_F(DurabilityTest, ShutdownExportsMapsThatAServerCanImport) {
   WriteLog(static_cast<int>(steps_.size()));

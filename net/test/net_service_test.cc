@@ -136,6 +136,53 @@ TEST_F(NetServiceTest, RefusesMalformedAndOutOfOrderSteps) {
   }
 }
 
+// A decoded step the Server could not take (StepValidator) is refused with what and
+// where; the steps accepted before it stay in the session.
+TEST_F(NetServiceTest, RefusesAStepTheServerCannotTakeAndKeepsWhatItHas) {
+  {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(20));
+    std::unique_ptr<Stream> stream = stub_->Connect(&context);
+    ASSERT_TRUE(stream->Write(Hello("v1")));
+    v1::ServerToDevice reply;
+    ASSERT_TRUE(stream->Read(&reply));
+    ASSERT_TRUE(reply.has_welcome());
+    for (int k = 0; k < 2; ++k) {
+      v1::DeviceToServer step;
+      step.mutable_step()->set_step(k);
+      step.mutable_step()->add_new_poses(k);
+      step.mutable_step()->mutable_file_values()->add_sizes(3);
+      for (double v : {1.0 * k, 0.0, 0.0}) step.mutable_step()->mutable_file_values()->add_data(v);
+      step.mutable_step()->add_held(k);
+      if (k == 1) {  // an edge to pose 7, which no step has brought
+        v1::Edge* e = step.mutable_step()->add_edges();
+        e->set_id(0);
+        e->set_from(1);
+        e->set_to(7);
+        for (double v : {1.0, 0.0, 0.0}) e->add_measurement(v);
+        e->set_information_dim(3);
+        for (double v : {1.0, 0.0, 0.0, 1.0, 0.0, 1.0}) e->add_information_upper(v);
+      }
+      ASSERT_TRUE(stream->Write(step));
+    }
+    std::string reason;
+    while (stream->Read(&reply)) {
+      if (reply.has_refusal()) reason = reply.refusal().reason();
+    }
+    EXPECT_EQ(stream->Finish().error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_THAT(reason, HasSubstr("v1: device v1: step 1"));
+    EXPECT_THAT(reason, HasSubstr("7"));
+  }
+  v1::DeviceToServer hello = Hello("v1");
+  hello.mutable_hello()->set_resume(true);
+  hello.mutable_hello()->set_next_step(2);
+  v1::ServerToDevice answer;
+  EXPECT_EQ(RefusalFor(hello, &answer), "");
+  ASSERT_TRUE(answer.has_welcome());
+  EXPECT_TRUE(answer.welcome().resumed());
+  EXPECT_EQ(answer.welcome().next_expected_step(), 1);  // step 0 kept, step 1 not taken
+}
+
 TEST_F(NetServiceTest, SessionResumesAndSaysWhereToResendFrom) {
   {
     grpc::ClientContext context;
