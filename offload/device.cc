@@ -5,6 +5,7 @@
 #include <cmath>
 #include <sstream>
 
+#include <Eigen/Cholesky>
 #include <glog/logging.h>
 
 #include "datasets/pose_ops.h"
@@ -256,6 +257,7 @@ std::string Device::ValidateValue(Key key, const Eigen::VectorXd& value) const {
 
 std::string Device::ValidateEdge(const Edge& edge) const {
   const std::string name = std::to_string(edge.from) + "->" + std::to_string(edge.to);
+  if (edge.from == edge.to) return name + " is a self-loop";
   const bool observation = edge.kind != EdgeKind::kRelativePose;
   if (edge.type != type_ || (observation && type_ != VariableType::kPose3)) {
     return name + " is of another type";
@@ -276,6 +278,11 @@ std::string Device::ValidateEdge(const Edge& edge) const {
       !IsPositiveSemiDefinite(edge.information, options_.psd_tolerance) ||
       edge.information.diagonal().minCoeff() <= 0.0) {
     return name + " has bad sizes or information";
+  }
+  // The edge's cost takes Ω's Cholesky factor (factors/sqrt_information.h, a CHECK):
+  // a singular Ω that is only semi-definite must be refused here.
+  if (Eigen::LLT<Eigen::MatrixXd>(edge.information).info() != Eigen::Success) {
+    return name + " has singular information";
   }
   // A variable the device holds must have the type the edge's kind needs.
   for (const Key key : {edge.from, edge.to}) {
@@ -299,6 +306,9 @@ SummaryOutcome Device::Reject(const std::string& reason) {
 std::string Device::ValidateMarginal(const LinearizedMarginal& m,
                                      const std::set<Key>& separators) const {
   if (m.keys.size() != m.types.size()) return "malformed: marginal keys and types differ";
+  if (std::set<Key>(m.keys.begin(), m.keys.end()).size() != m.keys.size()) {
+    return "malformed: a marginal names a variable twice";
+  }
   int tangent = 0, ambient = 0;
   for (size_t i = 0; i < m.keys.size(); ++i) {
     if (separators.count(m.keys[i]) == 0) {

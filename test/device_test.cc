@@ -96,6 +96,35 @@ TEST_F(BadSummaryTest, IndefiniteInformationIsRejected) {
   ExpectRejected(bad, "not positive semi-definite");
 }
 
+TEST_F(BadSummaryTest, MarginalNamingAVariableTwiceIsRejected) {
+  SummaryMessage bad = good_;
+  bad.marginal.keys.push_back(bad.marginal.keys[0]);
+  bad.marginal.types.push_back(bad.marginal.types[0]);
+  ExpectRejected(bad, "names a variable twice");
+}
+
+// Edges the device would CHECK-fail on when it builds their cost: a self-loop, and an
+// information matrix that is positive semi-definite with a positive diagonal but
+// singular (no Cholesky factor).
+TEST_F(BadSummaryTest, SelfLoopAndSingularInformationEdgesAreRejected) {
+  const Key a = good_.separators[0];
+  const Key b = good_.separators[1];
+  Edge edge;
+  edge.from = a;
+  edge.to = a;
+  edge.type = VariableType::kPose2;
+  edge.measurement = Eigen::Vector3d(1.0, 0.0, 0.0);
+  edge.information = Eigen::Matrix3d::Identity();
+  SummaryMessage bad = good_;
+  bad.reloaded_edges.push_back(edge);
+  ExpectRejected(bad, "self-loop");
+  edge.to = b;
+  edge.information << 1.0, 1.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0;
+  bad = good_;
+  bad.reloaded_edges.push_back(edge);
+  ExpectRejected(bad, "singular information");
+}
+
 TEST_F(BadSummaryTest, MismatchedSizesAreRejected) {
   SummaryMessage bad = good_;
   bad.marginal.gradient.conservativeResize(bad.marginal.gradient.size() - 1);
