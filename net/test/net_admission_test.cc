@@ -17,6 +17,7 @@
 #include "net/admission.h"
 #include "net/device_link.h"
 #include "net/offload_service.h"
+#include "net/test/test_messages.h"
 
 namespace csslam {
 namespace {
@@ -133,17 +134,7 @@ class AdmissionServiceTest : public ::testing::Test {
   std::string address() const { return "127.0.0.1:" + std::to_string(port_); }
 
   static v1::DeviceToServer Hello(const std::string& id, const std::string& token) {
-    v1::DeviceToServer m;
-    v1::Hello* h = m.mutable_hello();
-    h->set_protocol_version(v1::PROTOCOL_VERSION_CURRENT);
-    h->set_device_id(id);
-    h->set_token(token);
-    h->mutable_config()->set_config("temporal");
-    h->mutable_config()->set_variable_type(0);
-    h->mutable_config()->set_separator_size(30);
-    h->mutable_config()->set_server_iterations(5);
-    h->mutable_config()->set_server_function_tolerance(1e-8);
-    return m;
+    return TestHello(id, token);
   }
 
   struct Answer {

@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include "net/offload_service.h"
+#include "net/test/test_messages.h"
 
 namespace csslam {
 namespace {
@@ -36,18 +37,7 @@ class NetServiceTest : public ::testing::Test {
     server_->Wait();
   }
 
-  static v1::DeviceToServer Hello(const std::string& id) {
-    v1::DeviceToServer m;
-    v1::Hello* h = m.mutable_hello();
-    h->set_protocol_version(v1::PROTOCOL_VERSION_CURRENT);
-    h->set_device_id(id);
-    h->mutable_config()->set_config("temporal");
-    h->mutable_config()->set_variable_type(0);
-    h->mutable_config()->set_separator_size(30);
-    h->mutable_config()->set_server_iterations(5);
-    h->mutable_config()->set_server_function_tolerance(1e-8);
-    return m;
-  }
+  static v1::DeviceToServer Hello(const std::string& id) { return TestHello(id); }
 
   // Sends `first`, returns the first answer's refusal reason ("" if none).
   std::string RefusalFor(const v1::DeviceToServer& first, v1::ServerToDevice* answer = nullptr) {
@@ -147,24 +137,8 @@ TEST_F(NetServiceTest, RefusesAStepTheServerCannotTakeAndKeepsWhatItHas) {
     v1::ServerToDevice reply;
     ASSERT_TRUE(stream->Read(&reply));
     ASSERT_TRUE(reply.has_welcome());
-    for (int k = 0; k < 2; ++k) {
-      v1::DeviceToServer step;
-      step.mutable_step()->set_step(k);
-      step.mutable_step()->add_new_poses(k);
-      step.mutable_step()->mutable_file_values()->add_sizes(3);
-      for (double v : {1.0 * k, 0.0, 0.0}) step.mutable_step()->mutable_file_values()->add_data(v);
-      step.mutable_step()->add_held(k);
-      if (k == 1) {  // an edge to pose 7, which no step has brought
-        v1::Edge* e = step.mutable_step()->add_edges();
-        e->set_id(0);
-        e->set_from(1);
-        e->set_to(7);
-        for (double v : {1.0, 0.0, 0.0}) e->add_measurement(v);
-        e->set_information_dim(3);
-        for (double v : {1.0, 0.0, 0.0, 1.0, 0.0, 1.0}) e->add_information_upper(v);
-      }
-      ASSERT_TRUE(stream->Write(step));
-    }
+    ASSERT_TRUE(stream->Write(OnePoseStep(0)));
+    ASSERT_TRUE(stream->Write(OnePoseStep(1, 1, 7)));  // pose 7: no step has brought it
     std::string reason;
     while (stream->Read(&reply)) {
       if (reply.has_refusal()) reason = reply.refusal().reason();
@@ -193,24 +167,8 @@ TEST_F(NetServiceTest, SessionResumesAndSaysWhereToResendFrom) {
     ASSERT_TRUE(reply.has_welcome());
     EXPECT_FALSE(reply.welcome().resumed());
     // Two steps of one pose each, the second tied to the first by odometry.
-    for (int k = 0; k < 2; ++k) {
-      v1::DeviceToServer step;
-      step.mutable_step()->set_step(k);
-      step.mutable_step()->add_new_poses(k);
-      step.mutable_step()->mutable_file_values()->add_sizes(3);
-      for (double v : {1.0 * k, 0.0, 0.0}) step.mutable_step()->mutable_file_values()->add_data(v);
-      step.mutable_step()->add_held(k);
-      if (k == 1) {
-        v1::Edge* e = step.mutable_step()->add_edges();
-        e->set_id(0);
-        e->set_from(0);
-        e->set_to(1);
-        for (double v : {1.0, 0.0, 0.0}) e->add_measurement(v);
-        e->set_information_dim(3);
-        for (double v : {1.0, 0.0, 0.0, 1.0, 0.0, 1.0}) e->add_information_upper(v);
-      }
-      ASSERT_TRUE(stream->Write(step));
-    }
+    ASSERT_TRUE(stream->Write(OnePoseStep(0)));
+    ASSERT_TRUE(stream->Write(OnePoseStep(1, 0, 1)));
     // Wait for the acknowledgement of both.
     bool acked = false;
     while (!acked && stream->Read(&reply)) {
