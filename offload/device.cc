@@ -101,7 +101,6 @@ void Device::ClearPriors() {
     if (problem_.HasFactor(id)) problem_.RemoveFactor(id);
   }
   priors_.clear();
-  prior_floats_ = 0;
 }
 
 void Device::UpdateGauge() {
@@ -219,8 +218,17 @@ void Device::AddPrior(const LinearizedMarginal& marginal) {
   ceres::CostFunction* cost = MakeMarginalCost(marginal, options_.prior_rank_threshold);
   if (cost == nullptr) return;  // no information
   priors_.push_back(problem_.AddFactor(cost, marginal.keys));
-  const std::int64_t n = marginal.TangentDimension();
-  prior_floats_ += n * n + n + marginal.linearization_point.size();
+}
+
+std::int64_t Device::PriorFloats(FactorId id) const {
+  // LinearPriorCost: R (rank x n), r0 (rank) and the linearization point.
+  std::int64_t tangent = 0, ambient = 0;
+  for (const Key key : problem_.FactorKeys(id)) {
+    tangent += TangentSize(problem_.Type(key));
+    ambient += AmbientSize(problem_.Type(key));
+  }
+  const std::int64_t rank = problem_.CostFunction(id)->num_residuals();
+  return rank * tangent + rank + ambient;
 }
 
 int Device::NumPoses() const {
@@ -608,7 +616,10 @@ std::int64_t Device::EstimatorBytes() const {
   for (const auto& [id, held] : edges_) {
     doubles += held.measurement.size() + held.information.size();
   }
-  doubles += prior_floats_;
+  // The priors held now (not every prior ever added: the local ones are consumed by the
+  // next local marginalization, and summaries clear them).
+  for (const FactorId id : priors_) doubles += PriorFloats(id);
+  for (const auto& [id, step] : loop_closure_priors_) doubles += PriorFloats(id);
   // The condensed solve's frozen core model and its prior on the kept separators.
   return doubles * static_cast<std::int64_t>(sizeof(double)) + solver_.Bytes();
 }

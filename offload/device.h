@@ -102,7 +102,8 @@ class Device {
   int summaries_rejected() const { return summaries_rejected_; }
   const std::map<std::string, int>& rejection_reasons() const { return rejections_; }
   const GraphProblem& problem() const { return problem_; }
-  // Bytes of estimator state: values, factor parameters and priors.
+  // Bytes of estimator state held now: values, edge parameters, the priors (local,
+  // summary and loop-closure ones) and the condensed solve's core (DeviceSolver::Bytes).
   std::int64_t EstimatorBytes() const;
 
  private:
@@ -120,6 +121,8 @@ class Device {
   std::string ValidateMarginal(const LinearizedMarginal& marginal,
                                const std::set<Key>& separators) const;
   void AddPrior(const LinearizedMarginal& marginal);
+  // Floats held by the prior factor `id` (its square root, offset and point).
+  std::int64_t PriorFloats(FactorId id) const;
   bool TryAddEdge(const Edge& edge);
   void RetryPendingEdges();
   void RemoveVariable(Key key);
@@ -138,7 +141,6 @@ class Device {
   std::vector<FactorId> priors_;
   std::map<FactorId, int> loop_closure_priors_;  // factor -> package step
   std::set<Key> loop_closure_variables_;  // values in the server's frame already
-  std::int64_t prior_floats_ = 0;
   int last_summary_step_ = -1;
   Key first_pose_ = 0;
   bool has_first_pose_ = false;

@@ -1,12 +1,15 @@
 // Bad summaries are rejected with a reason, counted, and the device keeps answering.
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 
 #include <gtest/gtest.h>
 
 #include "datasets/step_stream.h"
 #include "datasets/synthetic.h"
+#include "factors/linear_prior_cost.h"
 #include "offload/device.h"
 #include "offload/server.h"
 
@@ -153,6 +156,58 @@ TEST_F(BadSummaryTest, GoodSummaryIsAppliedAndBoundsTheWindow) {
   EXPECT_EQ(device_->summaries_applied(), 1);
   // Separators plus the two steps newer than the summary.
   EXPECT_EQ(device_->problem().NumVariables(), 20 + 2 * 5);
+}
+
+// Bytes of what `device` holds, counted from its problem alone: values, the edges'
+// measurement and information, and each prior's square root, offset and point.
+std::int64_t HeldBytes(const Device& device) {
+  const GraphProblem& problem = device.problem();
+  std::int64_t doubles = 0;
+  for (const Key key : problem.Keys()) doubles += AmbientSize(problem.Type(key));
+  for (const FactorId id : problem.FactorIds()) {
+    const ceres::CostFunction* cost = problem.CostFunction(id);
+    if (dynamic_cast<const LinearPriorCost*>(cost) == nullptr) {
+      doubles += 3 + 9;  // an SE(2) edge
+      continue;
+    }
+    std::int64_t tangent = 0, ambient = 0;
+    for (const Key key : problem.FactorKeys(id)) {
+      tangent += TangentSize(problem.Type(key));
+      ambient += AmbientSize(problem.Type(key));
+    }
+    doubles += cost->num_residuals() * (tangent + 1) + ambient;
+  }
+  return doubles * static_cast<std::int64_t>(sizeof(double));
+}
+
+// The fixed-lag device marginalizes its oldest poses every step into a prior that the
+// next step's marginalization consumes: its bytes are those of the window it holds,
+// not of every prior it ever made (the count once grew with the run: 12.5 MB at
+// 3,500 poses, 33.8 MB at 20,000, against ~0.3 MB held).
+TEST(DeviceMemoryTest, FixedLagBytesAreWhatTheWindowHolds) {
+  ManhattanOptions world;
+  world.poses = 1500;
+  world.grid_size = 12;
+  const std::vector<Step> steps = MakeSteps(GenerateManhattan(world), 5);
+  DeviceOptions options;
+  options.mode = DeviceOptions::Mode::kFixedLag;
+  options.window_size = 30;
+  Device device(VariableType::kPose2, options);
+  std::int64_t max_first_half = 0, max_second_half = 0;
+  for (size_t k = 0; k < steps.size(); ++k) {
+    device.AddStep(steps[k]);
+    device.Solve(steps[k]);
+    ASSERT_EQ(device.EstimatorBytes(), HeldBytes(device)) << "step " << k;
+    std::int64_t& max = 2 * k < steps.size() ? max_first_half : max_second_half;
+    max = std::max(max, device.EstimatorBytes());
+  }
+  EXPECT_LE(device.problem().NumVariables(), 30);
+  // The window's bound: W values, its edges and one prior on at most W poses.
+  const std::int64_t n = 3 * 30;
+  const std::int64_t bound =
+      8 * (30 * 3 + device.problem().NumFactors() * 12 + n * (n + 1) + 30 * 3);
+  EXPECT_LE(max_second_half, 2 * bound);
+  EXPECT_LE(max_second_half, 2 * max_first_half);
 }
 
 }  // namespace
