@@ -11,6 +11,7 @@
 #include "datasets/pose_ops.h"
 #include "estimator/initial_values.h"
 #include "estimator/marginalization.h"
+#include "estimator/sparsification.h"
 
 namespace csslam {
 
@@ -21,6 +22,10 @@ bool DeviceOptions::IsValid(std::string* error) const {
   }
   if (max_variables != 0 && max_variables < window_size) {
     *error = "max_variables must be 0 or >= window_size";
+    return false;
+  }
+  if (max_local_prior_dimension < 0) {
+    *error = "max_local_prior_dimension must be >= 0";
     return false;
   }
   if (iterations_per_step < 1) {
@@ -209,6 +214,17 @@ void Device::MarginalizeOldest() {
     LOG(WARNING) << "device: local marginalization dropped information: "
                  << status.message();
     return;
+  }
+  const int cap = options_.max_local_prior_dimension;
+  if (cap > 0 && marginal.TangentDimension() > cap) {
+    std::vector<LinearizedMarginal> pieces;
+    const Status sparsified = Sparsify(marginal, SparsificationMethod::kChowLiuTree,
+                                       SparsificationOptions(), &pieces);
+    if (sparsified.ok()) {
+      for (const LinearizedMarginal& piece : pieces) AddPrior(piece);
+      return;
+    }
+    LOG(WARNING) << "device: local prior kept dense: " << sparsified.message();
   }
   AddPrior(marginal);
 }

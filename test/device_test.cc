@@ -4,11 +4,17 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <map>
+#include <memory>
+#include <set>
+#include <vector>
 
 #include <gtest/gtest.h>
 
 #include "datasets/step_stream.h"
 #include "datasets/synthetic.h"
+#include "estimator/marginalization.h"
+#include "estimator/sparsification.h"
 #include "factors/linear_prior_cost.h"
 #include "offload/device.h"
 #include "offload/server.h"
@@ -208,6 +214,147 @@ TEST(DeviceMemoryTest, FixedLagBytesAreWhatTheWindowHolds) {
       8 * (30 * 3 + device.problem().NumFactors() * 12 + n * (n + 1) + 30 * 3);
   EXPECT_LE(max_second_half, 2 * bound);
   EXPECT_LE(max_second_half, 2 * max_first_half);
+}
+
+// Prior factors (LinearPriorCost) of `problem` by their keys.
+std::multimap<std::vector<Key>, FactorId> PriorFactors(const GraphProblem& problem) {
+  std::multimap<std::vector<Key>, FactorId> priors;
+  for (const FactorId id : problem.FactorIds()) {
+    if (dynamic_cast<const LinearPriorCost*>(problem.CostFunction(id)) != nullptr) {
+      priors.emplace(problem.FactorKeys(id), id);
+    }
+  }
+  return priors;
+}
+
+// ‖r‖² of `cost` on `keys` at `problem`'s values, each pose moved by `delta`.
+double SquaredResidual(const ceres::CostFunction& cost, const GraphProblem& problem,
+                       const std::vector<Key>& keys, double delta) {
+  std::vector<Eigen::VectorXd> values;
+  for (const Key key : keys) {
+    Eigen::VectorXd value = problem.Value(key);
+    value += delta * Eigen::VectorXd::LinSpaced(value.size(), 1.0, 2.0);
+    values.push_back(value);
+  }
+  std::vector<const double*> blocks;
+  for (const Eigen::VectorXd& value : values) blocks.push_back(value.data());
+  Eigen::VectorXd residual(cost.num_residuals());
+  EXPECT_TRUE(cost.Evaluate(blocks.data(), residual.data(), nullptr));
+  return residual.squaredNorm();
+}
+
+// With max_local_prior_dimension, the fixed-lag device's prior on a blanket wider than
+// the cap is the Chow-Liu tree of the dense marginal: checked at the first local
+// marginalization against the marginal computed anew from the same edges and values
+// (MarginalizeDense on a separate problem, then Sparsify), and every prior the device
+// makes afterwards is a piece (at most two variables) or dense within the cap.
+TEST(DeviceMemoryTest, CappedLocalPriorIsTheChowLiuTreeOfTheDenseMarginal) {
+  ManhattanOptions world;
+  world.poses = 400;
+  world.grid_size = 3;  // loops from the start: the first blanket is wide
+  const std::vector<Step> steps = MakeSteps(GenerateManhattan(world), 5);
+  DeviceOptions options;
+  options.mode = DeviceOptions::Mode::kFixedLag;
+  options.window_size = 20;
+  options.max_local_prior_dimension = 6;
+  Device device(VariableType::kPose2, options);
+  std::vector<Edge> edges;
+  size_t k = 0;
+  std::map<Key, Eigen::VectorXd> before;
+  for (; k < steps.size(); ++k) {
+    before.clear();
+    for (const Key key : device.problem().Keys()) before[key] = device.problem().Value(key);
+    device.AddStep(steps[k]);
+    edges.insert(edges.end(), steps[k].edges.begin(), steps[k].edges.end());
+    if (!PriorFactors(device.problem()).empty()) break;
+    device.Solve(steps[k]);
+  }
+  ASSERT_LT(k, steps.size());
+  // The reference: every variable held before the step or added by it, at the
+  // device's values, the gauge constant, and every edge among them.
+  const GraphProblem& held = device.problem();
+  GraphProblem reference;
+  std::vector<Key> dropped;
+  for (const auto& [key, value] : before) {
+    if (!held.HasVariable(key)) dropped.push_back(key);
+    reference.AddVariable(key, VariableType::kPose2, value);
+  }
+  for (const Key key : held.Keys()) {
+    if (!reference.HasVariable(key)) {
+      reference.AddVariable(key, VariableType::kPose2, held.Value(key));
+    }
+  }
+  reference.SetConstant(steps[0].new_poses.front(), true);
+  ASSERT_EQ(dropped.size(), 5u);
+  const std::set<Key> dropped_set(dropped.begin(), dropped.end());
+  std::set<Key> blanket;
+  std::vector<FactorId> factors;
+  for (const Edge& edge : edges) {
+    if (!reference.HasVariable(edge.from) || !reference.HasVariable(edge.to)) continue;
+    const FactorId id = reference.AddEdge(edge);
+    if (dropped_set.count(edge.from) + dropped_set.count(edge.to) == 0) continue;
+    factors.push_back(id);
+    for (const Key key : {edge.from, edge.to}) {
+      if (dropped_set.count(key) == 0) blanket.insert(key);
+    }
+  }
+  LinearizedMarginal dense;
+  ASSERT_TRUE(MarginalizeDense(reference, factors, dropped,
+                               std::vector<Key>(blanket.begin(), blanket.end()), &dense)
+                  .ok());
+  ASSERT_GT(dense.TangentDimension(), 6) << "the cap is not exceeded: no test";
+  std::vector<LinearizedMarginal> pieces;
+  ASSERT_TRUE(Sparsify(dense, SparsificationMethod::kChowLiuTree, SparsificationOptions(),
+                       &pieces)
+                  .ok());
+  std::multimap<std::vector<Key>, FactorId> priors = PriorFactors(held);
+  ASSERT_EQ(priors.size(), pieces.size());
+  for (const LinearizedMarginal& piece : pieces) {
+    const auto it = priors.find(piece.keys);
+    ASSERT_NE(it, priors.end());
+    const std::unique_ptr<ceres::CostFunction> expected(
+        MakeMarginalCost(piece, options.prior_rank_threshold));
+    ASSERT_NE(expected, nullptr);
+    for (const double delta : {0.0, 1e-3, 0.05}) {
+      const double want = SquaredResidual(*expected, held, piece.keys, delta);
+      const double got =
+          SquaredResidual(*held.CostFunction(it->second), held, piece.keys, delta);
+      EXPECT_NEAR(got, want, 1e-9 * (1.0 + want)) << "delta " << delta;
+    }
+    priors.erase(it);
+  }
+  // From then on: pieces or dense priors within the cap.
+  for (++k; k < steps.size(); ++k) {
+    device.Solve(steps[k - 1]);
+    device.AddStep(steps[k]);
+    for (const auto& [keys, id] : PriorFactors(device.problem())) {
+      EXPECT_LE(keys.size(), 2u) << "step " << k;
+    }
+    ASSERT_EQ(device.EstimatorBytes(), HeldBytes(device)) << "step " << k;
+  }
+}
+
+// Without a cap reached, the capped device is the uncapped one.
+TEST(DeviceMemoryTest, CapAboveEveryBlanketChangesNothing) {
+  ManhattanOptions world;
+  world.poses = 600;
+  world.grid_size = 8;
+  const std::vector<Step> steps = MakeSteps(GenerateManhattan(world), 5);
+  DeviceOptions options;
+  options.mode = DeviceOptions::Mode::kFixedLag;
+  options.window_size = 20;
+  Device plain(VariableType::kPose2, options);
+  options.max_local_prior_dimension = 3 * 20;
+  Device capped(VariableType::kPose2, options);
+  for (const Step& step : steps) {
+    plain.AddStep(step);
+    capped.AddStep(step);
+    const StepAnswer a = plain.Solve(step);
+    const StepAnswer b = capped.Solve(step);
+    for (const auto& [key, value] : a.new_poses) {
+      ASSERT_EQ(b.new_poses.at(key), value) << "pose " << key;
+    }
+  }
 }
 
 }  // namespace
