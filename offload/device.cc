@@ -24,10 +24,6 @@ bool DeviceOptions::IsValid(std::string* error) const {
     *error = "max_variables must be 0 or >= window_size";
     return false;
   }
-  if (max_local_prior_dimension < 0) {
-    *error = "max_local_prior_dimension must be >= 0";
-    return false;
-  }
   if (iterations_per_step < 1) {
     *error = "iterations_per_step must be >= 1";
     return false;
@@ -63,6 +59,10 @@ Device::Device(VariableType type, const DeviceOptions& options)
     options_.max_variables = options_.mode == DeviceOptions::Mode::kFixedLag
                                  ? options_.window_size
                                  : 3 * options_.window_size;
+  }
+  if (options_.max_local_prior_dimension < 0) {
+    options_.max_local_prior_dimension =
+        std::max(1, options_.window_size / 6) * TangentSize(type_);
   }
 }
 

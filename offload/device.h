@@ -36,9 +36,11 @@ struct DeviceOptions {
   // Cap on the tangent dimension of the device's own prior (the local marginalization
   // above): a marginal on a larger blanket is sparsified into a Chow-Liu tree of unary
   // and pairwise pieces (estimator/sparsification.h, the server's +s), so no dense prior
-  // the device makes itself exceeds the cap whatever the run. 0: no cap, the prior is
-  // dense on the whole blanket (up to the held poses' 3·max_variables dimensions).
-  int max_local_prior_dimension = 0;
+  // the device makes itself exceeds the cap whatever the run. < 0 (default): the tangent
+  // dimensions of W/6 poses (150 for SE(2) at W = 300: the widest cap measured to keep
+  // M3500's accuracy, bench/RESULTS.md "Device memory"); 0: no cap, the prior is dense
+  // on the whole blanket (up to the held poses' tangent dimensions).
+  int max_local_prior_dimension = -1;
   int iterations_per_step = 10;   ///< Levenberg-Marquardt iterations per step
   double prior_rank_threshold = 1e-10;  ///< relative eigenvalue cut of priors
   double psd_tolerance = 1e-8;    ///< relative tolerance of the PSD check

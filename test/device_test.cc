@@ -343,6 +343,7 @@ TEST(DeviceMemoryTest, CapAboveEveryBlanketChangesNothing) {
   DeviceOptions options;
   options.mode = DeviceOptions::Mode::kFixedLag;
   options.window_size = 20;
+  options.max_local_prior_dimension = 0;
   Device plain(VariableType::kPose2, options);
   options.max_local_prior_dimension = 3 * 20;
   Device capped(VariableType::kPose2, options);
