@@ -183,7 +183,8 @@ Status OffloadService::Recover(const std::string& import_dir, RecoverySummary* s
     for (const auto& file : std::filesystem::directory_iterator(options_.wal_dir, error)) {
       if (file.path().extension() == ".wal") logs.push_back(file.path());
       // A log being created when the server died: no step of it was acknowledged.
-      if (file.path().extension() == ".new") std::filesystem::remove(file.path(), error);
+      std::error_code ignored;
+      if (file.path().extension() == ".new") std::filesystem::remove(file.path(), ignored);
     }
     if (error) return Status::Error("cannot list " + options_.wal_dir + ": " + error.message());
     std::sort(logs.begin(), logs.end());
