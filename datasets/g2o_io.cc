@@ -21,6 +21,7 @@
 
 #include "datasets/initial_guess.h"
 #include "datasets/pose_ops.h"
+#include "datasets/text_parse.h"
 
 namespace csslam {
 namespace {
@@ -84,24 +85,6 @@ std::vector<std::string> SplitFields(const std::string& line) {
     if (i > start) fields.push_back(line.substr(start, i - start));
   }
   return fields;
-}
-
-// Parses the whole token as a base-10 integer that fits a Key.
-bool ParseId(const std::string& token, Key* id, std::string* error) {
-  const char* begin = token.c_str();
-  char* end = nullptr;
-  errno = 0;
-  const long long value = std::strtoll(begin, &end, 10);
-  if (end == begin || end != begin + token.size()) {
-    *error = "id '" + token + "' is not an integer";
-    return false;
-  }
-  if (errno == ERANGE) {
-    *error = "id '" + token + "' does not fit a 64-bit integer";
-    return false;
-  }
-  *id = static_cast<Key>(value);
-  return true;
 }
 
 // Parses the whole token as a finite double. `field` is the 1-based position

@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "datasets/g2o_io.h"
+#include "datasets/text_parse.h"
 
 namespace csslam {
 namespace {
@@ -37,14 +38,19 @@ Status WriteAtomically(const std::string& path, const std::string& text) {
 }
 
 bool ParseKey(const std::string& text, Key* key) {
-  if (text.empty()) return false;
-  std::size_t used = 0;
-  try {
-    *key = std::stoll(text, &used);
-  } catch (...) {
+  std::string ignored;
+  return ParseId(text, key, &ignored);
+}
+
+// A whole-token integer that fits an int.
+bool ParseInt(const std::string& text, int* value) {
+  Key parsed = 0;
+  if (!ParseKey(text, &parsed) || parsed < std::numeric_limits<int>::min() ||
+      parsed > std::numeric_limits<int>::max()) {
     return false;
   }
-  return used == text.size();
+  *value = static_cast<int>(parsed);
+  return true;
 }
 
 // "name=value" fields of one metadata line.
@@ -189,75 +195,81 @@ Status LoadSessionMap(const std::string& dir, const std::string& device_id,
         return Status::Error(where + ": expected '" + tag + " VALUE'");
       }
     }
-    try {
-      if (tag == "csslam_map") {
-        if (std::stoi(value) != kMapFormatVersion) {
-          return Status::Error(where + ": map format " + value + ", this server reads " +
-                               std::to_string(kMapFormatVersion));
-        }
-        have_version = true;
-      } else if (tag == "device_id") {
-        if (value != device_id) {
-          return Status::Error(where + ": device_id " + value + " in the map of " + device_id);
-        }
-      } else if (tag == "config") {
-        header.mutable_config()->set_config(value);
-      } else if (tag == "variable_type") {
-        header.mutable_config()->set_variable_type(std::stoi(value));
-      } else if (tag == "separator_size") {
-        header.mutable_config()->set_separator_size(std::stoi(value));
-      } else if (tag == "server_iterations") {
-        header.mutable_config()->set_server_iterations(std::stoi(value));
-      } else if (tag == "server_function_tolerance") {
-        header.mutable_config()->set_server_function_tolerance(std::stod(value));
-      } else if (tag == "steps") {
-        declared_steps = std::stoi(value);
-      } else if (tag == "step") {
-        StepMessage step;
-        std::string index;
-        fields_in >> index;
-        step.step = std::stoi(index);
-        if (step.step != static_cast<int>(map->steps.size())) {
-          return Status::Error(where + ": step " + index + " where step " +
-                               std::to_string(map->steps.size()) + " belongs");
-        }
-        std::map<std::string, std::string> fields = Fields(&fields_in);
-        std::vector<Key> edge_ids;
-        for (const auto& [name, target] :
-             std::vector<std::pair<std::string, std::vector<Key>*>>{
-                 {"poses", &step.new_poses}, {"landmarks", &step.new_landmarks},
-                 {"edges", &edge_ids}, {"held", &step.held}}) {
-          if (fields.count(name) == 0) return Status::Error(where + ": no " + name + "=");
-          const Status parsed = ParseIdRanges(fields[name], limits.max_items, target);
-          if (!parsed.ok()) return Status::Error(where + ": " + name + ": " + parsed.message());
-        }
-        for (const std::vector<Key>* keys : {&step.new_poses, &step.new_landmarks}) {
-          for (const Key key : *keys) {
-            auto it = graph.vertices.find(key);
-            if (it == graph.vertices.end()) {
-              return Status::Error(where + ": variable " + std::to_string(key) + " is not in " +
-                                   g2o_path);
-            }
-            (keys == &step.new_poses ? step.file_values : step.landmark_file_values)
-                .push_back(it->second.value);
-          }
-        }
-        if (edge_ids.size() > graph.edges.size() - edge_at) {
-          return Status::Error(where + ": " + std::to_string(edge_ids.size()) +
-                               " edges, but " + g2o_path + " has only " +
-                               std::to_string(graph.edges.size() - edge_at) + " left");
-        }
-        for (const Key id : edge_ids) {
-          Edge edge = graph.edges[edge_at++];
-          edge.id = id;
-          step.edges.push_back(std::move(edge));
-        }
-        map->steps.push_back(std::move(step));
-      } else {
-        return Status::Error(where + ": unknown line '" + tag + "'");
+    const Status malformed = Status::Error(where + ": '" + line + "' has a malformed number");
+    int number_value = 0;
+    double real_value = 0.0;
+    const bool is_int = ParseInt(value, &number_value);
+    if (tag == "csslam_map") {
+      if (!is_int) return malformed;
+      if (number_value != kMapFormatVersion) {
+        return Status::Error(where + ": map format " + value + ", this server reads " +
+                             std::to_string(kMapFormatVersion));
       }
-    } catch (const std::exception&) {
-      return Status::Error(where + ": '" + line + "' has a malformed number");
+      have_version = true;
+    } else if (tag == "device_id") {
+      if (value != device_id) {
+        return Status::Error(where + ": device_id " + value + " in the map of " + device_id);
+      }
+    } else if (tag == "config") {
+      header.mutable_config()->set_config(value);
+    } else if (tag == "variable_type") {
+      if (!is_int) return malformed;
+      header.mutable_config()->set_variable_type(number_value);
+    } else if (tag == "separator_size") {
+      if (!is_int) return malformed;
+      header.mutable_config()->set_separator_size(number_value);
+    } else if (tag == "server_iterations") {
+      if (!is_int) return malformed;
+      header.mutable_config()->set_server_iterations(number_value);
+    } else if (tag == "server_function_tolerance") {
+      if (!ParseReal(value, &real_value)) return malformed;
+      header.mutable_config()->set_server_function_tolerance(real_value);
+    } else if (tag == "steps") {
+      if (!is_int) return malformed;
+      declared_steps = number_value;
+    } else if (tag == "step") {
+      StepMessage step;
+      std::string index;
+      fields_in >> index;
+      if (!ParseInt(index, &step.step)) return malformed;
+      if (step.step != static_cast<int>(map->steps.size())) {
+        return Status::Error(where + ": step " + index + " where step " +
+                             std::to_string(map->steps.size()) + " belongs");
+      }
+      std::map<std::string, std::string> fields = Fields(&fields_in);
+      std::vector<Key> edge_ids;
+      for (const auto& [name, target] :
+           std::vector<std::pair<std::string, std::vector<Key>*>>{
+               {"poses", &step.new_poses}, {"landmarks", &step.new_landmarks},
+               {"edges", &edge_ids}, {"held", &step.held}}) {
+        if (fields.count(name) == 0) return Status::Error(where + ": no " + name + "=");
+        const Status parsed = ParseIdRanges(fields[name], limits.max_items, target);
+        if (!parsed.ok()) return Status::Error(where + ": " + name + ": " + parsed.message());
+      }
+      for (const std::vector<Key>* keys : {&step.new_poses, &step.new_landmarks}) {
+        for (const Key key : *keys) {
+          auto it = graph.vertices.find(key);
+          if (it == graph.vertices.end()) {
+            return Status::Error(where + ": variable " + std::to_string(key) + " is not in " +
+                                 g2o_path);
+          }
+          (keys == &step.new_poses ? step.file_values : step.landmark_file_values)
+              .push_back(it->second.value);
+        }
+      }
+      if (edge_ids.size() > graph.edges.size() - edge_at) {
+        return Status::Error(where + ": " + std::to_string(edge_ids.size()) +
+                             " edges, but " + g2o_path + " has only " +
+                             std::to_string(graph.edges.size() - edge_at) + " left");
+      }
+      for (const Key id : edge_ids) {
+        Edge edge = graph.edges[edge_at++];
+        edge.id = id;
+        step.edges.push_back(std::move(edge));
+      }
+      map->steps.push_back(std::move(step));
+    } else {
+      return Status::Error(where + ": unknown line '" + tag + "'");
     }
   }
   if (!have_version) return Status::Error(meta_path + ": no csslam_map line");

@@ -5,14 +5,10 @@
 #include <fstream>
 #include <sstream>
 
+#include "datasets/text_parse.h"
+
 namespace csslam {
 namespace {
-
-bool ParseDouble(const std::string& text, double* value) {
-  char* end = nullptr;
-  *value = std::strtod(text.c_str(), &end);
-  return !text.empty() && end != nullptr && *end == '\0';
-}
 
 bool ParseStep(const std::string& text, int* value) {
   char* end = nullptr;
@@ -57,7 +53,7 @@ Status ReadServerTimeTrace(const std::string& path, ServerTimeTrace* trace) {
     int step = 0;
     if (!ParseStep(step_text, &step)) return error("step '" + step_text + "' is not a step");
     double seconds = 0.0;
-    if (!ParseDouble(seconds_text, &seconds) || !std::isfinite(seconds) || seconds < 0.0) {
+    if (!ParseReal(seconds_text, &seconds) || !std::isfinite(seconds) || seconds < 0.0) {
       return error("seconds '" + seconds_text + "' is not a finite time >= 0");
     }
     if (kind == "cycle") {
