@@ -218,6 +218,11 @@ TEST_F(DurabilityTest, SavedMapLoadsAsTheSameStepStream) {
   EXPECT_THAT(LoadSessionMap(dir_.string(), "dev-1", CodecLimits(), &map).message(),
               HasSubstr("dev-1.map:13: step 4 where step 3 belongs"));
   damaged = text;
+  damaged.replace(damaged.find("separator_size 20"), 17, "separator_size 20x");
+  std::ofstream(meta, std::ios::trunc) << damaged;
+  EXPECT_THAT(LoadSessionMap(dir_.string(), "dev-1", CodecLimits(), &map).message(),
+              HasSubstr("dev-1.map:6: 'separator_size 20x' has a malformed number"));
+  damaged = text;
   damaged.replace(damaged.find("held=", step3), 5, "hold=");
   std::ofstream(meta, std::ios::trunc) << damaged;
   EXPECT_THAT(LoadSessionMap(dir_.string(), "dev-1", CodecLimits(), &map).message(),

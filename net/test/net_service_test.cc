@@ -54,6 +54,19 @@ class NetServiceTest : public ::testing::Test {
     return reply.has_refusal() ? reply.refusal().reason() : "";
   }
 
+  // Resumes device `id` (its next step `next_step`) on a new stream: the step the
+  // session says to resend from, after checking that it was welcomed as a resume.
+  int ResumedAt(const std::string& id, int next_step) {
+    v1::DeviceToServer hello = Hello(id);
+    hello.mutable_hello()->set_resume(true);
+    hello.mutable_hello()->set_next_step(next_step);
+    v1::ServerToDevice answer;
+    EXPECT_EQ(RefusalFor(hello, &answer), "");
+    EXPECT_TRUE(answer.has_welcome());
+    EXPECT_TRUE(answer.welcome().resumed());
+    return answer.has_welcome() ? answer.welcome().next_expected_step() : -1;
+  }
+
   std::unique_ptr<OffloadService> service_;
   std::unique_ptr<grpc::Server> server_;
   std::shared_ptr<grpc::Channel> channel_;
@@ -147,14 +160,7 @@ TEST_F(NetServiceTest, RefusesAStepTheServerCannotTakeAndKeepsWhatItHas) {
     EXPECT_THAT(reason, HasSubstr("v1: device v1: step 1"));
     EXPECT_THAT(reason, HasSubstr("7"));
   }
-  v1::DeviceToServer hello = Hello("v1");
-  hello.mutable_hello()->set_resume(true);
-  hello.mutable_hello()->set_next_step(2);
-  v1::ServerToDevice answer;
-  EXPECT_EQ(RefusalFor(hello, &answer), "");
-  ASSERT_TRUE(answer.has_welcome());
-  EXPECT_TRUE(answer.welcome().resumed());
-  EXPECT_EQ(answer.welcome().next_expected_step(), 1);  // step 0 kept, step 1 not taken
+  EXPECT_EQ(ResumedAt("v1", 2), 1);  // step 0 kept, step 1 not taken
 }
 
 TEST_F(NetServiceTest, SessionResumesAndSaysWhereToResendFrom) {
@@ -180,14 +186,11 @@ TEST_F(NetServiceTest, SessionResumesAndSaysWhereToResendFrom) {
     context.TryCancel();  // the link drops, no goodbye
     stream->Finish();
   }
+  EXPECT_EQ(ResumedAt("r1", 2), 2);
   v1::DeviceToServer hello = Hello("r1");
   hello.mutable_hello()->set_resume(true);
   hello.mutable_hello()->set_next_step(2);
   v1::ServerToDevice answer;
-  EXPECT_EQ(RefusalFor(hello, &answer), "");
-  ASSERT_TRUE(answer.has_welcome());
-  EXPECT_TRUE(answer.welcome().resumed());
-  EXPECT_EQ(answer.welcome().next_expected_step(), 2);
 
   // Another configuration under the same id is refused while the session lives...
   hello.mutable_hello()->mutable_config()->set_config("spatial");
