@@ -158,7 +158,9 @@ Status WriteTrajectories(const std::string& dir, const std::string& config,
     std::ofstream csv(base + "_steps.csv");
     if (!csv) return Status::Error("cannot write " + base + "_steps.csv");
     csv << std::setprecision(10);
-    csv << "step,time_s,pose,translation_error_m,rotation_error_rad,device,ground_truth\n";
+    csv << "step,time_s,pose,translation_error_m,rotation_error_rad,device,ground_truth,"
+           "device_solve_time_s,summary_apply_time_s,device_maintenance_time_s,"
+           "core_relinearizations,kept_core_variables\n";
     for (const StepError& e : m.per_step) {
       csv << e.step << "," << e.step * step_period_s << "," << e.newest << ","
           << e.translation_m << "," << e.rotation_rad << ",";
@@ -167,7 +169,9 @@ Status WriteTrajectories(const std::string& dir, const std::string& config,
       for (int i = 0; i < e.ground_truth.size(); ++i) {
         csv << (i ? " " : "") << e.ground_truth[i];
       }
-      csv << "\n";
+      csv << "," << e.solve_time_s << "," << e.summary_apply_time_s << ","
+          << e.maintenance_time_s << "," << e.core_relinearizations << ","
+          << e.kept_core_variables << "\n";
     }
   }
   std::vector<TimedPose> device, truth, server;

@@ -590,10 +590,13 @@ StepAnswer Device::Solve(const Step& step) {
       SparseSolverOptions(options_.iterations_per_step, 1e-12, 1e-12, 1e-12);
   const auto start = std::chrono::steady_clock::now();
   ceres::Solver::Summary summary;
+  const int relinearizations = solver_.relinearizations();
   solver_.Solve(&problem_, options, &summary, step.new_poses);
   StepAnswer answer;
   answer.solve_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  answer.core_relinearizations = solver_.relinearizations() - relinearizations;
+  answer.kept_core_variables = solver_.kept_core_variables();
   answer.step = step.index;
   answer.summary_apply_time_s = pending_apply_time_s_;
   pending_apply_time_s_ = 0.0;

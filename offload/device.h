@@ -79,6 +79,10 @@ struct StepAnswer {
   // Wall time of the work after the answer (DeviceSolver::Maintain: the core's
   // relinearization), part of the step's compute but not of its answer's latency.
   double maintenance_time_s = 0.0;
+  // Core relinearizations inside the step's solve (before its answer), and the kept
+  // core variables T it solved with (DeviceSolver).
+  int core_relinearizations = 0;
+  int kept_core_variables = 0;
   int variables = 0;
   int factors = 0;
 };

@@ -50,6 +50,11 @@ RunMetrics ComputeMetrics(const SimulationResult& result, const std::vector<Step
       e.ground_truth = truth.at(newest);
       e.translation_m = (Translation(type, e.device) - Translation(type, e.ground_truth)).norm();
       e.rotation_rad = RotationAngleBetween(type, e.ground_truth, e.device);
+      e.solve_time_s = record.answer.solve_time_s;
+      e.summary_apply_time_s = record.answer.summary_apply_time_s;
+      e.maintenance_time_s = record.answer.maintenance_time_s;
+      e.core_relinearizations = record.answer.core_relinearizations;
+      e.kept_core_variables = record.answer.kept_core_variables;
       translation.push_back(e.translation_m);
       rotation.push_back(e.rotation_rad);
       m.per_step.push_back(std::move(e));

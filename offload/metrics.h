@@ -28,6 +28,12 @@ struct StepError {
   double rotation_rad = 0.0;
   Eigen::VectorXd device;
   Eigen::VectorXd ground_truth;
+  // The step's device cost (StepAnswer), for per-step timing plots.
+  double solve_time_s = 0.0;
+  double summary_apply_time_s = 0.0;
+  double maintenance_time_s = 0.0;
+  int core_relinearizations = 0;  ///< inside the step's solve (its answer's latency)
+  int kept_core_variables = 0;
 };
 
 // The metrics of DESIGN.md for one run.
