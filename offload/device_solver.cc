@@ -92,10 +92,41 @@ const ceres::Manifold* DeviceSolver::ManifoldOf(VariableType type) {
   return manifold.get();
 }
 
+void DeviceSolver::SolveWhole(GraphProblem* problem, const ceres::Solver::Options& options,
+                              ceres::Solver::Summary* summary) {
+  if (!options_.direct_whole_solve) {
+    problem->Solve(options, summary);
+    return;
+  }
+  SolveDirect(problem, problem->FactorIds(), problem->Keys(), nullptr, options, summary);
+}
+
+void DeviceSolver::SolveDirect(GraphProblem* problem, const std::vector<FactorId>& factors,
+                               const std::vector<Key>& variables,
+                               const LinearizedMarginal* prior,
+                               const ceres::Solver::Options& options,
+                               ceres::Solver::Summary* summary) {
+  DirectLmOptions direct_options;
+  direct_options.max_iterations = options.max_num_iterations;
+  direct_options.initial_trust_region_radius = options_.live_initial_radius;
+  direct_options.reuse_factorization_below = options_.live_reuse_factorization_below;
+  DirectLmSummary direct_summary;
+  const Status status =
+      direct_.Solve(problem, factors, variables, prior, direct_options, &direct_summary);
+  if (!status.ok()) LOG(WARNING) << "device: " << status.message();
+  *summary = ceres::Solver::Summary();
+  summary->num_successful_steps = direct_summary.successful_iterations;
+  summary->num_unsuccessful_steps =
+      direct_summary.iterations - direct_summary.successful_iterations;
+  summary->initial_cost = direct_summary.initial_cost;
+  summary->final_cost = direct_summary.final_cost;
+  summary->num_linear_solves = direct_summary.factorizations;
+}
+
 void DeviceSolver::Solve(GraphProblem* problem, const ceres::Solver::Options& options,
                          ceres::Solver::Summary* summary, const std::vector<Key>& answered) {
   if (core_.empty()) {
-    problem->Solve(options, summary);
+    SolveWhole(problem, options, summary);
     return;
   }
   std::vector<FactorId> live;
@@ -115,12 +146,12 @@ void DeviceSolver::Solve(GraphProblem* problem, const ceres::Solver::Options& op
       std::any_of(answered.begin(), answered.end(),
                   [&](Key key) { return core_.Contains(key) && kept.count(key) == 0; });
   if (answered_in_core && kept.empty()) {
-    problem->Solve(options, summary);
+    SolveWhole(problem, options, summary);
     return;
   }
   if (kept.size() != kept_.size() && !Condense(kept)) {
     ClearCore();
-    problem->Solve(options, summary);
+    SolveWhole(problem, options, summary);
     return;
   }
   SolveLive(problem, live, variables, options, summary);
@@ -130,7 +161,7 @@ void DeviceSolver::Solve(GraphProblem* problem, const ceres::Solver::Options& op
   if (threshold <= 0.0) return;
   bool relinearized = false;
   if (!RelinearizeIfNeeded(problem, threshold, &relinearized)) {
-    problem->Solve(options, summary);
+    SolveWhole(problem, options, summary);
     return;
   }
   if (relinearized) SolveLive(problem, live, variables, options, summary);
@@ -190,22 +221,8 @@ void DeviceSolver::SolveLive(GraphProblem* problem, const std::vector<FactorId>&
                              ceres::Solver::Summary* summary) {
   variables.insert(kept_.begin(), kept_.end());
   if (options_.direct_live_solve) {
-    DirectLmOptions direct_options;
-    direct_options.max_iterations = options.max_num_iterations;
-    direct_options.initial_trust_region_radius = options_.live_initial_radius;
-    direct_options.reuse_factorization_below = options_.live_reuse_factorization_below;
-    DirectLmSummary direct_summary;
-    const Status status =
-        direct_.Solve(problem, live, std::vector<Key>(variables.begin(), variables.end()),
-                      &core_.kept(), direct_options, &direct_summary);
-    if (!status.ok()) LOG(WARNING) << "device: " << status.message();
-    *summary = ceres::Solver::Summary();
-    summary->num_successful_steps = direct_summary.successful_iterations;
-    summary->num_unsuccessful_steps =
-        direct_summary.iterations - direct_summary.successful_iterations;
-    summary->initial_cost = direct_summary.initial_cost;
-    summary->final_cost = direct_summary.final_cost;
-    summary->num_linear_solves = direct_summary.factorizations;
+    SolveDirect(problem, live, std::vector<Key>(variables.begin(), variables.end()),
+                &core_.kept(), options, summary);
     return;
   }
   // A problem over the live part that refers to `problem`'s values and cost functions

@@ -63,6 +63,10 @@ struct DeviceSolverOptions {
   // on the few steps whose own solve moved the core (inline at 0.01 rad: 0.2823 m; at
   // 0.006: 0.2820; 0.02: 0.2841; 0.04: 0.2876); <= 0: never inline.
   double inline_relinearize_rotation_rad = 0.01;
+  // Whole-window solves (no core: fixed-lag, sparsified summaries, before the first
+  // summary) by DirectLmSolver too, with the live solve's radius and chord steps; else
+  // by Ceres (GraphProblem::Solve), as before.
+  bool direct_whole_solve = true;
 };
 
 class DeviceSolver {
@@ -107,6 +111,13 @@ class DeviceSolver {
   void SolveLive(GraphProblem* problem, const std::vector<FactorId>& live,
                  std::set<Key> variables, const ceres::Solver::Options& options,
                  ceres::Solver::Summary* summary);
+  // The whole problem (every factor and variable), no condensed prior.
+  void SolveWhole(GraphProblem* problem, const ceres::Solver::Options& options,
+                  ceres::Solver::Summary* summary);
+  // DirectLmSolver on `factors` and `variables` plus `prior` (may be null).
+  void SolveDirect(GraphProblem* problem, const std::vector<FactorId>& factors,
+                   const std::vector<Key>& variables, const LinearizedMarginal* prior,
+                   const ceres::Solver::Options& options, ceres::Solver::Summary* summary);
   // Grows T to `kept` and updates the condensed prior; false on failure.
   bool Condense(const std::set<Key>& kept);
   // Relinearizes the core if a kept variable rotated too far; false on failure (the
