@@ -18,6 +18,15 @@ namespace csslam {
 namespace {
 
 using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+// One variable's block (ambient at most 7: SE(3)); on the stack, as the per-pair
+// products are in every linearization.
+using SmallMatrix =
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor, 7, 7>;
+using SmallRowMatrix =
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor, 7, 7>;
+// Above this many tangent columns a factor's JᵀJ is formed by a rank update (upper
+// triangle only, half the flops): the dense square-root prior of a whole-window solve.
+constexpr int kRankUpdateColumns = 12;
 
 // Ceres' trust-region constants (TrustRegionMinimizer / LevenbergMarquardtStrategy).
 constexpr double kMinDiagonal = 1e-6;
@@ -33,6 +42,10 @@ struct DirectLmSolver::Workspace {
     common.print = 0;
     common.nmethods = 1;  // AMD only: the systems are small
     common.method[0].ordering = CHOLMOD_AMD;
+    // Simplicial always: CHOLMOD's automatic choice goes supernodal on the dense prior
+    // block, whose small BLAS calls cost here several times the simplicial
+    // factorization (1.4 against 0.3 ms on M3500's live solves).
+    common.supernodal = CHOLMOD_SIMPLICIAL;
     for (const VariableType type :
          {VariableType::kPose2, VariableType::kPose3, VariableType::kPoint3}) {
       manifolds[static_cast<int>(type)] = MakeManifold(type);
@@ -84,7 +97,12 @@ class System {
     std::vector<const double*> parameters;
     std::vector<int> variables;  // free variable index per parameter block, -1 fixed
     std::vector<RowMatrix> ambient;  // Jacobians
-    std::vector<RowMatrix> tangent;  // ... in tangent coordinates
+    std::vector<int> column;         // per parameter: its columns in `tangent`, -1 fixed
+    // The free blocks' Jacobians in tangent coordinates side by side, and their JᵀJ
+    // (upper triangle): one product per factor rather than one per pair of blocks.
+    RowMatrix tangent;
+    Eigen::MatrixXd gauss_newton;
+    Eigen::VectorXd tangent_gradient;
     std::vector<double*> jacobians;
     Eigen::VectorXd residual;
     // Per pair (a, b) of free parameter blocks with offset(a) <= offset(b): the value
@@ -165,7 +183,14 @@ Status System::Setup(const std::vector<FactorId>& factors, const std::vector<Key
       factor.ambient.emplace_back(m, AmbientSize(problem_->Type(key)));
     }
     for (RowMatrix& jacobian : factor.ambient) factor.jacobians.push_back(jacobian.data());
-    factor.tangent.resize(keys.size());
+    int columns = 0;
+    for (const int v : factor.variables) {
+      factor.column.push_back(v < 0 ? -1 : columns);
+      if (v >= 0) columns += TangentSize(variables_[v].type);
+    }
+    factor.tangent.resize(m, columns);
+    factor.gauss_newton.resize(columns, columns);
+    factor.tangent_gradient.resize(columns);
     for (size_t a = 0; a < keys.size(); ++a) {
       for (size_t b = 0; b < keys.size(); ++b) {
         const int va = factor.variables[a], vb = factor.variables[b];
@@ -219,7 +244,6 @@ bool System::Evaluate(bool linearize, double* cost) {
   }
   double* values = hessian_.valuePtr();
   for (Factor& factor : factors_) {
-    std::vector<RowMatrix>& tangent = factor.tangent;
     if (!factor.cost->Evaluate(factor.parameters.data(), factor.residual.data(),
                                linearize ? factor.jacobians.data() : nullptr) ||
         !factor.residual.allFinite()) {
@@ -227,16 +251,37 @@ bool System::Evaluate(bool linearize, double* cost) {
     }
     *cost += 0.5 * factor.residual.squaredNorm();
     if (!linearize) continue;
+    RowMatrix& tangent = factor.tangent;
     for (size_t k = 0; k < factor.parameters.size(); ++k) {
       if (factor.variables[k] < 0) continue;
       const Variable& variable = variables_[factor.variables[k]];
-      tangent[k].noalias() = factor.ambient[k] * variable.plus_jacobian;
-      gradient_.segment(variable.offset, tangent[k].cols()).noalias() +=
-          tangent[k].transpose() * factor.residual;
+      tangent.middleCols(factor.column[k], variable.plus_jacobian.cols()).noalias() =
+          factor.ambient[k] * variable.plus_jacobian;
+    }
+    factor.tangent_gradient.noalias() = tangent.transpose() * factor.residual;
+    Eigen::MatrixXd& gauss_newton = factor.gauss_newton;
+    if (tangent.cols() > kRankUpdateColumns) {
+      gauss_newton.setZero();
+      gauss_newton.selfadjointView<Eigen::Upper>().rankUpdate(tangent.transpose());
+    } else {
+      gauss_newton.noalias() = tangent.transpose() * tangent;
+    }
+    for (size_t k = 0; k < factor.parameters.size(); ++k) {
+      if (factor.variables[k] < 0) continue;
+      const Variable& variable = variables_[factor.variables[k]];
+      const int size = static_cast<int>(variable.plus_jacobian.cols());
+      gradient_.segment(variable.offset, size) +=
+          factor.tangent_gradient.segment(factor.column[k], size);
     }
     for (size_t p = 0; p < factor.pairs.size(); ++p) {
       const auto [a, b] = factor.pairs[p];
-      const Eigen::MatrixXd block = tangent[a].transpose() * tangent[b];
+      const int ca = factor.column[a], cb = factor.column[b];
+      const int na = TangentSize(variables_[factor.variables[a]].type);
+      const int nb = TangentSize(variables_[factor.variables[b]].type);
+      // The upper triangle of JᵀJ holds the pair in the factor's block order.
+      const SmallMatrix block = ca <= cb
+                                    ? SmallMatrix(gauss_newton.block(ca, cb, na, nb))
+                                    : SmallMatrix(gauss_newton.block(cb, ca, nb, na).transpose());
       const bool diagonal = factor.variables[a] == factor.variables[b];
       const std::vector<int>& starts = factor.starts[p];
       for (int c = 0; c < block.cols(); ++c) {
@@ -250,12 +295,12 @@ bool System::Evaluate(bool linearize, double* cost) {
   // the tangent Jacobian of the Minus map at x (block diagonal).
   const int n = prior_->TangentDimension();
   Eigen::VectorXd delta(n);
-  std::vector<RowMatrix> minus_jacobian(prior_->keys.size());
+  std::vector<SmallRowMatrix> minus_jacobian(prior_->keys.size());
   std::vector<int> tangent_offset(prior_->keys.size());
   for (size_t i = 0, a = 0, t = 0; i < prior_->keys.size(); ++i) {
     const VariableType type = prior_->types[i];
     const double* value = problem_->Value(prior_->keys[i]).data();
-    RowMatrix ambient(TangentSize(type), AmbientSize(type));
+    SmallRowMatrix ambient(TangentSize(type), AmbientSize(type));
     MinusWithJacobian(type, value, prior_->linearization_point.data() + a, delta.data() + t,
                       linearize ? ambient.data() : nullptr);
     if (linearize && prior_variable_[i] >= 0) {
@@ -278,7 +323,7 @@ bool System::Evaluate(bool linearize, double* cost) {
       if (prior_variable_[i] < 0) continue;
       const Variable& vi = variables_[prior_variable_[i]];
       const int ni = TangentSize(vi.type);
-      const Eigen::MatrixXd block =
+      const SmallMatrix block =
           minus_jacobian[i].transpose() *
           prior_->information.block(tangent_offset[i], tangent_offset[j], ni, nj) *
           minus_jacobian[j];
