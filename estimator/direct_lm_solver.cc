@@ -105,12 +105,15 @@ class System {
     Eigen::VectorXd tangent_gradient;
     std::vector<double*> jacobians;
     Eigen::VectorXd residual;
-    // Per pair (a, b) of free parameter blocks with offset(a) <= offset(b): the value
-    // index of row offset(a) in each column of b.
+    // Per pair (a, b) of free parameter blocks with offset(a) <= offset(b): where row
+    // offset(a) is among the entries of each column of b (the same in all of them).
     std::vector<std::pair<int, int>> pairs;
-    std::vector<std::vector<int>> starts;
+    std::vector<int> within;
   };
-  int Position(int row, int col) const;
+  // The upper triangle's pattern from `row_blocks` (per variable, the variables of
+  // its column's blocks); `within` gets each block's place in its columns.
+  void BuildPattern(std::vector<std::vector<int>>* row_blocks,
+                    std::vector<std::vector<int>>* within);
 
   GraphProblem* problem_;
   ceres::Manifold* const* manifolds_;
@@ -126,12 +129,40 @@ class System {
   std::vector<Eigen::VectorXd> saved_;
 };
 
-int System::Position(int row, int col) const {
-  const int* begin = hessian_.innerIndexPtr() + hessian_.outerIndexPtr()[col];
-  const int* end = hessian_.innerIndexPtr() + hessian_.outerIndexPtr()[col + 1];
-  const int* at = std::lower_bound(begin, end, row);
-  CHECK(at != end && *at == row) << "pattern misses (" << row << ", " << col << ")";
-  return static_cast<int>(at - hessian_.innerIndexPtr());
+void System::BuildPattern(std::vector<std::vector<int>>* row_blocks,
+                          std::vector<std::vector<int>>* within) {
+  // Variable indices are in offset order, so sorted blocks are sorted rows, and the
+  // diagonal block comes last in its columns.
+  std::vector<int> columns(dimension_ + 1, 0);
+  within->resize(variables_.size());
+  for (size_t v = 0; v < variables_.size(); ++v) {
+    std::vector<int>& rows = (*row_blocks)[v];
+    std::sort(rows.begin(), rows.end());
+    rows.erase(std::unique(rows.begin(), rows.end()), rows.end());
+    int above = 0;  // rows of the off-diagonal blocks
+    for (const int u : rows) {
+      (*within)[v].push_back(above);
+      if (u != static_cast<int>(v)) above += TangentSize(variables_[u].type);
+    }
+    const int offset = variables_[v].offset;
+    for (int c = 0; c < TangentSize(variables_[v].type); ++c) {
+      columns[offset + c + 1] = columns[offset + c] + above + c + 1;
+    }
+  }
+  hessian_.resize(dimension_, dimension_);
+  hessian_.resizeNonZeros(columns[dimension_]);
+  std::copy(columns.begin(), columns.end(), hessian_.outerIndexPtr());
+  int* inner = hessian_.innerIndexPtr();
+  for (size_t v = 0; v < variables_.size(); ++v) {
+    const int offset = variables_[v].offset;
+    for (int c = 0; c < TangentSize(variables_[v].type); ++c) {
+      int at = columns[offset + c];
+      for (const int u : (*row_blocks)[v]) {
+        const int rows = u == static_cast<int>(v) ? c + 1 : TangentSize(variables_[u].type);
+        for (int r = 0; r < rows; ++r) inner[at++] = variables_[u].offset + r;
+      }
+    }
+  }
 }
 
 Status System::Setup(const std::vector<FactorId>& factors, const std::vector<Key>& variables,
@@ -162,8 +193,20 @@ Status System::Setup(const std::vector<FactorId>& factors, const std::vector<Key
       prior_variable_.push_back(it == index.end() ? -1 : it->second);
     }
   }
-  std::vector<Eigen::Triplet<double>> pattern;
-  for (int c = 0; c < dimension_; ++c) pattern.emplace_back(c, c, 0.0);
+  // Per variable: the variables of the blocks in its columns (itself, its factors'
+  // earlier variables, the earlier ones of the prior's dense block).
+  std::vector<std::vector<int>> row_blocks(variables_.size());
+  const int first_prior = static_cast<int>(variables_.size()) -
+                          static_cast<int>(std::count_if(variables_.begin(), variables_.end(),
+                                                         [&](const Variable& v) {
+                                                           return v.offset >= prior_start_;
+                                                         }));
+  for (int v = 0; v < static_cast<int>(variables_.size()); ++v) {
+    if (v >= first_prior) {
+      for (int u = first_prior; u < v; ++u) row_blocks[v].push_back(u);
+    }
+    row_blocks[v].push_back(v);
+  }
   factors_.resize(factors.size());
   for (size_t f = 0; f < factors.size(); ++f) {
     Factor& factor = factors_[f];
@@ -198,32 +241,20 @@ Status System::Setup(const std::vector<FactorId>& factors, const std::vector<Key
         const int ra = variables_[va].offset, cb = variables_[vb].offset;
         if (ra > cb || (ra == cb && a > b)) continue;  // upper triangle, each pair once
         factor.pairs.emplace_back(static_cast<int>(a), static_cast<int>(b));
-        const int na = TangentSize(variables_[va].type), nb = TangentSize(variables_[vb].type);
-        for (int c = 0; c < nb; ++c) {
-          for (int r = 0; r < na && (ra != cb || r <= c); ++r) {
-            pattern.emplace_back(ra + r, cb + c, 0.0);
-          }
-        }
+        row_blocks[vb].push_back(va);
       }
     }
   }
-  for (int c = prior_start_; c < dimension_; ++c) {
-    for (int r = prior_start_; r <= c; ++r) pattern.emplace_back(r, c, 0.0);
-  }
-  hessian_.resize(dimension_, dimension_);
-  hessian_.setFromTriplets(pattern.begin(), pattern.end());
-  hessian_.makeCompressed();
+  std::vector<std::vector<int>> within;
+  BuildPattern(&row_blocks, &within);
   diagonal_.resize(dimension_);
   for (int c = 0; c < dimension_; ++c) diagonal_[c] = hessian_.outerIndexPtr()[c + 1] - 1;
   for (Factor& factor : factors_) {
     for (const auto& [a, b] : factor.pairs) {
-      const Variable& va = variables_[factor.variables[a]];
-      const Variable& vb = variables_[factor.variables[b]];
-      std::vector<int> starts;
-      for (int c = 0; c < TangentSize(vb.type); ++c) {
-        starts.push_back(Position(va.offset, vb.offset + c));
-      }
-      factor.starts.push_back(std::move(starts));
+      const int va = factor.variables[a], vb = factor.variables[b];
+      const std::vector<int>& rows = row_blocks[vb];
+      const auto at = std::lower_bound(rows.begin(), rows.end(), va);
+      factor.within.push_back(within[vb][at - rows.begin()]);
     }
   }
   gradient_.resize(dimension_);
@@ -283,10 +314,11 @@ bool System::Evaluate(bool linearize, double* cost) {
                                     ? SmallMatrix(gauss_newton.block(ca, cb, na, nb))
                                     : SmallMatrix(gauss_newton.block(cb, ca, nb, na).transpose());
       const bool diagonal = factor.variables[a] == factor.variables[b];
-      const std::vector<int>& starts = factor.starts[p];
+      const int* start = hessian_.outerIndexPtr() + variables_[factor.variables[b]].offset;
       for (int c = 0; c < block.cols(); ++c) {
         const int rows = diagonal ? c + 1 : static_cast<int>(block.rows());
-        for (int r = 0; r < rows; ++r) values[starts[c] + r] += block(r, c);
+        double* column = values + start[c] + factor.within[p];
+        for (int r = 0; r < rows; ++r) column[r] += block(r, c);
       }
     }
   }
