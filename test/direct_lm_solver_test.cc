@@ -5,6 +5,7 @@
 
 #include "estimator/direct_lm_solver.h"
 
+#include <algorithm>
 #include <random>
 #include <vector>
 
@@ -150,6 +151,44 @@ TEST_P(DirectLmSolverTest, MatchesCeresWithTheSquareRootPrior) {
   ASSERT_TRUE(solver.Solve(&direct, factors, keys, &prior, defaults, &again).ok());
   EXPECT_TRUE(again.converged);
   EXPECT_LE(again.iterations, 2);
+  EXPECT_LT(LargestDifference(direct, reference), 1e-7);
+}
+
+// A whole-window solve (no prior): the edges plus one dense square-root factor over
+// fifteen poses listed in reverse order (so its JᵀJ holds some pairs transposed), as
+// the device's local prior is; the same optimum as Ceres.
+TEST_P(DirectLmSolverTest, DenseFactorInAnyKeyOrderMatchesCeres) {
+  const bool se3 = GetParam();
+  const PoseGraph graph = MakeGraph(se3);
+  GraphProblem direct, reference;
+  std::vector<FactorId> factors = Fill(graph, &direct);
+  Fill(graph, &reference);
+  const std::vector<Key> keys = direct.Keys();
+  std::vector<Key> reversed(keys.begin() + 5, keys.begin() + 20);
+  std::reverse(reversed.begin(), reversed.end());
+  LinearizedMarginal dense = PriorAt(direct, reversed);
+  const int n = static_cast<int>(reversed.size()) * TangentSize(direct.Type(keys[5]));
+  std::mt19937 random(7);
+  std::normal_distribution<double> normal;
+  Eigen::MatrixXd a(n, n);
+  for (int i = 0; i < a.size(); ++i) a.data()[i] = normal(random);
+  dense.information = a.transpose() * a / n + Eigen::MatrixXd::Identity(n, n);
+  dense.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return 0.1 * normal(random); });
+  factors.push_back(direct.AddFactor(MakeMarginalCost(dense, 1e-14), dense.keys));
+  reference.AddFactor(MakeMarginalCost(dense, 1e-14), dense.keys);
+
+  ceres::Solver::Summary ceres_summary;
+  reference.Solve(SparseSolverOptions(200, 1e-16, 1e-16, 1e-16), &ceres_summary);
+  ASSERT_TRUE(ceres_summary.IsSolutionUsable());
+  DirectLmSolver solver;
+  DirectLmOptions options;
+  options.max_iterations = 100;
+  options.function_tolerance = 1e-15;
+  options.parameter_tolerance = 1e-13;
+  options.initial_trust_region_radius = 1e10;
+  DirectLmSummary summary;
+  ASSERT_TRUE(solver.Solve(&direct, factors, keys, nullptr, options, &summary).ok());
+  EXPECT_TRUE(summary.converged);
   EXPECT_LT(LargestDifference(direct, reference), 1e-7);
 }
 
