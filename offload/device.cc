@@ -597,6 +597,8 @@ StepAnswer Device::Solve(const Step& step) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   answer.core_relinearizations = solver_.relinearizations() - relinearizations;
   answer.kept_core_variables = solver_.kept_core_variables();
+  answer.linear_solves = summary.num_successful_steps + summary.num_unsuccessful_steps;
+  answer.factorizations = summary.num_linear_solves;
   answer.step = step.index;
   answer.summary_apply_time_s = pending_apply_time_s_;
   pending_apply_time_s_ = 0.0;

@@ -83,6 +83,8 @@ struct StepAnswer {
   // core variables T it solved with (DeviceSolver).
   int core_relinearizations = 0;
   int kept_core_variables = 0;
+  int linear_solves = 0;  ///< the step's solve: linear systems solved (LM iterations)
+  int factorizations = 0;
   int variables = 0;
   int factors = 0;
 };
