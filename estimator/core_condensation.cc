@@ -34,11 +34,24 @@ class CholmodSolve {
     cholmod_finish(&common_);
   }
   // Factors the upper triangle `a` (compressed, column-major); false unless positive
-  // definite.
+  // definite. The symbolic analysis (ordering, elimination tree) is kept while the
+  // pattern stays the same. Why: a relinearized core has the same factors, so the same
+  // pattern, and its analysis was a third of the relinearization's factorization.
   bool Factor(Eigen::SparseMatrix<double>& a) {
     cholmod_sparse view = CholmodViewOfUpper(a);
-    if (factor_ == nullptr) factor_ = cholmod_analyze(&view, &common_);
-    if (factor_ == nullptr) return false;
+    const int n = static_cast<int>(a.outerSize());
+    const bool same_pattern =
+        factor_ != nullptr && outer_.size() == static_cast<size_t>(n + 1) &&
+        std::equal(outer_.begin(), outer_.end(), a.outerIndexPtr()) &&
+        inner_.size() == static_cast<size_t>(a.nonZeros()) &&
+        std::equal(inner_.begin(), inner_.end(), a.innerIndexPtr());
+    if (!same_pattern) {
+      if (factor_ != nullptr) cholmod_free_factor(&factor_, &common_);
+      factor_ = cholmod_analyze(&view, &common_);
+      if (factor_ == nullptr) return false;
+      outer_.assign(a.outerIndexPtr(), a.outerIndexPtr() + n + 1);
+      inner_.assign(a.innerIndexPtr(), a.innerIndexPtr() + a.nonZeros());
+    }
     cholmod_factorize(&view, factor_, &common_);
     return common_.status == CHOLMOD_OK;
   }
@@ -64,6 +77,7 @@ class CholmodSolve {
  private:
   cholmod_common common_;
   cholmod_factor* factor_ = nullptr;
+  std::vector<int> outer_, inner_;  // the pattern factor_ was analyzed for
   cholmod_dense* solution_ = nullptr;
 };
 
@@ -367,11 +381,13 @@ std::vector<int> CondensedCore::TangentIndices(const std::vector<Key>& keys) con
 }
 
 Status CondensedCore::Factorize(const std::vector<Key>& last) {
-  covariance_.reset();
+  // A sparse model factorized again (Relinearize) keeps its CHOLMOD analysis.
+  std::unique_ptr<Covariance> covariance = std::move(covariance_);
+  if (!covariance || covariance->dense || dense_) covariance = std::make_unique<Covariance>();
+  covariance->mean.resize(0);
   kept_ = LinearizedMarginal();
   kept_mean_.resize(0);
   if (gradient_.size() == 0) return Status::Error("core: no free variables");
-  auto covariance = std::make_unique<Covariance>();
   if (dense_) {
     covariance->dense = true;
     const int n = static_cast<int>(gradient_.size());

@@ -33,7 +33,14 @@ bool FactorLinearizer::Linearize(const GraphProblem& problem, FactorId id,
   for (size_t k = 0; k < keys.size(); ++k) {
     const int at = offset(keys[k]);
     if (at < 0) continue;
-    const ceres::Manifold& manifold = *manifolds_[static_cast<int>(problem.Type(keys[k]))];
+    const VariableType type = problem.Type(keys[k]);
+    // SE(2) (x + δ, the angle wrapped) and points are additive: their Plus Jacobian is
+    // the identity, and its autodiff was most of a pose-graph factor's linearization.
+    if (type != VariableType::kPose3) {
+      blocks->emplace_back(at, std::move(ambient[k]));
+      continue;
+    }
+    const ceres::Manifold& manifold = *manifolds_[static_cast<int>(type)];
     RowMatrix plus_jacobian(manifold.AmbientSize(), manifold.TangentSize());
     manifold.PlusJacobian(parameters[k], plus_jacobian.data());
     blocks->emplace_back(at, ambient[k] * plus_jacobian);

@@ -155,6 +155,20 @@ TEST(Pose3ManifoldTest, MinusIgnoresTheQuaternionSign) {
   EXPECT_LT((d - d_flipped).norm(), 1e-12);
 }
 
+// FactorLinearizer skips the Plus Jacobian of SE(2) poses and points as the identity;
+// it is, also where the angle wraps.
+TEST(Pose2ManifoldTest, PlusJacobianIsTheIdentity) {
+  const std::unique_ptr<ceres::Manifold> manifold = MakeManifold(VariableType::kPose2);
+  std::mt19937 rng(3);
+  for (const double angle : {0.0, 1.0, -2.5, 3.14159, -3.14159}) {
+    Eigen::VectorXd x = RandomPose(VariableType::kPose2, &rng);
+    x[2] = angle;
+    Eigen::Matrix<double, 3, 3, Eigen::RowMajor> jacobian;
+    ASSERT_TRUE(manifold->PlusJacobian(x.data(), jacobian.data()));
+    EXPECT_LT((jacobian - Eigen::Matrix3d::Identity()).norm(), 1e-15) << "angle " << angle;
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(BothManifolds, FactorsTest,
                          ::testing::Values(VariableType::kPose2, VariableType::kPose3),
                          [](const auto& info) {
