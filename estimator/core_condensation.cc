@@ -584,8 +584,11 @@ Status CondensedCore::Relinearize(GraphProblem* problem) {
   for (const LinearizedMarginal& prior : shifted) pointers.push_back(&prior);
   const std::vector<Key> variables = variables_;
   const std::vector<FactorId> factors = factors_;
+  // BuildModel clears the model; the factorization goes back for Factorize to reuse.
+  std::unique_ptr<Covariance> previous = std::move(covariance_);
   Status status = BuildModel(*problem, variables, factors, pointers, std::move(prior_hessian_));
   if (!status.ok() || !factorized) return status;
+  covariance_ = std::move(previous);
   status = Factorize(kept_keys);
   if (!status.ok()) return status;
   status = Keep(kept_keys);
