@@ -92,28 +92,54 @@ struct CondensedCore::Elimination {
 };
 
 struct CondensedCore::Covariance {
-  CholmodSolve cholmod;  // H (sparse model)
-  // Dense model: the LLT of H permuted to [E, trailing] (position: core tangent index
-  // -> permuted index), so that the Schur complement onto `trailing` is L_TT L_TTᵀ.
+  // Sparse model: H by CHOLMOD; or, when priors make part of it dense (hybrid), H
+  // permuted to [S, D] (position: core tangent index -> permuted index) with D the
+  // priors' variables and then `trailing`: CHOLMOD factors the sparse H_SS, Eigen's LLT
+  // the dense Schur complement H_DD − H_DS H_SS⁻¹ H_SD, so that the Schur complement
+  // onto `trailing` is L_TT L_TTᵀ. Why: CHOLMOD's factorization of the dense prior
+  // block ran at ~2 GFlop/s here (simplicial, or supernodal on Debian's generic
+  // ATLAS), Eigen's blocked LLT at 12-16; and T read off the factor needs no solves.
+  CholmodSolve cholmod;
+  bool hybrid = false;
+  int s_size = 0;                     // |S|: permuted indices below it are sparse
+  Eigen::SparseMatrix<double> h_sd;   // H_SD (|S| x |D|)
+  // Dense model: the LLT of H permuted to [E, trailing], as above with S empty.
   bool dense = false;
-  Eigen::LLT<Eigen::MatrixXd> llt;
+  Eigen::LLT<Eigen::MatrixXd> llt;    // dense model: of H; hybrid: of the Schur complement
   std::vector<int> position;
   std::vector<Key> trailing;
   Eigen::VectorXd mean;  // μ = −H⁻¹b
   // H⁻¹ rhs.
   Eigen::MatrixXd Solve(Eigen::MatrixXd& rhs) {
-    if (!dense) return cholmod.Solve(rhs);
+    if (!dense && !hybrid) return cholmod.Solve(rhs);
     Eigen::MatrixXd permuted(rhs.rows(), rhs.cols());
     for (int i = 0; i < rhs.rows(); ++i) permuted.row(position[i]) = rhs.row(i);
-    llt.solveInPlace(permuted);
+    if (dense) {
+      llt.solveInPlace(permuted);
+    } else {
+      // [H_SS H_SD; H_DS H_DD] x = b by block elimination.
+      const int nd = static_cast<int>(permuted.rows()) - s_size;
+      Eigen::MatrixXd b_s = permuted.topRows(s_size);
+      const Eigen::MatrixXd y_s = cholmod.Solve(b_s);
+      Eigen::MatrixXd x_d = permuted.bottomRows(nd) - h_sd.transpose() * y_s;
+      llt.solveInPlace(x_d);
+      Eigen::MatrixXd coupling = h_sd * x_d;
+      permuted.topRows(s_size) = y_s - cholmod.Solve(coupling);
+      permuted.bottomRows(nd) = x_d;
+    }
     Eigen::MatrixXd out(rhs.rows(), rhs.cols());
     for (int i = 0; i < rhs.rows(); ++i) out.row(i) = permuted.row(position[i]);
     return out;
   }
   std::int64_t Bytes() const {
-    if (!dense) return cholmod.Bytes();
-    return static_cast<std::int64_t>(llt.matrixLLT().size()) * sizeof(double) +
-           static_cast<std::int64_t>(position.size()) * sizeof(int);
+    if (!dense && !hybrid) return cholmod.Bytes();
+    std::int64_t bytes = static_cast<std::int64_t>(llt.matrixLLT().size()) * sizeof(double) +
+                         static_cast<std::int64_t>(position.size()) * sizeof(int);
+    if (hybrid) {
+      bytes += cholmod.Bytes() + static_cast<std::int64_t>(h_sd.nonZeros()) *
+                                     static_cast<std::int64_t>(sizeof(double) + sizeof(int));
+    }
+    return bytes;
   }
 };
 
@@ -380,6 +406,83 @@ std::vector<int> CondensedCore::TangentIndices(const std::vector<Key>& keys) con
   return indices;
 }
 
+bool CondensedCore::FactorHybrid(const std::vector<Key>& last, Covariance* covariance) {
+  covariance->hybrid = false;
+  covariance->trailing.clear();
+  // D: the priors' free variables, then `last`; S: the rest.
+  std::unordered_set<Key> in_d;
+  std::vector<Key> d_keys;
+  std::unordered_set<Key> trailing(last.begin(), last.end());
+  for (const LinearizedMarginal& prior : priors_) {
+    for (const Key key : prior.keys) {
+      if (offset_.count(key) > 0 && trailing.count(key) == 0 && in_d.insert(key).second) {
+        d_keys.push_back(key);
+      }
+    }
+  }
+  for (const Key key : last) {
+    if (offset_.count(key) > 0 && in_d.insert(key).second) {
+      d_keys.push_back(key);
+      covariance->trailing.push_back(key);
+    }
+  }
+  const int n = static_cast<int>(gradient_.size());
+  int nd = 0;
+  for (const Key key : d_keys) nd += TangentSize(all_.at(key));
+  const int ns = n - nd;
+  if (nd == 0 || ns == 0) return false;
+  std::vector<int>& position = covariance->position;
+  position.assign(n, -1);
+  int s = 0, d = ns;
+  for (const Key key : keys_) {
+    if (in_d.count(key) > 0) continue;
+    for (int i = 0; i < TangentSize(all_.at(key)); ++i) position[offset_.at(key) + i] = s++;
+  }
+  for (const Key key : d_keys) {
+    for (int i = 0; i < TangentSize(all_.at(key)); ++i) position[offset_.at(key) + i] = d++;
+  }
+  std::vector<Eigen::Triplet<double>> ss, sd;
+  Eigen::MatrixXd h_dd = Eigen::MatrixXd::Zero(nd, nd);
+  for (int col = 0; col < hessian_.outerSize(); ++col) {
+    const int c = position[col];
+    for (Eigen::SparseMatrix<double>::InnerIterator it(hessian_, col); it; ++it) {
+      const int r = position[it.row()];
+      if (r < ns && c < ns) {
+        if (r <= c) ss.emplace_back(r, c, it.value());
+      } else if (r < ns) {
+        sd.emplace_back(r, c - ns, it.value());
+      } else if (c >= ns) {
+        h_dd(r - ns, c - ns) = it.value();
+      }
+    }
+  }
+  Eigen::SparseMatrix<double> h_ss(ns, ns);
+  h_ss.setFromTriplets(ss.begin(), ss.end());
+  covariance->h_sd.resize(ns, nd);
+  covariance->h_sd.setFromTriplets(sd.begin(), sd.end());
+  if (!covariance->cholmod.Factor(h_ss)) return false;
+  // H_SS⁻¹ H_SD for the columns of D that S touches (the others are zero).
+  std::vector<int> touched;
+  for (int c = 0; c < nd; ++c) {
+    if (covariance->h_sd.outerIndexPtr()[c + 1] > covariance->h_sd.outerIndexPtr()[c]) {
+      touched.push_back(c);
+    }
+  }
+  if (!touched.empty()) {
+    Eigen::MatrixXd columns(ns, touched.size());
+    for (size_t j = 0; j < touched.size(); ++j) columns.col(j) = covariance->h_sd.col(touched[j]);
+    const Eigen::MatrixXd w = covariance->cholmod.Solve(columns);
+    const Eigen::MatrixXd update = covariance->h_sd.transpose() * w;  // nd x |touched|
+    for (size_t j = 0; j < touched.size(); ++j) h_dd.col(touched[j]) -= update.col(j);
+  }
+  h_dd = (0.5 * (h_dd + h_dd.transpose())).eval();
+  covariance->llt.compute(h_dd);
+  if (covariance->llt.info() != Eigen::Success) return false;
+  covariance->hybrid = true;
+  covariance->s_size = ns;
+  return true;
+}
+
 Status CondensedCore::Factorize(const std::vector<Key>& last) {
   // A sparse model factorized again (Relinearize) keeps its CHOLMOD analysis.
   std::unique_ptr<Covariance> covariance = std::move(covariance_);
@@ -415,7 +518,7 @@ Status CondensedCore::Factorize(const std::vector<Key>& last) {
       hessian_ = dense_hessian_.sparseView();  // for the elimination (Marginal)
       return Status::Error("core: the model is not positive definite");
     }
-  } else {
+  } else if (!FactorHybrid(last, covariance.get())) {
     Eigen::SparseMatrix<double> upper = hessian_.triangularView<Eigen::Upper>();
     if (!covariance->cholmod.Factor(upper)) {
       return Status::Error("core: the model is not positive definite");
@@ -454,7 +557,8 @@ Status CondensedCore::Keep(const std::vector<Key>& keys) {
   const std::vector<int> new_index = TangentIndices(added);
   const int nt = static_cast<int>(old_index.size());
   const int k = static_cast<int>(new_index.size());
-  if (nt == 0 && covariance_->dense && added == covariance_->trailing) {
+  if (nt == 0 && (covariance_->dense || covariance_->hybrid) &&
+      added == covariance_->trailing) {
     // T is the factor's trailing block: Λ_T = L_TT L_TTᵀ (the Schur complement).
     const Eigen::MatrixXd l = covariance_->llt.matrixLLT()
                                   .bottomRightCorner(k, k)

@@ -96,6 +96,10 @@ class CondensedCore {
                     const std::vector<FactorId>& factors,
                     const std::vector<const LinearizedMarginal*>& priors,
                     Eigen::SparseMatrix<double> prior_hessian);
+  // Factorize's sparse model with the priors' variables and `last` as a dense trailing
+  // block (Covariance); false when there is no such split or it is not positive
+  // definite (then CHOLMOD factors H whole).
+  bool FactorHybrid(const std::vector<Key>& last, Covariance* covariance);
   // Appends `added` to kept_'s keys, types and linearization point.
   void AppendKept(const std::vector<Key>& added);
   // Largest tangent dimension stored dense (the garage's boundary reaches ~1,500).
