@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <string>
+#include <tuple>
 #include <unordered_map>
 #include <unordered_set>
 
@@ -36,39 +37,20 @@ constexpr double kMinRelativeDecrease = 1e-3;
 
 }  // namespace
 
-struct DirectLmSolver::Workspace {
-  Workspace() {
-    cholmod_start(&common);
-    common.print = 0;
-    common.nmethods = 1;  // AMD only: the systems are small
-    common.method[0].ordering = CHOLMOD_AMD;
-    // Simplicial always: CHOLMOD's automatic choice goes supernodal on the dense prior
-    // block, whose small BLAS calls cost here several times the simplicial
-    // factorization (1.4 against 0.3 ms on M3500's live solves).
-    common.supernodal = CHOLMOD_SIMPLICIAL;
-    for (const VariableType type :
-         {VariableType::kPose2, VariableType::kPose3, VariableType::kPoint3}) {
-      manifolds[static_cast<int>(type)] = MakeManifold(type);
-    }
-  }
-  ~Workspace() { cholmod_finish(&common); }
-  cholmod_common common;
-  std::unique_ptr<ceres::Manifold> manifolds[3];
-};
-
-DirectLmSolver::DirectLmSolver() : workspace_(std::make_unique<Workspace>()) {}
-DirectLmSolver::~DirectLmSolver() = default;
-
 namespace {
 
-// One solve's variables, factors and the sparse pattern of their system.
+// One solve's variables, factors and the sparse pattern of their system. Kept in the
+// solver's workspace: the next solve reuses its buffers (no allocation once they are
+// large enough) and compares its pattern with the last analyzed one.
 class System {
  public:
-  System(GraphProblem* problem, ceres::Manifold* const* manifolds)
-      : problem_(problem), manifolds_(manifolds) {}
-
-  Status Setup(const std::vector<FactorId>& factors, const std::vector<Key>& variables,
-               const LinearizedMarginal* prior);
+  // Replaces the previous solve's contents. The free variables are laid out in a
+  // fill-reducing order of their block graph (AMD, the prior's variables last), so
+  // CHOLMOD factors the system as it is stored (natural ordering: no permuted copies
+  // of the matrix in every factorization).
+  Status Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
+               cholmod_common* common, const std::vector<FactorId>& factors,
+               const std::vector<Key>& variables, const LinearizedMarginal* prior);
   int dimension() const { return dimension_; }
   // Evaluates the cost at the current values; with `linearize` also the gradient and
   // the Gauss-Newton Hessian (upper triangle in `hessian_`). False when a factor cannot
@@ -88,64 +70,181 @@ class System {
   struct Variable {
     Key key;
     VariableType type;
+    int tangent;
+    int ambient;
     int offset;
     double* data;
-    RowMatrix plus_jacobian;  // ambient x tangent at the current value
+    int saved;  // its ambient values' place in `saved_`
+    // Ambient x tangent at the current value (SE(3): 7 x 6), on no heap.
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor, 7, 6> plus_jacobian;
   };
+  // A factor's parameter blocks are [first, first + blocks) of the block arrays, its
+  // pairs [first_pair, first_pair + pairs) of `pairs_`; its dense pieces live in
+  // `buffer_` at the given offsets.
   struct Factor {
     const ceres::CostFunction* cost;
-    std::vector<const double*> parameters;
-    std::vector<int> variables;  // free variable index per parameter block, -1 fixed
-    std::vector<RowMatrix> ambient;  // Jacobians
-    std::vector<int> column;         // per parameter: its columns in `tangent`, -1 fixed
-    // The free blocks' Jacobians in tangent coordinates side by side, and their JᵀJ
-    // (upper triangle): one product per factor rather than one per pair of blocks.
-    RowMatrix tangent;
-    Eigen::MatrixXd gauss_newton;
-    Eigen::VectorXd tangent_gradient;
-    std::vector<double*> jacobians;
-    Eigen::VectorXd residual;
-    // Per pair (a, b) of free parameter blocks with offset(a) <= offset(b): where row
-    // offset(a) is among the entries of each column of b (the same in all of them).
-    std::vector<std::pair<int, int>> pairs;
-    std::vector<int> within;
+    int residuals;
+    int first;
+    int blocks;
+    int columns;       // free tangent columns
+    int residual_at;   // residuals
+    int tangent_at;    // free blocks' tangent Jacobians side by side (row-major)
+    int gram_at;       // their JᵀJ (upper triangle, column-major)
+    int gradient_at;   // Jᵀr
+    int first_pair;
+    int pairs;
   };
-  // The upper triangle's pattern from `row_blocks` (per variable, the variables of
-  // its column's blocks); `within` gets each block's place in its columns.
-  void BuildPattern(std::vector<std::vector<int>>* row_blocks,
-                    std::vector<std::vector<int>>* within);
+  // A pair (a, b) of a factor's free blocks (indices within it) with
+  // offset(a) <= offset(b), and where row offset(a) is among the entries of each
+  // column of b (the same in all of them).
+  struct Pair {
+    int a;
+    int b;
+    int within;
+  };
+  // The free variable index of `key` (-1: constant), its data and type.
+  int Lookup(Key key, const double** data, VariableType* type);
+  // Lays the variables out in a fill-reducing order (AMD on their block graph).
+  void Order(int first_prior, cholmod_common* common);
+  // The upper triangle's pattern and each pair's `within`.
+  void BuildPattern(int first_prior);
 
-  GraphProblem* problem_;
-  ceres::Manifold* const* manifolds_;
+  GraphProblem* problem_ = nullptr;
+  ceres::Manifold* const* manifolds_ = nullptr;
   const LinearizedMarginal* prior_ = nullptr;
   std::vector<Variable> variables_;
+  // Key → free variable index, or -(c + 1) for the constant variable c of `constants_`
+  // (their data and type): one lookup in the problem per key and solve.
+  std::unordered_map<Key, int> index_;
+  std::vector<std::pair<const double*, VariableType>> constants_;
   std::vector<Factor> factors_;
+  std::vector<const double*> block_parameter_;
+  std::vector<double*> block_jacobian_;  // ambient Jacobian, in `buffer_`
+  std::vector<int> block_jacobian_at_;
+  std::vector<int> block_variable_;      // free variable index, -1 fixed
+  std::vector<int> block_column_;        // its columns in the factor's tangent, -1 fixed
+  std::vector<Pair> pairs_;
+  std::vector<double> buffer_;
   int dimension_ = 0;
   int prior_start_ = 0;              // the prior's free block: [prior_start_, dimension_)
   std::vector<int> prior_variable_;  // per prior block: free variable index or -1
   Eigen::SparseMatrix<double> hessian_;
   Eigen::VectorXd gradient_;
   std::vector<int> diagonal_;        // value index of each diagonal entry
-  std::vector<Eigen::VectorXd> saved_;
+  std::vector<double> saved_;
+  // Scratch of Order and BuildPattern, kept for its capacity.
+  std::vector<std::pair<int, int>> entries_;  // (column block, row block)
+  std::vector<int> scratch_p_, scratch_i_, permutation_, rank_, block_start_, within_;
 };
 
-void System::BuildPattern(std::vector<std::vector<int>>* row_blocks,
-                          std::vector<std::vector<int>>* within) {
-  // Variable indices are in offset order, so sorted blocks are sorted rows, and the
-  // diagonal block comes last in its columns.
-  std::vector<int> columns(dimension_ + 1, 0);
-  within->resize(variables_.size());
-  for (size_t v = 0; v < variables_.size(); ++v) {
-    std::vector<int>& rows = (*row_blocks)[v];
-    std::sort(rows.begin(), rows.end());
-    rows.erase(std::unique(rows.begin(), rows.end()), rows.end());
+int System::Lookup(Key key, const double** data, VariableType* type) {
+  const auto it = index_.find(key);
+  if (it != index_.end()) {
+    if (it->second >= 0) {
+      const Variable& variable = variables_[it->second];
+      *data = variable.data;
+      *type = variable.type;
+    } else {
+      std::tie(*data, *type) = constants_[-it->second - 1];
+    }
+    return it->second < 0 ? -1 : it->second;
+  }
+  *data = problem_->Value(key).data();
+  *type = problem_->Type(key);
+  return -2;  // not in the solve
+}
+
+void System::Order(int first_prior, cholmod_common* common) {
+  const int blocks = first_prior;
+  if (blocks < 2) return;
+  // The block graph's upper triangle among the non-prior variables (the prior's are
+  // eliminated last anyway: its block is dense).
+  entries_.clear();
+  for (const Factor& factor : factors_) {
+    for (int a = 0; a < factor.blocks; ++a) {
+      const int va = block_variable_[factor.first + a];
+      if (va < 0 || va >= blocks) continue;
+      for (int b = 0; b < factor.blocks; ++b) {
+        const int vb = block_variable_[factor.first + b];
+        if (vb > va && vb < blocks) entries_.emplace_back(vb, va);
+      }
+    }
+  }
+  std::sort(entries_.begin(), entries_.end());
+  entries_.erase(std::unique(entries_.begin(), entries_.end()), entries_.end());
+  scratch_p_.assign(blocks + 1, 0);
+  scratch_i_.resize(std::max<size_t>(entries_.size(), 1));
+  for (size_t e = 0; e < entries_.size(); ++e) {
+    ++scratch_p_[entries_[e].first + 1];
+    scratch_i_[e] = entries_[e].second;
+  }
+  for (int v = 0; v < blocks; ++v) scratch_p_[v + 1] += scratch_p_[v];
+  cholmod_sparse graph{};
+  graph.nrow = graph.ncol = blocks;
+  graph.nzmax = scratch_i_.size();
+  graph.p = scratch_p_.data();
+  graph.i = scratch_i_.data();
+  graph.stype = 1;
+  graph.itype = CHOLMOD_INT;
+  graph.xtype = CHOLMOD_PATTERN;
+  graph.dtype = CHOLMOD_DOUBLE;
+  graph.sorted = 1;
+  graph.packed = 1;
+  permutation_.resize(blocks);
+  CHECK(cholmod_amd(&graph, nullptr, 0, permutation_.data(), common))
+      << "CHOLMOD AMD failed";
+  // Variable permutation_[k] goes to place k; the factors' blocks follow.
+  rank_.resize(variables_.size());
+  for (int k = 0; k < static_cast<int>(variables_.size()); ++k) rank_[k] = k;
+  for (int k = 0; k < blocks; ++k) rank_[permutation_[k]] = k;
+  std::vector<Variable> ordered;
+  ordered.reserve(variables_.size());
+  for (int k = 0; k < blocks; ++k) ordered.push_back(variables_[permutation_[k]]);
+  for (size_t v = blocks; v < variables_.size(); ++v) ordered.push_back(variables_[v]);
+  variables_.swap(ordered);
+  for (int& v : block_variable_) {
+    if (v >= 0) v = rank_[v];
+  }
+  for (auto& [key, v] : index_) {
+    if (v >= 0) v = rank_[v];
+  }
+}
+
+void System::BuildPattern(int first_prior) {
+  // Per column block, its row blocks: itself, its factors' earlier variables, the
+  // earlier ones of the prior's dense block. Variable indices are in offset order, so
+  // sorted blocks are sorted rows, and the diagonal block comes last in its columns.
+  const int count = static_cast<int>(variables_.size());
+  entries_.clear();
+  for (int v = 0; v < count; ++v) {
+    entries_.emplace_back(v, v);
+    if (v >= first_prior) {
+      for (int u = first_prior; u < v; ++u) entries_.emplace_back(v, u);
+    }
+  }
+  for (const Factor& factor : factors_) {
+    for (int p = factor.first_pair; p < factor.first_pair + factor.pairs; ++p) {
+      entries_.emplace_back(block_variable_[factor.first + pairs_[p].b],
+                            block_variable_[factor.first + pairs_[p].a]);
+    }
+  }
+  std::sort(entries_.begin(), entries_.end());
+  entries_.erase(std::unique(entries_.begin(), entries_.end()), entries_.end());
+  block_start_.assign(count + 1, 0);
+  for (const auto& entry : entries_) ++block_start_[entry.first + 1];
+  for (int v = 0; v < count; ++v) block_start_[v + 1] += block_start_[v];
+  within_.resize(entries_.size());
+  std::vector<int>& columns = scratch_p_;
+  columns.assign(dimension_ + 1, 0);
+  for (int v = 0; v < count; ++v) {
     int above = 0;  // rows of the off-diagonal blocks
-    for (const int u : rows) {
-      (*within)[v].push_back(above);
-      if (u != static_cast<int>(v)) above += TangentSize(variables_[u].type);
+    for (int e = block_start_[v]; e < block_start_[v + 1]; ++e) {
+      within_[e] = above;
+      const int u = entries_[e].second;
+      if (u != v) above += variables_[u].tangent;
     }
     const int offset = variables_[v].offset;
-    for (int c = 0; c < TangentSize(variables_[v].type); ++c) {
+    for (int c = 0; c < variables_[v].tangent; ++c) {
       columns[offset + c + 1] = columns[offset + c] + above + c + 1;
     }
   }
@@ -153,112 +252,149 @@ void System::BuildPattern(std::vector<std::vector<int>>* row_blocks,
   hessian_.resizeNonZeros(columns[dimension_]);
   std::copy(columns.begin(), columns.end(), hessian_.outerIndexPtr());
   int* inner = hessian_.innerIndexPtr();
-  for (size_t v = 0; v < variables_.size(); ++v) {
+  for (int v = 0; v < count; ++v) {
     const int offset = variables_[v].offset;
-    for (int c = 0; c < TangentSize(variables_[v].type); ++c) {
+    for (int c = 0; c < variables_[v].tangent; ++c) {
       int at = columns[offset + c];
-      for (const int u : (*row_blocks)[v]) {
-        const int rows = u == static_cast<int>(v) ? c + 1 : TangentSize(variables_[u].type);
-        for (int r = 0; r < rows; ++r) inner[at++] = variables_[u].offset + r;
+      for (int e = block_start_[v]; e < block_start_[v + 1]; ++e) {
+        const Variable& u = variables_[entries_[e].second];
+        const int rows = entries_[e].second == v ? c + 1 : u.tangent;
+        for (int r = 0; r < rows; ++r) inner[at++] = u.offset + r;
       }
     }
   }
 }
 
-Status System::Setup(const std::vector<FactorId>& factors, const std::vector<Key>& variables,
-                     const LinearizedMarginal* prior) {
+Status System::Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
+                     cholmod_common* common, const std::vector<FactorId>& factors,
+                     const std::vector<Key>& variables, const LinearizedMarginal* prior) {
+  problem_ = problem;
+  manifolds_ = manifolds;
   prior_ = (prior != nullptr && !prior->empty()) ? prior : nullptr;
-  std::unordered_map<Key, int> index;
+  variables_.clear();
+  index_.clear();
+  constants_.clear();
+  factors_.clear();
+  block_parameter_.clear();
+  block_jacobian_at_.clear();
+  block_variable_.clear();
+  block_column_.clear();
+  pairs_.clear();
+  prior_variable_.clear();
+  dimension_ = 0;
+  index_.reserve(variables.size() + (prior_ != nullptr ? prior_->keys.size() : 0));
   auto add = [&](Key key) {
-    if (problem_->IsConstant(key) || index.count(key) > 0) return;
+    if (index_.count(key) > 0) return;
+    double* data = problem_->MutableData(key);  // checks that the variable exists
     const VariableType type = problem_->Type(key);
-    index[key] = static_cast<int>(variables_.size());
-    variables_.push_back(Variable{key, type, dimension_, problem_->MutableData(key), {}});
-    dimension_ += TangentSize(type);
+    if (problem_->problem().IsParameterBlockConstant(data)) {
+      constants_.emplace_back(data, type);
+      index_[key] = -static_cast<int>(constants_.size());
+      return;
+    }
+    index_[key] = static_cast<int>(variables_.size());
+    variables_.push_back(
+        Variable{key, type, TangentSize(type), AmbientSize(type), 0, data, 0, {}});
   };
   // The prior's variables last, in its block order: its dense block is then one
   // contiguous trailing block of the system.
   std::unordered_set<Key> in_prior;
   if (prior_ != nullptr) in_prior.insert(prior_->keys.begin(), prior_->keys.end());
   for (const Key key : variables) {
-    CHECK(problem_->HasVariable(key)) << "unknown variable " << key;
     if (in_prior.count(key) == 0) add(key);
   }
-  prior_start_ = dimension_;
+  const int first_prior = static_cast<int>(variables_.size());
   if (prior_ != nullptr) {
-    for (const Key key : prior_->keys) {
-      CHECK(problem_->HasVariable(key)) << "prior on unknown variable " << key;
-      add(key);
-      const auto it = index.find(key);
-      prior_variable_.push_back(it == index.end() ? -1 : it->second);
-    }
+    for (const Key key : prior_->keys) add(key);
   }
-  // Per variable: the variables of the blocks in its columns (itself, its factors'
-  // earlier variables, the earlier ones of the prior's dense block).
-  std::vector<std::vector<int>> row_blocks(variables_.size());
-  const int first_prior = static_cast<int>(variables_.size()) -
-                          static_cast<int>(std::count_if(variables_.begin(), variables_.end(),
-                                                         [&](const Variable& v) {
-                                                           return v.offset >= prior_start_;
-                                                         }));
-  for (int v = 0; v < static_cast<int>(variables_.size()); ++v) {
-    if (v >= first_prior) {
-      for (int u = first_prior; u < v; ++u) row_blocks[v].push_back(u);
-    }
-    row_blocks[v].push_back(v);
-  }
+  // The factors' blocks, in variable indices before the ordering.
   factors_.resize(factors.size());
+  int buffer_size = 0;
   for (size_t f = 0; f < factors.size(); ++f) {
     Factor& factor = factors_[f];
     factor.cost = problem_->CostFunction(factors[f]);
     const std::vector<Key>& keys = problem_->FactorKeys(factors[f]);
     const int m = factor.cost->num_residuals();
-    factor.residual.resize(m);
+    factor.residuals = m;
+    factor.first = static_cast<int>(block_parameter_.size());
+    factor.blocks = static_cast<int>(keys.size());
+    factor.columns = 0;
+    factor.residual_at = buffer_size;
+    buffer_size += m;
     for (const Key key : keys) {
-      factor.parameters.push_back(problem_->Value(key).data());
-      const auto it = index.find(key);
-      if (it == index.end() && !problem_->IsConstant(key)) {
+      const double* data;
+      VariableType type;
+      const int v = Lookup(key, &data, &type);
+      if (v == -2 && !problem_->IsConstant(key)) {
         return Status::Error("direct LM: factor " + std::to_string(factors[f]) +
                              " touches variable " + std::to_string(key) +
                              " outside the solve");
       }
-      factor.variables.push_back(it == index.end() ? -1 : it->second);
-      factor.ambient.emplace_back(m, AmbientSize(problem_->Type(key)));
+      block_parameter_.push_back(data);
+      block_variable_.push_back(v < 0 ? -1 : v);
+      block_column_.push_back(v < 0 ? -1 : factor.columns);
+      if (v >= 0) factor.columns += variables_[v].tangent;
+      block_jacobian_at_.push_back(buffer_size);
+      buffer_size += m * AmbientSize(type);
     }
-    for (RowMatrix& jacobian : factor.ambient) factor.jacobians.push_back(jacobian.data());
-    int columns = 0;
-    for (const int v : factor.variables) {
-      factor.column.push_back(v < 0 ? -1 : columns);
-      if (v >= 0) columns += TangentSize(variables_[v].type);
+    factor.tangent_at = buffer_size;
+    buffer_size += m * factor.columns;
+    factor.gram_at = buffer_size;
+    buffer_size += factor.columns * factor.columns;
+    factor.gradient_at = buffer_size;
+    buffer_size += factor.columns;
+  }
+  buffer_.resize(buffer_size);
+  block_jacobian_.resize(block_jacobian_at_.size());
+  for (size_t k = 0; k < block_jacobian_at_.size(); ++k) {
+    block_jacobian_[k] = buffer_.data() + block_jacobian_at_[k];
+  }
+  Order(first_prior, common);
+  int saved = 0;
+  for (Variable& variable : variables_) {
+    variable.offset = dimension_;
+    dimension_ += variable.tangent;
+    variable.saved = saved;
+    saved += variable.ambient;
+  }
+  saved_.resize(saved);
+  prior_start_ = first_prior < static_cast<int>(variables_.size())
+                     ? variables_[first_prior].offset
+                     : dimension_;
+  if (prior_ != nullptr) {
+    for (const Key key : prior_->keys) {
+      const int v = index_.at(key);
+      prior_variable_.push_back(v < 0 ? -1 : v);
     }
-    factor.tangent.resize(m, columns);
-    factor.gauss_newton.resize(columns, columns);
-    factor.tangent_gradient.resize(columns);
-    for (size_t a = 0; a < keys.size(); ++a) {
-      for (size_t b = 0; b < keys.size(); ++b) {
-        const int va = factor.variables[a], vb = factor.variables[b];
+  }
+  for (Factor& factor : factors_) {
+    factor.first_pair = static_cast<int>(pairs_.size());
+    for (int a = 0; a < factor.blocks; ++a) {
+      for (int b = 0; b < factor.blocks; ++b) {
+        const int va = block_variable_[factor.first + a];
+        const int vb = block_variable_[factor.first + b];
         if (va < 0 || vb < 0) continue;
-        const int ra = variables_[va].offset, cb = variables_[vb].offset;
-        if (ra > cb || (ra == cb && a > b)) continue;  // upper triangle, each pair once
-        factor.pairs.emplace_back(static_cast<int>(a), static_cast<int>(b));
-        row_blocks[vb].push_back(va);
+        if (va > vb || (va == vb && a > b)) continue;  // upper triangle, each pair once
+        pairs_.push_back(Pair{a, b, 0});
       }
     }
+    factor.pairs = static_cast<int>(pairs_.size()) - factor.first_pair;
   }
-  std::vector<std::vector<int>> within;
-  BuildPattern(&row_blocks, &within);
-  diagonal_.resize(dimension_);
-  for (int c = 0; c < dimension_; ++c) diagonal_[c] = hessian_.outerIndexPtr()[c + 1] - 1;
-  for (Factor& factor : factors_) {
-    for (const auto& [a, b] : factor.pairs) {
-      const int va = factor.variables[a], vb = factor.variables[b];
-      const std::vector<int>& rows = row_blocks[vb];
-      const auto at = std::lower_bound(rows.begin(), rows.end(), va);
-      factor.within.push_back(within[vb][at - rows.begin()]);
+  BuildPattern(first_prior);
+  for (const Factor& factor : factors_) {
+    for (int p = factor.first_pair; p < factor.first_pair + factor.pairs; ++p) {
+      Pair& pair = pairs_[p];
+      const int va = block_variable_[factor.first + pair.a];
+      const int vb = block_variable_[factor.first + pair.b];
+      const auto at = std::lower_bound(entries_.begin() + block_start_[vb],
+                                       entries_.begin() + block_start_[vb + 1],
+                                       std::make_pair(vb, va));
+      pair.within = within_[at - entries_.begin()];
     }
   }
+  diagonal_.resize(dimension_);
+  for (int c = 0; c < dimension_; ++c) diagonal_[c] = hessian_.outerIndexPtr()[c + 1] - 1;
   gradient_.resize(dimension_);
-  saved_.resize(variables_.size());
   return Status::Ok();
 }
 
@@ -269,55 +405,64 @@ bool System::Evaluate(bool linearize, double* cost) {
     gradient_.setZero();
     for (Variable& variable : variables_) {
       const ceres::Manifold& manifold = *manifolds_[static_cast<int>(variable.type)];
-      variable.plus_jacobian.resize(manifold.AmbientSize(), manifold.TangentSize());
+      variable.plus_jacobian.resize(variable.ambient, variable.tangent);
       manifold.PlusJacobian(variable.data, variable.plus_jacobian.data());
     }
   }
   double* values = hessian_.valuePtr();
-  for (Factor& factor : factors_) {
-    if (!factor.cost->Evaluate(factor.parameters.data(), factor.residual.data(),
-                               linearize ? factor.jacobians.data() : nullptr) ||
-        !factor.residual.allFinite()) {
+  double* buffer = buffer_.data();
+  for (const Factor& factor : factors_) {
+    const int m = factor.residuals;
+    Eigen::Map<Eigen::VectorXd> residual(buffer + factor.residual_at, m);
+    if (!factor.cost->Evaluate(block_parameter_.data() + factor.first, residual.data(),
+                               linearize ? block_jacobian_.data() + factor.first : nullptr) ||
+        !residual.allFinite()) {
       return false;
     }
-    *cost += 0.5 * factor.residual.squaredNorm();
+    *cost += 0.5 * residual.squaredNorm();
     if (!linearize) continue;
-    RowMatrix& tangent = factor.tangent;
-    for (size_t k = 0; k < factor.parameters.size(); ++k) {
-      if (factor.variables[k] < 0) continue;
-      const Variable& variable = variables_[factor.variables[k]];
-      tangent.middleCols(factor.column[k], variable.plus_jacobian.cols()).noalias() =
-          factor.ambient[k] * variable.plus_jacobian;
+    Eigen::Map<RowMatrix> tangent(buffer + factor.tangent_at, m, factor.columns);
+    for (int k = 0; k < factor.blocks; ++k) {
+      const int v = block_variable_[factor.first + k];
+      if (v < 0) continue;
+      const Variable& variable = variables_[v];
+      tangent.middleCols(block_column_[factor.first + k], variable.tangent).noalias() =
+          Eigen::Map<const RowMatrix>(block_jacobian_[factor.first + k], m, variable.ambient) *
+          variable.plus_jacobian;
     }
-    factor.tangent_gradient.noalias() = tangent.transpose() * factor.residual;
-    Eigen::MatrixXd& gauss_newton = factor.gauss_newton;
-    if (tangent.cols() > kRankUpdateColumns) {
+    Eigen::Map<Eigen::VectorXd> tangent_gradient(buffer + factor.gradient_at, factor.columns);
+    tangent_gradient.noalias() = tangent.transpose() * residual;
+    Eigen::Map<Eigen::MatrixXd> gauss_newton(buffer + factor.gram_at, factor.columns,
+                                             factor.columns);
+    if (factor.columns > kRankUpdateColumns) {
       gauss_newton.setZero();
       gauss_newton.selfadjointView<Eigen::Upper>().rankUpdate(tangent.transpose());
     } else {
       gauss_newton.noalias() = tangent.transpose() * tangent;
     }
-    for (size_t k = 0; k < factor.parameters.size(); ++k) {
-      if (factor.variables[k] < 0) continue;
-      const Variable& variable = variables_[factor.variables[k]];
-      const int size = static_cast<int>(variable.plus_jacobian.cols());
-      gradient_.segment(variable.offset, size) +=
-          factor.tangent_gradient.segment(factor.column[k], size);
+    for (int k = 0; k < factor.blocks; ++k) {
+      const int v = block_variable_[factor.first + k];
+      if (v < 0) continue;
+      const Variable& variable = variables_[v];
+      gradient_.segment(variable.offset, variable.tangent) +=
+          tangent_gradient.segment(block_column_[factor.first + k], variable.tangent);
     }
-    for (size_t p = 0; p < factor.pairs.size(); ++p) {
-      const auto [a, b] = factor.pairs[p];
-      const int ca = factor.column[a], cb = factor.column[b];
-      const int na = TangentSize(variables_[factor.variables[a]].type);
-      const int nb = TangentSize(variables_[factor.variables[b]].type);
+    for (int p = factor.first_pair; p < factor.first_pair + factor.pairs; ++p) {
+      const Pair& pair = pairs_[p];
+      const int ka = factor.first + pair.a, kb = factor.first + pair.b;
+      const int ca = block_column_[ka], cb = block_column_[kb];
+      const Variable& va = variables_[block_variable_[ka]];
+      const Variable& vb = variables_[block_variable_[kb]];
+      const int na = va.tangent, nb = vb.tangent;
       // The upper triangle of JᵀJ holds the pair in the factor's block order.
       const SmallMatrix block = ca <= cb
                                     ? SmallMatrix(gauss_newton.block(ca, cb, na, nb))
                                     : SmallMatrix(gauss_newton.block(cb, ca, nb, na).transpose());
-      const bool diagonal = factor.variables[a] == factor.variables[b];
-      const int* start = hessian_.outerIndexPtr() + variables_[factor.variables[b]].offset;
-      for (int c = 0; c < block.cols(); ++c) {
-        const int rows = diagonal ? c + 1 : static_cast<int>(block.rows());
-        double* column = values + start[c] + factor.within[p];
+      const bool diagonal = &va == &vb;
+      const int* start = hessian_.outerIndexPtr() + vb.offset;
+      for (int c = 0; c < nb; ++c) {
+        const int rows = diagonal ? c + 1 : na;
+        double* column = values + start[c] + pair.within;
         for (int r = 0; r < rows; ++r) column[r] += block(r, c);
       }
     }
@@ -373,27 +518,24 @@ bool System::Evaluate(bool linearize, double* cost) {
 }
 
 void System::Step(const Eigen::VectorXd& delta) {
-  for (size_t v = 0; v < variables_.size(); ++v) {
-    Variable& variable = variables_[v];
-    const int ambient = AmbientSize(variable.type);
-    saved_[v] = Eigen::Map<const Eigen::VectorXd>(variable.data, ambient);
-    ManifoldPlus(variable.type, saved_[v].data(), delta.data() + variable.offset,
-                 variable.data);
+  for (Variable& variable : variables_) {
+    double* saved = saved_.data() + variable.saved;
+    std::copy(variable.data, variable.data + variable.ambient, saved);
+    ManifoldPlus(variable.type, saved, delta.data() + variable.offset, variable.data);
   }
 }
 
 void System::Restore() {
-  for (size_t v = 0; v < variables_.size(); ++v) {
-    Eigen::Map<Eigen::VectorXd>(variables_[v].data, saved_[v].size()) = saved_[v];
+  for (Variable& variable : variables_) {
+    const double* saved = saved_.data() + variable.saved;
+    std::copy(saved, saved + variable.ambient, variable.data);
   }
 }
 
 double System::ValueNorm() const {
   double squared = 0.0;
   for (const Variable& variable : variables_) {
-    squared +=
-        Eigen::Map<const Eigen::VectorXd>(variable.data, AmbientSize(variable.type))
-            .squaredNorm();
+    squared += Eigen::Map<const Eigen::VectorXd>(variable.data, variable.ambient).squaredNorm();
   }
   return std::sqrt(squared);
 }
@@ -411,17 +553,82 @@ double System::Quadratic(const Eigen::VectorXd& delta) const {
 
 }  // namespace
 
+struct DirectLmSolver::Workspace {
+  Workspace() {
+    cholmod_start(&common);
+    common.print = 0;
+    // The system comes in a fill-reducing order already (System::Order): factor it as
+    // it is stored, unpermuted, so no factorization copies it.
+    common.nmethods = 1;
+    common.method[0].ordering = CHOLMOD_NATURAL;
+    common.postorder = 0;
+    // Simplicial always: CHOLMOD's automatic choice goes supernodal on the dense prior
+    // block, whose small BLAS calls cost here several times the simplicial
+    // factorization (1.4 against 0.3 ms on M3500's live solves).
+    common.supernodal = CHOLMOD_SIMPLICIAL;
+    for (const VariableType type :
+         {VariableType::kPose2, VariableType::kPose3, VariableType::kPoint3}) {
+      manifolds[static_cast<int>(type)] = MakeManifold(type);
+    }
+  }
+  ~Workspace() {
+    cholmod_free_factor(&factor, &common);
+    cholmod_free_dense(&solution, &common);
+    cholmod_free_dense(&solve_y, &common);
+    cholmod_free_dense(&solve_e, &common);
+    cholmod_finish(&common);
+  }
+  // The symbolic analysis of the pattern in `analyzed_*`, reused while the next
+  // solves' patterns are the same (e.g. a second solve on the same window).
+  cholmod_factor* Analyze(cholmod_sparse* system) {
+    const int n = static_cast<int>(system->ncol);
+    const int* p = static_cast<const int*>(system->p);
+    const int* i = static_cast<const int*>(system->i);
+    const bool same = factor != nullptr && analyzed_p.size() == static_cast<size_t>(n + 1) &&
+                      std::equal(p, p + n + 1, analyzed_p.begin()) &&
+                      std::equal(i, i + p[n], analyzed_i.begin(), analyzed_i.end());
+    if (same) return factor;
+    ++analyses;
+    cholmod_free_factor(&factor, &common);
+    factor = cholmod_analyze(system, &common);
+    CHECK(factor != nullptr) << "CHOLMOD analysis failed";
+    CHECK_EQ(factor->ordering, CHOLMOD_NATURAL);
+    analyzed_p.assign(p, p + n + 1);
+    analyzed_i.assign(i, i + p[n]);
+    return factor;
+  }
+
+  cholmod_common common;
+  std::unique_ptr<ceres::Manifold> manifolds[3];
+  System system;
+  cholmod_factor* factor = nullptr;
+  std::vector<int> analyzed_p, analyzed_i;
+  int analyses = 0;
+  // cholmod_solve2's result and workspace, reused.
+  cholmod_dense* solution = nullptr;
+  cholmod_dense* solve_y = nullptr;
+  cholmod_dense* solve_e = nullptr;
+  std::vector<double> damped;
+  Eigen::MatrixXd rhs;
+  Eigen::VectorXd delta;
+};
+
+DirectLmSolver::DirectLmSolver() : workspace_(std::make_unique<Workspace>()) {}
+DirectLmSolver::~DirectLmSolver() = default;
+
+int DirectLmSolver::analyses() const { return workspace_->analyses; }
+
 Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>& factors,
                              const std::vector<Key>& variables,
                              const LinearizedMarginal* prior, const DirectLmOptions& options,
                              DirectLmSummary* summary) {
   *summary = DirectLmSummary();
-  ceres::Manifold* manifolds[3] = {workspace_->manifolds[0].get(),
-                                   workspace_->manifolds[1].get(),
-                                   workspace_->manifolds[2].get()};
-  System system(problem, manifolds);
-  Status status = system.Setup(factors, variables, prior);
-
+  Workspace& workspace = *workspace_;
+  ceres::Manifold* manifolds[3] = {workspace.manifolds[0].get(), workspace.manifolds[1].get(),
+                                   workspace.manifolds[2].get()};
+  System& system = workspace.system;
+  cholmod_common& common = workspace.common;
+  Status status = system.Setup(problem, manifolds, &common, factors, variables, prior);
   if (!status.ok()) return status;
   const int n = system.dimension();
   double cost = 0.0;
@@ -433,17 +640,18 @@ Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>&
     summary->converged = true;
     return Status::Ok();
   }
-  cholmod_common& common = workspace_->common;
   Eigen::SparseMatrix<double>& hessian = system.hessian();
-  std::vector<double> damped(hessian.nonZeros());
+  std::vector<double>& damped = workspace.damped;
+  damped.resize(hessian.nonZeros());
   cholmod_sparse view = CholmodViewOfUpper(hessian);
   view.x = damped.data();
-  cholmod_factor* factor = cholmod_analyze(&view, &common);
-  CHECK(factor != nullptr) << "CHOLMOD analysis failed";
+  cholmod_factor* factor = workspace.Analyze(&view);
   double radius = options.initial_trust_region_radius;
   double decrease_factor = 2.0;
-  Eigen::MatrixXd rhs(n, 1);
-  Eigen::VectorXd delta(n);
+  Eigen::MatrixXd& rhs = workspace.rhs;
+  Eigen::VectorXd& delta = workspace.delta;
+  rhs.resize(n, 1);
+  delta.resize(n);
   bool refactor = true;  // the next iteration factors the current point's system
   bool stale = false;    // the factor is of an earlier point's system
   while (summary->iterations < options.max_iterations) {
@@ -464,10 +672,11 @@ Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>&
     if (solved) {
       rhs = -system.gradient();
       cholmod_dense b = CholmodViewOf(rhs);
-      cholmod_dense* x = cholmod_solve(CHOLMOD_A, factor, &b, &common);
-      CHECK(x != nullptr) << "CHOLMOD solve failed";
-      delta = Eigen::Map<const Eigen::VectorXd>(static_cast<const double*>(x->x), n);
-      cholmod_free_dense(&x, &common);
+      CHECK(cholmod_solve2(CHOLMOD_A, factor, &b, nullptr, &workspace.solution, nullptr,
+                           &workspace.solve_y, &workspace.solve_e, &common))
+          << "CHOLMOD solve failed";
+      delta = Eigen::Map<const Eigen::VectorXd>(
+          static_cast<const double*>(workspace.solution->x), n);
       solved = delta.allFinite();
     }
     double model_decrease = 0.0;
@@ -517,7 +726,6 @@ Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>&
     stale = true;
     refactor = delta.lpNorm<Eigen::Infinity>() > options.reuse_factorization_below;
   }
-  cholmod_free_factor(&factor, &common);
   summary->final_cost = cost;
   return Status::Ok();
 }

@@ -68,9 +68,13 @@ class DirectLmSolver {
                const std::vector<Key>& variables, const LinearizedMarginal* prior,
                const DirectLmOptions& options, DirectLmSummary* summary);
 
+  // Symbolic analyses so far: a solve whose system has the last analyzed pattern
+  // reuses that analysis.
+  int analyses() const;
+
  private:
   struct Workspace;
-  std::unique_ptr<Workspace> workspace_;  // CHOLMOD's common, kept across solves
+  std::unique_ptr<Workspace> workspace_;  // CHOLMOD's common, buffers, kept across solves
 };
 
 }  // namespace csslam
