@@ -93,6 +93,7 @@ class System {
     int gradient_at;   // Jᵀr
     int first_pair;
     int pairs;
+    bool pose2;        // 3 residuals over SE(2) poses only: fixed-size products
   };
   // A pair (a, b) of a factor's free blocks (indices within it) with
   // offset(a) <= offset(b), and where row offset(a) is among the entries of each
@@ -108,6 +109,13 @@ class System {
   void Order(int first_prior, cholmod_common* common);
   // The upper triangle's pattern and each pair's `within`.
   void BuildPattern(int first_prior);
+  // Adds a factor's JᵀJ block of `pair` (rows of a, columns of b) to the Hessian.
+  template <typename Block>
+  void AddPair(const Pair& pair, const Variable& a, const Variable& b, const Block& block);
+  // The gradient and Hessian terms of an SE(2) factor with its Jacobians evaluated:
+  // per block and pair with fixed-size products (dynamic-size ones cost here several
+  // times their arithmetic, on the few hundred such factors of a window).
+  void LinearizePose2(const Factor& factor);
 
   GraphProblem* problem_ = nullptr;
   ceres::Manifold* const* manifolds_ = nullptr;
@@ -319,6 +327,7 @@ Status System::Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
     factor.first = static_cast<int>(block_parameter_.size());
     factor.blocks = static_cast<int>(keys.size());
     factor.columns = 0;
+    factor.pose2 = m == 3;
     factor.residual_at = buffer_size;
     buffer_size += m;
     for (const Key key : keys) {
@@ -330,6 +339,7 @@ Status System::Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
                              " touches variable " + std::to_string(key) +
                              " outside the solve");
       }
+      factor.pose2 = factor.pose2 && type == VariableType::kPose2;
       block_parameter_.push_back(data);
       block_variable_.push_back(v < 0 ? -1 : v);
       block_column_.push_back(v < 0 ? -1 : factor.columns);
@@ -398,6 +408,43 @@ Status System::Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
   return Status::Ok();
 }
 
+template <typename Block>
+void System::AddPair(const Pair& pair, const Variable& a, const Variable& b,
+                     const Block& block) {
+  const bool diagonal = &a == &b;
+  const int* start = hessian_.outerIndexPtr() + b.offset;
+  double* values = hessian_.valuePtr();
+  for (int c = 0; c < b.tangent; ++c) {
+    const int rows = diagonal ? c + 1 : a.tangent;
+    double* column = values + start[c] + pair.within;
+    for (int r = 0; r < rows; ++r) column[r] += block(r, c);
+  }
+}
+
+void System::LinearizePose2(const Factor& factor) {
+  using Matrix3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
+  double* buffer = buffer_.data();
+  const Eigen::Map<const Eigen::Vector3d> residual(buffer + factor.residual_at);
+  // Block k's tangent Jacobian at its columns' place in the tangent buffer.
+  auto tangent = [&](int k) {
+    return Eigen::Map<Matrix3>(buffer + factor.tangent_at + 3 * block_column_[factor.first + k]);
+  };
+  for (int k = 0; k < factor.blocks; ++k) {
+    const int v = block_variable_[factor.first + k];
+    if (v < 0) continue;
+    const Variable& variable = variables_[v];
+    tangent(k).noalias() = Eigen::Map<const Matrix3>(block_jacobian_[factor.first + k]) *
+                           Eigen::Map<const Matrix3>(variable.plus_jacobian.data());
+    gradient_.segment<3>(variable.offset).noalias() += tangent(k).transpose() * residual;
+  }
+  for (int p = factor.first_pair; p < factor.first_pair + factor.pairs; ++p) {
+    const Pair& pair = pairs_[p];
+    const Matrix3 block = tangent(pair.a).transpose() * tangent(pair.b);
+    AddPair(pair, variables_[block_variable_[factor.first + pair.a]],
+            variables_[block_variable_[factor.first + pair.b]], block);
+  }
+}
+
 bool System::Evaluate(bool linearize, double* cost) {
   *cost = 0.0;
   if (linearize) {
@@ -421,6 +468,10 @@ bool System::Evaluate(bool linearize, double* cost) {
     }
     *cost += 0.5 * residual.squaredNorm();
     if (!linearize) continue;
+    if (factor.pose2) {
+      LinearizePose2(factor);
+      continue;
+    }
     Eigen::Map<RowMatrix> tangent(buffer + factor.tangent_at, m, factor.columns);
     for (int k = 0; k < factor.blocks; ++k) {
       const int v = block_variable_[factor.first + k];
@@ -458,13 +509,7 @@ bool System::Evaluate(bool linearize, double* cost) {
       const SmallMatrix block = ca <= cb
                                     ? SmallMatrix(gauss_newton.block(ca, cb, na, nb))
                                     : SmallMatrix(gauss_newton.block(cb, ca, nb, na).transpose());
-      const bool diagonal = &va == &vb;
-      const int* start = hessian_.outerIndexPtr() + vb.offset;
-      for (int c = 0; c < nb; ++c) {
-        const int rows = diagonal ? c + 1 : na;
-        double* column = values + start[c] + pair.within;
-        for (int r = 0; r < rows; ++r) column[r] += block(r, c);
-      }
+      AddPair(pair, va, vb, block);
     }
   }
   if (prior_ == nullptr) return std::isfinite(*cost);
