@@ -50,7 +50,8 @@ struct DirectLmSummary {
 // Why not a Ceres problem with the prior as a square-root residual: the device's
 // condensed prior is a dense block over up to a few hundred tangent dimensions, and
 // Ceres re-forms its JᵀJ (n³) in every iteration although Λ is constant; here it is
-// added to the system as it is (n²), and the symbolic analysis is done once per solve.
+// added to the system as it is (n²), and the symbolic analysis is done once per solve
+// (and reused by the next while the pattern stays the same).
 // The prior's Jacobian is that of the Minus map (identity for SE(2) and points), as
 // in LinearPriorCost, so the model is the one Ceres would solve.
 class DirectLmSolver {

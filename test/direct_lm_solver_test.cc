@@ -192,6 +192,49 @@ TEST_P(DirectLmSolverTest, DenseFactorInAnyKeyOrderMatchesCeres) {
   EXPECT_LT(LargestDifference(direct, reference), 1e-7);
 }
 
+// The solver keeps its workspace across solves: a solve on the same window reuses the
+// last symbolic analysis, and a changed window (a variable made constant, a factor
+// dropped: another variable set and pattern) is analyzed again; the answers are those
+// of a fresh solver either way.
+TEST_P(DirectLmSolverTest, KeptWorkspaceGivesAFreshSolversAnswers) {
+  const bool se3 = GetParam();
+  const PoseGraph graph = MakeGraph(se3);
+  GraphProblem kept_problem, fresh_problem;
+  std::vector<FactorId> kept_factors = Fill(graph, &kept_problem);
+  std::vector<FactorId> fresh_factors = Fill(graph, &fresh_problem);
+  const std::vector<Key> keys = kept_problem.Keys();
+  DirectLmOptions options;
+  options.max_iterations = 3;  // stop midway: any difference would show
+  options.initial_trust_region_radius = 1e10;
+  DirectLmSolver kept;
+  auto solve_both = [&](int expected_analyses) {
+    DirectLmSummary kept_summary, fresh_summary;
+    ASSERT_TRUE(
+        kept.Solve(&kept_problem, kept_factors, keys, nullptr, options, &kept_summary).ok());
+    DirectLmSolver fresh;
+    ASSERT_TRUE(fresh.Solve(&fresh_problem, fresh_factors, keys, nullptr, options,
+                            &fresh_summary)
+                    .ok());
+    EXPECT_EQ(kept.analyses(), expected_analyses);
+    EXPECT_EQ(kept_summary.iterations, fresh_summary.iterations);
+    EXPECT_EQ(kept_summary.final_cost, fresh_summary.final_cost);
+    EXPECT_EQ(LargestDifference(kept_problem, fresh_problem), 0.0);
+  };
+  solve_both(1);
+  solve_both(1);  // the same window: the analysis reused
+  // Another variable set: a pose made constant.
+  kept_problem.SetConstant(keys[7], true);
+  fresh_problem.SetConstant(keys[7], true);
+  solve_both(2);
+  // Another factor set: the last edge (a loop closure or odometry) dropped.
+  kept_problem.RemoveFactor(kept_factors.back());
+  kept_factors.pop_back();
+  fresh_problem.RemoveFactor(fresh_factors.back());
+  fresh_factors.pop_back();
+  solve_both(3);
+  solve_both(3);
+}
+
 INSTANTIATE_TEST_SUITE_P(BothManifolds, DirectLmSolverTest, ::testing::Bool());
 
 }  // namespace
