@@ -94,11 +94,15 @@ const ceres::Manifold* DeviceSolver::ManifoldOf(VariableType type) {
 
 void DeviceSolver::SolveWhole(GraphProblem* problem, const ceres::Solver::Options& options,
                               ceres::Solver::Summary* summary) {
-  if (!options_.direct_whole_solve) {
+  const std::vector<Key> keys = problem->Keys();
+  const bool landmarks = std::any_of(keys.begin(), keys.end(), [&](Key key) {
+    return problem->Type(key) == VariableType::kPoint3;
+  });
+  if (!options_.direct_whole_solve || landmarks) {
     problem->Solve(options, summary);
     return;
   }
-  SolveDirect(problem, problem->FactorIds(), problem->Keys(), nullptr, options, summary);
+  SolveDirect(problem, problem->FactorIds(), keys, nullptr, options, summary);
 }
 
 void DeviceSolver::SolveDirect(GraphProblem* problem, const std::vector<FactorId>& factors,

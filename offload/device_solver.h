@@ -65,7 +65,8 @@ struct DeviceSolverOptions {
   double inline_relinearize_rotation_rad = 0.01;
   // Whole-window solves (no core: fixed-lag, sparsified summaries, before the first
   // summary) by DirectLmSolver too, with the live solve's radius and chord steps; else
-  // by Ceres (GraphProblem::Solve), as before.
+  // by Ceres (GraphProblem::Solve), as before. Windows with landmarks keep Ceres: its
+  // ordering eliminates them first (Schur), and the VIO figures were measured with it.
   bool direct_whole_solve = true;
 };
 
