@@ -39,18 +39,11 @@ class CholmodSolve {
   // pattern, and its analysis was a third of the relinearization's factorization.
   bool Factor(Eigen::SparseMatrix<double>& a) {
     cholmod_sparse view = CholmodViewOfUpper(a);
-    const int n = static_cast<int>(a.outerSize());
-    const bool same_pattern =
-        factor_ != nullptr && outer_.size() == static_cast<size_t>(n + 1) &&
-        std::equal(outer_.begin(), outer_.end(), a.outerIndexPtr()) &&
-        inner_.size() == static_cast<size_t>(a.nonZeros()) &&
-        std::equal(inner_.begin(), inner_.end(), a.innerIndexPtr());
-    if (!same_pattern) {
+    if (factor_ == nullptr || !analyzed_.Matches(view)) {
       if (factor_ != nullptr) cholmod_free_factor(&factor_, &common_);
       factor_ = cholmod_analyze(&view, &common_);
       if (factor_ == nullptr) return false;
-      outer_.assign(a.outerIndexPtr(), a.outerIndexPtr() + n + 1);
-      inner_.assign(a.innerIndexPtr(), a.innerIndexPtr() + a.nonZeros());
+      analyzed_.Remember(view);
     }
     cholmod_factorize(&view, factor_, &common_);
     return common_.status == CHOLMOD_OK;
@@ -77,7 +70,7 @@ class CholmodSolve {
  private:
   cholmod_common common_;
   cholmod_factor* factor_ = nullptr;
-  std::vector<int> outer_, inner_;  // the pattern factor_ was analyzed for
+  AnalyzedPattern analyzed_;  // the pattern factor_ was analyzed for
   cholmod_dense* solution_ = nullptr;
 };
 

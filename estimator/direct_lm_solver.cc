@@ -623,23 +623,16 @@ struct DirectLmSolver::Workspace {
     cholmod_free_dense(&solve_e, &common);
     cholmod_finish(&common);
   }
-  // The symbolic analysis of the pattern in `analyzed_*`, reused while the next
-  // solves' patterns are the same (e.g. a second solve on the same window).
+  // The symbolic analysis of `analyzed`, reused while the next solves' patterns are the
+  // same (e.g. a second solve on the same window).
   cholmod_factor* Analyze(cholmod_sparse* system) {
-    const int n = static_cast<int>(system->ncol);
-    const int* p = static_cast<const int*>(system->p);
-    const int* i = static_cast<const int*>(system->i);
-    const bool same = factor != nullptr && analyzed_p.size() == static_cast<size_t>(n + 1) &&
-                      std::equal(p, p + n + 1, analyzed_p.begin()) &&
-                      std::equal(i, i + p[n], analyzed_i.begin(), analyzed_i.end());
-    if (same) return factor;
+    if (factor != nullptr && analyzed.Matches(*system)) return factor;
     ++analyses;
     cholmod_free_factor(&factor, &common);
     factor = cholmod_analyze(system, &common);
     CHECK(factor != nullptr) << "CHOLMOD analysis failed";
     CHECK_EQ(factor->ordering, CHOLMOD_NATURAL);
-    analyzed_p.assign(p, p + n + 1);
-    analyzed_i.assign(i, i + p[n]);
+    analyzed.Remember(*system);
     return factor;
   }
 
@@ -647,7 +640,7 @@ struct DirectLmSolver::Workspace {
   std::unique_ptr<ceres::Manifold> manifolds[3];
   System system;
   cholmod_factor* factor = nullptr;
-  std::vector<int> analyzed_p, analyzed_i;
+  AnalyzedPattern analyzed;
   int analyses = 0;
   // cholmod_solve2's result and workspace, reused.
   cholmod_dense* solution = nullptr;
