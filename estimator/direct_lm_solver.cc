@@ -35,10 +35,6 @@ constexpr double kMaxDiagonal = 1e32;
 constexpr double kMaxRadius = 1e16;
 constexpr double kMinRelativeDecrease = 1e-3;
 
-}  // namespace
-
-namespace {
-
 // One solve's variables, factors and the sparse pattern of their system. Kept in the
 // solver's workspace: the next solve reuses its buffers (no allocation once they are
 // large enough) and compares its pattern with the last analyzed one.
@@ -451,6 +447,10 @@ bool System::Evaluate(bool linearize, double* cost) {
     std::fill(hessian_.valuePtr(), hessian_.valuePtr() + hessian_.nonZeros(), 0.0);
     gradient_.setZero();
     for (Variable& variable : variables_) {
+      if (PlusJacobianIsIdentity(variable.type)) {
+        variable.plus_jacobian.setIdentity(variable.ambient, variable.tangent);
+        continue;
+      }
       const ceres::Manifold& manifold = *manifolds_[static_cast<int>(variable.type)];
       variable.plus_jacobian.resize(variable.ambient, variable.tangent);
       manifold.PlusJacobian(variable.data, variable.plus_jacobian.data());

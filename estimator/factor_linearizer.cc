@@ -34,9 +34,7 @@ bool FactorLinearizer::Linearize(const GraphProblem& problem, FactorId id,
     const int at = offset(keys[k]);
     if (at < 0) continue;
     const VariableType type = problem.Type(keys[k]);
-    // SE(2) (x + δ, the angle wrapped) and points are additive: their Plus Jacobian is
-    // the identity, and its autodiff was most of a pose-graph factor's linearization.
-    if (type != VariableType::kPose3) {
+    if (PlusJacobianIsIdentity(type)) {
       blocks->emplace_back(at, std::move(ambient[k]));
       continue;
     }

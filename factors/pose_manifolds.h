@@ -95,6 +95,11 @@ std::unique_ptr<ceres::Manifold> MakeManifold(VariableType type);
 // any y. `jacobian` may be null.
 void MinusWithJacobian(VariableType type, const double* y, const double* x,
                        double* y_minus_x, double* jacobian);
+// True when the type's Plus Jacobian is the identity (SE(2): x + δ with the angle
+// wrapped; points): linearizations skip its autodiff, most of a pose-graph factor's cost.
+inline bool PlusJacobianIsIdentity(VariableType type) {
+  return type == VariableType::kPose2 || type == VariableType::kPoint3;
+}
 // y ⊞ delta.
 void ManifoldPlus(VariableType type, const double* x, const double* delta,
                   double* x_plus_delta);

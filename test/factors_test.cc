@@ -155,9 +155,13 @@ TEST(Pose3ManifoldTest, MinusIgnoresTheQuaternionSign) {
   EXPECT_LT((d - d_flipped).norm(), 1e-12);
 }
 
-// FactorLinearizer skips the Plus Jacobian of SE(2) poses and points as the identity;
-// it is, also where the angle wraps.
+// The linearizations (FactorLinearizer, DirectLmSolver) skip the Plus Jacobian of the
+// types PlusJacobianIsIdentity names; for SE(2) it is the identity, also where the
+// angle wraps (points are Ceres' EuclideanManifold).
 TEST(Pose2ManifoldTest, PlusJacobianIsTheIdentity) {
+  ASSERT_TRUE(PlusJacobianIsIdentity(VariableType::kPose2));
+  ASSERT_TRUE(PlusJacobianIsIdentity(VariableType::kPoint3));
+  ASSERT_FALSE(PlusJacobianIsIdentity(VariableType::kPose3));
   const std::unique_ptr<ceres::Manifold> manifold = MakeManifold(VariableType::kPose2);
   std::mt19937 rng(3);
   for (const double angle : {0.0, 1.0, -2.5, 3.14159, -3.14159}) {
