@@ -5,6 +5,7 @@
 #include "factors/pixel_projection_error.h"
 #include "factors/point_observation_error.h"
 #include "factors/pose_prior_error.h"
+#include "factors/relative_pose2_cost.h"
 #include "factors/relative_pose_error.h"
 
 namespace csslam {
@@ -14,7 +15,7 @@ ceres::CostFunction* MakeRelativePoseCost(VariableType type,
                                           const Eigen::MatrixXd& information) {
   switch (type) {
     case VariableType::kPose2:
-      return RelativePose2Error::Create(measurement, information);
+      return RelativePose2Cost::Create(measurement, information);
     case VariableType::kPose3:
       return RelativePose3Error::Create(measurement, information);
     case VariableType::kPoint3:

@@ -12,6 +12,9 @@
 #include "factors/cost_functions.h"
 #include "factors/pose_manifolds.h"
 #include "factors/pose_math.h"
+#include "factors/relative_pose2_cost.h"
+#include "factors/relative_pose_error.h"
+#include "factors/sqrt_information.h"
 #include "test/numeric_jacobian.h"
 #include "test/random_pose.h"
 
@@ -157,6 +160,53 @@ TEST(Pose3ManifoldTest, MinusIgnoresTheQuaternionSign) {
 
 // The linearizations (FactorLinearizer, DirectLmSolver) skip the Plus Jacobian of the
 // types PlusJacobianIsIdentity names; for SE(2) it is the identity, also where the
+// The hand-written SE(2) Jacobians against automatic differentiation of the templated
+// functor (an independent derivation), also where θ_b − θ_a − θ_ab wraps around ±π.
+TEST(RelativePose2CostTest, MatchesAutomaticDifferentiationOfTheFunctor) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int trial = 0; trial < 200; ++trial) {
+    Eigen::VectorXd a = RandomPose(VariableType::kPose2, &rng, 50.0);
+    Eigen::VectorXd b = RandomPose(VariableType::kPose2, &rng, 50.0);
+    Eigen::Vector3d z(5.0 * u(rng), 5.0 * u(rng), 3.1 * u(rng));
+    if (trial % 4 == 0) {  // θ_b − θ_a wraps
+      a[2] = 3.0;
+      b[2] = -3.0;
+      z[2] = 0.28 + 1e-3 * u(rng);
+    } else if (trial % 4 == 1) {  // the difference with θ_ab wraps
+      a[2] = 0.1;
+      b[2] = 3.0;
+      z[2] = -3.0 + 1e-3 * u(rng);
+    }
+    const Eigen::Matrix3d sqrt_information = SqrtInformation<3>(RandomInformation(3, &rng));
+    const RelativePose2Cost analytic(z, sqrt_information);
+    const ceres::AutoDiffCostFunction<RelativePose2Error, 3, 3, 3> automatic(
+        new RelativePose2Error(z, sqrt_information));
+    const double* parameters[] = {a.data(), b.data()};
+    Eigen::Vector3d r_analytic, r_automatic;
+    Eigen::Matrix<double, 3, 3, Eigen::RowMajor> ja, jb, ja_auto, jb_auto;
+    double* jacobians[] = {ja.data(), jb.data()};
+    double* jacobians_auto[] = {ja_auto.data(), jb_auto.data()};
+    ASSERT_TRUE(analytic.Evaluate(parameters, r_analytic.data(), jacobians));
+    ASSERT_TRUE(automatic.Evaluate(parameters, r_automatic.data(), jacobians_auto));
+    const double scale = 1.0 + ja_auto.cwiseAbs().maxCoeff();
+    // Rounding differs (the products' order), not more.
+    EXPECT_LT((r_analytic - r_automatic).cwiseAbs().maxCoeff(),
+              1e-13 * (1.0 + r_automatic.cwiseAbs().maxCoeff()))
+        << "trial " << trial;
+    EXPECT_LT((ja - ja_auto).cwiseAbs().maxCoeff(), 1e-12 * scale) << "trial " << trial;
+    EXPECT_LT((jb - jb_auto).cwiseAbs().maxCoeff(), 1e-12 * scale) << "trial " << trial;
+    // Residuals only, and one Jacobian requested.
+    Eigen::Vector3d r_only;
+    ASSERT_TRUE(analytic.Evaluate(parameters, r_only.data(), nullptr));
+    EXPECT_EQ(r_only, r_analytic);
+    Eigen::Matrix<double, 3, 3, Eigen::RowMajor> jb_only;
+    double* only_b[] = {nullptr, jb_only.data()};
+    ASSERT_TRUE(analytic.Evaluate(parameters, r_only.data(), only_b));
+    EXPECT_EQ(jb_only, jb);
+  }
+}
+
 // angle wraps (points are Ceres' EuclideanManifold).
 TEST(Pose2ManifoldTest, PlusJacobianIsTheIdentity) {
   ASSERT_TRUE(PlusJacobianIsIdentity(VariableType::kPose2));
