@@ -99,7 +99,8 @@ class System {
     int b;
     int within;
   };
-  // The free variable index of `key` (-1: constant), its data and type.
+  // The free variable index of `key` (-1: constant, -2: free but not in the solve),
+  // its data and type.
   int Lookup(Key key, const double** data, VariableType* type);
   // Lays the variables out in a fill-reducing order (AMD on their block graph).
   void Order(int first_prior, cholmod_common* common);
@@ -153,9 +154,10 @@ int System::Lookup(Key key, const double** data, VariableType* type) {
     }
     return it->second < 0 ? -1 : it->second;
   }
-  *data = problem_->Value(key).data();
-  *type = problem_->Type(key);
-  return -2;  // not in the solve
+  const GraphProblem::VariableView view = problem_->ViewVariable(key);
+  *data = view.data;
+  *type = view.type;
+  return view.constant ? -1 : -2;  // -2: a free variable outside the solve
 }
 
 void System::Order(int first_prior, cholmod_common* common) {
@@ -288,17 +290,17 @@ Status System::Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
   dimension_ = 0;
   index_.reserve(variables.size() + (prior_ != nullptr ? prior_->keys.size() : 0));
   auto add = [&](Key key) {
-    if (index_.count(key) > 0) return;
-    double* data = problem_->MutableData(key);  // checks that the variable exists
-    const VariableType type = problem_->Type(key);
-    if (problem_->problem().IsParameterBlockConstant(data)) {
-      constants_.emplace_back(data, type);
-      index_[key] = -static_cast<int>(constants_.size());
+    const auto [it, added] = index_.try_emplace(key, 0);
+    if (!added) return;
+    const GraphProblem::VariableView view = problem_->ViewVariable(key);  // checks it exists
+    if (view.constant) {
+      constants_.emplace_back(view.data, view.type);
+      it->second = -static_cast<int>(constants_.size());
       return;
     }
-    index_[key] = static_cast<int>(variables_.size());
-    variables_.push_back(
-        Variable{key, type, TangentSize(type), AmbientSize(type), 0, data, 0, {}});
+    it->second = static_cast<int>(variables_.size());
+    variables_.push_back(Variable{key, view.type, TangentSize(view.type),
+                                  AmbientSize(view.type), 0, view.data, 0, {}});
   };
   // The prior's variables last, in its block order: its dense block is then one
   // contiguous trailing block of the system.
@@ -316,8 +318,9 @@ Status System::Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
   int buffer_size = 0;
   for (size_t f = 0; f < factors.size(); ++f) {
     Factor& factor = factors_[f];
-    factor.cost = problem_->CostFunction(factors[f]);
-    const std::vector<Key>& keys = problem_->FactorKeys(factors[f]);
+    const GraphProblem::FactorView view = problem_->ViewFactor(factors[f]);
+    factor.cost = view.cost;
+    const std::vector<Key>& keys = *view.keys;
     const int m = factor.cost->num_residuals();
     factor.residuals = m;
     factor.first = static_cast<int>(block_parameter_.size());
@@ -330,7 +333,7 @@ Status System::Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
       const double* data;
       VariableType type;
       const int v = Lookup(key, &data, &type);
-      if (v == -2 && !problem_->IsConstant(key)) {
+      if (v == -2) {
         return Status::Error("direct LM: factor " + std::to_string(factors[f]) +
                              " touches variable " + std::to_string(key) +
                              " outside the solve");

@@ -86,8 +86,17 @@ double* GraphProblem::MutableData(Key key) {
   return it->second.value.data();
 }
 
+GraphProblem::VariableView GraphProblem::ViewVariable(Key key) {
+  auto it = variables_.find(key);
+  CHECK(it != variables_.end()) << "no variable " << key;
+  return VariableView{it->second.type, it->second.value.data(), it->second.constant};
+}
+
 void GraphProblem::SetConstant(Key key, bool constant) {
-  double* data = MutableData(key);
+  auto it = variables_.find(key);
+  CHECK(it != variables_.end()) << "no variable " << key;
+  it->second.constant = constant;
+  double* data = it->second.value.data();
   if (constant) {
     problem_->SetParameterBlockConstant(data);
   } else {
@@ -96,7 +105,9 @@ void GraphProblem::SetConstant(Key key, bool constant) {
 }
 
 bool GraphProblem::IsConstant(Key key) const {
-  return problem_->IsParameterBlockConstant(Value(key).data());
+  auto it = variables_.find(key);
+  CHECK(it != variables_.end()) << "no variable " << key;
+  return it->second.constant;
 }
 
 std::vector<Key> GraphProblem::Keys() const {
@@ -113,6 +124,7 @@ FactorId GraphProblem::AddFactor(ceres::CostFunction* cost, const std::vector<Ke
   const FactorId id = next_factor_id_++;
   Factor& factor = factors_[id];
   factor.block = problem_->AddResidualBlock(cost, nullptr, blocks);
+  factor.cost = cost;
   factor.keys = keys;
   for (const Key key : keys) variables_.at(key).factors.push_back(id);
   return id;
@@ -153,6 +165,12 @@ const std::vector<Key>& GraphProblem::FactorKeys(FactorId id) const {
   return it->second.keys;
 }
 
+GraphProblem::FactorView GraphProblem::ViewFactor(FactorId id) const {
+  auto it = factors_.find(id);
+  CHECK(it != factors_.end()) << "no factor " << id;
+  return FactorView{it->second.cost, &it->second.keys};
+}
+
 std::vector<FactorId> GraphProblem::FactorIds() const {
   std::vector<FactorId> ids;
   ids.reserve(factors_.size());
@@ -173,7 +191,7 @@ ceres::ResidualBlockId GraphProblem::ResidualBlock(FactorId id) const {
 }
 
 const ceres::CostFunction* GraphProblem::CostFunction(FactorId id) const {
-  return problem_->GetCostFunctionForResidualBlock(ResidualBlock(id));
+  return ViewFactor(id).cost;
 }
 
 double GraphProblem::Cost() const {

@@ -45,6 +45,14 @@ class GraphProblem {
   void SetConstant(Key key, bool constant);
   bool IsConstant(Key key) const;
   int NumVariables() const { return static_cast<int>(variables_.size()); }
+  // What a solver reads of a variable, in one lookup (its setup visits every variable
+  // of a window each solve).
+  struct VariableView {
+    VariableType type;
+    double* data;
+    bool constant;
+  };
+  VariableView ViewVariable(Key key);
   // Keys in ascending order.
   std::vector<Key> Keys() const;
   double* MutableData(Key key);
@@ -55,6 +63,12 @@ class GraphProblem {
   void RemoveFactor(FactorId id);
   bool HasFactor(FactorId id) const { return factors_.count(id) > 0; }
   const std::vector<Key>& FactorKeys(FactorId id) const;
+  // A factor's cost function and keys, in one lookup.
+  struct FactorView {
+    const ceres::CostFunction* cost;
+    const std::vector<Key>* keys;
+  };
+  FactorView ViewFactor(FactorId id) const;
   int NumFactors() const { return static_cast<int>(factors_.size()); }
   std::vector<FactorId> FactorIds() const;
   // Factors touching `key`.
@@ -74,9 +88,11 @@ class GraphProblem {
     VariableType type;
     Eigen::VectorXd value;  // heap storage: its address is stable for Ceres
     std::vector<FactorId> factors;
+    bool constant = false;  // as set in the Ceres problem (SetConstant only)
   };
   struct Factor {
     ceres::ResidualBlockId block;
+    const ceres::CostFunction* cost;  // owned by the Ceres problem
     std::vector<Key> keys;
   };
 
