@@ -35,6 +35,35 @@ constexpr double kMaxDiagonal = 1e32;
 constexpr double kMaxRadius = 1e16;
 constexpr double kMinRelativeDecrease = 1e-3;
 
+// Sorts `entries` ((column, row) pairs with columns in [0, count)) and drops repeats;
+// `start` gets each column's range in them. Bucketed by column (a counting sort, then
+// each column's few rows sorted): the setup of every solve builds two such lists of a
+// few entries per factor, and one std::sort of them all was a fifth of the setup.
+void SortUniqueByColumn(int count, std::vector<std::pair<int, int>>* entries,
+                        std::vector<int>* start, std::vector<int>* rows) {
+  start->assign(count + 1, 0);
+  for (const auto& entry : *entries) ++(*start)[entry.first + 1];
+  for (int v = 0; v < count; ++v) (*start)[v + 1] += (*start)[v];
+  rows->resize(entries->size());
+  for (const auto& entry : *entries) (*rows)[(*start)[entry.first]++] = entry.second;
+  // `start` now holds each column's end; walk back to the beginnings while compacting.
+  size_t out = 0;
+  int begin = 0;
+  for (int v = 0; v < count; ++v) {
+    const int end = (*start)[v];
+    std::sort(rows->begin() + begin, rows->begin() + end);
+    const int first = static_cast<int>(out);
+    for (int k = begin; k < end; ++k) {
+      if (k > begin && (*rows)[k] == (*rows)[k - 1]) continue;
+      (*entries)[out++] = {v, (*rows)[k]};
+    }
+    (*start)[v] = first;
+    begin = end;
+  }
+  entries->resize(out);
+  (*start)[count] = static_cast<int>(out);
+}
+
 // One solve's variables, factors and the sparse pattern of their system. Kept in the
 // solver's workspace: the next solve reuses its buffers (no allocation once they are
 // large enough) and compares its pattern with the last analyzed one.
@@ -176,15 +205,9 @@ void System::Order(int first_prior, cholmod_common* common) {
       }
     }
   }
-  std::sort(entries_.begin(), entries_.end());
-  entries_.erase(std::unique(entries_.begin(), entries_.end()), entries_.end());
-  scratch_p_.assign(blocks + 1, 0);
+  SortUniqueByColumn(blocks, &entries_, &scratch_p_, &scratch_i_);
   scratch_i_.resize(std::max<size_t>(entries_.size(), 1));
-  for (size_t e = 0; e < entries_.size(); ++e) {
-    ++scratch_p_[entries_[e].first + 1];
-    scratch_i_[e] = entries_[e].second;
-  }
-  for (int v = 0; v < blocks; ++v) scratch_p_[v + 1] += scratch_p_[v];
+  for (size_t e = 0; e < entries_.size(); ++e) scratch_i_[e] = entries_[e].second;
   cholmod_sparse graph{};
   graph.nrow = graph.ncol = blocks;
   graph.nzmax = scratch_i_.size();
@@ -234,11 +257,7 @@ void System::BuildPattern(int first_prior) {
                             block_variable_[factor.first + pairs_[p].a]);
     }
   }
-  std::sort(entries_.begin(), entries_.end());
-  entries_.erase(std::unique(entries_.begin(), entries_.end()), entries_.end());
-  block_start_.assign(count + 1, 0);
-  for (const auto& entry : entries_) ++block_start_[entry.first + 1];
-  for (int v = 0; v < count; ++v) block_start_[v + 1] += block_start_[v];
+  SortUniqueByColumn(count, &entries_, &block_start_, &scratch_i_);
   within_.resize(entries_.size());
   std::vector<int>& columns = scratch_p_;
   columns.assign(dimension_ + 1, 0);
