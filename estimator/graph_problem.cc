@@ -46,6 +46,7 @@ void GraphProblem::AddVariable(Key key, VariableType type, const Eigen::VectorXd
   Variable& variable = variables_[key];
   variable.type = type;
   variable.value = value;
+  ++count_[static_cast<int>(type)];
   // Points are Euclidean: no manifold, Ceres' plain addition.
   ceres::Manifold* manifold = type == VariableType::kPose2   ? pose2_manifold_.get()
                               : type == VariableType::kPose3 ? pose3_manifold_.get()
@@ -58,6 +59,7 @@ void GraphProblem::RemoveVariable(Key key) {
   CHECK(it != variables_.end()) << "no variable " << key;
   for (const FactorId id : std::vector<FactorId>(it->second.factors)) RemoveFactor(id);
   problem_->RemoveParameterBlock(it->second.value.data());
+  --count_[static_cast<int>(it->second.type)];
   variables_.erase(it);
 }
 

@@ -45,6 +45,7 @@ class GraphProblem {
   void SetConstant(Key key, bool constant);
   bool IsConstant(Key key) const;
   int NumVariables() const { return static_cast<int>(variables_.size()); }
+  int NumVariables(VariableType type) const { return count_[static_cast<int>(type)]; }
   // What a solver reads of a variable, in one lookup (its setup visits every variable
   // of a window each solve).
   struct VariableView {
@@ -101,6 +102,7 @@ class GraphProblem {
   std::unique_ptr<ceres::Problem> problem_;
   std::map<Key, Variable> variables_;
   std::map<FactorId, Factor> factors_;
+  int count_[3] = {0, 0, 0};  // variables per VariableType
   FactorId next_factor_id_ = 0;
 };
 

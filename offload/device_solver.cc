@@ -94,15 +94,11 @@ const ceres::Manifold* DeviceSolver::ManifoldOf(VariableType type) {
 
 void DeviceSolver::SolveWhole(GraphProblem* problem, const ceres::Solver::Options& options,
                               ceres::Solver::Summary* summary) {
-  const std::vector<Key> keys = problem->Keys();
-  const bool landmarks = std::any_of(keys.begin(), keys.end(), [&](Key key) {
-    return problem->Type(key) == VariableType::kPoint3;
-  });
-  if (!options_.direct_whole_solve || landmarks) {
+  if (!options_.direct_whole_solve || problem->NumVariables(VariableType::kPoint3) > 0) {
     problem->Solve(options, summary);
     return;
   }
-  SolveDirect(problem, problem->FactorIds(), keys, nullptr, options, summary);
+  SolveDirect(problem, problem->FactorIds(), problem->Keys(), nullptr, options, summary);
 }
 
 void DeviceSolver::SolveDirect(GraphProblem* problem, const std::vector<FactorId>& factors,

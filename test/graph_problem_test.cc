@@ -38,6 +38,21 @@ TEST(GraphProblemTest, ViewsAgreeWithTheCeresProblem) {
   EXPECT_EQ(*factor.keys, (std::vector<Key>{1, 2}));
 }
 
+TEST(GraphProblemTest, CountsVariablesPerType) {
+  GraphProblem problem;
+  problem.AddVariable(1, VariableType::kPose3, (Eigen::VectorXd(7) << 0, 0, 0, 0, 0, 0, 1).finished());
+  problem.AddVariable(2, VariableType::kPoint3, Eigen::Vector3d(1, 2, 3));
+  problem.AddVariable(3, VariableType::kPoint3, Eigen::Vector3d(1, 2, 4));
+  EXPECT_EQ(problem.NumVariables(VariableType::kPoint3), 2);
+  EXPECT_EQ(problem.NumVariables(VariableType::kPose3), 1);
+  EXPECT_EQ(problem.NumVariables(VariableType::kPose2), 0);
+  problem.RemoveVariable(2);
+  EXPECT_EQ(problem.NumVariables(VariableType::kPoint3), 1);
+  problem.RemoveVariable(3);
+  EXPECT_EQ(problem.NumVariables(VariableType::kPoint3), 0);
+  EXPECT_EQ(problem.NumVariables(), 1);
+}
+
 TEST(GraphProblemDeathTest, ViewsOfUnknownKeysAreProgrammerErrors) {
   GraphProblem problem;
   EXPECT_DEATH(problem.ViewVariable(7), "no variable 7");
