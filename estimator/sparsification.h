@@ -23,7 +23,8 @@ enum class SparsificationMethod { kGlobalPriors, kChowLiuTree };
 
 struct SparsificationOptions {
   // Λ of spatial summaries is singular; Σ is taken of Λ + ε·max(diag Λ)·I, which gives
-  // unconstrained directions a vanishing information instead of an infinite one.
+  // unconstrained directions a vanishing information instead of an infinite one. The
+  // server's summaries use a larger ε (ServerOptions::summary_sparsification).
   double relative_regularization = 1e-9;
 };
 

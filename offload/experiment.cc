@@ -25,6 +25,7 @@ Status RunExperiment(VariableType type, const std::vector<Step>& steps,
   server_options.function_tolerance = options.server_function_tolerance;
   server_options.include_linear_term = options.include_linear_term;
   server_options.sparse_linear_term = options.sparse_linear_term;
+  server_options.summary_sparsification = options.summary_sparsification;
   if (!server_options.IsValid(&error)) return Status::Error(error);
   if (!options.simulation.IsValid(&error)) return Status::Error(error);
   if (ground_truth.new_pose_values.size() != steps.size()) {

@@ -9,6 +9,7 @@
 #include "estimator/pseudo_ground_truth.h"
 #include "offload/configuration.h"
 #include "offload/metrics.h"
+#include "offload/server.h"
 #include "offload/simulation.h"
 
 namespace csslam {
@@ -21,6 +22,7 @@ struct ExperimentOptions {
   double server_function_tolerance = 1e-10;
   bool include_linear_term = true;  ///< ablation: false drops g from summaries
   bool sparse_linear_term = true;   ///< ablation: false centres sparse pieces at x̄
+  SparsificationOptions summary_sparsification = ServerOptions().summary_sparsification;
   SimulationOptions simulation;
   // The two-thread runtime with a real clock instead of the simulated one (its
   // server time is always measured; simulation.fixed_server_time is ignored).

@@ -1,6 +1,7 @@
 #include "offload/server.h"
 
 #include <algorithm>
+#include <cmath>
 #include <chrono>
 
 #include <glog/logging.h>
@@ -18,6 +19,11 @@ bool ServerOptions::IsValid(std::string* error) const {
   }
   if (max_iterations < 0) {
     *error = "max_iterations must be >= 0";
+    return false;
+  }
+  if (!(summary_sparsification.relative_regularization >= 0.0) ||
+      !std::isfinite(summary_sparsification.relative_regularization)) {
+    *error = "summary_sparsification.relative_regularization must be finite and >= 0";
     return false;
   }
   return true;
@@ -280,8 +286,8 @@ Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
       options_.sparsification == ServerOptions::Sparsification::kGlobalPriors
           ? SparsificationMethod::kGlobalPriors
           : SparsificationMethod::kChowLiuTree;
-  const Status sparsified = Sparsify(summary->marginal, method, SparsificationOptions(),
-                                     &summary->sparse_priors);
+  const Status sparsified = Sparsify(summary->marginal, method,
+                                     options_.summary_sparsification, &summary->sparse_priors);
   summary->marginal = LinearizedMarginal();
   if (!options_.sparse_linear_term) {
     for (LinearizedMarginal& piece : summary->sparse_priors) piece.gradient.setZero();

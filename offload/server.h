@@ -11,6 +11,7 @@
 
 #include "datasets/status.h"
 #include "estimator/graph_problem.h"
+#include "estimator/sparsification.h"
 #include "offload/messages.h"
 #include "offload/separators.h"
 
@@ -22,6 +23,17 @@ struct ServerOptions {
   // Sparsify the marginal (+s): none, Global Priors or Chow-Liu tree.
   enum class Sparsification { kNone, kGlobalPriors, kChowLiuTree };
   Sparsification sparsification = Sparsification::kNone;
+  // ε = 1e-5, not the 1e-9 of a bare regularization: a piece keeps its full slope g_i
+  // (the history's pull on that separator, balanced in Λ only through the correlations
+  // a piece drops) and gets about ε·max(diag Λ) of curvature along Λ's null directions
+  // (spatial summaries: history the gauge does not reach), so its own minimum lies
+  // g_i/(ε·max diag) away: kilometres on M3500 spatial+s+lc at 1e-9. The device's
+  // window then sat at a balance of such pulls (cost 4.6e6) with near-null directions,
+  // and 48 of its 350 solves spent all 10 iterations on rejected km-long steps. At 1e-5
+  // (an invented standard deviation of about 4 m on M3500, where the history gives
+  // none) no solve does, and the sparsified rows are as accurate or better
+  // (bench/RESULTS.md, "Sparsification floor").
+  SparsificationOptions summary_sparsification{1e-5};
   bool early_loop_closure = false;  ///< +lc: front-end loop-closure packages
   // Keep the linear term of P(Θlc | Zh) (its mean) instead of centring it at the
   // server's estimate of Θlc.
