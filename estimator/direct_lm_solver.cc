@@ -1,6 +1,7 @@
 #include "estimator/direct_lm_solver.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <string>
 #include <tuple>
@@ -63,6 +64,22 @@ void SortUniqueByColumn(int count, std::vector<std::pair<int, int>>* entries,
   entries->resize(out);
   (*start)[count] = static_cast<int>(out);
 }
+
+// Adds the wall time of its scope to a DirectLmSummary field.
+class ScopedTimer {
+ public:
+  explicit ScopedTimer(double* seconds)
+      : seconds_(seconds), start_(std::chrono::steady_clock::now()) {}
+  ~ScopedTimer() {
+    *seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  }
+  ScopedTimer(const ScopedTimer&) = delete;
+  ScopedTimer& operator=(const ScopedTimer&) = delete;
+
+ private:
+  double* seconds_;
+  std::chrono::steady_clock::time_point start_;
+};
 
 // One solve's variables, factors and the sparse pattern of their system. Kept in the
 // solver's workspace: the next solve reuses its buffers (no allocation once they are
@@ -683,16 +700,25 @@ Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>&
                              const LinearizedMarginal* prior, const DirectLmOptions& options,
                              DirectLmSummary* summary) {
   *summary = DirectLmSummary();
+  const ScopedTimer total_timer(&summary->total_time_s);
   Workspace& workspace = *workspace_;
   ceres::Manifold* manifolds[3] = {workspace.manifolds[0].get(), workspace.manifolds[1].get(),
                                    workspace.manifolds[2].get()};
   System& system = workspace.system;
   cholmod_common& common = workspace.common;
-  Status status = system.Setup(problem, manifolds, &common, factors, variables, prior);
+  Status status;
+  {
+    const ScopedTimer timer(&summary->setup_time_s);
+    status = system.Setup(problem, manifolds, &common, factors, variables, prior);
+  }
   if (!status.ok()) return status;
   const int n = system.dimension();
   double cost = 0.0;
-  if (!system.Evaluate(true, &cost)) {
+  auto linearize = [&]() {
+    const ScopedTimer timer(&summary->linearization_time_s);
+    return system.Evaluate(true, &cost);
+  };
+  if (!linearize()) {
     return Status::Error("direct LM: a factor cannot be evaluated at the start");
   }
   summary->initial_cost = summary->final_cost = cost;
@@ -705,7 +731,11 @@ Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>&
   damped.resize(hessian.nonZeros());
   cholmod_sparse view = CholmodViewOfUpper(hessian);
   view.x = damped.data();
-  cholmod_factor* factor = workspace.Analyze(&view);
+  cholmod_factor* factor = nullptr;
+  {
+    const ScopedTimer timer(&summary->analysis_time_s);
+    factor = workspace.Analyze(&view);
+  }
   double radius = options.initial_trust_region_radius;
   double decrease_factor = 2.0;
   Eigen::MatrixXd& rhs = workspace.rhs;
@@ -723,12 +753,16 @@ Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>&
         const int at = system.diagonal()[c];
         damped[at] += std::clamp(hessian.valuePtr()[at], kMinDiagonal, kMaxDiagonal) / radius;
       }
-      cholmod_factorize(&view, factor, &common);
+      {
+        const ScopedTimer timer(&summary->factorization_time_s);
+        cholmod_factorize(&view, factor, &common);
+      }
       solved = common.status == CHOLMOD_OK && static_cast<int>(factor->minor) == n;
       ++summary->factorizations;
       refactor = false;
       stale = false;
     }
+    const auto solve_start = std::chrono::steady_clock::now();
     if (solved) {
       rhs = -system.gradient();
       cholmod_dense b = CholmodViewOf(rhs);
@@ -743,6 +777,8 @@ Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>&
     if (solved) {
       // The current point's quadratic model, whichever system gave the step.
       model_decrease = -(system.gradient().dot(delta) + 0.5 * system.Quadratic(delta));
+      summary->linear_solve_time_s +=
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - solve_start).count();
       const double x_norm = system.ValueNorm();
       if (delta.norm() <= options.parameter_tolerance * (x_norm + options.parameter_tolerance)) {
         summary->converged = true;
@@ -753,7 +789,12 @@ Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>&
     bool accepted = false;
     if (solved && model_decrease > 0.0) {
       system.Step(delta);
-      if (system.Evaluate(false, &new_cost)) {
+      bool evaluated = false;
+      {
+        const ScopedTimer timer(&summary->evaluation_time_s);
+        evaluated = system.Evaluate(false, &new_cost);
+      }
+      if (evaluated) {
         const double rho = (cost - new_cost) / model_decrease;
         accepted = rho > kMinRelativeDecrease;
         if (accepted) {
@@ -782,7 +823,7 @@ Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>&
       break;
     }
     // Jacobians at the accepted point (its residuals evaluated already).
-    if (summary->iterations < options.max_iterations && !system.Evaluate(true, &cost)) break;
+    if (summary->iterations < options.max_iterations && !linearize()) break;
     stale = true;
     refactor = delta.lpNorm<Eigen::Infinity>() > options.reuse_factorization_below;
   }

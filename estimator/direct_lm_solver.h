@@ -41,6 +41,15 @@ struct DirectLmSummary {
   double initial_cost = 0.0;      ///< ½Σ‖r‖² + the prior's ½δᵀΛδ + gᵀδ
   double final_cost = 0.0;
   bool converged = false;         ///< ended on a tolerance, not the iteration budget
+  // Wall time by part (s), as Ceres' Solver::Summary reports it: where a step's
+  // latency goes (bench/RESULTS.md's breakdowns).
+  double setup_time_s = 0.0;          ///< layout, ordering and pattern (System::Setup)
+  double analysis_time_s = 0.0;       ///< CHOLMOD's symbolic analysis, or the pattern check
+  double linearization_time_s = 0.0;  ///< residuals, Jacobians, gradient and Hessian
+  double evaluation_time_s = 0.0;     ///< cost only, at candidate points
+  double factorization_time_s = 0.0;  ///< numeric factorizations
+  double linear_solve_time_s = 0.0;   ///< triangular solves and the model's decrease
+  double total_time_s = 0.0;
 };
 
 // Levenberg-Marquardt (Ceres' trust-region strategy: damping diag(H)/radius, radius

@@ -114,6 +114,16 @@ void DeviceSolver::SolveDirect(GraphProblem* problem, const std::vector<FactorId
   const Status status =
       direct_.Solve(problem, factors, variables, prior, direct_options, &direct_summary);
   if (!status.ok()) LOG(WARNING) << "device: " << status.message();
+  VLOG(1) << "device solve: " << variables.size() << " variables, "
+          << direct_summary.iterations << " iterations, "
+          << direct_summary.factorizations << " factorizations; ms: setup "
+          << 1e3 * direct_summary.setup_time_s << ", analysis "
+          << 1e3 * direct_summary.analysis_time_s << ", linearization "
+          << 1e3 * direct_summary.linearization_time_s << ", evaluation "
+          << 1e3 * direct_summary.evaluation_time_s << ", factorization "
+          << 1e3 * direct_summary.factorization_time_s << ", solves "
+          << 1e3 * direct_summary.linear_solve_time_s << ", total "
+          << 1e3 * direct_summary.total_time_s;
   *summary = ceres::Solver::Summary();
   summary->num_successful_steps = direct_summary.successful_iterations;
   summary->num_unsuccessful_steps =

@@ -129,6 +129,16 @@ TEST_P(DirectLmSolverTest, MatchesCeresWithTheSquareRootPrior) {
   GraphProblem start;
   Fill(graph, &start);
   EXPECT_GT(LargestDifference(start, reference), 1e-3);  // the solve moved things
+  // The time breakdown: every part ran, and the parts fit inside the whole.
+  for (const double part : {summary.setup_time_s, summary.analysis_time_s,
+                            summary.linearization_time_s, summary.evaluation_time_s,
+                            summary.factorization_time_s, summary.linear_solve_time_s}) {
+    EXPECT_GT(part, 0.0);
+  }
+  EXPECT_LE(summary.setup_time_s + summary.analysis_time_s + summary.linearization_time_s +
+                summary.evaluation_time_s + summary.factorization_time_s +
+                summary.linear_solve_time_s,
+            summary.total_time_s);
 
   // Chord steps (one factorization reused while the steps are small) reach the same
   // optimum: the gradient is always the current point's.
