@@ -3,36 +3,20 @@
 // carries the marginal's linear term (DESIGN.md, "Summaries").
 
 #include <cstdio>
-#include <string>
 
 #include <gtest/gtest.h>
 
-#include "datasets/g2o_io.h"
-#include "datasets/step_stream.h"
-#include "estimator/pseudo_ground_truth.h"
-#include "offload/configuration.h"
-#include "offload/experiment.h"
+#include "test/m3500_prefix.h"
 
 namespace csslam {
 namespace {
 
 class M3500ExactnessTest : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    PoseGraph full;
-    ASSERT_TRUE(ReadG2o(std::string(CSSLAM_DATA_DIR) + "/manhattan.g2o", G2oReadOptions(),
-                        &full)
-                    .ok());
-    // The first 1500 poses: the stream's prefix, with M3500's loop closures.
-    graph_ = full.Prefix(1500);
-    steps_ = MakeSteps(graph_, 10);
-    PseudoGroundTruthOptions options;
-    ASSERT_TRUE(ComputePseudoGroundTruth(graph_, options, &truth_).ok());
-  }
+  // The first 1500 poses: the stream's prefix, with M3500's loop closures.
+  static void SetUpTestSuite() { ASSERT_TRUE(prefix_.Load(1500)); }
 
   static RunMetrics RunTemporal(bool include_linear_term) {
-    Configuration configuration;
-    EXPECT_TRUE(ParseConfiguration("temporal", &configuration).ok());
     ExperimentOptions options;
     options.device_iterations = 50;
     options.server_iterations = 200;
@@ -41,22 +25,13 @@ class M3500ExactnessTest : public ::testing::Test {
     options.simulation.comm_lag_s = 0.0;
     options.simulation.fixed_server_time = true;
     options.simulation.server_time_s = 0.0;
-    RunMetrics metrics;
-    SimulationResult result;
-    EXPECT_TRUE(RunExperiment(graph_.pose_type(), steps_, truth_, configuration, options, {},
-                              &metrics, &result)
-                    .ok());
-    return metrics;
+    return prefix_.Run("temporal", options);
   }
 
-  static PoseGraph graph_;
-  static std::vector<Step> steps_;
-  static PseudoGroundTruth truth_;
+  static M3500Prefix prefix_;
 };
 
-PoseGraph M3500ExactnessTest::graph_;
-std::vector<Step> M3500ExactnessTest::steps_;
-PseudoGroundTruth M3500ExactnessTest::truth_;
+M3500Prefix M3500ExactnessTest::prefix_;
 
 TEST_F(M3500ExactnessTest, TemporalWithTheExactMarginalReproducesThePseudoGroundTruth) {
   const RunMetrics exact = RunTemporal(true);

@@ -6,16 +6,9 @@
 // their whole iteration budget on rejected km-long steps (ServerOptions::
 // summary_sparsification). This runs an M3500 prefix through spatial+s+lc with both ε.
 
-#include <algorithm>
-#include <string>
-
 #include <gtest/gtest.h>
 
-#include "datasets/g2o_io.h"
-#include "datasets/step_stream.h"
-#include "estimator/pseudo_ground_truth.h"
-#include "offload/configuration.h"
-#include "offload/experiment.h"
+#include "test/m3500_prefix.h"
 
 namespace csslam {
 namespace {
@@ -27,29 +20,15 @@ struct Outcome {
 
 class SparsifiedConditioningTest : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    PoseGraph full;
-    ASSERT_TRUE(ReadG2o(std::string(CSSLAM_DATA_DIR) + "/manhattan.g2o", G2oReadOptions(),
-                        &full)
-                    .ok());
-    // 70 steps: the first spatial summaries whose history floats (steps 38-60).
-    graph_ = full.Prefix(700);
-    steps_ = MakeSteps(graph_, 10);
-    ASSERT_TRUE(ComputePseudoGroundTruth(graph_, PseudoGroundTruthOptions(), &truth_).ok());
-  }
+  // 70 steps: the first spatial summaries whose history floats (steps 38-60).
+  static void SetUpTestSuite() { ASSERT_TRUE(prefix_.Load(700)); }
 
   static Outcome Run(double relative_regularization) {
-    Configuration configuration;
-    EXPECT_TRUE(ParseConfiguration("spatial+s+lc", &configuration).ok());
     ExperimentOptions options;  // the benchmark's settings: W = 300, 10 iterations
     options.summary_sparsification.relative_regularization = relative_regularization;
     options.simulation.fixed_server_time = true;
     options.simulation.server_time_s = 0.085;
-    RunMetrics metrics;
-    SimulationResult result;
-    EXPECT_TRUE(RunExperiment(graph_.pose_type(), steps_, truth_, configuration, options, {},
-                              &metrics, &result)
-                    .ok());
+    const RunMetrics metrics = prefix_.Run("spatial+s+lc", options);
     Outcome outcome;
     for (const StepError& step : metrics.per_step) {
       if (step.linear_solves >= options.device_iterations) ++outcome.budget_exhausted;
@@ -58,14 +37,10 @@ class SparsifiedConditioningTest : public ::testing::Test {
     return outcome;
   }
 
-  static PoseGraph graph_;
-  static std::vector<Step> steps_;
-  static PseudoGroundTruth truth_;
+  static M3500Prefix prefix_;
 };
 
-PoseGraph SparsifiedConditioningTest::graph_;
-std::vector<Step> SparsifiedConditioningTest::steps_;
-PseudoGroundTruth SparsifiedConditioningTest::truth_;
+M3500Prefix SparsifiedConditioningTest::prefix_;
 
 TEST_F(SparsifiedConditioningTest, TheSummaryFloorKeepsSolvesInsideTheirBudget) {
   const Outcome floor = Run(ServerOptions().summary_sparsification.relative_regularization);
