@@ -37,7 +37,8 @@ constexpr double kMaxRadius = 1e16;
 constexpr double kMinRelativeDecrease = 1e-3;
 
 // Sorts `entries` ((column, row) pairs with columns in [0, count)) and drops repeats;
-// `start` gets each column's range in them. Bucketed by column (a counting sort, then
+// `start` gets each column's range in them and `rows` their rows (a CSC pattern's
+// row indices). Bucketed by column (a counting sort, then
 // each column's few rows sorted): the setup of every solve builds two such lists of a
 // few entries per factor, and one std::sort of them all was a fifth of the setup.
 void SortUniqueByColumn(int count, std::vector<std::pair<int, int>>* entries,
@@ -56,12 +57,14 @@ void SortUniqueByColumn(int count, std::vector<std::pair<int, int>>* entries,
     const int first = static_cast<int>(out);
     for (int k = begin; k < end; ++k) {
       if (k > begin && (*rows)[k] == (*rows)[k - 1]) continue;
-      (*entries)[out++] = {v, (*rows)[k]};
+      (*entries)[out] = {v, (*rows)[k]};
+      (*rows)[out++] = (*rows)[k];  // out <= k: compacting in place
     }
     (*start)[v] = first;
     begin = end;
   }
   entries->resize(out);
+  rows->resize(out);
   (*start)[count] = static_cast<int>(out);
 }
 
@@ -223,8 +226,7 @@ void System::Order(int first_prior, cholmod_common* common) {
     }
   }
   SortUniqueByColumn(blocks, &entries_, &scratch_p_, &scratch_i_);
-  scratch_i_.resize(std::max<size_t>(entries_.size(), 1));
-  for (size_t e = 0; e < entries_.size(); ++e) scratch_i_[e] = entries_[e].second;
+  if (scratch_i_.empty()) scratch_i_.push_back(0);  // CHOLMOD wants a non-null array
   cholmod_sparse graph{};
   graph.nrow = graph.ncol = blocks;
   graph.nzmax = scratch_i_.size();
@@ -762,8 +764,9 @@ Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>&
       refactor = false;
       stale = false;
     }
-    const auto solve_start = std::chrono::steady_clock::now();
+    double model_decrease = 0.0;
     if (solved) {
+      const ScopedTimer timer(&summary->linear_solve_time_s);
       rhs = -system.gradient();
       cholmod_dense b = CholmodViewOf(rhs);
       CHECK(cholmod_solve2(CHOLMOD_A, factor, &b, nullptr, &workspace.solution, nullptr,
@@ -772,13 +775,12 @@ Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>&
       delta = Eigen::Map<const Eigen::VectorXd>(
           static_cast<const double*>(workspace.solution->x), n);
       solved = delta.allFinite();
-    }
-    double model_decrease = 0.0;
-    if (solved) {
       // The current point's quadratic model, whichever system gave the step.
-      model_decrease = -(system.gradient().dot(delta) + 0.5 * system.Quadratic(delta));
-      summary->linear_solve_time_s +=
-          std::chrono::duration<double>(std::chrono::steady_clock::now() - solve_start).count();
+      if (solved) {
+        model_decrease = -(system.gradient().dot(delta) + 0.5 * system.Quadratic(delta));
+      }
+    }
+    if (solved) {
       const double x_norm = system.ValueNorm();
       if (delta.norm() <= options.parameter_tolerance * (x_norm + options.parameter_tolerance)) {
         summary->converged = true;
