@@ -48,6 +48,17 @@ std::vector<FactorId> Fill(const PoseGraph& graph, GraphProblem* problem) {
   return edges;
 }
 
+// Tolerances tight enough that a solve ends at Ceres' reference optimum, from the
+// device's first radius.
+DirectLmOptions ToConvergence() {
+  DirectLmOptions options;
+  options.max_iterations = 100;
+  options.function_tolerance = 1e-15;
+  options.parameter_tolerance = 1e-13;
+  options.initial_trust_region_radius = 1e10;  // the device's setting
+  return options;
+}
+
 double LargestDifference(const GraphProblem& a, const GraphProblem& b) {
   double largest = 0.0;
   for (const Key key : a.Keys()) {
@@ -115,11 +126,7 @@ TEST_P(DirectLmSolverTest, MatchesCeresWithTheSquareRootPrior) {
   ASSERT_TRUE(ceres_summary.IsSolutionUsable());
 
   DirectLmSolver solver;
-  DirectLmOptions options;
-  options.max_iterations = 100;
-  options.function_tolerance = 1e-15;
-  options.parameter_tolerance = 1e-13;
-  options.initial_trust_region_radius = 1e10;  // the device's setting
+  const DirectLmOptions options = ToConvergence();
   DirectLmSummary summary;
   ASSERT_TRUE(solver.Solve(&direct, factors, keys, &prior, options, &summary).ok());
   EXPECT_TRUE(summary.converged);
@@ -191,11 +198,7 @@ TEST_P(DirectLmSolverTest, DenseFactorInAnyKeyOrderMatchesCeres) {
   reference.Solve(SparseSolverOptions(200, 1e-16, 1e-16, 1e-16), &ceres_summary);
   ASSERT_TRUE(ceres_summary.IsSolutionUsable());
   DirectLmSolver solver;
-  DirectLmOptions options;
-  options.max_iterations = 100;
-  options.function_tolerance = 1e-15;
-  options.parameter_tolerance = 1e-13;
-  options.initial_trust_region_radius = 1e10;
+  const DirectLmOptions options = ToConvergence();
   DirectLmSummary summary;
   ASSERT_TRUE(solver.Solve(&direct, factors, keys, nullptr, options, &summary).ok());
   EXPECT_TRUE(summary.converged);
