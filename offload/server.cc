@@ -21,6 +21,10 @@ bool ServerOptions::IsValid(std::string* error) const {
     *error = "max_iterations must be >= 0";
     return false;
   }
+  if (!(initial_trust_region_radius > 0.0) || !std::isfinite(initial_trust_region_radius)) {
+    *error = "initial_trust_region_radius must be finite and > 0";
+    return false;
+  }
   if (!(summary_sparsification.relative_regularization >= 0.0) ||
       !std::isfinite(summary_sparsification.relative_regularization)) {
     *error = "summary_sparsification.relative_regularization must be finite and >= 0";
@@ -221,9 +225,10 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
   }
   const auto solve_start = std::chrono::steady_clock::now();
   ceres::Solver::Summary solver_summary;
-  problem_.Solve(SparseSolverOptions(options_.max_iterations, options_.function_tolerance,
-                                     1e-12, 1e-12),
-                 &solver_summary);
+  ceres::Solver::Options solver_options = SparseSolverOptions(
+      options_.max_iterations, options_.function_tolerance, 1e-12, 1e-12);
+  solver_options.initial_trust_region_radius = options_.initial_trust_region_radius;
+  problem_.Solve(solver_options, &solver_summary);
   cycle->iterations =
       solver_summary.num_successful_steps + solver_summary.num_unsuccessful_steps;
   cycle->final_cost = solver_summary.final_cost;
@@ -233,7 +238,15 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
   if (publish) Publish();
 
   SummaryMessage summary;
+  const auto summary_start = std::chrono::steady_clock::now();
   const Status status = Summarize(&summary, cycle);
+  VLOG(1) << "server cycle at step " << last_step_ << ": " << cycle->steps_integrated
+          << " steps, " << cycle->iterations << " iterations (cost "
+          << solver_summary.initial_cost << " -> " << cycle->final_cost << "), solve "
+          << cycle->solve_time_s << " s, summary "
+          << std::chrono::duration<double>(std::chrono::steady_clock::now() - summary_start)
+                 .count()
+          << " s";
   if (!status.ok()) {
     cycle->error = status.message();
     LOG(WARNING) << "server: no summary this cycle: " << status.message();

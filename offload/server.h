@@ -41,6 +41,13 @@ struct ServerOptions {
   int separator_size = 300;    ///< W
   int max_iterations = 20;     ///< Levenberg-Marquardt iterations per cycle
   double function_tolerance = 1e-10;
+  // Each cycle starts from the last one's optimum plus a few steps' new poses, where
+  // Gauss-Newton converges in 2-4 steps. Ceres' default (1e4) damps by diag(H)/1e4
+  // and grows 3x per step, so the cycle crept along M3500's flat directions for 11
+  // iterations on average (20 at loop closures, cycles up to 0.5 s, summaries late by
+  // 25 steps). Rejected steps still shrink the radius (bench/RESULTS.md, "Server
+  // trust region").
+  double initial_trust_region_radius = 1e12;
   // Ablation only: drop the marginal's linear term g (a prior centred at x̄ then
   // counts the separator and new factors' pull twice; DESIGN.md, "Summaries").
   bool include_linear_term = true;
