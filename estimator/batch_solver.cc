@@ -1,5 +1,6 @@
 #include "estimator/batch_solver.h"
 
+#include <cmath>
 #include <sstream>
 
 #include <glog/logging.h>
@@ -18,6 +19,10 @@ bool BatchSolverOptions::IsValid(std::string* error) const {
     *error = "tolerances must be >= 0";
     return false;
   }
+  if (!(initial_trust_region_radius > 0) || !std::isfinite(initial_trust_region_radius)) {
+    *error = "initial_trust_region_radius must be finite and > 0";
+    return false;
+  }
   if (num_threads < 1) {
     *error = "num_threads must be >= 1";
     return false;
@@ -29,6 +34,7 @@ ceres::Solver::Options BatchSolverOptions::ToCeres() const {
   ceres::Solver::Options o = SparseSolverOptions(max_iterations, function_tolerance,
                                                  gradient_tolerance, parameter_tolerance);
   o.num_threads = num_threads;
+  o.initial_trust_region_radius = initial_trust_region_radius;
   o.minimizer_progress_to_stdout = verbose;
   o.logging_type = verbose ? ceres::PER_MINIMIZER_ITERATION : ceres::SILENT;
   return o;

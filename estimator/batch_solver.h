@@ -19,6 +19,10 @@ struct BatchSolverOptions {
   double function_tolerance = 1e-14;   ///< relative cost decrease
   double gradient_tolerance = 1e-12;   ///< max-norm of the projected gradient
   double parameter_tolerance = 1e-12;  ///< relative step size
+  // Ceres' default, for a cold solve from odometry. Warm-started solves (the pseudo
+  // ground truth's, one per step) start near the optimum and do better near
+  // Gauss-Newton: from 1e4 LM creeps along flat directions (PseudoGroundTruthOptions).
+  double initial_trust_region_radius = 1e4;
   int num_threads = 1;
   bool verbose = false;  ///< Ceres' per-iteration log
 

@@ -118,7 +118,9 @@ std::string PseudoGroundTruthCacheKey(const PoseGraph& graph,
            << "|ft=" << options.solver.function_tolerance
            << "|gt=" << options.solver.gradient_tolerance
            << "|pt=" << options.solver.parameter_tolerance
-           << "|it=" << options.solver.max_iterations << "|v=" << kCacheFormatVersion;
+           << "|it=" << options.solver.max_iterations
+           << "|tr=" << options.solver.initial_trust_region_radius
+           << "|v=" << kCacheFormatVersion;
   char hex[17];
   std::snprintf(hex, sizeof(hex), "%016llx",
                 static_cast<unsigned long long>(Fnv1a(key_text.str())));

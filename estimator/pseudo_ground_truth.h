@@ -16,6 +16,11 @@ namespace csslam {
 // step k, the batch optimum of all measurements arrived up to step k, solved
 // warm-started from step k-1's optimum to tight tolerance.
 struct PseudoGroundTruthOptions {
+  // Each step's solve starts from the last step's optimum: near Gauss-Newton (rejected
+  // steps still shrink the radius), as the server's cycles. From Ceres' 1e4 the M3500
+  // stream took 28 s instead of 14 s, to the same optimum within 3.3e-5.
+  PseudoGroundTruthOptions() { solver.initial_trust_region_radius = 1e12; }
+
   int poses_per_step = 10;
   BatchSolverOptions solver;
   // When not empty, results are cached there under a key of the graph's content,

@@ -81,6 +81,10 @@ TEST(BatchSolverOptionsTest, RejectsInvalidOptions) {
   options = BatchSolverOptions();
   options.function_tolerance = -1.0;
   EXPECT_FALSE(options.IsValid(&error));
+  options = BatchSolverOptions();
+  options.initial_trust_region_radius = 0.0;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("initial_trust_region_radius"), std::string::npos);
 }
 
 }  // namespace

@@ -29,8 +29,10 @@ TEST(PseudoGroundTruthTest, EachStepIsTheBatchOptimumOfItsPrefix) {
   ASSERT_EQ(pgt.new_pose_values.size(), 20u);
   EXPECT_FALSE(pgt.from_cache);
 
+  // The references are cold solves from odometry with Ceres' default trust region,
+  // not the pseudo ground truth's warm-started near-Gauss-Newton ones.
   PoseGraph solved;
-  ASSERT_TRUE(SolvePoseGraph(graph, options.solver, &solved).usable);
+  ASSERT_TRUE(SolvePoseGraph(graph, BatchSolverOptions(), &solved).usable);
   for (const auto& [key, vertex] : solved.vertices) {
     EXPECT_LT((pgt.final_values.at(key) - vertex.value).norm(), 1e-5) << key;
   }
@@ -45,7 +47,7 @@ TEST(PseudoGroundTruthTest, EachStepIsTheBatchOptimumOfItsPrefix) {
     }
   }
   PoseGraph prefix_solved;
-  ASSERT_TRUE(SolvePoseGraph(prefix, options.solver, &prefix_solved).usable);
+  ASSERT_TRUE(SolvePoseGraph(prefix, BatchSolverOptions(), &prefix_solved).usable);
   for (const auto& [key, value] : pgt.new_pose_values[9]) {
     EXPECT_LT((value - prefix_solved.vertices.at(key).value).norm(), 1e-5) << key;
   }

@@ -5,6 +5,8 @@
 // the same costs. Iteration counts only, no timings.
 
 #include <algorithm>
+#include <limits>
+#include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -76,6 +78,18 @@ TEST(ServerCycleTest, WarmStartedCyclesReachTheBatchOptimumInFewIterations) {
         max_difference, (server.problem().Value(key).head<2>() - value.head<2>()).norm());
   }
   EXPECT_LT(max_difference, 1e-4);
+}
+
+TEST(ServerCycleTest, RejectsATrustRegionThatIsNotPositiveAndFinite) {
+  std::string error;
+  ServerOptions options;
+  EXPECT_TRUE(options.IsValid(&error)) << error;
+  for (const double radius : {0.0, -1.0, std::numeric_limits<double>::infinity(),
+                              std::numeric_limits<double>::quiet_NaN()}) {
+    options.initial_trust_region_radius = radius;
+    EXPECT_FALSE(options.IsValid(&error)) << radius;
+    EXPECT_NE(error.find("initial_trust_region_radius"), std::string::npos);
+  }
 }
 
 }  // namespace
