@@ -252,6 +252,8 @@ void Session::FrontEnd() {
 
 void Session::BackEnd() {
   while (true) {
+    int last_taken = -1;
+    bool summarize = true;
     {
       std::unique_lock<std::mutex> lock(mutex_);
       changed_.wait(lock, [this] { return stopping_ || !inbound_.empty(); });
@@ -266,16 +268,20 @@ void Session::BackEnd() {
         stats_.caught_up_steps += static_cast<int>(take);
       }
       for (size_t i = 0; i < take; ++i) {
+        last_taken = inbound_.front().step;
         server_.Receive(inbound_.front());
         inbound_.pop_front();
       }
+      // A catch-up chunk's summary would be suppressed below: do not compute it.
+      summarize = !CatchingUp(last_taken);
+      if (!summarize) ++stats_.suppressed_summaries;
     }
     std::optional<SummaryMessage> summary;
     ServerCycleSummary cycle;
     const auto start = SteadyClock::now();
     {
       std::lock_guard<std::mutex> server_lock(server_mutex_);
-      summary = server_.RunCycle(&cycle);
+      summary = server_.RunCycle(&cycle, /*publish=*/true, summarize);
     }
     const double seconds = std::chrono::duration<double>(SteadyClock::now() - start).count();
     v1::ServerToDevice message;
@@ -290,7 +296,7 @@ void Session::BackEnd() {
     stats_.cycle_time_total_s += seconds;
     stats_.cycle_time_max_s = std::max(stats_.cycle_time_max_s, seconds);
     if (summary.has_value() && CatchingUp(summary->server_step)) {
-      ++stats_.suppressed_summaries;  // of a history the device has long moved past
+      ++stats_.suppressed_summaries;  // the device moved past it during the cycle
     } else if (summary.has_value()) {
       Enqueue(std::move(message));
       ++stats_.summaries;

@@ -50,7 +50,7 @@ struct SessionStats {
   int packages = 0;
   int outbound_dropped = 0;
   int caught_up_steps = 0;        ///< fed in catch-up chunks
-  int suppressed_summaries = 0;   ///< computed while catching up, not sent
+  int suppressed_summaries = 0;   ///< catch-up cycles: none computed, or outdated when done
   int suppressed_packages = 0;  ///< of a replay, or dropped by a front end far behind
   int covered_packages_skipped = 0;  ///< not built: a finished cycle covered the step
   int restored_steps = 0;   ///< from a write-ahead log or a saved map, at start

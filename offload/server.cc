@@ -197,7 +197,8 @@ void Server::Integrate(const StepMessage& message) {
   last_step_ = std::max(last_step_, message.step);
 }
 
-std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool publish) {
+std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool publish,
+                                               bool summarize) {
   ServerCycleSummary local;
   if (cycle == nullptr) cycle = &local;
   *cycle = ServerCycleSummary();
@@ -236,6 +237,7 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
       std::chrono::duration<double>(std::chrono::steady_clock::now() - solve_start).count();
   cycle->server_step = last_step_;
   if (publish) Publish();
+  if (!summarize) return std::nullopt;
 
   SummaryMessage summary;
   const auto summary_start = std::chrono::steady_clock::now();

@@ -103,9 +103,12 @@ class Server {
   // summary when nothing was integrated or the marginal failed (see `cycle`).
   // `publish`: hand the cycle's estimate and steps to the front end as soon as the
   // solve ends (the threaded runtimes); false leaves that to Publish() (the simulation,
-  // which publishes at the cycle's simulated end).
+  // which publishes at the cycle's simulated end). `summarize` false: integrate and
+  // solve only, no summary (a replay's catch-up, whose summaries the device has moved
+  // past: the marginal was half of a catch-up's time); the drop rule the server models
+  // for the device then still follows the last summary it did produce.
   std::optional<SummaryMessage> RunCycle(ServerCycleSummary* cycle = nullptr,
-                                         bool publish = true);
+                                         bool publish = true, bool summarize = true);
   // Back end: publishes the last cycle's integrated steps and estimate to the front end.
   void Publish();
 

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <limits>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -78,6 +79,34 @@ TEST(ServerCycleTest, WarmStartedCyclesReachTheBatchOptimumInFewIterations) {
         max_difference, (server.problem().Value(key).head<2>() - value.head<2>()).norm());
   }
   EXPECT_LT(max_difference, 1e-4);
+}
+
+// A catch-up cycle (summarize = false) integrates and solves but builds no summary;
+// the next cycle summarizes everything as usual.
+TEST(ServerCycleTest, CycleWithoutSummaryStillIntegratesAndSolves) {
+  M3500Prefix prefix;
+  ASSERT_TRUE(prefix.Load(300));
+  DeviceOptions device_options;
+  device_options.window_size = 50;
+  Device device(VariableType::kPose2, device_options);
+  ServerOptions options;
+  options.separator_size = 50;
+  Server server(VariableType::kPose2, options);
+  for (int k = 0; k < 20; ++k) server.Receive(device.AddStep(prefix.steps[k]));
+  ServerCycleSummary cycle;
+  EXPECT_FALSE(server.RunCycle(&cycle, /*publish=*/true, /*summarize=*/false).has_value());
+  EXPECT_TRUE(cycle.error.empty()) << cycle.error;
+  EXPECT_EQ(cycle.steps_integrated, 20);
+  EXPECT_GT(cycle.iterations, 0);
+  EXPECT_EQ(server.last_step(), 19);
+  EXPECT_EQ(server.problem().NumVariables(), 200);
+
+  for (int k = 20; k < 30; ++k) server.Receive(device.AddStep(prefix.steps[k]));
+  const std::optional<SummaryMessage> summary = server.RunCycle(&cycle);
+  ASSERT_TRUE(summary.has_value()) << cycle.error;
+  EXPECT_EQ(summary->server_step, 29);
+  EXPECT_EQ(static_cast<int>(summary->separators.size()), 50);
+  EXPECT_GT(summary->marginal.information.rows(), 0);
 }
 
 TEST(ServerCycleTest, RejectsATrustRegionThatIsNotPositiveAndFinite) {
