@@ -24,6 +24,7 @@
 #include "datasets/step_stream.h"
 #include "datasets/synthetic.h"
 #include "estimator/batch_solver.h"
+#include "estimator/pseudo_ground_truth.h"
 #include "offload/configuration.h"
 #include "offload/perf_report.h"
 #include "offload/server.h"
@@ -155,7 +156,7 @@ void BM_PseudoGroundTruthStep(benchmark::State& state) {
   double seconds = 0.0;
   int lm_iterations = 0;
   for (auto _ : state) {
-    BatchSolver solver{BatchSolverOptions()};
+    BatchSolver solver{PseudoGroundTruthOptions().solver};
     for (size_t k = 0; k + 1 < steps.size(); ++k) {
       solver.AddStep(steps[k], dataset.graph.pose_type());
     }
