@@ -1,5 +1,5 @@
 // The server's warm-started cycles on an M3500 prefix with loop closures: they reach
-// the batch optimum (the pseudo ground truth, solved independently from odometry to
+// the batch optimum (the pseudo ground truth: another problem, solved step by step to
 // tight tolerance), end on a tolerance rather than the iteration budget, and with the
 // default trust region take far fewer iterations than from Ceres' default radius to
 // the same costs. Iteration counts only, no timings.
