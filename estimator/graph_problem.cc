@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <memory>
 #include <set>
+#include <utility>
 
 #include <ceres/ordered_groups.h>
 #include <glog/logging.h>
@@ -63,42 +64,43 @@ void GraphProblem::RemoveVariable(Key key) {
   variables_.erase(it);
 }
 
-VariableType GraphProblem::Type(Key key) const {
+const GraphProblem::Variable& GraphProblem::VariableAt(Key key) const {
   auto it = variables_.find(key);
   CHECK(it != variables_.end()) << "no variable " << key;
-  return it->second.type;
+  return it->second;
 }
 
-const Eigen::VectorXd& GraphProblem::Value(Key key) const {
-  auto it = variables_.find(key);
-  CHECK(it != variables_.end()) << "no variable " << key;
-  return it->second.value;
+GraphProblem::Variable& GraphProblem::VariableAt(Key key) {
+  return const_cast<Variable&>(std::as_const(*this).VariableAt(key));
 }
+
+const GraphProblem::Factor& GraphProblem::FactorAt(FactorId id) const {
+  auto it = factors_.find(id);
+  CHECK(it != factors_.end()) << "no factor " << id;
+  return it->second;
+}
+
+VariableType GraphProblem::Type(Key key) const { return VariableAt(key).type; }
+
+const Eigen::VectorXd& GraphProblem::Value(Key key) const { return VariableAt(key).value; }
 
 void GraphProblem::SetValue(Key key, const Eigen::VectorXd& value) {
-  auto it = variables_.find(key);
-  CHECK(it != variables_.end()) << "no variable " << key;
-  CHECK_EQ(value.size(), it->second.value.size());
-  it->second.value = value;  // same size: no reallocation, Ceres' pointer stays valid
+  Variable& variable = VariableAt(key);
+  CHECK_EQ(value.size(), variable.value.size());
+  variable.value = value;  // same size: no reallocation, Ceres' pointer stays valid
 }
 
-double* GraphProblem::MutableData(Key key) {
-  auto it = variables_.find(key);
-  CHECK(it != variables_.end()) << "no variable " << key;
-  return it->second.value.data();
-}
+double* GraphProblem::MutableData(Key key) { return VariableAt(key).value.data(); }
 
 GraphProblem::VariableView GraphProblem::ViewVariable(Key key) {
-  auto it = variables_.find(key);
-  CHECK(it != variables_.end()) << "no variable " << key;
-  return VariableView{it->second.type, it->second.value.data(), it->second.constant};
+  Variable& variable = VariableAt(key);
+  return VariableView{variable.type, variable.value.data(), variable.constant};
 }
 
 void GraphProblem::SetConstant(Key key, bool constant) {
-  auto it = variables_.find(key);
-  CHECK(it != variables_.end()) << "no variable " << key;
-  it->second.constant = constant;
-  double* data = it->second.value.data();
+  Variable& variable = VariableAt(key);
+  variable.constant = constant;
+  double* data = variable.value.data();
   if (constant) {
     problem_->SetParameterBlockConstant(data);
   } else {
@@ -106,11 +108,7 @@ void GraphProblem::SetConstant(Key key, bool constant) {
   }
 }
 
-bool GraphProblem::IsConstant(Key key) const {
-  auto it = variables_.find(key);
-  CHECK(it != variables_.end()) << "no variable " << key;
-  return it->second.constant;
-}
+bool GraphProblem::IsConstant(Key key) const { return VariableAt(key).constant; }
 
 std::vector<Key> GraphProblem::Keys() const {
   std::vector<Key> keys;
@@ -162,15 +160,12 @@ void GraphProblem::RemoveFactor(FactorId id) {
 }
 
 const std::vector<Key>& GraphProblem::FactorKeys(FactorId id) const {
-  auto it = factors_.find(id);
-  CHECK(it != factors_.end()) << "no factor " << id;
-  return it->second.keys;
+  return FactorAt(id).keys;
 }
 
 GraphProblem::FactorView GraphProblem::ViewFactor(FactorId id) const {
-  auto it = factors_.find(id);
-  CHECK(it != factors_.end()) << "no factor " << id;
-  return FactorView{it->second.cost, &it->second.keys};
+  const Factor& factor = FactorAt(id);
+  return FactorView{factor.cost, &factor.keys};
 }
 
 std::vector<FactorId> GraphProblem::FactorIds() const {
@@ -181,15 +176,11 @@ std::vector<FactorId> GraphProblem::FactorIds() const {
 }
 
 std::vector<FactorId> GraphProblem::FactorsOf(Key key) const {
-  auto it = variables_.find(key);
-  CHECK(it != variables_.end()) << "no variable " << key;
-  return it->second.factors;
+  return VariableAt(key).factors;
 }
 
 ceres::ResidualBlockId GraphProblem::ResidualBlock(FactorId id) const {
-  auto it = factors_.find(id);
-  CHECK(it != factors_.end()) << "no factor " << id;
-  return it->second.block;
+  return FactorAt(id).block;
 }
 
 const ceres::CostFunction* GraphProblem::CostFunction(FactorId id) const {

@@ -97,6 +97,11 @@ class GraphProblem {
     std::vector<Key> keys;
   };
 
+  // The variable or factor, CHECK-failing with its key or id when there is none.
+  Variable& VariableAt(Key key);
+  const Variable& VariableAt(Key key) const;
+  const Factor& FactorAt(FactorId id) const;
+
   std::unique_ptr<ceres::Manifold> pose2_manifold_;
   std::unique_ptr<ceres::Manifold> pose3_manifold_;
   std::unique_ptr<ceres::Problem> problem_;
