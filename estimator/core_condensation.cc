@@ -152,7 +152,10 @@ void CondensedCore::Clear() {
   offset_.clear();
   point_.clear();
   hessian_ = Eigen::SparseMatrix<double>();
-  prior_hessian_ = Eigen::SparseMatrix<double>();
+  hessian_has_priors_ = false;
+  prior_block_ = Eigen::MatrixXd();
+  prior_keys_.clear();
+  prior_offset_.clear();
   dense_hessian_ = Eigen::MatrixXd();
   dense_ = false;
   gradient_ = Eigen::VectorXd();
@@ -161,13 +164,13 @@ void CondensedCore::Clear() {
 Status CondensedCore::Build(const GraphProblem& problem, const std::vector<Key>& variables,
                             const std::vector<FactorId>& factors,
                             const std::vector<const LinearizedMarginal*>& priors) {
-  return BuildModel(problem, variables, factors, priors, Eigen::SparseMatrix<double>());
+  return BuildModel(problem, variables, factors, priors, Eigen::MatrixXd());
 }
 
 Status CondensedCore::BuildModel(const GraphProblem& problem, const std::vector<Key>& variables,
                                  const std::vector<FactorId>& factors,
                                  const std::vector<const LinearizedMarginal*>& priors,
-                                 Eigen::SparseMatrix<double> prior_hessian) {
+                                 Eigen::MatrixXd prior_block) {
   std::vector<LinearizedMarginal> copies;
   for (const LinearizedMarginal* prior : priors) copies.push_back(*prior);
   Clear();
@@ -205,13 +208,27 @@ Status CondensedCore::BuildModel(const GraphProblem& problem, const std::vector<
     dense_ = n > 0 && n <= kMaxDenseDimension && 5 * prior_entries >= 4 * n * n;
   }
   if (dense_) dense_hessian_ = Eigen::MatrixXd::Zero(dimension, dimension);
-  // Sparse model: the priors' part of H apart (their curvature is kept by Relinearize,
-  // so it is assembled once per summary: the triplets of a dense prior block cost more
-  // than the rest of the relinearization).
-  const bool reuse_prior_hessian =
-      !dense_ && prior_hessian.rows() == dimension && prior_hessian.cols() == dimension;
-  std::vector<Eigen::Triplet<double>> triplets, prior_triplets;
-  std::vector<Eigen::Triplet<double>>* target = &triplets;
+  // Sparse model: the priors' free variables, in the order they first appear, index
+  // prior_block_ (reused when given at their size: Relinearize keeps the curvature).
+  int prior_dimension = 0;
+  if (!dense_) {
+    for (const LinearizedMarginal& prior : priors_) {
+      for (const Key key : prior.keys) {
+        if (offset_.count(key) == 0 || prior_offset_.count(key) > 0) continue;
+        prior_keys_.push_back(key);
+        prior_offset_[key] = prior_dimension;
+        prior_dimension += TangentSize(all_.at(key));
+      }
+    }
+  }
+  const bool reuse_prior_block = !dense_ && prior_block.rows() == prior_dimension &&
+                                 prior_block.cols() == prior_dimension;
+  if (!dense_) {
+    prior_block_ = reuse_prior_block
+                       ? std::move(prior_block)
+                       : Eigen::MatrixXd::Zero(prior_dimension, prior_dimension);
+  }
+  std::vector<Eigen::Triplet<double>> triplets;
   auto add_block = [&](int row, int col, const Eigen::MatrixXd& block) {
     if (dense_) {
       dense_hessian_.block(row, col, block.rows(), block.cols()) += block;
@@ -219,7 +236,7 @@ Status CondensedCore::BuildModel(const GraphProblem& problem, const std::vector<
     }
     for (int c = 0; c < block.cols(); ++c) {
       for (int r = 0; r < block.rows(); ++r) {
-        if (block(r, c) != 0.0) target->emplace_back(row + r, col + c, block(r, c));
+        if (block(r, c) != 0.0) triplets.emplace_back(row + r, col + c, block(r, c));
       }
     }
   };
@@ -247,7 +264,6 @@ Status CondensedCore::BuildModel(const GraphProblem& problem, const std::vector<
       for (const auto& [col, jb] : blocks) add_block(row, col, ja.transpose() * jb);
     }
   }
-  target = &prior_triplets;
   for (const LinearizedMarginal& prior_value : priors_) {
     const LinearizedMarginal* prior = &prior_value;
     std::vector<int> block_offsets;  // tangent offset in the core per prior block; -1 fixed
@@ -266,9 +282,13 @@ Status CondensedCore::BuildModel(const GraphProblem& problem, const std::vector<
         int c = 0;
         for (size_t j = 0; j < prior->keys.size(); ++j) {
           const int nj = TangentSize(prior->types[j]);
-          if (block_offsets[j] >= 0 && !reuse_prior_hessian) {
+          if (block_offsets[j] >= 0 && dense_) {
             add_block(block_offsets[i], block_offsets[j],
                       prior->information.block(a, c, ni, nj));
+          } else if (block_offsets[j] >= 0 && !reuse_prior_block) {
+            prior_block_.block(prior_offset_.at(prior->keys[i]),
+                               prior_offset_.at(prior->keys[j]), ni, nj) +=
+                prior->information.block(a, c, ni, nj);
           }
           c += nj;
         }
@@ -277,17 +297,31 @@ Status CondensedCore::BuildModel(const GraphProblem& problem, const std::vector<
     }
   }
   if (!dense_) {
-    if (reuse_prior_hessian) {
-      prior_hessian_ = std::move(prior_hessian);
-    } else {
-      prior_hessian_.resize(dimension, dimension);
-      prior_hessian_.setFromTriplets(prior_triplets.begin(), prior_triplets.end());
-    }
     hessian_.resize(dimension, dimension);
     hessian_.setFromTriplets(triplets.begin(), triplets.end());
-    hessian_ += prior_hessian_;
   }
   return Status::Ok();
+}
+
+void CondensedCore::AddPriorsToHessian() {
+  if (dense_ || hessian_has_priors_ || prior_block_.size() == 0) return;
+  hessian_has_priors_ = true;
+  std::vector<Eigen::Triplet<double>> triplets;
+  for (const Key col_key : prior_keys_) {
+    const int pc = prior_offset_.at(col_key), hc = offset_.at(col_key);
+    for (int c = 0; c < TangentSize(all_.at(col_key)); ++c) {
+      for (const Key row_key : prior_keys_) {
+        const int pr = prior_offset_.at(row_key), hr = offset_.at(row_key);
+        for (int r = 0; r < TangentSize(all_.at(row_key)); ++r) {
+          const double value = prior_block_(pr + r, pc + c);
+          if (value != 0.0) triplets.emplace_back(hr + r, hc + c, value);
+        }
+      }
+    }
+  }
+  Eigen::SparseMatrix<double> priors(hessian_.rows(), hessian_.cols());
+  priors.setFromTriplets(triplets.begin(), triplets.end());
+  hessian_ += priors;
 }
 
 Status CondensedCore::Marginal(const std::vector<Key>& keep,
@@ -297,6 +331,7 @@ Status CondensedCore::Marginal(const std::vector<Key>& keep,
   if (dense_ && hessian_.nonZeros() == 0 && dense_hessian_.size() > 0) {
     hessian_ = dense_hessian_.sparseView();
   }
+  AddPriorsToHessian();
   // New tangent index of every core coordinate: eliminated first, then kept.
   const int n = static_cast<int>(gradient_.size());
   std::vector<int> position(n, -1);
@@ -402,6 +437,7 @@ std::vector<int> CondensedCore::TangentIndices(const std::vector<Key>& keys) con
 bool CondensedCore::FactorHybrid(const std::vector<Key>& last, Covariance* covariance) {
   covariance->hybrid = false;
   covariance->trailing.clear();
+  if (hessian_has_priors_) return false;  // the priors' part is no longer apart
   // D: the priors' free variables, then `last`; S: the rest.
   std::unordered_set<Key> in_d;
   std::vector<Key> d_keys;
@@ -434,6 +470,9 @@ bool CondensedCore::FactorHybrid(const std::vector<Key>& last, Covariance* covar
   for (const Key key : d_keys) {
     for (int i = 0; i < TangentSize(all_.at(key)); ++i) position[offset_.at(key) + i] = d++;
   }
+  // The factors' part, then the priors' (all in D) copied by runs of variables that
+  // are consecutive both in prior_block_ and in D (D lists them in prior_keys_' order,
+  // only the trailing ones move).
   std::vector<Eigen::Triplet<double>> ss, sd;
   Eigen::MatrixXd h_dd = Eigen::MatrixXd::Zero(nd, nd);
   for (int col = 0; col < hessian_.outerSize(); ++col) {
@@ -445,8 +484,27 @@ bool CondensedCore::FactorHybrid(const std::vector<Key>& last, Covariance* covar
       } else if (r < ns) {
         sd.emplace_back(r, c - ns, it.value());
       } else if (c >= ns) {
-        h_dd(r - ns, c - ns) = it.value();
+        h_dd(r - ns, c - ns) += it.value();
       }
+    }
+  }
+  struct Run {
+    int prior = 0, d = 0, size = 0;
+  };
+  std::vector<Run> runs;
+  for (const Key key : prior_keys_) {
+    const int p = prior_offset_.at(key), d = position[offset_.at(key)] - ns;
+    const int size = TangentSize(all_.at(key));
+    if (!runs.empty() && runs.back().prior + runs.back().size == p &&
+        runs.back().d + runs.back().size == d) {
+      runs.back().size += size;
+    } else {
+      runs.push_back({p, d, size});
+    }
+  }
+  for (const Run& c : runs) {
+    for (const Run& r : runs) {
+      h_dd.block(r.d, c.d, r.size, c.size) += prior_block_.block(r.prior, c.prior, r.size, c.size);
     }
   }
   Eigen::SparseMatrix<double> h_ss(ns, ns);
@@ -512,6 +570,7 @@ Status CondensedCore::Factorize(const std::vector<Key>& last) {
       return Status::Error("core: the model is not positive definite");
     }
   } else if (!FactorHybrid(last, covariance.get())) {
+    AddPriorsToHessian();
     Eigen::SparseMatrix<double> upper = hessian_.triangularView<Eigen::Upper>();
     if (!covariance->cholmod.Factor(upper)) {
       return Status::Error("core: the model is not positive definite");
@@ -683,7 +742,7 @@ Status CondensedCore::Relinearize(GraphProblem* problem) {
   const std::vector<FactorId> factors = factors_;
   // BuildModel clears the model; the factorization goes back for Factorize to reuse.
   std::unique_ptr<Covariance> previous = std::move(covariance_);
-  Status status = BuildModel(*problem, variables, factors, pointers, std::move(prior_hessian_));
+  Status status = BuildModel(*problem, variables, factors, pointers, std::move(prior_block_));
   if (!status.ok() || !factorized) return status;
   covariance_ = std::move(previous);
   status = Factorize(kept_keys);
@@ -698,8 +757,7 @@ std::int64_t CondensedCore::Bytes() const {
                        static_cast<std::int64_t>(hessian_.outerSize() + 1) * sizeof(int) +
                        gradient_.size() * static_cast<std::int64_t>(sizeof(double)) +
                        static_cast<std::int64_t>(dense_hessian_.size()) * sizeof(double) +
-                       static_cast<std::int64_t>(prior_hessian_.nonZeros()) *
-                           static_cast<std::int64_t>(sizeof(double) + sizeof(int));
+                       static_cast<std::int64_t>(prior_block_.size()) * sizeof(double);
   for (const auto& [key, value] : point_) bytes += value.size() * sizeof(double);
   for (const LinearizedMarginal& prior : priors_) {
     bytes += (prior.information.size() + prior.gradient.size() +

@@ -95,7 +95,10 @@ class CondensedCore {
   Status BuildModel(const GraphProblem& problem, const std::vector<Key>& variables,
                     const std::vector<FactorId>& factors,
                     const std::vector<const LinearizedMarginal*>& priors,
-                    Eigen::SparseMatrix<double> prior_hessian);
+                    Eigen::MatrixXd prior_block);
+  // Adds prior_block_ into a sparse model's hessian_ (once), for the paths that need
+  // the whole H as one sparse matrix (the elimination, CHOLMOD on all of H).
+  void AddPriorsToHessian();
   // Factorize's sparse model with the priors' variables and `last` as a dense trailing
   // block (Covariance); false when there is no such split or it is not positive
   // definite (then CHOLMOD factors H whole).
@@ -115,9 +118,18 @@ class CondensedCore {
   std::vector<Key> keys_;               // free variables, tangent order
   std::unordered_map<Key, int> offset_; // tangent offset of each free variable
   std::unordered_map<Key, Eigen::VectorXd> point_;  // x̄ of each free variable
-  Eigen::SparseMatrix<double> hessian_; // full symmetric (sparse model)
+  // Sparse model: the factors' part of H, full symmetric; the priors' part is kept
+  // apart and dense (prior_block_, over the priors' free variables prior_keys_ at
+  // prior_offset_): their curvature is constant (Relinearize), so it is assembled once
+  // per summary, and FactorHybrid copies it into its dense block as it is. Why: stored
+  // sparse, the dense prior block (~220,000 entries on M3500) was assembled, added and
+  // scattered again at every relinearization, most of its time.
+  Eigen::SparseMatrix<double> hessian_;
+  bool hessian_has_priors_ = false;     // AddPriorsToHessian ran
+  Eigen::MatrixXd prior_block_;
+  std::vector<Key> prior_keys_;
+  std::unordered_map<Key, int> prior_offset_;
   Eigen::MatrixXd dense_hessian_;       // full symmetric (dense model: dense_)
-  Eigen::SparseMatrix<double> prior_hessian_;  // the priors' part (sparse model)
   bool dense_ = false;
   Eigen::VectorXd gradient_;
 };

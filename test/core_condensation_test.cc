@@ -264,44 +264,53 @@ TEST_P(CoreCondensationTest, DenseModelMatchesTheDenseReferenceAndTheElimination
 // A sparse model's relinearization reuses the priors' part of H (their curvature is
 // kept): its marginal equals that of a core built afresh at the new point with the
 // priors' linear terms shifted by hand (g + Λ·(x ⊟ x̄)).
-TEST_P(CoreCondensationTest, RelinearizationWithAPriorMatchesAFreshBuild) {
+// Two priors that share a variable (their curvature summed in one dense block), one
+// of them split by the kept set (a kept variable inside the block).
+TEST_P(CoreCondensationTest, RelinearizationWithPriorsMatchesAFreshBuild) {
   const PoseGraph graph = TestGraph(GetParam(), 30, 0.5, 40, 0.5);
   GraphProblem problem;
   std::vector<Key> keys;
   const std::vector<FactorId> edges = Load(graph, &problem, &keys);
-  LinearizedMarginal prior = PriorAt(problem, {keys[2], keys[3], keys[8]});
-  int n = 0;
-  for (const VariableType type : prior.types) n += TangentSize(type);
   std::mt19937 random(5);
   std::normal_distribution<double> normal;
-  Eigen::MatrixXd a(n, n);
-  for (int i = 0; i < a.size(); ++i) a.data()[i] = normal(random);
-  prior.information = a.transpose() * a + Eigen::MatrixXd::Identity(n, n);
-  prior.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
+  auto random_prior = [&](const std::vector<Key>& on) {
+    LinearizedMarginal prior = PriorAt(problem, on);
+    int n = 0;
+    for (const VariableType type : prior.types) n += TangentSize(type);
+    Eigen::MatrixXd a(n, n);
+    for (int i = 0; i < a.size(); ++i) a.data()[i] = normal(random);
+    prior.information = a.transpose() * a + Eigen::MatrixXd::Identity(n, n);
+    prior.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
+    return prior;
+  };
+  const std::vector<LinearizedMarginal> priors = {
+      random_prior({keys[2], keys[3], keys[8]}), random_prior({keys[8], keys[20]})};
   const std::vector<Key> keep = {keys[3], keys[12], keys.back()};
   CondensedCore core;
-  ASSERT_TRUE(core.Build(problem, keys, edges, {&prior}).ok());
+  ASSERT_TRUE(core.Build(problem, keys, edges, {&priors[0], &priors[1]}).ok());
   ASSERT_TRUE(core.Factorize(keep).ok());
   ASSERT_TRUE(core.Keep(keep).ok());
   Nudge(&problem, keep, 0.03);
-  LinearizedMarginal shifted = prior;
+  std::vector<LinearizedMarginal> shifted = priors;
   for (int round = 0; round < 2; ++round) {  // the second reuses the reused part
     ASSERT_TRUE(core.Relinearize(&problem).ok());
-    // The prior shifted to the new values by hand (from the previous round's point).
-    const LinearizedMarginal previous = shifted;
-    Eigen::VectorXd delta(n);
-    for (size_t i = 0, at = 0, t = 0; i < prior.keys.size(); ++i) {
-      const VariableType type = prior.types[i];
-      const Eigen::VectorXd& value = problem.Value(prior.keys[i]);
-      MinusWithJacobian(type, value.data(), previous.linearization_point.data() + at,
-                        delta.data() + t, nullptr);
-      shifted.linearization_point.segment(at, value.size()) = value;
-      at += AmbientSize(type);
-      t += TangentSize(type);
+    // The priors shifted to the new values by hand (from the previous round's point).
+    for (size_t p = 0; p < priors.size(); ++p) {
+      const LinearizedMarginal previous = shifted[p];
+      Eigen::VectorXd delta(previous.TangentDimension());
+      for (size_t i = 0, at = 0, t = 0; i < previous.keys.size(); ++i) {
+        const VariableType type = previous.types[i];
+        const Eigen::VectorXd& value = problem.Value(previous.keys[i]);
+        MinusWithJacobian(type, value.data(), previous.linearization_point.data() + at,
+                          delta.data() + t, nullptr);
+        shifted[p].linearization_point.segment(at, value.size()) = value;
+        at += AmbientSize(type);
+        t += TangentSize(type);
+      }
+      shifted[p].gradient = previous.gradient + priors[p].information * delta;
     }
-    shifted.gradient = previous.gradient + prior.information * delta;
     CondensedCore fresh;
-    ASSERT_TRUE(fresh.Build(problem, keys, edges, {&shifted}).ok());
+    ASSERT_TRUE(fresh.Build(problem, keys, edges, {&shifted[0], &shifted[1]}).ok());
     LinearizedMarginal marginal;
     ASSERT_TRUE(fresh.Marginal(keep, &marginal).ok());
     EXPECT_EQ(core.kept().keys, marginal.keys);
