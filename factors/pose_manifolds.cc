@@ -29,12 +29,36 @@ void MinusWithJacobianImpl(const double* y, const double* x, double* y_minus_x,
   }
 }
 
+// SE(2) for Ceres with its Jacobians written out: both are the identity (the angle's
+// wrap has slope 1). Why not AutoDiffManifold: Ceres asks for PlusJacobian of every
+// parameter block at every evaluation, and the Jets that compute this identity were 5%
+// of a whole M3500 run (the server's and the pseudo ground truth's solves).
+class Pose2CeresManifold final : public ceres::Manifold {
+ public:
+  int AmbientSize() const override { return 3; }
+  int TangentSize() const override { return 3; }
+  bool Plus(const double* x, const double* delta, double* x_plus_delta) const override {
+    return Pose2Manifold().Plus(x, delta, x_plus_delta);
+  }
+  bool PlusJacobian(const double* /*x*/, double* jacobian) const override {
+    Eigen::Map<Eigen::Matrix3d>(jacobian).setIdentity();
+    return true;
+  }
+  bool Minus(const double* y, const double* x, double* y_minus_x) const override {
+    return Pose2Manifold().Minus(y, x, y_minus_x);
+  }
+  bool MinusJacobian(const double* /*x*/, double* jacobian) const override {
+    Eigen::Map<Eigen::Matrix3d>(jacobian).setIdentity();
+    return true;
+  }
+};
+
 }  // namespace
 
 std::unique_ptr<ceres::Manifold> MakeManifold(VariableType type) {
   switch (type) {
     case VariableType::kPose2:
-      return std::make_unique<ceres::AutoDiffManifold<Pose2Manifold, 3, 3>>();
+      return std::make_unique<Pose2CeresManifold>();
     case VariableType::kPose3:
       return std::make_unique<ceres::AutoDiffManifold<Pose3Manifold, 7, 6>>();
     case VariableType::kPoint3:
