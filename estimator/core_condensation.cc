@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <unordered_set>
 
@@ -98,7 +99,15 @@ struct CondensedCore::Covariance {
   Eigen::SparseMatrix<double> h_sd;   // H_SD (|S| x |D|)
   // Dense model: the LLT of H permuted to [E, trailing], as above with S empty.
   bool dense = false;
-  Eigen::LLT<Eigen::MatrixXd> llt;    // dense model: of H; hybrid: of the Schur complement
+  // Dense model: the LLT of H; hybrid: of the Schur complement. Factored in place in
+  // `factor` (its lower triangle), which a relinearized model reuses: no 2 MB
+  // allocation, zeroing and copy per relinearization (M3500's boundary).
+  Eigen::MatrixXd factor;
+  std::optional<Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>>> llt;
+  bool FactorDense() {
+    llt.emplace(factor);
+    return llt->info() == Eigen::Success;
+  }
   std::vector<int> position;
   std::vector<Key> trailing;
   Eigen::VectorXd mean;  // μ = −H⁻¹b
@@ -108,14 +117,14 @@ struct CondensedCore::Covariance {
     Eigen::MatrixXd permuted(rhs.rows(), rhs.cols());
     for (int i = 0; i < rhs.rows(); ++i) permuted.row(position[i]) = rhs.row(i);
     if (dense) {
-      llt.solveInPlace(permuted);
+      llt->solveInPlace(permuted);
     } else {
       // [H_SS H_SD; H_DS H_DD] x = b by block elimination.
       const int nd = static_cast<int>(permuted.rows()) - s_size;
       Eigen::MatrixXd b_s = permuted.topRows(s_size);
       const Eigen::MatrixXd y_s = cholmod.Solve(b_s);
       Eigen::MatrixXd x_d = permuted.bottomRows(nd) - h_sd.transpose() * y_s;
-      llt.solveInPlace(x_d);
+      llt->solveInPlace(x_d);
       Eigen::MatrixXd coupling = h_sd * x_d;
       permuted.topRows(s_size) = y_s - cholmod.Solve(coupling);
       permuted.bottomRows(nd) = x_d;
@@ -126,7 +135,7 @@ struct CondensedCore::Covariance {
   }
   std::int64_t Bytes() const {
     if (!dense && !hybrid) return cholmod.Bytes();
-    std::int64_t bytes = static_cast<std::int64_t>(llt.matrixLLT().size()) * sizeof(double) +
+    std::int64_t bytes = static_cast<std::int64_t>(factor.size()) * sizeof(double) +
                          static_cast<std::int64_t>(position.size()) * sizeof(int);
     if (hybrid) {
       bytes += cholmod.Bytes() + static_cast<std::int64_t>(h_sd.nonZeros()) *
@@ -474,7 +483,8 @@ bool CondensedCore::FactorHybrid(const std::vector<Key>& last, Covariance* covar
   // are consecutive both in prior_block_ and in D (D lists them in prior_keys_' order,
   // only the trailing ones move).
   std::vector<Eigen::Triplet<double>> ss, sd;
-  Eigen::MatrixXd h_dd = Eigen::MatrixXd::Zero(nd, nd);
+  Eigen::MatrixXd& h_dd = covariance->factor;
+  h_dd.setZero(nd, nd);
   for (int col = 0; col < hessian_.outerSize(); ++col) {
     const int c = position[col];
     for (Eigen::SparseMatrix<double>::InnerIterator it(hessian_, col); it; ++it) {
@@ -526,9 +536,8 @@ bool CondensedCore::FactorHybrid(const std::vector<Key>& last, Covariance* covar
     const Eigen::MatrixXd update = covariance->h_sd.transpose() * w;  // nd x |touched|
     for (size_t j = 0; j < touched.size(); ++j) h_dd.col(touched[j]) -= update.col(j);
   }
-  h_dd = (0.5 * (h_dd + h_dd.transpose())).eval();
-  covariance->llt.compute(h_dd);
-  if (covariance->llt.info() != Eigen::Success) return false;
+  // Every term above is symmetric and complete in the lower triangle, all the LLT reads.
+  if (!covariance->FactorDense()) return false;
   covariance->hybrid = true;
   covariance->s_size = ns;
   return true;
@@ -560,16 +569,18 @@ Status CondensedCore::Factorize(const std::vector<Key>& last) {
     for (const Key key : covariance->trailing) {
       for (int i = 0; i < TangentSize(all_.at(key)); ++i) position[offset_.at(key) + i] = p++;
     }
-    Eigen::MatrixXd permuted(n, n);
+    Eigen::MatrixXd& permuted = covariance->factor;
+    permuted.resize(n, n);
     for (int c = 0; c < n; ++c) {
       for (int r = 0; r < n; ++r) permuted(position[r], position[c]) = dense_hessian_(r, c);
     }
-    covariance->llt.compute(permuted);
-    if (covariance->llt.info() != Eigen::Success) {
+    if (!covariance->FactorDense()) {
       hessian_ = dense_hessian_.sparseView();  // for the elimination (Marginal)
       return Status::Error("core: the model is not positive definite");
     }
   } else if (!FactorHybrid(last, covariance.get())) {
+    covariance->llt.reset();  // CHOLMOD factors all of H instead
+    covariance->factor = Eigen::MatrixXd();
     AddPriorsToHessian();
     Eigen::SparseMatrix<double> upper = hessian_.triangularView<Eigen::Upper>();
     if (!covariance->cholmod.Factor(upper)) {
@@ -612,7 +623,7 @@ Status CondensedCore::Keep(const std::vector<Key>& keys) {
   if (nt == 0 && (covariance_->dense || covariance_->hybrid) &&
       added == covariance_->trailing) {
     // T is the factor's trailing block: Λ_T = L_TT L_TTᵀ (the Schur complement).
-    const Eigen::MatrixXd l = covariance_->llt.matrixLLT()
+    const Eigen::MatrixXd l = covariance_->llt->matrixLLT()
                                   .bottomRightCorner(k, k)
                                   .triangularView<Eigen::Lower>();
     Eigen::MatrixXd information = l * l.transpose();
