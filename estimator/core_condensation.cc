@@ -514,7 +514,8 @@ bool CondensedCore::FactorHybrid(const std::vector<Key>& last, Covariance* covar
   }
   for (const Run& c : runs) {
     for (const Run& r : runs) {
-      h_dd.block(r.d, c.d, r.size, c.size) += prior_block_.block(r.prior, c.prior, r.size, c.size);
+      h_dd.block(r.d, c.d, r.size, c.size) +=
+          prior_block_.block(r.prior, c.prior, r.size, c.size);
     }
   }
   Eigen::SparseMatrix<double> h_ss(ns, ns);
