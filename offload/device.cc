@@ -12,6 +12,7 @@
 #include "estimator/initial_values.h"
 #include "estimator/marginalization.h"
 #include "estimator/sparsification.h"
+#include "factors/linear_prior_cost.h"
 
 namespace csslam {
 
@@ -229,11 +230,23 @@ void Device::MarginalizeOldest() {
   AddPrior(marginal);
 }
 
-void Device::AddPrior(const LinearizedMarginal& marginal) {
-  if (marginal.empty()) return;
-  ceres::CostFunction* cost = MakeMarginalCost(marginal, options_.prior_rank_threshold);
-  if (cost == nullptr) return;  // no information
-  priors_.push_back(problem_.AddFactor(cost, marginal.keys));
+bool Device::AddPrior(const LinearizedMarginal& marginal, LinearizedMarginal* projected) {
+  if (marginal.empty()) return false;
+  Eigen::MatrixXd r;
+  Eigen::VectorXd r0;
+  if (!SquareRootOfMarginal(marginal, options_.prior_rank_threshold, &r, &r0)) {
+    return false;  // no information
+  }
+  if (projected != nullptr) {
+    *projected = marginal;
+    projected->information = r.transpose() * r;
+    projected->gradient = r.transpose() * r0;
+  }
+  priors_.push_back(problem_.AddFactor(
+      new LinearPriorCost(marginal.types, marginal.linearization_point, std::move(r),
+                          std::move(r0)),
+      marginal.keys));
+  return true;
 }
 
 std::int64_t Device::PriorFloats(FactorId id) const {
@@ -513,11 +526,23 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
       fixed_separators_.insert(key);
     }
   } else {
-    AddPrior(summary.marginal);
-    for (const LinearizedMarginal& piece : summary.sparse_priors) AddPrior(piece);
-    if (options_.condense_core &&
-        summary.marginal.TangentDimension() >= options_.condense_min_dimension) {
-      SetSolverCore(summary);
+    const bool condense =
+        options_.condense_core &&
+        summary.marginal.TangentDimension() >= options_.condense_min_dimension;
+    // Each prior's square root once, for its factor and (projected) for the core: the
+    // eigen-decomposition of a dense summary prior (470 dimensions on M3500) is most of
+    // a summary's application, and the core used to repeat it.
+    std::vector<LinearizedMarginal> projected;
+    auto add = [&](const LinearizedMarginal& marginal) {
+      LinearizedMarginal piece;
+      if (AddPrior(marginal, condense ? &piece : nullptr) && condense) {
+        projected.push_back(std::move(piece));
+      }
+    };
+    add(summary.marginal);
+    for (const LinearizedMarginal& piece : summary.sparse_priors) add(piece);
+    if (condense) {
+      SetSolverCore(summary, projected);
     } else {
       solver_.ClearCore();
     }
@@ -616,7 +641,8 @@ StepAnswer Device::Solve(const Step& step) {
 
 // The core of the summary just applied: its separators, the edges among them and its
 // priors (DeviceSolver).
-void Device::SetSolverCore(const SummaryMessage& summary) {
+void Device::SetSolverCore(const SummaryMessage& summary,
+                           const std::vector<LinearizedMarginal>& projected) {
   const std::set<Key> separators(summary.separators.begin(), summary.separators.end());
   std::vector<FactorId> edges;
   for (const auto& [factor, edge_id] : edge_of_factor_) {
@@ -626,8 +652,7 @@ void Device::SetSolverCore(const SummaryMessage& summary) {
     }
   }
   std::vector<const LinearizedMarginal*> priors;
-  if (!summary.marginal.empty()) priors.push_back(&summary.marginal);
-  for (const LinearizedMarginal& piece : summary.sparse_priors) priors.push_back(&piece);
+  for (const LinearizedMarginal& piece : projected) priors.push_back(&piece);
   solver_.SetCore(problem_, summary.separators, edges, priors_, priors);
 }
 

@@ -134,7 +134,9 @@ class Device {
   std::string Validate(const SummaryMessage& summary) const;
   std::string ValidateMarginal(const LinearizedMarginal& marginal,
                                const std::set<Key>& separators) const;
-  void AddPrior(const LinearizedMarginal& marginal);
+  // Adds `marginal` as a square-root prior factor (false: it carries no information);
+  // `projected` (optional) gets it as that factor carries it: Λ = RᵀR, g = Rᵀr₀.
+  bool AddPrior(const LinearizedMarginal& marginal, LinearizedMarginal* projected = nullptr);
   // Floats held by the prior factor `id` (its square root, offset and point).
   std::int64_t PriorFloats(FactorId id) const;
   bool TryAddEdge(const Edge& edge);
@@ -143,7 +145,9 @@ class Device {
   void ClearPriors();
   void MarginalizeOldest();
   void UpdateGauge();
-  void SetSolverCore(const SummaryMessage& summary);
+  // `projected`: the summary's priors as AddPrior projected them.
+  void SetSolverCore(const SummaryMessage& summary,
+                     const std::vector<LinearizedMarginal>& projected);
 
   const VariableType type_;
   DeviceOptions options_;

@@ -31,22 +31,7 @@ void DeviceSolver::SetCore(const GraphProblem& problem, const std::vector<Key>& 
                            const std::vector<FactorId>& prior_factors,
                            const std::vector<const LinearizedMarginal*>& priors) {
   ClearCore();
-  // The priors as the device's factors carry them: rank-truncated, g projected on the
-  // kept eigenspace (directions without information must not move anything).
-  std::vector<LinearizedMarginal> projected;
-  projected.reserve(priors.size());
-  for (const LinearizedMarginal* prior : priors) {
-    Eigen::MatrixXd r;
-    Eigen::VectorXd r0;
-    if (!SquareRootOfMarginal(*prior, options_.prior_rank_threshold, &r, &r0)) continue;
-    LinearizedMarginal piece = *prior;
-    piece.information = r.transpose() * r;
-    piece.gradient = r.transpose() * r0;
-    projected.push_back(std::move(piece));
-  }
-  std::vector<const LinearizedMarginal*> pieces;
-  for (const LinearizedMarginal& piece : projected) pieces.push_back(&piece);
-  const Status status = core_.Build(problem, separators, edge_factors, pieces);
+  const Status status = core_.Build(problem, separators, edge_factors, priors);
   if (!status.ok()) {
     LOG(WARNING) << "device: full solves until the next summary: " << status.message();
     ClearCore();

@@ -77,8 +77,10 @@ class DeviceSolver {
 
   // Sets a new core right after a summary is applied: `separators` (held),
   // `edge_factors` (the edges among them) and `prior_factors` (the summary's prior
-  // factors in `problem`, replaced by `priors`, the marginals they came from,
-  // linearized at the separators' current values). The core is prepared here, off
+  // factors in `problem`, replaced by `priors`: the marginals they came from as the
+  // factors carry them, rank-truncated with g projected on the kept eigenspace (so
+  // that directions without information move nothing: Device::AddPrior), linearized
+  // at the separators' current values). The core is prepared here, off
   // the steps' solves: its model factorized and condensed onto the core variables
   // that the factors held already touch. On failure, no core.
   void SetCore(const GraphProblem& problem, const std::vector<Key>& separators,
