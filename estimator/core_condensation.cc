@@ -447,16 +447,13 @@ bool CondensedCore::FactorHybrid(const std::vector<Key>& last, Covariance* covar
   covariance->hybrid = false;
   covariance->trailing.clear();
   if (hessian_has_priors_) return false;  // the priors' part is no longer apart
-  // D: the priors' free variables, then `last`; S: the rest.
+  // D: the priors' free variables (prior_keys_, in its order) but `last`, then `last`;
+  // S: the rest.
   std::unordered_set<Key> in_d;
   std::vector<Key> d_keys;
   std::unordered_set<Key> trailing(last.begin(), last.end());
-  for (const LinearizedMarginal& prior : priors_) {
-    for (const Key key : prior.keys) {
-      if (offset_.count(key) > 0 && trailing.count(key) == 0 && in_d.insert(key).second) {
-        d_keys.push_back(key);
-      }
-    }
+  for (const Key key : prior_keys_) {
+    if (trailing.count(key) == 0 && in_d.insert(key).second) d_keys.push_back(key);
   }
   for (const Key key : last) {
     if (offset_.count(key) > 0 && in_d.insert(key).second) {
