@@ -5,6 +5,7 @@
 #include <numeric>
 #include <string>
 #include <unordered_map>
+#include <utility>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
@@ -367,11 +368,18 @@ bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_th
 }
 
 ceres::CostFunction* MakeMarginalCost(const LinearizedMarginal& marginal,
-                                      double relative_threshold) {
+                                      double relative_threshold,
+                                      LinearizedMarginal* projected) {
   Eigen::MatrixXd r;
   Eigen::VectorXd r0;
   if (!SquareRootOfMarginal(marginal, relative_threshold, &r, &r0)) return nullptr;
-  return new LinearPriorCost(marginal.types, marginal.linearization_point, r, r0);
+  if (projected != nullptr) {
+    *projected = marginal;
+    projected->information = r.transpose() * r;
+    projected->gradient = r.transpose() * r0;
+  }
+  return new LinearPriorCost(marginal.types, marginal.linearization_point, std::move(r),
+                             std::move(r0));
 }
 
 }  // namespace csslam

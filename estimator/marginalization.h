@@ -59,9 +59,12 @@ bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_th
 bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_tolerance);
 
 // The cost function of `marginal` (owned by the caller), or null when it carries no
-// information.
+// information. `projected` (optional) gets the marginal as that cost carries it
+// (Λ = RᵀR, g = Rᵀr₀: rank-truncated, g on the kept eigenspace), without a second
+// eigen-decomposition.
 ceres::CostFunction* MakeMarginalCost(const LinearizedMarginal& marginal,
-                                      double relative_threshold);
+                                      double relative_threshold,
+                                      LinearizedMarginal* projected = nullptr);
 
 }  // namespace csslam
 

@@ -12,7 +12,6 @@
 #include "estimator/initial_values.h"
 #include "estimator/marginalization.h"
 #include "estimator/sparsification.h"
-#include "factors/linear_prior_cost.h"
 
 namespace csslam {
 
@@ -232,20 +231,10 @@ void Device::MarginalizeOldest() {
 
 bool Device::AddPrior(const LinearizedMarginal& marginal, LinearizedMarginal* projected) {
   if (marginal.empty()) return false;
-  Eigen::MatrixXd r;
-  Eigen::VectorXd r0;
-  if (!SquareRootOfMarginal(marginal, options_.prior_rank_threshold, &r, &r0)) {
-    return false;  // no information
-  }
-  if (projected != nullptr) {
-    *projected = marginal;
-    projected->information = r.transpose() * r;
-    projected->gradient = r.transpose() * r0;
-  }
-  priors_.push_back(problem_.AddFactor(
-      new LinearPriorCost(marginal.types, marginal.linearization_point, std::move(r),
-                          std::move(r0)),
-      marginal.keys));
+  ceres::CostFunction* cost =
+      MakeMarginalCost(marginal, options_.prior_rank_threshold, projected);
+  if (cost == nullptr) return false;  // no information
+  priors_.push_back(problem_.AddFactor(cost, marginal.keys));
   return true;
 }
 
