@@ -185,6 +185,7 @@ int RunPerf() {
         options.direct_live_solve = variants[v].improved;
         options.factorize_core = variants[v].improved;
         options.defer_relinearization = variants[v].improved;
+        options.settle_core = variants[v].improved;
         PerfStreamResult result;
         std::fprintf(stderr, "  %s %s run %d/%d\n", name.c_str(), variants[v].name.c_str(),
                      r + 1, FLAGS_perf_repeats);

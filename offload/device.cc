@@ -44,6 +44,7 @@ DeviceSolverOptions SolverOptions(const DeviceOptions& options) {
   solver.direct_live_solve = options.direct_live_solve;
   solver.factorize_core = options.factorize_core;
   solver.defer_relinearization = options.defer_relinearization;
+  solver.settle_core = options.settle_core;
   return solver;
 }
 
@@ -537,6 +538,7 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
     }
   }
   UpdateGauge();
+  solver_.Settle(&problem_, StepSolverOptions());  // the core just set, if any
   last_summary_step_ = summary.server_step;
   ++summaries_applied_;
   return SummaryOutcome{true, ""};
@@ -600,8 +602,7 @@ SummaryOutcome Device::ApplyLoopClosure(const LoopClosurePackage& package) {
 }
 
 StepAnswer Device::Solve(const Step& step) {
-  const ceres::Solver::Options options =
-      SparseSolverOptions(options_.iterations_per_step, 1e-12, 1e-12, 1e-12);
+  const ceres::Solver::Options options = StepSolverOptions();
   const auto start = std::chrono::steady_clock::now();
   ceres::Solver::Summary summary;
   const int relinearizations = solver_.relinearizations();
@@ -630,6 +631,10 @@ StepAnswer Device::Solve(const Step& step) {
 
 // The core of the summary just applied: its separators, the edges among them and its
 // priors (DeviceSolver).
+ceres::Solver::Options Device::StepSolverOptions() const {
+  return SparseSolverOptions(options_.iterations_per_step, 1e-12, 1e-12, 1e-12);
+}
+
 void Device::SetSolverCore(const SummaryMessage& summary,
                            const std::vector<LinearizedMarginal>& projected) {
   const std::set<Key> separators(summary.separators.begin(), summary.separators.end());

@@ -64,6 +64,9 @@ struct DeviceOptions {
   bool direct_live_solve = true;
   bool factorize_core = true;
   bool defer_relinearization = true;
+  // ... and settling the core right after each summary (DeviceSolver::Settle: one live
+  // solve and relinearization in the summary's application, not in the next step's).
+  bool settle_core = true;
 
   bool IsValid(std::string* error) const;
 };
@@ -148,6 +151,8 @@ class Device {
   // `projected`: the summary's priors as AddPrior projected them.
   void SetSolverCore(const SummaryMessage& summary,
                      const std::vector<LinearizedMarginal>& projected);
+  // The per-step solve's options (also the core's settling solve).
+  ceres::Solver::Options StepSolverOptions() const;
 
   const VariableType type_;
   DeviceOptions options_;

@@ -54,6 +54,14 @@ void DeviceSolver::SetCore(const GraphProblem& problem, const std::vector<Key>& 
   if (!kept.empty() && !Condense(kept)) ClearCore();
 }
 
+void DeviceSolver::Settle(GraphProblem* problem, const ceres::Solver::Options& options) {
+  if (!options_.settle_core || core_.empty()) return;
+  ceres::Solver::Summary summary;
+  Solve(problem, options, &summary);
+  bool relinearized = false;
+  RelinearizeIfNeeded(problem, options_.relinearize_rotation_rad, &relinearized);
+}
+
 bool DeviceSolver::Condense(const std::set<Key>& kept) {
   std::vector<Key> added;
   for (const Key key : kept) {

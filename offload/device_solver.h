@@ -68,6 +68,11 @@ struct DeviceSolverOptions {
   // by Ceres (GraphProblem::Solve), as before. Windows with landmarks keep Ceres: its
   // ordering eliminates them first (Schur), and the VIO figures were measured with it.
   bool direct_whole_solve = true;
+  // Settle: right after a summary, one solve of the live part and the core relinearized
+  // where it puts the kept variables, off the steps' solves. Why: the core is set at
+  // the server's estimate, which the device's newer factors pull away from, so without
+  // it the first step after a summary relinearized inline (57 of M3500 temporal's 81).
+  bool settle_core = true;
 };
 
 class DeviceSolver {
@@ -87,6 +92,11 @@ class DeviceSolver {
                const std::vector<FactorId>& edge_factors,
                const std::vector<FactorId>& prior_factors,
                const std::vector<const LinearizedMarginal*>& priors);
+  // After SetCore, before the next step (settle_core): solves the live part once with
+  // `options` and relinearizes the core if a kept variable rotated past
+  // relinearize_rotation_rad, so that the next step starts from a core linearized at
+  // the device's own estimate.
+  void Settle(GraphProblem* problem, const ceres::Solver::Options& options);
   // Forgets the core (full solves until the next SetCore).
   void ClearCore();
   // A variable is about to leave the problem: a core variable ends the core.

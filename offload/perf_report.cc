@@ -24,6 +24,7 @@ Status RunPerfStream(VariableType type, const std::vector<Step>& steps,
   device_options.direct_live_solve = options.direct_live_solve;
   device_options.factorize_core = options.factorize_core;
   device_options.defer_relinearization = options.defer_relinearization;
+  device_options.settle_core = options.settle_core;
   if (!device_options.IsValid(&error)) return Status::Error(error);
   ServerOptions server_options;
   ApplyConfiguration(configuration, &server_options);

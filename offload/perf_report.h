@@ -23,6 +23,7 @@ struct PerfStreamOptions {
   bool direct_live_solve = true;  ///< DeviceOptions::direct_live_solve
   bool factorize_core = true;     ///< DeviceOptions::factorize_core
   bool defer_relinearization = true;  ///< DeviceOptions::defer_relinearization
+  bool settle_core = true;            ///< DeviceOptions::settle_core
   SimulationOptions simulation;
 };
 

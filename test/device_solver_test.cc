@@ -1,0 +1,134 @@
+// DeviceSolver's settling of a new core (DeviceSolverOptions::settle_core): right after
+// SetCore, one live solve and the core relinearized where it puts the kept variables,
+// so that the next step's solve needs no relinearization inside it; the answer is the
+// one an unsettled solver reaches after its own relinearizations.
+
+#include "offload/device_solver.h"
+
+#include <memory>
+#include <vector>
+
+#include <ceres/solver.h>
+#include <gtest/gtest.h>
+
+#include "datasets/pose_graph.h"
+#include "datasets/synthetic.h"
+#include "estimator/graph_problem.h"
+#include "estimator/linearized_marginal.h"
+#include "estimator/marginalization.h"
+#include "test/prior_at.h"
+
+namespace csslam {
+namespace {
+
+constexpr int kPoses = 60;
+constexpr int kCorePoses = 40;
+
+// A Manhattan world at its noisy guesses, split as after a summary: the first
+// kCorePoses poses are the separators (the edges among them and a dense prior on the
+// first three, its factor in the problem as the device holds it), the rest are newer
+// and their factors live. The live factors pull the core's newest poses well away from
+// the guesses, as the device's newer steps pull the separators off the server's values.
+struct Scenario {
+  GraphProblem problem;
+  std::vector<Key> core;
+  std::vector<FactorId> core_edges;
+  std::vector<FactorId> prior_factors;
+  LinearizedMarginal projected;
+
+  Scenario() {
+    ManhattanOptions options;
+    options.poses = kPoses;
+    options.grid_size = 4;
+    options.loop_closure_probability = 0.7;
+    options.sigma_rotation = 0.03;
+    const PoseGraph graph = GenerateManhattan(options);
+    for (const auto& [key, vertex] : graph.vertices) {
+      problem.AddVariable(key, vertex.type, vertex.value);
+      if (static_cast<int>(core.size()) < kCorePoses) core.push_back(key);
+    }
+    const Key last_core = core.back();
+    for (const Edge& edge : graph.edges) {
+      const FactorId id = problem.AddEdge(edge);
+      if (edge.from <= last_core && edge.to <= last_core) core_edges.push_back(id);
+    }
+    LinearizedMarginal prior = PriorAt(problem, {core[0], core[1], core[2]});
+    prior.information = 1e4 * Eigen::MatrixXd::Identity(9, 9);
+    prior.information.topRightCorner(3, 3) = -5e3 * Eigen::MatrixXd::Identity(3, 3);
+    prior.information.bottomLeftCorner(3, 3) = -5e3 * Eigen::MatrixXd::Identity(3, 3);
+    prior.gradient = Eigen::VectorXd::Zero(9);
+    ceres::CostFunction* cost = MakeMarginalCost(prior, 1e-10, &projected);
+    EXPECT_NE(cost, nullptr);
+    prior_factors.push_back(problem.AddFactor(cost, prior.keys));
+  }
+
+  void SetCore(DeviceSolver* solver) const {
+    solver->SetCore(problem, core, core_edges, prior_factors, {&projected});
+  }
+};
+
+ceres::Solver::Options StepOptions() {
+  ceres::Solver::Options options;
+  options.max_num_iterations = 10;
+  return options;
+}
+
+double LargestDifference(const GraphProblem& a, const GraphProblem& b) {
+  double largest = 0.0;
+  for (const Key key : a.Keys()) {
+    largest = std::max(largest, (a.Value(key) - b.Value(key)).cwiseAbs().maxCoeff());
+  }
+  return largest;
+}
+
+TEST(DeviceSolverTest, SettlingMovesTheCoreRelinearizationOutOfTheNextStep) {
+  DeviceSolverOptions unsettled_options;
+  unsettled_options.settle_core = false;
+  Scenario unsettled_scenario;
+  DeviceSolver unsettled(unsettled_options);
+  unsettled_scenario.SetCore(&unsettled);
+  ASSERT_TRUE(unsettled.has_core());
+  ceres::Solver::Summary summary;
+  unsettled.Solve(&unsettled_scenario.problem, StepOptions(), &summary);
+  // The control: without settling, the step's own solve moves the core far enough to
+  // relinearize inside it.
+  EXPECT_GE(unsettled.relinearizations(), 1);
+
+  Scenario settled_scenario;
+  DeviceSolver settled{DeviceSolverOptions()};
+  settled_scenario.SetCore(&settled);
+  ASSERT_TRUE(settled.has_core());
+  settled.Settle(&settled_scenario.problem, StepOptions());
+  const int after_settling = settled.relinearizations();
+  EXPECT_GE(after_settling, 1);
+  settled.Solve(&settled_scenario.problem, StepOptions(), &summary);
+  EXPECT_EQ(settled.relinearizations(), after_settling)
+      << "the step after settling relinearized inside its solve";
+  EXPECT_TRUE(settled.has_core());
+
+  // Both end at the same estimate once each has relinearized where it converged: the
+  // settling changes when the work is done, not the answer.
+  for (int round = 0; round < 3; ++round) {
+    unsettled.Maintain(&unsettled_scenario.problem);
+    unsettled.Solve(&unsettled_scenario.problem, StepOptions(), &summary);
+    settled.Maintain(&settled_scenario.problem);
+    settled.Solve(&settled_scenario.problem, StepOptions(), &summary);
+  }
+  EXPECT_LT(LargestDifference(settled_scenario.problem, unsettled_scenario.problem), 1e-6);
+}
+
+TEST(DeviceSolverTest, SettlingWithoutACoreChangesNothing) {
+  Scenario scenario;
+  const std::vector<Key> keys = scenario.problem.Keys();
+  std::vector<Eigen::VectorXd> before;
+  for (const Key key : keys) before.push_back(scenario.problem.Value(key));
+  DeviceSolver solver{DeviceSolverOptions()};
+  solver.Settle(&scenario.problem, StepOptions());
+  EXPECT_EQ(solver.relinearizations(), 0);
+  for (size_t i = 0; i < keys.size(); ++i) {
+    EXPECT_EQ(scenario.problem.Value(keys[i]), before[i]) << "variable " << keys[i];
+  }
+}
+
+}  // namespace
+}  // namespace csslam
