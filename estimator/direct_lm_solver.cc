@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <optional>
 #include <string>
 #include <tuple>
 #include <unordered_map>
@@ -10,6 +11,7 @@
 
 #include <ceres/cost_function.h>
 #include <ceres/manifold.h>
+#include <Eigen/Cholesky>
 #include <glog/logging.h>
 #include <suitesparse/cholmod.h>
 
@@ -97,6 +99,8 @@ class System {
                cholmod_common* common, const std::vector<FactorId>& factors,
                const std::vector<Key>& variables, const LinearizedMarginal* prior);
   int dimension() const { return dimension_; }
+  // The prior's trailing dense block starts here (dimension() without a prior).
+  int prior_start() const { return prior_start_; }
   // Evaluates the cost at the current values; with `linearize` also the gradient and
   // the Gauss-Newton Hessian (upper triangle in `hessian_`). False when a factor cannot
   // be evaluated or is not finite.
@@ -182,6 +186,11 @@ class System {
   int dimension_ = 0;
   int prior_start_ = 0;              // the prior's free block: [prior_start_, dimension_)
   std::vector<int> prior_variable_;  // per prior block: free variable index or -1
+  // Every prior block free with identity Jacobians (SE(2), points: ⊞ and ⊟ are vector
+  // addition and subtraction): the trailing block is Λ as it is, added by columns.
+  // Why: the per-pair products JᵢᵀΛᵢⱼJⱼ of the general path, over the condensed prior's
+  // 1,000-3,000 pairs, were most of a live solve's linearization on M3500.
+  bool prior_direct_ = false;
   Eigen::SparseMatrix<double> hessian_;
   Eigen::VectorXd gradient_;
   std::vector<int> diagonal_;        // value index of each diagonal entry
@@ -414,6 +423,10 @@ Status System::Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
       prior_variable_.push_back(v < 0 ? -1 : v);
     }
   }
+  prior_direct_ = prior_ != nullptr && dimension_ - prior_start_ == prior_->TangentDimension();
+  for (size_t i = 0; prior_direct_ && i < prior_variable_.size(); ++i) {
+    prior_direct_ = prior_variable_[i] >= 0 && PlusJacobianIsIdentity(prior_->types[i]);
+  }
   for (Factor& factor : factors_) {
     factor.first_pair = static_cast<int>(pairs_.size());
     for (int a = 0; a < factor.blocks; ++a) {
@@ -564,9 +577,10 @@ bool System::Evaluate(bool linearize, double* cost) {
     const VariableType type = prior_->types[i];
     const double* value = problem_->Value(prior_->keys[i]).data();
     SmallRowMatrix ambient(TangentSize(type), AmbientSize(type));
+    const bool jacobian = linearize && !prior_direct_;
     MinusWithJacobian(type, value, prior_->linearization_point.data() + a, delta.data() + t,
-                      linearize ? ambient.data() : nullptr);
-    if (linearize && prior_variable_[i] >= 0) {
+                      jacobian ? ambient.data() : nullptr);
+    if (jacobian && prior_variable_[i] >= 0) {
       minus_jacobian[i] = ambient * variables_[prior_variable_[i]].plus_jacobian;
     }
     tangent_offset[i] = static_cast<int>(t);
@@ -576,6 +590,16 @@ bool System::Evaluate(bool linearize, double* cost) {
   const Eigen::VectorXd pull = prior_->information * delta + prior_->gradient;  // Λδ + g
   *cost += 0.5 * delta.dot(pull - prior_->gradient) + prior_->gradient.dot(delta);
   if (!linearize) return std::isfinite(*cost);
+  if (prior_direct_) {
+    gradient_.tail(n) += pull;
+    for (int c = 0; c < n; ++c) {
+      // Column prior_start_ + c: its rows prior_start_ .. the diagonal are its last.
+      double* column = values + hessian_.outerIndexPtr()[prior_start_ + c + 1] - (c + 1);
+      const double* source = prior_->information.data() + static_cast<std::ptrdiff_t>(c) * n;
+      for (int r = 0; r <= c; ++r) column[r] += source[r];
+    }
+    return std::isfinite(*cost);
+  }
   for (size_t j = 0; j < prior_->keys.size(); ++j) {
     if (prior_variable_[j] < 0) continue;
     const Variable& vj = variables_[prior_variable_[j]];
@@ -664,17 +688,110 @@ struct DirectLmSolver::Workspace {
     cholmod_free_dense(&solve_e, &common);
     cholmod_finish(&common);
   }
-  // The symbolic analysis of `analyzed`, reused while the next solves' patterns are the
-  // same (e.g. a second solve on the same window).
-  cholmod_factor* Analyze(cholmod_sparse* system) {
-    if (factor != nullptr && analyzed.Matches(*system)) return factor;
+  // The symbolic analysis of the system's pattern (of its leading sparse block when the
+  // trailing dense block is factored apart: at least `min_dense` dimensions from
+  // `dense_start` on), reused while the next solves' patterns are the same (e.g. a
+  // second solve on the same window).
+  void Analyze(Eigen::SparseMatrix<double>& system, int dense_start, int min_dense) {
+    const int n = static_cast<int>(system.cols());
+    hybrid = min_dense > 0 && n - dense_start >= min_dense;
+    sparse_size = hybrid ? dense_start : n;
+    if (sparse_size == 0) return;
+    cholmod_sparse view = LeadingView(system, nullptr);
+    if (factor != nullptr && analyzed.Matches(view)) return;
     ++analyses;
     cholmod_free_factor(&factor, &common);
-    factor = cholmod_analyze(system, &common);
+    factor = cholmod_analyze(&view, &common);
     CHECK(factor != nullptr) << "CHOLMOD analysis failed";
     CHECK_EQ(factor->ordering, CHOLMOD_NATURAL);
-    analyzed.Remember(*system);
-    return factor;
+    analyzed.Remember(view);
+  }
+  // Factors `system` with its values replaced by `values` (same pattern); false when it
+  // is not positive definite.
+  bool Factor(Eigen::SparseMatrix<double>& system, double* values) {
+    if (sparse_size > 0) {
+      cholmod_sparse view = LeadingView(system, values);
+      cholmod_factorize(&view, factor, &common);
+      if (common.status != CHOLMOD_OK || static_cast<int>(factor->minor) != sparse_size) {
+        return false;
+      }
+    }
+    if (!hybrid) return true;
+    // Schur complement of the sparse block onto the dense one: H_DD − H_DS H_SS⁻¹ H_SD,
+    // over the dense columns that the sparse rows reach (the others have H_SD = 0).
+    const int n = static_cast<int>(system.cols()), ns = sparse_size, nd = n - ns;
+    const int* outer = system.outerIndexPtr();
+    const int* inner = system.innerIndexPtr();
+    touched.clear();
+    for (int j = 0; j < nd; ++j) {
+      if (outer[ns + j + 1] > outer[ns + j] && inner[outer[ns + j]] < ns) touched.push_back(j);
+    }
+    coupling_dense.setZero(ns, static_cast<int>(touched.size()));
+    for (size_t k = 0; k < touched.size(); ++k) {
+      const int col = ns + touched[k];
+      for (int e = outer[col]; e < outer[col + 1] && inner[e] < ns; ++e) {
+        coupling_dense(inner[e], static_cast<int>(k)) = values[e];
+      }
+    }
+    coupling = coupling_dense.sparseView();
+    // The dense block's lower triangle: column col's last entries are its rows ns..col.
+    schur.resize(nd, nd);
+    for (int j = 0; j < nd; ++j) {
+      const double* column = values + outer[ns + j + 1] - (j + 1);
+      for (int i = 0; i <= j; ++i) schur(j, i) = column[i];
+    }
+    if (!touched.empty()) {
+      SolveSparse(coupling_dense, &w);
+      // H_SD has a few entries per column (the factors between the two parts).
+      const Eigen::MatrixXd update = coupling.transpose() * w;
+      for (size_t b = 0; b < touched.size(); ++b) {
+        for (size_t a = b; a < touched.size(); ++a) {
+          schur(touched[a], touched[b]) -= update(static_cast<int>(a), static_cast<int>(b));
+        }
+      }
+    }
+    llt.emplace(schur);
+    return llt->info() == Eigen::Success;
+  }
+  // x = H⁻¹ b with the last Factor; false when it is not finite.
+  bool SolveSystem(const Eigen::VectorXd& b, Eigen::VectorXd* x) {
+    const int n = static_cast<int>(b.size()), ns = sparse_size;
+    x->resize(n);
+    if (ns > 0) {
+      rhs = b.head(ns);
+      SolveSparse(rhs, &y);
+      x->head(ns) = y.col(0);
+    }
+    if (hybrid) {
+      Eigen::VectorXd dense_part = b.tail(n - ns);
+      const Eigen::VectorXd reduction = coupling.transpose() * x->head(ns);
+      for (size_t k = 0; k < touched.size(); ++k) dense_part[touched[k]] -= reduction[k];
+      llt->solveInPlace(dense_part);
+      x->tail(n - ns) = dense_part;
+      for (size_t k = 0; k < touched.size(); ++k) {
+        x->head(ns) -= w.col(static_cast<int>(k)) * dense_part[touched[k]];
+      }
+    }
+    return x->allFinite();
+  }
+
+  // The leading sparse_size columns of `system` (upper: their rows are all above), with
+  // `values` (null: the system's own).
+  cholmod_sparse LeadingView(Eigen::SparseMatrix<double>& system, double* values) {
+    cholmod_sparse view = CholmodViewOfUpper(system);
+    view.nrow = view.ncol = sparse_size;
+    view.nzmax = system.outerIndexPtr()[sparse_size];
+    if (values != nullptr) view.x = values;
+    return view;
+  }
+  // out = H_SS⁻¹ in with the CHOLMOD factor.
+  void SolveSparse(Eigen::MatrixXd& in, Eigen::MatrixXd* out) {
+    cholmod_dense b = CholmodViewOf(in);
+    CHECK(cholmod_solve2(CHOLMOD_A, factor, &b, nullptr, &solution, nullptr, &solve_y,
+                         &solve_e, &common))
+        << "CHOLMOD solve failed";
+    *out = Eigen::Map<const Eigen::MatrixXd>(static_cast<const double*>(solution->x), in.rows(),
+                                             in.cols());
   }
 
   cholmod_common common;
@@ -689,7 +806,19 @@ struct DirectLmSolver::Workspace {
   cholmod_dense* solve_e = nullptr;
   std::vector<double> damped;
   Eigen::MatrixXd rhs;
+  Eigen::MatrixXd y;
   Eigen::VectorXd delta;
+  // Hybrid (DirectLmOptions::min_dense_dimension): CHOLMOD factors the leading
+  // sparse_size columns, Eigen's LLT the Schur complement of the trailing dense block
+  // in place.
+  bool hybrid = false;
+  int sparse_size = 0;
+  std::vector<int> touched;  // dense columns with entries in sparse rows
+  Eigen::MatrixXd coupling_dense;         // H_SD's touched columns (the solve's input)
+  Eigen::SparseMatrix<double> coupling;  // the same, sparse
+  Eigen::MatrixXd w;         // H_SS⁻¹ coupling
+  Eigen::MatrixXd schur;     // lower triangle; its LLT in place
+  std::optional<Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>>> llt;
 };
 
 DirectLmSolver::DirectLmSolver() : workspace_(std::make_unique<Workspace>()) {}
@@ -731,18 +860,15 @@ Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>&
   Eigen::SparseMatrix<double>& hessian = system.hessian();
   std::vector<double>& damped = workspace.damped;
   damped.resize(hessian.nonZeros());
-  cholmod_sparse view = CholmodViewOfUpper(hessian);
-  view.x = damped.data();
-  cholmod_factor* factor = nullptr;
+  hessian.makeCompressed();
   {
     const ScopedTimer timer(&summary->analysis_time_s);
-    factor = workspace.Analyze(&view);
+    workspace.Analyze(hessian, system.prior_start(), options.min_dense_dimension);
   }
+  summary->dense_dimension = workspace.hybrid ? n - workspace.sparse_size : 0;
   double radius = options.initial_trust_region_radius;
   double decrease_factor = 2.0;
-  Eigen::MatrixXd& rhs = workspace.rhs;
   Eigen::VectorXd& delta = workspace.delta;
-  rhs.resize(n, 1);
   delta.resize(n);
   bool refactor = true;  // the next iteration factors the current point's system
   bool stale = false;    // the factor is of an earlier point's system
@@ -757,9 +883,8 @@ Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>&
       }
       {
         const ScopedTimer timer(&summary->factorization_time_s);
-        cholmod_factorize(&view, factor, &common);
+        solved = workspace.Factor(hessian, damped.data());
       }
-      solved = common.status == CHOLMOD_OK && static_cast<int>(factor->minor) == n;
       ++summary->factorizations;
       refactor = false;
       stale = false;
@@ -767,14 +892,7 @@ Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>&
     double model_decrease = 0.0;
     if (solved) {
       const ScopedTimer timer(&summary->linear_solve_time_s);
-      rhs = -system.gradient();
-      cholmod_dense b = CholmodViewOf(rhs);
-      CHECK(cholmod_solve2(CHOLMOD_A, factor, &b, nullptr, &workspace.solution, nullptr,
-                           &workspace.solve_y, &workspace.solve_e, &common))
-          << "CHOLMOD solve failed";
-      delta = Eigen::Map<const Eigen::VectorXd>(
-          static_cast<const double*>(workspace.solution->x), n);
-      solved = delta.allFinite();
+      solved = workspace.SolveSystem(-system.gradient(), &delta);
       // The current point's quadratic model, whichever system gave the step.
       if (solved) {
         model_decrease = -(system.gradient().dot(delta) + 0.5 * system.Quadratic(delta));

@@ -32,6 +32,12 @@ struct DirectLmOptions {
   // as fast to the same point (the gradient is always the current one). 0: factor
   // every iteration, as Ceres does.
   double reuse_factorization_below = 0.0;
+  // A prior block of at least this many tangent dimensions is factored dense, as the
+  // Schur complement of the sparse rest (Eigen's LLT), instead of inside CHOLMOD's
+  // factorization of the whole system. Why: CHOLMOD's simplicial factorization of a
+  // dense block runs at about 1 GFlop/s here, Eigen's blocked LLT several times
+  // faster (M3500's condensed priors: 100-170 dense dimensions). <= 0: never.
+  int min_dense_dimension = 24;
 };
 
 struct DirectLmSummary {
@@ -41,6 +47,9 @@ struct DirectLmSummary {
   double initial_cost = 0.0;      ///< ½Σ‖r‖² + the prior's ½δᵀΛδ + gᵀδ
   double final_cost = 0.0;
   bool converged = false;         ///< ended on a tolerance, not the iteration budget
+  // The prior's trailing block factored dense (a Schur complement by Eigen's LLT), in
+  // tangent dimensions; 0: CHOLMOD factored the whole system.
+  int dense_dimension = 0;
   // Wall time by part (s), as Ceres' Solver::Summary reports it: where a step's
   // latency goes (bench/RESULTS.md's breakdowns).
   double setup_time_s = 0.0;          ///< layout, ordering and pattern (System::Setup)

@@ -37,14 +37,14 @@ bool DeviceOptions::IsValid(std::string* error) const {
 
 namespace {
 
-DeviceSolverOptions SolverOptions(const DeviceOptions& options) {
+DeviceSolverOptions SolverOptions(VariableType type, const DeviceOptions& options) {
   DeviceSolverOptions solver;
   solver.prior_rank_threshold = options.prior_rank_threshold;
   solver.relinearize_rotation_rad = options.relinearize_rotation_rad;
   solver.direct_live_solve = options.direct_live_solve;
   solver.factorize_core = options.factorize_core;
   solver.defer_relinearization = options.defer_relinearization;
-  solver.settle_core = options.settle_core;
+  solver.settle_core = options.settle_core && type == VariableType::kPose2;
   return solver;
 }
 
@@ -53,7 +53,7 @@ DeviceSolverOptions SolverOptions(const DeviceOptions& options) {
 Device::Device(VariableType type, const DeviceOptions& options)
     : type_(type),
       options_(options),
-      solver_(SolverOptions(options)) {
+      solver_(SolverOptions(type, options)) {
   std::string error;
   CHECK(options_.IsValid(&error)) << error;
   if (options_.max_variables == 0) {

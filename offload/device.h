@@ -65,7 +65,11 @@ struct DeviceOptions {
   bool factorize_core = true;
   bool defer_relinearization = true;
   // ... and settling the core right after each summary (DeviceSolver::Settle: one live
-  // solve and relinearization in the summary's application, not in the next step's).
+  // solve and relinearization in the summary's application, not in the next step's),
+  // on SE(2) devices only. Why not SE(3): measured worse there (parking-garage W = 100:
+  // temporal 3.49 -> 3.78 m, spatial 1.39 -> 1.50, temporal+lc 1.92 -> 2.16; the extra
+  // solve alone, without the relinearization, gave 3.57), while on M3500 every dense
+  // row gained (bench/RESULTS.md, "seventh round").
   bool settle_core = true;
 
   bool IsValid(std::string* error) const;

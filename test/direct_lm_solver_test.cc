@@ -7,8 +7,11 @@
 
 #include <algorithm>
 #include <random>
+#include <tuple>
 #include <vector>
 
+#include <ceres/problem.h>
+#include <Eigen/Cholesky>
 #include <gtest/gtest.h>
 
 #include "datasets/pose_graph.h"
@@ -71,19 +74,25 @@ double LargestDifference(const GraphProblem& a, const GraphProblem& b) {
 }
 
 class DirectLmSolverTest : public ::testing::TestWithParam<bool> {};
+// (SE(3), a prior wide enough that its block is factored dense apart from CHOLMOD's).
+class DirectLmPriorTest : public ::testing::TestWithParam<std::tuple<bool, bool>> {};
 
-TEST_P(DirectLmSolverTest, MatchesCeresWithTheSquareRootPrior) {
-  const bool se3 = GetParam();
+TEST_P(DirectLmPriorTest, MatchesCeresWithTheSquareRootPrior) {
+  const bool se3 = std::get<0>(GetParam());
+  const bool dense_block = std::get<1>(GetParam());
   const PoseGraph graph = MakeGraph(se3);
   GraphProblem direct, reference;
   const std::vector<FactorId> edges = Fill(graph, &direct);
   Fill(graph, &reference);
   const std::vector<Key> keys = direct.Keys();
 
-  // A positive-definite prior on the constant first pose and three others, centred
-  // away from their current values (a real pull: the optimum moves).
+  // A positive-definite prior on the constant first pose and three others (or eleven
+  // more: a dense block of 42 / 84 tangent dimensions), centred away from their current
+  // values (a real pull: the optimum moves).
   LinearizedMarginal prior;
-  for (const Key key : {keys[0], keys[4], keys[9], keys[30]}) {
+  std::vector<Key> prior_keys = {keys[0], keys[4], keys[9], keys[30]};
+  if (dense_block) prior_keys.insert(prior_keys.end(), keys.begin() + 12, keys.begin() + 23);
+  for (const Key key : prior_keys) {
     prior.keys.push_back(key);
     prior.types.push_back(direct.Type(key));
   }
@@ -102,6 +111,7 @@ TEST_P(DirectLmSolverTest, MatchesCeresWithTheSquareRootPrior) {
     ambient += AmbientSize(type);
   }
   const int n = static_cast<int>(prior.keys.size()) * TangentSize(direct.Type(keys[4]));
+  const int free_n = n - TangentSize(direct.Type(keys[0]));
   Eigen::MatrixXd a(n, n);
   for (int i = 0; i < a.size(); ++i) a.data()[i] = normal(random);
   prior.information = 10.0 * (a.transpose() * a + Eigen::MatrixXd::Identity(n, n));
@@ -132,6 +142,32 @@ TEST_P(DirectLmSolverTest, MatchesCeresWithTheSquareRootPrior) {
   EXPECT_TRUE(summary.converged);
   EXPECT_LT(summary.final_cost, summary.initial_cost);
   EXPECT_LT(LargestDifference(direct, reference), 1e-7);
+  EXPECT_EQ(summary.dense_dimension, dense_block ? free_n : 0);
+  if (dense_block) {
+    // The first step, from the same start, with the dense block factored apart and
+    // inside CHOLMOD's factorization: the same linear system, the same step.
+    GraphProblem hybrid_step, whole_step;
+    std::vector<FactorId> step_factors = Fill(graph, &hybrid_step);
+    step_factors.push_back(hybrid_step.AddFactor(MakeMarginalCost(wide, 1e-14), wide.keys));
+    Fill(graph, &whole_step);
+    whole_step.AddFactor(MakeMarginalCost(wide, 1e-14), wide.keys);
+    DirectLmOptions one = options;
+    one.max_iterations = 1;
+    DirectLmSummary hybrid_summary, whole_summary;
+    ASSERT_TRUE(solver.Solve(&hybrid_step, step_factors, keys, &prior, one, &hybrid_summary)
+                    .ok());
+    one.min_dense_dimension = 0;
+    DirectLmSolver whole_solver;
+    ASSERT_TRUE(
+        whole_solver.Solve(&whole_step, step_factors, keys, &prior, one, &whole_summary).ok());
+    EXPECT_EQ(hybrid_summary.dense_dimension, free_n);
+    EXPECT_EQ(whole_summary.dense_dimension, 0);
+    EXPECT_EQ(hybrid_summary.successful_iterations, 1);
+    GraphProblem start;
+    Fill(graph, &start);
+    EXPECT_GT(LargestDifference(hybrid_step, start), 1e-3);
+    EXPECT_LT(LargestDifference(hybrid_step, whole_step), 1e-10);
+  }
   // The same optimum, hence the same cost up to the square root's constant ½‖r₀‖².
   GraphProblem start;
   Fill(graph, &start);
@@ -248,7 +284,70 @@ TEST_P(DirectLmSolverTest, KeptWorkspaceGivesAFreshSolversAnswers) {
   solve_both(3);
 }
 
+// The first step against an independent dense Gauss-Newton step: Ceres' Jacobian of
+// the same factors and the prior as its square-root residual at the start, H = JᵀJ and
+// g = Jᵀr, δ = −H⁻¹g (the device's radius makes the damping negligible). The prior has
+// no constant variable and 45 / 90 dimensions: in SE(2) Λ is added as it is (identity
+// Jacobians), and its block is factored dense apart from CHOLMOD's.
+TEST_P(DirectLmSolverTest, FirstStepIsTheDenseGaussNewtonStep) {
+  const bool se3 = GetParam();
+  const PoseGraph graph = MakeGraph(se3);
+  GraphProblem direct, reference;
+  const std::vector<FactorId> edges = Fill(graph, &direct);
+  Fill(graph, &reference);
+  const std::vector<Key> keys = direct.Keys();
+  std::vector<Key> prior_keys(keys.begin() + 20, keys.begin() + 35);
+  LinearizedMarginal prior = PriorAt(direct, prior_keys);
+  const int n = static_cast<int>(prior_keys.size()) * TangentSize(direct.Type(keys[1]));
+  std::mt19937 random(7);
+  std::normal_distribution<double> normal;
+  Eigen::MatrixXd a(n, n);
+  for (int i = 0; i < a.size(); ++i) a.data()[i] = normal(random);
+  prior.information = a.transpose() * a + Eigen::MatrixXd::Identity(n, n);
+  prior.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return 10.0 * normal(random); });
+  reference.AddFactor(MakeMarginalCost(prior, 1e-14), prior.keys);
+
+  // The dense reference step over the free variables, in `keys` order.
+  std::vector<Key> free_keys;
+  ceres::Problem::EvaluateOptions evaluate;
+  for (const Key key : keys) {
+    if (reference.IsConstant(key)) continue;
+    free_keys.push_back(key);
+    evaluate.parameter_blocks.push_back(reference.MutableData(key));
+  }
+  double cost = 0.0;
+  std::vector<double> residuals;
+  ceres::CRSMatrix crs;
+  ASSERT_TRUE(reference.problem().Evaluate(evaluate, &cost, &residuals, nullptr, &crs));
+  Eigen::MatrixXd jacobian = Eigen::MatrixXd::Zero(crs.num_rows, crs.num_cols);
+  for (int r = 0; r < crs.num_rows; ++r) {
+    for (int k = crs.rows[r]; k < crs.rows[r + 1]; ++k) jacobian(r, crs.cols[k]) = crs.values[k];
+  }
+  const Eigen::VectorXd r = Eigen::Map<const Eigen::VectorXd>(residuals.data(), residuals.size());
+  const Eigen::VectorXd step =
+      -(jacobian.transpose() * jacobian).ldlt().solve(jacobian.transpose() * r);
+  for (size_t i = 0, t = 0; i < free_keys.size(); ++i) {
+    const VariableType type = reference.Type(free_keys[i]);
+    Eigen::VectorXd value(AmbientSize(type));
+    ManifoldPlus(type, reference.Value(free_keys[i]).data(), step.data() + t, value.data());
+    reference.SetValue(free_keys[i], value);
+    t += TangentSize(type);
+  }
+
+  DirectLmSolver solver;
+  DirectLmOptions one = ToConvergence();
+  one.max_iterations = 1;
+  DirectLmSummary summary;
+  ASSERT_TRUE(solver.Solve(&direct, edges, keys, &prior, one, &summary).ok());
+  EXPECT_EQ(summary.successful_iterations, 1);
+  EXPECT_EQ(summary.dense_dimension, n);
+  EXPECT_GT(step.lpNorm<Eigen::Infinity>(), 1e-2);
+  EXPECT_LT(LargestDifference(direct, reference), 1e-7);
+}
+
 INSTANTIATE_TEST_SUITE_P(BothManifolds, DirectLmSolverTest, ::testing::Bool());
+INSTANTIATE_TEST_SUITE_P(BothManifoldsBothFactorizations, DirectLmPriorTest,
+                         ::testing::Combine(::testing::Bool(), ::testing::Bool()));
 
 }  // namespace
 }  // namespace csslam
