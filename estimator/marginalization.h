@@ -51,7 +51,8 @@ Status MarginalizeDense(const GraphProblem& problem, const std::vector<FactorId>
 // linear_prior_cost.h), from an eigen-decomposition: directions with eigenvalue at most
 // `relative_threshold` times the largest carry no information and are dropped (Λ is
 // only semi-definite when part of the history reaches the gauge through the kept
-// variables alone). Returns false when Λ carries no information at all.
+// variables alone). A well-conditioned Λ (nothing near the cut) takes its Cholesky
+// factor instead (R upper triangular). Returns false when Λ carries no information.
 bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_threshold,
                           Eigen::MatrixXd* sqrt_information, Eigen::VectorXd* offset);
 

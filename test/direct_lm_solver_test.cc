@@ -73,6 +73,15 @@ double LargestDifference(const GraphProblem& a, const GraphProblem& b) {
   return largest;
 }
 
+// AᵀA for an n x n A of standard normal entries: a random positive semi-definite
+// matrix (the tests' priors add a multiple of the identity).
+Eigen::MatrixXd RandomGram(int n, std::mt19937* random) {
+  std::normal_distribution<double> normal;
+  Eigen::MatrixXd a(n, n);
+  for (int i = 0; i < a.size(); ++i) a.data()[i] = normal(*random);
+  return a.transpose() * a;
+}
+
 class DirectLmSolverTest : public ::testing::TestWithParam<bool> {};
 // (SE(3), a prior wide enough that its block is factored dense apart from CHOLMOD's).
 class DirectLmPriorTest : public ::testing::TestWithParam<std::tuple<bool, bool>> {};
@@ -112,9 +121,7 @@ TEST_P(DirectLmPriorTest, MatchesCeresWithTheSquareRootPrior) {
   }
   const int n = static_cast<int>(prior.keys.size()) * TangentSize(direct.Type(keys[4]));
   const int free_n = n - TangentSize(direct.Type(keys[0]));
-  Eigen::MatrixXd a(n, n);
-  for (int i = 0; i < a.size(); ++i) a.data()[i] = normal(random);
-  prior.information = 10.0 * (a.transpose() * a + Eigen::MatrixXd::Identity(n, n));
+  prior.information = 10.0 * (RandomGram(n, &random) + Eigen::MatrixXd::Identity(n, n));
   prior.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
   reference.AddFactor(MakeMarginalCost(prior, 1e-14), prior.keys);
 
@@ -223,9 +230,7 @@ TEST_P(DirectLmSolverTest, DenseFactorInAnyKeyOrderMatchesCeres) {
   const int n = static_cast<int>(reversed.size()) * TangentSize(direct.Type(keys[5]));
   std::mt19937 random(7);
   std::normal_distribution<double> normal;
-  Eigen::MatrixXd a(n, n);
-  for (int i = 0; i < a.size(); ++i) a.data()[i] = normal(random);
-  dense.information = a.transpose() * a / n + Eigen::MatrixXd::Identity(n, n);
+  dense.information = RandomGram(n, &random) / n + Eigen::MatrixXd::Identity(n, n);
   dense.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return 0.1 * normal(random); });
   factors.push_back(direct.AddFactor(MakeMarginalCost(dense, 1e-14), dense.keys));
   reference.AddFactor(MakeMarginalCost(dense, 1e-14), dense.keys);
@@ -301,9 +306,7 @@ TEST_P(DirectLmSolverTest, FirstStepIsTheDenseGaussNewtonStep) {
   const int n = static_cast<int>(prior_keys.size()) * TangentSize(direct.Type(keys[1]));
   std::mt19937 random(7);
   std::normal_distribution<double> normal;
-  Eigen::MatrixXd a(n, n);
-  for (int i = 0; i < a.size(); ++i) a.data()[i] = normal(random);
-  prior.information = a.transpose() * a + Eigen::MatrixXd::Identity(n, n);
+  prior.information = RandomGram(n, &random) + Eigen::MatrixXd::Identity(n, n);
   prior.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return 10.0 * normal(random); });
   reference.AddFactor(MakeMarginalCost(prior, 1e-14), prior.keys);
 

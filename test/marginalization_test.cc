@@ -12,6 +12,7 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
+#include <Eigen/QR>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -770,6 +771,58 @@ TEST(SquareRootOfMarginalTest, FullRankAndEmpty) {
   EXPECT_FALSE(SquareRootOfMarginal(zero, 1e-12, &r, &r0));
   EXPECT_EQ(MakeMarginalCost(zero, 1e-12), nullptr);
   EXPECT_FALSE(SquareRootOfMarginal(LinearizedMarginal(), 1e-12, &r, &r0));
+}
+
+// The square root's two routes: a well-conditioned Λ takes its Cholesky factor (R upper
+// triangular), one with an eigenvalue near the cut the eigen-decomposition (that
+// direction kept above the cut, dropped below it); each is a square root of what it
+// keeps. The PSD check agrees on both sides of its tolerance.
+TEST(SquareRootOfMarginalTest, CholeskyOnlyAwayFromTheCut) {
+  const int n = 12;
+  std::mt19937 random(11);
+  std::normal_distribution<double> normal;
+  Eigen::MatrixXd q(n, n);
+  for (int i = 0; i < q.size(); ++i) q.data()[i] = normal(random);
+  const Eigen::MatrixXd basis = Eigen::HouseholderQR<Eigen::MatrixXd>(q).householderQ();
+  auto marginal = [&](double smallest) {
+    Eigen::VectorXd spectrum = Eigen::VectorXd::LinSpaced(n, 1.0, 100.0);
+    spectrum[0] = 100.0 * smallest;
+    LinearizedMarginal m;
+    m.keys.resize(4);
+    m.types.assign(4, VariableType::kPose2);
+    m.linearization_point = Eigen::VectorXd::Zero(n);
+    m.information = basis * spectrum.asDiagonal() * basis.transpose();
+    m.gradient = m.information * Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
+    return m;
+  };
+  const double cut = 1e-10;
+  for (const double smallest : {1e-3, 5e-10, 5e-11}) {  // relative to the largest
+    const LinearizedMarginal m = marginal(smallest);
+    Eigen::MatrixXd r;
+    Eigen::VectorXd r0;
+    ASSERT_TRUE(SquareRootOfMarginal(m, cut, &r, &r0));
+    const bool kept = smallest > cut;
+    EXPECT_EQ(r.rows(), kept ? n : n - 1) << smallest;
+    EXPECT_EQ(r.isUpperTriangular(), smallest == 1e-3) << smallest;
+    // What R keeps: Λ itself, or Λ without the dropped direction.
+    Eigen::MatrixXd expected = m.information;
+    if (!kept) {
+      const Eigen::VectorXd v = basis.col(0);
+      expected -= (v.dot(m.information * v)) * v * v.transpose();
+    }
+    EXPECT_LT(RelativeError(r.transpose() * r, expected), 1e-9) << smallest;
+    if (kept) EXPECT_LT(RelativeError(r.transpose() * r0, m.gradient), 1e-6) << smallest;
+    EXPECT_TRUE(IsPositiveSemiDefinite(m.information, 1e-8)) << smallest;
+  }
+  // Indefinite beyond the tolerance: the Cholesky fails and the eigenvalues decide.
+  LinearizedMarginal indefinite = marginal(1e-3);
+  const Eigen::VectorXd v = basis.col(0);
+  indefinite.information -= 1.0 * v * v.transpose();
+  EXPECT_FALSE(IsPositiveSemiDefinite(indefinite.information, 1e-8));
+  // Indefinite within it (rounding of a semi-definite matrix): accepted.
+  LinearizedMarginal rounding = marginal(1e-3);
+  rounding.information -= (0.1 + 1e-9 * 100.0) * v * v.transpose();
+  EXPECT_TRUE(IsPositiveSemiDefinite(rounding.information, 1e-8));
 }
 
 // Eliminating every variable leaves an empty marginal, which carries no
