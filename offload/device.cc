@@ -629,12 +629,12 @@ StepAnswer Device::Solve(const Step& step) {
   return answer;
 }
 
-// The core of the summary just applied: its separators, the edges among them and its
-// priors (DeviceSolver).
 ceres::Solver::Options Device::StepSolverOptions() const {
   return SparseSolverOptions(options_.iterations_per_step, 1e-12, 1e-12, 1e-12);
 }
 
+// The core of the summary just applied: its separators, the edges among them and its
+// priors (DeviceSolver).
 void Device::SetSolverCore(const SummaryMessage& summary,
                            const std::vector<LinearizedMarginal>& projected) {
   const std::set<Key> separators(summary.separators.begin(), summary.separators.end());
