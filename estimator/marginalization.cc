@@ -345,8 +345,8 @@ bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_
       relative_tolerance * scale) {
     return false;
   }
-  // A Cholesky factorization that succeeds proves Λ positive definite, at a twelfth of
-  // the eigenvalues' cost (a device checks every dense summary prior it applies).
+  // A Cholesky factorization that succeeds proves Λ positive definite, in n³/3 flops
+  // against the eigenvalues' 4n³/3 and more (a device checks every dense summary prior).
   if (Eigen::LLT<Eigen::MatrixXd>(information).info() == Eigen::Success) return true;
   Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(information, Eigen::EigenvaluesOnly);
   return eig.eigenvalues().minCoeff() >= -relative_tolerance * scale;
@@ -358,8 +358,8 @@ bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_th
   if (n == 0) return false;
   // Well conditioned (the estimated reciprocal condition number a hundred times above
   // the cut, so no eigenvalue is near it): nothing to drop, and the Cholesky factor is
-  // a square root, R = Lᵀ and r₀ = L⁻¹g (RᵀR = Λ, Rᵀr₀ = g), at a thirtieth of the
-  // eigen-decomposition's cost. Why: the eigen-decomposition of a dense summary prior
+  // a square root, R = Lᵀ and r₀ = L⁻¹g (RᵀR = Λ, Rᵀr₀ = g), in n³/3 flops against the
+  // eigen-decomposition's ~9n³. Why: that eigen-decomposition of a dense summary prior
   // (470 dimensions on M3500) was most of a device's summary application.
   const Eigen::LLT<Eigen::MatrixXd> llt(marginal.information);
   if (llt.info() == Eigen::Success && llt.rcond() >= 100.0 * relative_threshold) {
