@@ -519,9 +519,9 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
     const bool condense =
         options_.condense_core &&
         summary.marginal.TangentDimension() >= options_.condense_min_dimension;
-    // Each prior's square root once, for its factor and (projected) for the core: the
-    // eigen-decomposition of a dense summary prior (470 dimensions on M3500) is most of
-    // a summary's application, and the core used to repeat it.
+    // Each prior's square root once, for its factor and (projected) for the core: that
+    // of a dense summary prior (470 dimensions on M3500; an eigen-decomposition when it
+    // is ill conditioned) is most of a summary's application, and the core repeated it.
     std::vector<LinearizedMarginal> projected;
     auto add = [&](const LinearizedMarginal& marginal) {
       LinearizedMarginal piece;

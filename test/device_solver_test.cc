@@ -5,7 +5,7 @@
 
 #include "offload/device_solver.h"
 
-#include <memory>
+#include <algorithm>
 #include <vector>
 
 #include <ceres/solver.h>
