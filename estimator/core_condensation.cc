@@ -96,6 +96,13 @@ struct CondensedCore::Covariance {
   CholmodSolve cholmod;
   bool hybrid = false;
   int s_size = 0;                     // |S|: permuted indices below it are sparse
+  // Hybrid: S ordered by the connected components of its graph, H_SS block diagonal,
+  // each block factored apart (block b spans [block_start[b], block_start[b + 1])).
+  // Why: D cuts M3500's core into 13-63 pieces; one factor of all of H_SS made every
+  // column of H_SD a solve through all of S, 94-97% of it zeros on the slowest
+  // relinearizations (2.3-2.9 ms of their 7-9).
+  std::vector<std::unique_ptr<CholmodSolve>> blocks;
+  std::vector<int> block_start;
   Eigen::SparseMatrix<double> h_sd;   // H_SD (|S| x |D|)
   // Dense model: the LLT of H permuted to [E, trailing], as above with S empty.
   bool dense = false;
@@ -111,6 +118,14 @@ struct CondensedCore::Covariance {
   std::vector<int> position;
   std::vector<Key> trailing;
   Eigen::VectorXd mean;  // μ = −H⁻¹b
+  // H_SS⁻¹ b in place, block by block.
+  void SolveSparse(Eigen::MatrixXd& b) {
+    for (size_t k = 0; k < blocks.size(); ++k) {
+      const int start = block_start[k], size = block_start[k + 1] - start;
+      Eigen::MatrixXd piece = b.middleRows(start, size);
+      b.middleRows(start, size) = blocks[k]->Solve(piece);
+    }
+  }
   // H⁻¹ rhs.
   Eigen::MatrixXd Solve(Eigen::MatrixXd& rhs) {
     if (!dense && !hybrid) return cholmod.Solve(rhs);
@@ -121,12 +136,13 @@ struct CondensedCore::Covariance {
     } else {
       // [H_SS H_SD; H_DS H_DD] x = b by block elimination.
       const int nd = static_cast<int>(permuted.rows()) - s_size;
-      Eigen::MatrixXd b_s = permuted.topRows(s_size);
-      const Eigen::MatrixXd y_s = cholmod.Solve(b_s);
+      Eigen::MatrixXd y_s = permuted.topRows(s_size);
+      SolveSparse(y_s);
       Eigen::MatrixXd x_d = permuted.bottomRows(nd) - h_sd.transpose() * y_s;
       llt->solveInPlace(x_d);
       Eigen::MatrixXd coupling = h_sd * x_d;
-      permuted.topRows(s_size) = y_s - cholmod.Solve(coupling);
+      SolveSparse(coupling);
+      permuted.topRows(s_size) = y_s - coupling;
       permuted.bottomRows(nd) = x_d;
     }
     Eigen::MatrixXd out(rhs.rows(), rhs.cols());
@@ -138,8 +154,10 @@ struct CondensedCore::Covariance {
     std::int64_t bytes = static_cast<std::int64_t>(factor.size()) * sizeof(double) +
                          static_cast<std::int64_t>(position.size()) * sizeof(int);
     if (hybrid) {
-      bytes += cholmod.Bytes() + static_cast<std::int64_t>(h_sd.nonZeros()) *
-                                     static_cast<std::int64_t>(sizeof(double) + sizeof(int));
+      for (const auto& block : blocks) bytes += block->Bytes();
+      bytes += static_cast<std::int64_t>(block_start.size()) * sizeof(int) +
+               static_cast<std::int64_t>(h_sd.nonZeros()) *
+                   static_cast<std::int64_t>(sizeof(double) + sizeof(int));
     }
     return bytes;
   }
@@ -173,21 +191,23 @@ void CondensedCore::Clear() {
 Status CondensedCore::Build(const GraphProblem& problem, const std::vector<Key>& variables,
                             const std::vector<FactorId>& factors,
                             const std::vector<const LinearizedMarginal*>& priors) {
-  return BuildModel(problem, variables, factors, priors, Eigen::MatrixXd());
-}
-
-Status CondensedCore::BuildModel(const GraphProblem& problem, const std::vector<Key>& variables,
-                                 const std::vector<FactorId>& factors,
-                                 const std::vector<const LinearizedMarginal*>& priors,
-                                 Eigen::MatrixXd prior_block) {
   std::vector<LinearizedMarginal> copies;
   for (const LinearizedMarginal* prior : priors) copies.push_back(*prior);
+  return BuildModel(problem, variables, factors, std::move(copies), Eigen::MatrixXd());
+}
+
+Status CondensedCore::BuildModel(const GraphProblem& problem, std::vector<Key> variables,
+                                 std::vector<FactorId> factors,
+                                 std::vector<LinearizedMarginal> priors,
+                                 Eigen::MatrixXd prior_block) {
   Clear();
-  variables_ = variables;
-  factors_ = factors;
-  priors_ = std::move(copies);
+  variables_ = std::move(variables);
+  factors_ = std::move(factors);
+  priors_ = std::move(priors);
+  const std::vector<Key>& variables_in = variables_;
+  const std::vector<FactorId>& factors_in = factors_;
   int dimension = 0;
-  for (const Key key : variables) {
+  for (const Key key : variables_in) {
     if (!problem.HasVariable(key)) {
       return Status::Error("core: unknown variable " + std::to_string(key));
     }
@@ -252,7 +272,7 @@ Status CondensedCore::BuildModel(const GraphProblem& problem, const std::vector<
   const FactorLinearizer linearizer;
   Eigen::VectorXd residual;
   FactorLinearizer::Blocks blocks;  // tangent Jacobians
-  for (const FactorId id : factors) {
+  for (const FactorId id : factors_in) {
     for (const Key key : problem.FactorKeys(id)) {
       if (all_.count(key) == 0) {
         return Status::Error("core: factor " + std::to_string(id) + " leaves the core");
@@ -466,12 +486,46 @@ bool CondensedCore::FactorHybrid(const std::vector<Key>& last, Covariance* covar
   for (const Key key : d_keys) nd += TangentSize(all_.at(key));
   const int ns = n - nd;
   if (nd == 0 || ns == 0) return false;
-  std::vector<int>& position = covariance->position;
-  position.assign(n, -1);
-  int s = 0, d = ns;
+  // S's variables by connected component (union-find over the factors' pattern), each
+  // component contiguous, in the order their first variables come in keys_.
+  std::vector<Key> s_keys;
+  std::vector<int> variable_of(n, -1);  // core tangent index -> index in s_keys
   for (const Key key : keys_) {
     if (in_d.count(key) > 0) continue;
-    for (int i = 0; i < TangentSize(all_.at(key)); ++i) position[offset_.at(key) + i] = s++;
+    for (int i = 0; i < TangentSize(all_.at(key)); ++i) {
+      variable_of[offset_.at(key) + i] = static_cast<int>(s_keys.size());
+    }
+    s_keys.push_back(key);
+  }
+  std::vector<int> parent(s_keys.size());
+  for (size_t i = 0; i < parent.size(); ++i) parent[i] = static_cast<int>(i);
+  auto root = [&parent](int i) {
+    while (parent[i] != i) i = parent[i] = parent[parent[i]];
+    return i;
+  };
+  for (int col = 0; col < hessian_.outerSize(); ++col) {
+    if (variable_of[col] < 0) continue;
+    for (Eigen::SparseMatrix<double>::InnerIterator it(hessian_, col); it; ++it) {
+      if (variable_of[it.row()] >= 0) parent[root(variable_of[it.row()])] = root(variable_of[col]);
+    }
+  }
+  std::vector<std::vector<Key>> components;
+  std::unordered_map<int, int> component_of_root;
+  for (size_t i = 0; i < s_keys.size(); ++i) {
+    const auto [it, added] =
+        component_of_root.emplace(root(static_cast<int>(i)), static_cast<int>(components.size()));
+    if (added) components.emplace_back();
+    components[it->second].push_back(s_keys[i]);
+  }
+  std::vector<int>& position = covariance->position;
+  position.assign(n, -1);
+  covariance->block_start.assign(1, 0);
+  int s = 0, d = ns;
+  for (const std::vector<Key>& component : components) {
+    for (const Key key : component) {
+      for (int i = 0; i < TangentSize(all_.at(key)); ++i) position[offset_.at(key) + i] = s++;
+    }
+    covariance->block_start.push_back(s);
   }
   for (const Key key : d_keys) {
     for (int i = 0; i < TangentSize(all_.at(key)); ++i) position[offset_.at(key) + i] = d++;
@@ -479,7 +533,14 @@ bool CondensedCore::FactorHybrid(const std::vector<Key>& last, Covariance* covar
   // The factors' part, then the priors' (all in D) copied by runs of variables that
   // are consecutive both in prior_block_ and in D (D lists them in prior_keys_' order,
   // only the trailing ones move).
-  std::vector<Eigen::Triplet<double>> ss, sd;
+  const int block_count = static_cast<int>(covariance->block_start.size()) - 1;
+  std::vector<int> block_of(ns);
+  for (int b = 0; b < block_count; ++b) {
+    std::fill(block_of.begin() + covariance->block_start[b],
+              block_of.begin() + covariance->block_start[b + 1], b);
+  }
+  std::vector<std::vector<Eigen::Triplet<double>>> ss(block_count);  // in block coordinates
+  std::vector<Eigen::Triplet<double>> sd;
   Eigen::MatrixXd& h_dd = covariance->factor;
   h_dd.setZero(nd, nd);
   for (int col = 0; col < hessian_.outerSize(); ++col) {
@@ -487,7 +548,8 @@ bool CondensedCore::FactorHybrid(const std::vector<Key>& last, Covariance* covar
     for (Eigen::SparseMatrix<double>::InnerIterator it(hessian_, col); it; ++it) {
       const int r = position[it.row()];
       if (r < ns && c < ns) {
-        if (r <= c) ss.emplace_back(r, c, it.value());
+        const int start = covariance->block_start[block_of[c]];
+        if (r <= c) ss[block_of[c]].emplace_back(r - start, c - start, it.value());
       } else if (r < ns) {
         sd.emplace_back(r, c - ns, it.value());
       } else if (c >= ns) {
@@ -515,24 +577,47 @@ bool CondensedCore::FactorHybrid(const std::vector<Key>& last, Covariance* covar
           prior_block_.block(r.prior, c.prior, r.size, c.size);
     }
   }
-  Eigen::SparseMatrix<double> h_ss(ns, ns);
-  h_ss.setFromTriplets(ss.begin(), ss.end());
   covariance->h_sd.resize(ns, nd);
   covariance->h_sd.setFromTriplets(sd.begin(), sd.end());
-  if (!covariance->cholmod.Factor(h_ss)) return false;
-  // H_SS⁻¹ H_SD for the columns of D that S touches (the others are zero).
-  std::vector<int> touched;
-  for (int c = 0; c < nd; ++c) {
-    if (covariance->h_sd.outerIndexPtr()[c + 1] > covariance->h_sd.outerIndexPtr()[c]) {
-      touched.push_back(c);
+  // Each block factored (a relinearized core has the same blocks: their analyses are
+  // kept), and its part of the update H_DS H_SS⁻¹ H_SD formed on the columns of D it
+  // touches only: G_b = H_{S_b,D_b}, update G_bᵀ H_bb⁻¹ G_b.
+  if (static_cast<int>(covariance->blocks.size()) != block_count) {
+    covariance->blocks.clear();
+    for (int b = 0; b < block_count; ++b) {
+      covariance->blocks.push_back(std::make_unique<CholmodSolve>());
     }
   }
-  if (!touched.empty()) {
-    Eigen::MatrixXd columns(ns, touched.size());
-    for (size_t j = 0; j < touched.size(); ++j) columns.col(j) = covariance->h_sd.col(touched[j]);
-    const Eigen::MatrixXd w = covariance->cholmod.Solve(columns);
-    const Eigen::MatrixXd update = covariance->h_sd.transpose() * w;  // nd x |touched|
-    for (size_t j = 0; j < touched.size(); ++j) h_dd.col(touched[j]) -= update.col(j);
+  for (int b = 0; b < block_count; ++b) {
+    const int size = covariance->block_start[b + 1] - covariance->block_start[b];
+    Eigen::SparseMatrix<double> block(size, size);
+    block.setFromTriplets(ss[b].begin(), ss[b].end());
+    if (!covariance->blocks[b]->Factor(block)) return false;
+  }
+  std::vector<std::vector<int>> columns_of(block_count);  // the D columns each touches
+  const Eigen::SparseMatrix<double>& h_sd = covariance->h_sd;
+  for (int c = 0; c < nd; ++c) {
+    for (Eigen::SparseMatrix<double>::InnerIterator it(h_sd, c); it; ++it) {
+      std::vector<int>& columns = columns_of[block_of[it.row()]];
+      if (columns.empty() || columns.back() != c) columns.push_back(c);
+    }
+  }
+  for (int b = 0; b < block_count; ++b) {
+    const std::vector<int>& columns = columns_of[b];
+    if (columns.empty()) continue;
+    const int start = covariance->block_start[b], size = covariance->block_start[b + 1] - start;
+    Eigen::MatrixXd g = Eigen::MatrixXd::Zero(size, columns.size());
+    for (size_t j = 0; j < columns.size(); ++j) {
+      for (Eigen::SparseMatrix<double>::InnerIterator it(h_sd, columns[j]); it; ++it) {
+        if (block_of[it.row()] == b) g(it.row() - start, j) = it.value();
+      }
+    }
+    Eigen::MatrixXd w = g;
+    w = covariance->blocks[b]->Solve(w);
+    const Eigen::MatrixXd update = g.transpose() * w;
+    for (size_t j = 0; j < columns.size(); ++j) {
+      for (size_t i = 0; i < columns.size(); ++i) h_dd(columns[i], columns[j]) -= update(i, j);
+    }
   }
   // Every term above is symmetric and complete in the lower triangle, all the LLT reads.
   if (!covariance->FactorDense()) return false;
@@ -729,8 +814,8 @@ Status CondensedCore::Relinearize(GraphProblem* problem) {
       problem->SetValue(key, value);
     }
   }
-  // The priors' linear terms at the new point.
-  std::vector<LinearizedMarginal> shifted = priors_;
+  // The priors' linear terms at the new point (moved out: BuildModel takes them back).
+  std::vector<LinearizedMarginal> shifted = std::move(priors_);
   for (LinearizedMarginal& prior : shifted) {
     Eigen::VectorXd delta(prior.TangentDimension());
     int a = 0, t = 0;
@@ -745,13 +830,10 @@ Status CondensedCore::Relinearize(GraphProblem* problem) {
     }
     prior.gradient += prior.information * delta;
   }
-  std::vector<const LinearizedMarginal*> pointers;
-  for (const LinearizedMarginal& prior : shifted) pointers.push_back(&prior);
-  const std::vector<Key> variables = variables_;
-  const std::vector<FactorId> factors = factors_;
   // BuildModel clears the model; the factorization goes back for Factorize to reuse.
   std::unique_ptr<Covariance> previous = std::move(covariance_);
-  Status status = BuildModel(*problem, variables, factors, pointers, std::move(prior_block_));
+  Status status = BuildModel(*problem, std::move(variables_), std::move(factors_),
+                             std::move(shifted), std::move(prior_block_));
   if (!status.ok() || !factorized) return status;
   covariance_ = std::move(previous);
   status = Factorize(kept_keys);

@@ -92,9 +92,8 @@ class CondensedCore {
   std::vector<int> TangentIndices(const std::vector<Key>& keys) const;
   // Build with the priors' part of a sparse model's H given (when its size matches:
   // the priors' curvature unchanged, as in Relinearize) instead of assembled again.
-  Status BuildModel(const GraphProblem& problem, const std::vector<Key>& variables,
-                    const std::vector<FactorId>& factors,
-                    const std::vector<const LinearizedMarginal*>& priors,
+  Status BuildModel(const GraphProblem& problem, std::vector<Key> variables,
+                    std::vector<FactorId> factors, std::vector<LinearizedMarginal> priors,
                     Eigen::MatrixXd prior_block);
   // Adds prior_block_ into a sparse model's hessian_ (once), for the paths that need
   // the whole H as one sparse matrix (the elimination, CHOLMOD on all of H).

@@ -72,6 +72,22 @@ void Nudge(GraphProblem* problem, const std::vector<Key>& keys, double step) {
   }
 }
 
+// A positive-definite prior on `keys` (dense, random), linearized at their current
+// values, with a random linear term.
+LinearizedMarginal RandomPrior(const GraphProblem& problem, const std::vector<Key>& keys,
+                               unsigned seed) {
+  LinearizedMarginal prior = PriorAt(problem, keys);
+  int n = 0;
+  for (const VariableType type : prior.types) n += TangentSize(type);
+  std::mt19937 random(seed);
+  std::normal_distribution<double> normal;
+  Eigen::MatrixXd a(n, n);
+  for (int i = 0; i < a.size(); ++i) a.data()[i] = normal(random);
+  prior.information = a.transpose() * a + Eigen::MatrixXd::Identity(n, n);
+  prior.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
+  return prior;
+}
+
 TEST_P(CoreCondensationTest, SchurComplementMatchesTheDenseReference) {
   const PoseGraph graph = TestGraph(GetParam(), 40, 0.8, 60, 0.7);
   GraphProblem problem;
@@ -79,14 +95,7 @@ TEST_P(CoreCondensationTest, SchurComplementMatchesTheDenseReference) {
   const std::vector<FactorId> edges = Load(graph, &problem, &keys);
 
   // A positive-definite prior on three poses, linearized at their current values.
-  LinearizedMarginal prior = PriorAt(problem, {keys[1], keys[2], keys[5]});
-  const int n = 3 * TangentSize(problem.Type(keys[1]));
-  std::mt19937 random(7);
-  std::normal_distribution<double> normal;
-  Eigen::MatrixXd a(n, n);
-  for (int i = 0; i < a.size(); ++i) a.data()[i] = normal(random);
-  prior.information = a.transpose() * a + Eigen::MatrixXd::Identity(n, n);
-  prior.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
+  const LinearizedMarginal prior = RandomPrior(problem, {keys[1], keys[2], keys[5]}, 7);
   std::vector<FactorId> all = edges;
   all.push_back(problem.AddFactor(MakeMarginalCost(prior, 1e-14), prior.keys));
 
@@ -123,6 +132,57 @@ TEST_P(CoreCondensationTest, SchurComplementMatchesTheDenseReference) {
   EXPECT_LT(RelativeDifference(grown.gradient, reference.gradient), 1e-9);
   EXPECT_LT(RelativeDifference(grown.linearization_point, reference.linearization_point),
             1e-15);
+}
+
+// Priors on poses spread along an odometry chain cut the rest of the core (S) into
+// several connected pieces, which the factorized model factors apart: its marginal and
+// linear term (the model's mean, solved piece by piece), and after a relinearization
+// the eliminated variables' conditional mean, equal the dense reference's and the
+// elimination's.
+TEST_P(CoreCondensationTest, PriorsCuttingTheCoreIntoPiecesMatchTheDenseReference) {
+  const PoseGraph graph = TestGraph(GetParam(), 40, 0.0, 40, 0.0);
+  GraphProblem problem, copy;
+  std::vector<Key> keys;
+  const std::vector<FactorId> edges = Load(graph, &problem, &keys);
+  const std::vector<FactorId> copy_edges = Load(graph, &copy, &keys);
+  const LinearizedMarginal first = RandomPrior(problem, {keys[10], keys[30]}, 3);
+  const LinearizedMarginal second = RandomPrior(problem, {keys[20], keys[21]}, 4);
+  std::vector<FactorId> all = edges;
+  for (const LinearizedMarginal* prior : {&first, &second}) {
+    all.push_back(problem.AddFactor(MakeMarginalCost(*prior, 1e-14), prior->keys));
+  }
+  const std::vector<Key> keep = {keys[5], keys[25], keys.back()};
+  std::vector<Key> eliminate;
+  for (const Key key : keys) {
+    if (key != keys.front() && std::find(keep.begin(), keep.end(), key) == keep.end()) {
+      eliminate.push_back(key);
+    }
+  }
+  LinearizedMarginal reference;
+  ASSERT_TRUE(MarginalizeDense(problem, all, eliminate, keep, &reference).ok());
+  EXPECT_GT(reference.gradient.norm(), 1e-6);  // away from the optimum
+
+  CondensedCore factorized, eliminated;
+  ASSERT_TRUE(factorized.Build(problem, keys, edges, {&first, &second}).ok());
+  ASSERT_TRUE(factorized.Factorize(keep).ok());
+  ASSERT_TRUE(factorized.Keep(keep).ok());
+  EXPECT_EQ(factorized.kept().keys, reference.keys);
+  EXPECT_LT(RelativeDifference(factorized.kept().information, reference.information), 1e-9);
+  EXPECT_LT(RelativeDifference(factorized.kept().gradient, reference.gradient), 1e-9);
+
+  ASSERT_TRUE(eliminated.Build(copy, keys, copy_edges, {&first, &second}).ok());
+  LinearizedMarginal marginal;
+  ASSERT_TRUE(eliminated.Marginal(keep, &marginal).ok());
+  Nudge(&problem, keep, 0.01);
+  Nudge(&copy, keep, 0.01);
+  ASSERT_TRUE(factorized.Relinearize(&problem).ok());
+  ASSERT_TRUE(eliminated.Relinearize(&copy).ok());
+  for (const Key key : keys) {
+    EXPECT_LT((problem.Value(key) - copy.Value(key)).norm(), 1e-9) << "variable " << key;
+  }
+  ASSERT_TRUE(eliminated.Marginal(keep, &marginal).ok());
+  EXPECT_LT(RelativeDifference(factorized.kept().information, marginal.information), 1e-9);
+  EXPECT_LT(RelativeDifference(factorized.kept().gradient, marginal.gradient), 1e-8);
 }
 
 // Relinearizing a factorized core (conditional mean by one solve with the whole
