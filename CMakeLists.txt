@@ -23,6 +23,20 @@ if(CSSLAM_FUZZ)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+# Eigen's dense kernels (the condensed priors and marginals, their factorizations)
+# vectorized for the building machine's CPU (AVX2/AVX-512 with FMA here) instead of
+# x86-64's baseline SSE2: the device's dense LLTs run 2-2.5x faster (bench/RESULTS.md,
+# "eighth round"). The binaries then need a CPU like the one that built them; OFF
+# builds portable ones.
+option(CSSLAM_NATIVE_ARCH "Compile for the building machine's CPU (-march=native)" ON)
+if(CSSLAM_NATIVE_ARCH)
+  include(CheckCXXCompilerFlag)
+  check_cxx_compiler_flag(-march=native CSSLAM_COMPILER_HAS_MARCH_NATIVE)
+  if(CSSLAM_COMPILER_HAS_MARCH_NATIVE)
+    add_compile_options(-march=native)
+  endif()
+endif()
+
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(Ceres 2.1 REQUIRED)

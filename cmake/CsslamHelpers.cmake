@@ -7,6 +7,10 @@ function(csslam_library name)
   add_library(csslam::${name} ALIAS csslam_${name})
   set_target_properties(csslam_${name} PROPERTIES EXPORT_NAME ${name})
   target_compile_features(csslam_${name} PUBLIC cxx_std_17)
+  # Eigen objects aligned as in an SSE2 build (Debian's Ceres), whatever vector units
+  # CSSLAM_NATIVE_ARCH enables: a fixed-size Eigen member then has one layout in our
+  # code, its consumers' and Ceres' (Eigen's documented way to mix AVX and SSE code).
+  target_compile_definitions(csslam_${name} PUBLIC EIGEN_MAX_ALIGN_BYTES=16)
   target_compile_options(csslam_${name} PRIVATE -Wall -Wextra)
   target_include_directories(csslam_${name} PUBLIC
     $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>

@@ -271,8 +271,10 @@ TEST_P(DirectLmSolverTest, KeptWorkspaceGivesAFreshSolversAnswers) {
                     .ok());
     EXPECT_EQ(kept.analyses(), expected_analyses);
     EXPECT_EQ(kept_summary.iterations, fresh_summary.iterations);
-    EXPECT_EQ(kept_summary.final_cost, fresh_summary.final_cost);
-    EXPECT_EQ(LargestDifference(kept_problem, fresh_problem), 0.0);
+    // The same operations in the same order; only the rounding may differ, as Eigen's
+    // vector loops (AVX with 16-byte aligned storage) split by the data's address.
+    EXPECT_DOUBLE_EQ(kept_summary.final_cost, fresh_summary.final_cost);
+    EXPECT_LT(LargestDifference(kept_problem, fresh_problem), 1e-12);
   };
   solve_both(1);
   solve_both(1);  // the same window: the analysis reused

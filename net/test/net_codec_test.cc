@@ -19,7 +19,10 @@ Eigen::MatrixXd Symmetric(int n, double seed) {
   for (int i = 0; i < n; ++i) {
     for (int j = 0; j < n; ++j) a(i, j) = std::sin(seed + 3 * i + j);
   }
-  return a * a.transpose() + Eigen::MatrixXd::Identity(n, n);
+  // Symmetric to the bit (the codec sends the upper triangle): with FMA a product's two
+  // triangles can differ in the last place.
+  const Eigen::MatrixXd product = a * a.transpose() + Eigen::MatrixXd::Identity(n, n);
+  return 0.5 * (product + product.transpose());
 }
 
 Eigen::VectorXd Numbers(int n, double seed) {
