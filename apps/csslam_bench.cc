@@ -186,6 +186,7 @@ int RunPerf() {
         options.factorize_core = variants[v].improved;
         options.defer_relinearization = variants[v].improved;
         options.settle_core = variants[v].improved;
+        options.stop_at_relinearization = variants[v].improved;
         PerfStreamResult result;
         std::fprintf(stderr, "  %s %s run %d/%d\n", name.c_str(), variants[v].name.c_str(),
                      r + 1, FLAGS_perf_repeats);

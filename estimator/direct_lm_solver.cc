@@ -938,6 +938,10 @@ Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>&
     ++summary->successful_iterations;
     const double change = cost - new_cost;
     cost = new_cost;
+    if (options.stop_after_step && options.stop_after_step()) {
+      summary->stopped = true;
+      break;
+    }
     if (std::abs(change) <= options.function_tolerance * std::abs(cost)) {
       summary->converged = true;
       break;

@@ -1,6 +1,7 @@
 #ifndef CSSLAM_ESTIMATOR_DIRECT_LM_SOLVER_H_
 #define CSSLAM_ESTIMATOR_DIRECT_LM_SOLVER_H_
 
+#include <functional>
 #include <memory>
 #include <vector>
 
@@ -38,6 +39,10 @@ struct DirectLmOptions {
   // dense block runs at about 1 GFlop/s here, Eigen's blocked LLT several times
   // faster (M3500's condensed priors: 100-170 dense dimensions). <= 0: never.
   int min_dense_dimension = 24;
+  // Called after each accepted step; true ends the solve there (DirectLmSummary::
+  // stopped). Why: a caller that will change the problem once the variables have moved
+  // far enough (the device relinearizing its core) need not converge the old one.
+  std::function<bool()> stop_after_step;
 };
 
 struct DirectLmSummary {
@@ -47,6 +52,7 @@ struct DirectLmSummary {
   double initial_cost = 0.0;      ///< ½Σ‖r‖² + the prior's ½δᵀΛδ + gᵀδ
   double final_cost = 0.0;
   bool converged = false;         ///< ended on a tolerance, not the iteration budget
+  bool stopped = false;           ///< ended by DirectLmOptions::stop_after_step
   // The prior's trailing block factored dense (a Schur complement by Eigen's LLT), in
   // tangent dimensions; 0: CHOLMOD factored the whole system.
   int dense_dimension = 0;

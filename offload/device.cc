@@ -45,6 +45,8 @@ DeviceSolverOptions SolverOptions(VariableType type, const DeviceOptions& option
   solver.factorize_core = options.factorize_core;
   solver.defer_relinearization = options.defer_relinearization;
   solver.settle_core = options.settle_core && type == VariableType::kPose2;
+  solver.stop_at_relinearization =
+      options.stop_at_relinearization && type == VariableType::kPose2;
   return solver;
 }
 

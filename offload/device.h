@@ -71,6 +71,12 @@ struct DeviceOptions {
   // solve alone, without the relinearization, gave 3.57), while on M3500 every dense
   // row gained (bench/RESULTS.md, "seventh round").
   bool settle_core = true;
+  // ... and ending a step's first solve once it has rotated a kept variable past the
+  // inline threshold (DeviceSolverOptions::stop_at_relinearization), on SE(2) devices
+  // only. Why not SE(3): parking-garage W = 100 spatial measured 1.39 -> 1.59 m (its
+  // temporal rows and sphere2500's gained), while every M3500 dense row gained in
+  // accuracy and in p99 (bench/RESULTS.md, "eighth round").
+  bool stop_at_relinearization = true;
 
   bool IsValid(std::string* error) const;
 };

@@ -98,8 +98,10 @@ void DeviceSolver::SolveDirect(GraphProblem* problem, const std::vector<FactorId
                                const std::vector<Key>& variables,
                                const LinearizedMarginal* prior,
                                const ceres::Solver::Options& options,
-                               ceres::Solver::Summary* summary) {
+                               ceres::Solver::Summary* summary,
+                               const std::function<bool()>& stop_after_step) {
   DirectLmOptions direct_options;
+  direct_options.stop_after_step = stop_after_step;
   direct_options.max_iterations = options.max_num_iterations;
   direct_options.initial_trust_region_radius = options_.live_initial_radius;
   direct_options.reuse_factorization_below = options_.live_reuse_factorization_below;
@@ -157,10 +159,17 @@ void DeviceSolver::Solve(GraphProblem* problem, const ceres::Solver::Options& op
     SolveWhole(problem, options, summary);
     return;
   }
-  SolveLive(problem, live, variables, options, summary);
   const double threshold = options_.defer_relinearization
                                ? options_.inline_relinearize_rotation_rad
                                : options_.relinearize_rotation_rad;
+  // Once a kept variable has rotated past the threshold the core is relinearized and
+  // the step solved again: the first solve ends there instead of converging on the old
+  // linearization.
+  std::function<bool()> past_threshold;
+  if (threshold > 0.0 && options_.stop_at_relinearization) {
+    past_threshold = [&] { return KeptRotation(*problem) > threshold; };
+  }
+  SolveLive(problem, live, variables, options, summary, past_threshold);
   if (threshold <= 0.0) return;
   bool relinearized = false;
   if (!RelinearizeIfNeeded(problem, threshold, &relinearized)) {
@@ -221,11 +230,12 @@ double DeviceSolver::KeptRotation(const GraphProblem& problem) const {
 
 void DeviceSolver::SolveLive(GraphProblem* problem, const std::vector<FactorId>& live,
                              std::set<Key> variables, const ceres::Solver::Options& options,
-                             ceres::Solver::Summary* summary) {
+                             ceres::Solver::Summary* summary,
+                             const std::function<bool()>& stop_after_step) {
   variables.insert(kept_.begin(), kept_.end());
   if (options_.direct_live_solve) {
     SolveDirect(problem, live, std::vector<Key>(variables.begin(), variables.end()),
-                &core_.kept(), options, summary);
+                &core_.kept(), options, summary, stop_after_step);
     return;
   }
   // A problem over the live part that refers to `problem`'s values and cost functions

@@ -2,6 +2,7 @@
 #define CSSLAM_OFFLOAD_DEVICE_SOLVER_H_
 
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <set>
@@ -63,6 +64,10 @@ struct DeviceSolverOptions {
   // on the few steps whose own solve moved the core (inline at 0.01 rad: 0.2823 m; at
   // 0.006: 0.2820; 0.02: 0.2841; 0.04: 0.2876); <= 0: never inline.
   double inline_relinearize_rotation_rad = 0.01;
+  // The step's first solve ends at the first accepted step that rotates a kept
+  // variable past that threshold, instead of converging on the linearization about to
+  // be replaced.
+  bool stop_at_relinearization = true;
   // Whole-window solves (no core: fixed-lag, sparsified summaries, before the first
   // summary) by DirectLmSolver too, with the live solve's radius and chord steps; else
   // by Ceres (GraphProblem::Solve), as before. Windows with landmarks keep Ceres: its
@@ -121,16 +126,19 @@ class DeviceSolver {
 
  private:
   // One solve of the live factors, the condensed prior and their variables.
+  // `stop_after_step`: DirectLmOptions::stop_after_step (the direct solve only).
   void SolveLive(GraphProblem* problem, const std::vector<FactorId>& live,
                  std::set<Key> variables, const ceres::Solver::Options& options,
-                 ceres::Solver::Summary* summary);
+                 ceres::Solver::Summary* summary,
+                 const std::function<bool()>& stop_after_step = nullptr);
   // The whole problem (every factor and variable), no condensed prior.
   void SolveWhole(GraphProblem* problem, const ceres::Solver::Options& options,
                   ceres::Solver::Summary* summary);
   // DirectLmSolver on `factors` and `variables` plus `prior` (may be null).
   void SolveDirect(GraphProblem* problem, const std::vector<FactorId>& factors,
                    const std::vector<Key>& variables, const LinearizedMarginal* prior,
-                   const ceres::Solver::Options& options, ceres::Solver::Summary* summary);
+                   const ceres::Solver::Options& options, ceres::Solver::Summary* summary,
+                   const std::function<bool()>& stop_after_step = nullptr);
   // Grows T to `kept` and updates the condensed prior; false on failure.
   bool Condense(const std::set<Key>& kept);
   // Relinearizes the core if a kept variable rotated too far; false on failure (the

@@ -25,6 +25,7 @@ Status RunPerfStream(VariableType type, const std::vector<Step>& steps,
   device_options.factorize_core = options.factorize_core;
   device_options.defer_relinearization = options.defer_relinearization;
   device_options.settle_core = options.settle_core;
+  device_options.stop_at_relinearization = options.stop_at_relinearization;
   if (!device_options.IsValid(&error)) return Status::Error(error);
   ServerOptions server_options;
   ApplyConfiguration(configuration, &server_options);

@@ -24,6 +24,7 @@ struct PerfStreamOptions {
   bool factorize_core = true;     ///< DeviceOptions::factorize_core
   bool defer_relinearization = true;  ///< DeviceOptions::defer_relinearization
   bool settle_core = true;            ///< DeviceOptions::settle_core
+  bool stop_at_relinearization = true;  ///< DeviceOptions::stop_at_relinearization
   SimulationOptions simulation;
 };
 

@@ -1,7 +1,8 @@
 // DeviceSolver's settling of a new core (DeviceSolverOptions::settle_core): right after
 // SetCore, one live solve and the core relinearized where it puts the kept variables,
 // so that the next step's solve needs no relinearization inside it; the answer is the
-// one an unsettled solver reaches after its own relinearizations.
+// one an unsettled solver reaches after its own relinearizations. And its first solve
+// ended at the inline relinearization (stop_at_relinearization), the same answer.
 
 #include "offload/device_solver.h"
 
@@ -115,6 +116,41 @@ TEST(DeviceSolverTest, SettlingMovesTheCoreRelinearizationOutOfTheNextStep) {
     settled.Solve(&settled_scenario.problem, StepOptions(), &summary);
   }
   EXPECT_LT(LargestDifference(settled_scenario.problem, unsettled_scenario.problem), 1e-6);
+}
+
+// Ending the step's first solve once a kept variable has rotated past the inline
+// threshold (stop_at_relinearization) changes where the core is relinearized, not
+// where the estimate ends.
+TEST(DeviceSolverTest, StoppingAtTheRelinearizationReachesTheSameEstimate) {
+  DeviceSolverOptions converging_options;
+  converging_options.settle_core = false;
+  converging_options.stop_at_relinearization = false;
+  // Maintain relinearizes at every point: both run to the whole problem's optimum.
+  converging_options.relinearize_rotation_rad = 1e-12;
+  DeviceSolverOptions stopping_options = converging_options;
+  stopping_options.stop_at_relinearization = true;
+  Scenario converging_scenario, stopping_scenario;
+  DeviceSolver converging(converging_options), stopping(stopping_options);
+  converging_scenario.SetCore(&converging);
+  stopping_scenario.SetCore(&stopping);
+  ASSERT_TRUE(converging.has_core());
+  ASSERT_TRUE(stopping.has_core());
+  ceres::Solver::Summary summary;
+  converging.Solve(&converging_scenario.problem, StepOptions(), &summary);
+  stopping.Solve(&stopping_scenario.problem, StepOptions(), &summary);
+  EXPECT_GE(converging.relinearizations(), 1);  // the step relinearizes inside its solve
+  EXPECT_GE(stopping.relinearizations(), 1);
+  EXPECT_TRUE(stopping.has_core());
+  // The first solves stopped at different points, so the cores were relinearized at
+  // different points.
+  EXPECT_GT(LargestDifference(stopping_scenario.problem, converging_scenario.problem), 1e-9);
+  for (int round = 0; round < 5; ++round) {
+    converging.Maintain(&converging_scenario.problem);
+    converging.Solve(&converging_scenario.problem, StepOptions(), &summary);
+    stopping.Maintain(&stopping_scenario.problem);
+    stopping.Solve(&stopping_scenario.problem, StepOptions(), &summary);
+  }
+  EXPECT_LT(LargestDifference(stopping_scenario.problem, converging_scenario.problem), 1e-6);
 }
 
 TEST(DeviceSolverTest, SettlingWithoutACoreChangesNothing) {

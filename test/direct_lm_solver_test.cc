@@ -296,6 +296,48 @@ TEST_P(DirectLmSolverTest, KeptWorkspaceGivesAFreshSolversAnswers) {
 // g = Jᵀr, δ = −H⁻¹g (the device's radius makes the damping negligible). The prior has
 // no constant variable and 45 / 90 dimensions: in SE(2) Λ is added as it is (identity
 // Jacobians), and its block is factored dense apart from CHOLMOD's.
+// stop_after_step ends the solve at the first accepted step it returns true for: the
+// variables are where a solve of that many iterations leaves them, and without it the
+// same solve goes on.
+TEST_P(DirectLmSolverTest, StopAfterStepEndsTheSolveThere) {
+  const PoseGraph graph = MakeGraph(GetParam());
+  GraphProblem stopped_problem, short_problem, full_problem;
+  const std::vector<FactorId> stopped_factors = Fill(graph, &stopped_problem);
+  const std::vector<FactorId> short_factors = Fill(graph, &short_problem);
+  const std::vector<FactorId> full_factors = Fill(graph, &full_problem);
+  const std::vector<Key> keys = stopped_problem.Keys();
+  DirectLmOptions options;
+  options.max_iterations = 10;
+  options.initial_trust_region_radius = 1e10;
+  DirectLmSummary full;
+  ASSERT_TRUE(DirectLmSolver()
+                  .Solve(&full_problem, full_factors, keys, nullptr, options, &full)
+                  .ok());
+  ASSERT_GE(full.successful_iterations, 2);  // the control: the solve goes on
+  EXPECT_FALSE(full.stopped);
+
+  int calls = 0;
+  DirectLmOptions stopping = options;
+  stopping.stop_after_step = [&calls] { return ++calls == 1; };
+  DirectLmSummary stopped;
+  ASSERT_TRUE(DirectLmSolver()
+                  .Solve(&stopped_problem, stopped_factors, keys, nullptr, stopping, &stopped)
+                  .ok());
+  EXPECT_TRUE(stopped.stopped);
+  EXPECT_EQ(calls, 1);
+  EXPECT_EQ(stopped.successful_iterations, 1);
+
+  DirectLmOptions one = options;
+  one.max_iterations = stopped.iterations;
+  DirectLmSummary short_summary;
+  ASSERT_TRUE(DirectLmSolver()
+                  .Solve(&short_problem, short_factors, keys, nullptr, one, &short_summary)
+                  .ok());
+  EXPECT_EQ(short_summary.successful_iterations, 1);
+  EXPECT_LT(LargestDifference(stopped_problem, short_problem), 1e-12);
+  EXPECT_GT(LargestDifference(stopped_problem, full_problem), 1e-9);
+}
+
 TEST_P(DirectLmSolverTest, FirstStepIsTheDenseGaussNewtonStep) {
   const bool se3 = GetParam();
   const PoseGraph graph = MakeGraph(se3);
