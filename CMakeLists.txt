@@ -24,16 +24,30 @@ if(CSSLAM_FUZZ)
 endif()
 
 # Eigen's dense kernels (the condensed priors and marginals, their factorizations)
-# vectorized for the building machine's CPU (AVX2/AVX-512 with FMA here) instead of
-# x86-64's baseline SSE2: the device's dense LLTs run 2-2.5x faster (bench/RESULTS.md,
-# "eighth round"). The binaries then need a CPU like the one that built them; OFF
-# builds portable ones.
-option(CSSLAM_NATIVE_ARCH "Compile for the building machine's CPU (-march=native)" ON)
+# vectorized for the building machine's CPU (AVX2 with FMA here) instead of x86-64's
+# baseline SSE2: the dense LLTs run about 2x faster and the device's dense-row p99
+# drops 10-15% (bench/RESULTS.md, "eighth round"). Off by default: the binaries then
+# need a CPU like the one that built them, and results are reproducible only to the
+# last bits (with Eigen's storage aligned to 16 bytes for Ceres' sake, its AVX loops
+# split by the data's address, so two runs in one process can round differently).
+option(CSSLAM_NATIVE_ARCH "Compile for the building machine's CPU (-march=native)" OFF)
 if(CSSLAM_NATIVE_ARCH)
   include(CheckCXXCompilerFlag)
   check_cxx_compiler_flag(-march=native CSSLAM_COMPILER_HAS_MARCH_NATIVE)
   if(CSSLAM_COMPILER_HAS_MARCH_NATIVE)
     add_compile_options(-march=native)
+  endif()
+  # Without AVX-512 on x86: it measured no faster than AVX2 on these LLTs, and GCC 12
+  # reports false positives (-Warray-bounds, -Wmaybe-uninitialized) in Eigen's
+  # AVX-512 kernels.
+  check_cxx_compiler_flag(-mno-avx512f CSSLAM_COMPILER_HAS_MNO_AVX512F)
+  if(CSSLAM_COMPILER_HAS_MARCH_NATIVE AND CSSLAM_COMPILER_HAS_MNO_AVX512F)
+    add_compile_options(-mno-avx512f)
+  endif()
+  # GCC 12+ flags Eigen's never-taken packet paths for 3-vectors as reads past the end
+  # once AVX is on (GCC bug 106247, Eigen issue 2506): a false positive, silenced.
+  if(CSSLAM_COMPILER_HAS_MARCH_NATIVE AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    add_compile_options(-Wno-array-bounds)
   endif()
 endif()
 

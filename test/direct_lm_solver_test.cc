@@ -273,7 +273,8 @@ TEST_P(DirectLmSolverTest, KeptWorkspaceGivesAFreshSolversAnswers) {
     EXPECT_EQ(kept_summary.iterations, fresh_summary.iterations);
     // The same operations in the same order; only the rounding may differ, as Eigen's
     // vector loops (AVX with 16-byte aligned storage) split by the data's address.
-    EXPECT_DOUBLE_EQ(kept_summary.final_cost, fresh_summary.final_cost);
+    EXPECT_NEAR(kept_summary.final_cost, fresh_summary.final_cost,
+                1e-12 * fresh_summary.final_cost);
     EXPECT_LT(LargestDifference(kept_problem, fresh_problem), 1e-12);
   };
   solve_both(1);

@@ -811,7 +811,9 @@ TEST(SquareRootOfMarginalTest, CholeskyOnlyAwayFromTheCut) {
       expected -= (v.dot(m.information * v)) * v * v.transpose();
     }
     EXPECT_LT(RelativeError(r.transpose() * r, expected), 1e-9) << smallest;
-    if (kept) EXPECT_LT(RelativeError(r.transpose() * r0, m.gradient), 1e-6) << smallest;
+    if (kept) {
+      EXPECT_LT(RelativeError(r.transpose() * r0, m.gradient), 1e-6) << smallest;
+    }
     EXPECT_TRUE(IsPositiveSemiDefinite(m.information, 1e-8)) << smallest;
   }
   // Indefinite beyond the tolerance: the Cholesky fails and the eigenvalues decide.
