@@ -73,12 +73,12 @@ TEST(InitialValuesTest, ComposesOdometryFromTheCurrentEstimates) {
   step.new_poses = {1, 2};
   step.file_values = {IdentityPose(type), IdentityPose(type)};
   Edge odometry{0, 0, 1, type, EdgeKind::kRelativePose,
-            Eigen::Vector3d(1.0, 0.0, M_PI / 2), Eigen::Matrix3d::Identity()};
+            Eigen::Vector3d(1.0, 0.0, M_PI / 2), Eigen::Matrix3d::Identity(), {}, {}};
   Edge second{1, 1, 2, type, EdgeKind::kRelativePose,
-            Eigen::Vector3d(2.0, 0.0, 0.0), Eigen::Matrix3d::Identity()};
+            Eigen::Vector3d(2.0, 0.0, 0.0), Eigen::Matrix3d::Identity(), {}, {}};
   // A loop closure from 2 back to 0 that disagrees: odometry must win for pose 1.
   Edge loop{2, 0, 2, type, EdgeKind::kRelativePose,
-            Eigen::Vector3d(50.0, 0.0, 0.0), Eigen::Matrix3d::Identity()};
+            Eigen::Vector3d(50.0, 0.0, 0.0), Eigen::Matrix3d::Identity(), {}, {}};
   step.edges = {loop, second, odometry};
   const Eigen::VectorXd origin = Eigen::Vector3d(10.0, 0.0, 0.0);
   const auto guesses = InitialGuesses(step, type, [&](Key key) {
