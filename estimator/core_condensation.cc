@@ -204,10 +204,8 @@ Status CondensedCore::BuildModel(const GraphProblem& problem, std::vector<Key> v
   variables_ = std::move(variables);
   factors_ = std::move(factors);
   priors_ = std::move(priors);
-  const std::vector<Key>& variables_in = variables_;
-  const std::vector<FactorId>& factors_in = factors_;
   int dimension = 0;
-  for (const Key key : variables_in) {
+  for (const Key key : variables_) {
     if (!problem.HasVariable(key)) {
       return Status::Error("core: unknown variable " + std::to_string(key));
     }
@@ -272,7 +270,7 @@ Status CondensedCore::BuildModel(const GraphProblem& problem, std::vector<Key> v
   const FactorLinearizer linearizer;
   Eigen::VectorXd residual;
   FactorLinearizer::Blocks blocks;  // tangent Jacobians
-  for (const FactorId id : factors_in) {
+  for (const FactorId id : factors_) {
     for (const Key key : problem.FactorKeys(id)) {
       if (all_.count(key) == 0) {
         return Status::Error("core: factor " + std::to_string(id) + " leaves the core");
@@ -612,8 +610,7 @@ bool CondensedCore::FactorHybrid(const std::vector<Key>& last, Covariance* covar
         if (block_of[it.row()] == b) g(it.row() - start, j) = it.value();
       }
     }
-    Eigen::MatrixXd w = g;
-    w = covariance->blocks[b]->Solve(w);
+    const Eigen::MatrixXd w = covariance->blocks[b]->Solve(g);  // reads g only
     const Eigen::MatrixXd update = g.transpose() * w;
     for (size_t j = 0; j < columns.size(); ++j) {
       for (size_t i = 0; i < columns.size(); ++i) h_dd(columns[i], columns[j]) -= update(i, j);

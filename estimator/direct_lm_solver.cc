@@ -726,14 +726,19 @@ struct DirectLmSolver::Workspace {
     for (int j = 0; j < nd; ++j) {
       if (outer[ns + j + 1] > outer[ns + j] && inner[outer[ns + j]] < ns) touched.push_back(j);
     }
+    // H_SD's touched columns, dense (the solve's input) and sparse (the products'),
+    // both from the system's own columns: their sparse rows come first, sorted.
     coupling_dense.setZero(ns, static_cast<int>(touched.size()));
+    coupling.resize(ns, static_cast<int>(touched.size()));  // and emptied
     for (size_t k = 0; k < touched.size(); ++k) {
       const int col = ns + touched[k];
+      coupling.startVec(static_cast<int>(k));
       for (int e = outer[col]; e < outer[col + 1] && inner[e] < ns; ++e) {
         coupling_dense(inner[e], static_cast<int>(k)) = values[e];
+        if (values[e] != 0.0) coupling.insertBack(inner[e], static_cast<int>(k)) = values[e];
       }
     }
-    coupling = coupling_dense.sparseView();
+    coupling.finalize();
     // The dense block's lower triangle: column col's last entries are its rows ns..col.
     schur.resize(nd, nd);
     for (int j = 0; j < nd; ++j) {

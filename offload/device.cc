@@ -44,9 +44,10 @@ DeviceSolverOptions SolverOptions(VariableType type, const DeviceOptions& option
   solver.direct_live_solve = options.direct_live_solve;
   solver.factorize_core = options.factorize_core;
   solver.defer_relinearization = options.defer_relinearization;
-  solver.settle_core = options.settle_core && type == VariableType::kPose2;
-  solver.stop_at_relinearization =
-      options.stop_at_relinearization && type == VariableType::kPose2;
+  // Both measured on SE(2) only (DeviceOptions says why).
+  const bool pose2 = type == VariableType::kPose2;
+  solver.settle_core = options.settle_core && pose2;
+  solver.stop_at_relinearization = options.stop_at_relinearization && pose2;
   return solver;
 }
 

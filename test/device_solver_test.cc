@@ -82,6 +82,16 @@ double LargestDifference(const GraphProblem& a, const GraphProblem& b) {
   return largest;
 }
 
+// `steps` more steps on the same factors, as the device runs them: Maintain
+// (relinearizing where the last solve ended, past its threshold), then Solve.
+void RunSteps(DeviceSolver* solver, GraphProblem* problem, int steps) {
+  ceres::Solver::Summary summary;
+  for (int step = 0; step < steps; ++step) {
+    solver->Maintain(problem);
+    solver->Solve(problem, StepOptions(), &summary);
+  }
+}
+
 TEST(DeviceSolverTest, SettlingMovesTheCoreRelinearizationOutOfTheNextStep) {
   DeviceSolverOptions unsettled_options;
   unsettled_options.settle_core = false;
@@ -109,12 +119,8 @@ TEST(DeviceSolverTest, SettlingMovesTheCoreRelinearizationOutOfTheNextStep) {
 
   // Both end at the same estimate once each has relinearized where it converged: the
   // settling changes when the work is done, not the answer.
-  for (int round = 0; round < 3; ++round) {
-    unsettled.Maintain(&unsettled_scenario.problem);
-    unsettled.Solve(&unsettled_scenario.problem, StepOptions(), &summary);
-    settled.Maintain(&settled_scenario.problem);
-    settled.Solve(&settled_scenario.problem, StepOptions(), &summary);
-  }
+  RunSteps(&unsettled, &unsettled_scenario.problem, 3);
+  RunSteps(&settled, &settled_scenario.problem, 3);
   EXPECT_LT(LargestDifference(settled_scenario.problem, unsettled_scenario.problem), 1e-6);
 }
 
@@ -144,12 +150,8 @@ TEST(DeviceSolverTest, StoppingAtTheRelinearizationReachesTheSameEstimate) {
   // The first solves stopped at different points, so the cores were relinearized at
   // different points.
   EXPECT_GT(LargestDifference(stopping_scenario.problem, converging_scenario.problem), 1e-9);
-  for (int round = 0; round < 5; ++round) {
-    converging.Maintain(&converging_scenario.problem);
-    converging.Solve(&converging_scenario.problem, StepOptions(), &summary);
-    stopping.Maintain(&stopping_scenario.problem);
-    stopping.Solve(&stopping_scenario.problem, StepOptions(), &summary);
-  }
+  RunSteps(&converging, &converging_scenario.problem, 5);
+  RunSteps(&stopping, &stopping_scenario.problem, 5);
   EXPECT_LT(LargestDifference(stopping_scenario.problem, converging_scenario.problem), 1e-6);
 }
 
