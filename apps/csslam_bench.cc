@@ -61,7 +61,8 @@ DEFINE_string(perf_variants, "whole,condensed-ceres,condensed",
               "condensed-ceres (condensed core as first committed: live part in Ceres, one "
               "elimination per growth of T, relinearization inside the solve), condensed "
               "(live part by the direct LM solver, T grown from one factorization of the core, "
-              "relinearization after the answer)");
+              "relinearization after the answer), condensed-recentered (condensed, and the "
+              "core only recentered inside a step: DeviceOptions::recenter_inline)");
 
 namespace csslam {
 namespace {
@@ -162,15 +163,18 @@ int RunPerf() {
       std::string name;
       bool condense_core;
       bool improved;  // direct live solve, factorized core, deferred relinearization
+      bool recenter;  // DeviceOptions::recenter_inline
     };
     std::vector<Variant> variants;
     for (const std::string& variant : Split(FLAGS_perf_variants)) {
       if (variant == "whole") {
-        if (FLAGS_perf_whole) variants.push_back({variant, false, false});
+        if (FLAGS_perf_whole) variants.push_back({variant, false, false, false});
       } else if (variant == "condensed-ceres") {
-        variants.push_back({variant, true, false});
+        variants.push_back({variant, true, false, false});
       } else if (variant == "condensed") {
-        variants.push_back({variant, true, true});
+        variants.push_back({variant, true, true, false});
+      } else if (variant == "condensed-recentered") {
+        variants.push_back({variant, true, true, true});
       } else {
         std::cerr << "csslam_bench: unknown --perf_variants entry '" << variant << "'\n";
         return 2;
@@ -181,12 +185,14 @@ int RunPerf() {
     std::vector<std::int64_t> bytes(variants.size(), 0);
     for (int r = 0; r < FLAGS_perf_repeats; ++r) {
       for (size_t v = 0; v < variants.size(); ++v) {
-        options.condense_core = variants[v].condense_core;
-        options.direct_live_solve = variants[v].improved;
-        options.factorize_core = variants[v].improved;
-        options.defer_relinearization = variants[v].improved;
-        options.settle_core = variants[v].improved;
-        options.stop_at_relinearization = variants[v].improved;
+        // "improved": every switch the optimizations added, at its default (on).
+        const bool improved = variants[v].improved;
+        DeviceOptions& device = options.device;
+        device = DeviceOptions();
+        device.condense_core = variants[v].condense_core;
+        device.direct_live_solve = device.factorize_core = device.defer_relinearization =
+            device.settle_core = device.stop_at_relinearization = improved;
+        device.recenter_inline = variants[v].recenter;
         PerfStreamResult result;
         std::fprintf(stderr, "  %s %s run %d/%d\n", name.c_str(), variants[v].name.c_str(),
                      r + 1, FLAGS_perf_repeats);

@@ -25,6 +25,9 @@ DEFINE_int32(device_iterations, 10, "device Levenberg-Marquardt iterations per s
 DEFINE_bool(device_condense_core, true,
             "ablation: false solves the device's whole window every step instead of "
             "the live part with the summary's core frozen and condensed");
+DEFINE_bool(device_recenter_inline, false,
+            "only recenter the device's core inside a step's solve (the full "
+            "relinearization after the answer): a lower p99 for a few percent of error");
 DEFINE_int32(server_iterations, 20, "server Levenberg-Marquardt iterations per cycle");
 DEFINE_double(server_function_tolerance, 1e-10,
               "server solver's relative cost-change tolerance per cycle");
@@ -57,6 +60,7 @@ int Run() {
   options.separator_size = FLAGS_separator_size;
   options.device_iterations = FLAGS_device_iterations;
   options.device_condense_core = FLAGS_device_condense_core;
+  options.device_recenter_inline = FLAGS_device_recenter_inline;
   options.server_iterations = FLAGS_server_iterations;
   options.server_function_tolerance = FLAGS_server_function_tolerance;
   options.include_linear_term = FLAGS_marginal_linear_term;

@@ -69,7 +69,7 @@ void BM_DeviceStream(benchmark::State& state, const std::string& file) {
   Configuration configuration;
   ParseConfiguration("temporal", &configuration);
   PerfStreamOptions options;
-  options.condense_core = state.range(0) == 1;
+  options.device.condense_core = state.range(0) == 1;
   options.simulation.fixed_server_time = true;
   options.simulation.server_time_s = 0.085;
   PerfStreamResult result;

@@ -163,7 +163,7 @@ struct CondensedCore::Covariance {
   }
 };
 
-CondensedCore::CondensedCore() = default;
+CondensedCore::CondensedCore(const CondensedCoreOptions& options) : options_(options) {}
 CondensedCore::~CondensedCore() = default;
 
 void CondensedCore::Clear() {
@@ -186,6 +186,8 @@ void CondensedCore::Clear() {
   dense_hessian_ = Eigen::MatrixXd();
   dense_ = false;
   gradient_ = Eigen::VectorXd();
+  recentered_ = false;
+  jacobians_.clear();
 }
 
 Status CondensedCore::Build(const GraphProblem& problem, const std::vector<Key>& variables,
@@ -194,6 +196,49 @@ Status CondensedCore::Build(const GraphProblem& problem, const std::vector<Key>&
   std::vector<LinearizedMarginal> copies;
   for (const LinearizedMarginal* prior : priors) copies.push_back(*prior);
   return BuildModel(problem, variables, factors, std::move(copies), Eigen::MatrixXd());
+}
+
+template <typename AddBlock>
+Status CondensedCore::LinearizeFactors(const GraphProblem& problem, AddBlock add_block) {
+  const FactorLinearizer linearizer;
+  Eigen::VectorXd residual;
+  FactorLinearizer::Blocks blocks;  // tangent Jacobians
+  for (const FactorId id : factors_) {
+    for (const Key key : problem.FactorKeys(id)) {
+      if (all_.count(key) == 0) {
+        return Status::Error("core: factor " + std::to_string(id) + " leaves the core");
+      }
+    }
+    const bool ok = linearizer.Linearize(
+        problem, id,
+        [&](Key key) {
+          const auto offset = offset_.find(key);
+          return offset == offset_.end() ? -1 : offset->second;  // constant: -1
+        },
+        &residual, &blocks);
+    if (!ok) {
+      return Status::Error("core: factor " + std::to_string(id) + " cannot be evaluated");
+    }
+    for (const auto& [row, ja] : blocks) {
+      gradient_.segment(row, ja.cols()) += ja.transpose() * residual;
+      for (const auto& [col, jb] : blocks) add_block(row, col, ja, jb);
+    }
+    if (options_.keep_jacobians) jacobians_.push_back(blocks);
+  }
+  return Status::Ok();
+}
+
+void CondensedCore::AddPriorGradients() {
+  for (const LinearizedMarginal& prior : priors_) {
+    for (size_t i = 0, a = 0; i < prior.keys.size(); ++i) {
+      const int ni = TangentSize(prior.types[i]);
+      const auto offset = offset_.find(prior.keys[i]);
+      if (offset != offset_.end()) {
+        gradient_.segment(offset->second, ni) += prior.gradient.segment(a, ni);
+      }
+      a += ni;
+    }
+  }
 }
 
 Status CondensedCore::BuildModel(const GraphProblem& problem, std::vector<Key> variables,
@@ -267,30 +312,11 @@ Status CondensedCore::BuildModel(const GraphProblem& problem, std::vector<Key> v
       }
     }
   };
-  const FactorLinearizer linearizer;
-  Eigen::VectorXd residual;
-  FactorLinearizer::Blocks blocks;  // tangent Jacobians
-  for (const FactorId id : factors_) {
-    for (const Key key : problem.FactorKeys(id)) {
-      if (all_.count(key) == 0) {
-        return Status::Error("core: factor " + std::to_string(id) + " leaves the core");
-      }
-    }
-    const bool ok = linearizer.Linearize(
-        problem, id,
-        [&](Key key) {
-          const auto offset = offset_.find(key);
-          return offset == offset_.end() ? -1 : offset->second;  // constant: -1
-        },
-        &residual, &blocks);
-    if (!ok) {
-      return Status::Error("core: factor " + std::to_string(id) + " cannot be evaluated");
-    }
-    for (const auto& [row, ja] : blocks) {
-      gradient_.segment(row, ja.cols()) += ja.transpose() * residual;
-      for (const auto& [col, jb] : blocks) add_block(row, col, ja.transpose() * jb);
-    }
-  }
+  const Status linearized = LinearizeFactors(
+      problem, [&](int row, int col, const Eigen::MatrixXd& ja, const Eigen::MatrixXd& jb) {
+        add_block(row, col, ja.transpose() * jb);
+      });
+  if (!linearized.ok()) return linearized;
   for (const LinearizedMarginal& prior_value : priors_) {
     const LinearizedMarginal* prior = &prior_value;
     std::vector<int> block_offsets;  // tangent offset in the core per prior block; -1 fixed
@@ -305,7 +331,6 @@ Status CondensedCore::BuildModel(const GraphProblem& problem, std::vector<Key> v
     for (size_t i = 0; i < prior->keys.size(); ++i) {
       const int ni = TangentSize(prior->types[i]);
       if (block_offsets[i] >= 0) {
-        gradient_.segment(block_offsets[i], ni) += prior->gradient.segment(a, ni);
         int c = 0;
         for (size_t j = 0; j < prior->keys.size(); ++j) {
           const int nj = TangentSize(prior->types[j]);
@@ -323,6 +348,7 @@ Status CondensedCore::BuildModel(const GraphProblem& problem, std::vector<Key> v
       a += ni;
     }
   }
+  AddPriorGradients();
   if (!dense_) {
     hessian_.resize(dimension, dimension);
     hessian_.setFromTriplets(triplets.begin(), triplets.end());
@@ -759,17 +785,14 @@ void CondensedCore::AppendKept(const std::vector<Key>& added) {
   }
 }
 
-Status CondensedCore::Relinearize(GraphProblem* problem) {
-  if (keys_.empty()) return Status::Error("core: empty");
-  const bool factorized = covariance_ != nullptr;
-  const std::vector<Key> kept_keys = kept_.keys;
+void CondensedCore::MoveToConditionalMean(GraphProblem* problem) const {
   if (covariance_) {
     // The conditional mean given ε_T = δ_T: ε = μ + H⁻¹ P_T Λ (δ_T − μ_T)
     // (Σ_{:,T} Σ_TT⁻¹ (δ_T − μ_T) with one solve).
-    const std::vector<int> index = TangentIndices(kept_keys);
+    const std::vector<int> index = TangentIndices(kept_.keys);
     Eigen::VectorXd dt(index.size());
     int t = 0;
-    for (const Key key : kept_keys) {
+    for (const Key key : kept_.keys) {
       const VariableType type = all_.at(key);
       MinusWithJacobian(type, problem->Value(key).data(), point_.at(key).data(),
                         dt.data() + t, nullptr);
@@ -779,7 +802,7 @@ Status CondensedCore::Relinearize(GraphProblem* problem) {
     Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(gradient_.size(), 1);
     for (size_t i = 0; i < index.size(); ++i) rhs(index[i], 0) = z[i];
     const Eigen::VectorXd de = covariance_->mean + covariance_->Solve(rhs);
-    std::unordered_set<Key> kept(kept_keys.begin(), kept_keys.end());
+    std::unordered_set<Key> kept(kept_.keys.begin(), kept_.keys.end());
     for (const Key key : keys_) {
       if (kept.count(key) > 0) continue;
       const VariableType type = all_.at(key);
@@ -811,14 +834,15 @@ Status CondensedCore::Relinearize(GraphProblem* problem) {
       problem->SetValue(key, value);
     }
   }
-  // The priors' linear terms at the new point (moved out: BuildModel takes them back).
-  std::vector<LinearizedMarginal> shifted = std::move(priors_);
-  for (LinearizedMarginal& prior : shifted) {
+}
+
+void CondensedCore::ShiftPriors(const GraphProblem& problem) {
+  for (LinearizedMarginal& prior : priors_) {
     Eigen::VectorXd delta(prior.TangentDimension());
     int a = 0, t = 0;
     for (size_t i = 0; i < prior.keys.size(); ++i) {
       const VariableType type = prior.types[i];
-      const Eigen::VectorXd& value = problem->Value(prior.keys[i]);
+      const Eigen::VectorXd& value = problem.Value(prior.keys[i]);
       MinusWithJacobian(type, value.data(), prior.linearization_point.data() + a,
                         delta.data() + t, nullptr);
       prior.linearization_point.segment(a, AmbientSize(type)) = value;
@@ -827,6 +851,16 @@ Status CondensedCore::Relinearize(GraphProblem* problem) {
     }
     prior.gradient += prior.information * delta;
   }
+}
+
+Status CondensedCore::Relinearize(GraphProblem* problem) {
+  if (keys_.empty()) return Status::Error("core: empty");
+  const bool factorized = covariance_ != nullptr;
+  const std::vector<Key> kept_keys = kept_.keys;
+  MoveToConditionalMean(problem);
+  // The priors' linear terms at the new point (moved out: BuildModel takes them back).
+  ShiftPriors(*problem);
+  std::vector<LinearizedMarginal> shifted = std::move(priors_);
   // BuildModel clears the model; the factorization goes back for Factorize to reuse.
   std::unique_ptr<Covariance> previous = std::move(covariance_);
   Status status = BuildModel(*problem, std::move(variables_), std::move(factors_),
@@ -839,6 +873,44 @@ Status CondensedCore::Relinearize(GraphProblem* problem) {
   return status;
 }
 
+Status CondensedCore::Recenter(GraphProblem* problem) {
+  if (!covariance_ || jacobians_.size() != factors_.size()) {
+    return Status::Error("core: recentering needs a factorized model and its Jacobians");
+  }
+  MoveToConditionalMean(problem);
+  ShiftPriors(*problem);
+  for (const Key key : keys_) point_[key] = problem->Value(key);
+  // b = J̄ᵀr: the residuals at the new point through the Jacobians at the old one.
+  gradient_.setZero();
+  const FactorLinearizer linearizer;
+  Eigen::VectorXd residual;
+  for (size_t f = 0; f < factors_.size(); ++f) {
+    if (!linearizer.Residual(*problem, factors_[f], &residual)) {
+      return Status::Error("core: factor " + std::to_string(factors_[f]) +
+                           " cannot be evaluated");
+    }
+    for (const auto& [row, j] : jacobians_[f]) {
+      gradient_.segment(row, j.cols()) += j.transpose() * residual;
+    }
+  }
+  AddPriorGradients();
+  // The same H (and factor, and Λ_T) with the new b: μ = −H⁻¹b, and the marginal's
+  // linear term from its minimizer μ_T as in Keep.
+  Eigen::MatrixXd rhs = -gradient_;
+  covariance_->mean = covariance_->Solve(rhs);
+  if (!covariance_->mean.allFinite()) return Status::Error("core: the model's mean is not finite");
+  const std::vector<int> index = TangentIndices(kept_.keys);
+  for (size_t i = 0; i < index.size(); ++i) kept_mean_[i] = covariance_->mean[index[i]];
+  kept_.gradient = -kept_.information * kept_mean_;
+  for (size_t i = 0, a = 0; i < kept_.keys.size(); ++i) {
+    const Eigen::VectorXd& value = point_.at(kept_.keys[i]);
+    kept_.linearization_point.segment(a, value.size()) = value;
+    a += value.size();
+  }
+  recentered_ = true;
+  return Status::Ok();
+}
+
 std::int64_t CondensedCore::Bytes() const {
   std::int64_t bytes = static_cast<std::int64_t>(hessian_.nonZeros()) *
                            static_cast<std::int64_t>(sizeof(double) + sizeof(int)) +
@@ -847,6 +919,11 @@ std::int64_t CondensedCore::Bytes() const {
                        static_cast<std::int64_t>(dense_hessian_.size()) * sizeof(double) +
                        static_cast<std::int64_t>(prior_block_.size()) * sizeof(double);
   for (const auto& [key, value] : point_) bytes += value.size() * sizeof(double);
+  for (const FactorLinearizer::Blocks& blocks : jacobians_) {
+    for (const auto& [row, j] : blocks) {
+      bytes += j.size() * static_cast<std::int64_t>(sizeof(double)) + sizeof(int);
+    }
+  }
   for (const LinearizedMarginal& prior : priors_) {
     bytes += (prior.information.size() + prior.gradient.size() +
               prior.linearization_point.size()) *

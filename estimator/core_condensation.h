@@ -10,6 +10,7 @@
 #include <Eigen/Sparse>
 
 #include "datasets/status.h"
+#include "estimator/factor_linearizer.h"
 #include "estimator/graph_problem.h"
 #include "estimator/linearized_marginal.h"
 
@@ -28,9 +29,14 @@ namespace csslam {
 // the solve then works on T plus the new variables. At x̄ the condensed problem has
 // the same gradient as the full one, so its stationary point is the same to first
 // order (docs/marginalization.md §1's argument uses only the gradient).
+struct CondensedCoreOptions {
+  // Keep the factors' Jacobians at x̄ (their bytes counted) for Recenter.
+  bool keep_jacobians = false;
+};
+
 class CondensedCore {
  public:
-  CondensedCore();
+  explicit CondensedCore(const CondensedCoreOptions& options = CondensedCoreOptions());
   ~CondensedCore();
   CondensedCore(const CondensedCore&) = delete;
   CondensedCore& operator=(const CondensedCore&) = delete;
@@ -80,6 +86,21 @@ class CondensedCore {
   // that relative-pose factors linearized at x̄ mislead. Factorized models are
   // factorized again and keep the same T.
   Status Relinearize(GraphProblem* problem);
+  // Relinearize's cheap half, for a factorized model built with keep_jacobians: the
+  // same move of the point (the eliminated variables to their conditional mean,
+  // written into `problem`, the priors' linear terms shifted), the factors' residuals
+  // r evaluated there, and b = J̄ᵀr + the priors' terms from the Jacobians J̄ at the
+  // old point; H, its factorization and Λ_T are kept, and kept() gets the new point
+  // and g_T = −Λ_T μ_T with μ = −H⁻¹b. Why: a stale model's largest error is in its
+  // residuals (they rotate with the variables); this fixes them at a few solves' cost
+  // instead of a new factorization. Why J̄ and not the Jacobians at the new point:
+  // b must lie in the range of the H it is paired with; with the new Jacobians the
+  // weak directions of H (the history's gauge) got gradient without curvature, and
+  // the device diverged (M3500 temporal 0.28 -> 0.38-1.9 m). A Relinearize should
+  // follow off the real-time path (recentered()).
+  Status Recenter(GraphProblem* problem);
+  // The point moved by Recenter since the model's curvature was formed.
+  bool recentered() const { return recentered_; }
 
   // Bytes held: the model's sparse Hessian or its factor, gradient, linearization
   // point, priors, the kept marginal and the last elimination's factor.
@@ -95,6 +116,17 @@ class CondensedCore {
   Status BuildModel(const GraphProblem& problem, std::vector<Key> variables,
                     std::vector<FactorId> factors, std::vector<LinearizedMarginal> priors,
                     Eigen::MatrixXd prior_block);
+  // Adds every factor's Jᵀr at the problem's values into gradient_ and hands each
+  // pair of its tangent Jacobian blocks to add_block(row, col, J_row, J_col).
+  template <typename AddBlock>
+  Status LinearizeFactors(const GraphProblem& problem, AddBlock add_block);
+  // Adds the priors' linear terms into gradient_.
+  void AddPriorGradients();
+  // Writes the eliminated variables' conditional mean given the kept ones' current
+  // values into `problem` (the factorized model's or the last Marginal's).
+  void MoveToConditionalMean(GraphProblem* problem) const;
+  // The priors' linear terms moved to the problem's current values: g + Λ·(x ⊟ x̄).
+  void ShiftPriors(const GraphProblem& problem);
   // Adds prior_block_ into a sparse model's hessian_ (once), for the paths that need
   // the whole H as one sparse matrix (the elimination, CHOLMOD on all of H).
   void AddPriorsToHessian();
@@ -106,6 +138,7 @@ class CondensedCore {
   void AppendKept(const std::vector<Key>& added);
   // Largest tangent dimension stored dense (the garage's boundary reaches ~1,500).
   static constexpr int kMaxDenseDimension = 4000;
+  const CondensedCoreOptions options_;
   std::vector<FactorId> factors_;
   std::vector<LinearizedMarginal> priors_;
   std::unique_ptr<Elimination> elimination_;
@@ -131,6 +164,9 @@ class CondensedCore {
   Eigen::MatrixXd dense_hessian_;       // full symmetric (dense model: dense_)
   bool dense_ = false;
   Eigen::VectorXd gradient_;
+  bool recentered_ = false;  // Recenter since the last BuildModel
+  // keep_jacobians: each factor's tangent Jacobians at x̄, in factors_' order.
+  std::vector<FactorLinearizer::Blocks> jacobians_;
 };
 
 }  // namespace csslam

@@ -46,4 +46,14 @@ bool FactorLinearizer::Linearize(const GraphProblem& problem, FactorId id,
   return true;
 }
 
+bool FactorLinearizer::Residual(const GraphProblem& problem, FactorId id,
+                                Eigen::VectorXd* residual) const {
+  const std::vector<Key>& keys = problem.FactorKeys(id);
+  const ceres::CostFunction* cost = problem.CostFunction(id);
+  std::vector<const double*> parameters;
+  for (const Key key : keys) parameters.push_back(problem.Value(key).data());
+  residual->resize(cost->num_residuals());
+  return cost->Evaluate(parameters.data(), residual->data(), nullptr) && residual->allFinite();
+}
+
 }  // namespace csslam

@@ -30,6 +30,8 @@ class FactorLinearizer {
   bool Linearize(const GraphProblem& problem, FactorId id,
                  const std::function<int(Key)>& offset, Eigen::VectorXd* residual,
                  Blocks* blocks) const;
+  // The residual alone; false as Linearize.
+  bool Residual(const GraphProblem& problem, FactorId id, Eigen::VectorXd* residual) const;
 
  private:
   std::unique_ptr<ceres::Manifold> manifolds_[3];  // by VariableType

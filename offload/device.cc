@@ -48,6 +48,7 @@ DeviceSolverOptions SolverOptions(VariableType type, const DeviceOptions& option
   const bool pose2 = type == VariableType::kPose2;
   solver.settle_core = options.settle_core && pose2;
   solver.stop_at_relinearization = options.stop_at_relinearization && pose2;
+  solver.recenter_inline = options.recenter_inline;
   return solver;
 }
 

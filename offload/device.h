@@ -77,6 +77,10 @@ struct DeviceOptions {
   // temporal rows and sphere2500's gained), while every M3500 dense row gained in
   // accuracy and in p99 (bench/RESULTS.md, "eighth round").
   bool stop_at_relinearization = true;
+  // ... and only recentering the core inside a step's solve, the full relinearization
+  // following after the answer (DeviceSolverOptions::recenter_inline: off, it trades
+  // a few percent of error for half the dense rows' p99).
+  bool recenter_inline = false;
 
   bool IsValid(std::string* error) const;
 };

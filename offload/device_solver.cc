@@ -11,7 +11,8 @@
 
 namespace csslam {
 
-DeviceSolver::DeviceSolver(const DeviceSolverOptions& options) : options_(options) {}
+DeviceSolver::DeviceSolver(const DeviceSolverOptions& options)
+    : options_(options), core_(CondensedCoreOptions{options.recenter_inline}) {}
 
 DeviceSolver::~DeviceSolver() = default;
 
@@ -59,7 +60,7 @@ void DeviceSolver::Settle(GraphProblem* problem, const ceres::Solver::Options& o
   ceres::Solver::Summary summary;
   Solve(problem, options, &summary);
   bool relinearized = false;
-  RelinearizeIfNeeded(problem, options_.relinearize_rotation_rad, &relinearized);
+  CatchUp(problem, &relinearized);
 }
 
 bool DeviceSolver::Condense(const std::set<Key>& kept) {
@@ -172,7 +173,8 @@ void DeviceSolver::Solve(GraphProblem* problem, const ceres::Solver::Options& op
   SolveLive(problem, live, variables, options, summary, past_threshold);
   if (threshold <= 0.0) return;
   bool relinearized = false;
-  if (!RelinearizeIfNeeded(problem, threshold, &relinearized)) {
+  const bool recenter = options_.recenter_inline && options_.defer_relinearization;
+  if (!RelinearizeIfNeeded(problem, threshold, recenter, &relinearized)) {
     SolveWhole(problem, options, summary);
     return;
   }
@@ -181,21 +183,32 @@ void DeviceSolver::Solve(GraphProblem* problem, const ceres::Solver::Options& op
 
 bool DeviceSolver::Maintain(GraphProblem* problem) {
   bool relinearized = false;
-  if (options_.defer_relinearization) {
-    RelinearizeIfNeeded(problem, options_.relinearize_rotation_rad, &relinearized);
-  }
+  if (options_.defer_relinearization || core_.recentered()) CatchUp(problem, &relinearized);
   return relinearized;
 }
 
+bool DeviceSolver::CatchUp(GraphProblem* problem, bool* relinearized) {
+  if (core_.empty() || !core_.recentered()) {
+    return RelinearizeIfNeeded(problem, options_.relinearize_rotation_rad, false, relinearized);
+  }
+  *relinearized = true;  // its curvature is from an older point, however far
+  return RelinearizeCore(problem, false);
+}
+
 bool DeviceSolver::RelinearizeIfNeeded(GraphProblem* problem, double threshold,
-                                       bool* relinearized) {
+                                       bool recenter, bool* relinearized) {
   *relinearized = false;
   if (core_.empty() || threshold <= 0.0 || KeptRotation(*problem) <= threshold) {
     return true;
   }
-  ++relinearizations_;
   *relinearized = true;
-  Status status = core_.Relinearize(problem);
+  return RelinearizeCore(problem, recenter);
+}
+
+bool DeviceSolver::RelinearizeCore(GraphProblem* problem, bool recenter) {
+  ++relinearizations_;
+  Status status = recenter && core_.factorized() ? core_.Recenter(problem)
+                                                 : core_.Relinearize(problem);
   if (status.ok() && !core_.factorized()) {
     // Eliminated model: condense again onto the same T.
     const std::set<Key> kept = kept_;

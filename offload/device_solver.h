@@ -68,6 +68,14 @@ struct DeviceSolverOptions {
   // variable past that threshold, instead of converging on the linearization about to
   // be replaced.
   bool stop_at_relinearization = true;
+  // An inline relinearization only recenters the core (CondensedCore::Recenter: the
+  // point moved and the gradient formed there from the Jacobians at the old point,
+  // the curvature and its factorization kept), and the full relinearization follows
+  // in Maintain, after the answer. Off by default: it halves the dense rows' p99 on
+  // M3500 (6.6-6.8 -> 3.4-3.6 ms) but costs 3-6% of their error (temporal 0.279 ->
+  // 0.287 m, spatial 0.119 -> 0.126, temporal+lc 0.122 -> 0.127), bench/RESULTS.md
+  // "ninth round": the stale Jacobians move the step's answer.
+  bool recenter_inline = false;
   // Whole-window solves (no core: fixed-lag, sparsified summaries, before the first
   // summary) by DirectLmSolver too, with the live solve's radius and chord steps; else
   // by Ceres (GraphProblem::Solve), as before. Windows with landmarks keep Ceres: its
@@ -117,8 +125,9 @@ class DeviceSolver {
   // model moves them.
   void Solve(GraphProblem* problem, const ceres::Solver::Options& options,
              ceres::Solver::Summary* summary, const std::vector<Key>& answered = {});
-  // After the step's answer has been read: relinearizes the core if a kept variable
-  // rotated too far (defer_relinearization). True when it did.
+  // After the step's answer has been read: relinearizes the core if the step only
+  // recentered it (recenter_inline) or a kept variable rotated too far
+  // (defer_relinearization). True when it did.
   bool Maintain(GraphProblem* problem);
 
   // Bytes of the core model and the condensed prior.
@@ -141,9 +150,16 @@ class DeviceSolver {
                    const std::function<bool()>& stop_after_step = nullptr);
   // Grows T to `kept` and updates the condensed prior; false on failure.
   bool Condense(const std::set<Key>& kept);
-  // Relinearizes the core if a kept variable rotated too far; false on failure (the
-  // core is then cleared).
-  bool RelinearizeIfNeeded(GraphProblem* problem, double threshold, bool* relinearized);
+  // Relinearizes the core if a kept variable rotated too far (`recenter`: only
+  // recenters it, when it is factorized); false on failure (the core is then cleared).
+  bool RelinearizeIfNeeded(GraphProblem* problem, double threshold, bool recenter,
+                           bool* relinearized);
+  // Relinearizes (`recenter`: recenters, when factorized) the core now; false on
+  // failure (the core is then cleared).
+  bool RelinearizeCore(GraphProblem* problem, bool recenter);
+  // Relinearizes the core in full if it was only recentered, else as above at
+  // relinearize_rotation_rad.
+  bool CatchUp(GraphProblem* problem, bool* relinearized);
   const ceres::Manifold* ManifoldOf(VariableType type);
 
   // The largest rotation (rad) of a kept core variable away from the core's point.

@@ -17,6 +17,7 @@ Status RunExperiment(VariableType type, const std::vector<Step>& steps,
   device_options.window_size = options.separator_size;
   device_options.iterations_per_step = options.device_iterations;
   device_options.condense_core = options.device_condense_core;
+  device_options.recenter_inline = options.device_recenter_inline;
   if (!device_options.IsValid(&error)) return Status::Error(error);
   ServerOptions server_options;
   ApplyConfiguration(configuration, &server_options);

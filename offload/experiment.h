@@ -18,6 +18,7 @@ struct ExperimentOptions {
   int separator_size = 300;     ///< W: separators, and the device's fixed-lag window
   int device_iterations = 10;
   bool device_condense_core = true;  ///< ablation: false solves the whole window
+  bool device_recenter_inline = false;  ///< DeviceOptions::recenter_inline
   int server_iterations = 20;
   double server_function_tolerance = 1e-10;
   bool include_linear_term = true;  ///< ablation: false drops g from summaries

@@ -16,16 +16,10 @@ Status RunPerfStream(VariableType type, const std::vector<Step>& steps,
                      PerfStreamResult* result) {
   *result = PerfStreamResult();
   std::string error;
-  DeviceOptions device_options;
+  DeviceOptions device_options = options.device;
   device_options.mode = configuration.device_mode;
   device_options.window_size = options.separator_size;
   device_options.iterations_per_step = options.device_iterations;
-  device_options.condense_core = options.condense_core;
-  device_options.direct_live_solve = options.direct_live_solve;
-  device_options.factorize_core = options.factorize_core;
-  device_options.defer_relinearization = options.defer_relinearization;
-  device_options.settle_core = options.settle_core;
-  device_options.stop_at_relinearization = options.stop_at_relinearization;
   if (!device_options.IsValid(&error)) return Status::Error(error);
   ServerOptions server_options;
   ApplyConfiguration(configuration, &server_options);

@@ -7,6 +7,7 @@
 #include "datasets/status.h"
 #include "datasets/step_stream.h"
 #include "offload/configuration.h"
+#include "offload/device.h"
 #include "offload/simulation.h"
 
 namespace csslam {
@@ -19,12 +20,9 @@ struct PerfStreamOptions {
   int separator_size = 300;
   int device_iterations = 10;
   int server_iterations = 20;
-  bool condense_core = true;  ///< DeviceOptions::condense_core
-  bool direct_live_solve = true;  ///< DeviceOptions::direct_live_solve
-  bool factorize_core = true;     ///< DeviceOptions::factorize_core
-  bool defer_relinearization = true;  ///< DeviceOptions::defer_relinearization
-  bool settle_core = true;            ///< DeviceOptions::settle_core
-  bool stop_at_relinearization = true;  ///< DeviceOptions::stop_at_relinearization
+  // The device's switches (condense_core, direct_live_solve, ...); its mode, window
+  // and iterations come from the configuration and the fields above.
+  DeviceOptions device;
   SimulationOptions simulation;
 };
 

@@ -6,6 +6,7 @@
 #include "estimator/core_condensation.h"
 
 #include <algorithm>
+#include <map>
 #include <random>
 #include <vector>
 
@@ -378,6 +379,161 @@ TEST_P(CoreCondensationTest, RelinearizationWithPriorsMatchesAFreshBuild) {
     EXPECT_LT(RelativeDifference(core.kept().gradient, marginal.gradient), 1e-8);
     EXPECT_GT(marginal.gradient.norm(), 1e-6);
   }
+}
+
+// The Gauss-Newton model ½εᵀHε + bᵀε of `factors` plus `priors` over the free `keys`
+// at the problem's values, by central differences of every residual (independent of
+// FactorLinearizer): H = JᵀJ + ΣΛ, b = Jᵀr + Σ(g + Λ·(x ⊟ x̄)).
+struct NumericModel {
+  Eigen::MatrixXd h;
+  Eigen::VectorXd b;
+  Eigen::MatrixXd j;        // the factors' stacked Jacobian
+  Eigen::VectorXd r;        // and residual
+  Eigen::VectorXd prior_b;  // the priors' part of b
+};
+NumericModel NumericGaussNewton(const GraphProblem& problem, const std::vector<FactorId>& factors,
+                                const std::vector<LinearizedMarginal>& priors,
+                                const std::vector<Key>& keys) {
+  std::map<Key, int> offset;
+  int n = 0;
+  for (const Key key : keys) {
+    if (problem.IsConstant(key)) continue;
+    offset[key] = n;
+    n += TangentSize(problem.Type(key));
+  }
+  NumericModel model{Eigen::MatrixXd::Zero(n, n), Eigen::VectorXd::Zero(n),
+                     Eigen::MatrixXd::Zero(0, n), Eigen::VectorXd::Zero(0),
+                     Eigen::VectorXd::Zero(n)};
+  const double step = 1e-6;
+  for (const FactorId id : factors) {
+    const ceres::CostFunction& cost = *problem.CostFunction(id);
+    const std::vector<Key>& on = problem.FactorKeys(id);
+    std::vector<Eigen::VectorXd> values;
+    for (const Key key : on) values.push_back(problem.Value(key));
+    auto residual = [&](const std::vector<Eigen::VectorXd>& at) {
+      std::vector<const double*> blocks;
+      for (const Eigen::VectorXd& value : at) blocks.push_back(value.data());
+      Eigen::VectorXd r(cost.num_residuals());
+      EXPECT_TRUE(cost.Evaluate(blocks.data(), r.data(), nullptr));
+      return r;
+    };
+    const Eigen::VectorXd r = residual(values);
+    Eigen::MatrixXd j = Eigen::MatrixXd::Zero(r.size(), n);
+    for (size_t k = 0; k < on.size(); ++k) {
+      if (offset.count(on[k]) == 0) continue;
+      const VariableType type = problem.Type(on[k]);
+      for (int i = 0; i < TangentSize(type); ++i) {
+        std::vector<Eigen::VectorXd> plus = values, minus = values;
+        Eigen::VectorXd delta = Eigen::VectorXd::Zero(TangentSize(type));
+        delta[i] = step;
+        ManifoldPlus(type, values[k].data(), delta.data(), plus[k].data());
+        delta[i] = -step;
+        ManifoldPlus(type, values[k].data(), delta.data(), minus[k].data());
+        j.col(offset.at(on[k]) + i) = (residual(plus) - residual(minus)) / (2.0 * step);
+      }
+    }
+    model.h += j.transpose() * j;
+    model.b += j.transpose() * r;
+    model.j.conservativeResize(model.j.rows() + j.rows(), n);
+    model.j.bottomRows(j.rows()) = j;
+    model.r.conservativeResize(model.r.size() + r.size());
+    model.r.tail(r.size()) = r;
+  }
+  for (const LinearizedMarginal& prior : priors) {
+    std::vector<int> rows;
+    Eigen::VectorXd delta(prior.TangentDimension());
+    for (size_t k = 0, a = 0, t = 0; k < prior.keys.size(); ++k) {
+      const VariableType type = prior.types[k];
+      MinusWithJacobian(type, problem.Value(prior.keys[k]).data(),
+                        prior.linearization_point.data() + a, delta.data() + t, nullptr);
+      for (int i = 0; i < TangentSize(type); ++i) rows.push_back(offset.at(prior.keys[k]) + i);
+      a += AmbientSize(type);
+      t += TangentSize(type);
+    }
+    const Eigen::VectorXd g = prior.gradient + prior.information * delta;
+    for (size_t r = 0; r < rows.size(); ++r) {
+      model.b[rows[r]] += g[r];
+      model.prior_b[rows[r]] += g[r];
+      for (size_t c = 0; c < rows.size(); ++c) model.h(rows[r], rows[c]) += prior.information(r, c);
+    }
+  }
+  return model;
+}
+
+// Recentering a factorized core moves the eliminated variables where a relinearization
+// moves them, keeps its curvature (Λ_T to the bit) and gives the linear term of the
+// old H with b = J̄ᵀr + the priors' terms (residuals at the new point, Jacobians at
+// the old): Schur complement by a dense numeric reference.
+TEST_P(CoreCondensationTest, RecenteringKeepsTheCurvatureAndMovesTheGradient) {
+  const PoseGraph graph = TestGraph(GetParam(), 30, 0.5, 40, 0.5);
+  GraphProblem a, b;
+  std::vector<Key> keys;
+  const std::vector<FactorId> edges = Load(graph, &a, &keys);
+  const std::vector<FactorId> edges_b = Load(graph, &b, &keys);
+  const std::vector<LinearizedMarginal> priors = {RandomPrior(a, {keys[2], keys[3], keys[8]}, 3),
+                                                  RandomPrior(a, {keys[8], keys[20]}, 4)};
+  const std::vector<Key> keep = {keys[3], keys[12], keys.back()};
+  CondensedCore recentered(CondensedCoreOptions{true}), relinearized;
+  ASSERT_TRUE(recentered.Build(a, keys, edges, {&priors[0], &priors[1]}).ok());
+  ASSERT_TRUE(relinearized.Build(b, keys, edges_b, {&priors[0], &priors[1]}).ok());
+  for (CondensedCore* core : {&recentered, &relinearized}) {
+    ASSERT_TRUE(core->Factorize(keep).ok());
+    ASSERT_TRUE(core->Keep(keep).ok());
+  }
+  const NumericModel before = NumericGaussNewton(a, edges, priors, keys);
+  const Eigen::MatrixXd information = recentered.kept().information;
+  Nudge(&a, keep, 0.03);
+  Nudge(&b, keep, 0.03);
+  ASSERT_TRUE(recentered.Recenter(&a).ok());
+  ASSERT_TRUE(relinearized.Relinearize(&b).ok());
+  EXPECT_TRUE(recentered.recentered());
+  EXPECT_FALSE(relinearized.recentered());
+  for (const Key key : keys) {
+    EXPECT_LT((a.Value(key) - b.Value(key)).norm(), 1e-12) << "variable " << key;
+  }
+  EXPECT_EQ(recentered.kept().information, information);
+  const NumericModel after = NumericGaussNewton(a, edges, priors, keys);
+  // T's tangent indices (keys[0] is constant: indices shift by one pose).
+  std::vector<int> t_index, e_index;
+  for (size_t k = 1, at = 0; k < keys.size(); ++k) {
+    const int size = TangentSize(a.Type(keys[k]));
+    const bool kept = std::find(keep.begin(), keep.end(), keys[k]) != keep.end();
+    for (int i = 0; i < size; ++i) (kept ? t_index : e_index).push_back(static_cast<int>(at) + i);
+    at += size;
+  }
+  // keep's order: keys[3], keys[12], keys.back() are increasing, as t_index is.
+  auto part = [](const Eigen::MatrixXd& m, const std::vector<int>& rows, const std::vector<int>& cols) {
+    Eigen::MatrixXd out(rows.size(), cols.size());
+    for (size_t r = 0; r < rows.size(); ++r) {
+      for (size_t c = 0; c < cols.size(); ++c) out(r, c) = m(rows[r], cols[c]);
+    }
+    return out;
+  };
+  const Eigen::MatrixXd h_ee = part(before.h, e_index, e_index);
+  const Eigen::MatrixXd h_te = part(before.h, t_index, e_index);
+  auto condensed_gradient = [&](const Eigen::VectorXd& b_all) -> Eigen::VectorXd {
+    return part(b_all, t_index, {0}) - h_te * h_ee.llt().solve(part(b_all, e_index, {0}));
+  };
+  const Eigen::MatrixXd reference_information =
+      part(before.h, t_index, t_index) - h_te * h_ee.llt().solve(h_te.transpose());
+  const Eigen::VectorXd reference_gradient =
+      condensed_gradient(before.j.transpose() * after.r + after.prior_b);
+  EXPECT_LT(RelativeDifference(information, reference_information), 1e-6);
+  EXPECT_LT(RelativeDifference(recentered.kept().gradient, reference_gradient), 1e-6);
+  // Not the old point's gradient, nor the new point's exact one, nor the new point's
+  // full relinearization.
+  EXPECT_GT(RelativeDifference(condensed_gradient(before.b), reference_gradient), 1e-3);
+  EXPECT_GT(RelativeDifference(condensed_gradient(after.b), reference_gradient), 1e-4);
+  EXPECT_GT(RelativeDifference(relinearized.kept().gradient, reference_gradient), 1e-4);
+  for (size_t i = 0, at = 0; i < keep.size(); ++i) {
+    const Eigen::VectorXd& value = a.Value(keep[i]);
+    EXPECT_EQ(recentered.kept().linearization_point.segment(at, value.size()), value);
+    at += value.size();
+  }
+  // A relinearization then forms the curvature at the new point.
+  ASSERT_TRUE(recentered.Relinearize(&a).ok());
+  EXPECT_FALSE(recentered.recentered());
+  EXPECT_GT(RelativeDifference(recentered.kept().information, information), 1e-4);
 }
 
 INSTANTIATE_TEST_SUITE_P(BothManifolds, CoreCondensationTest, ::testing::Bool());

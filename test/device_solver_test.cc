@@ -2,7 +2,8 @@
 // SetCore, one live solve and the core relinearized where it puts the kept variables,
 // so that the next step's solve needs no relinearization inside it; the answer is the
 // one an unsettled solver reaches after its own relinearizations. And its first solve
-// ended at the inline relinearization (stop_at_relinearization), the same answer.
+// ended at the inline relinearization (stop_at_relinearization), the same answer; and
+// an inline recentering (recenter_inline) caught up after the answer.
 
 #include "offload/device_solver.h"
 
@@ -153,6 +154,47 @@ TEST(DeviceSolverTest, StoppingAtTheRelinearizationReachesTheSameEstimate) {
   RunSteps(&converging, &converging_scenario.problem, 5);
   RunSteps(&stopping, &stopping_scenario.problem, 5);
   EXPECT_LT(LargestDifference(stopping_scenario.problem, converging_scenario.problem), 1e-6);
+}
+
+// Recentering the core inside the step's solve (recenter_inline) answers from a model
+// with the old curvature, so the step's answer differs from a full relinearization's;
+// Maintain then relinearizes in full however little the variables moved since, and
+// the estimate ends where the full relinearizations take it.
+TEST(DeviceSolverTest, RecenteringInsideTheStepIsCaughtUpByMaintain) {
+  DeviceSolverOptions full_options;
+  full_options.settle_core = false;
+  // Maintain relinearizes at every point: both run to the whole problem's optimum.
+  full_options.relinearize_rotation_rad = 1e-12;
+  DeviceSolverOptions recentering_options = full_options;
+  recentering_options.recenter_inline = true;
+  Scenario full_scenario, recentering_scenario;
+  DeviceSolver full(full_options), recentering(recentering_options);
+  full_scenario.SetCore(&full);
+  recentering_scenario.SetCore(&recentering);
+  ceres::Solver::Summary summary;
+  full.Solve(&full_scenario.problem, StepOptions(), &summary);
+  recentering.Solve(&recentering_scenario.problem, StepOptions(), &summary);
+  EXPECT_EQ(recentering.relinearizations(), full.relinearizations());
+  EXPECT_GE(recentering.relinearizations(), 1);  // inside the step's solve
+  ASSERT_TRUE(recentering.has_core());
+  const double answers_apart =
+      LargestDifference(recentering_scenario.problem, full_scenario.problem);
+  EXPECT_GT(answers_apart, 1e-6);
+  EXPECT_LT(answers_apart, 0.05);
+  // Caught up after the answer, with the relinearization threshold out of reach.
+  DeviceSolverOptions lazy_options = recentering_options;
+  lazy_options.relinearize_rotation_rad = 10.0;
+  Scenario lazy_scenario;
+  DeviceSolver lazy(lazy_options);
+  lazy_scenario.SetCore(&lazy);
+  lazy.Solve(&lazy_scenario.problem, StepOptions(), &summary);
+  const int inside = lazy.relinearizations();
+  EXPECT_TRUE(lazy.Maintain(&lazy_scenario.problem));
+  EXPECT_EQ(lazy.relinearizations(), inside + 1);
+  EXPECT_FALSE(lazy.Maintain(&lazy_scenario.problem));  // caught up: nothing left
+  RunSteps(&full, &full_scenario.problem, 5);
+  RunSteps(&recentering, &recentering_scenario.problem, 5);
+  EXPECT_LT(LargestDifference(recentering_scenario.problem, full_scenario.problem), 1e-6);
 }
 
 TEST(DeviceSolverTest, SettlingWithoutACoreChangesNothing) {
