@@ -419,6 +419,7 @@ grpc::Status OffloadService::Connect(
   // The writer: messages down as they come due, a Ping when idle; it also ends the
   // stream when the device has been silent too long (a Read cannot time out).
   std::atomic<bool> done{false};
+  std::atomic<bool> goodbye{false};
   std::atomic<SteadyClock::rep> last_heard{SteadyClock::now().time_since_epoch().count()};
   std::thread writer([&] {
     auto last_write = SteadyClock::now();
@@ -444,6 +445,14 @@ grpc::Status OffloadService::Connect(
         last_write = SteadyClock::now();
       }
     }
+    // A goodbye: what is due by then still goes down before the call ends, above all
+    // the last steps' acknowledgement (the device counts them durable only from it;
+    // ending on `done` mid-queue lost it now and then).
+    if (goodbye) {
+      v1::ServerToDevice rest;
+      while (session->PopOutbound(generation, SteadyClock::now(), &rest) && stream->Write(rest)) {
+      }
+    }
     if (!done) context->TryCancel();  // ends the Read below if the writer ended first
   });
 
@@ -462,6 +471,7 @@ grpc::Status OffloadService::Connect(
       }
     } else if (message.has_bye()) {
       bye = true;
+      goodbye = true;  // before `done`, for the writer
       break;
     } else if (message.has_hello()) {
       error = "a second Hello on one stream";
