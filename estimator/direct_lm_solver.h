@@ -42,6 +42,9 @@ struct DirectLmOptions {
   // Called after each accepted step; true ends the solve there (DirectLmSummary::
   // stopped). Why: a caller that will change the problem once the variables have moved
   // far enough (the device relinearizing its core) need not converge the old one.
+  // It may also change the prior's gradient and linearization point in place (not its
+  // keys, types or information) and return false: the solve goes on with that model,
+  // linearized at the current point (the device recentering its core).
   std::function<bool()> stop_after_step;
 };
 

@@ -163,17 +163,27 @@ void DeviceSolver::Solve(GraphProblem* problem, const ceres::Solver::Options& op
   const double threshold = options_.defer_relinearization
                                ? options_.inline_relinearize_rotation_rad
                                : options_.relinearize_rotation_rad;
-  // Once a kept variable has rotated past the threshold the core is relinearized and
-  // the step solved again: the first solve ends there instead of converging on the old
-  // linearization.
-  std::function<bool()> past_threshold;
-  if (threshold > 0.0 && options_.stop_at_relinearization) {
-    past_threshold = [&] { return KeptRotation(*problem) > threshold; };
+  const bool recenter = options_.recenter_inline && options_.defer_relinearization;
+  std::function<bool()> after_step;
+  if (threshold > 0.0 && recenter && options_.direct_live_solve) {
+    // Once a kept variable has rotated past the threshold the core is recentered and
+    // the solve goes on with the new linear term (the curvature, so the factor, is the
+    // same). A failure has cleared the core: stop.
+    after_step = [&] {
+      return KeptRotation(*problem) > threshold && !RelinearizeCore(problem, true);
+    };
+  } else if (threshold > 0.0 && options_.stop_at_relinearization) {
+    // ... or relinearized and the step solved again: the first solve ends there
+    // instead of converging on the old linearization.
+    after_step = [&] { return KeptRotation(*problem) > threshold; };
   }
-  SolveLive(problem, live, variables, options, summary, past_threshold);
+  SolveLive(problem, live, variables, options, summary, after_step);
+  if (core_.empty()) {
+    SolveWhole(problem, options, summary);
+    return;
+  }
   if (threshold <= 0.0) return;
   bool relinearized = false;
-  const bool recenter = options_.recenter_inline && options_.defer_relinearization;
   if (!RelinearizeIfNeeded(problem, threshold, recenter, &relinearized)) {
     SolveWhole(problem, options, summary);
     return;

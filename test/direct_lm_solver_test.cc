@@ -339,6 +339,61 @@ TEST_P(DirectLmSolverTest, StopAfterStepEndsTheSolveThere) {
   EXPECT_GT(LargestDifference(stopped_problem, full_problem), 1e-9);
 }
 
+// stop_after_step may move the prior's linear term and point in place and let the solve
+// go on (the device recentering its core): the solve then ends at the optimum of the
+// new model, where a solve given that model from the start ends, not at the old one's.
+TEST_P(DirectLmSolverTest, APriorRecenteredAfterAStepIsTheOneSolved) {
+  const PoseGraph graph = MakeGraph(GetParam());
+  GraphProblem changed_problem, fresh_problem, old_problem;
+  const std::vector<FactorId> changed_factors = Fill(graph, &changed_problem);
+  const std::vector<FactorId> fresh_factors = Fill(graph, &fresh_problem);
+  const std::vector<FactorId> old_factors = Fill(graph, &old_problem);
+  const std::vector<Key> keys = changed_problem.Keys();
+  std::mt19937 random(11);
+  std::normal_distribution<double> normal;
+  LinearizedMarginal prior = PriorAt(changed_problem, {keys[3], keys[8], keys[21]});
+  int n = 0;
+  for (const VariableType type : prior.types) n += TangentSize(type);
+  prior.information = 10.0 * (RandomGram(n, &random) + Eigen::MatrixXd::Identity(n, n));
+  prior.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
+  // The new model: the same curvature, another point (nudged) and linear term.
+  LinearizedMarginal moved = prior;
+  for (size_t i = 0, a = 0; i < moved.keys.size(); ++i) {
+    const VariableType type = moved.types[i];
+    const Eigen::VectorXd nudge = Eigen::VectorXd::Constant(TangentSize(type), 0.02);
+    Eigen::VectorXd value(AmbientSize(type));
+    ManifoldPlus(type, prior.linearization_point.data() + a, nudge.data(), value.data());
+    moved.linearization_point.segment(a, value.size()) = value;
+    a += AmbientSize(type);
+  }
+  moved.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
+
+  LinearizedMarginal live = prior;  // changed in place after the first accepted step
+  int calls = 0;
+  DirectLmOptions options = ToConvergence();
+  options.stop_after_step = [&] {
+    if (++calls == 1) {
+      live.gradient = moved.gradient;
+      live.linearization_point = moved.linearization_point;
+    }
+    return false;
+  };
+  DirectLmSummary changed, fresh, old;
+  ASSERT_TRUE(DirectLmSolver()
+                  .Solve(&changed_problem, changed_factors, keys, &live, options, &changed)
+                  .ok());
+  EXPECT_GE(calls, 2);  // it went on after the change
+  EXPECT_FALSE(changed.stopped);
+  ASSERT_TRUE(DirectLmSolver()
+                  .Solve(&fresh_problem, fresh_factors, keys, &moved, ToConvergence(), &fresh)
+                  .ok());
+  ASSERT_TRUE(DirectLmSolver()
+                  .Solve(&old_problem, old_factors, keys, &prior, ToConvergence(), &old)
+                  .ok());
+  EXPECT_LT(LargestDifference(changed_problem, fresh_problem), 1e-7);
+  EXPECT_GT(LargestDifference(changed_problem, old_problem), 1e-4);
+}
+
 TEST_P(DirectLmSolverTest, FirstStepIsTheDenseGaussNewtonStep) {
   const bool se3 = GetParam();
   const PoseGraph graph = MakeGraph(se3);
