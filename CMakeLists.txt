@@ -57,6 +57,12 @@ find_package(Ceres 2.1 REQUIRED)
 find_package(glog REQUIRED)
 find_package(gflags REQUIRED)
 find_package(CHOLMOD REQUIRED)
+# Dense Cholesky factors by LAPACK's dpotrf (estimator/dense_cholesky.h): fast with the
+# OpenBLAS scripts/setup.sh installs; with a reference LAPACK, Eigen's LLT is faster.
+option(CSSLAM_LAPACK_CHOLESKY "Dense Cholesky factors by LAPACK (dpotrf) instead of Eigen" ON)
+if(CSSLAM_LAPACK_CHOLESKY)
+  find_package(LAPACK REQUIRED)
+endif()
 
 include(CsslamHelpers)
 

@@ -12,6 +12,7 @@
 #include <suitesparse/cholmod.h>
 
 #include "estimator/cholmod_views.h"
+#include "estimator/dense_cholesky.h"
 #include "estimator/factor_linearizer.h"
 #include "factors/pose_manifolds.h"
 
@@ -88,7 +89,7 @@ struct CondensedCore::Elimination {
 struct CondensedCore::Covariance {
   // Sparse model: H by CHOLMOD; or, when priors make part of it dense (hybrid), H
   // permuted to [S, D] (position: core tangent index -> permuted index) with D the
-  // priors' variables and then `trailing`: CHOLMOD factors the sparse H_SS, Eigen's LLT
+  // priors' variables and then `trailing`: CHOLMOD factors the sparse H_SS, DenseCholesky
   // the dense Schur complement H_DD − H_DS H_SS⁻¹ H_SD, so that the Schur complement
   // onto `trailing` is L_TT L_TTᵀ. Why: CHOLMOD's factorization of the dense prior
   // block ran at ~2 GFlop/s here (simplicial, or supernodal on Debian's generic
@@ -110,11 +111,8 @@ struct CondensedCore::Covariance {
   // `factor` (its lower triangle), which a relinearized model reuses: no 2 MB
   // allocation, zeroing and copy per relinearization (M3500's boundary).
   Eigen::MatrixXd factor;
-  std::optional<Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>>> llt;
-  bool FactorDense() {
-    llt.emplace(factor);
-    return llt->info() == Eigen::Success;
-  }
+  DenseCholesky cholesky;
+  bool FactorDense() { return cholesky.Factor(&factor); }
   std::vector<int> position;
   std::vector<Key> trailing;
   Eigen::VectorXd mean;  // μ = −H⁻¹b
@@ -132,14 +130,14 @@ struct CondensedCore::Covariance {
     Eigen::MatrixXd permuted(rhs.rows(), rhs.cols());
     for (int i = 0; i < rhs.rows(); ++i) permuted.row(position[i]) = rhs.row(i);
     if (dense) {
-      llt->solveInPlace(permuted);
+      cholesky.SolveInPlace(permuted);
     } else {
       // [H_SS H_SD; H_DS H_DD] x = b by block elimination.
       const int nd = static_cast<int>(permuted.rows()) - s_size;
       Eigen::MatrixXd y_s = permuted.topRows(s_size);
       SolveSparse(y_s);
       Eigen::MatrixXd x_d = permuted.bottomRows(nd) - h_sd.transpose() * y_s;
-      llt->solveInPlace(x_d);
+      cholesky.SolveInPlace(x_d);
       Eigen::MatrixXd coupling = h_sd * x_d;
       SolveSparse(coupling);
       permuted.topRows(s_size) = y_s - coupling;
@@ -685,7 +683,7 @@ Status CondensedCore::Factorize(const std::vector<Key>& last) {
       return Status::Error("core: the model is not positive definite");
     }
   } else if (!FactorHybrid(last, covariance.get())) {
-    covariance->llt.reset();  // CHOLMOD factors all of H instead
+    // CHOLMOD factors all of H instead.
     covariance->factor = Eigen::MatrixXd();
     AddPriorsToHessian();
     Eigen::SparseMatrix<double> upper = hessian_.triangularView<Eigen::Upper>();
@@ -729,9 +727,8 @@ Status CondensedCore::Keep(const std::vector<Key>& keys) {
   if (nt == 0 && (covariance_->dense || covariance_->hybrid) &&
       added == covariance_->trailing) {
     // T is the factor's trailing block: Λ_T = L_TT L_TTᵀ (the Schur complement).
-    const Eigen::MatrixXd l = covariance_->llt->matrixLLT()
-                                  .bottomRightCorner(k, k)
-                                  .triangularView<Eigen::Lower>();
+    const Eigen::MatrixXd l =
+        covariance_->factor.bottomRightCorner(k, k).triangularView<Eigen::Lower>();
     Eigen::MatrixXd information = l * l.transpose();
     kept_.information = 0.5 * (information + information.transpose());
     kept_mean_.resize(k);

@@ -16,6 +16,7 @@
 #include <suitesparse/cholmod.h>
 
 #include "estimator/cholmod_views.h"
+#include "estimator/dense_cholesky.h"
 #include "factors/pose_manifolds.h"
 
 namespace csslam {
@@ -755,8 +756,7 @@ struct DirectLmSolver::Workspace {
         }
       }
     }
-    llt.emplace(schur);
-    return llt->info() == Eigen::Success;
+    return cholesky.Factor(&schur);
   }
   // x = H⁻¹ b with the last Factor; false when it is not finite.
   bool SolveSystem(const Eigen::VectorXd& b, Eigen::VectorXd* x) {
@@ -771,7 +771,7 @@ struct DirectLmSolver::Workspace {
       Eigen::VectorXd dense_part = b.tail(n - ns);
       const Eigen::VectorXd reduction = coupling.transpose() * x->head(ns);
       for (size_t k = 0; k < touched.size(); ++k) dense_part[touched[k]] -= reduction[k];
-      llt->solveInPlace(dense_part);
+      cholesky.SolveInPlace(dense_part);
       x->tail(n - ns) = dense_part;
       for (size_t k = 0; k < touched.size(); ++k) {
         x->head(ns) -= w.col(static_cast<int>(k)) * dense_part[touched[k]];
@@ -814,7 +814,7 @@ struct DirectLmSolver::Workspace {
   Eigen::MatrixXd y;
   Eigen::VectorXd delta;
   // Hybrid (DirectLmOptions::min_dense_dimension): CHOLMOD factors the leading
-  // sparse_size columns, Eigen's LLT the Schur complement of the trailing dense block
+  // sparse_size columns, DenseCholesky the Schur complement of the trailing dense block
   // in place.
   bool hybrid = false;
   int sparse_size = 0;
@@ -822,8 +822,8 @@ struct DirectLmSolver::Workspace {
   Eigen::MatrixXd coupling_dense;         // H_SD's touched columns (the solve's input)
   Eigen::SparseMatrix<double> coupling;  // the same, sparse
   Eigen::MatrixXd w;         // H_SS⁻¹ coupling
-  Eigen::MatrixXd schur;     // lower triangle; its LLT in place
-  std::optional<Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>>> llt;
+  Eigen::MatrixXd schur;     // lower triangle; its Cholesky factor in place
+  DenseCholesky cholesky;
 };
 
 DirectLmSolver::DirectLmSolver() : workspace_(std::make_unique<Workspace>()) {}
