@@ -57,10 +57,11 @@ find_package(Ceres 2.1 REQUIRED)
 find_package(glog REQUIRED)
 find_package(gflags REQUIRED)
 find_package(CHOLMOD REQUIRED)
-# Dense Cholesky factors by LAPACK's dpotrf (estimator/dense_cholesky.h): fast with the
-# OpenBLAS scripts/setup.sh installs; with a reference LAPACK, Eigen's LLT is faster.
-option(CSSLAM_LAPACK_CHOLESKY "Dense Cholesky factors by LAPACK (dpotrf) instead of Eigen" ON)
-if(CSSLAM_LAPACK_CHOLESKY)
+# Dense Cholesky factors and symmetric eigen-decompositions by LAPACK (dpotrf, dsyevd:
+# estimator/dense_cholesky.h, symmetric_eigen.h): fast with the OpenBLAS that
+# scripts/setup.sh installs; with a reference LAPACK, Eigen's are faster.
+option(CSSLAM_LAPACK "Dense Cholesky and eigen-decompositions by LAPACK instead of Eigen" ON)
+if(CSSLAM_LAPACK)
   find_package(LAPACK REQUIRED)
 endif()
 

@@ -3,7 +3,7 @@
 #include <Eigen/Cholesky>
 #include <glog/logging.h>
 
-#ifdef CSSLAM_LAPACK_CHOLESKY
+#ifdef CSSLAM_LAPACK
 extern "C" void dpotrf_(const char* uplo, const int* n, double* a, const int* lda, int* info);
 #endif
 
@@ -14,7 +14,7 @@ bool DenseCholesky::Factor(Eigen::MatrixXd* a) {
   factor_ = a;
   const int n = static_cast<int>(a->rows());
   if (n == 0) return true;
-#ifdef CSSLAM_LAPACK_CHOLESKY
+#ifdef CSSLAM_LAPACK
   const char lower = 'L';
   int info = 0;
   dpotrf_(&lower, &n, a->data(), &n, &info);

@@ -7,7 +7,7 @@ namespace csslam {
 
 // The Cholesky factor L of a dense symmetric positive-definite matrix, formed in place
 // in its lower triangle (the only part read), by LAPACK's dpotrf when csslam is built
-// with CSSLAM_LAPACK_CHOLESKY (the default), else by Eigen's LLT. Why LAPACK: with
+// with CSSLAM_LAPACK (the default), else by Eigen's LLT. Why LAPACK: with
 // OpenBLAS (scripts/setup.sh) its blocked kernels pick the CPU's vector units at run
 // time, so a portable build factors the device's dense blocks 2.2-2.4x faster than
 // Eigen's SSE2 LLT (170 and 460 dimensions, bench/RESULTS.md "ninth round").

@@ -8,13 +8,13 @@
 #include <utility>
 
 #include <Eigen/Cholesky>
-#include <Eigen/Eigenvalues>
 #include <Eigen/Sparse>
 #include <glog/logging.h>
 #include <suitesparse/cholmod.h>
 
 #include "estimator/cholmod_views.h"
 #include "estimator/factor_linearizer.h"
+#include "estimator/symmetric_eigen.h"
 #include "factors/linear_prior_cost.h"
 #include "factors/pose_manifolds.h"
 
@@ -295,7 +295,10 @@ Status MarginalizeThroughCovariance(const GraphProblem& problem,
   // Σ of strongly correlated variables (neighbouring poses) is nearly singular, and
   // rounding can leave it a hair indefinite: invert on its eigenvalues, floored at a
   // relative 1e-12, which keeps the (real) stiff directions stiff and finite.
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(0.5 * (sigma + sigma.transpose()));
+  SymmetricEigen eig;
+  if (!eig.Compute(0.5 * (sigma + sigma.transpose()))) {
+    return Status::Error("marginalization: marginal covariance is not finite");
+  }
   const double largest = eig.eigenvalues().maxCoeff();
   if (!(largest > 0.0) || !std::isfinite(largest)) {
     return Status::Error("marginalization: marginal covariance is not positive definite");
@@ -348,8 +351,9 @@ bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_
   // A Cholesky factorization that succeeds proves Λ positive definite, in n³/3 flops
   // against the eigenvalues' 4n³/3 and more (a device checks every dense summary prior).
   if (Eigen::LLT<Eigen::MatrixXd>(information).info() == Eigen::Success) return true;
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(information, Eigen::EigenvaluesOnly);
-  return eig.eigenvalues().minCoeff() >= -relative_tolerance * scale;
+  SymmetricEigen eig;
+  return eig.Compute(information, false) &&
+         eig.eigenvalues().minCoeff() >= -relative_tolerance * scale;
 }
 
 bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_threshold,
@@ -367,7 +371,8 @@ bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_th
     *offset = llt.matrixL().solve(marginal.gradient);
     return true;
   }
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(marginal.information);
+  SymmetricEigen eig;
+  if (!eig.Compute(marginal.information)) return false;
   const Eigen::VectorXd& values = eig.eigenvalues();
   const double threshold = relative_threshold * std::max(values.maxCoeff(), 0.0);
   int first = 0;  // eigenvalues ascend

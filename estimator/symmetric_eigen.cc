@@ -1,0 +1,49 @@
+#include "estimator/symmetric_eigen.h"
+
+#include <algorithm>
+#include <vector>
+
+#include <Eigen/Eigenvalues>
+
+#ifdef CSSLAM_LAPACK
+extern "C" void dsyevd_(const char* jobz, const char* uplo, const int* n, double* a,
+                        const int* lda, double* w, double* work, const int* lwork,
+                        int* iwork, const int* liwork, int* info);
+#endif
+
+namespace csslam {
+
+bool SymmetricEigen::Compute(const Eigen::MatrixXd& a, bool vectors) {
+  values_.resize(0);
+  vectors_.resize(0, 0);
+  if (a.rows() != a.cols() || !a.allFinite()) return false;
+  const int n = static_cast<int>(a.rows());
+  if (n == 0) return true;
+#ifdef CSSLAM_LAPACK
+  Eigen::MatrixXd work_matrix = a;  // overwritten by the eigenvectors
+  values_.resize(n);
+  const char job = vectors ? 'V' : 'N', lower = 'L';
+  int info = 0, lwork = -1, liwork = -1, iwork_size = 0;
+  double work_size = 0.0;
+  dsyevd_(&job, &lower, &n, work_matrix.data(), &n, values_.data(), &work_size, &lwork,
+          &iwork_size, &liwork, &info);  // the workspace query
+  if (info != 0) return false;
+  lwork = std::max(1, static_cast<int>(work_size));
+  liwork = std::max(1, iwork_size);
+  std::vector<double> work(lwork);
+  std::vector<int> iwork(liwork);
+  dsyevd_(&job, &lower, &n, work_matrix.data(), &n, values_.data(), work.data(), &lwork,
+          iwork.data(), &liwork, &info);
+  if (info != 0) return false;
+  if (vectors) vectors_ = std::move(work_matrix);
+#else
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> solver(
+      a, vectors ? Eigen::ComputeEigenvectors : Eigen::EigenvaluesOnly);
+  if (solver.info() != Eigen::Success) return false;
+  values_ = solver.eigenvalues();
+  if (vectors) vectors_ = solver.eigenvectors();
+#endif
+  return values_.allFinite();
+}
+
+}  // namespace csslam
