@@ -357,7 +357,8 @@ bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_
 }
 
 bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_threshold,
-                          Eigen::MatrixXd* sqrt_information, Eigen::VectorXd* offset) {
+                          Eigen::MatrixXd* sqrt_information, Eigen::VectorXd* offset,
+                          LinearizedMarginal* projected) {
   const int n = marginal.TangentDimension();
   if (n == 0) return false;
   // Well conditioned (the estimated reciprocal condition number a hundred times above
@@ -369,6 +370,7 @@ bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_th
   if (llt.info() == Eigen::Success && llt.rcond() >= 100.0 * relative_threshold) {
     *sqrt_information = llt.matrixU();
     *offset = llt.matrixL().solve(marginal.gradient);
+    if (projected != nullptr) *projected = marginal;  // RᵀR = Λ, Rᵀr₀ = g
     return true;
   }
   SymmetricEigen eig;
@@ -383,6 +385,15 @@ bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_th
   const Eigen::VectorXd s = values.tail(rank).cwiseSqrt();
   *sqrt_information = s.asDiagonal() * v.transpose();
   *offset = s.cwiseInverse().asDiagonal() * (v.transpose() * marginal.gradient);
+  if (projected != nullptr) {
+    *projected = marginal;
+    const auto dropped = eig.eigenvectors().leftCols(first);
+    projected->information.noalias() -=
+        dropped * values.head(first).asDiagonal() * dropped.transpose();
+    projected->information = (0.5 * (projected->information +
+                                      projected->information.transpose())).eval();
+    projected->gradient.noalias() -= dropped * (dropped.transpose() * marginal.gradient);
+  }
   return true;
 }
 
@@ -391,12 +402,7 @@ ceres::CostFunction* MakeMarginalCost(const LinearizedMarginal& marginal,
                                       LinearizedMarginal* projected) {
   Eigen::MatrixXd r;
   Eigen::VectorXd r0;
-  if (!SquareRootOfMarginal(marginal, relative_threshold, &r, &r0)) return nullptr;
-  if (projected != nullptr) {
-    *projected = marginal;
-    projected->information = r.transpose() * r;
-    projected->gradient = r.transpose() * r0;
-  }
+  if (!SquareRootOfMarginal(marginal, relative_threshold, &r, &r0, projected)) return nullptr;
   return new LinearPriorCost(marginal.types, marginal.linearization_point, std::move(r),
                              std::move(r0));
 }

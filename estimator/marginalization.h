@@ -53,8 +53,14 @@ Status MarginalizeDense(const GraphProblem& problem, const std::vector<FactorId>
 // only semi-definite when part of the history reaches the gauge through the kept
 // variables alone). A well-conditioned Λ (nothing near the cut) takes its Cholesky
 // factor instead (R upper triangular). Returns false when Λ carries no information.
+// `projected` (optional) gets the marginal as R and r₀ carry it (RᵀR, Rᵀr₀), formed
+// from what was dropped: Λ − V_d diag(λ_d) V_dᵀ and g − V_d V_dᵀ g (the marginal itself
+// for a Cholesky factor). Why not RᵀR: n² rank flops against n² d for the few dropped
+// directions d; it was 40 ms of a device's 70 ms application of M3500's
+// 471-dimensional summary prior.
 bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_threshold,
-                          Eigen::MatrixXd* sqrt_information, Eigen::VectorXd* offset);
+                          Eigen::MatrixXd* sqrt_information, Eigen::VectorXd* offset,
+                          LinearizedMarginal* projected = nullptr);
 
 // Whether Λ is symmetric positive semi-definite within a relative tolerance.
 bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_tolerance);

@@ -776,7 +776,8 @@ TEST(SquareRootOfMarginalTest, FullRankAndEmpty) {
 // The square root's two routes: a well-conditioned Λ takes its Cholesky factor (R upper
 // triangular), one with an eigenvalue near the cut the eigen-decomposition (that
 // direction kept above the cut, dropped below it); each is a square root of what it
-// keeps. The PSD check agrees on both sides of its tolerance.
+// keeps, and the projected marginal it returns equals RᵀR and Rᵀr₀. The PSD check
+// agrees on both sides of its tolerance.
 TEST(SquareRootOfMarginalTest, CholeskyOnlyAwayFromTheCut) {
   const int n = 12;
   std::mt19937 random(11);
@@ -792,7 +793,9 @@ TEST(SquareRootOfMarginalTest, CholeskyOnlyAwayFromTheCut) {
     m.types.assign(4, VariableType::kPose2);
     m.linearization_point = Eigen::VectorXd::Zero(n);
     m.information = basis * spectrum.asDiagonal() * basis.transpose();
-    m.gradient = m.information * Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
+    // With a part along the weak direction, which a dropped direction takes out of g.
+    m.gradient = m.information * Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); }) +
+                 basis.col(0);
     return m;
   };
   const double cut = 1e-10;
@@ -800,8 +803,13 @@ TEST(SquareRootOfMarginalTest, CholeskyOnlyAwayFromTheCut) {
     const LinearizedMarginal m = marginal(smallest);
     Eigen::MatrixXd r;
     Eigen::VectorXd r0;
-    ASSERT_TRUE(SquareRootOfMarginal(m, cut, &r, &r0));
+    LinearizedMarginal projected;
+    ASSERT_TRUE(SquareRootOfMarginal(m, cut, &r, &r0, &projected));
     const bool kept = smallest > cut;
+    // The projection formed from what was dropped is what R and r₀ carry.
+    EXPECT_LT(RelativeError(projected.information, r.transpose() * r), 1e-9) << smallest;
+    EXPECT_LT(RelativeError(projected.gradient, r.transpose() * r0), 1e-9) << smallest;
+    EXPECT_EQ(projected.keys, m.keys);
     EXPECT_EQ(r.rows(), kept ? n : n - 1) << smallest;
     EXPECT_EQ(r.isUpperTriangular(), smallest == 1e-3) << smallest;
     // What R keeps: Λ itself, or Λ without the dropped direction.
