@@ -83,46 +83,58 @@ double LargestDifference(const GraphProblem& a, const GraphProblem& b) {
   return largest;
 }
 
-// `steps` more steps on the same factors, as the device runs them: Maintain
-// (relinearizing where the last solve ended, past its threshold), then Solve.
-void RunSteps(DeviceSolver* solver, GraphProblem* problem, int steps) {
-  ceres::Solver::Summary summary;
-  for (int step = 0; step < steps; ++step) {
-    solver->Maintain(problem);
-    solver->Solve(problem, StepOptions(), &summary);
+// A solver on its own copy of the scenario, its core set, as the tests compare two
+// solvers' options side by side.
+struct SolverOnScenario {
+  explicit SolverOnScenario(const DeviceSolverOptions& options) : solver(options) {
+    scenario.SetCore(&solver);
   }
+  // One step's solve.
+  void Solve() {
+    ceres::Solver::Summary summary;
+    solver.Solve(&scenario.problem, StepOptions(), &summary);
+  }
+  // `steps` more steps on the same factors, as the device runs them: Maintain
+  // (relinearizing where the last solve ended, past its threshold), then Solve.
+  void RunSteps(int steps) {
+    for (int step = 0; step < steps; ++step) {
+      solver.Maintain(&scenario.problem);
+      Solve();
+    }
+  }
+  Scenario scenario;
+  DeviceSolver solver;
+};
+
+double LargestDifference(const SolverOnScenario& a, const SolverOnScenario& b) {
+  return LargestDifference(a.scenario.problem, b.scenario.problem);
 }
 
 TEST(DeviceSolverTest, SettlingMovesTheCoreRelinearizationOutOfTheNextStep) {
   DeviceSolverOptions unsettled_options;
   unsettled_options.settle_core = false;
-  Scenario unsettled_scenario;
-  DeviceSolver unsettled(unsettled_options);
-  unsettled_scenario.SetCore(&unsettled);
-  ASSERT_TRUE(unsettled.has_core());
-  ceres::Solver::Summary summary;
-  unsettled.Solve(&unsettled_scenario.problem, StepOptions(), &summary);
+  SolverOnScenario unsettled(unsettled_options);
+  ASSERT_TRUE(unsettled.solver.has_core());
+  unsettled.Solve();
   // The control: without settling, the step's own solve moves the core far enough to
   // relinearize inside it.
-  EXPECT_GE(unsettled.relinearizations(), 1);
+  EXPECT_GE(unsettled.solver.relinearizations(), 1);
 
-  Scenario settled_scenario;
-  DeviceSolver settled{DeviceSolverOptions()};
-  settled_scenario.SetCore(&settled);
-  ASSERT_TRUE(settled.has_core());
-  settled.Settle(&settled_scenario.problem, StepOptions());
-  const int after_settling = settled.relinearizations();
+  SolverOnScenario settled{DeviceSolverOptions()};
+  ASSERT_TRUE(settled.solver.has_core());
+  settled.solver.Settle(&settled.scenario.problem, StepOptions());
+  const int after_settling = settled.solver.relinearizations();
   EXPECT_GE(after_settling, 1);
-  settled.Solve(&settled_scenario.problem, StepOptions(), &summary);
-  EXPECT_EQ(settled.relinearizations(), after_settling)
+  settled.Solve();
+  EXPECT_EQ(settled.solver.relinearizations(), after_settling)
       << "the step after settling relinearized inside its solve";
-  EXPECT_TRUE(settled.has_core());
+  EXPECT_TRUE(settled.solver.has_core());
 
   // Both end at the same estimate once each has relinearized where it converged: the
   // settling changes when the work is done, not the answer.
-  RunSteps(&unsettled, &unsettled_scenario.problem, 3);
-  RunSteps(&settled, &settled_scenario.problem, 3);
-  EXPECT_LT(LargestDifference(settled_scenario.problem, unsettled_scenario.problem), 1e-6);
+  unsettled.RunSteps(3);
+  settled.RunSteps(3);
+  EXPECT_LT(LargestDifference(settled, unsettled), 1e-6);
 }
 
 // Ending the step's first solve once a kept variable has rotated past the inline
@@ -136,24 +148,21 @@ TEST(DeviceSolverTest, StoppingAtTheRelinearizationReachesTheSameEstimate) {
   converging_options.relinearize_rotation_rad = 1e-12;
   DeviceSolverOptions stopping_options = converging_options;
   stopping_options.stop_at_relinearization = true;
-  Scenario converging_scenario, stopping_scenario;
-  DeviceSolver converging(converging_options), stopping(stopping_options);
-  converging_scenario.SetCore(&converging);
-  stopping_scenario.SetCore(&stopping);
-  ASSERT_TRUE(converging.has_core());
-  ASSERT_TRUE(stopping.has_core());
-  ceres::Solver::Summary summary;
-  converging.Solve(&converging_scenario.problem, StepOptions(), &summary);
-  stopping.Solve(&stopping_scenario.problem, StepOptions(), &summary);
-  EXPECT_GE(converging.relinearizations(), 1);  // the step relinearizes inside its solve
-  EXPECT_GE(stopping.relinearizations(), 1);
-  EXPECT_TRUE(stopping.has_core());
+  SolverOnScenario converging(converging_options), stopping(stopping_options);
+  ASSERT_TRUE(converging.solver.has_core());
+  ASSERT_TRUE(stopping.solver.has_core());
+  converging.Solve();
+  stopping.Solve();
+  // The step relinearizes inside its solve.
+  EXPECT_GE(converging.solver.relinearizations(), 1);
+  EXPECT_GE(stopping.solver.relinearizations(), 1);
+  EXPECT_TRUE(stopping.solver.has_core());
   // The first solves stopped at different points, so the cores were relinearized at
   // different points.
-  EXPECT_GT(LargestDifference(stopping_scenario.problem, converging_scenario.problem), 1e-9);
-  RunSteps(&converging, &converging_scenario.problem, 5);
-  RunSteps(&stopping, &stopping_scenario.problem, 5);
-  EXPECT_LT(LargestDifference(stopping_scenario.problem, converging_scenario.problem), 1e-6);
+  EXPECT_GT(LargestDifference(stopping, converging), 1e-9);
+  converging.RunSteps(5);
+  stopping.RunSteps(5);
+  EXPECT_LT(LargestDifference(stopping, converging), 1e-6);
 }
 
 // Recentering the core inside the step's solve (recenter_inline) answers from a model
@@ -167,34 +176,27 @@ TEST(DeviceSolverTest, RecenteringInsideTheStepIsCaughtUpByMaintain) {
   full_options.relinearize_rotation_rad = 1e-12;
   DeviceSolverOptions recentering_options = full_options;
   recentering_options.recenter_inline = true;
-  Scenario full_scenario, recentering_scenario;
-  DeviceSolver full(full_options), recentering(recentering_options);
-  full_scenario.SetCore(&full);
-  recentering_scenario.SetCore(&recentering);
-  ceres::Solver::Summary summary;
-  full.Solve(&full_scenario.problem, StepOptions(), &summary);
-  recentering.Solve(&recentering_scenario.problem, StepOptions(), &summary);
-  EXPECT_EQ(recentering.relinearizations(), full.relinearizations());
-  EXPECT_GE(recentering.relinearizations(), 1);  // inside the step's solve
-  ASSERT_TRUE(recentering.has_core());
-  const double answers_apart =
-      LargestDifference(recentering_scenario.problem, full_scenario.problem);
+  SolverOnScenario full(full_options), recentering(recentering_options);
+  full.Solve();
+  recentering.Solve();
+  EXPECT_EQ(recentering.solver.relinearizations(), full.solver.relinearizations());
+  EXPECT_GE(recentering.solver.relinearizations(), 1);  // inside the step's solve
+  ASSERT_TRUE(recentering.solver.has_core());
+  const double answers_apart = LargestDifference(recentering, full);
   EXPECT_GT(answers_apart, 1e-6);
   EXPECT_LT(answers_apart, 0.05);
   // Caught up after the answer, with the relinearization threshold out of reach.
   DeviceSolverOptions lazy_options = recentering_options;
   lazy_options.relinearize_rotation_rad = 10.0;
-  Scenario lazy_scenario;
-  DeviceSolver lazy(lazy_options);
-  lazy_scenario.SetCore(&lazy);
-  lazy.Solve(&lazy_scenario.problem, StepOptions(), &summary);
-  const int inside = lazy.relinearizations();
-  EXPECT_TRUE(lazy.Maintain(&lazy_scenario.problem));
-  EXPECT_EQ(lazy.relinearizations(), inside + 1);
-  EXPECT_FALSE(lazy.Maintain(&lazy_scenario.problem));  // caught up: nothing left
-  RunSteps(&full, &full_scenario.problem, 5);
-  RunSteps(&recentering, &recentering_scenario.problem, 5);
-  EXPECT_LT(LargestDifference(recentering_scenario.problem, full_scenario.problem), 1e-6);
+  SolverOnScenario lazy(lazy_options);
+  lazy.Solve();
+  const int inside = lazy.solver.relinearizations();
+  EXPECT_TRUE(lazy.solver.Maintain(&lazy.scenario.problem));
+  EXPECT_EQ(lazy.solver.relinearizations(), inside + 1);
+  EXPECT_FALSE(lazy.solver.Maintain(&lazy.scenario.problem));  // caught up: nothing left
+  full.RunSteps(5);
+  recentering.RunSteps(5);
+  EXPECT_LT(LargestDifference(recentering, full), 1e-6);
 }
 
 TEST(DeviceSolverTest, SettlingWithoutACoreChangesNothing) {

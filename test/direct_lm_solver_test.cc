@@ -51,6 +51,17 @@ std::vector<FactorId> Fill(const PoseGraph& graph, GraphProblem* problem) {
   return edges;
 }
 
+// The graph filled into a problem of its own, and a fresh solver's solve of it.
+struct FilledProblem {
+  explicit FilledProblem(const PoseGraph& graph) : factors(Fill(graph, &problem)) {}
+  Status Solve(const std::vector<Key>& keys, const LinearizedMarginal* prior,
+               const DirectLmOptions& options, DirectLmSummary* summary) {
+    return DirectLmSolver().Solve(&problem, factors, keys, prior, options, summary);
+  }
+  GraphProblem problem;  // before `factors`, which Fill fills it for
+  std::vector<FactorId> factors;
+};
+
 // Tolerances tight enough that a solve ends at Ceres' reference optimum, from the
 // device's first radius.
 DirectLmOptions ToConvergence() {
@@ -302,18 +313,13 @@ TEST_P(DirectLmSolverTest, KeptWorkspaceGivesAFreshSolversAnswers) {
 // same solve goes on.
 TEST_P(DirectLmSolverTest, StopAfterStepEndsTheSolveThere) {
   const PoseGraph graph = MakeGraph(GetParam());
-  GraphProblem stopped_problem, short_problem, full_problem;
-  const std::vector<FactorId> stopped_factors = Fill(graph, &stopped_problem);
-  const std::vector<FactorId> short_factors = Fill(graph, &short_problem);
-  const std::vector<FactorId> full_factors = Fill(graph, &full_problem);
-  const std::vector<Key> keys = stopped_problem.Keys();
+  FilledProblem stopped_problem(graph), short_problem(graph), full_problem(graph);
+  const std::vector<Key> keys = stopped_problem.problem.Keys();
   DirectLmOptions options;
   options.max_iterations = 10;
   options.initial_trust_region_radius = 1e10;
   DirectLmSummary full;
-  ASSERT_TRUE(DirectLmSolver()
-                  .Solve(&full_problem, full_factors, keys, nullptr, options, &full)
-                  .ok());
+  ASSERT_TRUE(full_problem.Solve(keys, nullptr, options, &full).ok());
   ASSERT_GE(full.successful_iterations, 2);  // the control: the solve goes on
   EXPECT_FALSE(full.stopped);
 
@@ -321,9 +327,7 @@ TEST_P(DirectLmSolverTest, StopAfterStepEndsTheSolveThere) {
   DirectLmOptions stopping = options;
   stopping.stop_after_step = [&calls] { return ++calls == 1; };
   DirectLmSummary stopped;
-  ASSERT_TRUE(DirectLmSolver()
-                  .Solve(&stopped_problem, stopped_factors, keys, nullptr, stopping, &stopped)
-                  .ok());
+  ASSERT_TRUE(stopped_problem.Solve(keys, nullptr, stopping, &stopped).ok());
   EXPECT_TRUE(stopped.stopped);
   EXPECT_EQ(calls, 1);
   EXPECT_EQ(stopped.successful_iterations, 1);
@@ -331,12 +335,10 @@ TEST_P(DirectLmSolverTest, StopAfterStepEndsTheSolveThere) {
   DirectLmOptions one = options;
   one.max_iterations = stopped.iterations;
   DirectLmSummary short_summary;
-  ASSERT_TRUE(DirectLmSolver()
-                  .Solve(&short_problem, short_factors, keys, nullptr, one, &short_summary)
-                  .ok());
+  ASSERT_TRUE(short_problem.Solve(keys, nullptr, one, &short_summary).ok());
   EXPECT_EQ(short_summary.successful_iterations, 1);
-  EXPECT_LT(LargestDifference(stopped_problem, short_problem), 1e-12);
-  EXPECT_GT(LargestDifference(stopped_problem, full_problem), 1e-9);
+  EXPECT_LT(LargestDifference(stopped_problem.problem, short_problem.problem), 1e-12);
+  EXPECT_GT(LargestDifference(stopped_problem.problem, full_problem.problem), 1e-9);
 }
 
 // stop_after_step may move the prior's linear term and point in place and let the solve
@@ -344,14 +346,11 @@ TEST_P(DirectLmSolverTest, StopAfterStepEndsTheSolveThere) {
 // new model, where a solve given that model from the start ends, not at the old one's.
 TEST_P(DirectLmSolverTest, APriorRecenteredAfterAStepIsTheOneSolved) {
   const PoseGraph graph = MakeGraph(GetParam());
-  GraphProblem changed_problem, fresh_problem, old_problem;
-  const std::vector<FactorId> changed_factors = Fill(graph, &changed_problem);
-  const std::vector<FactorId> fresh_factors = Fill(graph, &fresh_problem);
-  const std::vector<FactorId> old_factors = Fill(graph, &old_problem);
-  const std::vector<Key> keys = changed_problem.Keys();
+  FilledProblem changed_problem(graph), fresh_problem(graph), old_problem(graph);
+  const std::vector<Key> keys = changed_problem.problem.Keys();
   std::mt19937 random(11);
   std::normal_distribution<double> normal;
-  LinearizedMarginal prior = PriorAt(changed_problem, {keys[3], keys[8], keys[21]});
+  LinearizedMarginal prior = PriorAt(changed_problem.problem, {keys[3], keys[8], keys[21]});
   int n = 0;
   for (const VariableType type : prior.types) n += TangentSize(type);
   prior.information = 10.0 * (RandomGram(n, &random) + Eigen::MatrixXd::Identity(n, n));
@@ -379,19 +378,13 @@ TEST_P(DirectLmSolverTest, APriorRecenteredAfterAStepIsTheOneSolved) {
     return false;
   };
   DirectLmSummary changed, fresh, old;
-  ASSERT_TRUE(DirectLmSolver()
-                  .Solve(&changed_problem, changed_factors, keys, &live, options, &changed)
-                  .ok());
+  ASSERT_TRUE(changed_problem.Solve(keys, &live, options, &changed).ok());
   EXPECT_GE(calls, 2);  // it went on after the change
   EXPECT_FALSE(changed.stopped);
-  ASSERT_TRUE(DirectLmSolver()
-                  .Solve(&fresh_problem, fresh_factors, keys, &moved, ToConvergence(), &fresh)
-                  .ok());
-  ASSERT_TRUE(DirectLmSolver()
-                  .Solve(&old_problem, old_factors, keys, &prior, ToConvergence(), &old)
-                  .ok());
-  EXPECT_LT(LargestDifference(changed_problem, fresh_problem), 1e-7);
-  EXPECT_GT(LargestDifference(changed_problem, old_problem), 1e-4);
+  ASSERT_TRUE(fresh_problem.Solve(keys, &moved, ToConvergence(), &fresh).ok());
+  ASSERT_TRUE(old_problem.Solve(keys, &prior, ToConvergence(), &old).ok());
+  EXPECT_LT(LargestDifference(changed_problem.problem, fresh_problem.problem), 1e-7);
+  EXPECT_GT(LargestDifference(changed_problem.problem, old_problem.problem), 1e-4);
 }
 
 TEST_P(DirectLmSolverTest, FirstStepIsTheDenseGaussNewtonStep) {
