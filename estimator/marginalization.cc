@@ -13,6 +13,7 @@
 #include <suitesparse/cholmod.h>
 
 #include "estimator/cholmod_views.h"
+#include "estimator/dense_cholesky.h"
 #include "estimator/factor_linearizer.h"
 #include "estimator/symmetric_eigen.h"
 #include "factors/linear_prior_cost.h"
@@ -350,7 +351,8 @@ bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_
   }
   // A Cholesky factorization that succeeds proves Λ positive definite, in n³/3 flops
   // against the eigenvalues' 4n³/3 and more (a device checks every dense summary prior).
-  if (Eigen::LLT<Eigen::MatrixXd>(information).info() == Eigen::Success) return true;
+  Eigen::MatrixXd factor = information;
+  if (DenseCholesky().Factor(&factor)) return true;
   SymmetricEigen eig;
   return eig.Compute(information, false) &&
          eig.eigenvalues().minCoeff() >= -relative_tolerance * scale;
