@@ -160,7 +160,8 @@ Status WriteTrajectories(const std::string& dir, const std::string& config,
     csv << std::setprecision(10);
     csv << "step,time_s,pose,translation_error_m,rotation_error_rad,device,ground_truth,"
            "device_solve_time_s,summary_apply_time_s,device_maintenance_time_s,"
-           "core_relinearizations,kept_core_variables,linear_solves,factorizations\n";
+           "core_relinearizations,kept_core_variables,linear_solves,factorizations,"
+           "relinearization_time_s,dense_factorization_time_s\n";
     for (const StepError& e : m.per_step) {
       csv << e.step << "," << e.step * step_period_s << "," << e.newest << ","
           << e.translation_m << "," << e.rotation_rad << ",";
@@ -172,7 +173,7 @@ Status WriteTrajectories(const std::string& dir, const std::string& config,
       csv << "," << e.solve_time_s << "," << e.summary_apply_time_s << ","
           << e.maintenance_time_s << "," << e.core_relinearizations << ","
           << e.kept_core_variables << "," << e.linear_solves << "," << e.factorizations
-          << "\n";
+          << "," << e.relinearization_time_s << "," << e.dense_factorization_time_s << "\n";
     }
   }
   std::vector<TimedPose> device, truth, server;

@@ -14,6 +14,7 @@
 #include "estimator/cholmod_views.h"
 #include "estimator/dense_cholesky.h"
 #include "estimator/factor_linearizer.h"
+#include "estimator/scoped_timer.h"
 #include "factors/pose_manifolds.h"
 
 namespace csslam {
@@ -641,10 +642,15 @@ bool CondensedCore::FactorHybrid(const std::vector<Key>& last, Covariance* covar
     }
   }
   // Every term above is symmetric and complete in the lower triangle, all the LLT reads.
-  if (!covariance->FactorDense()) return false;
+  if (!FactorDenseTimed(covariance)) return false;
   covariance->hybrid = true;
   covariance->s_size = ns;
   return true;
+}
+
+bool CondensedCore::FactorDenseTimed(Covariance* covariance) {
+  const ScopedTimer timer(&dense_factorization_time_s_);
+  return covariance->FactorDense();
 }
 
 Status CondensedCore::Factorize(const std::vector<Key>& last) {
@@ -678,7 +684,7 @@ Status CondensedCore::Factorize(const std::vector<Key>& last) {
     for (int c = 0; c < n; ++c) {
       for (int r = 0; r < n; ++r) permuted(position[r], position[c]) = dense_hessian_(r, c);
     }
-    if (!covariance->FactorDense()) {
+    if (!FactorDenseTimed(covariance.get())) {
       hessian_ = dense_hessian_.sparseView();  // for the elimination (Marginal)
       return Status::Error("core: the model is not positive definite");
     }

@@ -102,6 +102,12 @@ class CondensedCore {
   // The point moved by Recenter since the model's curvature was formed.
   bool recentered() const { return recentered_; }
 
+  // Wall time (s) of every dense factorization so far (the dense model's, or a hybrid
+  // model's Schur complement onto the priors' variables), not reset by Clear or a new
+  // Build: the part of a relinearization that no assembly can avoid, whose size the
+  // summary's prior sets (bench/RESULTS.md, "tenth round").
+  double dense_factorization_time_s() const { return dense_factorization_time_s_; }
+
   // Bytes held: the model's sparse Hessian or its factor, gradient, linearization
   // point, priors, the kept marginal and the last elimination's factor.
   std::int64_t Bytes() const;
@@ -134,6 +140,8 @@ class CondensedCore {
   // block (Covariance); false when there is no such split or it is not positive
   // definite (then CHOLMOD factors H whole).
   bool FactorHybrid(const std::vector<Key>& last, Covariance* covariance);
+  // covariance->FactorDense(), timed into dense_factorization_time_s_.
+  bool FactorDenseTimed(Covariance* covariance);
   // Appends `added` to kept_'s keys, types and linearization point.
   void AppendKept(const std::vector<Key>& added);
   // Largest tangent dimension stored dense (the garage's boundary reaches ~1,500).
@@ -167,6 +175,7 @@ class CondensedCore {
   bool recentered_ = false;  // Recenter since the last BuildModel
   // keep_jacobians: each factor's tangent Jacobians at x̄, in factors_' order.
   std::vector<FactorLinearizer::Blocks> jacobians_;
+  double dense_factorization_time_s_ = 0.0;
 };
 
 }  // namespace csslam

@@ -1,7 +1,6 @@
 #include "estimator/direct_lm_solver.h"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <optional>
 #include <string>
@@ -17,6 +16,7 @@
 
 #include "estimator/cholmod_views.h"
 #include "estimator/dense_cholesky.h"
+#include "estimator/scoped_timer.h"
 #include "factors/pose_manifolds.h"
 
 namespace csslam {
@@ -70,22 +70,6 @@ void SortUniqueByColumn(int count, std::vector<std::pair<int, int>>* entries,
   rows->resize(out);
   (*start)[count] = static_cast<int>(out);
 }
-
-// Adds the wall time of its scope to a DirectLmSummary field.
-class ScopedTimer {
- public:
-  explicit ScopedTimer(double* seconds)
-      : seconds_(seconds), start_(std::chrono::steady_clock::now()) {}
-  ~ScopedTimer() {
-    *seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
-  }
-  ScopedTimer(const ScopedTimer&) = delete;
-  ScopedTimer& operator=(const ScopedTimer&) = delete;
-
- private:
-  double* seconds_;
-  std::chrono::steady_clock::time_point start_;
-};
 
 // One solve's variables, factors and the sparse pattern of their system. Kept in the
 // solver's workspace: the next solve reuses its buffers (no allocation once they are

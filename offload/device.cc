@@ -610,11 +610,16 @@ StepAnswer Device::Solve(const Step& step) {
   const auto start = std::chrono::steady_clock::now();
   ceres::Solver::Summary summary;
   const int relinearizations = solver_.relinearizations();
+  const double relinearization_s = solver_.relinearization_time_s();
+  const double dense_factorization_s = solver_.dense_factorization_time_s();
   solver_.Solve(&problem_, options, &summary, step.new_poses);
   StepAnswer answer;
   answer.solve_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   answer.core_relinearizations = solver_.relinearizations() - relinearizations;
+  answer.relinearization_time_s = solver_.relinearization_time_s() - relinearization_s;
+  answer.dense_factorization_time_s =
+      solver_.dense_factorization_time_s() - dense_factorization_s;
   answer.kept_core_variables = solver_.kept_core_variables();
   answer.linear_solves = summary.num_successful_steps + summary.num_unsuccessful_steps;
   answer.factorizations = summary.num_linear_solves;

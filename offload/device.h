@@ -100,6 +100,10 @@ struct StepAnswer {
   // core variables T it solved with (DeviceSolver).
   int core_relinearizations = 0;
   int kept_core_variables = 0;
+  // Of solve_time_s: those relinearizations' wall time, and the dense factorizations'
+  // inside them (the summary prior's block, which no assembly can avoid).
+  double relinearization_time_s = 0.0;
+  double dense_factorization_time_s = 0.0;
   int linear_solves = 0;  ///< the step's solve: linear systems solved (LM iterations)
   int factorizations = 0;
   int variables = 0;

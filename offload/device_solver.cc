@@ -7,6 +7,7 @@
 #include <glog/logging.h>
 
 #include "estimator/marginalization.h"
+#include "estimator/scoped_timer.h"
 #include "factors/pose_manifolds.h"
 
 namespace csslam {
@@ -217,6 +218,7 @@ bool DeviceSolver::RelinearizeIfNeeded(GraphProblem* problem, double threshold,
 
 bool DeviceSolver::RelinearizeCore(GraphProblem* problem, bool recenter) {
   ++relinearizations_;
+  const ScopedTimer timer(&relinearization_time_s_);
   Status status = recenter && core_.factorized() ? core_.Recenter(problem)
                                                  : core_.Relinearize(problem);
   if (status.ok() && !core_.factorized()) {

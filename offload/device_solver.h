@@ -117,6 +117,10 @@ class DeviceSolver {
   bool has_core() const { return !core_.empty(); }
   int kept_core_variables() const { return static_cast<int>(kept_.size()); }
   int relinearizations() const { return relinearizations_; }
+  // Wall time (s) of every core relinearization (or recentering) so far, and of the
+  // dense factorizations inside them; a step's share is the difference around it.
+  double relinearization_time_s() const { return relinearization_time_s_; }
+  double dense_factorization_time_s() const { return core_.dense_factorization_time_s(); }
 
   // Solves `problem` (condensed when there is a core) with `options`. `answered`: the
   // variables whose estimates are read after the solve. When some lie in the core and
@@ -173,6 +177,7 @@ class DeviceSolver {
   std::unique_ptr<ceres::CostFunction> kept_prior_;  // Ceres live solve only
   std::map<VariableType, std::unique_ptr<ceres::Manifold>> manifolds_;
   int relinearizations_ = 0;
+  double relinearization_time_s_ = 0.0;
 };
 
 }  // namespace csslam

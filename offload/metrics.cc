@@ -55,6 +55,8 @@ RunMetrics ComputeMetrics(const SimulationResult& result, const std::vector<Step
       e.maintenance_time_s = record.answer.maintenance_time_s;
       e.core_relinearizations = record.answer.core_relinearizations;
       e.kept_core_variables = record.answer.kept_core_variables;
+      e.relinearization_time_s = record.answer.relinearization_time_s;
+      e.dense_factorization_time_s = record.answer.dense_factorization_time_s;
       e.linear_solves = record.answer.linear_solves;
       e.factorizations = record.answer.factorizations;
       translation.push_back(e.translation_m);

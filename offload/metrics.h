@@ -34,6 +34,8 @@ struct StepError {
   double maintenance_time_s = 0.0;
   int core_relinearizations = 0;  ///< inside the step's solve (its answer's latency)
   int kept_core_variables = 0;
+  double relinearization_time_s = 0.0;      ///< StepAnswer's
+  double dense_factorization_time_s = 0.0;  ///< StepAnswer's
   int linear_solves = 0;
   int factorizations = 0;
 };

@@ -45,6 +45,17 @@ PY
 for f in temporal+s+lc_steps.csv temporal+s+lc_device.tum temporal+s+lc_server.tum; do
   test -s "$work/traj/$f"
 done
+"$python" - "$work/traj/temporal+s+lc_steps.csv" <<'PY'
+import csv, sys
+rows = list(csv.DictReader(open(sys.argv[1])))
+assert len(rows) == 30, len(rows)
+for r in rows:
+    solve, relin = float(r["device_solve_time_s"]), float(r["relinearization_time_s"])
+    dense = float(r["dense_factorization_time_s"])
+    # the parts of the step's solve (DeviceSolver's timers nest inside Device's)
+    assert 0 <= dense <= relin <= solve, r["step"]
+    assert (relin > 0) == (int(r["core_relinearizations"]) > 0), r["step"]
+PY
 
 expect_refusal() {  # expected exit code, phrase, command...
   local code=$1 phrase=$2

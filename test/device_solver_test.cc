@@ -3,7 +3,8 @@
 // so that the next step's solve needs no relinearization inside it; the answer is the
 // one an unsettled solver reaches after its own relinearizations. And its first solve
 // ended at the inline relinearization (stop_at_relinearization), the same answer; and
-// an inline recentering (recenter_inline) caught up after the answer.
+// an inline recentering (recenter_inline) caught up after the answer; and the
+// relinearizations' timings.
 
 #include "offload/device_solver.h"
 
@@ -18,6 +19,7 @@
 #include "estimator/graph_problem.h"
 #include "estimator/linearized_marginal.h"
 #include "estimator/marginalization.h"
+#include "estimator/scoped_timer.h"
 #include "test/prior_at.h"
 
 namespace csslam {
@@ -197,6 +199,40 @@ TEST(DeviceSolverTest, RecenteringInsideTheStepIsCaughtUpByMaintain) {
   full.RunSteps(5);
   recentering.RunSteps(5);
   EXPECT_LT(LargestDifference(recentering, full), 1e-6);
+}
+
+// The step's relinearization time (what Device reports per step) is part of the step's
+// solve, and the dense factorization's is part of it; without a relinearization
+// neither grows.
+TEST(DeviceSolverTest, RelinearizationTimesArePartsOfTheSolve) {
+  DeviceSolverOptions options;
+  options.settle_core = false;
+  SolverOnScenario timed(options);
+  ASSERT_TRUE(timed.solver.has_core());
+  EXPECT_EQ(timed.solver.relinearization_time_s(), 0.0);
+  const double dense_at_set_core = timed.solver.dense_factorization_time_s();
+  EXPECT_GT(dense_at_set_core, 0.0);  // SetCore factorized the prior's block
+  double solve_s = 0.0;
+  {
+    const ScopedTimer timer(&solve_s);
+    timed.Solve();
+  }
+  ASSERT_GE(timed.solver.relinearizations(), 1);  // inside the step's solve
+  const double relinearization_s = timed.solver.relinearization_time_s();
+  const double dense_s = timed.solver.dense_factorization_time_s() - dense_at_set_core;
+  EXPECT_GT(dense_s, 0.0);
+  EXPECT_LT(dense_s, relinearization_s);
+  EXPECT_LT(relinearization_s, solve_s);
+  // Far below the threshold: a step without relinearization adds to neither.
+  DeviceSolverOptions lazy_options = options;
+  lazy_options.inline_relinearize_rotation_rad = 10.0;
+  lazy_options.relinearize_rotation_rad = 10.0;
+  SolverOnScenario lazy(lazy_options);
+  const double dense_before = lazy.solver.dense_factorization_time_s();
+  lazy.RunSteps(2);
+  EXPECT_EQ(lazy.solver.relinearizations(), 0);
+  EXPECT_EQ(lazy.solver.relinearization_time_s(), 0.0);
+  EXPECT_EQ(lazy.solver.dense_factorization_time_s(), dense_before);
 }
 
 TEST(DeviceSolverTest, SettlingWithoutACoreChangesNothing) {
