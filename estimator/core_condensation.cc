@@ -117,35 +117,61 @@ struct CondensedCore::Covariance {
   std::vector<int> position;
   std::vector<Key> trailing;
   Eigen::VectorXd mean;  // μ = −H⁻¹b
-  // H_SS⁻¹ b in place, block by block.
-  void SolveSparse(Eigen::MatrixXd& b) {
+  // H_SS⁻¹ b in place, block by block, on the blocks `needed` marks (null: all). A
+  // block whose part of b is zero is skipped: its solution is exactly zero.
+  void SolveSparse(Eigen::MatrixXd& b, const std::vector<char>* needed = nullptr) {
     for (size_t k = 0; k < blocks.size(); ++k) {
+      if (needed != nullptr && !(*needed)[k]) continue;
       const int start = block_start[k], size = block_start[k + 1] - start;
       Eigen::MatrixXd piece = b.middleRows(start, size);
+      if (!(piece.array() != 0.0).any()) continue;
       b.middleRows(start, size) = blocks[k]->Solve(piece);
     }
   }
   // H⁻¹ rhs.
-  Eigen::MatrixXd Solve(Eigen::MatrixXd& rhs) {
-    if (!dense && !hybrid) return cholmod.Solve(rhs);
-    Eigen::MatrixXd permuted(rhs.rows(), rhs.cols());
-    for (int i = 0; i < rhs.rows(); ++i) permuted.row(position[i]) = rhs.row(i);
-    if (dense) {
-      cholesky.SolveInPlace(permuted);
+  Eigen::MatrixXd Solve(Eigen::MatrixXd& rhs) { return SolveRows(rhs, nullptr); }
+  // The rows `rows` (core tangent indices, in that order; null: all, in order) of
+  // H⁻¹ rhs. Why: growing T needs Σ on T and the added variables only, and in a hybrid
+  // model those rows need the sparse blocks that hold them or that rhs touches, not
+  // the 13-67 pieces of all of S (0.36 ms median, 1 ms at worst, on M3500's steps).
+  Eigen::MatrixXd SolveRows(Eigen::MatrixXd& rhs, const std::vector<int>* rows) {
+    const int n = static_cast<int>(rhs.rows());
+    Eigen::MatrixXd solution;
+    if (!dense && !hybrid) {
+      solution = cholmod.Solve(rhs);
     } else {
-      // [H_SS H_SD; H_DS H_DD] x = b by block elimination.
-      const int nd = static_cast<int>(permuted.rows()) - s_size;
-      Eigen::MatrixXd y_s = permuted.topRows(s_size);
-      SolveSparse(y_s);
-      Eigen::MatrixXd x_d = permuted.bottomRows(nd) - h_sd.transpose() * y_s;
-      cholesky.SolveInPlace(x_d);
-      Eigen::MatrixXd coupling = h_sd * x_d;
-      SolveSparse(coupling);
-      permuted.topRows(s_size) = y_s - coupling;
-      permuted.bottomRows(nd) = x_d;
+      Eigen::MatrixXd permuted(n, rhs.cols());
+      for (int i = 0; i < n; ++i) permuted.row(position[i]) = rhs.row(i);
+      if (dense) {
+        cholesky.SolveInPlace(permuted);
+      } else {
+        // [H_SS H_SD; H_DS H_DD] x = b by block elimination.
+        const int nd = n - s_size;
+        Eigen::MatrixXd y_s = permuted.topRows(s_size);
+        SolveSparse(y_s);
+        Eigen::MatrixXd x_d = permuted.bottomRows(nd) - h_sd.transpose() * y_s;
+        cholesky.SolveInPlace(x_d);
+        Eigen::MatrixXd coupling = h_sd * x_d;
+        std::vector<char> needed;
+        if (rows != nullptr) {
+          needed.assign(blocks.size(), 0);
+          for (const int row : *rows) {
+            const int p = position[row];
+            if (p >= s_size) continue;
+            const auto next = std::upper_bound(block_start.begin(), block_start.end(), p);
+            needed[next - block_start.begin() - 1] = 1;
+          }
+        }
+        SolveSparse(coupling, rows != nullptr ? &needed : nullptr);
+        permuted.topRows(s_size) = y_s - coupling;  // right on the needed blocks
+        permuted.bottomRows(nd) = x_d;
+      }
+      solution.resize(n, rhs.cols());
+      for (int i = 0; i < n; ++i) solution.row(i) = permuted.row(position[i]);
     }
-    Eigen::MatrixXd out(rhs.rows(), rhs.cols());
-    for (int i = 0; i < rhs.rows(); ++i) out.row(i) = permuted.row(position[i]);
+    if (rows == nullptr) return solution;
+    Eigen::MatrixXd out(rows->size(), rhs.cols());
+    for (size_t i = 0; i < rows->size(); ++i) out.row(i) = solution.row((*rows)[i]);
     return out;
   }
   std::int64_t Bytes() const {
@@ -743,13 +769,14 @@ Status CondensedCore::Keep(const std::vector<Key>& keys) {
     AppendKept(added);
     return Status::Ok();
   }
-  // Σ_{:,J} = H⁻¹ E_J: the covariance columns of the added variables J.
+  // Σ_{TJ,J}: the rows of T and of the added variables J of H⁻¹ E_J (their covariance
+  // columns).
   Eigen::MatrixXd unit = Eigen::MatrixXd::Zero(gradient_.size(), k);
   for (int j = 0; j < k; ++j) unit(new_index[j], j) = 1.0;
-  const Eigen::MatrixXd columns = covariance_->Solve(unit);
-  Eigen::MatrixXd s(nt, k), sigma(k, k);
-  for (int i = 0; i < nt; ++i) s.row(i) = columns.row(old_index[i]);
-  for (int j = 0; j < k; ++j) sigma.row(j) = columns.row(new_index[j]);
+  std::vector<int> rows = old_index;
+  rows.insert(rows.end(), new_index.begin(), new_index.end());
+  const Eigen::MatrixXd columns = covariance_->SolveRows(unit, &rows);  // T, then J
+  const Eigen::MatrixXd s = columns.topRows(nt), sigma = columns.bottomRows(k);
   // Λ' = [Σ_TT Σ_TJ; Σ_JT Σ_JJ]⁻¹ by the block inverse: with U = Λ Σ_TJ and the
   // conditional covariance S = Σ_JJ − Σ_JTΛΣ_TJ of J given T,
   //   Λ' = [Λ + U S⁻¹ Uᵀ, −U S⁻¹; −S⁻¹ Uᵀ, S⁻¹].
