@@ -20,6 +20,7 @@
 #include "estimator/linearized_marginal.h"
 #include "estimator/marginalization.h"
 #include "estimator/scoped_timer.h"
+#include "test/largest_difference.h"
 #include "test/prior_at.h"
 
 namespace csslam {
@@ -75,14 +76,6 @@ ceres::Solver::Options StepOptions() {
   ceres::Solver::Options options;
   options.max_num_iterations = 10;
   return options;
-}
-
-double LargestDifference(const GraphProblem& a, const GraphProblem& b) {
-  double largest = 0.0;
-  for (const Key key : a.Keys()) {
-    largest = std::max(largest, (a.Value(key) - b.Value(key)).cwiseAbs().maxCoeff());
-  }
-  return largest;
 }
 
 // A solver on its own copy of the scenario, its core set, as the tests compare two

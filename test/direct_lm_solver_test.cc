@@ -20,6 +20,7 @@
 #include "estimator/linearized_marginal.h"
 #include "estimator/marginalization.h"
 #include "factors/pose_manifolds.h"
+#include "test/largest_difference.h"
 #include "test/prior_at.h"
 
 namespace csslam {
@@ -71,17 +72,6 @@ DirectLmOptions ToConvergence() {
   options.parameter_tolerance = 1e-13;
   options.initial_trust_region_radius = 1e10;  // the device's setting
   return options;
-}
-
-double LargestDifference(const GraphProblem& a, const GraphProblem& b) {
-  double largest = 0.0;
-  for (const Key key : a.Keys()) {
-    const VariableType type = a.Type(key);
-    Eigen::VectorXd delta(TangentSize(type));
-    MinusWithJacobian(type, a.Value(key).data(), b.Value(key).data(), delta.data(), nullptr);
-    largest = std::max(largest, delta.lpNorm<Eigen::Infinity>());
-  }
-  return largest;
 }
 
 // AᵀA for an n x n A of standard normal entries: a random positive semi-definite
