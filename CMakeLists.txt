@@ -62,7 +62,8 @@ find_package(CHOLMOD REQUIRED)
 # scripts/setup.sh installs; with a reference LAPACK, Eigen's are faster.
 option(CSSLAM_LAPACK "Dense Cholesky and eigen-decompositions by LAPACK instead of Eigen" ON)
 if(CSSLAM_LAPACK)
-  find_package(LAPACK REQUIRED)
+  include(CsslamLapack)
+  csslam_find_lapack()
 endif()
 
 include(CsslamHelpers)
@@ -96,4 +97,4 @@ write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/csslamConfigVersion
   COMPATIBILITY SameMajorVersion)
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/csslamConfig.cmake
   ${CMAKE_CURRENT_BINARY_DIR}/csslamConfigVersion.cmake
-  cmake/FindCHOLMOD.cmake DESTINATION lib/cmake/csslam)
+  cmake/FindCHOLMOD.cmake cmake/CsslamLapack.cmake DESTINATION lib/cmake/csslam)

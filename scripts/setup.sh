@@ -8,7 +8,7 @@ packages=(
   libceres-dev        # nonlinear least squares, manifolds (Ceres 2.1)
   libeigen3-dev       # dense linear algebra
   libsuitesparse-dev  # CHOLMOD for the server's sparse marginals
-  libopenblas0-serial # LAPACK (dpotrf, dsyevd) for the device's dense factorizations, single-threaded
+  libopenblas-serial-dev  # BLAS and LAPACK (dpotrf, dsyevd): OpenBLAS, single-threaded, linked in ATLAS' place
   libgflags-dev       # command-line flags (apps only)
   libgoogle-glog-dev  # logging and CHECKs
   libgtest-dev libgmock-dev  # unit tests

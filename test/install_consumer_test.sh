@@ -11,4 +11,11 @@ cmake -S "$source_dir/test/install_consumer" -B "$work/consumer" \
   -DCMAKE_PREFIX_PATH="$work/prefix" > "$work/configure.log" || { cat "$work/configure.log"; exit 1; }
 cmake --build "$work/consumer" > "$work/build.log" || { cat "$work/build.log"; exit 1; }
 "$work/consumer/consumer"
+# The consumer links BLAS as the tree does (cmake/CsslamLapack.cmake): where the tree's
+# executables do without ATLAS' libf77blas (OpenBLAS found), so does the consumer.
+if ! ldd "$build_dir/apps/csslam_run" | grep -q libf77blas; then
+  if ldd "$work/consumer/consumer" | grep -q libf77blas; then
+    echo "the consumer loads ATLAS' libf77blas, the tree does not"; exit 1
+  fi
+fi
 echo "find_package(csslam) consumer built and ran"
