@@ -136,8 +136,8 @@ int RunPerf() {
   }
   PerfStreamOptions options;
   options.separator_size = FLAGS_separator_size;
-  options.device_iterations = FLAGS_device_iterations;
-  options.server_iterations = FLAGS_server_iterations;
+  options.device.iterations_per_step = FLAGS_device_iterations;
+  options.server.max_iterations = FLAGS_server_iterations;
   options.simulation.step_period_s = FLAGS_step_period_s;
   options.simulation.comm_lag_s = FLAGS_comm_lag_s;
   status = ParseServerTime(FLAGS_server_time, &options.simulation);
@@ -231,8 +231,8 @@ int Run() {
   if (FLAGS_perf) return RunPerf();
   ExperimentOptions options;
   options.separator_size = FLAGS_separator_size;
-  options.device_iterations = FLAGS_device_iterations;
-  options.server_iterations = FLAGS_server_iterations;
+  options.device.iterations_per_step = FLAGS_device_iterations;
+  options.server.max_iterations = FLAGS_server_iterations;
   options.simulation.step_period_s = FLAGS_step_period_s;
   options.simulation.comm_lag_s = FLAGS_comm_lag_s;
   if (!FLAGS_plot_dir.empty()) {

@@ -58,13 +58,13 @@ int Run() {
   }
   ExperimentOptions options;
   options.separator_size = FLAGS_separator_size;
-  options.device_iterations = FLAGS_device_iterations;
-  options.device_condense_core = FLAGS_device_condense_core;
-  options.device_recenter_inline = FLAGS_device_recenter_inline;
-  options.server_iterations = FLAGS_server_iterations;
-  options.server_function_tolerance = FLAGS_server_function_tolerance;
-  options.include_linear_term = FLAGS_marginal_linear_term;
-  options.sparse_linear_term = FLAGS_sparse_linear_term;
+  options.device.iterations_per_step = FLAGS_device_iterations;
+  options.device.condense_core = FLAGS_device_condense_core;
+  options.device.recenter_inline = FLAGS_device_recenter_inline;
+  options.server.max_iterations = FLAGS_server_iterations;
+  options.server.function_tolerance = FLAGS_server_function_tolerance;
+  options.server.include_linear_term = FLAGS_marginal_linear_term;
+  options.server.sparse_linear_term = FLAGS_sparse_linear_term;
   options.simulation.step_period_s = FLAGS_step_period_s;
   options.simulation.comm_lag_s = FLAGS_comm_lag_s;
   if (FLAGS_runtime != "simulated" && FLAGS_runtime != "threaded") {

@@ -58,6 +58,17 @@ Status ParseConfiguration(const std::string& name, Configuration* c) {
   return Status::Ok();
 }
 
+Status ApplyConfiguration(const Configuration& configuration, int separator_size,
+                          DeviceOptions* device, ServerOptions* server) {
+  device->mode = configuration.device_mode;
+  device->window_size = separator_size;
+  ApplyConfiguration(configuration, server);
+  server->separator_size = separator_size;
+  std::string error;
+  if (!device->IsValid(&error) || !server->IsValid(&error)) return Status::Error(error);
+  return Status::Ok();
+}
+
 void ApplyConfiguration(const Configuration& configuration, ServerOptions* options) {
   options->policy = configuration.policy;
   options->summary_kind = configuration.summary_kind;

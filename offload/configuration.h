@@ -26,6 +26,11 @@ Status ParseConfiguration(const std::string& name, Configuration* configuration)
 // Sets the server options a configuration determines (separator policy, summary kind,
 // sparsification, early loop closure); the caller sets the rest.
 void ApplyConfiguration(const Configuration& configuration, ServerOptions* options);
+// A run's device and server options: what the configuration determines (the device's
+// mode and the server's options above) and W (the device's window, the server's
+// separators) set over the caller's other settings, then both checked.
+Status ApplyConfiguration(const Configuration& configuration, int separator_size,
+                          DeviceOptions* device, ServerOptions* server);
 
 }  // namespace csslam
 

@@ -11,23 +11,12 @@ Status RunExperiment(VariableType type, const std::vector<Step>& steps,
                      const Configuration& configuration, const ExperimentOptions& options,
                      const std::function<void(int, int)>& progress, RunMetrics* metrics,
                      SimulationResult* result) {
+  DeviceOptions device_options = options.device;
+  ServerOptions server_options = options.server;
+  const Status configured = ApplyConfiguration(configuration, options.separator_size,
+                                               &device_options, &server_options);
+  if (!configured.ok()) return configured;
   std::string error;
-  DeviceOptions device_options;
-  device_options.mode = configuration.device_mode;
-  device_options.window_size = options.separator_size;
-  device_options.iterations_per_step = options.device_iterations;
-  device_options.condense_core = options.device_condense_core;
-  device_options.recenter_inline = options.device_recenter_inline;
-  if (!device_options.IsValid(&error)) return Status::Error(error);
-  ServerOptions server_options;
-  ApplyConfiguration(configuration, &server_options);
-  server_options.separator_size = options.separator_size;
-  server_options.max_iterations = options.server_iterations;
-  server_options.function_tolerance = options.server_function_tolerance;
-  server_options.include_linear_term = options.include_linear_term;
-  server_options.sparse_linear_term = options.sparse_linear_term;
-  server_options.summary_sparsification = options.summary_sparsification;
-  if (!server_options.IsValid(&error)) return Status::Error(error);
   if (!options.simulation.IsValid(&error)) return Status::Error(error);
   if (ground_truth.new_pose_values.size() != steps.size()) {
     return Status::Error("pseudo ground truth has " +

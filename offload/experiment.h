@@ -16,14 +16,11 @@ namespace csslam {
 
 struct ExperimentOptions {
   int separator_size = 300;     ///< W: separators, and the device's fixed-lag window
-  int device_iterations = 10;
-  bool device_condense_core = true;  ///< ablation: false solves the whole window
-  bool device_recenter_inline = false;  ///< DeviceOptions::recenter_inline
-  int server_iterations = 20;
-  double server_function_tolerance = 1e-10;
-  bool include_linear_term = true;  ///< ablation: false drops g from summaries
-  bool sparse_linear_term = true;   ///< ablation: false centres sparse pieces at x̄
-  SparsificationOptions summary_sparsification = ServerOptions().summary_sparsification;
+  // The device's and the server's settings (iterations, ablations: condense_core,
+  // include_linear_term, ...) but for what the configuration and W set
+  // (ApplyConfiguration).
+  DeviceOptions device;
+  ServerOptions server;
   SimulationOptions simulation;
   // The two-thread runtime with a real clock instead of the simulated one (its
   // server time is always measured; simulation.fixed_server_time is ignored).

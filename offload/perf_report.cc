@@ -15,17 +15,12 @@ Status RunPerfStream(VariableType type, const std::vector<Step>& steps,
                      const Configuration& configuration, const PerfStreamOptions& options,
                      PerfStreamResult* result) {
   *result = PerfStreamResult();
-  std::string error;
   DeviceOptions device_options = options.device;
-  device_options.mode = configuration.device_mode;
-  device_options.window_size = options.separator_size;
-  device_options.iterations_per_step = options.device_iterations;
-  if (!device_options.IsValid(&error)) return Status::Error(error);
-  ServerOptions server_options;
-  ApplyConfiguration(configuration, &server_options);
-  server_options.separator_size = options.separator_size;
-  server_options.max_iterations = options.server_iterations;
-  if (!server_options.IsValid(&error)) return Status::Error(error);
+  ServerOptions server_options = options.server;
+  const Status configured = ApplyConfiguration(configuration, options.separator_size,
+                                               &device_options, &server_options);
+  if (!configured.ok()) return configured;
+  std::string error;
   if (!options.simulation.IsValid(&error)) return Status::Error(error);
   Device device(type, device_options);
   std::unique_ptr<Server> server;

@@ -8,6 +8,7 @@
 #include "datasets/step_stream.h"
 #include "offload/configuration.h"
 #include "offload/device.h"
+#include "offload/server.h"
 #include "offload/simulation.h"
 
 namespace csslam {
@@ -17,12 +18,11 @@ namespace csslam {
 // options are those of RunExperiment, plus the switches the optimizations added, so
 // that before and after run side by side in one process.
 struct PerfStreamOptions {
-  int separator_size = 300;
-  int device_iterations = 10;
-  int server_iterations = 20;
-  // The device's switches (condense_core, direct_live_solve, ...); its mode, window
-  // and iterations come from the configuration and the fields above.
+  int separator_size = 300;  ///< W
+  // The device's switches (condense_core, direct_live_solve, ...) and the server's
+  // settings but for what the configuration and W set (ApplyConfiguration).
   DeviceOptions device;
+  ServerOptions server;
   SimulationOptions simulation;
 };
 

@@ -48,9 +48,9 @@ Scenario MakeScenario(VariableType type, int poses) {
 ExperimentOptions ExactOptions(int separator_size) {
   ExperimentOptions options;
   options.separator_size = separator_size;
-  options.device_iterations = 100;
-  options.server_iterations = 200;
-  options.server_function_tolerance = 1e-16;
+  options.device.iterations_per_step = 100;
+  options.server.max_iterations = 200;
+  options.server.function_tolerance = 1e-16;
   options.simulation.comm_lag_s = 0.0;
   options.simulation.fixed_server_time = true;
   options.simulation.server_time_s = 0.0;
@@ -107,7 +107,7 @@ TEST(DeterminismTest, SameRunTwiceGivesIdenticalMetrics) {
   ExperimentOptions options = ExactOptions(20);
   options.simulation.comm_lag_s = 0.01;
   options.simulation.server_time_s = 0.05;
-  options.device_iterations = 5;
+  options.device.iterations_per_step = 5;
   const RunMetrics a = RunConfig(s, "temporal", options);
   const RunMetrics b = RunConfig(s, "temporal", options);
   EXPECT_EQ(a.translation_error_m.mean, b.translation_error_m.mean);

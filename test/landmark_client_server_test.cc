@@ -129,9 +129,9 @@ class LandmarkClientServerTest : public ::testing::Test {
     EXPECT_TRUE(ParseConfiguration(name, &configuration).ok());
     ExperimentOptions options;
     options.separator_size = separator_size;
-    options.device_iterations = 50;
-    options.server_iterations = 200;
-    options.server_function_tolerance = 1e-15;
+    options.device.iterations_per_step = 50;
+    options.server.max_iterations = 200;
+    options.server.function_tolerance = 1e-15;
     options.simulation.step_period_s = 0.3;  // the paper's visual-inertial setting
     options.simulation.comm_lag_s = lag;
     options.simulation.fixed_server_time = true;

@@ -18,10 +18,10 @@ class M3500ExactnessTest : public ::testing::Test {
 
   static RunMetrics RunTemporal(bool include_linear_term) {
     ExperimentOptions options;
-    options.device_iterations = 50;
-    options.server_iterations = 200;
-    options.server_function_tolerance = 1e-15;
-    options.include_linear_term = include_linear_term;
+    options.device.iterations_per_step = 50;
+    options.server.max_iterations = 200;
+    options.server.function_tolerance = 1e-15;
+    options.server.include_linear_term = include_linear_term;
     options.simulation.comm_lag_s = 0.0;
     options.simulation.fixed_server_time = true;
     options.simulation.server_time_s = 0.0;

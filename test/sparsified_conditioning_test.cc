@@ -25,13 +25,13 @@ class SparsifiedConditioningTest : public ::testing::Test {
 
   static Outcome Run(double relative_regularization) {
     ExperimentOptions options;  // the benchmark's settings: W = 300, 10 iterations
-    options.summary_sparsification.relative_regularization = relative_regularization;
+    options.server.summary_sparsification.relative_regularization = relative_regularization;
     options.simulation.fixed_server_time = true;
     options.simulation.server_time_s = 0.085;
     const RunMetrics metrics = prefix_.Run("spatial+s+lc", options);
     Outcome outcome;
     for (const StepError& step : metrics.per_step) {
-      if (step.linear_solves >= options.device_iterations) ++outcome.budget_exhausted;
+      if (step.linear_solves >= options.device.iterations_per_step) ++outcome.budget_exhausted;
     }
     outcome.mean_translation_m = metrics.translation_error_m.mean;
     return outcome;
