@@ -117,14 +117,20 @@ struct CondensedCore::Covariance {
   std::vector<int> position;
   std::vector<Key> trailing;
   Eigen::VectorXd mean;  // μ = −H⁻¹b
+  // mean from the model's b; false when it is not finite.
+  bool SetMean(const Eigen::VectorXd& b) {
+    Eigen::MatrixXd rhs = -b;
+    mean = Solve(rhs);
+    return mean.allFinite();
+  }
   // H_SS⁻¹ b in place, block by block, on the blocks `needed` marks (null: all). A
   // block whose part of b is zero is skipped: its solution is exactly zero.
   void SolveSparse(Eigen::MatrixXd& b, const std::vector<char>* needed = nullptr) {
     for (size_t k = 0; k < blocks.size(); ++k) {
       if (needed != nullptr && !(*needed)[k]) continue;
       const int start = block_start[k], size = block_start[k + 1] - start;
+      if (!(b.middleRows(start, size).array() != 0.0).any()) continue;
       Eigen::MatrixXd piece = b.middleRows(start, size);
-      if (!(piece.array() != 0.0).any()) continue;
       b.middleRows(start, size) = blocks[k]->Solve(piece);
     }
   }
@@ -723,9 +729,9 @@ Status CondensedCore::Factorize(const std::vector<Key>& last) {
       return Status::Error("core: the model is not positive definite");
     }
   }
-  Eigen::MatrixXd rhs = -gradient_;
-  covariance->mean = covariance->Solve(rhs);
-  if (!covariance->mean.allFinite()) return Status::Error("core: the model's mean is not finite");
+  if (!covariance->SetMean(gradient_)) {
+    return Status::Error("core: the model's mean is not finite");
+  }
   covariance_ = std::move(covariance);
   // Keep and Relinearize need only the factor; Build makes the Hessian again.
   hessian_ = Eigen::SparseMatrix<double>();
@@ -926,9 +932,9 @@ Status CondensedCore::Recenter(GraphProblem* problem) {
   AddPriorGradients();
   // The same H (and factor, and Λ_T) with the new b: μ = −H⁻¹b, and the marginal's
   // linear term from its minimizer μ_T as in Keep.
-  Eigen::MatrixXd rhs = -gradient_;
-  covariance_->mean = covariance_->Solve(rhs);
-  if (!covariance_->mean.allFinite()) return Status::Error("core: the model's mean is not finite");
+  if (!covariance_->SetMean(gradient_)) {
+    return Status::Error("core: the model's mean is not finite");
+  }
   const std::vector<int> index = TangentIndices(kept_.keys);
   for (size_t i = 0; i < index.size(); ++i) kept_mean_[i] = covariance_->mean[index[i]];
   kept_.gradient = -kept_.information * kept_mean_;

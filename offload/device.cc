@@ -1,7 +1,6 @@
 #include "offload/device.h"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <sstream>
 
@@ -11,6 +10,7 @@
 #include "datasets/pose_ops.h"
 #include "estimator/initial_values.h"
 #include "estimator/marginalization.h"
+#include "estimator/scoped_timer.h"
 #include "estimator/sparsification.h"
 
 namespace csslam {
@@ -442,11 +442,8 @@ std::string Device::Validate(const SummaryMessage& summary) const {
 }
 
 SummaryOutcome Device::ApplySummary(const SummaryMessage& summary) {
-  const auto start = std::chrono::steady_clock::now();
-  const SummaryOutcome outcome = ApplySummaryUntimed(summary);
-  pending_apply_time_s_ +=
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  return outcome;
+  const ScopedTimer timer(&pending_apply_time_s_);
+  return ApplySummaryUntimed(summary);
 }
 
 SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
@@ -607,15 +604,15 @@ SummaryOutcome Device::ApplyLoopClosure(const LoopClosurePackage& package) {
 
 StepAnswer Device::Solve(const Step& step) {
   const ceres::Solver::Options options = StepSolverOptions();
-  const auto start = std::chrono::steady_clock::now();
+  StepAnswer answer;
   ceres::Solver::Summary summary;
   const int relinearizations = solver_.relinearizations();
   const double relinearization_s = solver_.relinearization_time_s();
   const double dense_factorization_s = solver_.dense_factorization_time_s();
-  solver_.Solve(&problem_, options, &summary, step.new_poses);
-  StepAnswer answer;
-  answer.solve_time_s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  {
+    const ScopedTimer timer(&answer.solve_time_s);
+    solver_.Solve(&problem_, options, &summary, step.new_poses);
+  }
   answer.core_relinearizations = solver_.relinearizations() - relinearizations;
   answer.relinearization_time_s = solver_.relinearization_time_s() - relinearization_s;
   answer.dense_factorization_time_s =
@@ -631,10 +628,10 @@ StepAnswer Device::Solve(const Step& step) {
   }
   answer.variables = problem_.NumVariables();
   answer.factors = problem_.NumFactors();
-  const auto maintenance = std::chrono::steady_clock::now();
-  solver_.Maintain(&problem_);
-  answer.maintenance_time_s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - maintenance).count();
+  {
+    const ScopedTimer timer(&answer.maintenance_time_s);
+    solver_.Maintain(&problem_);
+  }
   return answer;
 }
 

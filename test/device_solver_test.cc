@@ -101,6 +101,15 @@ struct SolverOnScenario {
   DeviceSolver solver;
 };
 
+// No settling, and Maintain relinearizing at every point: two solvers side by side
+// both run to the whole problem's optimum.
+DeviceSolverOptions RelinearizingEverywhere() {
+  DeviceSolverOptions options;
+  options.settle_core = false;
+  options.relinearize_rotation_rad = 1e-12;
+  return options;
+}
+
 double LargestDifference(const SolverOnScenario& a, const SolverOnScenario& b) {
   return LargestDifference(a.scenario.problem, b.scenario.problem);
 }
@@ -136,11 +145,8 @@ TEST(DeviceSolverTest, SettlingMovesTheCoreRelinearizationOutOfTheNextStep) {
 // threshold (stop_at_relinearization) changes where the core is relinearized, not
 // where the estimate ends.
 TEST(DeviceSolverTest, StoppingAtTheRelinearizationReachesTheSameEstimate) {
-  DeviceSolverOptions converging_options;
-  converging_options.settle_core = false;
+  DeviceSolverOptions converging_options = RelinearizingEverywhere();
   converging_options.stop_at_relinearization = false;
-  // Maintain relinearizes at every point: both run to the whole problem's optimum.
-  converging_options.relinearize_rotation_rad = 1e-12;
   DeviceSolverOptions stopping_options = converging_options;
   stopping_options.stop_at_relinearization = true;
   SolverOnScenario converging(converging_options), stopping(stopping_options);
@@ -165,10 +171,7 @@ TEST(DeviceSolverTest, StoppingAtTheRelinearizationReachesTheSameEstimate) {
 // Maintain then relinearizes in full however little the variables moved since, and
 // the estimate ends where the full relinearizations take it.
 TEST(DeviceSolverTest, RecenteringInsideTheStepIsCaughtUpByMaintain) {
-  DeviceSolverOptions full_options;
-  full_options.settle_core = false;
-  // Maintain relinearizes at every point: both run to the whole problem's optimum.
-  full_options.relinearize_rotation_rad = 1e-12;
+  const DeviceSolverOptions full_options = RelinearizingEverywhere();
   DeviceSolverOptions recentering_options = full_options;
   recentering_options.recenter_inline = true;
   SolverOnScenario full(full_options), recentering(recentering_options);
