@@ -200,6 +200,7 @@ CondensedCore::~CondensedCore() = default;
 void CondensedCore::Clear() {
   factors_.clear();
   priors_.clear();
+  original_priors_.clear();
   elimination_.reset();
   covariance_.reset();
   kept_ = LinearizedMarginal();
@@ -225,8 +226,17 @@ Status CondensedCore::Build(const GraphProblem& problem, const std::vector<Key>&
                             const std::vector<FactorId>& factors,
                             const std::vector<const LinearizedMarginal*>& priors) {
   std::vector<LinearizedMarginal> copies;
-  for (const LinearizedMarginal* prior : priors) copies.push_back(*prior);
-  return BuildModel(problem, variables, factors, std::move(copies), Eigen::MatrixXd());
+  bool identity = true;
+  for (const LinearizedMarginal* prior : priors) {
+    copies.push_back(*prior);
+    for (const VariableType type : prior->types) identity &= PlusJacobianIsIdentity(type);
+  }
+  std::vector<LinearizedMarginal> originals;
+  if (!identity) originals = copies;
+  const Status status =
+      BuildModel(problem, variables, factors, std::move(copies), Eigen::MatrixXd());
+  original_priors_ = std::move(originals);
+  return status;
 }
 
 template <typename AddBlock>
@@ -872,21 +882,62 @@ void CondensedCore::MoveToConditionalMean(GraphProblem* problem) const {
   }
 }
 
-void CondensedCore::ShiftPriors(const GraphProblem& problem) {
-  for (LinearizedMarginal& prior : priors_) {
-    Eigen::VectorXd delta(prior.TangentDimension());
-    int a = 0, t = 0;
-    for (size_t i = 0; i < prior.keys.size(); ++i) {
-      const VariableType type = prior.types[i];
-      const Eigen::VectorXd& value = problem.Value(prior.keys[i]);
-      MinusWithJacobian(type, value.data(), prior.linearization_point.data() + a,
-                        delta.data() + t, nullptr);
+bool CondensedCore::ShiftPriors(const GraphProblem& problem, bool keep_curvature) {
+  if (original_priors_.empty()) {
+    for (LinearizedMarginal& prior : priors_) {
+      Eigen::VectorXd delta(prior.TangentDimension());
+      int a = 0, t = 0;
+      for (size_t i = 0; i < prior.keys.size(); ++i) {
+        const VariableType type = prior.types[i];
+        const Eigen::VectorXd& value = problem.Value(prior.keys[i]);
+        MinusWithJacobian(type, value.data(), prior.linearization_point.data() + a,
+                          delta.data() + t, nullptr);
+        prior.linearization_point.segment(a, AmbientSize(type)) = value;
+        a += AmbientSize(type);
+        t += TangentSize(type);
+      }
+      prior.gradient += prior.information * delta;
+    }
+    return false;
+  }
+  CHECK_EQ(original_priors_.size(), priors_.size());
+  for (size_t k = 0; k < priors_.size(); ++k) {
+    const LinearizedMarginal& original = original_priors_[k];
+    LinearizedMarginal& prior = priors_[k];
+    const int n = original.TangentDimension();
+    Eigen::VectorXd delta(n);
+    std::vector<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> j(
+        original.keys.size());
+    std::vector<int> offsets(original.keys.size());
+    for (size_t i = 0, a = 0, t = 0; i < original.keys.size(); ++i) {
+      const VariableType type = original.types[i];
+      const Eigen::VectorXd& value = problem.Value(original.keys[i]);
+      j[i].resize(TangentSize(type), TangentSize(type));
+      MinusWithTangentJacobian(type, value.data(), original.linearization_point.data() + a,
+                               delta.data() + t, j[i].data());
       prior.linearization_point.segment(a, AmbientSize(type)) = value;
+      offsets[i] = static_cast<int>(t);
       a += AmbientSize(type);
       t += TangentSize(type);
     }
-    prior.gradient += prior.information * delta;
+    const Eigen::VectorXd pull = original.information * delta + original.gradient;
+    for (size_t i = 0; i < j.size(); ++i) {
+      prior.gradient.segment(offsets[i], j[i].rows()) =
+          j[i].transpose() * pull.segment(offsets[i], j[i].rows());
+    }
+    if (keep_curvature) continue;
+    // Λ' = JᵀΛJ by blocks: columns scaled by J, then rows by Jᵀ.
+    Eigen::MatrixXd lambda_j(n, n);
+    for (size_t c = 0; c < j.size(); ++c) {
+      lambda_j.middleCols(offsets[c], j[c].cols()).noalias() =
+          original.information.middleCols(offsets[c], j[c].rows()) * j[c];
+    }
+    for (size_t r = 0; r < j.size(); ++r) {
+      prior.information.middleRows(offsets[r], j[r].cols()).noalias() =
+          j[r].transpose() * lambda_j.middleRows(offsets[r], j[r].rows());
+    }
   }
+  return !keep_curvature;
 }
 
 Status CondensedCore::Relinearize(GraphProblem* problem) {
@@ -894,13 +945,17 @@ Status CondensedCore::Relinearize(GraphProblem* problem) {
   const bool factorized = covariance_ != nullptr;
   const std::vector<Key> kept_keys = kept_.keys;
   MoveToConditionalMean(problem);
-  // The priors' linear terms at the new point (moved out: BuildModel takes them back).
-  ShiftPriors(*problem);
+  // The priors at the new point (moved out: BuildModel takes them back); their
+  // curvature block is reused unless it changed.
+  const bool curvature_changed = ShiftPriors(*problem, /*keep_curvature=*/false);
   std::vector<LinearizedMarginal> shifted = std::move(priors_);
+  std::vector<LinearizedMarginal> originals = std::move(original_priors_);
   // BuildModel clears the model; the factorization goes back for Factorize to reuse.
   std::unique_ptr<Covariance> previous = std::move(covariance_);
   Status status = BuildModel(*problem, std::move(variables_), std::move(factors_),
-                             std::move(shifted), std::move(prior_block_));
+                             std::move(shifted),
+                             curvature_changed ? Eigen::MatrixXd() : std::move(prior_block_));
+  original_priors_ = std::move(originals);
   if (!status.ok() || !factorized) return status;
   covariance_ = std::move(previous);
   status = Factorize(kept_keys);
@@ -914,7 +969,7 @@ Status CondensedCore::Recenter(GraphProblem* problem) {
     return Status::Error("core: recentering needs a factorized model and its Jacobians");
   }
   MoveToConditionalMean(problem);
-  ShiftPriors(*problem);
+  ShiftPriors(*problem, /*keep_curvature=*/true);
   for (const Key key : keys_) point_[key] = problem->Value(key);
   // b = J̄ᵀr: the residuals at the new point through the Jacobians at the old one.
   gradient_.setZero();
@@ -960,10 +1015,12 @@ std::int64_t CondensedCore::Bytes() const {
       bytes += j.size() * static_cast<std::int64_t>(sizeof(double)) + sizeof(int);
     }
   }
-  for (const LinearizedMarginal& prior : priors_) {
-    bytes += (prior.information.size() + prior.gradient.size() +
-              prior.linearization_point.size()) *
-             static_cast<std::int64_t>(sizeof(double));
+  for (const auto* priors : {&priors_, &original_priors_}) {
+    for (const LinearizedMarginal& prior : *priors) {
+      bytes += (prior.information.size() + prior.gradient.size() +
+                prior.linearization_point.size()) *
+               static_cast<std::int64_t>(sizeof(double));
+    }
   }
   if (elimination_) {
     bytes += (elimination_->h_et.size() + elimination_->b_e.size()) *

@@ -80,8 +80,8 @@ class CondensedCore {
   // Moves the linearization point to where the model puts the core given the current
   // values of the kept variables (kept(), or the last Marginal's): the eliminated variables to their
   // conditional mean (written into `problem`), the factors relinearized there and the
-  // priors' linear terms shifted (g + Λ·(x ⊟ x̄); their curvature is kept, exact for
-  // SE(2), first order for SE(3)). Why: the frozen model is exact only near x̄; a
+  // priors re-expressed there (ShiftPriors: exact for SE(2), the Gauss-Newton model of
+  // the summary's prior for SE(3)). Why: the frozen model is exact only near x̄; a
   // large correction inside the window (a loop closure) rotates separators enough
   // that relative-pose factors linearized at x̄ mislead. Factorized models are
   // factorized again and keep the same T.
@@ -131,8 +131,15 @@ class CondensedCore {
   // Writes the eliminated variables' conditional mean given the kept ones' current
   // values into `problem` (the factorized model's or the last Marginal's).
   void MoveToConditionalMean(GraphProblem* problem) const;
-  // The priors' linear terms moved to the problem's current values: g + Λ·(x ⊟ x̄).
-  void ShiftPriors(const GraphProblem& problem);
+  // The priors re-expressed at the problem's current values y: the Gauss-Newton model
+  // of each original prior ½δᵀΛδ + gᵀδ, δ = x ⊟ x̄, in ε = x ⊟ y, i.e. g' = Jᵀ(g + Λδ_y)
+  // and Λ' = JᵀΛJ with J = ∂((y ⊞ ε) ⊟ x̄)/∂ε (block diagonal), always from the
+  // summary's original prior, never from an earlier re-expression. For SE(2) and
+  // points J = I: g + Λ·(y ⊟ x̄), Λ unchanged. For SE(3) J = diag(I, J_l⁻¹(w)), and
+  // taking it for I (as before issue 21) re-expressed the prior wrongly to first order
+  // in the rotation it had moved, an error that every relinearization compounded.
+  // `keep_curvature`: Λ' not formed (Recenter keeps H). True when some Λ changed.
+  bool ShiftPriors(const GraphProblem& problem, bool keep_curvature);
   // Adds prior_block_ into a sparse model's hessian_ (once), for the paths that need
   // the whole H as one sparse matrix (the elimination, CHOLMOD on all of H).
   void AddPriorsToHessian();
@@ -149,6 +156,9 @@ class CondensedCore {
   const CondensedCoreOptions options_;
   std::vector<FactorId> factors_;
   std::vector<LinearizedMarginal> priors_;
+  // The priors as Build was given them, for ShiftPriors; empty when every prior's
+  // variables have identity chart Jacobians (SE(2), points), which shift exactly.
+  std::vector<LinearizedMarginal> original_priors_;
   std::unique_ptr<Elimination> elimination_;
   std::unique_ptr<Covariance> covariance_;
   LinearizedMarginal kept_;   // the marginal onto T (Keep)

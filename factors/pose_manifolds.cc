@@ -29,6 +29,30 @@ void MinusWithJacobianImpl(const double* y, const double* x, double* y_minus_x,
   }
 }
 
+// Differentiates ε ↦ Manifold::Minus(Manifold::Plus(y, ε), x) at ε = 0 by Jets.
+template <typename Manifold, int kAmbient, int kTangent>
+void MinusWithTangentJacobianImpl(const double* y, const double* x, double* y_minus_x,
+                                  double* jacobian) {
+  const Manifold manifold;
+  if (jacobian == nullptr) {
+    manifold.Minus(y, x, y_minus_x);
+    return;
+  }
+  using Jet = ceres::Jet<double, kTangent>;
+  Jet y_jet[kAmbient], x_jet[kAmbient], eps[kTangent], moved[kAmbient], out[kTangent];
+  for (int i = 0; i < kAmbient; ++i) {
+    y_jet[i] = Jet(y[i]);
+    x_jet[i] = Jet(x[i]);
+  }
+  for (int i = 0; i < kTangent; ++i) eps[i] = Jet(0.0, i);
+  manifold.Plus(y_jet, eps, moved);
+  manifold.Minus(moved, x_jet, out);
+  for (int r = 0; r < kTangent; ++r) {
+    y_minus_x[r] = out[r].a;
+    for (int c = 0; c < kTangent; ++c) jacobian[r * kTangent + c] = out[r].v[c];
+  }
+}
+
 // SE(2) for Ceres with its Jacobians written out: both are the identity (the angle's
 // wrap has slope 1). Why not AutoDiffManifold: Ceres asks for PlusJacobian of every
 // parameter block at every evaluation, and the Jets that compute this identity were 5%
@@ -75,6 +99,23 @@ void MinusWithJacobian(VariableType type, const double* y, const double* x,
       return MinusWithJacobianImpl<Pose2Manifold, 3, 3>(y, x, y_minus_x, jacobian);
     case VariableType::kPose3:
       return MinusWithJacobianImpl<Pose3Manifold, 7, 6>(y, x, y_minus_x, jacobian);
+    case VariableType::kPoint3:
+      for (int i = 0; i < 3; ++i) y_minus_x[i] = y[i] - x[i];
+      if (jacobian != nullptr) Eigen::Map<Eigen::Matrix3d>(jacobian).setIdentity();
+      return;
+  }
+  LOG(FATAL) << "unknown variable type";
+}
+
+void MinusWithTangentJacobian(VariableType type, const double* y, const double* x,
+                              double* y_minus_x, double* jacobian) {
+  switch (type) {
+    case VariableType::kPose2:
+      MinusWithJacobianImpl<Pose2Manifold, 3, 3>(y, x, y_minus_x, nullptr);
+      if (jacobian != nullptr) Eigen::Map<Eigen::Matrix3d>(jacobian).setIdentity();
+      return;
+    case VariableType::kPose3:
+      return MinusWithTangentJacobianImpl<Pose3Manifold, 7, 6>(y, x, y_minus_x, jacobian);
     case VariableType::kPoint3:
       for (int i = 0; i < 3; ++i) y_minus_x[i] = y[i] - x[i];
       if (jacobian != nullptr) Eigen::Map<Eigen::Matrix3d>(jacobian).setIdentity();

@@ -95,6 +95,12 @@ std::unique_ptr<ceres::Manifold> MakeManifold(VariableType type);
 // any y. `jacobian` may be null.
 void MinusWithJacobian(VariableType type, const double* y, const double* x,
                        double* y_minus_x, double* jacobian);
+// δ = (y ⊞ ε) ⊟ x at ε = 0, i.e. y ⊟ x, and its Jacobian with respect to ε there
+// (tangent × tangent, row-major; may be null): how a quadratic in δ = · ⊟ x reads in
+// the tangent coordinates at y (the identity for SE(2) and points; for SE(3)
+// diag(I₃, J_l⁻¹(Log(q_y q_x⁻¹))), not I once y has left x).
+void MinusWithTangentJacobian(VariableType type, const double* y, const double* x,
+                              double* y_minus_x, double* jacobian);
 // True when the type's Plus Jacobian is the identity (SE(2): x + δ with the angle
 // wrapped; points): linearizations skip its autodiff, most of a pose-graph factor's cost.
 inline bool PlusJacobianIsIdentity(VariableType type) {

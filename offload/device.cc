@@ -10,6 +10,7 @@
 #include "datasets/pose_ops.h"
 #include "estimator/initial_values.h"
 #include "estimator/marginalization.h"
+#include "estimator/prior_damping.h"
 #include "estimator/scoped_timer.h"
 #include "estimator/sparsification.h"
 
@@ -28,7 +29,8 @@ bool DeviceOptions::IsValid(std::string* error) const {
     *error = "iterations_per_step must be >= 1";
     return false;
   }
-  if (!(prior_rank_threshold >= 0.0) || !(psd_tolerance >= 0.0)) {
+  if (!(prior_rank_threshold >= 0.0) || !(psd_tolerance >= 0.0) ||
+      !(summary_prior_damping >= 0.0) || !std::isfinite(summary_prior_damping)) {
     *error = "thresholds must be >= 0";
     return false;
   }
@@ -86,6 +88,27 @@ void Device::RetryPendingEdges() {
     if (!TryAddEdge(edge)) still_pending.push_back(edge);
   }
   pending_edges_.swap(still_pending);
+}
+
+void Device::RestoreDroppedEdges(const std::set<Key>& separators) {
+  std::deque<Edge> still_dropped;
+  for (const Edge& edge : dropped_edges_) {
+    if (edges_.count(edge.id) > 0) continue;  // held again (reloaded)
+    if (separators.count(edge.from) > 0 && separators.count(edge.to) > 0 &&
+        TryAddEdge(edge)) {
+      continue;
+    }
+    still_dropped.push_back(edge);
+  }
+  dropped_edges_.swap(still_dropped);
+}
+
+std::vector<std::int64_t> Device::HeldEdgeIds() const {
+  std::vector<std::int64_t> ids;
+  ids.reserve(edges_.size());
+  for (const auto& [id, edge] : edges_) ids.push_back(id);
+  std::sort(ids.begin(), ids.end());
+  return ids;
 }
 
 void Device::RemoveVariable(Key key) {
@@ -478,8 +501,15 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
   // Drop every variable not in S ∪ (poses newer than the summary).
   for (const Key key : problem_.Keys()) {
     if (separators.count(key) == 0 && arrival_step_.at(key) <= summary.server_step) {
+      for (const FactorId id : problem_.FactorsOf(key)) {
+        const auto edge = edge_of_factor_.find(id);
+        if (edge != edge_of_factor_.end()) dropped_edges_.push_back(edges_.at(edge->second));
+      }
       RemoveVariable(key);
     }
+  }
+  while (static_cast<int>(dropped_edges_.size()) > options_.max_pending_edges) {
+    dropped_edges_.pop_front();
   }
   ClearPriors();
   for (auto it = loop_closure_priors_.begin(); it != loop_closure_priors_.end();) {
@@ -505,6 +535,7 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
     }
   }
   for (const Edge& edge : summary.reloaded_edges) TryAddEdge(edge);
+  RestoreDroppedEdges(separators);
   RetryPendingEdges();
 
   for (const Key key : fixed_separators_) {
@@ -530,8 +561,11 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
         projected.push_back(std::move(piece));
       }
     };
-    add(summary.marginal);
-    for (const LinearizedMarginal& piece : summary.sparse_priors) add(piece);
+    const double damping = options_.summary_prior_damping;
+    add(DampedTowardPoint(summary.marginal, damping));
+    for (const LinearizedMarginal& piece : summary.sparse_priors) {
+      add(DampedTowardPoint(piece, damping));
+    }
     if (condense) {
       SetSolverCore(summary, projected);
     } else {

@@ -43,6 +43,10 @@ struct DeviceOptions {
   int max_local_prior_dimension = -1;
   int iterations_per_step = 10;   ///< Levenberg-Marquardt iterations per step
   double prior_rank_threshold = 1e-10;  ///< relative eigenvalue cut of priors
+  // A summary's priors are damped toward their point by this times their largest
+  // information entry (estimator/prior_damping.h: the model's weakest directions
+  // hold only near x̄); 0: used as sent.
+  double summary_prior_damping = 1e-3;
   double psd_tolerance = 1e-8;    ///< relative tolerance of the PSD check
   int max_pending_edges = 2000;   ///< edges waiting for a variable (oldest dropped)
   // Solve each step with the last marginal summary's core condensed onto the
@@ -137,6 +141,8 @@ class Device {
   int summaries_rejected() const { return summaries_rejected_; }
   const std::map<std::string, int>& rejection_reasons() const { return rejections_; }
   const GraphProblem& problem() const { return problem_; }
+  // Ids of the edges the device holds as factors now.
+  std::vector<std::int64_t> HeldEdgeIds() const;
   // Bytes of estimator state held now: values, edge parameters, the priors (local,
   // summary and loop-closure ones) and the condensed solve's core (DeviceSolver::Bytes).
   std::int64_t EstimatorBytes() const;
@@ -162,6 +168,10 @@ class Device {
   std::int64_t PriorFloats(FactorId id) const;
   bool TryAddEdge(const Edge& edge);
   void RetryPendingEdges();
+  // Restores the edges a summary's drop took whose ends are both separators of
+  // `summary` now: the server leaves every factor among separators out of the
+  // marginal, counting on the device to hold it.
+  void RestoreDroppedEdges(const std::set<Key>& separators);
   void RemoveVariable(Key key);
   void ClearPriors();
   void MarginalizeOldest();
@@ -179,6 +189,9 @@ class Device {
   std::unordered_map<std::int64_t, Edge> edges_;  // held edges by edge id
   std::unordered_map<FactorId, std::int64_t> edge_of_factor_;  // their factors
   std::deque<Edge> pending_edges_;
+  // Edges removed with a variable that a summary dropped (bounded like the pending
+  // ones): the variable may come back as a separator (spatial reloads).
+  std::deque<Edge> dropped_edges_;
   std::vector<FactorId> priors_;
   std::map<FactorId, int> loop_closure_priors_;  // factor -> package step
   std::set<Key> loop_closure_variables_;  // values in the server's frame already

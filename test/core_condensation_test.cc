@@ -322,9 +322,48 @@ TEST_P(CoreCondensationTest, DenseModelMatchesTheDenseReferenceAndTheElimination
   EXPECT_LT(RelativeDifference(core.kept().gradient, marginal.gradient), 1e-8);
 }
 
-// A sparse model's relinearization reuses the priors' part of H (their curvature is
-// kept): its marginal equals that of a core built afresh at the new point with the
-// priors' linear terms shifted by hand (g + Λ·(x ⊟ x̄)).
+// `prior` (½δᵀΛδ + gᵀδ, δ = x ⊟ x̄) as its Gauss-Newton model in the tangent
+// coordinates ε at the problem's current values y: J = ∂((y ⊞ ε) ⊟ x̄)/∂ε by central
+// differences (independent of MinusWithTangentJacobian), Λ' = JᵀΛJ, g' = Jᵀ(g + Λδ_y),
+// point y. For SE(2) J = I, so g' = g + Λ·(y ⊟ x̄) and Λ' = Λ.
+LinearizedMarginal NumericReexpression(const GraphProblem& problem,
+                                       const LinearizedMarginal& prior) {
+  const int n = prior.TangentDimension();
+  Eigen::VectorXd delta(n);
+  Eigen::MatrixXd j = Eigen::MatrixXd::Zero(n, n);
+  LinearizedMarginal out = prior;
+  const double step = 1e-6;
+  for (size_t k = 0, a = 0, t = 0; k < prior.keys.size(); ++k) {
+    const VariableType type = prior.types[k];
+    const Eigen::VectorXd& y = problem.Value(prior.keys[k]);
+    const double* x_bar = prior.linearization_point.data() + a;
+    MinusWithJacobian(type, y.data(), x_bar, delta.data() + t, nullptr);
+    const int m = TangentSize(type);
+    for (int i = 0; i < m; ++i) {
+      Eigen::VectorXd e = Eigen::VectorXd::Zero(m), plus(y.size()), minus(y.size());
+      Eigen::VectorXd d_plus(m), d_minus(m);
+      e[i] = step;
+      ManifoldPlus(type, y.data(), e.data(), plus.data());
+      e[i] = -step;
+      ManifoldPlus(type, y.data(), e.data(), minus.data());
+      MinusWithJacobian(type, plus.data(), x_bar, d_plus.data(), nullptr);
+      MinusWithJacobian(type, minus.data(), x_bar, d_minus.data(), nullptr);
+      j.block(t, t + i, m, 1) = (d_plus - d_minus) / (2.0 * step);
+    }
+    out.linearization_point.segment(a, y.size()) = y;
+    a += AmbientSize(type);
+    t += m;
+  }
+  out.gradient = j.transpose() * (prior.gradient + prior.information * delta);
+  out.information = j.transpose() * prior.information * j;
+  return out;
+}
+
+// A sparse model's relinearization re-expresses the summary's priors at the new point
+// (reusing the priors' part of H where their curvature is unchanged, SE(2)): its
+// marginal equals that of a core built afresh at the new point with the priors
+// re-expressed there by numeric differentiation (NumericReexpression), each round
+// from the original priors.
 // Two priors that share a variable (their curvature summed in one dense block), one
 // of them split by the kept set (a kept variable inside the block).
 TEST_P(CoreCondensationTest, RelinearizationWithPriorsMatchesAFreshBuild) {
@@ -355,35 +394,25 @@ TEST_P(CoreCondensationTest, RelinearizationWithPriorsMatchesAFreshBuild) {
   std::vector<LinearizedMarginal> shifted = priors;
   for (int round = 0; round < 2; ++round) {  // the second reuses the reused part
     ASSERT_TRUE(core.Relinearize(&problem).ok());
-    // The priors shifted to the new values by hand (from the previous round's point).
     for (size_t p = 0; p < priors.size(); ++p) {
-      const LinearizedMarginal previous = shifted[p];
-      Eigen::VectorXd delta(previous.TangentDimension());
-      for (size_t i = 0, at = 0, t = 0; i < previous.keys.size(); ++i) {
-        const VariableType type = previous.types[i];
-        const Eigen::VectorXd& value = problem.Value(previous.keys[i]);
-        MinusWithJacobian(type, value.data(), previous.linearization_point.data() + at,
-                          delta.data() + t, nullptr);
-        shifted[p].linearization_point.segment(at, value.size()) = value;
-        at += AmbientSize(type);
-        t += TangentSize(type);
-      }
-      shifted[p].gradient = previous.gradient + priors[p].information * delta;
+      shifted[p] = NumericReexpression(problem, priors[p]);
     }
     CondensedCore fresh;
     ASSERT_TRUE(fresh.Build(problem, keys, edges, {&shifted[0], &shifted[1]}).ok());
     LinearizedMarginal marginal;
     ASSERT_TRUE(fresh.Marginal(keep, &marginal).ok());
     EXPECT_EQ(core.kept().keys, marginal.keys);
-    EXPECT_LT(RelativeDifference(core.kept().information, marginal.information), 1e-9);
-    EXPECT_LT(RelativeDifference(core.kept().gradient, marginal.gradient), 1e-8);
+    // Numeric differentiation of the chart limits SE(3) to about 1e-9.
+    EXPECT_LT(RelativeDifference(core.kept().information, marginal.information), 1e-8);
+    EXPECT_LT(RelativeDifference(core.kept().gradient, marginal.gradient), 1e-7);
     EXPECT_GT(marginal.gradient.norm(), 1e-6);
   }
 }
 
 // The Gauss-Newton model ½εᵀHε + bᵀε of `factors` plus `priors` over the free `keys`
 // at the problem's values, by central differences of every residual (independent of
-// FactorLinearizer): H = JᵀJ + ΣΛ, b = Jᵀr + Σ(g + Λ·(x ⊟ x̄)).
+// FactorLinearizer): H = JᵀJ + ΣΛ', b = Jᵀr + Σg', the priors re-expressed at the
+// problem's values (NumericReexpression).
 struct NumericModel {
   Eigen::MatrixXd h;
   Eigen::VectorXd b;
@@ -439,21 +468,17 @@ NumericModel NumericGaussNewton(const GraphProblem& problem, const std::vector<F
     model.r.conservativeResize(model.r.size() + r.size());
     model.r.tail(r.size()) = r;
   }
-  for (const LinearizedMarginal& prior : priors) {
+  for (const LinearizedMarginal& original : priors) {
+    const LinearizedMarginal prior = NumericReexpression(problem, original);
     std::vector<int> rows;
-    Eigen::VectorXd delta(prior.TangentDimension());
-    for (size_t k = 0, a = 0, t = 0; k < prior.keys.size(); ++k) {
-      const VariableType type = prior.types[k];
-      MinusWithJacobian(type, problem.Value(prior.keys[k]).data(),
-                        prior.linearization_point.data() + a, delta.data() + t, nullptr);
-      for (int i = 0; i < TangentSize(type); ++i) rows.push_back(offset.at(prior.keys[k]) + i);
-      a += AmbientSize(type);
-      t += TangentSize(type);
+    for (size_t k = 0; k < prior.keys.size(); ++k) {
+      for (int i = 0; i < TangentSize(prior.types[k]); ++i) {
+        rows.push_back(offset.at(prior.keys[k]) + i);
+      }
     }
-    const Eigen::VectorXd g = prior.gradient + prior.information * delta;
     for (size_t r = 0; r < rows.size(); ++r) {
-      model.b[rows[r]] += g[r];
-      model.prior_b[rows[r]] += g[r];
+      model.b[rows[r]] += prior.gradient[r];
+      model.prior_b[rows[r]] += prior.gradient[r];
       for (size_t c = 0; c < rows.size(); ++c) model.h(rows[r], rows[c]) += prior.information(r, c);
     }
   }

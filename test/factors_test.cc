@@ -144,6 +144,42 @@ TEST_P(FactorsTest, MinusJacobianMatchesNumericAwayFromTheLinearizationPoint) {
   }
 }
 
+// MinusWithTangentJacobian's Jacobian against central differences of
+// ε ↦ (y ⊞ ε) ⊟ x, with y well away from x (where SE(3)'s is not the identity).
+TEST_P(FactorsTest, TangentMinusJacobianMatchesNumericAwayFromTheLinearizationPoint) {
+  const VariableType type = GetParam();
+  std::mt19937 rng(16);
+  const int m = TangentSize(type);
+  for (int trial = 0; trial < 10; ++trial) {
+    const Eigen::VectorXd x = RandomPose(type, &rng);
+    Eigen::VectorXd delta(m);
+    std::uniform_real_distribution<double> u(-0.8, 0.8);
+    for (int i = 0; i < m; ++i) delta[i] = u(rng);
+    Eigen::VectorXd y(AmbientSize(type));
+    ManifoldPlus(type, x.data(), delta.data(), y.data());
+    Eigen::VectorXd d(m);
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> jacobian(m, m);
+    MinusWithTangentJacobian(type, y.data(), x.data(), d.data(), jacobian.data());
+    EXPECT_LT((d - delta).norm(), 1e-12);
+    const double h = 1e-6;
+    for (int c = 0; c < m; ++c) {
+      Eigen::VectorXd e = Eigen::VectorXd::Zero(m);
+      e[c] = h;
+      Eigen::VectorXd yp(y.size()), ym(y.size()), dp(m), dm(m);
+      ManifoldPlus(type, y.data(), e.data(), yp.data());
+      e[c] = -h;
+      ManifoldPlus(type, y.data(), e.data(), ym.data());
+      MinusWithJacobian(type, yp.data(), x.data(), dp.data(), nullptr);
+      MinusWithJacobian(type, ym.data(), x.data(), dm.data(), nullptr);
+      EXPECT_LT(((dp - dm) / (2 * h) - jacobian.col(c)).norm(), 1e-6) << "column " << c;
+    }
+    if (type == VariableType::kPose3) {
+      // Not the identity once y has rotated away from x: the reason it exists.
+      EXPECT_GT((jacobian - Eigen::MatrixXd::Identity(m, m)).norm(), 1e-3);
+    }
+  }
+}
+
 TEST(Pose3ManifoldTest, MinusIgnoresTheQuaternionSign) {
   std::mt19937 rng(13);
   const Eigen::VectorXd x = RandomPose(VariableType::kPose3, &rng);

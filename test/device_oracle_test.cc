@@ -1,0 +1,213 @@
+// The device against independent references, on bundled 3D graphs with a real summary
+// delay (issue 21):
+// - Accounting: after every summary, the device's edges and the summary's history
+//   factors (those touching a non-separator) are together every edge up to the
+//   summary's step, each exactly once (spatial reloads once lost edges here).
+// - Oracle: after every answer, the device's newest poses against O2, the solution of
+//   the same information with the history kept as its exact nonlinear factors (every
+//   edge the server had at the applied summary, plus the edges the device holds);
+//   and a device that solves its own problem to convergence (O1) must not be further
+//   from O2 than the real-time one: the device must not walk out of its summary's
+//   region of validity into a minimum the exact history does not have.
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <deque>
+#include <map>
+#include <optional>
+#include <set>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "datasets/g2o_io.h"
+#include "datasets/step_stream.h"
+#include "estimator/graph_problem.h"
+#include "offload/configuration.h"
+#include "offload/device.h"
+#include "offload/server.h"
+
+namespace csslam {
+namespace {
+
+PoseGraph LoadBundled(const std::string& name) {
+  PoseGraph graph;
+  const Status status =
+      ReadG2o(std::string(CSSLAM_DATA_DIR) + "/" + name, G2oReadOptions(), &graph);
+  EXPECT_TRUE(status.ok()) << status.message();
+  return graph;
+}
+
+// A summary on its way to the device, and what the server held when it formed it.
+struct InFlight {
+  SummaryMessage summary;
+  int apply_at = 0;                   // the device step that first sees it
+  std::vector<std::int64_t> server_edges;  // every edge the server had integrated
+};
+
+// Device(s) and server on a step clock: the server runs a cycle after every step it
+// receives; its summary reaches the devices `lag` steps later, before their solve.
+// `on_summary(summary, server_edges, device)` runs after each application,
+// `on_answer(step, answers, applied)` after each step's solves (answers per device;
+// `applied`: the last summary applied, or null).
+template <typename OnSummary, typename OnAnswer>
+void RunLagged(const std::vector<Step>& steps, int num_steps, int lag, Server* server,
+               const std::vector<Device*>& devices, OnSummary on_summary,
+               OnAnswer on_answer) {
+  std::deque<InFlight> in_flight;
+  std::vector<std::int64_t> received;
+  InFlight applied;
+  bool has_applied = false;
+  for (int k = 0; k < num_steps && k < static_cast<int>(steps.size()); ++k) {
+    StepMessage message;
+    for (size_t d = 0; d < devices.size(); ++d) {
+      StepMessage m = devices[d]->AddStep(steps[k]);
+      if (d == 0) message = std::move(m);
+    }
+    server->Receive(message);
+    for (const Edge& edge : steps[k].edges) received.push_back(edge.id);
+    ServerCycleSummary cycle;
+    std::optional<SummaryMessage> summary = server->RunCycle(&cycle);
+    if (summary.has_value()) in_flight.push_back({std::move(*summary), k + lag, received});
+    while (!in_flight.empty() && in_flight.front().apply_at <= k) {
+      bool ok = true;
+      for (Device* device : devices) {
+        ok &= device->ApplySummary(in_flight.front().summary).applied;
+      }
+      EXPECT_TRUE(ok) << "summary of step " << in_flight.front().summary.server_step;
+      on_summary(in_flight.front().summary, in_flight.front().server_edges, *devices[0]);
+      applied = std::move(in_flight.front());
+      has_applied = true;
+      in_flight.pop_front();
+    }
+    std::vector<StepAnswer> answers;
+    for (Device* device : devices) answers.push_back(device->Solve(steps[k]));
+    on_answer(steps[k], answers, has_applied ? &applied : nullptr);
+  }
+}
+
+// The largest distance between the translations of `answer`'s poses and `reference`.
+double LargestTranslationGap(const StepAnswer& answer, const GraphProblem& reference) {
+  double gap = 0.0;
+  for (const auto& [key, value] : answer.new_poses) {
+    gap = std::max(gap, (value.head<3>() - reference.Value(key).head<3>()).norm());
+  }
+  return gap;
+}
+
+TEST(DeviceAccountingTest, EveryEdgeIsCountedExactlyOnceAfterEverySummary) {
+  const PoseGraph graph = LoadBundled("sphere2500.g2o");
+  const std::vector<Step> steps = MakeSteps(graph, 10);
+  std::map<std::int64_t, Edge> edges;
+  for (const Step& step : steps) {
+    for (const Edge& edge : step.edges) edges[edge.id] = edge;
+  }
+  Configuration configuration;
+  ASSERT_TRUE(ParseConfiguration("spatial", &configuration).ok());
+  DeviceOptions device_options;
+  ServerOptions server_options;
+  ASSERT_TRUE(
+      ApplyConfiguration(configuration, 100, &device_options, &server_options).ok());
+  Device device(VariableType::kPose3, device_options);
+  Server server(VariableType::kPose3, server_options);
+  int summaries = 0, reloads = 0;
+  RunLagged(
+      steps, 60, 3, &server, {&device},
+      [&](const SummaryMessage& summary, const std::vector<std::int64_t>& server_edges,
+          const Device& held) {
+        ++summaries;
+        reloads += static_cast<int>(summary.reloaded.size());
+        const std::set<Key> separators(summary.separators.begin(), summary.separators.end());
+        const std::vector<std::int64_t> ids = held.HeldEdgeIds();
+        const std::set<std::int64_t> on_device(ids.begin(), ids.end());
+        for (const std::int64_t id : server_edges) {
+          const Edge& edge = edges.at(id);
+          const bool in_history =
+              separators.count(edge.from) == 0 || separators.count(edge.to) == 0;
+          const bool held_edge = on_device.count(id) > 0;
+          EXPECT_NE(in_history, held_edge)
+              << "edge " << edge.from << "->" << edge.to << " after the summary of step "
+              << summary.server_step << (held_edge ? ": counted twice" : ": missing");
+        }
+      },
+      [](const Step&, const std::vector<StepAnswer>&, const InFlight*) {});
+  EXPECT_GT(summaries, 40);
+  EXPECT_GT(reloads, 0) << "the case needs spatial reloads";
+}
+
+// O2: the edges the server had at `applied`'s summary plus those the device holds, as
+// one nonlinear problem, started from the device's values (the server's where the
+// device holds none), solved to convergence with the first pose as the gauge.
+void SolveExactHistory(const PoseGraph& graph, const std::map<std::int64_t, Edge>& edges,
+                       const InFlight& applied, const Server& server, const Device& device,
+                       GraphProblem* o2) {
+  std::set<std::int64_t> ids(applied.server_edges.begin(), applied.server_edges.end());
+  for (const std::int64_t id : device.HeldEdgeIds()) ids.insert(id);
+  auto add = [&](Key key) {
+    if (o2->HasVariable(key)) return;
+    const GraphProblem& source =
+        device.problem().HasVariable(key) ? device.problem() : server.problem();
+    o2->AddVariable(key, graph.pose_type(), source.Value(key));
+  };
+  for (const std::int64_t id : ids) {
+    add(edges.at(id).from);
+    add(edges.at(id).to);
+    o2->AddEdge(edges.at(id));
+  }
+  o2->SetConstant(graph.vertices.begin()->first, true);
+  ceres::Solver::Summary summary;
+  o2->Solve(SparseSolverOptions(200, 1e-14, 1e-12, 1e-12), &summary);
+}
+
+TEST(DeviceOracleTest, ParkingGarageAnswersStayWithTheExactHistory) {
+  const PoseGraph graph = LoadBundled("parking-garage.g2o");
+  const std::vector<Step> steps = MakeSteps(graph, 10);
+  std::map<std::int64_t, Edge> edges;
+  for (const Step& step : steps) {
+    for (const Edge& edge : step.edges) edges[edge.id] = edge;
+  }
+  Configuration configuration;
+  ASSERT_TRUE(ParseConfiguration("temporal", &configuration).ok());
+  DeviceOptions real_time;
+  ServerOptions server_options;
+  ASSERT_TRUE(ApplyConfiguration(configuration, 100, &real_time, &server_options).ok());
+  DeviceOptions converged = real_time;  // O1: its own problem solved to convergence
+  converged.iterations_per_step = 100;
+  converged.condense_core = false;
+  Device device(VariableType::kPose3, real_time), o1(VariableType::kPose3, converged);
+  Server server(VariableType::kPose3, server_options);
+  double device_sum = 0.0, o1_sum = 0.0, device_max = 0.0, o1_max = 0.0;
+  int answers_scored = 0;
+  RunLagged(
+      steps, 50, 1, &server, {&device, &o1},
+      [](const SummaryMessage&, const std::vector<std::int64_t>&, const Device&) {},
+      [&](const Step&, const std::vector<StepAnswer>& answers, const InFlight* applied) {
+        if (applied == nullptr) return;
+        GraphProblem o2;
+        SolveExactHistory(graph, edges, *applied, server, device, &o2);
+        const double device_gap = LargestTranslationGap(answers[0], o2);
+        const double o1_gap = LargestTranslationGap(answers[1], o2);
+        device_sum += device_gap;
+        o1_sum += o1_gap;
+        device_max = std::max(device_max, device_gap);
+        o1_max = std::max(o1_max, o1_gap);
+        ++answers_scored;
+      });
+  ASSERT_GT(answers_scored, 30);
+  const double device_mean = device_sum / answers_scored, o1_mean = o1_sum / answers_scored;
+  RecordProperty("device_mean_gap_m", std::to_string(device_mean));
+  RecordProperty("o1_mean_gap_m", std::to_string(o1_mean));
+  std::printf("gap to O2 over %d answers: device mean %.4f max %.4f m, O1 mean %.4f max %.4f m\n",
+              answers_scored, device_mean, device_max, o1_mean, o1_max);
+  // Measured: device mean 0.005 m, max 0.12 m; O1 mean 0.00002 m, max 0.001 m (with
+  // DeviceOptions::summary_prior_damping = 0: device 0.098 / 4.0 m, O1 0.069 / 3.4 m).
+  EXPECT_LT(device_mean, 0.02);
+  EXPECT_LT(device_max, 0.3);
+  EXPECT_LT(o1_mean, 0.005);
+  EXPECT_LT(o1_max, 0.02);
+}
+
+}  // namespace
+}  // namespace csslam
