@@ -30,6 +30,9 @@ DEFINE_string(server_time, "measured",
               "measured, fixed:SECONDS, or trace:FILE (as csslam_run's --server_time)");
 DEFINE_int32(max_steps, 0, "replay only this many steps (0: all)");
 DEFINE_int32(device_iterations, 10, "device iterations per step");
+DEFINE_double(device_prior_floor, csslam::DeviceOptions().summary_prior_floor,
+              "floor of a summary prior's eigenvalues (on the directions with "
+              "information), relative to its largest diagonal entry (0: as sent)");
 DEFINE_int32(server_iterations, 20, "server iterations per cycle");
 DEFINE_string(sweep_separator_sizes, "",
               "comma-separated W values: error against separator size for the sweep "
@@ -137,6 +140,7 @@ int RunPerf() {
   PerfStreamOptions options;
   options.separator_size = FLAGS_separator_size;
   options.device.iterations_per_step = FLAGS_device_iterations;
+  options.device.summary_prior_floor = FLAGS_device_prior_floor;
   options.server.max_iterations = FLAGS_server_iterations;
   options.simulation.step_period_s = FLAGS_step_period_s;
   options.simulation.comm_lag_s = FLAGS_comm_lag_s;
@@ -232,6 +236,7 @@ int Run() {
   ExperimentOptions options;
   options.separator_size = FLAGS_separator_size;
   options.device.iterations_per_step = FLAGS_device_iterations;
+  options.device.summary_prior_floor = FLAGS_device_prior_floor;
   options.server.max_iterations = FLAGS_server_iterations;
   options.simulation.step_period_s = FLAGS_step_period_s;
   options.simulation.comm_lag_s = FLAGS_comm_lag_s;

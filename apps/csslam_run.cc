@@ -28,9 +28,9 @@ DEFINE_bool(device_condense_core, true,
 DEFINE_bool(device_recenter_inline, false,
             "only recenter the device's core inside a step's solve (the full "
             "relinearization after the answer): a lower p99 for a few percent of error");
-DEFINE_double(device_prior_damping, csslam::DeviceOptions().summary_prior_damping,
-              "damping of a summary's priors toward their point, relative to their "
-              "largest information entry (0: as sent)");
+DEFINE_double(device_prior_floor, csslam::DeviceOptions().summary_prior_floor,
+              "floor of a summary prior's eigenvalues (on the directions with "
+              "information), relative to its largest diagonal entry (0: as sent)");
 DEFINE_int32(server_iterations, 20, "server Levenberg-Marquardt iterations per cycle");
 DEFINE_double(server_function_tolerance, 1e-10,
               "server solver's relative cost-change tolerance per cycle");
@@ -64,7 +64,7 @@ int Run() {
   options.device.iterations_per_step = FLAGS_device_iterations;
   options.device.condense_core = FLAGS_device_condense_core;
   options.device.recenter_inline = FLAGS_device_recenter_inline;
-  options.device.summary_prior_damping = FLAGS_device_prior_damping;
+  options.device.summary_prior_floor = FLAGS_device_prior_floor;
   options.server.max_iterations = FLAGS_server_iterations;
   options.server.function_tolerance = FLAGS_server_function_tolerance;
   options.server.include_linear_term = FLAGS_marginal_linear_term;

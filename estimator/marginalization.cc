@@ -1,6 +1,7 @@
 #include "estimator/marginalization.h"
 
 #include <algorithm>
+#include <cmath>
 #include <memory>
 #include <numeric>
 #include <string>
@@ -360,16 +361,23 @@ bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_
 
 bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_threshold,
                           Eigen::MatrixXd* sqrt_information, Eigen::VectorXd* offset,
-                          LinearizedMarginal* projected) {
+                          LinearizedMarginal* projected, double floor) {
   const int n = marginal.TangentDimension();
   if (n == 0) return false;
+  CHECK(floor >= 0.0 && std::isfinite(floor)) << "eigenvalue floor " << floor;
+  const bool above_floor =
+      floor == 0.0 ||
+      Eigen::LLT<Eigen::MatrixXd>(marginal.information -
+                                  floor * Eigen::MatrixXd::Identity(n, n))
+              .info() == Eigen::Success;
   // Well conditioned (the estimated reciprocal condition number a hundred times above
   // the cut, so no eigenvalue is near it): nothing to drop, and the Cholesky factor is
   // a square root, R = Lᵀ and r₀ = L⁻¹g (RᵀR = Λ, Rᵀr₀ = g), in n³/3 flops against the
   // eigen-decomposition's ~9n³. Why: that eigen-decomposition of a dense summary prior
   // (470 dimensions on M3500) was most of a device's summary application.
   const Eigen::LLT<Eigen::MatrixXd> llt(marginal.information);
-  if (llt.info() == Eigen::Success && llt.rcond() >= 100.0 * relative_threshold) {
+  if (above_floor && llt.info() == Eigen::Success &&
+      llt.rcond() >= 100.0 * relative_threshold) {
     *sqrt_information = llt.matrixU();
     *offset = llt.matrixL().solve(marginal.gradient);
     if (projected != nullptr) *projected = marginal;  // RᵀR = Λ, Rᵀr₀ = g
@@ -383,8 +391,10 @@ bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_th
   while (first < n && values[first] <= threshold) ++first;
   const int rank = n - first;
   if (rank == 0) return false;
+  int floored = 0;  // kept eigenvalues below the floor: first .. first + floored
+  while (first + floored < n && values[first + floored] < floor) ++floored;
   const Eigen::MatrixXd v = eig.eigenvectors().rightCols(rank);
-  const Eigen::VectorXd s = values.tail(rank).cwiseSqrt();
+  const Eigen::VectorXd s = values.tail(rank).cwiseMax(floor).cwiseSqrt();
   *sqrt_information = s.asDiagonal() * v.transpose();
   *offset = s.cwiseInverse().asDiagonal() * (v.transpose() * marginal.gradient);
   if (projected != nullptr) {
@@ -395,16 +405,26 @@ bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_th
     projected->information = (0.5 * (projected->information +
                                       projected->information.transpose())).eval();
     projected->gradient.noalias() -= dropped * (dropped.transpose() * marginal.gradient);
+    if (floored > 0) {
+      const auto raised = eig.eigenvectors().middleCols(first, floored);
+      const Eigen::VectorXd lift =
+          (Eigen::VectorXd::Constant(floored, floor) - values.segment(first, floored));
+      projected->information.noalias() += raised * lift.asDiagonal() * raised.transpose();
+      projected->information = (0.5 * (projected->information +
+                                        projected->information.transpose())).eval();
+    }
   }
   return true;
 }
 
 ceres::CostFunction* MakeMarginalCost(const LinearizedMarginal& marginal,
                                       double relative_threshold,
-                                      LinearizedMarginal* projected) {
+                                      LinearizedMarginal* projected, double floor) {
   Eigen::MatrixXd r;
   Eigen::VectorXd r0;
-  if (!SquareRootOfMarginal(marginal, relative_threshold, &r, &r0, projected)) return nullptr;
+  if (!SquareRootOfMarginal(marginal, relative_threshold, &r, &r0, projected, floor)) {
+    return nullptr;
+  }
   return new LinearPriorCost(marginal.types, marginal.linearization_point, std::move(r),
                              std::move(r0));
 }

@@ -58,9 +58,18 @@ Status MarginalizeDense(const GraphProblem& problem, const std::vector<FactorId>
 // for a Cholesky factor). Why not RᵀR: n² rank flops against n² d for the few dropped
 // directions d; it was 40 ms of a device's 70 ms application of M3500's
 // 471-dimensional summary prior.
+// `floor` (>= 0): the kept eigenvalues below it are raised to it (Λ's range only; the
+// dropped directions stay free), g unchanged; `projected` carries that Λ too. Why: a
+// summary's model of the history holds only near x̄, and its weakest directions (a
+// whole boundary moving together, λ down to 1e-8 of the largest on parking-garage) let
+// a device's solve slide metres along them to a minimum that the exact history does
+// not have (issue 21); the floor bounds how far a force moves it there, and changes no
+// gradient at x̄, so zero lag stays exact (docs/marginalization.md §5). A Λ whose
+// eigenvalues are all at least the floor (its Cholesky factor of Λ − floor·I exists)
+// is unchanged.
 bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_threshold,
                           Eigen::MatrixXd* sqrt_information, Eigen::VectorXd* offset,
-                          LinearizedMarginal* projected = nullptr);
+                          LinearizedMarginal* projected = nullptr, double floor = 0.0);
 
 // Whether Λ is symmetric positive semi-definite within a relative tolerance.
 bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_tolerance);
@@ -71,7 +80,8 @@ bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_
 // eigen-decomposition.
 ceres::CostFunction* MakeMarginalCost(const LinearizedMarginal& marginal,
                                       double relative_threshold,
-                                      LinearizedMarginal* projected = nullptr);
+                                      LinearizedMarginal* projected = nullptr,
+                                      double floor = 0.0);
 
 }  // namespace csslam
 

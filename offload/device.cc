@@ -10,7 +10,6 @@
 #include "datasets/pose_ops.h"
 #include "estimator/initial_values.h"
 #include "estimator/marginalization.h"
-#include "estimator/prior_damping.h"
 #include "estimator/scoped_timer.h"
 #include "estimator/sparsification.h"
 
@@ -30,7 +29,7 @@ bool DeviceOptions::IsValid(std::string* error) const {
     return false;
   }
   if (!(prior_rank_threshold >= 0.0) || !(psd_tolerance >= 0.0) ||
-      !(summary_prior_damping >= 0.0) || !std::isfinite(summary_prior_damping)) {
+      !(summary_prior_floor >= 0.0) || !std::isfinite(summary_prior_floor)) {
     *error = "thresholds must be >= 0";
     return false;
   }
@@ -257,10 +256,15 @@ void Device::MarginalizeOldest() {
   AddPrior(marginal);
 }
 
-bool Device::AddPrior(const LinearizedMarginal& marginal, LinearizedMarginal* projected) {
+bool Device::AddPrior(const LinearizedMarginal& marginal, LinearizedMarginal* projected,
+                      double relative_floor) {
   if (marginal.empty()) return false;
+  const double floor = relative_floor > 0.0 && marginal.information.size() > 0
+                           ? relative_floor *
+                                 std::max(marginal.information.diagonal().maxCoeff(), 0.0)
+                           : 0.0;
   ceres::CostFunction* cost =
-      MakeMarginalCost(marginal, options_.prior_rank_threshold, projected);
+      MakeMarginalCost(marginal, options_.prior_rank_threshold, projected, floor);
   if (cost == nullptr) return false;  // no information
   priors_.push_back(problem_.AddFactor(cost, marginal.keys));
   return true;
@@ -557,15 +561,13 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
     std::vector<LinearizedMarginal> projected;
     auto add = [&](const LinearizedMarginal& marginal) {
       LinearizedMarginal piece;
-      if (AddPrior(marginal, condense ? &piece : nullptr) && condense) {
+      if (AddPrior(marginal, condense ? &piece : nullptr, options_.summary_prior_floor) &&
+          condense) {
         projected.push_back(std::move(piece));
       }
     };
-    const double damping = options_.summary_prior_damping;
-    add(DampedTowardPoint(summary.marginal, damping));
-    for (const LinearizedMarginal& piece : summary.sparse_priors) {
-      add(DampedTowardPoint(piece, damping));
-    }
+    add(summary.marginal);
+    for (const LinearizedMarginal& piece : summary.sparse_priors) add(piece);
     if (condense) {
       SetSolverCore(summary, projected);
     } else {

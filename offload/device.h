@@ -43,10 +43,11 @@ struct DeviceOptions {
   int max_local_prior_dimension = -1;
   int iterations_per_step = 10;   ///< Levenberg-Marquardt iterations per step
   double prior_rank_threshold = 1e-10;  ///< relative eigenvalue cut of priors
-  // A summary's priors are damped toward their point by this times their largest
-  // information entry (estimator/prior_damping.h: the model's weakest directions
-  // hold only near x̄); 0: used as sent.
-  double summary_prior_damping = 1e-3;
+  // The eigenvalues of a summary's priors (the dense marginal, or each sparsified
+  // piece) are floored at this times the prior's largest diagonal entry, on the
+  // directions that carry information (SquareRootOfMarginal's floor: the model's
+  // weakest directions hold only near x̄); 0: used as sent.
+  double summary_prior_floor = 1e-3;
   double psd_tolerance = 1e-8;    ///< relative tolerance of the PSD check
   int max_pending_edges = 2000;   ///< edges waiting for a variable (oldest dropped)
   // Solve each step with the last marginal summary's core condensed onto the
@@ -163,7 +164,9 @@ class Device {
                                const std::set<Key>& separators) const;
   // Adds `marginal` as a square-root prior factor (false: it carries no information);
   // `projected` (optional) gets it as that factor carries it: Λ = RᵀR, g = Rᵀr₀.
-  bool AddPrior(const LinearizedMarginal& marginal, LinearizedMarginal* projected = nullptr);
+  // `relative_floor`: SquareRootOfMarginal's floor, times Λ's largest diagonal entry.
+  bool AddPrior(const LinearizedMarginal& marginal, LinearizedMarginal* projected = nullptr,
+                double relative_floor = 0.0);
   // Floats held by the prior factor `id` (its square root, offset and point).
   std::int64_t PriorFloats(FactorId id) const;
   bool TryAddEdge(const Edge& edge);

@@ -161,7 +161,14 @@ void SolveExactHistory(const PoseGraph& graph, const std::map<std::int64_t, Edge
   o2->Solve(SparseSolverOptions(200, 1e-14, 1e-12, 1e-12), &summary);
 }
 
-TEST(DeviceOracleTest, ParkingGarageAnswersStayWithTheExactHistory) {
+struct OracleGaps {
+  int answers = 0;
+  double device_mean = 0.0, device_max = 0.0;  // the real-time device against O2
+  double o1_mean = 0.0, o1_max = 0.0;          // its problem solved to convergence
+};
+
+// parking-garage's first 50 steps, temporal W = 100, a one-step summary delay.
+OracleGaps GapsToTheExactHistory(double summary_prior_floor) {
   const PoseGraph graph = LoadBundled("parking-garage.g2o");
   const std::vector<Step> steps = MakeSteps(graph, 10);
   std::map<std::int64_t, Edge> edges;
@@ -169,17 +176,17 @@ TEST(DeviceOracleTest, ParkingGarageAnswersStayWithTheExactHistory) {
     for (const Edge& edge : step.edges) edges[edge.id] = edge;
   }
   Configuration configuration;
-  ASSERT_TRUE(ParseConfiguration("temporal", &configuration).ok());
+  EXPECT_TRUE(ParseConfiguration("temporal", &configuration).ok());
   DeviceOptions real_time;
   ServerOptions server_options;
-  ASSERT_TRUE(ApplyConfiguration(configuration, 100, &real_time, &server_options).ok());
+  EXPECT_TRUE(ApplyConfiguration(configuration, 100, &real_time, &server_options).ok());
+  real_time.summary_prior_floor = summary_prior_floor;
   DeviceOptions converged = real_time;  // O1: its own problem solved to convergence
   converged.iterations_per_step = 100;
   converged.condense_core = false;
   Device device(VariableType::kPose3, real_time), o1(VariableType::kPose3, converged);
   Server server(VariableType::kPose3, server_options);
-  double device_sum = 0.0, o1_sum = 0.0, device_max = 0.0, o1_max = 0.0;
-  int answers_scored = 0;
+  OracleGaps gaps;
   RunLagged(
       steps, 50, 1, &server, {&device, &o1},
       [](const SummaryMessage&, const std::vector<std::int64_t>&, const Device&) {},
@@ -189,24 +196,42 @@ TEST(DeviceOracleTest, ParkingGarageAnswersStayWithTheExactHistory) {
         SolveExactHistory(graph, edges, *applied, server, device, &o2);
         const double device_gap = LargestTranslationGap(answers[0], o2);
         const double o1_gap = LargestTranslationGap(answers[1], o2);
-        device_sum += device_gap;
-        o1_sum += o1_gap;
-        device_max = std::max(device_max, device_gap);
-        o1_max = std::max(o1_max, o1_gap);
-        ++answers_scored;
+        gaps.device_mean += device_gap;
+        gaps.o1_mean += o1_gap;
+        gaps.device_max = std::max(gaps.device_max, device_gap);
+        gaps.o1_max = std::max(gaps.o1_max, o1_gap);
+        ++gaps.answers;
       });
-  ASSERT_GT(answers_scored, 30);
-  const double device_mean = device_sum / answers_scored, o1_mean = o1_sum / answers_scored;
-  RecordProperty("device_mean_gap_m", std::to_string(device_mean));
-  RecordProperty("o1_mean_gap_m", std::to_string(o1_mean));
-  std::printf("gap to O2 over %d answers: device mean %.4f max %.4f m, O1 mean %.4f max %.4f m\n",
-              answers_scored, device_mean, device_max, o1_mean, o1_max);
-  // Measured: device mean 0.005 m, max 0.12 m; O1 mean 0.00002 m, max 0.001 m (with
-  // DeviceOptions::summary_prior_damping = 0: device 0.098 / 4.0 m, O1 0.069 / 3.4 m).
-  EXPECT_LT(device_mean, 0.02);
-  EXPECT_LT(device_max, 0.3);
-  EXPECT_LT(o1_mean, 0.005);
-  EXPECT_LT(o1_max, 0.02);
+  if (gaps.answers > 0) {
+    gaps.device_mean /= gaps.answers;
+    gaps.o1_mean /= gaps.answers;
+  }
+  std::printf("floor %g: gap to O2 over %d answers: device mean %.4f max %.4f m, O1 mean "
+              "%.4f max %.4f m\n",
+              summary_prior_floor, gaps.answers, gaps.device_mean, gaps.device_max,
+              gaps.o1_mean, gaps.o1_max);
+  return gaps;
+}
+
+// With the default floor the converged device reaches O2 (measured: mean 0.00002 m, max
+// 0.001 m) and the real-time one stays near it (mean 0.005 m, max 0.12 m).
+TEST(DeviceOracleTest, ParkingGarageAnswersStayWithTheExactHistory) {
+  const OracleGaps gaps = GapsToTheExactHistory(DeviceOptions().summary_prior_floor);
+  ASSERT_GT(gaps.answers, 30);
+  EXPECT_LT(gaps.device_mean, 0.02);
+  EXPECT_LT(gaps.device_max, 0.3);
+  EXPECT_LT(gaps.o1_mean, 0.005);
+  EXPECT_LT(gaps.o1_max, 0.02);
+}
+
+// The failure the floor removes: without it, solving harder walks further from the
+// exact history (measured: O1 max 3.4 m, the device's 4.0 m), to the spurious minimum
+// along the summary's weakest directions.
+TEST(DeviceOracleTest, WithoutTheFloorTheConvergedDeviceLeavesTheExactHistory) {
+  const OracleGaps gaps = GapsToTheExactHistory(0.0);
+  ASSERT_GT(gaps.answers, 30);
+  EXPECT_GT(gaps.o1_max, 1.0);
+  EXPECT_GT(gaps.device_max, 1.0);
 }
 
 }  // namespace

@@ -835,6 +835,51 @@ TEST(SquareRootOfMarginalTest, CholeskyOnlyAwayFromTheCut) {
   EXPECT_TRUE(IsPositiveSemiDefinite(rounding.information, 1e-8));
 }
 
+// The eigenvalue floor on a known spectrum {0 (null), 1e-6, 2e-3, 1, ..., 100}: the kept
+// eigenvalues below the floor are raised to it, the null direction stays dropped (and
+// g loses its part there, as without a floor), g keeps its part along the raised
+// directions, and R, r₀ and the projected marginal agree. A Λ already above the floor
+// is unchanged (and keeps its Cholesky route).
+TEST(SquareRootOfMarginalTest, FloorRaisesOnlyTheWeakInformedDirections) {
+  const int n = 8;
+  std::mt19937 random(12);
+  std::normal_distribution<double> normal;
+  Eigen::MatrixXd q(n, n);
+  for (int i = 0; i < q.size(); ++i) q.data()[i] = normal(random);
+  const Eigen::MatrixXd basis = Eigen::HouseholderQR<Eigen::MatrixXd>(q).householderQ();
+  Eigen::VectorXd spectrum = Eigen::VectorXd::LinSpaced(n, 1.0, 100.0);
+  spectrum[0] = 0.0;
+  spectrum[1] = 1e-6;
+  spectrum[2] = 2e-3;
+  LinearizedMarginal m;  // the matrices alone: SquareRootOfMarginal reads no keys
+  m.linearization_point = Eigen::VectorXd::Zero(n);
+  m.information = basis * spectrum.asDiagonal() * basis.transpose();
+  m.gradient = basis * Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
+  const double floor = 0.05;
+  Eigen::MatrixXd r;
+  Eigen::VectorXd r0;
+  LinearizedMarginal projected;
+  ASSERT_TRUE(SquareRootOfMarginal(m, 1e-10, &r, &r0, &projected, floor));
+  Eigen::VectorXd raised = spectrum;
+  raised[1] = floor;
+  raised[2] = floor;
+  const Eigen::MatrixXd expected = basis * raised.asDiagonal() * basis.transpose();
+  EXPECT_EQ(r.rows(), n - 1);
+  EXPECT_LT(RelativeError(r.transpose() * r, expected), 1e-9);
+  EXPECT_LT(RelativeError(projected.information, expected), 1e-9);
+  const Eigen::VectorXd null = basis.col(0);
+  const Eigen::VectorXd g_range = m.gradient - null * null.dot(m.gradient);
+  EXPECT_LT(RelativeError(r.transpose() * r0, g_range), 1e-9);
+  EXPECT_LT(RelativeError(projected.gradient, g_range), 1e-9);
+  // Above the floor: unchanged, by the Cholesky route.
+  LinearizedMarginal strong = m;
+  strong.information = basis * (spectrum.array() + 1.0).matrix().asDiagonal() * basis.transpose();
+  ASSERT_TRUE(SquareRootOfMarginal(strong, 1e-10, &r, &r0, &projected, floor));
+  EXPECT_TRUE(r.isUpperTriangular());
+  EXPECT_LT(RelativeError(r.transpose() * r, strong.information), 1e-10);
+  EXPECT_LT(RelativeError(projected.information, strong.information), 1e-12);
+}
+
 // Eliminating every variable leaves an empty marginal, which carries no
 // information (the sparse path with eliminated variables but none kept; note that
 // with Eigen assertions on, i.e. a Debug build, MarginalizeSparse currently aborts
