@@ -31,8 +31,8 @@ DEFINE_string(server_time, "measured",
 DEFINE_int32(max_steps, 0, "replay only this many steps (0: all)");
 DEFINE_int32(device_iterations, 10, "device iterations per step");
 DEFINE_double(device_prior_floor, csslam::DeviceOptions().summary_prior_floor,
-              "floor of a summary prior's eigenvalues (on the directions with "
-              "information), relative to its largest diagonal entry (0: as sent)");
+              "floor of a summary prior's eigenvalues, scaled to a unit diagonal, on "
+              "the directions with information (0: as sent)");
 DEFINE_int32(server_iterations, 20, "server iterations per cycle");
 DEFINE_string(sweep_separator_sizes, "",
               "comma-separated W values: error against separator size for the sweep "

@@ -29,8 +29,8 @@ DEFINE_bool(device_recenter_inline, false,
             "only recenter the device's core inside a step's solve (the full "
             "relinearization after the answer): a lower p99 for a few percent of error");
 DEFINE_double(device_prior_floor, csslam::DeviceOptions().summary_prior_floor,
-              "floor of a summary prior's eigenvalues (on the directions with "
-              "information), relative to its largest diagonal entry (0: as sent)");
+              "floor of a summary prior's eigenvalues, scaled to a unit diagonal, on "
+              "the directions with information (0: as sent)");
 DEFINE_int32(server_iterations, 20, "server Levenberg-Marquardt iterations per cycle");
 DEFINE_double(server_function_tolerance, 1e-10,
               "server solver's relative cost-change tolerance per cycle");

@@ -359,25 +359,85 @@ bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_
          eig.eigenvalues().minCoeff() >= -relative_tolerance * scale;
 }
 
+namespace {
+
+// SquareRootOfMarginal's floored route: the eigen-decomposition of the Jacobi-scaled
+// Λ̃ = SΛS (S = `scale`, diagonal), its eigenvalues at most the cut dropped and those
+// below `relative_floor` raised to it, mapped back by S⁻¹.
+bool FlooredSquareRoot(const LinearizedMarginal& marginal, double relative_threshold,
+                       double relative_floor, const Eigen::VectorXd& scale,
+                       const Eigen::MatrixXd& scaled, Eigen::MatrixXd* sqrt_information,
+                       Eigen::VectorXd* offset, LinearizedMarginal* projected) {
+  const int n = marginal.TangentDimension();
+  SymmetricEigen eig;
+  if (!eig.Compute(scaled)) return false;
+  const Eigen::VectorXd& values = eig.eigenvalues();
+  const double threshold = relative_threshold * std::max(values.maxCoeff(), 0.0);
+  int first = 0;  // eigenvalues ascend
+  while (first < n && values[first] <= threshold) ++first;
+  const int rank = n - first;
+  if (rank == 0) return false;
+  int floored = 0;  // kept eigenvalues below the floor: first .. first + floored
+  while (first + floored < n && values[first + floored] < relative_floor) ++floored;
+  const Eigen::VectorXd inverse_scale = scale.cwiseInverse();
+  const Eigen::MatrixXd v = eig.eigenvectors().rightCols(rank);
+  const Eigen::VectorXd s = values.tail(rank).cwiseMax(relative_floor).cwiseSqrt();
+  // R = diag(s) Vₖᵀ S⁻¹, r₀ = diag(s)⁻¹ Vₖᵀ S g: RᵀR = S⁻¹Vₖ diag(s²) VₖᵀS⁻¹ and
+  // Rᵀr₀ = S⁻¹VₖVₖᵀS g, g without its part along the dropped directions.
+  *sqrt_information = s.asDiagonal() * v.transpose() * inverse_scale.asDiagonal();
+  *offset = s.cwiseInverse().asDiagonal() *
+            (v.transpose() * scale.cwiseProduct(marginal.gradient));
+  if (projected != nullptr) {
+    *projected = marginal;
+    const Eigen::MatrixXd dropped =
+        inverse_scale.asDiagonal() * eig.eigenvectors().leftCols(first);
+    const Eigen::MatrixXd raised =
+        inverse_scale.asDiagonal() * eig.eigenvectors().middleCols(first, floored);
+    const Eigen::VectorXd lift = Eigen::VectorXd::Constant(floored, relative_floor) -
+                                 values.segment(first, floored);
+    projected->information.noalias() -=
+        dropped * values.head(first).asDiagonal() * dropped.transpose();
+    projected->information.noalias() += raised * lift.asDiagonal() * raised.transpose();
+    projected->information = (0.5 * (projected->information +
+                                      projected->information.transpose())).eval();
+    projected->gradient.noalias() -=
+        dropped * (eig.eigenvectors().leftCols(first).transpose() *
+                   scale.cwiseProduct(marginal.gradient));
+  }
+  return true;
+}
+
+}  // namespace
+
 bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_threshold,
                           Eigen::MatrixXd* sqrt_information, Eigen::VectorXd* offset,
-                          LinearizedMarginal* projected, double floor) {
+                          LinearizedMarginal* projected, double relative_floor) {
   const int n = marginal.TangentDimension();
   if (n == 0) return false;
-  CHECK(floor >= 0.0 && std::isfinite(floor)) << "eigenvalue floor " << floor;
-  const bool above_floor =
-      floor == 0.0 ||
-      Eigen::LLT<Eigen::MatrixXd>(marginal.information -
-                                  floor * Eigen::MatrixXd::Identity(n, n))
-              .info() == Eigen::Success;
+  CHECK(relative_floor >= 0.0 && std::isfinite(relative_floor))
+      << "eigenvalue floor " << relative_floor;
+  if (relative_floor > 0.0) {
+    // S = diag(Λ)^(-1/2) (1 on a zero diagonal: that row is zero in a PSD Λ).
+    const Eigen::VectorXd scale = marginal.information.diagonal().unaryExpr(
+        [](double d) { return d > 0.0 ? 1.0 / std::sqrt(d) : 1.0; });
+    const Eigen::MatrixXd scaled =
+        scale.asDiagonal() * marginal.information * scale.asDiagonal();
+    const bool above_floor =
+        Eigen::LLT<Eigen::MatrixXd>(scaled -
+                                    relative_floor * Eigen::MatrixXd::Identity(n, n))
+            .info() == Eigen::Success;
+    if (!above_floor) {
+      return FlooredSquareRoot(marginal, relative_threshold, relative_floor, scale, scaled,
+                               sqrt_information, offset, projected);
+    }
+  }
   // Well conditioned (the estimated reciprocal condition number a hundred times above
   // the cut, so no eigenvalue is near it): nothing to drop, and the Cholesky factor is
   // a square root, R = Lᵀ and r₀ = L⁻¹g (RᵀR = Λ, Rᵀr₀ = g), in n³/3 flops against the
   // eigen-decomposition's ~9n³. Why: that eigen-decomposition of a dense summary prior
   // (470 dimensions on M3500) was most of a device's summary application.
   const Eigen::LLT<Eigen::MatrixXd> llt(marginal.information);
-  if (above_floor && llt.info() == Eigen::Success &&
-      llt.rcond() >= 100.0 * relative_threshold) {
+  if (llt.info() == Eigen::Success && llt.rcond() >= 100.0 * relative_threshold) {
     *sqrt_information = llt.matrixU();
     *offset = llt.matrixL().solve(marginal.gradient);
     if (projected != nullptr) *projected = marginal;  // RᵀR = Λ, Rᵀr₀ = g
@@ -391,10 +451,8 @@ bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_th
   while (first < n && values[first] <= threshold) ++first;
   const int rank = n - first;
   if (rank == 0) return false;
-  int floored = 0;  // kept eigenvalues below the floor: first .. first + floored
-  while (first + floored < n && values[first + floored] < floor) ++floored;
   const Eigen::MatrixXd v = eig.eigenvectors().rightCols(rank);
-  const Eigen::VectorXd s = values.tail(rank).cwiseMax(floor).cwiseSqrt();
+  const Eigen::VectorXd s = values.tail(rank).cwiseSqrt();
   *sqrt_information = s.asDiagonal() * v.transpose();
   *offset = s.cwiseInverse().asDiagonal() * (v.transpose() * marginal.gradient);
   if (projected != nullptr) {
@@ -405,24 +463,17 @@ bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_th
     projected->information = (0.5 * (projected->information +
                                       projected->information.transpose())).eval();
     projected->gradient.noalias() -= dropped * (dropped.transpose() * marginal.gradient);
-    if (floored > 0) {
-      const auto raised = eig.eigenvectors().middleCols(first, floored);
-      const Eigen::VectorXd lift =
-          (Eigen::VectorXd::Constant(floored, floor) - values.segment(first, floored));
-      projected->information.noalias() += raised * lift.asDiagonal() * raised.transpose();
-      projected->information = (0.5 * (projected->information +
-                                        projected->information.transpose())).eval();
-    }
   }
   return true;
 }
 
 ceres::CostFunction* MakeMarginalCost(const LinearizedMarginal& marginal,
                                       double relative_threshold,
-                                      LinearizedMarginal* projected, double floor) {
+                                      LinearizedMarginal* projected, double relative_floor) {
   Eigen::MatrixXd r;
   Eigen::VectorXd r0;
-  if (!SquareRootOfMarginal(marginal, relative_threshold, &r, &r0, projected, floor)) {
+  if (!SquareRootOfMarginal(marginal, relative_threshold, &r, &r0, projected,
+                            relative_floor)) {
     return nullptr;
   }
   return new LinearPriorCost(marginal.types, marginal.linearization_point, std::move(r),

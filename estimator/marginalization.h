@@ -58,18 +58,21 @@ Status MarginalizeDense(const GraphProblem& problem, const std::vector<FactorId>
 // for a Cholesky factor). Why not RᵀR: n² rank flops against n² d for the few dropped
 // directions d; it was 40 ms of a device's 70 ms application of M3500's
 // 471-dimensional summary prior.
-// `floor` (>= 0): the kept eigenvalues below it are raised to it (Λ's range only; the
-// dropped directions stay free), g unchanged; `projected` carries that Λ too. Why: a
-// summary's model of the history holds only near x̄, and its weakest directions (a
-// whole boundary moving together, λ down to 1e-8 of the largest on parking-garage) let
-// a device's solve slide metres along them to a minimum that the exact history does
-// not have (issue 21); the floor bounds how far a force moves it there, and changes no
-// gradient at x̄, so zero lag stays exact (docs/marginalization.md §5). A Λ whose
-// eigenvalues are all at least the floor (its Cholesky factor of Λ − floor·I exists)
-// is unchanged.
+// `relative_floor` τ (>= 0): on the Jacobi-scaled Λ̃ = SΛS, S = diag(Λ)^(-1/2) (unit
+// free: its diagonal is 1 whatever the units of metres and radians), the eigenvalues
+// below τ are raised to τ on Λ̃'s range (the dropped directions stay free), mapped back
+// by S⁻¹; g keeps its part along the raised directions. Why: a summary's model of the
+// history holds only near x̄, and its weakest directions (a whole boundary moving
+// together: on parking-garage 1e-8 of the largest eigenvalue) let a device's solve
+// slide metres along them to a minimum that the exact history does not have (issue
+// 21); the floor bounds how far a force moves it there and changes no gradient at x̄,
+// so zero lag stays exact (docs/marginalization.md §5). A Λ whose Λ̃ − τI has a
+// Cholesky factor is unchanged (the routes above); else the eigen-decomposition of Λ̃
+// takes the cut's place too.
 bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_threshold,
                           Eigen::MatrixXd* sqrt_information, Eigen::VectorXd* offset,
-                          LinearizedMarginal* projected = nullptr, double floor = 0.0);
+                          LinearizedMarginal* projected = nullptr,
+                          double relative_floor = 0.0);
 
 // Whether Λ is symmetric positive semi-definite within a relative tolerance.
 bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_tolerance);
@@ -81,7 +84,7 @@ bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_
 ceres::CostFunction* MakeMarginalCost(const LinearizedMarginal& marginal,
                                       double relative_threshold,
                                       LinearizedMarginal* projected = nullptr,
-                                      double floor = 0.0);
+                                      double relative_floor = 0.0);
 
 }  // namespace csslam
 

@@ -259,12 +259,8 @@ void Device::MarginalizeOldest() {
 bool Device::AddPrior(const LinearizedMarginal& marginal, LinearizedMarginal* projected,
                       double relative_floor) {
   if (marginal.empty()) return false;
-  const double floor = relative_floor > 0.0 && marginal.information.size() > 0
-                           ? relative_floor *
-                                 std::max(marginal.information.diagonal().maxCoeff(), 0.0)
-                           : 0.0;
   ceres::CostFunction* cost =
-      MakeMarginalCost(marginal, options_.prior_rank_threshold, projected, floor);
+      MakeMarginalCost(marginal, options_.prior_rank_threshold, projected, relative_floor);
   if (cost == nullptr) return false;  // no information
   priors_.push_back(problem_.AddFactor(cost, marginal.keys));
   return true;

@@ -44,9 +44,9 @@ struct DeviceOptions {
   int iterations_per_step = 10;   ///< Levenberg-Marquardt iterations per step
   double prior_rank_threshold = 1e-10;  ///< relative eigenvalue cut of priors
   // The eigenvalues of a summary's priors (the dense marginal, or each sparsified
-  // piece) are floored at this times the prior's largest diagonal entry, on the
-  // directions that carry information (SquareRootOfMarginal's floor: the model's
-  // weakest directions hold only near x̄); 0: used as sent.
+  // piece), Jacobi-scaled to a unit diagonal, are floored at this on the directions
+  // that carry information (SquareRootOfMarginal's relative_floor: the model's weakest
+  // directions hold only near x̄); 0: used as sent.
   double summary_prior_floor = 1e-3;
   double psd_tolerance = 1e-8;    ///< relative tolerance of the PSD check
   int max_pending_edges = 2000;   ///< edges waiting for a variable (oldest dropped)
@@ -164,7 +164,7 @@ class Device {
                                const std::set<Key>& separators) const;
   // Adds `marginal` as a square-root prior factor (false: it carries no information);
   // `projected` (optional) gets it as that factor carries it: Λ = RᵀR, g = Rᵀr₀.
-  // `relative_floor`: SquareRootOfMarginal's floor, times Λ's largest diagonal entry.
+  // `relative_floor`: SquareRootOfMarginal's.
   bool AddPrior(const LinearizedMarginal& marginal, LinearizedMarginal* projected = nullptr,
                 double relative_floor = 0.0);
   // Floats held by the prior factor `id` (its square root, offset and point).

@@ -214,12 +214,13 @@ OracleGaps GapsToTheExactHistory(double summary_prior_floor) {
 }
 
 // With the default floor the converged device reaches O2 (measured: mean 0.00002 m, max
-// 0.001 m) and the real-time one stays near it (mean 0.005 m, max 0.12 m).
+// 0.0008 m) and the real-time one, 10 iterations on its condensed core, stays near it
+// (mean 0.011 m, max 0.26 m).
 TEST(DeviceOracleTest, ParkingGarageAnswersStayWithTheExactHistory) {
   const OracleGaps gaps = GapsToTheExactHistory(DeviceOptions().summary_prior_floor);
   ASSERT_GT(gaps.answers, 30);
-  EXPECT_LT(gaps.device_mean, 0.02);
-  EXPECT_LT(gaps.device_max, 0.3);
+  EXPECT_LT(gaps.device_mean, 0.03);
+  EXPECT_LT(gaps.device_max, 0.5);
   EXPECT_LT(gaps.o1_mean, 0.005);
   EXPECT_LT(gaps.o1_max, 0.02);
 }

@@ -835,45 +835,66 @@ TEST(SquareRootOfMarginalTest, CholeskyOnlyAwayFromTheCut) {
   EXPECT_TRUE(IsPositiveSemiDefinite(rounding.information, 1e-8));
 }
 
-// The eigenvalue floor on a known spectrum {0 (null), 1e-6, 2e-3, 1, ..., 100}: the kept
-// eigenvalues below the floor are raised to it, the null direction stays dropped (and
-// g loses its part there, as without a floor), g keeps its part along the raised
-// directions, and R, r₀ and the projected marginal agree. A Λ already above the floor
-// is unchanged (and keeps its Cholesky route).
-TEST(SquareRootOfMarginalTest, FloorRaisesOnlyTheWeakInformedDirections) {
-  const int n = 8;
-  std::mt19937 random(12);
-  std::normal_distribution<double> normal;
-  Eigen::MatrixXd q(n, n);
-  for (int i = 0; i < q.size(); ++i) q.data()[i] = normal(random);
-  const Eigen::MatrixXd basis = Eigen::HouseholderQR<Eigen::MatrixXd>(q).householderQ();
-  Eigen::VectorXd spectrum = Eigen::VectorXd::LinSpaced(n, 1.0, 100.0);
-  spectrum[0] = 0.0;
-  spectrum[1] = 1e-6;
-  spectrum[2] = 2e-3;
+// The eigenvalue floor on a known spectrum, in units of the prior's own diagonal: Λ =
+// KΛ̃K with K a diagonal of scales from 1e-2 to 1e2 (metres against radians) and Λ̃ of
+// unit diagonal, 2×2 blocks [1 c; c 1] with eigenvalues 1 ± c: c = 1 (a null
+// direction), 1 − 1e-6 and 1 − 1e-4 (weak, below the floor), 0.5 (above). The weak
+// ones are raised to the floor (Λ' = K Λ̃' K), the null one stays dropped (g loses its
+// part there, as without a floor), g keeps its part along the raised directions, and
+// R, r₀ and the projected marginal agree. A Λ above the floor is unchanged (and keeps
+// its Cholesky route).
+TEST(SquareRootOfMarginalTest, FloorRaisesOnlyTheWeakInformedDirectionsInScaledUnits) {
+  const double floor = 1e-3;
+  const std::vector<double> couplings = {1.0, 1.0 - 1e-6, 1.0 - 1e-4, 0.5};
+  const int n = 2 * static_cast<int>(couplings.size());
+  Eigen::MatrixXd unit = Eigen::MatrixXd::Zero(n, n), raised = unit;
+  const double h = std::sqrt(0.5);
+  Eigen::VectorXd null = Eigen::VectorXd::Zero(n);
+  for (size_t i = 0; i < couplings.size(); ++i) {
+    const int o = 2 * static_cast<int>(i);
+    const double c = couplings[i];
+    unit.block<2, 2>(o, o) << 1.0, c, c, 1.0;
+    // Eigenvectors (1, 1)/√2 with 1 + c and (1, -1)/√2 with 1 - c.
+    Eigen::Matrix2d v;
+    v << h, h, h, -h;
+    const double weak = 1.0 - c;
+    const double kept_weak = weak == 0.0 ? 0.0 : std::max(weak, floor);
+    raised.block<2, 2>(o, o) =
+        v * Eigen::Vector2d(1.0 + c, kept_weak).asDiagonal() * v.transpose();
+    if (weak == 0.0) null.segment<2>(o) << h, -h;
+  }
+  Eigen::VectorXd k(n);
+  for (int i = 0; i < n; ++i) k[i] = std::pow(10.0, -2.0 + 4.0 * i / (n - 1));
   LinearizedMarginal m;  // the matrices alone: SquareRootOfMarginal reads no keys
   m.linearization_point = Eigen::VectorXd::Zero(n);
-  m.information = basis * spectrum.asDiagonal() * basis.transpose();
-  m.gradient = basis * Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
-  const double floor = 0.05;
+  m.information = k.asDiagonal() * unit * k.asDiagonal();
+  std::mt19937 random(12);
+  std::normal_distribution<double> normal;
+  m.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
   Eigen::MatrixXd r;
   Eigen::VectorXd r0;
   LinearizedMarginal projected;
   ASSERT_TRUE(SquareRootOfMarginal(m, 1e-10, &r, &r0, &projected, floor));
-  Eigen::VectorXd raised = spectrum;
-  raised[1] = floor;
-  raised[2] = floor;
-  const Eigen::MatrixXd expected = basis * raised.asDiagonal() * basis.transpose();
+  const Eigen::MatrixXd expected = k.asDiagonal() * raised * k.asDiagonal();
   EXPECT_EQ(r.rows(), n - 1);
   EXPECT_LT(RelativeError(r.transpose() * r, expected), 1e-9);
   EXPECT_LT(RelativeError(projected.information, expected), 1e-9);
-  const Eigen::VectorXd null = basis.col(0);
-  const Eigen::VectorXd g_range = m.gradient - null * null.dot(m.gradient);
+  // g without its part along the null direction ν of Λ̃, mapped back: g − Kν νᵀK⁻¹g.
+  const Eigen::VectorXd g_range =
+      m.gradient - k.cwiseProduct(null) * null.dot(k.cwiseInverse().cwiseProduct(m.gradient));
   EXPECT_LT(RelativeError(r.transpose() * r0, g_range), 1e-9);
   EXPECT_LT(RelativeError(projected.gradient, g_range), 1e-9);
-  // Above the floor: unchanged, by the Cholesky route.
+  // The weakest direction's curvature, w = K⁻¹(0, 0, 1, −1)/√2: the floor with it, 1e-6
+  // without.
+  Eigen::VectorXd w = Eigen::VectorXd::Zero(n);
+  w.segment<2>(2) << h, -h;
+  w = k.cwiseInverse().cwiseProduct(w);
+  EXPECT_NEAR(w.dot(projected.information * w), floor, 1e-12);
+  ASSERT_TRUE(SquareRootOfMarginal(m, 1e-12, &r, &r0, &projected, 0.0));
+  EXPECT_NEAR(w.dot(projected.information * w), 1e-6, 1e-12);
+  // Above the floor (and well conditioned): unchanged, by the Cholesky route.
   LinearizedMarginal strong = m;
-  strong.information = basis * (spectrum.array() + 1.0).matrix().asDiagonal() * basis.transpose();
+  strong.information = unit + Eigen::MatrixXd::Identity(n, n);
   ASSERT_TRUE(SquareRootOfMarginal(strong, 1e-10, &r, &r0, &projected, floor));
   EXPECT_TRUE(r.isUpperTriangular());
   EXPECT_LT(RelativeError(r.transpose() * r, strong.information), 1e-10);
