@@ -232,6 +232,15 @@ int RunPerf() {
 }
 
 int Run() {
+  {
+    DeviceOptions device;
+    device.summary_prior_floor = FLAGS_device_prior_floor;
+    std::string error;
+    if (!device.IsValid(&error)) {
+      std::cerr << "csslam_bench: " << error << "\n";
+      return 2;
+    }
+  }
   if (FLAGS_perf) return RunPerf();
   ExperimentOptions options;
   options.separator_size = FLAGS_separator_size;

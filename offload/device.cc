@@ -28,9 +28,12 @@ bool DeviceOptions::IsValid(std::string* error) const {
     *error = "iterations_per_step must be >= 1";
     return false;
   }
-  if (!(prior_rank_threshold >= 0.0) || !(psd_tolerance >= 0.0) ||
-      !(summary_prior_floor >= 0.0) || !std::isfinite(summary_prior_floor)) {
+  if (!(prior_rank_threshold >= 0.0) || !(psd_tolerance >= 0.0)) {
     *error = "thresholds must be >= 0";
+    return false;
+  }
+  if (!(summary_prior_floor >= 0.0) || !std::isfinite(summary_prior_floor)) {
+    *error = "summary_prior_floor must be finite and >= 0";
     return false;
   }
   return true;

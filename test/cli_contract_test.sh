@@ -87,6 +87,10 @@ grep -q '^VERTEX_TRACKXYZ' "$work/vio_a.g2o" && grep -q '^EDGE_SE3_TRACKXYZ' "$w
 grep -q '^EDGE_SE3_XYZ_PIXEL' "$work/vio_p.g2o"
 expect_refusal 2 "observation" "$apps/csslam_generate" --kind=vio --observation=depth \
   --output="$work/x.g2o"
+expect_refusal 2 "summary_prior_floor must be finite and >= 0" "$apps/csslam_run" \
+  --dataset="$data/tinyGrid3D.g2o" --device_prior_floor=-1 --cache_dir="$work/cache"
+expect_refusal 2 "summary_prior_floor must be finite and >= 0" "$apps/csslam_bench" \
+  --dataset="$data/tinyGrid3D.g2o" --device_prior_floor=nan --cache_dir="$work/cache"
 # Admission: without --tokens_file the server listens on loopback only; a bad tokens
 # file is refused naming file:line; TLS flags come in pairs and must be readable.
 expect_refusal 2 "is not a loopback address" "$apps/csslam_server" --listen=0.0.0.0:0
