@@ -59,13 +59,12 @@ DEFINE_string(perf_configs, "temporal,temporal+s+lc", "--perf: configurations");
 DEFINE_bool(perf_whole, true,
             "--perf: also run the whole-window device solve (the state before the "
             "condensed core), side by side");
-DEFINE_string(perf_variants, "whole,condensed-ceres,condensed",
-              "--perf: device variants run side by side: whole (whole-window Ceres solve), "
-              "condensed-ceres (condensed core as first committed: live part in Ceres, one "
-              "elimination per growth of T, relinearization inside the solve), condensed "
-              "(live part by the direct LM solver, T grown from one factorization of the core, "
-              "relinearization after the answer), condensed-recentered (condensed, and the "
-              "core only recentered inside a step: DeviceOptions::recenter_inline)");
+DEFINE_string(perf_variants, "whole,condensed",
+              "--perf: device variants run side by side: whole (the whole window solved "
+              "every step: DeviceOptions::condense_core off), condensed (the live part "
+              "with the summary's core condensed onto it, the default), "
+              "condensed-recentered (condensed, and the core only recentered inside a "
+              "step: DeviceOptions::recenter_inline)");
 
 namespace csslam {
 namespace {
@@ -166,19 +165,16 @@ int RunPerf() {
     struct Variant {
       std::string name;
       bool condense_core;
-      bool improved;  // direct live solve, factorized core, deferred relinearization
       bool recenter;  // DeviceOptions::recenter_inline
     };
     std::vector<Variant> variants;
     for (const std::string& variant : Split(FLAGS_perf_variants)) {
       if (variant == "whole") {
-        if (FLAGS_perf_whole) variants.push_back({variant, false, false, false});
-      } else if (variant == "condensed-ceres") {
-        variants.push_back({variant, true, false, false});
+        if (FLAGS_perf_whole) variants.push_back({variant, false, false});
       } else if (variant == "condensed") {
-        variants.push_back({variant, true, true, false});
+        variants.push_back({variant, true, false});
       } else if (variant == "condensed-recentered") {
-        variants.push_back({variant, true, true, true});
+        variants.push_back({variant, true, true});
       } else {
         std::cerr << "csslam_bench: unknown --perf_variants entry '" << variant << "'\n";
         return 2;
@@ -189,13 +185,11 @@ int RunPerf() {
     std::vector<std::int64_t> bytes(variants.size(), 0);
     for (int r = 0; r < FLAGS_perf_repeats; ++r) {
       for (size_t v = 0; v < variants.size(); ++v) {
-        // "improved": every switch the optimizations added, at its default (on).
-        const bool improved = variants[v].improved;
         DeviceOptions& device = options.device;
         device = DeviceOptions();
+        device.iterations_per_step = FLAGS_device_iterations;
+        device.summary_prior_floor = FLAGS_device_prior_floor;
         device.condense_core = variants[v].condense_core;
-        device.direct_live_solve = device.factorize_core = device.defer_relinearization =
-            device.settle_core = device.stop_at_relinearization = improved;
         device.recenter_inline = variants[v].recenter;
         PerfStreamResult result;
         std::fprintf(stderr, "  %s %s run %d/%d\n", name.c_str(), variants[v].name.c_str(),

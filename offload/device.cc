@@ -45,9 +45,6 @@ DeviceSolverOptions SolverOptions(VariableType type, const DeviceOptions& option
   DeviceSolverOptions solver;
   solver.prior_rank_threshold = options.prior_rank_threshold;
   solver.relinearize_rotation_rad = options.relinearize_rotation_rad;
-  solver.direct_live_solve = options.direct_live_solve;
-  solver.factorize_core = options.factorize_core;
-  solver.defer_relinearization = options.defer_relinearization;
   // Both measured on SE(2) only (DeviceOptions says why).
   const bool pose2 = type == VariableType::kPose2;
   solver.settle_core = options.settle_core && pose2;

@@ -60,15 +60,6 @@ struct DeviceOptions {
   // ... only for a dense summary prior of at least this many tangent dimensions: a
   // sparsified one (+s, no dense prior) is cheaper to solve whole than to condense.
   int condense_min_dimension = 1;
-  // ... solving the live part with the condensed prior added to the system directly
-  // (estimator/direct_lm_solver.h) instead of Ceres with a square-root residual,
-  // growing the condensed prior from one factorization of the core per linearization
-  // instead of one elimination per growth, and relinearizing the core after the
-  // step's answer instead of inside its solve (DeviceSolverOptions; all three off is
-  // the first condensed version).
-  bool direct_live_solve = true;
-  bool factorize_core = true;
-  bool defer_relinearization = true;
   // ... and settling the core right after each summary (DeviceSolver::Settle: one live
   // solve and relinearization in the summary's application, not in the next step's),
   // on SE(2) devices only. Why not SE(3): measured worse there (parking-garage W = 100:

@@ -3,10 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
-#include <ceres/problem.h>
 #include <glog/logging.h>
 
-#include "estimator/marginalization.h"
 #include "estimator/scoped_timer.h"
 #include "factors/pose_manifolds.h"
 
@@ -21,7 +19,6 @@ void DeviceSolver::ClearCore() {
   core_.Clear();
   core_factors_.clear();
   kept_.clear();
-  kept_prior_.reset();
 }
 
 void DeviceSolver::OnRemoveVariable(Key key) {
@@ -41,7 +38,6 @@ void DeviceSolver::SetCore(const GraphProblem& problem, const std::vector<Key>& 
   }
   core_factors_.insert(edge_factors.begin(), edge_factors.end());
   core_factors_.insert(prior_factors.begin(), prior_factors.end());
-  if (!options_.factorize_core) return;
   // T for the factors held now (the steps newer than the summary), so that the next
   // solves only add what their own factors reach; ordered last in the factor.
   std::set<Key> kept;
@@ -75,21 +71,13 @@ bool DeviceSolver::Condense(const std::set<Key>& kept) {
     return false;
   }
   kept_ = kept;
-  kept_prior_.reset(core_.kept().empty() || options_.direct_live_solve
-                        ? nullptr
-                        : MakeMarginalCost(core_.kept(), options_.prior_rank_threshold));
   return true;
-}
-
-const ceres::Manifold* DeviceSolver::ManifoldOf(VariableType type) {
-  std::unique_ptr<ceres::Manifold>& manifold = manifolds_[type];
-  if (!manifold) manifold = MakeManifold(type);
-  return manifold.get();
 }
 
 void DeviceSolver::SolveWhole(GraphProblem* problem, const ceres::Solver::Options& options,
                               ceres::Solver::Summary* summary) {
-  if (!options_.direct_whole_solve || problem->NumVariables(VariableType::kPoint3) > 0) {
+  // Windows with landmarks stay on Ceres: its ordering eliminates them first (Schur).
+  if (problem->NumVariables(VariableType::kPoint3) > 0) {
     problem->Solve(options, summary);
     return;
   }
@@ -161,12 +149,10 @@ void DeviceSolver::Solve(GraphProblem* problem, const ceres::Solver::Options& op
     SolveWhole(problem, options, summary);
     return;
   }
-  const double threshold = options_.defer_relinearization
-                               ? options_.inline_relinearize_rotation_rad
-                               : options_.relinearize_rotation_rad;
-  const bool recenter = options_.recenter_inline && options_.defer_relinearization;
+  const double threshold = options_.inline_relinearize_rotation_rad;
+  const bool recenter = options_.recenter_inline;
   std::function<bool()> after_step;
-  if (threshold > 0.0 && recenter && options_.direct_live_solve) {
+  if (threshold > 0.0 && recenter) {
     // Once a kept variable has rotated past the threshold the core is recentered and
     // the solve goes on with the new linear term (the curvature, so the factor, is the
     // same). A failure has cleared the core: stop.
@@ -194,7 +180,7 @@ void DeviceSolver::Solve(GraphProblem* problem, const ceres::Solver::Options& op
 
 bool DeviceSolver::Maintain(GraphProblem* problem) {
   bool relinearized = false;
-  if (options_.defer_relinearization || core_.recentered()) CatchUp(problem, &relinearized);
+  CatchUp(problem, &relinearized);
   return relinearized;
 }
 
@@ -226,10 +212,6 @@ bool DeviceSolver::RelinearizeCore(GraphProblem* problem, bool recenter) {
     const std::set<Key> kept = kept_;
     kept_.clear();
     if (!Condense(kept)) status = Status::Error("condensation after relinearizing failed");
-  } else if (status.ok()) {
-    kept_prior_.reset(core_.kept().empty() || options_.direct_live_solve
-                          ? nullptr
-                          : MakeMarginalCost(core_.kept(), options_.prior_rank_threshold));
   }
   if (!status.ok()) {
     LOG(WARNING) << "device: full solves until the next summary: " << status.message();
@@ -258,50 +240,10 @@ void DeviceSolver::SolveLive(GraphProblem* problem, const std::vector<FactorId>&
                              ceres::Solver::Summary* summary,
                              const std::function<bool()>& stop_after_step) {
   variables.insert(kept_.begin(), kept_.end());
-  if (options_.direct_live_solve) {
-    SolveDirect(problem, live, std::vector<Key>(variables.begin(), variables.end()),
-                &core_.kept(), options, summary, stop_after_step);
-    return;
-  }
-  // A problem over the live part that refers to `problem`'s values and cost functions
-  // (owned there) and to the condensed prior (owned here).
-  ceres::Problem::Options problem_options;
-  problem_options.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-  problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-  ceres::Problem condensed(problem_options);
-  for (const Key key : variables) {
-    const VariableType type = problem->Type(key);
-    double* data = problem->MutableData(key);
-    condensed.AddParameterBlock(data, AmbientSize(type),
-                                const_cast<ceres::Manifold*>(ManifoldOf(type)));
-    if (problem->IsConstant(key)) condensed.SetParameterBlockConstant(data);
-  }
-  std::vector<double*> blocks;
-  for (const FactorId id : live) {
-    blocks.clear();
-    for (const Key key : problem->FactorKeys(id)) blocks.push_back(problem->MutableData(key));
-    // Ceres evaluates cost functions through const methods only; the problem below
-    // does not own or change it.
-    condensed.AddResidualBlock(const_cast<ceres::CostFunction*>(problem->CostFunction(id)),
-                               nullptr, blocks);
-  }
-  if (kept_prior_) {
-    blocks.clear();
-    for (const Key key : core_.kept().keys) blocks.push_back(problem->MutableData(key));
-    condensed.AddResidualBlock(kept_prior_.get(), nullptr, blocks);
-  }
-  if (condensed.NumResidualBlocks() == 0) {
-    *summary = ceres::Solver::Summary();
-    return;
-  }
-  ceres::Solve(options, &condensed, summary);
+  SolveDirect(problem, live, std::vector<Key>(variables.begin(), variables.end()),
+              &core_.kept(), options, summary, stop_after_step);
 }
 
-std::int64_t DeviceSolver::Bytes() const {
-  if (core_.empty()) return 0;
-  // The core counts its kept marginal; the Ceres live solve adds its square root.
-  const std::int64_t n = kept_prior_ ? core_.kept().TangentDimension() : 0;
-  return core_.Bytes() + (n * n + n) * static_cast<std::int64_t>(sizeof(double));
-}
+std::int64_t DeviceSolver::Bytes() const { return core_.empty() ? 0 : core_.Bytes(); }
 
 }  // namespace csslam

@@ -9,8 +9,6 @@
 #include <unordered_set>
 #include <vector>
 
-#include <ceres/cost_function.h>
-#include <ceres/manifold.h>
 #include <ceres/solver.h>
 
 #include "estimator/core_condensation.h"
@@ -39,10 +37,6 @@ struct DeviceSolverOptions {
   // When a kept core variable has rotated this far from the core's linearization
   // point, the core is relinearized there (CondensedCore::Relinearize); <= 0 never.
   double relinearize_rotation_rad = 0.003;
-  // The live part solved by DirectLmSolver with the condensed prior added to its
-  // system as it is; else by Ceres with the prior as a square-root residual (the
-  // first version, kept for side-by-side measurements).
-  bool direct_live_solve = true;
   // DirectLmSolver's first trust-region radius. Why not Ceres' 1e4: the device's
   // problems have nearly flat directions (the history's weak gauge in the prior), and
   // from 1e4 LM creeps along them for its whole iteration budget; almost undamped, it
@@ -51,18 +45,10 @@ struct DeviceSolverOptions {
   double live_initial_radius = 1e10;
   // DirectLmOptions::reuse_factorization_below for the live solve.
   double live_reuse_factorization_below = 0.1;
-  // The core factorized once per linearization (CondensedCore::Factorize) so that T
-  // grows by covariance columns; else one elimination per growth (the first version).
-  bool factorize_core = true;
-  // Relinearizations run in Maintain, after the step's answer, instead of inside
-  // Solve with a second solve of the step (the first version) ...
-  bool defer_relinearization = true;
-  // ... unless a kept variable rotated more than this within the step's solve (a loop
-  // closure moved the window): then the step is relinearized and solved again before
-  // its answer, as the first version does at any rotation. Why: deferring every
-  // relinearization cost accuracy (M3500 temporal 0.2934 m against 0.2815 m), all of it
-  // on the few steps whose own solve moved the core (inline at 0.01 rad: 0.2823 m; at
-  // 0.006: 0.2820; 0.02: 0.2841; 0.04: 0.2876); <= 0: never inline.
+  // Relinearizations run in Maintain, after the step's answer, unless a kept variable
+  // rotated more than this within the step's solve (a loop closure moved the window):
+  // then the step is relinearized and solved again before its answer (bench/RESULTS.md,
+  // "Device per-step solve, fifth round"); <= 0: never inline.
   double inline_relinearize_rotation_rad = 0.01;
   // The step's first solve ends at the first accepted step that rotates a kept
   // variable past that threshold, instead of converging on the linearization about to
@@ -76,11 +62,6 @@ struct DeviceSolverOptions {
   // 0.287 m, spatial 0.119 -> 0.126, temporal+lc 0.122 -> 0.127), bench/RESULTS.md
   // "ninth round": the stale Jacobians move the step's answer.
   bool recenter_inline = false;
-  // Whole-window solves (no core: fixed-lag, sparsified summaries, before the first
-  // summary) by DirectLmSolver too, with the live solve's radius and chord steps; else
-  // by Ceres (GraphProblem::Solve), as before. Windows with landmarks keep Ceres: its
-  // ordering eliminates them first (Schur), and the VIO figures were measured with it.
-  bool direct_whole_solve = true;
   // Settle: right after a summary, one solve of the live part and the core relinearized
   // where it puts the kept variables, off the steps' solves. Why: the core is set at
   // the server's estimate, which the device's newer factors pull away from, so without
@@ -130,8 +111,8 @@ class DeviceSolver {
   void Solve(GraphProblem* problem, const ceres::Solver::Options& options,
              ceres::Solver::Summary* summary, const std::vector<Key>& answered = {});
   // After the step's answer has been read: relinearizes the core if the step only
-  // recentered it (recenter_inline) or a kept variable rotated too far
-  // (defer_relinearization). True when it did.
+  // recentered it (recenter_inline) or a kept variable rotated past
+  // relinearize_rotation_rad. True when it did.
   bool Maintain(GraphProblem* problem);
 
   // Bytes of the core model and the condensed prior.
@@ -164,7 +145,6 @@ class DeviceSolver {
   // Relinearizes the core in full if it was only recentered, else as above at
   // relinearize_rotation_rad.
   bool CatchUp(GraphProblem* problem, bool* relinearized);
-  const ceres::Manifold* ManifoldOf(VariableType type);
 
   // The largest rotation (rad) of a kept core variable away from the core's point.
   double KeptRotation(const GraphProblem& problem) const;
@@ -174,8 +154,6 @@ class DeviceSolver {
   CondensedCore core_;
   std::unordered_set<FactorId> core_factors_;  // left out of the solve
   std::set<Key> kept_;                          // T; the core on T: core_.kept()
-  std::unique_ptr<ceres::CostFunction> kept_prior_;  // Ceres live solve only
-  std::map<VariableType, std::unique_ptr<ceres::Manifold>> manifolds_;
   int relinearizations_ = 0;
   double relinearization_time_s_ = 0.0;
 };
