@@ -361,9 +361,10 @@ bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_
 
 namespace {
 
-// SquareRootOfMarginal's floored route: the eigen-decomposition of the Jacobi-scaled
-// Λ̃ = SΛS (S = `scale`, diagonal), its eigenvalues at most the cut dropped and those
-// below `relative_floor` raised to it, mapped back by S⁻¹.
+// SquareRootOfMarginal's eigen route: the eigen-decomposition of the scaled
+// Λ̃ = SΛS (S = `scale`, diagonal: the Jacobi scaling for a floor, else I), its
+// eigenvalues at most the cut dropped and those below `relative_floor` raised to it,
+// mapped back by S⁻¹.
 bool FlooredSquareRoot(const LinearizedMarginal& marginal, double relative_threshold,
                        double relative_floor, const Eigen::VectorXd& scale,
                        const Eigen::MatrixXd& scaled, Eigen::MatrixXd* sqrt_information,
@@ -443,28 +444,9 @@ bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_th
     if (projected != nullptr) *projected = marginal;  // RᵀR = Λ, Rᵀr₀ = g
     return true;
   }
-  SymmetricEigen eig;
-  if (!eig.Compute(marginal.information)) return false;
-  const Eigen::VectorXd& values = eig.eigenvalues();
-  const double threshold = relative_threshold * std::max(values.maxCoeff(), 0.0);
-  int first = 0;  // eigenvalues ascend
-  while (first < n && values[first] <= threshold) ++first;
-  const int rank = n - first;
-  if (rank == 0) return false;
-  const Eigen::MatrixXd v = eig.eigenvectors().rightCols(rank);
-  const Eigen::VectorXd s = values.tail(rank).cwiseSqrt();
-  *sqrt_information = s.asDiagonal() * v.transpose();
-  *offset = s.cwiseInverse().asDiagonal() * (v.transpose() * marginal.gradient);
-  if (projected != nullptr) {
-    *projected = marginal;
-    const auto dropped = eig.eigenvectors().leftCols(first);
-    projected->information.noalias() -=
-        dropped * values.head(first).asDiagonal() * dropped.transpose();
-    projected->information = (0.5 * (projected->information +
-                                      projected->information.transpose())).eval();
-    projected->gradient.noalias() -= dropped * (dropped.transpose() * marginal.gradient);
-  }
-  return true;
+  // Near the cut: the eigen-decomposition of Λ itself (S = I, no floor).
+  return FlooredSquareRoot(marginal, relative_threshold, 0.0, Eigen::VectorXd::Ones(n),
+                           marginal.information, sqrt_information, offset, projected);
 }
 
 ceres::CostFunction* MakeMarginalCost(const LinearizedMarginal& marginal,

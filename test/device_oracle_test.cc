@@ -40,6 +40,29 @@ PoseGraph LoadBundled(const std::string& name) {
   return graph;
 }
 
+// A bundled graph's step stream (10 poses per step), its edges by id, and the device's
+// and server's options for `config` at W = `separators`.
+struct Stream {
+  PoseGraph graph;
+  std::vector<Step> steps;
+  std::map<std::int64_t, Edge> edges;
+  DeviceOptions device;
+  ServerOptions server;
+};
+Stream LoadStream(const std::string& name, const std::string& config, int separators) {
+  Stream stream;
+  stream.graph = LoadBundled(name);
+  stream.steps = MakeSteps(stream.graph, 10);
+  for (const Step& step : stream.steps) {
+    for (const Edge& edge : step.edges) stream.edges[edge.id] = edge;
+  }
+  Configuration configuration;
+  EXPECT_TRUE(ParseConfiguration(config, &configuration).ok()) << config;
+  EXPECT_TRUE(
+      ApplyConfiguration(configuration, separators, &stream.device, &stream.server).ok());
+  return stream;
+}
+
 // A summary on its way to the device, and what the server held when it formed it.
 struct InFlight {
   SummaryMessage summary;
@@ -98,23 +121,13 @@ double LargestTranslationGap(const StepAnswer& answer, const GraphProblem& refer
 }
 
 TEST(DeviceAccountingTest, EveryEdgeIsCountedExactlyOnceAfterEverySummary) {
-  const PoseGraph graph = LoadBundled("sphere2500.g2o");
-  const std::vector<Step> steps = MakeSteps(graph, 10);
-  std::map<std::int64_t, Edge> edges;
-  for (const Step& step : steps) {
-    for (const Edge& edge : step.edges) edges[edge.id] = edge;
-  }
-  Configuration configuration;
-  ASSERT_TRUE(ParseConfiguration("spatial", &configuration).ok());
-  DeviceOptions device_options;
-  ServerOptions server_options;
-  ASSERT_TRUE(
-      ApplyConfiguration(configuration, 100, &device_options, &server_options).ok());
-  Device device(VariableType::kPose3, device_options);
-  Server server(VariableType::kPose3, server_options);
+  const Stream stream = LoadStream("sphere2500.g2o", "spatial", 100);
+  const std::map<std::int64_t, Edge>& edges = stream.edges;
+  Device device(VariableType::kPose3, stream.device);
+  Server server(VariableType::kPose3, stream.server);
   int summaries = 0, reloads = 0;
   RunLagged(
-      steps, 60, 3, &server, {&device},
+      stream.steps, 60, 3, &server, {&device},
       [&](const SummaryMessage& summary, const std::vector<std::int64_t>& server_edges,
           const Device& held) {
         ++summaries;
@@ -169,31 +182,22 @@ struct OracleGaps {
 
 // parking-garage's first 50 steps, temporal W = 100, a one-step summary delay.
 OracleGaps GapsToTheExactHistory(double summary_prior_floor) {
-  const PoseGraph graph = LoadBundled("parking-garage.g2o");
-  const std::vector<Step> steps = MakeSteps(graph, 10);
-  std::map<std::int64_t, Edge> edges;
-  for (const Step& step : steps) {
-    for (const Edge& edge : step.edges) edges[edge.id] = edge;
-  }
-  Configuration configuration;
-  EXPECT_TRUE(ParseConfiguration("temporal", &configuration).ok());
-  DeviceOptions real_time;
-  ServerOptions server_options;
-  EXPECT_TRUE(ApplyConfiguration(configuration, 100, &real_time, &server_options).ok());
+  const Stream stream = LoadStream("parking-garage.g2o", "temporal", 100);
+  DeviceOptions real_time = stream.device;
   real_time.summary_prior_floor = summary_prior_floor;
   DeviceOptions converged = real_time;  // O1: its own problem solved to convergence
   converged.iterations_per_step = 100;
   converged.condense_core = false;
   Device device(VariableType::kPose3, real_time), o1(VariableType::kPose3, converged);
-  Server server(VariableType::kPose3, server_options);
+  Server server(VariableType::kPose3, stream.server);
   OracleGaps gaps;
   RunLagged(
-      steps, 50, 1, &server, {&device, &o1},
+      stream.steps, 50, 1, &server, {&device, &o1},
       [](const SummaryMessage&, const std::vector<std::int64_t>&, const Device&) {},
       [&](const Step&, const std::vector<StepAnswer>& answers, const InFlight* applied) {
         if (applied == nullptr) return;
         GraphProblem o2;
-        SolveExactHistory(graph, edges, *applied, server, device, &o2);
+        SolveExactHistory(stream.graph, stream.edges, *applied, server, device, &o2);
         const double device_gap = LargestTranslationGap(answers[0], o2);
         const double o1_gap = LargestTranslationGap(answers[1], o2);
         gaps.device_mean += device_gap;
