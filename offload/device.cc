@@ -555,15 +555,17 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
     // of a dense summary prior (470 dimensions on M3500; an eigen-decomposition when it
     // is ill conditioned) is most of a summary's application, and the core repeated it.
     std::vector<LinearizedMarginal> projected;
-    auto add = [&](const LinearizedMarginal& marginal) {
+    auto add = [&](const LinearizedMarginal& marginal, double floor) {
       LinearizedMarginal piece;
-      if (AddPrior(marginal, condense ? &piece : nullptr, options_.summary_prior_floor) &&
-          condense) {
+      if (AddPrior(marginal, condense ? &piece : nullptr, floor) && condense) {
         projected.push_back(std::move(piece));
       }
     };
-    add(summary.marginal);
-    for (const LinearizedMarginal& piece : summary.sparse_priors) add(piece);
+    // The floor on the dense marginal only: a sparsified piece is on one or two poses,
+    // without the boundary-wide weak directions the floor is for (bench/RESULTS.md,
+    // "Right in 3D": floored pieces changed no error and cost 8% of the step's median).
+    add(summary.marginal, options_.summary_prior_floor);
+    for (const LinearizedMarginal& piece : summary.sparse_priors) add(piece, 0.0);
     if (condense) {
       SetSolverCore(summary, projected);
     } else {

@@ -43,9 +43,9 @@ struct DeviceOptions {
   int max_local_prior_dimension = -1;
   int iterations_per_step = 10;   ///< Levenberg-Marquardt iterations per step
   double prior_rank_threshold = 1e-10;  ///< relative eigenvalue cut of priors
-  // The eigenvalues of a summary's priors (the dense marginal, or each sparsified
-  // piece), Jacobi-scaled to a unit diagonal, are floored at this on the directions
-  // that carry information (SquareRootOfMarginal's relative_floor: the model's weakest
+  // The eigenvalues of a summary's dense marginal (not of sparsified pieces),
+  // Jacobi-scaled to a unit diagonal, are floored at this on the directions that
+  // carry information (SquareRootOfMarginal's relative_floor: the model's weakest
   // directions hold only near x̄); 0: used as sent.
   double summary_prior_floor = 1e-3;
   double psd_tolerance = 1e-8;    ///< relative tolerance of the PSD check
