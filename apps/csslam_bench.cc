@@ -64,7 +64,7 @@ DEFINE_string(perf_variants, "whole,condensed",
               "every step: DeviceOptions::condense_core off), condensed (the live part "
               "with the summary's core condensed onto it, the default), "
               "condensed-recentered (condensed, and the core only recentered inside a "
-              "step: DeviceOptions::recenter_inline)");
+              "step: InlineRelinearization::kRecenter)");
 
 namespace csslam {
 namespace {
@@ -165,7 +165,7 @@ int RunPerf() {
     struct Variant {
       std::string name;
       bool condense_core;
-      bool recenter;  // DeviceOptions::recenter_inline
+      bool recenter;  // InlineRelinearization::kRecenter
     };
     std::vector<Variant> variants;
     for (const std::string& variant : Split(FLAGS_perf_variants)) {
@@ -190,7 +190,9 @@ int RunPerf() {
         device.iterations_per_step = FLAGS_device_iterations;
         device.summary_prior_floor = FLAGS_device_prior_floor;
         device.condense_core = variants[v].condense_core;
-        device.recenter_inline = variants[v].recenter;
+        if (variants[v].recenter) {
+          device.inline_relinearization = InlineRelinearization::kRecenter;
+        }
         PerfStreamResult result;
         std::fprintf(stderr, "  %s %s run %d/%d\n", name.c_str(), variants[v].name.c_str(),
                      r + 1, FLAGS_perf_repeats);

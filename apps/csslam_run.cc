@@ -63,7 +63,9 @@ int Run() {
   options.separator_size = FLAGS_separator_size;
   options.device.iterations_per_step = FLAGS_device_iterations;
   options.device.condense_core = FLAGS_device_condense_core;
-  options.device.recenter_inline = FLAGS_device_recenter_inline;
+  if (FLAGS_device_recenter_inline) {
+    options.device.inline_relinearization = InlineRelinearization::kRecenter;
+  }
   options.device.summary_prior_floor = FLAGS_device_prior_floor;
   options.server.max_iterations = FLAGS_server_iterations;
   options.server.function_tolerance = FLAGS_server_function_tolerance;

@@ -48,8 +48,10 @@ DeviceSolverOptions SolverOptions(VariableType type, const DeviceOptions& option
   // Both measured on SE(2) only (DeviceOptions says why).
   const bool pose2 = type == VariableType::kPose2;
   solver.settle_core = options.settle_core && pose2;
-  solver.stop_at_relinearization = options.stop_at_relinearization && pose2;
-  solver.recenter_inline = options.recenter_inline;
+  solver.inline_relinearization =
+      options.inline_relinearization == InlineRelinearization::kStopAndResolve && !pose2
+          ? InlineRelinearization::kResolve
+          : options.inline_relinearization;
   return solver;
 }
 

@@ -67,16 +67,13 @@ struct DeviceOptions {
   // solve alone, without the relinearization, gave 3.57), while on M3500 every dense
   // row gained (bench/RESULTS.md, "seventh round").
   bool settle_core = true;
-  // ... and ending a step's first solve once it has rotated a kept variable past the
-  // inline threshold (DeviceSolverOptions::stop_at_relinearization), on SE(2) devices
-  // only. Why not SE(3): parking-garage W = 100 spatial measured 1.39 -> 1.59 m (its
-  // temporal rows and sphere2500's gained), while every M3500 dense row gained in
-  // accuracy and in p99 (bench/RESULTS.md, "eighth round").
-  bool stop_at_relinearization = true;
-  // ... and only recentering the core inside a step's solve, the full relinearization
-  // following after the answer (DeviceSolverOptions::recenter_inline: off, it trades
-  // a few percent of error for half the dense rows' p99).
-  bool recenter_inline = false;
+  // ... and what a step's solve does when the core must be relinearized before its
+  // answer (InlineRelinearization). kStopAndResolve takes effect on SE(2) devices only
+  // (SE(3) ones resolve): parking-garage W = 100 spatial measured 1.39 -> 1.59 m with
+  // it, while every M3500 dense row gained in accuracy and in p99 (bench/RESULTS.md,
+  // "eighth round"). kRecenter trades a few percent of error for half the dense rows'
+  // p99.
+  InlineRelinearization inline_relinearization = InlineRelinearization::kStopAndResolve;
 
   bool IsValid(std::string* error) const;
 };

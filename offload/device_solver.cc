@@ -11,7 +11,9 @@
 namespace csslam {
 
 DeviceSolver::DeviceSolver(const DeviceSolverOptions& options)
-    : options_(options), core_(CondensedCoreOptions{options.recenter_inline}) {}
+    : options_(options),
+      core_(CondensedCoreOptions{options.inline_relinearization ==
+                                 InlineRelinearization::kRecenter}) {}
 
 DeviceSolver::~DeviceSolver() = default;
 
@@ -150,7 +152,7 @@ void DeviceSolver::Solve(GraphProblem* problem, const ceres::Solver::Options& op
     return;
   }
   const double threshold = options_.inline_relinearize_rotation_rad;
-  const bool recenter = options_.recenter_inline;
+  const bool recenter = options_.inline_relinearization == InlineRelinearization::kRecenter;
   std::function<bool()> after_step;
   if (threshold > 0.0 && recenter) {
     // Once a kept variable has rotated past the threshold the core is recentered and
@@ -159,7 +161,8 @@ void DeviceSolver::Solve(GraphProblem* problem, const ceres::Solver::Options& op
     after_step = [&] {
       return KeptRotation(*problem) > threshold && !RelinearizeCore(problem, true);
     };
-  } else if (threshold > 0.0 && options_.stop_at_relinearization) {
+  } else if (threshold > 0.0 &&
+             options_.inline_relinearization == InlineRelinearization::kStopAndResolve) {
     // ... or relinearized and the step solved again: the first solve ends there
     // instead of converging on the old linearization.
     after_step = [&] { return KeptRotation(*problem) > threshold; };

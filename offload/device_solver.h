@@ -32,6 +32,23 @@ namespace csslam {
 // (fixed-lag, baseline, before the first summary, or after a core variable was
 // removed by the local marginalization), the whole window is solved as before.
 // bench/RESULTS.md, "Performance (ISSUE 6)", has the measurements behind the options.
+// What a step's solve does when a kept core variable rotates past
+// DeviceSolverOptions::inline_relinearize_rotation_rad before the answer.
+enum class InlineRelinearization {
+  // The first solve converges on the old linearization; the core is relinearized and
+  // the step solved again.
+  kResolve,
+  // The first solve ends at the first accepted step past the threshold, instead of
+  // converging on the linearization about to be replaced; then as kResolve.
+  kStopAndResolve,
+  // The core is only recentered inside the one solve (CondensedCore::Recenter: the
+  // point moved and the gradient formed there from the Jacobians at the old point, the
+  // curvature and its factorization kept), and relinearized in full in Maintain, after
+  // the answer. It halves the dense rows' p99 on M3500 (6.6-6.8 -> 3.4-3.6 ms) for 3-6%
+  // of their error (bench/RESULTS.md, "ninth round": the stale Jacobians move the answer).
+  kRecenter,
+};
+
 struct DeviceSolverOptions {
   double prior_rank_threshold = 1e-10;  ///< DeviceOptions::prior_rank_threshold
   // When a kept core variable has rotated this far from the core's linearization
@@ -50,18 +67,7 @@ struct DeviceSolverOptions {
   // then the step is relinearized and solved again before its answer (bench/RESULTS.md,
   // "Device per-step solve, fifth round"); <= 0: never inline.
   double inline_relinearize_rotation_rad = 0.01;
-  // The step's first solve ends at the first accepted step that rotates a kept
-  // variable past that threshold, instead of converging on the linearization about to
-  // be replaced.
-  bool stop_at_relinearization = true;
-  // An inline relinearization only recenters the core (CondensedCore::Recenter: the
-  // point moved and the gradient formed there from the Jacobians at the old point,
-  // the curvature and its factorization kept), and the full relinearization follows
-  // in Maintain, after the answer. Off by default: it halves the dense rows' p99 on
-  // M3500 (6.6-6.8 -> 3.4-3.6 ms) but costs 3-6% of their error (temporal 0.279 ->
-  // 0.287 m, spatial 0.119 -> 0.126, temporal+lc 0.122 -> 0.127), bench/RESULTS.md
-  // "ninth round": the stale Jacobians move the step's answer.
-  bool recenter_inline = false;
+  InlineRelinearization inline_relinearization = InlineRelinearization::kStopAndResolve;
   // Settle: right after a summary, one solve of the live part and the core relinearized
   // where it puts the kept variables, off the steps' solves. Why: the core is set at
   // the server's estimate, which the device's newer factors pull away from, so without
@@ -111,7 +117,7 @@ class DeviceSolver {
   void Solve(GraphProblem* problem, const ceres::Solver::Options& options,
              ceres::Solver::Summary* summary, const std::vector<Key>& answered = {});
   // After the step's answer has been read: relinearizes the core if the step only
-  // recentered it (recenter_inline) or a kept variable rotated past
+  // recentered it (kRecenter) or a kept variable rotated past
   // relinearize_rotation_rad. True when it did.
   bool Maintain(GraphProblem* problem);
 

@@ -19,7 +19,7 @@ namespace csslam {
 // that before and after run side by side in one process.
 struct PerfStreamOptions {
   int separator_size = 300;  ///< W
-  // The device's switches (condense_core, recenter_inline, ...) and the server's
+  // The device's switches (condense_core, inline_relinearization, ...) and the server's
   // settings but for what the configuration and W set (ApplyConfiguration).
   DeviceOptions device;
   ServerOptions server;

@@ -2,8 +2,8 @@
 // SetCore, one live solve and the core relinearized where it puts the kept variables,
 // so that the next step's solve needs no relinearization inside it; the answer is the
 // one an unsettled solver reaches after its own relinearizations. And its first solve
-// ended at the inline relinearization (stop_at_relinearization), the same answer; and
-// an inline recentering (recenter_inline) caught up after the answer; and the
+// ended at the inline relinearization (InlineRelinearization::kStopAndResolve), the same
+// answer; and an inline recentering (kRecenter) caught up after the answer; and the
 // relinearizations' timings.
 
 #include "offload/device_solver.h"
@@ -142,13 +142,13 @@ TEST(DeviceSolverTest, SettlingMovesTheCoreRelinearizationOutOfTheNextStep) {
 }
 
 // Ending the step's first solve once a kept variable has rotated past the inline
-// threshold (stop_at_relinearization) changes where the core is relinearized, not
+// threshold (kStopAndResolve against kResolve) changes where the core is relinearized, not
 // where the estimate ends.
 TEST(DeviceSolverTest, StoppingAtTheRelinearizationReachesTheSameEstimate) {
   DeviceSolverOptions converging_options = RelinearizingEverywhere();
-  converging_options.stop_at_relinearization = false;
+  converging_options.inline_relinearization = InlineRelinearization::kResolve;
   DeviceSolverOptions stopping_options = converging_options;
-  stopping_options.stop_at_relinearization = true;
+  stopping_options.inline_relinearization = InlineRelinearization::kStopAndResolve;
   SolverOnScenario converging(converging_options), stopping(stopping_options);
   ASSERT_TRUE(converging.solver.has_core());
   ASSERT_TRUE(stopping.solver.has_core());
@@ -166,14 +166,14 @@ TEST(DeviceSolverTest, StoppingAtTheRelinearizationReachesTheSameEstimate) {
   EXPECT_LT(LargestDifference(stopping, converging), 1e-6);
 }
 
-// Recentering the core inside the step's solve (recenter_inline) answers from a model
+// Recentering the core inside the step's solve (kRecenter) answers from a model
 // with the old curvature, so the step's answer differs from a full relinearization's;
 // Maintain then relinearizes in full however little the variables moved since, and
 // the estimate ends where the full relinearizations take it.
 TEST(DeviceSolverTest, RecenteringInsideTheStepIsCaughtUpByMaintain) {
   const DeviceSolverOptions full_options = RelinearizingEverywhere();
   DeviceSolverOptions recentering_options = full_options;
-  recentering_options.recenter_inline = true;
+  recentering_options.inline_relinearization = InlineRelinearization::kRecenter;
   SolverOnScenario full(full_options), recentering(recentering_options);
   full.Solve();
   recentering.Solve();
