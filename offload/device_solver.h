@@ -18,20 +18,6 @@
 
 namespace csslam {
 
-// The device's per-step solve. After a marginal summary the window splits into a core
-// (the summary's separators, the edges among them and the summary's priors, frozen at
-// the server's estimate: CondensedCore) and the live part (every other factor: the
-// edges of newer steps, loop-closure packages, local priors). Each step solves only
-// the live factors' variables plus the core variables they touch (T), with the core
-// condensed onto T as one small dense prior; T grows as newer factors reach further
-// into the core, and the condensed prior is updated then (from one factorization of
-// the core per linearization). The live part is solved by DirectLmSolver with that
-// prior added to its system as it is. The core variables
-// outside T keep the server's values (their conditional mean given T moves with T,
-// but nothing reads it before the next summary replaces them). Without a core
-// (fixed-lag, baseline, before the first summary, or after a core variable was
-// removed by the local marginalization), the whole window is solved as before.
-// bench/RESULTS.md, "Performance (ISSUE 6)", has the measurements behind the options.
 // What a step's solve does when a kept core variable rotates past
 // DeviceSolverOptions::inline_relinearize_rotation_rad before the answer.
 enum class InlineRelinearization {
@@ -49,6 +35,20 @@ enum class InlineRelinearization {
   kRecenter,
 };
 
+// The device's per-step solve. After a marginal summary the window splits into a core
+// (the summary's separators, the edges among them and the summary's priors, frozen at
+// the server's estimate: CondensedCore) and the live part (every other factor: the
+// edges of newer steps, loop-closure packages, local priors). Each step solves only
+// the live factors' variables plus the core variables they touch (T), with the core
+// condensed onto T as one small dense prior; T grows as newer factors reach further
+// into the core, and the condensed prior is updated then (from one factorization of
+// the core per linearization). The live part is solved by DirectLmSolver with that
+// prior added to its system as it is. The core variables
+// outside T keep the server's values (their conditional mean given T moves with T,
+// but nothing reads it before the next summary replaces them). Without a core
+// (fixed-lag, baseline, before the first summary, or after a core variable was
+// removed by the local marginalization), the whole window is solved as before.
+// bench/RESULTS.md, "Performance (ISSUE 6)", has the measurements behind the options.
 struct DeviceSolverOptions {
   double prior_rank_threshold = 1e-10;  ///< DeviceOptions::prior_rank_threshold
   // When a kept core variable has rotated this far from the core's linearization
@@ -126,7 +126,7 @@ class DeviceSolver {
 
  private:
   // One solve of the live factors, the condensed prior and their variables.
-  // `stop_after_step`: DirectLmOptions::stop_after_step (the direct solve only).
+  // `stop_after_step`: DirectLmOptions::stop_after_step.
   void SolveLive(GraphProblem* problem, const std::vector<FactorId>& live,
                  std::set<Key> variables, const ceres::Solver::Options& options,
                  ceres::Solver::Summary* summary,
