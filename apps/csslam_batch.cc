@@ -7,6 +7,7 @@
 #include <glog/logging.h>
 
 #include "apps/json_writer.h"
+#include "apps/leftover_arguments.h"
 #include "datasets/g2o_io.h"
 #include "datasets/tum_io.h"
 #include "estimator/batch_solver.h"
@@ -117,5 +118,6 @@ int main(int argc, char** argv) {
   gflags::ParseCommandLineFlags(&argc, &argv, true);
   google::InitGoogleLogging(argv[0]);
   FLAGS_logtostderr = true;
+  if (const int usage = csslam::RefuseLeftoverArguments("csslam_batch", argc, argv)) return usage;
   return csslam::Run();
 }

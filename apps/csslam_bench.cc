@@ -12,6 +12,7 @@
 #include <glog/logging.h>
 
 #include "apps/experiment_io.h"
+#include "apps/leftover_arguments.h"
 #include "apps/paper_reference.h"
 #include "datasets/g2o_io.h"
 #include "offload/experiment.h"
@@ -405,5 +406,6 @@ int main(int argc, char** argv) {
   gflags::ParseCommandLineFlags(&argc, &argv, true);
   google::InitGoogleLogging(argv[0]);
   FLAGS_logtostderr = true;
+  if (const int usage = csslam::RefuseLeftoverArguments("csslam_bench", argc, argv)) return usage;
   return csslam::Run();
 }

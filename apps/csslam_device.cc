@@ -18,6 +18,7 @@
 
 #include "apps/experiment_io.h"
 #include "apps/json_writer.h"
+#include "apps/leftover_arguments.h"
 #include "net/admission.h"
 #include "net/device_link.h"
 #include "offload/configuration.h"
@@ -437,5 +438,6 @@ int main(int argc, char** argv) {
   gflags::ParseCommandLineFlags(&argc, &argv, true);
   google::InitGoogleLogging(argv[0]);
   FLAGS_logtostderr = true;
+  if (const int usage = csslam::RefuseLeftoverArguments("csslam_device", argc, argv)) return usage;
   return csslam::Run();
 }

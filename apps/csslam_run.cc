@@ -7,6 +7,7 @@
 #include <glog/logging.h>
 
 #include "apps/experiment_io.h"
+#include "apps/leftover_arguments.h"
 #include "offload/experiment.h"
 
 DEFINE_string(dataset, CSSLAM_DATA_DIR "/manhattan.g2o", "g2o pose graph to replay");
@@ -146,5 +147,6 @@ int main(int argc, char** argv) {
   gflags::ParseCommandLineFlags(&argc, &argv, true);
   google::InitGoogleLogging(argv[0]);
   FLAGS_logtostderr = true;
+  if (const int usage = csslam::RefuseLeftoverArguments("csslam_run", argc, argv)) return usage;
   return csslam::Run();
 }

@@ -15,6 +15,7 @@
 #include <glog/logging.h>
 #include <grpcpp/grpcpp.h>
 
+#include "apps/leftover_arguments.h"
 #include "net/admission.h"
 #include "net/offload_service.h"
 
@@ -217,5 +218,6 @@ int main(int argc, char** argv) {
   gflags::ParseCommandLineFlags(&argc, &argv, true);
   google::InitGoogleLogging(argv[0]);
   FLAGS_logtostderr = true;
+  if (const int usage = csslam::RefuseLeftoverArguments("csslam_server", argc, argv)) return usage;
   return Run();
 }

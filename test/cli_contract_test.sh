@@ -69,6 +69,10 @@ expect_refusal() {  # expected exit code, phrase, command...
   fi
 }
 expect_refusal 2 "unknown configuration 'warp'" "$apps/csslam_run" --config=warp
+# A leftover argument is a usage error, not ignored (csslam_run small.g2o ran M3500).
+for tool in csslam_run csslam_bench csslam_batch csslam_device csslam_server csslam_generate; do
+  expect_refusal 2 "unexpected argument 'small.g2o'" "$apps/$tool" small.g2o
+done
 expect_refusal 2 "server_time" "$apps/csslam_run" --server_time=sometimes
 printf 'kind,step,seconds\ncycle,3,-1\n' > "$work/bad_trace.csv"
 expect_refusal 2 "bad_trace.csv:2: seconds '-1'" "$apps/csslam_run" \
