@@ -418,9 +418,12 @@ bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_th
   CHECK(relative_floor >= 0.0 && std::isfinite(relative_floor))
       << "eigenvalue floor " << relative_floor;
   if (relative_floor > 0.0) {
-    // S = diag(Λ)^(-1/2) (1 on a zero diagonal: that row is zero in a PSD Λ).
+    // S = diag(Λ)^(-1/2); 1 on a diagonal entry at rounding level (1e-12 of the
+    // largest): in a PSD Λ that row is zero up to rounding, and scaling it up would
+    // turn the rounding into unit-size noise.
+    const double largest = std::max(marginal.information.diagonal().maxCoeff(), 0.0);
     const Eigen::VectorXd scale = marginal.information.diagonal().unaryExpr(
-        [](double d) { return d > 0.0 ? 1.0 / std::sqrt(d) : 1.0; });
+        [&](double d) { return d > 1e-12 * largest ? 1.0 / std::sqrt(d) : 1.0; });
     const Eigen::MatrixXd scaled =
         scale.asDiagonal() * marginal.information * scale.asDiagonal();
     const bool above_floor =
@@ -430,6 +433,17 @@ bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_th
     if (!above_floor) {
       return FlooredSquareRoot(marginal, relative_threshold, relative_floor, scale, scaled,
                                sqrt_information, offset, projected);
+    }
+    // Every eigenvalue of Λ̃ is at least the floor, so cond(Λ̃) <= n / τ: its Cholesky
+    // factor L̃ is a square root of Λ through S, R = L̃ᵀS⁻¹ and r₀ = L̃⁻¹Sg (RᵀR = Λ,
+    // Rᵀr₀ = g), whatever Λ's own conditioning (which, in mixed units, could send a
+    // matrix the floor has just passed to the cut's eigen route below).
+    const Eigen::LLT<Eigen::MatrixXd> llt(scaled);
+    if (llt.info() == Eigen::Success) {
+      *sqrt_information = Eigen::MatrixXd(llt.matrixU()) * scale.cwiseInverse().asDiagonal();
+      *offset = llt.matrixL().solve(scale.cwiseProduct(marginal.gradient));
+      if (projected != nullptr) *projected = marginal;  // RᵀR = Λ, Rᵀr₀ = g
+      return true;
     }
   }
   // Well conditioned (the estimated reciprocal condition number a hundred times above

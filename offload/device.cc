@@ -92,13 +92,18 @@ void Device::RetryPendingEdges() {
 }
 
 void Device::RestoreDroppedEdges(const std::set<Key>& separators) {
+  // After the summary's drop the device holds its separators and what is newer than
+  // the summary: an edge between them is not in the marginal (it has no historic end)
+  // unless an end is a loop-closure variable that is not a separator (its package's
+  // prior may count the edge).
+  auto restorable = [&](Key key) {
+    return problem_.HasVariable(key) &&
+           (separators.count(key) > 0 || loop_closure_variables_.count(key) == 0);
+  };
   std::deque<Edge> still_dropped;
   for (const Edge& edge : dropped_edges_) {
     if (edges_.count(edge.id) > 0) continue;  // held again (reloaded)
-    if (separators.count(edge.from) > 0 && separators.count(edge.to) > 0 &&
-        TryAddEdge(edge)) {
-      continue;
-    }
+    if (restorable(edge.from) && restorable(edge.to) && TryAddEdge(edge)) continue;
     still_dropped.push_back(edge);
   }
   dropped_edges_.swap(still_dropped);

@@ -159,9 +159,9 @@ class Device {
   std::int64_t PriorFloats(FactorId id) const;
   bool TryAddEdge(const Edge& edge);
   void RetryPendingEdges();
-  // Restores the edges a summary's drop took whose ends are both separators of
-  // `summary` now: the server leaves every factor among separators out of the
-  // marginal, counting on the device to hold it.
+  // Restores the edges a summary's drop took whose ends are both held again after the
+  // summary with `separators` (separators, or newer than the summary): the server
+  // leaves every factor among those out of the marginal, counting on the device.
   void RestoreDroppedEdges(const std::set<Key>& separators);
   void RemoveVariable(Key key);
   void ClearPriors();

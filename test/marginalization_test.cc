@@ -892,6 +892,22 @@ TEST(SquareRootOfMarginalTest, FloorRaisesOnlyTheWeakInformedDirectionsInScaledU
   EXPECT_NEAR(w.dot(projected.information * w), floor, 1e-12);
   ASSERT_TRUE(SquareRootOfMarginal(m, 1e-12, &r, &r0, &projected, 0.0));
   EXPECT_NEAR(w.dot(projected.information * w), 1e-6, 1e-12);
+  // Above the floor but badly scaled (units from 1e-2 to 1e2: Λ's own rcond, ~3e-9, is
+  // below the cut's test): still a square root of Λ itself, nothing dropped, by the
+  // Cholesky factor of Λ̃ through S (R = L̃ᵀS⁻¹, upper triangular).
+  {
+    Eigen::VectorXd wide(n);
+    for (int i = 0; i < n; ++i) wide[i] = std::pow(10.0, -2.0 + 4.0 * i / (n - 1));
+    LinearizedMarginal badly_scaled = m;
+    badly_scaled.information =
+        wide.asDiagonal() * (unit + Eigen::MatrixXd::Identity(n, n)) * wide.asDiagonal();
+    ASSERT_TRUE(SquareRootOfMarginal(badly_scaled, 1e-10, &r, &r0, &projected, floor));
+    EXPECT_EQ(r.rows(), n);
+    EXPECT_TRUE(r.isUpperTriangular());
+    EXPECT_LT(RelativeError(r.transpose() * r, badly_scaled.information), 1e-10);
+    EXPECT_LT(RelativeError(r.transpose() * r0, badly_scaled.gradient), 1e-10);
+    EXPECT_EQ(projected.information, badly_scaled.information);
+  }
   // Above the floor (and well conditioned): unchanged, by the Cholesky route.
   LinearizedMarginal strong = m;
   strong.information = unit + Eigen::MatrixXd::Identity(n, n);
