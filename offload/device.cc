@@ -43,7 +43,6 @@ namespace {
 
 DeviceSolverOptions SolverOptions(VariableType type, const DeviceOptions& options) {
   DeviceSolverOptions solver;
-  solver.prior_rank_threshold = options.prior_rank_threshold;
   solver.relinearize_rotation_rad = options.relinearize_rotation_rad;
   // Both measured on SE(2) only (DeviceOptions says why).
   const bool pose2 = type == VariableType::kPose2;
@@ -117,13 +116,14 @@ std::vector<std::int64_t> Device::HeldEdgeIds() const {
   return ids;
 }
 
-void Device::RemoveVariable(Key key) {
+void Device::RemoveVariable(Key key, std::deque<Edge>* dropped) {
   // Forget every factor that goes with the variable: edges, priors, packages.
   for (const FactorId id : problem_.FactorsOf(key)) {
     priors_.erase(std::remove(priors_.begin(), priors_.end(), id), priors_.end());
     loop_closure_priors_.erase(id);
     const auto edge = edge_of_factor_.find(id);
     if (edge != edge_of_factor_.end()) {
+      if (dropped != nullptr) dropped->push_back(edges_.at(edge->second));
       edges_.erase(edge->second);
       edge_of_factor_.erase(edge);
     }
@@ -508,11 +508,7 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
   // Drop every variable not in S ∪ (poses newer than the summary).
   for (const Key key : problem_.Keys()) {
     if (separators.count(key) == 0 && arrival_step_.at(key) <= summary.server_step) {
-      for (const FactorId id : problem_.FactorsOf(key)) {
-        const auto edge = edge_of_factor_.find(id);
-        if (edge != edge_of_factor_.end()) dropped_edges_.push_back(edges_.at(edge->second));
-      }
-      RemoveVariable(key);
+      RemoveVariable(key, &dropped_edges_);
     }
   }
   while (static_cast<int>(dropped_edges_.size()) > options_.max_pending_edges) {

@@ -163,7 +163,9 @@ class Device {
   // summary with `separators` (separators, or newer than the summary): the server
   // leaves every factor among those out of the marginal, counting on the device.
   void RestoreDroppedEdges(const std::set<Key>& separators);
-  void RemoveVariable(Key key);
+  // Removes `key` and every factor on it; the edges among those are appended to
+  // `dropped` when it is given.
+  void RemoveVariable(Key key, std::deque<Edge>* dropped = nullptr);
   void ClearPriors();
   void MarginalizeOldest();
   void UpdateGauge();

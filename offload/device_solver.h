@@ -3,8 +3,6 @@
 
 #include <cstdint>
 #include <functional>
-#include <map>
-#include <memory>
 #include <set>
 #include <unordered_set>
 #include <vector>
@@ -50,7 +48,6 @@ enum class InlineRelinearization {
 // removed by the local marginalization), the whole window is solved as before.
 // bench/RESULTS.md, "Performance (ISSUE 6)", has the measurements behind the options.
 struct DeviceSolverOptions {
-  double prior_rank_threshold = 1e-10;  ///< DeviceOptions::prior_rank_threshold
   // When a kept core variable has rotated this far from the core's linearization
   // point, the core is relinearized there (CondensedCore::Relinearize); <= 0 never.
   double relinearize_rotation_rad = 0.003;
