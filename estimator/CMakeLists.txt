@@ -1,6 +1,6 @@
 csslam_library(estimator
   SOURCES graph_problem.cc factor_linearizer.cc initial_values.cc batch_solver.cc pseudo_ground_truth.cc
-    marginalization.cc sparsification.cc dense_cholesky.cc symmetric_eigen.cc
+    marginalization.cc sparsification.cc symmetric_eigen.cc
   PUBLIC_DEPS csslam::datasets csslam::factors Ceres::ceres Eigen3::Eigen glog::glog
   PRIVATE_DEPS CHOLMOD::CHOLMOD)
 # The device's frozen core model (summary priors and separator factors) and its Schur
@@ -9,6 +9,11 @@ target_sources(csslam_estimator PRIVATE core_condensation.cc)
 # Levenberg-Marquardt over some factors plus a dense quadratic prior, assembled
 # directly (the device's live solve).
 target_sources(csslam_estimator PRIVATE direct_lm_solver.cc)
+# The linear-algebra layer (internal: its headers are not installed): CHOLMOD's factor,
+# the dense Cholesky, the sparse + dense-trailing block factorization. The only code
+# that calls CHOLMOD.
+target_sources(csslam_estimator PRIVATE linear/sparse_cholesky.cc linear/dense_cholesky.cc
+  linear/block_cholesky.cc)
 if(CSSLAM_LAPACK)
   target_compile_definitions(csslam_estimator PRIVATE CSSLAM_LAPACK)
   target_link_libraries(csslam_estimator PRIVATE LAPACK::LAPACK)

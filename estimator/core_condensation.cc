@@ -9,10 +9,9 @@
 
 #include <Eigen/Cholesky>
 #include <glog/logging.h>
-#include <suitesparse/cholmod.h>
 
-#include "estimator/cholmod_views.h"
-#include "estimator/dense_cholesky.h"
+#include "estimator/linear/sparse_cholesky.h"
+#include "estimator/linear/dense_cholesky.h"
 #include "estimator/factor_linearizer.h"
 #include "estimator/scoped_timer.h"
 #include "factors/pose_manifolds.h"
@@ -20,67 +19,17 @@
 namespace csslam {
 namespace {
 
-// CHOLMOD's workspace, factor and solution, freed on every exit.
-class CholmodSolve {
- public:
-  CholmodSolve() {
-    cholmod_start(&common_);
-    common_.print = 0;
-    // One AMD ordering: the matrices are small, METIS' extra tries cost more than they
-    // save.
-    common_.nmethods = 1;
-    common_.method[0].ordering = CHOLMOD_AMD;
-  }
-  ~CholmodSolve() {
-    if (solution_ != nullptr) cholmod_free_dense(&solution_, &common_);
-    if (factor_ != nullptr) cholmod_free_factor(&factor_, &common_);
-    cholmod_finish(&common_);
-  }
-  // Factors the upper triangle `a` (compressed, column-major); false unless positive
-  // definite. The symbolic analysis (ordering, elimination tree) is kept while the
-  // pattern stays the same. Why: a relinearized core has the same factors, so the same
-  // pattern, and its analysis was a third of the relinearization's factorization.
-  bool Factor(Eigen::SparseMatrix<double>& a) {
-    cholmod_sparse view = CholmodViewOfUpper(a);
-    if (factor_ == nullptr || !analyzed_.Matches(view)) {
-      if (factor_ != nullptr) cholmod_free_factor(&factor_, &common_);
-      factor_ = cholmod_analyze(&view, &common_);
-      if (factor_ == nullptr) return false;
-      analyzed_.Remember(view);
-    }
-    cholmod_factorize(&view, factor_, &common_);
-    return common_.status == CHOLMOD_OK;
-  }
-  // A⁻¹ rhs.
-  Eigen::MatrixXd Solve(Eigen::MatrixXd& rhs) {
-    cholmod_dense b = CholmodViewOf(rhs);
-    if (solution_ != nullptr) cholmod_free_dense(&solution_, &common_);
-    solution_ = cholmod_solve(CHOLMOD_A, factor_, &b, &common_);
-    CHECK(solution_ != nullptr) << "CHOLMOD solve failed";
-    return Eigen::Map<const Eigen::MatrixXd>(static_cast<const double*>(solution_->x),
-                                             rhs.rows(), rhs.cols());
-  }
-  // Bytes of the factor (values and row indices).
-  std::int64_t Bytes() const {
-    if (factor_ == nullptr) return 0;
-    const std::int64_t indices = factor_->is_super ? static_cast<std::int64_t>(factor_->ssize)
-                                                   : static_cast<std::int64_t>(factor_->nzmax);
-    return static_cast<std::int64_t>(factor_->xsize) * static_cast<std::int64_t>(sizeof(double)) +
-           (indices + 4 * static_cast<std::int64_t>(factor_->n)) *
-               static_cast<std::int64_t>(sizeof(int));
-  }
-
- private:
-  cholmod_common common_;
-  cholmod_factor* factor_ = nullptr;
-  AnalyzedPattern analyzed_;  // the pattern factor_ was analyzed for
-  cholmod_dense* solution_ = nullptr;
-};
+// Factors the upper triangle `a`, keeping the analysis while the pattern holds (a
+// relinearized core has the same factors, so the same pattern); false unless positive
+// definite.
+bool Factored(SparseCholesky& cholesky, Eigen::SparseMatrix<double>& a) {
+  return cholesky.AnalyzeAndFactor({&a}) == SparseCholesky::Outcome::kOk;
+}
 
 }  // namespace
 
 struct CondensedCore::Elimination {
-  CholmodSolve cholmod;            // H_EE
+  SparseCholesky cholmod;          // H_EE
   std::vector<int> position;       // core tangent index -> [E, T] index
   std::vector<Key> kept;           // T, in order
   Eigen::MatrixXd h_et;            // H_ET
@@ -95,7 +44,7 @@ struct CondensedCore::Covariance {
   // onto `trailing` is L_TT L_TTᵀ. Why: CHOLMOD's factorization of the dense prior
   // block ran at ~2 GFlop/s here (simplicial, or supernodal on Debian's generic
   // ATLAS), Eigen's blocked LLT at 12-16; and T read off the factor needs no solves.
-  CholmodSolve cholmod;
+  SparseCholesky cholmod;
   bool hybrid = false;
   int s_size = 0;                     // |S|: permuted indices below it are sparse
   // Hybrid: S ordered by the connected components of its graph, H_SS block diagonal,
@@ -103,7 +52,7 @@ struct CondensedCore::Covariance {
   // Why: D cuts M3500's core into 13-63 pieces; one factor of all of H_SS made every
   // column of H_SD a solve through all of S, 94-97% of it zeros on the slowest
   // relinearizations (2.3-2.9 ms of their 7-9).
-  std::vector<std::unique_ptr<CholmodSolve>> blocks;
+  std::vector<std::unique_ptr<SparseCholesky>> blocks;
   std::vector<int> block_start;
   Eigen::SparseMatrix<double> h_sd;   // H_SD (|S| x |D|)
   // Dense model: the LLT of H permuted to [E, trailing], as above with S empty.
@@ -497,12 +446,12 @@ Status CondensedCore::Marginal(const std::vector<Key>& keep,
   Eigen::SparseMatrix<double> h_ee(ne, ne);
   h_ee.setFromTriplets(ee.begin(), ee.end());
   auto elimination = std::make_unique<Elimination>();
-  CholmodSolve& cholmod = elimination->cholmod;
-  if (!cholmod.Factor(h_ee)) {
+  SparseCholesky& cholmod = elimination->cholmod;
+  if (!Factored(cholmod, h_ee)) {
     // A component of E that nothing in the model anchors (e.g. a spatial summary's
     // relative-only part with no kept variable): pin it at x̄ with a tiny diagonal.
     for (int i = 0; i < ne; ++i) h_ee.coeffRef(i, i) += 1e-12 * largest_diagonal + 1e-300;
-    if (!cholmod.Factor(h_ee)) {
+    if (!Factored(cholmod, h_ee)) {
       return Status::Error("core: the eliminated block is not positive definite");
     }
   }
@@ -650,14 +599,14 @@ bool CondensedCore::FactorHybrid(const std::vector<Key>& last, Covariance* covar
   if (static_cast<int>(covariance->blocks.size()) != block_count) {
     covariance->blocks.clear();
     for (int b = 0; b < block_count; ++b) {
-      covariance->blocks.push_back(std::make_unique<CholmodSolve>());
+      covariance->blocks.push_back(std::make_unique<SparseCholesky>());
     }
   }
   for (int b = 0; b < block_count; ++b) {
     const int size = covariance->block_start[b + 1] - covariance->block_start[b];
     Eigen::SparseMatrix<double> block(size, size);
     block.setFromTriplets(ss[b].begin(), ss[b].end());
-    if (!covariance->blocks[b]->Factor(block)) return false;
+    if (!Factored(*covariance->blocks[b], block)) return false;
   }
   std::vector<std::vector<int>> columns_of(block_count);  // the D columns each touches
   const Eigen::SparseMatrix<double>& h_sd = covariance->h_sd;
@@ -735,7 +684,7 @@ Status CondensedCore::Factorize(const std::vector<Key>& last) {
     covariance->factor = Eigen::MatrixXd();
     AddPriorsToHessian();
     Eigen::SparseMatrix<double> upper = hessian_.triangularView<Eigen::Upper>();
-    if (!covariance->cholmod.Factor(upper)) {
+    if (!Factored(covariance->cholmod, upper)) {
       return Status::Error("core: the model is not positive definite");
     }
   }

@@ -12,10 +12,8 @@
 #include <ceres/manifold.h>
 #include <Eigen/Cholesky>
 #include <glog/logging.h>
-#include <suitesparse/cholmod.h>
 
-#include "estimator/cholmod_views.h"
-#include "estimator/dense_cholesky.h"
+#include "estimator/linear/block_cholesky.h"
 #include "estimator/scoped_timer.h"
 #include "factors/pose_manifolds.h"
 
@@ -81,7 +79,7 @@ class System {
   // CHOLMOD factors the system as it is stored (natural ordering: no permuted copies
   // of the matrix in every factorization).
   Status Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
-               cholmod_common* common, const std::vector<FactorId>& factors,
+               BlockCholesky* ordering, const std::vector<FactorId>& factors,
                const std::vector<Key>& variables, const LinearizedMarginal* prior);
   int dimension() const { return dimension_; }
   // The prior's trailing dense block starts here (dimension() without a prior).
@@ -141,7 +139,7 @@ class System {
   // its data and type.
   int Lookup(Key key, const double** data, VariableType* type);
   // Lays the variables out in a fill-reducing order (AMD on their block graph).
-  void Order(int first_prior, cholmod_common* common);
+  void Order(int first_prior, BlockCholesky* ordering);
   // The upper triangle's pattern and each pair's `within`.
   void BuildPattern(int first_prior);
   // Adds a factor's JᵀJ block of `pair` (rows of a, columns of b) to the Hessian.
@@ -203,7 +201,7 @@ int System::Lookup(Key key, const double** data, VariableType* type) {
   return view.constant ? -1 : -2;  // -2: a free variable outside the solve
 }
 
-void System::Order(int first_prior, cholmod_common* common) {
+void System::Order(int first_prior, BlockCholesky* ordering) {
   const int blocks = first_prior;
   if (blocks < 2) return;
   // The block graph's upper triangle among the non-prior variables (the prior's are
@@ -221,20 +219,9 @@ void System::Order(int first_prior, cholmod_common* common) {
   }
   SortUniqueByColumn(blocks, &entries_, &scratch_p_, &scratch_i_);
   if (scratch_i_.empty()) scratch_i_.push_back(0);  // CHOLMOD wants a non-null array
-  cholmod_sparse graph{};
-  graph.nrow = graph.ncol = blocks;
-  graph.nzmax = scratch_i_.size();
-  graph.p = scratch_p_.data();
-  graph.i = scratch_i_.data();
-  graph.stype = 1;
-  graph.itype = CHOLMOD_INT;
-  graph.xtype = CHOLMOD_PATTERN;
-  graph.dtype = CHOLMOD_DOUBLE;
-  graph.sorted = 1;
-  graph.packed = 1;
   permutation_.resize(blocks);
-  CHECK(cholmod_amd(&graph, nullptr, 0, permutation_.data(), common))
-      << "CHOLMOD AMD failed";
+  CHECK(ordering->AmdOrdering(blocks, scratch_p_.data(), scratch_i_.data(), permutation_.data()))
+      << "AMD ordering failed";
   // Variable permutation_[k] goes to place k; the factors' blocks follow.
   rank_.resize(variables_.size());
   for (int k = 0; k < static_cast<int>(variables_.size()); ++k) rank_[k] = k;
@@ -304,7 +291,7 @@ void System::BuildPattern(int first_prior) {
 }
 
 Status System::Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
-                     cholmod_common* common, const std::vector<FactorId>& factors,
+                     BlockCholesky* ordering, const std::vector<FactorId>& factors,
                      const std::vector<Key>& variables, const LinearizedMarginal* prior) {
   problem_ = problem;
   manifolds_ = manifolds;
@@ -390,7 +377,7 @@ Status System::Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
   for (size_t k = 0; k < block_jacobian_at_.size(); ++k) {
     block_jacobian_[k] = buffer_.data() + block_jacobian_at_[k];
   }
-  Order(first_prior, common);
+  Order(first_prior, ordering);
   int saved = 0;
   for (Variable& variable : variables_) {
     variable.offset = dimension_;
@@ -650,170 +637,25 @@ double System::Quadratic(const Eigen::VectorXd& delta) const {
 
 struct DirectLmSolver::Workspace {
   Workspace() {
-    cholmod_start(&common);
-    common.print = 0;
-    // The system comes in a fill-reducing order already (System::Order): factor it as
-    // it is stored, unpermuted, so no factorization copies it.
-    common.nmethods = 1;
-    common.method[0].ordering = CHOLMOD_NATURAL;
-    common.postorder = 0;
-    // Simplicial always: CHOLMOD's automatic choice goes supernodal on the dense prior
-    // block, whose small BLAS calls cost here several times the simplicial
-    // factorization (1.4 against 0.3 ms on M3500's live solves).
-    common.supernodal = CHOLMOD_SIMPLICIAL;
     for (const VariableType type :
          {VariableType::kPose2, VariableType::kPose3, VariableType::kPoint3}) {
       manifolds[static_cast<int>(type)] = MakeManifold(type);
     }
   }
-  ~Workspace() {
-    cholmod_free_factor(&factor, &common);
-    cholmod_free_dense(&solution, &common);
-    cholmod_free_dense(&solve_y, &common);
-    cholmod_free_dense(&solve_e, &common);
-    cholmod_finish(&common);
-  }
-  // The symbolic analysis of the system's pattern (of its leading sparse block when the
-  // trailing dense block is factored apart: at least `min_dense` dimensions from
-  // `dense_start` on), reused while the next solves' patterns are the same (e.g. a
-  // second solve on the same window).
-  void Analyze(Eigen::SparseMatrix<double>& system, int dense_start, int min_dense) {
-    const int n = static_cast<int>(system.cols());
-    hybrid = min_dense > 0 && n - dense_start >= min_dense;
-    sparse_size = hybrid ? dense_start : n;
-    if (sparse_size == 0) return;
-    cholmod_sparse view = LeadingView(system, nullptr);
-    if (factor != nullptr && analyzed.Matches(view)) return;
-    ++analyses;
-    cholmod_free_factor(&factor, &common);
-    factor = cholmod_analyze(&view, &common);
-    CHECK(factor != nullptr) << "CHOLMOD analysis failed";
-    CHECK_EQ(factor->ordering, CHOLMOD_NATURAL);
-    analyzed.Remember(view);
-  }
-  // Factors `system` with its values replaced by `values` (same pattern); false when it
-  // is not positive definite.
-  bool Factor(Eigen::SparseMatrix<double>& system, double* values) {
-    if (sparse_size > 0) {
-      cholmod_sparse view = LeadingView(system, values);
-      cholmod_factorize(&view, factor, &common);
-      if (common.status != CHOLMOD_OK || static_cast<int>(factor->minor) != sparse_size) {
-        return false;
-      }
-    }
-    if (!hybrid) return true;
-    // Schur complement of the sparse block onto the dense one: H_DD − H_DS H_SS⁻¹ H_SD,
-    // over the dense columns that the sparse rows reach (the others have H_SD = 0).
-    const int n = static_cast<int>(system.cols()), ns = sparse_size, nd = n - ns;
-    const int* outer = system.outerIndexPtr();
-    const int* inner = system.innerIndexPtr();
-    touched.clear();
-    for (int j = 0; j < nd; ++j) {
-      if (outer[ns + j + 1] > outer[ns + j] && inner[outer[ns + j]] < ns) touched.push_back(j);
-    }
-    // H_SD's touched columns, dense (the solve's input) and sparse (the products'),
-    // both from the system's own columns: their sparse rows come first, sorted.
-    coupling_dense.setZero(ns, static_cast<int>(touched.size()));
-    coupling.resize(ns, static_cast<int>(touched.size()));  // and emptied
-    for (size_t k = 0; k < touched.size(); ++k) {
-      const int col = ns + touched[k];
-      coupling.startVec(static_cast<int>(k));
-      for (int e = outer[col]; e < outer[col + 1] && inner[e] < ns; ++e) {
-        coupling_dense(inner[e], static_cast<int>(k)) = values[e];
-        if (values[e] != 0.0) coupling.insertBack(inner[e], static_cast<int>(k)) = values[e];
-      }
-    }
-    coupling.finalize();
-    // The dense block's lower triangle: column col's last entries are its rows ns..col.
-    schur.resize(nd, nd);
-    for (int j = 0; j < nd; ++j) {
-      const double* column = values + outer[ns + j + 1] - (j + 1);
-      for (int i = 0; i <= j; ++i) schur(j, i) = column[i];
-    }
-    if (!touched.empty()) {
-      SolveSparse(coupling_dense, &w);
-      // H_SD has a few entries per column (the factors between the two parts).
-      const Eigen::MatrixXd update = coupling.transpose() * w;
-      for (size_t b = 0; b < touched.size(); ++b) {
-        for (size_t a = b; a < touched.size(); ++a) {
-          schur(touched[a], touched[b]) -= update(static_cast<int>(a), static_cast<int>(b));
-        }
-      }
-    }
-    return cholesky.Factor(&schur);
-  }
-  // x = H⁻¹ b with the last Factor; false when it is not finite.
-  bool SolveSystem(const Eigen::VectorXd& b, Eigen::VectorXd* x) {
-    const int n = static_cast<int>(b.size()), ns = sparse_size;
-    x->resize(n);
-    if (ns > 0) {
-      rhs = b.head(ns);
-      SolveSparse(rhs, &y);
-      x->head(ns) = y.col(0);
-    }
-    if (hybrid) {
-      Eigen::VectorXd dense_part = b.tail(n - ns);
-      const Eigen::VectorXd reduction = coupling.transpose() * x->head(ns);
-      for (size_t k = 0; k < touched.size(); ++k) dense_part[touched[k]] -= reduction[k];
-      cholesky.SolveInPlace(dense_part);
-      x->tail(n - ns) = dense_part;
-      for (size_t k = 0; k < touched.size(); ++k) {
-        x->head(ns) -= w.col(static_cast<int>(k)) * dense_part[touched[k]];
-      }
-    }
-    return x->allFinite();
-  }
-
-  // The leading sparse_size columns of `system` (upper: their rows are all above), with
-  // `values` (null: the system's own).
-  cholmod_sparse LeadingView(Eigen::SparseMatrix<double>& system, double* values) {
-    cholmod_sparse view = CholmodViewOfUpper(system);
-    view.nrow = view.ncol = sparse_size;
-    view.nzmax = system.outerIndexPtr()[sparse_size];
-    if (values != nullptr) view.x = values;
-    return view;
-  }
-  // out = H_SS⁻¹ in with the CHOLMOD factor.
-  void SolveSparse(Eigen::MatrixXd& in, Eigen::MatrixXd* out) {
-    cholmod_dense b = CholmodViewOf(in);
-    CHECK(cholmod_solve2(CHOLMOD_A, factor, &b, nullptr, &solution, nullptr, &solve_y,
-                         &solve_e, &common))
-        << "CHOLMOD solve failed";
-    *out = Eigen::Map<const Eigen::MatrixXd>(static_cast<const double*>(solution->x), in.rows(),
-                                             in.cols());
-  }
-
-  cholmod_common common;
   std::unique_ptr<ceres::Manifold> manifolds[3];
   System system;
-  cholmod_factor* factor = nullptr;
-  AnalyzedPattern analyzed;
-  int analyses = 0;
-  // cholmod_solve2's result and workspace, reused.
-  cholmod_dense* solution = nullptr;
-  cholmod_dense* solve_y = nullptr;
-  cholmod_dense* solve_e = nullptr;
+  // The system's factorization: its prior's trailing dense block apart when at least
+  // DirectLmOptions::min_dense_dimension; the analysis reused while the next solves'
+  // patterns are the same (e.g. a second solve on the same window).
+  BlockCholesky cholesky;
   std::vector<double> damped;
-  Eigen::MatrixXd rhs;
-  Eigen::MatrixXd y;
   Eigen::VectorXd delta;
-  // Hybrid (DirectLmOptions::min_dense_dimension): CHOLMOD factors the leading
-  // sparse_size columns, DenseCholesky the Schur complement of the trailing dense block
-  // in place.
-  bool hybrid = false;
-  int sparse_size = 0;
-  std::vector<int> touched;  // dense columns with entries in sparse rows
-  Eigen::MatrixXd coupling_dense;         // H_SD's touched columns (the solve's input)
-  Eigen::SparseMatrix<double> coupling;  // the same, sparse
-  Eigen::MatrixXd w;         // H_SS⁻¹ coupling
-  Eigen::MatrixXd schur;     // lower triangle; its Cholesky factor in place
-  DenseCholesky cholesky;
 };
 
 DirectLmSolver::DirectLmSolver() : workspace_(std::make_unique<Workspace>()) {}
 DirectLmSolver::~DirectLmSolver() = default;
 
-int DirectLmSolver::analyses() const { return workspace_->analyses; }
+int DirectLmSolver::analyses() const { return workspace_->cholesky.analyses(); }
 
 Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>& factors,
                              const std::vector<Key>& variables,
@@ -825,11 +667,10 @@ Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>&
   ceres::Manifold* manifolds[3] = {workspace.manifolds[0].get(), workspace.manifolds[1].get(),
                                    workspace.manifolds[2].get()};
   System& system = workspace.system;
-  cholmod_common& common = workspace.common;
   Status status;
   {
     const ScopedTimer timer(&summary->setup_time_s);
-    status = system.Setup(problem, manifolds, &common, factors, variables, prior);
+    status = system.Setup(problem, manifolds, &workspace.cholesky, factors, variables, prior);
   }
   if (!status.ok()) return status;
   const int n = system.dimension();
@@ -852,9 +693,9 @@ Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>&
   hessian.makeCompressed();
   {
     const ScopedTimer timer(&summary->analysis_time_s);
-    workspace.Analyze(hessian, system.prior_start(), options.min_dense_dimension);
+    workspace.cholesky.Analyze(hessian, system.prior_start(), options.min_dense_dimension);
   }
-  summary->dense_dimension = workspace.hybrid ? n - workspace.sparse_size : 0;
+  summary->dense_dimension = workspace.cholesky.dense_dimension();
   double radius = options.initial_trust_region_radius;
   double decrease_factor = 2.0;
   Eigen::VectorXd& delta = workspace.delta;
@@ -872,7 +713,7 @@ Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>&
       }
       {
         const ScopedTimer timer(&summary->factorization_time_s);
-        solved = workspace.Factor(hessian, damped.data());
+        solved = workspace.cholesky.Factor(hessian, damped.data());
       }
       ++summary->factorizations;
       refactor = false;
@@ -881,7 +722,7 @@ Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>&
     double model_decrease = 0.0;
     if (solved) {
       const ScopedTimer timer(&summary->linear_solve_time_s);
-      solved = workspace.SolveSystem(-system.gradient(), &delta);
+      solved = workspace.cholesky.Solve(-system.gradient(), &delta);
       // The current point's quadratic model, whichever system gave the step.
       if (solved) {
         model_decrease = -(system.gradient().dot(delta) + 0.5 * system.Quadratic(delta));

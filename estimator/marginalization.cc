@@ -11,10 +11,9 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Sparse>
 #include <glog/logging.h>
-#include <suitesparse/cholmod.h>
 
-#include "estimator/cholmod_views.h"
-#include "estimator/dense_cholesky.h"
+#include "estimator/linear/sparse_cholesky.h"
+#include "estimator/linear/dense_cholesky.h"
 #include "estimator/factor_linearizer.h"
 #include "estimator/symmetric_eigen.h"
 #include "factors/linear_prior_cost.h"
@@ -124,26 +123,6 @@ void FillMarginalHeader(const GraphProblem& problem, const LinearSystem& system,
   }
 }
 
-// RAII for CHOLMOD's workspace and objects.
-class Cholmod {
- public:
-  Cholmod() {
-    cholmod_start(&common_);
-    common_.print = 0;  // failures are reported through Status
-  }
-  ~Cholmod() {
-    if (factor_ != nullptr) cholmod_free_factor(&factor_, &common_);
-    cholmod_finish(&common_);
-  }
-  cholmod_common* common() { return &common_; }
-  cholmod_factor*& factor() { return factor_; }
-
- private:
-  cholmod_common common_;
-  cholmod_factor* factor_ = nullptr;
-};
-
-
 // The system of `factors` over [eliminate, keep] and the marginal's keys, types and
 // linearization point: the common start of every marginalization.
 Status LinearizeForMarginal(const GraphProblem& problem, const std::vector<FactorId>& factors,
@@ -180,44 +159,43 @@ Status MarginalizeSparse(const GraphProblem& problem, const std::vector<FactorId
         1.0 + system.hessian.diagonal().tail(nk).cwiseAbs().maxCoeff();
     for (int i = ne; i < n; ++i) upper.coeffRef(i, i) += shift;
   }
-  cholmod_sparse a = CholmodViewOfUpper(upper);
-  Cholmod cholmod;
-  cholmod_common* common = cholmod.common();
-
-  // Ordering: AMD on the eliminated block, then the kept variables in their order.
+  // Ordering: AMD on the eliminated block, then the kept variables in their order,
+  // kept last (no postorder) so that L₂₁ holds the kept rows.
+  SparseCholeskyOptions options;
+  options.ordering = SparseCholeskyOptions::Ordering::kGiven;
+  options.postorder = false;
+  options.simplicial = true;
+  options.final_ll = true;
+  SparseCholesky cholesky(options);
   std::vector<int> permutation(n);
   {
     Eigen::SparseMatrix<double> eliminated_upper =
         system.hessian.topLeftCorner(ne, ne).triangularView<Eigen::Upper>();
-    cholmod_sparse ae = CholmodViewOfUpper(eliminated_upper);
-    if (!cholmod_amd(&ae, nullptr, 0, permutation.data(), common)) {
+    eliminated_upper.makeCompressed();
+    if (!cholesky.AmdOrdering(ne, eliminated_upper.outerIndexPtr(),
+                              eliminated_upper.innerIndexPtr(), permutation.data())) {
       return Status::Error("marginalization: AMD ordering failed");
     }
     std::iota(permutation.begin() + ne, permutation.end(), ne);
   }
-  common->nmethods = 1;
-  common->method[0].ordering = CHOLMOD_GIVEN;
-  common->postorder = false;  // keep the kept block last
-  common->supernodal = CHOLMOD_SIMPLICIAL;
-  common->final_ll = true;
-  cholmod.factor() = cholmod_analyze_p(&a, permutation.data(), nullptr, 0, common);
-  if (cholmod.factor() == nullptr) return Status::Error("marginalization: analysis failed");
-  cholmod_factorize(&a, cholmod.factor(), common);
-  cholmod_factor* factor = cholmod.factor();
-  if (common->status == CHOLMOD_NOT_POSDEF) {
+  if (!cholesky.Analyze({&upper}, permutation.data())) {
+    return Status::Error("marginalization: analysis failed");
+  }
+  const SparseCholesky::Outcome outcome = cholesky.Factor({&upper});
+  if (outcome == SparseCholesky::Outcome::kNotPositiveDefinite) {
     return Status::Error(
         "marginalization: the eliminated variables are not determined by their factors "
         "(H_ee not positive definite at column " +
-        std::to_string(factor->minor) + ")");
+        std::to_string(cholesky.failed_column()) + ")");
   }
-  if (common->status != CHOLMOD_OK && common->status != CHOLMOD_NOT_POSDEF) {
-    return Status::Error("marginalization: CHOLMOD factorization failed, status " +
-                         std::to_string(common->status));
+  if (outcome != SparseCholesky::Outcome::kOk) {
+    return Status::Error("marginalization: CHOLMOD factorization failed");
   }
-  const int* lp = static_cast<const int*>(factor->p);
-  const int* li = static_cast<const int*>(factor->i);
-  const int* lnz = static_cast<const int*>(factor->nz);
-  const double* lx = static_cast<const double*>(factor->x);
+  const SparseCholesky::Columns columns = cholesky.LowerColumns();
+  const int* lp = columns.starts;
+  const int* li = columns.rows;
+  const int* lnz = columns.counts;
+  const double* lx = columns.values;
 
   // y = L⁻¹ P b over the eliminated columns, then the kept rows' remainder
   // b_k − L₂₁ y₁ (= g); and L₂₁ rows to form H_kk − L₂₁ L₂₁ᵀ (= Λ). Working from L₂₁
@@ -263,9 +241,6 @@ Status MarginalizeThroughCovariance(const GraphProblem& problem,
     return Status::Ok();
   }
   Eigen::SparseMatrix<double> upper = system.hessian.triangularView<Eigen::Upper>();
-  cholmod_sparse a = CholmodViewOfUpper(upper);
-  Cholmod cholmod;
-  cholmod_common* common = cholmod.common();
   // An eliminated variable the factors leave partly free (a pose the history sees
   // through one landmark only) has infinite variance in those directions and no
   // coupling to the kept ones through them; rounding can hide the singularity from
@@ -274,26 +249,23 @@ Status MarginalizeThroughCovariance(const GraphProblem& problem,
   if (ne > 0) {
     const double damping = 1e-10 * upper.diagonal().head(ne).cwiseAbs().maxCoeff();
     for (int i = 0; i < ne; ++i) upper.coeffRef(i, i) += damping;
-    a = CholmodViewOfUpper(upper);
   }
-  cholmod.factor() = cholmod_analyze(&a, common);
-  if (cholmod.factor() == nullptr) return Status::Error("marginalization: analysis failed");
-  cholmod_factorize(&a, cholmod.factor(), common);
-  if (common->status != CHOLMOD_OK) {
+  upper.makeCompressed();
+  SparseCholeskyOptions options;
+  options.ordering = SparseCholeskyOptions::Ordering::kAutomatic;
+  SparseCholesky cholesky(options);
+  if (!cholesky.Analyze({&upper})) return Status::Error("marginalization: analysis failed");
+  if (cholesky.Factor({&upper}) != SparseCholesky::Outcome::kOk) {
     return Status::Error("marginalization: the system is not positive definite");
   }
   // Right-hand sides: b, then the unit vectors of the kept tangent coordinates.
   Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, 1 + nk);
   rhs.col(0) = system.gradient;
   for (int i = 0; i < nk; ++i) rhs(ne + i, 1 + i) = 1.0;
-  cholmod_dense b = CholmodViewOf(rhs);
-  cholmod_dense* x = cholmod_solve(CHOLMOD_A, cholmod.factor(), &b, common);
-  if (x == nullptr) return Status::Error("marginalization: solve failed");
-  const Eigen::Map<const Eigen::MatrixXd> solution(static_cast<const double*>(x->x), n,
-                                                   1 + nk);
+  Eigen::MatrixXd solution;
+  cholesky.Solve(rhs, &solution);
   const Eigen::MatrixXd sigma = solution.block(ne, 1, nk, nk);
   const Eigen::VectorXd h_inv_b = solution.col(0).tail(nk);
-  cholmod_free_dense(&x, common);
   // Σ of strongly correlated variables (neighbouring poses) is nearly singular, and
   // rounding can leave it a hair indefinite: invert on its eigenvalues, floored at a
   // relative 1e-12, which keeps the (real) stiff directions stiff and finite.

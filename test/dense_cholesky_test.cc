@@ -3,7 +3,7 @@
 // reproduces a right-hand side whose solution is known, and matrices that are not
 // positive definite (indefinite, singular, NaN) are refused.
 
-#include "estimator/dense_cholesky.h"
+#include "estimator/linear/dense_cholesky.h"
 
 #include <cmath>
 #include <limits>

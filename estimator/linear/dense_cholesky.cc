@@ -1,4 +1,4 @@
-#include "estimator/dense_cholesky.h"
+#include "estimator/linear/dense_cholesky.h"
 
 #include <Eigen/Cholesky>
 #include <glog/logging.h>

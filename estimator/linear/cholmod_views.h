@@ -1,5 +1,5 @@
-#ifndef CSSLAM_ESTIMATOR_CHOLMOD_VIEWS_H_
-#define CSSLAM_ESTIMATOR_CHOLMOD_VIEWS_H_
+#ifndef CSSLAM_ESTIMATOR_LINEAR_CHOLMOD_VIEWS_H_
+#define CSSLAM_ESTIMATOR_LINEAR_CHOLMOD_VIEWS_H_
 
 #include <algorithm>
 #include <vector>
@@ -73,4 +73,4 @@ class AnalyzedPattern {
 
 }  // namespace csslam
 
-#endif  // CSSLAM_ESTIMATOR_CHOLMOD_VIEWS_H_
+#endif  // CSSLAM_ESTIMATOR_LINEAR_CHOLMOD_VIEWS_H_

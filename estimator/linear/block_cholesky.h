@@ -1,0 +1,59 @@
+#ifndef CSSLAM_ESTIMATOR_LINEAR_BLOCK_CHOLESKY_H_
+#define CSSLAM_ESTIMATOR_LINEAR_BLOCK_CHOLESKY_H_
+
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/SparseCore>
+
+#include "estimator/linear/dense_cholesky.h"
+#include "estimator/linear/sparse_cholesky.h"
+
+namespace csslam {
+
+// The factorization of a symmetric positive definite H = [H_SS H_SD; H_DS H_DD] whose
+// trailing block D is dense (a summary prior): CHOLMOD factors the sparse H_SS,
+// DenseCholesky the Schur complement H_DD − H_DS H_SS⁻¹ H_SD, formed over the columns of
+// D that S reaches (the others have H_SD = 0). Why: CHOLMOD's simplicial factor of a
+// dense block runs at a fraction of a dense blocked LLᵀ's speed. With D empty (or
+// smaller than `min_dense`) it is CHOLMOD's factor of all of H. H is laid out
+// fill-reducing by the caller: CHOLMOD factors it as stored (natural ordering).
+class BlockCholesky {
+ public:
+  BlockCholesky();
+
+  // The symbolic analysis of `upper` (H's upper triangle, compressed) with D =
+  // [dense_start, n) when that holds at least `min_dense` dimensions (0: never dense),
+  // kept while the sparse block's pattern stays the same.
+  void Analyze(Eigen::SparseMatrix<double>& upper, int dense_start, int min_dense);
+  // Factors `upper` with its values replaced by `values` (the same pattern: a damped
+  // copy); false unless positive definite.
+  bool Factor(Eigen::SparseMatrix<double>& upper, const double* values);
+  // x = H⁻¹ b with the last factor; false when it is not finite.
+  bool Solve(const Eigen::VectorXd& b, Eigen::VectorXd* x);
+
+  // A fill-reducing ordering of a pattern (SparseCholesky::AmdOrdering), with this
+  // factor's workspace.
+  bool AmdOrdering(int n, const int* column_starts, const int* rows, int* permutation) {
+    return sparse_.AmdOrdering(n, column_starts, rows, permutation);
+  }
+  int dense_dimension() const { return hybrid_ ? dimension_ - sparse_size_ : 0; }
+  int analyses() const { return sparse_.analyses(); }
+
+ private:
+  SparseCholesky sparse_;
+  int dimension_ = 0;
+  bool hybrid_ = false;
+  int sparse_size_ = 0;
+  std::vector<int> touched_;              // D's columns with entries in S's rows
+  Eigen::MatrixXd coupling_dense_;        // H_SD's touched columns (the solve's input)
+  Eigen::SparseMatrix<double> coupling_;  // the same, sparse
+  Eigen::MatrixXd w_;                     // H_SS⁻¹ coupling
+  Eigen::MatrixXd schur_;                 // lower triangle; its factor in place
+  DenseCholesky cholesky_;
+  Eigen::MatrixXd rhs_, y_;               // Solve's scratch
+};
+
+}  // namespace csslam
+
+#endif  // CSSLAM_ESTIMATOR_LINEAR_BLOCK_CHOLESKY_H_
