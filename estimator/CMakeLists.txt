@@ -13,7 +13,7 @@ target_sources(csslam_estimator PRIVATE direct_lm_solver.cc)
 # the dense Cholesky, the sparse + dense-trailing block factorization. The only code
 # that calls CHOLMOD.
 target_sources(csslam_estimator PRIVATE linear/sparse_cholesky.cc linear/dense_cholesky.cc
-  linear/block_cholesky.cc)
+  linear/block_cholesky.cc linear/schur_complement.cc)
 if(CSSLAM_LAPACK)
   target_compile_definitions(csslam_estimator PRIVATE CSSLAM_LAPACK)
   target_link_libraries(csslam_estimator PRIVATE LAPACK::LAPACK)

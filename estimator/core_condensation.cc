@@ -10,6 +10,7 @@
 #include <Eigen/Cholesky>
 #include <glog/logging.h>
 
+#include "estimator/linear/schur_complement.h"
 #include "estimator/linear/sparse_cholesky.h"
 #include "estimator/linear/dense_cholesky.h"
 #include "estimator/factor_linearizer.h"
@@ -455,11 +456,11 @@ Status CondensedCore::Marginal(const std::vector<Key>& keep,
       return Status::Error("core: the eliminated block is not positive definite");
     }
   }
-  const Eigen::MatrixXd x = cholmod.Solve(et);  // H_EE⁻¹ [H_ET | b_E]
-  const Eigen::MatrixXd h_te = et.leftCols(nt).transpose();
-  Eigen::MatrixXd information = tt - h_te * x.leftCols(nt);
+  // [H_ET | b_E]ᵀ H_EE⁻¹ [H_ET | b_E]: the update of both Λ and g.
+  const Eigen::MatrixXd update = SchurUpdate(cholmod, et);
+  Eigen::MatrixXd information = tt - update.topLeftCorner(nt, nt);
   marginal->information = 0.5 * (information + information.transpose());
-  marginal->gradient = bt - h_te * x.col(nt);
+  marginal->gradient = bt - update.col(nt).head(nt);
   elimination->position = std::move(position);
   elimination->kept = marginal->keys;
   elimination->h_et = et.leftCols(nt);
@@ -626,8 +627,7 @@ bool CondensedCore::FactorHybrid(const std::vector<Key>& last, Covariance* covar
         if (block_of[it.row()] == b) g(it.row() - start, j) = it.value();
       }
     }
-    const Eigen::MatrixXd w = covariance->blocks[b]->Solve(g);  // reads g only
-    const Eigen::MatrixXd update = g.transpose() * w;
+    const Eigen::MatrixXd update = SchurUpdate(*covariance->blocks[b], g);
     for (size_t j = 0; j < columns.size(); ++j) {
       for (size_t i = 0; i < columns.size(); ++i) h_dd(columns[i], columns[j]) -= update(i, j);
     }

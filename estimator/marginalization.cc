@@ -12,8 +12,9 @@
 #include <Eigen/Sparse>
 #include <glog/logging.h>
 
-#include "estimator/linear/sparse_cholesky.h"
 #include "estimator/linear/dense_cholesky.h"
+#include "estimator/linear/schur_complement.h"
+#include "estimator/linear/sparse_cholesky.h"
 #include "estimator/factor_linearizer.h"
 #include "estimator/symmetric_eigen.h"
 #include "factors/linear_prior_cost.h"
@@ -142,83 +143,8 @@ Status MarginalizeSparse(const GraphProblem& problem, const std::vector<FactorId
   const Status status = LinearizeForMarginal(problem, factors, eliminate, keep, &system,
                                              marginal);
   if (!status.ok()) return status;
-  const int n = static_cast<int>(system.hessian.rows());
-  const int ne = system.eliminated_dimension;
-  const int nk = n - ne;
-  if (ne == 0) {
-    marginal->information = Eigen::MatrixXd(system.hessian);
-    marginal->gradient = system.gradient;
-    return Status::Ok();
-  }
-  // L₂₁ does not depend on the kept block H_kk, only on H_ek and L₁₁: shift H_kk
-  // by a multiple of the identity so the whole matrix factors even when the Schur
-  // complement Λ is only semi-definite (spatial separators), and form Λ from L₂₁.
-  Eigen::SparseMatrix<double> upper = system.hessian.triangularView<Eigen::Upper>();
-  if (nk > 0) {
-    const double shift =
-        1.0 + system.hessian.diagonal().tail(nk).cwiseAbs().maxCoeff();
-    for (int i = ne; i < n; ++i) upper.coeffRef(i, i) += shift;
-  }
-  // Ordering: AMD on the eliminated block, then the kept variables in their order,
-  // kept last (no postorder) so that L₂₁ holds the kept rows.
-  SparseCholeskyOptions options;
-  options.ordering = SparseCholeskyOptions::Ordering::kGiven;
-  options.postorder = false;
-  options.simplicial = true;
-  options.final_ll = true;
-  SparseCholesky cholesky(options);
-  std::vector<int> permutation(n);
-  {
-    Eigen::SparseMatrix<double> eliminated_upper =
-        system.hessian.topLeftCorner(ne, ne).triangularView<Eigen::Upper>();
-    eliminated_upper.makeCompressed();
-    if (!cholesky.AmdOrdering(ne, eliminated_upper.outerIndexPtr(),
-                              eliminated_upper.innerIndexPtr(), permutation.data())) {
-      return Status::Error("marginalization: AMD ordering failed");
-    }
-    std::iota(permutation.begin() + ne, permutation.end(), ne);
-  }
-  if (!cholesky.Analyze({&upper}, permutation.data())) {
-    return Status::Error("marginalization: analysis failed");
-  }
-  const SparseCholesky::Outcome outcome = cholesky.Factor({&upper});
-  if (outcome == SparseCholesky::Outcome::kNotPositiveDefinite) {
-    return Status::Error(
-        "marginalization: the eliminated variables are not determined by their factors "
-        "(H_ee not positive definite at column " +
-        std::to_string(cholesky.failed_column()) + ")");
-  }
-  if (outcome != SparseCholesky::Outcome::kOk) {
-    return Status::Error("marginalization: CHOLMOD factorization failed");
-  }
-  const SparseCholesky::Columns columns = cholesky.LowerColumns();
-  const int* lp = columns.starts;
-  const int* li = columns.rows;
-  const int* lnz = columns.counts;
-  const double* lx = columns.values;
-
-  // y = L⁻¹ P b over the eliminated columns, then the kept rows' remainder
-  // b_k − L₂₁ y₁ (= g); and L₂₁ rows to form H_kk − L₂₁ L₂₁ᵀ (= Λ). Working from L₂₁
-  // rather than L₂₂ keeps the shift above out of the result.
-  Eigen::VectorXd pb(n);
-  for (int i = 0; i < n; ++i) pb[i] = system.gradient[permutation[i]];
-  std::vector<Eigen::Triplet<double>> l21_entries;
-  for (int j = 0; j < ne; ++j) {
-    const double diagonal = lx[lp[j]];
-    pb[j] /= diagonal;
-    for (int k = lp[j] + 1; k < lp[j] + lnz[j]; ++k) {
-      pb[li[k]] -= lx[k] * pb[j];
-      if (li[k] >= ne) l21_entries.emplace_back(li[k] - ne, j, lx[k]);
-    }
-  }
-  marginal->gradient = pb.tail(nk);
-  // L₂₁ is as sparse as the history's ties to the boundary: keep it sparse.
-  Eigen::SparseMatrix<double> l21(nk, ne);
-  l21.setFromTriplets(l21_entries.begin(), l21_entries.end());
-  const Eigen::SparseMatrix<double> l21_l21t = l21 * l21.transpose();
-  marginal->information =
-      Eigen::MatrixXd(system.hessian.bottomRightCorner(nk, nk)) - Eigen::MatrixXd(l21_l21t);
-  return Status::Ok();
+  return SparseSchurComplement(system.hessian, system.gradient, system.eliminated_dimension,
+                               &marginal->information, &marginal->gradient);
 }
 
 Status MarginalizeThroughCovariance(const GraphProblem& problem,
@@ -230,60 +156,9 @@ Status MarginalizeThroughCovariance(const GraphProblem& problem,
   const Status status = LinearizeForMarginal(problem, factors, eliminate, keep, &system,
                                              marginal);
   if (!status.ok()) return status;
-  const int n = static_cast<int>(system.hessian.rows());
-  const int ne = system.eliminated_dimension;
-  const int nk = n - ne;
-  if (nk == 0) {
-    // Nothing kept (e.g. only constant variables): the marginal is empty, and Eigen's
-    // eigensolver must not see a 0x0 matrix.
-    marginal->information.resize(0, 0);
-    marginal->gradient.resize(0);
-    return Status::Ok();
-  }
-  Eigen::SparseMatrix<double> upper = system.hessian.triangularView<Eigen::Upper>();
-  // An eliminated variable the factors leave partly free (a pose the history sees
-  // through one landmark only) has infinite variance in those directions and no
-  // coupling to the kept ones through them; rounding can hide the singularity from
-  // the factorization. A tiny damping of the eliminated block keeps H definite and
-  // changes the marginal by O(1e-10) relative.
-  if (ne > 0) {
-    const double damping = 1e-10 * upper.diagonal().head(ne).cwiseAbs().maxCoeff();
-    for (int i = 0; i < ne; ++i) upper.coeffRef(i, i) += damping;
-  }
-  upper.makeCompressed();
-  SparseCholeskyOptions options;
-  options.ordering = SparseCholeskyOptions::Ordering::kAutomatic;
-  SparseCholesky cholesky(options);
-  if (!cholesky.Analyze({&upper})) return Status::Error("marginalization: analysis failed");
-  if (cholesky.Factor({&upper}) != SparseCholesky::Outcome::kOk) {
-    return Status::Error("marginalization: the system is not positive definite");
-  }
-  // Right-hand sides: b, then the unit vectors of the kept tangent coordinates.
-  Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, 1 + nk);
-  rhs.col(0) = system.gradient;
-  for (int i = 0; i < nk; ++i) rhs(ne + i, 1 + i) = 1.0;
-  Eigen::MatrixXd solution;
-  cholesky.Solve(rhs, &solution);
-  const Eigen::MatrixXd sigma = solution.block(ne, 1, nk, nk);
-  const Eigen::VectorXd h_inv_b = solution.col(0).tail(nk);
-  // Σ of strongly correlated variables (neighbouring poses) is nearly singular, and
-  // rounding can leave it a hair indefinite: invert on its eigenvalues, floored at a
-  // relative 1e-12, which keeps the (real) stiff directions stiff and finite.
-  SymmetricEigen eig;
-  if (!eig.Compute(0.5 * (sigma + sigma.transpose()))) {
-    return Status::Error("marginalization: marginal covariance is not finite");
-  }
-  const double largest = eig.eigenvalues().maxCoeff();
-  if (!(largest > 0.0) || !std::isfinite(largest)) {
-    return Status::Error("marginalization: marginal covariance is not positive definite");
-  }
-  const Eigen::VectorXd floored = eig.eigenvalues().cwiseMax(1e-12 * largest);
-  marginal->information = eig.eigenvectors() * floored.cwiseInverse().asDiagonal() *
-                          eig.eigenvectors().transpose();
-  marginal->information =
-      (0.5 * (marginal->information + marginal->information.transpose())).eval();
-  marginal->gradient = marginal->information * h_inv_b;
-  return Status::Ok();
+  return CovarianceSchurComplement(system.hessian, system.gradient,
+                                   system.eliminated_dimension, &marginal->information,
+                                   &marginal->gradient);
 }
 
 Status MarginalizeDense(const GraphProblem& problem, const std::vector<FactorId>& factors,
@@ -293,25 +168,9 @@ Status MarginalizeDense(const GraphProblem& problem, const std::vector<FactorId>
   const Status status = LinearizeForMarginal(problem, factors, eliminate, keep, &system,
                                              marginal);
   if (!status.ok()) return status;
-  const Eigen::MatrixXd h(system.hessian);
-  const int ne = system.eliminated_dimension;
-  const int nk = static_cast<int>(h.rows()) - ne;
-  if (ne == 0) {
-    marginal->information = h;
-    marginal->gradient = system.gradient;
-    return Status::Ok();
-  }
-  Eigen::LLT<Eigen::MatrixXd> llt(h.topLeftCorner(ne, ne));
-  if (llt.info() != Eigen::Success) {
-    return Status::Error(
-        "marginalization: the eliminated variables are not determined by their factors");
-  }
-  const Eigen::MatrixXd x = llt.solve(h.topRightCorner(ne, nk));
-  marginal->information = h.bottomRightCorner(nk, nk) - h.bottomLeftCorner(nk, ne) * x;
-  marginal->information =
-      (0.5 * (marginal->information + marginal->information.transpose())).eval();
-  marginal->gradient = system.gradient.tail(nk) - x.transpose() * system.gradient.head(ne);
-  return Status::Ok();
+  return DenseSchurComplement(Eigen::MatrixXd(system.hessian), system.gradient,
+                              system.eliminated_dimension, &marginal->information,
+                              &marginal->gradient);
 }
 
 bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_tolerance) {

@@ -19,22 +19,19 @@ namespace csslam {
 // each variable's tangent coordinates), keeping `keep`:
 //   Λ = H_kk − H_ke H_ee⁻¹ H_ek,   g = b_k − H_ke H_ee⁻¹ b_e.
 // Variables the factors touch that are in neither list, or are held constant, are
-// treated as fixed. Sparse: CHOLMOD factors the whole system ordered with the kept
-// variables last (AMD on the eliminated part), so one factorization yields both
-// terms: Λ = H_kk − L₂₁L₂₁ᵀ and g = b_k − L₂₁ y₁ with L₁₁ y₁ = P b_e (the kept block
-// is shifted by a multiple of I so that it factors even when Λ is only semi-definite;
-// L₂₁ does not depend on it). Fails (with a message) when H_ee is
-// not positive definite, i.e. some eliminated variable is not determined by the
-// factors given the kept ones.
+// treated as fixed. The Schur complement itself is formed in
+// estimator/linear/schur_complement.h (sparse: one CHOLMOD factorization with the kept
+// variables last; Λ may be only semi-definite). Fails (with a message) when H_ee is not
+// positive definite, i.e. some eliminated variable is not determined by the factors
+// given the kept ones.
 Status MarginalizeSparse(const GraphProblem& problem, const std::vector<FactorId>& factors,
                          const std::vector<Key>& eliminate, const std::vector<Key>& keep,
                          LinearizedMarginal* marginal);
 
-// The same marginal through the covariance, for a few kept variables of a large,
-// positive-definite system (early loop-closure priors): one CHOLMOD factorization of
-// the whole system, Σ_kk = (H⁻¹)_kk from |k| solves, Λ = Σ_kk⁻¹, g = Λ (H⁻¹ b)_k.
-// Stable where Λ is tiny next to H_kk (an old pose far from the gauge), where the
-// Schur complement loses it to cancellation. Fails unless H is positive definite.
+// The same marginal through the covariance (CovarianceSchurComplement), for a few kept
+// variables of a large, positive-definite system (early loop-closure priors): stable
+// where Λ is tiny next to H_kk, where the Schur complement loses it to cancellation.
+// Fails unless H is positive definite.
 Status MarginalizeThroughCovariance(const GraphProblem& problem,
                                     const std::vector<FactorId>& factors,
                                     const std::vector<Key>& eliminate,

@@ -2,6 +2,8 @@
 
 #include <glog/logging.h>
 
+#include "estimator/linear/schur_complement.h"
+
 namespace csslam {
 namespace {
 
@@ -59,14 +61,7 @@ bool BlockCholesky::Factor(Eigen::SparseMatrix<double>& upper, const double* val
     const double* column = values + outer[ns + j + 1] - (j + 1);
     for (int i = 0; i <= j; ++i) schur_(j, i) = column[i];
   }
-  if (touched > 0) {
-    sparse_.Solve(coupling_dense_, &w_);
-    // H_SD has a few entries per column (the factors between the two parts).
-    const Eigen::MatrixXd update = coupling_.transpose() * w_;
-    for (int b = 0; b < touched; ++b) {
-      for (int a = b; a < touched; ++a) schur_(touched_[a], touched_[b]) -= update(a, b);
-    }
-  }
+  SubtractSchurUpdate(sparse_, coupling_dense_, coupling_, touched_, &schur_, &w_);
   return cholesky_.Factor(&schur_);
 }
 

@@ -1,0 +1,183 @@
+#include "estimator/linear/schur_complement.h"
+
+#include <cmath>
+#include <numeric>
+#include <string>
+
+#include <Eigen/Cholesky>
+
+#include "estimator/symmetric_eigen.h"
+
+namespace csslam {
+
+Status SparseSchurComplement(const Eigen::SparseMatrix<double>& hessian,
+                             const Eigen::VectorXd& gradient, int eliminated,
+                             Eigen::MatrixXd* information, Eigen::VectorXd* reduced_gradient) {
+  const int n = static_cast<int>(hessian.rows());
+  const int ne = eliminated;
+  const int nk = n - ne;
+  if (ne == 0) {
+    *information = Eigen::MatrixXd(hessian);
+    *reduced_gradient = gradient;
+    return Status::Ok();
+  }
+  Eigen::SparseMatrix<double> upper = hessian.triangularView<Eigen::Upper>();
+  if (nk > 0) {
+    const double shift = 1.0 + hessian.diagonal().tail(nk).cwiseAbs().maxCoeff();
+    for (int i = ne; i < n; ++i) upper.coeffRef(i, i) += shift;
+  }
+  // Ordering: AMD on the eliminated block, then the kept variables in their order,
+  // kept last (no postorder) so that L₂₁ holds the kept rows.
+  SparseCholeskyOptions options;
+  options.ordering = SparseCholeskyOptions::Ordering::kGiven;
+  options.postorder = false;
+  options.simplicial = true;
+  options.final_ll = true;
+  SparseCholesky cholesky(options);
+  std::vector<int> permutation(n);
+  {
+    Eigen::SparseMatrix<double> eliminated_upper =
+        hessian.topLeftCorner(ne, ne).triangularView<Eigen::Upper>();
+    eliminated_upper.makeCompressed();
+    if (!cholesky.AmdOrdering(ne, eliminated_upper.outerIndexPtr(),
+                              eliminated_upper.innerIndexPtr(), permutation.data())) {
+      return Status::Error("marginalization: AMD ordering failed");
+    }
+    std::iota(permutation.begin() + ne, permutation.end(), ne);
+  }
+  if (!cholesky.Analyze({&upper}, permutation.data())) {
+    return Status::Error("marginalization: analysis failed");
+  }
+  const SparseCholesky::Outcome outcome = cholesky.Factor({&upper});
+  if (outcome == SparseCholesky::Outcome::kNotPositiveDefinite) {
+    return Status::Error(
+        "marginalization: the eliminated variables are not determined by their factors "
+        "(H_ee not positive definite at column " +
+        std::to_string(cholesky.failed_column()) + ")");
+  }
+  if (outcome != SparseCholesky::Outcome::kOk) {
+    return Status::Error("marginalization: CHOLMOD factorization failed");
+  }
+  const SparseCholesky::Columns l = cholesky.LowerColumns();
+  // y = L⁻¹ P b over the eliminated columns, then the kept rows' remainder
+  // b_k − L₂₁ y₁ (= g); and L₂₁ rows to form H_kk − L₂₁ L₂₁ᵀ (= Λ). Working from L₂₁
+  // rather than L₂₂ keeps the shift above out of the result.
+  Eigen::VectorXd pb(n);
+  for (int i = 0; i < n; ++i) pb[i] = gradient[permutation[i]];
+  std::vector<Eigen::Triplet<double>> l21_entries;
+  for (int j = 0; j < ne; ++j) {
+    pb[j] /= l.values[l.starts[j]];
+    for (int k = l.starts[j] + 1; k < l.starts[j] + l.counts[j]; ++k) {
+      pb[l.rows[k]] -= l.values[k] * pb[j];
+      if (l.rows[k] >= ne) l21_entries.emplace_back(l.rows[k] - ne, j, l.values[k]);
+    }
+  }
+  *reduced_gradient = pb.tail(nk);
+  // L₂₁ is as sparse as the history's ties to the boundary: keep it sparse.
+  Eigen::SparseMatrix<double> l21(nk, ne);
+  l21.setFromTriplets(l21_entries.begin(), l21_entries.end());
+  const Eigen::SparseMatrix<double> l21_l21t = l21 * l21.transpose();
+  *information = Eigen::MatrixXd(hessian.bottomRightCorner(nk, nk)) - Eigen::MatrixXd(l21_l21t);
+  return Status::Ok();
+}
+
+Status CovarianceSchurComplement(const Eigen::SparseMatrix<double>& hessian,
+                                 const Eigen::VectorXd& gradient, int eliminated,
+                                 Eigen::MatrixXd* information,
+                                 Eigen::VectorXd* reduced_gradient) {
+  const int n = static_cast<int>(hessian.rows());
+  const int ne = eliminated;
+  const int nk = n - ne;
+  if (nk == 0) {
+    // Nothing kept (e.g. only constant variables): the marginal is empty, and Eigen's
+    // eigensolver must not see a 0x0 matrix.
+    information->resize(0, 0);
+    reduced_gradient->resize(0);
+    return Status::Ok();
+  }
+  Eigen::SparseMatrix<double> upper = hessian.triangularView<Eigen::Upper>();
+  // An eliminated variable the factors leave partly free (a pose the history sees
+  // through one landmark only) has infinite variance in those directions and no
+  // coupling to the kept ones through them; rounding can hide the singularity from
+  // the factorization. A tiny damping of the eliminated block keeps H definite and
+  // changes the marginal by O(1e-10) relative.
+  if (ne > 0) {
+    const double damping = 1e-10 * upper.diagonal().head(ne).cwiseAbs().maxCoeff();
+    for (int i = 0; i < ne; ++i) upper.coeffRef(i, i) += damping;
+  }
+  upper.makeCompressed();
+  SparseCholeskyOptions options;
+  options.ordering = SparseCholeskyOptions::Ordering::kAutomatic;
+  SparseCholesky cholesky(options);
+  if (!cholesky.Analyze({&upper})) return Status::Error("marginalization: analysis failed");
+  if (cholesky.Factor({&upper}) != SparseCholesky::Outcome::kOk) {
+    return Status::Error("marginalization: the system is not positive definite");
+  }
+  // Right-hand sides: b, then the unit vectors of the kept tangent coordinates.
+  Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, 1 + nk);
+  rhs.col(0) = gradient;
+  for (int i = 0; i < nk; ++i) rhs(ne + i, 1 + i) = 1.0;
+  Eigen::MatrixXd solution;
+  cholesky.Solve(rhs, &solution);
+  const Eigen::MatrixXd sigma = solution.block(ne, 1, nk, nk);
+  const Eigen::VectorXd h_inv_b = solution.col(0).tail(nk);
+  // Σ of strongly correlated variables (neighbouring poses) is nearly singular, and
+  // rounding can leave it a hair indefinite: invert on its eigenvalues, floored at a
+  // relative 1e-12, which keeps the (real) stiff directions stiff and finite.
+  SymmetricEigen eig;
+  if (!eig.Compute(0.5 * (sigma + sigma.transpose()))) {
+    return Status::Error("marginalization: marginal covariance is not finite");
+  }
+  const double largest = eig.eigenvalues().maxCoeff();
+  if (!(largest > 0.0) || !std::isfinite(largest)) {
+    return Status::Error("marginalization: marginal covariance is not positive definite");
+  }
+  const Eigen::VectorXd floored = eig.eigenvalues().cwiseMax(1e-12 * largest);
+  *information = eig.eigenvectors() * floored.cwiseInverse().asDiagonal() *
+                 eig.eigenvectors().transpose();
+  *information = (0.5 * (*information + information->transpose())).eval();
+  *reduced_gradient = *information * h_inv_b;
+  return Status::Ok();
+}
+
+
+Status DenseSchurComplement(const Eigen::MatrixXd& hessian, const Eigen::VectorXd& gradient,
+                            int eliminated, Eigen::MatrixXd* information,
+                            Eigen::VectorXd* reduced_gradient) {
+  const int ne = eliminated;
+  const int nk = static_cast<int>(hessian.rows()) - ne;
+  if (ne == 0) {
+    *information = hessian;
+    *reduced_gradient = gradient;
+    return Status::Ok();
+  }
+  Eigen::LLT<Eigen::MatrixXd> llt(hessian.topLeftCorner(ne, ne));
+  if (llt.info() != Eigen::Success) {
+    return Status::Error(
+        "marginalization: the eliminated variables are not determined by their factors");
+  }
+  const Eigen::MatrixXd x = llt.solve(hessian.topRightCorner(ne, nk));
+  *information = hessian.bottomRightCorner(nk, nk) - hessian.bottomLeftCorner(nk, ne) * x;
+  *information = (0.5 * (*information + information->transpose())).eval();
+  *reduced_gradient = gradient.tail(nk) - x.transpose() * gradient.head(ne);
+  return Status::Ok();
+}
+
+Eigen::MatrixXd SchurUpdate(SparseCholesky& a, const Eigen::MatrixXd& coupling) {
+  return coupling.transpose() * a.Solve(coupling);
+}
+
+void SubtractSchurUpdate(SparseCholesky& a, const Eigen::MatrixXd& coupling_dense,
+                         const Eigen::SparseMatrix<double>& coupling,
+                         const std::vector<int>& columns, Eigen::MatrixXd* lower,
+                         Eigen::MatrixXd* solved) {
+  if (columns.empty()) return;
+  a.Solve(coupling_dense, solved);
+  const Eigen::MatrixXd update = coupling.transpose() * *solved;
+  const int m = static_cast<int>(columns.size());
+  for (int b = 0; b < m; ++b) {
+    for (int i = b; i < m; ++i) (*lower)(columns[i], columns[b]) -= update(i, b);
+  }
+}
+
+}  // namespace csslam

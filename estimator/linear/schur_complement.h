@@ -1,0 +1,60 @@
+#ifndef CSSLAM_ESTIMATOR_LINEAR_SCHUR_COMPLEMENT_H_
+#define CSSLAM_ESTIMATOR_LINEAR_SCHUR_COMPLEMENT_H_
+
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/SparseCore>
+
+#include "datasets/status.h"
+#include "estimator/linear/sparse_cholesky.h"
+
+namespace csslam {
+
+// Every Schur complement of the project is formed here. For a symmetric
+// H = [H_ee H_ek; H_ke H_kk] with the gradient b = [b_e; b_k], eliminating e gives
+//   Λ = H_kk − H_ke H_ee⁻¹ H_ek,   g = b_k − H_ke H_ee⁻¹ b_e.
+
+// The sparse route (the server's marginal): CHOLMOD factors the whole system (full
+// symmetric `hessian`, e its leading `eliminated` dimensions) ordered with k last (AMD
+// on e), so one factorization yields both terms: Λ = H_kk − L₂₁L₂₁ᵀ and g = b_k − L₂₁y₁
+// with L₁₁y₁ = P b_e. H_kk is shifted by a multiple of I so that it factors even when Λ
+// is only semi-definite (spatial separators); L₂₁ does not depend on it. Fails (naming
+// the column) when H_ee is not positive definite.
+Status SparseSchurComplement(const Eigen::SparseMatrix<double>& hessian,
+                             const Eigen::VectorXd& gradient, int eliminated,
+                             Eigen::MatrixXd* information, Eigen::VectorXd* reduced_gradient);
+
+// Through the covariance (a few kept variables of a large, positive-definite system:
+// early loop-closure priors): one CHOLMOD factorization of all of H, Σ_kk = (H⁻¹)_kk
+// from |k| solves, Λ = Σ_kk⁻¹ on Σ_kk's eigenvalues floored at a relative 1e-12,
+// g = Λ (H⁻¹b)_k. Stable where Λ is tiny next to H_kk (an old pose far from the gauge),
+// where the Schur complement loses it to cancellation. Fails unless H is positive
+// definite.
+Status CovarianceSchurComplement(const Eigen::SparseMatrix<double>& hessian,
+                                 const Eigen::VectorXd& gradient, int eliminated,
+                                 Eigen::MatrixXd* information,
+                                 Eigen::VectorXd* reduced_gradient);
+
+// The dense route (a reference, and small local marginalizations): LLᵀ of H_ee.
+Status DenseSchurComplement(const Eigen::MatrixXd& hessian, const Eigen::VectorXd& gradient,
+                            int eliminated, Eigen::MatrixXd* information,
+                            Eigen::VectorXd* reduced_gradient);
+
+// Cᵀ A⁻¹ C with A factored by `a` (C dense: the coupling of A's variables to others,
+// a gradient column beside it where one is wanted): the update a Schur complement
+// subtracts.
+Eigen::MatrixXd SchurUpdate(SparseCholesky& a, const Eigen::MatrixXd& coupling);
+
+// lower(D, D) −= Cᵀ A⁻¹ C on the columns `columns` of a dense trailing block D (its lower
+// triangle), with C those columns' coupling to A both dense (the solve's input) and
+// sparse (the product's: a few entries per column); *solved gets A⁻¹ C (for later
+// partial solves).
+void SubtractSchurUpdate(SparseCholesky& a, const Eigen::MatrixXd& coupling_dense,
+                         const Eigen::SparseMatrix<double>& coupling,
+                         const std::vector<int>& columns, Eigen::MatrixXd* lower,
+                         Eigen::MatrixXd* solved);
+
+}  // namespace csslam
+
+#endif  // CSSLAM_ESTIMATOR_LINEAR_SCHUR_COMPLEMENT_H_
