@@ -58,7 +58,7 @@ find_package(glog REQUIRED)
 find_package(gflags REQUIRED)
 find_package(CHOLMOD REQUIRED)
 # Dense Cholesky factors and symmetric eigen-decompositions by LAPACK (dpotrf, dsyevd:
-# estimator/dense_cholesky.h, symmetric_eigen.h): fast with the OpenBLAS that
+# estimator/linear/dense_cholesky.h, symmetric_eigen.h): fast with the OpenBLAS that
 # scripts/setup.sh installs; with a reference LAPACK, Eigen's are faster.
 option(CSSLAM_LAPACK "Dense Cholesky and eigen-decompositions by LAPACK instead of Eigen" ON)
 if(CSSLAM_LAPACK)

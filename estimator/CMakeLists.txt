@@ -8,7 +8,7 @@ csslam_library(estimator
 target_sources(csslam_estimator PRIVATE core_condensation.cc)
 # Levenberg-Marquardt over some factors plus a dense quadratic prior, assembled
 # directly (the device's live solve).
-target_sources(csslam_estimator PRIVATE direct_lm_solver.cc)
+target_sources(csslam_estimator PRIVATE window_solver.cc)
 # The linear-algebra layer (internal: its headers are not installed): CHOLMOD's factor,
 # the dense Cholesky, the sparse + dense-trailing block factorization. The only code
 # that calls CHOLMOD.

@@ -642,7 +642,7 @@ SummaryOutcome Device::ApplyLoopClosure(const LoopClosurePackage& package) {
 StepAnswer Device::Solve(const Step& step) {
   const ceres::Solver::Options options = StepSolverOptions();
   StepAnswer answer;
-  ceres::Solver::Summary summary;
+  WindowSolverSummary summary;
   const int relinearizations = solver_.relinearizations();
   const double relinearization_s = solver_.relinearization_time_s();
   const double dense_factorization_s = solver_.dense_factorization_time_s();
@@ -655,8 +655,8 @@ StepAnswer Device::Solve(const Step& step) {
   answer.dense_factorization_time_s =
       solver_.dense_factorization_time_s() - dense_factorization_s;
   answer.kept_core_variables = solver_.kept_core_variables();
-  answer.linear_solves = summary.num_successful_steps + summary.num_unsuccessful_steps;
-  answer.factorizations = summary.num_linear_solves;
+  answer.linear_solves = summary.iterations;
+  answer.factorizations = summary.factorizations;
   answer.step = step.index;
   answer.summary_apply_time_s = pending_apply_time_s_;
   pending_apply_time_s_ = 0.0;

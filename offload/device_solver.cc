@@ -56,7 +56,7 @@ void DeviceSolver::SetCore(const GraphProblem& problem, const std::vector<Key>& 
 
 void DeviceSolver::Settle(GraphProblem* problem, const ceres::Solver::Options& options) {
   if (!options_.settle_core || core_.empty()) return;
-  ceres::Solver::Summary summary;
+  WindowSolverSummary summary;
   Solve(problem, options, &summary);
   bool relinearized = false;
   CatchUp(problem, &relinearized);
@@ -77,10 +77,19 @@ bool DeviceSolver::Condense(const std::set<Key>& kept) {
 }
 
 void DeviceSolver::SolveWhole(GraphProblem* problem, const ceres::Solver::Options& options,
-                              ceres::Solver::Summary* summary) {
+                              WindowSolverSummary* summary) {
   // Windows with landmarks stay on Ceres: its ordering eliminates them first (Schur).
   if (problem->NumVariables(VariableType::kPoint3) > 0) {
-    problem->Solve(options, summary);
+    ceres::Solver::Summary ceres_summary;
+    problem->Solve(options, &ceres_summary);
+    *summary = WindowSolverSummary();
+    summary->successful_iterations = ceres_summary.num_successful_steps;
+    summary->iterations = ceres_summary.num_successful_steps + ceres_summary.num_unsuccessful_steps;
+    summary->factorizations = ceres_summary.num_linear_solves;
+    summary->initial_cost = ceres_summary.initial_cost;
+    summary->final_cost = ceres_summary.final_cost;
+    summary->converged = ceres_summary.termination_type == ceres::CONVERGENCE;
+    summary->total_time_s = ceres_summary.total_time_in_seconds;
     return;
   }
   SolveDirect(problem, problem->FactorIds(), problem->Keys(), nullptr, options, summary);
@@ -90,38 +99,26 @@ void DeviceSolver::SolveDirect(GraphProblem* problem, const std::vector<FactorId
                                const std::vector<Key>& variables,
                                const LinearizedMarginal* prior,
                                const ceres::Solver::Options& options,
-                               ceres::Solver::Summary* summary,
+                               WindowSolverSummary* summary,
                                const std::function<bool()>& stop_after_step) {
-  DirectLmOptions direct_options;
-  direct_options.stop_after_step = stop_after_step;
-  direct_options.max_iterations = options.max_num_iterations;
-  direct_options.initial_trust_region_radius = options_.live_initial_radius;
-  direct_options.reuse_factorization_below = options_.live_reuse_factorization_below;
-  DirectLmSummary direct_summary;
-  const Status status =
-      direct_.Solve(problem, factors, variables, prior, direct_options, &direct_summary);
+  WindowSolverOptions window_options;
+  window_options.stop_after_step = stop_after_step;
+  window_options.max_iterations = options.max_num_iterations;
+  window_options.initial_trust_region_radius = options_.live_initial_radius;
+  window_options.reuse_factorization_below = options_.live_reuse_factorization_below;
+  const Status status = window_.Solve(problem, factors, variables, prior, window_options, summary);
   if (!status.ok()) LOG(WARNING) << "device: " << status.message();
-  VLOG(1) << "device solve: " << variables.size() << " variables, "
-          << direct_summary.iterations << " iterations, "
-          << direct_summary.factorizations << " factorizations; ms: setup "
-          << 1e3 * direct_summary.setup_time_s << ", analysis "
-          << 1e3 * direct_summary.analysis_time_s << ", linearization "
-          << 1e3 * direct_summary.linearization_time_s << ", evaluation "
-          << 1e3 * direct_summary.evaluation_time_s << ", factorization "
-          << 1e3 * direct_summary.factorization_time_s << ", solves "
-          << 1e3 * direct_summary.linear_solve_time_s << ", total "
-          << 1e3 * direct_summary.total_time_s;
-  *summary = ceres::Solver::Summary();
-  summary->num_successful_steps = direct_summary.successful_iterations;
-  summary->num_unsuccessful_steps =
-      direct_summary.iterations - direct_summary.successful_iterations;
-  summary->initial_cost = direct_summary.initial_cost;
-  summary->final_cost = direct_summary.final_cost;
-  summary->num_linear_solves = direct_summary.factorizations;
+  VLOG(1) << "device solve: " << variables.size() << " variables; " << summary->BriefReport()
+          << "; ms: setup " << 1e3 * summary->setup_time_s << ", analysis "
+          << 1e3 * summary->analysis_time_s << ", linearization "
+          << 1e3 * summary->linearization_time_s << ", evaluation "
+          << 1e3 * summary->evaluation_time_s << ", factorization "
+          << 1e3 * summary->factorization_time_s << ", solves "
+          << 1e3 * summary->linear_solve_time_s;
 }
 
 void DeviceSolver::Solve(GraphProblem* problem, const ceres::Solver::Options& options,
-                         ceres::Solver::Summary* summary, const std::vector<Key>& answered) {
+                         WindowSolverSummary* summary, const std::vector<Key>& answered) {
   if (core_.empty()) {
     SolveWhole(problem, options, summary);
     return;
@@ -240,7 +237,7 @@ double DeviceSolver::KeptRotation(const GraphProblem& problem) const {
 
 void DeviceSolver::SolveLive(GraphProblem* problem, const std::vector<FactorId>& live,
                              std::set<Key> variables, const ceres::Solver::Options& options,
-                             ceres::Solver::Summary* summary,
+                             WindowSolverSummary* summary,
                              const std::function<bool()>& stop_after_step) {
   variables.insert(kept_.begin(), kept_.end());
   SolveDirect(problem, live, std::vector<Key>(variables.begin(), variables.end()),

@@ -10,7 +10,7 @@
 #include <ceres/solver.h>
 
 #include "estimator/core_condensation.h"
-#include "estimator/direct_lm_solver.h"
+#include "estimator/window_solver.h"
 #include "estimator/graph_problem.h"
 #include "estimator/linearized_marginal.h"
 
@@ -40,7 +40,7 @@ enum class InlineRelinearization {
 // the live factors' variables plus the core variables they touch (T), with the core
 // condensed onto T as one small dense prior; T grows as newer factors reach further
 // into the core, and the condensed prior is updated then (from one factorization of
-// the core per linearization). The live part is solved by DirectLmSolver with that
+// the core per linearization). The live part is solved by WindowSolver with that
 // prior added to its system as it is. The core variables
 // outside T keep the server's values (their conditional mean given T moves with T,
 // but nothing reads it before the next summary replaces them). Without a core
@@ -51,13 +51,13 @@ struct DeviceSolverOptions {
   // When a kept core variable has rotated this far from the core's linearization
   // point, the core is relinearized there (CondensedCore::Relinearize); <= 0 never.
   double relinearize_rotation_rad = 0.003;
-  // DirectLmSolver's first trust-region radius. Why not Ceres' 1e4: the device's
+  // WindowSolver's first trust-region radius. Why not Ceres' 1e4: the device's
   // problems have nearly flat directions (the history's weak gauge in the prior), and
   // from 1e4 LM creeps along them for its whole iteration budget; almost undamped, it
   // takes the Gauss-Newton step at once (rejected steps still shrink the radius).
   // Measured on M3500 temporal: 3-4 iterations instead of 10, 0.2815 m against 0.2858.
   double live_initial_radius = 1e10;
-  // DirectLmOptions::reuse_factorization_below for the live solve.
+  // WindowSolverOptions::reuse_factorization_below for the live solve.
   double live_reuse_factorization_below = 0.1;
   // Relinearizations run in Maintain, after the step's answer, unless a kept variable
   // rotated more than this within the step's solve (a loop closure moved the window):
@@ -112,7 +112,7 @@ class DeviceSolver {
   // problem is solved: condensing would leave them at x̄ even where the core's own
   // model moves them.
   void Solve(GraphProblem* problem, const ceres::Solver::Options& options,
-             ceres::Solver::Summary* summary, const std::vector<Key>& answered = {});
+             WindowSolverSummary* summary, const std::vector<Key>& answered = {});
   // After the step's answer has been read: relinearizes the core if the step only
   // recentered it (kRecenter) or a kept variable rotated past
   // relinearize_rotation_rad. True when it did.
@@ -123,18 +123,18 @@ class DeviceSolver {
 
  private:
   // One solve of the live factors, the condensed prior and their variables.
-  // `stop_after_step`: DirectLmOptions::stop_after_step.
+  // `stop_after_step`: WindowSolverOptions::stop_after_step.
   void SolveLive(GraphProblem* problem, const std::vector<FactorId>& live,
                  std::set<Key> variables, const ceres::Solver::Options& options,
-                 ceres::Solver::Summary* summary,
+                 WindowSolverSummary* summary,
                  const std::function<bool()>& stop_after_step = nullptr);
   // The whole problem (every factor and variable), no condensed prior.
   void SolveWhole(GraphProblem* problem, const ceres::Solver::Options& options,
-                  ceres::Solver::Summary* summary);
-  // DirectLmSolver on `factors` and `variables` plus `prior` (may be null).
+                  WindowSolverSummary* summary);
+  // The window solver on `factors` and `variables` plus `prior` (may be null).
   void SolveDirect(GraphProblem* problem, const std::vector<FactorId>& factors,
                    const std::vector<Key>& variables, const LinearizedMarginal* prior,
-                   const ceres::Solver::Options& options, ceres::Solver::Summary* summary,
+                   const ceres::Solver::Options& options, WindowSolverSummary* summary,
                    const std::function<bool()>& stop_after_step = nullptr);
   // Grows T to `kept` and updates the condensed prior; false on failure.
   bool Condense(const std::set<Key>& kept);
@@ -153,7 +153,7 @@ class DeviceSolver {
   double KeptRotation(const GraphProblem& problem) const;
 
   const DeviceSolverOptions options_;
-  DirectLmSolver direct_;
+  WindowSolver window_;
   CondensedCore core_;
   std::unordered_set<FactorId> core_factors_;  // left out of the solve
   std::set<Key> kept_;                          // T; the core on T: core_.kept()

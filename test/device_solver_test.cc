@@ -86,7 +86,7 @@ struct SolverOnScenario {
   }
   // One step's solve.
   void Solve() {
-    ceres::Solver::Summary summary;
+    WindowSolverSummary summary;
     solver.Solve(&scenario.problem, StepOptions(), &summary);
   }
   // `steps` more steps on the same factors, as the device runs them: Maintain

@@ -194,7 +194,7 @@ TEST(Pose3ManifoldTest, MinusIgnoresTheQuaternionSign) {
   EXPECT_LT((d - d_flipped).norm(), 1e-12);
 }
 
-// The linearizations (FactorLinearizer, DirectLmSolver) skip the Plus Jacobian of the
+// The linearizations (FactorLinearizer, WindowSolver) skip the Plus Jacobian of the
 // types PlusJacobianIsIdentity names; for SE(2) it is the identity, also where the
 // The hand-written SE(2) Jacobians against automatic differentiation of the templated
 // functor (an independent derivation), also where θ_b − θ_a − θ_ab wraps around ±π.

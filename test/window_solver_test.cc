@@ -1,11 +1,13 @@
-// DirectLmSolver (the device's live solve) against an independent solver: Ceres on
+// WindowSolver (the device's live solve) against an independent solver: Ceres on
 // the same factors with the quadratic prior as its square-root residual
 // (MakeMarginalCost), both run to convergence from the same noisy start, in SE(2) and
 // SE(3), with a constant variable inside the prior and a factor over twelve poses.
 
-#include "estimator/direct_lm_solver.h"
+#include "estimator/window_solver.h"
 
 #include <algorithm>
+#include <cmath>
+#include <string>
 #include <random>
 #include <tuple>
 #include <vector>
@@ -56,8 +58,8 @@ std::vector<FactorId> Fill(const PoseGraph& graph, GraphProblem* problem) {
 struct FilledProblem {
   explicit FilledProblem(const PoseGraph& graph) : factors(Fill(graph, &problem)) {}
   Status Solve(const std::vector<Key>& keys, const LinearizedMarginal* prior,
-               const DirectLmOptions& options, DirectLmSummary* summary) {
-    return DirectLmSolver().Solve(&problem, factors, keys, prior, options, summary);
+               const WindowSolverOptions& options, WindowSolverSummary* summary) {
+    return WindowSolver().Solve(&problem, factors, keys, prior, options, summary);
   }
   GraphProblem problem;  // before `factors`, which Fill fills it for
   std::vector<FactorId> factors;
@@ -65,8 +67,8 @@ struct FilledProblem {
 
 // Tolerances tight enough that a solve ends at Ceres' reference optimum, from the
 // device's first radius.
-DirectLmOptions ToConvergence() {
-  DirectLmOptions options;
+WindowSolverOptions ToConvergence() {
+  WindowSolverOptions options;
   options.max_iterations = 100;
   options.function_tolerance = 1e-15;
   options.parameter_tolerance = 1e-13;
@@ -83,11 +85,11 @@ Eigen::MatrixXd RandomGram(int n, std::mt19937* random) {
   return a.transpose() * a;
 }
 
-class DirectLmSolverTest : public ::testing::TestWithParam<bool> {};
+class WindowSolverTest : public ::testing::TestWithParam<bool> {};
 // (SE(3), a prior wide enough that its block is factored dense apart from CHOLMOD's).
-class DirectLmPriorTest : public ::testing::TestWithParam<std::tuple<bool, bool>> {};
+class WindowSolverPriorTest : public ::testing::TestWithParam<std::tuple<bool, bool>> {};
 
-TEST_P(DirectLmPriorTest, MatchesCeresWithTheSquareRootPrior) {
+TEST_P(WindowSolverPriorTest, MatchesCeresWithTheSquareRootPrior) {
   const bool se3 = std::get<0>(GetParam());
   const bool dense_block = std::get<1>(GetParam());
   const PoseGraph graph = MakeGraph(se3);
@@ -143,9 +145,9 @@ TEST_P(DirectLmPriorTest, MatchesCeresWithTheSquareRootPrior) {
   reference.Solve(SparseSolverOptions(200, 1e-16, 1e-16, 1e-16), &ceres_summary);
   ASSERT_TRUE(ceres_summary.IsSolutionUsable());
 
-  DirectLmSolver solver;
-  const DirectLmOptions options = ToConvergence();
-  DirectLmSummary summary;
+  WindowSolver solver;
+  const WindowSolverOptions options = ToConvergence();
+  WindowSolverSummary summary;
   ASSERT_TRUE(solver.Solve(&direct, factors, keys, &prior, options, &summary).ok());
   EXPECT_TRUE(summary.converged);
   EXPECT_LT(summary.final_cost, summary.initial_cost);
@@ -159,13 +161,13 @@ TEST_P(DirectLmPriorTest, MatchesCeresWithTheSquareRootPrior) {
     step_factors.push_back(hybrid_step.AddFactor(MakeMarginalCost(wide, 1e-14), wide.keys));
     Fill(graph, &whole_step);
     whole_step.AddFactor(MakeMarginalCost(wide, 1e-14), wide.keys);
-    DirectLmOptions one = options;
+    WindowSolverOptions one = options;
     one.max_iterations = 1;
-    DirectLmSummary hybrid_summary, whole_summary;
+    WindowSolverSummary hybrid_summary, whole_summary;
     ASSERT_TRUE(solver.Solve(&hybrid_step, step_factors, keys, &prior, one, &hybrid_summary)
                     .ok());
     one.min_dense_dimension = 0;
-    DirectLmSolver whole_solver;
+    WindowSolver whole_solver;
     ASSERT_TRUE(
         whole_solver.Solve(&whole_step, step_factors, keys, &prior, one, &whole_summary).ok());
     EXPECT_EQ(hybrid_summary.dense_dimension, free_n);
@@ -196,9 +198,9 @@ TEST_P(DirectLmPriorTest, MatchesCeresWithTheSquareRootPrior) {
   GraphProblem chord;
   std::vector<FactorId> chord_factors = Fill(graph, &chord);
   chord_factors.push_back(chord.AddFactor(MakeMarginalCost(wide, 1e-14), wide.keys));
-  DirectLmOptions chord_options = options;
+  WindowSolverOptions chord_options = options;
   chord_options.reuse_factorization_below = 0.1;
-  DirectLmSummary chord_summary;
+  WindowSolverSummary chord_summary;
   ASSERT_TRUE(
       solver.Solve(&chord, chord_factors, keys, &prior, chord_options, &chord_summary).ok());
   EXPECT_LT(LargestDifference(chord, reference), 1e-7);
@@ -206,9 +208,9 @@ TEST_P(DirectLmPriorTest, MatchesCeresWithTheSquareRootPrior) {
 
   // A second solve from the optimum with the default tolerances (the device's) ends at
   // once.
-  DirectLmOptions defaults;
+  WindowSolverOptions defaults;
   defaults.initial_trust_region_radius = 1e10;
-  DirectLmSummary again;
+  WindowSolverSummary again;
   ASSERT_TRUE(solver.Solve(&direct, factors, keys, &prior, defaults, &again).ok());
   EXPECT_TRUE(again.converged);
   EXPECT_LE(again.iterations, 2);
@@ -218,7 +220,7 @@ TEST_P(DirectLmPriorTest, MatchesCeresWithTheSquareRootPrior) {
 // A whole-window solve (no prior): the edges plus one dense square-root factor over
 // fifteen poses listed in reverse order (so its JᵀJ holds some pairs transposed), as
 // the device's local prior is; the same optimum as Ceres.
-TEST_P(DirectLmSolverTest, DenseFactorInAnyKeyOrderMatchesCeres) {
+TEST_P(WindowSolverTest, DenseFactorInAnyKeyOrderMatchesCeres) {
   const bool se3 = GetParam();
   const PoseGraph graph = MakeGraph(se3);
   GraphProblem direct, reference;
@@ -239,9 +241,9 @@ TEST_P(DirectLmSolverTest, DenseFactorInAnyKeyOrderMatchesCeres) {
   ceres::Solver::Summary ceres_summary;
   reference.Solve(SparseSolverOptions(200, 1e-16, 1e-16, 1e-16), &ceres_summary);
   ASSERT_TRUE(ceres_summary.IsSolutionUsable());
-  DirectLmSolver solver;
-  const DirectLmOptions options = ToConvergence();
-  DirectLmSummary summary;
+  WindowSolver solver;
+  const WindowSolverOptions options = ToConvergence();
+  WindowSolverSummary summary;
   ASSERT_TRUE(solver.Solve(&direct, factors, keys, nullptr, options, &summary).ok());
   EXPECT_TRUE(summary.converged);
   EXPECT_LT(LargestDifference(direct, reference), 1e-7);
@@ -251,22 +253,22 @@ TEST_P(DirectLmSolverTest, DenseFactorInAnyKeyOrderMatchesCeres) {
 // last symbolic analysis, and a changed window (a variable made constant, a factor
 // dropped: another variable set and pattern) is analyzed again; the answers are those
 // of a fresh solver either way.
-TEST_P(DirectLmSolverTest, KeptWorkspaceGivesAFreshSolversAnswers) {
+TEST_P(WindowSolverTest, KeptWorkspaceGivesAFreshSolversAnswers) {
   const bool se3 = GetParam();
   const PoseGraph graph = MakeGraph(se3);
   GraphProblem kept_problem, fresh_problem;
   std::vector<FactorId> kept_factors = Fill(graph, &kept_problem);
   std::vector<FactorId> fresh_factors = Fill(graph, &fresh_problem);
   const std::vector<Key> keys = kept_problem.Keys();
-  DirectLmOptions options;
+  WindowSolverOptions options;
   options.max_iterations = 3;  // stop midway: any difference would show
   options.initial_trust_region_radius = 1e10;
-  DirectLmSolver kept;
+  WindowSolver kept;
   auto solve_both = [&](int expected_analyses) {
-    DirectLmSummary kept_summary, fresh_summary;
+    WindowSolverSummary kept_summary, fresh_summary;
     ASSERT_TRUE(
         kept.Solve(&kept_problem, kept_factors, keys, nullptr, options, &kept_summary).ok());
-    DirectLmSolver fresh;
+    WindowSolver fresh;
     ASSERT_TRUE(fresh.Solve(&fresh_problem, fresh_factors, keys, nullptr, options,
                             &fresh_summary)
                     .ok());
@@ -301,40 +303,86 @@ TEST_P(DirectLmSolverTest, KeptWorkspaceGivesAFreshSolversAnswers) {
 // stop_after_step ends the solve at the first accepted step it returns true for: the
 // variables are where a solve of that many iterations leaves them, and without it the
 // same solve goes on.
-TEST_P(DirectLmSolverTest, StopAfterStepEndsTheSolveThere) {
+TEST_P(WindowSolverTest, StopAfterStepEndsTheSolveThere) {
   const PoseGraph graph = MakeGraph(GetParam());
   FilledProblem stopped_problem(graph), short_problem(graph), full_problem(graph);
   const std::vector<Key> keys = stopped_problem.problem.Keys();
-  DirectLmOptions options;
+  WindowSolverOptions options;
   options.max_iterations = 10;
   options.initial_trust_region_radius = 1e10;
-  DirectLmSummary full;
+  WindowSolverSummary full;
   ASSERT_TRUE(full_problem.Solve(keys, nullptr, options, &full).ok());
   ASSERT_GE(full.successful_iterations, 2);  // the control: the solve goes on
   EXPECT_FALSE(full.stopped);
 
   int calls = 0;
-  DirectLmOptions stopping = options;
+  WindowSolverOptions stopping = options;
   stopping.stop_after_step = [&calls] { return ++calls == 1; };
-  DirectLmSummary stopped;
+  WindowSolverSummary stopped;
   ASSERT_TRUE(stopped_problem.Solve(keys, nullptr, stopping, &stopped).ok());
   EXPECT_TRUE(stopped.stopped);
   EXPECT_EQ(calls, 1);
   EXPECT_EQ(stopped.successful_iterations, 1);
 
-  DirectLmOptions one = options;
+  WindowSolverOptions one = options;
   one.max_iterations = stopped.iterations;
-  DirectLmSummary short_summary;
+  WindowSolverSummary short_summary;
   ASSERT_TRUE(short_problem.Solve(keys, nullptr, one, &short_summary).ok());
   EXPECT_EQ(short_summary.successful_iterations, 1);
   EXPECT_LT(LargestDifference(stopped_problem.problem, short_problem.problem), 1e-12);
   EXPECT_GT(LargestDifference(stopped_problem.problem, full_problem.problem), 1e-9);
 }
 
+// Options out of range are named; the defaults are valid.
+TEST(WindowSolverOptionsTest, IsValidNamesTheFieldOutOfRange) {
+  std::string error;
+  EXPECT_TRUE(WindowSolverOptions().IsValid(&error)) << error;
+  const auto invalid = [](void (*set)(WindowSolverOptions*)) {
+    WindowSolverOptions options;
+    set(&options);
+    std::string error;
+    EXPECT_FALSE(options.IsValid(&error));
+    return error;
+  };
+  EXPECT_NE(invalid([](WindowSolverOptions* o) { o->max_iterations = 0; }).find("max_iterations"),
+            std::string::npos);
+  EXPECT_NE(invalid([](WindowSolverOptions* o) { o->function_tolerance = -1.0; })
+                .find("function_tolerance"),
+            std::string::npos);
+  EXPECT_NE(invalid([](WindowSolverOptions* o) { o->parameter_tolerance = NAN; })
+                .find("parameter_tolerance"),
+            std::string::npos);
+  EXPECT_NE(invalid([](WindowSolverOptions* o) { o->initial_trust_region_radius = 0.0; })
+                .find("initial_trust_region_radius"),
+            std::string::npos);
+  EXPECT_NE(invalid([](WindowSolverOptions* o) { o->reuse_factorization_below = INFINITY; })
+                .find("reuse_factorization_below"),
+            std::string::npos);
+}
+
+// BriefReport states the counts and the ending the summary holds.
+TEST_P(WindowSolverTest, BriefReportStatesTheSolve) {
+  const PoseGraph graph = MakeGraph(GetParam());
+  FilledProblem problem(graph);
+  WindowSolverSummary summary;
+  ASSERT_TRUE(problem.Solve(problem.problem.Keys(), nullptr, ToConvergence(), &summary).ok());
+  ASSERT_TRUE(summary.converged);
+  const std::string report = summary.BriefReport();
+  EXPECT_NE(report.find(std::to_string(summary.iterations) + " iterations"), std::string::npos)
+      << report;
+  EXPECT_NE(report.find(std::to_string(summary.factorizations) + " factorizations"),
+            std::string::npos)
+      << report;
+  EXPECT_NE(report.find("converged"), std::string::npos) << report;
+  summary.converged = false;
+  summary.stopped = true;
+  EXPECT_NE(summary.BriefReport().find("stopped by the caller"), std::string::npos);
+}
+
 // stop_after_step may move the prior's linear term and point in place and let the solve
 // go on (the device recentering its core): the solve then ends at the optimum of the
 // new model, where a solve given that model from the start ends, not at the old one's.
-TEST_P(DirectLmSolverTest, APriorRecenteredAfterAStepIsTheOneSolved) {
+TEST_P(WindowSolverTest, APriorRecenteredAfterAStepIsTheOneSolved) {
   const PoseGraph graph = MakeGraph(GetParam());
   FilledProblem changed_problem(graph), fresh_problem(graph), old_problem(graph);
   const std::vector<Key> keys = changed_problem.problem.Keys();
@@ -359,7 +407,7 @@ TEST_P(DirectLmSolverTest, APriorRecenteredAfterAStepIsTheOneSolved) {
 
   LinearizedMarginal live = prior;  // changed in place after the first accepted step
   int calls = 0;
-  DirectLmOptions options = ToConvergence();
+  WindowSolverOptions options = ToConvergence();
   options.stop_after_step = [&] {
     if (++calls == 1) {
       live.gradient = moved.gradient;
@@ -367,7 +415,7 @@ TEST_P(DirectLmSolverTest, APriorRecenteredAfterAStepIsTheOneSolved) {
     }
     return false;
   };
-  DirectLmSummary changed, fresh, old;
+  WindowSolverSummary changed, fresh, old;
   ASSERT_TRUE(changed_problem.Solve(keys, &live, options, &changed).ok());
   EXPECT_GE(calls, 2);  // it went on after the change
   EXPECT_FALSE(changed.stopped);
@@ -377,7 +425,7 @@ TEST_P(DirectLmSolverTest, APriorRecenteredAfterAStepIsTheOneSolved) {
   EXPECT_GT(LargestDifference(changed_problem.problem, old_problem.problem), 1e-4);
 }
 
-TEST_P(DirectLmSolverTest, FirstStepIsTheDenseGaussNewtonStep) {
+TEST_P(WindowSolverTest, FirstStepIsTheDenseGaussNewtonStep) {
   const bool se3 = GetParam();
   const PoseGraph graph = MakeGraph(se3);
   GraphProblem direct, reference;
@@ -420,10 +468,10 @@ TEST_P(DirectLmSolverTest, FirstStepIsTheDenseGaussNewtonStep) {
     t += TangentSize(type);
   }
 
-  DirectLmSolver solver;
-  DirectLmOptions one = ToConvergence();
+  WindowSolver solver;
+  WindowSolverOptions one = ToConvergence();
   one.max_iterations = 1;
-  DirectLmSummary summary;
+  WindowSolverSummary summary;
   ASSERT_TRUE(solver.Solve(&direct, edges, keys, &prior, one, &summary).ok());
   EXPECT_EQ(summary.successful_iterations, 1);
   EXPECT_EQ(summary.dense_dimension, n);
@@ -431,8 +479,8 @@ TEST_P(DirectLmSolverTest, FirstStepIsTheDenseGaussNewtonStep) {
   EXPECT_LT(LargestDifference(direct, reference), 1e-7);
 }
 
-INSTANTIATE_TEST_SUITE_P(BothManifolds, DirectLmSolverTest, ::testing::Bool());
-INSTANTIATE_TEST_SUITE_P(BothManifoldsBothFactorizations, DirectLmPriorTest,
+INSTANTIATE_TEST_SUITE_P(BothManifolds, WindowSolverTest, ::testing::Bool());
+INSTANTIATE_TEST_SUITE_P(BothManifoldsBothFactorizations, WindowSolverPriorTest,
                          ::testing::Combine(::testing::Bool(), ::testing::Bool()));
 
 }  // namespace

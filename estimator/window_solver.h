@@ -1,8 +1,9 @@
-#ifndef CSSLAM_ESTIMATOR_DIRECT_LM_SOLVER_H_
-#define CSSLAM_ESTIMATOR_DIRECT_LM_SOLVER_H_
+#ifndef CSSLAM_ESTIMATOR_WINDOW_SOLVER_H_
+#define CSSLAM_ESTIMATOR_WINDOW_SOLVER_H_
 
 #include <functional>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include <Eigen/Core>
@@ -14,7 +15,7 @@
 
 namespace csslam {
 
-struct DirectLmOptions {
+struct WindowSolverOptions {
   int max_iterations = 10;  ///< linear solves, successful or not (Ceres' count)
   // Early exit: an accepted step that changes the cost by less than this fraction of
   // it, or moves the variables by less than this fraction of their norm, ends the
@@ -39,23 +40,26 @@ struct DirectLmOptions {
   // dense block runs at about 1 GFlop/s here, Eigen's blocked LLT several times
   // faster (M3500's condensed priors: 100-170 dense dimensions). <= 0: never.
   int min_dense_dimension = 24;
-  // Called after each accepted step; true ends the solve there (DirectLmSummary::
+  // Called after each accepted step; true ends the solve there (WindowSolverSummary::
   // stopped). Why: a caller that will change the problem once the variables have moved
   // far enough (the device relinearizing its core) need not converge the old one.
   // It may also change the prior's gradient and linearization point in place (not its
   // keys, types or information) and return false: the solve goes on with that model,
   // linearized at the current point (the device recentering its core).
   std::function<bool()> stop_after_step;
+
+  // True when every field is in range; otherwise false with the reason in *error.
+  bool IsValid(std::string* error) const;
 };
 
-struct DirectLmSummary {
+struct WindowSolverSummary {
   int iterations = 0;             ///< linear solves
   int successful_iterations = 0;
   int factorizations = 0;
   double initial_cost = 0.0;      ///< ½Σ‖r‖² + the prior's ½δᵀΛδ + gᵀδ
   double final_cost = 0.0;
   bool converged = false;         ///< ended on a tolerance, not the iteration budget
-  bool stopped = false;           ///< ended by DirectLmOptions::stop_after_step
+  bool stopped = false;           ///< ended by WindowSolverOptions::stop_after_step
   // The prior's trailing block factored dense (a Schur complement by Eigen's LLT), in
   // tangent dimensions; 0: CHOLMOD factored the whole system.
   int dense_dimension = 0;
@@ -68,25 +72,28 @@ struct DirectLmSummary {
   double factorization_time_s = 0.0;  ///< numeric factorizations
   double linear_solve_time_s = 0.0;   ///< triangular solves and the model's decrease
   double total_time_s = 0.0;
+
+  // One line: iterations, factorizations, cost before and after, why it ended, time.
+  std::string BriefReport() const;
 };
 
-// Levenberg-Marquardt (Ceres' trust-region strategy: damping diag(H)/radius, radius
-// grown on good steps, shrunk on rejected ones) over some factors of a GraphProblem
-// plus one quadratic prior ½δᵀΛδ + gᵀδ (δ = x ⊟ x̄ per block, a LinearizedMarginal),
-// assembled straight into one sparse upper-triangular system and factored by CHOLMOD.
-// Why not a Ceres problem with the prior as a square-root residual: the device's
-// condensed prior is a dense block over up to a few hundred tangent dimensions, and
-// Ceres re-forms its JᵀJ (n³) in every iteration although Λ is constant; here it is
-// added to the system as it is (n²), and the symbolic analysis is done once per solve
-// (and reused by the next while the pattern stays the same).
-// The prior's Jacobian is that of the Minus map (identity for SE(2) and points), as
-// in LinearPriorCost, so the model is the one Ceres would solve.
-class DirectLmSolver {
+// The device's window solver: Levenberg-Marquardt (Ceres' trust-region strategy:
+// damping diag(H)/radius, radius grown on good steps, shrunk on rejected ones) over some
+// factors of a GraphProblem plus one quadratic prior ½δᵀΛδ + gᵀδ (δ = x ⊟ x̄ per block,
+// a LinearizedMarginal), assembled straight into one sparse upper-triangular system and
+// factored by BlockCholesky (the prior's dense block apart). Why not Ceres with the prior
+// as a square-root residual: the prior is a dense block over up to a few hundred tangent
+// dimensions whose JᵀJ Ceres re-forms in every iteration although Λ is constant; here it
+// is added as it is, and the symbolic analysis is kept while the pattern holds. The
+// prior's Jacobian is that of the Minus map, as in LinearPriorCost, so the model is the
+// one Ceres would solve. Landmark windows stay on Ceres (its Schur ordering eliminates
+// the landmarks first): DeviceSolver chooses.
+class WindowSolver {
  public:
-  DirectLmSolver();
-  ~DirectLmSolver();
-  DirectLmSolver(const DirectLmSolver&) = delete;
-  DirectLmSolver& operator=(const DirectLmSolver&) = delete;
+  WindowSolver();
+  ~WindowSolver();
+  WindowSolver(const WindowSolver&) = delete;
+  WindowSolver& operator=(const WindowSolver&) = delete;
 
   // Minimizes over the non-constant `variables` of `problem` (written back) the cost of
   // `factors` (each touching only `variables`) plus `prior` (may be null or empty; its
@@ -94,7 +101,8 @@ class DirectLmSolver {
   // starting values; a system that is not positive definite counts as a rejected step.
   Status Solve(GraphProblem* problem, const std::vector<FactorId>& factors,
                const std::vector<Key>& variables, const LinearizedMarginal* prior,
-               const DirectLmOptions& options, DirectLmSummary* summary);
+               const WindowSolverOptions& options, WindowSolverSummary* summary);
+  // (CHECKs options.IsValid: invalid options are a programmer error.)
 
   // Symbolic analyses so far: a solve whose system has the last analyzed pattern
   // reuses that analysis.
@@ -107,4 +115,4 @@ class DirectLmSolver {
 
 }  // namespace csslam
 
-#endif  // CSSLAM_ESTIMATOR_DIRECT_LM_SOLVER_H_
+#endif  // CSSLAM_ESTIMATOR_WINDOW_SOLVER_H_

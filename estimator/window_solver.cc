@@ -1,6 +1,7 @@
-#include "estimator/direct_lm_solver.h"
+#include "estimator/window_solver.h"
 
 #include <algorithm>
+#include <cstdio>
 #include <cmath>
 #include <optional>
 #include <string>
@@ -353,7 +354,7 @@ Status System::Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
       VariableType type;
       const int v = Lookup(key, &data, &type);
       if (v == -2) {
-        return Status::Error("direct LM: factor " + std::to_string(factors[f]) +
+        return Status::Error("window solver: factor " + std::to_string(factors[f]) +
                              " touches variable " + std::to_string(key) +
                              " outside the solve");
       }
@@ -635,7 +636,7 @@ double System::Quadratic(const Eigen::VectorXd& delta) const {
 
 }  // namespace
 
-struct DirectLmSolver::Workspace {
+struct WindowSolver::Workspace {
   Workspace() {
     for (const VariableType type :
          {VariableType::kPose2, VariableType::kPose3, VariableType::kPoint3}) {
@@ -645,23 +646,57 @@ struct DirectLmSolver::Workspace {
   std::unique_ptr<ceres::Manifold> manifolds[3];
   System system;
   // The system's factorization: its prior's trailing dense block apart when at least
-  // DirectLmOptions::min_dense_dimension; the analysis reused while the next solves'
+  // WindowSolverOptions::min_dense_dimension; the analysis reused while the next solves'
   // patterns are the same (e.g. a second solve on the same window).
   BlockCholesky cholesky;
   std::vector<double> damped;
   Eigen::VectorXd delta;
 };
 
-DirectLmSolver::DirectLmSolver() : workspace_(std::make_unique<Workspace>()) {}
-DirectLmSolver::~DirectLmSolver() = default;
+WindowSolver::WindowSolver() : workspace_(std::make_unique<Workspace>()) {}
+WindowSolver::~WindowSolver() = default;
 
-int DirectLmSolver::analyses() const { return workspace_->cholesky.analyses(); }
+bool WindowSolverOptions::IsValid(std::string* error) const {
+  auto fail = [error](const std::string& reason) {
+    *error = reason;
+    return false;
+  };
+  if (max_iterations < 1) return fail("max_iterations must be >= 1");
+  if (!(function_tolerance >= 0.0) || !std::isfinite(function_tolerance)) {
+    return fail("function_tolerance must be finite and >= 0");
+  }
+  if (!(parameter_tolerance >= 0.0) || !std::isfinite(parameter_tolerance)) {
+    return fail("parameter_tolerance must be finite and >= 0");
+  }
+  if (!(initial_trust_region_radius > 0.0) || !std::isfinite(initial_trust_region_radius)) {
+    return fail("initial_trust_region_radius must be finite and > 0");
+  }
+  if (!(reuse_factorization_below >= 0.0) || !std::isfinite(reuse_factorization_below)) {
+    return fail("reuse_factorization_below must be finite and >= 0");
+  }
+  return true;
+}
 
-Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>& factors,
+std::string WindowSolverSummary::BriefReport() const {
+  char line[256];
+  std::snprintf(line, sizeof(line),
+                "window solver: %d iterations (%d successful), %d factorizations, cost "
+                "%.6e -> %.6e, %s, %.3f ms",
+                iterations, successful_iterations, factorizations, initial_cost, final_cost,
+                converged ? "converged" : stopped ? "stopped by the caller" : "iteration budget",
+                1e3 * total_time_s);
+  return line;
+}
+
+int WindowSolver::analyses() const { return workspace_->cholesky.analyses(); }
+
+Status WindowSolver::Solve(GraphProblem* problem, const std::vector<FactorId>& factors,
                              const std::vector<Key>& variables,
-                             const LinearizedMarginal* prior, const DirectLmOptions& options,
-                             DirectLmSummary* summary) {
-  *summary = DirectLmSummary();
+                             const LinearizedMarginal* prior, const WindowSolverOptions& options,
+                             WindowSolverSummary* summary) {
+  std::string invalid;
+  CHECK(options.IsValid(&invalid)) << "WindowSolverOptions: " << invalid;
+  *summary = WindowSolverSummary();
   const ScopedTimer total_timer(&summary->total_time_s);
   Workspace& workspace = *workspace_;
   ceres::Manifold* manifolds[3] = {workspace.manifolds[0].get(), workspace.manifolds[1].get(),
@@ -680,7 +715,7 @@ Status DirectLmSolver::Solve(GraphProblem* problem, const std::vector<FactorId>&
     return system.Evaluate(true, &cost);
   };
   if (!linearize()) {
-    return Status::Error("direct LM: a factor cannot be evaluated at the start");
+    return Status::Error("window solver: a factor cannot be evaluated at the start");
   }
   summary->initial_cost = summary->final_cost = cost;
   if (n == 0) {
