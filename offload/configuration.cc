@@ -6,7 +6,7 @@
 namespace csslam {
 namespace {
 
-constexpr const char* kBestSparsification = "gp";
+constexpr SparsificationMethod kBestSparsification = SparsificationMethod::kGlobalPriors;
 
 }  // namespace
 
@@ -41,11 +41,13 @@ Status ParseConfiguration(const std::string& name, Configuration* c) {
   for (size_t i = 1; i < parts.size(); ++i) {
     const std::string& p = parts[i];
     if (p == "s" || p == "s:gp" || p == "s:clt") {
-      if (!c->sparsification.empty()) {
+      if (c->sparsification) {
         return Status::Error("configuration '" + name + "': +s given twice");
       }
       // Plain +s is the one that measures best on the paper's setting (README).
-      c->sparsification = p == "s:clt" ? "clt" : p == "s:gp" ? "gp" : kBestSparsification;
+      c->sparsification = p == "s:clt"  ? SparsificationMethod::kChowLiuTree
+                          : p == "s:gp" ? SparsificationMethod::kGlobalPriors
+                                        : kBestSparsification;
     } else if (p == "lc") {
       if (c->early_loop_closure) {
         return Status::Error("configuration '" + name + "': +lc given twice");
@@ -73,12 +75,7 @@ void ApplyConfiguration(const Configuration& configuration, ServerOptions* optio
   options->policy = configuration.policy;
   options->summary_kind = configuration.summary_kind;
   options->early_loop_closure = configuration.early_loop_closure;
-  options->sparsification = ServerOptions::Sparsification::kNone;
-  if (configuration.sparsification == "gp") {
-    options->sparsification = ServerOptions::Sparsification::kGlobalPriors;
-  } else if (configuration.sparsification == "clt") {
-    options->sparsification = ServerOptions::Sparsification::kChowLiuTree;
-  }
+  options->sparsification = configuration.sparsification;
 }
 
 }  // namespace csslam

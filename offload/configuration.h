@@ -1,6 +1,7 @@
 #ifndef CSSLAM_OFFLOAD_CONFIGURATION_H_
 #define CSSLAM_OFFLOAD_CONFIGURATION_H_
 
+#include <optional>
 #include <string>
 
 #include "datasets/status.h"
@@ -17,7 +18,7 @@ struct Configuration {
   DeviceOptions::Mode device_mode = DeviceOptions::Mode::kMarginal;
   SeparatorPolicy policy = SeparatorPolicy::kTemporal;
   SummaryMessage::Kind summary_kind = SummaryMessage::Kind::kMarginal;
-  std::string sparsification;  ///< "", "gp" or "clt"
+  std::optional<SparsificationMethod> sparsification;  ///< +s (none: dense)
   bool early_loop_closure = false;
 };
 

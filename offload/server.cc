@@ -296,11 +296,8 @@ Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
                                           boundary, &summary->marginal);
   if (!status.ok()) return status;
   if (!options_.include_linear_term) summary->marginal.gradient.setZero();
-  if (options_.sparsification == ServerOptions::Sparsification::kNone) return status;
-  const SparsificationMethod method =
-      options_.sparsification == ServerOptions::Sparsification::kGlobalPriors
-          ? SparsificationMethod::kGlobalPriors
-          : SparsificationMethod::kChowLiuTree;
+  if (!options_.sparsification) return status;
+  const SparsificationMethod method = *options_.sparsification;
   const Status sparsified = Sparsify(summary->marginal, method,
                                      options_.summary_sparsification, &summary->sparse_priors);
   summary->marginal = LinearizedMarginal();

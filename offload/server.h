@@ -20,9 +20,8 @@ namespace csslam {
 struct ServerOptions {
   SeparatorPolicy policy = SeparatorPolicy::kTemporal;
   SummaryMessage::Kind summary_kind = SummaryMessage::Kind::kMarginal;
-  // Sparsify the marginal (+s): none, Global Priors or Chow-Liu tree.
-  enum class Sparsification { kNone, kGlobalPriors, kChowLiuTree };
-  Sparsification sparsification = Sparsification::kNone;
+  // Sparsify the marginal (+s) by this method; none: send it dense.
+  std::optional<SparsificationMethod> sparsification;
   // ε = 1e-5, not the 1e-9 of a bare regularization: a piece keeps its full slope g_i
   // (the history's pull on that separator, balanced in Λ only through the correlations
   // a piece drops) and gets about ε·max(diag Λ) of curvature along Λ's null directions

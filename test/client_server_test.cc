@@ -135,5 +135,24 @@ TEST(ConfigurationTest, ParsesTheContractNames) {
   EXPECT_NE(s.message().find("unknown configuration 'warp'"), std::string::npos);
 }
 
+// +s names the sparsification method, one enum from the name to the server's options.
+TEST(ConfigurationTest, SparsificationSuffixSetsTheServersMethod) {
+  const auto method = [](const std::string& name) {
+    Configuration c;
+    EXPECT_TRUE(ParseConfiguration(name, &c).ok()) << name;
+    ServerOptions options;
+    options.sparsification = SparsificationMethod::kChowLiuTree;  // overwritten
+    ApplyConfiguration(c, &options);
+    EXPECT_EQ(options.sparsification, c.sparsification) << name;
+    return options.sparsification;
+  };
+  EXPECT_FALSE(method("temporal+lc").has_value());
+  EXPECT_EQ(method("temporal+s"), SparsificationMethod::kGlobalPriors);  // the best measured
+  EXPECT_EQ(method("spatial+s:gp+lc"), SparsificationMethod::kGlobalPriors);
+  EXPECT_EQ(method("temporal+s:clt"), SparsificationMethod::kChowLiuTree);
+  Configuration c;
+  EXPECT_FALSE(ParseConfiguration("temporal+s+s:clt", &c).ok());
+}
+
 }  // namespace
 }  // namespace csslam
