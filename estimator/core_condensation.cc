@@ -692,13 +692,13 @@ Status CondensedCore::Factorize(const std::vector<Key>& last) {
     return Status::Error("core: the model's mean is not finite");
   }
   covariance_ = std::move(covariance);
-  // Keep and Relinearize need only the factor; Build makes the Hessian again.
+  // CondenseOnto and Relinearize need only the factor; Build makes the Hessian again.
   hessian_ = Eigen::SparseMatrix<double>();
   dense_hessian_ = Eigen::MatrixXd();
   return Status::Ok();
 }
 
-Status CondensedCore::Keep(const std::vector<Key>& keys) {
+Status CondensedCore::CondenseOnto(const std::vector<Key>& keys) {
   std::vector<Key> added;
   std::unordered_set<Key> kept(kept_.keys.begin(), kept_.keys.end());
   for (const Key key : keys) {
@@ -909,7 +909,7 @@ Status CondensedCore::Relinearize(GraphProblem* problem) {
   covariance_ = std::move(previous);
   status = Factorize(kept_keys);
   if (!status.ok()) return status;
-  status = Keep(kept_keys);
+  status = CondenseOnto(kept_keys);
   return status;
 }
 
@@ -935,7 +935,7 @@ Status CondensedCore::Recenter(GraphProblem* problem) {
   }
   AddPriorGradients();
   // The same H (and factor, and Λ_T) with the new b: μ = −H⁻¹b, and the marginal's
-  // linear term from its minimizer μ_T as in Keep.
+  // linear term from its minimizer μ_T as in CondenseOnto.
   if (!covariance_->SetMean(gradient_)) {
     return Status::Error("core: the model's mean is not finite");
   }

@@ -59,22 +59,22 @@ class CondensedCore {
   // pinned at x̄ by that regularization, which does not change Λ on `keep`).
   Status Marginal(const std::vector<Key>& keep, LinearizedMarginal* marginal);
 
-  // Factors the whole model once (at x̄) so that Keep can grow the kept set T by a few
+  // Factors the whole model once (at x̄) so that CondenseOnto can grow the kept set T by a few
   // solves instead of a new elimination per T: the marginal onto T is the inverse of
   // the model's covariance block Σ_TT, and adding variables J to T is a rank update
   // (Λ' from Λ, Σ_TJ and Σ_JJ). Why: newer factors reach a few more core variables
   // almost every step, and each re-elimination (factor H_EE, solve for H_ET) costs
-  // milliseconds on the device's real-time path. Fails (and Keep then eliminates)
+  // milliseconds on the device's real-time path. Fails (and CondenseOnto then eliminates)
   // when the model is not positive definite, e.g. a component no prior anchors.
   // `last`: core variables ordered last in a dense model's factor, so that a first
-  // Keep of exactly these reads their marginal off the factor (L_TT L_TTᵀ) instead of
+  // CondenseOnto of exactly these reads their marginal off the factor (L_TT L_TTᵀ) instead of
   // solving for their covariance columns (the relinearization's T; the summary's T).
   Status Factorize(const std::vector<Key>& last = {});
   bool factorized() const { return covariance_ != nullptr; }
   // Adds `keys` (core variables; constant and kept ones are skipped) to T and updates
   // kept() (its blocks in the order they were kept).
-  Status Keep(const std::vector<Key>& keys);
-  // The model's marginal onto T at x̄ (empty before the first Keep).
+  Status CondenseOnto(const std::vector<Key>& keys);
+  // The model's marginal onto T at x̄ (empty before the first CondenseOnto).
   const LinearizedMarginal& kept() const { return kept_; }
 
   // Moves the linearization point to where the model puts the core given the current
@@ -161,7 +161,7 @@ class CondensedCore {
   std::vector<LinearizedMarginal> original_priors_;
   std::unique_ptr<Elimination> elimination_;
   std::unique_ptr<Covariance> covariance_;
-  LinearizedMarginal kept_;   // the marginal onto T (Keep)
+  LinearizedMarginal kept_;   // the marginal onto T (CondenseOnto)
   Eigen::VectorXd kept_mean_; // μ_T, μ = −H⁻¹b the model's minimizer
   std::vector<Key> variables_;          // as given
   std::map<Key, VariableType> all_;     // every core variable

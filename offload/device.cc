@@ -46,7 +46,7 @@ DeviceSolverOptions SolverOptions(VariableType type, const DeviceOptions& option
   solver.relinearize_rotation_rad = options.relinearize_rotation_rad;
   // Both measured on SE(2) only (DeviceOptions says why).
   const bool pose2 = type == VariableType::kPose2;
-  solver.settle_core = options.settle_core && pose2;
+  solver.relinearize_core_after_summary = options.relinearize_core_after_summary && pose2;
   solver.inline_relinearization =
       options.inline_relinearization == InlineRelinearization::kStopAndResolve && !pose2
           ? InlineRelinearization::kResolve
@@ -576,7 +576,7 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
     }
   }
   UpdateGauge();
-  solver_.Settle(&problem_, StepSolverOptions());  // the core just set, if any
+  solver_.RelinearizeCoreAtLiveEstimate(&problem_, StepSolverOptions());  // the core just set, if any
   last_summary_step_ = summary.server_step;
   ++summaries_applied_;
   return SummaryOutcome{true, ""};
@@ -667,7 +667,7 @@ StepAnswer Device::Solve(const Step& step) {
   answer.factors = problem_.NumFactors();
   {
     const ScopedTimer timer(&answer.maintenance_time_s);
-    solver_.Maintain(&problem_);
+    solver_.RelinearizeAfterAnswer(&problem_);
   }
   return answer;
 }

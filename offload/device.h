@@ -60,13 +60,13 @@ struct DeviceOptions {
   // ... only for a dense summary prior of at least this many tangent dimensions: a
   // sparsified one (+s, no dense prior) is cheaper to solve whole than to condense.
   int condense_min_dimension = 1;
-  // ... and settling the core right after each summary (DeviceSolver::Settle: one live
+  // ... and settling the core right after each summary (DeviceSolver::RelinearizeCoreAtLiveEstimate: one live
   // solve and relinearization in the summary's application, not in the next step's),
   // on SE(2) devices only. Why not SE(3): measured worse there (parking-garage W = 100:
   // temporal 3.49 -> 3.78 m, spatial 1.39 -> 1.50, temporal+lc 1.92 -> 2.16; the extra
   // solve alone, without the relinearization, gave 3.57), while on M3500 every dense
   // row gained (bench/RESULTS.md, "seventh round").
-  bool settle_core = true;
+  bool relinearize_core_after_summary = true;
   // ... and what a step's solve does when the core must be relinearized before its
   // answer (InlineRelinearization). kStopAndResolve takes effect on SE(2) devices only
   // (SE(3) ones resolve): parking-garage W = 100 spatial measured 1.39 -> 1.59 m with
@@ -86,7 +86,7 @@ struct StepAnswer {
   // Wall time spent applying summaries since the previous answer (the core's
   // preprocessing runs there, off the step's solve; 0 when none arrived).
   double summary_apply_time_s = 0.0;
-  // Wall time of the work after the answer (DeviceSolver::Maintain: the core's
+  // Wall time of the work after the answer (DeviceSolver::RelinearizeAfterAnswer: the core's
   // relinearization), part of the step's compute but not of its answer's latency.
   double maintenance_time_s = 0.0;
   // Core relinearizations inside the step's solve (before its answer), and the kept

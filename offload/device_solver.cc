@@ -54,12 +54,12 @@ void DeviceSolver::SetCore(const GraphProblem& problem, const std::vector<Key>& 
   if (!kept.empty() && !Condense(kept)) ClearCore();
 }
 
-void DeviceSolver::Settle(GraphProblem* problem, const ceres::Solver::Options& options) {
-  if (!options_.settle_core || core_.empty()) return;
+void DeviceSolver::RelinearizeCoreAtLiveEstimate(GraphProblem* problem, const ceres::Solver::Options& options) {
+  if (!options_.relinearize_core_after_summary || core_.empty()) return;
   WindowSolverSummary summary;
   Solve(problem, options, &summary);
   bool relinearized = false;
-  CatchUp(problem, &relinearized);
+  CompleteRelinearization(problem, &relinearized);
 }
 
 bool DeviceSolver::Condense(const std::set<Key>& kept) {
@@ -67,7 +67,7 @@ bool DeviceSolver::Condense(const std::set<Key>& kept) {
   for (const Key key : kept) {
     if (kept_.count(key) == 0) added.push_back(key);
   }
-  const Status status = core_.Keep(added);
+  const Status status = core_.CondenseOnto(added);
   if (!status.ok()) {
     LOG(WARNING) << "device: full solves until the next summary: " << status.message();
     return false;
@@ -178,13 +178,13 @@ void DeviceSolver::Solve(GraphProblem* problem, const ceres::Solver::Options& op
   if (relinearized) SolveLive(problem, live, variables, options, summary);
 }
 
-bool DeviceSolver::Maintain(GraphProblem* problem) {
+bool DeviceSolver::RelinearizeAfterAnswer(GraphProblem* problem) {
   bool relinearized = false;
-  CatchUp(problem, &relinearized);
+  CompleteRelinearization(problem, &relinearized);
   return relinearized;
 }
 
-bool DeviceSolver::CatchUp(GraphProblem* problem, bool* relinearized) {
+bool DeviceSolver::CompleteRelinearization(GraphProblem* problem, bool* relinearized) {
   if (core_.empty() || !core_.recentered()) {
     return RelinearizeIfNeeded(problem, options_.relinearize_rotation_rad, false, relinearized);
   }

@@ -27,7 +27,7 @@ enum class InlineRelinearization {
   kStopAndResolve,
   // The core is only recentered inside the one solve (CondensedCore::Recenter: the
   // point moved and the gradient formed there from the Jacobians at the old point, the
-  // curvature and its factorization kept), and relinearized in full in Maintain, after
+  // curvature and its factorization kept), and relinearized in full in RelinearizeAfterAnswer, after
   // the answer. It halves the dense rows' p99 on M3500 (6.6-6.8 -> 3.4-3.6 ms) for 3-6%
   // of their error (bench/RESULTS.md, "ninth round": the stale Jacobians move the answer).
   kRecenter,
@@ -59,17 +59,17 @@ struct DeviceSolverOptions {
   double live_initial_radius = 1e10;
   // WindowSolverOptions::reuse_factorization_below for the live solve.
   double live_reuse_factorization_below = 0.1;
-  // Relinearizations run in Maintain, after the step's answer, unless a kept variable
+  // Relinearizations run in RelinearizeAfterAnswer, after the step's answer, unless a kept variable
   // rotated more than this within the step's solve (a loop closure moved the window):
   // then the step is relinearized and solved again before its answer (bench/RESULTS.md,
   // "Device per-step solve, fifth round"); <= 0: never inline.
   double inline_relinearize_rotation_rad = 0.01;
   InlineRelinearization inline_relinearization = InlineRelinearization::kStopAndResolve;
-  // Settle: right after a summary, one solve of the live part and the core relinearized
+  // RelinearizeCoreAtLiveEstimate: right after a summary, one solve of the live part and the core relinearized
   // where it puts the kept variables, off the steps' solves. Why: the core is set at
   // the server's estimate, which the device's newer factors pull away from, so without
   // it the first step after a summary relinearized inline (57 of M3500 temporal's 81).
-  bool settle_core = true;
+  bool relinearize_core_after_summary = true;
 };
 
 class DeviceSolver {
@@ -89,11 +89,11 @@ class DeviceSolver {
                const std::vector<FactorId>& edge_factors,
                const std::vector<FactorId>& prior_factors,
                const std::vector<const LinearizedMarginal*>& priors);
-  // After SetCore, before the next step (settle_core): solves the live part once with
+  // After SetCore, before the next step (relinearize_core_after_summary): solves the live part once with
   // `options` and relinearizes the core if a kept variable rotated past
   // relinearize_rotation_rad, so that the next step starts from a core linearized at
   // the device's own estimate.
-  void Settle(GraphProblem* problem, const ceres::Solver::Options& options);
+  void RelinearizeCoreAtLiveEstimate(GraphProblem* problem, const ceres::Solver::Options& options);
   // Forgets the core (full solves until the next SetCore).
   void ClearCore();
   // A variable is about to leave the problem: a core variable ends the core.
@@ -116,7 +116,7 @@ class DeviceSolver {
   // After the step's answer has been read: relinearizes the core if the step only
   // recentered it (kRecenter) or a kept variable rotated past
   // relinearize_rotation_rad. True when it did.
-  bool Maintain(GraphProblem* problem);
+  bool RelinearizeAfterAnswer(GraphProblem* problem);
 
   // Bytes of the core model and the condensed prior.
   std::int64_t Bytes() const;
@@ -147,7 +147,7 @@ class DeviceSolver {
   bool RelinearizeCore(GraphProblem* problem, bool recenter);
   // Relinearizes the core in full if it was only recentered, else as above at
   // relinearize_rotation_rad.
-  bool CatchUp(GraphProblem* problem, bool* relinearized);
+  bool CompleteRelinearization(GraphProblem* problem, bool* relinearized);
 
   // The largest rotation (rad) of a kept core variable away from the core's point.
   double KeptRotation(const GraphProblem& problem) const;

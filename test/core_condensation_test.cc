@@ -125,8 +125,8 @@ TEST_P(CoreCondensationTest, SchurComplementMatchesTheDenseReference) {
   ASSERT_TRUE(factorized.Build(problem, keys, edges, {&prior}).ok());
   ASSERT_TRUE(factorized.Factorize().ok());
   ASSERT_TRUE(factorized.factorized());
-  ASSERT_TRUE(factorized.Keep({keep[0]}).ok());
-  ASSERT_TRUE(factorized.Keep({keep[0], keep[1], keep[2], keys.front()}).ok());  // kept/constant skipped
+  ASSERT_TRUE(factorized.CondenseOnto({keep[0]}).ok());
+  ASSERT_TRUE(factorized.CondenseOnto({keep[0], keep[1], keep[2], keys.front()}).ok());  // kept/constant skipped
   const LinearizedMarginal& grown = factorized.kept();
   EXPECT_EQ(grown.keys, reference.keys);
   EXPECT_LT(RelativeDifference(grown.information, reference.information), 1e-9);
@@ -166,7 +166,7 @@ TEST_P(CoreCondensationTest, PriorsCuttingTheCoreIntoPiecesMatchTheDenseReferenc
   CondensedCore factorized, eliminated;
   ASSERT_TRUE(factorized.Build(problem, keys, edges, {&first, &second}).ok());
   ASSERT_TRUE(factorized.Factorize(keep).ok());
-  ASSERT_TRUE(factorized.Keep(keep).ok());
+  ASSERT_TRUE(factorized.CondenseOnto(keep).ok());
   EXPECT_EQ(factorized.kept().keys, reference.keys);
   EXPECT_LT(RelativeDifference(factorized.kept().information, reference.information), 1e-9);
   EXPECT_LT(RelativeDifference(factorized.kept().gradient, reference.gradient), 1e-9);
@@ -202,7 +202,7 @@ TEST_P(CoreCondensationTest, FactorizedRelinearizationMatchesTheElimination) {
   ASSERT_TRUE(eliminated.Marginal(keep, &marginal).ok());
   ASSERT_TRUE(factorized.Build(b, keys, edges_b, {}).ok());
   ASSERT_TRUE(factorized.Factorize().ok());
-  ASSERT_TRUE(factorized.Keep(keep).ok());
+  ASSERT_TRUE(factorized.CondenseOnto(keep).ok());
   // Move the kept variables a little, as a solve would.
   for (GraphProblem* problem : {&a, &b}) {
     Nudge(problem, keep, 0.01);
@@ -284,7 +284,7 @@ TEST_P(CoreCondensationTest, DenseModelMatchesTheDenseReferenceAndTheElimination
   CondensedCore core;
   ASSERT_TRUE(core.Build(problem, keys, edges, {&prior}).ok());
   ASSERT_TRUE(core.Factorize(keep).ok());
-  ASSERT_TRUE(core.Keep(keep).ok());  // the trailing block: read off the factor
+  ASSERT_TRUE(core.CondenseOnto(keep).ok());  // the trailing block: read off the factor
   LinearizedMarginal reference;
   ASSERT_TRUE(reference_on(keep, &reference));
   EXPECT_EQ(core.kept().keys, reference.keys);
@@ -296,7 +296,7 @@ TEST_P(CoreCondensationTest, DenseModelMatchesTheDenseReferenceAndTheElimination
   // Grown by one more variable (covariance columns from the permuted dense factor).
   std::vector<Key> grown = keep;
   grown.push_back(keys[9]);
-  ASSERT_TRUE(core.Keep({keys[9]}).ok());
+  ASSERT_TRUE(core.CondenseOnto({keys[9]}).ok());
   ASSERT_TRUE(reference_on(grown, &reference));
   EXPECT_EQ(core.kept().keys, reference.keys);
   EXPECT_LT(RelativeDifference(core.kept().information, reference.information), 1e-9);
@@ -389,7 +389,7 @@ TEST_P(CoreCondensationTest, RelinearizationWithPriorsMatchesAFreshBuild) {
   CondensedCore core;
   ASSERT_TRUE(core.Build(problem, keys, edges, {&priors[0], &priors[1]}).ok());
   ASSERT_TRUE(core.Factorize(keep).ok());
-  ASSERT_TRUE(core.Keep(keep).ok());
+  ASSERT_TRUE(core.CondenseOnto(keep).ok());
   Nudge(&problem, keep, 0.03);
   std::vector<LinearizedMarginal> shifted = priors;
   for (int round = 0; round < 2; ++round) {  // the second reuses the reused part
@@ -503,7 +503,7 @@ TEST_P(CoreCondensationTest, RecenteringKeepsTheCurvatureAndMovesTheGradient) {
   ASSERT_TRUE(relinearized.Build(b, keys, edges_b, {&priors[0], &priors[1]}).ok());
   for (CondensedCore* core : {&recentered, &relinearized}) {
     ASSERT_TRUE(core->Factorize(keep).ok());
-    ASSERT_TRUE(core->Keep(keep).ok());
+    ASSERT_TRUE(core->CondenseOnto(keep).ok());
   }
   const NumericModel before = NumericGaussNewton(a, edges, priors, keys);
   const Eigen::MatrixXd information = recentered.kept().information;

@@ -1,4 +1,4 @@
-// DeviceSolver's settling of a new core (DeviceSolverOptions::settle_core): right after
+// DeviceSolver's settling of a new core (DeviceSolverOptions::relinearize_core_after_summary): right after
 // SetCore, one live solve and the core relinearized where it puts the kept variables,
 // so that the next step's solve needs no relinearization inside it; the answer is the
 // one an unsettled solver reaches after its own relinearizations. And its first solve
@@ -89,11 +89,11 @@ struct SolverOnScenario {
     WindowSolverSummary summary;
     solver.Solve(&scenario.problem, StepOptions(), &summary);
   }
-  // `steps` more steps on the same factors, as the device runs them: Maintain
+  // `steps` more steps on the same factors, as the device runs them: RelinearizeAfterAnswer
   // (relinearizing where the last solve ended, past its threshold), then Solve.
   void RunSteps(int steps) {
     for (int step = 0; step < steps; ++step) {
-      solver.Maintain(&scenario.problem);
+      solver.RelinearizeAfterAnswer(&scenario.problem);
       Solve();
     }
   }
@@ -101,11 +101,11 @@ struct SolverOnScenario {
   DeviceSolver solver;
 };
 
-// No settling, and Maintain relinearizing at every point: two solvers side by side
+// No settling, and RelinearizeAfterAnswer relinearizing at every point: two solvers side by side
 // both run to the whole problem's optimum.
 DeviceSolverOptions RelinearizingEverywhere() {
   DeviceSolverOptions options;
-  options.settle_core = false;
+  options.relinearize_core_after_summary = false;
   options.relinearize_rotation_rad = 1e-12;
   return options;
 }
@@ -116,7 +116,7 @@ double LargestDifference(const SolverOnScenario& a, const SolverOnScenario& b) {
 
 TEST(DeviceSolverTest, SettlingMovesTheCoreRelinearizationOutOfTheNextStep) {
   DeviceSolverOptions unsettled_options;
-  unsettled_options.settle_core = false;
+  unsettled_options.relinearize_core_after_summary = false;
   SolverOnScenario unsettled(unsettled_options);
   ASSERT_TRUE(unsettled.solver.has_core());
   unsettled.Solve();
@@ -126,7 +126,7 @@ TEST(DeviceSolverTest, SettlingMovesTheCoreRelinearizationOutOfTheNextStep) {
 
   SolverOnScenario settled{DeviceSolverOptions()};
   ASSERT_TRUE(settled.solver.has_core());
-  settled.solver.Settle(&settled.scenario.problem, StepOptions());
+  settled.solver.RelinearizeCoreAtLiveEstimate(&settled.scenario.problem, StepOptions());
   const int after_settling = settled.solver.relinearizations();
   EXPECT_GE(after_settling, 1);
   settled.Solve();
@@ -168,7 +168,7 @@ TEST(DeviceSolverTest, StoppingAtTheRelinearizationReachesTheSameEstimate) {
 
 // Recentering the core inside the step's solve (kRecenter) answers from a model
 // with the old curvature, so the step's answer differs from a full relinearization's;
-// Maintain then relinearizes in full however little the variables moved since, and
+// RelinearizeAfterAnswer then relinearizes in full however little the variables moved since, and
 // the estimate ends where the full relinearizations take it.
 TEST(DeviceSolverTest, RecenteringInsideTheStepIsCaughtUpByMaintain) {
   const DeviceSolverOptions full_options = RelinearizingEverywhere();
@@ -189,9 +189,9 @@ TEST(DeviceSolverTest, RecenteringInsideTheStepIsCaughtUpByMaintain) {
   SolverOnScenario lazy(lazy_options);
   lazy.Solve();
   const int inside = lazy.solver.relinearizations();
-  EXPECT_TRUE(lazy.solver.Maintain(&lazy.scenario.problem));
+  EXPECT_TRUE(lazy.solver.RelinearizeAfterAnswer(&lazy.scenario.problem));
   EXPECT_EQ(lazy.solver.relinearizations(), inside + 1);
-  EXPECT_FALSE(lazy.solver.Maintain(&lazy.scenario.problem));  // caught up: nothing left
+  EXPECT_FALSE(lazy.solver.RelinearizeAfterAnswer(&lazy.scenario.problem));  // caught up: nothing left
   full.RunSteps(5);
   recentering.RunSteps(5);
   EXPECT_LT(LargestDifference(recentering, full), 1e-6);
@@ -202,7 +202,7 @@ TEST(DeviceSolverTest, RecenteringInsideTheStepIsCaughtUpByMaintain) {
 // neither grows.
 TEST(DeviceSolverTest, RelinearizationTimesArePartsOfTheSolve) {
   DeviceSolverOptions options;
-  options.settle_core = false;
+  options.relinearize_core_after_summary = false;
   SolverOnScenario timed(options);
   ASSERT_TRUE(timed.solver.has_core());
   EXPECT_EQ(timed.solver.relinearization_time_s(), 0.0);
@@ -237,7 +237,7 @@ TEST(DeviceSolverTest, SettlingWithoutACoreChangesNothing) {
   std::vector<Eigen::VectorXd> before;
   for (const Key key : keys) before.push_back(scenario.problem.Value(key));
   DeviceSolver solver{DeviceSolverOptions()};
-  solver.Settle(&scenario.problem, StepOptions());
+  solver.RelinearizeCoreAtLiveEstimate(&scenario.problem, StepOptions());
   EXPECT_EQ(solver.relinearizations(), 0);
   for (size_t i = 0; i < keys.size(); ++i) {
     EXPECT_EQ(scenario.problem.Value(keys[i]), before[i]) << "variable " << keys[i];
