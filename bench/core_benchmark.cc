@@ -31,6 +31,7 @@
 #include "estimator/marginalization.h"
 #include "estimator/sparsification.h"
 #include "offload/device.h"
+#include "offload/device_step.h"
 #include "offload/messages.h"
 #include "offload/separators.h"
 #include "offload/server.h"
@@ -82,14 +83,17 @@ void BM_DeviceStep(benchmark::State& state, const std::string& file, int warmup)
   Server server(type, server_options);
   int summaries_rejected = 0;
   for (int k = 0; k < warmup; ++k) {
-    server.OnStep(device.AddStep(steps[k]));
-    if ((k + 1) % kSummaryEvery == 0) {
-      std::optional<SummaryMessage> summary = server.RunCycle();
-      if (summary.has_value() && !device.ApplySummary(*summary).applied) {
-        ++summaries_rejected;
-      }
-    }
-    device.Solve(steps[k]);
+    const DeviceStepOutcome outcome = RunDeviceStep(
+        steps[k], [&server](StepMessage up) { server.OnStep(up); },
+        [&]() {
+          DeviceInbox inbox;
+          if ((k + 1) % kSummaryEvery != 0) return inbox;
+          std::optional<SummaryMessage> summary = server.RunCycle();
+          if (summary.has_value()) inbox.summaries.push_back(std::move(*summary));
+          return inbox;
+        },
+        &device);
+    for (const SummaryOutcome& s : outcome.summaries) summaries_rejected += s.applied ? 0 : 1;
   }
   const int summaries_applied = device.summaries_applied();
 
@@ -102,8 +106,7 @@ void BM_DeviceStep(benchmark::State& state, const std::string& file, int warmup)
       state.SkipWithError("ran out of steps: lower --benchmark_min_time");
       break;
     }
-    device.AddStep(steps[next]);
-    StepAnswer answer = device.Solve(steps[next]);
+    StepAnswer answer = RunDeviceStep(steps[next], nullptr, nullptr, &device).answer;
     benchmark::DoNotOptimize(answer);
     variables += answer.variables;
     factors += answer.factors;

@@ -8,6 +8,7 @@
 #include "datasets/vio_generator.h"
 #include "net/codec.h"
 #include "offload/configuration.h"
+#include "offload/device_step.h"
 
 namespace csslam {
 namespace {
@@ -87,28 +88,36 @@ DeviceHarness::DeviceHarness(int world, DeviceOptions::Mode mode)
 
 bool DeviceHarness::NextStep(StepMessage* forwarded) {
   if (next_step_ >= static_cast<int>(world_.steps.size())) return false;
-  const Step& step = world_.steps[next_step_++];
-  StepMessage message = device_.AddStep(step);
-  device_.Solve(step);
+  // The step alone (the fuzzer's messages arrive between steps, through Apply).
+  RunDeviceStep(
+      world_.steps[next_step_++],
+      [forwarded](StepMessage message) {
+        if (forwarded != nullptr) *forwarded = std::move(message);
+      },
+      nullptr, &device_);
   applied_since_solve_ = false;
-  if (forwarded != nullptr) *forwarded = std::move(message);
   return true;
 }
 
 bool DeviceHarness::Apply(const v1::ServerToDevice& message) {
   const CodecLimits limits;
-  bool applied = false;
+  DeviceInbox inbox;
   if (message.has_summary()) {
     SummaryMessage summary;
     if (FromProto(message.summary().summary(), limits, &summary).ok()) {
-      applied = device_.ApplySummary(summary).applied;
+      inbox.summaries.push_back(std::move(summary));
     }
   } else if (message.has_loop_closure()) {
     LoopClosurePackage package;
     if (FromProto(message.loop_closure(), limits, &package).ok()) {
-      applied = device_.ApplyLoopClosure(package).applied;
+      inbox.packages.push_back(std::move(package));
     }
   }
+  DeviceStepOutcome outcome;
+  ApplyInbox(inbox, &device_, &outcome);
+  bool applied = false;
+  for (const SummaryOutcome& o : outcome.summaries) applied = applied || o.applied;
+  for (const SummaryOutcome& o : outcome.packages) applied = applied || o.applied;
   applied_since_solve_ = applied_since_solve_ || applied;
   return applied;
 }

@@ -11,6 +11,7 @@
 #include <glog/logging.h>
 
 #include "offload/channel.h"
+#include "offload/device_step.h"
 
 namespace csslam {
 
@@ -82,96 +83,94 @@ SimulationResult RunSimulation(const std::vector<Step>& steps, Device* device,
     const auto traced_step = options.trace.step_s.find(k);
     const double now = traced_step != options.trace.step_s.end() ? traced_step->second
                                                                  : k * options.step_period_s;
-    StepMessage up = device->AddStep(steps[k]);
-    if (server != nullptr) to_server.Send(std::move(up), now);
-
-    // Server events up to `now` in time order; at one instant a step's arrival comes
-    // first, then a finished cycle's publication, then the front end's next package,
-    // then a cycle's start (which takes every step that has arrived).
-    while (server != nullptr) {
-      const std::optional<double> next_arrival = to_server.NextArrival();
-      const double arrival = next_arrival.value_or(kNever);
-      const double front = front_queue.empty()
-                               ? kNever
-                               : std::max(front_free_at, front_queue.front().second);
-      const double cycle_start =
-          server->HasPendingSteps() ? std::max(server_free_at, pending_since) : kNever;
-      const double first = std::min({arrival, publish_at, front, cycle_start});
-      if (first > now) break;
-      if (arrival == first) {
-        for (StepMessage& step : to_server.Receive(arrival)) {
-          if (!server->HasPendingSteps()) pending_since = arrival;
-          server->Receive(step);
-          front_queue.emplace_back(std::move(step), arrival);
-        }
-      } else if (publish_at == first) {
-        server->Publish();
-        publish_at = kNever;
-      } else if (front == first) {
-        const auto wall_start = std::chrono::steady_clock::now();
-        const int package_step = front_queue.front().first.step;
-        std::optional<LoopClosurePackage> package =
-            server->LoopClosurePackageFor(front_queue.front().first);
-        const double measured =
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start)
-                .count();
-        front_queue.pop_front();
-        // A fixed server time models the back end alone (the paper's setting): the
-        // front end's packages then cost nothing.
-        // A traced time stands for a package the traced run built (and sent).
-        const auto traced = options.trace.package_s.find(package_step);
-        const bool use_trace = package.has_value() && traced != options.trace.package_s.end();
-        const double duration = options.fixed_server_time ? 0.0
-                                : use_trace                ? traced->second
-                                                           : measured;
-        front_free_at = front + duration;
-        if (package.has_value()) {
-          result.summary_floats_packages += package->CountFloats();
-          ++result.packages_sent;
-          result.package_times_s.push_back(measured);
-          packages_to_device.Send(std::move(*package), front_free_at);
-        }
-      } else {
-        const auto wall_start = std::chrono::steady_clock::now();
-        ServerCycleSummary cycle;
-        std::optional<SummaryMessage> summary = server->RunCycle(&cycle, /*publish=*/false);
-        const double measured =
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start)
-                .count();
-        const double traced = options.trace.CycleTime(server->last_step());
-        const double duration = options.fixed_server_time ? options.server_time_s
-                                : traced >= 0.0           ? traced
-                                                          : measured;
-        result.server_times_s.push_back(duration);
-        result.server_measured_s.push_back(measured);
-        server_free_at = cycle_start + duration;
-        // The threaded runtimes publish when the solve ends, before the summary is
-        // formed: the same share of the cycle here. A fixed time keeps the end
-        // (repeatable: the share is a wall-time ratio).
-        const double solve_share =
-            options.fixed_server_time || !(measured > 0.0)
-                ? 1.0
-                : std::clamp(cycle.solve_time_s / measured, 0.0, 1.0);
-        publish_at = cycle_start + solve_share * duration;
-        if (summary.has_value()) {
-          ++result.summaries_sent;
-          result.summary_floats.push_back(summary->CountFloats());
-          to_device.Send(std::move(*summary), server_free_at);
+    // The step goes up, then the server's events up to `now`, then what has reached the
+    // device by `now`.
+    const auto send = [&](StepMessage up) {
+      if (server != nullptr) to_server.Send(std::move(up), now);
+    };
+    const auto receive = [&]() {
+      // Server events up to `now` in time order; at one instant a step's arrival comes
+      // first, then a finished cycle's publication, then the front end's next package,
+      // then a cycle's start (which takes every step that has arrived).
+      while (server != nullptr) {
+        const std::optional<double> next_arrival = to_server.NextArrival();
+        const double arrival = next_arrival.value_or(kNever);
+        const double front = front_queue.empty()
+                                 ? kNever
+                                 : std::max(front_free_at, front_queue.front().second);
+        const double cycle_start =
+            server->HasPendingSteps() ? std::max(server_free_at, pending_since) : kNever;
+        const double first = std::min({arrival, publish_at, front, cycle_start});
+        if (first > now) break;
+        if (arrival == first) {
+          for (StepMessage& step : to_server.Receive(arrival)) {
+            if (!server->HasPendingSteps()) pending_since = arrival;
+            server->Receive(step);
+            front_queue.emplace_back(std::move(step), arrival);
+          }
+        } else if (publish_at == first) {
+          server->Publish();
+          publish_at = kNever;
+        } else if (front == first) {
+          const auto wall_start = std::chrono::steady_clock::now();
+          const int package_step = front_queue.front().first.step;
+          std::optional<LoopClosurePackage> package =
+              server->LoopClosurePackageFor(front_queue.front().first);
+          const double measured =
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start)
+                  .count();
+          front_queue.pop_front();
+          // A fixed server time models the back end alone (the paper's setting): the
+          // front end's packages then cost nothing.
+          // A traced time stands for a package the traced run built (and sent).
+          const auto traced = options.trace.package_s.find(package_step);
+          const bool use_trace = package.has_value() && traced != options.trace.package_s.end();
+          const double duration = options.fixed_server_time ? 0.0
+                                  : use_trace                ? traced->second
+                                                             : measured;
+          front_free_at = front + duration;
+          if (package.has_value()) {
+            result.summary_floats_packages += package->CountFloats();
+            ++result.packages_sent;
+            result.package_times_s.push_back(measured);
+            packages_to_device.Send(std::move(*package), front_free_at);
+          }
+        } else {
+          const auto wall_start = std::chrono::steady_clock::now();
+          ServerCycleSummary cycle;
+          std::optional<SummaryMessage> summary = server->RunCycle(&cycle, /*publish=*/false);
+          const double measured =
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start)
+                  .count();
+          const double traced = options.trace.CycleTime(server->last_step());
+          const double duration = options.fixed_server_time ? options.server_time_s
+                                  : traced >= 0.0           ? traced
+                                                            : measured;
+          result.server_times_s.push_back(duration);
+          result.server_measured_s.push_back(measured);
+          server_free_at = cycle_start + duration;
+          // The threaded runtimes publish when the solve ends, before the summary is
+          // formed: the same share of the cycle here. A fixed time keeps the end
+          // (repeatable: the share is a wall-time ratio).
+          const double solve_share =
+              options.fixed_server_time || !(measured > 0.0)
+                  ? 1.0
+                  : std::clamp(cycle.solve_time_s / measured, 0.0, 1.0);
+          publish_at = cycle_start + solve_share * duration;
+          if (summary.has_value()) {
+            ++result.summaries_sent;
+            result.summary_floats.push_back(summary->CountFloats());
+            to_device.Send(std::move(*summary), server_free_at);
+          }
         }
       }
-    }
-
+      return DeviceInbox{to_device.Receive(now), packages_to_device.Receive(now)};
+    };
+    DeviceStepOutcome outcome = RunDeviceStep(steps[k], send, receive, device);
     StepRecord record;
     record.time_s = now;
-    // Summaries first: a package they cover is then dropped as stale, one they do
-    // not cover is applied on top of them.
-    for (const SummaryMessage& summary : to_device.Receive(now)) {
-      if (device->ApplySummary(summary).applied) ++record.summaries_applied_before;
-    }
-    for (const LoopClosurePackage& package : packages_to_device.Receive(now)) {
-      device->ApplyLoopClosure(package);
-    }
-    record.answer = device->Solve(steps[k]);
+    record.summaries_applied_before = outcome.summaries_applied;
+    record.answer = std::move(outcome.answer);
     if (std::find(options.snapshot_steps.begin(), options.snapshot_steps.end(), k) !=
         options.snapshot_steps.end()) {
       for (const Key key : device->problem().Keys()) {

@@ -13,6 +13,7 @@
 #include <glog/logging.h>
 
 #include "offload/channel.h"
+#include "offload/device_step.h"
 
 namespace csslam {
 namespace {
@@ -213,18 +214,18 @@ SimulationResult RunThreaded(const std::vector<Step>& steps, Device* device,
     std::this_thread::sleep_until(clock.At(k * options.step_period_s));
     StepRecord record;
     record.time_s = clock.Now();
-    StepMessage up = device->AddStep(steps[k]);
-    if (server != nullptr) link.to_server.Send(std::move(up), record.time_s);
-    // Summaries first, then packages, as RunSimulation: a package a summary covers
-    // is then dropped as stale.
-    const double receive_time = clock.Now();
-    for (const SummaryMessage& summary : link.to_device.Receive(receive_time)) {
-      if (device->ApplySummary(summary).applied) ++record.summaries_applied_before;
-    }
-    for (const LoopClosurePackage& package : link.packages.Receive(receive_time)) {
-      device->ApplyLoopClosure(package);
-    }
-    record.answer = device->Solve(steps[k]);
+    DeviceStepOutcome outcome = RunDeviceStep(
+        steps[k],
+        [&](StepMessage up) {
+          if (server != nullptr) link.to_server.Send(std::move(up), record.time_s);
+        },
+        [&]() {
+          const double now = clock.Now();
+          return DeviceInbox{link.to_device.Receive(now), link.packages.Receive(now)};
+        },
+        device);
+    record.summaries_applied_before = outcome.summaries_applied;
+    record.answer = std::move(outcome.answer);
     result.max_device_bytes = std::max(result.max_device_bytes, device->EstimatorBytes());
     result.steps.push_back(std::move(record));
     if (progress) progress(k, total);

@@ -170,7 +170,7 @@ TEST(DeviceSolverTest, StoppingAtTheRelinearizationReachesTheSameEstimate) {
 // with the old curvature, so the step's answer differs from a full relinearization's;
 // RelinearizeAfterAnswer then relinearizes in full however little the variables moved since, and
 // the estimate ends where the full relinearizations take it.
-TEST(DeviceSolverTest, RecenteringInsideTheStepIsCaughtUpByMaintain) {
+TEST(DeviceSolverTest, RecenteringInsideTheStepIsCompletedAfterTheAnswer) {
   const DeviceSolverOptions full_options = RelinearizingEverywhere();
   DeviceSolverOptions recentering_options = full_options;
   recentering_options.inline_relinearization = InlineRelinearization::kRecenter;
