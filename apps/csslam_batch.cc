@@ -1,13 +1,12 @@
 // csslam_batch: batch-solves a g2o pose graph (gauge: first pose held constant).
 
-#include <fstream>
 #include <iostream>
 
 #include <gflags/gflags.h>
-#include <glog/logging.h>
 
-#include "apps/json_writer.h"
-#include "apps/leftover_arguments.h"
+#include "apps/flag_checks.h"
+#include "apps/output_file.h"
+#include "apps/tool.h"
 #include "datasets/g2o_io.h"
 #include "datasets/tum_io.h"
 #include "estimator/batch_solver.h"
@@ -29,15 +28,31 @@ namespace csslam {
 namespace {
 
 int Run() {
+  FlagChecks checks;
+  checks.InputFile("dataset", FLAGS_dataset)
+      .Int("max_iterations", FLAGS_max_iterations, 0, 1000000)
+      .Real("function_tolerance", FLAGS_function_tolerance, 0.0, 1.0)
+      .Real("gradient_tolerance", FLAGS_gradient_tolerance, 0.0, 1e30)
+      .Real("parameter_tolerance", FLAGS_parameter_tolerance, 0.0, 1.0)
+      .OutputFile("output_g2o", FLAGS_output_g2o)
+      .OutputFile("output_tum", FLAGS_output_tum)
+      .OutputFile("output_json", FLAGS_output_json);
+  if (!checks.ok()) return checks.Report();
+  BatchSolverOptions options;
+  options.max_iterations = FLAGS_max_iterations;
+  options.function_tolerance = FLAGS_function_tolerance;
+  options.gradient_tolerance = FLAGS_gradient_tolerance;
+  options.parameter_tolerance = FLAGS_parameter_tolerance;
+  options.verbose = FLAGS_verbose;
+  std::string error;
+  if (!options.IsValid(&error)) return Fail(error, kExitUsage);
+
   G2oReadOptions read_options;
   read_options.repair_information = FLAGS_repair_information;
   PoseGraph graph;
   G2oReadSummary read_summary;
   const Status read = ReadG2o(FLAGS_dataset, read_options, &graph, &read_summary);
-  if (!read.ok()) {
-    std::cerr << "csslam_batch: " << read.message() << "\n";
-    return 1;
-  }
+  if (!read.ok()) return Fail(read.message(), kExitFailure);
   std::cout << FLAGS_dataset << ": " << graph.NumPoses() << " "
             << VariableTypeName(graph.pose_type()) << " poses, " << graph.edges.size()
             << " edges, initial values from " << read_summary.initialization;
@@ -47,77 +62,51 @@ int Run() {
   }
   std::cout << "\n";
 
-  BatchSolverOptions options;
-  options.max_iterations = FLAGS_max_iterations;
-  options.function_tolerance = FLAGS_function_tolerance;
-  options.gradient_tolerance = FLAGS_gradient_tolerance;
-  options.parameter_tolerance = FLAGS_parameter_tolerance;
-  options.verbose = FLAGS_verbose;
-  std::string error;
-  if (!options.IsValid(&error)) {
-    std::cerr << "csslam_batch: " << error << "\n";
-    return 2;
-  }
   PoseGraph solution;
   const BatchSolverSummary summary = SolvePoseGraph(graph, options, &solution);
   std::cout << summary.BriefReport() << "\n";
-  if (!summary.usable) {
-    std::cerr << "csslam_batch: solver failed: " << summary.termination << "\n";
-    return 1;
-  }
+  if (!summary.usable) return Fail("solver failed: " + summary.termination, kExitFailure);
 
   if (!FLAGS_output_g2o.empty()) {
-    const Status s = WriteG2o(solution, FLAGS_output_g2o);
-    if (!s.ok()) {
-      std::cerr << "csslam_batch: " << s.message() << "\n";
-      return 1;
-    }
+    const Status s = WriteOutputFile(FLAGS_output_g2o, G2oToString(solution));
+    if (!s.ok()) return Fail(s.message(), kExitFailure);
   }
   if (!FLAGS_output_tum.empty()) {
     std::vector<TimedPose> trajectory;
     for (const auto& [key, vertex] : solution.vertices) {
       trajectory.push_back({static_cast<double>(key), vertex.value});
     }
-    const Status s = WriteTum(FLAGS_output_tum, solution.pose_type(), trajectory);
-    if (!s.ok()) {
-      std::cerr << "csslam_batch: " << s.message() << "\n";
-      return 1;
-    }
+    const Status s = WriteOutputFile(FLAGS_output_tum, TumText(solution.pose_type(), trajectory));
+    if (!s.ok()) return Fail(s.message(), kExitFailure);
   }
   if (!FLAGS_output_json.empty()) {
-    std::ofstream out(FLAGS_output_json);
-    if (!out) {
-      std::cerr << "csslam_batch: cannot open " << FLAGS_output_json << "\n";
-      return 1;
-    }
-    JsonWriter json(&out);
-    json.BeginObject()
-        .Field("dataset", FLAGS_dataset)
-        .Field("poses", graph.NumPoses())
-        .Field("edges", static_cast<int>(graph.edges.size()))
-        .Field("initial_cost", summary.initial_cost)
-        .Field("final_cost", summary.final_cost)
-        .Field("iterations", summary.iterations)
-        .Field("solve_time_s", summary.solve_time_s)
-        .Field("repaired_informations", read_summary.repaired_informations)
-        .Field("initialization", read_summary.initialization)
-        .EndObject();
-    out << "\n";
+    nlohmann::ordered_json json;
+    json["dataset"] = FLAGS_dataset;
+    json["poses"] = graph.NumPoses();
+    json["edges"] = graph.edges.size();
+    json["initial_cost"] = summary.initial_cost;
+    json["final_cost"] = summary.final_cost;
+    json["iterations"] = summary.iterations;
+    json["solve_time_s"] = summary.solve_time_s;
+    json["repaired_informations"] = read_summary.repaired_informations;
+    json["initialization"] = read_summary.initialization;
+    json["settings"] = FlagSettingsJson();
+    const Status s = WriteJsonFile(FLAGS_output_json, json);
+    if (!s.ok()) return Fail(s.message(), kExitFailure);
   }
-  return 0;
+  return kExitSuccess;
 }
 
 }  // namespace
 }  // namespace csslam
 
 int main(int argc, char** argv) {
-  gflags::SetUsageMessage(
-      "Batch-solves a g2o pose graph.\n"
+  const int code = csslam::InitTool(
+      "csslam_batch",
+      "batch-solves a g2o pose graph.\n"
       "  csslam_batch --dataset=FILE [--output_g2o=FILE] [--output_tum=FILE] "
-      "[--output_json=FILE]");
-  gflags::ParseCommandLineFlags(&argc, &argv, true);
-  google::InitGoogleLogging(argv[0]);
-  FLAGS_logtostderr = true;
-  if (const int usage = csslam::RefuseLeftoverArguments("csslam_batch", argc, argv)) return usage;
+      "[--output_json=FILE]",
+      &argc, &argv);
+  if (code >= 0) return code;
   return csslam::Run();
 }

@@ -1,47 +1,40 @@
 // csslam_bench: several configurations on one dataset, the paper's table beside ours,
 // separator-size and link-lag sweeps, JSON/CSV outputs and plots.
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <iostream>
 #include <sstream>
 
 #include <gflags/gflags.h>
-#include <glog/logging.h>
 
+#include "apps/experiment_flags.h"
 #include "apps/experiment_io.h"
-#include "apps/leftover_arguments.h"
+#include "apps/output_file.h"
 #include "apps/paper_reference.h"
+#include "apps/progress.h"
+#include "apps/tool.h"
 #include "datasets/g2o_io.h"
 #include "offload/experiment.h"
 #include "offload/perf_report.h"
 
-DEFINE_string(dataset, CSSLAM_DATA_DIR "/manhattan.g2o", "g2o pose graph to replay");
+// The flags csslam_bench shares with csslam_run (--dataset, --separator_size, ...,
+// --output_json, --trajectory_dir) are in experiment_flags.cc.
 DEFINE_string(configs,
               "fixed-lag,baseline,temporal,spatial,temporal+s,temporal+lc,temporal+s+lc,"
               "spatial+s+lc",
               "comma-separated configurations");
-DEFINE_int32(separator_size, 300, "W: separators per summary and the device window");
-DEFINE_int32(poses_per_step, 10, "poses arriving per step");
-DEFINE_double(step_period_s, 0.02, "time between steps (s)");
-DEFINE_double(comm_lag_s, 0.01, "link lag each way (s)");
-DEFINE_string(server_time, "measured",
-              "measured, fixed:SECONDS, or trace:FILE (as csslam_run's --server_time)");
-DEFINE_int32(max_steps, 0, "replay only this many steps (0: all)");
-DEFINE_int32(device_iterations, 10, "device iterations per step");
-DEFINE_double(device_prior_floor, csslam::DeviceOptions().summary_prior_floor,
-              "floor of a summary prior's eigenvalues, scaled to a unit diagonal, on "
-              "the directions with information (0: as sent)");
-DEFINE_int32(server_iterations, 20, "server iterations per cycle");
+DEFINE_string(config, "", "one configuration: the same as --configs=NAME");
 DEFINE_string(sweep_separator_sizes, "",
               "comma-separated W values: error against separator size for the sweep "
               "configurations");
 DEFINE_string(sweep_comm_lag_s, "", "comma-separated lags (s): error against link lag");
-DEFINE_string(sweep_configs, "temporal,temporal+lc,temporal+s+lc",
-              "configurations of the sweeps");
-DEFINE_string(output_json, "", "write the table's runs here (JSON contract)");
+DEFINE_string(sweep_configs, "",
+              "configurations of the sweeps (default: those of --configs or --config when "
+              "given, else temporal,temporal+lc,temporal+s+lc)");
 DEFINE_string(output_csv, "", "write the table here as CSV");
 DEFINE_string(plot_dir, "",
               "write per-step trajectories, sweep CSVs and (with python3-matplotlib) PNG "
@@ -49,7 +42,6 @@ DEFINE_string(plot_dir, "",
 DEFINE_string(snapshot_steps, "120,240,349",
               "steps at which the device window and server map are saved for the map plot "
               "(with --plot_dir)");
-DEFINE_string(cache_dir, "", "pseudo-ground-truth cache (default ~/.cache/csslam)");
 DEFINE_bool(perf, false,
             "cost report instead of the table: device solve time per step (median, p99), "
             "server wall time per cycle (mean, p99, max) and device estimator bytes, the "
@@ -90,14 +82,11 @@ Status RunOne(const LoadedDataset& dataset, const std::string& name,
   Configuration configuration;
   Status status = ParseConfiguration(name, &configuration);
   if (!status.ok()) return status;
-  const auto progress = [&](int step, int total) {
-    if (step % 10 == 9 || step + 1 == total) {
-      std::fprintf(stderr, "\r  %-28s step %d/%d", label.c_str(), step + 1, total);
-    }
-  };
+  Progress progress("  " + label, static_cast<int>(dataset.steps.size()), FLAGS_progress);
   status = RunExperiment(dataset.graph.pose_type(), dataset.steps, dataset.ground_truth,
-                         configuration, options, progress, metrics, result);
-  std::fprintf(stderr, "\n");
+                         configuration, options,
+                         [&](int step, int) { progress.Update(step + 1); }, metrics, result);
+  progress.Finish();
   return status;
 }
 
@@ -123,32 +112,103 @@ void PrintTable(const std::vector<Row>& rows, PaperTable table) {
   }
 }
 
+// Everything the bench will run, checked before any work.
+struct Plan {
+  ExperimentOptions options;
+  std::vector<std::string> configs;
+  std::vector<std::string> sweep_configs;
+  std::vector<std::int64_t> sweep_separator_sizes;
+  std::vector<double> sweep_comm_lags;
+  std::vector<std::string> perf_configs;
+  struct Variant {
+    std::string name;
+    bool condense_core;
+    bool recenter;  // InlineRelinearization::kRecenter
+  };
+  std::vector<Variant> perf_variants;
+};
+
+bool IsDefault(const char* flag) { return gflags::GetCommandLineFlagInfoOrDie(flag).is_default; }
+
+void CheckConfigs(const char* flag, const std::vector<std::string>& names, FlagChecks* checks) {
+  checks->Require(!names.empty(), std::string("--") + flag + " names no configuration");
+  for (const std::string& name : names) {
+    Configuration c;
+    const Status status = ParseConfiguration(name, &c);
+    checks->Require(status.ok(), std::string("--") + flag + ": " + status.message());
+  }
+}
+
+// 0 and a plan, or the exit status after the errors were printed.
+int MakePlan(Plan* plan) {
+  FlagChecks checks;
+  CheckExperimentFlags(&checks, &plan->options);
+  checks.OutputFile("output_csv", FLAGS_output_csv)
+      .OutputDir("plot_dir", FLAGS_plot_dir)
+      .Int("perf_repeats", FLAGS_perf_repeats, 1, 1000)
+      .Require(FLAGS_config.empty() || IsDefault("configs"),
+               "give --config or --configs, not both");
+  plan->configs = Split(FLAGS_config.empty() ? FLAGS_configs : FLAGS_config);
+  CheckConfigs(FLAGS_config.empty() ? "configs" : "config", plan->configs, &checks);
+  // The sweeps run what was asked: --sweep_configs, else --configs/--config when given,
+  // else three configurations (all eight would take eight times as long).
+  if (!FLAGS_sweep_configs.empty()) {
+    plan->sweep_configs = Split(FLAGS_sweep_configs);
+    CheckConfigs("sweep_configs", plan->sweep_configs, &checks);
+  } else if (!FLAGS_config.empty() || !IsDefault("configs")) {
+    plan->sweep_configs = plan->configs;
+  } else {
+    plan->sweep_configs = {"temporal", "temporal+lc", "temporal+s+lc"};
+  }
+  checks.IntList("sweep_separator_sizes", FLAGS_sweep_separator_sizes, 1, 100000,
+                 &plan->sweep_separator_sizes)
+      .RealList("sweep_comm_lag_s", FLAGS_sweep_comm_lag_s, 0.0, 3600.0,
+                &plan->sweep_comm_lags);
+  std::vector<std::int64_t> snapshots;
+  checks.IntList("snapshot_steps", FLAGS_snapshot_steps, 0, 100000000, &snapshots);
+  if (!FLAGS_plot_dir.empty()) {
+    for (const std::int64_t step : snapshots) {
+      plan->options.simulation.snapshot_steps.push_back(static_cast<int>(step));
+    }
+  }
+  if (FLAGS_perf) {
+    plan->perf_configs = Split(FLAGS_perf_configs);
+    CheckConfigs("perf_configs", plan->perf_configs, &checks);
+    for (const std::string& variant : Split(FLAGS_perf_variants)) {
+      if (variant == "whole") {
+        if (FLAGS_perf_whole) plan->perf_variants.push_back({variant, false, false});
+      } else if (variant == "condensed") {
+        plan->perf_variants.push_back({variant, true, false});
+      } else if (variant == "condensed-recentered") {
+        plan->perf_variants.push_back({variant, true, true});
+      } else {
+        checks.Require(false, "--perf_variants: unknown variant '" + variant +
+                                  "' (whole, condensed, condensed-recentered)");
+      }
+    }
+    checks.Require(!plan->perf_variants.empty(), "--perf_variants: no variant to run");
+  }
+  return checks.ok() ? 0 : checks.Report();
+}
+
 // --perf: the cost of each configuration, before (whole-window device solve) and after
 // (condensed core) side by side; the variants alternate within each repeat so that
 // both see the same machine load.
-int RunPerf() {
+int RunPerf(const Plan& plan) {
   PoseGraph graph;
-  Status status = ReadG2o(FLAGS_dataset, G2oReadOptions(), &graph);
-  if (!status.ok()) {
-    std::cerr << "csslam_bench: " << status.message() << "\n";
-    return 1;
-  }
+  G2oReadOptions read_options;
+  read_options.repair_information = gflags::GetCommandLineFlagInfoOrDie(
+                                        "repair_information").current_value == "true";
+  Status status = ReadG2o(FLAGS_dataset, read_options, &graph);
+  if (!status.ok()) return Fail(status.message(), kExitFailure);
   std::vector<Step> steps = MakeSteps(graph, FLAGS_poses_per_step);
   if (FLAGS_max_steps > 0 && static_cast<int>(steps.size()) > FLAGS_max_steps) {
     steps.resize(FLAGS_max_steps);
   }
   PerfStreamOptions options;
-  options.separator_size = FLAGS_separator_size;
-  options.device.iterations_per_step = FLAGS_device_iterations;
-  options.device.summary_prior_floor = FLAGS_device_prior_floor;
-  options.server.max_iterations = FLAGS_server_iterations;
-  options.simulation.step_period_s = FLAGS_step_period_s;
-  options.simulation.comm_lag_s = FLAGS_comm_lag_s;
-  status = ParseServerTime(FLAGS_server_time, &options.simulation);
-  if (!status.ok()) {
-    std::cerr << "csslam_bench: " << status.message() << "\n";
-    return 2;
-  }
+  options.separator_size = plan.options.separator_size;
+  options.server = plan.options.server;
+  options.simulation = plan.options.simulation;
   std::printf("%s, %d poses, %zu steps, W=%d, server time %s, %d repeats (medians over "
               "repeats; times in ms)\n",
               FLAGS_dataset.c_str(), graph.NumPoses(), steps.size(), FLAGS_separator_size,
@@ -156,31 +216,10 @@ int RunPerf() {
   std::printf("%-16s %-16s %9s %9s %9s %9s %9s %9s %9s %9s %9s %9s %11s\n", "configuration",
               "device", "dev.med", "dev.p99", "dev.max", "srv.mean", "srv.p99", "srv.max",
               "apply.med", "apply.p99", "maint.med", "maint.p99", "dev.bytes");
-  for (const std::string& name : Split(FLAGS_perf_configs)) {
+  const std::vector<Plan::Variant>& variants = plan.perf_variants;
+  for (const std::string& name : plan.perf_configs) {
     Configuration configuration;
-    status = ParseConfiguration(name, &configuration);
-    if (!status.ok()) {
-      std::cerr << "csslam_bench: " << status.message() << "\n";
-      return 2;
-    }
-    struct Variant {
-      std::string name;
-      bool condense_core;
-      bool recenter;  // InlineRelinearization::kRecenter
-    };
-    std::vector<Variant> variants;
-    for (const std::string& variant : Split(FLAGS_perf_variants)) {
-      if (variant == "whole") {
-        if (FLAGS_perf_whole) variants.push_back({variant, false, false});
-      } else if (variant == "condensed") {
-        variants.push_back({variant, true, false});
-      } else if (variant == "condensed-recentered") {
-        variants.push_back({variant, true, true});
-      } else {
-        std::cerr << "csslam_bench: unknown --perf_variants entry '" << variant << "'\n";
-        return 2;
-      }
-    }
+    ParseConfiguration(name, &configuration);  // checked in MakePlan
     // Per variant, per repeat: the figures of one run.
     std::vector<std::vector<std::vector<double>>> figures(variants.size());
     std::vector<std::int64_t> bytes(variants.size(), 0);
@@ -188,20 +227,18 @@ int RunPerf() {
       for (size_t v = 0; v < variants.size(); ++v) {
         DeviceOptions& device = options.device;
         device = DeviceOptions();
-        device.iterations_per_step = FLAGS_device_iterations;
-        device.summary_prior_floor = FLAGS_device_prior_floor;
+        device.iterations_per_step = plan.options.device.iterations_per_step;
+        device.summary_prior_floor = plan.options.device.summary_prior_floor;
         device.condense_core = variants[v].condense_core;
         if (variants[v].recenter) {
           device.inline_relinearization = InlineRelinearization::kRecenter;
         }
         PerfStreamResult result;
+        Progress::ClearLine();
         std::fprintf(stderr, "  %s %s run %d/%d\n", name.c_str(), variants[v].name.c_str(),
                      r + 1, FLAGS_perf_repeats);
         status = RunPerfStream(graph.pose_type(), steps, configuration, options, &result);
-        if (!status.ok()) {
-          std::cerr << "csslam_bench: " << status.message() << "\n";
-          return 1;
-        }
+        if (!status.ok()) return Fail(status.message(), kExitFailure);
         figures[v].push_back({Quantile(result.device_solve_s, 0.5),
                               Quantile(result.device_solve_s, 0.99),
                               Quantile(result.device_solve_s, 1.0),
@@ -225,55 +262,34 @@ int RunPerf() {
       std::printf(" %11lld\n", static_cast<long long>(bytes[v]));
     }
   }
-  return 0;
+  return kExitSuccess;
+}
+
+// The per-configuration files (steps CSV, TUM trajectories) into each folder asked for.
+Status WriteRunFiles(const std::string& config, const LoadedDataset& dataset,
+                     const RunMetrics& metrics, const SimulationResult& result) {
+  for (const std::string& dir : {FLAGS_trajectory_dir, FLAGS_plot_dir}) {
+    if (dir.empty()) continue;
+    const Status status = WriteTrajectories(dir, config, dataset.graph.pose_type(),
+                                            FLAGS_step_period_s, metrics,
+                                            result.server_estimate);
+    if (!status.ok()) return status;
+    if (FLAGS_trajectory_dir == FLAGS_plot_dir) break;
+  }
+  if (FLAGS_plot_dir.empty()) return Status::Ok();
+  return WriteSnapshots(FLAGS_plot_dir, config, dataset.graph.pose_type(), result);
 }
 
 int Run() {
-  {
-    DeviceOptions device;
-    device.summary_prior_floor = FLAGS_device_prior_floor;
-    std::string error;
-    if (!device.IsValid(&error)) {
-      std::cerr << "csslam_bench: " << error << "\n";
-      return 2;
-    }
-  }
-  if (FLAGS_perf) return RunPerf();
-  ExperimentOptions options;
-  options.separator_size = FLAGS_separator_size;
-  options.device.iterations_per_step = FLAGS_device_iterations;
-  options.device.summary_prior_floor = FLAGS_device_prior_floor;
-  options.server.max_iterations = FLAGS_server_iterations;
-  options.simulation.step_period_s = FLAGS_step_period_s;
-  options.simulation.comm_lag_s = FLAGS_comm_lag_s;
-  if (!FLAGS_plot_dir.empty()) {
-    for (const std::string& step : Split(FLAGS_snapshot_steps)) {
-      options.simulation.snapshot_steps.push_back(std::atoi(step.c_str()));
-    }
-  }
-  Status status = ParseServerTime(FLAGS_server_time, &options.simulation);
-  if (!status.ok()) {
-    std::cerr << "csslam_bench: " << status.message() << "\n";
-    return 2;
-  }
-  const std::vector<std::string> configs = Split(FLAGS_configs);
-  for (const std::string& name : configs) {
-    Configuration c;
-    status = ParseConfiguration(name, &c);
-    if (!status.ok()) {
-      std::cerr << "csslam_bench: " << status.message() << "\n";
-      return 2;
-    }
-  }
+  Plan plan;
+  if (const int code = MakePlan(&plan); code != 0) return code;
+  if (FLAGS_perf) return RunPerf(plan);
+  const ExperimentOptions& options = plan.options;
+  const std::vector<std::string>& configs = plan.configs;
   std::cerr << "loading " << FLAGS_dataset << " and its pseudo ground truth...\n";
   LoadedDataset dataset;
-  status = LoadDataset(FLAGS_dataset, FLAGS_poses_per_step, FLAGS_max_steps, false,
-                       FLAGS_cache_dir.empty() ? DefaultCacheDir() : FLAGS_cache_dir,
-                       &dataset);
-  if (!status.ok()) {
-    std::cerr << "csslam_bench: " << status.message() << "\n";
-    return 1;
-  }
+  Status status = LoadDatasetFromFlags(&dataset);
+  if (!status.ok()) return Fail(status.message(), kExitFailure);
   std::cerr << dataset.graph.NumPoses() << " poses, " << dataset.steps.size()
             << " steps; pseudo ground truth "
             << (dataset.ground_truth.from_cache ? "from cache" : "computed") << "\n";
@@ -285,27 +301,15 @@ int Run() {
     const std::string label =
         "[" + std::to_string(i + 1) + "/" + std::to_string(configs.size()) + "] " + configs[i];
     status = RunOne(dataset, configs[i], options, label, &row.metrics, &result);
-    if (!status.ok()) {
-      std::cerr << "csslam_bench: " << status.message() << "\n";
-      return 1;
-    }
-    if (!FLAGS_plot_dir.empty()) {
-      status = WriteTrajectories(FLAGS_plot_dir, configs[i], dataset.graph.pose_type(),
-                                 FLAGS_step_period_s, row.metrics, result.server_estimate);
-      if (status.ok()) {
-        status = WriteSnapshots(FLAGS_plot_dir, configs[i], dataset.graph.pose_type(), result);
-      }
-      if (!status.ok()) {
-        std::cerr << "csslam_bench: " << status.message() << "\n";
-        return 1;
-      }
-    }
+    if (!status.ok()) return Fail(status.message(), kExitFailure);
+    status = WriteRunFiles(configs[i], dataset, row.metrics, result);
+    if (!status.ok()) return Fail(status.message(), kExitFailure);
     rows.push_back(std::move(row));
   }
   const bool is_m3500 =
       std::filesystem::path(FLAGS_dataset).filename() == "manhattan.g2o" &&
       FLAGS_max_steps == 0 && FLAGS_separator_size == 300 && FLAGS_poses_per_step == 10;
-  std::printf("\n%s, %d poses, W=%d, %d poses/step, %.3f s/step, lag %.3f s, server time %s",
+  std::printf("%s, %d poses, W=%d, %d poses/step, %.3f s/step, lag %.3f s, server time %s\n",
               FLAGS_dataset.c_str(), dataset.graph.NumPoses(), FLAGS_separator_size,
               FLAGS_poses_per_step, FLAGS_step_period_s, FLAGS_comm_lag_s,
               FLAGS_server_time.c_str());
@@ -315,9 +319,10 @@ int Run() {
   PrintTable(rows, is_m3500         ? PaperTable::kPoseGraphM3500
                    : is_vio_setting ? PaperTable::kVisualInertial
                                     : PaperTable::kNone);
+  std::fflush(stdout);
 
   if (!FLAGS_output_csv.empty()) {
-    std::ofstream csv(FLAGS_output_csv);
+    std::ostringstream csv;
     csv << "config,translation_error_m,rotation_error_rad,server_time_s,message_floats,"
            "summaries_rejected,device_solve_time_p99_s\n";
     for (const Row& row : rows) {
@@ -327,85 +332,78 @@ int Run() {
           << m.message_floats_mean << "," << m.summaries_rejected << ","
           << m.device_solve_time_s.p99 << "\n";
     }
+    status = WriteOutputFile(FLAGS_output_csv, csv.str());
+    if (!status.ok()) return Fail(status.message(), kExitFailure);
   }
   if (!FLAGS_output_json.empty()) {
     std::vector<std::pair<std::string, const RunMetrics*>> runs;
     for (const Row& row : rows) runs.emplace_back(row.config, &row.metrics);
-    status = WriteExperimentJson(FLAGS_output_json, FLAGS_dataset, dataset, runs);
-    if (!status.ok()) {
-      std::cerr << "csslam_bench: " << status.message() << "\n";
-      return 1;
-    }
+    status = WriteJsonFile(FLAGS_output_json, ExperimentJson(FLAGS_dataset, dataset, runs));
+    if (!status.ok()) return Fail(status.message(), kExitFailure);
   }
 
   // Sweeps: error against separator size, and against link lag.
   struct Sweep {
     const char* name;
-    std::string values;
+    std::vector<double> values;
   };
-  for (const Sweep& sweep : {Sweep{"separator_size", FLAGS_sweep_separator_sizes},
-                             Sweep{"comm_lag_s", FLAGS_sweep_comm_lag_s}}) {
-    const std::vector<std::string> values = Split(sweep.values);
-    if (values.empty()) continue;
+  const std::vector<double> sizes(plan.sweep_separator_sizes.begin(),
+                                  plan.sweep_separator_sizes.end());
+  for (const Sweep& sweep : {Sweep{"separator_size", sizes},
+                             Sweep{"comm_lag_s", plan.sweep_comm_lags}}) {
+    if (sweep.values.empty()) continue;
+    const bool is_size = std::string(sweep.name) == "separator_size";
     std::ostringstream table;
     table << sweep.name << ",config,translation_error_m,rotation_error_rad,message_floats,"
                            "summaries_rejected\n";
     std::printf("\nsweep over %s\n%-12s %-16s %10s %10s %10s %8s\n", sweep.name, sweep.name,
                 "configuration", "transl(m)", "rot(rad)", "#float", "rejected");
-    for (const std::string& value : values) {
+    for (const double number : sweep.values) {
       ExperimentOptions swept = options;
-      char* end = nullptr;
-      const double number = std::strtod(value.c_str(), &end);
-      if (end == value.c_str() || *end != '\0' || !(number >= 0)) {
-        std::cerr << "csslam_bench: bad sweep value '" << value << "'\n";
-        return 2;
-      }
-      if (std::string(sweep.name) == "separator_size") {
+      const std::string value =
+          is_size ? std::to_string(static_cast<int>(number)) : ShortestDouble(number);
+      if (is_size) {
         swept.separator_size = static_cast<int>(number);
-        if (swept.separator_size < 1) {
-          std::cerr << "csslam_bench: separator sizes must be >= 1\n";
-          return 2;
-        }
       } else {
         swept.simulation.comm_lag_s = number;
       }
-      for (const std::string& name : Split(FLAGS_sweep_configs)) {
+      for (const std::string& name : plan.sweep_configs) {
         RunMetrics metrics;
         SimulationResult result;
         status = RunOne(dataset, name, swept, std::string(sweep.name) + "=" + value + " " + name,
                         &metrics, &result);
-        if (!status.ok()) {
-          std::cerr << "csslam_bench: " << status.message() << "\n";
-          return 1;
-        }
+        if (!status.ok()) return Fail(status.message(), kExitFailure);
         std::printf("%-12s %-16s %10.4f %10.5f %10.0f %8d\n", value.c_str(), name.c_str(),
                     metrics.translation_error_m.mean, metrics.rotation_error_rad.mean,
                     metrics.message_floats_mean, metrics.summaries_rejected);
+        std::fflush(stdout);
         table << value << "," << name << "," << metrics.translation_error_m.mean << ","
               << metrics.rotation_error_rad.mean << "," << metrics.message_floats_mean << ","
               << metrics.summaries_rejected << "\n";
       }
     }
     if (!FLAGS_plot_dir.empty()) {
-      std::filesystem::create_directories(FLAGS_plot_dir);
-      std::ofstream(std::filesystem::path(FLAGS_plot_dir) /
-                    (std::string("sweep_") + sweep.name + ".csv"))
-          << table.str();
+      status = WriteOutputFile((std::filesystem::path(FLAGS_plot_dir) /
+                                (std::string("sweep_") + sweep.name + ".csv"))
+                                   .string(),
+                               table.str());
+      if (!status.ok()) return Fail(status.message(), kExitFailure);
     }
   }
-  return 0;
+  return kExitSuccess;
 }
 
 }  // namespace
 }  // namespace csslam
 
 int main(int argc, char** argv) {
-  gflags::SetUsageMessage(
-      "Runs several configurations on one dataset and prints the paper's table.\n"
-      "  csslam_bench [--dataset=FILE] [--configs=a,b,...] [--sweep_separator_sizes=...]");
-  gflags::ParseCommandLineFlags(&argc, &argv, true);
-  google::InitGoogleLogging(argv[0]);
-  FLAGS_logtostderr = true;
-  if (const int usage = csslam::RefuseLeftoverArguments("csslam_bench", argc, argv)) return usage;
+  const int code = csslam::InitTool(
+      "csslam_bench",
+      "runs several configurations on one dataset and prints the paper's table beside "
+      "ours, with optional sweeps.\n"
+      "  csslam_bench [--dataset=FILE] [--configs=a,b,...] [--sweep_separator_sizes=50,100] "
+      "[--output_json=FILE] [--output_csv=FILE] [--plot_dir=DIR]",
+      &argc, &argv);
+  if (code >= 0) return code;
   return csslam::Run();
 }

@@ -17,8 +17,10 @@
 #include <glog/logging.h>
 
 #include "apps/experiment_io.h"
-#include "apps/json_writer.h"
-#include "apps/leftover_arguments.h"
+#include "apps/flag_checks.h"
+#include "apps/output_file.h"
+#include "apps/progress.h"
+#include "apps/tool.h"
 #include "net/admission.h"
 #include "net/device_link.h"
 #include "offload/configuration.h"
@@ -109,8 +111,7 @@ Status WriteServerTimesCsv(const std::string& dir, const DeviceCounters& counter
                            const std::vector<StepRecord>& records) {
   const std::string path =
       (std::filesystem::path(dir) / (FLAGS_device_id + "_server_times.csv")).string();
-  std::ofstream csv(path);
-  if (!csv) return Status::Error("cannot write " + path);
+  std::ostringstream csv;
   csv << std::setprecision(10) << "kind,step,seconds\n";
   for (const DeviceCounters::ServerTime& t : counters.server_times) {
     csv << (t.cycle ? "cycle," : "package,") << t.step << "," << t.seconds << "\n";
@@ -118,86 +119,65 @@ Status WriteServerTimesCsv(const std::string& dir, const DeviceCounters& counter
   for (size_t k = 0; k < records.size(); ++k) {
     csv << "step," << k << "," << records[k].time_s << "\n";
   }
-  return csv ? Status::Ok() : Status::Error("error writing " + path);
+  return WriteOutputFile(path, csv.str());
 }
 
-void WriteLinkJson(const LinkStats& s, const DeviceCounters& c, const RunMetrics& m,
-                   const std::vector<std::int64_t>& summary_floats_per_summary,
-                   JsonWriter* json) {
+nlohmann::ordered_json LinkJson(const LinkStats& s, const DeviceCounters& c,
+                                const RunMetrics& m,
+                                const std::vector<std::int64_t>& summary_floats_per_summary) {
   double summary_floats = 0.0;
   for (const std::int64_t f : summary_floats_per_summary) summary_floats += f;
   if (!summary_floats_per_summary.empty()) summary_floats /= summary_floats_per_summary.size();
-  json->Key("link").BeginObject()
-      .Field("bytes_up", static_cast<long long>(s.bytes_up))
-      .Field("bytes_down", static_cast<long long>(s.bytes_down))
-      .Field("summary_bytes_mean",
-             s.summaries_received > 0
-                 ? static_cast<double>(s.summary_bytes) / s.summaries_received
-                 : 0.0)
-      // The paper's count for the same summaries (packages excluded), to set the
-      // bytes against: 8 per float plus keys and protobuf tags.
-      .Field("summary_floats_mean", summary_floats)
-      .Field("steps_pushed", s.steps_pushed)
-      .Field("summary_age_s_mean", Statistic::Of(c.summary_ages_s).mean)
-      .Field("summary_age_s_max", Statistic::Of(c.summary_ages_s).max)
-      .Field("summary_age_s_min",
-             c.summary_ages_s.empty()
-                 ? 0.0
-                 : *std::min_element(c.summary_ages_s.begin(), c.summary_ages_s.end()))
-      .Field("package_age_s_mean", Statistic::Of(c.package_ages_s).mean)
-      .Field("package_age_s_max", Statistic::Of(c.package_ages_s).max)
-      .Field("steps_sent", s.steps_sent)
-      .Field("steps_resent", s.steps_resent)
-      .Field("summaries_received", s.summaries_received)
-      .Field("summaries_applied", m.summaries_applied)
-      .Field("summaries_late", c.summaries_late)
-      .Field("summaries_rejected", m.summaries_rejected - c.summaries_late)
-      .Field("loop_closure_packages_received", s.packages_received)
-      .Field("loop_closure_packages_covered", c.packages_covered)
-      .Field("loop_closure_packages_rejected", c.packages_rejected)
-      .Field("decode_errors", s.decode_errors)
-      .Field("inbound_dropped", s.inbound_dropped)
-      .Field("connections", s.connections)
-      .Field("reconnects", s.reconnects)
-      .Field("connect_failures", s.connect_failures)
-      .Field("stream_timeouts", s.stream_timeouts)
-      .Field("acked_through", s.acked_through)
-      .Field("durable_through", s.durable_through)
-      .Field("history_truncated", s.history_truncated)
-      .Field("refused", s.refused)
-      .Field("last_error", s.last_error)
-      .EndObject();
+  nlohmann::ordered_json json;
+  json["bytes_up"] = static_cast<long long>(s.bytes_up);
+  json["bytes_down"] = static_cast<long long>(s.bytes_down);
+  json["summary_bytes_mean"] =
+      s.summaries_received > 0 ? static_cast<double>(s.summary_bytes) / s.summaries_received
+                               : 0.0;
+  // The paper's count for the same summaries (packages excluded), to set the bytes
+  // against: 8 per float plus keys and protobuf tags.
+  json["summary_floats_mean"] = summary_floats;
+  json["steps_pushed"] = s.steps_pushed;
+  json["summary_age_s_mean"] = Statistic::Of(c.summary_ages_s).mean;
+  json["summary_age_s_max"] = Statistic::Of(c.summary_ages_s).max;
+  json["summary_age_s_min"] =
+      c.summary_ages_s.empty()
+          ? 0.0
+          : *std::min_element(c.summary_ages_s.begin(), c.summary_ages_s.end());
+  json["package_age_s_mean"] = Statistic::Of(c.package_ages_s).mean;
+  json["package_age_s_max"] = Statistic::Of(c.package_ages_s).max;
+  json["steps_sent"] = s.steps_sent;
+  json["steps_resent"] = s.steps_resent;
+  json["summaries_received"] = s.summaries_received;
+  json["summaries_applied"] = m.summaries_applied;
+  json["summaries_late"] = c.summaries_late;
+  json["summaries_rejected"] = m.summaries_rejected - c.summaries_late;
+  json["loop_closure_packages_received"] = s.packages_received;
+  json["loop_closure_packages_covered"] = c.packages_covered;
+  json["loop_closure_packages_rejected"] = c.packages_rejected;
+  json["decode_errors"] = s.decode_errors;
+  json["inbound_dropped"] = s.inbound_dropped;
+  json["connections"] = s.connections;
+  json["reconnects"] = s.reconnects;
+  json["connect_failures"] = s.connect_failures;
+  json["stream_timeouts"] = s.stream_timeouts;
+  json["acked_through"] = s.acked_through;
+  json["durable_through"] = s.durable_through;
+  json["history_truncated"] = s.history_truncated;
+  json["refused"] = s.refused;
+  json["last_error"] = s.last_error;
+  return json;
 }
 
 Status WriteDeviceJson(const std::string& path, const LoadedDataset& dataset,
                        const RunMetrics& metrics, const LinkStats& link,
                        const DeviceCounters& counters,
                        const std::vector<std::int64_t>& summary_floats) {
-  std::ofstream out(path);
-  if (!out) return Status::Error("cannot open " + path + " for writing");
-  JsonWriter json(&out);
-  json.BeginObject()
-      .Field("dataset", FLAGS_dataset)
-      .Field("poses", dataset.graph.NumPoses())
-      .Field("steps", static_cast<int>(dataset.steps.size()))
-      .Field("device_id", FLAGS_device_id)
-      .Field("runtime", std::string("network"));
-  json.Key("settings").BeginObject();
-  std::vector<gflags::CommandLineFlagInfo> flags;
-  gflags::GetAllFlags(&flags);
-  for (const gflags::CommandLineFlagInfo& flag : flags) {
-    if (flag.filename.find("apps/") == std::string::npos) continue;  // the tool's own
-    json.Field(flag.name, flag.current_value);
-  }
-  json.EndObject().Key("runs").BeginArray();
-  WriteRunJson(FLAGS_config, metrics, &json);
-  json.EndArray();
-  WriteLinkJson(link, counters, metrics, summary_floats, &json);
-  json.EndObject();
-  out << "\n";
-  out.close();
-  if (!out) return Status::Error("error writing " + path);
-  return Status::Ok();
+  nlohmann::ordered_json json = ExperimentJson(FLAGS_dataset, dataset, {{FLAGS_config, &metrics}});
+  json["device_id"] = FLAGS_device_id;
+  json["runtime"] = "network";
+  json["link"] = LinkJson(link, counters, metrics, summary_floats);
+  return WriteJsonFile(path, json);
 }
 
 Status WriteLinkCsv(const std::string& dir, const RunMetrics& metrics,
@@ -205,8 +185,7 @@ Status WriteLinkCsv(const std::string& dir, const RunMetrics& metrics,
                     const std::vector<StepRecord>& records) {
   const std::string path =
       (std::filesystem::path(dir) / (FLAGS_device_id + "_link.csv")).string();
-  std::ofstream csv(path);
-  if (!csv) return Status::Error("cannot write " + path);
+  std::ostringstream csv;
   csv << std::setprecision(10)
       << "step,time_s,connected,summaries_applied,last_summary_step,translation_error_m,"
          "rotation_error_rad,unix_time_s,durable_through\n";
@@ -217,17 +196,8 @@ Status WriteLinkCsv(const std::string& dir, const RunMetrics& metrics,
         << e.rotation_rad << "," << std::setprecision(16) << l.unix_time_s
         << std::setprecision(10) << "," << l.durable_through << "\n";
   }
-  return csv ? Status::Ok() : Status::Error("error writing " + path);
+  return WriteOutputFile(path, csv.str());
 }
-
-int Fail(const std::string& message, int code) {
-  std::cerr << "csslam_device: " << message << "\n";
-  return code;
-}
-
-// The exit code of a device a server refused (token, protocol version, configuration):
-// a configuration error, not a link fault (those leave the device running fixed-lag).
-constexpr int kExitRefused = 3;
 
 // --token, --tls_ca, --tls_server_name into the link's options; "" or what is wrong.
 std::string SetUpAdmission(DeviceLinkOptions* options) {
@@ -265,10 +235,24 @@ std::string SetUpAdmission(DeviceLinkOptions* options) {
 int Run() {
   Configuration configuration;
   Status status = ParseConfiguration(FLAGS_config, &configuration);
-  if (!status.ok()) return Fail(status.message(), 2);
-  if (!(FLAGS_realtime_factor > 0.0) || !(FLAGS_step_period_s > 0.0)) {
-    return Fail("--realtime_factor and --step_period_s must be > 0", 2);
-  }
+  FlagChecks checks;
+  checks.Require(status.ok(), "--config: " + status.message())
+      .InputFile("dataset", FLAGS_dataset)
+      .Int("separator_size", FLAGS_separator_size, 1, 100000)
+      .Int("poses_per_step", FLAGS_poses_per_step, 1, 1000000)
+      .Real("step_period_s", FLAGS_step_period_s, 0.0, 3600.0, /*above_min=*/true)
+      .Real("realtime_factor", FLAGS_realtime_factor, 0.0, 1e6, /*above_min=*/true)
+      .Int("max_steps", FLAGS_max_steps, 0, 100000000)
+      .Int("device_iterations", FLAGS_device_iterations, 1, 10000)
+      .Int("server_iterations", FLAGS_server_iterations, 1, 10000)
+      .Real("server_function_tolerance", FLAGS_server_function_tolerance, 0.0, 1.0)
+      .Real("connect_timeout_s", FLAGS_connect_timeout_s, 0.0, 3600.0, /*above_min=*/true)
+      .Real("keepalive_s", FLAGS_keepalive_s, 0.0, 3600.0, /*above_min=*/true)
+      .Real("stream_timeout_s", FLAGS_stream_timeout_s, 0.0, 3600.0, /*above_min=*/true)
+      .Int("max_buffered_steps", FLAGS_max_buffered_steps, 1, 100000000)
+      .OutputFile("output_json", FLAGS_output_json)
+      .OutputDir("trajectory_dir", FLAGS_trajectory_dir);
+  if (!checks.ok()) return checks.Report();
   DeviceOptions device_options;
   device_options.mode = configuration.device_mode;
   device_options.window_size = FLAGS_separator_size;
@@ -322,12 +306,13 @@ int Run() {
     return start + std::chrono::duration_cast<SteadyClock::duration>(
                        std::chrono::duration<double>(virtual_s / FLAGS_realtime_factor));
   };
+  Progress progress(FLAGS_device_id + " " + FLAGS_config, total, FLAGS_progress);
   for (int k = 0; k < total; ++k) {
     // Steps come at a fixed rate whatever the link does; a device behind takes the
     // next step at once.
     std::this_thread::sleep_until(at(k * FLAGS_step_period_s));
     if (link && link->refused()) {
-      if (FLAGS_progress) std::cerr << "\n";
+      progress.Finish();
       link->Finish(0.0);
       return Fail(link->stats().last_error + " (at step " + std::to_string(k) +
                       "; not retrying)",
@@ -382,14 +367,11 @@ int Run() {
          std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch())
              .count(),
          link ? link->stats().durable_through : -1});
-    if (FLAGS_progress && (k % 10 == 9 || k + 1 == total)) {
-      std::cerr << "\r" << FLAGS_device_id << " " << FLAGS_config << ": step " << k + 1
-                << "/" << total << (link ? (link->connected() ? "  online " : "  offline")
-                                         : "")
-                << "  summaries " << device.summaries_applied() << std::flush;
-    }
+    progress.Update(k + 1, std::string(link ? (link->connected() ? "online, " : "offline, ")
+                                             : "") +
+                               "summaries " + std::to_string(device.summaries_applied()));
   }
-  if (FLAGS_progress) std::cerr << "\n";
+  progress.Finish();
   LinkStats link_stats;
   if (link) {
     link->Finish(5.0);  // bounded: a server that is gone costs at most this
@@ -429,15 +411,14 @@ int Run() {
 }  // namespace csslam
 
 int main(int argc, char** argv) {
-  gflags::SetUsageMessage(
-      "The csslam device as its own process: replays a dataset on a real clock against\n"
+  const int code = csslam::InitTool(
+      "csslam_device",
+      "the csslam device as its own process: replays a dataset on a real clock against\n"
       "csslam_server and answers every step from its own window whatever the link does.\n"
       "  csslam_device --server=127.0.0.1:50051 --device_id=d1 --config=temporal+s+lc\n"
-      "Exit status: 0 done, 1 a file error, 2 bad flags, 3 refused by the server (its\n"
-      "reason on stderr); an unreachable server is not an error (the device runs alone).");
-  gflags::ParseCommandLineFlags(&argc, &argv, true);
-  google::InitGoogleLogging(argv[0]);
-  FLAGS_logtostderr = true;
-  if (const int usage = csslam::RefuseLeftoverArguments("csslam_device", argc, argv)) return usage;
+      "An unreachable server is not an error (the device runs alone); a refusal (exit 3)\n"
+      "has its reason on stderr.",
+      &argc, &argv);
+  if (code >= 0) return code;
   return csslam::Run();
 }

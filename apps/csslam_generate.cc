@@ -7,8 +7,10 @@
 #include <string>
 
 #include <gflags/gflags.h>
-#include <glog/logging.h>
 
+#include "apps/flag_checks.h"
+#include "apps/output_file.h"
+#include "apps/tool.h"
 #include "datasets/g2o_io.h"
 #include "datasets/pose_graph.h"
 #include "datasets/synthetic.h"
@@ -36,40 +38,55 @@ DEFINE_string(ground_truth_output, "",
 
 namespace {
 
-// Exit codes: 0 success, 1 a file could not be written, 2 bad usage.
-constexpr int kExitWriteError = 1;
-constexpr int kExitUsage = 2;
+using csslam::kExitUsage;
 
-int UsageError(const std::string& message) {
-  std::cerr << "csslam_generate: " << message << "\n";
-  return kExitUsage;
-}
+int UsageError(const std::string& message) { return csslam::Fail(message, kExitUsage); }
 
-bool Write(const csslam::PoseGraph& graph, const std::string& path) {
-  const csslam::Status status = csslam::WriteG2o(graph, path);
-  if (!status.ok()) std::cerr << "csslam_generate: " << status.message() << "\n";
-  return status.ok();
+bool Given(const char* flag) { return !gflags::GetCommandLineFlagInfoOrDie(flag).is_default; }
+
+// Writes `graph` through the output helper and says what was written.
+bool Write(const csslam::PoseGraph& graph, const std::string& path, const char* what) {
+  const csslam::Status status = csslam::WriteOutputFile(path, csslam::G2oToString(graph));
+  if (!status.ok()) {
+    csslam::Fail(status.message(), csslam::kExitFailure);
+    return false;
+  }
+  std::cout << "csslam_generate: wrote " << path << " (" << what << "): " << graph.NumPoses()
+            << " poses, " << graph.edges.size() << " edges, " << graph.NumLandmarks()
+            << " landmarks\n";
+  return true;
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  gflags::SetUsageMessage(
-      "writes a synthetic pose graph as g2o\n"
+  const int code = csslam::InitTool(
+      "csslam_generate",
+      "writes a synthetic pose graph as g2o.\n"
       "  csslam_generate --kind=manhattan|grid3d|vio --poses=N --seed=S --output=FILE "
-      "[--ground_truth_output=FILE] [--observation=point|pixel]");
-  google::ParseCommandLineFlags(&argc, &argv, /*remove_flags=*/true);
-  google::InitGoogleLogging(argv[0]);
+      "[--ground_truth_output=FILE] [--observation=point|pixel]",
+      &argc, &argv);
+  if (code >= 0) return code;
 
-  if (argc > 1) return UsageError(std::string("unexpected argument '") + argv[1] + "'");
-  if (FLAGS_output.empty()) return UsageError("--output is required");
-  if (FLAGS_grid_size != 0 && FLAGS_grid_size < 2) {
-    return UsageError("--grid_size must be at least 2 (or 0), got " +
-                      std::to_string(FLAGS_grid_size));
+  csslam::FlagChecks checks;
+  checks.OneOf("kind", FLAGS_kind, {"manhattan", "grid3d", "vio"})
+      .Require(!FLAGS_output.empty(), "--output is required")
+      .Int("poses", FLAGS_poses, 2, 10000000)
+      .OutputFile("output", FLAGS_output)
+      .OutputFile("ground_truth_output", FLAGS_ground_truth_output);
+  const bool vio = FLAGS_kind == "vio";
+  if (vio) {
+    checks.Require(!Given("grid_size"), "--grid_size applies to --kind=manhattan and grid3d only")
+        .OneOf("observation", FLAGS_observation, {"point", "pixel"})
+        .Int("observations_per_keyframe", FLAGS_observations_per_keyframe, 1, 10000);
+  } else {
+    checks.Require(!Given("observation") && !Given("observations_per_keyframe"),
+                   "--observation and --observations_per_keyframe apply to --kind=vio only")
+        .Require(FLAGS_grid_size == 0 || (FLAGS_grid_size >= 2 && FLAGS_grid_size <= 100000),
+                 "--grid_size must be 0 or in [2, 100000], got " +
+                     std::to_string(FLAGS_grid_size));
   }
-  if (FLAGS_poses < 2) {
-    return UsageError("--poses must be at least 2, got " + std::to_string(FLAGS_poses));
-  }
+  if (!checks.ok()) return checks.Report();
 
   csslam::PoseGraph graph, truth;
   if (FLAGS_kind == "manhattan") {
@@ -84,32 +101,22 @@ int main(int argc, char** argv) {
     options.seed = FLAGS_seed;
     if (FLAGS_grid_size != 0) options.grid_size = FLAGS_grid_size;
     graph = csslam::GenerateGrid3d(options, &truth);
-  } else if (FLAGS_kind == "vio") {
+  } else {
     csslam::VioOptions options;
-    if (!gflags::GetCommandLineFlagInfoOrDie("poses").is_default) {
-      options.num_keyframes = FLAGS_poses;
-    }
+    if (Given("poses")) options.num_keyframes = FLAGS_poses;
     options.seed = FLAGS_seed;
-    if (FLAGS_observation == "point") {
-      options.observation = csslam::VioOptions::Observation::kPoint;
-    } else if (FLAGS_observation == "pixel") {
-      options.observation = csslam::VioOptions::Observation::kPixel;
-    } else {
-      return UsageError("unknown --observation '" + FLAGS_observation +
-                        "' (expected point or pixel)");
-    }
+    options.observation = FLAGS_observation == "pixel"
+                              ? csslam::VioOptions::Observation::kPixel
+                              : csslam::VioOptions::Observation::kPoint;
     options.max_observations_per_keyframe = FLAGS_observations_per_keyframe;
     const csslam::Status status = csslam::GenerateVio(options, &graph, &truth);
     if (!status.ok()) return UsageError(status.message());
-  } else {
-    return UsageError("unknown kind '" + FLAGS_kind +
-                      "' (expected manhattan, grid3d or vio)");
   }
 
-  if (!Write(graph, FLAGS_output)) return kExitWriteError;
+  if (!Write(graph, FLAGS_output, "noisy graph")) return csslam::kExitFailure;
   if (!FLAGS_ground_truth_output.empty() &&
-      !Write(truth, FLAGS_ground_truth_output)) {
-    return kExitWriteError;
+      !Write(truth, FLAGS_ground_truth_output, "true poses")) {
+    return csslam::kExitFailure;
   }
-  return 0;
+  return csslam::kExitSuccess;
 }

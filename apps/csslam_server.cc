@@ -15,7 +15,7 @@
 #include <glog/logging.h>
 #include <grpcpp/grpcpp.h>
 
-#include "apps/leftover_arguments.h"
+#include "apps/tool.h"
 #include "net/admission.h"
 #include "net/offload_service.h"
 
@@ -209,15 +209,14 @@ int Run() {
 }  // namespace
 
 int main(int argc, char** argv) {
-  gflags::SetUsageMessage(
-      "The csslam server as its own process: one session (history, map) per device.\n"
+  const int code = csslam::InitTool(
+      "csslam_server",
+      "the csslam server as its own process: one session (history, map) per device.\n"
       "  csslam_server --listen=127.0.0.1:50051 --wal_dir=DIR --export_dir=DIR\n"
       "  csslam_server --listen=0.0.0.0:50051 --tokens_file=tokens --tls_cert=server.pem "
       "--tls_key=server.key\n"
-      "Stops cleanly on SIGINT or SIGTERM.");
-  gflags::ParseCommandLineFlags(&argc, &argv, true);
-  google::InitGoogleLogging(argv[0]);
-  FLAGS_logtostderr = true;
-  if (const int usage = csslam::RefuseLeftoverArguments("csslam_server", argc, argv)) return usage;
+      "Stops cleanly on SIGINT or SIGTERM.",
+      &argc, &argv);
+  if (code >= 0) return code;
   return Run();
 }

@@ -1,12 +1,14 @@
 #include "apps/experiment_io.h"
 
+#include <cstdint>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
+#include <sstream>
 
-#include <gflags/gflags.h>
-
+#include "apps/output_file.h"
+#include "apps/tool.h"
 #include "datasets/g2o_io.h"
 #include "datasets/pose_ops.h"
 #include "datasets/step_stream.h"
@@ -34,9 +36,10 @@ Status LoadDataset(const std::string& path, int poses_per_step, int max_steps,
   read_options.repair_information = repair_information;
   Status status = ReadG2o(path, read_options, &dataset->graph);
   if (!status.ok()) return status;
-  if (max_steps > 0 && dataset->graph.NumPoses() > max_steps * poses_per_step) {
+  const std::int64_t max_poses = static_cast<std::int64_t>(max_steps) * poses_per_step;
+  if (max_steps > 0 && dataset->graph.NumPoses() > max_poses) {
     // A prefix of the stream: its pseudo ground truth is the full one's prefix.
-    dataset->graph = dataset->graph.Prefix(max_steps * poses_per_step);
+    dataset->graph = dataset->graph.Prefix(static_cast<int>(max_poses));
   }
   dataset->steps = MakeSteps(dataset->graph, poses_per_step);
   PseudoGroundTruthOptions options;
@@ -76,75 +79,56 @@ Status ParseServerTime(const std::string& text, SimulationOptions* simulation) {
 
 namespace {
 
-void WriteStatistic(const std::string& key, const Statistic& s, JsonWriter* json) {
-  json->Key(key).BeginObject().Field("mean", s.mean).Field("rmse", s.rmse).Field("max", s.max);
-  json->EndObject();
+using Json = nlohmann::ordered_json;
+
+Json StatisticJson(const Statistic& s) {
+  return Json{{"mean", s.mean}, {"rmse", s.rmse}, {"max", s.max}};
 }
 
 }  // namespace
 
-Status WriteExperimentJson(const std::string& path, const std::string& dataset_path,
-                           const LoadedDataset& dataset,
-                           const std::vector<std::pair<std::string, const RunMetrics*>>& runs) {
-  std::ofstream out(path);
-  if (!out) return Status::Error("cannot open " + path + " for writing");
-  JsonWriter json(&out);
-  json.BeginObject()
-      .Field("dataset", dataset_path)
-      .Field("poses", dataset.graph.NumPoses())
-      .Field("steps", static_cast<int>(dataset.steps.size()));
-  json.Key("settings").BeginObject();
-  std::vector<gflags::CommandLineFlagInfo> flags;
-  gflags::GetAllFlags(&flags);
-  for (const gflags::CommandLineFlagInfo& flag : flags) {
-    if (flag.filename.find("apps/") == std::string::npos) continue;  // the tool's own
-    json.Field(flag.name, flag.current_value);
-  }
-  json.EndObject().Key("runs").BeginArray();
-  for (const auto& [config, metrics] : runs) WriteRunJson(config, *metrics, &json);
-  json.EndArray().EndObject();
-  out << "\n";
-  out.close();
-  if (!out) return Status::Error("error writing " + path);
-  return Status::Ok();
+Json ExperimentJson(const std::string& dataset_path, const LoadedDataset& dataset,
+                    const std::vector<std::pair<std::string, const RunMetrics*>>& runs) {
+  Json json;
+  json["dataset"] = dataset_path;
+  json["poses"] = dataset.graph.NumPoses();
+  json["steps"] = dataset.steps.size();
+  json["settings"] = FlagSettingsJson();
+  json["runs"] = Json::array();
+  for (const auto& [config, metrics] : runs) json["runs"].push_back(RunJson(config, *metrics));
+  return json;
 }
 
-void WriteRunJson(const std::string& config, const RunMetrics& m, JsonWriter* json) {
-  json->BeginObject().Field("config", config);
-  WriteStatistic("translation_error_m", m.translation_error_m, json);
-  WriteStatistic("rotation_error_rad", m.rotation_error_rad, json);
-  WriteStatistic("translation_error_all_new_poses_m", m.translation_error_all_new_m, json);
-  json->Key("server_time_s").BeginObject()
-      .Field("mean", m.server_time_s.mean).Field("max", m.server_time_s.max).EndObject();
-  json->Key("loop_closure_package_time_s").BeginObject()
-      .Field("mean", m.package_time_s.mean).Field("max", m.package_time_s.max).EndObject();
-  json->Key("message_floats").BeginObject()
-      .Field("mean", m.message_floats_mean)
-      .Field("total", static_cast<long long>(m.message_floats_total))
-      .Field("max", static_cast<long long>(m.message_floats_max)).EndObject();
-  json->Key("device_solve_time_s").BeginObject()
-      .Field("mean", m.device_solve_time_s.mean).Field("p99", m.device_solve_time_s.p99)
-      .EndObject();
-  json->Key("summary_apply_time_s").BeginObject()
-      .Field("mean", m.summary_apply_time_s.mean).Field("p99", m.summary_apply_time_s.p99)
-      .EndObject();
-  json->Key("device_maintenance_time_s").BeginObject()
-      .Field("mean", m.device_maintenance_time_s.mean)
-      .Field("p99", m.device_maintenance_time_s.p99).EndObject();
-  json->Key("device_variables").BeginObject()
-      .Field("mean", m.device_variables.mean).Field("max", m.device_variables.max)
-      .EndObject();
-  json->Field("summaries_sent", m.summaries_sent)
-      .Field("summaries_applied", m.summaries_applied)
-      .Field("summaries_rejected", m.summaries_rejected)
-      .Field("loop_closure_packages_sent", m.packages_sent)
-      .Field("loop_closure_packages_applied", m.packages_applied);
-  json->Key("rejection_reasons").BeginObject();
-  for (const auto& [reason, count] : m.rejection_reasons) json->Field(reason, count);
-  json->EndObject();
-  json->Field("steps_answered", m.steps_answered)
-      .Field("device_estimator_bytes_max", static_cast<long long>(m.max_device_bytes));
-  json->EndObject();
+Json RunJson(const std::string& config, const RunMetrics& m) {
+  Json json;
+  json["config"] = config;
+  json["translation_error_m"] = StatisticJson(m.translation_error_m);
+  json["rotation_error_rad"] = StatisticJson(m.rotation_error_rad);
+  json["translation_error_all_new_poses_m"] = StatisticJson(m.translation_error_all_new_m);
+  json["server_time_s"] = {{"mean", m.server_time_s.mean}, {"max", m.server_time_s.max}};
+  json["loop_closure_package_time_s"] = {{"mean", m.package_time_s.mean},
+                                         {"max", m.package_time_s.max}};
+  json["message_floats"] = {{"mean", m.message_floats_mean},
+                            {"total", static_cast<long long>(m.message_floats_total)},
+                            {"max", static_cast<long long>(m.message_floats_max)}};
+  json["device_solve_time_s"] = {{"mean", m.device_solve_time_s.mean},
+                                 {"p99", m.device_solve_time_s.p99}};
+  json["summary_apply_time_s"] = {{"mean", m.summary_apply_time_s.mean},
+                                  {"p99", m.summary_apply_time_s.p99}};
+  json["device_maintenance_time_s"] = {{"mean", m.device_maintenance_time_s.mean},
+                                       {"p99", m.device_maintenance_time_s.p99}};
+  json["device_variables"] = {{"mean", m.device_variables.mean},
+                              {"max", m.device_variables.max}};
+  json["summaries_sent"] = m.summaries_sent;
+  json["summaries_applied"] = m.summaries_applied;
+  json["summaries_rejected"] = m.summaries_rejected;
+  json["loop_closure_packages_sent"] = m.packages_sent;
+  json["loop_closure_packages_applied"] = m.packages_applied;
+  json["rejection_reasons"] = Json::object();
+  for (const auto& [reason, count] : m.rejection_reasons) json["rejection_reasons"][reason] = count;
+  json["steps_answered"] = m.steps_answered;
+  json["device_estimator_bytes_max"] = static_cast<long long>(m.max_device_bytes);
+  return json;
 }
 
 Status WriteTrajectories(const std::string& dir, const std::string& config,
@@ -154,28 +138,27 @@ Status WriteTrajectories(const std::string& dir, const std::string& config,
   std::filesystem::create_directories(dir, ec);
   if (ec) return Status::Error("cannot create " + dir + ": " + ec.message());
   const std::string base = (std::filesystem::path(dir) / config).string();
-  {
-    std::ofstream csv(base + "_steps.csv");
-    if (!csv) return Status::Error("cannot write " + base + "_steps.csv");
-    csv << std::setprecision(10);
-    csv << "step,time_s,pose,translation_error_m,rotation_error_rad,device,ground_truth,"
-           "device_solve_time_s,summary_apply_time_s,device_maintenance_time_s,"
-           "core_relinearizations,kept_core_variables,linear_solves,factorizations,"
-           "relinearization_time_s,dense_factorization_time_s\n";
-    for (const StepError& e : m.per_step) {
-      csv << e.step << "," << e.step * step_period_s << "," << e.newest << ","
-          << e.translation_m << "," << e.rotation_rad << ",";
-      for (int i = 0; i < e.device.size(); ++i) csv << (i ? " " : "") << e.device[i];
-      csv << ",";
-      for (int i = 0; i < e.ground_truth.size(); ++i) {
-        csv << (i ? " " : "") << e.ground_truth[i];
-      }
-      csv << "," << e.solve_time_s << "," << e.summary_apply_time_s << ","
-          << e.maintenance_time_s << "," << e.core_relinearizations << ","
-          << e.kept_core_variables << "," << e.linear_solves << "," << e.factorizations
-          << "," << e.relinearization_time_s << "," << e.dense_factorization_time_s << "\n";
+  std::ostringstream csv;
+  csv << std::setprecision(10);
+  csv << "step,time_s,pose,translation_error_m,rotation_error_rad,device,ground_truth,"
+         "device_solve_time_s,summary_apply_time_s,device_maintenance_time_s,"
+         "core_relinearizations,kept_core_variables,linear_solves,factorizations,"
+         "relinearization_time_s,dense_factorization_time_s\n";
+  for (const StepError& e : m.per_step) {
+    csv << e.step << "," << e.step * step_period_s << "," << e.newest << ","
+        << e.translation_m << "," << e.rotation_rad << ",";
+    for (int i = 0; i < e.device.size(); ++i) csv << (i ? " " : "") << e.device[i];
+    csv << ",";
+    for (int i = 0; i < e.ground_truth.size(); ++i) {
+      csv << (i ? " " : "") << e.ground_truth[i];
     }
+    csv << "," << e.solve_time_s << "," << e.summary_apply_time_s << ","
+        << e.maintenance_time_s << "," << e.core_relinearizations << ","
+        << e.kept_core_variables << "," << e.linear_solves << "," << e.factorizations
+        << "," << e.relinearization_time_s << "," << e.dense_factorization_time_s << "\n";
   }
+  Status s = WriteOutputFile(base + "_steps.csv", csv.str());
+  if (!s.ok()) return s;
   std::vector<TimedPose> device, truth, server;
   for (const StepError& e : m.per_step) {
     device.push_back({e.step * step_period_s, e.device});
@@ -184,11 +167,11 @@ Status WriteTrajectories(const std::string& dir, const std::string& config,
   for (const auto& [key, value] : server_estimate) {
     server.push_back({static_cast<double>(key), value});
   }
-  Status s = WriteTum(base + "_device.tum", type, device);
+  s = WriteOutputFile(base + "_device.tum", TumText(type, device));
   if (!s.ok()) return s;
-  s = WriteTum(base + "_ground_truth.tum", type, truth);
+  s = WriteOutputFile(base + "_ground_truth.tum", TumText(type, truth));
   if (!s.ok()) return s;
-  if (!server.empty()) s = WriteTum(base + "_server.tum", type, server);
+  if (!server.empty()) s = WriteOutputFile(base + "_server.tum", TumText(type, server));
   return s;
 }
 
@@ -206,14 +189,15 @@ Status WriteSnapshots(const std::string& dir, const std::string& config, Variabl
          {std::pair<const char*, const std::map<Key, Eigen::VectorXd>*>{
               "_device.csv", &record.device_window},
           {"_server.csv", &record.server_estimate}}) {
-      std::ofstream out(base + suffix);
-      if (!out) return Status::Error("cannot write " + base + suffix);
+      std::ostringstream out;
       out << "key,x,y,z\n";
       for (const auto& [key, value] : *values) {
         const Eigen::VectorXd t = Translation(type, value);
         out << key << "," << t[0] << "," << t[1] << "," << (t.size() > 2 ? t[2] : 0.0)
             << "\n";
       }
+      const Status status = WriteOutputFile(base + suffix, out.str());
+      if (!status.ok()) return status;
     }
   }
   return Status::Ok();

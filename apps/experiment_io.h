@@ -5,7 +5,8 @@
 #include <string>
 #include <vector>
 
-#include "apps/json_writer.h"
+#include <nlohmann/json.hpp>
+
 #include "datasets/pose_graph.h"
 #include "datasets/status.h"
 #include "estimator/pseudo_ground_truth.h"
@@ -31,14 +32,15 @@ Status ParseServerTime(const std::string& text, SimulationOptions* simulation);
 // The default pseudo-ground-truth cache: $XDG_CACHE_HOME/csslam or ~/.cache/csslam.
 std::string DefaultCacheDir();
 
-// The JSON contract of csslam_run and csslam_bench: dataset, poses, steps, every flag
-// the tool defines (its own, not gflags' or glog's) under "settings", and the runs.
-Status WriteExperimentJson(const std::string& path, const std::string& dataset_path,
-                           const LoadedDataset& dataset,
-                           const std::vector<std::pair<std::string, const RunMetrics*>>& runs);
+// The JSON contract of csslam_run, csslam_bench and csslam_device
+// (docs/output_contract.md): dataset, poses, steps, every flag the tool defines (its
+// own, not gflags' or glog's, with their types) under "settings", and the runs.
+nlohmann::ordered_json ExperimentJson(
+    const std::string& dataset_path, const LoadedDataset& dataset,
+    const std::vector<std::pair<std::string, const RunMetrics*>>& runs);
 
 // One entry of the JSON contract's "runs" array.
-void WriteRunJson(const std::string& config, const RunMetrics& metrics, JsonWriter* json);
+nlohmann::ordered_json RunJson(const std::string& config, const RunMetrics& metrics);
 
 // Per-step CSV of the newest pose (device vs pseudo ground truth), and TUM
 // trajectories of the device's answers and of the server's final estimate.

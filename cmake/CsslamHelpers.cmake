@@ -28,7 +28,7 @@ function(csslam_app name)
   cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_compile_options(${name} PRIVATE -Wall -Wextra)
-  target_link_libraries(${name} PRIVATE ${ARG_DEPS} gflags glog::glog)
+  target_link_libraries(${name} PRIVATE ${ARG_DEPS} csslam_tool gflags glog::glog)
   target_compile_definitions(${name} PRIVATE
     CSSLAM_DATA_DIR="${PROJECT_SOURCE_DIR}/datasets/data")
   install(TARGETS ${name} RUNTIME DESTINATION bin)

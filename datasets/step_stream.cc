@@ -1,6 +1,7 @@
 #include "datasets/step_stream.h"
 
 #include <algorithm>
+#include <cstdint>
 #include <map>
 #include <unordered_map>
 
@@ -11,8 +12,9 @@ namespace csslam {
 std::vector<Step> MakeSteps(const PoseGraph& graph, int poses_per_step) {
   CHECK_GT(poses_per_step, 0);
   const std::vector<Key> keys = graph.OrderedKeys();
-  const int num_steps =
-      (static_cast<int>(keys.size()) + poses_per_step - 1) / poses_per_step;
+  // In 64 bits: poses_per_step may be near INT_MAX (one step).
+  const int num_steps = static_cast<int>(
+      (static_cast<std::int64_t>(keys.size()) + poses_per_step - 1) / poses_per_step);
   std::vector<Step> steps(num_steps);
   std::unordered_map<Key, int> arrival_step;
   for (int rank = 0; rank < static_cast<int>(keys.size()); ++rank) {

@@ -23,12 +23,17 @@ std::string TumLine(VariableType type, const TimedPose& timed) {
   return line;
 }
 
+std::string TumText(VariableType type, const std::vector<TimedPose>& trajectory) {
+  std::string text = "# timestamp tx ty tz qx qy qz qw\n";
+  for (const TimedPose& pose : trajectory) text += TumLine(type, pose) + "\n";
+  return text;
+}
+
 Status WriteTum(const std::string& path, VariableType type,
                 const std::vector<TimedPose>& trajectory) {
   std::ofstream out(path);
   if (!out) return Status::Error("cannot open " + path + " for writing");
-  out << "# timestamp tx ty tz qx qy qz qw\n";
-  for (const TimedPose& pose : trajectory) out << TumLine(type, pose) << "\n";
+  out << TumText(type, trajectory);
   out.close();
   if (!out) return Status::Error("error writing " + path);
   return Status::Ok();

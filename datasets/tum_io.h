@@ -20,6 +20,8 @@ struct TimedPose {
   Eigen::VectorXd pose;
 };
 std::string TumLine(VariableType type, const TimedPose& pose);
+// The whole file: a header comment and one line per pose.
+std::string TumText(VariableType type, const std::vector<TimedPose>& trajectory);
 Status WriteTum(const std::string& path, VariableType type,
                 const std::vector<TimedPose>& trajectory);
 

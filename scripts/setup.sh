@@ -10,6 +10,7 @@ packages=(
   libsuitesparse-dev  # CHOLMOD for the server's sparse marginals
   libopenblas-serial-dev  # BLAS and LAPACK (dpotrf, dsyevd): OpenBLAS, single-threaded, linked in ATLAS' place
   libgflags-dev       # command-line flags (apps only)
+  nlohmann-json3-dev  # the tools' JSON outputs (apps only)
   libgoogle-glog-dev  # logging and CHECKs
   libgtest-dev libgmock-dev  # unit tests
   libbenchmark-dev    # Google Benchmark targets under bench/

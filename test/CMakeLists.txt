@@ -27,6 +27,10 @@ add_test(NAME install_consumer_test
 add_test(NAME cli_contract_test
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_contract_test.sh ${PROJECT_BINARY_DIR}/apps
           ${PROJECT_SOURCE_DIR}/datasets/data)
+# Every example command of the README, shortened (--max_steps).
+add_test(NAME readme_examples_test
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/readme_examples_test.py
+          ${PROJECT_BINARY_DIR}/apps ${PROJECT_SOURCE_DIR})
 
 # Network link (net/): codec unit tests and real processes on loopback.
 add_subdirectory(${PROJECT_SOURCE_DIR}/net/test ${CMAKE_CURRENT_BINARY_DIR}/net)

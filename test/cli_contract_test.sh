@@ -68,6 +68,13 @@ expect_refusal() {  # expected exit code, phrase, command...
     echo "expected exit $code and '$phrase' from: $*"; cat "$work/out.txt"; exit 1
   fi
 }
+# As expect_refusal, and refused before any work: nothing was loaded or run.
+expect_early_refusal() {
+  expect_refusal "$@"
+  if grep -q "loading\|pseudo ground truth\|step [0-9]" "$work/out.txt"; then
+    echo "refused only after some work: ${*:3}"; cat "$work/out.txt"; exit 1
+  fi
+}
 expect_refusal 2 "unknown configuration 'warp'" "$apps/csslam_run" --config=warp
 # A leftover argument is a usage error, not ignored (csslam_run small.g2o ran M3500).
 for tool in csslam_run csslam_bench csslam_batch csslam_device csslam_server csslam_generate; do
@@ -91,10 +98,137 @@ grep -q '^VERTEX_TRACKXYZ' "$work/vio_a.g2o" && grep -q '^EDGE_SE3_TRACKXYZ' "$w
 grep -q '^EDGE_SE3_XYZ_PIXEL' "$work/vio_p.g2o"
 expect_refusal 2 "observation" "$apps/csslam_generate" --kind=vio --observation=depth \
   --output="$work/x.g2o"
-expect_refusal 2 "summary_prior_floor must be finite and >= 0" "$apps/csslam_run" \
-  --dataset="$data/tinyGrid3D.g2o" --device_prior_floor=-1 --cache_dir="$work/cache"
-expect_refusal 2 "summary_prior_floor must be finite and >= 0" "$apps/csslam_bench" \
-  --dataset="$data/tinyGrid3D.g2o" --device_prior_floor=nan --cache_dir="$work/cache"
+expect_refusal 2 "--device_prior_floor must be a finite number in \[0, 1\], got -1" \
+  "$apps/csslam_run" --dataset="$data/tinyGrid3D.g2o" --device_prior_floor=-1 \
+  --cache_dir="$work/cache"
+expect_refusal 2 "--device_prior_floor must be a finite number in \[0, 1\], got nan" \
+  "$apps/csslam_bench" --dataset="$data/tinyGrid3D.g2o" --device_prior_floor=nan \
+  --cache_dir="$work/cache"
+# --- Every tool: --help is the tool's own flags and exits 0, --helpfull everything,
+# --version the project's version; an unknown flag or malformed value is a usage error.
+for tool in csslam_run csslam_bench csslam_batch csslam_device csslam_server csslam_generate; do
+  "$apps/$tool" --help > "$work/help.txt"
+  grep -q "^$tool: " "$work/help.txt" && grep -q "Exit status: 0 success; 1 runtime failure" "$work/help.txt" &&
+    grep -q "3 refused by the server" "$work/help.txt" \
+    || { echo "$tool --help lacks its usage or exit codes"; cat "$work/help.txt"; exit 1; }
+  if grep -q -- "--logtostderr\|--flagfile\|--helpxml" "$work/help.txt"; then
+    echo "$tool --help lists glog's or gflags' own flags"; exit 1
+  fi
+  test "$(wc -l < "$work/help.txt")" -lt 120
+  if grep -q "9999999\|0000000" "$work/help.txt"; then
+    echo "$tool --help prints an unreadable default"; grep "9999999\|0000000" "$work/help.txt"; exit 1
+  fi
+  "$apps/$tool" --helpfull | grep -q -- "-logtostderr"
+  "$apps/$tool" --version | grep -q "^$tool (csslam) [0-9]\+\.[0-9]\+\.[0-9]\+$"
+  expect_refusal 2 "unknown command line flag 'no_such_flag'" "$apps/$tool" --no_such_flag=1
+done
+grep -q -- "--function_tolerance=1e-14 " <("$apps/csslam_batch" --help)
+grep -q -- "--separator_size=300 " <("$apps/csslam_bench" --help)
+expect_refusal 2 "illegal value 'abc'" "$apps/csslam_run" --separator_size=abc
+expect_refusal 2 "illegal value '2e9'" "$apps/csslam_generate" --poses=2e9 --output="$work/x.g2o"
+
+# --- Flags are checked before any work, and errors name the flag.
+fresh="$work/fresh_cache"  # an empty cache: any work would show as "loading"
+expect_early_refusal 2 "--separator_size must be in \[1, 100000\], got 0" \
+  "$apps/csslam_run" --separator_size=0 --cache_dir="$fresh"
+expect_early_refusal 2 "--comm_lag_s must be a finite number in \[0, 3600\], got -1" \
+  "$apps/csslam_run" --comm_lag_s=-1 --cache_dir="$fresh"
+expect_early_refusal 2 "--server_function_tolerance must be a finite number" \
+  "$apps/csslam_run" --server_function_tolerance=nan --cache_dir="$fresh"
+expect_early_refusal 2 "--poses_per_step must be in \[1, 1000000\], got 2147483646" \
+  "$apps/csslam_run" --poses_per_step=2147483646 --cache_dir="$fresh"
+expect_early_refusal 2 "--poses_per_step must be in \[1, 1000000\], got 2147483646" \
+  "$apps/csslam_device" --poses_per_step=2147483646 --cache_dir="$fresh"
+expect_early_refusal 2 "--step_period_s must be a finite number in (0, 3600]" \
+  "$apps/csslam_device" --step_period_s=0 --cache_dir="$fresh"
+expect_early_refusal 2 "--runtime must be one of simulated, threaded, got 'quantum'" \
+  "$apps/csslam_bench" --runtime=quantum --cache_dir="$fresh"
+expect_early_refusal 2 "--sweep_separator_sizes: 'x' is not an integer" \
+  "$apps/csslam_bench" --sweep_separator_sizes=50,x --cache_dir="$fresh"
+expect_early_refusal 2 "--sweep_comm_lag_s: '-1' is not a number" \
+  "$apps/csslam_bench" --sweep_comm_lag_s=-1 --cache_dir="$fresh"
+expect_early_refusal 2 "--sweep_configs: unknown configuration 'warp'" \
+  "$apps/csslam_bench" --sweep_configs=temporal,warp --cache_dir="$fresh"
+expect_early_refusal 2 "--perf_variants: unknown variant 'fast'" \
+  "$apps/csslam_bench" --perf --perf_variants=fast --cache_dir="$fresh"
+expect_early_refusal 2 "give --config or --configs, not both" \
+  "$apps/csslam_bench" --config=temporal --configs=spatial --cache_dir="$fresh"
+expect_refusal 2 "--function_tolerance must be a finite number" "$apps/csslam_batch" \
+  --function_tolerance=nan
+expect_refusal 2 "--poses must be in \[2, 10000000\], got 2000000000" "$apps/csslam_generate" \
+  --poses=2000000000 --output="$work/x.g2o"
+expect_refusal 2 "--grid_size applies to --kind=manhattan and grid3d only" \
+  "$apps/csslam_generate" --kind=vio --grid_size=5 --output="$work/x.g2o"
+expect_refusal 2 "--observation and --observations_per_keyframe apply to --kind=vio only" \
+  "$apps/csslam_generate" --kind=grid3d --observation=pixel --output="$work/x.g2o"
+expect_refusal 1 "--dataset: $work is a folder, not a file" "$apps/csslam_batch" --dataset="$work"
+expect_early_refusal 1 "--dataset: cannot read $work/none.g2o" "$apps/csslam_run" \
+  --dataset="$work/none.g2o" --cache_dir="$fresh"
+# Output paths are probed before the run (exit 1: an I/O failure) ...
+expect_early_refusal 1 "--output_json: cannot write $work/missing/run.json: no folder" \
+  "$apps/csslam_run" --output_json="$work/missing/run.json" --cache_dir="$fresh"
+expect_early_refusal 1 "--trajectory_dir: cannot create the folder /dev/null/traj" \
+  "$apps/csslam_run" --trajectory_dir=/dev/null/traj --cache_dir="$fresh"
+expect_early_refusal 1 "--output_csv: cannot write $work/missing/table.csv: no folder" \
+  "$apps/csslam_bench" --output_csv="$work/missing/table.csv" --cache_dir="$fresh"
+expect_early_refusal 1 "--plot_dir: cannot create the folder /dev/null/plots" \
+  "$apps/csslam_bench" --plot_dir=/dev/null/plots --cache_dir="$fresh"
+expect_early_refusal 1 "--output_json: cannot write $work/missing/d.json: no folder" \
+  "$apps/csslam_device" --output_json="$work/missing/d.json" --cache_dir="$fresh"
+expect_refusal 1 "--output: cannot write $work/missing/x.g2o: no folder" \
+  "$apps/csslam_generate" --output="$work/missing/x.g2o"
+test ! -e "$fresh" || { echo "a refused run computed a pseudo ground truth"; exit 1; }
+# ... and a write that fails later (a full disk) names the file and exits 1.
+expect_refusal 1 "cannot write /dev/full: No space left on device" "$apps/csslam_batch" \
+  --dataset="$data/tinyGrid3D.g2o" --output_json=/dev/full
+expect_refusal 1 "cannot write /dev/full: No space left on device" "$apps/csslam_generate" \
+  --poses=20 --output=/dev/full
+expect_refusal 1 "bad.g2o:2" "$apps/csslam_run" --dataset="$work/bad.g2o" --cache_dir="$work/cache"
+expect_refusal 1 "bad.g2o:2" "$apps/csslam_bench" --dataset="$work/bad.g2o" \
+  --cache_dir="$work/cache"
+expect_refusal 1 "bad.g2o:2" "$apps/csslam_device" --dataset="$work/bad.g2o" \
+  --config=fixed-lag --cache_dir="$work/cache"
+# No temporary is left behind, and an output written twice is replaced whole.
+"$apps/csslam_batch" --dataset="$data/tinyGrid3D.g2o" --output_json="$work/batch.json" > /dev/null
+test -z "$(find "$work" -maxdepth 1 -name '*.tmp.*')"
+
+# --- JSON: settings keep their types (nlohmann-json); csslam_batch records its settings.
+"$python" - "$work/run.json" "$work/batch.json" <<'PY'
+import json, sys
+s = json.load(open(sys.argv[1]))["settings"]
+assert s["separator_size"] == 300 and type(s["separator_size"]) is int, s["separator_size"]
+assert s["comm_lag_s"] == 0.01 and s["repair_information"] is False and s["progress"] is True
+assert s["config"] == "temporal+s+lc" and s["max_steps"] == 30
+b = json.load(open(sys.argv[2]))
+assert b["settings"]["max_iterations"] == 500 and b["settings"]["function_tolerance"] == 1e-14
+PY
+
+# --- csslam_generate says what it wrote.
+"$apps/csslam_generate" --kind=manhattan --poses=40 --output="$work/gen.g2o" \
+  --ground_truth_output="$work/gen_truth.g2o" > "$work/gen.txt"
+grep -q "wrote $work/gen.g2o (noisy graph): 40 poses, [0-9]* edges, 0 landmarks" "$work/gen.txt"
+grep -q "wrote $work/gen_truth.g2o (true poses): 40 poses" "$work/gen.txt"
+
+# --- csslam_bench takes the flags the README gives it; the table starts on its first
+# line; a sweep with --configs sweeps those configurations.
+"$apps/csslam_bench" --config=temporal --max_steps=4 --cache_dir="$work/cache" \
+  --trajectory_dir="$work/bench_traj" --repair_information --runtime=simulated \
+  --marginal_linear_term=false --sparse_linear_term=true --device_condense_core=true \
+  --server_function_tolerance=1e-10 --realtime_factor=1 --output_csv="$work/bench.csv" \
+  > "$work/table.txt" 2> "$work/bench.err"
+test -n "$(head -1 "$work/table.txt")" || { echo "table.txt starts with a blank line"; exit 1; }
+test -s "$work/bench_traj/temporal_device.tum" && test "$(wc -l < "$work/bench.csv")" -eq 2
+"$apps/csslam_bench" --configs=baseline --sweep_separator_sizes=20 --max_steps=4 \
+  --cache_dir="$work/cache" --progress=false > "$work/sweep.txt" 2> "$work/sweep.err"
+grep -q "^20  *baseline " "$work/sweep.txt"
+if grep -q "^20  *temporal" "$work/sweep.txt"; then
+  echo "the sweep ran configurations --configs did not ask for"; exit 1
+fi
+# --- Progress in a log (stderr not a terminal): whole lines, no carriage returns;
+# --progress=false prints none.
+if grep -q $'\r' "$work/bench.err"; then echo "carriage returns in a redirected log"; exit 1; fi
+grep -q "\[1/1\] temporal step 4/4, " "$work/bench.err"
+if grep -q "step [0-9]*/" "$work/sweep.err"; then echo "--progress=false printed progress"; exit 1; fi
 # Admission: without --tokens_file the server listens on loopback only; a bad tokens
 # file is refused naming file:line; TLS flags come in pairs and must be readable.
 expect_refusal 2 "is not a loopback address" "$apps/csslam_server" --listen=0.0.0.0:0
@@ -131,6 +265,24 @@ for _ in $(seq 1 100); do
 done
 grep -q "listening on 0.0.0.0:" "$work/server.out" || { echo "server did not listen"; exit 1; }
 grep -q "tokens travel unencrypted" "$work/server.err" || { echo "no TLS warning"; exit 1; }
+port=$(sed -n 's/.*listening on 0.0.0.0:\([0-9]*\).*/\1/p' "$work/server.out")
+# Refused by the server: exit 3. The token is never written (JSON, logs).
+expect_refusal 3 "unknown device or wrong token" "$apps/csslam_device" \
+  --server=127.0.0.1:"$port" --device_id=d1 --token=wrong-token-0123456789abcdef \
+  --dataset="$data/tinyGrid3D.g2o" --poses_per_step=1 --cache_dir="$work/cache"
+"$apps/csslam_device" --server=127.0.0.1:"$port" --device_id=d1 \
+  --token=token-of-device-1-0123456789 --dataset="$data/tinyGrid3D.g2o" --poses_per_step=1 \
+  --realtime_factor=10 --cache_dir="$work/cache" --output_json="$work/device.json" \
+  --trajectory_dir="$work/device_traj" > "$work/device.out" 2>&1
+if grep -rq "token-of-device-1" "$work/device.json" "$work/device.out" "$work/device_traj"; then
+  echo "the token was written"; exit 1
+fi
+"$python" - "$work/device.json" <<'PY'
+import json, sys
+d = json.load(open(sys.argv[1]))
+assert d["settings"]["token"] == "(given)", d["settings"]["token"]
+assert d["runs"][0]["steps_answered"] == 9 and d["link"]["refused"] is False
+PY
 kill -TERM "$server_pid"
 wait "$server_pid"
 echo "CLI contracts hold"

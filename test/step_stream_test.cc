@@ -36,6 +36,15 @@ TEST(StepStreamTest, StepsCarryTheirPosesAndEveryEdgeOnceWhenItsEndpointsArrive)
 }
 
 // The graph after N poses is what the stream has delivered by then.
+// --poses_per_step=2147483646 crashed the stream (the step count overflowed int).
+TEST(StepStreamTest, APoseCountNearIntMaxPerStepIsOneStep) {
+  ManhattanOptions options;
+  options.poses = 25;
+  const std::vector<Step> steps = MakeSteps(GenerateManhattan(options), 2147483646);
+  ASSERT_EQ(steps.size(), 1u);
+  EXPECT_EQ(steps[0].new_poses.size(), 25u);
+}
+
 TEST(StepStreamTest, PrefixIsTheStreamAfterItsPoses) {
   ManhattanOptions options;
   options.poses = 95;
