@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <iostream>
@@ -89,6 +90,10 @@ int Fail(const std::string& message, int code) {
 
 std::string ShortestDouble(double value) {
   char text[64];
+  if (std::floor(value) == value && std::fabs(value) < 1e7) {  // 3600, not 3.6e+03
+    std::snprintf(text, sizeof(text), "%.0f", value);
+    return text;
+  }
   for (int precision = 1; precision <= 17; ++precision) {
     std::snprintf(text, sizeof(text), "%.*g", precision, value);
     if (std::strtod(text, nullptr) == value) break;

@@ -118,8 +118,10 @@ for tool in csslam_run csslam_bench csslam_batch csslam_device csslam_server css
   if grep -q "9999999\|0000000" "$work/help.txt"; then
     echo "$tool --help prints an unreadable default"; grep "9999999\|0000000" "$work/help.txt"; exit 1
   fi
-  "$apps/$tool" --helpfull | grep -q -- "-logtostderr"
-  "$apps/$tool" --version | grep -q "^$tool (csslam) [0-9]\+\.[0-9]\+\.[0-9]\+$"
+  "$apps/$tool" --helpfull > "$work/helpfull.txt"
+  grep -q -- "-logtostderr" "$work/helpfull.txt"
+  "$apps/$tool" --version > "$work/version.txt"
+  grep -q "^$tool (csslam) [0-9]\+\.[0-9]\+\.[0-9]\+$" "$work/version.txt"
   expect_refusal 2 "unknown command line flag 'no_such_flag'" "$apps/$tool" --no_such_flag=1
 done
 grep -q -- "--function_tolerance=1e-14 " <("$apps/csslam_batch" --help)
@@ -269,7 +271,7 @@ port=$(sed -n 's/.*listening on 0.0.0.0:\([0-9]*\).*/\1/p' "$work/server.out")
 # Refused by the server: exit 3. The token is never written (JSON, logs).
 expect_refusal 3 "unknown device or wrong token" "$apps/csslam_device" \
   --server=127.0.0.1:"$port" --device_id=d1 --token=wrong-token-0123456789abcdef \
-  --dataset="$data/tinyGrid3D.g2o" --poses_per_step=1 --cache_dir="$work/cache"
+  --dataset="$data/tinyGrid3D.g2o" --poses_per_step=1 --step_period_s=0.2 --cache_dir="$work/cache"
 "$apps/csslam_device" --server=127.0.0.1:"$port" --device_id=d1 \
   --token=token-of-device-1-0123456789 --dataset="$data/tinyGrid3D.g2o" --poses_per_step=1 \
   --realtime_factor=10 --cache_dir="$work/cache" --output_json="$work/device.json" \

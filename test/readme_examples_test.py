@@ -11,17 +11,20 @@ csslam_device get --max_steps=3 and a private pseudo-ground-truth cache; csslam_
 an --output when the example has none; the network examples a free port instead of
 50051, and the TLS one 127.0.0.1 for server.lan (with --tls_server_name=server.lan).
 """
+import atexit
 import os
 import re
 import shlex
+import shutil
 import socket
 import subprocess
 import sys
 import tempfile
 
-apps, source = sys.argv[1], sys.argv[2]
+apps, source = os.path.abspath(sys.argv[1]), os.path.abspath(sys.argv[2])
 readme = open(os.path.join(source, "README.md")).read()
 work = tempfile.mkdtemp(prefix="readme_examples_")
+atexit.register(shutil.rmtree, work, ignore_errors=True)
 os.makedirs(os.path.join(work, "build"))
 os.symlink(os.path.abspath(apps), os.path.join(work, "build", "apps"))
 os.symlink(os.path.join(source, "datasets"), os.path.join(work, "datasets"))
@@ -100,7 +103,7 @@ for block in re.findall(r"```[a-z]*\n(.*?)```", readme, re.S):
 # Inline examples: `csslam_run --device_condense_core=false` and the like.
 for text in re.findall(r"`((?:\./build/apps/)?csslam_[a-z]+ --[^`]*)`", readme):
     text = " ".join(text.split())
-    if re.search(r"=[A-Z][A-Z_]*\b|\.\.\.|\|", text):
+    if re.search(r"\b[A-Z][A-Z_]+\b|=[A-Z]\b|\.\.\.|\|", text):
         continue  # a placeholder, not a command
     run(shorten(text, free_port()))
     ran += 1
