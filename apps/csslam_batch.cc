@@ -1,6 +1,7 @@
 // csslam_batch: batch-solves a g2o pose graph (gauge: first pose held constant).
 
 #include <iostream>
+#include <map>
 
 #include <gflags/gflags.h>
 
@@ -8,6 +9,7 @@
 #include "apps/output_file.h"
 #include "apps/tool.h"
 #include "datasets/g2o_io.h"
+#include "datasets/step_stream.h"
 #include "datasets/tum_io.h"
 #include "estimator/batch_solver.h"
 
@@ -23,6 +25,10 @@ DEFINE_double(function_tolerance, 1e-14, "relative cost decrease to stop at");
 DEFINE_double(gradient_tolerance, 1e-12, "max-norm of the gradient to stop at");
 DEFINE_double(parameter_tolerance, 1e-12, "relative step size to stop at");
 DEFINE_bool(verbose, false, "print Ceres' per-iteration progress");
+DEFINE_int32(poses_per_step, 10,
+             "poses per step of the stream clock that stamps --output_tum (as csslam_run's "
+             "trajectory files, so that the two pair on identical timestamps)");
+DEFINE_double(step_period_s, 0.02, "step period of that clock (s)");
 
 namespace csslam {
 namespace {
@@ -34,6 +40,8 @@ int Run() {
       .Real("function_tolerance", FLAGS_function_tolerance, 0.0, 1.0)
       .Real("gradient_tolerance", FLAGS_gradient_tolerance, 0.0, 1e30)
       .Real("parameter_tolerance", FLAGS_parameter_tolerance, 0.0, 1.0)
+      .Int("poses_per_step", FLAGS_poses_per_step, 1, 1000000)
+      .Real("step_period_s", FLAGS_step_period_s, 0.0, 3600.0, /*above_min=*/true)
       .OutputFile("output_g2o", FLAGS_output_g2o)
       .OutputFile("output_tum", FLAGS_output_tum)
       .OutputFile("output_json", FLAGS_output_json);
@@ -72,9 +80,13 @@ int Run() {
     if (!s.ok()) return Fail(s.message(), kExitFailure);
   }
   if (!FLAGS_output_tum.empty()) {
+    // Stamped on the stream's clock (PoseTimes), as csslam_run's trajectory files.
+    const std::map<Key, double> times =
+        PoseTimes(MakeSteps(solution, FLAGS_poses_per_step), FLAGS_step_period_s);
     std::vector<TimedPose> trajectory;
     for (const auto& [key, vertex] : solution.vertices) {
-      trajectory.push_back({static_cast<double>(key), vertex.value});
+      const auto time = times.find(key);
+      if (time != times.end()) trajectory.push_back({time->second, vertex.value});
     }
     const Status s = WriteOutputFile(FLAGS_output_tum, TumText(solution.pose_type(), trajectory));
     if (!s.ok()) return Fail(s.message(), kExitFailure);

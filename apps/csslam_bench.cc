@@ -270,9 +270,8 @@ Status WriteRunFiles(const std::string& config, const LoadedDataset& dataset,
                      const RunMetrics& metrics, const SimulationResult& result) {
   for (const std::string& dir : {FLAGS_trajectory_dir, FLAGS_plot_dir}) {
     if (dir.empty()) continue;
-    const Status status = WriteTrajectories(dir, config, dataset.graph.pose_type(),
-                                            FLAGS_step_period_s, metrics,
-                                            result.server_estimate);
+    const Status status = WriteTrajectories(dir, config, dataset, FLAGS_step_period_s,
+                                            metrics, result.server_estimate);
     if (!status.ok()) return status;
     if (FLAGS_trajectory_dir == FLAGS_plot_dir) break;
   }

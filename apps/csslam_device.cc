@@ -390,7 +390,7 @@ int Run() {
     std::cerr << FLAGS_device_id << ": last link error: " << link_stats.last_error << "\n";
   }
   if (!FLAGS_trajectory_dir.empty()) {
-    status = WriteTrajectories(FLAGS_trajectory_dir, FLAGS_device_id, type,
+    status = WriteTrajectories(FLAGS_trajectory_dir, FLAGS_device_id, dataset,
                                FLAGS_step_period_s, metrics, result.server_estimate);
     if (status.ok()) status = WriteLinkCsv(FLAGS_trajectory_dir, metrics, link_steps,
                                            result.steps);

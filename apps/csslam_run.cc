@@ -54,9 +54,8 @@ int Run() {
               metrics.message_floats_mean, metrics.summaries_applied,
               metrics.summaries_rejected);
   if (!FLAGS_trajectory_dir.empty()) {
-    status = WriteTrajectories(FLAGS_trajectory_dir, FLAGS_config,
-                               dataset.graph.pose_type(), FLAGS_step_period_s, metrics,
-                               result.server_estimate);
+    status = WriteTrajectories(FLAGS_trajectory_dir, FLAGS_config, dataset,
+                               FLAGS_step_period_s, metrics, result.server_estimate);
     if (!status.ok()) return Fail(status.message(), kExitFailure);
   }
   if (!FLAGS_output_json.empty()) {

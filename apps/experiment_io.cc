@@ -132,8 +132,19 @@ Json RunJson(const std::string& config, const RunMetrics& m) {
 }
 
 Status WriteTrajectories(const std::string& dir, const std::string& config,
-                         VariableType type, double step_period_s, const RunMetrics& m,
+                         const LoadedDataset& dataset, double step_period_s,
+                         const RunMetrics& m,
                          const std::map<Key, Eigen::VectorXd>& server_estimate) {
+  const VariableType type = dataset.graph.pose_type();
+  const std::map<Key, double> times = PoseTimes(dataset.steps, step_period_s);
+  const auto stamped = [&](const std::map<Key, Eigen::VectorXd>& values) {
+    std::vector<TimedPose> poses;
+    for (const auto& [key, value] : values) {
+      const auto time = times.find(key);
+      if (time != times.end()) poses.push_back({time->second, value});  // poses only
+    }
+    return poses;
+  };
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
   if (ec) return Status::Error("cannot create " + dir + ": " + ec.message());
@@ -159,19 +170,21 @@ Status WriteTrajectories(const std::string& dir, const std::string& config,
   }
   Status s = WriteOutputFile(base + "_steps.csv", csv.str());
   if (!s.ok()) return s;
-  std::vector<TimedPose> device, truth, server;
+  std::vector<TimedPose> device, truth;
   for (const StepError& e : m.per_step) {
-    device.push_back({e.step * step_period_s, e.device});
-    truth.push_back({e.step * step_period_s, e.ground_truth});
-  }
-  for (const auto& [key, value] : server_estimate) {
-    server.push_back({static_cast<double>(key), value});
+    device.push_back({times.at(e.newest), e.device});
+    truth.push_back({times.at(e.newest), e.ground_truth});
   }
   s = WriteOutputFile(base + "_device.tum", TumText(type, device));
   if (!s.ok()) return s;
   s = WriteOutputFile(base + "_ground_truth.tum", TumText(type, truth));
   if (!s.ok()) return s;
-  if (!server.empty()) s = WriteOutputFile(base + "_server.tum", TumText(type, server));
+  s = WriteOutputFile(base + "_ground_truth_map.tum",
+                      TumText(type, stamped(dataset.ground_truth.final_values)));
+  if (!s.ok()) return s;
+  if (!server_estimate.empty()) {
+    s = WriteOutputFile(base + "_server.tum", TumText(type, stamped(server_estimate)));
+  }
   return s;
 }
 

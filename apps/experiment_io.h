@@ -43,9 +43,13 @@ nlohmann::ordered_json ExperimentJson(
 nlohmann::ordered_json RunJson(const std::string& config, const RunMetrics& metrics);
 
 // Per-step CSV of the newest pose (device vs pseudo ground truth), and TUM
-// trajectories of the device's answers and of the server's final estimate.
+// trajectories on the stream's clock (PoseTimes): the device's answers and their
+// pseudo ground truth (each step's newest pose), the server's final estimate and the
+// final batch optimum of every pose (CONFIG_ground_truth_map.tum), so that the files
+// pair 1:1 on identical timestamps.
 Status WriteTrajectories(const std::string& dir, const std::string& config,
-                         VariableType type, double step_period_s, const RunMetrics& metrics,
+                         const LoadedDataset& dataset, double step_period_s,
+                         const RunMetrics& metrics,
                          const std::map<Key, Eigen::VectorXd>& server_estimate);
 
 // For each snapshot step K: CONFIG_snapshot_K_device.csv (the device's window) and

@@ -51,4 +51,15 @@ std::vector<Step> MakeSteps(const PoseGraph& graph, int poses_per_step) {
   return steps;
 }
 
+std::map<Key, double> PoseTimes(const std::vector<Step>& steps, double step_period_s) {
+  std::map<Key, double> times;
+  for (const Step& step : steps) {
+    const double n = static_cast<double>(step.new_poses.size());
+    for (size_t j = 0; j < step.new_poses.size(); ++j) {
+      times[step.new_poses[j]] = (step.index + j / n) * step_period_s;
+    }
+  }
+  return times;
+}
+
 }  // namespace csslam

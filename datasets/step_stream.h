@@ -1,6 +1,7 @@
 #ifndef CSSLAM_DATASETS_STEP_STREAM_H_
 #define CSSLAM_DATASETS_STEP_STREAM_H_
 
+#include <map>
 #include <vector>
 
 #include "datasets/pose_graph.h"
@@ -25,6 +26,12 @@ struct Step {
 
 // Cuts `graph` into steps of `poses_per_step` poses (the last may be shorter).
 std::vector<Step> MakeSteps(const PoseGraph& graph, int poses_per_step);
+
+// The stream's clock: when each pose was observed. Step k arrives at k·step_period_s
+// and its n poses are spread evenly over its period (the j-th at
+// (k + j/n)·step_period_s), so that no two poses share a timestamp. Every trajectory
+// file stamps a pose with this time, so that tools such as evo pair them exactly.
+std::map<Key, double> PoseTimes(const std::vector<Step>& steps, double step_period_s);
 
 }  // namespace csslam
 

@@ -42,9 +42,30 @@ for k in ["config", "summaries_applied", "summaries_rejected", "steps_answered"]
     assert k in r, "run lacks " + k
 assert r["steps_answered"] == 30 and r["summaries_applied"] > 0
 PY
-for f in temporal+s+lc_steps.csv temporal+s+lc_device.tum temporal+s+lc_server.tum; do
+for f in temporal+s+lc_steps.csv temporal+s+lc_device.tum temporal+s+lc_server.tum \
+    temporal+s+lc_ground_truth.tum temporal+s+lc_ground_truth_map.tum; do
   test -s "$work/traj/$f"
 done
+# One clock in every trajectory file: each pose its own stamp, and the files pair 1:1 on
+# identical timestamps (as evo's association then does), csslam_batch's too.
+"$apps/csslam_batch" --dataset="$data/manhattan.g2o" --output_tum="$work/m3500_batch.tum" \
+  --max_iterations=1 > /dev/null
+"$python" - "$work/traj/temporal+s+lc" "$work/m3500_batch.tum" <<'PY'
+import sys
+def stamps(path):
+    rows = [l.split() for l in open(path) if not l.startswith("#")]
+    return [r[0] for r in rows]
+base = sys.argv[1]
+device, truth = stamps(base + "_device.tum"), stamps(base + "_ground_truth.tum")
+server, full = stamps(base + "_server.tum"), stamps(base + "_ground_truth_map.tum")
+batch = stamps(sys.argv[2])
+assert len(device) == 30 and device == truth, (device[:3], truth[:3])
+assert len(full) == 300 and len(set(full)) == 300, len(full)
+# The server's map holds what it had integrated by the end: a prefix of the poses.
+assert len(server) > 200 and server == full[:len(server)], len(server)
+assert set(device) <= set(full)
+assert batch[:300] == full and len(set(batch)) == len(batch) == 3500
+PY
 "$python" - "$work/traj/temporal+s+lc_steps.csv" <<'PY'
 import csv, sys
 rows = list(csv.DictReader(open(sys.argv[1])))

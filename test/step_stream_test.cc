@@ -45,6 +45,27 @@ TEST(StepStreamTest, APoseCountNearIntMaxPerStepIsOneStep) {
   EXPECT_EQ(steps[0].new_poses.size(), 25u);
 }
 
+// One clock for every trajectory file: each pose its own time, in stream order, a step's
+// poses inside its period.
+TEST(StepStreamTest, PoseTimesAreDistinctAndSpreadOverEachStepsPeriod) {
+  ManhattanOptions options;
+  options.poses = 25;
+  const std::vector<Step> steps = MakeSteps(GenerateManhattan(options), 10);
+  const std::map<Key, double> times = PoseTimes(steps, 0.02);
+  ASSERT_EQ(times.size(), 25u);
+  EXPECT_DOUBLE_EQ(times.at(steps[1].new_poses[0]), 0.02);
+  EXPECT_DOUBLE_EQ(times.at(steps[1].new_poses[5]), 0.03);
+  EXPECT_DOUBLE_EQ(times.at(steps[2].new_poses[4]), 0.04 + 0.8 * 0.02);  // 5 poses
+  double last = -1.0;
+  for (const Step& step : steps) {
+    for (const Key key : step.new_poses) {
+      EXPECT_GT(times.at(key), last);
+      EXPECT_LT(times.at(key), (step.index + 1) * 0.02);
+      last = times.at(key);
+    }
+  }
+}
+
 TEST(StepStreamTest, PrefixIsTheStreamAfterItsPoses) {
   ManhattanOptions options;
   options.poses = 95;
