@@ -252,6 +252,13 @@ fi
 if grep -q $'\r' "$work/bench.err"; then echo "carriage returns in a redirected log"; exit 1; fi
 grep -q "\[1/1\] temporal step 4/4, " "$work/bench.err"
 if grep -q "step [0-9]*/" "$work/sweep.err"; then echo "--progress=false printed progress"; exit 1; fi
+# On a terminal (a pty from script(1), where present) progress is one redrawn bar.
+if command -v script > /dev/null; then
+  script -qec "$apps/csslam_run --max_steps=30 --cache_dir=$work/cache --server_time=fixed:0.085" \
+    /dev/null > "$work/tty.txt"
+  grep -q $'\r'"temporal \[#*\.*\] step [0-9]*/30, .* steps/s" "$work/tty.txt" \
+    || { echo "no progress bar on a terminal"; cat -A "$work/tty.txt"; exit 1; }
+fi
 # Admission: without --tokens_file the server listens on loopback only; a bad tokens
 # file is refused naming file:line; TLS flags come in pairs and must be readable.
 expect_refusal 2 "is not a loopback address" "$apps/csslam_server" --listen=0.0.0.0:0
