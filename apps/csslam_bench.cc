@@ -90,10 +90,13 @@ Status RunOne(const LoadedDataset& dataset, const std::string& name,
   return status;
 }
 
-void PrintTable(const std::vector<Row>& rows, PaperTable table) {
+// With --ground_truth, two more columns: the errors against the true poses.
+void PrintTable(const std::vector<Row>& rows, PaperTable table, const LoadedDataset& dataset) {
   const bool show_paper = table != PaperTable::kNone;
+  const bool show_truth = !dataset.true_poses.empty();
   std::printf("\n%-16s %10s %10s %10s %10s %8s", "configuration", "transl(m)", "rot(rad)",
               "server(s)", "#float", "rejected");
+  if (show_truth) std::printf(" %11s %11s", "true.t(m)", "true.r(rad)");
   if (show_paper) std::printf("   | paper: %8s %8s %7s %7s", "transl", "rot", "server", "#float");
   std::printf("\n");
   for (const Row& row : rows) {
@@ -101,6 +104,10 @@ void PrintTable(const std::vector<Row>& rows, PaperTable table) {
     std::printf("%-16s %10.4f %10.5f %10.4f %10.0f %8d", row.config.c_str(),
                 m.translation_error_m.mean, m.rotation_error_rad.mean, m.server_time_s.mean,
                 m.message_floats_mean, m.summaries_rejected);
+    if (show_truth) {
+      const TrueErrors truth = ComputeTrueErrors(dataset, m);
+      std::printf(" %11.4f %11.5f", truth.translation_m.mean, truth.rotation_rad.mean);
+    }
     const PaperRow* paper = PaperReference(table, row.config);
     if (paper != nullptr && std::isnan(paper->translation_m)) {
       std::printf("   |        %8s %8s %7s %7s", "failed", "--", "--", "--");
@@ -189,6 +196,37 @@ int MakePlan(Plan* plan) {
     checks.Require(!plan->perf_variants.empty(), "--perf_variants: no variant to run");
   }
   return checks.ok() ? 0 : checks.Report();
+}
+
+// For scripts/plot.py: the dataset and setting (the plots' titles) and the table in its
+// order, ours beside the paper's (the bar chart): PLOT_DIR/plot_info.json.
+Status WritePlotInfo(const std::vector<Row>& rows, PaperTable table,
+                     const LoadedDataset& dataset) {
+  nlohmann::ordered_json info;
+  info["dataset"] = std::filesystem::path(FLAGS_dataset).filename().string();
+  char setting[256];
+  std::snprintf(setting, sizeof(setting),
+                "W=%d, %d poses/step every %s s, lag %s s, server time %s",
+                FLAGS_separator_size, FLAGS_poses_per_step,
+                ShortestDouble(FLAGS_step_period_s).c_str(),
+                ShortestDouble(FLAGS_comm_lag_s).c_str(), FLAGS_server_time.c_str());
+  info["setting"] = setting;
+  info["steps"] = dataset.steps.size();
+  info["rows"] = nlohmann::ordered_json::array();
+  for (const Row& row : rows) {
+    nlohmann::ordered_json r;
+    r["config"] = row.config;
+    r["translation_error_m"] = row.metrics.translation_error_m.mean;
+    r["rotation_error_rad"] = row.metrics.rotation_error_rad.mean;
+    const PaperRow* paper = PaperReference(table, row.config);
+    if (paper != nullptr && !std::isnan(paper->translation_m)) {
+      r["paper_translation_m"] = paper->translation_m;
+      r["paper_rotation_rad"] = paper->rotation_rad;
+    }
+    info["rows"].push_back(r);
+  }
+  return WriteJsonFile((std::filesystem::path(FLAGS_plot_dir) / "plot_info.json").string(),
+                       info);
 }
 
 // --perf: the cost of each configuration, before (whole-window device solve) and after
@@ -315,21 +353,34 @@ int Run() {
   // Table II for a landmark (visual-inertial) data set in the paper's setting.
   const bool is_vio_setting = dataset.graph.NumLandmarks() > 0 && FLAGS_separator_size == 200 &&
                               FLAGS_poses_per_step == 10;
-  PrintTable(rows, is_m3500         ? PaperTable::kPoseGraphM3500
-                   : is_vio_setting ? PaperTable::kVisualInertial
-                                    : PaperTable::kNone);
+  const PaperTable paper = is_m3500         ? PaperTable::kPoseGraphM3500
+                           : is_vio_setting ? PaperTable::kVisualInertial
+                                            : PaperTable::kNone;
+  PrintTable(rows, paper, dataset);
   std::fflush(stdout);
+  if (!FLAGS_plot_dir.empty()) {
+    status = WritePlotInfo(rows, paper, dataset);
+    if (!status.ok()) return Fail(status.message(), kExitFailure);
+  }
 
   if (!FLAGS_output_csv.empty()) {
     std::ostringstream csv;
+    const bool with_truth = !dataset.true_poses.empty();
     csv << "config,translation_error_m,rotation_error_rad,server_time_s,message_floats,"
-           "summaries_rejected,device_solve_time_p99_s\n";
+           "summaries_rejected,device_solve_time_p99_s"
+        << (with_truth ? ",translation_error_vs_true_m,rotation_error_vs_true_rad" : "")
+        << "\n";
     for (const Row& row : rows) {
       const RunMetrics& m = row.metrics;
       csv << row.config << "," << m.translation_error_m.mean << ","
           << m.rotation_error_rad.mean << "," << m.server_time_s.mean << ","
           << m.message_floats_mean << "," << m.summaries_rejected << ","
-          << m.device_solve_time_s.p99 << "\n";
+          << m.device_solve_time_s.p99;
+      if (with_truth) {
+        const TrueErrors truth = ComputeTrueErrors(dataset, m);
+        csv << "," << truth.translation_m.mean << "," << truth.rotation_rad.mean;
+      }
+      csv << "\n";
     }
     status = WriteOutputFile(FLAGS_output_csv, csv.str());
     if (!status.ok()) return Fail(status.message(), kExitFailure);

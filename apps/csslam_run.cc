@@ -53,6 +53,11 @@ int Run() {
               metrics.rotation_error_rad.mean, metrics.server_time_s.mean,
               metrics.message_floats_mean, metrics.summaries_applied,
               metrics.summaries_rejected);
+  if (!dataset.true_poses.empty()) {
+    const TrueErrors truth = ComputeTrueErrors(dataset, metrics);
+    std::printf("%-16s against the true poses: transl %.4f m  rot %.5f rad\n", "",
+                truth.translation_m.mean, truth.rotation_rad.mean);
+  }
   if (!FLAGS_trajectory_dir.empty()) {
     status = WriteTrajectories(FLAGS_trajectory_dir, FLAGS_config, dataset,
                                FLAGS_step_period_s, metrics, result.server_estimate);

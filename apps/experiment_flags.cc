@@ -35,11 +35,15 @@ DEFINE_string(cache_dir, "", "pseudo-ground-truth cache (default ~/.cache/csslam
 DEFINE_bool(repair_information, false,
             "repair non-positive-definite information matrices instead of refusing");
 DEFINE_bool(progress, true, "show progress on stderr");
+DEFINE_string(ground_truth, "",
+              "g2o file of the true poses (csslam_generate --ground_truth_output): also "
+              "score each step's answer against them (JSON, CSV, table)");
 
 namespace csslam {
 
 void CheckExperimentFlags(FlagChecks* checks, ExperimentOptions* options) {
   checks->InputFile("dataset", FLAGS_dataset)
+      .InputFile("ground_truth", FLAGS_ground_truth)
       .Int("separator_size", FLAGS_separator_size, 1, 100000)
       .Int("poses_per_step", FLAGS_poses_per_step, 1, 1000000)
       .Real("step_period_s", FLAGS_step_period_s, 0.0, 3600.0, /*above_min=*/true)
@@ -70,9 +74,12 @@ void CheckExperimentFlags(FlagChecks* checks, ExperimentOptions* options) {
 }
 
 Status LoadDatasetFromFlags(LoadedDataset* dataset) {
-  return LoadDataset(FLAGS_dataset, FLAGS_poses_per_step, FLAGS_max_steps,
-                     FLAGS_repair_information,
-                     FLAGS_cache_dir.empty() ? DefaultCacheDir() : FLAGS_cache_dir, dataset);
+  const Status status =
+      LoadDataset(FLAGS_dataset, FLAGS_poses_per_step, FLAGS_max_steps,
+                  FLAGS_repair_information,
+                  FLAGS_cache_dir.empty() ? DefaultCacheDir() : FLAGS_cache_dir, dataset);
+  if (!status.ok() || FLAGS_ground_truth.empty()) return status;
+  return LoadTruePoses(FLAGS_ground_truth, dataset);
 }
 
 }  // namespace csslam

@@ -19,6 +19,7 @@ DECLARE_int32(max_steps);
 DECLARE_string(output_json);
 DECLARE_string(trajectory_dir);
 DECLARE_bool(progress);
+DECLARE_string(ground_truth);
 
 namespace csslam {
 
@@ -27,7 +28,7 @@ namespace csslam {
 void CheckExperimentFlags(FlagChecks* checks, ExperimentOptions* options);
 
 // Loads --dataset with --poses_per_step, --max_steps, --repair_information and the
-// pseudo-ground-truth cache of --cache_dir.
+// pseudo-ground-truth cache of --cache_dir, and the true poses of --ground_truth.
 Status LoadDatasetFromFlags(LoadedDataset* dataset);
 
 }  // namespace csslam

@@ -95,16 +95,60 @@ Json ExperimentJson(const std::string& dataset_path, const LoadedDataset& datase
   json["steps"] = dataset.steps.size();
   json["settings"] = FlagSettingsJson();
   json["runs"] = Json::array();
-  for (const auto& [config, metrics] : runs) json["runs"].push_back(RunJson(config, *metrics));
+  for (const auto& [config, metrics] : runs) {
+    json["runs"].push_back(RunJson(config, *metrics, dataset));
+  }
   return json;
 }
 
-Json RunJson(const std::string& config, const RunMetrics& m) {
+Status LoadTruePoses(const std::string& path, LoadedDataset* dataset) {
+  PoseGraph truth;
+  const Status status = ReadG2o(path, G2oReadOptions(), &truth);
+  if (!status.ok()) return status;
+  if (truth.pose_type() != dataset->graph.pose_type()) {
+    return Status::Error(path + ": its poses are " + VariableTypeName(truth.pose_type()) +
+                         ", the dataset's " + VariableTypeName(dataset->graph.pose_type()));
+  }
+  dataset->true_poses.clear();
+  for (const Step& step : dataset->steps) {
+    for (const Key key : step.new_poses) {
+      const auto vertex = truth.vertices.find(key);
+      if (vertex == truth.vertices.end()) {
+        return Status::Error(path + ": no pose " + std::to_string(key) +
+                             " (the ground truth must hold every pose of the dataset)");
+      }
+      dataset->true_poses[key] = vertex->second.value;
+    }
+  }
+  return Status::Ok();
+}
+
+TrueErrors ComputeTrueErrors(const LoadedDataset& dataset, const RunMetrics& metrics) {
+  TrueErrors errors;
+  if (dataset.true_poses.empty()) return errors;
+  const VariableType type = dataset.graph.pose_type();
+  for (const StepError& e : metrics.per_step) {
+    const Eigen::VectorXd& truth = dataset.true_poses.at(e.newest);
+    errors.per_step_translation_m.push_back(
+        (Translation(type, e.device) - Translation(type, truth)).norm());
+    errors.per_step_rotation_rad.push_back(RotationAngleBetween(type, truth, e.device));
+  }
+  errors.translation_m = Statistic::Of(errors.per_step_translation_m);
+  errors.rotation_rad = Statistic::Of(errors.per_step_rotation_rad);
+  return errors;
+}
+
+Json RunJson(const std::string& config, const RunMetrics& m, const LoadedDataset& dataset) {
   Json json;
   json["config"] = config;
   json["translation_error_m"] = StatisticJson(m.translation_error_m);
   json["rotation_error_rad"] = StatisticJson(m.rotation_error_rad);
   json["translation_error_all_new_poses_m"] = StatisticJson(m.translation_error_all_new_m);
+  if (!dataset.true_poses.empty()) {  // --ground_truth
+    const TrueErrors truth = ComputeTrueErrors(dataset, m);
+    json["translation_error_vs_true_m"] = StatisticJson(truth.translation_m);
+    json["rotation_error_vs_true_rad"] = StatisticJson(truth.rotation_rad);
+  }
   json["server_time_s"] = {{"mean", m.server_time_s.mean}, {"max", m.server_time_s.max}};
   json["loop_closure_package_time_s"] = {{"mean", m.package_time_s.mean},
                                          {"max", m.package_time_s.max}};
@@ -154,8 +198,13 @@ Status WriteTrajectories(const std::string& dir, const std::string& config,
   csv << "step,time_s,pose,translation_error_m,rotation_error_rad,device,ground_truth,"
          "device_solve_time_s,summary_apply_time_s,device_maintenance_time_s,"
          "core_relinearizations,kept_core_variables,linear_solves,factorizations,"
-         "relinearization_time_s,dense_factorization_time_s\n";
-  for (const StepError& e : m.per_step) {
+         "relinearization_time_s,dense_factorization_time_s";
+  const TrueErrors vs_true = ComputeTrueErrors(dataset, m);
+  const bool with_truth = !vs_true.per_step_translation_m.empty();
+  if (with_truth) csv << ",translation_error_vs_true_m,rotation_error_vs_true_rad";
+  csv << "\n";
+  for (size_t i = 0; i < m.per_step.size(); ++i) {
+    const StepError& e = m.per_step[i];
     csv << e.step << "," << e.step * step_period_s << "," << e.newest << ","
         << e.translation_m << "," << e.rotation_rad << ",";
     for (int i = 0; i < e.device.size(); ++i) csv << (i ? " " : "") << e.device[i];
@@ -166,7 +215,12 @@ Status WriteTrajectories(const std::string& dir, const std::string& config,
     csv << "," << e.solve_time_s << "," << e.summary_apply_time_s << ","
         << e.maintenance_time_s << "," << e.core_relinearizations << ","
         << e.kept_core_variables << "," << e.linear_solves << "," << e.factorizations
-        << "," << e.relinearization_time_s << "," << e.dense_factorization_time_s << "\n";
+        << "," << e.relinearization_time_s << "," << e.dense_factorization_time_s;
+    if (with_truth) {
+      csv << "," << vs_true.per_step_translation_m[i] << ","
+          << vs_true.per_step_rotation_rad[i];
+    }
+    csv << "\n";
   }
   Status s = WriteOutputFile(base + "_steps.csv", csv.str());
   if (!s.ok()) return s;

@@ -20,7 +20,24 @@ struct LoadedDataset {
   PoseGraph graph;
   std::vector<Step> steps;
   PseudoGroundTruth ground_truth;
+  // The true poses (--ground_truth=FILE, e.g. csslam_generate --ground_truth_output);
+  // empty without one.
+  std::map<Key, Eigen::VectorXd> true_poses;
 };
+
+// Reads the true poses of `dataset`'s graph from the g2o file `path` (its vertices; the
+// edges are not used): every pose of the graph, of the same type.
+Status LoadTruePoses(const std::string& path, LoadedDataset* dataset);
+
+// Each step's newest pose, the device's answer against the true pose (translation m,
+// rotation rad); empty without true poses.
+struct TrueErrors {
+  Statistic translation_m;
+  Statistic rotation_rad;
+  std::vector<double> per_step_translation_m;
+  std::vector<double> per_step_rotation_rad;
+};
+TrueErrors ComputeTrueErrors(const LoadedDataset& dataset, const RunMetrics& metrics);
 Status LoadDataset(const std::string& path, int poses_per_step, int max_steps,
                    bool repair_information, const std::string& cache_dir,
                    LoadedDataset* dataset);
@@ -39,8 +56,10 @@ nlohmann::ordered_json ExperimentJson(
     const std::string& dataset_path, const LoadedDataset& dataset,
     const std::vector<std::pair<std::string, const RunMetrics*>>& runs);
 
-// One entry of the JSON contract's "runs" array.
-nlohmann::ordered_json RunJson(const std::string& config, const RunMetrics& metrics);
+// One entry of the JSON contract's "runs" array; with true poses, the errors against
+// them too.
+nlohmann::ordered_json RunJson(const std::string& config, const RunMetrics& metrics,
+                               const LoadedDataset& dataset);
 
 // Per-step CSV of the newest pose (device vs pseudo ground truth), and TUM
 // trajectories on the stream's clock (PoseTimes): the device's answers and their

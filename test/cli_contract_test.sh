@@ -232,6 +232,35 @@ PY
 grep -q "wrote $work/gen.g2o (noisy graph): 40 poses, [0-9]* edges, 0 landmarks" "$work/gen.txt"
 grep -q "wrote $work/gen_truth.g2o (true poses): 40 poses" "$work/gen.txt"
 
+# --- --ground_truth=FILE (csslam_generate's true poses) scores against them too.
+"$apps/csslam_generate" --kind=manhattan --poses=200 --seed=5 --output="$work/world.g2o" \
+  --ground_truth_output="$work/world_truth.g2o" > /dev/null
+"$apps/csslam_run" --dataset="$work/world.g2o" --ground_truth="$work/world_truth.g2o" \
+  --max_steps=12 --cache_dir="$work/cache" --output_json="$work/truth.json" \
+  --trajectory_dir="$work/truth_traj" --progress=false > "$work/truth.txt"
+grep -q "against the true poses: transl [0-9.]* m" "$work/truth.txt"
+"$apps/csslam_bench" --dataset="$work/world.g2o" --ground_truth="$work/world_truth.g2o" \
+  --configs=fixed-lag,temporal --max_steps=12 --cache_dir="$work/cache" --progress=false \
+  --output_csv="$work/truth.csv" > "$work/truth_table.txt"
+grep -q "true.t(m) true.r(rad)" "$work/truth_table.txt"
+"$python" - "$work/truth.json" "$work/truth_traj/temporal_steps.csv" "$work/truth.csv" <<'PY'
+import csv, json, math, sys
+r = json.load(open(sys.argv[1]))["runs"][0]
+t, q = r["translation_error_vs_true_m"], r["rotation_error_vs_true_rad"]
+assert 0 < t["mean"] <= t["max"] < 100 and 0 < q["mean"] <= q["max"] < math.pi, (t, q)
+steps = list(csv.DictReader(open(sys.argv[2])))
+assert len(steps) == 12 and float(steps[-1]["translation_error_vs_true_m"]) >= 0
+rows = list(csv.DictReader(open(sys.argv[3])))
+assert [x["config"] for x in rows] == ["fixed-lag", "temporal"]
+assert all(float(x["translation_error_vs_true_m"]) > 0 for x in rows)
+PY
+expect_refusal 1 "tinyGrid3D.g2o: its poses are SE3" "$apps/csslam_run" \
+  --dataset="$work/world.g2o" --ground_truth="$data/tinyGrid3D.g2o" --cache_dir="$work/cache"
+expect_refusal 1 "gen_truth.g2o: no pose 40" "$apps/csslam_run" \
+  --dataset="$work/world.g2o" --ground_truth="$work/gen_truth.g2o" --cache_dir="$work/cache"
+expect_early_refusal 1 "--ground_truth: cannot read $work/none.g2o" "$apps/csslam_bench" \
+  --ground_truth="$work/none.g2o" --cache_dir="$fresh"
+
 # --- csslam_bench takes the flags the README gives it; the table starts on its first
 # line; a sweep with --configs sweeps those configurations.
 "$apps/csslam_bench" --config=temporal --max_steps=4 --cache_dir="$work/cache" \
@@ -247,6 +276,22 @@ grep -q "^20  *baseline " "$work/sweep.txt"
 if grep -q "^20  *temporal" "$work/sweep.txt"; then
   echo "the sweep ran configurations --configs did not ask for"; exit 1
 fi
+# --- Plots (scripts/plot.py, the system python3 with Debian's matplotlib): one of each
+# kind from a short --plot_dir run.
+"$apps/csslam_bench" --configs=baseline,temporal --max_steps=12 --cache_dir="$work/cache" \
+  --plot_dir="$work/plots" --snapshot_steps=6,11 --sweep_comm_lag_s=0,0.05 --progress=false \
+  > /dev/null
+"$python" - "$work/plots/plot_info.json" <<'PY'
+import json, sys
+info = json.load(open(sys.argv[1]))
+assert info["dataset"] == "manhattan.g2o" and "W=300" in info["setting"], info
+assert [r["config"] for r in info["rows"]] == ["baseline", "temporal"]
+PY
+"$python" "$(dirname "$0")/../scripts/plot.py" "$work/plots" > /dev/null
+for f in error_over_time.png table.png sweep_comm_lag_s.png map_temporal_step_6.png \
+    map_baseline_step_11.png; do
+  test -s "$work/plots/$f" || { echo "plot.py did not draw $f"; exit 1; }
+done
 # --- Progress in a log (stderr not a terminal): whole lines, no carriage returns;
 # --progress=false prints none.
 if grep -q $'\r' "$work/bench.err"; then echo "carriage returns in a redirected log"; exit 1; fi
