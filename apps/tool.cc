@@ -82,9 +82,33 @@ void PrintOwnFlags() {
 
 const std::string& ToolName() { return Name(); }
 
+std::string Printable(const std::string& text) {
+  std::string out;
+  for (size_t i = 0; i < text.size();) {
+    const unsigned char c = static_cast<unsigned char>(text[i]);
+    // The length of a valid UTF-8 sequence starting here (0: not one).
+    size_t n = c < 0x80 ? 1 : (c >> 5) == 0x6 ? 2 : (c >> 4) == 0xe ? 3 : (c >> 3) == 0x1e ? 4 : 0;
+    for (size_t k = 1; k < n; ++k) {
+      if (i + k >= text.size() || (static_cast<unsigned char>(text[i + k]) >> 6) != 0x2) n = 0;
+    }
+    if (n == 1 && (c >= 0x20 || c == '\n' || c == '\t') && c != 0x7f) {
+      out += text[i];
+    } else if (n > 1) {
+      out.append(text, i, n);
+    } else {
+      char escaped[8];
+      std::snprintf(escaped, sizeof(escaped), "\\x%02x", c);
+      out += escaped;
+      n = 1;
+    }
+    i += n;
+  }
+  return out;
+}
+
 int Fail(const std::string& message, int code) {
   Progress::ClearLine();
-  std::cerr << Name() << ": " << message << "\n";
+  std::cerr << Name() << ": " << Printable(message) << "\n";
   return code;
 }
 

@@ -26,8 +26,13 @@ int InitTool(const char* name, const char* usage, int* argc, char*** argv);
 // The name InitTool was given ("csslam_run").
 const std::string& ToolName();
 
-// Prints "TOOL: message" on stderr (on a line of its own) and returns `code`.
+// Prints "TOOL: message" on stderr (on a line of its own) and returns `code`. Bytes
+// that are neither printable nor UTF-8 (a binary file's) are shown as \xNN, not echoed.
 int Fail(const std::string& message, int code);
+
+// `text` with control characters (but newline and tab) and bytes that are not UTF-8
+// written as \xNN.
+std::string Printable(const std::string& text);
 
 // The tool's own flags (InitTool's filter) with their types: numbers as numbers,
 // booleans as booleans. A secret (--token) is never written: it is recorded as

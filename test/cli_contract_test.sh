@@ -211,6 +211,13 @@ expect_refusal 1 "bad.g2o:2" "$apps/csslam_bench" --dataset="$work/bad.g2o" \
   --cache_dir="$work/cache"
 expect_refusal 1 "bad.g2o:2" "$apps/csslam_device" --dataset="$work/bad.g2o" \
   --config=fixed-lag --cache_dir="$work/cache"
+# A binary file's bytes are not echoed into an error (shown as \xNN).
+printf 'VERTEX_SE2 0 0 0 0\n\x01\x02\xff\xfe\x1b[31mJUNK 1 2\n' > "$work/binary.g2o"
+expect_refusal 1 'binary.g2o:2: unknown tag .\\x01\\x02\\xff\\xfe\\x1b\[31mJUNK' \
+  "$apps/csslam_batch" --dataset="$work/binary.g2o"
+if LC_ALL=C grep -q $'[\x01\x1b\xff]' "$work/out.txt"; then
+  echo "binary bytes echoed"; cat -A "$work/out.txt"; exit 1
+fi
 # No temporary is left behind, and an output written twice is replaced whole.
 "$apps/csslam_batch" --dataset="$data/tinyGrid3D.g2o" --output_json="$work/batch.json" > /dev/null
 test -z "$(find "$work" -maxdepth 1 -name '*.tmp.*')"
