@@ -82,7 +82,7 @@ Status RunOne(const LoadedDataset& dataset, const std::string& name,
   Configuration configuration;
   Status status = ParseConfiguration(name, &configuration);
   if (!status.ok()) return status;
-  Progress progress("  " + label, static_cast<int>(dataset.steps.size()), FLAGS_progress);
+  Progress progress("  " + label, static_cast<int>(dataset.steps.size()), FLAGS_progress, FLAGS_progress_period_s);
   status = RunExperiment(dataset.graph.pose_type(), dataset.steps, dataset.ground_truth,
                          configuration, options,
                          [&](int step, int) { progress.Update(step + 1); }, metrics, result);

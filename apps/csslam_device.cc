@@ -66,6 +66,9 @@ DEFINE_string(cache_dir, "", "pseudo-ground-truth cache (default ~/.cache/csslam
 DEFINE_bool(repair_information, false,
             "repair non-positive-definite information matrices instead of refusing");
 DEFINE_bool(progress, true, "show progress on stderr");
+DEFINE_double(progress_period_s, 5.0,
+              "when stderr is not a terminal: seconds between progress lines (0: a line "
+              "every step)");
 
 namespace csslam {
 namespace {
@@ -250,6 +253,7 @@ int Run() {
       .Real("keepalive_s", FLAGS_keepalive_s, 0.0, 3600.0, /*above_min=*/true)
       .Real("stream_timeout_s", FLAGS_stream_timeout_s, 0.0, 3600.0, /*above_min=*/true)
       .Int("max_buffered_steps", FLAGS_max_buffered_steps, 1, 100000000)
+      .Real("progress_period_s", FLAGS_progress_period_s, 0.0, 1e6)
       .OutputFile("output_json", FLAGS_output_json)
       .OutputDir("trajectory_dir", FLAGS_trajectory_dir);
   if (!checks.ok()) return checks.Report();
@@ -306,7 +310,8 @@ int Run() {
     return start + std::chrono::duration_cast<SteadyClock::duration>(
                        std::chrono::duration<double>(virtual_s / FLAGS_realtime_factor));
   };
-  Progress progress(FLAGS_device_id + " " + FLAGS_config, total, FLAGS_progress);
+  Progress progress(FLAGS_device_id + " " + FLAGS_config, total, FLAGS_progress,
+                    FLAGS_progress_period_s);
   for (int k = 0; k < total; ++k) {
     // Steps come at a fixed rate whatever the link does; a device behind takes the
     // next step at once.

@@ -40,7 +40,7 @@ int Run() {
   if (!status.ok()) return Fail(status.message(), kExitFailure);
   RunMetrics metrics;
   SimulationResult result;
-  Progress progress(FLAGS_config, static_cast<int>(dataset.steps.size()), FLAGS_progress);
+  Progress progress(FLAGS_config, static_cast<int>(dataset.steps.size()), FLAGS_progress, FLAGS_progress_period_s);
   status = RunExperiment(dataset.graph.pose_type(), dataset.steps, dataset.ground_truth,
                          configuration, options,
                          [&](int step, int) { progress.Update(step + 1); }, &metrics,

@@ -35,6 +35,9 @@ DEFINE_string(cache_dir, "", "pseudo-ground-truth cache (default ~/.cache/csslam
 DEFINE_bool(repair_information, false,
             "repair non-positive-definite information matrices instead of refusing");
 DEFINE_bool(progress, true, "show progress on stderr");
+DEFINE_double(progress_period_s, 5.0,
+              "when stderr is not a terminal: seconds between progress lines (0: a line "
+              "every step)");
 DEFINE_string(ground_truth, "",
               "g2o file of the true poses (csslam_generate --ground_truth_output): also "
               "score each step's answer against them (JSON, CSV, table)");
@@ -55,6 +58,7 @@ void CheckExperimentFlags(FlagChecks* checks, ExperimentOptions* options) {
       .Real("server_function_tolerance", FLAGS_server_function_tolerance, 0.0, 1.0)
       .OneOf("runtime", FLAGS_runtime, {"simulated", "threaded"})
       .Real("realtime_factor", FLAGS_realtime_factor, 0.0, 1e6, /*above_min=*/true)
+      .Real("progress_period_s", FLAGS_progress_period_s, 0.0, 1e6)
       .OutputFile("output_json", FLAGS_output_json)
       .OutputDir("trajectory_dir", FLAGS_trajectory_dir);
   const Status server_time = ParseServerTime(FLAGS_server_time, &options->simulation);

@@ -19,6 +19,7 @@ DECLARE_int32(max_steps);
 DECLARE_string(output_json);
 DECLARE_string(trajectory_dir);
 DECLARE_bool(progress);
+DECLARE_double(progress_period_s);
 DECLARE_string(ground_truth);
 
 namespace csslam {

@@ -45,10 +45,11 @@ class LineSink : public google::LogSink {
 
 }  // namespace
 
-Progress::Progress(std::string label, int total, bool enabled)
+Progress::Progress(std::string label, int total, bool enabled, double plain_period_s)
     : label_(std::move(label)),
       total_(total),
       enabled_(enabled),
+      plain_period_s_(plain_period_s),
       terminal_(::isatty(STDERR_FILENO) == 1),
       start_(std::chrono::steady_clock::now()),
       last_(start_) {}
@@ -57,7 +58,7 @@ std::string Progress::Line(int done, const std::string& detail, bool bar) const 
   const double elapsed =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
   const double rate = elapsed > 0 ? done / elapsed : 0.0;
-  std::string line = label_ + " ";
+  std::string line = label_ + ": ";
   if (bar) {
     constexpr int kWidth = 24;
     const int filled = total_ > 0 ? kWidth * done / total_ : 0;
@@ -85,7 +86,7 @@ void Progress::Update(int done, const std::string& detail) {
     std::fprintf(stderr, "\r%s\033[K", Line(done, detail, true).c_str());
     std::fflush(stderr);
     g_line_open = true;
-  } else if (since >= kPlainPeriodS && done < total_) {
+  } else if (since >= plain_period_s_ && done < total_) {
     last_ = now;
     std::lock_guard<std::mutex> lock(StderrMutex());
     std::fprintf(stderr, "%s\n", Line(done, detail, false).c_str());

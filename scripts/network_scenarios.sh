@@ -59,7 +59,7 @@ print('%-7s steps %4d  transl %.4f m  applied %3d  rejected %d  cycle mean %.3f 
     wait_port "$out/outage_s1.out" > /dev/null
     "$apps/csslam_device" --server="$addr" --device_id=outage --config=temporal+s+lc \
       --output_json="$out/outage.json" --trajectory_dir="$out" --connect_timeout_s=0.3 \
-      --stream_timeout_s=2 > /dev/null 2> "$out/outage_device.err" &
+      --stream_timeout_s=2 --progress_period_s=0 > /dev/null 2> "$out/outage_device.err" &
     device=$!
     wait_step "$out/outage_device.err" 100
     kill -KILL "$server"; wait "$server" 2>/dev/null || true

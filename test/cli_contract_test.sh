@@ -302,13 +302,17 @@ done
 # --- Progress in a log (stderr not a terminal): whole lines, no carriage returns;
 # --progress=false prints none.
 if grep -q $'\r' "$work/bench.err"; then echo "carriage returns in a redirected log"; exit 1; fi
-grep -q "\[1/1\] temporal step 4/4, " "$work/bench.err"
+grep -q "\[1/1\] temporal: step 4/4, " "$work/bench.err"
+# --progress_period_s=0: a line at every step (what scripts wait on).
+"$apps/csslam_run" --max_steps=5 --cache_dir="$work/cache" --progress_period_s=0 \
+  > /dev/null 2> "$work/every.err"
+test "$(grep -c "^temporal: step [1-5]/5, " "$work/every.err")" -ge 5
 if grep -q "step [0-9]*/" "$work/sweep.err"; then echo "--progress=false printed progress"; exit 1; fi
 # On a terminal (a pty from script(1), where present) progress is one redrawn bar.
 if command -v script > /dev/null; then
   script -qec "$apps/csslam_run --max_steps=30 --cache_dir=$work/cache --server_time=fixed:0.085" \
     /dev/null > "$work/tty.txt"
-  grep -q $'\r'"temporal \[#*\.*\] step [0-9]*/30, .* steps/s" "$work/tty.txt" \
+  grep -q $'\r'"temporal: \[#*\.*\] step [0-9]*/30, .* steps/s" "$work/tty.txt" \
     || { echo "no progress bar on a terminal"; cat -A "$work/tty.txt"; exit 1; }
 fi
 # Admission: without --tokens_file the server listens on loopback only; a bad tokens

@@ -60,7 +60,7 @@ stop_server() {
 start_device() {
   local name=$1; shift
   timeout 600 "$apps/csslam_device" --device_id="$name" --output_json="$work/$name.json" \
-    --trajectory_dir="$work/traj" "$@" > "$work/$name.out" 2> "$work/$name.err" &
+    --trajectory_dir="$work/traj" --progress_period_s=0 "$@" > "$work/$name.out" 2> "$work/$name.err" &
   pids+=("$!")
   printf -v "DPID_$name" '%s' "$!"
 }
