@@ -20,7 +20,7 @@ steps="${VIO_STEPS:-100}"
 common=(--dataset="$data" --separator_size=200 --poses_per_step=10 --step_period_s=0.3
         --max_steps="$steps" --snapshot_steps=$((steps / 3)),$((2 * steps / 3)),$((steps - 1)))
 ./build/apps/csslam_bench "${common[@]}" --comm_lag_s=0.1 --server_time=fixed:1.4 \
-  --output_json="$out/table.json" --output_csv="$out/table.csv" --plot_dir="$out" "$@" \
+  --ground_truth="$out/vio_seed1_truth.g2o" --output_json="$out/table.json" --output_csv="$out/table.csv" --plot_dir="$out" "$@" \
   | tee "$out/table.txt"
 ./build/apps/csslam_bench "${common[@]}" --comm_lag_s=0 --server_time=fixed:0 \
   --configs=temporal,spatial,spatial+s+lc \
