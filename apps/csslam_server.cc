@@ -15,6 +15,7 @@
 #include <glog/logging.h>
 #include <grpcpp/grpcpp.h>
 
+#include "apps/flag_checks.h"
 #include "apps/tool.h"
 #include "net/admission.h"
 #include "net/offload_service.h"
@@ -218,5 +219,9 @@ int main(int argc, char** argv) {
       "Stops cleanly on SIGINT or SIGTERM.",
       &argc, &argv);
   if (code >= 0) return code;
+  // The maps are written on SIGTERM: a folder that cannot take them is found now.
+  csslam::FlagChecks checks;
+  checks.OutputDir("export_dir", FLAGS_export_dir);
+  if (!checks.ok()) return checks.Report();
   return Run();
 }

@@ -218,6 +218,8 @@ expect_refusal 1 'binary.g2o:2: unknown tag .\\x01\\x02\\xff\\xfe\\x1b\[31mJUNK'
 if LC_ALL=C grep -q $'[\x01\x1b\xff]' "$work/out.txt"; then
   echo "binary bytes echoed"; cat -A "$work/out.txt"; exit 1
 fi
+expect_refusal 1 "--export_dir: cannot create the folder /dev/null/maps" "$apps/csslam_server" \
+  --listen=127.0.0.1:0 --export_dir=/dev/null/maps
 # The server's runtime failures exit 1 too.
 expect_refusal 1 "cannot create /dev/null/wal" "$apps/csslam_server" --listen=127.0.0.1:0 \
   --wal_dir=/dev/null/wal
