@@ -53,8 +53,10 @@ Status ReadServerTimeTrace(const std::string& path, ServerTimeTrace* trace) {
     int step = 0;
     if (!ParseStep(step_text, &step)) return error("step '" + step_text + "' is not a step");
     double seconds = 0.0;
-    if (!ParseReal(seconds_text, &seconds) || !std::isfinite(seconds) || seconds < 0.0) {
-      return error("seconds '" + seconds_text + "' is not a finite time >= 0");
+    // 1e6 s (11.6 days) bounds any replayed run: larger is not a time but a bad file.
+    if (!ParseReal(seconds_text, &seconds) || !std::isfinite(seconds) || seconds < 0.0 ||
+        seconds > 1e6) {
+      return error("seconds '" + seconds_text + "' is not a time in [0, 1e6] s");
     }
     if (kind == "cycle") {
       trace->cycle_s[step] = seconds;

@@ -55,6 +55,7 @@ TEST(ServerTimeTraceTest, RefusesBadLinesNamingFileAndLine) {
       {"kind,step,seconds\ncycle,-1,0.1\n", ":2: step '-1'"},
       {"kind,step,seconds\ncycle,1,nan\n", ":2: seconds 'nan'"},
       {"kind,step,seconds\ncycle,1,-0.5\n", ":2: seconds '-0.5'"},
+      {"kind,step,seconds\ncycle,1,1e300\n", ":2: seconds '1e300' is not a time in [0, 1e6] s"},
       {"kind,step,seconds\ncycle,1,0.1\nsummary,2,0.1\n", ":3: kind 'summary' is not cycle, package or step"},
   };
   int n = 0;
