@@ -1,6 +1,7 @@
 #include "datasets/step_stream.h"
 
 #include <algorithm>
+#include <cstdint>
 #include <map>
 #include <unordered_map>
 
@@ -11,8 +12,9 @@ namespace csslam {
 std::vector<Step> MakeSteps(const PoseGraph& graph, int poses_per_step) {
   CHECK_GT(poses_per_step, 0);
   const std::vector<Key> keys = graph.OrderedKeys();
-  const int num_steps =
-      (static_cast<int>(keys.size()) + poses_per_step - 1) / poses_per_step;
+  // In 64 bits: poses_per_step may be near INT_MAX (one step).
+  const int num_steps = static_cast<int>(
+      (static_cast<std::int64_t>(keys.size()) + poses_per_step - 1) / poses_per_step);
   std::vector<Step> steps(num_steps);
   std::unordered_map<Key, int> arrival_step;
   for (int rank = 0; rank < static_cast<int>(keys.size()); ++rank) {
@@ -47,6 +49,17 @@ std::vector<Step> MakeSteps(const PoseGraph& graph, int poses_per_step) {
     steps[std::max(from->second, to->second)].edges.push_back(std::move(edge));
   }
   return steps;
+}
+
+std::map<Key, double> PoseTimes(const std::vector<Step>& steps, double step_period_s) {
+  std::map<Key, double> times;
+  for (const Step& step : steps) {
+    const double n = static_cast<double>(step.new_poses.size());
+    for (size_t j = 0; j < step.new_poses.size(); ++j) {
+      times[step.new_poses[j]] = (step.index + j / n) * step_period_s;
+    }
+  }
+  return times;
 }
 
 }  // namespace csslam

@@ -6,6 +6,7 @@ csslam_test(g2o_io_test DEPS csslam::datasets)
 csslam_test(initial_guess_test DEPS csslam::datasets)
 csslam_test(synthetic_test DEPS csslam::datasets)
 csslam_test(step_stream_test DEPS csslam::estimator)
+csslam_test(tool_test DEPS csslam_tool)
 csslam_test(factors_test DEPS csslam::factors csslam::datasets)
 csslam_test(linear_prior_cost_test DEPS csslam::factors csslam::datasets)
 csslam_test(graph_problem_test DEPS csslam::estimator)
@@ -27,6 +28,10 @@ add_test(NAME install_consumer_test
 add_test(NAME cli_contract_test
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_contract_test.sh ${PROJECT_BINARY_DIR}/apps
           ${PROJECT_SOURCE_DIR}/datasets/data)
+# Every example command of the README, shortened (--max_steps).
+add_test(NAME readme_examples_test
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/readme_examples_test.py
+          ${PROJECT_BINARY_DIR}/apps ${PROJECT_SOURCE_DIR})
 
 # Network link (net/): codec unit tests and real processes on loopback.
 add_subdirectory(${PROJECT_SOURCE_DIR}/net/test ${CMAKE_CURRENT_BINARY_DIR}/net)
