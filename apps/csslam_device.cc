@@ -21,12 +21,13 @@
 #include "apps/leftover_arguments.h"
 #include "net/admission.h"
 #include "net/device_link.h"
+#include "net/host_port.h"
 #include "offload/configuration.h"
 #include "offload/metrics.h"
 
 DEFINE_string(server, "127.0.0.1:50051",
-              "HOST:PORT[,HOST:PORT...]: servers; the device starts at hash(device_id) % N "
-              "and fails over to the next");
+              "HOST:PORT[,HOST:PORT...]: servers (PORT in [1, 65535], an IPv6 host in "
+              "brackets); the device starts at hash(device_id) % N and fails over to the next");
 DEFINE_string(device_id, "device", "this device's id (its session on the server)");
 DEFINE_string(token, "", "this device's token (the server's --tokens_file line for --device_id)");
 DEFINE_string(token_file, "",
@@ -280,6 +281,13 @@ int Run() {
   DeviceLinkOptions link_options;
   if (configuration.uses_server) {
     link_options.servers = SplitCommas(FLAGS_server);
+    if (link_options.servers.empty()) return Fail("--server: no HOST:PORT given", 2);
+    for (const std::string& server : link_options.servers) {
+      std::string host;
+      int port = 0;
+      const Status parsed = ParseHostPort(server, 1, &host, &port);
+      if (!parsed.ok()) return Fail("--server: " + parsed.message(), 2);
+    }
     link_options.device_id = FLAGS_device_id;
     link_options.config.config = FLAGS_config;
     link_options.config.separator_size = FLAGS_separator_size;
@@ -322,16 +330,18 @@ int Run() {
     return start + std::chrono::duration_cast<SteadyClock::duration>(
                        std::chrono::duration<double>(virtual_s / FLAGS_realtime_factor));
   };
+  bool refusal_reported = false;
   for (int k = 0; k < total; ++k) {
     // Steps come at a fixed rate whatever the link does; a device behind takes the
     // next step at once.
     std::this_thread::sleep_until(at(k * FLAGS_step_period_s));
-    if (link && link->refused()) {
+    if (link && link->refused() && !refusal_reported) {
+      // Every step is still answered (fixed-lag, as in an outage); the refusal is in
+      // the JSON and the exit code, at the end.
       if (FLAGS_progress) std::cerr << "\n";
-      link->Finish(0.0);
-      return Fail(link->stats().last_error + " (at step " + std::to_string(k) +
-                      "; not retrying)",
-                  kExitRefused);
+      std::cerr << "csslam_device: " << link->stats().last_error << " (at step " << k
+                << "; not retrying: answering alone, exit " << kExitRefused << " at the end)\n";
+      refusal_reported = true;
     }
     const Step& step = dataset.steps[k];
     StepRecord record;
@@ -422,6 +432,9 @@ int Run() {
                              result.summary_floats);
     if (!status.ok()) return Fail(status.message(), 1);
   }
+  // Whenever the refusal came (before the first step or during the goodbye), the run
+  // ends the same way: every step answered, the outputs written, exit 3.
+  if (link_stats.refused) return Fail(link_stats.last_error, kExitRefused);
   return 0;
 }
 
@@ -434,7 +447,8 @@ int main(int argc, char** argv) {
       "csslam_server and answers every step from its own window whatever the link does.\n"
       "  csslam_device --server=127.0.0.1:50051 --device_id=d1 --config=temporal+s+lc\n"
       "Exit status: 0 done, 1 a file error, 2 bad flags, 3 refused by the server (its\n"
-      "reason on stderr); an unreachable server is not an error (the device runs alone).");
+      "reason on stderr and in the JSON; every step is still answered, alone); an\n"
+      "unreachable server is not an error (the device runs alone).");
   gflags::ParseCommandLineFlags(&argc, &argv, true);
   google::InitGoogleLogging(argv[0]);
   FLAGS_logtostderr = true;

@@ -2,8 +2,10 @@
 
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -17,15 +19,26 @@
 
 #include "apps/leftover_arguments.h"
 #include "net/admission.h"
+#include "net/directory_lock.h"
+#include "net/host_port.h"
 #include "net/offload_service.h"
 
 DEFINE_string(listen, "127.0.0.1:50051",
-              "HOST:PORT to listen on (PORT 0: any free port, printed on stdout)");
+              "HOST:PORT or [IPV6]:PORT to listen on, PORT in [0, 65535] (0: any free port, "
+              "printed on stdout); a port another process listens on is refused");
 DEFINE_double(link_delay_s, 0.0,
               "hold every message down this long before sending it (a slow link)");
 DEFINE_double(keepalive_s, 0.5, "send a keepalive when nothing went down this long (s)");
 DEFINE_double(stream_timeout_s, 5.0, "end a device's stream when it is silent this long (s)");
 DEFINE_int32(max_sessions, 64, "devices served at once");
+DEFINE_int32(max_streams, 256,
+             "streams served at once (each holds a thread); when full, a new stream ends the "
+             "oldest one that has not said Hello yet, or is refused");
+DEFINE_double(hello_timeout_s, 5.0,
+              "end a stream whose Hello has not been accepted within this long (s)");
+DEFINE_double(session_idle_s, 3600.0,
+              "close a session that has had no stream this long (s), as on a goodbye: its map "
+              "exported, its log removed once the export is durable (0: never)");
 DEFINE_int32(max_outbound, 256, "messages queued per device before the oldest summary drops");
 DEFINE_int32(catch_up_lag_steps, 20,
              "steps this far behind the newest received are a resent history (catch-up)");
@@ -34,7 +47,8 @@ DEFINE_int32(max_message_mb, 16, "largest message a device may send (MB): a step
 DEFINE_string(wal_dir, "",
               "write-ahead log directory (DEVICE_ID.wal per session): every step is logged "
               "before it is acknowledged, and sessions are restored from it on start; "
-              "\"\": no log, acknowledgements are volatile");
+              "\"\": no log, acknowledgements are volatile. One server per directory: it "
+              "holds DIR/csslam_server.lock (flock) while it runs");
 DEFINE_string(fsync, "always",
               "with --wal_dir: always (fdatasync before each acknowledgement: survives a "
               "power cut) or never (survives a crash of the server, not of the machine)");
@@ -54,6 +68,8 @@ DEFINE_string(tls_key, "", "PEM private key of --tls_cert");
 namespace {
 
 std::atomic<bool> g_stop{false};
+// After the sessions are saved, gRPC's own shutdown gets this long (s).
+constexpr int kGrpcStopS = 8;
 
 void OnSignal(int) { g_stop = true; }
 
@@ -134,6 +150,26 @@ int Run() {
                  "--max_message_mb in [1, 1024]\n";
     return 2;
   }
+  if (FLAGS_max_streams < 1 || FLAGS_max_streams > 100000) {
+    std::cerr << "csslam_server: --max_streams must be in [1, 100000]\n";
+    return 2;
+  }
+  if (!(FLAGS_hello_timeout_s > 0.0) || FLAGS_hello_timeout_s > 3600.0) {
+    std::cerr << "csslam_server: --hello_timeout_s must be in (0, 3600]\n";
+    return 2;
+  }
+  if (!(FLAGS_session_idle_s >= 0.0) || !std::isfinite(FLAGS_session_idle_s)) {
+    std::cerr << "csslam_server: --session_idle_s must be finite and >= 0 (0: never)\n";
+    return 2;
+  }
+  std::string listen_host;
+  int listen_port = 0;
+  if (const csslam::Status parsed =
+          csslam::ParseHostPort(FLAGS_listen, 0, &listen_host, &listen_port);
+      !parsed.ok()) {
+    std::cerr << "csslam_server: --listen: " << parsed.message() << "\n";
+    return 2;
+  }
   csslam::OffloadServiceOptions options;
   options.session.link_delay_s = FLAGS_link_delay_s;
   options.session.max_outbound = FLAGS_max_outbound;
@@ -142,6 +178,9 @@ int Run() {
   options.keepalive_s = FLAGS_keepalive_s;
   options.stream_timeout_s = FLAGS_stream_timeout_s;
   options.max_sessions = FLAGS_max_sessions;
+  options.max_streams = FLAGS_max_streams;
+  options.hello_timeout_s = FLAGS_hello_timeout_s;
+  options.session_idle_s = FLAGS_session_idle_s;
   options.wal_dir = FLAGS_wal_dir;
   options.export_dir = FLAGS_export_dir;
   const csslam::Status fsync = csslam::ParseFsyncPolicy(FLAGS_fsync, &options.fsync);
@@ -151,6 +190,15 @@ int Run() {
   }
   std::shared_ptr<grpc::ServerCredentials> credentials;
   if (const int code = SetUpAdmission(&options, &credentials); code != 0) return code;
+  // Before the logs are read (recovery cuts damaged ones): one server per log folder.
+  std::unique_ptr<csslam::DirectoryLock> wal_lock;
+  if (!FLAGS_wal_dir.empty()) {
+    const csslam::Status locked = csslam::DirectoryLock::Acquire(FLAGS_wal_dir, &wal_lock);
+    if (!locked.ok()) {
+      std::cerr << "csslam_server: --wal_dir: " << locked.message() << "\n";
+      return 2;
+    }
+  }
   csslam::OffloadService service(options);
   csslam::RecoverySummary recovered;
   const csslam::Status recovery = service.Recover(FLAGS_import_dir, &recovered);
@@ -161,7 +209,7 @@ int Run() {
   if (!FLAGS_wal_dir.empty() || !FLAGS_import_dir.empty()) {
     LOG(INFO) << "csslam_server: restored " << recovered.sessions << " sessions, "
               << recovered.steps << " steps (" << recovered.cut_tails << " torn log ends cut, "
-              << recovered.unreadable_logs << " unreadable logs set aside, "
+              << recovered.unreadable_logs << " unusable logs set aside, "
               << recovered.imported_maps << " maps imported)";
   }
 
@@ -169,6 +217,9 @@ int Run() {
   int port = 0;
   builder.AddListeningPort(FLAGS_listen, credentials, &port);
   builder.RegisterService(&service);
+  // gRPC sets SO_REUSEPORT by default: a second server on a port in use would listen
+  // too and take half the connections.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   // A step is a few kB; a hostile peer's 1 GB message is refused by gRPC before it is
   // buffered whole.
   builder.SetMaxReceiveMessageSize(FLAGS_max_message_mb << 20);
@@ -182,6 +233,11 @@ int Run() {
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 5000);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (server == nullptr || port == 0) {
+    const std::string problem = csslam::BindProblem(listen_host, listen_port);
+    if (!problem.empty()) {
+      std::cerr << "csslam_server: --listen=" << FLAGS_listen << ": " << problem << "\n";
+      return 2;
+    }
     std::cerr << "csslam_server: cannot listen on " << FLAGS_listen
               << (FLAGS_tls_cert.empty() ? "" : " (or --tls_cert/--tls_key are not a PEM pair)")
               << "\n";
@@ -199,9 +255,26 @@ int Run() {
   while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(100));
 
   LOG(INFO) << "csslam_server: shutting down";
-  service.Shutdown();  // ends every stream, stops every session
-  server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
-  server->Wait();
+  service.Shutdown();  // ends every stream, stops every session, exports every map
+  // gRPC's own shutdown is bounded here whatever the streams do: the maps and logs
+  // are on disk by now, so a gRPC that does not finish is left behind.
+  std::atomic<bool> stopped{false};
+  std::thread grpc_stop([&] {
+    server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+    server->Wait();
+    stopped = true;
+  });
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(kGrpcStopS);
+  while (!stopped && std::chrono::steady_clock::now() < give_up) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  if (!stopped) {
+    std::cerr << "csslam_server: gRPC did not stop within " << kGrpcStopS
+              << " s of the shutdown (the sessions were saved): exiting anyway\n";
+    std::fflush(nullptr);
+    std::_Exit(1);
+  }
+  grpc_stop.join();
   LOG(INFO) << "csslam_server: stopped";
   return 0;
 }

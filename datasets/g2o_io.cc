@@ -22,15 +22,16 @@
 #include "datasets/initial_guess.h"
 #include "datasets/pose_ops.h"
 #include "datasets/text_parse.h"
+#include "datasets/value_bounds.h"
 
 namespace csslam {
 namespace {
 
 // An information matrix whose smallest eigenvalue is below this fraction of its
-// largest is numerically singular: its square root (the residual weight) would
-// carry no precision in the weak direction, so it is treated as not positive
-// definite.
-constexpr double kPositiveDefiniteRelativeTolerance = 1e-12;
+// largest is not positive definite: the bound the server's step validator uses too.
+constexpr double kPositiveDefiniteRelativeTolerance = ValueBounds::kMinRelativeEigenvalue;
+// A longer line is refused before it is split into fields (a g2o line has < 100).
+constexpr size_t kMaxG2oLineBytes = 1 << 20;
 
 const char kVertexSe2[] = "VERTEX_SE2";
 const char kEdgeSe2[] = "EDGE_SE2";
@@ -97,7 +98,7 @@ bool ParseNumber(const std::string& token, int field, double* value,
   errno = 0;
   const double parsed = std::strtod(begin, &end);
   const std::string where =
-      "field " + std::to_string(field) + " ('" + token + "')";
+      "field " + std::to_string(field) + " (" + QuoteToken(token) + ")";
   if (end == begin || end != begin + token.size()) {
     *error = where + " is not a number";
     return false;
@@ -300,6 +301,8 @@ Status G2oParser::ParseVertex(const std::vector<std::string>& fields,
   status =
       ParseNumbers(fields, 2, AmbientSize(type), line_number, &vertex.value);
   if (!status.ok()) return status;
+  status = CheckCoordinateValues(vertex.value, "vertex " + std::to_string(id));
+  if (!status.ok()) return Error(line_number, status.message());
   if (type == VariableType::kPose3) {
     status = NormalizeQuaternion(&vertex.value, 3,
                                  "vertex " + std::to_string(id), line_number);
@@ -354,6 +357,8 @@ Status G2oParser::ParseEdge(const std::vector<std::string>& fields,
   status = BuildInformation(upper, tangent, edge.from, edge.to, line_number,
                             &edge.information);
   if (!status.ok()) return status;
+  status = CheckEdgeValues(edge, "edge " + EdgeName(edge.from, edge.to));
+  if (!status.ok()) return Error(line_number, status.message());
   first_edge_lines_.emplace(edge.from, line_number);
   first_edge_lines_.emplace(edge.to, line_number);
   edge.id = static_cast<std::int64_t>(edges_.size());
@@ -398,6 +403,8 @@ Status G2oParser::ParseObservation(const std::vector<std::string>& fields,
   status = BuildInformation(upper, dimension, edge.from, edge.to, line_number,
                             &edge.information);
   if (!status.ok()) return status;
+  status = CheckEdgeValues(edge, "edge " + EdgeName(edge.from, edge.to));
+  if (!status.ok()) return Error(line_number, status.message());
   first_edge_lines_.emplace(edge.from, line_number);
   first_edge_lines_.emplace(edge.to, line_number);
   edge.id = static_cast<std::int64_t>(edges_.size());
@@ -424,12 +431,17 @@ Status G2oParser::ParseParameters(const std::vector<std::string>& fields,
   sensor.line = line_number;
   Status status = ParseNumbers(fields, 2, 7, line_number, &sensor.offset);
   if (!status.ok()) return status;
+  status = CheckCoordinateValues(sensor.offset, "parameter " + std::to_string(id) + " offset");
+  if (!status.ok()) return Error(line_number, status.message());
   status = NormalizeQuaternion(&sensor.offset, 3,
                                "parameter " + std::to_string(id), line_number);
   if (!status.ok()) return status;
   if (camera) {
     status = ParseNumbers(fields, 9, 4, line_number, &sensor.intrinsics);
     if (!status.ok()) return status;
+    status = CheckCoordinateValues(sensor.intrinsics,
+                                   "parameter " + std::to_string(id) + " intrinsics");
+    if (!status.ok()) return Error(line_number, status.message());
     if (!(sensor.intrinsics[0] > 0.0 && sensor.intrinsics[1] > 0.0)) {
       return Error(line_number, fields[0] + " " + std::to_string(id) +
                                     ": focal lengths must be positive");
@@ -520,7 +532,7 @@ Status G2oParser::ParseLine(const std::string& line, int line_number) {
   if (tag == kParamsOffset) return ParseParameters(fields, false, line_number);
   if (tag == kParamsCamera) return ParseParameters(fields, true, line_number);
   // Skipping unknown lines would silently drop constraints (other types).
-  return Error(line_number, "unknown tag '" + tag + "' (supported: " +
+  return Error(line_number, "unknown tag " + QuoteToken(tag) + " (supported: " +
                                 kVertexSe2 + ", " + kEdgeSe2 + ", " +
                                 kVertexSe3 + ", " + kEdgeSe3 + ", " +
                                 kVertexPoint + ", " + kEdgePosePoint + ", " +
@@ -659,6 +671,12 @@ Status ReadG2oFromString(const std::string& text, const std::string& name,
     size_t end = text.find('\n', start);
     if (end == std::string::npos) end = text.size();
     ++line_number;
+    // Refused before it is split: a line of millions of fields would cost gigabytes.
+    if (end - start > kMaxG2oLineBytes) {
+      return Status::Error(name + ":" + std::to_string(line_number) + ": a line of " +
+                           std::to_string(end - start) + " bytes, more than the " +
+                           std::to_string(kMaxG2oLineBytes) + " a g2o line may have");
+    }
     const Status status =
         parser.ParseLine(text.substr(start, end - start), line_number);
     if (!status.ok()) return status;

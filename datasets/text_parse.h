@@ -1,6 +1,7 @@
 #ifndef CSSLAM_DATASETS_TEXT_PARSE_H_
 #define CSSLAM_DATASETS_TEXT_PARSE_H_
 
+#include <cstddef>
 #include <string>
 
 #include "datasets/pose_graph.h"
@@ -9,6 +10,11 @@ namespace csslam {
 
 // Whole-token number parsing for csslam's text formats (g2o, the server-time trace,
 // the session map's metadata): a token with anything after its number is refused.
+
+// `token` in quotes for a message, cut to its first kMaxQuotedChars characters (and
+// its length said) when longer: a hostile token is never echoed whole.
+constexpr std::size_t kMaxQuotedChars = 80;
+std::string QuoteToken(const std::string& token);
 
 // A base-10 integer that fits a Key. On failure `error` says why, naming the token.
 bool ParseId(const std::string& token, Key* id, std::string* error);

@@ -42,7 +42,7 @@ set_source_files_properties(codec.cc step_validator.cc PROPERTIES COMPILE_OPTION
 # constant-time compare from OpenSSL's libcrypto (libssl-dev).
 find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 csslam_net_library(net_admission
-  SOURCES admission.cc
+  SOURCES admission.cc host_port.cc
   PUBLIC_DEPS glog::glog
   PRIVATE_DEPS OpenSSL::Crypto)
 
@@ -53,9 +53,12 @@ csslam_net_library(net_device
 # zlib: the CRC-32 of the write-ahead log's records.
 find_package(ZLIB REQUIRED)
 csslam_net_library(net_server
-  SOURCES step_log.cc session_map.cc session.cc offload_service.cc
+  SOURCES directory_lock.cc durable_file.cc step_log.cc session_map.cc session.cc
+    stream_gate.cc offload_service.cc
   PUBLIC_DEPS csslam::offload csslam::net_protocol csslam::net_admission ZLIB::ZLIB)
-set_source_files_properties(admission.cc device_link.cc step_log.cc session_map.cc session.cc
+set_source_files_properties(admission.cc host_port.cc directory_lock.cc device_link.cc
+  durable_file.cc step_log.cc stream_gate.cc
+  session_map.cc session.cc
   offload_service.cc
   PROPERTIES COMPILE_OPTIONS "-Wall;-Wextra")
 

@@ -7,6 +7,7 @@
 #include <glog/logging.h>
 #include <grpcpp/grpcpp.h>
 
+#include "net/host_port.h"
 #include "net/proto/csslam.grpc.pb.h"
 
 namespace csslam {
@@ -40,8 +41,11 @@ bool DeviceLinkOptions::IsValid(std::string* error) const {
     return false;
   }
   for (const std::string& s : servers) {
-    if (s.empty()) {
-      *error = "empty server address";
+    std::string host;
+    int port = 0;
+    const Status parsed = ParseHostPort(s, 1, &host, &port);
+    if (!parsed.ok()) {
+      *error = "server address " + parsed.message();
       return false;
     }
   }
@@ -128,7 +132,10 @@ void DeviceLink::Finish(double drain_s) {
     changed_.notify_all();
     // Until the server has read everything and ended the call: cancelling earlier
     // could drop the last steps still in the transport's buffers.
-    changed_.wait_for(lock, Seconds(drain_s), [this] { return closed_; });
+    // A link that has given up (refused, history truncated) has nothing to drain.
+    changed_.wait_for(lock, Seconds(drain_s), [this] {
+      return closed_ || stats_.refused || stats_.history_truncated;
+    });
     stopping_ = true;
     if (active_ != nullptr) active_->context.TryCancel();
   }
@@ -277,6 +284,7 @@ void DeviceLink::RunStream(const std::string& address) {
     if (ok) {
       ++stats_.connections;
       if (welcomed_once_) ++stats_.reconnects;
+      stats_.last_error.clear();  // the link is up: an earlier fault is history
       welcomed_once_ = true;
       connected_ = true;
       LOG(INFO) << "device link: connected to " << address << ", resending from step "
@@ -361,6 +369,13 @@ void DeviceLink::RunStream(const std::string& address) {
     stats_.refused = true;
     stats_.last_error = "server refused: " + status.error_message();
     LOG(ERROR) << "device link: " << stats_.last_error;
+  } else if (!stats_.refused && !stream.welcomed && !status.ok() && !stopping_ &&
+             !status.error_message().empty()) {
+    // Not admitted for now (the server's own trouble, e.g. it cannot create a log,
+    // or the stream broke): the link retries with backoff.
+    stats_.last_error = "server at " + address + " ended the stream before a welcome: " +
+                        status.error_message();
+    LOG(WARNING) << "device link: " << stats_.last_error << " (retrying)";
   }
   changed_.notify_all();
 }

@@ -5,11 +5,14 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <thread>
 
 #include <glog/logging.h>
 
 #include "net/admission.h"
+#include "net/durable_file.h"
 #include "net/session_map.h"
 #include "net/step_log.h"
 #include "net/step_validator.h"
@@ -67,6 +70,20 @@ std::string LogPath(const std::string& dir, const std::string& device_id) {
   return (std::filesystem::path(dir) / (device_id + ".wal")).string();
 }
 
+// Copies the whole of `log` to LOG.damaged (LOG.damaged.1, .2, ... when taken), durably;
+// `copy`: its path.
+Status KeepDamagedCopy(const std::string& log, std::string* copy) {
+  *copy = log + ".damaged";
+  for (int n = 1; std::filesystem::exists(*copy); ++n) {
+    *copy = log + ".damaged." + std::to_string(n);
+  }
+  std::ifstream in(log, std::ios::binary);
+  std::ostringstream bytes;
+  bytes << in.rdbuf();
+  if (!in.good() && !in.eof()) return Status::Error("cannot read " + log);
+  return WriteFileDurably(*copy, bytes.str());
+}
+
 grpc::Status Refuse(grpc::ServerReaderWriter<v1::ServerToDevice, v1::DeviceToServer>* stream,
                     grpc::StatusCode code, const std::string& reason,
                     const std::string& peer = "") {
@@ -97,20 +114,63 @@ void LogSessionStats(const std::string& device_id, const SessionStats& s) {
             << " log errors";
 }
 
-OffloadService::OffloadService(const OffloadServiceOptions& options) : options_(options) {}
+OffloadService::OffloadService(const OffloadServiceOptions& options)
+    : options_(options), gate_(options.max_streams, options.hello_timeout_s) {
+  sweeper_ = std::thread([this] {
+    std::unique_lock<std::mutex> lock(mutex_);
+    while (!shutting_down_) {
+      stop_sweeping_.wait_for(lock, std::chrono::milliseconds(100));
+      if (shutting_down_) break;
+      lock.unlock();
+      Sweep(SteadyClock::now());
+      lock.lock();
+    }
+  });
+}
 
 OffloadService::~OffloadService() { Shutdown(); }
+
+void OffloadService::Sweep(SteadyClock::time_point now) {
+  const int expired = gate_.ExpireHellos(now);
+  if (expired > 0) {
+    LOG(WARNING) << "server: ended " << expired << " streams that sent no Hello within "
+                 << options_.hello_timeout_s << " s (--hello_timeout_s)";
+  }
+  if (options_.session_idle_s <= 0.0) return;
+  std::vector<std::pair<std::string, std::shared_ptr<Session>>> idle;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (shutting_down_) return;
+    for (auto it = sessions_.begin(); it != sessions_.end();) {
+      if (it->second.attached == nullptr &&
+          now - it->second.idle_since > Seconds(options_.session_idle_s)) {
+        idle.emplace_back(it->first, it->second.session);
+        it = sessions_.erase(it);
+      } else {
+        ++it;
+      }
+    }
+  }
+  for (const auto& [id, session] : idle) {
+    LOG(INFO) << "server: session " << id << " had no stream for " << options_.session_idle_s
+              << " s (--session_idle_s): closing it";
+    Close(id, session.get(), "idle");
+  }
+}
 
 void OffloadService::Shutdown() {
   std::map<std::string, Entry> sessions;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     shutting_down_ = true;
+    stop_sweeping_.notify_all();
     for (auto& [id, entry] : sessions_) {
       if (entry.attached != nullptr) entry.attached->TryCancel();
     }
     sessions.swap(sessions_);
   }
+  gate_.CancelAll();
+  if (sweeper_.joinable() && sweeper_.get_id() != std::this_thread::get_id()) sweeper_.join();
   for (auto& [id, entry] : sessions) {
     entry.session->Stop();
     Export(entry.session.get());
@@ -119,7 +179,8 @@ void OffloadService::Shutdown() {
 }
 
 std::string OffloadService::NewSession(const v1::LogHeader& header,
-                                       std::shared_ptr<Session>* session) {
+                                       std::shared_ptr<Session>* session, bool* temporary) {
+  *temporary = false;
   VariableType type;
   ServerOptions server_options;
   const std::string problem = ServerOptionsOf(header.config(), &type, &server_options);
@@ -129,8 +190,9 @@ std::string OffloadService::NewSession(const v1::LogHeader& header,
     const Status created =
         StepLog::Create(LogPath(options_.wal_dir, header.device_id()), header, options_.fsync, &log);
     if (!created.ok()) {
-      LOG(ERROR) << "server: " << created.message();
-      return "the server cannot log this session (" + created.message() + ")";
+      LOG(ERROR) << "server: " << created.message() << " (the device is told to retry)";
+      *temporary = true;
+      return "the server cannot log this session now (" + created.message() + "); retry later";
     }
   }
   *session = std::make_shared<Session>(header, type, server_options, options_.session,
@@ -138,8 +200,8 @@ std::string OffloadService::NewSession(const v1::LogHeader& header,
   return "";
 }
 
-void OffloadService::Export(Session* session) {
-  if (options_.export_dir.empty()) return;
+bool OffloadService::Export(Session* session) {
+  if (options_.export_dir.empty()) return false;
   const Status saved = session->ExportMap(options_.export_dir);
   if (saved.ok()) {
     LOG(INFO) << "server: wrote the map of " << session->device_id() << " to "
@@ -148,6 +210,27 @@ void OffloadService::Export(Session* session) {
     LOG(ERROR) << "server: the map of " << session->device_id()
                << " was not written: " << saved.message();
   }
+  return saved.ok();
+}
+
+void OffloadService::Close(const std::string& device_id, Session* session,
+                           const std::string& why) {
+  session->Stop();
+  const bool exported = Export(session);
+  const std::string log = session->log_path();
+  if (!log.empty()) {
+    if (exported || options_.export_dir.empty()) {
+      // The device is done and its map is safe: its log would only resurrect it.
+      std::error_code error;
+      std::filesystem::remove(log, error);
+      if (error) LOG(WARNING) << "server: cannot remove " << log << ": " << error.message();
+    } else {
+      LOG(ERROR) << "server: keeping the log " << log << " of " << device_id
+                 << " (" << why << "): its map could not be exported; it is restored "
+                 << "on the next start";
+    }
+  }
+  LogSessionStats(device_id, session->stats());
 }
 
 Status OffloadService::Recover(const std::string& import_dir, RecoverySummary* summary) {
@@ -191,6 +274,12 @@ Status OffloadService::Recover(const std::string& import_dir, RecoverySummary* s
     for (const std::filesystem::path& path : logs) {
       StepLogContents contents;
       Status status = ReadStepLog(path.string(), options_.limits, &contents);
+      if (contents.unreadable) {
+        // Not damaged, only out of reach (permissions, I/O): the operator fixes it and
+        // starts again. Nothing is cut, renamed or replaced.
+        return Status::Error(status.message() + "; not starting (a write-ahead log the "
+                             "server cannot read is not set aside: fix it and start again)");
+      }
       if (status.ok() && contents.header.device_id() != path.stem().string()) {
         status = Status::Error(path.string() + ": holds device " + contents.header.device_id());
       }
@@ -218,14 +307,26 @@ Status OffloadService::Recover(const std::string& import_dir, RecoverySummary* s
       }
       if (!problem.empty()) status = Status::Error(problem);
       if (status.ok() && !contents.tail_problem.empty()) {
+        // The whole original is kept beside the log before its end is cut: what follows
+        // a damaged record may still be worth a person's look.
+        std::string copy;
+        const Status kept = KeepDamagedCopy(path.string(), &copy);
+        if (!kept.ok()) {
+          return Status::Error(contents.tail_problem + "; cannot keep a copy before cutting it (" +
+                               kept.message() + "); not starting");
+        }
         LOG(WARNING) << "server: " << contents.tail_problem << ": cutting the last "
                      << contents.file_bytes - contents.valid_bytes << " bytes; "
-                     << contents.steps.size() << " steps before it are kept";
+                     << contents.steps.size() << " steps before it are kept; the whole "
+                     << "original is in " << copy;
         ++summary->cut_tails;
         status = TruncateStepLog(path.string(), contents.valid_bytes);
+        if (!status.ok()) return Status::Error(status.message() + "; not starting");
       }
       if (status.ok()) {
         status = StepLog::OpenForAppend(path.string(), contents.valid_bytes, options_.fsync, &log);
+        // Readable but not writable (a read-only file or folder): the operator's to fix.
+        if (!status.ok()) return Status::Error(status.message() + "; not starting");
       }
       problem = status.ok() ? "" : status.message();
       if (problem.empty()) {
@@ -241,6 +342,11 @@ Status OffloadService::Recover(const std::string& import_dir, RecoverySummary* s
         // Kept for a person to look at, out of the way of the next start.
         const std::string aside = path.string() + ".unreadable";
         std::filesystem::rename(path, aside, error);
+        if (error) {
+          return Status::Error("cannot restore " + path.string() + ": " + problem +
+                               "; and cannot set it aside as " + aside + ": " +
+                               error.message() + "; not starting");
+        }
         LOG(ERROR) << "server: cannot restore " << path.string() << ": " << problem
                    << "; set aside as " << aside;
         ++summary->unreadable_logs;
@@ -293,7 +399,8 @@ std::vector<std::pair<std::string, SessionStats>> OffloadService::Stats() const 
 
 std::string OffloadService::OpenSession(const v1::Hello& hello, grpc::ServerContext* context,
                                         std::shared_ptr<Session>* session, bool* resumed,
-                                        int* generation) {
+                                        int* generation, bool* temporary) {
+  *temporary = false;
   VariableType type;
   ServerOptions server_options;
   const std::string problem = ServerOptionsOf(hello.config(), &type, &server_options);
@@ -326,11 +433,30 @@ std::string OffloadService::OpenSession(const v1::Hello& hello, grpc::ServerCont
       return "this server holds its maximum of " + std::to_string(options_.max_sessions) +
              " sessions";
     }
+    const std::string orphan =
+        options_.wal_dir.empty() ? "" : LogPath(options_.wal_dir, hello.device_id());
+    std::error_code error;
+    if (!discarded && !orphan.empty() && std::filesystem::exists(orphan, error)) {
+      // The log of a closed session whose map could not be exported: a new session
+      // must not overwrite it.
+      std::string aside = orphan + ".closed";
+      for (int n = 1; std::filesystem::exists(aside, error); ++n) {
+        aside = orphan + ".closed." + std::to_string(n);
+      }
+      std::filesystem::rename(orphan, aside, error);
+      if (error) {
+        *temporary = true;
+        return "the server cannot set aside the kept log " + orphan + " (" + error.message() +
+               "); retry later";
+      }
+      LOG(WARNING) << "server: " << orphan << " (a closed session whose map was not exported) "
+                   << "kept as " << aside << " for the new session of " << hello.device_id();
+    }
     Entry entry;
     v1::LogHeader header;
     header.set_device_id(hello.device_id());
     *header.mutable_config() = hello.config();
-    const std::string failed = NewSession(header, &entry.session);
+    const std::string failed = NewSession(header, &entry.session, temporary);
     if (!failed.empty()) return failed;
     entry.config_key = key;
     entry.attached = context;
@@ -350,24 +476,25 @@ void OffloadService::Detach(const std::string& device_id, int generation, bool c
     auto it = sessions_.find(device_id);
     if (it == sessions_.end() || it->second.generation != generation) return;
     it->second.attached = nullptr;
+    it->second.idle_since = SteadyClock::now();
     if (close) {
       closed = it->second.session;
       sessions_.erase(it);
     }
   }
-  if (closed) {
-    closed->Stop();
-    Export(closed.get());
-    // The device is done and its map exported: its log would only resurrect it.
-    const std::string log = closed->log_path();
-    if (!log.empty()) std::filesystem::remove(log);
-    LogSessionStats(device_id, closed->stats());
-  }
+  if (closed) Close(device_id, closed.get(), "goodbye");
 }
 
 grpc::Status OffloadService::Connect(
     grpc::ServerContext* context,
     grpc::ServerReaderWriter<v1::ServerToDevice, v1::DeviceToServer>* stream) {
+  std::string full;
+  if (!gate_.Enter(context, &full)) return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, full);
+  struct Leave {
+    StreamGate* gate;
+    grpc::ServerContext* context;
+    ~Leave() { gate->Leave(context); }
+  } leave{&gate_, context};
   v1::DeviceToServer first;
   if (!stream->Read(&first)) return grpc::Status(grpc::StatusCode::CANCELLED, "no Hello");
   if (!first.has_hello()) {
@@ -396,11 +523,18 @@ grpc::Status OffloadService::Connect(
                   "device " + hello.device_id() + ": unknown device or wrong token",
                   context->peer());
   }
+  gate_.Admit(context);
   const std::string id = hello.device_id();
   std::shared_ptr<Session> session;
   bool resumed = false;
   int generation = 0;
-  problem = OpenSession(hello, context, &session, &resumed, &generation);
+  bool temporary = false;
+  problem = OpenSession(hello, context, &session, &resumed, &generation, &temporary);
+  if (!problem.empty() && temporary) {
+    // No Refusal message (a device takes that as final): a status it retries after.
+    LOG(WARNING) << "server: device " << id << " not admitted for now: " << problem;
+    return grpc::Status(grpc::StatusCode::UNAVAILABLE, id + ": " + problem);
+  }
   if (!problem.empty()) {
     return Refuse(stream, grpc::StatusCode::FAILED_PRECONDITION, id + ": " + problem);
   }

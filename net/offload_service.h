@@ -1,10 +1,13 @@
 #ifndef CSSLAM_NET_OFFLOAD_SERVICE_H_
 #define CSSLAM_NET_OFFLOAD_SERVICE_H_
 
+#include <chrono>
+#include <condition_variable>
 #include <map>
 #include <memory>
 #include <mutex>
 #include <string>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -14,6 +17,7 @@
 #include "net/codec.h"
 #include "net/proto/csslam.grpc.pb.h"
 #include "net/session.h"
+#include "net/stream_gate.h"
 
 namespace csslam {
 
@@ -22,6 +26,13 @@ struct OffloadServiceOptions {
   double keepalive_s = 0.5;       ///< a Ping down when nothing was sent this long
   double stream_timeout_s = 5.0;  ///< nothing heard from the device this long: end it
   int max_sessions = 64;
+  // Streams at once (each holds a server thread); when full, a new stream displaces
+  // the oldest one that has not said Hello (net/stream_gate.h).
+  int max_streams = 256;
+  double hello_timeout_s = 5.0;  ///< a stream without an accepted Hello this long: ended
+  // A session with no stream this long is closed as on a goodbye: exported, its log
+  // removed once the export is durable (0: never).
+  double session_idle_s = 3600.0;
   CodecLimits limits;
   // Durability (net/step_log.h): each session's write-ahead log is WAL_DIR/DEVICE_ID.wal
   // ("" : none, acknowledgements are volatile).
@@ -38,8 +49,8 @@ struct OffloadServiceOptions {
 struct RecoverySummary {
   int sessions = 0;          ///< restored
   int steps = 0;             ///< restored, over all sessions
-  int cut_tails = 0;         ///< logs whose torn or corrupt end was cut
-  int unreadable_logs = 0;   ///< set aside as DEVICE_ID.wal.unreadable
+  int cut_tails = 0;         ///< logs cut at a torn or corrupt record (copy: LOG.damaged)
+  int unreadable_logs = 0;   ///< unusable (no header, bad configuration): LOG.unreadable
   int imported_maps = 0;
 };
 
@@ -55,14 +66,21 @@ class OffloadService final : public v1::Offload::Service {
       grpc::ServerContext* context,
       grpc::ServerReaderWriter<v1::ServerToDevice, v1::DeviceToServer>* stream) override;
 
-  // Before serving: restores every session of the write-ahead log directory (a torn or
-  // corrupt end of a log is reported and cut), then, from `import_dir` ("" : none), the
-  // saved maps of devices that have no log. Logged as it goes.
+  // Before serving: restores every session of the write-ahead log directory, then,
+  // from `import_dir` ("" : none), the saved maps of devices that have no log. Logged
+  // as it goes. A log that cannot be opened, read, cut or appended to (permissions, a
+  // read-only folder, I/O) is an error naming the file and errno, and nothing is
+  // changed: the operator fixes it and starts again. A readable log with a bad record
+  // is cut before it, after a durable copy of the whole original (LOG.damaged); one
+  // with no usable header or configuration is set aside as LOG.unreadable.
   Status Recover(const std::string& import_dir, RecoverySummary* summary);
   // Refuses new devices, ends every stream and stops every session (each finishes
   // the cycle it is in), writing each one's map to the export directory. Then shut the
   // grpc::Server down.
   void Shutdown();
+  // One round of housekeeping at `now` (a thread of the service runs it every 0.1 s):
+  // streams past their Hello deadline are ended, idle sessions closed.
+  void Sweep(std::chrono::steady_clock::time_point now);
   std::vector<std::pair<std::string, SessionStats>> Stats() const;
 
  private:
@@ -71,21 +89,33 @@ class OffloadService final : public v1::Offload::Service {
     std::string config_key;
     grpc::ServerContext* attached = nullptr;  // the stream using it, if any
     int generation = 0;
+    std::chrono::steady_clock::time_point idle_since = std::chrono::steady_clock::now();
   };
   // Finds or creates the session of a validated Hello; "" or why it is refused.
+  // `temporary`: the refusal is the server's own passing trouble (its log cannot be
+  // created: disk full, I/O), which the device retries, not a refusal of the device.
   std::string OpenSession(const v1::Hello& hello, grpc::ServerContext* context,
                           std::shared_ptr<Session>* session, bool* resumed,
-                          int* generation);
+                          int* generation, bool* temporary);
   void Detach(const std::string& device_id, int generation, bool close);
-  // A new session (with a new log when there is a log directory); "" or why not.
-  std::string NewSession(const v1::LogHeader& header, std::shared_ptr<Session>* session);
-  // Writes a stopped session's map to the export directory (if any).
-  void Export(Session* session);
+  // A new session (with a new log when there is a log directory); "" or why not
+  // (`temporary`: the log could not be created).
+  std::string NewSession(const v1::LogHeader& header, std::shared_ptr<Session>* session,
+                         bool* temporary);
+  // Writes a stopped session's map to the export directory (if any); true when it is
+  // durably there (a log may then go).
+  bool Export(Session* session);
+  // A closed session (goodbye, idle): its map exported, its log removed only when the
+  // export is durable (without an export directory: removed, the device is done).
+  void Close(const std::string& device_id, Session* session, const std::string& why);
 
   const OffloadServiceOptions options_;
+  StreamGate gate_;
   mutable std::mutex mutex_;
   std::map<std::string, Entry> sessions_;
   bool shutting_down_ = false;
+  std::condition_variable stop_sweeping_;  // with mutex_
+  std::thread sweeper_;
 };
 
 // Logs one session's figures (at close and at shutdown).

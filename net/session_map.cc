@@ -10,6 +10,7 @@
 
 #include "datasets/g2o_io.h"
 #include "datasets/text_parse.h"
+#include "net/durable_file.h"
 
 namespace csslam {
 namespace {
@@ -18,23 +19,6 @@ constexpr int kMapFormatVersion = 1;
 
 std::string MapPath(const std::string& dir, const std::string& id, const char* ext) {
   return (std::filesystem::path(dir) / (id + ext)).string();
-}
-
-// Writes `text` to `path` through a temporary file and a rename, so that a crash
-// while saving leaves the previous map whole.
-Status WriteAtomically(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) return Status::Error("cannot write " + tmp);
-    out << text;
-    out.flush();
-    if (!out) return Status::Error("error writing " + tmp);
-  }
-  std::error_code error;
-  std::filesystem::rename(tmp, path, error);
-  if (error) return Status::Error("cannot rename " + tmp + " to " + path + ": " + error.message());
-  return Status::Ok();
 }
 
 bool ParseKey(const std::string& text, Key* key) {
@@ -159,8 +143,8 @@ Status SaveSessionMap(const std::string& dir, const v1::LogHeader& header,
   std::error_code error;
   std::filesystem::create_directories(dir, error);
   if (error) return Status::Error("cannot create " + dir + ": " + error.message());
-  Status status = WriteAtomically(MapPath(dir, id, ".g2o"), G2oToString(graph));
-  if (status.ok()) status = WriteAtomically(MapPath(dir, id, ".map"), meta.str());
+  Status status = WriteFileDurably(MapPath(dir, id, ".g2o"), G2oToString(graph));
+  if (status.ok()) status = WriteFileDurably(MapPath(dir, id, ".map"), meta.str());
   return status;
 }
 

@@ -25,7 +25,8 @@ struct SessionMap {
 };
 
 // `steps`: the session's steps as received; `estimate`: the values (and types) of
-// their variables; edges naming a variable absent from it are left out.
+// their variables; edges naming a variable absent from it are left out. Each file is
+// written durably (net/durable_file.h): ok means both are whole on disk.
 Status SaveSessionMap(const std::string& dir, const v1::LogHeader& header,
                       const std::vector<StepMessage>& steps, const PoseGraph& estimate);
 // Reads DIR/DEVICE_ID.{g2o,map}; errors name the file and line.

@@ -156,11 +156,26 @@ Status StepLog::Write(const v1::LogRecord& record) {
 Status ReadStepLog(const std::string& path, const CodecLimits& limits,
                    StepLogContents* contents) {
   *contents = StepLogContents();
-  std::ifstream file(path, std::ios::binary);
-  if (!file) return Status::Error("cannot open " + path);
-  std::stringstream buffer;
-  buffer << file.rdbuf();
-  const std::string data = buffer.str();
+  std::string data;
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) {
+    contents->unreadable = true;
+    return Status::Error(Errno("cannot open", path));
+  }
+  char chunk[1 << 16];
+  while (true) {
+    const ssize_t n = ::read(fd, chunk, sizeof(chunk));
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) {
+      const Status error = Status::Error(Errno("cannot read", path));
+      ::close(fd);
+      contents->unreadable = true;
+      return error;
+    }
+    if (n == 0) break;
+    data.append(chunk, static_cast<std::size_t>(n));
+  }
+  ::close(fd);
   contents->file_bytes = static_cast<std::int64_t>(data.size());
   if (data.size() < sizeof(kMagic) || data.compare(0, sizeof(kMagic), kMagic, sizeof(kMagic)) != 0) {
     return Status::Error(path + ": not a csslam write-ahead log (bad file header)");

@@ -69,11 +69,14 @@ struct StepLogContents {
   // record (a crash in the middle of a write), a bad checksum, an undecodable or
   // out-of-order step. Names the file and the byte offset.
   std::string tail_problem;
+  // The file could not be opened or read (permissions, I/O): nothing about its
+  // contents is known (the error names the file and the errno).
+  bool unreadable = false;
 };
 
-// Reads and verifies a log. An unreadable file or a bad file header or LogHeader is an
-// error; a bad record after the header ends the log there (`tail_problem`), and
-// everything before it is returned.
+// Reads and verifies a log. A file that cannot be opened or read (`unreadable`), or a
+// bad file header or LogHeader, is an error; a bad record after the header ends the
+// log there (`tail_problem`), and everything before it is returned.
 Status ReadStepLog(const std::string& path, const CodecLimits& limits,
                    StepLogContents* contents);
 

@@ -5,8 +5,6 @@
 #include <string>
 #include <unordered_set>
 
-#include <Eigen/Cholesky>
-#include <Eigen/Eigenvalues>
 
 namespace csslam {
 namespace {
@@ -47,15 +45,8 @@ Status StepValidator::CheckCoordinates(const Eigen::VectorXd& v, int size,
     return Status::Error(where + ": " + Count(v.size(), "numbers") + ", expected " +
                          std::to_string(size));
   }
-  for (int i = 0; i < v.size(); ++i) {
-    if (!std::isfinite(v[i])) {
-      return Status::Error(where + "[" + std::to_string(i) + "]: not a finite number");
-    }
-    if (std::abs(v[i]) > limits_.max_abs_coordinate) {
-      return Status::Error(where + "[" + std::to_string(i) + "]: magnitude above " +
-                           std::to_string(limits_.max_abs_coordinate));
-    }
-  }
+  const Status values = CheckCoordinateValues(v, where);
+  if (!values.ok()) return values;
   if (quaternion_tail) {
     const double norm = v.tail<4>().norm();
     if (!(std::abs(norm - 1.0) <= limits_.quaternion_norm_tolerance)) {
@@ -73,30 +64,7 @@ Status StepValidator::CheckInformation(const Eigen::MatrixXd& information, int s
                          std::to_string(information.cols()) + ", expected " +
                          std::to_string(size) + "x" + std::to_string(size));
   }
-  if (!information.allFinite()) return Status::Error(where + ": not finite");
-  const double scale = information.cwiseAbs().maxCoeff();
-  if (scale > limits_.max_abs_information) {
-    return Status::Error(where + ": an entry of magnitude above " +
-                         std::to_string(limits_.max_abs_information));
-  }
-  if (!(scale > 0.0)) return Status::Error(where + ": all zero");
-  if ((information - information.transpose()).cwiseAbs().maxCoeff() >
-      limits_.symmetry_tolerance * scale) {
-    return Status::Error(where + ": not symmetric");
-  }
-  const Eigen::MatrixXd symmetric = 0.5 * (information + information.transpose());
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(symmetric, Eigen::EigenvaluesOnly);
-  const double smallest = eig.eigenvalues().minCoeff();
-  const double largest = eig.eigenvalues().maxCoeff();
-  // The server's Cholesky (factors/sqrt_information.h) must succeed too: test the
-  // very matrix it will factor.
-  if (eig.info() != Eigen::Success || !(largest > 0.0) ||
-      !(smallest > limits_.min_relative_eigenvalue * largest) ||
-      Eigen::LLT<Eigen::MatrixXd>(information).info() != Eigen::Success) {
-    return Status::Error(where + ": not positive definite (eigenvalues " +
-                         std::to_string(smallest) + " to " + std::to_string(largest) + ")");
-  }
-  return Status::Ok();
+  return CheckInformationValues(information, where);
 }
 
 Status StepValidator::CheckVariables(const StepMessage& step, const std::string& where,

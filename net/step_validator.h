@@ -5,6 +5,7 @@
 #include <unordered_map>
 
 #include "datasets/status.h"
+#include "datasets/value_bounds.h"
 #include "offload/messages.h"
 
 namespace csslam {
@@ -17,16 +18,8 @@ struct StepLimits {
   int max_edges = 1000000;         ///< edges of one step
   int max_held = 1000000;          ///< held keys of one step
   std::int64_t max_variables = 20000000;  ///< variables of the whole session
-  // |x| of any coordinate (values, measurements, sensor offsets, intrinsics): a
-  // million kilometres in metres.
-  double max_abs_coordinate = 1e9;
-  double max_abs_information = 1e18;  ///< |Ω(i, j)|
-  // Ω must be symmetric within this times its largest entry, and positive definite
-  // with its smallest eigenvalue above `min_relative_eigenvalue` times its largest:
-  // the server takes an edge's square root by Cholesky (factors/sqrt_information.h)
-  // and CHECKs that it succeeds. The g2o reader refuses the same matrices.
-  double symmetry_tolerance = 1e-9;
-  double min_relative_eigenvalue = 1e-12;
+  // The bounds on the numbers themselves (coordinates, information) are the g2o
+  // reader's too: datasets/value_bounds.h, one set for both.
   // |‖q‖ − 1| of any unit quaternion (the device's check on summaries).
   double quaternion_norm_tolerance = 1e-6;
 };

@@ -118,6 +118,22 @@ expect_refusal 2 "--tls_ca: cannot read" "$apps/csslam_device" --tls_ca="$work/n
   --dataset="$data/tinyGrid3D.g2o"
 expect_refusal 2 "--tls_server_name needs --tls_ca" "$apps/csslam_device" \
   --tls_server_name=localhost --dataset="$data/tinyGrid3D.g2o"
+# Addresses (issue 24 item 1): a malformed HOST:PORT or a port outside its range is a
+# usage error naming the flag, before any work (the device ran them as an outage).
+expect_refusal 2 "--listen: 'notanaddress' has no port" "$apps/csslam_server" \
+  --listen=notanaddress
+expect_refusal 2 "--listen: '127.0.0.1' has no port" "$apps/csslam_server" --listen=127.0.0.1
+expect_refusal 2 "--listen: '127.0.0.1:99999': port 99999 is outside \[0, 65535\]" \
+  "$apps/csslam_server" --listen=127.0.0.1:99999
+expect_refusal 2 "--listen: '127.0.0.1:-1': port '-1' is not a number" "$apps/csslam_server" \
+  --listen=127.0.0.1:-1
+expect_refusal 2 "--listen: ':50051' has no host" "$apps/csslam_server" --listen=:50051
+expect_refusal 2 "--server: 'localhost' has no port" "$apps/csslam_device" --server=localhost \
+  --dataset="$data/tinyGrid3D.g2o"
+expect_refusal 2 "--server: '127.0.0.1:notaport': port 'notaport' is not a number" \
+  "$apps/csslam_device" --server=127.0.0.1:notaport --dataset="$data/tinyGrid3D.g2o"
+expect_refusal 2 "--server: '127.0.0.1:0': port 0 is outside \[1, 65535\]" \
+  "$apps/csslam_device" --server=127.0.0.1:1,127.0.0.1:0 --dataset="$data/tinyGrid3D.g2o"
 # With a tokens file any address is taken (and the plain channel is warned about).
 printf 'd1 token-of-device-1-0123456789\n' > "$work/tokens"
 chmod 600 "$work/tokens"

@@ -574,5 +574,50 @@ TEST(G2oDatasetTest, BundledFilesReadWithoutRepairs) {
   }
 }
 
+// --- One set of bounds with the server (datasets/value_bounds.h): what a file may
+// hold is what the link accepts (the reader took 1e10 m and 1e19 information, which
+// the server then refused mid-run).
+
+TEST(G2oReadTest, CoordinateAboveTheLinkBoundRefused) {
+  PoseGraph graph;
+  EXPECT_TRUE(IsErrorAt(Read("VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 2e9 0 0\n" + Edge2("0 1"), &graph),
+                        "bad.g2o:2:", "vertex 1[0]: magnitude above 1e+09"));
+  EXPECT_TRUE(IsErrorAt(Read(std::string(kVertices2) + Edge2("0 1", "1 -3e9 0"), &graph),
+                        "bad.g2o:3:", "edge 0->1.measurement[1]: magnitude above 1e+09"));
+}
+
+TEST(G2oReadTest, InformationAboveTheLinkBoundRefused) {
+  PoseGraph graph;
+  const Status status =
+      Read(std::string(kVertices2) + "EDGE_SE2 0 1 1 0 0 1e19 0 0 1e19 0 1e19\n", &graph);
+  EXPECT_TRUE(IsErrorAt(status, "bad.g2o:3:",
+                        "edge 0->1.information: an entry of magnitude above 1e+18"));
+}
+
+// --- Memory bombs: a line past 1 MB is refused naming it before it is split, and a
+// bad token is quoted to at most 80 characters.
+
+TEST(G2oReadTest, LineLongerThanOneMegabyteRefused) {
+  PoseGraph graph;
+  const std::string fields(1 << 20, '1');
+  const Status status = Read(std::string(kVertices2) + "EDGE_SE2 0 1 " + fields + "\n", &graph);
+  EXPECT_TRUE(IsErrorAt(status, "bad.g2o:3:", "more than the 1048576 a g2o line may have"));
+  EXPECT_LT(status.message().size(), 200u);
+}
+
+TEST(G2oReadTest, LongBadTokenQuotedShort) {
+  PoseGraph graph;
+  const std::string token = "1" + std::string(100000, 'x');
+  Status status = Read(std::string(kVertices2) + Edge2("0 1", "1 " + token + " 0"), &graph);
+  EXPECT_TRUE(IsErrorAt(status, "bad.g2o:3:", "...' (100001 characters) is not a number"));
+  EXPECT_LT(status.message().size(), 250u);
+  status = Read(std::string(kVertices2) + Edge2(token + " 1"), &graph);
+  EXPECT_TRUE(IsErrorAt(status, "bad.g2o:3:", "(100001 characters) is not an integer"));
+  EXPECT_LT(status.message().size(), 250u);
+  status = Read(token + " 0 0 0 0\n", &graph);
+  EXPECT_TRUE(IsErrorAt(status, "bad.g2o:1:", "unknown tag '1xxx"));
+  EXPECT_LT(status.message().size(), 400u);
+}
+
 }  // namespace
 }  // namespace csslam

@@ -6,7 +6,7 @@ csslam_test(durability_test DEPS csslam::net_server csslam::device)
 csslam_test(net_admission_test DEPS csslam::net_server csslam::net_device)
 # Real processes on loopback; each case bounded by its own timeout.
 foreach(case m3500 four_devices server_restart server_paused link_delay two_servers
-        refused_token tls)
+        refused_token tls exclusive log_unavailable stall idle)
   add_test(NAME net_process_${case}
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/net_process_test.sh ${PROJECT_BINARY_DIR}/apps
             ${PROJECT_SOURCE_DIR}/datasets/data ${case})
@@ -20,3 +20,6 @@ add_test(NAME net_crash_recovery
   COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/crash_test.sh 3 1 ${PROJECT_BINARY_DIR}/crash_test)
 set_tests_properties(net_crash_recovery PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE LABELS network
   ENVIRONMENT "APPS=${PROJECT_BINARY_DIR}/apps")
+# The stranger of net_process_stall: streams that never say Hello.
+add_executable(hello_less_streams hello_less_streams.cc)
+target_link_libraries(hello_less_streams PRIVATE csslam::net_protocol)

@@ -6,8 +6,11 @@
 #include <fstream>
 #include <memory>
 #include <set>
+#include <sstream>
 #include <string>
 #include <vector>
+
+#include <unistd.h>
 
 #include <gmock/gmock.h>
 #include <grpcpp/grpcpp.h>
@@ -16,6 +19,7 @@
 #include "datasets/g2o_io.h"
 #include "datasets/step_stream.h"
 #include "datasets/synthetic.h"
+#include "net/durable_file.h"
 #include "net/offload_service.h"
 #include "net/session_map.h"
 #include "net/step_log.h"
@@ -378,6 +382,205 @@ TEST_F(DurabilityTest, ShutdownExportsMapsThatAServerCanImport) {
   StepLogContents contents;
   ASSERT_TRUE(ReadStepLog((dir_ / "fresh" / "dev-1.wal").string(), CodecLimits(), &contents).ok());
   EXPECT_EQ(contents.steps.size(), steps_.size());
+}
+
+// A durable write that cannot finish (here the rename: a directory holds the name)
+// leaves no PATH.tmp behind and the old file as it was.
+TEST_F(DurabilityTest, FailedDurableWriteRemovesItsTemporaryFile) {
+  const std::string path = (dir_ / "taken").string();
+  std::filesystem::create_directories(dir_ / "taken" / "inside");
+  const Status status = WriteFileDurably(path, "some text");
+  ASSERT_FALSE(status.ok());
+  EXPECT_THAT(status.message(), HasSubstr("cannot rename " + path + ".tmp"));
+  EXPECT_FALSE(std::filesystem::exists(path + ".tmp"));
+  EXPECT_TRUE(std::filesystem::is_directory(path));
+  ASSERT_TRUE(WriteFileDurably((dir_ / "free").string(), "some text").ok());
+  EXPECT_EQ(std::filesystem::file_size(dir_ / "free"), 9u);
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "free.tmp"));
+}
+
+// A device's goodbye closes its session: its log goes only once the map is durably
+// exported; a failed export keeps it (restored on the next start), and says so.
+class GoodbyeTest : public DurabilityTest {
+ protected:
+  // Restores dev-1 from a log of 10 steps, then the device says goodbye.
+  void RestoreAndSayGoodbye(const std::string& export_dir) {
+    WriteLog(10);
+    OffloadServiceOptions options;
+    options.wal_dir = dir_.string();
+    options.fsync = FsyncPolicy::kNever;
+    options.export_dir = export_dir;
+    OffloadService service(options);
+    RecoverySummary summary;
+    ASSERT_TRUE(service.Recover("", &summary).ok());
+    ASSERT_EQ(summary.steps, 10);
+    grpc::ServerBuilder builder;
+    int port = 0;
+    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+    builder.RegisterService(&service);
+    std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+    ASSERT_NE(server, nullptr);
+    auto stub = v1::Offload::NewStub(grpc::CreateChannel("127.0.0.1:" + std::to_string(port),
+                                                         grpc::InsecureChannelCredentials()));
+    {
+      grpc::ClientContext context;
+      context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(20));
+      auto stream = stub->Connect(&context);
+      v1::DeviceToServer hello;
+      hello.mutable_hello()->set_protocol_version(v1::PROTOCOL_VERSION_CURRENT);
+      hello.mutable_hello()->set_device_id("dev-1");
+      *hello.mutable_hello()->mutable_config() = header_.config();
+      hello.mutable_hello()->set_resume(true);
+      hello.mutable_hello()->set_next_step(10);
+      hello.mutable_hello()->set_oldest_step_held(10);
+      ASSERT_TRUE(stream->Write(hello));
+      v1::ServerToDevice reply;
+      ASSERT_TRUE(stream->Read(&reply));
+      ASSERT_TRUE(reply.has_welcome());
+      v1::DeviceToServer bye;
+      bye.mutable_bye();
+      ASSERT_TRUE(stream->Write(bye));
+      stream->WritesDone();
+      while (stream->Read(&reply)) {
+      }
+      EXPECT_TRUE(stream->Finish().ok());  // the session was closed before the call ended
+    }
+    service.Shutdown();
+    server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+    server->Wait();
+  }
+};
+
+TEST_F(GoodbyeTest, AFailedExportKeepsTheLogAndLeavesNoTemporaryFile) {
+  const std::filesystem::path exported = dir_ / "export";
+  // The map's name is taken by a directory: the export's rename fails.
+  std::filesystem::create_directories(exported / "dev-1.g2o" / "inside");
+  RestoreAndSayGoodbye(exported.string());
+  EXPECT_TRUE(std::filesystem::exists(LogFile()));
+  EXPECT_FALSE(std::filesystem::exists(exported / "dev-1.g2o.tmp"));
+  StepLogContents contents;
+  ASSERT_TRUE(ReadStepLog(LogFile(), CodecLimits(), &contents).ok());
+  EXPECT_EQ(contents.steps.size(), 10u);
+}
+
+TEST_F(GoodbyeTest, ADurableExportRemovesTheLog) {
+  const std::filesystem::path exported = dir_ / "export";
+  RestoreAndSayGoodbye(exported.string());
+  EXPECT_FALSE(std::filesystem::exists(LogFile()));
+  PoseGraph map;
+  ASSERT_TRUE(ReadG2o((exported / "dev-1.g2o").string(), G2oReadOptions(), &map).ok());
+  EXPECT_TRUE(std::filesystem::exists(exported / "dev-1.map"));
+  EXPECT_FALSE(std::filesystem::exists(exported / "dev-1.g2o.tmp"));
+}
+
+// An idle session is closed like a goodbye: with a failed export its log is kept (and
+// restored by the next start); with a durable export the log goes.
+TEST_F(DurabilityTest, AnIdleSessionIsClosedAndItsLogKeptUntilTheExportIsDurable) {
+  const std::filesystem::path exported = dir_ / "export";
+  std::filesystem::create_directories(exported / "dev-1.g2o" / "inside");  // export fails
+  WriteLog(10);
+  OffloadServiceOptions options;
+  options.wal_dir = dir_.string();
+  options.fsync = FsyncPolicy::kNever;
+  options.export_dir = exported.string();
+  options.session_idle_s = 60.0;
+  {
+    OffloadService service(options);
+    RecoverySummary summary;
+    ASSERT_TRUE(service.Recover("", &summary).ok());
+    service.Sweep(std::chrono::steady_clock::now());  // not idle long enough
+    EXPECT_EQ(service.Stats().size(), 1u);
+    service.Sweep(std::chrono::steady_clock::now() + std::chrono::seconds(61));
+    EXPECT_EQ(service.Stats().size(), 0u);
+    EXPECT_TRUE(std::filesystem::exists(LogFile()));
+    EXPECT_FALSE(std::filesystem::exists(exported / "dev-1.g2o.tmp"));
+  }
+  std::filesystem::remove_all(exported / "dev-1.g2o");
+  {
+    OffloadService service(options);  // the kept log is restored, and now exported
+    RecoverySummary summary;
+    ASSERT_TRUE(service.Recover("", &summary).ok());
+    EXPECT_EQ(summary.steps, 10);
+    service.Sweep(std::chrono::steady_clock::now() + std::chrono::seconds(61));
+    EXPECT_EQ(service.Stats().size(), 0u);
+    EXPECT_FALSE(std::filesystem::exists(LogFile()));
+    PoseGraph map;
+    EXPECT_TRUE(ReadG2o((exported / "dev-1.g2o").string(), G2oReadOptions(), &map).ok());
+  }
+}
+
+std::string FileBytes(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream out;
+  out << in.rdbuf();
+  return out.str();
+}
+
+// A log the server cannot read is out of reach, not damaged: recovery refuses, naming
+// the file and the errno, and leaves it where and as it is (it was set aside as
+// .unreadable and never restored).
+TEST_F(DurabilityTest, ALogThatCannotBeReadStopsRecoveryAndIsLeftAlone) {
+  std::filesystem::create_directories(LogFile());  // open() works, read() fails: EISDIR
+  OffloadServiceOptions options;
+  options.wal_dir = dir_.string();
+  OffloadService service(options);
+  RecoverySummary summary;
+  const Status status = service.Recover("", &summary);
+  ASSERT_FALSE(status.ok());
+  EXPECT_THAT(status.message(), HasSubstr("cannot read " + LogFile() + ": Is a directory"));
+  EXPECT_THAT(status.message(), HasSubstr("not starting"));
+  EXPECT_TRUE(std::filesystem::is_directory(LogFile()));
+  EXPECT_FALSE(std::filesystem::exists(LogFile() + ".unreadable"));
+}
+
+TEST_F(DurabilityTest, ALogWithoutReadPermissionStopsRecoveryAndIsLeftAlone) {
+  if (::geteuid() == 0) GTEST_SKIP() << "root reads any file";
+  WriteLog(5);
+  std::filesystem::permissions(LogFile(), std::filesystem::perms::none);
+  OffloadServiceOptions options;
+  options.wal_dir = dir_.string();
+  OffloadService service(options);
+  RecoverySummary summary;
+  const Status status = service.Recover("", &summary);
+  std::filesystem::permissions(LogFile(), std::filesystem::perms::owner_read |
+                                              std::filesystem::perms::owner_write);
+  ASSERT_FALSE(status.ok());
+  EXPECT_THAT(status.message(), HasSubstr("cannot open " + LogFile() + ": Permission denied"));
+  StepLogContents contents;
+  ASSERT_TRUE(ReadStepLog(LogFile(), CodecLimits(), &contents).ok());
+  EXPECT_EQ(contents.steps.size(), 5u);
+}
+
+// A damaged record in the middle cuts the log there, as before, but the whole original
+// is first kept beside it (LOG.damaged, then LOG.damaged.1, ...).
+TEST_F(DurabilityTest, ADamagedRecordInTheMiddleIsCutAfterACopyOfTheWholeLog) {
+  WriteLog(10);
+  StepLogContents good;
+  ASSERT_TRUE(ReadStepLog(LogFile(), CodecLimits(), &good).ok());
+  {
+    std::fstream f(LogFile(), std::ios::binary | std::ios::in | std::ios::out);
+    f.seekp(good.record_ends[5] - 3);  // inside step 4's record
+    f.put('\x5a');
+  }
+  const std::string original = FileBytes(LogFile());
+  for (const std::string copy : {".damaged", ".damaged.1"}) {
+    {
+      std::ofstream(LogFile(), std::ios::binary | std::ios::trunc) << original;
+      OffloadServiceOptions options;
+      options.wal_dir = dir_.string();
+      options.fsync = FsyncPolicy::kNever;
+      OffloadService service(options);
+      RecoverySummary summary;
+      ASSERT_TRUE(service.Recover("", &summary).ok());
+      EXPECT_EQ(summary.cut_tails, 1);
+      EXPECT_EQ(summary.steps, 4);
+      service.Shutdown();
+    }
+    EXPECT_EQ(FileBytes(LogFile() + copy), original) << copy;
+    StepLogContents contents;
+    ASSERT_TRUE(ReadStepLog(LogFile(), CodecLimits(), &contents).ok());
+    EXPECT_EQ(contents.steps.size(), 4u);
+  }
 }
 
 }  // namespace

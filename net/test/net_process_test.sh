@@ -226,8 +226,10 @@ PY
     ;;
   refused_token)
     # Admission: a wrong token, no token, and another device's valid token are each
-    # refused; the device exits 3 at once with the server's reason (a configuration
-    # error), where an unreachable server (a link fault) leaves it running alone.
+    # refused; the device says so at once, answers every step alone (fixed-lag), writes
+    # its JSON with the refusal and exits 3 at the end (issue 23 item 7: it exited
+    # mid-run with steps unanswered and no JSON); an unreachable server (a link fault)
+    # leaves it running alone with exit 0.
     token_a=token-of-device-a-0123456789
     token_b=token-of-device-b-9876543210
     printf '# test devices\na %s\nb %s\n' "$token_a" "$token_b" > "$work/tokens"
@@ -240,10 +242,9 @@ PY
     start_device others $common --device_id=a --token=$token_b  # b's token, a's session
     for d in wrong missing others; do
       wait_device_exit $d 3
-      grep -q "csslam_device: server refused: device [ab]: unknown device or wrong token" \
-        "$work/$d.err" || fail "device $d did not say why it was refused"
-      # At once: long before the replay's end (250 steps at real time take 5 s).
-      ! tr '\r' '\n' < "$work/$d.err" | grep -q ": step 50/" || fail "device $d replayed on"
+      grep -q "csslam_device: server refused: device [ab]: unknown device or wrong token (at step" \
+        "$work/$d.err" || fail "device $d did not say at once why it was refused"
+      check_device $d 'r["steps_answered"] == 250 and l["refused"] is True and "unknown device or wrong token" in l["last_error"]'
     done
     [ "$(grep -c "refused a device from .*: device .: unknown device or wrong token" \
       "$work/s.err")" = 3 ] || fail "the server did not log three refusals with the peer"
@@ -296,6 +297,102 @@ PY
     done
     stop_server s
     [ "$(grep -c "said goodbye" "$work/s.err")" = 2 ] || fail "expected two sessions over TLS"
+    ;;
+  exclusive)
+    # One server per port and per log folder (issue 23 item 2): a second server on a
+    # port in use, or on a --wal_dir a live server holds, refuses to start (exit 2,
+    # saying why); the lock of a killed server is taken over, and released on exit.
+    start_server a --wal_dir="$work/wal"
+    expect_exit() {  # CODE PHRASE NAME server-flags...: the server exits at once with CODE
+      local code=$1 phrase=$2 name=$3 rc=0
+      shift 3
+      timeout 20 "$apps/csslam_server" "$@" > "$work/$name.out" 2> "$work/$name.err" || rc=$?
+      [ "$rc" = "$code" ] || fail "server $name exited with $rc, expected $code"
+      grep -qi -- "$phrase" "$work/$name.err" || fail "server $name did not say '$phrase'"
+    }
+    expect_exit 2 "--listen=127.0.0.1:$PORT_a: address already in use" same_port \
+      --listen=127.0.0.1:$PORT_a --wal_dir="$work/wal_other"
+    expect_exit 2 "--wal_dir: $work/wal is in use by another csslam_server (pid $PID_a)" \
+      same_wal --listen=127.0.0.1:0 --wal_dir="$work/wal"
+    grep -q "listening on" "$work/same_wal.out" && fail "the second server listened"
+    kill -KILL "$PID_a"
+    wait "$PID_a" 2>/dev/null || true
+    start_server b --wal_dir="$work/wal"  # a crashed holder's lock: taken over
+    stop_server b
+    start_server c --wal_dir="$work/wal"  # released on a clean exit
+    stop_server c
+    ;;
+  log_unavailable)
+    # The server cannot create a session's log (as on a full disk; here a directory
+    # holds the log's name): the device is told to come back, not refused (issue 23
+    # item 4). It keeps answering, retries with backoff, and is served once the log can
+    # be created; every step ends durably logged.
+    start_server s --wal_dir="$work/wal"
+    mkdir -p "$work/wal/d.wal.new"
+    start_device d --server=127.0.0.1:$PORT_s --config=temporal+s+lc --dataset="$m3500" \
+      --max_steps=350 --realtime_factor=1 --connect_timeout_s=0.3
+    wait_for_step d 60
+    grep -q "device d not admitted for now: the server cannot log this session now" \
+      "$work/s.err" || fail "the server did not say why it did not admit the device"
+    rmdir "$work/wal/d.wal.new"
+    wait_device d
+    check_device d 'r["steps_answered"] == 350 and l["refused"] is False and l["connections"] == 1'
+    check_device d 'l["durable_through"] == 349 and r["summaries_applied"] > 0 and l["last_error"] == ""'
+    tr '\r' '\n' < "$work/d.err" | grep -q "ended the stream before a welcome: d: the server cannot log" \
+      || fail "the device did not log the server's reason"
+    stop_server s
+    ;;
+  stall)
+    # A stranger holds 300 streams that never say Hello, reopening each one the server
+    # ends (issue 23 item 5): they are ended after --hello_timeout_s, never more than
+    # --max_streams are served, a real device is admitted and served meanwhile, and
+    # SIGTERM ends the server within seconds while the stranger goes on.
+    start_server s --hello_timeout_s=2 --max_streams=100
+    "$apps/../net/test/hello_less_streams" --server=127.0.0.1:$PORT_s --streams=300 \
+      --seconds=300 > "$work/stranger.out" 2> "$work/stranger.err" &
+    stranger=$!
+    pids+=("$stranger")
+    sleep 3
+    threads=$(sed -n 's/^Threads:[[:space:]]*//p' /proc/$PID_s/status)
+    echo "server threads under 300 Hello-less streams: $threads"
+    [ "$threads" -lt 200 ] || fail "the server holds $threads threads"
+    start_device d --server=127.0.0.1:$PORT_s --config=temporal+s+lc --dataset="$m3500" \
+      --max_steps=150 --realtime_factor=1 --connect_timeout_s=0.3
+    wait_device d
+    check_device d 'r["steps_answered"] == 150 and l["connections"] >= 1 and l["acked_through"] == 149 and r["summaries_applied"] > 5'
+    grep -q "streams that sent no Hello within 2 s" "$work/s.err" ||
+      fail "the server did not end the Hello-less streams"
+    kill -0 "$stranger" 2>/dev/null || fail "the stranger stopped early"
+    kill -TERM "$PID_s"
+    for _ in $(seq 1 100); do kill -0 "$PID_s" 2>/dev/null || break; sleep 0.1; done
+    kill -0 "$PID_s" 2>/dev/null && fail "the server did not exit within 10 s of SIGTERM"
+    wait "$PID_s" || fail "the server exited with status $? after SIGTERM"
+    grep -q "csslam_server: stopped" "$work/s.err" || fail "the server did not stop cleanly"
+    ;;
+  idle)
+    # A device that vanishes without a goodbye (SIGKILL) no longer holds its session
+    # forever (issue 23 item 6): after --session_idle_s its map is exported and its
+    # log removed, and the one session slot serves the next device.
+    start_server s --wal_dir="$work/wal" --export_dir="$work/export" --session_idle_s=2 \
+      --max_sessions=1
+    start_device a --server=127.0.0.1:$PORT_s --config=temporal+s+lc --dataset="$m3500" \
+      --max_steps=300 --realtime_factor=1
+    wait_for_step a 60
+    kill -KILL "$DPID_a"
+    wait "$DPID_a" 2>/dev/null || true
+    for _ in $(seq 1 300); do
+      grep -q "session a had no stream for 2 s" "$work/s.err" && [ ! -e "$work/wal/a.wal" ] && break
+      sleep 0.1
+    done
+    grep -q "session a had no stream for 2 s (--session_idle_s): closing it" "$work/s.err" ||
+      fail "the idle session was not closed"
+    [ -s "$work/export/a.g2o" ] && [ -s "$work/export/a.map" ] || fail "no exported map of a"
+    [ ! -e "$work/wal/a.wal" ] || fail "the log of a was kept after a durable export"
+    start_device b --server=127.0.0.1:$PORT_s --config=temporal+s+lc --dataset="$m3500" \
+      --max_steps=40 --realtime_factor=2
+    wait_device b
+    check_device b 'l["refused"] is False and l["connections"] == 1 and l["durable_through"] == 39'
+    stop_server s
     ;;
   *)
     echo "unknown case $case_name"; exit 2 ;;
