@@ -3,6 +3,8 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
+#include <cstring>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -236,6 +238,9 @@ std::string SetUpAdmission(DeviceLinkOptions* options) {
   if (!FLAGS_token_file.empty()) {
     if (!FLAGS_token.empty()) return "give --token or --token_file, not both";
     std::ifstream in(FLAGS_token_file);
+    if (!in) {
+      return "--token_file: cannot read " + FLAGS_token_file + ": " + std::strerror(errno);
+    }
     std::getline(in, options->token);
     while (!options->token.empty() && std::isspace(static_cast<unsigned char>(options->token.back()))) {
       options->token.pop_back();

@@ -12,8 +12,8 @@ namespace csslam {
 
 // The one set of bounds on a pose graph's numbers, checked by one set of functions
 // that the g2o reader (what a file may hold), the server's step validator (what the
-// link accepts) and, through the reader, the device all call: a file the reader takes
-// is a stream the server takes. Far beyond any real data, they keep the solvers'
+// link accepts) and the device (the edges and values a summary or package brings) all
+// call: a file the reader takes is a stream the server takes. Far beyond any real data, they keep the solvers'
 // squares finite and the server's Cholesky of every information matrix sound.
 struct ValueBounds {
   // |x| of any coordinate (values, measurements, sensor offsets, intrinsics): a

@@ -217,9 +217,23 @@ void DeviceLink::RunStream(const std::string& address) {
           std::chrono::system_clock::now() +
           std::chrono::duration_cast<std::chrono::system_clock::duration>(
               std::chrono::duration<double>(options_.connect_timeout_s)))) {
+    // With TLS, a server that answers on TCP but is never connected failed the
+    // handshake (a wrong --tls_ca, a certificate for another name): say that.
+    std::string problem = "cannot reach " + address;
+    if (!options_.tls_ca_pem.empty()) {
+      std::string host;
+      int port = 0;
+      if (ParseHostPort(address, 1, &host, &port).ok() &&
+          TcpConnectProblem(host, port, options_.connect_timeout_s).empty()) {
+        problem = "the TLS handshake with " + address + " failed (its certificate is not "
+                  "signed by --tls_ca, or does not name " +
+                  (options_.tls_server_name.empty() ? host : options_.tls_server_name) +
+                  "): the server is reachable";
+      }
+    }
     std::lock_guard<std::mutex> lock(mutex_);
     ++stats_.connect_failures;
-    stats_.last_error = "cannot reach " + address;
+    stats_.last_error = problem;
     return;
   }
   std::unique_ptr<v1::Offload::Stub> stub = v1::Offload::NewStub(channel);
@@ -274,9 +288,18 @@ void DeviceLink::RunStream(const std::string& address) {
         ok = false;
       } else if (send < oldest) {
         stats_.history_truncated = true;
-        stats_.last_error = "server at " + address + " needs steps from " +
-                            std::to_string(send) + " but the device holds them only from " +
-                            std::to_string(oldest) + " (max_buffered_steps)";
+        // Steps the device let go of because a server had logged them, or because its
+        // buffer was full: two different faults.
+        stats_.last_error =
+            send <= stats_.durable_through
+                ? "server at " + address + " needs steps from " + std::to_string(send) +
+                      ", which a server had acknowledged as logged (through step " +
+                      std::to_string(stats_.durable_through) +
+                      "), so the device no longer holds them: that server's log was lost or "
+                      "cut (a damaged log, another --wal_dir)"
+                : "server at " + address + " needs steps from " + std::to_string(send) +
+                      " but the device holds them only from " + std::to_string(oldest) +
+                      " (--max_buffered_steps was reached)";
         ok = false;
       }
       if (!ok) LOG(ERROR) << "device link: " << stats_.last_error;

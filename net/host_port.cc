@@ -1,6 +1,7 @@
 #include "net/host_port.h"
 
 #include <netdb.h>
+#include <poll.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -68,6 +69,43 @@ std::string BindProblem(const std::string& host, int port) {
     const int one = 1;
     ::setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof(one));  // as gRPC does
     if (::bind(fd, a->ai_addr, a->ai_addrlen) != 0 && problem.empty()) {
+      problem = std::strerror(errno);
+    }
+    ::close(fd);
+  }
+  ::freeaddrinfo(found);
+  return problem;
+}
+
+std::string TcpConnectProblem(const std::string& host, int port, double timeout_s) {
+  addrinfo hints = {};
+  hints.ai_family = AF_UNSPEC;
+  hints.ai_socktype = SOCK_STREAM;
+  hints.ai_flags = AI_NUMERICSERV;
+  addrinfo* found = nullptr;
+  const std::string service = std::to_string(port);
+  if (const int code = ::getaddrinfo(host.c_str(), service.c_str(), &hints, &found); code != 0) {
+    return std::string("cannot resolve the host: ") + ::gai_strerror(code);
+  }
+  std::string problem = "no address";
+  for (addrinfo* a = found; a != nullptr && !problem.empty(); a = a->ai_next) {
+    const int fd =
+        ::socket(a->ai_family, a->ai_socktype | SOCK_CLOEXEC | SOCK_NONBLOCK, a->ai_protocol);
+    if (fd < 0) continue;
+    if (::connect(fd, a->ai_addr, a->ai_addrlen) == 0) {
+      problem.clear();
+    } else if (errno == EINPROGRESS) {
+      pollfd p = {fd, POLLOUT, 0};
+      const int ready = ::poll(&p, 1, static_cast<int>(timeout_s * 1000.0));
+      int error = 0;
+      socklen_t length = sizeof(error);
+      if (ready == 1 && ::getsockopt(fd, SOL_SOCKET, SO_ERROR, &error, &length) == 0 &&
+          error == 0) {
+        problem.clear();
+      } else {
+        problem = ready == 0 ? "timed out" : std::strerror(error != 0 ? error : errno);
+      }
+    } else {
       problem = std::strerror(errno);
     }
     ::close(fd);

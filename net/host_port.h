@@ -17,6 +17,10 @@ Status ParseHostPort(const std::string& address, int min_port, std::string* host
 // already in use"), or "" when it can. For the message after a listener failed.
 std::string BindProblem(const std::string& host, int port);
 
+// Why a TCP connection to `host`:`port` cannot be opened within `timeout_s` ("" when it
+// can; it is closed at once). Tells an unreachable server from one that answers.
+std::string TcpConnectProblem(const std::string& host, int port, double timeout_s);
+
 }  // namespace csslam
 
 #endif  // CSSLAM_NET_HOST_PORT_H_

@@ -1,5 +1,7 @@
 #include "net/offload_service.h"
 
+#include <malloc.h>
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -22,6 +24,9 @@ namespace csslam {
 namespace {
 
 using SteadyClock = std::chrono::steady_clock;
+
+// A Hello is an id, a token and a few numbers: well under a kilobyte.
+constexpr std::size_t kMaxHelloBytes = 16 << 10;
 
 SteadyClock::duration Seconds(double s) {
   return std::chrono::duration_cast<SteadyClock::duration>(std::chrono::duration<double>(s));
@@ -500,6 +505,14 @@ grpc::Status OffloadService::Connect(
   if (!first.has_hello()) {
     return Refuse(stream, grpc::StatusCode::INVALID_ARGUMENT,
                   "the first message of a stream must be a Hello");
+  }
+  if (first.ByteSizeLong() > kMaxHelloBytes) {
+    const std::size_t bytes = first.ByteSizeLong();
+    first.Clear();
+    ::malloc_trim(0);  // a stranger's big message must not stay in the server's heap
+    return Refuse(stream, grpc::StatusCode::INVALID_ARGUMENT,
+                  "a Hello of " + std::to_string(bytes) + " bytes, at most " +
+                      std::to_string(kMaxHelloBytes));
   }
   const v1::Hello& hello = first.hello();
   if (hello.protocol_version() != v1::PROTOCOL_VERSION_CURRENT) {

@@ -8,6 +8,7 @@
 #include <glog/logging.h>
 
 #include "datasets/pose_ops.h"
+#include "datasets/value_bounds.h"
 #include "estimator/initial_values.h"
 #include "estimator/marginalization.h"
 #include "estimator/scoped_timer.h"
@@ -310,6 +311,9 @@ std::string Device::ValidateValue(Key key, const Eigen::VectorXd& value) const {
            VariableTypeName(type) + " variable";
   }
   if (!value.allFinite()) return "non-finite: value";
+  if (const Status bounded = CheckCoordinateValues(value, "value"); !bounded.ok()) {
+    return "malformed: " + bounded.message();
+  }
   if (type == VariableType::kPose3 && std::abs(value.tail<4>().norm() - 1.0) > 1e-6) {
     return "malformed: non-unit quaternion";
   }
@@ -344,6 +348,10 @@ std::string Device::ValidateEdge(const Edge& edge) const {
   // a singular Ω that is only semi-definite must be refused here.
   if (Eigen::LLT<Eigen::MatrixXd>(edge.information).info() != Eigen::Success) {
     return name + " has singular information";
+  }
+  // The bounds of the reader and the server's validator (datasets/value_bounds.h).
+  if (const Status bounded = CheckEdgeValues(edge, "edge " + name); !bounded.ok()) {
+    return bounded.message();
   }
   // A variable the device holds must have the type the edge's kind needs.
   for (const Key key : {edge.from, edge.to}) {

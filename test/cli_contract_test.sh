@@ -132,6 +132,8 @@ expect_refusal 2 "--server: 'localhost' has no port" "$apps/csslam_device" --ser
   --dataset="$data/tinyGrid3D.g2o"
 expect_refusal 2 "--server: '127.0.0.1:notaport': port 'notaport' is not a number" \
   "$apps/csslam_device" --server=127.0.0.1:notaport --dataset="$data/tinyGrid3D.g2o"
+expect_refusal 2 "--token_file: cannot read $work/no_such_token: No such file" \
+  "$apps/csslam_device" --token_file="$work/no_such_token" --dataset="$data/tinyGrid3D.g2o"
 expect_refusal 2 "--server: '127.0.0.1:0': port 0 is outside \[1, 65535\]" \
   "$apps/csslam_device" --server=127.0.0.1:1,127.0.0.1:0 --dataset="$data/tinyGrid3D.g2o"
 # With a tokens file any address is taken (and the plain channel is warned about).

@@ -609,7 +609,7 @@ TEST(G2oReadTest, LongBadTokenQuotedShort) {
   PoseGraph graph;
   const std::string token = "1" + std::string(100000, 'x');
   Status status = Read(std::string(kVertices2) + Edge2("0 1", "1 " + token + " 0"), &graph);
-  EXPECT_TRUE(IsErrorAt(status, "bad.g2o:3:", "...' (100001 characters) is not a number"));
+  EXPECT_TRUE(IsErrorAt(status, "bad.g2o:3:", "...' (100001 characters)) is not a number"));
   EXPECT_LT(status.message().size(), 250u);
   status = Read(std::string(kVertices2) + Edge2(token + " 1"), &graph);
   EXPECT_TRUE(IsErrorAt(status, "bad.g2o:3:", "(100001 characters) is not an integer"));

@@ -6,13 +6,13 @@ csslam_test(durability_test DEPS csslam::net_server csslam::device)
 csslam_test(net_admission_test DEPS csslam::net_server csslam::net_device)
 # Real processes on loopback; each case bounded by its own timeout.
 foreach(case m3500 four_devices server_restart server_paused link_delay two_servers
-        refused_token tls exclusive log_unavailable stall idle)
+        refused_token tls exclusive log_unavailable stall idle log_cut)
   add_test(NAME net_process_${case}
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/net_process_test.sh ${PROJECT_BINARY_DIR}/apps
             ${PROJECT_SOURCE_DIR}/datasets/data ${case})
   # Real clocks: run alone so that a loaded machine slows but never starves them.
   set_tests_properties(net_process_${case} PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE
-    LABELS network)
+    LABELS network ENVIRONMENT "STRANGER=$<TARGET_FILE:hello_less_streams>")
 endforeach()
 # The server killed (SIGKILL) three times under four devices, restored from its
 # write-ahead log each time: no acknowledged step lost (scripts/crash_test.sh).

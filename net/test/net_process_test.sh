@@ -295,6 +295,11 @@ PY
       wait_device $d
       check_device $d 'l["connections"] == 0 and l["connect_failures"] >= 1 and l["refused"] is False and r["steps_answered"] == 20'
     done
+    # The server answers: the devices say the handshake failed, not "cannot reach"
+    # (issue 23 item 12).
+    for d in other wrongname; do
+      check_device $d '"the TLS handshake with 127.0.0.1:" in l["last_error"] and "the server is reachable" in l["last_error"]'
+    done
     stop_server s
     [ "$(grep -c "said goodbye" "$work/s.err")" = 2 ] || fail "expected two sessions over TLS"
     ;;
@@ -348,7 +353,7 @@ PY
     # --max_streams are served, a real device is admitted and served meanwhile, and
     # SIGTERM ends the server within seconds while the stranger goes on.
     start_server s --hello_timeout_s=2 --max_streams=100
-    "$apps/../net/test/hello_less_streams" --server=127.0.0.1:$PORT_s --streams=300 \
+    "${STRANGER:?the hello_less_streams tool (ctest sets STRANGER)}" --server=127.0.0.1:$PORT_s --streams=300 \
       --seconds=300 > "$work/stranger.out" 2> "$work/stranger.err" &
     stranger=$!
     pids+=("$stranger")
@@ -392,6 +397,23 @@ PY
       --max_steps=40 --realtime_factor=2
     wait_device b
     check_device b 'l["refused"] is False and l["connections"] == 1 and l["durable_through"] == 39'
+    stop_server s
+    ;;
+  log_cut)
+    # The server's log loses durably acknowledged steps (killed, its log cut short, as
+    # a damaged log is): the device, which forgot those steps after their Ack, says that
+    # the server lost them, not that its own buffer was too small (issue 23 item 12).
+    start_server s --wal_dir="$work/wal"
+    start_device d --server=127.0.0.1:$PORT_s --config=temporal+s+lc --dataset="$m3500" \
+      --max_steps=300 --realtime_factor=1 --connect_timeout_s=0.3 --stream_timeout_s=2
+    wait_for_step d 100
+    kill -KILL "$PID_s"
+    wait "$PID_s" 2>/dev/null || true
+    truncate -s 2000 "$work/wal/d.wal"
+    start_server s --wal_dir="$work/wal"
+    wait_device d
+    check_device d 'r["steps_answered"] == 300 and l["history_truncated"] is True'
+    check_device d '"which a server had acknowledged as logged" in l["last_error"] and "max_buffered_steps" not in l["last_error"]'
     stop_server s
     ;;
   *)

@@ -107,6 +107,16 @@ TEST_F(NetServiceTest, RefusesWrongFirstMessages) {
   EXPECT_THAT(RefusalFor(m), HasSubstr("next_step -4"));
 }
 
+// A Hello is small: a big one (here a 1 MB token) is refused by its size, before its
+// fields are looked at (issue 23 item 10).
+TEST_F(NetServiceTest, RefusesAnOversizedHello) {
+  v1::DeviceToServer hello = Hello("d1");
+  hello.mutable_hello()->set_token(std::string(1 << 20, 't'));
+  EXPECT_THAT(RefusalFor(hello), HasSubstr("a Hello of 104"));
+  EXPECT_THAT(RefusalFor(hello), HasSubstr("bytes, at most 16384"));
+  EXPECT_EQ(RefusalFor(Hello("d1")), "");  // the same Hello with no token is welcomed
+}
+
 TEST_F(NetServiceTest, RefusesMalformedAndOutOfOrderSteps) {
   for (const bool gap : {false, true}) {
     grpc::ClientContext context;
