@@ -70,6 +70,8 @@ namespace {
 std::atomic<bool> g_stop{false};
 // After the sessions are saved, gRPC's own shutdown gets this long (s).
 constexpr int kGrpcStopS = 8;
+// gRPC threads beyond --max_streams (its pollers, calls refused by the gate).
+constexpr int kSpareGrpcThreads = 16;
 
 void OnSignal(int) { g_stop = true; }
 
@@ -220,6 +222,12 @@ int Run() {
   // gRPC sets SO_REUSEPORT by default: a second server on a port in use would listen
   // too and take half the connections.
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+  // gRPC's own threads (one per call in progress) are bounded too: beyond them a new
+  // call is answered RESOURCE_EXHAUSTED at once, which a device retries. The gate
+  // (--max_streams) ends idle streams before this is reached.
+  grpc::ResourceQuota quota("csslam_server");
+  quota.SetMaxThreads(FLAGS_max_streams + kSpareGrpcThreads);
+  builder.SetResourceQuota(quota);
   // A step is a few kB; a hostile peer's 1 GB message is refused by gRPC before it is
   // buffered whole.
   builder.SetMaxReceiveMessageSize(FLAGS_max_message_mb << 20);

@@ -380,7 +380,13 @@ void DeviceLink::RunStream(const std::string& address) {
     }
   }
   connected_ = false;
-  stream.context.TryCancel();
+  bool ended_by_server = false;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ended_by_server = stream.dead;
+  }
+  // A call the server has ended keeps the server's status (its reason) for Finish.
+  if (!ended_by_server) stream.context.TryCancel();
   if (reader.joinable()) reader.join();
   const grpc::Status status = stream.rw->Finish();
   std::lock_guard<std::mutex> lock(mutex_);

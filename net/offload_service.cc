@@ -141,6 +141,16 @@ void OffloadService::Sweep(SteadyClock::time_point now) {
     LOG(WARNING) << "server: ended " << expired << " streams that sent no Hello within "
                  << options_.hello_timeout_s << " s (--hello_timeout_s)";
   }
+  const StreamGate::Counts counts = gate_.counts();
+  if (counts.displaced + counts.refused > gate_logged_ && now >= gate_log_due_) {
+    LOG(WARNING) << "server: " << counts.open << " streams open (--max_streams "
+                 << options_.max_streams << "), " << counts.waiting_for_hello
+                 << " without a Hello; so far " << counts.displaced
+                 << " streams without a Hello ended to make room and " << counts.refused
+                 << " refused";
+    gate_logged_ = counts.displaced + counts.refused;
+    gate_log_due_ = now + std::chrono::seconds(5);
+  }
   if (options_.session_idle_s <= 0.0) return;
   std::vector<std::pair<std::string, std::shared_ptr<Session>>> idle;
   {

@@ -111,6 +111,9 @@ class OffloadService final : public v1::Offload::Service {
 
   const OffloadServiceOptions options_;
   StreamGate gate_;
+  // Sweep's report of the gate's displacements and refusals (at most one per 5 s).
+  long long gate_logged_ = 0;
+  std::chrono::steady_clock::time_point gate_log_due_;
   mutable std::mutex mutex_;
   std::map<std::string, Entry> sessions_;
   bool shutting_down_ = false;

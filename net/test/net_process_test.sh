@@ -349,30 +349,45 @@ PY
     ;;
   stall)
     # A stranger holds 300 streams that never say Hello, reopening each one the server
-    # ends (issue 23 item 5): they are ended after --hello_timeout_s, never more than
-    # --max_streams are served, a real device is admitted and served meanwhile, and
-    # SIGTERM ends the server within seconds while the stranger goes on.
-    start_server s --hello_timeout_s=2 --max_streams=100
-    "${STRANGER:?the hello_less_streams tool (ctest sets STRANGER)}" --server=127.0.0.1:$PORT_s --streams=300 \
-      --seconds=300 > "$work/stranger.out" 2> "$work/stranger.err" &
-    stranger=$!
-    pids+=("$stranger")
-    sleep 3
-    threads=$(sed -n 's/^Threads:[[:space:]]*//p' /proc/$PID_s/status)
-    echo "server threads under 300 Hello-less streams: $threads"
-    [ "$threads" -lt 200 ] || fail "the server holds $threads threads"
-    start_device d --server=127.0.0.1:$PORT_s --config=temporal+s+lc --dataset="$m3500" \
-      --max_steps=150 --realtime_factor=1 --connect_timeout_s=0.3
-    wait_device d
-    check_device d 'r["steps_answered"] == 150 and l["connections"] >= 1 and l["acked_through"] == 149 and r["summaries_applied"] > 5'
-    grep -q "streams that sent no Hello within 2 s" "$work/s.err" ||
-      fail "the server did not end the Hello-less streams"
-    kill -0 "$stranger" 2>/dev/null || fail "the stranger stopped early"
-    kill -TERM "$PID_s"
-    for _ in $(seq 1 100); do kill -0 "$PID_s" 2>/dev/null || break; sleep 0.1; done
-    kill -0 "$PID_s" 2>/dev/null && fail "the server did not exit within 10 s of SIGTERM"
-    wait "$PID_s" || fail "the server exited with status $? after SIGTERM"
-    grep -q "csslam_server: stopped" "$work/s.err" || fail "the server did not stop cleanly"
+    # ends (issue 23 item 5). With room for them all (--max_streams=400) they are ended
+    # after --hello_timeout_s; with room for 100 the oldest without a Hello makes room
+    # for a new stream and the server's threads stay bounded. Either way a real device
+    # is admitted and served meanwhile, and SIGTERM ends the server within seconds
+    # while the stranger goes on (before: 2000 streams took 2010 threads, locked every
+    # device out, and SIGTERM hung).
+    for max_streams in 400 100; do
+      name=s$max_streams
+      start_server $name --hello_timeout_s=2 --max_streams=$max_streams
+      port_var=PORT_$name pid_var=PID_$name
+      "${STRANGER:?the hello_less_streams tool (ctest sets STRANGER)}" \
+        --server=127.0.0.1:${!port_var} --streams=300 --seconds=300 \
+        > "$work/stranger$max_streams.out" 2> "$work/stranger$max_streams.err" &
+      stranger=$!
+      pids+=("$stranger")
+      sleep 3
+      threads=$(sed -n 's/^Threads:[[:space:]]*//p' /proc/${!pid_var}/status)
+      echo "--max_streams=$max_streams: server threads under 300 Hello-less streams: $threads"
+      [ "$threads" -lt $((max_streams + 100)) ] || fail "the server holds $threads threads"
+      start_device d$max_streams --server=127.0.0.1:${!port_var} --config=temporal+s+lc \
+        --dataset="$m3500" --max_steps=150 --realtime_factor=1 --connect_timeout_s=0.3
+      wait_device d$max_streams
+      check_device d$max_streams 'r["steps_answered"] == 150 and l["connections"] >= 1 and l["acked_through"] == 149 and r["summaries_applied"] > 5'
+      if [ $max_streams = 400 ]; then
+        grep -q "streams that sent no Hello within 2 s" "$work/$name.err" ||
+          fail "the server did not end the Hello-less streams"
+      else
+        grep -q "streams without a Hello ended to make room" "$work/$name.err" ||
+          fail "the server did not make room"
+      fi
+      kill -0 "$stranger" 2>/dev/null || fail "the stranger stopped early"
+      kill -TERM "${!pid_var}"
+      for _ in $(seq 1 100); do kill -0 "${!pid_var}" 2>/dev/null || break; sleep 0.1; done
+      kill -0 "${!pid_var}" 2>/dev/null && fail "the server did not exit within 10 s of SIGTERM"
+      wait "${!pid_var}" || fail "the server exited with status $? after SIGTERM"
+      grep -q "csslam_server: stopped" "$work/$name.err" || fail "the server did not stop cleanly"
+      kill -KILL "$stranger"
+      wait "$stranger" 2>/dev/null || true
+    done
     ;;
   idle)
     # A device that vanishes without a goodbye (SIGKILL) no longer holds its session
@@ -383,7 +398,7 @@ PY
     start_device a --server=127.0.0.1:$PORT_s --config=temporal+s+lc --dataset="$m3500" \
       --max_steps=300 --realtime_factor=1
     wait_for_step a 60
-    kill -KILL "$DPID_a"
+    kill -KILL "$(pgrep -P "$DPID_a")"  # the device itself, not its timeout wrapper
     wait "$DPID_a" 2>/dev/null || true
     for _ in $(seq 1 300); do
       grep -q "session a had no stream for 2 s" "$work/s.err" && [ ! -e "$work/wal/a.wal" ] && break
