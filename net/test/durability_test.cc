@@ -403,8 +403,9 @@ TEST_F(DurabilityTest, FailedDurableWriteRemovesItsTemporaryFile) {
 // exported; a failed export keeps it (restored on the next start), and says so.
 class GoodbyeTest : public DurabilityTest {
  protected:
-  // Restores dev-1 from a log of 10 steps, then the device says goodbye.
-  void RestoreAndSayGoodbye(const std::string& export_dir) {
+  // Restores dev-1 from a log of 10 steps, then the device says goodbye; with
+  // `again`, a new process of dev-1 then says Hello.
+  void RestoreAndSayGoodbye(const std::string& export_dir, bool again = false) {
     WriteLog(10);
     OffloadServiceOptions options;
     options.wal_dir = dir_.string();
@@ -445,6 +446,21 @@ class GoodbyeTest : public DurabilityTest {
       }
       EXPECT_TRUE(stream->Finish().ok());  // the session was closed before the call ended
     }
+    if (again) {
+      grpc::ClientContext context;
+      context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(20));
+      auto stream = stub->Connect(&context);
+      v1::DeviceToServer hello;
+      hello.mutable_hello()->set_protocol_version(v1::PROTOCOL_VERSION_CURRENT);
+      hello.mutable_hello()->set_device_id("dev-1");
+      *hello.mutable_hello()->mutable_config() = header_.config();
+      ASSERT_TRUE(stream->Write(hello));
+      v1::ServerToDevice reply;
+      ASSERT_TRUE(stream->Read(&reply));
+      EXPECT_TRUE(reply.has_welcome());
+      context.TryCancel();
+      stream->Finish();
+    }
     service.Shutdown();
     server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
     server->Wait();
@@ -461,6 +477,19 @@ TEST_F(GoodbyeTest, AFailedExportKeepsTheLogAndLeavesNoTemporaryFile) {
   StepLogContents contents;
   ASSERT_TRUE(ReadStepLog(LogFile(), CodecLimits(), &contents).ok());
   EXPECT_EQ(contents.steps.size(), 10u);
+}
+
+// The kept log of a closed session is not overwritten by the device's next session: it
+// is set aside as LOG.closed, whole.
+TEST_F(GoodbyeTest, ANewSessionSetsTheKeptLogAside) {
+  const std::filesystem::path exported = dir_ / "export";
+  std::filesystem::create_directories(exported / "dev-1.g2o" / "inside");
+  RestoreAndSayGoodbye(exported.string(), /*again=*/true);
+  StepLogContents contents;
+  ASSERT_TRUE(ReadStepLog(LogFile() + ".closed", CodecLimits(), &contents).ok());
+  EXPECT_EQ(contents.steps.size(), 10u);
+  ASSERT_TRUE(ReadStepLog(LogFile(), CodecLimits(), &contents).ok());
+  EXPECT_EQ(contents.steps.size(), 0u);  // the new session's own log
 }
 
 TEST_F(GoodbyeTest, ADurableExportRemovesTheLog) {
