@@ -128,6 +128,13 @@ expect_refusal 2 "--listen: '127.0.0.1:99999': port 99999 is outside \[0, 65535\
 expect_refusal 2 "--listen: '127.0.0.1:-1': port '-1' is not a number" "$apps/csslam_server" \
   --listen=127.0.0.1:-1
 expect_refusal 2 "--listen: ':50051' has no host" "$apps/csslam_server" --listen=:50051
+expect_refusal 2 "--max_streams must be in \[1, 100000\]" "$apps/csslam_server" --max_streams=0
+expect_refusal 2 "--hello_timeout_s must be in (0, 3600\]" "$apps/csslam_server" \
+  --hello_timeout_s=0
+expect_refusal 2 "--session_idle_s must be finite and >= 0" "$apps/csslam_server" \
+  --session_idle_s=-1
+expect_refusal 2 "--session_idle_s must be finite and >= 0" "$apps/csslam_server" \
+  --session_idle_s=nan
 expect_refusal 2 "--server: 'localhost' has no port" "$apps/csslam_device" --server=localhost \
   --dataset="$data/tinyGrid3D.g2o"
 expect_refusal 2 "--server: '127.0.0.1:notaport': port 'notaport' is not a number" \

@@ -10,12 +10,16 @@
 #include <string>
 #include <thread>
 
+#include <unistd.h>
+
 #include <gmock/gmock.h>
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 
 #include "net/admission.h"
 #include "net/device_link.h"
+#include "net/directory_lock.h"
+#include "net/host_port.h"
 #include "net/offload_service.h"
 #include "net/test/test_messages.h"
 
@@ -105,6 +109,61 @@ TEST(AdmissionTest, LoopbackAddresses) {
                         "127.0.0.1", "[::1", "", "::1:50051", "[::ffff:10.0.0.1]:5"}) {
     EXPECT_FALSE(IsLoopbackAddress(a)) << a;
   }
+}
+
+// Addresses as --listen and --server take them (issue 24 item 1): HOST:PORT or
+// [IPV6]:PORT, a port of digits in range; anything else names what is wrong.
+TEST(AdmissionTest, HostPortParsing) {
+  std::string host;
+  int port = -1;
+  ASSERT_TRUE(ParseHostPort("127.0.0.1:50051", 0, &host, &port).ok());
+  EXPECT_EQ(host, "127.0.0.1");
+  EXPECT_EQ(port, 50051);
+  ASSERT_TRUE(ParseHostPort("[::1]:65535", 1, &host, &port).ok());
+  EXPECT_EQ(host, "::1");
+  EXPECT_EQ(port, 65535);
+  ASSERT_TRUE(ParseHostPort("localhost:0", 0, &host, &port).ok());
+  const struct {
+    const char* address;
+    int min_port;
+    const char* phrase;
+  } bad[] = {{"notanaddress", 0, "has no port"},
+             {"127.0.0.1", 0, "has no port"},
+             {":50051", 0, "has no host"},
+             {"127.0.0.1:", 0, "port '' is not a number"},
+             {"127.0.0.1:99999", 0, "port 99999 is outside [0, 65535]"},
+             {"127.0.0.1:65536", 0, "port 65536 is outside"},
+             {"127.0.0.1:0", 1, "port 0 is outside [1, 65535]"},
+             {"127.0.0.1:notaport", 1, "port 'notaport' is not a number"},
+             {"127.0.0.1:+80", 1, "is not a number"},
+             {"::1:50051", 1, "an IPv6 host goes in brackets"},
+             {"[::1]50051", 1, "is not [IPV6]:PORT"},
+             {"unix:/tmp/socket", 1, "is not a number"}};
+  for (const auto& b : bad) {
+    const Status status = ParseHostPort(b.address, b.min_port, &host, &port);
+    EXPECT_FALSE(status.ok()) << b.address;
+    EXPECT_THAT(status.message(), ::testing::HasSubstr(b.phrase)) << b.address;
+  }
+  // A hostile address is quoted short.
+  const Status status = ParseHostPort(std::string(100000, 'x'), 1, &host, &port);
+  EXPECT_LT(status.message().size(), 200u);
+}
+
+// One server per --wal_dir: a second lock on the folder is refused naming it and the
+// holder's pid (flock conflicts between two opens, even in one process); released
+// when its holder goes.
+TEST(AdmissionTest, DirectoryLockIsExclusiveAndReleased) {
+  const std::string dir = ::testing::TempDir() + "/directory_lock_test";
+  std::unique_ptr<DirectoryLock> first;
+  ASSERT_TRUE(DirectoryLock::Acquire(dir, &first).ok());
+  std::unique_ptr<DirectoryLock> second;
+  const Status refused = DirectoryLock::Acquire(dir, &second);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_THAT(refused.message(),
+              ::testing::HasSubstr(dir + " is in use by another csslam_server (pid " +
+                                   std::to_string(::getpid()) + ")"));
+  first.reset();
+  EXPECT_TRUE(DirectoryLock::Acquire(dir, &second).ok());
 }
 
 // The service with tokens for d1 and d2, on a loopback port.
