@@ -1,7 +1,8 @@
 // A stranger that stalls a server (the process test net_process_stall): opens
 // --streams streams to --server that never send a message, over --channels
 // connections, and opens a new one whenever the server ends one, for --seconds.
-// Prints how many it opened and how many the server ended.
+// Prints how many it opened and how many the server ended. With --hello_bytes=N it
+// sends one Hello of about N bytes instead and prints the server's answer.
 //   hello_less_streams --server=127.0.0.1:PORT --streams=300 --seconds=30
 #include <chrono>
 #include <cstdint>
@@ -47,6 +48,29 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "usage: hello_less_streams --server=HOST:PORT [--streams=N] "
                          "[--channels=N] [--seconds=S]\n");
     return 2;
+  }
+  // --hello_bytes=N: instead, one Hello carrying an N-byte token, then its answer.
+  const long long hello_bytes = std::atoll(Arg(argc, argv, "hello_bytes", "0").c_str());
+  if (hello_bytes > 0) {
+    grpc::ChannelArguments args;
+    args.SetMaxSendMessageSize(-1);
+    auto stub = csslam::v1::Offload::NewStub(
+        grpc::CreateCustomChannel(server, grpc::InsecureChannelCredentials(), args));
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    auto stream = stub->Connect(&context);
+    csslam::v1::DeviceToServer hello;
+    hello.mutable_hello()->set_protocol_version(csslam::v1::PROTOCOL_VERSION_CURRENT);
+    hello.mutable_hello()->set_device_id("big");
+    hello.mutable_hello()->set_token(std::string(static_cast<std::size_t>(hello_bytes), 't'));
+    stream->Write(hello);
+    csslam::v1::ServerToDevice reply;
+    const bool answered = stream->Read(&reply);
+    const grpc::Status status = stream->Finish();
+    std::printf("hello_less_streams: a Hello of %lld bytes: %s\n", hello_bytes,
+                answered && reply.has_refusal() ? reply.refusal().reason().c_str()
+                                                : status.error_message().c_str());
+    return 0;
   }
   std::vector<std::unique_ptr<csslam::v1::Offload::Stub>> stubs;
   for (int c = 0; c < channels; ++c) {
