@@ -38,7 +38,8 @@ DEFINE_double(hello_timeout_s, 5.0,
               "end a stream whose Hello has not been accepted within this long (s)");
 DEFINE_double(session_idle_s, 3600.0,
               "close a session that has had no stream this long (s), as on a goodbye: its map "
-              "exported, its log removed once the export is durable (0: never)");
+              "exported, its log removed once the export is durable (kept without "
+              "--export_dir) (0: never)");
 DEFINE_int32(max_outbound, 256, "messages queued per device before the oldest summary drops");
 DEFINE_int32(catch_up_lag_steps, 20,
              "steps this far behind the newest received are a resent history (catch-up)");

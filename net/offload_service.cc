@@ -169,7 +169,7 @@ void OffloadService::Sweep(SteadyClock::time_point now) {
   for (const auto& [id, session] : idle) {
     LOG(INFO) << "server: session " << id << " had no stream for " << options_.session_idle_s
               << " s (--session_idle_s): closing it";
-    Close(id, session.get(), "idle");
+    Close(id, session.get(), CloseReason::kIdle);
   }
 }
 
@@ -229,20 +229,25 @@ bool OffloadService::Export(Session* session) {
 }
 
 void OffloadService::Close(const std::string& device_id, Session* session,
-                           const std::string& why) {
+                           CloseReason why) {
   session->Stop();
   const bool exported = Export(session);
   const std::string log = session->log_path();
   if (!log.empty()) {
-    if (exported || options_.export_dir.empty()) {
-      // The device is done and its map is safe: its log would only resurrect it.
+    // After a goodbye the device is done: without an export directory its history is
+    // not wanted. An idle device may not be: its log is the only copy of its history.
+    const bool done = why == CloseReason::kGoodbye;
+    if (exported || (done && options_.export_dir.empty())) {
+      // The map is safe (or not wanted): the log would only resurrect the session.
       std::error_code error;
       std::filesystem::remove(log, error);
       if (error) LOG(WARNING) << "server: cannot remove " << log << ": " << error.message();
     } else {
-      LOG(ERROR) << "server: keeping the log " << log << " of " << device_id
-                 << " (" << why << "): its map could not be exported; it is restored "
-                 << "on the next start";
+      LOG(ERROR) << "server: keeping the log " << log << " of " << device_id << " ("
+                 << (done ? "goodbye" : "idle") << "): its map "
+                 << (options_.export_dir.empty() ? "has no --export_dir to go to"
+                                                 : "could not be exported")
+                 << "; it is restored on the next start";
     }
   }
   LogSessionStats(device_id, session->stats());
@@ -497,7 +502,7 @@ void OffloadService::Detach(const std::string& device_id, int generation, bool c
       sessions_.erase(it);
     }
   }
-  if (closed) Close(device_id, closed.get(), "goodbye");
+  if (closed) Close(device_id, closed.get(), CloseReason::kGoodbye);
 }
 
 grpc::Status OffloadService::Connect(

@@ -31,7 +31,7 @@ struct OffloadServiceOptions {
   int max_streams = 256;
   double hello_timeout_s = 5.0;  ///< a stream without an accepted Hello this long: ended
   // A session with no stream this long is closed as on a goodbye: exported, its log
-  // removed once the export is durable (0: never).
+  // removed once the export is durable (without an export directory: kept) (0: never).
   double session_idle_s = 3600.0;
   CodecLimits limits;
   // Durability (net/step_log.h): each session's write-ahead log is WAL_DIR/DEVICE_ID.wal
@@ -105,9 +105,11 @@ class OffloadService final : public v1::Offload::Service {
   // Writes a stopped session's map to the export directory (if any); true when it is
   // durably there (a log may then go).
   bool Export(Session* session);
-  // A closed session (goodbye, idle): its map exported, its log removed only when the
-  // export is durable (without an export directory: removed, the device is done).
-  void Close(const std::string& device_id, Session* session, const std::string& why);
+  enum class CloseReason { kGoodbye, kIdle };
+  // A closed session: its map exported, its log removed only when the export is
+  // durable (after a goodbye without an export directory: removed, the device is
+  // done; an idle session's log is then kept).
+  void Close(const std::string& device_id, Session* session, CloseReason why);
 
   const OffloadServiceOptions options_;
   StreamGate gate_;

@@ -538,6 +538,23 @@ TEST_F(DurabilityTest, AnIdleSessionIsClosedAndItsLogKeptUntilTheExportIsDurable
   }
 }
 
+// Without an export directory an idle session's log is its only copy: kept.
+TEST_F(DurabilityTest, AnIdleSessionWithoutExportDirectoryKeepsItsLog) {
+  WriteLog(10);
+  OffloadServiceOptions options;
+  options.wal_dir = dir_.string();
+  options.fsync = FsyncPolicy::kNever;
+  options.session_idle_s = 60.0;
+  OffloadService service(options);
+  RecoverySummary summary;
+  ASSERT_TRUE(service.Recover("", &summary).ok());
+  service.Sweep(std::chrono::steady_clock::now() + std::chrono::seconds(61));
+  EXPECT_EQ(service.Stats().size(), 0u);
+  StepLogContents contents;
+  ASSERT_TRUE(ReadStepLog(LogFile(), CodecLimits(), &contents).ok());
+  EXPECT_EQ(contents.steps.size(), 10u);
+}
+
 std::string FileBytes(const std::filesystem::path& path) {
   std::ifstream in(path, std::ios::binary);
   std::ostringstream out;
