@@ -253,31 +253,158 @@ void OffloadService::Close(const std::string& device_id, Session* session,
   LogSessionStats(device_id, session->stats());
 }
 
+std::string OffloadService::AddRestored(const v1::LogHeader& header,
+                                        std::vector<StepMessage> steps,
+                                        std::unique_ptr<StepLog> log, RecoverySummary* summary) {
+  const std::string& id = header.device_id();
+  std::string problem = CheckDeviceId(id);
+  VariableType type;
+  ServerOptions server_options;
+  if (problem.empty()) problem = ServerOptionsOf(header.config(), &type, &server_options);
+  if (!problem.empty()) return problem;
+  Entry entry;
+  entry.session = std::make_shared<Session>(header, type, server_options, options_.session,
+                                            std::move(log));
+  entry.config_key = ConfigKey(header.config());
+  int restored = 0;
+  const Status valid = entry.session->Restore(std::move(steps), &restored);
+  if (!valid.ok()) return valid.message();
+  std::lock_guard<std::mutex> lock(mutex_);
+  sessions_[id] = std::move(entry);
+  ++summary->sessions;
+  summary->steps += restored;
+  return "";
+}
+
+Status OffloadService::RestoreLog(const std::filesystem::path& path, RecoverySummary* summary) {
+  StepLogContents contents;
+  Status status = ReadStepLog(path.string(), options_.limits, &contents);
+  if (contents.unreadable) {
+    // Not damaged, only out of reach (permissions, I/O): nothing is cut, renamed or
+    // replaced.
+    return status;
+  }
+  if (status.ok() && contents.header.device_id() != path.stem().string()) {
+    status = Status::Error(path.string() + ": holds device " + contents.header.device_id());
+  }
+  std::unique_ptr<StepLog> log;
+  // A step the session would refuse (a log from another version, or edited) ends
+  // the log like a bad record.
+  VariableType type;
+  ServerOptions ignored;
+  std::string problem =
+      status.ok() ? ServerOptionsOf(contents.header.config(), &type, &ignored) : "";
+  if (status.ok() && problem.empty()) {
+    StepValidator validator(type, StepLimits());
+    for (size_t k = 0; k < contents.steps.size(); ++k) {
+      const Status valid = validator.Check(contents.steps[k]);
+      if (!valid.ok()) {
+        contents.tail_problem = path.string() + " at byte " +
+                                std::to_string(contents.record_ends[k]) + ": " +
+                                valid.message();
+        contents.valid_bytes = contents.record_ends[k];
+        contents.steps.resize(k);
+        break;
+      }
+      validator.Accept(contents.steps[k]);
+    }
+  }
+  if (!problem.empty()) status = Status::Error(problem);
+  if (status.ok() && !contents.tail_problem.empty()) {
+    // The whole original is kept beside the log before its end is cut: what follows
+    // a damaged record may still be worth a person's look.
+    std::string copy;
+    const Status kept = KeepDamagedCopy(path.string(), &copy);
+    if (!kept.ok()) {
+      return Status::Error(contents.tail_problem + "; cannot keep a copy before cutting it (" +
+                           kept.message() + ")");
+    }
+    LOG(WARNING) << "server: " << contents.tail_problem << ": cutting the last "
+                 << contents.file_bytes - contents.valid_bytes << " bytes; "
+                 << contents.steps.size() << " steps before it are kept; the whole "
+                 << "original is in " << copy;
+    ++summary->cut_tails;
+    status = TruncateStepLog(path.string(), contents.valid_bytes);
+    if (!status.ok()) return status;
+  }
+  if (status.ok()) {
+    status = StepLog::OpenForAppend(path.string(), contents.valid_bytes, options_.fsync, &log);
+    // Readable but not writable (a read-only file or folder): the operator's to fix.
+    if (!status.ok()) return status;
+  }
+  problem = status.ok() ? "" : status.message();
+  if (problem.empty()) {
+    const int steps = static_cast<int>(contents.steps.size());
+    problem = AddRestored(contents.header, std::move(contents.steps), std::move(log), summary);
+    if (problem.empty()) {
+      LOG(INFO) << "server: restored device " << contents.header.device_id() << " ("
+                << contents.header.config().config() << "): " << steps << " steps from "
+                << path.string();
+    }
+  }
+  if (!problem.empty()) {
+    // Kept for a person to look at, out of the way of the next start.
+    const std::string aside = path.string() + ".unreadable";
+    std::error_code error;
+    std::filesystem::rename(path, aside, error);
+    if (error) {
+      return Status::Error("cannot restore " + path.string() + ": " + problem +
+                           "; and cannot set it aside as " + aside + ": " + error.message());
+    }
+    LOG(ERROR) << "server: cannot restore " << path.string() << ": " << problem
+               << "; set aside as " << aside;
+    ++summary->unreadable_logs;
+  }
+  return Status::Ok();
+}
+
+Status OffloadService::ImportMap(const std::string& dir, const std::string& id,
+                                 RecoverySummary* summary) {
+  SessionMap map;
+  Status status = LoadSessionMap(dir, id, options_.limits, &map);
+  std::unique_ptr<StepLog> log;
+  // Logged again, so that the imported session is as durable as any other.
+  if (status.ok() && !options_.wal_dir.empty()) {
+    status = StepLog::Create(LogPath(options_.wal_dir, id), map.header, options_.fsync, &log);
+    for (size_t i = 0; status.ok() && i < map.steps.size(); ++i) {
+      status = log->Append(map.steps[i]);
+    }
+  }
+  if (!status.ok()) return Status::Error("cannot import the map of " + id + ": " + status.message());
+  const int steps = static_cast<int>(map.steps.size());
+  const std::string problem = AddRestored(map.header, std::move(map.steps), std::move(log), summary);
+  if (!problem.empty()) return Status::Error("cannot import the map of " + id + ": " + problem);
+  LOG(INFO) << "server: imported the map of " << id << " from " << dir << ": " << steps
+            << " steps";
+  ++summary->imported_maps;
+  return Status::Ok();
+}
+
+void OffloadService::PageIn(const v1::Hello& hello) {
+  if (!hello.resume()) return;  // a new device process starts afresh
+  const std::string& id = hello.device_id();
+  std::lock_guard<std::mutex> paging(page_in_mutex_);
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (shutting_down_ || sessions_.count(id) > 0) return;
+  }
+  RecoverySummary ignored;
+  std::error_code error;
+  const std::string log = options_.wal_dir.empty() ? "" : LogPath(options_.wal_dir, id);
+  if (!log.empty() && std::filesystem::exists(log, error)) {
+    const Status restored = RestoreLog(log, &ignored);
+    if (!restored.ok()) LOG(ERROR) << "server: cannot page in " << id << ": " << restored.message();
+    return;
+  }
+  if (!options_.export_dir.empty() &&
+      std::filesystem::exists(std::filesystem::path(options_.export_dir) / (id + ".map"), error)) {
+    const Status imported = ImportMap(options_.export_dir, id, &ignored);
+    if (!imported.ok()) LOG(ERROR) << "server: cannot page in " << id << ": " << imported.message();
+  }
+}
+
 Status OffloadService::Recover(const std::string& import_dir, RecoverySummary* summary) {
   *summary = RecoverySummary();
-  // One session from its steps: "" or why not.
-  auto restore = [&](const v1::LogHeader& header, std::vector<StepMessage> steps,
-                     std::unique_ptr<StepLog> log) -> std::string {
-    const std::string& id = header.device_id();
-    std::string problem = CheckDeviceId(id);
-    VariableType type;
-    ServerOptions server_options;
-    if (problem.empty()) problem = ServerOptionsOf(header.config(), &type, &server_options);
-    if (!problem.empty()) return problem;
-    Entry entry;
-    entry.session = std::make_shared<Session>(header, type, server_options, options_.session,
-                                              std::move(log));
-    entry.config_key = ConfigKey(header.config());
-    int restored = 0;
-    const Status valid = entry.session->Restore(std::move(steps), &restored);
-    if (!valid.ok()) return valid.message();
-    std::lock_guard<std::mutex> lock(mutex_);
-    sessions_[id] = std::move(entry);
-    ++summary->sessions;
-    summary->steps += restored;
-    return "";
-  };
-
   std::error_code error;
   if (!options_.wal_dir.empty()) {
     std::filesystem::create_directories(options_.wal_dir, error);
@@ -292,84 +419,10 @@ Status OffloadService::Recover(const std::string& import_dir, RecoverySummary* s
     if (error) return Status::Error("cannot list " + options_.wal_dir + ": " + error.message());
     std::sort(logs.begin(), logs.end());
     for (const std::filesystem::path& path : logs) {
-      StepLogContents contents;
-      Status status = ReadStepLog(path.string(), options_.limits, &contents);
-      if (contents.unreadable) {
-        // Not damaged, only out of reach (permissions, I/O): the operator fixes it and
-        // starts again. Nothing is cut, renamed or replaced.
-        return Status::Error(status.message() + "; not starting (a write-ahead log the "
-                             "server cannot read is not set aside: fix it and start again)");
-      }
-      if (status.ok() && contents.header.device_id() != path.stem().string()) {
-        status = Status::Error(path.string() + ": holds device " + contents.header.device_id());
-      }
-      std::unique_ptr<StepLog> log;
-      // A step the session would refuse (a log from another version, or edited) ends
-      // the log like a bad record.
-      VariableType type;
-      ServerOptions ignored;
-      std::string problem =
-          status.ok() ? ServerOptionsOf(contents.header.config(), &type, &ignored) : "";
-      if (status.ok() && problem.empty()) {
-        StepValidator validator(type, StepLimits());
-        for (size_t k = 0; k < contents.steps.size(); ++k) {
-          const Status valid = validator.Check(contents.steps[k]);
-          if (!valid.ok()) {
-            contents.tail_problem = path.string() + " at byte " +
-                                    std::to_string(contents.record_ends[k]) + ": " +
-                                    valid.message();
-            contents.valid_bytes = contents.record_ends[k];
-            contents.steps.resize(k);
-            break;
-          }
-          validator.Accept(contents.steps[k]);
-        }
-      }
-      if (!problem.empty()) status = Status::Error(problem);
-      if (status.ok() && !contents.tail_problem.empty()) {
-        // The whole original is kept beside the log before its end is cut: what follows
-        // a damaged record may still be worth a person's look.
-        std::string copy;
-        const Status kept = KeepDamagedCopy(path.string(), &copy);
-        if (!kept.ok()) {
-          return Status::Error(contents.tail_problem + "; cannot keep a copy before cutting it (" +
-                               kept.message() + "); not starting");
-        }
-        LOG(WARNING) << "server: " << contents.tail_problem << ": cutting the last "
-                     << contents.file_bytes - contents.valid_bytes << " bytes; "
-                     << contents.steps.size() << " steps before it are kept; the whole "
-                     << "original is in " << copy;
-        ++summary->cut_tails;
-        status = TruncateStepLog(path.string(), contents.valid_bytes);
-        if (!status.ok()) return Status::Error(status.message() + "; not starting");
-      }
-      if (status.ok()) {
-        status = StepLog::OpenForAppend(path.string(), contents.valid_bytes, options_.fsync, &log);
-        // Readable but not writable (a read-only file or folder): the operator's to fix.
-        if (!status.ok()) return Status::Error(status.message() + "; not starting");
-      }
-      problem = status.ok() ? "" : status.message();
-      if (problem.empty()) {
-        const int steps = static_cast<int>(contents.steps.size());
-        problem = restore(contents.header, std::move(contents.steps), std::move(log));
-        if (problem.empty()) {
-          LOG(INFO) << "server: restored device " << contents.header.device_id() << " ("
-                    << contents.header.config().config() << "): " << steps
-                    << " steps from " << path.string();
-        }
-      }
-      if (!problem.empty()) {
-        // Kept for a person to look at, out of the way of the next start.
-        const std::string aside = path.string() + ".unreadable";
-        std::filesystem::rename(path, aside, error);
-        if (error) {
-          return Status::Error("cannot restore " + path.string() + ": " + problem +
-                               "; and cannot set it aside as " + aside + ": " +
-                               error.message() + "; not starting");
-        }
-        LOG(ERROR) << "server: cannot restore " << path.string() << ": " << problem
-                   << "; set aside as " << aside;
-        ++summary->unreadable_logs;
+      const Status status = RestoreLog(path, summary);
+      if (!status.ok()) {
+        return Status::Error(status.message() + "; not starting: fix it and start again (the "
+                             "log was not cut, renamed or replaced)");
       }
     }
   }
@@ -389,22 +442,8 @@ Status OffloadService::Recover(const std::string& import_dir, RecoverySummary* s
           continue;
         }
       }
-      SessionMap map;
-      Status status = LoadSessionMap(import_dir, id, options_.limits, &map);
-      std::unique_ptr<StepLog> log;
-      // Logged again, so that the imported session is as durable as any other.
-      if (status.ok() && !options_.wal_dir.empty()) {
-        status = StepLog::Create(LogPath(options_.wal_dir, id), map.header, options_.fsync, &log);
-        for (size_t i = 0; status.ok() && i < map.steps.size(); ++i) {
-          status = log->Append(map.steps[i]);
-        }
-      }
-      if (!status.ok()) return Status::Error("cannot import the map of " + id + ": " + status.message());
-      const int steps = static_cast<int>(map.steps.size());
-      const std::string problem = restore(map.header, std::move(map.steps), std::move(log));
-      if (!problem.empty()) return Status::Error("cannot import the map of " + id + ": " + problem);
-      LOG(INFO) << "server: imported the map of " << id << ": " << steps << " steps";
-      ++summary->imported_maps;
+      const Status imported = ImportMap(import_dir, id, summary);
+      if (!imported.ok()) return imported;
     }
   }
   return Status::Ok();
@@ -552,6 +591,7 @@ grpc::Status OffloadService::Connect(
                   context->peer());
   }
   gate_.Admit(context);
+  PageIn(hello);
   const std::string id = hello.device_id();
   std::shared_ptr<Session> session;
   bool resumed = false;

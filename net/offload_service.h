@@ -3,6 +3,7 @@
 
 #include <chrono>
 #include <condition_variable>
+#include <filesystem>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -55,7 +56,8 @@ struct RecoverySummary {
 };
 
 // The server's end of the link: one Session per device id, created on its Hello with
-// the device's configuration, resumed when the device reconnects, freed on its Bye.
+// the device's configuration, resumed when the device reconnects, freed on its Bye or
+// when idle (and paged in again, from its log or exported map, if the device resumes).
 // Sessions share nothing.
 class OffloadService final : public v1::Offload::Service {
  public:
@@ -98,6 +100,18 @@ class OffloadService final : public v1::Offload::Service {
                           std::shared_ptr<Session>* session, bool* resumed,
                           int* generation, bool* temporary);
   void Detach(const std::string& device_id, int generation, bool close);
+  // Restores one log as a session (cut after a copy when damaged, set aside as
+  // LOG.unreadable when unusable); an error when the log cannot be read, cut or
+  // appended to (then it is left as it is).
+  Status RestoreLog(const std::filesystem::path& path, RecoverySummary* summary);
+  // Loads DIR/ID.{g2o,map} as a session (logged again when there is a log directory).
+  Status ImportMap(const std::string& dir, const std::string& id, RecoverySummary* summary);
+  // A session from restored steps; "" or why not.
+  std::string AddRestored(const v1::LogHeader& header, std::vector<StepMessage> steps,
+                          std::unique_ptr<StepLog> log, RecoverySummary* summary);
+  // A resuming device whose session was closed (idle) gets it back: from its kept log,
+  // else from its exported map.
+  void PageIn(const v1::Hello& hello);
   // A new session (with a new log when there is a log directory); "" or why not
   // (`temporary`: the log could not be created).
   std::string NewSession(const v1::LogHeader& header, std::shared_ptr<Session>* session,
@@ -116,6 +130,7 @@ class OffloadService final : public v1::Offload::Service {
   // Sweep's report of the gate's displacements and refusals (at most one per 5 s).
   long long gate_logged_ = 0;
   std::chrono::steady_clock::time_point gate_log_due_;
+  std::mutex page_in_mutex_;  // one PageIn at a time
   mutable std::mutex mutex_;
   std::map<std::string, Entry> sessions_;
   bool shutting_down_ = false;

@@ -431,6 +431,30 @@ PY
     check_device d '"which a server had acknowledged as logged" in l["last_error"] and "max_buffered_steps" not in l["last_error"]'
     stop_server s
     ;;
+  idle_return)
+    # A device that comes back after its idle session was closed (here: stopped with
+    # SIGSTOP past --session_idle_s) resumes it: the server pages the session in from
+    # its exported map, and the device resends only what it lacks (no history lost).
+    start_server s --wal_dir="$work/wal" --export_dir="$work/export" --session_idle_s=1 \
+      --stream_timeout_s=1.5
+    start_device d --server=127.0.0.1:$PORT_s --config=temporal+s+lc --dataset="$m3500" \
+      --max_steps=300 --realtime_factor=1 --stream_timeout_s=2 --connect_timeout_s=0.3
+    wait_for_step d 60
+    device=$(pgrep -P "$DPID_d")  # the device itself, not its timeout wrapper
+    kill -STOP "$device"
+    for _ in $(seq 1 200); do
+      grep -q "session d had no stream" "$work/s.err" && [ ! -e "$work/wal/d.wal" ] && break
+      sleep 0.1
+    done
+    grep -q "session d had no stream for 1 s" "$work/s.err" || fail "the session was not closed"
+    [ -s "$work/export/d.map" ] && [ ! -e "$work/wal/d.wal" ] || fail "not exported, or log kept"
+    kill -CONT "$device"
+    wait_device d
+    check_device d 'r["steps_answered"] == 300 and l["history_truncated"] is False and l["reconnects"] >= 1 and l["durable_through"] == 299 and l["refused"] is False'
+    grep -q "imported the map of d from $work/export" "$work/s.err" || fail "not paged in"
+    grep -q "device d resumed" "$work/s.err" || fail "the session was not resumed"
+    stop_server s
+    ;;
   *)
     echo "unknown case $case_name"; exit 2 ;;
 esac
