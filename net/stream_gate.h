@@ -13,9 +13,10 @@
 namespace csslam {
 
 // Bounds what streams that never say Hello can hold (each holds a server thread): at
-// most `max_streams` streams at once; when that many are open, a new stream displaces
-// the oldest one that has not been admitted yet (so a stranger's idle streams never
-// lock a device out), or is refused when every stream is admitted. A stream not
+// most `max_streams` streams at once (not counting those already cancelled and on their
+// way out); when that many are open, a new stream displaces the oldest one that has
+// not been admitted yet (so a stranger's idle streams never lock a device out), or is
+// refused when every stream is admitted. A stream not
 // admitted within `hello_timeout_s` is cancelled (ExpireHellos). After CancelAll no
 // stream is let in and every open one is cancelled.
 class StreamGate {
