@@ -3,6 +3,8 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
+#include <cstring>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -23,12 +25,13 @@
 #include "apps/tool.h"
 #include "net/admission.h"
 #include "net/device_link.h"
+#include "net/host_port.h"
 #include "offload/configuration.h"
 #include "offload/metrics.h"
 
 DEFINE_string(server, "127.0.0.1:50051",
-              "HOST:PORT[,HOST:PORT...]: servers; the device starts at hash(device_id) % N "
-              "and fails over to the next");
+              "HOST:PORT[,HOST:PORT...]: servers (PORT in [1, 65535], an IPv6 host in "
+              "brackets); the device starts at hash(device_id) % N and fails over to the next");
 DEFINE_string(device_id, "device", "this device's id (its session on the server)");
 DEFINE_string(token, "", "this device's token (the server's --tokens_file line for --device_id)");
 DEFINE_string(token_file, "",
@@ -208,6 +211,9 @@ std::string SetUpAdmission(DeviceLinkOptions* options) {
   if (!FLAGS_token_file.empty()) {
     if (!FLAGS_token.empty()) return "give --token or --token_file, not both";
     std::ifstream in(FLAGS_token_file);
+    if (!in) {
+      return "--token_file: cannot read " + FLAGS_token_file + ": " + std::strerror(errno);
+    }
     std::getline(in, options->token);
     while (!options->token.empty() && std::isspace(static_cast<unsigned char>(options->token.back()))) {
       options->token.pop_back();
@@ -268,6 +274,13 @@ int Run() {
   DeviceLinkOptions link_options;
   if (configuration.uses_server) {
     link_options.servers = SplitCommas(FLAGS_server);
+    if (link_options.servers.empty()) return Fail("--server: no HOST:PORT given", 2);
+    for (const std::string& server : link_options.servers) {
+      std::string host;
+      int port = 0;
+      const Status parsed = ParseHostPort(server, 1, &host, &port);
+      if (!parsed.ok()) return Fail("--server: " + parsed.message(), 2);
+    }
     link_options.device_id = FLAGS_device_id;
     link_options.config.config = FLAGS_config;
     link_options.config.separator_size = FLAGS_separator_size;
@@ -312,16 +325,18 @@ int Run() {
   };
   Progress progress(FLAGS_device_id + " " + FLAGS_config, total, FLAGS_progress,
                     FLAGS_progress_period_s);
+  bool refusal_reported = false;
   for (int k = 0; k < total; ++k) {
     // Steps come at a fixed rate whatever the link does; a device behind takes the
     // next step at once.
     std::this_thread::sleep_until(at(k * FLAGS_step_period_s));
-    if (link && link->refused()) {
-      progress.Finish();
-      link->Finish(0.0);
-      return Fail(link->stats().last_error + " (at step " + std::to_string(k) +
-                      "; not retrying)",
-                  kExitRefused);
+    if (link && link->refused() && !refusal_reported) {
+      // Every step is still answered (fixed-lag, as in an outage); the refusal is in
+      // the JSON and the exit code, at the end.
+      Progress::ClearLine();
+      std::cerr << "csslam_device: " << link->stats().last_error << " (at step " << k
+                << "; not retrying: answering alone, exit " << kExitRefused << " at the end)\n";
+      refusal_reported = true;
     }
     const Step& step = dataset.steps[k];
     StepRecord record;
@@ -409,6 +424,9 @@ int Run() {
                              result.summary_floats);
     if (!status.ok()) return Fail(status.message(), 1);
   }
+  // Whenever the refusal came (before the first step or during the goodbye), the run
+  // ends the same way: every step answered, the outputs written, exit 3.
+  if (link_stats.refused) return Fail(link_stats.last_error, kExitRefused);
   return 0;
 }
 
@@ -421,8 +439,8 @@ int main(int argc, char** argv) {
       "the csslam device as its own process: replays a dataset on a real clock against\n"
       "csslam_server and answers every step from its own window whatever the link does.\n"
       "  csslam_device --server=127.0.0.1:50051 --device_id=d1 --config=temporal+s+lc\n"
-      "An unreachable server is not an error (the device runs alone); a refusal (exit 3)\n"
-      "has its reason on stderr.",
+      "A refusal (exit 3) has its reason on stderr and in the JSON; every step is still\n"
+      "answered, alone. An unreachable server is not an error (the device runs alone).",
       &argc, &argv);
   if (code >= 0) return code;
   return csslam::Run();

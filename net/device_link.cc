@@ -7,6 +7,7 @@
 #include <glog/logging.h>
 #include <grpcpp/grpcpp.h>
 
+#include "net/host_port.h"
 #include "net/proto/csslam.grpc.pb.h"
 
 namespace csslam {
@@ -40,8 +41,11 @@ bool DeviceLinkOptions::IsValid(std::string* error) const {
     return false;
   }
   for (const std::string& s : servers) {
-    if (s.empty()) {
-      *error = "empty server address";
+    std::string host;
+    int port = 0;
+    const Status parsed = ParseHostPort(s, 1, &host, &port);
+    if (!parsed.ok()) {
+      *error = "server address " + parsed.message();
       return false;
     }
   }
@@ -128,7 +132,10 @@ void DeviceLink::Finish(double drain_s) {
     changed_.notify_all();
     // Until the server has read everything and ended the call: cancelling earlier
     // could drop the last steps still in the transport's buffers.
-    changed_.wait_for(lock, Seconds(drain_s), [this] { return closed_; });
+    // A link that has given up (refused, history truncated) has nothing to drain.
+    changed_.wait_for(lock, Seconds(drain_s), [this] {
+      return closed_ || stats_.refused || stats_.history_truncated;
+    });
     stopping_ = true;
     if (active_ != nullptr) active_->context.TryCancel();
   }
@@ -210,9 +217,23 @@ void DeviceLink::RunStream(const std::string& address) {
           std::chrono::system_clock::now() +
           std::chrono::duration_cast<std::chrono::system_clock::duration>(
               std::chrono::duration<double>(options_.connect_timeout_s)))) {
+    // With TLS, a server that answers on TCP but is never connected failed the
+    // handshake (a wrong --tls_ca, a certificate for another name): say that.
+    std::string problem = "cannot reach " + address;
+    if (!options_.tls_ca_pem.empty()) {
+      std::string host;
+      int port = 0;
+      if (ParseHostPort(address, 1, &host, &port).ok() &&
+          TcpConnectProblem(host, port, options_.connect_timeout_s).empty()) {
+        problem = "the TLS handshake with " + address + " failed (its certificate is not "
+                  "signed by --tls_ca, or does not name " +
+                  (options_.tls_server_name.empty() ? host : options_.tls_server_name) +
+                  "): the server is reachable";
+      }
+    }
     std::lock_guard<std::mutex> lock(mutex_);
     ++stats_.connect_failures;
-    stats_.last_error = "cannot reach " + address;
+    stats_.last_error = problem;
     return;
   }
   std::unique_ptr<v1::Offload::Stub> stub = v1::Offload::NewStub(channel);
@@ -267,9 +288,18 @@ void DeviceLink::RunStream(const std::string& address) {
         ok = false;
       } else if (send < oldest) {
         stats_.history_truncated = true;
-        stats_.last_error = "server at " + address + " needs steps from " +
-                            std::to_string(send) + " but the device holds them only from " +
-                            std::to_string(oldest) + " (max_buffered_steps)";
+        // Steps the device let go of because a server had logged them, or because its
+        // buffer was full: two different faults.
+        stats_.last_error =
+            send <= stats_.durable_through
+                ? "server at " + address + " needs steps from " + std::to_string(send) +
+                      ", which a server had acknowledged as logged (through step " +
+                      std::to_string(stats_.durable_through) +
+                      "), so the device no longer holds them: that server's log was lost or "
+                      "cut (a damaged log, another --wal_dir)"
+                : "server at " + address + " needs steps from " + std::to_string(send) +
+                      " but the device holds them only from " + std::to_string(oldest) +
+                      " (--max_buffered_steps was reached)";
         ok = false;
       }
       if (!ok) LOG(ERROR) << "device link: " << stats_.last_error;
@@ -277,6 +307,7 @@ void DeviceLink::RunStream(const std::string& address) {
     if (ok) {
       ++stats_.connections;
       if (welcomed_once_) ++stats_.reconnects;
+      stats_.last_error.clear();  // the link is up: an earlier fault is history
       welcomed_once_ = true;
       connected_ = true;
       LOG(INFO) << "device link: connected to " << address << ", resending from step "
@@ -349,7 +380,13 @@ void DeviceLink::RunStream(const std::string& address) {
     }
   }
   connected_ = false;
-  stream.context.TryCancel();
+  bool ended_by_server = false;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ended_by_server = stream.dead;
+  }
+  // A call the server has ended keeps the server's status (its reason) for Finish.
+  if (!ended_by_server) stream.context.TryCancel();
   if (reader.joinable()) reader.join();
   const grpc::Status status = stream.rw->Finish();
   std::lock_guard<std::mutex> lock(mutex_);
@@ -361,6 +398,13 @@ void DeviceLink::RunStream(const std::string& address) {
     stats_.refused = true;
     stats_.last_error = "server refused: " + status.error_message();
     LOG(ERROR) << "device link: " << stats_.last_error;
+  } else if (!stats_.refused && !stream.welcomed && !status.ok() && !stopping_ &&
+             !status.error_message().empty()) {
+    // Not admitted for now (the server's own trouble, e.g. it cannot create a log,
+    // or the stream broke): the link retries with backoff.
+    stats_.last_error = "server at " + address + " ended the stream before a welcome: " +
+                        status.error_message();
+    LOG(WARNING) << "device link: " << stats_.last_error << " (retrying)";
   }
   changed_.notify_all();
 }
