@@ -197,10 +197,13 @@ int Run() {
   // Before the logs are read (recovery cuts damaged ones): one server per log folder.
   std::unique_ptr<csslam::DirectoryLock> wal_lock;
   if (!FLAGS_wal_dir.empty()) {
-    const csslam::Status locked = csslam::DirectoryLock::Acquire(FLAGS_wal_dir, &wal_lock);
+    bool held = false;
+    const csslam::Status locked =
+        csslam::DirectoryLock::Acquire(FLAGS_wal_dir, &wal_lock, &held);
     if (!locked.ok()) {
+      // Held by another server: a usage error, as a port in use; else an I/O failure.
       std::cerr << "csslam_server: --wal_dir: " << locked.message() << "\n";
-      return 2;
+      return held ? 2 : 1;
     }
   }
   csslam::OffloadService service(options);

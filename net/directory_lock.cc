@@ -11,7 +11,9 @@
 
 namespace csslam {
 
-Status DirectoryLock::Acquire(const std::string& dir, std::unique_ptr<DirectoryLock>* lock) {
+Status DirectoryLock::Acquire(const std::string& dir, std::unique_ptr<DirectoryLock>* lock,
+                              bool* held) {
+  if (held != nullptr) *held = false;
   std::error_code error;
   std::filesystem::create_directories(dir, error);
   if (error) return Status::Error("cannot create " + dir + ": " + error.message());
@@ -24,6 +26,7 @@ Status DirectoryLock::Acquire(const std::string& dir, std::unique_ptr<DirectoryL
     const ssize_t n = ::pread(fd, holder, sizeof(holder) - 1, 0);
     ::close(fd);
     if (code == EWOULDBLOCK) {
+      if (held != nullptr) *held = true;
       std::string pid = n > 0 ? std::string(holder, static_cast<std::size_t>(n)) : "";
       while (!pid.empty() && (pid.back() == '\n' || pid.back() == ' ')) pid.pop_back();
       return Status::Error(dir + " is in use by another csslam_server" +

@@ -20,7 +20,9 @@ class DirectoryLock {
   // Creates `dir` if needed and takes its lock without waiting; an error when another
   // live process holds it (naming the directory and that process) or the file cannot
   // be opened.
-  static Status Acquire(const std::string& dir, std::unique_ptr<DirectoryLock>* lock);
+  // `held` (optional) is set when the failure is another live holder (not an I/O error).
+  static Status Acquire(const std::string& dir, std::unique_ptr<DirectoryLock>* lock,
+                        bool* held = nullptr);
   ~DirectoryLock();
   DirectoryLock(const DirectoryLock&) = delete;
   DirectoryLock& operator=(const DirectoryLock&) = delete;

@@ -157,13 +157,20 @@ TEST(AdmissionTest, DirectoryLockIsExclusiveAndReleased) {
   std::unique_ptr<DirectoryLock> first;
   ASSERT_TRUE(DirectoryLock::Acquire(dir, &first).ok());
   std::unique_ptr<DirectoryLock> second;
-  const Status refused = DirectoryLock::Acquire(dir, &second);
+  bool held = false;
+  const Status refused = DirectoryLock::Acquire(dir, &second, &held);
   ASSERT_FALSE(refused.ok());
+  EXPECT_TRUE(held);
   EXPECT_THAT(refused.message(),
               ::testing::HasSubstr(dir + " is in use by another csslam_server (pid " +
                                    std::to_string(::getpid()) + ")"));
   first.reset();
-  EXPECT_TRUE(DirectoryLock::Acquire(dir, &second).ok());
+  EXPECT_TRUE(DirectoryLock::Acquire(dir, &second, &held).ok());
+  EXPECT_FALSE(held);
+  // A folder that cannot be made is an I/O failure, not another holder.
+  std::unique_ptr<DirectoryLock> third;
+  EXPECT_FALSE(DirectoryLock::Acquire("/dev/null/wal", &third, &held).ok());
+  EXPECT_FALSE(held);
 }
 
 // The service with tokens for d1 and d2, on a loopback port.
