@@ -27,6 +27,7 @@
 #include "net/device_link.h"
 #include "net/host_port.h"
 #include "offload/configuration.h"
+#include "offload/device_step.h"
 #include "offload/metrics.h"
 
 DEFINE_string(server, "127.0.0.1:50051",
@@ -342,44 +343,56 @@ int Run() {
     StepRecord record;
     record.time_s = std::chrono::duration<double>(SteadyClock::now() - start).count() *
                     FLAGS_realtime_factor;
-    StepMessage up = device.AddStep(step);
-    if (link) link->Push(up);
-    if (link) {
-      // Summaries first, then packages, as the other runtimes: a package a summary
-      // covers is then dropped as stale.
-      std::vector<Inbound> inbound = link->TakeInbound();
-      for (const Inbound& in : inbound) {
-        if (in.kind != Inbound::Kind::kSummary) continue;
-        ++result.summaries_sent;
-        result.summary_floats.push_back(in.summary.CountFloats());
-        result.server_times_s.push_back(in.cycle_time_s);
-        if (in.age_s >= 0.0) counters.summary_ages_s.push_back(in.age_s);
-        counters.server_times.push_back({true, in.summary.server_step, in.cycle_time_s});
-        const SummaryOutcome outcome = device.ApplySummary(in.summary);
-        if (outcome.applied) {
-          ++record.summaries_applied_before;
+    std::vector<Inbound> inbound;
+    DeviceStepOutcome outcome = RunDeviceStep(
+        step,
+        [&](StepMessage up) {
+          if (link) link->Push(up);
+        },
+        [&]() {
+          DeviceInbox inbox;
+          if (link) inbound = link->TakeInbound();
+          for (const Inbound& in : inbound) {
+            if (in.kind == Inbound::Kind::kSummary) {
+              ++result.summaries_sent;
+              result.summary_floats.push_back(in.summary.CountFloats());
+              result.server_times_s.push_back(in.cycle_time_s);
+              if (in.age_s >= 0.0) counters.summary_ages_s.push_back(in.age_s);
+              counters.server_times.push_back({true, in.summary.server_step, in.cycle_time_s});
+              inbox.summaries.push_back(in.summary);
+            } else if (in.kind == Inbound::Kind::kLoopClosure) {
+              ++result.packages_sent;
+              result.summary_floats_packages += in.package.CountFloats();
+              if (in.age_s >= 0.0) counters.package_ages_s.push_back(in.age_s);
+              counters.server_times.push_back({false, in.package.step, in.build_time_s});
+              inbox.packages.push_back(in.package);
+            }
+          }
+          return inbox;
+        },
+        &device);
+    // The inbox's outcomes, in its order.
+    size_t next_summary = 0, next_package = 0;
+    for (const Inbound& in : inbound) {
+      if (in.kind == Inbound::Kind::kSummary) {
+        const SummaryOutcome& applied = outcome.summaries[next_summary++];
+        if (applied.applied) {
           last_summary_step = in.summary.server_step;
-        } else if (outcome.reason.rfind("stale", 0) == 0) {
+        } else if (applied.rejection == RejectionReason::kStale) {
           ++counters.summaries_late;
         }
-      }
-      for (const Inbound& in : inbound) {
-        if (in.kind != Inbound::Kind::kLoopClosure) continue;
-        ++result.packages_sent;
-        result.summary_floats_packages += in.package.CountFloats();
-        if (in.age_s >= 0.0) counters.package_ages_s.push_back(in.age_s);
-        counters.server_times.push_back({false, in.package.step, in.build_time_s});
-        const SummaryOutcome outcome = device.ApplyLoopClosure(in.package);
-        if (!outcome.applied) {
-          if (outcome.reason.rfind("covered", 0) == 0) {
-            ++counters.packages_covered;
-          } else {
-            ++counters.packages_rejected;
-          }
+      } else if (in.kind == Inbound::Kind::kLoopClosure) {
+        const SummaryOutcome& applied = outcome.packages[next_package++];
+        if (applied.applied) continue;
+        if (applied.rejection == RejectionReason::kCovered) {
+          ++counters.packages_covered;
+        } else {
+          ++counters.packages_rejected;
         }
       }
     }
-    record.answer = device.Solve(step);
+    record.summaries_applied_before = outcome.summaries_applied;
+    record.answer = std::move(outcome.answer);
     result.max_device_bytes = std::max(result.max_device_bytes, device.EstimatorBytes());
     result.steps.push_back(std::move(record));
     link_steps.push_back(

@@ -3,7 +3,7 @@ csslam_library(offload_common
   SOURCES messages.cc separators.cc
   PUBLIC_DEPS csslam::estimator)
 csslam_library(device
-  SOURCES device.cc device_step.cc
+  SOURCES device.cc device_validation.cc device_step.cc
   PUBLIC_DEPS csslam::offload_common)
 csslam_library(server
   SOURCES server.cc

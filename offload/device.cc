@@ -303,180 +303,11 @@ VariableType Device::TypeOfValue(const Eigen::VectorXd& value) const {
   return type_;
 }
 
-std::string Device::ValidateValue(Key key, const Eigen::VectorXd& value) const {
-  const VariableType type =
-      problem_.HasVariable(key) ? problem_.Type(key) : TypeOfValue(value);
-  if (value.size() != AmbientSize(type)) {
-    return "malformed: value of size " + std::to_string(value.size()) + " for a " +
-           VariableTypeName(type) + " variable";
-  }
-  if (!value.allFinite()) return "non-finite: value";
-  if (const Status bounded = CheckCoordinateValues(value, "value"); !bounded.ok()) {
-    return "malformed: " + bounded.message();
-  }
-  if (type == VariableType::kPose3 && std::abs(value.tail<4>().norm() - 1.0) > 1e-6) {
-    return "malformed: non-unit quaternion";
-  }
-  return "";
-}
-
-std::string Device::ValidateEdge(const Edge& edge) const {
-  const std::string name = std::to_string(edge.from) + "->" + std::to_string(edge.to);
-  if (edge.from == edge.to) return name + " is a self-loop";
-  const bool observation = edge.kind != EdgeKind::kRelativePose;
-  if (edge.type != type_ || (observation && type_ != VariableType::kPose3)) {
-    return name + " is of another type";
-  }
-  if (edge.kind == EdgeKind::kPixel &&
-      (edge.intrinsics.size() != 4 || !edge.intrinsics.allFinite() ||
-       !(edge.intrinsics[0] > 0.0) || !(edge.intrinsics[1] > 0.0))) {
-    return name + " has bad intrinsics";
-  }
-  if (observation && edge.sensor_offset.size() != 0 &&
-      (edge.sensor_offset.size() != 7 || !edge.sensor_offset.allFinite() ||
-       std::abs(edge.sensor_offset.tail<4>().norm() - 1.0) > 1e-6)) {
-    return name + " has a bad sensor offset";
-  }
-  if (edge.measurement.size() != MeasurementSize(edge) || !edge.measurement.allFinite() ||
-      edge.information.rows() != ErrorSize(edge) ||
-      edge.information.cols() != ErrorSize(edge) || !edge.information.allFinite() ||
-      !IsPositiveSemiDefinite(edge.information, options_.psd_tolerance) ||
-      edge.information.diagonal().minCoeff() <= 0.0) {
-    return name + " has bad sizes or information";
-  }
-  // The edge's cost takes Ω's Cholesky factor (factors/sqrt_information.h, a CHECK):
-  // a singular Ω that is only semi-definite must be refused here.
-  if (Eigen::LLT<Eigen::MatrixXd>(edge.information).info() != Eigen::Success) {
-    return name + " has singular information";
-  }
-  // The bounds of the reader and the server's validator (datasets/value_bounds.h).
-  if (const Status bounded = CheckEdgeValues(edge, "edge " + name); !bounded.ok()) {
-    return bounded.message();
-  }
-  // A variable the device holds must have the type the edge's kind needs.
-  for (const Key key : {edge.from, edge.to}) {
-    if (!problem_.HasVariable(key)) continue;
-    const bool landmark_end = observation && key == edge.to;
-    if ((problem_.Type(key) == VariableType::kPoint3) != landmark_end) {
-      return name + " joins variables of the wrong types";
-    }
-  }
-  return "";
-}
-
-SummaryOutcome Device::Reject(const std::string& reason) {
+SummaryOutcome Device::Reject(const Rejection& rejection) {
   ++summaries_rejected_;
-  // Count by the reason's kind (text before the first ':').
-  ++rejections_[reason.substr(0, reason.find(':'))];
-  LOG(WARNING) << "device: summary rejected: " << reason;
-  return SummaryOutcome{false, reason};
-}
-
-std::string Device::ValidateMarginal(const LinearizedMarginal& m,
-                                     const std::set<Key>& separators) const {
-  if (m.keys.size() != m.types.size()) return "malformed: marginal keys and types differ";
-  if (std::set<Key>(m.keys.begin(), m.keys.end()).size() != m.keys.size()) {
-    return "malformed: a marginal names a variable twice";
-  }
-  int tangent = 0, ambient = 0;
-  for (size_t i = 0; i < m.keys.size(); ++i) {
-    if (separators.count(m.keys[i]) == 0) {
-      return "unknown separator: marginal variable " + std::to_string(m.keys[i]) +
-             " is not a separator";
-    }
-    if (!IsDeviceType(m.types[i]) ||
-        (problem_.HasVariable(m.keys[i]) && problem_.Type(m.keys[i]) != m.types[i])) {
-      return "malformed: marginal variable " + std::to_string(m.keys[i]) +
-             " of another type";
-    }
-    tangent += TangentSize(m.types[i]);
-    ambient += AmbientSize(m.types[i]);
-  }
-  if (m.information.rows() != tangent || m.information.cols() != tangent ||
-      m.gradient.size() != tangent || m.linearization_point.size() != ambient) {
-    return "malformed: marginal sizes do not match its variables";
-  }
-  if (!m.information.allFinite() || !m.gradient.allFinite() ||
-      !m.linearization_point.allFinite()) {
-    return "non-finite: marginal information or linear term";
-  }
-  if (!IsPositiveSemiDefinite(m.information, options_.psd_tolerance)) {
-    return "not positive semi-definite: marginal information";
-  }
-  return "";
-}
-
-std::string Device::Validate(const SummaryMessage& summary) const {
-  if (summary.server_step <= last_summary_step_) {
-    return "stale: server step " + std::to_string(summary.server_step) +
-           " is not newer than the applied " + std::to_string(last_summary_step_);
-  }
-  if (summary.separators.size() != summary.separator_values.size()) {
-    return "malformed: " + std::to_string(summary.separators.size()) + " separators but " +
-           std::to_string(summary.separator_values.size()) + " values";
-  }
-  if (summary.separators.empty()) return "malformed: no separators";
-  const std::set<Key> separators(summary.separators.begin(), summary.separators.end());
-  if (separators.size() != summary.separators.size()) return "malformed: duplicate separator";
-  const std::set<Key> reloaded(summary.reloaded.begin(), summary.reloaded.end());
-  for (size_t i = 0; i < summary.separators.size(); ++i) {
-    const Key key = summary.separators[i];
-    const Eigen::VectorXd& value = summary.separator_values[i];
-    const std::string bad = ValidateValue(key, value);
-    if (!bad.empty()) return bad + " (separator " + std::to_string(key) + ")";
-    if (!problem_.HasVariable(key) && reloaded.count(key) == 0) {
-      return "missing separator: " + std::to_string(key) +
-             " is neither held by the device nor reloaded";
-    }
-  }
-  for (const Key key : reloaded) {
-    if (separators.count(key) == 0) {
-      return "malformed: reloaded variable " + std::to_string(key) + " is not a separator";
-    }
-  }
-  for (const Edge& edge : summary.reloaded_edges) {
-    if (separators.count(edge.from) == 0 || separators.count(edge.to) == 0) {
-      return "malformed: reloaded edge " + std::to_string(edge.from) + "->" +
-             std::to_string(edge.to) + " leaves the separators";
-    }
-    if (!edge.measurement.allFinite() || !edge.information.allFinite()) {
-      return "non-finite: reloaded edge " + std::to_string(edge.from) + "->" +
-             std::to_string(edge.to);
-    }
-    const std::string bad = ValidateEdge(edge);
-    if (!bad.empty()) return "malformed: reloaded edge " + bad;
-  }
-  if (summary.kind == SummaryMessage::Kind::kMarginal) {
-    std::string problem = ValidateMarginal(summary.marginal, separators);
-    for (size_t i = 0; problem.empty() && i < summary.sparse_priors.size(); ++i) {
-      problem = ValidateMarginal(summary.sparse_priors[i], separators);
-      if (!problem.empty()) problem += " (sparse prior " + std::to_string(i) + ")";
-    }
-    if (!problem.empty()) return problem;
-  }
-  // The newest poses must hang on the separators, or the summary cannot anchor them
-  // (spatial separators computed before the device moved on).
-  std::vector<Key> newer;
-  for (const auto& [key, step] : arrival_step_) {
-    if (step > summary.server_step) newer.push_back(key);
-  }
-  if (!newer.empty()) {
-    const std::set<Key> newer_set(newer.begin(), newer.end());
-    bool tied = false;
-    for (const auto& [id, held] : edges_) {
-      const bool from_new = newer_set.count(held.from) > 0;
-      const bool to_new = newer_set.count(held.to) > 0;
-      if ((from_new && separators.count(held.to)) ||
-          (to_new && separators.count(held.from))) {
-        tied = true;
-        break;
-      }
-    }
-    if (!tied) {
-      return "disconnected: no factor ties the separators to the device's newest poses";
-    }
-  }
-  return "";
+  ++rejections_[RejectionReasonName(rejection.reason)];
+  LOG(WARNING) << "device: summary rejected: " << rejection.message;
+  return SummaryOutcome{false, rejection.reason, rejection.message};
 }
 
 SummaryOutcome Device::ApplySummary(const SummaryMessage& summary) {
@@ -486,10 +317,10 @@ SummaryOutcome Device::ApplySummary(const SummaryMessage& summary) {
 
 SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
   if (options_.mode == DeviceOptions::Mode::kFixedLag) {
-    return Reject("unexpected: a fixed-lag device takes no summaries");
+    return Reject({RejectionReason::kUnexpected, "unexpected: a fixed-lag device takes no summaries"});
   }
-  const std::string problem = Validate(summary);
-  if (!problem.empty()) return Reject(problem);
+  const Rejection problem = Validate(summary);
+  if (!problem.ok()) return Reject(problem);
 
   const std::set<Key> separators(summary.separators.begin(), summary.separators.end());
   // Correction of the newest held separator: newer poses move rigidly with it so the
@@ -587,40 +418,44 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
   solver_.RelinearizeCoreAtLiveEstimate(&problem_, StepSolverOptions());  // the core just set, if any
   last_summary_step_ = summary.server_step;
   ++summaries_applied_;
-  return SummaryOutcome{true, ""};
+  return SummaryOutcome{true};
 }
 
 SummaryOutcome Device::ApplyLoopClosure(const LoopClosurePackage& package) {
   if (options_.mode != DeviceOptions::Mode::kMarginal) {
-    return Reject("unexpected: loop-closure package for a device without marginals");
+    return Reject({RejectionReason::kUnexpected,
+                   "unexpected: loop-closure package for a device without marginals"});
   }
   if (package.step <= last_summary_step_) {
     // Covered by a summary that overtook it: nothing wrong, nothing to do.
-    return SummaryOutcome{false, "covered by the applied summary"};
+    return SummaryOutcome{false, RejectionReason::kCovered, "covered by the applied summary"};
   }
   if (package.variables.size() != package.values.size()) {
-    return Reject("malformed: loop-closure package variables and values differ");
+    return Reject({RejectionReason::kMalformed,
+                   "malformed: loop-closure package variables and values differ"});
   }
   std::set<Key> variables(package.variables.begin(), package.variables.end());
   for (size_t i = 0; i < package.values.size(); ++i) {
-    const std::string bad = ValidateValue(package.variables[i], package.values[i]);
-    if (!bad.empty()) {
-      return Reject(bad + " (loop-closure variable " + std::to_string(package.variables[i]) +
-                    ")");
+    const Rejection bad = ValidateValue(package.variables[i], package.values[i]);
+    if (!bad.ok()) {
+      return Reject({bad.reason, bad.message + " (loop-closure variable " +
+                                     std::to_string(package.variables[i]) + ")"});
     }
   }
   for (const Edge& edge : package.edges) {
     for (const Key key : {edge.from, edge.to}) {
       if (!problem_.HasVariable(key) && variables.count(key) == 0) {
-        return Reject("missing variable: loop-closure factor touches " +
-                      std::to_string(key));
+        return Reject({RejectionReason::kMissingVariable,
+                       "missing variable: loop-closure factor touches " + std::to_string(key)});
       }
     }
     const std::string bad = ValidateEdge(edge);
-    if (!bad.empty()) return Reject("malformed: loop-closure factor " + bad);
+    if (!bad.empty()) {
+      return Reject({RejectionReason::kMalformed, "malformed: loop-closure factor " + bad});
+    }
   }
-  const std::string problem = ValidateMarginal(package.prior, variables);
-  if (!problem.empty()) return Reject(problem + " (loop-closure prior)");
+  const Rejection problem = ValidateMarginal(package.prior, variables);
+  if (!problem.ok()) return Reject({problem.reason, problem.message + " (loop-closure prior)"});
   for (size_t i = 0; i < package.variables.size(); ++i) {
     const Key key = package.variables[i];
     if (problem_.HasVariable(key)) continue;  // held already: its estimate wins
@@ -644,7 +479,7 @@ SummaryOutcome Device::ApplyLoopClosure(const LoopClosurePackage& package) {
   RetryPendingEdges();
   UpdateGauge();
   ++packages_applied_;
-  return SummaryOutcome{true, ""};
+  return SummaryOutcome{true};
 }
 
 StepAnswer Device::Solve(const Step& step) {

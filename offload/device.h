@@ -103,9 +103,34 @@ struct StepAnswer {
   int factors = 0;
 };
 
+// Why the device did not take a summary or package (offload/device_validation.cc).
+enum class RejectionReason {
+  kNone,
+  kStale,                    // not newer than the applied summary
+  kCovered,                  // a package an applied summary covers (nothing wrong)
+  kMalformed,
+  kNonFinite,
+  kUnknownSeparator,
+  kMissingSeparator,
+  kMissingVariable,
+  kNotPositiveSemiDefinite,
+  kDisconnected,             // the separators do not reach the device's newest poses
+  kUnexpected,               // a message the device's mode takes none of
+};
+// The reason's name, the prefix of its messages ("stale", "malformed", ...).
+const char* RejectionReasonName(RejectionReason reason);
+
+// A failed check: its kind and a message naming what and where.
+struct Rejection {
+  RejectionReason reason = RejectionReason::kNone;
+  std::string message;
+  bool ok() const { return reason == RejectionReason::kNone; }
+};
+
 struct SummaryOutcome {
   bool applied = false;
-  std::string reason;  ///< why it was rejected
+  RejectionReason rejection = RejectionReason::kNone;  ///< why not, when not applied
+  std::string reason;                                  ///< the rejection's message
 };
 
 // The device (client) role: a deterministic state machine over a Ceres problem on
@@ -138,18 +163,20 @@ class Device {
 
  private:
   SummaryOutcome ApplySummaryUntimed(const SummaryMessage& summary);
-  SummaryOutcome Reject(const std::string& reason);
+  SummaryOutcome Reject(const Rejection& rejection);
   // Poses held (the memory bound counts poses; landmarks go with their observers).
   int NumPoses() const;
   bool IsDeviceType(VariableType type) const;
   VariableType TypeOfValue(const Eigen::VectorXd& value) const;
-  // "" when `value` fits variable `key`, else what is wrong.
-  std::string ValidateValue(Key key, const Eigen::VectorXd& value) const;
-  // "" when a received edge is well formed and fits the device's variables.
+  // The checks of what the server sends (offload/device_validation.cc): ok() when
+  // `value` fits variable `key`, ...
+  Rejection ValidateValue(Key key, const Eigen::VectorXd& value) const;
+  // "" when a received edge is well formed and fits the device's variables, else what
+  // is wrong with it (its callers call it malformed).
   std::string ValidateEdge(const Edge& edge) const;
-  std::string Validate(const SummaryMessage& summary) const;
-  std::string ValidateMarginal(const LinearizedMarginal& marginal,
-                               const std::set<Key>& separators) const;
+  Rejection Validate(const SummaryMessage& summary) const;
+  Rejection ValidateMarginal(const LinearizedMarginal& marginal,
+                             const std::set<Key>& separators) const;
   // Adds `marginal` as a square-root prior factor (false: it carries no information);
   // `projected` (optional) gets it as that factor carries it: Λ = RᵀR, g = Rᵀr₀.
   // `relative_floor`: SquareRootOfMarginal's.

@@ -89,6 +89,7 @@ TEST_F(DeviceStepTest, SummariesBeforePackagesInOneInbox) {
   EXPECT_TRUE(outcome.summaries[0].applied) << outcome.summaries[0].reason;
   EXPECT_EQ(outcome.summaries_applied, 1);
   EXPECT_FALSE(outcome.packages[0].applied);
+  EXPECT_EQ(outcome.packages[0].rejection, RejectionReason::kCovered);
   EXPECT_NE(outcome.packages[0].reason.find("covered"), std::string::npos)
       << outcome.packages[0].reason;
   // The control: the same package applied alone is taken.

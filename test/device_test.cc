@@ -58,6 +58,11 @@ class BadSummaryTest : public ::testing::Test {
     const SummaryOutcome outcome = device_->ApplySummary(summary);
     EXPECT_FALSE(outcome.applied);
     EXPECT_NE(outcome.reason.find(phrase), std::string::npos) << outcome.reason;
+    // The reason's kind is an enum (what callers branch on), its name the message's
+    // prefix.
+    EXPECT_NE(outcome.rejection, RejectionReason::kNone);
+    EXPECT_EQ(outcome.reason.rfind(RejectionReasonName(outcome.rejection), 0), 0u)
+        << RejectionReasonName(outcome.rejection) << " vs " << outcome.reason;
     EXPECT_EQ(device_->summaries_rejected(), rejected + 1);
     const Step& step = steps_[next_step_++];
     device_->AddStep(step);
