@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <sstream>
 
 #include <Eigen/Cholesky>
@@ -106,6 +107,46 @@ void Device::RestoreDroppedEdges(const std::set<Key>& separators) {
     still_dropped.push_back(edge);
   }
   dropped_edges_.swap(still_dropped);
+}
+
+void Device::Retriangulate(Key key) {
+  // Gauss-Newton on the point alone, every other variable of its factors held; the
+  // point's tangent is its ambient vector, so the factors' Jacobians are used as
+  // evaluated. Stops when the step is at rounding level of the point.
+  constexpr int kMaxIterations = 10;
+  const double tolerance = std::sqrt(std::numeric_limits<double>::epsilon());
+  const std::vector<FactorId> factors = problem_.FactorsOf(key);
+  for (int iteration = 0; iteration < kMaxIterations; ++iteration) {
+    Eigen::Matrix3d h = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d g = Eigen::Vector3d::Zero();
+    for (const FactorId id : factors) {
+      const GraphProblem::FactorView factor = problem_.ViewFactor(id);
+      const std::vector<Key>& keys = *factor.keys;
+      std::vector<const double*> parameters;
+      std::vector<double*> jacobians(keys.size(), nullptr);
+      Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> jacobian(
+          factor.cost->num_residuals(), 3);
+      for (size_t i = 0; i < keys.size(); ++i) {
+        parameters.push_back(problem_.MutableData(keys[i]));
+        if (keys[i] == key) jacobians[i] = jacobian.data();
+      }
+      Eigen::VectorXd residual(factor.cost->num_residuals());
+      if (!factor.cost->Evaluate(parameters.data(), residual.data(), jacobians.data())) {
+        return;  // keep the value as moved
+      }
+      h += jacobian.transpose() * jacobian;
+      g += jacobian.transpose() * residual;
+    }
+    const Eigen::LDLT<Eigen::Matrix3d> ldlt(h);
+    if (factors.empty() || ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 0.0)) {
+      return;  // not observable from what the device holds
+    }
+    const Eigen::Vector3d step = -ldlt.solve(g);
+    Eigen::Map<Eigen::Vector3d> point(problem_.MutableData(key));
+    if (!step.allFinite()) return;
+    point += step;
+    if (step.norm() <= tolerance * (1.0 + point.norm())) return;
+  }
 }
 
 std::vector<std::int64_t> Device::HeldEdgeIds() const {
@@ -411,9 +452,20 @@ std::string Device::Validate(const SummaryMessage& summary) const {
   const std::set<Key> separators(summary.separators.begin(), summary.separators.end());
   if (separators.size() != summary.separators.size()) return "malformed: duplicate separator";
   const std::set<Key> reloaded(summary.reloaded.begin(), summary.reloaded.end());
+  std::set<Key> without_value;
   for (size_t i = 0; i < summary.separators.size(); ++i) {
     const Key key = summary.separators[i];
     const Eigen::VectorXd& value = summary.separator_values[i];
+    if (value.size() == 0) {
+      // A landmark the device holds keeps its own estimate (re-triangulated).
+      if (!problem_.HasVariable(key) || problem_.Type(key) != VariableType::kPoint3 ||
+          reloaded.count(key) > 0) {
+        return "missing separator: no value for " + std::to_string(key) +
+               ", which is not a landmark the device holds";
+      }
+      without_value.insert(key);
+      continue;
+    }
     const std::string bad = ValidateValue(key, value);
     if (!bad.empty()) return bad + " (separator " + std::to_string(key) + ")";
     if (!problem_.HasVariable(key) && reloaded.count(key) == 0) {
@@ -445,6 +497,17 @@ std::string Device::Validate(const SummaryMessage& summary) const {
       if (!problem.empty()) problem += " (sparse prior " + std::to_string(i) + ")";
     }
     if (!problem.empty()) return problem;
+    // The prior is linearized at the values sent: every variable it is on has one.
+    std::vector<const LinearizedMarginal*> priors = {&summary.marginal};
+    for (const LinearizedMarginal& piece : summary.sparse_priors) priors.push_back(&piece);
+    for (const LinearizedMarginal* prior : priors) {
+      for (const Key key : prior->keys) {
+        if (without_value.count(key) > 0) {
+          return "malformed: marginal variable " + std::to_string(key) +
+                 " has no separator value";
+        }
+      }
+    }
   }
   // The newest poses must hang on the separators, or the summary cannot anchor them
   // (spatial separators computed before the device moved on).
@@ -497,8 +560,13 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
     }
   }
   std::map<Key, Eigen::VectorXd> server_values;
+  std::vector<Key> without_value;  // landmarks that keep the device's estimate
   for (size_t i = 0; i < summary.separators.size(); ++i) {
-    server_values[summary.separators[i]] = summary.separator_values[i];
+    if (summary.separator_values[i].size() == 0) {
+      without_value.push_back(summary.separators[i]);
+    } else {
+      server_values[summary.separators[i]] = summary.separator_values[i];
+    }
   }
   Eigen::VectorXd correction = IdentityPose(type_);
   if (newest_step >= 0) {
@@ -529,6 +597,21 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
                                          problem_.Value(key)));
     }
   }
+  // A landmark without a value moves with one of its observers that gets one...
+  for (const Key key : without_value) {
+    for (const FactorId id : problem_.FactorsOf(key)) {
+      const auto edge = edge_of_factor_.find(id);
+      if (edge == edge_of_factor_.end()) continue;
+      const Key observer = edges_.at(edge->second).from;
+      const auto value = server_values.find(observer);
+      if (observer == key || value == server_values.end()) continue;
+      const Eigen::VectorXd observer_correction =
+          ComposePoses(type_, value->second, InversePose(type_, problem_.Value(observer)));
+      problem_.SetValue(key, MoveRigidly(type_, VariableType::kPoint3, observer_correction,
+                                         problem_.Value(key)));
+      break;
+    }
+  }
   for (const auto& [key, value] : server_values) {
     if (problem_.HasVariable(key)) {
       problem_.SetValue(key, value);
@@ -537,6 +620,9 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
       arrival_step_[key] = summary.server_step;
     }
   }
+  // ... and is then re-triangulated from the observations the device holds, the poses
+  // at their new values: with zero lag that is the server's estimate.
+  for (const Key key : without_value) Retriangulate(key);
   for (const Edge& edge : summary.reloaded_edges) TryAddEdge(edge);
   RestoreDroppedEdges(separators);
   RetryPendingEdges();

@@ -163,6 +163,10 @@ class Device {
   // summary with `separators` (separators, or newer than the summary): the server
   // leaves every factor among those out of the marginal, counting on the device.
   void RestoreDroppedEdges(const std::set<Key>& separators);
+  // Moves landmark `key` to the minimum of the factors it has, every other variable of
+  // them held at its value (a few Gauss-Newton steps; unchanged where they do not
+  // constrain it): a separator landmark a summary sends no value for.
+  void Retriangulate(Key key);
   // Removes `key` and every factor on it; the edges among those are appended to
   // `dropped` when it is given.
   void RemoveVariable(Key key, std::deque<Edge>* dropped = nullptr);

@@ -32,7 +32,10 @@ struct SummaryMessage {
   Kind kind = Kind::kMarginal;
   int server_step = -1;  // the last step the server had integrated
   std::vector<Key> separators;
-  std::vector<Eigen::VectorXd> separator_values;  // server estimate, per separator
+  // The server's estimate, per separator; empty for a landmark the device holds that
+  // no historic factor touches (not in the marginal): the device keeps its own estimate
+  // of it, re-triangulated from the observations it holds.
+  std::vector<Eigen::VectorXd> separator_values;
   // The dense marginal P(Θs | Zh) on the boundary B ⊆ separators (kMarginal).
   LinearizedMarginal marginal;
   // Or, sparsified (+s), small pieces of one or two separators each whose sum stands

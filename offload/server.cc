@@ -248,7 +248,10 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
           << cycle->solve_time_s << " s, summary "
           << std::chrono::duration<double>(std::chrono::steady_clock::now() - summary_start)
                  .count()
-          << " s";
+          << " s; " << summary.separators.size() << " separators ("
+          << cycle->separator_landmarks << " landmarks, " << cycle->landmark_values
+          << " with values), boundary " << cycle->boundary_size
+          << ", " << summary.CountFloats() << " floats";
   if (!status.ok()) {
     cycle->error = status.message();
     LOG(WARNING) << "server: no summary this cycle: " << status.message();
@@ -268,7 +271,9 @@ Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
   const std::set<Key> separators(summary->separators.begin(), summary->separators.end());
   for (const Key key : summary->separators) {
     summary->separator_values.push_back(problem_.Value(key));
+    if (problem_.Type(key) == VariableType::kPoint3) ++cycle->separator_landmarks;
   }
+  cycle->landmark_values = cycle->separator_landmarks;
   // Reloads: separators the device does not hold, with the factors among the
   // separators that touch them.
   std::set<FactorId> reload_factors;
@@ -291,6 +296,7 @@ Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
     if (separators.count(key) > 0) boundary.push_back(key);
   }
   cycle->boundary_size = static_cast<int>(boundary.size());
+  OmitInteriorLandmarkValues(boundary, summary, cycle);
   if (history.variables.empty()) return Status::Ok();
   const Status status = MarginalizeSparse(problem_, history.factors, history.variables,
                                           boundary, &summary->marginal);
@@ -308,6 +314,21 @@ Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
     for (LinearizedMarginal& piece : summary->sparse_priors) piece.gradient.setZero();
   }
   return sparsified;
+}
+
+void Server::OmitInteriorLandmarkValues(const std::vector<Key>& boundary,
+                                        SummaryMessage* summary,
+                                        ServerCycleSummary* cycle) const {
+  const std::set<Key> in_boundary(boundary.begin(), boundary.end());
+  for (size_t i = 0; i < summary->separators.size(); ++i) {
+    const Key key = summary->separators[i];
+    if (problem_.Type(key) != VariableType::kPoint3 || in_boundary.count(key) > 0 ||
+        device_held_.count(key) == 0) {
+      continue;
+    }
+    summary->separator_values[i] = Eigen::VectorXd();
+    --cycle->landmark_values;
+  }
 }
 
 }  // namespace csslam

@@ -65,6 +65,8 @@ struct ServerCycleSummary {
   double solve_time_s = 0.0;  ///< wall time of the cycle's solve (the rest: the summary)
   double final_cost = 0.0;
   int boundary_size = 0;
+  int separator_landmarks = 0;  ///< landmarks among the summary's separators
+  int landmark_values = 0;      ///< ... of which the summary carries the value
   std::string error;  ///< why no summary was produced, if so
 };
 
@@ -136,6 +138,12 @@ class Server {
   // Front end: applies what the back end published since the last call.
   void SyncFrontEnd();
   Status Summarize(SummaryMessage* summary, ServerCycleSummary* cycle);
+  // A marginal summary sends no value for a landmark separator outside the boundary
+  // `boundary` that the device holds: no factor of the history touches it, so the
+  // marginal does not need its linearization point, and the device re-triangulates it
+  // from the observations it holds (SummaryMessage::separator_values).
+  void OmitInteriorLandmarkValues(const std::vector<Key>& boundary,
+                                  SummaryMessage* summary, ServerCycleSummary* cycle) const;
   std::optional<LoopClosurePackage> MakeLoopClosurePackage(const StepMessage& step);
 
   const VariableType type_;
