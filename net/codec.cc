@@ -364,6 +364,9 @@ void ToProto(const LoopClosurePackage& package, v1::LoopClosure* out) {
   PutKeys(package.variables, out->mutable_variables());
   PutVectors(package.values, out->mutable_values());
   if (!package.prior.empty()) ToProto(package.prior, out->mutable_prior());
+  for (const LinearizedMarginal& piece : package.sparse_priors) {
+    ToProto(piece, out->add_sparse_priors());
+  }
 }
 
 Status FromProto(const v1::LoopClosure& in, const CodecLimits& limits,
@@ -381,7 +384,18 @@ Status FromProto(const v1::LoopClosure& in, const CodecLimits& limits,
                      "values");
   if (!s.ok()) return s;
   out->prior = LinearizedMarginal();
-  if (in.has_prior()) return FromProto(in.prior(), limits, where + ".prior", &out->prior);
+  if (in.has_prior()) {
+    s = FromProto(in.prior(), limits, where + ".prior", &out->prior);
+    if (!s.ok()) return s;
+  }
+  s = GetCount(in.sparse_priors(), limits, where + ".sparse_priors");
+  if (!s.ok()) return s;
+  out->sparse_priors.assign(in.sparse_priors_size(), LinearizedMarginal());
+  for (int i = 0; i < in.sparse_priors_size(); ++i) {
+    s = FromProto(in.sparse_priors(i), limits,
+                  where + ".sparse_priors[" + std::to_string(i) + "]", &out->sparse_priors[i]);
+    if (!s.ok()) return s;
+  }
   return Status::Ok();
 }
 

@@ -697,8 +697,14 @@ SummaryOutcome Device::ApplyLoopClosure(const LoopClosurePackage& package) {
     const std::string bad = ValidateEdge(edge);
     if (!bad.empty()) return Reject("malformed: loop-closure factor " + bad);
   }
-  const std::string problem = ValidateMarginal(package.prior, variables);
+  std::string problem = ValidateMarginal(package.prior, variables);
   if (!problem.empty()) return Reject(problem + " (loop-closure prior)");
+  for (size_t i = 0; i < package.sparse_priors.size(); ++i) {
+    problem = ValidateMarginal(package.sparse_priors[i], variables);
+    if (!problem.empty()) {
+      return Reject(problem + " (loop-closure sparse prior " + std::to_string(i) + ")");
+    }
+  }
   for (size_t i = 0; i < package.variables.size(); ++i) {
     const Key key = package.variables[i];
     if (problem_.HasVariable(key)) continue;  // held already: its estimate wins
@@ -708,14 +714,20 @@ SummaryOutcome Device::ApplyLoopClosure(const LoopClosurePackage& package) {
   }
   // The prior only on variables the device did not hold: on held ones it would count
   // information the device already has.
+  // (All or nothing, the pieces of a sparsified prior as the dense one.)
+  std::vector<const LinearizedMarginal*> priors = {&package.prior};
+  for (const LinearizedMarginal& piece : package.sparse_priors) priors.push_back(&piece);
   bool all_new = true;
-  for (const Key key : package.prior.keys) {
-    if (arrival_step_.at(key) != package.step) all_new = false;
+  for (const LinearizedMarginal* prior : priors) {
+    for (const Key key : prior->keys) {
+      if (arrival_step_.at(key) != package.step) all_new = false;
+    }
   }
-  if (all_new && !package.prior.empty()) {
-    ceres::CostFunction* cost = MakeMarginalCost(package.prior, options_.prior_rank_threshold);
+  for (const LinearizedMarginal* prior : priors) {
+    if (!all_new || prior->empty()) continue;
+    ceres::CostFunction* cost = MakeMarginalCost(*prior, options_.prior_rank_threshold);
     if (cost != nullptr) {
-      loop_closure_priors_[problem_.AddFactor(cost, package.prior.keys)] = package.step;
+      loop_closure_priors_[problem_.AddFactor(cost, prior->keys)] = package.step;
     }
   }
   for (const Edge& edge : package.edges) TryAddEdge(edge);

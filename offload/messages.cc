@@ -34,7 +34,12 @@ std::int64_t LoopClosurePackage::CountFloats() const {
   for (const Edge& edge : edges) floats += EdgeFloats(edge);
   for (const Eigen::VectorXd& value : values) floats += value.size();
   const std::int64_t n = prior.TangentDimension();
-  return floats + n * (n + 1) / 2 + n;
+  floats += n * (n + 1) / 2 + n;
+  for (const LinearizedMarginal& piece : sparse_priors) {
+    const std::int64_t m = piece.TangentDimension();
+    floats += m * (m + 1) / 2 + m;
+  }
+  return floats;
 }
 
 }  // namespace csslam

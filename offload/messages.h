@@ -60,6 +60,9 @@ struct LoopClosurePackage {
   std::vector<Key> variables;  // Θlc
   std::vector<Eigen::VectorXd> values;
   LinearizedMarginal prior;
+  // Or, sparsified (+s, as the summaries), pieces whose sum stands for the prior;
+  // `prior` is then empty.
+  std::vector<LinearizedMarginal> sparse_priors;
 
   std::int64_t CountFloats() const;
 };

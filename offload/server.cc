@@ -11,6 +11,15 @@
 #include "estimator/sparsification.h"
 
 namespace csslam {
+namespace {
+
+SparsificationMethod SparsificationMethodOf(ServerOptions::Sparsification sparsification) {
+  return sparsification == ServerOptions::Sparsification::kGlobalPriors
+             ? SparsificationMethod::kGlobalPriors
+             : SparsificationMethod::kChowLiuTree;
+}
+
+}  // namespace
 
 bool ServerOptions::IsValid(std::string* error) const {
   if (separator_size < 1) {
@@ -142,6 +151,18 @@ std::optional<LoopClosurePackage> Server::MakeLoopClosurePackage(const StepMessa
   for (const Key key : package.prior.keys) {
     package.variables.push_back(key);
     package.values.push_back(graph.Value(key));
+  }
+  // +s: sparsified as the summaries are (on a revisit Θlc holds tens of landmarks, and
+  // the dense prior was most of what the packages sent).
+  if (options_.sparsification != ServerOptions::Sparsification::kNone) {
+    const Status sparsified =
+        Sparsify(package.prior, SparsificationMethodOf(options_.sparsification),
+                 options_.summary_sparsification, &package.sparse_priors);
+    if (sparsified.ok()) {
+      package.prior = LinearizedMarginal();
+    } else {
+      package.sparse_priors.clear();  // the dense prior, then
+    }
   }
   // A constant Θlc (the gauge) has no tangent block in the prior: send its value.
   for (const Key key : lc_variables) {
@@ -303,11 +324,8 @@ Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
   if (!status.ok()) return status;
   if (!options_.include_linear_term) summary->marginal.gradient.setZero();
   if (options_.sparsification == ServerOptions::Sparsification::kNone) return status;
-  const SparsificationMethod method =
-      options_.sparsification == ServerOptions::Sparsification::kGlobalPriors
-          ? SparsificationMethod::kGlobalPriors
-          : SparsificationMethod::kChowLiuTree;
-  const Status sparsified = Sparsify(summary->marginal, method,
+  const Status sparsified = Sparsify(summary->marginal,
+                                     SparsificationMethodOf(options_.sparsification),
                                      options_.summary_sparsification, &summary->sparse_priors);
   summary->marginal = LinearizedMarginal();
   if (!options_.sparse_linear_term) {
