@@ -90,6 +90,13 @@ TEST_F(BadSummaryTest, UnknownSeparatorIsRejected) {
   ExpectRejected(bad, "missing separator");
 }
 
+// Only a landmark the device holds may come without a value (a pose never does).
+TEST_F(BadSummaryTest, SeparatorPoseWithoutAValueIsRejected) {
+  SummaryMessage bad = good_;
+  bad.separator_values.back() = Eigen::VectorXd();
+  ExpectRejected(bad, "missing separator");
+}
+
 TEST_F(BadSummaryTest, MarginalOnANonSeparatorIsRejected) {
   SummaryMessage bad = good_;
   bad.marginal.keys[0] = 987654;

@@ -203,6 +203,35 @@ TEST(NetCodecTest, LoopClosureRoundTripsEveryField) {
   ASSERT_EQ(back.values.size(), package.values.size());
   EXPECT_EQ(back.values[0], package.values[0]);
   ExpectEqual(back.prior, package.prior);
+  EXPECT_TRUE(back.sparse_priors.empty());
+}
+
+// +s: the pieces instead of the prior, and a summary's separator without a value (a
+// landmark the device holds and re-triangulates).
+TEST(NetCodecTest, SparsifiedLoopClosureAndValuelessSeparatorsRoundTrip) {
+  LoopClosurePackage package = MakePackage();
+  package.prior = LinearizedMarginal();
+  package.sparse_priors = {MakeMarginal({3}, 4.5), MakeMarginal({3}, 5.5)};
+  v1::LoopClosure proto;
+  ToProto(package, &proto);
+  LoopClosurePackage back;
+  Status s = FromProto(ThroughBytes(proto), CodecLimits(), &back);
+  ASSERT_TRUE(s.ok()) << s.message();
+  EXPECT_TRUE(back.prior.empty());
+  ASSERT_EQ(back.sparse_priors.size(), 2u);
+  ExpectEqual(back.sparse_priors[0], package.sparse_priors[0]);
+  ExpectEqual(back.sparse_priors[1], package.sparse_priors[1]);
+
+  SummaryMessage summary = MakeSummary();
+  summary.separator_values[2] = Eigen::VectorXd();
+  v1::Summary summary_proto;
+  ToProto(summary, &summary_proto);
+  SummaryMessage summary_back;
+  s = FromProto(ThroughBytes(summary_proto), CodecLimits(), &summary_back);
+  ASSERT_TRUE(s.ok()) << s.message();
+  ASSERT_EQ(summary_back.separator_values.size(), 3u);
+  EXPECT_EQ(summary_back.separator_values[1], summary.separator_values[1]);
+  EXPECT_EQ(summary_back.separator_values[2].size(), 0);
 }
 
 TEST(NetCodecTest, Pose3AndPoint3TypesRoundTrip) {
