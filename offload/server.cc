@@ -152,9 +152,13 @@ std::optional<LoopClosurePackage> Server::MakeLoopClosurePackage(const StepMessa
     package.variables.push_back(key);
     package.values.push_back(graph.Value(key));
   }
-  // +s: sparsified as the summaries are (on a revisit Θlc holds tens of landmarks, and
-  // the dense prior was most of what the packages sent).
-  if (options_.sparsification != ServerOptions::Sparsification::kNone) {
+  // +s, when Θlc holds landmarks: sparsified as the summaries are (on a revisit Θlc
+  // holds tens of landmarks, and their dense prior was most of what the packages sent).
+  // A pose-only package (a few poses) keeps its dense prior.
+  const bool landmarks =
+      std::any_of(package.prior.types.begin(), package.prior.types.end(),
+                  [](VariableType type) { return type == VariableType::kPoint3; });
+  if (options_.sparsification != ServerOptions::Sparsification::kNone && landmarks) {
     const Status sparsified =
         Sparsify(package.prior, SparsificationMethodOf(options_.sparsification),
                  options_.summary_sparsification, &package.sparse_priors);
