@@ -116,6 +116,7 @@ void Device::Retriangulate(Key key) {
   constexpr int kMaxIterations = 10;
   const double tolerance = std::sqrt(std::numeric_limits<double>::epsilon());
   const std::vector<FactorId> factors = problem_.FactorsOf(key);
+  if (factors.empty()) return;
   for (int iteration = 0; iteration < kMaxIterations; ++iteration) {
     Eigen::Matrix3d h = Eigen::Matrix3d::Zero();
     Eigen::Vector3d g = Eigen::Vector3d::Zero();
@@ -138,12 +139,12 @@ void Device::Retriangulate(Key key) {
       g += jacobian.transpose() * residual;
     }
     const Eigen::LDLT<Eigen::Matrix3d> ldlt(h);
-    if (factors.empty() || ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 0.0)) {
+    if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 0.0)) {
       return;  // not observable from what the device holds
     }
     const Eigen::Vector3d step = -ldlt.solve(g);
-    Eigen::Map<Eigen::Vector3d> point(problem_.MutableData(key));
     if (!step.allFinite()) return;
+    Eigen::Map<Eigen::Vector3d> point(problem_.MutableData(key));
     point += step;
     if (step.norm() <= tolerance * (1.0 + point.norm())) return;
   }
@@ -713,8 +714,8 @@ SummaryOutcome Device::ApplyLoopClosure(const LoopClosurePackage& package) {
     loop_closure_variables_.insert(key);
   }
   // The prior only on variables the device did not hold: on held ones it would count
-  // information the device already has.
-  // (All or nothing, the pieces of a sparsified prior as the dense one.)
+  // information the device already has (all or nothing, a sparsified prior's pieces as
+  // the dense prior).
   std::vector<const LinearizedMarginal*> priors = {&package.prior};
   for (const LinearizedMarginal& piece : package.sparse_priors) priors.push_back(&piece);
   bool all_new = true;
