@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <sstream>
 
 #include <Eigen/Cholesky>
@@ -107,6 +108,47 @@ void Device::RestoreDroppedEdges(const std::set<Key>& separators) {
     still_dropped.push_back(edge);
   }
   dropped_edges_.swap(still_dropped);
+}
+
+void Device::Retriangulate(Key key) {
+  // Gauss-Newton on the point alone, every other variable of its factors held; the
+  // point's tangent is its ambient vector, so the factors' Jacobians are used as
+  // evaluated. Stops when the step is at rounding level of the point.
+  constexpr int kMaxIterations = 10;
+  const double tolerance = std::sqrt(std::numeric_limits<double>::epsilon());
+  const std::vector<FactorId> factors = problem_.FactorsOf(key);
+  if (factors.empty()) return;
+  for (int iteration = 0; iteration < kMaxIterations; ++iteration) {
+    Eigen::Matrix3d h = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d g = Eigen::Vector3d::Zero();
+    for (const FactorId id : factors) {
+      const GraphProblem::FactorView factor = problem_.ViewFactor(id);
+      const std::vector<Key>& keys = *factor.keys;
+      std::vector<const double*> parameters;
+      std::vector<double*> jacobians(keys.size(), nullptr);
+      Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> jacobian(
+          factor.cost->num_residuals(), 3);
+      for (size_t i = 0; i < keys.size(); ++i) {
+        parameters.push_back(problem_.MutableData(keys[i]));
+        if (keys[i] == key) jacobians[i] = jacobian.data();
+      }
+      Eigen::VectorXd residual(factor.cost->num_residuals());
+      if (!factor.cost->Evaluate(parameters.data(), residual.data(), jacobians.data())) {
+        return;  // keep the value as moved
+      }
+      h += jacobian.transpose() * jacobian;
+      g += jacobian.transpose() * residual;
+    }
+    const Eigen::LDLT<Eigen::Matrix3d> ldlt(h);
+    if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 0.0)) {
+      return;  // not observable from what the device holds
+    }
+    const Eigen::Vector3d step = -ldlt.solve(g);
+    if (!step.allFinite()) return;
+    Eigen::Map<Eigen::Vector3d> point(problem_.MutableData(key));
+    point += step;
+    if (step.norm() <= tolerance * (1.0 + point.norm())) return;
+  }
 }
 
 std::vector<std::int64_t> Device::HeldEdgeIds() const {
@@ -336,8 +378,13 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
     }
   }
   std::map<Key, Eigen::VectorXd> server_values;
+  std::vector<Key> without_value;  // landmarks that keep the device's estimate
   for (size_t i = 0; i < summary.separators.size(); ++i) {
-    server_values[summary.separators[i]] = summary.separator_values[i];
+    if (summary.separator_values[i].size() == 0) {
+      without_value.push_back(summary.separators[i]);
+    } else {
+      server_values[summary.separators[i]] = summary.separator_values[i];
+    }
   }
   Eigen::VectorXd correction = IdentityPose(type_);
   if (newest_step >= 0) {
@@ -368,6 +415,21 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
                                          problem_.Value(key)));
     }
   }
+  // A landmark without a value moves with one of its observers that gets one...
+  for (const Key key : without_value) {
+    for (const FactorId id : problem_.FactorsOf(key)) {
+      const auto edge = edge_of_factor_.find(id);
+      if (edge == edge_of_factor_.end()) continue;
+      const Key observer = edges_.at(edge->second).from;
+      const auto value = server_values.find(observer);
+      if (observer == key || value == server_values.end()) continue;
+      const Eigen::VectorXd observer_correction =
+          ComposePoses(type_, value->second, InversePose(type_, problem_.Value(observer)));
+      problem_.SetValue(key, MoveRigidly(type_, VariableType::kPoint3, observer_correction,
+                                         problem_.Value(key)));
+      break;
+    }
+  }
   for (const auto& [key, value] : server_values) {
     if (problem_.HasVariable(key)) {
       problem_.SetValue(key, value);
@@ -376,6 +438,9 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
       arrival_step_[key] = summary.server_step;
     }
   }
+  // ... and is then re-triangulated from the observations the device holds, the poses
+  // at their new values: with zero lag that is the server's estimate.
+  for (const Key key : without_value) Retriangulate(key);
   for (const Edge& edge : summary.reloaded_edges) TryAddEdge(edge);
   RestoreDroppedEdges(separators);
   RetryPendingEdges();
@@ -454,8 +519,15 @@ SummaryOutcome Device::ApplyLoopClosure(const LoopClosurePackage& package) {
       return Reject({RejectionReason::kMalformed, "malformed: loop-closure factor " + bad});
     }
   }
-  const Rejection problem = ValidateMarginal(package.prior, variables);
+  Rejection problem = ValidateMarginal(package.prior, variables);
   if (!problem.ok()) return Reject({problem.reason, problem.message + " (loop-closure prior)"});
+  for (size_t i = 0; i < package.sparse_priors.size(); ++i) {
+    problem = ValidateMarginal(package.sparse_priors[i], variables);
+    if (!problem.ok()) {
+      return Reject({problem.reason, problem.message + " (loop-closure sparse prior " +
+                                         std::to_string(i) + ")"});
+    }
+  }
   for (size_t i = 0; i < package.variables.size(); ++i) {
     const Key key = package.variables[i];
     if (problem_.HasVariable(key)) continue;  // held already: its estimate wins
@@ -464,15 +536,21 @@ SummaryOutcome Device::ApplyLoopClosure(const LoopClosurePackage& package) {
     loop_closure_variables_.insert(key);
   }
   // The prior only on variables the device did not hold: on held ones it would count
-  // information the device already has.
+  // information the device already has (all or nothing, a sparsified prior's pieces as
+  // the dense prior).
+  std::vector<const LinearizedMarginal*> priors = {&package.prior};
+  for (const LinearizedMarginal& piece : package.sparse_priors) priors.push_back(&piece);
   bool all_new = true;
-  for (const Key key : package.prior.keys) {
-    if (arrival_step_.at(key) != package.step) all_new = false;
+  for (const LinearizedMarginal* prior : priors) {
+    for (const Key key : prior->keys) {
+      if (arrival_step_.at(key) != package.step) all_new = false;
+    }
   }
-  if (all_new && !package.prior.empty()) {
-    ceres::CostFunction* cost = MakeMarginalCost(package.prior, options_.prior_rank_threshold);
+  for (const LinearizedMarginal* prior : priors) {
+    if (!all_new || prior->empty()) continue;
+    ceres::CostFunction* cost = MakeMarginalCost(*prior, options_.prior_rank_threshold);
     if (cost != nullptr) {
-      loop_closure_priors_[problem_.AddFactor(cost, package.prior.keys)] = package.step;
+      loop_closure_priors_[problem_.AddFactor(cost, prior->keys)] = package.step;
     }
   }
   for (const Edge& edge : package.edges) TryAddEdge(edge);

@@ -139,9 +139,21 @@ Rejection Device::Validate(const SummaryMessage& summary) const {
   const std::set<Key> separators(summary.separators.begin(), summary.separators.end());
   if (separators.size() != summary.separators.size()) return {RejectionReason::kMalformed, "malformed: duplicate separator"};
   const std::set<Key> reloaded(summary.reloaded.begin(), summary.reloaded.end());
+  std::set<Key> without_value;
   for (size_t i = 0; i < summary.separators.size(); ++i) {
     const Key key = summary.separators[i];
     const Eigen::VectorXd& value = summary.separator_values[i];
+    if (value.size() == 0) {
+      // A landmark the device holds keeps its own estimate (re-triangulated).
+      if (!problem_.HasVariable(key) || problem_.Type(key) != VariableType::kPoint3 ||
+          reloaded.count(key) > 0) {
+        return {RejectionReason::kMissingSeparator,
+                "missing separator: no value for " + std::to_string(key) +
+                    ", which is not a landmark the device holds"};
+      }
+      without_value.insert(key);
+      continue;
+    }
     const Rejection bad = ValidateValue(key, value);
     if (!bad.ok()) return {bad.reason, bad.message + " (separator " + std::to_string(key) + ")"};
     if (!problem_.HasVariable(key) && reloaded.count(key) == 0) {
@@ -173,6 +185,18 @@ Rejection Device::Validate(const SummaryMessage& summary) const {
       if (!problem.ok()) problem.message += " (sparse prior " + std::to_string(i) + ")";
     }
     if (!problem.ok()) return problem;
+    // The prior is linearized at the values sent: every variable it is on has one.
+    std::vector<const LinearizedMarginal*> priors = {&summary.marginal};
+    for (const LinearizedMarginal& piece : summary.sparse_priors) priors.push_back(&piece);
+    for (const LinearizedMarginal* prior : priors) {
+      for (const Key key : prior->keys) {
+        if (without_value.count(key) > 0) {
+          return {RejectionReason::kMalformed, "malformed: marginal variable " +
+                                                   std::to_string(key) +
+                                                   " has no separator value"};
+        }
+      }
+    }
   }
   // The newest poses must hang on the separators, or the summary cannot anchor them
   // (spatial separators computed before the device moved on).
