@@ -68,7 +68,8 @@ endif()
 
 include(CsslamHelpers)
 
-# Folders in dependency order: apps -> offload -> estimator -> datasets -> factors.
+# Folders in dependency order: apps -> offload -> estimator -> datasets -> factors -> base.
+add_subdirectory(base)
 add_subdirectory(factors)
 add_subdirectory(datasets)
 add_subdirectory(estimator)

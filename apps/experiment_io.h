@@ -8,7 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "datasets/pose_graph.h"
-#include "datasets/status.h"
+#include "base/status.h"
 #include "estimator/pseudo_ground_truth.h"
 #include "offload/metrics.h"
 #include "offload/simulation.h"

@@ -5,7 +5,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "datasets/status.h"
+#include "base/status.h"
 
 namespace csslam {
 

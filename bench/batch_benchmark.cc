@@ -12,7 +12,7 @@
 
 #include "datasets/g2o_io.h"
 #include "datasets/pose_graph.h"
-#include "datasets/status.h"
+#include "base/status.h"
 #include "estimator/batch_solver.h"
 #include "estimator/pseudo_ground_truth.h"
 

@@ -23,7 +23,7 @@
 #include "bench/bench_dataset.h"
 #include "datasets/g2o_io.h"
 #include "datasets/pose_graph.h"
-#include "datasets/status.h"
+#include "base/status.h"
 #include "datasets/step_stream.h"
 #include "estimator/batch_solver.h"
 #include "estimator/graph_problem.h"

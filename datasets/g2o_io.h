@@ -4,7 +4,7 @@
 #include <string>
 
 #include "datasets/pose_graph.h"
-#include "datasets/status.h"
+#include "base/status.h"
 
 namespace csslam {
 

@@ -5,7 +5,7 @@
 #include <vector>
 
 #include "datasets/pose_graph.h"
-#include "datasets/status.h"
+#include "base/status.h"
 
 namespace csslam {
 

@@ -7,7 +7,7 @@
 
 #include <Eigen/Core>
 
-#include "datasets/status.h"
+#include "base/status.h"
 #include "factors/variable_type.h"
 
 namespace csslam {

@@ -7,7 +7,7 @@
 #include <Eigen/Core>
 
 #include "datasets/pose_graph.h"
-#include "datasets/status.h"
+#include "base/status.h"
 
 namespace csslam {
 

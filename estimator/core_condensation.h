@@ -9,7 +9,7 @@
 #include <Eigen/Core>
 #include <Eigen/Sparse>
 
-#include "datasets/status.h"
+#include "base/status.h"
 #include "estimator/factor_linearizer.h"
 #include "estimator/graph_problem.h"
 #include "estimator/linearized_marginal.h"

@@ -6,7 +6,7 @@
 #include <ceres/cost_function.h>
 #include <Eigen/Core>
 
-#include "datasets/status.h"
+#include "base/status.h"
 #include "estimator/graph_problem.h"
 #include "estimator/linearized_marginal.h"
 

@@ -7,7 +7,7 @@
 #include <vector>
 
 #include "datasets/pose_graph.h"
-#include "datasets/status.h"
+#include "base/status.h"
 #include "estimator/batch_solver.h"
 
 namespace csslam {

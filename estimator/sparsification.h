@@ -4,7 +4,7 @@
 #include <utility>
 #include <vector>
 
-#include "datasets/status.h"
+#include "base/status.h"
 #include "estimator/linearized_marginal.h"
 
 namespace csslam {

@@ -5,7 +5,7 @@
 #include <map>
 #include <string>
 
-#include "datasets/status.h"
+#include "base/status.h"
 
 namespace csslam {
 

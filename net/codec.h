@@ -3,7 +3,7 @@
 
 #include <cstdint>
 
-#include "datasets/status.h"
+#include "base/status.h"
 #include "offload/messages.h"
 #include "net/proto/csslam.pb.h"
 

@@ -4,7 +4,7 @@
 #include <memory>
 #include <string>
 
-#include "datasets/status.h"
+#include "base/status.h"
 
 namespace csslam {
 

@@ -3,7 +3,7 @@
 
 #include <string>
 
-#include "datasets/status.h"
+#include "base/status.h"
 
 namespace csslam {
 

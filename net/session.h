@@ -12,7 +12,7 @@
 #include <vector>
 
 #include "datasets/pose_graph.h"
-#include "datasets/status.h"
+#include "base/status.h"
 #include "net/proto/csslam.pb.h"
 #include "net/step_log.h"
 #include "net/step_validator.h"

@@ -5,7 +5,7 @@
 #include <vector>
 
 #include "datasets/pose_graph.h"
-#include "datasets/status.h"
+#include "base/status.h"
 #include "net/codec.h"
 #include "net/proto/csslam.pb.h"
 #include "offload/messages.h"

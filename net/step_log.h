@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "datasets/status.h"
+#include "base/status.h"
 #include "net/codec.h"
 #include "net/proto/csslam.pb.h"
 #include "offload/messages.h"

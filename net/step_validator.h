@@ -4,7 +4,7 @@
 #include <cstdint>
 #include <unordered_map>
 
-#include "datasets/status.h"
+#include "base/status.h"
 #include "datasets/value_bounds.h"
 #include "offload/messages.h"
 

@@ -4,7 +4,7 @@
 #include <optional>
 #include <string>
 
-#include "datasets/status.h"
+#include "base/status.h"
 #include "offload/device.h"
 #include "offload/server.h"
 

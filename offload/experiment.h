@@ -4,7 +4,7 @@
 #include <functional>
 #include <vector>
 
-#include "datasets/status.h"
+#include "base/status.h"
 #include "datasets/step_stream.h"
 #include "estimator/pseudo_ground_truth.h"
 #include "offload/configuration.h"

@@ -4,7 +4,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "datasets/status.h"
+#include "base/status.h"
 #include "datasets/step_stream.h"
 #include "offload/configuration.h"
 #include "offload/device.h"

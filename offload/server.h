@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-#include "datasets/status.h"
+#include "base/status.h"
 #include "estimator/graph_problem.h"
 #include "estimator/sparsification.h"
 #include "offload/messages.h"

@@ -5,7 +5,7 @@
 #include <string>
 #include <vector>
 
-#include "datasets/status.h"
+#include "base/status.h"
 
 namespace csslam {
 

@@ -7,6 +7,11 @@ source_dir=$2
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 cmake --install "$build_dir" --prefix "$work/prefix" > "$work/install.log"
+# The public API only: the linear-algebra layer (estimator/linear/) is internal.
+if [ -e "$work/prefix/include/csslam/estimator/linear" ]; then
+  echo "internal headers installed: include/csslam/estimator/linear"; exit 1
+fi
+[ -f "$work/prefix/include/csslam/base/status.h" ] || { echo "base/status.h not installed"; exit 1; }
 cmake -S "$source_dir/test/install_consumer" -B "$work/consumer" \
   -DCMAKE_PREFIX_PATH="$work/prefix" > "$work/configure.log" || { cat "$work/configure.log"; exit 1; }
 cmake --build "$work/consumer" > "$work/build.log" || { cat "$work/build.log"; exit 1; }

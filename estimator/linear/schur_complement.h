@@ -6,7 +6,7 @@
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
 
-#include "datasets/status.h"
+#include "base/status.h"
 #include "estimator/linear/sparse_cholesky.h"
 
 namespace csslam {

@@ -1,5 +1,5 @@
-#ifndef CSSLAM_DATASETS_STATUS_H_
-#define CSSLAM_DATASETS_STATUS_H_
+#ifndef CSSLAM_BASE_STATUS_H_
+#define CSSLAM_BASE_STATUS_H_
 
 #include <string>
 #include <utility>
@@ -28,4 +28,4 @@ class Status {
 
 }  // namespace csslam
 
-#endif  // CSSLAM_DATASETS_STATUS_H_
+#endif  // CSSLAM_BASE_STATUS_H_
