@@ -271,6 +271,25 @@ Status FromProto(const v1::Marginal& in, const CodecLimits& limits,
                   &out->information);
 }
 
+namespace {
+
+// A sparsified prior's pieces (a summary's, a package's): `where`.sparse_priors[i].
+Status GetSparsePriors(const google::protobuf::RepeatedPtrField<v1::Marginal>& in,
+                       const CodecLimits& limits, const std::string& where,
+                       std::vector<LinearizedMarginal>* out) {
+  Status s = GetCount(in, limits, where + ".sparse_priors");
+  if (!s.ok()) return s;
+  out->assign(in.size(), LinearizedMarginal());
+  for (int i = 0; i < in.size(); ++i) {
+    s = FromProto(in.Get(i), limits, where + ".sparse_priors[" + std::to_string(i) + "]",
+                  &(*out)[i]);
+    if (!s.ok()) return s;
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
 void ToProto(const StepMessage& step, v1::Step* out) {
   out->set_step(step.step);
   PutKeys(step.new_poses, out->mutable_new_poses());
@@ -344,14 +363,8 @@ Status FromProto(const v1::Summary& in, const CodecLimits& limits, SummaryMessag
     s = FromProto(in.marginal(), limits, where + ".marginal", &out->marginal);
     if (!s.ok()) return s;
   }
-  s = GetCount(in.sparse_priors(), limits, where + ".sparse_priors");
+  s = GetSparsePriors(in.sparse_priors(), limits, where, &out->sparse_priors);
   if (!s.ok()) return s;
-  out->sparse_priors.assign(in.sparse_priors_size(), LinearizedMarginal());
-  for (int i = 0; i < in.sparse_priors_size(); ++i) {
-    s = FromProto(in.sparse_priors(i), limits,
-                  where + ".sparse_priors[" + std::to_string(i) + "]", &out->sparse_priors[i]);
-    if (!s.ok()) return s;
-  }
   s = GetKeys(in.reloaded(), limits, where + ".reloaded", &out->reloaded);
   if (!s.ok()) return s;
   return GetEdges<v1::Edge>(in.reloaded_edges(), limits, where + ".reloaded_edges",
@@ -388,15 +401,7 @@ Status FromProto(const v1::LoopClosure& in, const CodecLimits& limits,
     s = FromProto(in.prior(), limits, where + ".prior", &out->prior);
     if (!s.ok()) return s;
   }
-  s = GetCount(in.sparse_priors(), limits, where + ".sparse_priors");
-  if (!s.ok()) return s;
-  out->sparse_priors.assign(in.sparse_priors_size(), LinearizedMarginal());
-  for (int i = 0; i < in.sparse_priors_size(); ++i) {
-    s = FromProto(in.sparse_priors(i), limits,
-                  where + ".sparse_priors[" + std::to_string(i) + "]", &out->sparse_priors[i]);
-    if (!s.ok()) return s;
-  }
-  return Status::Ok();
+  return GetSparsePriors(in.sparse_priors(), limits, where, &out->sparse_priors);
 }
 
 }  // namespace csslam

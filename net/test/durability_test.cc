@@ -95,6 +95,23 @@ class DurabilityTest : public ::testing::Test {
     }
   }
 
+  // dev-1's Hello with the logs' configuration; with `resume`, resuming at `next_step`
+  // holding steps from `oldest_step_held` on.
+  v1::DeviceToServer DeviceHello(bool resume = false, int next_step = 0,
+                                 int oldest_step_held = 0) const {
+    v1::DeviceToServer hello;
+    v1::Hello* h = hello.mutable_hello();
+    h->set_protocol_version(v1::PROTOCOL_VERSION_CURRENT);
+    h->set_device_id("dev-1");
+    *h->mutable_config() = header_.config();
+    if (resume) {
+      h->set_resume(true);
+      h->set_next_step(next_step);
+      h->set_oldest_step_held(oldest_step_held);
+    }
+    return hello;
+  }
+
   std::filesystem::path dir_;
   std::vector<StepMessage> steps_;
   v1::LogHeader header_;
@@ -284,13 +301,7 @@ TEST_F(DurabilityTest, ServiceRestoresSessionsFromTheirLogs) {
     grpc::ClientContext context;
     context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(20));
     auto stream = stub->Connect(&context);
-    v1::DeviceToServer hello;
-    hello.mutable_hello()->set_protocol_version(v1::PROTOCOL_VERSION_CURRENT);
-    hello.mutable_hello()->set_device_id("dev-1");
-    *hello.mutable_hello()->mutable_config() = header_.config();
-    hello.mutable_hello()->set_resume(true);
-    hello.mutable_hello()->set_next_step(14);
-    hello.mutable_hello()->set_oldest_step_held(10);
+    const v1::DeviceToServer hello = DeviceHello(true, 14, 10);
     ASSERT_TRUE(stream->Write(hello));
     v1::ServerToDevice reply;
     ASSERT_TRUE(stream->Read(&reply));
@@ -427,13 +438,7 @@ class GoodbyeTest : public DurabilityTest {
       grpc::ClientContext context;
       context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(20));
       auto stream = stub->Connect(&context);
-      v1::DeviceToServer hello;
-      hello.mutable_hello()->set_protocol_version(v1::PROTOCOL_VERSION_CURRENT);
-      hello.mutable_hello()->set_device_id("dev-1");
-      *hello.mutable_hello()->mutable_config() = header_.config();
-      hello.mutable_hello()->set_resume(true);
-      hello.mutable_hello()->set_next_step(10);
-      hello.mutable_hello()->set_oldest_step_held(10);
+      const v1::DeviceToServer hello = DeviceHello(true, 10, 10);
       ASSERT_TRUE(stream->Write(hello));
       v1::ServerToDevice reply;
       ASSERT_TRUE(stream->Read(&reply));
@@ -450,10 +455,7 @@ class GoodbyeTest : public DurabilityTest {
       grpc::ClientContext context;
       context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(20));
       auto stream = stub->Connect(&context);
-      v1::DeviceToServer hello;
-      hello.mutable_hello()->set_protocol_version(v1::PROTOCOL_VERSION_CURRENT);
-      hello.mutable_hello()->set_device_id("dev-1");
-      *hello.mutable_hello()->mutable_config() = header_.config();
+      const v1::DeviceToServer hello = DeviceHello();
       ASSERT_TRUE(stream->Write(hello));
       v1::ServerToDevice reply;
       ASSERT_TRUE(stream->Read(&reply));
