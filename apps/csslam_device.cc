@@ -343,7 +343,7 @@ int Run() {
     StepRecord record;
     record.time_s = std::chrono::duration<double>(SteadyClock::now() - start).count() *
                     FLAGS_realtime_factor;
-    std::vector<Inbound> inbound;
+    std::vector<int> summary_steps;  // the inbox's summaries' server steps, in order
     DeviceStepOutcome outcome = RunDeviceStep(
         step,
         [&](StepMessage up) {
@@ -351,44 +351,42 @@ int Run() {
         },
         [&]() {
           DeviceInbox inbox;
-          if (link) inbound = link->TakeInbound();
-          for (const Inbound& in : inbound) {
+          if (!link) return inbox;
+          for (Inbound& in : link->TakeInbound()) {
             if (in.kind == Inbound::Kind::kSummary) {
               ++result.summaries_sent;
               result.summary_floats.push_back(in.summary.CountFloats());
               result.server_times_s.push_back(in.cycle_time_s);
               if (in.age_s >= 0.0) counters.summary_ages_s.push_back(in.age_s);
               counters.server_times.push_back({true, in.summary.server_step, in.cycle_time_s});
-              inbox.summaries.push_back(in.summary);
+              summary_steps.push_back(in.summary.server_step);
+              inbox.summaries.push_back(std::move(in.summary));
             } else if (in.kind == Inbound::Kind::kLoopClosure) {
               ++result.packages_sent;
               result.summary_floats_packages += in.package.CountFloats();
               if (in.age_s >= 0.0) counters.package_ages_s.push_back(in.age_s);
               counters.server_times.push_back({false, in.package.step, in.build_time_s});
-              inbox.packages.push_back(in.package);
+              inbox.packages.push_back(std::move(in.package));
             }
           }
           return inbox;
         },
         &device);
-    // The inbox's outcomes, in its order.
-    size_t next_summary = 0, next_package = 0;
-    for (const Inbound& in : inbound) {
-      if (in.kind == Inbound::Kind::kSummary) {
-        const SummaryOutcome& applied = outcome.summaries[next_summary++];
-        if (applied.applied) {
-          last_summary_step = in.summary.server_step;
-        } else if (applied.rejection == RejectionReason::kStale) {
-          ++counters.summaries_late;
-        }
-      } else if (in.kind == Inbound::Kind::kLoopClosure) {
-        const SummaryOutcome& applied = outcome.packages[next_package++];
-        if (applied.applied) continue;
-        if (applied.rejection == RejectionReason::kCovered) {
-          ++counters.packages_covered;
-        } else {
-          ++counters.packages_rejected;
-        }
+    // The inbox's outcomes, in its order (its messages were moved into it).
+    for (size_t i = 0; i < outcome.summaries.size(); ++i) {
+      const SummaryOutcome& applied = outcome.summaries[i];
+      if (applied.applied) {
+        last_summary_step = summary_steps[i];
+      } else if (applied.rejection == RejectionReason::kStale) {
+        ++counters.summaries_late;
+      }
+    }
+    for (const SummaryOutcome& applied : outcome.packages) {
+      if (applied.applied) continue;
+      if (applied.rejection == RejectionReason::kCovered) {
+        ++counters.packages_covered;
+      } else {
+        ++counters.packages_rejected;
       }
     }
     record.summaries_applied_before = outcome.summaries_applied;

@@ -125,8 +125,6 @@ SparseCholesky::Columns SparseCholesky::LowerColumns() const {
           static_cast<const int*>(factor->i), static_cast<const double*>(factor->x)};
 }
 
-bool SparseCholesky::factored() const { return impl_->factor != nullptr; }
-
 std::int64_t SparseCholesky::Bytes() const {
   const cholmod_factor* factor = impl_->factor;
   if (factor == nullptr) return 0;

@@ -81,7 +81,6 @@ class SparseCholesky {
   };
   Columns LowerColumns() const;
 
-  bool factored() const;
   int analyses() const { return analyses_; }  // symbolic analyses made
   std::int64_t Bytes() const;                 // the factor's values and indices
 
