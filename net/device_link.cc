@@ -263,12 +263,16 @@ void DeviceLink::RunStream(const std::string& address) {
     hello->set_oldest_step_held(buffered_.empty() ? next_step_ : buffered_.front().first);
   }
   bool ok = stream.rw->Write(hello_message);
-  std::thread reader;
+  // A write fails only on a call that is over (the server ended it, or the transport
+  // broke): its status is on the way and must not be replaced by our own cancel.
+  bool write_failed = !ok;
   if (ok) {
     std::lock_guard<std::mutex> lock(mutex_);
     stats_.bytes_up += static_cast<std::int64_t>(hello_message.ByteSizeLong());
-    reader = std::thread(&DeviceLink::ReadLoop, this, &stream);
   }
+  // Started even when the Hello failed: it drains what the server sent before it ended
+  // the call, so that Finish below never waits on unread messages.
+  std::thread reader(&DeviceLink::ReadLoop, this, &stream);
 
   int send = 0;
   if (ok) {
@@ -355,7 +359,10 @@ void DeviceLink::RunStream(const std::string& address) {
         continue;
       }
     }
-    if (!stream.rw->Write(message)) break;
+    if (!stream.rw->Write(message)) {
+      write_failed = true;
+      break;
+    }
     last_write = SteadyClock::now();
     std::unique_lock<std::mutex> lock(mutex_);
     stats_.bytes_up += static_cast<std::int64_t>(message.ByteSizeLong());
@@ -386,7 +393,7 @@ void DeviceLink::RunStream(const std::string& address) {
     ended_by_server = stream.dead;
   }
   // A call the server has ended keeps the server's status (its reason) for Finish.
-  if (!ended_by_server) stream.context.TryCancel();
+  if (!ended_by_server && !write_failed) stream.context.TryCancel();
   if (reader.joinable()) reader.join();
   const grpc::Status status = stream.rw->Finish();
   std::lock_guard<std::mutex> lock(mutex_);

@@ -15,7 +15,10 @@ cleanup() {
 trap cleanup EXIT
 fail() {
   echo "FAIL: $*"
-  for f in "$work"/*.err; do [ -f "$f" ] && { echo "--- $f"; tail -n 20 "$f"; }; done
+  # Progress lines left out: they would push the log lines that explain a failure out.
+  for f in "$work"/*.err; do
+    [ -f "$f" ] && { echo "--- $f"; tr '\r' '\n' < "$f" | grep -v ': step [0-9]*/' | tail -n 20; }
+  done
   exit 1
 }
 
