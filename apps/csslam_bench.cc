@@ -255,6 +255,11 @@ int RunPerf(const Plan& plan) {
               "device", "dev.med", "dev.p99", "dev.max", "srv.mean", "srv.p99", "srv.max",
               "apply.med", "apply.p99", "maint.med", "maint.p99", "dev.bytes");
   const std::vector<Plan::Variant>& variants = plan.perf_variants;
+  // Where the device's step goes, medians over steps (then over repeats), printed after
+  // the table: the window solve's parts (WindowSolverSummary) and the core's
+  // relinearizations inside the step.
+  std::string breakdown;
+  char line[512];
   for (const std::string& name : plan.perf_configs) {
     Configuration configuration;
     ParseConfiguration(name, &configuration);  // checked in MakePlan
@@ -287,19 +292,49 @@ int RunPerf(const Plan& plan) {
                               Quantile(result.summary_apply_s, 0.99),
                               Quantile(result.maintenance_s, 0.5),
                               Quantile(result.maintenance_s, 0.99)});
+        auto part = [&](double WindowSolverSummary::*field) {
+          std::vector<double> values;
+          for (const WindowSolverSummary& w : result.window) values.push_back(w.*field);
+          return Quantile(values, 0.5);
+        };
+        figures[v].back().insert(
+            figures[v].back().end(),
+            {part(&WindowSolverSummary::setup_time_s),
+             part(&WindowSolverSummary::analysis_time_s),
+             part(&WindowSolverSummary::linearization_time_s),
+             part(&WindowSolverSummary::evaluation_time_s),
+             part(&WindowSolverSummary::factorization_time_s),
+             part(&WindowSolverSummary::linear_solve_time_s),
+             Quantile(result.relinearization_s, 0.5)});
         bytes[v] = std::max(bytes[v], result.max_device_bytes);
       }
     }
+    constexpr size_t kTableFigures = 10;  // the rest: the breakdown
     for (size_t v = 0; v < variants.size(); ++v) {
       std::printf("%-16s %-16s", name.c_str(), variants[v].name.c_str());
+      std::snprintf(line, sizeof(line), "%-16s %-16s", name.c_str(), variants[v].name.c_str());
+      breakdown += line;
       for (size_t f = 0; f < figures[v].front().size(); ++f) {
         std::vector<double> over_repeats;
         for (const std::vector<double>& run : figures[v]) over_repeats.push_back(run[f]);
-        std::printf(" %9.3f", 1e3 * Quantile(over_repeats, 0.5));
+        const double ms = 1e3 * Quantile(over_repeats, 0.5);
+        if (f < kTableFigures) {
+          std::printf(" %9.3f", ms);
+        } else {
+          std::snprintf(line, sizeof(line), " %9.3f", ms);
+          breakdown += line;
+        }
       }
       std::printf(" %11lld\n", static_cast<long long>(bytes[v]));
+      breakdown += "\n";
     }
   }
+  std::printf("\nthe device's step by part (medians over steps, ms): the window solve's setup, "
+              "symbolic analysis, linearization, cost evaluations, factorizations, linear "
+              "solves; the core's relinearizations in the step\n");
+  std::printf("%-16s %-16s %9s %9s %9s %9s %9s %9s %9s\n", "configuration", "device", "setup",
+              "analysis", "linearize", "evaluate", "factor", "solve", "relin");
+  std::printf("%s", breakdown.c_str());
   return kExitSuccess;
 }
 

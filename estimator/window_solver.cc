@@ -126,7 +126,9 @@ class System {
     int gradient_at;   // Jᵀr
     int first_pair;
     int pairs;
-    bool pose2;        // 3 residuals over SE(2) poses only: fixed-size products
+    // A relative-pose factor over poses of one type (3 residuals over SE(2), 6 over
+    // SE(3)): its products take the fixed-size path. kPoint3: any other factor.
+    VariableType fixed_pose;
   };
   // A pair (a, b) of a factor's free blocks (indices within it) with
   // offset(a) <= offset(b), and where row offset(a) is among the entries of each
@@ -146,10 +148,12 @@ class System {
   // Adds a factor's JᵀJ block of `pair` (rows of a, columns of b) to the Hessian.
   template <typename Block>
   void AddPair(const Pair& pair, const Variable& a, const Variable& b, const Block& block);
-  // The gradient and Hessian terms of an SE(2) factor with its Jacobians evaluated:
-  // per block and pair with fixed-size products (dynamic-size ones cost here several
-  // times their arithmetic, on the few hundred such factors of a window).
-  void LinearizePose2(const Factor& factor);
+  // The gradient and Hessian terms of a pose factor (kResiduals residuals over poses of
+  // kAmbient/kTangent coordinates) with its Jacobians evaluated: per block and pair with
+  // fixed-size products (dynamic-size ones cost here several times their arithmetic,
+  // on the few hundred such factors of a window).
+  template <int kResiduals, int kAmbient, int kTangent>
+  void LinearizePose(const Factor& factor);
 
   GraphProblem* problem_ = nullptr;
   ceres::Manifold* const* manifolds_ = nullptr;
@@ -346,7 +350,8 @@ Status System::Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
     factor.first = static_cast<int>(block_parameter_.size());
     factor.blocks = static_cast<int>(keys.size());
     factor.columns = 0;
-    factor.pose2 = m == 3;
+    bool same_pose_type = true;
+    VariableType first_type = VariableType::kPoint3;
     factor.residual_at = buffer_size;
     buffer_size += m;
     for (const Key key : keys) {
@@ -358,13 +363,19 @@ Status System::Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
                              " touches variable " + std::to_string(key) +
                              " outside the solve");
       }
-      factor.pose2 = factor.pose2 && type == VariableType::kPose2;
+      if (block_parameter_.size() == static_cast<size_t>(factor.first)) first_type = type;
+      same_pose_type = same_pose_type && type == first_type;
       block_parameter_.push_back(data);
       block_variable_.push_back(v < 0 ? -1 : v);
       block_column_.push_back(v < 0 ? -1 : factor.columns);
       if (v >= 0) factor.columns += variables_[v].tangent;
       block_jacobian_at_.push_back(buffer_size);
       buffer_size += m * AmbientSize(type);
+    }
+    factor.fixed_pose = VariableType::kPoint3;
+    if (same_pose_type && first_type != VariableType::kPoint3 &&
+        m == TangentSize(first_type)) {
+      factor.fixed_pose = first_type;
     }
     factor.tangent_at = buffer_size;
     buffer_size += m * factor.columns;
@@ -444,25 +455,33 @@ void System::AddPair(const Pair& pair, const Variable& a, const Variable& b,
   }
 }
 
-void System::LinearizePose2(const Factor& factor) {
-  using Matrix3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
+template <int kResiduals, int kAmbient, int kTangent>
+void System::LinearizePose(const Factor& factor) {
+  using Ambient = Eigen::Matrix<double, kResiduals, kAmbient, Eigen::RowMajor>;
+  using Plus = Eigen::Matrix<double, kAmbient, kTangent, Eigen::RowMajor>;
+  using Tangent = Eigen::Matrix<double, kResiduals, kTangent, Eigen::RowMajor>;
+  using Block = Eigen::Matrix<double, kTangent, kTangent>;
   double* buffer = buffer_.data();
-  const Eigen::Map<const Eigen::Vector3d> residual(buffer + factor.residual_at);
-  // Block k's tangent Jacobian at its columns' place in the tangent buffer.
+  const Eigen::Map<const Eigen::Matrix<double, kResiduals, 1>> residual(buffer +
+                                                                        factor.residual_at);
+  // Block k's tangent Jacobian (its own kResiduals x kTangent row-major piece of the
+  // tangent buffer, at its columns' place).
   auto tangent = [&](int k) {
-    return Eigen::Map<Matrix3>(buffer + factor.tangent_at + 3 * block_column_[factor.first + k]);
+    return Eigen::Map<Tangent>(buffer + factor.tangent_at +
+                               kResiduals * block_column_[factor.first + k]);
   };
   for (int k = 0; k < factor.blocks; ++k) {
     const int v = block_variable_[factor.first + k];
     if (v < 0) continue;
     const Variable& variable = variables_[v];
-    tangent(k).noalias() = Eigen::Map<const Matrix3>(block_jacobian_[factor.first + k]) *
-                           Eigen::Map<const Matrix3>(variable.plus_jacobian.data());
-    gradient_.segment<3>(variable.offset).noalias() += tangent(k).transpose() * residual;
+    tangent(k).noalias() = Eigen::Map<const Ambient>(block_jacobian_[factor.first + k]) *
+                           Eigen::Map<const Plus>(variable.plus_jacobian.data());
+    gradient_.template segment<kTangent>(variable.offset).noalias() +=
+        tangent(k).transpose() * residual;
   }
   for (int p = factor.first_pair; p < factor.first_pair + factor.pairs; ++p) {
     const Pair& pair = pairs_[p];
-    const Matrix3 block = tangent(pair.a).transpose() * tangent(pair.b);
+    const Block block = tangent(pair.a).transpose() * tangent(pair.b);
     AddPair(pair, variables_[block_variable_[factor.first + pair.a]],
             variables_[block_variable_[factor.first + pair.b]], block);
   }
@@ -495,8 +514,12 @@ bool System::Evaluate(bool linearize, double* cost) {
     }
     *cost += 0.5 * residual.squaredNorm();
     if (!linearize) continue;
-    if (factor.pose2) {
-      LinearizePose2(factor);
+    if (factor.fixed_pose == VariableType::kPose2) {
+      LinearizePose<3, 3, 3>(factor);
+      continue;
+    }
+    if (factor.fixed_pose == VariableType::kPose3) {
+      LinearizePose<6, 7, 6>(factor);
       continue;
     }
     Eigen::Map<RowMatrix> tangent(buffer + factor.tangent_at, m, factor.columns);

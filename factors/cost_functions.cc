@@ -6,6 +6,7 @@
 #include "factors/point_observation_error.h"
 #include "factors/pose_prior_error.h"
 #include "factors/relative_pose2_cost.h"
+#include "factors/relative_pose3_cost.h"
 #include "factors/relative_pose_error.h"
 
 namespace csslam {
@@ -17,7 +18,7 @@ ceres::CostFunction* MakeRelativePoseCost(VariableType type,
     case VariableType::kPose2:
       return RelativePose2Cost::Create(measurement, information);
     case VariableType::kPose3:
-      return RelativePose3Error::Create(measurement, information);
+      return RelativePose3Cost::Create(measurement, information);
     case VariableType::kPoint3:
       break;
   }

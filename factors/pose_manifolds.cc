@@ -1,6 +1,5 @@
 #include "factors/pose_manifolds.h"
 
-#include <ceres/autodiff_manifold.h>
 #include <ceres/jet.h>
 #include <glog/logging.h>
 
@@ -77,14 +76,54 @@ class Pose2CeresManifold final : public ceres::Manifold {
   }
 };
 
+// SE(3) for Ceres with its Plus Jacobian written out: at δ = 0, ∂(Exp(w) q)/∂w =
+// R(q) [½ I; 0] (R(q): the right quaternion product, coefficients (x, y, z, w)), and
+// the translation's is I. Why not AutoDiffManifold: as for SE(2), Ceres and the window
+// solver ask for it at every parameter block and linearization, and 6-dimensional Jets
+// through the exponential cost several times this. Minus and its Jacobian (rarely
+// asked for) keep the templated functor and its Jets.
+class Pose3CeresManifold final : public ceres::Manifold {
+ public:
+  int AmbientSize() const override { return 7; }
+  int TangentSize() const override { return 6; }
+  bool Plus(const double* x, const double* delta, double* x_plus_delta) const override {
+    return Pose3Manifold().Plus(x, delta, x_plus_delta);
+  }
+  bool PlusJacobian(const double* x, double* jacobian) const override {
+    Pose3PlusJacobian(x, jacobian);
+    return true;
+  }
+  bool Minus(const double* y, const double* x, double* y_minus_x) const override {
+    return Pose3Manifold().Minus(y, x, y_minus_x);
+  }
+  bool MinusJacobian(const double* x, double* jacobian) const override {
+    double zero[6];
+    MinusWithJacobianImpl<Pose3Manifold, 7, 6>(x, x, zero, jacobian);
+    return true;
+  }
+};
+
 }  // namespace
+
+void Pose3PlusJacobian(const double* x, double* jacobian) {
+  Eigen::Map<Eigen::Matrix<double, 7, 6, Eigen::RowMajor>> j(jacobian);
+  const double qx = x[3], qy = x[4], qz = x[5], qw = x[6];
+  j.setZero();
+  j.topLeftCorner<3, 3>().setIdentity();
+  // ½ of R(q)'s first three columns: rows x, y, z are ½ (q_w I − [q_v]×), row w −½ q_vᵀ.
+  j.bottomRightCorner<4, 3>() << qw, qz, -qy,
+                                 -qz, qw, qx,
+                                 qy, -qx, qw,
+                                 -qx, -qy, -qz;
+  j.bottomRightCorner<4, 3>() *= 0.5;
+}
 
 std::unique_ptr<ceres::Manifold> MakeManifold(VariableType type) {
   switch (type) {
     case VariableType::kPose2:
       return std::make_unique<Pose2CeresManifold>();
     case VariableType::kPose3:
-      return std::make_unique<ceres::AutoDiffManifold<Pose3Manifold, 7, 6>>();
+      return std::make_unique<Pose3CeresManifold>();
     case VariableType::kPoint3:
       return std::make_unique<ceres::EuclideanManifold<3>>();
   }

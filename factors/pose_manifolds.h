@@ -106,6 +106,8 @@ void MinusWithTangentJacobian(VariableType type, const double* y, const double* 
 inline bool PlusJacobianIsIdentity(VariableType type) {
   return type == VariableType::kPose2 || type == VariableType::kPoint3;
 }
+// The SE(3) Plus Jacobian at x (7 x 6, row-major), ∂(x ⊞ δ)/∂δ at δ = 0.
+void Pose3PlusJacobian(const double* x, double* jacobian);
 // y ⊞ delta.
 void ManifoldPlus(VariableType type, const double* x, const double* delta,
                   double* x_plus_delta);

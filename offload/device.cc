@@ -576,8 +576,7 @@ StepAnswer Device::Solve(const Step& step) {
   answer.dense_factorization_time_s =
       solver_.dense_factorization_time_s() - dense_factorization_s;
   answer.kept_core_variables = solver_.kept_core_variables();
-  answer.linear_solves = summary.iterations;
-  answer.factorizations = summary.factorizations;
+  answer.window = summary;
   answer.step = step.index;
   answer.summary_apply_time_s = pending_apply_time_s_;
   pending_apply_time_s_ = 0.0;

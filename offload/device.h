@@ -97,8 +97,9 @@ struct StepAnswer {
   // inside them (the summary prior's block, which no assembly can avoid).
   double relinearization_time_s = 0.0;
   double dense_factorization_time_s = 0.0;
-  int linear_solves = 0;  ///< the step's solve: linear systems solved (LM iterations)
-  int factorizations = 0;
+  // The step's window solve: its iterations, factorizations and wall time by part
+  // (WindowSolverSummary; `csslam_bench --perf` reports the parts' medians).
+  WindowSolverSummary window;
   int variables = 0;
   int factors = 0;
 };

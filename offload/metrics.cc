@@ -57,8 +57,8 @@ RunMetrics ComputeMetrics(const SimulationResult& result, const std::vector<Step
       e.kept_core_variables = record.answer.kept_core_variables;
       e.relinearization_time_s = record.answer.relinearization_time_s;
       e.dense_factorization_time_s = record.answer.dense_factorization_time_s;
-      e.linear_solves = record.answer.linear_solves;
-      e.factorizations = record.answer.factorizations;
+      e.linear_solves = record.answer.window.iterations;
+      e.factorizations = record.answer.window.factorizations;
       translation.push_back(e.translation_m);
       rotation.push_back(e.rotation_rad);
       m.per_step.push_back(std::move(e));

@@ -30,6 +30,8 @@ Status RunPerfStream(VariableType type, const std::vector<Step>& steps,
   for (const StepRecord& record : run.steps) {
     result->device_solve_s.push_back(record.answer.solve_time_s);
     result->maintenance_s.push_back(record.answer.maintenance_time_s);
+    result->window.push_back(record.answer.window);
+    result->relinearization_s.push_back(record.answer.relinearization_time_s);
     if (record.answer.summary_apply_time_s > 0.0) {
       result->summary_apply_s.push_back(record.answer.summary_apply_time_s);
     }

@@ -30,6 +30,10 @@ struct PerfStreamResult {
   std::vector<double> device_solve_s;  ///< per step
   std::vector<double> summary_apply_s;  ///< per step with a summary applied before it
   std::vector<double> maintenance_s;    ///< per step: the device's work after its answer
+  // Per step, where its solve went: the window solve's parts, and the core's
+  // relinearizations inside the step (DeviceSolver).
+  std::vector<WindowSolverSummary> window;
+  std::vector<double> relinearization_s;
   std::vector<double> server_cycle_s;  ///< per cycle, measured wall time
   std::int64_t max_device_bytes = 0;   ///< Device::EstimatorBytes, largest over steps
   int summaries_applied = 0;

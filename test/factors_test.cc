@@ -5,6 +5,7 @@
 #include <random>
 #include <vector>
 
+#include <ceres/autodiff_manifold.h>
 #include <ceres/manifold_test_utils.h>
 #include <gtest/gtest.h>
 
@@ -13,6 +14,7 @@
 #include "factors/pose_manifolds.h"
 #include "factors/pose_math.h"
 #include "factors/relative_pose2_cost.h"
+#include "factors/relative_pose3_cost.h"
 #include "factors/relative_pose_error.h"
 #include "factors/sqrt_information.h"
 #include "test/numeric_jacobian.h"
@@ -194,8 +196,6 @@ TEST(Pose3ManifoldTest, MinusIgnoresTheQuaternionSign) {
   EXPECT_LT((d - d_flipped).norm(), 1e-12);
 }
 
-// The linearizations (FactorLinearizer, WindowSolver) skip the Plus Jacobian of the
-// types PlusJacobianIsIdentity names; for SE(2) it is the identity, also where the
 // The hand-written SE(2) Jacobians against automatic differentiation of the templated
 // functor (an independent derivation), also where θ_b − θ_a − θ_ab wraps around ±π.
 TEST(RelativePose2CostTest, MatchesAutomaticDifferentiationOfTheFunctor) {
@@ -243,6 +243,8 @@ TEST(RelativePose2CostTest, MatchesAutomaticDifferentiationOfTheFunctor) {
   }
 }
 
+// The linearizations (FactorLinearizer, WindowSolver) skip the Plus Jacobian of the
+// types PlusJacobianIsIdentity names; for SE(2) it is the identity, also where the
 // angle wraps (points are Ceres' EuclideanManifold).
 TEST(Pose2ManifoldTest, PlusJacobianIsTheIdentity) {
   ASSERT_TRUE(PlusJacobianIsIdentity(VariableType::kPose2));
@@ -256,6 +258,68 @@ TEST(Pose2ManifoldTest, PlusJacobianIsTheIdentity) {
     Eigen::Matrix<double, 3, 3, Eigen::RowMajor> jacobian;
     ASSERT_TRUE(manifold->PlusJacobian(x.data(), jacobian.data()));
     EXPECT_LT((jacobian - Eigen::Matrix3d::Identity()).norm(), 1e-15) << "angle " << angle;
+  }
+}
+
+// The hand-written SE(3) Jacobians are the true ambient derivatives of the functor:
+// against its automatic differentiation, at unit quaternions (either sign) and off the
+// unit sphere, where a tangent-only shortcut would differ.
+TEST(RelativePose3CostTest, MatchesAutomaticDifferentiationOfTheFunctor) {
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int trial = 0; trial < 200; ++trial) {
+    Eigen::VectorXd a = RandomPose(VariableType::kPose3, &rng, 50.0);
+    Eigen::VectorXd b = RandomPose(VariableType::kPose3, &rng, 50.0);
+    const Eigen::VectorXd z = RandomPose(VariableType::kPose3, &rng, 5.0);
+    if (trial % 3 == 1) a.tail<4>() *= -1.0;
+    if (trial % 3 == 2) {
+      a.tail<4>() *= 1.0 + 0.3 * u(rng);
+      b.tail<4>() *= 1.0 + 0.3 * u(rng);
+    }
+    const Eigen::Matrix<double, 6, 6> sqrt_information =
+        SqrtInformation<6>(RandomInformation(6, &rng));
+    const RelativePose3Cost analytic(z, sqrt_information);
+    const ceres::AutoDiffCostFunction<RelativePose3Error, 6, 7, 7> automatic(
+        new RelativePose3Error(z, sqrt_information));
+    const double* parameters[] = {a.data(), b.data()};
+    Eigen::Matrix<double, 6, 1> r_analytic, r_automatic;
+    Eigen::Matrix<double, 6, 7, Eigen::RowMajor> ja, jb, ja_auto, jb_auto;
+    double* jacobians[] = {ja.data(), jb.data()};
+    double* jacobians_auto[] = {ja_auto.data(), jb_auto.data()};
+    ASSERT_TRUE(analytic.Evaluate(parameters, r_analytic.data(), jacobians));
+    ASSERT_TRUE(automatic.Evaluate(parameters, r_automatic.data(), jacobians_auto));
+    // The functor's formula in doubles, vectorized otherwise than on Jets: rounding.
+    EXPECT_LT((r_analytic - r_automatic).cwiseAbs().maxCoeff(),
+              1e-13 * (1.0 + r_automatic.cwiseAbs().maxCoeff()))
+        << "trial " << trial;
+    const double scale = 1.0 + ja_auto.cwiseAbs().maxCoeff() + jb_auto.cwiseAbs().maxCoeff();
+    EXPECT_LT((ja - ja_auto).cwiseAbs().maxCoeff(), 1e-12 * scale) << "trial " << trial;
+    EXPECT_LT((jb - jb_auto).cwiseAbs().maxCoeff(), 1e-12 * scale) << "trial " << trial;
+    Eigen::Matrix<double, 6, 7, Eigen::RowMajor> ja_only;
+    double* only_a[] = {ja_only.data(), nullptr};
+    Eigen::Matrix<double, 6, 1> r_only;
+    ASSERT_TRUE(analytic.Evaluate(parameters, r_only.data(), only_a));
+    EXPECT_EQ(ja_only, ja);
+  }
+}
+
+// The hand-written SE(3) Plus Jacobian against Ceres' automatic differentiation of
+// the templated Plus, at unit and non-unit quaternions.
+TEST(Pose3ManifoldTest, PlusJacobianMatchesAutomaticDifferentiation) {
+  const std::unique_ptr<ceres::Manifold> manifold = MakeManifold(VariableType::kPose3);
+  const ceres::AutoDiffManifold<Pose3Manifold, 7, 6> automatic;
+  std::mt19937 rng(19);
+  for (int trial = 0; trial < 50; ++trial) {
+    Eigen::VectorXd x = RandomPose(VariableType::kPose3, &rng, 10.0);
+    if (trial % 2 == 1) x.tail<4>() *= 1.7;
+    Eigen::Matrix<double, 7, 6, Eigen::RowMajor> j, j_auto;
+    ASSERT_TRUE(manifold->PlusJacobian(x.data(), j.data()));
+    ASSERT_TRUE(automatic.PlusJacobian(x.data(), j_auto.data()));
+    EXPECT_LT((j - j_auto).cwiseAbs().maxCoeff(), 1e-15) << "trial " << trial;
+    Eigen::Matrix<double, 6, 7, Eigen::RowMajor> m, m_auto;
+    ASSERT_TRUE(manifold->MinusJacobian(x.data(), m.data()));
+    ASSERT_TRUE(automatic.MinusJacobian(x.data(), m_auto.data()));
+    EXPECT_LT((m - m_auto).cwiseAbs().maxCoeff(), 1e-14) << "trial " << trial;
   }
 }
 
