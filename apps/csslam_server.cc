@@ -45,7 +45,8 @@ DEFINE_int32(max_outbound, 256, "messages queued per device before the oldest su
 DEFINE_int32(catch_up_lag_steps, 20,
              "steps this far behind the newest received are a resent history (catch-up)");
 DEFINE_int32(catch_up_chunk_steps, 10, "catch-up: steps integrated per back-end cycle");
-DEFINE_int32(max_message_mb, 16, "largest message a device may send (MB): a step is a few kB");
+DEFINE_int32(max_message_mb, 1, "largest message a device may send (MB): a step is a few kB, a "
+             "landmark step tens of kB; gRPC holds a refused message's bytes a while");
 DEFINE_string(wal_dir, "",
               "write-ahead log directory (DEVICE_ID.wal per session): every step is logged "
               "before it is acknowledged, and sessions are restored from it on start; "

@@ -350,6 +350,30 @@ PY
       || fail "the device did not log the server's reason"
     stop_server s
     ;;
+  big_hello)
+    # A stranger's 15 MB Hello (issue 23 item 10): refused by gRPC on the default
+    # --max_message_mb=1 (a step is a few kB), three times, and the server keeps less
+    # of it (at 16 MB: 22-31 MB more resident after three; at 1 MB 6-11 MB: gRPC reads
+    # a message's frames before it checks the size) and still serves a device.
+    start_server s
+    rss() { sed -n 's/^VmRSS:[[:space:]]*\([0-9]*\).*/\1/p' /proc/$PID_s/status; }
+    before=$(rss)
+    for i in 1 2 3; do
+      "${STRANGER:?the hello_less_streams tool (ctest sets STRANGER)}" \
+        --server=127.0.0.1:$PORT_s --hello_bytes=15000000 > "$work/big$i.out" 2>&1
+      grep -q "Received message larger than max (15000017 vs. 1048576)" "$work/big$i.out" ||
+        fail "the 15 MB Hello was not refused by size: $(cat "$work/big$i.out")"
+    done
+    sleep 1
+    after=$(rss)
+    echo "server resident before ${before} kB, after three 15 MB Hellos ${after} kB"
+    [ $((after - before)) -lt 18000 ] || fail "the server kept $((after - before)) kB"
+    start_device d --server=127.0.0.1:$PORT_s --config=temporal --dataset="$m3500" \
+      --max_steps=60 --realtime_factor=4
+    wait_device d
+    check_device d 'r["steps_answered"] == 60 and l["connections"] == 1'
+    stop_server s
+    ;;
   stall)
     # A stranger holds 300 streams that never say Hello, reopening each one the server
     # ends (issue 23 item 5). With room for them all (--max_streams=400) they are ended
