@@ -11,11 +11,15 @@ csslam_app(csslam_generate SOURCES csslam_generate.cc DEPS csslam::datasets)
 add_library(csslam_experiment_io STATIC experiment_io.cc)
 target_link_libraries(csslam_experiment_io PUBLIC csslam::offload csslam_tool)
 target_compile_options(csslam_experiment_io PRIVATE -Wall -Wextra)
-# The flags csslam_run and csslam_bench share (csslam_device defines its own).
-add_library(csslam_experiment_flags STATIC experiment_flags.cc)
-target_link_libraries(csslam_experiment_flags PUBLIC csslam_experiment_io)
-target_compile_definitions(csslam_experiment_flags PRIVATE
+# The flags of every tool that replays a dataset (csslam_run, csslam_bench,
+# csslam_device), and those csslam_run and csslam_bench share beyond them.
+add_library(csslam_stream_flags STATIC stream_flags.cc)
+target_link_libraries(csslam_stream_flags PUBLIC csslam_experiment_io)
+target_compile_definitions(csslam_stream_flags PRIVATE
   CSSLAM_DATA_DIR="${PROJECT_SOURCE_DIR}/datasets/data")
+target_compile_options(csslam_stream_flags PRIVATE -Wall -Wextra)
+add_library(csslam_experiment_flags STATIC experiment_flags.cc)
+target_link_libraries(csslam_experiment_flags PUBLIC csslam_stream_flags)
 target_compile_options(csslam_experiment_flags PRIVATE -Wall -Wextra)
 csslam_app(csslam_run SOURCES csslam_run.cc DEPS csslam_experiment_flags)
 csslam_app(csslam_bench SOURCES csslam_bench.cc DEPS csslam_experiment_flags)
@@ -24,6 +28,6 @@ csslam_app(csslam_bench SOURCES csslam_bench.cc DEPS csslam_experiment_flags)
 # an _app suffix and keep their names as files.
 csslam_app(csslam_server_app SOURCES csslam_server.cc DEPS csslam::net_server)
 csslam_app(csslam_device_app SOURCES csslam_device.cc
-  DEPS csslam::net_device csslam_experiment_io)
+  DEPS csslam::net_device csslam_stream_flags)
 set_target_properties(csslam_server_app PROPERTIES OUTPUT_NAME csslam_server)
 set_target_properties(csslam_device_app PROPERTIES OUTPUT_NAME csslam_device)

@@ -20,6 +20,7 @@
 
 #include "apps/experiment_io.h"
 #include "apps/flag_checks.h"
+#include "apps/stream_flags.h"
 #include "apps/output_file.h"
 #include "apps/progress.h"
 #include "apps/tool.h"
@@ -44,18 +45,8 @@ DEFINE_string(tls_ca, "",
 DEFINE_string(tls_server_name, "",
               "TLS: the name the server's certificate must carry (default: the host of "
               "--server)");
-DEFINE_string(dataset, CSSLAM_DATA_DIR "/manhattan.g2o", "g2o pose graph to replay");
 DEFINE_string(config, "temporal",
               "fixed-lag, baseline, temporal or spatial (+s, +s:gp, +s:clt, +lc)");
-DEFINE_int32(separator_size, 300, "W: separators per summary and the device window");
-DEFINE_int32(poses_per_step, 10, "poses arriving per step");
-DEFINE_double(step_period_s, 0.02, "time between steps (s)");
-DEFINE_double(realtime_factor, 1.0, "replay this many times faster than real time");
-DEFINE_int32(max_steps, 0, "replay only this many steps (0: all)");
-DEFINE_int32(device_iterations, 10, "device Levenberg-Marquardt iterations per step");
-DEFINE_int32(server_iterations, 20, "server Levenberg-Marquardt iterations per cycle");
-DEFINE_double(server_function_tolerance, 1e-10,
-              "server solver's relative cost-change tolerance per cycle");
 DEFINE_double(connect_timeout_s, 1.0, "one connection attempt (s)");
 DEFINE_double(keepalive_s, 0.5, "send a keepalive when nothing went up this long (s)");
 DEFINE_double(stream_timeout_s, 5.0, "reconnect when the server is silent this long (s)");
@@ -66,13 +57,6 @@ DEFINE_string(trajectory_dir, "",
               "write per-step CSV (DEVICE_ID_steps.csv, DEVICE_ID_link.csv), the server's "
               "times (DEVICE_ID_server_times.csv, for csslam_run --server_time=trace:) and TUM "
               "trajectories here");
-DEFINE_string(cache_dir, "", "pseudo-ground-truth cache (default ~/.cache/csslam)");
-DEFINE_bool(repair_information, false,
-            "repair non-positive-definite information matrices instead of refusing");
-DEFINE_bool(progress, true, "show progress on stderr");
-DEFINE_double(progress_period_s, 5.0,
-              "when stderr is not a terminal: seconds between progress lines (0: a line "
-              "every step)");
 
 namespace csslam {
 namespace {
@@ -246,21 +230,12 @@ int Run() {
   Configuration configuration;
   Status status = ParseConfiguration(FLAGS_config, &configuration);
   FlagChecks checks;
-  checks.Require(status.ok(), "--config: " + status.message())
-      .InputFile("dataset", FLAGS_dataset)
-      .Int("separator_size", FLAGS_separator_size, 1, 100000)
-      .Int("poses_per_step", FLAGS_poses_per_step, 1, 1000000)
-      .Real("step_period_s", FLAGS_step_period_s, 0.0, 3600.0, /*above_min=*/true)
-      .Real("realtime_factor", FLAGS_realtime_factor, 0.0, 1e6, /*above_min=*/true)
-      .Int("max_steps", FLAGS_max_steps, 0, 100000000)
-      .Int("device_iterations", FLAGS_device_iterations, 1, 10000)
-      .Int("server_iterations", FLAGS_server_iterations, 1, 10000)
-      .Real("server_function_tolerance", FLAGS_server_function_tolerance, 0.0, 1.0)
-      .Real("connect_timeout_s", FLAGS_connect_timeout_s, 0.0, 3600.0, /*above_min=*/true)
+  checks.Require(status.ok(), "--config: " + status.message());
+  CheckStreamFlags(&checks);
+  checks.Real("connect_timeout_s", FLAGS_connect_timeout_s, 0.0, 3600.0, /*above_min=*/true)
       .Real("keepalive_s", FLAGS_keepalive_s, 0.0, 3600.0, /*above_min=*/true)
       .Real("stream_timeout_s", FLAGS_stream_timeout_s, 0.0, 3600.0, /*above_min=*/true)
       .Int("max_buffered_steps", FLAGS_max_buffered_steps, 1, 100000000)
-      .Real("progress_period_s", FLAGS_progress_period_s, 0.0, 1e6)
       .OutputFile("output_json", FLAGS_output_json)
       .OutputDir("trajectory_dir", FLAGS_trajectory_dir);
   if (!checks.ok()) return checks.Report();
@@ -299,10 +274,7 @@ int Run() {
   LoadedDataset dataset;
   std::cerr << FLAGS_device_id << ": loading " << FLAGS_dataset
             << " and its pseudo ground truth...\n";
-  status = LoadDataset(FLAGS_dataset, FLAGS_poses_per_step, FLAGS_max_steps,
-                       FLAGS_repair_information,
-                       FLAGS_cache_dir.empty() ? DefaultCacheDir() : FLAGS_cache_dir,
-                       &dataset);
+  status = LoadStreamFromFlags(&dataset);
   if (!status.ok()) return Fail(status.message(), 1);
   const VariableType type = dataset.graph.pose_type();
 
