@@ -22,8 +22,12 @@ csslam_app(csslam_bench SOURCES csslam_bench.cc DEPS csslam_experiment_flags)
 # The network roles (net/): the device tool links the device side only. The targets
 # csslam_server/csslam_device are the offload libraries, so the tools' targets carry
 # an _app suffix and keep their names as files.
-csslam_app(csslam_server_app SOURCES csslam_server.cc DEPS csslam::net_server)
+csslam_app(csslam_server_app SOURCES csslam_server.cc DEPS csslam::net_server csslam::net_postgres)
 csslam_app(csslam_device_app SOURCES csslam_device.cc
   DEPS csslam::net_device csslam_experiment_io)
 set_target_properties(csslam_server_app PROPERTIES OUTPUT_NAME csslam_server)
 set_target_properties(csslam_device_app PROPERTIES OUTPUT_NAME csslam_device)
+# The health probe HAProxy's external-check runs against each server (deploy/haproxy.cfg).
+add_executable(csslam_health csslam_health.cc)
+target_link_libraries(csslam_health PRIVATE csslam::net_protocol)
+target_compile_options(csslam_health PRIVATE -Wall -Wextra)

@@ -16,6 +16,7 @@
 #include <gflags/gflags.h>
 #include <glog/logging.h>
 #include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
 
 #include "apps/flag_checks.h"
 #include "apps/tool.h"
@@ -23,6 +24,7 @@
 #include "net/directory_lock.h"
 #include "net/host_port.h"
 #include "net/offload_service.h"
+#include "net/postgres_step_log.h"
 
 DEFINE_string(listen, "127.0.0.1:50051",
               "HOST:PORT or [IPV6]:PORT to listen on, PORT in [0, 65535] (0: any free port, "
@@ -51,6 +53,16 @@ DEFINE_string(wal_dir, "",
               "before it is acknowledged, and sessions are restored from it on start; "
               "\"\": no log, acknowledgements are volatile. One server per directory: it "
               "holds DIR/csslam_server.lock (flock) while it runs");
+DEFINE_string(wal, "",
+              "where the write-ahead logs go: file:DIR (the same as --wal_dir=DIR, the "
+              "default backend) or a PostgreSQL database, postgresql://USER@HOST:PORT/DB "
+              "(a libpq URI; or postgresql:KEY=VALUE ... as libpq's key=value string), shared "
+              "by a fleet of servers: a session is restored on whichever server its device "
+              "reaches, one server owning it at a time (README, \"Deploying a fleet\")");
+DEFINE_double(drain_s, 3.0,
+              "on SIGUSR1 (drain): the gRPC health service reports NOT_SERVING at once, so "
+              "that a load balancer takes this server out of its rotation; this long after, "
+              "the server stops as on SIGTERM (its devices reconnect through the balancer)");
 DEFINE_string(fsync, "always",
               "with --wal_dir: always (fdatasync before each acknowledgement: survives a "
               "power cut) or never (survives a crash of the server, not of the machine)");
@@ -70,12 +82,49 @@ DEFINE_string(tls_key, "", "PEM private key of --tls_cert");
 namespace {
 
 std::atomic<bool> g_stop{false};
+std::atomic<bool> g_drain{false};
 // After the sessions are saved, gRPC's own shutdown gets this long (s).
 constexpr int kGrpcStopS = 8;
 // gRPC threads beyond --max_streams (its pollers, calls refused by the gate).
 constexpr int kSpareGrpcThreads = 16;
 
 void OnSignal(int) { g_stop = true; }
+void OnDrain(int) { g_drain = true; }
+
+// --wal (and --wal_dir) as the service's log options. 0, or the exit code after a
+// message on stderr: 2 for a malformed flag, 1 for a database that cannot be reached.
+int SetUpLog(csslam::OffloadServiceOptions* options) {
+  const std::string& wal = FLAGS_wal;
+  if (wal.empty()) return 0;
+  if (!FLAGS_wal_dir.empty()) {
+    std::cerr << "csslam_server: --wal and --wal_dir: give one\n";
+    return 2;
+  }
+  if (wal.rfind("file:", 0) == 0 && wal.size() > 5) {
+    FLAGS_wal_dir = wal.substr(5);
+    options->wal_dir = FLAGS_wal_dir;
+    return 0;
+  }
+  csslam::PostgresLogOptions pg;
+  if (wal.rfind("postgresql://", 0) == 0 || wal.rfind("postgres://", 0) == 0) {
+    pg.conninfo = wal;
+  } else if (wal.rfind("postgresql:", 0) == 0 && wal.size() > 11) {
+    pg.conninfo = wal.substr(11);
+  } else {
+    std::cerr << "csslam_server: --wal=" << csslam::RedactConninfo(wal)
+              << ": expected file:DIR, postgresql://... or postgresql:KEY=VALUE ...\n";
+    return 2;
+  }
+  std::unique_ptr<csslam::PostgresLogStore> store;
+  const csslam::Status connected = csslam::PostgresLogStore::Connect(pg, &store);
+  if (!connected.ok()) {
+    std::cerr << "csslam_server: --wal: " << connected.message() << "\n";
+    return 1;
+  }
+  LOG(INFO) << "csslam_server: session logs in " << store->where();
+  options->log_store = std::move(store);
+  return 0;
+}
 
 bool ReadFile(const std::string& path, std::string* text) {
   std::ifstream in(path, std::ios::binary);
@@ -187,6 +236,11 @@ int Run() {
   options.session_idle_s = FLAGS_session_idle_s;
   options.wal_dir = FLAGS_wal_dir;
   options.export_dir = FLAGS_export_dir;
+  if (!(FLAGS_drain_s >= 0.0) || FLAGS_drain_s > 3600.0) {
+    std::cerr << "csslam_server: --drain_s must be in [0, 3600]\n";
+    return 2;
+  }
+  if (const int code = SetUpLog(&options); code != 0) return code;
   const csslam::Status fsync = csslam::ParseFsyncPolicy(FLAGS_fsync, &options.fsync);
   if (!fsync.ok()) {
     std::cerr << "csslam_server: " << fsync.message() << "\n";
@@ -213,13 +267,16 @@ int Run() {
     std::cerr << "csslam_server: " << recovery.message() << "\n";
     return 1;
   }
-  if (!FLAGS_wal_dir.empty() || !FLAGS_import_dir.empty()) {
+  if (options.log_store == nullptr && (!FLAGS_wal_dir.empty() || !FLAGS_import_dir.empty())) {
     LOG(INFO) << "csslam_server: restored " << recovered.sessions << " sessions, "
               << recovered.steps << " steps (" << recovered.cut_tails << " torn log ends cut, "
               << recovered.unreadable_logs << " unusable logs set aside, "
               << recovered.imported_maps << " maps imported)";
   }
 
+  // The standard gRPC health service (grpc.health.v1.Health), for load balancers:
+  // SERVING until a drain (SIGUSR1).
+  grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
   int port = 0;
   builder.AddListeningPort(FLAGS_listen, credentials, &port);
@@ -265,7 +322,22 @@ int Run() {
   sigemptyset(&action.sa_mask);
   sigaction(SIGINT, &action, nullptr);
   sigaction(SIGTERM, &action, nullptr);
-  while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  struct sigaction drain = {};
+  drain.sa_handler = OnDrain;
+  sigemptyset(&drain.sa_mask);
+  sigaction(SIGUSR1, &drain, nullptr);
+  auto stop_at = std::chrono::steady_clock::time_point::max();
+  while (!g_stop && std::chrono::steady_clock::now() < stop_at) {
+    if (g_drain && stop_at == std::chrono::steady_clock::time_point::max()) {
+      server->GetHealthCheckService()->SetServingStatus(false);
+      LOG(INFO) << "csslam_server: draining (SIGUSR1): health NOT_SERVING, stopping in "
+                << FLAGS_drain_s << " s (--drain_s)";
+      stop_at = std::chrono::steady_clock::now() +
+                std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                    std::chrono::duration<double>(FLAGS_drain_s));
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
 
   LOG(INFO) << "csslam_server: shutting down";
   service.Shutdown();  // ends every stream, stops every session, exports every map
@@ -301,7 +373,7 @@ int main(int argc, char** argv) {
       "  csslam_server --listen=127.0.0.1:50051 --wal_dir=DIR --export_dir=DIR\n"
       "  csslam_server --listen=0.0.0.0:50051 --tokens_file=tokens --tls_cert=server.pem "
       "--tls_key=server.key\n"
-      "Stops cleanly on SIGINT or SIGTERM.",
+      "Stops cleanly on SIGINT or SIGTERM; drains on SIGUSR1 (--drain_s).",
       &argc, &argv);
   if (code >= 0) return code;
   // The maps are written on SIGTERM: a folder that cannot take them is found now.

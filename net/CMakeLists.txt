@@ -56,7 +56,14 @@ csslam_net_library(net_server
   SOURCES directory_lock.cc durable_file.cc step_log.cc session_map.cc session.cc
     stream_gate.cc offload_service.cc
   PUBLIC_DEPS csslam::offload csslam::net_protocol csslam::net_admission ZLIB::ZLIB)
+# Session logs in PostgreSQL (libpq, Debian's libpq-dev) for a fleet: linked by
+# csslam_server only, never by the device side.
+pkg_check_modules(LIBPQ REQUIRED IMPORTED_TARGET libpq)
+csslam_net_library(net_postgres
+  SOURCES postgres_step_log.cc
+  PUBLIC_DEPS csslam::net_server PkgConfig::LIBPQ)
 set_source_files_properties(admission.cc host_port.cc directory_lock.cc device_link.cc
+  postgres_step_log.cc
   durable_file.cc step_log.cc stream_gate.cc
   session_map.cc session.cc
   offload_service.cc

@@ -7,6 +7,7 @@
 #include <glog/logging.h>
 #include <grpcpp/grpcpp.h>
 
+#include "net/admission.h"
 #include "net/host_port.h"
 #include "net/proto/csslam.grpc.pb.h"
 
@@ -238,6 +239,12 @@ void DeviceLink::RunStream(const std::string& address) {
   }
   std::unique_ptr<v1::Offload::Stub> stub = v1::Offload::NewStub(channel);
   Stream stream;
+  // A load balancer in front of a fleet routes each device's stream by this header
+  // (deploy/haproxy.cfg: balance hdr(csslam-device-id)); an id the server would refuse
+  // (not a valid header value either) goes in the Hello only.
+  if (CheckDeviceId(options_.device_id).empty()) {
+    stream.context.AddMetadata("csslam-device-id", options_.device_id);
+  }
   stream.rw = stub->Connect(&stream.context);
   {
     std::lock_guard<std::mutex> lock(mutex_);

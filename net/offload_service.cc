@@ -201,7 +201,16 @@ std::string OffloadService::NewSession(const v1::LogHeader& header,
   const std::string problem = ServerOptionsOf(header.config(), &type, &server_options);
   if (!problem.empty()) return problem;
   std::unique_ptr<StepLog> log;
-  if (!options_.wal_dir.empty()) {
+  if (options_.log_store != nullptr) {
+    bool busy = false;
+    const Status created = options_.log_store->Create(header, &log, &busy);
+    if (!created.ok()) {
+      LOG(busy ? WARNING : ERROR) << "server: " << created.message()
+                                  << " (the device is told to retry)";
+      *temporary = true;
+      return "the server cannot log this session now (" + created.message() + "); retry later";
+    }
+  } else if (!options_.wal_dir.empty()) {
     const Status created =
         StepLog::Create(LogPath(options_.wal_dir, header.device_id()), header, options_.fsync, &log);
     if (!created.ok()) {
@@ -233,7 +242,13 @@ void OffloadService::Close(const std::string& device_id, Session* session,
   session->Stop();
   const bool exported = Export(session);
   const std::string log = session->log_path();
-  if (!log.empty()) {
+  if (options_.log_store != nullptr) {
+    // An idle session's stored log stays: its device may resume on another server.
+    if (why == CloseReason::kGoodbye && (exported || options_.export_dir.empty())) {
+      const Status removed = options_.log_store->Remove(device_id);
+      if (!removed.ok()) LOG(WARNING) << "server: " << removed.message();
+    }
+  } else if (!log.empty()) {
     // After a goodbye the device is done: without an export directory its history is
     // not wanted. An idle device may not be: its log is the only copy of its history.
     const bool done = why == CloseReason::kGoodbye;
@@ -364,7 +379,13 @@ Status OffloadService::ImportMap(const std::string& dir, const std::string& id,
   Status status = LoadSessionMap(dir, id, options_.limits, &map);
   std::unique_ptr<StepLog> log;
   // Logged again, so that the imported session is as durable as any other.
-  if (status.ok() && !options_.wal_dir.empty()) {
+  if (status.ok() && options_.log_store != nullptr) {
+    bool busy = false;
+    status = options_.log_store->Create(map.header, &log, &busy);
+    for (size_t i = 0; status.ok() && i < map.steps.size(); ++i) {
+      status = log->Append(map.steps[i]);
+    }
+  } else if (status.ok() && !options_.wal_dir.empty()) {
     status = StepLog::Create(LogPath(options_.wal_dir, id), map.header, options_.fsync, &log);
     for (size_t i = 0; status.ok() && i < map.steps.size(); ++i) {
       status = log->Append(map.steps[i]);
@@ -380,27 +401,56 @@ Status OffloadService::ImportMap(const std::string& dir, const std::string& id,
   return Status::Ok();
 }
 
-void OffloadService::PageIn(const v1::Hello& hello) {
-  if (!hello.resume()) return;  // a new device process starts afresh
+std::string OffloadService::PageIn(const v1::Hello& hello) {
+  if (!hello.resume()) return "";  // a new device process starts afresh
   const std::string& id = hello.device_id();
   std::lock_guard<std::mutex> paging(page_in_mutex_);
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    if (shutting_down_ || sessions_.count(id) > 0) return;
+    if (shutting_down_ || sessions_.count(id) > 0) return "";
   }
   RecoverySummary ignored;
   std::error_code error;
+  if (options_.log_store != nullptr) {
+    SessionLogStore::Stored stored;
+    std::unique_ptr<StepLog> log;
+    bool busy = false;
+    const Status opened = options_.log_store->Open(id, options_.limits, &stored, &log, &busy);
+    if (!opened.ok()) {
+      // Not a new session instead: that would replace the stored history.
+      LOG(busy ? INFO : ERROR) << "server: cannot page in " << id << ": " << opened.message();
+      return opened.message();
+    }
+    if (stored.found) {
+      if (!stored.tail_problem.empty()) {
+        LOG(WARNING) << "server: " << stored.tail_problem << ": the steps from there are "
+                     << "deleted; " << stored.steps.size() << " steps before it are kept";
+      }
+      const int steps = static_cast<int>(stored.steps.size());
+      const std::string problem =
+          AddRestored(stored.header, std::move(stored.steps), std::move(log), &ignored);
+      if (!problem.empty()) {
+        LOG(ERROR) << "server: cannot restore " << id << " from " << options_.log_store->where()
+                   << ": " << problem;
+        return problem;
+      }
+      LOG(INFO) << "server: restored device " << id << " (" << stored.header.config().config()
+                << "): " << steps << " steps from " << options_.log_store->where();
+      return "";
+    }
+  }
   const std::string log = options_.wal_dir.empty() ? "" : LogPath(options_.wal_dir, id);
   if (!log.empty() && std::filesystem::exists(log, error)) {
     const Status restored = RestoreLog(log, &ignored);
     if (!restored.ok()) LOG(ERROR) << "server: cannot page in " << id << ": " << restored.message();
-    return;
+    return "";
   }
   if (!options_.export_dir.empty() &&
       std::filesystem::exists(std::filesystem::path(options_.export_dir) / (id + ".map"), error)) {
     const Status imported = ImportMap(options_.export_dir, id, &ignored);
     if (!imported.ok()) LOG(ERROR) << "server: cannot page in " << id << ": " << imported.message();
   }
+  return "";
 }
 
 Status OffloadService::Recover(const std::string& import_dir, RecoverySummary* summary) {
@@ -591,8 +641,11 @@ grpc::Status OffloadService::Connect(
                   context->peer());
   }
   gate_.Admit(context);
-  PageIn(hello);
   const std::string id = hello.device_id();
+  if (const std::string later = PageIn(hello); !later.empty()) {
+    // No Refusal message (a device takes that as final): a status it retries after.
+    return grpc::Status(grpc::StatusCode::UNAVAILABLE, id + ": " + later + "; retry later");
+  }
   std::shared_ptr<Session> session;
   bool resumed = false;
   int generation = 0;

@@ -18,6 +18,7 @@
 #include "net/codec.h"
 #include "net/proto/csslam.grpc.pb.h"
 #include "net/session.h"
+#include "net/session_log_store.h"
 #include "net/stream_gate.h"
 
 namespace csslam {
@@ -39,6 +40,12 @@ struct OffloadServiceOptions {
   // ("" : none, acknowledgements are volatile).
   std::string wal_dir;
   FsyncPolicy fsync = FsyncPolicy::kAlways;
+  // Or the logs in a store shared by a fleet (net/session_log_store.h; wal_dir then
+  // ""): nothing is restored at start; a resuming device's session is read from the
+  // store when its Hello arrives, on whichever server it reaches, once no other server
+  // owns it (until then the device is told to retry). An idle session's stored log
+  // is kept when it closes, so that another server can take it over.
+  std::shared_ptr<SessionLogStore> log_store;
   // A session's map (net/session_map.h) is written here when the device says goodbye
   // and, for every session, at Shutdown ("" : never).
   std::string export_dir;
@@ -110,8 +117,9 @@ class OffloadService final : public v1::Offload::Service {
   std::string AddRestored(const v1::LogHeader& header, std::vector<StepMessage> steps,
                           std::unique_ptr<StepLog> log, RecoverySummary* summary);
   // A resuming device whose session was closed (idle) gets it back: from its kept log,
-  // else from its exported map.
-  void PageIn(const v1::Hello& hello);
+  // else from its exported map. "" or, with a log store, why it cannot now (another
+  // server owns the session, the store is unreachable): the device is to retry.
+  std::string PageIn(const v1::Hello& hello);
   // A new session (with a new log when there is a log directory); "" or why not
   // (`temporary`: the log could not be created).
   std::string NewSession(const v1::LogHeader& header, std::shared_ptr<Session>* session,

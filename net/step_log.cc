@@ -54,6 +54,24 @@ bool WriteAll(int fd, const char* data, std::size_t size) {
   return true;
 }
 
+// The file backend (the layout above).
+class FileStepLog final : public StepLog {
+ public:
+  FileStepLog(std::string path, int fd, std::int64_t bytes, FsyncPolicy policy)
+      : path_(std::move(path)), fd_(fd), bytes_(bytes), policy_(policy) {}
+  ~FileStepLog() override { ::close(fd_); }
+  Status Append(const StepMessage& step) override;
+  const std::string& path() const override { return path_; }
+  bool is_file() const override { return true; }
+  Status Write(const v1::LogRecord& record);
+
+ private:
+  const std::string path_;
+  const int fd_;
+  std::int64_t bytes_;  // the end of the last whole record
+  const FsyncPolicy policy_;
+};
+
 }  // namespace
 
 Status ParseFsyncPolicy(const std::string& text, FsyncPolicy* policy) {
@@ -66,11 +84,6 @@ Status ParseFsyncPolicy(const std::string& text, FsyncPolicy* policy) {
   }
   return Status::Ok();
 }
-
-StepLog::StepLog(std::string path, int fd, std::int64_t bytes, FsyncPolicy policy)
-    : path_(std::move(path)), fd_(fd), bytes_(bytes), policy_(policy) {}
-
-StepLog::~StepLog() { ::close(fd_); }
 
 Status StepLog::Create(const std::string& path, const v1::LogHeader& header,
                        FsyncPolicy policy, std::unique_ptr<StepLog>* log) {
@@ -85,7 +98,7 @@ Status StepLog::Create(const std::string& path, const v1::LogHeader& header,
     ::close(fd);
     return error;
   }
-  std::unique_ptr<StepLog> created(new StepLog(path, fd, sizeof(kMagic), policy));
+  std::unique_ptr<FileStepLog> created(new FileStepLog(path, fd, sizeof(kMagic), policy));
   v1::LogRecord record;
   *record.mutable_header() = header;
   record.mutable_header()->set_format_version(kLogFormatVersion);
@@ -119,17 +132,17 @@ Status StepLog::OpenForAppend(const std::string& path, std::int64_t valid_bytes,
     ::close(fd);
     return error;
   }
-  log->reset(new StepLog(path, fd, valid_bytes, policy));
+  log->reset(new FileStepLog(path, fd, valid_bytes, policy));
   return Status::Ok();
 }
 
-Status StepLog::Append(const StepMessage& step) {
+Status FileStepLog::Append(const StepMessage& step) {
   v1::LogRecord record;
   ToProto(step, record.mutable_step());
   return Write(record);
 }
 
-Status StepLog::Write(const v1::LogRecord& record) {
+Status FileStepLog::Write(const v1::LogRecord& record) {
   std::string payload;
   if (!record.SerializeToString(&payload) || payload.size() > kMaxRecordBytes) {
     return Status::Error(path_ + ": a record of " + std::to_string(payload.size()) +

@@ -29,32 +29,34 @@ enum class FsyncPolicy {
 // "always" or "never".
 Status ParseFsyncPolicy(const std::string& text, FsyncPolicy* policy);
 
+// The interface a Session appends to. The file backend below is the default; a
+// database backend (net/postgres_step_log.h, linked by csslam_server only) implements
+// it too, so that a session's log outlives the server that wrote it.
 class StepLog {
  public:
-  // Creates `path` with the header (replacing any old file there).
+  // The file backend: creates `path` with the header (replacing any old file there).
   static Status Create(const std::string& path, const v1::LogHeader& header,
                        FsyncPolicy policy, std::unique_ptr<StepLog>* log);
-  // Opens an existing, already verified log (ReadStepLog) for appending at its end.
+  // The file backend: opens an existing, already verified log (ReadStepLog) for
+  // appending at its end.
   static Status OpenForAppend(const std::string& path, std::int64_t valid_bytes,
                               FsyncPolicy policy, std::unique_ptr<StepLog>* log);
-  ~StepLog();
+  virtual ~StepLog() = default;
   StepLog(const StepLog&) = delete;
   StepLog& operator=(const StepLog&) = delete;
 
-  // Appends one step; on return it is in the file (and on disk with kAlways). An error
-  // (disk full, I/O) leaves the file ending at the last whole record.
-  Status Append(const StepMessage& step);
-  const std::string& path() const { return path_; }
-  std::int64_t bytes() const { return bytes_; }
+  // Appends one step; on return it is durable as the backend promises (the file: in
+  // the file, and on disk with kAlways; a database: committed). An error (disk full,
+  // I/O, a lost connection) leaves the log ending at the last whole record.
+  virtual Status Append(const StepMessage& step) = 0;
+  // Where the log is, for messages (a file's path; a database log's name, never a
+  // password). A file log is removed by this path when its session closes.
+  virtual const std::string& path() const = 0;
+  // True for a file log (OffloadService removes or sets aside files by path()).
+  virtual bool is_file() const { return false; }
 
- private:
-  StepLog(std::string path, int fd, std::int64_t bytes, FsyncPolicy policy);
-  Status Write(const v1::LogRecord& record);
-
-  const std::string path_;
-  const int fd_;
-  std::int64_t bytes_;  // the end of the last whole record
-  const FsyncPolicy policy_;
+ protected:
+  StepLog() = default;
 };
 
 // What a log held, and what was wrong with its end.

@@ -23,3 +23,12 @@ set_tests_properties(net_crash_recovery PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE L
 # The stranger of net_process_stall: streams that never say Hello.
 add_executable(hello_less_streams hello_less_streams.cc)
 target_link_libraries(hello_less_streams PRIVATE csslam::net_protocol)
+# The PostgreSQL session logs, against a temporary cluster of the test's own
+# (with_postgres.sh: fails, never skips, without the PostgreSQL binaries).
+add_executable(postgres_step_log_test postgres_step_log_test.cc)
+target_compile_options(postgres_step_log_test PRIVATE -Wall -Wextra)
+target_link_libraries(postgres_step_log_test PRIVATE csslam::net_postgres csslam::device
+  csslam_test_main GTest::gtest GTest::gmock)
+add_test(NAME postgres_step_log_test
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/with_postgres.sh $<TARGET_FILE:postgres_step_log_test>)
+set_tests_properties(postgres_step_log_test PROPERTIES TIMEOUT 300)

@@ -1,0 +1,318 @@
+#include "net/postgres_step_log.h"
+
+#include <libpq-fe.h>
+
+#include <cstdint>
+#include <regex>
+#include <utility>
+#include <vector>
+
+namespace csslam {
+namespace {
+
+// The advisory-lock key spaces of csslam ("CSSL", "CSSC"): a session's owner holds
+// (kSessionLockClass, hashtext(device_id)); table creation runs under kSchemaLockClass.
+constexpr int kSessionLockClass = 0x4353534c;
+constexpr int kSchemaLockClass = 0x43535343;
+// As the file log's (net/step_log.cc): the header record says which format follows.
+constexpr std::uint32_t kLogFormatVersion = 1;
+
+constexpr char kSchema[] =
+    "BEGIN;"
+    "SELECT pg_advisory_xact_lock(1129534275, 0);"  // kSchemaLockClass: one creator at a time
+    "CREATE TABLE IF NOT EXISTS csslam_sessions ("
+    "  device_id text PRIMARY KEY,"
+    "  header bytea NOT NULL,"
+    "  created timestamptz NOT NULL DEFAULT now());"
+    "CREATE TABLE IF NOT EXISTS csslam_steps ("
+    "  device_id text NOT NULL REFERENCES csslam_sessions (device_id) ON DELETE CASCADE,"
+    "  step integer NOT NULL,"
+    "  record bytea NOT NULL,"
+    "  PRIMARY KEY (device_id, step));"
+    "COMMIT;";
+static_assert(kSchemaLockClass == 1129534275, "kSchema names kSchemaLockClass");
+
+// libpq's messages end with a newline.
+std::string Trim(std::string text) {
+  while (!text.empty() && (text.back() == '\n' || text.back() == ' ')) text.pop_back();
+  return text;
+}
+
+// A PGresult freed on scope exit.
+class Result {
+ public:
+  explicit Result(PGresult* result) : result_(result) {}
+  ~Result() { PQclear(result_); }
+  Result(const Result&) = delete;
+  Result& operator=(const Result&) = delete;
+  PGresult* get() const { return result_; }
+  bool is(ExecStatusType status) const { return PQresultStatus(result_) == status; }
+  std::string error(PGconn* conn) const {
+    const char* message = result_ == nullptr ? "" : PQresultErrorMessage(result_);
+    return Trim(message != nullptr && *message != '\0' ? message : PQerrorMessage(conn));
+  }
+
+ private:
+  PGresult* const result_;
+};
+
+// One parameter of a statement: text, or binary (bytea).
+struct Param {
+  std::string value;
+  bool binary = false;
+};
+
+// Runs `sql` with `params`; results in binary when `binary_results`.
+PGresult* Exec(PGconn* conn, const char* sql, const std::vector<Param>& params,
+               bool binary_results = false) {
+  std::vector<const char*> values;
+  std::vector<int> lengths;
+  std::vector<int> formats;
+  for (const Param& p : params) {
+    values.push_back(p.value.data());
+    lengths.push_back(static_cast<int>(p.value.size()));
+    formats.push_back(p.binary ? 1 : 0);
+  }
+  return PQexecParams(conn, sql, static_cast<int>(params.size()), nullptr, values.data(),
+                      lengths.data(), formats.data(), binary_results ? 1 : 0);
+}
+
+std::int32_t BigEndianInt32(const char* bytes) {
+  std::uint32_t v = 0;
+  for (int i = 0; i < 4; ++i) v = (v << 8) | static_cast<unsigned char>(bytes[i]);
+  return static_cast<std::int32_t>(v);
+}
+
+// One session's log: its own connection, holding the session's advisory lock.
+class PostgresStepLog final : public StepLog {
+ public:
+  PostgresStepLog(PGconn* conn, std::string device_id, std::string name)
+      : conn_(conn), device_id_(std::move(device_id)), name_(std::move(name)) {}
+  ~PostgresStepLog() override { PQfinish(conn_); }
+  const std::string& path() const override { return name_; }
+
+  Status Append(const StepMessage& step) override {
+    v1::LogRecord record;
+    ToProto(step, record.mutable_step());
+    Param payload{"", true};
+    if (!record.SerializeToString(&payload.value)) {
+      return Status::Error(name_ + ": step " + std::to_string(step.step) + " cannot be serialized");
+    }
+    const std::string step_text = std::to_string(step.step);
+    const char* values[] = {device_id_.c_str(), step_text.c_str(), payload.value.data()};
+    const int lengths[] = {0, 0, static_cast<int>(payload.value.size())};
+    const int formats[] = {0, 0, 1};
+    // Autocommit: the INSERT is a transaction, committed when this returns.
+    const Result inserted(PQexecPrepared(conn_, "csslam_append", 3, values, lengths, formats, 0));
+    if (!inserted.is(PGRES_COMMAND_OK)) {
+      return Status::Error(name_ + ": cannot log step " + std::to_string(step.step) + ": " +
+                           inserted.error(conn_));
+    }
+    return Status::Ok();
+  }
+
+ private:
+  PGconn* const conn_;
+  const std::string device_id_;
+  const std::string name_;
+};
+
+}  // namespace
+
+std::string RedactConninfo(const std::string& conninfo) {
+  // postgresql://user:secret@host/db -> postgresql://user:***@host/db
+  static const std::regex uri_password(R"(^(postgres(?:ql)?://[^:@/]*):[^@/]*@)");
+  // password=secret (key=value strings, URI query parameters)
+  static const std::regex key_password(R"((password\s*=\s*)('[^']*'|[^\s&]+))");
+  std::string redacted = std::regex_replace(conninfo, uri_password, "$1:***@");
+  return std::regex_replace(redacted, key_password, "$1***");
+}
+
+PostgresLogStore::PostgresLogStore(PostgresLogOptions options, std::string where,
+                                   PGconn* control)
+    : options_(std::move(options)), where_(std::move(where)), control_(control) {}
+
+PostgresLogStore::~PostgresLogStore() { PQfinish(control_); }
+
+Status PostgresLogStore::Connect(const PostgresLogOptions& options,
+                                 std::unique_ptr<PostgresLogStore>* store) {
+  std::unique_ptr<PostgresLogStore> created(
+      new PostgresLogStore(options, "postgresql " + RedactConninfo(options.conninfo), nullptr));
+  PGconn* control = nullptr;
+  Status status = created->NewConnection("the server's connection", &control);
+  if (!status.ok()) return status;
+  const Result schema(PQexec(control, kSchema));
+  if (!schema.is(PGRES_COMMAND_OK)) {
+    status = Status::Error(created->where_ + ": cannot create the tables csslam_sessions and "
+                           "csslam_steps: " + schema.error(control));
+    PQfinish(control);
+    return status;
+  }
+  store->reset(new PostgresLogStore(options, created->where_, control));
+  return Status::Ok();
+}
+
+Status PostgresLogStore::NewConnection(const std::string& what, PGconn** conn) const {
+  const std::string timeout = std::to_string(options_.connect_timeout_s);
+  const std::string idle = std::to_string(options_.keepalives_idle_s);
+  const std::string interval = std::to_string(options_.keepalives_interval_s);
+  // Ours first: what the operator's string says overrides them (expand_dbname).
+  const char* keywords[] = {"connect_timeout", "keepalives", "keepalives_idle",
+                            "keepalives_interval", "keepalives_count", "application_name",
+                            "options", "dbname", nullptr};
+  const char* values[] = {timeout.c_str(), "1", idle.c_str(), interval.c_str(), "3",
+                          "csslam_server", "-c client_min_messages=warning",
+                          options_.conninfo.c_str(), nullptr};
+  PGconn* c = PQconnectdbParams(keywords, values, /*expand_dbname=*/1);
+  if (c == nullptr || PQstatus(c) != CONNECTION_OK) {
+    const std::string message = c == nullptr ? "out of memory" : Trim(PQerrorMessage(c));
+    PQfinish(c);
+    return Status::Error("cannot connect to " + where_ + " (" + what + "): " + message);
+  }
+  *conn = c;
+  return Status::Ok();
+}
+
+Status PostgresLogStore::Own(const std::string& device_id, PGconn** conn, bool* busy) const {
+  *busy = false;
+  PGconn* c = nullptr;
+  Status status = NewConnection("the log of " + device_id, &c);
+  if (!status.ok()) return status;
+  const Result locked(Exec(c, "SELECT pg_try_advisory_lock($1::integer, hashtext($2))",
+                           {{std::to_string(kSessionLockClass)}, {device_id}}));
+  if (!locked.is(PGRES_TUPLES_OK) || PQntuples(locked.get()) != 1) {
+    status = Status::Error(where_ + ": cannot lock the session of " + device_id + ": " +
+                           locked.error(c));
+  } else if (std::string(PQgetvalue(locked.get(), 0, 0)) != "t") {
+    *busy = true;
+    status = Status::Error("the session of " + device_id + " is held by another server of " +
+                           where_);
+  } else {
+    const Result prepared(PQprepare(
+        c, "csslam_append",
+        "INSERT INTO csslam_steps (device_id, step, record) VALUES ($1, $2::integer, $3)", 3,
+        nullptr));
+    if (!prepared.is(PGRES_COMMAND_OK)) {
+      status = Status::Error(where_ + ": cannot prepare the log of " + device_id + ": " +
+                             prepared.error(c));
+    }
+  }
+  if (!status.ok()) {
+    PQfinish(c);
+    return status;
+  }
+  *conn = c;
+  return Status::Ok();
+}
+
+Status PostgresLogStore::Create(const v1::LogHeader& header, std::unique_ptr<StepLog>* log,
+                                bool* busy) {
+  const std::string& id = header.device_id();
+  PGconn* c = nullptr;
+  Status status = Own(id, &c, busy);
+  if (!status.ok()) return status;
+  v1::LogRecord record;
+  *record.mutable_header() = header;
+  record.mutable_header()->set_format_version(kLogFormatVersion);
+  Param bytes{"", true};
+  record.SerializeToString(&bytes.value);
+  // One transaction: the old log is gone only when the new header is in.
+  const char* steps[] = {"BEGIN", "DELETE FROM csslam_sessions WHERE device_id = $1",
+                         "INSERT INTO csslam_sessions (device_id, header) VALUES ($1, $2)",
+                         "COMMIT"};
+  for (const char* sql : steps) {
+    std::vector<Param> params;
+    if (sql[0] == 'D') params = {{id}};
+    if (sql[0] == 'I') params = {{id}, bytes};
+    const Result done(Exec(c, sql, params));
+    if (!done.is(PGRES_COMMAND_OK)) {
+      status = Status::Error(where_ + ": cannot create the log of " + id + ": " + done.error(c));
+      PQfinish(c);
+      return status;
+    }
+  }
+  log->reset(new PostgresStepLog(c, id, where_ + " device " + id));
+  return Status::Ok();
+}
+
+Status PostgresLogStore::Open(const std::string& device_id, const CodecLimits& limits,
+                              Stored* stored, std::unique_ptr<StepLog>* log, bool* busy) {
+  *stored = Stored();
+  PGconn* c = nullptr;
+  Status status = Own(device_id, &c, busy);
+  if (!status.ok()) return status;
+  const std::string name = where_ + " device " + device_id;
+  auto fail = [&](const std::string& message) {
+    PQfinish(c);
+    return Status::Error(name + ": " + message);
+  };
+  const Result header(Exec(c, "SELECT header FROM csslam_sessions WHERE device_id = $1",
+                           {{device_id}}, /*binary_results=*/true));
+  if (!header.is(PGRES_TUPLES_OK)) return fail("cannot read the header: " + header.error(c));
+  if (PQntuples(header.get()) == 0) {
+    PQfinish(c);  // nothing stored, nothing held
+    return Status::Ok();
+  }
+  v1::LogRecord record;
+  if (!record.ParseFromArray(PQgetvalue(header.get(), 0, 0), PQgetlength(header.get(), 0, 0)) ||
+      !record.has_header()) {
+    return fail("the header is not a csslam log header");
+  }
+  if (record.header().format_version() != kLogFormatVersion) {
+    return fail("log format version " + std::to_string(record.header().format_version()) +
+                ", this server reads version " + std::to_string(kLogFormatVersion));
+  }
+  if (record.header().device_id() != device_id) {
+    return fail("the header names device " + record.header().device_id());
+  }
+  stored->header = record.header();
+  const Result rows(Exec(c, "SELECT step, record FROM csslam_steps WHERE device_id = $1 "
+                            "ORDER BY step",
+                         {{device_id}}, /*binary_results=*/true));
+  if (!rows.is(PGRES_TUPLES_OK)) return fail("cannot read the steps: " + rows.error(c));
+  const int n = PQntuples(rows.get());
+  for (int k = 0; k < n; ++k) {
+    const int row_step = BigEndianInt32(PQgetvalue(rows.get(), k, 0));
+    StepMessage step;
+    Status decoded = Status::Ok();
+    v1::LogRecord step_record;
+    if (row_step != k) {
+      decoded = Status::Error("step " + std::to_string(row_step) + " where step " +
+                              std::to_string(k) + " belongs");
+    } else if (!step_record.ParseFromArray(PQgetvalue(rows.get(), k, 1),
+                                           PQgetlength(rows.get(), k, 1)) ||
+               !step_record.has_step()) {
+      decoded = Status::Error("an undecodable record");
+    } else {
+      decoded = FromProto(step_record.step(), limits, &step);
+      if (decoded.ok() && step.step != k) decoded = Status::Error("a record of another step");
+    }
+    if (!decoded.ok()) {
+      stored->tail_problem = name + " at step " + std::to_string(k) + ": " + decoded.message();
+      // As a file log is cut: what follows a bad record cannot be appended after.
+      const Result cut(Exec(c, "DELETE FROM csslam_steps WHERE device_id = $1 AND step >= $2",
+                            {{device_id}, {std::to_string(k)}}));
+      if (!cut.is(PGRES_COMMAND_OK)) return fail("cannot delete the steps from " +
+                                                 std::to_string(k) + ": " + cut.error(c));
+      break;
+    }
+    stored->steps.push_back(std::move(step));
+  }
+  stored->found = true;
+  log->reset(new PostgresStepLog(c, device_id, name));
+  return Status::Ok();
+}
+
+Status PostgresLogStore::Remove(const std::string& device_id) {
+  std::lock_guard<std::mutex> lock(control_mutex_);
+  if (PQstatus(control_) != CONNECTION_OK) PQreset(control_);
+  const Result removed(
+      Exec(control_, "DELETE FROM csslam_sessions WHERE device_id = $1", {{device_id}}));
+  if (!removed.is(PGRES_COMMAND_OK)) {
+    return Status::Error(where_ + ": cannot delete the log of " + device_id + ": " +
+                         removed.error(control_));
+  }
+  return Status::Ok();
+}
+
+}  // namespace csslam

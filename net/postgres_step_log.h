@@ -1,0 +1,74 @@
+#ifndef CSSLAM_NET_POSTGRES_STEP_LOG_H_
+#define CSSLAM_NET_POSTGRES_STEP_LOG_H_
+
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "base/status.h"
+#include "net/session_log_store.h"
+
+typedef struct pg_conn PGconn;
+
+namespace csslam {
+
+// Session logs in PostgreSQL (libpq), for a fleet of servers behind a load balancer
+// (README, "Deploying a fleet"). Two tables, created when absent:
+//   csslam_sessions(device_id text primary key, header bytea, created timestamptz)
+//   csslam_steps(device_id text, step integer, record bytea, primary key (device_id, step))
+// `header` and `record` hold the same serialized v1::LogRecord as a --wal_dir file's
+// records (the file's length and CRC framing aside: the database checksums its own).
+//
+// Durability: every Append is its own transaction, committed (synchronous_commit as
+// the database is set: on by default) before it returns, so before the step's
+// acknowledgement. Steps of several devices arriving together commit together:
+// PostgreSQL flushes its WAL once for all the commits waiting on it (group commit;
+// commit_delay widens the window).
+//
+// Ownership: each session's log has its own connection holding a session-level
+// advisory lock on (kSessionLockClass, hashtext(device_id)). It is released when the
+// log is destroyed, or by the database when the holder's connection drops (its
+// process killed or its host gone: TCP keepalives bound how long that takes).
+struct PostgresLogOptions {
+  std::string conninfo;           ///< a libpq URI (postgresql://...) or key=value string
+  int connect_timeout_s = 5;
+  int keepalives_idle_s = 5;      ///< a silent peer is probed after this long...
+  int keepalives_interval_s = 2;  ///< ...every this long, and given up after 3 probes
+};
+
+// `conninfo` as it may be logged: a password in it replaced by "***".
+std::string RedactConninfo(const std::string& conninfo);
+
+class PostgresLogStore final : public SessionLogStore {
+ public:
+  // Connects and creates the tables if absent. An error names the database (sans
+  // password) and gives libpq's or the server's message.
+  static Status Connect(const PostgresLogOptions& options,
+                        std::unique_ptr<PostgresLogStore>* store);
+  ~PostgresLogStore() override;
+  PostgresLogStore(const PostgresLogStore&) = delete;
+  PostgresLogStore& operator=(const PostgresLogStore&) = delete;
+
+  const std::string& where() const override { return where_; }
+  Status Create(const v1::LogHeader& header, std::unique_ptr<StepLog>* log,
+                bool* busy) override;
+  Status Open(const std::string& device_id, const CodecLimits& limits, Stored* stored,
+              std::unique_ptr<StepLog>* log, bool* busy) override;
+  Status Remove(const std::string& device_id) override;
+
+ private:
+  PostgresLogStore(PostgresLogOptions options, std::string where, PGconn* control);
+  // A new connection (`what` names its use in errors).
+  Status NewConnection(const std::string& what, PGconn** conn) const;
+  // A connection holding the advisory lock of `device_id`; `busy` when another holds it.
+  Status Own(const std::string& device_id, PGconn** conn, bool* busy) const;
+
+  const PostgresLogOptions options_;
+  const std::string where_;
+  std::mutex control_mutex_;
+  PGconn* const control_;  // Remove; guarded by control_mutex_
+};
+
+}  // namespace csslam
+
+#endif  // CSSLAM_NET_POSTGRES_STEP_LOG_H_

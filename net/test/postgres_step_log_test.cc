@@ -1,0 +1,200 @@
+// The PostgreSQL session logs (net/postgres_step_log.h) against a temporary cluster
+// (run under net/test/with_postgres.sh, which sets CSSLAM_PG_URI): every step back,
+// one owner per session, a bad row cut, a clear error for an unreachable database.
+#include <cstdlib>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <libpq-fe.h>
+
+#include "datasets/step_stream.h"
+#include "datasets/synthetic.h"
+#include "net/postgres_step_log.h"
+#include "offload/device.h"
+
+namespace csslam {
+namespace {
+
+using ::testing::HasSubstr;
+using ::testing::Not;
+
+class PostgresStepLogTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const char* uri = std::getenv("CSSLAM_PG_URI");
+    // Never a skip: the binaries come with scripts/setup.sh.
+    ASSERT_NE(uri, nullptr) << "run under net/test/with_postgres.sh (CSSLAM_PG_URI unset)";
+    options_.conninfo = uri;
+    ASSERT_TRUE(PostgresLogStore::Connect(options_, &store_).ok());
+    ManhattanOptions manhattan;
+    manhattan.poses = 60;
+    manhattan.grid_size = 5;
+    manhattan.loop_closure_probability = 0.3;
+    DeviceOptions device_options;
+    device_options.window_size = 20;
+    Device device(VariableType::kPose2, device_options);
+    for (const Step& step : MakeSteps(GenerateManhattan(manhattan), 5)) {
+      steps_.push_back(device.AddStep(step));
+      device.Solve(step);
+    }
+    id_ = std::string("pg-") + ::testing::UnitTest::GetInstance()->current_test_info()->name();
+    header_.set_device_id(id_);
+    header_.mutable_config()->set_config("temporal");
+    header_.mutable_config()->set_separator_size(20);
+    header_.mutable_config()->set_server_iterations(5);
+    header_.mutable_config()->set_server_function_tolerance(1e-8);
+  }
+
+  // A step as its wire form, to compare two steps whole.
+  static std::string Wire(const StepMessage& step) {
+    v1::Step proto;
+    ToProto(step, &proto);
+    std::string bytes;
+    proto.SerializeToString(&bytes);
+    return bytes;
+  }
+
+  // Runs SQL on a connection of the test's own.
+  void Sql(const std::string& sql) {
+    PGconn* conn = PQconnectdb(options_.conninfo.c_str());
+    ASSERT_EQ(PQstatus(conn), CONNECTION_OK) << PQerrorMessage(conn);
+    PGresult* result = PQexec(conn, sql.c_str());
+    EXPECT_TRUE(PQresultStatus(result) == PGRES_COMMAND_OK ||
+                PQresultStatus(result) == PGRES_TUPLES_OK)
+        << sql << ": " << PQresultErrorMessage(result);
+    PQclear(result);
+    PQfinish(conn);
+  }
+
+  PostgresLogOptions options_;
+  std::unique_ptr<PostgresLogStore> store_;
+  std::vector<StepMessage> steps_;
+  v1::LogHeader header_;
+  std::string id_;
+};
+
+TEST_F(PostgresStepLogTest, EveryStepReadsBackOnAnotherConnection) {
+  ASSERT_GE(steps_.size(), 10u);
+  {
+    std::unique_ptr<StepLog> log;
+    bool busy = true;
+    ASSERT_TRUE(store_->Create(header_, &log, &busy).ok());
+    EXPECT_FALSE(busy);
+    EXPECT_THAT(log->path(), HasSubstr(id_));
+    EXPECT_FALSE(log->is_file());
+    for (const StepMessage& step : steps_) ASSERT_TRUE(log->Append(step).ok());
+  }
+  // Another store: another server of the fleet.
+  std::unique_ptr<PostgresLogStore> other;
+  ASSERT_TRUE(PostgresLogStore::Connect(options_, &other).ok());
+  SessionLogStore::Stored stored;
+  std::unique_ptr<StepLog> log;
+  bool busy = true;
+  ASSERT_TRUE(other->Open(id_, CodecLimits(), &stored, &log, &busy).ok());
+  EXPECT_FALSE(busy);
+  ASSERT_TRUE(stored.found);
+  EXPECT_EQ(stored.tail_problem, "");
+  EXPECT_EQ(stored.header.device_id(), id_);
+  EXPECT_EQ(stored.header.config().config(), "temporal");
+  EXPECT_EQ(stored.header.config().separator_size(), 20);
+  ASSERT_EQ(stored.steps.size(), steps_.size());
+  for (size_t k = 0; k < steps_.size(); ++k) EXPECT_EQ(Wire(stored.steps[k]), Wire(steps_[k])) << k;
+  // Appending continues after the last step; a step twice is refused by the key.
+  EXPECT_FALSE(log->Append(steps_.back()).ok());
+}
+
+TEST_F(PostgresStepLogTest, OneOwnerAtATimeAndTakenOverWhenReleased) {
+  std::unique_ptr<StepLog> held;
+  bool busy = true;
+  ASSERT_TRUE(store_->Create(header_, &held, &busy).ok());
+  ASSERT_TRUE(held->Append(steps_[0]).ok());
+  std::unique_ptr<PostgresLogStore> other;
+  ASSERT_TRUE(PostgresLogStore::Connect(options_, &other).ok());
+  SessionLogStore::Stored stored;
+  std::unique_ptr<StepLog> log;
+  const Status refused = other->Open(id_, CodecLimits(), &stored, &log, &busy);
+  EXPECT_FALSE(refused.ok());
+  EXPECT_TRUE(busy);
+  EXPECT_THAT(refused.message(), HasSubstr("held by another server"));
+  EXPECT_EQ(log, nullptr);
+  std::unique_ptr<StepLog> created;
+  EXPECT_FALSE(other->Create(header_, &created, &busy).ok());
+  EXPECT_TRUE(busy);
+  held.reset();  // the owner goes (as its connection does when its process dies)
+  ASSERT_TRUE(other->Open(id_, CodecLimits(), &stored, &log, &busy).ok());
+  EXPECT_TRUE(stored.found);
+  EXPECT_EQ(stored.steps.size(), 1u);
+}
+
+TEST_F(PostgresStepLogTest, CreateReplacesAndRemoveDeletes) {
+  {
+    std::unique_ptr<StepLog> log;
+    bool busy = false;
+    ASSERT_TRUE(store_->Create(header_, &log, &busy).ok());
+    for (int k = 0; k < 5; ++k) ASSERT_TRUE(log->Append(steps_[k]).ok());
+  }
+  {
+    std::unique_ptr<StepLog> log;
+    bool busy = false;
+    ASSERT_TRUE(store_->Create(header_, &log, &busy).ok());  // a new device process
+    ASSERT_TRUE(log->Append(steps_[0]).ok());
+  }
+  SessionLogStore::Stored stored;
+  std::unique_ptr<StepLog> log;
+  bool busy = false;
+  ASSERT_TRUE(store_->Open(id_, CodecLimits(), &stored, &log, &busy).ok());
+  EXPECT_EQ(stored.steps.size(), 1u);
+  ASSERT_TRUE(store_->Remove(id_).ok());
+  log.reset();
+  ASSERT_TRUE(store_->Open(id_, CodecLimits(), &stored, &log, &busy).ok());
+  EXPECT_FALSE(stored.found);
+  EXPECT_EQ(log, nullptr);
+}
+
+TEST_F(PostgresStepLogTest, ABadRowEndsTheLogAndIsCut) {
+  {
+    std::unique_ptr<StepLog> log;
+    bool busy = false;
+    ASSERT_TRUE(store_->Create(header_, &log, &busy).ok());
+    for (int k = 0; k < 6; ++k) ASSERT_TRUE(log->Append(steps_[k]).ok());
+  }
+  Sql("UPDATE csslam_steps SET record = '\\x0a05ffffffffff'::bytea WHERE device_id = '" + id_ +
+      "' AND step = 3");
+  SessionLogStore::Stored stored;
+  std::unique_ptr<StepLog> log;
+  bool busy = false;
+  ASSERT_TRUE(store_->Open(id_, CodecLimits(), &stored, &log, &busy).ok());
+  ASSERT_TRUE(stored.found);
+  EXPECT_EQ(stored.steps.size(), 3u);
+  EXPECT_THAT(stored.tail_problem, HasSubstr("device " + id_ + " at step 3"));
+  // The bad step and those after it are gone: appending resumes at step 3.
+  EXPECT_TRUE(log->Append(steps_[3]).ok());
+}
+
+TEST_F(PostgresStepLogTest, AnUnreachableDatabaseIsNamedWithoutItsPassword) {
+  PostgresLogOptions bad;
+  bad.conninfo = "postgresql://csslam:s3cret@127.0.0.1:1/postgres";
+  bad.connect_timeout_s = 2;
+  std::unique_ptr<PostgresLogStore> store;
+  const Status status = PostgresLogStore::Connect(bad, &store);
+  ASSERT_FALSE(status.ok());
+  EXPECT_THAT(status.message(), HasSubstr("postgresql://csslam:***@127.0.0.1:1/postgres"));
+  EXPECT_THAT(status.message(), HasSubstr("Connection refused"));  // libpq's own words
+  EXPECT_THAT(status.message(), Not(HasSubstr("s3cret")));
+  EXPECT_EQ(store, nullptr);
+}
+
+TEST(RedactConninfoTest, PasswordsAreHidden) {
+  EXPECT_EQ(RedactConninfo("postgresql://u:pw@h:5432/db"), "postgresql://u:***@h:5432/db");
+  EXPECT_EQ(RedactConninfo("postgres://u@h/db"), "postgres://u@h/db");
+  EXPECT_EQ(RedactConninfo("host=h user=u password=pw dbname=d"),
+            "host=h user=u password=*** dbname=d");
+  EXPECT_EQ(RedactConninfo("postgresql:///db?host=/tmp&password=pw&user=u"),
+            "postgresql:///db?host=/tmp&password=***&user=u");
+}
+
+}  // namespace
+}  // namespace csslam

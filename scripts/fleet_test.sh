@@ -1,0 +1,245 @@
+#!/usr/bin/env bash
+# The fleet's failover test (issue 26): a temporary PostgreSQL cluster holding the
+# session logs, HAProxy (deploy/haproxy.cfg) in front of three csslam_server processes
+# (--wal=postgresql://...), four devices connecting through HAProxy only. Mid-run the
+# server holding the most devices is killed (SIGKILL); once its devices have moved, the
+# busiest survivor is drained (SIGUSR1: health NOT_SERVING, stop after --drain_s).
+# Checked at the end:
+#  - every device answered every step, its history whole, every step durably acked;
+#  - every step a device saw durably acknowledged before the kill was in the database
+#    right after it (queried then), and was restored by the server the device reached
+#    next (its "restored device ..." line); the same for the drain;
+#  - every exported map holds every pose and every edge of its data set.
+#   scripts/fleet_test.sh [OUT=out/fleet]
+# TLS=1 (default): HAProxy terminates TLS (a self-signed certificate for 127.0.0.1),
+# devices connect with --tls_ca; TLS=0: plaintext HTTP/2. REALTIME (default 0.1).
+# Needs a build (APPS=DIR, default build/apps), haproxy and PostgreSQL (setup.sh);
+# runs itself under net/test/with_postgres.sh. Also a ctest case (fleet_failover).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+if [ -z "${CSSLAM_PG_URI:-}" ]; then
+  exec bash net/test/with_postgres.sh bash "$0" "$@"
+fi
+out=${1:-out/fleet}
+apps=${APPS:-build/apps}
+tls=${TLS:-1}
+realtime=${REALTIME:-0.1}
+data=datasets/data
+command -v haproxy > /dev/null || { echo "fleet_test: no haproxy (scripts/setup.sh)"; exit 1; }
+command -v psql > /dev/null || { echo "fleet_test: no psql (scripts/setup.sh)"; exit 1; }
+rm -rf "$out"
+mkdir -p "$out/export" "$out/traj"
+out=$(cd "$out" && pwd)
+pids=()
+cleanup() { for p in "${pids[@]}"; do kill -KILL "$p" 2>/dev/null || true; done; }
+trap cleanup EXIT
+die() {
+  echo "fleet_test: FAIL: $*"
+  for f in "$out"/*.err; do echo "--- $f"; tail -n 15 "$f"; done
+  exit 1
+}
+free_port() {
+  python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'
+}
+
+"$apps/csslam_generate" --kind=manhattan --poses=1200 --seed=7 --output="$out/synth.g2o" \
+  > /dev/null 2>&1
+
+declare -A server_pid server_port
+start_server() {  # NAME
+  "$apps/csslam_server" --listen=127.0.0.1:0 --wal="$CSSLAM_PG_URI" --export_dir="$out/export" \
+    --drain_s=2 > "$out/$1.out" 2> "$out/$1.err" &
+  server_pid[$1]=$!
+  pids+=("$!")
+  for _ in $(seq 1 300); do
+    if grep -q "listening on" "$out/$1.out" 2>/dev/null; then
+      server_port[$1]=$(sed -n 's/.*listening on 127.0.0.1:\([0-9]*\).*/\1/p' "$out/$1.out")
+      return 0
+    fi
+    kill -0 "${server_pid[$1]}" 2>/dev/null || die "server $1 exited before listening"
+    sleep 0.05
+  done
+  die "server $1 did not listen"
+}
+for s in s1 s2 s3; do start_server $s; done
+
+proxy_port=$(free_port)
+device_tls=()
+if [ "$tls" = 1 ]; then
+  openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -days 1 \
+    -subj "/CN=localhost" -addext "subjectAltName=DNS:localhost,IP:127.0.0.1" \
+    -keyout "$out/proxy.key" -out "$out/proxy.crt" 2> "$out/openssl.log"
+  cat "$out/proxy.crt" "$out/proxy.key" > "$out/proxy.pem"
+  export CSSLAM_TLS_PEM="$out/proxy.pem"
+  device_tls=(--tls_ca="$out/proxy.crt")
+fi
+export CSSLAM_LISTEN=127.0.0.1:$proxy_port CSSLAM_HEALTH=$(cd "$apps" && pwd)/csslam_health
+export CSSLAM_SERVER1=127.0.0.1:${server_port[s1]} CSSLAM_SERVER2=127.0.0.1:${server_port[s2]}
+export CSSLAM_SERVER3=127.0.0.1:${server_port[s3]}
+haproxy -db -f deploy/haproxy.cfg > "$out/haproxy.out" 2> "$out/haproxy.err" &
+pids+=("$!")
+proxy_pid=$!
+for _ in $(seq 1 100); do
+  python3 -c "import socket; socket.create_connection(('127.0.0.1', $proxy_port), 0.2)" \
+    2>/dev/null && break
+  kill -0 $proxy_pid 2>/dev/null || die "haproxy exited"
+  sleep 0.1
+done
+
+devices=()
+files=()
+device_pids=()
+# About 120 steps each (~24 s at REALTIME 0.1).
+for spec in "m3500 $data/manhattan.g2o 30 temporal+s+lc" "intel $data/intel.g2o 15 temporal" \
+            "synth $out/synth.g2o 10 spatial+s+lc" "grid3d $data/smallGrid3D.g2o 1 temporal"; do
+  read -r name file per_step config <<< "$spec"
+  devices+=("$name")
+  files+=("$file")
+  "$apps/csslam_device" --server=127.0.0.1:$proxy_port "${device_tls[@]}" --device_id="$name" \
+    --dataset="$file" --poses_per_step="$per_step" --config="$config" \
+    --realtime_factor="$realtime" --connect_timeout_s=0.3 --stream_timeout_s=2 \
+    --progress=false --output_json="$out/$name.json" --trajectory_dir="$out/traj" \
+    > "$out/$name.out" 2> "$out/$name.err" &
+  device_pids+=("$!")
+  pids+=("$!")
+done
+
+# The server each device's session is on now (its latest "opened"/"resumed" line).
+holders() {  # prints "SERVER COUNT" for each live server
+  python3 - "$out" "$@" <<'PY'
+import re, sys, os
+out, live = sys.argv[1], sys.argv[2:]
+last = {}
+for s in live:
+    for i, line in enumerate(open(f"{out}/{s}.err", errors="replace")):
+        m = re.search(r"\] server: device (\S+) (opened|resumed)", line)
+        t = re.match(r"[IWE](\d{8} \d\d:\d\d:\d\d\.\d+)", line)
+        if m and t:
+            if m.group(1) not in last or last[m.group(1)][0] < t.group(1):
+                last[m.group(1)] = (t.group(1), s)
+counts = {s: 0 for s in live}
+for d, (_, s) in last.items():
+    counts[s] += 1
+for s in live:
+    print(s, counts[s])
+PY
+}
+busiest() { holders "$@" | sort -k2,2nr -k1,1 | head -1 | cut -d' ' -f1; }
+
+sleep 6
+victim=$(busiest s1 s2 s3)
+echo "devices per server before the kill: $(holders s1 s2 s3 | tr '\n' ' ')"
+echo "kill -KILL $victim"
+kill_t=$(date +%s.%N)
+kill -KILL "${server_pid[$victim]}"
+wait "${server_pid[$victim]}" 2>/dev/null || true
+# What the database holds right after the kill (steps only grow until a goodbye).
+psql "$CSSLAM_PG_URI" -At -F' ' \
+  -c "SELECT device_id, count(*), max(step) FROM csslam_steps GROUP BY device_id" \
+  > "$out/db_after_kill.txt" || die "psql"
+survivors=()
+for s in s1 s2 s3; do [ "$s" != "$victim" ] && survivors+=("$s"); done
+sleep 6
+drained=$(busiest "${survivors[@]}")
+echo "devices per server before the drain: $(holders "${survivors[@]}" | tr '\n' ' ')"
+echo "kill -USR1 $drained (drain)"
+drain_t=$(date +%s.%N)
+kill -USR1 "${server_pid[$drained]}"
+wait "${server_pid[$drained]}" || die "the drained server $drained exited with status $?"
+grep -q "csslam_server: stopped" "$out/$drained.err" || die "$drained did not stop cleanly"
+last=
+for s in "${survivors[@]}"; do [ "$s" != "$drained" ] && last=$s; done
+for p in "${device_pids[@]}"; do wait "$p" || die "a device exited with status $?"; done
+kill -TERM "${server_pid[$last]}"
+wait "${server_pid[$last]}" || die "server $last exited with status $?"
+psql "$CSSLAM_PG_URI" -At -c "SELECT count(*) FROM csslam_sessions" > "$out/db_at_end.txt"
+
+python3 - "$out" "$victim" "$kill_t" "$drained" "$drain_t" "$last" "${devices[@]}" "${files[@]}" <<'EOF'
+import collections, csv, json, os, re, sys
+out, victim, kill_t, drained, drain_t, last = sys.argv[1:7]
+kill_t, drain_t = float(kill_t), float(drain_t)
+rest = sys.argv[7:]
+n = len(rest) // 2
+devices, datasets = rest[:n], dict(zip(rest[:n], rest[n:]))
+rows = {d: list(csv.DictReader(open(f"{out}/traj/{d}_link.csv"))) for d in devices}
+db = {l.split()[0]: int(l.split()[1]) for l in open(f"{out}/db_after_kill.txt") if l.strip()}
+ok = True
+def acked_before(d, t):
+    a = -1
+    for r in rows[d]:
+        if float(r["unix_time_s"]) < t:
+            a = max(a, int(r["durable_through"]))
+    return a
+def restored_on(server, d, which):
+    """The first (or last) 'restored device D ...: N steps' line of SERVER: N."""
+    found = [int(m.group(1)) for m in
+             re.finditer(rf"restored device {re.escape(d)} \(.*?\): (\d+) steps from postgresql",
+                         open(f"{out}/{server}.err", errors="replace").read())]
+    return (found[0] if which == "first" else found[-1]) if found else None
+def moved(d, server):
+    return any(re.search(rf"\] server: device {re.escape(d)} (opened|resumed)", l)
+               for l in open(f"{out}/{server}.err", errors="replace"))
+print(f"killed {victim}, drained {drained}, ended on {last}")
+print(f"{'device':>8} {'acked@kill':>10} {'in db':>6} {'restored':>9} {'acked@drain':>11} "
+      f"{'restored':>9} {'steps':>6} {'answered':>8} {'durable':>8} {'poses':>11} {'edges':>11} "
+      f"{'error m':>8}")
+totals = collections.Counter()
+for d in devices:
+    j = json.load(open(f"{out}/{d}.json"))
+    r, link = j["runs"][0], j["link"]
+    steps = len(rows[d])
+    ak = acked_before(d, kill_t)
+    ad = acked_before(d, drain_t)
+    in_db = db.get(d, 0)
+    if in_db < ak + 1:
+        ok = False
+        print(f"  {d}: {ak + 1} steps acknowledged before the kill, {in_db} in the database")
+    # Sessions on the killed (drained) server were restored by a survivor.
+    rk = rd = "-"
+    on_victim = moved(d, victim)
+    if on_victim:
+        survivors = [s for s in ("s1", "s2", "s3") if s != victim]
+        got = [restored_on(s, d, "first") for s in survivors]
+        got = [g for g in got if g is not None]
+        rk = max(got) if got else 0
+        if rk < ak + 1:
+            ok = False
+        totals["acked_kill"] += ak + 1
+        totals["restored_kill"] += rk
+    if moved(d, drained) and moved(d, last):
+        got = restored_on(last, d, "last")
+        rd = got if got is not None else 0
+        if rd < ad + 1:
+            ok = False
+        totals["acked_drain"] += ad + 1
+        totals["restored_drain"] += rd
+    poses, edges = set(), collections.Counter()
+    for line in open(datasets[d]):
+        f = line.split()
+        if f and f[0].startswith("VERTEX"):
+            poses.add(int(f[1]))
+        elif f and f[0].startswith("EDGE"):
+            poses.update((int(f[1]), int(f[2])))
+            edges[(int(f[1]), int(f[2]))] += 1
+    path = f"{out}/export/{d}.g2o"
+    got_poses, got_edges = set(), collections.Counter()
+    if os.path.exists(path):
+        for line in open(path):
+            f = line.split()
+            if f and f[0].startswith("VERTEX"):
+                got_poses.add(int(f[1]))
+            elif f and f[0].startswith("EDGE"):
+                got_edges[(int(f[1]), int(f[2]))] += 1
+    answered = r["steps_answered"]
+    print(f"{d:>8} {ak + 1:>10} {in_db:>6} {rk:>9} {ad + 1:>11} {rd:>9} {steps:>6} {answered:>8} "
+          f"{link['durable_through'] + 1:>8} {len(got_poses):>5}/{len(poses):<5} "
+          f"{sum(got_edges.values()):>5}/{sum(edges.values()):<5} "
+          f"{r['translation_error_m']['mean']:>8.3f}")
+    if (answered != steps or link["history_truncated"] or link["durable_through"] != steps - 1
+            or got_poses != poses or got_edges != edges):
+        ok = False
+print(f"kill: {totals['acked_kill']} steps acknowledged by the killed server's sessions, "
+      f"{totals['restored_kill']} restored after it; drain: {totals['acked_drain']} acknowledged, "
+      f"{totals['restored_drain']} restored; {'no acknowledged step lost' if ok else 'FAILED'}")
+sys.exit(0 if ok else 1)
+EOF
