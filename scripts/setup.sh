@@ -19,6 +19,9 @@ packages=(
   libprotobuf-dev protobuf-compiler     # its message schema, net/proto/csslam.proto
   libssl-dev          # libcrypto: SHA-256 and constant-time compare of device tokens (net/admission)
   openssl             # the TLS process test makes its self-signed certificate with it
+  libpq-dev           # libpq: csslam_server's session logs in PostgreSQL (--wal=postgresql://, net/postgres_step_log)
+  postgresql          # the PostgreSQL server: the fleet's log database; tests start a temporary cluster (initdb/pg_ctl)
+  haproxy             # the load balancer in front of a fleet of servers (deploy/haproxy.cfg; scripts/fleet_test.sh)
   python3-matplotlib  # plots (system python3)
   clang libclang-rt-14-dev  # libFuzzer + ASan/UBSan runtimes of scripts/fuzz.sh (fuzz/)
 )

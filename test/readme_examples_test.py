@@ -69,6 +69,8 @@ ran = 0
 for block in re.findall(r"```[a-z]*\n(.*?)```", readme, re.S):
     if "csslam_" not in block:
         continue  # the main job and the test suite: what CI runs anyway
+    if block.startswith("# fleet"):
+        continue  # a database and HAProxy: scripts/fleet_test.sh runs them (ctest fleet_failover)
     port = free_port()
     lines = re.sub(r"\\\n\s*", " ", block).splitlines()
     background = []

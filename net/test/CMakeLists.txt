@@ -6,7 +6,7 @@ csslam_test(durability_test DEPS csslam::net_server csslam::device)
 csslam_test(net_admission_test DEPS csslam::net_server csslam::net_device)
 # Real processes on loopback; each case bounded by its own timeout.
 foreach(case m3500 four_devices server_restart server_paused link_delay two_servers
-        refused_token tls exclusive log_unavailable stall idle idle_return log_cut)
+        refused_token tls exclusive log_unavailable stall idle idle_return log_cut haproxy)
   add_test(NAME net_process_${case}
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/net_process_test.sh ${PROJECT_BINARY_DIR}/apps
             ${PROJECT_SOURCE_DIR}/datasets/data ${case})
@@ -32,3 +32,9 @@ target_link_libraries(postgres_step_log_test PRIVATE csslam::net_postgres csslam
 add_test(NAME postgres_step_log_test
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/with_postgres.sh $<TARGET_FILE:postgres_step_log_test>)
 set_tests_properties(postgres_step_log_test PROPERTIES TIMEOUT 300)
+# The fleet (issue 26): PostgreSQL, HAProxy with TLS, three servers, four devices; one
+# server killed, another drained: no acknowledged step lost (scripts/fleet_test.sh).
+add_test(NAME fleet_failover
+  COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/fleet_test.sh ${PROJECT_BINARY_DIR}/fleet_test)
+set_tests_properties(fleet_failover PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE LABELS network
+  ENVIRONMENT "APPS=${PROJECT_BINARY_DIR}/apps")

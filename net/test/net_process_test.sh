@@ -458,6 +458,59 @@ PY
     grep -q "device d resumed" "$work/s.err" || fail "the session was not resumed"
     stop_server s
     ;;
+  haproxy)
+    # HAProxy (deploy/haproxy.cfg, plaintext HTTP/2) in front of three servers: each
+    # device's stream goes where its csslam-device-id header hashes to, the same server
+    # on every connection; a drained server (SIGUSR1) reports NOT_SERVING through the
+    # gRPC health service, leaves the rotation and stops; devices then go elsewhere.
+    command -v haproxy > /dev/null || fail "no haproxy (scripts/setup.sh)"
+    for s in a b c; do start_server $s --drain_s=2; done
+    "$apps/csslam_health" 127.0.0.1:$PORT_a || fail "csslam_health: a is not SERVING"
+    "$apps/csslam_health" 127.0.0.1:1 2> /dev/null && fail "csslam_health: port 1 is SERVING"
+    proxy=$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+    CSSLAM_LISTEN=127.0.0.1:$proxy CSSLAM_HEALTH=$apps/csslam_health \
+      CSSLAM_SERVER1=127.0.0.1:$PORT_a CSSLAM_SERVER2=127.0.0.1:$PORT_b \
+      CSSLAM_SERVER3=127.0.0.1:$PORT_c \
+      haproxy -db -f "$(dirname "$0")/../../deploy/haproxy.cfg" > "$work/haproxy.out" 2> "$work/haproxy.err" &
+    pids+=("$!")
+    sleep 1.5  # two health checks: every server up
+    ids="d0 d1 d2 d3 d4 d5"
+    round() {  # N: every device of $ids once through the proxy, 20 steps
+      for d in $ids; do
+        start_device $d --server=127.0.0.1:$proxy --config=temporal --dataset="$m3500" \
+          --max_steps=20 --realtime_factor=4 --connect_timeout_s=0.5
+      done
+      for d in $ids; do wait_device $d > /dev/null; check_device $d 'r["steps_answered"] == 20 and l["connections"] >= 1'; done
+    }
+    where() {  # DEVICE: the servers that opened its sessions
+      for s in a b c; do grep -q "device $1 opened" "$work/$s.err" && printf '%s' $s; done; echo
+    }
+    round
+    declare -A first
+    for d in $ids; do first[$d]=$(where $d); [ ${#first[$d]} = 1 ] || fail "$d on servers '${first[$d]}'"; done
+    used=$(for d in $ids; do echo ${first[$d]}; done | sort -u | wc -l)
+    [ "$used" -ge 2 ] || fail "six devices all on one server: not routed by device id"
+    round
+    for d in $ids; do [ "$(where $d)" = "${first[$d]}" ] || fail "$d moved: ${first[$d]} then $(where $d)"; done
+    # Drain the server of d0.
+    victim=${first[d0]}
+    pid_var="PID_$victim"
+    kill -USR1 "${!pid_var}"
+    port_var="PORT_$victim"
+    sleep 0.3
+    "$apps/csslam_health" 127.0.0.1:${!port_var} 2> "$work/health.err" && fail "a draining server is SERVING"
+    grep -q "not SERVING" "$work/health.err" || fail "csslam_health: $(cat "$work/health.err")"
+    wait "${!pid_var}" || fail "the drained server exited with status $?"
+    grep -q "draining (SIGUSR1)" "$work/$victim.err" || fail "no drain logged"
+    grep -q "csslam_server: stopped" "$work/$victim.err" || fail "the drained server did not stop cleanly"
+    sleep 1.5
+    start_device d0 --server=127.0.0.1:$proxy --config=temporal --dataset="$m3500" --max_steps=20 \
+      --realtime_factor=4 --connect_timeout_s=0.5
+    wait_device d0 > /dev/null
+    check_device d0 'r["steps_answered"] == 20 and l["connections"] >= 1'
+    [ "$(where d0 | tr -d "$victim")" != "" ] || fail "d0 was not served elsewhere after the drain"
+    for s in a b c; do [ $s != $victim ] && stop_server $s; done
+    ;;
   *)
     echo "unknown case $case_name"; exit 2 ;;
 esac
