@@ -205,8 +205,8 @@ std::string OffloadService::NewSession(const v1::LogHeader& header,
     bool busy = false;
     const Status created = options_.log_store->Create(header, &log, &busy);
     if (!created.ok()) {
-      LOG(busy ? WARNING : ERROR) << "server: " << created.message()
-                                  << " (the device is told to retry)";
+      // Another server owning the session is passing; the database failing is not.
+      LOG(WARNING) << "server: " << created.message() << " (the device is told to retry)";
       *temporary = true;
       return "the server cannot log this session now (" + created.message() + "); retry later";
     }
@@ -418,7 +418,7 @@ std::string OffloadService::PageIn(const v1::Hello& hello) {
     const Status opened = options_.log_store->Open(id, options_.limits, &stored, &log, &busy);
     if (!opened.ok()) {
       // Not a new session instead: that would replace the stored history.
-      LOG(busy ? INFO : ERROR) << "server: cannot page in " << id << ": " << opened.message();
+      LOG(WARNING) << "server: cannot page in " << id << " now: " << opened.message();
       return opened.message();
     }
     if (stored.found) {
