@@ -59,7 +59,7 @@ DEFINE_string(wal, "",
               "(a libpq URI; or postgresql:KEY=VALUE ... as libpq's key=value string), shared "
               "by a fleet of servers: a session is restored on whichever server its device "
               "reaches, one server owning it at a time (README, \"Deploying a fleet\")");
-DEFINE_double(drain_s, 3.0,
+DEFINE_double(drain_s, 5.0,
               "on SIGUSR1 (drain): the gRPC health service reports NOT_SERVING at once, so "
               "that a load balancer takes this server out of its rotation; this long after, "
               "the server stops as on SIGTERM (its devices reconnect through the balancer)");

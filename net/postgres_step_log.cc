@@ -137,7 +137,7 @@ PostgresLogStore::~PostgresLogStore() { PQfinish(control_); }
 Status PostgresLogStore::Connect(const PostgresLogOptions& options,
                                  std::unique_ptr<PostgresLogStore>* store) {
   std::unique_ptr<PostgresLogStore> created(
-      new PostgresLogStore(options, "postgresql " + RedactConninfo(options.conninfo), nullptr));
+      new PostgresLogStore(options, "the database " + RedactConninfo(options.conninfo), nullptr));
   PGconn* control = nullptr;
   Status status = created->NewConnection("the server's connection", &control);
   if (!status.ok()) return status;

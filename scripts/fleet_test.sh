@@ -173,7 +173,7 @@ def acked_before(d, t):
 def restored_on(server, d, which):
     """The first (or last) 'restored device D ...: N steps' line of SERVER: N."""
     found = [int(m.group(1)) for m in
-             re.finditer(rf"restored device {re.escape(d)} \(.*?\): (\d+) steps from postgresql",
+             re.finditer(rf"restored device {re.escape(d)} \(.*?\): (\d+) steps from the database",
                          open(f"{out}/{server}.err", errors="replace").read())]
     return (found[0] if which == "first" else found[-1]) if found else None
 def moved(d, server):

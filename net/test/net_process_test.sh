@@ -464,7 +464,7 @@ PY
     # on every connection; a drained server (SIGUSR1) reports NOT_SERVING through the
     # gRPC health service, leaves the rotation and stops; devices then go elsewhere.
     command -v haproxy > /dev/null || fail "no haproxy (scripts/setup.sh)"
-    for s in a b c; do start_server $s --drain_s=2; done
+    for s in a b c; do start_server $s --drain_s=3; done
     "$apps/csslam_health" 127.0.0.1:$PORT_a || fail "csslam_health: a is not SERVING"
     "$apps/csslam_health" 127.0.0.1:1 2> /dev/null && fail "csslam_health: port 1 is SERVING"
     proxy=$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
@@ -473,7 +473,7 @@ PY
       CSSLAM_SERVER3=127.0.0.1:$PORT_c \
       haproxy -db -f "$(dirname "$0")/../../deploy/haproxy.cfg" > "$work/haproxy.out" 2> "$work/haproxy.err" &
     pids+=("$!")
-    sleep 1.5  # two health checks: every server up
+    sleep 2.5  # two health checks: every server up
     ids="d0 d1 d2 d3 d4 d5"
     round() {  # N: every device of $ids once through the proxy, 20 steps
       for d in $ids; do
