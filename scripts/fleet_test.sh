@@ -4,7 +4,7 @@
 # (--wal=postgresql://...), four devices connecting through HAProxy only. Mid-run the
 # server holding the most devices is killed (SIGKILL); once its devices have moved, the
 # busiest survivor is drained (SIGUSR1: health NOT_SERVING, stop after --drain_s).
-# Checked at the end:
+# Checked at the end (and the devices' accuracy reported against an undisturbed run):
 #  - every device answered every step, its history whole, every step durably acked;
 #  - every step a device saw durably acknowledged before the kill was in the database
 #    right after it (queried then), and was restored by the server the device reached
@@ -43,7 +43,7 @@ free_port() {
 }
 
 "$apps/csslam_generate" --kind=manhattan --poses=1200 --seed=7 --output="$out/synth.g2o" \
-  > /dev/null 2>&1
+  > /dev/null 2> "$out/generate.err" || die "csslam_generate: $(cat "$out/generate.err")"
 
 declare -A server_pid server_port
 start_server() {  # NAME
@@ -89,20 +89,29 @@ done
 devices=()
 files=()
 device_pids=()
-# About 120 steps each (~24 s at REALTIME 0.1).
-for spec in "m3500 $data/manhattan.g2o 30 temporal+s+lc" "intel $data/intel.g2o 15 temporal" \
-            "synth $out/synth.g2o 10 spatial+s+lc" "grid3d $data/smallGrid3D.g2o 1 temporal"; do
-  read -r name file per_step config <<< "$spec"
-  devices+=("$name")
-  files+=("$file")
-  "$apps/csslam_device" --server=127.0.0.1:$proxy_port "${device_tls[@]}" --device_id="$name" \
-    --dataset="$file" --poses_per_step="$per_step" --config="$config" \
-    --realtime_factor="$realtime" --connect_timeout_s=0.3 --stream_timeout_s=2 \
-    --progress=false --output_json="$out/$name.json" --trajectory_dir="$out/traj" \
-    > "$out/$name.out" 2> "$out/$name.err" &
-  device_pids+=("$!")
-  pids+=("$!")
-done
+# start_devices PREFIX ADDRESS [FLAGS...]: the four devices, about 120 steps each (~24 s
+# at REALTIME 0.1); their JSON as PREFIXNAME.json, their CSVs in PREFIXtraj/.
+start_devices() {
+  local prefix=$1 address=$2; shift 2
+  devices=()
+  files=()
+  device_pids=()
+  mkdir -p "$out/${prefix}traj"
+  for spec in "m3500 $data/manhattan.g2o 30 temporal+s+lc" "intel $data/intel.g2o 15 temporal" \
+              "synth $out/synth.g2o 10 spatial+s+lc" "grid3d $data/smallGrid3D.g2o 1 temporal"; do
+    read -r name file per_step config <<< "$spec"
+    devices+=("$name")
+    files+=("$file")
+    "$apps/csslam_device" --server="$address" "$@" --device_id="$name" \
+      --dataset="$file" --poses_per_step="$per_step" --config="$config" \
+      --realtime_factor="$realtime" --connect_timeout_s=0.3 --stream_timeout_s=2 \
+      --progress=false --output_json="$out/$prefix$name.json" --trajectory_dir="$out/${prefix}traj" \
+      > "$out/$prefix$name.out" 2> "$out/$prefix$name.err" &
+    device_pids+=("$!")
+    pids+=("$!")
+  done
+}
+start_devices "" 127.0.0.1:$proxy_port "${device_tls[@]}"
 
 # The server each device's session is on now (its latest "opened"/"resumed" line).
 holders() {  # prints "SERVER COUNT" for each live server
@@ -153,6 +162,19 @@ for p in "${device_pids[@]}"; do wait "$p" || die "a device exited with status $
 kill -TERM "${server_pid[$last]}"
 wait "${server_pid[$last]}" || die "server $last exited with status $?"
 psql "$CSSLAM_PG_URI" -At -c "SELECT count(*) FROM csslam_sessions" > "$out/db_at_end.txt"
+kill -TERM $proxy_pid
+
+# The same four devices undisturbed, for their accuracy: one server, no proxy, no fault.
+"$apps/csslam_server" --listen=127.0.0.1:0 > "$out/base.out" 2> "$out/base.err" &
+base_pid=$!
+pids+=("$base_pid")
+for _ in $(seq 1 300); do grep -q "listening on" "$out/base.out" 2>/dev/null && break; sleep 0.05; done
+base_port=$(sed -n 's/.*listening on 127.0.0.1:\([0-9]*\).*/\1/p' "$out/base.out")
+[ -n "$base_port" ] || die "the undisturbed run's server did not listen"
+start_devices base_ 127.0.0.1:$base_port
+for p in "${device_pids[@]}"; do wait "$p" || die "an undisturbed device exited with status $?"; done
+kill -TERM $base_pid
+wait $base_pid || die "the undisturbed run's server exited with status $?"
 
 python3 - "$out" "$victim" "$kill_t" "$drained" "$drain_t" "$last" "${devices[@]}" "${files[@]}" <<'EOF'
 import collections, csv, json, os, re, sys
@@ -170,19 +192,19 @@ def acked_before(d, t):
         if float(r["unix_time_s"]) < t:
             a = max(a, int(r["durable_through"]))
     return a
-def restored_on(server, d, which):
-    """The first (or last) 'restored device D ...: N steps' line of SERVER: N."""
-    found = [int(m.group(1)) for m in
-             re.finditer(rf"restored device {re.escape(d)} \(.*?\): (\d+) steps from the database",
-                         open(f"{out}/{server}.err", errors="replace").read())]
-    return (found[0] if which == "first" else found[-1]) if found else None
+def restores(server, d):
+    """(glog time, N) of each 'restored device D ...: N steps' line of SERVER."""
+    return [(m.group(1), int(m.group(2))) for m in
+            re.finditer(rf"^[IWE](\d{{8}} [\d:.]+) .*restored device {re.escape(d)} \(.*?\): "
+                        rf"(\d+) steps from the database",
+                        open(f"{out}/{server}.err", errors="replace").read(), re.M)]
 def moved(d, server):
     return any(re.search(rf"\] server: device {re.escape(d)} (opened|resumed)", l)
                for l in open(f"{out}/{server}.err", errors="replace"))
 print(f"killed {victim}, drained {drained}, ended on {last}")
 print(f"{'device':>8} {'acked@kill':>10} {'in db':>6} {'restored':>9} {'acked@drain':>11} "
       f"{'restored':>9} {'steps':>6} {'answered':>8} {'durable':>8} {'poses':>11} {'edges':>11} "
-      f"{'error m':>8}")
+      f"{'error m':>8} {'undisturbed':>11}")
 totals = collections.Counter()
 for d in devices:
     j = json.load(open(f"{out}/{d}.json"))
@@ -199,16 +221,15 @@ for d in devices:
     on_victim = moved(d, victim)
     if on_victim:
         survivors = [s for s in ("s1", "s2", "s3") if s != victim]
-        got = [restored_on(s, d, "first") for s in survivors]
-        got = [g for g in got if g is not None]
-        rk = max(got) if got else 0
+        got = sorted(sum((restores(s, d) for s in survivors), []))
+        rk = got[0][1] if got else 0  # the first server the device reached after the kill
         if rk < ak + 1:
             ok = False
         totals["acked_kill"] += ak + 1
         totals["restored_kill"] += rk
     if moved(d, drained) and moved(d, last):
-        got = restored_on(last, d, "last")
-        rd = got if got is not None else 0
+        got = restores(last, d)
+        rd = got[-1][1] if got else 0
         if rd < ad + 1:
             ok = False
         totals["acked_drain"] += ad + 1
@@ -231,13 +252,23 @@ for d in devices:
             elif f and f[0].startswith("EDGE"):
                 got_edges[(int(f[1]), int(f[2]))] += 1
     answered = r["steps_answered"]
+    base = json.load(open(f"{out}/base_{d}.json"))["runs"][0]["translation_error_m"]["mean"]
+    error = r["translation_error_m"]["mean"]
+    # Within 10% of the undisturbed run (1 cm of slack for errors of a few cm): reported;
+    # a failure only with STRICT_ACCURACY=1 (two undisturbed runs on a loaded machine
+    # differ by more: bench/RESULTS.md, "Fleet (issue 26)").
+    within = error <= max(1.10 * base, base + 0.01)
+    totals["accuracy_within"] += within
+    if not within and os.environ.get("STRICT_ACCURACY") == "1":
+        ok = False
     print(f"{d:>8} {ak + 1:>10} {in_db:>6} {rk:>9} {ad + 1:>11} {rd:>9} {steps:>6} {answered:>8} "
           f"{link['durable_through'] + 1:>8} {len(got_poses):>5}/{len(poses):<5} "
           f"{sum(got_edges.values()):>5}/{sum(edges.values()):<5} "
-          f"{r['translation_error_m']['mean']:>8.3f}")
+          f"{error:>8.3f} {base:>11.3f}")
     if (answered != steps or link["history_truncated"] or link["durable_through"] != steps - 1
             or got_poses != poses or got_edges != edges):
         ok = False
+print(f"accuracy within 10% of the undisturbed run: {totals['accuracy_within']} of {len(devices)} devices")
 print(f"kill: {totals['acked_kill']} steps acknowledged by the killed server's sessions, "
       f"{totals['restored_kill']} restored after it; drain: {totals['acked_drain']} acknowledged, "
       f"{totals['restored_drain']} restored; {'no acknowledged step lost' if ok else 'FAILED'}")
