@@ -11,6 +11,9 @@
 #    next (its "restored device ..." line); the same for the drain;
 #  - every exported map holds every pose and every edge of its data set.
 #   scripts/fleet_test.sh [OUT=out/fleet]
+# MODE=list: the same without HAProxy and PostgreSQL, for comparison: the devices spread
+# themselves over --server=a,b,c and each server logs to files of its own (--wal_dir);
+# the figures are printed, the checks are not enforced (a moved device starts afresh).
 # TLS=1 (default): HAProxy terminates TLS (a self-signed certificate for 127.0.0.1),
 # devices connect with --tls_ca; TLS=0: plaintext HTTP/2. REALTIME (default 0.1).
 # Needs a build (APPS=DIR, default build/apps), haproxy and PostgreSQL (setup.sh);
@@ -23,6 +26,7 @@ fi
 out=${1:-out/fleet}
 apps=${APPS:-build/apps}
 tls=${TLS:-1}
+mode=${MODE:-fleet}
 realtime=${REALTIME:-0.1}
 data=datasets/data
 command -v haproxy > /dev/null || { echo "fleet_test: no haproxy (scripts/setup.sh)"; exit 1; }
@@ -47,7 +51,9 @@ free_port() {
 
 declare -A server_pid server_port
 start_server() {  # NAME
-  "$apps/csslam_server" --listen=127.0.0.1:0 --wal="$CSSLAM_PG_URI" --export_dir="$out/export" \
+  local wal=$CSSLAM_PG_URI
+  [ "$mode" = list ] && wal=file:$out/wal_$1
+  "$apps/csslam_server" --listen=127.0.0.1:0 --wal="$wal" --export_dir="$out/export" \
     --drain_s=2 > "$out/$1.out" 2> "$out/$1.err" &
   server_pid[$1]=$!
   pids+=("$!")
@@ -63,28 +69,30 @@ start_server() {  # NAME
 }
 for s in s1 s2 s3; do start_server $s; done
 
-proxy_port=$(free_port)
-device_tls=()
-if [ "$tls" = 1 ]; then
-  openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -days 1 \
-    -subj "/CN=localhost" -addext "subjectAltName=DNS:localhost,IP:127.0.0.1" \
-    -keyout "$out/proxy.key" -out "$out/proxy.crt" 2> "$out/openssl.log"
-  cat "$out/proxy.crt" "$out/proxy.key" > "$out/proxy.pem"
-  export CSSLAM_TLS_PEM="$out/proxy.pem"
-  device_tls=(--tls_ca="$out/proxy.crt")
+if [ "$mode" = fleet ]; then
+  proxy_port=$(free_port)
+  device_tls=()
+  if [ "$tls" = 1 ]; then
+    openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -days 1 \
+      -subj "/CN=localhost" -addext "subjectAltName=DNS:localhost,IP:127.0.0.1" \
+      -keyout "$out/proxy.key" -out "$out/proxy.crt" 2> "$out/openssl.log"
+    cat "$out/proxy.crt" "$out/proxy.key" > "$out/proxy.pem"
+    export CSSLAM_TLS_PEM="$out/proxy.pem"
+    device_tls=(--tls_ca="$out/proxy.crt")
+  fi
+  export CSSLAM_LISTEN=127.0.0.1:$proxy_port CSSLAM_HEALTH=$(cd "$apps" && pwd)/csslam_health
+  export CSSLAM_SERVER1=127.0.0.1:${server_port[s1]} CSSLAM_SERVER2=127.0.0.1:${server_port[s2]}
+  export CSSLAM_SERVER3=127.0.0.1:${server_port[s3]}
+  haproxy -db -f deploy/haproxy.cfg > "$out/haproxy.out" 2> "$out/haproxy.err" &
+  pids+=("$!")
+  proxy_pid=$!
+  for _ in $(seq 1 100); do
+    python3 -c "import socket; socket.create_connection(('127.0.0.1', $proxy_port), 0.2)" \
+      2>/dev/null && break
+    kill -0 $proxy_pid 2>/dev/null || die "haproxy exited"
+    sleep 0.1
+  done
 fi
-export CSSLAM_LISTEN=127.0.0.1:$proxy_port CSSLAM_HEALTH=$(cd "$apps" && pwd)/csslam_health
-export CSSLAM_SERVER1=127.0.0.1:${server_port[s1]} CSSLAM_SERVER2=127.0.0.1:${server_port[s2]}
-export CSSLAM_SERVER3=127.0.0.1:${server_port[s3]}
-haproxy -db -f deploy/haproxy.cfg > "$out/haproxy.out" 2> "$out/haproxy.err" &
-pids+=("$!")
-proxy_pid=$!
-for _ in $(seq 1 100); do
-  python3 -c "import socket; socket.create_connection(('127.0.0.1', $proxy_port), 0.2)" \
-    2>/dev/null && break
-  kill -0 $proxy_pid 2>/dev/null || die "haproxy exited"
-  sleep 0.1
-done
 
 devices=()
 files=()
@@ -111,7 +119,11 @@ start_devices() {
     pids+=("$!")
   done
 }
-start_devices "" 127.0.0.1:$proxy_port "${device_tls[@]}"
+if [ "$mode" = fleet ]; then
+  start_devices "" 127.0.0.1:$proxy_port "${device_tls[@]}"
+else
+  start_devices "" "127.0.0.1:${server_port[s1]},127.0.0.1:${server_port[s2]},127.0.0.1:${server_port[s3]}"
+fi
 
 # The server each device's session is on now (its latest "opened"/"resumed" line).
 holders() {  # prints "SERVER COUNT" for each live server
@@ -143,9 +155,13 @@ kill_t=$(date +%s.%N)
 kill -KILL "${server_pid[$victim]}"
 wait "${server_pid[$victim]}" 2>/dev/null || true
 # What the database holds right after the kill (steps only grow until a goodbye).
-psql "$CSSLAM_PG_URI" -At -F' ' \
-  -c "SELECT device_id, count(*), max(step) FROM csslam_steps GROUP BY device_id" \
-  > "$out/db_after_kill.txt" || die "psql"
+if [ "$mode" = fleet ]; then
+  psql "$CSSLAM_PG_URI" -At -F' ' \
+    -c "SELECT device_id, count(*), max(step) FROM csslam_steps GROUP BY device_id" \
+    > "$out/db_after_kill.txt" || die "psql"
+else
+  : > "$out/db_after_kill.txt"
+fi
 survivors=()
 for s in s1 s2 s3; do [ "$s" != "$victim" ] && survivors+=("$s"); done
 sleep 6
@@ -161,8 +177,10 @@ for s in "${survivors[@]}"; do [ "$s" != "$drained" ] && last=$s; done
 for p in "${device_pids[@]}"; do wait "$p" || die "a device exited with status $?"; done
 kill -TERM "${server_pid[$last]}"
 wait "${server_pid[$last]}" || die "server $last exited with status $?"
-psql "$CSSLAM_PG_URI" -At -c "SELECT count(*) FROM csslam_sessions" > "$out/db_at_end.txt"
-kill -TERM $proxy_pid
+if [ "$mode" = fleet ]; then
+  psql "$CSSLAM_PG_URI" -At -c "SELECT count(*) FROM csslam_sessions" > "$out/db_at_end.txt"
+  kill -TERM $proxy_pid
+fi
 
 # The same four devices undisturbed, for their accuracy: one server, no proxy, no fault.
 "$apps/csslam_server" --listen=127.0.0.1:0 > "$out/base.out" 2> "$out/base.err" &
@@ -176,11 +194,11 @@ for p in "${device_pids[@]}"; do wait "$p" || die "an undisturbed device exited 
 kill -TERM $base_pid
 wait $base_pid || die "the undisturbed run's server exited with status $?"
 
-python3 - "$out" "$victim" "$kill_t" "$drained" "$drain_t" "$last" "${devices[@]}" "${files[@]}" <<'EOF'
+python3 - "$out" "$mode" "$victim" "$kill_t" "$drained" "$drain_t" "$last" "${devices[@]}" "${files[@]}" <<'EOF'
 import collections, csv, json, os, re, sys
-out, victim, kill_t, drained, drain_t, last = sys.argv[1:7]
+out, mode, victim, kill_t, drained, drain_t, last = sys.argv[1:8]
 kill_t, drain_t = float(kill_t), float(drain_t)
-rest = sys.argv[7:]
+rest = sys.argv[8:]
 n = len(rest) // 2
 devices, datasets = rest[:n], dict(zip(rest[:n], rest[n:]))
 rows = {d: list(csv.DictReader(open(f"{out}/traj/{d}_link.csv"))) for d in devices}
@@ -196,7 +214,7 @@ def restores(server, d):
     """(glog time, N) of each 'restored device D ...: N steps' line of SERVER."""
     return [(m.group(1), int(m.group(2))) for m in
             re.finditer(rf"^[IWE](\d{{8}} [\d:.]+) .*restored device {re.escape(d)} \(.*?\): "
-                        rf"(\d+) steps from the database",
+                        rf"(\d+) steps from ",
                         open(f"{out}/{server}.err", errors="replace").read(), re.M)]
 def moved(d, server):
     return any(re.search(rf"\] server: device {re.escape(d)} (opened|resumed)", l)
@@ -213,7 +231,7 @@ for d in devices:
     ak = acked_before(d, kill_t)
     ad = acked_before(d, drain_t)
     in_db = db.get(d, 0)
-    if in_db < ak + 1:
+    if mode == "fleet" and in_db < ak + 1:
         ok = False
         print(f"  {d}: {ak + 1} steps acknowledged before the kill, {in_db} in the database")
     # Sessions on the killed (drained) server were restored by a survivor.
@@ -272,5 +290,8 @@ print(f"accuracy within 10% of the undisturbed run: {totals['accuracy_within']} 
 print(f"kill: {totals['acked_kill']} steps acknowledged by the killed server's sessions, "
       f"{totals['restored_kill']} restored after it; drain: {totals['acked_drain']} acknowledged, "
       f"{totals['restored_drain']} restored; {'no acknowledged step lost' if ok else 'FAILED'}")
+if mode == "list":
+    print("(MODE=list: for comparison, not checked)")
+    sys.exit(0)
 sys.exit(0 if ok else 1)
 EOF
