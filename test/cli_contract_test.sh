@@ -223,6 +223,14 @@ expect_refusal 1 "--export_dir: cannot create the folder /dev/null/maps" "$apps/
 # The server's runtime failures exit 1 too.
 expect_refusal 1 "cannot create /dev/null/wal" "$apps/csslam_server" --listen=127.0.0.1:0 \
   --wal_dir=/dev/null/wal
+# A log database out of reach: exit 1 naming it (its password hidden) with libpq's words.
+expect_refusal 1 "--wal: cannot connect to the database postgresql://csslam:\*\*\*@127.0.0.1:1/fleet .*Connection refused" \
+  "$apps/csslam_server" --listen=127.0.0.1:0 --wal=postgresql://csslam:s3cret@127.0.0.1:1/fleet
+grep -q s3cret "$work/out.txt" && { echo "csslam_server echoed the database password"; exit 1; }
+expect_refusal 2 "--wal=mysql://db: expected file:DIR, postgresql://" "$apps/csslam_server" \
+  --listen=127.0.0.1:0 --wal=mysql://db
+expect_refusal 2 "--wal and --wal_dir: give one" "$apps/csslam_server" --listen=127.0.0.1:0 \
+  --wal=file:/tmp/a --wal_dir=/tmp/b
 # No temporary is left behind, and an output written twice is replaced whole.
 "$apps/csslam_batch" --dataset="$data/tinyGrid3D.g2o" --output_json="$work/batch.json" > /dev/null
 test -z "$(find "$work" -maxdepth 1 -name '*.tmp.*')"
