@@ -225,16 +225,33 @@ std::string OffloadService::NewSession(const v1::LogHeader& header,
 }
 
 bool OffloadService::Export(Session* session) {
-  if (options_.export_dir.empty()) return false;
-  const Status saved = session->ExportMap(options_.export_dir);
-  if (saved.ok()) {
-    LOG(INFO) << "server: wrote the map of " << session->device_id() << " to "
-              << options_.export_dir << "/" << session->device_id() << ".g2o";
-  } else {
-    LOG(ERROR) << "server: the map of " << session->device_id()
-               << " was not written: " << saved.message();
+  bool durable = false;
+  if (!options_.export_dir.empty()) {
+    const Status saved = session->ExportMap(options_.export_dir);
+    if (saved.ok()) {
+      LOG(INFO) << "server: wrote the map of " << session->device_id() << " to "
+                << options_.export_dir << "/" << session->device_id() << ".g2o";
+    } else {
+      LOG(ERROR) << "server: the map of " << session->device_id()
+                 << " was not written: " << saved.message();
+    }
+    durable = saved.ok();
   }
-  return saved.ok();
+  if (options_.log_store != nullptr) {
+    // The same two files' contents in the store's table, where any server finds them.
+    std::string g2o, map;
+    Status saved = session->FormatMap(&g2o, &map);
+    if (saved.ok()) saved = options_.log_store->SaveMap(session->device_id(), g2o, map);
+    if (saved.ok()) {
+      LOG(INFO) << "server: saved the map of " << session->device_id() << " in "
+                << options_.log_store->where();
+    } else {
+      LOG(ERROR) << "server: the map of " << session->device_id()
+                 << " was not saved: " << saved.message();
+    }
+    durable = durable || saved.ok();
+  }
+  return durable;
 }
 
 void OffloadService::Close(const std::string& device_id, Session* session,
@@ -244,7 +261,8 @@ void OffloadService::Close(const std::string& device_id, Session* session,
   const std::string log = session->log_path();
   if (options_.log_store != nullptr) {
     // An idle session's stored log stays: its device may resume on another server.
-    if (why == CloseReason::kGoodbye && (exported || options_.export_dir.empty())) {
+    // After a goodbye it goes once the map is saved (in the store's table, or files).
+    if (why == CloseReason::kGoodbye && exported) {
       const Status removed = options_.log_store->Remove(device_id);
       if (!removed.ok()) LOG(WARNING) << "server: " << removed.message();
     }

@@ -29,6 +29,11 @@ constexpr char kSchema[] =
     "  step integer NOT NULL,"
     "  record bytea NOT NULL,"
     "  PRIMARY KEY (device_id, step));"
+    "CREATE TABLE IF NOT EXISTS csslam_maps ("
+    "  device_id text PRIMARY KEY,"
+    "  g2o text NOT NULL,"
+    "  map text NOT NULL,"
+    "  saved timestamptz NOT NULL DEFAULT now());"
     "COMMIT;";
 static_assert(kSchemaLockClass == 1129534275, "kSchema names kSchemaLockClass");
 
@@ -144,7 +149,7 @@ Status PostgresLogStore::Connect(const PostgresLogOptions& options,
   const Result schema(PQexec(control, kSchema));
   if (!schema.is(PGRES_COMMAND_OK)) {
     status = Status::Error(created->where_ + ": cannot create the tables csslam_sessions and "
-                           "csslam_steps: " + schema.error(control));
+                           "csslam_steps, csslam_maps: " + schema.error(control));
     PQfinish(control);
     return status;
   }
@@ -311,6 +316,22 @@ Status PostgresLogStore::Remove(const std::string& device_id) {
   if (!removed.is(PGRES_COMMAND_OK)) {
     return Status::Error(where_ + ": cannot delete the log of " + device_id + ": " +
                          removed.error(control_));
+  }
+  return Status::Ok();
+}
+
+Status PostgresLogStore::SaveMap(const std::string& device_id, const std::string& g2o,
+                                 const std::string& map) {
+  std::lock_guard<std::mutex> lock(control_mutex_);
+  if (PQstatus(control_) != CONNECTION_OK) PQreset(control_);
+  const Result saved(Exec(control_,
+                          "INSERT INTO csslam_maps (device_id, g2o, map) VALUES ($1, $2, $3) "
+                          "ON CONFLICT (device_id) DO UPDATE SET g2o = EXCLUDED.g2o, "
+                          "map = EXCLUDED.map, saved = now()",
+                          {{device_id}, {g2o}, {map}}));
+  if (!saved.is(PGRES_COMMAND_OK)) {
+    return Status::Error(where_ + ": cannot save the map of " + device_id + ": " +
+                         saved.error(control_));
   }
   return Status::Ok();
 }

@@ -16,8 +16,10 @@ namespace csslam {
 // (README, "Deploying a fleet"). Two tables, created when absent:
 //   csslam_sessions(device_id text primary key, header bytea, created timestamptz)
 //   csslam_steps(device_id text, step integer, record bytea, primary key (device_id, step))
+//   csslam_maps(device_id text primary key, g2o text, map text, saved timestamptz)
 // `header` and `record` hold the same serialized v1::LogRecord as a --wal_dir file's
-// records (the file's length and CRC framing aside: the database checksums its own).
+// records (the file's length and CRC framing aside: the database checksums its own);
+// `g2o` and `map`, the same text as an --export_dir's DEVICE_ID.g2o and DEVICE_ID.map.
 //
 // Durability: every Append is its own transaction, committed (synchronous_commit as
 // the database is set: on by default) before it returns, so before the step's
@@ -55,6 +57,8 @@ class PostgresLogStore final : public SessionLogStore {
   Status Open(const std::string& device_id, const CodecLimits& limits, Stored* stored,
               std::unique_ptr<StepLog>* log, bool* busy) override;
   Status Remove(const std::string& device_id) override;
+  Status SaveMap(const std::string& device_id, const std::string& g2o,
+                 const std::string& map) override;
 
  private:
   PostgresLogStore(PostgresLogOptions options, std::string where, PGconn* control);
@@ -66,7 +70,7 @@ class PostgresLogStore final : public SessionLogStore {
   const PostgresLogOptions options_;
   const std::string where_;
   std::mutex control_mutex_;
-  PGconn* const control_;  // Remove; guarded by control_mutex_
+  PGconn* const control_;  // Remove, SaveMap; guarded by control_mutex_
 };
 
 }  // namespace csslam

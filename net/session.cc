@@ -145,8 +145,8 @@ PoseGraph Session::Estimate() const {
   return graph;
 }
 
-Status Session::ExportMap(const std::string& dir) {
-  CHECK(!front_.joinable() && !back_.joinable()) << "ExportMap before Stop";
+std::vector<StepMessage> Session::Settle() {
+  CHECK(!front_.joinable() && !back_.joinable()) << "a map exported before Stop";
   std::vector<StepMessage> history;
   {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -155,7 +155,17 @@ Status Session::ExportMap(const std::string& dir) {
     history = history_;
   }
   if (server_.HasPendingSteps()) server_.RunCycle(nullptr, /*publish=*/false);
+  return history;
+}
+
+Status Session::ExportMap(const std::string& dir) {
+  const std::vector<StepMessage> history = Settle();
   return SaveSessionMap(dir, header_, history, Estimate());
+}
+
+Status Session::FormatMap(std::string* g2o, std::string* map) {
+  const std::vector<StepMessage> history = Settle();
+  return FormatSessionMap(header_, history, Estimate(), g2o, map);
 }
 
 int Session::next_expected_step() const {

@@ -109,6 +109,8 @@ class Session {
   // After Stop: integrates the steps still queued (one cycle) and writes the map,
   // DIR/DEVICE_ID.g2o and DIR/DEVICE_ID.map (net/session_map.h).
   Status ExportMap(const std::string& dir);
+  // The same map as the two files' contents (for a database's table; after Stop).
+  Status FormatMap(std::string* g2o, std::string* map);
   // The path of the write-ahead log ("" without one).
   std::string log_path() const;
 
@@ -124,6 +126,8 @@ class Session {
 
   // The server's variables at its estimate (back end, or after Stop).
   PoseGraph Estimate() const;
+  // After Stop: the queued steps integrated (one cycle); every accepted step.
+  std::vector<StepMessage> Settle();
 
   const v1::LogHeader header_;
   const std::string device_id_;

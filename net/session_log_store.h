@@ -45,6 +45,11 @@ class SessionLogStore {
   // Deletes the stored log of a closed session (its device said goodbye and its map is
   // exported or not wanted). Called while the session's StepLog still holds it.
   virtual Status Remove(const std::string& device_id) = 0;
+
+  // Saves (replaces) the map of a session: the contents of DEVICE_ID.g2o and
+  // DEVICE_ID.map (net/session_map.h), committed when this returns.
+  virtual Status SaveMap(const std::string& device_id, const std::string& g2o,
+                         const std::string& map) = 0;
 };
 
 }  // namespace csslam

@@ -101,8 +101,8 @@ Status ParseIdRanges(const std::string& text, std::size_t max_ids, std::vector<K
   return Status::Ok();
 }
 
-Status SaveSessionMap(const std::string& dir, const v1::LogHeader& header,
-                      const std::vector<StepMessage>& steps, const PoseGraph& estimate) {
+Status FormatSessionMap(const v1::LogHeader& header, const std::vector<StepMessage>& steps,
+                        const PoseGraph& estimate, std::string* g2o, std::string* map) {
   const std::string& id = header.device_id();
   PoseGraph graph;
   graph.vertices = estimate.vertices;
@@ -140,11 +140,22 @@ Status SaveSessionMap(const std::string& dir, const v1::LogHeader& header,
          << "\n";
     graph.edges.insert(graph.edges.end(), edges.begin(), edges.end());
   }
+  *g2o = G2oToString(graph);
+  *map = meta.str();
+  return Status::Ok();
+}
+
+Status SaveSessionMap(const std::string& dir, const v1::LogHeader& header,
+                      const std::vector<StepMessage>& steps, const PoseGraph& estimate) {
+  std::string g2o, map;
+  Status status = FormatSessionMap(header, steps, estimate, &g2o, &map);
+  if (!status.ok()) return status;
   std::error_code error;
   std::filesystem::create_directories(dir, error);
   if (error) return Status::Error("cannot create " + dir + ": " + error.message());
-  Status status = WriteFileDurably(MapPath(dir, id, ".g2o"), G2oToString(graph));
-  if (status.ok()) status = WriteFileDurably(MapPath(dir, id, ".map"), meta.str());
+  const std::string& id = header.device_id();
+  status = WriteFileDurably(MapPath(dir, id, ".g2o"), g2o);
+  if (status.ok()) status = WriteFileDurably(MapPath(dir, id, ".map"), map);
   return status;
 }
 

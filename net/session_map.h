@@ -29,6 +29,9 @@ struct SessionMap {
 // written durably (net/durable_file.h): ok means both are whole on disk.
 Status SaveSessionMap(const std::string& dir, const v1::LogHeader& header,
                       const std::vector<StepMessage>& steps, const PoseGraph& estimate);
+// The two files' contents, as SaveSessionMap writes them (for a database's table).
+Status FormatSessionMap(const v1::LogHeader& header, const std::vector<StepMessage>& steps,
+                        const PoseGraph& estimate, std::string* g2o, std::string* map);
 // Reads DIR/DEVICE_ID.{g2o,map}; errors name the file and line.
 Status LoadSessionMap(const std::string& dir, const std::string& device_id,
                       const CodecLimits& limits, SessionMap* map);

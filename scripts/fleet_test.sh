@@ -9,7 +9,8 @@
 #  - every step a device saw durably acknowledged before the kill was in the database
 #    right after it (queried then), and was restored by the server the device reached
 #    next (its "restored device ..." line); the same for the drain;
-#  - every exported map holds every pose and every edge of its data set.
+#  - every exported map holds every pose and every edge of its data set, and the
+#    database's csslam_maps holds the same two files' contents; no session log is left.
 #   scripts/fleet_test.sh [OUT=out/fleet]
 # MODE=list: the same without HAProxy and PostgreSQL, for comparison: the devices spread
 # themselves over --server=a,b,c and each server logs to files of its own (--wal_dir);
@@ -179,6 +180,8 @@ kill -TERM "${server_pid[$last]}"
 wait "${server_pid[$last]}" || die "server $last exited with status $?"
 if [ "$mode" = fleet ]; then
   psql "$CSSLAM_PG_URI" -At -c "SELECT count(*) FROM csslam_sessions" > "$out/db_at_end.txt"
+  psql "$CSSLAM_PG_URI" -At -F' ' -c "SELECT device_id, md5(g2o), md5(map) FROM csslam_maps" \
+    > "$out/db_maps.txt"
   kill -TERM $proxy_pid
 fi
 
@@ -290,6 +293,21 @@ print(f"accuracy within 10% of the undisturbed run: {totals['accuracy_within']} 
 print(f"kill: {totals['acked_kill']} steps acknowledged by the killed server's sessions, "
       f"{totals['restored_kill']} restored after it; drain: {totals['acked_drain']} acknowledged, "
       f"{totals['restored_drain']} restored; {'no acknowledged step lost' if ok else 'FAILED'}")
+if mode == "fleet":
+    import hashlib
+    maps = {l.split()[0]: l.split()[1:] for l in open(f"{out}/db_maps.txt") if l.strip()}
+    for d in devices:
+        files = [hashlib.md5(open(f"{out}/export/{d}.{e}", "rb").read()).hexdigest()
+                 for e in ("g2o", "map")]
+        if maps.get(d) != files:
+            ok = False
+            print(f"  {d}: the map in csslam_maps is not the exported files' ({maps.get(d)} vs {files})")
+    left = open(f"{out}/db_at_end.txt").read().strip()
+    print(f"database at the end: {left} session logs (every device said goodbye), "
+          f"{len(maps)} maps in csslam_maps, each the same as its exported files"
+          + ("" if all(maps.get(d) for d in devices) else ": NOT"))
+    if left != "0":
+        ok = False
 if mode == "list":
     print("(MODE=list: for comparison, not checked)")
     sys.exit(0)

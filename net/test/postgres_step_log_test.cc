@@ -187,6 +187,21 @@ TEST_F(PostgresStepLogTest, AnUnreachableDatabaseIsNamedWithoutItsPassword) {
   EXPECT_EQ(store, nullptr);
 }
 
+TEST_F(PostgresStepLogTest, AMapIsSavedAndReplaced) {
+  ASSERT_TRUE(store_->SaveMap(id_, "VERTEX_SE2 0 0 0 0\n", "csslam_map 1\n").ok());
+  ASSERT_TRUE(store_->SaveMap(id_, "VERTEX_SE2 0 1 2 3\n", "csslam_map 1\nsteps 1\n").ok());
+  PGconn* conn = PQconnectdb(options_.conninfo.c_str());
+  ASSERT_EQ(PQstatus(conn), CONNECTION_OK);
+  const std::string sql = "SELECT g2o, map FROM csslam_maps WHERE device_id = '" + id_ + "'";
+  PGresult* result = PQexec(conn, sql.c_str());
+  ASSERT_EQ(PQresultStatus(result), PGRES_TUPLES_OK);
+  ASSERT_EQ(PQntuples(result), 1);
+  EXPECT_STREQ(PQgetvalue(result, 0, 0), "VERTEX_SE2 0 1 2 3\n");
+  EXPECT_STREQ(PQgetvalue(result, 0, 1), "csslam_map 1\nsteps 1\n");
+  PQclear(result);
+  PQfinish(conn);
+}
+
 TEST(RedactConninfoTest, PasswordsAreHidden) {
   EXPECT_EQ(RedactConninfo("postgresql://u:pw@h:5432/db"), "postgresql://u:***@h:5432/db");
   EXPECT_EQ(RedactConninfo("postgres://u@h/db"), "postgres://u@h/db");
