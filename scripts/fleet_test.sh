@@ -148,7 +148,7 @@ PY
 }
 busiest() { holders "$@" | sort -k2,2nr -k1,1 | head -1 | cut -d' ' -f1; }
 
-sleep 6
+sleep 4
 victim=$(busiest s1 s2 s3)
 echo "devices per server before the kill: $(holders s1 s2 s3 | tr '\n' ' ')"
 echo "kill -KILL $victim"
@@ -165,7 +165,7 @@ else
 fi
 survivors=()
 for s in s1 s2 s3; do [ "$s" != "$victim" ] && survivors+=("$s"); done
-sleep 6
+sleep 4
 drained=$(busiest "${survivors[@]}")
 echo "devices per server before the drain: $(holders "${survivors[@]}" | tr '\n' ' ')"
 echo "kill -USR1 $drained (drain)"
