@@ -16,7 +16,7 @@
 # themselves over --server=a,b,c and each server logs to files of its own (--wal_dir);
 # the figures are printed, the checks are not enforced (a moved device starts afresh).
 # TLS=1 (default): HAProxy terminates TLS (a self-signed certificate for 127.0.0.1),
-# devices connect with --tls_ca; TLS=0: plaintext HTTP/2. REALTIME (default 0.1).
+# devices connect with --tls_ca (one without it is checked not to connect); TLS=0: plaintext HTTP/2. REALTIME (default 0.1).
 # Needs a build (APPS=DIR, default build/apps), haproxy and PostgreSQL (setup.sh);
 # runs itself under net/test/with_postgres.sh. Also a ctest case (fleet_failover).
 set -euo pipefail
@@ -120,6 +120,15 @@ start_devices() {
     pids+=("$!")
   done
 }
+if [ "$mode" = fleet ] && [ "$tls" = 1 ]; then
+  # TLS is terminated at the proxy: a device without the certificate as its CA never
+  # connects (it runs alone, exit 0), one with it does (below).
+  "$apps/csslam_device" --server=127.0.0.1:$proxy_port --device_id=plain --max_steps=10 \
+    --config=temporal --dataset="$data/manhattan.g2o" --connect_timeout_s=0.3 --progress=false \
+    --output_json="$out/plain.json" > "$out/plain.out" 2> "$out/plain.err" || die "device plain"
+  python3 -c "import json, sys; l = json.load(open(sys.argv[1]))['link']; sys.exit(0 if l['connections'] == 0 and l['connect_failures'] >= 1 else 1)" \
+    "$out/plain.json" || die "a device without the proxy's certificate connected through TLS"
+fi
 if [ "$mode" = fleet ]; then
   start_devices "" 127.0.0.1:$proxy_port "${device_tls[@]}"
 else
