@@ -510,6 +510,21 @@ Status OffloadService::Recover(const std::string& import_dir, RecoverySummary* s
           continue;
         }
       }
+      if (options_.log_store != nullptr) {
+        // A log of the device in the store is newer than any saved map (and another
+        // server may be serving it): it is not replaced.
+        SessionLogStore::Stored stored;
+        std::unique_ptr<StepLog> held;
+        bool busy = false;
+        const Status opened = options_.log_store->Open(id, options_.limits, &stored, &held, &busy);
+        if (!opened.ok() && !busy) return Status::Error("cannot import the map of " + id + ": " +
+                                                        opened.message());
+        if (busy || stored.found) {
+          LOG(WARNING) << "server: not importing the map of " << id << ": its log in "
+                       << options_.log_store->where() << " is newer";
+          continue;
+        }
+      }
       const Status imported = ImportMap(import_dir, id, summary);
       if (!imported.ok()) return imported;
     }

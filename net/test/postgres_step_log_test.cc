@@ -2,6 +2,7 @@
 // (run under net/test/with_postgres.sh, which sets CSSLAM_PG_URI): every step back,
 // one owner per session, a bad row cut, a clear error for an unreachable database.
 #include <cstdlib>
+#include <filesystem>
 #include <memory>
 #include <string>
 #include <vector>
@@ -12,7 +13,9 @@
 
 #include "datasets/step_stream.h"
 #include "datasets/synthetic.h"
+#include "net/offload_service.h"
 #include "net/postgres_step_log.h"
+#include "net/session_map.h"
 #include "offload/device.h"
 
 namespace csslam {
@@ -43,6 +46,7 @@ class PostgresStepLogTest : public ::testing::Test {
     id_ = std::string("pg-") + ::testing::UnitTest::GetInstance()->current_test_info()->name();
     header_.set_device_id(id_);
     header_.mutable_config()->set_config("temporal");
+    header_.mutable_config()->set_variable_type(0);
     header_.mutable_config()->set_separator_size(20);
     header_.mutable_config()->set_server_iterations(5);
     header_.mutable_config()->set_server_function_tolerance(1e-8);
@@ -200,6 +204,52 @@ TEST_F(PostgresStepLogTest, AMapIsSavedAndReplaced) {
   EXPECT_STREQ(PQgetvalue(result, 0, 1), "csslam_map 1\nsteps 1\n");
   PQclear(result);
   PQfinish(conn);
+}
+
+// --import_dir with the logs in the store: a saved map becomes a stored log, unless the
+// store holds a log of that device already (newer than any map: kept as it is).
+TEST_F(PostgresStepLogTest, ImportedMapsDoNotReplaceStoredLogs) {
+  const std::filesystem::path dir =
+      std::filesystem::path(::testing::TempDir()) / ("pg_import_" + id_);
+  std::filesystem::remove_all(dir);
+  PoseGraph estimate;
+  for (const StepMessage& step : steps_) {
+    for (size_t i = 0; i < step.new_poses.size(); ++i) {
+      estimate.vertices[step.new_poses[i]] = Vertex{VariableType::kPose2, step.file_values[i]};
+    }
+  }
+  estimate.fixed.insert(0);
+  v1::LogHeader fresh = header_;
+  fresh.set_device_id(id_ + "-fresh");
+  ASSERT_TRUE(SaveSessionMap(dir.string(), header_, steps_, estimate).ok());
+  ASSERT_TRUE(SaveSessionMap(dir.string(), fresh, steps_, estimate).ok());
+  {
+    std::unique_ptr<StepLog> log;
+    bool busy = false;
+    ASSERT_TRUE(store_->Create(header_, &log, &busy).ok());
+    for (int k = 0; k < 3; ++k) ASSERT_TRUE(log->Append(steps_[k]).ok());
+  }
+  ASSERT_TRUE(store_->Remove(fresh.device_id()).ok());
+  {
+    OffloadServiceOptions options;
+    options.log_store = std::shared_ptr<SessionLogStore>(std::move(store_));
+    OffloadService service(options);
+    RecoverySummary summary;
+    ASSERT_TRUE(service.Recover(dir.string(), &summary).ok());
+    EXPECT_EQ(summary.imported_maps, 1);  // the fresh device's only
+    service.Shutdown();
+  }
+  ASSERT_TRUE(PostgresLogStore::Connect(options_, &store_).ok());
+  SessionLogStore::Stored stored;
+  std::unique_ptr<StepLog> log;
+  bool busy = false;
+  ASSERT_TRUE(store_->Open(id_, CodecLimits(), &stored, &log, &busy).ok());
+  EXPECT_EQ(stored.steps.size(), 3u);  // not the map's
+  log.reset();
+  ASSERT_TRUE(store_->Open(fresh.device_id(), CodecLimits(), &stored, &log, &busy).ok());
+  ASSERT_TRUE(stored.found);
+  EXPECT_EQ(stored.steps.size(), steps_.size());  // logged again from the map
+  std::filesystem::remove_all(dir);
 }
 
 TEST(RedactConninfoTest, PasswordsAreHidden) {
