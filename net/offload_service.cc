@@ -201,7 +201,16 @@ std::string OffloadService::NewSession(const v1::LogHeader& header,
   const std::string problem = ServerOptionsOf(header.config(), &type, &server_options);
   if (!problem.empty()) return problem;
   std::unique_ptr<StepLog> log;
-  if (!options_.wal_dir.empty()) {
+  if (options_.log_store != nullptr) {
+    bool busy = false;
+    const Status created = options_.log_store->Create(header, &log, &busy);
+    if (!created.ok()) {
+      // Another server owning the session is passing; the database failing is not.
+      LOG(WARNING) << "server: " << created.message() << " (the device is told to retry)";
+      *temporary = true;
+      return "the server cannot log this session now (" + created.message() + "); retry later";
+    }
+  } else if (!options_.wal_dir.empty()) {
     const Status created =
         StepLog::Create(LogPath(options_.wal_dir, header.device_id()), header, options_.fsync, &log);
     if (!created.ok()) {
@@ -216,16 +225,33 @@ std::string OffloadService::NewSession(const v1::LogHeader& header,
 }
 
 bool OffloadService::Export(Session* session) {
-  if (options_.export_dir.empty()) return false;
-  const Status saved = session->ExportMap(options_.export_dir);
-  if (saved.ok()) {
-    LOG(INFO) << "server: wrote the map of " << session->device_id() << " to "
-              << options_.export_dir << "/" << session->device_id() << ".g2o";
-  } else {
-    LOG(ERROR) << "server: the map of " << session->device_id()
-               << " was not written: " << saved.message();
+  bool durable = false;
+  if (!options_.export_dir.empty()) {
+    const Status saved = session->ExportMap(options_.export_dir);
+    if (saved.ok()) {
+      LOG(INFO) << "server: wrote the map of " << session->device_id() << " to "
+                << options_.export_dir << "/" << session->device_id() << ".g2o";
+    } else {
+      LOG(ERROR) << "server: the map of " << session->device_id()
+                 << " was not written: " << saved.message();
+    }
+    durable = saved.ok();
   }
-  return saved.ok();
+  if (options_.log_store != nullptr) {
+    // The same two files' contents in the store's table, where any server finds them.
+    std::string g2o, map;
+    Status saved = session->FormatMap(&g2o, &map);
+    if (saved.ok()) saved = options_.log_store->SaveMap(session->device_id(), g2o, map);
+    if (saved.ok()) {
+      LOG(INFO) << "server: saved the map of " << session->device_id() << " in "
+                << options_.log_store->where();
+    } else {
+      LOG(ERROR) << "server: the map of " << session->device_id()
+                 << " was not saved: " << saved.message();
+    }
+    durable = durable || saved.ok();
+  }
+  return durable;
 }
 
 void OffloadService::Close(const std::string& device_id, Session* session,
@@ -233,7 +259,14 @@ void OffloadService::Close(const std::string& device_id, Session* session,
   session->Stop();
   const bool exported = Export(session);
   const std::string log = session->log_path();
-  if (!log.empty()) {
+  if (options_.log_store != nullptr) {
+    // An idle session's stored log stays: its device may resume on another server.
+    // After a goodbye it goes once the map is saved (in the store's table, or files).
+    if (why == CloseReason::kGoodbye && exported) {
+      const Status removed = options_.log_store->Remove(device_id);
+      if (!removed.ok()) LOG(WARNING) << "server: " << removed.message();
+    }
+  } else if (!log.empty()) {
     // After a goodbye the device is done: without an export directory its history is
     // not wanted. An idle device may not be: its log is the only copy of its history.
     const bool done = why == CloseReason::kGoodbye;
@@ -364,7 +397,13 @@ Status OffloadService::ImportMap(const std::string& dir, const std::string& id,
   Status status = LoadSessionMap(dir, id, options_.limits, &map);
   std::unique_ptr<StepLog> log;
   // Logged again, so that the imported session is as durable as any other.
-  if (status.ok() && !options_.wal_dir.empty()) {
+  if (status.ok() && options_.log_store != nullptr) {
+    bool busy = false;
+    status = options_.log_store->Create(map.header, &log, &busy);
+    for (size_t i = 0; status.ok() && i < map.steps.size(); ++i) {
+      status = log->Append(map.steps[i]);
+    }
+  } else if (status.ok() && !options_.wal_dir.empty()) {
     status = StepLog::Create(LogPath(options_.wal_dir, id), map.header, options_.fsync, &log);
     for (size_t i = 0; status.ok() && i < map.steps.size(); ++i) {
       status = log->Append(map.steps[i]);
@@ -380,27 +419,56 @@ Status OffloadService::ImportMap(const std::string& dir, const std::string& id,
   return Status::Ok();
 }
 
-void OffloadService::PageIn(const v1::Hello& hello) {
-  if (!hello.resume()) return;  // a new device process starts afresh
+std::string OffloadService::PageIn(const v1::Hello& hello) {
+  if (!hello.resume()) return "";  // a new device process starts afresh
   const std::string& id = hello.device_id();
   std::lock_guard<std::mutex> paging(page_in_mutex_);
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    if (shutting_down_ || sessions_.count(id) > 0) return;
+    if (shutting_down_ || sessions_.count(id) > 0) return "";
   }
   RecoverySummary ignored;
   std::error_code error;
+  if (options_.log_store != nullptr) {
+    SessionLogStore::Stored stored;
+    std::unique_ptr<StepLog> log;
+    bool busy = false;
+    const Status opened = options_.log_store->Open(id, options_.limits, &stored, &log, &busy);
+    if (!opened.ok()) {
+      // Not a new session instead: that would replace the stored history.
+      LOG(WARNING) << "server: cannot page in " << id << " now: " << opened.message();
+      return opened.message();
+    }
+    if (stored.found) {
+      if (!stored.tail_problem.empty()) {
+        LOG(WARNING) << "server: " << stored.tail_problem << ": the steps from there are "
+                     << "deleted; " << stored.steps.size() << " steps before it are kept";
+      }
+      const int steps = static_cast<int>(stored.steps.size());
+      const std::string problem =
+          AddRestored(stored.header, std::move(stored.steps), std::move(log), &ignored);
+      if (!problem.empty()) {
+        LOG(ERROR) << "server: cannot restore " << id << " from " << options_.log_store->where()
+                   << ": " << problem;
+        return problem;
+      }
+      LOG(INFO) << "server: restored device " << id << " (" << stored.header.config().config()
+                << "): " << steps << " steps from " << options_.log_store->where();
+      return "";
+    }
+  }
   const std::string log = options_.wal_dir.empty() ? "" : LogPath(options_.wal_dir, id);
   if (!log.empty() && std::filesystem::exists(log, error)) {
     const Status restored = RestoreLog(log, &ignored);
     if (!restored.ok()) LOG(ERROR) << "server: cannot page in " << id << ": " << restored.message();
-    return;
+    return "";
   }
   if (!options_.export_dir.empty() &&
       std::filesystem::exists(std::filesystem::path(options_.export_dir) / (id + ".map"), error)) {
     const Status imported = ImportMap(options_.export_dir, id, &ignored);
     if (!imported.ok()) LOG(ERROR) << "server: cannot page in " << id << ": " << imported.message();
   }
+  return "";
 }
 
 Status OffloadService::Recover(const std::string& import_dir, RecoverySummary* summary) {
@@ -439,6 +507,21 @@ Status OffloadService::Recover(const std::string& import_dir, RecoverySummary* s
         if (sessions_.count(id) > 0) {
           LOG(WARNING) << "server: not importing the map of " << id
                        << ": its write-ahead log is newer";
+          continue;
+        }
+      }
+      if (options_.log_store != nullptr) {
+        // A log of the device in the store is newer than any saved map (and another
+        // server may be serving it): it is not replaced.
+        SessionLogStore::Stored stored;
+        std::unique_ptr<StepLog> held;
+        bool busy = false;
+        const Status opened = options_.log_store->Open(id, options_.limits, &stored, &held, &busy);
+        if (!opened.ok() && !busy) return Status::Error("cannot import the map of " + id + ": " +
+                                                        opened.message());
+        if (busy || stored.found) {
+          LOG(WARNING) << "server: not importing the map of " << id << ": its log in "
+                       << options_.log_store->where() << " is newer";
           continue;
         }
       }
@@ -591,8 +674,11 @@ grpc::Status OffloadService::Connect(
                   context->peer());
   }
   gate_.Admit(context);
-  PageIn(hello);
   const std::string id = hello.device_id();
+  if (const std::string later = PageIn(hello); !later.empty()) {
+    // No Refusal message (a device takes that as final): a status it retries after.
+    return grpc::Status(grpc::StatusCode::UNAVAILABLE, id + ": " + later + "; retry later");
+  }
   std::shared_ptr<Session> session;
   bool resumed = false;
   int generation = 0;

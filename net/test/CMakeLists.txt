@@ -6,7 +6,8 @@ csslam_test(durability_test DEPS csslam::net_server csslam::device)
 csslam_test(net_admission_test DEPS csslam::net_server csslam::net_device)
 # Real processes on loopback; each case bounded by its own timeout.
 foreach(case m3500 four_devices server_restart server_paused link_delay two_servers
-        refused_token tls exclusive log_unavailable big_hello stall idle idle_return log_cut)
+        refused_token tls exclusive log_unavailable big_hello stall idle idle_return log_cut
+        haproxy)
   add_test(NAME net_process_${case}
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/net_process_test.sh ${PROJECT_BINARY_DIR}/apps
             ${PROJECT_SOURCE_DIR}/datasets/data ${case})
@@ -23,3 +24,18 @@ set_tests_properties(net_crash_recovery PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE L
 # The stranger of net_process_stall: streams that never say Hello.
 add_executable(hello_less_streams hello_less_streams.cc)
 target_link_libraries(hello_less_streams PRIVATE csslam::net_protocol)
+# The PostgreSQL session logs, against a temporary cluster of the test's own
+# (with_postgres.sh: fails, never skips, without the PostgreSQL binaries).
+add_executable(postgres_step_log_test postgres_step_log_test.cc)
+target_compile_options(postgres_step_log_test PRIVATE -Wall -Wextra)
+target_link_libraries(postgres_step_log_test PRIVATE csslam::net_postgres csslam::device
+  csslam_test_main GTest::gtest GTest::gmock)
+add_test(NAME postgres_step_log_test
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/with_postgres.sh $<TARGET_FILE:postgres_step_log_test>)
+set_tests_properties(postgres_step_log_test PROPERTIES TIMEOUT 300)
+# The fleet (issue 26): PostgreSQL, HAProxy with TLS, three servers, four devices; one
+# server killed, another drained: no acknowledged step lost (scripts/fleet_test.sh).
+add_test(NAME fleet_failover
+  COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/fleet_test.sh ${PROJECT_BINARY_DIR}/fleet_test)
+set_tests_properties(fleet_failover PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE LABELS network
+  ENVIRONMENT "APPS=${PROJECT_BINARY_DIR}/apps")
