@@ -483,7 +483,7 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
   solver_.RelinearizeCoreAtLiveEstimate(&problem_, StepSolverOptions());  // the core just set, if any
   last_summary_step_ = summary.server_step;
   ++summaries_applied_;
-  return SummaryOutcome{true};
+  return SummaryOutcome{true, RejectionReason::kNone, ""};
 }
 
 SummaryOutcome Device::ApplyLoopClosure(const LoopClosurePackage& package) {
@@ -557,7 +557,7 @@ SummaryOutcome Device::ApplyLoopClosure(const LoopClosurePackage& package) {
   RetryPendingEdges();
   UpdateGauge();
   ++packages_applied_;
-  return SummaryOutcome{true};
+  return SummaryOutcome{true, RejectionReason::kNone, ""};
 }
 
 StepAnswer Device::Solve(const Step& step) {
