@@ -147,6 +147,65 @@ void BM_ServerScaling(benchmark::State& state) {
   state.counters["poses"] = dataset.graph.NumPoses();
 }
 
+// 2b. The server over a whole bundled stream (temporal, W = 300, the device's
+// variables not modelled), one cycle every `state.range(0)` steps from the first step
+// to the last (2: about the rate with measured server time on M3500): every cycle
+// timed, its solve's share, and the final cost (for before/after identity checks).
+void BM_ServerStream(benchmark::State& state, const std::string& file) {
+  const Dataset& dataset = GetDataset(file);
+  if (!dataset.status.ok()) {
+    state.SkipWithError(dataset.status.message().c_str());
+    return;
+  }
+  const std::vector<Step>& steps = dataset.steps;
+  const int every = static_cast<int>(state.range(0));
+  std::vector<double> cycles;
+  double solve_s = 0.0;
+  double final_cost = 0.0;
+  int iterations = 0;
+  for (auto _ : state) {
+    cycles.clear();
+    solve_s = 0.0;
+    iterations = 0;
+    ServerOptions options;
+    options.separator_size = 300;
+    Server server(dataset.graph.pose_type(), options);
+    for (int k = 0; k < static_cast<int>(steps.size()); ++k) {
+      StepMessage message;
+      message.step = steps[k].index;
+      message.new_poses = steps[k].new_poses;
+      message.edges = steps[k].edges;
+      message.file_values = steps[k].file_values;
+      server.OnStep(message);
+      if ((k + 1) % every != 0 && k + 1 != static_cast<int>(steps.size())) continue;
+      const auto start = std::chrono::steady_clock::now();
+      ServerCycleSummary cycle;
+      server.RunCycle(&cycle);
+      cycles.push_back(
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+      solve_s += cycle.solve_time_s;
+      iterations += cycle.iterations;
+      final_cost = cycle.final_cost;
+    }
+  }
+  double total = 0.0;
+  for (const double c : cycles) total += c;
+  state.counters["cycle_mean_ms"] = 1e3 * Mean(cycles);
+  state.counters["cycle_p90_ms"] = 1e3 * Quantile(cycles, 0.9);
+  state.counters["cycle_max_ms"] = 1e3 * Quantile(cycles, 1.0);
+  state.counters["solve_share"] = total > 0.0 ? solve_s / total : 0.0;
+  state.counters["iterations_mean"] =
+      cycles.empty() ? 0.0 : static_cast<double>(iterations) / cycles.size();
+  state.counters["final_cost"] = final_cost;
+}
+
+BENCHMARK_CAPTURE(BM_ServerStream, M3500, std::string("manhattan.g2o"))
+    ->ArgName("every")
+    ->Arg(2)
+    ->Iterations(1)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
 // 3. The pseudo ground truth's per-step solve against map size: the batch problem of
 // all but the last step solved to the PGT's tolerance (untimed), then the last step
 // added and solved warm-started (timed), as ComputePseudoGroundTruth does each step.

@@ -9,6 +9,9 @@ target_sources(csslam_estimator PRIVATE core_condensation.cc)
 # Levenberg-Marquardt over some factors plus a dense quadratic prior, assembled
 # directly (the device's live solve).
 target_sources(csslam_estimator PRIVATE window_solver.cc)
+# Levenberg-Marquardt over a whole growing problem with its linear system's layout and
+# symbolic analysis kept between solves (the server's cycle).
+target_sources(csslam_estimator PRIVATE kept_system_solver.cc)
 # The linear-algebra layer (internal: its headers are not installed): CHOLMOD's factor,
 # the dense Cholesky, the sparse + dense-trailing block factorization. The only code
 # that calls CHOLMOD.

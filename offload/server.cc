@@ -21,6 +21,10 @@ bool ServerOptions::IsValid(std::string* error) const {
     *error = "max_iterations must be >= 0";
     return false;
   }
+  if (!(function_tolerance >= 0.0)) {
+    *error = "function_tolerance must be >= 0";
+    return false;
+  }
   if (!(initial_trust_region_radius > 0.0) || !std::isfinite(initial_trust_region_radius)) {
     *error = "initial_trust_region_radius must be finite and > 0";
     return false;
@@ -33,8 +37,20 @@ bool ServerOptions::IsValid(std::string* error) const {
   return true;
 }
 
+namespace {
+
+KeptSystemSolverOptions SolverOptions(const ServerOptions& options) {
+  KeptSystemSolverOptions solver;
+  solver.max_iterations = options.max_iterations;
+  solver.function_tolerance = options.function_tolerance;
+  solver.initial_trust_region_radius = options.initial_trust_region_radius;
+  return solver;
+}
+
+}  // namespace
+
 Server::Server(VariableType type, const ServerOptions& options)
-    : type_(type), options_(options) {
+    : type_(type), options_(options), solver_(SolverOptions(options)) {
   std::string error;
   CHECK(options_.IsValid(&error)) << error;
 }
@@ -240,14 +256,11 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
     device_held_.insert(last_separators_.begin(), last_separators_.end());
   }
   const auto solve_start = std::chrono::steady_clock::now();
-  ceres::Solver::Summary solver_summary;
-  ceres::Solver::Options solver_options = SparseSolverOptions(
-      options_.max_iterations, options_.function_tolerance, 1e-12, 1e-12);
-  solver_options.initial_trust_region_radius = options_.initial_trust_region_radius;
-  problem_.Solve(solver_options, &solver_summary);
-  cycle->iterations =
-      solver_summary.num_successful_steps + solver_summary.num_unsuccessful_steps;
+  const KeptSystemSolverSummary solver_summary = solver_.Solve(&problem_);
+  cycle->iterations = solver_summary.iterations;
   cycle->final_cost = solver_summary.final_cost;
+  cycle->factor_time_s = solver_summary.factor_time_s;
+  cycle->system_bytes = solver_.Bytes();
   cycle->solve_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - solve_start).count();
   cycle->server_step = last_step_;

@@ -1,6 +1,7 @@
 #ifndef CSSLAM_OFFLOAD_SERVER_H_
 #define CSSLAM_OFFLOAD_SERVER_H_
 
+#include <cstdint>
 #include <deque>
 #include <map>
 #include <mutex>
@@ -11,6 +12,7 @@
 
 #include "base/status.h"
 #include "estimator/graph_problem.h"
+#include "estimator/kept_system_solver.h"
 #include "estimator/sparsification.h"
 #include "offload/messages.h"
 #include "offload/separators.h"
@@ -62,6 +64,8 @@ struct ServerCycleSummary {
   int server_step = -1;
   int iterations = 0;
   double solve_time_s = 0.0;  ///< wall time of the cycle's solve (the rest: the summary)
+  double factor_time_s = 0.0;  ///< ... of which CHOLMOD's factorizations and solves
+  std::int64_t system_bytes = 0;  ///< the kept linear system's memory (KeptSystemSolver)
   double final_cost = 0.0;
   int boundary_size = 0;
   int separator_landmarks = 0;  ///< landmarks among the summary's separators
@@ -148,6 +152,8 @@ class Server {
   const VariableType type_;
   const ServerOptions options_;
   GraphProblem problem_;
+  // The cycle's Levenberg-Marquardt, its system's layout kept from cycle to cycle.
+  KeptSystemSolver solver_;
   mutable std::mutex pending_mutex_;  // guards pending_ (front end and back end)
   std::deque<StepMessage> pending_;
   std::vector<Key> arrival_order_;

@@ -1,5 +1,8 @@
 #include "estimator/linear/sparse_cholesky.h"
 
+#include <algorithm>
+#include <vector>
+
 #include <glog/logging.h>
 #include <suitesparse/cholmod.h>
 
@@ -29,6 +32,7 @@ struct SparseCholesky::Impl {
   cholmod_common common;
   cholmod_factor* factor = nullptr;
   AnalyzedPattern analyzed;  // the pattern `factor` was analyzed for
+  std::vector<int> permutation;  // ... and the permutation, with kGiven
   // cholmod_solve2's result and workspace, reused from solve to solve.
   cholmod_dense* solution = nullptr;
   cholmod_dense* solve_y = nullptr;
@@ -58,7 +62,12 @@ bool SparseCholesky::Analyze(const Matrix& matrix, const int* permutation) {
   const bool given = options_.ordering == SparseCholeskyOptions::Ordering::kGiven;
   CHECK_EQ(given, permutation != nullptr) << "a permutation goes with kGiven only";
   cholmod_sparse view = impl_->View(matrix);
-  if (!given && impl_->factor != nullptr && impl_->analyzed.Matches(view)) return true;
+  const int n = static_cast<int>(view.ncol);
+  if (impl_->factor != nullptr && impl_->analyzed.Matches(view) &&
+      (!given || std::equal(permutation, permutation + n, impl_->permutation.begin(),
+                            impl_->permutation.end()))) {
+    return true;
+  }
   if (impl_->factor != nullptr) cholmod_free_factor(&impl_->factor, &impl_->common);
   ++analyses_;
   impl_->factor = given ? cholmod_analyze_p(&view, const_cast<int*>(permutation), nullptr, 0,
@@ -66,6 +75,7 @@ bool SparseCholesky::Analyze(const Matrix& matrix, const int* permutation) {
                         : cholmod_analyze(&view, &impl_->common);
   if (impl_->factor == nullptr) return false;
   impl_->analyzed.Remember(view);
+  if (given) impl_->permutation.assign(permutation, permutation + n);
   return true;
 }
 

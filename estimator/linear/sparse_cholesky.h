@@ -51,7 +51,8 @@ class SparseCholesky {
   };
 
   // Symbolic analysis, kept when the last one was of the same pattern (with kGiven,
-  // `permutation`: P's row k is the matrix's row permutation[k]). False on failure.
+  // `permutation`: P's row k is the matrix's row permutation[k]; kept when it is the
+  // same permutation too). False on failure.
   bool Analyze(const Matrix& matrix, const int* permutation = nullptr);
   // Numeric factorization of a matrix of the analyzed pattern (Analyze first).
   enum class Outcome { kOk, kNotPositiveDefinite, kFailed };

@@ -1,0 +1,488 @@
+#include "estimator/kept_system_solver.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <unordered_map>
+#include <vector>
+
+#include <ceres/cost_function.h>
+#include <ceres/manifold.h>
+#include <Eigen/SparseCore>
+#include <glog/logging.h>
+
+#include "estimator/linear/sparse_cholesky.h"
+#include "factors/pose_manifolds.h"
+
+namespace csslam {
+
+bool KeptSystemSolverOptions::IsValid(std::string* error) const {
+  if (max_iterations < 0) {
+    *error = "max_iterations must be >= 0";
+    return false;
+  }
+  if (!(function_tolerance >= 0.0) || !(gradient_tolerance >= 0.0) ||
+      !(parameter_tolerance >= 0.0)) {
+    *error = "tolerances must be >= 0";
+    return false;
+  }
+  if (!(initial_trust_region_radius > 0.0) || !std::isfinite(initial_trust_region_radius)) {
+    *error = "initial_trust_region_radius must be finite and > 0";
+    return false;
+  }
+  return true;
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Seconds(Clock::time_point since) {
+  return std::chrono::duration<double>(Clock::now() - since).count();
+}
+
+// Ceres' Levenberg-Marquardt constants (trust_region_strategy.h, solver.h).
+constexpr double kMinRelativeDecrease = 1e-3;
+constexpr double kMaxRadius = 1e16;
+constexpr double kMinRadius = 1e-32;
+constexpr double kMinDiagonal = 1e-6;
+constexpr double kMaxDiagonal = 1e32;
+
+}  // namespace
+
+// The kept system: one block of columns per free variable (in the order first seen),
+// H's upper triangle in compressed columns, and per factor where its Jᵀ J entries go.
+struct KeptSystemSolver::Layout {
+  struct Variable {
+    Key key;
+    VariableType type;
+    double* data;
+    int offset;   // tangent offset
+    int tangent;  // tangent size
+  };
+  struct Factor {
+    FactorId id;
+    const ceres::CostFunction* cost;
+    std::vector<const double*> parameters;
+    std::vector<int> blocks;  // variable index of each key, -1 for a constant one
+    std::vector<int> slots;   // positions in H's values, in Assemble's visiting order
+  };
+
+  std::vector<Variable> variables;
+  std::unordered_map<Key, int> index;
+  std::vector<Factor> factors;
+  std::unordered_map<FactorId, int> factor_index;
+  int dimension = 0;
+  Eigen::SparseMatrix<double> upper;     // H's pattern; values: H at the last linearization
+  std::vector<int> diagonal;             // position of each H(c, c) in the values
+  std::vector<int> permutation;          // block AMD expanded to columns
+  SparseCholesky cholesky{[] {
+    SparseCholeskyOptions o;
+    o.ordering = SparseCholeskyOptions::Ordering::kGiven;
+    return o;
+  }()};
+  std::unique_ptr<ceres::Manifold> manifolds[3] = {MakeManifold(VariableType::kPose2),
+                                                   MakeManifold(VariableType::kPose3),
+                                                   MakeManifold(VariableType::kPoint3)};
+
+  // Whether `problem` has exactly the variables (with their constness) and factors
+  // laid out, plus possibly new ones appended; false means a rebuild from scratch.
+  bool Current(GraphProblem& problem) const;
+  void Build(GraphProblem& problem);
+};
+
+bool KeptSystemSolver::Layout::Current(GraphProblem& problem) const {
+  if (problem.NumFactors() != static_cast<int>(factors.size())) return false;
+  int free = 0;
+  for (const Key key : problem.Keys()) {
+    if (problem.IsConstant(key)) continue;
+    ++free;
+    if (index.count(key) == 0) return false;
+  }
+  if (free != static_cast<int>(variables.size())) return false;
+  for (const FactorId id : problem.FactorIds()) {
+    if (factor_index.count(id) == 0) return false;
+  }
+  return true;
+}
+
+void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
+  // Variables: the ones laid out keep their order (a grown problem keeps its columns),
+  // new ones follow in key order.
+  std::vector<Variable> kept;
+  for (const Variable& v : variables) {
+    if (problem.HasVariable(v.key) && !problem.IsConstant(v.key)) kept.push_back(v);
+  }
+  variables.swap(kept);
+  index.clear();
+  for (size_t i = 0; i < variables.size(); ++i) index[variables[i].key] = static_cast<int>(i);
+  for (const Key key : problem.Keys()) {
+    if (problem.IsConstant(key) || index.count(key) > 0) continue;
+    index[key] = static_cast<int>(variables.size());
+    variables.push_back({key, problem.Type(key), nullptr, 0, TangentSize(problem.Type(key))});
+  }
+  dimension = 0;
+  for (Variable& v : variables) {
+    v.data = problem.MutableData(v.key);
+    v.type = problem.Type(v.key);
+    v.tangent = TangentSize(v.type);
+    v.offset = dimension;
+    dimension += v.tangent;
+  }
+  // Factors, and the block pattern: for each block column j the blocks i <= j it meets.
+  factors.clear();
+  factor_index.clear();
+  const int nb = static_cast<int>(variables.size());
+  std::vector<std::vector<int>> block_rows(nb);
+  for (int j = 0; j < nb; ++j) block_rows[j].push_back(j);
+  for (const FactorId id : problem.FactorIds()) {
+    const GraphProblem::FactorView view = problem.ViewFactor(id);
+    Factor f;
+    f.id = id;
+    f.cost = view.cost;
+    for (const Key key : *view.keys) {
+      f.parameters.push_back(problem.Value(key).data());
+      const auto it = index.find(key);
+      f.blocks.push_back(it == index.end() ? -1 : it->second);
+    }
+    for (const int a : f.blocks) {
+      for (const int b : f.blocks) {
+        if (a >= 0 && b >= 0 && a < b) block_rows[b].push_back(a);
+      }
+    }
+    factor_index[id] = static_cast<int>(factors.size());
+    factors.push_back(std::move(f));
+  }
+  // Block pattern sorted; relative offset of block i inside block column j's columns.
+  std::vector<std::unordered_map<int, int>> relative(nb);
+  std::vector<int> column_length(nb);
+  for (int j = 0; j < nb; ++j) {
+    std::vector<int>& rows = block_rows[j];
+    std::sort(rows.begin(), rows.end());
+    rows.erase(std::unique(rows.begin(), rows.end()), rows.end());
+    int at = 0;
+    for (const int i : rows) {
+      relative[j][i] = at;
+      at += variables[i].tangent;
+    }
+    column_length[j] = at;  // the diagonal block (last) counts fully; columns trim it
+  }
+  // Scalar compressed columns: column q of block j holds every row of the blocks before
+  // j in its list, then the diagonal block's rows up to q.
+  std::vector<int> starts(dimension + 1, 0);
+  std::vector<int> rows;
+  for (int j = 0; j < nb; ++j) {
+    const Variable& vj = variables[j];
+    for (int q = 0; q < vj.tangent; ++q) {
+      const int c = vj.offset + q;
+      for (const int i : block_rows[j]) {
+        const Variable& vi = variables[i];
+        const int count = i == j ? q + 1 : vi.tangent;
+        for (int r = 0; r < count; ++r) rows.push_back(vi.offset + r);
+      }
+      starts[c + 1] = static_cast<int>(rows.size());
+    }
+  }
+  upper = Eigen::SparseMatrix<double>(dimension, dimension);
+  upper.resizeNonZeros(static_cast<Eigen::Index>(rows.size()));
+  std::copy(starts.begin(), starts.end(), upper.outerIndexPtr());
+  std::copy(rows.begin(), rows.end(), upper.innerIndexPtr());
+  std::fill(upper.valuePtr(), upper.valuePtr() + rows.size(), 0.0);
+  diagonal.resize(dimension);
+  for (int c = 0; c < dimension; ++c) diagonal[c] = starts[c + 1] - 1;
+  // Slots, visited as Assemble does: for each pair (a, b) of the factor's free keys with
+  // block a before block b, or a == b, columns of b, then rows of a (rows <= the column
+  // on the diagonal block).
+  for (Factor& f : factors) {
+    const int k = static_cast<int>(f.blocks.size());
+    for (int a = 0; a < k; ++a) {
+      for (int b = 0; b < k; ++b) {
+        const int ia = f.blocks[a];
+        const int ib = f.blocks[b];
+        if (ia < 0 || ib < 0 || !(ia < ib || a == b)) continue;
+        const int rel = relative[ib].at(ia);
+        for (int q = 0; q < variables[ib].tangent; ++q) {
+          const int c = variables[ib].offset + q;
+          const int count = a == b ? q + 1 : variables[ia].tangent;
+          for (int r = 0; r < count; ++r) f.slots.push_back(starts[c] + rel + r);
+        }
+      }
+    }
+  }
+  // Block-level AMD (as Ceres orders), expanded to the blocks' columns.
+  std::vector<int> block_starts(nb + 1, 0);
+  std::vector<int> block_pattern;
+  for (int j = 0; j < nb; ++j) {
+    for (const int i : block_rows[j]) block_pattern.push_back(i);
+    block_starts[j + 1] = static_cast<int>(block_pattern.size());
+  }
+  std::vector<int> block_order(nb);
+  CHECK(nb == 0 || cholesky.AmdOrdering(nb, block_starts.data(), block_pattern.data(),
+                                        block_order.data()))
+      << "kept system: AMD ordering failed";
+  permutation.clear();
+  for (const int b : block_order) {
+    for (int q = 0; q < variables[b].tangent; ++q) permutation.push_back(variables[b].offset + q);
+  }
+}
+
+KeptSystemSolver::KeptSystemSolver(const KeptSystemSolverOptions& options)
+    : options_(options), layout_(std::make_unique<Layout>()) {
+  std::string error;
+  CHECK(options_.IsValid(&error)) << error;
+}
+
+KeptSystemSolver::~KeptSystemSolver() = default;
+
+std::int64_t KeptSystemSolver::Bytes() const {
+  const Layout& l = *layout_;
+  std::int64_t slots = 0;
+  for (const Layout::Factor& f : l.factors) slots += static_cast<std::int64_t>(f.slots.size());
+  const std::int64_t nnz = l.upper.nonZeros();
+  return nnz * static_cast<std::int64_t>(sizeof(double) + sizeof(int)) +
+         (slots + 3 * static_cast<std::int64_t>(l.dimension)) *
+             static_cast<std::int64_t>(sizeof(int)) +
+         l.cholesky.Bytes();
+}
+
+KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
+  const auto start = Clock::now();
+  KeptSystemSolverSummary summary;
+  Layout& l = *layout_;
+  const int analyses_before = l.cholesky.analyses();
+  if (!l.Current(*problem)) l.Build(*problem);
+  const int n = l.dimension;
+  double* h = l.upper.valuePtr();
+  const int nnz = static_cast<int>(l.upper.nonZeros());
+  Eigen::VectorXd gradient(n);
+
+  // Residuals (and, with `linearize`, H and the gradient) at the problem's values.
+  std::vector<double> residual;
+  std::vector<double> ambient;   // per key: m x ambient, row-major
+  std::vector<double> tangent;   // per key: m x tangent, row-major
+  std::vector<double> plus_jacobian;
+  std::vector<double*> jacobian_pointers;
+  std::vector<int> tangent_start;
+  auto evaluate = [&](bool linearize, double* cost) -> bool {
+    const auto begin = Clock::now();
+    double total = 0.0;
+    if (linearize) {
+      std::fill(h, h + nnz, 0.0);
+      gradient.setZero();
+    }
+    for (const Layout::Factor& f : l.factors) {
+      const int m = f.cost->num_residuals();
+      const int k = static_cast<int>(f.blocks.size());
+      residual.resize(m);
+      if (!linearize) {
+        if (!f.cost->Evaluate(f.parameters.data(), residual.data(), nullptr)) return false;
+      } else {
+        const std::vector<int32_t>& sizes = f.cost->parameter_block_sizes();
+        int ambient_total = 0;
+        for (int a = 0; a < k; ++a) ambient_total += sizes[a];
+        ambient.resize(static_cast<size_t>(m) * ambient_total);
+        jacobian_pointers.resize(k);
+        int at = 0;
+        for (int a = 0; a < k; ++a) {
+          jacobian_pointers[a] = f.blocks[a] < 0 ? nullptr : ambient.data() + at;
+          at += m * sizes[a];
+        }
+        if (!f.cost->Evaluate(f.parameters.data(), residual.data(),
+                              jacobian_pointers.data())) {
+          return false;
+        }
+        // Tangent Jacobians: the ambient one times the Plus Jacobian (identity for SE(2)
+        // and points).
+        tangent_start.assign(k + 1, 0);
+        for (int a = 0; a < k; ++a) {
+          tangent_start[a + 1] =
+              tangent_start[a] + (f.blocks[a] < 0 ? 0 : l.variables[f.blocks[a]].tangent);
+        }
+        tangent.assign(static_cast<size_t>(m) * tangent_start[k], 0.0);
+        at = 0;
+        for (int a = 0; a < k; ++a) {
+          const int amb = sizes[a];
+          if (f.blocks[a] >= 0) {
+            const Layout::Variable& v = l.variables[f.blocks[a]];
+            double* t = tangent.data() + static_cast<size_t>(m) * tangent_start[a];
+            const double* j = ambient.data() + at;
+            if (PlusJacobianIsIdentity(v.type)) {
+              std::copy(j, j + m * amb, t);
+            } else {
+              plus_jacobian.resize(static_cast<size_t>(amb) * v.tangent);
+              l.manifolds[static_cast<int>(v.type)]->PlusJacobian(v.data,
+                                                                  plus_jacobian.data());
+              for (int r = 0; r < m; ++r) {
+                for (int c = 0; c < v.tangent; ++c) {
+                  double s = 0.0;
+                  for (int e = 0; e < amb; ++e) {
+                    s += j[r * amb + e] * plus_jacobian[e * v.tangent + c];
+                  }
+                  t[r * v.tangent + c] = s;
+                }
+              }
+            }
+          }
+          at += m * amb;
+        }
+        // Jᵀr and the upper JᵀJ entries, in the slots' order.
+        int slot = 0;
+        for (int a = 0; a < k; ++a) {
+          const int ia = f.blocks[a];
+          if (ia < 0) continue;
+          const Layout::Variable& va = l.variables[ia];
+          const double* ja = tangent.data() + static_cast<size_t>(m) * tangent_start[a];
+          for (int r = 0; r < va.tangent; ++r) {
+            double s = 0.0;
+            for (int e = 0; e < m; ++e) s += ja[e * va.tangent + r] * residual[e];
+            gradient[va.offset + r] += s;
+          }
+        }
+        for (int a = 0; a < k; ++a) {
+          for (int b = 0; b < k; ++b) {
+            const int ia = f.blocks[a];
+            const int ib = f.blocks[b];
+            if (ia < 0 || ib < 0 || !(ia < ib || a == b)) continue;
+            const int ta = l.variables[ia].tangent;
+            const int tb = l.variables[ib].tangent;
+            const double* ja = tangent.data() + static_cast<size_t>(m) * tangent_start[a];
+            const double* jb = tangent.data() + static_cast<size_t>(m) * tangent_start[b];
+            for (int q = 0; q < tb; ++q) {
+              const int count = a == b ? q + 1 : ta;
+              for (int r = 0; r < count; ++r) {
+                double s = 0.0;
+                for (int e = 0; e < m; ++e) s += ja[e * ta + r] * jb[e * tb + q];
+                h[f.slots[slot++]] += s;
+              }
+            }
+          }
+        }
+      }
+      for (int e = 0; e < m; ++e) total += residual[e] * residual[e];
+    }
+    *cost = 0.5 * total;
+    summary.linearize_time_s += Seconds(begin);
+    return std::isfinite(*cost);
+  };
+
+  double cost = 0.0;
+  if (!evaluate(true, &cost)) {
+    summary.termination = "the residuals cannot be evaluated at the initial values";
+    summary.total_time_s = Seconds(start);
+    return summary;
+  }
+  summary.initial_cost = summary.final_cost = cost;
+  if (n == 0) {
+    summary.termination = "no free variables";
+    summary.total_time_s = Seconds(start);
+    return summary;
+  }
+
+  std::vector<double> damped(nnz);
+  std::vector<double> saved(n + 64);
+  Eigen::MatrixXd step;
+  double radius = options_.initial_trust_region_radius;
+  double decrease_factor = 2.0;
+  while (true) {
+    if (gradient.lpNorm<Eigen::Infinity>() <= options_.gradient_tolerance) {
+      summary.termination = "gradient tolerance reached";
+      break;
+    }
+    if (summary.iterations >= options_.max_iterations) {
+      summary.termination = "iteration budget spent";
+      break;
+    }
+    if (radius < kMinRadius) {
+      summary.termination = "trust region below its minimum";
+      break;
+    }
+    ++summary.iterations;
+    // (H + diag(H)/radius) δ = −Jᵀr.
+    const auto factor_start = Clock::now();
+    std::copy(h, h + nnz, damped.begin());
+    for (int c = 0; c < n; ++c) {
+      damped[l.diagonal[c]] += std::clamp(h[l.diagonal[c]], kMinDiagonal, kMaxDiagonal) / radius;
+    }
+    const SparseCholesky::Matrix matrix{&l.upper, -1, damped.data()};
+    const SparseCholesky::Outcome outcome =
+        l.cholesky.AnalyzeAndFactor(matrix, l.permutation.data());
+    if (outcome != SparseCholesky::Outcome::kOk) {
+      summary.factor_time_s += Seconds(factor_start);
+      radius /= decrease_factor;  // as a rejected step
+      decrease_factor *= 2.0;
+      continue;
+    }
+    l.cholesky.Solve(-gradient, &step);
+    summary.factor_time_s += Seconds(factor_start);
+    const Eigen::VectorXd delta = step.col(0);
+    // Parameter tolerance on the ambient values of the free variables.
+    double x_norm_sq = 0.0;
+    for (const Layout::Variable& v : l.variables) {
+      for (int i = 0; i < AmbientSize(v.type); ++i) x_norm_sq += v.data[i] * v.data[i];
+    }
+    if (delta.norm() <= options_.parameter_tolerance *
+                            (std::sqrt(x_norm_sq) + options_.parameter_tolerance)) {
+      summary.termination = "parameter tolerance reached";
+      break;
+    }
+    // Model decrease −(gᵀδ + ½ δᵀHδ) with the undamped H (its upper triangle).
+    Eigen::VectorXd h_delta = Eigen::VectorXd::Zero(n);
+    for (int c = 0; c < n; ++c) {
+      for (int p = l.upper.outerIndexPtr()[c]; p < l.upper.outerIndexPtr()[c + 1]; ++p) {
+        const int r = l.upper.innerIndexPtr()[p];
+        h_delta[r] += h[p] * delta[c];
+        if (r != c) h_delta[c] += h[p] * delta[r];
+      }
+    }
+    const double model_decrease = -(gradient.dot(delta) + 0.5 * delta.dot(h_delta));
+    // The candidate: values saved, then x ⊞ δ in place.
+    saved.clear();
+    for (const Layout::Variable& v : l.variables) {
+      const int ambient_size = AmbientSize(v.type);
+      saved.insert(saved.end(), v.data, v.data + ambient_size);
+      double plus[7];
+      ManifoldPlus(v.type, v.data, delta.data() + v.offset, plus);
+      std::copy(plus, plus + ambient_size, v.data);
+    }
+    double candidate = 0.0;
+    const bool finite = evaluate(false, &candidate);
+    auto restore = [&] {
+      size_t at = 0;
+      for (const Layout::Variable& v : l.variables) {
+        const int ambient_size = AmbientSize(v.type);
+        std::copy(saved.begin() + at, saved.begin() + at + ambient_size, v.data);
+        at += ambient_size;
+      }
+    };
+    if (finite && std::abs(cost - candidate) <= options_.function_tolerance * cost) {
+      if (candidate <= cost) {
+        ++summary.successful_steps;
+        cost = candidate;
+      } else {
+        restore();
+      }
+      summary.termination = "function tolerance reached";
+      break;
+    }
+    const double rho = model_decrease > 0.0 ? (cost - candidate) / model_decrease : -1.0;
+    if (finite && rho > kMinRelativeDecrease) {
+      ++summary.successful_steps;
+      radius = std::min(kMaxRadius,
+                        radius / std::max(1.0 / 3.0, 1.0 - std::pow(2.0 * rho - 1.0, 3)));
+      decrease_factor = 2.0;
+      if (!evaluate(true, &cost)) {  // cannot happen: the candidate evaluated
+        summary.termination = "the residuals cannot be evaluated";
+        break;
+      }
+    } else {
+      restore();
+      radius /= decrease_factor;
+      decrease_factor *= 2.0;
+    }
+  }
+  summary.final_cost = cost;
+  summary.analyses = l.cholesky.analyses() - analyses_before;
+  summary.total_time_s = Seconds(start);
+  return summary;
+}
+
+}  // namespace csslam

@@ -1,0 +1,67 @@
+#ifndef CSSLAM_ESTIMATOR_KEPT_SYSTEM_SOLVER_H_
+#define CSSLAM_ESTIMATOR_KEPT_SYSTEM_SOLVER_H_
+
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "estimator/graph_problem.h"
+
+namespace csslam {
+
+struct KeptSystemSolverOptions {
+  int max_iterations = 20;  ///< steps (each one factorization) per Solve()
+  double function_tolerance = 1e-10;   ///< |Δcost| <= tol · cost ends the solve
+  double gradient_tolerance = 1e-12;   ///< max-norm of the tangent gradient
+  double parameter_tolerance = 1e-12;  ///< |δ| <= tol · (|x| + tol)
+  // Ceres' meaning: the damping is diag(H) / radius; it grows 3x per good step and
+  // shrinks by 2, 4, 8... on rejected ones (ServerOptions explains the default).
+  double initial_trust_region_radius = 1e12;
+
+  bool IsValid(std::string* error) const;
+};
+
+struct KeptSystemSolverSummary {
+  double initial_cost = 0.0;  ///< ½ Σ‖r‖² before the solve
+  double final_cost = 0.0;
+  int iterations = 0;          ///< steps computed (successful + rejected)
+  int successful_steps = 0;
+  int analyses = 0;            ///< symbolic analyses this solve (0: pattern reused)
+  double linearize_time_s = 0.0;  ///< residuals, Jacobians and H assembly
+  double factor_time_s = 0.0;     ///< CHOLMOD numeric factorizations and solves
+  double total_time_s = 0.0;
+  std::string termination;
+};
+
+// Levenberg-Marquardt over every factor and free variable of a GraphProblem (the
+// server's whole history), as Ceres' trust-region LM on sparse normal Cholesky does,
+// but keeping between solves what Ceres rebuilds on every Solve: the variables' column
+// layout, the pattern of H = JᵀJ with each factor's slots in it, and CHOLMOD's
+// symbolic analysis (estimator/linear/sparse_cholesky.h). Why: the server solves a
+// problem that only grows, 3-4 steps per cycle from a warm start, and Ceres' per-solve
+// preprocessing and evaluation were a large part of a cycle. Variables and factors may
+// only be added between solves (anything else rebuilds the layout); their values and
+// constness are read from the problem. Gradients and costs are exact at every step, so
+// the optimum is the batch one (the same problem as Ceres').
+class KeptSystemSolver {
+ public:
+  explicit KeptSystemSolver(const KeptSystemSolverOptions& options);
+  ~KeptSystemSolver();
+  KeptSystemSolver(const KeptSystemSolver&) = delete;
+  KeptSystemSolver& operator=(const KeptSystemSolver&) = delete;
+
+  // Solves `problem` in place (its values), warm-started from them.
+  KeptSystemSolverSummary Solve(GraphProblem* problem);
+
+  // The kept system's memory: H's pattern and values, the factor, the slots.
+  std::int64_t Bytes() const;
+
+ private:
+  struct Layout;
+  const KeptSystemSolverOptions options_;
+  std::unique_ptr<Layout> layout_;
+};
+
+}  // namespace csslam
+
+#endif  // CSSLAM_ESTIMATOR_KEPT_SYSTEM_SOLVER_H_

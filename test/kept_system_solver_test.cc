@@ -1,0 +1,124 @@
+// KeptSystemSolver against Ceres' batch solve (an independent implementation of the
+// same Levenberg-Marquardt problem): the same optimum on SE(2) and SE(3) data, from
+// odometry and warm-started as a stream grows; its kept symbolic analysis is reused
+// while the problem's pattern holds and redone when it grows; bad options are refused.
+
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "datasets/g2o_io.h"
+#include "datasets/step_stream.h"
+#include "estimator/batch_solver.h"
+#include "estimator/kept_system_solver.h"
+
+namespace csslam {
+namespace {
+
+PoseGraph Load(const std::string& file, int poses) {
+  PoseGraph full;
+  const Status read =
+      ReadG2o(std::string(CSSLAM_DATA_DIR) + "/" + file, G2oReadOptions(), &full);
+  EXPECT_TRUE(read.ok()) << read.message();
+  return poses > 0 ? full.Prefix(poses) : full;
+}
+
+// The graph's problem, gauge on its first pose, values from the file.
+void Fill(const PoseGraph& graph, BatchSolver* solver) {
+  for (const auto& [key, vertex] : graph.vertices) solver->AddPose(key, vertex.type, vertex.value);
+  for (const Edge& edge : graph.edges) solver->AddEdge(edge);
+}
+
+struct Case {
+  const char* file;
+  int poses;
+};
+
+class KeptSystemSolverTest : public ::testing::TestWithParam<Case> {};
+
+TEST_P(KeptSystemSolverTest, ReachesCeresOptimumFromTheFileValues) {
+  const PoseGraph graph = Load(GetParam().file, GetParam().poses);
+  BatchSolverOptions tight;
+  BatchSolver reference(tight);
+  Fill(graph, &reference);
+  const BatchSolverSummary ceres = reference.Solve();
+  ASSERT_TRUE(ceres.usable) << ceres.termination;
+
+  BatchSolver ours_problem(tight);  // the same problem, solved by KeptSystemSolver
+  Fill(graph, &ours_problem);
+  KeptSystemSolverOptions options;
+  options.max_iterations = 500;
+  options.function_tolerance = 1e-14;
+  options.initial_trust_region_radius = 1e4;
+  KeptSystemSolver solver(options);
+  const KeptSystemSolverSummary ours =
+      solver.Solve(const_cast<GraphProblem*>(&ours_problem.problem()));
+  EXPECT_NEAR(ours.initial_cost, ceres.initial_cost, 1e-9 * ceres.initial_cost);
+  EXPECT_NEAR(ours.final_cost, ceres.final_cost, 1e-6 * ceres.final_cost)
+      << ours.termination << " after " << ours.iterations;
+  EXPECT_NEAR(ours_problem.problem().Cost(), ours.final_cost, 1e-9 * ours.final_cost);
+  EXPECT_LT(ours.iterations, options.max_iterations);
+  EXPECT_GT(ours.successful_steps, 0);
+  EXPECT_EQ(ours.analyses, 1);
+}
+
+INSTANTIATE_TEST_SUITE_P(Datasets, KeptSystemSolverTest,
+                         ::testing::Values(Case{"manhattan.g2o", 1000}, Case{"intel.g2o", 0},
+                                           Case{"sphere2500.g2o", 500},
+                                           Case{"parking-garage.g2o", 0}),
+                         [](const auto& info) {
+                           std::string name = info.param.file;
+                           return name.substr(0, name.find_first_of(".-"));
+                         });
+
+// A stream grown step by step and re-solved warm-started each time: the analysis is
+// redone when the pattern grows and kept when it does not; every solve ends at the
+// optimum Ceres finds for the same prefix from the same start.
+TEST(KeptSystemSolverStreamTest, WarmStartedGrowingSolvesMatchCeres) {
+  const PoseGraph graph = Load("manhattan.g2o", 600);
+  const std::vector<Step> steps = MakeSteps(graph, 10);
+  BatchSolverOptions ceres_options;
+  ceres_options.max_iterations = 20;
+  ceres_options.function_tolerance = 1e-12;
+  ceres_options.initial_trust_region_radius = 1e12;
+  BatchSolver ours(ceres_options);
+  BatchSolver reference(ceres_options);
+  KeptSystemSolverOptions options;
+  options.function_tolerance = 1e-12;
+  KeptSystemSolver solver(options);
+  GraphProblem* problem = const_cast<GraphProblem*>(&ours.problem());
+  for (size_t k = 0; k < steps.size(); ++k) {
+    ours.AddStep(steps[k], graph.pose_type());
+    reference.AddStep(steps[k], graph.pose_type());
+    if (k % 5 != 4) continue;
+    const KeptSystemSolverSummary summary = solver.Solve(problem);
+    const BatchSolverSummary ceres = reference.Solve();
+    EXPECT_EQ(summary.analyses, 1) << "step " << k;
+    EXPECT_NEAR(summary.final_cost, ceres.final_cost, 1e-6 * ceres.final_cost + 1e-9)
+        << "step " << k;
+    // Nothing new: the pattern holds, no analysis, and nothing left to gain.
+    const KeptSystemSolverSummary again = solver.Solve(problem);
+    EXPECT_EQ(again.analyses, 0) << "step " << k;
+    EXPECT_LE(again.final_cost, summary.final_cost * (1 + 1e-12));
+  }
+}
+
+TEST(KeptSystemSolverOptionsTest, RefusesBadOptionsNamingThem) {
+  std::string error;
+  EXPECT_TRUE(KeptSystemSolverOptions().IsValid(&error)) << error;
+  KeptSystemSolverOptions options;
+  options.max_iterations = -1;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("max_iterations"), std::string::npos);
+  options = KeptSystemSolverOptions();
+  options.function_tolerance = -1.0;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("tolerances"), std::string::npos);
+  options = KeptSystemSolverOptions();
+  options.initial_trust_region_radius = 0.0;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("initial_trust_region_radius"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace csslam
