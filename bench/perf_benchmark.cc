@@ -10,11 +10,14 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <map>
 #include <memory>
 #include <optional>
 #include <string>
 #include <vector>
+
+#include <sys/resource.h>
 
 #include <benchmark/benchmark.h>
 
@@ -37,6 +40,14 @@ constexpr int kPosesPerStep = kBenchPosesPerStep;
 using Dataset = BenchDataset;
 
 const Dataset& GetDataset(const std::string& file) { return GetBenchDataset(file); }
+
+// The process's peak resident memory so far (MB; Linux reports ru_maxrss in kB): the
+// benchmarks run in size order, so each scaling row's figure is its own size's peak.
+double PeakRssMegabytes() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return 1e-3 * static_cast<double>(usage.ru_maxrss);
+}
 
 // A synthetic Manhattan world of `poses` poses (seed 1), cut into steps. The grid grows
 // with the map (2.5 poses per cell, the 1k world's density on the default 20 x 20
@@ -113,6 +124,8 @@ void BM_ServerScaling(benchmark::State& state) {
   const std::vector<Step>& steps = dataset.steps;
   std::vector<double> cycles;
   int iterations = 0;
+  double factor_s = 0.0;
+  std::int64_t system_bytes = 0;
   for (auto _ : state) {
     ServerOptions options;
     options.separator_size = 300;
@@ -137,11 +150,18 @@ void BM_ServerScaling(benchmark::State& state) {
       if (k >= timed_from) {
         cycles.push_back(seconds);
         iterations += cycle.iterations;
+        factor_s += cycle.factor_time_s;
+        system_bytes = std::max(system_bytes, cycle.system_bytes);
       }
     }
   }
   state.counters["cycle_mean_ms"] = 1e3 * Mean(cycles);
   state.counters["cycle_max_ms"] = 1e3 * Quantile(cycles, 1.0);
+  double total = 0.0;
+  for (const double c : cycles) total += c;
+  state.counters["factor_share"] = total > 0.0 ? factor_s / total : 0.0;
+  state.counters["system_MB"] = 1e-6 * static_cast<double>(system_bytes);
+  state.counters["peak_rss_MB"] = PeakRssMegabytes();
   state.counters["lm_iterations_mean"] =
       cycles.empty() ? 0.0 : static_cast<double>(iterations) / cycles.size();
   state.counters["poses"] = dataset.graph.NumPoses();
@@ -161,11 +181,14 @@ void BM_ServerStream(benchmark::State& state, const std::string& file) {
   const int every = static_cast<int>(state.range(0));
   std::vector<double> cycles;
   double solve_s = 0.0;
+  double factor_s = 0.0;
+  std::int64_t system_bytes = 0;
   double final_cost = 0.0;
   int iterations = 0;
   for (auto _ : state) {
     cycles.clear();
     solve_s = 0.0;
+    factor_s = 0.0;
     iterations = 0;
     ServerOptions options;
     options.separator_size = 300;
@@ -184,6 +207,8 @@ void BM_ServerStream(benchmark::State& state, const std::string& file) {
       cycles.push_back(
           std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
       solve_s += cycle.solve_time_s;
+      factor_s += cycle.factor_time_s;
+      system_bytes = std::max(system_bytes, cycle.system_bytes);
       iterations += cycle.iterations;
       final_cost = cycle.final_cost;
     }
@@ -194,6 +219,9 @@ void BM_ServerStream(benchmark::State& state, const std::string& file) {
   state.counters["cycle_p90_ms"] = 1e3 * Quantile(cycles, 0.9);
   state.counters["cycle_max_ms"] = 1e3 * Quantile(cycles, 1.0);
   state.counters["solve_share"] = total > 0.0 ? solve_s / total : 0.0;
+  state.counters["factor_share"] = total > 0.0 ? factor_s / total : 0.0;
+  state.counters["system_MB"] = 1e-6 * static_cast<double>(system_bytes);
+  state.counters["peak_rss_MB"] = PeakRssMegabytes();
   state.counters["iterations_mean"] =
       cycles.empty() ? 0.0 : static_cast<double>(iterations) / cycles.size();
   state.counters["final_cost"] = final_cost;

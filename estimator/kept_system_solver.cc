@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <string>
 #include <unordered_map>
 #include <vector>
 
@@ -86,11 +87,29 @@ struct KeptSystemSolver::Layout {
 
   // Whether `problem` has exactly the variables (with their constness) and factors
   // laid out, plus possibly new ones appended; false means a rebuild from scratch.
-  bool Current(GraphProblem& problem) const;
+  bool Current(const GraphProblem& problem) const;
   void Build(GraphProblem& problem);
+  // Adds `sign` times factor f's Jᵀr and upper JᵀJ (with `linearize`) to `gradient` and
+  // `h`, and ‖r‖² to *squared_norm, at the current values; false if it cannot be
+  // evaluated.
+  bool Add(const Factor& f, bool linearize, double sign, double* h, Eigen::VectorXd* gradient,
+           double* squared_norm);
+  // The free variables' values (ambient, layout order).
+  void Snapshot(std::vector<double>* values) const {
+    values->clear();
+    for (const Variable& v : variables) values->insert(values->end(), v.data, v.data + AmbientSize(v.type));
+  }
+
+  Eigen::VectorXd gradient;        // at the last linearization
+  std::vector<double> solved_at;   // the values the last Solve returned (Snapshot)
+  bool linearized_at_solution = false;
+  // Add's scratch.
+  std::vector<double> residual, ambient, tangent, plus_jacobian;
+  std::vector<double*> jacobian_pointers;
+  std::vector<int> tangent_start;
 };
 
-bool KeptSystemSolver::Layout::Current(GraphProblem& problem) const {
+bool KeptSystemSolver::Layout::Current(const GraphProblem& problem) const {
   if (problem.NumFactors() != static_cast<int>(factors.size())) return false;
   int free = 0;
   for (const Key key : problem.Keys()) {
@@ -225,6 +244,95 @@ void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
   }
 }
 
+bool KeptSystemSolver::Layout::Add(const Factor& f, bool linearize, double sign, double* h,
+                                   Eigen::VectorXd* gradient, double* squared_norm) {
+  const int m = f.cost->num_residuals();
+  const int k = static_cast<int>(f.blocks.size());
+  residual.resize(m);
+  if (!linearize) {
+    if (!f.cost->Evaluate(f.parameters.data(), residual.data(), nullptr)) return false;
+  } else {
+    const std::vector<int32_t>& sizes = f.cost->parameter_block_sizes();
+    int ambient_total = 0;
+    for (int a = 0; a < k; ++a) ambient_total += sizes[a];
+    ambient.resize(static_cast<size_t>(m) * ambient_total);
+    jacobian_pointers.resize(k);
+    int at = 0;
+    for (int a = 0; a < k; ++a) {
+      jacobian_pointers[a] = f.blocks[a] < 0 ? nullptr : ambient.data() + at;
+      at += m * sizes[a];
+    }
+    if (!f.cost->Evaluate(f.parameters.data(), residual.data(), jacobian_pointers.data())) {
+      return false;
+    }
+    // Tangent Jacobians: the ambient one times the Plus Jacobian (identity for SE(2) and
+    // points).
+    tangent_start.assign(k + 1, 0);
+    for (int a = 0; a < k; ++a) {
+      tangent_start[a + 1] =
+          tangent_start[a] + (f.blocks[a] < 0 ? 0 : variables[f.blocks[a]].tangent);
+    }
+    tangent.assign(static_cast<size_t>(m) * tangent_start[k], 0.0);
+    at = 0;
+    for (int a = 0; a < k; ++a) {
+      const int amb = sizes[a];
+      if (f.blocks[a] >= 0) {
+        const Variable& v = variables[f.blocks[a]];
+        double* t = tangent.data() + static_cast<size_t>(m) * tangent_start[a];
+        const double* j = ambient.data() + at;
+        if (PlusJacobianIsIdentity(v.type)) {
+          std::copy(j, j + m * amb, t);
+        } else {
+          plus_jacobian.resize(static_cast<size_t>(amb) * v.tangent);
+          manifolds[static_cast<int>(v.type)]->PlusJacobian(v.data, plus_jacobian.data());
+          for (int r = 0; r < m; ++r) {
+            for (int c = 0; c < v.tangent; ++c) {
+              double sum = 0.0;
+              for (int e = 0; e < amb; ++e) sum += j[r * amb + e] * plus_jacobian[e * v.tangent + c];
+              t[r * v.tangent + c] = sum;
+            }
+          }
+        }
+      }
+      at += m * amb;
+    }
+    // Jᵀr and the upper JᵀJ entries, in the slots' order.
+    for (int a = 0; a < k; ++a) {
+      const int ia = f.blocks[a];
+      if (ia < 0) continue;
+      const Variable& va = variables[ia];
+      const double* ja = tangent.data() + static_cast<size_t>(m) * tangent_start[a];
+      for (int r = 0; r < va.tangent; ++r) {
+        double sum = 0.0;
+        for (int e = 0; e < m; ++e) sum += ja[e * va.tangent + r] * residual[e];
+        (*gradient)[va.offset + r] += sign * sum;
+      }
+    }
+    int slot = 0;
+    for (int a = 0; a < k; ++a) {
+      for (int b = 0; b < k; ++b) {
+        const int ia = f.blocks[a];
+        const int ib = f.blocks[b];
+        if (ia < 0 || ib < 0 || !(ia < ib || a == b)) continue;
+        const int ta = variables[ia].tangent;
+        const int tb = variables[ib].tangent;
+        const double* ja = tangent.data() + static_cast<size_t>(m) * tangent_start[a];
+        const double* jb = tangent.data() + static_cast<size_t>(m) * tangent_start[b];
+        for (int q = 0; q < tb; ++q) {
+          const int count = a == b ? q + 1 : ta;
+          for (int r = 0; r < count; ++r) {
+            double sum = 0.0;
+            for (int e = 0; e < m; ++e) sum += ja[e * ta + r] * jb[e * tb + q];
+            h[f.slots[slot++]] += sign * sum;
+          }
+        }
+      }
+    }
+  }
+  for (int e = 0; e < m; ++e) *squared_norm += residual[e] * residual[e];
+  return true;
+}
+
 KeptSystemSolver::KeptSystemSolver(const KeptSystemSolverOptions& options)
     : options_(options), layout_(std::make_unique<Layout>()) {
   std::string error;
@@ -253,111 +361,19 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
   const int n = l.dimension;
   double* h = l.upper.valuePtr();
   const int nnz = static_cast<int>(l.upper.nonZeros());
-  Eigen::VectorXd gradient(n);
+  l.linearized_at_solution = false;
+  l.gradient.resize(n);
+  Eigen::VectorXd& gradient = l.gradient;
 
-  // Residuals (and, with `linearize`, H and the gradient) at the problem's values.
-  std::vector<double> residual;
-  std::vector<double> ambient;   // per key: m x ambient, row-major
-  std::vector<double> tangent;   // per key: m x tangent, row-major
-  std::vector<double> plus_jacobian;
-  std::vector<double*> jacobian_pointers;
-  std::vector<int> tangent_start;
   auto evaluate = [&](bool linearize, double* cost) -> bool {
     const auto begin = Clock::now();
-    double total = 0.0;
     if (linearize) {
       std::fill(h, h + nnz, 0.0);
       gradient.setZero();
     }
+    double total = 0.0;
     for (const Layout::Factor& f : l.factors) {
-      const int m = f.cost->num_residuals();
-      const int k = static_cast<int>(f.blocks.size());
-      residual.resize(m);
-      if (!linearize) {
-        if (!f.cost->Evaluate(f.parameters.data(), residual.data(), nullptr)) return false;
-      } else {
-        const std::vector<int32_t>& sizes = f.cost->parameter_block_sizes();
-        int ambient_total = 0;
-        for (int a = 0; a < k; ++a) ambient_total += sizes[a];
-        ambient.resize(static_cast<size_t>(m) * ambient_total);
-        jacobian_pointers.resize(k);
-        int at = 0;
-        for (int a = 0; a < k; ++a) {
-          jacobian_pointers[a] = f.blocks[a] < 0 ? nullptr : ambient.data() + at;
-          at += m * sizes[a];
-        }
-        if (!f.cost->Evaluate(f.parameters.data(), residual.data(),
-                              jacobian_pointers.data())) {
-          return false;
-        }
-        // Tangent Jacobians: the ambient one times the Plus Jacobian (identity for SE(2)
-        // and points).
-        tangent_start.assign(k + 1, 0);
-        for (int a = 0; a < k; ++a) {
-          tangent_start[a + 1] =
-              tangent_start[a] + (f.blocks[a] < 0 ? 0 : l.variables[f.blocks[a]].tangent);
-        }
-        tangent.assign(static_cast<size_t>(m) * tangent_start[k], 0.0);
-        at = 0;
-        for (int a = 0; a < k; ++a) {
-          const int amb = sizes[a];
-          if (f.blocks[a] >= 0) {
-            const Layout::Variable& v = l.variables[f.blocks[a]];
-            double* t = tangent.data() + static_cast<size_t>(m) * tangent_start[a];
-            const double* j = ambient.data() + at;
-            if (PlusJacobianIsIdentity(v.type)) {
-              std::copy(j, j + m * amb, t);
-            } else {
-              plus_jacobian.resize(static_cast<size_t>(amb) * v.tangent);
-              l.manifolds[static_cast<int>(v.type)]->PlusJacobian(v.data,
-                                                                  plus_jacobian.data());
-              for (int r = 0; r < m; ++r) {
-                for (int c = 0; c < v.tangent; ++c) {
-                  double s = 0.0;
-                  for (int e = 0; e < amb; ++e) {
-                    s += j[r * amb + e] * plus_jacobian[e * v.tangent + c];
-                  }
-                  t[r * v.tangent + c] = s;
-                }
-              }
-            }
-          }
-          at += m * amb;
-        }
-        // Jᵀr and the upper JᵀJ entries, in the slots' order.
-        int slot = 0;
-        for (int a = 0; a < k; ++a) {
-          const int ia = f.blocks[a];
-          if (ia < 0) continue;
-          const Layout::Variable& va = l.variables[ia];
-          const double* ja = tangent.data() + static_cast<size_t>(m) * tangent_start[a];
-          for (int r = 0; r < va.tangent; ++r) {
-            double s = 0.0;
-            for (int e = 0; e < m; ++e) s += ja[e * va.tangent + r] * residual[e];
-            gradient[va.offset + r] += s;
-          }
-        }
-        for (int a = 0; a < k; ++a) {
-          for (int b = 0; b < k; ++b) {
-            const int ia = f.blocks[a];
-            const int ib = f.blocks[b];
-            if (ia < 0 || ib < 0 || !(ia < ib || a == b)) continue;
-            const int ta = l.variables[ia].tangent;
-            const int tb = l.variables[ib].tangent;
-            const double* ja = tangent.data() + static_cast<size_t>(m) * tangent_start[a];
-            const double* jb = tangent.data() + static_cast<size_t>(m) * tangent_start[b];
-            for (int q = 0; q < tb; ++q) {
-              const int count = a == b ? q + 1 : ta;
-              for (int r = 0; r < count; ++r) {
-                double s = 0.0;
-                for (int e = 0; e < m; ++e) s += ja[e * ta + r] * jb[e * tb + q];
-                h[f.slots[slot++]] += s;
-              }
-            }
-          }
-        }
-      }
-      for (int e = 0; e < m; ++e) total += residual[e] * residual[e];
+      if (!l.Add(f, linearize, 1.0, h, &gradient, &total)) return false;
     }
     *cost = 0.5 * total;
     summary.linearize_time_s += Seconds(begin);
@@ -372,6 +388,8 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
   }
   summary.initial_cost = summary.final_cost = cost;
   if (n == 0) {
+    l.linearized_at_solution = true;
+    l.Snapshot(&l.solved_at);
     summary.termination = "no free variables";
     summary.total_time_s = Seconds(start);
     return summary;
@@ -453,13 +471,10 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
         at += ambient_size;
       }
     };
+    // Converged: as Ceres, the solve ends at x, not at the candidate (a change below
+    // the tolerance), so H and the gradient stay those of the values it returns.
     if (finite && std::abs(cost - candidate) <= options_.function_tolerance * cost) {
-      if (candidate <= cost) {
-        ++summary.successful_steps;
-        cost = candidate;
-      } else {
-        restore();
-      }
+      restore();
       summary.termination = "function tolerance reached";
       break;
     }
@@ -471,7 +486,9 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
       decrease_factor = 2.0;
       if (!evaluate(true, &cost)) {  // cannot happen: the candidate evaluated
         summary.termination = "the residuals cannot be evaluated";
-        break;
+        summary.final_cost = cost;
+        summary.total_time_s = Seconds(start);
+        return summary;  // H is not at the values: no System() from this solve
       }
     } else {
       restore();
@@ -480,9 +497,81 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
     }
   }
   summary.final_cost = cost;
+  // Every exit leaves H and the gradient at the returned values: steps are only kept
+  // after a relinearization, and a rejected or final candidate is undone.
+  l.linearized_at_solution = true;
+  l.Snapshot(&l.solved_at);
   summary.analyses = l.cholesky.analyses() - analyses_before;
   summary.total_time_s = Seconds(start);
   return summary;
+}
+
+}  // namespace csslam
+
+namespace csslam {
+
+Status KeptSystemSolver::System(const GraphProblem& problem, const std::vector<Key>& order,
+                                const std::vector<FactorId>& excluded,
+                                Eigen::SparseMatrix<double>* hessian,
+                                Eigen::VectorXd* gradient) {
+  Layout& l = *layout_;
+  if (!l.linearized_at_solution || !l.Current(problem)) {
+    return Status::Error("kept system: the problem has changed since the last Solve");
+  }
+  std::vector<double> values;
+  l.Snapshot(&values);
+  if (values != l.solved_at) {
+    return Status::Error("kept system: the values have changed since the last Solve");
+  }
+  std::vector<int> column(l.dimension, -1);
+  int dimension = 0;
+  for (const Key key : order) {
+    const auto it = l.index.find(key);
+    if (it == l.index.end()) {
+      return Status::Error("kept system: variable " + std::to_string(key) +
+                           " is not a free variable of the solved problem");
+    }
+    const Layout::Variable& v = l.variables[it->second];
+    if (column[v.offset] >= 0) {
+      return Status::Error("kept system: variable " + std::to_string(key) + " listed twice");
+    }
+    for (int q = 0; q < v.tangent; ++q) column[v.offset + q] = dimension++;
+  }
+  const int nnz = static_cast<int>(l.upper.nonZeros());
+  std::vector<double> h(l.upper.valuePtr(), l.upper.valuePtr() + nnz);
+  Eigen::VectorXd b = l.gradient;
+  double squared_norm = 0.0;
+  for (const FactorId id : excluded) {
+    const auto it = l.factor_index.find(id);
+    if (it == l.factor_index.end()) {
+      return Status::Error("kept system: unknown factor " + std::to_string(id));
+    }
+    if (!l.Add(l.factors[it->second], true, -1.0, h.data(), &b, &squared_norm)) {
+      return Status::Error("kept system: factor " + std::to_string(id) +
+                           " cannot be evaluated at the current values");
+    }
+  }
+  std::vector<Eigen::Triplet<double>> triplets;
+  triplets.reserve(2 * static_cast<size_t>(nnz));
+  const int* starts = l.upper.outerIndexPtr();
+  const int* rows = l.upper.innerIndexPtr();
+  for (int c = 0; c < l.dimension; ++c) {
+    const int mc = column[c];
+    if (mc < 0) continue;
+    for (int p = starts[c]; p < starts[c + 1]; ++p) {
+      const int mr = column[rows[p]];
+      if (mr < 0) continue;
+      triplets.emplace_back(mr, mc, h[p]);
+      if (mr != mc) triplets.emplace_back(mc, mr, h[p]);
+    }
+  }
+  hessian->resize(dimension, dimension);
+  hessian->setFromTriplets(triplets.begin(), triplets.end());
+  gradient->resize(dimension);
+  for (int c = 0; c < l.dimension; ++c) {
+    if (column[c] >= 0) (*gradient)[column[c]] = b[c];
+  }
+  return Status::Ok();
 }
 
 }  // namespace csslam

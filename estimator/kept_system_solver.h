@@ -4,7 +4,12 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
+#include <Eigen/Core>
+#include <Eigen/SparseCore>
+
+#include "base/status.h"
 #include "estimator/graph_problem.h"
 
 namespace csslam {
@@ -52,6 +57,18 @@ class KeptSystemSolver {
 
   // Solves `problem` in place (its values), warm-started from them.
   KeptSystemSolverSummary Solve(GraphProblem* problem);
+
+  // The Gauss-Newton system at the values the last Solve returned (still the problem's:
+  // checked) of every factor but `excluded`, over the free variables `order` in that
+  // order: H (full symmetric, tangent coordinates) and b = Jᵀr, couplings to variables
+  // outside `order` left out. Why: the server's marginal is the history's part of the
+  // system its cycle has just linearized; only the few factors it leaves out (those
+  // among the separators) are evaluated again, to take their part away. Fails naming a
+  // variable that is not a free one of the solved problem, an unknown factor, or a
+  // problem changed since the Solve.
+  Status System(const GraphProblem& problem, const std::vector<Key>& order,
+                const std::vector<FactorId>& excluded, Eigen::SparseMatrix<double>* hessian,
+                Eigen::VectorXd* gradient);
 
   // The kept system's memory: H's pattern and values, the factor, the slots.
   std::int64_t Bytes() const;

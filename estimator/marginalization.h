@@ -5,6 +5,7 @@
 
 #include <ceres/cost_function.h>
 #include <Eigen/Core>
+#include <Eigen/SparseCore>
 
 #include "base/status.h"
 #include "estimator/graph_problem.h"
@@ -27,6 +28,16 @@ namespace csslam {
 Status MarginalizeSparse(const GraphProblem& problem, const std::vector<FactorId>& factors,
                          const std::vector<Key>& eliminate, const std::vector<Key>& keep,
                          LinearizedMarginal* marginal);
+
+// The same marginal from a system already formed: `hessian` (full symmetric) and
+// `gradient` over the free variables `eliminate` then `keep` in tangent coordinates at
+// the problem's current values (KeptSystemSolver::System: the server's cycle has just
+// linearized them). Keys, types and linearization point come from `problem`. Fails as
+// MarginalizeSparse, or when the system's size does not match the variables.
+Status MarginalizeSystem(const GraphProblem& problem, const std::vector<Key>& eliminate,
+                         const std::vector<Key>& keep,
+                         const Eigen::SparseMatrix<double>& hessian,
+                         const Eigen::VectorXd& gradient, LinearizedMarginal* marginal);
 
 // The same marginal through the covariance (CovarianceSchurComplement), for a few kept
 // variables of a large, positive-definite system (early loop-closure priors): stable

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <chrono>
+#include <iterator>
 
 #include <glog/logging.h>
 
@@ -326,8 +327,28 @@ Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
   cycle->boundary_size = static_cast<int>(boundary.size());
   OmitInteriorLandmarkValues(boundary, summary, cycle);
   if (history.variables.empty()) return Status::Ok();
-  const Status status = MarginalizeSparse(problem_, history.factors, history.variables,
-                                          boundary, &summary->marginal);
+  // From the system the cycle's solve has just linearized: all factors but those among
+  // the separators alone (the ones outside Zh), over the free historic variables then
+  // the boundary.
+  std::vector<Key> eliminate;
+  std::vector<Key> keep;
+  for (const Key key : history.variables) {
+    if (!problem_.IsConstant(key)) eliminate.push_back(key);
+  }
+  for (const Key key : boundary) {
+    if (!problem_.IsConstant(key)) keep.push_back(key);
+  }
+  std::vector<Key> order = eliminate;
+  order.insert(order.end(), keep.begin(), keep.end());
+  const std::vector<FactorId> all_factors = problem_.FactorIds();  // ascending
+  std::vector<FactorId> excluded;
+  std::set_difference(all_factors.begin(), all_factors.end(), history.factors.begin(),
+                      history.factors.end(), std::back_inserter(excluded));
+  Eigen::SparseMatrix<double> hessian;
+  Eigen::VectorXd gradient;
+  Status status = solver_.System(problem_, order, excluded, &hessian, &gradient);
+  if (!status.ok()) return status;
+  status = MarginalizeSystem(problem_, eliminate, keep, hessian, gradient, &summary->marginal);
   if (!status.ok()) return status;
   if (!options_.include_linear_term) summary->marginal.gradient.setZero();
   if (!options_.sparsification) return status;

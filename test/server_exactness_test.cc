@@ -61,8 +61,8 @@ TEST_P(ServerExactnessTest, EndOfStreamCostIsTheBatchOptimum) {
 
 INSTANTIATE_TEST_SUITE_P(Datasets, ServerExactnessTest,
                          ::testing::Values(Case{"manhattan.g2o", 2}, Case{"intel.g2o", 2},
-                                           Case{"sphere2500.g2o", 5},
-                                           Case{"parking-garage.g2o", 5}),
+                                           Case{"sphere2500.g2o", 10},
+                                           Case{"parking-garage.g2o", 10}),
                          [](const auto& info) {
                            std::string name = info.param.file;
                            return name.substr(0, name.find_first_of(".-"));

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <numeric>
 #include <string>
+#include <vector>
 
 #include <Eigen/Cholesky>
 
@@ -64,20 +65,41 @@ Status SparseSchurComplement(const Eigen::SparseMatrix<double>& hessian,
   // rather than L₂₂ keeps the shift above out of the result.
   Eigen::VectorXd pb(n);
   for (int i = 0; i < n; ++i) pb[i] = gradient[permutation[i]];
-  std::vector<Eigen::Triplet<double>> l21_entries;
+  // L₂₁L₂₁ᵀ accumulated column by column of L₂₁ into a dense lower triangle: each
+  // eliminated column adds the outer product of its few kept entries. Why not Eigen's
+  // sparse product: the same flops, but its sorted merges and allocations were the
+  // largest single cost of the server's cycle (bench/RESULTS.md, issue 25).
+  Eigen::MatrixXd lower = Eigen::MatrixXd::Zero(nk, nk);
+  std::vector<int> kept_rows;
+  std::vector<double> kept_values;
   for (int j = 0; j < ne; ++j) {
     pb[j] /= l.values[l.starts[j]];
+    kept_rows.clear();
+    kept_values.clear();
     for (int k = l.starts[j] + 1; k < l.starts[j] + l.counts[j]; ++k) {
       pb[l.rows[k]] -= l.values[k] * pb[j];
-      if (l.rows[k] >= ne) l21_entries.emplace_back(l.rows[k] - ne, j, l.values[k]);
+      if (l.rows[k] >= ne) {
+        kept_rows.push_back(l.rows[k] - ne);
+        kept_values.push_back(l.values[k]);
+      }
+    }
+    const int m = static_cast<int>(kept_rows.size());
+    for (int a = 0; a < m; ++a) {
+      for (int b = 0; b < m; ++b) {
+        if (kept_rows[a] >= kept_rows[b]) {
+          lower(kept_rows[a], kept_rows[b]) += kept_values[a] * kept_values[b];
+        }
+      }
     }
   }
   *reduced_gradient = pb.tail(nk);
-  // L₂₁ is as sparse as the history's ties to the boundary: keep it sparse.
-  Eigen::SparseMatrix<double> l21(nk, ne);
-  l21.setFromTriplets(l21_entries.begin(), l21_entries.end());
-  const Eigen::SparseMatrix<double> l21_l21t = l21 * l21.transpose();
-  *information = Eigen::MatrixXd(hessian.bottomRightCorner(nk, nk)) - Eigen::MatrixXd(l21_l21t);
+  *information = Eigen::MatrixXd(hessian.bottomRightCorner(nk, nk));
+  for (int c = 0; c < nk; ++c) {
+    for (int r = c; r < nk; ++r) {
+      (*information)(r, c) -= lower(r, c);
+      if (r != c) (*information)(c, r) -= lower(r, c);
+    }
+  }
   return Status::Ok();
 }
 
