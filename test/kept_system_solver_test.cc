@@ -3,7 +3,11 @@
 // odometry and warm-started as a stream grows; its kept symbolic analysis is reused
 // while the problem's pattern holds and redone when it grows; bad options are refused.
 
+#include <algorithm>
+#include <iterator>
+#include <set>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -11,6 +15,7 @@
 #include "datasets/step_stream.h"
 #include "estimator/batch_solver.h"
 #include "estimator/kept_system_solver.h"
+#include "estimator/marginalization.h"
 
 namespace csslam {
 namespace {
@@ -101,6 +106,68 @@ TEST(KeptSystemSolverStreamTest, WarmStartedGrowingSolvesMatchCeres) {
     EXPECT_EQ(again.analyses, 0) << "step " << k;
     EXPECT_LE(again.final_cost, summary.final_cost * (1 + 1e-12));
   }
+}
+
+// The marginal of the older poses onto the newer ones they touch, from the solved
+// system (all factors but those among the newer poses alone) against MarginalizeSparse
+// linearizing the older poses' factors afresh: the same Λ and g.
+TEST(KeptSystemSolverSystemTest, MarginalFromTheSolvedSystemMatchesOneFromTheFactors) {
+  const PoseGraph graph = Load("manhattan.g2o", 800);
+  BatchSolver holder{BatchSolverOptions()};
+  Fill(graph, &holder);
+  GraphProblem* problem = const_cast<GraphProblem*>(&holder.problem());
+  KeptSystemSolver solver{KeptSystemSolverOptions()};
+  solver.Solve(problem);
+  // History: poses below 600 (the gauge, pose 0, is constant); kept: the newer poses
+  // the history's factors touch.
+  std::vector<Key> history;
+  std::set<FactorId> history_factors;
+  std::set<Key> touched;
+  for (const Key key : problem->Keys()) {
+    if (key >= 600) continue;
+    if (!problem->IsConstant(key)) history.push_back(key);
+    for (const FactorId id : problem->FactorsOf(key)) {
+      history_factors.insert(id);
+      for (const Key k : problem->FactorKeys(id)) touched.insert(k);
+    }
+  }
+  std::vector<Key> boundary;
+  for (const Key key : touched) {
+    if (key >= 600) boundary.push_back(key);
+  }
+  ASSERT_GT(boundary.size(), 3u) << "the prefix should close loops across the cut";
+  const std::vector<FactorId> factors(history_factors.begin(), history_factors.end());
+  std::vector<FactorId> excluded;
+  const std::vector<FactorId> all = problem->FactorIds();
+  std::set_difference(all.begin(), all.end(), factors.begin(), factors.end(),
+                      std::back_inserter(excluded));
+  std::vector<Key> order = history;
+  order.insert(order.end(), boundary.begin(), boundary.end());
+  Eigen::SparseMatrix<double> hessian;
+  Eigen::VectorXd gradient;
+  ASSERT_TRUE(solver.System(*problem, order, excluded, &hessian, &gradient).ok());
+  LinearizedMarginal ours;
+  ASSERT_TRUE(MarginalizeSystem(*problem, history, boundary, hessian, gradient, &ours).ok());
+  LinearizedMarginal reference;
+  ASSERT_TRUE(MarginalizeSparse(*problem, factors, history, boundary, &reference).ok());
+  ASSERT_EQ(ours.keys, reference.keys);
+  EXPECT_EQ(ours.linearization_point, reference.linearization_point);
+  const double scale = reference.information.cwiseAbs().maxCoeff();
+  EXPECT_LT((ours.information - reference.information).cwiseAbs().maxCoeff(), 1e-9 * scale);
+  EXPECT_LT((ours.gradient - reference.gradient).cwiseAbs().maxCoeff(),
+            1e-9 * scale + 1e-9 * reference.gradient.cwiseAbs().maxCoeff());
+
+  // Refused: a variable listed twice, one outside the problem, values moved since.
+  std::vector<Key> twice = order;
+  twice.push_back(order.front());
+  EXPECT_FALSE(solver.System(*problem, twice, excluded, &hessian, &gradient).ok());
+  EXPECT_FALSE(solver.System(*problem, {123456789}, excluded, &hessian, &gradient).ok());
+  Eigen::VectorXd moved = problem->Value(order.front());
+  moved[0] += 1e-3;
+  problem->SetValue(order.front(), moved);
+  const Status stale = solver.System(*problem, order, excluded, &hessian, &gradient);
+  EXPECT_FALSE(stale.ok());
+  EXPECT_NE(stale.message().find("changed since the last Solve"), std::string::npos);
 }
 
 TEST(KeptSystemSolverOptionsTest, RefusesBadOptionsNamingThem) {
