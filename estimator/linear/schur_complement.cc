@@ -35,15 +35,26 @@ Status SparseSchurComplement(const Eigen::SparseMatrix<double>& hessian,
   options.simplicial = true;
   options.final_ll = true;
   SparseCholesky cholesky(options);
+  // The eliminated block ordered by constrained AMD over the whole system (the kept
+  // block constrained last), so that its order knows which variables the kept ones
+  // touch: AMD on H_ee alone left fill in the kept rows, whose length every column of
+  // L₂₁ and the products below pay (issue 25). The kept variables then follow in
+  // their own order.
   std::vector<int> permutation(n);
   {
-    Eigen::SparseMatrix<double> eliminated_upper =
-        hessian.topLeftCorner(ne, ne).triangularView<Eigen::Upper>();
-    eliminated_upper.makeCompressed();
-    if (!cholesky.AmdOrdering(ne, eliminated_upper.outerIndexPtr(),
-                              eliminated_upper.innerIndexPtr(), permutation.data())) {
-      return Status::Error("marginalization: AMD ordering failed");
+    upper.makeCompressed();
+    std::vector<int> constraints(n, 0);
+    std::fill(constraints.begin() + ne, constraints.end(), 1);
+    std::vector<int> constrained(n);
+    if (!cholesky.ConstrainedAmdOrdering(n, upper.outerIndexPtr(), upper.innerIndexPtr(),
+                                         constraints.data(), constrained.data())) {
+      return Status::Error("marginalization: CAMD ordering failed");
     }
+    int at = 0;
+    for (const int i : constrained) {
+      if (i < ne) permutation[at++] = i;
+    }
+    if (at != ne) return Status::Error("marginalization: CAMD ordering is not a permutation");
     std::iota(permutation.begin() + ne, permutation.end(), ne);
   }
   if (!cholesky.Analyze({&upper}, permutation.data())) {

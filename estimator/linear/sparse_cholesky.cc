@@ -127,6 +127,23 @@ bool SparseCholesky::AmdOrdering(int n, const int* column_starts, const int* row
   return cholmod_amd(&graph, nullptr, 0, permutation, &impl_->common) != 0;
 }
 
+bool SparseCholesky::ConstrainedAmdOrdering(int n, const int* column_starts, const int* rows,
+                                            const int* constraints, int* permutation) {
+  cholmod_sparse graph{};
+  graph.nrow = graph.ncol = n;
+  graph.nzmax = column_starts[n];
+  graph.p = const_cast<int*>(column_starts);
+  graph.i = const_cast<int*>(rows);
+  graph.stype = 1;
+  graph.itype = CHOLMOD_INT;
+  graph.xtype = CHOLMOD_PATTERN;
+  graph.dtype = CHOLMOD_DOUBLE;
+  graph.sorted = 1;
+  graph.packed = 1;
+  return cholmod_camd(&graph, nullptr, 0, const_cast<int*>(constraints), permutation,
+                      &impl_->common) != 0;
+}
+
 SparseCholesky::Columns SparseCholesky::LowerColumns() const {
   const cholmod_factor* factor = impl_->factor;
   CHECK(factor != nullptr && !factor->is_super && factor->is_ll)

@@ -71,6 +71,11 @@ class SparseCholesky {
   // A fill-reducing (AMD) ordering of the symmetric pattern given by the upper triangle's
   // compressed columns (n columns; a non-empty `rows`); false on failure.
   bool AmdOrdering(int n, const int* column_starts, const int* rows, int* permutation);
+  // The same with constraints (CAMD): variable i goes into set constraints[i] >= 0 and
+  // the sets are ordered in increasing order, each fill-reducing given the others (a
+  // Schur complement's eliminated block ordered knowing the kept block comes last).
+  bool ConstrainedAmdOrdering(int n, const int* column_starts, const int* rows,
+                              const int* constraints, int* permutation);
 
   // The factor's columns, for a Schur complement read off L (simplicial LLᵀ only,
   // final_ll): column j's rows rows[starts[j] ..< starts[j] + counts[j]], diagonal first.
