@@ -125,15 +125,19 @@ bool KeptSystemSolver::Layout::Current(const GraphProblem& problem) const {
 }
 
 void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
-  // Variables: the ones laid out keep their order (a grown problem keeps its columns),
-  // new ones follow in key order.
-  std::vector<Variable> kept;
+  // A grown problem (every variable laid out still free, every factor still there)
+  // keeps its columns and factors, new ones appended; anything else starts afresh.
+  bool grown = true;
   for (const Variable& v : variables) {
-    if (problem.HasVariable(v.key) && !problem.IsConstant(v.key)) kept.push_back(v);
+    grown = grown && problem.HasVariable(v.key) && !problem.IsConstant(v.key);
   }
-  variables.swap(kept);
-  index.clear();
-  for (size_t i = 0; i < variables.size(); ++i) index[variables[i].key] = static_cast<int>(i);
+  for (const Factor& f : factors) grown = grown && problem.HasFactor(f.id);
+  if (!grown) {
+    variables.clear();
+    index.clear();
+    factors.clear();
+    factor_index.clear();
+  }
   for (const Key key : problem.Keys()) {
     if (problem.IsConstant(key) || index.count(key) > 0) continue;
     index[key] = static_cast<int>(variables.size());
@@ -142,18 +146,11 @@ void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
   dimension = 0;
   for (Variable& v : variables) {
     v.data = problem.MutableData(v.key);
-    v.type = problem.Type(v.key);
-    v.tangent = TangentSize(v.type);
     v.offset = dimension;
     dimension += v.tangent;
   }
-  // Factors, and the block pattern: for each block column j the blocks i <= j it meets.
-  factors.clear();
-  factor_index.clear();
-  const int nb = static_cast<int>(variables.size());
-  std::vector<std::vector<int>> block_rows(nb);
-  for (int j = 0; j < nb; ++j) block_rows[j].push_back(j);
   for (const FactorId id : problem.FactorIds()) {
+    if (factor_index.count(id) > 0) continue;
     const GraphProblem::FactorView view = problem.ViewFactor(id);
     Factor f;
     f.id = id;
@@ -163,28 +160,36 @@ void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
       const auto it = index.find(key);
       f.blocks.push_back(it == index.end() ? -1 : it->second);
     }
+    factor_index[id] = static_cast<int>(factors.size());
+    factors.push_back(std::move(f));
+  }
+  // The block pattern: for each block column j the blocks i <= j it meets, sorted, and
+  // where each one's rows start inside the column.
+  const int nb = static_cast<int>(variables.size());
+  std::vector<std::vector<int>> block_rows(nb);
+  for (int j = 0; j < nb; ++j) block_rows[j].push_back(j);
+  for (const Factor& f : factors) {
     for (const int a : f.blocks) {
       for (const int b : f.blocks) {
         if (a >= 0 && b >= 0 && a < b) block_rows[b].push_back(a);
       }
     }
-    factor_index[id] = static_cast<int>(factors.size());
-    factors.push_back(std::move(f));
   }
-  // Block pattern sorted; relative offset of block i inside block column j's columns.
-  std::vector<std::unordered_map<int, int>> relative(nb);
-  std::vector<int> column_length(nb);
+  std::vector<std::vector<int>> relative(nb);  // parallel to block_rows
   for (int j = 0; j < nb; ++j) {
     std::vector<int>& rows = block_rows[j];
     std::sort(rows.begin(), rows.end());
     rows.erase(std::unique(rows.begin(), rows.end()), rows.end());
     int at = 0;
     for (const int i : rows) {
-      relative[j][i] = at;
+      relative[j].push_back(at);
       at += variables[i].tangent;
     }
-    column_length[j] = at;  // the diagonal block (last) counts fully; columns trim it
   }
+  const auto relative_offset = [&](int i, int j) {
+    const std::vector<int>& rows = block_rows[j];
+    return relative[j][std::lower_bound(rows.begin(), rows.end(), i) - rows.begin()];
+  };
   // Scalar compressed columns: column q of block j holds every row of the blocks before
   // j in its list, then the diagonal block's rows up to q.
   std::vector<int> starts(dimension + 1, 0);
@@ -212,13 +217,14 @@ void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
   // block a before block b, or a == b, columns of b, then rows of a (rows <= the column
   // on the diagonal block).
   for (Factor& f : factors) {
+    f.slots.clear();
     const int k = static_cast<int>(f.blocks.size());
     for (int a = 0; a < k; ++a) {
       for (int b = 0; b < k; ++b) {
         const int ia = f.blocks[a];
         const int ib = f.blocks[b];
         if (ia < 0 || ib < 0 || !(ia < ib || a == b)) continue;
-        const int rel = relative[ib].at(ia);
+        const int rel = relative_offset(ia, ib);
         for (int q = 0; q < variables[ib].tangent; ++q) {
           const int c = variables[ib].offset + q;
           const int count = a == b ? q + 1 : variables[ia].tangent;
