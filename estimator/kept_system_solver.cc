@@ -47,6 +47,13 @@ constexpr double kMaxRadius = 1e16;
 constexpr double kMinRadius = 1e-32;
 constexpr double kMinDiagonal = 1e-6;
 constexpr double kMaxDiagonal = 1e32;
+// A step that lowered the cost by at most this fraction ends Gauss-Newton's fast phase:
+// the next step is tinier still (the square of this one, near an optimum), and H has
+// barely moved, so it is computed with the factor just used (exact gradient, so the
+// optimum is unchanged) rather than a new factorization, the one that mostly only
+// confirmed convergence (about one of the server's 3.8 per cycle). At most one such step
+// in a row; it is judged and accepted like any other.
+constexpr double kReuseBelow = 1e-6;
 
 }  // namespace
 
@@ -404,6 +411,7 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
   std::vector<double> damped(nnz);
   std::vector<double> saved(n + 64);
   Eigen::MatrixXd step;
+  bool reuse_factor = false;
   double radius = options_.initial_trust_region_radius;
   double decrease_factor = 2.0;
   while (true) {
@@ -420,20 +428,28 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
       break;
     }
     ++summary.iterations;
-    // (H + diag(H)/radius) δ = −Jᵀr.
+    // (H + diag(H)/radius) δ = −Jᵀr; after a step that gained almost nothing, with the
+    // last step's factor (see kReuseBelow).
     const auto factor_start = Clock::now();
-    std::copy(h, h + nnz, damped.begin());
-    for (int c = 0; c < n; ++c) {
-      damped[l.diagonal[c]] += std::clamp(h[l.diagonal[c]], kMinDiagonal, kMaxDiagonal) / radius;
-    }
-    const SparseCholesky::Matrix matrix{&l.upper, -1, damped.data()};
-    const SparseCholesky::Outcome outcome =
-        l.cholesky.AnalyzeAndFactor(matrix, l.permutation.data());
-    if (outcome != SparseCholesky::Outcome::kOk) {
-      summary.factor_time_s += Seconds(factor_start);
-      radius /= decrease_factor;  // as a rejected step
-      decrease_factor *= 2.0;
-      continue;
+    const bool reuse = reuse_factor;
+    reuse_factor = false;
+    if (reuse) {
+      ++summary.reused_factors;
+    } else {
+      std::copy(h, h + nnz, damped.begin());
+      for (int c = 0; c < n; ++c) {
+        damped[l.diagonal[c]] +=
+            std::clamp(h[l.diagonal[c]], kMinDiagonal, kMaxDiagonal) / radius;
+      }
+      const SparseCholesky::Matrix matrix{&l.upper, -1, damped.data()};
+      const SparseCholesky::Outcome outcome =
+          l.cholesky.AnalyzeAndFactor(matrix, l.permutation.data());
+      if (outcome != SparseCholesky::Outcome::kOk) {
+        summary.factor_time_s += Seconds(factor_start);
+        radius /= decrease_factor;  // as a rejected step
+        decrease_factor *= 2.0;
+        continue;
+      }
     }
     l.cholesky.Solve(-gradient, &step);
     summary.factor_time_s += Seconds(factor_start);
@@ -487,6 +503,7 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
     const double rho = model_decrease > 0.0 ? (cost - candidate) / model_decrease : -1.0;
     if (finite && rho > kMinRelativeDecrease) {
       ++summary.successful_steps;
+      reuse_factor = !reuse && cost - candidate <= kReuseBelow * cost;
       radius = std::min(kMaxRadius,
                         radius / std::max(1.0 / 3.0, 1.0 - std::pow(2.0 * rho - 1.0, 3)));
       decrease_factor = 2.0;

@@ -32,6 +32,7 @@ struct KeptSystemSolverSummary {
   int iterations = 0;          ///< steps computed (successful + rejected)
   int successful_steps = 0;
   int analyses = 0;            ///< symbolic analyses this solve (0: pattern reused)
+  int reused_factors = 0;      ///< steps computed with the previous step's factor
   double linearize_time_s = 0.0;  ///< residuals, Jacobians and H assembly
   double factor_time_s = 0.0;     ///< CHOLMOD numeric factorizations and solves
   double total_time_s = 0.0;

@@ -92,6 +92,7 @@ TEST(KeptSystemSolverStreamTest, WarmStartedGrowingSolvesMatchCeres) {
   options.function_tolerance = 1e-12;
   KeptSystemSolver solver(options);
   GraphProblem* problem = const_cast<GraphProblem*>(&ours.problem());
+  int reused = 0;
   for (size_t k = 0; k < steps.size(); ++k) {
     ours.AddStep(steps[k], graph.pose_type());
     reference.AddStep(steps[k], graph.pose_type());
@@ -99,6 +100,7 @@ TEST(KeptSystemSolverStreamTest, WarmStartedGrowingSolvesMatchCeres) {
     const KeptSystemSolverSummary summary = solver.Solve(problem);
     const BatchSolverSummary ceres = reference.Solve();
     EXPECT_EQ(summary.analyses, 1) << "step " << k;
+    reused += summary.reused_factors;
     EXPECT_NEAR(summary.final_cost, ceres.final_cost, 1e-6 * ceres.final_cost + 1e-9)
         << "step " << k;
     // Nothing new: the pattern holds, no analysis, and nothing left to gain.
@@ -106,6 +108,8 @@ TEST(KeptSystemSolverStreamTest, WarmStartedGrowingSolvesMatchCeres) {
     EXPECT_EQ(again.analyses, 0) << "step " << k;
     EXPECT_LE(again.final_cost, summary.final_cost * (1 + 1e-12));
   }
+  // The last step of a warm-started solve mostly reuses the factor before it.
+  EXPECT_GT(reused, 0);
 }
 
 // The marginal of the older poses onto the newer ones they touch, from the solved
