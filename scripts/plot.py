@@ -2,7 +2,8 @@
 """Plots of a csslam_bench --plot_dir folder (Debian's python3-matplotlib).
 
   /usr/bin/python3 scripts/plot.py DIR
-  /usr/bin/python3 scripts/plot.py --perf PERF_BENCHMARK.json DIR  (scripts/perf_scaling.sh)
+  /usr/bin/python3 scripts/plot.py --perf PERF_BENCHMARK.json DIR [BEFORE.json]
+      (scripts/perf_scaling.sh; BEFORE.json: an older binary's run, side by side)
 
 Writes into DIR: error_over_time.png (one row of panels per configuration, in the
 table's order), table.png (the table as bars, ours beside the paper's),
@@ -200,8 +201,8 @@ def plot_maps(folder, info):
         plt.close(fig)
 
 
-def plot_perf(json_path, folder):
-    """Scaling table and plot from a csslam_perf_benchmark --benchmark_format=json run."""
+def read_perf(json_path):
+    """Rows by map size from a csslam_perf_benchmark --benchmark_format=json run."""
     with open(json_path) as f:
         runs = json.load(f)["benchmarks"]
     rows = {}
@@ -215,42 +216,69 @@ def plot_perf(json_path, folder):
             row["cycle_mean_ms"] = run["cycle_mean_ms"]
             row["cycle_max_ms"] = run["cycle_max_ms"]
             row["lm_iterations"] = run["lm_iterations_mean"]
+            for key in ("factor_share", "system_MB", "peak_rss_MB"):
+                if key in run:
+                    row[key] = run[key]
         elif name.startswith("BM_PseudoGroundTruthStep"):
             row["pgt_step_ms"] = run["step_solve_ms"]
             row["pgt_bound_s"] = run["pgt_bound_s"]
-    sizes = sorted(rows)
-    lines = ["| poses | server cycle mean (ms) | max (ms) | LM iterations / cycle |"
-             " PGT step solve (ms) | PGT whole stream bound (s) |",
-             "|---:|---:|---:|---:|---:|---:|"]
-    for n in sizes:
-        r = rows[n]
-        lines.append("| %d | %s | %s | %s | %s | %s |" % (
-            n, *["%.1f" % r[k] if k in r else "-" for k in
-                 ("cycle_mean_ms", "cycle_max_ms", "lm_iterations", "pgt_step_ms",
-                  "pgt_bound_s")]))
+    return rows
+
+
+def plot_perf(json_path, folder, before_path=None):
+    """Scaling table and plot from a csslam_perf_benchmark --benchmark_format=json run,
+    beside a run of an older binary (before_path) when given."""
+    rows = read_perf(json_path)
+    before = read_perf(before_path) if before_path else {}
+    sizes = sorted(set(rows) | set(before))
+    fmt = lambda r, k, f="%.1f": f % r[k] if k in r else "-"
+    if before:
+        lines = ["| poses | cycle mean before (ms) | after (ms) | max before (ms) | after (ms) |"
+                 " LM iterations before / after | factorization share after |"
+                 " kept system after (MB) | peak RSS before / after (MB) |",
+                 "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        for n in sizes:
+            a, b = rows.get(n, {}), before.get(n, {})
+            lines.append("| %d | %s | %s | %s | %s | %s / %s | %s | %s | %s / %s |" % (
+                n, fmt(b, "cycle_mean_ms"), fmt(a, "cycle_mean_ms"), fmt(b, "cycle_max_ms"),
+                fmt(a, "cycle_max_ms"), fmt(b, "lm_iterations"), fmt(a, "lm_iterations"),
+                fmt(a, "factor_share", "%.2f"), fmt(a, "system_MB"), fmt(b, "peak_rss_MB"),
+                fmt(a, "peak_rss_MB")))
+    else:
+        lines = ["| poses | server cycle mean (ms) | max (ms) | LM iterations / cycle |"
+                 " PGT step solve (ms) | PGT whole stream bound (s) |",
+                 "|---:|---:|---:|---:|---:|---:|"]
+        for n in sizes:
+            r = rows[n]
+            lines.append("| %d | %s | %s | %s | %s | %s |" % (
+                n, *[fmt(r, k) for k in
+                     ("cycle_mean_ms", "cycle_max_ms", "lm_iterations", "pgt_step_ms",
+                      "pgt_bound_s")]))
     table = "\n".join(lines) + "\n"
     with open(os.path.join(folder, "perf_scaling.md"), "w") as f:
         f.write(table)
     print(table)
     fig, ax = plt.subplots(figsize=(7, 5))
-    for key, label in (("cycle_mean_ms", "server cycle, mean"),
-                       ("cycle_max_ms", "server cycle, max"),
-                       ("pgt_step_ms", "pseudo ground truth, one step")):
-        xs = [n for n in sizes if key in rows[n]]
-        ax.loglog(xs, [rows[n][key] for n in xs], "o-", label=label)
+    for data, style, tag in ((rows, "o-", ""), (before, "s--", " (before)")):
+        for key, label in (("cycle_mean_ms", "server cycle, mean"),
+                           ("cycle_max_ms", "server cycle, max"),
+                           ("pgt_step_ms", "pseudo ground truth, one step")):
+            xs = [n for n in sorted(data) if key in data[n]]
+            if xs:
+                ax.loglog(xs, [data[n][key] for n in xs], style, label=label + tag)
     ax.axhline(80, color="gray", linestyle="--", label="iSAM2 in the paper (80 ms)")
     ax.set_xlabel("poses in the map")
     ax.set_ylabel("wall time (ms)")
     ax.set_title("Cost against map size (synthetic Manhattan worlds)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(os.path.join(folder, "perf_scaling.png"), dpi=120)
 
 
 def main():
-    if len(sys.argv) == 4 and sys.argv[1] == "--perf":
-        plot_perf(sys.argv[2], sys.argv[3])
+    if len(sys.argv) in (4, 5) and sys.argv[1] == "--perf":
+        plot_perf(sys.argv[2], sys.argv[3], sys.argv[4] if len(sys.argv) == 5 else None)
         return
     if len(sys.argv) != 2 or not os.path.isdir(sys.argv[1]):
         sys.exit("usage: plot.py DIR (a csslam_bench --plot_dir folder)")
