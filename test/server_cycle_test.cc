@@ -121,5 +121,17 @@ TEST(ServerCycleTest, RejectsATrustRegionThatIsNotPositiveAndFinite) {
   }
 }
 
+TEST(ServerCycleTest, RejectsAFunctionToleranceThatIsNegativeOrNaN) {
+  std::string error;
+  ServerOptions options;
+  for (const double tolerance : {-1e-10, std::numeric_limits<double>::quiet_NaN()}) {
+    options.function_tolerance = tolerance;
+    EXPECT_FALSE(options.IsValid(&error)) << tolerance;
+    EXPECT_NE(error.find("function_tolerance"), std::string::npos);
+  }
+  options.function_tolerance = 0.0;
+  EXPECT_TRUE(options.IsValid(&error)) << error;
+}
+
 }  // namespace
 }  // namespace csslam
