@@ -104,7 +104,9 @@ struct KeptSystemSolver::Layout {
   // The free variables' values (ambient, layout order).
   void Snapshot(std::vector<double>* values) const {
     values->clear();
-    for (const Variable& v : variables) values->insert(values->end(), v.data, v.data + AmbientSize(v.type));
+    for (const Variable& v : variables) {
+      values->insert(values->end(), v.data, v.data + AmbientSize(v.type));
+    }
   }
 
   Eigen::VectorXd gradient;        // at the last linearization
@@ -125,6 +127,10 @@ bool KeptSystemSolver::Layout::Current(const GraphProblem& problem) const {
     if (index.count(key) == 0) return false;
   }
   if (free != static_cast<int>(variables.size())) return false;
+  // The same storage (a variable removed and added again under its key has new values).
+  for (const Variable& v : variables) {
+    if (problem.Value(v.key).data() != v.data) return false;
+  }
   for (const FactorId id : problem.FactorIds()) {
     if (factor_index.count(id) == 0) return false;
   }
@@ -136,7 +142,8 @@ void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
   // keeps its columns and factors, new ones appended; anything else starts afresh.
   bool grown = true;
   for (const Variable& v : variables) {
-    grown = grown && problem.HasVariable(v.key) && !problem.IsConstant(v.key);
+    grown = grown && problem.HasVariable(v.key) && !problem.IsConstant(v.key) &&
+            problem.Value(v.key).data() == v.data;
   }
   for (const Factor& f : factors) grown = grown && problem.HasFactor(f.id);
   if (!grown) {

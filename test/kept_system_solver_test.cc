@@ -174,6 +174,40 @@ TEST(KeptSystemSolverSystemTest, MarginalFromTheSolvedSystemMatchesOneFromTheFac
   EXPECT_NE(stale.message().find("changed since the last Solve"), std::string::npos);
 }
 
+// A problem that did not only grow (a variable removed, then added again under its key
+// with new storage and factors) is laid out afresh, never read through the old
+// storage: the solve is still Ceres'.
+TEST(KeptSystemSolverStreamTest, ARemovedAndReaddedVariableRebuildsTheLayout) {
+  const PoseGraph graph = Load("manhattan.g2o", 300);
+  BatchSolver ours{BatchSolverOptions()};
+  BatchSolver reference{BatchSolverOptions()};
+  Fill(graph, &ours);
+  Fill(graph, &reference);
+  GraphProblem* problem = const_cast<GraphProblem*>(&ours.problem());
+  GraphProblem* reference_problem = const_cast<GraphProblem*>(&reference.problem());
+  KeptSystemSolverOptions options;
+  options.max_iterations = 100;
+  options.function_tolerance = 1e-14;
+  options.initial_trust_region_radius = 1e4;
+  KeptSystemSolver solver(options);
+  solver.Solve(problem);
+  const Key last = graph.vertices.rbegin()->first;
+  for (GraphProblem* p : {problem, reference_problem}) {
+    const Eigen::VectorXd value = p->Value(last);
+    const VariableType type = p->Type(last);
+    p->RemoveVariable(last);
+    p->AddVariable(last, type, value);
+    for (const Edge& edge : graph.edges) {
+      if (edge.from == last || edge.to == last) p->AddEdge(edge);
+    }
+  }
+  // (The pattern laid out afresh is the same, so CHOLMOD's analysis may well be kept.)
+  const KeptSystemSolverSummary again = solver.Solve(problem);
+  const BatchSolverSummary ceres = reference.Solve();
+  EXPECT_NEAR(again.final_cost, ceres.final_cost, 1e-6 * ceres.final_cost);
+  EXPECT_NEAR(problem->Cost(), again.final_cost, 1e-9 * again.final_cost);
+}
+
 TEST(KeptSystemSolverOptionsTest, RefusesBadOptionsNamingThem) {
   std::string error;
   EXPECT_TRUE(KeptSystemSolverOptions().IsValid(&error)) << error;
