@@ -1,0 +1,607 @@
+#include "estimator/kept_system_solver.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include <ceres/cost_function.h>
+#include <ceres/manifold.h>
+#include <Eigen/SparseCore>
+#include <glog/logging.h>
+
+#include "estimator/linear/sparse_cholesky.h"
+#include "factors/pose_manifolds.h"
+
+namespace csslam {
+
+bool KeptSystemSolverOptions::IsValid(std::string* error) const {
+  if (max_iterations < 0) {
+    *error = "max_iterations must be >= 0";
+    return false;
+  }
+  if (!(function_tolerance >= 0.0) || !(gradient_tolerance >= 0.0) ||
+      !(parameter_tolerance >= 0.0)) {
+    *error = "tolerances must be >= 0";
+    return false;
+  }
+  if (!(initial_trust_region_radius > 0.0) || !std::isfinite(initial_trust_region_radius)) {
+    *error = "initial_trust_region_radius must be finite and > 0";
+    return false;
+  }
+  return true;
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Seconds(Clock::time_point since) {
+  return std::chrono::duration<double>(Clock::now() - since).count();
+}
+
+// Ceres' Levenberg-Marquardt constants (trust_region_strategy.h, solver.h).
+constexpr double kMinRelativeDecrease = 1e-3;
+constexpr double kMaxRadius = 1e16;
+constexpr double kMinRadius = 1e-32;
+constexpr double kMinDiagonal = 1e-6;
+constexpr double kMaxDiagonal = 1e32;
+// A step that lowered the cost by at most this fraction ends Gauss-Newton's fast phase:
+// the next step is tinier still (the square of this one, near an optimum), and H has
+// barely moved, so it is computed with the factor just used (exact gradient, so the
+// optimum is unchanged) rather than a new factorization, the one that mostly only
+// confirmed convergence (about one of the server's 3.8 per cycle). At most one such step
+// in a row; it is judged and accepted like any other.
+constexpr double kReuseBelow = 1e-6;
+
+}  // namespace
+
+// The kept system: one block of columns per free variable (in the order first seen),
+// H's upper triangle in compressed columns, and per factor where its Jᵀ J entries go.
+struct KeptSystemSolver::Layout {
+  struct Variable {
+    Key key;
+    VariableType type;
+    double* data;
+    int offset;   // tangent offset
+    int tangent;  // tangent size
+  };
+  struct Factor {
+    FactorId id;
+    const ceres::CostFunction* cost;
+    std::vector<const double*> parameters;
+    std::vector<int> blocks;  // variable index of each key, -1 for a constant one
+    std::vector<int> slots;   // positions in H's values, in Assemble's visiting order
+  };
+
+  std::vector<Variable> variables;
+  std::unordered_map<Key, int> index;
+  std::vector<Factor> factors;
+  std::unordered_map<FactorId, int> factor_index;
+  int dimension = 0;
+  Eigen::SparseMatrix<double> upper;     // H's pattern; values: H at the last linearization
+  std::vector<int> diagonal;             // position of each H(c, c) in the values
+  std::vector<int> permutation;          // block AMD expanded to columns
+  SparseCholesky cholesky{[] {
+    SparseCholeskyOptions o;
+    o.ordering = SparseCholeskyOptions::Ordering::kGiven;
+    return o;
+  }()};
+  std::unique_ptr<ceres::Manifold> manifolds[3] = {MakeManifold(VariableType::kPose2),
+                                                   MakeManifold(VariableType::kPose3),
+                                                   MakeManifold(VariableType::kPoint3)};
+
+  // Whether `problem` has exactly the variables (with their constness) and factors
+  // laid out, plus possibly new ones appended; false means a rebuild from scratch.
+  bool Current(const GraphProblem& problem) const;
+  void Build(GraphProblem& problem);
+  // Adds `sign` times factor f's Jᵀr and upper JᵀJ (with `linearize`) to `gradient` and
+  // `h`, and ‖r‖² to *squared_norm, at the current values; false if it cannot be
+  // evaluated.
+  bool Add(const Factor& f, bool linearize, double sign, double* h, Eigen::VectorXd* gradient,
+           double* squared_norm);
+  // The free variables' values (ambient, layout order).
+  void Snapshot(std::vector<double>* values) const {
+    values->clear();
+    for (const Variable& v : variables) {
+      values->insert(values->end(), v.data, v.data + AmbientSize(v.type));
+    }
+  }
+
+  Eigen::VectorXd gradient;        // at the last linearization
+  std::vector<double> solved_at;   // the values the last Solve returned (Snapshot)
+  bool linearized_at_solution = false;
+  // Add's scratch.
+  std::vector<double> residual, ambient, tangent, plus_jacobian;
+  std::vector<double*> jacobian_pointers;
+  std::vector<int> tangent_start;
+};
+
+bool KeptSystemSolver::Layout::Current(const GraphProblem& problem) const {
+  if (problem.NumFactors() != static_cast<int>(factors.size())) return false;
+  int free = 0;
+  for (const Key key : problem.Keys()) {
+    if (problem.IsConstant(key)) continue;
+    ++free;
+    if (index.count(key) == 0) return false;
+  }
+  if (free != static_cast<int>(variables.size())) return false;
+  // The same storage (a variable removed and added again under its key has new values).
+  for (const Variable& v : variables) {
+    if (problem.Value(v.key).data() != v.data) return false;
+  }
+  for (const FactorId id : problem.FactorIds()) {
+    if (factor_index.count(id) == 0) return false;
+  }
+  return true;
+}
+
+void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
+  // A grown problem (every variable laid out still free, every factor still there)
+  // keeps its columns and factors, new ones appended; anything else starts afresh.
+  bool grown = true;
+  for (const Variable& v : variables) {
+    grown = grown && problem.HasVariable(v.key) && !problem.IsConstant(v.key) &&
+            problem.Value(v.key).data() == v.data;
+  }
+  for (const Factor& f : factors) grown = grown && problem.HasFactor(f.id);
+  if (!grown) {
+    variables.clear();
+    index.clear();
+    factors.clear();
+    factor_index.clear();
+  }
+  for (const Key key : problem.Keys()) {
+    if (problem.IsConstant(key) || index.count(key) > 0) continue;
+    index[key] = static_cast<int>(variables.size());
+    variables.push_back({key, problem.Type(key), nullptr, 0, TangentSize(problem.Type(key))});
+  }
+  dimension = 0;
+  for (Variable& v : variables) {
+    v.data = problem.MutableData(v.key);
+    v.offset = dimension;
+    dimension += v.tangent;
+  }
+  for (const FactorId id : problem.FactorIds()) {
+    if (factor_index.count(id) > 0) continue;
+    const GraphProblem::FactorView view = problem.ViewFactor(id);
+    Factor f;
+    f.id = id;
+    f.cost = view.cost;
+    for (const Key key : *view.keys) {
+      f.parameters.push_back(problem.Value(key).data());
+      const auto it = index.find(key);
+      f.blocks.push_back(it == index.end() ? -1 : it->second);
+    }
+    factor_index[id] = static_cast<int>(factors.size());
+    factors.push_back(std::move(f));
+  }
+  // The block pattern: for each block column j the blocks i <= j it meets, sorted, and
+  // where each one's rows start inside the column.
+  const int nb = static_cast<int>(variables.size());
+  std::vector<std::vector<int>> block_rows(nb);
+  for (int j = 0; j < nb; ++j) block_rows[j].push_back(j);
+  for (const Factor& f : factors) {
+    for (const int a : f.blocks) {
+      for (const int b : f.blocks) {
+        if (a >= 0 && b >= 0 && a < b) block_rows[b].push_back(a);
+      }
+    }
+  }
+  std::vector<std::vector<int>> relative(nb);  // parallel to block_rows
+  for (int j = 0; j < nb; ++j) {
+    std::vector<int>& rows = block_rows[j];
+    std::sort(rows.begin(), rows.end());
+    rows.erase(std::unique(rows.begin(), rows.end()), rows.end());
+    int at = 0;
+    for (const int i : rows) {
+      relative[j].push_back(at);
+      at += variables[i].tangent;
+    }
+  }
+  const auto relative_offset = [&](int i, int j) {
+    const std::vector<int>& rows = block_rows[j];
+    return relative[j][std::lower_bound(rows.begin(), rows.end(), i) - rows.begin()];
+  };
+  // Scalar compressed columns: column q of block j holds every row of the blocks before
+  // j in its list, then the diagonal block's rows up to q.
+  std::vector<int> starts(dimension + 1, 0);
+  std::vector<int> rows;
+  for (int j = 0; j < nb; ++j) {
+    const Variable& vj = variables[j];
+    for (int q = 0; q < vj.tangent; ++q) {
+      const int c = vj.offset + q;
+      for (const int i : block_rows[j]) {
+        const Variable& vi = variables[i];
+        const int count = i == j ? q + 1 : vi.tangent;
+        for (int r = 0; r < count; ++r) rows.push_back(vi.offset + r);
+      }
+      starts[c + 1] = static_cast<int>(rows.size());
+    }
+  }
+  upper = Eigen::SparseMatrix<double>(dimension, dimension);
+  upper.resizeNonZeros(static_cast<Eigen::Index>(rows.size()));
+  std::copy(starts.begin(), starts.end(), upper.outerIndexPtr());
+  std::copy(rows.begin(), rows.end(), upper.innerIndexPtr());
+  std::fill(upper.valuePtr(), upper.valuePtr() + rows.size(), 0.0);
+  diagonal.resize(dimension);
+  for (int c = 0; c < dimension; ++c) diagonal[c] = starts[c + 1] - 1;
+  // Slots, visited as Assemble does: for each pair (a, b) of the factor's free keys with
+  // block a before block b, or a == b, columns of b, then rows of a (rows <= the column
+  // on the diagonal block).
+  for (Factor& f : factors) {
+    f.slots.clear();
+    const int k = static_cast<int>(f.blocks.size());
+    for (int a = 0; a < k; ++a) {
+      for (int b = 0; b < k; ++b) {
+        const int ia = f.blocks[a];
+        const int ib = f.blocks[b];
+        if (ia < 0 || ib < 0 || !(ia < ib || a == b)) continue;
+        const int rel = relative_offset(ia, ib);
+        for (int q = 0; q < variables[ib].tangent; ++q) {
+          const int c = variables[ib].offset + q;
+          const int count = a == b ? q + 1 : variables[ia].tangent;
+          for (int r = 0; r < count; ++r) f.slots.push_back(starts[c] + rel + r);
+        }
+      }
+    }
+  }
+  // Block-level AMD (as Ceres orders), expanded to the blocks' columns.
+  std::vector<int> block_starts(nb + 1, 0);
+  std::vector<int> block_pattern;
+  for (int j = 0; j < nb; ++j) {
+    for (const int i : block_rows[j]) block_pattern.push_back(i);
+    block_starts[j + 1] = static_cast<int>(block_pattern.size());
+  }
+  std::vector<int> block_order(nb);
+  CHECK(nb == 0 || cholesky.AmdOrdering(nb, block_starts.data(), block_pattern.data(),
+                                        block_order.data()))
+      << "kept system: AMD ordering failed";
+  permutation.clear();
+  for (const int b : block_order) {
+    for (int q = 0; q < variables[b].tangent; ++q) permutation.push_back(variables[b].offset + q);
+  }
+}
+
+bool KeptSystemSolver::Layout::Add(const Factor& f, bool linearize, double sign, double* h,
+                                   Eigen::VectorXd* gradient, double* squared_norm) {
+  const int m = f.cost->num_residuals();
+  const int k = static_cast<int>(f.blocks.size());
+  residual.resize(m);
+  if (!linearize) {
+    if (!f.cost->Evaluate(f.parameters.data(), residual.data(), nullptr)) return false;
+  } else {
+    const std::vector<int32_t>& sizes = f.cost->parameter_block_sizes();
+    int ambient_total = 0;
+    for (int a = 0; a < k; ++a) ambient_total += sizes[a];
+    ambient.resize(static_cast<size_t>(m) * ambient_total);
+    jacobian_pointers.resize(k);
+    int at = 0;
+    for (int a = 0; a < k; ++a) {
+      jacobian_pointers[a] = f.blocks[a] < 0 ? nullptr : ambient.data() + at;
+      at += m * sizes[a];
+    }
+    if (!f.cost->Evaluate(f.parameters.data(), residual.data(), jacobian_pointers.data())) {
+      return false;
+    }
+    // Tangent Jacobians: the ambient one times the Plus Jacobian (identity for SE(2) and
+    // points).
+    tangent_start.assign(k + 1, 0);
+    for (int a = 0; a < k; ++a) {
+      tangent_start[a + 1] =
+          tangent_start[a] + (f.blocks[a] < 0 ? 0 : variables[f.blocks[a]].tangent);
+    }
+    tangent.assign(static_cast<size_t>(m) * tangent_start[k], 0.0);
+    at = 0;
+    for (int a = 0; a < k; ++a) {
+      const int amb = sizes[a];
+      if (f.blocks[a] >= 0) {
+        const Variable& v = variables[f.blocks[a]];
+        double* t = tangent.data() + static_cast<size_t>(m) * tangent_start[a];
+        const double* j = ambient.data() + at;
+        if (PlusJacobianIsIdentity(v.type)) {
+          std::copy(j, j + m * amb, t);
+        } else {
+          plus_jacobian.resize(static_cast<size_t>(amb) * v.tangent);
+          manifolds[static_cast<int>(v.type)]->PlusJacobian(v.data, plus_jacobian.data());
+          for (int r = 0; r < m; ++r) {
+            for (int c = 0; c < v.tangent; ++c) {
+              double sum = 0.0;
+              for (int e = 0; e < amb; ++e) sum += j[r * amb + e] * plus_jacobian[e * v.tangent + c];
+              t[r * v.tangent + c] = sum;
+            }
+          }
+        }
+      }
+      at += m * amb;
+    }
+    // Jᵀr and the upper JᵀJ entries, in the slots' order.
+    for (int a = 0; a < k; ++a) {
+      const int ia = f.blocks[a];
+      if (ia < 0) continue;
+      const Variable& va = variables[ia];
+      const double* ja = tangent.data() + static_cast<size_t>(m) * tangent_start[a];
+      for (int r = 0; r < va.tangent; ++r) {
+        double sum = 0.0;
+        for (int e = 0; e < m; ++e) sum += ja[e * va.tangent + r] * residual[e];
+        (*gradient)[va.offset + r] += sign * sum;
+      }
+    }
+    int slot = 0;
+    for (int a = 0; a < k; ++a) {
+      for (int b = 0; b < k; ++b) {
+        const int ia = f.blocks[a];
+        const int ib = f.blocks[b];
+        if (ia < 0 || ib < 0 || !(ia < ib || a == b)) continue;
+        const int ta = variables[ia].tangent;
+        const int tb = variables[ib].tangent;
+        const double* ja = tangent.data() + static_cast<size_t>(m) * tangent_start[a];
+        const double* jb = tangent.data() + static_cast<size_t>(m) * tangent_start[b];
+        for (int q = 0; q < tb; ++q) {
+          const int count = a == b ? q + 1 : ta;
+          for (int r = 0; r < count; ++r) {
+            double sum = 0.0;
+            for (int e = 0; e < m; ++e) sum += ja[e * ta + r] * jb[e * tb + q];
+            h[f.slots[slot++]] += sign * sum;
+          }
+        }
+      }
+    }
+  }
+  for (int e = 0; e < m; ++e) *squared_norm += residual[e] * residual[e];
+  return true;
+}
+
+KeptSystemSolver::KeptSystemSolver(const KeptSystemSolverOptions& options)
+    : options_(options), layout_(std::make_unique<Layout>()) {
+  std::string error;
+  CHECK(options_.IsValid(&error)) << error;
+}
+
+KeptSystemSolver::~KeptSystemSolver() = default;
+
+std::int64_t KeptSystemSolver::Bytes() const {
+  const Layout& l = *layout_;
+  std::int64_t slots = 0;
+  for (const Layout::Factor& f : l.factors) slots += static_cast<std::int64_t>(f.slots.size());
+  const std::int64_t nnz = l.upper.nonZeros();
+  return nnz * static_cast<std::int64_t>(sizeof(double) + sizeof(int)) +
+         (slots + 3 * static_cast<std::int64_t>(l.dimension)) *
+             static_cast<std::int64_t>(sizeof(int)) +
+         l.cholesky.Bytes();
+}
+
+KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
+  const auto start = Clock::now();
+  KeptSystemSolverSummary summary;
+  Layout& l = *layout_;
+  const int analyses_before = l.cholesky.analyses();
+  if (!l.Current(*problem)) l.Build(*problem);
+  const int n = l.dimension;
+  double* h = l.upper.valuePtr();
+  const int nnz = static_cast<int>(l.upper.nonZeros());
+  l.linearized_at_solution = false;
+  l.gradient.resize(n);
+  Eigen::VectorXd& gradient = l.gradient;
+
+  auto evaluate = [&](bool linearize, double* cost) -> bool {
+    const auto begin = Clock::now();
+    if (linearize) {
+      std::fill(h, h + nnz, 0.0);
+      gradient.setZero();
+    }
+    double total = 0.0;
+    for (const Layout::Factor& f : l.factors) {
+      if (!l.Add(f, linearize, 1.0, h, &gradient, &total)) return false;
+    }
+    *cost = 0.5 * total;
+    summary.linearize_time_s += Seconds(begin);
+    return std::isfinite(*cost);
+  };
+
+  double cost = 0.0;
+  if (!evaluate(true, &cost)) {
+    summary.termination = "the residuals cannot be evaluated at the initial values";
+    summary.total_time_s = Seconds(start);
+    return summary;
+  }
+  summary.initial_cost = summary.final_cost = cost;
+  if (n == 0) {
+    l.linearized_at_solution = true;
+    l.Snapshot(&l.solved_at);
+    summary.termination = "no free variables";
+    summary.total_time_s = Seconds(start);
+    return summary;
+  }
+
+  std::vector<double> damped(nnz);
+  std::vector<double> saved(n + 64);
+  Eigen::MatrixXd step;
+  bool reuse_factor = false;
+  double radius = options_.initial_trust_region_radius;
+  double decrease_factor = 2.0;
+  while (true) {
+    if (gradient.lpNorm<Eigen::Infinity>() <= options_.gradient_tolerance) {
+      summary.termination = "gradient tolerance reached";
+      break;
+    }
+    if (summary.iterations >= options_.max_iterations) {
+      summary.termination = "iteration budget spent";
+      break;
+    }
+    if (radius < kMinRadius) {
+      summary.termination = "trust region below its minimum";
+      break;
+    }
+    ++summary.iterations;
+    // (H + diag(H)/radius) δ = −Jᵀr; after a step that gained almost nothing, with the
+    // last step's factor (see kReuseBelow).
+    const auto factor_start = Clock::now();
+    const bool reuse = reuse_factor;
+    reuse_factor = false;
+    if (reuse) {
+      ++summary.reused_factors;
+    } else {
+      std::copy(h, h + nnz, damped.begin());
+      for (int c = 0; c < n; ++c) {
+        damped[l.diagonal[c]] +=
+            std::clamp(h[l.diagonal[c]], kMinDiagonal, kMaxDiagonal) / radius;
+      }
+      const SparseCholesky::Matrix matrix{&l.upper, -1, damped.data()};
+      const SparseCholesky::Outcome outcome =
+          l.cholesky.AnalyzeAndFactor(matrix, l.permutation.data());
+      if (outcome != SparseCholesky::Outcome::kOk) {
+        summary.factor_time_s += Seconds(factor_start);
+        radius /= decrease_factor;  // as a rejected step
+        decrease_factor *= 2.0;
+        continue;
+      }
+    }
+    l.cholesky.Solve(-gradient, &step);
+    summary.factor_time_s += Seconds(factor_start);
+    const Eigen::VectorXd delta = step.col(0);
+    // Parameter tolerance on the ambient values of the free variables.
+    double x_norm_sq = 0.0;
+    for (const Layout::Variable& v : l.variables) {
+      for (int i = 0; i < AmbientSize(v.type); ++i) x_norm_sq += v.data[i] * v.data[i];
+    }
+    if (delta.norm() <= options_.parameter_tolerance *
+                            (std::sqrt(x_norm_sq) + options_.parameter_tolerance)) {
+      summary.termination = "parameter tolerance reached";
+      break;
+    }
+    // Model decrease −(gᵀδ + ½ δᵀHδ) with the undamped H (its upper triangle).
+    Eigen::VectorXd h_delta = Eigen::VectorXd::Zero(n);
+    for (int c = 0; c < n; ++c) {
+      for (int p = l.upper.outerIndexPtr()[c]; p < l.upper.outerIndexPtr()[c + 1]; ++p) {
+        const int r = l.upper.innerIndexPtr()[p];
+        h_delta[r] += h[p] * delta[c];
+        if (r != c) h_delta[c] += h[p] * delta[r];
+      }
+    }
+    const double model_decrease = -(gradient.dot(delta) + 0.5 * delta.dot(h_delta));
+    // The candidate: values saved, then x ⊞ δ in place.
+    saved.clear();
+    for (const Layout::Variable& v : l.variables) {
+      const int ambient_size = AmbientSize(v.type);
+      saved.insert(saved.end(), v.data, v.data + ambient_size);
+      double plus[7];
+      ManifoldPlus(v.type, v.data, delta.data() + v.offset, plus);
+      std::copy(plus, plus + ambient_size, v.data);
+    }
+    double candidate = 0.0;
+    const bool finite = evaluate(false, &candidate);
+    auto restore = [&] {
+      size_t at = 0;
+      for (const Layout::Variable& v : l.variables) {
+        const int ambient_size = AmbientSize(v.type);
+        std::copy(saved.begin() + at, saved.begin() + at + ambient_size, v.data);
+        at += ambient_size;
+      }
+    };
+    // Converged: as Ceres, the solve ends at x, not at the candidate (a change below
+    // the tolerance), so H and the gradient stay those of the values it returns.
+    if (finite && std::abs(cost - candidate) <= options_.function_tolerance * cost) {
+      restore();
+      summary.termination = "function tolerance reached";
+      break;
+    }
+    const double rho = model_decrease > 0.0 ? (cost - candidate) / model_decrease : -1.0;
+    if (finite && rho > kMinRelativeDecrease) {
+      ++summary.successful_steps;
+      reuse_factor = !reuse && cost - candidate <= kReuseBelow * cost;
+      radius = std::min(kMaxRadius,
+                        radius / std::max(1.0 / 3.0, 1.0 - std::pow(2.0 * rho - 1.0, 3)));
+      decrease_factor = 2.0;
+      if (!evaluate(true, &cost)) {  // cannot happen: the candidate evaluated
+        summary.termination = "the residuals cannot be evaluated";
+        summary.final_cost = cost;
+        summary.total_time_s = Seconds(start);
+        return summary;  // H is not at the values: no System() from this solve
+      }
+    } else {
+      restore();
+      radius /= decrease_factor;
+      decrease_factor *= 2.0;
+    }
+  }
+  summary.final_cost = cost;
+  // Every exit leaves H and the gradient at the returned values: steps are only kept
+  // after a relinearization, and a rejected or final candidate is undone.
+  l.linearized_at_solution = true;
+  l.Snapshot(&l.solved_at);
+  summary.analyses = l.cholesky.analyses() - analyses_before;
+  summary.total_time_s = Seconds(start);
+  return summary;
+}
+
+}  // namespace csslam
+
+namespace csslam {
+
+Status KeptSystemSolver::System(const GraphProblem& problem, const std::vector<Key>& order,
+                                const std::vector<FactorId>& excluded,
+                                Eigen::SparseMatrix<double>* hessian,
+                                Eigen::VectorXd* gradient) {
+  Layout& l = *layout_;
+  if (!l.linearized_at_solution || !l.Current(problem)) {
+    return Status::Error("kept system: the problem has changed since the last Solve");
+  }
+  std::vector<double> values;
+  l.Snapshot(&values);
+  if (values != l.solved_at) {
+    return Status::Error("kept system: the values have changed since the last Solve");
+  }
+  std::vector<int> column(l.dimension, -1);
+  int dimension = 0;
+  for (const Key key : order) {
+    const auto it = l.index.find(key);
+    if (it == l.index.end()) {
+      return Status::Error("kept system: variable " + std::to_string(key) +
+                           " is not a free variable of the solved problem");
+    }
+    const Layout::Variable& v = l.variables[it->second];
+    if (column[v.offset] >= 0) {
+      return Status::Error("kept system: variable " + std::to_string(key) + " listed twice");
+    }
+    for (int q = 0; q < v.tangent; ++q) column[v.offset + q] = dimension++;
+  }
+  const int nnz = static_cast<int>(l.upper.nonZeros());
+  std::vector<double> h(l.upper.valuePtr(), l.upper.valuePtr() + nnz);
+  Eigen::VectorXd b = l.gradient;
+  double squared_norm = 0.0;
+  for (const FactorId id : excluded) {
+    const auto it = l.factor_index.find(id);
+    if (it == l.factor_index.end()) {
+      return Status::Error("kept system: unknown factor " + std::to_string(id));
+    }
+    if (!l.Add(l.factors[it->second], true, -1.0, h.data(), &b, &squared_norm)) {
+      return Status::Error("kept system: factor " + std::to_string(id) +
+                           " cannot be evaluated at the current values");
+    }
+  }
+  std::vector<Eigen::Triplet<double>> triplets;
+  triplets.reserve(2 * static_cast<size_t>(nnz));
+  const int* starts = l.upper.outerIndexPtr();
+  const int* rows = l.upper.innerIndexPtr();
+  for (int c = 0; c < l.dimension; ++c) {
+    const int mc = column[c];
+    if (mc < 0) continue;
+    for (int p = starts[c]; p < starts[c + 1]; ++p) {
+      const int mr = column[rows[p]];
+      if (mr < 0) continue;
+      triplets.emplace_back(mr, mc, h[p]);
+      if (mr != mc) triplets.emplace_back(mc, mr, h[p]);
+    }
+  }
+  hessian->resize(dimension, dimension);
+  hessian->setFromTriplets(triplets.begin(), triplets.end());
+  gradient->resize(dimension);
+  for (int c = 0; c < l.dimension; ++c) {
+    if (column[c] >= 0) (*gradient)[column[c]] = b[c];
+  }
+  return Status::Ok();
+}
+
+}  // namespace csslam

@@ -1,0 +1,229 @@
+// KeptSystemSolver against Ceres' batch solve (an independent implementation of the
+// same Levenberg-Marquardt problem): the same optimum on SE(2) and SE(3) data, from
+// odometry and warm-started as a stream grows; its kept symbolic analysis is reused
+// while the problem's pattern holds and redone when it grows; bad options are refused.
+
+#include <algorithm>
+#include <iterator>
+#include <set>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "datasets/g2o_io.h"
+#include "datasets/step_stream.h"
+#include "estimator/batch_solver.h"
+#include "estimator/kept_system_solver.h"
+#include "estimator/marginalization.h"
+
+namespace csslam {
+namespace {
+
+PoseGraph Load(const std::string& file, int poses) {
+  PoseGraph full;
+  const Status read =
+      ReadG2o(std::string(CSSLAM_DATA_DIR) + "/" + file, G2oReadOptions(), &full);
+  EXPECT_TRUE(read.ok()) << read.message();
+  return poses > 0 ? full.Prefix(poses) : full;
+}
+
+// The graph's problem, gauge on its first pose, values from the file.
+void Fill(const PoseGraph& graph, BatchSolver* solver) {
+  for (const auto& [key, vertex] : graph.vertices) solver->AddPose(key, vertex.type, vertex.value);
+  for (const Edge& edge : graph.edges) solver->AddEdge(edge);
+}
+
+struct Case {
+  const char* file;
+  int poses;
+};
+
+class KeptSystemSolverTest : public ::testing::TestWithParam<Case> {};
+
+TEST_P(KeptSystemSolverTest, ReachesCeresOptimumFromTheFileValues) {
+  const PoseGraph graph = Load(GetParam().file, GetParam().poses);
+  BatchSolverOptions tight;
+  BatchSolver reference(tight);
+  Fill(graph, &reference);
+  const BatchSolverSummary ceres = reference.Solve();
+  ASSERT_TRUE(ceres.usable) << ceres.termination;
+
+  BatchSolver ours_problem(tight);  // the same problem, solved by KeptSystemSolver
+  Fill(graph, &ours_problem);
+  KeptSystemSolverOptions options;
+  options.max_iterations = 500;
+  options.function_tolerance = 1e-14;
+  options.initial_trust_region_radius = 1e4;
+  KeptSystemSolver solver(options);
+  const KeptSystemSolverSummary ours =
+      solver.Solve(const_cast<GraphProblem*>(&ours_problem.problem()));
+  EXPECT_NEAR(ours.initial_cost, ceres.initial_cost, 1e-9 * ceres.initial_cost);
+  EXPECT_NEAR(ours.final_cost, ceres.final_cost, 1e-6 * ceres.final_cost)
+      << ours.termination << " after " << ours.iterations;
+  EXPECT_NEAR(ours_problem.problem().Cost(), ours.final_cost, 1e-9 * ours.final_cost);
+  EXPECT_LT(ours.iterations, options.max_iterations);
+  EXPECT_GT(ours.successful_steps, 0);
+  EXPECT_EQ(ours.analyses, 1);
+}
+
+INSTANTIATE_TEST_SUITE_P(Datasets, KeptSystemSolverTest,
+                         ::testing::Values(Case{"manhattan.g2o", 1000}, Case{"intel.g2o", 0},
+                                           Case{"sphere2500.g2o", 500},
+                                           Case{"parking-garage.g2o", 0}),
+                         [](const auto& info) {
+                           std::string name = info.param.file;
+                           return name.substr(0, name.find_first_of(".-"));
+                         });
+
+// A stream grown step by step and re-solved warm-started each time: the analysis is
+// redone when the pattern grows and kept when it does not; every solve ends at the
+// optimum Ceres finds for the same prefix from the same start.
+TEST(KeptSystemSolverStreamTest, WarmStartedGrowingSolvesMatchCeres) {
+  const PoseGraph graph = Load("manhattan.g2o", 600);
+  const std::vector<Step> steps = MakeSteps(graph, 10);
+  BatchSolverOptions ceres_options;
+  ceres_options.max_iterations = 20;
+  ceres_options.function_tolerance = 1e-12;
+  ceres_options.initial_trust_region_radius = 1e12;
+  BatchSolver ours(ceres_options);
+  BatchSolver reference(ceres_options);
+  KeptSystemSolverOptions options;
+  options.function_tolerance = 1e-12;
+  KeptSystemSolver solver(options);
+  GraphProblem* problem = const_cast<GraphProblem*>(&ours.problem());
+  int reused = 0;
+  for (size_t k = 0; k < steps.size(); ++k) {
+    ours.AddStep(steps[k], graph.pose_type());
+    reference.AddStep(steps[k], graph.pose_type());
+    if (k % 5 != 4) continue;
+    const KeptSystemSolverSummary summary = solver.Solve(problem);
+    const BatchSolverSummary ceres = reference.Solve();
+    EXPECT_EQ(summary.analyses, 1) << "step " << k;
+    reused += summary.reused_factors;
+    EXPECT_NEAR(summary.final_cost, ceres.final_cost, 1e-6 * ceres.final_cost + 1e-9)
+        << "step " << k;
+    // Nothing new: the pattern holds, no analysis, and nothing left to gain.
+    const KeptSystemSolverSummary again = solver.Solve(problem);
+    EXPECT_EQ(again.analyses, 0) << "step " << k;
+    EXPECT_LE(again.final_cost, summary.final_cost * (1 + 1e-12));
+  }
+  // The last step of a warm-started solve mostly reuses the factor before it.
+  EXPECT_GT(reused, 0);
+}
+
+// The marginal of the older poses onto the newer ones they touch, from the solved
+// system (all factors but those among the newer poses alone) against MarginalizeSparse
+// linearizing the older poses' factors afresh: the same Λ and g.
+TEST(KeptSystemSolverSystemTest, MarginalFromTheSolvedSystemMatchesOneFromTheFactors) {
+  const PoseGraph graph = Load("manhattan.g2o", 800);
+  BatchSolver holder{BatchSolverOptions()};
+  Fill(graph, &holder);
+  GraphProblem* problem = const_cast<GraphProblem*>(&holder.problem());
+  KeptSystemSolver solver{KeptSystemSolverOptions()};
+  solver.Solve(problem);
+  // History: poses below 600 (the gauge, pose 0, is constant); kept: the newer poses
+  // the history's factors touch.
+  std::vector<Key> history;
+  std::set<FactorId> history_factors;
+  std::set<Key> touched;
+  for (const Key key : problem->Keys()) {
+    if (key >= 600) continue;
+    if (!problem->IsConstant(key)) history.push_back(key);
+    for (const FactorId id : problem->FactorsOf(key)) {
+      history_factors.insert(id);
+      for (const Key k : problem->FactorKeys(id)) touched.insert(k);
+    }
+  }
+  std::vector<Key> boundary;
+  for (const Key key : touched) {
+    if (key >= 600) boundary.push_back(key);
+  }
+  ASSERT_GT(boundary.size(), 3u) << "the prefix should close loops across the cut";
+  const std::vector<FactorId> factors(history_factors.begin(), history_factors.end());
+  std::vector<FactorId> excluded;
+  const std::vector<FactorId> all = problem->FactorIds();
+  std::set_difference(all.begin(), all.end(), factors.begin(), factors.end(),
+                      std::back_inserter(excluded));
+  std::vector<Key> order = history;
+  order.insert(order.end(), boundary.begin(), boundary.end());
+  Eigen::SparseMatrix<double> hessian;
+  Eigen::VectorXd gradient;
+  ASSERT_TRUE(solver.System(*problem, order, excluded, &hessian, &gradient).ok());
+  LinearizedMarginal ours;
+  ASSERT_TRUE(MarginalizeSystem(*problem, history, boundary, hessian, gradient, &ours).ok());
+  LinearizedMarginal reference;
+  ASSERT_TRUE(MarginalizeSparse(*problem, factors, history, boundary, &reference).ok());
+  ASSERT_EQ(ours.keys, reference.keys);
+  EXPECT_EQ(ours.linearization_point, reference.linearization_point);
+  const double scale = reference.information.cwiseAbs().maxCoeff();
+  EXPECT_LT((ours.information - reference.information).cwiseAbs().maxCoeff(), 1e-9 * scale);
+  EXPECT_LT((ours.gradient - reference.gradient).cwiseAbs().maxCoeff(),
+            1e-9 * scale + 1e-9 * reference.gradient.cwiseAbs().maxCoeff());
+
+  // Refused: a variable listed twice, one outside the problem, values moved since.
+  std::vector<Key> twice = order;
+  twice.push_back(order.front());
+  EXPECT_FALSE(solver.System(*problem, twice, excluded, &hessian, &gradient).ok());
+  EXPECT_FALSE(solver.System(*problem, {123456789}, excluded, &hessian, &gradient).ok());
+  Eigen::VectorXd moved = problem->Value(order.front());
+  moved[0] += 1e-3;
+  problem->SetValue(order.front(), moved);
+  const Status stale = solver.System(*problem, order, excluded, &hessian, &gradient);
+  EXPECT_FALSE(stale.ok());
+  EXPECT_NE(stale.message().find("changed since the last Solve"), std::string::npos);
+}
+
+// A problem that did not only grow (a variable removed, then added again under its key
+// with new storage and factors) is laid out afresh, never read through the old
+// storage: the solve is still Ceres'.
+TEST(KeptSystemSolverStreamTest, ARemovedAndReaddedVariableRebuildsTheLayout) {
+  const PoseGraph graph = Load("manhattan.g2o", 300);
+  BatchSolver ours{BatchSolverOptions()};
+  BatchSolver reference{BatchSolverOptions()};
+  Fill(graph, &ours);
+  Fill(graph, &reference);
+  GraphProblem* problem = const_cast<GraphProblem*>(&ours.problem());
+  GraphProblem* reference_problem = const_cast<GraphProblem*>(&reference.problem());
+  KeptSystemSolverOptions options;
+  options.max_iterations = 100;
+  options.function_tolerance = 1e-14;
+  options.initial_trust_region_radius = 1e4;
+  KeptSystemSolver solver(options);
+  solver.Solve(problem);
+  const Key last = graph.vertices.rbegin()->first;
+  for (GraphProblem* p : {problem, reference_problem}) {
+    const Eigen::VectorXd value = p->Value(last);
+    const VariableType type = p->Type(last);
+    p->RemoveVariable(last);
+    p->AddVariable(last, type, value);
+    for (const Edge& edge : graph.edges) {
+      if (edge.from == last || edge.to == last) p->AddEdge(edge);
+    }
+  }
+  // (The pattern laid out afresh is the same, so CHOLMOD's analysis may well be kept.)
+  const KeptSystemSolverSummary again = solver.Solve(problem);
+  const BatchSolverSummary ceres = reference.Solve();
+  EXPECT_NEAR(again.final_cost, ceres.final_cost, 1e-6 * ceres.final_cost);
+  EXPECT_NEAR(problem->Cost(), again.final_cost, 1e-9 * again.final_cost);
+}
+
+TEST(KeptSystemSolverOptionsTest, RefusesBadOptionsNamingThem) {
+  std::string error;
+  EXPECT_TRUE(KeptSystemSolverOptions().IsValid(&error)) << error;
+  KeptSystemSolverOptions options;
+  options.max_iterations = -1;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("max_iterations"), std::string::npos);
+  options = KeptSystemSolverOptions();
+  options.function_tolerance = -1.0;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("tolerances"), std::string::npos);
+  options = KeptSystemSolverOptions();
+  options.initial_trust_region_radius = 0.0;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("initial_trust_region_radius"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace csslam
