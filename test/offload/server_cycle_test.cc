@@ -12,7 +12,7 @@
 
 #include <gtest/gtest.h>
 
-#include "m3500_prefix.h"
+#include "test/m3500_prefix.h"
 #include "offload/device.h"
 #include "offload/server.h"
 

@@ -307,7 +307,7 @@ info = json.load(open(sys.argv[1]))
 assert info["dataset"] == "manhattan.g2o" and "W=300" in info["setting"], info
 assert [r["config"] for r in info["rows"]] == ["baseline", "temporal"]
 PY
-"$python" "$(dirname "$0")/../scripts/plot.py" "$work/plots" > /dev/null
+"$python" "$(dirname "$0")/../../scripts/plot.py" "$work/plots" > /dev/null
 for f in error_over_time.png table.png sweep_comm_lag_s.png map_temporal_step_6.png \
     map_baseline_step_11.png; do
   test -s "$work/plots/$f" || { echo "plot.py did not draw $f"; exit 1; }

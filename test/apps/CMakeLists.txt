@@ -1,0 +1,1 @@
+csslam_test(tool_test DEPS csslam_tool)

@@ -1,0 +1,6 @@
+csslam_test(pose_ops_test DEPS csslam::datasets)
+csslam_test(g2o_io_test DEPS csslam::datasets)
+csslam_test(initial_guess_test DEPS csslam::datasets)
+csslam_test(synthetic_test DEPS csslam::datasets)
+csslam_test(step_stream_test DEPS csslam::estimator)
+csslam_test(vio_generator_test DEPS csslam::estimator)
