@@ -111,8 +111,11 @@ int SparseCholesky::failed_column() const {
   return impl_->factor == nullptr ? 0 : static_cast<int>(impl_->factor->minor);
 }
 
-bool SparseCholesky::AmdOrdering(int n, const int* column_starts, const int* rows,
-                                 int* permutation) {
+namespace {
+
+// The symmetric pattern (upper triangle, sorted columns) of an ordering's input as
+// CHOLMOD reads it, over the caller's arrays.
+cholmod_sparse PatternView(int n, const int* column_starts, const int* rows) {
   cholmod_sparse graph{};
   graph.nrow = graph.ncol = n;
   graph.nzmax = column_starts[n];
@@ -124,22 +127,20 @@ bool SparseCholesky::AmdOrdering(int n, const int* column_starts, const int* row
   graph.dtype = CHOLMOD_DOUBLE;
   graph.sorted = 1;
   graph.packed = 1;
+  return graph;
+}
+
+}  // namespace
+
+bool SparseCholesky::AmdOrdering(int n, const int* column_starts, const int* rows,
+                                 int* permutation) {
+  cholmod_sparse graph = PatternView(n, column_starts, rows);
   return cholmod_amd(&graph, nullptr, 0, permutation, &impl_->common) != 0;
 }
 
 bool SparseCholesky::ConstrainedAmdOrdering(int n, const int* column_starts, const int* rows,
                                             const int* constraints, int* permutation) {
-  cholmod_sparse graph{};
-  graph.nrow = graph.ncol = n;
-  graph.nzmax = column_starts[n];
-  graph.p = const_cast<int*>(column_starts);
-  graph.i = const_cast<int*>(rows);
-  graph.stype = 1;
-  graph.itype = CHOLMOD_INT;
-  graph.xtype = CHOLMOD_PATTERN;
-  graph.dtype = CHOLMOD_DOUBLE;
-  graph.sorted = 1;
-  graph.packed = 1;
+  cholmod_sparse graph = PatternView(n, column_starts, rows);
   return cholmod_camd(&graph, nullptr, 0, const_cast<int*>(constraints), permutation,
                       &impl_->common) != 0;
 }
