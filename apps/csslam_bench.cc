@@ -272,6 +272,7 @@ int RunPerf(const Plan& plan) {
         device = DeviceOptions();
         device.iterations_per_step = plan.options.device.iterations_per_step;
         device.summary_prior_floor = plan.options.device.summary_prior_floor;
+        device.summary_prior_floor_scope = plan.options.device.summary_prior_floor_scope;
         device.condense_core = variants[v].condense_core;
         if (variants[v].recenter) {
           device.inline_relinearization = InlineRelinearization::kRecenter;

@@ -11,6 +11,10 @@ DEFINE_bool(device_condense_core, true,
 DEFINE_double(device_prior_floor, csslam::DeviceOptions().summary_prior_floor,
               "floor of a summary prior's eigenvalues, scaled to a unit diagonal, on "
               "the directions with information (0: as sent)");
+DEFINE_string(device_prior_floor_scope, "auto",
+              "where that floor applies: informed (the directions with information), "
+              "all (the null directions too, and the core's condensed prior), or auto "
+              "(all on SE(3) devices, informed on SE(2) ones)");
 DEFINE_bool(marginal_linear_term, true,
             "ablation: false drops the marginal's linear term g from summaries");
 DEFINE_bool(sparse_linear_term, true,
@@ -32,6 +36,8 @@ void CheckExperimentFlags(FlagChecks* checks, ExperimentOptions* options) {
   checks->InputFile("ground_truth", FLAGS_ground_truth)
       .Real("comm_lag_s", FLAGS_comm_lag_s, 0.0, 3600.0)
       .Real("device_prior_floor", FLAGS_device_prior_floor, 0.0, 1.0)
+      .OneOf("device_prior_floor_scope", FLAGS_device_prior_floor_scope,
+             {"auto", "informed", "all"})
       .OneOf("runtime", FLAGS_runtime, {"simulated", "threaded"})
       .OutputFile("output_json", FLAGS_output_json)
       .OutputDir("trajectory_dir", FLAGS_trajectory_dir);
@@ -41,6 +47,11 @@ void CheckExperimentFlags(FlagChecks* checks, ExperimentOptions* options) {
   options->device.iterations_per_step = FLAGS_device_iterations;
   options->device.condense_core = FLAGS_device_condense_core;
   options->device.summary_prior_floor = FLAGS_device_prior_floor;
+  if (FLAGS_device_prior_floor_scope == "informed") {
+    options->device.summary_prior_floor_scope = FloorScope::kInformedDirections;
+  } else if (FLAGS_device_prior_floor_scope == "all") {
+    options->device.summary_prior_floor_scope = FloorScope::kAllDirections;
+  }
   options->server.max_iterations = FLAGS_server_iterations;
   options->server.function_tolerance = FLAGS_server_function_tolerance;
   options->server.include_linear_term = FLAGS_marginal_linear_term;

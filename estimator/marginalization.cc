@@ -7,6 +7,7 @@
 #include <string>
 #include <unordered_map>
 #include <utility>
+#include <vector>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Sparse>
@@ -266,11 +267,67 @@ bool FlooredSquareRoot(const LinearizedMarginal& marginal, double relative_thres
   return true;
 }
 
+// SquareRootOfMarginal's floor on every direction (FloorScope::kAllDirections): the
+// eigen-decomposition of the scaled block Λ̃_II = S Λ_II S over the informed coordinates
+// I, every eigenvalue raised to at least `relative_floor`, nothing dropped; R's columns
+// outside I are zero and g keeps only its part on I (Λ is zero there up to rounding).
+bool FlooredOnAllDirections(const LinearizedMarginal& marginal, double relative_floor,
+                            Eigen::MatrixXd* sqrt_information, Eigen::VectorXd* offset,
+                            LinearizedMarginal* projected) {
+  const int n = marginal.TangentDimension();
+  const Eigen::VectorXd diagonal = marginal.information.diagonal();
+  const double largest = std::max(diagonal.maxCoeff(), 0.0);
+  std::vector<int> informed;
+  for (int i = 0; i < n; ++i) {
+    if (diagonal[i] > 1e-12 * largest) informed.push_back(i);
+  }
+  const int m = static_cast<int>(informed.size());
+  if (m == 0) return false;
+  Eigen::VectorXd scale(m), gradient(m);
+  Eigen::MatrixXd scaled(m, m);
+  for (int a = 0; a < m; ++a) {
+    scale[a] = 1.0 / std::sqrt(diagonal[informed[a]]);
+    gradient[a] = marginal.gradient[informed[a]];
+  }
+  for (int b = 0; b < m; ++b) {
+    for (int a = 0; a < m; ++a) {
+      scaled(a, b) = scale[a] * marginal.information(informed[a], informed[b]) * scale[b];
+    }
+  }
+  SymmetricEigen eig;
+  if (!eig.Compute(scaled)) return false;
+  const Eigen::VectorXd raised = eig.eigenvalues().cwiseMax(relative_floor);
+  const Eigen::MatrixXd& v = eig.eigenvectors();
+  // R_I = diag(√λ') Vᵀ S⁻¹ and r₀ = diag(√λ')⁻¹ Vᵀ S g_I: R_IᵀR_I = S⁻¹V diag(λ') VᵀS⁻¹,
+  // R_Iᵀr₀ = g_I.
+  const Eigen::MatrixXd r = raised.cwiseSqrt().asDiagonal() * v.transpose() *
+                            scale.cwiseInverse().asDiagonal();
+  sqrt_information->setZero(m, n);
+  for (int a = 0; a < m; ++a) sqrt_information->col(informed[a]) = r.col(a);
+  *offset = raised.cwiseSqrt().cwiseInverse().asDiagonal() *
+            (v.transpose() * scale.cwiseProduct(gradient));
+  if (projected != nullptr) {
+    *projected = marginal;
+    projected->information.setZero();
+    projected->gradient.setZero();
+    const Eigen::MatrixXd floored = r.transpose() * r;
+    for (int b = 0; b < m; ++b) {
+      projected->gradient[informed[b]] = gradient[b];
+      for (int a = 0; a < m; ++a) {
+        projected->information(informed[a], informed[b]) =
+            0.5 * (floored(a, b) + floored(b, a));
+      }
+    }
+  }
+  return true;
+}
+
 }  // namespace
 
 bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_threshold,
                           Eigen::MatrixXd* sqrt_information, Eigen::VectorXd* offset,
-                          LinearizedMarginal* projected, double relative_floor) {
+                          LinearizedMarginal* projected, double relative_floor,
+                          FloorScope scope) {
   const int n = marginal.TangentDimension();
   if (n == 0) return false;
   CHECK(relative_floor >= 0.0 && std::isfinite(relative_floor))
@@ -288,6 +345,10 @@ bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_th
         Eigen::LLT<Eigen::MatrixXd>(scaled -
                                     relative_floor * Eigen::MatrixXd::Identity(n, n))
             .info() == Eigen::Success;
+    if (!above_floor && scope == FloorScope::kAllDirections) {
+      return FlooredOnAllDirections(marginal, relative_floor, sqrt_information, offset,
+                                    projected);
+    }
     if (!above_floor) {
       return FlooredSquareRoot(marginal, relative_threshold, relative_floor, scale, scaled,
                                sqrt_information, offset, projected);
@@ -323,11 +384,12 @@ bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_th
 
 ceres::CostFunction* MakeMarginalCost(const LinearizedMarginal& marginal,
                                       double relative_threshold,
-                                      LinearizedMarginal* projected, double relative_floor) {
+                                      LinearizedMarginal* projected, double relative_floor,
+                                      FloorScope scope) {
   Eigen::MatrixXd r;
   Eigen::VectorXd r0;
   if (!SquareRootOfMarginal(marginal, relative_threshold, &r, &r0, projected,
-                            relative_floor)) {
+                            relative_floor, scope)) {
     return nullptr;
   }
   return new LinearPriorCost(marginal.types, marginal.linearization_point, std::move(r),

@@ -55,6 +55,17 @@ Status MarginalizeDense(const GraphProblem& problem, const std::vector<FactorId>
                         const std::vector<Key>& eliminate, const std::vector<Key>& keep,
                         LinearizedMarginal* marginal);
 
+// Which directions of a prior an eigenvalue floor raises (SquareRootOfMarginal).
+enum class FloorScope {
+  // Those that carry information (above the rank cut); the null ones stay free.
+  kInformedDirections,
+  // Every direction among the coordinates the prior informs: its null directions are
+  // held weakly at x̄ too. Why (SE(3) devices): a spatial summary's null directions are
+  // flat only to first order, and a device's solve slid metres along them (bench/
+  // RESULTS.md, "Right in 3D, second round").
+  kAllDirections,
+};
+
 // R and r₀ with RᵀR = Λ and Rᵀr₀ = g for the dense linear prior (factors/
 // linear_prior_cost.h), from an eigen-decomposition: directions with eigenvalue at most
 // `relative_threshold` times the largest carry no information and are dropped (Λ is
@@ -77,10 +88,14 @@ Status MarginalizeDense(const GraphProblem& problem, const std::vector<FactorId>
 // so zero lag stays exact (docs/marginalization.md §5). A Λ whose Λ̃ − τI has a
 // Cholesky factor is unchanged (the routes above); else the eigen-decomposition of Λ̃
 // takes the cut's place too.
+// `scope` kAllDirections raises the directions below the cut too, among the coordinates
+// that Λ informs at all (a diagonal entry above 1e-12 of the largest; the rows of the
+// others stay zero): then nothing is dropped there and g is kept whole.
 bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_threshold,
                           Eigen::MatrixXd* sqrt_information, Eigen::VectorXd* offset,
                           LinearizedMarginal* projected = nullptr,
-                          double relative_floor = 0.0);
+                          double relative_floor = 0.0,
+                          FloorScope scope = FloorScope::kInformedDirections);
 
 // Whether Λ is symmetric positive semi-definite within a relative tolerance.
 bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_tolerance);
@@ -92,7 +107,8 @@ bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_
 ceres::CostFunction* MakeMarginalCost(const LinearizedMarginal& marginal,
                                       double relative_threshold,
                                       LinearizedMarginal* projected = nullptr,
-                                      double relative_floor = 0.0);
+                                      double relative_floor = 0.0,
+                                      FloorScope scope = FloorScope::kInformedDirections);
 
 }  // namespace csslam
 

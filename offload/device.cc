@@ -43,9 +43,18 @@ bool DeviceOptions::IsValid(std::string* error) const {
 
 namespace {
 
+FloorScope DefaultFloorScope(VariableType type, const DeviceOptions& options) {
+  if (options.summary_prior_floor_scope.has_value()) return *options.summary_prior_floor_scope;
+  return type == VariableType::kPose3 ? FloorScope::kAllDirections
+                                      : FloorScope::kInformedDirections;
+}
+
 DeviceSolverOptions SolverOptions(VariableType type, const DeviceOptions& options) {
   DeviceSolverOptions solver;
   solver.relinearize_rotation_rad = options.relinearize_rotation_rad;
+  if (DefaultFloorScope(type, options) == FloorScope::kAllDirections) {
+    solver.condensed_prior_floor = options.summary_prior_floor;
+  }
   // Both measured on SE(2) only (DeviceOptions says why).
   const bool pose2 = type == VariableType::kPose2;
   solver.relinearize_core_after_summary = options.relinearize_core_after_summary && pose2;
@@ -57,6 +66,8 @@ DeviceSolverOptions SolverOptions(VariableType type, const DeviceOptions& option
 }
 
 }  // namespace
+
+FloorScope Device::SummaryPriorFloorScope() const { return DefaultFloorScope(type_, options_); }
 
 Device::Device(VariableType type, const DeviceOptions& options)
     : type_(type),
@@ -307,10 +318,10 @@ void Device::MarginalizeOldest() {
 }
 
 bool Device::AddPrior(const LinearizedMarginal& marginal, LinearizedMarginal* projected,
-                      double relative_floor) {
+                      double relative_floor, FloorScope scope) {
   if (marginal.empty()) return false;
-  ceres::CostFunction* cost =
-      MakeMarginalCost(marginal, options_.prior_rank_threshold, projected, relative_floor);
+  ceres::CostFunction* cost = MakeMarginalCost(marginal, options_.prior_rank_threshold,
+                                               projected, relative_floor, scope);
   if (cost == nullptr) return false;  // no information
   priors_.push_back(problem_.AddFactor(cost, marginal.keys));
   return true;
@@ -462,17 +473,19 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
     // of a dense summary prior (470 dimensions on M3500; an eigen-decomposition when it
     // is ill conditioned) is most of a summary's application, and the core repeated it.
     std::vector<LinearizedMarginal> projected;
-    auto add = [&](const LinearizedMarginal& marginal, double floor) {
+    auto add = [&](const LinearizedMarginal& marginal, double floor, FloorScope scope) {
       LinearizedMarginal piece;
-      if (AddPrior(marginal, condense ? &piece : nullptr, floor) && condense) {
+      if (AddPrior(marginal, condense ? &piece : nullptr, floor, scope) && condense) {
         projected.push_back(std::move(piece));
       }
     };
     // The floor on the dense marginal only: a sparsified piece is on one or two poses,
     // without the boundary-wide weak directions the floor is for (bench/RESULTS.md,
     // "Right in 3D": floored pieces changed no error and cost 8% of the step's median).
-    add(summary.marginal, options_.summary_prior_floor);
-    for (const LinearizedMarginal& piece : summary.sparse_priors) add(piece, 0.0);
+    add(summary.marginal, options_.summary_prior_floor, SummaryPriorFloorScope());
+    for (const LinearizedMarginal& piece : summary.sparse_priors) {
+      add(piece, 0.0, FloorScope::kInformedDirections);
+    }
     if (condense) {
       SetSolverCore(summary, projected);
     } else {

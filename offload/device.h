@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <deque>
 #include <map>
+#include <optional>
 #include <set>
 #include <string>
 #include <unordered_map>
@@ -12,6 +13,7 @@
 
 #include "datasets/step_stream.h"
 #include "estimator/graph_problem.h"
+#include "estimator/marginalization.h"
 #include "offload/device_solver.h"
 #include "offload/messages.h"
 
@@ -48,6 +50,13 @@ struct DeviceOptions {
   // carry information (SquareRootOfMarginal's relative_floor: the model's weakest
   // directions hold only near x̄); 0: used as sent.
   double summary_prior_floor = 1e-3;
+  // ... on which directions (FloorScope); kAllDirections also floors the core's
+  // condensed prior onto T (DeviceSolverOptions::condensed_prior_floor). Unset: by the
+  // manifold, kAllDirections on SE(3) devices and kInformedDirections on SE(2) ones,
+  // as measured (bench/RESULTS.md, "Right in 3D, second round": on SE(2) it cost
+  // M3500 spatial 0.113 -> 0.132 m; on SE(3) it took parking-garage W = 300 spatial
+  // 0.66 -> 0.29 m and temporal 0.45 -> 0.38 m).
+  std::optional<FloorScope> summary_prior_floor_scope;
   double psd_tolerance = 1e-8;    ///< relative tolerance of the PSD check
   int max_pending_edges = 2000;   ///< edges waiting for a variable (oldest dropped)
   // Solve each step with the last marginal summary's core condensed onto the
@@ -182,7 +191,10 @@ class Device {
   // `projected` (optional) gets it as that factor carries it: Λ = RᵀR, g = Rᵀr₀.
   // `relative_floor`: SquareRootOfMarginal's.
   bool AddPrior(const LinearizedMarginal& marginal, LinearizedMarginal* projected = nullptr,
-                double relative_floor = 0.0);
+                double relative_floor = 0.0,
+                FloorScope scope = FloorScope::kInformedDirections);
+  // summary_prior_floor_scope, or the manifold's default.
+  FloorScope SummaryPriorFloorScope() const;
   // Floats held by the prior factor `id` (its square root, offset and point).
   std::int64_t PriorFloats(FactorId id) const;
   bool TryAddEdge(const Edge& edge);

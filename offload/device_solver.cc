@@ -5,6 +5,7 @@
 
 #include <glog/logging.h>
 
+#include "estimator/marginalization.h"
 #include "estimator/scoped_timer.h"
 #include "factors/pose_manifolds.h"
 
@@ -21,6 +22,22 @@ void DeviceSolver::ClearCore() {
   core_.Clear();
   core_factors_.clear();
   kept_.clear();
+  floored_kept_ = LinearizedMarginal();
+}
+
+void DeviceSolver::RefreshLivePrior() {
+  if (options_.condensed_prior_floor <= 0.0) return;
+  Eigen::MatrixXd r;
+  Eigen::VectorXd r0;
+  if (core_.kept().empty() ||
+      !SquareRootOfMarginal(core_.kept(), 0.0, &r, &r0, &floored_kept_,
+                            options_.condensed_prior_floor, FloorScope::kAllDirections)) {
+    floored_kept_ = core_.kept();
+  }
+}
+
+const LinearizedMarginal& DeviceSolver::LivePrior() const {
+  return options_.condensed_prior_floor > 0.0 ? floored_kept_ : core_.kept();
 }
 
 void DeviceSolver::OnRemoveVariable(Key key) {
@@ -73,6 +90,7 @@ bool DeviceSolver::Condense(const std::set<Key>& kept) {
     return false;
   }
   kept_ = kept;
+  RefreshLivePrior();
   return true;
 }
 
@@ -218,6 +236,7 @@ bool DeviceSolver::RelinearizeCore(GraphProblem* problem, bool recenter) {
     ClearCore();
     return false;
   }
+  RefreshLivePrior();
   return true;
 }
 
@@ -241,7 +260,7 @@ void DeviceSolver::SolveLive(GraphProblem* problem, const std::vector<FactorId>&
                              const std::function<bool()>& stop_after_step) {
   variables.insert(kept_.begin(), kept_.end());
   SolveDirect(problem, live, std::vector<Key>(variables.begin(), variables.end()),
-              &core_.kept(), options, summary, stop_after_step);
+              &LivePrior(), options, summary, stop_after_step);
 }
 
 std::int64_t DeviceSolver::Bytes() const { return core_.empty() ? 0 : core_.Bytes(); }

@@ -70,6 +70,14 @@ struct DeviceSolverOptions {
   // the server's estimate, which the device's newer factors pull away from, so without
   // it the first step after a summary relinearized inline (57 of M3500 temporal's 81).
   bool relinearize_core_after_summary = true;
+  // The condensed prior onto T as the live solve sees it: floored at this on every
+  // direction of its unit-diagonal form (SquareRootOfMarginal, FloorScope::
+  // kAllDirections); 0: as condensed. Why: condensing concentrates the core's weak
+  // directions on T (on parking-garage 1e-7 of the largest eigenvalue), flat in the
+  // frozen model but not in the factors it stands for, and the live solve slid metres
+  // along them where the whole window's solve did not (bench/RESULTS.md, "Right in 3D,
+  // second round").
+  double condensed_prior_floor = 0.0;
 };
 
 class DeviceSolver {
@@ -149,6 +157,11 @@ class DeviceSolver {
   // relinearize_rotation_rad.
   bool CompleteRelinearization(GraphProblem* problem, bool* relinearized);
 
+  // After T or the core's point changed: the condensed prior the live solve sees
+  // (core_.kept(), floored when condensed_prior_floor > 0).
+  void RefreshLivePrior();
+  const LinearizedMarginal& LivePrior() const;
+
   // The largest rotation (rad) of a kept core variable away from the core's point.
   double KeptRotation(const GraphProblem& problem) const;
 
@@ -157,6 +170,7 @@ class DeviceSolver {
   CondensedCore core_;
   std::unordered_set<FactorId> core_factors_;  // left out of the solve
   std::set<Key> kept_;                          // T; the core on T: core_.kept()
+  LinearizedMarginal floored_kept_;             // core_.kept() floored (LivePrior)
   int relinearizations_ = 0;
   double relinearization_time_s_ = 0.0;
 };
