@@ -148,6 +148,8 @@ struct SummaryOutcome {
 class Device {
  public:
   Device(VariableType type, const DeviceOptions& options);
+  // summary_prior_floor_scope, or the manifold's default (DeviceOptions).
+  FloorScope SummaryPriorFloorScope() const;
 
   // Ingests a step: adds its poses (initial guesses composed from odometry) and
   // every edge whose variables it holds; returns the message to forward.
@@ -193,8 +195,6 @@ class Device {
   bool AddPrior(const LinearizedMarginal& marginal, LinearizedMarginal* projected = nullptr,
                 double relative_floor = 0.0,
                 FloorScope scope = FloorScope::kInformedDirections);
-  // summary_prior_floor_scope, or the manifold's default.
-  FloorScope SummaryPriorFloorScope() const;
   // Floats held by the prior factor `id` (its square root, offset and point).
   std::int64_t PriorFloats(FactorId id) const;
   bool TryAddEdge(const Edge& edge);

@@ -917,6 +917,66 @@ TEST(SquareRootOfMarginalTest, FloorRaisesOnlyTheWeakInformedDirectionsInScaledU
   EXPECT_LT(RelativeError(projected.information, strong.information), 1e-12);
 }
 
+// FloorScope::kAllDirections on the same blocks plus one coordinate Λ does not inform
+// (a zero row and column, an entry of g on it): the null direction is raised to the
+// floor too, nothing is dropped on the informed coordinates, g keeps all its part
+// there; the uninformed coordinate keeps a zero column in R and a zero row in the
+// projected marginal (nothing pins a variable the summary says nothing about).
+TEST(SquareRootOfMarginalTest, FloorOnAllDirectionsRaisesTheNullOnesTooAmongTheInformed) {
+  const double floor = 1e-3;
+  const std::vector<double> couplings = {1.0, 1.0 - 1e-6, 0.5};
+  const int informed = 2 * static_cast<int>(couplings.size());
+  const int n = informed + 1;  // the last coordinate uninformed
+  Eigen::MatrixXd unit = Eigen::MatrixXd::Zero(n, n), raised = unit;
+  const double h = std::sqrt(0.5);
+  Eigen::Matrix2d v;
+  v << h, h, h, -h;
+  for (size_t i = 0; i < couplings.size(); ++i) {
+    const int o = 2 * static_cast<int>(i);
+    const double c = couplings[i];
+    unit.block<2, 2>(o, o) << 1.0, c, c, 1.0;
+    raised.block<2, 2>(o, o) =
+        v * Eigen::Vector2d(1.0 + c, std::max(1.0 - c, floor)).asDiagonal() * v.transpose();
+  }
+  Eigen::VectorXd k(n);
+  for (int i = 0; i < n; ++i) k[i] = std::pow(10.0, -2.0 + 4.0 * i / (n - 1));
+  LinearizedMarginal m;  // the matrices alone: SquareRootOfMarginal reads no keys
+  m.linearization_point = Eigen::VectorXd::Zero(n);
+  m.information = k.asDiagonal() * unit * k.asDiagonal();
+  std::mt19937 random(13);
+  std::normal_distribution<double> normal;
+  m.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
+  Eigen::MatrixXd r;
+  Eigen::VectorXd r0;
+  LinearizedMarginal projected;
+  ASSERT_TRUE(SquareRootOfMarginal(m, 1e-10, &r, &r0, &projected, floor,
+                                   FloorScope::kAllDirections));
+  const Eigen::MatrixXd expected = k.asDiagonal() * raised * k.asDiagonal();
+  EXPECT_EQ(r.rows(), informed);
+  EXPECT_EQ(r.col(n - 1).norm(), 0.0);
+  EXPECT_LT(RelativeError(r.transpose() * r, expected), 1e-9);
+  EXPECT_LT(RelativeError(projected.information, expected), 1e-9);
+  Eigen::VectorXd g_informed = m.gradient;
+  g_informed[n - 1] = 0.0;
+  EXPECT_LT(RelativeError(r.transpose() * r0, g_informed), 1e-9);
+  EXPECT_LT(RelativeError(projected.gradient, g_informed), 1e-9);
+  // The null direction of the first block, ν = K⁻¹(1, −1)/√2: the floor's curvature
+  // (kInformedDirections drops it: none).
+  Eigen::VectorXd nu = Eigen::VectorXd::Zero(n);
+  nu.head<2>() << h, -h;
+  nu = k.cwiseInverse().cwiseProduct(nu);
+  EXPECT_NEAR(nu.dot(projected.information * nu), floor, 1e-12);
+  ASSERT_TRUE(SquareRootOfMarginal(m, 1e-10, &r, &r0, &projected, floor));
+  EXPECT_NEAR(nu.dot(projected.information * nu), 0.0, 1e-12);
+  // Above the floor on every informed direction and nothing uninformed: unchanged.
+  LinearizedMarginal strong = m;
+  strong.information = Eigen::MatrixXd::Identity(n, n) + 0.5 * unit;
+  ASSERT_TRUE(SquareRootOfMarginal(strong, 1e-10, &r, &r0, &projected, floor,
+                                   FloorScope::kAllDirections));
+  EXPECT_TRUE(r.isUpperTriangular());
+  EXPECT_EQ(projected.information, strong.information);
+}
+
 // Eliminating every variable leaves an empty marginal, which carries no
 // information (the sparse path with eliminated variables but none kept; note that
 // with Eigen assertions on, i.e. a Debug build, MarginalizeSparse currently aborts

@@ -181,10 +181,12 @@ struct OracleGaps {
 };
 
 // parking-garage's first 50 steps, temporal W = 100, a one-step summary delay.
-OracleGaps GapsToTheExactHistory(double summary_prior_floor) {
+OracleGaps GapsToTheExactHistory(double summary_prior_floor,
+                                 std::optional<FloorScope> scope = std::nullopt) {
   const Stream stream = LoadStream("parking-garage.g2o", "temporal", 100);
   DeviceOptions real_time = stream.device;
   real_time.summary_prior_floor = summary_prior_floor;
+  real_time.summary_prior_floor_scope = scope;
   DeviceOptions converged = real_time;  // O1: its own problem solved to convergence
   converged.iterations_per_step = 100;
   converged.condense_core = false;
@@ -219,7 +221,7 @@ OracleGaps GapsToTheExactHistory(double summary_prior_floor) {
 
 // With the default floor the converged device reaches O2 (measured: mean 0.00002 m, max
 // 0.0008 m) and the real-time one, 10 iterations on its condensed core, stays near it
-// (mean 0.011 m, max 0.26 m).
+// (mean 0.0061 m, max 0.12 m).
 TEST(DeviceOracleTest, ParkingGarageAnswersStayWithTheExactHistory) {
   const OracleGaps gaps = GapsToTheExactHistory(DeviceOptions().summary_prior_floor);
   ASSERT_GT(gaps.answers, 30);
@@ -227,6 +229,29 @@ TEST(DeviceOracleTest, ParkingGarageAnswersStayWithTheExactHistory) {
   EXPECT_LT(gaps.device_max, 0.5);
   EXPECT_LT(gaps.o1_mean, 0.005);
   EXPECT_LT(gaps.o1_max, 0.02);
+}
+
+// On SE(3) the floor also covers the core's condensed prior onto T (FloorScope::
+// kAllDirections, the default there): with the summary prior's informed directions
+// floored alone, the real-time device slides further along the condensed prior's weak
+// directions, which the whole window's factors do not have (measured: mean 0.011 m,
+// max 0.26 m against 0.0061 and 0.12).
+TEST(DeviceOracleTest, FlooringTheCondensedPriorKeepsTheRealTimeDeviceCloser) {
+  const double floor = DeviceOptions().summary_prior_floor;
+  EXPECT_EQ(Device(VariableType::kPose3, DeviceOptions()).SummaryPriorFloorScope(),
+            FloorScope::kAllDirections);
+  EXPECT_EQ(Device(VariableType::kPose2, DeviceOptions()).SummaryPriorFloorScope(),
+            FloorScope::kInformedDirections);
+  DeviceOptions chosen;
+  chosen.summary_prior_floor_scope = FloorScope::kAllDirections;
+  EXPECT_EQ(Device(VariableType::kPose2, chosen).SummaryPriorFloorScope(),
+            FloorScope::kAllDirections);
+  const OracleGaps all = GapsToTheExactHistory(floor);
+  const OracleGaps informed = GapsToTheExactHistory(floor, FloorScope::kInformedDirections);
+  ASSERT_GT(all.answers, 30);
+  ASSERT_EQ(all.answers, informed.answers);
+  EXPECT_LT(all.device_mean, 0.75 * informed.device_mean);
+  EXPECT_LT(all.device_max, 0.75 * informed.device_max);
 }
 
 // The failure the floor removes: without it, solving harder walks further from the

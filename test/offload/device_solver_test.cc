@@ -9,17 +9,21 @@
 #include "offload/device_solver.h"
 
 #include <algorithm>
+#include <set>
 #include <vector>
 
+#include <Eigen/Eigenvalues>
 #include <ceres/solver.h>
 #include <gtest/gtest.h>
 
 #include "datasets/pose_graph.h"
 #include "datasets/synthetic.h"
+#include "estimator/core_condensation.h"
 #include "estimator/graph_problem.h"
 #include "estimator/linearized_marginal.h"
 #include "estimator/marginalization.h"
 #include "estimator/scoped_timer.h"
+#include "estimator/window_solver.h"
 #include "test/largest_difference.h"
 #include "test/prior_at.h"
 
@@ -242,6 +246,69 @@ TEST(DeviceSolverTest, SettlingWithoutACoreChangesNothing) {
   for (size_t i = 0; i < keys.size(); ++i) {
     EXPECT_EQ(scenario.problem.Value(keys[i]), before[i]) << "variable " << keys[i];
   }
+}
+
+// condensed_prior_floor: the live solve minimizes the live factors plus the core's
+// marginal onto T floored on every direction of its unit-diagonal form. The reference
+// condenses the same core itself (CondensedCore::Marginal), floors it with Eigen's own
+// eigen-decomposition and solves the live factors with it; both run to convergence
+// without relinearizing, so they minimize the same function.
+TEST(DeviceSolverTest, TheCondensedPriorFloorIsTheFlooredMarginalOntoT) {
+  constexpr double kFloor = 0.3;  // high enough to raise some of Λ_T's directions
+  DeviceSolverOptions options;
+  options.relinearize_core_after_summary = false;
+  options.relinearize_rotation_rad = 0.0;
+  options.inline_relinearize_rotation_rad = 0.0;
+  options.condensed_prior_floor = kFloor;
+  ceres::Solver::Options converge = StepOptions();
+  converge.max_num_iterations = 200;
+  SolverOnScenario floored(options);
+  WindowSolverSummary summary;
+  floored.solver.Solve(&floored.scenario.problem, converge, &summary);
+  options.condensed_prior_floor = 0.0;
+  SolverOnScenario plain(options);
+  plain.solver.Solve(&plain.scenario.problem, converge, &summary);
+
+  Scenario reference;
+  CondensedCore core;
+  ASSERT_TRUE(core.Build(reference.problem, reference.core, reference.core_edges,
+                         {&reference.projected})
+                  .ok());
+  std::set<FactorId> in_core(reference.core_edges.begin(), reference.core_edges.end());
+  in_core.insert(reference.prior_factors.begin(), reference.prior_factors.end());
+  std::vector<FactorId> live;
+  std::set<Key> variables, kept;
+  for (const FactorId id : reference.problem.FactorIds()) {
+    if (in_core.count(id) > 0) continue;
+    live.push_back(id);
+    for (const Key key : reference.problem.FactorKeys(id)) {
+      variables.insert(key);
+      if (core.Contains(key)) kept.insert(key);
+    }
+  }
+  ASSERT_FALSE(kept.empty());
+  LinearizedMarginal marginal;
+  ASSERT_TRUE(core.Marginal(std::vector<Key>(kept.begin(), kept.end()), &marginal).ok());
+  const Eigen::VectorXd scale = marginal.information.diagonal().cwiseSqrt().cwiseInverse();
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(
+      scale.asDiagonal() * marginal.information * scale.asDiagonal());
+  ASSERT_LT(eigen.eigenvalues().minCoeff(), kFloor);  // the floor changes Λ_T
+  LinearizedMarginal expected = marginal;
+  expected.information = scale.cwiseInverse().asDiagonal() * eigen.eigenvectors() *
+                         eigen.eigenvalues().cwiseMax(kFloor).asDiagonal() *
+                         eigen.eigenvectors().transpose() * scale.cwiseInverse().asDiagonal();
+  WindowSolverOptions window_options;
+  window_options.max_iterations = 200;
+  window_options.function_tolerance = 1e-14;
+  window_options.parameter_tolerance = 1e-14;
+  WindowSolver window;
+  ASSERT_TRUE(window.Solve(&reference.problem, live,
+                           std::vector<Key>(variables.begin(), variables.end()), &expected,
+                           window_options, &summary)
+                  .ok());
+  // The core variables outside T stay where both left them (the server's values).
+  EXPECT_LT(LargestDifference(floored.scenario.problem, reference.problem), 1e-6);
+  EXPECT_GT(LargestDifference(plain.scenario.problem, reference.problem), 1e-3);
 }
 
 }  // namespace
