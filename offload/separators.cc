@@ -13,20 +13,22 @@ namespace {
 // The W poses of `arrival_order` (poses only) by the policy.
 std::vector<Key> SelectSeparatorPoses(const GraphProblem& problem,
                                       const std::vector<Key>& arrival_order,
-                                      SeparatorPolicy policy, int separator_size);
+                                      SeparatorPolicy policy, int separator_size, int recent);
 
 }  // namespace
 
 std::vector<Key> SelectSeparators(const GraphProblem& problem,
                                   const std::vector<Key>& arrival_order,
-                                  SeparatorPolicy policy, int separator_size) {
+                                  SeparatorPolicy policy, int separator_size, int recent) {
   CHECK_GT(separator_size, 0);
+  CHECK_GE(recent, 0);
   std::vector<Key> poses;
   poses.reserve(arrival_order.size());
   for (const Key key : arrival_order) {
     if (IsPose(problem.Type(key))) poses.push_back(key);
   }
-  std::vector<Key> selected = SelectSeparatorPoses(problem, poses, policy, separator_size);
+  std::vector<Key> selected =
+      SelectSeparatorPoses(problem, poses, policy, separator_size, recent);
   std::set<Key> landmarks;
   for (const Key pose : selected) {
     for (const FactorId id : problem.FactorsOf(pose)) {
@@ -44,7 +46,7 @@ namespace {
 
 std::vector<Key> SelectSeparatorPoses(const GraphProblem& problem,
                                       const std::vector<Key>& arrival_order,
-                                      SeparatorPolicy policy, int separator_size) {
+                                      SeparatorPolicy policy, int separator_size, int recent) {
   const int n = static_cast<int>(arrival_order.size());
   const int w = std::min(separator_size, n);
   std::vector<Key> selected;
@@ -61,7 +63,12 @@ std::vector<Key> SelectSeparatorPoses(const GraphProblem& problem,
       by_distance.emplace_back((t - center).squaredNorm(), -i);  // ties: most recent
     }
     std::partial_sort(by_distance.begin(), by_distance.begin() + w, by_distance.end());
-    for (int i = 0; i < w; ++i) selected.push_back(arrival_order[-by_distance[i].second]);
+    std::vector<bool> chosen(n, false);
+    for (int i = 0; i < w; ++i) chosen[-by_distance[i].second] = true;
+    for (int i = std::max(0, n - recent); i < n; ++i) chosen[i] = true;
+    for (int i = 0; i < n; ++i) {
+      if (chosen[i]) selected.push_back(arrival_order[i]);
+    }
   }
   std::sort(selected.begin(), selected.end());
   return selected;

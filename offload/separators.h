@@ -9,16 +9,23 @@ namespace csslam {
 
 enum class SeparatorPolicy {
   kTemporal,  ///< the W most recent poses
-  kSpatial,   ///< the W poses nearest to the latest one in the server's estimate
+  // The W poses nearest to the latest one in the server's estimate, and the newest
+  // poses that arrived since the previous summary (SelectSeparators' `recent`).
+  kSpatial,
 };
 
 // Picks W separator poses among the problem's variables, plus every landmark that one
 // of them observes (so the device can use new observations of them). `arrival_order`
-// lists the keys in the order they arrived (latest last). Returns keys in ascending
-// order.
+// lists the keys in the order they arrived (latest last). kSpatial also keeps the
+// `recent` newest poses: the device's own chain since the previous summary, which the
+// steps still in flight connect to. Why: without them a spatial summary dropped the
+// poses the device's next steps close loops on (on sphere2500 the previous ring, ahead
+// of the summary's neighbourhood by the time it applies), and those edges waited a
+// summary: W = 100 spatial 1.08 m against the baseline's 0.18 (bench/RESULTS.md,
+// "Right in 3D, second round"). Returns keys in ascending order.
 std::vector<Key> SelectSeparators(const GraphProblem& problem,
                                   const std::vector<Key>& arrival_order,
-                                  SeparatorPolicy policy, int separator_size);
+                                  SeparatorPolicy policy, int separator_size, int recent = 0);
 
 }  // namespace csslam
 

@@ -295,8 +295,20 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
 Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
   summary->kind = options_.summary_kind;
   summary->server_step = last_step_;
+  // Spatial: also the poses that arrived since the previous summary (at most W).
+  int recent = 0;
+  if (options_.policy == SeparatorPolicy::kSpatial) {
+    for (auto key = arrival_order_.rbegin(); key != arrival_order_.rend(); ++key) {
+      const auto step = arrival_step_.find(*key);
+      if (recent >= options_.separator_size || step == arrival_step_.end() ||
+          step->second <= last_summary_step_) {
+        break;
+      }
+      if (IsPose(problem_.Type(*key))) ++recent;
+    }
+  }
   summary->separators = SelectSeparators(problem_, arrival_order_, options_.policy,
-                                         options_.separator_size);
+                                         options_.separator_size, recent);
   const std::set<Key> separators(summary->separators.begin(), summary->separators.end());
   for (const Key key : summary->separators) {
     summary->separator_values.push_back(problem_.Value(key));

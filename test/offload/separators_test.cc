@@ -108,6 +108,60 @@ void RunLagged(const std::vector<Step>& steps, int lag, Server* server, Device* 
   }
 }
 
+// Spatial separators: the W poses nearest to the latest one (by the server's estimate,
+// computed here independently) and the poses that arrived since the previous summary
+// (at most W, the newest), the device's chain that the steps in flight connect to;
+// temporal ones stay the W newest.
+TEST_F(SeparatorsTest, SpatialSummariesKeepThePosesSinceThePreviousSummary) {
+  for (const std::string config : {"temporal", "spatial"}) {
+    SCOPED_TRACE(config);
+    DeviceOptions device_options;
+    ServerOptions server_options;
+    ASSERT_TRUE(
+        ApplyConfiguration(Parse(config), kSeparators, &device_options, &server_options)
+            .ok());
+    Server server(VariableType::kPose3, server_options);
+    Device device(VariableType::kPose3, device_options);
+    std::vector<Key> poses;  // in arrival order
+    int previous_summary_step = -1;
+    for (const Step& step : steps_) {
+      if (step.index > 20) break;
+      server.Receive(device.AddStep(step));
+      poses.insert(poses.end(), step.new_poses.begin(), step.new_poses.end());
+      // Summaries three and seven steps apart: 30 and 70 poses since the previous one.
+      if (step.index != 6 && step.index != 9 && step.index != 16 && step.index != 19) continue;
+      const std::optional<SummaryMessage> summary = server.RunCycle();
+      ASSERT_TRUE(summary.has_value());
+      const std::set<Key> chosen(summary->separators.begin(), summary->separators.end());
+      std::set<Key> expected;
+      if (config == "temporal") {
+        expected.insert(poses.end() - kSeparators, poses.end());
+      } else {
+        const GraphProblem& problem = server.problem();
+        const Eigen::Vector3d latest = problem.Value(poses.back()).head<3>();
+        std::vector<std::pair<double, Key>> by_distance;
+        for (size_t i = 0; i < poses.size(); ++i) {
+          by_distance.emplace_back(
+              (problem.Value(poses[i]).head<3>() - latest).squaredNorm(), poses[i]);
+        }
+        std::sort(by_distance.begin(), by_distance.end());
+        for (int i = 0; i < kSeparators; ++i) expected.insert(by_distance[i].second);
+        // ... at most W of them, the newest (W = 40).
+        int since = 0;
+        for (const Key key : poses) since += pose_step_.at(key) > previous_summary_step;
+        EXPECT_EQ(since, step.index == 9 || step.index == 19 ? 30 : 70);
+        expected.insert(poses.end() - std::min(since, kSeparators), poses.end());
+      }
+      std::set<Key> chosen_poses;
+      for (const Key key : chosen) {
+        if (pose_step_.count(key) > 0) chosen_poses.insert(key);
+      }
+      EXPECT_EQ(chosen_poses, expected) << "summary of step " << step.index;
+      previous_summary_step = step.index;
+    }
+  }
+}
+
 TEST_F(SeparatorsTest, TheWorldHasLandmarksSeenAgainLater) {
   EXPECT_EQ(graph_.NumPoses(), 300);
   EXPECT_GT(graph_.NumLandmarks(), 300);
