@@ -33,5 +33,5 @@ set_target_properties(csslam_server_app PROPERTIES OUTPUT_NAME csslam_server)
 set_target_properties(csslam_device_app PROPERTIES OUTPUT_NAME csslam_device)
 # The health probe HAProxy's external-check runs against each server (deploy/haproxy.cfg).
 add_executable(csslam_health csslam_health.cc)
-target_link_libraries(csslam_health PRIVATE csslam::net_protocol)
+target_link_libraries(csslam_health PRIVATE csslam::net_protocol csslam::net_admission)
 target_compile_options(csslam_health PRIVATE -Wall -Wextra)

@@ -331,8 +331,12 @@ int Run() {
   while (!g_stop && std::chrono::steady_clock::now() < stop_at) {
     if (g_drain && stop_at == std::chrono::steady_clock::time_point::max()) {
       server->GetHealthCheckService()->SetServingStatus(false);
-      LOG(INFO) << "csslam_server: draining (SIGUSR1): health NOT_SERVING, stopping in "
-                << FLAGS_drain_s << " s (--drain_s)";
+      service.Drain();
+      LOG(INFO) << "csslam_server: draining (SIGUSR1): health NOT_SERVING, new streams told "
+                << "to retry, " << (options.log_store != nullptr
+                                         ? "each session handed over as its stream ends, "
+                                         : "")
+                << "stopping in " << FLAGS_drain_s << " s (--drain_s)";
       stop_at = std::chrono::steady_clock::now() +
                 std::chrono::duration_cast<std::chrono::steady_clock::duration>(
                     std::chrono::duration<double>(FLAGS_drain_s));

@@ -52,6 +52,12 @@ Status ParseHostPort(const std::string& address, int min_port, std::string* host
   return Status::Ok();
 }
 
+std::string JoinHostPort(const std::string& host, int port) {
+  const bool bracketed = host.size() >= 2 && host.front() == '[' && host.back() == ']';
+  const bool v6 = !bracketed && host.find(':') != std::string::npos;
+  return (v6 ? "[" + host + "]" : host) + ":" + std::to_string(port);
+}
+
 std::string BindProblem(const std::string& host, int port) {
   addrinfo hints = {};
   hints.ai_family = AF_UNSPEC;

@@ -13,6 +13,10 @@ namespace csslam {
 // with its flag.
 Status ParseHostPort(const std::string& address, int min_port, std::string* host, int* port);
 
+// The address of `host` and `port` as ParseHostPort reads it: HOST:PORT, or [HOST]:PORT
+// when the host is an IPv6 literal (it holds a ':'; one already in brackets is kept).
+std::string JoinHostPort(const std::string& host, int port);
+
 // Why `host`:`port` cannot be bound by a TCP listener now (strerror, e.g. "Address
 // already in use"), or "" when it can. For the message after a listener failed.
 std::string BindProblem(const std::string& host, int port);

@@ -186,11 +186,33 @@ void OffloadService::Shutdown() {
   }
   gate_.CancelAll();
   if (sweeper_.joinable() && sweeper_.get_id() != std::this_thread::get_id()) sweeper_.join();
-  for (auto& [id, entry] : sessions) {
-    entry.session->Stop();
-    Export(entry.session.get());
-    LogSessionStats(id, entry.session->stats());
+  // Side by side: a session's stop waits for its cycle in progress, and its device
+  // (with a log store) waits for its release, not for every other session's.
+  std::vector<std::pair<const std::string, Entry>*> queue;
+  for (auto& item : sessions) queue.push_back(&item);
+  std::atomic<std::size_t> next{0};
+  std::vector<std::thread> stoppers;
+  const std::size_t workers = std::min<std::size_t>(queue.size(), kParallelStops);
+  for (std::size_t w = 0; w < workers; ++w) {
+    stoppers.emplace_back([&] {
+      for (std::size_t i = next++; i < queue.size(); i = next++) {
+        HandOver(queue[i]->first, queue[i]->second.session.get());
+      }
+    });
   }
+  for (std::thread& t : stoppers) t.join();
+}
+
+void OffloadService::Drain() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  draining_ = true;
+}
+
+void OffloadService::HandOver(const std::string& device_id, Session* session) {
+  session->Stop();
+  Export(session);
+  session->ReleaseLog();
+  LogSessionStats(device_id, session->stats());
 }
 
 std::string OffloadService::NewSession(const v1::LogHeader& header,
@@ -394,7 +416,15 @@ Status OffloadService::RestoreLog(const std::filesystem::path& path, RecoverySum
 Status OffloadService::ImportMap(const std::string& dir, const std::string& id,
                                  RecoverySummary* summary) {
   SessionMap map;
-  Status status = LoadSessionMap(dir, id, options_.limits, &map);
+  const Status status = LoadSessionMap(dir, id, options_.limits, &map);
+  if (!status.ok()) return Status::Error("cannot import the map of " + id + ": " + status.message());
+  return AddImported(std::move(map), dir, summary);
+}
+
+Status OffloadService::AddImported(SessionMap map, const std::string& from,
+                                   RecoverySummary* summary) {
+  const std::string id = map.header.device_id();
+  Status status = Status::Ok();
   std::unique_ptr<StepLog> log;
   // Logged again, so that the imported session is as durable as any other.
   if (status.ok() && options_.log_store != nullptr) {
@@ -413,7 +443,7 @@ Status OffloadService::ImportMap(const std::string& dir, const std::string& id,
   const int steps = static_cast<int>(map.steps.size());
   const std::string problem = AddRestored(map.header, std::move(map.steps), std::move(log), summary);
   if (!problem.empty()) return Status::Error("cannot import the map of " + id + ": " + problem);
-  LOG(INFO) << "server: imported the map of " << id << " from " << dir << ": " << steps
+  LOG(INFO) << "server: imported the map of " << id << " from " << from << ": " << steps
             << " steps";
   ++summary->imported_maps;
   return Status::Ok();
@@ -422,11 +452,21 @@ Status OffloadService::ImportMap(const std::string& dir, const std::string& id,
 std::string OffloadService::PageIn(const v1::Hello& hello) {
   if (!hello.resume()) return "";  // a new device process starts afresh
   const std::string& id = hello.device_id();
-  std::lock_guard<std::mutex> paging(page_in_mutex_);
   {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (shutting_down_ || sessions_.count(id) > 0) return "";
+    std::unique_lock<std::mutex> lock(mutex_);
+    paged_in_.wait(lock, [&] { return paging_in_.count(id) == 0; });
+    if (shutting_down_ || draining_ || sessions_.count(id) > 0) return "";
+    paging_in_.insert(id);
   }
+  struct Paged {
+    OffloadService* service;
+    const std::string& id;
+    ~Paged() {
+      std::lock_guard<std::mutex> lock(service->mutex_);
+      service->paging_in_.erase(id);
+      service->paged_in_.notify_all();
+    }
+  } paged{this, id};
   RecoverySummary ignored;
   std::error_code error;
   if (options_.log_store != nullptr) {
@@ -454,6 +494,27 @@ std::string OffloadService::PageIn(const v1::Hello& hello) {
       }
       LOG(INFO) << "server: restored device " << id << " (" << stored.header.config().config()
                 << "): " << steps << " steps from " << options_.log_store->where();
+      return "";
+    }
+    log.reset();
+    // No log (its device said goodbye): the map saved in the store, where any server
+    // finds it, as a shared export directory's files.
+    bool found = false;
+    std::string g2o, text;
+    const Status loaded = options_.log_store->LoadMap(id, &found, &g2o, &text);
+    if (!loaded.ok()) {
+      LOG(WARNING) << "server: cannot page in " << id << " now: " << loaded.message();
+      return loaded.message();
+    }
+    if (found) {
+      const std::string where = options_.log_store->where() + " (csslam_maps)";
+      SessionMap map;
+      Status imported = ParseSessionMap(id, g2o, where + " g2o of " + id, text,
+                                        where + " map of " + id, options_.limits, &map);
+      if (imported.ok()) imported = AddImported(std::move(map), where, &ignored);
+      if (!imported.ok()) {
+        LOG(ERROR) << "server: cannot page in " << id << ": " << imported.message();
+      }
       return "";
     }
   }
@@ -551,7 +612,15 @@ std::string OffloadService::OpenSession(const v1::Hello& hello, grpc::ServerCont
   std::shared_ptr<Session> discarded;
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    if (shutting_down_) return "the server is shutting down";
+    // Passing: the device retries (through a balancer, on another server).
+    if (shutting_down_ || draining_) {
+      auto it = sessions_.find(hello.device_id());
+      const bool held = it != sessions_.end() && hello.resume();
+      if (shutting_down_ || !held) {
+        *temporary = true;
+        return shutting_down_ ? "the server is shutting down" : "the server is draining";
+      }
+    }
     auto it = sessions_.find(hello.device_id());
     if (it != sessions_.end()) {
       if (hello.resume() && it->second.config_key != key) {
@@ -613,6 +682,7 @@ std::string OffloadService::OpenSession(const v1::Hello& hello, grpc::ServerCont
 
 void OffloadService::Detach(const std::string& device_id, int generation, bool close) {
   std::shared_ptr<Session> closed;
+  std::shared_ptr<Session> handed;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     auto it = sessions_.find(device_id);
@@ -622,9 +692,17 @@ void OffloadService::Detach(const std::string& device_id, int generation, bool c
     if (close) {
       closed = it->second.session;
       sessions_.erase(it);
+    } else if (draining_ && options_.log_store != nullptr) {
+      handed = it->second.session;
+      sessions_.erase(it);
     }
   }
   if (closed) Close(device_id, closed.get(), CloseReason::kGoodbye);
+  if (handed) {
+    LOG(INFO) << "server: draining: handing the session of " << device_id
+              << " over (its stream ended)";
+    HandOver(device_id, handed.get());
+  }
 }
 
 grpc::Status OffloadService::Connect(

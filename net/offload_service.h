@@ -7,6 +7,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <set>
 #include <string>
 #include <thread>
 #include <utility>
@@ -19,6 +20,7 @@
 #include "net/proto/csslam.grpc.pb.h"
 #include "net/session.h"
 #include "net/session_log_store.h"
+#include "net/session_map.h"
 #include "net/stream_gate.h"
 
 namespace csslam {
@@ -84,9 +86,20 @@ class OffloadService final : public v1::Offload::Service {
   // with no usable header or configuration is set aside as LOG.unreadable.
   Status Recover(const std::string& import_dir, RecoverySummary* summary);
   // Refuses new devices, ends every stream and stops every session (each finishes
-  // the cycle it is in), writing each one's map to the export directory. Then shut the
+  // the cycle it is in), writing each one's map to the export directory; sessions are
+  // stopped side by side (at most kParallelStops at once), and each one's log (with a
+  // log store: its ownership) is released as soon as its own map is saved, so that
+  // another server can take it over without waiting for the rest. Then shut the
   // grpc::Server down.
   void Shutdown();
+  // A drain (csslam_server on SIGUSR1, while a load balancer takes it out of its
+  // rotation): streams already here are still served, a new stream is told to retry
+  // (UNAVAILABLE, which a device retries elsewhere), and with a log store a session
+  // whose stream ends is handed over at once (stopped, its map saved, its ownership
+  // released) so that its device, reconnecting through the balancer, is restored by
+  // another server without waiting for this one to stop. Shutdown follows.
+  void Drain();
+  static constexpr int kParallelStops = 16;
   // One round of housekeeping at `now` (a thread of the service runs it every 0.1 s):
   // streams past their Hello deadline are ended, idle sessions closed.
   void Sweep(std::chrono::steady_clock::time_point now);
@@ -113,6 +126,9 @@ class OffloadService final : public v1::Offload::Service {
   Status RestoreLog(const std::filesystem::path& path, RecoverySummary* summary);
   // Loads DIR/ID.{g2o,map} as a session (logged again when there is a log directory).
   Status ImportMap(const std::string& dir, const std::string& id, RecoverySummary* summary);
+  // A loaded map as a session, logged again (in the log store or directory); `from`
+  // names where it came from in messages.
+  Status AddImported(SessionMap map, const std::string& from, RecoverySummary* summary);
   // A session from restored steps; "" or why not.
   std::string AddRestored(const v1::LogHeader& header, std::vector<StepMessage> steps,
                           std::unique_ptr<StepLog> log, RecoverySummary* summary);
@@ -132,16 +148,23 @@ class OffloadService final : public v1::Offload::Service {
   // durable (after a goodbye without an export directory: removed, the device is
   // done; an idle session's log is then kept).
   void Close(const std::string& device_id, Session* session, CloseReason why);
+  // A session leaving this server alive (a drain, a shutdown): stopped, its map
+  // exported, its log released, its figures logged.
+  void HandOver(const std::string& device_id, Session* session);
 
   const OffloadServiceOptions options_;
   StreamGate gate_;
   // Sweep's report of the gate's displacements and refusals (at most one per 5 s).
   long long gate_logged_ = 0;
   std::chrono::steady_clock::time_point gate_log_due_;
-  std::mutex page_in_mutex_;  // one PageIn at a time
   mutable std::mutex mutex_;
   std::map<std::string, Entry> sessions_;
+  // Devices being paged in: one PageIn per device at a time, different devices side
+  // by side (a log store may wait for a session's owner to let it go). With mutex_.
+  std::set<std::string> paging_in_;
+  std::condition_variable paged_in_;
   bool shutting_down_ = false;
+  bool draining_ = false;
   std::condition_variable stop_sweeping_;  // with mutex_
   std::thread sweeper_;
 };

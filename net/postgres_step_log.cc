@@ -2,6 +2,7 @@
 
 #include <libpq-fe.h>
 
+#include <algorithm>
 #include <cstdint>
 #include <regex>
 #include <utility>
@@ -124,6 +125,22 @@ class PostgresStepLog final : public StepLog {
 
 }  // namespace
 
+bool PostgresLogOptions::IsValid(std::string* error) const {
+  if (conninfo.empty()) {
+    *error = "no database (conninfo)";
+    return false;
+  }
+  if (connect_timeout_s < 1 || keepalives_idle_s < 1 || keepalives_interval_s < 1) {
+    *error = "connect_timeout_s, keepalives_idle_s and keepalives_interval_s must be >= 1";
+    return false;
+  }
+  if (!(lock_wait_s >= 0.0) || lock_wait_s > 3600.0) {
+    *error = "lock_wait_s must be in [0, 3600]";
+    return false;
+  }
+  return true;
+}
+
 std::string RedactConninfo(const std::string& conninfo) {
   // postgresql://user:secret@host/db -> postgresql://user:***@host/db
   static const std::regex uri_password(R"(^(postgres(?:ql)?://[^:@/]*):[^@/]*@)");
@@ -141,6 +158,8 @@ PostgresLogStore::~PostgresLogStore() { PQfinish(control_); }
 
 Status PostgresLogStore::Connect(const PostgresLogOptions& options,
                                  std::unique_ptr<PostgresLogStore>* store) {
+  std::string invalid;
+  if (!options.IsValid(&invalid)) return Status::Error("PostgresLogOptions: " + invalid);
   std::unique_ptr<PostgresLogStore> created(
       new PostgresLogStore(options, "the database " + RedactConninfo(options.conninfo), nullptr));
   PGconn* control = nullptr;
@@ -178,17 +197,45 @@ Status PostgresLogStore::NewConnection(const std::string& what, PGconn** conn) c
   return Status::Ok();
 }
 
-Status PostgresLogStore::Own(const std::string& device_id, PGconn** conn, bool* busy) const {
+Status PostgresLogStore::Own(const std::string& device_id, double wait_s, PGconn** conn,
+                             bool* busy) const {
   *busy = false;
   PGconn* c = nullptr;
   Status status = NewConnection("the log of " + device_id, &c);
   if (!status.ok()) return status;
-  const Result locked(Exec(c, "SELECT pg_try_advisory_lock($1::integer, hashtext($2))",
-                           {{std::to_string(kSessionLockClass)}, {device_id}}));
-  if (!locked.is(PGRES_TUPLES_OK) || PQntuples(locked.get()) != 1) {
-    status = Status::Error(where_ + ": cannot lock the session of " + device_id + ": " +
-                           locked.error(c));
-  } else if (std::string(PQgetvalue(locked.get(), 0, 0)) != "t") {
+  const std::vector<Param> key = {{std::to_string(kSessionLockClass)}, {device_id}};
+  bool held = false;
+  std::string problem;
+  if (wait_s > 0.0) {
+    // Waits in the database, so that the lock is ours the moment its holder lets go;
+    // lock_timeout bounds the wait (then 55P03, lock_not_available) and is reset after.
+    const std::string timeout =
+        "SET lock_timeout = " + std::to_string(std::max(1, static_cast<int>(wait_s * 1000)));
+    const Result set(PQexec(c, timeout.c_str()));
+    if (!set.is(PGRES_COMMAND_OK)) {
+      problem = set.error(c);
+    } else {
+      const Result locked(Exec(c, "SELECT pg_advisory_lock($1::integer, hashtext($2))", key));
+      const char* state = PQresultErrorField(locked.get(), PG_DIAG_SQLSTATE);
+      held = locked.is(PGRES_TUPLES_OK);
+      if (!held && !(state != nullptr && std::string(state) == "55P03")) {
+        problem = locked.error(c);
+      }
+      const Result reset(PQexec(c, "SET lock_timeout = 0"));
+      if (problem.empty() && !reset.is(PGRES_COMMAND_OK)) problem = reset.error(c);
+    }
+  } else {
+    const Result locked(
+        Exec(c, "SELECT pg_try_advisory_lock($1::integer, hashtext($2))", key));
+    if (!locked.is(PGRES_TUPLES_OK) || PQntuples(locked.get()) != 1) {
+      problem = locked.error(c);
+    } else {
+      held = std::string(PQgetvalue(locked.get(), 0, 0)) == "t";
+    }
+  }
+  if (!problem.empty()) {
+    status = Status::Error(where_ + ": cannot lock the session of " + device_id + ": " + problem);
+  } else if (!held) {
     *busy = true;
     status = Status::Error("the session of " + device_id + " is held by another server of " +
                            where_);
@@ -214,7 +261,7 @@ Status PostgresLogStore::Create(const v1::LogHeader& header, std::unique_ptr<Ste
                                 bool* busy) {
   const std::string& id = header.device_id();
   PGconn* c = nullptr;
-  Status status = Own(id, &c, busy);
+  Status status = Own(id, /*wait_s=*/0.0, &c, busy);
   if (!status.ok()) return status;
   v1::LogRecord record;
   *record.mutable_header() = header;
@@ -244,7 +291,7 @@ Status PostgresLogStore::Open(const std::string& device_id, const CodecLimits& l
                               Stored* stored, std::unique_ptr<StepLog>* log, bool* busy) {
   *stored = Stored();
   PGconn* c = nullptr;
-  Status status = Own(device_id, &c, busy);
+  Status status = Own(device_id, options_.lock_wait_s, &c, busy);
   if (!status.ok()) return status;
   const std::string name = where_ + " device " + device_id;
   auto fail = [&](const std::string& message) {
@@ -333,6 +380,24 @@ Status PostgresLogStore::SaveMap(const std::string& device_id, const std::string
     return Status::Error(where_ + ": cannot save the map of " + device_id + ": " +
                          saved.error(control_));
   }
+  return Status::Ok();
+}
+
+Status PostgresLogStore::LoadMap(const std::string& device_id, bool* found, std::string* g2o,
+                                 std::string* map) {
+  *found = false;
+  std::lock_guard<std::mutex> lock(control_mutex_);
+  if (PQstatus(control_) != CONNECTION_OK) PQreset(control_);
+  const Result loaded(
+      Exec(control_, "SELECT g2o, map FROM csslam_maps WHERE device_id = $1", {{device_id}}));
+  if (!loaded.is(PGRES_TUPLES_OK)) {
+    return Status::Error(where_ + ": cannot read the map of " + device_id + ": " +
+                         loaded.error(control_));
+  }
+  if (PQntuples(loaded.get()) == 0) return Status::Ok();
+  g2o->assign(PQgetvalue(loaded.get(), 0, 0), PQgetlength(loaded.get(), 0, 0));
+  map->assign(PQgetvalue(loaded.get(), 0, 1), PQgetlength(loaded.get(), 0, 1));
+  *found = true;
   return Status::Ok();
 }
 

@@ -36,6 +36,10 @@ struct PostgresLogOptions {
   int connect_timeout_s = 5;
   int keepalives_idle_s = 5;      ///< a silent peer is probed after this long...
   int keepalives_interval_s = 2;  ///< ...every this long, and given up after 3 probes
+  // Open waits this long for a session held by another server (a draining one hands
+  // it over in a fraction of a second) before saying `busy`; Create never waits.
+  double lock_wait_s = 2.0;
+  bool IsValid(std::string* error) const;
 };
 
 // `conninfo` as it may be logged: a password in it replaced by "***".
@@ -59,18 +63,21 @@ class PostgresLogStore final : public SessionLogStore {
   Status Remove(const std::string& device_id) override;
   Status SaveMap(const std::string& device_id, const std::string& g2o,
                  const std::string& map) override;
+  Status LoadMap(const std::string& device_id, bool* found, std::string* g2o,
+                 std::string* map) override;
 
  private:
   PostgresLogStore(PostgresLogOptions options, std::string where, PGconn* control);
   // A new connection (`what` names its use in errors).
   Status NewConnection(const std::string& what, PGconn** conn) const;
-  // A connection holding the advisory lock of `device_id`; `busy` when another holds it.
-  Status Own(const std::string& device_id, PGconn** conn, bool* busy) const;
+  // A connection holding the advisory lock of `device_id`; `busy` when another holds it
+  // (still, after `wait_s`).
+  Status Own(const std::string& device_id, double wait_s, PGconn** conn, bool* busy) const;
 
   const PostgresLogOptions options_;
   const std::string where_;
   std::mutex control_mutex_;
-  PGconn* const control_;  // Remove, SaveMap; guarded by control_mutex_
+  PGconn* const control_;  // Remove, SaveMap, LoadMap; guarded by control_mutex_
 };
 
 }  // namespace csslam

@@ -135,6 +135,14 @@ std::string Session::log_path() const {
   return log_ == nullptr ? "" : log_->path();
 }
 
+void Session::ReleaseLog() {
+  std::unique_ptr<StepLog> released;
+  {
+    std::lock_guard<std::mutex> lock(accept_mutex_);
+    released = std::move(log_);
+  }
+}
+
 PoseGraph Session::Estimate() const {
   const GraphProblem& problem = server_.problem();
   PoseGraph graph;

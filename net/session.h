@@ -113,6 +113,11 @@ class Session {
   Status FormatMap(std::string* g2o, std::string* map);
   // The path of the write-ahead log ("" without one).
   std::string log_path() const;
+  // Gives the write-ahead log up (closes it; a log store's ownership of the session
+  // goes with it), so that another server may take the session over: after Stop and
+  // the map's export, when a draining server hands its sessions over. A step accepted
+  // after it is acknowledged as not durable (the device keeps it for a resend).
+  void ReleaseLog();
 
   const std::string& device_id() const { return device_id_; }
   SessionStats stats() const;

@@ -50,6 +50,10 @@ class SessionLogStore {
   // DEVICE_ID.map (net/session_map.h), committed when this returns.
   virtual Status SaveMap(const std::string& device_id, const std::string& g2o,
                          const std::string& map) = 0;
+  // The map SaveMap saved last for `device_id` (`found` false: none), for a resuming
+  // device whose log is gone (it said goodbye), on whichever server it reaches.
+  virtual Status LoadMap(const std::string& device_id, bool* found, std::string* g2o,
+                         std::string* map) = 0;
 };
 
 }  // namespace csslam

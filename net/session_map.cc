@@ -164,11 +164,28 @@ Status LoadSessionMap(const std::string& dir, const std::string& device_id,
   *map = SessionMap();
   const std::string g2o_path = MapPath(dir, device_id, ".g2o");
   const std::string meta_path = MapPath(dir, device_id, ".map");
+  std::string texts[2];
+  for (int i = 0; i < 2; ++i) {
+    const std::string& path = i == 0 ? g2o_path : meta_path;
+    std::ifstream in(path, std::ios::binary);
+    if (!in) return Status::Error("cannot open " + path);
+    std::ostringstream bytes;
+    bytes << in.rdbuf();
+    if (!in.good() && !in.eof()) return Status::Error("cannot read " + path);
+    texts[i] = bytes.str();
+  }
+  return ParseSessionMap(device_id, texts[0], g2o_path, texts[1], meta_path, limits, map);
+}
+
+Status ParseSessionMap(const std::string& device_id, const std::string& g2o,
+                       const std::string& g2o_path, const std::string& map_text,
+                       const std::string& meta_path, const CodecLimits& limits,
+                       SessionMap* map) {
+  *map = SessionMap();
   PoseGraph graph;
-  Status status = ReadG2o(g2o_path, G2oReadOptions(), &graph);
+  Status status = ReadG2oFromString(g2o, g2o_path, G2oReadOptions(), &graph);
   if (!status.ok()) return status;
-  std::ifstream in(meta_path);
-  if (!in) return Status::Error("cannot open " + meta_path);
+  std::istringstream in(map_text);
 
   v1::LogHeader& header = map->header;
   header.set_device_id(device_id);

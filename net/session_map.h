@@ -35,6 +35,12 @@ Status FormatSessionMap(const v1::LogHeader& header, const std::vector<StepMessa
 // Reads DIR/DEVICE_ID.{g2o,map}; errors name the file and line.
 Status LoadSessionMap(const std::string& dir, const std::string& device_id,
                       const CodecLimits& limits, SessionMap* map);
+// The same from the two files' contents (a database's table); `g2o_name` and
+// `map_name` stand for the files in errors.
+Status ParseSessionMap(const std::string& device_id, const std::string& g2o,
+                       const std::string& g2o_name, const std::string& map_text,
+                       const std::string& map_name, const CodecLimits& limits,
+                       SessionMap* map);
 
 // Sorted ids as ranges: "0-9,12,20-25" ("-" for none), and back.
 std::string FormatIdRanges(std::vector<Key> ids);

@@ -214,6 +214,7 @@ rest = sys.argv[8:]
 n = len(rest) // 2
 devices, datasets = rest[:n], dict(zip(rest[:n], rest[n:]))
 rows = {d: list(csv.DictReader(open(f"{out}/traj/{d}_link.csv"))) for d in devices}
+base_rows = {d: list(csv.DictReader(open(f"{out}/base_traj/{d}_link.csv"))) for d in devices}
 db = {l.split()[0]: int(l.split()[1]) for l in open(f"{out}/db_after_kill.txt") if l.strip()}
 ok = True
 def acked_before(d, t):
@@ -234,7 +235,7 @@ def moved(d, server):
 print(f"killed {victim}, drained {drained}, ended on {last}")
 print(f"{'device':>8} {'acked@kill':>10} {'in db':>6} {'restored':>9} {'acked@drain':>11} "
       f"{'restored':>9} {'steps':>6} {'answered':>8} {'durable':>8} {'poses':>11} {'edges':>11} "
-      f"{'error m':>8} {'undisturbed':>11}")
+      f"{'offline':>7} {'lag':>7} {'after kill m':>15} {'whole run m':>15}")
 totals = collections.Counter()
 for d in devices:
     j = json.load(open(f"{out}/{d}.json"))
@@ -282,23 +283,41 @@ for d in devices:
             elif f and f[0].startswith("EDGE"):
                 got_edges[(int(f[1]), int(f[2]))] += 1
     answered = r["steps_answered"]
-    base = json.load(open(f"{out}/base_{d}.json"))["runs"][0]["translation_error_m"]["mean"]
-    error = r["translation_error_m"]["mean"]
-    # Within 10% of the undisturbed run (1 cm of slack for errors of a few cm): reported;
-    # a failure only with STRICT_ACCURACY=1 (two undisturbed runs on a loaded machine
-    # differ by more: bench/RESULTS.md, "Fleet (issue 26)").
+    # Accuracy after the failover: the mean translation error over the steps from the
+    # kill to the end, against the undisturbed run's over the same steps; within 10%
+    # (1 cm of slack for errors of a few cm).
+    first = next((i for i, row in enumerate(rows[d]) if float(row["unix_time_s"]) >= kill_t),
+                 len(rows[d]))
+    def mean_error(series, start):
+        errors = [float(row["translation_error_m"]) for row in series[start:]]
+        return sum(errors) / max(1, len(errors))
+    error = mean_error(rows[d], first)
+    base = mean_error(base_rows[d], first)
+    whole, base_whole = mean_error(rows[d], 0), mean_error(base_rows[d], 0)
+    # The outage: steps taken offline after the first connection; the summaries' lag.
+    online = [row["connected"] == "1" for row in rows[d]]
+    offline = sum(1 for i in range(online.index(True) if True in online else 0, steps)
+                  if not online[i])
+    lag = max((i - int(row["last_summary_step"]) for i, row in enumerate(rows[d][first:], first)),
+              default=0)
+    base_lag = max((i - int(row["last_summary_step"])
+                    for i, row in enumerate(base_rows[d][first:], first)), default=0)
     within = error <= max(1.10 * base, base + 0.01)
     totals["accuracy_within"] += within
-    if not within and os.environ.get("STRICT_ACCURACY") == "1":
+    if not within and os.environ.get("STRICT_ACCURACY", "1") == "1":
         ok = False
+    totals["offline"] += offline
     print(f"{d:>8} {ak + 1:>10} {in_db:>6} {rk:>9} {ad + 1:>11} {rd:>9} {steps:>6} {answered:>8} "
           f"{link['durable_through'] + 1:>8} {len(got_poses):>5}/{len(poses):<5} "
-          f"{sum(got_edges.values()):>5}/{sum(edges.values()):<5} "
-          f"{error:>8.3f} {base:>11.3f}")
+          f"{sum(got_edges.values()):>5}/{sum(edges.values()):<5} {offline:>7} "
+          f"{lag:>3}/{base_lag:<3} {error:>7.3f}/{base:<7.3f} {whole:>7.3f}/{base_whole:<7.3f}")
     if (answered != steps or link["history_truncated"] or link["durable_through"] != steps - 1
             or got_poses != poses or got_edges != edges):
         ok = False
-print(f"accuracy within 10% of the undisturbed run: {totals['accuracy_within']} of {len(devices)} devices")
+print(f"accuracy after the kill within 10% of the undisturbed run over the same steps: "
+      f"{totals['accuracy_within']} of {len(devices)} devices; {totals['offline']} steps "
+      f"taken offline in all (lag: the most steps a device's newest summary was behind, "
+      f"fleet/undisturbed; errors fleet/undisturbed)")
 print(f"kill: {totals['acked_kill']} steps acknowledged by the killed server's sessions, "
       f"{totals['restored_kill']} restored after it; drain: {totals['acked_drain']} acknowledged, "
       f"{totals['restored_drain']} restored; {'no acknowledged step lost' if ok else 'FAILED'}")

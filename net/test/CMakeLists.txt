@@ -7,7 +7,7 @@ csslam_test(net_admission_test DEPS csslam::net_server csslam::net_device)
 # Real processes on loopback; each case bounded by its own timeout.
 foreach(case m3500 four_devices server_restart server_paused link_delay two_servers
         refused_token tls exclusive log_unavailable big_hello stall idle idle_return log_cut
-        haproxy)
+        haproxy haproxy_tokens)
   add_test(NAME net_process_${case}
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/net_process_test.sh ${PROJECT_BINARY_DIR}/apps
             ${PROJECT_SOURCE_DIR}/datasets/data ${case})

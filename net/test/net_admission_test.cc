@@ -149,6 +149,23 @@ TEST(AdmissionTest, HostPortParsing) {
   EXPECT_LT(status.message().size(), 200u);
 }
 
+// JoinHostPort is ParseHostPort's inverse: an IPv6 literal gets brackets (HAProxy hands
+// csslam_health a server's address without them), a name or IPv4 address none.
+TEST(AdmissionTest, HostPortJoining) {
+  EXPECT_EQ(JoinHostPort("127.0.0.1", 50051), "127.0.0.1:50051");
+  EXPECT_EQ(JoinHostPort("localhost", 1), "localhost:1");
+  EXPECT_EQ(JoinHostPort("::1", 50051), "[::1]:50051");
+  EXPECT_EQ(JoinHostPort("[::1]", 50051), "[::1]:50051");
+  EXPECT_EQ(JoinHostPort("fe80::1%eth0", 7), "[fe80::1%eth0]:7");
+  for (const char* host : {"127.0.0.1", "::1", "2001:db8::42", "server.example"}) {
+    std::string parsed;
+    int port = 0;
+    ASSERT_TRUE(ParseHostPort(JoinHostPort(host, 65535), 1, &parsed, &port).ok()) << host;
+    EXPECT_EQ(parsed, host);
+    EXPECT_EQ(port, 65535);
+  }
+}
+
 // One server per --wal_dir: a second lock on the folder is refused naming it and the
 // holder's pid (flock conflicts between two opens, even in one process); released
 // when its holder goes.

@@ -535,6 +535,71 @@ PY
     [ "$(where d0 | tr -d "$victim")" != "" ] || fail "d0 was not served elsewhere after the drain"
     for s in a b c; do [ $s != $victim ] && stop_server $s; done
     ;;
+  haproxy_tokens)
+    # Admission through HAProxy (issue 26): servers with --tokens_file behind the proxy;
+    # a device with its token is served through it, a wrong token and a missing one are
+    # refused with the server's reason, carried back through the proxy (exit 3). One
+    # server listens on IPv6 loopback: HAProxy's checks reach it (csslam_health adds the
+    # brackets HAProxy leaves off) and csslam_health takes [::1]:PORT.
+    command -v haproxy > /dev/null || fail "no haproxy (scripts/setup.sh)"
+    token_a=token-of-device-a-0123456789
+    token_b=token-of-device-b-9876543210
+    printf 'a %s\nb %s\n' "$token_a" "$token_b" > "$work/tokens"
+    chmod 600 "$work/tokens"
+    for s in s1 s2; do start_server $s --tokens_file="$work/tokens"; done
+    "$apps/csslam_server" --listen='[::1]:0' --tokens_file="$work/tokens" > "$work/s3.out" \
+      2>> "$work/s3.err" &
+    PID_s3=$!
+    pids+=("$PID_s3")
+    for _ in $(seq 1 200); do grep -q "listening on" "$work/s3.out" 2>/dev/null && break; sleep 0.1; done
+    PORT_s3=$(sed -n 's/.*listening on \[::1\]:\([0-9]*\).*/\1/p' "$work/s3.out")
+    [ -n "$PORT_s3" ] || fail "the IPv6 server did not listen: $(cat "$work/s3.out")"
+    "$apps/csslam_health" "[::1]:$PORT_s3" || fail "csslam_health [::1]:PORT: not SERVING"
+    "$apps/csslam_health" 127.0.0.1 0 ::1 "$PORT_s3" || fail "csslam_health PROXY_ADDR PROXY_PORT ::1 PORT"
+    rc=0; "$apps/csslam_health" "::1:$PORT_s3" 2> "$work/health.err" || rc=$?
+    [ $rc = 2 ] && grep -q "in brackets" "$work/health.err" || fail "an unbracketed IPv6 address: rc $rc, $(cat "$work/health.err")"
+    rc=0; "$apps/csslam_health" 127.0.0.1 0 ::1 99999 2> "$work/health.err" || rc=$?
+    [ $rc = 2 ] && grep -q "server port '99999'" "$work/health.err" || fail "a bad port: rc $rc"
+    proxy=$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+    CSSLAM_LISTEN=127.0.0.1:$proxy CSSLAM_HEALTH=$apps/csslam_health \
+      CSSLAM_SERVER1=127.0.0.1:$PORT_s1 CSSLAM_SERVER2=127.0.0.1:$PORT_s2 \
+      CSSLAM_SERVER3="[::1]:$PORT_s3" CSSLAM_STATS_SOCKET="$work/haproxy.sock" \
+      haproxy -db -f "$(dirname "$0")/../../deploy/haproxy.cfg" > "$work/haproxy.out" 2> "$work/haproxy.err" &
+    pids+=("$!")
+    # Every server UP by HAProxy's checks, the IPv6 one too (HAProxy's own view).
+    up=""
+    for _ in $(seq 1 100); do
+      up=$(python3 - "$work/haproxy.sock" <<'PY' 2>/dev/null || true
+import socket, sys
+s = socket.socket(socket.AF_UNIX)
+s.connect(sys.argv[1])
+s.sendall(b"show stat\n")
+data = b""
+while chunk := s.recv(65536):
+    data += chunk
+rows = [l.split(",") for l in data.decode().splitlines() if l.startswith("csslam_servers,s")]
+print(" ".join(f"{r[1]}={r[17]}" for r in rows))
+PY
+)
+      [ "$up" = "s1=UP s2=UP s3=UP" ] && break
+      sleep 0.2
+    done
+    [ "$up" = "s1=UP s2=UP s3=UP" ] || fail "HAProxy's view of the servers: '$up'"
+    common="--server=127.0.0.1:$proxy --config=temporal --dataset=$m3500 --max_steps=40 --connect_timeout_s=0.5"
+    printf '%s\n' "$token_a" > "$work/token_a"
+    start_device a $common --token_file="$work/token_a" --realtime_factor=2
+    start_device wrong $common --device_id=b --token=wrong-token-of-enough-length
+    start_device missing $common --device_id=a
+    wait_device a > /dev/null
+    check_device a 'l["connections"] == 1 and l["refused"] is False and r["steps_answered"] == 40 and r["summaries_applied"] > 3'
+    for d in wrong missing; do
+      wait_device_exit $d 3
+      check_device $d 'l["refused"] is True and "unknown device or wrong token" in l["last_error"] and r["steps_answered"] == 40'
+    done
+    [ "$(cat "$work"/s[123].err | grep -c "refused a device from .*: device .: unknown device or wrong token")" = 2 ] \
+      || fail "the servers did not log two refusals"
+    for s in s1 s2 s3; do stop_server $s; done
+    ;;
   *)
     echo "unknown case $case_name"; exit 2 ;;
 esac

@@ -1,13 +1,16 @@
 // The PostgreSQL session logs (net/postgres_step_log.h) against a temporary cluster
 // (run under net/test/with_postgres.sh, which sets CSSLAM_PG_URI): every step back,
 // one owner per session, a bad row cut, a clear error for an unreachable database.
+#include <chrono>
 #include <cstdlib>
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <gmock/gmock.h>
+#include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 #include <libpq-fe.h>
 
@@ -16,6 +19,7 @@
 #include "net/offload_service.h"
 #include "net/postgres_step_log.h"
 #include "net/session_map.h"
+#include "net/test/test_messages.h"
 #include "offload/device.h"
 
 namespace csslam {
@@ -23,6 +27,108 @@ namespace {
 
 using ::testing::HasSubstr;
 using ::testing::Not;
+using Clock = std::chrono::steady_clock;
+using Stream = grpc::ClientReaderWriter<v1::DeviceToServer, v1::ServerToDevice>;
+
+double SecondsSince(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+// An OffloadService on a loopback port of its own: one server of a fleet.
+class ServerOnPort {
+ public:
+  explicit ServerOnPort(const OffloadServiceOptions& options)
+      : service_(std::make_unique<OffloadService>(options)) {
+    grpc::ServerBuilder builder;
+    int port = 0;
+    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+    builder.RegisterService(service_.get());
+    server_ = builder.BuildAndStart();
+    stub_ = v1::Offload::NewStub(grpc::CreateChannel("127.0.0.1:" + std::to_string(port),
+                                                     grpc::InsecureChannelCredentials()));
+  }
+  ~ServerOnPort() {
+    service_->Shutdown();
+    server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+    server_->Wait();
+  }
+  OffloadService& service() { return *service_; }
+  v1::Offload::Stub& stub() { return *stub_; }
+
+ private:
+  std::unique_ptr<OffloadService> service_;
+  std::unique_ptr<grpc::Server> server_;
+  std::unique_ptr<v1::Offload::Stub> stub_;
+};
+
+// One device's stream, driven by hand: Hello, steps of one pose each (test_messages.h).
+class DeviceStream {
+ public:
+  // Sends the Hello (a resume from `next_step` when `resume`); the first answer.
+  DeviceStream(v1::Offload::Stub& stub, const std::string& id, bool resume, int next_step) {
+    context_.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+    stream_ = stub.Connect(&context_);
+    v1::DeviceToServer hello = TestHello(id);
+    hello.mutable_hello()->set_resume(resume);
+    hello.mutable_hello()->set_next_step(next_step);
+    hello.mutable_hello()->set_oldest_step_held(next_step);
+    stream_->Write(hello);
+    welcomed_ = stream_->Read(&first_) && first_.has_welcome();
+  }
+  ~DeviceStream() {
+    if (finished_) return;
+    context_.TryCancel();
+    while (stream_->Read(&first_)) {
+    }
+    stream_->Finish();
+  }
+  bool welcomed() const { return welcomed_; }
+  const v1::Welcome& welcome() const { return first_.welcome(); }
+  // Sends steps [from, to) and waits for their durable Ack; false if it never comes.
+  bool Steps(int from, int to) {
+    for (int k = from; k < to; ++k) {
+      if (!stream_->Write(k == 0 ? OnePoseStep(0) : OnePoseStep(k, k - 1, k))) return false;
+    }
+    v1::ServerToDevice message;
+    while (stream_->Read(&message)) {
+      if (message.has_ack() && message.ack().durable() &&
+          message.ack().received_through() == to - 1) {
+        return true;
+      }
+    }
+    return false;
+  }
+  // Bye, then the end of the call: its status.
+  grpc::Status Bye() {
+    v1::DeviceToServer bye;
+    bye.mutable_bye();
+    stream_->Write(bye);
+    stream_->WritesDone();
+    v1::ServerToDevice message;
+    while (stream_->Read(&message)) {
+    }
+    return Finish();
+  }
+  // Ends the stream as a cut link does; the call's status.
+  grpc::Status Cut() {
+    context_.TryCancel();
+    return Finish();
+  }
+  // The status of a call the server ended without a welcome.
+  grpc::Status Finish() {
+    if (!finished_) status_ = stream_->Finish();
+    finished_ = true;
+    return status_;
+  }
+
+ private:
+  grpc::ClientContext context_;
+  std::unique_ptr<Stream> stream_;
+  v1::ServerToDevice first_;
+  bool welcomed_ = false;
+  bool finished_ = false;
+  grpc::Status status_;
+};
 
 class PostgresStepLogTest : public ::testing::Test {
  protected:
@@ -116,10 +222,14 @@ TEST_F(PostgresStepLogTest, OneOwnerAtATimeAndTakenOverWhenReleased) {
   ASSERT_TRUE(store_->Create(header_, &held, &busy).ok());
   ASSERT_TRUE(held->Append(steps_[0]).ok());
   std::unique_ptr<PostgresLogStore> other;
-  ASSERT_TRUE(PostgresLogStore::Connect(options_, &other).ok());
+  PostgresLogOptions short_wait = options_;
+  short_wait.lock_wait_s = 0.3;
+  ASSERT_TRUE(PostgresLogStore::Connect(short_wait, &other).ok());
   SessionLogStore::Stored stored;
   std::unique_ptr<StepLog> log;
+  const Clock::time_point start = Clock::now();
   const Status refused = other->Open(id_, CodecLimits(), &stored, &log, &busy);
+  EXPECT_GE(SecondsSince(start), 0.25);  // it waited lock_wait_s for the owner
   EXPECT_FALSE(refused.ok());
   EXPECT_TRUE(busy);
   EXPECT_THAT(refused.message(), HasSubstr("held by another server"));
@@ -250,6 +360,135 @@ TEST_F(PostgresStepLogTest, ImportedMapsDoNotReplaceStoredLogs) {
   ASSERT_TRUE(stored.found);
   EXPECT_EQ(stored.steps.size(), steps_.size());  // logged again from the map
   std::filesystem::remove_all(dir);
+}
+
+// Open waits (lock_wait_s) for a session's owner to let go, and has it the moment it
+// does: a drained server's devices are not sent away to retry.
+TEST_F(PostgresStepLogTest, OpenWaitsForTheOwnerToLetGo) {
+  std::unique_ptr<StepLog> held;
+  bool busy = true;
+  ASSERT_TRUE(store_->Create(header_, &held, &busy).ok());
+  ASSERT_TRUE(held->Append(steps_[0]).ok());
+  std::unique_ptr<PostgresLogStore> other;
+  PostgresLogOptions waiting = options_;
+  waiting.lock_wait_s = 10.0;
+  ASSERT_TRUE(PostgresLogStore::Connect(waiting, &other).ok());
+  std::thread release([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    held.reset();
+  });
+  const Clock::time_point start = Clock::now();
+  SessionLogStore::Stored stored;
+  std::unique_ptr<StepLog> log;
+  const Status opened = other->Open(id_, CodecLimits(), &stored, &log, &busy);
+  const double waited = SecondsSince(start);
+  release.join();
+  ASSERT_TRUE(opened.ok()) << opened.message();
+  EXPECT_FALSE(busy);
+  EXPECT_EQ(stored.steps.size(), 1u);
+  EXPECT_GE(waited, 0.25);
+  EXPECT_LT(waited, 5.0);
+  // The wait was the lock's only: appending does not inherit the lock timeout.
+  EXPECT_TRUE(log->Append(steps_[1]).ok());
+}
+
+TEST_F(PostgresStepLogTest, BadOptionsAreRefused) {
+  PostgresLogOptions bad = options_;
+  bad.lock_wait_s = -1.0;
+  std::unique_ptr<PostgresLogStore> store;
+  const Status status = PostgresLogStore::Connect(bad, &store);
+  EXPECT_FALSE(status.ok());
+  EXPECT_THAT(status.message(), HasSubstr("lock_wait_s"));
+  bad = options_;
+  bad.conninfo = "";
+  EXPECT_FALSE(PostgresLogStore::Connect(bad, &store).ok());
+}
+
+// A resuming device whose log is gone (it said goodbye on one server) is paged in on
+// another from the map in csslam_maps, and the map that server saves at its next
+// goodbye holds every step's pose and edge, the old ones and the new.
+TEST_F(PostgresStepLogTest, AResumingDeviceIsRestoredFromItsMapInTheStore) {
+  {
+    OffloadServiceOptions options;
+    options.log_store = std::shared_ptr<SessionLogStore>(std::move(store_));
+    ServerOnPort a(options);
+    DeviceStream device(a.stub(), id_, /*resume=*/false, 0);
+    ASSERT_TRUE(device.welcomed());
+    ASSERT_TRUE(device.Steps(0, 10));
+    EXPECT_TRUE(device.Bye().ok());
+  }
+  ASSERT_TRUE(PostgresLogStore::Connect(options_, &store_).ok());
+  bool found = false;
+  std::string g2o, map;
+  ASSERT_TRUE(store_->LoadMap(id_, &found, &g2o, &map).ok());
+  ASSERT_TRUE(found);
+  {
+    SessionLogStore::Stored stored;
+    std::unique_ptr<StepLog> log;
+    bool busy = false;
+    ASSERT_TRUE(store_->Open(id_, CodecLimits(), &stored, &log, &busy).ok());
+    EXPECT_FALSE(stored.found);  // the goodbye removed the log
+  }
+  {
+    OffloadServiceOptions options;  // no --export_dir: the table is all there is
+    options.log_store = std::shared_ptr<SessionLogStore>(std::move(store_));
+    ServerOnPort b(options);
+    DeviceStream device(b.stub(), id_, /*resume=*/true, 10);
+    ASSERT_TRUE(device.welcomed());
+    EXPECT_TRUE(device.welcome().resumed());
+    EXPECT_EQ(device.welcome().next_expected_step(), 10);
+    ASSERT_TRUE(device.Steps(10, 15));
+    EXPECT_TRUE(device.Bye().ok());
+  }
+  ASSERT_TRUE(PostgresLogStore::Connect(options_, &store_).ok());
+  ASSERT_TRUE(store_->LoadMap(id_, &found, &g2o, &map).ok());
+  SessionMap loaded;
+  ASSERT_TRUE(ParseSessionMap(id_, g2o, "g2o", map, "map", CodecLimits(), &loaded).ok());
+  ASSERT_EQ(loaded.steps.size(), 15u);
+  int poses = 0, edges = 0;
+  for (const StepMessage& step : loaded.steps) {
+    poses += static_cast<int>(step.new_poses.size());
+    edges += static_cast<int>(step.edges.size());
+  }
+  EXPECT_EQ(poses, 15);
+  EXPECT_EQ(edges, 14);
+}
+
+// A drain: a new stream is told to retry (UNAVAILABLE, not refused), a session whose
+// stream ends is handed over at once, and another server restores it without waiting
+// for the drained one to stop.
+TEST_F(PostgresStepLogTest, ADrainingServerHandsASessionOverWhenItsStreamEnds) {
+  OffloadServiceOptions options;
+  options.log_store = std::shared_ptr<SessionLogStore>(std::move(store_));
+  ServerOnPort a(options);
+  DeviceStream device(a.stub(), id_, /*resume=*/false, 0);
+  ASSERT_TRUE(device.welcomed());
+  ASSERT_TRUE(device.Steps(0, 12));
+  a.service().Drain();
+  {
+    DeviceStream stranger(a.stub(), id_ + "-new", /*resume=*/false, 0);
+    EXPECT_FALSE(stranger.welcomed());
+    const grpc::Status status = stranger.Finish();
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::UNAVAILABLE);
+    EXPECT_THAT(status.error_message(), HasSubstr("draining"));
+  }
+  EXPECT_TRUE(device.Steps(12, 14));  // still served while its stream lasts
+  device.Cut();
+  std::unique_ptr<PostgresLogStore> other_store;
+  PostgresLogOptions waiting = options_;
+  waiting.lock_wait_s = 10.0;
+  ASSERT_TRUE(PostgresLogStore::Connect(waiting, &other_store).ok());
+  OffloadServiceOptions other_options;
+  other_options.log_store = std::shared_ptr<SessionLogStore>(std::move(other_store));
+  ServerOnPort b(other_options);
+  const Clock::time_point start = Clock::now();
+  DeviceStream resumed(b.stub(), id_, /*resume=*/true, 14);
+  ASSERT_TRUE(resumed.welcomed());
+  EXPECT_LT(SecondsSince(start), 5.0);  // handed over, not held until a stop
+  EXPECT_TRUE(resumed.welcome().resumed());
+  EXPECT_EQ(resumed.welcome().next_expected_step(), 14);
+  EXPECT_TRUE(resumed.Steps(14, 16));
+  EXPECT_TRUE(resumed.Bye().ok());
 }
 
 TEST(RedactConninfoTest, PasswordsAreHidden) {
