@@ -47,6 +47,11 @@ DEFINE_int32(max_outbound, 256, "messages queued per device before the oldest su
 DEFINE_int32(catch_up_lag_steps, 20,
              "steps this far behind the newest received are a resent history (catch-up)");
 DEFINE_int32(catch_up_chunk_steps, 10, "catch-up: steps integrated per back-end cycle");
+DEFINE_int32(summary_hold_steps, 0,
+             "a fixed server time in steps, for reproducible comparisons: hold the summary "
+             "and loop-closure package of step s until the device has sent step s + N - 1, "
+             "so that it applies them at its step s + N (unless later still) whatever the "
+             "machine's load; 0: send each when ready (N in [0, 1000])");
 DEFINE_int32(max_message_mb, 1, "largest message a device may send (MB): a step is a few kB, a "
              "landmark step tens of kB; gRPC holds a refused message's bytes a while");
 DEFINE_string(wal_dir, "",
@@ -204,6 +209,10 @@ int Run() {
                  "--max_message_mb in [1, 1024]\n";
     return 2;
   }
+  if (FLAGS_summary_hold_steps < 0 || FLAGS_summary_hold_steps > 1000) {
+    std::cerr << "csslam_server: --summary_hold_steps must be in [0, 1000]\n";
+    return 2;
+  }
   if (FLAGS_max_streams < 1 || FLAGS_max_streams > 100000) {
     std::cerr << "csslam_server: --max_streams must be in [1, 100000]\n";
     return 2;
@@ -229,6 +238,7 @@ int Run() {
   options.session.max_outbound = FLAGS_max_outbound;
   options.session.catch_up_lag_steps = FLAGS_catch_up_lag_steps;
   options.session.catch_up_chunk_steps = FLAGS_catch_up_chunk_steps;
+  options.session.summary_hold_steps = FLAGS_summary_hold_steps;
   options.keepalive_s = FLAGS_keepalive_s;
   options.stream_timeout_s = FLAGS_stream_timeout_s;
   options.max_sessions = FLAGS_max_sessions;

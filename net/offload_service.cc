@@ -209,9 +209,20 @@ void OffloadService::Drain() {
 }
 
 void OffloadService::HandOver(const std::string& device_id, Session* session) {
+  bool draining = false;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    draining = draining_;
+  }
   session->Stop();
-  Export(session);
-  session->ReleaseLog();
+  if (draining && options_.log_store != nullptr) {
+    // The session lives on in the store, and the server that takes it over saves its
+    // map: none here, so that its device waits for nothing but the cycle in progress.
+    session->ReleaseLog();
+  } else {
+    Export(session);
+    session->ReleaseLog();
+  }
   LogSessionStats(device_id, session->stats());
 }
 

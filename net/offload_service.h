@@ -95,9 +95,11 @@ class OffloadService final : public v1::Offload::Service {
   // A drain (csslam_server on SIGUSR1, while a load balancer takes it out of its
   // rotation): streams already here are still served, a new stream is told to retry
   // (UNAVAILABLE, which a device retries elsewhere), and with a log store a session
-  // whose stream ends is handed over at once (stopped, its map saved, its ownership
-  // released) so that its device, reconnecting through the balancer, is restored by
-  // another server without waiting for this one to stop. Shutdown follows.
+  // whose stream ends is handed over at once (stopped, its ownership released; its
+  // map is not saved here: its history is in the store, and the server that takes it
+  // over saves it) so that its device, reconnecting through the balancer, is restored
+  // by another server without waiting for this one to stop. Shutdown follows (the
+  // sessions left are handed over the same way).
   void Drain();
   static constexpr int kParallelStops = 16;
   // One round of housekeeping at `now` (a thread of the service runs it every 0.1 s):
@@ -149,7 +151,8 @@ class OffloadService final : public v1::Offload::Service {
   // done; an idle session's log is then kept).
   void Close(const std::string& device_id, Session* session, CloseReason why);
   // A session leaving this server alive (a drain, a shutdown): stopped, its map
-  // exported, its log released, its figures logged.
+  // exported (not in a drain with a log store: the next server has the session and
+  // saves its map), its log released, its figures logged.
   void HandOver(const std::string& device_id, Session* session);
 
   const OffloadServiceOptions options_;

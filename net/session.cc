@@ -96,7 +96,7 @@ Status Session::Accept(StepMessage step) {
   history_.push_back(step);
   inbound_.push_back(std::move(step));
   // One Ack stands for all before it: replace a queued one rather than pile them up.
-  if (!outbound_.empty() && outbound_.back().second.has_ack()) outbound_.pop_back();
+  if (!outbound_.empty() && outbound_.back().message.has_ack()) outbound_.pop_back();
   v1::ServerToDevice ack;
   ack.mutable_ack()->set_received_through(next_expected_ - 1);
   ack.mutable_ack()->set_durable(durable);
@@ -187,13 +187,21 @@ SessionStats Session::stats() const {
 }
 
 void Session::Enqueue(v1::ServerToDevice message) {
-  outbound_.emplace_back(SteadyClock::now() + std::chrono::duration_cast<SteadyClock::duration>(
-                                                  std::chrono::duration<double>(
-                                                      options_.link_delay_s)),
-                         std::move(message));
+  Outbound out;
+  out.due = SteadyClock::now() + std::chrono::duration_cast<SteadyClock::duration>(
+                                     std::chrono::duration<double>(options_.link_delay_s));
+  if (options_.summary_hold_steps > 0) {
+    if (message.has_summary()) {
+      out.hold_until = message.summary().summary().server_step() + options_.summary_hold_steps;
+    } else if (message.has_loop_closure()) {
+      out.hold_until = message.loop_closure().step() + options_.summary_hold_steps;
+    }
+  }
+  out.message = std::move(message);
+  outbound_.push_back(std::move(out));
   while (static_cast<int>(outbound_.size()) > options_.max_outbound) {
     auto victim = std::find_if(outbound_.begin(), outbound_.end(),
-                               [](const auto& m) { return m.second.has_summary(); });
+                               [](const Outbound& m) { return m.message.has_summary(); });
     if (victim == outbound_.end()) victim = outbound_.begin();
     outbound_.erase(victim);
     ++stats_.outbound_dropped;
@@ -213,18 +221,30 @@ bool Session::stopped() const {
   return stopping_;
 }
 
+std::deque<Session::Outbound>::iterator Session::FirstDue(SteadyClock::time_point now) {
+  // Held messages wait for the device's steps (an Accept notifies); the rest go in
+  // order. Without summary_hold_steps this is the front, when its link delay is over.
+  return std::find_if(outbound_.begin(), outbound_.end(), [&](const Outbound& m) {
+    return m.due <= now && m.hold_until <= next_expected_;
+  });
+}
+
 bool Session::PopOutbound(int generation, SteadyClock::time_point deadline,
                           v1::ServerToDevice* out) {
   std::unique_lock<std::mutex> lock(mutex_);
   while (!stopping_ && generation == generation_) {
-    if (!outbound_.empty() && outbound_.front().first <= SteadyClock::now()) {
-      *out = std::move(outbound_.front().second);
-      outbound_.pop_front();
+    const auto now = SteadyClock::now();
+    const auto due = FirstDue(now);
+    if (due != outbound_.end()) {
+      *out = std::move(due->message);
+      outbound_.erase(due);
       return true;
     }
     auto wake = deadline;
-    if (!outbound_.empty()) wake = std::min(wake, outbound_.front().first);
-    if (SteadyClock::now() >= deadline) return false;
+    for (const Outbound& m : outbound_) {
+      if (m.hold_until <= next_expected_) wake = std::min(wake, m.due);
+    }
+    if (now >= deadline) return false;
     changed_.wait_until(lock, wake);
   }
   return false;

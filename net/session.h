@@ -40,6 +40,13 @@ struct SessionOptions {
   int max_inbound_steps = 20000;
   int catch_up_lag_steps = 20;
   int catch_up_chunk_steps = 10;
+  // A fixed server time, in steps (0: off, each message goes when ready): the summary
+  // of server step s, and the loop-closure package of step s, are held until the
+  // device has sent step s + summary_hold_steps - 1, so that a device taking steps on
+  // its clock applies them at its step s + summary_hold_steps exactly (unless the
+  // cycle is later still), whatever the machine's load. For reproducible comparisons
+  // (scripts/fleet_test.sh), as the simulation's fixed server time; acks are not held.
+  int summary_hold_steps = 0;
 };
 
 struct SessionStats {
@@ -156,7 +163,14 @@ class Session {
   std::deque<StepMessage> package_queue_;  // accepted, not yet seen by the front end
   int next_expected_ = 0;
   int catch_up_until_ = 0;  // steps before it are a replay
-  std::deque<std::pair<std::chrono::steady_clock::time_point, v1::ServerToDevice>> outbound_;
+  struct Outbound {
+    std::chrono::steady_clock::time_point due;  // after the link delay
+    int hold_until = -1;  // due once next_expected_ reaches it (summary_hold_steps)
+    v1::ServerToDevice message;
+  };
+  // The first message of outbound_ that may go now (outbound_.end() if none).
+  std::deque<Outbound>::iterator FirstDue(std::chrono::steady_clock::time_point now);
+  std::deque<Outbound> outbound_;
   bool stopping_ = false;
   int generation_ = 0;
   SessionStats stats_;

@@ -17,6 +17,13 @@
 # the figures are printed, the checks are not enforced (a moved device starts afresh).
 # TLS=1 (default): HAProxy terminates TLS (a self-signed certificate for 127.0.0.1),
 # devices connect with --tls_ca (one without it is checked not to connect); TLS=0: plaintext HTTP/2. REALTIME (default 0.1).
+# Accuracy: every server here and the undisturbed run's run with --summary_hold_steps=HOLD
+# (default 3): each summary lands HOLD steps after its step whatever the machine's load,
+# so that the two runs differ by the failover, not by when this machine's scheduler let
+# a cycle finish; the mean error from the kill to the end must then be within 10% of
+# the undisturbed run's over the same steps (STRICT_ACCURACY=0: reported only). HOLD=0:
+# summaries as they come (the comparison then swings by more than 10% run to run:
+# bench/RESULTS.md, "Fleet (issue 26)").
 # Needs a build (APPS=DIR, default build/apps), haproxy and PostgreSQL (setup.sh);
 # runs itself under net/test/with_postgres.sh. Also a ctest case (fleet_failover).
 set -euo pipefail
@@ -29,6 +36,7 @@ apps=${APPS:-build/apps}
 tls=${TLS:-1}
 mode=${MODE:-fleet}
 realtime=${REALTIME:-0.1}
+hold=${HOLD:-3}
 data=datasets/data
 command -v haproxy > /dev/null || { echo "fleet_test: no haproxy (scripts/setup.sh)"; exit 1; }
 command -v psql > /dev/null || { echo "fleet_test: no psql (scripts/setup.sh)"; exit 1; }
@@ -55,7 +63,7 @@ start_server() {  # NAME
   local wal=$CSSLAM_PG_URI
   [ "$mode" = list ] && wal=file:$out/wal_$1
   "$apps/csslam_server" --listen=127.0.0.1:0 --wal="$wal" --export_dir="$out/export" \
-    --drain_s=2 > "$out/$1.out" 2> "$out/$1.err" &
+    --drain_s=2 --summary_hold_steps="$hold" > "$out/$1.out" 2> "$out/$1.err" &
   server_pid[$1]=$!
   pids+=("$!")
   for _ in $(seq 1 300); do
@@ -195,7 +203,8 @@ if [ "$mode" = fleet ]; then
 fi
 
 # The same four devices undisturbed, for their accuracy: one server, no proxy, no fault.
-"$apps/csslam_server" --listen=127.0.0.1:0 > "$out/base.out" 2> "$out/base.err" &
+"$apps/csslam_server" --listen=127.0.0.1:0 --summary_hold_steps="$hold" > "$out/base.out" \
+  2> "$out/base.err" &
 base_pid=$!
 pids+=("$base_pid")
 for _ in $(seq 1 300); do grep -q "listening on" "$out/base.out" 2>/dev/null && break; sleep 0.05; done

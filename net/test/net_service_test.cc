@@ -1,8 +1,14 @@
 // The server's service in process on a loopback port, driven by a raw gRPC client:
 // hostile or wrong first messages are refused with a reason naming what is wrong, a
 // session resumes across streams and tells where to resend from.
+#include <atomic>
+#include <chrono>
 #include <memory>
+#include <mutex>
 #include <string>
+#include <thread>
+#include <utility>
+#include <vector>
 
 #include <gmock/gmock.h>
 #include <grpcpp/grpcpp.h>
@@ -210,6 +216,65 @@ TEST_F(NetServiceTest, SessionResumesAndSaysWhereToResendFrom) {
   EXPECT_EQ(RefusalFor(hello, &answer), "");
   EXPECT_FALSE(answer.welcome().resumed());
   EXPECT_EQ(answer.welcome().next_expected_step(), 0);
+}
+
+// --summary_hold_steps (a fixed server time in steps): the summary of server step s
+// goes only once the device has sent step s + N - 1; without it, when ready (here,
+// before the next step: a one-pose cycle takes milliseconds, a step 300).
+TEST(SummaryHoldTest, SummariesWaitForTheDevicesSteps) {
+  for (const int hold : {0, 3}) {
+    OffloadServiceOptions options;
+    options.session.summary_hold_steps = hold;
+    OffloadService service(options);
+    grpc::ServerBuilder builder;
+    int port = 0;
+    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+    builder.RegisterService(&service);
+    std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+    ASSERT_NE(server, nullptr);
+    std::unique_ptr<v1::Offload::Stub> stub = v1::Offload::NewStub(grpc::CreateChannel(
+        "127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
+    grpc::ClientContext context;
+    std::unique_ptr<Stream> stream = stub->Connect(&context);
+    ASSERT_TRUE(stream->Write(TestHello("hold-" + std::to_string(hold))));
+    v1::ServerToDevice welcome;
+    ASSERT_TRUE(stream->Read(&welcome));
+    ASSERT_TRUE(welcome.has_welcome());
+    std::atomic<int> sent{0};  // steps whose Write has begun
+    std::mutex mutex;
+    std::vector<std::pair<int, int>> arrivals;  // (server step, steps sent by then)
+    std::thread reader([&] {
+      v1::ServerToDevice message;
+      while (stream->Read(&message)) {
+        if (!message.has_summary()) continue;
+        std::lock_guard<std::mutex> lock(mutex);
+        arrivals.emplace_back(message.summary().summary().server_step(), sent.load());
+      }
+    });
+    constexpr int kSteps = 8;
+    for (int k = 0; k < kSteps; ++k) {
+      sent = k + 1;
+      ASSERT_TRUE(stream->Write(k == 0 ? OnePoseStep(0) : OnePoseStep(k, k - 1, k)));
+      std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    }
+    context.TryCancel();
+    reader.join();
+    stream->Finish();
+    std::lock_guard<std::mutex> lock(mutex);
+    EXPECT_GE(arrivals.size(), 3u) << "hold " << hold;
+    int on_time = 0;
+    for (const auto& [server_step, sent_by_then] : arrivals) {
+      if (hold > 0) {
+        EXPECT_GE(sent_by_then, server_step + hold) << "summary of step " << server_step;
+        EXPECT_LE(server_step, kSteps - hold) << "held until a step that never came";
+      }
+      on_time += sent_by_then == server_step + 1;
+    }
+    if (hold == 0) EXPECT_GE(2 * on_time, static_cast<int>(arrivals.size()));
+    service.Shutdown();
+    server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+    server->Wait();
+  }
 }
 
 }  // namespace

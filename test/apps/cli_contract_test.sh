@@ -362,6 +362,8 @@ expect_refusal 2 "--listen: '127.0.0.1:-1': port '-1' is not a number" "$apps/cs
   --listen=127.0.0.1:-1
 expect_refusal 2 "--listen: ':50051' has no host" "$apps/csslam_server" --listen=:50051
 expect_refusal 2 "--max_streams must be in \[1, 100000\]" "$apps/csslam_server" --max_streams=0
+expect_refusal 2 "--summary_hold_steps must be in \[0, 1000\]" "$apps/csslam_server" \
+  --summary_hold_steps=-1
 expect_refusal 2 "--hello_timeout_s must be in (0, 3600\]" "$apps/csslam_server" \
   --hello_timeout_s=0
 expect_refusal 2 "--session_idle_s must be finite and >= 0" "$apps/csslam_server" \
