@@ -82,6 +82,9 @@ Status Session::Accept(StepMessage step) {
   std::lock_guard<std::mutex> lock(mutex_);
   if (durable) ++stats_.logged_steps;
   if (log_failed) ++stats_.log_errors;
+  const SteadyClock::time_point now = SteadyClock::now();
+  step_gap_ = next_expected_ == 0 ? SteadyClock::duration::zero() : now - last_arrival_;
+  last_arrival_ = now;
   ++next_expected_;
   ++stats_.steps_received;
   if (early_loop_closure_) {
@@ -221,12 +224,18 @@ bool Session::stopped() const {
   return stopping_;
 }
 
+SteadyClock::time_point Session::ReleaseTime(const Outbound& m) const {
+  if (m.hold_until > next_expected_) return SteadyClock::time_point::max();
+  if (m.hold_until < next_expected_) return m.due;
+  // Released by the newest step: half a step period after it, past the device's read.
+  return std::max(m.due, last_arrival_ + step_gap_ / 2);
+}
+
 std::deque<Session::Outbound>::iterator Session::FirstDue(SteadyClock::time_point now) {
   // Held messages wait for the device's steps (an Accept notifies); the rest go in
   // order. Without summary_hold_steps this is the front, when its link delay is over.
-  return std::find_if(outbound_.begin(), outbound_.end(), [&](const Outbound& m) {
-    return m.due <= now && m.hold_until <= next_expected_;
-  });
+  return std::find_if(outbound_.begin(), outbound_.end(),
+                      [&](const Outbound& m) { return ReleaseTime(m) <= now; });
 }
 
 bool Session::PopOutbound(int generation, SteadyClock::time_point deadline,
@@ -241,9 +250,7 @@ bool Session::PopOutbound(int generation, SteadyClock::time_point deadline,
       return true;
     }
     auto wake = deadline;
-    for (const Outbound& m : outbound_) {
-      if (m.hold_until <= next_expected_) wake = std::min(wake, m.due);
-    }
+    for (const Outbound& m : outbound_) wake = std::min(wake, ReleaseTime(m));
     if (now >= deadline) return false;
     changed_.wait_until(lock, wake);
   }

@@ -42,8 +42,10 @@ struct SessionOptions {
   int catch_up_chunk_steps = 10;
   // A fixed server time, in steps (0: off, each message goes when ready): the summary
   // of server step s, and the loop-closure package of step s, are held until the
-  // device has sent step s + summary_hold_steps - 1, so that a device taking steps on
-  // its clock applies them at its step s + summary_hold_steps exactly (unless the
+  // device's step s + summary_hold_steps - 1 has arrived and half the time between its
+  // last two steps has passed (a device reads its inbox right after sending a step:
+  // what that step released must not race that read), so that a device taking steps
+  // on its clock applies them at its step s + summary_hold_steps exactly (unless the
   // cycle is later still), whatever the machine's load. For reproducible comparisons
   // (scripts/fleet_test.sh), as the simulation's fixed server time; acks are not held.
   int summary_hold_steps = 0;
@@ -170,7 +172,11 @@ class Session {
   };
   // The first message of outbound_ that may go now (outbound_.end() if none).
   std::deque<Outbound>::iterator FirstDue(std::chrono::steady_clock::time_point now);
+  // When a held message may go (time_point::max() while it waits for a step).
+  std::chrono::steady_clock::time_point ReleaseTime(const Outbound& message) const;
   std::deque<Outbound> outbound_;
+  std::chrono::steady_clock::time_point last_arrival_;  // of the newest step
+  std::chrono::steady_clock::duration step_gap_{};       // between the last two steps
   bool stopping_ = false;
   int generation_ = 0;
   SessionStats stats_;

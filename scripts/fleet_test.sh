@@ -63,7 +63,8 @@ start_server() {  # NAME
   local wal=$CSSLAM_PG_URI
   [ "$mode" = list ] && wal=file:$out/wal_$1
   "$apps/csslam_server" --listen=127.0.0.1:0 --wal="$wal" --export_dir="$out/export" \
-    --drain_s=2 --summary_hold_steps="$hold" > "$out/$1.out" 2> "$out/$1.err" &
+    --drain_s=2 --summary_hold_steps="$hold" --catch_up_chunk_steps="${CATCH_UP:-10}" \
+    > "$out/$1.out" 2> "$out/$1.err" &
   server_pid[$1]=$!
   pids+=("$!")
   for _ in $(seq 1 300); do

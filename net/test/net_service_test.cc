@@ -270,7 +270,9 @@ TEST(SummaryHoldTest, SummariesWaitForTheDevicesSteps) {
       }
       on_time += sent_by_then == server_step + 1;
     }
-    if (hold == 0) EXPECT_GE(2 * on_time, static_cast<int>(arrivals.size()));
+    if (hold == 0) {
+      EXPECT_GE(2 * on_time, static_cast<int>(arrivals.size()));
+    }
     service.Shutdown();
     server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
     server->Wait();
