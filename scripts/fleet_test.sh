@@ -23,7 +23,9 @@
 # a cycle finish; the mean error from the kill to the end must then be within 10% of
 # the undisturbed run's over the same steps (STRICT_ACCURACY=0: reported only). HOLD=0:
 # summaries as they come (the comparison then swings by more than 10% run to run:
-# bench/RESULTS.md, "Fleet (issue 26)").
+# bench/RESULTS.md, "Fleet (issue 26)"). The fleet's servers replay a restored history
+# in chunks of CATCH_UP steps (--catch_up_chunk_steps, default 30 here, 10 by default):
+# a history of 70 steps is back in three cycles instead of seven.
 # Needs a build (APPS=DIR, default build/apps), haproxy and PostgreSQL (setup.sh);
 # runs itself under net/test/with_postgres.sh. Also a ctest case (fleet_failover).
 set -euo pipefail
@@ -37,6 +39,7 @@ tls=${TLS:-1}
 mode=${MODE:-fleet}
 realtime=${REALTIME:-0.1}
 hold=${HOLD:-3}
+catch_up=${CATCH_UP:-30}
 data=datasets/data
 command -v haproxy > /dev/null || { echo "fleet_test: no haproxy (scripts/setup.sh)"; exit 1; }
 command -v psql > /dev/null || { echo "fleet_test: no psql (scripts/setup.sh)"; exit 1; }
@@ -63,7 +66,7 @@ start_server() {  # NAME
   local wal=$CSSLAM_PG_URI
   [ "$mode" = list ] && wal=file:$out/wal_$1
   "$apps/csslam_server" --listen=127.0.0.1:0 --wal="$wal" --export_dir="$out/export" \
-    --drain_s=2 --summary_hold_steps="$hold" --catch_up_chunk_steps="${CATCH_UP:-10}" \
+    --drain_s=2 --summary_hold_steps="$hold" --catch_up_chunk_steps="$catch_up" \
     > "$out/$1.out" 2> "$out/$1.err" &
   server_pid[$1]=$!
   pids+=("$!")
