@@ -83,7 +83,9 @@ Status Session::Accept(StepMessage step) {
   if (durable) ++stats_.logged_steps;
   if (log_failed) ++stats_.log_errors;
   const SteadyClock::time_point now = SteadyClock::now();
-  step_gap_ = next_expected_ == 0 ? SteadyClock::duration::zero() : now - last_arrival_;
+  // A restored session's first arrival has no step before it to time.
+  step_gap_ = last_arrival_ == SteadyClock::time_point() ? SteadyClock::duration::zero()
+                                                         : now - last_arrival_;
   last_arrival_ = now;
   ++next_expected_;
   ++stats_.steps_received;

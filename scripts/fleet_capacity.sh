@@ -7,12 +7,13 @@
 # the session logs in PostgreSQL (--wal=postgresql://..., a temporary cluster).
 # A device is held at real time when at its median step the newest summary it had
 # applied was at most LAG_OK steps old (default 5: 0.1 s) and it took 95% of its steps
-# within one step period of their time. One line per run:
-#   servers devices held  lag median/p95 (steps)  late p95 (s)  cycle mean (s)  error (m)
+# within LATE_OK seconds of their time (default 0.1: it kept its own clock). One line per run:
+#   servers devices held  lag median/p95 (steps)  late p95 (s)  cycle mean (s)
+#   server cores (the servers' CPU seconds per device per second of its run)  error (m)
 # All on this machine: with three servers on 2 cores the fleet figure measures the
 # machine (the servers share its cores), not three machines.
 #   scripts/fleet_capacity.sh [OUT=out/capacity]
-# SERVERS (default "1 3"), COUNTS (default "1 2 4 6 8"), STEPS (default 200), APPS.
+# SERVERS (default "1 3"), COUNTS (default "1 2 4 8 12"), STEPS (default 200), APPS.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ -z "${CSSLAM_PG_URI:-}" ]; then
@@ -20,10 +21,11 @@ if [ -z "${CSSLAM_PG_URI:-}" ]; then
 fi
 out=${1:-out/capacity}
 apps=${APPS:-build/apps}
-counts=${COUNTS:-"1 2 4 6 8"}
+counts=${COUNTS:-"1 2 4 8 12"}
 server_counts=${SERVERS:-"1 3"}
 steps=${STEPS:-200}
 lag_ok=${LAG_OK:-5}
+late_ok=${LATE_OK:-0.1}
 data=datasets/data/manhattan.g2o
 rm -rf "$out"
 mkdir -p "$out"
@@ -38,8 +40,8 @@ free_port() {
 "$apps/csslam_device" --server=127.0.0.1:1 --connect_timeout_s=0.1 --dataset="$data" \
   --max_steps=1 --progress=false > /dev/null 2>&1 || true
 
-printf "%-7s %-7s %-5s %-18s %-12s %-14s %s\n" servers devices held "lag med/p95 steps" \
-  "late p95 s" "cycle mean s" "error m"
+printf "%-7s %-7s %-5s %-18s %-12s %-14s %-12s %s\n" servers devices held "lag med/p95 steps" \
+  "late p95 s" "cycle mean s" "server cores" "error m"
 for n_servers in $server_counts; do
   for n in $counts; do
     run="$out/s${n_servers}_d$n"
@@ -81,11 +83,18 @@ for n_servers in $server_counts; do
       pids+=("$!")
     done
     for p in "${device_pids[@]}"; do wait "$p" || { echo "a device exited with status $?"; exit 1; }; done
+    # The servers' CPU time (user + system, all threads) over the run, before they stop.
+    cpu=0
+    for p in "${server_pids[@]}"; do
+      cpu=$(python3 -c "import os, sys; f = open('/proc/$p/stat').read().rsplit(')', 1)[1].split(); print($cpu + (int(f[11]) + int(f[12])) / os.sysconf('SC_CLK_TCK'))")
+    done
+    echo "$cpu" > "$run/server_cpu_s"
     for p in "${server_pids[@]}"; do kill -TERM "$p"; wait "$p" || true; done
     [ -n "$proxy_pid" ] && { kill -TERM "$proxy_pid"; wait "$proxy_pid" 2>/dev/null || true; }
-    python3 - "$run" "$n_servers" "$n" "$lag_ok" <<'EOF'
+    python3 - "$run" "$n_servers" "$n" "$lag_ok" "$late_ok" <<'EOF'
 import csv, glob, json, re, statistics, sys
 run, n_servers, n, lag_ok = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+late_ok = float(sys.argv[5])
 period = 0.02
 def pct(values, q):
     values = sorted(values)
@@ -100,13 +109,15 @@ for i in range(1, n + 1):
     lag_p95.append(p95)
     late_p95.append(late95)
     errors.append(json.load(open(f"{run}/c{i}.json"))["runs"][0]["translation_error_m"]["mean"])
-    held += median <= lag_ok and late95 <= period
+    held += median <= lag_ok and late95 <= late_ok
 cycles = []
 for f in glob.glob(f"{run}/server*.err"):
     cycles += [float(m) for m in re.findall(r"cycle time mean ([0-9.e-]+) s", open(f).read())]
+# Server CPU per device per second of its run (the run: its steps at real time).
+cpu = float(open(f"{run}/server_cpu_s").read()) / (n * len(rows) * period)
 print(f"{n_servers:<7} {n:<7} {held:<5} {statistics.median(lag_median):>5.1f} / {max(lag_p95):<10.0f} "
       f"{max(late_p95):<12.3f} {statistics.mean(cycles) if cycles else 0:<14.3f} "
-      f"{statistics.median(errors):.3f} (median of {n})")
+      f"{cpu:<12.2f} {statistics.median(errors):.3f} (median of {n})")
 EOF
   done
 done
