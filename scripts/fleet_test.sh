@@ -16,7 +16,9 @@
 # themselves over --server=a,b,c and each server logs to files of its own (--wal_dir);
 # the figures are printed, the checks are not enforced (a moved device starts afresh).
 # TLS=1 (default): HAProxy terminates TLS (a self-signed certificate for 127.0.0.1),
-# devices connect with --tls_ca (one without it is checked not to connect); TLS=0: plaintext HTTP/2. REALTIME (default 0.1).
+# devices connect with --tls_ca (one without it is checked not to connect); TLS=0: plaintext HTTP/2. REALTIME (default 0.05:
+# a step every 0.4 s, so that a cycle of M3500's loop closures on this loaded machine
+# still lands within the hold below).
 # Accuracy: every server here and the undisturbed run's run with --summary_hold_steps=HOLD
 # (default 3): each summary lands HOLD steps after its step whatever the machine's load,
 # so that the two runs differ by the failover, not by when this machine's scheduler let
@@ -37,9 +39,12 @@ out=${1:-out/fleet}
 apps=${APPS:-build/apps}
 tls=${TLS:-1}
 mode=${MODE:-fleet}
-realtime=${REALTIME:-0.1}
+realtime=${REALTIME:-0.05}
 hold=${HOLD:-3}
 catch_up=${CATCH_UP:-30}
+# The kill comes this long after the start and the drain as long after it: ~20 and ~40
+# steps in, whatever REALTIME.
+phase_s=$(python3 -c "print(0.4 / $realtime)")
 data=datasets/data
 command -v haproxy > /dev/null || { echo "fleet_test: no haproxy (scripts/setup.sh)"; exit 1; }
 command -v psql > /dev/null || { echo "fleet_test: no psql (scripts/setup.sh)"; exit 1; }
@@ -110,8 +115,8 @@ fi
 devices=()
 files=()
 device_pids=()
-# start_devices PREFIX ADDRESS [FLAGS...]: the four devices, about 120 steps each (~24 s
-# at REALTIME 0.1); their JSON as PREFIXNAME.json, their CSVs in PREFIXtraj/.
+# start_devices PREFIX ADDRESS [FLAGS...]: the four devices, about 120 steps each (~48 s
+# at REALTIME 0.05); their JSON as PREFIXNAME.json, their CSVs in PREFIXtraj/.
 start_devices() {
   local prefix=$1 address=$2; shift 2
   devices=()
@@ -169,7 +174,7 @@ PY
 }
 busiest() { holders "$@" | sort -k2,2nr -k1,1 | head -1 | cut -d' ' -f1; }
 
-sleep 4
+sleep "$phase_s"
 victim=$(busiest s1 s2 s3)
 echo "devices per server before the kill: $(holders s1 s2 s3 | tr '\n' ' ')"
 echo "kill -KILL $victim"
@@ -186,7 +191,7 @@ else
 fi
 survivors=()
 for s in s1 s2 s3; do [ "$s" != "$victim" ] && survivors+=("$s"); done
-sleep 4
+sleep "$phase_s"
 drained=$(busiest "${survivors[@]}")
 echo "devices per server before the drain: $(holders "${survivors[@]}" | tr '\n' ' ')"
 echo "kill -USR1 $drained (drain)"
