@@ -2,9 +2,13 @@
 
 #include <libpq-fe.h>
 
+#include <glog/logging.h>
+
 #include <algorithm>
+#include <chrono>
 #include <cstdint>
 #include <regex>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -89,94 +93,9 @@ std::int32_t BigEndianInt32(const char* bytes) {
   return static_cast<std::int32_t>(v);
 }
 
-// One session's log: its own connection, holding the session's advisory lock.
-class PostgresStepLog final : public StepLog {
- public:
-  PostgresStepLog(PGconn* conn, std::string device_id, std::string name)
-      : conn_(conn), device_id_(std::move(device_id)), name_(std::move(name)) {}
-  ~PostgresStepLog() override { PQfinish(conn_); }
-  const std::string& path() const override { return name_; }
-
-  Status Append(const StepMessage& step) override {
-    v1::LogRecord record;
-    ToProto(step, record.mutable_step());
-    Param payload{"", true};
-    if (!record.SerializeToString(&payload.value)) {
-      return Status::Error(name_ + ": step " + std::to_string(step.step) + " cannot be serialized");
-    }
-    const std::string step_text = std::to_string(step.step);
-    const char* values[] = {device_id_.c_str(), step_text.c_str(), payload.value.data()};
-    const int lengths[] = {0, 0, static_cast<int>(payload.value.size())};
-    const int formats[] = {0, 0, 1};
-    // Autocommit: the INSERT is a transaction, committed when this returns.
-    const Result inserted(PQexecPrepared(conn_, "csslam_append", 3, values, lengths, formats, 0));
-    if (!inserted.is(PGRES_COMMAND_OK)) {
-      return Status::Error(name_ + ": cannot log step " + std::to_string(step.step) + ": " +
-                           inserted.error(conn_));
-    }
-    return Status::Ok();
-  }
-
- private:
-  PGconn* const conn_;
-  const std::string device_id_;
-  const std::string name_;
-};
-
-}  // namespace
-
-bool PostgresLogOptions::IsValid(std::string* error) const {
-  if (conninfo.empty()) {
-    *error = "no database (conninfo)";
-    return false;
-  }
-  if (connect_timeout_s < 1 || keepalives_idle_s < 1 || keepalives_interval_s < 1) {
-    *error = "connect_timeout_s, keepalives_idle_s and keepalives_interval_s must be >= 1";
-    return false;
-  }
-  if (!(lock_wait_s >= 0.0) || lock_wait_s > 3600.0) {
-    *error = "lock_wait_s must be in [0, 3600]";
-    return false;
-  }
-  return true;
-}
-
-std::string RedactConninfo(const std::string& conninfo) {
-  // postgresql://user:secret@host/db -> postgresql://user:***@host/db
-  static const std::regex uri_password(R"(^(postgres(?:ql)?://[^:@/]*):[^@/]*@)");
-  // password=secret (key=value strings, URI query parameters)
-  static const std::regex key_password(R"((password\s*=\s*)('[^']*'|[^\s&]+))");
-  std::string redacted = std::regex_replace(conninfo, uri_password, "$1:***@");
-  return std::regex_replace(redacted, key_password, "$1***");
-}
-
-PostgresLogStore::PostgresLogStore(PostgresLogOptions options, std::string where,
-                                   PGconn* control)
-    : options_(std::move(options)), where_(std::move(where)), control_(control) {}
-
-PostgresLogStore::~PostgresLogStore() { PQfinish(control_); }
-
-Status PostgresLogStore::Connect(const PostgresLogOptions& options,
-                                 std::unique_ptr<PostgresLogStore>* store) {
-  std::string invalid;
-  if (!options.IsValid(&invalid)) return Status::Error("PostgresLogOptions: " + invalid);
-  std::unique_ptr<PostgresLogStore> created(
-      new PostgresLogStore(options, "the database " + RedactConninfo(options.conninfo), nullptr));
-  PGconn* control = nullptr;
-  Status status = created->NewConnection("the server's connection", &control);
-  if (!status.ok()) return status;
-  const Result schema(PQexec(control, kSchema));
-  if (!schema.is(PGRES_COMMAND_OK)) {
-    status = Status::Error(created->where_ + ": cannot create the tables csslam_sessions and "
-                           "csslam_steps, csslam_maps: " + schema.error(control));
-    PQfinish(control);
-    return status;
-  }
-  store->reset(new PostgresLogStore(options, created->where_, control));
-  return Status::Ok();
-}
-
-Status PostgresLogStore::NewConnection(const std::string& what, PGconn** conn) const {
+// A new connection (`what` names its use in errors).
+Status NewConnection(const PostgresLogOptions& options_, const std::string& where_,
+                     const std::string& what, PGconn** conn) {
   const std::string timeout = std::to_string(options_.connect_timeout_s);
   const std::string idle = std::to_string(options_.keepalives_idle_s);
   const std::string interval = std::to_string(options_.keepalives_interval_s);
@@ -197,11 +116,13 @@ Status PostgresLogStore::NewConnection(const std::string& what, PGconn** conn) c
   return Status::Ok();
 }
 
-Status PostgresLogStore::Own(const std::string& device_id, double wait_s, PGconn** conn,
-                             bool* busy) const {
+// A connection holding the advisory lock of `device_id`; `busy` when another holds it
+// (still, after `wait_s`).
+Status Own(const PostgresLogOptions& options_, const std::string& where_,
+           const std::string& device_id, double wait_s, PGconn** conn, bool* busy) {
   *busy = false;
   PGconn* c = nullptr;
-  Status status = NewConnection("the log of " + device_id, &c);
+  Status status = NewConnection(options_, where_, "the log of " + device_id, &c);
   if (!status.ok()) return status;
   const std::vector<Param> key = {{std::to_string(kSessionLockClass)}, {device_id}};
   bool held = false;
@@ -257,11 +178,163 @@ Status PostgresLogStore::Own(const std::string& device_id, double wait_s, PGconn
   return Status::Ok();
 }
 
+// One session's log: its own connection, holding the session's advisory lock.
+class PostgresStepLog final : public StepLog {
+ public:
+  PostgresStepLog(PGconn* conn, std::string device_id, std::string name,
+                  PostgresLogOptions options, std::string where)
+      : conn_(conn),
+        device_id_(std::move(device_id)),
+        name_(std::move(name)),
+        options_(std::move(options)),
+        where_(std::move(where)) {}
+  ~PostgresStepLog() override { PQfinish(conn_); }
+  const std::string& path() const override { return name_; }
+
+  Status Append(const StepMessage& step) override {
+    Status status = Insert(step);
+    if (status.ok() || PQstatus(conn_) == CONNECTION_OK) return status;
+    // The connection is gone (the database restarted, or failed over to a promoted
+    // standby that the conninfo names too): connect again, take the session back and
+    // check that the database holds every step before this one, retrying for
+    // reconnect_s; then insert it (unless it was committed before the connection went).
+    const auto give_up = std::chrono::steady_clock::now() +
+                         std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                             std::chrono::duration<double>(options_.reconnect_s));
+    std::string why;
+    while (true) {
+      int stored = -1;
+      const Status back = Reconnect(&stored);
+      if (back.ok()) {
+        if (stored == step.step + 1) return Status::Ok();  // it was committed
+        if (stored == step.step) return Insert(step);
+        return Status::Error(status.message() + "; after reconnecting, " + where_ + " holds " +
+                             std::to_string(stored) + " steps of device " + device_id_ +
+                             ", the session " + std::to_string(step.step) +
+                             ": acknowledged steps are missing (an asynchronous standby?)");
+      }
+      why = back.message();
+      if (std::chrono::steady_clock::now() >= give_up) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    }
+    return Status::Error(status.message() + "; reconnecting for " +
+                         std::to_string(options_.reconnect_s) + " s failed: " + why);
+  }
+
+ private:
+  Status Insert(const StepMessage& step) {
+    v1::LogRecord record;
+    ToProto(step, record.mutable_step());
+    Param payload{"", true};
+    if (!record.SerializeToString(&payload.value)) {
+      return Status::Error(name_ + ": step " + std::to_string(step.step) + " cannot be serialized");
+    }
+    const std::string step_text = std::to_string(step.step);
+    const char* values[] = {device_id_.c_str(), step_text.c_str(), payload.value.data()};
+    const int lengths[] = {0, 0, static_cast<int>(payload.value.size())};
+    const int formats[] = {0, 0, 1};
+    // Autocommit: the INSERT is a transaction, committed when this returns.
+    const Result inserted(PQexecPrepared(conn_, "csslam_append", 3, values, lengths, formats, 0));
+    if (!inserted.is(PGRES_COMMAND_OK)) {
+      return Status::Error(name_ + ": cannot log step " + std::to_string(step.step) + ": " +
+                           inserted.error(conn_));
+    }
+    return Status::Ok();
+  }
+
+  // A new connection owning the session (advisory locks do not survive a failover),
+  // in place of the broken one; `stored`: the steps the database holds.
+  Status Reconnect(int* stored) {
+    PGconn* fresh = nullptr;
+    bool busy = false;
+    Status status = Own(options_, where_, device_id_, options_.lock_wait_s, &fresh, &busy);
+    if (!status.ok()) return status;
+    const Result count(Exec(fresh, "SELECT count(*) FROM csslam_steps WHERE device_id = $1",
+                            {{device_id_}}));
+    if (!count.is(PGRES_TUPLES_OK) || PQntuples(count.get()) != 1) {
+      status = Status::Error(where_ + ": cannot count the steps of " + device_id_ + ": " +
+                             count.error(fresh));
+      PQfinish(fresh);
+      return status;
+    }
+    *stored = std::stoi(PQgetvalue(count.get(), 0, 0));
+    PQfinish(conn_);
+    conn_ = fresh;
+    LOG(WARNING) << name_ << ": reconnected (the connection was lost); " << *stored
+                 << " steps stored";
+    return Status::Ok();
+  }
+
+  PGconn* conn_;
+  const std::string device_id_;
+  const std::string name_;
+  const PostgresLogOptions options_;
+  const std::string where_;
+};
+
+}  // namespace
+
+bool PostgresLogOptions::IsValid(std::string* error) const {
+  if (conninfo.empty()) {
+    *error = "no database (conninfo)";
+    return false;
+  }
+  if (connect_timeout_s < 1 || keepalives_idle_s < 1 || keepalives_interval_s < 1) {
+    *error = "connect_timeout_s, keepalives_idle_s and keepalives_interval_s must be >= 1";
+    return false;
+  }
+  if (!(lock_wait_s >= 0.0) || lock_wait_s > 3600.0) {
+    *error = "lock_wait_s must be in [0, 3600]";
+    return false;
+  }
+  if (!(reconnect_s >= 0.0) || reconnect_s > 3600.0) {
+    *error = "reconnect_s must be in [0, 3600]";
+    return false;
+  }
+  return true;
+}
+
+std::string RedactConninfo(const std::string& conninfo) {
+  // postgresql://user:secret@host/db -> postgresql://user:***@host/db
+  static const std::regex uri_password(R"(^(postgres(?:ql)?://[^:@/]*):[^@/]*@)");
+  // password=secret (key=value strings, URI query parameters)
+  static const std::regex key_password(R"((password\s*=\s*)('[^']*'|[^\s&]+))");
+  std::string redacted = std::regex_replace(conninfo, uri_password, "$1:***@");
+  return std::regex_replace(redacted, key_password, "$1***");
+}
+
+PostgresLogStore::PostgresLogStore(PostgresLogOptions options, std::string where,
+                                   PGconn* control)
+    : options_(std::move(options)), where_(std::move(where)), control_(control) {}
+
+PostgresLogStore::~PostgresLogStore() { PQfinish(control_); }
+
+Status PostgresLogStore::Connect(const PostgresLogOptions& options,
+                                 std::unique_ptr<PostgresLogStore>* store) {
+  std::string invalid;
+  if (!options.IsValid(&invalid)) return Status::Error("PostgresLogOptions: " + invalid);
+  std::unique_ptr<PostgresLogStore> created(
+      new PostgresLogStore(options, "the database " + RedactConninfo(options.conninfo), nullptr));
+  PGconn* control = nullptr;
+  Status status =
+      NewConnection(created->options_, created->where_, "the server's connection", &control);
+  if (!status.ok()) return status;
+  const Result schema(PQexec(control, kSchema));
+  if (!schema.is(PGRES_COMMAND_OK)) {
+    status = Status::Error(created->where_ + ": cannot create the tables csslam_sessions and "
+                           "csslam_steps, csslam_maps: " + schema.error(control));
+    PQfinish(control);
+    return status;
+  }
+  store->reset(new PostgresLogStore(options, created->where_, control));
+  return Status::Ok();
+}
+
 Status PostgresLogStore::Create(const v1::LogHeader& header, std::unique_ptr<StepLog>* log,
                                 bool* busy) {
   const std::string& id = header.device_id();
   PGconn* c = nullptr;
-  Status status = Own(id, /*wait_s=*/0.0, &c, busy);
+  Status status = Own(options_, where_, id, /*wait_s=*/0.0, &c, busy);
   if (!status.ok()) return status;
   v1::LogRecord record;
   *record.mutable_header() = header;
@@ -283,7 +356,7 @@ Status PostgresLogStore::Create(const v1::LogHeader& header, std::unique_ptr<Ste
       return status;
     }
   }
-  log->reset(new PostgresStepLog(c, id, where_ + " device " + id));
+  log->reset(new PostgresStepLog(c, id, where_ + " device " + id, options_, where_));
   return Status::Ok();
 }
 
@@ -291,7 +364,7 @@ Status PostgresLogStore::Open(const std::string& device_id, const CodecLimits& l
                               Stored* stored, std::unique_ptr<StepLog>* log, bool* busy) {
   *stored = Stored();
   PGconn* c = nullptr;
-  Status status = Own(device_id, options_.lock_wait_s, &c, busy);
+  Status status = Own(options_, where_, device_id, options_.lock_wait_s, &c, busy);
   if (!status.ok()) return status;
   const std::string name = where_ + " device " + device_id;
   auto fail = [&](const std::string& message) {
@@ -351,15 +424,28 @@ Status PostgresLogStore::Open(const std::string& device_id, const CodecLimits& l
     stored->steps.push_back(std::move(step));
   }
   stored->found = true;
-  log->reset(new PostgresStepLog(c, device_id, name));
+  log->reset(new PostgresStepLog(c, device_id, name, options_, where_));
   return Status::Ok();
+}
+
+PGresult* PostgresLogStore::ControlExec(const char* sql, const std::vector<std::string>& params) {
+  std::vector<Param> values;
+  for (const std::string& p : params) values.push_back({p});
+  if (PQstatus(control_) != CONNECTION_OK) PQreset(control_);
+  PGresult* result = Exec(control_, sql, values);
+  const ExecStatusType status = PQresultStatus(result);
+  if ((status == PGRES_COMMAND_OK || status == PGRES_TUPLES_OK) ||
+      PQstatus(control_) == CONNECTION_OK) {
+    return result;
+  }
+  PQclear(result);
+  PQreset(control_);
+  return Exec(control_, sql, values);
 }
 
 Status PostgresLogStore::Remove(const std::string& device_id) {
   std::lock_guard<std::mutex> lock(control_mutex_);
-  if (PQstatus(control_) != CONNECTION_OK) PQreset(control_);
-  const Result removed(
-      Exec(control_, "DELETE FROM csslam_sessions WHERE device_id = $1", {{device_id}}));
+  const Result removed(ControlExec("DELETE FROM csslam_sessions WHERE device_id = $1", {device_id}));
   if (!removed.is(PGRES_COMMAND_OK)) {
     return Status::Error(where_ + ": cannot delete the log of " + device_id + ": " +
                          removed.error(control_));
@@ -370,12 +456,10 @@ Status PostgresLogStore::Remove(const std::string& device_id) {
 Status PostgresLogStore::SaveMap(const std::string& device_id, const std::string& g2o,
                                  const std::string& map) {
   std::lock_guard<std::mutex> lock(control_mutex_);
-  if (PQstatus(control_) != CONNECTION_OK) PQreset(control_);
-  const Result saved(Exec(control_,
-                          "INSERT INTO csslam_maps (device_id, g2o, map) VALUES ($1, $2, $3) "
-                          "ON CONFLICT (device_id) DO UPDATE SET g2o = EXCLUDED.g2o, "
-                          "map = EXCLUDED.map, saved = now()",
-                          {{device_id}, {g2o}, {map}}));
+  const Result saved(ControlExec("INSERT INTO csslam_maps (device_id, g2o, map) VALUES ($1, $2, $3) "
+                                 "ON CONFLICT (device_id) DO UPDATE SET g2o = EXCLUDED.g2o, "
+                                 "map = EXCLUDED.map, saved = now()",
+                                 {device_id, g2o, map}));
   if (!saved.is(PGRES_COMMAND_OK)) {
     return Status::Error(where_ + ": cannot save the map of " + device_id + ": " +
                          saved.error(control_));
@@ -387,9 +471,7 @@ Status PostgresLogStore::LoadMap(const std::string& device_id, bool* found, std:
                                  std::string* map) {
   *found = false;
   std::lock_guard<std::mutex> lock(control_mutex_);
-  if (PQstatus(control_) != CONNECTION_OK) PQreset(control_);
-  const Result loaded(
-      Exec(control_, "SELECT g2o, map FROM csslam_maps WHERE device_id = $1", {{device_id}}));
+  const Result loaded(ControlExec("SELECT g2o, map FROM csslam_maps WHERE device_id = $1", {device_id}));
   if (!loaded.is(PGRES_TUPLES_OK)) {
     return Status::Error(where_ + ": cannot read the map of " + device_id + ": " +
                          loaded.error(control_));

@@ -4,11 +4,13 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <vector>
 
 #include "base/status.h"
 #include "net/session_log_store.h"
 
 typedef struct pg_conn PGconn;
+typedef struct pg_result PGresult;
 
 namespace csslam {
 
@@ -39,6 +41,11 @@ struct PostgresLogOptions {
   // Open waits this long for a session held by another server (a draining one hands
   // it over in a fraction of a second) before saying `busy`; Create never waits.
   double lock_wait_s = 2.0;
+  // A session's log whose connection is lost (the database restarted, or a standby
+  // was promoted and the conninfo lists it too: host=A,B target_session_attrs=
+  // read-write) connects again and takes its session back for this long before the
+  // step's Append fails; the step waits meanwhile.
+  double reconnect_s = 10.0;
   bool IsValid(std::string* error) const;
 };
 
@@ -68,12 +75,9 @@ class PostgresLogStore final : public SessionLogStore {
 
  private:
   PostgresLogStore(PostgresLogOptions options, std::string where, PGconn* control);
-  // A new connection (`what` names its use in errors).
-  Status NewConnection(const std::string& what, PGconn** conn) const;
-  // A connection holding the advisory lock of `device_id`; `busy` when another holds it
-  // (still, after `wait_s`).
-  Status Own(const std::string& device_id, double wait_s, PGconn** conn, bool* busy) const;
-
+  // Runs `sql` on the control connection (control_mutex_ held), once more on a fresh
+  // connection when it had broken (a restart, a failover).
+  PGresult* ControlExec(const char* sql, const std::vector<std::string>& params);
   const PostgresLogOptions options_;
   const std::string where_;
   std::mutex control_mutex_;
