@@ -39,3 +39,9 @@ add_test(NAME fleet_failover
   COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/fleet_test.sh ${PROJECT_BINARY_DIR}/fleet_test)
 set_tests_properties(fleet_failover PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE LABELS network
   ENVIRONMENT "APPS=${PROJECT_BINARY_DIR}/apps")
+# The session logs survive the database host: a synchronous standby promoted after the
+# primary is killed mid-run; the server's session log reconnects (scripts/standby_test.sh).
+add_test(NAME fleet_standby
+  COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/standby_test.sh ${PROJECT_BINARY_DIR}/standby_test)
+set_tests_properties(fleet_standby PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE LABELS network
+  ENVIRONMENT "APPS=${PROJECT_BINARY_DIR}/apps")
