@@ -392,6 +392,36 @@ TEST_F(PostgresStepLogTest, OpenWaitsForTheOwnerToLetGo) {
   EXPECT_TRUE(log->Append(steps_[1]).ok());
 }
 
+// A log whose connection is lost (here: its backend terminated, as when the database
+// restarts or a standby is promoted) connects again, takes its session back and goes
+// on; if the database then lacks steps the session had logged, it says so.
+TEST_F(PostgresStepLogTest, AppendReconnectsAfterALostConnection) {
+  std::unique_ptr<StepLog> log;
+  bool busy = false;
+  ASSERT_TRUE(store_->Create(header_, &log, &busy).ok());
+  for (int k = 0; k < 3; ++k) ASSERT_TRUE(log->Append(steps_[k]).ok());
+  const std::string kill_owner =
+      "SELECT pg_terminate_backend(pid) FROM pg_locks WHERE locktype = 'advisory' AND "
+      "pid <> pg_backend_pid()";
+  Sql(kill_owner);
+  ASSERT_TRUE(log->Append(steps_[3]).ok());
+  ASSERT_TRUE(log->Append(steps_[4]).ok());
+  SessionLogStore::Stored stored;
+  std::unique_ptr<StepLog> other;
+  PostgresLogOptions no_wait = options_;
+  no_wait.lock_wait_s = 0.0;
+  std::unique_ptr<PostgresLogStore> second;
+  ASSERT_TRUE(PostgresLogStore::Connect(no_wait, &second).ok());
+  EXPECT_FALSE(second->Open(id_, CodecLimits(), &stored, &other, &busy).ok());
+  EXPECT_TRUE(busy);  // the reconnected log owns the session again
+  // Steps lost behind its back (an asynchronous standby): refused, named.
+  Sql("DELETE FROM csslam_steps WHERE device_id = '" + id_ + "' AND step = 4");
+  Sql(kill_owner);
+  const Status lost = log->Append(steps_[5]);
+  ASSERT_FALSE(lost.ok());
+  EXPECT_THAT(lost.message(), HasSubstr("acknowledged steps are missing"));
+}
+
 TEST_F(PostgresStepLogTest, BadOptionsAreRefused) {
   PostgresLogOptions bad = options_;
   bad.lock_wait_s = -1.0;
@@ -399,6 +429,9 @@ TEST_F(PostgresStepLogTest, BadOptionsAreRefused) {
   const Status status = PostgresLogStore::Connect(bad, &store);
   EXPECT_FALSE(status.ok());
   EXPECT_THAT(status.message(), HasSubstr("lock_wait_s"));
+  bad = options_;
+  bad.reconnect_s = -1.0;
+  EXPECT_THAT(PostgresLogStore::Connect(bad, &store).message(), HasSubstr("reconnect_s"));
   bad = options_;
   bad.conninfo = "";
   EXPECT_FALSE(PostgresLogStore::Connect(bad, &store).ok());
