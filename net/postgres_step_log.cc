@@ -192,8 +192,9 @@ class PostgresStepLog final : public StepLog {
   const std::string& path() const override { return name_; }
 
   Status Append(const StepMessage& step) override {
-    Status status = Insert(step);
-    if (status.ok() || PQstatus(conn_) == CONNECTION_OK) return status;
+    bool lost = false;
+    Status status = Insert(step, &lost);
+    if (status.ok() || !lost) return status;
     // The connection is gone (the database restarted, or failed over to a promoted
     // standby that the conninfo names too): connect again, take the session back and
     // check that the database holds every step before this one, retrying for
@@ -207,7 +208,7 @@ class PostgresStepLog final : public StepLog {
       const Status back = Reconnect(&stored);
       if (back.ok()) {
         if (stored == step.step + 1) return Status::Ok();  // it was committed
-        if (stored == step.step) return Insert(step);
+        if (stored == step.step) return Insert(step, &lost);
         return Status::Error(status.message() + "; after reconnecting, " + where_ + " holds " +
                              std::to_string(stored) + " steps of device " + device_id_ +
                              ", the session " + std::to_string(step.step) +
@@ -222,7 +223,9 @@ class PostgresStepLog final : public StepLog {
   }
 
  private:
-  Status Insert(const StepMessage& step) {
+  // `lost`: it failed because the connection did (not a refusal of the row).
+  Status Insert(const StepMessage& step, bool* lost) {
+    *lost = false;
     v1::LogRecord record;
     ToProto(step, record.mutable_step());
     Param payload{"", true};
@@ -236,6 +239,13 @@ class PostgresStepLog final : public StepLog {
     // Autocommit: the INSERT is a transaction, committed when this returns.
     const Result inserted(PQexecPrepared(conn_, "csslam_append", 3, values, lengths, formats, 0));
     if (!inserted.is(PGRES_COMMAND_OK)) {
+      // libpq's own connection errors carry no SQLSTATE; the server's say 08xxx
+      // (connection exception) or 57P0x (shut down, crashed, starting).
+      const char* state =
+          inserted.get() == nullptr ? nullptr : PQresultErrorField(inserted.get(), PG_DIAG_SQLSTATE);
+      const std::string code = state == nullptr ? "" : state;
+      *lost = PQstatus(conn_) != CONNECTION_OK || code.empty() || code.rfind("08", 0) == 0 ||
+              code.rfind("57P", 0) == 0;
       return Status::Error(name_ + ": cannot log step " + std::to_string(step.step) + ": " +
                            inserted.error(conn_));
     }
