@@ -82,6 +82,11 @@ Status Session::Accept(StepMessage step) {
   std::lock_guard<std::mutex> lock(mutex_);
   if (durable) ++stats_.logged_steps;
   if (log_failed) ++stats_.log_errors;
+  const SteadyClock::time_point now = SteadyClock::now();
+  // A restored session's first arrival has no step before it to time.
+  step_gap_ = last_arrival_ == SteadyClock::time_point() ? SteadyClock::duration::zero()
+                                                         : now - last_arrival_;
+  last_arrival_ = now;
   ++next_expected_;
   ++stats_.steps_received;
   if (early_loop_closure_) {
@@ -96,7 +101,7 @@ Status Session::Accept(StepMessage step) {
   history_.push_back(step);
   inbound_.push_back(std::move(step));
   // One Ack stands for all before it: replace a queued one rather than pile them up.
-  if (!outbound_.empty() && outbound_.back().second.has_ack()) outbound_.pop_back();
+  if (!outbound_.empty() && outbound_.back().message.has_ack()) outbound_.pop_back();
   v1::ServerToDevice ack;
   ack.mutable_ack()->set_received_through(next_expected_ - 1);
   ack.mutable_ack()->set_durable(durable);
@@ -133,6 +138,14 @@ Status Session::Restore(std::vector<StepMessage> steps, int* restored) {
 std::string Session::log_path() const {
   std::lock_guard<std::mutex> lock(accept_mutex_);
   return log_ == nullptr ? "" : log_->path();
+}
+
+void Session::ReleaseLog() {
+  std::unique_ptr<StepLog> released;
+  {
+    std::lock_guard<std::mutex> lock(accept_mutex_);
+    released = std::move(log_);
+  }
 }
 
 PoseGraph Session::Estimate() const {
@@ -179,13 +192,21 @@ SessionStats Session::stats() const {
 }
 
 void Session::Enqueue(v1::ServerToDevice message) {
-  outbound_.emplace_back(SteadyClock::now() + std::chrono::duration_cast<SteadyClock::duration>(
-                                                  std::chrono::duration<double>(
-                                                      options_.link_delay_s)),
-                         std::move(message));
+  Outbound out;
+  out.due = SteadyClock::now() + std::chrono::duration_cast<SteadyClock::duration>(
+                                     std::chrono::duration<double>(options_.link_delay_s));
+  if (options_.summary_hold_steps > 0) {
+    if (message.has_summary()) {
+      out.hold_until = message.summary().summary().server_step() + options_.summary_hold_steps;
+    } else if (message.has_loop_closure()) {
+      out.hold_until = message.loop_closure().step() + options_.summary_hold_steps;
+    }
+  }
+  out.message = std::move(message);
+  outbound_.push_back(std::move(out));
   while (static_cast<int>(outbound_.size()) > options_.max_outbound) {
     auto victim = std::find_if(outbound_.begin(), outbound_.end(),
-                               [](const auto& m) { return m.second.has_summary(); });
+                               [](const Outbound& m) { return m.message.has_summary(); });
     if (victim == outbound_.end()) victim = outbound_.begin();
     outbound_.erase(victim);
     ++stats_.outbound_dropped;
@@ -205,18 +226,34 @@ bool Session::stopped() const {
   return stopping_;
 }
 
+SteadyClock::time_point Session::ReleaseTime(const Outbound& m) const {
+  if (m.hold_until > next_expected_) return SteadyClock::time_point::max();
+  if (m.hold_until < next_expected_) return m.due;
+  // Released by the newest step: half a step period after it, past the device's read.
+  return std::max(m.due, last_arrival_ + step_gap_ / 2);
+}
+
+std::deque<Session::Outbound>::iterator Session::FirstDue(SteadyClock::time_point now) {
+  // Held messages wait for the device's steps (an Accept notifies); the rest go in
+  // order. Without summary_hold_steps this is the front, when its link delay is over.
+  return std::find_if(outbound_.begin(), outbound_.end(),
+                      [&](const Outbound& m) { return ReleaseTime(m) <= now; });
+}
+
 bool Session::PopOutbound(int generation, SteadyClock::time_point deadline,
                           v1::ServerToDevice* out) {
   std::unique_lock<std::mutex> lock(mutex_);
   while (!stopping_ && generation == generation_) {
-    if (!outbound_.empty() && outbound_.front().first <= SteadyClock::now()) {
-      *out = std::move(outbound_.front().second);
-      outbound_.pop_front();
+    const auto now = SteadyClock::now();
+    const auto due = FirstDue(now);
+    if (due != outbound_.end()) {
+      *out = std::move(due->message);
+      outbound_.erase(due);
       return true;
     }
     auto wake = deadline;
-    if (!outbound_.empty()) wake = std::min(wake, outbound_.front().first);
-    if (SteadyClock::now() >= deadline) return false;
+    for (const Outbound& m : outbound_) wake = std::min(wake, ReleaseTime(m));
+    if (now >= deadline) return false;
     changed_.wait_until(lock, wake);
   }
   return false;

@@ -40,6 +40,15 @@ struct SessionOptions {
   int max_inbound_steps = 20000;
   int catch_up_lag_steps = 20;
   int catch_up_chunk_steps = 10;
+  // A fixed server time, in steps (0: off, each message goes when ready): the summary
+  // of server step s, and the loop-closure package of step s, are held until the
+  // device's step s + summary_hold_steps - 1 has arrived and half the time between its
+  // last two steps has passed (a device reads its inbox right after sending a step:
+  // what that step released must not race that read), so that a device taking steps
+  // on its clock applies them at its step s + summary_hold_steps exactly (unless the
+  // cycle is later still), whatever the machine's load. For reproducible comparisons
+  // (scripts/fleet_test.sh), as the simulation's fixed server time; acks are not held.
+  int summary_hold_steps = 0;
 };
 
 struct SessionStats {
@@ -113,6 +122,11 @@ class Session {
   Status FormatMap(std::string* g2o, std::string* map);
   // The path of the write-ahead log ("" without one).
   std::string log_path() const;
+  // Gives the write-ahead log up (closes it; a log store's ownership of the session
+  // goes with it), so that another server may take the session over: after Stop and
+  // the map's export, when a draining server hands its sessions over. A step accepted
+  // after it is acknowledged as not durable (the device keeps it for a resend).
+  void ReleaseLog();
 
   const std::string& device_id() const { return device_id_; }
   SessionStats stats() const;
@@ -151,7 +165,18 @@ class Session {
   std::deque<StepMessage> package_queue_;  // accepted, not yet seen by the front end
   int next_expected_ = 0;
   int catch_up_until_ = 0;  // steps before it are a replay
-  std::deque<std::pair<std::chrono::steady_clock::time_point, v1::ServerToDevice>> outbound_;
+  struct Outbound {
+    std::chrono::steady_clock::time_point due;  // after the link delay
+    int hold_until = -1;  // due once next_expected_ reaches it (summary_hold_steps)
+    v1::ServerToDevice message;
+  };
+  // The first message of outbound_ that may go now (outbound_.end() if none).
+  std::deque<Outbound>::iterator FirstDue(std::chrono::steady_clock::time_point now);
+  // When a held message may go (time_point::max() while it waits for a step).
+  std::chrono::steady_clock::time_point ReleaseTime(const Outbound& message) const;
+  std::deque<Outbound> outbound_;
+  std::chrono::steady_clock::time_point last_arrival_;  // of the newest step
+  std::chrono::steady_clock::duration step_gap_{};       // between the last two steps
   bool stopping_ = false;
   int generation_ = 0;
   SessionStats stats_;

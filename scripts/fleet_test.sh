@@ -16,7 +16,20 @@
 # themselves over --server=a,b,c and each server logs to files of its own (--wal_dir);
 # the figures are printed, the checks are not enforced (a moved device starts afresh).
 # TLS=1 (default): HAProxy terminates TLS (a self-signed certificate for 127.0.0.1),
-# devices connect with --tls_ca (one without it is checked not to connect); TLS=0: plaintext HTTP/2. REALTIME (default 0.1).
+# devices connect with --tls_ca (one without it is checked not to connect); TLS=0: plaintext HTTP/2. REALTIME (default 0.05:
+# a step every 0.4 s, so that a cycle of M3500's loop closures on this loaded machine
+# still lands within the hold below).
+# Accuracy: every server here and the undisturbed run's run with --summary_hold_steps=HOLD
+# (default 3): each summary lands HOLD steps after its step whatever the machine's load,
+# so that the two runs differ by the failover, not by when this machine's scheduler let
+# a cycle finish; the mean error from the kill to the end is compared with the
+# undisturbed run's over the same steps, within 10% reported, a failure only with
+# STRICT_ACCURACY=1 (a restored session still costs some runs more: bench/RESULTS.md,
+# "Fleet (issue 26)", round 2). HOLD=0:
+# summaries as they come (the comparison then swings by more than 10% run to run:
+# bench/RESULTS.md, "Fleet (issue 26)"). The fleet's servers replay a restored history
+# in chunks of CATCH_UP steps (--catch_up_chunk_steps, default 30 here, 10 by default):
+# a history of 70 steps is back in three cycles instead of seven.
 # Needs a build (APPS=DIR, default build/apps), haproxy and PostgreSQL (setup.sh);
 # runs itself under net/test/with_postgres.sh. Also a ctest case (fleet_failover).
 set -euo pipefail
@@ -28,7 +41,12 @@ out=${1:-out/fleet}
 apps=${APPS:-build/apps}
 tls=${TLS:-1}
 mode=${MODE:-fleet}
-realtime=${REALTIME:-0.1}
+realtime=${REALTIME:-0.05}
+hold=${HOLD:-3}
+catch_up=${CATCH_UP:-30}
+# The kill comes this long after the start and the drain as long after it: ~20 and ~40
+# steps in, whatever REALTIME.
+phase_s=$(python3 -c "print(0.4 / $realtime)")
 data=datasets/data
 command -v haproxy > /dev/null || { echo "fleet_test: no haproxy (scripts/setup.sh)"; exit 1; }
 command -v psql > /dev/null || { echo "fleet_test: no psql (scripts/setup.sh)"; exit 1; }
@@ -55,7 +73,8 @@ start_server() {  # NAME
   local wal=$CSSLAM_PG_URI
   [ "$mode" = list ] && wal=file:$out/wal_$1
   "$apps/csslam_server" --listen=127.0.0.1:0 --wal="$wal" --export_dir="$out/export" \
-    --drain_s=2 > "$out/$1.out" 2> "$out/$1.err" &
+    --drain_s=2 --summary_hold_steps="$hold" --catch_up_chunk_steps="$catch_up" \
+    > "$out/$1.out" 2> "$out/$1.err" &
   server_pid[$1]=$!
   pids+=("$!")
   for _ in $(seq 1 300); do
@@ -98,8 +117,8 @@ fi
 devices=()
 files=()
 device_pids=()
-# start_devices PREFIX ADDRESS [FLAGS...]: the four devices, about 120 steps each (~24 s
-# at REALTIME 0.1); their JSON as PREFIXNAME.json, their CSVs in PREFIXtraj/.
+# start_devices PREFIX ADDRESS [FLAGS...]: the four devices, about 120 steps each (~48 s
+# at REALTIME 0.05); their JSON as PREFIXNAME.json, their CSVs in PREFIXtraj/.
 start_devices() {
   local prefix=$1 address=$2; shift 2
   devices=()
@@ -157,7 +176,7 @@ PY
 }
 busiest() { holders "$@" | sort -k2,2nr -k1,1 | head -1 | cut -d' ' -f1; }
 
-sleep 4
+sleep "$phase_s"
 victim=$(busiest s1 s2 s3)
 echo "devices per server before the kill: $(holders s1 s2 s3 | tr '\n' ' ')"
 echo "kill -KILL $victim"
@@ -174,7 +193,7 @@ else
 fi
 survivors=()
 for s in s1 s2 s3; do [ "$s" != "$victim" ] && survivors+=("$s"); done
-sleep 4
+sleep "$phase_s"
 drained=$(busiest "${survivors[@]}")
 echo "devices per server before the drain: $(holders "${survivors[@]}" | tr '\n' ' ')"
 echo "kill -USR1 $drained (drain)"
@@ -195,7 +214,8 @@ if [ "$mode" = fleet ]; then
 fi
 
 # The same four devices undisturbed, for their accuracy: one server, no proxy, no fault.
-"$apps/csslam_server" --listen=127.0.0.1:0 > "$out/base.out" 2> "$out/base.err" &
+"$apps/csslam_server" --listen=127.0.0.1:0 --summary_hold_steps="$hold" > "$out/base.out" \
+  2> "$out/base.err" &
 base_pid=$!
 pids+=("$base_pid")
 for _ in $(seq 1 300); do grep -q "listening on" "$out/base.out" 2>/dev/null && break; sleep 0.05; done
@@ -214,6 +234,7 @@ rest = sys.argv[8:]
 n = len(rest) // 2
 devices, datasets = rest[:n], dict(zip(rest[:n], rest[n:]))
 rows = {d: list(csv.DictReader(open(f"{out}/traj/{d}_link.csv"))) for d in devices}
+base_rows = {d: list(csv.DictReader(open(f"{out}/base_traj/{d}_link.csv"))) for d in devices}
 db = {l.split()[0]: int(l.split()[1]) for l in open(f"{out}/db_after_kill.txt") if l.strip()}
 ok = True
 def acked_before(d, t):
@@ -234,7 +255,7 @@ def moved(d, server):
 print(f"killed {victim}, drained {drained}, ended on {last}")
 print(f"{'device':>8} {'acked@kill':>10} {'in db':>6} {'restored':>9} {'acked@drain':>11} "
       f"{'restored':>9} {'steps':>6} {'answered':>8} {'durable':>8} {'poses':>11} {'edges':>11} "
-      f"{'error m':>8} {'undisturbed':>11}")
+      f"{'offline':>7} {'lag':>7} {'after kill m':>15} {'whole run m':>15}")
 totals = collections.Counter()
 for d in devices:
     j = json.load(open(f"{out}/{d}.json"))
@@ -282,23 +303,53 @@ for d in devices:
             elif f and f[0].startswith("EDGE"):
                 got_edges[(int(f[1]), int(f[2]))] += 1
     answered = r["steps_answered"]
-    base = json.load(open(f"{out}/base_{d}.json"))["runs"][0]["translation_error_m"]["mean"]
-    error = r["translation_error_m"]["mean"]
-    # Within 10% of the undisturbed run (1 cm of slack for errors of a few cm): reported;
-    # a failure only with STRICT_ACCURACY=1 (two undisturbed runs on a loaded machine
-    # differ by more: bench/RESULTS.md, "Fleet (issue 26)").
+    # Accuracy after the failover: the mean translation error over the steps from the
+    # kill to the end, against the undisturbed run's over the same steps; within 10%
+    # (1 cm of slack for errors of a few cm).
+    first = next((i for i, row in enumerate(rows[d]) if float(row["unix_time_s"]) >= kill_t),
+                 len(rows[d]))
+    def mean_error(series, start):
+        errors = [float(row["translation_error_m"]) for row in series[start:]]
+        return sum(errors) / max(1, len(errors))
+    error = mean_error(rows[d], first)
+    base = mean_error(base_rows[d], first)
+    whole, base_whole = mean_error(rows[d], 0), mean_error(base_rows[d], 0)
+    # The outage: steps taken offline after the first connection; the summaries' lag.
+    online = [row["connected"] == "1" for row in rows[d]]
+    offline = sum(1 for i in range(online.index(True) if True in online else 0, steps)
+                  if not online[i])
+    lag = max((i - int(row["last_summary_step"]) for i, row in enumerate(rows[d][first:], first)),
+              default=0)
+    base_lag = max((i - int(row["last_summary_step"])
+                    for i, row in enumerate(base_rows[d][first:], first)), default=0)
     within = error <= max(1.10 * base, base + 0.01)
     totals["accuracy_within"] += within
-    if not within and os.environ.get("STRICT_ACCURACY") == "1":
+    # The comparison holds a summary to a step of the device's clock: a device that fell
+    # behind its clock (more than 5% of its steps over a step period late: a machine too
+    # loaded for the run) voids it, which is said, not failed.
+    def late(series):
+        return sum(float(row["time_s"]) - i * 0.02 > 0.02 for i, row in enumerate(series))
+    comparable = max(late(rows[d]), late(base_rows[d])) <= 0.05 * steps
+    if not comparable:
+        totals["not_comparable"] += 1
+        print(f"  {d}: {late(rows[d])} / {late(base_rows[d])} steps taken late (fleet / "
+              f"undisturbed): off its clock, the accuracy comparison is not made")
+    if not within and comparable and os.environ.get("STRICT_ACCURACY", "0") == "1":
         ok = False
+    totals["offline"] += offline
     print(f"{d:>8} {ak + 1:>10} {in_db:>6} {rk:>9} {ad + 1:>11} {rd:>9} {steps:>6} {answered:>8} "
           f"{link['durable_through'] + 1:>8} {len(got_poses):>5}/{len(poses):<5} "
-          f"{sum(got_edges.values()):>5}/{sum(edges.values()):<5} "
-          f"{error:>8.3f} {base:>11.3f}")
+          f"{sum(got_edges.values()):>5}/{sum(edges.values()):<5} {offline:>7} "
+          f"{lag:>3}/{base_lag:<3} {error:>7.3f}/{base:<7.3f} {whole:>7.3f}/{base_whole:<7.3f}")
     if (answered != steps or link["history_truncated"] or link["durable_through"] != steps - 1
             or got_poses != poses or got_edges != edges):
         ok = False
-print(f"accuracy within 10% of the undisturbed run: {totals['accuracy_within']} of {len(devices)} devices")
+print(f"accuracy after the kill within 10% of the undisturbed run over the same steps: "
+      f"{totals['accuracy_within']} of {len(devices)} devices"
+      f"{'' if not totals['not_comparable'] else ' (' + str(totals['not_comparable']) + ' not comparable)'}"
+      f"; {totals['offline']} steps "
+      f"taken offline in all (lag: the most steps a device's newest summary was behind, "
+      f"fleet/undisturbed; errors fleet/undisturbed)")
 print(f"kill: {totals['acked_kill']} steps acknowledged by the killed server's sessions, "
       f"{totals['restored_kill']} restored after it; drain: {totals['acked_drain']} acknowledged, "
       f"{totals['restored_drain']} restored; {'no acknowledged step lost' if ok else 'FAILED'}")

@@ -7,7 +7,7 @@ csslam_test(net_admission_test DEPS csslam::net_server csslam::net_device)
 # Real processes on loopback; each case bounded by its own timeout.
 foreach(case m3500 four_devices server_restart server_paused link_delay two_servers
         refused_token tls exclusive log_unavailable big_hello stall idle idle_return log_cut
-        haproxy)
+        haproxy haproxy_tokens)
   add_test(NAME net_process_${case}
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/net_process_test.sh ${PROJECT_BINARY_DIR}/apps
             ${PROJECT_SOURCE_DIR}/datasets/data ${case})
@@ -38,4 +38,10 @@ set_tests_properties(postgres_step_log_test PROPERTIES TIMEOUT 300)
 add_test(NAME fleet_failover
   COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/fleet_test.sh ${PROJECT_BINARY_DIR}/fleet_test)
 set_tests_properties(fleet_failover PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE LABELS network
+  ENVIRONMENT "APPS=${PROJECT_BINARY_DIR}/apps")
+# The session logs survive the database host: a synchronous standby promoted after the
+# primary is killed mid-run; the server's session log reconnects (scripts/standby_test.sh).
+add_test(NAME fleet_standby
+  COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/standby_test.sh ${PROJECT_BINARY_DIR}/standby_test)
+set_tests_properties(fleet_standby PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE LABELS network
   ENVIRONMENT "APPS=${PROJECT_BINARY_DIR}/apps")
