@@ -1,6 +1,8 @@
 // Writes a synthetic pose graph as a g2o file (and optionally its ground truth).
 //   csslam_generate --kind=manhattan --poses=3500 --seed=1 --output=m3500.g2o
 //   csslam_generate --kind=vio --seed=1 --output=vio.g2o   (3000 keyframes, landmarks)
+//   csslam_generate --kind=split --devices=2 --dataset=m.g2o --output=m2
+//     (m2.device0.g2o, m2.device1.g2o and m2.inter_device.txt: one graph cut into devices)
 
 #include <cstdint>
 #include <iostream>
@@ -12,6 +14,7 @@
 #include "apps/output_file.h"
 #include "apps/tool.h"
 #include "datasets/g2o_io.h"
+#include "datasets/multi_device.h"
 #include "datasets/pose_graph.h"
 #include "datasets/synthetic.h"
 #include "datasets/vio_generator.h"
@@ -19,7 +22,11 @@
 DEFINE_string(kind, "manhattan",
               "manhattan (2D pose graph), grid3d (3D pose graph) or vio (a headset walking "
               "a 50 m x 70 m floor of 4 x 5 rooms: VIO odometry between keyframes and "
-              "landmark observations, loops closed by re-observed landmarks)");
+              "landmark observations, loops closed by re-observed landmarks) or split (a "
+              "pose graph --dataset cut into --devices consecutive segments, each "
+              "re-anchored at its first pose, as multi-robot benchmarks build them)");
+DEFINE_int32(devices, 2, "split: the number of devices (segments), at least 1");
+DEFINE_string(dataset, "", "split: the pose graph (g2o) to cut");
 DEFINE_int32(poses, 1000, "number of poses (keyframes for vio, default 3000 there), "
              "at least 2");
 DEFINE_string(observation, "point",
@@ -32,7 +39,11 @@ DEFINE_int32(grid_size, 0,
              "manhattan and grid3d: cells per side of the world (0: the generator's "
              "default); a larger world at the same density needs side ~ sqrt(poses)");
 DEFINE_uint64(seed, 1, "random seed; the same seed gives the same file");
-DEFINE_string(output, "", "g2o file to write (noisy graph, odometry-composed vertices)");
+DEFINE_string(output, "",
+              "g2o file to write (noisy graph, odometry-composed vertices); split: the "
+              "prefix P of the files written, P.device0.g2o ... P.device{K-1}.g2o (each "
+              "device's graph, ids from 0) and P.inter_device.txt (the edges between "
+              "devices: g2o EDGE lines with device-qualified ids DEVICE:ID)");
 DEFINE_string(ground_truth_output, "",
               "optional g2o file for the same edges with the true vertex values");
 
@@ -57,6 +68,44 @@ bool Write(const csslam::PoseGraph& graph, const std::string& path, const char* 
   return true;
 }
 
+// --kind=split: the devices' files and the inter-device edges.
+int Split() {
+  csslam::FlagChecks checks;
+  checks.Require(!FLAGS_output.empty(), "--output is required")
+      .Require(!FLAGS_dataset.empty(), "--kind=split needs --dataset")
+      .Int("devices", FLAGS_devices, 1, 1000)
+      .InputFile("dataset", FLAGS_dataset)
+      .Require(!Given("poses") && !Given("seed") && !Given("grid_size") &&
+                   !Given("observation") && !Given("observations_per_keyframe") &&
+                   !Given("ground_truth_output"),
+               "--kind=split takes --devices, --dataset and --output only");
+  if (!checks.ok()) return checks.Report();
+  std::vector<std::string> paths;
+  for (int d = 0; d < FLAGS_devices; ++d) {
+    paths.push_back(FLAGS_output + ".device" + std::to_string(d) + ".g2o");
+  }
+  const std::string inter_path = FLAGS_output + ".inter_device.txt";
+  for (const std::string& path : paths) checks.OutputFile("output", path);
+  checks.OutputFile("output", inter_path);
+  if (!checks.ok()) return checks.Report();
+  csslam::PoseGraph graph;
+  csslam::Status status = csslam::ReadG2o(FLAGS_dataset, csslam::G2oReadOptions(), &graph);
+  if (!status.ok()) return csslam::Fail(status.message(), csslam::kExitFailure);
+  csslam::MultiDeviceGraph split;
+  status = csslam::SplitGraph(graph, FLAGS_devices, &split);
+  if (!status.ok()) return csslam::Fail(status.message(), csslam::kExitFailure);
+  for (int d = 0; d < FLAGS_devices; ++d) {
+    const std::string what = "device " + std::to_string(d);
+    if (!Write(split.devices[d], paths[d], what.c_str())) return csslam::kExitFailure;
+  }
+  status = csslam::WriteOutputFile(inter_path,
+                                   csslam::InterDeviceEdgesToString(split.inter_device));
+  if (!status.ok()) return csslam::Fail(status.message(), csslam::kExitFailure);
+  std::cout << "csslam_generate: wrote " << inter_path << " (inter-device edges): "
+            << split.inter_device.size() << " edges\n";
+  return csslam::kExitSuccess;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -64,12 +113,16 @@ int main(int argc, char** argv) {
       "csslam_generate",
       "writes a synthetic pose graph as g2o.\n"
       "  csslam_generate --kind=manhattan|grid3d|vio --poses=N --seed=S --output=FILE "
-      "[--ground_truth_output=FILE] [--observation=point|pixel]",
+      "[--ground_truth_output=FILE] [--observation=point|pixel]\n"
+      "  csslam_generate --kind=split --devices=K --dataset=FILE --output=PREFIX",
       &argc, &argv);
   if (code >= 0) return code;
 
+  if (FLAGS_kind == "split") return Split();
   csslam::FlagChecks checks;
-  checks.OneOf("kind", FLAGS_kind, {"manhattan", "grid3d", "vio"})
+  checks.OneOf("kind", FLAGS_kind, {"manhattan", "grid3d", "vio", "split"})
+      .Require(!Given("devices") && !Given("dataset"),
+               "--devices and --dataset apply to --kind=split only")
       .Require(!FLAGS_output.empty(), "--output is required")
       .Int("poses", FLAGS_poses, 2, 10000000)
       .OutputFile("output", FLAGS_output)
