@@ -1,6 +1,7 @@
 csslam_library(estimator
   SOURCES graph_problem.cc factor_linearizer.cc initial_values.cc batch_solver.cc pseudo_ground_truth.cc
-    marginalization.cc sparsification.cc symmetric_eigen.cc
+    marginalization.cc sparsification.cc symmetric_eigen.cc rigid_motion.cc
+    joint_ground_truth.cc
   PUBLIC_DEPS csslam::datasets csslam::factors Ceres::ceres Eigen3::Eigen glog::glog
   PRIVATE_DEPS CHOLMOD::CHOLMOD)
 # The device's frozen core model (summary priors and separator factors) and its Schur

@@ -14,14 +14,20 @@ void ApplyInbox(const DeviceInbox& inbox, Device* device, DeviceStepOutcome* out
   }
 }
 
-DeviceStepOutcome RunDeviceStep(const Step& step, const std::function<void(StepMessage)>& send,
-                                const std::function<DeviceInbox()>& receive, Device* device) {
+StepMessage BeginDeviceStep(const Step& step, Device* device) { return device->AddStep(step); }
+
+DeviceStepOutcome FinishDeviceStep(const Step& step, const DeviceInbox& inbox, Device* device) {
   DeviceStepOutcome outcome;
-  StepMessage up = device->AddStep(step);
-  if (send) send(std::move(up));
-  if (receive) ApplyInbox(receive(), device, &outcome);
+  ApplyInbox(inbox, device, &outcome);
   outcome.answer = device->Solve(step);
   return outcome;
+}
+
+DeviceStepOutcome RunDeviceStep(const Step& step, const std::function<void(StepMessage)>& send,
+                                const std::function<DeviceInbox()>& receive, Device* device) {
+  StepMessage up = BeginDeviceStep(step, device);
+  if (send) send(std::move(up));
+  return FinishDeviceStep(step, receive ? receive() : DeviceInbox(), device);
 }
 
 }  // namespace csslam

@@ -41,6 +41,13 @@ void ApplyInbox(const DeviceInbox& inbox, Device* device, DeviceStepOutcome* out
 DeviceStepOutcome RunDeviceStep(const Step& step, const std::function<void(StepMessage)>& send,
                                 const std::function<DeviceInbox()>& receive, Device* device);
 
+// RunDeviceStep's two halves, for a runtime that steps several devices at one instant
+// (a shared map: every device's step reaches the server before any device receives):
+// BeginDeviceStep is 1. (it returns the message for the server), FinishDeviceStep 2.
+// and 3. with the inbox given. RunDeviceStep is exactly Begin, send, receive, Finish.
+StepMessage BeginDeviceStep(const Step& step, Device* device);
+DeviceStepOutcome FinishDeviceStep(const Step& step, const DeviceInbox& inbox, Device* device);
+
 }  // namespace csslam
 
 #endif  // CSSLAM_OFFLOAD_DEVICE_STEP_H_

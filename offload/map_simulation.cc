@@ -1,0 +1,110 @@
+#include "offload/map_simulation.h"
+
+#include <algorithm>
+#include <chrono>
+#include <limits>
+#include <memory>
+#include <utility>
+
+#include <glog/logging.h>
+
+#include "offload/channel.h"
+#include "offload/device_step.h"
+
+namespace csslam {
+
+MapSimulationResult RunMapSimulation(const std::vector<std::vector<Step>>& steps,
+                                     const std::vector<Device*>& devices, MapServer* server,
+                                     const SimulationOptions& options,
+                                     const std::function<void(int step, int total)>& progress) {
+  std::string error;
+  CHECK(options.IsValid(&error)) << error;
+  CHECK_EQ(steps.size(), devices.size());
+  CHECK(server != nullptr);
+  CHECK_EQ(server->num_devices(), static_cast<int>(devices.size()));
+  const int k_devices = static_cast<int>(devices.size());
+  MapSimulationResult result;
+  result.devices.resize(k_devices);
+  DelayChannel<std::pair<int, StepMessage>> to_server(options.comm_lag_s);
+  std::vector<std::unique_ptr<DelayChannel<SummaryMessage>>> to_device;
+  for (int d = 0; d < k_devices; ++d) {
+    to_device.push_back(std::make_unique<DelayChannel<SummaryMessage>>(options.comm_lag_s));
+  }
+  constexpr double kNever = std::numeric_limits<double>::infinity();
+  double server_free_at = 0.0;
+  double pending_since = 0.0;
+  int total = 0;
+  for (const std::vector<Step>& stream : steps) {
+    total = std::max(total, static_cast<int>(stream.size()));
+  }
+  if (options.max_steps > 0) total = std::min(total, options.max_steps);
+  for (int k = 0; k < total; ++k) {
+    const double now = k * options.step_period_s;
+    // 1. Every device's step goes up.
+    for (int d = 0; d < k_devices; ++d) {
+      if (k >= static_cast<int>(steps[d].size())) continue;
+      to_server.Send({d, BeginDeviceStep(steps[d][k], devices[d])}, now);
+    }
+    // 2. The server's events up to `now`: arrivals first, then a cycle's start (which
+    // takes every step that has arrived).
+    while (true) {
+      const double arrival = to_server.NextArrival().value_or(kNever);
+      const double cycle_start =
+          server->HasPendingSteps() ? std::max(server_free_at, pending_since) : kNever;
+      const double first = std::min(arrival, cycle_start);
+      if (first > now) break;
+      if (arrival == first) {
+        for (auto& [device, step] : to_server.Receive(arrival)) {
+          if (!server->HasPendingSteps()) pending_since = arrival;
+          const Status received = server->Receive(device, step);
+          CHECK(received.ok()) << received.message();  // the devices' own streams
+        }
+        continue;
+      }
+      const auto wall_start = std::chrono::steady_clock::now();
+      MapCycleSummary cycle;
+      std::vector<std::pair<int, SummaryMessage>> summaries = server->RunCycle(&cycle);
+      const double measured =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+      const double duration = options.fixed_server_time ? options.server_time_s : measured;
+      result.server_times_s.push_back(duration);
+      result.server_measured_s.push_back(measured);
+      result.ties += cycle.ties;
+      result.inter_device_edges += cycle.inter_device_edges;
+      if (!cycle.error.empty()) ++result.summary_failures;
+      server_free_at = cycle_start + duration;
+      for (auto& [device, summary] : summaries) {
+        SimulationResult& device_result = result.devices[device];
+        ++device_result.summaries_sent;
+        device_result.summary_floats.push_back(summary.CountFloats());
+        to_device[device]->Send(std::move(summary), server_free_at);
+      }
+    }
+    // 3. What has reached each device by `now`, then its solve.
+    for (int d = 0; d < k_devices; ++d) {
+      if (k >= static_cast<int>(steps[d].size())) continue;
+      DeviceInbox inbox;
+      inbox.summaries = to_device[d]->Receive(now);
+      DeviceStepOutcome outcome = FinishDeviceStep(steps[d][k], inbox, devices[d]);
+      StepRecord record;
+      record.time_s = now;
+      record.summaries_applied_before = outcome.summaries_applied;
+      record.answer = std::move(outcome.answer);
+      SimulationResult& device_result = result.devices[d];
+      device_result.max_device_bytes =
+          std::max(device_result.max_device_bytes, devices[d]->EstimatorBytes());
+      device_result.steps.push_back(std::move(record));
+    }
+    if (progress) progress(k, total);
+  }
+  for (int d = 0; d < k_devices; ++d) {
+    SimulationResult& device_result = result.devices[d];
+    CollectFinalState(*devices[d], nullptr, &device_result);
+    device_result.server_times_s = result.server_times_s;
+    device_result.server_measured_s = result.server_measured_s;
+    device_result.server_estimate = server->DeviceEstimate(d);
+  }
+  return result;
+}
+
+}  // namespace csslam
