@@ -22,7 +22,7 @@ add_library(csslam_experiment_flags STATIC experiment_flags.cc)
 target_link_libraries(csslam_experiment_flags PUBLIC csslam_stream_flags)
 target_compile_options(csslam_experiment_flags PRIVATE -Wall -Wextra)
 csslam_app(csslam_run SOURCES csslam_run.cc DEPS csslam_experiment_flags)
-csslam_app(csslam_bench SOURCES csslam_bench.cc DEPS csslam_experiment_flags)
+csslam_app(csslam_bench SOURCES csslam_bench.cc map_bench.cc DEPS csslam_experiment_flags)
 # The network roles (net/): the device tool links the device side only. The targets
 # csslam_server/csslam_device are the offload libraries, so the tools' targets carry
 # an _app suffix and keep their names as files.

@@ -13,6 +13,7 @@
 
 #include "apps/experiment_flags.h"
 #include "apps/experiment_io.h"
+#include "apps/map_bench.h"
 #include "apps/output_file.h"
 #include "apps/paper_reference.h"
 #include "apps/progress.h"
@@ -28,6 +29,12 @@ DEFINE_string(configs,
               "spatial+s+lc",
               "comma-separated configurations");
 DEFINE_string(config, "", "one configuration: the same as --configs=NAME");
+DEFINE_int32(devices, 0,
+             "K >= 1: devices that map together (simulated runtime): --dataset cut into K "
+             "consecutive segments, one device each, run on one shared map and alone (a "
+             "session each), every device scored in its own frame against the joint "
+             "per-step batch optimum; configurations with a server and no +lc (default "
+             "temporal). 0: the single-device bench");
 DEFINE_string(sweep_separator_sizes, "",
               "comma-separated W values: error against separator size for the sweep "
               "configurations");
@@ -156,7 +163,17 @@ int MakePlan(Plan* plan) {
       .Require(FLAGS_config.empty() || IsDefault("configs"),
                "give --config or --configs, not both");
   plan->configs = Split(FLAGS_config.empty() ? FLAGS_configs : FLAGS_config);
+  if (!IsDefault("devices") && FLAGS_config.empty() && IsDefault("configs")) {
+    plan->configs = {"temporal"};
+  }
   CheckConfigs(FLAGS_config.empty() ? "configs" : "config", plan->configs, &checks);
+  if (!IsDefault("devices")) {
+    CheckMapBenchFlags(FLAGS_devices, plan->configs, &checks);
+    checks.Require(!FLAGS_perf && FLAGS_sweep_separator_sizes.empty() &&
+                       FLAGS_sweep_comm_lag_s.empty() && FLAGS_plot_dir.empty() &&
+                       FLAGS_output_csv.empty(),
+                   "--devices takes no --perf, sweeps, --plot_dir or --output_csv");
+  }
   // The sweeps run what was asked: --sweep_configs, else --configs/--config when given,
   // else three configurations (all eight would take eight times as long).
   if (!FLAGS_sweep_configs.empty()) {
@@ -356,6 +373,7 @@ int Run() {
   Plan plan;
   if (const int code = MakePlan(&plan); code != 0) return code;
   if (FLAGS_perf) return RunPerf(plan);
+  if (!IsDefault("devices")) return RunMapBench(FLAGS_devices, plan.configs, plan.options);
   const ExperimentOptions& options = plan.options;
   const std::vector<std::string>& configs = plan.configs;
   std::cerr << "loading " << FLAGS_dataset << " and its pseudo ground truth...\n";
@@ -487,7 +505,9 @@ int main(int argc, char** argv) {
       "runs several configurations on one dataset and prints the paper's table beside "
       "ours, with optional sweeps.\n"
       "  csslam_bench [--dataset=FILE] [--configs=a,b,...] [--sweep_separator_sizes=50,100] "
-      "[--output_json=FILE] [--output_csv=FILE] [--plot_dir=DIR]",
+      "[--output_json=FILE] [--output_csv=FILE] [--plot_dir=DIR]\n"
+      "  csslam_bench --devices=K [--dataset=FILE] [--configs=temporal,...] "
+      "[--output_json=FILE]",
       &argc, &argv);
   if (code >= 0) return code;
   return csslam::Run();
