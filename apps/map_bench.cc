@@ -1,5 +1,6 @@
 #include "apps/map_bench.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <iostream>
 
@@ -56,6 +57,18 @@ int RunMapBench(int devices, const std::vector<std::string>& configs,
   MultiDeviceGraph split;
   status = SplitGraph(graph, devices, &split);
   if (!status.ok()) return Fail(status.message(), kExitFailure);
+  if (FLAGS_max_steps > 0) {
+    // Each device's first --max_steps steps, and the edges among them.
+    const Key poses = static_cast<Key>(FLAGS_max_steps) * FLAGS_poses_per_step;
+    for (PoseGraph& device : split.devices) {
+      device = device.Prefix(static_cast<int>(std::min<Key>(poses, device.NumPoses())));
+    }
+    std::vector<InterDeviceEdge> kept;
+    for (const InterDeviceEdge& edge : split.inter_device) {
+      if (edge.from.key < poses && edge.to.key < poses) kept.push_back(edge);
+    }
+    split.inter_device = std::move(kept);
+  }
   std::cerr << FLAGS_dataset << ": " << graph.NumPoses() << " poses cut into " << devices
             << " devices, " << split.inter_device.size()
             << " inter-device edges; computing the joint reference...\n";

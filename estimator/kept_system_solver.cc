@@ -79,6 +79,7 @@ struct KeptSystemSolver::Layout {
   std::unordered_map<Key, int> index;
   std::vector<Factor> factors;
   std::unordered_map<FactorId, int> factor_index;
+  std::vector<Key> constants;  // the variables constant at the last Build
   int dimension = 0;
   Eigen::SparseMatrix<double> upper;     // H's pattern; values: H at the last linearization
   std::vector<int> diagonal;             // position of each H(c, c) in the values
@@ -146,6 +147,12 @@ void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
             problem.Value(v.key).data() == v.data;
   }
   for (const Factor& f : factors) grown = grown && problem.HasFactor(f.id);
+  // A variable freed since (a shared map's gauge, when its part is tied to another's)
+  // has no column in the factors laid out: they must be laid out again.
+  for (const Key key : constants) {
+    grown = grown && problem.HasVariable(key) && problem.IsConstant(key);
+  }
+  constants.clear();
   if (!grown) {
     variables.clear();
     index.clear();
@@ -153,6 +160,7 @@ void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
     factor_index.clear();
   }
   for (const Key key : problem.Keys()) {
+    if (problem.IsConstant(key)) constants.push_back(key);
     if (problem.IsConstant(key) || index.count(key) > 0) continue;
     index[key] = static_cast<int>(variables.size());
     variables.push_back({key, problem.Type(key), nullptr, 0, TangentSize(problem.Type(key))});

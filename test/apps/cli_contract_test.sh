@@ -252,6 +252,45 @@ PY
 grep -q "wrote $work/gen.g2o (noisy graph): 40 poses, [0-9]* edges, 0 landmarks" "$work/gen.txt"
 grep -q "wrote $work/gen_truth.g2o (true poses): 40 poses" "$work/gen.txt"
 
+# --- Devices that map together: the split files, and csslam_bench --devices=K's JSON.
+"$apps/csslam_generate" --kind=split --devices=3 --dataset="$work/gen.g2o" \
+  --output="$work/split" > "$work/split.txt"
+for d in 0 1 2; do test -s "$work/split.device$d.g2o"; done
+grep -q "wrote $work/split.inter_device.txt (inter-device edges)" "$work/split.txt"
+test "$(grep -c '^VERTEX_SE2 0 0 0 0$' "$work/split.device1.g2o")" -eq 1
+grep -q '^EDGE_SE2 0:13 1:0 ' "$work/split.inter_device.txt"
+test "$(( $(grep -c '^EDGE' "$work/split.device0.g2o") + $(grep -c '^EDGE' "$work/split.device1.g2o") \
+  + $(grep -c '^EDGE' "$work/split.device2.g2o") + $(grep -c '^EDGE' "$work/split.inter_device.txt") ))" \
+  -eq "$(grep -c '^EDGE' "$work/gen.g2o")"
+expect_refusal 2 "--kind=split needs --dataset" "$apps/csslam_generate" --kind=split \
+  --output="$work/x"
+expect_refusal 2 "--devices and --dataset apply to --kind=split only" \
+  "$apps/csslam_generate" --devices=2 --output="$work/x.g2o"
+expect_refusal 1 "cannot cut 40 poses into 41 devices" "$apps/csslam_generate" \
+  --kind=split --devices=41 --dataset="$work/gen.g2o" --output="$work/x"
+"$apps/csslam_bench" --devices=2 --dataset="$data/manhattan.g2o" --configs=temporal,baseline \
+  --max_steps=8 --server_time=fixed:0 --comm_lag_s=0 --output_json="$work/map.json" \
+  --progress=false > "$work/map.txt" 2> /dev/null
+"$python" - "$work/map.json" <<'PY'
+import json, sys
+d = json.load(open(sys.argv[1]))
+assert d["devices"] == 2 and [r["config"] for r in d["runs"]] == ["temporal", "baseline"]
+for r in d["runs"]:
+    assert [e["device_id"] for e in r["devices"]] == [0, 1]
+    for k in ["server_time_s", "server_cycle_wall_s", "server_cycles", "ties"]:
+        assert k in r, "run lacks " + k
+    for e in r["devices"]:
+        for where in [e, e["alone"]]:
+            for k in ["translation_error_m", "rotation_error_rad"]:
+                for s in ["mean", "rmse", "max"]:
+                    assert s in where[k], "device lacks %s.%s" % (k, s)
+            assert where["steps_answered"] == 8
+PY
+expect_refusal 2 "cannot run on a shared map" "$apps/csslam_bench" --devices=2 \
+  --config=temporal+lc
+expect_refusal 2 "--devices must be in \[1, 64\], got 0" "$apps/csslam_bench" --devices=0
+expect_refusal 2 "--devices takes no --perf" "$apps/csslam_bench" --devices=2 --perf
+
 # --- --ground_truth=FILE (csslam_generate's true poses) scores against them too.
 "$apps/csslam_generate" --kind=manhattan --poses=200 --seed=5 --output="$work/world.g2o" \
   --ground_truth_output="$work/world_truth.g2o" > /dev/null

@@ -208,6 +208,30 @@ TEST(KeptSystemSolverStreamTest, ARemovedAndReaddedVariableRebuildsTheLayout) {
   EXPECT_NEAR(problem->Cost(), again.final_cost, 1e-9 * again.final_cost);
 }
 
+// A variable freed between solves (a shared map's gauge when its part is tied to
+// another's) gets the columns of the factors laid out while it was constant.
+TEST(KeptSystemSolverStreamTest, AFreedConstantVariableRebuildsTheLayout) {
+  const PoseGraph graph = Load("manhattan.g2o", 300);
+  BatchSolver ours{BatchSolverOptions()};
+  BatchSolver reference{BatchSolverOptions()};
+  Fill(graph, &ours);
+  Fill(graph, &reference);
+  const Key second_gauge = 150;
+  ours.SetFixed(second_gauge);
+  GraphProblem* problem = const_cast<GraphProblem*>(&ours.problem());
+  KeptSystemSolverOptions options;
+  options.max_iterations = 100;
+  options.function_tolerance = 1e-14;
+  options.initial_trust_region_radius = 1e4;
+  KeptSystemSolver solver(options);
+  solver.Solve(problem);
+  problem->SetConstant(second_gauge, false);
+  const KeptSystemSolverSummary again = solver.Solve(problem);
+  const BatchSolverSummary ceres = reference.Solve();
+  EXPECT_NEAR(again.final_cost, ceres.final_cost, 1e-6 * ceres.final_cost);
+  EXPECT_NEAR(problem->Cost(), again.final_cost, 1e-9 * again.final_cost);
+}
+
 TEST(KeptSystemSolverOptionsTest, RefusesBadOptionsNamingThem) {
   std::string error;
   EXPECT_TRUE(KeptSystemSolverOptions().IsValid(&error)) << error;
