@@ -289,6 +289,68 @@ std::map<Key, Eigen::VectorXd> MapServer::DeviceEstimate(int device) const {
   return estimate;
 }
 
+void MapServer::DropUnanchoredPendants(const std::set<Key>& separators,
+                                       std::vector<Key>* history,
+                                       std::set<FactorId>* factors) const {
+  // Union-find over the historic variables, joined by the factors among them.
+  std::map<Key, int> index;
+  for (const Key key : *history) index.emplace(key, static_cast<int>(index.size()));
+  std::vector<int> parent(index.size());
+  for (size_t i = 0; i < parent.size(); ++i) parent[i] = static_cast<int>(i);
+  const auto find = [&parent](int i) {
+    while (parent[i] != i) i = parent[i] = parent[parent[i]];
+    return i;
+  };
+  for (const FactorId id : *factors) {
+    int first = -1;
+    for (const Key k : problem_.FactorKeys(id)) {
+      const auto it = index.find(k);
+      if (it == index.end()) continue;
+      if (first < 0) {
+        first = find(it->second);
+      } else {
+        parent[find(it->second)] = first;
+      }
+    }
+  }
+  // Per component: whether it reaches a constant variable, and its factors to free
+  // separators.
+  std::vector<bool> anchored(index.size(), false);
+  std::vector<std::set<Key>> links(index.size());  // the free separators it meets
+  for (const auto& [key, i] : index) {
+    if (problem_.IsConstant(key)) anchored[find(i)] = true;
+  }
+  for (const FactorId id : *factors) {
+    int component = -1;
+    for (const Key k : problem_.FactorKeys(id)) {
+      const auto it = index.find(k);
+      if (it != index.end()) component = find(it->second);
+    }
+    CHECK_GE(component, 0) << "a historic factor touches no historic variable";
+    for (const Key k : problem_.FactorKeys(id)) {
+      if (index.count(k) > 0) continue;
+      if (problem_.IsConstant(k)) {
+        anchored[component] = true;
+      } else if (separators.count(k) > 0) {
+        links[component].insert(k);
+      }
+    }
+  }
+  std::vector<Key> kept;
+  for (const Key key : *history) {
+    const int c = find(index.at(key));
+    if (anchored[c] || links[c].size() > 1) kept.push_back(key);
+  }
+  if (kept.size() == history->size()) return;
+  const std::set<Key> kept_set(kept.begin(), kept.end());
+  for (auto it = factors->begin(); it != factors->end();) {
+    bool keeps = false;
+    for (const Key k : problem_.FactorKeys(*it)) keeps = keeps || kept_set.count(k) > 0;
+    it = keeps ? std::next(it) : factors->erase(it);
+  }
+  *history = std::move(kept);
+}
+
 Status MapServer::Summarize(int device, SummaryMessage* summary) {
   DeviceState& state = devices_[device];
   summary->kind = options_.summary_kind;
@@ -322,17 +384,12 @@ Status MapServer::Summarize(int device, SummaryMessage* summary) {
   // factors that touch one, and the boundary they reach.
   std::vector<Key> eliminate;
   std::set<FactorId> history_factors;
-  std::set<Key> touched;
   for (int d = 0; d < num_devices(); ++d) {
     if (component_[d] != component_[device]) continue;
     for (const Key key : devices_[d].arrival_order) {
       if (separators.count(key) > 0) continue;
       eliminate.push_back(key);
-      for (const FactorId id : problem_.FactorsOf(key)) {
-        if (history_factors.insert(id).second) {
-          for (const Key k : problem_.FactorKeys(id)) touched.insert(k);
-        }
-      }
+      for (const FactorId id : problem_.FactorsOf(key)) history_factors.insert(id);
     }
   }
   if (eliminate.empty()) return Status::Ok();
@@ -345,20 +402,28 @@ Status MapServer::Summarize(int device, SummaryMessage* summary) {
     problem_.SetConstant(constant, true);
   };
   if (anchor != gauge) set_gauge(gauge, anchor);
+  DropUnanchoredPendants(separators, &eliminate, &history_factors);
+  std::set<Key> touched_kept;
+  for (const FactorId id : history_factors) {
+    for (const Key k : problem_.FactorKeys(id)) touched_kept.insert(k);
+  }
   std::vector<Key> free_eliminate, keep;
   for (const Key key : eliminate) {
     if (!problem_.IsConstant(key)) free_eliminate.push_back(key);
   }
-  for (const Key key : touched) {
+  for (const Key key : touched_kept) {
     if (separators.count(key) > 0 && !problem_.IsConstant(key)) keep.push_back(key);
   }
   LinearizedMarginal marginal;
-  const Status status =
-      MarginalizeSparse(problem_, std::vector<FactorId>(history_factors.begin(),
-                                                        history_factors.end()),
-                        free_eliminate, keep, &marginal);
+  Status status = Status::Ok();
+  if (!keep.empty()) {
+    status = MarginalizeSparse(
+        problem_, std::vector<FactorId>(history_factors.begin(), history_factors.end()),
+        free_eliminate, keep, &marginal);
+  }
   if (anchor != gauge) set_gauge(anchor, gauge);
   if (!status.ok()) return status;
+  if (marginal.empty()) return Status::Ok();
   if (!options_.include_linear_term) marginal.gradient.setZero();
   summary->marginal = MoveMarginalRigidly(
       type_, InversePose(type_, problem_.Value(gauge)), marginal);

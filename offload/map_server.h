@@ -113,6 +113,13 @@ class MapServer {
   // keys) holds exactly, frees its gauge and merges it into `staying`'s component.
   void Tie(const Edge& edge, int staying, int moving);
   Status Summarize(int device, SummaryMessage* summary);
+  // Drops from `history` (and its factors from `factors`) every connected part of it
+  // that reaches no constant variable and meets at most one free separator: such a part
+  // (another device's trajectory tied to one pose) can follow any value of that
+  // separator rigidly at no cost, so its marginal is exactly zero,
+  // while the Schur complement would return rounding noise of either sign for it.
+  void DropUnanchoredPendants(const std::set<Key>& separators, std::vector<Key>* history,
+                              std::set<FactorId>* factors) const;
   // The map key's variable in device `device`'s frame.
   Eigen::VectorXd InDeviceFrame(int device, Key key) const;
   Edge ToDeviceKeys(const Edge& edge) const;

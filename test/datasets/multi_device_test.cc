@@ -78,13 +78,25 @@ void CheckSplit(const PoseGraph& graph, int num_devices) {
   std::map<std::pair<Key, Key>, int> expected;
   for (const Edge& edge : graph.edges) ++expected[{edge.from, edge.to}];
   EXPECT_EQ(seen, expected);
-  if (num_devices > 1) EXPECT_GE(split.inter_device.size(), 1u);  // at least the odometry
+  if (num_devices > 1) {
+    EXPECT_GE(split.inter_device.size(), 1u);  // at least the odometry
+  }
 
   // The files round-trip: each device's g2o, and the inter-device edges' text.
   for (const PoseGraph& device : split.devices) {
     PoseGraph read;
     ASSERT_TRUE(ReadG2oFromString(G2oToString(device), "device", G2oReadOptions(), &read).ok());
-    EXPECT_EQ(G2oToString(read), G2oToString(device));
+    // (The reader renormalizes SE(3) quaternions: equal to rounding.)
+    ASSERT_EQ(read.vertices.size(), device.vertices.size());
+    for (const auto& [key, vertex] : device.vertices) {
+      EXPECT_LT((read.vertices.at(key).value - vertex.value).norm(), 1e-12);
+    }
+    ASSERT_EQ(read.edges.size(), device.edges.size());
+    for (size_t i = 0; i < read.edges.size(); ++i) {
+      EXPECT_EQ(read.edges[i].from, device.edges[i].from);
+      EXPECT_EQ(read.edges[i].to, device.edges[i].to);
+      EXPECT_LT((read.edges[i].measurement - device.edges[i].measurement).norm(), 1e-12);
+    }
   }
   std::vector<InterDeviceEdge> read;
   const Status parsed = ParseInterDeviceEdges(InterDeviceEdgesToString(split.inter_device),
@@ -94,7 +106,7 @@ void CheckSplit(const PoseGraph& graph, int num_devices) {
   for (size_t i = 0; i < read.size(); ++i) {
     EXPECT_EQ(read[i].from, split.inter_device[i].from);
     EXPECT_EQ(read[i].to, split.inter_device[i].to);
-    EXPECT_EQ(read[i].edge.measurement, split.inter_device[i].edge.measurement);
+    EXPECT_LT((read[i].edge.measurement - split.inter_device[i].edge.measurement).norm(), 1e-12);
     EXPECT_EQ(read[i].edge.information, split.inter_device[i].edge.information);
   }
 }

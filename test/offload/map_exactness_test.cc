@@ -72,6 +72,9 @@ TEST_P(MapExactnessTest, EveryDeviceReproducesTheJointOptimumInItsFrame) {
     const RunMetrics& together = result.together[d];
     EXPECT_EQ(together.steps_answered, static_cast<int>(truth[d].new_pose_values.size()));
     EXPECT_EQ(together.summaries_rejected, 0);
+    for (const auto& [reason, count] : together.rejection_reasons) {
+      ADD_FAILURE() << count << " summaries rejected: " << reason;
+    }
     EXPECT_LT(together.translation_error_m.max, 1e-4);
     EXPECT_LT(together.rotation_error_rad.max, 1e-5);
     worst_alone = std::max(worst_alone, result.alone[d].translation_error_m.max);
