@@ -14,6 +14,8 @@
 #include "offload/configuration.h"
 #include "offload/map_experiment.h"
 
+DECLARE_string(runtime);  // experiment_flags.cc
+
 namespace csslam {
 
 namespace {
