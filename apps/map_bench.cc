@@ -15,6 +15,10 @@
 #include "offload/map_experiment.h"
 
 DECLARE_string(runtime);  // experiment_flags.cc
+DEFINE_string(split, "",
+              "with --devices=K: read the devices' data from PREFIX.device0.g2o ... "
+              "PREFIX.device{K-1}.g2o and PREFIX.inter_device.txt (csslam_generate "
+              "--kind=split --output=PREFIX) instead of cutting --dataset");
 
 namespace csslam {
 
@@ -44,6 +48,12 @@ void CheckMapBenchFlags(int devices, const std::vector<std::string>& configs,
                     "--devices: " + name +
                         " cannot run on a shared map (a server without +lc is needed)");
   }
+  if (!FLAGS_split.empty()) {
+    for (int d = 0; d < devices; ++d) {
+      checks->InputFile("split", FLAGS_split + ".device" + std::to_string(d) + ".g2o");
+    }
+    checks->InputFile("split", FLAGS_split + ".inter_device.txt");
+  }
   checks->Require(FLAGS_runtime == "simulated", "--devices runs the simulated runtime only")
       .Require(FLAGS_trajectory_dir.empty() && FLAGS_ground_truth.empty(),
                "--devices takes no --trajectory_dir or --ground_truth");
@@ -51,14 +61,48 @@ void CheckMapBenchFlags(int devices, const std::vector<std::string>& configs,
 
 int RunMapBench(int devices, const std::vector<std::string>& configs,
                 const ExperimentOptions& options) {
-  PoseGraph graph;
   G2oReadOptions read_options;
   read_options.repair_information = FLAGS_repair_information;
-  Status status = ReadG2o(FLAGS_dataset, read_options, &graph);
-  if (!status.ok()) return Fail(status.message(), kExitFailure);
+  PoseGraph graph;  // the whole graph (without --split: the one cut)
   MultiDeviceGraph split;
-  status = SplitGraph(graph, devices, &split);
-  if (!status.ok()) return Fail(status.message(), kExitFailure);
+  Status status;
+  if (FLAGS_split.empty()) {
+    status = ReadG2o(FLAGS_dataset, read_options, &graph);
+    if (!status.ok()) return Fail(status.message(), kExitFailure);
+    status = SplitGraph(graph, devices, &split);
+    if (!status.ok()) return Fail(status.message(), kExitFailure);
+  } else {
+    for (int d = 0; d < devices; ++d) {
+      split.devices.emplace_back();
+      status = ReadG2o(FLAGS_split + ".device" + std::to_string(d) + ".g2o", read_options,
+                       &split.devices.back());
+      if (!status.ok()) return Fail(status.message(), kExitFailure);
+      if (split.devices.back().NumLandmarks() > 0 ||
+          split.devices.back().pose_type() != split.devices.front().pose_type()) {
+        return Fail("--split: device " + std::to_string(d) +
+                        "'s graph must be a pose graph of the others' pose type",
+                    kExitFailure);
+      }
+    }
+    status = ReadInterDeviceEdges(FLAGS_split + ".inter_device.txt", devices,
+                                  split.devices.front().pose_type(), &split.inter_device);
+    if (!status.ok()) return Fail(status.message(), kExitFailure);
+    for (const InterDeviceEdge& edge : split.inter_device) {
+      for (const DeviceKey& end : {edge.from, edge.to}) {
+        if (split.devices[end.device].vertices.count(end.key) == 0) {
+          return Fail(FLAGS_split + ".inter_device.txt: device " + std::to_string(end.device) +
+                          " has no pose " + std::to_string(end.key),
+                      kExitFailure);
+        }
+      }
+    }
+    for (const PoseGraph& device : split.devices) {
+      for (const auto& [key, vertex] : device.vertices) {
+        graph.vertices.emplace(static_cast<Key>(graph.vertices.size()), vertex);
+      }
+    }
+  }
+  const std::string source = FLAGS_split.empty() ? FLAGS_dataset : FLAGS_split;
   if (FLAGS_max_steps > 0) {
     // Each device's first --max_steps steps, and the edges among them.
     const Key poses = static_cast<Key>(FLAGS_max_steps) * FLAGS_poses_per_step;
@@ -71,7 +115,7 @@ int RunMapBench(int devices, const std::vector<std::string>& configs,
     }
     split.inter_device = std::move(kept);
   }
-  std::cerr << FLAGS_dataset << ": " << graph.NumPoses() << " poses cut into " << devices
+  std::cerr << source << ": " << graph.NumPoses() << " poses in " << devices
             << " devices, " << split.inter_device.size()
             << " inter-device edges; computing the joint reference...\n";
   PseudoGroundTruthOptions truth_options;
@@ -83,13 +127,13 @@ int RunMapBench(int devices, const std::vector<std::string>& configs,
 
   LoadedDataset dataset;
   dataset.graph = graph;
-  Json json = ExperimentJson(FLAGS_dataset, dataset, {});
+  Json json = ExperimentJson(source, dataset, {});
   json.erase("steps");
   json["devices"] = devices;
   json["inter_device_edges"] = split.inter_device.size();
   std::printf("%s, %d poses in %d devices, W=%d, %d poses/step, %.3f s/step, lag %.3f s, "
               "server time %s\n",
-              FLAGS_dataset.c_str(), graph.NumPoses(), devices, FLAGS_separator_size,
+              source.c_str(), graph.NumPoses(), devices, FLAGS_separator_size,
               FLAGS_poses_per_step, FLAGS_step_period_s, FLAGS_comm_lag_s,
               FLAGS_server_time.c_str());
   std::printf("\n%-16s %6s %12s %12s %12s %12s %9s %9s\n", "configuration", "device",

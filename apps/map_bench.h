@@ -9,7 +9,8 @@
 
 namespace csslam {
 
-// csslam_bench --devices=K: --dataset cut into K devices (SplitGraph), each
+// csslam_bench --devices=K: --dataset cut into K devices (SplitGraph), or the files
+// of csslam_generate --kind=split read back (--split=PREFIX), each
 // configuration run with one shared map (MapServer) and with a session per device
 // (Server), each device scored in its own frame against the joint per-step optimum
 // (ComputeJointGroundTruth); the table, and with --output_json the runs with their

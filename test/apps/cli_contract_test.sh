@@ -286,6 +286,20 @@ for r in d["runs"]:
                     assert s in where[k], "device lacks %s.%s" % (k, s)
             assert where["steps_answered"] == 8
 PY
+# The split files feed the same run: the inter-device edges as the server is fed them.
+"$apps/csslam_generate" --kind=split --devices=2 --dataset="$data/manhattan.g2o" \
+  --output="$work/m2" > /dev/null
+"$apps/csslam_bench" --devices=2 --split="$work/m2" --configs=temporal,baseline \
+  --max_steps=8 --server_time=fixed:0 --comm_lag_s=0 --output_json="$work/map_split.json" \
+  --progress=false > /dev/null 2>&1
+"$python" - "$work/map.json" "$work/map_split.json" <<'PY'
+import json, sys
+a, b = (json.load(open(p)) for p in sys.argv[1:3])
+for ra, rb in zip(a["runs"], b["runs"]):
+    for ea, eb in zip(ra["devices"], rb["devices"]):
+        assert ea["translation_error_m"] == eb["translation_error_m"], (ea, eb)
+PY
+expect_refusal 1 "m2.device2.g2o" "$apps/csslam_bench" --devices=3 --split="$work/m2"
 expect_refusal 2 "cannot run on a shared map" "$apps/csslam_bench" --devices=2 \
   --config=temporal+lc
 expect_refusal 2 "--devices must be in \[1, 64\], got 0" "$apps/csslam_bench" --devices=0
