@@ -159,6 +159,10 @@ int RunMapBench(int devices, const std::vector<std::string>& configs,
                             {"max", result.server_time_s.max}};
     run["server_cycle_wall_s"] = {{"mean", result.server_measured_s.mean},
                                   {"max", result.server_measured_s.max}};
+    run["server_solve_wall_s"] = {{"mean", result.server_solve_s.mean},
+                                  {"max", result.server_solve_s.max}};
+    run["server_summaries_wall_s"] = {{"mean", result.server_summary_s.mean},
+                                      {"max", result.server_summary_s.max}};
     run["server_cycles"] = result.map.server_times_s.size();
     run["ties"] = result.map.ties;
     run["inter_device_edges_entered"] = result.map.inter_device_edges;
@@ -176,10 +180,11 @@ int RunMapBench(int devices, const std::vector<std::string>& configs,
       entry["alone"].erase("device_id");
       run["devices"].push_back(std::move(entry));
     }
-    std::printf("%-16s server cycle %.4f s mean, %.4f s max (wall %.4f s mean), %zu cycles, "
-                "%d ties\n",
+    std::printf("%-16s server cycle %.4f s mean, %.4f s max (wall %.4f s mean: solve %.4f, "
+                "summaries %.4f), %zu cycles, %d ties\n",
                 name.c_str(), result.server_time_s.mean, result.server_time_s.max,
-                result.server_measured_s.mean, result.map.server_times_s.size(),
+                result.server_measured_s.mean, result.server_solve_s.mean,
+                result.server_summary_s.mean, result.map.server_times_s.size(),
                 result.map.ties);
     std::fflush(stdout);
     json["runs"].push_back(std::move(run));

@@ -55,6 +55,8 @@ Status RunMapExperiment(const MultiDeviceGraph& graph, const std::vector<PseudoG
   }
   result->server_time_s = Statistic::Of(result->map.server_times_s);
   result->server_measured_s = Statistic::Of(result->map.server_measured_s);
+  result->server_solve_s = Statistic::Of(result->map.server_solve_s);
+  result->server_summary_s = Statistic::Of(result->map.server_summary_s);
   if (!alone) return Status::Ok();
   for (int d = 0; d < num_devices; ++d) {
     RunMetrics metrics;

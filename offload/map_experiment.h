@@ -22,6 +22,8 @@ struct MapExperimentResult {
   MapSimulationResult map;
   Statistic server_time_s;  ///< the shared map's cycles (as the clock took them)
   Statistic server_measured_s;  ///< ... their wall time
+  Statistic server_solve_s;     ///< ... of which the joint solve
+  Statistic server_summary_s;   ///< ... and the devices' summaries
 };
 
 // One configuration on a multi-device data set in the simulated runtime (RunMapSimulation

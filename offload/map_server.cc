@@ -313,8 +313,8 @@ void MapServer::DropUnanchoredPendants(const std::set<Key>& separators,
       }
     }
   }
-  // Per component: whether it reaches a constant variable, and its factors to free
-  // separators.
+  // Per component: whether it reaches a constant variable, and the free separators its
+  // factors meet.
   std::vector<bool> anchored(index.size(), false);
   std::vector<std::set<Key>> links(index.size());  // the free separators it meets
   for (const auto& [key, i] : index) {

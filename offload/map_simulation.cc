@@ -69,6 +69,8 @@ MapSimulationResult RunMapSimulation(const std::vector<std::vector<Step>>& steps
       const double duration = options.fixed_server_time ? options.server_time_s : measured;
       result.server_times_s.push_back(duration);
       result.server_measured_s.push_back(measured);
+      result.server_solve_s.push_back(cycle.solve_time_s);
+      result.server_summary_s.push_back(cycle.summary_time_s);
       result.ties += cycle.ties;
       result.inter_device_edges += cycle.inter_device_edges;
       if (!cycle.error.empty()) ++result.summary_failures;

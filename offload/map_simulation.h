@@ -17,6 +17,8 @@ struct MapSimulationResult {
   std::vector<SimulationResult> devices;
   std::vector<double> server_times_s;     ///< per cycle, as the clock took it
   std::vector<double> server_measured_s;  ///< per cycle, wall time even when fixed
+  std::vector<double> server_solve_s;     ///< ... of which the joint solve
+  std::vector<double> server_summary_s;   ///< ... and the devices' summaries
   int ties = 0;                           ///< frames tied by inter-device edges
   int inter_device_edges = 0;             ///< that entered the map
   int summary_failures = 0;               ///< device summaries the server could not form
