@@ -1,5 +1,6 @@
 #include "offload/map_server.h"
 
+#include <algorithm>
 #include <chrono>
 #include <iterator>
 
@@ -416,7 +417,24 @@ Status MapServer::Summarize(int device, SummaryMessage* summary) {
   }
   LinearizedMarginal marginal;
   Status status = Status::Ok();
-  if (!keep.empty()) {
+  if (!keep.empty() && anchor == gauge) {
+    // The cycle's gauge: the history's part of the system the solve has just
+    // linearized, as Server::Summarize forms it (only the factors outside the history
+    // are evaluated again, to take their part away).
+    std::vector<Key> order = free_eliminate;
+    order.insert(order.end(), keep.begin(), keep.end());
+    const std::vector<FactorId> all_factors = problem_.FactorIds();  // ascending
+    std::vector<FactorId> excluded;
+    std::set_difference(all_factors.begin(), all_factors.end(), history_factors.begin(),
+                        history_factors.end(), std::back_inserter(excluded));
+    Eigen::SparseMatrix<double> hessian;
+    Eigen::VectorXd gradient;
+    status = solver_.System(problem_, order, excluded, &hessian, &gradient);
+    if (status.ok()) {
+      status = MarginalizeSystem(problem_, free_eliminate, keep, hessian, gradient, &marginal);
+    }
+  } else if (!keep.empty()) {
+    // Another gauge than the solve's: linearized afresh.
     status = MarginalizeSparse(
         problem_, std::vector<FactorId>(history_factors.begin(), history_factors.end()),
         free_eliminate, keep, &marginal);

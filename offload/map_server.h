@@ -52,7 +52,10 @@ struct MapCycleSummary {
 // trajectories of its component) onto d's boundary, in d's frame: formed with d's first
 // pose as the gauge (the component's anchor freed for it; a pose graph's optimum is the
 // same for every gauge, and its gradient is zero on every pose) and moved rigidly by the
-// inverse of d's first pose (estimator/rigid_motion.h). Separators are chosen among
+// inverse of d's first pose (estimator/rigid_motion.h). Where that is the solve's own
+// gauge (device 0, a device not yet tied, K = 1) the marginal comes from the system the
+// cycle's solve has just linearized, as Server's; other devices' linearize their
+// history afresh (MarginalizeSparse). Separators are chosen among
 // d's own variables (temporal or spatial, as ServerOptions), so reloads bring d's own
 // poses only. Sparsified as Server's (+s). Early loop-closure packages are not sent
 // (ServerOptions::early_loop_closure must be false).
