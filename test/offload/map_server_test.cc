@@ -126,8 +126,22 @@ TEST(MapServerTest, TheFirstInterDeviceEdgeTiesTheFrames) {
   ASSERT_TRUE(map.AddInterDeviceEdge(*joint).ok());
   for (int d = 0; d < 2; ++d) ASSERT_TRUE(map.Receive(d, MessageOf(steps[d][0])).ok());
   MapCycleSummary cycle;
-  map.RunCycle(&cycle);
+  const auto summaries = map.RunCycle(&cycle);
   EXPECT_EQ(cycle.ties, 1);
+  // Device 1 hangs from device 0's separators by that one edge: it adds no information
+  // to device 0's summary (exactly none, not the Schur complement's rounding noise of
+  // either sign, which the device refused), which is then its own session's.
+  EXPECT_TRUE(cycle.error.empty()) << cycle.error;
+  ASSERT_EQ(summaries.size(), 2u);
+  Server alone(VariableType::kPose2, TightOptions());
+  alone.Receive(MessageOf(steps[0][0]));
+  const std::optional<SummaryMessage> own = alone.RunCycle();
+  ASSERT_TRUE(own.has_value());
+  const SummaryMessage& shared = summaries[0].second;
+  EXPECT_EQ(shared.marginal.keys, own->marginal.keys);
+  ASSERT_EQ(shared.marginal.information.rows(), own->marginal.information.rows());
+  EXPECT_LT((shared.marginal.information - own->marginal.information).norm(),
+            1e-6 * own->marginal.information.norm());
   EXPECT_EQ(cycle.inter_device_edges, 1);
   EXPECT_TRUE(map.Tied(0, 1));
   // One edge ties, nothing pulls against it: the edge holds at the optimum.
