@@ -30,7 +30,7 @@ struct MapCycleSummary {
 };
 
 // The server of one shared map: several devices' histories in one problem, and each
-// device's summary from all of it (DESIGN.md, "Shared maps").
+// device's summary from all of it (docs/shared_maps.md).
 //
 // Keys: device d's key k is the map's MapKey(d, k) = d·2^40 + k (0 <= k < 2^40), so
 // devices may reuse each other's ids; messages to a device carry its own keys only.
@@ -55,9 +55,9 @@ struct MapCycleSummary {
 // inverse of d's first pose (estimator/rigid_motion.h). Where that is the solve's own
 // gauge (device 0, a device not yet tied, K = 1) the marginal comes from the system the
 // cycle's solve has just linearized, as Server's; other devices' linearize their
-// history afresh (MarginalizeSparse). Separators are chosen among
-// d's own variables (temporal or spatial, as ServerOptions), so reloads bring d's own
-// poses only. Sparsified as Server's (+s). Early loop-closure packages are not sent
+// history afresh (MarginalizeSparse). Separators are chosen among d's own variables
+// (temporal or spatial, as ServerOptions), so reloads bring d's own poses only.
+// Sparsified as Server's (+s). Early loop-closure packages are not sent
 // (ServerOptions::early_loop_closure must be false).
 //
 // One thread: every method is called from the caller's thread (the simulated runtime).
