@@ -44,9 +44,8 @@ void CheckMapBenchFlags(int devices, const std::vector<std::string>& configs,
   for (const std::string& name : configs) {
     Configuration configuration;
     if (!ParseConfiguration(name, &configuration).ok()) continue;  // reported already
-    checks->Require(configuration.uses_server && !configuration.early_loop_closure,
-                    "--devices: " + name +
-                        " cannot run on a shared map (a server without +lc is needed)");
+    checks->Require(configuration.uses_server,
+                    "--devices: " + name + " cannot run on a shared map (it uses no server)");
   }
   if (!FLAGS_split.empty()) {
     for (int d = 0; d < devices; ++d) {

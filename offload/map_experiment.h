@@ -29,7 +29,7 @@ struct MapExperimentResult {
 // One configuration on a multi-device data set in the simulated runtime (RunMapSimulation
 // for together, RunSimulation per device for alone), each device scored against
 // `truth[d]` (ComputeJointGroundTruth). `options` as RunExperiment's (threaded is not
-// supported); the configuration must use a server and no +lc.
+// supported); the configuration must use a server.
 Status RunMapExperiment(const MultiDeviceGraph& graph, const std::vector<PseudoGroundTruth>& truth,
                         const Configuration& configuration, const ExperimentOptions& options,
                         int poses_per_step, bool alone,

@@ -36,12 +36,7 @@ double Seconds(std::chrono::steady_clock::time_point start) {
 }  // namespace
 
 bool MapServer::IsValidOptions(const ServerOptions& options, std::string* error) {
-  if (!options.IsValid(error)) return false;
-  if (options.early_loop_closure) {
-    *error = "a shared map sends no early loop-closure packages (+lc)";
-    return false;
-  }
-  return true;
+  return options.IsValid(error);
 }
 
 MapServer::MapServer(VariableType type, int num_devices, const ServerOptions& options)
@@ -71,6 +66,7 @@ Status MapServer::AddInterDeviceEdge(const InterDeviceEdge& inter) {
   Edge edge = inter.edge;
   edge.from = MapKey(inter.from.device, inter.from.key);
   edge.to = MapKey(inter.to.device, inter.to.key);
+  all_inter_device_.push_back(edge);
   waiting_inter_device_.push_back(std::move(edge));
   return Status::Ok();
 }
@@ -90,10 +86,16 @@ Status MapServer::Receive(int device, const StepMessage& step) {
     return Status::Ok();
   };
   for (const auto& [keys, what] :
-       {std::pair{&step.new_poses, "pose"}, std::pair{&step.new_landmarks, "landmark"},
-        std::pair{&step.held, "held"}}) {
+       {std::pair{&step.new_poses, "pose"}, std::pair{&step.new_landmarks, "landmark"}}) {
     const Status status = check(*keys, what);
     if (!status.ok()) return status;
+  }
+  // A device may hold other devices' poses (from loop-closure packages): ForeignKey.
+  for (const Key key : step.held) {
+    if (key < 0 || DeviceKeyOf(key).device > num_devices()) {
+      return Status::Error("held key " + std::to_string(key) +
+                           " is neither the device's own nor another device's");
+    }
   }
   for (const Edge& edge : step.edges) {
     if (!InRange(edge.from) || !InRange(edge.to)) {
@@ -106,7 +108,15 @@ Status MapServer::Receive(int device, const StepMessage& step) {
 }
 
 void MapServer::Integrate(int device, const StepMessage& message) {
-  DeviceState& state = devices_[device];
+  AddStep(device, message, &problem_, &devices_[device], &edges_);
+  if (options_.early_loop_closure) integrated_.emplace_back(device, message);
+}
+
+void MapServer::AddStep(int device, const StepMessage& message, GraphProblem* graph,
+                        DeviceState* state_pointer,
+                        std::map<FactorId, Edge>* factors) const {
+  GraphProblem& problem = *graph;
+  DeviceState& state = *state_pointer;
   const auto map_keys = [device](const std::vector<Key>& keys) {
     std::vector<Key> out;
     out.reserve(keys.size());
@@ -116,7 +126,7 @@ void MapServer::Integrate(int device, const StepMessage& message) {
   // The step in map keys; its fallback values moved from the device's frame into the
   // map's (the device's frame is where its first pose is the identity).
   const Eigen::VectorXd frame =
-      state.first_pose >= 0 ? problem_.Value(state.first_pose) : IdentityPose(type_);
+      state.first_pose >= 0 ? problem.Value(state.first_pose) : IdentityPose(type_);
   Step step;
   step.index = message.step;
   step.new_poses = map_keys(message.new_poses);
@@ -134,32 +144,33 @@ void MapServer::Integrate(int device, const StepMessage& message) {
     mapped.to = MapKey(device, edge.to);
     step.edges.push_back(std::move(mapped));
   }
-  const std::map<Key, Eigen::VectorXd> guesses = InitialGuesses(step, type_, problem_);
+  const std::map<Key, Eigen::VectorXd> guesses = InitialGuesses(step, type_, problem);
   const size_t known = state.arrival_order.size();
   for (const Key key : step.new_poses) {
-    if (problem_.HasVariable(key)) continue;
-    problem_.AddVariable(key, type_, guesses.at(key));
+    if (problem.HasVariable(key)) continue;
+    problem.AddVariable(key, type_, guesses.at(key));
     if (state.first_pose < 0) {
       state.first_pose = key;
-      problem_.SetConstant(key, true);  // the gauge of the device's own component
+      problem.SetConstant(key, true);  // the gauge of the device's own component
     }
     state.arrival_order.push_back(key);
   }
   for (const Key key : step.new_landmarks) {
-    if (problem_.HasVariable(key)) continue;
-    problem_.AddVariable(key, VariableType::kPoint3, guesses.at(key));
+    if (problem.HasVariable(key)) continue;
+    problem.AddVariable(key, VariableType::kPoint3, guesses.at(key));
     state.arrival_order.push_back(key);
   }
   for (size_t i = known; i < state.arrival_order.size(); ++i) {
     state.arrival_step[state.arrival_order[i]] = message.step;
   }
   for (const Edge& edge : step.edges) {
-    if (problem_.HasVariable(edge.from) && problem_.HasVariable(edge.to)) {
-      edges_[problem_.AddEdge(edge)] = edge;
+    if (problem.HasVariable(edge.from) && problem.HasVariable(edge.to)) {
+      const FactorId id = problem.AddEdge(edge);
+      if (factors != nullptr) (*factors)[id] = edge;
     }
   }
-  const std::vector<Key> held = map_keys(message.held);
-  state.held = std::set<Key>(held.begin(), held.end());
+  state.held.clear();
+  for (const Key key : message.held) state.held.insert(MapKeyOf(device, key));
   state.last_step = std::max(state.last_step, message.step);
 }
 
@@ -198,12 +209,14 @@ void MapServer::EnterInterDeviceEdges(MapCycleSummary* cycle) {
       ++cycle->ties;
     }
     edges_[problem_.AddEdge(edge)] = edge;
+    if (options_.early_loop_closure) entered_.push_back(edge);
     ++cycle->inter_device_edges;
   }
   waiting_inter_device_ = std::move(still_waiting);
 }
 
-std::vector<std::pair<int, SummaryMessage>> MapServer::RunCycle(MapCycleSummary* cycle) {
+std::vector<std::pair<int, SummaryMessage>> MapServer::RunCycle(MapCycleSummary* cycle,
+                                                                 bool publish) {
   MapCycleSummary local;
   if (cycle == nullptr) cycle = &local;
   *cycle = MapCycleSummary();
@@ -236,6 +249,7 @@ std::vector<std::pair<int, SummaryMessage>> MapServer::RunCycle(MapCycleSummary*
   cycle->iterations = solved.iterations;
   cycle->final_cost = solved.final_cost;
   cycle->solve_time_s = Seconds(solve_start);
+  if (publish) Publish();
 
   const auto summary_start = std::chrono::steady_clock::now();
   for (int d = 0; d < num_devices(); ++d) {
@@ -455,6 +469,160 @@ Status MapServer::Summarize(int device, SummaryMessage* summary) {
     for (LinearizedMarginal& piece : summary->sparse_priors) piece.gradient.setZero();
   }
   return sparsified;
+}
+
+Key MapServer::KeyForDevice(int device, Key map_key) {
+  const DeviceKey owner = DeviceKeyOf(map_key);
+  return owner.device == device ? owner.key : ForeignKey(owner.device, owner.key);
+}
+
+Key MapServer::MapKeyOf(int device, Key key) {
+  const DeviceKey named = DeviceKeyOf(key);
+  return named.device == 0 ? MapKey(device, key) : MapKey(named.device - 1, named.key);
+}
+
+void MapServer::Publish() {
+  if (!options_.early_loop_closure) return;
+  for (auto& step : integrated_) published_steps_.push_back(std::move(step));
+  integrated_.clear();
+  for (Edge& edge : entered_) published_edges_.push_back(std::move(edge));
+  entered_.clear();
+  published_values_.clear();
+  for (const Key key : problem_.Keys()) published_values_.emplace_back(key, problem_.Value(key));
+  published_component_ = component_;
+}
+
+void MapServer::SyncFrontEnd() {
+  if (front_.devices.empty()) {
+    front_.devices.resize(devices_.size());
+    front_.component = component_;
+  }
+  for (const auto& [device, step] : published_steps_) {
+    AddStep(device, step, &front_.problem, &front_.devices[device], nullptr);
+  }
+  published_steps_.clear();
+  for (const Edge& edge : published_edges_) front_.problem.AddEdge(edge);
+  published_edges_.clear();
+  for (const auto& [key, value] : published_values_) front_.problem.SetValue(key, value);
+  published_values_.clear();
+  if (!published_component_.empty()) front_.component = published_component_;
+  // Each component's gauge: its lowest device's first pose.
+  for (int d = 0; d < num_devices(); ++d) {
+    const Key first = front_.devices[d].first_pose;
+    if (first >= 0) front_.problem.SetConstant(first, front_.component[d] == d);
+  }
+}
+
+std::optional<LoopClosurePackage> MapServer::LoopClosurePackageFor(int device,
+                                                                   const StepMessage& step) {
+  if (!options_.early_loop_closure || device < 0 || device >= num_devices()) {
+    return std::nullopt;
+  }
+  SyncFrontEnd();
+  const DeviceState& state = front_.devices[device];
+  if (step.step <= state.last_step) {
+    ++covered_packages_skipped_;
+    return std::nullopt;
+  }
+  if (state.first_pose < 0) return std::nullopt;  // no history of this device yet
+  GraphProblem& graph = front_.problem;
+  std::set<Key> held, new_poses;
+  for (const Key key : step.held) held.insert(MapKeyOf(device, key));
+  for (const Key key : step.new_poses) new_poses.insert(MapKey(device, key));
+  std::vector<Edge> edges;  // map keys
+  std::set<Key> lc_variables;
+  // The step's own factors that touch the device's history ...
+  for (const Edge& own : step.edges) {
+    Edge edge = own;
+    edge.from = MapKey(device, own.from);
+    edge.to = MapKey(device, own.to);
+    bool touches_history = false;
+    for (const Key key : {edge.from, edge.to}) {
+      if (held.count(key) == 0 && graph.HasVariable(key)) {
+        lc_variables.insert(key);
+        touches_history = true;
+      }
+    }
+    if (touches_history) edges.push_back(std::move(edge));
+  }
+  // ... and the inter-device edges the step brings: a new pose of the device and a pose
+  // of another device in its part of the map.
+  for (const Edge& edge : all_inter_device_) {
+    for (const auto& [mine, other] : {std::pair{edge.from, edge.to}, std::pair{edge.to, edge.from}}) {
+      const int owner = DeviceKeyOf(other).device;
+      if (new_poses.count(mine) > 0 && owner != device && graph.HasVariable(other) &&
+          front_.component[owner] == front_.component[device]) {
+        edges.push_back(edge);
+        lc_variables.insert(other);
+      }
+    }
+  }
+  if (edges.empty()) return std::nullopt;
+  // P(Θlc | Zh) in the device's frame: the history (everything of its part of the map
+  // that it does not hold) marginalized onto Θlc alone, the device's first pose the
+  // gauge.
+  std::set<FactorId> factors;
+  std::set<Key> touched;
+  for (int d = 0; d < num_devices(); ++d) {
+    if (front_.component[d] != front_.component[device]) continue;
+    for (const Key key : front_.devices[d].arrival_order) {
+      if (held.count(key) > 0) continue;
+      for (const FactorId id : graph.FactorsOf(key)) {
+        if (factors.insert(id).second) {
+          for (const Key k : graph.FactorKeys(id)) touched.insert(k);
+        }
+      }
+    }
+  }
+  const Key gauge = state.first_pose;
+  const Key anchor = front_.devices[front_.component[device]].first_pose;
+  if (anchor != gauge) {
+    graph.SetConstant(anchor, false);
+    graph.SetConstant(gauge, true);
+  }
+  std::vector<Key> eliminate;
+  for (const Key key : touched) {
+    if (lc_variables.count(key) == 0) eliminate.push_back(key);
+  }
+  LoopClosurePackage package;
+  package.step = step.step;
+  const Status status = MarginalizeThroughCovariance(
+      graph, std::vector<FactorId>(factors.begin(), factors.end()), eliminate,
+      std::vector<Key>(lc_variables.begin(), lc_variables.end()), &package.prior);
+  if (anchor != gauge) {
+    graph.SetConstant(gauge, false);
+    graph.SetConstant(anchor, true);
+  }
+  if (!status.ok()) {
+    LOG(WARNING) << "map server: no loop-closure package for device " << device << " step "
+                 << step.step << ": " << status.message();
+    return std::nullopt;
+  }
+  // Centred at the server's estimate, as Server's packages (ServerOptions).
+  if (!options_.loop_closure_prior_linear_term) package.prior.gradient.setZero();
+  const Eigen::VectorXd to_device = InversePose(type_, graph.Value(gauge));
+  package.prior = MoveMarginalRigidly(type_, to_device, package.prior);
+  for (Key& key : package.prior.keys) {
+    const Key map_key = key;
+    package.variables.push_back(KeyForDevice(device, map_key));
+    package.values.push_back(MoveRigidly(type_, graph.Type(map_key), to_device,
+                                         graph.Value(map_key)));
+    key = KeyForDevice(device, map_key);
+  }
+  // A constant Θlc (the device's gauge) has no tangent block in the prior: its value.
+  for (const Key key : lc_variables) {
+    if (key == gauge) {
+      package.variables.push_back(KeyForDevice(device, key));
+      package.values.push_back(IdentityPose(type_));
+    }
+  }
+  for (const Edge& edge : edges) {
+    Edge local = edge;
+    local.from = KeyForDevice(device, edge.from);
+    local.to = KeyForDevice(device, edge.to);
+    package.edges.push_back(std::move(local));
+  }
+  return package;
 }
 
 }  // namespace csslam

@@ -3,6 +3,7 @@
 
 #include <deque>
 #include <map>
+#include <optional>
 #include <set>
 #include <string>
 #include <utility>
@@ -57,8 +58,15 @@ struct MapCycleSummary {
 // cycle's solve has just linearized, as Server's; other devices' linearize their
 // history afresh (MarginalizeSparse). Separators are chosen among d's own variables
 // (temporal or spatial, as ServerOptions), so reloads bring d's own poses only.
-// Sparsified as Server's (+s). Early loop-closure packages are not sent
-// (ServerOptions::early_loop_closure must be false).
+// Sparsified as Server's (+s).
+//
+// Early loop closure (+lc): the front end's package for a device's step carries its
+// factors that touch the device's own history and the inter-device edges the step
+// brings (a new pose of the device and a pose of another device of its part of the
+// map), the poses they reach in the device's frame and their prior P(Θlc | Zh) (the
+// device's first pose the gauge), built from the front end's copy of the map as the
+// last published cycle left it (Publish), as Server's are. Another device e's pose k
+// carries the key ForeignKey(e, k) = (e + 1)·2^40 + k, never one of the device's own.
 //
 // One thread: every method is called from the caller's thread (the simulated runtime).
 class MapServer {
@@ -86,9 +94,20 @@ class MapServer {
   // One cycle: integrates the cached steps, enters the inter-device edges whose poses
   // exist (tying frames), solves the joint problem warm-started and summarizes for
   // every device that has poses. Returns (device, summary) pairs by device.
-  std::vector<std::pair<int, SummaryMessage>> RunCycle(MapCycleSummary* cycle = nullptr);
+  // `publish`: hand the cycle's steps and estimate to the front end as soon as the
+  // solve ends; false leaves that to Publish() (the simulation, at the cycle's end).
+  std::vector<std::pair<int, SummaryMessage>> RunCycle(MapCycleSummary* cycle = nullptr,
+                                                       bool publish = true);
+  // +lc, the front end: the package of device `device`'s step (none without such
+  // factors, when its prior cannot be formed, or when a published cycle has integrated
+  // the step already: its summary covers it).
+  std::optional<LoopClosurePackage> LoopClosurePackageFor(int device, const StepMessage& step);
+  void Publish();
+  int covered_packages_skipped() const { return covered_packages_skipped_; }
+  static Key ForeignKey(int device, Key key) { return MapKey(device + 1, key); }
 
   int num_devices() const { return static_cast<int>(devices_.size()); }
+  bool early_loop_closure() const { return options_.early_loop_closure; }
   const GraphProblem& problem() const { return problem_; }
   // The last step of `device` integrated (-1: none).
   int last_step(int device) const { return devices_.at(device).last_step; }
@@ -110,6 +129,15 @@ class MapServer {
   };
 
   void Integrate(int device, const StepMessage& step);
+  // Adds device `device`'s step to `graph` and `state` (the back end's map or the front
+  // end's copy); `factors` (may be null) gets the new factors' measurements.
+  void AddStep(int device, const StepMessage& step, GraphProblem* graph, DeviceState* state,
+               std::map<FactorId, Edge>* factors) const;
+  void SyncFrontEnd();
+  // A map key as device `device` names it: its own key, or ForeignKey.
+  static Key KeyForDevice(int device, Key map_key);
+  // ... and back: the map key of the key `key` device `device` names.
+  static Key MapKeyOf(int device, Key key);
   // Enters the waiting inter-device edges whose poses both exist.
   void EnterInterDeviceEdges(MapCycleSummary* cycle);
   // Moves the component of `moving` (an anchor device) rigidly so that `edge` (map
@@ -136,6 +164,23 @@ class MapServer {
   std::deque<std::pair<int, StepMessage>> pending_;
   std::vector<Edge> waiting_inter_device_;  // map keys, in the order given
   std::map<FactorId, Edge> edges_;          // every factor's measurement (map keys)
+  std::vector<Edge> all_inter_device_;      // every inter-device edge given (map keys)
+
+  // Early loop closure only: what a cycle integrated (back end), what it published, and
+  // the front end's copy of the map.
+  std::vector<std::pair<int, StepMessage>> integrated_;
+  std::vector<Edge> entered_;
+  std::vector<std::pair<int, StepMessage>> published_steps_;
+  std::vector<Edge> published_edges_;
+  std::vector<std::pair<Key, Eigen::VectorXd>> published_values_;
+  std::vector<int> published_component_;
+  struct FrontEnd {
+    GraphProblem problem;
+    std::vector<DeviceState> devices;
+    std::vector<int> component;
+  };
+  FrontEnd front_;
+  int covered_packages_skipped_ = 0;
 };
 
 }  // namespace csslam

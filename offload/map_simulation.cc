@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <chrono>
+#include <deque>
+#include <optional>
 #include <limits>
 #include <memory>
 #include <utility>
@@ -30,9 +32,24 @@ MapSimulationResult RunMapSimulation(const std::vector<std::vector<Step>>& steps
   for (int d = 0; d < k_devices; ++d) {
     to_device.push_back(std::make_unique<DelayChannel<SummaryMessage>>(options.comm_lag_s));
   }
+  std::vector<std::unique_ptr<DelayChannel<LoopClosurePackage>>> packages_to_device;
+  for (int d = 0; d < k_devices; ++d) {
+    packages_to_device.push_back(
+        std::make_unique<DelayChannel<LoopClosurePackage>>(options.comm_lag_s));
+  }
   constexpr double kNever = std::numeric_limits<double>::infinity();
   double server_free_at = 0.0;
   double pending_since = 0.0;
+  // +lc: the front end takes the steps in arrival order, one package at a time, from the
+  // estimate of the last cycle that has ended (published then), as RunSimulation's.
+  struct FrontItem {
+    int device;
+    StepMessage step;
+    double arrival;
+  };
+  std::deque<FrontItem> front_queue;
+  double front_free_at = 0.0;
+  double publish_at = kNever;
   int total = 0;
   for (const std::vector<Step>& stream : steps) {
     total = std::max(total, static_cast<int>(stream.size()));
@@ -45,25 +62,57 @@ MapSimulationResult RunMapSimulation(const std::vector<std::vector<Step>>& steps
       if (k >= static_cast<int>(steps[d].size())) continue;
       to_server.Send({d, BeginDeviceStep(steps[d][k], devices[d])}, now);
     }
-    // 2. The server's events up to `now`: arrivals first, then a cycle's start (which
-    // takes every step that has arrived).
+    // 2. The server's events up to `now`: at one instant arrivals first, then a finished
+    // cycle's publication, then the front end's next package, then a cycle's start
+    // (which takes every step that has arrived).
     while (true) {
       const double arrival = to_server.NextArrival().value_or(kNever);
+      const double front = front_queue.empty()
+                               ? kNever
+                               : std::max(front_free_at, front_queue.front().arrival);
       const double cycle_start =
           server->HasPendingSteps() ? std::max(server_free_at, pending_since) : kNever;
-      const double first = std::min(arrival, cycle_start);
+      const double first = std::min({arrival, publish_at, front, cycle_start});
       if (first > now) break;
       if (arrival == first) {
         for (auto& [device, step] : to_server.Receive(arrival)) {
           if (!server->HasPendingSteps()) pending_since = arrival;
           const Status received = server->Receive(device, step);
           CHECK(received.ok()) << received.message();  // the devices' own streams
+          if (server->early_loop_closure()) {
+            front_queue.push_back(FrontItem{device, std::move(step), arrival});
+          }
+        }
+        continue;
+      }
+      if (publish_at == first) {
+        server->Publish();
+        publish_at = kNever;
+        continue;
+      }
+      if (front == first) {
+        const auto wall_start = std::chrono::steady_clock::now();
+        const FrontItem item = std::move(front_queue.front());
+        front_queue.pop_front();
+        std::optional<LoopClosurePackage> package =
+            server->LoopClosurePackageFor(item.device, item.step);
+        const double measured =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start)
+                .count();
+        front_free_at = front + (options.fixed_server_time ? 0.0 : measured);
+        if (package.has_value()) {
+          SimulationResult& device_result = result.devices[item.device];
+          device_result.summary_floats_packages += package->CountFloats();
+          ++device_result.packages_sent;
+          device_result.package_times_s.push_back(measured);
+          packages_to_device[item.device]->Send(std::move(*package), front_free_at);
         }
         continue;
       }
       const auto wall_start = std::chrono::steady_clock::now();
       MapCycleSummary cycle;
-      std::vector<std::pair<int, SummaryMessage>> summaries = server->RunCycle(&cycle);
+      std::vector<std::pair<int, SummaryMessage>> summaries =
+          server->RunCycle(&cycle, /*publish=*/false);
       const double measured =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
       const double duration = options.fixed_server_time ? options.server_time_s : measured;
@@ -75,6 +124,12 @@ MapSimulationResult RunMapSimulation(const std::vector<std::vector<Step>>& steps
       result.inter_device_edges += cycle.inter_device_edges;
       if (!cycle.error.empty()) ++result.summary_failures;
       server_free_at = cycle_start + duration;
+      // Published when the solve ends (the threaded runtimes' share of the cycle); a
+      // fixed time keeps the end, as RunSimulation.
+      const double solve_share = options.fixed_server_time || !(measured > 0.0)
+                                     ? 1.0
+                                     : std::clamp(cycle.solve_time_s / measured, 0.0, 1.0);
+      publish_at = cycle_start + solve_share * duration;
       for (auto& [device, summary] : summaries) {
         SimulationResult& device_result = result.devices[device];
         ++device_result.summaries_sent;
@@ -87,6 +142,7 @@ MapSimulationResult RunMapSimulation(const std::vector<std::vector<Step>>& steps
       if (k >= static_cast<int>(steps[d].size())) continue;
       DeviceInbox inbox;
       inbox.summaries = to_device[d]->Receive(now);
+      inbox.packages = packages_to_device[d]->Receive(now);
       DeviceStepOutcome outcome = FinishDeviceStep(steps[d][k], inbox, devices[d]);
       StepRecord record;
       record.time_s = now;

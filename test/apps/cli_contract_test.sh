@@ -301,7 +301,7 @@ for ra, rb in zip(a["runs"], b["runs"]):
 PY
 expect_refusal 1 "m2.device2.g2o" "$apps/csslam_bench" --devices=3 --split="$work/m2"
 expect_refusal 2 "cannot run on a shared map" "$apps/csslam_bench" --devices=2 \
-  --config=temporal+lc
+  --config=fixed-lag
 expect_refusal 2 "--devices must be in \[1, 64\], got 0" "$apps/csslam_bench" --devices=0
 expect_refusal 2 "--devices takes no --perf" "$apps/csslam_bench" --devices=2 --perf
 

@@ -49,11 +49,11 @@ TEST(MapServerTest, RefusesBadDevicesKeysAndOptions) {
   edge.to = {1, 1};
   edge.edge.type = VariableType::kPose3;
   EXPECT_FALSE(server.AddInterDeviceEdge(edge).ok());
-  ServerOptions lc = TightOptions();
-  lc.early_loop_closure = true;
+  ServerOptions bad = TightOptions();
+  bad.separator_size = 0;
   std::string error;
-  EXPECT_FALSE(MapServer::IsValidOptions(lc, &error));
-  EXPECT_NE(error.find("loop-closure"), std::string::npos);
+  EXPECT_FALSE(MapServer::IsValidOptions(bad, &error));
+  EXPECT_NE(error.find("separator_size"), std::string::npos);
 }
 
 // Devices that nothing ties share nothing: each one's summaries are those a server of
