@@ -84,11 +84,58 @@ TEST_P(MapExactnessTest, EveryDeviceReproducesTheJointOptimumInItsFrame) {
   EXPECT_GT(worst_alone, 1e-2) << "separate sessions should miss what the others saw";
 }
 
+// With lag, +lc's packages reach across devices: a new step of one device closing on
+// another's history gets that history's poses (ForeignKey) and prior before the next
+// summary, and none is refused.
+TEST(MapLoopClosureTest, PackagesCarryOtherDevicesHistory) {
+  ManhattanOptions generated;
+  generated.poses = 400;
+  generated.seed = 5;
+  generated.grid_size = 6;
+  MultiDeviceGraph split;
+  ASSERT_TRUE(SplitGraph(GenerateManhattan(generated), 2, &split).ok());
+  PseudoGroundTruthOptions truth_options;
+  truth_options.poses_per_step = 5;
+  std::vector<PseudoGroundTruth> truth;
+  ASSERT_TRUE(ComputeJointGroundTruth(split, truth_options, &truth).ok());
+  ExperimentOptions options;
+  options.separator_size = 20;
+  // Room for the packages' poses: at the default 3 W a device this small marginalizes
+  // poses locally that a summary computed meanwhile still names (missing separators).
+  options.device.max_variables = 400;
+  options.simulation.fixed_server_time = true;
+  options.simulation.server_time_s = 0.085;
+  RunMetrics temporal[2], with_lc[2];
+  for (const char* name : {"temporal", "temporal+lc"}) {
+    Configuration configuration;
+    ASSERT_TRUE(ParseConfiguration(name, &configuration).ok());
+    MapExperimentResult result;
+    ASSERT_TRUE(RunMapExperiment(split, truth, configuration, options, 5, false, {}, &result)
+                    .ok());
+    for (int d = 0; d < 2; ++d) {
+      (configuration.early_loop_closure ? with_lc : temporal)[d] = result.together[d];
+    }
+  }
+  for (int d = 0; d < 2; ++d) {
+    SCOPED_TRACE(d);
+    EXPECT_GT(with_lc[d].packages_applied, 0);
+    EXPECT_EQ(with_lc[d].summaries_rejected, 0);
+    for (const auto& [reason, count] : with_lc[d].rejection_reasons) {
+      ADD_FAILURE() << count << " rejected: " << reason;
+    }
+    std::printf("device %d: mean translation error %.3f m temporal, %.3f m temporal+lc "
+                "(%d packages)\n",
+                d, temporal[d].translation_error_m.mean, with_lc[d].translation_error_m.mean,
+                with_lc[d].packages_applied);
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(
     Cases, MapExactnessTest,
     ::testing::Values(Case{"se2_two_devices", false, 2, "temporal"},
                       Case{"se2_three_devices", false, 3, "temporal"},
                       Case{"se2_four_devices_spatial", false, 4, "spatial"},
+                      Case{"se2_three_devices_lc", false, 3, "temporal+lc"},
                       Case{"se3_two_devices", true, 2, "temporal"}),
     [](const auto& info) { return std::string(info.param.name); });
 

@@ -154,5 +154,60 @@ TEST(MapServerTest, TheFirstInterDeviceEdgeTiesTheFrames) {
   EXPECT_TRUE(map.problem().IsConstant(MapServer::MapKey(0, 0)));
 }
 
+// +lc across devices: a step of device 1 whose new pose an inter-device edge ties to
+// device 0's history gets a package with that pose under ForeignKey, its value in
+// device 1's frame and its prior.
+TEST(MapServerTest, ALoopClosurePackageBringsAnotherDevicesPose) {
+  ManhattanOptions generated;
+  generated.poses = 60;
+  generated.seed = 2;
+  MultiDeviceGraph split;
+  ASSERT_TRUE(SplitGraph(GenerateManhattan(generated), 2, &split).ok());
+  ServerOptions options = TightOptions();
+  options.early_loop_closure = true;
+  MapServer map(VariableType::kPose2, 2, options);
+  for (const InterDeviceEdge& edge : split.inter_device) {
+    if (edge.from == (DeviceKey{0, 29}) && edge.to == (DeviceKey{1, 0})) {
+      ASSERT_TRUE(map.AddInterDeviceEdge(edge).ok());  // ties the frames in the first cycle
+    }
+  }
+  InterDeviceEdge closure;
+  closure.from = {1, 15};
+  closure.to = {0, 5};
+  closure.edge.type = VariableType::kPose2;
+  closure.edge.measurement = Eigen::Vector3d(0.5, 0.0, 0.1);
+  closure.edge.information = Eigen::Matrix3d::Identity();
+  ASSERT_TRUE(map.AddInterDeviceEdge(closure).ok());
+  std::vector<std::vector<Step>> steps;
+  for (int d = 0; d < 2; ++d) steps.push_back(MakeSteps(split.devices[d], 10));
+  for (const Step& step : steps[0]) ASSERT_TRUE(map.Receive(0, MessageOf(step)).ok());
+  ASSERT_TRUE(map.Receive(1, MessageOf(steps[1][0])).ok());
+  MapCycleSummary cycle;
+  map.RunCycle(&cycle);  // publishes
+  ASSERT_TRUE(map.Tied(0, 1));
+  StepMessage next = MessageOf(steps[1][1]);
+  for (Key k = 0; k < 10; ++k) next.held.push_back(k);
+  const std::optional<LoopClosurePackage> package = map.LoopClosurePackageFor(1, next);
+  ASSERT_TRUE(package.has_value());
+  EXPECT_EQ(package->step, 1);
+  const Key foreign = MapServer::ForeignKey(0, 5);
+  EXPECT_GE(foreign, Key{1} << 40);
+  ASSERT_EQ(package->edges.size(), 1u);
+  EXPECT_EQ(package->edges[0].from, 15);
+  EXPECT_EQ(package->edges[0].to, foreign);
+  ASSERT_EQ(package->variables, std::vector<Key>{foreign});
+  const Eigen::VectorXd expected = BetweenPoses(
+      VariableType::kPose2, map.problem().Value(MapServer::MapKey(1, 0)),
+      map.problem().Value(MapServer::MapKey(0, 5)));
+  EXPECT_LT((package->values[0] - expected).norm(), 1e-12);
+  ASSERT_EQ(package->prior.keys, std::vector<Key>{foreign});
+  EXPECT_GT(package->prior.information.trace(), 0.0);
+  // Once a cycle has integrated the step, its summary covers the package.
+  ASSERT_TRUE(map.Receive(1, next).ok());
+  map.RunCycle(&cycle);
+  EXPECT_FALSE(map.LoopClosurePackageFor(1, next).has_value());
+  EXPECT_EQ(map.covered_packages_skipped(), 1);
+}
+
 }  // namespace
 }  // namespace csslam
