@@ -33,8 +33,8 @@ DEFINE_int32(devices, 0,
              "K >= 1: devices that map together (simulated runtime): --dataset cut into K "
              "consecutive segments, one device each, run on one shared map and alone (a "
              "session each), every device scored in its own frame against the joint "
-             "per-step batch optimum; configurations with a server and no +lc (default "
-             "temporal). 0: the single-device bench");
+             "per-step batch optimum; configurations with a server (default temporal). 0: "
+             "the single-device bench");
 DEFINE_string(sweep_separator_sizes, "",
               "comma-separated W values: error against separator size for the sweep "
               "configurations");

@@ -15,7 +15,7 @@ namespace csslam {
 // (Server), each device scored in its own frame against the joint per-step optimum
 // (ComputeJointGroundTruth); the table, and with --output_json the runs with their
 // `devices` entries (docs/output_contract.md).
-// Checks what the multi-device mode takes (configurations with a server and no +lc,
+// Checks what the multi-device mode takes (configurations with a server,
 // no sweeps, plots, trajectories, CSV, ground truth, perf or threaded runtime).
 void CheckMapBenchFlags(int devices, const std::vector<std::string>& configs,
                         FlagChecks* checks);
