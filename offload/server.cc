@@ -248,9 +248,7 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
   // reported them: model its drop rule, so that reloads err on the side of more.
   if (last_summary_step_ >= 0) {
     for (auto it = device_held_.begin(); it != device_held_.end();) {
-      const auto step = arrival_step_.find(*it);
-      const bool kept = last_separators_.count(*it) > 0 ||
-                        (step != arrival_step_.end() && step->second > last_summary_step_);
+      const bool kept = last_separators_.count(*it) > 0 || ArrivedAfterLastSummary(*it);
       it = kept ? std::next(it) : device_held_.erase(it);
     }
     // ... and holds that summary's separators, reloaded ones included.
@@ -292,6 +290,11 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
   return summary;
 }
 
+bool Server::ArrivedAfterLastSummary(Key key) const {
+  const auto step = arrival_step_.find(key);
+  return step != arrival_step_.end() && step->second > last_summary_step_;
+}
+
 Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
   summary->kind = options_.summary_kind;
   summary->server_step = last_step_;
@@ -299,11 +302,7 @@ Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
   int recent = 0;
   if (options_.policy == SeparatorPolicy::kSpatial) {
     for (auto key = arrival_order_.rbegin(); key != arrival_order_.rend(); ++key) {
-      const auto step = arrival_step_.find(*key);
-      if (recent >= options_.separator_size || step == arrival_step_.end() ||
-          step->second <= last_summary_step_) {
-        break;
-      }
+      if (recent >= options_.separator_size || !ArrivedAfterLastSummary(*key)) break;
       if (IsPose(problem_.Type(*key))) ++recent;
     }
   }

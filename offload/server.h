@@ -141,6 +141,8 @@ class Server {
   // Front end: applies what the back end published since the last call.
   void SyncFrontEnd();
   Status Summarize(SummaryMessage* summary, ServerCycleSummary* cycle);
+  // Whether `key` arrived in a step after the last summary's (unknown keys: no).
+  bool ArrivedAfterLastSummary(Key key) const;
   // A marginal summary sends no value for a landmark separator outside the boundary
   // `boundary` that the device holds: no factor of the history touches it, so the
   // marginal does not need its linearization point, and the device re-triangulates it
