@@ -462,8 +462,8 @@ Status MapServer::Summarize(int device, SummaryMessage* summary) {
   for (Key& key : summary->marginal.keys) key = DeviceKeyOf(key).key;
   if (!options_.sparsification) return Status::Ok();
   const Status sparsified =
-      Sparsify(summary->marginal, *options_.sparsification, options_.summary_sparsification,
-               &summary->sparse_priors);
+      Sparsify(summary->marginal, *options_.sparsification,
+               SummarySparsification(options_, type_), &summary->sparse_priors);
   summary->marginal = LinearizedMarginal();
   if (!options_.sparse_linear_term) {
     for (LinearizedMarginal& piece : summary->sparse_priors) piece.gradient.setZero();

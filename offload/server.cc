@@ -30,12 +30,18 @@ bool ServerOptions::IsValid(std::string* error) const {
     *error = "initial_trust_region_radius must be finite and > 0";
     return false;
   }
-  if (!(summary_sparsification.relative_regularization >= 0.0) ||
-      !std::isfinite(summary_sparsification.relative_regularization)) {
+  if (summary_sparsification &&
+      (!(summary_sparsification->relative_regularization >= 0.0) ||
+       !std::isfinite(summary_sparsification->relative_regularization))) {
     *error = "summary_sparsification.relative_regularization must be finite and >= 0";
     return false;
   }
   return true;
+}
+
+SparsificationOptions SummarySparsification(const ServerOptions& options, VariableType type) {
+  if (options.summary_sparsification) return *options.summary_sparsification;
+  return SparsificationOptions{type == VariableType::kPose3 ? 1e-4 : 1e-5};
 }
 
 namespace {
@@ -167,8 +173,9 @@ std::optional<LoopClosurePackage> Server::MakeLoopClosurePackage(const StepMessa
       std::any_of(package.prior.types.begin(), package.prior.types.end(),
                   [](VariableType type) { return type == VariableType::kPoint3; });
   if (options_.sparsification && landmarks) {
-    const Status sparsified = Sparsify(package.prior, *options_.sparsification,
-                                       options_.summary_sparsification, &package.sparse_priors);
+    const Status sparsified =
+        Sparsify(package.prior, *options_.sparsification,
+                 SummarySparsification(options_, type_), &package.sparse_priors);
     if (sparsified.ok()) {
       package.prior = LinearizedMarginal();
     } else {
@@ -365,7 +372,8 @@ Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
   if (!options_.sparsification) return status;
   const SparsificationMethod method = *options_.sparsification;
   const Status sparsified = Sparsify(summary->marginal, method,
-                                     options_.summary_sparsification, &summary->sparse_priors);
+                                     SummarySparsification(options_, type_),
+                                     &summary->sparse_priors);
   summary->marginal = LinearizedMarginal();
   if (!options_.sparse_linear_term) {
     for (LinearizedMarginal& piece : summary->sparse_priors) piece.gradient.setZero();

@@ -24,17 +24,18 @@ struct ServerOptions {
   SummaryMessage::Kind summary_kind = SummaryMessage::Kind::kMarginal;
   // Sparsify the marginal (+s) by this method; none: send it dense.
   std::optional<SparsificationMethod> sparsification;
-  // ε = 1e-5, not the 1e-9 of a bare regularization: a piece keeps its full slope g_i
-  // (the history's pull on that separator, balanced in Λ only through the correlations
-  // a piece drops) and gets about ε·max(diag Λ) of curvature along Λ's null directions
-  // (spatial summaries: history the gauge does not reach), so its own minimum lies
-  // g_i/(ε·max diag) away: kilometres on M3500 spatial+s+lc at 1e-9. The device's
-  // window then sat at a balance of such pulls (cost 4.6e6) with near-null directions,
-  // and 48 of its 350 solves spent all 10 iterations on rejected km-long steps. At 1e-5
-  // (an invented standard deviation of about 4 m on M3500, where the history gives
-  // none) no solve does, and the sparsified rows are as accurate or better
-  // (bench/RESULTS.md, "Sparsification floor").
-  SparsificationOptions summary_sparsification{1e-5};
+  // The summaries' sparsification ε (relative to max diag Λ). Unset: by the manifold
+  // (SummarySparsification): 1e-5 on SE(2), 1e-4 on SE(3). Not the 1e-9 of a bare
+  // regularization: a piece keeps its full slope g_i (the history's pull on that
+  // separator, balanced in Λ only through the correlations a piece drops) and gets about
+  // ε·max(diag Λ) of curvature along Λ's weak directions, so its own minimum lies
+  // g_i/(ε·max diag) away. Too small an ε leaves the device's window at a balance of
+  // such pulls, and its solves spend their whole iteration budget on rejected steps:
+  // M3500 spatial+s+lc at 1e-9 (kilometres away), parking-garage W = 300 spatial+s+lc at
+  // 1e-5 (tens of metres; a rigid rotation of a 3D window moves its far poses by metres,
+  // and four solves in a row end 7-18 m off). bench/RESULTS.md, "Sparsification floor"
+  // and "Right in 3D, third round".
+  std::optional<SparsificationOptions> summary_sparsification;
   bool early_loop_closure = false;  ///< +lc: front-end loop-closure packages
   // Keep the linear term of P(Θlc | Zh) (its mean) instead of centring it at the
   // server's estimate of Θlc.
@@ -58,6 +59,9 @@ struct ServerOptions {
 
   bool IsValid(std::string* error) const;
 };
+
+// ServerOptions::summary_sparsification, or the manifold's default.
+SparsificationOptions SummarySparsification(const ServerOptions& options, VariableType type);
 
 struct ServerCycleSummary {
   int steps_integrated = 0;

@@ -23,12 +23,12 @@ struct M3500Prefix {
   std::vector<Step> steps;
   PseudoGroundTruth truth;
 
-  // Loads the first `poses` poses (10 per step); false (with a test failure) if it
-  // cannot.
-  bool Load(int poses) {
+  // Loads the first `poses` poses (10 per step) of a bundled graph; false (with a test
+  // failure) if it cannot.
+  bool Load(int poses, const std::string& file = "manhattan.g2o") {
     PoseGraph full;
     const Status read =
-        ReadG2o(std::string(CSSLAM_DATA_DIR) + "/manhattan.g2o", G2oReadOptions(), &full);
+        ReadG2o(std::string(CSSLAM_DATA_DIR) + "/" + file, G2oReadOptions(), &full);
     EXPECT_TRUE(read.ok()) << read.message();
     if (!read.ok()) return false;
     graph = full.Prefix(poses);
