@@ -24,6 +24,8 @@
 #include "apps/output_file.h"
 #include "apps/progress.h"
 #include "apps/tool.h"
+#include "datasets/multi_device.h"
+#include "estimator/joint_ground_truth.h"
 #include "net/admission.h"
 #include "net/device_link.h"
 #include "net/host_port.h"
@@ -45,6 +47,15 @@ DEFINE_string(tls_ca, "",
 DEFINE_string(tls_server_name, "",
               "TLS: the name the server's certificate must carry (default: the host of "
               "--server)");
+// Shared maps (docs/shared_maps.md, "On the network").
+DEFINE_string(map, "",
+              "join this shared map on the server (its --maps_file lists this device): each "
+              "summary then carries every member's history; \"\": a session of its own");
+DEFINE_string(map_reference, "",
+              "score the answers against the joint reference of the split PREFIX "
+              "(csslam_generate --kind=split --output=PREFIX: every device's steps and the "
+              "inter-device edges; --dataset must be one of its PREFIX.device<i>.g2o) instead "
+              "of --dataset's own pseudo ground truth");
 DEFINE_string(config, "temporal",
               "fixed-lag, baseline, temporal or spatial (+s, +s:gp, +s:clt, +lc)");
 DEFINE_double(connect_timeout_s, 1.0, "one connection attempt (s)");
@@ -167,6 +178,8 @@ Status WriteDeviceJson(const std::string& path, const LoadedDataset& dataset,
   nlohmann::ordered_json json = ExperimentJson(FLAGS_dataset, dataset, {{FLAGS_config, &metrics}});
   json["device_id"] = FLAGS_device_id;
   json["runtime"] = "network";
+  json["map"] = FLAGS_map;
+  json["map_reference"] = FLAGS_map_reference;
   json["link"] = LinkJson(link, counters, metrics, summary_floats);
   return WriteJsonFile(path, json);
 }
@@ -238,6 +251,25 @@ int Run() {
       .Int("max_buffered_steps", FLAGS_max_buffered_steps, 1, 100000000)
       .OutputFile("output_json", FLAGS_output_json)
       .OutputDir("trajectory_dir", FLAGS_trajectory_dir);
+  if (!FLAGS_map.empty()) {
+    const std::string bad = CheckMapName(FLAGS_map);
+    checks.Require(bad.empty(), "--" + bad);
+    checks.Require(configuration.uses_server,
+                   "--map: " + FLAGS_config + " runs without a server, so on no map");
+  }
+  int reference_device = -1;  // --dataset's index in --map_reference
+  if (!FLAGS_map_reference.empty()) {
+    std::error_code error;
+    const auto dataset = std::filesystem::weakly_canonical(FLAGS_dataset, error);
+    for (int d = 0; !error && reference_device < 0; ++d) {
+      const std::string file = FLAGS_map_reference + ".device" + std::to_string(d) + ".g2o";
+      if (!std::filesystem::exists(file, error)) break;
+      if (std::filesystem::weakly_canonical(file, error) == dataset) reference_device = d;
+    }
+    checks.Require(reference_device >= 0,
+                   "--map_reference: --dataset=" + FLAGS_dataset + " is none of " +
+                       FLAGS_map_reference + ".device<i>.g2o");
+  }
   if (!checks.ok()) return checks.Report();
   DeviceOptions device_options;
   device_options.mode = configuration.device_mode;
@@ -258,6 +290,7 @@ int Run() {
       if (!parsed.ok()) return Fail("--server: " + parsed.message(), 2);
     }
     link_options.device_id = FLAGS_device_id;
+    link_options.map = FLAGS_map;
     link_options.config.config = FLAGS_config;
     link_options.config.separator_size = FLAGS_separator_size;
     link_options.config.server_iterations = FLAGS_server_iterations;
@@ -379,6 +412,33 @@ int Run() {
   if (link) {
     link->Finish(5.0);  // bounded: a server that is gone costs at most this
     link_stats = link->stats();
+  }
+  if (reference_device >= 0) {
+    // The joint reference (estimator/joint_ground_truth.h), as csslam_bench --devices;
+    // after the replay, so that devices started together step together.
+    G2oReadOptions read_options;
+    read_options.repair_information = FLAGS_repair_information;
+    MultiDeviceGraph split;
+    status = ReadSplitFiles(FLAGS_map_reference, 0, read_options, &split);
+    if (!status.ok()) return Fail("--map_reference: " + status.message(), 1);
+    if (FLAGS_max_steps > 0) {
+      KeepFirstPoses(static_cast<Key>(FLAGS_max_steps) * FLAGS_poses_per_step, &split);
+    }
+    std::cerr << FLAGS_device_id << ": computing the joint reference of " << split.devices.size()
+              << " devices (" << FLAGS_map_reference << ")...\n";
+    PseudoGroundTruthOptions truth_options;
+    truth_options.poses_per_step = FLAGS_poses_per_step;
+    std::vector<PseudoGroundTruth> truth;
+    status = ComputeJointGroundTruth(split, truth_options, &truth);
+    if (!status.ok()) return Fail("--map_reference: " + status.message(), 1);
+    if (truth[reference_device].new_pose_values.size() != dataset.steps.size()) {
+      return Fail("--map_reference: the reference has " +
+                      std::to_string(truth[reference_device].new_pose_values.size()) +
+                      " steps, --dataset " +
+                      std::to_string(dataset.steps.size()),
+                  1);
+    }
+    dataset.ground_truth = std::move(truth[reference_device]);
   }
   CollectFinalState(device, nullptr, &result);
   const RunMetrics metrics = ComputeMetrics(result, dataset.steps, dataset.ground_truth);

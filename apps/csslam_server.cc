@@ -82,6 +82,12 @@ DEFINE_string(import_dir, "",
 DEFINE_string(tokens_file, "",
               "admit only the devices listed here, lines DEVICE_ID TOKEN ('#' comments); "
               "without it any device is admitted and --listen must be a loopback address");
+// Shared maps (docs/shared_maps.md, "On the network").
+DEFINE_string(maps_file, "",
+              "shared maps: lines NAME DEVICE_ID[,DEVICE_ID...] [INTER_DEVICE_FILE] ('#' "
+              "comments; a relative file is relative to this file's folder); a listed device "
+              "joins its map (csslam_device --map=NAME) instead of a session of its own, "
+              "device i of the map being the i-th id; logs with --wal_dir only");
 DEFINE_string(tls_cert, "", "PEM certificate chain of this server: serve over TLS");
 DEFINE_string(tls_key, "", "PEM private key of --tls_cert");
 
@@ -252,6 +258,22 @@ int Run() {
     return 2;
   }
   if (const int code = SetUpLog(&options); code != 0) return code;
+  if (!FLAGS_maps_file.empty()) {
+    if (options.log_store != nullptr) {
+      std::cerr << "csslam_server: --maps_file: shared maps keep their logs in files "
+                   "(--wal_dir or --wal=file:DIR), not in a database\n";
+      return 2;
+    }
+    auto maps = std::make_shared<csslam::MapTable>();
+    const csslam::Status read = csslam::MapTable::Read(FLAGS_maps_file, maps.get());
+    if (!read.ok()) {
+      std::cerr << "csslam_server: --maps_file: " << read.message() << "\n";
+      return 2;
+    }
+    LOG(INFO) << "csslam_server: " << maps->maps().size() << " shared maps from "
+              << FLAGS_maps_file;
+    options.maps = std::move(maps);
+  }
   const csslam::Status fsync = csslam::ParseFsyncPolicy(FLAGS_fsync, &options.fsync);
   if (!fsync.ok()) {
     std::cerr << "csslam_server: " << fsync.message() << "\n";
@@ -282,7 +304,8 @@ int Run() {
     LOG(INFO) << "csslam_server: restored " << recovered.sessions << " sessions, "
               << recovered.steps << " steps (" << recovered.cut_tails << " torn log ends cut, "
               << recovered.unreadable_logs << " unusable logs set aside, "
-              << recovered.imported_maps << " maps imported)";
+              << recovered.imported_maps << " maps imported; " << recovered.shared_maps
+              << " shared maps, " << recovered.shared_map_steps << " steps)";
   }
 
   // The standard gRPC health service (grpc.health.v1.Health), for load balancers:

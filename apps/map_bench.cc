@@ -71,30 +71,8 @@ int RunMapBench(int devices, const std::vector<std::string>& configs,
     status = SplitGraph(graph, devices, &split);
     if (!status.ok()) return Fail(status.message(), kExitFailure);
   } else {
-    for (int d = 0; d < devices; ++d) {
-      split.devices.emplace_back();
-      status = ReadG2o(FLAGS_split + ".device" + std::to_string(d) + ".g2o", read_options,
-                       &split.devices.back());
-      if (!status.ok()) return Fail(status.message(), kExitFailure);
-      if (split.devices.back().NumLandmarks() > 0 ||
-          split.devices.back().pose_type() != split.devices.front().pose_type()) {
-        return Fail("--split: device " + std::to_string(d) +
-                        "'s graph must be a pose graph of the others' pose type",
-                    kExitFailure);
-      }
-    }
-    status = ReadInterDeviceEdges(FLAGS_split + ".inter_device.txt", devices,
-                                  split.devices.front().pose_type(), &split.inter_device);
-    if (!status.ok()) return Fail(status.message(), kExitFailure);
-    for (const InterDeviceEdge& edge : split.inter_device) {
-      for (const DeviceKey& end : {edge.from, edge.to}) {
-        if (split.devices[end.device].vertices.count(end.key) == 0) {
-          return Fail(FLAGS_split + ".inter_device.txt: device " + std::to_string(end.device) +
-                          " has no pose " + std::to_string(end.key),
-                      kExitFailure);
-        }
-      }
-    }
+    status = ReadSplitFiles(FLAGS_split, devices, read_options, &split);
+    if (!status.ok()) return Fail("--split: " + status.message(), kExitFailure);
     for (const PoseGraph& device : split.devices) {
       for (const auto& [key, vertex] : device.vertices) {
         graph.vertices.emplace(static_cast<Key>(graph.vertices.size()), vertex);
@@ -104,15 +82,7 @@ int RunMapBench(int devices, const std::vector<std::string>& configs,
   const std::string source = FLAGS_split.empty() ? FLAGS_dataset : FLAGS_split;
   if (FLAGS_max_steps > 0) {
     // Each device's first --max_steps steps, and the edges among them.
-    const Key poses = static_cast<Key>(FLAGS_max_steps) * FLAGS_poses_per_step;
-    for (PoseGraph& device : split.devices) {
-      device = device.Prefix(static_cast<int>(std::min<Key>(poses, device.NumPoses())));
-    }
-    std::vector<InterDeviceEdge> kept;
-    for (const InterDeviceEdge& edge : split.inter_device) {
-      if (edge.from.key < poses && edge.to.key < poses) kept.push_back(edge);
-    }
-    split.inter_device = std::move(kept);
+    KeepFirstPoses(static_cast<Key>(FLAGS_max_steps) * FLAGS_poses_per_step, &split);
   }
   std::cerr << source << ": " << graph.NumPoses() << " poses in " << devices
             << " devices, " << split.inter_device.size()

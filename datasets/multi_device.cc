@@ -1,5 +1,6 @@
 #include "datasets/multi_device.h"
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 #include <fstream>
@@ -200,6 +201,53 @@ Status ReadInterDeviceEdges(const std::string& path, int num_devices, VariableTy
   text << in.rdbuf();
   if (in.bad()) return Status::Error("cannot read '" + path + "'");
   return ParseInterDeviceEdges(text.str(), path, num_devices, type, edges);
+}
+
+Status ReadSplitFiles(const std::string& prefix, int num_devices, const G2oReadOptions& options,
+                      MultiDeviceGraph* split) {
+  *split = MultiDeviceGraph();
+  const auto device_file = [&](int d) { return prefix + ".device" + std::to_string(d) + ".g2o"; };
+  if (num_devices <= 0) {
+    num_devices = 0;
+    while (std::ifstream(device_file(num_devices)).good()) ++num_devices;
+    if (num_devices == 0) return Status::Error("cannot read " + device_file(0));
+  }
+  for (int d = 0; d < num_devices; ++d) {
+    split->devices.emplace_back();
+    const Status status = ReadG2o(device_file(d), options, &split->devices.back());
+    if (!status.ok()) return status;
+    const PoseGraph& graph = split->devices.back();
+    if (graph.NumPoses() == 0 || graph.NumLandmarks() > 0 ||
+        graph.pose_type() != split->devices.front().pose_type()) {
+      return Status::Error(device_file(d) + ": device " + std::to_string(d) +
+                           "'s graph must be a pose graph of the others' pose type");
+    }
+  }
+  const std::string edges = prefix + ".inter_device.txt";
+  const Status status = ReadInterDeviceEdges(edges, num_devices,
+                                             split->devices.front().pose_type(),
+                                             &split->inter_device);
+  if (!status.ok()) return status;
+  for (const InterDeviceEdge& edge : split->inter_device) {
+    for (const DeviceKey& end : {edge.from, edge.to}) {
+      if (split->devices[end.device].vertices.count(end.key) == 0) {
+        return Status::Error(edges + ": device " + std::to_string(end.device) + " has no pose " +
+                             std::to_string(end.key));
+      }
+    }
+  }
+  return Status::Ok();
+}
+
+void KeepFirstPoses(Key poses, MultiDeviceGraph* split) {
+  for (PoseGraph& device : split->devices) {
+    device = device.Prefix(static_cast<int>(std::min<Key>(poses, device.NumPoses())));
+  }
+  std::vector<InterDeviceEdge> kept;
+  for (const InterDeviceEdge& edge : split->inter_device) {
+    if (edge.from.key < poses && edge.to.key < poses) kept.push_back(edge);
+  }
+  split->inter_device = std::move(kept);
 }
 
 }  // namespace csslam

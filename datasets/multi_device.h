@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "base/status.h"
+#include "datasets/g2o_io.h"
 #include "datasets/pose_graph.h"
 
 namespace csslam {
@@ -65,6 +66,16 @@ Status ParseInterDeviceEdges(const std::string& text, const std::string& name,
                              std::vector<InterDeviceEdge>* edges);
 Status ReadInterDeviceEdges(const std::string& path, int num_devices, VariableType type,
                             std::vector<InterDeviceEdge>* edges);
+
+// The files csslam_generate --kind=split --output=PREFIX writes, read back:
+// PREFIX.device0.g2o ... PREFIX.device{K-1}.g2o (pose graphs of one pose type) and
+// PREFIX.inter_device.txt, each edge's poses checked to exist. `num_devices` <= 0: as
+// many as there are consecutive PREFIX.device<i>.g2o files (at least one). Errors name
+// the file (and line).
+Status ReadSplitFiles(const std::string& prefix, int num_devices, const G2oReadOptions& options,
+                      MultiDeviceGraph* split);
+// Keeps each device's first `poses` poses and the inter-device edges among them.
+void KeepFirstPoses(Key poses, MultiDeviceGraph* split);
 
 }  // namespace csslam
 

@@ -54,7 +54,8 @@ csslam_net_library(net_device
 find_package(ZLIB REQUIRED)
 csslam_net_library(net_server
   SOURCES directory_lock.cc durable_file.cc step_log.cc session_map.cc session.cc
-    stream_gate.cc offload_service.cc
+    map_table.cc map_session.cc
+    stream_gate.cc offload_service.cc offload_service_maps.cc
   PUBLIC_DEPS csslam::offload csslam::net_protocol csslam::net_admission ZLIB::ZLIB)
 # Session logs in PostgreSQL (libpq, Debian's libpq-dev) for a fleet: linked by
 # csslam_server only, never by the device side.
@@ -66,7 +67,7 @@ set_source_files_properties(admission.cc host_port.cc directory_lock.cc device_l
   postgres_step_log.cc
   durable_file.cc step_log.cc stream_gate.cc
   session_map.cc session.cc
-  offload_service.cc
+  offload_service.cc offload_service_maps.cc map_table.cc map_session.cc
   PROPERTIES COMPILE_OPTIONS "-Wall;-Wextra")
 
 # Tests: net/test/CMakeLists.txt, added from test/CMakeLists.txt (after enable_testing).

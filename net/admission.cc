@@ -42,6 +42,18 @@ std::string CheckDeviceId(const std::string& id) {
   return "";
 }
 
+std::string CheckMapName(const std::string& name) {
+  if (name.empty() || name.size() > 128) return "map: must have 1 to 128 characters";
+  // A map's name is a folder's under the log and export directories.
+  if (name.front() == '.') return "map: must not start with '.'";
+  for (const char c : name) {
+    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+                    c == '-' || c == '_' || c == '.';
+    if (!ok) return "map: only letters, digits, '-', '_' and '.'";
+  }
+  return "";
+}
+
 TokenTable::Digest TokenTable::Sha256(const std::string& text) {
   Digest digest;
   unsigned int size = 0;

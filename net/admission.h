@@ -41,6 +41,10 @@ class TokenTable {
 // "" or why `id` is not a device id the service accepts: 1 to 128 characters, each a
 // letter, a digit, '-', '_' or '.' (an id is a session's name in logs and file names).
 std::string CheckDeviceId(const std::string& id);
+// "" when `name` is a valid shared map name (the same rule as a device id: 1 to 128
+// letters, digits, '-', '_', '.', not starting with '.': it names a folder), else why
+// not, naming the field "map".
+std::string CheckMapName(const std::string& name);
 
 // Whether a gRPC address HOST:PORT names a loopback interface only: 127.0.0.0/8,
 // [::1] (or ::1), an IPv4-mapped 127.x, or "localhost". No name is resolved: any other

@@ -54,6 +54,13 @@ bool DeviceLinkOptions::IsValid(std::string* error) const {
     *error = "device id must have 1 to 128 characters";
     return false;
   }
+  if (!map.empty()) {
+    const std::string bad_map = CheckMapName(map);
+    if (!bad_map.empty()) {
+      *error = bad_map;
+      return false;
+    }
+  }
   for (const double v : {connect_timeout_s, backoff_initial_s, backoff_max_s, keepalive_s,
                          stream_timeout_s}) {
     if (!(v > 0.0) || !std::isfinite(v)) {
@@ -259,6 +266,7 @@ void DeviceLink::RunStream(const std::string& address) {
     hello->set_protocol_version(v1::PROTOCOL_VERSION_CURRENT);
     hello->set_device_id(options_.device_id);
     hello->set_token(options_.token);
+    hello->set_map(options_.map);
     v1::DeviceConfig* config = hello->mutable_config();
     config->set_config(options_.config.config);
     config->set_variable_type(static_cast<std::int32_t>(options_.config.type));

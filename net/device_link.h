@@ -34,6 +34,7 @@ struct DeviceLinkOptions {
   std::vector<std::string> servers;
   std::string device_id;
   std::string token;  ///< its secret (csslam_server --tokens_file); "": none sent
+  std::string map;    ///< the shared map it joins (csslam_device --map); "": its own session
   // TLS: the server's certificate chain is checked against these PEM root certificates
   // (the contents, not a path). "": a plain (insecure) channel.
   std::string tls_ca_pem;

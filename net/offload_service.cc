@@ -15,6 +15,8 @@
 
 #include "net/admission.h"
 #include "net/durable_file.h"
+#include "net/offload_service_internal.h"
+#include "net/serve_stream.h"
 #include "net/session_map.h"
 #include "net/step_log.h"
 #include "net/step_validator.h"
@@ -31,6 +33,11 @@ constexpr std::size_t kMaxHelloBytes = 16 << 10;
 SteadyClock::duration Seconds(double s) {
   return std::chrono::duration_cast<SteadyClock::duration>(std::chrono::duration<double>(s));
 }
+
+}  // namespace
+
+// Shared with net/offload_service_maps.cc (net/offload_service_internal.h).
+namespace service_internal {
 
 // The device's configuration as server options; "" or what is wrong with it.
 std::string ServerOptionsOf(const v1::DeviceConfig& config, VariableType* type,
@@ -90,8 +97,7 @@ Status KeepDamagedCopy(const std::string& log, std::string* copy) {
 }
 
 grpc::Status Refuse(grpc::ServerReaderWriter<v1::ServerToDevice, v1::DeviceToServer>* stream,
-                    grpc::StatusCode code, const std::string& reason,
-                    const std::string& peer = "") {
+                    grpc::StatusCode code, const std::string& reason, const std::string& peer) {
   LOG(WARNING) << "server: refused a device" << (peer.empty() ? "" : " from " + peer) << ": "
                << reason;
   v1::ServerToDevice refusal;
@@ -100,7 +106,9 @@ grpc::Status Refuse(grpc::ServerReaderWriter<v1::ServerToDevice, v1::DeviceToSer
   return grpc::Status(code, reason);
 }
 
-}  // namespace
+}  // namespace service_internal
+
+using namespace service_internal;  // NOLINT: this file's own helpers
 
 void LogSessionStats(const std::string& device_id, const SessionStats& s) {
   LOG(INFO) << "session " << device_id << ": " << s.steps_received << " steps ("
@@ -151,6 +159,7 @@ void OffloadService::Sweep(SteadyClock::time_point now) {
     gate_logged_ = counts.displaced + counts.refused;
     gate_log_due_ = now + std::chrono::seconds(5);
   }
+  SweepMaps(now);
   if (options_.session_idle_s <= 0.0) return;
   std::vector<std::pair<std::string, std::shared_ptr<Session>>> idle;
   {
@@ -201,6 +210,7 @@ void OffloadService::Shutdown() {
     });
   }
   for (std::thread& t : stoppers) t.join();
+  StopMaps();
 }
 
 void OffloadService::Drain() {
@@ -565,6 +575,8 @@ Status OffloadService::Recover(const std::string& import_dir, RecoverySummary* s
                              "log was not cut, renamed or replaced)");
       }
     }
+    const Status maps = RecoverMaps(summary);
+    if (!maps.ok()) return maps;
   }
   if (!import_dir.empty()) {
     std::vector<std::string> ids;
@@ -764,6 +776,11 @@ grpc::Status OffloadService::Connect(
   }
   gate_.Admit(context);
   const std::string id = hello.device_id();
+  // A member of a shared map joins it: no session of its own (net/offload_service_maps.cc).
+  const MapDefinition* member_of = options_.maps ? options_.maps->MapOf(id) : nullptr;
+  if (!hello.map().empty() || member_of != nullptr) {
+    return ConnectMapMember(context, stream, hello, member_of);
+  }
   if (const std::string later = PageIn(hello); !later.empty()) {
     // No Refusal message (a device takes that as final): a status it retries after.
     return grpc::Status(grpc::StatusCode::UNAVAILABLE, id + ": " + later + "; retry later");
@@ -793,78 +810,14 @@ grpc::Status OffloadService::Connect(
     return grpc::Status(grpc::StatusCode::UNAVAILABLE, "could not write the Welcome");
   }
 
-  // The writer: messages down as they come due, a Ping when idle; it also ends the
-  // stream when the device has been silent too long (a Read cannot time out).
-  std::atomic<bool> done{false};
-  std::atomic<bool> goodbye{false};
-  std::atomic<SteadyClock::rep> last_heard{SteadyClock::now().time_since_epoch().count()};
-  std::thread writer([&] {
-    auto last_write = SteadyClock::now();
-    while (!done) {
-      v1::ServerToDevice message;
-      const auto now = SteadyClock::now();
-      if (session->PopOutbound(generation, now + Seconds(options_.keepalive_s), &message)) {
-        if (!stream->Write(message)) break;
-        last_write = SteadyClock::now();
-        continue;
-      }
-      if (session->stopped() || done) break;
-      const SteadyClock::time_point heard{SteadyClock::duration(last_heard.load())};
-      if (SteadyClock::now() - heard > Seconds(options_.stream_timeout_s)) {
-        LOG(WARNING) << "server: device " << id << " silent for "
-                     << options_.stream_timeout_s << " s: ending its stream";
-        break;
-      }
-      if (SteadyClock::now() - last_write >= Seconds(options_.keepalive_s)) {
-        message.Clear();
-        message.mutable_ping();
-        if (!stream->Write(message)) break;
-        last_write = SteadyClock::now();
-      }
-    }
-    // A goodbye: what is due by then still goes down before the call ends, above all
-    // the last steps' acknowledgement (the device counts them durable only from it;
-    // ending on `done` mid-queue lost it now and then).
-    if (goodbye) {
-      v1::ServerToDevice rest;
-      while (session->PopOutbound(generation, SteadyClock::now(), &rest) && stream->Write(rest)) {
-      }
-    }
-    if (!done) context->TryCancel();  // ends the Read below if the writer ended first
-  });
-
-  std::string error;
-  bool bye = false;
-  v1::DeviceToServer message;
-  while (stream->Read(&message)) {
-    last_heard = SteadyClock::now().time_since_epoch().count();
-    if (message.has_step()) {
-      StepMessage step;
-      Status status = FromProto(message.step(), options_.limits, &step);
-      if (status.ok()) status = session->Accept(std::move(step));
-      if (!status.ok()) {
-        error = status.message();
-        break;
-      }
-    } else if (message.has_bye()) {
-      bye = true;
-      goodbye = true;  // before `done`, for the writer
-      break;
-    } else if (message.has_hello()) {
-      error = "a second Hello on one stream";
-      break;
-    }
-    // Ping, or a payload of a newer protocol: ignored.
-  }
-  done = true;
-  // A dead stream: end the writer's Write at once. Otherwise (a goodbye, or a refusal
-  // still to be written) the writer sees `done` within one keepalive period.
-  if (error.empty() && !bye) context->TryCancel();
-  writer.join();
-  if (!error.empty()) {
+  const StreamEnd end = ServeStream(context, stream, session.get(), generation, id,
+                                    options_.keepalive_s, options_.stream_timeout_s,
+                                    options_.limits);
+  if (!end.error.empty()) {
     Detach(id, generation, false);
-    return Refuse(stream, grpc::StatusCode::INVALID_ARGUMENT, id + ": " + error);
+    return Refuse(stream, grpc::StatusCode::INVALID_ARGUMENT, id + ": " + end.error);
   }
+  const bool bye = end.bye;
   if (bye) LOG(INFO) << "server: device " << id << " said goodbye";
   Detach(id, generation, bye);
   return grpc::Status::OK;

@@ -17,6 +17,8 @@
 
 #include "net/admission.h"
 #include "net/codec.h"
+#include "net/map_session.h"
+#include "net/map_table.h"
 #include "net/proto/csslam.grpc.pb.h"
 #include "net/session.h"
 #include "net/session_log_store.h"
@@ -54,6 +56,10 @@ struct OffloadServiceOptions {
   // Admission (net/admission.h): null admits any device (csslam_server then listens on
   // loopback only); otherwise a Hello must carry its device's token.
   std::shared_ptr<const TokenTable> tokens;
+  // Shared maps (csslam_server --maps_file; docs/shared_maps.md): a member device joins
+  // its map (Hello.map) instead of opening a session of its own. Null: no maps. Their
+  // logs are files only (WAL_DIR/maps/NAME/DEVICE_ID.wal; not with a log store).
+  std::shared_ptr<const MapTable> maps;
 };
 
 struct RecoverySummary {
@@ -62,12 +68,17 @@ struct RecoverySummary {
   int cut_tails = 0;         ///< logs cut at a torn or corrupt record (copy: LOG.damaged)
   int unreadable_logs = 0;   ///< unusable (no header, bad configuration): LOG.unreadable
   int imported_maps = 0;
+  int shared_maps = 0;        ///< shared maps restored from their members' logs
+  int shared_map_steps = 0;   ///< ... their steps, over all members
 };
 
 // The server's end of the link: one Session per device id, created on its Hello with
 // the device's configuration, resumed when the device reconnects, freed on its Bye or
 // when idle (and paged in again, from its log or exported map, if the device resumes).
-// Sessions share nothing.
+// Sessions share nothing. A device listed in a shared map (OffloadServiceOptions::maps)
+// joins that map instead (one MapSession per map, created when its first member says
+// Hello or restored from its members' logs at start): maps share nothing with each
+// other nor with sessions, and a member only ever feeds and hears its own map.
 class OffloadService final : public v1::Offload::Service {
  public:
   explicit OffloadService(const OffloadServiceOptions& options);
@@ -106,6 +117,7 @@ class OffloadService final : public v1::Offload::Service {
   // streams past their Hello deadline are ended, idle sessions closed.
   void Sweep(std::chrono::steady_clock::time_point now);
   std::vector<std::pair<std::string, SessionStats>> Stats() const;
+  std::vector<std::pair<std::string, MapSessionStats>> MapStats() const;
 
  private:
   struct Entry {
@@ -154,6 +166,47 @@ class OffloadService final : public v1::Offload::Service {
   // exported (not in a drain with a log store: the next server has the session and
   // saves its map), its log released, its figures logged.
   void HandOver(const std::string& device_id, Session* session);
+
+  // Shared maps (net/offload_service_maps.cc). A map lives for the server's life (and
+  // across restarts, by its members' logs): a member that leaves (goodbye, idle)
+  // keeps its trajectory in it; once every member that joined has left, the joint map
+  // is exported (export_dir), and again at Shutdown.
+  enum class MapLeft { kNo, kGoodbye, kIdle };
+  struct MapMember {
+    grpc::ServerContext* attached = nullptr;
+    int generation = 0;
+    bool joined = false;  // has said Hello (or has a restored log)
+    MapLeft left = MapLeft::kNo;
+    std::chrono::steady_clock::time_point idle_since = std::chrono::steady_clock::now();
+  };
+  struct MapEntry {
+    std::shared_ptr<MapSession> session;
+    std::string config_key;
+    std::vector<MapMember> members;
+    bool exported_since_left = false;  // the all-left export is done
+  };
+  // The stream of a member of `map` after its admission (tokens checked): its Hello
+  // checked against the map (name, membership, configuration, type), then served.
+  grpc::Status ConnectMapMember(
+      grpc::ServerContext* context,
+      grpc::ServerReaderWriter<v1::ServerToDevice, v1::DeviceToServer>* stream,
+      const v1::Hello& hello, const MapDefinition* member_of);
+  // Finds or creates the map of a checked Hello and attaches the member; "" or why not
+  // (`temporary`: the server's passing trouble, which the device retries).
+  std::string OpenMapMember(const v1::Hello& hello, const MapDefinition& map,
+                            grpc::ServerContext* context, std::shared_ptr<MapSession>* session,
+                            int* member, bool* resumed, int* generation, bool* temporary);
+  void DetachMapMember(const std::string& map, int member, int generation, bool bye);
+  // Restores every map with logs under WAL_DIR/maps (a folder of a map the table does
+  // not define is left alone, with an error logged).
+  Status RecoverMaps(RecoverySummary* summary);
+  Status RestoreMap(const MapDefinition& map, const std::filesystem::path& folder,
+                    RecoverySummary* summary);
+  // Marks idle members left; exports a map all of whose joined members have left.
+  void SweepMaps(std::chrono::steady_clock::time_point now);
+  void ExportSharedMap(MapSession* session, double wait_s);
+  void StopMaps();  // at Shutdown: every map stopped, exported, its logs released
+  std::map<std::string, MapEntry> maps_;  // with mutex_
 
   const OffloadServiceOptions options_;
   StreamGate gate_;

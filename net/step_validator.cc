@@ -210,7 +210,8 @@ Status StepValidator::Check(const StepMessage& step) const {
     }
   }
   for (std::size_t i = 0; i < step.held.size(); ++i) {
-    if (Find(step.held[i], added) == nullptr) {
+    if (Find(step.held[i], added) == nullptr &&
+        !(foreign_held_ && foreign_held_(step.held[i]))) {
       return Status::Error(where + ".held[" + std::to_string(i) + "]: variable " +
                            std::to_string(step.held[i]) + " is not in the session");
     }

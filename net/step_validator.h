@@ -2,6 +2,8 @@
 #define CSSLAM_NET_STEP_VALIDATOR_H_
 
 #include <cstdint>
+#include <functional>
+#include <utility>
 #include <unordered_map>
 
 #include "base/status.h"
@@ -48,6 +50,16 @@ class StepValidator {
   // Records the step's new variables. Requires Check(step).ok().
   void Accept(const StepMessage& step);
 
+  // A shared map's member (net/map_session.h) also holds other devices' poses, from
+  // loop-closure packages, under keys it never names as its own: a held key the
+  // session lacks is accepted when `accept(key)` says it is such a pose of the map.
+  void AllowForeignHeld(std::function<bool(Key)> accept) { foreign_held_ = std::move(accept); }
+
+  // Whether an accepted step brought `key` as a pose.
+  bool HasPose(Key key) const {
+    const auto it = kinds_.find(key);
+    return it != kinds_.end() && it->second == VariableKind::kPose;
+  }
   std::int64_t num_variables() const { return static_cast<std::int64_t>(kinds_.size()); }
 
  private:
@@ -67,6 +79,7 @@ class StepValidator {
   const StepLimits limits_;
   KindMap kinds_;  // every variable of the session
   bool has_pose_ = false;
+  std::function<bool(Key)> foreign_held_;
 };
 
 }  // namespace csslam

@@ -47,6 +47,8 @@ MapServer::MapServer(VariableType type, int num_devices, const ServerOptions& op
   CHECK_GE(num_devices, 1);
   devices_.resize(num_devices);
   for (int d = 0; d < num_devices; ++d) component_.push_back(d);
+  front_.devices.resize(num_devices);
+  front_.component = component_;
 }
 
 Status MapServer::AddInterDeviceEdge(const InterDeviceEdge& inter) {
@@ -103,6 +105,7 @@ Status MapServer::Receive(int device, const StepMessage& step) {
                            std::to_string(edge.to) + " has a key outside [0, 2^40)");
     }
   }
+  std::lock_guard<std::mutex> lock(exchange_mutex_);
   pending_.emplace_back(device, step);
   return Status::Ok();
 }
@@ -221,14 +224,18 @@ std::vector<std::pair<int, SummaryMessage>> MapServer::RunCycle(MapCycleSummary*
   if (cycle == nullptr) cycle = &local;
   *cycle = MapCycleSummary();
   std::vector<std::pair<int, SummaryMessage>> summaries;
-  if (pending_.empty()) return summaries;
+  std::deque<std::pair<int, StepMessage>> taken;
+  {
+    std::lock_guard<std::mutex> lock(exchange_mutex_);
+    taken.swap(pending_);
+  }
+  if (taken.empty()) return summaries;
   std::set<int> stepped;
-  for (const auto& [device, step] : pending_) {
+  for (const auto& [device, step] : taken) {
     Integrate(device, step);
     stepped.insert(device);
     ++cycle->steps_integrated;
   }
-  pending_.clear();
   EnterInterDeviceEdges(cycle);
   // A summary sent earlier may have made a device drop variables after it reported
   // them: model its drop rule (as Server does), so that reloads err on the side of more.
@@ -302,6 +309,16 @@ std::map<Key, Eigen::VectorXd> MapServer::DeviceEstimate(int device) const {
     estimate[DeviceKeyOf(key).key] = InDeviceFrame(device, key);
   }
   return estimate;
+}
+
+PoseGraph MapServer::JointMap() const {
+  PoseGraph graph;
+  for (const Key key : problem_.Keys()) {
+    graph.vertices[key] = Vertex{problem_.Type(key), problem_.Value(key)};
+    if (problem_.IsConstant(key)) graph.fixed.insert(key);
+  }
+  for (const auto& [id, edge] : edges_) graph.edges.push_back(edge);
+  return graph;
 }
 
 void MapServer::DropUnanchoredPendants(const std::set<Key>& separators,
@@ -483,6 +500,7 @@ Key MapServer::MapKeyOf(int device, Key key) {
 
 void MapServer::Publish() {
   if (!options_.early_loop_closure) return;
+  std::lock_guard<std::mutex> lock(exchange_mutex_);
   for (auto& step : integrated_) published_steps_.push_back(std::move(step));
   integrated_.clear();
   for (Edge& edge : entered_) published_edges_.push_back(std::move(edge));
@@ -493,10 +511,7 @@ void MapServer::Publish() {
 }
 
 void MapServer::SyncFrontEnd() {
-  if (front_.devices.empty()) {
-    front_.devices.resize(devices_.size());
-    front_.component = component_;
-  }
+  std::lock_guard<std::mutex> lock(exchange_mutex_);
   for (const auto& [device, step] : published_steps_) {
     AddStep(device, step, &front_.problem, &front_.devices[device], nullptr);
   }

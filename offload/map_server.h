@@ -1,8 +1,10 @@
 #ifndef CSSLAM_OFFLOAD_MAP_SERVER_H_
 #define CSSLAM_OFFLOAD_MAP_SERVER_H_
 
+#include <atomic>
 #include <deque>
 #include <map>
+#include <mutex>
 #include <optional>
 #include <set>
 #include <string>
@@ -68,7 +70,12 @@ struct MapCycleSummary {
 // last published cycle left it (Publish), as Server's are. Another device e's pose k
 // carries the key ForeignKey(e, k) = (e + 1)·2^40 + k, never one of the device's own.
 //
-// One thread: every method is called from the caller's thread (the simulated runtime).
+// Threads, as Server's: the front end (Receive, HasPendingSteps, LoopClosurePackageFor)
+// may run on one thread while the back end (RunCycle, Publish) runs on another. Receive
+// only queues the step under a short lock, and the front end builds packages from its
+// own copy of the map, brought up to date (under the same lock) from what the back end
+// last published. The other accessors (problem(), last_step(), Tied(), DeviceEstimate())
+// belong to the back end's thread, or to any thread once both are idle.
 class MapServer {
  public:
   static constexpr int kDeviceKeyBits = 40;
@@ -90,7 +97,10 @@ class MapServer {
   // Caches device `device`'s step until the next cycle. Fails on a device index out of
   // range or a key outside [0, 2^40).
   Status Receive(int device, const StepMessage& step);
-  bool HasPendingSteps() const { return !pending_.empty(); }
+  bool HasPendingSteps() const {
+    std::lock_guard<std::mutex> lock(exchange_mutex_);
+    return !pending_.empty();
+  }
   // One cycle: integrates the cached steps, enters the inter-device edges whose poses
   // exist (tying frames), solves the joint problem warm-started and summarizes for
   // every device that has poses. Returns (device, summary) pairs by device.
@@ -116,6 +126,10 @@ class MapServer {
   // Device `device`'s variables (its own keys) in its own frame (relative to its first
   // pose).
   std::map<Key, Eigen::VectorXd> DeviceEstimate(int device) const;
+  // The joint map: every variable under its map key at the server's estimate (each tied
+  // component in the frame of its lowest device; the anchors fixed) and every factor
+  // integrated, the inter-device edges included, in map keys.
+  PoseGraph JointMap() const;
 
  private:
   struct DeviceState {
@@ -161,6 +175,8 @@ class MapServer {
   KeptSystemSolver solver_;
   std::vector<DeviceState> devices_;
   std::vector<int> component_;  // per device: the lowest device index of its component
+  // Guards pending_ and the published_* members: what passes between the threads.
+  mutable std::mutex exchange_mutex_;
   std::deque<std::pair<int, StepMessage>> pending_;
   std::vector<Edge> waiting_inter_device_;  // map keys, in the order given
   std::map<FactorId, Edge> edges_;          // every factor's measurement (map keys)
@@ -180,7 +196,7 @@ class MapServer {
     std::vector<int> component;
   };
   FrontEnd front_;
-  int covered_packages_skipped_ = 0;
+  std::atomic<int> covered_packages_skipped_{0};
 };
 
 }  // namespace csslam

@@ -124,6 +124,56 @@ case "$case_name" in
     stop_server s
     grep -q "session m3500: 350 steps" "$work/s.err" || fail "the session did not log 350 steps"
     ;;
+  shared_map)
+    # Issue 27: M3500 cut in two devices (csslam_generate --kind=split) on one shared map
+    # (csslam_server --maps_file, csslam_device --map), real clocks, each device scored
+    # against the joint reference in its own frame (--map_reference). Alone (a session
+    # each; csslam_bench --devices=2) device 0 is 2.1 m and device 1 9.8 m off; together
+    # in the simulation 0.37-0.40 and 0.81-1.48 m (bench/RESULTS.md, issue 27).
+    "$apps/csslam_generate" --kind=split --devices=2 --dataset="$m3500" \
+      --output="$work/m3500_split" > /dev/null 2> "$work/generate.err"
+    printf '# the shared maps of this test\nm3500 d0,d1 m3500_split.inter_device.txt\n' > "$work/maps"
+    start_server s --maps_file="$work/maps" --wal_dir="$work/wal" --export_dir="$work/export"
+    for d in 0 1; do
+      start_device d$d --server=127.0.0.1:$PORT_s --map=m3500 --config=temporal \
+        --dataset="$work/m3500_split.device$d.g2o" --map_reference="$work/m3500_split"
+    done
+    wait_device d0
+    wait_device d1
+    for d in 0 1; do
+      check_device d$d 'r["steps_answered"] == 175 and l["steps_sent"] == 175 and not l["refused"] and l["decode_errors"] == 0'
+      check_device d$d 'r["summaries_applied"] > 20 and l["summaries_rejected"] == 0 and j["map"] == "m3500"'
+    done
+    check_device d0 'r["translation_error_m"]["mean"] < 1.0'
+    check_device d1 'r["translation_error_m"]["mean"] < 3.0'
+    stop_server s
+    grep -q "map m3500: 350 steps" "$work/s.err" || fail "the map did not log 350 steps"
+    grep -q "1 ties, 399 inter-device edges entered" "$work/s.err" || fail "the devices were not tied"
+    [ "$(grep -c "said goodbye to map m3500" "$work/s.err")" = 2 ] || fail "not every device said goodbye"
+    python3 - "$work/export/maps/m3500" <<'PY' || fail "the exported joint map"
+import sys
+lines = open(sys.argv[1] + "/joint.g2o").read().split("\n")
+vertices = sum(1 for l in lines if l.startswith("VERTEX_SE2"))
+span = 1 << 40
+inter = 0
+for l in lines:
+    if l.startswith("EDGE_SE2"):
+        a, b = int(l.split()[1]), int(l.split()[2])
+        inter += (a < span) != (b < span)
+assert vertices == 3500 and inter == 399, (vertices, inter)
+PY
+    ;;
+  shared_map_refused)
+    # A device naming a map it is not a member of: refused (exit 3), its reason in the
+    # JSON, every step still answered alone.
+    printf 'alpha a0\nbeta b0\n' > "$work/maps"
+    start_server s --maps_file="$work/maps"
+    start_device a0 --server=127.0.0.1:$PORT_s --map=beta --config=temporal --max_steps=20
+    wait_device_exit a0 3
+    check_device a0 'l["refused"] and "device a0 is not a member of map beta" in l["last_error"] and r["steps_answered"] == 20'
+    grep -q "device a0 is not a member of map beta" "$work/a0.err" || fail "no reason on stderr"
+    stop_server s
+    ;;
   four_devices)
     # Four devices with different data sets on one server at once: each gets its own
     # session and its own correct result (a summary of another map would be refused).

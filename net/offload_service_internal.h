@@ -1,0 +1,33 @@
+#ifndef CSSLAM_NET_OFFLOAD_SERVICE_INTERNAL_H_
+#define CSSLAM_NET_OFFLOAD_SERVICE_INTERNAL_H_
+
+// Helpers of OffloadService shared by its two source files (offload_service.cc, the
+// sessions; offload_service_maps.cc, the shared maps). Not part of any interface.
+
+#include <string>
+
+#include <grpcpp/grpcpp.h>
+
+#include "base/status.h"
+#include "net/proto/csslam.grpc.pb.h"
+#include "offload/server.h"
+
+namespace csslam {
+namespace service_internal {
+
+// The device's configuration as server options; "" or what is wrong with it.
+std::string ServerOptionsOf(const v1::DeviceConfig& config, VariableType* type,
+                            ServerOptions* options);
+// The configuration as one comparable text.
+std::string ConfigKey(const v1::DeviceConfig& c);
+// Copies the whole of `log` to LOG.damaged (LOG.damaged.1, .2, ... when taken), durably.
+Status KeepDamagedCopy(const std::string& log, std::string* copy);
+// Writes a Refusal with `reason`, logs it (with the peer) and returns the status.
+grpc::Status Refuse(grpc::ServerReaderWriter<v1::ServerToDevice, v1::DeviceToServer>* stream,
+                    grpc::StatusCode code, const std::string& reason,
+                    const std::string& peer = "");
+
+}  // namespace service_internal
+}  // namespace csslam
+
+#endif  // CSSLAM_NET_OFFLOAD_SERVICE_INTERNAL_H_
