@@ -340,7 +340,10 @@ void MapSession::BackEnd() {
     }
     MapCycleSummary cycle;
     const auto start = SteadyClock::now();
-    std::vector<std::pair<int, SummaryMessage>> summaries = server_.RunCycle(&cycle);
+    // Only the members a step of which the cycle took: another's would repeat its
+    // server step, and its device refuses that as stale.
+    std::vector<std::pair<int, SummaryMessage>> summaries =
+        server_.RunCycle(&cycle, /*publish=*/true, /*stepped_only=*/true);
     server_mutex_.unlock();
     const double seconds = std::chrono::duration<double>(SteadyClock::now() - start).count();
     std::lock_guard<std::mutex> lock(mutex_);

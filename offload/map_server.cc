@@ -219,7 +219,8 @@ void MapServer::EnterInterDeviceEdges(MapCycleSummary* cycle) {
 }
 
 std::vector<std::pair<int, SummaryMessage>> MapServer::RunCycle(MapCycleSummary* cycle,
-                                                                 bool publish) {
+                                                                 bool publish,
+                                                                 bool stepped_only) {
   MapCycleSummary local;
   if (cycle == nullptr) cycle = &local;
   *cycle = MapCycleSummary();
@@ -261,6 +262,7 @@ std::vector<std::pair<int, SummaryMessage>> MapServer::RunCycle(MapCycleSummary*
   const auto summary_start = std::chrono::steady_clock::now();
   for (int d = 0; d < num_devices(); ++d) {
     if (devices_[d].first_pose < 0) continue;
+    if (stepped_only && stepped.count(d) == 0) continue;
     SummaryMessage summary;
     const Status status = Summarize(d, &summary);
     if (!status.ok()) {

@@ -106,8 +106,12 @@ class MapServer {
   // every device that has poses. Returns (device, summary) pairs by device.
   // `publish`: hand the cycle's steps and estimate to the front end as soon as the
   // solve ends; false leaves that to Publish() (the simulation, at the cycle's end).
+  // `stepped_only`: summarize only the devices a step of which the cycle integrated
+  // (the network, where a cycle may hold one device's steps: another device's summary
+  // would carry its last server step again, and a device refuses that as stale).
   std::vector<std::pair<int, SummaryMessage>> RunCycle(MapCycleSummary* cycle = nullptr,
-                                                       bool publish = true);
+                                                       bool publish = true,
+                                                       bool stepped_only = false);
   // +lc, the front end: the package of device `device`'s step (none without such
   // factors, when its prior cannot be formed, or when a published cycle has integrated
   // the step already: its summary covers it).

@@ -142,7 +142,7 @@ case "$case_name" in
     wait_device d1
     for d in 0 1; do
       check_device d$d 'r["steps_answered"] == 175 and l["steps_sent"] == 175 and not l["refused"] and l["decode_errors"] == 0'
-      check_device d$d 'r["summaries_applied"] > 20 and l["summaries_rejected"] == 0 and j["map"] == "m3500"'
+      check_device d$d 'r["summaries_applied"] > 20 and r["summaries_rejected"] == 0 and j["map"] == "m3500"'
     done
     check_device d0 'r["translation_error_m"]["mean"] < 1.0'
     check_device d1 'r["translation_error_m"]["mean"] < 3.0'
