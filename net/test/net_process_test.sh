@@ -163,6 +163,56 @@ for l in lines:
 assert vertices == 3500 and inter == 399, (vertices, inter)
 PY
     ;;
+  shared_map_restart)
+    # The shared map's server killed (SIGKILL) mid-run and restarted on its port and its
+    # write-ahead log: the map is restored from its members' logs (--wal_dir/maps/m3500),
+    # both devices resume and resend what it lacks, and the exported joint map holds
+    # every pose of both and the edges between them.
+    "$apps/csslam_generate" --kind=split --devices=2 --dataset="$m3500" \
+      --output="$work/m3500_split" > /dev/null 2> "$work/generate.err"
+    printf 'm3500 d0,d1 m3500_split.inter_device.txt\n' > "$work/maps"
+    start_server s --maps_file="$work/maps" --wal_dir="$work/wal" --export_dir="$work/export"
+    for d in 0 1; do
+      start_device d$d --server=127.0.0.1:$PORT_s --map=m3500 --config=temporal \
+        --dataset="$work/m3500_split.device$d.g2o" --map_reference="$work/m3500_split" \
+        --connect_timeout_s=0.3 --stream_timeout_s=2 --realtime_factor=0.5
+    done
+    wait_for_step d0 40
+    kill -KILL "$PID_s"
+    wait "$PID_s" 2>/dev/null || true
+    [ -f "$work/wal/maps/m3500/d0.wal" ] && [ -f "$work/wal/maps/m3500/d1.wal" ] || fail "no member logs"
+    wait_for_step d0 60
+    start_server s --maps_file="$work/maps" --wal_dir="$work/wal" --export_dir="$work/export"
+    grep -q "restored map m3500 (temporal): [1-9][0-9]* steps" "$work/s.err" || fail "the map was not restored"
+    wait_device d0
+    wait_device d1
+    for d in 0 1; do
+      check_device d$d 'r["steps_answered"] == 175 and l["reconnects"] >= 1 and l["history_truncated"] is False and not l["refused"]'
+      check_device d$d 'r["summaries_rejected"] == 0 and r["summaries_applied"] > 10'
+    done
+    for d in 0 1; do
+      python3 - "$work/traj/d${d}_link.csv" <<'PY' || fail "link CSV of d$d"
+import csv, sys
+rows = list(csv.DictReader(open(sys.argv[1])))
+assert [int(r["step"]) for r in rows] == list(range(175)), "a gap in the per-step answers"
+off = [int(r["step"]) for r in rows if r["connected"] == "0"]
+assert off, "the device never saw the link down"
+# After the restart the restored map's summaries cover steps after the outage.
+assert int(rows[-1]["last_summary_step"]) > max(off), rows[-1]
+print("outage steps %d..%d, last summary step %s" % (min(off), max(off), rows[-1]["last_summary_step"]))
+PY
+    done
+    stop_server s
+    python3 - "$work/export/maps/m3500" <<'PY' || fail "the exported joint map"
+import sys
+lines = open(sys.argv[1] + "/joint.g2o").read().split("\n")
+vertices = sum(1 for l in lines if l.startswith("VERTEX_SE2"))
+span = 1 << 40
+inter = sum(1 for l in lines if l.startswith("EDGE_SE2")
+            and (int(l.split()[1]) < span) != (int(l.split()[2]) < span))
+assert vertices == 3500 and inter == 399, (vertices, inter)
+PY
+    ;;
   shared_map_refused)
     # A device naming a map it is not a member of: refused (exit 3), its reason in the
     # JSON, every step still answered alone.
