@@ -406,6 +406,20 @@ expect_refusal 2 "--tls_ca: cannot read" "$apps/csslam_device" --tls_ca="$work/n
   --dataset="$data/tinyGrid3D.g2o"
 expect_refusal 2 "--tls_server_name needs --tls_ca" "$apps/csslam_device" \
   --tls_server_name=localhost --dataset="$data/tinyGrid3D.g2o"
+# Shared maps (issue 27): a bad map name, a reference the dataset is not part of, a map
+# without a server, a maps file that cannot be read or lists a device twice (naming its
+# line): usage errors naming the flag, before any work.
+expect_early_refusal 2 "--map: only letters" "$apps/csslam_device" --map=a/b \
+  --dataset="$data/tinyGrid3D.g2o"
+expect_early_refusal 2 "--map: fixed-lag runs without a server" "$apps/csslam_device" --map=m \
+  --config=fixed-lag --dataset="$data/tinyGrid3D.g2o"
+expect_early_refusal 2 "--map_reference: --dataset=$data/tinyGrid3D.g2o is none of" \
+  "$apps/csslam_device" --map_reference="$work/no_such_split" --dataset="$data/tinyGrid3D.g2o"
+expect_refusal 2 "--maps_file: the maps file: cannot read" "$apps/csslam_server" \
+  --maps_file="$work/no_such_maps"
+printf 'm a,b\nn b\n' > "$work/maps_twice"
+expect_refusal 2 "maps_twice:2: device b is already a member of map m" "$apps/csslam_server" \
+  --maps_file="$work/maps_twice"
 # Addresses (issue 24 item 1): a malformed HOST:PORT or a port outside its range is a
 # usage error naming the flag, before any work (the device ran them as an outage).
 expect_refusal 2 "--listen: 'notanaddress' has no port" "$apps/csslam_server" \
