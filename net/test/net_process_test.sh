@@ -446,8 +446,10 @@ PY
     wait_device d
     check_device d 'r["steps_answered"] == 350 and l["refused"] is False and l["connections"] == 1'
     check_device d 'l["durable_through"] == 349 and r["summaries_applied"] > 0 and l["last_error"] == ""'
-    tr '\r' '\n' < "$work/d.err" | grep -q "ended the stream before a welcome: d: the server cannot log" \
-      || fail "the device did not log the server's reason"
+    # grep without -q reads to the end: -q's early exit would kill tr with SIGPIPE, and
+    # pipefail would then fail the check now and then.
+    tr '\r' '\n' < "$work/d.err" | grep "ended the stream before a welcome: d: the server cannot log" \
+      > /dev/null || fail "the device did not log the server's reason"
     stop_server s
     ;;
   big_hello)
