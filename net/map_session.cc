@@ -165,6 +165,10 @@ Status MapSession::Accept(int member, StepMessage step) {
   std::lock_guard<std::mutex> lock(mutex_);
   if (durable) ++stats_.logged_steps;
   if (log_failed) ++stats_.log_errors;
+  const SteadyClock::time_point now = SteadyClock::now();
+  m.step_gap = m.last_arrival == SteadyClock::time_point() ? SteadyClock::duration::zero()
+                                                           : now - m.last_arrival;
+  m.last_arrival = now;
   ++m.next_expected;
   ++stats_.steps_received;
   if (early_loop_closure_) package_queue_.emplace_back(member, step);
@@ -310,11 +314,43 @@ void MapSession::FrontEnd() {
   }
 }
 
+void MapSession::GatherMembers(std::unique_lock<std::mutex>* lock) {
+  // The members stepping now, and the shortest half step period among them: a cycle
+  // waits at most that long for the others' steps, so that it summarizes every member
+  // (a member whose step a cycle lacks gets no summary from it: MapServer::RunCycle's
+  // stepped_only), as when devices step together in the simulation.
+  const SteadyClock::time_point now = SteadyClock::now();
+  std::vector<int> stepping;
+  SteadyClock::duration wait = std::chrono::milliseconds(50);
+  for (int m = 0; m < num_members(); ++m) {
+    const Member& member = members_[m];
+    if (member.last_arrival == SteadyClock::time_point() ||
+        now - member.last_arrival > std::chrono::seconds(1) ||
+        member.step_gap == SteadyClock::duration::zero()) {
+      continue;
+    }
+    stepping.push_back(m);
+    wait = std::min(wait, member.step_gap / 2);
+  }
+  if (stepping.size() < 2) return;
+  const auto all_queued = [&] {
+    for (const int m : stepping) {
+      const bool queued = std::any_of(inbound_.begin(), inbound_.end(),
+                                      [m](const auto& item) { return item.first == m; });
+      if (!queued) return false;
+    }
+    return true;
+  };
+  changed_.wait_until(*lock, now + wait, [&] { return stopping_ || all_queued(); });
+}
+
 void MapSession::BackEnd() {
   while (true) {
     {
       std::unique_lock<std::mutex> lock(mutex_);
       changed_.wait(lock, [this] { return stopping_ || !inbound_.empty(); });
+      if (stopping_) return;
+      GatherMembers(&lock);
       if (stopping_) return;
       // A replay (restored steps, a long resend) in chunks, as it first came: a quarter
       // of the replay left per cycle, at least catch_up_chunk_steps steps per member.

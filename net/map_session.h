@@ -117,7 +117,13 @@ class MapSession {
     int catch_up_until = 0;  // steps before it are a replay
     std::deque<Outbound> outbound;
     int generation = 0;
+    std::chrono::steady_clock::time_point last_arrival;  // of its newest step
+    std::chrono::steady_clock::duration step_gap{};      // between its last two steps
   };
+  // The back end's wait for the members stepping together (BackEnd): until every
+  // member that sent a step within the last second has one queued, or half the
+  // shortest step period among them (at most 50 ms) has passed.
+  void GatherMembers(std::unique_lock<std::mutex>* lock);
 
   void FrontEnd();
   void BackEnd();
