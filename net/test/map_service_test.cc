@@ -482,5 +482,41 @@ TEST_F(MapServiceTest, TheLogsRestoreTheSameJointMap) {
   EXPECT_GT(after.vertices.at(kDeviceSpan + 3).value(1), 0.5);  // tied, as before
 }
 
+// A member's log with a torn end (a crash mid-write: here bytes appended) is cut after
+// a durable copy, the steps before it kept, and the map restored with the other
+// member's log whole; a folder of logs of a map --maps_file does not define is left
+// alone (not restored, not removed).
+TEST_F(MapServiceTest, ADamagedMemberLogIsCutAndAnUnknownMapLeftAlone) {
+  options_.wal_dir = (dir_ / "wal").string();
+  Start();
+  Client a0, a1;
+  ASSERT_EQ(Open(MapHello("a0", "alpha"), &a0), "");
+  ASSERT_EQ(Open(MapHello("a1", "alpha"), &a1), "");
+  SendChain(&a0, 0, 6, /*summary=*/false);
+  SendChain(&a1, 0, 5, /*summary=*/false);
+  Drop(&a0);
+  Drop(&a1);
+  Stop();
+  const fs::path log = dir_ / "wal" / "maps" / "alpha" / "a1.wal";
+  const auto whole = fs::file_size(log);
+  std::ofstream(log, std::ios::app | std::ios::binary) << std::string("\x07\x00\x00", 3);
+  fs::create_directories(dir_ / "wal" / "maps" / "gamma");
+  fs::copy_file(dir_ / "wal" / "maps" / "alpha" / "a0.wal", dir_ / "wal" / "maps" / "gamma" / "a0.wal");
+  Start();
+  EXPECT_EQ(recovered_.shared_maps, 1);
+  EXPECT_EQ(recovered_.shared_map_steps, 11);
+  EXPECT_EQ(recovered_.cut_tails, 1);
+  EXPECT_EQ(fs::file_size(log), whole);  // cut back to its last whole record
+  EXPECT_TRUE(fs::exists(log.string() + ".damaged"));
+  EXPECT_TRUE(fs::exists(dir_ / "wal" / "maps" / "gamma" / "a0.wal"));
+  Client back;
+  v1::DeviceToServer resume = MapHello("a1", "alpha");
+  resume.mutable_hello()->set_resume(true);
+  resume.mutable_hello()->set_next_step(5);
+  ASSERT_EQ(Open(resume, &back), "");
+  EXPECT_EQ(back.first.welcome().next_expected_step(), 5);
+  Drop(&back);
+}
+
 }  // namespace
 }  // namespace csslam
