@@ -188,7 +188,9 @@ PY
     wait_device d1
     for d in 0 1; do
       check_device d$d 'r["steps_answered"] == 175 and l["reconnects"] >= 1 and l["history_truncated"] is False and not l["refused"]'
-      check_device d$d 'r["summaries_rejected"] == 0 and r["summaries_applied"] > 10'
+      # None refused but as late: the restored map's first summary, of the last step its
+      # log had, may reach the device after the old server's summary of that same step.
+      check_device d$d 'l["summaries_rejected"] == 0 and r["summaries_applied"] > 10'
     done
     for d in 0 1; do
       python3 - "$work/traj/d${d}_link.csv" <<'PY' || fail "link CSV of d$d"
