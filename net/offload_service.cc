@@ -114,7 +114,9 @@ void LogSessionStats(const std::string& device_id, const SessionStats& s) {
             << s.covered_packages_skipped << " not built, a cycle had covered their step), "
             << s.outbound_dropped << " dropped; catch-up: "
             << s.caught_up_steps << " steps, " << s.suppressed_summaries << " summaries and "
-            << s.suppressed_packages << " packages not sent; " << s.restored_steps
+            << s.suppressed_packages << " packages not sent; "
+            << s.resume_discarded_summaries << " summaries built before a resume not sent; "
+            << s.restored_steps
             << " steps restored, " << s.logged_steps << " logged, " << s.log_errors
             << " log errors";
 }

@@ -126,6 +126,9 @@ Status Session::Restore(std::vector<StepMessage> steps, int* restored) {
   CHECK_EQ(next_expected_, 0) << "Restore after Accept";
   next_expected_ = static_cast<int>(steps.size());
   catch_up_until_ = std::max(catch_up_until_, next_expected_);
+  // The device is past these steps and has applied summaries of another server (or of
+  // this one before a restart): none until it has resumed (Attach says where it is).
+  if (next_expected_ > 0) server_.DeviceResumed(next_expected_);
   stats_.restored_steps = next_expected_;
   for (StepMessage& step : steps) {
     history_.push_back(step);
@@ -216,6 +219,21 @@ void Session::Enqueue(v1::ServerToDevice message) {
 int Session::Attach(int device_next_step) {
   std::lock_guard<std::mutex> lock(mutex_);
   catch_up_until_ = std::max(catch_up_until_, device_next_step);
+  if (device_next_step > 0) {
+    // Server::DeviceResumed: what was queued for the device before its Hello is built
+    // on a record its held lists no longer confirm; the first summary after step
+    // device_next_step + 1 supersedes it.
+    server_.DeviceResumed(device_next_step);
+    resumed_from_ = std::max(resumed_from_, device_next_step + 1);
+    for (auto it = outbound_.begin(); it != outbound_.end();) {
+      if (it->message.has_summary()) {
+        it = outbound_.erase(it);
+        ++stats_.resume_discarded_summaries;
+      } else {
+        ++it;
+      }
+    }
+  }
   ++generation_;
   changed_.notify_all();
   return generation_;
@@ -342,7 +360,9 @@ void Session::BackEnd() {
     ++stats_.cycles;
     stats_.cycle_time_total_s += seconds;
     stats_.cycle_time_max_s = std::max(stats_.cycle_time_max_s, seconds);
-    if (summary.has_value() && CatchingUp(summary->server_step)) {
+    if (summary.has_value() && summary->server_step < resumed_from_) {
+      ++stats_.resume_discarded_summaries;  // built before the device's resume was known
+    } else if (summary.has_value() && CatchingUp(summary->server_step)) {
       ++stats_.suppressed_summaries;  // the device moved past it during the cycle
     } else if (summary.has_value()) {
       Enqueue(std::move(message));

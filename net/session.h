@@ -60,6 +60,8 @@ struct SessionStats {
   int outbound_dropped = 0;
   int caught_up_steps = 0;        ///< fed in catch-up chunks
   int suppressed_summaries = 0;   ///< catch-up cycles: none computed, or outdated when done
+  // Summaries queued or built for a device before it resumed (Attach), not sent.
+  int resume_discarded_summaries = 0;
   int suppressed_packages = 0;  ///< of a replay, or dropped by a front end far behind
   int covered_packages_skipped = 0;  ///< not built: a finished cycle covered the step
   int restored_steps = 0;   ///< from a write-ahead log or a saved map, at start
@@ -105,7 +107,10 @@ class Session {
   int next_expected_step() const;
   // A new stream takes over the session's messages down; returns its generation.
   // `device_next_step`: the step the device will produce next (steps before it that
-  // the session lacks are a replay).
+  // the session lacks are a replay). A device past step 0 has resumed: the summaries
+  // still queued for it are discarded, and none goes before its step
+  // device_next_step + 1 is in (Server::DeviceResumed: the server's record of what
+  // the device holds restarts from that step's held list).
   int Attach(int device_next_step);
   // For the stream of generation `generation`: waits until a message down is due
   // (after the link delay) and takes it. False at `deadline`, when the session stops
@@ -165,6 +170,7 @@ class Session {
   std::deque<StepMessage> package_queue_;  // accepted, not yet seen by the front end
   int next_expected_ = 0;
   int catch_up_until_ = 0;  // steps before it are a replay
+  int resumed_from_ = 0;    // a summary of an earlier server step is not sent (Attach)
   struct Outbound {
     std::chrono::steady_clock::time_point due;  // after the link delay
     int hold_until = -1;  // due once next_expected_ reaches it (summary_hold_steps)

@@ -235,18 +235,32 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
   if (cycle == nullptr) cycle = &local;
   *cycle = ServerCycleSummary();
   std::deque<StepMessage> steps;
+  int resume_step = -1;
   {
     std::lock_guard<std::mutex> lock(pending_mutex_);
     steps.swap(pending_);
+    resume_step = resume_step_;
   }
   if (steps.empty()) return std::nullopt;
   for (const StepMessage& step : steps) {
     Integrate(step);
     ++cycle->steps_integrated;
   }
+  // After DeviceResumed: no summary before the held list of `resume_step` is in; once
+  // it is (device_held_ now), the record restarts from it alone.
+  bool resumed_record = true;
+  if (resume_step >= 0) {
+    if (last_step_ < resume_step) {
+      resumed_record = false;
+    } else {
+      last_summary_in_flight_ = false;
+      std::lock_guard<std::mutex> lock(pending_mutex_);
+      if (resume_step_ == resume_step) resume_step_ = -1;  // unless another resume came
+    }
+  }
   // A summary sent earlier may have made the device drop variables after it
   // reported them: model its drop rule, so that reloads err on the side of more.
-  if (last_summary_step_ >= 0) {
+  if (last_summary_in_flight_) {
     for (auto it = device_held_.begin(); it != device_held_.end();) {
       const bool kept = last_separators_.count(*it) > 0 || ArrivedAfterLastSummary(*it);
       it = kept ? std::next(it) : device_held_.erase(it);
@@ -264,7 +278,7 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
       std::chrono::duration<double>(std::chrono::steady_clock::now() - solve_start).count();
   cycle->server_step = last_step_;
   if (publish) Publish();
-  if (!summarize) return std::nullopt;
+  if (!summarize || !resumed_record) return std::nullopt;
 
   SummaryMessage summary;
   const auto summary_start = std::chrono::steady_clock::now();
@@ -285,9 +299,15 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
     return std::nullopt;
   }
   last_summary_step_ = summary.server_step;
+  last_summary_in_flight_ = true;
   last_separators_ = std::set<Key>(summary.separators.begin(), summary.separators.end());
   for (const Key key : summary.separators) device_held_.insert(key);
   return summary;
+}
+
+void Server::DeviceResumed(int next_step) {
+  std::lock_guard<std::mutex> lock(pending_mutex_);
+  resume_step_ = std::max(0, next_step) + 1;
 }
 
 bool Server::ArrivedAfterLastSummary(Key key) const {

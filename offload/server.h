@@ -105,7 +105,8 @@ class Server {
     return !pending_.empty();
   }
   // One back-end cycle: integrate the cached steps, solve, summarize. Returns no
-  // summary when nothing was integrated or the marginal failed (see `cycle`).
+  // summary when nothing was integrated, the marginal failed (see `cycle`), or the
+  // device has resumed and the step DeviceResumed waits for is not integrated yet.
   // `publish`: hand the cycle's estimate and steps to the front end as soon as the
   // solve ends (the threaded runtimes); false leaves that to Publish() (the simulation,
   // which publishes at the cycle's simulated end). `summarize` false: integrate and
@@ -116,6 +117,28 @@ class Server {
                                          bool publish = true, bool summarize = true);
   // Back end: publishes the last cycle's integrated steps and estimate to the front end.
   void Publish();
+
+  // The device has resumed: a Hello on a new stream (after a reconnect, a failover to
+  // this server, this server's restart) saying that it will produce step `next_step`
+  // next. Callable from any thread, also during a cycle.
+  //
+  // The contract that rebuilds the server's record of what the device holds (which
+  // separators a summary must reload) from what the device tells it, instead of
+  // carrying it in the session's log: the held list of step s is the device's
+  // variables after it added step s, before it applied the summaries that had reached
+  // it (offload/device_step.h), and the device applies the summaries it gets in order.
+  // A resumed device may have applied summaries this Server never made (another
+  // server's, before a failover; this process's before a restart) or missed some it
+  // did (lost with the old stream), and the old stream's messages all reach the
+  // device before its Hello: its step `next_step` applies every one of them, so the
+  // held list of step next_step + 1 is the first that shows them all. Until that step
+  // is integrated the server sends no summary (one built on an older held list could
+  // name as held a separator the device dropped, "missing separator", or be older than
+  // the summary the device applied, "stale"); from it on, the record restarts from
+  // that held list alone, with none of this Server's earlier summaries in flight (the
+  // session discards those it had not sent). The device keeps nothing extra for this:
+  // its held lists are in every step it sends, and in the log.
+  void DeviceResumed(int next_step);
 
   const GraphProblem& problem() const { return problem_; }
   int last_step() const { return last_step_; }
@@ -164,6 +187,12 @@ class Server {
   std::set<Key> device_held_;  // the device's variables as the server models them
   std::set<Key> last_separators_;
   int last_summary_step_ = -1;
+  // Whether the device is modeled to apply the last summary after the held list it
+  // last reported (its drop rule and separators); false after a resume's restart.
+  bool last_summary_in_flight_ = false;
+  // DeviceResumed: the step whose held list the record restarts from (-1: none
+  // pending). Guarded by pending_mutex_.
+  int resume_step_ = -1;
   int last_step_ = -1;
 
   // Early loop closure only. Back end -> front end, guarded by published_mutex_.

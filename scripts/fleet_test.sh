@@ -322,6 +322,17 @@ for d in devices:
               default=0)
     base_lag = max((i - int(row["last_summary_step"])
                     for i, row in enumerate(base_rows[d][first:], first)), default=0)
+    # A session restored on another server must not send what the device refuses: a
+    # summary older than the one it applied (stale) or one counting as held a separator
+    # it has dropped (missing separator; Server::DeviceResumed).
+    reasons = r.get("rejection_reasons", {})
+    failover_rejections = {k: v for k, v in reasons.items()
+                           if k in ("stale", "missing separator")}
+    totals["rejected"] += sum(reasons.values())
+    if reasons:
+        print(f"  {d}: summaries rejected: {reasons}")
+    if mode == "fleet" and failover_rejections:
+        ok = False
     within = error <= max(1.10 * base, base + 0.01)
     totals["accuracy_within"] += within
     # The comparison holds a summary to a step of the device's clock: a device that fell
@@ -349,7 +360,7 @@ print(f"accuracy after the kill within 10% of the undisturbed run over the same 
       f"{'' if not totals['not_comparable'] else ' (' + str(totals['not_comparable']) + ' not comparable)'}"
       f"; {totals['offline']} steps "
       f"taken offline in all (lag: the most steps a device's newest summary was behind, "
-      f"fleet/undisturbed; errors fleet/undisturbed)")
+      f"fleet/undisturbed; errors fleet/undisturbed); {totals['rejected']} summaries rejected")
 print(f"kill: {totals['acked_kill']} steps acknowledged by the killed server's sessions, "
       f"{totals['restored_kill']} restored after it; drain: {totals['acked_drain']} acknowledged, "
       f"{totals['restored_drain']} restored; {'no acknowledged step lost' if ok else 'FAILED'}")

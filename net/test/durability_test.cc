@@ -2,12 +2,14 @@
 // found, reported and cut, appends resumed after it), the saved map (g2o + metadata,
 // read back to the same step stream) and the service's recovery from both.
 #include <algorithm>
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <memory>
 #include <set>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <unistd.h>
@@ -21,6 +23,7 @@
 #include "datasets/synthetic.h"
 #include "net/durable_file.h"
 #include "net/offload_service.h"
+#include "net/session.h"
 #include "net/session_map.h"
 #include "net/step_log.h"
 #include "offload/device.h"
@@ -331,6 +334,55 @@ TEST_F(DurabilityTest, ServiceRestoresSessionsFromTheirLogs) {
   ASSERT_TRUE(ReadStepLog(LogFile(), CodecLimits(), &contents).ok());
   EXPECT_EQ(contents.steps.size(), 14u);
   EXPECT_EQ(contents.tail_problem, "");
+}
+
+// A restored session (its steps from a log) sends no summary before the device has
+// resumed and sent the step after its Hello's next step (Server::DeviceResumed): one
+// built on the logged held lists could be stale, or count as held what the device has
+// dropped since. A resume also discards the summaries still queued.
+TEST_F(DurabilityTest, ARestoredSessionSummarizesOnlyFromTheStepAfterTheResume) {
+  ServerOptions server_options;
+  server_options.separator_size = 20;
+  server_options.max_iterations = 5;
+  Session session(header_, VariableType::kPose2, server_options, SessionOptions());
+  int restored = 0;
+  ASSERT_TRUE(session.Restore({steps_.begin(), steps_.begin() + 15}, &restored).ok());
+  EXPECT_EQ(restored, 15);
+  // Long enough for the replay's cycle to end (it would have summarized step 14).
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  const int generation = session.Attach(18);  // the device will produce step 18 next
+  for (int k = 15; k < 22; ++k) ASSERT_TRUE(session.Accept(steps_[k]).ok());
+  std::vector<int> summaries;
+  int acked = -1;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  v1::ServerToDevice message;
+  while ((summaries.empty() || summaries.back() < 21) &&
+         session.PopOutbound(generation, deadline, &message)) {
+    if (message.has_summary()) summaries.push_back(message.summary().summary().server_step());
+    if (message.has_ack()) acked = message.ack().received_through();
+  }
+  EXPECT_EQ(acked, 21);
+  ASSERT_FALSE(summaries.empty());
+  for (const int step : summaries) EXPECT_GE(step, 19) << "a summary before the resume's step";
+  EXPECT_EQ(summaries.back(), 21);
+
+  // Two more steps whose summaries stay queued (the stream is gone), then a reconnect
+  // at step 24 with nothing to resend: they are discarded, and nothing is summarized
+  // until step 25 comes.
+  for (int k = 22; k < 24; ++k) ASSERT_TRUE(session.Accept(steps_[k]).ok());
+  std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+  const int again = session.Attach(24);
+  EXPECT_GE(session.stats().resume_discarded_summaries, 1);
+  int late = 0;
+  acked = -1;
+  while (session.PopOutbound(again, std::chrono::steady_clock::now() +
+                                        std::chrono::milliseconds(300), &message)) {
+    late += message.has_summary();
+    if (message.has_ack()) acked = message.ack().received_through();
+  }
+  EXPECT_EQ(late, 0);
+  EXPECT_EQ(acked, 23);  // acks are kept
+  session.Stop();
 }
 
 // A logged step the session would refuse (an edge to a variable that does not exist)

@@ -1,0 +1,209 @@
+// A device that moves to another server (a failover: the new server restores its
+// steps from the session's log) keeps having its summaries accepted: the new server
+// rebuilds its record of what the device holds from the device's own held lists
+// (Server::DeviceResumed), so that it neither sends a summary older than the one the
+// device applied last ("stale") nor counts as held a spatial separator the device has
+// dropped ("missing separator", which every later summary then inherited). The
+// control runs the same failover without DeviceResumed and checks that it does hit
+// those rejections, so that the first test can fail.
+
+#include <algorithm>
+#include <deque>
+#include <map>
+#include <optional>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "datasets/step_stream.h"
+#include "datasets/synthetic.h"
+#include "offload/configuration.h"
+#include "offload/device.h"
+#include "offload/device_step.h"
+#include "offload/server.h"
+
+namespace csslam {
+namespace {
+
+constexpr int kLag = 3;           // a summary of server step s lands at device step s + 3
+constexpr int kFailoverStep = 40;  // the device's Hello to the new server says next step 40
+constexpr int kCatchUpLag = 20;    // SessionOptions::catch_up_lag_steps
+
+struct Failover {
+  int applied_before = 0;            // summaries applied from the first server
+  int applied_after = 0;             // ... from the second
+  int rejected_after = 0;            // summaries of the second server the device refused
+  std::map<std::string, int> reasons;  // the device's rejection reasons, whole run
+  std::vector<std::string> rejections;  // each: the device's step, the server, why
+};
+
+// One device on a Manhattan world with many revisits, `config` with W = 20 (the memory
+// bound raised: a device at 3 W poses marginalizes its oldest locally, which no server
+// models before the next held list; not what is tested here): server A
+// for steps 0 .. kFailoverStep - 1 (each step's summary landing kLag steps later), then
+// A is gone: every summary it had made reaches the device with its next step (the old
+// stream's messages all arrive before the Hello), and server B restores the steps A
+// had logged (all of them), replaying them as a session does (a catch-up cycle that
+// summarizes nothing, then the cycles within kCatchUpLag steps of the device, which
+// do), and serves the device to the end. `resume`: B is told where the device resumed.
+Failover RunFailover(const std::string& config, bool resume) {
+  ManhattanOptions world;
+  world.poses = 450;
+  world.seed = 3;
+  world.grid_size = 5;
+  world.loop_closure_probability = 0.4;
+  const PoseGraph graph = GenerateManhattan(world);
+  const std::vector<Step> steps = MakeSteps(graph, 5);
+  Configuration configuration;
+  EXPECT_TRUE(ParseConfiguration(config, &configuration).ok());
+  DeviceOptions device_options;
+  ServerOptions server_options;
+  server_options.max_iterations = 10;
+  EXPECT_TRUE(ApplyConfiguration(configuration, 20, &device_options, &server_options).ok());
+  device_options.max_variables = 1000;
+  Device device(VariableType::kPose2, device_options);
+
+  std::vector<StepMessage> log;  // what the device sent: the session's log
+  struct InFlight {
+    int landing;  // the device step it lands at
+    bool from_b;
+    SummaryMessage summary;
+  };
+  std::deque<InFlight> in_flight;
+  std::deque<std::pair<int, LoopClosurePackage>> packages;
+  Failover result;
+  bool failed_over = false;
+
+  auto server = std::make_unique<Server>(VariableType::kPose2, server_options);
+  auto cycle = [&](Server* s, bool summarize) {
+    const std::optional<SummaryMessage> summary = s->RunCycle(nullptr, true, summarize);
+    if (summary.has_value()) {
+      in_flight.push_back({summary->server_step + kLag, failed_over, *summary});
+    }
+  };
+  for (int k = 0; k < static_cast<int>(steps.size()); ++k) {
+    if (k == kFailoverStep) {
+      // A is gone; its summaries all land now (worst case for B's record: the device's
+      // held list of step k predates them), its packages too.
+      for (InFlight& summary : in_flight) summary.landing = k;
+      for (auto& [landing, package] : packages) landing = k;
+      server = std::make_unique<Server>(VariableType::kPose2, server_options);
+      failed_over = true;
+      if (resume) server->DeviceResumed(k);
+      // The session's replay of the log: the steps more than kCatchUpLag behind the
+      // device in a cycle without a summary, a chunk that ends kCatchUpLag behind (the
+      // first a session summarizes), and the rest in the cycle that takes the device's
+      // step k.
+      const int unsummarized = k - kCatchUpLag - 5;
+      for (int j = 0; j < unsummarized; ++j) server->Receive(log[j]);
+      server->RunCycle(nullptr, true, /*summarize=*/false);
+      for (int j = unsummarized; j <= k - kCatchUpLag; ++j) server->Receive(log[j]);
+      cycle(server.get(), true);
+      for (int j = k - kCatchUpLag + 1; j < k; ++j) server->Receive(log[j]);
+    }
+    std::vector<bool> from_b;  // of each summary in the inbox
+    const DeviceStepOutcome outcome = RunDeviceStep(
+        steps[k],
+        [&](StepMessage message) {
+          log.push_back(message);
+          const std::optional<LoopClosurePackage> package = server->OnStep(message);
+          if (package.has_value()) packages.emplace_back(message.step + kLag, *package);
+        },
+        [&] {
+          DeviceInbox inbox;
+          // In landing order (B's replay summaries may land with A's last ones).
+          std::stable_sort(in_flight.begin(), in_flight.end(),
+                           [](const InFlight& a, const InFlight& b) { return a.landing < b.landing; });
+          while (!in_flight.empty() && in_flight.front().landing <= k) {
+            from_b.push_back(in_flight.front().from_b);
+            inbox.summaries.push_back(std::move(in_flight.front().summary));
+            in_flight.pop_front();
+          }
+          while (!packages.empty() && packages.front().first <= k) {
+            inbox.packages.push_back(std::move(packages.front().second));
+            packages.pop_front();
+          }
+          return inbox;
+        },
+        &device);
+    for (size_t i = 0; i < outcome.summaries.size(); ++i) {
+      const bool applied = outcome.summaries[i].applied;
+      if (!applied) {
+        result.rejections.push_back("step " + std::to_string(k) + (from_b[i] ? " (B): " : " (A): ") +
+                                    outcome.summaries[i].reason);
+      }
+      if (!from_b[i]) {
+        result.applied_before += applied;
+      } else {
+        applied ? ++result.applied_after : ++result.rejected_after;
+      }
+    }
+    cycle(server.get(), true);  // the back end: one cycle per step
+  }
+  result.reasons = device.rejection_reasons();
+  return result;
+}
+
+class ServerResumeTest : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(ServerResumeTest, ARestoredSessionsSummariesAreAcceptedByTheDevice) {
+  const Failover run = RunFailover(GetParam(), /*resume=*/true);
+  EXPECT_GE(run.applied_before, 20);
+  // Every summary of the new server is taken: none stale, none missing a separator.
+  EXPECT_EQ(run.rejected_after, 0);
+  EXPECT_TRUE(run.reasons.empty());
+  for (const std::string& rejection : run.rejections) ADD_FAILURE() << rejection;
+  EXPECT_GE(run.applied_after, 40);  // 90 steps in all: nearly one summary per step
+}
+
+// The control: without DeviceResumed the new server's replay summarizes the logged
+// steps (older than what the device applied: stale), models them as applied, and the
+// spatial summaries after them count as held separators the device dropped.
+TEST_P(ServerResumeTest, WithoutTheResumeTheSameFailoverIsRejected) {
+  Failover run = RunFailover(GetParam(), /*resume=*/false);
+  EXPECT_GE(run.reasons["stale"], 1);
+  EXPECT_GE(run.reasons["missing separator"], 1);
+}
+
+INSTANTIATE_TEST_SUITE_P(Spatial, ServerResumeTest,
+                         ::testing::Values("spatial", "spatial+s", "spatial+s+lc"),
+                         [](const ::testing::TestParamInfo<const char*>& info) {
+                           std::string name = info.param;
+                           for (char& c : name) c = (c == '+') ? '_' : c;
+                           return name;
+                         });
+
+// DeviceResumed's rule on its own: no summary before the held list of the step after
+// the resume is integrated, a summary from it on, and a resume at step 0 (a device that
+// has produced nothing) waits only for step 1.
+TEST(ServerResumeRuleTest, NoSummaryBeforeTheStepAfterTheResume) {
+  ManhattanOptions world;
+  world.poses = 100;
+  const std::vector<Step> steps = MakeSteps(GenerateManhattan(world), 5);
+  DeviceOptions device_options;
+  device_options.window_size = 5;
+  Device device(VariableType::kPose2, device_options);
+  ServerOptions options;
+  options.separator_size = 5;
+  Server server(VariableType::kPose2, options);
+  server.DeviceResumed(6);  // the device will produce step 6 next
+  for (int k = 0; k < 10; ++k) {
+    server.Receive(device.AddStep(steps[k]));
+    device.Solve(steps[k]);
+    const std::optional<SummaryMessage> summary = server.RunCycle();
+    EXPECT_EQ(summary.has_value(), k >= 7) << "step " << k;
+  }
+  Server fresh(VariableType::kPose2, options);
+  fresh.DeviceResumed(0);
+  Device other(VariableType::kPose2, device_options);
+  for (int k = 0; k < 3; ++k) {
+    fresh.Receive(other.AddStep(steps[k]));
+    EXPECT_EQ(fresh.RunCycle().has_value(), k >= 1) << "step " << k;
+  }
+}
+
+}  // namespace
+}  // namespace csslam
