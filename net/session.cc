@@ -219,11 +219,10 @@ void Session::Enqueue(v1::ServerToDevice message) {
 int Session::Attach(int device_next_step) {
   std::lock_guard<std::mutex> lock(mutex_);
   catch_up_until_ = std::max(catch_up_until_, device_next_step);
-  if (device_next_step > 0) {
+  if (device_next_step > 0 && server_.DeviceResumed(device_next_step)) {
     // Server::DeviceResumed: what was queued for the device before its Hello is built
     // on a record its held lists no longer confirm; the first summary after step
     // device_next_step + 1 supersedes it.
-    server_.DeviceResumed(device_next_step);
     resumed_from_ = std::max(resumed_from_, device_next_step + 1);
     for (auto it = outbound_.begin(); it != outbound_.end();) {
       if (it->message.has_summary()) {

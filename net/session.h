@@ -107,10 +107,11 @@ class Session {
   int next_expected_step() const;
   // A new stream takes over the session's messages down; returns its generation.
   // `device_next_step`: the step the device will produce next (steps before it that
-  // the session lacks are a replay). A device past step 0 has resumed: the summaries
-  // still queued for it are discarded, and none goes before its step
-  // device_next_step + 1 is in (Server::DeviceResumed: the server's record of what
-  // the device holds restarts from that step's held list).
+  // the session lacks are a replay). A device past step 0 has resumed: where the
+  // server's record of what the device holds matters (Server::DeviceResumed: spatial
+  // separators, SE(3) devices) the summaries still queued for it are discarded, and
+  // none goes before its step device_next_step + 1 is in (the record restarts from
+  // that step's held list).
   int Attach(int device_next_step);
   // For the stream of generation `generation`: waits until a message down is due
   // (after the link delay) and takes it. False at `deadline`, when the session stops

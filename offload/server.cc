@@ -305,9 +305,13 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
   return summary;
 }
 
-void Server::DeviceResumed(int next_step) {
+bool Server::DeviceResumed(int next_step) {
+  if (options_.policy != SeparatorPolicy::kSpatial && type_ != VariableType::kPose3) {
+    return false;  // temporal SE(2): the summaries depend on no record (server.h)
+  }
   std::lock_guard<std::mutex> lock(pending_mutex_);
   resume_step_ = std::max(0, next_step) + 1;
+  return true;
 }
 
 bool Server::ArrivedAfterLastSummary(Key key) const {

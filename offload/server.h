@@ -138,7 +138,13 @@ class Server {
   // that held list alone, with none of this Server's earlier summaries in flight (the
   // session discards those it had not sent). The device keeps nothing extra for this:
   // its held lists are in every step it sends, and in the log.
-  void DeviceResumed(int next_step);
+  // Only where the record decides what a summary carries: spatial separators (reloads)
+  // and SE(3) devices (landmarks: reloads, and the values a held landmark goes
+  // without). A temporal SE(2) summary's separators are the W newest poses, which every
+  // drop keeps, so it needs no record and goes as soon as the replay allows (one the
+  // device finds older than its last is refused as stale, harmlessly, and counted
+  // late). Returns whether summaries wait (false: nothing changes).
+  bool DeviceResumed(int next_step);
 
   const GraphProblem& problem() const { return problem_; }
   int last_step() const { return last_step_; }

@@ -322,12 +322,12 @@ for d in devices:
               default=0)
     base_lag = max((i - int(row["last_summary_step"])
                     for i, row in enumerate(base_rows[d][first:], first)), default=0)
-    # A session restored on another server must not send what the device refuses: a
-    # summary older than the one it applied (stale) or one counting as held a separator
-    # it has dropped (missing separator; Server::DeviceResumed).
+    # A session restored on another server must not count as held a separator the
+    # device has dropped (missing separator; Server::DeviceResumed). A temporal SE(2)
+    # session may send a replayed summary older than the device's last (stale: refused
+    # harmlessly, counted late); a spatial or SE(3) one waits for the device.
     reasons = r.get("rejection_reasons", {})
-    failover_rejections = {k: v for k, v in reasons.items()
-                           if k in ("stale", "missing separator")}
+    failover_rejections = {k: v for k, v in reasons.items() if k == "missing separator"}
     totals["rejected"] += sum(reasons.values())
     if reasons:
         print(f"  {d}: summaries rejected: {reasons}")

@@ -336,15 +336,18 @@ TEST_F(DurabilityTest, ServiceRestoresSessionsFromTheirLogs) {
   EXPECT_EQ(contents.tail_problem, "");
 }
 
-// A restored session (its steps from a log) sends no summary before the device has
-// resumed and sent the step after its Hello's next step (Server::DeviceResumed): one
+// A restored spatial session (its steps from a log) sends no summary before the device
+// has resumed and sent the step after its Hello's next step (Server::DeviceResumed): one
 // built on the logged held lists could be stale, or count as held what the device has
 // dropped since. A resume also discards the summaries still queued.
 TEST_F(DurabilityTest, ARestoredSessionSummarizesOnlyFromTheStepAfterTheResume) {
   ServerOptions server_options;
   server_options.separator_size = 20;
   server_options.max_iterations = 5;
-  Session session(header_, VariableType::kPose2, server_options, SessionOptions());
+  server_options.policy = SeparatorPolicy::kSpatial;  // temporal SE(2) does not wait
+  v1::LogHeader header = header_;
+  header.mutable_config()->set_config("spatial");
+  Session session(header, VariableType::kPose2, server_options, SessionOptions());
   int restored = 0;
   ASSERT_TRUE(session.Restore({steps_.begin(), steps_.begin() + 15}, &restored).ok());
   EXPECT_EQ(restored, 15);

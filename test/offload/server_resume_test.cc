@@ -176,9 +176,9 @@ INSTANTIATE_TEST_SUITE_P(Spatial, ServerResumeTest,
                            return name;
                          });
 
-// DeviceResumed's rule on its own: no summary before the held list of the step after
-// the resume is integrated, a summary from it on, and a resume at step 0 (a device that
-// has produced nothing) waits only for step 1.
+// DeviceResumed's rule on its own (spatial): no summary before the held list of the
+// step after the resume is integrated, a summary from it on, and a resume at step 0 (a
+// device that has produced nothing) waits only for step 1; temporal SE(2) never waits.
 TEST(ServerResumeRuleTest, NoSummaryBeforeTheStepAfterTheResume) {
   ManhattanOptions world;
   world.poses = 100;
@@ -188,8 +188,9 @@ TEST(ServerResumeRuleTest, NoSummaryBeforeTheStepAfterTheResume) {
   Device device(VariableType::kPose2, device_options);
   ServerOptions options;
   options.separator_size = 5;
+  options.policy = SeparatorPolicy::kSpatial;
   Server server(VariableType::kPose2, options);
-  server.DeviceResumed(6);  // the device will produce step 6 next
+  EXPECT_TRUE(server.DeviceResumed(6));  // the device will produce step 6 next
   for (int k = 0; k < 10; ++k) {
     server.Receive(device.AddStep(steps[k]));
     device.Solve(steps[k]);
@@ -197,12 +198,24 @@ TEST(ServerResumeRuleTest, NoSummaryBeforeTheStepAfterTheResume) {
     EXPECT_EQ(summary.has_value(), k >= 7) << "step " << k;
   }
   Server fresh(VariableType::kPose2, options);
-  fresh.DeviceResumed(0);
+  EXPECT_TRUE(fresh.DeviceResumed(0));
   Device other(VariableType::kPose2, device_options);
   for (int k = 0; k < 3; ++k) {
     fresh.Receive(other.AddStep(steps[k]));
     EXPECT_EQ(fresh.RunCycle().has_value(), k >= 1) << "step " << k;
   }
+  // Temporal SE(2): the W newest poses, which no drop takes, need no record: nothing
+  // waits. On SE(3) (landmarks) a temporal summary waits as a spatial one.
+  options.policy = SeparatorPolicy::kTemporal;
+  Server temporal(VariableType::kPose2, options);
+  EXPECT_FALSE(temporal.DeviceResumed(6));
+  Device third(VariableType::kPose2, device_options);
+  for (int k = 0; k < 3; ++k) {
+    temporal.Receive(third.AddStep(steps[k]));
+    EXPECT_TRUE(temporal.RunCycle().has_value()) << "step " << k;
+  }
+  Server pose3(VariableType::kPose3, options);
+  EXPECT_TRUE(pose3.DeviceResumed(6));
 }
 
 }  // namespace
