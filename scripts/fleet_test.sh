@@ -24,8 +24,10 @@
 # so that the two runs differ by the failover, not by when this machine's scheduler let
 # a cycle finish; the mean error from the kill to the end is compared with the
 # undisturbed run's over the same steps, within 10% reported, a failure only with
-# STRICT_ACCURACY=1 (a restored session still costs some runs more: bench/RESULTS.md,
-# "Fleet (issue 26)", round 2). HOLD=0:
+# STRICT_ACCURACY=1 (M3500's error still swings past it in some runs when the drain's
+# hand-over lands on its loop closures: bench/RESULTS.md, "Fleet (issue 26)", round 3).
+# A summary refused as missing a separator fails the test (a restored session's record
+# of what the device holds: Server::DeviceResumed). HOLD=0:
 # summaries as they come (the comparison then swings by more than 10% run to run:
 # bench/RESULTS.md, "Fleet (issue 26)"). The fleet's servers replay a restored history
 # in chunks of CATCH_UP steps (--catch_up_chunk_steps, default 30 here, 10 by default):
