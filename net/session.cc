@@ -1,6 +1,7 @@
 #include "net/session.h"
 
 #include <algorithm>
+#include <limits>
 #include <optional>
 #include <utility>
 
@@ -223,7 +224,9 @@ int Session::Attach(int device_next_step) {
     // Server::DeviceResumed: what was queued for the device before its Hello is built
     // on a record its held lists no longer confirm; the first summary after step
     // device_next_step + 1 supersedes it.
-    resumed_from_ = std::max(resumed_from_, device_next_step + 1);
+    resumed_from_ = std::max(resumed_from_, device_next_step < std::numeric_limits<int>::max()
+                                                ? device_next_step + 1
+                                                : device_next_step);
     for (auto it = outbound_.begin(); it != outbound_.end();) {
       if (it->message.has_summary()) {
         it = outbound_.erase(it);

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <chrono>
 #include <iterator>
+#include <limits>
 
 #include <glog/logging.h>
 
@@ -310,7 +311,9 @@ bool Server::DeviceResumed(int next_step) {
     return false;  // temporal SE(2): the summaries depend on no record (server.h)
   }
   std::lock_guard<std::mutex> lock(pending_mutex_);
-  resume_step_ = std::max(0, next_step) + 1;
+  // A Hello's next step is any int32 >= 0: saturate rather than overflow.
+  resume_step_ = next_step < std::numeric_limits<int>::max() ? std::max(0, next_step) + 1
+                                                             : next_step;
   return true;
 }
 

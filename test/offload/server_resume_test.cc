@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <deque>
+#include <limits>
 #include <map>
 #include <optional>
 #include <memory>
@@ -216,6 +217,15 @@ TEST(ServerResumeRuleTest, NoSummaryBeforeTheStepAfterTheResume) {
   }
   Server pose3(VariableType::kPose3, options);
   EXPECT_TRUE(pose3.DeviceResumed(6));
+  // The largest next step a Hello can say: no overflow, and no summary ever.
+  options.policy = SeparatorPolicy::kSpatial;
+  Server far(VariableType::kPose2, options);
+  EXPECT_TRUE(far.DeviceResumed(std::numeric_limits<int>::max()));
+  Device fourth(VariableType::kPose2, device_options);
+  for (int k = 0; k < 3; ++k) {
+    far.Receive(fourth.AddStep(steps[k]));
+    EXPECT_FALSE(far.RunCycle().has_value()) << "step " << k;
+  }
 }
 
 }  // namespace
