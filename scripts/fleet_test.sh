@@ -24,8 +24,10 @@
 # so that the two runs differ by the failover, not by when this machine's scheduler let
 # a cycle finish; the mean error from the kill to the end is compared with the
 # undisturbed run's over the same steps, within 10% reported, a failure only with
-# STRICT_ACCURACY=1 (a restored session still costs some runs more: bench/RESULTS.md,
-# "Fleet (issue 26)", round 2). HOLD=0:
+# STRICT_ACCURACY=1 (M3500's error still swings past it in some runs when the drain's
+# hand-over lands on its loop closures: bench/RESULTS.md, "Fleet (issue 26)", round 3).
+# A summary refused as missing a separator fails the test (a restored session's record
+# of what the device holds: Server::DeviceResumed). HOLD=0:
 # summaries as they come (the comparison then swings by more than 10% run to run:
 # bench/RESULTS.md, "Fleet (issue 26)"). The fleet's servers replay a restored history
 # in chunks of CATCH_UP steps (--catch_up_chunk_steps, default 30 here, 10 by default):
@@ -322,6 +324,17 @@ for d in devices:
               default=0)
     base_lag = max((i - int(row["last_summary_step"])
                     for i, row in enumerate(base_rows[d][first:], first)), default=0)
+    # A session restored on another server must not count as held a separator the
+    # device has dropped (missing separator; Server::DeviceResumed). A temporal SE(2)
+    # session may send a replayed summary older than the device's last (stale: refused
+    # harmlessly, counted late); a spatial or SE(3) one waits for the device.
+    reasons = r.get("rejection_reasons", {})
+    failover_rejections = {k: v for k, v in reasons.items() if k == "missing separator"}
+    totals["rejected"] += sum(reasons.values())
+    if reasons:
+        print(f"  {d}: summaries rejected: {reasons}")
+    if mode == "fleet" and failover_rejections:
+        ok = False
     within = error <= max(1.10 * base, base + 0.01)
     totals["accuracy_within"] += within
     # The comparison holds a summary to a step of the device's clock: a device that fell
@@ -349,7 +362,7 @@ print(f"accuracy after the kill within 10% of the undisturbed run over the same 
       f"{'' if not totals['not_comparable'] else ' (' + str(totals['not_comparable']) + ' not comparable)'}"
       f"; {totals['offline']} steps "
       f"taken offline in all (lag: the most steps a device's newest summary was behind, "
-      f"fleet/undisturbed; errors fleet/undisturbed)")
+      f"fleet/undisturbed; errors fleet/undisturbed); {totals['rejected']} summaries rejected")
 print(f"kill: {totals['acked_kill']} steps acknowledged by the killed server's sessions, "
       f"{totals['restored_kill']} restored after it; drain: {totals['acked_drain']} acknowledged, "
       f"{totals['restored_drain']} restored; {'no acknowledged step lost' if ok else 'FAILED'}")
