@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 #include <sstream>
+#include <tuple>
 
 #include <Eigen/Cholesky>
 #include <glog/logging.h>
@@ -243,10 +244,15 @@ StepMessage Device::AddStep(const Step& step) {
 
 // Fixed-lag behaviour: the oldest variables beyond the window are marginalized into
 // a dense prior on their Markov blanket, so memory stays bounded without a server.
+// The loop-closure packages' poses go first: the server counts on the device holding
+// the last summary's separators and the poses newer than it (its next summary names
+// them without a value), not the packages' historic poses, which it reloads when it
+// needs them. Oldest by arrival otherwise.
 void Device::MarginalizeOldest() {
-  std::vector<std::pair<int, Key>> by_age;
+  std::vector<std::tuple<bool, int, Key>> by_age;  // (server counts on it, arrival, key)
   for (const auto& [key, step] : arrival_step_) {
-    if (IsPose(problem_.Type(key))) by_age.emplace_back(step, key);
+    if (!IsPose(problem_.Type(key))) continue;
+    by_age.emplace_back(loop_closure_variables_.count(key) == 0, step, key);
   }
   std::sort(by_age.begin(), by_age.end());
   const int target = options_.mode == DeviceOptions::Mode::kFixedLag
@@ -256,8 +262,8 @@ void Device::MarginalizeOldest() {
   std::vector<Key> oldest;
   std::set<Key> oldest_set;
   for (int i = 0; i < excess && i < static_cast<int>(by_age.size()); ++i) {
-    oldest.push_back(by_age[i].second);
-    oldest_set.insert(by_age[i].second);
+    oldest.push_back(std::get<2>(by_age[i]));
+    oldest_set.insert(std::get<2>(by_age[i]));
   }
   // A landmark goes with the oldest poses when no remaining pose observes it.
   std::set<Key> orphans;

@@ -228,6 +228,68 @@ TEST(DeviceMemoryTest, FixedLagBytesAreWhatTheWindowHolds) {
   EXPECT_LE(max_second_half, 2 * max_first_half);
 }
 
+// At its memory bound the device marginalizes a loop-closure package's historic poses
+// before the last summary's separators and the poses newer than it: those are what the
+// server's next summary names without a value (its model of what the device holds),
+// and dropping one of them had that summary refused as "missing separator".
+TEST(DeviceMemoryTest, AtTheBoundThePackagesPosesGoBeforeTheSeparators) {
+  ManhattanOptions world;
+  world.poses = 200;
+  world.grid_size = 6;
+  world.loop_closure_probability = 0.0;
+  const std::vector<Step> steps = MakeSteps(GenerateManhattan(world), 5);
+  DeviceOptions options;
+  options.window_size = 20;
+  options.max_variables = 30;
+  Device device(VariableType::kPose2, options);
+  ServerOptions server_options;
+  server_options.separator_size = 20;
+  Server server(VariableType::kPose2, server_options);
+  for (int k = 0; k < 8; ++k) {
+    server.OnStep(device.AddStep(steps[k]));
+    device.Solve(steps[k]);
+  }
+  const SummaryMessage summary = *server.RunCycle();
+  ASSERT_TRUE(device.ApplySummary(summary).applied);
+  const std::set<Key> separators(summary.separators.begin(), summary.separators.end());
+  ASSERT_EQ(separators.size(), 20u);
+
+  // A package of ten historic poses (not held), with a prior that determines them.
+  LoopClosurePackage package;
+  package.step = 8;
+  for (int k = 0; k < 2; ++k) {
+    for (size_t i = 0; i < steps[k].new_poses.size(); ++i) {
+      ASSERT_FALSE(device.problem().HasVariable(steps[k].new_poses[i]));
+      package.variables.push_back(steps[k].new_poses[i]);
+      package.values.push_back(steps[k].file_values[i]);
+    }
+  }
+  LinearizedMarginal& prior = package.prior;
+  prior.keys = package.variables;
+  prior.types.assign(prior.keys.size(), VariableType::kPose2);
+  prior.linearization_point.resize(3 * prior.keys.size());
+  for (size_t i = 0; i < prior.keys.size(); ++i) {
+    prior.linearization_point.segment<3>(3 * i) = package.values[i];
+  }
+  prior.information = Eigen::MatrixXd::Identity(3 * prior.keys.size(), 3 * prior.keys.size());
+  prior.gradient = Eigen::VectorXd::Zero(3 * prior.keys.size());
+  ASSERT_TRUE(device.ApplyLoopClosure(package).applied);
+
+  // 20 separators + 10 package poses + 5 new ones > 30: marginalize down to 27.
+  server.OnStep(device.AddStep(steps[8]));
+  device.Solve(steps[8]);
+  for (const Key key : separators) EXPECT_TRUE(device.problem().HasVariable(key)) << key;
+  for (const Key key : steps[8].new_poses) EXPECT_TRUE(device.problem().HasVariable(key));
+  int package_poses_held = 0;
+  for (const Key key : package.variables) package_poses_held += device.problem().HasVariable(key);
+  EXPECT_EQ(package_poses_held, 2);
+  // The server's next summary is applied, its separators held or reloaded.
+  server.OnStep(device.AddStep(steps[9]));
+  device.Solve(steps[9]);
+  const SummaryOutcome next = device.ApplySummary(*server.RunCycle());
+  EXPECT_TRUE(next.applied) << next.reason;
+}
+
 // Prior factors (LinearPriorCost) of `problem` by their keys.
 std::multimap<std::vector<Key>, FactorId> PriorFactors(const GraphProblem& problem) {
   std::multimap<std::vector<Key>, FactorId> priors;
