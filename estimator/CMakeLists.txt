@@ -14,10 +14,11 @@ target_sources(csslam_estimator PRIVATE window_solver.cc)
 # symbolic analysis kept between solves (the server's cycle).
 target_sources(csslam_estimator PRIVATE kept_system_solver.cc)
 # The linear-algebra layer (internal: its headers are not installed): CHOLMOD's factor,
-# the dense Cholesky, the sparse + dense-trailing block factorization. The only code
-# that calls CHOLMOD.
+# the dense Cholesky, the sparse + dense-trailing block factorization, the Schur
+# complements and the normal equations of factors and priors. The only code that calls
+# CHOLMOD.
 target_sources(csslam_estimator PRIVATE linear/sparse_cholesky.cc linear/dense_cholesky.cc
-  linear/block_cholesky.cc linear/schur_complement.cc)
+  linear/block_cholesky.cc linear/schur_complement.cc linear/normal_equations.cc)
 if(CSSLAM_LAPACK)
   target_compile_definitions(csslam_estimator PRIVATE CSSLAM_LAPACK)
   target_link_libraries(csslam_estimator PRIVATE LAPACK::LAPACK)

@@ -13,7 +13,7 @@
 #include "estimator/linear/schur_complement.h"
 #include "estimator/linear/sparse_cholesky.h"
 #include "estimator/linear/dense_cholesky.h"
-#include "estimator/factor_linearizer.h"
+#include "estimator/linear/normal_equations.h"
 #include "estimator/scoped_timer.h"
 #include "factors/pose_manifolds.h"
 
@@ -189,47 +189,16 @@ Status CondensedCore::Build(const GraphProblem& problem, const std::vector<Key>&
   return status;
 }
 
-template <typename AddBlock>
-Status CondensedCore::LinearizeFactors(const GraphProblem& problem, AddBlock add_block) {
-  const FactorLinearizer linearizer;
-  Eigen::VectorXd residual;
-  FactorLinearizer::Blocks blocks;  // tangent Jacobians
-  for (const FactorId id : factors_) {
-    for (const Key key : problem.FactorKeys(id)) {
-      if (all_.count(key) == 0) {
-        return Status::Error("core: factor " + std::to_string(id) + " leaves the core");
-      }
-    }
-    const bool ok = linearizer.Linearize(
-        problem, id,
-        [&](Key key) {
-          const auto offset = offset_.find(key);
-          return offset == offset_.end() ? -1 : offset->second;  // constant: -1
-        },
-        &residual, &blocks);
-    if (!ok) {
-      return Status::Error("core: factor " + std::to_string(id) + " cannot be evaluated");
-    }
-    for (const auto& [row, ja] : blocks) {
-      gradient_.segment(row, ja.cols()) += ja.transpose() * residual;
-      for (const auto& [col, jb] : blocks) add_block(row, col, ja, jb);
-    }
-    if (options_.keep_jacobians) jacobians_.push_back(blocks);
-  }
-  return Status::Ok();
+std::function<int(Key)> CondensedCore::Placement() const {
+  return [this](Key key) {
+    const auto offset = offset_.find(key);
+    return offset == offset_.end() ? -1 : offset->second;  // constant: -1
+  };
 }
 
 void CondensedCore::AddPriorGradients() {
-  for (const LinearizedMarginal& prior : priors_) {
-    for (size_t i = 0, a = 0; i < prior.keys.size(); ++i) {
-      const int ni = TangentSize(prior.types[i]);
-      const auto offset = offset_.find(prior.keys[i]);
-      if (offset != offset_.end()) {
-        gradient_.segment(offset->second, ni) += prior.gradient.segment(a, ni);
-      }
-      a += ni;
-    }
-  }
+  const TangentPlacement placement = Placement();
+  for (const LinearizedMarginal& prior : priors_) AddPriorGradient(prior, placement, &gradient_);
 }
 
 Status CondensedCore::BuildModel(const GraphProblem& problem, std::vector<Key> variables,
@@ -303,40 +272,40 @@ Status CondensedCore::BuildModel(const GraphProblem& problem, std::vector<Key> v
       }
     }
   };
-  const Status linearized = LinearizeFactors(
-      problem, [&](int row, int col, const Eigen::MatrixXd& ja, const Eigen::MatrixXd& jb) {
+  for (const FactorId id : factors_) {
+    for (const Key key : problem.FactorKeys(id)) {
+      if (all_.count(key) == 0) {
+        return Status::Error("core: factor " + std::to_string(id) + " leaves the core");
+      }
+    }
+  }
+  const Status linearized = AddFactorNormalEquations(
+      problem, factors_, Placement(), &gradient_,
+      // Column-major copies of the blocks: the core's JᵀJ rounds as it always has.
+      [&](int row, int col, const Eigen::MatrixXd& ja, const Eigen::MatrixXd& jb) {
         add_block(row, col, ja.transpose() * jb);
-      });
-  if (!linearized.ok()) return linearized;
-  for (const LinearizedMarginal& prior_value : priors_) {
-    const LinearizedMarginal* prior = &prior_value;
-    std::vector<int> block_offsets;  // tangent offset in the core per prior block; -1 fixed
-    for (const Key key : prior->keys) {
+      },
+      options_.keep_jacobians ? &jacobians_ : nullptr);
+  if (!linearized.ok()) return Status::Error("core: " + linearized.message());
+  const TangentPlacement prior_placement = [this](Key key) {
+    const auto offset = prior_offset_.find(key);
+    return offset == prior_offset_.end() ? -1 : offset->second;
+  };
+  for (const LinearizedMarginal& prior : priors_) {
+    for (const Key key : prior.keys) {
       if (all_.count(key) == 0) {
         return Status::Error("core: prior on " + std::to_string(key) + " outside the core");
       }
-      const auto offset = offset_.find(key);
-      block_offsets.push_back(offset == offset_.end() ? -1 : offset->second);
     }
-    int a = 0;
-    for (size_t i = 0; i < prior->keys.size(); ++i) {
-      const int ni = TangentSize(prior->types[i]);
-      if (block_offsets[i] >= 0) {
-        int c = 0;
-        for (size_t j = 0; j < prior->keys.size(); ++j) {
-          const int nj = TangentSize(prior->types[j]);
-          if (block_offsets[j] >= 0 && dense_) {
-            add_block(block_offsets[i], block_offsets[j],
-                      prior->information.block(a, c, ni, nj));
-          } else if (block_offsets[j] >= 0 && !reuse_prior_block) {
-            prior_block_.block(prior_offset_.at(prior->keys[i]),
-                               prior_offset_.at(prior->keys[j]), ni, nj) +=
-                prior->information.block(a, c, ni, nj);
-          }
-          c += nj;
-        }
-      }
-      a += ni;
+    // Dense: into H; sparse: into the priors' own block, unless it is reused.
+    if (dense_) {
+      AddPriorInformation(prior, Placement(), [&](int row, int col, const auto& block) {
+        dense_hessian_.block(row, col, block.rows(), block.cols()) += block;
+      });
+    } else if (!reuse_prior_block) {
+      AddPriorInformation(prior, prior_placement, [&](int row, int col, const auto& block) {
+        prior_block_.block(row, col, block.rows(), block.cols()) += block;
+      });
     }
   }
   AddPriorGradients();
@@ -922,17 +891,8 @@ Status CondensedCore::Recenter(GraphProblem* problem) {
   for (const Key key : keys_) point_[key] = problem->Value(key);
   // b = J̄ᵀr: the residuals at the new point through the Jacobians at the old one.
   gradient_.setZero();
-  const FactorLinearizer linearizer;
-  Eigen::VectorXd residual;
-  for (size_t f = 0; f < factors_.size(); ++f) {
-    if (!linearizer.Residual(*problem, factors_[f], &residual)) {
-      return Status::Error("core: factor " + std::to_string(factors_[f]) +
-                           " cannot be evaluated");
-    }
-    for (const auto& [row, j] : jacobians_[f]) {
-      gradient_.segment(row, j.cols()) += j.transpose() * residual;
-    }
-  }
+  const Status status = AddFactorGradients(*problem, factors_, jacobians_, &gradient_);
+  if (!status.ok()) return Status::Error("core: " + status.message());
   AddPriorGradients();
   // The same H (and factor, and Λ_T) with the new b: μ = −H⁻¹b, and the marginal's
   // linear term from its minimizer μ_T as in CondenseOnto.

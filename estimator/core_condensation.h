@@ -1,6 +1,7 @@
 #ifndef CSSLAM_ESTIMATOR_CORE_CONDENSATION_H_
 #define CSSLAM_ESTIMATOR_CORE_CONDENSATION_H_
 
+#include <functional>
 #include <map>
 #include <memory>
 #include <unordered_map>
@@ -122,10 +123,9 @@ class CondensedCore {
   Status BuildModel(const GraphProblem& problem, std::vector<Key> variables,
                     std::vector<FactorId> factors, std::vector<LinearizedMarginal> priors,
                     Eigen::MatrixXd prior_block);
-  // Adds every factor's Jᵀr at the problem's values into gradient_ and hands each
-  // pair of its tangent Jacobian blocks to add_block(row, col, J_row, J_col).
-  template <typename AddBlock>
-  Status LinearizeFactors(const GraphProblem& problem, AddBlock add_block);
+  // A variable's tangent offset in the model (offset_), -1 for a constant one (the
+  // normal equations' TangentPlacement).
+  std::function<int(Key)> Placement() const;
   // Adds the priors' linear terms into gradient_.
   void AddPriorGradients();
   // Writes the eliminated variables' conditional mean given the kept ones' current

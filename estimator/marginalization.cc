@@ -14,6 +14,7 @@
 #include <glog/logging.h>
 
 #include "estimator/linear/dense_cholesky.h"
+#include "estimator/linear/normal_equations.h"
 #include "estimator/linear/schur_complement.h"
 #include "estimator/linear/sparse_cholesky.h"
 #include "estimator/factor_linearizer.h"
@@ -69,35 +70,25 @@ Status Linearize(const GraphProblem& problem, const std::vector<FactorId>& facto
     if (!s.ok()) return s;
   }
   system->gradient = Eigen::VectorXd::Zero(dimension);
-  const FactorLinearizer linearizer;
+  // Every entry of each pair's JᵀJ, zeros too: the pattern CHOLMOD analyzes.
   std::vector<Eigen::Triplet<double>> triplets;
-  Eigen::VectorXd residual;
-  FactorLinearizer::Blocks blocks;
-  for (const FactorId id : factors) {
-    // Tangent Jacobians of the factor's free, listed variables.
-    const bool ok = linearizer.Linearize(
-        problem, id,
-        [&](Key key) {
-          const auto it = index.find(key);
-          return it == index.end() ? -1 : system->offsets[it->second];
-        },
-        &residual, &blocks);
-    if (!ok) {
-      return Status::Error("marginalization: factor " + std::to_string(id) +
-                           " cannot be evaluated at the current values");
-    }
-    for (const auto& [offset_a, ja] : blocks) {
-      system->gradient.segment(offset_a, ja.cols()) += ja.transpose() * residual;
-      for (const auto& [offset_b, jb] : blocks) {
+  const Status status = AddFactorNormalEquations(
+      problem, factors,
+      [&](Key key) {
+        const auto it = index.find(key);
+        return it == index.end() ? -1 : system->offsets[it->second];
+      },
+      &system->gradient,
+      [&](int offset_a, int offset_b, const FactorLinearizer::RowMatrix& ja,
+          const FactorLinearizer::RowMatrix& jb) {
         const Eigen::MatrixXd h = ja.transpose() * jb;
         for (int r = 0; r < h.rows(); ++r) {
           for (int c = 0; c < h.cols(); ++c) {
             triplets.emplace_back(offset_a + r, offset_b + c, h(r, c));
           }
         }
-      }
-    }
-  }
+      });
+  if (!status.ok()) return Status::Error("marginalization: " + status.message());
   system->hessian.resize(dimension, dimension);
   system->hessian.setFromTriplets(triplets.begin(), triplets.end());
   return Status::Ok();

@@ -15,6 +15,7 @@
 #include <glog/logging.h>
 
 #include "estimator/linear/block_cholesky.h"
+#include "estimator/linear/normal_equations.h"
 #include "estimator/scoped_timer.h"
 #include "factors/pose_manifolds.h"
 
@@ -26,8 +27,6 @@ using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::R
 // products are in every linearization.
 using SmallMatrix =
     Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor, 7, 7>;
-using SmallRowMatrix =
-    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor, 7, 7>;
 // Above this many tangent columns a factor's JᵀJ is formed by a rank update (upper
 // triangle only, half the flops): the dense square-root prior of a whole-window solve.
 constexpr int kRankUpdateColumns = 12;
@@ -179,6 +178,7 @@ class System {
   // Why: the per-pair products JᵢᵀΛᵢⱼJⱼ of the general path, over the condensed prior's
   // 1,000-3,000 pairs, were most of a live solve's linearization on M3500.
   bool prior_direct_ = false;
+  PriorTerm prior_term_;  // the prior at the current values
   Eigen::SparseMatrix<double> hessian_;
   Eigen::VectorXd gradient_;
   std::vector<int> diagonal_;        // value index of each diagonal entry
@@ -566,25 +566,14 @@ bool System::Evaluate(bool linearize, double* cost) {
   // ½δᵀΛδ + gᵀδ with δ = x ⊟ x̄ per block; gradient Jᵀ(Λδ + g), Hessian JᵀΛJ with J
   // the tangent Jacobian of the Minus map at x (block diagonal).
   const int n = prior_->TangentDimension();
-  Eigen::VectorXd delta(n);
-  std::vector<SmallRowMatrix> minus_jacobian(prior_->keys.size());
-  std::vector<int> tangent_offset(prior_->keys.size());
-  for (size_t i = 0, a = 0, t = 0; i < prior_->keys.size(); ++i) {
-    const VariableType type = prior_->types[i];
-    const double* value = problem_->Value(prior_->keys[i]).data();
-    SmallRowMatrix ambient(TangentSize(type), AmbientSize(type));
-    const bool jacobian = linearize && !prior_direct_;
-    MinusWithJacobian(type, value, prior_->linearization_point.data() + a, delta.data() + t,
-                      jacobian ? ambient.data() : nullptr);
-    if (jacobian && prior_variable_[i] >= 0) {
-      minus_jacobian[i] = ambient * variables_[prior_variable_[i]].plus_jacobian;
-    }
-    tangent_offset[i] = static_cast<int>(t);
-    a += AmbientSize(type);
-    t += TangentSize(type);
-  }
-  const Eigen::VectorXd pull = prior_->information * delta + prior_->gradient;  // Λδ + g
-  *cost += 0.5 * delta.dot(pull - prior_->gradient) + prior_->gradient.dot(delta);
+  *cost += prior_term_.Evaluate(
+      *prior_, *problem_,
+      [this](int i) {
+        return prior_variable_[i] >= 0 ? &variables_[prior_variable_[i]].plus_jacobian
+                                       : nullptr;
+      },
+      linearize && !prior_direct_);
+  const Eigen::VectorXd& pull = prior_term_.pull();
   if (!linearize) return std::isfinite(*cost);
   if (prior_direct_) {
     gradient_.tail(n) += pull;
@@ -600,16 +589,13 @@ bool System::Evaluate(bool linearize, double* cost) {
     if (prior_variable_[j] < 0) continue;
     const Variable& vj = variables_[prior_variable_[j]];
     const int nj = TangentSize(vj.type);
-    gradient_.segment(vj.offset, nj).noalias() +=
-        minus_jacobian[j].transpose() * pull.segment(tangent_offset[j], nj);
+    prior_term_.AddGradient(static_cast<int>(j), gradient_.segment(vj.offset, nj));
     for (size_t i = 0; i <= j; ++i) {
       if (prior_variable_[i] < 0) continue;
       const Variable& vi = variables_[prior_variable_[i]];
       const int ni = TangentSize(vi.type);
       const SmallMatrix block =
-          minus_jacobian[i].transpose() *
-          prior_->information.block(tangent_offset[i], tangent_offset[j], ni, nj) *
-          minus_jacobian[j];
+          prior_term_.Curvature(static_cast<int>(i), static_cast<int>(j));
       for (int c = 0; c < nj; ++c) {
         // Column vj.offset + c of the trailing dense block: its rows prior_start_ ..
         // the diagonal are the column's last entries.
