@@ -22,7 +22,9 @@ namespace csslam {
 // (I at the prior's own point). The caller owns H's storage (triplets, a dense block,
 // a kept pattern's slots) and gets each term block by block; the gradient goes into a
 // vector indexed like H. The server's marginalization, the device's core and the
-// device's window solver take their terms from here.
+// device's window solver (its prior) take their terms from here; the two
+// Levenberg-Marquardt solvers (KeptSystemSolver, WindowSolver) add their factors' terms
+// into their kept patterns themselves (bench/RESULTS.md, issue 22, "Round 3").
 
 // A variable's tangent offset in the caller's system, or -1 to hold it fixed.
 using TangentPlacement = std::function<int(Key)>;
