@@ -82,6 +82,8 @@ std::string LogPath(const std::string& dir, const std::string& device_id) {
   return (std::filesystem::path(dir) / (device_id + ".wal")).string();
 }
 
+namespace {
+
 // Copies the whole of `log` to LOG.damaged (LOG.damaged.1, .2, ... when taken), durably;
 // `copy`: its path.
 Status KeepDamagedCopy(const std::string& log, std::string* copy) {
@@ -94,6 +96,22 @@ Status KeepDamagedCopy(const std::string& log, std::string* copy) {
   bytes << in.rdbuf();
   if (!in.good() && !in.eof()) return Status::Error("cannot read " + log);
   return WriteFileDurably(*copy, bytes.str());
+}
+
+}  // namespace
+
+Status CutDamagedTail(const std::string& log, const StepLogContents& contents) {
+  std::string copy;
+  const Status kept = KeepDamagedCopy(log, &copy);
+  if (!kept.ok()) {
+    return Status::Error(contents.tail_problem + "; cannot keep a copy before cutting it (" +
+                         kept.message() + ")");
+  }
+  LOG(WARNING) << "server: " << contents.tail_problem << ": cutting the last "
+               << contents.file_bytes - contents.valid_bytes << " bytes; "
+               << contents.steps.size() << " steps before it are kept; the whole "
+               << "original is in " << copy;
+  return TruncateStepLog(log, contents.valid_bytes);
 }
 
 grpc::Status Refuse(grpc::ServerReaderWriter<v1::ServerToDevice, v1::DeviceToServer>* stream,
@@ -389,20 +407,8 @@ Status OffloadService::RestoreLog(const std::filesystem::path& path, RecoverySum
   }
   if (!problem.empty()) status = Status::Error(problem);
   if (status.ok() && !contents.tail_problem.empty()) {
-    // The whole original is kept beside the log before its end is cut: what follows
-    // a damaged record may still be worth a person's look.
-    std::string copy;
-    const Status kept = KeepDamagedCopy(path.string(), &copy);
-    if (!kept.ok()) {
-      return Status::Error(contents.tail_problem + "; cannot keep a copy before cutting it (" +
-                           kept.message() + ")");
-    }
-    LOG(WARNING) << "server: " << contents.tail_problem << ": cutting the last "
-                 << contents.file_bytes - contents.valid_bytes << " bytes; "
-                 << contents.steps.size() << " steps before it are kept; the whole "
-                 << "original is in " << copy;
     ++summary->cut_tails;
-    status = TruncateStepLog(path.string(), contents.valid_bytes);
+    status = CutDamagedTail(path.string(), contents);
     if (!status.ok()) return status;
   }
   if (status.ok()) {

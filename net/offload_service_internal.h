@@ -10,6 +10,7 @@
 
 #include "base/status.h"
 #include "net/proto/csslam.grpc.pb.h"
+#include "net/step_log.h"
 #include "offload/server.h"
 
 namespace csslam {
@@ -20,8 +21,10 @@ std::string ServerOptionsOf(const v1::DeviceConfig& config, VariableType* type,
                             ServerOptions* options);
 // The configuration as one comparable text.
 std::string ConfigKey(const v1::DeviceConfig& c);
-// Copies the whole of `log` to LOG.damaged (LOG.damaged.1, .2, ... when taken), durably.
-Status KeepDamagedCopy(const std::string& log, std::string* copy);
+// Cuts a step log's damaged end (`contents.tail_problem` non-empty) after copying the
+// whole original to LOG.damaged (LOG.damaged.1, .2, ... when taken), durably: what
+// follows a damaged record may still be worth a person's look.
+Status CutDamagedTail(const std::string& log, const StepLogContents& contents);
 // Writes a Refusal with `reason`, logs it (with the peer) and returns the status.
 grpc::Status Refuse(grpc::ServerReaderWriter<v1::ServerToDevice, v1::DeviceToServer>* stream,
                     grpc::StatusCode code, const std::string& reason,

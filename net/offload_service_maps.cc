@@ -356,18 +356,8 @@ Status OffloadService::RestoreMap(const MapDefinition& map, const std::filesyste
                            " (the devices of a map run one configuration)");
     }
     if (!contents.tail_problem.empty()) {
-      std::string copy;
-      const Status kept = KeepDamagedCopy(path.string(), &copy);
-      if (!kept.ok()) {
-        return Status::Error(contents.tail_problem + "; cannot keep a copy before cutting it (" +
-                             kept.message() + ")");
-      }
-      LOG(WARNING) << "server: " << contents.tail_problem << ": cutting the last "
-                   << contents.file_bytes - contents.valid_bytes << " bytes; "
-                   << contents.steps.size() << " steps before it are kept; the whole "
-                   << "original is in " << copy;
       ++summary->cut_tails;
-      status = TruncateStepLog(path.string(), contents.valid_bytes);
+      status = CutDamagedTail(path.string(), contents);
       if (!status.ok()) return status;
     }
     status = StepLog::OpenForAppend(path.string(), contents.valid_bytes, options_.fsync,
