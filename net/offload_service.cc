@@ -124,6 +124,27 @@ grpc::Status Refuse(grpc::ServerReaderWriter<v1::ServerToDevice, v1::DeviceToSer
   return grpc::Status(code, reason);
 }
 
+grpc::Status RefuseAdmission(
+    grpc::ServerReaderWriter<v1::ServerToDevice, v1::DeviceToServer>* stream,
+    const std::string& device_id, const std::string& problem, bool temporary,
+    const std::string& to) {
+  if (temporary) {
+    LOG(WARNING) << "server: device " << device_id << " not admitted" << to
+                 << " for now: " << problem;
+    return grpc::Status(grpc::StatusCode::UNAVAILABLE, device_id + ": " + problem);
+  }
+  return Refuse(stream, grpc::StatusCode::FAILED_PRECONDITION, device_id + ": " + problem);
+}
+
+bool WriteWelcome(grpc::ServerReaderWriter<v1::ServerToDevice, v1::DeviceToServer>* stream,
+                  bool resumed, int next_expected_step) {
+  v1::ServerToDevice welcome;
+  welcome.mutable_welcome()->set_protocol_version(v1::PROTOCOL_VERSION_CURRENT);
+  welcome.mutable_welcome()->set_resumed(resumed);
+  welcome.mutable_welcome()->set_next_expected_step(next_expected_step);
+  return stream->Write(welcome);
+}
+
 }  // namespace service_internal
 
 using namespace service_internal;  // NOLINT: this file's own helpers
@@ -798,22 +819,11 @@ grpc::Status OffloadService::Connect(
   int generation = 0;
   bool temporary = false;
   problem = OpenSession(hello, context, &session, &resumed, &generation, &temporary);
-  if (!problem.empty() && temporary) {
-    // No Refusal message (a device takes that as final): a status it retries after.
-    LOG(WARNING) << "server: device " << id << " not admitted for now: " << problem;
-    return grpc::Status(grpc::StatusCode::UNAVAILABLE, id + ": " + problem);
-  }
-  if (!problem.empty()) {
-    return Refuse(stream, grpc::StatusCode::FAILED_PRECONDITION, id + ": " + problem);
-  }
-  v1::ServerToDevice welcome;
-  welcome.mutable_welcome()->set_protocol_version(v1::PROTOCOL_VERSION_CURRENT);
-  welcome.mutable_welcome()->set_resumed(resumed);
-  welcome.mutable_welcome()->set_next_expected_step(session->next_expected_step());
+  if (!problem.empty()) return RefuseAdmission(stream, id, problem, temporary);
   LOG(INFO) << "server: device " << id << " " << (resumed ? "resumed" : "opened")
             << " (" << hello.config().config() << "), next step "
             << session->next_expected_step() << ", from " << context->peer();
-  if (!stream->Write(welcome)) {
+  if (!WriteWelcome(stream, resumed, session->next_expected_step())) {
     Detach(id, generation, false);
     return grpc::Status(grpc::StatusCode::UNAVAILABLE, "could not write the Welcome");
   }

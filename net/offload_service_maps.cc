@@ -79,23 +79,14 @@ grpc::Status OffloadService::ConnectMapMember(
   bool temporary = false;
   const std::string problem = OpenMapMember(hello, *member_of, context, &session, &member,
                                             &resumed, &generation, &temporary);
-  if (!problem.empty() && temporary) {
-    LOG(WARNING) << "server: device " << id << " not admitted to map " << member_of->name
-                 << " for now: " << problem;
-    return grpc::Status(grpc::StatusCode::UNAVAILABLE, id + ": " + problem);
-  }
   if (!problem.empty()) {
-    return Refuse(stream, grpc::StatusCode::FAILED_PRECONDITION, id + ": " + problem);
+    return RefuseAdmission(stream, id, problem, temporary, " to map " + member_of->name);
   }
-  v1::ServerToDevice welcome;
-  welcome.mutable_welcome()->set_protocol_version(v1::PROTOCOL_VERSION_CURRENT);
-  welcome.mutable_welcome()->set_resumed(resumed);
-  welcome.mutable_welcome()->set_next_expected_step(session->next_expected_step(member));
   LOG(INFO) << "server: device " << id << " " << (resumed ? "resumed" : "joined") << " map "
             << member_of->name << " as its device " << member << " ("
             << hello.config().config() << "), next step " << session->next_expected_step(member)
             << ", from " << context->peer();
-  if (!stream->Write(welcome)) {
+  if (!WriteWelcome(stream, resumed, session->next_expected_step(member))) {
     DetachMapMember(member_of->name, member, generation, false);
     return grpc::Status(grpc::StatusCode::UNAVAILABLE, "could not write the Welcome");
   }
