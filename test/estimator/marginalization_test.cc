@@ -835,6 +835,22 @@ TEST(SquareRootOfMarginalTest, CholeskyOnlyAwayFromTheCut) {
   EXPECT_TRUE(IsPositiveSemiDefinite(rounding.information, 1e-8));
 }
 
+// A marginal with information k·unit·k, the unit-diagonal `unit` under the diagonal
+// change of units k_i = 10^(-2 .. 2), and a random gradient (`seed`); `k` gets the
+// units. The matrices alone: SquareRootOfMarginal reads no keys.
+LinearizedMarginal InUnits(const Eigen::MatrixXd& unit, unsigned seed, Eigen::VectorXd* k) {
+  const int n = static_cast<int>(unit.rows());
+  k->resize(n);
+  for (int i = 0; i < n; ++i) (*k)[i] = std::pow(10.0, -2.0 + 4.0 * i / (n - 1));
+  LinearizedMarginal m;
+  m.linearization_point = Eigen::VectorXd::Zero(n);
+  m.information = k->asDiagonal() * unit * k->asDiagonal();
+  std::mt19937 random(seed);
+  std::normal_distribution<double> normal;
+  m.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
+  return m;
+}
+
 // The eigenvalue floor on a known spectrum, in units of the prior's own diagonal: Λ =
 // KΛ̃K with K a diagonal of scales from 1e-2 to 1e2 (metres against radians) and Λ̃ of
 // unit diagonal, 2×2 blocks [1 c; c 1] with eigenvalues 1 ± c: c = 1 (a null
@@ -863,14 +879,8 @@ TEST(SquareRootOfMarginalTest, FloorRaisesOnlyTheWeakInformedDirectionsInScaledU
         v * Eigen::Vector2d(1.0 + c, kept_weak).asDiagonal() * v.transpose();
     if (weak == 0.0) null.segment<2>(o) << h, -h;
   }
-  Eigen::VectorXd k(n);
-  for (int i = 0; i < n; ++i) k[i] = std::pow(10.0, -2.0 + 4.0 * i / (n - 1));
-  LinearizedMarginal m;  // the matrices alone: SquareRootOfMarginal reads no keys
-  m.linearization_point = Eigen::VectorXd::Zero(n);
-  m.information = k.asDiagonal() * unit * k.asDiagonal();
-  std::mt19937 random(12);
-  std::normal_distribution<double> normal;
-  m.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
+  Eigen::VectorXd k;
+  const LinearizedMarginal m = InUnits(unit, 12, &k);
   Eigen::MatrixXd r;
   Eigen::VectorXd r0;
   LinearizedMarginal projected;
@@ -938,14 +948,8 @@ TEST(SquareRootOfMarginalTest, FloorOnAllDirectionsRaisesTheNullOnesTooAmongTheI
     raised.block<2, 2>(o, o) =
         v * Eigen::Vector2d(1.0 + c, std::max(1.0 - c, floor)).asDiagonal() * v.transpose();
   }
-  Eigen::VectorXd k(n);
-  for (int i = 0; i < n; ++i) k[i] = std::pow(10.0, -2.0 + 4.0 * i / (n - 1));
-  LinearizedMarginal m;  // the matrices alone: SquareRootOfMarginal reads no keys
-  m.linearization_point = Eigen::VectorXd::Zero(n);
-  m.information = k.asDiagonal() * unit * k.asDiagonal();
-  std::mt19937 random(13);
-  std::normal_distribution<double> normal;
-  m.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
+  Eigen::VectorXd k;
+  const LinearizedMarginal m = InUnits(unit, 13, &k);
   Eigen::MatrixXd r;
   Eigen::VectorXd r0;
   LinearizedMarginal projected;

@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <deque>
 #include <map>
+#include <memory>
 #include <optional>
 #include <set>
 #include <string>
@@ -64,6 +65,24 @@ class SeparatorsTest : public ::testing::Test {
     return configuration;
   }
 
+  // The server and device of `config` at kSeparators, as the runtime builds them; false
+  // (with a test failure) when the configuration does not apply.
+  struct ServerAndDevice {
+    std::unique_ptr<Server> server;
+    std::unique_ptr<Device> device;
+  };
+  static bool Make(const std::string& config, ServerAndDevice* made) {
+    DeviceOptions device_options;
+    ServerOptions server_options;
+    const Status status =
+        ApplyConfiguration(Parse(config), kSeparators, &device_options, &server_options);
+    EXPECT_TRUE(status.ok()) << config << ": " << status.message();
+    if (!status.ok()) return false;
+    made->server = std::make_unique<Server>(VariableType::kPose3, server_options);
+    made->device = std::make_unique<Device>(VariableType::kPose3, device_options);
+    return true;
+  }
+
   static PoseGraph graph_;
   static std::vector<Step> steps_;
   static std::map<Key, int> pose_step_;      // the step each variable arrived in
@@ -115,13 +134,10 @@ void RunLagged(const std::vector<Step>& steps, int lag, Server* server, Device* 
 TEST_F(SeparatorsTest, SpatialSummariesKeepThePosesSinceThePreviousSummary) {
   for (const std::string config : {"temporal", "spatial"}) {
     SCOPED_TRACE(config);
-    DeviceOptions device_options;
-    ServerOptions server_options;
-    ASSERT_TRUE(
-        ApplyConfiguration(Parse(config), kSeparators, &device_options, &server_options)
-            .ok());
-    Server server(VariableType::kPose3, server_options);
-    Device device(VariableType::kPose3, device_options);
+    ServerAndDevice made;
+    ASSERT_TRUE(Make(config, &made));
+    Server& server = *made.server;
+    Device& device = *made.device;
     std::vector<Key> poses;  // in arrival order
     int previous_summary_step = -1;
     for (const Step& step : steps_) {
@@ -187,13 +203,10 @@ TEST_F(SeparatorsTest, TheWorldHasLandmarksSeenAgainLater) {
 TEST_F(SeparatorsTest, LandmarkValuesTravelOnlyWhereTheMarginalNeedsThem) {
   for (const std::string config : {"temporal", "spatial"}) {
     SCOPED_TRACE(config);
-    DeviceOptions device_options;
-    ServerOptions server_options;
-    ASSERT_TRUE(
-        ApplyConfiguration(Parse(config), kSeparators, &device_options, &server_options)
-            .ok());
-    Server server(VariableType::kPose3, server_options);
-    Device device(VariableType::kPose3, device_options);
+    ServerAndDevice made;
+    ASSERT_TRUE(Make(config, &made));
+    Server& server = *made.server;
+    Device& device = *made.device;
     int summaries = 0, with_value = 0, without_value = 0;
     RunLagged(
         steps_, 3, &server, &device,
@@ -272,13 +285,10 @@ TEST_F(SeparatorsTest, RetriangulatedLandmarksMatchTheServerWithZeroLag) {
 TEST_F(SeparatorsTest, EveryObservationIsCountedExactlyOnceAfterEverySummary) {
   for (const std::string config : {"temporal", "temporal+s", "spatial"}) {
     SCOPED_TRACE(config);
-    DeviceOptions device_options;
-    ServerOptions server_options;
-    ASSERT_TRUE(
-        ApplyConfiguration(Parse(config), kSeparators, &device_options, &server_options)
-            .ok());
-    Server server(VariableType::kPose3, server_options);
-    Device device(VariableType::kPose3, device_options);
+    ServerAndDevice made;
+    ASSERT_TRUE(Make(config, &made));
+    Server& server = *made.server;
+    Device& device = *made.device;
     int summaries = 0, historic_observations = 0, held_observations = 0;
     RunLagged(steps_, 3, &server, &device,
               [&](const SummaryMessage& summary,
