@@ -455,14 +455,16 @@ PY
     stop_server s
     ;;
   big_hello)
-    # A stranger's 15 MB Hello (issue 23 item 10): refused by gRPC on the default
-    # --max_message_mb=1 (a step is a few kB), three times, and the server keeps less
-    # of it (at 16 MB: 22-31 MB more resident after three; at 1 MB 6-11 MB: gRPC reads
-    # a message's frames before it checks the size) and still serves a device.
+    # A stranger's 15 MB Hellos (issue 23 item 10): refused by gRPC on the default
+    # --max_message_mb=1 (a step is a few kB), six times, and the server does not keep
+    # them: it ends less than three messages' worth larger. gRPC reads a message's frames
+    # before it checks the size and the allocator caches some of those pages per thread
+    # (measured: 2-23 MB after six, 21 MB after three once under CI's load), so the bound
+    # is on what would be kept, not on the allocator.
     start_server s
     rss() { sed -n 's/^VmRSS:[[:space:]]*\([0-9]*\).*/\1/p' /proc/$PID_s/status; }
     before=$(rss)
-    for i in 1 2 3; do
+    for i in 1 2 3 4 5 6; do
       "${STRANGER:?the hello_less_streams tool (ctest sets STRANGER)}" \
         --server=127.0.0.1:$PORT_s --hello_bytes=15000000 > "$work/big$i.out" 2>&1
       grep -q "Received message larger than max (15000017 vs. 1048576)" "$work/big$i.out" ||
@@ -470,8 +472,8 @@ PY
     done
     sleep 1
     after=$(rss)
-    echo "server resident before ${before} kB, after three 15 MB Hellos ${after} kB"
-    [ $((after - before)) -lt 18000 ] || fail "the server kept $((after - before)) kB"
+    echo "server resident before ${before} kB, after six 15 MB Hellos ${after} kB"
+    [ $((after - before)) -lt 44000 ] || fail "the server kept $((after - before)) kB"
     start_device d --server=127.0.0.1:$PORT_s --config=temporal --dataset="$m3500" \
       --max_steps=60 --realtime_factor=4
     wait_device d
