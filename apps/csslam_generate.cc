@@ -1,6 +1,8 @@
 // Writes a synthetic pose graph as a g2o file (and optionally its ground truth).
 //   csslam_generate --kind=manhattan --poses=3500 --seed=1 --output=m3500.g2o
 //   csslam_generate --kind=vio --seed=1 --output=vio.g2o   (3000 keyframes, landmarks)
+//   csslam_generate --kind=vio --devices=2 --poses=600 --output=walk2
+//     (walk2.device0.g2o, walk2.device1.g2o, walk2.inter_device.txt: two walkers)
 //   csslam_generate --kind=split --devices=2 --dataset=m.g2o --output=m2
 //     (m2.device0.g2o, m2.device1.g2o and m2.inter_device.txt: one graph cut into devices)
 
@@ -25,7 +27,10 @@ DEFINE_string(kind, "manhattan",
               "landmark observations, loops closed by re-observed landmarks) or split (a "
               "pose graph --dataset cut into --devices consecutive segments, each "
               "re-anchored at its first pose, as multi-robot benchmarks build them)");
-DEFINE_int32(devices, 2, "split: the number of devices (segments), at least 1");
+DEFINE_int32(devices, 2,
+             "split: the number of devices (segments), at least 1; vio: K walkers on the "
+             "same floor (1-64), written as split writes devices (--output and "
+             "--ground_truth_output are then prefixes), tied by place-recognition edges");
 DEFINE_string(dataset, "", "split: the pose graph (g2o) to cut");
 DEFINE_int32(poses, 1000, "number of poses (keyframes for vio, default 3000 there), "
              "at least 2");
@@ -68,6 +73,32 @@ bool Write(const csslam::PoseGraph& graph, const std::string& path, const char* 
   return true;
 }
 
+// The files of a multi-device data set: PREFIX.device<d>.g2o and, unless `inter` is
+// false, PREFIX.inter_device.txt. Checks the paths first.
+int WriteDevices(const csslam::MultiDeviceGraph& split, const std::string& prefix,
+                 const std::string& what, bool inter = true) {
+  csslam::FlagChecks checks;
+  std::vector<std::string> paths;
+  for (size_t d = 0; d < split.devices.size(); ++d) {
+    paths.push_back(prefix + ".device" + std::to_string(d) + ".g2o");
+    checks.OutputFile("output", paths.back());
+  }
+  const std::string inter_path = prefix + ".inter_device.txt";
+  if (inter) checks.OutputFile("output", inter_path);
+  if (!checks.ok()) return checks.Report();
+  for (size_t d = 0; d < split.devices.size(); ++d) {
+    const std::string label = what + " of device " + std::to_string(d);
+    if (!Write(split.devices[d], paths[d], label.c_str())) return csslam::kExitFailure;
+  }
+  if (!inter) return csslam::kExitSuccess;
+  const csslam::Status status =
+      csslam::WriteOutputFile(inter_path, csslam::InterDeviceEdgesToString(split.inter_device));
+  if (!status.ok()) return csslam::Fail(status.message(), csslam::kExitFailure);
+  std::cout << "csslam_generate: wrote " << inter_path << " (inter-device edges): "
+            << split.inter_device.size() << " edges\n";
+  return csslam::kExitSuccess;
+}
+
 // --kind=split: the devices' files and the inter-device edges.
 int Split() {
   csslam::FlagChecks checks;
@@ -80,29 +111,29 @@ int Split() {
                    !Given("ground_truth_output"),
                "--kind=split takes --devices, --dataset and --output only");
   if (!checks.ok()) return checks.Report();
-  std::vector<std::string> paths;
-  for (int d = 0; d < FLAGS_devices; ++d) {
-    paths.push_back(FLAGS_output + ".device" + std::to_string(d) + ".g2o");
-  }
-  const std::string inter_path = FLAGS_output + ".inter_device.txt";
-  for (const std::string& path : paths) checks.OutputFile("output", path);
-  checks.OutputFile("output", inter_path);
-  if (!checks.ok()) return checks.Report();
   csslam::PoseGraph graph;
   csslam::Status status = csslam::ReadG2o(FLAGS_dataset, csslam::G2oReadOptions(), &graph);
   if (!status.ok()) return csslam::Fail(status.message(), csslam::kExitFailure);
   csslam::MultiDeviceGraph split;
   status = csslam::SplitGraph(graph, FLAGS_devices, &split);
   if (!status.ok()) return csslam::Fail(status.message(), csslam::kExitFailure);
-  for (int d = 0; d < FLAGS_devices; ++d) {
-    const std::string what = "device " + std::to_string(d);
-    if (!Write(split.devices[d], paths[d], what.c_str())) return csslam::kExitFailure;
-  }
-  status = csslam::WriteOutputFile(inter_path,
-                                   csslam::InterDeviceEdgesToString(split.inter_device));
-  if (!status.ok()) return csslam::Fail(status.message(), csslam::kExitFailure);
-  std::cout << "csslam_generate: wrote " << inter_path << " (inter-device edges): "
-            << split.inter_device.size() << " edges\n";
+  return WriteDevices(split, FLAGS_output, "graph");
+}
+
+// --kind=vio --devices=K: K walkers on one floor, each device's graph in its own frame,
+// and the place-recognition edges between them.
+int VioWalkers(const csslam::VioOptions& options) {
+  csslam::FlagChecks checks;
+  checks.Int("devices", FLAGS_devices, 1, 64);
+  if (!checks.ok()) return checks.Report();
+  csslam::VioWalkersOptions walkers;
+  walkers.walkers = FLAGS_devices;
+  csslam::MultiDeviceGraph noisy, truth;
+  const csslam::Status status = csslam::GenerateVioWalkers(options, walkers, &noisy, &truth);
+  if (!status.ok()) return UsageError(status.message());
+  const int code = WriteDevices(noisy, FLAGS_output, "noisy graph");
+  if (code != csslam::kExitSuccess || FLAGS_ground_truth_output.empty()) return code;
+  return WriteDevices(truth, FLAGS_ground_truth_output, "true poses", /*inter=*/false);
   return csslam::kExitSuccess;
 }
 
@@ -114,6 +145,7 @@ int main(int argc, char** argv) {
       "writes a synthetic pose graph as g2o.\n"
       "  csslam_generate --kind=manhattan|grid3d|vio --poses=N --seed=S --output=FILE "
       "[--ground_truth_output=FILE] [--observation=point|pixel]\n"
+      "  csslam_generate --kind=vio --devices=K --poses=N --output=PREFIX  (K walkers)\n"
       "  csslam_generate --kind=split --devices=K --dataset=FILE --output=PREFIX",
       &argc, &argv);
   if (code >= 0) return code;
@@ -121,8 +153,9 @@ int main(int argc, char** argv) {
   if (FLAGS_kind == "split") return Split();
   csslam::FlagChecks checks;
   checks.OneOf("kind", FLAGS_kind, {"manhattan", "grid3d", "vio", "split"})
-      .Require(!Given("devices") && !Given("dataset"),
-               "--devices and --dataset apply to --kind=split only")
+      .Require(!Given("dataset"), "--dataset applies to --kind=split only")
+      .Require(!Given("devices") || FLAGS_kind == "vio",
+               "--devices applies to --kind=split and vio only")
       .Require(!FLAGS_output.empty(), "--output is required")
       .Int("poses", FLAGS_poses, 2, 10000000)
       .OutputFile("output", FLAGS_output)
@@ -162,6 +195,7 @@ int main(int argc, char** argv) {
                               ? csslam::VioOptions::Observation::kPixel
                               : csslam::VioOptions::Observation::kPoint;
     options.max_observations_per_keyframe = FLAGS_observations_per_keyframe;
+    if (Given("devices")) return VioWalkers(options);
     const csslam::Status status = csslam::GenerateVio(options, &graph, &truth);
     if (!status.ok()) return UsageError(status.message());
   }

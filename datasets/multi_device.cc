@@ -217,10 +217,9 @@ Status ReadSplitFiles(const std::string& prefix, int num_devices, const G2oReadO
     const Status status = ReadG2o(device_file(d), options, &split->devices.back());
     if (!status.ok()) return status;
     const PoseGraph& graph = split->devices.back();
-    if (graph.NumPoses() == 0 || graph.NumLandmarks() > 0 ||
-        graph.pose_type() != split->devices.front().pose_type()) {
+    if (graph.NumPoses() == 0 || graph.pose_type() != split->devices.front().pose_type()) {
       return Status::Error(device_file(d) + ": device " + std::to_string(d) +
-                           "'s graph must be a pose graph of the others' pose type");
+                           "'s graph needs poses of the others' pose type");
     }
   }
   const std::string edges = prefix + ".inter_device.txt";
@@ -230,7 +229,9 @@ Status ReadSplitFiles(const std::string& prefix, int num_devices, const G2oReadO
   if (!status.ok()) return status;
   for (const InterDeviceEdge& edge : split->inter_device) {
     for (const DeviceKey& end : {edge.from, edge.to}) {
-      if (split->devices[end.device].vertices.count(end.key) == 0) {
+      const auto& vertices = split->devices[end.device].vertices;
+      const auto vertex = vertices.find(end.key);
+      if (vertex == vertices.end() || !IsPose(vertex->second.type)) {
         return Status::Error(edges + ": device " + std::to_string(end.device) + " has no pose " +
                              std::to_string(end.key));
       }

@@ -68,8 +68,9 @@ Status ReadInterDeviceEdges(const std::string& path, int num_devices, VariableTy
                             std::vector<InterDeviceEdge>* edges);
 
 // The files csslam_generate --kind=split --output=PREFIX writes, read back:
-// PREFIX.device0.g2o ... PREFIX.device{K-1}.g2o (pose graphs of one pose type) and
-// PREFIX.inter_device.txt, each edge's poses checked to exist. `num_devices` <= 0: as
+// PREFIX.device0.g2o ... PREFIX.device{K-1}.g2o (graphs of one pose type, landmarks
+// allowed: csslam_generate --kind=vio --devices=K) and PREFIX.inter_device.txt, each
+// edge's poses checked to exist (as poses). `num_devices` <= 0: as
 // many as there are consecutive PREFIX.device<i>.g2o files (at least one). Errors name
 // the file (and line).
 Status ReadSplitFiles(const std::string& prefix, int num_devices, const G2oReadOptions& options,

@@ -16,6 +16,7 @@
 #include <Eigen/Geometry>
 #include <glog/logging.h>
 
+#include "datasets/pose_ops.h"
 #include "datasets/seeded_random.h"
 
 namespace csslam {
@@ -81,19 +82,23 @@ Status Validate(const VioOptions& o) {
 
 
 // Independent random streams, so that e.g. the noise levels do not move the walk.
+// The floor's streams (plan, landmarks, places) are the seed's; a walker's (route, head,
+// front end, noise) also depend on its index, walker 0's being the single walk's.
 struct Streams {
-  explicit Streams(std::uint64_t seed) {
+  explicit Streams(std::uint64_t seed, int walker = 0) {
     std::uint64_t state = seed;
     floor_plan = SplitMix64(&state);
     landmarks = SplitMix64(&state);
-    route = SplitMix64(&state);
-    head = SplitMix64(&state);
-    front_end = SplitMix64(&state);
-    odometry_noise = SplitMix64(&state);
-    observation_noise = SplitMix64(&state);
+    std::uint64_t walk = state + static_cast<std::uint64_t>(walker) * 0x9E3779B97F4A7C15ULL;
+    route = SplitMix64(&walk);
+    head = SplitMix64(&walk);
+    front_end = SplitMix64(&walk);
+    odometry_noise = SplitMix64(&walk);
+    observation_noise = SplitMix64(&walk);
+    places = SplitMix64(&walk);
   }
   std::uint64_t floor_plan, landmarks, route, head, front_end, odometry_noise,
-      observation_noise;
+      observation_noise, places;
 };
 
 struct Door {
@@ -256,8 +261,9 @@ struct Path {
 };
 
 std::vector<Eigen::Vector2d> RouteWaypoints(const VioOptions& o, const FloorPlan& plan,
+                                            const Streams& streams, int start_room,
                                             double length_needed) {
-  Random random(Streams(o.seed).route);
+  Random random(streams.route);
   const double c = o.wall_clearance;
   auto random_point_in = [&](int room) {
     const int ix = room % o.rooms_x, iy = room / o.rooms_x;
@@ -271,8 +277,9 @@ std::vector<Eigen::Vector2d> RouteWaypoints(const VioOptions& o, const FloorPlan
     waypoints.push_back(p);
   };
   std::vector<int> visits(plan.room_doors.size(), 0);
-  int room = 0, previous_room = -1;
-  add(Eigen::Vector2d(0.5 * plan.room_x, 0.5 * plan.room_y));  // room 0's centre
+  int room = start_room, previous_room = -1;
+  add(Eigen::Vector2d((room % o.rooms_x + 0.5) * plan.room_x,
+                      (room / o.rooms_x + 0.5) * plan.room_y));  // the room's centre
   while (length < length_needed) {
     ++visits[room];
     // The next room: not straight back unless it is the only way; half the time the
@@ -402,16 +409,17 @@ struct Wobble {
 };
 
 // Body poses [x y z qx qy qz qw] in the world, one per keyframe.
-Status WalkKeyframes(const VioOptions& o, const FloorPlan& plan,
-                     std::vector<Eigen::Matrix<double, 7, 1>>* poses) {
+Status WalkKeyframes(const VioOptions& o, const FloorPlan& plan, const Streams& streams,
+                     int start_room, std::vector<Eigen::Matrix<double, 7, 1>>* poses) {
   const double length_needed =
       (o.num_keyframes + 1) * o.keyframe_spacing * (1.0 + o.keyframe_spacing_jitter) + 1.0;
   // Rounding corners shortens the route: ask for more than needed.
-  const Path path = SmoothPath(RouteWaypoints(o, plan, 1.25 * length_needed + 20.0));
+  const Path path =
+      SmoothPath(RouteWaypoints(o, plan, streams, start_room, 1.25 * length_needed + 20.0));
   if (path.arc.back() < length_needed - 1.0) {
     return Status::Error("VioOptions: could not generate a long enough walk");
   }
-  Random random(Streams(o.seed).head);
+  Random random(streams.head);
   auto wobble = [&](double amplitude, double period1, double period2) {
     Wobble w{amplitude, period1, period2, random.Uniform(0, 2 * M_PI),
              random.Uniform(0, 2 * M_PI)};
@@ -619,17 +627,16 @@ Status VioFloorPlan(const VioOptions& options, std::vector<VioWall>* walls) {
   return Status::Ok();
 }
 
-Status GenerateVio(const VioOptions& o, PoseGraph* noisy, PoseGraph* ground_truth) {
-  CHECK(noisy != nullptr);
-  *noisy = PoseGraph();
-  if (ground_truth != nullptr) *ground_truth = PoseGraph();
-  const Status valid = Validate(o);
-  if (!valid.ok()) return valid;
+namespace {
 
-  const FloorPlan plan = BuildFloorPlan(o);
-  const Landmarks landmarks = PlaceLandmarks(o, plan);
-  std::vector<Eigen::Matrix<double, 7, 1>> truth;
-  const Status walked = WalkKeyframes(o, plan, &truth);
+// One walker's graph on the floor (world frame), as GenerateVio documents it; `truth`
+// gets its true keyframes.
+Status GenerateWalk(const VioOptions& o, const FloorPlan& plan, const Landmarks& landmarks,
+                    int walker, int start_room, PoseGraph* noisy, PoseGraph* ground_truth,
+                    std::vector<Eigen::Matrix<double, 7, 1>>* truth_out) {
+  const Streams streams(o.seed, walker);
+  std::vector<Eigen::Matrix<double, 7, 1>>& truth = *truth_out;
+  const Status walked = WalkKeyframes(o, plan, streams, start_room, &truth);
   if (!walked.ok()) return walked;
   const int num_keyframes = o.num_keyframes;
   const Eigen::VectorXd offset = VioCameraOffset(o);
@@ -638,7 +645,7 @@ Status GenerateVio(const VioOptions& o, PoseGraph* noisy, PoseGraph* ground_trut
   std::vector<Camera> cameras;
   std::vector<std::vector<int>> observed(num_keyframes);
   {
-    Random random(Streams(o.seed).front_end);
+    Random random(streams.front_end);
     std::vector<char> tracked(landmarks.positions.size(), 0);
     for (int k = 0; k < num_keyframes; ++k) {
       cameras.push_back(CameraOf(truth[k], offset));
@@ -674,8 +681,8 @@ Status GenerateVio(const VioOptions& o, PoseGraph* noisy, PoseGraph* ground_trut
   }
 
   // Edges in time order, with the noise their information states.
-  Random odometry_random(Streams(o.seed).odometry_noise);
-  Random observation_random(Streams(o.seed).observation_noise);
+  Random odometry_random(streams.odometry_noise);
+  Random observation_random(streams.observation_noise);
   const bool pixel = o.observation == VioOptions::Observation::kPixel;
   const double fx = o.intrinsics[0], fy = o.intrinsics[1];
   const Eigen::VectorXd intrinsics = o.intrinsics;
@@ -829,6 +836,121 @@ Status GenerateVio(const VioOptions& o, PoseGraph* noisy, PoseGraph* ground_trut
     ground_truth->edges = graph.edges;
   }
   *noisy = std::move(graph);
+  return Status::Ok();
+}
+
+// `graph` moved rigidly so that its keyframe 0 is the identity (`first`: keyframe 0's
+// value there), a device's own frame.
+void Reanchor(const Eigen::VectorXd& first, PoseGraph* graph) {
+  const Eigen::VectorXd inverse = InversePose(VariableType::kPose3, first);
+  for (auto& [key, vertex] : graph->vertices) {
+    vertex.value = MoveRigidly(VariableType::kPose3, vertex.type, inverse, vertex.value);
+  }
+}
+
+}  // namespace
+
+Status GenerateVio(const VioOptions& o, PoseGraph* noisy, PoseGraph* ground_truth) {
+  CHECK(noisy != nullptr);
+  *noisy = PoseGraph();
+  if (ground_truth != nullptr) *ground_truth = PoseGraph();
+  const Status valid = Validate(o);
+  if (!valid.ok()) return valid;
+  const FloorPlan plan = BuildFloorPlan(o);
+  const Landmarks landmarks = PlaceLandmarks(o, plan);
+  std::vector<Eigen::Matrix<double, 7, 1>> truth;
+  return GenerateWalk(o, plan, landmarks, 0, 0, noisy, ground_truth, &truth);
+}
+
+Status GenerateVioWalkers(const VioOptions& o, const VioWalkersOptions& w,
+                          MultiDeviceGraph* noisy, MultiDeviceGraph* ground_truth,
+                          std::vector<Eigen::VectorXd>* starts) {
+  CHECK(noisy != nullptr);
+  *noisy = MultiDeviceGraph();
+  if (ground_truth != nullptr) *ground_truth = MultiDeviceGraph();
+  if (starts != nullptr) starts->clear();
+  const Status valid = Validate(o);
+  if (!valid.ok()) return valid;
+  const auto error = [](const std::string& what) {
+    return Status::Error("VioWalkersOptions: " + what);
+  };
+  if (w.walkers < 1 || w.walkers > 64) return error("walkers must be in [1, 64]");
+  if (!(w.place_radius > 0.0)) return error("place_radius must be positive");
+  if (!(w.place_max_angle_rad > 0.0)) return error("place_max_angle_rad must be positive");
+  if (w.place_min_spacing < 1) return error("place_min_spacing must be >= 1");
+  if (!(w.sigma_place_translation > 0.0) || !(w.sigma_place_rotation > 0.0)) {
+    return error("the place edges' sigmas must be positive");
+  }
+  const FloorPlan plan = BuildFloorPlan(o);
+  const Landmarks landmarks = PlaceLandmarks(o, plan);
+  const int rooms = o.rooms_x * o.rooms_y;
+  std::vector<std::vector<Eigen::Matrix<double, 7, 1>>> truth(w.walkers);
+  for (int k = 0; k < w.walkers; ++k) {
+    PoseGraph device, device_truth;
+    const Status walked = GenerateWalk(o, plan, landmarks, k, k * rooms / w.walkers, &device,
+                                       &device_truth, &truth[k]);
+    if (!walked.ok()) return walked;
+    // The noisy walk starts at the true keyframe 0, so one motion re-anchors both.
+    Reanchor(truth[k][0], &device);
+    Reanchor(truth[k][0], &device_truth);
+    noisy->devices.push_back(std::move(device));
+    if (starts != nullptr) starts->push_back(truth[k][0]);
+    if (ground_truth != nullptr) ground_truth->devices.push_back(std::move(device_truth));
+  }
+
+  // Place recognition: keyframe j of walker b against walker a's (a < b), the nearest
+  // true position within place_radius whose heading (body x axes) is within
+  // place_max_angle_rad; at most one match per place_min_spacing of b's keyframes.
+  Random random(Streams(o.seed).places);
+  const double inverse_t = 1.0 / w.sigma_place_translation;
+  const double inverse_r = 1.0 / w.sigma_place_rotation;
+  Eigen::MatrixXd information = Eigen::MatrixXd::Zero(6, 6);
+  information.topLeftCorner<3, 3>().diagonal().setConstant(inverse_t * inverse_t);
+  information.bottomRightCorner<3, 3>().diagonal().setConstant(inverse_r * inverse_r);
+  const auto forward = [](const Eigen::Matrix<double, 7, 1>& pose) {
+    return Eigen::Quaterniond(pose[6], pose[3], pose[4], pose[5]) * Eigen::Vector3d::UnitX();
+  };
+  for (int b = 1; b < w.walkers; ++b) {
+    for (int a = 0; a < b; ++a) {
+      int last = -w.place_min_spacing;
+      for (int j = 0; j < o.num_keyframes; ++j) {
+        if (j - last < w.place_min_spacing) continue;
+        int best = -1;
+        double best_distance = w.place_radius;
+        for (int i = 0; i < o.num_keyframes; ++i) {
+          const double distance = (truth[a][i].head<3>() - truth[b][j].head<3>()).norm();
+          if (distance > best_distance) continue;
+          const double cosine = std::clamp(forward(truth[a][i]).dot(forward(truth[b][j])), -1.0, 1.0);
+          if (std::acos(cosine) > w.place_max_angle_rad) continue;
+          best = i;
+          best_distance = distance;
+        }
+        if (best < 0) continue;
+        last = j;
+        const Eigen::Matrix<double, 7, 1> between = Between(truth[a][best], truth[b][j]);
+        Eigen::VectorXd measurement(7);
+        measurement.head<3>() =
+            between.head<3>() + w.sigma_place_translation * random.Gaussian3();
+        const Eigen::Quaterniond q_true(between[6], between[3], between[4], between[5]);
+        measurement.tail<4>() =
+            (RotationVectorToQuaternion(w.sigma_place_rotation * random.Gaussian3()) * q_true)
+                .normalized()
+                .coeffs();
+        InterDeviceEdge inter;
+        inter.from = DeviceKey{a, best};
+        inter.to = DeviceKey{b, j};
+        inter.edge.id = static_cast<std::int64_t>(noisy->inter_device.size());
+        inter.edge.type = VariableType::kPose3;
+        inter.edge.kind = EdgeKind::kRelativePose;
+        inter.edge.from = best;
+        inter.edge.to = j;
+        inter.edge.measurement = measurement;
+        inter.edge.information = information;
+        noisy->inter_device.push_back(inter);
+      }
+    }
+  }
+  if (ground_truth != nullptr) ground_truth->inter_device = noisy->inter_device;
   return Status::Ok();
 }
 

@@ -6,6 +6,7 @@
 
 #include <Eigen/Core>
 
+#include "datasets/multi_device.h"
 #include "datasets/pose_graph.h"
 #include "base/status.h"
 
@@ -129,6 +130,33 @@ Status VioFloorPlan(const VioOptions& options, std::vector<VioWall>* walls);
 // out of range (or a walk that could not be generated).
 Status GenerateVio(const VioOptions& options, PoseGraph* noisy,
                    PoseGraph* ground_truth = nullptr);
+
+// Several people walking the same floor at once (multi-device maps): the floor plan and
+// landmarks of `options`; walker w's route (from room w·rooms/walkers), head motion,
+// front end and noise from streams of its own (walker 0's are GenerateVio's, bit for
+// bit). Device w's graph is its walk as GenerateVio writes one, moved rigidly into its
+// own frame (its keyframe 0 the identity; landmark ids after its keyframes, as there).
+// The walkers see the same physical landmarks but each has its own landmark variables
+// (a device's front end does not know the others' tracks); what ties them is place
+// recognition, as collaborative VIO systems do it: a relative-pose edge (EDGE_SE3:QUAT,
+// the true relative pose with isotropic noise of the sigmas below, exactly the
+// Gaussian its information states) between keyframe j of walker b and the nearest
+// keyframe of an earlier-numbered walker a within place_radius whose heading is within
+// place_max_angle_rad, at most one per place_min_spacing of b's keyframes, walker pairs
+// in order (a < b). `ground_truth` may be null: the same graphs with the true values;
+// `starts` may be null: each walker's true keyframe 0 on the floor ([x y z qx qy qz qw],
+// the motion from its device's frame to the floor's).
+struct VioWalkersOptions {
+  int walkers = 2;                     // [1, 64]
+  double place_radius = 1.0;           // metres between the true positions
+  double place_max_angle_rad = 0.5;    // between the headings (body x axes)
+  int place_min_spacing = 25;          // keyframes of the later walker between matches
+  double sigma_place_translation = 0.05;  // m
+  double sigma_place_rotation = 0.01;     // rad
+};
+Status GenerateVioWalkers(const VioOptions& options, const VioWalkersOptions& walkers,
+                          MultiDeviceGraph* noisy, MultiDeviceGraph* ground_truth = nullptr,
+                          std::vector<Eigen::VectorXd>* starts = nullptr);
 
 // The sensor_offset observation edges carry: [x y z qx qy qz qw].
 Eigen::VectorXd VioCameraOffset(const VioOptions& options);

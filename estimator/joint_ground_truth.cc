@@ -32,9 +32,7 @@ Status ComputeJointGroundTruth(const MultiDeviceGraph& graph,
   std::string error;
   if (!options.solver.IsValid(&error)) return Status::Error(error);
   for (const PoseGraph& device : graph.devices) {
-    if (device.NumPoses() == 0 || device.NumLandmarks() > 0) {
-      return Status::Error("joint ground truth: every device needs poses and no landmarks");
-    }
+    if (device.NumPoses() == 0) return Status::Error("joint ground truth: every device needs poses");
   }
   const auto start = std::chrono::steady_clock::now();
   const VariableType type = graph.devices.front().pose_type();
@@ -60,6 +58,7 @@ Status ComputeJointGroundTruth(const MultiDeviceGraph& graph,
       if (k >= static_cast<int>(steps[d].size())) continue;
       Step step = steps[d][k];
       for (Key& key : step.new_poses) key = JointKey(d, key);
+      for (Key& key : step.new_landmarks) key = JointKey(d, key);
       for (Edge& edge : step.edges) {
         edge.from = JointKey(d, edge.from);
         edge.to = JointKey(d, edge.to);
@@ -72,6 +71,9 @@ Status ComputeJointGroundTruth(const MultiDeviceGraph& graph,
           first[d] = key;
           problem.SetConstant(key, true);
         }
+      }
+      for (const Key key : step.new_landmarks) {
+        problem.AddVariable(key, VariableType::kPoint3, guesses.at(key));
       }
       for (const Edge& edge : step.edges) problem.AddEdge(edge);
     }
@@ -99,7 +101,8 @@ Status ComputeJointGroundTruth(const MultiDeviceGraph& graph,
             ComposePoses(type, target, InversePose(type, problem.Value(moved)));
         for (const Key key : problem.Keys()) {
           if (component[static_cast<int>(key >> 40)] != moving) continue;
-          problem.SetValue(key, ComposePoses(type, correction, problem.Value(key)));
+          problem.SetValue(key, MoveRigidly(type, problem.Type(key), correction,
+                                            problem.Value(key)));
         }
         problem.SetConstant(first[moving], false);
         for (int d = 0; d < num_devices; ++d) {
@@ -129,8 +132,9 @@ Status ComputeJointGroundTruth(const MultiDeviceGraph& graph,
   for (int d = 0; d < num_devices; ++d) {
     const Eigen::VectorXd to_device = InversePose(type, problem.Value(first[d]));
     for (const auto& [key, vertex] : graph.devices[d].vertices) {
+      const Key joint = JointKey(d, key);
       (*per_device)[d].final_values[key] =
-          ComposePoses(type, to_device, problem.Value(JointKey(d, key)));
+          MoveRigidly(type, problem.Type(joint), to_device, problem.Value(joint));
     }
     (*per_device)[d].compute_time_s = seconds;
   }

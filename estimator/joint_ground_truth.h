@@ -10,7 +10,8 @@
 namespace csslam {
 
 // The reference of devices that map together: at step k, the batch optimum of every
-// device's measurements up to its step k (all devices stepping together) and every
+// device's measurements up to its step k (all devices stepping together; a device's
+// landmarks are its own variables, as in its file) and every
 // inter-device edge whose two poses have then arrived, each device's part expressed in
 // that device's own frame (relative to its first pose). Devices that no arrived edge
 // ties (directly or through others) are separate problems, each with its own gauge; the

@@ -266,8 +266,12 @@ test "$(( $(grep -c '^EDGE' "$work/split.device0.g2o") + $(grep -c '^EDGE' "$wor
   -eq "$(grep -c '^EDGE' "$work/gen.g2o")"
 expect_refusal 2 "--kind=split needs --dataset" "$apps/csslam_generate" --kind=split \
   --output="$work/x"
-expect_refusal 2 "--devices and --dataset apply to --kind=split only" \
+expect_refusal 2 "--devices applies to --kind=split and vio only" \
   "$apps/csslam_generate" --devices=2 --output="$work/x.g2o"
+expect_refusal 2 "--dataset applies to --kind=split only" \
+  "$apps/csslam_generate" --kind=vio --dataset="$work/gen.g2o" --output="$work/x.g2o"
+expect_refusal 2 "--devices must be in \[1, 64\], got 65" \
+  "$apps/csslam_generate" --kind=vio --devices=65 --output="$work/x"
 expect_refusal 1 "cannot cut 40 poses into 41 devices" "$apps/csslam_generate" \
   --kind=split --devices=41 --dataset="$work/gen.g2o" --output="$work/x"
 "$apps/csslam_bench" --devices=2 --dataset="$data/manhattan.g2o" --configs=temporal,baseline \
@@ -302,6 +306,25 @@ for ra, rb in zip(a["runs"], b["runs"]):
         assert ea["translation_error_m"] == eb["translation_error_m"], (ea, eb)
 PY
 expect_refusal 1 "m2.device2.g2o" "$apps/csslam_bench" --devices=3 --split="$work/m2"
+# Two VIO walkers of one floor (landmarks in each device's graph, place edges between
+# them): at zero lag and zero server time each device on the shared map reproduces the
+# joint optimum, landmarks and all, once an edge has tied them; alone it does not.
+"$apps/csslam_generate" --kind=vio --devices=2 --poses=700 --observations_per_keyframe=12 \
+  --output="$work/walkers" --ground_truth_output="$work/walkers_truth" > "$work/walkers.txt"
+grep -q "wrote $work/walkers.device1.g2o (noisy graph of device 1): 700 poses, [0-9]* edges, [1-9][0-9]* landmarks" "$work/walkers.txt"
+grep -q "wrote $work/walkers_truth.device0.g2o (true poses of device 0): 700 poses" "$work/walkers.txt"
+grep -q '^EDGE_SE3:QUAT 0:[0-9]* 1:[0-9]* ' "$work/walkers.inter_device.txt"
+"$apps/csslam_bench" --devices=2 --split="$work/walkers" --configs=temporal --separator_size=60 \
+  --poses_per_step=50 --max_steps=14 --server_time=fixed:0 --comm_lag_s=0 \
+  --output_json="$work/walkers.json" --progress=false > /dev/null 2>&1
+"$python" - "$work/walkers.json" <<'PY'
+import json, sys
+r = json.load(open(sys.argv[1]))["runs"][0]
+assert r["ties"] == 1, r["ties"]
+for e in r["devices"]:
+    assert e["translation_error_m"]["max"] < 1e-5, e["translation_error_m"]  # solver tolerance
+    assert e["alone"]["translation_error_m"]["mean"] > 1e-3, e["alone"]["translation_error_m"]
+PY
 expect_refusal 2 "cannot run on a shared map" "$apps/csslam_bench" --devices=2 \
   --config=fixed-lag
 expect_refusal 2 "--devices must be in \[1, 64\], got 0" "$apps/csslam_bench" --devices=0

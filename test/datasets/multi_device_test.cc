@@ -1,5 +1,6 @@
 #include "datasets/multi_device.h"
 
+#include <fstream>
 #include <map>
 #include <utility>
 
@@ -171,6 +172,41 @@ TEST(MultiDeviceTest, InterDeviceLinesWithBadIdsOrNumbersNameTheLine) {
     EXPECT_EQ(status.message().rfind("f:2: ", 0), 0u) << status.message();
     EXPECT_NE(status.message().find(why), std::string::npos) << status.message();
   }
+}
+
+// Split files whose devices hold landmarks (csslam_generate --kind=vio --devices=K) read
+// back as written; an inter-device edge may only name poses.
+TEST(MultiDeviceTest, SplitFilesWithLandmarksReadBackAndEdgesNamePosesOnly) {
+  const std::string prefix = ::testing::TempDir() + "/multi_device_test_landmarks";
+  const std::string device =
+      "PARAMS_SE3OFFSET 0 0 0 0 0 0 0 1\n"
+      "VERTEX_SE3:QUAT 0 0 0 0 0 0 0 1\n"
+      "VERTEX_SE3:QUAT 1 1 0 0 0 0 0 1\n"
+      "VERTEX_TRACKXYZ 2 2 1 0\n"
+      "EDGE_SE3:QUAT 0 1 1 0 0 0 0 0 1 1 0 0 0 0 0 1 0 0 0 0 1 0 0 0 1 0 0 1 0 1\n"
+      "EDGE_SE3_TRACKXYZ 0 2 0 2 1 0 1 0 0 1 0 1\n"
+      "EDGE_SE3_TRACKXYZ 1 2 0 1 1 0 1 0 0 1 0 1\n";
+  const std::string edge = " 0 0 0 0 0 0 1 1 0 0 0 0 0 1 0 0 0 0 1 0 0 0 1 0 0 1 0 1\n";
+  const auto write = [](const std::string& path, const std::string& text) {
+    std::ofstream(path) << text;
+  };
+  write(prefix + ".device0.g2o", device);
+  write(prefix + ".device1.g2o", device);
+  write(prefix + ".inter_device.txt", "EDGE_SE3:QUAT 0:1 1:0" + edge);
+  MultiDeviceGraph split;
+  Status status = ReadSplitFiles(prefix, 2, G2oReadOptions(), &split);
+  ASSERT_TRUE(status.ok()) << status.message();
+  ASSERT_EQ(split.devices.size(), 2u);
+  EXPECT_EQ(split.devices[1].NumPoses(), 2);
+  EXPECT_EQ(split.devices[1].NumLandmarks(), 1);
+  EXPECT_EQ(split.devices[1].edges.size(), 3u);
+  ASSERT_EQ(split.inter_device.size(), 1u);
+  EXPECT_EQ(split.inter_device[0].to, (DeviceKey{1, 0}));
+  write(prefix + ".inter_device.txt", "EDGE_SE3:QUAT 0:1 1:2" + edge);
+  status = ReadSplitFiles(prefix, 2, G2oReadOptions(), &split);
+  EXPECT_FALSE(status.ok());
+  EXPECT_NE(status.message().find("device 1 has no pose 2"), std::string::npos)
+      << status.message();
 }
 
 }  // namespace

@@ -528,6 +528,126 @@ TEST(VioGeneratorTest, BatchOptimumMatchesTheNoiseLevel) {
   EXPECT_LT(optimized, 0.04 * odometry);  // RMSE at most a fifth of the odometry's
 }
 
+// Plain-Eigen composition a ∘ b of [x y z qx qy qz qw] poses, and a point moved by a.
+Eigen::VectorXd Composed(const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
+  Eigen::VectorXd c(7);
+  c.head<3>() = a.head<3>() + Rotation(a) * b.head<3>();
+  c.tail<4>() = (Rotation(a) * Rotation(b)).coeffs();
+  return c;
+}
+
+struct Walkers {
+  VioOptions options;
+  VioWalkersOptions walkers;
+  MultiDeviceGraph noisy, truth;
+  std::vector<Eigen::VectorXd> starts;
+};
+
+const Walkers& FourWalkers() {
+  static Walkers* set = [] {
+    auto* w = new Walkers;
+    w->options.max_observations_per_keyframe = 20;
+    w->walkers.walkers = 4;
+    const Status status = GenerateVioWalkers(w->options, w->walkers, &w->noisy, &w->truth,
+                                             &w->starts);
+    CHECK(status.ok()) << status.message();
+    return w;
+  }();
+  return *set;
+}
+
+// Walker 0 is the single walk of the same options, moved into its own frame; every
+// device starts at the identity, each in its own room.
+TEST(VioGeneratorTest, WalkersShareTheFloorEachInItsOwnFrame) {
+  const Walkers& set = FourWalkers();
+  ASSERT_EQ(set.noisy.devices.size(), 4u);
+  ASSERT_EQ(set.starts.size(), 4u);
+  PoseGraph single, single_truth;
+  ASSERT_TRUE(GenerateVio(set.options, &single, &single_truth).ok());
+  const PoseGraph& zero = set.noisy.devices[0];
+  ASSERT_EQ(zero.edges.size(), single.edges.size());
+  for (size_t e = 0; e < single.edges.size(); ++e) {
+    EXPECT_EQ(zero.edges[e].from, single.edges[e].from);
+    EXPECT_EQ(zero.edges[e].to, single.edges[e].to);
+    EXPECT_EQ(zero.edges[e].measurement, single.edges[e].measurement) << e;
+    EXPECT_EQ(zero.edges[e].information, single.edges[e].information) << e;
+  }
+  ASSERT_EQ(zero.vertices.size(), single.vertices.size());
+  const Eigen::VectorXd& start = set.starts[0];
+  EXPECT_LT((single_truth.vertices.at(0).value - start).norm(), 1e-15);
+  for (const auto& [key, vertex] : zero.vertices) {
+    const Eigen::VectorXd& world = single.vertices.at(key).value;
+    if (IsPose(vertex.type)) {
+      EXPECT_LT((Composed(start, vertex.value).head<3>() - world.head<3>()).norm(), 1e-9) << key;
+      EXPECT_LT(Rotation(Composed(start, vertex.value)).angularDistance(Rotation(world)), 1e-9);
+    } else {
+      EXPECT_LT((start.head<3>() + Rotation(start) * vertex.value - world).norm(), 1e-9) << key;
+    }
+  }
+  std::set<std::pair<int, int>> rooms;
+  const double room_x = set.options.floor_size_x / set.options.rooms_x;
+  const double room_y = set.options.floor_size_y / set.options.rooms_y;
+  for (int d = 0; d < 4; ++d) {
+    for (const MultiDeviceGraph* graph : {&set.noisy, &set.truth}) {
+      const Eigen::VectorXd& first = graph->devices[d].vertices.at(0).value;
+      EXPECT_LT(first.head<3>().norm(), 1e-12) << d;
+      EXPECT_LT(Rotation(first).angularDistance(Eigen::Quaterniond::Identity()), 1e-12) << d;
+    }
+    rooms.emplace(static_cast<int>(set.starts[d][0] / room_x),
+                  static_cast<int>(set.starts[d][1] / room_y));
+    EXPECT_EQ(set.noisy.devices[d].NumPoses(), set.options.num_keyframes);
+    EXPECT_GT(set.noisy.devices[d].NumLandmarks(), 1000) << d;
+  }
+  EXPECT_EQ(rooms.size(), 4u);
+}
+
+// Every place edge ties two walkers' true poses on the floor that are near and look the
+// same way, and its noise is the Gaussian its information states.
+TEST(VioGeneratorTest, PlaceEdgesTieNearbyKeyframesWithTheirStatedNoise) {
+  const Walkers& set = FourWalkers();
+  PoseGraph world;  // every walker's true keyframes on the floor, keys 100000·d + i
+  for (int d = 0; d < 4; ++d) {
+    for (const auto& [key, vertex] : set.truth.devices[d].vertices) {
+      if (IsPose(vertex.type)) {
+        world.vertices[100000 * d + key] = Vertex{vertex.type, Composed(set.starts[d], vertex.value)};
+      }
+    }
+  }
+  std::set<std::pair<int, int>> pairs;
+  for (const InterDeviceEdge& inter : set.noisy.inter_device) {
+    EXPECT_LT(inter.from.device, inter.to.device);
+    pairs.emplace(inter.from.device, inter.to.device);
+    Edge edge = inter.edge;
+    edge.from = 100000 * inter.from.device + inter.from.key;
+    edge.to = 100000 * inter.to.device + inter.to.key;
+    const Eigen::VectorXd& a = world.vertices.at(edge.from).value;
+    const Eigen::VectorXd& b = world.vertices.at(edge.to).value;
+    EXPECT_LE((a.head<3>() - b.head<3>()).norm(), set.walkers.place_radius);
+    EXPECT_LE(std::acos(std::clamp((Rotation(a) * Eigen::Vector3d::UnitX())
+                                       .dot(Rotation(b) * Eigen::Vector3d::UnitX()),
+                                   -1.0, 1.0)),
+              set.walkers.place_max_angle_rad + 1e-12);
+    world.edges.push_back(edge);
+  }
+  EXPECT_EQ(pairs.size(), 6u) << "every pair of the four walkers meets";
+  ASSERT_GE(world.edges.size(), 100u);
+  ExpectMatchesInformation(WhitenedErrors(world, EdgeKind::kRelativePose), 0.35);
+  EXPECT_EQ(set.truth.inter_device.size(), set.noisy.inter_device.size());
+}
+
+TEST(VioGeneratorTest, RejectsWalkerOptionsOutOfRange) {
+  MultiDeviceGraph graph;
+  VioWalkersOptions w;
+  w.walkers = 0;
+  Status status = GenerateVioWalkers(VioOptions(), w, &graph);
+  EXPECT_NE(status.message().find("walkers"), std::string::npos) << status.message();
+  w = VioWalkersOptions();
+  w.sigma_place_rotation = -1.0;
+  status = GenerateVioWalkers(VioOptions(), w, &graph);
+  EXPECT_NE(status.message().find("sigma"), std::string::npos) << status.message();
+  EXPECT_TRUE(graph.devices.empty());
+}
+
 TEST(VioGeneratorTest, RejectsOptionsOutOfRange) {
   PoseGraph graph;
   auto fails = [&](VioOptions options, const std::string& mention) {
