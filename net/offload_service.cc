@@ -163,8 +163,11 @@ void LogSessionStats(const std::string& device_id, const SessionStats& s) {
             << s.caught_up_steps << " steps, " << s.suppressed_summaries << " summaries and "
             << s.suppressed_packages << " packages not sent; "
             << s.resume_discarded_summaries << " summaries built before a resume not sent; "
-            << s.restored_steps
-            << " steps restored, " << s.logged_steps << " logged, " << s.log_errors
+            << s.restored_steps << " steps restored"
+            << (s.restore_cycle_s > 0.0
+                    ? " (replayed in one cycle of " + std::to_string(s.restore_cycle_s) + " s)"
+                    : std::string())
+            << ", " << s.logged_steps << " logged, " << s.log_errors
             << " log errors";
 }
 

@@ -126,6 +126,7 @@ Status Session::Restore(std::vector<StepMessage> steps, int* restored) {
   std::lock_guard<std::mutex> lock(mutex_);
   CHECK_EQ(next_expected_, 0) << "Restore after Accept";
   next_expected_ = static_cast<int>(steps.size());
+  restored_until_ = next_expected_;
   catch_up_until_ = std::max(catch_up_until_, next_expected_);
   // The device is past these steps and has applied summaries of another server (or of
   // this one before a restart): none until it has resumed (Attach says where it is).
@@ -288,7 +289,15 @@ void Session::FrontEnd() {
     StepMessage step;
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      changed_.wait(lock, [this] { return stopping_ || !package_queue_.empty(); });
+      // A step after a restored history replayed in one cycle waits for that cycle:
+      // built before it, its package would come from an empty graph (none at all).
+      changed_.wait(lock, [this] {
+        if (stopping_) return true;
+        if (package_queue_.empty()) return false;
+        return !options_.restore_in_one_cycle ||
+               package_queue_.front().step < restored_until_ ||
+               integrated_through_ >= restored_until_ - 1;
+      });
       if (stopping_) return;
       step = std::move(package_queue_.front());
       package_queue_.pop_front();
@@ -321,6 +330,7 @@ void Session::BackEnd() {
   while (true) {
     int last_taken = -1;
     bool summarize = true;
+    bool restore_cycle = false;
     {
       std::unique_lock<std::mutex> lock(mutex_);
       changed_.wait(lock, [this] { return stopping_ || !inbound_.empty(); });
@@ -329,7 +339,13 @@ void Session::BackEnd() {
       // step that has arrived.
       size_t take = inbound_.size();
       const int behind = catch_up_until_ - inbound_.front().step;
-      if (behind > options_.catch_up_lag_steps) {
+      if (options_.restore_in_one_cycle && inbound_.front().step < restored_until_) {
+        // The restored history, all of it and nothing after it: one solve, and its
+        // summary as soon as it is done (the device is at most a few steps past it).
+        take = 0;
+        while (take < inbound_.size() && inbound_[take].step < restored_until_) ++take;
+        restore_cycle = true;
+      } else if (behind > options_.catch_up_lag_steps) {
         const int chunk = std::max(options_.catch_up_chunk_steps, behind / 4);
         take = std::min(take, static_cast<size_t>(chunk));
         stats_.caught_up_steps += static_cast<int>(take);
@@ -360,6 +376,8 @@ void Session::BackEnd() {
     }
     std::lock_guard<std::mutex> lock(mutex_);
     ++stats_.cycles;
+    integrated_through_ = std::max(integrated_through_, last_taken);
+    if (restore_cycle) stats_.restore_cycle_s = seconds;
     stats_.cycle_time_total_s += seconds;
     stats_.cycle_time_max_s = std::max(stats_.cycle_time_max_s, seconds);
     if (summary.has_value() && summary->server_step < resumed_from_) {

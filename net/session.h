@@ -40,6 +40,14 @@ struct SessionOptions {
   int max_inbound_steps = 20000;
   int catch_up_lag_steps = 20;
   int catch_up_chunk_steps = 10;
+  // A restored history (Restore: a log paged in after a failover or a restart, a
+  // loaded map) is replayed in ONE cycle, solved once over all its steps, and that
+  // cycle's summary goes to the device unless the device is more than
+  // catch_up_lag_steps past it; the loop-closure packages of the device's steps after
+  // it wait for that cycle, so that they are built on the restored history rather
+  // than on an empty graph. False: in catch-up chunks like any replay (the behaviour
+  // before; bench/RESULTS.md, "Fleet (issue 26)", round 4).
+  bool restore_in_one_cycle = true;
   // A fixed server time, in steps (0: off, each message goes when ready): the summary
   // of server step s, and the loop-closure package of step s, are held until the
   // device's step s + summary_hold_steps - 1 has arrived and half the time between its
@@ -59,6 +67,9 @@ struct SessionStats {
   int packages = 0;
   int outbound_dropped = 0;
   int caught_up_steps = 0;        ///< fed in catch-up chunks
+  // The restored history's replay in one cycle (SessionOptions::restore_in_one_cycle):
+  // its wall time, 0 if none.
+  double restore_cycle_s = 0.0;
   int suppressed_summaries = 0;   ///< catch-up cycles: none computed, or outdated when done
   // Summaries queued or built for a device before it resumed (Attach), not sent.
   int resume_discarded_summaries = 0;
@@ -171,6 +182,9 @@ class Session {
   std::deque<StepMessage> package_queue_;  // accepted, not yet seen by the front end
   int next_expected_ = 0;
   int catch_up_until_ = 0;  // steps before it are a replay
+  int restored_until_ = 0;  // Restore's steps: 0 .. restored_until_ - 1
+  // The newest step a finished cycle has integrated (-1: none yet).
+  int integrated_through_ = -1;
   int resumed_from_ = 0;    // a summary of an earlier server step is not sent (Attach)
   struct Outbound {
     std::chrono::steady_clock::time_point due;  // after the link delay

@@ -388,6 +388,104 @@ TEST_F(DurabilityTest, ARestoredSessionSummarizesOnlyFromTheStepAfterTheResume) 
   session.Stop();
 }
 
+// A restored history (SessionOptions::restore_in_one_cycle, the default) is replayed in
+// one cycle, solved once over all its steps, not in catch-up chunks, and a device that
+// is a step past it gets that cycle's summary at once (temporal SE(2): no resume wait).
+// The hand-over after a failover: a cycle per chunk, each as costly as a whole
+// replay's, was most of the time a resumed device went without a summary
+// (bench/RESULTS.md, "Fleet (issue 26)", round 4).
+TEST_F(DurabilityTest, ARestoredHistoryIsReplayedInOneCycleAndItsSummarySent) {
+  ServerOptions server_options;
+  server_options.separator_size = 20;
+  server_options.max_iterations = 5;
+  SessionOptions options;
+  options.catch_up_lag_steps = 2;  // a replay of 18 steps would be six chunks
+  options.catch_up_chunk_steps = 3;
+  Session session(header_, VariableType::kPose2, server_options, options);
+  int restored = 0;
+  ASSERT_TRUE(session.Restore({steps_.begin(), steps_.begin() + 18}, &restored).ok());
+  ASSERT_EQ(restored, 18);
+  const int generation = session.Attach(19);  // step 18 is resent next
+  v1::ServerToDevice message;
+  std::vector<int> summaries;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  while (summaries.empty() && session.PopOutbound(generation, deadline, &message)) {
+    if (message.has_summary()) summaries.push_back(message.summary().summary().server_step());
+  }
+  ASSERT_EQ(summaries, std::vector<int>{17}) << "the replay's summary, of its last step";
+  const SessionStats stats = session.stats();
+  EXPECT_EQ(stats.cycles, 1);
+  EXPECT_EQ(stats.caught_up_steps, 0);
+  EXPECT_GT(stats.restore_cycle_s, 0.0);
+  EXPECT_EQ(stats.restored_steps, 18);
+  session.Stop();
+
+  // The behaviour before, for comparison: chunks, the last one's summary only.
+  options.restore_in_one_cycle = false;
+  Session chunked(header_, VariableType::kPose2, server_options, options);
+  ASSERT_TRUE(chunked.Restore({steps_.begin(), steps_.begin() + 18}, &restored).ok());
+  const int chunked_generation = chunked.Attach(19);
+  summaries.clear();
+  while (summaries.empty() && chunked.PopOutbound(chunked_generation, deadline, &message)) {
+    if (message.has_summary()) summaries.push_back(message.summary().summary().server_step());
+  }
+  EXPECT_GT(chunked.stats().cycles, 1);
+  EXPECT_GT(chunked.stats().caught_up_steps, 0);
+  EXPECT_EQ(chunked.stats().restore_cycle_s, 0.0);
+  chunked.Stop();
+}
+
+// With early loop closure, the package of the first step after a restored history waits
+// for the replay's cycle: built before it, it would come from an empty graph, i.e. not
+// at all, and the device would close that loop only at the next summary.
+TEST_F(DurabilityTest, TheFirstStepAfterARestoreGetsItsLoopClosurePackage) {
+  ManhattanOptions world;
+  world.poses = 1500;  // a replay long enough that the step arrives during its cycle
+  world.grid_size = 6;
+  world.loop_closure_probability = 0.5;
+  const std::vector<Step> raw = MakeSteps(GenerateManhattan(world), 10);
+  DeviceOptions device_options;
+  device_options.window_size = 20;
+  Device device(VariableType::kPose2, device_options);
+  std::vector<StepMessage> steps;
+  for (const Step& step : raw) {
+    steps.push_back(device.AddStep(step));
+    device.Solve(step);
+  }
+  // The first step from 100 on with an edge to a pose the device no longer holds.
+  int k = -1;
+  for (int i = 100; i < static_cast<int>(steps.size()) && k < 0; ++i) {
+    const std::set<Key> held(steps[i].held.begin(), steps[i].held.end());
+    for (const Edge& edge : steps[i].edges) {
+      if (held.count(edge.from) == 0 || held.count(edge.to) == 0) k = i;
+    }
+  }
+  ASSERT_GE(k, 100) << "no loop closure in the test's world";
+  ServerOptions server_options;
+  server_options.separator_size = 20;
+  server_options.early_loop_closure = true;
+  v1::LogHeader header = header_;
+  header.mutable_config()->set_config("temporal+lc");
+  Session session(header, VariableType::kPose2, server_options, SessionOptions());
+  int restored = 0;
+  ASSERT_TRUE(session.Restore({steps.begin(), steps.begin() + k}, &restored).ok());
+  ASSERT_EQ(restored, k);
+  const int generation = session.Attach(k + 1);
+  ASSERT_TRUE(session.Accept(steps[k]).ok());  // resent at once, during the replay
+  bool package = false;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  v1::ServerToDevice message;
+  while (!package && session.PopOutbound(generation, deadline, &message)) {
+    if (message.has_loop_closure()) {
+      EXPECT_EQ(message.loop_closure().step(), k);
+      package = true;
+    }
+  }
+  EXPECT_TRUE(package) << "no loop-closure package for step " << k;
+  EXPECT_EQ(session.stats().packages, 1);
+  session.Stop();
+}
+
 // A logged step the session would refuse (an edge to a variable that does not exist)
 // ends the log there, like a corrupt record: the steps before it are restored and the
 // rest is cut.
