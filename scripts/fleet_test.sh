@@ -49,6 +49,9 @@ catch_up=${CATCH_UP:-30}
 # The kill comes this long after the start and the drain as long after it: ~20 and ~40
 # steps in, whatever REALTIME.
 phase_s=$(python3 -c "print(0.4 / $realtime)")
+# DRAIN_AFTER_S: the drain this long after the kill instead (to land the hand-over on
+# given steps: 11.5 s at REALTIME 0.05 puts M3500's on its loop closures, steps 60-68).
+drain_after_s=${DRAIN_AFTER_S:-$phase_s}
 data=datasets/data
 command -v haproxy > /dev/null || { echo "fleet_test: no haproxy (scripts/setup.sh)"; exit 1; }
 command -v psql > /dev/null || { echo "fleet_test: no psql (scripts/setup.sh)"; exit 1; }
@@ -195,7 +198,7 @@ else
 fi
 survivors=()
 for s in s1 s2 s3; do [ "$s" != "$victim" ] && survivors+=("$s"); done
-sleep "$phase_s"
+sleep "$drain_after_s"
 drained=$(busiest "${survivors[@]}")
 echo "devices per server before the drain: $(holders "${survivors[@]}" | tr '\n' ' ')"
 echo "kill -USR1 $drained (drain)"
