@@ -349,6 +349,18 @@ void Session::BackEnd() {
         const int chunk = std::max(options_.catch_up_chunk_steps, behind / 4);
         take = std::min(take, static_cast<size_t>(chunk));
         stats_.caught_up_steps += static_cast<int>(take);
+      } else if (options_.summary_hold_steps > 0) {
+        // A fixed server time: the summary of step s is due at the device's step
+        // s + summary_hold_steps. Steps that arrived together (a resend after a
+        // reconnect) are summarized one by one from the first whose summary can still
+        // land on its step: one summary of them all would leave the device without
+        // the earlier ones' at their steps, as no undisturbed run would.
+        size_t late = 0;
+        while (late < take &&
+               inbound_[late].step + options_.summary_hold_steps <= next_expected_) {
+          ++late;
+        }
+        take = std::min(take, late + 1);
       }
       for (size_t i = 0; i < take; ++i) {
         last_taken = inbound_.front().step;

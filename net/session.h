@@ -56,6 +56,10 @@ struct SessionOptions {
   // on its clock applies them at its step s + summary_hold_steps exactly (unless the
   // cycle is later still), whatever the machine's load. For reproducible comparisons
   // (scripts/fleet_test.sh), as the simulation's fixed server time; acks are not held.
+  // Steps that arrive together (a resend after a reconnect) are then given to the
+  // server one per cycle from the first whose summary can still land on its step, so
+  // that each lands where it would have; the steps before it, late already, go in
+  // one cycle.
   int summary_hold_steps = 0;
 };
 

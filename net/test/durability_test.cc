@@ -486,6 +486,51 @@ TEST_F(DurabilityTest, TheFirstStepAfterARestoreGetsItsLoopClosurePackage) {
   session.Stop();
 }
 
+// With a fixed server time (summary_hold_steps), steps that arrive together, as a
+// resumed device's resend does, are summarized one by one while their summaries can
+// still land on their steps: the device gets the summary of each step where it would
+// have without the failover, not one of them all a step or more later.
+TEST_F(DurabilityTest, WithAHoldAResentStepsSummariesLandOnTheirSteps) {
+  ManhattanOptions world;
+  world.poses = 1500;  // a replay long enough that both resent steps arrive during it
+  world.grid_size = 6;
+  const std::vector<Step> raw = MakeSteps(GenerateManhattan(world), 10);
+  DeviceOptions device_options;
+  device_options.window_size = 20;
+  Device device(VariableType::kPose2, device_options);
+  std::vector<StepMessage> steps;
+  for (const Step& step : raw) {
+    steps.push_back(device.AddStep(step));
+    device.Solve(step);
+  }
+  ServerOptions server_options;
+  server_options.separator_size = 20;
+  SessionOptions options;
+  options.summary_hold_steps = 3;
+  Session session(header_, VariableType::kPose2, server_options, options);
+  const int n = 100;
+  int restored = 0;
+  ASSERT_TRUE(session.Restore({steps.begin(), steps.begin() + n}, &restored).ok());
+  ASSERT_EQ(restored, n);
+  const int generation = session.Attach(n + 2);  // steps n and n + 1 taken offline
+  ASSERT_TRUE(session.Accept(steps[n]).ok());
+  ASSERT_TRUE(session.Accept(steps[n + 1]).ok());
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // every cycle done
+  // Steps n + 2 and n + 3 release the summaries of steps up to n + 1.
+  for (int k = n + 2; k < n + 4; ++k) ASSERT_TRUE(session.Accept(steps[k]).ok());
+  std::vector<int> summaries;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  v1::ServerToDevice message;
+  while ((summaries.empty() || summaries.back() < n + 1) &&
+         session.PopOutbound(generation, deadline, &message)) {
+    if (message.has_summary()) summaries.push_back(message.summary().summary().server_step());
+  }
+  // The replay's (step n - 1), then steps n and n + 1 each its own (before: one
+  // summary, of step n + 1).
+  EXPECT_THAT(summaries, ::testing::ElementsAre(n - 1, n, n + 1));
+  session.Stop();
+}
+
 // A logged step the session would refuse (an edge to a variable that does not exist)
 // ends the log there, like a corrupt record: the steps before it are restored and the
 // rest is cut.
