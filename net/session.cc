@@ -127,6 +127,7 @@ Status Session::Restore(std::vector<StepMessage> steps, int* restored) {
   CHECK_EQ(next_expected_, 0) << "Restore after Accept";
   next_expected_ = static_cast<int>(steps.size());
   restored_until_ = next_expected_;
+  restored_at_ = SteadyClock::now();
   catch_up_until_ = std::max(catch_up_until_, next_expected_);
   // The device is past these steps and has applied summaries of another server (or of
   // this one before a restart): none until it has resumed (Attach says where it is).
@@ -221,6 +222,8 @@ void Session::Enqueue(v1::ServerToDevice message) {
 int Session::Attach(int device_next_step) {
   std::lock_guard<std::mutex> lock(mutex_);
   catch_up_until_ = std::max(catch_up_until_, device_next_step);
+  if (!attached_) resend_until_ = std::max(next_expected_, device_next_step);
+  attached_ = true;
   if (device_next_step > 0 && server_.DeviceResumed(device_next_step)) {
     // Server::DeviceResumed: what was queued for the device before its Hello is built
     // on a record its held lists no longer confirm; the first summary after step
@@ -335,15 +338,34 @@ void Session::BackEnd() {
       std::unique_lock<std::mutex> lock(mutex_);
       changed_.wait(lock, [this] { return stopping_ || !inbound_.empty(); });
       if (stopping_) return;
+      const bool restoring =
+          options_.restore_in_one_cycle && inbound_.front().step < restored_until_;
+      if (restoring) {
+        // The device's resend of the steps it took since the log's last (it follows
+        // its Welcome at once) joins the replay: one cycle for all, rather than a
+        // second one as long behind it. Not longer than restore_resend_wait_s: a
+        // server restored at its start has no device yet.
+        changed_.wait_until(lock, restored_at_ + std::chrono::duration_cast<
+                                                     SteadyClock::duration>(
+                                                     std::chrono::duration<double>(
+                                                         options_.restore_resend_wait_s)),
+                            [this] {
+                              return stopping_ ||
+                                     (attached_ && next_expected_ >= resend_until_);
+                            });
+        if (stopping_) return;
+      }
       // A replay is fed in chunks, as it first came; otherwise a cycle takes every
       // step that has arrived.
       size_t take = inbound_.size();
       const int behind = catch_up_until_ - inbound_.front().step;
-      if (options_.restore_in_one_cycle && inbound_.front().step < restored_until_) {
-        // The restored history, all of it and nothing after it: one solve, and its
-        // summary as soon as it is done (the device is at most a few steps past it).
+      if (restoring) {
+        // The restored history and the device's resend, all of it and nothing after
+        // it: one solve, and its summary as soon as it is done (the device is at most
+        // a few steps past it).
+        const int until = std::max(restored_until_, resend_until_);
         take = 0;
-        while (take < inbound_.size() && inbound_[take].step < restored_until_) ++take;
+        while (take < inbound_.size() && inbound_[take].step < until) ++take;
         restore_cycle = true;
       } else if (behind > options_.catch_up_lag_steps) {
         const int chunk = std::max(options_.catch_up_chunk_steps, behind / 4);

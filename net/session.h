@@ -48,6 +48,11 @@ struct SessionOptions {
   // than on an empty graph. False: in catch-up chunks like any replay (the behaviour
   // before; bench/RESULTS.md, "Fleet (issue 26)", round 4).
   bool restore_in_one_cycle = true;
+  // ... and that cycle waits this long at most for the device's first Hello and the
+  // steps it resends after it (those it took since the log's last), so that they are
+  // in it too; they come at once after the Welcome. A session restored at a server's
+  // start, before its device is back, replays without them when it is over.
+  double restore_resend_wait_s = 0.3;
   // A fixed server time, in steps (0: off, each message goes when ready): the summary
   // of server step s, and the loop-closure package of step s, are held until the
   // device's step s + summary_hold_steps - 1 has arrived and half the time between its
@@ -187,6 +192,9 @@ class Session {
   int next_expected_ = 0;
   int catch_up_until_ = 0;  // steps before it are a replay
   int restored_until_ = 0;  // Restore's steps: 0 .. restored_until_ - 1
+  std::chrono::steady_clock::time_point restored_at_;
+  bool attached_ = false;   // a stream has attached (Attach) since the session began
+  int resend_until_ = 0;    // the first Attach's device_next_step: steps before it are resent
   // The newest step a finished cycle has integrated (-1: none yet).
   int integrated_through_ = -1;
   int resumed_from_ = 0;    // a summary of an earlier server step is not sent (Attach)

@@ -389,8 +389,9 @@ TEST_F(DurabilityTest, ARestoredSessionSummarizesOnlyFromTheStepAfterTheResume) 
 }
 
 // A restored history (SessionOptions::restore_in_one_cycle, the default) is replayed in
-// one cycle, solved once over all its steps, not in catch-up chunks, and a device that
-// is a step past it gets that cycle's summary at once (temporal SE(2): no resume wait).
+// one cycle, solved once over all its steps and the device's resend after its Hello,
+// not in catch-up chunks, and the device gets that cycle's summary at once (temporal
+// SE(2): no resume wait).
 // The hand-over after a failover: a cycle per chunk, each as costly as a whole
 // replay's, was most of the time a resumed device went without a summary
 // (bench/RESULTS.md, "Fleet (issue 26)", round 4).
@@ -405,14 +406,18 @@ TEST_F(DurabilityTest, ARestoredHistoryIsReplayedInOneCycleAndItsSummarySent) {
   int restored = 0;
   ASSERT_TRUE(session.Restore({steps_.begin(), steps_.begin() + 18}, &restored).ok());
   ASSERT_EQ(restored, 18);
-  const int generation = session.Attach(19);  // step 18 is resent next
+  // The device took steps 18 and 19 since the log's last: it resends them right after
+  // its Welcome, and they join the replay's cycle.
+  const int generation = session.Attach(20);
+  ASSERT_TRUE(session.Accept(steps_[18]).ok());
+  ASSERT_TRUE(session.Accept(steps_[19]).ok());
   v1::ServerToDevice message;
   std::vector<int> summaries;
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
   while (summaries.empty() && session.PopOutbound(generation, deadline, &message)) {
     if (message.has_summary()) summaries.push_back(message.summary().summary().server_step());
   }
-  ASSERT_EQ(summaries, std::vector<int>{17}) << "the replay's summary, of its last step";
+  ASSERT_EQ(summaries, std::vector<int>{19}) << "the replay's summary, of the resend's last step";
   const SessionStats stats = session.stats();
   EXPECT_EQ(stats.cycles, 1);
   EXPECT_EQ(stats.caught_up_steps, 0);
@@ -424,7 +429,7 @@ TEST_F(DurabilityTest, ARestoredHistoryIsReplayedInOneCycleAndItsSummarySent) {
   options.restore_in_one_cycle = false;
   Session chunked(header_, VariableType::kPose2, server_options, options);
   ASSERT_TRUE(chunked.Restore({steps_.begin(), steps_.begin() + 18}, &restored).ok());
-  const int chunked_generation = chunked.Attach(19);
+  const int chunked_generation = chunked.Attach(18);
   summaries.clear();
   while (summaries.empty() && chunked.PopOutbound(chunked_generation, deadline, &message)) {
     if (message.has_summary()) summaries.push_back(message.summary().summary().server_step());
@@ -470,8 +475,8 @@ TEST_F(DurabilityTest, TheFirstStepAfterARestoreGetsItsLoopClosurePackage) {
   int restored = 0;
   ASSERT_TRUE(session.Restore({steps.begin(), steps.begin() + k}, &restored).ok());
   ASSERT_EQ(restored, k);
-  const int generation = session.Attach(k + 1);
-  ASSERT_TRUE(session.Accept(steps[k]).ok());  // resent at once, during the replay
+  const int generation = session.Attach(k);  // nothing to resend
+  ASSERT_TRUE(session.Accept(steps[k]).ok());  // taken during the replay
   bool package = false;
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
   v1::ServerToDevice message;
@@ -486,8 +491,8 @@ TEST_F(DurabilityTest, TheFirstStepAfterARestoreGetsItsLoopClosurePackage) {
   session.Stop();
 }
 
-// With a fixed server time (summary_hold_steps), steps that arrive together, as a
-// resumed device's resend does, are summarized one by one while their summaries can
+// With a fixed server time (summary_hold_steps), steps that arrive together (during a
+// long cycle, a resend on a reconnect to the same session) are summarized one by one while their summaries can
 // still land on their steps: the device gets the summary of each step where it would
 // have without the failover, not one of them all a step or more later.
 TEST_F(DurabilityTest, WithAHoldAResentStepsSummariesLandOnTheirSteps) {
@@ -512,7 +517,9 @@ TEST_F(DurabilityTest, WithAHoldAResentStepsSummariesLandOnTheirSteps) {
   int restored = 0;
   ASSERT_TRUE(session.Restore({steps.begin(), steps.begin() + n}, &restored).ok());
   ASSERT_EQ(restored, n);
-  const int generation = session.Attach(n + 2);  // steps n and n + 1 taken offline
+  // Two steps arrive together while the replay runs (the resend right after a Hello
+  // joins the replay's cycle itself: the test above).
+  const int generation = session.Attach(n);
   ASSERT_TRUE(session.Accept(steps[n]).ok());
   ASSERT_TRUE(session.Accept(steps[n + 1]).ok());
   std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // every cycle done
