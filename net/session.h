@@ -120,8 +120,10 @@ class Session {
   // server (it may wait on the disk, by the log's fsync policy). Queues an Ack.
   Status Accept(StepMessage step);
   // Before any Accept: the steps 0 .. n-1 of a recovered log or a loaded map (not
-  // logged again, not acknowledged). They are a replay: fed in catch-up chunks, their
-  // summaries not sent. Checked like any step: the first that fails ends the
+  // logged again, not acknowledged). They are a replay: one cycle with the device's
+  // resend after its first Attach, its summary sent unless the device is far past it
+  // (SessionOptions::restore_in_one_cycle; otherwise catch-up chunks, their summaries
+  // not sent). Checked like any step: the first that fails ends the
   // restore there, and the error says which (`*restored` steps were taken).
   Status Restore(std::vector<StepMessage> steps, int* restored);
   int next_expected_step() const;
