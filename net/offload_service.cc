@@ -165,7 +165,10 @@ void LogSessionStats(const std::string& device_id, const SessionStats& s) {
             << s.resume_discarded_summaries << " summaries built before a resume not sent; "
             << s.restored_steps << " steps restored"
             << (s.restore_cycle_s > 0.0
-                    ? " (replayed in one cycle of " + std::to_string(s.restore_cycle_s) + " s)"
+                    ? " (replayed in one cycle of " + std::to_string(s.restore_cycle_s) +
+                          " s: " + std::to_string(s.restore_cycle_steps) + " steps with the resend, " +
+                          std::to_string(s.restore_cycle_iterations) + " iterations, solve " +
+                          std::to_string(s.restore_cycle_solve_s) + " s)"
                     : std::string())
             << ", " << s.logged_steps << " logged, " << s.log_errors
             << " log errors";

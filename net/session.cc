@@ -222,7 +222,10 @@ void Session::Enqueue(v1::ServerToDevice message) {
 int Session::Attach(int device_next_step) {
   std::lock_guard<std::mutex> lock(mutex_);
   catch_up_until_ = std::max(catch_up_until_, device_next_step);
-  if (!attached_) resend_until_ = std::max(next_expected_, device_next_step);
+  if (!attached_) {
+    resend_until_ = std::max(next_expected_, device_next_step);
+    attached_at_ = SteadyClock::now();
+  }
   attached_ = true;
   if (device_next_step > 0 && server_.DeviceResumed(device_next_step)) {
     // Server::DeviceResumed: what was queued for the device before its Hello is built
@@ -342,17 +345,28 @@ void Session::BackEnd() {
           options_.restore_in_one_cycle && inbound_.front().step < restored_until_;
       if (restoring) {
         // The device's resend of the steps it took since the log's last (it follows
-        // its Welcome at once) joins the replay: one cycle for all, rather than a
-        // second one as long behind it. Not longer than restore_resend_wait_s: a
-        // server restored at its start has no device yet.
-        changed_.wait_until(lock, restored_at_ + std::chrono::duration_cast<
-                                                     SteadyClock::duration>(
-                                                     std::chrono::duration<double>(
-                                                         options_.restore_resend_wait_s)),
-                            [this] {
-                              return stopping_ ||
-                                     (attached_ && next_expected_ >= resend_until_);
-                            });
+        // its Welcome at once, and may go past the step its Hello named: steps taken
+        // while it connected) joins the replay: one cycle for all, rather than a
+        // second one as long behind it. The resend is in once the Hello's steps are
+        // and no step has come for kResendQuiet; never longer than
+        // restore_resend_wait_s after the restore (a server restored at its start has
+        // no device yet).
+        constexpr auto kResendQuiet = std::chrono::milliseconds(30);
+        const SteadyClock::time_point limit =
+            restored_at_ + std::chrono::duration_cast<SteadyClock::duration>(
+                               std::chrono::duration<double>(options_.restore_resend_wait_s));
+        while (!stopping_) {
+          const SteadyClock::time_point now = SteadyClock::now();
+          if (now >= limit) break;
+          if (attached_ && next_expected_ >= resend_until_) {
+            const SteadyClock::time_point quiet =
+                std::max(attached_at_, last_arrival_) + kResendQuiet;
+            if (now >= quiet) break;
+            changed_.wait_until(lock, std::min(limit, quiet));
+          } else {
+            changed_.wait_until(lock, limit);
+          }
+        }
         if (stopping_) return;
       }
       // A replay is fed in chunks, as it first came; otherwise a cycle takes every
@@ -360,12 +374,8 @@ void Session::BackEnd() {
       size_t take = inbound_.size();
       const int behind = catch_up_until_ - inbound_.front().step;
       if (restoring) {
-        // The restored history and the device's resend, all of it and nothing after
-        // it: one solve, and its summary as soon as it is done (the device is at most
-        // a few steps past it).
-        const int until = std::max(restored_until_, resend_until_);
-        take = 0;
-        while (take < inbound_.size() && inbound_[take].step < until) ++take;
+        // The restored history and the device's resend, all of it: one solve, and its
+        // summary as soon as it is done (the device is at most a few steps past it).
         restore_cycle = true;
       } else if (behind > options_.catch_up_lag_steps) {
         const int chunk = std::max(options_.catch_up_chunk_steps, behind / 4);
@@ -411,7 +421,12 @@ void Session::BackEnd() {
     std::lock_guard<std::mutex> lock(mutex_);
     ++stats_.cycles;
     integrated_through_ = std::max(integrated_through_, last_taken);
-    if (restore_cycle) stats_.restore_cycle_s = seconds;
+    if (restore_cycle) {
+      stats_.restore_cycle_s = seconds;
+      stats_.restore_cycle_steps = cycle.steps_integrated;
+      stats_.restore_cycle_iterations = cycle.iterations;
+      stats_.restore_cycle_solve_s = cycle.solve_time_s;
+    }
     stats_.cycle_time_total_s += seconds;
     stats_.cycle_time_max_s = std::max(stats_.cycle_time_max_s, seconds);
     if (summary.has_value() && summary->server_step < resumed_from_) {

@@ -50,7 +50,8 @@ struct SessionOptions {
   bool restore_in_one_cycle = true;
   // ... and that cycle waits this long at most for the device's first Hello and the
   // steps it resends after it (those it took since the log's last), so that they are
-  // in it too; they come at once after the Welcome. A session restored at a server's
+  // in it too; they come at once after the Welcome (the resend is taken as complete
+  // once the Hello's steps are in and none has come for 30 ms). A session restored at a server's
   // start, before its device is back, replays without them when it is over.
   double restore_resend_wait_s = 0.3;
   // A fixed server time, in steps (0: off, each message goes when ready): the summary
@@ -79,6 +80,9 @@ struct SessionStats {
   // The restored history's replay in one cycle (SessionOptions::restore_in_one_cycle):
   // its wall time, 0 if none.
   double restore_cycle_s = 0.0;
+  int restore_cycle_steps = 0;       ///< ... the steps it integrated (restored and resent)
+  int restore_cycle_iterations = 0;  ///< ... its solve's iterations
+  double restore_cycle_solve_s = 0.0;  ///< ... of which the solve (the rest: the summary)
   int suppressed_summaries = 0;   ///< catch-up cycles: none computed, or outdated when done
   // Summaries queued or built for a device before it resumed (Attach), not sent.
   int resume_discarded_summaries = 0;
@@ -196,6 +200,7 @@ class Session {
   int restored_until_ = 0;  // Restore's steps: 0 .. restored_until_ - 1
   std::chrono::steady_clock::time_point restored_at_;
   bool attached_ = false;   // a stream has attached (Attach) since the session began
+  std::chrono::steady_clock::time_point attached_at_;  // the first Attach
   int resend_until_ = 0;    // the first Attach's device_next_step: steps before it are resent
   // The newest step a finished cycle has integrated (-1: none yet).
   int integrated_through_ = -1;

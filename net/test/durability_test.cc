@@ -420,6 +420,7 @@ TEST_F(DurabilityTest, ARestoredHistoryIsReplayedInOneCycleAndItsSummarySent) {
   ASSERT_EQ(summaries, std::vector<int>{19}) << "the replay's summary, of the resend's last step";
   const SessionStats stats = session.stats();
   EXPECT_EQ(stats.cycles, 1);
+  EXPECT_EQ(stats.restore_cycle_steps, 20);
   EXPECT_EQ(stats.caught_up_steps, 0);
   EXPECT_GT(stats.restore_cycle_s, 0.0);
   EXPECT_EQ(stats.restored_steps, 18);
@@ -445,7 +446,7 @@ TEST_F(DurabilityTest, ARestoredHistoryIsReplayedInOneCycleAndItsSummarySent) {
 // at all, and the device would close that loop only at the next summary.
 TEST_F(DurabilityTest, TheFirstStepAfterARestoreGetsItsLoopClosurePackage) {
   ManhattanOptions world;
-  world.poses = 1500;  // a replay long enough that the step arrives during its cycle
+  world.poses = 3000;  // a replay long enough that the step arrives during its cycle
   world.grid_size = 6;
   world.loop_closure_probability = 0.5;
   const std::vector<Step> raw = MakeSteps(GenerateManhattan(world), 10);
@@ -457,25 +458,28 @@ TEST_F(DurabilityTest, TheFirstStepAfterARestoreGetsItsLoopClosurePackage) {
     steps.push_back(device.AddStep(step));
     device.Solve(step);
   }
-  // The first step from 100 on with an edge to a pose the device no longer holds.
+  // The first step from 250 on with an edge to a pose the device no longer holds.
   int k = -1;
-  for (int i = 100; i < static_cast<int>(steps.size()) && k < 0; ++i) {
+  for (int i = 250; i < static_cast<int>(steps.size()) && k < 0; ++i) {
     const std::set<Key> held(steps[i].held.begin(), steps[i].held.end());
     for (const Edge& edge : steps[i].edges) {
       if (held.count(edge.from) == 0 || held.count(edge.to) == 0) k = i;
     }
   }
-  ASSERT_GE(k, 100) << "no loop closure in the test's world";
+  ASSERT_GE(k, 250) << "no loop closure in the test's world";
   ServerOptions server_options;
   server_options.separator_size = 20;
   server_options.early_loop_closure = true;
   v1::LogHeader header = header_;
   header.mutable_config()->set_config("temporal+lc");
-  Session session(header, VariableType::kPose2, server_options, SessionOptions());
+  SessionOptions options;
+  options.restore_resend_wait_s = 0.0;  // the replay starts at once, without step k
+  Session session(header, VariableType::kPose2, server_options, options);
   int restored = 0;
   ASSERT_TRUE(session.Restore({steps.begin(), steps.begin() + k}, &restored).ok());
   ASSERT_EQ(restored, k);
   const int generation = session.Attach(k);  // nothing to resend
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
   ASSERT_TRUE(session.Accept(steps[k]).ok());  // taken during the replay
   bool package = false;
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
@@ -497,7 +501,7 @@ TEST_F(DurabilityTest, TheFirstStepAfterARestoreGetsItsLoopClosurePackage) {
 // have without the failover, not one of them all a step or more later.
 TEST_F(DurabilityTest, WithAHoldAResentStepsSummariesLandOnTheirSteps) {
   ManhattanOptions world;
-  world.poses = 1500;  // a replay long enough that both resent steps arrive during it
+  world.poses = 3000;  // a replay long enough that both steps arrive during it
   world.grid_size = 6;
   const std::vector<Step> raw = MakeSteps(GenerateManhattan(world), 10);
   DeviceOptions device_options;
@@ -512,17 +516,25 @@ TEST_F(DurabilityTest, WithAHoldAResentStepsSummariesLandOnTheirSteps) {
   server_options.separator_size = 20;
   SessionOptions options;
   options.summary_hold_steps = 3;
+  options.restore_resend_wait_s = 0.0;  // the replay starts at once, without them
   Session session(header_, VariableType::kPose2, server_options, options);
-  const int n = 100;
+  const int n = 250;
   int restored = 0;
   ASSERT_TRUE(session.Restore({steps.begin(), steps.begin() + n}, &restored).ok());
   ASSERT_EQ(restored, n);
   // Two steps arrive together while the replay runs (the resend right after a Hello
   // joins the replay's cycle itself: the test above).
   const int generation = session.Attach(n);
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
   ASSERT_TRUE(session.Accept(steps[n]).ok());
   ASSERT_TRUE(session.Accept(steps[n + 1]).ok());
-  std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // every cycle done
+  // The replay's cycle and one for each of them (a single cycle would be two).
+  const auto done = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  while (session.stats().cycles < 3 && std::chrono::steady_clock::now() < done) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // no fourth
+  EXPECT_EQ(session.stats().cycles, 3);
   // Steps n + 2 and n + 3 release the summaries of steps up to n + 1.
   for (int k = n + 2; k < n + 4; ++k) ASSERT_TRUE(session.Accept(steps[k]).ok());
   std::vector<int> summaries;
