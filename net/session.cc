@@ -341,8 +341,8 @@ void Session::BackEnd() {
       std::unique_lock<std::mutex> lock(mutex_);
       changed_.wait(lock, [this] { return stopping_ || !inbound_.empty(); });
       if (stopping_) return;
-      const bool restoring =
-          options_.restore_in_one_cycle && inbound_.front().step < restored_until_;
+      const bool restoring = options_.restore_in_one_cycle && !restore_replayed_ &&
+                             inbound_.front().step < restored_until_;
       if (restoring) {
         // The device's resend of the steps it took since the log's last (it follows
         // its Welcome at once, and may go past the step its Hello named: steps taken
@@ -373,26 +373,35 @@ void Session::BackEnd() {
       // step that has arrived.
       size_t take = inbound_.size();
       const int behind = catch_up_until_ - inbound_.front().step;
+      // A fixed server time: the summary of step s is due at the device's step
+      // s + summary_hold_steps. Steps that arrived together (a resend after a
+      // reconnect, steps that came during a long cycle) are summarized one by one from
+      // the first whose summary can still land on its step: one summary of them all
+      // would leave the device without the earlier ones' at their steps, as no
+      // undisturbed run would. The steps before it, late already, go in one cycle.
+      const auto through_first_on_time = [this](size_t available) {
+        if (options_.summary_hold_steps <= 0) return available;
+        size_t late = 0;
+        while (late < available &&
+               inbound_[late].step + options_.summary_hold_steps <= next_expected_) {
+          ++late;
+        }
+        return std::min(available, late + 1);
+      };
       if (restoring) {
-        // The restored history and the device's resend, all of it: one solve, and its
-        // summary as soon as it is done (the device is at most a few steps past it).
+        // The restored history and the device's resend, all of it (with a hold:
+        // through the first step whose summary can still land on its step): one
+        // solve, and its summary as soon as it is done (the device is at most a few
+        // steps past it).
+        take = through_first_on_time(take);
         restore_cycle = true;
+        restore_replayed_ = true;
       } else if (behind > options_.catch_up_lag_steps) {
         const int chunk = std::max(options_.catch_up_chunk_steps, behind / 4);
         take = std::min(take, static_cast<size_t>(chunk));
         stats_.caught_up_steps += static_cast<int>(take);
-      } else if (options_.summary_hold_steps > 0) {
-        // A fixed server time: the summary of step s is due at the device's step
-        // s + summary_hold_steps. Steps that arrived together (a resend after a
-        // reconnect) are summarized one by one from the first whose summary can still
-        // land on its step: one summary of them all would leave the device without
-        // the earlier ones' at their steps, as no undisturbed run would.
-        size_t late = 0;
-        while (late < take &&
-               inbound_[late].step + options_.summary_hold_steps <= next_expected_) {
-          ++late;
-        }
-        take = std::min(take, late + 1);
+      } else {
+        take = through_first_on_time(take);
       }
       for (size_t i = 0; i < take; ++i) {
         last_taken = inbound_.front().step;

@@ -65,7 +65,7 @@ struct SessionOptions {
   // Steps that arrive together (a resend after a reconnect) are then given to the
   // server one per cycle from the first whose summary can still land on its step, so
   // that each lands where it would have; the steps before it, late already, go in
-  // one cycle.
+  // one cycle (a restored history's replay too: it ends at that step).
   int summary_hold_steps = 0;
 };
 
@@ -198,6 +198,7 @@ class Session {
   int next_expected_ = 0;
   int catch_up_until_ = 0;  // steps before it are a replay
   int restored_until_ = 0;  // Restore's steps: 0 .. restored_until_ - 1
+  bool restore_replayed_ = false;  // the restored history's one cycle has been taken
   std::chrono::steady_clock::time_point restored_at_;
   bool attached_ = false;   // a stream has attached (Attach) since the session began
   std::chrono::steady_clock::time_point attached_at_;  // the first Attach

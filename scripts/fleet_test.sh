@@ -25,7 +25,8 @@
 # a cycle finish; the mean error from the kill to the end is compared with the
 # undisturbed run's over the same steps, within 10% reported, a failure only with
 # STRICT_ACCURACY=1 (M3500's error still swings past it in some runs when the drain's
-# hand-over lands on its loop closures: bench/RESULTS.md, "Fleet (issue 26)", round 3).
+# hand-over lands on its loop closures and the restored history's replay cycle is slow
+# on a loaded machine: bench/RESULTS.md, "Fleet (issue 26)", rounds 3 and 4).
 # A summary refused as missing a separator fails the test (a restored session's record
 # of what the device holds: Server::DeviceResumed). HOLD=0:
 # summaries as they come (the comparison then swings by more than 10% run to run:
