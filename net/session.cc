@@ -126,6 +126,8 @@ Status Session::Restore(std::vector<StepMessage> steps, int* restored) {
   std::lock_guard<std::mutex> lock(mutex_);
   CHECK_EQ(next_expected_, 0) << "Restore after Accept";
   next_expected_ = static_cast<int>(steps.size());
+  restored_until_ = next_expected_;
+  restored_at_ = SteadyClock::now();
   catch_up_until_ = std::max(catch_up_until_, next_expected_);
   // The device is past these steps and has applied summaries of another server (or of
   // this one before a restart): none until it has resumed (Attach says where it is).
@@ -220,6 +222,11 @@ void Session::Enqueue(v1::ServerToDevice message) {
 int Session::Attach(int device_next_step) {
   std::lock_guard<std::mutex> lock(mutex_);
   catch_up_until_ = std::max(catch_up_until_, device_next_step);
+  if (!attached_) {
+    resend_until_ = std::max(next_expected_, device_next_step);
+    attached_at_ = SteadyClock::now();
+  }
+  attached_ = true;
   if (device_next_step > 0 && server_.DeviceResumed(device_next_step)) {
     // Server::DeviceResumed: what was queued for the device before its Hello is built
     // on a record its held lists no longer confirm; the first summary after step
@@ -288,7 +295,15 @@ void Session::FrontEnd() {
     StepMessage step;
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      changed_.wait(lock, [this] { return stopping_ || !package_queue_.empty(); });
+      // A step after a restored history replayed in one cycle waits for that cycle:
+      // built before it, its package would come from an empty graph (none at all).
+      changed_.wait(lock, [this] {
+        if (stopping_) return true;
+        if (package_queue_.empty()) return false;
+        return !options_.restore_in_one_cycle ||
+               package_queue_.front().step < restored_until_ ||
+               integrated_through_ >= restored_until_ - 1;
+      });
       if (stopping_) return;
       step = std::move(package_queue_.front());
       package_queue_.pop_front();
@@ -321,18 +336,72 @@ void Session::BackEnd() {
   while (true) {
     int last_taken = -1;
     bool summarize = true;
+    bool restore_cycle = false;
     {
       std::unique_lock<std::mutex> lock(mutex_);
       changed_.wait(lock, [this] { return stopping_ || !inbound_.empty(); });
       if (stopping_) return;
+      const bool restoring = options_.restore_in_one_cycle && !restore_replayed_ &&
+                             inbound_.front().step < restored_until_;
+      if (restoring) {
+        // The device's resend of the steps it took since the log's last (it follows
+        // its Welcome at once, and may go past the step its Hello named: steps taken
+        // while it connected) joins the replay: one cycle for all, rather than a
+        // second one as long behind it. The resend is in once the Hello's steps are
+        // and no step has come for kResendQuiet; never longer than
+        // restore_resend_wait_s after the restore (a server restored at its start has
+        // no device yet).
+        constexpr auto kResendQuiet = std::chrono::milliseconds(30);
+        const SteadyClock::time_point limit =
+            restored_at_ + std::chrono::duration_cast<SteadyClock::duration>(
+                               std::chrono::duration<double>(options_.restore_resend_wait_s));
+        while (!stopping_) {
+          const SteadyClock::time_point now = SteadyClock::now();
+          if (now >= limit) break;
+          if (attached_ && next_expected_ >= resend_until_) {
+            const SteadyClock::time_point quiet =
+                std::max(attached_at_, last_arrival_) + kResendQuiet;
+            if (now >= quiet) break;
+            changed_.wait_until(lock, std::min(limit, quiet));
+          } else {
+            changed_.wait_until(lock, limit);
+          }
+        }
+        if (stopping_) return;
+      }
       // A replay is fed in chunks, as it first came; otherwise a cycle takes every
       // step that has arrived.
       size_t take = inbound_.size();
       const int behind = catch_up_until_ - inbound_.front().step;
-      if (behind > options_.catch_up_lag_steps) {
+      // A fixed server time: the summary of step s is due at the device's step
+      // s + summary_hold_steps. Steps that arrived together (a resend after a
+      // reconnect, steps that came during a long cycle) are summarized one by one from
+      // the first whose summary can still land on its step: one summary of them all
+      // would leave the device without the earlier ones' at their steps, as no
+      // undisturbed run would. The steps before it, late already, go in one cycle.
+      const auto through_first_on_time = [this](size_t available) {
+        if (options_.summary_hold_steps <= 0) return available;
+        size_t late = 0;
+        while (late < available &&
+               inbound_[late].step + options_.summary_hold_steps <= next_expected_) {
+          ++late;
+        }
+        return std::min(available, late + 1);
+      };
+      if (restoring) {
+        // The restored history and the device's resend, all of it (with a hold:
+        // through the first step whose summary can still land on its step): one
+        // solve, and its summary as soon as it is done (the device is at most a few
+        // steps past it).
+        take = through_first_on_time(take);
+        restore_cycle = true;
+        restore_replayed_ = true;
+      } else if (behind > options_.catch_up_lag_steps) {
         const int chunk = std::max(options_.catch_up_chunk_steps, behind / 4);
         take = std::min(take, static_cast<size_t>(chunk));
         stats_.caught_up_steps += static_cast<int>(take);
+      } else {
+        take = through_first_on_time(take);
       }
       for (size_t i = 0; i < take; ++i) {
         last_taken = inbound_.front().step;
@@ -360,6 +429,13 @@ void Session::BackEnd() {
     }
     std::lock_guard<std::mutex> lock(mutex_);
     ++stats_.cycles;
+    integrated_through_ = std::max(integrated_through_, last_taken);
+    if (restore_cycle) {
+      stats_.restore_cycle_s = seconds;
+      stats_.restore_cycle_steps = cycle.steps_integrated;
+      stats_.restore_cycle_iterations = cycle.iterations;
+      stats_.restore_cycle_solve_s = cycle.solve_time_s;
+    }
     stats_.cycle_time_total_s += seconds;
     stats_.cycle_time_max_s = std::max(stats_.cycle_time_max_s, seconds);
     if (summary.has_value() && summary->server_step < resumed_from_) {

@@ -40,6 +40,20 @@ struct SessionOptions {
   int max_inbound_steps = 20000;
   int catch_up_lag_steps = 20;
   int catch_up_chunk_steps = 10;
+  // A restored history (Restore: a log paged in after a failover or a restart, a
+  // loaded map) is replayed in ONE cycle, solved once over all its steps, and that
+  // cycle's summary goes to the device unless the device is more than
+  // catch_up_lag_steps past it; the loop-closure packages of the device's steps after
+  // it wait for that cycle, so that they are built on the restored history rather
+  // than on an empty graph. False: in catch-up chunks like any replay (the behaviour
+  // before; bench/RESULTS.md, "Fleet (issue 26)", round 4).
+  bool restore_in_one_cycle = true;
+  // ... and that cycle waits this long at most for the device's first Hello and the
+  // steps it resends after it (those it took since the log's last), so that they are
+  // in it too; they come at once after the Welcome (the resend is taken as complete
+  // once the Hello's steps are in and none has come for 30 ms). A session restored at a server's
+  // start, before its device is back, replays without them when it is over.
+  double restore_resend_wait_s = 0.3;
   // A fixed server time, in steps (0: off, each message goes when ready): the summary
   // of server step s, and the loop-closure package of step s, are held until the
   // device's step s + summary_hold_steps - 1 has arrived and half the time between its
@@ -48,6 +62,10 @@ struct SessionOptions {
   // on its clock applies them at its step s + summary_hold_steps exactly (unless the
   // cycle is later still), whatever the machine's load. For reproducible comparisons
   // (scripts/fleet_test.sh), as the simulation's fixed server time; acks are not held.
+  // Steps that arrive together (a resend after a reconnect) are then given to the
+  // server one per cycle from the first whose summary can still land on its step, so
+  // that each lands where it would have; the steps before it, late already, go in
+  // one cycle (a restored history's replay too: it ends at that step).
   int summary_hold_steps = 0;
 };
 
@@ -59,6 +77,12 @@ struct SessionStats {
   int packages = 0;
   int outbound_dropped = 0;
   int caught_up_steps = 0;        ///< fed in catch-up chunks
+  // The restored history's replay in one cycle (SessionOptions::restore_in_one_cycle):
+  // its wall time, 0 if none.
+  double restore_cycle_s = 0.0;
+  int restore_cycle_steps = 0;       ///< ... the steps it integrated (restored and resent)
+  int restore_cycle_iterations = 0;  ///< ... its solve's iterations
+  double restore_cycle_solve_s = 0.0;  ///< ... of which the solve (the rest: the summary)
   int suppressed_summaries = 0;   ///< catch-up cycles: none computed, or outdated when done
   // Summaries queued or built for a device before it resumed (Attach), not sent.
   int resume_discarded_summaries = 0;
@@ -100,8 +124,10 @@ class Session {
   // server (it may wait on the disk, by the log's fsync policy). Queues an Ack.
   Status Accept(StepMessage step);
   // Before any Accept: the steps 0 .. n-1 of a recovered log or a loaded map (not
-  // logged again, not acknowledged). They are a replay: fed in catch-up chunks, their
-  // summaries not sent. Checked like any step: the first that fails ends the
+  // logged again, not acknowledged). They are a replay: one cycle with the device's
+  // resend after its first Attach, its summary sent unless the device is far past it
+  // (SessionOptions::restore_in_one_cycle; otherwise catch-up chunks, their summaries
+  // not sent). Checked like any step: the first that fails ends the
   // restore there, and the error says which (`*restored` steps were taken).
   Status Restore(std::vector<StepMessage> steps, int* restored);
   int next_expected_step() const;
@@ -171,6 +197,14 @@ class Session {
   std::deque<StepMessage> package_queue_;  // accepted, not yet seen by the front end
   int next_expected_ = 0;
   int catch_up_until_ = 0;  // steps before it are a replay
+  int restored_until_ = 0;  // Restore's steps: 0 .. restored_until_ - 1
+  bool restore_replayed_ = false;  // the restored history's one cycle has been taken
+  std::chrono::steady_clock::time_point restored_at_;
+  bool attached_ = false;   // a stream has attached (Attach) since the session began
+  std::chrono::steady_clock::time_point attached_at_;  // the first Attach
+  int resend_until_ = 0;    // the first Attach's device_next_step: steps before it are resent
+  // The newest step a finished cycle has integrated (-1: none yet).
+  int integrated_through_ = -1;
   int resumed_from_ = 0;    // a summary of an earlier server step is not sent (Attach)
   struct Outbound {
     std::chrono::steady_clock::time_point due;  // after the link delay

@@ -25,13 +25,15 @@
 # a cycle finish; the mean error from the kill to the end is compared with the
 # undisturbed run's over the same steps, within 10% reported, a failure only with
 # STRICT_ACCURACY=1 (M3500's error still swings past it in some runs when the drain's
-# hand-over lands on its loop closures: bench/RESULTS.md, "Fleet (issue 26)", round 3).
+# hand-over lands on its loop closures and the restored history's replay cycle is slow
+# on a loaded machine: bench/RESULTS.md, "Fleet (issue 26)", rounds 3 and 4).
 # A summary refused as missing a separator fails the test (a restored session's record
 # of what the device holds: Server::DeviceResumed). HOLD=0:
 # summaries as they come (the comparison then swings by more than 10% run to run:
 # bench/RESULTS.md, "Fleet (issue 26)"). The fleet's servers replay a restored history
-# in chunks of CATCH_UP steps (--catch_up_chunk_steps, default 30 here, 10 by default):
-# a history of 70 steps is back in three cycles instead of seven.
+# in one cycle with the device's resend (--restore_in_one_cycle, the default); a resent
+# history without a log still goes in chunks of CATCH_UP steps (--catch_up_chunk_steps,
+# default 30 here, 10 by default); RESTORE_IN_ONE_CYCLE=0: restored ones too (round 3).
 # Needs a build (APPS=DIR, default build/apps), haproxy and PostgreSQL (setup.sh);
 # runs itself under net/test/with_postgres.sh. Also a ctest case (fleet_failover).
 set -euo pipefail
@@ -46,9 +48,13 @@ mode=${MODE:-fleet}
 realtime=${REALTIME:-0.05}
 hold=${HOLD:-3}
 catch_up=${CATCH_UP:-30}
+one_cycle=${RESTORE_IN_ONE_CYCLE:-1}
 # The kill comes this long after the start and the drain as long after it: ~20 and ~40
 # steps in, whatever REALTIME.
 phase_s=$(python3 -c "print(0.4 / $realtime)")
+# DRAIN_AFTER_S: the drain this long after the kill instead (to land the hand-over on
+# given steps: 11.5 s at REALTIME 0.05 puts M3500's on its loop closures, steps 60-68).
+drain_after_s=${DRAIN_AFTER_S:-$phase_s}
 data=datasets/data
 command -v haproxy > /dev/null || { echo "fleet_test: no haproxy (scripts/setup.sh)"; exit 1; }
 command -v psql > /dev/null || { echo "fleet_test: no psql (scripts/setup.sh)"; exit 1; }
@@ -76,6 +82,7 @@ start_server() {  # NAME
   [ "$mode" = list ] && wal=file:$out/wal_$1
   "$apps/csslam_server" --listen=127.0.0.1:0 --wal="$wal" --export_dir="$out/export" \
     --drain_s=2 --summary_hold_steps="$hold" --catch_up_chunk_steps="$catch_up" \
+    --restore_in_one_cycle="$([ "$one_cycle" = 1 ] && echo true || echo false)" \
     > "$out/$1.out" 2> "$out/$1.err" &
   server_pid[$1]=$!
   pids+=("$!")
@@ -195,7 +202,7 @@ else
 fi
 survivors=()
 for s in s1 s2 s3; do [ "$s" != "$victim" ] && survivors+=("$s"); done
-sleep "$phase_s"
+sleep "$drain_after_s"
 drained=$(busiest "${survivors[@]}")
 echo "devices per server before the drain: $(holders "${survivors[@]}" | tr '\n' ' ')"
 echo "kill -USR1 $drained (drain)"
