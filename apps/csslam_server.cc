@@ -47,10 +47,6 @@ DEFINE_int32(max_outbound, 256, "messages queued per device before the oldest su
 DEFINE_int32(catch_up_lag_steps, 20,
              "steps this far behind the newest received are a resent history (catch-up)");
 DEFINE_int32(catch_up_chunk_steps, 10, "catch-up: steps integrated per back-end cycle");
-DEFINE_bool(restore_in_one_cycle, true,
-            "replay a restored history (a log paged in after a failover or restart, a "
-            "loaded map) in one back-end cycle and send its summary; false: in catch-up "
-            "chunks like a resent history");
 DEFINE_int32(summary_hold_steps, 0,
              "a fixed server time in steps, for reproducible comparisons: hold the summary "
              "and loop-closure package of step s until the device has sent step s + N - 1, "
@@ -248,7 +244,6 @@ int Run() {
   options.session.max_outbound = FLAGS_max_outbound;
   options.session.catch_up_lag_steps = FLAGS_catch_up_lag_steps;
   options.session.catch_up_chunk_steps = FLAGS_catch_up_chunk_steps;
-  options.session.restore_in_one_cycle = FLAGS_restore_in_one_cycle;
   options.session.summary_hold_steps = FLAGS_summary_hold_steps;
   options.keepalive_s = FLAGS_keepalive_s;
   options.stream_timeout_s = FLAGS_stream_timeout_s;

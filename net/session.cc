@@ -300,8 +300,7 @@ void Session::FrontEnd() {
       changed_.wait(lock, [this] {
         if (stopping_) return true;
         if (package_queue_.empty()) return false;
-        return !options_.restore_in_one_cycle ||
-               package_queue_.front().step < restored_until_ ||
+        return package_queue_.front().step < restored_until_ ||
                integrated_through_ >= restored_until_ - 1;
       });
       if (stopping_) return;
@@ -341,8 +340,7 @@ void Session::BackEnd() {
       std::unique_lock<std::mutex> lock(mutex_);
       changed_.wait(lock, [this] { return stopping_ || !inbound_.empty(); });
       if (stopping_) return;
-      const bool restoring = options_.restore_in_one_cycle && !restore_replayed_ &&
-                             inbound_.front().step < restored_until_;
+      const bool restoring = !restore_replayed_ && inbound_.front().step < restored_until_;
       if (restoring) {
         // The device's resend of the steps it took since the log's last (it follows
         // its Welcome at once, and may go past the step its Hello named: steps taken

@@ -45,9 +45,8 @@ struct SessionOptions {
   // cycle's summary goes to the device unless the device is more than
   // catch_up_lag_steps past it; the loop-closure packages of the device's steps after
   // it wait for that cycle, so that they are built on the restored history rather
-  // than on an empty graph. False: in catch-up chunks like any replay (the behaviour
-  // before; bench/RESULTS.md, "Fleet (issue 26)", round 4).
-  bool restore_in_one_cycle = true;
+  // than on an empty graph (before, it went in catch-up chunks like any replay:
+  // bench/RESULTS.md, "Fleet (issue 26)", round 4).
   // ... and that cycle waits this long at most for the device's first Hello and the
   // steps it resends after it (those it took since the log's last), so that they are
   // in it too; they come at once after the Welcome (the resend is taken as complete
@@ -77,7 +76,7 @@ struct SessionStats {
   int packages = 0;
   int outbound_dropped = 0;
   int caught_up_steps = 0;        ///< fed in catch-up chunks
-  // The restored history's replay in one cycle (SessionOptions::restore_in_one_cycle):
+  // The restored history's replay in one cycle (SessionOptions::restore_resend_wait_s):
   // its wall time, 0 if none.
   double restore_cycle_s = 0.0;
   int restore_cycle_steps = 0;       ///< ... the steps it integrated (restored and resent)
@@ -126,8 +125,7 @@ class Session {
   // Before any Accept: the steps 0 .. n-1 of a recovered log or a loaded map (not
   // logged again, not acknowledged). They are a replay: one cycle with the device's
   // resend after its first Attach, its summary sent unless the device is far past it
-  // (SessionOptions::restore_in_one_cycle; otherwise catch-up chunks, their summaries
-  // not sent). Checked like any step: the first that fails ends the
+  // (SessionOptions::restore_resend_wait_s). Checked like any step: the first that fails ends the
   // restore there, and the error says which (`*restored` steps were taken).
   Status Restore(std::vector<StepMessage> steps, int* restored);
   int next_expected_step() const;

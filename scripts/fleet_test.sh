@@ -31,9 +31,8 @@
 # of what the device holds: Server::DeviceResumed). HOLD=0:
 # summaries as they come (the comparison then swings by more than 10% run to run:
 # bench/RESULTS.md, "Fleet (issue 26)"). The fleet's servers replay a restored history
-# in one cycle with the device's resend (--restore_in_one_cycle, the default); a resent
-# history without a log still goes in chunks of CATCH_UP steps (--catch_up_chunk_steps,
-# default 30 here, 10 by default); RESTORE_IN_ONE_CYCLE=0: restored ones too (round 3).
+# in one cycle with the device's resend; a resent history without a log still goes in
+# chunks of CATCH_UP steps (--catch_up_chunk_steps, default 30 here, 10 by default).
 # Needs a build (APPS=DIR, default build/apps), haproxy and PostgreSQL (setup.sh);
 # runs itself under net/test/with_postgres.sh. Also a ctest case (fleet_failover).
 set -euo pipefail
@@ -48,7 +47,6 @@ mode=${MODE:-fleet}
 realtime=${REALTIME:-0.05}
 hold=${HOLD:-3}
 catch_up=${CATCH_UP:-30}
-one_cycle=${RESTORE_IN_ONE_CYCLE:-1}
 # The kill comes this long after the start and the drain as long after it: ~20 and ~40
 # steps in, whatever REALTIME.
 phase_s=$(python3 -c "print(0.4 / $realtime)")
@@ -82,7 +80,6 @@ start_server() {  # NAME
   [ "$mode" = list ] && wal=file:$out/wal_$1
   "$apps/csslam_server" --listen=127.0.0.1:0 --wal="$wal" --export_dir="$out/export" \
     --drain_s=2 --summary_hold_steps="$hold" --catch_up_chunk_steps="$catch_up" \
-    --restore_in_one_cycle="$([ "$one_cycle" = 1 ] && echo true || echo false)" \
     > "$out/$1.out" 2> "$out/$1.err" &
   server_pid[$1]=$!
   pids+=("$!")

@@ -388,7 +388,7 @@ TEST_F(DurabilityTest, ARestoredSessionSummarizesOnlyFromTheStepAfterTheResume) 
   session.Stop();
 }
 
-// A restored history (SessionOptions::restore_in_one_cycle, the default) is replayed in
+// A restored history is replayed in
 // one cycle, solved once over all its steps and the device's resend after its Hello,
 // not in catch-up chunks, and the device gets that cycle's summary at once (temporal
 // SE(2): no resume wait).
@@ -425,20 +425,6 @@ TEST_F(DurabilityTest, ARestoredHistoryIsReplayedInOneCycleAndItsSummarySent) {
   EXPECT_GT(stats.restore_cycle_s, 0.0);
   EXPECT_EQ(stats.restored_steps, 18);
   session.Stop();
-
-  // The behaviour before, for comparison: chunks, the last one's summary only.
-  options.restore_in_one_cycle = false;
-  Session chunked(header_, VariableType::kPose2, server_options, options);
-  ASSERT_TRUE(chunked.Restore({steps_.begin(), steps_.begin() + 18}, &restored).ok());
-  const int chunked_generation = chunked.Attach(18);
-  summaries.clear();
-  while (summaries.empty() && chunked.PopOutbound(chunked_generation, deadline, &message)) {
-    if (message.has_summary()) summaries.push_back(message.summary().summary().server_step());
-  }
-  EXPECT_GT(chunked.stats().cycles, 1);
-  EXPECT_GT(chunked.stats().caught_up_steps, 0);
-  EXPECT_EQ(chunked.stats().restore_cycle_s, 0.0);
-  chunked.Stop();
 }
 
 // With early loop closure, the package of the first step after a restored history waits
