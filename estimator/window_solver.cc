@@ -84,6 +84,8 @@ class System {
   int dimension() const { return dimension_; }
   // The prior's trailing dense block starts here (dimension() without a prior).
   int prior_start() const { return prior_start_; }
+  // 6 when every variable is an SE(3) pose (BlockCholesky's block path), else 0.
+  int block_size() const { return all_pose3_ ? 6 : 0; }
   // Evaluates the cost at the current values; with `linearize` also the gradient and
   // the Gauss-Newton Hessian (upper triangle in `hessian_`). False when a factor cannot
   // be evaluated or is not finite.
@@ -172,6 +174,7 @@ class System {
   std::vector<double> buffer_;
   int dimension_ = 0;
   int prior_start_ = 0;              // the prior's free block: [prior_start_, dimension_)
+  bool all_pose3_ = false;
   std::vector<int> prior_variable_;  // per prior block: free variable index or -1
   // Every prior block free with identity Jacobians (SE(2), points: ⊞ and ⊟ are vector
   // addition and subtraction): the trailing block is Λ as it is, added by columns.
@@ -398,6 +401,9 @@ Status System::Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
     saved += variable.ambient;
   }
   saved_.resize(saved);
+  all_pose3_ = std::all_of(variables_.begin(), variables_.end(), [](const Variable& variable) {
+    return variable.type == VariableType::kPose3;
+  });
   prior_start_ = first_prior < static_cast<int>(variables_.size())
                      ? variables_[first_prior].offset
                      : dimension_;
@@ -737,7 +743,8 @@ Status WindowSolver::Solve(GraphProblem* problem, const std::vector<FactorId>& f
   hessian.makeCompressed();
   {
     const ScopedTimer timer(&summary->analysis_time_s);
-    workspace.cholesky.Analyze(hessian, system.prior_start(), options.min_dense_dimension);
+    workspace.cholesky.Analyze(hessian, system.prior_start(), options.min_dense_dimension,
+                               system.block_size());
   }
   summary->dense_dimension = workspace.cholesky.dense_dimension();
   double radius = options.initial_trust_region_radius;

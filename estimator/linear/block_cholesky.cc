@@ -20,18 +20,31 @@ SparseCholeskyOptions StoredOrderSimplicial() {
 BlockCholesky::BlockCholesky() : sparse_(StoredOrderSimplicial()) {}
 
 void BlockCholesky::Analyze(Eigen::SparseMatrix<double>& upper, int dense_start,
-                            int min_dense) {
+                            int min_dense, int block_size) {
   dimension_ = static_cast<int>(upper.cols());
   hybrid_ = min_dense > 0 && dimension_ - dense_start >= min_dense;
   sparse_size_ = hybrid_ ? dense_start : dimension_;
+  blocked_ = false;
   if (sparse_size_ == 0) return;
+  upper.makeCompressed();
+  blocked_ = block_size == 6 && blocks_.Analyze(upper, sparse_size_, block_size);
+  if (blocked_) return;
   CHECK(sparse_.Analyze({&upper, sparse_size_})) << "CHOLMOD analysis failed";
+}
+
+void BlockCholesky::SolveSparse(const Eigen::MatrixXd& b, Eigen::MatrixXd* x) {
+  if (blocked_) {
+    blocks_.Solve(b, x);
+  } else {
+    sparse_.Solve(b, x);
+  }
 }
 
 bool BlockCholesky::Factor(Eigen::SparseMatrix<double>& upper, const double* values) {
   const int n = dimension_, ns = sparse_size_, nd = n - ns;
-  if (ns > 0 &&
-      sparse_.Factor({&upper, ns, values}) != SparseCholesky::Outcome::kOk) {
+  if (ns > 0 && !(blocked_ ? blocks_.Factor(upper, values)
+                            : sparse_.Factor({&upper, ns, values}) ==
+                                  SparseCholesky::Outcome::kOk)) {
     return false;
   }
   if (!hybrid_) return true;
@@ -61,7 +74,8 @@ bool BlockCholesky::Factor(Eigen::SparseMatrix<double>& upper, const double* val
     const double* column = values + outer[ns + j + 1] - (j + 1);
     for (int i = 0; i <= j; ++i) schur_(j, i) = column[i];
   }
-  SubtractSchurUpdate(sparse_, coupling_dense_, coupling_, touched_, &schur_, &w_);
+  if (!touched_.empty()) SolveSparse(coupling_dense_, &w_);
+  SubtractSchurUpdate(coupling_, touched_, w_, &schur_);
   return cholesky_.Factor(&schur_);
 }
 
@@ -70,7 +84,7 @@ bool BlockCholesky::Solve(const Eigen::VectorXd& b, Eigen::VectorXd* x) {
   x->resize(n);
   if (ns > 0) {
     rhs_ = b.head(ns);
-    sparse_.Solve(rhs_, &y_);
+    SolveSparse(rhs_, &y_);
     x->head(ns) = y_.col(0);
   }
   if (hybrid_) {

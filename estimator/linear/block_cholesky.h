@@ -6,6 +6,7 @@
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
 
+#include "estimator/linear/block_sparse_cholesky.h"
 #include "estimator/linear/dense_cholesky.h"
 #include "estimator/linear/sparse_cholesky.h"
 
@@ -17,15 +18,23 @@ namespace csslam {
 // D that S reaches (the others have H_SD = 0). Why: CHOLMOD's simplicial factor of a
 // dense block runs at a fraction of a dense blocked LLᵀ's speed. With D empty (or
 // smaller than `min_dense`) it is CHOLMOD's factor of all of H. H is laid out
-// fill-reducing by the caller: CHOLMOD factors it as stored (natural ordering).
+// fill-reducing by the caller: CHOLMOD factors it as stored (natural ordering). A sparse
+// block made of whole 6 x 6 blocks (SE(3) poses) is factored by BlockSparseCholesky
+// instead of CHOLMOD.
 class BlockCholesky {
  public:
   BlockCholesky();
 
   // The symbolic analysis of `upper` (H's upper triangle, compressed) with D =
   // [dense_start, n) when that holds at least `min_dense` dimensions (0: never dense),
-  // kept while the sparse block's pattern stays the same.
-  void Analyze(Eigen::SparseMatrix<double>& upper, int dense_start, int min_dense);
+  // kept while the sparse block's pattern stays the same. `block_size` 6: the sparse
+  // block is SE(3) poses' 6 x 6 blocks, factored by BlockSparseCholesky when its
+  // pattern is made of whole blocks (else, and with 0, by CHOLMOD). Why only 6: on
+  // SE(3) windows it factors 2-3x faster than CHOLMOD's simplicial factor
+  // (bench/RESULTS.md, "SE(3) on the device's path, second round"); SE(2) keeps
+  // CHOLMOD's arithmetic, and so its results to the bit.
+  void Analyze(Eigen::SparseMatrix<double>& upper, int dense_start, int min_dense,
+               int block_size = 0);
   // Factors `upper` with its values replaced by `values` (the same pattern: a damped
   // copy); false unless positive definite.
   bool Factor(Eigen::SparseMatrix<double>& upper, const double* values);
@@ -38,10 +47,17 @@ class BlockCholesky {
     return sparse_.AmdOrdering(n, column_starts, rows, permutation);
   }
   int dense_dimension() const { return hybrid_ ? dimension_ - sparse_size_ : 0; }
-  int analyses() const { return sparse_.analyses(); }
+  int analyses() const { return sparse_.analyses() + blocks_.analyses(); }
+  // The sparse block is factored by BlockSparseCholesky (Analyze's block_size).
+  bool blocked() const { return blocked_; }
 
  private:
+  // x = H_SS⁻¹ b by whichever factors H_SS.
+  void SolveSparse(const Eigen::MatrixXd& b, Eigen::MatrixXd* x);
+
   SparseCholesky sparse_;
+  BlockSparseCholesky blocks_;
+  bool blocked_ = false;
   int dimension_ = 0;
   bool hybrid_ = false;
   int sparse_size_ = 0;

@@ -200,13 +200,11 @@ Eigen::MatrixXd SchurUpdate(SparseCholesky& a, const Eigen::MatrixXd& coupling) 
   return coupling.transpose() * a.Solve(coupling);
 }
 
-void SubtractSchurUpdate(SparseCholesky& a, const Eigen::MatrixXd& coupling_dense,
-                         const Eigen::SparseMatrix<double>& coupling,
-                         const std::vector<int>& columns, Eigen::MatrixXd* lower,
-                         Eigen::MatrixXd* solved) {
+void SubtractSchurUpdate(const Eigen::SparseMatrix<double>& coupling,
+                         const std::vector<int>& columns, const Eigen::MatrixXd& solved,
+                         Eigen::MatrixXd* lower) {
   if (columns.empty()) return;
-  a.Solve(coupling_dense, solved);
-  const Eigen::MatrixXd update = coupling.transpose() * *solved;
+  const Eigen::MatrixXd update = coupling.transpose() * solved;
   const int m = static_cast<int>(columns.size());
   for (int b = 0; b < m; ++b) {
     for (int i = b; i < m; ++i) (*lower)(columns[i], columns[b]) -= update(i, b);

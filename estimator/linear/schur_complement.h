@@ -47,13 +47,12 @@ Status DenseSchurComplement(const Eigen::MatrixXd& hessian, const Eigen::VectorX
 Eigen::MatrixXd SchurUpdate(SparseCholesky& a, const Eigen::MatrixXd& coupling);
 
 // lower(D, D) −= Cᵀ A⁻¹ C on the columns `columns` of a dense trailing block D (its lower
-// triangle), with C those columns' coupling to A both dense (the solve's input) and
-// sparse (the product's: a few entries per column); *solved gets A⁻¹ C (for later
-// partial solves).
-void SubtractSchurUpdate(SparseCholesky& a, const Eigen::MatrixXd& coupling_dense,
-                         const Eigen::SparseMatrix<double>& coupling,
-                         const std::vector<int>& columns, Eigen::MatrixXd* lower,
-                         Eigen::MatrixXd* solved);
+// triangle), with C those columns' coupling to A (sparse: a few entries per column) and
+// `solved` = A⁻¹ C (by whichever factor of A; the caller keeps it for later partial
+// solves).
+void SubtractSchurUpdate(const Eigen::SparseMatrix<double>& coupling,
+                         const std::vector<int>& columns, const Eigen::MatrixXd& solved,
+                         Eigen::MatrixXd* lower);
 
 }  // namespace csslam
 
