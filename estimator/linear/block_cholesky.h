@@ -30,9 +30,9 @@ class BlockCholesky {
   // kept while the sparse block's pattern stays the same. `block_size` 6: the sparse
   // block is SE(3) poses' 6 x 6 blocks, factored by BlockSparseCholesky when its
   // pattern is made of whole blocks (else, and with 0, by CHOLMOD). Why only 6: on
-  // SE(3) windows it factors 2-3x faster than CHOLMOD's simplicial factor
-  // (bench/RESULTS.md, "SE(3) on the device's path, second round"); SE(2) keeps
-  // CHOLMOD's arithmetic, and so its results to the bit.
+  // SE(3) windows it factors 3.5-6x faster than CHOLMOD's simplicial factor
+  // (sphere2500 and grid3d at W = 300, bench/RESULTS.md, "SE(3) on the device's path,
+  // second round"); SE(2) keeps CHOLMOD's arithmetic, and so its results to the bit.
   void Analyze(Eigen::SparseMatrix<double>& upper, int dense_start, int min_dense,
                int block_size = 0);
   // Factors `upper` with its values replaced by `values` (the same pattern: a damped
