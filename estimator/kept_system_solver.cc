@@ -12,7 +12,9 @@
 #include <Eigen/SparseCore>
 #include <glog/logging.h>
 
+#include "estimator/linear/schur_complement.h"
 #include "estimator/linear/sparse_cholesky.h"
+#include "estimator/marginalization.h"
 #include "factors/pose_manifolds.h"
 
 namespace csslam {
@@ -83,12 +85,27 @@ struct KeptSystemSolver::Layout {
   int dimension = 0;
   Eigen::SparseMatrix<double> upper;     // H's pattern; values: H at the last linearization
   std::vector<int> diagonal;             // position of each H(c, c) in the values
-  std::vector<int> permutation;          // block AMD expanded to columns
+  std::vector<int> block_starts, block_pattern;  // the blocks' upper pattern (Order's input)
+  std::vector<int> block_order;     // the ordering: block AMD, or CAMD with `ordered_last` last
+  std::vector<int> block_position;  // each block's place in block_order
+  std::vector<Key> ordered_last;    // the `last` the ordering was made for (sorted)
+  std::vector<int> permutation;     // block_order expanded to columns
   SparseCholesky cholesky{[] {
     SparseCholeskyOptions o;
     o.ordering = SparseCholeskyOptions::Ordering::kGiven;
     return o;
   }()};
+  // Marginal's factor: the same ordering kept exactly (no postorder), read column by
+  // column (simplicial LLᵀ).
+  SparseCholesky marginal_cholesky{[] {
+    SparseCholeskyOptions o;
+    o.ordering = SparseCholeskyOptions::Ordering::kGiven;
+    o.postorder = false;
+    o.simplicial = true;
+    o.final_ll = true;
+    return o;
+  }()};
+  std::vector<double> marginal_values;  // Marginal's scratch: H of its factors, shifted
   std::unique_ptr<ceres::Manifold> manifolds[3] = {MakeManifold(VariableType::kPose2),
                                                    MakeManifold(VariableType::kPose3),
                                                    MakeManifold(VariableType::kPoint3)};
@@ -97,6 +114,12 @@ struct KeptSystemSolver::Layout {
   // laid out, plus possibly new ones appended; false means a rebuild from scratch.
   bool Current(const GraphProblem& problem) const;
   void Build(GraphProblem& problem);
+  // The fill-reducing ordering for the laid-out pattern, with the free variables among
+  // `last` (sorted) constrained last.
+  void Order(const std::vector<Key>& last);
+  // Whether `problem` is the one the last Solve returned, at its values (System's and
+  // Marginal's precondition).
+  Status CheckSolved(const GraphProblem& problem) const;
   // Adds `sign` times factor f's Jᵀr and upper JᵀJ (with `linearize`) to `gradient` and
   // `h`, and ‖r‖² to *squared_norm, at the current values; false if it cannot be
   // evaluated.
@@ -255,21 +278,56 @@ void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
       }
     }
   }
-  // Block-level AMD (as Ceres orders), expanded to the blocks' columns.
-  std::vector<int> block_starts(nb + 1, 0);
-  std::vector<int> block_pattern;
+  block_starts.assign(nb + 1, 0);
+  block_pattern.clear();
   for (int j = 0; j < nb; ++j) {
     for (const int i : block_rows[j]) block_pattern.push_back(i);
     block_starts[j + 1] = static_cast<int>(block_pattern.size());
   }
-  std::vector<int> block_order(nb);
-  CHECK(nb == 0 || cholesky.AmdOrdering(nb, block_starts.data(), block_pattern.data(),
-                                        block_order.data()))
-      << "kept system: AMD ordering failed";
+}
+
+void KeptSystemSolver::Layout::Order(const std::vector<Key>& last) {
+  // Block-level AMD (as Ceres orders), or CAMD with `last` constrained last, expanded
+  // to the blocks' columns.
+  const int nb = static_cast<int>(variables.size());
+  std::vector<int> constraints(nb, 0);
+  bool constrained = false;
+  for (const Key key : last) {
+    const auto it = index.find(key);
+    if (it == index.end()) continue;
+    constraints[it->second] = 1;
+    constrained = true;
+  }
+  block_order.resize(nb);
+  if (nb > 0) {
+    const bool ordered =
+        constrained ? cholesky.ConstrainedAmdOrdering(nb, block_starts.data(),
+                                                      block_pattern.data(), constraints.data(),
+                                                      block_order.data())
+                    : cholesky.AmdOrdering(nb, block_starts.data(), block_pattern.data(),
+                                           block_order.data());
+    CHECK(ordered) << "kept system: AMD ordering failed";
+  }
+  block_position.assign(nb, 0);
   permutation.clear();
-  for (const int b : block_order) {
+  for (int at = 0; at < nb; ++at) {
+    const int b = block_order[at];
+    block_position[b] = at;
     for (int q = 0; q < variables[b].tangent; ++q) permutation.push_back(variables[b].offset + q);
   }
+  ordered_last = last;
+}
+
+Status KeptSystemSolver::Layout::CheckSolved(const GraphProblem& problem) const {
+  if (!linearized_at_solution || !Current(problem)) {
+    return Status::Error("kept system: the problem has changed since the last Solve");
+  }
+  std::vector<double> values;
+  Snapshot(&values);
+  if (values != solved_at) {
+    return Status::Error("kept system: the values have changed since the last Solve");
+  }
+  return Status::Ok();
 }
 
 bool KeptSystemSolver::Layout::Add(const Factor& f, bool linearize, double sign, double* h,
@@ -377,15 +435,22 @@ std::int64_t KeptSystemSolver::Bytes() const {
   return nnz * static_cast<std::int64_t>(sizeof(double) + sizeof(int)) +
          (slots + 3 * static_cast<std::int64_t>(l.dimension)) *
              static_cast<std::int64_t>(sizeof(int)) +
-         l.cholesky.Bytes();
+         l.cholesky.Bytes() + l.marginal_cholesky.Bytes();
 }
 
-KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
+KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem,
+                                                const std::vector<Key>& last) {
   const auto start = Clock::now();
   KeptSystemSolverSummary summary;
   Layout& l = *layout_;
   const int analyses_before = l.cholesky.analyses();
-  if (!l.Current(*problem)) l.Build(*problem);
+  std::vector<Key> sorted_last = last;
+  std::sort(sorted_last.begin(), sorted_last.end());
+  const bool built = !l.Current(*problem);
+  if (built) l.Build(*problem);
+  if (built || l.block_order.size() != l.variables.size() || sorted_last != l.ordered_last) {
+    l.Order(sorted_last);
+  }
   const int n = l.dimension;
   double* h = l.upper.valuePtr();
   const int nnz = static_cast<int>(l.upper.nonZeros());
@@ -553,14 +618,8 @@ Status KeptSystemSolver::System(const GraphProblem& problem, const std::vector<K
                                 Eigen::SparseMatrix<double>* hessian,
                                 Eigen::VectorXd* gradient) {
   Layout& l = *layout_;
-  if (!l.linearized_at_solution || !l.Current(problem)) {
-    return Status::Error("kept system: the problem has changed since the last Solve");
-  }
-  std::vector<double> values;
-  l.Snapshot(&values);
-  if (values != l.solved_at) {
-    return Status::Error("kept system: the values have changed since the last Solve");
-  }
+  const Status solved = l.CheckSolved(problem);
+  if (!solved.ok()) return solved;
   std::vector<int> column(l.dimension, -1);
   int dimension = 0;
   for (const Key key : order) {
@@ -609,6 +668,131 @@ Status KeptSystemSolver::System(const GraphProblem& problem, const std::vector<K
   for (int c = 0; c < l.dimension; ++c) {
     if (column[c] >= 0) (*gradient)[column[c]] = b[c];
   }
+  return Status::Ok();
+}
+
+}  // namespace csslam
+
+namespace csslam {
+
+Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector<Key>& eliminate,
+                                  const std::vector<Key>& keep,
+                                  const std::vector<FactorId>& excluded,
+                                  LinearizedMarginal* marginal, bool* kept_order) {
+  if (kept_order != nullptr) *kept_order = false;
+  Layout& l = *layout_;
+  const Status solved = l.CheckSolved(problem);
+  if (!solved.ok()) return solved;
+  // Whether `eliminate` is the ordering's leading blocks: as many distinct free
+  // variables, each placed among the first that many.
+  const int leading = static_cast<int>(eliminate.size());
+  bool is_leading = leading <= static_cast<int>(l.block_order.size());
+  std::vector<char> listed(l.variables.size(), 0);
+  for (const Key key : eliminate) {
+    const auto it = l.index.find(key);
+    if (it == l.index.end() || listed[it->second] || l.block_position[it->second] >= leading) {
+      is_leading = false;
+      break;
+    }
+    listed[it->second] = 1;
+  }
+  if (!is_leading) {
+    std::vector<Key> order = eliminate;
+    order.insert(order.end(), keep.begin(), keep.end());
+    Eigen::SparseMatrix<double> hessian;
+    Eigen::VectorXd gradient;
+    const Status status = System(problem, order, excluded, &hessian, &gradient);
+    if (!status.ok()) return status;
+    return MarginalizeSystem(problem, eliminate, keep, hessian, gradient, marginal);
+  }
+  // The kept variables' columns in the marginal (-1: not kept).
+  const int n = l.dimension;
+  std::vector<int> kept_column(n, -1);
+  int nk = 0;
+  for (const Key key : keep) {
+    const auto it = l.index.find(key);
+    if (it == l.index.end()) {
+      return Status::Error("kept system: variable " + std::to_string(key) +
+                           " is not a free variable of the solved problem");
+    }
+    const Layout::Variable& v = l.variables[it->second];
+    if (listed[it->second]) {
+      return Status::Error("kept system: variable " + std::to_string(key) + " listed twice");
+    }
+    listed[it->second] = 1;
+    for (int q = 0; q < v.tangent; ++q) kept_column[v.offset + q] = nk++;
+  }
+  // H and b of the marginal's factors: the kept ones but `excluded`.
+  const int nnz = static_cast<int>(l.upper.nonZeros());
+  std::vector<double>& h = l.marginal_values;
+  h.assign(l.upper.valuePtr(), l.upper.valuePtr() + nnz);
+  Eigen::VectorXd b = l.gradient;
+  double squared_norm = 0.0;
+  for (const FactorId id : excluded) {
+    const auto it = l.factor_index.find(id);
+    if (it == l.factor_index.end()) {
+      return Status::Error("kept system: unknown factor " + std::to_string(id));
+    }
+    if (!l.Add(l.factors[it->second], true, -1.0, h.data(), &b, &squared_norm)) {
+      return Status::Error("kept system: factor " + std::to_string(id) +
+                           " cannot be evaluated at the current values");
+    }
+  }
+  // H_kk before the shift below.
+  const int* starts = l.upper.outerIndexPtr();
+  const int* rows = l.upper.innerIndexPtr();
+  Eigen::MatrixXd information = Eigen::MatrixXd::Zero(nk, nk);
+  for (int c = 0; c < n; ++c) {
+    const int kc = kept_column[c];
+    if (kc < 0) continue;
+    for (int p = starts[c]; p < starts[c + 1]; ++p) {
+      const int kr = kept_column[rows[p]];
+      if (kr < 0) continue;
+      information(kr, kc) = h[p];
+      information(kc, kr) = h[p];
+    }
+  }
+  // Factored in the kept ordering, the eliminated columns first; the trailing block
+  // shifted so that it factors whatever the marginal's definiteness (L₁₁ and L₂₁, all
+  // that is read, do not depend on it), as SparseSchurComplement does.
+  int ne = 0;
+  for (int at = 0; at < leading; ++at) ne += l.variables[l.block_order[at]].tangent;
+  double largest = 0.0;
+  for (int p = ne; p < n; ++p) largest = std::max(largest, std::abs(h[l.diagonal[l.permutation[p]]]));
+  for (int p = ne; p < n; ++p) h[l.diagonal[l.permutation[p]]] += 1.0 + largest;
+  const SparseCholesky::Outcome outcome = l.marginal_cholesky.AnalyzeAndFactor(
+      {&l.upper, -1, h.data()}, l.permutation.data());
+  if (outcome == SparseCholesky::Outcome::kNotPositiveDefinite &&
+      l.marginal_cholesky.failed_column() < ne) {
+    return Status::Error(
+        "marginalization: the eliminated variables are not determined by their factors "
+        "(H_ee not positive definite at column " +
+        std::to_string(l.marginal_cholesky.failed_column()) + ")");
+  }
+  if (outcome != SparseCholesky::Outcome::kOk) {
+    return Status::Error("marginalization: CHOLMOD factorization failed");
+  }
+  std::vector<int> kept(n - ne);
+  Eigen::VectorXd pb(n);
+  for (int p = 0; p < n; ++p) {
+    pb[p] = b[l.permutation[p]];
+    if (p >= ne) kept[p - ne] = kept_column[l.permutation[p]];
+  }
+  Eigen::MatrixXd lower = Eigen::MatrixXd::Zero(nk, nk);
+  AccumulateSchurTerms(l.marginal_cholesky.LowerColumns(), ne, kept.data(), &pb, &lower);
+  for (int c = 0; c < nk; ++c) {
+    for (int r = c; r < nk; ++r) {
+      information(r, c) -= lower(r, c);
+      if (r != c) information(c, r) -= lower(r, c);
+    }
+  }
+  SetMarginalHeader(problem, keep, marginal);
+  marginal->information = std::move(information);
+  marginal->gradient.resize(nk);
+  for (int p = ne; p < n; ++p) {
+    if (kept[p - ne] >= 0) marginal->gradient[kept[p - ne]] = pb[p];
+  }
+  if (kept_order != nullptr) *kept_order = true;
   return Status::Ok();
 }
 

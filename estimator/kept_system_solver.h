@@ -11,6 +11,7 @@
 
 #include "base/status.h"
 #include "estimator/graph_problem.h"
+#include "estimator/linearized_marginal.h"
 
 namespace csslam {
 
@@ -56,8 +57,11 @@ class KeptSystemSolver {
   KeptSystemSolver(const KeptSystemSolver&) = delete;
   KeptSystemSolver& operator=(const KeptSystemSolver&) = delete;
 
-  // Solves `problem` in place (its values), warm-started from them.
-  KeptSystemSolverSummary Solve(GraphProblem* problem);
+  // Solves `problem` in place (its values), warm-started from them. `last`: variables
+  // the kept factorization orders after all the others (block CAMD with them
+  // constrained last, instead of AMD; keys that are not free variables are ignored), so
+  // that a marginal eliminating all the others can use the kept ordering (Marginal).
+  KeptSystemSolverSummary Solve(GraphProblem* problem, const std::vector<Key>& last = {});
 
   // The Gauss-Newton system at the values the last Solve returned (still the problem's:
   // checked) of every factor but `excluded`, over the free variables `order` in that
@@ -71,7 +75,21 @@ class KeptSystemSolver {
                 const std::vector<FactorId>& excluded, Eigen::SparseMatrix<double>* hessian,
                 Eigen::VectorXd* gradient);
 
-  // The kept system's memory: H's pattern and values, the factor, the slots.
+  // The marginal of that system (the same factors) eliminating the free variables
+  // `eliminate` onto the free variables `keep` (keys in that order), as System then
+  // MarginalizeSystem would form it. When `eliminate` is exactly the variables the kept
+  // ordering puts first (all but Solve's `last`), it is read off one numeric
+  // factorization in that ordering, with a symbolic analysis kept while the pattern and
+  // the ordering hold (*kept_order true): no system copied out, ordered or analyzed
+  // afresh. Why: the server's separators are its `last`, and the copy, the ordering and
+  // the analysis of a marginal of its own were most of the cycle's summary (bench/
+  // RESULTS.md, issue 25). Otherwise through System and MarginalizeSystem. Fails as they
+  // do.
+  Status Marginal(const GraphProblem& problem, const std::vector<Key>& eliminate,
+                  const std::vector<Key>& keep, const std::vector<FactorId>& excluded,
+                  LinearizedMarginal* marginal, bool* kept_order = nullptr);
+
+  // The kept system's memory: H's pattern and values, the factors, the slots.
   std::int64_t Bytes() const;
 
  private:

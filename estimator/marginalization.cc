@@ -100,7 +100,25 @@ void FillMarginalHeader(const GraphProblem& problem, const LinearSystem& system,
       std::lower_bound(system.offsets.begin(), system.offsets.end(),
                        system.eliminated_dimension) -
       system.offsets.begin());
-  marginal->keys.assign(system.keys.begin() + first_kept, system.keys.end());
+  SetMarginalHeader(problem, std::vector<Key>(system.keys.begin() + first_kept, system.keys.end()),
+                    marginal);
+}
+
+// The system of `factors` over [eliminate, keep] and the marginal's keys, types and
+// linearization point: the common start of every marginalization.
+Status LinearizeForMarginal(const GraphProblem& problem, const std::vector<FactorId>& factors,
+                            const std::vector<Key>& eliminate, const std::vector<Key>& keep,
+                            LinearSystem* system, LinearizedMarginal* marginal) {
+  const Status status = Linearize(problem, factors, eliminate, keep, system);
+  if (status.ok()) FillMarginalHeader(problem, *system, marginal);
+  return status;
+}
+
+}  // namespace
+
+void SetMarginalHeader(const GraphProblem& problem, const std::vector<Key>& keys,
+                       LinearizedMarginal* marginal) {
+  marginal->keys = keys;
   marginal->types.clear();
   int ambient = 0;
   for (const Key key : marginal->keys) {
@@ -115,18 +133,6 @@ void FillMarginalHeader(const GraphProblem& problem, const LinearSystem& system,
     offset += static_cast<int>(value.size());
   }
 }
-
-// The system of `factors` over [eliminate, keep] and the marginal's keys, types and
-// linearization point: the common start of every marginalization.
-Status LinearizeForMarginal(const GraphProblem& problem, const std::vector<FactorId>& factors,
-                            const std::vector<Key>& eliminate, const std::vector<Key>& keep,
-                            LinearSystem* system, LinearizedMarginal* marginal) {
-  const Status status = Linearize(problem, factors, eliminate, keep, system);
-  if (status.ok()) FillMarginalHeader(problem, *system, marginal);
-  return status;
-}
-
-}  // namespace
 
 Status MarginalizeSparse(const GraphProblem& problem, const std::vector<FactorId>& factors,
                          const std::vector<Key>& eliminate, const std::vector<Key>& keep,

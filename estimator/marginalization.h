@@ -39,6 +39,11 @@ Status MarginalizeSystem(const GraphProblem& problem, const std::vector<Key>& el
                          const Eigen::SparseMatrix<double>& hessian,
                          const Eigen::VectorXd& gradient, LinearizedMarginal* marginal);
 
+// A marginal's keys (`keys`), their types and its linearization point (their current
+// values in `problem`): the header every marginalization above fills.
+void SetMarginalHeader(const GraphProblem& problem, const std::vector<Key>& keys,
+                       LinearizedMarginal* marginal);
+
 // The same marginal through the covariance (CovarianceSchurComplement), for a few kept
 // variables of a large, positive-definite system (early loop-closure priors): stable
 // where Λ is tiny next to H_kk, where the Schur complement loses it to cancellation.

@@ -277,7 +277,11 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
     device_held_.insert(last_separators_.begin(), last_separators_.end());
   }
   const auto solve_start = std::chrono::steady_clock::now();
-  const KeptSystemSolverSummary solver_summary = solver_.Solve(&problem_);
+  // The separators a summary would take now ordered last, so that the marginal can
+  // use the solve's ordering (KeptSystemSolver::Marginal); spatial ones are chosen
+  // again after the solve, by its estimate (a different set: a marginal of its own).
+  const KeptSystemSolverSummary solver_summary =
+      solver_.Solve(&problem_, summarize ? SummarySeparators() : std::vector<Key>());
   cycle->iterations = solver_summary.iterations;
   cycle->final_cost = solver_summary.final_cost;
   cycle->factor_time_s = solver_summary.factor_time_s;
@@ -329,9 +333,7 @@ bool Server::ArrivedAfterLastSummary(Key key) const {
   return step != arrival_step_.end() && step->second > last_summary_step_;
 }
 
-Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
-  summary->kind = options_.summary_kind;
-  summary->server_step = last_step_;
+std::vector<Key> Server::SummarySeparators() const {
   // Spatial: also the poses that arrived since the previous summary (at most W).
   int recent = 0;
   if (options_.policy == SeparatorPolicy::kSpatial) {
@@ -340,8 +342,14 @@ Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
       if (IsPose(problem_.Type(*key))) ++recent;
     }
   }
-  summary->separators = SelectSeparators(problem_, arrival_order_, options_.policy,
-                                         options_.separator_size, recent);
+  return SelectSeparators(problem_, arrival_order_, options_.policy, options_.separator_size,
+                          recent);
+}
+
+Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
+  summary->kind = options_.summary_kind;
+  summary->server_step = last_step_;
+  summary->separators = SummarySeparators();
   const std::set<Key> separators(summary->separators.begin(), summary->separators.end());
   for (const Key key : summary->separators) {
     summary->separator_values.push_back(problem_.Value(key));
@@ -383,17 +391,12 @@ Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
   for (const Key key : boundary) {
     if (!problem_.IsConstant(key)) keep.push_back(key);
   }
-  std::vector<Key> order = eliminate;
-  order.insert(order.end(), keep.begin(), keep.end());
   const std::vector<FactorId> all_factors = problem_.FactorIds();  // ascending
   std::vector<FactorId> excluded;
   std::set_difference(all_factors.begin(), all_factors.end(), history.factors.begin(),
                       history.factors.end(), std::back_inserter(excluded));
-  Eigen::SparseMatrix<double> hessian;
-  Eigen::VectorXd gradient;
-  Status status = solver_.System(problem_, order, excluded, &hessian, &gradient);
-  if (!status.ok()) return status;
-  status = MarginalizeSystem(problem_, eliminate, keep, hessian, gradient, &summary->marginal);
+  Status status = solver_.Marginal(problem_, eliminate, keep, excluded, &summary->marginal,
+                                   &cycle->kept_order_marginal);
   if (!status.ok()) return status;
   if (!options_.include_linear_term) summary->marginal.gradient.setZero();
   if (!options_.sparsification) return status;

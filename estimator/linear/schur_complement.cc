@@ -76,33 +76,10 @@ Status SparseSchurComplement(const Eigen::SparseMatrix<double>& hessian,
   // rather than L₂₂ keeps the shift above out of the result.
   Eigen::VectorXd pb(n);
   for (int i = 0; i < n; ++i) pb[i] = gradient[permutation[i]];
-  // L₂₁L₂₁ᵀ accumulated column by column of L₂₁ into a dense lower triangle: each
-  // eliminated column adds the outer product of its few kept entries. Why not Eigen's
-  // sparse product: the same flops, but its sorted merges and allocations were the
-  // largest single cost of the server's cycle (bench/RESULTS.md, issue 25).
   Eigen::MatrixXd lower = Eigen::MatrixXd::Zero(nk, nk);
-  std::vector<int> kept_rows;
-  std::vector<double> kept_values;
-  for (int j = 0; j < ne; ++j) {
-    pb[j] /= l.values[l.starts[j]];
-    kept_rows.clear();
-    kept_values.clear();
-    for (int k = l.starts[j] + 1; k < l.starts[j] + l.counts[j]; ++k) {
-      pb[l.rows[k]] -= l.values[k] * pb[j];
-      if (l.rows[k] >= ne) {
-        kept_rows.push_back(l.rows[k] - ne);
-        kept_values.push_back(l.values[k]);
-      }
-    }
-    const int m = static_cast<int>(kept_rows.size());
-    for (int a = 0; a < m; ++a) {
-      for (int b = 0; b < m; ++b) {
-        if (kept_rows[a] >= kept_rows[b]) {
-          lower(kept_rows[a], kept_rows[b]) += kept_values[a] * kept_values[b];
-        }
-      }
-    }
-  }
+  std::vector<int> kept(nk);
+  std::iota(kept.begin(), kept.end(), 0);
+  AccumulateSchurTerms(l, ne, kept.data(), &pb, &lower);
   *reduced_gradient = pb.tail(nk);
   *information = Eigen::MatrixXd(hessian.bottomRightCorner(nk, nk));
   for (int c = 0; c < nk; ++c) {
@@ -112,6 +89,37 @@ Status SparseSchurComplement(const Eigen::SparseMatrix<double>& hessian,
     }
   }
   return Status::Ok();
+}
+
+void AccumulateSchurTerms(const SparseCholesky::Columns& l, int eliminated, const int* kept,
+                          Eigen::VectorXd* permuted_gradient, Eigen::MatrixXd* lower) {
+  // L₂₁L₂₁ᵀ accumulated column by column of L₂₁ into a dense lower triangle: each
+  // eliminated column adds the outer product of its few kept entries. Why not Eigen's
+  // sparse product: the same flops, but its sorted merges and allocations were the
+  // largest single cost of the server's cycle (bench/RESULTS.md, issue 25).
+  Eigen::VectorXd& pb = *permuted_gradient;
+  std::vector<int> kept_rows;
+  std::vector<double> kept_values;
+  for (int j = 0; j < eliminated; ++j) {
+    pb[j] /= l.values[l.starts[j]];
+    kept_rows.clear();
+    kept_values.clear();
+    for (int k = l.starts[j] + 1; k < l.starts[j] + l.counts[j]; ++k) {
+      pb[l.rows[k]] -= l.values[k] * pb[j];
+      if (l.rows[k] >= eliminated && kept[l.rows[k] - eliminated] >= 0) {
+        kept_rows.push_back(kept[l.rows[k] - eliminated]);
+        kept_values.push_back(l.values[k]);
+      }
+    }
+    const int m = static_cast<int>(kept_rows.size());
+    for (int a = 0; a < m; ++a) {
+      for (int b = 0; b < m; ++b) {
+        if (kept_rows[a] >= kept_rows[b]) {
+          (*lower)(kept_rows[a], kept_rows[b]) += kept_values[a] * kept_values[b];
+        }
+      }
+    }
+  }
 }
 
 Status CovarianceSchurComplement(const Eigen::SparseMatrix<double>& hessian,

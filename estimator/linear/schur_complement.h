@@ -41,6 +41,19 @@ Status DenseSchurComplement(const Eigen::MatrixXd& hessian, const Eigen::VectorX
                             int eliminated, Eigen::MatrixXd* information,
                             Eigen::VectorXd* reduced_gradient);
 
+// The two terms of a Schur complement read off a simplicial LLᵀ factor (final_ll) of
+// P H Pᵀ whose leading `eliminated` columns are the eliminated variables (any trailing
+// block, shifted as needed to factor: L₁₁ and L₂₁ do not depend on it). On entry
+// *permuted_gradient is P b; on return its leading part is y₁ (L₁₁y₁ = P b_e) and its
+// trailing part b_k − L₂₁y₁. `kept[r − eliminated]` is the index in `lower` of the
+// factor's trailing row r, or -1 for a row L₂₁ leaves empty (a variable no eliminated
+// one reaches), which is skipped; `lower`'s lower triangle gets += L₂₁L₂₁ᵀ on the
+// mapped rows. Why a function: the server reads its marginal off the factor its kept
+// system analyzed once for the cycle (KeptSystemSolver::Marginal), the sparse route
+// off its own.
+void AccumulateSchurTerms(const SparseCholesky::Columns& l, int eliminated, const int* kept,
+                          Eigen::VectorXd* permuted_gradient, Eigen::MatrixXd* lower);
+
 // Cᵀ A⁻¹ C with A factored by `a` (C dense: the coupling of A's variables to others,
 // a gradient column beside it where one is wanted): the update a Schur complement
 // subtracts.
