@@ -85,18 +85,19 @@ struct KeptSystemSolver::Layout {
   int dimension = 0;
   Eigen::SparseMatrix<double> upper;     // H's pattern; values: H at the last linearization
   std::vector<int> diagonal;             // position of each H(c, c) in the values
-  std::vector<int> block_starts, block_pattern;  // the blocks' upper pattern (Order's input)
-  std::vector<int> block_order;     // the ordering: block AMD, or CAMD with `ordered_last` last
-  std::vector<int> block_position;  // each block's place in block_order
-  std::vector<Key> ordered_last;    // the `last` the ordering was made for (sorted)
-  std::vector<int> permutation;     // block_order expanded to columns
+  std::vector<int> block_starts, block_pattern;  // the blocks' upper pattern
+  std::vector<int> permutation;  // block AMD expanded to columns
   SparseCholesky cholesky{[] {
     SparseCholeskyOptions o;
     o.ordering = SparseCholeskyOptions::Ordering::kGiven;
     return o;
   }()};
-  // Marginal's factor: the same ordering kept exactly (no postorder), read column by
-  // column (simplicial LLᵀ).
+  // Marginal's ordering (block CAMD, its eliminated blocks first) for `marginal_sets`
+  // (1 per eliminated block, 2 for the others) of this layout, and its factor, in that
+  // ordering exactly (no postorder), read column by column (simplicial LLᵀ).
+  std::vector<int> marginal_sets;
+  std::vector<int> marginal_permutation;
+  bool marginal_ordered = false;  // marginal_permutation is for this layout
   SparseCholesky marginal_cholesky{[] {
     SparseCholeskyOptions o;
     o.ordering = SparseCholeskyOptions::Ordering::kGiven;
@@ -114,9 +115,6 @@ struct KeptSystemSolver::Layout {
   // laid out, plus possibly new ones appended; false means a rebuild from scratch.
   bool Current(const GraphProblem& problem) const;
   void Build(GraphProblem& problem);
-  // The fill-reducing ordering for the laid-out pattern, with the free variables among
-  // `last` (sorted) constrained last.
-  void Order(const std::vector<Key>& last);
   // Whether `problem` is the one the last Solve returned, at its values (System's and
   // Marginal's precondition).
   Status CheckSolved(const GraphProblem& problem) const;
@@ -278,44 +276,22 @@ void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
       }
     }
   }
+  // Block-level AMD (as Ceres orders), expanded to the blocks' columns.
   block_starts.assign(nb + 1, 0);
   block_pattern.clear();
   for (int j = 0; j < nb; ++j) {
     for (const int i : block_rows[j]) block_pattern.push_back(i);
     block_starts[j + 1] = static_cast<int>(block_pattern.size());
   }
-}
-
-void KeptSystemSolver::Layout::Order(const std::vector<Key>& last) {
-  // Block-level AMD (as Ceres orders), or CAMD with `last` constrained last, expanded
-  // to the blocks' columns.
-  const int nb = static_cast<int>(variables.size());
-  std::vector<int> constraints(nb, 0);
-  bool constrained = false;
-  for (const Key key : last) {
-    const auto it = index.find(key);
-    if (it == index.end()) continue;
-    constraints[it->second] = 1;
-    constrained = true;
-  }
-  block_order.resize(nb);
-  if (nb > 0) {
-    const bool ordered =
-        constrained ? cholesky.ConstrainedAmdOrdering(nb, block_starts.data(),
-                                                      block_pattern.data(), constraints.data(),
-                                                      block_order.data())
-                    : cholesky.AmdOrdering(nb, block_starts.data(), block_pattern.data(),
-                                           block_order.data());
-    CHECK(ordered) << "kept system: AMD ordering failed";
-  }
-  block_position.assign(nb, 0);
+  std::vector<int> block_order(nb);
+  CHECK(nb == 0 || cholesky.AmdOrdering(nb, block_starts.data(), block_pattern.data(),
+                                        block_order.data()))
+      << "kept system: AMD ordering failed";
   permutation.clear();
-  for (int at = 0; at < nb; ++at) {
-    const int b = block_order[at];
-    block_position[b] = at;
+  for (const int b : block_order) {
     for (int q = 0; q < variables[b].tangent; ++q) permutation.push_back(variables[b].offset + q);
   }
-  ordered_last = last;
+  marginal_ordered = false;
 }
 
 Status KeptSystemSolver::Layout::CheckSolved(const GraphProblem& problem) const {
@@ -427,6 +403,8 @@ KeptSystemSolver::KeptSystemSolver(const KeptSystemSolverOptions& options)
 
 KeptSystemSolver::~KeptSystemSolver() = default;
 
+int KeptSystemSolver::marginal_analyses() const { return layout_->marginal_cholesky.analyses(); }
+
 std::int64_t KeptSystemSolver::Bytes() const {
   const Layout& l = *layout_;
   std::int64_t slots = 0;
@@ -438,19 +416,12 @@ std::int64_t KeptSystemSolver::Bytes() const {
          l.cholesky.Bytes() + l.marginal_cholesky.Bytes();
 }
 
-KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem,
-                                                const std::vector<Key>& last) {
+KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
   const auto start = Clock::now();
   KeptSystemSolverSummary summary;
   Layout& l = *layout_;
   const int analyses_before = l.cholesky.analyses();
-  std::vector<Key> sorted_last = last;
-  std::sort(sorted_last.begin(), sorted_last.end());
-  const bool built = !l.Current(*problem);
-  if (built) l.Build(*problem);
-  if (built || l.block_order.size() != l.variables.size() || sorted_last != l.ordered_last) {
-    l.Order(sorted_last);
-  }
+  if (!l.Current(*problem)) l.Build(*problem);
   const int n = l.dimension;
   double* h = l.upper.valuePtr();
   const int nnz = static_cast<int>(l.upper.nonZeros());
@@ -678,50 +649,57 @@ namespace csslam {
 Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector<Key>& eliminate,
                                   const std::vector<Key>& keep,
                                   const std::vector<FactorId>& excluded,
-                                  LinearizedMarginal* marginal, bool* kept_order) {
-  if (kept_order != nullptr) *kept_order = false;
+                                  LinearizedMarginal* marginal) {
   Layout& l = *layout_;
   const Status solved = l.CheckSolved(problem);
   if (!solved.ok()) return solved;
-  // Whether `eliminate` is the ordering's leading blocks: as many distinct free
-  // variables, each placed among the first that many.
-  const int leading = static_cast<int>(eliminate.size());
-  bool is_leading = leading <= static_cast<int>(l.block_order.size());
-  std::vector<char> listed(l.variables.size(), 0);
-  for (const Key key : eliminate) {
-    const auto it = l.index.find(key);
-    if (it == l.index.end() || listed[it->second] || l.block_position[it->second] >= leading) {
-      is_leading = false;
-      break;
-    }
-    listed[it->second] = 1;
-  }
-  if (!is_leading) {
-    std::vector<Key> order = eliminate;
-    order.insert(order.end(), keep.begin(), keep.end());
-    Eigen::SparseMatrix<double> hessian;
-    Eigen::VectorXd gradient;
-    const Status status = System(problem, order, excluded, &hessian, &gradient);
-    if (!status.ok()) return status;
-    return MarginalizeSystem(problem, eliminate, keep, hessian, gradient, marginal);
-  }
-  // The kept variables' columns in the marginal (-1: not kept).
+  // Each block's set: 1 eliminated, 2 the others (kept or fixed), 0 unlisted.
   const int n = l.dimension;
+  const int nb = static_cast<int>(l.variables.size());
+  std::vector<int> sets(nb, 2);
+  std::vector<char> listed(nb, 0);
   std::vector<int> kept_column(n, -1);
   int nk = 0;
-  for (const Key key : keep) {
-    const auto it = l.index.find(key);
-    if (it == l.index.end()) {
-      return Status::Error("kept system: variable " + std::to_string(key) +
-                           " is not a free variable of the solved problem");
+  for (const std::vector<Key>* keys : {&eliminate, &keep}) {
+    for (const Key key : *keys) {
+      const auto it = l.index.find(key);
+      if (it == l.index.end()) {
+        return Status::Error("kept system: variable " + std::to_string(key) +
+                             " is not a free variable of the solved problem");
+      }
+      if (listed[it->second]) {
+        return Status::Error("kept system: variable " + std::to_string(key) + " listed twice");
+      }
+      listed[it->second] = 1;
+      const Layout::Variable& v = l.variables[it->second];
+      if (keys == &eliminate) {
+        sets[it->second] = 1;
+      } else {
+        for (int q = 0; q < v.tangent; ++q) kept_column[v.offset + q] = nk++;
+      }
     }
-    const Layout::Variable& v = l.variables[it->second];
-    if (listed[it->second]) {
-      return Status::Error("kept system: variable " + std::to_string(key) + " listed twice");
-    }
-    listed[it->second] = 1;
-    for (int q = 0; q < v.tangent; ++q) kept_column[v.offset + q] = nk++;
   }
+  // The ordering: CAMD on the block pattern, the eliminated blocks first (kept while
+  // the layout and the sets hold: a server's history changes only when the
+  // separators slide, and then the pattern has grown too).
+  if (!l.marginal_ordered || sets != l.marginal_sets) {
+    std::vector<int> constraints(nb);
+    for (int b = 0; b < nb; ++b) constraints[b] = sets[b] == 1 ? 0 : 1;
+    std::vector<int> block_order(nb);
+    if (nb > 0 && !l.marginal_cholesky.ConstrainedAmdOrdering(
+                      nb, l.block_starts.data(), l.block_pattern.data(), constraints.data(),
+                      block_order.data())) {
+      return Status::Error("marginalization: CAMD ordering failed");
+    }
+    l.marginal_permutation.clear();
+    for (const int b : block_order) {
+      const Layout::Variable& v = l.variables[b];
+      for (int q = 0; q < v.tangent; ++q) l.marginal_permutation.push_back(v.offset + q);
+    }
+    l.marginal_sets = sets;
+    l.marginal_ordered = true;
+  }
+  const std::vector<int>& permutation = l.marginal_permutation;
   // H and b of the marginal's factors: the kept ones but `excluded`.
   const int nnz = static_cast<int>(l.upper.nonZeros());
   std::vector<double>& h = l.marginal_values;
@@ -756,12 +734,12 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
   // shifted so that it factors whatever the marginal's definiteness (L₁₁ and L₂₁, all
   // that is read, do not depend on it), as SparseSchurComplement does.
   int ne = 0;
-  for (int at = 0; at < leading; ++at) ne += l.variables[l.block_order[at]].tangent;
+  for (const Key key : eliminate) ne += l.variables[l.index.at(key)].tangent;
   double largest = 0.0;
-  for (int p = ne; p < n; ++p) largest = std::max(largest, std::abs(h[l.diagonal[l.permutation[p]]]));
-  for (int p = ne; p < n; ++p) h[l.diagonal[l.permutation[p]]] += 1.0 + largest;
+  for (int p = ne; p < n; ++p) largest = std::max(largest, std::abs(h[l.diagonal[permutation[p]]]));
+  for (int p = ne; p < n; ++p) h[l.diagonal[permutation[p]]] += 1.0 + largest;
   const SparseCholesky::Outcome outcome = l.marginal_cholesky.AnalyzeAndFactor(
-      {&l.upper, -1, h.data()}, l.permutation.data());
+      {&l.upper, -1, h.data()}, permutation.data());
   if (outcome == SparseCholesky::Outcome::kNotPositiveDefinite &&
       l.marginal_cholesky.failed_column() < ne) {
     return Status::Error(
@@ -775,8 +753,8 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
   std::vector<int> kept(n - ne);
   Eigen::VectorXd pb(n);
   for (int p = 0; p < n; ++p) {
-    pb[p] = b[l.permutation[p]];
-    if (p >= ne) kept[p - ne] = kept_column[l.permutation[p]];
+    pb[p] = b[permutation[p]];
+    if (p >= ne) kept[p - ne] = kept_column[permutation[p]];
   }
   Eigen::MatrixXd lower = Eigen::MatrixXd::Zero(nk, nk);
   AccumulateSchurTerms(l.marginal_cholesky.LowerColumns(), ne, kept.data(), &pb, &lower);
@@ -792,7 +770,6 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
   for (int p = ne; p < n; ++p) {
     if (kept[p - ne] >= 0) marginal->gradient[kept[p - ne]] = pb[p];
   }
-  if (kept_order != nullptr) *kept_order = true;
   return Status::Ok();
 }
 

@@ -57,11 +57,8 @@ class KeptSystemSolver {
   KeptSystemSolver(const KeptSystemSolver&) = delete;
   KeptSystemSolver& operator=(const KeptSystemSolver&) = delete;
 
-  // Solves `problem` in place (its values), warm-started from them. `last`: variables
-  // the kept factorization orders after all the others (block CAMD with them
-  // constrained last, instead of AMD; keys that are not free variables are ignored), so
-  // that a marginal eliminating all the others can use the kept ordering (Marginal).
-  KeptSystemSolverSummary Solve(GraphProblem* problem, const std::vector<Key>& last = {});
+  // Solves `problem` in place (its values), warm-started from them.
+  KeptSystemSolverSummary Solve(GraphProblem* problem);
 
   // The Gauss-Newton system at the values the last Solve returned (still the problem's:
   // checked) of every factor but `excluded`, over the free variables `order` in that
@@ -76,18 +73,21 @@ class KeptSystemSolver {
                 Eigen::VectorXd* gradient);
 
   // The marginal of that system (the same factors) eliminating the free variables
-  // `eliminate` onto the free variables `keep` (keys in that order), as System then
-  // MarginalizeSystem would form it. When `eliminate` is exactly the variables the kept
-  // ordering puts first (all but Solve's `last`), it is read off one numeric
-  // factorization in that ordering, with a symbolic analysis kept while the pattern and
-  // the ordering hold (*kept_order true): no system copied out, ordered or analyzed
-  // afresh. Why: the server's separators are its `last`, and the copy, the ordering and
-  // the analysis of a marginal of its own were most of the cycle's summary (bench/
-  // RESULTS.md, issue 25). Otherwise through System and MarginalizeSystem. Fails as they
-  // do.
+  // `eliminate` onto the free variables `keep` (keys in that order; other variables
+  // held fixed), as System then MarginalizeSystem would form it, but on the kept
+  // layout: H and b copied as they are (no triplets, no sort), ordered by CAMD on the
+  // block pattern (the eliminated blocks first), and one numeric factorization in that
+  // ordering with a symbolic analysis; ordering and analysis are kept while the layout
+  // and the eliminated set hold. Why: the scalar system copied out, sorted, ordered and
+  // analyzed afresh was most of the server's summary (bench/RESULTS.md, issue 25).
+  // Fails as System does, or as MarginalizeSystem when the eliminated variables are not
+  // determined by the factors (naming the column).
   Status Marginal(const GraphProblem& problem, const std::vector<Key>& eliminate,
                   const std::vector<Key>& keep, const std::vector<FactorId>& excluded,
-                  LinearizedMarginal* marginal, bool* kept_order = nullptr);
+                  LinearizedMarginal* marginal);
+
+  // Symbolic analyses Marginal has made (0 per call while its ordering is kept).
+  int marginal_analyses() const;
 
   // The kept system's memory: H's pattern and values, the factors, the slots.
   std::int64_t Bytes() const;

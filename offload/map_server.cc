@@ -454,18 +454,11 @@ Status MapServer::Summarize(int device, SummaryMessage* summary) {
     // The cycle's gauge: the history's part of the system the solve has just
     // linearized, as Server::Summarize forms it (only the factors outside the history
     // are evaluated again, to take their part away).
-    std::vector<Key> order = free_eliminate;
-    order.insert(order.end(), keep.begin(), keep.end());
     const std::vector<FactorId> all_factors = problem_.FactorIds();  // ascending
     std::vector<FactorId> excluded;
     std::set_difference(all_factors.begin(), all_factors.end(), history_factors.begin(),
                         history_factors.end(), std::back_inserter(excluded));
-    Eigen::SparseMatrix<double> hessian;
-    Eigen::VectorXd gradient;
-    status = solver_.System(problem_, order, excluded, &hessian, &gradient);
-    if (status.ok()) {
-      status = MarginalizeSystem(problem_, free_eliminate, keep, hessian, gradient, &marginal);
-    }
+    status = solver_.Marginal(problem_, free_eliminate, keep, excluded, &marginal);
   } else if (!keep.empty()) {
     // Another gauge than the solve's: linearized afresh.
     status = MarginalizeSparse(

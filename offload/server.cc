@@ -277,11 +277,7 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
     device_held_.insert(last_separators_.begin(), last_separators_.end());
   }
   const auto solve_start = std::chrono::steady_clock::now();
-  // The separators a summary would take now ordered last, so that the marginal can
-  // use the solve's ordering (KeptSystemSolver::Marginal); spatial ones are chosen
-  // again after the solve, by its estimate (a different set: a marginal of its own).
-  const KeptSystemSolverSummary solver_summary =
-      solver_.Solve(&problem_, summarize ? SummarySeparators() : std::vector<Key>());
+  const KeptSystemSolverSummary solver_summary = solver_.Solve(&problem_);
   cycle->iterations = solver_summary.iterations;
   cycle->final_cost = solver_summary.final_cost;
   cycle->factor_time_s = solver_summary.factor_time_s;
@@ -333,7 +329,9 @@ bool Server::ArrivedAfterLastSummary(Key key) const {
   return step != arrival_step_.end() && step->second > last_summary_step_;
 }
 
-std::vector<Key> Server::SummarySeparators() const {
+Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
+  summary->kind = options_.summary_kind;
+  summary->server_step = last_step_;
   // Spatial: also the poses that arrived since the previous summary (at most W).
   int recent = 0;
   if (options_.policy == SeparatorPolicy::kSpatial) {
@@ -342,14 +340,8 @@ std::vector<Key> Server::SummarySeparators() const {
       if (IsPose(problem_.Type(*key))) ++recent;
     }
   }
-  return SelectSeparators(problem_, arrival_order_, options_.policy, options_.separator_size,
-                          recent);
-}
-
-Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
-  summary->kind = options_.summary_kind;
-  summary->server_step = last_step_;
-  summary->separators = SummarySeparators();
+  summary->separators = SelectSeparators(problem_, arrival_order_, options_.policy,
+                                         options_.separator_size, recent);
   const std::set<Key> separators(summary->separators.begin(), summary->separators.end());
   for (const Key key : summary->separators) {
     summary->separator_values.push_back(problem_.Value(key));
@@ -395,8 +387,7 @@ Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
   std::vector<FactorId> excluded;
   std::set_difference(all_factors.begin(), all_factors.end(), history.factors.begin(),
                       history.factors.end(), std::back_inserter(excluded));
-  Status status = solver_.Marginal(problem_, eliminate, keep, excluded, &summary->marginal,
-                                   &cycle->kept_order_marginal);
+  Status status = solver_.Marginal(problem_, eliminate, keep, excluded, &summary->marginal);
   if (!status.ok()) return status;
   if (!options_.include_linear_term) summary->marginal.gradient.setZero();
   if (!options_.sparsification) return status;

@@ -74,10 +74,6 @@ struct ServerCycleSummary {
   int boundary_size = 0;
   int separator_landmarks = 0;  ///< landmarks among the summary's separators
   int landmark_values = 0;      ///< ... of which the summary carries the value
-  // The marginal read off the solve's ordering, its separators last (KeptSystemSolver::
-  // Marginal); false: a marginal ordered and analyzed of its own (spatial separators
-  // that the solve moved), or none.
-  bool kept_order_marginal = false;
   std::string error;  ///< why no summary was produced, if so
 };
 
@@ -178,8 +174,6 @@ class Server {
   // Front end: applies what the back end published since the last call.
   void SyncFrontEnd();
   Status Summarize(SummaryMessage* summary, ServerCycleSummary* cycle);
-  // The separators a summary taken now would have (by the current estimate).
-  std::vector<Key> SummarySeparators() const;
   // Whether `key` arrived in a step after the last summary's (unknown keys: no).
   bool ArrivedAfterLastSummary(Key key) const;
   // A marginal summary sends no value for a landmark separator outside the boundary

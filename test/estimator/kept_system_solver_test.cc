@@ -174,89 +174,85 @@ TEST(KeptSystemSolverSystemTest, MarginalFromTheSolvedSystemMatchesOneFromTheFac
   EXPECT_NE(stale.message().find("changed since the last Solve"), std::string::npos);
 }
 
-// The marginal read off the kept ordering: solved with the newer poses ordered last,
-// the marginal of the older ones onto the newer ones they touch is read off one
-// factorization in that ordering (kept_order), and equals MarginalizeSparse linearizing
-// the older poses' factors afresh, on SE(2) and SE(3); solved with AMD instead (the
-// older poses not first), the same marginal comes through System. The constrained
-// ordering leaves the solve's optimum as it was.
+// Marginal on the kept layout: the marginal of the older poses onto the newer ones
+// they touch equals MarginalizeSparse linearizing the older poses' factors afresh, on
+// SE(2) and SE(3), for two cuts; its ordering and analysis are kept while the cut holds
+// and made again when it moves.
 class KeptSystemSolverMarginalTest : public ::testing::TestWithParam<Case> {};
 
-TEST_P(KeptSystemSolverMarginalTest, MarginalOffTheKeptOrderingMatchesOneFromTheFactors) {
+// The history below `cut` (free variables), the newer variables its factors touch, and
+// every factor but the history's.
+struct Cut {
+  std::vector<Key> history, boundary;
+  std::vector<FactorId> factors, excluded;
+};
+Cut CutAt(const GraphProblem& problem, Key cut) {
+  Cut c;
+  std::set<FactorId> history_factors;
+  std::set<Key> touched;
+  for (const Key key : problem.Keys()) {
+    if (key >= cut) continue;
+    if (!problem.IsConstant(key)) c.history.push_back(key);
+    for (const FactorId id : problem.FactorsOf(key)) {
+      history_factors.insert(id);
+      for (const Key k : problem.FactorKeys(id)) touched.insert(k);
+    }
+  }
+  for (const Key key : touched) {
+    if (key >= cut) c.boundary.push_back(key);
+  }
+  c.factors.assign(history_factors.begin(), history_factors.end());
+  const std::vector<FactorId> all = problem.FactorIds();
+  std::set_difference(all.begin(), all.end(), c.factors.begin(), c.factors.end(),
+                      std::back_inserter(c.excluded));
+  return c;
+}
+
+TEST_P(KeptSystemSolverMarginalTest, MarginalOnTheKeptLayoutMatchesOneFromTheFactors) {
   const PoseGraph graph = Load(GetParam().file, GetParam().poses);
-  const Key cut = static_cast<Key>(GetParam().poses * 3 / 4);
   BatchSolver holder{BatchSolverOptions()};
   Fill(graph, &holder);
   GraphProblem* problem = const_cast<GraphProblem*>(&holder.problem());
-  BatchSolver amd_holder{BatchSolverOptions()};
-  Fill(graph, &amd_holder);
-  GraphProblem* amd_problem = const_cast<GraphProblem*>(&amd_holder.problem());
-  std::vector<Key> newer, history;
-  std::set<FactorId> history_factors;
-  std::set<Key> touched;
-  for (const Key key : problem->Keys()) {
-    if (key >= cut) {
-      newer.push_back(key);
-      continue;
-    }
-    if (!problem->IsConstant(key)) history.push_back(key);
-    for (const FactorId id : problem->FactorsOf(key)) {
-      history_factors.insert(id);
-      for (const Key k : problem->FactorKeys(id)) touched.insert(k);
-    }
-  }
-  std::vector<Key> boundary;
-  for (const Key key : touched) {
-    if (key >= cut) boundary.push_back(key);
-  }
-  ASSERT_GT(boundary.size(), 1u);
-  const std::vector<FactorId> factors(history_factors.begin(), history_factors.end());
-  std::vector<FactorId> excluded;
-  const std::vector<FactorId> all = problem->FactorIds();
-  std::set_difference(all.begin(), all.end(), factors.begin(), factors.end(),
-                      std::back_inserter(excluded));
-
   KeptSystemSolver solver{KeptSystemSolverOptions()};
-  KeptSystemSolver amd_solver{KeptSystemSolverOptions()};
-  const KeptSystemSolverSummary ordered = solver.Solve(problem, newer);
-  const KeptSystemSolverSummary amd = amd_solver.Solve(amd_problem);
-  EXPECT_NEAR(ordered.final_cost, amd.final_cost, 1e-6 * amd.final_cost);
-
-  LinearizedMarginal ours;
-  bool kept_order = false;
-  ASSERT_TRUE(solver.Marginal(*problem, history, boundary, excluded, &ours, &kept_order).ok());
-  EXPECT_TRUE(kept_order);
-  LinearizedMarginal reference;
-  ASSERT_TRUE(MarginalizeSparse(*problem, factors, history, boundary, &reference).ok());
-  ASSERT_EQ(ours.keys, reference.keys);
-  EXPECT_EQ(ours.types, reference.types);
-  EXPECT_EQ(ours.linearization_point, reference.linearization_point);
-  const double scale = reference.information.cwiseAbs().maxCoeff();
-  EXPECT_LT((ours.information - reference.information).cwiseAbs().maxCoeff(), 1e-9 * scale);
-  EXPECT_LT((ours.gradient - reference.gradient).cwiseAbs().maxCoeff(),
-            1e-9 * scale + 1e-9 * reference.gradient.cwiseAbs().maxCoeff());
-
-  // The AMD-ordered solve: the older poses are not its leading ones, the same marginal
-  // through System (at its own optimum, so against its own reference).
-  LinearizedMarginal through_system;
-  ASSERT_TRUE(amd_solver.Marginal(*amd_problem, history, boundary, excluded, &through_system,
-                                  &kept_order)
-                  .ok());
-  EXPECT_FALSE(kept_order);
-  LinearizedMarginal amd_reference;
-  ASSERT_TRUE(MarginalizeSparse(*amd_problem, factors, history, boundary, &amd_reference).ok());
-  EXPECT_LT((through_system.information - amd_reference.information).cwiseAbs().maxCoeff(),
-            1e-9 * scale);
+  solver.Solve(problem);
+  int analyses = solver.marginal_analyses();
+  for (const int quarters : {3, 2}) {
+    const Cut cut = CutAt(*problem, static_cast<Key>(GetParam().poses * quarters / 4));
+    ASSERT_GT(cut.boundary.size(), 1u);
+    LinearizedMarginal ours;
+    ASSERT_TRUE(solver.Marginal(*problem, cut.history, cut.boundary, cut.excluded, &ours).ok());
+    EXPECT_EQ(solver.marginal_analyses(), analyses + 1) << "a new cut: a new analysis";
+    LinearizedMarginal reference;
+    ASSERT_TRUE(
+        MarginalizeSparse(*problem, cut.factors, cut.history, cut.boundary, &reference).ok());
+    ASSERT_EQ(ours.keys, reference.keys);
+    EXPECT_EQ(ours.types, reference.types);
+    EXPECT_EQ(ours.linearization_point, reference.linearization_point);
+    const double scale = reference.information.cwiseAbs().maxCoeff();
+    EXPECT_LT((ours.information - reference.information).cwiseAbs().maxCoeff(), 1e-9 * scale);
+    EXPECT_LT((ours.gradient - reference.gradient).cwiseAbs().maxCoeff(),
+              1e-9 * scale + 1e-9 * reference.gradient.cwiseAbs().maxCoeff());
+    // Again with the same cut: the ordering and analysis kept, the same marginal.
+    LinearizedMarginal again;
+    ASSERT_TRUE(solver.Marginal(*problem, cut.history, cut.boundary, cut.excluded, &again).ok());
+    EXPECT_EQ(solver.marginal_analyses(), analyses + 1);
+    EXPECT_EQ(again.information, ours.information);
+    EXPECT_EQ(again.gradient, ours.gradient);
+    analyses = solver.marginal_analyses();
+  }
 
   // Refused: a kept variable also eliminated, one outside the problem, values moved.
-  std::vector<Key> overlapping = boundary;
-  overlapping.push_back(history.back());
-  EXPECT_FALSE(solver.Marginal(*problem, history, overlapping, excluded, &ours).ok());
-  EXPECT_FALSE(solver.Marginal(*problem, history, {123456789}, excluded, &ours).ok());
-  Eigen::VectorXd moved = problem->Value(boundary.front());
+  const Cut cut = CutAt(*problem, static_cast<Key>(GetParam().poses * 3 / 4));
+  LinearizedMarginal refused;
+  std::vector<Key> overlapping = cut.boundary;
+  overlapping.push_back(cut.history.back());
+  EXPECT_FALSE(solver.Marginal(*problem, cut.history, overlapping, cut.excluded, &refused).ok());
+  EXPECT_FALSE(solver.Marginal(*problem, cut.history, {123456789}, cut.excluded, &refused).ok());
+  EXPECT_FALSE(solver.Marginal(*problem, cut.history, cut.boundary, {987654321}, &refused).ok());
+  Eigen::VectorXd moved = problem->Value(cut.boundary.front());
   moved[0] += 1e-3;
-  problem->SetValue(boundary.front(), moved);
-  const Status stale = solver.Marginal(*problem, history, boundary, excluded, &ours);
+  problem->SetValue(cut.boundary.front(), moved);
+  const Status stale = solver.Marginal(*problem, cut.history, cut.boundary, cut.excluded, &refused);
   EXPECT_FALSE(stale.ok());
   EXPECT_NE(stale.message().find("changed since the last Solve"), std::string::npos);
 }

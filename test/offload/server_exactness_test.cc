@@ -2,8 +2,7 @@
 // to a temporal server (W = 300) in cycles of a few steps, each cycle warm-started from
 // the last on the kept system (KeptSystemSolver), ends at the cost Ceres' batch solve
 // of the whole graph reaches from the file's values, to 1e-6 relative (the issue's
-// check on M3500, intel, sphere2500, parking-garage); the summaries' marginals are read
-// off the solve's ordering (its separators last). Costs only, no timings.
+// check on M3500, intel, sphere2500, parking-garage). Costs only, no timings.
 
 #include <string>
 #include <vector>
@@ -51,11 +50,6 @@ TEST_P(ServerExactnessTest, EndOfStreamCostIsTheBatchOptimum) {
     const bool summarize = ((k + 1) / every) % 10 == 0;
     server.RunCycle(&cycle, true, summarize);
     ASSERT_TRUE(cycle.error.empty()) << cycle.error;
-    // Temporal separators are the ones the solve ordered last: the marginal is read
-    // off its ordering, once there is a history to eliminate.
-    if (summarize && server.problem().NumVariables() > options.separator_size + 20) {
-      EXPECT_TRUE(cycle.kept_order_marginal) << "cycle at step " << k;
-    }
     EXPECT_LT(cycle.iterations, options.max_iterations) << "cycle at step " << k;
   }
   EXPECT_EQ(server.problem().NumVariables(), static_cast<int>(graph.vertices.size()));
