@@ -1,6 +1,7 @@
 #include "estimator/graph_problem.h"
 
 #include <algorithm>
+#include <atomic>
 #include <memory>
 #include <set>
 #include <utility>
@@ -29,7 +30,11 @@ ceres::Solver::Options SparseSolverOptions(int max_iterations, double function_t
 
 GraphProblem::GraphProblem()
     : pose2_manifold_(MakeManifold(VariableType::kPose2)),
-      pose3_manifold_(MakeManifold(VariableType::kPose3)) {
+      pose3_manifold_(MakeManifold(VariableType::kPose3)),
+      instance_([] {
+        static std::atomic<std::uint64_t> next{1};
+        return next++;
+      }()) {
   ceres::Problem::Options options;
   options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   options.cost_function_ownership = ceres::TAKE_OWNERSHIP;
@@ -62,6 +67,7 @@ void GraphProblem::RemoveVariable(Key key) {
   problem_->RemoveParameterBlock(it->second.value.data());
   --count_[static_cast<int>(it->second.type)];
   variables_.erase(it);
+  ++reshapes_;
 }
 
 const GraphProblem::Variable& GraphProblem::VariableAt(Key key) const {
@@ -99,6 +105,7 @@ GraphProblem::VariableView GraphProblem::ViewVariable(Key key) {
 
 void GraphProblem::SetConstant(Key key, bool constant) {
   Variable& variable = VariableAt(key);
+  if (variable.constant != constant) ++reshapes_;
   variable.constant = constant;
   double* data = variable.value.data();
   if (constant) {
@@ -157,6 +164,7 @@ void GraphProblem::RemoveFactor(FactorId id) {
     list.erase(std::remove(list.begin(), list.end(), id), list.end());
   }
   factors_.erase(it);
+  ++reshapes_;
 }
 
 const std::vector<Key>& GraphProblem::FactorKeys(FactorId id) const {

@@ -75,6 +75,13 @@ class GraphProblem {
   // Factors touching `key`.
   std::vector<FactorId> FactorsOf(Key key) const;
 
+  // Changes other than additions (a variable or factor removed, a constness changed)
+  // made to this problem, and an identity no other GraphProblem of the process has:
+  // with the counts, they tell a solver that keeps a layout of the problem
+  // (KeptSystemSolver) that it has only grown, without visiting it.
+  std::uint64_t reshapes() const { return reshapes_; }
+  std::uint64_t instance() const { return instance_; }
+
   // ½ Σ‖r‖² over all factors.
   double Cost() const;
   // Solves with `options` (linear solver etc. as the caller sets them).
@@ -109,6 +116,8 @@ class GraphProblem {
   std::map<FactorId, Factor> factors_;
   int count_[3] = {0, 0, 0};  // variables per VariableType
   FactorId next_factor_id_ = 0;
+  const std::uint64_t instance_;
+  std::uint64_t reshapes_ = 0;
 };
 
 }  // namespace csslam

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <string>
 #include <unordered_map>
+#include <unordered_set>
 #include <vector>
 
 #include <ceres/cost_function.h>
@@ -82,6 +83,13 @@ struct KeptSystemSolver::Layout {
   std::vector<Factor> factors;
   std::unordered_map<FactorId, int> factor_index;
   std::vector<Key> constants;  // the variables constant at the last Build
+  // The problem the last Build laid out, and its reshapes() then: while they hold,
+  // the problem has only grown since (GraphProblem::reshapes).
+  std::uint64_t problem_instance = 0;
+  std::uint64_t problem_reshapes = 0;
+  bool OnlyGrown(const GraphProblem& problem) const {
+    return problem.instance() == problem_instance && problem.reshapes() == problem_reshapes;
+  }
   int dimension = 0;
   Eigen::SparseMatrix<double> upper;     // H's pattern; values: H at the last linearization
   std::vector<int> diagonal;             // position of each H(c, c) in the values
@@ -142,6 +150,9 @@ struct KeptSystemSolver::Layout {
 
 bool KeptSystemSolver::Layout::Current(const GraphProblem& problem) const {
   if (problem.NumFactors() != static_cast<int>(factors.size())) return false;
+  if (OnlyGrown(problem)) {
+    return problem.NumVariables() == static_cast<int>(variables.size() + constants.size());
+  }
   int free = 0;
   for (const Key key : problem.Keys()) {
     if (problem.IsConstant(key)) continue;
@@ -162,33 +173,44 @@ bool KeptSystemSolver::Layout::Current(const GraphProblem& problem) const {
 void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
   // A grown problem (every variable laid out still free, every factor still there)
   // keeps its columns and factors, new ones appended; anything else starts afresh.
-  bool grown = true;
-  for (const Variable& v : variables) {
-    grown = grown && problem.HasVariable(v.key) && !problem.IsConstant(v.key) &&
-            problem.Value(v.key).data() == v.data;
+  // Variables keep their storage (GraphProblem's values do not move), so only new
+  // ones are looked up.
+  const bool only_grown = OnlyGrown(problem);
+  if (!only_grown) {
+    bool grown = true;
+    for (const Variable& v : variables) {
+      grown = grown && problem.HasVariable(v.key) && !problem.IsConstant(v.key) &&
+              problem.Value(v.key).data() == v.data;
+    }
+    for (const Factor& f : factors) grown = grown && problem.HasFactor(f.id);
+    // A variable freed since (a shared map's gauge, when its part is tied to another's)
+    // has no column in the factors laid out: they must be laid out again.
+    for (const Key key : constants) {
+      grown = grown && problem.HasVariable(key) && problem.IsConstant(key);
+    }
+    constants.clear();
+    if (!grown) {
+      variables.clear();
+      index.clear();
+      factors.clear();
+      factor_index.clear();
+    }
   }
-  for (const Factor& f : factors) grown = grown && problem.HasFactor(f.id);
-  // A variable freed since (a shared map's gauge, when its part is tied to another's)
-  // has no column in the factors laid out: they must be laid out again.
-  for (const Key key : constants) {
-    grown = grown && problem.HasVariable(key) && problem.IsConstant(key);
-  }
-  constants.clear();
-  if (!grown) {
-    variables.clear();
-    index.clear();
-    factors.clear();
-    factor_index.clear();
-  }
+  const std::unordered_set<Key> known_constants(constants.begin(), constants.end());
   for (const Key key : problem.Keys()) {
-    if (problem.IsConstant(key)) constants.push_back(key);
-    if (problem.IsConstant(key) || index.count(key) > 0) continue;
+    if (index.count(key) > 0 || known_constants.count(key) > 0) continue;
+    const GraphProblem::VariableView view = problem.ViewVariable(key);
+    if (view.constant) {
+      constants.push_back(key);
+      continue;
+    }
     index[key] = static_cast<int>(variables.size());
-    variables.push_back({key, problem.Type(key), nullptr, 0, TangentSize(problem.Type(key))});
+    variables.push_back({key, view.type, view.data, 0, TangentSize(view.type)});
   }
+  problem_instance = problem.instance();
+  problem_reshapes = problem.reshapes();
   dimension = 0;
   for (Variable& v : variables) {
-    v.data = problem.MutableData(v.key);
     v.offset = dimension;
     dimension += v.tangent;
   }

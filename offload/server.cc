@@ -112,18 +112,24 @@ void Server::Publish() {
 Server::History Server::HistoryOutside(const GraphProblem& problem,
                                        const std::vector<Key>& arrival_order,
                                        const std::set<Key>& on_device) {
+  // Sorted vectors rather than sets: this visits the whole history every cycle.
   History history;
-  std::set<FactorId> factors;
   for (const Key key : arrival_order) {
     if (on_device.count(key) > 0) continue;
     history.variables.push_back(key);
-    for (const FactorId id : problem.FactorsOf(key)) {
-      if (factors.insert(id).second) {
-        for (const Key k : problem.FactorKeys(id)) history.touched.insert(k);
-      }
-    }
+    const std::vector<FactorId> of = problem.FactorsOf(key);
+    history.factors.insert(history.factors.end(), of.begin(), of.end());
   }
-  history.factors.assign(factors.begin(), factors.end());
+  std::sort(history.factors.begin(), history.factors.end());
+  history.factors.erase(std::unique(history.factors.begin(), history.factors.end()),
+                        history.factors.end());
+  for (const FactorId id : history.factors) {
+    const std::vector<Key>& keys = problem.FactorKeys(id);
+    history.touched.insert(history.touched.end(), keys.begin(), keys.end());
+  }
+  std::sort(history.touched.begin(), history.touched.end());
+  history.touched.erase(std::unique(history.touched.begin(), history.touched.end()),
+                        history.touched.end());
   return history;
 }
 

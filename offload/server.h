@@ -159,7 +159,7 @@ class Server {
   struct History {
     std::vector<Key> variables;
     std::vector<FactorId> factors;  // ascending
-    std::set<Key> touched;
+    std::vector<Key> touched;       // ascending
   };
   static History HistoryOutside(const GraphProblem& problem,
                                 const std::vector<Key>& arrival_order,
