@@ -60,8 +60,9 @@ constexpr double kReuseBelow = 1e-6;
 
 }  // namespace
 
-// The kept system: one block of columns per free variable (in the order first seen),
-// H's upper triangle in compressed columns, and per factor where its Jᵀ J entries go.
+// The kept system: the free variables (in the order first seen), one block of columns
+// each (placed in AMD order), H's upper triangle in compressed columns, and per factor
+// where its Jᵀ J entries go.
 struct KeptSystemSolver::Layout {
   struct Variable {
     Key key;
@@ -93,11 +94,14 @@ struct KeptSystemSolver::Layout {
   int dimension = 0;
   Eigen::SparseMatrix<double> upper;     // H's pattern; values: H at the last linearization
   std::vector<int> diagonal;             // position of each H(c, c) in the values
-  std::vector<int> block_starts, block_pattern;  // the blocks' upper pattern
-  std::vector<int> permutation;  // block AMD expanded to columns
+  std::vector<int> block_starts, block_pattern;  // the blocks' upper pattern, by index
+  std::vector<int> position;  // each block's place in the columns (its AMD order)
+  // The columns come in AMD order: the factor keeps them (not postordered: that would
+  // permute, and a permuted factorization copies H twice).
   SparseCholesky cholesky{[] {
     SparseCholeskyOptions o;
-    o.ordering = SparseCholeskyOptions::Ordering::kGiven;
+    o.ordering = SparseCholeskyOptions::Ordering::kNatural;
+    o.postorder = false;
     return o;
   }()};
   // Marginal's ordering (block CAMD, its eliminated blocks first) for `marginal_sets`
@@ -209,11 +213,6 @@ void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
   }
   problem_instance = problem.instance();
   problem_reshapes = problem.reshapes();
-  dimension = 0;
-  for (Variable& v : variables) {
-    v.offset = dimension;
-    dimension += v.tangent;
-  }
   for (const FactorId id : problem.FactorIds()) {
     if (factor_index.count(id) > 0) continue;
     const GraphProblem::FactorView view = problem.ViewFactor(id);
@@ -228,8 +227,10 @@ void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
     factor_index[id] = static_cast<int>(factors.size());
     factors.push_back(std::move(f));
   }
-  // The block pattern: for each block column j the blocks i <= j it meets, sorted, and
-  // where each one's rows start inside the column.
+  // The block pattern (by variable index: each block j with the blocks i <= j it meets,
+  // sorted), and its AMD ordering (as Ceres orders): the columns are laid out in that
+  // order, so that H is kept already permuted (CHOLMOD then factors it as it is, with
+  // no permuted copies: they were 6% of a cycle).
   const int nb = static_cast<int>(variables.size());
   std::vector<std::vector<int>> block_rows(nb);
   for (int j = 0; j < nb; ++j) block_rows[j].push_back(j);
@@ -240,31 +241,61 @@ void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
       }
     }
   }
-  std::vector<std::vector<int>> relative(nb);  // parallel to block_rows
+  block_starts.assign(nb + 1, 0);
+  block_pattern.clear();
   for (int j = 0; j < nb; ++j) {
     std::vector<int>& rows = block_rows[j];
     std::sort(rows.begin(), rows.end());
     rows.erase(std::unique(rows.begin(), rows.end()), rows.end());
+    block_pattern.insert(block_pattern.end(), rows.begin(), rows.end());
+    block_starts[j + 1] = static_cast<int>(block_pattern.size());
+  }
+  std::vector<int> block_order(nb);
+  CHECK(nb == 0 || cholesky.AmdOrdering(nb, block_starts.data(), block_pattern.data(),
+                                        block_order.data()))
+      << "kept system: AMD ordering failed";
+  position.assign(nb, 0);
+  dimension = 0;
+  for (int at = 0; at < nb; ++at) {
+    position[block_order[at]] = at;
+    Variable& v = variables[block_order[at]];
+    v.offset = dimension;
+    dimension += v.tangent;
+  }
+  // The same pattern by position: for each place j the places i <= j it meets, and
+  // where each one's rows start inside the column.
+  std::vector<std::vector<int>> placed_rows(nb);
+  for (int b = 0; b < nb; ++b) {
+    for (const int a : block_rows[b]) {
+      const int pa = position[a];
+      const int pb = position[b];
+      placed_rows[std::max(pa, pb)].push_back(std::min(pa, pb));
+    }
+  }
+  std::vector<std::vector<int>> relative(nb);  // parallel to placed_rows
+  for (int j = 0; j < nb; ++j) {
+    std::vector<int>& rows = placed_rows[j];
+    std::sort(rows.begin(), rows.end());
     int at = 0;
     for (const int i : rows) {
       relative[j].push_back(at);
-      at += variables[i].tangent;
+      at += variables[block_order[i]].tangent;
     }
   }
   const auto relative_offset = [&](int i, int j) {
-    const std::vector<int>& rows = block_rows[j];
+    const std::vector<int>& rows = placed_rows[j];
     return relative[j][std::lower_bound(rows.begin(), rows.end(), i) - rows.begin()];
   };
-  // Scalar compressed columns: column q of block j holds every row of the blocks before
-  // j in its list, then the diagonal block's rows up to q.
+  // Scalar compressed columns: column q of the block at place j holds every row of the
+  // blocks placed before it in its list, then the diagonal block's rows up to q.
   std::vector<int> starts(dimension + 1, 0);
   std::vector<int> rows;
   for (int j = 0; j < nb; ++j) {
-    const Variable& vj = variables[j];
+    const Variable& vj = variables[block_order[j]];
     for (int q = 0; q < vj.tangent; ++q) {
       const int c = vj.offset + q;
-      for (const int i : block_rows[j]) {
-        const Variable& vi = variables[i];
+      for (const int i : placed_rows[j]) {
+        const Variable& vi = variables[block_order[i]];
         const int count = i == j ? q + 1 : vi.tangent;
         for (int r = 0; r < count; ++r) rows.push_back(vi.offset + r);
       }
@@ -278,9 +309,9 @@ void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
   std::fill(upper.valuePtr(), upper.valuePtr() + rows.size(), 0.0);
   diagonal.resize(dimension);
   for (int c = 0; c < dimension; ++c) diagonal[c] = starts[c + 1] - 1;
-  // Slots, visited as Assemble does: for each pair (a, b) of the factor's free keys with
-  // block a before block b, or a == b, columns of b, then rows of a (rows <= the column
-  // on the diagonal block).
+  // Slots, visited as Add does: for each pair (a, b) of the factor's free keys with
+  // block a placed before block b, or a == b, columns of b, then rows of a (rows <= the
+  // column on the diagonal block).
   for (Factor& f : factors) {
     f.slots.clear();
     const int k = static_cast<int>(f.blocks.size());
@@ -288,8 +319,8 @@ void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
       for (int b = 0; b < k; ++b) {
         const int ia = f.blocks[a];
         const int ib = f.blocks[b];
-        if (ia < 0 || ib < 0 || !(ia < ib || a == b)) continue;
-        const int rel = relative_offset(ia, ib);
+        if (ia < 0 || ib < 0 || !(position[ia] < position[ib] || a == b)) continue;
+        const int rel = relative_offset(position[ia], position[ib]);
         for (int q = 0; q < variables[ib].tangent; ++q) {
           const int c = variables[ib].offset + q;
           const int count = a == b ? q + 1 : variables[ia].tangent;
@@ -297,21 +328,6 @@ void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
         }
       }
     }
-  }
-  // Block-level AMD (as Ceres orders), expanded to the blocks' columns.
-  block_starts.assign(nb + 1, 0);
-  block_pattern.clear();
-  for (int j = 0; j < nb; ++j) {
-    for (const int i : block_rows[j]) block_pattern.push_back(i);
-    block_starts[j + 1] = static_cast<int>(block_pattern.size());
-  }
-  std::vector<int> block_order(nb);
-  CHECK(nb == 0 || cholesky.AmdOrdering(nb, block_starts.data(), block_pattern.data(),
-                                        block_order.data()))
-      << "kept system: AMD ordering failed";
-  permutation.clear();
-  for (const int b : block_order) {
-    for (int q = 0; q < variables[b].tangent; ++q) permutation.push_back(variables[b].offset + q);
   }
   marginal_ordered = false;
 }
@@ -397,7 +413,7 @@ bool KeptSystemSolver::Layout::Add(const Factor& f, bool linearize, double sign,
       for (int b = 0; b < k; ++b) {
         const int ia = f.blocks[a];
         const int ib = f.blocks[b];
-        if (ia < 0 || ib < 0 || !(ia < ib || a == b)) continue;
+        if (ia < 0 || ib < 0 || !(position[ia] < position[ib] || a == b)) continue;
         const int ta = variables[ia].tangent;
         const int tb = variables[ib].tangent;
         const double* ja = tangent.data() + static_cast<size_t>(m) * tangent_start[a];
@@ -515,8 +531,7 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
             std::clamp(h[l.diagonal[c]], kMinDiagonal, kMaxDiagonal) / radius;
       }
       const SparseCholesky::Matrix matrix{&l.upper, -1, damped.data()};
-      const SparseCholesky::Outcome outcome =
-          l.cholesky.AnalyzeAndFactor(matrix, l.permutation.data());
+      const SparseCholesky::Outcome outcome = l.cholesky.AnalyzeAndFactor(matrix);
       if (outcome != SparseCholesky::Outcome::kOk) {
         summary.factor_time_s += Seconds(factor_start);
         radius /= decrease_factor;  // as a rejected step
