@@ -71,13 +71,22 @@ struct KeptSystemSolver::Layout {
     int offset;   // tangent offset
     int tangent;  // tangent size
   };
+  // A factor's keys and slots live in the shared arrays below, not in vectors of its
+  // own: a linearization visits every factor, and each separate allocation it touched
+  // was a cache miss.
   struct Factor {
     FactorId id;
     const ceres::CostFunction* cost;
-    std::vector<const double*> parameters;
-    std::vector<int> blocks;  // variable index of each key, -1 for a constant one
-    std::vector<int> slots;   // positions in H's values, in Assemble's visiting order
+    int residuals;   // cost->num_residuals()
+    int keys;        // parameter blocks
+    int first_key;   // in key_parameters, key_blocks, key_sizes
+    int first_slot;  // in slots
+    int num_slots;
   };
+  std::vector<const double*> key_parameters;  // each key's values
+  std::vector<int> key_blocks;  // each key's variable index, -1 for a constant one
+  std::vector<int> key_sizes;   // each key's ambient size
+  std::vector<int> slots;       // positions in H's values, in Add's visiting order
 
   std::vector<Variable> variables;
   std::unordered_map<Key, int> index;
@@ -198,6 +207,9 @@ void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
       index.clear();
       factors.clear();
       factor_index.clear();
+      key_parameters.clear();
+      key_blocks.clear();
+      key_sizes.clear();
     }
   }
   const std::unordered_set<Key> known_constants(constants.begin(), constants.end());
@@ -219,13 +231,19 @@ void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
     Factor f;
     f.id = id;
     f.cost = view.cost;
-    for (const Key key : *view.keys) {
-      f.parameters.push_back(problem.Value(key).data());
+    f.residuals = view.cost->num_residuals();
+    f.keys = static_cast<int>(view.keys->size());
+    f.first_key = static_cast<int>(key_blocks.size());
+    f.first_slot = f.num_slots = 0;
+    for (int a = 0; a < f.keys; ++a) {
+      const Key key = (*view.keys)[a];
+      key_parameters.push_back(problem.Value(key).data());
       const auto it = index.find(key);
-      f.blocks.push_back(it == index.end() ? -1 : it->second);
+      key_blocks.push_back(it == index.end() ? -1 : it->second);
+      key_sizes.push_back(view.cost->parameter_block_sizes()[a]);
     }
     factor_index[id] = static_cast<int>(factors.size());
-    factors.push_back(std::move(f));
+    factors.push_back(f);
   }
   // The block pattern (by variable index: each block j with the blocks i <= j it meets,
   // sorted), and its AMD ordering (as Ceres orders): the columns are laid out in that
@@ -235,8 +253,11 @@ void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
   std::vector<std::vector<int>> block_rows(nb);
   for (int j = 0; j < nb; ++j) block_rows[j].push_back(j);
   for (const Factor& f : factors) {
-    for (const int a : f.blocks) {
-      for (const int b : f.blocks) {
+    const int* blocks = key_blocks.data() + f.first_key;
+    for (int x = 0; x < f.keys; ++x) {
+      for (int y = 0; y < f.keys; ++y) {
+        const int a = blocks[x];
+        const int b = blocks[y];
         if (a >= 0 && b >= 0 && a < b) block_rows[b].push_back(a);
       }
     }
@@ -312,22 +333,25 @@ void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
   // Slots, visited as Add does: for each pair (a, b) of the factor's free keys with
   // block a placed before block b, or a == b, columns of b, then rows of a (rows <= the
   // column on the diagonal block).
+  slots.clear();
   for (Factor& f : factors) {
-    f.slots.clear();
-    const int k = static_cast<int>(f.blocks.size());
+    f.first_slot = static_cast<int>(slots.size());
+    const int k = f.keys;
+    const int* blocks = key_blocks.data() + f.first_key;
     for (int a = 0; a < k; ++a) {
       for (int b = 0; b < k; ++b) {
-        const int ia = f.blocks[a];
-        const int ib = f.blocks[b];
+        const int ia = blocks[a];
+        const int ib = blocks[b];
         if (ia < 0 || ib < 0 || !(position[ia] < position[ib] || a == b)) continue;
         const int rel = relative_offset(position[ia], position[ib]);
         for (int q = 0; q < variables[ib].tangent; ++q) {
           const int c = variables[ib].offset + q;
           const int count = a == b ? q + 1 : variables[ia].tangent;
-          for (int r = 0; r < count; ++r) f.slots.push_back(starts[c] + rel + r);
+          for (int r = 0; r < count; ++r) slots.push_back(starts[c] + rel + r);
         }
       }
     }
+    f.num_slots = static_cast<int>(slots.size()) - f.first_slot;
   }
   marginal_ordered = false;
 }
@@ -346,23 +370,26 @@ Status KeptSystemSolver::Layout::CheckSolved(const GraphProblem& problem) const 
 
 bool KeptSystemSolver::Layout::Add(const Factor& f, bool linearize, double sign, double* h,
                                    Eigen::VectorXd* gradient, double* squared_norm) {
-  const int m = f.cost->num_residuals();
-  const int k = static_cast<int>(f.blocks.size());
+  const int m = f.residuals;
+  const int k = f.keys;
+  const int* blocks = key_blocks.data() + f.first_key;
+  const double* const* parameters = key_parameters.data() + f.first_key;
+  const int* sizes = key_sizes.data() + f.first_key;
+  const int* factor_slots = slots.data() + f.first_slot;
   residual.resize(m);
   if (!linearize) {
-    if (!f.cost->Evaluate(f.parameters.data(), residual.data(), nullptr)) return false;
+    if (!f.cost->Evaluate(parameters, residual.data(), nullptr)) return false;
   } else {
-    const std::vector<int32_t>& sizes = f.cost->parameter_block_sizes();
     int ambient_total = 0;
     for (int a = 0; a < k; ++a) ambient_total += sizes[a];
     ambient.resize(static_cast<size_t>(m) * ambient_total);
     jacobian_pointers.resize(k);
     int at = 0;
     for (int a = 0; a < k; ++a) {
-      jacobian_pointers[a] = f.blocks[a] < 0 ? nullptr : ambient.data() + at;
+      jacobian_pointers[a] = blocks[a] < 0 ? nullptr : ambient.data() + at;
       at += m * sizes[a];
     }
-    if (!f.cost->Evaluate(f.parameters.data(), residual.data(), jacobian_pointers.data())) {
+    if (!f.cost->Evaluate(parameters, residual.data(), jacobian_pointers.data())) {
       return false;
     }
     // Tangent Jacobians: the ambient one times the Plus Jacobian (identity for SE(2) and
@@ -370,14 +397,14 @@ bool KeptSystemSolver::Layout::Add(const Factor& f, bool linearize, double sign,
     tangent_start.assign(k + 1, 0);
     for (int a = 0; a < k; ++a) {
       tangent_start[a + 1] =
-          tangent_start[a] + (f.blocks[a] < 0 ? 0 : variables[f.blocks[a]].tangent);
+          tangent_start[a] + (blocks[a] < 0 ? 0 : variables[blocks[a]].tangent);
     }
     tangent.assign(static_cast<size_t>(m) * tangent_start[k], 0.0);
     at = 0;
     for (int a = 0; a < k; ++a) {
       const int amb = sizes[a];
-      if (f.blocks[a] >= 0) {
-        const Variable& v = variables[f.blocks[a]];
+      if (blocks[a] >= 0) {
+        const Variable& v = variables[blocks[a]];
         double* t = tangent.data() + static_cast<size_t>(m) * tangent_start[a];
         const double* j = ambient.data() + at;
         if (PlusJacobianIsIdentity(v.type)) {
@@ -398,7 +425,7 @@ bool KeptSystemSolver::Layout::Add(const Factor& f, bool linearize, double sign,
     }
     // Jᵀr and the upper JᵀJ entries, in the slots' order.
     for (int a = 0; a < k; ++a) {
-      const int ia = f.blocks[a];
+      const int ia = blocks[a];
       if (ia < 0) continue;
       const Variable& va = variables[ia];
       const double* ja = tangent.data() + static_cast<size_t>(m) * tangent_start[a];
@@ -411,8 +438,8 @@ bool KeptSystemSolver::Layout::Add(const Factor& f, bool linearize, double sign,
     int slot = 0;
     for (int a = 0; a < k; ++a) {
       for (int b = 0; b < k; ++b) {
-        const int ia = f.blocks[a];
-        const int ib = f.blocks[b];
+        const int ia = blocks[a];
+        const int ib = blocks[b];
         if (ia < 0 || ib < 0 || !(position[ia] < position[ib] || a == b)) continue;
         const int ta = variables[ia].tangent;
         const int tb = variables[ib].tangent;
@@ -423,7 +450,7 @@ bool KeptSystemSolver::Layout::Add(const Factor& f, bool linearize, double sign,
           for (int r = 0; r < count; ++r) {
             double sum = 0.0;
             for (int e = 0; e < m; ++e) sum += ja[e * ta + r] * jb[e * tb + q];
-            h[f.slots[slot++]] += sign * sum;
+            h[factor_slots[slot++]] += sign * sum;
           }
         }
       }
@@ -445,8 +472,9 @@ int KeptSystemSolver::marginal_analyses() const { return layout_->marginal_chole
 
 std::int64_t KeptSystemSolver::Bytes() const {
   const Layout& l = *layout_;
-  std::int64_t slots = 0;
-  for (const Layout::Factor& f : l.factors) slots += static_cast<std::int64_t>(f.slots.size());
+  // The slots and the factors' keys, counted in ints (a pointer is two).
+  const std::int64_t slots = static_cast<std::int64_t>(
+      l.slots.size() + l.key_blocks.size() + l.key_sizes.size() + 2 * l.key_parameters.size());
   const std::int64_t nnz = l.upper.nonZeros();
   return nnz * static_cast<std::int64_t>(sizeof(double) + sizeof(int)) +
          (slots + 3 * static_cast<std::int64_t>(l.dimension)) *
