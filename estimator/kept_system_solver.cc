@@ -113,21 +113,6 @@ struct KeptSystemSolver::Layout {
     o.postorder = false;
     return o;
   }()};
-  // Marginal's ordering (block CAMD, its eliminated blocks first) for `marginal_sets`
-  // (1 per eliminated block, 2 for the others) of this layout, and its factor, in that
-  // ordering exactly (no postorder), read column by column (simplicial LLᵀ).
-  std::vector<int> marginal_sets;
-  std::vector<int> marginal_permutation;
-  bool marginal_ordered = false;  // marginal_permutation is for this layout
-  SparseCholesky marginal_cholesky{[] {
-    SparseCholeskyOptions o;
-    o.ordering = SparseCholeskyOptions::Ordering::kGiven;
-    o.postorder = false;
-    o.simplicial = true;
-    o.final_ll = true;
-    return o;
-  }()};
-  std::vector<double> marginal_values;  // Marginal's scratch: H of its factors, shifted
   std::unique_ptr<ceres::Manifold> manifolds[3] = {MakeManifold(VariableType::kPose2),
                                                    MakeManifold(VariableType::kPose3),
                                                    MakeManifold(VariableType::kPoint3)};
@@ -353,7 +338,6 @@ void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
     }
     f.num_slots = static_cast<int>(slots.size()) - f.first_slot;
   }
-  marginal_ordered = false;
 }
 
 Status KeptSystemSolver::Layout::CheckSolved(const GraphProblem& problem) const {
@@ -468,8 +452,6 @@ KeptSystemSolver::KeptSystemSolver(const KeptSystemSolverOptions& options)
 
 KeptSystemSolver::~KeptSystemSolver() = default;
 
-int KeptSystemSolver::marginal_analyses() const { return layout_->marginal_cholesky.analyses(); }
-
 std::int64_t KeptSystemSolver::Bytes() const {
   const Layout& l = *layout_;
   // The slots and the factors' keys, counted in ints (a pointer is two).
@@ -479,7 +461,7 @@ std::int64_t KeptSystemSolver::Bytes() const {
   return nnz * static_cast<std::int64_t>(sizeof(double) + sizeof(int)) +
          (slots + 3 * static_cast<std::int64_t>(l.dimension)) *
              static_cast<std::int64_t>(sizeof(int)) +
-         l.cholesky.Bytes() + l.marginal_cholesky.Bytes();
+         l.cholesky.Bytes();
 }
 
 KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
@@ -718,7 +700,7 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
   Layout& l = *layout_;
   const Status solved = l.CheckSolved(problem);
   if (!solved.ok()) return solved;
-  // Each block's set: 1 eliminated, 2 the others (kept or fixed), 0 unlisted.
+  // Each block's set: 1 eliminated, 2 the others (kept, or unlisted: held fixed).
   const int n = l.dimension;
   const int nb = static_cast<int>(l.variables.size());
   std::vector<int> sets(nb, 2);
@@ -744,31 +726,33 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
       }
     }
   }
-  // The ordering: CAMD on the block pattern, the eliminated blocks first (kept while
-  // the layout and the sets hold: a server's history changes only when the
-  // separators slide, and then the pattern has grown too).
-  if (!l.marginal_ordered || sets != l.marginal_sets) {
-    std::vector<int> constraints(nb);
-    for (int b = 0; b < nb; ++b) constraints[b] = sets[b] == 1 ? 0 : 1;
-    std::vector<int> block_order(nb);
-    if (nb > 0 && !l.marginal_cholesky.ConstrainedAmdOrdering(
-                      nb, l.block_starts.data(), l.block_pattern.data(), constraints.data(),
-                      block_order.data())) {
-      return Status::Error("marginalization: CAMD ordering failed");
-    }
-    l.marginal_permutation.clear();
-    for (const int b : block_order) {
-      const Layout::Variable& v = l.variables[b];
-      for (int q = 0; q < v.tangent; ++q) l.marginal_permutation.push_back(v.offset + q);
-    }
-    l.marginal_sets = sets;
-    l.marginal_ordered = true;
+  // The ordering: CAMD on the block pattern, the eliminated blocks first. Made and
+  // analyzed afresh each call: on the server the history and the pattern both change
+  // every cycle, and the factor kept between calls was 40% of the kept system's
+  // memory at 10k poses for no reuse.
+  std::vector<int> constraints(nb);
+  for (int b = 0; b < nb; ++b) constraints[b] = sets[b] == 1 ? 0 : 1;
+  std::vector<int> block_order(nb);
+  SparseCholeskyOptions factor_options;
+  factor_options.ordering = SparseCholeskyOptions::Ordering::kGiven;
+  factor_options.postorder = false;  // the ordering kept exactly, its history first
+  factor_options.simplicial = true;  // read column by column (LLᵀ)
+  factor_options.final_ll = true;
+  SparseCholesky cholesky(factor_options);
+  if (nb > 0 && !cholesky.ConstrainedAmdOrdering(nb, l.block_starts.data(),
+                                                 l.block_pattern.data(), constraints.data(),
+                                                 block_order.data())) {
+    return Status::Error("marginalization: CAMD ordering failed");
   }
-  const std::vector<int>& permutation = l.marginal_permutation;
+  std::vector<int> permutation;
+  permutation.reserve(n);
+  for (const int b : block_order) {
+    const Layout::Variable& v = l.variables[b];
+    for (int q = 0; q < v.tangent; ++q) permutation.push_back(v.offset + q);
+  }
   // H and b of the marginal's factors: the kept ones but `excluded`.
   const int nnz = static_cast<int>(l.upper.nonZeros());
-  std::vector<double>& h = l.marginal_values;
-  h.assign(l.upper.valuePtr(), l.upper.valuePtr() + nnz);
+  std::vector<double> h(l.upper.valuePtr(), l.upper.valuePtr() + nnz);
   Eigen::VectorXd b = l.gradient;
   double squared_norm = 0.0;
   for (const FactorId id : excluded) {
@@ -803,14 +787,14 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
   double largest = 0.0;
   for (int p = ne; p < n; ++p) largest = std::max(largest, std::abs(h[l.diagonal[permutation[p]]]));
   for (int p = ne; p < n; ++p) h[l.diagonal[permutation[p]]] += 1.0 + largest;
-  const SparseCholesky::Outcome outcome = l.marginal_cholesky.AnalyzeAndFactor(
+  const SparseCholesky::Outcome outcome = cholesky.AnalyzeAndFactor(
       {&l.upper, -1, h.data()}, permutation.data());
   if (outcome == SparseCholesky::Outcome::kNotPositiveDefinite &&
-      l.marginal_cholesky.failed_column() < ne) {
+      cholesky.failed_column() < ne) {
     return Status::Error(
         "marginalization: the eliminated variables are not determined by their factors "
         "(H_ee not positive definite at column " +
-        std::to_string(l.marginal_cholesky.failed_column()) + ")");
+        std::to_string(cholesky.failed_column()) + ")");
   }
   if (outcome != SparseCholesky::Outcome::kOk) {
     return Status::Error("marginalization: CHOLMOD factorization failed");
@@ -822,7 +806,7 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
     if (p >= ne) kept[p - ne] = kept_column[permutation[p]];
   }
   Eigen::MatrixXd lower = Eigen::MatrixXd::Zero(nk, nk);
-  AccumulateSchurTerms(l.marginal_cholesky.LowerColumns(), ne, kept.data(), &pb, &lower);
+  AccumulateSchurTerms(cholesky.LowerColumns(), ne, kept.data(), &pb, &lower);
   for (int c = 0; c < nk; ++c) {
     for (int r = c; r < nk; ++r) {
       information(r, c) -= lower(r, c);

@@ -76,18 +76,14 @@ class KeptSystemSolver {
   // `eliminate` onto the free variables `keep` (keys in that order; other variables
   // held fixed), as System then MarginalizeSystem would form it, but on the kept
   // layout: H and b copied as they are (no triplets, no sort), ordered by CAMD on the
-  // block pattern (the eliminated blocks first), and one numeric factorization in that
-  // ordering with a symbolic analysis; ordering and analysis are kept while the layout
-  // and the eliminated set hold. Why: the scalar system copied out, sorted, ordered and
-  // analyzed afresh was most of the server's summary (bench/RESULTS.md, issue 25).
+  // block pattern (the eliminated blocks first), and one factorization in that
+  // ordering. Why: the scalar system copied out, sorted and ordered by CAMD on the
+  // scalar pattern was most of the server's summary (bench/RESULTS.md, issue 25).
   // Fails as System does, or as MarginalizeSystem when the eliminated variables are not
   // determined by the factors (naming the column).
   Status Marginal(const GraphProblem& problem, const std::vector<Key>& eliminate,
                   const std::vector<Key>& keep, const std::vector<FactorId>& excluded,
                   LinearizedMarginal* marginal);
-
-  // Symbolic analyses Marginal has made (0 per call while its ordering is kept).
-  int marginal_analyses() const;
 
   // The kept system's memory: H's pattern and values, the factors, the slots.
   std::int64_t Bytes() const;

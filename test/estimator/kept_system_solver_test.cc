@@ -176,8 +176,7 @@ TEST(KeptSystemSolverSystemTest, MarginalFromTheSolvedSystemMatchesOneFromTheFac
 
 // Marginal on the kept layout: the marginal of the older poses onto the newer ones
 // they touch equals MarginalizeSparse linearizing the older poses' factors afresh, on
-// SE(2) and SE(3), for two cuts; its ordering and analysis are kept while the cut holds
-// and made again when it moves.
+// SE(2) and SE(3), for two cuts, and again the same when asked twice.
 class KeptSystemSolverMarginalTest : public ::testing::TestWithParam<Case> {};
 
 // The history below `cut` (free variables), the newer variables its factors touch, and
@@ -215,13 +214,11 @@ TEST_P(KeptSystemSolverMarginalTest, MarginalOnTheKeptLayoutMatchesOneFromTheFac
   GraphProblem* problem = const_cast<GraphProblem*>(&holder.problem());
   KeptSystemSolver solver{KeptSystemSolverOptions()};
   solver.Solve(problem);
-  int analyses = solver.marginal_analyses();
   for (const int quarters : {3, 2}) {
     const Cut cut = CutAt(*problem, static_cast<Key>(GetParam().poses * quarters / 4));
     ASSERT_GT(cut.boundary.size(), 1u);
     LinearizedMarginal ours;
     ASSERT_TRUE(solver.Marginal(*problem, cut.history, cut.boundary, cut.excluded, &ours).ok());
-    EXPECT_EQ(solver.marginal_analyses(), analyses + 1) << "a new cut: a new analysis";
     LinearizedMarginal reference;
     ASSERT_TRUE(
         MarginalizeSparse(*problem, cut.factors, cut.history, cut.boundary, &reference).ok());
@@ -232,13 +229,12 @@ TEST_P(KeptSystemSolverMarginalTest, MarginalOnTheKeptLayoutMatchesOneFromTheFac
     EXPECT_LT((ours.information - reference.information).cwiseAbs().maxCoeff(), 1e-9 * scale);
     EXPECT_LT((ours.gradient - reference.gradient).cwiseAbs().maxCoeff(),
               1e-9 * scale + 1e-9 * reference.gradient.cwiseAbs().maxCoeff());
-    // Again with the same cut: the ordering and analysis kept, the same marginal.
+    // Again with the same cut: the same marginal, bit for bit (the kept values are
+    // untouched by the first).
     LinearizedMarginal again;
     ASSERT_TRUE(solver.Marginal(*problem, cut.history, cut.boundary, cut.excluded, &again).ok());
-    EXPECT_EQ(solver.marginal_analyses(), analyses + 1);
     EXPECT_EQ(again.information, ours.information);
     EXPECT_EQ(again.gradient, ours.gradient);
-    analyses = solver.marginal_analyses();
   }
 
   // Refused: a kept variable also eliminated, one outside the problem, values moved.
