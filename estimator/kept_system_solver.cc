@@ -5,6 +5,7 @@
 #include <cmath>
 #include <string>
 #include <unordered_map>
+#include <unordered_set>
 #include <vector>
 
 #include <ceres/cost_function.h>
@@ -12,7 +13,9 @@
 #include <Eigen/SparseCore>
 #include <glog/logging.h>
 
+#include "estimator/linear/schur_complement.h"
 #include "estimator/linear/sparse_cholesky.h"
+#include "estimator/marginalization.h"
 #include "factors/pose_manifolds.h"
 
 namespace csslam {
@@ -57,8 +60,9 @@ constexpr double kReuseBelow = 1e-6;
 
 }  // namespace
 
-// The kept system: one block of columns per free variable (in the order first seen),
-// H's upper triangle in compressed columns, and per factor where its Jᵀ J entries go.
+// The kept system: the free variables (in the order first seen), one block of columns
+// each (placed in AMD order), H's upper triangle in compressed columns, and per factor
+// where its Jᵀ J entries go.
 struct KeptSystemSolver::Layout {
   struct Variable {
     Key key;
@@ -67,26 +71,46 @@ struct KeptSystemSolver::Layout {
     int offset;   // tangent offset
     int tangent;  // tangent size
   };
+  // A factor's keys and slots live in the shared arrays below, not in vectors of its
+  // own: a linearization visits every factor, and each separate allocation it touched
+  // was a cache miss.
   struct Factor {
     FactorId id;
     const ceres::CostFunction* cost;
-    std::vector<const double*> parameters;
-    std::vector<int> blocks;  // variable index of each key, -1 for a constant one
-    std::vector<int> slots;   // positions in H's values, in Assemble's visiting order
+    int residuals;   // cost->num_residuals()
+    int keys;        // parameter blocks
+    int first_key;   // in key_parameters, key_blocks, key_sizes
+    int first_slot;  // in slots
+    int num_slots;
   };
+  std::vector<const double*> key_parameters;  // each key's values
+  std::vector<int> key_blocks;  // each key's variable index, -1 for a constant one
+  std::vector<int> key_sizes;   // each key's ambient size
+  std::vector<int> slots;       // positions in H's values, in Add's visiting order
 
   std::vector<Variable> variables;
   std::unordered_map<Key, int> index;
   std::vector<Factor> factors;
   std::unordered_map<FactorId, int> factor_index;
   std::vector<Key> constants;  // the variables constant at the last Build
+  // The problem the last Build laid out, and its reshapes() then: while they hold,
+  // the problem has only grown since (GraphProblem::reshapes).
+  std::uint64_t problem_instance = 0;
+  std::uint64_t problem_reshapes = 0;
+  bool OnlyGrown(const GraphProblem& problem) const {
+    return problem.instance() == problem_instance && problem.reshapes() == problem_reshapes;
+  }
   int dimension = 0;
   Eigen::SparseMatrix<double> upper;     // H's pattern; values: H at the last linearization
   std::vector<int> diagonal;             // position of each H(c, c) in the values
-  std::vector<int> permutation;          // block AMD expanded to columns
+  std::vector<int> block_starts, block_pattern;  // the blocks' upper pattern, by index
+  std::vector<int> position;  // each block's place in the columns (its AMD order)
+  // The columns come in AMD order: the factor keeps them (not postordered: that would
+  // permute, and a permuted factorization copies H twice).
   SparseCholesky cholesky{[] {
     SparseCholeskyOptions o;
-    o.ordering = SparseCholeskyOptions::Ordering::kGiven;
+    o.ordering = SparseCholeskyOptions::Ordering::kNatural;
+    o.postorder = false;
     return o;
   }()};
   std::unique_ptr<ceres::Manifold> manifolds[3] = {MakeManifold(VariableType::kPose2),
@@ -97,6 +121,9 @@ struct KeptSystemSolver::Layout {
   // laid out, plus possibly new ones appended; false means a rebuild from scratch.
   bool Current(const GraphProblem& problem) const;
   void Build(GraphProblem& problem);
+  // Whether `problem` is the one the last Solve returned, at its values (System's and
+  // Marginal's precondition).
+  Status CheckSolved(const GraphProblem& problem) const;
   // Adds `sign` times factor f's Jᵀr and upper JᵀJ (with `linearize`) to `gradient` and
   // `h`, and ‖r‖² to *squared_norm, at the current values; false if it cannot be
   // evaluated.
@@ -121,6 +148,9 @@ struct KeptSystemSolver::Layout {
 
 bool KeptSystemSolver::Layout::Current(const GraphProblem& problem) const {
   if (problem.NumFactors() != static_cast<int>(factors.size())) return false;
+  if (OnlyGrown(problem)) {
+    return problem.NumVariables() == static_cast<int>(variables.size() + constants.size());
+  }
   int free = 0;
   for (const Key key : problem.Keys()) {
     if (problem.IsConstant(key)) continue;
@@ -141,87 +171,137 @@ bool KeptSystemSolver::Layout::Current(const GraphProblem& problem) const {
 void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
   // A grown problem (every variable laid out still free, every factor still there)
   // keeps its columns and factors, new ones appended; anything else starts afresh.
-  bool grown = true;
-  for (const Variable& v : variables) {
-    grown = grown && problem.HasVariable(v.key) && !problem.IsConstant(v.key) &&
-            problem.Value(v.key).data() == v.data;
+  // Variables keep their storage (GraphProblem's values do not move), so only new
+  // ones are looked up.
+  const bool only_grown = OnlyGrown(problem);
+  if (!only_grown) {
+    bool grown = true;
+    for (const Variable& v : variables) {
+      grown = grown && problem.HasVariable(v.key) && !problem.IsConstant(v.key) &&
+              problem.Value(v.key).data() == v.data;
+    }
+    for (const Factor& f : factors) grown = grown && problem.HasFactor(f.id);
+    // A variable freed since (a shared map's gauge, when its part is tied to another's)
+    // has no column in the factors laid out: they must be laid out again.
+    for (const Key key : constants) {
+      grown = grown && problem.HasVariable(key) && problem.IsConstant(key);
+    }
+    constants.clear();
+    if (!grown) {
+      variables.clear();
+      index.clear();
+      factors.clear();
+      factor_index.clear();
+      key_parameters.clear();
+      key_blocks.clear();
+      key_sizes.clear();
+    }
   }
-  for (const Factor& f : factors) grown = grown && problem.HasFactor(f.id);
-  // A variable freed since (a shared map's gauge, when its part is tied to another's)
-  // has no column in the factors laid out: they must be laid out again.
-  for (const Key key : constants) {
-    grown = grown && problem.HasVariable(key) && problem.IsConstant(key);
-  }
-  constants.clear();
-  if (!grown) {
-    variables.clear();
-    index.clear();
-    factors.clear();
-    factor_index.clear();
-  }
+  const std::unordered_set<Key> known_constants(constants.begin(), constants.end());
   for (const Key key : problem.Keys()) {
-    if (problem.IsConstant(key)) constants.push_back(key);
-    if (problem.IsConstant(key) || index.count(key) > 0) continue;
+    if (index.count(key) > 0 || known_constants.count(key) > 0) continue;
+    const GraphProblem::VariableView view = problem.ViewVariable(key);
+    if (view.constant) {
+      constants.push_back(key);
+      continue;
+    }
     index[key] = static_cast<int>(variables.size());
-    variables.push_back({key, problem.Type(key), nullptr, 0, TangentSize(problem.Type(key))});
+    variables.push_back({key, view.type, view.data, 0, TangentSize(view.type)});
   }
-  dimension = 0;
-  for (Variable& v : variables) {
-    v.data = problem.MutableData(v.key);
-    v.offset = dimension;
-    dimension += v.tangent;
-  }
+  problem_instance = problem.instance();
+  problem_reshapes = problem.reshapes();
   for (const FactorId id : problem.FactorIds()) {
     if (factor_index.count(id) > 0) continue;
     const GraphProblem::FactorView view = problem.ViewFactor(id);
     Factor f;
     f.id = id;
     f.cost = view.cost;
-    for (const Key key : *view.keys) {
-      f.parameters.push_back(problem.Value(key).data());
+    f.residuals = view.cost->num_residuals();
+    f.keys = static_cast<int>(view.keys->size());
+    f.first_key = static_cast<int>(key_blocks.size());
+    f.first_slot = f.num_slots = 0;
+    for (int a = 0; a < f.keys; ++a) {
+      const Key key = (*view.keys)[a];
+      key_parameters.push_back(problem.Value(key).data());
       const auto it = index.find(key);
-      f.blocks.push_back(it == index.end() ? -1 : it->second);
+      key_blocks.push_back(it == index.end() ? -1 : it->second);
+      key_sizes.push_back(view.cost->parameter_block_sizes()[a]);
     }
     factor_index[id] = static_cast<int>(factors.size());
-    factors.push_back(std::move(f));
+    factors.push_back(f);
   }
-  // The block pattern: for each block column j the blocks i <= j it meets, sorted, and
-  // where each one's rows start inside the column.
+  // The block pattern (by variable index: each block j with the blocks i <= j it meets,
+  // sorted), and its AMD ordering (as Ceres orders): the columns are laid out in that
+  // order, so that H is kept already permuted (CHOLMOD then factors it as it is, with
+  // no permuted copies: they were 6% of a cycle).
   const int nb = static_cast<int>(variables.size());
   std::vector<std::vector<int>> block_rows(nb);
   for (int j = 0; j < nb; ++j) block_rows[j].push_back(j);
   for (const Factor& f : factors) {
-    for (const int a : f.blocks) {
-      for (const int b : f.blocks) {
+    const int* blocks = key_blocks.data() + f.first_key;
+    for (int x = 0; x < f.keys; ++x) {
+      for (int y = 0; y < f.keys; ++y) {
+        const int a = blocks[x];
+        const int b = blocks[y];
         if (a >= 0 && b >= 0 && a < b) block_rows[b].push_back(a);
       }
     }
   }
-  std::vector<std::vector<int>> relative(nb);  // parallel to block_rows
+  block_starts.assign(nb + 1, 0);
+  block_pattern.clear();
   for (int j = 0; j < nb; ++j) {
     std::vector<int>& rows = block_rows[j];
     std::sort(rows.begin(), rows.end());
     rows.erase(std::unique(rows.begin(), rows.end()), rows.end());
+    block_pattern.insert(block_pattern.end(), rows.begin(), rows.end());
+    block_starts[j + 1] = static_cast<int>(block_pattern.size());
+  }
+  std::vector<int> block_order(nb);
+  CHECK(nb == 0 || cholesky.AmdOrdering(nb, block_starts.data(), block_pattern.data(),
+                                        block_order.data()))
+      << "kept system: AMD ordering failed";
+  position.assign(nb, 0);
+  dimension = 0;
+  for (int at = 0; at < nb; ++at) {
+    position[block_order[at]] = at;
+    Variable& v = variables[block_order[at]];
+    v.offset = dimension;
+    dimension += v.tangent;
+  }
+  // The same pattern by position: for each place j the places i <= j it meets, and
+  // where each one's rows start inside the column.
+  std::vector<std::vector<int>> placed_rows(nb);
+  for (int b = 0; b < nb; ++b) {
+    for (const int a : block_rows[b]) {
+      const int pa = position[a];
+      const int pb = position[b];
+      placed_rows[std::max(pa, pb)].push_back(std::min(pa, pb));
+    }
+  }
+  std::vector<std::vector<int>> relative(nb);  // parallel to placed_rows
+  for (int j = 0; j < nb; ++j) {
+    std::vector<int>& rows = placed_rows[j];
+    std::sort(rows.begin(), rows.end());
     int at = 0;
     for (const int i : rows) {
       relative[j].push_back(at);
-      at += variables[i].tangent;
+      at += variables[block_order[i]].tangent;
     }
   }
   const auto relative_offset = [&](int i, int j) {
-    const std::vector<int>& rows = block_rows[j];
+    const std::vector<int>& rows = placed_rows[j];
     return relative[j][std::lower_bound(rows.begin(), rows.end(), i) - rows.begin()];
   };
-  // Scalar compressed columns: column q of block j holds every row of the blocks before
-  // j in its list, then the diagonal block's rows up to q.
+  // Scalar compressed columns: column q of the block at place j holds every row of the
+  // blocks placed before it in its list, then the diagonal block's rows up to q.
   std::vector<int> starts(dimension + 1, 0);
   std::vector<int> rows;
   for (int j = 0; j < nb; ++j) {
-    const Variable& vj = variables[j];
+    const Variable& vj = variables[block_order[j]];
     for (int q = 0; q < vj.tangent; ++q) {
       const int c = vj.offset + q;
-      for (const int i : block_rows[j]) {
-        const Variable& vi = variables[i];
+      for (const int i : placed_rows[j]) {
+        const Variable& vi = variables[block_order[i]];
         const int count = i == j ? q + 1 : vi.tangent;
         for (int r = 0; r < count; ++r) rows.push_back(vi.offset + r);
       }
@@ -235,62 +315,65 @@ void KeptSystemSolver::Layout::Build(GraphProblem& problem) {
   std::fill(upper.valuePtr(), upper.valuePtr() + rows.size(), 0.0);
   diagonal.resize(dimension);
   for (int c = 0; c < dimension; ++c) diagonal[c] = starts[c + 1] - 1;
-  // Slots, visited as Assemble does: for each pair (a, b) of the factor's free keys with
-  // block a before block b, or a == b, columns of b, then rows of a (rows <= the column
-  // on the diagonal block).
+  // Slots, visited as Add does: for each pair (a, b) of the factor's free keys with
+  // block a placed before block b, or a == b, columns of b, then rows of a (rows <= the
+  // column on the diagonal block).
+  slots.clear();
   for (Factor& f : factors) {
-    f.slots.clear();
-    const int k = static_cast<int>(f.blocks.size());
+    f.first_slot = static_cast<int>(slots.size());
+    const int k = f.keys;
+    const int* blocks = key_blocks.data() + f.first_key;
     for (int a = 0; a < k; ++a) {
       for (int b = 0; b < k; ++b) {
-        const int ia = f.blocks[a];
-        const int ib = f.blocks[b];
-        if (ia < 0 || ib < 0 || !(ia < ib || a == b)) continue;
-        const int rel = relative_offset(ia, ib);
+        const int ia = blocks[a];
+        const int ib = blocks[b];
+        if (ia < 0 || ib < 0 || !(position[ia] < position[ib] || a == b)) continue;
+        const int rel = relative_offset(position[ia], position[ib]);
         for (int q = 0; q < variables[ib].tangent; ++q) {
           const int c = variables[ib].offset + q;
           const int count = a == b ? q + 1 : variables[ia].tangent;
-          for (int r = 0; r < count; ++r) f.slots.push_back(starts[c] + rel + r);
+          for (int r = 0; r < count; ++r) slots.push_back(starts[c] + rel + r);
         }
       }
     }
+    f.num_slots = static_cast<int>(slots.size()) - f.first_slot;
   }
-  // Block-level AMD (as Ceres orders), expanded to the blocks' columns.
-  std::vector<int> block_starts(nb + 1, 0);
-  std::vector<int> block_pattern;
-  for (int j = 0; j < nb; ++j) {
-    for (const int i : block_rows[j]) block_pattern.push_back(i);
-    block_starts[j + 1] = static_cast<int>(block_pattern.size());
+}
+
+Status KeptSystemSolver::Layout::CheckSolved(const GraphProblem& problem) const {
+  if (!linearized_at_solution || !Current(problem)) {
+    return Status::Error("kept system: the problem has changed since the last Solve");
   }
-  std::vector<int> block_order(nb);
-  CHECK(nb == 0 || cholesky.AmdOrdering(nb, block_starts.data(), block_pattern.data(),
-                                        block_order.data()))
-      << "kept system: AMD ordering failed";
-  permutation.clear();
-  for (const int b : block_order) {
-    for (int q = 0; q < variables[b].tangent; ++q) permutation.push_back(variables[b].offset + q);
+  std::vector<double> values;
+  Snapshot(&values);
+  if (values != solved_at) {
+    return Status::Error("kept system: the values have changed since the last Solve");
   }
+  return Status::Ok();
 }
 
 bool KeptSystemSolver::Layout::Add(const Factor& f, bool linearize, double sign, double* h,
                                    Eigen::VectorXd* gradient, double* squared_norm) {
-  const int m = f.cost->num_residuals();
-  const int k = static_cast<int>(f.blocks.size());
+  const int m = f.residuals;
+  const int k = f.keys;
+  const int* blocks = key_blocks.data() + f.first_key;
+  const double* const* parameters = key_parameters.data() + f.first_key;
+  const int* sizes = key_sizes.data() + f.first_key;
+  const int* factor_slots = slots.data() + f.first_slot;
   residual.resize(m);
   if (!linearize) {
-    if (!f.cost->Evaluate(f.parameters.data(), residual.data(), nullptr)) return false;
+    if (!f.cost->Evaluate(parameters, residual.data(), nullptr)) return false;
   } else {
-    const std::vector<int32_t>& sizes = f.cost->parameter_block_sizes();
     int ambient_total = 0;
     for (int a = 0; a < k; ++a) ambient_total += sizes[a];
     ambient.resize(static_cast<size_t>(m) * ambient_total);
     jacobian_pointers.resize(k);
     int at = 0;
     for (int a = 0; a < k; ++a) {
-      jacobian_pointers[a] = f.blocks[a] < 0 ? nullptr : ambient.data() + at;
+      jacobian_pointers[a] = blocks[a] < 0 ? nullptr : ambient.data() + at;
       at += m * sizes[a];
     }
-    if (!f.cost->Evaluate(f.parameters.data(), residual.data(), jacobian_pointers.data())) {
+    if (!f.cost->Evaluate(parameters, residual.data(), jacobian_pointers.data())) {
       return false;
     }
     // Tangent Jacobians: the ambient one times the Plus Jacobian (identity for SE(2) and
@@ -298,14 +381,14 @@ bool KeptSystemSolver::Layout::Add(const Factor& f, bool linearize, double sign,
     tangent_start.assign(k + 1, 0);
     for (int a = 0; a < k; ++a) {
       tangent_start[a + 1] =
-          tangent_start[a] + (f.blocks[a] < 0 ? 0 : variables[f.blocks[a]].tangent);
+          tangent_start[a] + (blocks[a] < 0 ? 0 : variables[blocks[a]].tangent);
     }
     tangent.assign(static_cast<size_t>(m) * tangent_start[k], 0.0);
     at = 0;
     for (int a = 0; a < k; ++a) {
       const int amb = sizes[a];
-      if (f.blocks[a] >= 0) {
-        const Variable& v = variables[f.blocks[a]];
+      if (blocks[a] >= 0) {
+        const Variable& v = variables[blocks[a]];
         double* t = tangent.data() + static_cast<size_t>(m) * tangent_start[a];
         const double* j = ambient.data() + at;
         if (PlusJacobianIsIdentity(v.type)) {
@@ -326,7 +409,7 @@ bool KeptSystemSolver::Layout::Add(const Factor& f, bool linearize, double sign,
     }
     // Jᵀr and the upper JᵀJ entries, in the slots' order.
     for (int a = 0; a < k; ++a) {
-      const int ia = f.blocks[a];
+      const int ia = blocks[a];
       if (ia < 0) continue;
       const Variable& va = variables[ia];
       const double* ja = tangent.data() + static_cast<size_t>(m) * tangent_start[a];
@@ -339,9 +422,9 @@ bool KeptSystemSolver::Layout::Add(const Factor& f, bool linearize, double sign,
     int slot = 0;
     for (int a = 0; a < k; ++a) {
       for (int b = 0; b < k; ++b) {
-        const int ia = f.blocks[a];
-        const int ib = f.blocks[b];
-        if (ia < 0 || ib < 0 || !(ia < ib || a == b)) continue;
+        const int ia = blocks[a];
+        const int ib = blocks[b];
+        if (ia < 0 || ib < 0 || !(position[ia] < position[ib] || a == b)) continue;
         const int ta = variables[ia].tangent;
         const int tb = variables[ib].tangent;
         const double* ja = tangent.data() + static_cast<size_t>(m) * tangent_start[a];
@@ -351,7 +434,7 @@ bool KeptSystemSolver::Layout::Add(const Factor& f, bool linearize, double sign,
           for (int r = 0; r < count; ++r) {
             double sum = 0.0;
             for (int e = 0; e < m; ++e) sum += ja[e * ta + r] * jb[e * tb + q];
-            h[f.slots[slot++]] += sign * sum;
+            h[factor_slots[slot++]] += sign * sum;
           }
         }
       }
@@ -371,8 +454,9 @@ KeptSystemSolver::~KeptSystemSolver() = default;
 
 std::int64_t KeptSystemSolver::Bytes() const {
   const Layout& l = *layout_;
-  std::int64_t slots = 0;
-  for (const Layout::Factor& f : l.factors) slots += static_cast<std::int64_t>(f.slots.size());
+  // The slots and the factors' keys, counted in ints (a pointer is two).
+  const std::int64_t slots = static_cast<std::int64_t>(
+      l.slots.size() + l.key_blocks.size() + l.key_sizes.size() + 2 * l.key_parameters.size());
   const std::int64_t nnz = l.upper.nonZeros();
   return nnz * static_cast<std::int64_t>(sizeof(double) + sizeof(int)) +
          (slots + 3 * static_cast<std::int64_t>(l.dimension)) *
@@ -457,8 +541,7 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
             std::clamp(h[l.diagonal[c]], kMinDiagonal, kMaxDiagonal) / radius;
       }
       const SparseCholesky::Matrix matrix{&l.upper, -1, damped.data()};
-      const SparseCholesky::Outcome outcome =
-          l.cholesky.AnalyzeAndFactor(matrix, l.permutation.data());
+      const SparseCholesky::Outcome outcome = l.cholesky.AnalyzeAndFactor(matrix);
       if (outcome != SparseCholesky::Outcome::kOk) {
         summary.factor_time_s += Seconds(factor_start);
         radius /= decrease_factor;  // as a rejected step
@@ -553,14 +636,8 @@ Status KeptSystemSolver::System(const GraphProblem& problem, const std::vector<K
                                 Eigen::SparseMatrix<double>* hessian,
                                 Eigen::VectorXd* gradient) {
   Layout& l = *layout_;
-  if (!l.linearized_at_solution || !l.Current(problem)) {
-    return Status::Error("kept system: the problem has changed since the last Solve");
-  }
-  std::vector<double> values;
-  l.Snapshot(&values);
-  if (values != l.solved_at) {
-    return Status::Error("kept system: the values have changed since the last Solve");
-  }
+  const Status solved = l.CheckSolved(problem);
+  if (!solved.ok()) return solved;
   std::vector<int> column(l.dimension, -1);
   int dimension = 0;
   for (const Key key : order) {
@@ -608,6 +685,139 @@ Status KeptSystemSolver::System(const GraphProblem& problem, const std::vector<K
   gradient->resize(dimension);
   for (int c = 0; c < l.dimension; ++c) {
     if (column[c] >= 0) (*gradient)[column[c]] = b[c];
+  }
+  return Status::Ok();
+}
+
+}  // namespace csslam
+
+namespace csslam {
+
+Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector<Key>& eliminate,
+                                  const std::vector<Key>& keep,
+                                  const std::vector<FactorId>& excluded,
+                                  LinearizedMarginal* marginal) {
+  Layout& l = *layout_;
+  const Status solved = l.CheckSolved(problem);
+  if (!solved.ok()) return solved;
+  // Each block's set: 1 eliminated, 2 the others (kept, or unlisted: held fixed).
+  const int n = l.dimension;
+  const int nb = static_cast<int>(l.variables.size());
+  std::vector<int> sets(nb, 2);
+  std::vector<char> listed(nb, 0);
+  std::vector<int> kept_column(n, -1);
+  int nk = 0;
+  for (const std::vector<Key>* keys : {&eliminate, &keep}) {
+    for (const Key key : *keys) {
+      const auto it = l.index.find(key);
+      if (it == l.index.end()) {
+        return Status::Error("kept system: variable " + std::to_string(key) +
+                             " is not a free variable of the solved problem");
+      }
+      if (listed[it->second]) {
+        return Status::Error("kept system: variable " + std::to_string(key) + " listed twice");
+      }
+      listed[it->second] = 1;
+      const Layout::Variable& v = l.variables[it->second];
+      if (keys == &eliminate) {
+        sets[it->second] = 1;
+      } else {
+        for (int q = 0; q < v.tangent; ++q) kept_column[v.offset + q] = nk++;
+      }
+    }
+  }
+  // The ordering: CAMD on the block pattern, the eliminated blocks first. Made and
+  // analyzed afresh each call: on the server the history and the pattern both change
+  // every cycle, and the factor kept between calls was 40% of the kept system's
+  // memory at 10k poses for no reuse.
+  std::vector<int> constraints(nb);
+  for (int b = 0; b < nb; ++b) constraints[b] = sets[b] == 1 ? 0 : 1;
+  std::vector<int> block_order(nb);
+  SparseCholeskyOptions factor_options;
+  factor_options.ordering = SparseCholeskyOptions::Ordering::kGiven;
+  factor_options.postorder = false;  // the ordering kept exactly, its history first
+  factor_options.simplicial = true;  // read column by column (LLᵀ)
+  factor_options.final_ll = true;
+  SparseCholesky cholesky(factor_options);
+  if (nb > 0 && !cholesky.ConstrainedAmdOrdering(nb, l.block_starts.data(),
+                                                 l.block_pattern.data(), constraints.data(),
+                                                 block_order.data())) {
+    return Status::Error("marginalization: CAMD ordering failed");
+  }
+  std::vector<int> permutation;
+  permutation.reserve(n);
+  for (const int b : block_order) {
+    const Layout::Variable& v = l.variables[b];
+    for (int q = 0; q < v.tangent; ++q) permutation.push_back(v.offset + q);
+  }
+  // H and b of the marginal's factors: the kept ones but `excluded`.
+  const int nnz = static_cast<int>(l.upper.nonZeros());
+  std::vector<double> h(l.upper.valuePtr(), l.upper.valuePtr() + nnz);
+  Eigen::VectorXd b = l.gradient;
+  double squared_norm = 0.0;
+  for (const FactorId id : excluded) {
+    const auto it = l.factor_index.find(id);
+    if (it == l.factor_index.end()) {
+      return Status::Error("kept system: unknown factor " + std::to_string(id));
+    }
+    if (!l.Add(l.factors[it->second], true, -1.0, h.data(), &b, &squared_norm)) {
+      return Status::Error("kept system: factor " + std::to_string(id) +
+                           " cannot be evaluated at the current values");
+    }
+  }
+  // H_kk before the shift below.
+  const int* starts = l.upper.outerIndexPtr();
+  const int* rows = l.upper.innerIndexPtr();
+  Eigen::MatrixXd information = Eigen::MatrixXd::Zero(nk, nk);
+  for (int c = 0; c < n; ++c) {
+    const int kc = kept_column[c];
+    if (kc < 0) continue;
+    for (int p = starts[c]; p < starts[c + 1]; ++p) {
+      const int kr = kept_column[rows[p]];
+      if (kr < 0) continue;
+      information(kr, kc) = h[p];
+      information(kc, kr) = h[p];
+    }
+  }
+  // Factored in the kept ordering, the eliminated columns first; the trailing block
+  // shifted so that it factors whatever the marginal's definiteness (L₁₁ and L₂₁, all
+  // that is read, do not depend on it), as SparseSchurComplement does.
+  int ne = 0;
+  for (const Key key : eliminate) ne += l.variables[l.index.at(key)].tangent;
+  double largest = 0.0;
+  for (int p = ne; p < n; ++p) largest = std::max(largest, std::abs(h[l.diagonal[permutation[p]]]));
+  for (int p = ne; p < n; ++p) h[l.diagonal[permutation[p]]] += 1.0 + largest;
+  const SparseCholesky::Outcome outcome = cholesky.AnalyzeAndFactor(
+      {&l.upper, -1, h.data()}, permutation.data());
+  if (outcome == SparseCholesky::Outcome::kNotPositiveDefinite &&
+      cholesky.failed_column() < ne) {
+    return Status::Error(
+        "marginalization: the eliminated variables are not determined by their factors "
+        "(H_ee not positive definite at column " +
+        std::to_string(cholesky.failed_column()) + ")");
+  }
+  if (outcome != SparseCholesky::Outcome::kOk) {
+    return Status::Error("marginalization: CHOLMOD factorization failed");
+  }
+  std::vector<int> kept(n - ne);
+  Eigen::VectorXd pb(n);
+  for (int p = 0; p < n; ++p) {
+    pb[p] = b[permutation[p]];
+    if (p >= ne) kept[p - ne] = kept_column[permutation[p]];
+  }
+  Eigen::MatrixXd lower = Eigen::MatrixXd::Zero(nk, nk);
+  AccumulateSchurTerms(cholesky.LowerColumns(), ne, kept.data(), &pb, &lower);
+  for (int c = 0; c < nk; ++c) {
+    for (int r = c; r < nk; ++r) {
+      information(r, c) -= lower(r, c);
+      if (r != c) information(c, r) -= lower(r, c);
+    }
+  }
+  SetMarginalHeader(problem, keep, marginal);
+  marginal->information = std::move(information);
+  marginal->gradient.resize(nk);
+  for (int p = ne; p < n; ++p) {
+    if (kept[p - ne] >= 0) marginal->gradient[kept[p - ne]] = pb[p];
   }
   return Status::Ok();
 }

@@ -11,6 +11,7 @@
 
 #include "base/status.h"
 #include "estimator/graph_problem.h"
+#include "estimator/linearized_marginal.h"
 
 namespace csslam {
 
@@ -71,7 +72,20 @@ class KeptSystemSolver {
                 const std::vector<FactorId>& excluded, Eigen::SparseMatrix<double>* hessian,
                 Eigen::VectorXd* gradient);
 
-  // The kept system's memory: H's pattern and values, the factor, the slots.
+  // The marginal of that system (the same factors) eliminating the free variables
+  // `eliminate` onto the free variables `keep` (keys in that order; other variables
+  // held fixed), as System then MarginalizeSystem would form it, but on the kept
+  // layout: H and b copied as they are (no triplets, no sort), ordered by CAMD on the
+  // block pattern (the eliminated blocks first), and one factorization in that
+  // ordering. Why: the scalar system copied out, sorted and ordered by CAMD on the
+  // scalar pattern was most of the server's summary (bench/RESULTS.md, issue 25).
+  // Fails as System does, or as MarginalizeSystem when the eliminated variables are not
+  // determined by the factors (naming the column).
+  Status Marginal(const GraphProblem& problem, const std::vector<Key>& eliminate,
+                  const std::vector<Key>& keep, const std::vector<FactorId>& excluded,
+                  LinearizedMarginal* marginal);
+
+  // The kept system's memory: H's pattern and values, the factors, the slots.
   std::int64_t Bytes() const;
 
  private:

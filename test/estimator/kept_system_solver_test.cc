@@ -174,6 +174,93 @@ TEST(KeptSystemSolverSystemTest, MarginalFromTheSolvedSystemMatchesOneFromTheFac
   EXPECT_NE(stale.message().find("changed since the last Solve"), std::string::npos);
 }
 
+// Marginal on the kept layout: the marginal of the older poses onto the newer ones
+// they touch equals MarginalizeSparse linearizing the older poses' factors afresh, on
+// SE(2) and SE(3), for two cuts, and again the same when asked twice.
+class KeptSystemSolverMarginalTest : public ::testing::TestWithParam<Case> {};
+
+// The history below `cut` (free variables), the newer variables its factors touch, and
+// every factor but the history's.
+struct Cut {
+  std::vector<Key> history, boundary;
+  std::vector<FactorId> factors, excluded;
+};
+Cut CutAt(const GraphProblem& problem, Key cut) {
+  Cut c;
+  std::set<FactorId> history_factors;
+  std::set<Key> touched;
+  for (const Key key : problem.Keys()) {
+    if (key >= cut) continue;
+    if (!problem.IsConstant(key)) c.history.push_back(key);
+    for (const FactorId id : problem.FactorsOf(key)) {
+      history_factors.insert(id);
+      for (const Key k : problem.FactorKeys(id)) touched.insert(k);
+    }
+  }
+  for (const Key key : touched) {
+    if (key >= cut) c.boundary.push_back(key);
+  }
+  c.factors.assign(history_factors.begin(), history_factors.end());
+  const std::vector<FactorId> all = problem.FactorIds();
+  std::set_difference(all.begin(), all.end(), c.factors.begin(), c.factors.end(),
+                      std::back_inserter(c.excluded));
+  return c;
+}
+
+TEST_P(KeptSystemSolverMarginalTest, MarginalOnTheKeptLayoutMatchesOneFromTheFactors) {
+  const PoseGraph graph = Load(GetParam().file, GetParam().poses);
+  BatchSolver holder{BatchSolverOptions()};
+  Fill(graph, &holder);
+  GraphProblem* problem = const_cast<GraphProblem*>(&holder.problem());
+  KeptSystemSolver solver{KeptSystemSolverOptions()};
+  solver.Solve(problem);
+  for (const int quarters : {3, 2}) {
+    const Cut cut = CutAt(*problem, static_cast<Key>(GetParam().poses * quarters / 4));
+    ASSERT_GT(cut.boundary.size(), 1u);
+    LinearizedMarginal ours;
+    ASSERT_TRUE(solver.Marginal(*problem, cut.history, cut.boundary, cut.excluded, &ours).ok());
+    LinearizedMarginal reference;
+    ASSERT_TRUE(
+        MarginalizeSparse(*problem, cut.factors, cut.history, cut.boundary, &reference).ok());
+    ASSERT_EQ(ours.keys, reference.keys);
+    EXPECT_EQ(ours.types, reference.types);
+    EXPECT_EQ(ours.linearization_point, reference.linearization_point);
+    const double scale = reference.information.cwiseAbs().maxCoeff();
+    EXPECT_LT((ours.information - reference.information).cwiseAbs().maxCoeff(), 1e-9 * scale);
+    EXPECT_LT((ours.gradient - reference.gradient).cwiseAbs().maxCoeff(),
+              1e-9 * scale + 1e-9 * reference.gradient.cwiseAbs().maxCoeff());
+    // Again with the same cut: the same marginal, bit for bit (the kept values are
+    // untouched by the first).
+    LinearizedMarginal again;
+    ASSERT_TRUE(solver.Marginal(*problem, cut.history, cut.boundary, cut.excluded, &again).ok());
+    EXPECT_EQ(again.information, ours.information);
+    EXPECT_EQ(again.gradient, ours.gradient);
+  }
+
+  // Refused: a kept variable also eliminated, one outside the problem, values moved.
+  const Cut cut = CutAt(*problem, static_cast<Key>(GetParam().poses * 3 / 4));
+  LinearizedMarginal refused;
+  std::vector<Key> overlapping = cut.boundary;
+  overlapping.push_back(cut.history.back());
+  EXPECT_FALSE(solver.Marginal(*problem, cut.history, overlapping, cut.excluded, &refused).ok());
+  EXPECT_FALSE(solver.Marginal(*problem, cut.history, {123456789}, cut.excluded, &refused).ok());
+  EXPECT_FALSE(solver.Marginal(*problem, cut.history, cut.boundary, {987654321}, &refused).ok());
+  Eigen::VectorXd moved = problem->Value(cut.boundary.front());
+  moved[0] += 1e-3;
+  problem->SetValue(cut.boundary.front(), moved);
+  const Status stale = solver.Marginal(*problem, cut.history, cut.boundary, cut.excluded, &refused);
+  EXPECT_FALSE(stale.ok());
+  EXPECT_NE(stale.message().find("changed since the last Solve"), std::string::npos);
+}
+
+INSTANTIATE_TEST_SUITE_P(Datasets, KeptSystemSolverMarginalTest,
+                         ::testing::Values(Case{"manhattan.g2o", 800},
+                                           Case{"sphere2500.g2o", 400}),
+                         [](const auto& info) {
+                           std::string name = info.param.file;
+                           return name.substr(0, name.find_first_of(".-"));
+                         });
+
 // A problem that did not only grow (a variable removed, then added again under its key
 // with new storage and factors) is laid out afresh, never read through the old
 // storage: the solve is still Ceres'.
