@@ -129,6 +129,10 @@ struct KeptSystemSolver::Layout {
   // evaluated.
   bool Add(const Factor& f, bool linearize, double sign, double* h, Eigen::VectorXd* gradient,
            double* squared_norm);
+  // The kept H's values (`upper`'s pattern) and b with the factors `excluded`
+  // subtracted, at the current values (System's and Marginal's: the history's part).
+  Status Without(const std::vector<FactorId>& excluded, std::vector<double>* h,
+                 Eigen::VectorXd* b);
   // The free variables' values (ambient, layout order).
   void Snapshot(std::vector<double>* values) const {
     values->clear();
@@ -348,6 +352,24 @@ Status KeptSystemSolver::Layout::CheckSolved(const GraphProblem& problem) const 
   Snapshot(&values);
   if (values != solved_at) {
     return Status::Error("kept system: the values have changed since the last Solve");
+  }
+  return Status::Ok();
+}
+
+Status KeptSystemSolver::Layout::Without(const std::vector<FactorId>& excluded,
+                                         std::vector<double>* h, Eigen::VectorXd* b) {
+  h->assign(upper.valuePtr(), upper.valuePtr() + upper.nonZeros());
+  *b = gradient;
+  double squared_norm = 0.0;
+  for (const FactorId id : excluded) {
+    const auto it = factor_index.find(id);
+    if (it == factor_index.end()) {
+      return Status::Error("kept system: unknown factor " + std::to_string(id));
+    }
+    if (!Add(factors[it->second], true, -1.0, h->data(), b, &squared_norm)) {
+      return Status::Error("kept system: factor " + std::to_string(id) +
+                           " cannot be evaluated at the current values");
+    }
   }
   return Status::Ok();
 }
@@ -653,19 +675,10 @@ Status KeptSystemSolver::System(const GraphProblem& problem, const std::vector<K
     for (int q = 0; q < v.tangent; ++q) column[v.offset + q] = dimension++;
   }
   const int nnz = static_cast<int>(l.upper.nonZeros());
-  std::vector<double> h(l.upper.valuePtr(), l.upper.valuePtr() + nnz);
-  Eigen::VectorXd b = l.gradient;
-  double squared_norm = 0.0;
-  for (const FactorId id : excluded) {
-    const auto it = l.factor_index.find(id);
-    if (it == l.factor_index.end()) {
-      return Status::Error("kept system: unknown factor " + std::to_string(id));
-    }
-    if (!l.Add(l.factors[it->second], true, -1.0, h.data(), &b, &squared_norm)) {
-      return Status::Error("kept system: factor " + std::to_string(id) +
-                           " cannot be evaluated at the current values");
-    }
-  }
+  std::vector<double> h;
+  Eigen::VectorXd b;
+  const Status without = l.Without(excluded, &h, &b);
+  if (!without.ok()) return without;
   std::vector<Eigen::Triplet<double>> triplets;
   triplets.reserve(2 * static_cast<size_t>(nnz));
   const int* starts = l.upper.outerIndexPtr();
@@ -751,20 +764,10 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
     for (int q = 0; q < v.tangent; ++q) permutation.push_back(v.offset + q);
   }
   // H and b of the marginal's factors: the kept ones but `excluded`.
-  const int nnz = static_cast<int>(l.upper.nonZeros());
-  std::vector<double> h(l.upper.valuePtr(), l.upper.valuePtr() + nnz);
-  Eigen::VectorXd b = l.gradient;
-  double squared_norm = 0.0;
-  for (const FactorId id : excluded) {
-    const auto it = l.factor_index.find(id);
-    if (it == l.factor_index.end()) {
-      return Status::Error("kept system: unknown factor " + std::to_string(id));
-    }
-    if (!l.Add(l.factors[it->second], true, -1.0, h.data(), &b, &squared_norm)) {
-      return Status::Error("kept system: factor " + std::to_string(id) +
-                           " cannot be evaluated at the current values");
-    }
-  }
+  std::vector<double> h;
+  Eigen::VectorXd b;
+  const Status without = l.Without(excluded, &h, &b);
+  if (!without.ok()) return without;
   // H_kk before the shift below.
   const int* starts = l.upper.outerIndexPtr();
   const int* rows = l.upper.innerIndexPtr();
