@@ -389,9 +389,13 @@ Status MapServer::Summarize(int device, SummaryMessage* summary) {
   DeviceState& state = devices_[device];
   summary->kind = options_.summary_kind;
   summary->server_step = state.last_step;
-  // The device's own variables only: its separators are its own.
+  // The device's own variables only: its separators are its own; spatial ones with
+  // the device's chain since its previous summary, as Server's.
   const std::vector<Key> separators_map = SelectSeparators(
-      problem_, state.arrival_order, options_.policy, options_.separator_size);
+      problem_, state.arrival_order, options_.policy, options_.separator_size,
+      PosesSinceLastSummary(problem_, state.arrival_order, state.arrival_step,
+                            state.last_summary_step, options_.policy,
+                            options_.separator_size));
   const std::set<Key> separators(separators_map.begin(), separators_map.end());
   for (const Key key : separators_map) {
     summary->separators.push_back(DeviceKeyOf(key).key);

@@ -75,4 +75,20 @@ std::vector<Key> SelectSeparatorPoses(const GraphProblem& problem,
 }
 
 }  // namespace
+int PosesSinceLastSummary(const GraphProblem& problem, const std::vector<Key>& arrival_order,
+                          const std::map<Key, int>& arrival_step, int last_summary_step,
+                          SeparatorPolicy policy, int separator_size) {
+  if (policy != SeparatorPolicy::kSpatial) return 0;
+  int recent = 0;
+  for (auto key = arrival_order.rbegin(); key != arrival_order.rend(); ++key) {
+    const auto step = arrival_step.find(*key);
+    if (recent >= separator_size || step == arrival_step.end() ||
+        step->second <= last_summary_step) {
+      break;
+    }
+    if (IsPose(problem.Type(*key))) ++recent;
+  }
+  return recent;
+}
+
 }  // namespace csslam

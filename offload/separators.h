@@ -1,6 +1,7 @@
 #ifndef CSSLAM_OFFLOAD_SEPARATORS_H_
 #define CSSLAM_OFFLOAD_SEPARATORS_H_
 
+#include <map>
 #include <vector>
 
 #include "estimator/graph_problem.h"
@@ -26,6 +27,14 @@ enum class SeparatorPolicy {
 std::vector<Key> SelectSeparators(const GraphProblem& problem,
                                   const std::vector<Key>& arrival_order,
                                   SeparatorPolicy policy, int separator_size, int recent = 0);
+
+// SelectSeparators' `recent` for a kSpatial summary (0 otherwise): how many of the
+// newest poses of `arrival_order` arrived after step `last_summary_step` (by
+// `arrival_step`, each key's step), at most `separator_size`. The server of one device
+// and a shared map's server (per device) both count them so.
+int PosesSinceLastSummary(const GraphProblem& problem, const std::vector<Key>& arrival_order,
+                          const std::map<Key, int>& arrival_step, int last_summary_step,
+                          SeparatorPolicy policy, int separator_size);
 
 }  // namespace csslam
 

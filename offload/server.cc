@@ -339,13 +339,9 @@ Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
   summary->kind = options_.summary_kind;
   summary->server_step = last_step_;
   // Spatial: also the poses that arrived since the previous summary (at most W).
-  int recent = 0;
-  if (options_.policy == SeparatorPolicy::kSpatial) {
-    for (auto key = arrival_order_.rbegin(); key != arrival_order_.rend(); ++key) {
-      if (recent >= options_.separator_size || !ArrivedAfterLastSummary(*key)) break;
-      if (IsPose(problem_.Type(*key))) ++recent;
-    }
-  }
+  const int recent = PosesSinceLastSummary(problem_, arrival_order_, arrival_step_,
+                                           last_summary_step_, options_.policy,
+                                           options_.separator_size);
   summary->separators = SelectSeparators(problem_, arrival_order_, options_.policy,
                                          options_.separator_size, recent);
   const std::set<Key> separators(summary->separators.begin(), summary->separators.end());

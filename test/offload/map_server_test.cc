@@ -58,47 +58,52 @@ TEST(MapServerTest, RefusesBadDevicesKeysAndOptions) {
 
 // Devices that nothing ties share nothing: each one's summaries are those a server of
 // its own would send (the same separators, values and marginal, to solver tolerance),
-// although both devices use the same ids.
+// although both devices use the same ids; spatial separators with the same chain.
 TEST(MapServerTest, UntiedDevicesGetTheSummariesOfTheirOwnSessions) {
-  std::vector<std::vector<Step>> streams;
-  for (const int seed : {3, 4}) {
-    ManhattanOptions options;
-    options.poses = 120;
-    options.seed = seed;
-    options.grid_size = 5;
-    streams.push_back(MakeSteps(GenerateManhattan(options), 5));
-  }
-  MapServer map(VariableType::kPose2, 2, TightOptions());
-  std::vector<std::unique_ptr<Server>> alone;
-  for (int d = 0; d < 2; ++d) {
-    alone.push_back(std::make_unique<Server>(VariableType::kPose2, TightOptions()));
-  }
-  for (size_t k = 0; k < streams[0].size(); ++k) {
-    for (int d = 0; d < 2; ++d) {
-      ASSERT_TRUE(map.Receive(d, MessageOf(streams[d][k])).ok());
-      alone[d]->Receive(MessageOf(streams[d][k]));
+  for (const SeparatorPolicy policy : {SeparatorPolicy::kTemporal, SeparatorPolicy::kSpatial}) {
+    SCOPED_TRACE(policy == SeparatorPolicy::kSpatial ? "spatial" : "temporal");
+    ServerOptions options = TightOptions();
+    options.policy = policy;
+    std::vector<std::vector<Step>> streams;
+    for (const int seed : {3, 4}) {
+      ManhattanOptions world;
+      world.poses = 120;
+      world.seed = seed;
+      world.grid_size = 5;
+      streams.push_back(MakeSteps(GenerateManhattan(world), 5));
     }
-    MapCycleSummary cycle;
-    const auto summaries = map.RunCycle(&cycle);
-    ASSERT_TRUE(cycle.error.empty()) << cycle.error;
-    ASSERT_EQ(summaries.size(), 2u);
-    EXPECT_FALSE(map.Tied(0, 1));
-    for (const auto& [d, summary] : summaries) {
-      SCOPED_TRACE(testing::Message() << "step " << k << " device " << d);
-      const std::optional<SummaryMessage> own = alone[d]->RunCycle();
-      ASSERT_TRUE(own.has_value());
-      EXPECT_EQ(summary.server_step, own->server_step);
-      EXPECT_EQ(summary.separators, own->separators);
-      ASSERT_EQ(summary.separator_values.size(), own->separator_values.size());
-      for (size_t i = 0; i < own->separator_values.size(); ++i) {
-        EXPECT_LT((summary.separator_values[i] - own->separator_values[i]).norm(), 1e-6);
+    MapServer map(VariableType::kPose2, 2, options);
+    std::vector<std::unique_ptr<Server>> alone;
+    for (int d = 0; d < 2; ++d) {
+      alone.push_back(std::make_unique<Server>(VariableType::kPose2, options));
+    }
+    for (size_t k = 0; k < streams[0].size(); ++k) {
+      for (int d = 0; d < 2; ++d) {
+        ASSERT_TRUE(map.Receive(d, MessageOf(streams[d][k])).ok());
+        alone[d]->Receive(MessageOf(streams[d][k]));
       }
-      EXPECT_EQ(summary.marginal.keys, own->marginal.keys);
-      if (own->marginal.keys.empty()) continue;
-      const double scale = own->marginal.information.norm();
-      EXPECT_LT((summary.marginal.information - own->marginal.information).norm(),
-                1e-6 * scale);
-      EXPECT_LT((summary.marginal.gradient - own->marginal.gradient).norm(), 1e-6 * scale);
+      MapCycleSummary cycle;
+      const auto summaries = map.RunCycle(&cycle);
+      ASSERT_TRUE(cycle.error.empty()) << cycle.error;
+      ASSERT_EQ(summaries.size(), 2u);
+      EXPECT_FALSE(map.Tied(0, 1));
+      for (const auto& [d, summary] : summaries) {
+        SCOPED_TRACE(testing::Message() << "step " << k << " device " << d);
+        const std::optional<SummaryMessage> own = alone[d]->RunCycle();
+        ASSERT_TRUE(own.has_value());
+        EXPECT_EQ(summary.server_step, own->server_step);
+        EXPECT_EQ(summary.separators, own->separators);
+        ASSERT_EQ(summary.separator_values.size(), own->separator_values.size());
+        for (size_t i = 0; i < own->separator_values.size(); ++i) {
+          EXPECT_LT((summary.separator_values[i] - own->separator_values[i]).norm(), 1e-6);
+        }
+        EXPECT_EQ(summary.marginal.keys, own->marginal.keys);
+        if (own->marginal.keys.empty()) continue;
+        const double scale = own->marginal.information.norm();
+        EXPECT_LT((summary.marginal.information - own->marginal.information).norm(),
+                  1e-6 * scale);
+        EXPECT_LT((summary.marginal.gradient - own->marginal.gradient).norm(), 1e-6 * scale);
+      }
     }
   }
 }
