@@ -121,8 +121,8 @@ struct KeptSystemSolver::Layout {
   // laid out, plus possibly new ones appended; false means a rebuild from scratch.
   bool Current(const GraphProblem& problem) const;
   void Build(GraphProblem& problem);
-  // Whether `problem` is the one the last Solve returned, at its values (System's and
-  // Marginal's precondition).
+  // Whether `problem` is the one the last Solve returned, at its values (Marginal's
+  // precondition).
   Status CheckSolved(const GraphProblem& problem) const;
   // Adds `sign` times factor f's Jᵀr and upper JᵀJ (with `linearize`) to `gradient` and
   // `h`, and ‖r‖² to *squared_norm, at the current values; false if it cannot be
@@ -130,7 +130,7 @@ struct KeptSystemSolver::Layout {
   bool Add(const Factor& f, bool linearize, double sign, double* h, Eigen::VectorXd* gradient,
            double* squared_norm);
   // The kept H's values (`upper`'s pattern) and b with the factors `excluded`
-  // subtracted, at the current values (System's and Marginal's: the history's part).
+  // subtracted, at the current values (Marginal's: the history's part).
   Status Without(const std::vector<FactorId>& excluded, std::vector<double>* h,
                  Eigen::VectorXd* b);
   // The free variables' values (ambient, layout order).
@@ -647,59 +647,6 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
   summary.analyses = l.cholesky.analyses() - analyses_before;
   summary.total_time_s = Seconds(start);
   return summary;
-}
-
-}  // namespace csslam
-
-namespace csslam {
-
-Status KeptSystemSolver::System(const GraphProblem& problem, const std::vector<Key>& order,
-                                const std::vector<FactorId>& excluded,
-                                Eigen::SparseMatrix<double>* hessian,
-                                Eigen::VectorXd* gradient) {
-  Layout& l = *layout_;
-  const Status solved = l.CheckSolved(problem);
-  if (!solved.ok()) return solved;
-  std::vector<int> column(l.dimension, -1);
-  int dimension = 0;
-  for (const Key key : order) {
-    const auto it = l.index.find(key);
-    if (it == l.index.end()) {
-      return Status::Error("kept system: variable " + std::to_string(key) +
-                           " is not a free variable of the solved problem");
-    }
-    const Layout::Variable& v = l.variables[it->second];
-    if (column[v.offset] >= 0) {
-      return Status::Error("kept system: variable " + std::to_string(key) + " listed twice");
-    }
-    for (int q = 0; q < v.tangent; ++q) column[v.offset + q] = dimension++;
-  }
-  const int nnz = static_cast<int>(l.upper.nonZeros());
-  std::vector<double> h;
-  Eigen::VectorXd b;
-  const Status without = l.Without(excluded, &h, &b);
-  if (!without.ok()) return without;
-  std::vector<Eigen::Triplet<double>> triplets;
-  triplets.reserve(2 * static_cast<size_t>(nnz));
-  const int* starts = l.upper.outerIndexPtr();
-  const int* rows = l.upper.innerIndexPtr();
-  for (int c = 0; c < l.dimension; ++c) {
-    const int mc = column[c];
-    if (mc < 0) continue;
-    for (int p = starts[c]; p < starts[c + 1]; ++p) {
-      const int mr = column[rows[p]];
-      if (mr < 0) continue;
-      triplets.emplace_back(mr, mc, h[p]);
-      if (mr != mc) triplets.emplace_back(mc, mr, h[p]);
-    }
-  }
-  hessian->resize(dimension, dimension);
-  hessian->setFromTriplets(triplets.begin(), triplets.end());
-  gradient->resize(dimension);
-  for (int c = 0; c < l.dimension; ++c) {
-    if (column[c] >= 0) (*gradient)[column[c]] = b[c];
-  }
-  return Status::Ok();
 }
 
 }  // namespace csslam

@@ -60,27 +60,18 @@ class KeptSystemSolver {
   // Solves `problem` in place (its values), warm-started from them.
   KeptSystemSolverSummary Solve(GraphProblem* problem);
 
-  // The Gauss-Newton system at the values the last Solve returned (still the problem's:
-  // checked) of every factor but `excluded`, over the free variables `order` in that
-  // order: H (full symmetric, tangent coordinates) and b = Jᵀr, couplings to variables
-  // outside `order` left out. Why: the server's marginal is the history's part of the
-  // system its cycle has just linearized; only the few factors it leaves out (those
-  // among the separators) are evaluated again, to take their part away. Fails naming a
-  // variable that is not a free one of the solved problem, an unknown factor, or a
-  // problem changed since the Solve.
-  Status System(const GraphProblem& problem, const std::vector<Key>& order,
-                const std::vector<FactorId>& excluded, Eigen::SparseMatrix<double>* hessian,
-                Eigen::VectorXd* gradient);
-
-  // The marginal of that system (the same factors) eliminating the free variables
-  // `eliminate` onto the free variables `keep` (keys in that order; other variables
-  // held fixed), as System then MarginalizeSystem would form it, but on the kept
-  // layout: H and b copied as they are (no triplets, no sort), ordered by CAMD on the
-  // block pattern (the eliminated blocks first), and one factorization in that
-  // ordering. Why: the scalar system copied out, sorted and ordered by CAMD on the
-  // scalar pattern was most of the server's summary (bench/RESULTS.md, issue 25).
-  // Fails as System does, or as MarginalizeSystem when the eliminated variables are not
-  // determined by the factors (naming the column).
+  // The marginal, eliminating the free variables `eliminate` onto the free variables
+  // `keep` (keys in that order; other variables held fixed), of the Gauss-Newton
+  // system at the values the last Solve returned (still the problem's: checked) of
+  // every factor but `excluded`. Why: the server's marginal is the history's part of
+  // the system its cycle has just linearized; only the few factors it leaves out
+  // (those among the separators) are evaluated again, to take their part away. On the
+  // kept layout: H and b as they are, ordered by CAMD on the block pattern (the
+  // eliminated blocks first), one factorization in that ordering (the scalar system
+  // copied out, sorted and ordered was most of the server's summary: bench/RESULTS.md,
+  // issue 25). Fails naming a variable that is not a free one of the solved problem
+  // or is listed twice, an unknown factor, a problem changed since the Solve, or
+  // eliminated variables the factors do not determine (naming the column).
   Status Marginal(const GraphProblem& problem, const std::vector<Key>& eliminate,
                   const std::vector<Key>& keep, const std::vector<FactorId>& excluded,
                   LinearizedMarginal* marginal);

@@ -145,33 +145,6 @@ Status MarginalizeSparse(const GraphProblem& problem, const std::vector<FactorId
                                &marginal->information, &marginal->gradient);
 }
 
-Status MarginalizeSystem(const GraphProblem& problem, const std::vector<Key>& eliminate,
-                         const std::vector<Key>& keep,
-                         const Eigen::SparseMatrix<double>& hessian,
-                         const Eigen::VectorXd& gradient, LinearizedMarginal* marginal) {
-  LinearSystem system;
-  int dimension = 0;
-  for (const std::vector<Key>* keys : {&eliminate, &keep}) {
-    if (keys == &keep) system.eliminated_dimension = dimension;
-    for (const Key key : *keys) {
-      if (!problem.HasVariable(key) || problem.IsConstant(key)) {
-        return Status::Error("marginalization: " + std::to_string(key) +
-                             " is not a free variable");
-      }
-      system.keys.push_back(key);
-      system.offsets.push_back(dimension);
-      dimension += TangentSize(problem.Type(key));
-    }
-  }
-  if (hessian.rows() != dimension || hessian.cols() != dimension ||
-      gradient.size() != dimension) {
-    return Status::Error("marginalization: the system's size does not match the variables");
-  }
-  FillMarginalHeader(problem, system, marginal);
-  return SparseSchurComplement(hessian, gradient, system.eliminated_dimension,
-                               &marginal->information, &marginal->gradient);
-}
-
 Status MarginalizeThroughCovariance(const GraphProblem& problem,
                                     const std::vector<FactorId>& factors,
                                     const std::vector<Key>& eliminate,

@@ -29,16 +29,6 @@ Status MarginalizeSparse(const GraphProblem& problem, const std::vector<FactorId
                          const std::vector<Key>& eliminate, const std::vector<Key>& keep,
                          LinearizedMarginal* marginal);
 
-// The same marginal from a system already formed: `hessian` (full symmetric) and
-// `gradient` over the free variables `eliminate` then `keep` in tangent coordinates at
-// the problem's current values (KeptSystemSolver::System: the server's cycle has just
-// linearized them). Keys, types and linearization point come from `problem`. Fails as
-// MarginalizeSparse, or when the system's size does not match the variables.
-Status MarginalizeSystem(const GraphProblem& problem, const std::vector<Key>& eliminate,
-                         const std::vector<Key>& keep,
-                         const Eigen::SparseMatrix<double>& hessian,
-                         const Eigen::VectorXd& gradient, LinearizedMarginal* marginal);
-
 // A marginal's keys (`keys`), their types and its linearization point (their current
 // values in `problem`): the header every marginalization above fills.
 void SetMarginalHeader(const GraphProblem& problem, const std::vector<Key>& keys,

@@ -112,68 +112,6 @@ TEST(KeptSystemSolverStreamTest, WarmStartedGrowingSolvesMatchCeres) {
   EXPECT_GT(reused, 0);
 }
 
-// The marginal of the older poses onto the newer ones they touch, from the solved
-// system (all factors but those among the newer poses alone) against MarginalizeSparse
-// linearizing the older poses' factors afresh: the same Λ and g.
-TEST(KeptSystemSolverSystemTest, MarginalFromTheSolvedSystemMatchesOneFromTheFactors) {
-  const PoseGraph graph = Load("manhattan.g2o", 800);
-  BatchSolver holder{BatchSolverOptions()};
-  Fill(graph, &holder);
-  GraphProblem* problem = const_cast<GraphProblem*>(&holder.problem());
-  KeptSystemSolver solver{KeptSystemSolverOptions()};
-  solver.Solve(problem);
-  // History: poses below 600 (the gauge, pose 0, is constant); kept: the newer poses
-  // the history's factors touch.
-  std::vector<Key> history;
-  std::set<FactorId> history_factors;
-  std::set<Key> touched;
-  for (const Key key : problem->Keys()) {
-    if (key >= 600) continue;
-    if (!problem->IsConstant(key)) history.push_back(key);
-    for (const FactorId id : problem->FactorsOf(key)) {
-      history_factors.insert(id);
-      for (const Key k : problem->FactorKeys(id)) touched.insert(k);
-    }
-  }
-  std::vector<Key> boundary;
-  for (const Key key : touched) {
-    if (key >= 600) boundary.push_back(key);
-  }
-  ASSERT_GT(boundary.size(), 3u) << "the prefix should close loops across the cut";
-  const std::vector<FactorId> factors(history_factors.begin(), history_factors.end());
-  std::vector<FactorId> excluded;
-  const std::vector<FactorId> all = problem->FactorIds();
-  std::set_difference(all.begin(), all.end(), factors.begin(), factors.end(),
-                      std::back_inserter(excluded));
-  std::vector<Key> order = history;
-  order.insert(order.end(), boundary.begin(), boundary.end());
-  Eigen::SparseMatrix<double> hessian;
-  Eigen::VectorXd gradient;
-  ASSERT_TRUE(solver.System(*problem, order, excluded, &hessian, &gradient).ok());
-  LinearizedMarginal ours;
-  ASSERT_TRUE(MarginalizeSystem(*problem, history, boundary, hessian, gradient, &ours).ok());
-  LinearizedMarginal reference;
-  ASSERT_TRUE(MarginalizeSparse(*problem, factors, history, boundary, &reference).ok());
-  ASSERT_EQ(ours.keys, reference.keys);
-  EXPECT_EQ(ours.linearization_point, reference.linearization_point);
-  const double scale = reference.information.cwiseAbs().maxCoeff();
-  EXPECT_LT((ours.information - reference.information).cwiseAbs().maxCoeff(), 1e-9 * scale);
-  EXPECT_LT((ours.gradient - reference.gradient).cwiseAbs().maxCoeff(),
-            1e-9 * scale + 1e-9 * reference.gradient.cwiseAbs().maxCoeff());
-
-  // Refused: a variable listed twice, one outside the problem, values moved since.
-  std::vector<Key> twice = order;
-  twice.push_back(order.front());
-  EXPECT_FALSE(solver.System(*problem, twice, excluded, &hessian, &gradient).ok());
-  EXPECT_FALSE(solver.System(*problem, {123456789}, excluded, &hessian, &gradient).ok());
-  Eigen::VectorXd moved = problem->Value(order.front());
-  moved[0] += 1e-3;
-  problem->SetValue(order.front(), moved);
-  const Status stale = solver.System(*problem, order, excluded, &hessian, &gradient);
-  EXPECT_FALSE(stale.ok());
-  EXPECT_NE(stale.message().find("changed since the last Solve"), std::string::npos);
-}
-
 // Marginal on the kept layout: the marginal of the older poses onto the newer ones
 // they touch equals MarginalizeSparse linearizing the older poses' factors afresh, on
 // SE(2) and SE(3), for two cuts, and again the same when asked twice.
