@@ -134,7 +134,6 @@ int VioWalkers(const csslam::VioOptions& options) {
   const int code = WriteDevices(noisy, FLAGS_output, "noisy graph");
   if (code != csslam::kExitSuccess || FLAGS_ground_truth_output.empty()) return code;
   return WriteDevices(truth, FLAGS_ground_truth_output, "true poses", /*inter=*/false);
-  return csslam::kExitSuccess;
 }
 
 }  // namespace

@@ -82,8 +82,9 @@ Status Validate(const VioOptions& o) {
 
 
 // Independent random streams, so that e.g. the noise levels do not move the walk.
-// The floor's streams (plan, landmarks, places) are the seed's; a walker's (route, head,
-// front end, noise) also depend on its index, walker 0's being the single walk's.
+// The floor's streams (plan, landmarks) are the seed's; a walker's (route, head, front
+// end, noise) also depend on its index, walker 0's being the single walk's (the place
+// edges' noise uses walker 0's `places`).
 struct Streams {
   explicit Streams(std::uint64_t seed, int walker = 0) {
     std::uint64_t state = seed;

@@ -75,6 +75,7 @@ std::vector<Key> SelectSeparatorPoses(const GraphProblem& problem,
 }
 
 }  // namespace
+
 int PosesSinceLastSummary(const GraphProblem& problem, const std::vector<Key>& arrival_order,
                           const std::map<Key, int>& arrival_step, int last_summary_step,
                           SeparatorPolicy policy, int separator_size) {
