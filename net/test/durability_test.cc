@@ -46,20 +46,27 @@ class DurabilityTest : public ::testing::Test {
     options.poses = 120;
     options.grid_size = 5;
     options.loop_closure_probability = 0.3;
-    const std::vector<Step> steps = MakeSteps(GenerateManhattan(options), 5);
-    DeviceOptions device_options;
-    device_options.window_size = 20;
-    Device device(VariableType::kPose2, device_options);
-    for (const Step& step : steps) {
-      steps_.push_back(device.AddStep(step));
-      device.Solve(step);
-    }
+    steps_ = DeviceSteps(options, 5);
     header_.set_device_id("dev-1");
     header_.mutable_config()->set_config("temporal");
     header_.mutable_config()->set_variable_type(0);
     header_.mutable_config()->set_separator_size(20);
     header_.mutable_config()->set_server_iterations(5);
     header_.mutable_config()->set_server_function_tolerance(1e-8);
+  }
+
+  // The step messages a W = 20 device sends for `world`, `poses_per_step` poses a step.
+  static std::vector<StepMessage> DeviceSteps(const ManhattanOptions& world,
+                                              int poses_per_step) {
+    DeviceOptions device_options;
+    device_options.window_size = 20;
+    Device device(VariableType::kPose2, device_options);
+    std::vector<StepMessage> steps;
+    for (const Step& step : MakeSteps(GenerateManhattan(world), poses_per_step)) {
+      steps.push_back(device.AddStep(step));
+      device.Solve(step);
+    }
+    return steps;
   }
 
   std::string LogFile() const { return (dir_ / "dev-1.wal").string(); }
@@ -435,15 +442,7 @@ TEST_F(DurabilityTest, TheFirstStepAfterARestoreGetsItsLoopClosurePackage) {
   world.poses = 3000;  // a replay long enough that the step arrives during its cycle
   world.grid_size = 6;
   world.loop_closure_probability = 0.5;
-  const std::vector<Step> raw = MakeSteps(GenerateManhattan(world), 10);
-  DeviceOptions device_options;
-  device_options.window_size = 20;
-  Device device(VariableType::kPose2, device_options);
-  std::vector<StepMessage> steps;
-  for (const Step& step : raw) {
-    steps.push_back(device.AddStep(step));
-    device.Solve(step);
-  }
+  const std::vector<StepMessage> steps = DeviceSteps(world, 10);
   // The first step from 250 on with an edge to a pose the device no longer holds.
   int k = -1;
   for (int i = 250; i < static_cast<int>(steps.size()) && k < 0; ++i) {
@@ -489,15 +488,7 @@ TEST_F(DurabilityTest, WithAHoldAResentStepsSummariesLandOnTheirSteps) {
   ManhattanOptions world;
   world.poses = 3000;  // a replay long enough that both steps arrive during it
   world.grid_size = 6;
-  const std::vector<Step> raw = MakeSteps(GenerateManhattan(world), 10);
-  DeviceOptions device_options;
-  device_options.window_size = 20;
-  Device device(VariableType::kPose2, device_options);
-  std::vector<StepMessage> steps;
-  for (const Step& step : raw) {
-    steps.push_back(device.AddStep(step));
-    device.Solve(step);
-  }
+  const std::vector<StepMessage> steps = DeviceSteps(world, 10);
   ServerOptions server_options;
   server_options.separator_size = 20;
   SessionOptions options;
