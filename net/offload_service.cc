@@ -163,6 +163,8 @@ void LogSessionStats(const std::string& device_id, const SessionStats& s) {
             << s.caught_up_steps << " steps, " << s.suppressed_summaries << " summaries and "
             << s.suppressed_packages << " packages not sent; "
             << s.resume_discarded_summaries << " summaries built before a resume not sent; "
+            << s.delivered_for_previous_server << " messages of its previous server sent for it ("
+            << s.superseded_by_delivered << " own summaries not sent instead); "
             << s.restored_steps << " steps restored"
             << (s.restore_cycle_s > 0.0
                     ? " (replayed in one cycle of " + std::to_string(s.restore_cycle_s) +
@@ -272,6 +274,16 @@ void OffloadService::HandOver(const std::string& device_id, Session* session) {
     draining = draining_;
   }
   session->Stop();
+  if (options_.log_store != nullptr) {
+    // What it had built for its device and not sent (summaries and packages held for
+    // the device's later steps) goes with the session, before its ownership does: the
+    // server that restores it next sends them on their steps (Session::Deliver).
+    const v1::HandOver undelivered = session->Undelivered();
+    if (undelivered.messages_size() > 0) {
+      const Status kept = options_.log_store->SaveUndelivered(device_id, undelivered);
+      if (!kept.ok()) LOG(WARNING) << "server: " << kept.message() << " (its next server rebuilds them)";
+    }
+  }
   if (draining && options_.log_store != nullptr) {
     // The session lives on in the store, and the server that takes it over saves its
     // map: none here, so that its device waits for nothing but the cycle in progress.
@@ -378,7 +390,8 @@ void OffloadService::Close(const std::string& device_id, Session* session,
 
 std::string OffloadService::AddRestored(const v1::LogHeader& header,
                                         std::vector<StepMessage> steps,
-                                        std::unique_ptr<StepLog> log, RecoverySummary* summary) {
+                                        std::unique_ptr<StepLog> log, RecoverySummary* summary,
+                                        const v1::HandOver& undelivered) {
   const std::string& id = header.device_id();
   std::string problem = CheckDeviceId(id);
   VariableType type;
@@ -392,6 +405,7 @@ std::string OffloadService::AddRestored(const v1::LogHeader& header,
   int restored = 0;
   const Status valid = entry.session->Restore(std::move(steps), &restored);
   if (!valid.ok()) return valid.message();
+  entry.session->Deliver(undelivered);
   std::lock_guard<std::mutex> lock(mutex_);
   sessions_[id] = std::move(entry);
   ++summary->sessions;
@@ -541,15 +555,17 @@ std::string OffloadService::PageIn(const v1::Hello& hello) {
                      << "deleted; " << stored.steps.size() << " steps before it are kept";
       }
       const int steps = static_cast<int>(stored.steps.size());
-      const std::string problem =
-          AddRestored(stored.header, std::move(stored.steps), std::move(log), &ignored);
+      const int undelivered = stored.undelivered.messages_size();
+      const std::string problem = AddRestored(stored.header, std::move(stored.steps),
+                                              std::move(log), &ignored, stored.undelivered);
       if (!problem.empty()) {
         LOG(ERROR) << "server: cannot restore " << id << " from " << options_.log_store->where()
                    << ": " << problem;
         return problem;
       }
       LOG(INFO) << "server: restored device " << id << " (" << stored.header.config().config()
-                << "): " << steps << " steps from " << options_.log_store->where();
+                << "): " << steps << " steps from " << options_.log_store->where()
+                << ", with " << undelivered << " messages its previous server had not sent";
       return "";
     }
     log.reset();

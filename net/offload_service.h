@@ -143,9 +143,11 @@ class OffloadService final : public v1::Offload::Service {
   // A loaded map as a session, logged again (in the log store or directory); `from`
   // names where it came from in messages.
   Status AddImported(SessionMap map, const std::string& from, RecoverySummary* summary);
-  // A session from restored steps; "" or why not.
+  // A session from restored steps (and what its previous server had not sent: Deliver);
+  // "" or why not.
   std::string AddRestored(const v1::LogHeader& header, std::vector<StepMessage> steps,
-                          std::unique_ptr<StepLog> log, RecoverySummary* summary);
+                          std::unique_ptr<StepLog> log, RecoverySummary* summary,
+                          const v1::HandOver& undelivered = v1::HandOver());
   // A resuming device whose session was closed (idle) gets it back: from its kept log,
   // else from its exported map. "" or, with a log store, why it cannot now (another
   // server owns the session, the store is unreachable): the device is to retry.
@@ -164,7 +166,8 @@ class OffloadService final : public v1::Offload::Service {
   void Close(const std::string& device_id, Session* session, CloseReason why);
   // A session leaving this server alive (a drain, a shutdown): stopped, its map
   // exported (not in a drain with a log store: the next server has the session and
-  // saves its map), its log released, its figures logged.
+  // saves its map), with a log store what it had not sent to its device kept with
+  // its log (SaveUndelivered), its log released, its figures logged.
   void HandOver(const std::string& device_id, Session* session);
 
   // Shared maps (net/offload_service_maps.cc). A map lives for the server's life (and

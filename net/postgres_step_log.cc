@@ -39,6 +39,9 @@ constexpr char kSchema[] =
     "  g2o text NOT NULL,"
     "  map text NOT NULL,"
     "  saved timestamptz NOT NULL DEFAULT now());"
+    "CREATE TABLE IF NOT EXISTS csslam_handovers ("
+    "  device_id text PRIMARY KEY REFERENCES csslam_sessions (device_id) ON DELETE CASCADE,"
+    "  messages bytea NOT NULL);"
     "COMMIT;";
 static_assert(kSchemaLockClass == 1129534275, "kSchema names kSchemaLockClass");
 
@@ -433,14 +436,32 @@ Status PostgresLogStore::Open(const std::string& device_id, const CodecLimits& l
     }
     stored->steps.push_back(std::move(step));
   }
+  // Taken: a later restore must not send the same messages again.
+  const Result handed(Exec(c, "DELETE FROM csslam_handovers WHERE device_id = $1 "
+                              "RETURNING messages",
+                           {{device_id}}, /*binary_results=*/true));
+  if (!handed.is(PGRES_TUPLES_OK)) {
+    return fail("cannot read what the previous server left: " + handed.error(c));
+  }
+  if (PQntuples(handed.get()) > 0 &&
+      !stored->undelivered.ParseFromArray(PQgetvalue(handed.get(), 0, 0),
+                                          PQgetlength(handed.get(), 0, 0))) {
+    // Only a speed-up: the session is whole without it.
+    LOG(WARNING) << name << ": what the previous server left is not a csslam hand-over; "
+                 << "ignored";
+    stored->undelivered.Clear();
+  }
   stored->found = true;
   log->reset(new PostgresStepLog(c, device_id, name, options_, where_));
   return Status::Ok();
 }
 
-PGresult* PostgresLogStore::ControlExec(const char* sql, const std::vector<std::string>& params) {
+PGresult* PostgresLogStore::ControlExec(const char* sql, const std::vector<std::string>& params,
+                                        const std::vector<bool>& binary) {
   std::vector<Param> values;
-  for (const std::string& p : params) values.push_back({p});
+  for (size_t k = 0; k < params.size(); ++k) {
+    values.push_back({params[k], k < binary.size() && binary[k]});
+  }
   if (PQstatus(control_) != CONNECTION_OK) PQreset(control_);
   PGresult* result = Exec(control_, sql, values);
   const ExecStatusType status = PQresultStatus(result);
@@ -451,6 +472,22 @@ PGresult* PostgresLogStore::ControlExec(const char* sql, const std::vector<std::
   PQclear(result);
   PQreset(control_);
   return Exec(control_, sql, values);
+}
+
+Status PostgresLogStore::SaveUndelivered(const std::string& device_id,
+                                         const v1::HandOver& undelivered) {
+  std::string bytes;
+  undelivered.SerializeToString(&bytes);
+  std::lock_guard<std::mutex> lock(control_mutex_);
+  const Result saved(ControlExec("INSERT INTO csslam_handovers (device_id, messages) "
+                                 "VALUES ($1, $2) ON CONFLICT (device_id) DO UPDATE SET "
+                                 "messages = EXCLUDED.messages",
+                                 {device_id, bytes}, {false, true}));
+  if (!saved.is(PGRES_COMMAND_OK)) {
+    return Status::Error(where_ + ": cannot keep what " + device_id +
+                         "'s session had not sent: " + saved.error(control_));
+  }
+  return Status::Ok();
 }
 
 Status PostgresLogStore::Remove(const std::string& device_id) {

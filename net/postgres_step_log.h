@@ -15,10 +15,13 @@ typedef struct pg_result PGresult;
 namespace csslam {
 
 // Session logs in PostgreSQL (libpq), for a fleet of servers behind a load balancer
-// (README, "Deploying a fleet"). Two tables, created when absent:
+// (README, "Deploying a fleet"). Its tables, created when absent:
 //   csslam_sessions(device_id text primary key, header bytea, created timestamptz)
 //   csslam_steps(device_id text, step integer, record bytea, primary key (device_id, step))
 //   csslam_maps(device_id text primary key, g2o text, map text, saved timestamptz)
+//   csslam_handovers(device_id text primary key, messages bytea)
+// (`messages`: a serialized v1::HandOver, SaveUndelivered's, taken and deleted by the
+// next Open; deleted with its session's log.)
 // `header` and `record` hold the same serialized v1::LogRecord as a --wal_dir file's
 // records (the file's length and CRC framing aside: the database checksums its own);
 // `g2o` and `map`, the same text as an --export_dir's DEVICE_ID.g2o and DEVICE_ID.map.
@@ -67,6 +70,8 @@ class PostgresLogStore final : public SessionLogStore {
                 bool* busy) override;
   Status Open(const std::string& device_id, const CodecLimits& limits, Stored* stored,
               std::unique_ptr<StepLog>* log, bool* busy) override;
+  Status SaveUndelivered(const std::string& device_id,
+                         const v1::HandOver& undelivered) override;
   Status Remove(const std::string& device_id) override;
   Status SaveMap(const std::string& device_id, const std::string& g2o,
                  const std::string& map) override;
@@ -77,7 +82,9 @@ class PostgresLogStore final : public SessionLogStore {
   PostgresLogStore(PostgresLogOptions options, std::string where, PGconn* control);
   // Runs `sql` on the control connection (control_mutex_ held), once more on a fresh
   // connection when it had broken (a restart, a failover).
-  PGresult* ControlExec(const char* sql, const std::vector<std::string>& params);
+  // `binary`: which of `params` are bytea (sent as they are), by index.
+  PGresult* ControlExec(const char* sql, const std::vector<std::string>& params,
+                        const std::vector<bool>& binary = {});
   const PostgresLogOptions options_;
   const std::string where_;
   std::mutex control_mutex_;

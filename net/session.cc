@@ -187,6 +187,38 @@ Status Session::FormatMap(std::string* g2o, std::string* map) {
   return FormatSessionMap(header_, history, Estimate(), g2o, map);
 }
 
+void Session::Deliver(const v1::HandOver& undelivered) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (const v1::ServerToDevice& message : undelivered.messages()) {
+    // Only what a server builds from the steps this session has restored: anything
+    // else was not built from this history.
+    if (message.has_summary()) {
+      const int step = static_cast<int>(message.summary().summary().server_step());
+      if (step < 0 || step >= next_expected_) continue;
+      delivered_through_ = std::max(delivered_through_, step);
+    } else if (message.has_loop_closure()) {
+      const int step = static_cast<int>(message.loop_closure().step());
+      if (step < 0 || step >= next_expected_) continue;
+    } else {
+      continue;
+    }
+    Enqueue(message);
+    ++stats_.delivered_for_previous_server;
+  }
+  changed_.notify_all();
+}
+
+v1::HandOver Session::Undelivered() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  v1::HandOver undelivered;
+  for (const Outbound& out : outbound_) {
+    if (out.message.has_summary() || out.message.has_loop_closure()) {
+      *undelivered.add_messages() = out.message;
+    }
+  }
+  return undelivered;
+}
+
 int Session::next_expected_step() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return next_expected_;
@@ -234,6 +266,7 @@ int Session::Attach(int device_next_step) {
     resumed_from_ = std::max(resumed_from_, device_next_step < std::numeric_limits<int>::max()
                                                 ? device_next_step + 1
                                                 : device_next_step);
+    delivered_through_ = -1;  // the previous server's summaries go with the rest
     for (auto it = outbound_.begin(); it != outbound_.end();) {
       if (it->message.has_summary()) {
         it = outbound_.erase(it);
@@ -392,6 +425,14 @@ void Session::BackEnd() {
         // solve, and its summary as soon as it is done (the device is at most a few
         // steps past it).
         take = through_first_on_time(take);
+        // The previous server's summaries (Deliver) cover the steps through
+        // delivered_through_: the replay takes them all and the first they do not
+        // cover if it is in, and summarizes only that one.
+        size_t covered = 0;
+        while (covered < inbound_.size() && inbound_[covered].step <= delivered_through_ + 1) {
+          ++covered;
+        }
+        take = std::max(take, covered);
         restore_cycle = true;
         restore_replayed_ = true;
       } else if (behind > options_.catch_up_lag_steps) {
@@ -408,7 +449,12 @@ void Session::BackEnd() {
       }
       // A catch-up chunk's summary would be suppressed below: do not compute it.
       summarize = !CatchingUp(last_taken);
-      if (!summarize) ++stats_.suppressed_summaries;
+      if (!summarize) {
+        ++stats_.suppressed_summaries;
+      } else if (last_taken <= delivered_through_) {
+        summarize = false;  // the previous server's summary of that step goes instead
+        ++stats_.superseded_by_delivered;
+      }
     }
     std::optional<SummaryMessage> summary;
     ServerCycleSummary cycle;
@@ -438,6 +484,8 @@ void Session::BackEnd() {
     stats_.cycle_time_max_s = std::max(stats_.cycle_time_max_s, seconds);
     if (summary.has_value() && summary->server_step < resumed_from_) {
       ++stats_.resume_discarded_summaries;  // built before the device's resume was known
+    } else if (summary.has_value() && summary->server_step <= delivered_through_) {
+      ++stats_.superseded_by_delivered;  // the previous server's goes instead
     } else if (summary.has_value() && CatchingUp(summary->server_step)) {
       ++stats_.suppressed_summaries;  // the device moved past it during the cycle
     } else if (summary.has_value()) {

@@ -87,6 +87,11 @@ struct SessionStats {
   int resume_discarded_summaries = 0;
   int suppressed_packages = 0;  ///< of a replay, or dropped by a front end far behind
   int covered_packages_skipped = 0;  ///< not built: a finished cycle covered the step
+  // Summaries and packages another server built and had not sent when it handed the
+  // session over (Deliver), queued for the device; and this session's own summaries
+  // not sent because one of those covers their step.
+  int delivered_for_previous_server = 0;
+  int superseded_by_delivered = 0;
   int restored_steps = 0;   ///< from a write-ahead log or a saved map, at start
   int logged_steps = 0;     ///< appended to the write-ahead log (acknowledged durably)
   int log_errors = 0;       ///< appends that failed: the log was given up, acks volatile
@@ -128,6 +133,19 @@ class Session {
   // (SessionOptions::restore_resend_wait_s). Checked like any step: the first that fails ends the
   // restore there, and the error says which (`*restored` steps were taken).
   Status Restore(std::vector<StepMessage> steps, int* restored);
+  // After Restore, before the first Attach: the messages the server that had the
+  // session before did not send (its Undelivered), queued as if built here: each goes
+  // on the step it was due (summary_hold_steps), and a summary the device's resume
+  // makes this server discard (Attach) is discarded as well. The replay's own summaries
+  // of the steps they cover are not sent (the replay's cycle then takes the steps
+  // through the first they do not cover, and summarizes only if it reaches it), so
+  // that the device misses none of the old server's last summaries and the replay has
+  // as many steps more to finish in.
+  void Deliver(const v1::HandOver& undelivered);
+  // After Stop: the summaries and loop-closure packages built for the device and not
+  // yet sent (held for its later steps, or queued behind a stream that ended), for the
+  // server that takes the session over (Deliver). Acks are not in it.
+  v1::HandOver Undelivered() const;
   int next_expected_step() const;
   // A new stream takes over the session's messages down; returns its generation.
   // `device_next_step`: the step the device will produce next (steps before it that
@@ -204,6 +222,9 @@ class Session {
   // The newest step a finished cycle has integrated (-1: none yet).
   int integrated_through_ = -1;
   int resumed_from_ = 0;    // a summary of an earlier server step is not sent (Attach)
+  // The newest server step of a summary Deliver queued (-1: none): the session's own
+  // summaries up to it are not sent.
+  int delivered_through_ = -1;
   struct Outbound {
     std::chrono::steady_clock::time_point due;  // after the link delay
     int hold_until = -1;  // due once next_expected_ reaches it (summary_hold_steps)

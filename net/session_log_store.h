@@ -36,11 +36,20 @@ class SessionLogStore {
     v1::LogHeader header;
     std::vector<StepMessage> steps;  ///< 0 .. n-1, decoded; a bad record ends them
     std::string tail_problem;        ///< why the steps stop early ("" when they do not)
+    // What the server that had the session last left for its device (SaveUndelivered),
+    // taken: a later Open no longer finds it.
+    v1::HandOver undelivered;
   };
   // Takes ownership of the session of `device_id` and reads its stored log, to append
   // at its end (a bad record and what follows it are deleted, as a file is cut).
   virtual Status Open(const std::string& device_id, const CodecLimits& limits, Stored* stored,
                       std::unique_ptr<StepLog>* log, bool* busy) = 0;
+
+  // Keeps (replaces) with the stored log what a server handing the session over had not
+  // sent to its device (Session::Undelivered), for the next Open. Called while the
+  // session's StepLog still holds it, before it is released.
+  virtual Status SaveUndelivered(const std::string& device_id,
+                                 const v1::HandOver& undelivered) = 0;
 
   // Deletes the stored log of a closed session (its device said goodbye and its map is
   // exported or not wanted). Called while the session's StepLog still holds it.

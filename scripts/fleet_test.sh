@@ -47,6 +47,12 @@ mode=${MODE:-fleet}
 realtime=${REALTIME:-0.05}
 hold=${HOLD:-3}
 catch_up=${CATCH_UP:-30}
+# The drained server stops this long after the signal: longer than HAProxy takes to mark
+# it down and cut its streams (two failed checks, 1.5-2 s here), so that each session is
+# handed over as its stream ends, with what it had not sent yet (stopping first, it
+# would cut the streams itself and its devices' reconnects reach it again, a hand-over
+# of 1.4 s: bench/RESULTS.md, "Fleet (issue 26)", round 4, run 12).
+drain_s=${DRAIN_S:-5}
 # The kill comes this long after the start and the drain as long after it: ~20 and ~40
 # steps in, whatever REALTIME.
 phase_s=$(python3 -c "print(0.4 / $realtime)")
@@ -79,7 +85,7 @@ start_server() {  # NAME
   local wal=$CSSLAM_PG_URI
   [ "$mode" = list ] && wal=file:$out/wal_$1
   "$apps/csslam_server" --listen=127.0.0.1:0 --wal="$wal" --export_dir="$out/export" \
-    --drain_s=2 --summary_hold_steps="$hold" --catch_up_chunk_steps="$catch_up" \
+    --drain_s="$drain_s" --summary_hold_steps="$hold" --catch_up_chunk_steps="$catch_up" \
     > "$out/$1.out" 2> "$out/$1.err" &
   server_pid[$1]=$!
   pids+=("$!")
@@ -291,6 +297,11 @@ for d in devices:
             ok = False
         totals["acked_drain"] += ad + 1
         totals["restored_drain"] += rd
+        # What the drained server had built for the device and not sent, sent by the next.
+        handed = re.findall(rf"restored device {re.escape(d)} \(.*?\): \d+ steps from .*, with "
+                            rf"(\d+) messages its previous server had not sent",
+                            open(f"{out}/{last}.err", errors="replace").read())
+        totals["handed_over"] += int(handed[-1]) if handed else 0
     poses, edges = set(), collections.Counter()
     for line in open(datasets[d]):
         f = line.split()
@@ -369,7 +380,9 @@ print(f"accuracy after the kill within 10% of the undisturbed run over the same 
       f"fleet/undisturbed; errors fleet/undisturbed); {totals['rejected']} summaries rejected")
 print(f"kill: {totals['acked_kill']} steps acknowledged by the killed server's sessions, "
       f"{totals['restored_kill']} restored after it; drain: {totals['acked_drain']} acknowledged, "
-      f"{totals['restored_drain']} restored; {'no acknowledged step lost' if ok else 'FAILED'}")
+      f"{totals['restored_drain']} restored, {totals['handed_over']} summaries and packages "
+      f"the drained server had not sent handed over; "
+      f"{'no acknowledged step lost' if ok else 'FAILED'}")
 if mode == "fleet":
     import hashlib
     maps = {l.split()[0]: l.split()[1:] for l in open(f"{out}/db_maps.txt") if l.strip()}

@@ -539,6 +539,137 @@ TEST_F(DurabilityTest, WithAHoldAResentStepsSummariesLandOnTheirSteps) {
   session.Stop();
 }
 
+// A drain's hand-over: what the old session had built and not sent (summaries held for
+// the device's later steps) goes with the session (Undelivered), and the session that
+// restores it sends it (Deliver) on the steps it was due, instead of the replay's own
+// summaries of those steps: the device misses none of them, and the replay's cycle
+// has until the first step they do not cover (bench/RESULTS.md, "Fleet (issue 26)",
+// round 5).
+TEST_F(DurabilityTest, AHandedOverSessionsUnsentSummariesAreSentByTheNextOnTheirSteps) {
+  ServerOptions server_options;
+  server_options.separator_size = 20;
+  server_options.max_iterations = 5;
+  SessionOptions options;
+  options.summary_hold_steps = 3;
+  const int n = 20;
+  // The old server: n steps; what is due by the device's step n goes (the stream), the
+  // summaries of steps n - 2 and n - 1 are held for steps n + 1 and n + 2.
+  v1::HandOver undelivered;
+  {
+    Session old(header_, VariableType::kPose2, server_options, options);
+    const int generation = old.Attach(0);
+    for (int k = 0; k < n; ++k) {
+      ASSERT_TRUE(old.Accept(steps_[k]).ok());
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    const auto done = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+    while (old.stats().summaries == 0 || old.Undelivered().messages_size() == 0 ||
+           old.Undelivered().messages(old.Undelivered().messages_size() - 1)
+                   .summary().summary().server_step() != n - 1) {
+      ASSERT_LT(std::chrono::steady_clock::now(), done) << "no summary of step " << n - 1;
+      v1::ServerToDevice message;
+      old.PopOutbound(generation, std::chrono::steady_clock::now() +
+                                      std::chrono::milliseconds(50), &message);
+    }
+    v1::ServerToDevice message;
+    while (old.PopOutbound(generation, std::chrono::steady_clock::now() +
+                                           std::chrono::milliseconds(300), &message)) {
+    }
+    old.Stop();
+    undelivered = old.Undelivered();
+  }
+  std::vector<int> held;
+  for (const v1::ServerToDevice& m : undelivered.messages()) {
+    EXPECT_FALSE(m.has_ack()) << "acks are not handed over";
+    if (m.has_summary()) held.push_back(m.summary().summary().server_step());
+  }
+  ASSERT_FALSE(held.empty());
+  EXPECT_GE(held.front(), n - 2) << "a summary that was due before the hand-over";
+  EXPECT_EQ(held.back(), n - 1);
+
+  // The next server: the n logged steps, what the old one left, the device's resume at
+  // step n. Its replay does not summarize steps the old summaries cover.
+  const auto received = [&](bool deliver, std::vector<int>* summaries, SessionStats* stats) {
+    Session next(header_, VariableType::kPose2, server_options, options);
+    int restored = 0;
+    ASSERT_TRUE(next.Restore({steps_.begin(), steps_.begin() + n}, &restored).ok());
+    if (deliver) next.Deliver(undelivered);
+    const int generation = next.Attach(n);
+    v1::ServerToDevice message;
+    // Before step n + 1 is in, nothing held for it or later goes.
+    while (next.PopOutbound(generation, std::chrono::steady_clock::now() +
+                                            std::chrono::milliseconds(800), &message)) {
+      if (message.has_summary()) {
+        EXPECT_LE(message.summary().summary().server_step(), n - 3) << "sent before its step";
+      }
+    }
+    for (int k = n; k < n + 3; ++k) {
+      ASSERT_TRUE(next.Accept(steps_[k]).ok());
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+    while ((summaries->empty() || summaries->back() < n) &&
+           next.PopOutbound(generation, deadline, &message)) {
+      if (message.has_summary()) summaries->push_back(message.summary().summary().server_step());
+    }
+    *stats = next.stats();
+    next.Stop();
+  };
+  std::vector<int> summaries;
+  SessionStats stats;
+  received(true, &summaries, &stats);
+  std::vector<int> expected = held;
+  expected.push_back(n);
+  EXPECT_EQ(summaries, expected) << "the old server's summaries, then the first of the next";
+  EXPECT_EQ(stats.delivered_for_previous_server, undelivered.messages_size());
+  EXPECT_EQ(stats.superseded_by_delivered, 1) << "the replay's summary of step " << n - 1;
+  EXPECT_EQ(stats.restore_cycle_steps, n);
+  // Without them the replay ends at step n - 2 (the first whose summary can still land on
+  // its step) and summarizes it.
+  summaries.clear();
+  received(false, &summaries, &stats);
+  ASSERT_FALSE(summaries.empty());
+  EXPECT_EQ(summaries.front(), n - 2);
+  EXPECT_EQ(summaries.back(), n);
+  EXPECT_EQ(stats.superseded_by_delivered, 0);
+}
+
+// A spatial session discards what it had queued at a resume (Server::DeviceResumed):
+// the previous server's summaries too, and its replay is not shortened by them.
+TEST_F(DurabilityTest, ASpatialSessionDiscardsThePreviousServersSummariesAtTheResume) {
+  ServerOptions server_options;
+  server_options.separator_size = 20;
+  server_options.max_iterations = 5;
+  server_options.policy = SeparatorPolicy::kSpatial;
+  v1::LogHeader header = header_;
+  header.mutable_config()->set_config("spatial");
+  v1::HandOver undelivered;
+  v1::ServerToDevice* summary = undelivered.add_messages();
+  summary->mutable_summary()->mutable_summary()->set_server_step(14);
+  v1::ServerToDevice* ahead = undelivered.add_messages();  // not of the restored history
+  ahead->mutable_summary()->mutable_summary()->set_server_step(15);
+  undelivered.add_messages()->mutable_ack()->set_received_through(14);  // not a hand-over's
+  Session session(header, VariableType::kPose2, server_options, SessionOptions());
+  int restored = 0;
+  ASSERT_TRUE(session.Restore({steps_.begin(), steps_.begin() + 15}, &restored).ok());
+  session.Deliver(undelivered);
+  EXPECT_EQ(session.stats().delivered_for_previous_server, 1);
+  const int generation = session.Attach(15);
+  EXPECT_GE(session.stats().resume_discarded_summaries, 1);
+  for (int k = 15; k < 18; ++k) ASSERT_TRUE(session.Accept(steps_[k]).ok());
+  std::vector<int> summaries;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  v1::ServerToDevice message;
+  while ((summaries.empty() || summaries.back() < 17) &&
+         session.PopOutbound(generation, deadline, &message)) {
+    if (message.has_summary()) summaries.push_back(message.summary().summary().server_step());
+  }
+  ASSERT_FALSE(summaries.empty());
+  for (const int step : summaries) EXPECT_GE(step, 16) << "a summary before the resume's step";
+  EXPECT_EQ(session.stats().superseded_by_delivered, 0);
+  session.Stop();
+}
+
 // A logged step the session would refuse (an edge to a variable that does not exist)
 // ends the log there, like a corrupt record: the steps before it are restored and the
 // rest is cut.

@@ -243,6 +243,45 @@ TEST_F(PostgresStepLogTest, OneOwnerAtATimeAndTakenOverWhenReleased) {
   EXPECT_EQ(stored.steps.size(), 1u);
 }
 
+// A drain's hand-over: what the old server had not sent goes with the log to the next
+// Open, once (a later Open, a new device process's Create do not find it again).
+TEST_F(PostgresStepLogTest, WhatAServerHadNotSentGoesToTheNextOpenOnce) {
+  v1::HandOver undelivered;
+  undelivered.add_messages()->mutable_summary()->mutable_summary()->set_server_step(3);
+  undelivered.add_messages()->mutable_loop_closure()->set_step(4);
+  {
+    std::unique_ptr<StepLog> log;
+    bool busy = false;
+    ASSERT_TRUE(store_->Create(header_, &log, &busy).ok());
+    for (int k = 0; k < 5; ++k) ASSERT_TRUE(log->Append(steps_[k]).ok());
+    ASSERT_TRUE(store_->SaveUndelivered(id_, undelivered).ok());
+  }
+  std::unique_ptr<PostgresLogStore> other;
+  ASSERT_TRUE(PostgresLogStore::Connect(options_, &other).ok());
+  SessionLogStore::Stored stored;
+  bool busy = false;
+  {
+    std::unique_ptr<StepLog> log;
+    ASSERT_TRUE(other->Open(id_, CodecLimits(), &stored, &log, &busy).ok());
+    EXPECT_EQ(stored.steps.size(), 5u);
+    EXPECT_EQ(stored.undelivered.SerializeAsString(), undelivered.SerializeAsString());
+  }
+  {
+    std::unique_ptr<StepLog> log;
+    ASSERT_TRUE(other->Open(id_, CodecLimits(), &stored, &log, &busy).ok());
+    EXPECT_EQ(stored.steps.size(), 5u);
+    EXPECT_EQ(stored.undelivered.messages_size(), 0) << "taken by the Open before";
+    ASSERT_TRUE(other->SaveUndelivered(id_, undelivered).ok());
+  }
+  {
+    std::unique_ptr<StepLog> log;
+    ASSERT_TRUE(store_->Create(header_, &log, &busy).ok());  // a new device process
+  }
+  std::unique_ptr<StepLog> log;
+  ASSERT_TRUE(other->Open(id_, CodecLimits(), &stored, &log, &busy).ok());
+  EXPECT_EQ(stored.undelivered.messages_size(), 0) << "deleted with the log it came with";
+}
+
 TEST_F(PostgresStepLogTest, CreateReplacesAndRemoveDeletes) {
   {
     std::unique_ptr<StepLog> log;
