@@ -589,6 +589,7 @@ TEST_F(DurabilityTest, AHandedOverSessionsUnsentSummariesAreSentByTheNextOnTheir
 
   // The next server: the n logged steps, what the old one left, the device's resume at
   // step n. Its replay does not summarize steps the old summaries cover.
+  std::vector<std::string> sent;  // the summaries the next server sent, as on the wire
   const auto received = [&](bool deliver, std::vector<int>* summaries, SessionStats* stats) {
     Session next(header_, VariableType::kPose2, server_options, options);
     int restored = 0;
@@ -610,7 +611,10 @@ TEST_F(DurabilityTest, AHandedOverSessionsUnsentSummariesAreSentByTheNextOnTheir
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
     while ((summaries->empty() || summaries->back() < n) &&
            next.PopOutbound(generation, deadline, &message)) {
-      if (message.has_summary()) summaries->push_back(message.summary().summary().server_step());
+      if (message.has_summary()) {
+        summaries->push_back(message.summary().summary().server_step());
+        sent.push_back(message.SerializeAsString());
+      }
     }
     *stats = next.stats();
     next.Stop();
@@ -621,17 +625,27 @@ TEST_F(DurabilityTest, AHandedOverSessionsUnsentSummariesAreSentByTheNextOnTheir
   std::vector<int> expected = held;
   expected.push_back(n);
   EXPECT_EQ(summaries, expected) << "the old server's summaries, then the first of the next";
+  std::vector<std::string> old_summaries;
+  for (const v1::ServerToDevice& m : undelivered.messages()) {
+    if (m.has_summary()) old_summaries.push_back(m.SerializeAsString());
+  }
+  ASSERT_GE(sent.size(), old_summaries.size());
+  EXPECT_EQ(std::vector<std::string>(sent.begin(), sent.begin() + old_summaries.size()),
+            old_summaries) << "not the old server's own";
   EXPECT_EQ(stats.delivered_for_previous_server, undelivered.messages_size());
   EXPECT_EQ(stats.superseded_by_delivered, 1) << "the replay's summary of step " << n - 1;
   EXPECT_EQ(stats.restore_cycle_steps, n);
   // Without them the replay ends at step n - 2 (the first whose summary can still land on
   // its step) and summarizes it.
   summaries.clear();
+  sent.clear();
   received(false, &summaries, &stats);
   ASSERT_FALSE(summaries.empty());
   EXPECT_EQ(summaries.front(), n - 2);
   EXPECT_EQ(summaries.back(), n);
   EXPECT_EQ(stats.superseded_by_delivered, 0);
+  EXPECT_EQ(stats.restore_cycle_steps, n - 1);
+  EXPECT_NE(sent.front(), old_summaries.front());
 }
 
 // A spatial session discards what it had queued at a resume (Server::DeviceResumed):
