@@ -273,22 +273,33 @@ void OffloadService::HandOver(const std::string& device_id, Session* session) {
     std::lock_guard<std::mutex> lock(mutex_);
     draining = draining_;
   }
-  session->Stop();
-  if (options_.log_store != nullptr) {
-    // What it had built for its device and not sent (summaries and packages held for
-    // the device's later steps) goes with the session, before its ownership does: the
-    // server that restores it next sends them on their steps (Session::Deliver).
+  // With a log store, what the session had built for its device and not sent
+  // (summaries and packages held for the device's later steps) goes with it, before
+  // its ownership does: the server that restores it next sends them on their steps
+  // (Session::Deliver).
+  const auto keep_undelivered = [&] {
+    if (options_.log_store == nullptr) return;
     const v1::HandOver undelivered = session->Undelivered();
-    if (undelivered.messages_size() > 0) {
-      const Status kept = options_.log_store->SaveUndelivered(device_id, undelivered);
-      if (!kept.ok()) LOG(WARNING) << "server: " << kept.message() << " (its next server rebuilds them)";
-    }
-  }
+    if (undelivered.messages_size() == 0) return;
+    const Status kept = options_.log_store->SaveUndelivered(device_id, undelivered);
+    if (!kept.ok()) LOG(WARNING) << "server: " << kept.message() << " (its next server rebuilds them)";
+  };
   if (draining && options_.log_store != nullptr) {
     // The session lives on in the store, and the server that takes it over saves its
-    // map: none here, so that its device waits for nothing but the cycle in progress.
+    // map: none here. Its device is reconnecting meanwhile, its next server waiting
+    // for the session's lock: released at once, not after the cycle or package in
+    // progress (0.1-0.5 s on a loaded machine; its summary comes from the next
+    // server's replay instead), which finishes on its own before Stop returns.
+    const auto start = SteadyClock::now();
+    session->Halt();
+    keep_undelivered();
     session->ReleaseLog();
+    LOG(INFO) << "server: draining: released the session of " << device_id << " in "
+              << std::chrono::duration<double>(SteadyClock::now() - start).count() << " s";
+    session->Stop();
   } else {
+    session->Stop();
+    keep_undelivered();
     Export(session);
     session->ReleaseLog();
   }

@@ -33,12 +33,16 @@ Session::Session(const v1::LogHeader& header, VariableType type,
 
 Session::~Session() { Stop(); }
 
-void Session::Stop() {
+void Session::Halt() {
   {
     std::lock_guard<std::mutex> lock(mutex_);
     stopping_ = true;
   }
   changed_.notify_all();
+}
+
+void Session::Stop() {
+  Halt();
   if (front_.joinable()) front_.join();
   if (back_.joinable()) back_.join();
 }

@@ -142,7 +142,7 @@ class Session {
   // that the device misses none of the old server's last summaries and the replay has
   // as many steps more to finish in.
   void Deliver(const v1::HandOver& undelivered);
-  // After Stop: the summaries and loop-closure packages built for the device and not
+  // After Halt or Stop: the summaries and loop-closure packages built for the device and not
   // yet sent (held for its later steps, or queued behind a stream that ended), for the
   // server that takes the session over (Deliver). Acks are not in it.
   v1::HandOver Undelivered() const;
@@ -163,6 +163,10 @@ class Session {
   bool stopped() const;
   // Stops and joins both threads (a running cycle is finished first).
   void Stop();
+  // Stops without waiting: no cycle or package is started after it, the one running
+  // finishes on its own (Stop joins it). For a hand-over that must not wait on a cycle:
+  // what that cycle builds is not in Undelivered taken before Stop.
+  void Halt();
   // After Stop: integrates the steps still queued (one cycle) and writes the map,
   // DIR/DEVICE_ID.g2o and DIR/DEVICE_ID.map (net/session_map.h).
   Status ExportMap(const std::string& dir);
