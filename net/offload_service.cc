@@ -554,7 +554,9 @@ std::string OffloadService::PageIn(const v1::Hello& hello) {
     SessionLogStore::Stored stored;
     std::unique_ptr<StepLog> log;
     bool busy = false;
+    const auto start = SteadyClock::now();
     const Status opened = options_.log_store->Open(id, options_.limits, &stored, &log, &busy);
+    const double open_s = std::chrono::duration<double>(SteadyClock::now() - start).count();
     if (!opened.ok()) {
       // Not a new session instead: that would replace the stored history.
       LOG(WARNING) << "server: cannot page in " << id << " now: " << opened.message();
@@ -576,7 +578,10 @@ std::string OffloadService::PageIn(const v1::Hello& hello) {
       }
       LOG(INFO) << "server: restored device " << id << " (" << stored.header.config().config()
                 << "): " << steps << " steps from " << options_.log_store->where()
-                << ", with " << undelivered << " messages its previous server had not sent";
+                << ", with " << undelivered << " messages its previous server had not sent ("
+                << open_s << " s to own and read it, "
+                << std::chrono::duration<double>(SteadyClock::now() - start).count() - open_s
+                << " s to restore it)";
       return "";
     }
     log.reset();
