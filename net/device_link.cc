@@ -181,12 +181,16 @@ void DeviceLink::Run() {
       }
     }
     const int connections_before = stats().connections;
+    const auto started = std::chrono::steady_clock::now();
     RunStream(options_.servers[index]);
     if (stats().connections > connections_before) {
-      // It was up: try the same server again first, after the shortest backoff (a
-      // stream that keeps dying at once must not spin).
+      // It was up: try the same address again first (behind a balancer, the server
+      // that takes the session over), at once after a stream that lived (a drain's
+      // hand-over: every step without a stream is a step without summaries), after
+      // the shortest backoff after one that died at once (it must not spin).
       backoff = options_.backoff_initial_s;
-      if (!WaitFor(backoff)) return;
+      constexpr std::chrono::seconds kLived(1);
+      if (std::chrono::steady_clock::now() - started < kLived && !WaitFor(backoff)) return;
       continue;
     }
     index = (index + 1) % n;  // fail over
