@@ -287,9 +287,9 @@ void OffloadService::HandOver(const std::string& device_id, Session* session) {
   if (draining && options_.log_store != nullptr) {
     // The session lives on in the store, and the server that takes it over saves its
     // map: none here. Its device is reconnecting meanwhile, its next server waiting
-    // for the session's lock: released at once, not after the cycle or package in
-    // progress (0.1-0.5 s on a loaded machine; its summary comes from the next
-    // server's replay instead), which finishes on its own before Stop returns.
+    // for the session's lock: released once the cycle in progress has queued its
+    // summary (which the next server's replay would deliver a whole solve later), not
+    // after the front end's package in progress, which finishes before Stop returns.
     const auto start = SteadyClock::now();
     session->Halt();
     keep_undelivered();

@@ -34,15 +34,18 @@ Session::Session(const v1::LogHeader& header, VariableType type,
 Session::~Session() { Stop(); }
 
 void Session::Halt() {
+  std::unique_lock<std::mutex> lock(mutex_);
+  stopping_ = true;
+  changed_.notify_all();
+  changed_.wait(lock, [this] { return !cycling_; });
+}
+
+void Session::Stop() {
   {
     std::lock_guard<std::mutex> lock(mutex_);
     stopping_ = true;
   }
   changed_.notify_all();
-}
-
-void Session::Stop() {
-  Halt();
   if (front_.joinable()) front_.join();
   if (back_.joinable()) back_.join();
 }
@@ -446,6 +449,7 @@ void Session::BackEnd() {
       } else {
         take = through_first_on_time(take);
       }
+      cycling_ = true;
       for (size_t i = 0; i < take; ++i) {
         last_taken = inbound_.front().step;
         server_.Receive(inbound_.front());
@@ -496,6 +500,7 @@ void Session::BackEnd() {
       Enqueue(std::move(message));
       ++stats_.summaries;
     }
+    cycling_ = false;
     changed_.notify_all();
   }
 }

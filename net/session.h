@@ -163,9 +163,12 @@ class Session {
   bool stopped() const;
   // Stops and joins both threads (a running cycle is finished first).
   void Stop();
-  // Stops without waiting: no cycle or package is started after it, the one running
-  // finishes on its own (Stop joins it). For a hand-over that must not wait on a cycle:
-  // what that cycle builds is not in Undelivered taken before Stop.
+  // Stops without joining: no cycle or package is started after it, and it returns
+  // once the back end's cycle in progress (if any) has queued its summary, without
+  // waiting for the front end's package in progress (Stop joins both). For a hand-over
+  // (Undelivered, then ReleaseLog): the cycle's summary would otherwise have to come
+  // from the next server's replay, a whole solve later; a package of the same step
+  // lands with that summary under a hold, and is only early loop closure without one.
   void Halt();
   // After Stop: integrates the steps still queued (one cycle) and writes the map,
   // DIR/DEVICE_ID.g2o and DIR/DEVICE_ID.map (net/session_map.h).
@@ -242,6 +245,7 @@ class Session {
   std::chrono::steady_clock::time_point last_arrival_;  // of the newest step
   std::chrono::steady_clock::duration step_gap_{};       // between the last two steps
   bool stopping_ = false;
+  bool cycling_ = false;  // the back end has taken steps and not yet queued their summary
   int generation_ = 0;
   SessionStats stats_;
   std::thread front_;

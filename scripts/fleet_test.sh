@@ -242,6 +242,7 @@ python3 - "$out" "$mode" "$victim" "$kill_t" "$drained" "$drain_t" "$last" "${de
 import collections, csv, json, os, re, sys
 out, mode, victim, kill_t, drained, drain_t, last = sys.argv[1:8]
 kill_t, drain_t = float(kill_t), float(drain_t)
+strict = os.environ.get("STRICT_ACCURACY", "0") == "1"
 rest = sys.argv[8:]
 n = len(rest) // 2
 devices, datasets = rest[:n], dict(zip(rest[:n], rest[n:]))
@@ -362,8 +363,11 @@ for d in devices:
         totals["not_comparable"] += 1
         print(f"  {d}: {late(rows[d])} / {late(base_rows[d])} steps taken late (fleet / "
               f"undisturbed): off its clock, the accuracy comparison is not made")
-    if not within and comparable and os.environ.get("STRICT_ACCURACY", "0") == "1":
+    if not within and comparable and strict:
         ok = False
+        print(f"  {d}: FAIL: mean error after the kill {error:.3f} m against {base:.3f} m "
+              f"undisturbed over the same steps: more than 10% (and 1 cm) worse "
+              f"(STRICT_ACCURACY=0 reports it only)")
     totals["offline"] += offline
     print(f"{d:>8} {ak + 1:>10} {in_db:>6} {rk:>9} {ad + 1:>11} {rd:>9} {steps:>6} {answered:>8} "
           f"{link['durable_through'] + 1:>8} {len(got_poses):>5}/{len(poses):<5} "
