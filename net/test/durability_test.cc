@@ -575,8 +575,10 @@ TEST_F(DurabilityTest, AHandedOverSessionsUnsentSummariesAreSentByTheNextOnTheir
     while (old.PopOutbound(generation, std::chrono::steady_clock::now() +
                                            std::chrono::milliseconds(300), &message)) {
     }
-    old.Stop();
+    old.Halt();  // as a drain's hand-over: its cycle in progress done, not joined
     undelivered = old.Undelivered();
+    old.Stop();
+    EXPECT_EQ(old.Undelivered().SerializeAsString(), undelivered.SerializeAsString());
   }
   std::vector<int> held;
   for (const v1::ServerToDevice& m : undelivered.messages()) {
