@@ -179,7 +179,8 @@ class Session {
   std::string log_path() const;
   // Gives the write-ahead log up (closes it; a log store's ownership of the session
   // goes with it), so that another server may take the session over: after Stop and
-  // the map's export, when a draining server hands its sessions over. A step accepted
+  // the map's export at a shutdown, after Halt and Undelivered when a draining server
+  // hands a session over (its map is the next server's to save). A step accepted
   // after it is acknowledged as not durable (the device keeps it for a resend).
   void ReleaseLog();
 
