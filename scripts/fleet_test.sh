@@ -23,10 +23,13 @@
 # (default 3): each summary lands HOLD steps after its step whatever the machine's load,
 # so that the two runs differ by the failover, not by when this machine's scheduler let
 # a cycle finish; the mean error from the kill to the end is compared with the
-# undisturbed run's over the same steps, within 10% reported, a failure only with
-# STRICT_ACCURACY=1 (M3500's error still swings past it in some runs when the drain's
-# hand-over lands on its loop closures and the restored history's replay cycle is slow
-# on a loaded machine: bench/RESULTS.md, "Fleet (issue 26)", rounds 3 and 4).
+# undisturbed run's over the same steps, within 10% (1 cm of slack) reported for every
+# device that kept to its clock, a failure (naming the device and its two errors) only
+# with STRICT_ACCURACY=1: M3500 meets it since the drained server's unsent summaries go
+# with the session to the next server, but the spatial device (synth) still misses it
+# when the drain's hand-over lands on its loop closures (steps 58-62): a spatial
+# session's summaries wait for the step after the resume (Server::DeviceResumed)
+# (bench/RESULTS.md, "Fleet (issue 26)", rounds 3-5).
 # A summary refused as missing a separator fails the test (a restored session's record
 # of what the device holds: Server::DeviceResumed). HOLD=0:
 # summaries as they come (the comparison then swings by more than 10% run to run:
@@ -47,6 +50,12 @@ mode=${MODE:-fleet}
 realtime=${REALTIME:-0.05}
 hold=${HOLD:-3}
 catch_up=${CATCH_UP:-30}
+# The drained server stops this long after the signal: longer than HAProxy takes to mark
+# it down and cut its streams (two failed checks, 1.5-2 s here), so that each session is
+# handed over as its stream ends, with what it had not sent yet (stopping first, it
+# would cut the streams itself and its devices' reconnects reach it again, a hand-over
+# of 1.4 s: bench/RESULTS.md, "Fleet (issue 26)", round 4, run 12).
+drain_s=${DRAIN_S:-5}
 # The kill comes this long after the start and the drain as long after it: ~20 and ~40
 # steps in, whatever REALTIME.
 phase_s=$(python3 -c "print(0.4 / $realtime)")
@@ -79,7 +88,7 @@ start_server() {  # NAME
   local wal=$CSSLAM_PG_URI
   [ "$mode" = list ] && wal=file:$out/wal_$1
   "$apps/csslam_server" --listen=127.0.0.1:0 --wal="$wal" --export_dir="$out/export" \
-    --drain_s=2 --summary_hold_steps="$hold" --catch_up_chunk_steps="$catch_up" \
+    --drain_s="$drain_s" --summary_hold_steps="$hold" --catch_up_chunk_steps="$catch_up" \
     > "$out/$1.out" 2> "$out/$1.err" &
   server_pid[$1]=$!
   pids+=("$!")
@@ -236,6 +245,7 @@ python3 - "$out" "$mode" "$victim" "$kill_t" "$drained" "$drain_t" "$last" "${de
 import collections, csv, json, os, re, sys
 out, mode, victim, kill_t, drained, drain_t, last = sys.argv[1:8]
 kill_t, drain_t = float(kill_t), float(drain_t)
+strict = os.environ.get("STRICT_ACCURACY", "0") == "1"
 rest = sys.argv[8:]
 n = len(rest) // 2
 devices, datasets = rest[:n], dict(zip(rest[:n], rest[n:]))
@@ -291,6 +301,11 @@ for d in devices:
             ok = False
         totals["acked_drain"] += ad + 1
         totals["restored_drain"] += rd
+        # What the drained server had built for the device and not sent, sent by the next.
+        handed = re.findall(rf"restored device {re.escape(d)} \(.*?\): \d+ steps from .*, with "
+                            rf"(\d+) messages its previous server had not sent",
+                            open(f"{out}/{last}.err", errors="replace").read())
+        totals["handed_over"] += int(handed[-1]) if handed else 0
     poses, edges = set(), collections.Counter()
     for line in open(datasets[d]):
         f = line.split()
@@ -351,8 +366,11 @@ for d in devices:
         totals["not_comparable"] += 1
         print(f"  {d}: {late(rows[d])} / {late(base_rows[d])} steps taken late (fleet / "
               f"undisturbed): off its clock, the accuracy comparison is not made")
-    if not within and comparable and os.environ.get("STRICT_ACCURACY", "0") == "1":
+    if not within and comparable and strict:
         ok = False
+        print(f"  {d}: FAIL: mean error after the kill {error:.3f} m against {base:.3f} m "
+              f"undisturbed over the same steps: more than 10% (and 1 cm) worse "
+              f"(STRICT_ACCURACY=0 reports it only)")
     totals["offline"] += offline
     print(f"{d:>8} {ak + 1:>10} {in_db:>6} {rk:>9} {ad + 1:>11} {rd:>9} {steps:>6} {answered:>8} "
           f"{link['durable_through'] + 1:>8} {len(got_poses):>5}/{len(poses):<5} "
@@ -369,7 +387,9 @@ print(f"accuracy after the kill within 10% of the undisturbed run over the same 
       f"fleet/undisturbed; errors fleet/undisturbed); {totals['rejected']} summaries rejected")
 print(f"kill: {totals['acked_kill']} steps acknowledged by the killed server's sessions, "
       f"{totals['restored_kill']} restored after it; drain: {totals['acked_drain']} acknowledged, "
-      f"{totals['restored_drain']} restored; {'no acknowledged step lost' if ok else 'FAILED'}")
+      f"{totals['restored_drain']} restored, {totals['handed_over']} summaries and packages "
+      f"the drained server had not sent handed over; "
+      f"{'no acknowledged step lost' if ok else 'FAILED'}")
 if mode == "fleet":
     import hashlib
     maps = {l.split()[0]: l.split()[1:] for l in open(f"{out}/db_maps.txt") if l.strip()}
