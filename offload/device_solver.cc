@@ -13,8 +13,9 @@ namespace csslam {
 
 DeviceSolver::DeviceSolver(const DeviceSolverOptions& options)
     : options_(options),
-      core_(CondensedCoreOptions{options.inline_relinearization ==
-                                 InlineRelinearization::kRecenter}) {}
+      core_(CondensedCoreOptions{
+          options.inline_relinearization == InlineRelinearization::kRecenter,
+          options.relinearize_hold_below_rad}) {}
 
 DeviceSolver::~DeviceSolver() = default;
 
