@@ -12,6 +12,7 @@
 
 #include "estimator/linear/schur_complement.h"
 #include "estimator/linear/sparse_cholesky.h"
+#include "estimator/linear/block_sparse_cholesky.h"
 #include "estimator/linear/dense_cholesky.h"
 #include "estimator/linear/normal_equations.h"
 #include "estimator/scoped_timer.h"
@@ -54,7 +55,23 @@ struct CondensedCore::Covariance {
   // column of H_SD a solve through all of S, 94-97% of it zeros on the slowest
   // relinearizations (2.3-2.9 ms of their 7-9).
   std::vector<std::unique_ptr<SparseCholesky>> blocks;
+  // SE(3) components: factored by BlockSparseCholesky (6 x 6 blocks, their variables
+  // in an AMD order of the component's block graph) instead of CHOLMOD, where the
+  // entry `blocked` marks. Why: sphere2500's cores (1,200-1,500 sparse dimensions, a
+  // 600-column coupling) spent 95 ms of a 130 ms relinearization in CHOLMOD's
+  // simplicial solves for H_SS⁻¹ H_SD (bench/RESULTS.md, "Right in 3D, fourth round").
+  std::vector<std::unique_ptr<BlockSparseCholesky>> pose_blocks;
+  std::vector<char> blocked;
   std::vector<int> block_start;
+  // H_bb⁻¹ b for block b.
+  Eigen::MatrixXd SolveBlock(size_t k, const Eigen::MatrixXd& b) {
+    if (k < blocked.size() && blocked[k]) {
+      Eigen::MatrixXd x;
+      pose_blocks[k]->Solve(b, &x);
+      return x;
+    }
+    return blocks[k]->Solve(b);
+  }
   Eigen::SparseMatrix<double> h_sd;   // H_SD (|S| x |D|)
   // Dense model: the LLT of H permuted to [E, trailing], as above with S empty.
   bool dense = false;
@@ -80,8 +97,8 @@ struct CondensedCore::Covariance {
       if (needed != nullptr && !(*needed)[k]) continue;
       const int start = block_start[k], size = block_start[k + 1] - start;
       if (!(b.middleRows(start, size).array() != 0.0).any()) continue;
-      Eigen::MatrixXd piece = b.middleRows(start, size);
-      b.middleRows(start, size) = blocks[k]->Solve(piece);
+      const Eigen::MatrixXd piece = b.middleRows(start, size);
+      b.middleRows(start, size) = SolveBlock(k, piece);
     }
   }
   // H⁻¹ rhs.
@@ -135,7 +152,15 @@ struct CondensedCore::Covariance {
     std::int64_t bytes = static_cast<std::int64_t>(factor.size()) * sizeof(double) +
                          static_cast<std::int64_t>(position.size()) * sizeof(int);
     if (hybrid) {
-      for (const auto& block : blocks) bytes += block->Bytes();
+      for (size_t k = 0; k < blocks.size(); ++k) {
+        if (k < blocked.size() && blocked[k]) {
+          const std::int64_t diagonal = (block_start[k + 1] - block_start[k]) / 6;
+          bytes += (pose_blocks[k]->lower_blocks() + 2 * diagonal) * 36 *
+                   static_cast<std::int64_t>(sizeof(double));
+        } else {
+          bytes += blocks[k]->Bytes();
+        }
+      }
       bytes += static_cast<std::int64_t>(block_start.size()) * sizeof(int) +
                static_cast<std::int64_t>(h_sd.nonZeros()) *
                    static_cast<std::int64_t>(sizeof(double) + sizeof(int));
@@ -501,6 +526,54 @@ bool CondensedCore::FactorHybrid(const std::vector<Key>& last, Covariance* covar
     if (added) components.emplace_back();
     components[it->second].push_back(s_keys[i]);
   }
+  // An SE(3) component in an AMD order of its block graph (BlockSparseCholesky
+  // factors as stored); CHOLMOD orders its own.
+  const bool poses3 = std::all_of(s_keys.begin(), s_keys.end(), [this](Key key) {
+    return all_.at(key) == VariableType::kPose3;
+  });
+  if (poses3) {
+    std::unordered_map<Key, int> index_of;
+    std::vector<int> component_of(s_keys.size()), local(s_keys.size());
+    for (size_t c = 0; c < components.size(); ++c) {
+      for (size_t i = 0; i < components[c].size(); ++i) {
+        index_of[components[c][i]] = static_cast<int>(i);
+      }
+    }
+    for (size_t i = 0; i < s_keys.size(); ++i) {
+      const int c = component_of_root.at(root(static_cast<int>(i)));
+      component_of[i] = c;
+      local[i] = index_of.at(s_keys[i]);
+    }
+    std::vector<std::vector<std::vector<int>>> above(components.size());  // upper pattern
+    for (size_t c = 0; c < components.size(); ++c) above[c].resize(components[c].size());
+    for (int col = 0; col < hessian_.outerSize(); ++col) {
+      const int vc = variable_of[col];
+      if (vc < 0) continue;
+      for (Eigen::SparseMatrix<double>::InnerIterator it(hessian_, col); it; ++it) {
+        const int vr = variable_of[it.row()];
+        if (vr < 0 || local[vr] >= local[vc]) continue;
+        above[component_of[vc]][local[vc]].push_back(local[vr]);
+      }
+    }
+    SparseCholesky ordering;
+    for (size_t c = 0; c < components.size(); ++c) {
+      const int count = static_cast<int>(components[c].size());
+      if (count < 3) continue;
+      std::vector<int> starts = {0}, rows;
+      for (std::vector<int>& column : above[c]) {
+        std::sort(column.begin(), column.end());
+        column.erase(std::unique(column.begin(), column.end()), column.end());
+        rows.insert(rows.end(), column.begin(), column.end());
+        starts.push_back(static_cast<int>(rows.size()));
+      }
+      if (rows.empty()) continue;
+      std::vector<int> permutation(count);
+      if (!ordering.AmdOrdering(count, starts.data(), rows.data(), permutation.data())) continue;
+      std::vector<Key> ordered(count);
+      for (int k = 0; k < count; ++k) ordered[k] = components[c][permutation[k]];
+      components[c] = std::move(ordered);
+    }
+  }
   std::vector<int>& position = covariance->position;
   position.assign(n, -1);
   covariance->block_start.assign(1, 0);
@@ -568,14 +641,43 @@ bool CondensedCore::FactorHybrid(const std::vector<Key>& last, Covariance* covar
   // touches only: G_b = H_{S_b,D_b}, update G_bᵀ H_bb⁻¹ G_b.
   if (static_cast<int>(covariance->blocks.size()) != block_count) {
     covariance->blocks.clear();
+    covariance->pose_blocks.clear();
     for (int b = 0; b < block_count; ++b) {
       covariance->blocks.push_back(std::make_unique<SparseCholesky>());
+      covariance->pose_blocks.push_back(std::make_unique<BlockSparseCholesky>());
     }
   }
+  covariance->blocked.assign(block_count, 0);
   for (int b = 0; b < block_count; ++b) {
     const int size = covariance->block_start[b + 1] - covariance->block_start[b];
     Eigen::SparseMatrix<double> block(size, size);
-    block.setFromTriplets(ss[b].begin(), ss[b].end());
+    if (poses3) {
+      // Whole 6 x 6 blocks (the diagonal ones' upper triangles), zeros kept.
+      std::map<std::pair<int, int>, Eigen::Matrix<double, 6, 6>> whole;
+      for (const Eigen::Triplet<double>& t : ss[b]) {
+        auto [it, added] = whole.try_emplace({t.row() / 6, t.col() / 6});
+        if (added) it->second.setZero();
+        it->second(t.row() % 6, t.col() % 6) = t.value();
+      }
+      std::vector<Eigen::Triplet<double>> entries;
+      for (const auto& [at, values] : whole) {
+        for (int c = 0; c < 6; ++c) {
+          for (int r = 0; r < (at.first == at.second ? c + 1 : 6); ++r) {
+            entries.emplace_back(6 * at.first + r, 6 * at.second + c, values(r, c));
+          }
+        }
+      }
+      block.setFromTriplets(entries.begin(), entries.end());
+      // (The analysis is kept while the pattern is the same: a relinearized core's.)
+      BlockSparseCholesky& factor = *covariance->pose_blocks[b];
+      if (factor.Analyze(block, size, 6)) {
+        if (!factor.Factor(block, block.valuePtr())) return false;
+        covariance->blocked[b] = 1;
+        continue;
+      }
+    } else {
+      block.setFromTriplets(ss[b].begin(), ss[b].end());
+    }
     if (!Factored(*covariance->blocks[b], block)) return false;
   }
   std::vector<std::vector<int>> columns_of(block_count);  // the D columns each touches
@@ -590,13 +692,35 @@ bool CondensedCore::FactorHybrid(const std::vector<Key>& last, Covariance* covar
     const std::vector<int>& columns = columns_of[b];
     if (columns.empty()) continue;
     const int start = covariance->block_start[b], size = covariance->block_start[b + 1] - start;
+    // G_b dense (the solve's right-hand side) and sparse (the product with the
+    // solution: H_SD has a few entries per column, its dense product was most of a
+    // relinearization of sphere2500's cores, bench/RESULTS.md "Right in 3D, fourth round").
     Eigen::MatrixXd g = Eigen::MatrixXd::Zero(size, columns.size());
+    std::vector<Eigen::Triplet<double>> entries;
     for (size_t j = 0; j < columns.size(); ++j) {
       for (Eigen::SparseMatrix<double>::InnerIterator it(h_sd, columns[j]); it; ++it) {
-        if (block_of[it.row()] == b) g(it.row() - start, j) = it.value();
+        if (block_of[it.row()] != b) continue;
+        g(it.row() - start, j) = it.value();
+        entries.emplace_back(it.row() - start, static_cast<int>(j), it.value());
       }
     }
-    const Eigen::MatrixXd update = SchurUpdate(*covariance->blocks[b], g);
+    Eigen::SparseMatrix<double> g_sparse(size, static_cast<int>(columns.size()));
+    g_sparse.setFromTriplets(entries.begin(), entries.end());
+    const Eigen::MatrixXd solved = covariance->SolveBlock(b, g);
+    // G_bᵀ X entry by entry: (k, j) is G_b's column k (a few entries) against X's
+    // column j.
+    const int m = static_cast<int>(g_sparse.cols());
+    Eigen::MatrixXd update(m, m);
+    for (int j = 0; j < m; ++j) {
+      const double* x = solved.col(j).data();
+      for (int k = 0; k < m; ++k) {
+        double sum = 0.0;
+        for (Eigen::SparseMatrix<double>::InnerIterator it(g_sparse, k); it; ++it) {
+          sum += it.value() * x[it.row()];
+        }
+        update(k, j) = sum;
+      }
+    }
     for (size_t j = 0; j < columns.size(); ++j) {
       for (size_t i = 0; i < columns.size(); ++i) h_dd(columns[i], columns[j]) -= update(i, j);
     }
