@@ -738,22 +738,10 @@ bool CondensedCore::FactorDenseTimed(Covariance* covariance) {
 }
 
 Status CondensedCore::Factorize(const std::vector<Key>& last) {
-  return FactorizeOrdered(last, {}, 0);
-}
-
-Status CondensedCore::FactorizeOrdered(const std::vector<Key>& last,
-                                       const std::vector<Key>& leading, int reused) {
-  // A sparse model factorized again (Relinearize) keeps its CHOLMOD analysis; a dense
-  // one keeps its factor when its leading block is reused.
+  // A sparse model factorized again (Relinearize) keeps its CHOLMOD analysis.
   std::unique_ptr<Covariance> covariance = std::move(covariance_);
-  if (!covariance || (reused == 0 && (covariance->dense || dense_)) ||
-      (reused > 0 && (!dense_ || !covariance->dense))) {
-    covariance = std::make_unique<Covariance>();
-    reused = 0;
-  }
-  reused_dimensions_ = 0;
+  if (!covariance || covariance->dense || dense_) covariance = std::make_unique<Covariance>();
   covariance->mean.resize(0);
-  covariance->trailing.clear();
   kept_ = LinearizedMarginal();
   kept_mean_.resize(0);
   if (gradient_.size() == 0) return Status::Error("core: no free variables");
@@ -768,33 +756,19 @@ Status CondensedCore::FactorizeOrdered(const std::vector<Key>& last,
     std::vector<int>& position = covariance->position;
     position.assign(n, -1);
     int p = 0;
-    for (const Key key : leading.empty() ? keys_ : leading) {
+    for (const Key key : keys_) {
       if (trailing.count(key) > 0) continue;
       for (int i = 0; i < TangentSize(all_.at(key)); ++i) position[offset_.at(key) + i] = p++;
     }
     for (const Key key : covariance->trailing) {
       for (int i = 0; i < TangentSize(all_.at(key)); ++i) position[offset_.at(key) + i] = p++;
     }
-    CHECK_EQ(p, n) << "core: the dense order misses variables";
     Eigen::MatrixXd& permuted = covariance->factor;
-    if (reused > 0 && (permuted.rows() != n || permuted.cols() != n)) reused = 0;
     permuted.resize(n, n);
-    // The leading block's factor stays; only the rows below it (lower triangle) are
-    // read, whole rows written.
     for (int c = 0; c < n; ++c) {
-      const int pc = position[c];
-      for (int r = 0; r < n; ++r) {
-        const int pr = position[r];
-        if (pr >= reused && pr >= pc) permuted(pr, pc) = dense_hessian_(r, c);
-      }
+      for (int r = 0; r < n; ++r) permuted(position[r], position[c]) = dense_hessian_(r, c);
     }
-    reused_dimensions_ = reused;
-    const bool factored = [&] {
-      const ScopedTimer timer(&dense_factorization_time_s_);
-      return reused > 0 ? covariance->cholesky.FactorTrailing(&permuted, reused)
-                        : covariance->FactorDense();
-    }();
-    if (!factored) {
+    if (!FactorDenseTimed(covariance.get())) {
       hessian_ = dense_hessian_.sparseView();  // for the elimination (Marginal)
       return Status::Error("core: the model is not positive definite");
     }
@@ -899,18 +873,7 @@ void CondensedCore::AppendKept(const std::vector<Key>& added) {
   }
 }
 
-void CondensedCore::MoveToConditionalMean(GraphProblem* problem, double hold_below,
-                                          std::unordered_set<Key>* held) const {
-  // Whether the step `delta` of a variable of `type` is too small to move it.
-  auto hold = [hold_below](VariableType type, const double* delta) {
-    if (hold_below <= 0.0) return false;
-    const int n = TangentSize(type);
-    const Eigen::Map<const Eigen::VectorXd> step(delta, n);
-    const double rotation = type == VariableType::kPose2   ? std::abs(step[2])
-                            : type == VariableType::kPose3 ? step.tail<3>().norm()
-                                                           : step.norm();
-    return rotation < hold_below;
-  };
+void CondensedCore::MoveToConditionalMean(GraphProblem* problem) const {
   if (covariance_) {
     // The conditional mean given ε_T = δ_T: ε = μ + H⁻¹ P_T Λ (δ_T − μ_T)
     // (Σ_{:,T} Σ_TT⁻¹ (δ_T − μ_T) with one solve).
@@ -931,10 +894,6 @@ void CondensedCore::MoveToConditionalMean(GraphProblem* problem, double hold_bel
     for (const Key key : keys_) {
       if (kept.count(key) > 0) continue;
       const VariableType type = all_.at(key);
-      if (hold(type, de.data() + offset_.at(key))) {
-        if (held != nullptr) held->insert(key);
-        continue;
-      }
       Eigen::VectorXd value(AmbientSize(type));
       ManifoldPlus(type, point_.at(key).data(), de.data() + offset_.at(key), value.data());
       problem->SetValue(key, value);
@@ -958,10 +917,6 @@ void CondensedCore::MoveToConditionalMean(GraphProblem* problem, double hold_bel
       const VariableType type = all_.at(key);
       Eigen::VectorXd delta(TangentSize(type));
       for (int i = 0; i < delta.size(); ++i) delta[i] = de[e.position[offset_.at(key) + i]];
-      if (hold(type, delta.data())) {
-        if (held != nullptr) held->insert(key);
-        continue;
-      }
       Eigen::VectorXd value(AmbientSize(type));
       ManifoldPlus(type, point_.at(key).data(), delta.data(), value.data());
       problem->SetValue(key, value);
@@ -1031,58 +986,7 @@ Status CondensedCore::Relinearize(GraphProblem* problem) {
   if (keys_.empty()) return Status::Error("core: empty");
   const bool factorized = covariance_ != nullptr;
   const std::vector<Key> kept_keys = kept_.keys;
-  // The dense factor's order before the move, for its leading block's reuse.
-  const bool dense_factor = factorized && covariance_->dense;
-  std::vector<Key> old_order;
-  if (dense_factor && options_.hold_below_rotation_rad > 0.0) {
-    old_order = keys_;
-    std::sort(old_order.begin(), old_order.end(), [this](Key a, Key b) {
-      return covariance_->position[offset_.at(a)] < covariance_->position[offset_.at(b)];
-    });
-  }
-  std::unordered_set<Key> held;
-  MoveToConditionalMean(problem, old_order.empty() ? 0.0 : options_.hold_below_rotation_rad,
-                        &held);
-  // A held variable whose value is not its point (written by someone else) moves.
-  for (auto it = held.begin(); it != held.end();) {
-    it = problem->Value(*it) == point_.at(*it) ? std::next(it) : held.erase(it);
-  }
-  // The reusable prefix: held variables that no factor links to a variable that moves
-  // (T or not held), in the old order, up to the first that is not; its rows of H are
-  // the same (the same factors at the same point, the priors' blocks the same
-  // re-expression), so is its factor.
-  std::vector<Key> leading;
-  int reused = 0;
-  if (!old_order.empty()) {
-    std::unordered_set<Key> touched;  // held, but sharing a factor with a moving variable
-    for (const FactorId id : factors_) {
-      const std::vector<Key>& keys = problem->FactorKeys(id);
-      const bool moves = std::any_of(keys.begin(), keys.end(), [&](Key key) {
-        return offset_.count(key) > 0 && held.count(key) == 0;
-      });
-      if (!moves) continue;
-      for (const Key key : keys) {
-        if (held.count(key) > 0) touched.insert(key);
-      }
-    }
-    std::unordered_set<Key> trailing(kept_keys.begin(), kept_keys.end());
-    size_t prefix = 0;
-    while (prefix < old_order.size() && held.count(old_order[prefix]) > 0 &&
-           touched.count(old_order[prefix]) == 0) {
-      reused += TangentSize(all_.at(old_order[prefix]));
-      ++prefix;
-    }
-    // Then the other held variables, then the moved ones (in the old order), T last:
-    // what moves now tends to move again, and the next reuse is then longer.
-    leading.assign(old_order.begin(), old_order.begin() + prefix);
-    for (const bool moved : {false, true}) {
-      for (size_t i = prefix; i < old_order.size(); ++i) {
-        const Key key = old_order[i];
-        if (trailing.count(key) == 0 && (held.count(key) == 0) == moved) leading.push_back(key);
-      }
-    }
-    for (const Key key : kept_keys) leading.push_back(key);
-  }
+  MoveToConditionalMean(problem);
   // The priors at the new point (moved out: BuildModel takes them back); their
   // curvature block is reused unless it changed.
   const bool curvature_changed = ShiftPriors(*problem, /*keep_curvature=*/false);
@@ -1096,10 +1000,7 @@ Status CondensedCore::Relinearize(GraphProblem* problem) {
   original_priors_ = std::move(originals);
   if (!status.ok() || !factorized) return status;
   covariance_ = std::move(previous);
-  status = FactorizeOrdered(kept_keys, leading, reused);
-  VLOG(2) << "core relinearized: " << held.size() << " of " << keys_.size()
-          << " variables held, " << reused_dimensions_ << " of " << gradient_.size()
-          << " dimensions reused";
+  status = Factorize(kept_keys);
   if (!status.ok()) return status;
   status = CondenseOnto(kept_keys);
   return status;

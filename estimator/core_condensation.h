@@ -5,7 +5,6 @@
 #include <map>
 #include <memory>
 #include <unordered_map>
-#include <unordered_set>
 #include <vector>
 
 #include <Eigen/Core>
@@ -34,18 +33,6 @@ namespace csslam {
 struct CondensedCoreOptions {
   // Keep the factors' Jacobians at x̄ (their bytes counted) for Recenter.
   bool keep_jacobians = false;
-  // A dense factorized model's Relinearize moves an eliminated variable to its
-  // conditional mean only when that rotates it at least this far (rad; the step's norm
-  // for a variable without rotation); the others keep their linearization point, and
-  // when the factor's leading variables kept theirs and share no factor with one that
-  // moves, only the rows below them are factored again (DenseCholesky::FactorTrailing),
-  // the variables then ordered held first, moved next, T last. 0 (and sparse models):
-  // every variable moves, the whole model refactored.
-  // Why: a relinearization of a dense summary's core (1,800 dimensions on sphere2500 at
-  // W = 300) is one n³/3 factorization, the largest part of an SE(3) device's p99
-  // (bench/RESULTS.md, "Right in 3D, fourth round"), while far from the live part the
-  // conditional mean barely moves.
-  double hold_below_rotation_rad = 0.0;
 };
 
 class CondensedCore {
@@ -84,9 +71,6 @@ class CondensedCore {
   // CondenseOnto of exactly these reads their marginal off the factor (L_TT L_TTᵀ) instead of
   // solving for their covariance columns (the relinearization's T; the summary's T).
   Status Factorize(const std::vector<Key>& last = {});
-  // Of the last dense factorization: the tangent dimensions it reused (FactorTrailing's
-  // leading block; 0 for a whole factorization), and its dimension.
-  int reused_dimensions() const { return reused_dimensions_; }
   bool factorized() const { return covariance_ != nullptr; }
   // Adds `keys` (core variables; constant and kept ones are skipped) to T and updates
   // kept() (its blocks in the order they were kept).
@@ -146,15 +130,7 @@ class CondensedCore {
   void AddPriorGradients();
   // Writes the eliminated variables' conditional mean given the kept ones' current
   // values into `problem` (the factorized model's or the last Marginal's).
-  // Only variables that it rotates at least `hold_below` are moved (the others are
-  // left, and listed in `held` when given).
-  void MoveToConditionalMean(GraphProblem* problem, double hold_below = 0.0,
-                             std::unordered_set<Key>* held = nullptr) const;
-  // Factorize with a dense model's variables but `last` in `leading`'s order (empty:
-  // keys_' order) and the factor's leading `reused` tangent dimensions kept from the
-  // last factorization (their rows of H unchanged).
-  Status FactorizeOrdered(const std::vector<Key>& last, const std::vector<Key>& leading,
-                          int reused);
+  void MoveToConditionalMean(GraphProblem* problem) const;
   // The priors re-expressed at the problem's current values y: the Gauss-Newton model
   // of each original prior ½δᵀΛδ + gᵀδ, δ = x ⊟ x̄, in ε = x ⊟ y, i.e. g' = Jᵀ(g + Λδ_y)
   // and Λ' = JᵀΛJ with J = ∂((y ⊞ ε) ⊟ x̄)/∂ε (block diagonal), always from the
@@ -210,7 +186,6 @@ class CondensedCore {
   // keep_jacobians: each factor's tangent Jacobians at x̄, in factors_' order.
   std::vector<FactorLinearizer::Blocks> jacobians_;
   double dense_factorization_time_s_ = 0.0;
-  int reused_dimensions_ = 0;
 };
 
 }  // namespace csslam

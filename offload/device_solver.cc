@@ -13,9 +13,8 @@ namespace csslam {
 
 DeviceSolver::DeviceSolver(const DeviceSolverOptions& options)
     : options_(options),
-      core_(CondensedCoreOptions{
-          options.inline_relinearization == InlineRelinearization::kRecenter,
-          options.relinearize_hold_below_rad}) {}
+      core_(CondensedCoreOptions{options.inline_relinearization ==
+                                 InlineRelinearization::kRecenter}) {}
 
 DeviceSolver::~DeviceSolver() = default;
 

@@ -78,8 +78,6 @@ struct DeviceSolverOptions {
   // along them where the whole window's solve did not (bench/RESULTS.md, "Right in 3D,
   // second round").
   double condensed_prior_floor = 0.0;
-  // CondensedCoreOptions::hold_below_rotation_rad for the core's relinearizations.
-  double relinearize_hold_below_rad = 0.0;
 };
 
 class DeviceSolver {

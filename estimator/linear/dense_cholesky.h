@@ -16,13 +16,6 @@ class DenseCholesky {
   // Factors `a` (square) in place; false unless positive definite (or not finite).
   // `a` must outlive the solves below.
   bool Factor(Eigen::MatrixXd* a);
-  // Factors `a` in place when its leading `factored` x `factored` lower triangle holds
-  // already the factor L_UU of that block (left by an earlier Factor of a matrix with
-  // the same leading block) and the rows below it hold the new matrix's: forms L_CU =
-  // A_CU L_UU⁻ᵀ and L_CC = chol(A_CC − L_CU L_CUᵀ), (n − f)·f² + (n − f)²·f flops
-  // instead of n³/3. Why: a relinearized core whose leading variables kept their point
-  // has that block unchanged (CondensedCore::Relinearize). False as Factor.
-  bool FactorTrailing(Eigen::MatrixXd* a, int factored);
   // b = A⁻¹ b with the last factor (any number of columns).
   void SolveInPlace(Eigen::Ref<Eigen::MatrixXd> b) const;
   // L, the lower triangle of the factored matrix.

@@ -409,63 +409,6 @@ TEST_P(CoreCondensationTest, RelinearizationWithPriorsMatchesAFreshBuild) {
   }
 }
 
-// A dense model relinearized with hold_below_rotation_rad: the eliminated variables
-// whose conditional mean rotates less stay at their point, and the factor's leading
-// block (held variables that share no factor with a moving one) is reused
-// (FactorTrailing). Its marginal equals that of a core built afresh at the values it
-// left (held ones at their old point), the prior re-expressed there numerically; over
-// two rounds (the second on the reordered factor); held with 0 is a whole refactor.
-TEST_P(CoreCondensationTest, DenseRelinearizationHoldingStillVariablesMatchesAFreshBuild) {
-  // A chain without loop closures, so that only the kept variables' neighbours share
-  // factors with them.
-  const PoseGraph graph = TestGraph(GetParam(), 30, 0.0, 40, 0.0);
-  for (const double hold : {0.0, 1e-3, 10.0}) {
-    GraphProblem problem;
-    std::vector<Key> keys;
-    const std::vector<FactorId> edges = Load(graph, &problem, &keys);
-    const LinearizedMarginal prior =
-        RandomPrior(problem, std::vector<Key>(keys.begin() + 1, keys.end()), 17);
-    const std::vector<Key> keep = {keys[keys.size() - 2], keys.back()};
-    CondensedCoreOptions options;
-    options.hold_below_rotation_rad = hold;
-    CondensedCore core(options);
-    ASSERT_TRUE(core.Build(problem, keys, edges, {&prior}).ok());
-    ASSERT_TRUE(core.Factorize(keep).ok());
-    ASSERT_TRUE(core.CondenseOnto(keep).ok());
-    EXPECT_EQ(core.reused_dimensions(), 0);
-    for (int round = 0; round < 2; ++round) {
-      Nudge(&problem, keep, 0.03);
-      std::map<Key, Eigen::VectorXd> before;
-      for (const Key key : keys) before[key] = problem.Value(key);
-      ASSERT_TRUE(core.Relinearize(&problem).ok());
-      int moved = 0;
-      for (const Key key : keys) moved += problem.Value(key) != before[key];
-      const int n = static_cast<int>(prior.TangentDimension());
-      if (hold == 0.0) {
-        EXPECT_EQ(core.reused_dimensions(), 0);
-        EXPECT_EQ(moved, static_cast<int>(keys.size()) - 2 - 1);  // E but the constant one
-      } else if (hold == 10.0) {
-        // Nothing but T moved; the prefix runs up to T's neighbour (the chain's third
-        // last pose), every free variable before it.
-        EXPECT_EQ(moved, 0);
-        EXPECT_EQ(core.reused_dimensions(), n - 3 * (GetParam() ? 6 : 3)) << round;
-      }
-      const LinearizedMarginal shifted = NumericReexpression(problem, prior);
-      CondensedCore fresh;
-      ASSERT_TRUE(fresh.Build(problem, keys, edges, {&shifted}).ok());
-      LinearizedMarginal marginal;
-      ASSERT_TRUE(fresh.Marginal(keep, &marginal).ok());
-      EXPECT_EQ(core.kept().keys, marginal.keys);
-      EXPECT_LT(RelativeDifference(core.kept().information, marginal.information), 1e-8)
-          << hold << " " << round;
-      EXPECT_LT(RelativeDifference(core.kept().gradient, marginal.gradient), 1e-7)
-          << hold << " " << round;
-      EXPECT_LT(RelativeDifference(core.kept().linearization_point,
-                                   marginal.linearization_point), 1e-15);
-    }
-  }
-}
-
 // The Gauss-Newton model ½εᵀHε + bᵀε of `factors` plus `priors` over the free `keys`
 // at the problem's values, by central differences of every residual (independent of
 // FactorLinearizer): H = JᵀJ + ΣΛ', b = Jᵀr + Σg', the priors re-expressed at the

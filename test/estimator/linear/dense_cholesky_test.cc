@@ -66,39 +66,6 @@ TEST_P(DenseCholeskyTest, RefusesWhatIsNotPositiveDefinite) {
   EXPECT_TRUE(cholesky.Factor(&empty));
 }
 
-// FactorTrailing: a matrix whose leading block is that of one factored before gets the
-// factor of a whole factorization, from the leading block's old factor; a trailing block
-// that is not positive definite is refused.
-TEST_P(DenseCholeskyTest, FactorTrailingReusesTheLeadingBlocksFactor) {
-  const int n = GetParam();
-  for (const int f : {0, n / 3, n - 1, n}) {
-    const Eigen::MatrixXd a = RandomPositiveDefinite(n, 11 + n);
-    // Another matrix with a's leading block: Sᵀ a S + [0 0; 0 I], S = diag(I, Y), so
-    // that its coupling and trailing blocks differ.
-    Eigen::MatrixXd s = Eigen::MatrixXd::Identity(n, n);
-    s.bottomRightCorner(n - f, n - f) += 0.3 * RandomPositiveDefinite(n - f, 13 + n) / n;
-    Eigen::MatrixXd b = s.transpose() * a * s;
-    b.bottomRightCorner(n - f, n - f) += Eigen::MatrixXd::Identity(n - f, n - f);
-    Eigen::MatrixXd factored = a;
-    DenseCholesky cholesky;
-    ASSERT_TRUE(cholesky.Factor(&factored));
-    // The new matrix's rows below the leading block over the old factor.
-    factored.bottomRows(n - f) = b.bottomRows(n - f);
-    factored.topRightCorner(f, n - f).setConstant(1e300);  // never read
-    ASSERT_TRUE(cholesky.FactorTrailing(&factored, f)) << f;
-    const Eigen::MatrixXd l = cholesky.matrixL();
-    const Eigen::MatrixXd reference = Eigen::LLT<Eigen::MatrixXd>(b).matrixL();
-    EXPECT_LT((l - reference).norm(), 1e-11 * reference.norm()) << f;
-    EXPECT_LT((l * l.transpose() - b).norm(), 1e-12 * b.norm()) << f;
-    if (f == n) continue;
-    Eigen::MatrixXd indefinite = a;
-    ASSERT_TRUE(cholesky.Factor(&indefinite));
-    indefinite.bottomRows(n - f) = a.bottomRows(n - f);
-    indefinite(n - 1, n - 1) = -1.0;
-    EXPECT_FALSE(cholesky.FactorTrailing(&indefinite, f)) << f;
-  }
-}
-
 // Small, and past the blocked algorithms' block sizes (dpotrf's 64-256, Eigen's 128).
 INSTANTIATE_TEST_SUITE_P(Sizes, DenseCholeskyTest, ::testing::Values(1, 7, 170, 460));
 
