@@ -409,6 +409,49 @@ TEST_P(CoreCondensationTest, RelinearizationWithPriorsMatchesAFreshBuild) {
   }
 }
 
+// The same with loop closures: the part the priors leave sparse is one component with
+// cycles, which SE(3) factors in an AMD order of its block graph (BlockSparseCholesky),
+// relinearized twice (the block analysis kept for the same pattern).
+TEST_P(CoreCondensationTest, PriorsOnALoopyCoreMatchTheDenseReference) {
+  const PoseGraph graph = TestGraph(GetParam(), 40, 0.5, 40, 0.5);
+  GraphProblem problem;
+  std::vector<Key> keys;
+  const std::vector<FactorId> edges = Load(graph, &problem, &keys);
+  const LinearizedMarginal prior = RandomPrior(problem, {keys[10], keys[30], keys[31]}, 6);
+  const std::vector<Key> keep = {keys[5], keys[25], keys.back()};
+  CondensedCore core;
+  ASSERT_TRUE(core.Build(problem, keys, edges, {&prior}).ok());
+  ASSERT_TRUE(core.Factorize(keep).ok());
+  ASSERT_TRUE(core.CondenseOnto(keep).ok());
+  for (int round = 0; round < 3; ++round) {
+    if (round > 0) {
+      Nudge(&problem, keep, 0.01);
+      ASSERT_TRUE(core.Relinearize(&problem).ok());
+    }
+    // The reference at the core's point: its edges and the prior re-expressed there.
+    const LinearizedMarginal shifted = NumericReexpression(problem, prior);
+    GraphProblem copy;
+    std::vector<Key> copy_keys;
+    const std::vector<FactorId> copy_edges = Load(graph, &copy, &copy_keys);
+    for (const Key key : keys) copy.SetValue(key, problem.Value(key));
+    std::vector<FactorId> all = copy_edges;
+    all.push_back(copy.AddFactor(MakeMarginalCost(shifted, 1e-14), shifted.keys));
+    std::vector<Key> eliminate;
+    for (const Key key : keys) {
+      if (key != keys.front() && std::find(keep.begin(), keep.end(), key) == keep.end()) {
+        eliminate.push_back(key);
+      }
+    }
+    LinearizedMarginal reference;
+    ASSERT_TRUE(MarginalizeDense(copy, all, eliminate, keep, &reference).ok());
+    EXPECT_GT(reference.gradient.norm(), 1e-6);
+    EXPECT_EQ(core.kept().keys, reference.keys);
+    EXPECT_LT(RelativeDifference(core.kept().information, reference.information), 1e-8)
+        << round;
+    EXPECT_LT(RelativeDifference(core.kept().gradient, reference.gradient), 1e-7) << round;
+  }
+}
+
 // The Gauss-Newton model ½εᵀHε + bᵀε of `factors` plus `priors` over the free `keys`
 // at the problem's values, by central differences of every residual (independent of
 // FactorLinearizer): H = JᵀJ + ΣΛ', b = Jᵀr + Σg', the priors re-expressed at the
