@@ -89,6 +89,17 @@ LinearizedMarginal RandomPrior(const GraphProblem& problem, const std::vector<Ke
   return prior;
 }
 
+// The keys the dense references eliminate: all but the first and `keep`.
+std::vector<Key> EliminatedKeys(const std::vector<Key>& keys, const std::vector<Key>& keep) {
+  std::vector<Key> eliminate;
+  for (const Key key : keys) {
+    if (key != keys.front() && std::find(keep.begin(), keep.end(), key) == keep.end()) {
+      eliminate.push_back(key);
+    }
+  }
+  return eliminate;
+}
+
 TEST_P(CoreCondensationTest, SchurComplementMatchesTheDenseReference) {
   const PoseGraph graph = TestGraph(GetParam(), 40, 0.8, 60, 0.7);
   GraphProblem problem;
@@ -103,12 +114,7 @@ TEST_P(CoreCondensationTest, SchurComplementMatchesTheDenseReference) {
   CondensedCore core;
   ASSERT_TRUE(core.Build(problem, keys, edges, {&prior}).ok());
   const std::vector<Key> keep = {keys[3], keys[20], keys.back()};
-  std::vector<Key> eliminate;
-  for (const Key key : keys) {
-    if (key != keys.front() && std::find(keep.begin(), keep.end(), key) == keep.end()) {
-      eliminate.push_back(key);
-    }
-  }
+  const std::vector<Key> eliminate = EliminatedKeys(keys, keep);
   LinearizedMarginal condensed, reference;
   ASSERT_TRUE(core.Marginal(keep, &condensed).ok());
   ASSERT_TRUE(MarginalizeDense(problem, all, eliminate, keep, &reference).ok());
@@ -153,12 +159,7 @@ TEST_P(CoreCondensationTest, PriorsCuttingTheCoreIntoPiecesMatchTheDenseReferenc
     all.push_back(problem.AddFactor(MakeMarginalCost(*prior, 1e-14), prior->keys));
   }
   const std::vector<Key> keep = {keys[5], keys[25], keys.back()};
-  std::vector<Key> eliminate;
-  for (const Key key : keys) {
-    if (key != keys.front() && std::find(keep.begin(), keep.end(), key) == keep.end()) {
-      eliminate.push_back(key);
-    }
-  }
+  const std::vector<Key> eliminate = EliminatedKeys(keys, keep);
   LinearizedMarginal reference;
   ASSERT_TRUE(MarginalizeDense(problem, all, eliminate, keep, &reference).ok());
   EXPECT_GT(reference.gradient.norm(), 1e-6);  // away from the optimum
@@ -436,12 +437,7 @@ TEST_P(CoreCondensationTest, PriorsOnALoopyCoreMatchTheDenseReference) {
     for (const Key key : keys) copy.SetValue(key, problem.Value(key));
     std::vector<FactorId> all = copy_edges;
     all.push_back(copy.AddFactor(MakeMarginalCost(shifted, 1e-14), shifted.keys));
-    std::vector<Key> eliminate;
-    for (const Key key : keys) {
-      if (key != keys.front() && std::find(keep.begin(), keep.end(), key) == keep.end()) {
-        eliminate.push_back(key);
-      }
-    }
+    const std::vector<Key> eliminate = EliminatedKeys(keys, keep);
     LinearizedMarginal reference;
     ASSERT_TRUE(MarginalizeDense(copy, all, eliminate, keep, &reference).ok());
     EXPECT_GT(reference.gradient.norm(), 1e-6);
