@@ -182,7 +182,7 @@ void DeviceLink::Run() {
     }
     const int connections_before = stats().connections;
     const auto started = std::chrono::steady_clock::now();
-    RunStream(options_.servers[index]);
+    const bool full = RunStream(options_.servers[index]);
     if (stats().connections > connections_before) {
       // It was up: try the same address again first (behind a balancer, the server
       // that takes the session over), at once after a stream that lived (a drain's
@@ -194,12 +194,21 @@ void DeviceLink::Run() {
       continue;
     }
     index = (index + 1) % n;  // fail over
+    if (full) {
+      // A full server frees a thread whenever a stream ends, and without a Hello the
+      // oldest ends to make room (StreamGate): only a prompt retry finds one free
+      // among a flood of streams that reopen at once (net_process_test.sh, stall).
+      // The shortest backoff, not doubled: one attempt per 0.1 s costs a server
+      // nothing.
+      if (!WaitFor(options_.backoff_initial_s)) return;
+      continue;
+    }
     if (!WaitFor(backoff)) return;
     backoff = std::min(2.0 * backoff, options_.backoff_max_s);
   }
 }
 
-void DeviceLink::RunStream(const std::string& address) {
+bool DeviceLink::RunStream(const std::string& address) {
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(kMaxMessageBytes);
   args.SetMaxSendMessageSize(kMaxMessageBytes);
@@ -246,7 +255,7 @@ void DeviceLink::RunStream(const std::string& address) {
     std::lock_guard<std::mutex> lock(mutex_);
     ++stats_.connect_failures;
     stats_.last_error = problem;
-    return;
+    return false;
   }
   std::unique_ptr<v1::Offload::Stub> stub = v1::Offload::NewStub(channel);
   Stream stream;
@@ -430,9 +439,20 @@ void DeviceLink::RunStream(const std::string& address) {
     // or the stream broke): the link retries with backoff.
     stats_.last_error = "server at " + address + " ended the stream before a welcome: " +
                         status.error_message();
-    LOG(WARNING) << "device link: " << stats_.last_error << " (retrying)";
+    // A full server is retried every backoff_initial_s (Run): said once, then every
+    // 50 attempts, not ten times a second.
+    const bool full = status.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED;
+    full_attempts_ = full ? full_attempts_ + 1 : 0;
+    if (!full || full_attempts_ == 1 || full_attempts_ % 50 == 0) {
+      LOG(WARNING) << "device link: " << stats_.last_error << " (retrying"
+                   << (full_attempts_ > 1 ? ", attempt " + std::to_string(full_attempts_) : "")
+                   << ")";
+    }
   }
   changed_.notify_all();
+  const bool full = !stream.welcomed && status.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED;
+  if (!full) full_attempts_ = 0;
+  return full;
 }
 
 void DeviceLink::ReadLoop(Stream* stream) {

@@ -121,8 +121,10 @@ class DeviceLink {
  private:
   struct Stream;
   void Run();
-  // One connection: returns when the stream ends (or the link stops).
-  void RunStream(const std::string& address);
+  // One connection: returns when the stream ends (or the link stops); true when the
+  // server ended it before a welcome as momentarily full (RESOURCE_EXHAUSTED: gRPC's
+  // threads all taken, e.g. by streams that never say Hello).
+  bool RunStream(const std::string& address);
   void ReadLoop(Stream* stream);
   bool WaitFor(double seconds);  // interruptible sleep; false when stopping
 
@@ -136,6 +138,7 @@ class DeviceLink {
   std::deque<Inbound> inbound_;
   LinkStats stats_;
   bool stopping_ = false;
+  int full_attempts_ = 0;       // attempts in a row a full server ended (RunStream)
   bool finishing_ = false;
   bool finished_ = false;      // Bye sent
   bool closed_ = false;        // and the server ended the call (or we stopped waiting)
