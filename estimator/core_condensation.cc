@@ -153,13 +153,7 @@ struct CondensedCore::Covariance {
                          static_cast<std::int64_t>(position.size()) * sizeof(int);
     if (hybrid) {
       for (size_t k = 0; k < blocks.size(); ++k) {
-        if (k < blocked.size() && blocked[k]) {
-          const std::int64_t diagonal = (block_start[k + 1] - block_start[k]) / 6;
-          bytes += (pose_blocks[k]->lower_blocks() + 2 * diagonal) * 36 *
-                   static_cast<std::int64_t>(sizeof(double));
-        } else {
-          bytes += blocks[k]->Bytes();
-        }
+        bytes += k < blocked.size() && blocked[k] ? pose_blocks[k]->Bytes() : blocks[k]->Bytes();
       }
       bytes += static_cast<std::int64_t>(block_start.size()) * sizeof(int) +
                static_cast<std::int64_t>(h_sd.nonZeros()) *

@@ -1,6 +1,7 @@
 #ifndef CSSLAM_ESTIMATOR_LINEAR_BLOCK_SPARSE_CHOLESKY_H_
 #define CSSLAM_ESTIMATOR_LINEAR_BLOCK_SPARSE_CHOLESKY_H_
 
+#include <cstdint>
 #include <vector>
 
 #include <Eigen/Core>
@@ -34,6 +35,12 @@ class BlockSparseCholesky {
   int analyses() const { return analyses_; }
   // Blocks of L below the diagonal (its block pattern's size).
   int lower_blocks() const { return static_cast<int>(l_row_.size()); }
+  // Bytes of the factor's values: L's blocks below the diagonal, the diagonal blocks'
+  // inverses and the solve's work blocks.
+  std::int64_t Bytes() const {
+    return static_cast<std::int64_t>(l_.size() + diagonal_inverse_.size() + work_.size()) *
+           static_cast<std::int64_t>(sizeof(double));
+  }
 
  private:
   template <int B>
