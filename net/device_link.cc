@@ -426,6 +426,11 @@ bool DeviceLink::RunStream(const std::string& address) {
   const grpc::Status status = stream.rw->Finish();
   std::lock_guard<std::mutex> lock(mutex_);
   active_ = nullptr;
+  // A full server is retried every backoff_initial_s (Run): said once, then every 50
+  // attempts, not ten times a second.
+  const bool full =
+      !stream.welcomed && status.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED;
+  full_attempts_ = full ? full_attempts_ + 1 : 0;
   // A refusal normally arrives as a Refusal message first; a server (or a proxy) that
   // only answers with the status is refused as well.
   if (!stats_.refused && (status.error_code() == grpc::StatusCode::UNAUTHENTICATED ||
@@ -439,10 +444,6 @@ bool DeviceLink::RunStream(const std::string& address) {
     // or the stream broke): the link retries with backoff.
     stats_.last_error = "server at " + address + " ended the stream before a welcome: " +
                         status.error_message();
-    // A full server is retried every backoff_initial_s (Run): said once, then every
-    // 50 attempts, not ten times a second.
-    const bool full = status.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED;
-    full_attempts_ = full ? full_attempts_ + 1 : 0;
     if (!full || full_attempts_ == 1 || full_attempts_ % 50 == 0) {
       LOG(WARNING) << "device link: " << stats_.last_error << " (retrying"
                    << (full_attempts_ > 1 ? ", attempt " + std::to_string(full_attempts_) : "")
@@ -450,8 +451,6 @@ bool DeviceLink::RunStream(const std::string& address) {
     }
   }
   changed_.notify_all();
-  const bool full = !stream.welcomed && status.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED;
-  if (!full) full_attempts_ = 0;
   return full;
 }
 
