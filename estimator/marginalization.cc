@@ -18,8 +18,8 @@
 #include "estimator/linear/schur_complement.h"
 #include "estimator/linear/sparse_cholesky.h"
 #include "estimator/factor_linearizer.h"
+#include "estimator/marginal_prior_cost.h"
 #include "estimator/symmetric_eigen.h"
-#include "factors/linear_prior_cost.h"
 #include "factors/pose_manifolds.h"
 
 namespace csslam {
@@ -72,16 +72,15 @@ Status Linearize(const GraphProblem& problem, const std::vector<FactorId>& facto
   system->gradient = Eigen::VectorXd::Zero(dimension);
   // Every entry of each pair's JᵀJ, zeros too: the pattern CHOLMOD analyzes.
   std::vector<Eigen::Triplet<double>> triplets;
-  const Status status = AddFactorNormalEquations(
+  // Prior factors (MarginalPriorCost) as their marginals: JᵀΛJ, no square root.
+  const Status status = AddNormalEquations(
       problem, factors,
       [&](Key key) {
         const auto it = index.find(key);
         return it == index.end() ? -1 : system->offsets[it->second];
       },
       &system->gradient,
-      [&](int offset_a, int offset_b, const FactorLinearizer::RowMatrix& ja,
-          const FactorLinearizer::RowMatrix& jb) {
-        const Eigen::MatrixXd h = ja.transpose() * jb;
+      [&](int offset_a, int offset_b, const Eigen::MatrixXd& h) {
         for (int r = 0; r < h.rows(); ++r) {
           for (int c = 0; c < h.cols(); ++c) {
             triplets.emplace_back(offset_a + r, offset_b + c, h(r, c));
@@ -358,12 +357,13 @@ ceres::CostFunction* MakeMarginalCost(const LinearizedMarginal& marginal,
                                       FloorScope scope) {
   Eigen::MatrixXd r;
   Eigen::VectorXd r0;
-  if (!SquareRootOfMarginal(marginal, relative_threshold, &r, &r0, projected,
-                            relative_floor, scope)) {
+  LinearizedMarginal held;
+  if (!SquareRootOfMarginal(marginal, relative_threshold, &r, &r0, &held, relative_floor,
+                            scope)) {
     return nullptr;
   }
-  return new LinearPriorCost(marginal.types, marginal.linearization_point, std::move(r),
-                             std::move(r0));
+  if (projected != nullptr) *projected = held;
+  return new MarginalPriorCost(std::move(held), 0.5 * r0.squaredNorm());
 }
 
 }  // namespace csslam

@@ -61,11 +61,10 @@ enum class FloorScope {
   kAllDirections,
 };
 
-// R and r₀ with RᵀR = Λ and Rᵀr₀ = g for the dense linear prior (factors/
-// linear_prior_cost.h), from an eigen-decomposition: directions with eigenvalue at most
-// `relative_threshold` times the largest carry no information and are dropped (Λ is
-// only semi-definite when part of the history reaches the gauge through the kept
-// variables alone). A well-conditioned Λ (nothing near the cut) takes its Cholesky
+// R and r₀ with RᵀR = Λ and Rᵀr₀ = g for a marginal's prior, from an
+// eigen-decomposition: directions with eigenvalue at most `relative_threshold` times
+// the largest carry no information and are dropped (Λ is only semi-definite when part
+// of the history reaches the gauge through the kept variables alone). A well-conditioned Λ (nothing near the cut) takes its Cholesky
 // factor instead (R upper triangular). Returns false when Λ carries no information.
 // `projected` (optional) gets the marginal as R and r₀ carry it (RᵀR, Rᵀr₀), formed
 // from what was dropped: Λ − V_d diag(λ_d) V_dᵀ and g − V_d V_dᵀ g (the marginal itself
@@ -95,10 +94,12 @@ bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_th
 // Whether Λ is symmetric positive semi-definite within a relative tolerance.
 bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_tolerance);
 
-// The cost function of `marginal` (owned by the caller), or null when it carries no
-// information. `projected` (optional) gets the marginal as that cost carries it
-// (Λ = RᵀR, g = Rᵀr₀: rank-truncated, g on the kept eigenspace), without a second
-// eigen-decomposition.
+// The prior factor of `marginal` (a MarginalPriorCost, owned by the caller), or null
+// when it carries no information: the marginal as its square root carries it
+// (SquareRootOfMarginal's `projected`: rank-truncated, g on the kept eigenspace,
+// floored), without a second eigen-decomposition; the square root itself is dropped
+// (MarginalPriorCost takes its own only if Ceres evaluates it). `projected` (optional)
+// gets a copy of that marginal.
 ceres::CostFunction* MakeMarginalCost(const LinearizedMarginal& marginal,
                                       double relative_threshold,
                                       LinearizedMarginal* projected = nullptr,

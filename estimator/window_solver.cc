@@ -16,6 +16,7 @@
 
 #include "estimator/linear/block_cholesky.h"
 #include "estimator/linear/normal_equations.h"
+#include "estimator/marginal_prior_cost.h"
 #include "estimator/scoped_timer.h"
 #include "factors/pose_manifolds.h"
 
@@ -27,9 +28,6 @@ using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::R
 // products are in every linearization.
 using SmallMatrix =
     Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor, 7, 7>;
-// Above this many tangent columns a factor's JᵀJ is formed by a rank update (upper
-// triangle only, half the flops): the dense square-root prior of a whole-window solve.
-constexpr int kRankUpdateColumns = 12;
 
 // Ceres' trust-region constants (TrustRegionMinimizer / LevenbergMarquardtStrategy).
 constexpr double kMinDiagonal = 1e-6;
@@ -130,6 +128,9 @@ class System {
     // A relative-pose factor over poses of one type (3 residuals over SE(2), 6 over
     // SE(3)): its products take the fixed-size path. kPoint3: any other factor.
     VariableType fixed_pose;
+    // A prior factor: its marginal's cost and terms (PriorTerm: JᵀΛJ, no square root);
+    // it has no residuals or Jacobians in `buffer_`. Null for any other factor.
+    const MarginalPriorCost* prior;
   };
   // A pair (a, b) of a factor's free blocks (indices within it) with
   // offset(a) <= offset(b), and where row offset(a) is among the entries of each
@@ -155,6 +156,9 @@ class System {
   // on the few hundred such factors of a window).
   template <int kResiduals, int kAmbient, int kTangent>
   void LinearizePose(const Factor& factor);
+  // A prior factor's cost (+= *cost) and, with `linearize`, its gradient and Hessian
+  // terms.
+  void EvaluatePriorFactor(const Factor& factor, bool linearize, double* cost);
 
   GraphProblem* problem_ = nullptr;
   ceres::Manifold* const* manifolds_ = nullptr;
@@ -182,6 +186,7 @@ class System {
   // 1,000-3,000 pairs, were most of a live solve's linearization on M3500.
   bool prior_direct_ = false;
   PriorTerm prior_term_;  // the prior at the current values
+  PriorTerm factor_term_;  // the prior factor being evaluated
   Eigen::SparseMatrix<double> hessian_;
   Eigen::VectorXd gradient_;
   std::vector<int> diagonal_;        // value index of each diagonal entry
@@ -347,8 +352,9 @@ Status System::Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
     Factor& factor = factors_[f];
     const GraphProblem::FactorView view = problem_->ViewFactor(factors[f]);
     factor.cost = view.cost;
+    factor.prior = AsMarginalPrior(view.cost);
     const std::vector<Key>& keys = *view.keys;
-    const int m = factor.cost->num_residuals();
+    const int m = factor.prior != nullptr ? 0 : factor.cost->num_residuals();
     factor.residuals = m;
     factor.first = static_cast<int>(block_parameter_.size());
     factor.blocks = static_cast<int>(keys.size());
@@ -376,7 +382,7 @@ Status System::Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
       buffer_size += m * AmbientSize(type);
     }
     factor.fixed_pose = VariableType::kPoint3;
-    if (same_pose_type && first_type != VariableType::kPoint3 &&
+    if (factor.prior == nullptr && same_pose_type && first_type != VariableType::kPoint3 &&
         m == TangentSize(first_type)) {
       factor.fixed_pose = first_type;
     }
@@ -493,6 +499,31 @@ void System::LinearizePose(const Factor& factor) {
   }
 }
 
+void System::EvaluatePriorFactor(const Factor& factor, bool linearize, double* cost) {
+  const LinearizedMarginal& marginal = factor.prior->marginal();
+  *cost += factor.prior->constant() +
+           factor_term_.Evaluate(
+               marginal, *problem_,
+               [&](int k) {
+                 const int v = block_variable_[factor.first + k];
+                 return v >= 0 ? &variables_[v].plus_jacobian : nullptr;
+               },
+               linearize);
+  if (!linearize) return;
+  for (int k = 0; k < factor.blocks; ++k) {
+    const int v = block_variable_[factor.first + k];
+    if (v < 0) continue;
+    const Variable& variable = variables_[v];
+    factor_term_.AddGradient(k, gradient_.segment(variable.offset, variable.tangent));
+  }
+  for (int p = factor.first_pair; p < factor.first_pair + factor.pairs; ++p) {
+    const Pair& pair = pairs_[p];
+    AddPair(pair, variables_[block_variable_[factor.first + pair.a]],
+            variables_[block_variable_[factor.first + pair.b]],
+            factor_term_.Curvature(pair.a, pair.b));
+  }
+}
+
 bool System::Evaluate(bool linearize, double* cost) {
   *cost = 0.0;
   if (linearize) {
@@ -511,6 +542,10 @@ bool System::Evaluate(bool linearize, double* cost) {
   double* values = hessian_.valuePtr();
   double* buffer = buffer_.data();
   for (const Factor& factor : factors_) {
+    if (factor.prior != nullptr) {
+      EvaluatePriorFactor(factor, linearize, cost);
+      continue;
+    }
     const int m = factor.residuals;
     Eigen::Map<Eigen::VectorXd> residual(buffer + factor.residual_at, m);
     if (!factor.cost->Evaluate(block_parameter_.data() + factor.first, residual.data(),
@@ -541,12 +576,7 @@ bool System::Evaluate(bool linearize, double* cost) {
     tangent_gradient.noalias() = tangent.transpose() * residual;
     Eigen::Map<Eigen::MatrixXd> gauss_newton(buffer + factor.gram_at, factor.columns,
                                              factor.columns);
-    if (factor.columns > kRankUpdateColumns) {
-      gauss_newton.setZero();
-      gauss_newton.selfadjointView<Eigen::Upper>().rankUpdate(tangent.transpose());
-    } else {
-      gauss_newton.noalias() = tangent.transpose() * tangent;
-    }
+    gauss_newton.noalias() = tangent.transpose() * tangent;
     for (int k = 0; k < factor.blocks; ++k) {
       const int v = block_variable_[factor.first + k];
       if (v < 0) continue;

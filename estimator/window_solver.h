@@ -81,13 +81,15 @@ struct WindowSolverSummary {
 // damping diag(H)/radius, radius grown on good steps, shrunk on rejected ones) over some
 // factors of a GraphProblem plus one quadratic prior ½δᵀΛδ + gᵀδ (δ = x ⊟ x̄ per block,
 // a LinearizedMarginal), assembled straight into one sparse upper-triangular system and
-// factored by BlockCholesky (the prior's dense block apart). Why not Ceres with the prior
-// as a square-root residual: the prior is a dense block over up to a few hundred tangent
-// dimensions whose JᵀJ Ceres re-forms in every iteration although Λ is constant; here it
-// is added as it is, and the symbolic analysis is kept while the pattern holds. The
-// prior's Jacobian is that of the Minus map, as in LinearPriorCost, so the model is the
-// one Ceres would solve. Landmark windows stay on Ceres (its Schur ordering eliminates
-// the landmarks first): DeviceSolver chooses.
+// factored by BlockCholesky (the prior's dense block apart). Prior factors among the
+// factors (MarginalPriorCost: the summary's and the local priors of a whole-window
+// solve) are added as their marginals too, JᵀΛJ in the sparse pattern, never through
+// their square roots. Why not Ceres with the priors as square-root residuals: a prior
+// is a dense block over up to a few hundred tangent dimensions whose JᵀJ Ceres re-forms
+// in every iteration although Λ is constant; here it is added as it is, and the
+// symbolic analysis is kept while the pattern holds. The priors' Jacobians are those of
+// the Minus map (PriorTerm). Landmark windows stay on Ceres (its Schur ordering
+// eliminates the landmarks first): DeviceSolver chooses.
 class WindowSolver {
  public:
   WindowSolver();

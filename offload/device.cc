@@ -12,6 +12,7 @@
 #include "datasets/pose_ops.h"
 #include "datasets/value_bounds.h"
 #include "estimator/initial_values.h"
+#include "estimator/marginal_prior_cost.h"
 #include "estimator/marginalization.h"
 #include "estimator/scoped_timer.h"
 #include "estimator/sparsification.h"
@@ -323,25 +324,21 @@ void Device::MarginalizeOldest() {
   AddPrior(marginal);
 }
 
-bool Device::AddPrior(const LinearizedMarginal& marginal, LinearizedMarginal* projected,
-                      double relative_floor, FloorScope scope) {
+bool Device::AddPrior(const LinearizedMarginal& marginal, double relative_floor,
+                      FloorScope scope) {
   if (marginal.empty()) return false;
   ceres::CostFunction* cost = MakeMarginalCost(marginal, options_.prior_rank_threshold,
-                                               projected, relative_floor, scope);
+                                               nullptr, relative_floor, scope);
   if (cost == nullptr) return false;  // no information
   priors_.push_back(problem_.AddFactor(cost, marginal.keys));
   return true;
 }
 
 std::int64_t Device::PriorFloats(FactorId id) const {
-  // LinearPriorCost: R (rank x n), r0 (rank) and the linearization point.
-  std::int64_t tangent = 0, ambient = 0;
-  for (const Key key : problem_.FactorKeys(id)) {
-    tangent += TangentSize(problem_.Type(key));
-    ambient += AmbientSize(problem_.Type(key));
-  }
-  const std::int64_t rank = problem_.CostFunction(id)->num_residuals();
-  return rank * tangent + rank + ambient;
+  // MarginalPriorCost: Λ (n x n), g (n) and the linearization point.
+  const LinearizedMarginal& marginal = AsMarginalPrior(problem_.CostFunction(id))->marginal();
+  const std::int64_t n = marginal.TangentDimension();
+  return n * n + n + marginal.linearization_point.size();
 }
 
 int Device::NumPoses() const {
@@ -475,15 +472,11 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
     const bool condense =
         options_.condense_core &&
         summary.marginal.TangentDimension() >= options_.condense_min_dimension;
-    // Each prior's square root once, for its factor and (projected) for the core: that
-    // of a dense summary prior (470 dimensions on M3500; an eigen-decomposition when it
-    // is ill conditioned) is most of a summary's application, and the core repeated it.
-    std::vector<LinearizedMarginal> projected;
+    // Each prior is rank-cut and floored once (MakeMarginalCost: that of a dense
+    // summary prior, 470 dimensions on M3500, is most of a summary's application) and
+    // held once, as its factor's marginal, which the core reads too.
     auto add = [&](const LinearizedMarginal& marginal, double floor, FloorScope scope) {
-      LinearizedMarginal piece;
-      if (AddPrior(marginal, condense ? &piece : nullptr, floor, scope) && condense) {
-        projected.push_back(std::move(piece));
-      }
+      AddPrior(marginal, floor, scope);
     };
     // The floor on the dense marginal only: a sparsified piece is on one or two poses,
     // without the boundary-wide weak directions the floor is for (bench/RESULTS.md,
@@ -493,7 +486,7 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
       add(piece, 0.0, FloorScope::kInformedDirections);
     }
     if (condense) {
-      SetSolverCore(summary, projected);
+      SetSolverCore(summary);
     } else {
       solver_.ClearCore();
     }
@@ -617,8 +610,7 @@ ceres::Solver::Options Device::StepSolverOptions() const {
 
 // The core of the summary just applied: its separators, the edges among them and its
 // priors (DeviceSolver).
-void Device::SetSolverCore(const SummaryMessage& summary,
-                           const std::vector<LinearizedMarginal>& projected) {
+void Device::SetSolverCore(const SummaryMessage& summary) {
   const std::set<Key> separators(summary.separators.begin(), summary.separators.end());
   std::vector<FactorId> edges;
   for (const auto& [factor, edge_id] : edge_of_factor_) {
@@ -628,7 +620,9 @@ void Device::SetSolverCore(const SummaryMessage& summary,
     }
   }
   std::vector<const LinearizedMarginal*> priors;
-  for (const LinearizedMarginal& piece : projected) priors.push_back(&piece);
+  for (const FactorId id : priors_) {
+    priors.push_back(&AsMarginalPrior(problem_.CostFunction(id))->marginal());
+  }
   solver_.SetCore(problem_, summary.separators, edges, priors_, priors);
 }
 

@@ -189,13 +189,12 @@ class Device {
   Rejection Validate(const SummaryMessage& summary) const;
   Rejection ValidateMarginal(const LinearizedMarginal& marginal,
                              const std::set<Key>& separators) const;
-  // Adds `marginal` as a square-root prior factor (false: it carries no information);
-  // `projected` (optional) gets it as that factor carries it: Λ = RᵀR, g = Rᵀr₀.
-  // `relative_floor`: SquareRootOfMarginal's.
-  bool AddPrior(const LinearizedMarginal& marginal, LinearizedMarginal* projected = nullptr,
-                double relative_floor = 0.0,
+  // Adds `marginal` as a prior factor (MakeMarginalCost: rank-cut and floored, held as
+  // (Λ, g, x̄) once; false: it carries no information). `relative_floor`:
+  // SquareRootOfMarginal's.
+  bool AddPrior(const LinearizedMarginal& marginal, double relative_floor = 0.0,
                 FloorScope scope = FloorScope::kInformedDirections);
-  // Floats held by the prior factor `id` (its square root, offset and point).
+  // Floats held by the prior factor `id` (its Λ, g and point).
   std::int64_t PriorFloats(FactorId id) const;
   bool TryAddEdge(const Edge& edge);
   void RetryPendingEdges();
@@ -213,9 +212,8 @@ class Device {
   void ClearPriors();
   void MarginalizeOldest();
   void UpdateGauge();
-  // `projected`: the summary's priors as AddPrior projected them.
-  void SetSolverCore(const SummaryMessage& summary,
-                     const std::vector<LinearizedMarginal>& projected);
+  // The core's priors: the summary's prior factors' marginals (priors_).
+  void SetSolverCore(const SummaryMessage& summary);
   // The per-step solve's options (also the core's settling solve).
   ceres::Solver::Options StepSolverOptions() const;
 

@@ -33,6 +33,38 @@ void AddPriorGradient(const LinearizedMarginal& prior, const TangentPlacement& p
   }
 }
 
+void AddPriorFactorNormalEquations(
+    const MarginalPriorCost& prior, const GraphProblem& problem,
+    const TangentPlacement& placement, Eigen::VectorXd* gradient,
+    const std::function<void(int, int, const Eigen::MatrixXd&)>& add) {
+  const LinearizedMarginal& marginal = prior.marginal();
+  const int blocks = static_cast<int>(marginal.keys.size());
+  std::vector<int> offsets(blocks);
+  std::vector<PriorTerm::PlusJacobian> plus(blocks);
+  for (int i = 0; i < blocks; ++i) {
+    offsets[i] = placement(marginal.keys[i]);
+    if (offsets[i] < 0) continue;
+    const VariableType type = marginal.types[i];
+    plus[i].resize(AmbientSize(type), TangentSize(type));
+    if (PlusJacobianIsIdentity(type)) {
+      plus[i].setIdentity();
+    } else {
+      MakeManifold(type)->PlusJacobian(problem.Value(marginal.keys[i]).data(), plus[i].data());
+    }
+  }
+  PriorTerm term;
+  term.Evaluate(marginal, problem,
+                [&](int i) { return offsets[i] >= 0 ? &plus[i] : nullptr; }, true);
+  for (int j = 0; j < blocks; ++j) {
+    if (offsets[j] < 0) continue;
+    const int nj = TangentSize(marginal.types[j]);
+    term.AddGradient(j, gradient->segment(offsets[j], nj));
+    for (int i = 0; i < blocks; ++i) {
+      if (offsets[i] >= 0) add(offsets[i], offsets[j], Eigen::MatrixXd(term.Curvature(i, j)));
+    }
+  }
+}
+
 double PriorTerm::Evaluate(const LinearizedMarginal& prior, const GraphProblem& problem,
                            const std::function<const PlusJacobian*(int)>& plus_jacobian,
                            bool linearize) {

@@ -11,6 +11,7 @@
 #include "estimator/factor_linearizer.h"
 #include "estimator/graph_problem.h"
 #include "estimator/linearized_marginal.h"
+#include "estimator/marginal_prior_cost.h"
 
 namespace csslam {
 
@@ -55,6 +56,54 @@ Status AddFactorNormalEquations(const GraphProblem& problem,
     if (jacobians != nullptr) jacobians->push_back(blocks);
   }
   return Status::Ok();
+}
+
+// A prior factor's terms (a MarginalPriorCost over `keys`, at the problem's values):
+// Jᵀ(Λδ + g) into *gradient, and add(row, col, J_iᵀΛ_ijJ_j) for every ordered pair of
+// placed blocks (both triangles). PriorTerm's arithmetic: no square root.
+void AddPriorFactorNormalEquations(
+    const MarginalPriorCost& prior, const GraphProblem& problem,
+    const TangentPlacement& placement, Eigen::VectorXd* gradient,
+    const std::function<void(int, int, const Eigen::MatrixXd&)>& add);
+
+// The normal equations of `factors`, prior factors (MarginalPriorCost) among them:
+// each factor's Jᵀr into *gradient and add(row, col, J_rowᵀJ_col) for every ordered
+// pair of its placed blocks; a prior factor's Jᵀ(Λδ + g) and J_iᵀΛ_ijJ_j
+// (AddPriorFactorNormalEquations) from its marginal as it is. Fails as
+// AddFactorNormalEquations. The marginalizations' one assembly; the device's core
+// (core_condensation.cc) still calls AddFactorNormalEquations with its edges alone.
+template <typename AddBlock>
+Status AddNormalEquations(const GraphProblem& problem, const std::vector<FactorId>& factors,
+                          const TangentPlacement& placement, Eigen::VectorXd* gradient,
+                          AddBlock add) {
+  std::vector<FactorId> others;
+  for (const FactorId id : factors) {
+    const MarginalPriorCost* prior = AsMarginalPrior(problem.CostFunction(id));
+    if (prior == nullptr) {
+      others.push_back(id);
+      continue;
+    }
+    if (!others.empty()) {
+      const Status status = AddFactorNormalEquations(
+          problem, others, placement, gradient,
+          [&](int row, int col, const FactorLinearizer::RowMatrix& ja,
+              const FactorLinearizer::RowMatrix& jb) {
+            add(row, col, Eigen::MatrixXd(ja.transpose() * jb));
+          });
+      if (!status.ok()) return status;
+      others.clear();
+    }
+    AddPriorFactorNormalEquations(*prior, problem, placement, gradient,
+                                  [&](int row, int col, const Eigen::MatrixXd& block) {
+                                    add(row, col, block);
+                                  });
+  }
+  if (others.empty()) return Status::Ok();
+  return AddFactorNormalEquations(problem, others, placement, gradient,
+                                  [&](int row, int col, const FactorLinearizer::RowMatrix& ja,
+                                      const FactorLinearizer::RowMatrix& jb) {
+                                    add(row, col, Eigen::MatrixXd(ja.transpose() * jb));
+                                  });
 }
 
 // b += Σ_z J̄_zᵀ r_z: each factor's residual at the problem's values through the

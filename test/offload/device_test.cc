@@ -13,9 +13,9 @@
 
 #include "datasets/step_stream.h"
 #include "datasets/synthetic.h"
+#include "estimator/marginal_prior_cost.h"
 #include "estimator/marginalization.h"
 #include "estimator/sparsification.h"
-#include "factors/linear_prior_cost.h"
 #include "offload/device.h"
 #include "offload/server.h"
 
@@ -177,14 +177,14 @@ TEST_F(BadSummaryTest, GoodSummaryIsAppliedAndBoundsTheWindow) {
 }
 
 // Bytes of what `device` holds, counted from its problem alone: values, the edges'
-// measurement and information, and each prior's square root, offset and point.
+// measurement and information, and each prior's Λ, g and point.
 std::int64_t HeldBytes(const Device& device) {
   const GraphProblem& problem = device.problem();
   std::int64_t doubles = 0;
   for (const Key key : problem.Keys()) doubles += AmbientSize(problem.Type(key));
   for (const FactorId id : problem.FactorIds()) {
     const ceres::CostFunction* cost = problem.CostFunction(id);
-    if (dynamic_cast<const LinearPriorCost*>(cost) == nullptr) {
+    if (dynamic_cast<const MarginalPriorCost*>(cost) == nullptr) {
       doubles += 3 + 9;  // an SE(2) edge
       continue;
     }
@@ -193,7 +193,7 @@ std::int64_t HeldBytes(const Device& device) {
       tangent += TangentSize(problem.Type(key));
       ambient += AmbientSize(problem.Type(key));
     }
-    doubles += cost->num_residuals() * (tangent + 1) + ambient;
+    doubles += tangent * (tangent + 1) + ambient;
   }
   return doubles * static_cast<std::int64_t>(sizeof(double));
 }
@@ -290,11 +290,11 @@ TEST(DeviceMemoryTest, AtTheBoundThePackagesPosesGoBeforeTheSeparators) {
   EXPECT_TRUE(next.applied) << next.reason;
 }
 
-// Prior factors (LinearPriorCost) of `problem` by their keys.
+// Prior factors (MarginalPriorCost) of `problem` by their keys.
 std::multimap<std::vector<Key>, FactorId> PriorFactors(const GraphProblem& problem) {
   std::multimap<std::vector<Key>, FactorId> priors;
   for (const FactorId id : problem.FactorIds()) {
-    if (dynamic_cast<const LinearPriorCost*>(problem.CostFunction(id)) != nullptr) {
+    if (dynamic_cast<const MarginalPriorCost*>(problem.CostFunction(id)) != nullptr) {
       priors.emplace(problem.FactorKeys(id), id);
     }
   }
