@@ -194,7 +194,7 @@ Status WriteTrajectories(const std::string& dir, const std::string& config,
   if (ec) return Status::Error("cannot create " + dir + ": " + ec.message());
   const std::string base = (std::filesystem::path(dir) / config).string();
   std::ostringstream csv;
-  csv << std::setprecision(10);
+  csv << std::setprecision(17);  // the device's answers compared to the bit across builds
   csv << "step,time_s,pose,translation_error_m,rotation_error_rad,device,ground_truth,"
          "device_solve_time_s,summary_apply_time_s,device_maintenance_time_s,"
          "core_relinearizations,kept_core_variables,linear_solves,factorizations,"
