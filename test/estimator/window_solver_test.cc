@@ -1,7 +1,8 @@
 // WindowSolver (the device's live solve) against an independent solver: Ceres on
-// the same factors with the quadratic prior as its square-root residual
-// (MakeMarginalCost), both run to convergence from the same noisy start, in SE(2) and
-// SE(3), with a constant variable inside the prior and a factor over twelve poses.
+// the same factors with the quadratic priors as their square-root residuals
+// (MakeMarginalCost's factor as Ceres evaluates it; WindowSolver adds the same factor as
+// its marginal, JᵀΛJ), both run to convergence from the same noisy start, in SE(2) and
+// SE(3), with a constant variable inside the prior and a prior factor over twelve poses.
 
 #include "estimator/window_solver.h"
 
@@ -217,7 +218,7 @@ TEST_P(WindowSolverPriorTest, MatchesCeresWithTheSquareRootPrior) {
   EXPECT_LT(LargestDifference(direct, reference), 1e-7);
 }
 
-// A whole-window solve (no prior): the edges plus one dense square-root factor over
+// A whole-window solve (no prior): the edges plus one dense prior factor over
 // fifteen poses listed in reverse order (so its JᵀJ holds some pairs transposed), as
 // the device's local prior is; the same optimum as Ceres.
 TEST_P(WindowSolverTest, DenseFactorInAnyKeyOrderMatchesCeres) {
