@@ -131,6 +131,11 @@ class System {
     // A prior factor: its marginal's cost and terms (PriorTerm: JᵀΛJ, no square root);
     // it has no residuals or Jacobians in `buffer_`. Null for any other factor.
     const MarginalPriorCost* prior;
+    // Every block of the prior with identity Jacobians (SE(2), points): its terms are
+    // Λδ + g and Λ's blocks as they are (what PriorTerm computes with J = I), without
+    // PriorTerm's per-block Jacobian products. Why: the sparsified summaries' hundreds
+    // of one- and two-pose pieces in every whole-window solve.
+    bool prior_identity;
   };
   // A pair (a, b) of a factor's free blocks (indices within it) with
   // offset(a) <= offset(b), and where row offset(a) is among the entries of each
@@ -187,6 +192,10 @@ class System {
   bool prior_direct_ = false;
   PriorTerm prior_term_;  // the prior at the current values
   PriorTerm factor_term_;  // the prior factor being evaluated
+  // An identity-Jacobian prior factor's δ, Λδ + g and block offsets in δ.
+  Eigen::VectorXd factor_delta_;
+  Eigen::VectorXd factor_pull_;
+  std::vector<int> factor_offsets_;
   Eigen::SparseMatrix<double> hessian_;
   Eigen::VectorXd gradient_;
   std::vector<int> diagonal_;        // value index of each diagonal entry
@@ -353,6 +362,10 @@ Status System::Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
     const GraphProblem::FactorView view = problem_->ViewFactor(factors[f]);
     factor.cost = view.cost;
     factor.prior = AsMarginalPrior(view.cost);
+    factor.prior_identity = factor.prior != nullptr &&
+                            std::all_of(factor.prior->marginal().types.begin(),
+                                        factor.prior->marginal().types.end(),
+                                        PlusJacobianIsIdentity);
     const std::vector<Key>& keys = *view.keys;
     const int m = factor.prior != nullptr ? 0 : factor.cost->num_residuals();
     factor.residuals = m;
@@ -501,6 +514,41 @@ void System::LinearizePose(const Factor& factor) {
 
 void System::EvaluatePriorFactor(const Factor& factor, bool linearize, double* cost) {
   const LinearizedMarginal& marginal = factor.prior->marginal();
+  if (factor.prior_identity) {
+    factor_delta_.resize(marginal.TangentDimension());
+    factor_offsets_.resize(factor.blocks);
+    for (int k = 0, a = 0, t = 0; k < factor.blocks; ++k) {
+      const VariableType type = marginal.types[k];
+      MinusWithJacobian(type, block_parameter_[factor.first + k],
+                        marginal.linearization_point.data() + a, factor_delta_.data() + t,
+                        nullptr);
+      factor_offsets_[k] = t;
+      a += AmbientSize(type);
+      t += TangentSize(type);
+    }
+    factor_pull_.noalias() = marginal.information * factor_delta_;
+    factor_pull_ += marginal.gradient;
+    *cost += factor.prior->constant() +
+             (0.5 * factor_delta_.dot(factor_pull_ - marginal.gradient) +
+              marginal.gradient.dot(factor_delta_));
+    if (!linearize) return;
+    for (int k = 0; k < factor.blocks; ++k) {
+      const int v = block_variable_[factor.first + k];
+      if (v < 0) continue;
+      const Variable& variable = variables_[v];
+      gradient_.segment(variable.offset, variable.tangent) +=
+          factor_pull_.segment(factor_offsets_[k], variable.tangent);
+    }
+    for (int p = factor.first_pair; p < factor.first_pair + factor.pairs; ++p) {
+      const Pair& pair = pairs_[p];
+      const Variable& a = variables_[block_variable_[factor.first + pair.a]];
+      const Variable& b = variables_[block_variable_[factor.first + pair.b]];
+      AddPair(pair, a, b,
+              marginal.information.block(factor_offsets_[pair.a], factor_offsets_[pair.b],
+                                         a.tangent, b.tangent));
+    }
+    return;
+  }
   *cost += factor.prior->constant() +
            factor_term_.Evaluate(
                marginal, *problem_,
