@@ -475,15 +475,12 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
     // Each prior is rank-cut and floored once (MakeMarginalCost: that of a dense
     // summary prior, 470 dimensions on M3500, is most of a summary's application) and
     // held once, as its factor's marginal, which the core reads too.
-    auto add = [&](const LinearizedMarginal& marginal, double floor, FloorScope scope) {
-      AddPrior(marginal, floor, scope);
-    };
     // The floor on the dense marginal only: a sparsified piece is on one or two poses,
     // without the boundary-wide weak directions the floor is for (bench/RESULTS.md,
     // "Right in 3D": floored pieces changed no error and cost 8% of the step's median).
-    add(summary.marginal, options_.summary_prior_floor, SummaryPriorFloorScope());
+    AddPrior(summary.marginal, options_.summary_prior_floor, SummaryPriorFloorScope());
     for (const LinearizedMarginal& piece : summary.sparse_priors) {
-      add(piece, 0.0, FloorScope::kInformedDirections);
+      AddPrior(piece, 0.0, FloorScope::kInformedDirections);
     }
     if (condense) {
       SetSolverCore(summary);
