@@ -220,7 +220,8 @@ TEST_P(WindowSolverPriorTest, MatchesCeresWithTheSquareRootPrior) {
 
 // A whole-window solve (no prior): the edges plus one dense prior factor over
 // fifteen poses listed in reverse order (so its JᵀJ holds some pairs transposed), as
-// the device's local prior is; the same optimum as Ceres.
+// the device's local prior is, and the constant first pose (a block held fixed inside
+// the factor); the same optimum as Ceres.
 TEST_P(WindowSolverTest, DenseFactorInAnyKeyOrderMatchesCeres) {
   const bool se3 = GetParam();
   const PoseGraph graph = MakeGraph(se3);
@@ -230,6 +231,7 @@ TEST_P(WindowSolverTest, DenseFactorInAnyKeyOrderMatchesCeres) {
   const std::vector<Key> keys = direct.Keys();
   std::vector<Key> reversed(keys.begin() + 5, keys.begin() + 20);
   std::reverse(reversed.begin(), reversed.end());
+  reversed.push_back(keys[0]);  // constant (Fill)
   LinearizedMarginal dense = PriorAt(direct, reversed);
   const int n = static_cast<int>(reversed.size()) * TangentSize(direct.Type(keys[5]));
   std::mt19937 random(7);
