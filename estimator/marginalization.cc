@@ -362,8 +362,16 @@ ceres::CostFunction* MakeMarginalCost(const LinearizedMarginal& marginal,
                             scope)) {
     return nullptr;
   }
+  const double constant = 0.5 * r0.squaredNorm();
+  if (!std::isfinite(constant) || !held.information.allFinite() ||
+      !held.gradient.allFinite()) {
+    // Finite entries whose square root overflows (a hostile or corrupt summary): no
+    // usable prior, rather than a factor no solve can evaluate.
+    LOG(WARNING) << "prior dropped: its square root is not finite";
+    return nullptr;
+  }
   if (projected != nullptr) *projected = held;
-  return new MarginalPriorCost(std::move(held), 0.5 * r0.squaredNorm());
+  return new MarginalPriorCost(std::move(held), constant);
 }
 
 }  // namespace csslam

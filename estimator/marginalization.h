@@ -95,7 +95,8 @@ bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_th
 bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_tolerance);
 
 // The prior factor of `marginal` (a MarginalPriorCost, owned by the caller), or null
-// when it carries no information: the marginal as its square root carries it
+// when it carries no information or its square root is not finite (finite entries
+// that overflow: logged): the marginal as its square root carries it
 // (SquareRootOfMarginal's `projected`: rank-truncated, g on the kept eigenspace,
 // floored), without a second eigen-decomposition; the square root itself is dropped
 // (MarginalPriorCost takes its own only if Ceres evaluates it). `projected` (optional)

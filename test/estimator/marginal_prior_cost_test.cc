@@ -4,7 +4,7 @@
 // marginal's mean; as a marginal, its normal equations (AddNormalEquations: JᵀΛJ,
 // Jᵀ(Λδ + g), no square root) equal those of its square-root residual (JᵀJ, Jᵀr) away
 // from x̄, fixed blocks left out; MakeMarginalCost holds the projected marginal and
-// c = ½‖r₀‖².
+// c = ½‖r₀‖², and none when that square root overflows.
 
 #include "estimator/marginal_prior_cost.h"
 
@@ -208,6 +208,15 @@ TEST(MakeMarginalCostTest, HoldsTheProjectedMarginalAndItsConstant) {
   EXPECT_NEAR(prior->constant(), 0.5 * r0.squaredNorm(), 1e-12 * (1 + prior->constant()));
   EXPECT_NEAR(prior->constant(), Constant(projected), 1e-8 * (1 + prior->constant()));
   EXPECT_GT((projected.gradient - m.gradient).norm(), 1e-3);  // g was projected
+}
+
+// Finite entries whose square root overflows (r₀ = L⁻¹g beyond the doubles' range, as a
+// corrupt summary can carry): no factor, not one whose cost no solve can evaluate.
+TEST(MakeMarginalCostTest, OverflowingSquareRootGivesNoFactor) {
+  LinearizedMarginal m = MakeMarginal(VariableType::kPose2, 2, 6, 31);
+  m.information = 1e-300 * Eigen::MatrixXd::Identity(6, 6);
+  m.gradient = Eigen::VectorXd::Constant(6, 1e200);
+  EXPECT_EQ(MakeMarginalCost(m, 1e-10), nullptr);
 }
 
 INSTANTIATE_TEST_SUITE_P(BothManifolds, MarginalPriorCostTest,
