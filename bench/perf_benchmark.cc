@@ -116,6 +116,33 @@ BENCHMARK_CAPTURE(BM_DeviceStream, SE3_garage, std::string("parking-garage.g2o")
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
+// Where the timed server cycles went: shares of their total wall time (the solve's
+// linearizations, layout rebuilds, symbolic analyses and numeric factorizations with
+// their solves; the summary's marginal) and the solve's factorizations per cycle.
+struct CycleBreakdown {
+  double linearize_s = 0.0, layout_s = 0.0, analysis_s = 0.0, factor_s = 0.0,
+         marginal_s = 0.0;
+  int factorizations = 0;
+  void Add(const ServerCycleSummary& cycle) {
+    linearize_s += cycle.linearize_time_s;
+    layout_s += cycle.layout_time_s;
+    analysis_s += cycle.analysis_time_s;
+    factor_s += cycle.factor_time_s - cycle.analysis_time_s;
+    marginal_s += cycle.marginal_time_s;
+    factorizations += cycle.factorizations;
+  }
+  void Report(double total, int cycles, benchmark::State* state) const {
+    const auto share = [&](double s) { return total > 0.0 ? s / total : 0.0; };
+    state->counters["linearize_share"] = share(linearize_s);
+    state->counters["layout_share"] = share(layout_s);
+    state->counters["analysis_share"] = share(analysis_s);
+    state->counters["numeric_share"] = share(factor_s);
+    state->counters["marginal_share"] = share(marginal_s);
+    state->counters["factorizations_mean"] =
+        cycles > 0 ? static_cast<double>(factorizations) / cycles : 0.0;
+  }
+};
+
 // 2. Server cycle against map size: a temporal server (W = 300) fed the stream in
 // about 10 large cycles (fast-forward, untimed) up to the last 50 steps, then in cycles
 // of 5 steps, the paper's rate (timed: the mean and max over those 10 cycles).
@@ -125,6 +152,7 @@ void BM_ServerScaling(benchmark::State& state) {
   std::vector<double> cycles;
   int iterations = 0;
   double factor_s = 0.0;
+  CycleBreakdown breakdown;
   std::int64_t system_bytes = 0;
   for (auto _ : state) {
     ServerOptions options;
@@ -151,6 +179,7 @@ void BM_ServerScaling(benchmark::State& state) {
         cycles.push_back(seconds);
         iterations += cycle.iterations;
         factor_s += cycle.factor_time_s;
+        breakdown.Add(cycle);
         system_bytes = std::max(system_bytes, cycle.system_bytes);
       }
     }
@@ -160,6 +189,7 @@ void BM_ServerScaling(benchmark::State& state) {
   double total = 0.0;
   for (const double c : cycles) total += c;
   state.counters["factor_share"] = total > 0.0 ? factor_s / total : 0.0;
+  breakdown.Report(total, static_cast<int>(cycles.size()), &state);
   state.counters["system_MB"] = 1e-6 * static_cast<double>(system_bytes);
   state.counters["peak_rss_MB"] = PeakRssMegabytes();
   state.counters["lm_iterations_mean"] =
@@ -185,11 +215,13 @@ void BM_ServerStream(benchmark::State& state, const std::string& file) {
   std::int64_t system_bytes = 0;
   double final_cost = 0.0;
   int iterations = 0;
+  CycleBreakdown breakdown;
   for (auto _ : state) {
     cycles.clear();
     solve_s = 0.0;
     factor_s = 0.0;
     iterations = 0;
+    breakdown = CycleBreakdown();
     ServerOptions options;
     options.separator_size = 300;
     Server server(dataset.graph.pose_type(), options);
@@ -210,6 +242,7 @@ void BM_ServerStream(benchmark::State& state, const std::string& file) {
       factor_s += cycle.factor_time_s;
       system_bytes = std::max(system_bytes, cycle.system_bytes);
       iterations += cycle.iterations;
+      breakdown.Add(cycle);
       final_cost = cycle.final_cost;
     }
   }
@@ -220,6 +253,7 @@ void BM_ServerStream(benchmark::State& state, const std::string& file) {
   state.counters["cycle_max_ms"] = 1e3 * Quantile(cycles, 1.0);
   state.counters["solve_share"] = total > 0.0 ? solve_s / total : 0.0;
   state.counters["factor_share"] = total > 0.0 ? factor_s / total : 0.0;
+  breakdown.Report(total, static_cast<int>(cycles.size()), &state);
   state.counters["system_MB"] = 1e-6 * static_cast<double>(system_bytes);
   state.counters["peak_rss_MB"] = PeakRssMegabytes();
   state.counters["iterations_mean"] =

@@ -491,7 +491,11 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
   KeptSystemSolverSummary summary;
   Layout& l = *layout_;
   const int analyses_before = l.cholesky.analyses();
-  if (!l.Current(*problem)) l.Build(*problem);
+  if (!l.Current(*problem)) {
+    const auto build_start = Clock::now();
+    l.Build(*problem);
+    summary.layout_time_s = Seconds(build_start);
+  }
   const int n = l.dimension;
   double* h = l.upper.valuePtr();
   const int nnz = static_cast<int>(l.upper.nonZeros());
@@ -563,7 +567,12 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
             std::clamp(h[l.diagonal[c]], kMinDiagonal, kMaxDiagonal) / radius;
       }
       const SparseCholesky::Matrix matrix{&l.upper, -1, damped.data()};
-      const SparseCholesky::Outcome outcome = l.cholesky.AnalyzeAndFactor(matrix);
+      const auto analysis_start = Clock::now();
+      const bool analyzed = l.cholesky.Analyze(matrix);
+      summary.analysis_time_s += Seconds(analysis_start);
+      ++summary.factorizations;
+      const SparseCholesky::Outcome outcome =
+          analyzed ? l.cholesky.Factor(matrix) : SparseCholesky::Outcome::kFailed;
       if (outcome != SparseCholesky::Outcome::kOk) {
         summary.factor_time_s += Seconds(factor_start);
         radius /= decrease_factor;  // as a rejected step

@@ -34,8 +34,11 @@ struct KeptSystemSolverSummary {
   int successful_steps = 0;
   int analyses = 0;            ///< symbolic analyses this solve (0: pattern reused)
   int reused_factors = 0;      ///< steps computed with the previous step's factor
+  int factorizations = 0;      ///< numeric factorizations (failed ones included)
   double linearize_time_s = 0.0;  ///< residuals, Jacobians and H assembly
+  double layout_time_s = 0.0;     ///< the kept layout's (re)build: block AMD, slots
   double factor_time_s = 0.0;     ///< CHOLMOD numeric factorizations and solves
+  double analysis_time_s = 0.0;   ///< ... of which symbolic analyses
   double total_time_s = 0.0;
   std::string termination;
 };

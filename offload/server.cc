@@ -287,6 +287,10 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
   cycle->iterations = solver_summary.iterations;
   cycle->final_cost = solver_summary.final_cost;
   cycle->factor_time_s = solver_summary.factor_time_s;
+  cycle->linearize_time_s = solver_summary.linearize_time_s;
+  cycle->layout_time_s = solver_summary.layout_time_s;
+  cycle->analysis_time_s = solver_summary.analysis_time_s;
+  cycle->factorizations = solver_summary.factorizations;
   cycle->system_bytes = solver_.Bytes();
   cycle->solve_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - solve_start).count();
@@ -389,7 +393,10 @@ Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
   std::vector<FactorId> excluded;
   std::set_difference(all_factors.begin(), all_factors.end(), history.factors.begin(),
                       history.factors.end(), std::back_inserter(excluded));
+  const auto marginal_start = std::chrono::steady_clock::now();
   Status status = solver_.Marginal(problem_, eliminate, keep, excluded, &summary->marginal);
+  cycle->marginal_time_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - marginal_start).count();
   if (!status.ok()) return status;
   if (!options_.include_linear_term) summary->marginal.gradient.setZero();
   if (!options_.sparsification) return status;

@@ -69,6 +69,11 @@ struct ServerCycleSummary {
   int iterations = 0;
   double solve_time_s = 0.0;  ///< wall time of the cycle's solve (the rest: the summary)
   double factor_time_s = 0.0;  ///< ... of which CHOLMOD's factorizations and solves
+  double linearize_time_s = 0.0;  ///< ... of which residuals, Jacobians and H
+  double layout_time_s = 0.0;     ///< ... of which the kept layout's rebuild
+  double analysis_time_s = 0.0;   ///< ... of which (in factor_time_s) symbolic analyses
+  int factorizations = 0;         ///< the solve's numeric factorizations
+  double marginal_time_s = 0.0;   ///< wall time of the summary's marginal (its factorization)
   std::int64_t system_bytes = 0;  ///< the kept linear system's memory (KeptSystemSolver)
   double final_cost = 0.0;
   int boundary_size = 0;
