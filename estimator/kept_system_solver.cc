@@ -13,7 +13,6 @@
 #include <Eigen/SparseCore>
 #include <glog/logging.h>
 
-#include "estimator/linear/schur_complement.h"
 #include "estimator/linear/sparse_cholesky.h"
 #include "estimator/marginalization.h"
 #include "factors/pose_manifolds.h"
@@ -724,28 +723,15 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
   Eigen::VectorXd b;
   const Status without = l.Without(excluded, &h, &b);
   if (!without.ok()) return without;
-  // H_kk before the shift below.
-  const int* starts = l.upper.outerIndexPtr();
-  const int* rows = l.upper.innerIndexPtr();
-  Eigen::MatrixXd information = Eigen::MatrixXd::Zero(nk, nk);
-  for (int c = 0; c < n; ++c) {
-    const int kc = kept_column[c];
-    if (kc < 0) continue;
-    for (int p = starts[c]; p < starts[c + 1]; ++p) {
-      const int kr = kept_column[rows[p]];
-      if (kr < 0) continue;
-      information(kr, kc) = h[p];
-      information(kc, kr) = h[p];
-    }
-  }
-  // Factored in the kept ordering, the eliminated columns first; the trailing block
-  // shifted so that it factors whatever the marginal's definiteness (L₁₁ and L₂₁, all
-  // that is read, do not depend on it), as SparseSchurComplement does.
+  // Factored in the kept ordering, the eliminated columns first; the trailing block T
+  // (the kept variables and the others) shifted by s so that it factors whatever the
+  // marginal's definiteness (L₁₁ and L₂₁ do not depend on it).
   int ne = 0;
   for (const Key key : eliminate) ne += l.variables[l.index.at(key)].tangent;
   double largest = 0.0;
   for (int p = ne; p < n; ++p) largest = std::max(largest, std::abs(h[l.diagonal[permutation[p]]]));
-  for (int p = ne; p < n; ++p) h[l.diagonal[permutation[p]]] += 1.0 + largest;
+  const double shift = 1.0 + largest;
+  for (int p = ne; p < n; ++p) h[l.diagonal[permutation[p]]] += shift;
   const SparseCholesky::Outcome outcome = cholesky.AnalyzeAndFactor(
       {&l.upper, -1, h.data()}, permutation.data());
   if (outcome == SparseCholesky::Outcome::kNotPositiveDefinite &&
@@ -764,14 +750,34 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
     pb[p] = b[permutation[p]];
     if (p >= ne) kept[p - ne] = kept_column[permutation[p]];
   }
-  Eigen::MatrixXd lower = Eigen::MatrixXd::Zero(nk, nk);
-  AccumulateSchurTerms(cholesky.LowerColumns(), ne, kept.data(), &pb, &lower);
-  for (int c = 0; c < nk; ++c) {
-    for (int r = c; r < nk; ++r) {
-      information(r, c) -= lower(r, c);
-      if (r != c) information(c, r) -= lower(r, c);
+  // The reduced gradient: b_T − L_T1 L₁₁⁻¹ b₁ (forward substitution over the eliminated
+  // columns).
+  const SparseCholesky::Columns columns = cholesky.LowerColumns();
+  for (int j = 0; j < ne; ++j) {
+    pb[j] /= columns.values[columns.starts[j]];
+    for (int e = columns.starts[j] + 1; e < columns.starts[j] + columns.counts[j]; ++e) {
+      pb[columns.rows[e]] -= columns.values[e] * pb[j];
     }
   }
+  // The information from the factor's trailing block: L₂₂L₂₂ᵀ = H_TT + s I − L_T1 L_T1ᵀ,
+  // so the Schur complement on the kept rows is (L₂₂L₂₂ᵀ)_KK − s I, one dense product
+  // of the few hundred kept rows. Why not Σ over the eliminated columns of their kept
+  // entries' outer products (AccumulateSchurTerms): the factorization has just formed
+  // that sum in its trailing block, and forming it again was a third of the marginal's
+  // time at 10,000 poses (bench/RESULTS.md, "Incremental server, fourth round").
+  const int nt = n - ne;
+  Eigen::MatrixXd trailing = Eigen::MatrixXd::Zero(nk, nt);  // L₂₂'s kept rows
+  for (int j = 0; j < nt; ++j) {
+    const int start = columns.starts[ne + j];
+    for (int e = start; e < start + columns.counts[ne + j]; ++e) {
+      const int kr = kept[columns.rows[e] - ne];
+      if (kr >= 0) trailing(kr, j) = columns.values[e];
+    }
+  }
+  Eigen::MatrixXd information = Eigen::MatrixXd::Zero(nk, nk);
+  information.selfadjointView<Eigen::Lower>().rankUpdate(trailing);
+  information.diagonal().array() -= shift;
+  information.triangularView<Eigen::StrictlyUpper>() = information.transpose();
   SetMarginalHeader(problem, keep, marginal);
   marginal->information = std::move(information);
   marginal->gradient.resize(nk);
