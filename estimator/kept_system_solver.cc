@@ -704,8 +704,7 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
   SparseCholeskyOptions factor_options;
   factor_options.ordering = SparseCholeskyOptions::Ordering::kGiven;
   factor_options.postorder = false;  // the ordering kept exactly, its history first
-  factor_options.simplicial = true;  // read column by column (LLᵀ)
-  factor_options.final_ll = true;
+  factor_options.supernodal_columns = true;  // read column by column (LLᵀ)
   SparseCholesky cholesky(factor_options);
   if (nb > 0 && !cholesky.ConstrainedAmdOrdering(nb, l.block_starts.data(),
                                                  l.block_pattern.data(), constraints.data(),

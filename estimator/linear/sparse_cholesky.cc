@@ -51,8 +51,18 @@ SparseCholesky::SparseCholesky(const SparseCholeskyOptions& options)
                                                                          : CHOLMOD_GIVEN;
   }
   common.postorder = options.postorder;
+  CHECK(!(options.simplicial && options.supernodal_columns))
+      << "simplicial and supernodal_columns exclude each other";
   if (options.simplicial) common.supernodal = CHOLMOD_SIMPLICIAL;
   common.final_ll = options.final_ll;
+  if (options.supernodal_columns) {
+    common.supernodal = CHOLMOD_SUPERNODAL;
+    common.final_asis = false;  // then convert, as the final_* below say
+    common.final_super = false;
+    common.final_ll = true;
+    common.final_pack = true;
+    common.final_monotonic = true;
+  }
 }
 
 SparseCholesky::~SparseCholesky() = default;
@@ -63,7 +73,9 @@ bool SparseCholesky::Analyze(const Matrix& matrix, const int* permutation) {
   CHECK_EQ(given, permutation != nullptr) << "a permutation goes with kGiven only";
   cholmod_sparse view = impl_->View(matrix);
   const int n = static_cast<int>(view.ncol);
+  // (A supernodal_columns factor, once converted, has lost its supernodal analysis.)
   if (impl_->factor != nullptr && impl_->analyzed.Matches(view) &&
+      (!options_.supernodal_columns || impl_->factor->is_super) &&
       (!given || std::equal(permutation, permutation + n, impl_->permutation.begin(),
                             impl_->permutation.end()))) {
     return true;

@@ -26,6 +26,12 @@ struct SparseCholeskyOptions {
   bool postorder = true;
   // LLᵀ, not LDLᵀ, as the stored factor (the Schur complement reads L's columns).
   bool final_ll = false;
+  // Supernodal factorization (BLAS on the dense blocks), converted after each one to
+  // simplicial LLᵀ columns (LowerColumns), so each Factor analyzes again; not with
+  // `simplicial`. Why: the server's
+  // marginal factors the history with the boundary last, whose kept rows fill in
+  // densely, where BLAS is about twice as fast as the column-by-column method.
+  bool supernodal_columns = false;
 };
 
 // L Lᵀ = P A Pᵀ of a symmetric positive definite sparse matrix, given by its upper
@@ -77,8 +83,9 @@ class SparseCholesky {
   bool ConstrainedAmdOrdering(int n, const int* column_starts, const int* rows,
                               const int* constraints, int* permutation);
 
-  // The factor's columns, for a Schur complement read off L (simplicial LLᵀ only,
-  // final_ll): column j's rows rows[starts[j] ..< starts[j] + counts[j]], diagonal first.
+  // The factor's columns, for a Schur complement read off L (simplicial LLᵀ only:
+  // final_ll or supernodal_columns): column j's rows rows[starts[j] ..< starts[j] +
+  // counts[j]], diagonal first (explicit zeros possible with supernodal_columns).
   struct Columns {
     const int* starts = nullptr;
     const int* counts = nullptr;

@@ -103,20 +103,35 @@ TEST(SparseCholeskyTest, LeadingColumnsAreAMatrixOfTheirOwn) {
   EXPECT_LT(RelativeError(cholesky.Solve(a.topLeftCorner(lead, lead) * x), x), 1e-12);
 }
 
-TEST(SparseCholeskyTest, GivenOrderWithFinalLowerColumnsReproducesThePermutedMatrix) {
+// Simplicial LLᵀ (final_ll), or supernodal converted to columns (supernodal_columns):
+// the same factor, read column by column.
+class SparseCholeskyColumnsTest : public ::testing::TestWithParam<bool> {};
+
+TEST_P(SparseCholeskyColumnsTest, GivenOrderWithFinalLowerColumnsReproducesThePermutedMatrix) {
   const int n = 25;
   const Eigen::MatrixXd a = ChainMatrix(n, 11);
   Eigen::SparseMatrix<double> upper = Upper(a);
   SparseCholeskyOptions options;
   options.ordering = Ordering::kGiven;
   options.postorder = false;
-  options.simplicial = true;
-  options.final_ll = true;
+  if (GetParam()) {
+    options.supernodal_columns = true;
+  } else {
+    options.simplicial = true;
+    options.final_ll = true;
+  }
   SparseCholesky cholesky(options);
   std::vector<int> permutation(n);
   for (int k = 0; k < n; ++k) permutation[k] = (7 * k) % n;  // 7 and 25 coprime
   ASSERT_EQ(cholesky.AnalyzeAndFactor({&upper}, permutation.data()),
             SparseCholesky::Outcome::kOk);
+  if (GetParam()) {
+    // Factored again with the kept pattern: analyzed again (the conversion drops the
+    // supernodal analysis), the same columns.
+    ASSERT_EQ(cholesky.AnalyzeAndFactor({&upper}, permutation.data()),
+              SparseCholesky::Outcome::kOk);
+    EXPECT_EQ(cholesky.analyses(), 2);
+  }
   const SparseCholesky::Columns columns = cholesky.LowerColumns();
   Eigen::MatrixXd l = Eigen::MatrixXd::Zero(n, n);
   for (int j = 0; j < n; ++j) {
@@ -133,6 +148,9 @@ TEST(SparseCholeskyTest, GivenOrderWithFinalLowerColumnsReproducesThePermutedMat
   const Eigen::MatrixXd reference = Eigen::LLT<Eigen::MatrixXd>(permuted).matrixL();
   EXPECT_LT(RelativeError(l, reference), 1e-12);
 }
+
+INSTANTIATE_TEST_SUITE_P(SimplicialAndSupernodal, SparseCholeskyColumnsTest,
+                         ::testing::Bool());
 
 TEST(SparseCholeskyTest, RefusesAnIndefiniteMatrixNamingTheColumn) {
   const int n = 20;
