@@ -668,7 +668,7 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
   Layout& l = *layout_;
   const Status solved = l.CheckSolved(problem);
   if (!solved.ok()) return solved;
-  // Each block's set: 1 eliminated, 2 the others (kept, or unlisted: held fixed).
+  // Each block's set: 0 eliminated, 1 kept, 2 unlisted (held fixed).
   const int n = l.dimension;
   const int nb = static_cast<int>(l.variables.size());
   std::vector<int> sets(nb, 2);
@@ -688,23 +688,26 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
       listed[it->second] = 1;
       const Layout::Variable& v = l.variables[it->second];
       if (keys == &eliminate) {
-        sets[it->second] = 1;
+        sets[it->second] = 0;
       } else {
+        sets[it->second] = 1;
         for (int q = 0; q < v.tangent; ++q) kept_column[v.offset + q] = nk++;
       }
     }
   }
-  // The ordering: CAMD on the block pattern, the eliminated blocks first. Made and
+  // The ordering: CAMD on the block pattern, the eliminated blocks first, then the kept
+  // ones, then the others (so that the kept rows' part of the trailing factor is its
+  // leading square: below). Made and
   // analyzed afresh each call: on the server the history and the pattern both change
   // every cycle, and the factor kept between calls was 40% of the kept system's
   // memory at 10k poses for no reuse.
   std::vector<int> constraints(nb);
-  for (int b = 0; b < nb; ++b) constraints[b] = sets[b] == 1 ? 0 : 1;
+  for (int b = 0; b < nb; ++b) constraints[b] = sets[b];
   std::vector<int> block_order(nb);
   SparseCholeskyOptions factor_options;
   factor_options.ordering = SparseCholeskyOptions::Ordering::kGiven;
   factor_options.postorder = false;  // the ordering kept exactly, its history first
-  factor_options.supernodal_columns = true;  // read column by column (LLᵀ)
+  factor_options.supernodal_if_dense = true;  // read column by column (LLᵀ)
   SparseCholesky cholesky(factor_options);
   if (nb > 0 && !cholesky.ConstrainedAmdOrdering(nb, l.block_starts.data(),
                                                  l.block_pattern.data(), constraints.data(),
@@ -759,24 +762,31 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
     }
   }
   // The information from the factor's trailing block: L₂₂L₂₂ᵀ = H_TT + s I − L_T1 L_T1ᵀ,
-  // so the Schur complement on the kept rows is (L₂₂L₂₂ᵀ)_KK − s I, one dense product
-  // of the few hundred kept rows. Why not Σ over the eliminated columns of their kept
-  // entries' outer products (AccumulateSchurTerms): the factorization has just formed
-  // that sum in its trailing block, and forming it again was a third of the marginal's
-  // time at 10,000 poses (bench/RESULTS.md, "Incremental server, fourth round").
-  const int nt = n - ne;
-  Eigen::MatrixXd trailing = Eigen::MatrixXd::Zero(nk, nt);  // L₂₂'s kept rows
-  for (int j = 0; j < nt; ++j) {
+  // and the kept variables lead T, so the Schur complement on them is L_KK L_KKᵀ − s I
+  // with L_KK the leading nk x nk of L₂₂. Why not Σ over the eliminated columns of their
+  // kept entries' outer products (AccumulateSchurTerms): the factorization has just
+  // formed that sum in its trailing block, and forming it again was a third of the
+  // marginal's time at 10,000 poses (bench/RESULTS.md, "Incremental server, fourth
+  // round").
+  for (int r = 0; r < nk; ++r) CHECK_GE(kept[r], 0) << "CAMD put the kept block first in T";
+  Eigen::MatrixXd factor = Eigen::MatrixXd::Zero(nk, nk);  // L_KK
+  for (int j = 0; j < nk; ++j) {
     const int start = columns.starts[ne + j];
     for (int e = start; e < start + columns.counts[ne + j]; ++e) {
-      const int kr = kept[columns.rows[e] - ne];
-      if (kr >= 0) trailing(kr, j) = columns.values[e];
+      const int r = columns.rows[e] - ne;
+      if (r < nk) factor(r, j) = columns.values[e];
     }
   }
-  Eigen::MatrixXd information = Eigen::MatrixXd::Zero(nk, nk);
-  information.selfadjointView<Eigen::Lower>().rankUpdate(trailing);
-  information.diagonal().array() -= shift;
-  information.triangularView<Eigen::StrictlyUpper>() = information.transpose();
+  Eigen::MatrixXd product = Eigen::MatrixXd::Zero(nk, nk);
+  product.selfadjointView<Eigen::Lower>().rankUpdate(factor);
+  Eigen::MatrixXd information(nk, nk);
+  for (int c = 0; c < nk; ++c) {
+    for (int r = c; r < nk; ++r) {
+      const double value = product(r, c) - (r == c ? shift : 0.0);
+      information(kept[r], kept[c]) = value;
+      information(kept[c], kept[r]) = value;
+    }
+  }
   SetMarginalHeader(problem, keep, marginal);
   marginal->information = std::move(information);
   marginal->gradient.resize(nk);

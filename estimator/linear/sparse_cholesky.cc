@@ -33,6 +33,7 @@ struct SparseCholesky::Impl {
   cholmod_factor* factor = nullptr;
   AnalyzedPattern analyzed;  // the pattern `factor` was analyzed for
   std::vector<int> permutation;  // ... and the permutation, with kGiven
+  bool analyzed_supernodal = false;  // ... and whether supernodal
   // cholmod_solve2's result and workspace, reused from solve to solve.
   cholmod_dense* solution = nullptr;
   cholmod_dense* solve_y = nullptr;
@@ -51,12 +52,12 @@ SparseCholesky::SparseCholesky(const SparseCholeskyOptions& options)
                                                                          : CHOLMOD_GIVEN;
   }
   common.postorder = options.postorder;
-  CHECK(!(options.simplicial && options.supernodal_columns))
-      << "simplicial and supernodal_columns exclude each other";
+  CHECK(!(options.simplicial && options.supernodal_if_dense))
+      << "simplicial and supernodal_if_dense exclude each other";
   if (options.simplicial) common.supernodal = CHOLMOD_SIMPLICIAL;
   common.final_ll = options.final_ll;
-  if (options.supernodal_columns) {
-    common.supernodal = CHOLMOD_SUPERNODAL;
+  if (options.supernodal_if_dense) {
+    common.supernodal = CHOLMOD_AUTO;
     common.final_asis = false;  // then convert, as the final_* below say
     common.final_super = false;
     common.final_ll = true;
@@ -73,9 +74,9 @@ bool SparseCholesky::Analyze(const Matrix& matrix, const int* permutation) {
   CHECK_EQ(given, permutation != nullptr) << "a permutation goes with kGiven only";
   cholmod_sparse view = impl_->View(matrix);
   const int n = static_cast<int>(view.ncol);
-  // (A supernodal_columns factor, once converted, has lost its supernodal analysis.)
+  // (A supernodal factor, once converted to columns, has lost its analysis.)
   if (impl_->factor != nullptr && impl_->analyzed.Matches(view) &&
-      (!options_.supernodal_columns || impl_->factor->is_super) &&
+      static_cast<bool>(impl_->factor->is_super) == impl_->analyzed_supernodal &&
       (!given || std::equal(permutation, permutation + n, impl_->permutation.begin(),
                             impl_->permutation.end()))) {
     return true;
@@ -86,6 +87,7 @@ bool SparseCholesky::Analyze(const Matrix& matrix, const int* permutation) {
                                             &impl_->common)
                         : cholmod_analyze(&view, &impl_->common);
   if (impl_->factor == nullptr) return false;
+  impl_->analyzed_supernodal = impl_->factor->is_super;
   impl_->analyzed.Remember(view);
   if (given) impl_->permutation.assign(permutation, permutation + n);
   return true;

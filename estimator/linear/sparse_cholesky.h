@@ -26,12 +26,14 @@ struct SparseCholeskyOptions {
   bool postorder = true;
   // LLᵀ, not LDLᵀ, as the stored factor (the Schur complement reads L's columns).
   bool final_ll = false;
-  // Supernodal factorization (BLAS on the dense blocks), converted after each one to
-  // simplicial LLᵀ columns (LowerColumns), so each Factor analyzes again; not with
-  // `simplicial`. Why: the server's
-  // marginal factors the history with the boundary last, whose kept rows fill in
-  // densely, where BLAS is about twice as fast as the column-by-column method.
-  bool supernodal_columns = false;
+  // CHOLMOD's choice of method by the factor's flops per nonzero: supernodal (BLAS on
+  // dense blocks) where it pays, simplicial otherwise; either way the factor ends as
+  // simplicial LLᵀ columns (LowerColumns), a supernodal one converted, which drops its
+  // analysis (the next Factor analyzes again); not with `simplicial`. Why: the
+  // server's marginal factors the history with its boundary last, whose rows fill in
+  // densely on big maps, where BLAS is about twice as fast; on small maps the
+  // column-by-column method stays the faster.
+  bool supernodal_if_dense = false;
 };
 
 // L Lᵀ = P A Pᵀ of a symmetric positive definite sparse matrix, given by its upper
@@ -84,8 +86,8 @@ class SparseCholesky {
                               const int* constraints, int* permutation);
 
   // The factor's columns, for a Schur complement read off L (simplicial LLᵀ only:
-  // final_ll or supernodal_columns): column j's rows rows[starts[j] ..< starts[j] +
-  // counts[j]], diagonal first (explicit zeros possible with supernodal_columns).
+  // final_ll or supernodal_if_dense): column j's rows rows[starts[j] ..< starts[j] +
+  // counts[j]], diagonal first (explicit zeros possible after a supernodal factor).
   struct Columns {
     const int* starts = nullptr;
     const int* counts = nullptr;

@@ -103,35 +103,42 @@ TEST(SparseCholeskyTest, LeadingColumnsAreAMatrixOfTheirOwn) {
   EXPECT_LT(RelativeError(cholesky.Solve(a.topLeftCorner(lead, lead) * x), x), 1e-12);
 }
 
-// Simplicial LLᵀ (final_ll), or supernodal converted to columns (supernodal_columns):
-// the same factor, read column by column.
-class SparseCholeskyColumnsTest : public ::testing::TestWithParam<bool> {};
+// Simplicial LLᵀ (final_ll), or CHOLMOD's choice ending as columns (supernodal_if_dense)
+// on a sparse chain (simplicial chosen) and a dense matrix (supernodal chosen, then
+// converted): the same factor, read column by column.
+struct ColumnsCase {
+  bool automatic;
+  bool dense;
+};
+class SparseCholeskyColumnsTest : public ::testing::TestWithParam<ColumnsCase> {};
 
 TEST_P(SparseCholeskyColumnsTest, GivenOrderWithFinalLowerColumnsReproducesThePermutedMatrix) {
-  const int n = 25;
-  const Eigen::MatrixXd a = ChainMatrix(n, 11);
+  const int n = GetParam().dense ? 100 : 25;
+  Eigen::MatrixXd a = ChainMatrix(n, 11);
+  if (GetParam().dense) {
+    const Eigen::MatrixXd random = Eigen::MatrixXd::Random(n, n);
+    a = random * random.transpose() + n * Eigen::MatrixXd::Identity(n, n);
+  }
   Eigen::SparseMatrix<double> upper = Upper(a);
   SparseCholeskyOptions options;
   options.ordering = Ordering::kGiven;
   options.postorder = false;
-  if (GetParam()) {
-    options.supernodal_columns = true;
+  if (GetParam().automatic) {
+    options.supernodal_if_dense = true;
   } else {
     options.simplicial = true;
     options.final_ll = true;
   }
   SparseCholesky cholesky(options);
   std::vector<int> permutation(n);
-  for (int k = 0; k < n; ++k) permutation[k] = (7 * k) % n;  // 7 and 25 coprime
+  for (int k = 0; k < n; ++k) permutation[k] = (7 * k) % n;  // 7 coprime to 25 and 100
   ASSERT_EQ(cholesky.AnalyzeAndFactor({&upper}, permutation.data()),
             SparseCholesky::Outcome::kOk);
-  if (GetParam()) {
-    // Factored again with the kept pattern: analyzed again (the conversion drops the
-    // supernodal analysis), the same columns.
-    ASSERT_EQ(cholesky.AnalyzeAndFactor({&upper}, permutation.data()),
-              SparseCholesky::Outcome::kOk);
-    EXPECT_EQ(cholesky.analyses(), 2);
-  }
+  // Factored again with the kept pattern: analyzed again only after a supernodal factor
+  // (its conversion to columns drops the analysis); the same columns either way.
+  ASSERT_EQ(cholesky.AnalyzeAndFactor({&upper}, permutation.data()),
+            SparseCholesky::Outcome::kOk);
+  EXPECT_EQ(cholesky.analyses(), GetParam().automatic && GetParam().dense ? 2 : 1);
   const SparseCholesky::Columns columns = cholesky.LowerColumns();
   Eigen::MatrixXd l = Eigen::MatrixXd::Zero(n, n);
   for (int j = 0; j < n; ++j) {
@@ -149,8 +156,9 @@ TEST_P(SparseCholeskyColumnsTest, GivenOrderWithFinalLowerColumnsReproducesThePe
   EXPECT_LT(RelativeError(l, reference), 1e-12);
 }
 
-INSTANTIATE_TEST_SUITE_P(SimplicialAndSupernodal, SparseCholeskyColumnsTest,
-                         ::testing::Bool());
+INSTANTIATE_TEST_SUITE_P(SimplicialAndAutomatic, SparseCholeskyColumnsTest,
+                         ::testing::Values(ColumnsCase{false, false}, ColumnsCase{false, true},
+                                           ColumnsCase{true, false}, ColumnsCase{true, true}));
 
 TEST(SparseCholeskyTest, RefusesAnIndefiniteMatrixNamingTheColumn) {
   const int n = 20;
