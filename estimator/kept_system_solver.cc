@@ -13,7 +13,6 @@
 #include <Eigen/SparseCore>
 #include <glog/logging.h>
 
-#include "estimator/linear/schur_complement.h"
 #include "estimator/linear/sparse_cholesky.h"
 #include "estimator/marginalization.h"
 #include "factors/pose_manifolds.h"
@@ -491,7 +490,11 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
   KeptSystemSolverSummary summary;
   Layout& l = *layout_;
   const int analyses_before = l.cholesky.analyses();
-  if (!l.Current(*problem)) l.Build(*problem);
+  if (!l.Current(*problem)) {
+    const auto build_start = Clock::now();
+    l.Build(*problem);
+    summary.layout_time_s = Seconds(build_start);
+  }
   const int n = l.dimension;
   double* h = l.upper.valuePtr();
   const int nnz = static_cast<int>(l.upper.nonZeros());
@@ -563,7 +566,12 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
             std::clamp(h[l.diagonal[c]], kMinDiagonal, kMaxDiagonal) / radius;
       }
       const SparseCholesky::Matrix matrix{&l.upper, -1, damped.data()};
-      const SparseCholesky::Outcome outcome = l.cholesky.AnalyzeAndFactor(matrix);
+      const auto analysis_start = Clock::now();
+      const bool analyzed = l.cholesky.Analyze(matrix);
+      summary.analysis_time_s += Seconds(analysis_start);
+      ++summary.factorizations;
+      const SparseCholesky::Outcome outcome =
+          analyzed ? l.cholesky.Factor(matrix) : SparseCholesky::Outcome::kFailed;
       if (outcome != SparseCholesky::Outcome::kOk) {
         summary.factor_time_s += Seconds(factor_start);
         radius /= decrease_factor;  // as a rejected step
@@ -660,7 +668,7 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
   Layout& l = *layout_;
   const Status solved = l.CheckSolved(problem);
   if (!solved.ok()) return solved;
-  // Each block's set: 1 eliminated, 2 the others (kept, or unlisted: held fixed).
+  // Each block's set: 0 eliminated, 1 kept, 2 unlisted (held fixed).
   const int n = l.dimension;
   const int nb = static_cast<int>(l.variables.size());
   std::vector<int> sets(nb, 2);
@@ -680,24 +688,26 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
       listed[it->second] = 1;
       const Layout::Variable& v = l.variables[it->second];
       if (keys == &eliminate) {
-        sets[it->second] = 1;
+        sets[it->second] = 0;
       } else {
+        sets[it->second] = 1;
         for (int q = 0; q < v.tangent; ++q) kept_column[v.offset + q] = nk++;
       }
     }
   }
-  // The ordering: CAMD on the block pattern, the eliminated blocks first. Made and
+  // The ordering: CAMD on the block pattern, the eliminated blocks first, then the kept
+  // ones, then the others (so that the kept rows' part of the trailing factor is its
+  // leading square: below). Made and
   // analyzed afresh each call: on the server the history and the pattern both change
   // every cycle, and the factor kept between calls was 40% of the kept system's
   // memory at 10k poses for no reuse.
   std::vector<int> constraints(nb);
-  for (int b = 0; b < nb; ++b) constraints[b] = sets[b] == 1 ? 0 : 1;
+  for (int b = 0; b < nb; ++b) constraints[b] = sets[b];
   std::vector<int> block_order(nb);
   SparseCholeskyOptions factor_options;
   factor_options.ordering = SparseCholeskyOptions::Ordering::kGiven;
   factor_options.postorder = false;  // the ordering kept exactly, its history first
-  factor_options.simplicial = true;  // read column by column (LLᵀ)
-  factor_options.final_ll = true;
+  factor_options.supernodal_if_dense = true;  // read column by column (LLᵀ)
   SparseCholesky cholesky(factor_options);
   if (nb > 0 && !cholesky.ConstrainedAmdOrdering(nb, l.block_starts.data(),
                                                  l.block_pattern.data(), constraints.data(),
@@ -715,28 +725,15 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
   Eigen::VectorXd b;
   const Status without = l.Without(excluded, &h, &b);
   if (!without.ok()) return without;
-  // H_kk before the shift below.
-  const int* starts = l.upper.outerIndexPtr();
-  const int* rows = l.upper.innerIndexPtr();
-  Eigen::MatrixXd information = Eigen::MatrixXd::Zero(nk, nk);
-  for (int c = 0; c < n; ++c) {
-    const int kc = kept_column[c];
-    if (kc < 0) continue;
-    for (int p = starts[c]; p < starts[c + 1]; ++p) {
-      const int kr = kept_column[rows[p]];
-      if (kr < 0) continue;
-      information(kr, kc) = h[p];
-      information(kc, kr) = h[p];
-    }
-  }
-  // Factored in the kept ordering, the eliminated columns first; the trailing block
-  // shifted so that it factors whatever the marginal's definiteness (L₁₁ and L₂₁, all
-  // that is read, do not depend on it), as SparseSchurComplement does.
+  // Factored in the kept ordering, the eliminated columns first; the trailing block T
+  // (the kept variables and the others) shifted by s so that it factors whatever the
+  // marginal's definiteness (L₁₁ and L₂₁ do not depend on it).
   int ne = 0;
   for (const Key key : eliminate) ne += l.variables[l.index.at(key)].tangent;
   double largest = 0.0;
   for (int p = ne; p < n; ++p) largest = std::max(largest, std::abs(h[l.diagonal[permutation[p]]]));
-  for (int p = ne; p < n; ++p) h[l.diagonal[permutation[p]]] += 1.0 + largest;
+  const double shift = 1.0 + largest;
+  for (int p = ne; p < n; ++p) h[l.diagonal[permutation[p]]] += shift;
   const SparseCholesky::Outcome outcome = cholesky.AnalyzeAndFactor(
       {&l.upper, -1, h.data()}, permutation.data());
   if (outcome == SparseCholesky::Outcome::kNotPositiveDefinite &&
@@ -755,12 +752,39 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
     pb[p] = b[permutation[p]];
     if (p >= ne) kept[p - ne] = kept_column[permutation[p]];
   }
-  Eigen::MatrixXd lower = Eigen::MatrixXd::Zero(nk, nk);
-  AccumulateSchurTerms(cholesky.LowerColumns(), ne, kept.data(), &pb, &lower);
+  // The reduced gradient: b_T − L_T1 L₁₁⁻¹ b₁ (forward substitution over the eliminated
+  // columns).
+  const SparseCholesky::Columns columns = cholesky.LowerColumns();
+  for (int j = 0; j < ne; ++j) {
+    pb[j] /= columns.values[columns.starts[j]];
+    for (int e = columns.starts[j] + 1; e < columns.starts[j] + columns.counts[j]; ++e) {
+      pb[columns.rows[e]] -= columns.values[e] * pb[j];
+    }
+  }
+  // The information from the factor's trailing block: L₂₂L₂₂ᵀ = H_TT + s I − L_T1 L_T1ᵀ,
+  // and the kept variables lead T, so the Schur complement on them is L_KK L_KKᵀ − s I
+  // with L_KK the leading nk x nk of L₂₂. Why not Σ over the eliminated columns of their
+  // kept entries' outer products (AccumulateSchurTerms): the factorization has just
+  // formed that sum in its trailing block, and forming it again was a third of the
+  // marginal's time at 10,000 poses (bench/RESULTS.md, "Incremental server, fourth
+  // round").
+  for (int r = 0; r < nk; ++r) CHECK_GE(kept[r], 0) << "CAMD put the kept block first in T";
+  Eigen::MatrixXd factor = Eigen::MatrixXd::Zero(nk, nk);  // L_KK
+  for (int j = 0; j < nk; ++j) {
+    const int start = columns.starts[ne + j];
+    for (int e = start; e < start + columns.counts[ne + j]; ++e) {
+      const int r = columns.rows[e] - ne;
+      if (r < nk) factor(r, j) = columns.values[e];
+    }
+  }
+  Eigen::MatrixXd product = Eigen::MatrixXd::Zero(nk, nk);
+  product.selfadjointView<Eigen::Lower>().rankUpdate(factor);
+  Eigen::MatrixXd information(nk, nk);
   for (int c = 0; c < nk; ++c) {
     for (int r = c; r < nk; ++r) {
-      information(r, c) -= lower(r, c);
-      if (r != c) information(c, r) -= lower(r, c);
+      const double value = product(r, c) - (r == c ? shift : 0.0);
+      information(kept[r], kept[c]) = value;
+      information(kept[c], kept[r]) = value;
     }
   }
   SetMarginalHeader(problem, keep, marginal);
