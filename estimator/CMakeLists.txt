@@ -1,6 +1,6 @@
 csslam_library(estimator
   SOURCES graph_problem.cc factor_linearizer.cc initial_values.cc batch_solver.cc pseudo_ground_truth.cc
-    marginalization.cc sparsification.cc symmetric_eigen.cc rigid_motion.cc
+    marginalization.cc sparsification.cc symmetric_eigen.cc eigenvalue_floor.cc rigid_motion.cc
     joint_ground_truth.cc
   PUBLIC_DEPS csslam::datasets csslam::factors Ceres::ceres Eigen3::Eigen glog::glog
   PRIVATE_DEPS CHOLMOD::CHOLMOD)

@@ -16,6 +16,13 @@ class SymmetricEigen {
  public:
   // False when the input is not square and finite or the iteration did not converge.
   bool Compute(const Eigen::MatrixXd& a, bool vectors = true);
+  // Only the eigenpairs with eigenvalue below `upper` (ascending; none is not an error),
+  // by LAPACK's dsyevr on that range (else Eigen's whole decomposition, selected). Why:
+  // an eigenvalue floor changes only the few directions below it, and their pairs cost
+  // the tridiagonal reduction and O(n²) per vector instead of dsyevd's full back-
+  // transformation (a device floors a condensed prior of up to 600 dimensions in its
+  // step: bench/RESULTS.md, "Right in 3D, fifth round").
+  bool ComputeBelow(const Eigen::MatrixXd& a, double upper);
   const Eigen::VectorXd& eigenvalues() const { return values_; }
   // The eigenvectors as columns, in the eigenvalues' order (empty without `vectors`).
   const Eigen::MatrixXd& eigenvectors() const { return vectors_; }

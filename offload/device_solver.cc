@@ -5,7 +5,7 @@
 
 #include <glog/logging.h>
 
-#include "estimator/marginalization.h"
+#include "estimator/eigenvalue_floor.h"
 #include "estimator/scoped_timer.h"
 #include "factors/pose_manifolds.h"
 
@@ -27,11 +27,9 @@ void DeviceSolver::ClearCore() {
 
 void DeviceSolver::RefreshLivePrior() {
   if (options_.condensed_prior_floor <= 0.0) return;
-  Eigen::MatrixXd r;
-  Eigen::VectorXd r0;
   if (core_.kept().empty() ||
-      !SquareRootOfMarginal(core_.kept(), 0.0, &r, &r0, &floored_kept_,
-                            options_.condensed_prior_floor, FloorScope::kAllDirections)) {
+      !FloorMarginalOnAllDirections(core_.kept(), options_.condensed_prior_floor,
+                                    &floored_kept_)) {
     floored_kept_ = core_.kept();
   }
 }

@@ -71,8 +71,8 @@ struct DeviceSolverOptions {
   // it the first step after a summary relinearized inline (57 of M3500 temporal's 81).
   bool relinearize_core_after_summary = true;
   // The condensed prior onto T as the live solve sees it: floored at this on every
-  // direction of its unit-diagonal form (SquareRootOfMarginal, FloorScope::
-  // kAllDirections); 0: as condensed. Why: condensing concentrates the core's weak
+  // direction of its unit-diagonal form (FloorMarginalOnAllDirections: SquareRootOfMarginal's
+  // FloorScope::kAllDirections from the eigenpairs below the floor); 0: as condensed. Why: condensing concentrates the core's weak
   // directions on T (on parking-garage 1e-7 of the largest eigenvalue), flat in the
   // frozen model but not in the factors it stands for, and the live solve slid metres
   // along them where the whole window's solve did not (bench/RESULTS.md, "Right in 3D,

@@ -1,0 +1,69 @@
+#include "estimator/eigenvalue_floor.h"
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include <Eigen/Cholesky>
+
+#include "estimator/symmetric_eigen.h"
+
+namespace csslam {
+
+bool FloorMarginalOnAllDirections(const LinearizedMarginal& marginal, double relative_floor,
+                                  LinearizedMarginal* floored) {
+  const Eigen::MatrixXd& information = marginal.information;
+  const int n = marginal.TangentDimension();
+  if (!(relative_floor > 0.0) || !std::isfinite(relative_floor) || n == 0 ||
+      information.rows() != n || information.cols() != n || !information.allFinite() ||
+      !marginal.gradient.allFinite()) {
+    return false;
+  }
+  const Eigen::VectorXd diagonal = information.diagonal();
+  const double largest = std::max(diagonal.maxCoeff(), 0.0);
+  std::vector<int> informed;
+  for (int i = 0; i < n; ++i) {
+    if (diagonal[i] > 1e-12 * largest) informed.push_back(i);
+  }
+  const int m = static_cast<int>(informed.size());
+  if (m == 0) return false;
+  Eigen::VectorXd scale(m);
+  for (int a = 0; a < m; ++a) scale[a] = 1.0 / std::sqrt(diagonal[informed[a]]);
+  Eigen::MatrixXd scaled(m, m);
+  for (int b = 0; b < m; ++b) {
+    for (int a = 0; a < m; ++a) {
+      scaled(a, b) = scale[a] * information(informed[a], informed[b]) * scale[b];
+    }
+  }
+  if (m == n) {
+    // Λ̃ − τI positive definite: every eigenvalue is at least τ already.
+    const Eigen::LLT<Eigen::MatrixXd> above(scaled -
+                                            relative_floor * Eigen::MatrixXd::Identity(n, n));
+    if (above.info() == Eigen::Success) {
+      *floored = marginal;
+      return true;
+    }
+  }
+  SymmetricEigen eig;
+  if (!eig.ComputeBelow(scaled, relative_floor)) return false;
+  // S⁻¹ V diag(τ − λ) Vᵀ S⁻¹ on I.
+  const Eigen::MatrixXd raised = scale.cwiseInverse().asDiagonal() * eig.eigenvectors();
+  const Eigen::VectorXd lift =
+      (relative_floor - eig.eigenvalues().array()).matrix();
+  const Eigen::MatrixXd update = raised * lift.asDiagonal() * raised.transpose();
+  LinearizedMarginal result = marginal;
+  result.information.setZero();
+  result.gradient.setZero();
+  for (int b = 0; b < m; ++b) {
+    result.gradient[informed[b]] = marginal.gradient[informed[b]];
+    for (int a = 0; a < m; ++a) {
+      const double sum = information(informed[a], informed[b]) + update(a, b);
+      const double transposed = information(informed[b], informed[a]) + update(b, a);
+      result.information(informed[a], informed[b]) = 0.5 * (sum + transposed);
+    }
+  }
+  *floored = std::move(result);
+  return true;
+}
+
+}  // namespace csslam
