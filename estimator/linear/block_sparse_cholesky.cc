@@ -179,8 +179,11 @@ void BlockSparseCholesky::SolveBlocks(double* x) const {
   constexpr int kSize = B * B;
   const double* l = l_.data();
   const double* inverse = diagonal_inverse_.data();
-  // L y = b, by columns.
+  // L y = b, by columns. A block of x still zero when its column is reached gives a zero
+  // y there and moves nothing: skipped (a right-hand side that starts sparse, a column
+  // of the hybrid core's coupling H_SD, fills in only along its elimination-tree path).
   for (int j = 0; j < blocks_; ++j) {
+    if (VectorMap(x + j * B).isZero(0.0)) continue;
     const Vector y = ConstMap(inverse + static_cast<std::ptrdiff_t>(j) * kSize) *
                      VectorMap(x + j * B);
     VectorMap(x + j * B) = y;

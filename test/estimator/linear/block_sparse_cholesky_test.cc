@@ -110,6 +110,16 @@ TEST_P(BlockSparseCholeskyTest, SolvesAsADenseCholesky) {
   ASSERT_TRUE(cholesky.Factor(m.upper, m.upper.valuePtr()));
   cholesky.Solve(m.dense * x, &solution);
   EXPECT_LT(RelativeError(solution, x), 1e-9);
+  // Right-hand sides that start sparse (the forward solve skips the blocks still zero):
+  // unit columns at the first, a middle and the last block, and an all-zero column.
+  Eigen::MatrixXd sparse = Eigen::MatrixXd::Zero(n, 4);
+  sparse(0, 0) = 1.0;
+  sparse((c.blocks / 2) * c.b + 1, 1) = -2.0;
+  sparse(n - 1, 2) = 0.5;
+  cholesky.Solve(sparse, &solution);
+  const Eigen::MatrixXd sparse_reference = Eigen::LLT<Eigen::MatrixXd>(m.dense).solve(sparse);
+  EXPECT_LT(RelativeError(solution, sparse_reference), 1e-11);
+  EXPECT_EQ(solution.col(3).cwiseAbs().maxCoeff(), 0.0);
   // L's block pattern holds at least A's lower blocks (it fills in with the extra pairs).
   EXPECT_GE(cholesky.lower_blocks(), c.blocks - 1);
 }
