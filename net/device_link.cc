@@ -289,6 +289,7 @@ bool DeviceLink::RunStream(const std::string& address) {
     hello->set_resume(welcomed_once_);
     hello->set_next_step(next_step_);
     hello->set_oldest_step_held(buffered_.empty() ? next_step_ : buffered_.front().first);
+    if (last_summary_step_ >= 0) hello->set_last_summary_step(last_summary_step_);
   }
   bool ok = stream.rw->Write(hello_message);
   // A write fails only on a call that is over (the server ended it, or the transport
@@ -535,9 +536,19 @@ void DeviceLink::ReadLoop(Stream* stream) {
       default:
         break;  // Ping, or a payload of a newer protocol: ignored
     }
+    if (message.has_summary()) {
+      // A summary the device will not see breaks what the server built after it: from
+      // then on no Hello says a last summary (the server's record restarts at a resume).
+      if (!deliver) summaries_lost_ = true;
+      last_summary_step_ = summaries_lost_ ? -1 : in.summary.server_step;
+    }
     if (deliver) {
       inbound_.push_back(std::move(in));
       if (static_cast<int>(inbound_.size()) > options_.max_inbound) {
+        if (inbound_.front().kind == Inbound::Kind::kSummary) {
+          summaries_lost_ = true;
+          last_summary_step_ = -1;
+        }
         inbound_.pop_front();
         ++stats_.inbound_dropped;
       }

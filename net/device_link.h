@@ -134,6 +134,10 @@ class DeviceLink {
   std::deque<std::pair<int, v1::DeviceToServer>> buffered_;  // (step, message)
   int next_step_ = 0;          // the next step Push will take
   int sent_through_ = -1;      // the newest step ever written (resends are below it)
+  // The server step of the last summary received, on any stream (-1: none): a resume's
+  // Hello says it (Hello.last_summary_step; Session::Attach).
+  int last_summary_step_ = -1;
+  bool summaries_lost_ = false;  // a summary was refused or dropped before the device
   std::vector<std::chrono::steady_clock::time_point> push_times_;  // by step
   std::deque<Inbound> inbound_;
   LinkStats stats_;

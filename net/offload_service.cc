@@ -8,6 +8,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <thread>
 
@@ -32,6 +33,12 @@ constexpr std::size_t kMaxHelloBytes = 16 << 10;
 
 SteadyClock::duration Seconds(double s) {
   return std::chrono::duration_cast<SteadyClock::duration>(std::chrono::duration<double>(s));
+}
+
+// The last summary the device received (Session::Attach), if its Hello says.
+std::optional<int> LastSummaryStep(const v1::Hello& hello) {
+  if (!hello.has_last_summary_step()) return std::nullopt;
+  return hello.last_summary_step();
 }
 
 }  // namespace
@@ -165,6 +172,7 @@ void LogSessionStats(const std::string& device_id, const SessionStats& s) {
             << s.resume_discarded_summaries << " summaries built before a resume not sent; "
             << s.delivered_for_previous_server << " messages of its previous server sent for it ("
             << s.superseded_by_delivered << " own summaries not sent instead); "
+            << s.resumes_continued << " resumes kept what was queued; "
             << s.restored_steps << " steps restored"
             << (s.restore_cycle_s > 0.0
                     ? " (replayed in one cycle of " + std::to_string(s.restore_cycle_s) +
@@ -723,7 +731,7 @@ std::string OffloadService::OpenSession(const v1::Hello& hello, grpc::ServerCont
         *resumed = true;
         it->second.attached = context;
         it->second.generation = *generation =
-            it->second.session->Attach(hello.next_step());
+            it->second.session->Attach(hello.next_step(), LastSummaryStep(hello));
         *session = it->second.session;
         return "";
       }
@@ -761,7 +769,7 @@ std::string OffloadService::OpenSession(const v1::Hello& hello, grpc::ServerCont
     if (!failed.empty()) return failed;
     entry.config_key = key;
     entry.attached = context;
-    entry.generation = *generation = entry.session->Attach(hello.next_step());
+    entry.generation = *generation = entry.session->Attach(hello.next_step(), LastSummaryStep(hello));
     *session = entry.session;
     *resumed = false;
     sessions_[hello.device_id()] = std::move(entry);
@@ -832,6 +840,12 @@ grpc::Status OffloadService::Connect(
     problem = "hello: next_step " + std::to_string(hello.next_step()) +
               " and oldest_step_held " + std::to_string(hello.oldest_step_held()) +
               " must satisfy 0 <= oldest_step_held <= next_step";
+  }
+  if (problem.empty() && hello.has_last_summary_step() &&
+      (hello.last_summary_step() < 0 || hello.last_summary_step() >= hello.next_step())) {
+    problem = "hello: last_summary_step " + std::to_string(hello.last_summary_step()) +
+              " must satisfy 0 <= last_summary_step < next_step " +
+              std::to_string(hello.next_step());
   }
   if (!problem.empty()) return Refuse(stream, grpc::StatusCode::INVALID_ARGUMENT, problem);
   // Admission: the same answer for an unknown device and a wrong token (an attacker

@@ -138,7 +138,11 @@ Status Session::Restore(std::vector<StepMessage> steps, int* restored) {
   catch_up_until_ = std::max(catch_up_until_, next_expected_);
   // The device is past these steps and has applied summaries of another server (or of
   // this one before a restart): none until it has resumed (Attach says where it is).
-  if (next_expected_ > 0) server_.DeviceResumed(next_expected_);
+  if (next_expected_ > 0) {
+    server_.DeviceResumed(next_expected_);
+    chain_ = Chain::kUnknown;
+    record_restarting_ = true;
+  }
   stats_.restored_steps = next_expected_;
   for (StepMessage& step : steps) {
     history_.push_back(step);
@@ -196,13 +200,30 @@ Status Session::FormatMap(std::string* g2o, std::string* map) {
 
 void Session::Deliver(const v1::HandOver& undelivered) {
   std::lock_guard<std::mutex> lock(mutex_);
+  // What the summaries were built after, and the newest of them (Attach).
+  handover_pending_ = undelivered.has_previous_summary_step() &&
+                      undelivered.previous_summary_step() >= -1;
+  if (handover_pending_) {
+    handover_after_ = undelivered.previous_summary_step();
+    handover_previous_.server_step = undelivered.previous_summary_step();
+    handover_previous_.separators.assign(undelivered.previous_summary_separators().begin(),
+                                         undelivered.previous_summary_separators().end());
+    handover_newest_ = handover_previous_;
+  }
   for (const v1::ServerToDevice& message : undelivered.messages()) {
     // Only what a server builds from the steps this session has restored: anything
     // else was not built from this history.
     if (message.has_summary()) {
-      const int step = static_cast<int>(message.summary().summary().server_step());
-      if (step < 0 || step >= next_expected_) continue;
+      const v1::Summary& summary = message.summary().summary();
+      const int step = static_cast<int>(summary.server_step());
+      if (step < 0 || step >= next_expected_ || step <= handover_newest_.server_step) {
+        handover_pending_ = false;  // the chain has a hole: not known to fit
+        continue;
+      }
       delivered_through_ = std::max(delivered_through_, step);
+      handover_newest_.server_step = step;
+      handover_newest_.separators.assign(summary.separators().begin(),
+                                         summary.separators().end());
     } else if (message.has_loop_closure()) {
       const int step = static_cast<int>(message.loop_closure().step());
       if (step < 0 || step >= next_expected_) continue;
@@ -222,6 +243,19 @@ v1::HandOver Session::Undelivered() const {
     if (out.message.has_summary() || out.message.has_loop_closure()) {
       *undelivered.add_messages() = out.message;
     }
+  }
+  // What they were built after (Attach). A hand-over not yet attached passes its own on.
+  const Server::KnownSummary* after = nullptr;
+  if (handover_pending_) {
+    after = &handover_previous_;
+  } else if (chain_ == Chain::kAfterSent) {
+    after = &sent_summary_;
+  }
+  if (after != nullptr) {
+    undelivered.set_previous_summary_step(after->server_step);
+    for (const Key key : after->separators) undelivered.add_previous_summary_separators(key);
+  } else if (chain_ == Chain::kAny) {
+    undelivered.set_previous_summary_step(-1);
   }
   return undelivered;
 }
@@ -258,7 +292,7 @@ void Session::Enqueue(v1::ServerToDevice message) {
   }
 }
 
-int Session::Attach(int device_next_step) {
+int Session::Attach(int device_next_step, std::optional<int> device_summary_step) {
   std::lock_guard<std::mutex> lock(mutex_);
   catch_up_until_ = std::max(catch_up_until_, device_next_step);
   if (!attached_) {
@@ -266,7 +300,33 @@ int Session::Attach(int device_next_step) {
     attached_at_ = SteadyClock::now();
   }
   attached_ = true;
-  if (device_next_step > 0 && server_.DeviceResumed(device_next_step)) {
+  // A device that has produced nothing has received nothing: the record from its held
+  // lists fits it.
+  if (device_next_step == 0 && next_expected_ == 0) chain_ = Chain::kAny;
+  // Whether what is queued for the device fits it (see the header).
+  const auto received = [&](int step) {
+    return step == -1 || (device_summary_step.has_value() && *device_summary_step == step);
+  };
+  bool fits = false;
+  if (device_next_step > 0 && handover_pending_) {
+    fits = received(*handover_after_);
+    if (fits) {
+      chain_ = *handover_after_ == -1 ? Chain::kAny : Chain::kAfterSent;
+      sent_summary_ = handover_previous_;
+      record_restarting_ = false;
+      server_.DeviceResumed(device_next_step, handover_newest_);
+    }
+  } else if (device_next_step > 0 && chain_ == Chain::kAny) {
+    fits = true;
+  } else if (device_next_step > 0 && chain_ == Chain::kAfterSent) {
+    fits = received(sent_summary_.server_step);
+  }
+  if (device_next_step > 0) handover_pending_ = false;
+  if (fits) {
+    ++stats_.resumes_continued;
+  } else if (device_next_step > 0 && server_.DeviceResumed(device_next_step)) {
+    chain_ = Chain::kUnknown;
+    record_restarting_ = true;
     // Server::DeviceResumed: what was queued for the device before its Hello is built
     // on a record its held lists no longer confirm; the first summary after step
     // device_next_step + 1 supersedes it.
@@ -316,6 +376,13 @@ bool Session::PopOutbound(int generation, SteadyClock::time_point deadline,
     if (due != outbound_.end()) {
       *out = std::move(due->message);
       outbound_.erase(due);
+      if (out->has_summary() && chain_ != Chain::kUnknown) {
+        const v1::Summary& summary = out->summary().summary();
+        chain_ = Chain::kAfterSent;
+        sent_summary_.server_step = static_cast<int>(summary.server_step());
+        sent_summary_.separators.assign(summary.separators().begin(),
+                                        summary.separators().end());
+      }
       return true;
     }
     auto wake = deadline;
@@ -490,6 +557,13 @@ void Session::BackEnd() {
     }
     stats_.cycle_time_total_s += seconds;
     stats_.cycle_time_max_s = std::max(stats_.cycle_time_max_s, seconds);
+    // The first summary the server returns after a resume that restarted its record
+    // (older ones are below resumed_from_) was built on the restarted record: from now
+    // on what is queued fits a device that received everything sent (Attach).
+    if (summary.has_value() && record_restarting_ && summary->server_step >= resumed_from_) {
+      record_restarting_ = false;
+      chain_ = Chain::kAny;
+    }
     if (summary.has_value() && summary->server_step < resumed_from_) {
       ++stats_.resume_discarded_summaries;  // built before the device's resume was known
     } else if (summary.has_value() && summary->server_step <= delivered_through_) {

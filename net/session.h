@@ -7,6 +7,7 @@
 #include <deque>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -92,6 +93,9 @@ struct SessionStats {
   // not sent because one of those covers their step.
   int delivered_for_previous_server = 0;
   int superseded_by_delivered = 0;
+  // Resumes whose device had received the summary that what was queued for it was
+  // built after (Attach): nothing discarded, no wait for the step after the Hello's.
+  int resumes_continued = 0;
   int restored_steps = 0;   ///< from a write-ahead log or a saved map, at start
   int logged_steps = 0;     ///< appended to the write-ahead log (acknowledged durably)
   int log_errors = 0;       ///< appends that failed: the log was given up, acks volatile
@@ -144,17 +148,26 @@ class Session {
   void Deliver(const v1::HandOver& undelivered);
   // After Halt or Stop: the summaries and loop-closure packages built for the device and not
   // yet sent (held for its later steps, or queued behind a stream that ended), for the
-  // server that takes the session over (Deliver). Acks are not in it.
+  // server that takes the session over (Deliver), with what they were built after
+  // (HandOver.previous_summary_step: see Attach). Acks are not in it.
   v1::HandOver Undelivered() const;
   int next_expected_step() const;
   // A new stream takes over the session's messages down; returns its generation.
   // `device_next_step`: the step the device will produce next (steps before it that
-  // the session lacks are a replay). A device past step 0 has resumed: where the
-  // server's record of what the device holds matters (Server::DeviceResumed: spatial
-  // separators, SE(3) devices) the summaries still queued for it are discarded, and
-  // none goes before its step device_next_step + 1 is in (the record restarts from
-  // that step's held list).
-  int Attach(int device_next_step);
+  // the session lacks are a replay); `device_summary_step`: the server step of the last
+  // summary the device received (Hello.last_summary_step; nullopt: none, or not said).
+  // A device past step 0 has resumed. Where the server's record of what the device
+  // holds matters (Server::DeviceResumed: spatial separators, SE(3) devices), what is
+  // queued for it is kept if the device has received every summary sent to it on the
+  // record the queued ones were built on: that record (this session's server's, or at
+  // the first Attach after Deliver the handing-over server's) came from the device's
+  // held lists and nothing of it has been sent yet, or the device names as its last
+  // summary the last one sent. The device then gets the same summaries in the same
+  // order as if its old stream had not ended, and the record goes on (after a
+  // hand-over, from the newest summary handed over). Otherwise the summaries still
+  // queued are discarded, and none goes before the device's step device_next_step + 1
+  // is in (the record restarts from that step's held list).
+  int Attach(int device_next_step, std::optional<int> device_summary_step = std::nullopt);
   // For the stream of generation `generation`: waits until a message down is due
   // (after the link delay) and takes it. False at `deadline`, when the session stops
   // or when a newer stream has attached (the caller then ends).
@@ -233,6 +246,22 @@ class Session {
   // The newest server step of a summary Deliver queued (-1: none): the session's own
   // summaries up to it are not sent.
   int delivered_through_ = -1;
+  // What the summaries queued for the device were built after (Attach). kAny: on a
+  // record from the device's held lists alone, none of it sent yet; kAfterSent: after
+  // the last summary sent (sent_summary_); kUnknown: the server's record is to restart
+  // at a resume (record_restarting_: until it returns its first summary after it). A
+  // session starts kUnknown (its device may have resumed from another server) until a
+  // first Attach at step 0.
+  enum class Chain { kAny, kAfterSent, kUnknown };
+  Chain chain_ = Chain::kUnknown;
+  bool record_restarting_ = false;
+  Server::KnownSummary sent_summary_;
+  // Deliver's: what the handed-over summaries were built after (unset: not known to
+  // fit), and the newest of them (or that one), for the first Attach.
+  bool handover_pending_ = false;
+  std::optional<int> handover_after_;
+  Server::KnownSummary handover_previous_;
+  Server::KnownSummary handover_newest_;
   struct Outbound {
     std::chrono::steady_clock::time_point due;  // after the link delay
     int hold_until = -1;  // due once next_expected_ reaches it (summary_hold_steps)

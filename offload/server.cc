@@ -250,10 +250,23 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
   *cycle = ServerCycleSummary();
   std::deque<StepMessage> steps;
   int resume_step = -1;
+  std::optional<KnownSummary> known;
+  int generation = 0;
   {
     std::lock_guard<std::mutex> lock(pending_mutex_);
     steps.swap(pending_);
     resume_step = resume_step_;
+    known.swap(resume_known_);
+    generation = resume_generation_;
+  }
+  // DeviceResumed with a known summary: the record continues from it.
+  if (known.has_value()) {
+    last_summary_in_flight_ = known->server_step >= 0;
+    if (last_summary_in_flight_) {
+      last_summary_step_ = known->server_step;
+      last_separators_ = std::set<Key>(known->separators.begin(), known->separators.end());
+    }
+    no_summary_through_ = known->server_step;
   }
   if (steps.empty()) return std::nullopt;
   for (const StepMessage& step : steps) {
@@ -292,7 +305,7 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
       std::chrono::duration<double>(std::chrono::steady_clock::now() - solve_start).count();
   cycle->server_step = last_step_;
   if (publish) Publish();
-  if (!summarize || !resumed_record) return std::nullopt;
+  if (!summarize || !resumed_record || last_step_ <= no_summary_through_) return std::nullopt;
 
   SummaryMessage summary;
   const auto summary_start = std::chrono::steady_clock::now();
@@ -312,6 +325,11 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
     LOG(WARNING) << "server: no summary this cycle: " << status.message();
     return std::nullopt;
   }
+  {
+    std::lock_guard<std::mutex> lock(pending_mutex_);
+    // Built on the record a resume during the cycle replaced: the next cycle's instead.
+    if (resume_generation_ != generation) return std::nullopt;
+  }
   last_summary_step_ = summary.server_step;
   last_summary_in_flight_ = true;
   last_separators_ = std::set<Key>(summary.separators.begin(), summary.separators.end());
@@ -319,11 +337,18 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
   return summary;
 }
 
-bool Server::DeviceResumed(int next_step) {
+bool Server::DeviceResumed(int next_step, std::optional<KnownSummary> known) {
   if (options_.policy != SeparatorPolicy::kSpatial && type_ != VariableType::kPose3) {
     return false;  // temporal SE(2): the summaries depend on no record (server.h)
   }
   std::lock_guard<std::mutex> lock(pending_mutex_);
+  ++resume_generation_;
+  if (known.has_value()) {
+    resume_step_ = -1;
+    resume_known_ = std::move(known);
+    return true;
+  }
+  resume_known_.reset();
   // A Hello's next step is any int32 >= 0: saturate rather than overflow.
   resume_step_ = next_step < std::numeric_limits<int>::max() ? std::max(0, next_step) + 1
                                                              : next_step;

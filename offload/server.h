@@ -135,20 +135,39 @@ class Server {
   // server's, before a failover; this process's before a restart) or missed some it
   // did (lost with the old stream), and the old stream's messages all reach the
   // device before its Hello: its step `next_step` applies every one of them, so the
-  // held list of step next_step + 1 is the first that shows them all. Until that step
-  // is integrated the server sends no summary (one built on an older held list could
-  // name as held a separator the device dropped, "missing separator", or be older than
-  // the summary the device applied, "stale"); from it on, the record restarts from
-  // that held list alone, with none of this Server's earlier summaries in flight (the
-  // session discards those it had not sent). The device keeps nothing extra for this:
-  // its held lists are in every step it sends, and in the log.
-  // Only where the record decides what a summary carries: spatial separators (reloads)
-  // and SE(3) devices (landmarks: reloads, and the values a held landmark goes
-  // without). A temporal SE(2) summary's separators are the W newest poses, which every
-  // drop keeps, so it needs no record and goes as soon as the replay allows (one the
-  // device finds older than its last is refused as stale, harmlessly, and counted
-  // late). Returns whether summaries wait (false: nothing changes).
-  bool DeviceResumed(int next_step);
+  // held list of step next_step + 1 is the first that shows them all.
+  //
+  // Without `known`: until that step is integrated the server sends no summary (one
+  // built on an older held list could name as held a separator the device dropped,
+  // "missing separator", or be older than the summary the device applied, "stale");
+  // from it on, the record restarts from that held list alone, with none of this
+  // Server's earlier summaries in flight (the session discards those it had not sent).
+  //
+  // With `known`: the caller vouches that the device has received every summary that
+  // the server whose record this continues sent it, in order, and gets the rest of
+  // them (those it handed over) before this Server's (net/session.h, Session::Attach):
+  // the device then holds what that record modelled, and `known` is the newest of
+  // those summaries (server_step -1: none; the device's held lists alone tell what it
+  // holds). Applying a summary leaves the device holding exactly its separators and
+  // the variables that arrived after its step, whatever it applied before, so the
+  // record continues from `known` as if this Server had built it: no wait, `known` in
+  // flight, and no summary of a step <= known.server_step (the device has a newer one
+  // coming). A summary of that chain the device refuses, it would have refused from the
+  // old server too, and what this Server builds on it fares as the old server's would.
+  //
+  // A summary of a cycle during which a resume came is not returned (it was built on
+  // the record the resume replaces). All this only where the record decides what a
+  // summary carries: spatial separators (reloads) and SE(3) devices (landmarks:
+  // reloads, and the values a held landmark goes without). A temporal SE(2) summary's
+  // separators are the W newest poses, which every drop keeps, so it needs no record
+  // and goes as soon as the replay allows (one the device finds older than its last is
+  // refused as stale, harmlessly, and counted late). Returns whether the record
+  // matters (false: nothing changes).
+  struct KnownSummary {
+    int server_step = -1;
+    std::vector<Key> separators;
+  };
+  bool DeviceResumed(int next_step, std::optional<KnownSummary> known = std::nullopt);
 
   const GraphProblem& problem() const { return problem_; }
   int last_step() const { return last_step_; }
@@ -201,8 +220,14 @@ class Server {
   // last reported (its drop rule and separators); false after a resume's restart.
   bool last_summary_in_flight_ = false;
   // DeviceResumed: the step whose held list the record restarts from (-1: none
-  // pending). Guarded by pending_mutex_.
+  // pending), or the known summary the record continues from (taken by the next
+  // cycle), and how many resumes came (a cycle's summary is returned only if none came
+  // during it). Guarded by pending_mutex_.
   int resume_step_ = -1;
+  std::optional<KnownSummary> resume_known_;
+  int resume_generation_ = 0;
+  // After a resume with a known summary: no summary of a step <= this (back end).
+  int no_summary_through_ = -1;
   int last_step_ = -1;
 
   // Early loop closure only. Back end -> front end, guarded by published_mutex_.

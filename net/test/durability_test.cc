@@ -6,10 +6,12 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include <unistd.h>
@@ -650,9 +652,11 @@ TEST_F(DurabilityTest, AHandedOverSessionsUnsentSummariesAreSentByTheNextOnTheir
   EXPECT_NE(sent.front(), old_summaries.front());
 }
 
-// A spatial session discards what it had queued at a resume (Server::DeviceResumed):
-// the previous server's summaries too, and its replay is not shortened by them.
-TEST_F(DurabilityTest, ASpatialSessionDiscardsThePreviousServersSummariesAtTheResume) {
+// A spatial session discards the previous server's summaries at the resume when they are
+// not known to fit the device (Session::Attach): a hand-over that does not say what
+// they were built after, or a device whose last summary is not that one. Its replay is
+// then not shortened by them, and it sends nothing before the step after the resume's.
+TEST_F(DurabilityTest, ASpatialSessionDiscardsHandedOverSummariesNotKnownToFit) {
   ServerOptions server_options;
   server_options.separator_size = 20;
   server_options.max_iterations = 5;
@@ -665,25 +669,199 @@ TEST_F(DurabilityTest, ASpatialSessionDiscardsThePreviousServersSummariesAtTheRe
   v1::ServerToDevice* ahead = undelivered.add_messages();  // not of the restored history
   ahead->mutable_summary()->mutable_summary()->set_server_step(15);
   undelivered.add_messages()->mutable_ack()->set_received_through(14);  // not a hand-over's
-  Session session(header, VariableType::kPose2, server_options, SessionOptions());
-  int restored = 0;
-  ASSERT_TRUE(session.Restore({steps_.begin(), steps_.begin() + 15}, &restored).ok());
-  session.Deliver(undelivered);
-  EXPECT_EQ(session.stats().delivered_for_previous_server, 1);
-  const int generation = session.Attach(15);
-  EXPECT_GE(session.stats().resume_discarded_summaries, 1);
-  for (int k = 15; k < 18; ++k) ASSERT_TRUE(session.Accept(steps_[k]).ok());
-  std::vector<int> summaries;
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
-  v1::ServerToDevice message;
-  while ((summaries.empty() || summaries.back() < 17) &&
-         session.PopOutbound(generation, deadline, &message)) {
-    if (message.has_summary()) summaries.push_back(message.summary().summary().server_step());
+  v1::HandOver built_after = undelivered;
+  built_after.mutable_messages()->DeleteSubrange(1, 1);  // the summary of step 14 alone
+  built_after.set_previous_summary_step(12);
+  // {hand-over, the device's last summary}: not said; said, the device's another; a
+  // hole in the chain (the summary of step 15, which the session lacks, is not taken).
+  const std::vector<std::pair<v1::HandOver, std::optional<int>>> cases = {
+      {undelivered, 12}, {built_after, 11}, {built_after, std::nullopt},
+      {[&] {
+         v1::HandOver holed = undelivered;
+         holed.set_previous_summary_step(12);
+         return holed;
+       }(),
+       12}};
+  for (const auto& [handed, device_summary] : cases) {
+    Session session(header, VariableType::kPose2, server_options, SessionOptions());
+    int restored = 0;
+    ASSERT_TRUE(session.Restore({steps_.begin(), steps_.begin() + 15}, &restored).ok());
+    session.Deliver(handed);
+    EXPECT_EQ(session.stats().delivered_for_previous_server, 1);
+    const int generation = session.Attach(15, device_summary);
+    EXPECT_GE(session.stats().resume_discarded_summaries, 1);
+    EXPECT_EQ(session.stats().resumes_continued, 0);
+    for (int k = 15; k < 18; ++k) ASSERT_TRUE(session.Accept(steps_[k]).ok());
+    std::vector<int> summaries;
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+    v1::ServerToDevice message;
+    while ((summaries.empty() || summaries.back() < 17) &&
+           session.PopOutbound(generation, deadline, &message)) {
+      if (message.has_summary()) summaries.push_back(message.summary().summary().server_step());
+    }
+    ASSERT_FALSE(summaries.empty());
+    for (const int step : summaries) EXPECT_GE(step, 16) << "a summary before the resume's step";
+    EXPECT_EQ(session.stats().superseded_by_delivered, 0);
+    session.Stop();
   }
-  ASSERT_FALSE(summaries.empty());
-  for (const int step : summaries) EXPECT_GE(step, 16) << "a summary before the resume's step";
-  EXPECT_EQ(session.stats().superseded_by_delivered, 0);
-  session.Stop();
+}
+
+// A reconnect to the same spatial session whose device names as its last summary the
+// last one the session sent lost nothing on the way: the summaries still queued for it
+// fit and are sent (Session::Attach), where one naming another (the control: the last
+// sent was lost with the stream) has them discarded until the step after its Hello's.
+TEST_F(DurabilityTest, AReconnectThatLostNothingKeepsWhatWasQueued) {
+  ServerOptions server_options;
+  server_options.separator_size = 20;
+  server_options.max_iterations = 5;
+  server_options.policy = SeparatorPolicy::kSpatial;
+  v1::LogHeader header = header_;
+  header.mutable_config()->set_config("spatial");
+  for (const bool lost : {false, true}) {
+    Session session(header, VariableType::kPose2, server_options, SessionOptions());
+    const int generation = session.Attach(0);
+    int last_sent = -1;
+    v1::ServerToDevice message;
+    for (int k = 0; k < 10; ++k) {
+      ASSERT_TRUE(session.Accept(steps_[k]).ok());
+      const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+      while (last_sent < k && session.PopOutbound(generation, deadline, &message)) {
+        if (message.has_summary()) last_sent = message.summary().summary().server_step();
+      }
+    }
+    ASSERT_EQ(last_sent, 9);
+    // Two more steps whose summaries stay queued (the stream is gone), then the reconnect.
+    for (int k = 10; k < 12; ++k) ASSERT_TRUE(session.Accept(steps_[k]).ok());
+    const auto queued = [&] {
+      std::vector<int> steps;
+      const v1::HandOver undelivered = session.Undelivered();
+      for (const v1::ServerToDevice& m : undelivered.messages()) {
+        if (m.has_summary()) steps.push_back(m.summary().summary().server_step());
+      }
+      return steps;
+    };
+    const auto built = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+    while ((queued().empty() || queued().back() != 11) &&
+           std::chrono::steady_clock::now() < built) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    const std::vector<int> waiting = queued();
+    ASSERT_FALSE(waiting.empty());
+    EXPECT_EQ(waiting.back(), 11);
+    const int again = session.Attach(12, lost ? std::optional<int>(8) : last_sent);
+    std::vector<int> summaries;
+    while (session.PopOutbound(again, std::chrono::steady_clock::now() +
+                                          std::chrono::milliseconds(300), &message)) {
+      if (message.has_summary()) summaries.push_back(message.summary().summary().server_step());
+    }
+    if (lost) {
+      EXPECT_TRUE(summaries.empty());
+      EXPECT_GE(session.stats().resume_discarded_summaries, 1);
+      EXPECT_EQ(session.stats().resumes_continued, 0);
+    } else {
+      EXPECT_EQ(summaries, waiting);
+      EXPECT_EQ(session.stats().resume_discarded_summaries, 0);
+      EXPECT_EQ(session.stats().resumes_continued, 1);
+    }
+    session.Stop();
+  }
+}
+
+// A drained spatial session's hand-over (Session::Undelivered) says which summary its
+// unsent ones were built after: the last it sent. A device whose Hello names that one
+// as its last gets them from the next server on their steps, and the next server's own
+// summaries from the step of the Hello on (Server::DeviceResumed with the newest
+// handed-over summary known), not from the step after it; a device that did not get
+// that summary (the control) gets neither: they are discarded and the next server
+// waits for the step after the Hello's.
+TEST_F(DurabilityTest, ASpatialSessionKeepsAHandedOverChainThatFitsTheDevice) {
+  ServerOptions server_options;
+  server_options.separator_size = 20;
+  server_options.max_iterations = 5;
+  server_options.policy = SeparatorPolicy::kSpatial;
+  v1::LogHeader header = header_;
+  header.mutable_config()->set_config("spatial");
+  SessionOptions options;
+  options.summary_hold_steps = 3;
+  const int n = 18;  // steps_ has 24: the next server takes n .. n + 4
+  v1::HandOver undelivered;
+  int last_sent = -1;
+  {
+    Session old(header, VariableType::kPose2, server_options, options);
+    const int generation = old.Attach(0);
+    for (int k = 0; k < n; ++k) {
+      ASSERT_TRUE(old.Accept(steps_[k]).ok());
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    const auto done = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+    v1::ServerToDevice message;
+    while (old.Undelivered().messages_size() == 0 ||
+           old.Undelivered().messages(old.Undelivered().messages_size() - 1)
+                   .summary().summary().server_step() != n - 1) {
+      ASSERT_LT(std::chrono::steady_clock::now(), done) << "no summary of step " << n - 1;
+      if (old.PopOutbound(generation, std::chrono::steady_clock::now() +
+                                          std::chrono::milliseconds(50), &message) &&
+          message.has_summary()) {
+        last_sent = message.summary().summary().server_step();
+      }
+    }
+    while (old.PopOutbound(generation, std::chrono::steady_clock::now() +
+                                           std::chrono::milliseconds(300), &message)) {
+      if (message.has_summary()) last_sent = message.summary().summary().server_step();
+    }
+    old.Halt();
+    undelivered = old.Undelivered();
+    old.Stop();
+  }
+  ASSERT_GE(last_sent, 0);
+  ASSERT_TRUE(undelivered.has_previous_summary_step());
+  EXPECT_EQ(undelivered.previous_summary_step(), last_sent);
+  EXPECT_GT(undelivered.previous_summary_separators_size(), 0);
+  std::vector<int> held;
+  for (const v1::ServerToDevice& m : undelivered.messages()) {
+    if (m.has_summary()) held.push_back(m.summary().summary().server_step());
+  }
+  ASSERT_FALSE(held.empty());
+  EXPECT_GT(held.front(), last_sent);
+  EXPECT_EQ(held.back(), n - 1);
+
+  // The next server: the n logged steps, the hand-over, the device's resume at step n
+  // saying `device_summary` was its last; its steps n .. n + 4.
+  const auto next_server = [&](std::optional<int> device_summary, std::vector<int>* summaries,
+                               SessionStats* stats) {
+    Session next(header, VariableType::kPose2, server_options, options);
+    int restored = 0;
+    ASSERT_TRUE(next.Restore({steps_.begin(), steps_.begin() + n}, &restored).ok());
+    next.Deliver(undelivered);
+    const int generation = next.Attach(n, device_summary);
+    v1::ServerToDevice message;
+    for (int k = n; k < n + 5; ++k) {
+      ASSERT_TRUE(next.Accept(steps_[k]).ok());
+      std::this_thread::sleep_for(std::chrono::milliseconds(150));
+    }
+    while (next.PopOutbound(generation, std::chrono::steady_clock::now() +
+                                            std::chrono::milliseconds(1500), &message)) {
+      if (message.has_summary()) summaries->push_back(message.summary().summary().server_step());
+    }
+    *stats = next.stats();
+    next.Stop();
+  };
+  std::vector<int> summaries;
+  SessionStats stats;
+  next_server(last_sent, &summaries, &stats);
+  EXPECT_EQ(stats.resumes_continued, 1);
+  EXPECT_EQ(stats.resume_discarded_summaries, 0);
+  std::vector<int> expected = held;
+  // Each due at the device's step k + 3, released once its step k + 2 is in.
+  for (int k = n; k < n + 3; ++k) expected.push_back(k);
+  EXPECT_EQ(summaries, expected) << "the old server's summaries, then the next's from step n";
+
+  // The control: the device's last summary is an older one (the last sent was lost).
+  summaries.clear();
+  next_server(last_sent - 1, &summaries, &stats);
+  EXPECT_EQ(stats.resumes_continued, 0);
+  EXPECT_GE(stats.resume_discarded_summaries, 1);
+  EXPECT_EQ(summaries, (std::vector<int>{n + 1, n + 2})) << "from the step after the resume's";
 }
 
 // A logged step the session would refuse (an edge to a variable that does not exist)

@@ -31,12 +31,20 @@ namespace {
 
 constexpr int kLag = 3;           // a summary of server step s lands at device step s + 3
 constexpr int kFailoverStep = 40;  // the device's Hello to the new server says next step 40
+// The hand-over's: there the last summary the old server sent reloads separators that
+// the first one it hands over keeps as held (at 40 it reloads none that matter, and a
+// device that lost it takes the hand-over all the same).
+constexpr int kHandOverStep = 45;
 constexpr int kCatchUpLag = 20;    // SessionOptions::catch_up_lag_steps
 
 struct Failover {
   int applied_before = 0;            // summaries applied from the first server
   int applied_after = 0;             // ... from the second
   int rejected_after = 0;            // summaries of the second server the device refused
+  int first_after = -1;              // the device step that applied the second's first
+  int handed_over = 0;               // the first's summaries the second sent (hand-over)
+  int handed_over_applied = 0;       // ... and the device applied
+  int lost = 0;                      // the first's summaries lost with its stream
   std::map<std::string, int> reasons;  // the device's rejection reasons, whole run
   std::vector<std::string> rejections;  // each: the device's step, the server, why
 };
@@ -44,13 +52,25 @@ struct Failover {
 // One device on a Manhattan world with many revisits, `config` with W = 20 (the memory
 // bound raised: a device at 3 W poses marginalizes its oldest locally, which no server
 // models before the next held list; not what is tested here): server A
-// for steps 0 .. kFailoverStep - 1 (each step's summary landing kLag steps later), then
+// for steps 0 .. failover_step - 1 (each step's summary landing kLag steps later), then
 // A is gone: every summary it had made reaches the device with its next step (the old
 // stream's messages all arrive before the Hello), and server B restores the steps A
 // had logged (all of them), replaying them as a session does (a catch-up cycle that
 // summarizes nothing, then the cycles within kCatchUpLag steps of the device, which
-// do), and serves the device to the end. `resume`: B is told where the device resumed.
-Failover RunFailover(const std::string& config, bool resume) {
+// do), and serves the device to the end. `resume`: what B is told.
+enum class Resume {
+  kNone,  // nothing (the control of the wait)
+  kWait,  // where the device resumed: B waits for the held list after it
+  // A hands over what it had not sent (its summaries still in flight, which then land
+  // on their steps as if A had sent them) and B continues the record from the newest
+  // of them (DeviceResumed with a known summary), summarizing from the failover's step on.
+  kHandOver,
+  // The same, but the device never got the last summary A had sent (lost with the
+  // stream): the chain B is told of does not fit it (the control of the hand-over).
+  kHandOverLost,
+};
+Failover RunFailover(const std::string& config, Resume resume,
+                     int failover_step = kFailoverStep) {
   ManhattanOptions world;
   world.poses = 450;
   world.seed = 3;
@@ -86,14 +106,33 @@ Failover RunFailover(const std::string& config, bool resume) {
     }
   };
   for (int k = 0; k < static_cast<int>(steps.size()); ++k) {
-    if (k == kFailoverStep) {
+    if (k == failover_step) {
+      const bool hand_over = resume == Resume::kHandOver || resume == Resume::kHandOverLost;
       // A is gone; its summaries all land now (worst case for B's record: the device's
-      // held list of step k predates them), its packages too.
-      for (InFlight& summary : in_flight) summary.landing = k;
+      // held list of step k predates them), its packages too. A hand-over: they land
+      // on their steps, B sending them.
+      if (!hand_over) {
+        for (InFlight& summary : in_flight) summary.landing = k;
+      }
       for (auto& [landing, package] : packages) landing = k;
       server = std::make_unique<Server>(VariableType::kPose2, server_options);
       failed_over = true;
-      if (resume) server->DeviceResumed(k);
+      if (resume == Resume::kWait) server->DeviceResumed(k);
+      if (hand_over) {
+        EXPECT_FALSE(in_flight.empty());
+        Server::KnownSummary newest;
+        newest.server_step = in_flight.back().summary.server_step;
+        newest.separators = in_flight.back().summary.separators;
+        result.handed_over = static_cast<int>(in_flight.size());
+        server->DeviceResumed(k, newest);
+        // The session's replay: the steps the handed-over summaries cover in one cycle
+        // that summarizes nothing; the device's step k goes in the next.
+        for (int j = 0; j < k; ++j) server->Receive(log[j]);
+        server->RunCycle(nullptr, true, /*summarize=*/false);
+      }
+    }
+    if (k == failover_step && resume != Resume::kHandOver &&
+        resume != Resume::kHandOverLost) {
       // The session's replay of the log: the steps more than kCatchUpLag behind the
       // device in a cycle without a summary, a chunk that ends kCatchUpLag behind (the
       // first a session summarizes), and the rest in the cycle that takes the device's
@@ -119,6 +158,11 @@ Failover RunFailover(const std::string& config, bool resume) {
           std::stable_sort(in_flight.begin(), in_flight.end(),
                            [](const InFlight& a, const InFlight& b) { return a.landing < b.landing; });
           while (!in_flight.empty() && in_flight.front().landing <= k) {
+            if (resume == Resume::kHandOverLost && k == failover_step - 1) {
+              in_flight.pop_front();  // A's last sent, lost with its stream
+              ++result.lost;
+              continue;
+            }
             from_b.push_back(in_flight.front().from_b);
             inbox.summaries.push_back(std::move(in_flight.front().summary));
             in_flight.pop_front();
@@ -137,9 +181,10 @@ Failover RunFailover(const std::string& config, bool resume) {
                                     outcome.summaries[i].reason);
       }
       if (!from_b[i]) {
-        result.applied_before += applied;
+        (k < failover_step ? result.applied_before : result.handed_over_applied) += applied;
       } else {
         applied ? ++result.applied_after : ++result.rejected_after;
+        if (applied && result.first_after < 0) result.first_after = k;
       }
     }
     cycle(server.get(), true);  // the back end: one cycle per step
@@ -151,7 +196,7 @@ Failover RunFailover(const std::string& config, bool resume) {
 class ServerResumeTest : public ::testing::TestWithParam<const char*> {};
 
 TEST_P(ServerResumeTest, ARestoredSessionsSummariesAreAcceptedByTheDevice) {
-  const Failover run = RunFailover(GetParam(), /*resume=*/true);
+  const Failover run = RunFailover(GetParam(), Resume::kWait);
   EXPECT_GE(run.applied_before, 20);
   // Every summary of the new server is taken: none stale, none missing a separator.
   EXPECT_EQ(run.rejected_after, 0);
@@ -164,9 +209,43 @@ TEST_P(ServerResumeTest, ARestoredSessionsSummariesAreAcceptedByTheDevice) {
 // steps (older than what the device applied: stale), models them as applied, and the
 // spatial summaries after them count as held separators the device dropped.
 TEST_P(ServerResumeTest, WithoutTheResumeTheSameFailoverIsRejected) {
-  Failover run = RunFailover(GetParam(), /*resume=*/false);
+  Failover run = RunFailover(GetParam(), Resume::kNone);
   EXPECT_GE(run.reasons["stale"], 1);
   EXPECT_GE(run.reasons["missing separator"], 1);
+}
+
+// A drained server's hand-over: the summaries it had not sent land on their steps (the
+// next server sends them) and the next server continues its record from the newest of
+// them (DeviceResumed with a known summary) instead of discarding them and waiting for
+// the held list after the resume: every summary is taken, the handed-over ones
+// included, and the new server's first lands kLag steps after the failover, as
+// undisturbed (with the wait: kLag + 1 steps after it, the handed-over ones lost).
+TEST_P(ServerResumeTest, AHandedOverChainIsContinuedAndAccepted) {
+  const Failover run = RunFailover(GetParam(), Resume::kHandOver, kHandOverStep);
+  EXPECT_EQ(run.handed_over, kLag);
+  EXPECT_EQ(run.handed_over_applied, kLag);
+  EXPECT_EQ(run.rejected_after, 0);
+  EXPECT_TRUE(run.reasons.empty());
+  for (const std::string& rejection : run.rejections) ADD_FAILURE() << rejection;
+  EXPECT_EQ(run.first_after, kHandOverStep + kLag);
+  EXPECT_GE(run.applied_after, 35);  // 45 steps after the failover
+  const Failover wait = RunFailover(GetParam(), Resume::kWait, kHandOverStep);
+  EXPECT_EQ(wait.first_after, kHandOverStep + kLag + 1);
+}
+
+// The control: the same hand-over to a device that lost the old server's last sent
+// summary. The first summary handed over was built on that one being applied (its
+// reloads held), and the device refuses it as missing a separator; so a session
+// continues a chain only when the device's Hello names the summary it was built after
+// (net/session.h, Session::Attach). The new server's own summaries are taken here all
+// the same: its record rests on the device's held lists and on the newest summary in
+// flight only.
+TEST_P(ServerResumeTest, AHandedOverChainThatDoesNotFitIsRefused) {
+  Failover run = RunFailover(GetParam(), Resume::kHandOverLost, kHandOverStep);
+  EXPECT_EQ(run.lost, 1);
+  EXPECT_GE(run.reasons["missing separator"], 1);
+  EXPECT_LT(run.handed_over_applied, run.handed_over);
+  EXPECT_EQ(run.rejected_after, 0);
 }
 
 INSTANTIATE_TEST_SUITE_P(Spatial, ServerResumeTest,
