@@ -288,7 +288,8 @@ void OffloadService::HandOver(const std::string& device_id, Session* session) {
   const auto keep_undelivered = [&] {
     if (options_.log_store == nullptr) return;
     const v1::HandOver undelivered = session->Undelivered();
-    if (undelivered.messages_size() == 0) return;
+    // Nothing queued, nothing known of what it was built after: nothing to keep.
+    if (undelivered.messages_size() == 0 && !undelivered.has_previous_summary_step()) return;
     const Status kept = options_.log_store->SaveUndelivered(device_id, undelivered);
     if (!kept.ok()) LOG(WARNING) << "server: " << kept.message() << " (its next server rebuilds them)";
   };

@@ -1,8 +1,10 @@
 #include "net/session.h"
 
 #include <algorithm>
+#include <cstdint>
 #include <limits>
 #include <optional>
+#include <string>
 #include <utility>
 
 #include <glog/logging.h>
@@ -308,23 +310,37 @@ int Session::Attach(int device_next_step, std::optional<int> device_summary_step
     return step == -1 || (device_summary_step.has_value() && *device_summary_step == step);
   };
   bool fits = false;
+  std::string built_after = "unknown";  // for the log
   if (device_next_step > 0 && handover_pending_) {
+    built_after = "the hand-over's " + std::to_string(*handover_after_);
     fits = received(*handover_after_);
     if (fits) {
       chain_ = *handover_after_ == -1 ? Chain::kAny : Chain::kAfterSent;
       sent_summary_ = handover_previous_;
       record_restarting_ = false;
-      server_.DeviceResumed(device_next_step, handover_newest_);
+      if (server_.DeviceResumed(device_next_step, handover_newest_)) {
+        LOG(INFO) << "session " << device_id_ << ": resumed at step " << device_next_step
+                  << ": the summaries handed over fit (built after " << *handover_after_
+                  << ", the device's last), kept; the record goes on from "
+                  << handover_newest_.server_step;
+      }
     }
   } else if (device_next_step > 0 && chain_ == Chain::kAny) {
     fits = true;
   } else if (device_next_step > 0 && chain_ == Chain::kAfterSent) {
+    built_after = std::to_string(sent_summary_.server_step);
     fits = received(sent_summary_.server_step);
   }
   if (device_next_step > 0) handover_pending_ = false;
   if (fits) {
     ++stats_.resumes_continued;
   } else if (device_next_step > 0 && server_.DeviceResumed(device_next_step)) {
+    LOG(INFO) << "session " << device_id_ << ": resumed at step " << device_next_step
+              << ": what was queued is not known to fit (built after " << built_after
+              << ", the device's last "
+              << (device_summary_step ? std::to_string(*device_summary_step) : "not said")
+              << "), discarded; no summary before step "
+              << static_cast<std::int64_t>(device_next_step) + 1;
     chain_ = Chain::kUnknown;
     record_restarting_ = true;
     // Server::DeviceResumed: what was queued for the device before its Hello is built

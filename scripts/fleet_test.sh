@@ -65,6 +65,10 @@ drain_after_s=${DRAIN_AFTER_S:-$phase_s}
 data=datasets/data
 command -v haproxy > /dev/null || { echo "fleet_test: no haproxy (scripts/setup.sh)"; exit 1; }
 command -v psql > /dev/null || { echo "fleet_test: no psql (scripts/setup.sh)"; exit 1; }
+# HAProxy runs csslam_health for its checks: without it every server stays down (503s).
+for tool in csslam_generate csslam_server csslam_device csslam_health; do
+  [ -x "$apps/$tool" ] || { echo "fleet_test: no $apps/$tool (build it, or set APPS)"; exit 1; }
+done
 rm -rf "$out"
 mkdir -p "$out/export" "$out/traj"
 out=$(cd "$out" && pwd)

@@ -5,6 +5,7 @@ csslam_test(net_service_test DEPS csslam::net_server)
 csslam_test(map_service_test DEPS csslam::net_server)
 csslam_test(durability_test DEPS csslam::net_server csslam::device)
 csslam_test(net_admission_test DEPS csslam::net_server csslam::net_device)
+csslam_test(device_link_hello_test DEPS csslam::net_device)
 # Real processes on loopback; each case bounded by its own timeout.
 foreach(case m3500 shared_map shared_map_refused shared_map_restart four_devices server_restart server_paused link_delay two_servers
         refused_token tls exclusive log_unavailable big_hello stall idle idle_return log_cut

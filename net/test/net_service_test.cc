@@ -111,6 +111,17 @@ TEST_F(NetServiceTest, RefusesWrongFirstMessages) {
   m = Hello("d1");
   m.mutable_hello()->set_next_step(-4);
   EXPECT_THAT(RefusalFor(m), HasSubstr("next_step -4"));
+
+  // The last summary received is of a step the device has produced.
+  for (const int last : {-1, 5, 6}) {
+    m = Hello("d1");
+    m.mutable_hello()->set_resume(true);
+    m.mutable_hello()->set_next_step(5);
+    m.mutable_hello()->set_oldest_step_held(5);
+    m.mutable_hello()->set_last_summary_step(last);
+    EXPECT_THAT(RefusalFor(m), HasSubstr("last_summary_step " + std::to_string(last) +
+                                         " must satisfy 0 <= last_summary_step < next_step 5"));
+  }
 }
 
 // A Hello is small: a big one (here a 1 MB token) is refused by its size, before its
