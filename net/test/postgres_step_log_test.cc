@@ -249,6 +249,8 @@ TEST_F(PostgresStepLogTest, WhatAServerHadNotSentGoesToTheNextOpenOnce) {
   v1::HandOver undelivered;
   undelivered.add_messages()->mutable_summary()->mutable_summary()->set_server_step(3);
   undelivered.add_messages()->mutable_loop_closure()->set_step(4);
+  undelivered.set_previous_summary_step(2);  // what they were built after (Session::Attach)
+  undelivered.add_previous_summary_separators(7);
   {
     std::unique_ptr<StepLog> log;
     bool busy = false;
@@ -271,6 +273,7 @@ TEST_F(PostgresStepLogTest, WhatAServerHadNotSentGoesToTheNextOpenOnce) {
     ASSERT_TRUE(other->Open(id_, CodecLimits(), &stored, &log, &busy).ok());
     EXPECT_EQ(stored.steps.size(), 5u);
     EXPECT_EQ(stored.undelivered.messages_size(), 0) << "taken by the Open before";
+    EXPECT_FALSE(stored.undelivered.has_previous_summary_step());
     ASSERT_TRUE(other->SaveUndelivered(id_, undelivered).ok());
   }
   {
