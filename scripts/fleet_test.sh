@@ -25,11 +25,12 @@
 # a cycle finish; the mean error from the kill to the end is compared with the
 # undisturbed run's over the same steps, within 10% (1 cm of slack) reported for every
 # device that kept to its clock, a failure (naming the device and its two errors) only
-# with STRICT_ACCURACY=1: M3500 meets it since the drained server's unsent summaries go
-# with the session to the next server, but the spatial device (synth) still misses it
-# when the drain's hand-over lands on its loop closures (steps 58-62): a spatial
-# session's summaries wait for the step after the resume (Server::DeviceResumed)
-# (bench/RESULTS.md, "Fleet (issue 26)", rounds 3-5).
+# with STRICT_ACCURACY=1: the drained server's unsent summaries go with the session to
+# the next server, a spatial or SE(3) session's too when the device's Hello names the
+# last summary sent (Session::Attach), but one whose hand-over counted as sent a summary
+# the cut stream lost waits for the step after the resume (Server::DeviceResumed), and
+# the spatial device (synth) then missed it (bench/RESULTS.md, "Fleet (issue 26)",
+# rounds 3-6).
 # A summary refused as missing a separator fails the test (a restored session's record
 # of what the device holds: Server::DeviceResumed). HOLD=0:
 # summaries as they come (the comparison then swings by more than 10% run to run:
