@@ -35,9 +35,6 @@ struct MemberTarget {
   bool PopOutbound(int generation, SteadyClock::time_point deadline, v1::ServerToDevice* out) {
     return map->PopOutbound(member, generation, deadline, out);
   }
-  // A member's message its stream could not write is lost, as before (a shared map has
-  // no hand-over).
-  void Requeue(v1::ServerToDevice) {}
   bool stopped() const { return map->stopped(); }
 };
 

@@ -29,9 +29,7 @@ struct StreamEnd {
 // steps up and gives them to the target until a goodbye, an error or the stream's end.
 // On a goodbye what is due by then still goes down (above all the last steps' Ack).
 // `Target` has Status Accept(StepMessage), bool PopOutbound(int generation,
-// steady_clock::time_point deadline, v1::ServerToDevice*), void
-// Requeue(v1::ServerToDevice) (a popped message the stream could not write) and bool
-// stopped().
+// steady_clock::time_point deadline, v1::ServerToDevice*) and bool stopped().
 template <typename Target>
 StreamEnd ServeStream(grpc::ServerContext* context,
                       grpc::ServerReaderWriter<v1::ServerToDevice, v1::DeviceToServer>* stream,
@@ -50,10 +48,7 @@ StreamEnd ServeStream(grpc::ServerContext* context,
       v1::ServerToDevice message;
       const auto now = SteadyClock::now();
       if (target->PopOutbound(generation, now + seconds(keepalive_s), &message)) {
-        if (!stream->Write(message)) {
-          target->Requeue(std::move(message));  // not sent: for the next stream
-          break;
-        }
+        if (!stream->Write(message)) break;
         last_write = SteadyClock::now();
         continue;
       }

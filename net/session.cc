@@ -383,24 +383,6 @@ std::deque<Session::Outbound>::iterator Session::FirstDue(SteadyClock::time_poin
                       [&](const Outbound& m) { return ReleaseTime(m) <= now; });
 }
 
-void Session::Requeue(v1::ServerToDevice message) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (message.has_summary()) {
-    const int step = static_cast<int>(message.summary().summary().server_step());
-    if (chain_ == Chain::kAfterSent && sent_summary_.server_step == step) {
-      chain_ = chain_before_pop_;  // the last one given out: as if not popped
-      sent_summary_ = sent_before_pop_;
-    } else if (chain_ != Chain::kUnknown) {
-      chain_ = Chain::kUnknown;  // a newer one went meanwhile: this one would come late
-    }
-  }
-  Outbound out;
-  out.due = SteadyClock::now();
-  out.message = std::move(message);
-  outbound_.push_front(std::move(out));
-  changed_.notify_all();
-}
-
 bool Session::PopOutbound(int generation, SteadyClock::time_point deadline,
                           v1::ServerToDevice* out) {
   std::unique_lock<std::mutex> lock(mutex_);
@@ -412,8 +394,6 @@ bool Session::PopOutbound(int generation, SteadyClock::time_point deadline,
       outbound_.erase(due);
       if (out->has_summary() && chain_ != Chain::kUnknown) {
         const v1::Summary& summary = out->summary().summary();
-        chain_before_pop_ = chain_;
-        sent_before_pop_ = sent_summary_;
         chain_ = Chain::kAfterSent;
         sent_summary_.server_step = static_cast<int>(summary.server_step());
         sent_summary_.separators.assign(summary.separators().begin(),

@@ -171,10 +171,6 @@ class Session {
   // For the stream of generation `generation`: waits until a message down is due
   // (after the link delay) and takes it. False at `deadline`, when the session stops
   // or when a newer stream has attached (the caller then ends).
-  // A message PopOutbound gave a stream that could not write it (the stream had ended):
-  // it goes back to the front of the queue, for the next stream or the hand-over, and a
-  // summary no longer counts as sent (Attach: what the queued ones were built after).
-  void Requeue(v1::ServerToDevice message);
   bool PopOutbound(int generation, std::chrono::steady_clock::time_point deadline,
                    v1::ServerToDevice* out);
   bool stopped() const;
@@ -260,9 +256,6 @@ class Session {
   Chain chain_ = Chain::kUnknown;
   bool record_restarting_ = false;
   Server::KnownSummary sent_summary_;
-  // The chain as it was before the last summary PopOutbound gave out (Requeue).
-  Chain chain_before_pop_ = Chain::kUnknown;
-  Server::KnownSummary sent_before_pop_;
   // Deliver's: what the handed-over summaries were built after (unset: not known to
   // fit), and the newest of them (or that one), for the first Attach.
   bool handover_pending_ = false;

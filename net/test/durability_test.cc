@@ -767,48 +767,6 @@ TEST_F(DurabilityTest, AReconnectThatLostNothingKeepsWhatWasQueued) {
   }
 }
 
-// A summary the stream could not write (Session::Requeue, from ServeStream) goes back to
-// the front of the queue and no longer counts as sent: the hand-over carries it and
-// names the summary sent before it as what the queued ones were built after.
-TEST_F(DurabilityTest, ASummaryTheStreamCouldNotWriteIsNotCountedAsSent) {
-  ServerOptions server_options;
-  server_options.separator_size = 20;
-  server_options.max_iterations = 5;
-  server_options.policy = SeparatorPolicy::kSpatial;
-  v1::LogHeader header = header_;
-  header.mutable_config()->set_config("spatial");
-  Session session(header, VariableType::kPose2, server_options, SessionOptions());
-  const int generation = session.Attach(0);
-  std::vector<int> sent;
-  v1::ServerToDevice message;
-  v1::ServerToDevice last;
-  for (int k = 0; k < 6; ++k) {
-    ASSERT_TRUE(session.Accept(steps_[k]).ok());
-    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
-    while ((sent.empty() || sent.back() < k) &&
-           session.PopOutbound(generation, deadline, &message)) {
-      if (message.has_summary()) {
-        sent.push_back(message.summary().summary().server_step());
-        last = message;
-      }
-    }
-  }
-  ASSERT_GE(sent.size(), 2u);
-  EXPECT_EQ(session.Undelivered().previous_summary_step(), sent.back());
-  session.Requeue(last);
-  const v1::HandOver undelivered = session.Undelivered();
-  EXPECT_EQ(undelivered.previous_summary_step(), sent[sent.size() - 2]);
-  ASSERT_GE(undelivered.messages_size(), 1);
-  EXPECT_EQ(undelivered.messages(0).SerializeAsString(), last.SerializeAsString());
-  // The next stream gets it first.
-  const int again = session.Attach(6, sent[sent.size() - 2]);
-  EXPECT_EQ(session.stats().resumes_continued, 1);
-  ASSERT_TRUE(session.PopOutbound(again, std::chrono::steady_clock::now() +
-                                             std::chrono::seconds(5), &message));
-  EXPECT_EQ(message.SerializeAsString(), last.SerializeAsString());
-  session.Stop();
-}
-
 // A drained spatial session's hand-over (Session::Undelivered) says which summary its
 // unsent ones were built after: the last it sent. A device whose Hello names that one
 // as its last gets them from the next server on their steps, and the next server's own
