@@ -96,7 +96,9 @@ TEST_P(EigenvalueFloorTest, EqualsTheWholeDecompositionsFloor) {
       EXPECT_GT((floored.information - marginal.information).cwiseAbs().maxCoeff(),
                 1e-8 * scale);
     }
-    if (c.uninformed) EXPECT_EQ(floored.gradient[3], 0.0);
+    if (c.uninformed) {
+      EXPECT_EQ(floored.gradient[3], 0.0);
+    }
   }
 }
 
