@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Cholesky>
@@ -10,17 +11,10 @@
 
 namespace csslam {
 
-bool FloorMarginalOnAllDirections(const LinearizedMarginal& marginal, double relative_floor,
-                                  LinearizedMarginal* floored) {
-  const Eigen::MatrixXd& information = marginal.information;
-  const int n = marginal.TangentDimension();
-  if (!(relative_floor > 0.0) || !std::isfinite(relative_floor) || n == 0 ||
-      information.rows() != n || information.cols() != n || !information.allFinite() ||
-      !marginal.gradient.allFinite()) {
-    return false;
-  }
+bool ScaleInformedBlock(const Eigen::MatrixXd& information, InformedBlock* block) {
+  const int n = static_cast<int>(information.rows());
   const Eigen::VectorXd diagonal = information.diagonal();
-  const double largest = std::max(diagonal.maxCoeff(), 0.0);
+  const double largest = n == 0 ? 0.0 : std::max(diagonal.maxCoeff(), 0.0);
   std::vector<int> informed;
   for (int i = 0; i < n; ++i) {
     if (diagonal[i] > 1e-12 * largest) informed.push_back(i);
@@ -35,6 +29,27 @@ bool FloorMarginalOnAllDirections(const LinearizedMarginal& marginal, double rel
       scaled(a, b) = scale[a] * information(informed[a], informed[b]) * scale[b];
     }
   }
+  block->informed = std::move(informed);
+  block->scale = std::move(scale);
+  block->scaled = std::move(scaled);
+  return true;
+}
+
+bool FloorMarginalOnAllDirections(const LinearizedMarginal& marginal, double relative_floor,
+                                  LinearizedMarginal* floored) {
+  const Eigen::MatrixXd& information = marginal.information;
+  const int n = marginal.TangentDimension();
+  if (!(relative_floor > 0.0) || !std::isfinite(relative_floor) || n == 0 ||
+      information.rows() != n || information.cols() != n || !information.allFinite() ||
+      !marginal.gradient.allFinite()) {
+    return false;
+  }
+  InformedBlock block;
+  if (!ScaleInformedBlock(information, &block)) return false;
+  const std::vector<int>& informed = block.informed;
+  const Eigen::VectorXd& scale = block.scale;
+  const Eigen::MatrixXd& scaled = block.scaled;
+  const int m = static_cast<int>(informed.size());
   if (m == n) {
     // Λ̃ − τI positive definite: every eigenvalue is at least τ already.
     const Eigen::LLT<Eigen::MatrixXd> above(scaled -

@@ -1,9 +1,26 @@
 #ifndef CSSLAM_ESTIMATOR_EIGENVALUE_FLOOR_H_
 #define CSSLAM_ESTIMATOR_EIGENVALUE_FLOOR_H_
 
+#include <vector>
+
+#include <Eigen/Core>
+
 #include "estimator/linearized_marginal.h"
 
 namespace csslam {
+
+// Λ on the coordinates I it informs (a diagonal entry above 1e-12 of the largest),
+// Jacobi-scaled: `scaled` = S Λ_II S with S = diag(`scale`) = diag(Λ_II)^(-1/2). The
+// first step of both floors on every direction (this file's and SquareRootOfMarginal's
+// FloorScope::kAllDirections), so that they floor the same matrix.
+struct InformedBlock {
+  std::vector<int> informed;  ///< I, ascending
+  Eigen::VectorXd scale;      ///< S's diagonal, one per entry of I
+  Eigen::MatrixXd scaled;     ///< S Λ_II S
+};
+
+// False (and `block` untouched) when nothing is informed. `information` is square.
+bool ScaleInformedBlock(const Eigen::MatrixXd& information, InformedBlock* block);
 
 // The marginal with its information floored on every direction: on the coordinates I
 // that Λ informs (a diagonal entry above 1e-12 of the largest), every eigenvalue of the

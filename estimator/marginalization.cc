@@ -17,6 +17,7 @@
 #include "estimator/linear/normal_equations.h"
 #include "estimator/linear/schur_complement.h"
 #include "estimator/linear/sparse_cholesky.h"
+#include "estimator/eigenvalue_floor.h"
 #include "estimator/factor_linearizer.h"
 #include "estimator/marginal_prior_cost.h"
 #include "estimator/symmetric_eigen.h"
@@ -244,25 +245,14 @@ bool FlooredOnAllDirections(const LinearizedMarginal& marginal, double relative_
                             Eigen::MatrixXd* sqrt_information, Eigen::VectorXd* offset,
                             LinearizedMarginal* projected) {
   const int n = marginal.TangentDimension();
-  const Eigen::VectorXd diagonal = marginal.information.diagonal();
-  const double largest = std::max(diagonal.maxCoeff(), 0.0);
-  std::vector<int> informed;
-  for (int i = 0; i < n; ++i) {
-    if (diagonal[i] > 1e-12 * largest) informed.push_back(i);
-  }
+  InformedBlock block;
+  if (!ScaleInformedBlock(marginal.information, &block)) return false;
+  const std::vector<int>& informed = block.informed;
+  const Eigen::VectorXd& scale = block.scale;
+  const Eigen::MatrixXd& scaled = block.scaled;
   const int m = static_cast<int>(informed.size());
-  if (m == 0) return false;
-  Eigen::VectorXd scale(m), gradient(m);
-  Eigen::MatrixXd scaled(m, m);
-  for (int a = 0; a < m; ++a) {
-    scale[a] = 1.0 / std::sqrt(diagonal[informed[a]]);
-    gradient[a] = marginal.gradient[informed[a]];
-  }
-  for (int b = 0; b < m; ++b) {
-    for (int a = 0; a < m; ++a) {
-      scaled(a, b) = scale[a] * marginal.information(informed[a], informed[b]) * scale[b];
-    }
-  }
+  Eigen::VectorXd gradient(m);
+  for (int a = 0; a < m; ++a) gradient[a] = marginal.gradient[informed[a]];
   SymmetricEigen eig;
   if (!eig.Compute(scaled)) return false;
   const Eigen::VectorXd raised = eig.eigenvalues().cwiseMax(relative_floor);
