@@ -124,6 +124,21 @@ class DurabilityTest : public ::testing::Test {
     return hello;
   }
 
+  // A spatial session's server options and log header: a configuration whose record
+  // decides what a summary carries, so its resumes may wait (temporal SE(2) does not).
+  static ServerOptions SpatialServerOptions() {
+    ServerOptions options;
+    options.separator_size = 20;
+    options.max_iterations = 5;
+    options.policy = SeparatorPolicy::kSpatial;
+    return options;
+  }
+  v1::LogHeader SpatialHeader() const {
+    v1::LogHeader header = header_;
+    header.mutable_config()->set_config("spatial");
+    return header;
+  }
+
   std::filesystem::path dir_;
   std::vector<StepMessage> steps_;
   v1::LogHeader header_;
@@ -350,12 +365,8 @@ TEST_F(DurabilityTest, ServiceRestoresSessionsFromTheirLogs) {
 // built on the logged held lists could be stale, or count as held what the device has
 // dropped since. A resume also discards the summaries still queued.
 TEST_F(DurabilityTest, ARestoredSessionSummarizesOnlyFromTheStepAfterTheResume) {
-  ServerOptions server_options;
-  server_options.separator_size = 20;
-  server_options.max_iterations = 5;
-  server_options.policy = SeparatorPolicy::kSpatial;  // temporal SE(2) does not wait
-  v1::LogHeader header = header_;
-  header.mutable_config()->set_config("spatial");
+  const ServerOptions server_options = SpatialServerOptions();
+  const v1::LogHeader header = SpatialHeader();
   Session session(header, VariableType::kPose2, server_options, SessionOptions());
   int restored = 0;
   ASSERT_TRUE(session.Restore({steps_.begin(), steps_.begin() + 15}, &restored).ok());
@@ -657,12 +668,8 @@ TEST_F(DurabilityTest, AHandedOverSessionsUnsentSummariesAreSentByTheNextOnTheir
 // they were built after, or a device whose last summary is not that one. Its replay is
 // then not shortened by them, and it sends nothing before the step after the resume's.
 TEST_F(DurabilityTest, ASpatialSessionDiscardsHandedOverSummariesNotKnownToFit) {
-  ServerOptions server_options;
-  server_options.separator_size = 20;
-  server_options.max_iterations = 5;
-  server_options.policy = SeparatorPolicy::kSpatial;
-  v1::LogHeader header = header_;
-  header.mutable_config()->set_config("spatial");
+  const ServerOptions server_options = SpatialServerOptions();
+  const v1::LogHeader header = SpatialHeader();
   v1::HandOver undelivered;
   v1::ServerToDevice* summary = undelivered.add_messages();
   summary->mutable_summary()->mutable_summary()->set_server_step(14);
@@ -711,12 +718,8 @@ TEST_F(DurabilityTest, ASpatialSessionDiscardsHandedOverSummariesNotKnownToFit) 
 // fit and are sent (Session::Attach), where one naming another (the control: the last
 // sent was lost with the stream) has them discarded until the step after its Hello's.
 TEST_F(DurabilityTest, AReconnectThatLostNothingKeepsWhatWasQueued) {
-  ServerOptions server_options;
-  server_options.separator_size = 20;
-  server_options.max_iterations = 5;
-  server_options.policy = SeparatorPolicy::kSpatial;
-  v1::LogHeader header = header_;
-  header.mutable_config()->set_config("spatial");
+  const ServerOptions server_options = SpatialServerOptions();
+  const v1::LogHeader header = SpatialHeader();
   for (const bool lost : {false, true}) {
     Session session(header, VariableType::kPose2, server_options, SessionOptions());
     const int generation = session.Attach(0);
@@ -775,12 +778,8 @@ TEST_F(DurabilityTest, AReconnectThatLostNothingKeepsWhatWasQueued) {
 // that summary (the control) gets neither: they are discarded and the next server
 // waits for the step after the Hello's.
 TEST_F(DurabilityTest, ASpatialSessionKeepsAHandedOverChainThatFitsTheDevice) {
-  ServerOptions server_options;
-  server_options.separator_size = 20;
-  server_options.max_iterations = 5;
-  server_options.policy = SeparatorPolicy::kSpatial;
-  v1::LogHeader header = header_;
-  header.mutable_config()->set_config("spatial");
+  const ServerOptions server_options = SpatialServerOptions();
+  const v1::LogHeader header = SpatialHeader();
   SessionOptions options;
   options.summary_hold_steps = 3;
   const int n = 18;  // steps_ has 24: the next server takes n .. n + 4
