@@ -132,6 +132,11 @@ struct KeptSystemSolver::Layout {
   // subtracted, at the current values (Marginal's: the history's part).
   Status Without(const std::vector<FactorId>& excluded, std::vector<double>* h,
                  Eigen::VectorXd* b);
+  // The upper triangle of the symmetric matrix with `upper`'s pattern and values `h`
+  // restricted to the columns `columns` (layout columns, each once), in that order:
+  // place p of *restricted is layout column columns[p]; sorted compressed columns.
+  void Restricted(const std::vector<int>& columns, const std::vector<double>& h,
+                  Eigen::SparseMatrix<double>* restricted) const;
   // The free variables' values (ambient, layout order).
   void Snapshot(std::vector<double>* values) const {
     values->clear();
@@ -371,6 +376,52 @@ Status KeptSystemSolver::Layout::Without(const std::vector<FactorId>& excluded,
     }
   }
   return Status::Ok();
+}
+
+void KeptSystemSolver::Layout::Restricted(const std::vector<int>& columns,
+                                          const std::vector<double>& h,
+                                          Eigen::SparseMatrix<double>* restricted) const {
+  const int m = static_cast<int>(columns.size());
+  std::vector<int> place(dimension, -1);
+  for (int p = 0; p < m; ++p) {
+    CHECK_EQ(place[columns[p]], -1) << "column " << columns[p] << " listed twice";
+    place[columns[p]] = p;
+  }
+  const int* outer = upper.outerIndexPtr();
+  const int* inner = upper.innerIndexPtr();
+  // Entry (r, c), r <= c, goes to column max(place[r], place[c]) of the result.
+  std::vector<int> starts(m + 1, 0);
+  for (const int c : columns) {
+    for (int e = outer[c]; e < outer[c + 1]; ++e) {
+      if (place[inner[e]] >= 0) ++starts[std::max(place[inner[e]], place[c]) + 1];
+    }
+  }
+  for (int p = 0; p < m; ++p) starts[p + 1] += starts[p];
+  *restricted = Eigen::SparseMatrix<double>(m, m);
+  restricted->resizeNonZeros(starts[m]);
+  std::copy(starts.begin(), starts.end(), restricted->outerIndexPtr());
+  std::vector<int> next(starts.begin(), starts.end() - 1);
+  int* rows = restricted->innerIndexPtr();
+  double* values = restricted->valuePtr();
+  for (const int c : columns) {
+    for (int e = outer[c]; e < outer[c + 1]; ++e) {
+      const int r = place[inner[e]];
+      if (r < 0) continue;
+      const int at = next[std::max(r, place[c])]++;
+      rows[at] = std::min(r, place[c]);
+      values[at] = h[e];
+    }
+  }
+  std::vector<std::pair<int, double>> column;  // rows ascending within each column
+  for (int p = 0; p < m; ++p) {
+    column.clear();
+    for (int e = starts[p]; e < starts[p + 1]; ++e) column.emplace_back(rows[e], values[e]);
+    std::sort(column.begin(), column.end());
+    for (int e = starts[p]; e < starts[p + 1]; ++e) {
+      rows[e] = column[e - starts[p]].first;
+      values[e] = column[e - starts[p]].second;
+    }
+  }
 }
 
 bool KeptSystemSolver::Layout::Add(const Factor& f, bool linearize, double sign, double* h,
@@ -696,46 +747,54 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
     }
   }
   // The ordering: CAMD on the block pattern, the eliminated blocks first, then the kept
-  // ones, then the others (so that the kept rows' part of the trailing factor is its
-  // leading square: below). Made and
-  // analyzed afresh each call: on the server the history and the pattern both change
+  // ones (the others, held fixed, last and then left out: below). Made and analyzed
+  // afresh each call: on the server the history and the pattern both change
   // every cycle, and the factor kept between calls was 40% of the kept system's
   // memory at 10k poses for no reuse.
   std::vector<int> constraints(nb);
   for (int b = 0; b < nb; ++b) constraints[b] = sets[b];
   std::vector<int> block_order(nb);
-  SparseCholeskyOptions factor_options;
-  factor_options.ordering = SparseCholeskyOptions::Ordering::kGiven;
-  factor_options.postorder = false;  // the ordering kept exactly, its history first
-  factor_options.supernodal_if_dense = true;  // read column by column (LLᵀ)
-  SparseCholesky cholesky(factor_options);
-  if (nb > 0 && !cholesky.ConstrainedAmdOrdering(nb, l.block_starts.data(),
+  SparseCholesky ordering;
+  if (nb > 0 && !ordering.ConstrainedAmdOrdering(nb, l.block_starts.data(),
                                                  l.block_pattern.data(), constraints.data(),
                                                  block_order.data())) {
     return Status::Error("marginalization: CAMD ordering failed");
-  }
-  std::vector<int> permutation;
-  permutation.reserve(n);
-  for (const int b : block_order) {
-    const Layout::Variable& v = l.variables[b];
-    for (int q = 0; q < v.tangent; ++q) permutation.push_back(v.offset + q);
   }
   // H and b of the marginal's factors: the kept ones but `excluded`.
   std::vector<double> h;
   Eigen::VectorXd b;
   const Status without = l.Without(excluded, &h, &b);
   if (!without.ok()) return without;
-  // Factored in the kept ordering, the eliminated columns first; the trailing block T
-  // (the kept variables and the others) shifted by s so that it factors whatever the
-  // marginal's definiteness (L₁₁ and L₂₁ do not depend on it).
   int ne = 0;
   for (const Key key : eliminate) ne += l.variables[l.index.at(key)].tangent;
+  // The factored system's columns: layout_of[p] is the layout column at place p, the
+  // eliminated ones first (CAMD's order), then the kept ones.
+  std::vector<int> layout_of;
+  layout_of.reserve(n);
+  for (const int blk : block_order) {
+    if (sets[blk] == 2) continue;
+    const Layout::Variable& v = l.variables[blk];
+    for (int q = 0; q < v.tangent; ++q) layout_of.push_back(v.offset + q);
+  }
+  const int m = static_cast<int>(layout_of.size());
+  // The trailing block (the kept variables) shifted by s so that it factors whatever
+  // the marginal's definiteness (L₁₁ and L₂₁ do not depend on it).
   double largest = 0.0;
-  for (int p = ne; p < n; ++p) largest = std::max(largest, std::abs(h[l.diagonal[permutation[p]]]));
+  for (int p = ne; p < m; ++p) largest = std::max(largest, std::abs(h[l.diagonal[layout_of[p]]]));
   const double shift = 1.0 + largest;
-  for (int p = ne; p < n; ++p) h[l.diagonal[permutation[p]]] += shift;
-  const SparseCholesky::Outcome outcome = cholesky.AnalyzeAndFactor(
-      {&l.upper, -1, h.data()}, permutation.data());
+  for (int p = ne; p < m; ++p) h[l.diagonal[layout_of[p]]] += shift;
+  SparseCholeskyOptions factor_options;
+  factor_options.ordering = SparseCholeskyOptions::Ordering::kNatural;
+  factor_options.postorder = false;  // the ordering kept exactly, its history first
+  factor_options.supernodal_if_dense = true;  // read column by column (LLᵀ)
+  SparseCholesky cholesky(factor_options);
+  // The eliminated and kept variables' system alone, copied out in that order, the
+  // others (held fixed) left out: factored after the kept block, they filled in below
+  // its dense square, about 30% of the factorization's work on M3500's stream
+  // (bench/RESULTS.md, "Incremental server, fifth round").
+  Eigen::SparseMatrix<double> system;
+  l.Restricted(layout_of, h, &system);
+  const SparseCholesky::Outcome outcome = cholesky.AnalyzeAndFactor({&system, -1, nullptr});
   if (outcome == SparseCholesky::Outcome::kNotPositiveDefinite &&
       cholesky.failed_column() < ne) {
     return Status::Error(
@@ -746,13 +805,13 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
   if (outcome != SparseCholesky::Outcome::kOk) {
     return Status::Error("marginalization: CHOLMOD factorization failed");
   }
-  std::vector<int> kept(n - ne);
-  Eigen::VectorXd pb(n);
-  for (int p = 0; p < n; ++p) {
-    pb[p] = b[permutation[p]];
-    if (p >= ne) kept[p - ne] = kept_column[permutation[p]];
+  std::vector<int> kept(m - ne);
+  Eigen::VectorXd pb(m);
+  for (int p = 0; p < m; ++p) {
+    pb[p] = b[layout_of[p]];
+    if (p >= ne) kept[p - ne] = kept_column[layout_of[p]];
   }
-  // The reduced gradient: b_T − L_T1 L₁₁⁻¹ b₁ (forward substitution over the eliminated
+  // The reduced gradient: b_K − L_K1 L₁₁⁻¹ b₁ (forward substitution over the eliminated
   // columns).
   const SparseCholesky::Columns columns = cholesky.LowerColumns();
   for (int j = 0; j < ne; ++j) {
@@ -761,14 +820,12 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
       pb[columns.rows[e]] -= columns.values[e] * pb[j];
     }
   }
-  // The information from the factor's trailing block: L₂₂L₂₂ᵀ = H_TT + s I − L_T1 L_T1ᵀ,
-  // and the kept variables lead T, so the Schur complement on them is L_KK L_KKᵀ − s I
-  // with L_KK the leading nk x nk of L₂₂. Why not Σ over the eliminated columns of their
-  // kept entries' outer products (AccumulateSchurTerms): the factorization has just
-  // formed that sum in its trailing block, and forming it again was a third of the
-  // marginal's time at 10,000 poses (bench/RESULTS.md, "Incremental server, fourth
-  // round").
-  for (int r = 0; r < nk; ++r) CHECK_GE(kept[r], 0) << "CAMD put the kept block first in T";
+  // The information from the factor's trailing block L_KK: L_KK L_KKᵀ = H_KK + s I −
+  // L_K1 L_K1ᵀ, so the Schur complement is L_KK L_KKᵀ − s I. Why not Σ over the
+  // eliminated columns of their kept entries' outer products (AccumulateSchurTerms):
+  // the factorization has just formed that sum in its trailing block, and forming it
+  // again was a third of the marginal's time at 10,000 poses (bench/RESULTS.md,
+  // "Incremental server, fourth round").
   Eigen::MatrixXd factor = Eigen::MatrixXd::Zero(nk, nk);  // L_KK
   for (int j = 0; j < nk; ++j) {
     const int start = columns.starts[ne + j];
@@ -790,9 +847,7 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
   SetMarginalHeader(problem, keep, marginal);
   marginal->information = std::move(information);
   marginal->gradient.resize(nk);
-  for (int p = ne; p < n; ++p) {
-    if (kept[p - ne] >= 0) marginal->gradient[kept[p - ne]] = pb[p];
-  }
+  for (int p = ne; p < m; ++p) marginal->gradient[kept[p - ne]] = pb[p];
   return Status::Ok();
 }
 

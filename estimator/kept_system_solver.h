@@ -69,10 +69,9 @@ class KeptSystemSolver {
   // every factor but `excluded`. Why: the server's marginal is the history's part of
   // the system its cycle has just linearized; only the few factors it leaves out
   // (those among the separators) are evaluated again, to take their part away. On the
-  // kept layout: H and b as they are, ordered by CAMD on the block pattern (the
-  // eliminated blocks first), one factorization in that ordering (the scalar system
-  // copied out, sorted and ordered was most of the server's summary: bench/RESULTS.md,
-  // issue 25). Fails naming a variable that is not a free one of the solved problem
+  // kept layout: H and b ordered by CAMD on the block pattern (the eliminated blocks
+  // first), the eliminated and kept blocks' rows and columns alone copied out in that
+  // order and factored once. Fails naming a variable that is not a free one of the solved problem
   // or is listed twice, an unknown factor, a problem changed since the Solve, or
   // eliminated variables the factors do not determine (naming the column).
   Status Marginal(const GraphProblem& problem, const std::vector<Key>& eliminate,
