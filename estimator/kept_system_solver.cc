@@ -790,7 +790,7 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
   SparseCholesky cholesky(factor_options);
   // The eliminated and kept variables' system alone, copied out in that order, the
   // others (held fixed) left out: factored after the kept block, they filled in below
-  // its dense square, about 30% of the factorization's work on M3500's stream
+  // its dense square, 38% of the factorization's work on M3500's stream
   // (bench/RESULTS.md, "Incremental server, fifth round").
   Eigen::SparseMatrix<double> system;
   l.Restricted(layout_of, h, &system);
