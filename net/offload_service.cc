@@ -172,7 +172,10 @@ void LogSessionStats(const std::string& device_id, const SessionStats& s) {
             << s.resume_discarded_summaries << " summaries built before a resume not sent; "
             << s.delivered_for_previous_server << " messages of its previous server sent for it ("
             << s.superseded_by_delivered << " own summaries not sent instead); "
-            << s.resumes_continued << " resumes kept what was queued; "
+            << s.resumes_continued << " resumes kept what was queued ("
+            << s.summaries_resent << " summaries sent again, lost with a stream; "
+            << s.resume_outdated_summaries
+            << " queued through an outage not sent, their separators dropped); "
             << s.restored_steps << " steps restored"
             << (s.restore_cycle_s > 0.0
                     ? " (replayed in one cycle of " + std::to_string(s.restore_cycle_s) +

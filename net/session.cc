@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <limits>
 #include <optional>
+#include <set>
 #include <string>
 #include <utility>
 
@@ -17,6 +18,14 @@ namespace {
 
 using SteadyClock = std::chrono::steady_clock;
 
+Server::KnownSummary KnownOf(const v1::ServerToDevice& message) {
+  Server::KnownSummary known;
+  const v1::Summary& summary = message.summary().summary();
+  known.server_step = static_cast<int>(summary.server_step());
+  known.separators.assign(summary.separators().begin(), summary.separators().end());
+  return known;
+}
+
 }  // namespace
 
 Session::Session(const v1::LogHeader& header, VariableType type,
@@ -27,8 +36,10 @@ Session::Session(const v1::LogHeader& header, VariableType type,
       options_(options),
       early_loop_closure_(server_options.early_loop_closure),
       server_(type, server_options),
+      record_decides_summaries_(server_.RecordDecidesSummaries()),
       log_(std::move(log)),
       validator_(type, StepLimits()) {
+  CHECK_GE(options_.resent_summaries, 0);
   front_ = std::thread(&Session::FrontEnd, this);
   back_ = std::thread(&Session::BackEnd, this);
 }
@@ -143,6 +154,7 @@ Status Session::Restore(std::vector<StepMessage> steps, int* restored) {
   if (next_expected_ > 0) {
     server_.DeviceResumed(next_expected_);
     chain_ = Chain::kUnknown;
+    sent_.clear();
     record_restarting_ = true;
   }
   stats_.restored_steps = next_expected_;
@@ -212,6 +224,26 @@ void Session::Deliver(const v1::HandOver& undelivered) {
                                          undelivered.previous_summary_separators().end());
     handover_newest_ = handover_previous_;
   }
+  // The last summaries it sent, if they are a chain ending with that one.
+  handover_sent_.clear();
+  if (handover_pending_ && undelivered.previous_summary_step() >= 0 &&
+      options_.resent_summaries > 0) {
+    int previous = -1;
+    bool chain = undelivered.sent_summaries_size() > 0;
+    for (const v1::ServerToDevice& message : undelivered.sent_summaries()) {
+      const int step = message.has_summary()
+                           ? static_cast<int>(message.summary().summary().server_step())
+                           : -1;
+      chain = chain && step > previous && step < next_expected_;
+      previous = step;
+    }
+    if (chain && previous == undelivered.previous_summary_step()) {
+      const int n = undelivered.sent_summaries_size();
+      for (int i = std::max(0, n - options_.resent_summaries - 1); i < n; ++i) {
+        handover_sent_.push_back(undelivered.sent_summaries(i));
+      }
+    }
+  }
   for (const v1::ServerToDevice& message : undelivered.messages()) {
     // Only what a server builds from the steps this session has restored: anything
     // else was not built from this history.
@@ -248,14 +280,18 @@ v1::HandOver Session::Undelivered() const {
   }
   // What they were built after (Attach). A hand-over not yet attached passes its own on.
   const Server::KnownSummary* after = nullptr;
+  const std::deque<v1::ServerToDevice>* sent = nullptr;  // ... and the last sent
   if (handover_pending_) {
     after = &handover_previous_;
+    sent = &handover_sent_;
   } else if (chain_ == Chain::kAfterSent) {
     after = &sent_summary_;
+    sent = &sent_;
   }
   if (after != nullptr) {
     undelivered.set_previous_summary_step(after->server_step);
     for (const Key key : after->separators) undelivered.add_previous_summary_separators(key);
+    for (const v1::ServerToDevice& message : *sent) *undelivered.add_sent_summaries() = message;
   } else if (chain_ == Chain::kAny) {
     undelivered.set_previous_summary_step(-1);
   }
@@ -272,10 +308,17 @@ SessionStats Session::stats() const {
   return stats_;
 }
 
+void Session::SetCycleHookForTesting(std::function<void(int last_step)> hook) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  cycle_hook_ = std::move(hook);
+}
+
 void Session::Enqueue(v1::ServerToDevice message) {
   Outbound out;
   out.due = SteadyClock::now() + std::chrono::duration_cast<SteadyClock::duration>(
                                      std::chrono::duration<double>(options_.link_delay_s));
+  out.check_held = message.has_summary() && !record_decides_summaries_ &&
+                   message.summary().summary().server_step() < held_check_until_;
   if (options_.summary_hold_steps > 0) {
     if (message.has_summary()) {
       out.hold_until = message.summary().summary().server_step() + options_.summary_hold_steps;
@@ -304,25 +347,40 @@ int Session::Attach(int device_next_step, std::optional<int> device_summary_step
   attached_ = true;
   // A device that has produced nothing has received nothing: the record from its held
   // lists fits it.
-  if (device_next_step == 0 && next_expected_ == 0) chain_ = Chain::kAny;
+  if (device_next_step == 0 && next_expected_ == 0) {
+    chain_ = Chain::kAny;
+    sent_.clear();
+  }
   // Whether what is queued for the device fits it (see the header).
   const auto received = [&](int step) {
     return step == -1 || (device_summary_step.has_value() && *device_summary_step == step);
   };
   bool fits = false;
   std::string built_after = "unknown";  // for the log
+  const int resent_before = stats_.summaries_resent;
   if (device_next_step > 0 && handover_pending_) {
     built_after = "the hand-over's " + std::to_string(*handover_after_);
     fits = received(*handover_after_);
+    if (!fits && ResendAfter(device_summary_step, &handover_sent_)) {
+      fits = true;
+      handover_previous_ = KnownOf(handover_sent_.back());
+    }
     if (fits) {
       chain_ = *handover_after_ == -1 ? Chain::kAny : Chain::kAfterSent;
       sent_summary_ = handover_previous_;
+      sent_.clear();
+      if (chain_ == Chain::kAfterSent) sent_.swap(handover_sent_);
       record_restarting_ = false;
       if (server_.DeviceResumed(device_next_step, handover_newest_)) {
         LOG(INFO) << "session " << device_id_ << ": resumed at step " << device_next_step
                   << ": the summaries handed over fit (built after " << *handover_after_
-                  << ", the device's last), kept; the record goes on from "
-                  << handover_newest_.server_step;
+                  << (stats_.summaries_resent > resent_before
+                          ? "; the device's last " + std::to_string(*device_summary_step) +
+                                ", the " +
+                                std::to_string(stats_.summaries_resent - resent_before) +
+                                " sent after it go again"
+                          : ", the device's last")
+                  << "), kept; the record goes on from " << handover_newest_.server_step;
       }
     }
   } else if (device_next_step > 0 && chain_ == Chain::kAny) {
@@ -330,7 +388,16 @@ int Session::Attach(int device_next_step, std::optional<int> device_summary_step
   } else if (device_next_step > 0 && chain_ == Chain::kAfterSent) {
     built_after = std::to_string(sent_summary_.server_step);
     fits = received(sent_summary_.server_step);
+    if (!fits && ResendAfter(device_summary_step, &sent_)) {
+      fits = true;
+      sent_summary_ = KnownOf(sent_.back());
+      LOG(INFO) << "session " << device_id_ << ": resumed at step " << device_next_step
+                << ": the device's last summary is " << *device_summary_step << ", the "
+                << stats_.summaries_resent - resent_before
+                << " sent after it go again, and what was queued is kept";
+    }
   }
+  handover_sent_.clear();
   if (device_next_step > 0) handover_pending_ = false;
   if (fits) {
     ++stats_.resumes_continued;
@@ -342,6 +409,7 @@ int Session::Attach(int device_next_step, std::optional<int> device_summary_step
               << "), discarded; no summary before step "
               << static_cast<std::int64_t>(device_next_step) + 1;
     chain_ = Chain::kUnknown;
+    sent_.clear();
     record_restarting_ = true;
     // Server::DeviceResumed: what was queued for the device before its Hello is built
     // on a record its held lists no longer confirm; the first summary after step
@@ -359,9 +427,51 @@ int Session::Attach(int device_next_step, std::optional<int> device_summary_step
       }
     }
   }
+  if (device_next_step > 0 && !record_decides_summaries_) {
+    held_check_until_ = std::max(held_check_until_, device_next_step);
+    for (Outbound& out : outbound_) {
+      if (out.message.has_summary() &&
+          out.message.summary().summary().server_step() < held_check_until_) {
+        out.check_held = true;
+      }
+    }
+  }
   ++generation_;
   changed_.notify_all();
   return generation_;
+}
+
+bool Session::DeviceHolds(const v1::Summary& summary) const {
+  if (history_.empty()) return true;
+  const std::vector<Key>& newest = history_.back().held;
+  std::set<Key> held(newest.begin(), newest.end());
+  held.insert(summary.reloaded().begin(), summary.reloaded().end());
+  return std::all_of(summary.separators().begin(), summary.separators().end(),
+                     [&](std::int64_t key) { return held.count(key) > 0; });
+}
+
+bool Session::ResendAfter(std::optional<int> device_summary_step,
+                          std::deque<v1::ServerToDevice>* sent) {
+  if (!device_summary_step.has_value()) return false;
+  for (size_t i = 0; i + 1 < sent->size(); ++i) {
+    if ((*sent)[i].summary().summary().server_step() != *device_summary_step) continue;
+    // Before everything queued (all built after them), in the order they first went;
+    // their steps are past, so no hold.
+    std::vector<Outbound> again;
+    for (size_t j = i + 1; j < sent->size(); ++j) {
+      Outbound out;
+      out.due = SteadyClock::now() + std::chrono::duration_cast<SteadyClock::duration>(
+                                         std::chrono::duration<double>(options_.link_delay_s));
+      out.message = (*sent)[j];
+      again.push_back(std::move(out));
+    }
+    stats_.summaries_resent += static_cast<int>(again.size());
+    outbound_.insert(outbound_.begin(), std::make_move_iterator(again.begin()),
+                     std::make_move_iterator(again.end()));
+    sent->erase(sent->begin() + static_cast<std::ptrdiff_t>(i) + 1, sent->end());
+    return true;
+  }
+  return false;
 }
 
 bool Session::stopped() const {
@@ -370,6 +480,7 @@ bool Session::stopped() const {
 }
 
 SteadyClock::time_point Session::ReleaseTime(const Outbound& m) const {
+  if (m.check_held && next_expected_ < held_check_until_) return SteadyClock::time_point::max();
   if (m.hold_until > next_expected_) return SteadyClock::time_point::max();
   if (m.hold_until < next_expected_) return m.due;
   // Released by the newest step: half a step period after it, past the device's read.
@@ -389,15 +500,25 @@ bool Session::PopOutbound(int generation, SteadyClock::time_point deadline,
   while (!stopping_ && generation == generation_) {
     const auto now = SteadyClock::now();
     const auto due = FirstDue(now);
+    if (due != outbound_.end() && due->check_held &&
+        !DeviceHolds(due->message.summary().summary())) {
+      outbound_.erase(due);
+      ++stats_.resume_outdated_summaries;
+      continue;
+    }
     if (due != outbound_.end()) {
       *out = std::move(due->message);
       outbound_.erase(due);
       if (out->has_summary() && chain_ != Chain::kUnknown) {
-        const v1::Summary& summary = out->summary().summary();
+        if (chain_ != Chain::kAfterSent) sent_.clear();
         chain_ = Chain::kAfterSent;
-        sent_summary_.server_step = static_cast<int>(summary.server_step());
-        sent_summary_.separators.assign(summary.separators().begin(),
-                                        summary.separators().end());
+        sent_summary_ = KnownOf(*out);
+        if (options_.resent_summaries > 0) {
+          sent_.push_back(*out);
+          while (static_cast<int>(sent_.size()) > options_.resent_summaries + 1) {
+            sent_.pop_front();
+          }
+        }
       }
       return true;
     }
@@ -459,6 +580,7 @@ void Session::BackEnd() {
     int last_taken = -1;
     bool summarize = true;
     bool restore_cycle = false;
+    std::function<void(int)> hook;
     {
       std::unique_lock<std::mutex> lock(mutex_);
       changed_.wait(lock, [this] { return stopping_ || !inbound_.empty(); });
@@ -538,6 +660,7 @@ void Session::BackEnd() {
         server_.Receive(inbound_.front());
         inbound_.pop_front();
       }
+      hook = cycle_hook_;
       // A catch-up chunk's summary would be suppressed below: do not compute it.
       summarize = !CatchingUp(last_taken);
       if (!summarize) {
@@ -547,6 +670,7 @@ void Session::BackEnd() {
         ++stats_.superseded_by_delivered;
       }
     }
+    if (hook) hook(last_taken);
     std::optional<SummaryMessage> summary;
     ServerCycleSummary cycle;
     const auto start = SteadyClock::now();
@@ -579,6 +703,7 @@ void Session::BackEnd() {
     if (summary.has_value() && record_restarting_ && summary->server_step >= resumed_from_) {
       record_restarting_ = false;
       chain_ = Chain::kAny;
+      sent_.clear();
     }
     if (summary.has_value() && summary->server_step < resumed_from_) {
       ++stats_.resume_discarded_summaries;  // built before the device's resume was known

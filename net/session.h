@@ -5,6 +5,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -67,6 +68,14 @@ struct SessionOptions {
   // that each lands where it would have; the steps before it, late already, go in
   // one cycle (a restored history's replay too: it ends at that step).
   int summary_hold_steps = 0;
+  // The device does not acknowledge summaries: the last ones written to a stream that a
+  // proxy or a crash cut may never reach it. The session keeps this many of the
+  // summaries it sent before the last one (and hands them over with the last one,
+  // HandOver.sent_summaries), so that a resume whose Hello names one of them as the
+  // device's last sends the ones after it again, first, and keeps what is queued
+  // (Attach). 0: only the last one sent counts; a device that lost it waits for the
+  // step after its Hello's. Each is a whole summary (a marginal on the separators).
+  int resent_summaries = 4;
 };
 
 struct SessionStats {
@@ -96,6 +105,12 @@ struct SessionStats {
   // Resumes whose device had received the summary that what was queued for it was
   // built after (Attach): nothing discarded, no wait for the step after the Hello's.
   int resumes_continued = 0;
+  // Summaries sent again at such a resume: sent before it, after the device's last.
+  int summaries_resent = 0;
+  // Temporal SE(2): summaries queued before a resume (or built from the steps before
+  // it) not sent because the device's newest held list lacks one of their separators
+  // (it marginalized it offline, at its memory bound: it would refuse the summary).
+  int resume_outdated_summaries = 0;
   int restored_steps = 0;   ///< from a write-ahead log or a saved map, at start
   int logged_steps = 0;     ///< appended to the write-ahead log (acknowledged durably)
   int log_errors = 0;       ///< appends that failed: the log was given up, acks volatile
@@ -162,11 +177,18 @@ class Session {
   // record the queued ones were built on: that record (this session's server's, or at
   // the first Attach after Deliver the handing-over server's) came from the device's
   // held lists and nothing of it has been sent yet, or the device names as its last
-  // summary the last one sent. The device then gets the same summaries in the same
-  // order as if its old stream had not ended, and the record goes on (after a
-  // hand-over, from the newest summary handed over). Otherwise the summaries still
-  // queued are discarded, and none goes before the device's step device_next_step + 1
-  // is in (the record restarts from that step's held list).
+  // summary the last one sent, or one of the SessionOptions::resent_summaries sent
+  // before it (those sent after that one are then sent again, first: the cut stream
+  // lost them). The device then gets the same summaries in the same order as if its
+  // old stream had not ended, and the record goes on (after a hand-over, from the
+  // newest summary handed over). Otherwise the summaries still queued are discarded,
+  // and none goes before the device's step device_next_step + 1 is in (the record
+  // restarts from that step's held list).
+  // A temporal SE(2) session (no record) keeps what is queued, but a summary of a step
+  // before device_next_step goes only once the device's steps before it are in (its
+  // resend) and if the newest of their held lists holds every separator it does not
+  // reload: offline, at its memory bound, the device marginalizes its oldest poses, and
+  // would refuse it as missing one (a step after that list may drop more: not seen).
   int Attach(int device_next_step, std::optional<int> device_summary_step = std::nullopt);
   // For the stream of generation `generation`: waits until a message down is due
   // (after the link delay) and takes it. False at `deadline`, when the session stops
@@ -200,6 +222,11 @@ class Session {
   const std::string& device_id() const { return device_id_; }
   SessionStats stats() const;
 
+  // For tests: called on the back end's thread once a cycle has taken its steps (the
+  // newest is `last_step`), before the server integrates them, with no lock held. It
+  // may block (the cycle waits for it), so that a test can act during a given cycle.
+  void SetCycleHookForTesting(std::function<void(int last_step)> hook);
+
  private:
   void FrontEnd();
   void BackEnd();
@@ -217,6 +244,7 @@ class Session {
   const SessionOptions options_;
   const bool early_loop_closure_;
   Server server_;
+  const bool record_decides_summaries_;  // Server::RecordDecidesSummaries
   // Held by the back end around RunCycle. The front end's OnStep does not take it
   // (Server allows OnStep during a cycle); FrontEnd shows the one line that would.
   std::mutex server_mutex_;
@@ -256,17 +284,32 @@ class Session {
   Chain chain_ = Chain::kUnknown;
   bool record_restarting_ = false;
   Server::KnownSummary sent_summary_;
+  // kAfterSent: the last summaries sent on the record, oldest first, the last of them
+  // sent_summary_'s (at most resent_summaries + 1; empty otherwise).
+  std::deque<v1::ServerToDevice> sent_;
   // Deliver's: what the handed-over summaries were built after (unset: not known to
-  // fit), and the newest of them (or that one), for the first Attach.
+  // fit), and the newest of them (or that one), for the first Attach; the handing-over
+  // server's last sent summaries (as sent_; may be empty).
   bool handover_pending_ = false;
   std::optional<int> handover_after_;
   Server::KnownSummary handover_previous_;
   Server::KnownSummary handover_newest_;
+  std::deque<v1::ServerToDevice> handover_sent_;
+  // At a resume whose device's last summary is sent[i] (not the last): the summaries
+  // sent after it go again, first; sent keeps those through it. False if none is.
+  bool ResendAfter(std::optional<int> device_summary_step,
+                   std::deque<v1::ServerToDevice>* sent);  // mutex_ held
   struct Outbound {
     std::chrono::steady_clock::time_point due;  // after the link delay
     int hold_until = -1;  // due once next_expected_ reaches it (summary_hold_steps)
+    // A summary of a step before held_check_until_ (Attach, temporal SE(2)): due once
+    // next_expected_ reaches it, sent only if DeviceHolds.
+    bool check_held = false;
     v1::ServerToDevice message;
   };
+  int held_check_until_ = 0;
+  // Whether the newest held list holds every separator `summary` does not reload.
+  bool DeviceHolds(const v1::Summary& summary) const;  // mutex_ held
   // The first message of outbound_ that may go now (outbound_.end() if none).
   std::deque<Outbound>::iterator FirstDue(std::chrono::steady_clock::time_point now);
   // When a held message may go (time_point::max() while it waits for a step).
@@ -274,6 +317,7 @@ class Session {
   std::deque<Outbound> outbound_;
   std::chrono::steady_clock::time_point last_arrival_;  // of the newest step
   std::chrono::steady_clock::duration step_gap_{};       // between the last two steps
+  std::function<void(int)> cycle_hook_;  // SetCycleHookForTesting
   bool stopping_ = false;
   bool cycling_ = false;  // the back end has taken steps and not yet queued their summary
   int generation_ = 0;

@@ -342,7 +342,7 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
 }
 
 bool Server::DeviceResumed(int next_step, std::optional<KnownSummary> known) {
-  if (options_.policy != SeparatorPolicy::kSpatial && type_ != VariableType::kPose3) {
+  if (!RecordDecidesSummaries()) {
     return false;  // temporal SE(2): the summaries depend on no record (server.h)
   }
   std::lock_guard<std::mutex> lock(pending_mutex_);

@@ -173,6 +173,10 @@ class Server {
     std::vector<Key> separators;
   };
   bool DeviceResumed(int next_step, std::optional<KnownSummary> known = std::nullopt);
+  // Whether the record decides what a summary carries (DeviceResumed's return).
+  bool RecordDecidesSummaries() const {
+    return options_.policy == SeparatorPolicy::kSpatial || type_ == VariableType::kPose3;
+  }
 
   const GraphProblem& problem() const { return problem_; }
   int last_step() const { return last_step_; }

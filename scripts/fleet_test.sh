@@ -276,7 +276,7 @@ def moved(d, server):
 print(f"killed {victim}, drained {drained}, ended on {last}")
 print(f"{'device':>8} {'acked@kill':>10} {'in db':>6} {'restored':>9} {'acked@drain':>11} "
       f"{'restored':>9} {'steps':>6} {'answered':>8} {'durable':>8} {'poses':>11} {'edges':>11} "
-      f"{'offline':>7} {'lag':>7} {'after kill m':>15} {'whole run m':>15}")
+      f"{'offline':>7} {'lag':>7} {'after kill m':>15} {'whole run m':>15} {'hand-over':>10}")
 totals = collections.Counter()
 for d in devices:
     j = json.load(open(f"{out}/{d}.json"))
@@ -290,6 +290,10 @@ for d in devices:
         print(f"  {d}: {ak + 1} steps acknowledged before the kill, {in_db} in the database")
     # Sessions on the killed (drained) server were restored by a survivor.
     rk = rd = "-"
+    # A spatial or SE(3) session's resume on the server after the drain (Session::Attach):
+    # what the drained server handed over kept (its device had the last summary sent),
+    # kept with the lost ones sent again ("resent N"), or discarded.
+    decision = "-"
     on_victim = moved(d, victim)
     if on_victim:
         survivors = [s for s in ("s1", "s2", "s3") if s != victim]
@@ -311,6 +315,12 @@ for d in devices:
                             rf"(\d+) messages its previous server had not sent",
                             open(f"{out}/{last}.err", errors="replace").read())
         totals["handed_over"] += int(handed[-1]) if handed else 0
+        resumes = re.findall(rf"\] session {re.escape(d)}: resumed at step \d+: (.*)",
+                             open(f"{out}/{last}.err", errors="replace").read())
+        if resumes:
+            again = re.search(r"the (\d+) sent after it go again", resumes[-1])
+            decision = (f"resent {again.group(1)}" if again else
+                        "discarded" if "discarded" in resumes[-1] else "kept")
     poses, edges = set(), collections.Counter()
     for line in open(datasets[d]):
         f = line.split()
@@ -380,7 +390,8 @@ for d in devices:
     print(f"{d:>8} {ak + 1:>10} {in_db:>6} {rk:>9} {ad + 1:>11} {rd:>9} {steps:>6} {answered:>8} "
           f"{link['durable_through'] + 1:>8} {len(got_poses):>5}/{len(poses):<5} "
           f"{sum(got_edges.values()):>5}/{sum(edges.values()):<5} {offline:>7} "
-          f"{lag:>3}/{base_lag:<3} {error:>7.3f}/{base:<7.3f} {whole:>7.3f}/{base_whole:<7.3f}")
+          f"{lag:>3}/{base_lag:<3} {error:>7.3f}/{base:<7.3f} {whole:>7.3f}/{base_whole:<7.3f} "
+          f"{decision:>10}")
     if (answered != steps or link["history_truncated"] or link["durable_through"] != steps - 1
             or got_poses != poses or got_edges != edges):
         ok = False

@@ -4,6 +4,7 @@ csslam_test(step_validator_test DEPS csslam::net_protocol csslam::device)
 csslam_test(net_service_test DEPS csslam::net_server)
 csslam_test(map_service_test DEPS csslam::net_server)
 csslam_test(durability_test DEPS csslam::net_server csslam::device)
+csslam_test(session_outage_test DEPS csslam::net_server csslam::device)
 csslam_test(net_admission_test DEPS csslam::net_server csslam::net_device)
 csslam_test(device_link_hello_test DEPS csslam::net_device)
 # Real processes on loopback; each case bounded by its own timeout.

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <future>
 #include <memory>
 #include <optional>
 #include <set>
@@ -493,6 +494,75 @@ TEST_F(DurabilityTest, TheFirstStepAfterARestoreGetsItsLoopClosurePackage) {
   session.Stop();
 }
 
+// The same, the step taken in either order deterministically: while the replay's cycle
+// runs (the cycle held by the test's hook until the step is in), and after it has ended.
+TEST_F(DurabilityTest, AStepDuringOrAfterTheReplayGetsItsLoopClosurePackage) {
+  ManhattanOptions world;
+  world.poses = 3000;
+  world.grid_size = 6;
+  world.loop_closure_probability = 0.5;
+  const std::vector<StepMessage> steps = DeviceSteps(world, 10);
+  int k = -1;  // the first step from 250 on with an edge to a pose the device dropped
+  for (int i = 250; i < static_cast<int>(steps.size()) && k < 0; ++i) {
+    const std::set<Key> held(steps[i].held.begin(), steps[i].held.end());
+    for (const Edge& edge : steps[i].edges) {
+      if (held.count(edge.from) == 0 || held.count(edge.to) == 0) k = i;
+    }
+  }
+  ASSERT_GE(k, 250) << "no loop closure in the test's world";
+  ServerOptions server_options;
+  server_options.separator_size = 20;
+  server_options.early_loop_closure = true;
+  v1::LogHeader header = header_;
+  header.mutable_config()->set_config("temporal+lc");
+  SessionOptions options;
+  options.restore_resend_wait_s = 0.0;  // the replay starts at once, without step k
+  for (const bool during : {true, false}) {
+    SCOPED_TRACE(during ? "during the replay" : "after the replay");
+    Session session(header, VariableType::kPose2, server_options, options);
+    std::promise<void> replay_started, step_in;
+    std::shared_future<void> step_accepted = step_in.get_future().share();
+    session.SetCycleHookForTesting([&, during, step_accepted](int last_step) {
+      if (last_step != k - 1) return;
+      replay_started.set_value();
+      if (during) step_accepted.wait();
+    });
+    int restored = 0;
+    ASSERT_TRUE(session.Restore({steps.begin(), steps.begin() + k}, &restored).ok());
+    ASSERT_EQ(restored, k);
+    const int generation = session.Attach(k);  // nothing to resend
+    replay_started.get_future().wait();
+    if (!during) {
+      const auto done = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+      while (session.stats().cycles < 1 && std::chrono::steady_clock::now() < done) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(5));
+      }
+      ASSERT_EQ(session.stats().cycles, 1) << "the replay did not end";
+    }
+    ASSERT_TRUE(session.Accept(steps[k]).ok());
+    if (during) {
+      EXPECT_EQ(session.stats().cycles, 0) << "the replay ended first";
+    }
+    step_in.set_value();
+    bool package = false;
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+    v1::ServerToDevice message;
+    while (!package && session.PopOutbound(generation, deadline, &message)) {
+      if (message.has_loop_closure()) {
+        EXPECT_EQ(message.loop_closure().step(), k);
+        package = true;
+      }
+    }
+    const SessionStats stats = session.stats();
+    EXPECT_TRUE(package) << "no loop-closure package for step " << k << " (" << stats.cycles
+                         << " cycles, " << stats.covered_packages_skipped
+                         << " packages not built as covered)";
+    EXPECT_EQ(stats.packages, 1);
+    EXPECT_EQ(stats.restore_cycle_steps, k) << "step " << k << " joined the replay";
+    session.Stop();
+  }
+}
+
 // With a fixed server time (summary_hold_steps), steps that arrive together (during a
 // long cycle, a resend on a reconnect to the same session) are summarized one by one while their summaries can
 // still land on their steps: the device gets the summary of each step where it would
@@ -679,10 +749,17 @@ TEST_F(DurabilityTest, ASpatialSessionDiscardsHandedOverSummariesNotKnownToFit) 
   v1::HandOver built_after = undelivered;
   built_after.mutable_messages()->DeleteSubrange(1, 1);  // the summary of step 14 alone
   built_after.set_previous_summary_step(12);
+  // Sent summaries that do not end with the one they were built after (12): no resend.
+  v1::HandOver sent_not_chained = built_after;
+  for (const int step : {10, 11}) {
+    sent_not_chained.add_sent_summaries()->mutable_summary()->mutable_summary()->set_server_step(
+        step);
+  }
   // {hand-over, the device's last summary}: not said; said, the device's another; a
   // hole in the chain (the summary of step 15, which the session lacks, is not taken).
   const std::vector<std::pair<v1::HandOver, std::optional<int>>> cases = {
       {undelivered, 12}, {built_after, 11}, {built_after, std::nullopt},
+      {sent_not_chained, 10},
       {[&] {
          v1::HandOver holed = undelivered;
          holed.set_previous_summary_step(12);
@@ -709,30 +786,48 @@ TEST_F(DurabilityTest, ASpatialSessionDiscardsHandedOverSummariesNotKnownToFit) 
     ASSERT_FALSE(summaries.empty());
     for (const int step : summaries) EXPECT_GE(step, 16) << "a summary before the resume's step";
     EXPECT_EQ(session.stats().superseded_by_delivered, 0);
+    EXPECT_EQ(session.stats().summaries_resent, 0);
     session.Stop();
   }
 }
 
 // A reconnect to the same spatial session whose device names as its last summary the
 // last one the session sent lost nothing on the way: the summaries still queued for it
-// fit and are sent (Session::Attach), where one naming another (the control: the last
-// sent was lost with the stream) has them discarded until the step after its Hello's.
-TEST_F(DurabilityTest, AReconnectThatLostNothingKeepsWhatWasQueued) {
+// fit and are sent (Session::Attach). One naming a summary sent before it (the cut
+// stream lost the ones after it: the device does not acknowledge summaries) gets those
+// again, first, the same bytes, and then what was queued. One naming a summary older
+// than those kept (SessionOptions::resent_summaries; 0: only the last) has them
+// discarded until the step after its Hello's.
+TEST_F(DurabilityTest, AReconnectKeepsWhatWasQueuedAndResendsWhatTheStreamLost) {
   const ServerOptions server_options = SpatialServerOptions();
   const v1::LogHeader header = SpatialHeader();
-  for (const bool lost : {false, true}) {
-    Session session(header, VariableType::kPose2, server_options, SessionOptions());
+  // {summaries kept before the last, how many before the last sent the device's last
+  // is (0: the last itself), whether what was queued is kept}.
+  struct Case {
+    int kept;
+    int back;
+    bool fits;
+  };
+  for (const Case c : {Case{4, 0, true}, Case{4, 1, true}, Case{4, 4, true}, Case{4, 5, false},
+                       Case{0, 1, false}, Case{1, 1, true}, Case{1, 2, false}}) {
+    SCOPED_TRACE("kept " + std::to_string(c.kept) + ", the device's last " +
+                 std::to_string(c.back) + " before the last sent");
+    SessionOptions options;
+    options.resent_summaries = c.kept;
+    Session session(header, VariableType::kPose2, server_options, options);
     const int generation = session.Attach(0);
-    int last_sent = -1;
+    std::vector<v1::ServerToDevice> sent;  // every summary sent, as written
     v1::ServerToDevice message;
     for (int k = 0; k < 10; ++k) {
       ASSERT_TRUE(session.Accept(steps_[k]).ok());
       const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
-      while (last_sent < k && session.PopOutbound(generation, deadline, &message)) {
-        if (message.has_summary()) last_sent = message.summary().summary().server_step();
+      while ((sent.empty() || sent.back().summary().summary().server_step() < k) &&
+             session.PopOutbound(generation, deadline, &message)) {
+        if (message.has_summary()) sent.push_back(message);
       }
     }
-    ASSERT_EQ(last_sent, 9);
+    ASSERT_EQ(sent.back().summary().summary().server_step(), 9);
+    ASSERT_GT(static_cast<int>(sent.size()), c.back);
     // Two more steps whose summaries stay queued (the stream is gone), then the reconnect.
     for (int k = 10; k < 12; ++k) ASSERT_TRUE(session.Accept(steps_[k]).ok());
     const auto queued = [&] {
@@ -751,32 +846,49 @@ TEST_F(DurabilityTest, AReconnectThatLostNothingKeepsWhatWasQueued) {
     const std::vector<int> waiting = queued();
     ASSERT_FALSE(waiting.empty());
     EXPECT_EQ(waiting.back(), 11);
-    const int again = session.Attach(12, lost ? std::optional<int>(8) : last_sent);
+    const int last = static_cast<int>(sent.size()) - 1 - c.back;  // the device's last
+    const int again =
+        session.Attach(12, static_cast<int>(sent[last].summary().summary().server_step()));
+    std::vector<std::string> resent;
     std::vector<int> summaries;
     while (session.PopOutbound(again, std::chrono::steady_clock::now() +
                                           std::chrono::milliseconds(300), &message)) {
-      if (message.has_summary()) summaries.push_back(message.summary().summary().server_step());
+      if (!message.has_summary()) continue;
+      const int step = static_cast<int>(message.summary().summary().server_step());
+      if (step <= 9) resent.push_back(message.SerializeAsString());
+      if (step > 9) summaries.push_back(step);
     }
-    if (lost) {
-      EXPECT_TRUE(summaries.empty());
-      EXPECT_GE(session.stats().resume_discarded_summaries, 1);
-      EXPECT_EQ(session.stats().resumes_continued, 0);
-    } else {
+    const SessionStats stats = session.stats();
+    if (c.fits) {
+      std::vector<std::string> lost;
+      for (int i = last + 1; i < static_cast<int>(sent.size()); ++i) {
+        lost.push_back(sent[i].SerializeAsString());
+      }
+      EXPECT_EQ(resent, lost) << "the summaries sent after the device's last, again";
       EXPECT_EQ(summaries, waiting);
-      EXPECT_EQ(session.stats().resume_discarded_summaries, 0);
-      EXPECT_EQ(session.stats().resumes_continued, 1);
+      EXPECT_EQ(stats.summaries_resent, c.back);
+      EXPECT_EQ(stats.resume_discarded_summaries, 0);
+      EXPECT_EQ(stats.resumes_continued, 1);
+    } else {
+      EXPECT_TRUE(resent.empty());
+      EXPECT_TRUE(summaries.empty());
+      EXPECT_EQ(stats.summaries_resent, 0);
+      EXPECT_GE(stats.resume_discarded_summaries, 1);
+      EXPECT_EQ(stats.resumes_continued, 0);
     }
     session.Stop();
   }
 }
 
 // A drained spatial session's hand-over (Session::Undelivered) says which summary its
-// unsent ones were built after: the last it sent. A device whose Hello names that one
-// as its last gets them from the next server on their steps, and the next server's own
-// summaries from the step of the Hello on (Server::DeviceResumed with the newest
-// handed-over summary known), not from the step after it; a device that did not get
-// that summary (the control) gets neither: they are discarded and the next server
-// waits for the step after the Hello's.
+// unsent ones were built after: the last it sent, and carries the last few it sent. A
+// device whose Hello names that one as its last gets them from the next server on their
+// steps, and the next server's own summaries from the step of the Hello on
+// (Server::DeviceResumed with the newest handed-over summary known), not from the step
+// after it. A device whose last is the one sent before (the cut stream lost the last)
+// gets the lost one first, then the same. Without the sent ones (the control: a
+// hand-over of a server that kept none) it gets neither: they are discarded and the
+// next server waits for the step after the Hello's.
 TEST_F(DurabilityTest, ASpatialSessionKeepsAHandedOverChainThatFitsTheDevice) {
   const ServerOptions server_options = SpatialServerOptions();
   const v1::LogHeader header = SpatialHeader();
@@ -785,6 +897,7 @@ TEST_F(DurabilityTest, ASpatialSessionKeepsAHandedOverChainThatFitsTheDevice) {
   const int n = 18;  // steps_ has 24: the next server takes n .. n + 4
   v1::HandOver undelivered;
   int last_sent = -1;
+  std::vector<std::string> sent;  // every summary the old server sent, as written
   {
     Session old(header, VariableType::kPose2, server_options, options);
     const int generation = old.Attach(0);
@@ -802,11 +915,15 @@ TEST_F(DurabilityTest, ASpatialSessionKeepsAHandedOverChainThatFitsTheDevice) {
                                           std::chrono::milliseconds(50), &message) &&
           message.has_summary()) {
         last_sent = message.summary().summary().server_step();
+        sent.push_back(message.SerializeAsString());
       }
     }
     while (old.PopOutbound(generation, std::chrono::steady_clock::now() +
                                            std::chrono::milliseconds(300), &message)) {
-      if (message.has_summary()) last_sent = message.summary().summary().server_step();
+      if (message.has_summary()) {
+        last_sent = message.summary().summary().server_step();
+        sent.push_back(message.SerializeAsString());
+      }
     }
     old.Halt();
     undelivered = old.Undelivered();
@@ -816,6 +933,17 @@ TEST_F(DurabilityTest, ASpatialSessionKeepsAHandedOverChainThatFitsTheDevice) {
   ASSERT_TRUE(undelivered.has_previous_summary_step());
   EXPECT_EQ(undelivered.previous_summary_step(), last_sent);
   EXPECT_GT(undelivered.previous_summary_separators_size(), 0);
+  ASSERT_GE(sent.size(), 2u);
+  // The last sent (SessionOptions::resent_summaries before the last, and the last).
+  const size_t kept = std::min<size_t>(sent.size(), SessionOptions().resent_summaries + 1);
+  std::vector<std::string> handed_sent;
+  for (const v1::ServerToDevice& m : undelivered.sent_summaries()) {
+    handed_sent.push_back(m.SerializeAsString());
+  }
+  EXPECT_EQ(handed_sent, std::vector<std::string>(sent.end() - kept, sent.end()));
+  v1::ServerToDevice before_last;
+  ASSERT_TRUE(before_last.ParseFromString(sent[sent.size() - 2]));
+  const int sent_before_last = static_cast<int>(before_last.summary().summary().server_step());
   std::vector<int> held;
   for (const v1::ServerToDevice& m : undelivered.messages()) {
     if (m.has_summary()) held.push_back(m.summary().summary().server_step());
@@ -826,12 +954,12 @@ TEST_F(DurabilityTest, ASpatialSessionKeepsAHandedOverChainThatFitsTheDevice) {
 
   // The next server: the n logged steps, the hand-over, the device's resume at step n
   // saying `device_summary` was its last; its steps n .. n + 4.
-  const auto next_server = [&](std::optional<int> device_summary, std::vector<int>* summaries,
-                               SessionStats* stats) {
+  const auto next_server = [&](const v1::HandOver& handed, std::optional<int> device_summary,
+                               std::vector<int>* summaries, SessionStats* stats) {
     Session next(header, VariableType::kPose2, server_options, options);
     int restored = 0;
     ASSERT_TRUE(next.Restore({steps_.begin(), steps_.begin() + n}, &restored).ok());
-    next.Deliver(undelivered);
+    next.Deliver(handed);
     const int generation = next.Attach(n, device_summary);
     v1::ServerToDevice message;
     for (int k = n; k < n + 5; ++k) {
@@ -847,17 +975,29 @@ TEST_F(DurabilityTest, ASpatialSessionKeepsAHandedOverChainThatFitsTheDevice) {
   };
   std::vector<int> summaries;
   SessionStats stats;
-  next_server(last_sent, &summaries, &stats);
+  next_server(undelivered, last_sent, &summaries, &stats);
   EXPECT_EQ(stats.resumes_continued, 1);
   EXPECT_EQ(stats.resume_discarded_summaries, 0);
+  EXPECT_EQ(stats.summaries_resent, 0);
   std::vector<int> expected = held;
   // Each due at the device's step k + 3, released once its step k + 2 is in.
   for (int k = n; k < n + 3; ++k) expected.push_back(k);
   EXPECT_EQ(summaries, expected) << "the old server's summaries, then the next's from step n";
 
-  // The control: the device's last summary is an older one (the last sent was lost).
+  // The device's last summary is the one sent before the last (the last was lost).
   summaries.clear();
-  next_server(last_sent - 1, &summaries, &stats);
+  next_server(undelivered, sent_before_last, &summaries, &stats);
+  EXPECT_EQ(stats.resumes_continued, 1);
+  EXPECT_EQ(stats.resume_discarded_summaries, 0);
+  EXPECT_EQ(stats.summaries_resent, 1);
+  expected.insert(expected.begin(), last_sent);
+  EXPECT_EQ(summaries, expected) << "the lost one, the old server's unsent, the next's";
+
+  // The control: the same device, a hand-over without the sent summaries.
+  v1::HandOver without = undelivered;
+  without.clear_sent_summaries();
+  summaries.clear();
+  next_server(without, sent_before_last, &summaries, &stats);
   EXPECT_EQ(stats.resumes_continued, 0);
   EXPECT_GE(stats.resume_discarded_summaries, 1);
   EXPECT_EQ(summaries, (std::vector<int>{n + 1, n + 2})) << "from the step after the resume's";

@@ -68,6 +68,9 @@ enum class Resume {
   // The same, but the device never got the last summary A had sent (lost with the
   // stream): the chain B is told of does not fit it (the control of the hand-over).
   kHandOverLost,
+  // The same loss, and B sends the lost summary again first (A handed over what it
+  // had sent; the device's Hello names the one before: net/session.h, Session::Attach).
+  kHandOverResent,
 };
 Failover RunFailover(const std::string& config, Resume resume,
                      int failover_step = kFailoverStep) {
@@ -97,6 +100,7 @@ Failover RunFailover(const std::string& config, Resume resume,
   std::deque<std::pair<int, LoopClosurePackage>> packages;
   Failover result;
   bool failed_over = false;
+  std::vector<SummaryMessage> lost;  // A's sent summaries the device never got
 
   auto server = std::make_unique<Server>(VariableType::kPose2, server_options);
   auto cycle = [&](Server* s, bool summarize) {
@@ -107,7 +111,8 @@ Failover RunFailover(const std::string& config, Resume resume,
   };
   for (int k = 0; k < static_cast<int>(steps.size()); ++k) {
     if (k == failover_step) {
-      const bool hand_over = resume == Resume::kHandOver || resume == Resume::kHandOverLost;
+      const bool hand_over = resume == Resume::kHandOver || resume == Resume::kHandOverLost ||
+                             resume == Resume::kHandOverResent;
       // A is gone; its summaries all land now (worst case for B's record: the device's
       // held list of step k predates them), its packages too. A hand-over: they land
       // on their steps, B sending them.
@@ -124,6 +129,12 @@ Failover RunFailover(const std::string& config, Resume resume,
         newest.server_step = in_flight.back().summary.server_step;
         newest.separators = in_flight.back().summary.separators;
         result.handed_over = static_cast<int>(in_flight.size());
+        if (resume == Resume::kHandOverResent) {
+          // Before the handed-over ones, in the order A sent them.
+          for (auto it = lost.rbegin(); it != lost.rend(); ++it) {
+            in_flight.push_front({k, false, *it});
+          }
+        }
         server->DeviceResumed(k, newest);
         // The session's replay: the steps the handed-over summaries cover in one cycle
         // that summarizes nothing; the device's step k goes in the next.
@@ -132,7 +143,7 @@ Failover RunFailover(const std::string& config, Resume resume,
       }
     }
     if (k == failover_step && resume != Resume::kHandOver &&
-        resume != Resume::kHandOverLost) {
+        resume != Resume::kHandOverLost && resume != Resume::kHandOverResent) {
       // The session's replay of the log: the steps more than kCatchUpLag behind the
       // device in a cycle without a summary, a chunk that ends kCatchUpLag behind (the
       // first a session summarizes), and the rest in the cycle that takes the device's
@@ -158,8 +169,10 @@ Failover RunFailover(const std::string& config, Resume resume,
           std::stable_sort(in_flight.begin(), in_flight.end(),
                            [](const InFlight& a, const InFlight& b) { return a.landing < b.landing; });
           while (!in_flight.empty() && in_flight.front().landing <= k) {
-            if (resume == Resume::kHandOverLost && k == failover_step - 1) {
-              in_flight.pop_front();  // A's last sent, lost with its stream
+            if ((resume == Resume::kHandOverLost || resume == Resume::kHandOverResent) &&
+                k == failover_step - 1) {
+              lost.push_back(std::move(in_flight.front().summary));  // A's last sent,
+              in_flight.pop_front();                                 // lost with its stream
               ++result.lost;
               continue;
             }
@@ -246,6 +259,21 @@ TEST_P(ServerResumeTest, AHandedOverChainThatDoesNotFitIsRefused) {
   EXPECT_GE(run.reasons["missing separator"], 1);
   EXPECT_LT(run.handed_over_applied, run.handed_over);
   EXPECT_EQ(run.rejected_after, 0);
+}
+
+// The same loss, and the next server sends the lost summary again before the chain it
+// continues (the hand-over carries the last few sent summaries; the device's Hello
+// names the one it got last): every summary is taken, the lost one included, and the
+// new server's first lands where it does without the loss.
+TEST_P(ServerResumeTest, AHandedOverChainAfterTheLostSummaryResentIsAccepted) {
+  const Failover run = RunFailover(GetParam(), Resume::kHandOverResent, kHandOverStep);
+  EXPECT_EQ(run.lost, 1);
+  EXPECT_EQ(run.handed_over_applied, run.handed_over + run.lost);
+  EXPECT_EQ(run.rejected_after, 0);
+  EXPECT_TRUE(run.reasons.empty());
+  for (const std::string& rejection : run.rejections) ADD_FAILURE() << rejection;
+  EXPECT_EQ(run.first_after, kHandOverStep + kLag);
+  EXPECT_GE(run.applied_after, 35);
 }
 
 INSTANTIATE_TEST_SUITE_P(Spatial, ServerResumeTest,
