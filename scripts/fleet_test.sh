@@ -27,10 +27,10 @@
 # device that kept to its clock, a failure (naming the device and its two errors) only
 # with STRICT_ACCURACY=1: the drained server's unsent summaries go with the session to
 # the next server, a spatial or SE(3) session's too when the device's Hello names the
-# last summary sent (Session::Attach), but one whose hand-over counted as sent a summary
-# the cut stream lost waits for the step after the resume (Server::DeviceResumed), and
-# the spatial device (synth) then missed it (bench/RESULTS.md, "Fleet (issue 26)",
-# rounds 3-6).
+# last summary sent or one of the few sent before it (those after it are sent again:
+# the cut stream lost them; Session::Attach), and the column "hand-over" says which
+# (kept, resent N, discarded); a temporal device's accuracy still swings with this
+# loaded machine's late steps (bench/RESULTS.md, "Fleet (issue 26)", rounds 3-7).
 # A summary refused as missing a separator fails the test (a restored session's record
 # of what the device holds: Server::DeviceResumed). HOLD=0:
 # summaries as they come (the comparison then swings by more than 10% run to run:
