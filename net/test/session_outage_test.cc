@@ -10,9 +10,8 @@
 // same summary at the same step is the control: it refuses it.
 #include <chrono>
 #include <map>
-#include <thread>
-#include <optional>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <gtest/gtest.h>
