@@ -9,13 +9,12 @@
 #include <unordered_map>
 #include <unordered_set>
 
-#include <ceres/cost_function.h>
-#include <ceres/manifold.h>
 #include <Eigen/Cholesky>
 #include <glog/logging.h>
 
 #include "estimator/linear/block_cholesky.h"
-#include "estimator/linear/normal_equations.h"
+#include "estimator/linear/factor_assembly.h"
+#include "estimator/linear/prior_term.h"
 #include "estimator/marginal_prior_cost.h"
 #include "estimator/scoped_timer.h"
 #include "factors/pose_manifolds.h"
@@ -23,7 +22,6 @@
 namespace csslam {
 namespace {
 
-using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 // One variable's block (ambient at most 7: SE(3)); on the stack, as the per-pair
 // products are in every linearization.
 using SmallMatrix =
@@ -70,15 +68,15 @@ void SortUniqueByColumn(int count, std::vector<std::pair<int, int>>* entries,
 // One solve's variables, factors and the sparse pattern of their system. Kept in the
 // solver's workspace: the next solve reuses its buffers (no allocation once they are
 // large enough) and compares its pattern with the last analyzed one.
-class System {
+class System : private FactorAssembly::Sink {
  public:
   // Replaces the previous solve's contents. The free variables are laid out in a
   // fill-reducing order of their block graph (AMD, the prior's variables last), so
   // CHOLMOD factors the system as it is stored (natural ordering: no permuted copies
   // of the matrix in every factorization).
-  Status Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
-               BlockCholesky* ordering, const std::vector<FactorId>& factors,
-               const std::vector<Key>& variables, const LinearizedMarginal* prior);
+  Status Setup(GraphProblem* problem, BlockCholesky* ordering,
+               const std::vector<FactorId>& factors, const std::vector<Key>& variables,
+               const LinearizedMarginal* prior);
   int dimension() const { return dimension_; }
   // The prior's trailing dense block starts here (dimension() without a prior).
   int prior_start() const { return prior_start_; }
@@ -99,88 +97,27 @@ class System {
   double Quadratic(const Eigen::VectorXd& delta) const;
 
  private:
-  struct Variable {
-    Key key;
-    VariableType type;
-    int tangent;
-    int ambient;
-    int offset;
-    double* data;
-    int saved;  // its ambient values' place in `saved_`
-    // Ambient x tangent at the current value (SE(3): 7 x 6), on no heap.
-    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor, 7, 6> plus_jacobian;
-  };
-  // A factor's parameter blocks are [first, first + blocks) of the block arrays, its
-  // pairs [first_pair, first_pair + pairs) of `pairs_`; its dense pieces live in
-  // `buffer_` at the given offsets.
-  struct Factor {
-    const ceres::CostFunction* cost;
-    int residuals;
-    int first;
-    int blocks;
-    int columns;       // free tangent columns
-    int residual_at;   // residuals
-    int tangent_at;    // free blocks' tangent Jacobians side by side (row-major)
-    int gram_at;       // their JᵀJ (upper triangle, column-major)
-    int gradient_at;   // Jᵀr
-    int first_pair;
-    int pairs;
-    // A relative-pose factor over poses of one type (3 residuals over SE(2), 6 over
-    // SE(3)): its products take the fixed-size path. kPoint3: any other factor.
-    VariableType fixed_pose;
-    // A prior factor: its marginal's cost and terms (PriorTerm: JᵀΛJ, no square root);
-    // it has no residuals or Jacobians in `buffer_`. Null for any other factor.
-    const MarginalPriorCost* prior;
-    // Every block of the prior with identity Jacobians (SE(2), points): its terms are
-    // Λδ + g and Λ's blocks as they are (what PriorTerm computes with J = I), without
-    // PriorTerm's per-block Jacobian products. Why: the sparsified summaries' hundreds
-    // of one- and two-pose pieces in every whole-window solve.
-    bool prior_identity;
-  };
-  // A pair (a, b) of a factor's free blocks (indices within it) with
-  // offset(a) <= offset(b), and where row offset(a) is among the entries of each
-  // column of b (the same in all of them).
-  struct Pair {
-    int a;
-    int b;
-    int within;
-  };
+  using Pair = FactorAssembly::Pair;
   // The free variable index of `key` (-1: constant, -2: free but not in the solve),
   // its data and type.
   int Lookup(Key key, const double** data, VariableType* type);
   // Lays the variables out in a fill-reducing order (AMD on their block graph).
   void Order(int first_prior, BlockCholesky* ordering);
-  // The upper triangle's pattern and each pair's `within`.
+  // The upper triangle's pattern and each pair's slot: where row offset(a) is among
+  // the entries of each column of b (the same in all of them).
   void BuildPattern(int first_prior);
   // Adds a factor's JᵀJ block of `pair` (rows of a, columns of b) to the Hessian.
-  template <typename Block>
-  void AddPair(const Pair& pair, const Variable& a, const Variable& b, const Block& block);
-  // The gradient and Hessian terms of a pose factor (kResiduals residuals over poses of
-  // kAmbient/kTangent coordinates) with its Jacobians evaluated: per block and pair with
-  // fixed-size products (dynamic-size ones cost here several times their arithmetic,
-  // on the few hundred such factors of a window).
-  template <int kResiduals, int kAmbient, int kTangent>
-  void LinearizePose(const Factor& factor);
-  // A prior factor's cost (+= *cost) and, with `linearize`, its gradient and Hessian
-  // terms.
-  void EvaluatePriorFactor(const Factor& factor, bool linearize, double* cost);
+  void AddPair(const Pair& pair, const PlacedVariable& a, const PlacedVariable& b,
+               const FactorAssembly::Block& block) override;
 
   GraphProblem* problem_ = nullptr;
-  ceres::Manifold* const* manifolds_ = nullptr;
   const LinearizedMarginal* prior_ = nullptr;
-  std::vector<Variable> variables_;
+  std::vector<PlacedVariable> variables_;
   // Key → free variable index, or -(c + 1) for the constant variable c of `constants_`
   // (their data and type): one lookup in the problem per key and solve.
   std::unordered_map<Key, int> index_;
   std::vector<std::pair<const double*, VariableType>> constants_;
-  std::vector<Factor> factors_;
-  std::vector<const double*> block_parameter_;
-  std::vector<double*> block_jacobian_;  // ambient Jacobian, in `buffer_`
-  std::vector<int> block_jacobian_at_;
-  std::vector<int> block_variable_;      // free variable index, -1 fixed
-  std::vector<int> block_column_;        // its columns in the factor's tangent, -1 fixed
-  std::vector<Pair> pairs_;
-  std::vector<double> buffer_;
+  FactorAssembly assembly_;  // the factors' terms, upper-triangle pairs
   int dimension_ = 0;
   int prior_start_ = 0;              // the prior's free block: [prior_start_, dimension_)
   bool all_pose3_ = false;
@@ -191,15 +128,10 @@ class System {
   // 1,000-3,000 pairs, were most of a live solve's linearization on M3500.
   bool prior_direct_ = false;
   PriorTerm prior_term_;  // the prior at the current values
-  PriorTerm factor_term_;  // the prior factor being evaluated
-  // An identity-Jacobian prior factor's δ, Λδ + g and block offsets in δ.
-  Eigen::VectorXd factor_delta_;
-  Eigen::VectorXd factor_pull_;
-  std::vector<int> factor_offsets_;
   Eigen::SparseMatrix<double> hessian_;
   Eigen::VectorXd gradient_;
   std::vector<int> diagonal_;        // value index of each diagonal entry
-  std::vector<double> saved_;
+  std::vector<double> saved_;        // the variables' ambient values, in order
   // Scratch of Order and BuildPattern, kept for its capacity.
   std::vector<std::pair<int, int>> entries_;  // (column block, row block)
   std::vector<int> scratch_p_, scratch_i_, permutation_, rank_, block_start_, within_;
@@ -209,7 +141,7 @@ int System::Lookup(Key key, const double** data, VariableType* type) {
   const auto it = index_.find(key);
   if (it != index_.end()) {
     if (it->second >= 0) {
-      const Variable& variable = variables_[it->second];
+      const PlacedVariable& variable = variables_[it->second];
       *data = variable.data;
       *type = variable.type;
     } else {
@@ -229,12 +161,13 @@ void System::Order(int first_prior, BlockCholesky* ordering) {
   // The block graph's upper triangle among the non-prior variables (the prior's are
   // eliminated last anyway: its block is dense).
   entries_.clear();
-  for (const Factor& factor : factors_) {
-    for (int a = 0; a < factor.blocks; ++a) {
-      const int va = block_variable_[factor.first + a];
+  for (int f = 0; f < assembly_.factors(); ++f) {
+    const int count = assembly_.blocks(f);
+    for (int a = 0; a < count; ++a) {
+      const int va = assembly_.variable(f, a);
       if (va < 0 || va >= blocks) continue;
-      for (int b = 0; b < factor.blocks; ++b) {
-        const int vb = block_variable_[factor.first + b];
+      for (int b = 0; b < count; ++b) {
+        const int vb = assembly_.variable(f, b);
         if (vb > va && vb < blocks) entries_.emplace_back(vb, va);
       }
     }
@@ -248,14 +181,12 @@ void System::Order(int first_prior, BlockCholesky* ordering) {
   rank_.resize(variables_.size());
   for (int k = 0; k < static_cast<int>(variables_.size()); ++k) rank_[k] = k;
   for (int k = 0; k < blocks; ++k) rank_[permutation_[k]] = k;
-  std::vector<Variable> ordered;
+  std::vector<PlacedVariable> ordered;
   ordered.reserve(variables_.size());
   for (int k = 0; k < blocks; ++k) ordered.push_back(variables_[permutation_[k]]);
   for (size_t v = blocks; v < variables_.size(); ++v) ordered.push_back(variables_[v]);
   variables_.swap(ordered);
-  for (int& v : block_variable_) {
-    if (v >= 0) v = rank_[v];
-  }
+  assembly_.Renumber(rank_);
   for (auto& [key, v] : index_) {
     if (v >= 0) v = rank_[v];
   }
@@ -273,10 +204,9 @@ void System::BuildPattern(int first_prior) {
       for (int u = first_prior; u < v; ++u) entries_.emplace_back(v, u);
     }
   }
-  for (const Factor& factor : factors_) {
-    for (int p = factor.first_pair; p < factor.first_pair + factor.pairs; ++p) {
-      entries_.emplace_back(block_variable_[factor.first + pairs_[p].b],
-                            block_variable_[factor.first + pairs_[p].a]);
+  for (int f = 0; f < assembly_.factors(); ++f) {
+    for (auto pair = assembly_.pairs_begin(f); pair != assembly_.pairs_end(f); ++pair) {
+      entries_.emplace_back(assembly_.variable(f, pair->b), assembly_.variable(f, pair->a));
     }
   }
   SortUniqueByColumn(count, &entries_, &block_start_, &scratch_i_);
@@ -304,29 +234,32 @@ void System::BuildPattern(int first_prior) {
     for (int c = 0; c < variables_[v].tangent; ++c) {
       int at = columns[offset + c];
       for (int e = block_start_[v]; e < block_start_[v + 1]; ++e) {
-        const Variable& u = variables_[entries_[e].second];
+        const PlacedVariable& u = variables_[entries_[e].second];
         const int rows = entries_[e].second == v ? c + 1 : u.tangent;
         for (int r = 0; r < rows; ++r) inner[at++] = u.offset + r;
       }
     }
   }
+  for (int f = 0; f < assembly_.factors(); ++f) {
+    for (auto pair = assembly_.pairs_begin(f); pair != assembly_.pairs_end(f); ++pair) {
+      const int va = assembly_.variable(f, pair->a);
+      const int vb = assembly_.variable(f, pair->b);
+      const auto at = std::lower_bound(entries_.begin() + block_start_[vb],
+                                       entries_.begin() + block_start_[vb + 1],
+                                       std::make_pair(vb, va));
+      pair->slot = within_[at - entries_.begin()];
+    }
+  }
 }
 
-Status System::Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
-                     BlockCholesky* ordering, const std::vector<FactorId>& factors,
-                     const std::vector<Key>& variables, const LinearizedMarginal* prior) {
+Status System::Setup(GraphProblem* problem, BlockCholesky* ordering,
+                     const std::vector<FactorId>& factors, const std::vector<Key>& variables,
+                     const LinearizedMarginal* prior) {
   problem_ = problem;
-  manifolds_ = manifolds;
   prior_ = (prior != nullptr && !prior->empty()) ? prior : nullptr;
   variables_.clear();
   index_.clear();
   constants_.clear();
-  factors_.clear();
-  block_parameter_.clear();
-  block_jacobian_at_.clear();
-  block_variable_.clear();
-  block_column_.clear();
-  pairs_.clear();
   prior_variable_.clear();
   dimension_ = 0;
   index_.reserve(variables.size() + (prior_ != nullptr ? prior_->keys.size() : 0));
@@ -340,8 +273,8 @@ Status System::Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
       return;
     }
     it->second = static_cast<int>(variables_.size());
-    variables_.push_back(Variable{key, view.type, TangentSize(view.type),
-                                  AmbientSize(view.type), 0, view.data, 0, {}});
+    variables_.push_back(PlacedVariable{key, view.type, TangentSize(view.type),
+                                        AmbientSize(view.type), 0, view.data, {}});
   };
   // The prior's variables last, in its block order: its dense block is then one
   // contiguous trailing block of the system.
@@ -355,74 +288,24 @@ Status System::Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
     for (const Key key : prior_->keys) add(key);
   }
   // The factors' blocks, in variable indices before the ordering.
-  factors_.resize(factors.size());
-  int buffer_size = 0;
-  for (size_t f = 0; f < factors.size(); ++f) {
-    Factor& factor = factors_[f];
-    const GraphProblem::FactorView view = problem_->ViewFactor(factors[f]);
-    factor.cost = view.cost;
-    factor.prior = AsMarginalPrior(view.cost);
-    factor.prior_identity = factor.prior != nullptr &&
-                            std::all_of(factor.prior->marginal().types.begin(),
-                                        factor.prior->marginal().types.end(),
-                                        PlusJacobianIsIdentity);
-    const std::vector<Key>& keys = *view.keys;
-    const int m = factor.prior != nullptr ? 0 : factor.cost->num_residuals();
-    factor.residuals = m;
-    factor.first = static_cast<int>(block_parameter_.size());
-    factor.blocks = static_cast<int>(keys.size());
-    factor.columns = 0;
-    bool same_pose_type = true;
-    VariableType first_type = VariableType::kPoint3;
-    factor.residual_at = buffer_size;
-    buffer_size += m;
-    for (const Key key : keys) {
-      const double* data;
-      VariableType type;
-      const int v = Lookup(key, &data, &type);
-      if (v == -2) {
-        return Status::Error("window solver: factor " + std::to_string(factors[f]) +
-                             " touches variable " + std::to_string(key) +
-                             " outside the solve");
-      }
-      if (block_parameter_.size() == static_cast<size_t>(factor.first)) first_type = type;
-      same_pose_type = same_pose_type && type == first_type;
-      block_parameter_.push_back(data);
-      block_variable_.push_back(v < 0 ? -1 : v);
-      block_column_.push_back(v < 0 ? -1 : factor.columns);
-      if (v >= 0) factor.columns += variables_[v].tangent;
-      block_jacobian_at_.push_back(buffer_size);
-      buffer_size += m * AmbientSize(type);
-    }
-    factor.fixed_pose = VariableType::kPoint3;
-    if (factor.prior == nullptr && same_pose_type && first_type != VariableType::kPoint3 &&
-        m == TangentSize(first_type)) {
-      factor.fixed_pose = first_type;
-    }
-    factor.tangent_at = buffer_size;
-    buffer_size += m * factor.columns;
-    factor.gram_at = buffer_size;
-    buffer_size += factor.columns * factor.columns;
-    factor.gradient_at = buffer_size;
-    buffer_size += factor.columns;
-  }
-  buffer_.resize(buffer_size);
-  block_jacobian_.resize(block_jacobian_at_.size());
-  for (size_t k = 0; k < block_jacobian_at_.size(); ++k) {
-    block_jacobian_[k] = buffer_.data() + block_jacobian_at_[k];
-  }
+  const Status status = assembly_.Setup(
+      problem, factors,
+      [this](Key key, const double** data, VariableType* type) {
+        return Lookup(key, data, type);
+      });
+  if (!status.ok()) return Status::Error("window solver: " + status.message());
   Order(first_prior, ordering);
   int saved = 0;
-  for (Variable& variable : variables_) {
+  for (PlacedVariable& variable : variables_) {
     variable.offset = dimension_;
     dimension_ += variable.tangent;
-    variable.saved = saved;
     saved += variable.ambient;
   }
   saved_.resize(saved);
-  all_pose3_ = std::all_of(variables_.begin(), variables_.end(), [](const Variable& variable) {
-    return variable.type == VariableType::kPose3;
-  });
+  all_pose3_ = std::all_of(variables_.begin(), variables_.end(),
+                           [](const PlacedVariable& variable) {
+                             return variable.type == VariableType::kPose3;
+                           });
   prior_start_ = first_prior < static_cast<int>(variables_.size())
                      ? variables_[first_prior].offset
                      : dimension_;
@@ -436,139 +319,23 @@ Status System::Setup(GraphProblem* problem, ceres::Manifold* const* manifolds,
   for (size_t i = 0; prior_direct_ && i < prior_variable_.size(); ++i) {
     prior_direct_ = prior_variable_[i] >= 0 && PlusJacobianIsIdentity(prior_->types[i]);
   }
-  for (Factor& factor : factors_) {
-    factor.first_pair = static_cast<int>(pairs_.size());
-    for (int a = 0; a < factor.blocks; ++a) {
-      for (int b = 0; b < factor.blocks; ++b) {
-        const int va = block_variable_[factor.first + a];
-        const int vb = block_variable_[factor.first + b];
-        if (va < 0 || vb < 0) continue;
-        if (va > vb || (va == vb && a > b)) continue;  // upper triangle, each pair once
-        pairs_.push_back(Pair{a, b, 0});
-      }
-    }
-    factor.pairs = static_cast<int>(pairs_.size()) - factor.first_pair;
-  }
+  assembly_.BuildPairs(false);
   BuildPattern(first_prior);
-  for (const Factor& factor : factors_) {
-    for (int p = factor.first_pair; p < factor.first_pair + factor.pairs; ++p) {
-      Pair& pair = pairs_[p];
-      const int va = block_variable_[factor.first + pair.a];
-      const int vb = block_variable_[factor.first + pair.b];
-      const auto at = std::lower_bound(entries_.begin() + block_start_[vb],
-                                       entries_.begin() + block_start_[vb + 1],
-                                       std::make_pair(vb, va));
-      pair.within = within_[at - entries_.begin()];
-    }
-  }
   diagonal_.resize(dimension_);
   for (int c = 0; c < dimension_; ++c) diagonal_[c] = hessian_.outerIndexPtr()[c + 1] - 1;
   gradient_.resize(dimension_);
   return Status::Ok();
 }
 
-template <typename Block>
-void System::AddPair(const Pair& pair, const Variable& a, const Variable& b,
-                     const Block& block) {
+void System::AddPair(const Pair& pair, const PlacedVariable& a, const PlacedVariable& b,
+                     const FactorAssembly::Block& block) {
   const bool diagonal = &a == &b;
   const int* start = hessian_.outerIndexPtr() + b.offset;
   double* values = hessian_.valuePtr();
   for (int c = 0; c < b.tangent; ++c) {
     const int rows = diagonal ? c + 1 : a.tangent;
-    double* column = values + start[c] + pair.within;
+    double* column = values + start[c] + pair.slot;
     for (int r = 0; r < rows; ++r) column[r] += block(r, c);
-  }
-}
-
-template <int kResiduals, int kAmbient, int kTangent>
-void System::LinearizePose(const Factor& factor) {
-  using Ambient = Eigen::Matrix<double, kResiduals, kAmbient, Eigen::RowMajor>;
-  using Plus = Eigen::Matrix<double, kAmbient, kTangent, Eigen::RowMajor>;
-  using Tangent = Eigen::Matrix<double, kResiduals, kTangent, Eigen::RowMajor>;
-  using Block = Eigen::Matrix<double, kTangent, kTangent>;
-  double* buffer = buffer_.data();
-  const Eigen::Map<const Eigen::Matrix<double, kResiduals, 1>> residual(buffer +
-                                                                        factor.residual_at);
-  // Block k's tangent Jacobian (its own kResiduals x kTangent row-major piece of the
-  // tangent buffer, at its columns' place).
-  auto tangent = [&](int k) {
-    return Eigen::Map<Tangent>(buffer + factor.tangent_at +
-                               kResiduals * block_column_[factor.first + k]);
-  };
-  for (int k = 0; k < factor.blocks; ++k) {
-    const int v = block_variable_[factor.first + k];
-    if (v < 0) continue;
-    const Variable& variable = variables_[v];
-    tangent(k).noalias() = Eigen::Map<const Ambient>(block_jacobian_[factor.first + k]) *
-                           Eigen::Map<const Plus>(variable.plus_jacobian.data());
-    gradient_.template segment<kTangent>(variable.offset).noalias() +=
-        tangent(k).transpose() * residual;
-  }
-  for (int p = factor.first_pair; p < factor.first_pair + factor.pairs; ++p) {
-    const Pair& pair = pairs_[p];
-    const Block block = tangent(pair.a).transpose() * tangent(pair.b);
-    AddPair(pair, variables_[block_variable_[factor.first + pair.a]],
-            variables_[block_variable_[factor.first + pair.b]], block);
-  }
-}
-
-void System::EvaluatePriorFactor(const Factor& factor, bool linearize, double* cost) {
-  const LinearizedMarginal& marginal = factor.prior->marginal();
-  if (factor.prior_identity) {
-    factor_delta_.resize(marginal.TangentDimension());
-    factor_offsets_.resize(factor.blocks);
-    for (int k = 0, a = 0, t = 0; k < factor.blocks; ++k) {
-      const VariableType type = marginal.types[k];
-      MinusWithJacobian(type, block_parameter_[factor.first + k],
-                        marginal.linearization_point.data() + a, factor_delta_.data() + t,
-                        nullptr);
-      factor_offsets_[k] = t;
-      a += AmbientSize(type);
-      t += TangentSize(type);
-    }
-    factor_pull_.noalias() = marginal.information * factor_delta_;
-    factor_pull_ += marginal.gradient;
-    *cost += factor.prior->constant() +
-             (0.5 * factor_delta_.dot(factor_pull_ - marginal.gradient) +
-              marginal.gradient.dot(factor_delta_));
-    if (!linearize) return;
-    for (int k = 0; k < factor.blocks; ++k) {
-      const int v = block_variable_[factor.first + k];
-      if (v < 0) continue;
-      const Variable& variable = variables_[v];
-      gradient_.segment(variable.offset, variable.tangent) +=
-          factor_pull_.segment(factor_offsets_[k], variable.tangent);
-    }
-    for (int p = factor.first_pair; p < factor.first_pair + factor.pairs; ++p) {
-      const Pair& pair = pairs_[p];
-      const Variable& a = variables_[block_variable_[factor.first + pair.a]];
-      const Variable& b = variables_[block_variable_[factor.first + pair.b]];
-      AddPair(pair, a, b,
-              marginal.information.block(factor_offsets_[pair.a], factor_offsets_[pair.b],
-                                         a.tangent, b.tangent));
-    }
-    return;
-  }
-  *cost += factor.prior->constant() +
-           factor_term_.Evaluate(
-               marginal, *problem_,
-               [&](int k) {
-                 const int v = block_variable_[factor.first + k];
-                 return v >= 0 ? &variables_[v].plus_jacobian : nullptr;
-               },
-               linearize);
-  if (!linearize) return;
-  for (int k = 0; k < factor.blocks; ++k) {
-    const int v = block_variable_[factor.first + k];
-    if (v < 0) continue;
-    const Variable& variable = variables_[v];
-    factor_term_.AddGradient(k, gradient_.segment(variable.offset, variable.tangent));
-  }
-  for (int p = factor.first_pair; p < factor.first_pair + factor.pairs; ++p) {
-    const Pair& pair = pairs_[p];
-    AddPair(pair, variables_[block_variable_[factor.first + pair.a]],
-            variables_[block_variable_[factor.first + pair.b]],
-            factor_term_.Curvature(pair.a, pair.b));
   }
 }
 
@@ -577,74 +344,11 @@ bool System::Evaluate(bool linearize, double* cost) {
   if (linearize) {
     std::fill(hessian_.valuePtr(), hessian_.valuePtr() + hessian_.nonZeros(), 0.0);
     gradient_.setZero();
-    for (Variable& variable : variables_) {
-      if (PlusJacobianIsIdentity(variable.type)) {
-        variable.plus_jacobian.setIdentity(variable.ambient, variable.tangent);
-        continue;
-      }
-      const ceres::Manifold& manifold = *manifolds_[static_cast<int>(variable.type)];
-      variable.plus_jacobian.resize(variable.ambient, variable.tangent);
-      manifold.PlusJacobian(variable.data, variable.plus_jacobian.data());
-    }
+    assembly_.UpdatePlusJacobians(&variables_);
   }
   double* values = hessian_.valuePtr();
-  double* buffer = buffer_.data();
-  for (const Factor& factor : factors_) {
-    if (factor.prior != nullptr) {
-      EvaluatePriorFactor(factor, linearize, cost);
-      continue;
-    }
-    const int m = factor.residuals;
-    Eigen::Map<Eigen::VectorXd> residual(buffer + factor.residual_at, m);
-    if (!factor.cost->Evaluate(block_parameter_.data() + factor.first, residual.data(),
-                               linearize ? block_jacobian_.data() + factor.first : nullptr) ||
-        !residual.allFinite()) {
-      return false;
-    }
-    *cost += 0.5 * residual.squaredNorm();
-    if (!linearize) continue;
-    if (factor.fixed_pose == VariableType::kPose2) {
-      LinearizePose<3, 3, 3>(factor);
-      continue;
-    }
-    if (factor.fixed_pose == VariableType::kPose3) {
-      LinearizePose<6, 7, 6>(factor);
-      continue;
-    }
-    Eigen::Map<RowMatrix> tangent(buffer + factor.tangent_at, m, factor.columns);
-    for (int k = 0; k < factor.blocks; ++k) {
-      const int v = block_variable_[factor.first + k];
-      if (v < 0) continue;
-      const Variable& variable = variables_[v];
-      tangent.middleCols(block_column_[factor.first + k], variable.tangent).noalias() =
-          Eigen::Map<const RowMatrix>(block_jacobian_[factor.first + k], m, variable.ambient) *
-          variable.plus_jacobian;
-    }
-    Eigen::Map<Eigen::VectorXd> tangent_gradient(buffer + factor.gradient_at, factor.columns);
-    tangent_gradient.noalias() = tangent.transpose() * residual;
-    Eigen::Map<Eigen::MatrixXd> gauss_newton(buffer + factor.gram_at, factor.columns,
-                                             factor.columns);
-    gauss_newton.noalias() = tangent.transpose() * tangent;
-    for (int k = 0; k < factor.blocks; ++k) {
-      const int v = block_variable_[factor.first + k];
-      if (v < 0) continue;
-      const Variable& variable = variables_[v];
-      gradient_.segment(variable.offset, variable.tangent) +=
-          tangent_gradient.segment(block_column_[factor.first + k], variable.tangent);
-    }
-    for (int p = factor.first_pair; p < factor.first_pair + factor.pairs; ++p) {
-      const Pair& pair = pairs_[p];
-      const int ka = factor.first + pair.a, kb = factor.first + pair.b;
-      const int ca = block_column_[ka], cb = block_column_[kb];
-      const Variable& va = variables_[block_variable_[ka]];
-      const Variable& vb = variables_[block_variable_[kb]];
-      const int na = va.tangent, nb = vb.tangent;
-      // The upper triangle of JᵀJ holds the pair in the factor's block order.
-      const SmallMatrix block = ca <= cb
-                                    ? SmallMatrix(gauss_newton.block(ca, cb, na, nb))
-                                    : SmallMatrix(gauss_newton.block(cb, ca, nb, na).transpose());
-      AddPair(pair, va, vb, block);
-    }
+  if (!assembly_.Evaluate(variables_, cost, linearize ? &gradient_ : nullptr, this)) {
+    return false;
   }
   if (prior_ == nullptr) return std::isfinite(*cost);
   // ½δᵀΛδ + gᵀδ with δ = x ⊟ x̄ per block; gradient Jᵀ(Λδ + g), Hessian JᵀΛJ with J
@@ -671,12 +375,12 @@ bool System::Evaluate(bool linearize, double* cost) {
   }
   for (size_t j = 0; j < prior_->keys.size(); ++j) {
     if (prior_variable_[j] < 0) continue;
-    const Variable& vj = variables_[prior_variable_[j]];
+    const PlacedVariable& vj = variables_[prior_variable_[j]];
     const int nj = TangentSize(vj.type);
     prior_term_.AddGradient(static_cast<int>(j), gradient_.segment(vj.offset, nj));
     for (size_t i = 0; i <= j; ++i) {
       if (prior_variable_[i] < 0) continue;
-      const Variable& vi = variables_[prior_variable_[i]];
+      const PlacedVariable& vi = variables_[prior_variable_[i]];
       const int ni = TangentSize(vi.type);
       const SmallMatrix block =
           prior_term_.Curvature(static_cast<int>(i), static_cast<int>(j));
@@ -694,23 +398,25 @@ bool System::Evaluate(bool linearize, double* cost) {
 }
 
 void System::Step(const Eigen::VectorXd& delta) {
-  for (Variable& variable : variables_) {
-    double* saved = saved_.data() + variable.saved;
+  double* saved = saved_.data();
+  for (PlacedVariable& variable : variables_) {
     std::copy(variable.data, variable.data + variable.ambient, saved);
     ManifoldPlus(variable.type, saved, delta.data() + variable.offset, variable.data);
+    saved += variable.ambient;
   }
 }
 
 void System::Restore() {
-  for (Variable& variable : variables_) {
-    const double* saved = saved_.data() + variable.saved;
+  const double* saved = saved_.data();
+  for (PlacedVariable& variable : variables_) {
     std::copy(saved, saved + variable.ambient, variable.data);
+    saved += variable.ambient;
   }
 }
 
 double System::ValueNorm() const {
   double squared = 0.0;
-  for (const Variable& variable : variables_) {
+  for (const PlacedVariable& variable : variables_) {
     squared += Eigen::Map<const Eigen::VectorXd>(variable.data, variable.ambient).squaredNorm();
   }
   return std::sqrt(squared);
@@ -730,13 +436,6 @@ double System::Quadratic(const Eigen::VectorXd& delta) const {
 }  // namespace
 
 struct WindowSolver::Workspace {
-  Workspace() {
-    for (const VariableType type :
-         {VariableType::kPose2, VariableType::kPose3, VariableType::kPoint3}) {
-      manifolds[static_cast<int>(type)] = MakeManifold(type);
-    }
-  }
-  std::unique_ptr<ceres::Manifold> manifolds[3];
   System system;
   // The system's factorization: its prior's trailing dense block apart when at least
   // WindowSolverOptions::min_dense_dimension; the analysis reused while the next solves'
@@ -792,13 +491,11 @@ Status WindowSolver::Solve(GraphProblem* problem, const std::vector<FactorId>& f
   *summary = WindowSolverSummary();
   const ScopedTimer total_timer(&summary->total_time_s);
   Workspace& workspace = *workspace_;
-  ceres::Manifold* manifolds[3] = {workspace.manifolds[0].get(), workspace.manifolds[1].get(),
-                                   workspace.manifolds[2].get()};
   System& system = workspace.system;
   Status status;
   {
     const ScopedTimer timer(&summary->setup_time_s);
-    status = system.Setup(problem, manifolds, &workspace.cholesky, factors, variables, prior);
+    status = system.Setup(problem, &workspace.cholesky, factors, variables, prior);
   }
   if (!status.ok()) return status;
   const int n = system.dimension();

@@ -1,7 +1,11 @@
 #include "estimator/linear/normal_equations.h"
 
 #include <string>
+#include <unordered_map>
 
+#include <glog/logging.h>
+
+#include "estimator/linear/factor_assembly.h"
 #include "factors/pose_manifolds.h"
 
 namespace csslam {
@@ -33,60 +37,58 @@ void AddPriorGradient(const LinearizedMarginal& prior, const TangentPlacement& p
   }
 }
 
-void AddPriorFactorNormalEquations(
-    const MarginalPriorCost& prior, const GraphProblem& problem,
-    const TangentPlacement& placement, Eigen::VectorXd* gradient,
-    const std::function<void(int, int, const Eigen::MatrixXd&)>& add) {
-  const LinearizedMarginal& marginal = prior.marginal();
-  const int blocks = static_cast<int>(marginal.keys.size());
-  std::vector<int> offsets(blocks);
-  std::vector<PriorTerm::PlusJacobian> plus(blocks);
-  for (int i = 0; i < blocks; ++i) {
-    offsets[i] = placement(marginal.keys[i]);
-    if (offsets[i] < 0) continue;
-    const VariableType type = marginal.types[i];
-    plus[i].resize(AmbientSize(type), TangentSize(type));
-    if (PlusJacobianIsIdentity(type)) {
-      plus[i].setIdentity();
-    } else {
-      MakeManifold(type)->PlusJacobian(problem.Value(marginal.keys[i]).data(), plus[i].data());
-    }
-  }
-  PriorTerm term;
-  term.Evaluate(marginal, problem,
-                [&](int i) { return offsets[i] >= 0 ? &plus[i] : nullptr; }, true);
-  for (int j = 0; j < blocks; ++j) {
-    if (offsets[j] < 0) continue;
-    const int nj = TangentSize(marginal.types[j]);
-    term.AddGradient(j, gradient->segment(offsets[j], nj));
-    for (int i = 0; i < blocks; ++i) {
-      if (offsets[i] >= 0) add(offsets[i], offsets[j], Eigen::MatrixXd(term.Curvature(i, j)));
-    }
-  }
-}
+namespace {
 
-double PriorTerm::Evaluate(const LinearizedMarginal& prior, const GraphProblem& problem,
-                           const std::function<const PlusJacobian*(int)>& plus_jacobian,
-                           bool linearize) {
-  prior_ = &prior;
-  delta_.resize(prior.TangentDimension());
-  jacobian_.assign(prior.keys.size(), Jacobian());
-  offset_.resize(prior.keys.size());
-  for (size_t i = 0, a = 0, t = 0; i < prior.keys.size(); ++i) {
-    const VariableType type = prior.types[i];
-    Jacobian ambient(TangentSize(type), AmbientSize(type));
-    MinusWithJacobian(type, problem.Value(prior.keys[i]).data(),
-                      prior.linearization_point.data() + a, delta_.data() + t,
-                      linearize ? ambient.data() : nullptr);
-    const PlusJacobian* plus = linearize ? plus_jacobian(static_cast<int>(i)) : nullptr;
-    if (plus != nullptr) jacobian_[i] = ambient * *plus;
-    offset_[i] = static_cast<int>(t);
-    a += AmbientSize(type);
-    t += TangentSize(type);
+// Hands FactorAssembly's blocks on by tangent offsets, as Eigen::MatrixXd.
+class OffsetSink : public FactorAssembly::Sink {
+ public:
+  explicit OffsetSink(const std::function<void(int, int, const Eigen::MatrixXd&)>& add)
+      : add_(add) {}
+  void AddPair(const FactorAssembly::Pair& /*pair*/, const PlacedVariable& a,
+               const PlacedVariable& b, const FactorAssembly::Block& block) override {
+    add_(a.offset, b.offset, Eigen::MatrixXd(block));
   }
-  Eigen::VectorXd pull = prior.information * delta_ + prior.gradient;  // Λδ + g
-  pull_.swap(pull);
-  return 0.5 * delta_.dot(pull_ - prior.gradient) + prior.gradient.dot(delta_);
+
+ private:
+  const std::function<void(int, int, const Eigen::MatrixXd&)>& add_;
+};
+
+}  // namespace
+
+Status AddNormalEquations(const GraphProblem& problem, const std::vector<FactorId>& factors,
+                          const TangentPlacement& placement, Eigen::VectorXd* gradient,
+                          const std::function<void(int, int, const Eigen::MatrixXd&)>& add) {
+  std::vector<PlacedVariable> variables;
+  std::unordered_map<Key, int> index;  // placed key → variable
+  FactorAssembly assembly;
+  const Status status = assembly.Setup(
+      &problem, factors, [&](Key key, const double** data, VariableType* type) {
+        const VariableType key_type = problem.Type(key);
+        *data = problem.Value(key).data();
+        *type = key_type;
+        const auto [it, added] = index.try_emplace(key, static_cast<int>(variables.size()));
+        if (!added) return it->second;
+        const int offset = placement(key);
+        if (offset < 0) {
+          it->second = -1;
+          return -1;
+        }
+        // The assembly only reads a variable's value.
+        variables.push_back(PlacedVariable{key, key_type, TangentSize(key_type),
+                                           AmbientSize(key_type), offset,
+                                           const_cast<double*>(*data), {}});
+        return it->second;
+      });
+  CHECK(status.ok()) << status.message();  // every key is placed or fixed
+  assembly.BuildPairs(true);
+  assembly.UpdatePlusJacobians(&variables);
+  OffsetSink sink(add);
+  double cost = 0.0;
+  if (!assembly.Evaluate(variables, &cost, gradient, &sink)) {
+    return Status::Error("factor " + std::to_string(factors[assembly.failed()]) +
+                         " cannot be evaluated at the current values");
+  }
+  return Status::Ok();
 }
 
 }  // namespace csslam
