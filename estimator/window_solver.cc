@@ -3,11 +3,11 @@
 #include <algorithm>
 #include <cstdio>
 #include <cmath>
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <tuple>
 #include <unordered_map>
-#include <unordered_set>
 
 #include <Eigen/Cholesky>
 #include <glog/logging.h>
@@ -113,10 +113,29 @@ class System : private FactorAssembly::Sink {
   GraphProblem* problem_ = nullptr;
   const LinearizedMarginal* prior_ = nullptr;
   std::vector<PlacedVariable> variables_;
-  // Key → free variable index, or -(c + 1) for the constant variable c of `constants_`
-  // (their data and type): one lookup in the problem per key and solve.
-  std::unordered_map<Key, int> index_;
-  std::vector<std::pair<const double*, VariableType>> constants_;
+  // Every key the solves have met (their variables, the constants their factors
+  // touch), kept across solves: its view of the problem, read again once the problem
+  // has changed other than by additions (GraphProblem::reshapes), and its place in the
+  // current solve. Why: one lookup in a kept table per key and solve instead of a new
+  // table and a lookup in the problem (a fifth of a whole-window setup, M3500 W = 300;
+  // bench/RESULTS.md, issue 22, "5th round").
+  struct Known {
+    GraphProblem::VariableView view{};
+    std::uint64_t view_epoch = 0;  // current when view_epoch_
+    std::uint64_t setup = 0;       // placed in the current solve when setups_
+    std::uint64_t prior_mark = 0;  // a key of the current prior when setups_
+    int index = -1;                // free variable index (-1 constant), when placed
+  };
+  // The key's entry, its view current.
+  Known& Know(Key key);
+  // Places a variable of the solve (once): free ones get the next index.
+  void Place(Key key, Known* known);
+  std::unordered_map<Key, Known> known_;  // its nodes stay put: `known_of_` points at them
+  std::uint64_t known_instance_ = 0;      // the problem they are of
+  std::uint64_t known_reshapes_ = 0;
+  std::uint64_t view_epoch_ = 1;
+  std::uint64_t setups_ = 0;
+  std::vector<Known*> known_of_;  // per free variable
   FactorAssembly assembly_;  // the factors' terms, upper-triangle pairs
   int dimension_ = 0;
   int prior_start_ = 0;              // the prior's free block: [prior_start_, dimension_)
@@ -135,24 +154,39 @@ class System : private FactorAssembly::Sink {
   // Scratch of Order and BuildPattern, kept for its capacity.
   std::vector<std::pair<int, int>> entries_;  // (column block, row block)
   std::vector<int> scratch_p_, scratch_i_, permutation_, rank_, block_start_, within_;
+  std::vector<PlacedVariable> ordered_;
+  std::vector<Known*> ordered_known_;
 };
 
-int System::Lookup(Key key, const double** data, VariableType* type) {
-  const auto it = index_.find(key);
-  if (it != index_.end()) {
-    if (it->second >= 0) {
-      const PlacedVariable& variable = variables_[it->second];
-      *data = variable.data;
-      *type = variable.type;
-    } else {
-      std::tie(*data, *type) = constants_[-it->second - 1];
-    }
-    return it->second < 0 ? -1 : it->second;
+System::Known& System::Know(Key key) {
+  Known& known = known_[key];  // a new one: view_epoch 0, never current
+  if (known.view_epoch != view_epoch_) {
+    known.view = problem_->ViewVariable(key);  // checks it exists
+    known.view_epoch = view_epoch_;
   }
-  const GraphProblem::VariableView view = problem_->ViewVariable(key);
-  *data = view.data;
-  *type = view.type;
-  return view.constant ? -1 : -2;  // -2: a free variable outside the solve
+  return known;
+}
+
+void System::Place(Key key, Known* known) {
+  if (known->setup == setups_) return;  // listed twice
+  known->setup = setups_;
+  if (known->view.constant) {
+    known->index = -1;
+    return;
+  }
+  known->index = static_cast<int>(variables_.size());
+  const VariableType type = known->view.type;
+  variables_.push_back(PlacedVariable{key, type, TangentSize(type), AmbientSize(type), 0,
+                                      known->view.data, {}});
+  known_of_.push_back(known);
+}
+
+int System::Lookup(Key key, const double** data, VariableType* type) {
+  Known& known = Know(key);
+  *data = known.view.data;
+  *type = known.view.type;
+  if (known.setup == setups_) return known.index;
+  return known.view.constant ? -1 : -2;  // -2: a free variable outside the solve
 }
 
 void System::Order(int first_prior, BlockCholesky* ordering) {
@@ -181,15 +215,20 @@ void System::Order(int first_prior, BlockCholesky* ordering) {
   rank_.resize(variables_.size());
   for (int k = 0; k < static_cast<int>(variables_.size()); ++k) rank_[k] = k;
   for (int k = 0; k < blocks; ++k) rank_[permutation_[k]] = k;
-  std::vector<PlacedVariable> ordered;
-  ordered.reserve(variables_.size());
-  for (int k = 0; k < blocks; ++k) ordered.push_back(variables_[permutation_[k]]);
-  for (size_t v = blocks; v < variables_.size(); ++v) ordered.push_back(variables_[v]);
-  variables_.swap(ordered);
-  assembly_.Renumber(rank_);
-  for (auto& [key, v] : index_) {
-    if (v >= 0) v = rank_[v];
+  ordered_.clear();
+  ordered_known_.clear();
+  for (int k = 0; k < blocks; ++k) {
+    ordered_.push_back(variables_[permutation_[k]]);
+    ordered_known_.push_back(known_of_[permutation_[k]]);
   }
+  for (size_t v = blocks; v < variables_.size(); ++v) {
+    ordered_.push_back(variables_[v]);
+    ordered_known_.push_back(known_of_[v]);
+  }
+  variables_.swap(ordered_);
+  known_of_.swap(ordered_known_);
+  for (size_t v = 0; v < known_of_.size(); ++v) known_of_[v]->index = static_cast<int>(v);
+  assembly_.Renumber(rank_);
 }
 
 void System::BuildPattern(int first_prior) {
@@ -258,34 +297,31 @@ Status System::Setup(GraphProblem* problem, BlockCholesky* ordering,
   problem_ = problem;
   prior_ = (prior != nullptr && !prior->empty()) ? prior : nullptr;
   variables_.clear();
-  index_.clear();
-  constants_.clear();
+  known_of_.clear();
   prior_variable_.clear();
   dimension_ = 0;
-  index_.reserve(variables.size() + (prior_ != nullptr ? prior_->keys.size() : 0));
-  auto add = [&](Key key) {
-    const auto [it, added] = index_.try_emplace(key, 0);
-    if (!added) return;
-    const GraphProblem::VariableView view = problem_->ViewVariable(key);  // checks it exists
-    if (view.constant) {
-      constants_.emplace_back(view.data, view.type);
-      it->second = -static_cast<int>(constants_.size());
-      return;
-    }
-    it->second = static_cast<int>(variables_.size());
-    variables_.push_back(PlacedVariable{key, view.type, TangentSize(view.type),
-                                        AmbientSize(view.type), 0, view.data, {}});
-  };
+  ++setups_;
+  const size_t placed = variables.size() + (prior_ != nullptr ? prior_->keys.size() : 0);
+  if (problem->instance() != known_instance_ || known_.size() > 2 * placed + 256) {
+    known_.clear();  // another problem, or too many keys no longer met: start again
+    known_instance_ = problem->instance();
+  }
+  if (problem->reshapes() != known_reshapes_) {
+    ++view_epoch_;  // a variable may be gone or another constness: views again
+    known_reshapes_ = problem->reshapes();
+  }
   // The prior's variables last, in its block order: its dense block is then one
   // contiguous trailing block of the system.
-  std::unordered_set<Key> in_prior;
-  if (prior_ != nullptr) in_prior.insert(prior_->keys.begin(), prior_->keys.end());
+  if (prior_ != nullptr) {
+    for (const Key key : prior_->keys) Know(key).prior_mark = setups_;
+  }
   for (const Key key : variables) {
-    if (in_prior.count(key) == 0) add(key);
+    Known& known = Know(key);
+    if (known.prior_mark != setups_) Place(key, &known);
   }
   const int first_prior = static_cast<int>(variables_.size());
   if (prior_ != nullptr) {
-    for (const Key key : prior_->keys) add(key);
+    for (const Key key : prior_->keys) Place(key, &Know(key));
   }
   // The factors' blocks, in variable indices before the ordering.
   const Status status = assembly_.Setup(
@@ -311,8 +347,8 @@ Status System::Setup(GraphProblem* problem, BlockCholesky* ordering,
                      : dimension_;
   if (prior_ != nullptr) {
     for (const Key key : prior_->keys) {
-      const int v = index_.at(key);
-      prior_variable_.push_back(v < 0 ? -1 : v);
+      const Known& known = known_.at(key);
+      prior_variable_.push_back(known.index < 0 ? -1 : known.index);
     }
   }
   prior_direct_ = prior_ != nullptr && dimension_ - prior_start_ == prior_->TangentDimension();

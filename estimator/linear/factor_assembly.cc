@@ -31,17 +31,25 @@ Status FactorAssembly::Setup(const GraphProblem* problem, const std::vector<Fact
   pairs_.clear();
   factors_.resize(factors.size());
   int buffer_size = 0;
+  const bool ascending = std::is_sorted(factors.begin(), factors.end());
+  const bool reuse = ascending && problem->instance() == known_instance_ &&
+                     problem->reshapes() == known_reshapes_;
+  size_t next = 0;  // the first known factor not yet passed
+  next_known_.clear();
   for (size_t f = 0; f < factors.size(); ++f) {
     Factor& factor = factors_[f];
-    const GraphProblem::FactorView view = problem->ViewFactor(factors[f]);
-    factor.cost = view.cost;
-    factor.prior = AsMarginalPrior(view.cost);
-    factor.prior_identity = factor.prior != nullptr &&
-                            std::all_of(factor.prior->marginal().types.begin(),
-                                        factor.prior->marginal().types.end(),
-                                        PlusJacobianIsIdentity);
-    const std::vector<Key>& keys = *view.keys;
-    const int m = factor.prior != nullptr ? 0 : factor.cost->num_residuals();
+    if (reuse) {
+      while (next < known_.size() && known_[next].id < factors[f]) ++next;
+    }
+    const Known known = reuse && next < known_.size() && known_[next].id == factors[f]
+                            ? known_[next]
+                            : Read(factors[f]);
+    if (ascending) next_known_.push_back(known);
+    factor.cost = known.cost;
+    factor.prior = known.prior;
+    factor.prior_identity = known.prior_identity;
+    const std::vector<Key>& keys = *known.keys;
+    const int m = known.residuals;
     factor.residuals = m;
     factor.first = static_cast<int>(block_parameter_.size());
     factor.blocks = static_cast<int>(keys.size());
@@ -80,12 +88,26 @@ Status FactorAssembly::Setup(const GraphProblem* problem, const std::vector<Fact
     factor.gradient_at = buffer_size;
     buffer_size += factor.columns;
   }
+  known_.swap(next_known_);
+  known_instance_ = problem->instance();
+  known_reshapes_ = problem->reshapes();
   buffer_.resize(buffer_size);
   block_jacobian_.resize(block_jacobian_at_.size());
   for (size_t k = 0; k < block_jacobian_at_.size(); ++k) {
     block_jacobian_[k] = buffer_.data() + block_jacobian_at_[k];
   }
   return Status::Ok();
+}
+
+FactorAssembly::Known FactorAssembly::Read(FactorId id) const {
+  const GraphProblem::FactorView view = problem_->ViewFactor(id);
+  Known known{id, view.cost, view.keys, AsMarginalPrior(view.cost), false, 0};
+  known.prior_identity = known.prior != nullptr &&
+                         std::all_of(known.prior->marginal().types.begin(),
+                                     known.prior->marginal().types.end(),
+                                     PlusJacobianIsIdentity);
+  known.residuals = known.prior != nullptr ? 0 : view.cost->num_residuals();
+  return known;
 }
 
 void FactorAssembly::Renumber(const std::vector<int>& rank) {

@@ -1,6 +1,7 @@
 #ifndef CSSLAM_ESTIMATOR_LINEAR_FACTOR_ASSEMBLY_H_
 #define CSSLAM_ESTIMATOR_LINEAR_FACTOR_ASSEMBLY_H_
 
+#include <cstdint>
 #include <functional>
 #include <memory>
 #include <vector>
@@ -66,7 +67,8 @@ class FactorAssembly {
 
   // Lays out `factors` of `problem` (kept by pointer until the next Setup), replacing
   // the previous layout. Fails naming a factor that touches a variable outside the
-  // system.
+  // system. A factor of the last Setup's list is read from it when the problem has
+  // only grown since (GraphProblem::reshapes) and both lists ascend (as FactorIds()).
   Status Setup(const GraphProblem* problem, const std::vector<FactorId>& factors,
                const Lookup& lookup);
   // Variable v becomes rank[v] (the caller's ordering), before BuildPairs.
@@ -128,8 +130,26 @@ class FactorAssembly {
   void EvaluatePrior(const Factor& factor, const std::vector<PlacedVariable>& variables,
                      double* cost, Eigen::VectorXd* gradient, Sink* sink);
 
+  // What a factor is, as the problem holds it (its cost and keys do not change).
+  struct Known {
+    FactorId id;
+    const ceres::CostFunction* cost;
+    const std::vector<Key>* keys;
+    const MarginalPriorCost* prior;
+    bool prior_identity;
+    int residuals;
+  };
+  Known Read(FactorId id) const;
+
   std::unique_ptr<ceres::Manifold> manifolds_[3];  // by VariableType
   const GraphProblem* problem_ = nullptr;
+  // The last Setup's factors in ascending ids (empty when they were not), of the
+  // problem `known_instance_` with `known_reshapes_`. Why: a step's window is the last
+  // one's and a few new factors; reading each from the problem was a third of a
+  // whole-window setup (bench/RESULTS.md, issue 22, "5th round").
+  std::vector<Known> known_, next_known_;
+  std::uint64_t known_instance_ = 0;
+  std::uint64_t known_reshapes_ = 0;
   std::vector<Factor> factors_;
   std::vector<const double*> block_parameter_;
   std::vector<double*> block_jacobian_;  // ambient Jacobian, in `buffer_`

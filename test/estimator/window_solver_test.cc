@@ -9,7 +9,9 @@
 #include <algorithm>
 #include <cmath>
 #include <string>
+#include <functional>
 #include <random>
+#include <set>
 #include <tuple>
 #include <vector>
 
@@ -296,6 +298,106 @@ TEST_P(WindowSolverTest, KeptWorkspaceGivesAFreshSolversAnswers) {
   fresh_factors.pop_back();
   solve_both(3);
   solve_both(3);
+}
+
+// The kept layout (variables met before, factors read before: WindowSolver keeps them
+// while the problem only grows) follows a window as the device's does between solves:
+// it grows by new poses and their factors, gains a prior factor and a dense prior,
+// loses a pose with its factors and a prior factor (the problem reshaped), and grows
+// again. Every solve gives a fresh solver's answers on the same problem.
+TEST_P(WindowSolverTest, KeptLayoutFollowsAGrowingAndShrinkingWindow) {
+  const bool se3 = GetParam();
+  const PoseGraph graph = MakeGraph(se3);
+  const std::vector<Key> all = [&] {
+    std::vector<Key> keys;
+    for (const auto& [key, vertex] : graph.vertices) keys.push_back(key);
+    return keys;
+  }();
+  GraphProblem kept_problem, fresh_problem;
+  // Both problems get the same calls, so the same keys and factor ids.
+  auto both = [&](const std::function<void(GraphProblem*)>& change) {
+    change(&kept_problem);
+    change(&fresh_problem);
+  };
+  // Poses [0, count) and the edges among them not added yet.
+  size_t added_edges = 0;
+  std::vector<bool> edge_added(graph.edges.size(), false);
+  std::mt19937 random(13);
+  std::normal_distribution<double> normal;
+  std::set<Key> dropped;
+  auto grow_to = [&](size_t count) {
+    const std::set<Key> window(all.begin(), all.begin() + std::min(count, all.size()));
+    for (const Key key : window) {
+      if (kept_problem.HasVariable(key) || dropped.count(key) > 0) continue;
+      // Away from the optimum, as a step's new poses are.
+      const VariableType type = graph.vertices.at(key).type;
+      Eigen::VectorXd nudge(TangentSize(type)), value(AmbientSize(type));
+      for (int i = 0; i < nudge.size(); ++i) nudge[i] = 0.05 * normal(random);
+      ManifoldPlus(type, graph.vertices.at(key).value.data(), nudge.data(), value.data());
+      both([&](GraphProblem* problem) { problem->AddVariable(key, type, value); });
+    }
+    for (size_t e = 0; e < graph.edges.size(); ++e) {
+      const Edge& edge = graph.edges[e];
+      if (edge_added[e] || window.count(edge.from) == 0 || window.count(edge.to) == 0) continue;
+      if (!kept_problem.HasVariable(edge.from) || !kept_problem.HasVariable(edge.to)) continue;
+      both([&](GraphProblem* problem) { problem->AddEdge(edge); });
+      edge_added[e] = true;
+      ++added_edges;
+    }
+  };
+  WindowSolverOptions options;
+  options.max_iterations = 3;  // stop midway: any difference would show
+  options.initial_trust_region_radius = 1e10;
+  WindowSolver kept;
+  auto solve_both = [&](const LinearizedMarginal* prior) {
+    WindowSolverSummary kept_summary, fresh_summary;
+    ASSERT_TRUE(kept.Solve(&kept_problem, kept_problem.FactorIds(), kept_problem.Keys(), prior,
+                           options, &kept_summary)
+                    .ok());
+    WindowSolver fresh;
+    ASSERT_TRUE(fresh.Solve(&fresh_problem, fresh_problem.FactorIds(), fresh_problem.Keys(),
+                            prior, options, &fresh_summary)
+                    .ok());
+    EXPECT_EQ(kept_summary.iterations, fresh_summary.iterations);
+    EXPECT_GE(kept_summary.successful_iterations, 1);
+    // The same operations in the same order (see KeptWorkspaceGivesAFreshSolversAnswers).
+    EXPECT_NEAR(kept_summary.initial_cost, fresh_summary.initial_cost,
+                1e-12 * fresh_summary.initial_cost);
+    EXPECT_NEAR(kept_summary.final_cost, fresh_summary.final_cost,
+                1e-12 * fresh_summary.final_cost);
+    EXPECT_LT(LargestDifference(kept_problem, fresh_problem), 1e-12);
+  };
+  grow_to(25);
+  both([&](GraphProblem* problem) { problem->SetConstant(all[0], true); });
+  solve_both(nullptr);
+  grow_to(32);  // new poses and factors only: the kept layout read on
+  solve_both(nullptr);
+  // A prior factor over five poses (an addition) and then a dense prior as well.
+  LinearizedMarginal piece = PriorAt(kept_problem, {all[12], all[14], all[16], all[18], all[20]});
+  const int n = 5 * TangentSize(kept_problem.Type(all[12]));
+  piece.information = RandomGram(n, &random) / n + Eigen::MatrixXd::Identity(n, n);
+  piece.gradient = Eigen::VectorXd::Zero(n);
+  FactorId piece_id = -1;
+  both([&](GraphProblem* problem) {
+    piece_id = problem->AddFactor(MakeMarginalCost(piece, 1e-14), piece.keys);
+  });
+  grow_to(36);
+  solve_both(nullptr);
+  LinearizedMarginal dense = PriorAt(kept_problem, {all[30], all[31], all[33]});
+  const int dn = 3 * TangentSize(kept_problem.Type(all[30]));
+  dense.information = 5.0 * (RandomGram(dn, &random) + Eigen::MatrixXd::Identity(dn, dn));
+  dense.gradient = Eigen::VectorXd::Zero(dn);
+  solve_both(&dense);
+  // A pose dropped with its factors, the prior factor dropped: the problem reshaped.
+  both([&](GraphProblem* problem) {
+    problem->RemoveVariable(all[5]);
+    problem->RemoveFactor(piece_id);
+  });
+  dropped.insert(all[5]);
+  solve_both(&dense);
+  grow_to(44);
+  solve_both(nullptr);
+  EXPECT_GT(added_edges, 40u);
 }
 
 // The first step against an independent dense Gauss-Newton step: Ceres' Jacobian of
