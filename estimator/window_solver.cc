@@ -68,7 +68,7 @@ void SortUniqueByColumn(int count, std::vector<std::pair<int, int>>* entries,
 // One solve's variables, factors and the sparse pattern of their system. Kept in the
 // solver's workspace: the next solve reuses its buffers (no allocation once they are
 // large enough) and compares its pattern with the last analyzed one.
-class System : private FactorAssembly::Sink {
+class System {
  public:
   // Replaces the previous solve's contents. The free variables are laid out in a
   // fill-reducing order of their block graph (AMD, the prior's variables last), so
@@ -107,8 +107,9 @@ class System : private FactorAssembly::Sink {
   // the entries of each column of b (the same in all of them).
   void BuildPattern(int first_prior);
   // Adds a factor's JᵀJ block of `pair` (rows of a, columns of b) to the Hessian.
+  template <typename Block>
   void AddPair(const Pair& pair, const PlacedVariable& a, const PlacedVariable& b,
-               const FactorAssembly::Block& block) override;
+               const Block& block);
 
   GraphProblem* problem_ = nullptr;
   const LinearizedMarginal* prior_ = nullptr;
@@ -363,8 +364,9 @@ Status System::Setup(GraphProblem* problem, BlockCholesky* ordering,
   return Status::Ok();
 }
 
+template <typename Block>
 void System::AddPair(const Pair& pair, const PlacedVariable& a, const PlacedVariable& b,
-                     const FactorAssembly::Block& block) {
+                     const Block& block) {
   const bool diagonal = &a == &b;
   const int* start = hessian_.outerIndexPtr() + b.offset;
   double* values = hessian_.valuePtr();
@@ -383,7 +385,11 @@ bool System::Evaluate(bool linearize, double* cost) {
     assembly_.UpdatePlusJacobians(&variables_);
   }
   double* values = hessian_.valuePtr();
-  if (!assembly_.Evaluate(variables_, cost, linearize ? &gradient_ : nullptr, this)) {
+  if (!assembly_.Evaluate(variables_, cost, linearize ? &gradient_ : nullptr,
+                          [this](const Pair& pair, const PlacedVariable& a,
+                                 const PlacedVariable& b, const auto& block) {
+                            AddPair(pair, a, b, block);
+                          })) {
     return false;
   }
   if (prior_ == nullptr) return std::isfinite(*cost);

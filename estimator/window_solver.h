@@ -80,11 +80,13 @@ struct WindowSolverSummary {
 // The device's window solver: Levenberg-Marquardt (Ceres' trust-region strategy:
 // damping diag(H)/radius, radius grown on good steps, shrunk on rejected ones) over some
 // factors of a GraphProblem plus one quadratic prior ½δᵀΛδ + gᵀδ (δ = x ⊟ x̄ per block,
-// a LinearizedMarginal), assembled straight into one sparse upper-triangular system and
-// factored by BlockCholesky (the prior's dense block apart). Prior factors among the
-// factors (MarginalPriorCost: the summary's and the local priors of a whole-window
-// solve) are added as their marginals too, JᵀΛJ in the sparse pattern, never through
-// their square roots. Why not Ceres with the priors as square-root residuals: a prior
+// a LinearizedMarginal), assembled straight into one sparse upper-triangular system
+// (FactorAssembly's terms into its pattern's slots) and factored by BlockCholesky (the
+// prior's dense block apart). Prior factors among the factors (MarginalPriorCost: the
+// summary's and the local priors of a whole-window solve) are added as their marginals
+// too, JᵀΛJ in the sparse pattern, never through their square roots. The variables met
+// and the factors read are kept from one solve to the next (while the problem only
+// grows, GraphProblem::reshapes); the layout is the one a fresh solver would build. Why not Ceres with the priors as square-root residuals: a prior
 // is a dense block over up to a few hundred tangent dimensions whose JᵀJ Ceres re-forms
 // in every iteration although Λ is constant; here it is added as it is, and the
 // symbolic analysis is kept while the pattern holds. The priors' Jacobians are those of

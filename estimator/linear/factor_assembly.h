@@ -14,6 +14,7 @@
 #include "estimator/graph_problem.h"
 #include "estimator/linear/prior_term.h"
 #include "estimator/marginal_prior_cost.h"
+#include "factors/pose_manifolds.h"
 
 namespace csslam {
 
@@ -42,6 +43,11 @@ struct PlacedVariable {
 // marginalizations (AddNormalEquations: triplets) assemble through it.
 class FactorAssembly {
  public:
+  using RowMajorMatrix =
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  // One pair's block of the general path (tangent at most 7), on the stack.
+  using SmallBlock =
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor, 7, 7>;
   // Blocks a, b (indices within one factor) of free variables va, vb: va <= vb, each
   // unordered pair once (upper triangle), or every ordered pair (both triangles).
   // `slot` is the caller's (e.g. where the block goes in its pattern).
@@ -53,15 +59,6 @@ class FactorAssembly {
   // The caller's index of a free variable of `key` (>= 0), -1 for a constant one, -2
   // for one outside the system; sets its value and type.
   using Lookup = std::function<int(Key key, const double** data, VariableType* type)>;
-  // Receives a pair's block (rows of a, columns of b; column-major).
-  using Block = Eigen::Ref<const Eigen::MatrixXd, 0, Eigen::OuterStride<>>;
-  class Sink {
-   public:
-    virtual ~Sink() = default;
-    virtual void AddPair(const Pair& pair, const PlacedVariable& a, const PlacedVariable& b,
-                         const Block& block) = 0;
-  };
-
   FactorAssembly();
   ~FactorAssembly();
 
@@ -89,11 +86,15 @@ class FactorAssembly {
   // Each variable's plus_jacobian at its current value.
   void UpdatePlusJacobians(std::vector<PlacedVariable>* variables) const;
   // *cost += each factor's cost at the current values; with a gradient (indexed by the
-  // variables' offsets), += its Jᵀr and each pair's block to `sink` (the variables'
-  // Plus Jacobians current). False when a factor cannot be evaluated or its residual is
-  // not finite (failed(): its index in the factors).
+  // variables' offsets), += its Jᵀr and each pair's block to
+  // add_pair(pair, a, b, block) (rows of a, columns of b; an Eigen matrix or block
+  // expression; the variables' Plus Jacobians current). False when a factor cannot be
+  // evaluated or its residual is not finite (failed(): its index in the factors).
+  // A template: the window solver's slots take each block as it is computed (a
+  // fixed-size product), as its own loop did (the same linearization time).
+  template <typename AddPair>
   bool Evaluate(const std::vector<PlacedVariable>& variables, double* cost,
-                Eigen::VectorXd* gradient, Sink* sink);
+                Eigen::VectorXd* gradient, AddPair&& add_pair);
   int failed() const { return failed_; }
 
  private:
@@ -122,13 +123,15 @@ class FactorAssembly {
     // summaries' hundreds of one- and two-pose pieces in every whole-window solve.
     bool prior_identity;
   };
-  template <int kResiduals, int kAmbient, int kTangent>
+  template <int kResiduals, int kAmbient, int kTangent, typename AddPair>
   void LinearizePose(const Factor& factor, const std::vector<PlacedVariable>& variables,
-                     Eigen::VectorXd* gradient, Sink* sink);
+                     Eigen::VectorXd* gradient, AddPair& add_pair);
+  template <typename AddPair>
   void LinearizeGeneral(const Factor& factor, const std::vector<PlacedVariable>& variables,
-                        Eigen::VectorXd* gradient, Sink* sink);
+                        Eigen::VectorXd* gradient, AddPair& add_pair);
+  template <typename AddPair>
   void EvaluatePrior(const Factor& factor, const std::vector<PlacedVariable>& variables,
-                     double* cost, Eigen::VectorXd* gradient, Sink* sink);
+                     double* cost, Eigen::VectorXd* gradient, AddPair& add_pair);
 
   // What a factor is, as the problem holds it (its cost and keys do not change).
   struct Known {
@@ -165,6 +168,180 @@ class FactorAssembly {
   std::vector<int> prior_offsets_;
   int failed_ = -1;
 };
+
+// The evaluation (templates: the caller's add_pair inlined).
+
+template <int kResiduals, int kAmbient, int kTangent, typename AddPair>
+void FactorAssembly::LinearizePose(const Factor& factor,
+                                   const std::vector<PlacedVariable>& variables,
+                                   Eigen::VectorXd* gradient, AddPair& add_pair) {
+  using Ambient = Eigen::Matrix<double, kResiduals, kAmbient, Eigen::RowMajor>;
+  using Plus = Eigen::Matrix<double, kAmbient, kTangent, Eigen::RowMajor>;
+  using Tangent = Eigen::Matrix<double, kResiduals, kTangent, Eigen::RowMajor>;
+  using Product = Eigen::Matrix<double, kTangent, kTangent>;
+  double* buffer = buffer_.data();
+  const Eigen::Map<const Eigen::Matrix<double, kResiduals, 1>> residual(buffer +
+                                                                        factor.residual_at);
+  // Block k's tangent Jacobian (its own kResiduals x kTangent row-major piece of the
+  // tangent buffer, at its columns' place).
+  auto tangent = [&](int k) {
+    return Eigen::Map<Tangent>(buffer + factor.tangent_at +
+                               kResiduals * block_column_[factor.first + k]);
+  };
+  for (int k = 0; k < factor.blocks; ++k) {
+    const int v = block_variable_[factor.first + k];
+    if (v < 0) continue;
+    const PlacedVariable& variable = variables[v];
+    tangent(k).noalias() = Eigen::Map<const Ambient>(block_jacobian_[factor.first + k]) *
+                           Eigen::Map<const Plus>(variable.plus_jacobian.data());
+    gradient->template segment<kTangent>(variable.offset).noalias() +=
+        tangent(k).transpose() * residual;
+  }
+  for (int p = factor.first_pair; p < factor.first_pair + factor.pairs; ++p) {
+    const Pair& pair = pairs_[p];
+    const Product block = tangent(pair.a).transpose() * tangent(pair.b);
+    add_pair(pair, variables[block_variable_[factor.first + pair.a]],
+                  variables[block_variable_[factor.first + pair.b]], block);
+  }
+}
+
+template <typename AddPair>
+void FactorAssembly::LinearizeGeneral(const Factor& factor,
+                                      const std::vector<PlacedVariable>& variables,
+                                      Eigen::VectorXd* gradient, AddPair& add_pair) {
+  double* buffer = buffer_.data();
+  const int m = factor.residuals;
+  const Eigen::Map<const Eigen::VectorXd> residual(buffer + factor.residual_at, m);
+  Eigen::Map<RowMajorMatrix> tangent(buffer + factor.tangent_at, m, factor.columns);
+  for (int k = 0; k < factor.blocks; ++k) {
+    const int v = block_variable_[factor.first + k];
+    if (v < 0) continue;
+    const PlacedVariable& variable = variables[v];
+    tangent.middleCols(block_column_[factor.first + k], variable.tangent).noalias() =
+        Eigen::Map<const RowMajorMatrix>(block_jacobian_[factor.first + k], m, variable.ambient) *
+        variable.plus_jacobian;
+  }
+  Eigen::Map<Eigen::VectorXd> tangent_gradient(buffer + factor.gradient_at, factor.columns);
+  tangent_gradient.noalias() = tangent.transpose() * residual;
+  Eigen::Map<Eigen::MatrixXd> gauss_newton(buffer + factor.gram_at, factor.columns,
+                                           factor.columns);
+  gauss_newton.noalias() = tangent.transpose() * tangent;
+  for (int k = 0; k < factor.blocks; ++k) {
+    const int v = block_variable_[factor.first + k];
+    if (v < 0) continue;
+    const PlacedVariable& variable = variables[v];
+    gradient->segment(variable.offset, variable.tangent) +=
+        tangent_gradient.segment(block_column_[factor.first + k], variable.tangent);
+  }
+  for (int p = factor.first_pair; p < factor.first_pair + factor.pairs; ++p) {
+    const Pair& pair = pairs_[p];
+    const int ka = factor.first + pair.a, kb = factor.first + pair.b;
+    const int ca = block_column_[ka], cb = block_column_[kb];
+    const PlacedVariable& va = variables[block_variable_[ka]];
+    const PlacedVariable& vb = variables[block_variable_[kb]];
+    const int na = va.tangent, nb = vb.tangent;
+    // JᵀJ is symmetric; its upper triangle holds the pair in the factor's block order.
+    const SmallBlock block = ca <= cb
+                                  ? SmallBlock(gauss_newton.block(ca, cb, na, nb))
+                                  : SmallBlock(gauss_newton.block(cb, ca, nb, na).transpose());
+    add_pair(pair, va, vb, block);
+  }
+}
+
+template <typename AddPair>
+void FactorAssembly::EvaluatePrior(const Factor& factor,
+                                   const std::vector<PlacedVariable>& variables, double* cost,
+                                   Eigen::VectorXd* gradient, AddPair& add_pair) {
+  const LinearizedMarginal& marginal = factor.prior->marginal();
+  if (factor.prior_identity) {
+    prior_delta_.resize(marginal.TangentDimension());
+    prior_offsets_.resize(factor.blocks);
+    for (int k = 0, a = 0, t = 0; k < factor.blocks; ++k) {
+      const VariableType type = marginal.types[k];
+      MinusWithJacobian(type, block_parameter_[factor.first + k],
+                        marginal.linearization_point.data() + a, prior_delta_.data() + t,
+                        nullptr);
+      prior_offsets_[k] = t;
+      a += AmbientSize(type);
+      t += TangentSize(type);
+    }
+    prior_pull_.noalias() = marginal.information * prior_delta_;
+    prior_pull_ += marginal.gradient;
+    *cost += factor.prior->constant() +
+             (0.5 * prior_delta_.dot(prior_pull_ - marginal.gradient) +
+              marginal.gradient.dot(prior_delta_));
+    if (gradient == nullptr) return;
+    for (int k = 0; k < factor.blocks; ++k) {
+      const int v = block_variable_[factor.first + k];
+      if (v < 0) continue;
+      const PlacedVariable& variable = variables[v];
+      gradient->segment(variable.offset, variable.tangent) +=
+          prior_pull_.segment(prior_offsets_[k], variable.tangent);
+    }
+    for (int p = factor.first_pair; p < factor.first_pair + factor.pairs; ++p) {
+      const Pair& pair = pairs_[p];
+      const PlacedVariable& a = variables[block_variable_[factor.first + pair.a]];
+      const PlacedVariable& b = variables[block_variable_[factor.first + pair.b]];
+      add_pair(pair, a, b,
+                    marginal.information.block(prior_offsets_[pair.a], prior_offsets_[pair.b],
+                                               a.tangent, b.tangent));
+    }
+    return;
+  }
+  *cost += factor.prior->constant() +
+           prior_term_.Evaluate(
+               marginal, *problem_,
+               [&](int k) {
+                 const int v = block_variable_[factor.first + k];
+                 return v >= 0 ? &variables[v].plus_jacobian : nullptr;
+               },
+               gradient != nullptr);
+  if (gradient == nullptr) return;
+  for (int k = 0; k < factor.blocks; ++k) {
+    const int v = block_variable_[factor.first + k];
+    if (v < 0) continue;
+    const PlacedVariable& variable = variables[v];
+    prior_term_.AddGradient(k, gradient->segment(variable.offset, variable.tangent));
+  }
+  for (int p = factor.first_pair; p < factor.first_pair + factor.pairs; ++p) {
+    const Pair& pair = pairs_[p];
+    add_pair(pair, variables[block_variable_[factor.first + pair.a]],
+                  variables[block_variable_[factor.first + pair.b]],
+                  prior_term_.Curvature(pair.a, pair.b));
+  }
+}
+
+template <typename AddPair>
+bool FactorAssembly::Evaluate(const std::vector<PlacedVariable>& variables, double* cost,
+                              Eigen::VectorXd* gradient, AddPair&& add_pair) {
+  double* buffer = buffer_.data();
+  failed_ = -1;
+  for (const Factor& factor : factors_) {
+    if (factor.prior != nullptr) {
+      EvaluatePrior(factor, variables, cost, gradient, add_pair);
+      continue;
+    }
+    const int m = factor.residuals;
+    Eigen::Map<Eigen::VectorXd> residual(buffer + factor.residual_at, m);
+    if (!factor.cost->Evaluate(block_parameter_.data() + factor.first, residual.data(),
+                               gradient != nullptr ? block_jacobian_.data() + factor.first
+                                                   : nullptr) ||
+        !residual.allFinite()) {
+      failed_ = static_cast<int>(&factor - factors_.data());
+      return false;
+    }
+    *cost += 0.5 * residual.squaredNorm();
+    if (gradient == nullptr) continue;
+    if (factor.fixed_pose == VariableType::kPose2) {
+      LinearizePose<3, 3, 3>(factor, variables, gradient, add_pair);
+    } else if (factor.fixed_pose == VariableType::kPose3) {
+      LinearizePose<6, 7, 6>(factor, variables, gradient, add_pair);
+    } else {
+      LinearizeGeneral(factor, variables, gradient, add_pair);
+    }
+  }
+  return true;
+}
 
 }  // namespace csslam
 

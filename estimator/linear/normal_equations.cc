@@ -37,24 +37,6 @@ void AddPriorGradient(const LinearizedMarginal& prior, const TangentPlacement& p
   }
 }
 
-namespace {
-
-// Hands FactorAssembly's blocks on by tangent offsets, as Eigen::MatrixXd.
-class OffsetSink : public FactorAssembly::Sink {
- public:
-  explicit OffsetSink(const std::function<void(int, int, const Eigen::MatrixXd&)>& add)
-      : add_(add) {}
-  void AddPair(const FactorAssembly::Pair& /*pair*/, const PlacedVariable& a,
-               const PlacedVariable& b, const FactorAssembly::Block& block) override {
-    add_(a.offset, b.offset, Eigen::MatrixXd(block));
-  }
-
- private:
-  const std::function<void(int, int, const Eigen::MatrixXd&)>& add_;
-};
-
-}  // namespace
-
 Status AddNormalEquations(const GraphProblem& problem, const std::vector<FactorId>& factors,
                           const TangentPlacement& placement, Eigen::VectorXd* gradient,
                           const std::function<void(int, int, const Eigen::MatrixXd&)>& add) {
@@ -82,9 +64,12 @@ Status AddNormalEquations(const GraphProblem& problem, const std::vector<FactorI
   CHECK(status.ok()) << status.message();  // every key is placed or fixed
   assembly.BuildPairs(true);
   assembly.UpdatePlusJacobians(&variables);
-  OffsetSink sink(add);
   double cost = 0.0;
-  if (!assembly.Evaluate(variables, &cost, gradient, &sink)) {
+  if (!assembly.Evaluate(variables, &cost, gradient,
+                         [&add](const FactorAssembly::Pair& /*pair*/, const PlacedVariable& a,
+                                const PlacedVariable& b, const auto& block) {
+                           add(a.offset, b.offset, Eigen::MatrixXd(block));
+                         })) {
     return Status::Error("factor " + std::to_string(factors[assembly.failed()]) +
                          " cannot be evaluated at the current values");
   }

@@ -202,11 +202,12 @@ struct Fixture {
 
 // Collects the pairs into a dense matrix: both triangles as given, or the upper
 // triangle's blocks mirrored (the diagonal blocks' upper triangles).
-class DenseSink : public FactorAssembly::Sink {
+class DenseSink {
  public:
   DenseSink(int n, bool mirror) : hessian_(Eigen::MatrixXd::Zero(n, n)), mirror_(mirror) {}
-  void AddPair(const FactorAssembly::Pair& /*pair*/, const PlacedVariable& a,
-               const PlacedVariable& b, const FactorAssembly::Block& block) override {
+  template <typename Block>
+  void operator()(const FactorAssembly::Pair& /*pair*/, const PlacedVariable& a,
+                  const PlacedVariable& b, const Block& block) {
     if (!mirror_) {
       hessian_.block(a.offset, b.offset, a.tangent, b.tangent) += block;
       return;
@@ -277,9 +278,14 @@ TEST_P(FactorAssemblyTest, UpperPairsAreBothTrianglesUpperHalfAndTheCostIsTheSum
   Eigen::VectorXd gradient_both = Eigen::VectorXd::Zero(f.dimension);
   Eigen::VectorXd gradient_upper = Eigen::VectorXd::Zero(f.dimension);
   double cost_both = 0.0, cost_upper = 0.0, cost_only = 0.0;
-  ASSERT_TRUE(both.Evaluate(variables, &cost_both, &gradient_both, &full));
-  ASSERT_TRUE(upper.Evaluate(variables, &cost_upper, &gradient_upper, &mirrored));
-  ASSERT_TRUE(upper.Evaluate(variables, &cost_only, nullptr, nullptr));  // the cost alone
+  ASSERT_TRUE(both.Evaluate(variables, &cost_both, &gradient_both, full));
+  ASSERT_TRUE(upper.Evaluate(variables, &cost_upper, &gradient_upper, mirrored));
+  int pairs_without_gradient = 0;  // the cost alone
+  ASSERT_TRUE(upper.Evaluate(variables, &cost_only, nullptr,
+                             [&](const FactorAssembly::Pair&, const PlacedVariable&,
+                                 const PlacedVariable&,
+                                 const auto&) { ++pairs_without_gradient; }));
+  EXPECT_EQ(pairs_without_gradient, 0);
   // The same products; a prior's JᵢᵀΛᵢⱼJⱼ and JⱼᵀΛⱼᵢJᵢ agree to rounding (SE(3)).
   EXPECT_LE((full.hessian() - mirrored.hessian()).norm(), 1e-14 * full.hessian().norm());
   if (!GetParam()) {
