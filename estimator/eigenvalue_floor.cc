@@ -35,8 +35,22 @@ bool ScaleInformedBlock(const Eigen::MatrixXd& information, InformedBlock* block
   return true;
 }
 
+namespace {
+
+// ½ (Sg)ᵀ Ã⁻¹ (Sg) for a scaled block Ã with every eigenvalue at least the floor τ > 0
+// (cond(Ã) <= m / τ, so its Cholesky factor is accurate); false when it has none.
+bool HalfInverseQuadratic(const Eigen::MatrixXd& scaled_block,
+                          const Eigen::VectorXd& scaled_gradient, double* constant) {
+  const Eigen::LLT<Eigen::MatrixXd> llt(scaled_block);
+  if (llt.info() != Eigen::Success) return false;
+  *constant = 0.5 * llt.matrixL().solve(scaled_gradient).squaredNorm();
+  return std::isfinite(*constant);
+}
+
+}  // namespace
+
 bool FloorMarginalOnAllDirections(const LinearizedMarginal& marginal, double relative_floor,
-                                  LinearizedMarginal* floored) {
+                                  LinearizedMarginal* floored, double* constant) {
   const Eigen::MatrixXd& information = marginal.information;
   const int n = marginal.TangentDimension();
   if (!(relative_floor > 0.0) || !std::isfinite(relative_floor) || n == 0 ||
@@ -50,12 +64,19 @@ bool FloorMarginalOnAllDirections(const LinearizedMarginal& marginal, double rel
   const Eigen::VectorXd& scale = block.scale;
   const Eigen::MatrixXd& scaled = block.scaled;
   const int m = static_cast<int>(informed.size());
+  Eigen::VectorXd scaled_gradient(m);
+  for (int a = 0; a < m; ++a) scaled_gradient[a] = scale[a] * marginal.gradient[informed[a]];
   if (m == n) {
     // Λ̃ − τI positive definite: every eigenvalue is at least τ already.
     const Eigen::LLT<Eigen::MatrixXd> above(scaled -
                                             relative_floor * Eigen::MatrixXd::Identity(n, n));
     if (above.info() == Eigen::Success) {
+      double c = 0.0;
+      if (constant != nullptr && !HalfInverseQuadratic(scaled, scaled_gradient, &c)) {
+        return false;
+      }
       *floored = marginal;
+      if (constant != nullptr) *constant = c;
       return true;
     }
   }
@@ -66,6 +87,14 @@ bool FloorMarginalOnAllDirections(const LinearizedMarginal& marginal, double rel
   const Eigen::VectorXd lift =
       (relative_floor - eig.eigenvalues().array()).matrix();
   const Eigen::MatrixXd update = raised * lift.asDiagonal() * raised.transpose();
+  double c = 0.0;
+  if (constant != nullptr) {
+    // The floored block in scaled units, Λ̃_II + V diag(τ − λ) Vᵀ: every eigenvalue >= τ.
+    const Eigen::MatrixXd& v = eig.eigenvectors();
+    Eigen::MatrixXd scaled_floored = scaled;
+    scaled_floored.noalias() += v * lift.asDiagonal() * v.transpose();
+    if (!HalfInverseQuadratic(scaled_floored, scaled_gradient, &c)) return false;
+  }
   LinearizedMarginal result = marginal;
   result.information.setZero();
   result.gradient.setZero();
@@ -78,6 +107,7 @@ bool FloorMarginalOnAllDirections(const LinearizedMarginal& marginal, double rel
     }
   }
   *floored = std::move(result);
+  if (constant != nullptr) *constant = c;
   return true;
 }
 

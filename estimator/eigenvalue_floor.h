@@ -34,10 +34,16 @@ bool ScaleInformedBlock(const Eigen::MatrixXd& information, InformedBlock* block
 // eigenvectors and forms RᵀR, six n³ flops and more for a floor that moves a few
 // directions; a device floors its condensed prior (up to 600 dimensions) inside its step
 // (bench/RESULTS.md, "Right in 3D, fifth round").
-// False (and `floored` untouched) when τ is not positive and finite, Λ is not square
-// and finite, nothing is informed or the eigen-decomposition fails.
+// `constant` (optional): ½ g_Iᵀ Λ'_II⁻¹ g_I of the floored Λ', the constant c that makes
+// its prior factor's minimum 0 (MarginalPriorCost; ½‖r₀‖² of SquareRootOfMarginal's
+// square root), from one Cholesky factor of the floored scaled block (every eigenvalue
+// at least τ, so it has one). Why: MakeMarginalCost needs Λ', g and c, not R, and the
+// device's dense summary prior on grid3d (1,800 dimensions) took 1.9-3 s for R's whole
+// eigen-decomposition (bench/RESULTS.md, "Right in 3D, sixth round").
+// False (and `floored`, `constant` untouched) when τ is not positive and finite, Λ is
+// not square and finite, nothing is informed or the eigen-decomposition fails.
 bool FloorMarginalOnAllDirections(const LinearizedMarginal& marginal, double relative_floor,
-                                  LinearizedMarginal* floored);
+                                  LinearizedMarginal* floored, double* constant = nullptr);
 
 }  // namespace csslam
 

@@ -345,14 +345,26 @@ ceres::CostFunction* MakeMarginalCost(const LinearizedMarginal& marginal,
                                       double relative_threshold,
                                       LinearizedMarginal* projected, double relative_floor,
                                       FloorScope scope) {
-  Eigen::MatrixXd r;
-  Eigen::VectorXd r0;
+  CHECK(relative_floor >= 0.0 && std::isfinite(relative_floor))
+      << "eigenvalue floor " << relative_floor;
   LinearizedMarginal held;
-  if (!SquareRootOfMarginal(marginal, relative_threshold, &r, &r0, &held, relative_floor,
-                            scope)) {
-    return nullptr;
+  double constant = 0.0;
+  if (relative_floor > 0.0 && scope == FloorScope::kAllDirections) {
+    // The same Λ', g and c = ½‖r₀‖² as SquareRootOfMarginal's route, from the eigenpairs
+    // below the floor only: R is not needed here.
+    if (marginal.TangentDimension() == 0 ||
+        !FloorMarginalOnAllDirections(marginal, relative_floor, &held, &constant)) {
+      return nullptr;
+    }
+  } else {
+    Eigen::MatrixXd r;
+    Eigen::VectorXd r0;
+    if (!SquareRootOfMarginal(marginal, relative_threshold, &r, &r0, &held, relative_floor,
+                              scope)) {
+      return nullptr;
+    }
+    constant = 0.5 * r0.squaredNorm();
   }
-  const double constant = 0.5 * r0.squaredNorm();
   if (!std::isfinite(constant) || !held.information.allFinite() ||
       !held.gradient.allFinite()) {
     // Finite entries whose square root overflows (a hostile or corrupt summary): no

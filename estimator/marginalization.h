@@ -99,8 +99,10 @@ bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_
 // that overflow: logged): the marginal as its square root carries it
 // (SquareRootOfMarginal's `projected`: rank-truncated, g on the kept eigenspace,
 // floored), without a second eigen-decomposition; the square root itself is dropped
-// (MarginalPriorCost takes its own only if Ceres evaluates it). `projected` (optional)
-// gets a copy of that marginal.
+// (MarginalPriorCost takes its own only if Ceres evaluates it). A floor on every
+// direction (τ > 0, kAllDirections) is formed without R at all, from the eigenpairs
+// below the floor (FloorMarginalOnAllDirections: the same Λ', g and c to rounding).
+// `projected` (optional) gets a copy of that marginal.
 ceres::CostFunction* MakeMarginalCost(const LinearizedMarginal& marginal,
                                       double relative_threshold,
                                       LinearizedMarginal* projected = nullptr,

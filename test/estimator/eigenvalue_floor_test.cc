@@ -3,18 +3,23 @@
 // marginals whose scaled spectrum is known by construction, a few eigenvalues below the
 // floor, with and without coordinates the prior does not inform; a spectrum above the
 // floor returned unchanged; bad input refused. And SymmetricEigen::ComputeBelow's
-// eigenpairs against the known spectrum.
+// eigenpairs against the known spectrum. And its constant c and MakeMarginalCost's
+// factor (which floors on every direction this way) against the same reference.
 
 #include "estimator/eigenvalue_floor.h"
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
+#include <memory>
 #include <random>
 #include <vector>
 
+#include <Eigen/Cholesky>
 #include <Eigen/QR>
 #include <gtest/gtest.h>
 
+#include "estimator/marginal_prior_cost.h"
 #include "estimator/marginalization.h"
 #include "estimator/symmetric_eigen.h"
 
@@ -102,6 +107,51 @@ TEST_P(EigenvalueFloorTest, EqualsTheWholeDecompositionsFloor) {
   }
 }
 
+// The constant c = ½ g_Iᵀ Λ'_II⁻¹ g_I against ½‖r₀‖² of the whole decomposition's
+// square root, and MakeMarginalCost's factor (which takes this route on every
+// direction) against that square root's projected marginal.
+TEST_P(EigenvalueFloorTest, ConstantAndPriorFactorEqualTheWholeDecompositions) {
+  const Case c = GetParam();
+  const LinearizedMarginal marginal = Marginal(c.n, c.low, c.uninformed);
+  for (const double floor : {1e-3, 1e-2}) {
+    Eigen::MatrixXd r;
+    Eigen::VectorXd r0;
+    LinearizedMarginal reference;
+    ASSERT_TRUE(SquareRootOfMarginal(marginal, 1e-10, &r, &r0, &reference, floor,
+                                     FloorScope::kAllDirections));
+    const double expected = 0.5 * r0.squaredNorm();
+    ASSERT_GT(expected, 0.0);
+    LinearizedMarginal floored;
+    double constant = -1.0;
+    ASSERT_TRUE(FloorMarginalOnAllDirections(marginal, floor, &floored, &constant));
+    EXPECT_NEAR(constant, expected, 1e-10 * expected);
+    // An independent check of c: c = −min(½δᵀΛ'δ + gᵀδ), at δ = −Λ'⁺g, by a dense
+    // pseudo-inverse in Jacobi-scaled units (D = diag(Λ')^(-1/2), 0 where Λ' is zero):
+    // δ = Dε, min over ε of ½εᵀ(DΛ'D)ε + (Dg)ᵀε.
+    const Eigen::VectorXd d = floored.information.diagonal().unaryExpr(
+        [](double x) { return x > 0.0 ? 1.0 / std::sqrt(x) : 0.0; });
+    const Eigen::MatrixXd a = d.asDiagonal() * floored.information * d.asDiagonal();
+    const Eigen::VectorXd b = d.cwiseProduct(floored.gradient);
+    const Eigen::VectorXd minimizer =
+        -(a.completeOrthogonalDecomposition().pseudoInverse() * b);
+    const double minimum = 0.5 * minimizer.dot(a * minimizer) + b.dot(minimizer);
+    EXPECT_NEAR(constant, -minimum, 1e-9 * expected);
+
+    LinearizedMarginal held;
+    std::unique_ptr<ceres::CostFunction> cost(
+        MakeMarginalCost(marginal, 1e-10, &held, floor, FloorScope::kAllDirections));
+    ASSERT_NE(cost, nullptr);
+    const MarginalPriorCost* prior = AsMarginalPrior(cost.get());
+    ASSERT_NE(prior, nullptr);
+    const double scale = reference.information.cwiseAbs().maxCoeff();
+    EXPECT_LT((prior->marginal().information - reference.information).cwiseAbs().maxCoeff(),
+              1e-10 * scale);
+    EXPECT_LT((prior->marginal().gradient - reference.gradient).cwiseAbs().maxCoeff(), 1e-12);
+    EXPECT_EQ(held.information, prior->marginal().information);
+    EXPECT_NEAR(prior->constant(), expected, 1e-10 * expected);
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(Spectra, EigenvalueFloorTest,
                          ::testing::Values(Case{6, 1, false}, Case{60, 4, false},
                                            Case{300, 12, false}, Case{300, 12, true},
@@ -110,9 +160,14 @@ INSTANTIATE_TEST_SUITE_P(Spectra, EigenvalueFloorTest,
 TEST(EigenvalueFloorTest, ASpectrumAboveTheFloorIsUnchanged) {
   const LinearizedMarginal marginal = Marginal(120, 0, false);
   LinearizedMarginal floored;
-  ASSERT_TRUE(FloorMarginalOnAllDirections(marginal, 1e-3, &floored));
+  double constant = -1.0;
+  ASSERT_TRUE(FloorMarginalOnAllDirections(marginal, 1e-3, &floored, &constant));
   EXPECT_EQ(floored.information, marginal.information);
   EXPECT_EQ(floored.gradient, marginal.gradient);
+  // c = ½ gᵀΛ⁻¹g, against a dense solve.
+  const double expected =
+      0.5 * marginal.gradient.dot(marginal.information.ldlt().solve(marginal.gradient));
+  EXPECT_NEAR(constant, expected, 1e-10 * expected);
 }
 
 TEST(EigenvalueFloorTest, RefusesBadInput) {
