@@ -20,7 +20,8 @@ target_sources(csslam_estimator PRIVATE kept_system_solver.cc)
 # CHOLMOD.
 target_sources(csslam_estimator PRIVATE linear/sparse_cholesky.cc linear/dense_cholesky.cc
   linear/block_cholesky.cc linear/block_sparse_cholesky.cc linear/schur_complement.cc
-  linear/normal_equations.cc linear/prior_term.cc linear/factor_assembly.cc)
+  linear/normal_equations.cc linear/prior_term.cc linear/factor_assembly.cc
+  linear/blas_threads.cc)
 if(CSSLAM_LAPACK)
   target_compile_definitions(csslam_estimator PRIVATE CSSLAM_LAPACK)
   target_link_libraries(csslam_estimator PRIVATE LAPACK::LAPACK)

@@ -9,6 +9,7 @@
 #include <ceres/ordered_groups.h>
 #include <glog/logging.h>
 
+#include "estimator/linear/blas_threads.h"
 #include "factors/cost_functions.h"
 #include "factors/pose_manifolds.h"
 
@@ -203,6 +204,7 @@ double GraphProblem::Cost() const {
 
 void GraphProblem::Solve(const ceres::Solver::Options& options,
                          ceres::Solver::Summary* summary) {
+  UseCallerThreadForBlas();  // Ceres' CHOLMOD and dense solvers call BLAS
   if (options.linear_solver_type != ceres::SPARSE_NORMAL_CHOLESKY) {
     ceres::Solve(options, problem_.get(), summary);
     return;

@@ -7,6 +7,8 @@
 
 #include <Eigen/Eigenvalues>
 
+#include "estimator/linear/blas_threads.h"
+
 #ifdef CSSLAM_LAPACK
 extern "C" void dsyevd_(const char* jobz, const char* uplo, const int* n, double* a,
                         const int* lda, double* w, double* work, const int* lwork,
@@ -27,6 +29,7 @@ bool SymmetricEigen::Compute(const Eigen::MatrixXd& a, bool vectors) {
   const int n = static_cast<int>(a.rows());
   if (n == 0) return true;
 #ifdef CSSLAM_LAPACK
+  UseCallerThreadForBlas();
   Eigen::MatrixXd work_matrix = a;  // overwritten by the eigenvectors
   values_.resize(n);
   const char job = vectors ? 'V' : 'N', lower = 'L';
@@ -60,6 +63,7 @@ bool SymmetricEigen::ComputeBelow(const Eigen::MatrixXd& a, double upper) {
   const int n = static_cast<int>(a.rows());
   if (n == 0) return true;
 #ifdef CSSLAM_LAPACK
+  UseCallerThreadForBlas();
   Eigen::MatrixXd work_matrix = a;  // destroyed
   // dsyevr's range is (vl, vu]: every eigenvalue is above vl = -inf; vu is the largest
   // double below `upper`, so that an eigenvalue equal to it is left out.

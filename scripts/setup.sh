@@ -8,7 +8,7 @@ packages=(
   libceres-dev        # nonlinear least squares, manifolds (Ceres 2.1)
   libeigen3-dev       # dense linear algebra
   libsuitesparse-dev  # CHOLMOD for the server's sparse marginals
-  libopenblas-serial-dev  # BLAS and LAPACK (dpotrf, dsyevd): OpenBLAS, single-threaded, linked in ATLAS' place
+  libopenblas-pthread-dev  # BLAS and LAPACK (dpotrf, dsyevd): OpenBLAS, linked in ATLAS' place; the pthread build because the serial one has no locks (concurrent calls corrupt results); csslam sets it to one thread
   libgflags-dev       # command-line flags (apps only)
   nlohmann-json3-dev  # the tools' JSON outputs (apps only)
   libgoogle-glog-dev  # logging and CHECKs

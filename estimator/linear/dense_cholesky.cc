@@ -3,6 +3,8 @@
 #include <Eigen/Cholesky>
 #include <glog/logging.h>
 
+#include "estimator/linear/blas_threads.h"
+
 #ifdef CSSLAM_LAPACK
 extern "C" void dpotrf_(const char* uplo, const int* n, double* a, const int* lda, int* info);
 #endif
@@ -15,6 +17,7 @@ bool DenseCholesky::Factor(Eigen::MatrixXd* a) {
   const int n = static_cast<int>(a->rows());
   if (n == 0) return true;
 #ifdef CSSLAM_LAPACK
+  UseCallerThreadForBlas();
   const char lower = 'L';
   int info = 0;
   dpotrf_(&lower, &n, a->data(), &n, &info);

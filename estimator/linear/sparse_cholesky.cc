@@ -6,12 +6,16 @@
 #include <glog/logging.h>
 #include <suitesparse/cholmod.h>
 
+#include "estimator/linear/blas_threads.h"
 #include "estimator/linear/cholmod_views.h"
 
 namespace csslam {
 
 struct SparseCholesky::Impl {
-  Impl() { cholmod_start(&common); }
+  Impl() {
+    UseCallerThreadForBlas();  // CHOLMOD's supernodal factors call BLAS
+    cholmod_start(&common);
+  }
   ~Impl() {
     if (factor != nullptr) cholmod_free_factor(&factor, &common);
     if (solution != nullptr) cholmod_free_dense(&solution, &common);
