@@ -1,5 +1,5 @@
 # csslam_find_lapack(): LAPACK for estimator/dense_cholesky and symmetric_eigen, after
-# find_package(Ceres). OpenBLAS (Debian's libopenblas-serial-dev) when there is one,
+# find_package(Ceres). OpenBLAS (Debian's libopenblas-pthread-dev) when there is one,
 # else any LAPACK. With OpenBLAS, Ceres::ceres links it in place of the BLAS and LAPACK
 # it lists. Why: Debian's static Ceres lists ATLAS' libf77blas and libatlas, which the
 # executables then loaded first, so every BLAS call (CHOLMOD's, and those inside

@@ -18,19 +18,14 @@
 #include "estimator/graph_problem.h"
 #include "factors/pose_manifolds.h"
 #include "test/prior_at.h"
+#include "test/tangent_fixture.h"
 
 namespace csslam {
 namespace {
 
 constexpr double kStep = 1e-6;
 
-struct Fixture {
-  GraphProblem problem;
-  std::vector<Key> keys;          // every variable, keys[0] constant
-  std::vector<FactorId> factors;
-  std::vector<int> offsets;       // per key; -1 for the constant one
-  int dimension = 0;
-
+struct Fixture : TangentFixture {
   Fixture() {
     Grid3dOptions options;
     options.poses = 8;
@@ -42,32 +37,7 @@ struct Fixture {
     }
     problem.SetConstant(keys[0], true);
     for (const Edge& edge : graph.edges) factors.push_back(problem.AddEdge(edge));
-    for (size_t i = 0; i < keys.size(); ++i) {
-      offsets.push_back(i == 0 ? -1 : dimension);
-      if (i > 0) dimension += TangentSize(problem.Type(keys[i]));
-    }
-  }
-  TangentPlacement Placement() const {
-    return [this](Key key) {
-      for (size_t i = 0; i < keys.size(); ++i) {
-        if (keys[i] == key) return offsets[i];
-      }
-      return -1;
-    };
-  }
-  // The free variables moved by ε (tangent, in offsets' layout) from `base`.
-  void Set(const std::vector<Eigen::VectorXd>& base, const Eigen::VectorXd& epsilon) {
-    for (size_t i = 1; i < keys.size(); ++i) {
-      const VariableType type = problem.Type(keys[i]);
-      Eigen::VectorXd value(AmbientSize(type));
-      ManifoldPlus(type, base[i].data(), epsilon.data() + offsets[i], value.data());
-      problem.SetValue(keys[i], value);
-    }
-  }
-  std::vector<Eigen::VectorXd> Values() const {
-    std::vector<Eigen::VectorXd> values;
-    for (const Key key : keys) values.push_back(problem.Value(key));
-    return values;
+    LayOut();
   }
   // Every factor's residual, stacked.
   Eigen::VectorXd Residuals() const {
