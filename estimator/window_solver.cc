@@ -80,8 +80,9 @@ class System {
   int dimension() const { return dimension_; }
   // The prior's trailing dense block starts here (dimension() without a prior).
   int prior_start() const { return prior_start_; }
-  // 6 when every variable is an SE(3) pose (BlockCholesky's block path), else 0.
-  int block_size() const { return all_pose3_ ? 6 : 0; }
+  // BlockCholesky's block path: 6 when every variable is an SE(3) pose, 3 when every
+  // one is an SE(2) pose, else 0.
+  int block_size() const { return all_pose3_ ? 6 : all_pose2_ ? 3 : 0; }
   // Evaluates the cost at the current values; with `linearize` also the gradient and
   // the Gauss-Newton Hessian (upper triangle in `hessian_`). False when a factor cannot
   // be evaluated or is not finite.
@@ -141,6 +142,7 @@ class System {
   int dimension_ = 0;
   int prior_start_ = 0;              // the prior's free block: [prior_start_, dimension_)
   bool all_pose3_ = false;
+  bool all_pose2_ = false;
   std::vector<int> prior_variable_;  // per prior block: free variable index or -1
   // Every prior block free with identity Jacobians (SE(2), points: ⊞ and ⊟ are vector
   // addition and subtraction): the trailing block is Λ as it is, added by columns.
@@ -342,6 +344,10 @@ Status System::Setup(GraphProblem* problem, BlockCholesky* ordering,
   all_pose3_ = std::all_of(variables_.begin(), variables_.end(),
                            [](const PlacedVariable& variable) {
                              return variable.type == VariableType::kPose3;
+                           });
+  all_pose2_ = std::all_of(variables_.begin(), variables_.end(),
+                           [](const PlacedVariable& variable) {
+                             return variable.type == VariableType::kPose2;
                            });
   prior_start_ = first_prior < static_cast<int>(variables_.size())
                      ? variables_[first_prior].offset

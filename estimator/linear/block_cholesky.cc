@@ -27,7 +27,8 @@ void BlockCholesky::Analyze(Eigen::SparseMatrix<double>& upper, int dense_start,
   blocked_ = false;
   if (sparse_size_ == 0) return;
   upper.makeCompressed();
-  blocked_ = block_size == 6 && blocks_.Analyze(upper, sparse_size_, block_size);
+  blocked_ = (block_size == 6 || block_size == 3) &&
+             blocks_.Analyze(upper, sparse_size_, block_size);
   if (blocked_) return;
   CHECK(sparse_.Analyze({&upper, sparse_size_})) << "CHOLMOD analysis failed";
 }

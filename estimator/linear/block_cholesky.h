@@ -19,20 +19,21 @@ namespace csslam {
 // dense block runs at a fraction of a dense blocked LLᵀ's speed. With D empty (or
 // smaller than `min_dense`) it is CHOLMOD's factor of all of H. H is laid out
 // fill-reducing by the caller: CHOLMOD factors it as stored (natural ordering). A sparse
-// block made of whole 6 x 6 blocks (SE(3) poses) is factored by BlockSparseCholesky
-// instead of CHOLMOD.
+// block made of whole 6 x 6 or 3 x 3 blocks (SE(3) or SE(2) poses) is factored by
+// BlockSparseCholesky instead of CHOLMOD.
 class BlockCholesky {
  public:
   BlockCholesky();
 
   // The symbolic analysis of `upper` (H's upper triangle, compressed) with D =
   // [dense_start, n) when that holds at least `min_dense` dimensions (0: never dense),
-  // kept while the sparse block's pattern stays the same. `block_size` 6: the sparse
-  // block is SE(3) poses' 6 x 6 blocks, factored by BlockSparseCholesky when its
-  // pattern is made of whole blocks (else, and with 0, by CHOLMOD). Why only 6: on
-  // SE(3) windows it factors 3.5-6x faster than CHOLMOD's simplicial factor
-  // (sphere2500 and grid3d at W = 300, bench/RESULTS.md, "SE(3) on the device's path,
-  // second round"); SE(2) keeps CHOLMOD's arithmetic, and so its results to the bit.
+  // kept while the sparse block's pattern stays the same. `block_size` 6 or 3: the
+  // sparse block is SE(3) (SE(2)) poses' 6 x 6 (3 x 3) blocks, factored by
+  // BlockSparseCholesky when its pattern is made of whole blocks (else, and with 0, by
+  // CHOLMOD). Why: on SE(3) windows it factors 3.5-6x faster than CHOLMOD's simplicial
+  // factor (bench/RESULTS.md, "SE(3) on the device's path, second round"), on M3500's
+  // SE(2) windows 2.5x, with its analysis twice as fast ("One device path, 6th round";
+  // the results then differ from CHOLMOD's by rounding).
   void Analyze(Eigen::SparseMatrix<double>& upper, int dense_start, int min_dense,
                int block_size = 0);
   // Factors `upper` with its values replaced by `values` (the same pattern: a damped

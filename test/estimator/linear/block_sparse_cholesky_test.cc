@@ -1,8 +1,8 @@
 // BlockSparseCholesky against a dense LLᵀ of the same matrix (random block graphs whose
 // factor fills in, blocks of 3 and 6, values given apart from the pattern), its analysis
 // kept for the same pattern, an indefinite matrix and a pattern not of whole blocks
-// refused; and BlockCholesky taking the block path for 6 x 6 blocks, with and without
-// a dense trailing block, to CHOLMOD's solution.
+// refused; and BlockCholesky taking the block path for 6 x 6 and 3 x 3 blocks, with and
+// without a dense trailing block, to CHOLMOD's solution.
 
 #include "estimator/linear/block_sparse_cholesky.h"
 
@@ -164,26 +164,31 @@ TEST(BlockSparseCholeskyTest, RefusesAPatternNotOfWholeBlocks) {
   EXPECT_FALSE(cholesky.Analyze(m.upper, 58, 6));
 }
 
-// BlockCholesky with block_size 6: the block path, the same solution as CHOLMOD's, with
-// and without a dense trailing block (its Schur complement through the block factor).
+// BlockCholesky with block_size 6 and 3 (SE(3) and SE(2) windows): the block path, the
+// same solution as CHOLMOD's, with and without a dense trailing block (its Schur
+// complement through the block factor).
 TEST(BlockSparseCholeskyTest, BlockCholeskyTakesTheBlockPath) {
-  for (const int tail : {0, 4}) {
-    BlockMatrix m = RandomBlockMatrix(30, 6, 20, tail, 11 + tail);
-    const int n = 180, dense_start = n - 6 * tail;
-    const Eigen::VectorXd x = Eigen::VectorXd::Random(n);
-    Eigen::VectorXd blocked_solution, cholmod_solution;
-    BlockCholesky blocked, cholmod;
-    blocked.Analyze(m.upper, dense_start, 24, 6);
-    cholmod.Analyze(m.upper, dense_start, 24, 0);
-    EXPECT_TRUE(blocked.blocked());
-    EXPECT_FALSE(cholmod.blocked());
-    EXPECT_EQ(blocked.dense_dimension(), 6 * tail);
-    ASSERT_TRUE(blocked.Factor(m.upper, m.upper.valuePtr()));
-    ASSERT_TRUE(cholmod.Factor(m.upper, m.upper.valuePtr()));
-    ASSERT_TRUE(blocked.Solve(m.dense * x, &blocked_solution));
-    ASSERT_TRUE(cholmod.Solve(m.dense * x, &cholmod_solution));
-    EXPECT_LT(RelativeError(blocked_solution, cholmod_solution), 1e-11) << tail;
-    EXPECT_LT(RelativeError(blocked_solution, x), 1e-9) << tail;
+  for (const int b : {6, 3}) {
+    for (const int tail : {0, 4, 10}) {
+      BlockMatrix m = RandomBlockMatrix(30, b, 20, tail, 11 + tail + b);
+      const int n = 30 * b, dense_start = n - b * tail;
+      const Eigen::VectorXd x = Eigen::VectorXd::Random(n);
+      Eigen::VectorXd blocked_solution, cholmod_solution;
+      BlockCholesky blocked, cholmod;
+      blocked.Analyze(m.upper, dense_start, 24, b);
+      cholmod.Analyze(m.upper, dense_start, 24, 0);
+      EXPECT_TRUE(blocked.blocked()) << b;
+      EXPECT_FALSE(cholmod.blocked());
+      // A trailing block below min_dense (24 dimensions) stays in the sparse factor.
+      const int dense = b * tail >= 24 ? b * tail : 0;
+      EXPECT_EQ(blocked.dense_dimension(), dense) << b << " " << tail;
+      ASSERT_TRUE(blocked.Factor(m.upper, m.upper.valuePtr()));
+      ASSERT_TRUE(cholmod.Factor(m.upper, m.upper.valuePtr()));
+      ASSERT_TRUE(blocked.Solve(m.dense * x, &blocked_solution));
+      ASSERT_TRUE(cholmod.Solve(m.dense * x, &cholmod_solution));
+      EXPECT_LT(RelativeError(blocked_solution, cholmod_solution), 1e-11) << b << " " << tail;
+      EXPECT_LT(RelativeError(blocked_solution, x), 1e-9) << b << " " << tail;
+    }
   }
 }
 
