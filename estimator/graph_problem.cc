@@ -51,6 +51,7 @@ void GraphProblem::AddVariable(Key key, VariableType type, const Eigen::VectorXd
   CHECK(!HasVariable(key)) << "variable " << key << " added twice";
   CHECK_EQ(value.size(), AmbientSize(type)) << "variable " << key;
   Variable& variable = variables_[key];
+  keys_.insert(std::lower_bound(keys_.begin(), keys_.end(), key), key);
   variable.type = type;
   variable.value = value;
   ++count_[static_cast<int>(type)];
@@ -68,6 +69,7 @@ void GraphProblem::RemoveVariable(Key key) {
   problem_->RemoveParameterBlock(it->second.value.data());
   --count_[static_cast<int>(it->second.type)];
   variables_.erase(it);
+  keys_.erase(std::lower_bound(keys_.begin(), keys_.end(), key));
   ++reshapes_;
 }
 
@@ -118,12 +120,7 @@ void GraphProblem::SetConstant(Key key, bool constant) {
 
 bool GraphProblem::IsConstant(Key key) const { return VariableAt(key).constant; }
 
-std::vector<Key> GraphProblem::Keys() const {
-  std::vector<Key> keys;
-  keys.reserve(variables_.size());
-  for (const auto& [key, variable] : variables_) keys.push_back(key);
-  return keys;
-}
+std::vector<Key> GraphProblem::Keys() const { return keys_; }
 
 FactorId GraphProblem::AddFactor(ceres::CostFunction* cost, const std::vector<Key>& keys) {
   std::vector<double*> blocks;
@@ -131,6 +128,7 @@ FactorId GraphProblem::AddFactor(ceres::CostFunction* cost, const std::vector<Ke
   for (const Key key : keys) blocks.push_back(MutableData(key));
   const FactorId id = next_factor_id_++;
   Factor& factor = factors_[id];
+  factor_ids_.push_back(id);  // ids ascend
   factor.block = problem_->AddResidualBlock(cost, nullptr, blocks);
   factor.cost = cost;
   factor.keys = keys;
@@ -165,6 +163,7 @@ void GraphProblem::RemoveFactor(FactorId id) {
     list.erase(std::remove(list.begin(), list.end(), id), list.end());
   }
   factors_.erase(it);
+  factor_ids_.erase(std::lower_bound(factor_ids_.begin(), factor_ids_.end(), id));
   ++reshapes_;
 }
 
@@ -177,12 +176,7 @@ GraphProblem::FactorView GraphProblem::ViewFactor(FactorId id) const {
   return FactorView{factor.cost, &factor.keys};
 }
 
-std::vector<FactorId> GraphProblem::FactorIds() const {
-  std::vector<FactorId> ids;
-  ids.reserve(factors_.size());
-  for (const auto& [id, factor] : factors_) ids.push_back(id);
-  return ids;
-}
+std::vector<FactorId> GraphProblem::FactorIds() const { return factor_ids_; }
 
 std::vector<FactorId> GraphProblem::FactorsOf(Key key) const {
   return VariableAt(key).factors;

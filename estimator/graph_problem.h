@@ -114,6 +114,11 @@ class GraphProblem {
   std::unique_ptr<ceres::Problem> problem_;
   std::map<Key, Variable> variables_;
   std::map<FactorId, Factor> factors_;
+  // Their keys and ids, ascending, kept with them: Keys() and FactorIds() copy these.
+  // Why: walking the maps' nodes was 6% of a device step (a whole-window solve reads
+  // both every step; bench/RESULTS.md, "One device path, 6th round").
+  std::vector<Key> keys_;
+  std::vector<FactorId> factor_ids_;
   int count_[3] = {0, 0, 0};  // variables per VariableType
   FactorId next_factor_id_ = 0;
   const std::uint64_t instance_;

@@ -1,6 +1,9 @@
 // GraphProblem's one-lookup views against the Ceres problem they mirror.
 
 #include <memory>
+#include <random>
+#include <set>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -36,6 +39,43 @@ TEST(GraphProblemTest, ViewsAgreeWithTheCeresProblem) {
                              problem.ResidualBlock(edge)));
   EXPECT_EQ(factor.cost, problem.CostFunction(edge));
   EXPECT_EQ(*factor.keys, (std::vector<Key>{1, 2}));
+}
+
+// Keys() and FactorIds() list what the problem holds, ascending, through random
+// additions and removals (a removed variable takes its factors along), against sets
+// kept beside it and against Ceres' own counts.
+TEST(GraphProblemTest, KeysAndFactorIdsFollowAdditionsAndRemovals) {
+  GraphProblem problem;
+  std::set<Key> keys;
+  std::set<FactorId> ids;
+  std::mt19937 random(5);
+  std::uniform_int_distribution<Key> pick(0, 40);
+  for (int round = 0; round < 400; ++round) {
+    const Key a = pick(random), b = pick(random);
+    const int what = round % 5;
+    if (what < 2 && !problem.HasVariable(a)) {
+      problem.AddVariable(a, VariableType::kPose2, Eigen::Vector3d(a, 0.0, 0.1));
+      keys.insert(a);
+    } else if (what < 4 && a != b && problem.HasVariable(a) && problem.HasVariable(b)) {
+      ids.insert(problem.AddFactor(
+          MakeRelativePoseCost(VariableType::kPose2, Eigen::Vector3d(1.0, 0.0, 0.0),
+                               Eigen::Matrix3d::Identity()),
+          {a, b}));
+    } else if (what == 4 && problem.HasVariable(a)) {
+      for (const FactorId id : problem.FactorsOf(a)) ids.erase(id);
+      problem.RemoveVariable(a);
+      keys.erase(a);
+    } else if (!ids.empty() && round % 7 == 0) {
+      const FactorId id = *ids.begin();
+      problem.RemoveFactor(id);
+      ids.erase(id);
+    }
+    ASSERT_EQ(problem.Keys(), std::vector<Key>(keys.begin(), keys.end())) << round;
+    ASSERT_EQ(problem.FactorIds(), std::vector<FactorId>(ids.begin(), ids.end())) << round;
+    ASSERT_EQ(problem.problem().NumResidualBlocks(), static_cast<int>(ids.size()));
+    ASSERT_EQ(problem.problem().NumParameterBlocks(), static_cast<int>(keys.size()));
+  }
+  EXPECT_GT(ids.size(), 5u);
 }
 
 TEST(GraphProblemTest, CountsVariablesPerType) {
