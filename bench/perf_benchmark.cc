@@ -26,7 +26,8 @@
 #include "datasets/pose_graph.h"
 #include "datasets/step_stream.h"
 #include "datasets/synthetic.h"
-#include "estimator/batch_solver.h"
+#include "estimator/initial_values.h"
+#include "estimator/kept_system_solver.h"
 #include "estimator/pseudo_ground_truth.h"
 #include "offload/configuration.h"
 #include "offload/perf_report.h"
@@ -277,14 +278,15 @@ void BM_PseudoGroundTruthStep(benchmark::State& state) {
   double seconds = 0.0;
   int lm_iterations = 0;
   for (auto _ : state) {
-    BatchSolver solver{PseudoGroundTruthOptions().solver};
+    GraphProblem problem;
+    KeptSystemSolver solver{PseudoGroundTruthOptions().solver};
     for (size_t k = 0; k + 1 < steps.size(); ++k) {
-      solver.AddStep(steps[k], dataset.graph.pose_type());
+      AddStep(steps[k], dataset.graph.pose_type(), &problem);
     }
-    solver.Solve();
-    solver.AddStep(steps.back(), dataset.graph.pose_type());
+    solver.Solve(&problem);
+    AddStep(steps.back(), dataset.graph.pose_type(), &problem);
     const auto start = std::chrono::steady_clock::now();
-    const BatchSolverSummary summary = solver.Solve();
+    const KeptSystemSolverSummary summary = solver.Solve(&problem);
     seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     lm_iterations = summary.iterations;
   }

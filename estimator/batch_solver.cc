@@ -54,21 +54,15 @@ BatchSolver::BatchSolver(const BatchSolverOptions& options) : options_(options) 
 }
 
 void BatchSolver::AddPose(Key key, VariableType type, const Eigen::VectorXd& value) {
+  // The gauge: the first pose (a landmark cannot fix the rotation), as AddStep's.
+  const bool has_gauge = problem_.NumVariables(VariableType::kPose2) > 0 ||
+                         problem_.NumVariables(VariableType::kPose3) > 0;
   problem_.AddVariable(key, type, value);
-  // The gauge: the first pose (a landmark cannot fix the rotation).
-  if (!has_gauge_ && IsPose(type)) {
-    problem_.SetConstant(key, true);
-    has_gauge_ = true;
-  }
+  if (!has_gauge && IsPose(type)) problem_.SetConstant(key, true);
 }
 
 void BatchSolver::AddStep(const Step& step, VariableType type) {
-  const std::map<Key, Eigen::VectorXd> guesses = InitialGuesses(step, type, problem_);
-  for (const Key key : step.new_poses) AddPose(key, type, guesses.at(key));
-  for (const Key key : step.new_landmarks) {
-    AddPose(key, VariableType::kPoint3, guesses.at(key));
-  }
-  for (const Edge& edge : step.edges) AddEdge(edge);
+  csslam::AddStep(step, type, &problem_);
 }
 
 BatchSolverSummary BatchSolver::Solve() {

@@ -64,7 +64,6 @@ class BatchSolver {
  private:
   const BatchSolverOptions options_;
   GraphProblem problem_;
-  bool has_gauge_ = false;
 };
 
 // Solves a whole graph from its vertex values; `solution` (if not null) receives the

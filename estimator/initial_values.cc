@@ -88,4 +88,21 @@ std::map<Key, Eigen::VectorXd> InitialGuesses(const Step& step, VariableType typ
   });
 }
 
+void AddStep(const Step& step, VariableType type, GraphProblem* problem) {
+  const std::map<Key, Eigen::VectorXd> guesses = InitialGuesses(step, type, *problem);
+  bool has_gauge = problem->NumVariables(VariableType::kPose2) > 0 ||
+                   problem->NumVariables(VariableType::kPose3) > 0;
+  for (const Key key : step.new_poses) {
+    problem->AddVariable(key, type, guesses.at(key));
+    if (!has_gauge) {
+      problem->SetConstant(key, true);
+      has_gauge = true;
+    }
+  }
+  for (const Key key : step.new_landmarks) {
+    problem->AddVariable(key, VariableType::kPoint3, guesses.at(key));
+  }
+  for (const Edge& edge : step.edges) problem->AddEdge(edge);
+}
+
 }  // namespace csslam

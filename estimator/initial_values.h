@@ -22,6 +22,12 @@ std::map<Key, Eigen::VectorXd> InitialGuesses(
 std::map<Key, Eigen::VectorXd> InitialGuesses(const Step& step, VariableType type,
                                               const GraphProblem& known);
 
+// Adds `step` to `problem`: its new poses at their InitialGuesses, its landmarks, its
+// edges. The gauge: when `problem` holds no pose yet, the step's first pose is held
+// constant (a landmark cannot fix the rotation). The incremental batch problem every
+// per-step solver grows (BatchSolver, the pseudo ground truth).
+void AddStep(const Step& step, VariableType type, GraphProblem* problem);
+
 }  // namespace csslam
 
 #endif  // CSSLAM_ESTIMATOR_INITIAL_VALUES_H_

@@ -8,7 +8,7 @@
 
 #include "datasets/pose_ops.h"
 #include "datasets/step_stream.h"
-#include "estimator/batch_solver.h"
+#include "estimator/kept_system_solver.h"
 #include "estimator/graph_problem.h"
 #include "estimator/initial_values.h"
 
@@ -52,7 +52,7 @@ Status ComputeJointGroundTruth(const MultiDeviceGraph& graph,
   for (int d = 0; d < num_devices; ++d) component[d] = d;
   std::vector<Key> first(num_devices, -1);
   std::vector<bool> entered(graph.inter_device.size(), false);
-  ceres::Solver::Options solver_options = options.solver.ToCeres();
+  KeptSystemSolver solver(options.solver);
   for (int k = 0; k < total; ++k) {
     for (int d = 0; d < num_devices; ++d) {
       if (k >= static_cast<int>(steps[d].size())) continue;
@@ -111,11 +111,10 @@ Status ComputeJointGroundTruth(const MultiDeviceGraph& graph,
       }
       problem.AddEdge(edge);
     }
-    ceres::Solver::Summary summary;
-    problem.Solve(solver_options, &summary);
-    if (!summary.IsSolutionUsable()) {
+    const KeptSystemSolverSummary summary = solver.Solve(&problem);
+    if (!summary.usable) {
       return Status::Error("joint ground truth: step " + std::to_string(k) +
-                           " failed: " + summary.message);
+                           " failed: " + summary.termination);
     }
     for (int d = 0; d < num_devices; ++d) {
       if (k >= static_cast<int>(steps[d].size())) continue;

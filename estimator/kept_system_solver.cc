@@ -579,6 +579,7 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
     l.linearized_at_solution = true;
     l.Snapshot(&l.solved_at);
     summary.termination = "no free variables";
+    summary.usable = true;
     summary.total_time_s = Seconds(start);
     return summary;
   }
@@ -703,6 +704,7 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
   // after a relinearization, and a rejected or final candidate is undone.
   l.linearized_at_solution = true;
   l.Snapshot(&l.solved_at);
+  summary.usable = true;
   summary.analyses = l.cholesky.analyses() - analyses_before;
   summary.total_time_s = Seconds(start);
   return summary;

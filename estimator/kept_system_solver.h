@@ -40,6 +40,9 @@ struct KeptSystemSolverSummary {
   double factor_time_s = 0.0;     ///< CHOLMOD numeric factorizations and solves
   double analysis_time_s = 0.0;   ///< ... of which symbolic analyses
   double total_time_s = 0.0;
+  // The returned values' cost and gradient are finite and H is linearized there (every
+  // exit but a residual that cannot be evaluated): they are a solution, Marginal works.
+  bool usable = false;
   std::string termination;
 };
 

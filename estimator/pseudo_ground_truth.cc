@@ -11,11 +11,13 @@
 
 #include "datasets/g2o_io.h"
 #include "datasets/step_stream.h"
+#include "estimator/initial_values.h"
 
 namespace csslam {
 namespace {
 
-constexpr int kCacheFormatVersion = 1;
+// 2: solved by KeptSystemSolver (1: Ceres).
+constexpr int kCacheFormatVersion = 2;
 
 std::uint64_t Fnv1a(const std::string& text) {
   std::uint64_t hash = 1469598103934665603ull;
@@ -149,23 +151,27 @@ Status ComputePseudoGroundTruth(const PoseGraph& graph,
   *result = PseudoGroundTruth();
   result->poses_per_step = options.poses_per_step;
   result->type = type;
-  BatchSolver solver(options.solver);
+  GraphProblem problem;
+  KeptSystemSolver solver(options.solver);
   for (const Step& step : steps) {
-    solver.AddStep(step, type);
+    AddStep(step, type, &problem);
     for (const Key key : step.new_poses) {
-      if (graph.fixed.count(key) > 0) solver.SetFixed(key);
+      if (graph.fixed.count(key) > 0) problem.SetConstant(key, true);
     }
-    const BatchSolverSummary summary = solver.Solve();
+    const KeptSystemSolverSummary summary = solver.Solve(&problem);
     if (!summary.usable) {
       return Status::Error("pseudo ground truth: step " + std::to_string(step.index) +
                            " failed: " + summary.termination);
     }
+    VLOG(1) << "pseudo ground truth step " << step.index << ": " << summary.iterations
+            << " iterations, " << summary.factorizations << " factorizations, "
+            << summary.total_time_s << " s (" << summary.termination << ")";
     std::map<Key, Eigen::VectorXd> values;
-    for (const Key key : step.new_poses) values[key] = solver.Value(key);
+    for (const Key key : step.new_poses) values[key] = problem.Value(key);
     result->new_pose_values.push_back(std::move(values));
   }
   for (const auto& [key, vertex] : graph.vertices) {
-    result->final_values[key] = solver.Value(key);
+    result->final_values[key] = problem.Value(key);
   }
   result->compute_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

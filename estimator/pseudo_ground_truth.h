@@ -8,7 +8,7 @@
 
 #include "datasets/pose_graph.h"
 #include "base/status.h"
-#include "estimator/batch_solver.h"
+#include "estimator/kept_system_solver.h"
 
 namespace csslam {
 
@@ -16,13 +16,23 @@ namespace csslam {
 // step k, the batch optimum of all measurements arrived up to step k, solved
 // warm-started from step k-1's optimum to tight tolerance.
 struct PseudoGroundTruthOptions {
-  // Each step's solve starts from the last step's optimum: near Gauss-Newton (rejected
-  // steps still shrink the radius), as the server's cycles. From Ceres' 1e4 the M3500
-  // stream took 28 s instead of 14 s, to the same optimum within 3.3e-5.
-  PseudoGroundTruthOptions() { solver.initial_trust_region_radius = 1e12; }
+  // Each step's solve is the server's Levenberg-Marquardt (KeptSystemSolver: the layout
+  // and symbolic analysis kept as the problem grows, exact costs and gradients), to the
+  // batch solver's tight tolerances. It starts from the last step's optimum: near
+  // Gauss-Newton (rejected steps still shrink the radius), as the server's cycles. From
+  // Ceres' 1e4 the M3500 stream took 28 s instead of 14 s, to the same optimum within
+  // 3.3e-5. Why not Ceres: its per-solve preprocessing grows with the map
+  // (bench/RESULTS.md, "The pseudo ground truth on the kept system").
+  PseudoGroundTruthOptions() {
+    solver.max_iterations = 500;
+    solver.function_tolerance = 1e-14;
+    solver.gradient_tolerance = 1e-12;
+    solver.parameter_tolerance = 1e-12;
+    solver.initial_trust_region_radius = 1e12;
+  }
 
   int poses_per_step = 10;
-  BatchSolverOptions solver;
+  KeptSystemSolverOptions solver;
   // When not empty, results are cached there under a key of the graph's content,
   // the step size and the solver tolerances; a changed input makes a new key.
   std::string cache_dir;

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <iterator>
+#include <limits>
 #include <set>
 #include <string>
 #include <vector>
@@ -65,6 +66,7 @@ TEST_P(KeptSystemSolverTest, ReachesCeresOptimumFromTheFileValues) {
   EXPECT_LT(ours.iterations, options.max_iterations);
   EXPECT_GT(ours.successful_steps, 0);
   EXPECT_EQ(ours.analyses, 1);
+  EXPECT_TRUE(ours.usable);
 }
 
 INSTANTIATE_TEST_SUITE_P(Datasets, KeptSystemSolverTest,
@@ -255,6 +257,28 @@ TEST(KeptSystemSolverStreamTest, AFreedConstantVariableRebuildsTheLayout) {
   const BatchSolverSummary ceres = reference.Solve();
   EXPECT_NEAR(again.final_cost, ceres.final_cost, 1e-6 * ceres.final_cost);
   EXPECT_NEAR(problem->Cost(), again.final_cost, 1e-9 * again.final_cost);
+}
+
+// A residual that cannot be evaluated at the start (a NaN value) is no solution: the
+// summary says so, and the next solve from finite values is one again.
+TEST(KeptSystemSolverStreamTest, ANonFiniteStartIsNotUsable) {
+  const PoseGraph graph = Load("manhattan.g2o", 50);
+  BatchSolver holder{BatchSolverOptions()};
+  Fill(graph, &holder);
+  GraphProblem* problem = const_cast<GraphProblem*>(&holder.problem());
+  const Key last = graph.vertices.rbegin()->first;
+  const Eigen::VectorXd value = problem->Value(last);
+  Eigen::VectorXd bad = value;
+  bad[0] = std::numeric_limits<double>::quiet_NaN();
+  problem->SetValue(last, bad);
+  KeptSystemSolver solver{KeptSystemSolverOptions()};
+  const KeptSystemSolverSummary failed = solver.Solve(problem);
+  EXPECT_FALSE(failed.usable);
+  EXPECT_EQ(failed.iterations, 0);
+  problem->SetValue(last, value);
+  const KeptSystemSolverSummary solved = solver.Solve(problem);
+  EXPECT_TRUE(solved.usable) << solved.termination;
+  EXPECT_LT(solved.final_cost, solved.initial_cost);
 }
 
 TEST(KeptSystemSolverOptionsTest, RefusesBadOptionsNamingThem) {

@@ -1,4 +1,5 @@
 #include <filesystem>
+#include <map>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -81,6 +82,65 @@ TEST(PseudoGroundTruthTest, CacheIsReusedAndKeyedByContent) {
   EXPECT_NE(PseudoGroundTruthCacheKey(graph, options), key);
   std::filesystem::remove_all(dir);
 }
+
+// Issue 25 item 5: the pseudo ground truth runs on the server's kept-system solver;
+// at sampled steps of the bundled graphs (flat parking-garage, SE(3) sphere, SE(2)
+// M3500 and intel) the state it holds is Ceres' batch optimum of the graph cut there,
+// solved cold from the file's values: the same cost to 1e-8 relative (1e-12 absolute
+// where the cut has no loop yet and both are 0). (Costs, not
+// poses: garage's optimum has directions the cost barely sees, along which the two
+// solves' poses differ by metres at the same cost to 12 digits.) The state at step k
+// is the final values of the graph cut at step k, whose steps are the whole run's to
+// the bit (each step's solve sees only what arrived by then).
+struct DatasetCase {
+  const char* file;
+  int poses;
+};
+
+double CostAt(const PoseGraph& graph, const std::map<Key, Eigen::VectorXd>& values) {
+  PoseGraph at = graph;
+  for (auto& [key, vertex] : at.vertices) vertex.value = values.at(key);
+  BatchSolverOptions evaluate_only;
+  evaluate_only.max_iterations = 0;
+  return SolvePoseGraph(at, evaluate_only, nullptr).initial_cost;
+}
+
+class PseudoGroundTruthDatasetTest : public ::testing::TestWithParam<DatasetCase> {};
+
+TEST_P(PseudoGroundTruthDatasetTest, SampledStepsAreCeresBatchOptimaOfTheirPrefixes) {
+  PoseGraph full;
+  ASSERT_TRUE(ReadG2o(std::string(CSSLAM_DATA_DIR) + "/" + GetParam().file,
+                      G2oReadOptions(), &full)
+                  .ok());
+  const PoseGraph graph = full.Prefix(GetParam().poses);
+  PseudoGroundTruth pgt;
+  ASSERT_TRUE(ComputePseudoGroundTruth(graph, PseudoGroundTruthOptions(), &pgt).ok());
+  const int steps = static_cast<int>(pgt.new_pose_values.size());
+  ASSERT_EQ(steps, GetParam().poses / 10);
+  for (const int k : {steps / 3, 2 * steps / 3, steps - 1}) {
+    const PoseGraph prefix = graph.Prefix(10 * (k + 1));
+    PseudoGroundTruth cut;
+    ASSERT_TRUE(ComputePseudoGroundTruth(prefix, PseudoGroundTruthOptions(), &cut).ok());
+    ASSERT_EQ(cut.new_pose_values.size(), static_cast<size_t>(k + 1));
+    EXPECT_EQ(cut.new_pose_values[k], pgt.new_pose_values[k]) << "step " << k;
+    PoseGraph solved;
+    const BatchSolverSummary reference = SolvePoseGraph(prefix, BatchSolverOptions(), &solved);
+    ASSERT_TRUE(reference.usable) << reference.termination;
+    EXPECT_NEAR(CostAt(prefix, cut.final_values), reference.final_cost,
+                1e-8 * reference.final_cost + 1e-12)
+        << GetParam().file << " step " << k;
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Bundled, PseudoGroundTruthDatasetTest,
+                         ::testing::Values(DatasetCase{"manhattan.g2o", 600},
+                                           DatasetCase{"intel.g2o", 1200},
+                                           DatasetCase{"parking-garage.g2o", 400},
+                                           DatasetCase{"sphere2500.g2o", 400}),
+                         [](const auto& info) {
+                           std::string name = info.param.file;
+                           return name.substr(0, name.find_first_of("-."));
+                         });
 
 TEST(PseudoGroundTruthTest, RejectsBadOptions) {
   PseudoGroundTruthOptions options;
