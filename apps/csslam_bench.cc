@@ -290,7 +290,6 @@ int RunPerf(const Plan& plan) {
         device.iterations_per_step = plan.options.device.iterations_per_step;
         device.summary_prior_floor = plan.options.device.summary_prior_floor;
         device.summary_prior_floor_scope = plan.options.device.summary_prior_floor_scope;
-        device.summary_validity_rotation_rad = plan.options.device.summary_validity_rotation_rad;
         device.condense_core = variants[v].condense_core;
         if (variants[v].recenter) {
           device.inline_relinearization = InlineRelinearization::kRecenter;

@@ -15,10 +15,6 @@ DEFINE_string(device_prior_floor_scope, "auto",
               "where that floor applies: informed (the directions with information), "
               "all (the null directions too, and the core's condensed prior), or auto "
               "(all on SE(3) devices, informed on SE(2) ones)");
-DEFINE_double(device_validity_rotation, csslam::DeviceOptions().summary_validity_rotation_rad,
-              "the marginal summary's region of validity (rad): a step whose live solve "
-              "rotates a separator further than this from the summary's value is "
-              "answered with the separators held there, as the baseline would (0: never)");
 DEFINE_bool(marginal_linear_term, true,
             "ablation: false drops the marginal's linear term g from summaries");
 DEFINE_bool(sparse_linear_term, true,
@@ -40,7 +36,6 @@ void CheckExperimentFlags(FlagChecks* checks, ExperimentOptions* options) {
   checks->InputFile("ground_truth", FLAGS_ground_truth)
       .Real("comm_lag_s", FLAGS_comm_lag_s, 0.0, 3600.0)
       .Real("device_prior_floor", FLAGS_device_prior_floor, 0.0, 1.0)
-      .Real("device_validity_rotation", FLAGS_device_validity_rotation, 0.0, 3.2)
       .OneOf("device_prior_floor_scope", FLAGS_device_prior_floor_scope,
              {"auto", "informed", "all"})
       .OneOf("runtime", FLAGS_runtime, {"simulated", "threaded"})
@@ -57,7 +52,6 @@ void CheckExperimentFlags(FlagChecks* checks, ExperimentOptions* options) {
   } else if (FLAGS_device_prior_floor_scope == "all") {
     options->device.summary_prior_floor_scope = FloorScope::kAllDirections;
   }
-  options->device.summary_validity_rotation_rad = FLAGS_device_validity_rotation;
   options->server.max_iterations = FLAGS_server_iterations;
   options->server.function_tolerance = FLAGS_server_function_tolerance;
   options->server.include_linear_term = FLAGS_marginal_linear_term;

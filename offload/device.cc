@@ -40,10 +40,6 @@ bool DeviceOptions::IsValid(std::string* error) const {
     *error = "summary_prior_floor must be finite and >= 0";
     return false;
   }
-  if (!(summary_validity_rotation_rad >= 0.0) || !std::isfinite(summary_validity_rotation_rad)) {
-    *error = "summary_validity_rotation_rad must be finite and >= 0";
-    return false;
-  }
   return true;
 }
 
@@ -192,7 +188,6 @@ void Device::RemoveVariable(Key key, std::deque<Edge>* dropped) {
   problem_.RemoveVariable(key);  // and its factors
   arrival_step_.erase(key);
   fixed_separators_.erase(key);
-  summary_point_.erase(key);
   loop_closure_variables_.erase(key);
 }
 
@@ -468,18 +463,12 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
     if (problem_.HasVariable(key)) problem_.SetConstant(key, false);
   }
   fixed_separators_.clear();
-  summary_point_.clear();
   if (summary.kind == SummaryMessage::Kind::kBaseline) {
     for (const Key key : summary.separators) {
       problem_.SetConstant(key, true);
       fixed_separators_.insert(key);
     }
   } else {
-    for (const auto& [key, value] : server_values) {
-      if (options_.summary_validity_rotation_rad > 0.0 && IsPose(TypeOfValue(value))) {
-        summary_point_[key] = value;
-      }
-    }
     const bool condense =
         options_.condense_core &&
         summary.marginal.TangentDimension() >= options_.condense_min_dimension;
@@ -590,7 +579,6 @@ StepAnswer Device::Solve(const Step& step) {
   {
     const ScopedTimer timer(&answer.solve_time_s);
     solver_.Solve(&problem_, options, &summary, step.new_poses);
-    answer.fell_back = FallBackIfOutsideSummary(&answer.summary_rotation_rad);
   }
   answer.core_relinearizations = solver_.relinearizations() - relinearizations;
   answer.relinearization_time_s = solver_.relinearization_time_s() - relinearization_s;
@@ -611,36 +599,6 @@ StepAnswer Device::Solve(const Step& step) {
     solver_.RelinearizeAfterAnswer(&problem_);
   }
   return answer;
-}
-
-// The summary's priors are Gauss-Newton models of the history at x̄ (the separators'
-// values it sent); the device can relinearize the edges it holds, not them. Rotations
-// are what the pose factors' linearizations depend on, so the region is a bound on the
-// separators' rotation from x̄. Outside it the step gets the baseline's answer (the
-// separators held at x̄, every other variable solved with the edges and packages held),
-// which the next step's live solve starts from.
-bool Device::FallBackIfOutsideSummary(double* largest_rotation) {
-  *largest_rotation = 0.0;
-  const double bound = options_.summary_validity_rotation_rad;
-  if (!(bound > 0.0)) return false;  // off: nothing kept, nothing checked
-  for (const auto& [key, value] : summary_point_) {
-    if (!problem_.HasVariable(key)) continue;
-    *largest_rotation = std::max(*largest_rotation,
-                                 RotationAngleBetween(type_, value, problem_.Value(key)));
-  }
-  if (!(*largest_rotation > bound)) return false;
-  std::vector<Key> held;
-  for (const auto& [key, value] : summary_point_) {
-    if (!problem_.HasVariable(key) || problem_.IsConstant(key)) continue;
-    problem_.SetValue(key, value);
-    problem_.SetConstant(key, true);
-    held.push_back(key);
-  }
-  ceres::Solver::Summary summary;
-  problem_.Solve(StepSolverOptions(), &summary);
-  for (const Key key : held) problem_.SetConstant(key, false);
-  ++fallbacks_;
-  return true;
 }
 
 ceres::Solver::Options Device::StepSolverOptions() const {
@@ -675,7 +633,6 @@ std::int64_t Device::EstimatorBytes() const {
   // next local marginalization, and summaries clear them).
   for (const FactorId id : priors_) doubles += PriorFloats(id);
   for (const auto& [id, step] : loop_closure_priors_) doubles += PriorFloats(id);
-  for (const auto& [key, value] : summary_point_) doubles += value.size();  // validity check
   // The condensed solve's frozen core model and its prior on the kept separators.
   return doubles * static_cast<std::int64_t>(sizeof(double)) + solver_.Bytes();
 }

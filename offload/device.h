@@ -83,16 +83,6 @@ struct DeviceOptions {
   // "eighth round"). kRecenter trades a few percent of error for half the dense rows'
   // p99.
   InlineRelinearization inline_relinearization = InlineRelinearization::kStopAndResolve;
-  // The marginal summary's region of validity (Device::FallBackIfOutsideSummary): when
-  // a step's live solve has rotated one of the applied summary's separators more than
-  // this (rad) away from the summary's value x̄ (its priors' linearization point, which
-  // the device cannot relinearize), the step is answered as the baseline would, the
-  // separators held at x̄. 0 (default): never. Off by default because a fixed rotation
-  // bound is not the model's validity everywhere (bench/RESULTS.md, "Right in 3D,
-  // seventh round": at 0.005 it takes parking-garage W = 100 temporal 0.4885 -> 0.4735 m
-  // and temporal+s 0.4809 -> 0.4710, below the baseline's 0.4807, but smallGrid3D's
-  // exact 0.000 -> 0.103 and the garage's spatial and +lc rows 10-30 % up).
-  double summary_validity_rotation_rad = 0.0;
 
   bool IsValid(std::string* error) const;
 };
@@ -108,12 +98,6 @@ struct StepAnswer {
   // Wall time of the work after the answer (DeviceSolver::RelinearizeAfterAnswer: the core's
   // relinearization), part of the step's compute but not of its answer's latency.
   double maintenance_time_s = 0.0;
-  // True when the answer is the fallback's (DeviceOptions::summary_validity_rotation_rad):
-  // the live solve left the summary's region, and solve_time_s includes both solves.
-  bool fell_back = false;
-  // The live solve's largest rotation (rad) of a separator of the applied marginal
-  // summary away from the value it sent (0 without one, or when the bound is off).
-  double summary_rotation_rad = 0.0;
   // Core relinearizations inside the step's solve (before its answer), and the kept
   // core variables T it solved with (DeviceSolver).
   int core_relinearizations = 0;
@@ -166,7 +150,6 @@ class Device {
   Device(VariableType type, const DeviceOptions& options);
   // summary_prior_floor_scope, or the manifold's default (DeviceOptions).
   FloorScope SummaryPriorFloorScope() const;
-  int fallbacks() const { return fallbacks_; }
 
   // Ingests a step: adds its poses (initial guesses composed from odometry) and
   // every edge whose variables it holds; returns the message to forward.
@@ -233,11 +216,6 @@ class Device {
   void SetSolverCore(const SummaryMessage& summary);
   // The per-step solve's options (also the core's settling solve).
   ceres::Solver::Options StepSolverOptions() const;
-  // After the live solve: when it left the summary's region (SummaryValidityRotation),
-  // re-solves the step with the summary's separators held at x̄ and returns true.
-  // `largest_rotation`: the live solve's largest separator rotation from x̄ (0 without
-  // a marginal summary or with the bound off).
-  bool FallBackIfOutsideSummary(double* largest_rotation);
 
   const VariableType type_;
   DeviceOptions options_;
@@ -256,10 +234,6 @@ class Device {
   Key first_pose_ = 0;
   bool has_first_pose_ = false;
   std::set<Key> fixed_separators_;  // baseline
-  // The applied marginal summary's separator poses at the values it sent (x̄), for the
-  // validity check (empty when it is off); bounded by the summary's separators.
-  std::map<Key, Eigen::VectorXd> summary_point_;
-  int fallbacks_ = 0;
   int summaries_applied_ = 0;
   int summaries_rejected_ = 0;
   int packages_applied_ = 0;

@@ -125,9 +125,6 @@ expect_refusal 2 "--device_prior_floor must be a finite number in \[0, 1\], got 
 expect_refusal 2 "--device_prior_floor must be a finite number in \[0, 1\], got nan" \
   "$apps/csslam_bench" --dataset="$data/tinyGrid3D.g2o" --device_prior_floor=nan \
   --cache_dir="$work/cache"
-expect_refusal 2 "--device_validity_rotation must be a finite number in \[0, 3.2\], got -1" \
-  "$apps/csslam_run" --dataset="$data/tinyGrid3D.g2o" --device_validity_rotation=-1 \
-  --cache_dir="$work/cache"
 # --- Every tool: --help is the tool's own flags and exits 0, --helpfull everything,
 # --version the project's version; an unknown flag or malformed value is a usage error.
 for tool in csslam_run csslam_bench csslam_batch csslam_device csslam_server csslam_generate; do
