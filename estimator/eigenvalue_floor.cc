@@ -10,7 +10,17 @@
 #include "estimator/symmetric_eigen.h"
 
 namespace csslam {
+namespace {
 
+// Λ on the coordinates I it informs (a diagonal entry above 1e-12 of the largest),
+// Jacobi-scaled: `scaled` = S Λ_II S with S = diag(`scale`) = diag(Λ_II)^(-1/2).
+struct InformedBlock {
+  std::vector<int> informed;  ///< I, ascending
+  Eigen::VectorXd scale;      ///< S's diagonal, one per entry of I
+  Eigen::MatrixXd scaled;     ///< S Λ_II S
+};
+
+// False (and `block` untouched) when nothing is informed. `information` is square.
 bool ScaleInformedBlock(const Eigen::MatrixXd& information, InformedBlock* block) {
   const int n = static_cast<int>(information.rows());
   const Eigen::VectorXd diagonal = information.diagonal();
@@ -34,8 +44,6 @@ bool ScaleInformedBlock(const Eigen::MatrixXd& information, InformedBlock* block
   block->scaled = std::move(scaled);
   return true;
 }
-
-namespace {
 
 // ½ (Sg)ᵀ Ã⁻¹ (Sg) for a scaled block Ã with every eigenvalue at least the floor τ > 0
 // (cond(Ã) <= m / τ, so its Cholesky factor is accurate); false when it has none.

@@ -237,56 +237,11 @@ bool FlooredSquareRoot(const LinearizedMarginal& marginal, double relative_thres
   return true;
 }
 
-// SquareRootOfMarginal's floor on every direction (FloorScope::kAllDirections): the
-// eigen-decomposition of the scaled block Λ̃_II = S Λ_II S over the informed coordinates
-// I, every eigenvalue raised to at least `relative_floor`, nothing dropped; R's columns
-// outside I are zero and g keeps only its part on I (Λ is zero there up to rounding).
-bool FlooredOnAllDirections(const LinearizedMarginal& marginal, double relative_floor,
-                            Eigen::MatrixXd* sqrt_information, Eigen::VectorXd* offset,
-                            LinearizedMarginal* projected) {
-  const int n = marginal.TangentDimension();
-  InformedBlock block;
-  if (!ScaleInformedBlock(marginal.information, &block)) return false;
-  const std::vector<int>& informed = block.informed;
-  const Eigen::VectorXd& scale = block.scale;
-  const Eigen::MatrixXd& scaled = block.scaled;
-  const int m = static_cast<int>(informed.size());
-  Eigen::VectorXd gradient(m);
-  for (int a = 0; a < m; ++a) gradient[a] = marginal.gradient[informed[a]];
-  SymmetricEigen eig;
-  if (!eig.Compute(scaled)) return false;
-  const Eigen::VectorXd raised = eig.eigenvalues().cwiseMax(relative_floor);
-  const Eigen::MatrixXd& v = eig.eigenvectors();
-  // R_I = diag(√λ') Vᵀ S⁻¹ and r₀ = diag(√λ')⁻¹ Vᵀ S g_I: R_IᵀR_I = S⁻¹V diag(λ') VᵀS⁻¹,
-  // R_Iᵀr₀ = g_I.
-  const Eigen::MatrixXd r = raised.cwiseSqrt().asDiagonal() * v.transpose() *
-                            scale.cwiseInverse().asDiagonal();
-  sqrt_information->setZero(m, n);
-  for (int a = 0; a < m; ++a) sqrt_information->col(informed[a]) = r.col(a);
-  *offset = raised.cwiseSqrt().cwiseInverse().asDiagonal() *
-            (v.transpose() * scale.cwiseProduct(gradient));
-  if (projected != nullptr) {
-    *projected = marginal;
-    projected->information.setZero();
-    projected->gradient.setZero();
-    const Eigen::MatrixXd floored = r.transpose() * r;
-    for (int b = 0; b < m; ++b) {
-      projected->gradient[informed[b]] = gradient[b];
-      for (int a = 0; a < m; ++a) {
-        projected->information(informed[a], informed[b]) =
-            0.5 * (floored(a, b) + floored(b, a));
-      }
-    }
-  }
-  return true;
-}
-
 }  // namespace
 
 bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_threshold,
                           Eigen::MatrixXd* sqrt_information, Eigen::VectorXd* offset,
-                          LinearizedMarginal* projected, double relative_floor,
-                          FloorScope scope) {
+                          LinearizedMarginal* projected, double relative_floor) {
   const int n = marginal.TangentDimension();
   if (n == 0) return false;
   CHECK(relative_floor >= 0.0 && std::isfinite(relative_floor))
@@ -304,10 +259,6 @@ bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_th
         Eigen::LLT<Eigen::MatrixXd>(scaled -
                                     relative_floor * Eigen::MatrixXd::Identity(n, n))
             .info() == Eigen::Success;
-    if (!above_floor && scope == FloorScope::kAllDirections) {
-      return FlooredOnAllDirections(marginal, relative_floor, sqrt_information, offset,
-                                    projected);
-    }
     if (!above_floor) {
       return FlooredSquareRoot(marginal, relative_threshold, relative_floor, scale, scaled,
                                sqrt_information, offset, projected);
@@ -350,8 +301,8 @@ ceres::CostFunction* MakeMarginalCost(const LinearizedMarginal& marginal,
   LinearizedMarginal held;
   double constant = 0.0;
   if (relative_floor > 0.0 && scope == FloorScope::kAllDirections) {
-    // The same Λ', g and c = ½‖r₀‖² as SquareRootOfMarginal's route, from the eigenpairs
-    // below the floor only: R is not needed here.
+    // Λ', g and c = ½‖r₀‖² from the eigenpairs below the floor only: R is not needed
+    // here.
     if (marginal.TangentDimension() == 0 ||
         !FloorMarginalOnAllDirections(marginal, relative_floor, &held, &constant)) {
       return nullptr;
@@ -359,8 +310,7 @@ ceres::CostFunction* MakeMarginalCost(const LinearizedMarginal& marginal,
   } else {
     Eigen::MatrixXd r;
     Eigen::VectorXd r0;
-    if (!SquareRootOfMarginal(marginal, relative_threshold, &r, &r0, &held, relative_floor,
-                              scope)) {
+    if (!SquareRootOfMarginal(marginal, relative_threshold, &r, &r0, &held, relative_floor)) {
       return nullptr;
     }
     constant = 0.5 * r0.squaredNorm();

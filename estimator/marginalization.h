@@ -50,14 +50,14 @@ Status MarginalizeDense(const GraphProblem& problem, const std::vector<FactorId>
                         const std::vector<Key>& eliminate, const std::vector<Key>& keep,
                         LinearizedMarginal* marginal);
 
-// Which directions of a prior an eigenvalue floor raises (SquareRootOfMarginal).
+// Which directions of a prior an eigenvalue floor raises (MakeMarginalCost).
 enum class FloorScope {
   // Those that carry information (above the rank cut); the null ones stay free.
   kInformedDirections,
   // Every direction among the coordinates the prior informs: its null directions are
-  // held weakly at x̄ too. Why (SE(3) devices): a spatial summary's null directions are
-  // flat only to first order, and a device's solve slid metres along them (bench/
-  // RESULTS.md, "Right in 3D, second round").
+  // held weakly at x̄ too (FloorMarginalOnAllDirections). Why (SE(3) devices): a
+  // spatial summary's null directions are flat only to first order, and a device's
+  // solve slid metres along them (bench/RESULTS.md, "Right in 3D, second round").
   kAllDirections,
 };
 
@@ -81,15 +81,12 @@ enum class FloorScope {
 // 21); the floor bounds how far a force moves it there and changes no gradient at x̄,
 // so zero lag stays exact (docs/marginalization.md §5). A Λ whose Λ̃ − τI has a
 // Cholesky factor is unchanged (the routes above); else the eigen-decomposition of Λ̃
-// takes the cut's place too.
-// `scope` kAllDirections raises the directions below the cut too, among the coordinates
-// that Λ informs at all (a diagonal entry above 1e-12 of the largest; the rows of the
-// others stay zero): then nothing is dropped there and g is kept whole.
+// takes the cut's place too. (The floor on every direction, FloorScope::kAllDirections,
+// is MakeMarginalCost's, without R.)
 bool SquareRootOfMarginal(const LinearizedMarginal& marginal, double relative_threshold,
                           Eigen::MatrixXd* sqrt_information, Eigen::VectorXd* offset,
                           LinearizedMarginal* projected = nullptr,
-                          double relative_floor = 0.0,
-                          FloorScope scope = FloorScope::kInformedDirections);
+                          double relative_floor = 0.0);
 
 // Whether Λ is symmetric positive semi-definite within a relative tolerance.
 bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_tolerance);
@@ -100,8 +97,9 @@ bool IsPositiveSemiDefinite(const Eigen::MatrixXd& information, double relative_
 // (SquareRootOfMarginal's `projected`: rank-truncated, g on the kept eigenspace,
 // floored), without a second eigen-decomposition; the square root itself is dropped
 // (MarginalPriorCost takes its own only if Ceres evaluates it). A floor on every
-// direction (τ > 0, kAllDirections) is formed without R at all, from the eigenpairs
-// below the floor (FloorMarginalOnAllDirections: the same Λ', g and c to rounding).
+// direction (τ > 0, kAllDirections: the null directions among the informed coordinates
+// raised too, nothing dropped there, g kept whole on them) is formed without R at all,
+// from the eigenpairs below the floor (FloorMarginalOnAllDirections).
 // `projected` (optional) gets a copy of that marginal.
 ceres::CostFunction* MakeMarginalCost(const LinearizedMarginal& marginal,
                                       double relative_threshold,

@@ -1,6 +1,6 @@
-// FloorMarginalOnAllDirections against SquareRootOfMarginal's floored `projected`
-// (FloorScope::kAllDirections: the whole eigen-decomposition, an independent route) on
-// marginals whose scaled spectrum is known by construction, a few eigenvalues below the
+// FloorMarginalOnAllDirections against a dense reference (the whole eigen-decomposition
+// of the scaled informed block by Eigen's own solver, every eigenvalue raised, and its
+// square root: an independent route) on marginals whose scaled spectrum is known by construction, a few eigenvalues below the
 // floor, with and without coordinates the prior does not inform; a spectrum above the
 // floor returned unchanged; bad input refused. And SymmetricEigen::ComputeBelow's
 // eigenpairs against the known spectrum. And its constant c and MakeMarginalCost's
@@ -16,6 +16,7 @@
 #include <vector>
 
 #include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 #include <Eigen/QR>
 #include <gtest/gtest.h>
 
@@ -70,6 +71,54 @@ LinearizedMarginal Marginal(int n, int low, bool uninformed) {
   return marginal;
 }
 
+// The dense reference: on the coordinates I with a diagonal entry above 1e-12 of the
+// largest, S = diag(Λ_II)^(-1/2) and Λ̃_II = S Λ_II S = V diag(λ) Vᵀ whole (Eigen's
+// solver, not the library's LAPACK one), λ' = max(λ, τ), the square root R_I =
+// diag(√λ') Vᵀ S⁻¹, r₀ = diag(√λ')⁻¹ Vᵀ S g_I; `floored` = (R_IᵀR_I, R_Iᵀr₀) on I, zero
+// elsewhere, and c = ½‖r₀‖².
+void WholeDecompositionFloor(const LinearizedMarginal& marginal, double floor,
+                             LinearizedMarginal* floored, double* constant) {
+  const int n = marginal.TangentDimension();
+  const Eigen::VectorXd diagonal = marginal.information.diagonal();
+  const double largest = diagonal.maxCoeff();
+  std::vector<int> informed;
+  for (int i = 0; i < n; ++i) {
+    if (diagonal[i] > 1e-12 * largest) informed.push_back(i);
+  }
+  const int m = static_cast<int>(informed.size());
+  Eigen::VectorXd scale(m), gradient(m);
+  Eigen::MatrixXd scaled(m, m);
+  for (int a = 0; a < m; ++a) {
+    scale[a] = 1.0 / std::sqrt(diagonal[informed[a]]);
+    gradient[a] = marginal.gradient[informed[a]];
+  }
+  for (int b = 0; b < m; ++b) {
+    for (int a = 0; a < m; ++a) {
+      scaled(a, b) = scale[a] * marginal.information(informed[a], informed[b]) * scale[b];
+    }
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(scaled);
+  ASSERT_EQ(eig.info(), Eigen::Success);
+  const Eigen::VectorXd root = eig.eigenvalues().cwiseMax(floor).cwiseSqrt();
+  const Eigen::MatrixXd r =
+      root.asDiagonal() * eig.eigenvectors().transpose() * scale.cwiseInverse().asDiagonal();
+  const Eigen::VectorXd r0 = root.cwiseInverse().asDiagonal() *
+                             (eig.eigenvectors().transpose() * scale.cwiseProduct(gradient));
+  const Eigen::MatrixXd information = r.transpose() * r;
+  const Eigen::VectorXd projected_gradient = r.transpose() * r0;
+  *floored = marginal;
+  floored->information.setZero();
+  floored->gradient.setZero();
+  for (int b = 0; b < m; ++b) {
+    floored->gradient[informed[b]] = projected_gradient[b];
+    for (int a = 0; a < m; ++a) {
+      floored->information(informed[a], informed[b]) =
+          0.5 * (information(a, b) + information(b, a));
+    }
+  }
+  *constant = 0.5 * r0.squaredNorm();
+}
+
 struct Case {
   int n;
   int low;
@@ -82,11 +131,9 @@ TEST_P(EigenvalueFloorTest, EqualsTheWholeDecompositionsFloor) {
   const Case c = GetParam();
   const LinearizedMarginal marginal = Marginal(c.n, c.low, c.uninformed);
   for (const double floor : {1e-3, 1e-2}) {
-    Eigen::MatrixXd r;
-    Eigen::VectorXd r0;
     LinearizedMarginal reference;
-    ASSERT_TRUE(SquareRootOfMarginal(marginal, 0.0, &r, &r0, &reference, floor,
-                                     FloorScope::kAllDirections));
+    double unused;
+    ASSERT_NO_FATAL_FAILURE(WholeDecompositionFloor(marginal, floor, &reference, &unused));
     LinearizedMarginal floored;
     ASSERT_TRUE(FloorMarginalOnAllDirections(marginal, floor, &floored));
     EXPECT_EQ(floored.keys, marginal.keys);
@@ -94,7 +141,7 @@ TEST_P(EigenvalueFloorTest, EqualsTheWholeDecompositionsFloor) {
     const double scale = reference.information.cwiseAbs().maxCoeff();
     EXPECT_LT((floored.information - reference.information).cwiseAbs().maxCoeff(),
               1e-10 * scale);
-    EXPECT_LT((floored.gradient - reference.gradient).cwiseAbs().maxCoeff(), 1e-12);
+    EXPECT_LT((floored.gradient - reference.gradient).cwiseAbs().maxCoeff(), 1e-10);
     EXPECT_EQ(floored.information, floored.information.transpose());
     // The floor moved something when the input had eigenvalues below it.
     if (c.low > 0) {
@@ -107,19 +154,16 @@ TEST_P(EigenvalueFloorTest, EqualsTheWholeDecompositionsFloor) {
   }
 }
 
-// The constant c = ½ g_Iᵀ Λ'_II⁻¹ g_I against ½‖r₀‖² of the whole decomposition's
-// square root, and MakeMarginalCost's factor (which takes this route on every
-// direction) against that square root's projected marginal.
+// The constant c = ½ g_Iᵀ Λ'_II⁻¹ g_I against ½‖r₀‖² of the reference's square root,
+// and MakeMarginalCost's factor (which takes this route on every direction) against
+// the reference's floored marginal.
 TEST_P(EigenvalueFloorTest, ConstantAndPriorFactorEqualTheWholeDecompositions) {
   const Case c = GetParam();
   const LinearizedMarginal marginal = Marginal(c.n, c.low, c.uninformed);
   for (const double floor : {1e-3, 1e-2}) {
-    Eigen::MatrixXd r;
-    Eigen::VectorXd r0;
     LinearizedMarginal reference;
-    ASSERT_TRUE(SquareRootOfMarginal(marginal, 1e-10, &r, &r0, &reference, floor,
-                                     FloorScope::kAllDirections));
-    const double expected = 0.5 * r0.squaredNorm();
+    double expected = -1.0;
+    ASSERT_NO_FATAL_FAILURE(WholeDecompositionFloor(marginal, floor, &reference, &expected));
     ASSERT_GT(expected, 0.0);
     LinearizedMarginal floored;
     double constant = -1.0;
@@ -146,7 +190,7 @@ TEST_P(EigenvalueFloorTest, ConstantAndPriorFactorEqualTheWholeDecompositions) {
     const double scale = reference.information.cwiseAbs().maxCoeff();
     EXPECT_LT((prior->marginal().information - reference.information).cwiseAbs().maxCoeff(),
               1e-10 * scale);
-    EXPECT_LT((prior->marginal().gradient - reference.gradient).cwiseAbs().maxCoeff(), 1e-12);
+    EXPECT_LT((prior->marginal().gradient - reference.gradient).cwiseAbs().maxCoeff(), 1e-10);
     EXPECT_EQ(held.information, prior->marginal().information);
     EXPECT_NEAR(prior->constant(), expected, 1e-10 * expected);
   }

@@ -26,6 +26,7 @@
 #include "datasets/pose_graph.h"
 #include "datasets/synthetic.h"
 #include "estimator/batch_solver.h"
+#include "estimator/eigenvalue_floor.h"
 #include "estimator/graph_problem.h"
 #include "estimator/linearized_marginal.h"
 #include "factors/pose_manifolds.h"
@@ -927,11 +928,12 @@ TEST(SquareRootOfMarginalTest, FloorRaisesOnlyTheWeakInformedDirectionsInScaledU
   EXPECT_LT(RelativeError(projected.information, strong.information), 1e-12);
 }
 
-// FloorScope::kAllDirections on the same blocks plus one coordinate Λ does not inform
-// (a zero row and column, an entry of g on it): the null direction is raised to the
-// floor too, nothing is dropped on the informed coordinates, g keeps all its part
-// there; the uninformed coordinate keeps a zero column in R and a zero row in the
-// projected marginal (nothing pins a variable the summary says nothing about).
+// FloorScope::kAllDirections (MakeMarginalCost's FloorMarginalOnAllDirections) on the
+// same blocks plus one coordinate Λ does not inform (a zero row and column, an entry of
+// g on it): the null direction is raised to the floor too, nothing is dropped on the
+// informed coordinates, g keeps all its part there, and c = ½ g_Iᵀ Λ'_II⁻¹ g_I; the
+// uninformed coordinate keeps a zero row and column (nothing pins a variable the summary
+// says nothing about). SquareRootOfMarginal's floor drops that null direction instead.
 TEST(SquareRootOfMarginalTest, FloorOnAllDirectionsRaisesTheNullOnesTooAmongTheInformed) {
   const double floor = 1e-3;
   const std::vector<double> couplings = {1.0, 1.0 - 1e-6, 0.5};
@@ -950,35 +952,36 @@ TEST(SquareRootOfMarginalTest, FloorOnAllDirectionsRaisesTheNullOnesTooAmongTheI
   }
   Eigen::VectorXd k;
   const LinearizedMarginal m = InUnits(unit, 13, &k);
-  Eigen::MatrixXd r;
-  Eigen::VectorXd r0;
-  LinearizedMarginal projected;
-  ASSERT_TRUE(SquareRootOfMarginal(m, 1e-10, &r, &r0, &projected, floor,
-                                   FloorScope::kAllDirections));
+  LinearizedMarginal floored;
+  double constant = -1.0;
+  ASSERT_TRUE(FloorMarginalOnAllDirections(m, floor, &floored, &constant));
   const Eigen::MatrixXd expected = k.asDiagonal() * raised * k.asDiagonal();
-  EXPECT_EQ(r.rows(), informed);
-  EXPECT_EQ(r.col(n - 1).norm(), 0.0);
-  EXPECT_LT(RelativeError(r.transpose() * r, expected), 1e-9);
-  EXPECT_LT(RelativeError(projected.information, expected), 1e-9);
+  EXPECT_LT(RelativeError(floored.information, expected), 1e-9);
+  EXPECT_EQ(floored.information.row(n - 1).norm(), 0.0);
   Eigen::VectorXd g_informed = m.gradient;
   g_informed[n - 1] = 0.0;
-  EXPECT_LT(RelativeError(r.transpose() * r0, g_informed), 1e-9);
-  EXPECT_LT(RelativeError(projected.gradient, g_informed), 1e-9);
+  EXPECT_EQ(floored.gradient, g_informed);
+  const Eigen::VectorXd g = g_informed.head(informed);
+  const double expected_constant =
+      0.5 * g.dot(expected.topLeftCorner(informed, informed).ldlt().solve(g));
+  EXPECT_NEAR(constant, expected_constant, 1e-9 * expected_constant);
   // The null direction of the first block, ν = K⁻¹(1, −1)/√2: the floor's curvature
   // (kInformedDirections drops it: none).
   Eigen::VectorXd nu = Eigen::VectorXd::Zero(n);
   nu.head<2>() << h, -h;
   nu = k.cwiseInverse().cwiseProduct(nu);
-  EXPECT_NEAR(nu.dot(projected.information * nu), floor, 1e-12);
+  EXPECT_NEAR(nu.dot(floored.information * nu), floor, 1e-12);
+  Eigen::MatrixXd r;
+  Eigen::VectorXd r0;
+  LinearizedMarginal projected;
   ASSERT_TRUE(SquareRootOfMarginal(m, 1e-10, &r, &r0, &projected, floor));
   EXPECT_NEAR(nu.dot(projected.information * nu), 0.0, 1e-12);
   // Above the floor on every informed direction and nothing uninformed: unchanged.
   LinearizedMarginal strong = m;
   strong.information = Eigen::MatrixXd::Identity(n, n) + 0.5 * unit;
-  ASSERT_TRUE(SquareRootOfMarginal(strong, 1e-10, &r, &r0, &projected, floor,
-                                   FloorScope::kAllDirections));
-  EXPECT_TRUE(r.isUpperTriangular());
-  EXPECT_EQ(projected.information, strong.information);
+  ASSERT_TRUE(FloorMarginalOnAllDirections(strong, floor, &floored));
+  EXPECT_EQ(floored.information, strong.information);
+  EXPECT_EQ(floored.gradient, strong.gradient);
 }
 
 // Eliminating every variable leaves an empty marginal, which carries no
