@@ -274,10 +274,21 @@ Status CondensedCore::BuildModel(const GraphProblem& problem, std::vector<Key> v
   }
   const bool reuse_prior_block = !dense_ && prior_block.rows() == prior_dimension &&
                                  prior_block.cols() == prior_dimension;
+  // One prior whose every variable is free spans the block in its own order (the
+  // offsets above are its own): the block is its Λ as it is. Why: a device's summary
+  // holds one dense prior; adding it into a zeroed block pair by pair was 10-17 ms of
+  // an SE(3) relinearization on grid3d's 1,800-dimensional boundary (bench/RESULTS.md,
+  // "Right in 3D, seventh round").
+  const bool whole_prior = !dense_ && !reuse_prior_block && priors_.size() == 1 &&
+                           priors_[0].TangentDimension() == prior_dimension;
   if (!dense_) {
-    prior_block_ = reuse_prior_block
-                       ? std::move(prior_block)
-                       : Eigen::MatrixXd::Zero(prior_dimension, prior_dimension);
+    if (reuse_prior_block) {
+      prior_block_ = std::move(prior_block);
+    } else if (whole_prior) {
+      prior_block_ = priors_[0].information;
+    } else {
+      prior_block_ = Eigen::MatrixXd::Zero(prior_dimension, prior_dimension);
+    }
   }
   std::vector<Eigen::Triplet<double>> triplets;
   auto add_block = [&](int row, int col, const Eigen::MatrixXd& block) {
@@ -321,7 +332,7 @@ Status CondensedCore::BuildModel(const GraphProblem& problem, std::vector<Key> v
       AddPriorInformation(prior, Placement(), [&](int row, int col, const auto& block) {
         dense_hessian_.block(row, col, block.rows(), block.cols()) += block;
       });
-    } else if (!reuse_prior_block) {
+    } else if (!reuse_prior_block && !whole_prior) {
       AddPriorInformation(prior, prior_placement, [&](int row, int col, const auto& block) {
         prior_block_.block(row, col, block.rows(), block.cols()) += block;
       });
@@ -964,6 +975,25 @@ bool CondensedCore::ShiftPriors(const GraphProblem& problem, bool keep_curvature
           j[i].transpose() * pull.segment(offsets[i], j[i].rows());
     }
     if (keep_curvature) continue;
+    if (std::all_of(original.types.begin(), original.types.end(),
+                    [](VariableType type) { return type == VariableType::kPose3; })) {
+      // Every block 6 x 6: Λ'_rc = J_rᵀ Λ_rc J_c per pair in fixed-size products, one
+      // pass over Λ. Why: the two n x n passes below (column-major rows strided) were
+      // 10-34 ms of an SE(3) relinearization on grid3d's 1,800-dimensional summary
+      // prior (bench/RESULTS.md, "Right in 3D, seventh round").
+      using Block = Eigen::Matrix<double, 6, 6>;
+      using RowBlock = Eigen::Matrix<double, 6, 6, Eigen::RowMajor>;
+      const int blocks = static_cast<int>(j.size());
+      for (int c = 0; c < blocks; ++c) {
+        const Eigen::Map<const RowBlock> jc(j[c].data());
+        for (int r = 0; r < blocks; ++r) {
+          const Eigen::Map<const RowBlock> jr(j[r].data());
+          const Block lambda_jc = original.information.block<6, 6>(6 * r, 6 * c) * jc;
+          prior.information.block<6, 6>(6 * r, 6 * c).noalias() = jr.transpose() * lambda_jc;
+        }
+      }
+      continue;
+    }
     // Λ' = JᵀΛJ by blocks: columns scaled by J, then rows by Jᵀ.
     Eigen::MatrixXd lambda_j(n, n);
     for (size_t c = 0; c < j.size(); ++c) {

@@ -369,44 +369,56 @@ LinearizedMarginal NumericReexpression(const GraphProblem& problem,
 // of them split by the kept set (a kept variable inside the block).
 TEST_P(CoreCondensationTest, RelinearizationWithPriorsMatchesAFreshBuild) {
   const PoseGraph graph = TestGraph(GetParam(), 30, 0.5, 40, 0.5);
-  GraphProblem problem;
-  std::vector<Key> keys;
-  const std::vector<FactorId> edges = Load(graph, &problem, &keys);
-  std::mt19937 random(5);
-  std::normal_distribution<double> normal;
-  auto random_prior = [&](const std::vector<Key>& on) {
-    LinearizedMarginal prior = PriorAt(problem, on);
-    int n = 0;
-    for (const VariableType type : prior.types) n += TangentSize(type);
-    Eigen::MatrixXd a(n, n);
-    for (int i = 0; i < a.size(); ++i) a.data()[i] = normal(random);
-    prior.information = a.transpose() * a + Eigen::MatrixXd::Identity(n, n);
-    prior.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
-    return prior;
-  };
-  const std::vector<LinearizedMarginal> priors = {
-      random_prior({keys[2], keys[3], keys[8]}), random_prior({keys[8], keys[20]})};
-  const std::vector<Key> keep = {keys[3], keys[12], keys.back()};
-  CondensedCore core;
-  ASSERT_TRUE(core.Build(problem, keys, edges, {&priors[0], &priors[1]}).ok());
-  ASSERT_TRUE(core.Factorize(keep).ok());
-  ASSERT_TRUE(core.CondenseOnto(keep).ok());
-  Nudge(&problem, keep, 0.03);
-  std::vector<LinearizedMarginal> shifted = priors;
-  for (int round = 0; round < 2; ++round) {  // the second reuses the reused part
-    ASSERT_TRUE(core.Relinearize(&problem).ok());
-    for (size_t p = 0; p < priors.size(); ++p) {
-      shifted[p] = NumericReexpression(problem, priors[p]);
+  // Two overlapping priors, and one dense prior alone (a device's summary: the block of
+  // the priors' variables is its Λ as it is).
+  const std::vector<std::vector<int>> cases[] = {{{2, 3, 8}, {8, 20}}, {{9, 2, 14, 5}}};
+  for (const std::vector<std::vector<int>>& on : cases) {
+    GraphProblem problem;
+    std::vector<Key> keys;
+    const std::vector<FactorId> edges = Load(graph, &problem, &keys);
+    std::mt19937 random(5);
+    std::normal_distribution<double> normal;
+    std::vector<LinearizedMarginal> priors;
+    for (const std::vector<int>& indices : on) {
+      std::vector<Key> prior_keys;
+      for (const int i : indices) prior_keys.push_back(keys[i]);
+      LinearizedMarginal prior = PriorAt(problem, prior_keys);
+      int n = 0;
+      for (const VariableType type : prior.types) n += TangentSize(type);
+      Eigen::MatrixXd a(n, n);
+      for (int i = 0; i < a.size(); ++i) a.data()[i] = normal(random);
+      prior.information = a.transpose() * a + Eigen::MatrixXd::Identity(n, n);
+      prior.gradient = Eigen::VectorXd::NullaryExpr(n, [&] { return normal(random); });
+      priors.push_back(prior);
     }
-    CondensedCore fresh;
-    ASSERT_TRUE(fresh.Build(problem, keys, edges, {&shifted[0], &shifted[1]}).ok());
-    LinearizedMarginal marginal;
-    ASSERT_TRUE(fresh.Marginal(keep, &marginal).ok());
-    EXPECT_EQ(core.kept().keys, marginal.keys);
-    // Numeric differentiation of the chart limits SE(3) to about 1e-9.
-    EXPECT_LT(RelativeDifference(core.kept().information, marginal.information), 1e-8);
-    EXPECT_LT(RelativeDifference(core.kept().gradient, marginal.gradient), 1e-7);
-    EXPECT_GT(marginal.gradient.norm(), 1e-6);
+    std::vector<const LinearizedMarginal*> pointers;
+    for (const LinearizedMarginal& prior : priors) pointers.push_back(&prior);
+    const std::vector<Key> keep = {keys[3], keys[12], keys.back()};
+    CondensedCore core;
+    ASSERT_TRUE(core.Build(problem, keys, edges, pointers).ok());
+    ASSERT_TRUE(core.Factorize(keep).ok());
+    ASSERT_TRUE(core.CondenseOnto(keep).ok());
+    Nudge(&problem, keep, 0.03);
+    std::vector<LinearizedMarginal> shifted = priors;
+    for (int round = 0; round < 2; ++round) {  // the second reuses the reused part
+      ASSERT_TRUE(core.Relinearize(&problem).ok());
+      std::vector<const LinearizedMarginal*> shifted_pointers;
+      for (size_t p = 0; p < priors.size(); ++p) {
+        shifted[p] = NumericReexpression(problem, priors[p]);
+        shifted_pointers.push_back(&shifted[p]);
+      }
+      CondensedCore fresh;
+      ASSERT_TRUE(fresh.Build(problem, keys, edges, shifted_pointers).ok());
+      LinearizedMarginal marginal;
+      ASSERT_TRUE(fresh.Marginal(keep, &marginal).ok());
+      EXPECT_EQ(core.kept().keys, marginal.keys);
+      // Numeric differentiation of the chart limits SE(3) to about 1e-9.
+      EXPECT_LT(RelativeDifference(core.kept().information, marginal.information), 1e-8)
+          << priors.size() << " priors, round " << round;
+      EXPECT_LT(RelativeDifference(core.kept().gradient, marginal.gradient), 1e-7)
+          << priors.size() << " priors, round " << round;
+      EXPECT_GT(marginal.gradient.norm(), 1e-6);
+    }
   }
 }
 
