@@ -5,8 +5,7 @@
 #include <utility>
 #include <vector>
 
-#include <Eigen/Cholesky>
-
+#include "estimator/linear/dense_cholesky.h"
 #include "estimator/symmetric_eigen.h"
 
 namespace csslam {
@@ -49,10 +48,22 @@ bool ScaleInformedBlock(const Eigen::MatrixXd& information, InformedBlock* block
 // (cond(Ã) <= m / τ, so its Cholesky factor is accurate); false when it has none.
 bool HalfInverseQuadratic(const Eigen::MatrixXd& scaled_block,
                           const Eigen::VectorXd& scaled_gradient, double* constant) {
-  const Eigen::LLT<Eigen::MatrixXd> llt(scaled_block);
-  if (llt.info() != Eigen::Success) return false;
-  *constant = 0.5 * llt.matrixL().solve(scaled_gradient).squaredNorm();
+  Eigen::MatrixXd factor = scaled_block;
+  DenseCholesky cholesky;
+  if (!cholesky.Factor(&factor)) return false;
+  *constant = 0.5 * cholesky.matrixL().solve(scaled_gradient).squaredNorm();
   return std::isfinite(*constant);
+}
+
+// Whether every eigenvalue of the scaled block is above τ: Λ̃ − τI has a Cholesky
+// factor. Both factors here are LAPACK's (DenseCholesky). Why not Eigen's LLT: built
+// for a portable x86-64 it took about twice as long, and these factors come with every
+// floor of a device's condensed prior (up to 600 dimensions, inside its step) and of
+// its dense summary prior (1,800; bench/RESULTS.md, "Right in 3D, seventh round").
+bool AboveFloor(const Eigen::MatrixXd& scaled, double relative_floor) {
+  Eigen::MatrixXd shifted = scaled;
+  shifted.diagonal().array() -= relative_floor;
+  return DenseCholesky().Factor(&shifted);
 }
 
 }  // namespace
@@ -76,9 +87,7 @@ bool FloorMarginalOnAllDirections(const LinearizedMarginal& marginal, double rel
   for (int a = 0; a < m; ++a) scaled_gradient[a] = scale[a] * marginal.gradient[informed[a]];
   if (m == n) {
     // Λ̃ − τI positive definite: every eigenvalue is at least τ already.
-    const Eigen::LLT<Eigen::MatrixXd> above(scaled -
-                                            relative_floor * Eigen::MatrixXd::Identity(n, n));
-    if (above.info() == Eigen::Success) {
+    if (AboveFloor(scaled, relative_floor)) {
       double c = 0.0;
       if (constant != nullptr && !HalfInverseQuadratic(scaled, scaled_gradient, &c)) {
         return false;
