@@ -309,17 +309,13 @@ Status CondensedCore::BuildModel(const GraphProblem& problem, std::vector<Key> v
       }
     }
   }
-  // Through the shared assembly (fixed-size products per relative-pose factor), unless
-  // Recenter needs each factor's tangent Jacobians kept.
-  const Status linearized =
-      options_.keep_jacobians
-          ? AddFactorNormalEquations(
-                problem, factors_, Placement(), &gradient_,
-                [&](int row, int col, const Eigen::MatrixXd& ja, const Eigen::MatrixXd& jb) {
-                  add_block(row, col, ja.transpose() * jb);
-                },
-                &jacobians_)
-          : AddNormalEquations(problem, factors_, Placement(), &gradient_, add_block);
+  const Status linearized = AddFactorNormalEquations(
+      problem, factors_, Placement(), &gradient_,
+      // Column-major copies of the blocks: the core's JᵀJ rounds as it always has.
+      [&](int row, int col, const Eigen::MatrixXd& ja, const Eigen::MatrixXd& jb) {
+        add_block(row, col, ja.transpose() * jb);
+      },
+      options_.keep_jacobians ? &jacobians_ : nullptr);
   if (!linearized.ok()) return Status::Error("core: " + linearized.message());
   const TangentPlacement prior_placement = [this](Key key) {
     const auto offset = prior_offset_.find(key);
