@@ -23,18 +23,37 @@ void DeviceSolver::ClearCore() {
   core_factors_.clear();
   kept_.clear();
   floored_kept_ = LinearizedMarginal();
+  live_prior_floored_ = false;
 }
 
 void DeviceSolver::RefreshLivePrior() {
   if (options_.condensed_prior_floor <= 0.0) return;
-  if (core_.kept().empty() ||
-      !FloorMarginalOnAllDirections(core_.kept(), options_.condensed_prior_floor,
-                                    &floored_kept_)) {
-    floored_kept_ = core_.kept();
-  }
+  live_prior_floored_ =
+      !core_.kept().empty() && FloorMarginalOnAllDirections(core_.kept(),
+                                                            options_.condensed_prior_floor,
+                                                            &floored_kept_);
+  if (!live_prior_floored_) floored_kept_ = core_.kept();
 }
 
-const LinearizedMarginal& DeviceSolver::LivePrior() const {
+void DeviceSolver::RecenterLivePrior() {
+  if (options_.condensed_prior_floor <= 0.0) return;
+  const LinearizedMarginal& kept = core_.kept();
+  if (!live_prior_floored_ || floored_kept_.keys != kept.keys) {
+    RefreshLivePrior();
+    return;
+  }
+  // What FloorMarginalOnAllDirections returns for kept() now: Λ' depends on Λ alone,
+  // which Recenter kept; g on the coordinates Λ informs (a diagonal entry above 1e-12
+  // of the largest), zero elsewhere; the new point.
+  const Eigen::VectorXd diagonal = kept.information.diagonal();
+  const double largest = std::max(diagonal.maxCoeff(), 0.0);
+  for (int i = 0; i < kept.TangentDimension(); ++i) {
+    floored_kept_.gradient[i] = diagonal[i] > 1e-12 * largest ? kept.gradient[i] : 0.0;
+  }
+  floored_kept_.linearization_point = kept.linearization_point;
+}
+
+const LinearizedMarginal& DeviceSolver::live_prior() const {
   return options_.condensed_prior_floor > 0.0 ? floored_kept_ : core_.kept();
 }
 
@@ -221,8 +240,8 @@ bool DeviceSolver::RelinearizeIfNeeded(GraphProblem* problem, double threshold,
 bool DeviceSolver::RelinearizeCore(GraphProblem* problem, bool recenter) {
   ++relinearizations_;
   const ScopedTimer timer(&relinearization_time_s_);
-  Status status = recenter && core_.factorized() ? core_.Recenter(problem)
-                                                 : core_.Relinearize(problem);
+  const bool recentering = recenter && core_.factorized();
+  Status status = recentering ? core_.Recenter(problem) : core_.Relinearize(problem);
   if (status.ok() && !core_.factorized()) {
     // Eliminated model: condense again onto the same T.
     const std::set<Key> kept = kept_;
@@ -234,7 +253,11 @@ bool DeviceSolver::RelinearizeCore(GraphProblem* problem, bool recenter) {
     ClearCore();
     return false;
   }
-  RefreshLivePrior();
+  if (recentering) {
+    RecenterLivePrior();
+  } else {
+    RefreshLivePrior();
+  }
   return true;
 }
 
@@ -258,7 +281,7 @@ void DeviceSolver::SolveLive(GraphProblem* problem, const std::vector<FactorId>&
                              const std::function<bool()>& stop_after_step) {
   variables.insert(kept_.begin(), kept_.end());
   SolveDirect(problem, live, std::vector<Key>(variables.begin(), variables.end()),
-              &LivePrior(), options, summary, stop_after_step);
+              &live_prior(), options, summary, stop_after_step);
 }
 
 std::int64_t DeviceSolver::Bytes() const { return core_.empty() ? 0 : core_.Bytes(); }

@@ -71,12 +71,13 @@ struct DeviceSolverOptions {
   // it the first step after a summary relinearized inline (57 of M3500 temporal's 81).
   bool relinearize_core_after_summary = true;
   // The condensed prior onto T as the live solve sees it: floored at this on every
-  // direction of its unit-diagonal form (FloorMarginalOnAllDirections: SquareRootOfMarginal's
-  // FloorScope::kAllDirections from the eigenpairs below the floor); 0: as condensed. Why: condensing concentrates the core's weak
-  // directions on T (on parking-garage 1e-7 of the largest eigenvalue), flat in the
-  // frozen model but not in the factors it stands for, and the live solve slid metres
-  // along them where the whole window's solve did not (bench/RESULTS.md, "Right in 3D,
-  // second round").
+  // direction of its unit-diagonal form (FloorMarginalOnAllDirections: FloorScope::
+  // kAllDirections from the eigenpairs below the floor; after a recentering, which
+  // keeps Λ_T, from the last floor's Λ'); 0: as condensed. Why: condensing concentrates
+  // the core's weak directions on T (on parking-garage 1e-7 of the largest eigenvalue),
+  // flat in the frozen model but not in the factors it stands for, and the live solve
+  // slid metres along them where the whole window's solve did not (bench/RESULTS.md,
+  // "Right in 3D, second round").
   double condensed_prior_floor = 0.0;
 };
 
@@ -126,6 +127,11 @@ class DeviceSolver {
   // relinearize_rotation_rad. True when it did.
   bool RelinearizeAfterAnswer(GraphProblem* problem);
 
+  // The core's marginal onto T as condensed (empty without a core), and as the live
+  // solve sees it (floored when condensed_prior_floor > 0).
+  const LinearizedMarginal& condensed_prior() const { return core_.kept(); }
+  const LinearizedMarginal& live_prior() const;
+
   // Bytes of the core model and the condensed prior.
   std::int64_t Bytes() const;
 
@@ -160,7 +166,11 @@ class DeviceSolver {
   // After T or the core's point changed: the condensed prior the live solve sees
   // (core_.kept(), floored when condensed_prior_floor > 0).
   void RefreshLivePrior();
-  const LinearizedMarginal& LivePrior() const;
+  // After Recenter (Λ_T kept, g_T and the point moved): the same prior as
+  // RefreshLivePrior without a new floor, from the last one's Λ'. Why: the floor's
+  // eigenpairs (28-35 ms at T's 600 dimensions) came twice per recentered step
+  // (bench/RESULTS.md, "Right in 3D, seventh round").
+  void RecenterLivePrior();
 
   // The largest rotation (rad) of a kept core variable away from the core's point.
   double KeptRotation(const GraphProblem& problem) const;
@@ -170,7 +180,8 @@ class DeviceSolver {
   CondensedCore core_;
   std::unordered_set<FactorId> core_factors_;  // left out of the solve
   std::set<Key> kept_;                          // T; the core on T: core_.kept()
-  LinearizedMarginal floored_kept_;             // core_.kept() floored (LivePrior)
+  LinearizedMarginal floored_kept_;             // core_.kept() floored (live_prior)
+  bool live_prior_floored_ = false;             // floored_kept_ is a floor, not a copy
   int relinearizations_ = 0;
   double relinearization_time_s_ = 0.0;
 };

@@ -4,7 +4,7 @@
 // one an unsettled solver reaches after its own relinearizations. And its first solve
 // ended at the inline relinearization (InlineRelinearization::kStopAndResolve), the same
 // answer; and an inline recentering (kRecenter) caught up after the answer; and the
-// relinearizations' timings.
+// relinearizations' timings. And the floored condensed prior after a recentering.
 
 #include "offload/device_solver.h"
 
@@ -19,6 +19,7 @@
 #include "datasets/pose_graph.h"
 #include "datasets/synthetic.h"
 #include "estimator/core_condensation.h"
+#include "estimator/eigenvalue_floor.h"
 #include "estimator/graph_problem.h"
 #include "estimator/linearized_marginal.h"
 #include "estimator/marginalization.h"
@@ -309,6 +310,46 @@ TEST(DeviceSolverTest, TheCondensedPriorFloorIsTheFlooredMarginalOntoT) {
   // The core variables outside T stay where both left them (the server's values).
   EXPECT_LT(LargestDifference(floored.scenario.problem, reference.problem), 1e-6);
   EXPECT_GT(LargestDifference(plain.scenario.problem, reference.problem), 1e-3);
+}
+
+// A recentering inside the step keeps Λ_T, so the live solve's floored prior is
+// refreshed without a new floor: it must be exactly what flooring the recentered
+// marginal gives (the same Λ', g on the informed coordinates, the new point).
+TEST(DeviceSolverTest, TheFlooredPriorAfterARecenteringIsTheFloorOfTheRecenteredMarginal) {
+  constexpr double kFloor = 0.3;
+  DeviceSolverOptions options;
+  options.relinearize_core_after_summary = false;
+  options.relinearize_rotation_rad = 10.0;  // nothing in full after the answer
+  options.inline_relinearization = InlineRelinearization::kRecenter;
+  options.condensed_prior_floor = kFloor;
+  SolverOnScenario recentering(options);
+  ASSERT_TRUE(recentering.solver.has_core());
+  const LinearizedMarginal before = recentering.solver.live_prior();
+  LinearizedMarginal floor_before;
+  ASSERT_TRUE(FloorMarginalOnAllDirections(recentering.solver.condensed_prior(), kFloor,
+                                           &floor_before));
+  ASSERT_GT((floor_before.information - recentering.solver.condensed_prior().information)
+                .cwiseAbs()
+                .maxCoeff(),
+            1e-6);  // the floor raises some direction
+  recentering.Solve();
+  ASSERT_GE(recentering.solver.relinearizations(), 1);  // recentered inside the step
+  ASSERT_TRUE(recentering.solver.has_core());
+  const LinearizedMarginal& condensed = recentering.solver.condensed_prior();
+  EXPECT_EQ(condensed.keys, before.keys);
+  LinearizedMarginal expected;
+  ASSERT_TRUE(FloorMarginalOnAllDirections(condensed, kFloor, &expected));
+  const LinearizedMarginal& live = recentering.solver.live_prior();
+  EXPECT_EQ(live.keys, expected.keys);
+  EXPECT_EQ(live.types, expected.types);
+  EXPECT_EQ(live.information, expected.information);
+  EXPECT_EQ(live.gradient, expected.gradient);
+  EXPECT_EQ(live.linearization_point, expected.linearization_point);
+  // The recentering moved the point and the linear term, not the curvature.
+  EXPECT_EQ(live.information, before.information);
+  EXPECT_GT((live.gradient - before.gradient).cwiseAbs().maxCoeff(), 1e-9);
+  EXPECT_GT((live.linearization_point - before.linearization_point).cwiseAbs().maxCoeff(),
+            1e-9);
 }
 
 }  // namespace
