@@ -4,39 +4,45 @@
 # (--wal=postgresql://...), four devices connecting through HAProxy only. Mid-run the
 # server holding the most devices is killed (SIGKILL); once its devices have moved, the
 # busiest survivor is drained (SIGUSR1: health NOT_SERVING, stop after --drain_s).
-# Checked at the end (and the devices' accuracy reported against an undisturbed run):
+# Checked at the end:
 #  - every device answered every step, its history whole, every step durably acked;
 #  - every step a device saw durably acknowledged before the kill was in the database
 #    right after it (queried then), and was restored by the server the device reached
 #    next (its "restored device ..." line); the same for the drain;
 #  - every exported map holds every pose and every edge of its data set, and the
-#    database's csslam_maps holds the same two files' contents; no session log is left.
+#    database's csslam_maps holds the same two files' contents; no session log is left;
+#  - no summary refused as missing a separator;
+#  - accuracy: each device's mean error from the kill to the end within 10% (or 1 cm)
+#    of an undisturbed run's over the same steps (STRICT_ACCURACY=0: reported only).
 #   scripts/fleet_test.sh [OUT=out/fleet]
 # MODE=list: the same without HAProxy and PostgreSQL, for comparison: the devices spread
 # themselves over --server=a,b,c and each server logs to files of its own (--wal_dir);
 # the figures are printed, the checks are not enforced (a moved device starts afresh).
 # TLS=1 (default): HAProxy terminates TLS (a self-signed certificate for 127.0.0.1),
-# devices connect with --tls_ca (one without it is checked not to connect); TLS=0: plaintext HTTP/2. REALTIME (default 0.05:
-# a step every 0.4 s, so that a cycle of M3500's loop closures on this loaded machine
-# still lands within the hold below).
-# Accuracy: every server here and the undisturbed run's run with --summary_hold_steps=HOLD
-# (default 3): each summary lands HOLD steps after its step whatever the machine's load,
-# so that the two runs differ by the failover, not by when this machine's scheduler let
-# a cycle finish; the mean error from the kill to the end is compared with the
-# undisturbed run's over the same steps, within 10% (1 cm of slack) reported for every
-# device that kept to its clock, a failure (naming the device and its two errors) only
-# with STRICT_ACCURACY=1: the drained server's unsent summaries go with the session to
+# devices connect with --tls_ca (one without it is checked not to connect); TLS=0:
+# plaintext HTTP/2.
+# The undisturbed run: the same four devices against one more server (no proxy, no
+# fault, its own file log), started with the fleet's devices and run beside them, so
+# that both meet the same load (a reference run afterwards met another machine: round
+# 7's misses); the fleet's devices start once HAProxy has every server in its rotation
+# (else a device's first steps went offline), the kill's and the drain's times count
+# from their first steps. Every server runs with --summary_hold_steps=HOLD (default 3):
+# the summary of step s lands at the device's step s + HOLD in both runs as long as its
+# cycle is done by then, and REALTIME (default 0.025: a step every 0.8 s) leaves
+# M3500's loop-closure cycles that margin on this loaded 2-core machine (at 0.05 they
+# missed it under load and the two runs' summaries fell apart: bench/RESULTS.md, "Fleet
+# (issue 26)", round 8), so the two runs differ by the failover. Every device is
+# compared, whether or not it kept its clock (the hold ties summaries to steps); the
+# columns "late" (steps taken a step period late) and "schedule" (steps from the kill
+# whose newest summary differs between the runs) say how far the load and the
+# failover moved them. The drained server's unsent summaries go with the session to
 # the next server, a spatial or SE(3) session's too when the device's Hello names the
 # last summary sent or one of the few sent before it (those after it are sent again:
-# the cut stream lost them; Session::Attach), and the column "hand-over" says which
-# (kept, resent N, discarded); a temporal device's accuracy still swings with this
-# loaded machine's late steps (bench/RESULTS.md, "Fleet (issue 26)", rounds 3-7).
-# A summary refused as missing a separator fails the test (a restored session's record
-# of what the device holds: Server::DeviceResumed). HOLD=0:
-# summaries as they come (the comparison then swings by more than 10% run to run:
-# bench/RESULTS.md, "Fleet (issue 26)"). The fleet's servers replay a restored history
-# in one cycle with the device's resend; a resent history without a log still goes in
-# chunks of CATCH_UP steps (--catch_up_chunk_steps, default 30 here, 10 by default).
+# the cut stream lost them; Session::Attach); the column "hand-over" says which (kept,
+# resent N, discarded). HOLD=0: summaries as they come (the comparison then swings by
+# more than 10% run to run). The fleet's servers replay a restored history in one
+# cycle with the device's resend; a resent history without a log still goes in chunks
+# of CATCH_UP steps (--catch_up_chunk_steps, default 30 here, 10 by default).
 # Needs a build (APPS=DIR, default build/apps), haproxy and PostgreSQL (setup.sh);
 # runs itself under net/test/with_postgres.sh. Also a ctest case (fleet_failover).
 set -euo pipefail
@@ -48,7 +54,7 @@ out=${1:-out/fleet}
 apps=${APPS:-build/apps}
 tls=${TLS:-1}
 mode=${MODE:-fleet}
-realtime=${REALTIME:-0.05}
+realtime=${REALTIME:-0.025}
 hold=${HOLD:-3}
 catch_up=${CATCH_UP:-30}
 # The drained server stops this long after the signal: longer than HAProxy takes to mark
@@ -61,7 +67,7 @@ drain_s=${DRAIN_S:-5}
 # steps in, whatever REALTIME.
 phase_s=$(python3 -c "print(0.4 / $realtime)")
 # DRAIN_AFTER_S: the drain this long after the kill instead (to land the hand-over on
-# given steps: 11.5 s at REALTIME 0.05 puts M3500's on its loop closures, steps 60-68).
+# given steps: 23 s at REALTIME 0.025 puts M3500's on its loop closures, steps 60-68).
 drain_after_s=${DRAIN_AFTER_S:-$phase_s}
 data=datasets/data
 command -v haproxy > /dev/null || { echo "fleet_test: no haproxy (scripts/setup.sh)"; exit 1; }
@@ -108,6 +114,17 @@ start_server() {  # NAME
   die "server $1 did not listen"
 }
 for s in s1 s2 s3; do start_server $s; done
+# The undisturbed reference: one server, no proxy, no fault, the same flags but its own
+# file log, run at the same time as the fleet (its devices start with the fleet's), so
+# that both see the same load: a reference run after the fleet met another machine.
+"$apps/csslam_server" --listen=127.0.0.1:0 --wal="file:$out/wal_base" \
+  --summary_hold_steps="$hold" --catch_up_chunk_steps="$catch_up" > "$out/base.out" \
+  2> "$out/base.err" &
+base_pid=$!
+pids+=("$base_pid")
+for _ in $(seq 1 300); do grep -q "listening on" "$out/base.out" 2>/dev/null && break; sleep 0.05; done
+base_port=$(sed -n 's/.*listening on 127.0.0.1:\([0-9]*\).*/\1/p' "$out/base.out")
+[ -n "$base_port" ] || die "the undisturbed run's server did not listen"
 
 if [ "$mode" = fleet ]; then
   proxy_port=$(free_port)
@@ -123,22 +140,39 @@ if [ "$mode" = fleet ]; then
   export CSSLAM_LISTEN=127.0.0.1:$proxy_port CSSLAM_HEALTH=$(cd "$apps" && pwd)/csslam_health
   export CSSLAM_SERVER1=127.0.0.1:${server_port[s1]} CSSLAM_SERVER2=127.0.0.1:${server_port[s2]}
   export CSSLAM_SERVER3=127.0.0.1:${server_port[s3]}
+  export CSSLAM_STATS_SOCKET=$out/haproxy.sock
   haproxy -db -f deploy/haproxy.cfg > "$out/haproxy.out" 2> "$out/haproxy.err" &
   pids+=("$!")
   proxy_pid=$!
-  for _ in $(seq 1 100); do
-    python3 -c "import socket; socket.create_connection(('127.0.0.1', $proxy_port), 0.2)" \
-      2>/dev/null && break
+  # Every server in the rotation (two passed health checks) before a device starts: a
+  # device that connected late would take its first steps offline, which the reference's
+  # devices do not.
+  up=0
+  for _ in $(seq 1 300); do
+    up=$(python3 - "$CSSLAM_STATS_SOCKET" <<'PY' 2>/dev/null || echo 0
+import socket, sys
+s = socket.socket(socket.AF_UNIX)
+s.connect(sys.argv[1])
+s.sendall(b"show stat\n")
+data = b""
+while chunk := s.recv(65536):
+    data += chunk
+rows = [l.split(",") for l in data.decode().splitlines() if l.startswith("csslam_servers,s")]
+print(sum(r[17] == "UP" for r in rows))
+PY
+)
+    [ "$up" = 3 ] && break
     kill -0 $proxy_pid 2>/dev/null || die "haproxy exited"
     sleep 0.1
   done
+  [ "$up" = 3 ] || die "HAProxy did not take the three servers into its rotation ($up up)"
 fi
 
 devices=()
 files=()
 device_pids=()
-# start_devices PREFIX ADDRESS [FLAGS...]: the four devices, about 120 steps each (~48 s
-# at REALTIME 0.05); their JSON as PREFIXNAME.json, their CSVs in PREFIXtraj/.
+# start_devices PREFIX ADDRESS [FLAGS...]: the four devices, about 120 steps each (~96 s
+# at REALTIME 0.025); their JSON as PREFIXNAME.json, their CSVs in PREFIXtraj/.
 start_devices() {
   local prefix=$1 address=$2; shift 2
   devices=()
@@ -173,6 +207,9 @@ if [ "$mode" = fleet ]; then
 else
   start_devices "" "127.0.0.1:${server_port[s1]},127.0.0.1:${server_port[s2]},127.0.0.1:${server_port[s3]}"
 fi
+fleet_pids=("${device_pids[@]}")
+start_devices base_ 127.0.0.1:$base_port
+base_pids=("${device_pids[@]}")
 
 # The server each device's session is on now (its latest "opened"/"resumed" line).
 holders() {  # prints "SERVER COUNT" for each live server
@@ -196,6 +233,12 @@ PY
 }
 busiest() { holders "$@" | sort -k2,2nr -k1,1 | head -1 | cut -d' ' -f1; }
 
+# The kill's and the drain's times count from the devices' first steps (a device loads
+# its dataset first: seconds under load).
+for _ in $(seq 1 1200); do
+  [ "$(holders s1 s2 s3 | awk '{n += $2} END {print n}')" = 4 ] && break
+  sleep 0.05
+done
 sleep "$phase_s"
 victim=$(busiest s1 s2 s3)
 echo "devices per server before the kill: $(holders s1 s2 s3 | tr '\n' ' ')"
@@ -223,7 +266,7 @@ wait "${server_pid[$drained]}" || die "the drained server $drained exited with s
 grep -q "csslam_server: stopped" "$out/$drained.err" || die "$drained did not stop cleanly"
 last=
 for s in "${survivors[@]}"; do [ "$s" != "$drained" ] && last=$s; done
-for p in "${device_pids[@]}"; do wait "$p" || die "a device exited with status $?"; done
+for p in "${fleet_pids[@]}"; do wait "$p" || die "a device exited with status $?"; done
 kill -TERM "${server_pid[$last]}"
 wait "${server_pid[$last]}" || die "server $last exited with status $?"
 if [ "$mode" = fleet ]; then
@@ -233,16 +276,7 @@ if [ "$mode" = fleet ]; then
   kill -TERM $proxy_pid
 fi
 
-# The same four devices undisturbed, for their accuracy: one server, no proxy, no fault.
-"$apps/csslam_server" --listen=127.0.0.1:0 --summary_hold_steps="$hold" > "$out/base.out" \
-  2> "$out/base.err" &
-base_pid=$!
-pids+=("$base_pid")
-for _ in $(seq 1 300); do grep -q "listening on" "$out/base.out" 2>/dev/null && break; sleep 0.05; done
-base_port=$(sed -n 's/.*listening on 127.0.0.1:\([0-9]*\).*/\1/p' "$out/base.out")
-[ -n "$base_port" ] || die "the undisturbed run's server did not listen"
-start_devices base_ 127.0.0.1:$base_port
-for p in "${device_pids[@]}"; do wait "$p" || die "an undisturbed device exited with status $?"; done
+for p in "${base_pids[@]}"; do wait "$p" || die "an undisturbed device exited with status $?"; done
 kill -TERM $base_pid
 wait $base_pid || die "the undisturbed run's server exited with status $?"
 
@@ -250,7 +284,7 @@ python3 - "$out" "$mode" "$victim" "$kill_t" "$drained" "$drain_t" "$last" "${de
 import collections, csv, json, os, re, sys
 out, mode, victim, kill_t, drained, drain_t, last = sys.argv[1:8]
 kill_t, drain_t = float(kill_t), float(drain_t)
-strict = os.environ.get("STRICT_ACCURACY", "0") == "1"
+strict = os.environ.get("STRICT_ACCURACY", "1") != "0"
 rest = sys.argv[8:]
 n = len(rest) // 2
 devices, datasets = rest[:n], dict(zip(rest[:n], rest[n:]))
@@ -276,7 +310,8 @@ def moved(d, server):
 print(f"killed {victim}, drained {drained}, ended on {last}")
 print(f"{'device':>8} {'acked@kill':>10} {'in db':>6} {'restored':>9} {'acked@drain':>11} "
       f"{'restored':>9} {'steps':>6} {'answered':>8} {'durable':>8} {'poses':>11} {'edges':>11} "
-      f"{'offline':>7} {'lag':>7} {'after kill m':>15} {'whole run m':>15} {'hand-over':>10}")
+      f"{'offline':>7} {'lag':>7} {'late':>7} {'schedule':>8} {'after kill m':>15} "
+      f"{'whole run m':>15} {'hand-over':>10}")
 totals = collections.Counter()
 for d in devices:
     j = json.load(open(f"{out}/{d}.json"))
@@ -371,17 +406,17 @@ for d in devices:
         ok = False
     within = error <= max(1.10 * base, base + 0.01)
     totals["accuracy_within"] += within
-    # The comparison holds a summary to a step of the device's clock: a device that fell
-    # behind its clock (more than 5% of its steps over a step period late: a machine too
-    # loaded for the run) voids it, which is said, not failed.
+    # Every device is compared: the reference ran at the same time, under the same load,
+    # and the summaries' hold ties each to a step, not to the clock. Reported: the steps
+    # taken more than a step period late (a loaded machine), and the steps from the kill
+    # on whose newest summary differs between the two runs (the failover's outages and
+    # the hand-over, or a cycle later than the hold here or there).
     def late(series):
         return sum(float(row["time_s"]) - i * 0.02 > 0.02 for i, row in enumerate(series))
-    comparable = max(late(rows[d]), late(base_rows[d])) <= 0.05 * steps
-    if not comparable:
-        totals["not_comparable"] += 1
-        print(f"  {d}: {late(rows[d])} / {late(base_rows[d])} steps taken late (fleet / "
-              f"undisturbed): off its clock, the accuracy comparison is not made")
-    if not within and comparable and strict:
+    lates = f"{late(rows[d])}/{late(base_rows[d])}"
+    schedule = sum(a["last_summary_step"] != b["last_summary_step"]
+                   for a, b in zip(rows[d][first:], base_rows[d][first:]))
+    if not within and strict:
         ok = False
         print(f"  {d}: FAIL: mean error after the kill {error:.3f} m against {base:.3f} m "
               f"undisturbed over the same steps: more than 10% (and 1 cm) worse "
@@ -390,17 +425,18 @@ for d in devices:
     print(f"{d:>8} {ak + 1:>10} {in_db:>6} {rk:>9} {ad + 1:>11} {rd:>9} {steps:>6} {answered:>8} "
           f"{link['durable_through'] + 1:>8} {len(got_poses):>5}/{len(poses):<5} "
           f"{sum(got_edges.values()):>5}/{sum(edges.values()):<5} {offline:>7} "
-          f"{lag:>3}/{base_lag:<3} {error:>7.3f}/{base:<7.3f} {whole:>7.3f}/{base_whole:<7.3f} "
+          f"{lag:>3}/{base_lag:<3} {lates:>7} {schedule:>8} {error:>7.3f}/{base:<7.3f} "
+          f"{whole:>7.3f}/{base_whole:<7.3f} "
           f"{decision:>10}")
     if (answered != steps or link["history_truncated"] or link["durable_through"] != steps - 1
             or got_poses != poses or got_edges != edges):
         ok = False
 print(f"accuracy after the kill within 10% of the undisturbed run over the same steps: "
-      f"{totals['accuracy_within']} of {len(devices)} devices"
-      f"{'' if not totals['not_comparable'] else ' (' + str(totals['not_comparable']) + ' not comparable)'}"
-      f"; {totals['offline']} steps "
+      f"{totals['accuracy_within']} of {len(devices)} devices; {totals['offline']} steps "
       f"taken offline in all (lag: the most steps a device's newest summary was behind, "
-      f"fleet/undisturbed; errors fleet/undisturbed); {totals['rejected']} summaries rejected")
+      f"fleet/undisturbed; late: steps taken a step period late, fleet/undisturbed; "
+      f"schedule: steps from the kill whose newest summary differs; errors "
+      f"fleet/undisturbed); {totals['rejected']} summaries rejected")
 print(f"kill: {totals['acked_kill']} steps acknowledged by the killed server's sessions, "
       f"{totals['restored_kill']} restored after it; drain: {totals['acked_drain']} acknowledged, "
       f"{totals['restored_drain']} restored, {totals['handed_over']} summaries and packages "
