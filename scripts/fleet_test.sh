@@ -28,8 +28,8 @@
 # (else a device's first steps went offline), the kill's and the drain's times count
 # from their first steps. Every server runs with --summary_hold_steps=HOLD (default 3):
 # the summary of step s lands at the device's step s + HOLD in both runs as long as its
-# cycle is done by then, and REALTIME (default 0.025: a step every 0.8 s) leaves
-# M3500's loop-closure cycles that margin on this loaded 2-core machine (at 0.05 they
+# cycle is done by then, and REALTIME (default 0.0125: a step every 1.6 s) leaves
+# M3500's loop-closure cycles that margin on this loaded 2-core machine (at 0.05 and 0.025 they
 # missed it under load and the two runs' summaries fell apart: bench/RESULTS.md, "Fleet
 # (issue 26)", round 8), so the two runs differ by the failover. Every device is
 # compared, whether or not it kept its clock (the hold ties summaries to steps); the
@@ -54,7 +54,7 @@ out=${1:-out/fleet}
 apps=${APPS:-build/apps}
 tls=${TLS:-1}
 mode=${MODE:-fleet}
-realtime=${REALTIME:-0.025}
+realtime=${REALTIME:-0.0125}
 hold=${HOLD:-3}
 catch_up=${CATCH_UP:-30}
 # The drained server stops this long after the signal: longer than HAProxy takes to mark
@@ -67,7 +67,7 @@ drain_s=${DRAIN_S:-5}
 # steps in, whatever REALTIME.
 phase_s=$(python3 -c "print(0.4 / $realtime)")
 # DRAIN_AFTER_S: the drain this long after the kill instead (to land the hand-over on
-# given steps: 23 s at REALTIME 0.025 puts M3500's on its loop closures, steps 60-68).
+# given steps: 46 s at REALTIME 0.0125 puts M3500's on its loop closures, steps 60-68).
 drain_after_s=${DRAIN_AFTER_S:-$phase_s}
 data=datasets/data
 command -v haproxy > /dev/null || { echo "fleet_test: no haproxy (scripts/setup.sh)"; exit 1; }
@@ -171,8 +171,8 @@ fi
 devices=()
 files=()
 device_pids=()
-# start_devices PREFIX ADDRESS [FLAGS...]: the four devices, about 120 steps each (~96 s
-# at REALTIME 0.025); their JSON as PREFIXNAME.json, their CSVs in PREFIXtraj/.
+# start_devices PREFIX ADDRESS [FLAGS...]: the four devices, about 120 steps each (~190 s
+# at REALTIME 0.0125); their JSON as PREFIXNAME.json, their CSVs in PREFIXtraj/.
 start_devices() {
   local prefix=$1 address=$2; shift 2
   devices=()

@@ -43,6 +43,12 @@ add_test(NAME fleet_failover
   COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/fleet_test.sh ${PROJECT_BINARY_DIR}/fleet_test)
 set_tests_properties(fleet_failover PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE LABELS network
   ENVIRONMENT "APPS=${PROJECT_BINARY_DIR}/apps")
+# README's "Deploying a fleet" block as typed, as root (scripts/readme_fleet_test.sh): its
+# fixed ports and /var/tmp/csslam-db, so alone.
+add_test(NAME readme_fleet
+  COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/readme_fleet_test.sh ${PROJECT_BINARY_DIR}/readme_fleet)
+set_tests_properties(readme_fleet PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE LABELS network
+  ENVIRONMENT "BUILD=${PROJECT_BINARY_DIR}")
 # The session logs survive the database host: a synchronous standby promoted after the
 # primary is killed mid-run; the server's session log reconnects (scripts/standby_test.sh).
 add_test(NAME fleet_standby

@@ -70,7 +70,7 @@ for block in re.findall(r"```[a-z]*\n(.*?)```", readme, re.S):
     if "csslam_" not in block:
         continue  # the main job and the test suite: what CI runs anyway
     if block.startswith("# fleet"):
-        continue  # a database and HAProxy: scripts/fleet_test.sh runs them (ctest fleet_failover)
+        continue  # root, a database and HAProxy: scripts/readme_fleet_test.sh (ctest readme_fleet)
     port = free_port()
     lines = re.sub(r"\\\n\s*", " ", block).splitlines()
     background = []
