@@ -37,8 +37,8 @@ add_test(NAME postgres_step_log_test
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/with_postgres.sh $<TARGET_FILE:postgres_step_log_test>)
 set_tests_properties(postgres_step_log_test PROPERTIES TIMEOUT 300)
 # The fleet (issue 26): PostgreSQL, HAProxy with TLS, three servers, four devices; one
-# server killed, another drained: no acknowledged step lost (scripts/fleet_test.sh; the
-# accuracy after the failover against an undisturbed run's is reported).
+# server killed, another drained: no acknowledged step lost, and each device's accuracy
+# after the kill within 10% of an undisturbed run's beside it (scripts/fleet_test.sh).
 add_test(NAME fleet_failover
   COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/fleet_test.sh ${PROJECT_BINARY_DIR}/fleet_test)
 set_tests_properties(fleet_failover PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE LABELS network
