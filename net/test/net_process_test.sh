@@ -592,7 +592,8 @@ PY
     # HAProxy (deploy/haproxy.cfg, plaintext HTTP/2) in front of three servers: each
     # device's stream goes where its csslam-device-id header hashes to, the same server
     # on every connection; a drained server (SIGUSR1) reports NOT_SERVING through the
-    # gRPC health service, leaves the rotation and stops; devices then go elsewhere.
+    # gRPC health service, leaves the rotation and stops; its devices then go elsewhere,
+    # the others stay where they were (consistent hashing).
     command -v haproxy > /dev/null || fail "no haproxy (scripts/setup.sh)"
     for s in a b c; do start_server $s --drain_s=3; done
     "$apps/csslam_health" 127.0.0.1:$PORT_a || fail "csslam_health: a is not SERVING"
@@ -634,11 +635,17 @@ PY
     grep -q "draining (SIGUSR1)" "$work/$victim.err" || fail "no drain logged"
     grep -q "csslam_server: stopped" "$work/$victim.err" || fail "the drained server did not stop cleanly"
     sleep 1.5
-    start_device d0 --server=127.0.0.1:$proxy --config=temporal --dataset="$m3500" --max_steps=20 \
-      --realtime_factor=4 --connect_timeout_s=0.5
-    wait_device d0 > /dev/null
-    check_device d0 'r["steps_answered"] == 20 and l["connections"] >= 1'
-    [ "$(where d0 | tr -d "$victim")" != "" ] || fail "d0 was not served elsewhere after the drain"
+    # Every device again: the drained server's move elsewhere, the others stay where they
+    # were (consistent hashing: a server leaving moves only its own share).
+    round
+    for d in $ids; do
+      if [ "${first[$d]}" = "$victim" ]; then
+        [ "$(where $d | tr -d "$victim")" != "" ] || fail "$d was not served elsewhere after the drain"
+      else
+        [ "$(where $d)" = "${first[$d]}" ] ||
+          fail "$d moved when $victim left: ${first[$d]} then $(where $d) (not consistent hashing)"
+      fi
+    done
     for s in a b c; do [ $s != $victim ] && stop_server $s; done
     ;;
   haproxy_tokens)
