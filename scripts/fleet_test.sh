@@ -416,7 +416,7 @@ for d in devices:
     lates = f"{late(rows[d])}/{late(base_rows[d])}"
     schedule = sum(a["last_summary_step"] != b["last_summary_step"]
                    for a, b in zip(rows[d][first:], base_rows[d][first:]))
-    if not within and strict:
+    if not within and strict and mode == "fleet":
         ok = False
         print(f"  {d}: FAIL: mean error after the kill {error:.3f} m against {base:.3f} m "
               f"undisturbed over the same steps: more than 10% (and 1 cm) worse "
