@@ -3,10 +3,12 @@
 #include <algorithm>
 #include <cstdint>
 #include <limits>
+#include <map>
 #include <optional>
 #include <set>
 #include <string>
 #include <utility>
+#include <vector>
 
 #include <glog/logging.h>
 
@@ -37,6 +39,7 @@ Session::Session(const v1::LogHeader& header, VariableType type,
       early_loop_closure_(server_options.early_loop_closure),
       server_(type, server_options),
       record_decides_summaries_(server_.RecordDecidesSummaries()),
+      device_window_(server_options.separator_size),
       log_(std::move(log)),
       validator_(type, StepLimits()) {
   CHECK_GE(options_.resent_summaries, 0);
@@ -445,6 +448,28 @@ bool Session::DeviceHolds(const v1::Summary& summary) const {
   if (history_.empty()) return true;
   const std::vector<Key>& newest = history_.back().held;
   std::set<Key> held(newest.begin(), newest.end());
+  // The device's next two steps (each as large as its newest) at its memory bound.
+  const int step_poses = static_cast<int>(history_.back().new_poses.size());
+  const int bound = 3 * device_window_;
+  if (static_cast<int>(held.size()) + 2 * step_poses > bound) {
+    const int target = std::max(device_window_, bound * 9 / 10);
+    const int gone = static_cast<int>(held.size()) + 2 * step_poses - target;
+    std::map<Key, int> arrival;  // held keys by the step that brought them
+    for (const StepMessage& step : history_) {
+      for (const Key key : step.new_poses) {
+        if (held.count(key) > 0) arrival.emplace(key, step.step);
+      }
+    }
+    std::vector<std::pair<int, Key>> oldest;
+    for (const Key key : held) {
+      const auto it = arrival.find(key);
+      oldest.emplace_back(it == arrival.end() ? -1 : it->second, key);
+    }
+    std::sort(oldest.begin(), oldest.end());
+    for (int i = 0; i < gone && i < static_cast<int>(oldest.size()); ++i) {
+      held.erase(oldest[i].second);
+    }
+  }
   held.insert(summary.reloaded().begin(), summary.reloaded().end());
   return std::all_of(summary.separators().begin(), summary.separators().end(),
                      [&](std::int64_t key) { return held.count(key) > 0; });

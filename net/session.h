@@ -245,6 +245,7 @@ class Session {
   const bool early_loop_closure_;
   Server server_;
   const bool record_decides_summaries_;  // Server::RecordDecidesSummaries
+  const int device_window_;  // W (ServerOptions::separator_size), for DeviceHolds
   // Held by the back end around RunCycle. The front end's OnStep does not take it
   // (Server allows OnStep during a cycle); FrontEnd shows the one line that would.
   std::mutex server_mutex_;
@@ -308,7 +309,12 @@ class Session {
     v1::ServerToDevice message;
   };
   int held_check_until_ = 0;
-  // Whether the newest held list holds every separator `summary` does not reload.
+  // Whether the newest held list holds every separator `summary` does not reload, less
+  // the poses the device's next step may marginalize: the summary is read after that
+  // step at the earliest (a device reads its inbox right after sending a step), and at
+  // its memory bound (DeviceOptions::max_variables, 3 W: Device::MarginalizeOldest) a
+  // step pushes its oldest poses out. Counted as gone: as many of the held list's oldest
+  // (by the step that brought them) as its next two steps could push out.
   bool DeviceHolds(const v1::Summary& summary) const;  // mutex_ held
   // The first message of outbound_ that may go now (outbound_.end() if none).
   std::deque<Outbound>::iterator FirstDue(std::chrono::steady_clock::time_point now);

@@ -12,6 +12,7 @@
 #include <map>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -42,8 +43,10 @@ struct Outage {
 
 // Steps 0 .. kOutageStep online (each step's summary applied at the next step), then
 // `offline` steps without a stream, then the resume (Hello, the resend) and 10 steps
-// online.
-Outage RunOutage(int offline) {
+// online. `late`: from the resume on, what the session lets go at a step reaches the
+// device at its next step, after that step's local marginalization (a real link: the
+// device reads its inbox right after sending a step, before the server has answered it).
+Outage RunOutage(int offline, bool late = false) {
   ManhattanOptions world;
   world.poses = (kOutageStep + offline + 12) * kPosesPerStep;
   world.seed = 5;
@@ -67,6 +70,7 @@ Outage RunOutage(int offline) {
   int last_summary = -1;  // the last the device received (Hello.last_summary_step)
   std::vector<StepMessage> buffered;  // taken offline, resent at the resume
   std::vector<SummaryMessage> queued;  // the control's
+  DeviceInbox in_flight;  // late: let go at the step before, read at this one
   const int resume = kOutageStep + 1 + offline;
   const int end = resume + 10;
   const auto deadline = [] { return std::chrono::steady_clock::now() + std::chrono::seconds(20); };
@@ -121,6 +125,7 @@ Outage RunOutage(int offline) {
           // At the resume: the first summary of the resend's steps (or later), with
           // whatever the session lets go before it.
           received = take(k == resume ? resume - 1 : k - 1);
+          if (late && k >= resume) std::swap(received, in_flight);
           return received;
         },
         &device);
@@ -176,6 +181,18 @@ TEST(SessionOutageTest, AfterAShortOutageTheQueuedSummaryIsSent) {
   EXPECT_TRUE(run.reasons.empty()) << run.reasons.begin()->first;
   EXPECT_EQ(run.stats.resume_outdated_summaries, 0);
   EXPECT_GE(run.applied_after, 5);
+}
+
+// The summaries a resume lets go reach the device a step later, when that step may have
+// pushed its oldest poses out at its memory bound (3 W = 60 poses, 5 a step): the check
+// counts those as gone (Session::DeviceHolds). Outages of 6-14 steps bring the device to
+// its bound around the resume; nothing is refused, and summaries still go after it.
+TEST(SessionOutageTest, ASummaryReadAStepLateIsNotRefusedAtTheMemoryBound) {
+  for (int offline = 6; offline <= 14; ++offline) {
+    const Outage run = RunOutage(offline, /*late=*/true);
+    EXPECT_EQ(run.reasons.count("missing separator"), 0u) << offline << " steps offline";
+    EXPECT_GE(run.applied_after, 4) << offline << " steps offline";
+  }
 }
 
 }  // namespace
