@@ -37,12 +37,18 @@ add_test(NAME postgres_step_log_test
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/with_postgres.sh $<TARGET_FILE:postgres_step_log_test>)
 set_tests_properties(postgres_step_log_test PROPERTIES TIMEOUT 300)
 # The fleet (issue 26): PostgreSQL, HAProxy with TLS, three servers, four devices; one
-# server killed, another drained: no acknowledged step lost (scripts/fleet_test.sh; the
-# accuracy after the failover against an undisturbed run's is reported).
+# server killed, another drained: no acknowledged step lost, and each device's accuracy
+# after the kill within 10% of an undisturbed run's beside it (scripts/fleet_test.sh).
 add_test(NAME fleet_failover
   COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/fleet_test.sh ${PROJECT_BINARY_DIR}/fleet_test)
 set_tests_properties(fleet_failover PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE LABELS network
   ENVIRONMENT "APPS=${PROJECT_BINARY_DIR}/apps")
+# README's "Deploying a fleet" block as typed, as root (scripts/readme_fleet_test.sh): its
+# fixed ports and /var/tmp/csslam-db, so alone.
+add_test(NAME readme_fleet
+  COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/readme_fleet_test.sh ${PROJECT_BINARY_DIR}/readme_fleet)
+set_tests_properties(readme_fleet PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE LABELS network
+  ENVIRONMENT "BUILD=${PROJECT_BINARY_DIR}")
 # The session logs survive the database host: a synchronous standby promoted after the
 # primary is killed mid-run; the server's session log reconnects (scripts/standby_test.sh).
 add_test(NAME fleet_standby
