@@ -822,12 +822,7 @@ Status CondensedCore::CondenseOnto(const std::vector<Key>& keys) {
   if (nt == 0 && (covariance_->dense || covariance_->hybrid) &&
       added == covariance_->trailing) {
     // T is the factor's trailing block: Λ_T = L_TT L_TTᵀ (the Schur complement).
-    // L_TT L_TTᵀ as a triangular product (half a general product's flops), mirrored.
-    const Eigen::MatrixXd l =
-        covariance_->factor.bottomRightCorner(k, k).triangularView<Eigen::Lower>();
-    Eigen::MatrixXd information = Eigen::MatrixXd::Zero(k, k);
-    information.selfadjointView<Eigen::Lower>().rankUpdate(l);
-    kept_.information = information.selfadjointView<Eigen::Lower>();
+    kept_.information = TrailingFactorProduct(covariance_->factor.bottomRightCorner(k, k));
     kept_mean_.resize(k);
     for (int j = 0; j < k; ++j) kept_mean_[j] = covariance_->mean[new_index[j]];
     kept_.gradient = -kept_.information * kept_mean_;

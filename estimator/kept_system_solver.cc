@@ -13,6 +13,7 @@
 #include <Eigen/SparseCore>
 #include <glog/logging.h>
 
+#include "estimator/linear/schur_complement.h"
 #include "estimator/linear/sparse_cholesky.h"
 #include "estimator/marginalization.h"
 #include "factors/pose_manifolds.h"
@@ -836,8 +837,7 @@ Status KeptSystemSolver::Marginal(const GraphProblem& problem, const std::vector
       if (r < nk) factor(r, j) = columns.values[e];
     }
   }
-  Eigen::MatrixXd product = Eigen::MatrixXd::Zero(nk, nk);
-  product.selfadjointView<Eigen::Lower>().rankUpdate(factor);
+  const Eigen::MatrixXd product = TrailingFactorProduct(factor);
   Eigen::MatrixXd information(nk, nk);
   for (int c = 0; c < nk; ++c) {
     for (int r = c; r < nk; ++r) {

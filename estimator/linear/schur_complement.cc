@@ -219,4 +219,12 @@ void SubtractSchurUpdate(const Eigen::SparseMatrix<double>& coupling,
   }
 }
 
+Eigen::MatrixXd TrailingFactorProduct(const Eigen::MatrixXd& trailing) {
+  // L Lᵀ as a triangular rank update (half a general product's flops), mirrored.
+  const Eigen::MatrixXd l = trailing.triangularView<Eigen::Lower>();
+  Eigen::MatrixXd product = Eigen::MatrixXd::Zero(l.rows(), l.rows());
+  product.selfadjointView<Eigen::Lower>().rankUpdate(l);
+  return product.selfadjointView<Eigen::Lower>();
+}
+
 }  // namespace csslam

@@ -67,6 +67,14 @@ void SubtractSchurUpdate(const Eigen::SparseMatrix<double>& coupling,
                          const std::vector<int>& columns, const Eigen::MatrixXd& solved,
                          Eigen::MatrixXd* lower);
 
+// The Schur complement read off a Cholesky factor's trailing block: when L Lᵀ = H with
+// the eliminated variables first, L_kk L_kkᵀ = H_kk − H_ke H_ee⁻¹ H_ek (plus whatever
+// shift the trailing block was factored with). `trailing` is L_kk (only its lower
+// triangle is read); the result is symmetric and whole. Why: the factorization has just
+// formed that sum, so reading it back costs one triangular product (the server's
+// marginal on its kept layout, the device's kept prior when T is the trailing block).
+Eigen::MatrixXd TrailingFactorProduct(const Eigen::MatrixXd& trailing);
+
 }  // namespace csslam
 
 #endif  // CSSLAM_ESTIMATOR_LINEAR_SCHUR_COMPLEMENT_H_
