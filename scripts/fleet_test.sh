@@ -147,25 +147,15 @@ if [ "$mode" = fleet ]; then
   # Every server in the rotation (two passed health checks) before a device starts: a
   # device that connected late would take its first steps offline, which the reference's
   # devices do not.
-  up=0
+  up=""
   for _ in $(seq 1 300); do
-    up=$(python3 - "$CSSLAM_STATS_SOCKET" <<'PY' 2>/dev/null || echo 0
-import socket, sys
-s = socket.socket(socket.AF_UNIX)
-s.connect(sys.argv[1])
-s.sendall(b"show stat\n")
-data = b""
-while chunk := s.recv(65536):
-    data += chunk
-rows = [l.split(",") for l in data.decode().splitlines() if l.startswith("csslam_servers,s")]
-print(sum(r[17] == "UP" for r in rows))
-PY
-)
-    [ "$up" = 3 ] && break
+    up=$(python3 scripts/haproxy_servers.py "$CSSLAM_STATS_SOCKET" 2>/dev/null || true)
+    [ "$up" = "s1=UP s2=UP s3=UP" ] && break
     kill -0 $proxy_pid 2>/dev/null || die "haproxy exited"
     sleep 0.1
   done
-  [ "$up" = 3 ] || die "HAProxy did not take the three servers into its rotation ($up up)"
+  [ "$up" = "s1=UP s2=UP s3=UP" ] ||
+    die "HAProxy did not take the three servers into its rotation (its view: '$up')"
 fi
 
 devices=()

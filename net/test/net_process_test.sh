@@ -682,18 +682,8 @@ PY
     # Every server UP by HAProxy's checks, the IPv6 one too (HAProxy's own view).
     up=""
     for _ in $(seq 1 100); do
-      up=$(python3 - "$work/haproxy.sock" <<'PY' 2>/dev/null || true
-import socket, sys
-s = socket.socket(socket.AF_UNIX)
-s.connect(sys.argv[1])
-s.sendall(b"show stat\n")
-data = b""
-while chunk := s.recv(65536):
-    data += chunk
-rows = [l.split(",") for l in data.decode().splitlines() if l.startswith("csslam_servers,s")]
-print(" ".join(f"{r[1]}={r[17]}" for r in rows))
-PY
-)
+      up=$(python3 "$(dirname "$0")/../../scripts/haproxy_servers.py" "$work/haproxy.sock" \
+        2>/dev/null || true)
       [ "$up" = "s1=UP s2=UP s3=UP" ] && break
       sleep 0.2
     done
