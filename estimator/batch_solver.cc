@@ -55,8 +55,7 @@ BatchSolver::BatchSolver(const BatchSolverOptions& options) : options_(options) 
 
 void BatchSolver::AddPose(Key key, VariableType type, const Eigen::VectorXd& value) {
   // The gauge: the first pose (a landmark cannot fix the rotation), as AddStep's.
-  const bool has_gauge = problem_.NumVariables(VariableType::kPose2) > 0 ||
-                         problem_.NumVariables(VariableType::kPose3) > 0;
+  const bool has_gauge = problem_.NumPoses() > 0;
   problem_.AddVariable(key, type, value);
   if (!has_gauge && IsPose(type)) problem_.SetConstant(key, true);
 }

@@ -46,6 +46,9 @@ class GraphProblem {
   bool IsConstant(Key key) const;
   int NumVariables() const { return static_cast<int>(variables_.size()); }
   int NumVariables(VariableType type) const { return count_[static_cast<int>(type)]; }
+  int NumPoses() const {
+    return NumVariables(VariableType::kPose2) + NumVariables(VariableType::kPose3);
+  }
   // What a solver reads of a variable, in one lookup (its setup visits every variable
   // of a window each solve).
   struct VariableView {

@@ -90,8 +90,7 @@ std::map<Key, Eigen::VectorXd> InitialGuesses(const Step& step, VariableType typ
 
 void AddStep(const Step& step, VariableType type, GraphProblem* problem) {
   const std::map<Key, Eigen::VectorXd> guesses = InitialGuesses(step, type, *problem);
-  bool has_gauge = problem->NumVariables(VariableType::kPose2) > 0 ||
-                   problem->NumVariables(VariableType::kPose3) > 0;
+  bool has_gauge = problem->NumPoses() > 0;
   for (const Key key : step.new_poses) {
     problem->AddVariable(key, type, guesses.at(key));
     if (!has_gauge) {

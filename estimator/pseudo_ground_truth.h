@@ -12,16 +12,15 @@
 
 namespace csslam {
 
-// The reference every configuration is scored against (DESIGN.md, "Metrics"): at
+// The reference every configuration is scored against (docs/output_contract.md): at
 // step k, the batch optimum of all measurements arrived up to step k, solved
 // warm-started from step k-1's optimum to tight tolerance.
 struct PseudoGroundTruthOptions {
   // Each step's solve is the server's Levenberg-Marquardt (KeptSystemSolver: the layout
   // and symbolic analysis kept as the problem grows, exact costs and gradients), to the
-  // batch solver's tight tolerances. It starts from the last step's optimum: near
-  // Gauss-Newton (rejected steps still shrink the radius), as the server's cycles. From
-  // Ceres' 1e4 the M3500 stream took 28 s instead of 14 s, to the same optimum within
-  // 3.3e-5. Why not Ceres: its per-solve preprocessing grows with the map
+  // batch solver's tight tolerances, from the last step's optimum and near Gauss-Newton
+  // (a large initial radius; rejected steps still shrink it), as the server's cycles.
+  // Why not a Ceres solve per step: it rebuilds its program and ordering every step
   // (bench/RESULTS.md, "The pseudo ground truth on the kept system").
   PseudoGroundTruthOptions() {
     solver.max_iterations = 500;

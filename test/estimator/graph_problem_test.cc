@@ -91,6 +91,11 @@ TEST(GraphProblemTest, CountsVariablesPerType) {
   problem.RemoveVariable(3);
   EXPECT_EQ(problem.NumVariables(VariableType::kPoint3), 0);
   EXPECT_EQ(problem.NumVariables(), 1);
+  EXPECT_EQ(problem.NumPoses(), 1);  // landmarks are not poses
+  problem.AddVariable(4, VariableType::kPoint3, Eigen::Vector3d(0, 0, 1));
+  EXPECT_EQ(problem.NumPoses(), 1);
+  problem.RemoveVariable(1);
+  EXPECT_EQ(problem.NumPoses(), 0);
 }
 
 TEST(GraphProblemDeathTest, ViewsOfUnknownKeysAreProgrammerErrors) {
