@@ -8,7 +8,7 @@
 
 namespace csslam {
 
-// One arrival of sensor data (DESIGN.md, "Step"): step k brings the poses of ranks
+// One arrival of sensor data (docs/concepts.md, "Step"): step k brings the poses of ranks
 // [k·N, (k+1)·N) in id order, the landmarks they are the first to observe, and every
 // edge whose endpoints have then all arrived (and had not all arrived before).
 struct Step {

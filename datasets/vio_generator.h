@@ -36,7 +36,7 @@ namespace csslam {
 //  - Noise, each measurement drawn from exactly the Gaussian its information states
 //    (evaluated at the true values):
 //    odometry: measured translation = true + δt, measured rotation = Exp(δθ)·true, so
-//      the error of DESIGN.md at the truth is (−δt, δθ); δt ~ N(0, σt² I), δθ ~
+//      the error of docs/concepts.md at the truth is (−δt, δθ); δt ~ N(0, σt² I), δθ ~
 //      N(0, σrp² I + (σyaw² − σrp²) g gᵀ) with g the world's up axis in keyframe i's
 //      frame (a gravity-aligned VIO: yaw drifts, roll and pitch are observed).
 //    point: the landmark in the camera frame plus noise along the viewing ray of

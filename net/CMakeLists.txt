@@ -46,7 +46,7 @@ csslam_net_library(net_admission
   PUBLIC_DEPS glog::glog
   PRIVATE_DEPS OpenSSL::Crypto)
 
-# The device side links no server code (DESIGN.md, "Layout").
+# The device side links no server code (docs/concepts.md, "Layering").
 csslam_net_library(net_device
   SOURCES device_link.cc
   PUBLIC_DEPS csslam::device csslam::net_protocol csslam::net_admission)

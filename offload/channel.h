@@ -12,7 +12,7 @@
 
 namespace csslam {
 
-// One direction of the device-server link, as every runtime sees it (DESIGN.md,
+// One direction of the device-server link, as every runtime sees it (docs/concepts.md,
 // "Time model"): the simulated runtime on its virtual clock, the threaded runtime on a
 // real one, later a network runtime. Times are seconds on the runtime's clock; the
 // channel never reads a clock itself, so the same class serves all of them.

@@ -10,7 +10,7 @@
 
 namespace csslam {
 
-// A configuration name of DESIGN.md: `fixed-lag`, `baseline`, `temporal`, `spatial`,
+// A configuration name of docs/concepts.md: `fixed-lag`, `baseline`, `temporal`, `spatial`,
 // the last two optionally followed by `+s` (`+s:gp`, `+s:clt`) and/or `+lc`.
 struct Configuration {
   std::string name;

@@ -25,7 +25,7 @@ struct MapSimulationResult {
 };
 
 // Drives K devices and one MapServer through their streams on the virtual clock of
-// RunSimulation (DESIGN.md, "Time model"), all devices stepping together: at
+// RunSimulation (docs/concepts.md, "Time model"), all devices stepping together: at
 // t_k = k·period every device with a step k ingests it and forwards it (it reaches the
 // server at t_k + lag); an idle server starts a cycle on whatever has arrived, which
 // ends t_b later; each device's summary reaches it lag after that. At one instant the

@@ -40,7 +40,7 @@ struct StepError {
   int factorizations = 0;
 };
 
-// The metrics of DESIGN.md for one run.
+// The metrics of docs/concepts.md for one run.
 struct RunMetrics {
   std::vector<StepError> per_step;
   Statistic translation_error_m;

@@ -51,7 +51,7 @@ struct ServerOptions {
   // trust region").
   double initial_trust_region_radius = 1e12;
   // Ablation only: drop the marginal's linear term g (a prior centred at x̄ then
-  // counts the separator and new factors' pull twice; DESIGN.md, "Summaries").
+  // counts the separator and new factors' pull twice; docs/concepts.md, "Summaries").
   bool include_linear_term = true;
   // Ablation: sparsified pieces without linear terms (centred at x̄) rather than
   // with the marginal's gradient.

@@ -14,7 +14,7 @@
 
 namespace csslam {
 
-// The time model of DESIGN.md on a virtual clock.
+// The time model of docs/concepts.md on a virtual clock.
 struct SimulationOptions {
   double step_period_s = 0.02;
   double comm_lag_s = 0.01;      ///< each way

@@ -12,7 +12,7 @@
 
 namespace csslam {
 
-// The second runtime of DESIGN.md ("Time model"): device and server on two threads
+// The second runtime of docs/concepts.md ("Time model"): device and server on two threads
 // with a real clock, as the paper ran it. Times are "virtual" seconds since the start
 // on std::chrono::steady_clock: real seconds * realtime_factor, so a factor > 1 replays
 // a stream faster than real time (lag and step period shrink with it, the server's

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The tools' command-line and JSON contracts (DESIGN.md): every key is there, bad
+# The tools' command-line and JSON contracts (docs/output_contract.md, --help): every key is there, bad
 # flags are refused with a message and exit code 2, bad files with their name.
 set -euo pipefail
 apps=$1

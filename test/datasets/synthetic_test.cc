@@ -76,7 +76,7 @@ bool IsConnected(const PoseGraph& graph) {
 }
 
 // The error of an edge at the given vertex values, written independently of the
-// library's pose algebra (the DESIGN.md convention, translation first):
+// library's pose algebra (the docs/concepts.md convention, translation first):
 //   SE(2): [R_i^T (t_j - t_i) - t_ij ; wrap(th_j - th_i - th_ij)]
 //   SE(3): [R_i^T (p_j - p_i) - p_ij ; 2 vec(q_ij^-1 q_i^-1 q_j)]
 Eigen::VectorXd Residual(const Edge& edge, const Eigen::VectorXd& xi,

@@ -60,7 +60,7 @@ double DistanceToSegment(const Eigen::Vector2d& p, const VioWall& wall) {
   return (wall.a + t * ab - p).norm();
 }
 
-// The error of DESIGN.md for EDGE_SE3:QUAT, and the observation errors.
+// The error of docs/concepts.md for EDGE_SE3:QUAT, and the observation errors.
 Eigen::VectorXd Error(const Edge& edge, const PoseGraph& graph) {
   const Eigen::VectorXd& xi = graph.vertices.at(edge.from).value;
   const Eigen::VectorXd& xj = graph.vertices.at(edge.to).value;

@@ -1,5 +1,5 @@
 // The batch solver against optima found independently (Ceres' example error terms and
-// GTSAM agreeing to 6 digits), in DESIGN.md's cost convention ½Σ‖U e‖², UᵀU = Ω.
+// GTSAM agreeing to 6 digits), in docs/concepts.md's cost convention ½Σ‖U e‖², UᵀU = Ω.
 
 #include <string>
 

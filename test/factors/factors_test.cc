@@ -74,7 +74,7 @@ TEST_P(FactorsTest, RelativePoseCostIsHalfMahalanobis) {
   const double* parameters[] = {a.data(), b.data()};
   Eigen::VectorXd residual(TangentSize(type));
   ASSERT_TRUE(cost->Evaluate(parameters, residual.data(), nullptr));
-  // The error of DESIGN.md, written out independently.
+  // The error of docs/concepts.md, written out independently.
   Eigen::VectorXd e(TangentSize(type));
   if (type == VariableType::kPose2) {
     const Eigen::Rotation2Dd ra(a[2]);

@@ -1,6 +1,6 @@
 // On M3500 itself, with zero lag and zero server time, the temporal device reproduces
 // the pseudo ground truth to solver tolerance, which it can only do because the prior
-// carries the marginal's linear term (DESIGN.md, "Summaries").
+// carries the marginal's linear term (docs/concepts.md, "Summaries").
 
 #include <cstdio>
 

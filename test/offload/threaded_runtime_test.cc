@@ -37,7 +37,7 @@ TEST(DelayChannelTest, DeliversOnlyAfterTheLagInSendOrder) {
 }
 
 TEST(DelayChannelTest, ZeroLagArrivesAtTheSameInstant) {
-  // The causal order at one instant (DESIGN.md, "Time model") needs this.
+  // The causal order at one instant (docs/concepts.md, "Time model") needs this.
   DelayChannel<int> channel(0.0);
   channel.Send(7, 1.0);
   EXPECT_TRUE(channel.Receive(0.999).empty());
