@@ -62,9 +62,9 @@ DEFINE_bool(perf_whole, true,
 DEFINE_string(perf_variants, "whole,condensed",
               "--perf: device variants run side by side: whole (the whole window solved "
               "every step: DeviceOptions::condense_core off), condensed (the live part "
-              "with the summary's core condensed onto it, the default), "
-              "condensed-recentered (condensed, and the core only recentered inside a "
-              "step: InlineRelinearization::kRecenter)");
+              "with the summary's core condensed onto it, the default, as "
+              "--device_inline_relinearization says), condensed-recentered (condensed, "
+              "and the core only recentered inside a step whatever the manifold)");
 
 namespace csslam {
 namespace {
@@ -290,6 +290,7 @@ int RunPerf(const Plan& plan) {
         device.iterations_per_step = plan.options.device.iterations_per_step;
         device.summary_prior_floor = plan.options.device.summary_prior_floor;
         device.summary_prior_floor_scope = plan.options.device.summary_prior_floor_scope;
+        device.inline_relinearization = plan.options.device.inline_relinearization;
         device.condense_core = variants[v].condense_core;
         if (variants[v].recenter) {
           device.inline_relinearization = InlineRelinearization::kRecenter;

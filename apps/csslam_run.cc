@@ -15,9 +15,6 @@
 // The flags csslam_run shares with csslam_bench are in experiment_flags.cc.
 DEFINE_string(config, "temporal",
               "fixed-lag, baseline, temporal or spatial (+s, +s:gp, +s:clt, +lc)");
-DEFINE_bool(device_recenter_inline, false,
-            "only recenter the device's core inside a step's solve (the full "
-            "relinearization after the answer): a lower p99 for a few percent of error");
 
 namespace csslam {
 namespace {
@@ -30,9 +27,6 @@ int Run() {
   const Status config = ParseConfiguration(FLAGS_config, &configuration);
   checks.Require(config.ok(), "--config: " + config.message());
   if (!checks.ok()) return checks.Report();
-  if (FLAGS_device_recenter_inline) {
-    options.device.inline_relinearization = InlineRelinearization::kRecenter;
-  }
 
   LoadedDataset dataset;
   std::cerr << "loading " << FLAGS_dataset << " and its pseudo ground truth...\n";

@@ -15,6 +15,12 @@ DEFINE_string(device_prior_floor_scope, "auto",
               "where that floor applies: informed (the directions with information), "
               "all (the null directions too, and the core's condensed prior), or auto "
               "(all on SE(3) devices, informed on SE(2) ones)");
+DEFINE_string(device_inline_relinearization, "auto",
+              "when a loop closure moves the device's core within a step: resolve (the "
+              "core relinearized and the step solved again), stop (the first solve "
+              "stopped there first), recenter (the core only recentered inside the "
+              "solve, relinearized after the answer), or auto (stop on SE(2) devices, "
+              "recenter on SE(3) ones)");
 DEFINE_bool(marginal_linear_term, true,
             "ablation: false drops the marginal's linear term g from summaries");
 DEFINE_bool(sparse_linear_term, true,
@@ -38,6 +44,8 @@ void CheckExperimentFlags(FlagChecks* checks, ExperimentOptions* options) {
       .Real("device_prior_floor", FLAGS_device_prior_floor, 0.0, 1.0)
       .OneOf("device_prior_floor_scope", FLAGS_device_prior_floor_scope,
              {"auto", "informed", "all"})
+      .OneOf("device_inline_relinearization", FLAGS_device_inline_relinearization,
+             {"auto", "resolve", "stop", "recenter"})
       .OneOf("runtime", FLAGS_runtime, {"simulated", "threaded"})
       .OutputFile("output_json", FLAGS_output_json)
       .OutputDir("trajectory_dir", FLAGS_trajectory_dir);
@@ -51,6 +59,13 @@ void CheckExperimentFlags(FlagChecks* checks, ExperimentOptions* options) {
     options->device.summary_prior_floor_scope = FloorScope::kInformedDirections;
   } else if (FLAGS_device_prior_floor_scope == "all") {
     options->device.summary_prior_floor_scope = FloorScope::kAllDirections;
+  }
+  if (FLAGS_device_inline_relinearization == "resolve") {
+    options->device.inline_relinearization = InlineRelinearization::kResolve;
+  } else if (FLAGS_device_inline_relinearization == "stop") {
+    options->device.inline_relinearization = InlineRelinearization::kStopAndResolve;
+  } else if (FLAGS_device_inline_relinearization == "recenter") {
+    options->device.inline_relinearization = InlineRelinearization::kRecenter;
   }
   options->server.max_iterations = FLAGS_server_iterations;
   options->server.function_tolerance = FLAGS_server_function_tolerance;

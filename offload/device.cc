@@ -51,30 +51,28 @@ FloorScope DefaultFloorScope(VariableType type, const DeviceOptions& options) {
                                       : FloorScope::kInformedDirections;
 }
 
-DeviceSolverOptions SolverOptions(VariableType type, const DeviceOptions& options) {
+}  // namespace
+
+DeviceSolverOptions DeviceSolverOptionsFor(VariableType type, const DeviceOptions& options) {
   DeviceSolverOptions solver;
   solver.relinearize_rotation_rad = options.relinearize_rotation_rad;
   if (DefaultFloorScope(type, options) == FloorScope::kAllDirections) {
     solver.condensed_prior_floor = options.summary_prior_floor;
   }
-  // Both measured on SE(2) only (DeviceOptions says why).
+  // By the manifold, as measured (DeviceOptions says why).
   const bool pose2 = type == VariableType::kPose2;
   solver.relinearize_core_after_summary = options.relinearize_core_after_summary && pose2;
-  solver.inline_relinearization =
-      options.inline_relinearization == InlineRelinearization::kStopAndResolve && !pose2
-          ? InlineRelinearization::kResolve
-          : options.inline_relinearization;
+  solver.inline_relinearization = options.inline_relinearization.value_or(
+      pose2 ? InlineRelinearization::kStopAndResolve : InlineRelinearization::kRecenter);
   return solver;
 }
-
-}  // namespace
 
 FloorScope Device::SummaryPriorFloorScope() const { return DefaultFloorScope(type_, options_); }
 
 Device::Device(VariableType type, const DeviceOptions& options)
     : type_(type),
       options_(options),
-      solver_(SolverOptions(type, options)) {
+      solver_(DeviceSolverOptionsFor(type, options)) {
   std::string error;
   CHECK(options_.IsValid(&error)) << error;
   if (options_.max_variables == 0) {

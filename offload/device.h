@@ -77,15 +77,20 @@ struct DeviceOptions {
   // row gained (bench/RESULTS.md, "seventh round").
   bool relinearize_core_after_summary = true;
   // ... and what a step's solve does when the core must be relinearized before its
-  // answer (InlineRelinearization). kStopAndResolve takes effect on SE(2) devices only
-  // (SE(3) ones resolve): parking-garage W = 100 spatial measured 1.39 -> 1.59 m with
-  // it, while every M3500 dense row gained in accuracy and in p99 (bench/RESULTS.md,
-  // "eighth round"). kRecenter trades a few percent of error for half the dense rows'
-  // p99.
-  InlineRelinearization inline_relinearization = InlineRelinearization::kStopAndResolve;
+  // answer (InlineRelinearization). Unset: by the manifold, as measured
+  // (bench/RESULTS.md, "eighth round" and "kRecenter on SE(3) devices"): kStopAndResolve
+  // on SE(2) (every M3500 dense row gained in accuracy and p99; kRecenter halves the
+  // p99 there for 3-6% of error), kRecenter on SE(3) (every parking-garage, sphere2500
+  // and grid3d row at W = 100 as accurate or more, and grid3d W = 300's dense p99 under
+  // 100 ms).
+  std::optional<InlineRelinearization> inline_relinearization;
 
   bool IsValid(std::string* error) const;
 };
+
+// The window solver's options a device of pose type `type` runs with: DeviceOptions'
+// fields, with the unset ones and those measured on one manifold only chosen by `type`.
+DeviceSolverOptions DeviceSolverOptionsFor(VariableType type, const DeviceOptions& options);
 
 // The device's real-time answer to one step.
 struct StepAnswer {
@@ -154,7 +159,7 @@ class Device {
   // Ingests a step: adds its poses (initial guesses composed from odometry) and
   // every edge whose variables it holds; returns the message to forward.
   StepMessage AddStep(const Step& step);
-  // Applies or rejects a summary (DESIGN.md, "Roles").
+  // Applies or rejects a summary (docs/concepts.md, "Roles").
   SummaryOutcome ApplySummary(const SummaryMessage& summary);
   // Applies or rejects an early loop-closure package: its variables, factors and
   // prior are used until a summary covering its step arrives.

@@ -168,6 +168,8 @@ expect_early_refusal 2 "--runtime must be one of simulated, threaded, got 'quant
   "$apps/csslam_bench" --runtime=quantum --cache_dir="$fresh"
 expect_early_refusal 2 "--device_prior_floor_scope must be one of auto, informed, all, got 'some'" \
   "$apps/csslam_run" --device_prior_floor_scope=some --cache_dir="$fresh"
+expect_early_refusal 2 "--device_inline_relinearization must be one of auto, resolve, stop, recenter, got 'never'" \
+  "$apps/csslam_bench" --device_inline_relinearization=never --cache_dir="$fresh"
 expect_early_refusal 2 "--sweep_separator_sizes: 'x' is not an integer" \
   "$apps/csslam_bench" --sweep_separator_sizes=50,x --cache_dir="$fresh"
 expect_early_refusal 2 "--sweep_comm_lag_s: '-1' is not a number" \

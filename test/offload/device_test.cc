@@ -432,5 +432,36 @@ TEST(DeviceMemoryTest, CapAboveEveryBlanketChangesNothing) {
   }
 }
 
+// The window solver's options by manifold: what is unset (or measured on one manifold
+// only) is chosen by the pose type; what is set is taken as given.
+TEST(DeviceSolverOptionsForTest, UnsetChoicesFollowTheManifoldAndSetOnesAreKept) {
+  DeviceOptions options;
+  const DeviceSolverOptions se2 = DeviceSolverOptionsFor(VariableType::kPose2, options);
+  const DeviceSolverOptions se3 = DeviceSolverOptionsFor(VariableType::kPose3, options);
+  EXPECT_EQ(se2.inline_relinearization, InlineRelinearization::kStopAndResolve);
+  EXPECT_EQ(se3.inline_relinearization, InlineRelinearization::kRecenter);
+  // The floor on the core's condensed prior comes with kAllDirections (SE(3)'s default).
+  EXPECT_EQ(se2.condensed_prior_floor, 0.0);
+  EXPECT_EQ(se3.condensed_prior_floor, options.summary_prior_floor);
+  EXPECT_TRUE(se2.relinearize_core_after_summary);
+  EXPECT_FALSE(se3.relinearize_core_after_summary);
+  EXPECT_EQ(se3.relinearize_rotation_rad, options.relinearize_rotation_rad);
+
+  for (const InlineRelinearization chosen :
+       {InlineRelinearization::kResolve, InlineRelinearization::kStopAndResolve,
+        InlineRelinearization::kRecenter}) {
+    options.inline_relinearization = chosen;
+    EXPECT_EQ(DeviceSolverOptionsFor(VariableType::kPose2, options).inline_relinearization,
+              chosen);
+    EXPECT_EQ(DeviceSolverOptionsFor(VariableType::kPose3, options).inline_relinearization,
+              chosen);
+  }
+  options.summary_prior_floor_scope = FloorScope::kInformedDirections;
+  EXPECT_EQ(DeviceSolverOptionsFor(VariableType::kPose3, options).condensed_prior_floor, 0.0);
+  options.summary_prior_floor_scope = FloorScope::kAllDirections;
+  options.summary_prior_floor = 0.01;
+  EXPECT_EQ(DeviceSolverOptionsFor(VariableType::kPose2, options).condensed_prior_floor, 0.01);
+}
+
 }  // namespace
 }  // namespace csslam
