@@ -228,7 +228,7 @@ StepMessage Device::AddStep(const Step& step) {
     }
   }
   UpdateGauge();
-  if (NumPoses() > options_.max_variables) MarginalizeOldest();
+  if (NumPoses() > options_.max_variables) MarginalizeOldest(step.index);
 
   StepMessage message;
   message.step = step.index;
@@ -247,7 +247,15 @@ StepMessage Device::AddStep(const Step& step) {
 // the last summary's separators and the poses newer than it (its next summary names
 // them without a value), not the packages' historic poses, which it reloads when it
 // needs them. Oldest by arrival otherwise.
-void Device::MarginalizeOldest() {
+void Device::TrimDroppedEdges() {
+  while (static_cast<int>(dropped_edges_.size()) > options_.max_pending_edges) {
+    marginalized_at_.erase(dropped_edges_.front().from);
+    marginalized_at_.erase(dropped_edges_.front().to);
+    dropped_edges_.pop_front();
+  }
+}
+
+void Device::MarginalizeOldest(int step) {
   std::vector<std::tuple<bool, int, Key>> by_age;  // (server counts on it, arrival, key)
   for (const auto& [key, step] : arrival_step_) {
     if (!IsPose(problem_.Type(key))) continue;
@@ -302,7 +310,11 @@ void Device::MarginalizeOldest() {
       MarginalizeDense(problem_, std::vector<FactorId>(factors.begin(), factors.end()),
                        oldest, std::vector<Key>(blanket.begin(), blanket.end()),
                        &marginal);
-  for (const Key key : oldest) RemoveVariable(key);
+  for (const Key key : oldest) {
+    RemoveVariable(key, &dropped_edges_);
+    marginalized_at_[key] = step;
+  }
+  TrimDroppedEdges();
   if (!status.ok()) {
     LOG(WARNING) << "device: local marginalization dropped information: "
                  << status.message();
@@ -409,9 +421,6 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
       RemoveVariable(key, &dropped_edges_);
     }
   }
-  while (static_cast<int>(dropped_edges_.size()) > options_.max_pending_edges) {
-    dropped_edges_.pop_front();
-  }
   ClearPriors();
   for (auto it = loop_closure_priors_.begin(); it != loop_closure_priors_.end();) {
     if (it->second <= summary.server_step) {
@@ -442,12 +451,14 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
       break;
     }
   }
+  const std::set<Key> reloaded(summary.reloaded.begin(), summary.reloaded.end());
   for (const auto& [key, value] : server_values) {
     if (problem_.HasVariable(key)) {
       problem_.SetValue(key, value);
     } else {
       problem_.AddVariable(key, TypeOfValue(value), value);
       arrival_step_[key] = summary.server_step;
+      if (reloaded.count(key) == 0) ++separators_taken_back_;
     }
   }
   // ... and is then re-triangulated from the observations the device holds, the poses
@@ -455,6 +466,10 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
   for (const Key key : without_value) Retriangulate(key);
   for (const Edge& edge : summary.reloaded_edges) TryAddEdge(edge);
   RestoreDroppedEdges(separators);
+  TrimDroppedEdges();
+  for (auto it = marginalized_at_.begin(); it != marginalized_at_.end();) {
+    it = it->second <= summary.server_step ? marginalized_at_.erase(it) : std::next(it);
+  }
   RetryPendingEdges();
 
   for (const Key key : fixed_separators_) {

@@ -170,6 +170,9 @@ class Device {
   int summaries_applied() const { return summaries_applied_; }
   int packages_applied() const { return packages_applied_; }
   int summaries_rejected() const { return summaries_rejected_; }
+  // Separators taken back at a summary's value after the memory bound marginalized
+  // them (marginalized_at_).
+  int separators_taken_back() const { return separators_taken_back_; }
   const std::map<std::string, int>& rejection_reasons() const { return rejections_; }
   const GraphProblem& problem() const { return problem_; }
   // Ids of the edges the device holds as factors now.
@@ -215,7 +218,11 @@ class Device {
   // `dropped` when it is given.
   void RemoveVariable(Key key, std::deque<Edge>* dropped = nullptr);
   void ClearPriors();
-  void MarginalizeOldest();
+  // At the memory bound: the oldest poses into a local prior (AddStep of `step`).
+  void MarginalizeOldest(int step);
+  // Bounds dropped_edges_ (oldest out first); a variable that loses an edge there can
+  // no longer be taken back (marginalized_at_).
+  void TrimDroppedEdges();
   void UpdateGauge();
   // The core's priors: the summary's prior factors' marginals (priors_).
   void SetSolverCore(const SummaryMessage& summary);
@@ -229,9 +236,17 @@ class Device {
   std::unordered_map<std::int64_t, Edge> edges_;  // held edges by edge id
   std::unordered_map<FactorId, std::int64_t> edge_of_factor_;  // their factors
   std::deque<Edge> pending_edges_;
-  // Edges removed with a variable that a summary dropped (bounded like the pending
-  // ones): the variable may come back as a separator (spatial reloads).
+  // Edges removed with a variable that a summary dropped or the memory bound
+  // marginalized (bounded like the pending ones): the variable may come back as a
+  // separator (spatial reloads, or one a summary in flight still counts on).
   std::deque<Edge> dropped_edges_;
+  // Variables the memory bound marginalized, by the step that did, while every edge
+  // they lost is still in dropped_edges_. A summary built before that step may name
+  // one as a held separator (the server counted on the device's last report): the
+  // device takes it back at the summary's value with those edges, instead of rejecting
+  // the summary (and, at the bound, every later one: bench/RESULTS.md, "Right in 3D,
+  // eighth round"). Entries go once a summary of a later step is applied.
+  std::map<Key, int> marginalized_at_;
   std::vector<FactorId> priors_;
   std::map<FactorId, int> loop_closure_priors_;  // factor -> package step
   std::set<Key> loop_closure_variables_;  // values in the server's frame already
@@ -241,6 +256,7 @@ class Device {
   std::set<Key> fixed_separators_;  // baseline
   int summaries_applied_ = 0;
   int summaries_rejected_ = 0;
+  int separators_taken_back_ = 0;
   int packages_applied_ = 0;
   std::map<std::string, int> rejections_;
   DeviceSolver solver_;

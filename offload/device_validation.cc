@@ -156,7 +156,12 @@ Rejection Device::Validate(const SummaryMessage& summary) const {
     }
     const Rejection bad = ValidateValue(key, value);
     if (!bad.ok()) return {bad.reason, bad.message + " (separator " + std::to_string(key) + ")"};
-    if (!problem_.HasVariable(key) && reloaded.count(key) == 0) {
+    // One the memory bound marginalized after the report the summary was built on
+    // comes back at this value with the edges it lost (marginalized_at_).
+    const auto marginalized = marginalized_at_.find(key);
+    const bool restorable =
+        marginalized != marginalized_at_.end() && marginalized->second > summary.server_step;
+    if (!problem_.HasVariable(key) && reloaded.count(key) == 0 && !restorable) {
       return {RejectionReason::kMissingSeparator, "missing separator: " + std::to_string(key) +
              " is neither held by the device nor reloaded"};
     }

@@ -120,14 +120,24 @@ double LargestTranslationGap(const StepAnswer& answer, const GraphProblem& refer
   return gap;
 }
 
-TEST(DeviceAccountingTest, EveryEdgeIsCountedExactlyOnceAfterEverySummary) {
-  const Stream stream = LoadStream("sphere2500.g2o", "spatial", 100);
+// After every summary of a spatial sphere2500 run (W = 100, summaries 3 steps late),
+// every edge up to the summary's step is held by the device or in the summary's
+// history, exactly once. With `max_variables` the device is at its memory bound, and
+// summaries name separators it marginalized after the report they were built on.
+struct Accounting {
+  int summaries = 0, reloads = 0, taken_back = 0;
+};
+Accounting CheckEdgeAccounting(int max_variables, int lag = 3) {
+  Stream stream = LoadStream("sphere2500.g2o", "spatial", 100);
+  stream.device.max_variables = max_variables;
   const std::map<std::int64_t, Edge>& edges = stream.edges;
   Device device(VariableType::kPose3, stream.device);
   Server server(VariableType::kPose3, stream.server);
-  int summaries = 0, reloads = 0;
+  Accounting accounting;
+  int& summaries = accounting.summaries;
+  int& reloads = accounting.reloads;
   RunLagged(
-      stream.steps, 60, 3, &server, {&device},
+      stream.steps, 60, lag, &server, {&device},
       [&](const SummaryMessage& summary, const std::vector<std::int64_t>& server_edges,
           const Device& held) {
         ++summaries;
@@ -146,8 +156,23 @@ TEST(DeviceAccountingTest, EveryEdgeIsCountedExactlyOnceAfterEverySummary) {
         }
       },
       [](const Step&, const std::vector<StepAnswer>&, const InFlight*) {});
-  EXPECT_GT(summaries, 40);
-  EXPECT_GT(reloads, 0) << "the case needs spatial reloads";
+  accounting.taken_back = device.separators_taken_back();
+  return accounting;
+}
+
+TEST(DeviceAccountingTest, EveryEdgeIsCountedExactlyOnceAfterEverySummary) {
+  const Accounting accounting = CheckEdgeAccounting(0);
+  EXPECT_GT(accounting.summaries, 40);
+  EXPECT_GT(accounting.reloads, 0) << "the case needs spatial reloads";
+}
+
+// RunLagged also checks that every summary is applied: before marginalized_at_, the
+// first one naming a separator the bound had taken was rejected, and at the bound so
+// was every later one (grid3d W = 100 spatial+s+lc: 23 of 34).
+TEST(DeviceAccountingTest, AtTheMemoryBoundSeparatorsTheServerCountedOnComeBack) {
+  const Accounting accounting = CheckEdgeAccounting(120);
+  EXPECT_GT(accounting.summaries, 40);
+  EXPECT_GT(accounting.taken_back, 0) << "the case needs the bound to take separators";
 }
 
 // O2: the edges the server had at `applied`'s summary plus those the device holds, as
