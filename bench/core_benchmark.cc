@@ -130,7 +130,7 @@ BENCHMARK_CAPTURE(BM_DeviceStep, SE2, std::string("manhattan.g2o"), 150)
     ->ReportAggregatesOnly(true)
     ->UseRealTime();
 // parking-garage has 1661 poses, i.e. 167 steps: a 150-step warm-up would leave only
-// 17 to time, so the SE(3) variant warms up over 100 steps (1000 poses, above 3 W)
+// 17 to time, so the SE(3) variant warms up over 100 steps (1000 poses, above 4 W)
 // and times at most 67. W=150, not 300: at W=300 this variant alone took over 2 min
 // (about 1.5 s per device step; bench/RESULTS.md).
 BENCHMARK_CAPTURE(BM_DeviceStep, SE3, std::string("parking-garage.g2o"), 100)

@@ -14,6 +14,7 @@
 
 #include "net/codec.h"
 #include "net/session_map.h"
+#include "offload/device.h"  // kDefaultMemoryBoundWindows
 
 namespace csslam {
 namespace {
@@ -450,7 +451,7 @@ bool Session::DeviceHolds(const v1::Summary& summary) const {
   std::set<Key> held(newest.begin(), newest.end());
   // The device's next two steps (each as large as its newest) at its memory bound.
   const int step_poses = static_cast<int>(history_.back().new_poses.size());
-  const int bound = 3 * device_window_;
+  const int bound = kDefaultMemoryBoundWindows * device_window_;
   if (static_cast<int>(held.size()) + 2 * step_poses > bound) {
     const int target = std::max(device_window_, bound * 9 / 10);
     const int gone = static_cast<int>(held.size()) + 2 * step_poses - target;

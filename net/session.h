@@ -312,7 +312,7 @@ class Session {
   // Whether the newest held list holds every separator `summary` does not reload, less
   // the poses the device's next step may marginalize: the summary is read after that
   // step at the earliest (a device reads its inbox right after sending a step), and at
-  // its memory bound (DeviceOptions::max_variables, 3 W: Device::MarginalizeOldest) a
+  // its memory bound (DeviceOptions::max_variables, kDefaultMemoryBoundWindows W: Device::MarginalizeOldest) a
   // step pushes its oldest poses out. Counted as gone: as many of the held list's oldest
   // (by the step that brought them) as its next two steps could push out.
   bool DeviceHolds(const v1::Summary& summary) const;  // mutex_ held

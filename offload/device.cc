@@ -78,7 +78,7 @@ Device::Device(VariableType type, const DeviceOptions& options)
   if (options_.max_variables == 0) {
     options_.max_variables = options_.mode == DeviceOptions::Mode::kFixedLag
                                  ? options_.window_size
-                                 : 3 * options_.window_size;
+                                 : kDefaultMemoryBoundWindows * options_.window_size;
   }
   if (options_.max_local_prior_dimension < 0) {
     options_.max_local_prior_dimension =
@@ -311,8 +311,8 @@ void Device::MarginalizeOldest(int step) {
                        oldest, std::vector<Key>(blanket.begin(), blanket.end()),
                        &marginal);
   for (const Key key : oldest) {
+    marginalized_at_[key] = Marginalized{step, arrival_step_.at(key)};
     RemoveVariable(key, &dropped_edges_);
-    marginalized_at_[key] = step;
   }
   TrimDroppedEdges();
   if (!status.ok()) {
@@ -468,7 +468,7 @@ SummaryOutcome Device::ApplySummaryUntimed(const SummaryMessage& summary) {
   RestoreDroppedEdges(separators);
   TrimDroppedEdges();
   for (auto it = marginalized_at_.begin(); it != marginalized_at_.end();) {
-    it = it->second <= summary.server_step ? marginalized_at_.erase(it) : std::next(it);
+    it = it->second.at_step <= summary.server_step ? marginalized_at_.erase(it) : std::next(it);
   }
   RetryPendingEdges();
 

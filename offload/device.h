@@ -19,6 +19,14 @@
 
 namespace csslam {
 
+// The default memory bound of a device with a server, in windows of W poses: the
+// separators (spatial ones up to 2 W: the W nearest and the chain since the previous
+// summary), the poses newer than the summary and the loop-closure packages' poses fit
+// under it between summaries. At 3 W the +lc rows sat at the bound on parking-garage
+// and grid3d W = 100 and marginalized every cycle (temporal+lc 0.379 m against 0.314 m
+// at 4 W; bench/RESULTS.md, "Right in 3D, eighth round"). Session::DeviceHolds models it.
+inline constexpr int kDefaultMemoryBoundWindows = 4;
+
 struct DeviceOptions {
   enum class Mode {
     kFixedLag,  ///< no server: a fixed-lag smoother over the window
@@ -33,7 +41,8 @@ struct DeviceOptions {
   // so that it does not happen every step. A fixed-lag device keeps exactly W. With
   // a server the device normally holds the separators and the poses newer than the
   // last summary; the headroom covers slow server cycles, after which the separators
-  // of the next summary are still held. 0: W for fixed-lag, else 3 W.
+  // of the next summary are still held. 0: W for fixed-lag, else
+  // kDefaultMemoryBoundWindows W.
   int max_variables = 0;
   // Cap on the tangent dimension of the device's own prior (the local marginalization
   // above): a marginal on a larger blanket is sparsified into a Chow-Liu tree of unary
@@ -240,13 +249,18 @@ class Device {
   // marginalized (bounded like the pending ones): the variable may come back as a
   // separator (spatial reloads, or one a summary in flight still counts on).
   std::deque<Edge> dropped_edges_;
-  // Variables the memory bound marginalized, by the step that did, while every edge
-  // they lost is still in dropped_edges_. A summary built before that step may name
-  // one as a held separator (the server counted on the device's last report): the
-  // device takes it back at the summary's value with those edges, instead of rejecting
-  // the summary (and, at the bound, every later one: bench/RESULTS.md, "Right in 3D,
-  // eighth round"). Entries go once a summary of a later step is applied.
-  std::map<Key, int> marginalized_at_;
+  // Variables the memory bound marginalized while every edge they lost is still in
+  // dropped_edges_. A summary built before that step may name one as a held separator
+  // (the server counted on the device's last report): the device takes it back at the
+  // summary's value with those edges, instead of rejecting the summary (and, at the
+  // bound, every later one: bench/RESULTS.md, "Right in 3D, eighth round"), unless a
+  // variable newer than the summary went too (the summary does not cover it, and its
+  // local prior would go). Entries go once a summary of a later step is applied.
+  struct Marginalized {
+    int at_step = 0;  // the AddStep that marginalized it
+    int arrival = 0;  // the step it had come in with (arrival_step_)
+  };
+  std::map<Key, Marginalized> marginalized_at_;
   std::vector<FactorId> priors_;
   std::map<FactorId, int> loop_closure_priors_;  // factor -> package step
   std::set<Key> loop_closure_variables_;  // values in the server's frame already

@@ -139,6 +139,15 @@ Rejection Device::Validate(const SummaryMessage& summary) const {
   const std::set<Key> separators(summary.separators.begin(), summary.separators.end());
   if (separators.size() != summary.separators.size()) return {RejectionReason::kMalformed, "malformed: duplicate separator"};
   const std::set<Key> reloaded(summary.reloaded.begin(), summary.reloaded.end());
+  // What the memory bound marginalized after the report the summary was built on can
+  // come back (marginalized_at_) if all of it is older than the summary.
+  bool can_take_back = true;
+  for (const auto& [key, marginalized] : marginalized_at_) {
+    if (marginalized.at_step > summary.server_step &&
+        marginalized.arrival > summary.server_step) {
+      can_take_back = false;
+    }
+  }
   std::set<Key> without_value;
   for (size_t i = 0; i < summary.separators.size(); ++i) {
     const Key key = summary.separators[i];
@@ -156,11 +165,10 @@ Rejection Device::Validate(const SummaryMessage& summary) const {
     }
     const Rejection bad = ValidateValue(key, value);
     if (!bad.ok()) return {bad.reason, bad.message + " (separator " + std::to_string(key) + ")"};
-    // One the memory bound marginalized after the report the summary was built on
-    // comes back at this value with the edges it lost (marginalized_at_).
+    // ... at this value, with the edges it lost.
     const auto marginalized = marginalized_at_.find(key);
-    const bool restorable =
-        marginalized != marginalized_at_.end() && marginalized->second > summary.server_step;
+    const bool restorable = can_take_back && marginalized != marginalized_at_.end() &&
+                            marginalized->second.at_step > summary.server_step;
     if (!problem_.HasVariable(key) && reloaded.count(key) == 0 && !restorable) {
       return {RejectionReason::kMissingSeparator, "missing separator: " + std::to_string(key) +
              " is neither held by the device nor reloaded"};

@@ -578,7 +578,7 @@ TEST_F(DurabilityTest, WithAHoldAResentStepsSummariesLandOnTheirSteps) {
   // The replay's (it ends at step n - 2 or n - 1: the first whose summary can still
   // land on its step), then steps n and n + 1 each its own (before: one summary of
   // both, of step n + 1). The test's device runs without a server, at its memory bound
-  // (3 W poses): the replay's summary, of a step before the resume, goes only if the
+  // (4 W poses): the replay's summary, of a step before the resume, goes only if the
   // newest held list still holds its separators (Session::Attach), else it is counted.
   const SessionStats stats = session.stats();
   ASSERT_GE(summaries.size(), 2u);

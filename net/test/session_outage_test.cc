@@ -1,7 +1,7 @@
 // A temporal SE(2) device offline for a long while (its stream cut, its server alive, as
 // when a proxy's health checks time out): the summary its session had queued when the
 // stream died waits out the outage, while the device, without summaries, reaches its
-// memory bound (DeviceOptions::max_variables, 3 W) and marginalizes its oldest poses
+// memory bound (DeviceOptions::max_variables, 4 W) and marginalizes its oldest poses
 // locally, that summary's separators among them. Sent after the resume, the device
 // refused it as "missing separator" (the fleet's loaded runs, bench/RESULTS.md "Fleet
 // (issue 26)"). The session now holds what was queued for a temporal device before its
@@ -184,11 +184,11 @@ TEST(SessionOutageTest, AfterAShortOutageTheQueuedSummaryIsSent) {
 }
 
 // The summaries a resume lets go reach the device a step later, when that step may have
-// pushed its oldest poses out at its memory bound (3 W = 60 poses, 5 a step): the check
-// counts those as gone (Session::DeviceHolds). Outages of 6-14 steps bring the device to
+// pushed its oldest poses out at its memory bound (4 W = 80 poses, 5 a step): the check
+// counts those as gone (Session::DeviceHolds). Outages of 10-18 steps bring the device to
 // its bound around the resume; nothing is refused, and summaries still go after it.
 TEST(SessionOutageTest, ASummaryReadAStepLateIsNotRefusedAtTheMemoryBound) {
-  for (int offline = 6; offline <= 14; ++offline) {
+  for (int offline = 10; offline <= 18; ++offline) {
     const Outage run = RunOutage(offline, /*late=*/true);
     EXPECT_EQ(run.reasons.count("missing separator"), 0u) << offline << " steps offline";
     EXPECT_GE(run.applied_after, 4) << offline << " steps offline";

@@ -100,7 +100,7 @@ TEST(MapLoopClosureTest, PackagesCarryOtherDevicesHistory) {
   ASSERT_TRUE(ComputeJointGroundTruth(split, truth_options, &truth).ok());
   ExperimentOptions options;
   options.separator_size = 20;
-  // Room for the packages' poses: at the default 3 W a device this small marginalizes
+  // Room for the packages' poses: at the default 4 W a device this small marginalizes
   // poses locally that a summary computed meanwhile still names (missing separators).
   options.device.max_variables = 400;
   options.simulation.fixed_server_time = true;

@@ -33,7 +33,7 @@ ServerOptions LoopClosureServer() {
 }
 
 // The device's messages for the first kSteps steps of M3500 (no summaries: the
-// device's local marginalization keeps it at 3 W, so later steps close loops onto
+// device's local marginalization keeps it at 4 W, so later steps close loops onto
 // variables it no longer holds).
 std::vector<StepMessage> Messages() {
   PoseGraph graph;

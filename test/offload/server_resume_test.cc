@@ -50,7 +50,7 @@ struct Failover {
 };
 
 // One device on a Manhattan world with many revisits, `config` with W = 20 (the memory
-// bound raised: a device at 3 W poses marginalizes its oldest locally, which no server
+// bound raised: a device at 4 W poses marginalizes its oldest locally, which no server
 // models before the next held list; not what is tested here): server A
 // for steps 0 .. failover_step - 1 (each step's summary landing kLag steps later), then
 // A is gone: every summary it had made reaches the device with its next step (the old
