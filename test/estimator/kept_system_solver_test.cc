@@ -95,6 +95,8 @@ TEST(KeptSystemSolverStreamTest, WarmStartedGrowingSolvesMatchCeres) {
   KeptSystemSolver solver(options);
   GraphProblem* problem = const_cast<GraphProblem*>(&ours.problem());
   int reused = 0;
+  int factorizations = 0;
+  int iterations = 0;
   for (size_t k = 0; k < steps.size(); ++k) {
     ours.AddStep(steps[k], graph.pose_type());
     reference.AddStep(steps[k], graph.pose_type());
@@ -102,7 +104,11 @@ TEST(KeptSystemSolverStreamTest, WarmStartedGrowingSolvesMatchCeres) {
     const KeptSystemSolverSummary summary = solver.Solve(problem);
     const BatchSolverSummary ceres = reference.Solve();
     EXPECT_EQ(summary.analyses, 1) << "step " << k;
+    // Chord steps: at most two in a row per fresh factor.
+    EXPECT_LE(summary.reused_factors, 2 * summary.factorizations) << "step " << k;
     reused += summary.reused_factors;
+    factorizations += summary.factorizations;
+    iterations += summary.iterations;
     EXPECT_NEAR(summary.final_cost, ceres.final_cost, 1e-6 * ceres.final_cost + 1e-9)
         << "step " << k;
     // Nothing new: the pattern holds, no analysis, and nothing left to gain.
@@ -110,8 +116,10 @@ TEST(KeptSystemSolverStreamTest, WarmStartedGrowingSolvesMatchCeres) {
     EXPECT_EQ(again.analyses, 0) << "step " << k;
     EXPECT_LE(again.final_cost, summary.final_cost * (1 + 1e-12));
   }
-  // The last step of a warm-started solve mostly reuses the factor before it.
+  // Warm-started solves take chord steps (the factor before reused) after the first
+  // steps: fewer factorizations than steps.
   EXPECT_GT(reused, 0);
+  EXPECT_LT(factorizations, iterations);
 }
 
 // Marginal on the kept layout: the marginal of the older poses onto the newer ones
