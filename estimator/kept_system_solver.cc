@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <string>
 #include <unordered_map>
 #include <unordered_set>
@@ -62,6 +64,7 @@ constexpr double kMaxDiagonal = 1e32;
 // "Incremental server, sixth round").
 constexpr double kReuseBelow = 0.1;
 constexpr int kMaxReusedInARow = 2;
+constexpr double kChordContraction = 0.1;
 // Chord steps (kReuseBelow, kMaxReusedInARow) only with a factor damped by at most
 // diag(H) / this radius (the server's and the pseudo ground truth's start at 1e12);
 // with more damping only the confirming step: one after a step below kConfirmBelow.
@@ -604,6 +607,7 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
   bool reuse_factor = false;
   int reused_in_a_row = 0;  // accepted steps in a row computed with a reused factor
   double last_gain = 0.0;   // the cost the last accepted step removed
+  double previous_gain = 0.0;
   double factor_radius = 0.0;  // the radius the last fresh factor was damped with
   double radius = options_.initial_trust_region_radius;
   double decrease_factor = 2.0;
@@ -692,13 +696,28 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
       }
     };
     // Converged: as Ceres, the solve ends at x, not at the candidate (a change below
-    // the tolerance), so H and the gradient stay those of the values it returns.
-    if (finite && std::abs(cost - candidate) <= options_.function_tolerance * cost) {
-      restore();
-      // A chord step that changes little says the old factor's direction is poor, not
-      // that x is optimal, unless the step before it was tiny already: then the next
-      // step (from x) gets a fresh factor.
-      if (reuse && last_gain > kConfirmBelow * cost) continue;
+    // the tolerance), so H and the gradient stay those of the values it returns. A
+    // reused factor's step, though: it says so only after a step that was tiny already
+    // (kConfirmBelow; otherwise a fresh factor checks from x), and its candidate is
+    // taken (relinearized there): chord steps converge linearly, and where it stops the
+    // gap is the size of that last change, not its square.
+    static const double chord_stop = getenv("KSTOP") ? atof(getenv("KSTOP")) : 1e-3;
+    const bool chord_within = reuse && finite && candidate < cost &&
+                              cost - candidate > chord_stop * options_.function_tolerance * cost;
+    if (!chord_within && finite && std::abs(cost - candidate) <= options_.function_tolerance * cost) {
+      if (reuse && last_gain > kConfirmBelow * cost) {
+        restore();
+        continue;
+      }
+      if (!reuse || !(candidate < cost)) {
+        restore();
+      } else if (!evaluate(true, &cost)) {  // cannot happen: the candidate evaluated
+        summary.termination = "the residuals cannot be evaluated";
+        summary.final_cost = cost;
+        summary.total_time_s = Seconds(start);
+        return summary;
+      }
+      if (getenv("KTRACE")) fprintf(stderr, "KTRACE stop reuse=%d last=%.3g\n", reuse, last_gain / cost);
       summary.termination = "function tolerance reached";
       break;
     }
@@ -707,11 +726,17 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
       ++summary.successful_steps;
       reused_in_a_row = reuse ? reused_in_a_row + 1 : 0;
       last_gain = cost - candidate;
+      if (getenv("KTRACE")) fprintf(stderr, "KTRACE step reuse=%d gain=%.3g rho=%.3f n=%d\n", reuse, last_gain / cost, rho, n);
       // Chord steps only with a factor whose damping is negligible: a damped factor
       // reused keeps its damping while the radius grows, and the steps crept.
       const bool chord = factor_radius >= kChordMinRadius;
-      reuse_factor = reused_in_a_row < (chord ? kMaxReusedInARow : 1) &&
-                     cost - candidate <= (chord ? kReuseBelow : kConfirmBelow) * cost;
+      // A chord step after a chord step only while they contract (each gains at most
+      // kChordContraction of the one before); otherwise a fresh factor.
+      const double gain = cost - candidate;
+      reuse_factor = chord ? gain <= kReuseBelow * cost &&
+                                 (!reuse || gain <= kChordContraction * previous_gain)
+                           : !reuse && gain <= kConfirmBelow * cost;
+      previous_gain = gain;
       radius = std::min(kMaxRadius,
                         radius / std::max(1.0 / 3.0, 1.0 - std::pow(2.0 * rho - 1.0, 3)));
       decrease_factor = 2.0;
