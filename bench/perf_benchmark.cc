@@ -119,11 +119,12 @@ BENCHMARK_CAPTURE(BM_DeviceStream, SE3_garage, std::string("parking-garage.g2o")
 
 // Where the timed server cycles went: shares of their total wall time (the solve's
 // linearizations, layout rebuilds, symbolic analyses and numeric factorizations with
-// their solves; the summary's marginal) and the solve's factorizations per cycle.
+// their solves; the summary's marginal), and the solve's factorizations and steps with
+// the factor before reused per cycle.
 struct CycleBreakdown {
   double linearize_s = 0.0, layout_s = 0.0, analysis_s = 0.0, factor_s = 0.0,
          marginal_s = 0.0;
-  int factorizations = 0;
+  int factorizations = 0, reused_factors = 0;
   void Add(const ServerCycleSummary& cycle) {
     linearize_s += cycle.linearize_time_s;
     layout_s += cycle.layout_time_s;
@@ -131,6 +132,7 @@ struct CycleBreakdown {
     factor_s += cycle.factor_time_s - cycle.analysis_time_s;
     marginal_s += cycle.marginal_time_s;
     factorizations += cycle.factorizations;
+    reused_factors += cycle.reused_factors;
   }
   void Report(double total, int cycles, benchmark::State* state) const {
     const auto share = [&](double s) { return total > 0.0 ? s / total : 0.0; };
@@ -141,6 +143,8 @@ struct CycleBreakdown {
     state->counters["marginal_share"] = share(marginal_s);
     state->counters["factorizations_mean"] =
         cycles > 0 ? static_cast<double>(factorizations) / cycles : 0.0;
+    state->counters["reused_mean"] =
+        cycles > 0 ? static_cast<double>(reused_factors) / cycles : 0.0;
   }
 };
 

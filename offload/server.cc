@@ -304,6 +304,7 @@ std::optional<SummaryMessage> Server::RunCycle(ServerCycleSummary* cycle, bool p
   cycle->layout_time_s = solver_summary.layout_time_s;
   cycle->analysis_time_s = solver_summary.analysis_time_s;
   cycle->factorizations = solver_summary.factorizations;
+  cycle->reused_factors = solver_summary.reused_factors;
   cycle->system_bytes = solver_.Bytes();
   cycle->solve_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - solve_start).count();

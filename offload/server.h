@@ -73,6 +73,7 @@ struct ServerCycleSummary {
   double layout_time_s = 0.0;     ///< ... of which the kept layout's rebuild
   double analysis_time_s = 0.0;   ///< ... of which (in factor_time_s) symbolic analyses
   int factorizations = 0;         ///< the solve's numeric factorizations
+  int reused_factors = 0;         ///< ... and its steps with the factor before reused
   double marginal_time_s = 0.0;   ///< wall time of the summary's marginal (its factorization)
   std::int64_t system_bytes = 0;  ///< the kept linear system's memory (KeptSystemSolver)
   double final_cost = 0.0;

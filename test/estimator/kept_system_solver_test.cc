@@ -104,8 +104,8 @@ TEST(KeptSystemSolverStreamTest, WarmStartedGrowingSolvesMatchCeres) {
     const KeptSystemSolverSummary summary = solver.Solve(problem);
     const BatchSolverSummary ceres = reference.Solve();
     EXPECT_EQ(summary.analyses, 1) << "step " << k;
-    // Chord steps: at most two in a row per fresh factor.
-    EXPECT_LE(summary.reused_factors, 2 * summary.factorizations) << "step " << k;
+    // At most one reused factor per fresh one (the confirming step).
+    EXPECT_LE(summary.reused_factors, summary.factorizations) << "step " << k;
     reused += summary.reused_factors;
     factorizations += summary.factorizations;
     iterations += summary.iterations;
@@ -116,8 +116,8 @@ TEST(KeptSystemSolverStreamTest, WarmStartedGrowingSolvesMatchCeres) {
     EXPECT_EQ(again.analyses, 0) << "step " << k;
     EXPECT_LE(again.final_cost, summary.final_cost * (1 + 1e-12));
   }
-  // Warm-started solves take chord steps (the factor before reused) after the first
-  // steps: fewer factorizations than steps.
+  // The last step of a warm-started solve mostly reuses the factor before it: fewer
+  // factorizations than steps.
   EXPECT_GT(reused, 0);
   EXPECT_LT(factorizations, iterations);
 }

@@ -25,6 +25,7 @@ constexpr int kStepsPerCycle = 4;
 struct CycleTrace {
   std::vector<int> iterations;
   std::vector<double> costs;
+  int reused_factors = 0;
 };
 
 CycleTrace RunCycles(const std::vector<StepMessage>& messages, Server* server) {
@@ -35,6 +36,9 @@ CycleTrace RunCycles(const std::vector<StepMessage>& messages, Server* server) {
     ServerCycleSummary cycle;
     server->RunCycle(&cycle);
     EXPECT_TRUE(cycle.error.empty()) << cycle.error;
+    // Every step is computed with a fresh factor or the one before (the confirming step).
+    EXPECT_EQ(cycle.iterations, cycle.factorizations + cycle.reused_factors);
+    trace.reused_factors += cycle.reused_factors;
     trace.iterations.push_back(cycle.iterations);
     trace.costs.push_back(cycle.final_cost);
   }
@@ -70,6 +74,7 @@ TEST(ServerCycleTest, WarmStartedCyclesReachTheBatchOptimumInFewIterations) {
     their_total += theirs.iterations[c];
   }
   EXPECT_LT(2 * our_total, their_total);
+  EXPECT_GT(ours.reused_factors, 0);
 
   // The last cycle has every step: the batch optimum of the whole prefix.
   double max_difference = 0.0;
