@@ -3,8 +3,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <string>
 #include <unordered_map>
 #include <unordered_set>
@@ -52,27 +50,13 @@ constexpr double kMaxRadius = 1e16;
 constexpr double kMinRadius = 1e-32;
 constexpr double kMinDiagonal = 1e-6;
 constexpr double kMaxDiagonal = 1e32;
-// After a step that lowered the cost by at most this fraction of it, H has moved little
-// (the big changes are the first step's: new poses snapping onto their loop closures),
-// so the next step is computed with the factor just used (a chord step: exact gradient,
-// so the optimum is unchanged, judged and accepted like any other) rather than a new
-// factorization. At most kMaxReusedInARow such steps in a row, then a fresh factor.
-// Why 10% and two: the server's cycle then factors about 2.1 times instead of 3.1 at
-// 10,000 poses and 2.4 instead of 3.0 on M3500, for 0.1-0.4 more steps (each a solve
-// and a linearization); 1e-6 and one (the confirming step only) was the rule before,
-// 0.5 or three reused steps cost more steps than they save (bench/RESULTS.md,
-// "Incremental server, sixth round").
-constexpr double kReuseBelow = 0.1;
-constexpr int kMaxReusedInARow = 2;
-constexpr double kChordContraction = 0.1;
-// Chord steps (kReuseBelow, kMaxReusedInARow) only with a factor damped by at most
-// diag(H) / this radius (the server's and the pseudo ground truth's start at 1e12);
-// with more damping only the confirming step: one after a step below kConfirmBelow.
-constexpr double kChordMinRadius = 1e8;
-// A reused factor's step within the function tolerance ends the solve only after a
-// step that removed at most this fraction of the cost (near the optimum, where the
-// next step is the square of this one); otherwise a fresh factor checks.
-constexpr double kConfirmBelow = 1e-6;
+// A step that lowered the cost by at most this fraction ends Gauss-Newton's fast phase:
+// the next step is tinier still (the square of this one, near an optimum), and H has
+// barely moved, so it is computed with the factor just used (exact gradient, so the
+// optimum is unchanged) rather than a new factorization, the one that mostly only
+// confirmed convergence (about one of the server's 3.8 per cycle). At most one such step
+// in a row; it is judged and accepted like any other.
+constexpr double kReuseBelow = 1e-6;
 
 }  // namespace
 
@@ -605,11 +589,6 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
   std::vector<double> saved(n + 64);
   Eigen::MatrixXd step;
   bool reuse_factor = false;
-  int reused_in_a_row = 0;  // accepted steps in a row computed with a reused factor
-  double last_gain = 0.0;   // the cost the last accepted step removed
-  double previous_gain = 0.0;
-  bool chord_run = false;  // the last accepted step was a chord step
-  double factor_radius = 0.0;  // the radius the last fresh factor was damped with
   double radius = options_.initial_trust_region_radius;
   double decrease_factor = 2.0;
   while (true) {
@@ -626,15 +605,14 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
       break;
     }
     ++summary.iterations;
-    // (H + diag(H)/radius) δ = −Jᵀr; after a step that gained little, with the last
-    // factor (see kReuseBelow).
+    // (H + diag(H)/radius) δ = −Jᵀr; after a step that gained almost nothing, with the
+    // last step's factor (see kReuseBelow).
     const auto factor_start = Clock::now();
     const bool reuse = reuse_factor;
     reuse_factor = false;
     if (reuse) {
       ++summary.reused_factors;
     } else {
-      factor_radius = radius;
       std::copy(h, h + nnz, damped.begin());
       for (int c = 0; c < n; ++c) {
         damped[l.diagonal[c]] +=
@@ -697,49 +675,16 @@ KeptSystemSolverSummary KeptSystemSolver::Solve(GraphProblem* problem) {
       }
     };
     // Converged: as Ceres, the solve ends at x, not at the candidate (a change below
-    // the tolerance), so H and the gradient stay those of the values it returns. A
-    // reused factor's step, though: it says so only after a step that was tiny already
-    // (kConfirmBelow; otherwise a fresh factor checks from x), and its candidate is
-    // taken (relinearized there): chord steps converge linearly, and where it stops the
-    // gap is the size of that last change, not its square.
-    static const double chord_stop = getenv("KSTOP") ? atof(getenv("KSTOP")) : 1e-3;
-    const bool chord_within = reuse && finite && candidate < cost &&
-                              cost - candidate > chord_stop * options_.function_tolerance * cost;
-    if (!chord_within && finite && std::abs(cost - candidate) <= options_.function_tolerance * cost) {
-      if (reuse && last_gain > kConfirmBelow * cost) {
-        restore();
-        continue;
-      }
-      const bool take = candidate < cost && (reuse || (getenv("KFRESH") && chord_run));
-      if (!take) {
-        restore();
-      } else if (!evaluate(true, &cost)) {  // cannot happen: the candidate evaluated
-        summary.termination = "the residuals cannot be evaluated";
-        summary.final_cost = cost;
-        summary.total_time_s = Seconds(start);
-        return summary;
-      }
-      if (getenv("KTRACE")) fprintf(stderr, "KTRACE stop reuse=%d last=%.3g\n", reuse, last_gain / cost);
+    // the tolerance), so H and the gradient stay those of the values it returns.
+    if (finite && std::abs(cost - candidate) <= options_.function_tolerance * cost) {
+      restore();
       summary.termination = "function tolerance reached";
       break;
     }
     const double rho = model_decrease > 0.0 ? (cost - candidate) / model_decrease : -1.0;
     if (finite && rho > kMinRelativeDecrease) {
       ++summary.successful_steps;
-      reused_in_a_row = reuse ? reused_in_a_row + 1 : 0;
-      last_gain = cost - candidate;
-      chord_run = reuse;
-      if (getenv("KTRACE")) fprintf(stderr, "KTRACE step reuse=%d gain=%.3g rho=%.3f n=%d\n", reuse, last_gain / cost, rho, n);
-      // Chord steps only with a factor whose damping is negligible: a damped factor
-      // reused keeps its damping while the radius grows, and the steps crept.
-      const bool chord = factor_radius >= kChordMinRadius;
-      // A chord step after a chord step only while they contract (each gains at most
-      // kChordContraction of the one before); otherwise a fresh factor.
-      const double gain = cost - candidate;
-      reuse_factor = chord ? gain <= kReuseBelow * cost &&
-                                 (!reuse || gain <= kChordContraction * previous_gain)
-                           : !reuse && gain <= kConfirmBelow * cost;
-      previous_gain = gain;
+      reuse_factor = !reuse && cost - candidate <= kReuseBelow * cost;
       radius = std::min(kMaxRadius,
                         radius / std::max(1.0 / 3.0, 1.0 - std::pow(2.0 * rho - 1.0, 3)));
       decrease_factor = 2.0;
