@@ -44,10 +44,12 @@ Status ParseConfiguration(const std::string& name, Configuration* c) {
       if (c->sparsification) {
         return Status::Error("configuration '" + name + "': +s given twice");
       }
-      // Plain +s is the one that measures best on the paper's setting (README).
+      // Plain +s: the one that measures best by what is sparsified
+      // (SummarySparsificationMethod), Global Priors on the paper's setting.
       c->sparsification = p == "s:clt"  ? SparsificationMethod::kChowLiuTree
                           : p == "s:gp" ? SparsificationMethod::kGlobalPriors
                                         : kBestSparsification;
+      c->sparsification_by_manifold = p == "s";
     } else if (p == "lc") {
       if (c->early_loop_closure) {
         return Status::Error("configuration '" + name + "': +lc given twice");
@@ -76,6 +78,7 @@ void ApplyConfiguration(const Configuration& configuration, ServerOptions* optio
   options->summary_kind = configuration.summary_kind;
   options->early_loop_closure = configuration.early_loop_closure;
   options->sparsification = configuration.sparsification;
+  options->sparsification_by_manifold = configuration.sparsification_by_manifold;
 }
 
 }  // namespace csslam

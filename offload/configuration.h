@@ -19,6 +19,7 @@ struct Configuration {
   SeparatorPolicy policy = SeparatorPolicy::kTemporal;
   SummaryMessage::Kind summary_kind = SummaryMessage::Kind::kMarginal;
   std::optional<SparsificationMethod> sparsification;  ///< +s (none: dense)
+  bool sparsification_by_manifold = false;  ///< plain +s (ServerOptions')
   bool early_loop_closure = false;
 };
 

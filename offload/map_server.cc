@@ -478,7 +478,7 @@ Status MapServer::Summarize(int device, SummaryMessage* summary) {
   for (Key& key : summary->marginal.keys) key = DeviceKeyOf(key).key;
   if (!options_.sparsification) return Status::Ok();
   const Status sparsified =
-      Sparsify(summary->marginal, *options_.sparsification,
+      Sparsify(summary->marginal, SummarySparsificationMethod(options_, summary->marginal),
                SummarySparsification(options_, type_), &summary->sparse_priors);
   summary->marginal = LinearizedMarginal();
   if (!options_.sparse_linear_term) {

@@ -45,6 +45,18 @@ SparsificationOptions SummarySparsification(const ServerOptions& options, Variab
   return SparsificationOptions{type == VariableType::kPose3 ? 1e-4 : 1e-5};
 }
 
+SparsificationMethod SummarySparsificationMethod(const ServerOptions& options,
+                                                 const LinearizedMarginal& marginal) {
+  CHECK(options.sparsification.has_value());
+  const bool se3_poses_only =
+      !marginal.types.empty() &&
+      std::all_of(marginal.types.begin(), marginal.types.end(),
+                  [](VariableType type) { return type == VariableType::kPose3; });
+  return options.sparsification_by_manifold && se3_poses_only
+             ? SparsificationMethod::kChowLiuTree
+             : *options.sparsification;
+}
+
 namespace {
 
 KeptSystemSolverOptions SolverOptions(const ServerOptions& options) {
@@ -181,7 +193,7 @@ std::optional<LoopClosurePackage> Server::MakeLoopClosurePackage(const StepMessa
                   [](VariableType type) { return type == VariableType::kPoint3; });
   if (options_.sparsification && landmarks) {
     const Status sparsified =
-        Sparsify(package.prior, *options_.sparsification,
+        Sparsify(package.prior, SummarySparsificationMethod(options_, package.prior),
                  SummarySparsification(options_, type_), &package.sparse_priors);
     if (sparsified.ok()) {
       package.prior = LinearizedMarginal();
@@ -426,7 +438,7 @@ Status Server::Summarize(SummaryMessage* summary, ServerCycleSummary* cycle) {
   if (!status.ok()) return status;
   if (!options_.include_linear_term) summary->marginal.gradient.setZero();
   if (!options_.sparsification) return status;
-  const SparsificationMethod method = *options_.sparsification;
+  const SparsificationMethod method = SummarySparsificationMethod(options_, summary->marginal);
   const Status sparsified = Sparsify(summary->marginal, method,
                                      SummarySparsification(options_, type_),
                                      &summary->sparse_priors);

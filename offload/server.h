@@ -24,6 +24,8 @@ struct ServerOptions {
   SummaryMessage::Kind summary_kind = SummaryMessage::Kind::kMarginal;
   // Sparsify the marginal (+s) by this method; none: send it dense.
   std::optional<SparsificationMethod> sparsification;
+  // Plain +s: the method by what is sparsified instead (SummarySparsificationMethod).
+  bool sparsification_by_manifold = false;
   // The summaries' sparsification ε (relative to max diag Λ). Unset: by the manifold
   // (SummarySparsification): 1e-5 on SE(2), 1e-4 on SE(3). Not the 1e-9 of a bare
   // regularization: a piece keeps its full slope g_i (the history's pull on that
@@ -62,6 +64,17 @@ struct ServerOptions {
 
 // ServerOptions::summary_sparsification, or the manifold's default.
 SparsificationOptions SummarySparsification(const ServerOptions& options, VariableType type);
+// How `marginal` is sparsified (ServerOptions::sparsification set): with
+// sparsification_by_manifold, the Chow-Liu tree for a marginal on SE(3) poses only,
+// else ServerOptions::sparsification. Why: on 3D pose graphs the tree's relative
+// pieces keep what a rigid slide of the window needs and the unary Global Priors do
+// not (every sphere2500, parking-garage and grid3d row at W = 100 and 300 but one
+// gained, sphere2500 W = 300 temporal+s 0.0385 -> 0.0235 m, for about twice the
+// floats), while on M3500 and on landmark boundaries (visual-inertial: the tree's
+// pairwise pieces on every landmark) Global Priors measure best (bench/RESULTS.md,
+// "Right in 3D, eighth round").
+SparsificationMethod SummarySparsificationMethod(const ServerOptions& options,
+                                                 const LinearizedMarginal& marginal);
 
 struct ServerCycleSummary {
   int steps_integrated = 0;

@@ -13,6 +13,7 @@
 #include "estimator/pseudo_ground_truth.h"
 #include "offload/configuration.h"
 #include "offload/experiment.h"
+#include "offload/server.h"
 
 namespace csslam {
 namespace {
@@ -152,6 +153,39 @@ TEST(ConfigurationTest, SparsificationSuffixSetsTheServersMethod) {
   EXPECT_EQ(method("temporal+s:clt"), SparsificationMethod::kChowLiuTree);
   Configuration c;
   EXPECT_FALSE(ParseConfiguration("temporal+s+s:clt", &c).ok());
+  // Plain +s only chooses by what is sparsified.
+  const auto by_manifold = [](const std::string& name) {
+    Configuration c;
+    EXPECT_TRUE(ParseConfiguration(name, &c).ok()) << name;
+    ServerOptions options;
+    ApplyConfiguration(c, &options);
+    return options.sparsification_by_manifold;
+  };
+  EXPECT_TRUE(by_manifold("temporal+s"));
+  EXPECT_TRUE(by_manifold("spatial+s+lc"));
+  EXPECT_FALSE(by_manifold("temporal+s:gp"));
+  EXPECT_FALSE(by_manifold("temporal+s:clt+lc"));
+  EXPECT_FALSE(by_manifold("temporal+lc"));
+}
+
+// Plain +s: the Chow-Liu tree for a marginal on SE(3) poses only, Global Priors for an
+// SE(2) one or one with landmarks; an explicit method is kept whatever the marginal.
+TEST(SummarySparsificationMethodTest, PlainPlusSChoosesByWhatIsSparsified) {
+  LinearizedMarginal se3, se2, with_landmark;
+  se3.types = {VariableType::kPose3, VariableType::kPose3};
+  se2.types = {VariableType::kPose2, VariableType::kPose2};
+  with_landmark.types = {VariableType::kPose3, VariableType::kPoint3};
+  ServerOptions options;
+  options.sparsification = SparsificationMethod::kGlobalPriors;
+  options.sparsification_by_manifold = true;
+  EXPECT_EQ(SummarySparsificationMethod(options, se3), SparsificationMethod::kChowLiuTree);
+  EXPECT_EQ(SummarySparsificationMethod(options, se2), SparsificationMethod::kGlobalPriors);
+  EXPECT_EQ(SummarySparsificationMethod(options, with_landmark),
+            SparsificationMethod::kGlobalPriors);
+  options.sparsification_by_manifold = false;
+  EXPECT_EQ(SummarySparsificationMethod(options, se3), SparsificationMethod::kGlobalPriors);
+  options.sparsification = SparsificationMethod::kChowLiuTree;
+  EXPECT_EQ(SummarySparsificationMethod(options, se2), SparsificationMethod::kChowLiuTree);
 }
 
 }  // namespace
