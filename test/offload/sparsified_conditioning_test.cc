@@ -1,10 +1,11 @@
-// Spatial sparsified summaries (+s, Global Priors) leave the device's window
+// Spatial sparsified summaries (+s:gp, Global Priors: plain +s on SE(2) and landmark
+// boundaries) leave the device's window
 // well-conditioned. On M3500 the history of a spatial summary often splits into pieces
 // the gauge does not reach, so the marginal Λ is singular; each unary piece keeps its
 // full slope g_i but only ε·max(diag Λ) of curvature along those directions, and with
 // ε = 1e-9 the pieces' own minima lay kilometres away: the device's solves then spent
 // their whole iteration budget on rejected km-long steps (ServerOptions::
-// summary_sparsification). This runs an M3500 prefix through spatial+s+lc with both ε,
+// summary_sparsification). This runs an M3500 prefix through spatial+s:gp+lc with both ε,
 // and a parking-garage prefix with SE(2)'s ε and SE(3)'s: a rigid rotation of a 3D
 // window is weak in Λ and moves its far poses by metres, so 3D needs a larger ε.
 
@@ -25,7 +26,7 @@ Outcome RunSpatialSparsified(const M3500Prefix& prefix, double relative_regulari
   options.server.summary_sparsification = SparsificationOptions{relative_regularization};
   options.simulation.fixed_server_time = true;
   options.simulation.server_time_s = 0.085;
-  const RunMetrics metrics = prefix.Run("spatial+s+lc", options);
+  const RunMetrics metrics = prefix.Run("spatial+s:gp+lc", options);
   Outcome outcome;
   for (const StepError& step : metrics.per_step) {
     if (step.linear_solves >= options.device.iterations_per_step) ++outcome.budget_exhausted;
