@@ -24,7 +24,7 @@ namespace csslam {
 // summary), the poses newer than the summary and the loop-closure packages' poses fit
 // under it between summaries. At 3 W the +lc rows sat at the bound on parking-garage
 // and grid3d W = 100 and marginalized every cycle (temporal+lc 0.379 m against 0.314 m
-// at 4 W; bench/RESULTS.md, "Right in 3D, eighth round"). Session::DeviceHolds models it.
+// at 4 W; bench/RESULTS.md, "Right in 3D, ninth round"). Session::DeviceHolds models it.
 inline constexpr int kDefaultMemoryBoundWindows = 4;
 
 struct DeviceOptions {
@@ -253,7 +253,7 @@ class Device {
   // dropped_edges_. A summary built before that step may name one as a held separator
   // (the server counted on the device's last report): the device takes it back at the
   // summary's value with those edges, instead of rejecting the summary (and, at the
-  // bound, every later one: bench/RESULTS.md, "Right in 3D, eighth round"), unless a
+  // bound, every later one: bench/RESULTS.md, "Right in 3D, ninth round"), unless a
   // variable newer than the summary went too (the summary does not cover it, and its
   // local prior would go). Entries go once a summary of a later step is applied.
   struct Marginalized {

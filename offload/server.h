@@ -72,7 +72,7 @@ SparsificationOptions SummarySparsification(const ServerOptions& options, Variab
 // gained, sphere2500 W = 300 temporal+s 0.0385 -> 0.0235 m, for about twice the
 // floats), while on M3500 and on landmark boundaries (visual-inertial: the tree's
 // pairwise pieces on every landmark) Global Priors measure best (bench/RESULTS.md,
-// "Right in 3D, eighth round").
+// "Right in 3D, ninth round").
 SparsificationMethod SummarySparsificationMethod(const ServerOptions& options,
                                                  const LinearizedMarginal& marginal);
 
