@@ -50,10 +50,10 @@ DEFINE_string(snapshot_steps, "120,240,349",
               "steps at which the device window and server map are saved for the map plot "
               "(with --plot_dir)");
 DEFINE_bool(perf, false,
-            "cost report instead of the table: device solve time per step (median, p99), "
-            "server wall time per cycle (mean, p99, max) and device estimator bytes, the "
-            "whole-window device solve and the condensed one side by side, medians over "
-            "--perf_repeats runs (no pseudo ground truth)");
+            "cost report instead of the table: device solve time per step (mean, median, "
+            "p99, max), server wall time per cycle (mean, p99, max) and device estimator "
+            "bytes, the whole-window device solve and the condensed one side by side, "
+            "medians over --perf_repeats runs (no pseudo ground truth)");
 DEFINE_int32(perf_repeats, 3, "--perf: runs per configuration and variant");
 DEFINE_string(perf_configs, "temporal,temporal+s+lc", "--perf: configurations");
 DEFINE_bool(perf_whole, true,
@@ -268,8 +268,9 @@ int RunPerf(const Plan& plan) {
               "repeats; times in ms)\n",
               FLAGS_dataset.c_str(), graph.NumPoses(), steps.size(), FLAGS_separator_size,
               FLAGS_server_time.c_str(), FLAGS_perf_repeats);
-  std::printf("%-16s %-16s %9s %9s %9s %9s %9s %9s %9s %9s %9s %9s %11s\n", "configuration",
-              "device", "dev.med", "dev.p99", "dev.max", "srv.mean", "srv.p99", "srv.max",
+  std::printf("%-16s %-16s %9s %9s %9s %9s %9s %9s %9s %9s %9s %9s %9s %11s\n",
+              "configuration", "device", "dev.mean", "dev.med", "dev.p99", "dev.max",
+              "srv.mean", "srv.p99", "srv.max",
               "apply.med", "apply.p99", "maint.med", "maint.p99", "dev.bytes");
   const std::vector<Plan::Variant>& variants = plan.perf_variants;
   // Where the device's step goes, medians over steps (then over repeats), printed after
@@ -300,9 +301,8 @@ int RunPerf(const Plan& plan) {
                      r + 1, FLAGS_perf_repeats);
         status = RunPerfStream(graph.pose_type(), steps, configuration, options, &result);
         if (!status.ok()) return Fail(status.message(), kExitFailure);
-        figures[v].push_back({Quantile(result.device_solve_s, 0.5),
-                              Quantile(result.device_solve_s, 0.99),
-                              Quantile(result.device_solve_s, 1.0),
+        const StepTimeFigures step = SummarizeStepTimes(result.device_solve_s);
+        figures[v].push_back({step.mean, step.median, step.p99, step.max,
                               Mean(result.server_cycle_s),
                               Quantile(result.server_cycle_s, 0.99),
                               Quantile(result.server_cycle_s, 1.0),
@@ -327,7 +327,7 @@ int RunPerf(const Plan& plan) {
         bytes[v] = std::max(bytes[v], result.max_device_bytes);
       }
     }
-    constexpr size_t kTableFigures = 10;  // the rest: the breakdown
+    constexpr size_t kTableFigures = 11;  // the rest: the breakdown
     for (size_t v = 0; v < variants.size(); ++v) {
       std::printf("%-16s %-16s", name.c_str(), variants[v].name.c_str());
       std::snprintf(line, sizeof(line), "%-16s %-16s", name.c_str(), variants[v].name.c_str());

@@ -57,4 +57,13 @@ double Mean(const std::vector<double>& values) {
          static_cast<double>(values.size());
 }
 
+StepTimeFigures SummarizeStepTimes(const std::vector<double>& step_s) {
+  StepTimeFigures figures;
+  figures.mean = Mean(step_s);
+  figures.median = Quantile(step_s, 0.5);
+  figures.p99 = Quantile(step_s, 0.99);
+  figures.max = Quantile(step_s, 1.0);
+  return figures;
+}
+
 }  // namespace csslam

@@ -48,6 +48,17 @@ Status RunPerfStream(VariableType type, const std::vector<Step>& steps,
 double Quantile(std::vector<double> values, double q);
 double Mean(const std::vector<double>& values);
 
+// The device's step times of one run as `csslam_bench --perf` reports them (s): the
+// mean (the figure issue 21's targets name beside the p99), the median, the p99 by the
+// nearest rank and the max; all 0 for a run without steps.
+struct StepTimeFigures {
+  double mean = 0.0;
+  double median = 0.0;
+  double p99 = 0.0;
+  double max = 0.0;
+};
+StepTimeFigures SummarizeStepTimes(const std::vector<double>& step_s);
+
 }  // namespace csslam
 
 #endif  // CSSLAM_OFFLOAD_PERF_REPORT_H_
