@@ -28,30 +28,6 @@ void MinusWithJacobianImpl(const double* y, const double* x, double* y_minus_x,
   }
 }
 
-// Differentiates ε ↦ Manifold::Minus(Manifold::Plus(y, ε), x) at ε = 0 by Jets.
-template <typename Manifold, int kAmbient, int kTangent>
-void MinusWithTangentJacobianImpl(const double* y, const double* x, double* y_minus_x,
-                                  double* jacobian) {
-  const Manifold manifold;
-  if (jacobian == nullptr) {
-    manifold.Minus(y, x, y_minus_x);
-    return;
-  }
-  using Jet = ceres::Jet<double, kTangent>;
-  Jet y_jet[kAmbient], x_jet[kAmbient], eps[kTangent], moved[kAmbient], out[kTangent];
-  for (int i = 0; i < kAmbient; ++i) {
-    y_jet[i] = Jet(y[i]);
-    x_jet[i] = Jet(x[i]);
-  }
-  for (int i = 0; i < kTangent; ++i) eps[i] = Jet(0.0, i);
-  manifold.Plus(y_jet, eps, moved);
-  manifold.Minus(moved, x_jet, out);
-  for (int r = 0; r < kTangent; ++r) {
-    y_minus_x[r] = out[r].a;
-    for (int c = 0; c < kTangent; ++c) jacobian[r * kTangent + c] = out[r].v[c];
-  }
-}
-
 // SE(2) for Ceres with its Jacobians written out: both are the identity (the angle's
 // wrap has slope 1). Why not AutoDiffManifold: Ceres asks for PlusJacobian of every
 // parameter block at every evaluation, and the Jets that compute this identity were 5%
@@ -102,6 +78,40 @@ class Pose3CeresManifold final : public ceres::Manifold {
     return true;
   }
 };
+
+// SE(3)'s δ = y ⊟ x and ∂((y ⊞ ε) ⊟ x)/∂ε at ε = 0 in closed form. With D = q_y q̄_x
+// (the shorter sign), φ = Log(D) and θ = |φ|, y ⊞ ε left-multiplies D by Exp(ε_r), so
+// the rotation block is the inverse left Jacobian of SO(3),
+//   J_l⁻¹(φ) = I − ½[φ]× + c [φ]×²,  c = (1 − (θ/2) cot(θ/2)) / θ²,
+// with cot(θ/2) = D_w / |D_v| (no trigonometry; c = 1/π² at θ = π, where D_w = 0), its
+// series 1/12 + θ²/720 + θ⁴/30240 below θ = 1e-2; the translation block is I. Why
+// not Jets through Minus (as it was): every SE(3) prior piece of every whole-window
+// solve asks for it at every linearization.
+void Pose3MinusWithTangentJacobian(const double* y, const double* x, double* y_minus_x,
+                                   double* jacobian) {
+  Pose3Manifold().Minus(y, x, y_minus_x);
+  if (jacobian == nullptr) return;
+  const Eigen::Map<const Eigen::Quaterniond> qy(y + 3), qx(x + 3);
+  Eigen::Quaterniond d = qy * qx.conjugate();
+  if (d.w() < 0.0) d.coeffs() = -d.coeffs();
+  const Eigen::Vector3d phi(y_minus_x[3], y_minus_x[4], y_minus_x[5]);
+  const double theta_sq = phi.squaredNorm();
+  double c;
+  if (theta_sq < 1e-4) {
+    c = 1.0 / 12.0 + theta_sq * (1.0 / 720.0 + theta_sq / 30240.0);
+  } else {
+    const double theta = std::sqrt(theta_sq);
+    c = (1.0 - 0.5 * theta * d.w() / d.vec().norm()) / theta_sq;
+  }
+  Eigen::Matrix3d skew;
+  skew << 0.0, -phi.z(), phi.y(),
+          phi.z(), 0.0, -phi.x(),
+          -phi.y(), phi.x(), 0.0;
+  Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>> j(jacobian);
+  j.setZero();
+  j.topLeftCorner<3, 3>().setIdentity();
+  j.bottomRightCorner<3, 3>() = Eigen::Matrix3d::Identity() - 0.5 * skew + c * skew * skew;
+}
 
 }  // namespace
 
@@ -154,7 +164,7 @@ void MinusWithTangentJacobian(VariableType type, const double* y, const double* 
       if (jacobian != nullptr) Eigen::Map<Eigen::Matrix3d>(jacobian).setIdentity();
       return;
     case VariableType::kPose3:
-      return MinusWithTangentJacobianImpl<Pose3Manifold, 7, 6>(y, x, y_minus_x, jacobian);
+      return Pose3MinusWithTangentJacobian(y, x, y_minus_x, jacobian);
     case VariableType::kPoint3:
       for (int i = 0; i < 3; ++i) y_minus_x[i] = y[i] - x[i];
       if (jacobian != nullptr) Eigen::Map<Eigen::Matrix3d>(jacobian).setIdentity();

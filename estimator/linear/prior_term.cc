@@ -9,22 +9,25 @@ double PriorTerm::Evaluate(const LinearizedMarginal& prior, const GraphProblem& 
                            bool linearize) {
   prior_ = &prior;
   delta_.resize(prior.TangentDimension());
-  jacobian_.assign(prior.keys.size(), Jacobian());
+  jacobian_.resize(prior.keys.size());
   offset_.resize(prior.keys.size());
   for (size_t i = 0, a = 0, t = 0; i < prior.keys.size(); ++i) {
     const VariableType type = prior.types[i];
-    Jacobian ambient(TangentSize(type), AmbientSize(type));
-    MinusWithJacobian(type, problem.Value(prior.keys[i]).data(),
-                      prior.linearization_point.data() + a, delta_.data() + t,
-                      linearize ? ambient.data() : nullptr);
-    const PlusJacobian* plus = linearize ? plus_jacobian(static_cast<int>(i)) : nullptr;
-    if (plus != nullptr) jacobian_[i] = ambient * *plus;
+    const int n = TangentSize(type);
+    const bool free = linearize && plus_jacobian(static_cast<int>(i)) != nullptr;
+    // ∂δ_i/∂ε_i directly (MinusJacobian(x_i, x̄_i)·PlusJacobian(x_i) by the chain rule):
+    // SE(3)'s in closed form.
+    if (free) jacobian_[i].resize(n, n);
+    MinusWithTangentJacobian(type, problem.Value(prior.keys[i]).data(),
+                             prior.linearization_point.data() + a, delta_.data() + t,
+                             free ? jacobian_[i].data() : nullptr);
+    if (!free) jacobian_[i].resize(0, 0);
     offset_[i] = static_cast<int>(t);
     a += AmbientSize(type);
-    t += TangentSize(type);
+    t += n;
   }
-  Eigen::VectorXd pull = prior.information * delta_ + prior.gradient;  // Λδ + g
-  pull_.swap(pull);
+  pull_.noalias() = prior.information * delta_;  // Λδ + g
+  pull_ += prior.gradient;
   return 0.5 * delta_.dot(pull_ - prior.gradient) + prior.gradient.dot(delta_);
 }
 

@@ -303,6 +303,95 @@ TEST(RelativePose3CostTest, MatchesAutomaticDifferentiationOfTheFunctor) {
   }
 }
 
+// A random unit quaternion rotated `angle` from q (either stored sign).
+Eigen::Quaterniond RotatedBy(const Eigen::Quaterniond& q, double angle, std::mt19937* rng) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const Eigen::Vector3d axis = Eigen::Vector3d(u(*rng), u(*rng), u(*rng)).normalized();
+  return Eigen::Quaterniond(Eigen::AngleAxisd(angle, axis)) * q;
+}
+
+// RelativePose3Cost's closed-form tangent Jacobians against two independent
+// references: central differences of r(x ⊞ ε) (Pose3Manifold's Plus), and the ambient
+// Jacobians of the functor's automatic differentiation times the Plus Jacobian. Unit
+// quaternions of either sign, relative rotations and measurement errors from 0 to
+// within 1e-4 of π; the residual is Evaluate's to the bit.
+TEST(RelativePose3CostTest, TangentJacobiansMatchNumericAndAutomaticDifferentiation) {
+  std::mt19937 rng(29);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const double angles[] = {0.0, 1e-6, 0.1, 1.0, 2.5, 3.0, M_PI - 1e-2, M_PI - 1e-4};
+  int trial = 0;
+  for (const double angle : angles) {
+    for (int repeat = 0; repeat < 8; ++repeat, ++trial) {
+      Eigen::VectorXd a = RandomPose(VariableType::kPose3, &rng, 50.0);
+      Eigen::VectorXd b = RandomPose(VariableType::kPose3, &rng, 50.0);
+      Eigen::VectorXd z = RandomPose(VariableType::kPose3, &rng, 5.0);
+      // b's rotation relative to a's, and the measurement's error, `angle` in turn.
+      const Eigen::Quaterniond qa(a[6], a[3], a[4], a[5]);
+      const Eigen::Quaterniond qz(z[6], z[3], z[4], z[5]);
+      Eigen::Quaterniond qb = RotatedBy(qa, angle, &rng);
+      if (repeat % 2 == 1) qb = qa * qz * Eigen::Quaterniond(
+          Eigen::AngleAxisd(angle, Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized()));
+      b.tail<4>() = qb.coeffs();
+      if (repeat % 4 == 2) a.tail<4>() *= -1.0;
+      if (repeat % 4 == 3) b.tail<4>() *= -1.0;
+      const Eigen::Matrix<double, 6, 6> sqrt_information =
+          SqrtInformation<6>(RandomInformation(6, &rng));
+      const RelativePose3Cost cost(z, sqrt_information);
+      Eigen::Matrix<double, 6, 1> r, r_ambient;
+      Eigen::Matrix<double, 6, 6, Eigen::RowMajor> ja, jb;
+      ASSERT_TRUE(cost.EvaluateTangent(a.data(), b.data(), r.data(), ja.data(), jb.data()));
+      const ceres::AutoDiffCostFunction<RelativePose3Error, 6, 7, 7> automatic(
+          new RelativePose3Error(z, sqrt_information));
+      const double* parameters[] = {a.data(), b.data()};
+      Eigen::Matrix<double, 6, 7, Eigen::RowMajor> ambient_a, ambient_b;
+      double* jacobians[] = {ambient_a.data(), ambient_b.data()};
+      ASSERT_TRUE(automatic.Evaluate(parameters, r_ambient.data(), jacobians));
+      Eigen::Matrix<double, 6, 1> r_double;
+      ASSERT_TRUE(cost.Evaluate(parameters, r_double.data(), nullptr));
+      EXPECT_EQ(r, r_double) << "trial " << trial;
+      Eigen::Matrix<double, 7, 6, Eigen::RowMajor> plus_a, plus_b;
+      Pose3PlusJacobian(a.data(), plus_a.data());
+      Pose3PlusJacobian(b.data(), plus_b.data());
+      const Eigen::Matrix<double, 6, 6> chain_a = ambient_a * plus_a;
+      const Eigen::Matrix<double, 6, 6> chain_b = ambient_b * plus_b;
+      const double scale = 1.0 + chain_a.cwiseAbs().maxCoeff() + chain_b.cwiseAbs().maxCoeff();
+      EXPECT_LT((ja - chain_a).cwiseAbs().maxCoeff(), 1e-12 * scale)
+          << "trial " << trial << " angle " << angle;
+      EXPECT_LT((jb - chain_b).cwiseAbs().maxCoeff(), 1e-12 * scale)
+          << "trial " << trial << " angle " << angle;
+      const double h = 1e-6;
+      for (int block = 0; block < 2; ++block) {
+        const Eigen::VectorXd& x = block == 0 ? a : b;
+        const auto& analytic = block == 0 ? ja : jb;
+        for (int c = 0; c < 6; ++c) {
+          Eigen::Matrix<double, 6, 1> e = Eigen::Matrix<double, 6, 1>::Zero();
+          e[c] = h;
+          Eigen::VectorXd xp(7), xm(7);
+          ManifoldPlus(VariableType::kPose3, x.data(), e.data(), xp.data());
+          e[c] = -h;
+          ManifoldPlus(VariableType::kPose3, x.data(), e.data(), xm.data());
+          Eigen::Matrix<double, 6, 1> rp, rm;
+          ASSERT_TRUE(block == 0 ? cost.EvaluateTangent(xp.data(), b.data(), rp.data(),
+                                                        nullptr, nullptr)
+                                 : cost.EvaluateTangent(a.data(), xp.data(), rp.data(),
+                                                        nullptr, nullptr));
+          ASSERT_TRUE(block == 0 ? cost.EvaluateTangent(xm.data(), b.data(), rm.data(),
+                                                        nullptr, nullptr)
+                                 : cost.EvaluateTangent(a.data(), xm.data(), rm.data(),
+                                                        nullptr, nullptr));
+          const Eigen::Matrix<double, 6, 1> numeric = (rp - rm) / (2.0 * h);
+          EXPECT_LT((numeric - analytic.col(c)).cwiseAbs().maxCoeff(), 1e-6 * scale)
+              << "trial " << trial << " block " << block << " column " << c;
+        }
+      }
+      // One block alone: the same values.
+      Eigen::Matrix<double, 6, 6, Eigen::RowMajor> jb_only;
+      ASSERT_TRUE(cost.EvaluateTangent(a.data(), b.data(), r.data(), nullptr, jb_only.data()));
+      EXPECT_EQ(jb_only, jb);
+    }
+  }
+}
+
 // The hand-written SE(3) Plus Jacobian against Ceres' automatic differentiation of
 // the templated Plus, at unit and non-unit quaternions.
 TEST(Pose3ManifoldTest, PlusJacobianMatchesAutomaticDifferentiation) {
@@ -320,6 +409,63 @@ TEST(Pose3ManifoldTest, PlusJacobianMatchesAutomaticDifferentiation) {
     ASSERT_TRUE(manifold->MinusJacobian(x.data(), m.data()));
     ASSERT_TRUE(automatic.MinusJacobian(x.data(), m_auto.data()));
     EXPECT_LT((m - m_auto).cwiseAbs().maxCoeff(), 1e-14) << "trial " << trial;
+  }
+}
+
+// SE(3)'s closed-form tangent Minus Jacobian (the inverse left Jacobian of SO(3))
+// against two independent computations: the chain rule through Jets, MinusWithJacobian's
+// ambient derivative times the Plus Jacobian, and central differences of
+// ε ↦ (y ⊞ ε) ⊟ x. At rotations between y and x from 1e-9 rad to within 1e-4 of π
+// (the series and the closed form on both sides of their switch), either stored sign
+// of y's quaternion, and off the unit sphere.
+TEST(Pose3ManifoldTest, TangentMinusJacobianMatchesTheChainRuleAndNumericUpToPi) {
+  std::mt19937 rng(23);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const double angles[] = {1e-9, 1e-5, 3e-3, 9.99e-3, 1.001e-2, 0.2, 1.0,
+                           2.0,  3.0,  3.1,  3.14,    M_PI - 1e-3, M_PI - 1e-4};
+  int trial = 0;
+  for (const double angle : angles) {
+    for (int repeat = 0; repeat < 6; ++repeat, ++trial) {
+      const Eigen::VectorXd x = RandomPose(VariableType::kPose3, &rng, 20.0);
+      Eigen::VectorXd delta(6);
+      Eigen::Vector3d axis(u(rng), u(rng), u(rng));
+      axis.normalize();
+      delta << 5.0 * u(rng), 5.0 * u(rng), 5.0 * u(rng), angle * axis;
+      Eigen::VectorXd y(7);
+      ManifoldPlus(VariableType::kPose3, x.data(), delta.data(), y.data());
+      if (repeat % 3 == 1) y.tail<4>() *= -1.0;
+      if (repeat % 3 == 2) y.tail<4>() *= 1.0 + 0.3 * u(rng);
+      Eigen::Matrix<double, 6, 1> d, d_chain;
+      Eigen::Matrix<double, 6, 6, Eigen::RowMajor> jacobian;
+      MinusWithTangentJacobian(VariableType::kPose3, y.data(), x.data(), d.data(),
+                               jacobian.data());
+      EXPECT_LT((d - delta).norm(), 1e-9) << "trial " << trial;
+      Eigen::Matrix<double, 6, 7, Eigen::RowMajor> ambient;
+      MinusWithJacobian(VariableType::kPose3, y.data(), x.data(), d_chain.data(),
+                        ambient.data());
+      Eigen::Matrix<double, 7, 6, Eigen::RowMajor> plus;
+      Pose3PlusJacobian(y.data(), plus.data());
+      const Eigen::Matrix<double, 6, 6> chain = ambient * plus;
+      // The same formula in doubles and on Jets (vectorized otherwise): rounding.
+      EXPECT_LT((d - d_chain).cwiseAbs().maxCoeff(), 1e-15 * (1.0 + d.cwiseAbs().maxCoeff()))
+          << "trial " << trial;
+      EXPECT_LT((jacobian - chain).cwiseAbs().maxCoeff(), 1e-12)
+          << "trial " << trial << " angle " << angle;
+      const double h = 1e-6;
+      for (int c = 0; c < 6; ++c) {
+        Eigen::Matrix<double, 6, 1> e = Eigen::Matrix<double, 6, 1>::Zero();
+        e[c] = h;
+        Eigen::VectorXd yp(7), ym(7);
+        Eigen::Matrix<double, 6, 1> dp, dm;
+        ManifoldPlus(VariableType::kPose3, y.data(), e.data(), yp.data());
+        e[c] = -h;
+        ManifoldPlus(VariableType::kPose3, y.data(), e.data(), ym.data());
+        MinusWithJacobian(VariableType::kPose3, yp.data(), x.data(), dp.data(), nullptr);
+        MinusWithJacobian(VariableType::kPose3, ym.data(), x.data(), dm.data(), nullptr);
+        EXPECT_LT(((dp - dm) / (2 * h) - jacobian.col(c)).cwiseAbs().maxCoeff(), 1e-6)
+            << "trial " << trial << " angle " << angle << " column " << c;
+      }
+    }
   }
 }
 
