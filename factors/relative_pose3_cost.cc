@@ -86,4 +86,34 @@ bool RelativePose3Cost::Evaluate(double const* const* parameters, double* residu
   return true;
 }
 
+bool RelativePose3Cost::EvaluateTangent(const double* a, const double* b,
+                                        double* residuals, double* jacobian_a,
+                                        double* jacobian_b) const {
+  if (!RelativePose3Error(measurement_, sqrt_information_)(a, b, residuals)) return false;
+  if (jacobian_a == nullptr && jacobian_b == nullptr) return true;
+  const Eigen::Map<const Eigen::Vector3d> pa(a), pb(b);
+  const Eigen::Map<const Eigen::Quaterniond> qa(a + 3), qb(b + 3);
+  const Eigen::Quaterniond qm(measurement_[6], measurement_[3], measurement_[4],
+                              measurement_[5]);
+  const Matrix3 rt = qa.conjugate().toRotationMatrix();  // R_aᵀ
+  const Eigen::Quaterniond dq = qm * qb.conjugate() * qa;
+  const Matrix3 v = (dq.w() * Matrix3::Identity() + Skew(dq.vec())) * rt;
+  // U's translation and rotation columns times the blocks above.
+  const Eigen::Matrix<double, 6, 3> ut = sqrt_information_.leftCols<3>() * rt;
+  const Eigen::Matrix<double, 6, 3> ur = sqrt_information_.rightCols<3>() * v;
+  using RowMatrix6 = Eigen::Matrix<double, 6, 6, Eigen::RowMajor>;
+  if (jacobian_a != nullptr) {
+    Eigen::Map<RowMatrix6> j(jacobian_a);
+    j.leftCols<3>() = -ut;
+    j.rightCols<3>().noalias() = ut * Skew(pb - pa);
+    j.rightCols<3>() += ur;
+  }
+  if (jacobian_b != nullptr) {
+    Eigen::Map<RowMatrix6> j(jacobian_b);
+    j.leftCols<3>() = ut;
+    j.rightCols<3>() = -ur;
+  }
+  return true;
+}
+
 }  // namespace csslam

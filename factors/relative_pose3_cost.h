@@ -30,6 +30,18 @@ class RelativePose3Cost final : public ceres::SizedCostFunction<6, 7, 7> {
   bool Evaluate(double const* const* parameters, double* residuals,
                 double** jacobians) const override;
 
+  // The residual and its Jacobians in Pose3Manifold's tangent coordinates,
+  // ∂r/∂ε at x ⊞ ε = [p + ε_t, Exp(ε_r) q] (6 x 6 row-major each; either may be null),
+  // in closed form for unit quaternions (R_a = R(q_a), d = p_b − p_a,
+  // D = q_m q̄_b q_a, V = (D_w I + [D_v]×) R_aᵀ):
+  //   ∂e/∂ε_a = [ −R_aᵀ  R_aᵀ[d]× ; 0  V ],  ∂e/∂ε_b = [ R_aᵀ  0 ; 0  −V ].
+  // Equal to Evaluate's ambient Jacobians times the Plus Jacobians up to rounding on the
+  // unit sphere (the window's poses: Plus keeps them unit). Why: the window solver
+  // needs only these, and forming the ambient 6 x 7 pieces and their products with
+  // the 7 x 6 Plus Jacobians was about a quarter of an SE(3) linearization.
+  bool EvaluateTangent(const double* a, const double* b, double* residuals,
+                       double* jacobian_a, double* jacobian_b) const;
+
  private:
   const Eigen::Matrix<double, 7, 1> measurement_;
   const Eigen::Matrix<double, 6, 6> sqrt_information_;

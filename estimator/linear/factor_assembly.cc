@@ -39,6 +39,7 @@ Status FactorAssembly::Setup(const GraphProblem* problem, const std::vector<Fact
     factor.cost = known.cost;
     factor.prior = known.prior;
     factor.prior_identity = known.prior_identity;
+    factor.prior_pose3 = known.prior_pose3;
     const std::vector<Key>& keys = *known.keys;
     const int m = known.residuals;
     factor.residuals = m;
@@ -72,6 +73,7 @@ Status FactorAssembly::Setup(const GraphProblem* problem, const std::vector<Fact
         m == TangentSize(first_type)) {
       factor.fixed_pose = first_type;
     }
+    factor.pose3 = factor.fixed_pose == VariableType::kPose3 ? known.pose3 : nullptr;
     factor.tangent_at = buffer_size;
     buffer_size += m * factor.columns;
     factor.gram_at = buffer_size;
@@ -92,11 +94,16 @@ Status FactorAssembly::Setup(const GraphProblem* problem, const std::vector<Fact
 
 FactorAssembly::Known FactorAssembly::Read(FactorId id) const {
   const GraphProblem::FactorView view = problem_->ViewFactor(id);
-  Known known{id, view.cost, view.keys, AsMarginalPrior(view.cost), false, 0};
+  Known known{id,    view.cost, view.keys, AsMarginalPrior(view.cost), false, false, 0,
+              dynamic_cast<const RelativePose3Cost*>(view.cost)};
   known.prior_identity = known.prior != nullptr &&
                          std::all_of(known.prior->marginal().types.begin(),
                                      known.prior->marginal().types.end(),
                                      PlusJacobianIsIdentity);
+  known.prior_pose3 = known.prior != nullptr && !known.prior->marginal().types.empty() &&
+                      std::all_of(known.prior->marginal().types.begin(),
+                                  known.prior->marginal().types.end(),
+                                  [](VariableType type) { return type == VariableType::kPose3; });
   known.residuals = known.prior != nullptr ? 0 : view.cost->num_residuals();
   return known;
 }

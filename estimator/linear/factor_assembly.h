@@ -15,6 +15,7 @@
 #include "estimator/linear/prior_term.h"
 #include "estimator/marginal_prior_cost.h"
 #include "factors/pose_manifolds.h"
+#include "factors/relative_pose3_cost.h"
 
 namespace csslam {
 
@@ -116,16 +117,27 @@ class FactorAssembly {
     // A relative-pose factor over poses of one type: the fixed-size path. kPoint3: any
     // other factor.
     VariableType fixed_pose;
+    // An SE(3) relative-pose factor: its tangent Jacobians straight into the tangent
+    // buffer (RelativePose3Cost::EvaluateTangent), no ambient ones. Null for any other.
+    const RelativePose3Cost* pose3;
     // A prior factor: no residuals or Jacobians in `buffer_`. Null for any other.
     const MarginalPriorCost* prior;
     // Every block of the prior with identity Jacobians (SE(2), points): Λδ + g and Λ's
     // blocks as they are, without PriorTerm's per-block products. Why: the sparsified
     // summaries' hundreds of one- and two-pose pieces in every whole-window solve.
     bool prior_identity;
+    // Every block of the prior an SE(3) pose: fixed-size 6 x 6 Jacobians (the closed-form
+    // MinusWithTangentJacobian) and products, without PriorTerm's. Why: the same
+    // pieces on SE(3) windows, a fifth of their linearization through PriorTerm.
+    bool prior_pose3;
   };
   template <int kResiduals, int kAmbient, int kTangent, typename AddPair>
   void LinearizePose(const Factor& factor, const std::vector<PlacedVariable>& variables,
                      Eigen::VectorXd* gradient, AddPair& add_pair);
+  // The gradient and pairs of a factor whose tangent Jacobians are in the buffer.
+  template <int kResiduals, int kTangent, typename AddPair>
+  void AddPoseTerms(const Factor& factor, const std::vector<PlacedVariable>& variables,
+                    Eigen::VectorXd* gradient, AddPair& add_pair);
   template <typename AddPair>
   void LinearizeGeneral(const Factor& factor, const std::vector<PlacedVariable>& variables,
                         Eigen::VectorXd* gradient, AddPair& add_pair);
@@ -140,7 +152,9 @@ class FactorAssembly {
     const std::vector<Key>* keys;
     const MarginalPriorCost* prior;
     bool prior_identity;
+    bool prior_pose3;
     int residuals;
+    const RelativePose3Cost* pose3;
   };
   Known Read(FactorId id) const;
 
@@ -162,10 +176,13 @@ class FactorAssembly {
   std::vector<Pair> pairs_;
   std::vector<double> buffer_;
   PriorTerm prior_term_;  // the prior factor being evaluated
-  // An identity-Jacobian prior factor's δ, Λδ + g and block offsets in δ.
+  // An identity-Jacobian prior factor's δ, Λδ + g and block offsets in δ; an SE(3)
+  // one's block Jacobians too.
   Eigen::VectorXd prior_delta_;
   Eigen::VectorXd prior_pull_;
   std::vector<int> prior_offsets_;
+  using Pose3Jacobian = Eigen::Matrix<double, 6, 6, Eigen::RowMajor>;
+  std::vector<Pose3Jacobian> prior_jacobians_;
   int failed_ = -1;
 };
 
@@ -178,10 +195,7 @@ void FactorAssembly::LinearizePose(const Factor& factor,
   using Ambient = Eigen::Matrix<double, kResiduals, kAmbient, Eigen::RowMajor>;
   using Plus = Eigen::Matrix<double, kAmbient, kTangent, Eigen::RowMajor>;
   using Tangent = Eigen::Matrix<double, kResiduals, kTangent, Eigen::RowMajor>;
-  using Product = Eigen::Matrix<double, kTangent, kTangent>;
   double* buffer = buffer_.data();
-  const Eigen::Map<const Eigen::Matrix<double, kResiduals, 1>> residual(buffer +
-                                                                        factor.residual_at);
   // Block k's tangent Jacobian (its own kResiduals x kTangent row-major piece of the
   // tangent buffer, at its columns' place).
   auto tangent = [&](int k) {
@@ -194,7 +208,29 @@ void FactorAssembly::LinearizePose(const Factor& factor,
     const PlacedVariable& variable = variables[v];
     tangent(k).noalias() = Eigen::Map<const Ambient>(block_jacobian_[factor.first + k]) *
                            Eigen::Map<const Plus>(variable.plus_jacobian.data());
-    gradient->template segment<kTangent>(variable.offset).noalias() +=
+  }
+  AddPoseTerms<kResiduals, kTangent>(factor, variables, gradient, add_pair);
+}
+
+// Block k's tangent Jacobian is its own kResiduals x kTangent row-major piece of the
+// tangent buffer, at its columns' place.
+template <int kResiduals, int kTangent, typename AddPair>
+void FactorAssembly::AddPoseTerms(const Factor& factor,
+                                  const std::vector<PlacedVariable>& variables,
+                                  Eigen::VectorXd* gradient, AddPair& add_pair) {
+  using Tangent = Eigen::Matrix<double, kResiduals, kTangent, Eigen::RowMajor>;
+  using Product = Eigen::Matrix<double, kTangent, kTangent>;
+  double* buffer = buffer_.data();
+  const Eigen::Map<const Eigen::Matrix<double, kResiduals, 1>> residual(buffer +
+                                                                        factor.residual_at);
+  auto tangent = [&](int k) {
+    return Eigen::Map<Tangent>(buffer + factor.tangent_at +
+                               kResiduals * block_column_[factor.first + k]);
+  };
+  for (int k = 0; k < factor.blocks; ++k) {
+    const int v = block_variable_[factor.first + k];
+    if (v < 0) continue;
+    gradient->template segment<kTangent>(variables[v].offset).noalias() +=
         tangent(k).transpose() * residual;
   }
   for (int p = factor.first_pair; p < factor.first_pair + factor.pairs; ++p) {
@@ -288,6 +324,40 @@ void FactorAssembly::EvaluatePrior(const Factor& factor,
     }
     return;
   }
+  if (factor.prior_pose3) {
+    const int n = marginal.TangentDimension();
+    prior_delta_.resize(n);
+    prior_jacobians_.resize(factor.blocks);
+    for (int k = 0; k < factor.blocks; ++k) {
+      const bool free = gradient != nullptr && block_variable_[factor.first + k] >= 0;
+      MinusWithTangentJacobian(VariableType::kPose3, block_parameter_[factor.first + k],
+                               marginal.linearization_point.data() + 7 * k,
+                               prior_delta_.data() + 6 * k,
+                               free ? prior_jacobians_[k].data() : nullptr);
+    }
+    prior_pull_.noalias() = marginal.information * prior_delta_;
+    prior_pull_ += marginal.gradient;
+    *cost += factor.prior->constant() +
+             (0.5 * prior_delta_.dot(prior_pull_ - marginal.gradient) +
+              marginal.gradient.dot(prior_delta_));
+    if (gradient == nullptr) return;
+    for (int k = 0; k < factor.blocks; ++k) {
+      const int v = block_variable_[factor.first + k];
+      if (v < 0) continue;
+      gradient->template segment<6>(variables[v].offset).noalias() +=
+          prior_jacobians_[k].transpose() * prior_pull_.template segment<6>(6 * k);
+    }
+    for (int p = factor.first_pair; p < factor.first_pair + factor.pairs; ++p) {
+      const Pair& pair = pairs_[p];
+      const Eigen::Matrix<double, 6, 6> lambda_j =
+          marginal.information.template block<6, 6>(6 * pair.a, 6 * pair.b) *
+          prior_jacobians_[pair.b];
+      const Eigen::Matrix<double, 6, 6> block = prior_jacobians_[pair.a].transpose() * lambda_j;
+      add_pair(pair, variables[block_variable_[factor.first + pair.a]],
+               variables[block_variable_[factor.first + pair.b]], block);
+    }
+    return;
+  }
   *cost += factor.prior->constant() +
            prior_term_.Evaluate(
                marginal, *problem_,
@@ -323,6 +393,23 @@ bool FactorAssembly::Evaluate(const std::vector<PlacedVariable>& variables, doub
     }
     const int m = factor.residuals;
     Eigen::Map<Eigen::VectorXd> residual(buffer + factor.residual_at, m);
+    if (factor.pose3 != nullptr && gradient != nullptr) {
+      auto tangent = [&](int k) {
+        return block_variable_[factor.first + k] < 0
+                   ? nullptr
+                   : buffer + factor.tangent_at + 6 * block_column_[factor.first + k];
+      };
+      if (!factor.pose3->EvaluateTangent(block_parameter_[factor.first],
+                                         block_parameter_[factor.first + 1],
+                                         residual.data(), tangent(0), tangent(1)) ||
+          !residual.allFinite()) {
+        failed_ = static_cast<int>(&factor - factors_.data());
+        return false;
+      }
+      *cost += 0.5 * residual.squaredNorm();
+      AddPoseTerms<6, 6>(factor, variables, gradient, add_pair);
+      continue;
+    }
     if (!factor.cost->Evaluate(block_parameter_.data() + factor.first, residual.data(),
                                gradient != nullptr ? block_jacobian_.data() + factor.first
                                                    : nullptr) ||
