@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <type_traits>
 #include <vector>
 
 #include <ceres/cost_function.h>
@@ -335,8 +336,23 @@ void FactorAssembly::EvaluatePrior(const Factor& factor,
                                prior_delta_.data() + 6 * k,
                                free ? prior_jacobians_[k].data() : nullptr);
     }
-    prior_pull_.noalias() = marginal.information * prior_delta_;
-    prior_pull_ += marginal.gradient;
+    // Λδ + g; the one- and two-pose pieces (a sparsified summary's) by fixed sizes.
+    prior_pull_.resize(n);
+    auto pull = [&](auto size) {
+      constexpr int kN = decltype(size)::value;
+      Eigen::Map<Eigen::Matrix<double, kN, 1>>(prior_pull_.data()).noalias() =
+          Eigen::Map<const Eigen::Matrix<double, kN, kN>>(marginal.information.data()) *
+              Eigen::Map<const Eigen::Matrix<double, kN, 1>>(prior_delta_.data()) +
+          Eigen::Map<const Eigen::Matrix<double, kN, 1>>(marginal.gradient.data());
+    };
+    if (n == 6) {
+      pull(std::integral_constant<int, 6>());
+    } else if (n == 12) {
+      pull(std::integral_constant<int, 12>());
+    } else {
+      prior_pull_.noalias() = marginal.information * prior_delta_;
+      prior_pull_ += marginal.gradient;
+    }
     *cost += factor.prior->constant() +
              (0.5 * prior_delta_.dot(prior_pull_ - marginal.gradient) +
               marginal.gradient.dot(prior_delta_));

@@ -79,22 +79,32 @@ struct Fixture : TangentFixture {
             {keys[i], landmark}));
       }
     }
-    // A prior factor over a free pose, the constant one and another free one (listed
-    // out of order), centred away from the current values.
-    LinearizedMarginal marginal = PriorAt(problem, {keys[5], keys[0], keys[2]});
-    for (size_t i = 0, a = 0; i < marginal.keys.size(); ++i) {
-      Eigen::VectorXd moved(AmbientSize(pose));
-      ManifoldPlus(pose, marginal.linearization_point.data() + a, shift.data(), moved.data());
-      marginal.linearization_point.segment(a, moved.size()) = moved;
-      a += moved.size();
+    // Prior factors centred away from the current values: over a free pose, the
+    // constant one and another free one (listed out of order); and the sparsified
+    // summaries' one- and two-pose pieces (SE(3): their fixed-size products), one with
+    // the constant pose.
+    const std::vector<std::vector<Key>> pieces = {{keys[5], keys[0], keys[2]},
+                                                  {keys[7]},
+                                                  {keys[8], keys[6]},
+                                                  {keys[0], keys[4]}};
+    for (const std::vector<Key>& piece : pieces) {
+      LinearizedMarginal marginal = PriorAt(problem, piece);
+      for (size_t i = 0, a = 0; i < marginal.keys.size(); ++i) {
+        Eigen::VectorXd moved(AmbientSize(pose));
+        ManifoldPlus(pose, marginal.linearization_point.data() + a, shift.data(),
+                     moved.data());
+        marginal.linearization_point.segment(a, moved.size()) = moved;
+        a += moved.size();
+      }
+      const int m = static_cast<int>(piece.size()) * n;
+      Eigen::MatrixXd a(m, m);
+      for (int i = 0; i < a.size(); ++i) a.data()[i] = normal(random);
+      marginal.information = a.transpose() * a + Eigen::MatrixXd::Identity(m, m);
+      marginal.gradient.resize(m);
+      for (int i = 0; i < m; ++i) marginal.gradient[i] = normal(random);
+      factors.push_back(
+          problem.AddFactor(new MarginalPriorCost(marginal, 0.25), marginal.keys));
     }
-    const int m = 3 * n;
-    Eigen::MatrixXd a(m, m);
-    for (int i = 0; i < a.size(); ++i) a.data()[i] = normal(random);
-    marginal.information = a.transpose() * a + Eigen::MatrixXd::Identity(m, m);
-    marginal.gradient.resize(m);
-    for (int i = 0; i < m; ++i) marginal.gradient[i] = normal(random);
-    factors.push_back(problem.AddFactor(new MarginalPriorCost(marginal, 0.25), marginal.keys));
     LayOut();
   }
   // A factor's residual, or a prior factor's δ = x ⊟ x̄.
