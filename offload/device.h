@@ -19,6 +19,14 @@
 
 namespace csslam {
 
+// The default memory bound of a device with a server, in windows of W poses: the
+// separators (spatial ones up to 2 W: the W nearest and the chain since the previous
+// summary), the poses newer than the summary and the loop-closure packages' poses fit
+// under it between summaries. At 3 W the +lc rows sat at the bound on parking-garage
+// and grid3d W = 100 and marginalized every cycle (temporal+lc 0.379 m against 0.314 m
+// at 4 W; bench/RESULTS.md, "Right in 3D, eighth round"). Session::DeviceHolds models it.
+inline constexpr int kDefaultMemoryBoundWindows = 4;
+
 struct DeviceOptions {
   enum class Mode {
     kFixedLag,  ///< no server: a fixed-lag smoother over the window
@@ -33,7 +41,8 @@ struct DeviceOptions {
   // so that it does not happen every step. A fixed-lag device keeps exactly W. With
   // a server the device normally holds the separators and the poses newer than the
   // last summary; the headroom covers slow server cycles, after which the separators
-  // of the next summary are still held. 0: W for fixed-lag, else 3 W.
+  // of the next summary are still held. 0: W for fixed-lag, else
+  // kDefaultMemoryBoundWindows W.
   int max_variables = 0;
   // Cap on the tangent dimension of the device's own prior (the local marginalization
   // above): a marginal on a larger blanket is sparsified into a Chow-Liu tree of unary
@@ -77,15 +86,20 @@ struct DeviceOptions {
   // row gained (bench/RESULTS.md, "seventh round").
   bool relinearize_core_after_summary = true;
   // ... and what a step's solve does when the core must be relinearized before its
-  // answer (InlineRelinearization). kStopAndResolve takes effect on SE(2) devices only
-  // (SE(3) ones resolve): parking-garage W = 100 spatial measured 1.39 -> 1.59 m with
-  // it, while every M3500 dense row gained in accuracy and in p99 (bench/RESULTS.md,
-  // "eighth round"). kRecenter trades a few percent of error for half the dense rows'
-  // p99.
-  InlineRelinearization inline_relinearization = InlineRelinearization::kStopAndResolve;
+  // answer (InlineRelinearization). Unset: by the manifold, as measured
+  // (bench/RESULTS.md, "eighth round" and "kRecenter on SE(3) devices"): kStopAndResolve
+  // on SE(2) (every M3500 dense row gained in accuracy and p99; kRecenter halves the
+  // p99 there for 3-6% of error), kRecenter on SE(3) (every parking-garage, sphere2500
+  // and grid3d row at W = 100 as accurate or more, and grid3d W = 300's dense p99 under
+  // 100 ms).
+  std::optional<InlineRelinearization> inline_relinearization;
 
   bool IsValid(std::string* error) const;
 };
+
+// The window solver's options a device of pose type `type` runs with: DeviceOptions'
+// fields, with the unset ones and those measured on one manifold only chosen by `type`.
+DeviceSolverOptions DeviceSolverOptionsFor(VariableType type, const DeviceOptions& options);
 
 // The device's real-time answer to one step.
 struct StepAnswer {
@@ -154,7 +168,7 @@ class Device {
   // Ingests a step: adds its poses (initial guesses composed from odometry) and
   // every edge whose variables it holds; returns the message to forward.
   StepMessage AddStep(const Step& step);
-  // Applies or rejects a summary (DESIGN.md, "Roles").
+  // Applies or rejects a summary (docs/concepts.md, "Roles").
   SummaryOutcome ApplySummary(const SummaryMessage& summary);
   // Applies or rejects an early loop-closure package: its variables, factors and
   // prior are used until a summary covering its step arrives.
@@ -165,6 +179,9 @@ class Device {
   int summaries_applied() const { return summaries_applied_; }
   int packages_applied() const { return packages_applied_; }
   int summaries_rejected() const { return summaries_rejected_; }
+  // Separators taken back at a summary's value after the memory bound marginalized
+  // them (marginalized_at_).
+  int separators_taken_back() const { return separators_taken_back_; }
   const std::map<std::string, int>& rejection_reasons() const { return rejections_; }
   const GraphProblem& problem() const { return problem_; }
   // Ids of the edges the device holds as factors now.
@@ -210,7 +227,11 @@ class Device {
   // `dropped` when it is given.
   void RemoveVariable(Key key, std::deque<Edge>* dropped = nullptr);
   void ClearPriors();
-  void MarginalizeOldest();
+  // At the memory bound: the oldest poses into a local prior (AddStep of `step`).
+  void MarginalizeOldest(int step);
+  // Bounds dropped_edges_ (oldest out first); a variable that loses an edge there can
+  // no longer be taken back (marginalized_at_).
+  void TrimDroppedEdges();
   void UpdateGauge();
   // The core's priors: the summary's prior factors' marginals (priors_).
   void SetSolverCore(const SummaryMessage& summary);
@@ -224,9 +245,22 @@ class Device {
   std::unordered_map<std::int64_t, Edge> edges_;  // held edges by edge id
   std::unordered_map<FactorId, std::int64_t> edge_of_factor_;  // their factors
   std::deque<Edge> pending_edges_;
-  // Edges removed with a variable that a summary dropped (bounded like the pending
-  // ones): the variable may come back as a separator (spatial reloads).
+  // Edges removed with a variable that a summary dropped or the memory bound
+  // marginalized (bounded like the pending ones): the variable may come back as a
+  // separator (spatial reloads, or one a summary in flight still counts on).
   std::deque<Edge> dropped_edges_;
+  // Variables the memory bound marginalized while every edge they lost is still in
+  // dropped_edges_. A summary built before that step may name one as a held separator
+  // (the server counted on the device's last report): the device takes it back at the
+  // summary's value with those edges, instead of rejecting the summary (and, at the
+  // bound, every later one: bench/RESULTS.md, "Right in 3D, eighth round"), unless a
+  // variable newer than the summary went too (the summary does not cover it, and its
+  // local prior would go). Entries go once a summary of a later step is applied.
+  struct Marginalized {
+    int at_step = 0;  // the AddStep that marginalized it
+    int arrival = 0;  // the step it had come in with (arrival_step_)
+  };
+  std::map<Key, Marginalized> marginalized_at_;
   std::vector<FactorId> priors_;
   std::map<FactorId, int> loop_closure_priors_;  // factor -> package step
   std::set<Key> loop_closure_variables_;  // values in the server's frame already
@@ -236,6 +270,7 @@ class Device {
   std::set<Key> fixed_separators_;  // baseline
   int summaries_applied_ = 0;
   int summaries_rejected_ = 0;
+  int separators_taken_back_ = 0;
   int packages_applied_ = 0;
   std::map<std::string, int> rejections_;
   DeviceSolver solver_;
