@@ -305,8 +305,7 @@ void FactorAssembly::EvaluatePrior(const Factor& factor,
     prior_pull_.noalias() = marginal.information * prior_delta_;
     prior_pull_ += marginal.gradient;
     *cost += factor.prior->constant() +
-             (0.5 * prior_delta_.dot(prior_pull_ - marginal.gradient) +
-              marginal.gradient.dot(prior_delta_));
+             PriorTerm::Cost(prior_delta_, prior_pull_, marginal.gradient);
     if (gradient == nullptr) return;
     for (int k = 0; k < factor.blocks; ++k) {
       const int v = block_variable_[factor.first + k];
@@ -354,8 +353,7 @@ void FactorAssembly::EvaluatePrior(const Factor& factor,
       prior_pull_ += marginal.gradient;
     }
     *cost += factor.prior->constant() +
-             (0.5 * prior_delta_.dot(prior_pull_ - marginal.gradient) +
-              marginal.gradient.dot(prior_delta_));
+             PriorTerm::Cost(prior_delta_, prior_pull_, marginal.gradient);
     if (gradient == nullptr) return;
     for (int k = 0; k < factor.blocks; ++k) {
       const int v = block_variable_[factor.first + k];

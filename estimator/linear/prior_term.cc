@@ -28,7 +28,7 @@ double PriorTerm::Evaluate(const LinearizedMarginal& prior, const GraphProblem& 
   }
   pull_.noalias() = prior.information * delta_;  // Λδ + g
   pull_ += prior.gradient;
-  return 0.5 * delta_.dot(pull_ - prior.gradient) + prior.gradient.dot(delta_);
+  return Cost(delta_, pull_, prior.gradient);
 }
 
 }  // namespace csslam

@@ -32,6 +32,13 @@ class PriorTerm {
                   const std::function<const PlusJacobian*(int)>& plus_jacobian,
                   bool linearize);
 
+  // The cost ½δᵀΛδ + gᵀδ from δ and its pull Λδ + g (one product with Λ, not two);
+  // every evaluation of a prior away from its point forms it so.
+  static double Cost(const Eigen::VectorXd& delta, const Eigen::VectorXd& pull,
+                     const Eigen::VectorXd& gradient) {
+    return 0.5 * delta.dot(pull - gradient) + gradient.dot(delta);
+  }
+
   // Λδ + g.
   const Eigen::VectorXd& pull() const { return pull_; }
   // Block i's tangent offset in δ.
