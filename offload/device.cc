@@ -241,12 +241,6 @@ StepMessage Device::AddStep(const Step& step) {
   return message;
 }
 
-// Fixed-lag behaviour: the oldest variables beyond the window are marginalized into
-// a dense prior on their Markov blanket, so memory stays bounded without a server.
-// The loop-closure packages' poses go first: the server counts on the device holding
-// the last summary's separators and the poses newer than it (its next summary names
-// them without a value), not the packages' historic poses, which it reloads when it
-// needs them. Oldest by arrival otherwise.
 void Device::TrimDroppedEdges() {
   while (static_cast<int>(dropped_edges_.size()) > options_.max_pending_edges) {
     marginalized_at_.erase(dropped_edges_.front().from);
@@ -255,11 +249,17 @@ void Device::TrimDroppedEdges() {
   }
 }
 
+// Fixed-lag behaviour: the oldest variables beyond the window are marginalized into
+// a dense prior on their Markov blanket, so memory stays bounded without a server.
+// The loop-closure packages' poses go first: the server counts on the device holding
+// the last summary's separators and the poses newer than it (its next summary names
+// them without a value), not the packages' historic poses, which it reloads when it
+// needs them. Oldest by arrival otherwise.
 void Device::MarginalizeOldest(int step) {
   std::vector<std::tuple<bool, int, Key>> by_age;  // (server counts on it, arrival, key)
-  for (const auto& [key, step] : arrival_step_) {
+  for (const auto& [key, arrival] : arrival_step_) {
     if (!IsPose(problem_.Type(key))) continue;
-    by_age.emplace_back(loop_closure_variables_.count(key) == 0, step, key);
+    by_age.emplace_back(loop_closure_variables_.count(key) == 0, arrival, key);
   }
   std::sort(by_age.begin(), by_age.end());
   const int target = options_.mode == DeviceOptions::Mode::kFixedLag
